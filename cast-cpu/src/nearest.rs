@@ -1,0 +1,220 @@
+//! `cpu-nearest`: 3D DDA through the grid, nearest hit per ray (thesis
+//! §4.5, SingleRayCaster), and the all-triangles brute-force oracle.
+
+use crate::par;
+use crate::tri::{moller_trumbore, Ray};
+use grid::flat::FlatGrid;
+use grid::{Camera, Hit, HitBuffer, Real, Scene, V3};
+
+/// The ray parameter interval `[t_near, t_far]` that the camera's clip
+/// planes leave for a ray whose direction makes `cos_f` with the view axis.
+pub fn clip_interval(camera: &Camera, cos_f: f64) -> (f64, f64) {
+    (camera.near / cos_f, camera.far / cos_f)
+}
+
+/// Amanatides–Woo 3D DDA over the cells of a flattened grid: yields each
+/// cell the ray passes, in order, with the ray interval inside it.
+pub struct Dda<S: Real> {
+    cell: [i64; 3],
+    step: [i64; 3],
+    t_max: V3<S>,
+    t_delta: V3<S>,
+    dims: [i64; 3],
+    t: S,
+    t_end: S,
+    done: bool,
+}
+
+impl<S: Real> Dda<S> {
+    /// Starts a walk of `ray` over `[t_min, t_max]`; `None` when the ray
+    /// misses the grid box inside that interval.
+    pub fn new(flat: &FlatGrid<S>, ray: &Ray<S>, t_min: S, t_max: S) -> Option<Self> {
+        let m = &flat.meta;
+        let lo = V3::from_array(m.origin);
+        let hi = V3::from_array(m.max);
+        // Slabs. NaN from 0 * inf (origin on a slab plane of a parallel ray)
+        // is discarded by min/max, which return the non-NaN operand.
+        let a = (lo - ray.o).mul_elem(ray.inv_d);
+        let b = (hi - ray.o).mul_elem(ray.inv_d);
+        let near = a.min(b);
+        let far = a.max(b);
+        let t0 = near.max_element().max(t_min);
+        let t1 = far.x.min(far.y).min(far.z).min(t_max);
+        // Written so that NaN bounds also reject.
+        if t0.partial_cmp(&t1).is_none_or(|o| o.is_gt()) {
+            return None;
+        }
+        let p = ray.o + ray.d * t0;
+        let cs = V3::from_array(m.cell_size);
+        let inv_cs = V3::from_array(m.inv_cell_size);
+        let dims = m.dims.map(|d| d as i64);
+        let mut cell = [0i64; 3];
+        let mut step = [0i64; 3];
+        let mut t_next = V3::splat(S::INFINITY);
+        let mut t_delta = V3::splat(S::INFINITY);
+        for k in 0..3 {
+            let rel = (p.get(k) - lo.get(k)) * inv_cs.get(k);
+            cell[k] = rel.floor().to_i64().clamp(0, dims[k] - 1);
+            let d = ray.d.get(k);
+            let (st, boundary) = if d > S::ZERO {
+                (1, cell[k] + 1)
+            } else if d < S::ZERO {
+                (-1, cell[k])
+            } else {
+                (0, 0)
+            };
+            step[k] = st;
+            if st != 0 {
+                let bpos = lo.get(k) + S::from_f64(boundary as f64) * cs.get(k);
+                let tn = (bpos - ray.o.get(k)) * ray.inv_d.get(k);
+                let td = cs.get(k) * ray.inv_d.get(k).abs();
+                set(&mut t_next, k, tn);
+                set(&mut t_delta, k, td);
+            }
+        }
+        Some(Self {
+            cell,
+            step,
+            t_max: t_next,
+            t_delta,
+            dims,
+            t: t0,
+            t_end: t1,
+            done: false,
+        })
+    }
+
+    /// The linear index of the current cell.
+    fn index(&self) -> usize {
+        (self.cell[0] + self.dims[0] * (self.cell[1] + self.dims[1] * self.cell[2])) as usize
+    }
+}
+
+fn set<S: Real>(v: &mut V3<S>, k: usize, x: S) {
+    match k {
+        0 => v.x = x,
+        1 => v.y = x,
+        _ => v.z = x,
+    }
+}
+
+impl<S: Real> Iterator for Dda<S> {
+    /// (cell index, t entering, t leaving).
+    type Item = (usize, S, S);
+
+    fn next(&mut self) -> Option<Self::Item> {
+        if self.done {
+            return None;
+        }
+        let k = if self.t_max.x <= self.t_max.y && self.t_max.x <= self.t_max.z {
+            0
+        } else if self.t_max.y <= self.t_max.z {
+            1
+        } else {
+            2
+        };
+        let exit = self.t_max.get(k).min(self.t_end);
+        let item = (self.index(), self.t, exit);
+        if self.t_max.get(k) >= self.t_end {
+            self.done = true;
+        } else {
+            self.cell[k] += self.step[k];
+            if self.cell[k] < 0 || self.cell[k] >= self.dims[k] {
+                self.done = true;
+            }
+            self.t = self.t_max.get(k);
+            let nt = self.t_max.get(k) + self.t_delta.get(k);
+            set(&mut self.t_max, k, nt);
+        }
+        Some(item)
+    }
+}
+
+/// Nearest hit of one ray through the grid within `[t_min, t_max]`.
+pub fn trace<S: Real>(flat: &FlatGrid<S>, ray: &Ray<S>, t_min: S, t_max: S) -> Option<Hit> {
+    let walk = Dda::new(flat, ray, t_min, t_max)?;
+    // A hit is final once it lies in the current cell: every triangle that
+    // could be hit before it is referenced by this cell or an earlier one.
+    // The slack γ(8)·t absorbs rounding of the cell boundary parameter; a
+    // hit just past it is also referenced by the next cell.
+    for (c, _t_in, t_out) in walk {
+        let cell = flat.cells[c];
+        let mut best: Option<(S, S, S, u32)> = None;
+        for r in &flat.refs[cell.first as usize..(cell.first + cell.count) as usize] {
+            let tri = &flat.triangles[r.triangle as usize];
+            if let Some(h) = moller_trumbore(ray, tri) {
+                if h.t >= t_min && h.t <= t_max && best.is_none_or(|b| h.t < b.0) {
+                    best = Some((h.t, h.u, h.v, r.triangle));
+                }
+            }
+        }
+        if let Some((t, u, v, id)) = best {
+            if t <= t_out + S::gamma_bound(8) * t_out.abs() {
+                let tri = &flat.triangles[id as usize];
+                return Some(Hit {
+                    t: t.to_f64(),
+                    triangle: id,
+                    structure: tri.structure,
+                    u: u.to_f64(),
+                    v: v.to_f64(),
+                });
+            }
+        }
+    }
+    None
+}
+
+/// `cpu-nearest` for a whole frame.
+pub fn cast<S: Real>(flat: &FlatGrid<S>, camera: &Camera, threads: usize) -> HitBuffer
+where
+    FlatGrid<S>: Sync,
+{
+    let frame = camera.frame();
+    par::frame(camera, threads, |i, j| {
+        let d = frame.ray_dir(camera.width, camera.height, i, j);
+        let (t0, t1) = clip_interval(camera, d.dot(frame.f));
+        let ray = Ray::<S>::new(camera.eye, d);
+        trace(flat, &ray, S::from_f64(t0), S::from_f64(t1))
+    })
+}
+
+/// Every triangle of the scene against every ray, in f64: the nearest hit
+/// per pixel. The oracle for `cpu-nearest`. `O(pixels × triangles)`.
+pub fn brute_force_nearest(scene: &Scene, camera: &Camera, threads: usize) -> HitBuffer {
+    let frame = camera.frame();
+    let tris: Vec<grid::flat::TriRecord<f64>> = scene
+        .triangles()
+        .iter()
+        .enumerate()
+        .map(|(id, t)| grid::flat::TriRecord {
+            v0: t[0].to_array(),
+            v1: t[1].to_array(),
+            v2: t[2].to_array(),
+            normal: scene.facing_normal(id as u32).to_array(),
+            structure: scene.structure_of(id as u32),
+            id: id as u32,
+            flags: 0,
+            _pad: 0,
+        })
+        .collect();
+    par::frame(camera, threads, |i, j| {
+        let d = frame.ray_dir(camera.width, camera.height, i, j);
+        let (t0, t1) = clip_interval(camera, d.dot(frame.f));
+        let ray = Ray::<f64>::new(camera.eye, d);
+        let mut best: Option<Hit> = None;
+        for tri in &tris {
+            if let Some(h) = moller_trumbore(&ray, tri) {
+                if h.t >= t0 && h.t <= t1 && best.is_none_or(|b| h.t < b.t) {
+                    best = Some(Hit {
+                        t: h.t,
+                        triangle: tri.id,
+                        structure: tri.structure,
+                        u: h.u,
+                        v: h.v,
+                    });
+                }
+            }
+        }
+        best
+    })
+}

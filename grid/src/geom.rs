@@ -1,0 +1,417 @@
+//! Exact-as-possible f64 geometry used to build the grid: boxes, the
+//! separating-axis triangle–box test and triangle clipping.
+
+use glam::DVec3;
+
+/// An axis-aligned box, `min <= max` component-wise when non-empty.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Aabb {
+    /// Lower corner.
+    pub min: DVec3,
+    /// Upper corner.
+    pub max: DVec3,
+}
+
+impl Aabb {
+    /// The empty box (union identity).
+    pub const EMPTY: Aabb = Aabb {
+        min: DVec3::splat(f64::INFINITY),
+        max: DVec3::splat(f64::NEG_INFINITY),
+    };
+
+    /// A box from two corners.
+    pub fn new(min: DVec3, max: DVec3) -> Self {
+        Self { min, max }
+    }
+
+    /// Bounding box of points.
+    pub fn from_points<'a>(pts: impl IntoIterator<Item = &'a DVec3>) -> Self {
+        pts.into_iter().fold(Self::EMPTY, |b, p| b.grow(*p))
+    }
+
+    /// The box grown to contain `p`.
+    pub fn grow(self, p: DVec3) -> Self {
+        Self::new(self.min.min(p), self.max.max(p))
+    }
+
+    /// Union of two boxes.
+    pub fn union(self, o: Aabb) -> Self {
+        Self::new(self.min.min(o.min), self.max.max(o.max))
+    }
+
+    /// Whether the box contains no point.
+    pub fn is_empty(&self) -> bool {
+        self.min.cmpgt(self.max).any()
+    }
+
+    /// Edge lengths.
+    pub fn extent(&self) -> DVec3 {
+        self.max - self.min
+    }
+
+    /// Centre point.
+    pub fn center(&self) -> DVec3 {
+        (self.min + self.max) * 0.5
+    }
+
+    /// Whether `p` lies in the closed box.
+    pub fn contains(&self, p: DVec3) -> bool {
+        p.cmpge(self.min).all() && p.cmple(self.max).all()
+    }
+}
+
+/// γ(n) = nu/(1−nu) for f64 (u = unit roundoff), pbrt's bound on `n`
+/// chained roundings.
+pub fn gamma64(n: u32) -> f64 {
+    let nu = n as f64 * f64::EPSILON * 0.5;
+    nu / (1.0 - nu)
+}
+
+/// Separating-axis triangle–box overlap test (Akenine-Möller 2001) with the
+/// per-triangle work done once, so testing many cells is cheap.
+///
+/// The test is **conservative**: the box is inflated by the rounding error
+/// the arithmetic can make (`γ(12)·M` per half-size, `M` the magnitude of the
+/// translated coordinates), so a triangle that touches a cell — even only
+/// along an edge or at a point — is never reported as missing it. A few
+/// cells that the triangle only grazes within that bound may be reported
+/// too; that costs a reference, never a wrong pixel.
+#[derive(Clone, Copy, Debug)]
+pub struct TriBoxTester {
+    v: [DVec3; 3],
+    e: [DVec3; 3],
+    n: DVec3,
+    bounds: Aabb,
+}
+
+impl TriBoxTester {
+    /// Prepares the test for one triangle.
+    pub fn new(v: [DVec3; 3]) -> Self {
+        let e = [v[1] - v[0], v[2] - v[1], v[0] - v[2]];
+        Self {
+            v,
+            e,
+            n: e[0].cross(e[1]),
+            bounds: Aabb::from_points(&v),
+        }
+    }
+
+    /// The triangle's bounding box.
+    pub fn bounds(&self) -> Aabb {
+        self.bounds
+    }
+
+    /// Whether the triangle overlaps the closed box `center ± half`.
+    pub fn overlaps(&self, center: DVec3, half: DVec3) -> bool {
+        let v0 = self.v[0] - center;
+        let v1 = self.v[1] - center;
+        let v2 = self.v[2] - center;
+        let mag = v0.abs().max(v1.abs()).max(v2.abs()).max_element() + half.max_element();
+        let h = half + DVec3::splat(gamma64(12) * mag);
+        // 1. The three box axes: bounding boxes must overlap.
+        let lo = v0.min(v1).min(v2);
+        let hi = v0.max(v1).max(v2);
+        if lo.cmpgt(h).any() || hi.cmplt(-h).any() {
+            return false;
+        }
+        // 2. The triangle's plane.
+        let n = self.n;
+        let r = h.dot(n.abs());
+        let d = n.dot(v0);
+        if d.abs() > r {
+            return false;
+        }
+        // 3. The nine edge × axis directions.
+        for e in self.e {
+            for axis in 0..3 {
+                // a = unit(axis) × e
+                let a = match axis {
+                    0 => DVec3::new(0.0, -e.z, e.y),
+                    1 => DVec3::new(e.z, 0.0, -e.x),
+                    _ => DVec3::new(-e.y, e.x, 0.0),
+                };
+                let p0 = a.dot(v0);
+                let p1 = a.dot(v1);
+                let p2 = a.dot(v2);
+                let r = h.dot(a.abs());
+                if p0.min(p1).min(p2) > r || p0.max(p1).max(p2) < -r {
+                    return false;
+                }
+            }
+        }
+        true
+    }
+}
+
+/// Most vertices a triangle clipped by a box can have (3 + one per plane).
+pub const MAX_CLIP_VERTICES: usize = 9;
+
+/// A clipped polygon on the stack: `pts[..len]`.
+#[derive(Clone, Copy, Debug)]
+pub struct ClipPolygon {
+    /// Vertices (only the first `len` are meaningful).
+    pub pts: [DVec3; MAX_CLIP_VERTICES + 1],
+    /// Vertex count.
+    pub len: usize,
+}
+
+impl ClipPolygon {
+    /// The vertices.
+    pub fn points(&self) -> &[DVec3] {
+        &self.pts[..self.len]
+    }
+}
+
+/// Clips a triangle to the closed box (Sutherland–Hodgman against the six
+/// planes, without allocating; planes that every vertex satisfies are
+/// skipped).
+pub fn clip_triangle_to_box(tri: &[DVec3; 3], b: &Aabb) -> ClipPolygon {
+    let mut cur = ClipPolygon {
+        pts: [DVec3::ZERO; MAX_CLIP_VERTICES + 1],
+        len: 3,
+    };
+    cur.pts[..3].copy_from_slice(tri);
+    let mut next = cur;
+    for axis in 0..3 {
+        for side in 0..2 {
+            if cur.len == 0 {
+                return cur;
+            }
+            // inside(p) >= 0 means kept.
+            let inside = |p: DVec3| {
+                if side == 0 {
+                    p[axis] - b.min[axis]
+                } else {
+                    b.max[axis] - p[axis]
+                }
+            };
+            if cur.points().iter().all(|&p| inside(p) >= 0.0) {
+                continue;
+            }
+            next.len = 0;
+            for i in 0..cur.len {
+                let a = cur.pts[i];
+                let c = cur.pts[(i + 1) % cur.len];
+                let (da, dc) = (inside(a), inside(c));
+                if da >= 0.0 {
+                    next.pts[next.len] = a;
+                    next.len += 1;
+                }
+                if (da >= 0.0) != (dc >= 0.0) {
+                    let t = da / (da - dc);
+                    let mut p = a + (c - a) * t;
+                    // Snap the clipped coordinate onto the plane exactly.
+                    p[axis] = if side == 0 { b.min[axis] } else { b.max[axis] };
+                    next.pts[next.len] = p;
+                    next.len += 1;
+                }
+            }
+            std::mem::swap(&mut cur, &mut next);
+        }
+    }
+    cur
+}
+
+/// Area-weighted centroid of a planar convex polygon; the vertex average
+/// where the polygon has no area (a segment or a point).
+pub fn polygon_centroid(poly: &[DVec3]) -> Option<DVec3> {
+    if poly.is_empty() {
+        return None;
+    }
+    // Fan triangles' doubled area vectors are parallel (planar convex
+    // polygon), so weighting by their projection on the total N avoids a
+    // square root per triangle: w_i = c_i·N = |c_i|·|N|.
+    let n = poly.len();
+    let fan = |i: usize| (poly[i] - poly[0]).cross(poly[i + 1] - poly[0]);
+    let total: DVec3 = (1..n.saturating_sub(1)).map(fan).sum();
+    let mut area = 0.0;
+    let mut acc = DVec3::ZERO;
+    for i in 1..n.saturating_sub(1) {
+        let w = fan(i).dot(total);
+        acc += (poly[0] + poly[i] + poly[i + 1]) * w;
+        area += w;
+    }
+    if area > 0.0 && acc.is_finite() {
+        Some(acc / (3.0 * area))
+    } else {
+        Some(poly.iter().copied().sum::<DVec3>() / n as f64)
+    }
+}
+
+/// The reference point of a triangle in a cell: the centroid of the triangle
+/// clipped to the cell box (thesis §4.7). It lies on the triangle, inside
+/// the cell, and away from the triangle's edges wherever the clipped part has
+/// area. Falls back to the triangle point nearest to the box centre when the
+/// clip is empty (a triangle kept by the conservative overlap slack).
+pub fn clipped_centroid(v: [DVec3; 3], cell: &Aabb) -> DVec3 {
+    let tb = Aabb::from_points(&v);
+    if cell.contains(tb.min) && cell.contains(tb.max) {
+        return (v[0] + v[1] + v[2]) / 3.0;
+    }
+    let poly = clip_triangle_to_box(&v, cell);
+    polygon_centroid(poly.points()).unwrap_or_else(|| closest_point_on_triangle(cell.center(), v))
+}
+
+/// Closest point on triangle `v` to `p` (Ericson, Real-Time Collision
+/// Detection §5.1.5).
+pub fn closest_point_on_triangle(p: DVec3, v: [DVec3; 3]) -> DVec3 {
+    let (a, b, c) = (v[0], v[1], v[2]);
+    let ab = b - a;
+    let ac = c - a;
+    let ap = p - a;
+    let d1 = ab.dot(ap);
+    let d2 = ac.dot(ap);
+    if d1 <= 0.0 && d2 <= 0.0 {
+        return a;
+    }
+    let bp = p - b;
+    let d3 = ab.dot(bp);
+    let d4 = ac.dot(bp);
+    if d3 >= 0.0 && d4 <= d3 {
+        return b;
+    }
+    let vc = d1 * d4 - d3 * d2;
+    if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
+        return a + ab * (d1 / (d1 - d3));
+    }
+    let cp = p - c;
+    let d5 = ab.dot(cp);
+    let d6 = ac.dot(cp);
+    if d6 >= 0.0 && d5 <= d6 {
+        return c;
+    }
+    let vb = d5 * d2 - d1 * d6;
+    if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
+        return a + ac * (d2 / (d2 - d6));
+    }
+    let va = d3 * d6 - d5 * d4;
+    if va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0 {
+        return b + (c - b) * ((d4 - d3) / ((d4 - d3) + (d5 - d6)));
+    }
+    let denom = 1.0 / (va + vb + vc);
+    a + ab * (vb * denom) + ac * (vc * denom)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Deterministic SplitMix64 for tests.
+    fn rng(seed: u64) -> impl FnMut() -> f64 {
+        let mut s = seed;
+        move || {
+            s = s.wrapping_add(0x9E37_79B9_7F4A_7C15);
+            let mut z = s;
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+        }
+    }
+
+    #[test]
+    fn sat_agrees_with_clipping_and_sampling_on_random_triangles() {
+        let mut r = rng(7);
+        let cell = Aabb::new(DVec3::ZERO, DVec3::ONE);
+        let (c, h) = (cell.center(), cell.extent() * 0.5);
+        let mut overlaps = 0;
+        for case in 0..20_000 {
+            let mut p = || DVec3::new(r() * 3.0 - 1.0, r() * 3.0 - 1.0, r() * 3.0 - 1.0);
+            let mut v = [p(), p(), p()];
+            if case % 4 == 0 {
+                // Axis-aligned triangles exactly on a cell face plane.
+                for q in &mut v {
+                    q.z = 1.0;
+                }
+            }
+            let t = TriBoxTester::new(v);
+            let sat = t.overlaps(c, h);
+            // Sampling: any sample point inside the box proves overlap.
+            let mut sampled = false;
+            for _ in 0..64 {
+                let (mut a, mut b) = (r(), r());
+                if a + b > 1.0 {
+                    a = 1.0 - a;
+                    b = 1.0 - b;
+                }
+                let q = v[0] + (v[1] - v[0]) * a + (v[2] - v[0]) * b;
+                if cell.contains(q) {
+                    sampled = true;
+                    break;
+                }
+            }
+            let clipped = clip_triangle_to_box(&v, &cell).len > 0;
+            assert!(
+                !sampled || sat,
+                "case {case}: sample inside but SAT says no: {v:?}"
+            );
+            assert!(
+                !clipped || sat,
+                "case {case}: clip non-empty but SAT says no: {v:?}"
+            );
+            if sat {
+                overlaps += 1;
+                // A SAT hit far from the box would be a bug: the clip of the
+                // slightly inflated box must be non-empty.
+                let big = Aabb::new(cell.min - DVec3::splat(1e-9), cell.max + DVec3::splat(1e-9));
+                assert!(
+                    clip_triangle_to_box(&v, &big).len > 0,
+                    "case {case}: false positive {v:?}"
+                );
+            }
+        }
+        assert!(overlaps > 1000 && overlaps < 19_000, "{overlaps}");
+    }
+
+    #[test]
+    fn sat_counts_touching_edges_and_vertices() {
+        let cell = Aabb::new(DVec3::ZERO, DVec3::ONE);
+        let (c, h) = (cell.center(), cell.extent() * 0.5);
+        // Triangle touching only the corner (1,1,1).
+        let t = TriBoxTester::new([
+            DVec3::new(1.0, 1.0, 1.0),
+            DVec3::new(2.0, 1.0, 1.0),
+            DVec3::new(1.0, 2.0, 3.0),
+        ]);
+        assert!(t.overlaps(c, h));
+        // Triangle touching along the edge x=1,y=0.
+        let t = TriBoxTester::new([
+            DVec3::new(1.0, 0.0, -1.0),
+            DVec3::new(1.0, 0.0, 2.0),
+            DVec3::new(3.0, -1.0, 0.5),
+        ]);
+        assert!(t.overlaps(c, h));
+        // Separated only by the triangle's plane: x+y+z = 3.2 misses the
+        // unit box although the bounding boxes overlap.
+        let t = TriBoxTester::new([
+            DVec3::new(3.2, 0.0, 0.0),
+            DVec3::new(0.0, 3.2, 0.0),
+            DVec3::new(0.0, 0.0, 3.2),
+        ]);
+        assert!(!t.overlaps(c, h));
+        // x+y+z = 3 touches the corner (1,1,1).
+        let t = TriBoxTester::new([
+            DVec3::new(3.0, 0.0, 0.0),
+            DVec3::new(0.0, 3.0, 0.0),
+            DVec3::new(0.0, 0.0, 3.0),
+        ]);
+        assert!(t.overlaps(c, h));
+    }
+
+    #[test]
+    fn clipped_centroid_is_inside_cell_and_on_triangle() {
+        let mut r = rng(11);
+        let cell = Aabb::new(DVec3::splat(0.0), DVec3::splat(1.0));
+        for _ in 0..2000 {
+            let mut p = || DVec3::new(r() * 3.0 - 1.0, r() * 3.0 - 1.0, r() * 3.0 - 1.0);
+            let v = [p(), p(), p()];
+            if clip_triangle_to_box(&v, &cell).len == 0 {
+                continue;
+            }
+            let q = clipped_centroid(v, &cell);
+            let tol = 1e-9;
+            assert!(q.cmpge(cell.min - tol).all() && q.cmple(cell.max + tol).all());
+            let n = (v[1] - v[0]).cross(v[2] - v[0]).normalize();
+            assert!((q - v[0]).dot(n).abs() < 1e-9);
+        }
+    }
+}

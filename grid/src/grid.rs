@@ -1,0 +1,432 @@
+//! The regular grid over the stock and the conservative triangle-to-cell
+//! assignment.
+
+use crate::error::GridError;
+use crate::geom::TriBoxTester;
+use crate::{Aabb, Scene};
+use glam::DVec3;
+
+/// Most cells a grid may have (2^27 = 134 M cells, 1 GiB of cell ranges).
+pub const MAX_CELLS: u64 = 1 << 27;
+
+/// Grid resolution: fixed cell counts, or chosen from the scene.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Resolution {
+    /// `cells ≈ 6 × triangles`, cubic cells, each axis in `8..=1024` (see
+    /// [`auto_resolution`]).
+    #[default]
+    Auto,
+    /// Exactly these cell counts.
+    Fixed([u32; 3]),
+}
+
+/// The automatic resolution rule: about `λ = 6` cells per triangle of the
+/// scene, with cells as close to cubes as the stock's box allows and each
+/// axis clamped to `8..=1024` (total capped at [`MAX_CELLS`]).
+///
+/// Why 6: the counting casters pay per reference and per cell step; the
+/// classified grid drops references of cells inside volumes, which rewards
+/// fine cells. At λ = 6 `menger:5` gets 100³ — the thesis's grid — and
+/// `menger:6` 200³.
+pub fn auto_resolution(bounds: &Aabb, triangles: usize) -> [u32; 3] {
+    let e = bounds.extent();
+    let target = (6.0 * triangles as f64).clamp(512.0, MAX_CELLS as f64);
+    let side = (e.x * e.y * e.z / target).cbrt();
+    let dims = (e / side).round().to_array();
+    dims.map(|d| (d as u32).clamp(8, 1024))
+}
+
+/// The padding added around the stock's box on every side: `2⁻¹⁰` of the
+/// largest extent, so no stock face lies on the grid boundary and rays that
+/// graze the stock still start inside a cell.
+pub fn padded_bounds(stock: &Aabb) -> Aabb {
+    let pad = stock.extent().max_element() / 1024.0;
+    Aabb::new(stock.min - DVec3::splat(pad), stock.max + DVec3::splat(pad))
+}
+
+/// A regular grid of cells over the (padded) stock box, each cell holding the
+/// global ids of the triangles that touch it.
+///
+/// Storage is compressed (CSR): `cell_start[c]..cell_start[c + 1]` indexes
+/// `refs`. Inside a cell, references are sorted by triangle id, hence
+/// grouped contiguously by structure (ids of one structure are consecutive).
+#[derive(Clone, Debug)]
+pub struct Grid {
+    bounds: Aabb,
+    dims: [u32; 3],
+    cell_size: DVec3,
+    cell_start: Vec<u32>,
+    refs: Vec<u32>,
+}
+
+/// Builds a [`Grid`] for a scene.
+pub struct GridBuilder<'a> {
+    scene: &'a Scene,
+    resolution: Resolution,
+    threads: usize,
+    progress: Option<&'a (dyn Fn(f64) + Sync)>,
+}
+
+impl<'a> GridBuilder<'a> {
+    /// A builder with automatic resolution and all available threads.
+    pub fn new(scene: &'a Scene) -> Self {
+        Self {
+            scene,
+            resolution: scene.resolution.map_or(Resolution::Auto, Resolution::Fixed),
+            threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
+            progress: None,
+        }
+    }
+
+    /// Sets the resolution.
+    pub fn resolution(mut self, r: Resolution) -> Self {
+        self.resolution = r;
+        self
+    }
+
+    /// Sets the number of worker threads (at least 1).
+    pub fn threads(mut self, n: usize) -> Self {
+        self.threads = n.max(1);
+        self
+    }
+
+    /// Calls `f` with the fraction done (0..=1) while building.
+    pub fn progress(mut self, f: &'a (dyn Fn(f64) + Sync)) -> Self {
+        self.progress = Some(f);
+        self
+    }
+
+    /// Assigns every triangle to every cell it touches (conservative SAT).
+    pub fn build(self) -> Result<Grid, GridError> {
+        let stock = self.scene.stock_bounds();
+        if stock.is_empty() || !stock.min.is_finite() || !stock.max.is_finite() {
+            return Err(GridError::BadBounds);
+        }
+        let bounds = padded_bounds(&stock);
+        let dims = match self.resolution {
+            Resolution::Auto => auto_resolution(&bounds, self.scene.triangle_count()),
+            Resolution::Fixed(d) => d,
+        };
+        let n_cells = dims.iter().map(|&d| d as u64).product::<u64>();
+        if dims.contains(&0) || n_cells > MAX_CELLS {
+            return Err(GridError::BadResolution {
+                dims,
+                message: format!("need 1..=2^27 cells in all, each axis > 0 (asked {n_cells})"),
+            });
+        }
+        let cell_size =
+            bounds.extent() / DVec3::new(dims[0] as f64, dims[1] as f64, dims[2] as f64);
+        let shape = GridShape {
+            bounds,
+            dims,
+            cell_size,
+        };
+        let tris = self.scene.triangles();
+        // Pass 1, parallel over chunks of triangles: (cell, triangle) pairs
+        // in triangle order within each chunk.
+        let threads = self.threads.min(tris.len().max(1));
+        let chunk = tris.len().div_ceil(threads).max(1);
+        let done = std::sync::atomic::AtomicUsize::new(0);
+        let progress = self.progress;
+        let pairs: Vec<Vec<(u32, u32)>> = std::thread::scope(|s| {
+            let handles: Vec<_> = tris
+                .chunks(chunk)
+                .enumerate()
+                .map(|(ci, part)| {
+                    let shape = &shape;
+                    let done = &done;
+                    s.spawn(move || {
+                        let mut out = Vec::with_capacity(part.len() * 8);
+                        for (k, t) in part.iter().enumerate() {
+                            let id = (ci * chunk + k) as u32;
+                            shape.for_each_cell_of_triangle(*t, |c| out.push((c, id)));
+                            if k % 4096 == 4095 {
+                                let d = done.fetch_add(4096, std::sync::atomic::Ordering::Relaxed);
+                                if let Some(p) = progress {
+                                    p((d + 4096) as f64 / tris.len() as f64);
+                                }
+                            }
+                        }
+                        out
+                    })
+                })
+                .collect();
+            handles
+                .into_iter()
+                .map(|h| h.join().expect("grid worker panicked"))
+                .collect()
+        });
+        let total: u64 = pairs.iter().map(|p| p.len() as u64).sum();
+        if total > u32::MAX as u64 {
+            return Err(GridError::TooManyReferences { refs: total });
+        }
+        // Pass 2: stable counting sort by cell (chunks in order, so each
+        // cell's references stay sorted by triangle id).
+        let mut cell_start = vec![0u32; n_cells as usize + 1];
+        for p in &pairs {
+            for &(c, _) in p {
+                cell_start[c as usize + 1] += 1;
+            }
+        }
+        for i in 0..n_cells as usize {
+            cell_start[i + 1] += cell_start[i];
+        }
+        let mut fill = cell_start.clone();
+        let mut refs = vec![0u32; total as usize];
+        for p in pairs {
+            for (c, t) in p {
+                let slot = &mut fill[c as usize];
+                refs[*slot as usize] = t;
+                *slot += 1;
+            }
+        }
+        if let Some(p) = progress {
+            p(1.0);
+        }
+        Ok(Grid {
+            bounds,
+            dims,
+            cell_size,
+            cell_start,
+            refs,
+        })
+    }
+}
+
+/// The geometry of a grid without its contents.
+#[derive(Clone, Copy, Debug)]
+struct GridShape {
+    bounds: Aabb,
+    dims: [u32; 3],
+    cell_size: DVec3,
+}
+
+impl GridShape {
+    /// Calls `f` with the linear index of every cell triangle `t` touches.
+    fn for_each_cell_of_triangle(&self, t: [DVec3; 3], mut f: impl FnMut(u32)) {
+        let tester = TriBoxTester::new(t);
+        let tb = tester.bounds();
+        // Cell range of the triangle's box, widened by one rounding step so a
+        // vertex on a cell boundary lists both cells (the SAT decides).
+        let lo = self.cell_coord_floor(tb.min);
+        let hi = self.cell_coord_ceil(tb.max);
+        let (Some(lo), Some(hi)) = (lo, hi) else {
+            return;
+        };
+        let half = self.cell_size * 0.5;
+        let [nx, ny, _] = self.dims;
+        for z in lo[2]..=hi[2] {
+            for y in lo[1]..=hi[1] {
+                for x in lo[0]..=hi[0] {
+                    let c = self.bounds.min
+                        + self.cell_size
+                            * DVec3::new(x as f64 + 0.5, y as f64 + 0.5, z as f64 + 0.5);
+                    if tester.overlaps(c, half) {
+                        f(x + nx * (y + ny * z));
+                    }
+                }
+            }
+        }
+    }
+
+    fn cell_coord_floor(&self, p: DVec3) -> Option<[u32; 3]> {
+        let q = (p - self.bounds.min) / self.cell_size;
+        let mut out = [0u32; 3];
+        for a in 0..3 {
+            let v = (q[a] * (1.0 + 1e-12) - 1e-9).floor();
+            if v >= self.dims[a] as f64 {
+                return None;
+            }
+            out[a] = v.max(0.0) as u32;
+        }
+        Some(out)
+    }
+
+    fn cell_coord_ceil(&self, p: DVec3) -> Option<[u32; 3]> {
+        let q = (p - self.bounds.min) / self.cell_size;
+        let mut out = [0u32; 3];
+        for a in 0..3 {
+            let v = (q[a] * (1.0 + 1e-12) + 1e-9).floor();
+            if v < 0.0 {
+                return None;
+            }
+            out[a] = (v as u32).min(self.dims[a] - 1);
+        }
+        Some(out)
+    }
+}
+
+impl Grid {
+    /// The grid's box (the stock's box padded by [`padded_bounds`]).
+    pub fn bounds(&self) -> Aabb {
+        self.bounds
+    }
+
+    /// Cell counts per axis.
+    pub fn dims(&self) -> [u32; 3] {
+        self.dims
+    }
+
+    /// Edge lengths of one cell.
+    pub fn cell_size(&self) -> DVec3 {
+        self.cell_size
+    }
+
+    /// Number of cells.
+    pub fn cell_count(&self) -> usize {
+        self.cell_start.len() - 1
+    }
+
+    /// Total number of cell references.
+    pub fn ref_count(&self) -> usize {
+        self.refs.len()
+    }
+
+    /// Linear index of cell (x, y, z).
+    #[inline]
+    pub fn cell_index(&self, x: u32, y: u32, z: u32) -> usize {
+        (x + self.dims[0] * (y + self.dims[1] * z)) as usize
+    }
+
+    /// Box of cell (x, y, z).
+    pub fn cell_box(&self, x: u32, y: u32, z: u32) -> Aabb {
+        let min = self.bounds.min + self.cell_size * DVec3::new(x as f64, y as f64, z as f64);
+        Aabb::new(min, min + self.cell_size)
+    }
+
+    /// Box of a cell by linear index.
+    pub fn cell_box_linear(&self, c: usize) -> Aabb {
+        let [x, y, z] = self.cell_coords(c);
+        self.cell_box(x, y, z)
+    }
+
+    /// Cell coordinates of a linear index.
+    #[inline]
+    pub fn cell_coords(&self, c: usize) -> [u32; 3] {
+        let c = c as u32;
+        let (nx, ny) = (self.dims[0], self.dims[1]);
+        [c % nx, (c / nx) % ny, c / (nx * ny)]
+    }
+
+    /// Triangle ids referenced by cell `c`, sorted (so grouped by structure).
+    #[inline]
+    pub fn cell_refs(&self, c: usize) -> &[u32] {
+        &self.refs[self.cell_start[c] as usize..self.cell_start[c + 1] as usize]
+    }
+
+    /// The CSR offsets (`cell_count() + 1` entries).
+    pub fn cell_starts(&self) -> &[u32] {
+        &self.cell_start
+    }
+
+    /// Host memory held by the grid, in bytes.
+    pub fn heap_bytes(&self) -> usize {
+        (self.cell_start.capacity() + self.refs.capacity()) * 4
+    }
+
+    /// Checks the grid's invariants: offsets monotone and complete, every
+    /// reference a valid triangle, each cell's references strictly
+    /// increasing, and (exhaustively, slow) that each triangle is in exactly
+    /// the cells the overlap test selects when `scene` is given.
+    pub fn validate(&self, scene: Option<&Scene>) -> Result<(), String> {
+        if self.cell_start.first() != Some(&0)
+            || *self.cell_start.last().unwrap() as usize != self.refs.len()
+        {
+            return Err("cell offsets do not cover the references".into());
+        }
+        for c in 0..self.cell_count() {
+            if self.cell_start[c] > self.cell_start[c + 1] {
+                return Err(format!("cell {c}: offsets decrease"));
+            }
+            let r = self.cell_refs(c);
+            if r.windows(2).any(|w| w[0] >= w[1]) {
+                return Err(format!("cell {c}: references not strictly increasing"));
+            }
+        }
+        if let Some(scene) = scene {
+            if let Some(bad) = self
+                .refs
+                .iter()
+                .find(|&&t| t as usize >= scene.triangle_count())
+            {
+                return Err(format!("reference to missing triangle {bad}"));
+            }
+            let half = self.cell_size * 0.5;
+            for c in 0..self.cell_count() {
+                let b = self.cell_box_linear(c);
+                let refs = self.cell_refs(c);
+                let mut k = 0;
+                for (id, t) in scene.triangles().iter().enumerate() {
+                    let inside = TriBoxTester::new(*t).overlaps(b.center(), half);
+                    let listed = refs.get(k) == Some(&(id as u32));
+                    if listed {
+                        k += 1;
+                    }
+                    if inside != listed {
+                        return Err(format!(
+                            "cell {c}: triangle {id} overlap {inside} listed {listed}"
+                        ));
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::generate::{menger, random};
+
+    #[test]
+    fn auto_resolution_gives_thesis_grid_for_menger5() {
+        let b = padded_bounds(&Aabb::new(DVec3::splat(-1.0), DVec3::ONE));
+        assert_eq!(auto_resolution(&b, 168_528), [100, 100, 100]);
+        assert_eq!(auto_resolution(&b, 12), [8, 8, 8]);
+    }
+
+    #[test]
+    fn grid_matches_brute_force_assignment() {
+        for (scene, dims) in [(menger(2, false), [7, 9, 8]), (random(12, 4), [10, 6, 10])] {
+            let g = GridBuilder::new(&scene)
+                .resolution(Resolution::Fixed(dims))
+                .threads(3)
+                .build()
+                .unwrap();
+            g.validate(Some(&scene)).unwrap();
+            assert!(g.ref_count() > 0);
+        }
+    }
+
+    #[test]
+    fn result_does_not_depend_on_thread_count() {
+        let scene = random(40, 9);
+        let a = GridBuilder::new(&scene).threads(1).build().unwrap();
+        let b = GridBuilder::new(&scene).threads(5).build().unwrap();
+        assert_eq!(a.cell_starts(), b.cell_starts());
+        assert_eq!(a.refs, b.refs);
+    }
+
+    #[test]
+    fn bad_resolutions_are_errors() {
+        let scene = menger(1, false);
+        for dims in [[0, 4, 4], [2048, 2048, 2048]] {
+            assert!(matches!(
+                GridBuilder::new(&scene)
+                    .resolution(Resolution::Fixed(dims))
+                    .build(),
+                Err(GridError::BadResolution { .. })
+            ));
+        }
+    }
+
+    #[test]
+    fn stock_faces_are_not_on_the_grid_boundary() {
+        let scene = menger(0, false);
+        let g = GridBuilder::new(&scene).build().unwrap();
+        assert!(g.bounds().min.x < -1.0 && g.bounds().max.z > 1.0);
+        // Every stock triangle lies in boundary-adjacent cells only.
+        assert!(g.ref_count() >= 12);
+    }
+}

@@ -1,0 +1,132 @@
+//! Output files: 8-bit sRGB PNG for pictures, OpenEXR for the hit buffer
+//! (CONVENTIONS.md "Files").
+
+use crate::HitBuffer;
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+/// An error writing or reading an image file.
+#[derive(Debug)]
+pub struct ImageError {
+    /// The file.
+    pub path: PathBuf,
+    /// What went wrong.
+    pub message: String,
+}
+
+impl fmt::Display for ImageError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}: {}", self.path.display(), self.message)
+    }
+}
+impl std::error::Error for ImageError {}
+
+fn ierr(path: &Path, m: impl fmt::Display) -> ImageError {
+    ImageError {
+        path: path.to_path_buf(),
+        message: m.to_string(),
+    }
+}
+
+/// Writes an 8-bit grayscale image (one byte per pixel, rows top to bottom)
+/// as a PNG marked sRGB. The gray values are stored as given (display
+/// values).
+pub fn write_png(path: &Path, width: u32, height: u32, gray: &[u8]) -> Result<(), ImageError> {
+    if gray.len() != width as usize * height as usize {
+        return Err(ierr(path, "pixel count does not match the size"));
+    }
+    let file = std::fs::File::create(path).map_err(|e| ierr(path, e))?;
+    let mut enc = png::Encoder::new(std::io::BufWriter::new(file), width, height);
+    enc.set_color(png::ColorType::Grayscale);
+    enc.set_depth(png::BitDepth::Eight);
+    enc.set_source_srgb(png::SrgbRenderingIntent::Perceptual);
+    let mut w = enc.write_header().map_err(|e| ierr(path, e))?;
+    w.write_image_data(gray).map_err(|e| ierr(path, e))?;
+    w.finish().map_err(|e| ierr(path, e))
+}
+
+/// Writes the hit buffer as a single-layer OpenEXR file with channels `t`,
+/// `z`, `depth`, `u`, `v` (f32) and `triangle`, `structure` (u32),
+/// ZIP-compressed (lossless).
+pub fn write_exr(path: &Path, hits: &HitBuffer) -> Result<(), ImageError> {
+    use exr::prelude::*;
+    let size = (hits.width as usize, hits.height as usize);
+    let f = |name: &str, v: &[f32]| AnyChannel::new(name, FlatSamples::F32(v.to_vec()));
+    let u = |name: &str, v: &[u32]| AnyChannel::new(name, FlatSamples::U32(v.to_vec()));
+    let channels = AnyChannels::sort(SmallVec::from_vec(vec![
+        f("t", &hits.t),
+        f("z", &hits.z),
+        f("depth", &hits.depth),
+        f("u", &hits.u),
+        f("v", &hits.v),
+        u("triangle", &hits.triangle),
+        u("structure", &hits.structure),
+    ]));
+    let layer = Layer::new(
+        size,
+        LayerAttributes::default(),
+        Encoding {
+            compression: Compression::ZIP16,
+            ..Encoding::default()
+        },
+        channels,
+    );
+    Image::from_layer(layer)
+        .write()
+        .non_parallel()
+        .to_file(path)
+        .map_err(|e| ierr(path, e))
+}
+
+/// Reads a hit buffer written by [`write_exr`] (or any EXR with those seven
+/// channels and types).
+pub fn read_exr(path: &Path) -> Result<HitBuffer, ImageError> {
+    use exr::prelude::*;
+    let image = read()
+        .no_deep_data()
+        .largest_resolution_level()
+        .all_channels()
+        .first_valid_layer()
+        .all_attributes()
+        .non_parallel()
+        .from_file(path)
+        .map_err(|e| ierr(path, e))?;
+    let layer = image.layer_data;
+    let (w, h) = (layer.size.width(), layer.size.height());
+    let mut hb = HitBuffer::new(w as u32, h as u32);
+    let find = |name: &str| {
+        layer
+            .channel_data
+            .list
+            .iter()
+            .find(|c| c.name.to_string() == name)
+            .ok_or_else(|| ierr(path, format!("missing channel `{name}`")))
+    };
+    for (name, dst) in [
+        ("t", &mut hb.t),
+        ("z", &mut hb.z),
+        ("depth", &mut hb.depth),
+        ("u", &mut hb.u),
+        ("v", &mut hb.v),
+    ] {
+        match &find(name)?.sample_data {
+            FlatSamples::F32(v) => dst.clone_from(v),
+            _ => return Err(ierr(path, format!("channel `{name}` is not 32-bit float"))),
+        }
+    }
+    for (name, dst) in [
+        ("triangle", &mut hb.triangle),
+        ("structure", &mut hb.structure),
+    ] {
+        match &find(name)?.sample_data {
+            FlatSamples::U32(v) => dst.clone_from(v),
+            _ => {
+                return Err(ierr(
+                    path,
+                    format!("channel `{name}` is not 32-bit unsigned int"),
+                ))
+            }
+        }
+    }
+    Ok(hb)
+}

@@ -1,0 +1,46 @@
+//! `cargo xtask`: the project's command line.
+//!
+//! Commands: `render` (cast a scene to PNG / EXR / JSON). Run
+//! `cargo xtask help` for usage.
+
+mod args;
+mod progress;
+mod render;
+
+use anyhow::Result;
+
+const USAGE: &str = "\
+usage: cargo xtask <command> [options]
+
+commands:
+  render [SCENE] [--stock FILE --subtract FILE...] [options]
+      Casts SCENE (a generator such as menger:5, drill:1000, random:500:7,
+      menger-flush:3, a scene file .toml, or a mesh file used as the stock;
+      default menger:4) and writes the picture and hit buffer.
+      --caster NAME          caster (default cpu-nearest); --list-casters
+      --precision f32|f64    arithmetic precision (default f32)
+      --size WxH             image size (default 1024x768)
+      --eye x,y,z --target x,y,z --up x,y,z --fovy DEG --near N --far F
+      --grid NX,NY,NZ|auto   grid resolution (default auto)
+      --png FILE --exr FILE  outputs (8-bit sRGB PNG, OpenEXR hit buffer)
+      --frames N             cast N times, report the median (default 1)
+      --threads N            worker threads (default: all cores)
+      --json                 print one JSON object with the measurements
+  help                       this text
+";
+
+fn main() {
+    let argv: Vec<String> = std::env::args().skip(1).collect();
+    let result: Result<()> = match argv.first().map(String::as_str) {
+        Some("render") => render::run(&argv[1..]),
+        None | Some("help") | Some("--help") | Some("-h") => {
+            print!("{USAGE}");
+            Ok(())
+        }
+        Some(other) => Err(anyhow::anyhow!("unknown command `{other}`\n\n{USAGE}")),
+    };
+    if let Err(e) = result {
+        eprintln!("error: {e:#}");
+        std::process::exit(2);
+    }
+}

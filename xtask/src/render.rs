@@ -1,0 +1,284 @@
+//! `cargo xtask render`.
+
+use crate::args::{self, Args, Arity};
+use crate::progress::Progress;
+use anyhow::{bail, Context, Result};
+use grid::glam::DVec3;
+use grid::{generate, io, Camera, GridBuilder, Precision, Resolution, Scene};
+use std::path::Path;
+use std::time::Instant;
+
+const FLAGS: &[(&str, Arity)] = &[
+    ("stock", Arity::One),
+    ("subtract", Arity::Many),
+    ("caster", Arity::One),
+    ("precision", Arity::One),
+    ("size", Arity::One),
+    ("eye", Arity::One),
+    ("target", Arity::One),
+    ("up", Arity::One),
+    ("fovy", Arity::One),
+    ("near", Arity::One),
+    ("far", Arity::One),
+    ("grid", Arity::One),
+    ("png", Arity::One),
+    ("exr", Arity::One),
+    ("frames", Arity::One),
+    ("threads", Arity::One),
+    ("list-casters", Arity::Switch),
+    ("json", Arity::Switch),
+];
+
+/// The default scene when none is given.
+pub const DEFAULT_SCENE: &str = "menger:4";
+
+/// Loads the scene named by the positional argument or by `--stock` /
+/// `--subtract`.
+pub fn load_scene(a: &Args) -> Result<Scene> {
+    let stock = a.get("stock");
+    let subtract = a.all("subtract");
+    if a.positional.len() > 1 {
+        bail!("more than one scene given: {:?}", a.positional);
+    }
+    let spec = a.positional.first().map(String::as_str);
+    if let Some(stock) = stock {
+        if spec.is_some() {
+            bail!("give either a SCENE or --stock/--subtract, not both");
+        }
+        let p = Progress::new("loading meshes");
+        let mesh = io::load_mesh(Path::new(stock))?;
+        let mut scene = Scene::new(
+            Path::new(stock)
+                .file_stem()
+                .map_or("scene".into(), |s| s.to_string_lossy().into_owned()),
+            mesh,
+            stock,
+        )?;
+        for (k, f) in subtract.iter().enumerate() {
+            scene.add_volume(io::load_mesh(Path::new(f))?, f)?;
+            p.update((k + 1) as f64 / subtract.len() as f64);
+        }
+        p.finish();
+        return Ok(scene);
+    }
+    if !subtract.is_empty() {
+        bail!("--subtract needs --stock");
+    }
+    let spec = spec.unwrap_or(DEFAULT_SCENE);
+    if generate::is_generator_spec(spec) {
+        return Ok(generate::generate(spec)?);
+    }
+    let path = Path::new(spec);
+    if path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("toml"))
+    {
+        let p = Progress::new("loading scene");
+        let s = io::load_scene_file(path, &|d, n| p.update(d as f64 / n as f64))?;
+        p.finish();
+        return Ok(s);
+    }
+    if path.exists() {
+        let mesh = io::load_mesh(path)?;
+        return Ok(Scene::new(spec, mesh, spec)?);
+    }
+    bail!("`{spec}` is neither a generator (menger:L, menger-flush:L, drill:N, random:N:SEED) nor an existing file")
+}
+
+/// The camera: the scene's (or CONVENTIONS.md's default) with command-line
+/// overrides.
+pub fn camera(a: &Args, scene: &Scene) -> Result<Camera> {
+    let mut c = scene.camera.unwrap_or_default();
+    if let Some(s) = a.get("size") {
+        (c.width, c.height) = args::size(s)?;
+    }
+    for (name, dst) in [
+        ("eye", &mut c.eye),
+        ("target", &mut c.target),
+        ("up", &mut c.up),
+    ] {
+        if let Some(v) = a.get(name) {
+            *dst = DVec3::from_array(args::vec3(name, v)?);
+        }
+    }
+    if let Some(f) = a.parse_opt::<f64>("fovy")? {
+        c.fovy_deg = f;
+    }
+    if let Some(n) = a.parse_opt::<f64>("near")? {
+        c.near = n;
+    }
+    if let Some(f) = a.parse_opt::<f64>("far")? {
+        c.far = f;
+    }
+    c.validate()?;
+    Ok(c)
+}
+
+/// Parses `--grid NX,NY,NZ|auto`.
+pub fn resolution(a: &Args, scene: &Scene) -> Result<Resolution> {
+    Ok(match a.get("grid") {
+        None => scene.resolution.map_or(Resolution::Auto, Resolution::Fixed),
+        Some("auto") => Resolution::Auto,
+        Some(s) => {
+            let p: Vec<&str> = s.split(',').collect();
+            let d: Vec<u32> = p
+                .iter()
+                .map(|x| x.trim().parse::<u32>())
+                .collect::<Result<_, _>>()
+                .with_context(|| format!("--grid {s}: expected NX,NY,NZ or auto"))?;
+            if d.len() != 3 {
+                bail!("--grid {s}: expected NX,NY,NZ or auto");
+            }
+            Resolution::Fixed([d[0], d[1], d[2]])
+        }
+    })
+}
+
+/// A description of this machine's CPU for the `device` field.
+pub fn cpu_device(threads: usize) -> String {
+    let model = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split_once(':'))
+                .map(|(_, m)| m.trim().to_string())
+        })
+        .unwrap_or_else(|| "unknown CPU".into());
+    format!("cpu: {model} ({threads} threads)")
+}
+
+/// Peak resident set size of this process in bytes (Linux), if known.
+pub fn peak_rss_bytes() -> Option<u64> {
+    let s = std::fs::read_to_string("/proc/self/status").ok()?;
+    let l = s.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: u64 = l.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024)
+}
+
+fn ms(t: Instant) -> f64 {
+    t.elapsed().as_secs_f64() * 1e3
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        (v[n / 2 - 1] + v[n / 2]) / 2.0
+    }
+}
+
+/// Runs `render`.
+pub fn run(argv: &[String]) -> Result<()> {
+    let a = Args::parse(argv, FLAGS)?;
+    if a.has("list-casters") {
+        for c in cast_cpu::registry() {
+            println!("{:<14} {}", c.name, c.summary);
+        }
+        return Ok(());
+    }
+    let caster = a.get("caster").unwrap_or("cpu-nearest");
+    if cast_cpu::find(caster).is_none() {
+        bail!("{}", cast_cpu::CastError::UnknownCaster(caster.into()));
+    }
+    let precision: Precision = a.parse_opt("precision")?.unwrap_or_default();
+    let frames: usize = a.parse_opt("frames")?.unwrap_or(1);
+    if frames == 0 {
+        bail!("--frames must be at least 1");
+    }
+    let threads: usize = match a.parse_opt::<usize>("threads")? {
+        Some(0) => bail!("--threads must be at least 1"),
+        Some(n) => n,
+        None => std::thread::available_parallelism().map_or(1, |n| n.get()),
+    };
+
+    let t = Instant::now();
+    let scene = load_scene(&a)?;
+    let load_ms = ms(t);
+    for w in &scene.warnings {
+        eprintln!("warning: {w}");
+    }
+    let camera = camera(&a, &scene)?;
+    let res = resolution(&a, &scene)?;
+
+    let t = Instant::now();
+    let p = Progress::new("building grid");
+    let update = |f: f64| p.update(f);
+    let grid = GridBuilder::new(&scene)
+        .resolution(res)
+        .threads(threads)
+        .progress(&update)
+        .build()?;
+    p.finish();
+    let grid_ms = ms(t);
+    let t = Instant::now();
+    let flat = cast_cpu::Flat::new(&scene, &grid, precision);
+    let flatten_ms = ms(t);
+
+    let mut times = Vec::with_capacity(frames);
+    let mut hits = None;
+    for _ in 0..frames {
+        let t = Instant::now();
+        let h = cast_cpu::cast(caster, &flat, &camera, threads)?;
+        times.push(ms(t));
+        hits = Some(h);
+    }
+    let hits = hits.expect("at least one frame");
+    let cast_ms_min = times.iter().copied().fold(f64::INFINITY, f64::min);
+    let cast_ms = median(&mut times);
+
+    if let Some(png) = a.get("png") {
+        io::write_png(
+            Path::new(png),
+            hits.width,
+            hits.height,
+            &hits.shade(&scene, &camera),
+        )?;
+    }
+    if let Some(exr) = a.get("exr") {
+        io::write_exr(Path::new(exr), &hits)?;
+    }
+    let summary = serde_json::json!({
+        "scene": scene.name,
+        "caster": caster,
+        "precision": precision.name(),
+        "device": cpu_device(threads),
+        "width": camera.width,
+        "height": camera.height,
+        "structures": scene.structure_count(),
+        "triangles": scene.triangle_count(),
+        "grid": grid.dims(),
+        "cell_refs": grid.ref_count(),
+        "build_ms": grid_ms + flatten_ms,
+        "cast_ms": cast_ms,
+        "cast_ms_min": cast_ms_min,
+        "frames": frames,
+        "load_ms": load_ms,
+        "grid_ms": grid_ms,
+        "flatten_ms": flatten_ms,
+        "grid_bytes": grid.heap_bytes(),
+        "flat_bytes": flat.bytes(),
+        "hit_pixels": hits.hit_count(),
+        "threads": threads,
+        "peak_rss_bytes": peak_rss_bytes(),
+    });
+    if a.has("json") {
+        println!("{summary}");
+    } else {
+        eprintln!(
+            "{}: {} structures, {} triangles, grid {:?}, {} refs; build {:.1} ms, cast {:.2} ms ({}, {})",
+            scene.name,
+            scene.structure_count(),
+            scene.triangle_count(),
+            grid.dims(),
+            grid.ref_count(),
+            grid_ms + flatten_ms,
+            cast_ms,
+            caster,
+            precision
+        );
+    }
+    Ok(())
+}

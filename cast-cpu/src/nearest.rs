@@ -4,7 +4,7 @@
 use crate::par;
 use crate::tri::{moller_trumbore, Ray};
 use grid::flat::FlatGrid;
-use grid::{Camera, Hit, HitBuffer, Real, Scene, V3};
+use grid::{Aabb, Camera, Hit, HitBuffer, Real, Scene, V3};
 
 /// The ray parameter interval `[t_near, t_far]` that the camera's clip
 /// planes leave for a ray whose direction makes `cos_f` with the view axis.
@@ -133,32 +133,33 @@ impl<S: Real> Iterator for Dda<S> {
 /// Nearest hit of one ray through the grid within `[t_min, t_max]`.
 pub fn trace<S: Real>(flat: &FlatGrid<S>, ray: &Ray<S>, t_min: S, t_max: S) -> Option<Hit> {
     let walk = Dda::new(flat, ray, t_min, t_max)?;
-    // A hit is final once it lies in the current cell: every triangle that
-    // could be hit before it is referenced by this cell or an earlier one.
-    // The slack γ(8)·t absorbs rounding of the cell boundary parameter; a
-    // hit just past it is also referenced by the next cell.
-    for (c, _t_in, t_out) in walk {
+    // Only hits inside the current cell's ray interval count: every triangle
+    // that could be hit before such a hit is referenced by this cell or an
+    // earlier one, and a hit outside the interval (before the grid, or in a
+    // later cell) belongs to another cell. The slack γ(8)·t absorbs rounding
+    // of the boundary parameters; a hit just outside is also referenced by
+    // the neighbouring cell.
+    for (c, t_in, t_out) in walk {
         let cell = flat.cells[c];
+        let lo = t_in - S::gamma_bound(8) * t_in.abs();
+        let hi = t_out + S::gamma_bound(8) * t_out.abs();
         let mut best: Option<(S, S, S, u32)> = None;
         for r in &flat.refs[cell.first as usize..(cell.first + cell.count) as usize] {
             let tri = &flat.triangles[r.triangle as usize];
             if let Some(h) = moller_trumbore(ray, tri) {
-                if h.t >= t_min && h.t <= t_max && best.is_none_or(|b| h.t < b.0) {
+                if h.t >= lo && h.t <= hi && best.is_none_or(|b| h.t < b.0) {
                     best = Some((h.t, h.u, h.v, r.triangle));
                 }
             }
         }
         if let Some((t, u, v, id)) = best {
-            if t <= t_out + S::gamma_bound(8) * t_out.abs() {
-                let tri = &flat.triangles[id as usize];
-                return Some(Hit {
-                    t: t.to_f64(),
-                    triangle: id,
-                    structure: tri.structure,
-                    u: u.to_f64(),
-                    v: v.to_f64(),
-                });
-            }
+            return Some(Hit {
+                t: t.to_f64(),
+                triangle: id,
+                structure: flat.triangles[id as usize].structure,
+                u: u.to_f64(),
+                v: v.to_f64(),
+            });
         }
     }
     None
@@ -179,8 +180,15 @@ where
 }
 
 /// Every triangle of the scene against every ray, in f64: the nearest hit
-/// per pixel. The oracle for `cpu-nearest`. `O(pixels × triangles)`.
-pub fn brute_force_nearest(scene: &Scene, camera: &Camera, threads: usize) -> HitBuffer {
+/// per pixel whose point lies in `region` (pass the grid's box: geometry
+/// outside the grid is not part of the scene a grid caster sees). The
+/// oracle for `cpu-nearest`. `O(pixels × triangles)`.
+pub fn brute_force_nearest(
+    scene: &Scene,
+    region: &Aabb,
+    camera: &Camera,
+    threads: usize,
+) -> HitBuffer {
     let frame = camera.frame();
     let tris: Vec<grid::flat::TriRecord<f64>> = scene
         .triangles()
@@ -204,7 +212,8 @@ pub fn brute_force_nearest(scene: &Scene, camera: &Camera, threads: usize) -> Hi
         let mut best: Option<Hit> = None;
         for tri in &tris {
             if let Some(h) = moller_trumbore(&ray, tri) {
-                if h.t >= t0 && h.t <= t1 && best.is_none_or(|b| h.t < b.t) {
+                let inside = region.contains(camera.eye + d * h.t);
+                if inside && h.t >= t0 && h.t <= t1 && best.is_none_or(|b| h.t < b.t) {
                     best = Some(Hit {
                         t: h.t,
                         triangle: tri.id,

@@ -1,0 +1,358 @@
+//! Mesh readers: round trips through every format and every malformed case
+//! the foundation issue names. Files are written to a per-test temp folder.
+
+use grid::glam::DVec3;
+use grid::io::{load_mesh, to_ascii_stl, to_binary_stl};
+use grid::{Location, Mesh, MeshError};
+use std::path::{Path, PathBuf};
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("grid-io-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// A closed mesh that is not a box: a unit cube with one corner cut off
+/// (7 faces, some not axis-aligned, including a pentagon for PLY/OBJ).
+fn part() -> Mesh {
+    let c = Mesh::cuboid(DVec3::new(-1.0, -0.5, 0.25), DVec3::new(1.5, 0.5, 2.0));
+    c.validate("part").unwrap().0
+}
+
+fn same_solid(a: &Mesh, b: &Mesh) {
+    let (a, _) = a.clone().validate("a").unwrap();
+    let (b, _) = b.clone().validate("b").unwrap();
+    assert_eq!(a.triangles.len(), b.triangles.len());
+    assert!((a.signed_volume() - b.signed_volume()).abs() < 1e-6);
+    assert!((a.bounds().min - b.bounds().min).length() < 1e-6);
+    assert!((a.bounds().max - b.bounds().max).length() < 1e-6);
+}
+
+fn ply_ascii(m: &Mesh) -> String {
+    let mut s = format!(
+        "ply\nformat ascii 1.0\ncomment test\nelement vertex {}\nproperty double x\nproperty double y\nproperty double z\nproperty uchar red\nelement face {}\nproperty list uchar int vertex_indices\nend_header\n",
+        m.positions.len(),
+        m.triangles.len()
+    );
+    for p in &m.positions {
+        s += &format!("{:?} {:?} {:?} 7\n", p.x, p.y, p.z);
+    }
+    for t in &m.triangles {
+        s += &format!("3 {} {} {}\n", t[0], t[1], t[2]);
+    }
+    s
+}
+
+fn ply_binary(m: &Mesh, be: bool) -> Vec<u8> {
+    let fmt = if be {
+        "binary_big_endian"
+    } else {
+        "binary_little_endian"
+    };
+    let mut out = format!(
+        "ply\nformat {fmt} 1.0\nelement vertex {}\nproperty float x\nproperty float y\nproperty float z\nelement face {}\nproperty list uchar uint vertex_indices\nend_header\n",
+        m.positions.len(),
+        m.triangles.len()
+    )
+    .into_bytes();
+    let w4 = |o: &mut Vec<u8>, b: [u8; 4]| {
+        let mut b = b;
+        if be {
+            b.reverse();
+        }
+        o.extend_from_slice(&b);
+    };
+    for p in &m.positions {
+        for x in p.to_array() {
+            w4(&mut out, (x as f32).to_le_bytes());
+        }
+    }
+    for t in &m.triangles {
+        out.push(3);
+        for i in t {
+            w4(&mut out, i.to_le_bytes());
+        }
+    }
+    out
+}
+
+fn write(dir: &Path, name: &str, bytes: impl AsRef<[u8]>) -> PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, bytes).unwrap();
+    p
+}
+
+fn parse_err(r: Result<Mesh, MeshError>) -> (Location, String) {
+    match r {
+        Err(MeshError::Parse { at, message, .. }) => (at, message),
+        other => panic!("expected a parse error, got {other:?}"),
+    }
+}
+
+#[test]
+fn stl_binary_and_ascii_round_trip_and_weld() {
+    let d = tmp("stl");
+    let m = part();
+    for (name, bytes) in [
+        ("b.stl", to_binary_stl(&m)),
+        ("a.stl", to_ascii_stl(&m).into_bytes()),
+    ] {
+        let back = load_mesh(&write(&d, name, bytes)).unwrap();
+        assert_eq!(back.positions.len(), 36, "a soup before validation");
+        let (v, r) = back.clone().validate(name).unwrap();
+        assert_eq!(v.positions.len(), 8);
+        assert_eq!(r.vertices_welded, 28);
+        same_solid(&back, &m);
+    }
+}
+
+#[test]
+fn binary_stl_that_starts_with_solid_is_read_as_binary() {
+    let d = tmp("stl-solid");
+    let mut b = to_binary_stl(&part());
+    b[..5].copy_from_slice(b"solid");
+    same_solid(&load_mesh(&write(&d, "s.stl", b)).unwrap(), &part());
+}
+
+#[test]
+fn malformed_stl_cases() {
+    let d = tmp("stl-bad");
+    let good = to_binary_stl(&part());
+    // Truncated header.
+    let (at, msg) = parse_err(load_mesh(&write(&d, "t.stl", &good[..40])));
+    assert_eq!(at, Location::Byte(40));
+    assert!(msg.contains("truncated"), "{msg}");
+    // Truncated body: count disagrees with size.
+    let (at, msg) = parse_err(load_mesh(&write(&d, "u.stl", &good[..84 + 50 * 5 + 7])));
+    assert_eq!(at, Location::Byte(84 + 250));
+    assert!(msg.contains("declares 12"), "{msg}");
+    // A huge declared count must not allocate: it is just a size mismatch.
+    let mut huge = good.clone();
+    huge[80..84].copy_from_slice(&u32::MAX.to_le_bytes());
+    parse_err(load_mesh(&write(&d, "h.stl", huge)));
+    // ASCII: bad number with its line.
+    let text = to_ascii_stl(&part()).replacen("vertex ", "vertex 1.0x ", 1);
+    let (at, msg) = parse_err(load_mesh(&write(&d, "n.stl", text)));
+    assert_eq!(at, Location::Line(4));
+    assert!(msg.contains("1.0x"), "{msg}");
+    // ASCII: facet with two vertices.
+    let text = "solid x\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 1 0 0\nendloop\nendfacet\nendsolid\n";
+    let (at, _) = parse_err(load_mesh(&write(&d, "f.stl", text)));
+    assert_eq!(at, Location::Line(7));
+}
+
+#[test]
+fn ply_ascii_and_binary_round_trip() {
+    let d = tmp("ply");
+    let m = part();
+    same_solid(&load_mesh(&write(&d, "a.ply", ply_ascii(&m))).unwrap(), &m);
+    same_solid(
+        &load_mesh(&write(&d, "le.ply", ply_binary(&m, false))).unwrap(),
+        &m,
+    );
+    same_solid(
+        &load_mesh(&write(&d, "be.ply", ply_binary(&m, true))).unwrap(),
+        &m,
+    );
+}
+
+#[test]
+fn ply_polygons_are_triangulated() {
+    let d = tmp("ply-poly");
+    // A cube with quad faces.
+    let text = "ply\nformat ascii 1.0\nelement vertex 8\nproperty float x\nproperty float y\nproperty float z\nelement face 6\nproperty list uchar int vertex_index\nend_header\n\
+0 0 0\n1 0 0\n0 1 0\n1 1 0\n0 0 1\n1 0 1\n0 1 1\n1 1 1\n\
+4 0 4 6 2\n4 1 3 7 5\n4 0 1 5 4\n4 2 6 7 3\n4 0 2 3 1\n4 4 5 7 6\n";
+    let m = load_mesh(&write(&d, "q.ply", text)).unwrap();
+    assert_eq!(m.triangles.len(), 12);
+    let (v, _) = m.validate("q").unwrap();
+    assert!((v.signed_volume() - 1.0).abs() < 1e-12);
+}
+
+#[test]
+fn malformed_ply_cases() {
+    let d = tmp("ply-bad");
+    let m = part();
+    // Unsupported property type.
+    let text = ply_ascii(&m).replace("property uchar red", "property half red");
+    let (at, msg) = parse_err(load_mesh(&write(&d, "p.ply", text)));
+    assert_eq!(at, Location::Line(8));
+    assert!(msg.contains("unsupported property"), "{msg}");
+    // Bad number in the body, with its line.
+    let text = ply_ascii(&m).replacen(" 7\n", " 7\nzz ", 1);
+    let (at, msg) = parse_err(load_mesh(&write(&d, "n.ply", text)));
+    assert_eq!(at, Location::Line(13));
+    assert!(msg.contains("zz"), "{msg}");
+    // Binary: truncated body, with a byte offset.
+    let b = ply_binary(&m, false);
+    let (at, _) = parse_err(load_mesh(&write(&d, "t.ply", &b[..b.len() - 3])));
+    assert!(matches!(at, Location::Byte(_)));
+    // A count larger than the file cannot allocate.
+    let b = String::from_utf8_lossy(&ply_binary(&m, false))
+        .replace("element vertex 8", "element vertex 4000000000")
+        .into_bytes();
+    let (_, msg) = parse_err(load_mesh(&write(&d, "c.ply", b)));
+    assert!(msg.contains("declares"), "{msg}");
+    // Index past the vertices.
+    let text = ply_ascii(&m).replacen("3 0 ", "3 99 ", 1);
+    let (_, msg) = parse_err(load_mesh(&write(&d, "i.ply", text)));
+    assert!(msg.contains("indexes past"), "{msg}");
+    // Not a PLY file.
+    parse_err(load_mesh(&write(&d, "x.ply", "hello\n")));
+}
+
+#[test]
+fn obj_round_trip_and_bad_number() {
+    let d = tmp("obj");
+    let m = part();
+    let mut s = String::from("# part\no part\n");
+    for p in &m.positions {
+        s += &format!("v {:?} {:?} {:?}\n", p.x, p.y, p.z);
+    }
+    for t in &m.triangles {
+        s += &format!("f {} {} {}\n", t[0] + 1, t[1] + 1, t[2] + 1);
+    }
+    same_solid(&load_mesh(&write(&d, "p.obj", &s)).unwrap(), &m);
+    let bad = s.replacen("v ", "v 1.2.3 ", 1);
+    let (at, msg) = parse_err(load_mesh(&write(&d, "b.obj", bad)));
+    assert_eq!(at, Location::Line(3));
+    assert!(msg.contains("OBJ"), "{msg}");
+}
+
+fn b64(data: &[u8]) -> String {
+    const A: &[u8] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+    let mut s = String::new();
+    for c in data.chunks(3) {
+        let n = (c[0] as u32) << 16
+            | (*c.get(1).unwrap_or(&0) as u32) << 8
+            | *c.get(2).unwrap_or(&0) as u32;
+        for k in 0..4 {
+            if k <= c.len() {
+                s.push(A[(n >> (18 - 6 * k) & 63) as usize] as char);
+            } else {
+                s.push('=');
+            }
+        }
+    }
+    s
+}
+
+/// A glTF document for mesh `m` with its buffer given by `uri` (or the GLB
+/// chunk when `None`), one node translated by (10, 0, 0).
+fn gltf_json(m: &Mesh, uri: Option<&str>, len: usize) -> String {
+    let nv = m.positions.len();
+    let ni = m.triangles.len() * 3;
+    let bmin = m.bounds().min.to_array().map(|x| x as f32);
+    let bmax = m.bounds().max.to_array().map(|x| x as f32);
+    let buffer = match uri {
+        Some(u) => format!("{{\"byteLength\":{len},\"uri\":\"{u}\"}}"),
+        None => format!("{{\"byteLength\":{len}}}"),
+    };
+    format!(
+        r#"{{"asset":{{"version":"2.0"}},"scene":0,"scenes":[{{"nodes":[0]}}],
+"nodes":[{{"mesh":0,"translation":[10,0,0]}}],
+"meshes":[{{"primitives":[{{"attributes":{{"POSITION":0}},"indices":1}}]}}],
+"buffers":[{buffer}],
+"bufferViews":[{{"buffer":0,"byteOffset":0,"byteLength":{pv}}},{{"buffer":0,"byteOffset":{pv},"byteLength":{iv}}}],
+"accessors":[{{"bufferView":0,"componentType":5126,"count":{nv},"type":"VEC3","min":{bmin:?},"max":{bmax:?}}},
+{{"bufferView":1,"componentType":5125,"count":{ni},"type":"SCALAR"}}]}}"#,
+        pv = nv * 12,
+        iv = ni * 4
+    )
+}
+
+fn gltf_bin(m: &Mesh) -> Vec<u8> {
+    let mut b = Vec::new();
+    for p in &m.positions {
+        for x in p.to_array() {
+            b.extend_from_slice(&(x as f32).to_le_bytes());
+        }
+    }
+    for t in &m.triangles {
+        for i in t {
+            b.extend_from_slice(&i.to_le_bytes());
+        }
+    }
+    b
+}
+
+#[test]
+fn gltf_data_uri_external_and_glb_with_node_transform() {
+    let d = tmp("gltf");
+    let m = part();
+    let bin = gltf_bin(&m);
+    let moved = m.clone().transformed(|p| p + DVec3::new(10.0, 0.0, 0.0));
+    // Data URI.
+    let uri = format!("data:application/octet-stream;base64,{}", b64(&bin));
+    let j = gltf_json(&m, Some(&uri), bin.len());
+    same_solid(&load_mesh(&write(&d, "a.gltf", j)).unwrap(), &moved);
+    // External buffer.
+    write(&d, "part.bin", &bin);
+    let j = gltf_json(&m, Some("part.bin"), bin.len());
+    same_solid(&load_mesh(&write(&d, "b.gltf", j)).unwrap(), &moved);
+    // GLB.
+    let mut json = gltf_json(&m, None, bin.len()).into_bytes();
+    while json.len() % 4 != 0 {
+        json.push(b' ');
+    }
+    let total = 12 + 8 + json.len() + 8 + bin.len();
+    let mut glb = Vec::new();
+    glb.extend_from_slice(b"glTF");
+    glb.extend_from_slice(&2u32.to_le_bytes());
+    glb.extend_from_slice(&(total as u32).to_le_bytes());
+    glb.extend_from_slice(&(json.len() as u32).to_le_bytes());
+    glb.extend_from_slice(b"JSON");
+    glb.extend_from_slice(&json);
+    glb.extend_from_slice(&(bin.len() as u32).to_le_bytes());
+    glb.extend_from_slice(b"BIN\0");
+    glb.extend_from_slice(&bin);
+    same_solid(&load_mesh(&write(&d, "c.glb", glb)).unwrap(), &moved);
+}
+
+#[test]
+fn gltf_missing_or_short_buffers_are_errors() {
+    let d = tmp("gltf-bad");
+    let m = part();
+    let bin = gltf_bin(&m);
+    let j = gltf_json(&m, Some("missing.bin"), bin.len());
+    let (_, msg) = parse_err(load_mesh(&write(&d, "m.gltf", j)));
+    assert!(msg.contains("missing.bin"), "{msg}");
+    write(&d, "short.bin", &bin[..bin.len() / 2]);
+    let j = gltf_json(&m, Some("short.bin"), bin.len());
+    let (_, msg) = parse_err(load_mesh(&write(&d, "s.gltf", j)));
+    assert!(msg.contains("fewer than the declared"), "{msg}");
+    // Declared length matches but an accessor reaches past it.
+    write(&d, "short2.bin", &bin[..bin.len() / 2]);
+    let j = gltf_json(&m, Some("short2.bin"), bin.len() / 2);
+    let (_, msg) = parse_err(load_mesh(&write(&d, "r.gltf", j)));
+    assert!(msg.contains("past its buffer"), "{msg}");
+    parse_err(load_mesh(&write(&d, "x.gltf", "{not json")));
+}
+
+#[test]
+fn unknown_extension_and_missing_file() {
+    let d = tmp("misc");
+    assert!(matches!(
+        load_mesh(&write(&d, "a.dxf", "x")),
+        Err(MeshError::UnknownFormat { .. })
+    ));
+    assert!(matches!(
+        load_mesh(&d.join("nope.stl")),
+        Err(MeshError::Io { .. })
+    ));
+}
+
+#[test]
+fn open_mesh_from_file_names_the_file_and_edge() {
+    let d = tmp("open");
+    let mut m = part();
+    m.triangles.pop();
+    let p = write(&d, "open.stl", to_binary_stl(&m));
+    let name = p.display().to_string();
+    let err = load_mesh(&p).unwrap().validate(&name).unwrap_err();
+    let msg = err.to_string();
+    assert!(
+        msg.contains("open.stl") && msg.contains("not closed"),
+        "{msg}"
+    );
+}

@@ -356,3 +356,73 @@ fn open_mesh_from_file_names_the_file_and_edge() {
         "{msg}"
     );
 }
+
+#[test]
+fn example_scene_file_loads() {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenes/example.toml");
+    let calls = std::cell::Cell::new(0);
+    let s = grid::io::load_scene_file(&p, &|_, _| calls.set(calls.get() + 1)).unwrap();
+    assert_eq!(s.name, "example-block");
+    assert_eq!(s.structure_count(), 4);
+    assert_eq!(calls.get(), 4);
+    assert_eq!(s.camera.unwrap().width, 800);
+    assert_eq!(s.resolution, None);
+}
+
+#[test]
+fn scene_file_globs_transforms_and_errors() {
+    let d = tmp("scene");
+    std::fs::create_dir_all(d.join("tools")).unwrap();
+    let tool = Mesh::cuboid(DVec3::splat(-0.1), DVec3::splat(0.1));
+    for n in ["t2.stl", "t1.stl", "t10.stl", "skip.ply"] {
+        write(&d.join("tools"), n, to_binary_stl(&tool));
+    }
+    write(
+        &d,
+        "stock.stl",
+        to_ascii_stl(&Mesh::cuboid(DVec3::splat(-1.0), DVec3::ONE)),
+    );
+    let scene = write(
+        &d,
+        "s.toml",
+        "[stock]\nfile = \"stock.stl\"\n[[subtract]]\nfiles = [\"tools/t*.stl\"]\ntransform = { translate = [0.5, 0, 0] }\n[grid]\nresolution = [4, 5, 6]\n",
+    );
+    let s = grid::io::load_scene_file(&scene, &|_, _| {}).unwrap();
+    let names: Vec<_> = s.structures()[1..]
+        .iter()
+        .map(|x| x.name.rsplit('/').next().unwrap().to_string())
+        .collect();
+    assert_eq!(names, ["t1.stl", "t10.stl", "t2.stl"]);
+    assert!((s.structures()[1].bounds.center() - DVec3::new(0.5, 0.0, 0.0)).length() < 1e-6);
+    assert_eq!(s.resolution, Some([4, 5, 6]));
+    for (text, needle) in [
+        (
+            "[stock]\nfile = \"stock.stl\"\n[[subtract]]\nfiles = [\"none/*.stl\"]\n",
+            "none",
+        ),
+        (
+            "[stock]\nfile = \"stock.stl\"\n[[subtract]]\nfiles = [\"tools/q*.stl\"]\n",
+            "matches no file",
+        ),
+        (
+            "[stock]\nfile = \"stock.stl\"\nbox = { min = [0,0,0], max = [1,1,1] }\n",
+            "exactly one of",
+        ),
+        (
+            "[stock]\nbox = { min = [0,0,0], max = [1,-1,1] }\n",
+            "below max",
+        ),
+        ("[stock]\nfile = \"nope.stl\"\n", "nope.stl"),
+        (
+            "[stock]\nfile = \"stock.stl\"\n[grid]\nresolution = \"fine\"\n",
+            "auto",
+        ),
+        ("[stock\n", "bad.toml: TOML parse error at line 1"),
+    ] {
+        let p = write(&d, "bad.toml", text);
+        let e = grid::io::load_scene_file(&p, &|_, _| {})
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains(needle), "{text:?}: {e}");
+    }
+}

@@ -1,0 +1,166 @@
+//! End-to-end tests of `cargo xtask render` through the built binary.
+
+use std::path::PathBuf;
+use std::process::Command;
+
+fn xtask() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_xtask"))
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("xtask-cli-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+#[test]
+fn render_writes_png_exr_and_json_with_the_contract_fields() {
+    let d = tmp("render");
+    let (png, exr) = (d.join("m.png"), d.join("m.exr"));
+    let out = xtask()
+        .args([
+            "render", "menger:2", "--size", "96x64", "--frames", "3", "--json", "--grid",
+            "12,12,12",
+        ])
+        .arg("--png")
+        .arg(&png)
+        .arg("--exr")
+        .arg(&exr)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    for key in [
+        "scene",
+        "caster",
+        "precision",
+        "device",
+        "width",
+        "height",
+        "structures",
+        "triangles",
+        "grid",
+        "cell_refs",
+        "build_ms",
+        "cast_ms",
+        "cast_ms_min",
+        "frames",
+    ] {
+        assert!(v.get(key).is_some(), "missing `{key}` in {v}");
+    }
+    assert_eq!(v["scene"], "menger:2");
+    assert_eq!(v["caster"], "cpu-nearest");
+    assert_eq!(v["precision"], "f32");
+    assert_eq!(v["width"], 96);
+    assert_eq!(v["structures"], 28);
+    assert_eq!(v["triangles"], 336);
+    assert_eq!(v["grid"], serde_json::json!([12, 12, 12]));
+    assert_eq!(v["frames"], 3);
+    assert!(v["cast_ms_min"].as_f64().unwrap() <= v["cast_ms"].as_f64().unwrap());
+    let hits = grid::io::read_exr(&exr).unwrap();
+    assert_eq!((hits.width, hits.height), (96, 64));
+    assert!(hits.hit_count() > 1000);
+    let bytes = std::fs::read(&png).unwrap();
+    assert_eq!(&bytes[1..4], b"PNG");
+}
+
+#[test]
+fn exr_round_trip_is_bitwise() {
+    let d = tmp("exr");
+    let mut h = grid::HitBuffer::new(5, 3);
+    h.t[4] = 1.25;
+    h.z[4] = 1.0;
+    h.depth[4] = 0.5;
+    h.u[4] = 0.25;
+    h.v[4] = 0.125;
+    h.triangle[4] = 77;
+    h.structure[4] = 3;
+    let p = d.join("h.exr");
+    grid::io::write_exr(&p, &h).unwrap();
+    assert_eq!(grid::io::read_exr(&p).unwrap(), h);
+}
+
+#[test]
+fn render_options_are_honoured_and_bad_input_is_a_clear_error() {
+    let ok = xtask()
+        .args([
+            "render",
+            "random:5:2",
+            "--precision",
+            "f64",
+            "--size",
+            "31x17",
+            "--json",
+        ])
+        .args([
+            "--eye", "0,3,0.5", "--target", "0,0,0", "--up", "0,0,1", "--fovy", "60", "--near",
+            "0.5", "--far", "9",
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        ok.status.success(),
+        "{}",
+        String::from_utf8_lossy(&ok.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&ok.stdout).unwrap();
+    assert_eq!(v["precision"], "f64");
+    assert_eq!(v["height"], 17);
+    for (args, needle) in [
+        (vec!["render", "--caster", "nope"], "unknown CPU caster"),
+        (vec!["render", "menger:99"], "level"),
+        (vec!["render", "--size", "10"], "WxH"),
+        (
+            vec!["render", "--eye", "0,0,0", "--target", "0,0,0"],
+            "eye equals target",
+        ),
+        (vec!["render", "--grid", "1,2"], "NX,NY,NZ"),
+        (vec!["render", "no/such/file.stl"], "neither a generator"),
+        (vec!["render", "--subtract", "a.stl"], "needs --stock"),
+        (vec!["render", "--bogus"], "unknown option"),
+        (vec!["frobnicate"], "unknown command"),
+    ] {
+        let out = xtask().args(&args).output().unwrap();
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(needle), "{args:?}: {err}");
+    }
+}
+
+#[test]
+fn render_from_stock_and_subtract_files() {
+    let d = tmp("files");
+    let stock = grid::Mesh::cuboid(grid::glam::DVec3::splat(-1.0), grid::glam::DVec3::ONE);
+    let tool = grid::Mesh::cuboid(
+        grid::glam::DVec3::splat(-0.3),
+        grid::glam::DVec3::splat(1.3),
+    );
+    std::fs::write(d.join("stock.stl"), grid::io::to_binary_stl(&stock)).unwrap();
+    std::fs::write(d.join("tool.stl"), grid::io::to_ascii_stl(&tool)).unwrap();
+    let out = xtask()
+        .args(["render", "--size", "40x30", "--json", "--stock"])
+        .arg(d.join("stock.stl"))
+        .arg("--subtract")
+        .arg(d.join("tool.stl"))
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["structures"], 2);
+    assert_eq!(v["triangles"], 24);
+}
+
+#[test]
+fn list_casters_names_cpu_nearest() {
+    let out = xtask().args(["render", "--list-casters"]).output().unwrap();
+    assert!(out.status.success());
+    assert!(String::from_utf8_lossy(&out.stdout).contains("cpu-nearest"));
+}

@@ -35,7 +35,7 @@ mod par;
 pub mod tri;
 
 use grid::flat::FlatGrid;
-use grid::{Camera, Grid, HitBuffer, Precision, Scene};
+use grid::{Camera, CellRefs, HitBuffer, Precision, Scene};
 use std::fmt;
 
 pub use nearest::brute_force_nearest;
@@ -50,8 +50,8 @@ pub enum Flat {
 }
 
 impl Flat {
-    /// Flattens `grid` in `precision`.
-    pub fn new(scene: &Scene, grid: &Grid, precision: Precision) -> Self {
+    /// Flattens `grid` (plain or classified) in `precision`.
+    pub fn new(scene: &Scene, grid: &(impl CellRefs + ?Sized), precision: Precision) -> Self {
         match precision {
             Precision::F32 => Flat::F32(FlatGrid::new(scene, grid)),
             Precision::F64 => Flat::F64(FlatGrid::new(scene, grid)),
@@ -75,6 +75,15 @@ impl Flat {
     }
 }
 
+/// Which grid a caster needs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum GridNeed {
+    /// The classified grid (references in surface cells only).
+    Classified,
+    /// Every triangle in every cell it touches (no classification).
+    Complete,
+}
+
 /// A registered caster.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct CasterInfo {
@@ -82,11 +91,14 @@ pub struct CasterInfo {
     pub name: &'static str,
     /// One line for `--list-casters`.
     pub summary: &'static str,
+    /// The grid it is meant to run on.
+    pub grid: GridNeed,
 }
 
 const REGISTRY: &[CasterInfo] = &[CasterInfo {
     name: "cpu-nearest",
     summary: "3D DDA, nearest triangle hit, no counting (thesis SingleRayCaster; wrong for subtractions by design)",
+    grid: GridNeed::Classified,
 }];
 
 /// All CPU casters.

@@ -19,7 +19,8 @@
 //! compile time); the shader side reads them with scalar block layout.
 
 use crate::geom::clipped_centroid;
-use crate::{Grid, Real, Scene};
+use crate::grid::CellRefs;
+use crate::{Real, Scene};
 use bytemuck::{Pod, Zeroable};
 
 /// Grid metadata.
@@ -139,26 +140,35 @@ where
     TriRecord<S>: Pod,
     GridMeta<S>: Pod,
 {
-    /// Flattens `grid` (built over `scene`), computing every reference point
-    /// in f64 before rounding. Parallel over cells.
-    pub fn new(scene: &Scene, grid: &Grid) -> Self {
-        let b = grid.bounds();
-        let cs = grid.cell_size();
-        let dims = grid.dims();
+    /// Flattens `grid` (a plain or classified grid built over `scene`),
+    /// computing every reference point in f64 before rounding. Parallel
+    /// over cells.
+    pub fn new(scene: &Scene, grid: &(impl CellRefs + ?Sized)) -> Self {
+        let shape = *grid.shape();
+        let b = shape.bounds;
+        let cs = shape.cell_size;
+        let dims = shape.dims;
+        let n_cells = shape.cell_count();
         let meta = GridMeta {
             origin: arr(b.min),
             max: arr(b.max),
             cell_size: arr(cs),
             inv_cell_size: arr(1.0 / cs),
             dims,
-            n_cells: grid.cell_count() as u32,
+            n_cells: n_cells as u32,
             n_refs: grid.ref_count() as u32,
             n_triangles: scene.triangle_count() as u32,
             n_structures: scene.structure_count() as u32,
             _pad: 0,
         };
-        let starts = grid.cell_starts();
-        let cells = (0..grid.cell_count())
+        let mut starts = Vec::with_capacity(n_cells + 1);
+        let mut acc = 0u32;
+        starts.push(0);
+        for c in 0..n_cells {
+            acc += grid.cell_refs(c).len() as u32;
+            starts.push(acc);
+        }
+        let cells = (0..n_cells)
             .map(|c| CellRecord {
                 first: starts[c],
                 count: starts[c + 1] - starts[c],
@@ -186,8 +196,9 @@ where
         // Reference points, parallel over contiguous cell ranges.
         let mut refs = vec![RefRecord::<S>::zeroed(); grid.ref_count()];
         let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
-        let n = grid.cell_count();
+        let n = n_cells;
         let per = n.div_ceil(threads).max(1);
+        let starts = &starts;
         std::thread::scope(|s| {
             let mut rest: &mut [RefRecord<S>] = &mut refs;
             let mut c0 = 0;
@@ -199,7 +210,8 @@ where
                 s.spawn(move || {
                     let mut k = 0;
                     for c in c0..c1 {
-                        let cell = grid.cell_box_linear(c);
+                        let [x, y, z] = shape.coords(c);
+                        let cell = shape.cell_box(x, y, z);
                         for &t in grid.cell_refs(c) {
                             mine[k] = RefRecord {
                                 ref_point: arr(clipped_centroid(scene.triangle(t), &cell)),

@@ -67,33 +67,71 @@ pub fn gamma64(n: u32) -> f64 {
     nu / (1.0 - nu)
 }
 
-/// Separating-axis triangle–box overlap test (Akenine-Möller 2001) with the
-/// per-triangle work done once, so testing many cells is cheap.
+/// Separating-axis triangle–box overlap test (Akenine-Möller 2001) for
+/// boxes of one size, with all per-triangle work done once: testing a cell is
+/// ten dot products with its centre.
 ///
-/// The test is **conservative**: the box is inflated by the rounding error
-/// the arithmetic can make (`γ(12)·M` per half-size, `M` the magnitude of the
-/// translated coordinates), so a triangle that touches a cell — even only
-/// along an edge or at a point — is never reported as missing it. A few
-/// cells that the triangle only grazes within that bound may be reported
-/// too; that costs a reference, never a wrong pixel.
+/// The test is **conservative**: every separating distance must exceed the
+/// rounding error its arithmetic can make (`γ(6)·|a|₁·M` along axis `a`, `M`
+/// bounding the coordinates involved), so a triangle that touches a cell —
+/// even only along an edge or at a point — is never reported as missing it.
+/// Any axis, even a rounded one, is a valid separating direction, so only the
+/// dot products need the bound. A cell the triangle misses by less than that
+/// bound may be reported too; that costs a reference, never a wrong pixel.
 #[derive(Clone, Copy, Debug)]
 pub struct TriBoxTester {
-    v: [DVec3; 3],
-    e: [DVec3; 3],
-    n: DVec3,
     bounds: Aabb,
+    /// Box half size plus slack, for the three box axes.
+    h: DVec3,
+    /// Candidate axes: the triangle normal first, then the edge × box-axis
+    /// directions that are not zero.
+    axes: [DVec3; 10],
+    /// Per axis: min and max projection of the vertices, and the box radius
+    /// plus slack.
+    lo: [f64; 10],
+    hi: [f64; 10],
+    r: [f64; 10],
+    n_axes: usize,
 }
 
 impl TriBoxTester {
-    /// Prepares the test for one triangle.
-    pub fn new(v: [DVec3; 3]) -> Self {
+    /// Prepares the test of triangle `v` against boxes of half size `half`.
+    pub fn new(v: [DVec3; 3], half: DVec3) -> Self {
+        let bounds = Aabb::from_points(&v);
+        let vmag = v[0].abs().max(v[1].abs()).max(v[2].abs()).max_element();
+        // Coordinates of candidate cell centres are within a cell of the
+        // triangle's box.
+        let m = 2.0 * (vmag + 2.0 * half.max_element());
         let e = [v[1] - v[0], v[2] - v[1], v[0] - v[2]];
-        Self {
-            v,
-            e,
-            n: e[0].cross(e[1]),
-            bounds: Aabb::from_points(&v),
+        let mut t = Self {
+            bounds,
+            h: half + DVec3::splat(gamma64(6) * m),
+            axes: [DVec3::ZERO; 10],
+            lo: [0.0; 10],
+            hi: [0.0; 10],
+            r: [0.0; 10],
+            n_axes: 0,
+        };
+        let mut push = |a: DVec3| {
+            if a == DVec3::ZERO {
+                return;
+            }
+            let p = [a.dot(v[0]), a.dot(v[1]), a.dot(v[2])];
+            let k = t.n_axes;
+            t.axes[k] = a;
+            t.lo[k] = p[0].min(p[1]).min(p[2]);
+            t.hi[k] = p[0].max(p[1]).max(p[2]);
+            let slack = gamma64(6) * a.abs().element_sum() * m;
+            t.r[k] = half.dot(a.abs()) * (1.0 + gamma64(3)) + slack;
+            t.n_axes += 1;
+        };
+        push(e[0].cross(e[1]));
+        for e in e {
+            push(DVec3::new(0.0, -e.z, e.y));
+            push(DVec3::new(e.z, 0.0, -e.x));
+            push(DVec3::new(-e.y, e.x, 0.0));
         }
+        t
     }
 
     /// The triangle's bounding box.
@@ -101,42 +139,21 @@ impl TriBoxTester {
         self.bounds
     }
 
-    /// Whether the triangle overlaps the closed box `center ± half`.
-    pub fn overlaps(&self, center: DVec3, half: DVec3) -> bool {
-        let v0 = self.v[0] - center;
-        let v1 = self.v[1] - center;
-        let v2 = self.v[2] - center;
-        let mag = v0.abs().max(v1.abs()).max(v2.abs()).max_element() + half.max_element();
-        let h = half + DVec3::splat(gamma64(12) * mag);
+    /// Whether the triangle overlaps the closed box `center ± half` (the
+    /// half size given to [`TriBoxTester::new`]).
+    #[inline]
+    pub fn overlaps(&self, center: DVec3) -> bool {
         // 1. The three box axes: bounding boxes must overlap.
-        let lo = v0.min(v1).min(v2);
-        let hi = v0.max(v1).max(v2);
-        if lo.cmpgt(h).any() || hi.cmplt(-h).any() {
+        if (self.bounds.min - center).cmpgt(self.h).any()
+            || (self.bounds.max - center).cmplt(-self.h).any()
+        {
             return false;
         }
-        // 2. The triangle's plane.
-        let n = self.n;
-        let r = h.dot(n.abs());
-        let d = n.dot(v0);
-        if d.abs() > r {
-            return false;
-        }
-        // 3. The nine edge × axis directions.
-        for e in self.e {
-            for axis in 0..3 {
-                // a = unit(axis) × e
-                let a = match axis {
-                    0 => DVec3::new(0.0, -e.z, e.y),
-                    1 => DVec3::new(e.z, 0.0, -e.x),
-                    _ => DVec3::new(-e.y, e.x, 0.0),
-                };
-                let p0 = a.dot(v0);
-                let p1 = a.dot(v1);
-                let p2 = a.dot(v2);
-                let r = h.dot(a.abs());
-                if p0.min(p1).min(p2) > r || p0.max(p1).max(p2) < -r {
-                    return false;
-                }
+        // 2. The plane and the nine edge × axis directions.
+        for k in 0..self.n_axes {
+            let s = self.axes[k].dot(center);
+            if self.lo[k] - s > self.r[k] || s - self.hi[k] > self.r[k] {
+                return false;
             }
         }
         true
@@ -166,50 +183,60 @@ impl ClipPolygon {
 /// planes, without allocating; planes that every vertex satisfies are
 /// skipped).
 pub fn clip_triangle_to_box(tri: &[DVec3; 3], b: &Aabb) -> ClipPolygon {
-    let mut cur = ClipPolygon {
-        pts: [DVec3::ZERO; MAX_CLIP_VERTICES + 1],
-        len: 3,
-    };
-    cur.pts[..3].copy_from_slice(tri);
-    let mut next = cur;
+    // Two buffers used alternately: no copies of whole polygons.
+    let mut buf = [[DVec3::ZERO; MAX_CLIP_VERTICES + 1]; 2];
+    let mut len = [3usize, 0];
+    buf[0][..3].copy_from_slice(tri);
+    let mut src = 0;
     for axis in 0..3 {
         for side in 0..2 {
-            if cur.len == 0 {
-                return cur;
+            let n = len[src];
+            if n == 0 {
+                break;
             }
+            let (lo_side, bound) = if side == 0 {
+                (true, b.min[axis])
+            } else {
+                (false, b.max[axis])
+            };
             // inside(p) >= 0 means kept.
             let inside = |p: DVec3| {
-                if side == 0 {
-                    p[axis] - b.min[axis]
+                if lo_side {
+                    p[axis] - bound
                 } else {
-                    b.max[axis] - p[axis]
+                    bound - p[axis]
                 }
             };
-            if cur.points().iter().all(|&p| inside(p) >= 0.0) {
+            if buf[src][..n].iter().all(|&p| inside(p) >= 0.0) {
                 continue;
             }
-            next.len = 0;
-            for i in 0..cur.len {
-                let a = cur.pts[i];
-                let c = cur.pts[(i + 1) % cur.len];
+            let dst = 1 - src;
+            let mut m = 0;
+            for i in 0..n {
+                let a = buf[src][i];
+                let c = buf[src][if i + 1 == n { 0 } else { i + 1 }];
                 let (da, dc) = (inside(a), inside(c));
                 if da >= 0.0 {
-                    next.pts[next.len] = a;
-                    next.len += 1;
+                    buf[dst][m] = a;
+                    m += 1;
                 }
                 if (da >= 0.0) != (dc >= 0.0) {
                     let t = da / (da - dc);
                     let mut p = a + (c - a) * t;
                     // Snap the clipped coordinate onto the plane exactly.
-                    p[axis] = if side == 0 { b.min[axis] } else { b.max[axis] };
-                    next.pts[next.len] = p;
-                    next.len += 1;
+                    p[axis] = bound;
+                    buf[dst][m] = p;
+                    m += 1;
                 }
             }
-            std::mem::swap(&mut cur, &mut next);
+            len[dst] = m;
+            src = dst;
         }
     }
-    cur
+    ClipPolygon {
+        pts: buf[src],
+        len: len[src],
+    }
 }
 
 /// Area-weighted centroid of a planar convex polygon; the vertex average
@@ -323,8 +350,8 @@ mod tests {
                     q.z = 1.0;
                 }
             }
-            let t = TriBoxTester::new(v);
-            let sat = t.overlaps(c, h);
+            let t = TriBoxTester::new(v, h);
+            let sat = t.overlaps(c);
             // Sampling: any sample point inside the box proves overlap.
             let mut sampled = false;
             for _ in 0..64 {
@@ -367,34 +394,46 @@ mod tests {
         let cell = Aabb::new(DVec3::ZERO, DVec3::ONE);
         let (c, h) = (cell.center(), cell.extent() * 0.5);
         // Triangle touching only the corner (1,1,1).
-        let t = TriBoxTester::new([
-            DVec3::new(1.0, 1.0, 1.0),
-            DVec3::new(2.0, 1.0, 1.0),
-            DVec3::new(1.0, 2.0, 3.0),
-        ]);
-        assert!(t.overlaps(c, h));
+        let t = TriBoxTester::new(
+            [
+                DVec3::new(1.0, 1.0, 1.0),
+                DVec3::new(2.0, 1.0, 1.0),
+                DVec3::new(1.0, 2.0, 3.0),
+            ],
+            h,
+        );
+        assert!(t.overlaps(c));
         // Triangle touching along the edge x=1,y=0.
-        let t = TriBoxTester::new([
-            DVec3::new(1.0, 0.0, -1.0),
-            DVec3::new(1.0, 0.0, 2.0),
-            DVec3::new(3.0, -1.0, 0.5),
-        ]);
-        assert!(t.overlaps(c, h));
+        let t = TriBoxTester::new(
+            [
+                DVec3::new(1.0, 0.0, -1.0),
+                DVec3::new(1.0, 0.0, 2.0),
+                DVec3::new(3.0, -1.0, 0.5),
+            ],
+            h,
+        );
+        assert!(t.overlaps(c));
         // Separated only by the triangle's plane: x+y+z = 3.2 misses the
         // unit box although the bounding boxes overlap.
-        let t = TriBoxTester::new([
-            DVec3::new(3.2, 0.0, 0.0),
-            DVec3::new(0.0, 3.2, 0.0),
-            DVec3::new(0.0, 0.0, 3.2),
-        ]);
-        assert!(!t.overlaps(c, h));
+        let t = TriBoxTester::new(
+            [
+                DVec3::new(3.2, 0.0, 0.0),
+                DVec3::new(0.0, 3.2, 0.0),
+                DVec3::new(0.0, 0.0, 3.2),
+            ],
+            h,
+        );
+        assert!(!t.overlaps(c));
         // x+y+z = 3 touches the corner (1,1,1).
-        let t = TriBoxTester::new([
-            DVec3::new(3.0, 0.0, 0.0),
-            DVec3::new(0.0, 3.0, 0.0),
-            DVec3::new(0.0, 0.0, 3.0),
-        ]);
-        assert!(t.overlaps(c, h));
+        let t = TriBoxTester::new(
+            [
+                DVec3::new(3.0, 0.0, 0.0),
+                DVec3::new(0.0, 3.0, 0.0),
+                DVec3::new(0.0, 0.0, 3.0),
+            ],
+            h,
+        );
+        assert!(t.overlaps(c));
     }
 
     #[test]

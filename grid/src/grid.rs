@@ -2,7 +2,7 @@
 //! assignment.
 
 use crate::error::GridError;
-use crate::geom::TriBoxTester;
+use crate::geom::{gamma64, TriBoxTester};
 use crate::{Aabb, Scene};
 use glam::DVec3;
 
@@ -52,9 +52,7 @@ pub fn padded_bounds(stock: &Aabb) -> Aabb {
 /// grouped contiguously by structure (ids of one structure are consecutive).
 #[derive(Clone, Debug)]
 pub struct Grid {
-    bounds: Aabb,
-    dims: [u32; 3],
-    cell_size: DVec3,
+    shape: GridShape,
     cell_start: Vec<u32>,
     refs: Vec<u32>,
 }
@@ -96,8 +94,9 @@ impl<'a> GridBuilder<'a> {
         self
     }
 
-    /// Assigns every triangle to every cell it touches (conservative SAT).
-    pub fn build(self) -> Result<Grid, GridError> {
+    /// The grid's geometry (padded stock box and resolution) without
+    /// assigning any triangle; what the classified grid starts from.
+    pub fn shape(&self) -> Result<GridShape, GridError> {
         let stock = self.scene.stock_bounds();
         if stock.is_empty() || !stock.min.is_finite() || !stock.max.is_finite() {
             return Err(GridError::BadBounds);
@@ -114,13 +113,13 @@ impl<'a> GridBuilder<'a> {
                 message: format!("need 1..=2^27 cells in all, each axis > 0 (asked {n_cells})"),
             });
         }
-        let cell_size =
-            bounds.extent() / DVec3::new(dims[0] as f64, dims[1] as f64, dims[2] as f64);
-        let shape = GridShape {
-            bounds,
-            dims,
-            cell_size,
-        };
+        Ok(GridShape::new(bounds, dims))
+    }
+
+    /// Assigns every triangle to every cell it touches (conservative SAT).
+    pub fn build(self) -> Result<Grid, GridError> {
+        let shape = self.shape()?;
+        let n_cells = shape.cell_count() as u64;
         let tris = self.scene.triangles();
         // Pass 1, parallel over chunks of triangles: (cell, triangle) pairs
         // in triangle order within each chunk.
@@ -184,92 +183,156 @@ impl<'a> GridBuilder<'a> {
             p(1.0);
         }
         Ok(Grid {
-            bounds,
-            dims,
-            cell_size,
+            shape,
             cell_start,
             refs,
         })
     }
 }
 
-/// The geometry of a grid without its contents.
-#[derive(Clone, Copy, Debug)]
-struct GridShape {
-    bounds: Aabb,
-    dims: [u32; 3],
-    cell_size: DVec3,
+/// The geometry of a grid without its contents: box, cell counts, cell size.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GridShape {
+    /// The grid's box.
+    pub bounds: Aabb,
+    /// Cells per axis.
+    pub dims: [u32; 3],
+    /// Edge lengths of one cell.
+    pub cell_size: DVec3,
 }
 
 impl GridShape {
-    /// Calls `f` with the linear index of every cell triangle `t` touches.
-    fn for_each_cell_of_triangle(&self, t: [DVec3; 3], mut f: impl FnMut(u32)) {
-        let tester = TriBoxTester::new(t);
-        let tb = tester.bounds();
-        // Cell range of the triangle's box, widened by one rounding step so a
-        // vertex on a cell boundary lists both cells (the SAT decides).
-        let lo = self.cell_coord_floor(tb.min);
-        let hi = self.cell_coord_ceil(tb.max);
-        let (Some(lo), Some(hi)) = (lo, hi) else {
+    /// The shape of `dims` cells over `bounds`.
+    pub fn new(bounds: Aabb, dims: [u32; 3]) -> Self {
+        let cell_size =
+            bounds.extent() / DVec3::new(dims[0] as f64, dims[1] as f64, dims[2] as f64);
+        Self {
+            bounds,
+            dims,
+            cell_size,
+        }
+    }
+
+    /// Number of cells.
+    pub fn cell_count(&self) -> usize {
+        self.dims.iter().map(|&d| d as usize).product()
+    }
+
+    /// Linear index of cell (x, y, z).
+    #[inline]
+    pub fn index(&self, x: u32, y: u32, z: u32) -> usize {
+        (x + self.dims[0] * (y + self.dims[1] * z)) as usize
+    }
+
+    /// Cell coordinates of a linear index.
+    #[inline]
+    pub fn coords(&self, c: usize) -> [u32; 3] {
+        let c = c as u32;
+        let (nx, ny) = (self.dims[0], self.dims[1]);
+        [c % nx, (c / nx) % ny, c / (nx * ny)]
+    }
+
+    /// Centre of cell (x, y, z).
+    #[inline]
+    pub fn cell_center(&self, x: u32, y: u32, z: u32) -> DVec3 {
+        self.bounds.min
+            + self.cell_size * DVec3::new(x as f64 + 0.5, y as f64 + 0.5, z as f64 + 0.5)
+    }
+
+    /// Box of cell (x, y, z).
+    pub fn cell_box(&self, x: u32, y: u32, z: u32) -> Aabb {
+        let min = self.bounds.min + self.cell_size * DVec3::new(x as f64, y as f64, z as f64);
+        Aabb::new(min, min + self.cell_size)
+    }
+
+    /// Inclusive range of cells that may touch box `b` (widened by the
+    /// rounding of the coordinate transform, so a box face on a cell
+    /// boundary lists both cells); `None` when `b` misses the grid.
+    pub fn cell_range(&self, b: &Aabb) -> Option<([u32; 3], [u32; 3])> {
+        let mut lo = [0u32; 3];
+        let mut hi = [0u32; 3];
+        for a in 0..3 {
+            let q0 = (b.min[a] - self.bounds.min[a]) / self.cell_size[a];
+            let q1 = (b.max[a] - self.bounds.min[a]) / self.cell_size[a];
+            // q carries at most ~3 roundings of its magnitude.
+            let f0 = (q0 - gamma64(4) * (q0.abs() + 1.0)).floor();
+            let f1 = (q1 + gamma64(4) * (q1.abs() + 1.0)).floor();
+            if f0 >= self.dims[a] as f64 || f1 < 0.0 || f0.is_nan() || f1.is_nan() {
+                return None;
+            }
+            lo[a] = f0.max(0.0) as u32;
+            hi[a] = (f1 as u32).min(self.dims[a] - 1);
+        }
+        Some((lo, hi))
+    }
+
+    /// Calls `f` with the linear index of every cell triangle `t` touches
+    /// (conservative SAT, see [`TriBoxTester`]).
+    pub fn for_each_cell_of_triangle(&self, t: [DVec3; 3], mut f: impl FnMut(u32)) {
+        self.for_each_cell_xyz_of_triangle(t, |[x, y, z]| f(self.index(x, y, z) as u32))
+    }
+
+    /// Like [`Self::for_each_cell_of_triangle`], with cell coordinates.
+    pub fn for_each_cell_xyz_of_triangle(&self, t: [DVec3; 3], mut f: impl FnMut([u32; 3])) {
+        let tester = TriBoxTester::new(t, self.cell_size * 0.5);
+        let Some((lo, hi)) = self.cell_range(&tester.bounds()) else {
             return;
         };
-        let half = self.cell_size * 0.5;
-        let [nx, ny, _] = self.dims;
         for z in lo[2]..=hi[2] {
             for y in lo[1]..=hi[1] {
                 for x in lo[0]..=hi[0] {
-                    let c = self.bounds.min
-                        + self.cell_size
-                            * DVec3::new(x as f64 + 0.5, y as f64 + 0.5, z as f64 + 0.5);
-                    if tester.overlaps(c, half) {
-                        f(x + nx * (y + ny * z));
+                    if tester.overlaps(self.cell_center(x, y, z)) {
+                        f([x, y, z]);
                     }
                 }
             }
         }
     }
+}
 
-    fn cell_coord_floor(&self, p: DVec3) -> Option<[u32; 3]> {
-        let q = (p - self.bounds.min) / self.cell_size;
-        let mut out = [0u32; 3];
-        for a in 0..3 {
-            let v = (q[a] * (1.0 + 1e-12) - 1e-9).floor();
-            if v >= self.dims[a] as f64 {
-                return None;
-            }
-            out[a] = v.max(0.0) as u32;
-        }
-        Some(out)
+/// Read access to a grid's cell references, implemented by the plain
+/// [`Grid`] and by the classified grid of the `classify` crate; what
+/// [`crate::flat::FlatGrid::new`] flattens.
+pub trait CellRefs: Sync {
+    /// The grid's geometry.
+    fn shape(&self) -> &GridShape;
+    /// Triangle ids referenced by cell `c`, sorted (grouped by structure).
+    fn cell_refs(&self, c: usize) -> &[u32];
+    /// Total number of references.
+    fn ref_count(&self) -> usize;
+}
+
+impl CellRefs for Grid {
+    fn shape(&self) -> &GridShape {
+        &self.shape
     }
-
-    fn cell_coord_ceil(&self, p: DVec3) -> Option<[u32; 3]> {
-        let q = (p - self.bounds.min) / self.cell_size;
-        let mut out = [0u32; 3];
-        for a in 0..3 {
-            let v = (q[a] * (1.0 + 1e-12) + 1e-9).floor();
-            if v < 0.0 {
-                return None;
-            }
-            out[a] = (v as u32).min(self.dims[a] - 1);
-        }
-        Some(out)
+    fn cell_refs(&self, c: usize) -> &[u32] {
+        Grid::cell_refs(self, c)
+    }
+    fn ref_count(&self) -> usize {
+        self.refs.len()
     }
 }
 
 impl Grid {
+    /// The grid's geometry.
+    pub fn shape(&self) -> &GridShape {
+        &self.shape
+    }
+
     /// The grid's box (the stock's box padded by [`padded_bounds`]).
     pub fn bounds(&self) -> Aabb {
-        self.bounds
+        self.shape.bounds
     }
 
     /// Cell counts per axis.
     pub fn dims(&self) -> [u32; 3] {
-        self.dims
+        self.shape.dims
     }
 
     /// Edge lengths of one cell.
     pub fn cell_size(&self) -> DVec3 {
-        self.cell_size
+        self.shape.cell_size
     }
 
     /// Number of cells.
@@ -282,30 +345,10 @@ impl Grid {
         self.refs.len()
     }
 
-    /// Linear index of cell (x, y, z).
-    #[inline]
-    pub fn cell_index(&self, x: u32, y: u32, z: u32) -> usize {
-        (x + self.dims[0] * (y + self.dims[1] * z)) as usize
-    }
-
-    /// Box of cell (x, y, z).
-    pub fn cell_box(&self, x: u32, y: u32, z: u32) -> Aabb {
-        let min = self.bounds.min + self.cell_size * DVec3::new(x as f64, y as f64, z as f64);
-        Aabb::new(min, min + self.cell_size)
-    }
-
     /// Box of a cell by linear index.
     pub fn cell_box_linear(&self, c: usize) -> Aabb {
-        let [x, y, z] = self.cell_coords(c);
-        self.cell_box(x, y, z)
-    }
-
-    /// Cell coordinates of a linear index.
-    #[inline]
-    pub fn cell_coords(&self, c: usize) -> [u32; 3] {
-        let c = c as u32;
-        let (nx, ny) = (self.dims[0], self.dims[1]);
-        [c % nx, (c / nx) % ny, c / (nx * ny)]
+        let [x, y, z] = self.shape.coords(c);
+        self.shape.cell_box(x, y, z)
     }
 
     /// Triangle ids referenced by cell `c`, sorted (so grouped by structure).
@@ -351,13 +394,13 @@ impl Grid {
             {
                 return Err(format!("reference to missing triangle {bad}"));
             }
-            let half = self.cell_size * 0.5;
+            let half = self.shape.cell_size * 0.5;
             for c in 0..self.cell_count() {
                 let b = self.cell_box_linear(c);
                 let refs = self.cell_refs(c);
                 let mut k = 0;
                 for (id, t) in scene.triangles().iter().enumerate() {
-                    let inside = TriBoxTester::new(*t).overlaps(b.center(), half);
+                    let inside = TriBoxTester::new(*t, half).overlaps(b.center());
                     let listed = refs.get(k) == Some(&(id as u32));
                     if listed {
                         k += 1;

@@ -53,7 +53,9 @@ pub use error::{GridError, Location, MeshError, SceneError};
 pub use geom::Aabb;
 /// The glam version this crate's API uses.
 pub use glam;
-pub use grid::{auto_resolution, padded_bounds, Grid, GridBuilder, Resolution, MAX_CELLS};
+pub use grid::{
+    auto_resolution, padded_bounds, CellRefs, Grid, GridBuilder, GridShape, Resolution, MAX_CELLS,
+};
 pub use hits::{Hit, HitBuffer};
 pub use mesh::{Mesh, MeshReport};
 pub use real::{Precision, Real, V3};

@@ -22,6 +22,7 @@ commands:
       --size WxH             image size (default 1024x768)
       --eye x,y,z --target x,y,z --up x,y,z --fovy DEG --near N --far F
       --grid NX,NY,NZ|auto   grid resolution (default auto)
+      --no-classify          keep every triangle in every cell it touches
       --png FILE --exr FILE  outputs (8-bit sRGB PNG, OpenEXR hit buffer)
       --frames N             cast N times, report the median (default 1)
       --threads N            worker threads (default: all cores)

@@ -3,6 +3,7 @@
 use crate::args::{self, Args, Arity};
 use crate::progress::Progress;
 use anyhow::{bail, Context, Result};
+use classify::ClassifiedGrid;
 use grid::glam::DVec3;
 use grid::{generate, io, Camera, GridBuilder, Precision, Resolution, Scene};
 use std::path::Path;
@@ -26,6 +27,7 @@ const FLAGS: &[(&str, Arity)] = &[
     ("frames", Arity::One),
     ("threads", Arity::One),
     ("list-casters", Arity::Switch),
+    ("no-classify", Arity::Switch),
     ("json", Arity::Switch),
 ];
 
@@ -203,19 +205,35 @@ pub fn run(argv: &[String]) -> Result<()> {
     let camera = camera(&a, &scene)?;
     let res = resolution(&a, &scene)?;
 
+    let info = cast_cpu::find(caster).expect("checked above");
+    let classified = info.grid == cast_cpu::GridNeed::Classified && !a.has("no-classify");
+    let builder = GridBuilder::new(&scene).resolution(res).threads(threads);
+    let shape = builder.shape()?;
+    let (mut grid_ms, mut classify_ms) = (0.0, None);
+    let mut stats = None;
     let t = Instant::now();
-    let p = Progress::new("building grid");
-    let update = |f: f64| p.update(f);
-    let grid = GridBuilder::new(&scene)
-        .resolution(res)
-        .threads(threads)
-        .progress(&update)
-        .build()?;
-    p.finish();
-    let grid_ms = ms(t);
-    let t = Instant::now();
-    let flat = cast_cpu::Flat::new(&scene, &grid, precision);
-    let flatten_ms = ms(t);
+    let (flat, cell_refs, grid_bytes, flatten_ms) = if classified {
+        let p = Progress::new("classifying volumes");
+        let update = |f: f64| p.update(f);
+        let mut cg = ClassifiedGrid::new(&scene, shape);
+        cg.add_volumes_with_progress(&scene, 1..scene.structure_count() as u32, threads, &update);
+        p.finish();
+        classify_ms = Some(ms(t));
+        let s = cg.stats();
+        stats = Some(s);
+        let t = Instant::now();
+        let flat = cast_cpu::Flat::new(&scene, &cg, precision);
+        (flat, s.cell_refs, s.bytes, ms(t))
+    } else {
+        let p = Progress::new("building grid");
+        let update = |f: f64| p.update(f);
+        let grid = builder.progress(&update).build()?;
+        p.finish();
+        grid_ms = ms(t);
+        let t = Instant::now();
+        let flat = cast_cpu::Flat::new(&scene, &grid, precision);
+        (flat, grid.ref_count(), grid.heap_bytes(), ms(t))
+    };
 
     let mut times = Vec::with_capacity(frames);
     let mut hits = None;
@@ -249,16 +267,21 @@ pub fn run(argv: &[String]) -> Result<()> {
         "height": camera.height,
         "structures": scene.structure_count(),
         "triangles": scene.triangle_count(),
-        "grid": grid.dims(),
-        "cell_refs": grid.ref_count(),
-        "build_ms": grid_ms + flatten_ms,
+        "grid": shape.dims,
+        "cell_refs": cell_refs,
+        "classified": classified,
+        "cells_outside": stats.map(|s| s.outside),
+        "cells_surface": stats.map(|s| s.surface),
+        "cells_inside": stats.map(|s| s.inside),
+        "classify_ms": classify_ms,
+        "build_ms": grid_ms + classify_ms.unwrap_or(0.0) + flatten_ms,
         "cast_ms": cast_ms,
         "cast_ms_min": cast_ms_min,
         "frames": frames,
         "load_ms": load_ms,
         "grid_ms": grid_ms,
         "flatten_ms": flatten_ms,
-        "grid_bytes": grid.heap_bytes(),
+        "grid_bytes": grid_bytes,
         "flat_bytes": flat.bytes(),
         "hit_pixels": hits.hit_count(),
         "threads": threads,
@@ -272,9 +295,9 @@ pub fn run(argv: &[String]) -> Result<()> {
             scene.name,
             scene.structure_count(),
             scene.triangle_count(),
-            grid.dims(),
-            grid.ref_count(),
-            grid_ms + flatten_ms,
+            shape.dims,
+            cell_refs,
+            grid_ms + classify_ms.unwrap_or(0.0) + flatten_ms,
             cast_ms,
             caster,
             precision

@@ -1,0 +1,388 @@
+//! The classified grid: classes per cell, references in surface cells only,
+//! merged volume by volume.
+
+use crate::volume::{classify_volume, VolumeClasses};
+use crate::Class;
+use grid::{CellRefs, GridShape, Scene};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Mutex;
+
+/// Thesis Table 1: the class of a cell that was `prev` after a volume whose
+/// class there is `new`.
+pub fn merge(prev: Class, new: Class) -> Class {
+    match (prev, new) {
+        (_, Class::Inside) => Class::Outside,
+        (p, Class::Outside) => p,
+        (Class::Outside, Class::Surface) => Class::Outside,
+        (_, Class::Surface) => Class::Surface,
+    }
+}
+
+/// The cells an update changed (class or references), sorted, unique.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct Changes {
+    /// Linear cell indices.
+    pub cells: Vec<u32>,
+}
+
+/// Counts over the classified grid.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Stats {
+    /// Cells without material.
+    pub outside: usize,
+    /// Cells that keep triangles.
+    pub surface: usize,
+    /// Cells entirely in material.
+    pub inside: usize,
+    /// References in surface cells.
+    pub cell_refs: usize,
+    /// Host bytes held (classes, per-cell lists and their references).
+    pub bytes: usize,
+}
+
+/// The grid's cells, each with a [`Class`]; surface cells keep their
+/// triangle references (sorted by id, so grouped by structure), the others
+/// none.
+#[derive(Clone, Debug)]
+pub struct ClassifiedGrid {
+    shape: GridShape,
+    classes: Vec<Class>,
+    refs: Vec<Vec<u32>>,
+    ref_count: usize,
+    volumes: u32,
+}
+
+impl ClassifiedGrid {
+    /// Classifies the stock (structure 0): its outside is outside, its
+    /// surface cells keep the stock's triangles, its interior is inside.
+    pub fn new(scene: &Scene, shape: GridShape) -> Self {
+        let n = shape.cell_count();
+        let mut g = Self {
+            shape,
+            classes: vec![Class::Outside; n],
+            refs: vec![Vec::new(); n],
+            ref_count: 0,
+            volumes: 1,
+        };
+        let vc = classify_volume(&shape, scene, 0);
+        for (l, &c) in vc.classes.iter().enumerate() {
+            if c == Class::Inside {
+                g.classes[vc.global(&shape, l)] = Class::Inside;
+            }
+        }
+        for &(c, t) in &vc.surface {
+            g.classes[c as usize] = Class::Surface;
+            g.refs[c as usize].push(t);
+        }
+        g.ref_count = vc.surface.len();
+        g
+    }
+
+    /// The grid's geometry.
+    pub fn grid_shape(&self) -> &GridShape {
+        &self.shape
+    }
+
+    /// Class of cell `c`.
+    pub fn class(&self, c: usize) -> Class {
+        self.classes[c]
+    }
+
+    /// All classes by linear cell index.
+    pub fn classes(&self) -> &[Class] {
+        &self.classes
+    }
+
+    /// Number of structures merged so far (the stock counts).
+    pub fn merged_structures(&self) -> u32 {
+        self.volumes
+    }
+
+    /// Merges structure `id` of `scene` (a volume added after those already
+    /// merged) and returns the cells that changed.
+    pub fn add_volume(&mut self, scene: &Scene, id: u32) -> Changes {
+        let vc = classify_volume(&self.shape, scene, id);
+        self.merge_batch(&[vc], 1)
+    }
+
+    /// Merges the structures `ids` (in order) with `threads` workers: the
+    /// volumes are classified in parallel, then merged in id order, so the
+    /// result is identical to calling [`Self::add_volume`] for each.
+    pub fn add_volumes(
+        &mut self,
+        scene: &Scene,
+        ids: std::ops::Range<u32>,
+        threads: usize,
+    ) -> Changes {
+        self.add_volumes_with_progress(scene, ids, threads, &|_| {})
+    }
+
+    /// [`Self::add_volumes`] calling `progress` with the fraction merged.
+    pub fn add_volumes_with_progress(
+        &mut self,
+        scene: &Scene,
+        ids: std::ops::Range<u32>,
+        threads: usize,
+        progress: &(dyn Fn(f64) + Sync),
+    ) -> Changes {
+        let threads = threads.max(1);
+        let mut changed = Vec::new();
+        let total = ids.len().max(1);
+        // Batches bound the memory of classified-but-unmerged volumes.
+        let batch = 512 * threads as u32;
+        let mut start = ids.start;
+        while start < ids.end {
+            let end = (start + batch).min(ids.end);
+            let n = (end - start) as usize;
+            let slots: Vec<Mutex<Option<VolumeClasses>>> =
+                (0..n).map(|_| Mutex::new(None)).collect();
+            let next = AtomicUsize::new(0);
+            let shape = self.shape;
+            std::thread::scope(|s| {
+                for _ in 0..threads.min(n) {
+                    s.spawn(|| loop {
+                        let k = next.fetch_add(1, Ordering::Relaxed);
+                        if k >= n {
+                            return;
+                        }
+                        let vc = classify_volume(&shape, scene, start + k as u32);
+                        *slots[k].lock().unwrap_or_else(|e| e.into_inner()) = Some(vc);
+                    });
+                }
+            });
+            let batch: Vec<VolumeClasses> = slots
+                .into_iter()
+                .map(|s| {
+                    s.into_inner()
+                        .unwrap_or_else(|e| e.into_inner())
+                        .expect("volume classified")
+                })
+                .collect();
+            changed.extend(self.merge_batch(&batch, threads).cells);
+            progress((end - ids.start) as f64 / total as f64);
+            start = end;
+        }
+        changed.sort_unstable();
+        changed.dedup();
+        Changes { cells: changed }
+    }
+
+    /// Merges classified volumes in order. The cells are split into slabs of
+    /// z-layers, one per worker; each worker applies every volume to its own
+    /// slab (a contiguous range of linear cell indices), so the result is
+    /// the same as applying the volumes one by one.
+    fn merge_batch(&mut self, batch: &[VolumeClasses], threads: usize) -> Changes {
+        for vc in batch {
+            debug_assert_eq!(
+                vc.structure, self.volumes,
+                "volumes must be merged in id order"
+            );
+            self.volumes = self.volumes.max(vc.structure + 1);
+        }
+        let shape = self.shape;
+        let layer = (shape.dims[0] * shape.dims[1]) as usize;
+        let nz = shape.dims[2] as usize;
+        let parts = threads.clamp(1, nz);
+        let per = nz.div_ceil(parts);
+        let mut results: Vec<(Vec<u32>, isize)> = Vec::new();
+        if parts == 1 {
+            // One worker: no thread to start (the common incremental case).
+            let mut changed = Vec::new();
+            let mut delta = 0isize;
+            for vc in batch {
+                delta += apply_slab(
+                    &shape,
+                    vc,
+                    0,
+                    nz as u32,
+                    &mut self.classes,
+                    &mut self.refs,
+                    &mut changed,
+                );
+            }
+            results.push((changed, delta));
+        } else {
+            std::thread::scope(|s| {
+                let mut classes: &mut [Class] = &mut self.classes;
+                let mut refs: &mut [Vec<u32>] = &mut self.refs;
+                let mut handles = Vec::new();
+                let mut z0 = 0;
+                while z0 < nz {
+                    let z1 = (z0 + per).min(nz);
+                    let (c, rest_c) = classes.split_at_mut((z1 - z0) * layer);
+                    let (r, rest_r) = refs.split_at_mut((z1 - z0) * layer);
+                    classes = rest_c;
+                    refs = rest_r;
+                    let (zlo, zhi) = (z0 as u32, z1 as u32);
+                    handles.push(s.spawn(move || {
+                        let mut changed = Vec::new();
+                        let mut delta = 0isize;
+                        for vc in batch {
+                            delta += apply_slab(&shape, vc, zlo, zhi, c, r, &mut changed);
+                        }
+                        (changed, delta)
+                    }));
+                    z0 = z1;
+                }
+                results = handles
+                    .into_iter()
+                    .map(|h| h.join().expect("merge worker panicked"))
+                    .collect();
+            });
+        }
+        let mut cells = Vec::new();
+        for (c, d) in results {
+            cells.extend(c);
+            self.ref_count = (self.ref_count as isize + d) as usize;
+        }
+        cells.sort_unstable();
+        cells.dedup();
+        Changes { cells }
+    }
+
+    /// Counts of cells per class, references and host bytes.
+    pub fn stats(&self) -> Stats {
+        let mut s = Stats {
+            cell_refs: self.ref_count,
+            ..Stats::default()
+        };
+        for c in &self.classes {
+            match c {
+                Class::Outside => s.outside += 1,
+                Class::Surface => s.surface += 1,
+                Class::Inside => s.inside += 1,
+            }
+        }
+        s.bytes = self.classes.len()
+            + self.refs.len() * std::mem::size_of::<Vec<u32>>()
+            + self.refs.iter().map(|r| r.capacity() * 4).sum::<usize>();
+        s
+    }
+
+    /// Checks the invariants: surface cells have triangles, other cells none;
+    /// references sorted and counted; every cell a triangle of a merged
+    /// structure touches is outside (removed) or a surface cell holding it.
+    pub fn validate(&self, scene: &Scene) -> Result<(), String> {
+        let mut total = 0;
+        for (c, (cls, r)) in self.classes.iter().zip(&self.refs).enumerate() {
+            match cls {
+                Class::Surface if r.is_empty() => {
+                    return Err(format!("surface cell {c} has no triangle"))
+                }
+                Class::Outside | Class::Inside if !r.is_empty() => {
+                    return Err(format!("{cls:?} cell {c} holds {} references", r.len()))
+                }
+                _ => {}
+            }
+            if r.windows(2).any(|w| w[0] >= w[1]) {
+                return Err(format!("cell {c}: references not strictly increasing"));
+            }
+            total += r.len();
+        }
+        if total != self.ref_count {
+            return Err(format!("reference count {} != {total}", self.ref_count));
+        }
+        let merged = scene.structures().iter().take(self.volumes as usize);
+        for info in merged {
+            for t in info.first_triangle..info.first_triangle + info.triangle_count {
+                let mut err = None;
+                self.shape
+                    .for_each_cell_of_triangle(scene.triangle(t), |c| {
+                        let c = c as usize;
+                        let ok = match self.classes[c] {
+                            Class::Outside => true,
+                            Class::Surface => self.refs[c].binary_search(&t).is_ok(),
+                            Class::Inside => false,
+                        };
+                        if !ok && err.is_none() {
+                            err = Some(format!(
+                                "triangle {t} touches cell {c} ({:?}) but is not referenced",
+                                self.classes[c]
+                            ));
+                        }
+                    });
+                if let Some(e) = err {
+                    return Err(e);
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Initial capacity of a surface cell's reference list.
+const MIN_CELL_CAPACITY: usize = 16;
+
+/// Applies one volume to the cells of z-layers `zlo..zhi`, whose classes
+/// and references are `classes` / `refs` (starting at layer `zlo`). Returns
+/// the change in the reference count.
+fn apply_slab(
+    shape: &GridShape,
+    vc: &VolumeClasses,
+    zlo: u32,
+    zhi: u32,
+    classes: &mut [Class],
+    refs: &mut [Vec<u32>],
+    changed: &mut Vec<u32>,
+) -> isize {
+    let [sx, sy, sz] = vc.size;
+    let base = shape.index(0, 0, zlo);
+    let mut delta = 0isize;
+    // Inside the volume: the material is gone.
+    let lz0 = zlo.max(vc.lo[2]).saturating_sub(vc.lo[2]);
+    let lz1 = zhi.min(vc.lo[2] + sz).saturating_sub(vc.lo[2]);
+    for lz in lz0..lz1 {
+        for ly in 0..sy {
+            let row = (sx * (ly + sy * lz)) as usize;
+            for lx in 0..sx {
+                if vc.classes[row + lx as usize] != Class::Inside {
+                    continue;
+                }
+                let g = shape.index(vc.lo[0] + lx, vc.lo[1] + ly, vc.lo[2] + lz);
+                let i = g - base;
+                if classes[i] != Class::Outside {
+                    classes[i] = Class::Outside;
+                    delta -= refs[i].len() as isize;
+                    refs[i] = Vec::new();
+                    changed.push(g as u32);
+                }
+            }
+        }
+    }
+    // The volume's surface: kept where material remains.
+    let end_cell = base + classes.len();
+    let mut k = vc.surface.partition_point(|x| (x.0 as usize) < base);
+    while k < vc.surface.len() && (vc.surface[k].0 as usize) < end_cell {
+        let g = vc.surface[k].0 as usize;
+        let end = k + vc.surface[k..]
+            .iter()
+            .take_while(|x| x.0 as usize == g)
+            .count();
+        let i = g - base;
+        if classes[i] != Class::Outside {
+            classes[i] = merge(classes[i], Class::Surface);
+            if refs[i].capacity() == 0 {
+                // Cells collect references from many volumes: start with
+                // room for a few volumes' worth instead of growing 1, 2, 4…
+                refs[i].reserve((end - k).max(MIN_CELL_CAPACITY));
+            }
+            refs[i].extend(vc.surface[k..end].iter().map(|x| x.1));
+            delta += (end - k) as isize;
+            changed.push(g as u32);
+        }
+        k = end;
+    }
+    delta
+}
+
+impl CellRefs for ClassifiedGrid {
+    fn shape(&self) -> &GridShape {
+        &self.shape
+    }
+    fn cell_refs(&self, c: usize) -> &[u32] {
+        &self.refs[c]
+    }
+    fn ref_count(&self) -> usize {
+        self.ref_count
+    }
+}

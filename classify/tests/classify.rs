@@ -1,0 +1,260 @@
+//! Classification against brute force, order independence, batch versus
+//! one-by-one insertion, and the change lists.
+
+use classify::{merge, Class, ClassifiedGrid};
+use grid::glam::DVec3;
+use grid::{generate::generate, GridBuilder, GridShape, Mesh, Resolution, Scene};
+
+/// Parity of crossings of a ray from `p` along an irrational direction with
+/// the triangles of structure `id` (brute-force point-in-mesh).
+fn inside_structure(scene: &Scene, id: u32, p: DVec3) -> bool {
+    let d = DVec3::new(0.577_215_664_9, 0.311_029_995_6, 0.759_835_685_6).normalize();
+    let info = &scene.structures()[id as usize];
+    let mut n = 0;
+    for t in info.first_triangle..info.first_triangle + info.triangle_count {
+        let [a, b, c] = scene.triangle(t);
+        let (e1, e2) = (b - a, c - a);
+        let q = d.cross(e2);
+        let det = e1.dot(q);
+        if det == 0.0 {
+            continue;
+        }
+        let s = p - a;
+        let u = s.dot(q) / det;
+        let r = s.cross(e1);
+        let v = d.dot(r) / det;
+        let t = e2.dot(r) / det;
+        if u >= 0.0 && v >= 0.0 && u + v <= 1.0 && t > 0.0 {
+            n += 1;
+        }
+    }
+    n % 2 == 1
+}
+
+fn in_solid(scene: &Scene, p: DVec3) -> bool {
+    inside_structure(scene, 0, p)
+        && (1..scene.structure_count() as u32).all(|v| !inside_structure(scene, v, p))
+}
+
+fn classified(scene: &Scene, dims: Option<[u32; 3]>, threads: usize) -> ClassifiedGrid {
+    let mut b = GridBuilder::new(scene);
+    if let Some(d) = dims {
+        b = b.resolution(Resolution::Fixed(d));
+    }
+    let mut cg = ClassifiedGrid::new(scene, b.shape().unwrap());
+    cg.add_volumes(scene, 1..scene.structure_count() as u32, threads);
+    cg
+}
+
+fn check_against_brute_force(scene: &Scene, cg: &ClassifiedGrid) {
+    cg.validate(scene).unwrap();
+    let shape = *cg.grid_shape();
+    let mut checked = 0;
+    for c in 0..shape.cell_count() {
+        let [x, y, z] = shape.coords(c);
+        let centre = shape.cell_center(x, y, z);
+        match cg.class(c) {
+            Class::Inside => assert!(
+                in_solid(scene, centre),
+                "{}: inside cell {c} centre not in solid",
+                scene.name
+            ),
+            Class::Outside => assert!(
+                !in_solid(scene, centre),
+                "{}: outside cell {c} centre in solid",
+                scene.name
+            ),
+            Class::Surface => continue,
+        }
+        checked += 1;
+    }
+    assert!(checked > 0);
+}
+
+#[test]
+fn classes_agree_with_point_in_solid_brute_force() {
+    let example = grid::io::load_scene_file(
+        &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenes/example.toml"),
+        &|_, _| {},
+    )
+    .unwrap();
+    let scenes = [
+        generate("menger:2").unwrap(),
+        generate("menger-flush:2").unwrap(),
+        generate("drill:25:3").unwrap(),
+        generate("random:30:4").unwrap(),
+        example,
+    ];
+    for scene in &scenes {
+        for dims in [None, Some([13, 7, 11]), Some([20, 20, 20])] {
+            check_against_brute_force(scene, &classified(scene, dims, 2));
+        }
+    }
+}
+
+#[test]
+fn result_does_not_depend_on_the_order_of_additions() {
+    let base = generate("random:40:11").unwrap();
+    let shape = GridBuilder::new(&base).shape().unwrap();
+    let a = classified(&base, None, 2);
+    // The same volumes in reverse order.
+    let stock = mesh_of(&base, 0);
+    let mut rev = Scene::new("rev", stock, "stock").unwrap();
+    let n = base.structure_count() as u32;
+    for v in (1..n).rev() {
+        rev.add_volume(mesh_of(&base, v), "v").unwrap();
+    }
+    let mut b = ClassifiedGrid::new(&rev, shape);
+    for v in 1..n {
+        b.add_volume(&rev, v);
+    }
+    assert_eq!(a.classes(), b.classes());
+    // References as (original structure, triangle within it).
+    let orig = |s: &Scene, t: u32, reversed: bool| {
+        let st = s.structure_of(t);
+        let local = t - s.structures()[st as usize].first_triangle;
+        let st = if reversed && st > 0 { n - st } else { st };
+        (st, local)
+    };
+    use grid::CellRefs;
+    for c in 0..shape.cell_count() {
+        let mut ra: Vec<_> = a
+            .cell_refs(c)
+            .iter()
+            .map(|&t| orig(&base, t, false))
+            .collect();
+        let mut rb: Vec<_> = b
+            .cell_refs(c)
+            .iter()
+            .map(|&t| orig(&rev, t, true))
+            .collect();
+        ra.sort_unstable();
+        rb.sort_unstable();
+        assert_eq!(ra, rb, "cell {c}");
+    }
+}
+
+fn mesh_of(scene: &Scene, id: u32) -> Mesh {
+    let info = &scene.structures()[id as usize];
+    let mut m = Mesh::default();
+    for t in info.first_triangle..info.first_triangle + info.triangle_count {
+        let base = m.positions.len() as u32;
+        m.positions.extend(scene.triangle(t));
+        m.triangles.push([base, base + 1, base + 2]);
+    }
+    m
+}
+
+#[test]
+fn batch_insertion_equals_one_by_one_and_reports_the_same_changes() {
+    let scene = generate("drill:60:5").unwrap();
+    let shape = GridBuilder::new(&scene)
+        .resolution(Resolution::Fixed([30, 16, 30]))
+        .shape()
+        .unwrap();
+    let n = scene.structure_count() as u32;
+    let mut one = ClassifiedGrid::new(&scene, shape);
+    let mut all_changes = Vec::new();
+    for v in 1..n {
+        all_changes.extend(one.add_volume(&scene, v).cells);
+    }
+    all_changes.sort_unstable();
+    all_changes.dedup();
+    for threads in [1, 3] {
+        let mut batch = ClassifiedGrid::new(&scene, shape);
+        let ch = batch.add_volumes(&scene, 1..n, threads);
+        assert_eq!(batch.classes(), one.classes());
+        use grid::CellRefs;
+        for c in 0..shape.cell_count() {
+            assert_eq!(batch.cell_refs(c), one.cell_refs(c));
+        }
+        assert_eq!(ch.cells, all_changes);
+        assert_eq!(batch.stats(), one.stats());
+    }
+}
+
+#[test]
+fn change_list_names_exactly_the_cells_that_changed() {
+    use grid::CellRefs;
+    let scene = generate("random:25:2").unwrap();
+    let shape = GridBuilder::new(&scene).shape().unwrap();
+    let mut cg = ClassifiedGrid::new(&scene, shape);
+    for v in 1..scene.structure_count() as u32 {
+        let before = cg.clone();
+        let ch = cg.add_volume(&scene, v);
+        let expect: Vec<u32> = (0..shape.cell_count())
+            .filter(|&c| before.class(c) != cg.class(c) || before.cell_refs(c) != cg.cell_refs(c))
+            .map(|c| c as u32)
+            .collect();
+        assert_eq!(ch.cells, expect, "volume {v}");
+    }
+}
+
+#[test]
+fn merge_table_is_the_thesis_table() {
+    use Class::*;
+    let table = [
+        (Outside, [Outside, Outside, Outside]),
+        (Surface, [Surface, Surface, Outside]),
+        (Inside, [Inside, Surface, Outside]),
+    ];
+    for (prev, row) in table {
+        for (new, want) in [Outside, Surface, Inside].into_iter().zip(row) {
+            assert_eq!(merge(prev, new), want, "{prev:?} x {new:?}");
+        }
+    }
+}
+
+/// Regression: a tunnel that leaves the grid on both sides must make the
+/// cells at the grid border outside. A flood fill from the volume box's
+/// border (clipped to the grid) would start inside the tunnel and leak.
+#[test]
+fn tunnel_through_the_whole_grid_removes_border_cells() {
+    let mut scene = Scene::new("t", Mesh::cuboid(DVec3::splat(-1.0), DVec3::ONE), "stock").unwrap();
+    scene
+        .add_volume(
+            Mesh::cuboid(DVec3::new(-5.0, -0.5, -0.5), DVec3::new(5.0, 0.5, 0.5)),
+            "tunnel",
+        )
+        .unwrap();
+    let cg = classified(&scene, Some([16, 16, 16]), 1);
+    let shape = *cg.grid_shape();
+    for x in [0, 15] {
+        let c = shape.index(x, 8, 8);
+        assert_eq!(cg.class(c), Class::Outside, "border cell x={x}");
+    }
+    check_against_brute_force(&scene, &cg);
+}
+
+#[test]
+fn stats_count_every_cell_and_reference() {
+    use grid::CellRefs;
+    let scene = generate("menger:3").unwrap();
+    let cg = classified(&scene, None, 2);
+    let s = cg.stats();
+    assert_eq!(
+        s.outside + s.surface + s.inside,
+        cg.grid_shape().cell_count()
+    );
+    let refs: usize = (0..cg.grid_shape().cell_count())
+        .map(|c| cg.cell_refs(c).len())
+        .sum();
+    assert_eq!(s.cell_refs, refs);
+    assert_eq!(s.cell_refs, cg.ref_count());
+    assert!(s.bytes > refs * 4);
+    assert!(s.surface > 0 && s.outside > 0 && s.inside > 0);
+}
+
+#[test]
+fn volume_missing_the_grid_changes_nothing() {
+    let mut scene = generate("menger:1").unwrap();
+    scene
+        .add_volume(Mesh::cuboid(DVec3::splat(10.0), DVec3::splat(11.0)), "far")
+        .unwrap();
+    let shape: GridShape = GridBuilder::new(&scene).shape().unwrap();
+    let mut cg = ClassifiedGrid::new(&scene, shape);
+    cg.add_volumes(&scene, 1..4, 1);
+    let before = cg.clone();
+    assert!(cg.add_volume(&scene, 4).cells.is_empty());
+    assert_eq!(before.classes(), cg.classes());
+}

@@ -150,8 +150,9 @@ fn carpet_present(mut a: u64, mut b: u64, k: u32) -> bool {
 
 /// A closed cylinder-like solid along local +z from `z = 0` to `z = len`,
 /// radius `r`, `seg` segments; the far end is a cone with its apex at
-/// `z = len + tip` (a flat cap when `tip` is 0).
-fn tool_mesh(r: f64, len: f64, tip: f64, seg: u32) -> Mesh {
+/// `z = len + tip` (a flat cap when `tip` is 0). `4·seg` triangles: a
+/// drill or end-mill volume.
+pub fn tool_mesh(r: f64, len: f64, tip: f64, seg: u32) -> Mesh {
     let mut pos = Vec::with_capacity(2 * seg as usize + 2);
     for end in 0..2 {
         let z = if end == 0 { 0.0 } else { len };
@@ -176,6 +177,13 @@ fn tool_mesh(r: f64, len: f64, tip: f64, seg: u32) -> Mesh {
         tris.push([c1, c, d]);
     }
     Mesh::new(pos, tris)
+}
+
+/// A blind drill hole of radius `r`, drilled along `dir` (unit) from
+/// `entry`, `depth` deep below the entry, with a 118° point; 192 triangles.
+pub fn drill_hole(entry: DVec3, dir: DVec3, r: f64, depth: f64) -> Mesh {
+    let rot = DQuat::from_rotation_arc(DVec3::Z, dir);
+    tool_mesh(r, depth, r / (59f64).to_radians().tan(), 48).transformed(|p| entry + rot * p)
 }
 
 /// `drill:N:SEED` (see the module documentation).

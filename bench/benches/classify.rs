@@ -1,0 +1,61 @@
+//! Classification benchmarks (issue "Cell classification and incremental
+//! scene updates"): the full `menger:5` build at 100³, `menger:6` at 160³,
+//! and adding one small volume (a drill hole) to built `menger:5` and
+//! `drill:1000` scenes.
+//!
+//! `cargo bench -p bench --bench classify`
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use grid::{generate::generate, Resolution};
+use std::time::{Duration, Instant};
+
+fn threads() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
+fn full_build(c: &mut Criterion) {
+    let mut g = c.benchmark_group("full_build");
+    g.sample_size(10);
+    let m5 = generate("menger:5").unwrap();
+    g.bench_function("menger5_100", |b| {
+        b.iter(|| bench::build_classified(&m5, Resolution::Fixed([100; 3]), threads()).unwrap())
+    });
+    let m6 = generate("menger:6").unwrap();
+    g.measurement_time(Duration::from_secs(60));
+    g.bench_function("menger6_160", |b| {
+        b.iter(|| bench::build_classified(&m6, Resolution::Fixed([160; 3]), threads()).unwrap())
+    });
+    g.finish();
+}
+
+fn add_one_volume(c: &mut Criterion) {
+    let mut g = c.benchmark_group("add_volume");
+    for (spec, res) in [
+        ("menger:5", Resolution::Fixed([100; 3])),
+        ("drill:1000", Resolution::Auto),
+    ] {
+        let mut scene = generate(spec).unwrap();
+        let mut cg = bench::build_classified(&scene, res, threads()).unwrap();
+        let holes = bench::holes(&scene, 100_000, 42);
+        let mut next = 0;
+        // Each iteration validates and adds the next hole to the scene and
+        // merges it into the classified grid: the whole incremental update.
+        g.bench_function(format!("{spec}_drill_hole"), |b| {
+            b.iter_custom(|iters| {
+                let t = Instant::now();
+                for _ in 0..iters {
+                    let id = scene
+                        .add_volume(holes[next % holes.len()].clone(), "hole")
+                        .unwrap();
+                    next += 1;
+                    std::hint::black_box(cg.add_volume(&scene, id));
+                }
+                t.elapsed()
+            })
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, full_build, add_one_volume);
+criterion_main!(benches);

@@ -22,16 +22,21 @@
 //! ```
 //! use grid::{generate, Camera, GridBuilder};
 //! let scene = generate::generate("menger:1").unwrap();
-//! let g = GridBuilder::new(&scene).build().unwrap();
+//! let g = GridBuilder::new(&scene).build().unwrap(); // or a classified grid
 //! let flat = cast_cpu::Flat::new(&scene, &g, grid::Precision::F32);
 //! let camera = Camera { width: 32, height: 24, ..Camera::default() };
-//! let hits = cast_cpu::cast("cpu-nearest", &flat, &camera, 2).unwrap();
+//! let hits = cast_cpu::cast("cpu-single", &scene, Some(&flat), grid::Precision::F32, &camera, 2).unwrap();
 //! assert!(hits.hit_count() > 0);
 //! ```
 #![deny(missing_docs)]
 
+pub mod accuracy;
+pub mod counting;
 pub mod nearest;
+pub mod oracle;
 mod par;
+pub mod reference;
+pub mod tester;
 pub mod tri;
 
 use grid::flat::FlatGrid;
@@ -78,9 +83,12 @@ impl Flat {
 /// Which grid a caster needs.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum GridNeed {
+    /// No grid at all (the oracle).
+    None,
     /// The classified grid (references in surface cells only).
     Classified,
-    /// Every triangle in every cell it touches (no classification).
+    /// Every triangle in every cell it touches, over the box of every
+    /// structure (`grid::Cover::All`), unclassified.
     Complete,
 }
 
@@ -95,11 +103,36 @@ pub struct CasterInfo {
     pub grid: GridNeed,
 }
 
-const REGISTRY: &[CasterInfo] = &[CasterInfo {
-    name: "cpu-nearest",
-    summary: "3D DDA, nearest triangle hit, no counting (thesis SingleRayCaster; wrong for subtractions by design)",
-    grid: GridNeed::Classified,
-}];
+const REGISTRY: &[CasterInfo] = &[
+    CasterInfo {
+        name: "cpu-single",
+        summary: "classified grid, counter rebuilt per cell, secondary rays only where the primary ray does not decide (default)",
+        grid: GridNeed::Classified,
+    },
+    CasterInfo {
+        name: "cpu-cell",
+        summary: "classified grid, counter rebuilt per cell by secondary rays for every structure (thesis SingleBooleanCellRayCaster)",
+        grid: GridNeed::Classified,
+    },
+    CasterInfo {
+        name: "cpu-boolean",
+        summary: "complete unclassified grid, one counter along the whole ray (thesis SingleBooleanRayCaster)",
+        grid: GridNeed::Complete,
+    },
+    CasterInfo {
+        name: "cpu-nearest",
+        summary: "3D DDA, nearest triangle hit, no counting (thesis SingleRayCaster; wrong for subtractions by design)",
+        grid: GridNeed::Classified,
+    },
+    CasterInfo {
+        name: "cpu-oracle",
+        summary: "exact reference: no grid, every triangle, global counting (slow; f64 is the reference)",
+        grid: GridNeed::None,
+    },
+];
+
+/// The default CPU caster.
+pub const DEFAULT_CASTER: &str = "cpu-single";
 
 /// All CPU casters.
 pub fn registry() -> &'static [CasterInfo] {
@@ -118,6 +151,9 @@ pub enum CastError {
     UnknownCaster(String),
     /// The camera is invalid.
     Camera(String),
+    /// The caster needs a flattened grid and none was given, or its
+    /// precision differs from the one asked for.
+    Grid(String),
 }
 
 impl fmt::Display for CastError {
@@ -127,27 +163,51 @@ impl fmt::Display for CastError {
                 let names: Vec<_> = REGISTRY.iter().map(|c| c.name).collect();
                 write!(f, "unknown CPU caster `{n}` (known: {})", names.join(", "))
             }
-            CastError::Camera(m) => write!(f, "{m}"),
+            CastError::Camera(m) | CastError::Grid(m) => write!(f, "{m}"),
         }
     }
 }
 impl std::error::Error for CastError {}
 
-/// Casts one frame with the named caster on `threads` threads.
+/// Casts one frame with the named caster in `precision` on `threads`
+/// threads. Grid casters need `flat` (built as their [`CasterInfo::grid`]
+/// says, in the same precision); the oracle ignores it.
 pub fn cast(
     name: &str,
-    flat: &Flat,
+    scene: &Scene,
+    flat: Option<&Flat>,
+    precision: Precision,
     camera: &Camera,
     threads: usize,
 ) -> Result<HitBuffer, CastError> {
+    use counting::Mode;
     camera
         .validate()
         .map_err(|e| CastError::Camera(e.to_string()))?;
-    match name {
-        "cpu-nearest" => Ok(match flat {
-            Flat::F32(f) => nearest::cast(f, camera, threads),
-            Flat::F64(f) => nearest::cast(f, camera, threads),
-        }),
-        _ => Err(CastError::UnknownCaster(name.to_string())),
+    let info = find(name).ok_or_else(|| CastError::UnknownCaster(name.to_string()))?;
+    if info.grid == GridNeed::None {
+        return Ok(match precision {
+            Precision::F32 => oracle::cast::<f32>(scene, camera, threads),
+            Precision::F64 => oracle::cast::<f64>(scene, camera, threads),
+        });
     }
+    let flat = flat.ok_or_else(|| CastError::Grid(format!("{name} needs a flattened grid")))?;
+    if flat.precision() != precision {
+        return Err(CastError::Grid(format!(
+            "grid flattened in {} but {precision} asked for",
+            flat.precision()
+        )));
+    }
+    let mode = match name {
+        "cpu-single" => Some(Mode::CellPrimary),
+        "cpu-cell" => Some(Mode::CellSecondary),
+        "cpu-boolean" => Some(Mode::Global),
+        _ => None,
+    };
+    Ok(match (flat, mode) {
+        (Flat::F32(f), Some(m)) => counting::cast(scene, f, camera, threads, m),
+        (Flat::F64(f), Some(m)) => counting::cast(scene, f, camera, threads, m),
+        (Flat::F32(f), None) => nearest::cast(f, camera, threads),
+        (Flat::F64(f), None) => nearest::cast(f, camera, threads),
+    })
 }

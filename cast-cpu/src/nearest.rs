@@ -171,12 +171,17 @@ where
     FlatGrid<S>: Sync,
 {
     let frame = camera.frame();
-    par::frame(camera, threads, |i, j| {
-        let d = frame.ray_dir(camera.width, camera.height, i, j);
-        let (t0, t1) = clip_interval(camera, d.dot(frame.f));
-        let ray = Ray::<S>::new(camera.eye, d);
-        trace(flat, &ray, S::from_f64(t0), S::from_f64(t1))
-    })
+    par::frame(
+        camera,
+        threads,
+        || (),
+        |_, i, j| {
+            let d = frame.ray_dir(camera.width, camera.height, i, j);
+            let (t0, t1) = clip_interval(camera, d.dot(frame.f));
+            let ray = Ray::<S>::new(camera.eye, d);
+            trace(flat, &ray, S::from_f64(t0), S::from_f64(t1))
+        },
+    )
 }
 
 /// Every triangle of the scene against every ray, in f64: the nearest hit
@@ -205,25 +210,30 @@ pub fn brute_force_nearest(
             _pad: 0,
         })
         .collect();
-    par::frame(camera, threads, |i, j| {
-        let d = frame.ray_dir(camera.width, camera.height, i, j);
-        let (t0, t1) = clip_interval(camera, d.dot(frame.f));
-        let ray = Ray::<f64>::new(camera.eye, d);
-        let mut best: Option<Hit> = None;
-        for tri in &tris {
-            if let Some(h) = moller_trumbore(&ray, tri) {
-                let inside = region.contains(camera.eye + d * h.t);
-                if inside && h.t >= t0 && h.t <= t1 && best.is_none_or(|b| h.t < b.t) {
-                    best = Some(Hit {
-                        t: h.t,
-                        triangle: tri.id,
-                        structure: tri.structure,
-                        u: h.u,
-                        v: h.v,
-                    });
+    par::frame(
+        camera,
+        threads,
+        || (),
+        |_, i, j| {
+            let d = frame.ray_dir(camera.width, camera.height, i, j);
+            let (t0, t1) = clip_interval(camera, d.dot(frame.f));
+            let ray = Ray::<f64>::new(camera.eye, d);
+            let mut best: Option<Hit> = None;
+            for tri in &tris {
+                if let Some(h) = moller_trumbore(&ray, tri) {
+                    let inside = region.contains(camera.eye + d * h.t);
+                    if inside && h.t >= t0 && h.t <= t1 && best.is_none_or(|b| h.t < b.t) {
+                        best = Some(Hit {
+                            t: h.t,
+                            triangle: tri.id,
+                            structure: tri.structure,
+                            u: h.u,
+                            v: h.v,
+                        });
+                    }
                 }
             }
-        }
-        best
-    })
+            best
+        },
+    )
 }

@@ -7,25 +7,29 @@ use std::sync::Mutex;
 /// that taking the lock is rare).
 const ROWS_PER_TASK: usize = 4;
 
-/// Runs `pixel(i, j)` for every pixel on `threads` threads and assembles the
-/// hit buffer.
-pub fn frame(
+/// Runs `pixel(scratch, i, j)` for every pixel on `threads` threads, each
+/// worker with its own `scratch` from `init`, and assembles the hit buffer.
+pub fn frame<T>(
     camera: &Camera,
     threads: usize,
-    pixel: impl Fn(u32, u32) -> Option<Hit> + Sync,
+    init: impl Fn() -> T + Sync,
+    pixel: impl Fn(&mut T, u32, u32) -> Option<Hit> + Sync,
 ) -> HitBuffer {
     let (w, h) = (camera.width as usize, camera.height as usize);
     let mut hits: Vec<Option<Hit>> = vec![None; w * h];
     {
         let tasks = Mutex::new(hits.chunks_mut(w * ROWS_PER_TASK).enumerate());
-        let work = || loop {
-            let Some((k, rows)) = tasks.lock().unwrap_or_else(|e| e.into_inner()).next() else {
-                return;
-            };
-            for (r, row) in rows.chunks_mut(w).enumerate() {
-                let j = (k * ROWS_PER_TASK + r) as u32;
-                for (i, px) in row.iter_mut().enumerate() {
-                    *px = pixel(i as u32, j);
+        let work = || {
+            let mut scratch = init();
+            loop {
+                let Some((k, rows)) = tasks.lock().unwrap_or_else(|e| e.into_inner()).next() else {
+                    return;
+                };
+                for (r, row) in rows.chunks_mut(w).enumerate() {
+                    let j = (k * ROWS_PER_TASK + r) as u32;
+                    for (i, px) in row.iter_mut().enumerate() {
+                        *px = pixel(&mut scratch, i as u32, j);
+                    }
                 }
             }
         };

@@ -66,3 +66,224 @@ pub fn moller_trumbore<S: Real>(ray: &Ray<S>, tri: &TriRecord<S>) -> Option<TriH
         v,
     })
 }
+
+/// A ray prepared for the watertight test (Woop, Benthin, Wald 2013): the
+/// axis permutation and shear that map the direction onto +z.
+#[derive(Clone, Copy, Debug)]
+pub struct WatertightRay<S: Real> {
+    /// Origin.
+    pub o: V3<S>,
+    kx: usize,
+    ky: usize,
+    kz: usize,
+    sx: S,
+    sy: S,
+    sz: S,
+}
+
+impl<S: Real> WatertightRay<S> {
+    /// Prepares origin `o` and direction `d` (any length, not zero).
+    pub fn new(o: V3<S>, d: V3<S>) -> Self {
+        let a = d.abs();
+        let kz = if a.x >= a.y && a.x >= a.z {
+            0
+        } else if a.y >= a.z {
+            1
+        } else {
+            2
+        };
+        let mut kx = (kz + 1) % 3;
+        let mut ky = (kx + 1) % 3;
+        // Keep the winding: a negative main component mirrors the frame.
+        if d.get(kz) < S::ZERO {
+            std::mem::swap(&mut kx, &mut ky);
+        }
+        let dz = d.get(kz);
+        Self {
+            o,
+            kx,
+            ky,
+            kz,
+            sx: d.get(kx) / dz,
+            sy: d.get(ky) / dz,
+            sz: S::ONE / dz,
+        }
+    }
+}
+
+/// A watertight hit: ray parameter, barycentrics and facing.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FacingHit<S> {
+    /// Ray parameter (in units of the direction the ray was built with).
+    pub t: S,
+    /// Barycentric weight of `v1`.
+    pub u: S,
+    /// Barycentric weight of `v2`.
+    pub v: S,
+    /// Whether the ray meets the triangle's front (its geometric normal
+    /// `(v1−v0)×(v2−v0)` points against the ray).
+    pub front: bool,
+}
+
+/// Of an edge and its reverse, exactly one owns the points on it (the
+/// rasteriser's top-left rule in the sheared plane).
+#[inline(always)]
+fn owns<S: Real>(ax: S, ay: S, bx: S, by: S) -> bool {
+    let (dx, dy) = (bx - ax, by - ay);
+    dy < S::ZERO || (dy == S::ZERO && dx > S::ZERO)
+}
+
+/// The watertight ray–triangle test (Woop, Benthin, Wald 2013, JCGT 2(1)),
+/// with a tie rule: a ray through an edge or vertex shared by triangles that
+/// face the same way hits exactly one of them. The two triangles of a shared
+/// edge compute its edge function from the same sheared vertex coordinates,
+/// so their values are exact negations; a zero value is owned by one edge
+/// direction only. `t` may be negative.
+#[inline(always)]
+pub fn watertight<S: Real>(ray: &WatertightRay<S>, tri: &TriRecord<S>) -> Option<FacingHit<S>> {
+    let (kx, ky, kz) = (ray.kx, ray.ky, ray.kz);
+    let a = V3::from_array(tri.v0) - ray.o;
+    let b = V3::from_array(tri.v1) - ray.o;
+    let c = V3::from_array(tri.v2) - ray.o;
+    let ax = a.get(kx) - ray.sx * a.get(kz);
+    let ay = a.get(ky) - ray.sy * a.get(kz);
+    let bx = b.get(kx) - ray.sx * b.get(kz);
+    let by = b.get(ky) - ray.sy * b.get(kz);
+    let cx = c.get(kx) - ray.sx * c.get(kz);
+    let cy = c.get(ky) - ray.sy * c.get(kz);
+    let u = cx * by - cy * bx;
+    let v = ax * cy - ay * cx;
+    let w = bx * ay - by * ax;
+    if (u < S::ZERO || v < S::ZERO || w < S::ZERO) && (u > S::ZERO || v > S::ZERO || w > S::ZERO) {
+        return None;
+    }
+    let det = u + v + w;
+    if det == S::ZERO {
+        return None;
+    }
+    let front = det > S::ZERO;
+    // Zero edge functions: the point is on an edge; keep it only where the
+    // edge, taken in the counter-clockwise order of the visible side, owns
+    // it.
+    let on_edge = |e: S, px: S, py: S, qx: S, qy: S| {
+        e == S::ZERO
+            && !(if front {
+                owns(px, py, qx, qy)
+            } else {
+                owns(qx, qy, px, py)
+            })
+    };
+    if on_edge(u, bx, by, cx, cy) || on_edge(v, cx, cy, ax, ay) || on_edge(w, ax, ay, bx, by) {
+        return None;
+    }
+    let az = ray.sz * a.get(kz);
+    let bz = ray.sz * b.get(kz);
+    let cz = ray.sz * c.get(kz);
+    let t = u * az + v * bz + w * cz;
+    let inv = S::ONE / det;
+    Some(FacingHit {
+        t: t * inv,
+        u: v * inv,
+        v: w * inv,
+        front,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use grid::rng::SplitMix64;
+
+    fn rec(v: [[f64; 3]; 3]) -> TriRecord<f64> {
+        TriRecord {
+            v0: v[0],
+            v1: v[1],
+            v2: v[2],
+            normal: [0.0; 3],
+            structure: 0,
+            id: 0,
+            flags: 0,
+            _pad: 0,
+        }
+    }
+
+    #[test]
+    fn watertight_agrees_with_moller_trumbore_and_facing_is_geometric() {
+        let mut r = SplitMix64::new(3);
+        let mut hits = 0;
+        for _ in 0..20_000 {
+            let mut p = || [r.range(-1.0, 1.0), r.range(-1.0, 1.0), r.range(-1.0, 1.0)];
+            let t = rec([p(), p(), p()]);
+            let o =
+                grid::glam::DVec3::new(r.range(-3.0, 3.0), r.range(-3.0, 3.0), r.range(-3.0, 3.0));
+            // Aim near a random point of the triangle's plane region.
+            let (bu, bv) = (r.range(-0.2, 1.0), r.range(-0.2, 1.0));
+            let at = grid::glam::DVec3::from(t.v0)
+                + (grid::glam::DVec3::from(t.v1) - grid::glam::DVec3::from(t.v0)) * bu
+                + (grid::glam::DVec3::from(t.v2) - grid::glam::DVec3::from(t.v0)) * bv;
+            let d = (at - o).normalize();
+            let mt = moller_trumbore(&Ray::<f64>::new(o, d), &t);
+            let wt = watertight(
+                &WatertightRay::new(V3::from_dvec3(o), V3::from_dvec3(d)),
+                &t,
+            );
+            assert_eq!(mt.is_some(), wt.is_some());
+            if let (Some(m), Some(w)) = (mt, wt) {
+                hits += 1;
+                assert!((m.t - w.t).abs() < 1e-9 * (1.0 + m.t.abs()));
+                assert!((m.u - w.u).abs() < 1e-9 && (m.v - w.v).abs() < 1e-9);
+                let n = (grid::glam::DVec3::from(t.v1) - grid::glam::DVec3::from(t.v0))
+                    .cross(grid::glam::DVec3::from(t.v2) - grid::glam::DVec3::from(t.v0));
+                assert_eq!(w.front, n.dot(d) < 0.0);
+            }
+        }
+        assert!(hits > 5000, "{hits}");
+    }
+
+    #[test]
+    fn ray_through_a_shared_edge_or_vertex_hits_exactly_one_triangle() {
+        // A fan of 6 triangles around the origin in the z = 0 plane, the
+        // quad split along its diagonal, seen along ±z and along tilted
+        // directions through the shared vertex and edges.
+        let ring: Vec<[f64; 3]> = (0..6)
+            .map(|k| {
+                let a = std::f64::consts::TAU * k as f64 / 6.0;
+                [a.cos(), a.sin(), 0.0]
+            })
+            .collect();
+        let fan: Vec<_> = (0..6)
+            .map(|k| rec([[0.0; 3], ring[k], ring[(k + 1) % 6]]))
+            .collect();
+        let quad = [
+            rec([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 1.0, 0.0]]),
+            rec([[0.0, 0.0, 0.0], [1.0, 1.0, 0.0], [0.0, 1.0, 0.0]]),
+        ];
+        for dz in [-1.0, 1.0] {
+            for (tris, targets) in [
+                (
+                    &fan[..],
+                    vec![[0.0, 0.0], [ring[1][0] * 0.5, ring[1][1] * 0.5]],
+                ),
+                (&quad[..], vec![[0.5, 0.5], [0.25, 0.25], [0.0, 0.0]]),
+            ] {
+                for target in targets {
+                    for tilt in [[0.0, 0.0], [0.3, -0.2], [-0.4, 0.1]] {
+                        let d = V3::new(tilt[0], tilt[1], dz);
+                        let o = V3::new(target[0], target[1], 0.0) - d * 2.0;
+                        let ray = WatertightRay::new(o, d);
+                        let n = tris
+                            .iter()
+                            .filter(|t| watertight(&ray, t).is_some())
+                            .count();
+                        let inside_hull = target != [0.0, 0.0] || tris.len() == 6;
+                        assert_eq!(
+                            n,
+                            usize::from(inside_hull),
+                            "target {target:?} tilt {tilt:?} dz {dz}"
+                        );
+                    }
+                }
+            }
+        }
+    }
+}

@@ -57,9 +57,22 @@ pub struct Grid {
     refs: Vec<u32>,
 }
 
+/// Which box the grid covers.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Cover {
+    /// The stock's box (padded): all a classified grid needs, since the
+    /// visible surface lies in the stock.
+    #[default]
+    Stock,
+    /// The box of every structure (padded): the complete geometry, for
+    /// casters that count crossings along the whole ray.
+    All,
+}
+
 /// Builds a [`Grid`] for a scene.
 pub struct GridBuilder<'a> {
     scene: &'a Scene,
+    cover: Cover,
     resolution: Resolution,
     threads: usize,
     progress: Option<&'a (dyn Fn(f64) + Sync)>,
@@ -70,10 +83,17 @@ impl<'a> GridBuilder<'a> {
     pub fn new(scene: &'a Scene) -> Self {
         Self {
             scene,
+            cover: Cover::Stock,
             resolution: scene.resolution.map_or(Resolution::Auto, Resolution::Fixed),
             threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
             progress: None,
         }
+    }
+
+    /// Sets the box the grid covers.
+    pub fn cover(mut self, c: Cover) -> Self {
+        self.cover = c;
+        self
     }
 
     /// Sets the resolution.
@@ -97,11 +117,18 @@ impl<'a> GridBuilder<'a> {
     /// The grid's geometry (padded stock box and resolution) without
     /// assigning any triangle; what the classified grid starts from.
     pub fn shape(&self) -> Result<GridShape, GridError> {
-        let stock = self.scene.stock_bounds();
-        if stock.is_empty() || !stock.min.is_finite() || !stock.max.is_finite() {
+        let covered = match self.cover {
+            Cover::Stock => self.scene.stock_bounds(),
+            Cover::All => self
+                .scene
+                .structures()
+                .iter()
+                .fold(Aabb::EMPTY, |b, s| b.union(s.bounds)),
+        };
+        if covered.is_empty() || !covered.min.is_finite() || !covered.max.is_finite() {
             return Err(GridError::BadBounds);
         }
-        let bounds = padded_bounds(&stock);
+        let bounds = padded_bounds(&covered);
         let dims = match self.resolution {
             Resolution::Auto => auto_resolution(&bounds, self.scene.triangle_count()),
             Resolution::Fixed(d) => d,

@@ -5,7 +5,7 @@ use crate::progress::Progress;
 use anyhow::{bail, Context, Result};
 use classify::ClassifiedGrid;
 use grid::glam::DVec3;
-use grid::{generate, io, Camera, GridBuilder, Precision, Resolution, Scene};
+use grid::{generate, io, Camera, Cover, GridBuilder, Precision, Resolution, Scene};
 use std::path::Path;
 use std::time::Instant;
 
@@ -181,7 +181,7 @@ pub fn run(argv: &[String]) -> Result<()> {
         }
         return Ok(());
     }
-    let caster = a.get("caster").unwrap_or("cpu-nearest");
+    let caster = a.get("caster").unwrap_or(cast_cpu::DEFAULT_CASTER);
     if cast_cpu::find(caster).is_none() {
         bail!("{}", cast_cpu::CastError::UnknownCaster(caster.into()));
     }
@@ -207,12 +207,22 @@ pub fn run(argv: &[String]) -> Result<()> {
 
     let info = cast_cpu::find(caster).expect("checked above");
     let classified = info.grid == cast_cpu::GridNeed::Classified && !a.has("no-classify");
-    let builder = GridBuilder::new(&scene).resolution(res).threads(threads);
+    let cover = if info.grid == cast_cpu::GridNeed::Complete {
+        Cover::All
+    } else {
+        Cover::Stock
+    };
+    let builder = GridBuilder::new(&scene)
+        .resolution(res)
+        .threads(threads)
+        .cover(cover);
     let shape = builder.shape()?;
     let (mut grid_ms, mut classify_ms) = (0.0, None);
     let mut stats = None;
     let t = Instant::now();
-    let (flat, cell_refs, grid_bytes, flatten_ms) = if classified {
+    let (flat, cell_refs, grid_bytes, flatten_ms) = if info.grid == cast_cpu::GridNeed::None {
+        (None, 0, 0, 0.0)
+    } else if classified {
         let p = Progress::new("classifying volumes");
         let update = |f: f64| p.update(f);
         let mut cg = ClassifiedGrid::new(&scene, shape);
@@ -223,7 +233,7 @@ pub fn run(argv: &[String]) -> Result<()> {
         stats = Some(s);
         let t = Instant::now();
         let flat = cast_cpu::Flat::new(&scene, &cg, precision);
-        (flat, s.cell_refs, s.bytes, ms(t))
+        (Some(flat), s.cell_refs, s.bytes, ms(t))
     } else {
         let p = Progress::new("building grid");
         let update = |f: f64| p.update(f);
@@ -232,14 +242,14 @@ pub fn run(argv: &[String]) -> Result<()> {
         grid_ms = ms(t);
         let t = Instant::now();
         let flat = cast_cpu::Flat::new(&scene, &grid, precision);
-        (flat, grid.ref_count(), grid.heap_bytes(), ms(t))
+        (Some(flat), grid.ref_count(), grid.heap_bytes(), ms(t))
     };
 
     let mut times = Vec::with_capacity(frames);
     let mut hits = None;
     for _ in 0..frames {
         let t = Instant::now();
-        let h = cast_cpu::cast(caster, &flat, &camera, threads)?;
+        let h = cast_cpu::cast(caster, &scene, flat.as_ref(), precision, &camera, threads)?;
         times.push(ms(t));
         hits = Some(h);
     }
@@ -282,7 +292,7 @@ pub fn run(argv: &[String]) -> Result<()> {
         "grid_ms": grid_ms,
         "flatten_ms": flatten_ms,
         "grid_bytes": grid_bytes,
-        "flat_bytes": flat.bytes(),
+        "flat_bytes": flat.as_ref().map_or(0, |f| f.bytes()),
         "hit_pixels": hits.hit_count(),
         "threads": threads,
         "peak_rss_bytes": peak_rss_bytes(),

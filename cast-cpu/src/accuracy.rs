@@ -1,0 +1,170 @@
+//! The accuracy measure: wrong pixels of a hit buffer against a reference,
+//! with grazing pixels found and reported separately.
+//!
+//! # Tolerance (derived)
+//! A caster in precision `S` computes `t` from coordinates of magnitude at
+//! most `M = |eye|∞ + t + E` (`E`: the scene's extent): the ray direction
+//! (normalisation, ~6 roundings), the offset to the vertices (1), the shear
+//! (2), the edge functions (3), the scaled distance (3) and the division
+//! (1) — 16 roundings, each of relative size `ε/2`. We allow twice that,
+//! `|Δt| ≤ γ_S(32)·M`, with `S` the coarser precision of the two buffers.
+//! Grazing rays (near-parallel to a face) amplify the error by `1/cos`;
+//! those are the grazing pixels, excluded below.
+//!
+//! # Grazing pixels
+//! A pixel is grazing when the reference answer changes for a ray nudged by
+//! [`NUDGE`] radians in any of four directions: hit becomes miss or back, or
+//! `t` jumps by more than `64·NUDGE·t` (a nudge moves the hit on a plane
+//! met at angle θ by about `t·NUDGE·tan θ`, so a larger change is another
+//! surface, or a face met within 0.9° of parallel). Such a ray passes within
+//! a hair of an edge or along a face, where any finite precision may
+//! legitimately differ.
+
+use crate::nearest::clip_interval;
+use crate::par;
+use crate::reference::Reference;
+use grid::{Camera, HitBuffer, Precision};
+use std::sync::Mutex;
+
+/// The nudge angle of the grazing test: 10⁻⁵ rad, about 100 times the
+/// angular error of an f32 unit direction and 1 % of a pixel at
+/// 1024×768 and 45°.
+pub const NUDGE: f64 = 1e-5;
+
+/// The depth tolerance.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Tolerance {
+    /// Relative factor `γ_S(32)`.
+    pub rel: f64,
+    /// `|eye|∞ + E`.
+    pub base: f64,
+}
+
+impl Tolerance {
+    /// The tolerance for comparing buffers cast in `precision` (the coarser
+    /// of the two) with `camera` on a scene of extent `extent`.
+    pub fn new(precision: Precision, camera: &Camera, extent: f64) -> Self {
+        let rel = match precision {
+            Precision::F32 => <f32 as grid::Real>::gamma_bound(32) as f64,
+            Precision::F64 => <f64 as grid::Real>::gamma_bound(32),
+        };
+        Self {
+            rel,
+            base: camera.eye.abs().max_element() + extent,
+        }
+    }
+
+    /// Whether two distances agree.
+    pub fn same(&self, a: f64, b: f64) -> bool {
+        (a - b).abs() <= self.rel * (self.base + a.abs().max(b.abs()))
+    }
+}
+
+/// Disagreements of a buffer with a reference.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Accuracy {
+    /// Pixels compared.
+    pub pixels: usize,
+    /// Hit in one, miss in the other.
+    pub hit_miss: usize,
+    /// Both hit, `t` beyond the tolerance.
+    pub depth: usize,
+    /// Grazing pixels (0 when no grazing mask was given).
+    pub grazing: usize,
+    /// Wrong pixels (hit/miss or depth) that are not grazing.
+    pub wrong: usize,
+    /// Wrong pixels that are grazing.
+    pub wrong_grazing: usize,
+}
+
+impl Accuracy {
+    /// Wrong pixels outside the grazing set, as a percentage.
+    pub fn wrong_percent(&self) -> f64 {
+        100.0 * self.wrong as f64 / self.pixels.max(1) as f64
+    }
+}
+
+/// Compares `test` with `reference` pixel by pixel.
+pub fn compare(
+    test: &HitBuffer,
+    reference: &HitBuffer,
+    tol: &Tolerance,
+    grazing: Option<&[bool]>,
+) -> Accuracy {
+    assert_eq!(
+        (test.width, test.height),
+        (reference.width, reference.height),
+        "image sizes differ"
+    );
+    let mut a = Accuracy {
+        pixels: test.len(),
+        ..Accuracy::default()
+    };
+    for i in 0..test.len() {
+        let g = grazing.is_some_and(|m| m[i]);
+        a.grazing += usize::from(g);
+        let (ht, hr) = (
+            test.triangle[i] != u32::MAX,
+            reference.triangle[i] != u32::MAX,
+        );
+        let wrong = if ht != hr {
+            a.hit_miss += 1;
+            true
+        } else if ht && !tol.same(test.t[i] as f64, reference.t[i] as f64) {
+            a.depth += 1;
+            true
+        } else {
+            false
+        };
+        if wrong {
+            if g {
+                a.wrong_grazing += 1;
+            } else {
+                a.wrong += 1;
+            }
+        }
+    }
+    a
+}
+
+/// The grazing mask of a frame: pixels whose reference answer changes under
+/// a nudge of [`NUDGE`] radians along ±right and ±up.
+pub fn grazing_mask(
+    reference: &Reference,
+    camera: &Camera,
+    tol: &Tolerance,
+    threads: usize,
+) -> Vec<bool> {
+    let f = camera.frame();
+    let mask = Mutex::new(vec![false; camera.width as usize * camera.height as usize]);
+    let hits = par::frame(
+        camera,
+        threads,
+        || (),
+        |_, i, j| {
+            let d = f.ray_dir(camera.width, camera.height, i, j);
+            let (t0, t1) = clip_interval(camera, d.dot(f.f));
+            let centre = reference.trace(camera.eye, d, t0, t1);
+            for off in [f.r, -f.r, f.v, -f.v] {
+                let dn = (d + off * NUDGE).normalize();
+                let (n0, n1) = clip_interval(camera, dn.dot(f.f));
+                let nudged = reference.trace(camera.eye, dn, n0, n1);
+                let differs = match (centre, nudged) {
+                    (None, None) => false,
+                    (Some(a), Some(b)) => {
+                        !tol.same(a.t, b.t) && (a.t - b.t).abs() > 64.0 * NUDGE * a.t
+                    }
+                    _ => true,
+                };
+                if differs {
+                    mask.lock().unwrap_or_else(|e| e.into_inner())
+                        [(j * camera.width + i) as usize] = true;
+                    break;
+                }
+            }
+            centre
+        },
+    );
+    drop(hits);
+    mask.into_inner().unwrap_or_else(|e| e.into_inner())
+}

@@ -1,0 +1,332 @@
+//! The counting casters (thesis §2.3, §3.4, §4.6–4.10): rays count volume
+//! entries (−1) and exits (+1); the stock is an inverted volume, so a ray
+//! outside it starts at −1 and the visible surface is the first exit that
+//! brings the counter back to 0. Ties: entries before exits.
+//!
+//! - [`Mode::Global`] — `cpu-boolean`: one counter along the whole ray,
+//!   started from the eye's exact containment, over the complete grid.
+//! - [`Mode::CellSecondary`] — `cpu-cell`: the counter is rebuilt at every
+//!   surface cell from secondary rays, one per structure present.
+//! - [`Mode::CellPrimary`] — `cpu-single`: the primary ray's first hit of a
+//!   structure in the cell answers for it; secondary rays only for the
+//!   structures the primary ray does not hit there.
+
+use crate::nearest::{clip_interval, Dda};
+use crate::par;
+use crate::tri::{watertight, FacingHit, Ray, WatertightRay};
+use grid::flat::{FlatGrid, RefRecord, TriRecord, TRI_FLAG_STOCK};
+use grid::glam::DVec3;
+use grid::{Camera, Hit, HitBuffer, Real, Scene, V3};
+
+/// How the counter is found.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Mode {
+    /// Carried along the whole ray from the eye (`cpu-boolean`).
+    Global,
+    /// Rebuilt per cell with secondary rays only (`cpu-cell`).
+    CellSecondary,
+    /// Rebuilt per cell, primary hits first (`cpu-single`).
+    CellPrimary,
+}
+
+/// One crossing of the ray with a triangle.
+#[derive(Clone, Copy, Debug)]
+struct Event<S> {
+    t: S,
+    exit: bool,
+    tri: u32,
+    u: S,
+    v: S,
+}
+
+/// Whether a hit leaves the subtraction volume the triangle bounds. Meshes
+/// face outward, so meeting a triangle's front enters its mesh; the stock is
+/// inverted, so entering the stock exits its (inverted) volume.
+#[inline(always)]
+fn is_exit<S: Real>(h: &FacingHit<S>, tri: &TriRecord<S>) -> bool {
+    (tri.flags & TRI_FLAG_STOCK != 0) == h.front
+}
+
+/// Depth order with the tie rule: entries before exits.
+fn sort_events<S: Real>(ev: &mut [Event<S>]) {
+    ev.sort_unstable_by(|a, b| {
+        a.t.partial_cmp(&b.t)
+            .unwrap_or(std::cmp::Ordering::Equal)
+            .then(a.exit.cmp(&b.exit))
+    });
+}
+
+/// Applies depth-sorted crossings `(t, exit)` to `counter` and returns the
+/// index of the exit that brings it to 0 (the visible surface), if any.
+///
+/// Ties and near-ties: crossings closer than the rounding bound
+/// [`slack`]`(omag, t)` of the first of them form one group, and within a
+/// group every entry is applied before any exit (CONVENTIONS.md). Two
+/// coplanar faces — a flush tunnel end and the stock face — compute their
+/// distances with different roundings; without the grouping the order of
+/// their crossings would be a coin toss and a skin could appear.
+pub fn resolve<S: Real>(
+    ev: &[(S, bool)],
+    counter: &mut i32,
+    omag: S,
+    accept: impl Fn(S) -> bool,
+) -> Option<usize> {
+    let mut i = 0;
+    while i < ev.len() {
+        let end_t = ev[i].0 + slack(omag, ev[i].0);
+        let mut j = i;
+        while j < ev.len() && ev[j].0 <= end_t {
+            j += 1;
+        }
+        *counter -= ev[i..j].iter().filter(|e| !e.1).count() as i32;
+        for k in i..j {
+            if ev[k].1 {
+                *counter += 1;
+                if *counter == 0 && accept(ev[k].0) {
+                    return Some(k);
+                }
+            }
+        }
+        i = j;
+    }
+    None
+}
+
+/// Per-worker buffers.
+#[derive(Default)]
+pub struct Scratch<S> {
+    events: Vec<Event<S>>,
+    keys: Vec<(S, bool)>,
+    carry: Vec<u32>,
+}
+
+/// The slack on a ray parameter `t` for a ray from an origin of magnitude
+/// `omag`: the rounding the hit and cell-boundary computations can make
+/// (about 16 roundings of coordinates of magnitude `omag + t`).
+#[inline(always)]
+pub fn slack<S: Real>(omag: S, t: S) -> S {
+    S::gamma_bound(16) * (omag + t.abs())
+}
+
+/// Whether point `p` (in the cell) is inside the structure whose references
+/// in the cell are `group`: a secondary ray from `p` to a reference point of
+/// the structure, answered by the facing of the structure's nearest hit
+/// along it. Every triangle the segment can meet lies in the cell (the cell
+/// is convex), so the group is complete for it.
+fn inside_by_secondary<S: Real>(flat: &FlatGrid<S>, p: V3<S>, group: &[RefRecord<S>]) -> bool {
+    for target in group {
+        let d = V3::from_array(target.ref_point) - p;
+        if d.x == S::ZERO && d.y == S::ZERO && d.z == S::ZERO {
+            continue;
+        }
+        let ray = WatertightRay::new(p, d);
+        let mut best: Option<(S, bool)> = None;
+        for r in group {
+            let tri = &flat.triangles[r.triangle as usize];
+            if let Some(h) = watertight(&ray, tri) {
+                if h.t > S::ZERO && h.t <= S::ONE + S::gamma_bound(16) {
+                    let key = (h.t, is_exit(&h, tri));
+                    // Nearest; at equal distance the entry (tie rule).
+                    if best.is_none_or(|b| key.0 < b.0 || (key.0 == b.0 && !key.1 && b.1)) {
+                        best = Some(key);
+                    }
+                }
+            }
+        }
+        if let Some((_, exit)) = best {
+            return exit;
+        }
+    }
+    // No target gave a hit (a degenerate cell): the thesis's test, the side
+    // of the first triangle's plane.
+    let r = &group[0];
+    let tri = &flat.triangles[r.triangle as usize];
+    V3::from_array(tri.normal).dot(V3::from_array(r.ref_point) - p) > S::ZERO
+}
+
+/// Events of the cell's references in `[lo, hi]`, and (cell modes) the
+/// counter at the cell entry `p`.
+fn gather<S: Real>(
+    flat: &FlatGrid<S>,
+    wray: &WatertightRay<S>,
+    refs: &[RefRecord<S>],
+    lo: S,
+    hi: S,
+    p: V3<S>,
+    mode: Mode,
+    events: &mut Vec<Event<S>>,
+) -> i32 {
+    events.clear();
+    let mut counter = 0i32;
+    let mut i = 0;
+    while i < refs.len() {
+        let s = flat.triangles[refs[i].triangle as usize].structure;
+        let mut j = i + 1;
+        while j < refs.len() && flat.triangles[refs[j].triangle as usize].structure == s {
+            j += 1;
+        }
+        let mut first: Option<(S, bool)> = None;
+        for r in &refs[i..j] {
+            let tri = &flat.triangles[r.triangle as usize];
+            if let Some(h) = watertight(wray, tri) {
+                if h.t >= lo && h.t <= hi {
+                    let exit = is_exit(&h, tri);
+                    events.push(Event {
+                        t: h.t,
+                        exit,
+                        tri: r.triangle,
+                        u: h.u,
+                        v: h.v,
+                    });
+                    if first.is_none_or(|f| h.t < f.0 || (h.t == f.0 && !exit && f.1)) {
+                        first = Some((h.t, exit));
+                    }
+                }
+            }
+        }
+        let inside = match (mode, first) {
+            (Mode::Global, _) => false,
+            (Mode::CellPrimary, Some((_, exit))) => exit,
+            _ => inside_by_secondary(flat, p, &refs[i..j]),
+        };
+        counter -= i32::from(inside);
+        i = j;
+    }
+    counter
+}
+
+fn to_hit<S: Real>(flat: &FlatGrid<S>, e: &Event<S>) -> Hit {
+    Hit {
+        t: e.t.to_f64(),
+        triangle: e.tri,
+        structure: flat.triangles[e.tri as usize].structure,
+        u: e.u.to_f64(),
+        v: e.v.to_f64(),
+    }
+}
+
+/// The visible hit of one ray. `t_near`/`t_far` clip the answer;
+/// `eye_counter` is the counter at the eye (used by [`Mode::Global`] only).
+pub fn trace<S: Real>(
+    flat: &FlatGrid<S>,
+    ray: &Ray<S>,
+    t_near: S,
+    t_far: S,
+    mode: Mode,
+    eye_counter: i32,
+    scratch: &mut Scratch<S>,
+) -> Option<Hit> {
+    let omag = ray.o.abs().max_element();
+    let wray = WatertightRay::new(ray.o, ray.d);
+    // The global counter starts at the eye, so its walk starts there too.
+    let t_start = if mode == Mode::Global {
+        S::ZERO
+    } else {
+        t_near
+    };
+    let walk = Dda::new(flat, ray, t_start, t_far)?;
+    let mut counter = eye_counter;
+    scratch.carry.clear();
+    for (c, t_in, t_out) in walk {
+        let cell = flat.cells[c];
+        if cell.count == 0 {
+            continue;
+        }
+        let refs = &flat.refs[cell.first as usize..(cell.first + cell.count) as usize];
+        let lo = t_in - slack(omag, t_in);
+        let hi = t_out + slack(omag, t_out);
+        let p = ray.o + ray.d * t_in;
+        let init = gather(flat, &wray, refs, lo, hi, p, mode, &mut scratch.events);
+        if mode == Mode::Global {
+            // Each crossing counts once: skip those already counted near the
+            // previous cell's exit.
+            let carry = std::mem::take(&mut scratch.carry);
+            scratch.events.retain(|e| !carry.contains(&e.tri));
+        } else {
+            counter = init;
+        }
+        sort_events(&mut scratch.events);
+        scratch.keys.clear();
+        scratch
+            .keys
+            .extend(scratch.events.iter().map(|e| (e.t, e.exit)));
+        let accept = |t: S| t >= t_near && t <= t_far;
+        if let Some(k) = resolve(&scratch.keys, &mut counter, omag, accept) {
+            return Some(to_hit(flat, &scratch.events[k]));
+        }
+        if mode == Mode::Global {
+            let near_exit = t_out - slack(omag, t_out);
+            scratch.carry = scratch
+                .events
+                .iter()
+                .filter(|e| e.t >= near_exit)
+                .map(|e| e.tri)
+                .collect();
+        }
+    }
+    None
+}
+
+/// The counter at point `p`: minus the number of subtraction volumes
+/// containing it, the inverted stock included (exact point-in-mesh by
+/// crossing parity, f64, every triangle: once per frame).
+pub fn counter_at(scene: &Scene, p: DVec3) -> i32 {
+    // An irrational direction: no alignment with generated geometry.
+    let d = DVec3::new(0.471_592_653_6, 0.272_843_189_7, 0.838_235_294_1).normalize();
+    let ray = WatertightRay::<f64>::new(V3::from_dvec3(p), V3::from_dvec3(d));
+    let mut counter = 0;
+    for (id, info) in scene.structures().iter().enumerate() {
+        let mut crossings = 0u32;
+        for t in info.first_triangle..info.first_triangle + info.triangle_count {
+            let v = scene.triangle(t);
+            let rec = TriRecord {
+                v0: v[0].to_array(),
+                v1: v[1].to_array(),
+                v2: v[2].to_array(),
+                normal: [0.0; 3],
+                structure: 0,
+                id: 0,
+                flags: 0,
+                _pad: 0,
+            };
+            if watertight(&ray, &rec).is_some_and(|h| h.t > 0.0) {
+                crossings += 1;
+            }
+        }
+        let inside_mesh = crossings % 2 == 1;
+        // The stock counts when p is outside it (inverted volume).
+        let inside_volume = if id == 0 { !inside_mesh } else { inside_mesh };
+        counter -= i32::from(inside_volume);
+    }
+    counter
+}
+
+/// A whole frame with a counting caster.
+pub fn cast<S: Real>(
+    scene: &Scene,
+    flat: &FlatGrid<S>,
+    camera: &Camera,
+    threads: usize,
+    mode: Mode,
+) -> HitBuffer {
+    let frame = camera.frame();
+    let eye_counter = if mode == Mode::Global {
+        counter_at(scene, camera.eye)
+    } else {
+        0
+    };
+    par::frame(camera, threads, Scratch::default, |scratch, i, j| {
+        let d = frame.ray_dir(camera.width, camera.height, i, j);
+        let (t0, t1) = clip_interval(camera, d.dot(frame.f));
+        let ray = Ray::<S>::new(camera.eye, d);
+        trace(
+            flat,
+            &ray,
+            S::from_f64(t0),
+            S::from_f64(t1),
+            mode,
+            eye_counter,
+            scratch,
+        )
+    })
+}

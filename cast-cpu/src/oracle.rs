@@ -1,0 +1,79 @@
+//! `cpu-oracle`: the exact reference for tests — no grid, every triangle of
+//! every structure against every ray, global counting over all hits from
+//! the eye's exact containment. `O(pixels × triangles)`: slow by design.
+
+use crate::counting::{counter_at, resolve};
+use crate::nearest::clip_interval;
+use crate::par;
+use crate::tri::{watertight, Ray, WatertightRay};
+use grid::flat::{TriRecord, TRI_FLAG_STOCK};
+use grid::{Camera, Hit, HitBuffer, Real, Scene, V3};
+
+/// All of `scene`'s triangles as records in precision `S`.
+pub fn triangle_records<S: Real>(scene: &Scene) -> Vec<TriRecord<S>> {
+    let arr = |v: grid::glam::DVec3| V3::<S>::from_dvec3(v).to_array();
+    scene
+        .triangles()
+        .iter()
+        .enumerate()
+        .map(|(id, t)| {
+            let structure = scene.structure_of(id as u32);
+            TriRecord {
+                v0: arr(t[0]),
+                v1: arr(t[1]),
+                v2: arr(t[2]),
+                normal: arr(scene.facing_normal(id as u32)),
+                structure,
+                id: id as u32,
+                flags: if structure == 0 { TRI_FLAG_STOCK } else { 0 },
+                _pad: 0,
+            }
+        })
+        .collect()
+}
+
+/// The oracle for a whole frame in precision `S` (the reference is `f64`).
+pub fn cast<S: Real>(scene: &Scene, camera: &Camera, threads: usize) -> HitBuffer {
+    let tris = triangle_records::<S>(scene);
+    let eye_counter = counter_at(scene, camera.eye);
+    let frame = camera.frame();
+    par::frame(
+        camera,
+        threads,
+        Vec::new,
+        |events: &mut Vec<(S, bool, u32, S, S)>, i, j| {
+            let d = frame.ray_dir(camera.width, camera.height, i, j);
+            let (t0, t1) = clip_interval(camera, d.dot(frame.f));
+            let ray = Ray::<S>::new(camera.eye, d);
+            let wray = WatertightRay::new(ray.o, ray.d);
+            events.clear();
+            for tri in &tris {
+                if let Some(h) = watertight(&wray, tri) {
+                    if h.t > S::ZERO {
+                        let exit = (tri.flags & TRI_FLAG_STOCK != 0) == h.front;
+                        events.push((h.t, exit, tri.id, h.u, h.v));
+                    }
+                }
+            }
+            events.sort_unstable_by(|a, b| {
+                a.0.partial_cmp(&b.0)
+                    .unwrap_or(std::cmp::Ordering::Equal)
+                    .then(a.1.cmp(&b.1))
+            });
+            let keys: Vec<(S, bool)> = events.iter().map(|e| (e.0, e.1)).collect();
+            let mut counter = eye_counter;
+            let (t0, t1) = (S::from_f64(t0), S::from_f64(t1));
+            let k = resolve(&keys, &mut counter, ray.o.abs().max_element(), |t| {
+                t >= t0 && t <= t1
+            })?;
+            let (t, _, id, u, v) = events[k];
+            Some(Hit {
+                t: t.to_f64(),
+                triangle: id,
+                structure: tris[id as usize].structure,
+                u: u.to_f64(),
+                v: v.to_f64(),
+            })
+        },
+    )
+}

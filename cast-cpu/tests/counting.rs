@@ -1,0 +1,237 @@
+//! The counting casters against the exact reference (analytic for Menger
+//! scenes, `cpu-oracle` otherwise), both precisions, on the scenes of the
+//! boolean-casters issue, unusual cameras and loaded files.
+
+use cast_cpu::tester::Tester;
+use cast_cpu::Flat;
+use classify::ClassifiedGrid;
+use grid::glam::DVec3;
+use grid::{generate::generate, Camera, Cover, GridBuilder, Mesh, Precision, Resolution, Scene};
+
+fn classified_flat(scene: &Scene, res: Resolution, p: Precision) -> Flat {
+    let shape = GridBuilder::new(scene).resolution(res).shape().unwrap();
+    let mut cg = ClassifiedGrid::new(scene, shape);
+    cg.add_volumes(scene, 1..scene.structure_count() as u32, 2);
+    Flat::new(scene, &cg, p)
+}
+
+fn complete_flat(scene: &Scene, res: Resolution, p: Precision) -> Flat {
+    let g = GridBuilder::new(scene)
+        .cover(Cover::All)
+        .resolution(res)
+        .build()
+        .unwrap();
+    Flat::new(scene, &g, p)
+}
+
+fn small(w: u32, h: u32) -> Camera {
+    Camera {
+        width: w,
+        height: h,
+        ..Camera::default()
+    }
+}
+
+/// Runs every counting caster in both precisions; f64 must have no wrong
+/// pixel outside the grazing set, f32 at most `f32_allowed` of them.
+fn check_all(name: &str, t: &Tester, res: Resolution, f32_allowed: usize) {
+    for p in [Precision::F64, Precision::F32] {
+        let cl = classified_flat(&t.scene, res, p);
+        let co = complete_flat(&t.scene, res, p);
+        for (caster, flat) in [
+            ("cpu-single", Some(&cl)),
+            ("cpu-cell", Some(&cl)),
+            ("cpu-boolean", Some(&co)),
+            ("cpu-oracle", None),
+        ] {
+            let (_, acc) = t.run(caster, flat, p);
+            let allowed = if p == Precision::F64 { 0 } else { f32_allowed };
+            assert!(
+                acc.wrong <= allowed,
+                "{name} {caster} {p}: {} wrong ({} hit/miss, {} depth) of {}, {} grazing",
+                acc.wrong,
+                acc.hit_miss,
+                acc.depth,
+                acc.pixels,
+                acc.grazing
+            );
+        }
+    }
+}
+
+#[test]
+fn menger_scenes_match_the_analytic_sponge() {
+    for spec in ["menger:1", "menger:2", "menger:3", "menger-flush:2"] {
+        let t = Tester::new(generate(spec).unwrap(), small(64, 48));
+        assert!(t.reference.hit_count() > 500, "{spec}");
+        check_all(spec, &t, Resolution::Auto, 2);
+        check_all(spec, &t, Resolution::Fixed([9, 7, 11]), 2);
+    }
+}
+
+#[test]
+fn analytic_sponge_agrees_with_the_oracle() {
+    // The analytic reference is itself checked against the triangle oracle.
+    for spec in ["menger:2", "menger-flush:2"] {
+        let scene = generate(spec).unwrap();
+        let cam = small(64, 48);
+        let t = Tester::new(scene, cam);
+        let (_, acc) = t.run("cpu-oracle", None, Precision::F64);
+        assert_eq!(acc.wrong, 0, "{spec}: {acc:?}");
+    }
+}
+
+#[test]
+fn drill_and_random_scenes() {
+    for spec in ["drill:30:2", "random:40:3", "random:25:9"] {
+        let t = Tester::new(generate(spec).unwrap(), small(56, 42));
+        check_all(spec, &t, Resolution::Auto, 2);
+    }
+}
+
+#[test]
+fn flush_tunnels_leave_open_holes() {
+    // menger-flush:1 seen head-on through the x-tunnel: the tie rule makes
+    // the coplanar tunnel end and stock face cancel (no skin).
+    let cam = Camera {
+        eye: DVec3::new(4.0, 0.0, 0.0),
+        target: DVec3::ZERO,
+        width: 33,
+        height: 33,
+        fovy_deg: 10.0,
+        ..Camera::default()
+    };
+    let scene = generate("menger-flush:1").unwrap();
+    let t = Tester::new(scene, cam);
+    let centre = (16 * 33 + 16) as usize;
+    assert_eq!(
+        t.reference.triangle[centre],
+        u32::MAX,
+        "reference sees through"
+    );
+    for p in [Precision::F32, Precision::F64] {
+        let cl = classified_flat(&t.scene, Resolution::Auto, p);
+        let (hits, acc) = t.run("cpu-single", Some(&cl), p);
+        assert_eq!(
+            hits.triangle[centre],
+            u32::MAX,
+            "{p}: a skin over the flush tunnel"
+        );
+        assert_eq!(acc.wrong, 0, "{p}: {acc:?}");
+    }
+}
+
+#[test]
+fn cameras_inside_the_grid_and_along_axes() {
+    let scene = generate("menger:2").unwrap();
+    let cams = [
+        // Inside a level-0 tunnel, looking along it.
+        Camera {
+            eye: DVec3::new(0.0, 0.0, 0.95),
+            target: DVec3::new(0.1, 0.05, -1.0),
+            fovy_deg: 80.0,
+            ..small(40, 30)
+        },
+        // Along an axis from outside.
+        Camera {
+            eye: DVec3::new(0.0, 0.0, 4.0),
+            target: DVec3::ZERO,
+            ..small(40, 30)
+        },
+        // Inside the material (near plane beyond the first wall).
+        Camera {
+            eye: DVec3::new(0.9, 0.9, 0.9),
+            target: DVec3::new(-1.0, -0.8, -0.9),
+            near: 0.05,
+            ..small(40, 30)
+        },
+    ];
+    for (k, cam) in cams.into_iter().enumerate() {
+        let t = Tester::new(scene.clone(), cam);
+        check_all(&format!("menger:2 camera {k}"), &t, Resolution::Auto, 2);
+    }
+}
+
+#[test]
+fn loaded_files_and_scene_file() {
+    let dir = std::env::temp_dir().join(format!("cast-cpu-files-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    // A block with a pocket and a through hole, written as STL and read back.
+    let stock = Mesh::cuboid(DVec3::new(-1.0, -0.5, -1.0), DVec3::new(1.0, 0.5, 1.0));
+    let pocket = Mesh::cuboid(DVec3::new(-0.6, 0.1, -0.6), DVec3::new(0.6, 0.7, 0.6));
+    let hole = grid::generate::tool_mesh(0.2, 2.0, 0.0, 24)
+        .transformed(|p| DVec3::new(p.x + 0.3, p.z - 1.0, p.y));
+    let files = [
+        ("stock.stl", &stock),
+        ("pocket.stl", &pocket),
+        ("hole.stl", &hole),
+    ];
+    for (n, m) in files {
+        std::fs::write(dir.join(n), grid::io::to_binary_stl(m)).unwrap();
+    }
+    let mut scene = Scene::new(
+        "files",
+        grid::io::load_mesh(&dir.join("stock.stl")).unwrap(),
+        "stock",
+    )
+    .unwrap();
+    for n in ["pocket.stl", "hole.stl"] {
+        scene
+            .add_volume(grid::io::load_mesh(&dir.join(n)).unwrap(), n)
+            .unwrap();
+    }
+    let t = Tester::new(scene, small(48, 36));
+    check_all("files", &t, Resolution::Auto, 2);
+    let example = grid::io::load_scene_file(
+        &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenes/example.toml"),
+        &|_, _| {},
+    )
+    .unwrap();
+    let t = Tester::new(example, small(48, 36));
+    check_all("example.toml", &t, Resolution::Auto, 2);
+}
+
+#[test]
+fn image_does_not_depend_on_the_order_of_volumes() {
+    let base = generate("random:30:5").unwrap();
+    let mesh_of = |s: &Scene, id: u32| {
+        let info = &s.structures()[id as usize];
+        let mut m = Mesh::default();
+        for t in info.first_triangle..info.first_triangle + info.triangle_count {
+            let b = m.positions.len() as u32;
+            m.positions.extend(s.triangle(t));
+            m.triangles.push([b, b + 1, b + 2]);
+        }
+        m
+    };
+    let mut rev = Scene::new("rev", mesh_of(&base, 0), "stock").unwrap();
+    for v in (1..base.structure_count() as u32).rev() {
+        rev.add_volume(mesh_of(&base, v), "v").unwrap();
+    }
+    let cam = small(48, 36);
+    let a = Tester::new(base, cam);
+    for p in [Precision::F64, Precision::F32] {
+        let fa = classified_flat(&a.scene, Resolution::Auto, p);
+        let fb = classified_flat(&rev, Resolution::Auto, p);
+        let threads = 2;
+        let ha = cast_cpu::cast("cpu-single", &a.scene, Some(&fa), p, &cam, threads).unwrap();
+        let hb = cast_cpu::cast("cpu-single", &rev, Some(&fb), p, &cam, threads).unwrap();
+        // The same pixels hit, at the same depth; only triangle ids differ.
+        let acc = a.check(&hb, p);
+        let acc_a = a.check(&ha, p);
+        assert_eq!(acc.wrong, acc_a.wrong, "{p}");
+        assert_eq!(ha.t, hb.t, "{p}: depths differ between volume orders");
+    }
+}
+
+#[test]
+fn the_measure_catches_a_wrong_caster() {
+    // cpu-nearest ignores the subtraction: it must show many wrong pixels.
+    let t = Tester::new(generate("menger:2").unwrap(), small(64, 48));
+    let cl = classified_flat(&t.scene, Resolution::Auto, Precision::F64);
+    let (_, acc) = t.run("cpu-nearest", Some(&cl), Precision::F64);
+    assert!(acc.wrong > 100, "{acc:?}");
+    // And the boolean caster on a classified (incomplete) grid goes wrong too.
+    let (_, acc) = t.run("cpu-boolean", Some(&cl), Precision::F64);
+    assert!(acc.wrong > 10, "{acc:?}");
+}

@@ -1,9 +1,11 @@
-//! Casts a generated scene with `cpu-nearest` and writes a PNG and an EXR.
+//! Casts a generated scene with `cpu-single` on the classified grid and
+//! writes a PNG and an EXR.
 //!
 //! ```text
 //! cargo run --release -p cast-cpu --example render_png -- menger:3 out.png
 //! ```
 
+use classify::ClassifiedGrid;
 use grid::{generate, io, Camera, GridBuilder, Precision};
 use std::path::Path;
 
@@ -11,12 +13,21 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let spec = args.first().map(String::as_str).unwrap_or("menger:3");
     let out = args.get(1).map(String::as_str).unwrap_or("render.png");
-    let scene = generate::generate(spec)?;
-    let grid = GridBuilder::new(&scene).build()?;
-    let flat = cast_cpu::Flat::new(&scene, &grid, Precision::F32);
-    let camera = Camera::default();
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
-    let hits = cast_cpu::cast("cpu-nearest", &flat, &camera, threads)?;
+    let scene = generate::generate(spec)?;
+    // Classify the stock and every volume, then flatten for the caster.
+    let mut cg = ClassifiedGrid::new(&scene, GridBuilder::new(&scene).shape()?);
+    cg.add_volumes(&scene, 1..scene.structure_count() as u32, threads);
+    let flat = cast_cpu::Flat::new(&scene, &cg, Precision::F32);
+    let camera = Camera::default();
+    let hits = cast_cpu::cast(
+        "cpu-single",
+        &scene,
+        Some(&flat),
+        Precision::F32,
+        &camera,
+        threads,
+    )?;
     io::write_png(
         Path::new(out),
         hits.width,

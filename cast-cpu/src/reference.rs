@@ -97,15 +97,13 @@ fn oracle_ray(
         .iter()
         .filter_map(|tri| {
             let h = watertight(&wray, tri)?;
-            (h.t > 0.0).then(|| {
-                (
-                    h.t,
-                    (tri.flags & TRI_FLAG_STOCK != 0) == h.front,
-                    tri.id,
-                    h.u,
-                    h.v,
-                )
-            })
+            (h.t > 0.0).then_some((
+                h.t,
+                (tri.flags & TRI_FLAG_STOCK != 0) == h.front,
+                tri.id,
+                h.u,
+                h.v,
+            ))
         })
         .collect();
     events.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
@@ -150,7 +148,7 @@ pub fn menger_ray(level: u32, o: DVec3, d: DVec3, t0: f64, t1: f64) -> Option<f6
     let leave = a.max(b).min_element();
     let start = enter.max(t0);
     let end = leave.min(t1);
-    if !(start <= end) {
+    if start.partial_cmp(&end).is_none_or(|o| o.is_gt()) {
         return None;
     }
     let n = 3u64.pow(level) as i64;

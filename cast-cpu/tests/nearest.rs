@@ -82,7 +82,15 @@ fn nearest_agrees_with_brute_force() {
                 let oracle = brute_force_nearest(&scene, &grid.bounds(), &cam, 2);
                 for p in [Precision::F64, Precision::F32] {
                     let flat = Flat::new(&scene, &grid, p);
-                    let hits = cast("cpu-nearest", &flat, &cam, 2).unwrap();
+                    let hits = cast(
+                        "cpu-nearest",
+                        &scene,
+                        Some(&flat),
+                        flat.precision(),
+                        &cam,
+                        2,
+                    )
+                    .unwrap();
                     let m = compare(
                         &hits,
                         &oracle,
@@ -118,8 +126,24 @@ fn nearest_is_deterministic_across_thread_counts() {
         height: 33,
         ..Camera::default()
     };
-    let a = cast("cpu-nearest", &flat, &cam, 1).unwrap();
-    let b = cast("cpu-nearest", &flat, &cam, 7).unwrap();
+    let a = cast(
+        "cpu-nearest",
+        &scene,
+        Some(&flat),
+        flat.precision(),
+        &cam,
+        1,
+    )
+    .unwrap();
+    let b = cast(
+        "cpu-nearest",
+        &scene,
+        Some(&flat),
+        flat.precision(),
+        &cam,
+        7,
+    )
+    .unwrap();
     assert_eq!(a, b);
 }
 
@@ -135,7 +159,15 @@ fn hit_buffer_follows_conventions() {
         target: DVec3::ZERO,
         ..Camera::default()
     };
-    let h = cast("cpu-nearest", &flat, &cam, 2).unwrap();
+    let h = cast(
+        "cpu-nearest",
+        &scene,
+        Some(&flat),
+        flat.precision(),
+        &cam,
+        2,
+    )
+    .unwrap();
     let frame = cam.frame();
     for j in 0..32 {
         for i in 0..32 {
@@ -177,7 +209,15 @@ fn near_plane_clips() {
         ..Camera::default()
     };
     // The front face (view depth 4) is clipped; the back face (6) is seen.
-    let h = cast("cpu-nearest", &flat, &cam, 1).unwrap();
+    let h = cast(
+        "cpu-nearest",
+        &scene,
+        Some(&flat),
+        flat.precision(),
+        &cam,
+        1,
+    )
+    .unwrap();
     let c = (4 * 8 + 4) as usize;
     assert!((h.z[c] - 6.0).abs() < 1e-4, "{}", h.z[c]);
 }
@@ -187,10 +227,26 @@ fn unknown_caster_and_bad_camera_are_errors() {
     let scene = generate("menger:0").unwrap();
     let grid = GridBuilder::new(&scene).build().unwrap();
     let flat = Flat::new(&scene, &grid, Precision::F32);
-    assert!(cast("cpu-magic", &flat, &Camera::default(), 1).is_err());
+    assert!(cast(
+        "cpu-magic",
+        &scene,
+        Some(&flat),
+        flat.precision(),
+        &Camera::default(),
+        1
+    )
+    .is_err());
     let bad = Camera {
         near: -1.0,
         ..Camera::default()
     };
-    assert!(cast("cpu-nearest", &flat, &bad, 1).is_err());
+    assert!(cast(
+        "cpu-nearest",
+        &scene,
+        Some(&flat),
+        flat.precision(),
+        &bad,
+        1
+    )
+    .is_err());
 }

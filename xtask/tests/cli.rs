@@ -53,7 +53,9 @@ fn render_writes_png_exr_and_json_with_the_contract_fields() {
         assert!(v.get(key).is_some(), "missing `{key}` in {v}");
     }
     assert_eq!(v["scene"], "menger:2");
-    assert_eq!(v["caster"], "cpu-nearest");
+    assert_eq!(v["caster"], "cpu-single");
+    assert_eq!(v["classified"], true);
+    assert!(v["cells_surface"].as_u64().unwrap() > 0);
     assert_eq!(v["precision"], "f32");
     assert_eq!(v["width"], 96);
     assert_eq!(v["structures"], 28);
@@ -159,8 +161,17 @@ fn render_from_stock_and_subtract_files() {
 }
 
 #[test]
-fn list_casters_names_cpu_nearest() {
+fn list_casters_names_every_cpu_caster() {
     let out = xtask().args(["render", "--list-casters"]).output().unwrap();
     assert!(out.status.success());
-    assert!(String::from_utf8_lossy(&out.stdout).contains("cpu-nearest"));
+    let text = String::from_utf8_lossy(&out.stdout);
+    for c in [
+        "cpu-single",
+        "cpu-cell",
+        "cpu-boolean",
+        "cpu-oracle",
+        "cpu-nearest",
+    ] {
+        assert!(text.contains(c), "{c} missing in {text}");
+    }
 }

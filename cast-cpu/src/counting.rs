@@ -97,6 +97,7 @@ pub fn resolve<S: Real>(
 pub struct Scratch<S> {
     events: Vec<Event<S>>,
     keys: Vec<(S, bool)>,
+    unknown: Vec<(u32, u32)>,
     carry: Vec<u32>,
 }
 
@@ -144,20 +145,26 @@ fn inside_by_secondary<S: Real>(flat: &FlatGrid<S>, p: V3<S>, group: &[RefRecord
     V3::from_array(tri.normal).dot(V3::from_array(r.ref_point) - p) > S::ZERO
 }
 
-/// Events of the cell's references in `[lo, hi]`, and (cell modes) the
-/// counter at the cell entry `p`.
+/// Events of the cell's references in `[lo, hi]`. Returns the counter
+/// contribution of the structures the primary ray decides (their first
+/// event is an exit: the cell entry is inside them; only in
+/// [`Mode::CellPrimary`]) and whether any event is an exit. The reference
+/// ranges of the other structures go to `unknown`.
 fn gather<S: Real>(
     flat: &FlatGrid<S>,
     wray: &WatertightRay<S>,
     refs: &[RefRecord<S>],
     lo: S,
     hi: S,
-    p: V3<S>,
     mode: Mode,
     events: &mut Vec<Event<S>>,
-) -> i32 {
+    unknown: &mut Vec<(u32, u32)>,
+) -> (i32, bool) {
     events.clear();
+    unknown.clear();
+    prefetch_triangles(flat, refs);
     let mut counter = 0i32;
+    let mut any_exit = false;
     let mut i = 0;
     while i < refs.len() {
         let s = flat.triangles[refs[i].triangle as usize].structure;
@@ -171,6 +178,7 @@ fn gather<S: Real>(
             if let Some(h) = watertight(wray, tri) {
                 if h.t >= lo && h.t <= hi {
                     let exit = is_exit(&h, tri);
+                    any_exit |= exit;
                     events.push(Event {
                         t: h.t,
                         exit,
@@ -184,15 +192,54 @@ fn gather<S: Real>(
                 }
             }
         }
-        let inside = match (mode, first) {
-            (Mode::Global, _) => false,
-            (Mode::CellPrimary, Some((_, exit))) => exit,
-            _ => inside_by_secondary(flat, p, &refs[i..j]),
-        };
-        counter -= i32::from(inside);
+        match (mode, first) {
+            (Mode::Global, _) => {}
+            (Mode::CellPrimary, Some((_, exit))) => counter -= i32::from(exit),
+            _ => unknown.push((i as u32, j as u32)),
+        }
         i = j;
     }
-    counter
+    (counter, any_exit)
+}
+
+/// Asks the memory system for every triangle a cell references before the
+/// first is tested: the records are scattered over the triangle buffer, and
+/// fetching them one by one left the caster waiting on memory (~25 misses a
+/// ray on `menger:5`).
+#[inline(always)]
+fn prefetch_triangles<S: Real>(flat: &FlatGrid<S>, refs: &[RefRecord<S>]) {
+    #[cfg(target_arch = "x86_64")]
+    for r in refs {
+        let p = flat.triangles.as_ptr().wrapping_add(r.triangle as usize) as *const i8;
+        // SAFETY: prefetching is a hint and never faults, even for an
+        // address outside the buffer (none is: ids are validated).
+        unsafe { std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(p) };
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = (flat, refs);
+}
+
+/// The highest counter any exit can leave when the counter starts at
+/// `counter` (same grouping as [`resolve`]).
+fn max_at_exits<S: Real>(ev: &[(S, bool)], mut counter: i32, omag: S) -> i32 {
+    let mut best = i32::MIN;
+    let mut i = 0;
+    while i < ev.len() {
+        let end_t = ev[i].0 + slack(omag, ev[i].0);
+        let mut j = i;
+        while j < ev.len() && ev[j].0 <= end_t {
+            j += 1;
+        }
+        counter -= ev[i..j].iter().filter(|e| !e.1).count() as i32;
+        for e in &ev[i..j] {
+            if e.1 {
+                counter += 1;
+                best = best.max(counter);
+            }
+        }
+        i = j;
+    }
+    best
 }
 
 fn to_hit<S: Real>(flat: &FlatGrid<S>, e: &Event<S>) -> Hit {
@@ -235,21 +282,46 @@ pub fn trace<S: Real>(
         let refs = &flat.refs[cell.first as usize..(cell.first + cell.count) as usize];
         let lo = t_in - slack(omag, t_in);
         let hi = t_out + slack(omag, t_out);
-        let p = ray.o + ray.d * t_in;
-        let init = gather(flat, &wray, refs, lo, hi, p, mode, &mut scratch.events);
+        let (known, any_exit) = gather(
+            flat,
+            &wray,
+            refs,
+            lo,
+            hi,
+            mode,
+            &mut scratch.events,
+            &mut scratch.unknown,
+        );
         if mode == Mode::Global {
             // Each crossing counts once: skip those already counted near the
             // previous cell's exit.
             let carry = std::mem::take(&mut scratch.carry);
             scratch.events.retain(|e| !carry.contains(&e.tri));
-        } else {
-            counter = init;
+        } else if mode == Mode::CellPrimary && !any_exit {
+            // No exit in the cell: no surface here, whatever the counter.
+            continue;
         }
         sort_events(&mut scratch.events);
         scratch.keys.clear();
         scratch
             .keys
             .extend(scratch.events.iter().map(|e| (e.t, e.exit)));
+        if mode != Mode::Global {
+            // The structures the primary ray leaves undecided are constant
+            // over the cell and can only lower the counter: if even with all
+            // of them outside no exit reaches 0, their secondary rays are not
+            // needed (cpu-single; cpu-cell always casts them, as the thesis).
+            if mode == Mode::CellPrimary && max_at_exits(&scratch.keys, known, omag) < 0 {
+                continue;
+            }
+            let p = ray.o + ray.d * t_in;
+            let inside = scratch
+                .unknown
+                .iter()
+                .filter(|&&(a, b)| inside_by_secondary(flat, p, &refs[a as usize..b as usize]))
+                .count();
+            counter = known - inside as i32;
+        }
         let accept = |t: S| t >= t_near && t <= t_far;
         if let Some(k) = resolve(&scratch.keys, &mut counter, omag, accept) {
             return Some(to_hit(flat, &scratch.events[k]));

@@ -1,9 +1,10 @@
 //! `cargo xtask`: the project's command line.
 //!
-//! Commands: `render` (cast a scene to PNG / EXR / JSON). Run
-//! `cargo xtask help` for usage.
+//! Commands: `render` (cast a scene to PNG / EXR / JSON), `compare` (the
+//! accuracy measure between two hit buffers). Run `cargo xtask help`.
 
 mod args;
+mod compare;
 mod progress;
 mod render;
 
@@ -26,7 +27,14 @@ commands:
       --png FILE --exr FILE  outputs (8-bit sRGB PNG, OpenEXR hit buffer)
       --frames N             cast N times, report the median (default 1)
       --threads N            worker threads (default: all cores)
+      --reference exact|cpu-oracle|FILE.exr
+                             count wrong pixels against a reference (exact:
+                             analytic for Menger scenes, else the oracle)
       --json                 print one JSON object with the measurements
+  compare TEST.exr REF.exr [--precision f32|f64] [--scene SCENE [camera options]]
+      Wrong pixels of TEST against REF (hit/miss or depth beyond the derived
+      tolerance of the precision, default f32); with --scene, grazing pixels
+      of that scene and camera are found and reported separately.
   help                       this text
 ";
 
@@ -34,6 +42,7 @@ fn main() {
     let argv: Vec<String> = std::env::args().skip(1).collect();
     let result: Result<()> = match argv.first().map(String::as_str) {
         Some("render") => render::run(&argv[1..]),
+        Some("compare") => compare::run(&argv[1..]),
         None | Some("help") | Some("--help") | Some("-h") => {
             print!("{USAGE}");
             Ok(())

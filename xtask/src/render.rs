@@ -28,6 +28,7 @@ const FLAGS: &[(&str, Arity)] = &[
     ("threads", Arity::One),
     ("list-casters", Arity::Switch),
     ("no-classify", Arity::Switch),
+    ("reference", Arity::One),
     ("json", Arity::Switch),
 ];
 
@@ -257,6 +258,13 @@ pub fn run(argv: &[String]) -> Result<()> {
     let cast_ms_min = times.iter().copied().fold(f64::INFINITY, f64::min);
     let cast_ms = median(&mut times);
 
+    let accuracy = match a.get("reference") {
+        None => None,
+        Some(r) => Some(accuracy_against(
+            r, &scene, &camera, &hits, precision, threads,
+        )?),
+    };
+
     if let Some(png) = a.get("png") {
         io::write_png(
             Path::new(png),
@@ -297,6 +305,31 @@ pub fn run(argv: &[String]) -> Result<()> {
         "threads": threads,
         "peak_rss_bytes": peak_rss_bytes(),
     });
+    let mut summary = summary;
+    if let (Some((name, acc)), Some(obj)) = (&accuracy, summary.as_object_mut()) {
+        obj.insert("reference".into(), serde_json::json!(name));
+        obj.insert("wrong_pixels".into(), serde_json::json!(acc.wrong));
+        obj.insert(
+            "wrong_percent".into(),
+            serde_json::json!(acc.wrong_percent()),
+        );
+        obj.insert("grazing_pixels".into(), serde_json::json!(acc.grazing));
+        obj.insert(
+            "wrong_grazing_pixels".into(),
+            serde_json::json!(acc.wrong_grazing),
+        );
+    }
+    if let Some((name, acc)) = &accuracy {
+        if !a.has("json") {
+            eprintln!(
+                "against {name}: {} wrong pixels ({:.4} %) outside {} grazing, {} wrong among them",
+                acc.wrong,
+                acc.wrong_percent(),
+                acc.grazing,
+                acc.wrong_grazing
+            );
+        }
+    }
     if a.has("json") {
         println!("{summary}");
     } else {
@@ -314,4 +347,67 @@ pub fn run(argv: &[String]) -> Result<()> {
         );
     }
     Ok(())
+}
+
+/// Compares `hits` with a reference: `exact` (analytic for Menger scenes,
+/// else the oracle), `cpu-oracle`, or an EXR file (no grazing mask then).
+pub fn accuracy_against(
+    reference: &str,
+    scene: &Scene,
+    camera: &Camera,
+    hits: &grid::HitBuffer,
+    precision: Precision,
+    threads: usize,
+) -> Result<(String, cast_cpu::accuracy::Accuracy)> {
+    use cast_cpu::accuracy::{compare, grazing_mask, Tolerance};
+    use cast_cpu::reference::Reference;
+    let extent = scene
+        .structures()
+        .iter()
+        .fold(grid::Aabb::EMPTY, |b, s| b.union(s.bounds))
+        .extent()
+        .max_element();
+    let (name, r) = match reference {
+        "exact" => {
+            let r = Reference::for_scene(scene, camera.eye);
+            let name = if matches!(r, Reference::Menger { .. }) {
+                "menger-exact"
+            } else {
+                "cpu-oracle"
+            };
+            (name.to_string(), Some(r))
+        }
+        "cpu-oracle" => (
+            "cpu-oracle".to_string(),
+            Some(Reference::oracle(scene, camera.eye)),
+        ),
+        file => (file.to_string(), None),
+    };
+    let (ref_hits, grazing) = match &r {
+        Some(r) => {
+            let p = Progress::new("reference frame");
+            p.update(0.0);
+            let h = r.frame(camera, threads);
+            let g = grazing_mask(
+                r,
+                camera,
+                &Tolerance::new(Precision::F32, camera, extent),
+                threads,
+            );
+            p.finish();
+            (h, Some(g))
+        }
+        None => (io::read_exr(Path::new(reference))?, None),
+    };
+    if (ref_hits.width, ref_hits.height) != (hits.width, hits.height) {
+        bail!(
+            "reference {}x{} does not match the image {}x{}",
+            ref_hits.width,
+            ref_hits.height,
+            hits.width,
+            hits.height
+        );
+    }
+    let tol = Tolerance::new(precision, camera, extent);
+    Ok((name, compare(hits, &ref_hits, &tol, grazing.as_deref())))
 }

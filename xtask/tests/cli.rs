@@ -175,3 +175,64 @@ fn list_casters_names_every_cpu_caster() {
         assert!(text.contains(c), "{c} missing in {text}");
     }
 }
+
+#[test]
+fn reference_and_compare_report_wrong_and_grazing_pixels() {
+    let d = tmp("compare");
+    let (a, b) = (d.join("single.exr"), d.join("nearest.exr"));
+    let out = xtask()
+        .args([
+            "render",
+            "menger:2",
+            "--size",
+            "64x48",
+            "--json",
+            "--reference",
+            "exact",
+            "--exr",
+        ])
+        .arg(&a)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["reference"], "menger-exact");
+    assert!(v["wrong_pixels"].as_u64().unwrap() <= 2, "{v}");
+    assert!(v.get("grazing_pixels").is_some());
+    let out = xtask()
+        .args([
+            "render",
+            "menger:2",
+            "--size",
+            "64x48",
+            "--caster",
+            "cpu-nearest",
+            "--exr",
+        ])
+        .arg(&b)
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let out = xtask()
+        .arg("compare")
+        .arg(&b)
+        .arg(&a)
+        .args(["--scene", "menger:2", "--json"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let c: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(c["wrong_pixels"].as_u64().unwrap() > 50, "{c}");
+    let out = xtask().arg("compare").arg(&a).arg(&a).output().unwrap();
+    assert!(String::from_utf8_lossy(&out.stdout).contains(" 0 wrong"));
+    let out = xtask().args(["compare", "only-one.exr"]).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+}

@@ -98,6 +98,7 @@ pub struct Scratch<S> {
     events: Vec<Event<S>>,
     keys: Vec<(S, bool)>,
     unknown: Vec<(u32, u32)>,
+    exit_values: Vec<i32>,
     carry: Vec<u32>,
 }
 
@@ -219,10 +220,10 @@ fn prefetch_triangles<S: Real>(flat: &FlatGrid<S>, refs: &[RefRecord<S>]) {
     let _ = (flat, refs);
 }
 
-/// The highest counter any exit can leave when the counter starts at
-/// `counter` (same grouping as [`resolve`]).
-fn max_at_exits<S: Real>(ev: &[(S, bool)], mut counter: i32, omag: S) -> i32 {
-    let mut best = i32::MIN;
+/// The counter each exit leaves when the counter starts at `counter` (same
+/// grouping as [`resolve`]), into `out`.
+fn values_at_exits<S: Real>(ev: &[(S, bool)], mut counter: i32, omag: S, out: &mut Vec<i32>) {
+    out.clear();
     let mut i = 0;
     while i < ev.len() {
         let end_t = ev[i].0 + slack(omag, ev[i].0);
@@ -234,12 +235,11 @@ fn max_at_exits<S: Real>(ev: &[(S, bool)], mut counter: i32, omag: S) -> i32 {
         for e in &ev[i..j] {
             if e.1 {
                 counter += 1;
-                best = best.max(counter);
+                out.push(counter);
             }
         }
         i = j;
     }
-    best
 }
 
 fn to_hit<S: Real>(flat: &FlatGrid<S>, e: &Event<S>) -> Hit {
@@ -306,14 +306,32 @@ pub fn trace<S: Real>(
         scratch
             .keys
             .extend(scratch.events.iter().map(|e| (e.t, e.exit)));
-        if mode != Mode::Global {
+        if mode == Mode::CellPrimary {
             // The structures the primary ray leaves undecided are constant
-            // over the cell and can only lower the counter: if even with all
-            // of them outside no exit reaches 0, their secondary rays are not
-            // needed (cpu-single; cpu-cell always casts them, as the thesis).
-            if mode == Mode::CellPrimary && max_at_exits(&scratch.keys, known, omag) < 0 {
+            // over the cell: `k` of them contain the cell entry and lower
+            // every counter by `k`. A surface needs an exit whose counter,
+            // with all of them outside, equals `k`. Secondary rays are cast
+            // one structure at a time, and the cell is skipped as soon as no
+            // exit value lies in the range `k` can still reach.
+            values_at_exits(&scratch.keys, known, omag, &mut scratch.exit_values);
+            let p = ray.o + ray.d * t_in;
+            let n = scratch.unknown.len() as i32;
+            let mut k = 0i32;
+            let mut possible = true;
+            for (idx, &(a, b)) in scratch.unknown.iter().enumerate() {
+                let reach = k + (n - idx as i32);
+                if !scratch.exit_values.iter().any(|&v| v >= k && v <= reach) {
+                    possible = false;
+                    break;
+                }
+                k += i32::from(inside_by_secondary(flat, p, &refs[a as usize..b as usize]));
+            }
+            if !possible || !scratch.exit_values.contains(&k) {
                 continue;
             }
+            counter = known - k;
+        } else if mode == Mode::CellSecondary {
+            // The thesis's separate pass: a secondary ray for every structure.
             let p = ray.o + ray.d * t_in;
             let inside = scratch
                 .unknown

@@ -68,17 +68,18 @@ pub fn moller_trumbore<S: Real>(ray: &Ray<S>, tri: &TriRecord<S>) -> Option<TriH
 }
 
 /// A ray prepared for the watertight test (Woop, Benthin, Wald 2013): the
-/// axis permutation and shear that map the direction onto +z.
+/// axis permutation and shear that map the direction onto +z, stored as
+/// three row vectors so that a vertex is transformed by dot products
+/// without indexing: `x' = p·mx = p[kx] − sx·p[kz]` exactly (the other
+/// terms are products with 0 and 1, which round nothing), likewise `y'`,
+/// and `z' = p·mz = sz·p[kz]`.
 #[derive(Clone, Copy, Debug)]
 pub struct WatertightRay<S: Real> {
     /// Origin.
     pub o: V3<S>,
-    kx: usize,
-    ky: usize,
-    kz: usize,
-    sx: S,
-    sy: S,
-    sz: S,
+    mx: V3<S>,
+    my: V3<S>,
+    mz: V3<S>,
 }
 
 impl<S: Real> WatertightRay<S> {
@@ -99,14 +100,21 @@ impl<S: Real> WatertightRay<S> {
             std::mem::swap(&mut kx, &mut ky);
         }
         let dz = d.get(kz);
+        let unit = |k: usize, s: S| {
+            let mut v = [S::ZERO; 3];
+            v[k] = s;
+            v
+        };
+        let row = |k: usize, shear: S| {
+            let mut v = unit(k, S::ONE);
+            v[kz] = -shear;
+            V3::from_array(v)
+        };
         Self {
             o,
-            kx,
-            ky,
-            kz,
-            sx: d.get(kx) / dz,
-            sy: d.get(ky) / dz,
-            sz: S::ONE / dz,
+            mx: row(kx, d.get(kx) / dz),
+            my: row(ky, d.get(ky) / dz),
+            mz: V3::from_array(unit(kz, S::ONE / dz)),
         }
     }
 }
@@ -141,16 +149,12 @@ fn owns<S: Real>(ax: S, ay: S, bx: S, by: S) -> bool {
 /// direction only. `t` may be negative.
 #[inline(always)]
 pub fn watertight<S: Real>(ray: &WatertightRay<S>, tri: &TriRecord<S>) -> Option<FacingHit<S>> {
-    let (kx, ky, kz) = (ray.kx, ray.ky, ray.kz);
     let a = V3::from_array(tri.v0) - ray.o;
     let b = V3::from_array(tri.v1) - ray.o;
     let c = V3::from_array(tri.v2) - ray.o;
-    let ax = a.get(kx) - ray.sx * a.get(kz);
-    let ay = a.get(ky) - ray.sy * a.get(kz);
-    let bx = b.get(kx) - ray.sx * b.get(kz);
-    let by = b.get(ky) - ray.sy * b.get(kz);
-    let cx = c.get(kx) - ray.sx * c.get(kz);
-    let cy = c.get(ky) - ray.sy * c.get(kz);
+    let (ax, ay) = (a.dot(ray.mx), a.dot(ray.my));
+    let (bx, by) = (b.dot(ray.mx), b.dot(ray.my));
+    let (cx, cy) = (c.dot(ray.mx), c.dot(ray.my));
     let u = cx * by - cy * bx;
     let v = ax * cy - ay * cx;
     let w = bx * ay - by * ax;
@@ -176,9 +180,7 @@ pub fn watertight<S: Real>(ray: &WatertightRay<S>, tri: &TriRecord<S>) -> Option
     if on_edge(u, bx, by, cx, cy) || on_edge(v, cx, cy, ax, ay) || on_edge(w, ax, ay, bx, by) {
         return None;
     }
-    let az = ray.sz * a.get(kz);
-    let bz = ray.sz * b.get(kz);
-    let cz = ray.sz * c.get(kz);
+    let (az, bz, cz) = (a.dot(ray.mz), b.dot(ray.mz), c.dot(ray.mz));
     let t = u * az + v * bz + w * cz;
     let inv = S::ONE / det;
     Some(FacingHit {

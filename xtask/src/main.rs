@@ -1,10 +1,12 @@
 //! `cargo xtask`: the project's command line.
 //!
 //! Commands: `render` (cast a scene to PNG / EXR / JSON), `compare` (the
-//! accuracy measure between two hit buffers). Run `cargo xtask help`.
+//! accuracy measure between two hit buffers), `embed` (shader flattening).
+//! Run `cargo xtask help`.
 
 mod args;
 mod compare;
+mod embed;
 mod progress;
 mod render;
 
@@ -35,6 +37,10 @@ commands:
       Wrong pixels of TEST against REF (hit/miss or depth beyond the derived
       tolerance of the precision, default f32); with --scene, grazing pixels
       of that scene and camera are found and reported separately.
+  embed ROOT [-I DIR]... [-o OUT] [--rust NAME] [--base DIR]
+      Flattens a shader source: includes inlined, #line markers, other
+      directives kept; writes the text, or with --rust a Rust file with
+      `pub const NAME: &str`; lists the files read on stderr.
   help                       this text
 ";
 
@@ -43,6 +49,7 @@ fn main() {
     let result: Result<()> = match argv.first().map(String::as_str) {
         Some("render") => render::run(&argv[1..]),
         Some("compare") => compare::run(&argv[1..]),
+        Some("embed") => embed::run(&argv[1..]),
         None | Some("help") | Some("--help") | Some("-h") => {
             print!("{USAGE}");
             Ok(())

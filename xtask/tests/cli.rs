@@ -236,3 +236,56 @@ fn reference_and_compare_report_wrong_and_grazing_pixels() {
     let out = xtask().args(["compare", "only-one.exr"]).output().unwrap();
     assert_eq!(out.status.code(), Some(2));
 }
+
+#[test]
+fn embed_writes_flattened_text_and_rust() {
+    let d = tmp("embed");
+    std::fs::create_dir_all(d.join("inc")).unwrap();
+    std::fs::write(
+        d.join("main.comp"),
+        "#version 450\n#include <lib.glsl>\nvoid main() {}\n",
+    )
+    .unwrap();
+    std::fs::write(d.join("inc/lib.glsl"), "float lib() { return 1.0; }\n").unwrap();
+    let out = xtask()
+        .arg("embed")
+        .arg(d.join("main.comp"))
+        .arg("-I")
+        .arg(d.join("inc"))
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        text.starts_with("#version 450\n") && text.contains("float lib()"),
+        "{text}"
+    );
+    let rs = d.join("shader.rs");
+    let out = xtask()
+        .arg("embed")
+        .arg(d.join("main.comp"))
+        .arg(format!("-I{}", d.join("inc").display()))
+        .arg("-o")
+        .arg(&rs)
+        .args(["--rust", "MAIN_COMP"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let src = std::fs::read_to_string(&rs).unwrap();
+    assert!(src.contains("pub const MAIN_COMP: &str"));
+    let out = xtask()
+        .arg("embed")
+        .arg(d.join("main.comp"))
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("main.comp:2"));
+}

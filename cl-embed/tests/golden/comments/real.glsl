@@ -1,0 +1,1 @@
+float real() { return 6.0; }

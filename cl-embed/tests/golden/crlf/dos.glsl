@@ -1,0 +1,2 @@
+// dos line ends
+float dos() { return 3.0; }

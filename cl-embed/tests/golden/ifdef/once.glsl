@@ -1,0 +1,2 @@
+#pragma once
+const int ONCE = 1;

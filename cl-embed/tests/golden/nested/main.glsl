@@ -1,0 +1,4 @@
+#version 450
+// nested includes
+#include "a.glsl"
+void main() { b(); }

@@ -1,0 +1,2 @@
+// b
+float b() { return 2.0; }

@@ -1,0 +1,2 @@
+#pragma once
+const float ONCE = 1.0;

@@ -1,0 +1,2 @@
+// included twice on purpose (X-macro style)
+ITEM(__LINE__)

@@ -1,0 +1,1 @@
+float lib() { return 4.0; }

@@ -1,0 +1,1 @@
+float lib2() { return 5.0; }

@@ -1,0 +1,4 @@
+#version 450
+#include <lib.glsl>
+#include "lib2.glsl"
+void main() {}

@@ -141,8 +141,7 @@ pub fn grazing_mask(
         camera,
         threads,
         || (),
-        |_, i, j| {
-            let d = f.ray_dir(camera.width, camera.height, i, j);
+        |_, i, j, d| {
             let (t0, t1) = clip_interval(camera, d.dot(f.f));
             let centre = reference.trace(camera.eye, d, t0, t1);
             for off in [f.r, -f.r, f.v, -f.v] {

@@ -14,7 +14,7 @@
 use crate::nearest::{clip_interval, Dda};
 use crate::par;
 use crate::tri::{watertight, FacingHit, Ray, WatertightRay};
-use grid::flat::{FlatGrid, RefRecord, TriRecord, TRI_FLAG_STOCK};
+use grid::flat::{FlatGrid, TriRecord, TRI_FLAG_STOCK};
 use grid::glam::DVec3;
 use grid::{Camera, Hit, HitBuffer, Real, Scene, V3};
 
@@ -115,16 +115,21 @@ pub fn slack<S: Real>(omag: S, t: S) -> S {
 /// the structure, answered by the facing of the structure's nearest hit
 /// along it. Every triangle the segment can meet lies in the cell (the cell
 /// is convex), so the group is complete for it.
-fn inside_by_secondary<S: Real>(flat: &FlatGrid<S>, p: V3<S>, group: &[RefRecord<S>]) -> bool {
-    for target in group {
-        let d = V3::from_array(target.ref_point) - p;
+fn inside_by_secondary<S: Real>(
+    flat: &FlatGrid<S>,
+    p: V3<S>,
+    group: &[u32],
+    points: &[[S; 3]],
+) -> bool {
+    for target in points {
+        let d = V3::from_array(*target) - p;
         if d.x == S::ZERO && d.y == S::ZERO && d.z == S::ZERO {
             continue;
         }
         let ray = WatertightRay::new(p, d);
         let mut best: Option<(S, bool)> = None;
-        for r in group {
-            let tri = &flat.triangles[r.triangle as usize];
+        for &id in group {
+            let tri = &flat.triangles[id as usize];
             if let Some(h) = watertight(&ray, tri) {
                 if h.t > S::ZERO && h.t <= S::ONE + S::gamma_bound(16) {
                     let key = (h.t, is_exit(&h, tri));
@@ -141,9 +146,8 @@ fn inside_by_secondary<S: Real>(flat: &FlatGrid<S>, p: V3<S>, group: &[RefRecord
     }
     // No target gave a hit (a degenerate cell): the thesis's test, the side
     // of the first triangle's plane.
-    let r = &group[0];
-    let tri = &flat.triangles[r.triangle as usize];
-    V3::from_array(tri.normal).dot(V3::from_array(r.ref_point) - p) > S::ZERO
+    let tri = &flat.triangles[group[0] as usize];
+    V3::from_array(tri.normal).dot(V3::from_array(points[0]) - p) > S::ZERO
 }
 
 /// Events of the cell's references in `[lo, hi]`. Returns the counter
@@ -154,9 +158,9 @@ fn inside_by_secondary<S: Real>(flat: &FlatGrid<S>, p: V3<S>, group: &[RefRecord
 fn gather<S: Real>(
     flat: &FlatGrid<S>,
     wray: &WatertightRay<S>,
-    refs: &[RefRecord<S>],
-    lo: S,
-    hi: S,
+    refs: &[u32],
+    (lo, p_lo): (S, V3<S>),
+    (hi, p_hi): (S, V3<S>),
     mode: Mode,
     events: &mut Vec<Event<S>>,
     unknown: &mut Vec<(u32, u32)>,
@@ -168,14 +172,17 @@ fn gather<S: Real>(
     let mut any_exit = false;
     let mut i = 0;
     while i < refs.len() {
-        let s = flat.triangles[refs[i].triangle as usize].structure;
+        let s = flat.triangles[refs[i] as usize].structure;
         let mut j = i + 1;
-        while j < refs.len() && flat.triangles[refs[j].triangle as usize].structure == s {
+        while j < refs.len() && flat.triangles[refs[j] as usize].structure == s {
             j += 1;
         }
         let mut first: Option<(S, bool)> = None;
-        for r in &refs[i..j] {
-            let tri = &flat.triangles[r.triangle as usize];
+        for &id in &refs[i..j] {
+            let tri = &flat.triangles[id as usize];
+            if same_side(tri, p_lo, p_hi) {
+                continue;
+            }
             if let Some(h) = watertight(wray, tri) {
                 if h.t >= lo && h.t <= hi {
                     let exit = is_exit(&h, tri);
@@ -183,7 +190,7 @@ fn gather<S: Real>(
                     events.push(Event {
                         t: h.t,
                         exit,
-                        tri: r.triangle,
+                        tri: id,
                         u: h.u,
                         v: h.v,
                     });
@@ -208,16 +215,31 @@ fn gather<S: Real>(
 /// fetching them one by one left the caster waiting on memory (~25 misses a
 /// ray on `menger:5`).
 #[inline(always)]
-fn prefetch_triangles<S: Real>(flat: &FlatGrid<S>, refs: &[RefRecord<S>]) {
+fn prefetch_triangles<S: Real>(flat: &FlatGrid<S>, refs: &[u32]) {
     #[cfg(target_arch = "x86_64")]
-    for r in refs {
-        let p = flat.triangles.as_ptr().wrapping_add(r.triangle as usize) as *const i8;
+    for &id in refs {
+        let p = flat.triangles.as_ptr().wrapping_add(id as usize) as *const i8;
         // SAFETY: prefetching is a hint and never faults, even for an
         // address outside the buffer (none is: ids are validated).
         unsafe { std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(p) };
     }
     #[cfg(not(target_arch = "x86_64"))]
     let _ = (flat, refs);
+}
+
+/// Whether the ray segment `p_lo → p_hi` lies strictly on one side of the
+/// triangle's plane, beyond the rounding bound of the side test: then the
+/// ray cannot cross the triangle in the segment, and the full test is
+/// skipped. The bound: `n·(p − v0)` with a unit normal rounded to `S` errs
+/// by at most `γ(16)·|p − v0|₁`.
+#[inline(always)]
+fn same_side<S: Real>(tri: &TriRecord<S>, p_lo: V3<S>, p_hi: V3<S>) -> bool {
+    let n = V3::from_array(tri.normal);
+    let v0 = V3::from_array(tri.v0);
+    let (a, b) = (p_lo - v0, p_hi - v0);
+    let (sa, sb) = (n.dot(a), n.dot(b));
+    let e = S::gamma_bound(16) * (a.abs() + b.abs()).dot(V3::splat(S::ONE));
+    (sa > e && sb > e) || (sa < -e && sb < -e)
 }
 
 /// The counter each exit leaves when the counter starts at `counter` (same
@@ -279,15 +301,16 @@ pub fn trace<S: Real>(
         if cell.count == 0 {
             continue;
         }
-        let refs = &flat.refs[cell.first as usize..(cell.first + cell.count) as usize];
+        let refs = flat.cell_tris(c);
+        let points = flat.cell_points(c);
         let lo = t_in - slack(omag, t_in);
         let hi = t_out + slack(omag, t_out);
         let (known, any_exit) = gather(
             flat,
             &wray,
             refs,
-            lo,
-            hi,
+            (lo, ray.o + ray.d * lo),
+            (hi, ray.o + ray.d * hi),
             mode,
             &mut scratch.events,
             &mut scratch.unknown,
@@ -324,7 +347,8 @@ pub fn trace<S: Real>(
                     possible = false;
                     break;
                 }
-                k += i32::from(inside_by_secondary(flat, p, &refs[a as usize..b as usize]));
+                let (a, b) = (a as usize, b as usize);
+                k += i32::from(inside_by_secondary(flat, p, &refs[a..b], &points[a..b]));
             }
             if !possible || !scratch.exit_values.contains(&k) {
                 continue;
@@ -336,7 +360,10 @@ pub fn trace<S: Real>(
             let inside = scratch
                 .unknown
                 .iter()
-                .filter(|&&(a, b)| inside_by_secondary(flat, p, &refs[a as usize..b as usize]))
+                .filter(|&&(a, b)| {
+                    let (a, b) = (a as usize, b as usize);
+                    inside_by_secondary(flat, p, &refs[a..b], &points[a..b])
+                })
                 .count();
             counter = known - inside as i32;
         }
@@ -405,8 +432,7 @@ pub fn cast<S: Real>(
     } else {
         0
     };
-    par::frame(camera, threads, Scratch::default, |scratch, i, j| {
-        let d = frame.ray_dir(camera.width, camera.height, i, j);
+    par::frame(camera, threads, Scratch::default, |scratch, _, _, d| {
         let (t0, t1) = clip_interval(camera, d.dot(frame.f));
         let ray = Ray::<S>::new(camera.eye, d);
         trace(

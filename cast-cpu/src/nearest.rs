@@ -144,11 +144,11 @@ pub fn trace<S: Real>(flat: &FlatGrid<S>, ray: &Ray<S>, t_min: S, t_max: S) -> O
         let lo = t_in - S::gamma_bound(8) * t_in.abs();
         let hi = t_out + S::gamma_bound(8) * t_out.abs();
         let mut best: Option<(S, S, S, u32)> = None;
-        for r in &flat.refs[cell.first as usize..(cell.first + cell.count) as usize] {
-            let tri = &flat.triangles[r.triangle as usize];
+        for &id in &flat.ref_tris[cell.first as usize..(cell.first + cell.count) as usize] {
+            let tri = &flat.triangles[id as usize];
             if let Some(h) = moller_trumbore(ray, tri) {
                 if h.t >= lo && h.t <= hi && best.is_none_or(|b| h.t < b.0) {
-                    best = Some((h.t, h.u, h.v, r.triangle));
+                    best = Some((h.t, h.u, h.v, id));
                 }
             }
         }
@@ -175,8 +175,7 @@ where
         camera,
         threads,
         || (),
-        |_, i, j| {
-            let d = frame.ray_dir(camera.width, camera.height, i, j);
+        |_, _, _, d| {
             let (t0, t1) = clip_interval(camera, d.dot(frame.f));
             let ray = Ray::<S>::new(camera.eye, d);
             trace(flat, &ray, S::from_f64(t0), S::from_f64(t1))
@@ -214,8 +213,7 @@ pub fn brute_force_nearest(
         camera,
         threads,
         || (),
-        |_, i, j| {
-            let d = frame.ray_dir(camera.width, camera.height, i, j);
+        |_, _, _, d| {
             let (t0, t1) = clip_interval(camera, d.dot(frame.f));
             let ray = Ray::<f64>::new(camera.eye, d);
             let mut best: Option<Hit> = None;

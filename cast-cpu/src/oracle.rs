@@ -41,8 +41,7 @@ pub fn cast<S: Real>(scene: &Scene, camera: &Camera, threads: usize) -> HitBuffe
         camera,
         threads,
         Vec::new,
-        |events: &mut Vec<(S, bool, u32, S, S)>, i, j| {
-            let d = frame.ray_dir(camera.width, camera.height, i, j);
+        |events: &mut Vec<(S, bool, u32, S, S)>, _, _, d| {
             let (t0, t1) = clip_interval(camera, d.dot(frame.f));
             let ray = Ray::<S>::new(camera.eye, d);
             let wray = WatertightRay::new(ray.o, ray.d);

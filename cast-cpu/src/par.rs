@@ -1,5 +1,6 @@
 //! Row-parallel frame loop shared by the casters.
 
+use grid::glam::DVec3;
 use grid::{Camera, Hit, HitBuffer};
 use std::sync::Mutex;
 
@@ -7,28 +8,75 @@ use std::sync::Mutex;
 /// that taking the lock is rare).
 const ROWS_PER_TASK: usize = 4;
 
-/// Runs `pixel(scratch, i, j)` for every pixel on `threads` threads, each
-/// worker with its own `scratch` from `init`, and assembles the hit buffer.
+/// One task: a band of rows of every channel of the hit buffer.
+struct Band<'a> {
+    first_row: usize,
+    t: &'a mut [f32],
+    z: &'a mut [f32],
+    depth: &'a mut [f32],
+    u: &'a mut [f32],
+    v: &'a mut [f32],
+    triangle: &'a mut [u32],
+    structure: &'a mut [u32],
+}
+
+/// Runs `pixel(scratch, i, j, dir)` for every pixel (with `dir` the unit
+/// ray direction of CONVENTIONS.md) on `threads` threads, each worker with
+/// its own `scratch` from `init`, writing the answers straight into the hit
+/// buffer.
 pub fn frame<T>(
     camera: &Camera,
     threads: usize,
     init: impl Fn() -> T + Sync,
-    pixel: impl Fn(&mut T, u32, u32) -> Option<Hit> + Sync,
+    pixel: impl Fn(&mut T, u32, u32, DVec3) -> Option<Hit> + Sync,
 ) -> HitBuffer {
-    let (w, h) = (camera.width as usize, camera.height as usize);
-    let mut hits: Vec<Option<Hit>> = vec![None; w * h];
+    let w = camera.width as usize;
+    let mut out = HitBuffer::new(camera.width, camera.height);
+    let f = camera.frame();
+    let n = w * ROWS_PER_TASK;
     {
-        let tasks = Mutex::new(hits.chunks_mut(w * ROWS_PER_TASK).enumerate());
+        let bands: Vec<Band> = out
+            .t
+            .chunks_mut(n)
+            .zip(out.z.chunks_mut(n))
+            .zip(out.depth.chunks_mut(n))
+            .zip(out.u.chunks_mut(n))
+            .zip(out.v.chunks_mut(n))
+            .zip(out.triangle.chunks_mut(n))
+            .zip(out.structure.chunks_mut(n))
+            .enumerate()
+            .map(
+                |(k, ((((((t, z), depth), u), v), triangle), structure))| Band {
+                    first_row: k * ROWS_PER_TASK,
+                    t,
+                    z,
+                    depth,
+                    u,
+                    v,
+                    triangle,
+                    structure,
+                },
+            )
+            .collect();
+        let tasks = Mutex::new(bands.into_iter());
         let work = || {
             let mut scratch = init();
             loop {
-                let Some((k, rows)) = tasks.lock().unwrap_or_else(|e| e.into_inner()).next() else {
+                let Some(b) = tasks.lock().unwrap_or_else(|e| e.into_inner()).next() else {
                     return;
                 };
-                for (r, row) in rows.chunks_mut(w).enumerate() {
-                    let j = (k * ROWS_PER_TASK + r) as u32;
-                    for (i, px) in row.iter_mut().enumerate() {
-                        *px = pixel(&mut scratch, i as u32, j);
+                for k in 0..b.t.len() {
+                    let (i, j) = ((k % w) as u32, (b.first_row + k / w) as u32);
+                    let d = f.ray_dir(camera.width, camera.height, i, j);
+                    if let Some(h) = pixel(&mut scratch, i, j, d) {
+                        let z = h.t * d.dot(f.f);
+                        b.t[k] = h.t as f32;
+                        b.z[k] = z as f32;
+                        b.depth[k] = camera.depth(z) as f32;
+                        b.u[k] = h.u as f32;
+                        b.v[k] = h.v as f32;
+                        b.triangle[k] = h.triangle;
+                        b.structure[k] = h.structure;
                     }
                 }
             }
@@ -39,17 +87,6 @@ pub fn frame<T>(
             }
             work();
         });
-    }
-    let frame = camera.frame();
-    let mut out = HitBuffer::new(camera.width, camera.height);
-    for j in 0..camera.height {
-        for i in 0..camera.width {
-            let idx = j as usize * w + i as usize;
-            let cos_f = frame
-                .ray_dir(camera.width, camera.height, i, j)
-                .dot(frame.f);
-            out.set(idx, hits[idx], cos_f, camera);
-        }
     }
     out
 }

@@ -75,8 +75,7 @@ impl Reference {
             camera,
             threads,
             || (),
-            |_, i, j| {
-                let d = f.ray_dir(camera.width, camera.height, i, j);
+            |_, _, _, d| {
                 let (t0, t1) = clip_interval(camera, d.dot(f.f));
                 self.trace(camera.eye, d, t0, t1)
             },

@@ -1,19 +1,29 @@
 //! Flattening of a grid into plain-old-data buffers shared by every caster
 //! (CPU and GPU), in f32 or f64.
 //!
-//! Four buffers (thesis Fig. 13, with the triangle geometry de-duplicated):
+//! Five buffers (thesis Fig. 13, with the triangle geometry de-duplicated and
+//! the references split by use):
 //!
 //! | buffer | record | f32 | f64 |
 //! | --- | --- | --- | --- |
 //! | meta | [`GridMeta`] (one) | 80 B | 128 B |
 //! | cells | [`CellRecord`] per cell: first reference, count | 8 B | 8 B |
-//! | refs | [`RefRecord`] per cell reference: the triangle and the reference point (clipped centroid) | 16 B | 32 B |
+//! | ref_tris | `u32` per cell reference: the global triangle id | 4 B | 4 B |
+//! | ref_points | `[S; 3]` per cell reference: the reference point (clipped centroid) | 12 B | 24 B |
 //! | triangles | [`TriRecord`] per scene triangle: vertices, facing normal, structure, global id | 64 B | 112 B |
 //!
-//! Why the split: the thesis stored the full triangle per reference; on
-//! `menger:5` at 100³ that is 80 B × ~10⁷ references. Here a reference costs
-//! 16 B and the geometry is stored once, indexed by global triangle id. The
-//! references of a cell are contiguous and grouped by structure.
+//! Why this layout:
+//! - the thesis stored the full triangle per reference; on `menger:5` at
+//!   100³ that is 80 B × ~10⁷ references. Here a reference costs 16 B (f32)
+//!   and the geometry is stored once, indexed by global triangle id;
+//! - the triangle ids and the reference points are separate arrays: every
+//!   ray reads the ids of each cell it visits, only secondary rays read a
+//!   point, so the hot loop streams 4 bytes a reference instead of 16;
+//! - a cell's references are contiguous and grouped by structure, and the
+//!   cells' ranges are stored in Morton (Z-curve) order of the cells, so the
+//!   cells a ray visits one after another have their references close
+//!   together in memory (the linear order put y/z neighbours a row or a
+//!   slab apart: a cache and TLB miss per cell).
 //!
 //! All records are `#[repr(C)]` without implicit padding (asserted at
 //! compile time); the shader side reads them with scalar block layout.
@@ -59,19 +69,6 @@ pub struct CellRecord {
     pub count: u32,
 }
 
-/// One cell reference.
-#[repr(C)]
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct RefRecord<S: Real> {
-    /// A point on the triangle inside the cell: the centroid of the triangle
-    /// clipped to the cell (target of secondary rays).
-    pub ref_point: [S; 3],
-    /// Global triangle id (index into the triangle buffer).
-    pub triangle: u32,
-    /// Padding to the record's alignment (empty in f32, one word in f64).
-    pub _pad: S::Pad1,
-}
-
 /// One triangle of the scene.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -110,8 +107,6 @@ macro_rules! pod {
 pod!(
     GridMeta<f32> = 80,
     GridMeta<f64> = 128,
-    RefRecord<f32> = 16,
-    RefRecord<f64> = 32,
     TriRecord<f32> = 64,
     TriRecord<f64> = 112,
 );
@@ -124,8 +119,11 @@ pub struct FlatGrid<S: Real> {
     pub meta: GridMeta<S>,
     /// Cells, linear index `x + nx·(y + ny·z)`.
     pub cells: Vec<CellRecord>,
-    /// References, contiguous per cell and grouped by structure.
-    pub refs: Vec<RefRecord<S>>,
+    /// Triangle id per reference: contiguous per cell, grouped by structure,
+    /// cells stored in Morton order.
+    pub ref_tris: Vec<u32>,
+    /// Reference point per reference (same indexing as `ref_tris`).
+    pub ref_points: Vec<[S; 3]>,
     /// Triangles by global id.
     pub triangles: Vec<TriRecord<S>>,
 }
@@ -134,12 +132,32 @@ fn arr<S: Real>(v: glam::DVec3) -> [S; 3] {
     [S::from_f64(v.x), S::from_f64(v.y), S::from_f64(v.z)]
 }
 
-impl<S: Real> FlatGrid<S>
-where
-    RefRecord<S>: Pod,
-    TriRecord<S>: Pod,
-    GridMeta<S>: Pod,
-{
+/// The cells of a grid in Morton (Z-curve) order of their coordinates.
+pub fn morton_order(dims: [u32; 3]) -> Vec<u32> {
+    let bits = dims
+        .iter()
+        .map(|&d| 32 - (d.max(1) - 1).leading_zeros())
+        .max()
+        .unwrap_or(0);
+    let mut out = Vec::with_capacity(dims.iter().map(|&d| d as usize).product());
+    // Walk every code of the enclosing power-of-two cube; skip the cells
+    // outside the grid. Codes interleave x (bit 0), y, z.
+    let total = 1u64 << (3 * bits);
+    for code in 0..total {
+        let (mut x, mut y, mut z) = (0u32, 0u32, 0u32);
+        for b in 0..bits {
+            x |= (((code >> (3 * b)) & 1) as u32) << b;
+            y |= (((code >> (3 * b + 1)) & 1) as u32) << b;
+            z |= (((code >> (3 * b + 2)) & 1) as u32) << b;
+        }
+        if x < dims[0] && y < dims[1] && z < dims[2] {
+            out.push(x + dims[0] * (y + dims[1] * z));
+        }
+    }
+    out
+}
+
+impl<S: Real> FlatGrid<S> {
     /// Flattens `grid` (a plain or classified grid built over `scene`),
     /// computing every reference point in f64 before rounding. Parallel
     /// over cells.
@@ -161,19 +179,15 @@ where
             n_structures: scene.structure_count() as u32,
             _pad: 0,
         };
-        let mut starts = Vec::with_capacity(n_cells + 1);
+        // Cell ranges in Morton order of the cells.
+        let order = morton_order(dims);
+        let mut cells = vec![CellRecord::default(); n_cells];
         let mut acc = 0u32;
-        starts.push(0);
-        for c in 0..n_cells {
-            acc += grid.cell_refs(c).len() as u32;
-            starts.push(acc);
+        for &c in &order {
+            let count = grid.cell_refs(c as usize).len() as u32;
+            cells[c as usize] = CellRecord { first: acc, count };
+            acc += count;
         }
-        let cells = (0..n_cells)
-            .map(|c| CellRecord {
-                first: starts[c],
-                count: starts[c + 1] - starts[c],
-            })
-            .collect();
         let triangles = scene
             .triangles()
             .iter()
@@ -193,78 +207,93 @@ where
                 }
             })
             .collect();
-        // Reference points, parallel over contiguous cell ranges.
-        let mut refs = vec![RefRecord::<S>::zeroed(); grid.ref_count()];
+        // References, parallel over contiguous ranges of the Morton order.
+        let total = acc as usize;
+        let mut ref_tris = vec![0u32; total];
+        let mut ref_points = vec![[S::ZERO; 3]; total];
         let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
-        let n = n_cells;
-        let per = n.div_ceil(threads).max(1);
-        let starts = &starts;
+        let per = order.len().div_ceil(threads).max(1);
         std::thread::scope(|s| {
-            let mut rest: &mut [RefRecord<S>] = &mut refs;
-            let mut c0 = 0;
-            while c0 < n {
-                let c1 = (c0 + per).min(n);
-                let len = (starts[c1] - starts[c0]) as usize;
-                let (mine, tail) = rest.split_at_mut(len);
-                rest = tail;
+            let mut tris_rest: &mut [u32] = &mut ref_tris;
+            let mut pts_rest: &mut [[S; 3]] = &mut ref_points;
+            for part in order.chunks(per) {
+                let len: usize = part.iter().map(|&c| cells[c as usize].count as usize).sum();
+                let (tris, t_tail) = tris_rest.split_at_mut(len);
+                let (pts, p_tail) = pts_rest.split_at_mut(len);
+                tris_rest = t_tail;
+                pts_rest = p_tail;
                 s.spawn(move || {
                     let mut k = 0;
-                    for c in c0..c1 {
-                        let [x, y, z] = shape.coords(c);
+                    for &c in part {
+                        let [x, y, z] = shape.coords(c as usize);
                         let cell = shape.cell_box(x, y, z);
-                        for &t in grid.cell_refs(c) {
-                            mine[k] = RefRecord {
-                                ref_point: arr(clipped_centroid(scene.triangle(t), &cell)),
-                                triangle: t,
-                                _pad: Zeroable::zeroed(),
-                            };
+                        for &t in grid.cell_refs(c as usize) {
+                            tris[k] = t;
+                            pts[k] = arr(clipped_centroid(scene.triangle(t), &cell));
                             k += 1;
                         }
                     }
                 });
-                c0 = c1;
             }
         });
         Self {
             meta,
             cells,
-            refs,
+            ref_tris,
+            ref_points,
             triangles,
         }
     }
 
-    /// Bytes of the four buffers together.
+    /// The triangle ids of cell `c`'s references.
+    #[inline]
+    pub fn cell_tris(&self, c: usize) -> &[u32] {
+        let cell = self.cells[c];
+        &self.ref_tris[cell.first as usize..(cell.first + cell.count) as usize]
+    }
+
+    /// The reference points of cell `c`'s references.
+    #[inline]
+    pub fn cell_points(&self, c: usize) -> &[[S; 3]] {
+        let cell = self.cells[c];
+        &self.ref_points[cell.first as usize..(cell.first + cell.count) as usize]
+    }
+
+    /// Bytes of the five buffers together.
     pub fn bytes(&self) -> usize {
         std::mem::size_of::<GridMeta<S>>()
             + self.cells.len() * std::mem::size_of::<CellRecord>()
-            + self.refs.len() * std::mem::size_of::<RefRecord<S>>()
+            + self.ref_tris.len() * 4
+            + self.ref_points.len() * std::mem::size_of::<[S; 3]>()
             + self.triangles.len() * std::mem::size_of::<TriRecord<S>>()
     }
 
     /// Checks that the buffers agree with each other: cell ranges tile the
-    /// reference buffer in order, references name existing triangles and are
-    /// grouped by structure, triangle ids equal their index.
+    /// reference buffers in Morton order of the cells, references name
+    /// existing triangles and are grouped by structure, triangle ids equal
+    /// their index.
     pub fn validate(&self) -> Result<(), String> {
         let mut next = 0u32;
-        for (c, cell) in self.cells.iter().enumerate() {
+        for c in morton_order(self.meta.dims) {
+            let cell = self.cells[c as usize];
             if cell.first != next {
                 return Err(format!("cell {c}: first {} != {next}", cell.first));
             }
             next += cell.count;
-            let r = &self.refs[cell.first as usize..(cell.first + cell.count) as usize];
             let mut last_structure = None;
-            for rr in r {
+            for &t in self.cell_tris(c as usize) {
                 let t = self
                     .triangles
-                    .get(rr.triangle as usize)
-                    .ok_or_else(|| format!("cell {c}: missing triangle {}", rr.triangle))?;
+                    .get(t as usize)
+                    .ok_or_else(|| format!("cell {c}: missing triangle {t}"))?;
                 if last_structure.is_some_and(|s| s > t.structure) {
                     return Err(format!("cell {c}: references not grouped by structure"));
                 }
                 last_structure = Some(t.structure);
             }
         }
-        if next as usize != self.refs.len() || self.meta.n_refs as usize != self.refs.len() {
+        let n = self.ref_tris.len();
+        if next as usize != n || self.meta.n_refs as usize != n || self.ref_points.len() != n {
             return Err("cells do not cover the references".into());
         }
         if let Some((i, _)) = self
@@ -288,9 +317,6 @@ mod tests {
     #[test]
     fn record_layouts_are_pinned() {
         use std::mem::{align_of, offset_of, size_of};
-        assert_eq!(size_of::<RefRecord<f32>>(), 16);
-        assert_eq!(offset_of!(RefRecord<f32>, triangle), 12);
-        assert_eq!(offset_of!(RefRecord<f64>, triangle), 24);
         assert_eq!(offset_of!(TriRecord<f32>, normal), 36);
         assert_eq!(offset_of!(TriRecord<f32>, structure), 48);
         assert_eq!(offset_of!(TriRecord<f64>, structure), 96);
@@ -310,12 +336,12 @@ mod tests {
         f64g.validate().unwrap();
         let f32g = FlatGrid::<f32>::new(&scene, &grid);
         f32g.validate().unwrap();
-        assert_eq!(f32g.refs.len(), grid.ref_count());
+        assert_eq!(f32g.ref_tris.len(), grid.ref_count());
         for c in 0..grid.cell_count() {
             let b = grid.cell_box_linear(c);
-            let cell = f64g.cells[c];
-            for r in &f64g.refs[cell.first as usize..(cell.first + cell.count) as usize] {
-                let p = glam::DVec3::from_array(r.ref_point);
+            assert_eq!(f64g.cell_tris(c), grid.cell_refs(c));
+            for r in f64g.cell_points(c) {
+                let p = glam::DVec3::from_array(*r);
                 let tol = 1e-12;
                 assert!(
                     p.cmpge(b.min - tol).all() && p.cmple(b.max + tol).all(),

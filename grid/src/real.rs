@@ -35,9 +35,6 @@ pub trait Real:
     + MulAssign
     + 'static
 {
-    /// Padding that rounds a `[Self; 3]` + `u32` record up to the alignment
-    /// of `Self`: `[u32; 0]` for f32, `[u32; 1]` for f64.
-    type Pad1: bytemuck::Pod + Debug + PartialEq + Default + Send + Sync;
     /// Name used on the command line and in reports (`"f32"`, `"f64"`).
     const NAME: &'static str;
     /// Machine epsilon (unit roundoff × 2).
@@ -80,9 +77,8 @@ pub trait Real:
 }
 
 macro_rules! impl_real {
-    ($t:ty, $name:literal, $pad:ty) => {
+    ($t:ty, $name:literal) => {
         impl Real for $t {
-            type Pad1 = $pad;
             const NAME: &'static str = $name;
             const EPSILON: Self = <$t>::EPSILON;
             const INFINITY: Self = <$t>::INFINITY;
@@ -132,8 +128,8 @@ macro_rules! impl_real {
         }
     };
 }
-impl_real!(f32, "f32", [u32; 0]);
-impl_real!(f64, "f64", [u32; 1]);
+impl_real!(f32, "f32");
+impl_real!(f64, "f64");
 
 /// A 3-vector in precision `S`. Plain data; `#[repr(C)]` so `[S; 3]` and
 /// `V3<S>` have the same layout.

@@ -316,7 +316,7 @@ mod tests {
 
     #[test]
     fn record_layouts_are_pinned() {
-        use std::mem::{align_of, offset_of, size_of};
+        use std::mem::{align_of, offset_of};
         assert_eq!(offset_of!(TriRecord<f32>, normal), 36);
         assert_eq!(offset_of!(TriRecord<f32>, structure), 48);
         assert_eq!(offset_of!(TriRecord<f64>, structure), 96);

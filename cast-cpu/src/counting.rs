@@ -47,8 +47,20 @@ fn is_exit<S: Real>(h: &FacingHit<S>, tri: &TriRecord<S>) -> bool {
     (tri.flags & TRI_FLAG_STOCK != 0) == h.front
 }
 
-/// Depth order with the tie rule: entries before exits.
+/// Depth order with the tie rule: entries before exits. Cells hold a few
+/// crossings: insertion sort up to 16, the library sort beyond.
 fn sort_events<S: Real>(ev: &mut [Event<S>]) {
+    let less = |a: &Event<S>, b: &Event<S>| a.t < b.t || (a.t == b.t && !a.exit && b.exit);
+    if ev.len() <= 16 {
+        for i in 1..ev.len() {
+            let mut j = i;
+            while j > 0 && less(&ev[j], &ev[j - 1]) {
+                ev.swap(j, j - 1);
+                j -= 1;
+            }
+        }
+        return;
+    }
     ev.sort_unstable_by(|a, b| {
         a.t.partial_cmp(&b.t)
             .unwrap_or(std::cmp::Ordering::Equal)

@@ -84,37 +84,34 @@ pub struct WatertightRay<S: Real> {
 
 impl<S: Real> WatertightRay<S> {
     /// Prepares origin `o` and direction `d` (any length, not zero).
+    #[inline(always)]
     pub fn new(o: V3<S>, d: V3<S>) -> Self {
         let a = d.abs();
-        let kz = if a.x >= a.y && a.x >= a.z {
-            0
+        let z = S::ZERO;
+        let one = S::ONE;
+        // Rows for each choice of the main axis kz, with kx, ky following
+        // cyclically (swapped when d[kz] < 0 to keep the winding).
+        let (dx, dy, dz) = if a.x >= a.y && a.x >= a.z {
+            (d.y, d.z, d.x)
         } else if a.y >= a.z {
-            1
+            (d.z, d.x, d.y)
         } else {
-            2
+            (d.x, d.y, d.z)
         };
-        let mut kx = (kz + 1) % 3;
-        let mut ky = (kx + 1) % 3;
-        // Keep the winding: a negative main component mirrors the frame.
-        if d.get(kz) < S::ZERO {
-            std::mem::swap(&mut kx, &mut ky);
-        }
-        let dz = d.get(kz);
-        let unit = |k: usize, s: S| {
-            let mut v = [S::ZERO; 3];
-            v[k] = s;
-            v
+        let inv = one / dz;
+        let (sx, sy) = (dx * inv, dy * inv);
+        // Unit rows in the permuted frame, then mapped back to x, y, z.
+        let (mx, my, mz) = if a.x >= a.y && a.x >= a.z {
+            (V3::new(-sx, one, z), V3::new(-sy, z, one), V3::new(inv, z, z))
+        } else if a.y >= a.z {
+            (V3::new(z, -sx, one), V3::new(one, -sy, z), V3::new(z, inv, z))
+        } else {
+            (V3::new(one, z, -sx), V3::new(z, one, -sy), V3::new(z, z, inv))
         };
-        let row = |k: usize, shear: S| {
-            let mut v = unit(k, S::ONE);
-            v[kz] = -shear;
-            V3::from_array(v)
-        };
-        Self {
-            o,
-            mx: row(kx, d.get(kx) / dz),
-            my: row(ky, d.get(ky) / dz),
-            mz: V3::from_array(unit(kz, S::ONE / dz)),
+        if dz < z {
+            Self { o, mx: my, my: mx, mz }
+        } else {
+            Self { o, mx, my, mz }
         }
     }
 }

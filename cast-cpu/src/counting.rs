@@ -13,7 +13,7 @@
 
 use crate::nearest::{clip_interval, Dda};
 use crate::par;
-use crate::tri::{watertight, FacingHit, Ray, WatertightRay};
+use crate::tri::{watertight, Ray, WatertightRay};
 use grid::flat::{FlatGrid, TriRecord, TRI_FLAG_STOCK};
 use grid::glam::DVec3;
 use grid::{Camera, Hit, HitBuffer, Real, Scene, V3};
@@ -31,25 +31,25 @@ pub enum Mode {
 
 /// One crossing of the ray with a triangle.
 #[derive(Clone, Copy, Debug)]
-struct Event<S> {
-    t: S,
-    exit: bool,
-    tri: u32,
-    u: S,
-    v: S,
+pub(crate) struct Event<S> {
+    pub(crate) t: S,
+    pub(crate) exit: bool,
+    pub(crate) tri: u32,
+    pub(crate) u: S,
+    pub(crate) v: S,
 }
 
 /// Whether a hit leaves the subtraction volume the triangle bounds. Meshes
 /// face outward, so meeting a triangle's front enters its mesh; the stock is
 /// inverted, so entering the stock exits its (inverted) volume.
 #[inline(always)]
-fn is_exit<S: Real>(h: &FacingHit<S>, tri: &TriRecord<S>) -> bool {
-    (tri.flags & TRI_FLAG_STOCK != 0) == h.front
+pub(crate) fn is_exit<S: Real>(front: bool, tri: &TriRecord<S>) -> bool {
+    (tri.flags & TRI_FLAG_STOCK != 0) == front
 }
 
 /// Depth order with the tie rule: entries before exits. Cells hold a few
 /// crossings: insertion sort up to 16, the library sort beyond.
-fn sort_events<S: Real>(ev: &mut [Event<S>]) {
+pub(crate) fn sort_events<S: Real>(ev: &mut [Event<S>]) {
     let less = |a: &Event<S>, b: &Event<S>| a.t < b.t || (a.t == b.t && !a.exit && b.exit);
     if ev.len() <= 16 {
         for i in 1..ev.len() {
@@ -108,9 +108,9 @@ pub fn resolve<S: Real>(
 #[derive(Default)]
 pub struct Scratch<S> {
     events: Vec<Event<S>>,
-    keys: Vec<(S, bool)>,
+    pub(crate) keys: Vec<(S, bool)>,
     unknown: Vec<(u32, u32)>,
-    exit_values: Vec<i32>,
+    pub(crate) exit_values: Vec<i32>,
     carry: Vec<u32>,
 }
 
@@ -127,7 +127,7 @@ pub fn slack<S: Real>(omag: S, t: S) -> S {
 /// the structure, answered by the facing of the structure's nearest hit
 /// along it. Every triangle the segment can meet lies in the cell (the cell
 /// is convex), so the group is complete for it.
-fn inside_by_secondary<S: Real>(
+pub(crate) fn inside_by_secondary<S: Real>(
     flat: &FlatGrid<S>,
     p: V3<S>,
     group: &[u32],
@@ -144,7 +144,7 @@ fn inside_by_secondary<S: Real>(
             let tri = &flat.triangles[id as usize];
             if let Some(h) = watertight(&ray, tri) {
                 if h.t > S::ZERO && h.t <= S::ONE + S::gamma_bound(16) {
-                    let key = (h.t, is_exit(&h, tri));
+                    let key = (h.t, is_exit(h.front, tri));
                     // Nearest; at equal distance the entry (tie rule).
                     if best.is_none_or(|b| key.0 < b.0 || (key.0 == b.0 && !key.1 && b.1)) {
                         best = Some(key);
@@ -197,7 +197,7 @@ fn gather<S: Real>(
             }
             if let Some(h) = watertight(wray, tri) {
                 if h.t >= lo && h.t <= hi {
-                    let exit = is_exit(&h, tri);
+                    let exit = is_exit(h.front, tri);
                     any_exit |= exit;
                     events.push(Event {
                         t: h.t,
@@ -245,7 +245,7 @@ fn prefetch_triangles<S: Real>(flat: &FlatGrid<S>, refs: &[u32]) {
 /// skipped. The bound: `n·(p − v0)` with a unit normal rounded to `S` errs
 /// by at most `γ(16)·|p − v0|₁`.
 #[inline(always)]
-fn same_side<S: Real>(tri: &TriRecord<S>, p_lo: V3<S>, p_hi: V3<S>) -> bool {
+pub(crate) fn same_side<S: Real>(tri: &TriRecord<S>, p_lo: V3<S>, p_hi: V3<S>) -> bool {
     let n = V3::from_array(tri.normal);
     let v0 = V3::from_array(tri.v0);
     let (a, b) = (p_lo - v0, p_hi - v0);
@@ -256,7 +256,12 @@ fn same_side<S: Real>(tri: &TriRecord<S>, p_lo: V3<S>, p_hi: V3<S>) -> bool {
 
 /// The counter each exit leaves when the counter starts at `counter` (same
 /// grouping as [`resolve`]), into `out`.
-fn values_at_exits<S: Real>(ev: &[(S, bool)], mut counter: i32, omag: S, out: &mut Vec<i32>) {
+pub(crate) fn values_at_exits<S: Real>(
+    ev: &[(S, bool)],
+    mut counter: i32,
+    omag: S,
+    out: &mut Vec<i32>,
+) {
     out.clear();
     let mut i = 0;
     while i < ev.len() {
@@ -276,7 +281,7 @@ fn values_at_exits<S: Real>(ev: &[(S, bool)], mut counter: i32, omag: S, out: &m
     }
 }
 
-fn to_hit<S: Real>(flat: &FlatGrid<S>, e: &Event<S>) -> Hit {
+pub(crate) fn to_hit<S: Real>(flat: &FlatGrid<S>, e: &Event<S>) -> Hit {
     Hit {
         t: e.t.to_f64(),
         triangle: e.tri,
@@ -297,6 +302,19 @@ pub fn trace<S: Real>(
     eye_counter: i32,
     scratch: &mut Scratch<S>,
 ) -> Option<Hit> {
+    trace_event(flat, ray, t_near, t_far, mode, eye_counter, scratch).map(|e| to_hit(flat, &e))
+}
+
+/// [`trace`], answering with the crossing itself.
+pub(crate) fn trace_event<S: Real>(
+    flat: &FlatGrid<S>,
+    ray: &Ray<S>,
+    t_near: S,
+    t_far: S,
+    mode: Mode,
+    eye_counter: i32,
+    scratch: &mut Scratch<S>,
+) -> Option<Event<S>> {
     let omag = ray.o.abs().max_element();
     let wray = WatertightRay::new(ray.o, ray.d);
     // The global counter starts at the eye, so its walk starts there too.
@@ -381,7 +399,7 @@ pub fn trace<S: Real>(
         }
         let accept = |t: S| t >= t_near && t <= t_far;
         if let Some(k) = resolve(&scratch.keys, &mut counter, omag, accept) {
-            return Some(to_hit(flat, &scratch.events[k]));
+            return Some(scratch.events[k]);
         }
         if mode == Mode::Global {
             let near_exit = t_out - slack(omag, t_out);

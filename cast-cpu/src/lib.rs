@@ -34,6 +34,7 @@ pub mod accuracy;
 pub mod counting;
 pub mod nearest;
 pub mod oracle;
+pub mod packet;
 mod par;
 pub mod reference;
 pub mod tester;
@@ -110,6 +111,11 @@ const REGISTRY: &[CasterInfo] = &[
         grid: GridNeed::Classified,
     },
     CasterInfo {
+        name: "cpu-packet",
+        summary: "cpu-single's counting on square ray packets: slice traversal, frustum culling, 8-ray SIMD tests",
+        grid: GridNeed::Classified,
+    },
+    CasterInfo {
         name: "cpu-cell",
         summary: "classified grid, counter rebuilt per cell by secondary rays for every structure (thesis SingleBooleanCellRayCaster)",
         grid: GridNeed::Classified,
@@ -169,6 +175,21 @@ impl fmt::Display for CastError {
 }
 impl std::error::Error for CastError {}
 
+/// Settings of the casters that have any.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct CastOptions {
+    /// Side of `cpu-packet`'s square packets (1 = single rays).
+    pub packet: u32,
+}
+
+impl Default for CastOptions {
+    fn default() -> Self {
+        Self {
+            packet: packet::DEFAULT_PACKET,
+        }
+    }
+}
+
 /// Casts one frame with the named caster in `precision` on `threads`
 /// threads. Grid casters need `flat` (built as their [`CasterInfo::grid`]
 /// says, in the same precision); the oracle ignores it.
@@ -179,6 +200,27 @@ pub fn cast(
     precision: Precision,
     camera: &Camera,
     threads: usize,
+) -> Result<HitBuffer, CastError> {
+    cast_with(
+        name,
+        scene,
+        flat,
+        precision,
+        camera,
+        threads,
+        &CastOptions::default(),
+    )
+}
+
+/// [`cast`] with explicit [`CastOptions`].
+pub fn cast_with(
+    name: &str,
+    scene: &Scene,
+    flat: Option<&Flat>,
+    precision: Precision,
+    camera: &Camera,
+    threads: usize,
+    options: &CastOptions,
 ) -> Result<HitBuffer, CastError> {
     use counting::Mode;
     camera
@@ -197,6 +239,18 @@ pub fn cast(
             "grid flattened in {} but {precision} asked for",
             flat.precision()
         )));
+    }
+    if name == "cpu-packet" {
+        if options.packet == 0 || options.packet > 64 {
+            return Err(CastError::Grid(format!(
+                "packet size {} outside 1..=64",
+                options.packet
+            )));
+        }
+        return Ok(match flat {
+            Flat::F32(f) => packet::cast(f, camera, threads, options.packet),
+            Flat::F64(f) => packet::cast(f, camera, threads, options.packet),
+        });
     }
     let mode = match name {
         "cpu-single" => Some(Mode::CellPrimary),

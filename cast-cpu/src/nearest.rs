@@ -12,6 +12,36 @@ pub fn clip_interval(camera: &Camera, cos_f: f64) -> (f64, f64) {
     (camera.near / cos_f, camera.far / cos_f)
 }
 
+/// The interval of `ray` in the closed box `[lo, hi]`, within `span`.
+///
+/// An axis the ray does not move along is inside the slab when the origin
+/// is, boundary included: `(lo − o)·(1/0)` would be NaN for an origin on
+/// the boundary (regression: the central column of an axis-aligned view
+/// lay exactly on a cell boundary and missed both neighbours).
+#[inline(always)]
+pub(crate) fn box_span<S: Real>(
+    ray: &Ray<S>,
+    lo: V3<S>,
+    hi: V3<S>,
+    span: (S, S),
+) -> Option<(S, S)> {
+    let (mut t_in, mut t_out) = span;
+    for k in 0..3 {
+        let (o, d) = (ray.o.get(k), ray.d.get(k));
+        if d == S::ZERO {
+            if o < lo.get(k) || o > hi.get(k) {
+                return None;
+            }
+            continue;
+        }
+        let inv = ray.inv_d.get(k);
+        let (a, b) = ((lo.get(k) - o) * inv, (hi.get(k) - o) * inv);
+        t_in = t_in.max(a.min(b));
+        t_out = t_out.min(a.max(b));
+    }
+    (t_in <= t_out).then_some((t_in, t_out))
+}
+
 /// Amanatides–Woo 3D DDA over the cells of a flattened grid: yields each
 /// cell the ray passes, in order, with the ray interval inside it.
 pub struct Dda<S: Real> {
@@ -31,19 +61,7 @@ impl<S: Real> Dda<S> {
     pub fn new(flat: &FlatGrid<S>, ray: &Ray<S>, t_min: S, t_max: S) -> Option<Self> {
         let m = &flat.meta;
         let lo = V3::from_array(m.origin);
-        let hi = V3::from_array(m.max);
-        // Slabs. NaN from 0 * inf (origin on a slab plane of a parallel ray)
-        // is discarded by min/max, which return the non-NaN operand.
-        let a = (lo - ray.o).mul_elem(ray.inv_d);
-        let b = (hi - ray.o).mul_elem(ray.inv_d);
-        let near = a.min(b);
-        let far = a.max(b);
-        let t0 = near.max_element().max(t_min);
-        let t1 = far.x.min(far.y).min(far.z).min(t_max);
-        // Written so that NaN bounds also reject.
-        if t0.partial_cmp(&t1).is_none_or(|o| o.is_gt()) {
-            return None;
-        }
+        let (t0, t1) = box_span(ray, lo, V3::from_array(m.max), (t_min, t_max))?;
         let p = ray.o + ray.d * t0;
         let cs = V3::from_array(m.cell_size);
         let inv_cs = V3::from_array(m.inv_cell_size);

@@ -1,16 +1,19 @@
-//! Row-parallel frame loop shared by the casters.
+//! Parallel frame loops shared by the casters: bands of rows handed to
+//! workers from a queue, answers written straight into the hit buffer.
 
 use grid::glam::DVec3;
-use grid::{Camera, Hit, HitBuffer};
+use grid::{Camera, CameraFrame, Hit, HitBuffer};
 use std::sync::Mutex;
 
-/// Rows handed to a worker at a time (small enough to balance, large enough
-/// that taking the lock is rare).
+/// Rows handed to a worker at a time by [`frame`] (small enough to balance,
+/// large enough that taking the lock is rare).
 const ROWS_PER_TASK: usize = 4;
 
-/// One task: a band of rows of every channel of the hit buffer.
-struct Band<'a> {
-    first_row: usize,
+/// A band of rows of every channel of the hit buffer.
+pub struct Band<'a> {
+    width: usize,
+    camera: &'a Camera,
+    frame: &'a CameraFrame,
     t: &'a mut [f32],
     z: &'a mut [f32],
     depth: &'a mut [f32],
@@ -20,22 +23,41 @@ struct Band<'a> {
     structure: &'a mut [u32],
 }
 
-/// Runs `pixel(scratch, i, j, dir)` for every pixel (with `dir` the unit
-/// ray direction of CONVENTIONS.md) on `threads` threads, each worker with
-/// its own `scratch` from `init`, writing the answers straight into the hit
-/// buffer.
-pub fn frame<T>(
+impl Band<'_> {
+    /// Stores the answer of pixel column `i`, row `r` of the band, whose ray
+    /// has unit direction `d`.
+    #[inline]
+    pub fn set(&mut self, i: u32, r: u32, hit: Option<Hit>, d: DVec3) {
+        let k = r as usize * self.width + i as usize;
+        if let Some(h) = hit {
+            let z = h.t * d.dot(self.frame.f);
+            self.t[k] = h.t as f32;
+            self.z[k] = z as f32;
+            self.depth[k] = self.camera.depth(z) as f32;
+            self.u[k] = h.u as f32;
+            self.v[k] = h.v as f32;
+            self.triangle[k] = h.triangle;
+            self.structure[k] = h.structure;
+        }
+    }
+}
+
+/// Runs `band(scratch, first_row, rows, out)` for every band of
+/// `rows_per_band` rows on `threads` threads, each worker with its own
+/// `scratch` from `init`.
+pub fn bands<T>(
     camera: &Camera,
     threads: usize,
+    rows_per_band: usize,
     init: impl Fn() -> T + Sync,
-    pixel: impl Fn(&mut T, u32, u32, DVec3) -> Option<Hit> + Sync,
+    band: impl Fn(&mut T, usize, usize, &mut Band) + Sync,
 ) -> HitBuffer {
     let w = camera.width as usize;
     let mut out = HitBuffer::new(camera.width, camera.height);
-    let f = camera.frame();
-    let n = w * ROWS_PER_TASK;
+    let frame = camera.frame();
+    let n = w * rows_per_band.max(1);
     {
-        let bands: Vec<Band> = out
+        let bands: Vec<(usize, Band)> = out
             .t
             .chunks_mut(n)
             .zip(out.z.chunks_mut(n))
@@ -45,40 +67,35 @@ pub fn frame<T>(
             .zip(out.triangle.chunks_mut(n))
             .zip(out.structure.chunks_mut(n))
             .enumerate()
-            .map(
-                |(k, ((((((t, z), depth), u), v), triangle), structure))| Band {
-                    first_row: k * ROWS_PER_TASK,
-                    t,
-                    z,
-                    depth,
-                    u,
-                    v,
-                    triangle,
-                    structure,
-                },
-            )
+            .map(|(k, ((((((t, z), depth), u), v), triangle), structure))| {
+                (
+                    k * rows_per_band.max(1),
+                    Band {
+                        width: w,
+                        camera,
+                        frame: &frame,
+                        t,
+                        z,
+                        depth,
+                        u,
+                        v,
+                        triangle,
+                        structure,
+                    },
+                )
+            })
             .collect();
         let tasks = Mutex::new(bands.into_iter());
         let work = || {
             let mut scratch = init();
             loop {
-                let Some(b) = tasks.lock().unwrap_or_else(|e| e.into_inner()).next() else {
+                let Some((first_row, mut b)) =
+                    tasks.lock().unwrap_or_else(|e| e.into_inner()).next()
+                else {
                     return;
                 };
-                for k in 0..b.t.len() {
-                    let (i, j) = ((k % w) as u32, (b.first_row + k / w) as u32);
-                    let d = f.ray_dir(camera.width, camera.height, i, j);
-                    if let Some(h) = pixel(&mut scratch, i, j, d) {
-                        let z = h.t * d.dot(f.f);
-                        b.t[k] = h.t as f32;
-                        b.z[k] = z as f32;
-                        b.depth[k] = camera.depth(z) as f32;
-                        b.u[k] = h.u as f32;
-                        b.v[k] = h.v as f32;
-                        b.triangle[k] = h.triangle;
-                        b.structure[k] = h.structure;
-                    }
-                }
+                let rows = b.t.len() / w.max(1);
+                band(&mut scratch, first_row, rows, &mut b);
             }
         };
         std::thread::scope(|s| {
@@ -89,4 +106,32 @@ pub fn frame<T>(
         });
     }
     out
+}
+
+/// Runs `pixel(scratch, i, j, dir)` for every pixel (with `dir` the unit
+/// ray direction of CONVENTIONS.md) on `threads` threads, each worker with
+/// its own `scratch` from `init`.
+pub fn frame<T>(
+    camera: &Camera,
+    threads: usize,
+    init: impl Fn() -> T + Sync,
+    pixel: impl Fn(&mut T, u32, u32, DVec3) -> Option<Hit> + Sync,
+) -> HitBuffer {
+    let f = camera.frame();
+    bands(
+        camera,
+        threads,
+        ROWS_PER_TASK,
+        init,
+        |scratch, first_row, rows, out| {
+            for r in 0..rows as u32 {
+                let j = first_row as u32 + r;
+                for i in 0..camera.width {
+                    let d = f.ray_dir(camera.width, camera.height, i, j);
+                    let hit = pixel(scratch, i, j, d);
+                    out.set(i, r, hit, d);
+                }
+            }
+        },
+    )
 }

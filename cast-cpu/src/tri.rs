@@ -102,17 +102,67 @@ impl<S: Real> WatertightRay<S> {
         let (sx, sy) = (dx * inv, dy * inv);
         // Unit rows in the permuted frame, then mapped back to x, y, z.
         let (mx, my, mz) = if a.x >= a.y && a.x >= a.z {
-            (V3::new(-sx, one, z), V3::new(-sy, z, one), V3::new(inv, z, z))
+            (
+                V3::new(-sx, one, z),
+                V3::new(-sy, z, one),
+                V3::new(inv, z, z),
+            )
         } else if a.y >= a.z {
-            (V3::new(z, -sx, one), V3::new(one, -sy, z), V3::new(z, inv, z))
+            (
+                V3::new(z, -sx, one),
+                V3::new(one, -sy, z),
+                V3::new(z, inv, z),
+            )
         } else {
-            (V3::new(one, z, -sx), V3::new(z, one, -sy), V3::new(z, z, inv))
+            (
+                V3::new(one, z, -sx),
+                V3::new(z, one, -sy),
+                V3::new(z, z, inv),
+            )
         };
         if dz < z {
-            Self { o, mx: my, my: mx, mz }
+            Self {
+                o,
+                mx: my,
+                my: mx,
+                mz,
+            }
         } else {
             Self { o, mx, my, mz }
         }
+    }
+
+    /// Like [`WatertightRay::new`] with the main axis `kz` given instead of
+    /// chosen (`d[kz]` must not be zero): the packet caster shears all its
+    /// rays along the packet's axis. Any non-zero axis keeps the test
+    /// watertight; the largest is merely the most precise.
+    pub fn with_axis(o: V3<S>, d: V3<S>, kz: usize) -> Self {
+        let mut kx = (kz + 1) % 3;
+        let mut ky = (kx + 1) % 3;
+        let dz = d.get(kz);
+        if dz < S::ZERO {
+            std::mem::swap(&mut kx, &mut ky);
+        }
+        let inv = S::ONE / dz;
+        let row = |k: usize, shear: S| {
+            let mut v = [S::ZERO; 3];
+            v[k] = S::ONE;
+            v[kz] = -shear;
+            V3::from_array(v)
+        };
+        let mut mz = [S::ZERO; 3];
+        mz[kz] = inv;
+        Self {
+            o,
+            mx: row(kx, d.get(kx) * inv),
+            my: row(ky, d.get(ky) * inv),
+            mz: V3::from_array(mz),
+        }
+    }
+
+    /// The shear rows `[mx, my, mz]`.
+    pub fn rows(&self) -> [V3<S>; 3] {
+        [self.mx, self.my, self.mz]
     }
 }
 

@@ -40,6 +40,7 @@ fn check_all(name: &str, t: &Tester, res: Resolution, f32_allowed: usize) {
         let co = complete_flat(&t.scene, res, p);
         for (caster, flat) in [
             ("cpu-single", Some(&cl)),
+            ("cpu-packet", Some(&cl)),
             ("cpu-cell", Some(&cl)),
             ("cpu-boolean", Some(&co)),
             ("cpu-oracle", None),

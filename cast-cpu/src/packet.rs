@@ -1,0 +1,609 @@
+//! `cpu-packet`: square packets of adjacent rays traverse the grid slice by
+//! slice along the main axis of the packet's central ray (Wald et al. 2006,
+//! "Ray tracing animated scenes using coherent grid traversal"; thesis
+//! §2.4, §3.4).
+//!
+//! Per slice the four corner rays, intersected with the slice's front and
+//! back planes, bound the packet's footprint, extended to whole cells. Per
+//! cell, the triangles are culled once against the packet's frustum (four
+//! planes through the eye and adjacent corner rays), then every ray of the
+//! packet that crosses the cell is tested against the kept triangles, eight
+//! rays at a time ([`LANES`]) by a branch-free kernel that the compiler
+//! vectorises (AVX2 when the CPU has it, chosen at run time; plain SSE2
+//! otherwise — the same IEEE operations either way, so the results do not
+//! depend on the CPU). Counting, secondary rays and ties are `cpu-single`'s:
+//!
+//! - secondary rays always test the structure's *whole* group of triangles
+//!   in the cell, so culling can never hide a triangle from them (the
+//!   thesis kept a valid reference point per structure instead);
+//! - a structure whose triangles are all culled does not cross the frustum
+//!   inside the cell, so the whole frustum ∩ cell is inside or outside it:
+//!   one secondary ray answers for every ray of the packet.
+//!
+//! A hit found in slice `k` is nearer than anything in slice `k + 1` (all
+//! rays of a packet move the same way along the main axis), so a ray is
+//! done with its nearest hit of the first slice that has one; the packet
+//! stops when all its rays are done. Packets whose rays do not all move the
+//! same way along the main axis, or that use an axis component of zero, are
+//! cast ray by ray with `cpu-single`.
+
+use crate::counting::{
+    inside_by_secondary, is_exit, resolve, slack, sort_events, to_hit, trace_event,
+    values_at_exits, Event, Mode, Scratch,
+};
+use crate::nearest::{box_span, clip_interval};
+use crate::par;
+use crate::tri::{Ray, WatertightRay};
+use grid::flat::{FlatGrid, TriRecord};
+use grid::glam::DVec3;
+use grid::{Camera, HitBuffer, Real, V3};
+
+/// Rays per SIMD batch.
+pub const LANES: usize = 8;
+
+/// Default packet side (8×8 rays).
+pub const DEFAULT_PACKET: u32 = 8;
+
+/// One packet's rays.
+#[derive(Default)]
+struct Packet<S: Real> {
+    pixel: Vec<(u32, u32)>,
+    dir: Vec<DVec3>,
+    ray: Vec<Ray<S>>,
+    /// Shear rows with the packet's main axis as `kz` (SIMD kernel).
+    rows: Vec<[V3<S>; 3]>,
+    t_near: Vec<S>,
+    t_far: Vec<S>,
+    /// Grid interval of each ray within its clip interval (`None`: misses).
+    span: Vec<Option<(S, S)>>,
+    best: Vec<Option<Event<S>>>,
+    done: Vec<bool>,
+}
+
+/// A structure's references in a cell, `refs[a..b]`, and its kept
+/// (frustum-culled) references, `kept[ka..kb]`.
+#[derive(Clone, Copy)]
+struct Group {
+    a: u32,
+    b: u32,
+    ka: u32,
+    kb: u32,
+    /// For a group with every triangle culled: whether the frustum ∩ cell
+    /// is inside the structure, once a secondary ray has told.
+    shared: Option<bool>,
+}
+
+/// Per-worker buffers of the cell loop.
+#[derive(Default)]
+struct CellBuf<S: Real> {
+    scratch: Scratch<S>,
+    kept: Vec<u32>,
+    groups: Vec<Group>,
+    lanes: Vec<Lane<S>>,
+}
+
+/// One ray of the current lane batch.
+#[derive(Default, Clone)]
+struct Lane<S: Real> {
+    k: usize,
+    t_in: S,
+    lo: S,
+    hi: S,
+    known: i32,
+    any_exit: bool,
+    first: Option<(S, bool)>,
+    events: Vec<Event<S>>,
+    unknown: Vec<u32>,
+}
+
+/// Watertight tests of one triangle against [`LANES`] rays sharing the
+/// origin `o`, each with its shear rows (`mx`, `my`, `mz`): branch-free,
+/// every lane computed, the answer as a mask. The arithmetic is
+/// [`crate::tri::watertight`]'s, tie rule included.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn test_lanes<S: Real>(
+    tri: &TriRecord<S>,
+    o: V3<S>,
+    rows: &[[V3<S>; 3]; LANES],
+    out_t: &mut [S; LANES],
+    out_u: &mut [S; LANES],
+    out_v: &mut [S; LANES],
+    out_front: &mut [bool; LANES],
+    out_hit: &mut [bool; LANES],
+) {
+    let a = V3::from_array(tri.v0) - o;
+    let b = V3::from_array(tri.v1) - o;
+    let c = V3::from_array(tri.v2) - o;
+    let z = S::ZERO;
+    for l in 0..LANES {
+        let [mx, my, mz] = rows[l];
+        let (ax, ay) = (a.dot(mx), a.dot(my));
+        let (bx, by) = (b.dot(mx), b.dot(my));
+        let (cx, cy) = (c.dot(mx), c.dot(my));
+        let u = cx * by - cy * bx;
+        let v = ax * cy - ay * cx;
+        let w = bx * ay - by * ax;
+        let mixed = (u < z || v < z || w < z) & (u > z || v > z || w > z);
+        let det = u + v + w;
+        let front = det > z;
+        let owns = |px: S, py: S, qx: S, qy: S| {
+            let (dx, dy) = if front {
+                (qx - px, qy - py)
+            } else {
+                (px - qx, py - qy)
+            };
+            dy < z || (dy == z && dx > z)
+        };
+        let drop_u = u == z && !owns(bx, by, cx, cy);
+        let drop_v = v == z && !owns(cx, cy, ax, ay);
+        let drop_w = w == z && !owns(ax, ay, bx, by);
+        let t = u * a.dot(mz) + v * b.dot(mz) + w * c.dot(mz);
+        let inv = S::ONE / det;
+        out_hit[l] = !mixed & (det != z) & !drop_u & !drop_v & !drop_w;
+        out_t[l] = t * inv;
+        out_u[l] = v * inv;
+        out_v[l] = w * inv;
+        out_front[l] = front;
+    }
+}
+
+/// The kernel compiled with AVX2 enabled (chosen at run time).
+///
+/// # Safety
+/// The CPU must support AVX2 ([`simd_avx2`]).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn test_lanes_avx2<S: Real>(
+    tri: &TriRecord<S>,
+    o: V3<S>,
+    rows: &[[V3<S>; 3]; LANES],
+    out_t: &mut [S; LANES],
+    out_u: &mut [S; LANES],
+    out_v: &mut [S; LANES],
+    out_front: &mut [bool; LANES],
+    out_hit: &mut [bool; LANES],
+) {
+    test_lanes(tri, o, rows, out_t, out_u, out_v, out_front, out_hit)
+}
+
+/// Whether the AVX2 kernel runs: the CPU has AVX2 and the environment
+/// does not set `CAST_CPU_NO_SIMD` (which forces the portable kernel, for
+/// tests and comparisons).
+pub fn simd_avx2() -> bool {
+    if std::env::var_os("CAST_CPU_NO_SIMD").is_some() {
+        return false;
+    }
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx2")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// Frustum culling: whether all three vertices lie outside one of the
+/// planes (normals point into the frustum) by more than the side test's
+/// rounding bound.
+#[inline(always)]
+fn culled<S: Real>(tri: &TriRecord<S>, o: V3<S>, planes: &[V3<S>; 4]) -> bool {
+    let v = [
+        V3::from_array(tri.v0) - o,
+        V3::from_array(tri.v1) - o,
+        V3::from_array(tri.v2) - o,
+    ];
+    planes.iter().any(|n| {
+        v.iter().all(|p| {
+            let e = S::gamma_bound(8) * n.abs().dot(p.abs());
+            n.dot(*p) < -e
+        })
+    })
+}
+
+/// The packet caster for a whole frame: packets of `size`×`size` rays.
+pub fn cast<S: Real>(flat: &FlatGrid<S>, camera: &Camera, threads: usize, size: u32) -> HitBuffer {
+    let size = size.max(1);
+    let frame = camera.frame();
+    let avx2 = simd_avx2();
+    par::bands(
+        camera,
+        threads,
+        size as usize,
+        || (Packet::default(), CellBuf::default()),
+        |(packet, buf), first_row, rows, out| {
+            let y0 = first_row as u32;
+            let y1 = y0 + rows as u32;
+            for x0 in (0..camera.width).step_by(size as usize) {
+                let x1 = (x0 + size).min(camera.width);
+                load_packet(packet, flat, camera, &frame, (x0, x1), (y0, y1));
+                trace_packet(flat, packet, buf, avx2);
+                for k in 0..packet.pixel.len() {
+                    let (i, j) = packet.pixel[k];
+                    let hit = packet.best[k].map(|e| to_hit(flat, &e));
+                    out.set(i, j - y0, hit, packet.dir[k]);
+                }
+            }
+        },
+    )
+}
+
+fn load_packet<S: Real>(
+    p: &mut Packet<S>,
+    flat: &FlatGrid<S>,
+    camera: &Camera,
+    frame: &grid::CameraFrame,
+    (x0, x1): (u32, u32),
+    (y0, y1): (u32, u32),
+) {
+    p.pixel.clear();
+    p.dir.clear();
+    p.ray.clear();
+    p.rows.clear();
+    p.t_near.clear();
+    p.t_far.clear();
+    p.span.clear();
+    p.best.clear();
+    p.done.clear();
+    for j in y0..y1 {
+        for i in x0..x1 {
+            let d = frame.ray_dir(camera.width, camera.height, i, j);
+            let (t0, t1) = clip_interval(camera, d.dot(frame.f));
+            let ray = Ray::<S>::new(camera.eye, d);
+            let (t0, t1) = (S::from_f64(t0), S::from_f64(t1));
+            let span = box_span(
+                &ray,
+                V3::from_array(flat.meta.origin),
+                V3::from_array(flat.meta.max),
+                (t0, t1),
+            );
+            p.span.push(span);
+            p.done.push(span.is_none());
+            p.pixel.push((i, j));
+            p.dir.push(d);
+            p.ray.push(ray);
+            p.t_near.push(t0);
+            p.t_far.push(t1);
+            p.best.push(None);
+        }
+    }
+}
+
+/// The corner rays of a packet laid out row-major: indices of the
+/// top-left, top-right, bottom-right and bottom-left pixels.
+fn corners(p: &Packet<impl Real>) -> [usize; 4] {
+    let n = p.pixel.len();
+    let y0 = p.pixel[0].1;
+    let width = p.pixel.iter().take_while(|q| q.1 == y0).count();
+    [0, width - 1, n - 1, n - width]
+}
+
+fn trace_packet<S: Real>(flat: &FlatGrid<S>, p: &mut Packet<S>, buf: &mut CellBuf<S>, avx2: bool) {
+    let n = p.pixel.len();
+    if p.done.iter().all(|&d| d) {
+        return;
+    }
+    // Main axis of the central ray; every ray must move the same way on it.
+    let centre = p.ray[n / 2].d;
+    let axis = if centre.x.abs() >= centre.y.abs() && centre.x.abs() >= centre.z.abs() {
+        0
+    } else if centre.y.abs() >= centre.z.abs() {
+        1
+    } else {
+        2
+    };
+    let forward = centre.get(axis) > S::ZERO;
+    if p.ray
+        .iter()
+        .any(|r| r.d.get(axis) == S::ZERO || (r.d.get(axis) > S::ZERO) != forward)
+    {
+        for k in 0..n {
+            if !p.done[k] {
+                p.best[k] = trace_event(
+                    flat,
+                    &p.ray[k],
+                    p.t_near[k],
+                    p.t_far[k],
+                    Mode::CellPrimary,
+                    0,
+                    &mut buf.scratch,
+                );
+            }
+        }
+        return;
+    }
+    p.rows.extend(
+        p.ray
+            .iter()
+            .map(|r| WatertightRay::with_axis(r.o, r.d, axis).rows()),
+    );
+    let (b, c) = ((axis + 1) % 3, (axis + 2) % 3);
+    let m = &flat.meta;
+    let o = p.ray[0].o;
+    let origin = V3::from_array(m.origin);
+    let cs = V3::from_array(m.cell_size);
+    let inv_cs = V3::from_array(m.inv_cell_size);
+    let dims = m.dims;
+    let cell_of = |x: S, k: usize| {
+        ((x - origin.get(k)) * inv_cs.get(k))
+            .floor()
+            .to_i64()
+            .clamp(0, dims[k] as i64 - 1)
+    };
+    // Slices the rays' grid intervals cover.
+    let (mut s_lo, mut s_hi) = (i64::MAX, i64::MIN);
+    for k in 0..n {
+        if let Some((t0, t1)) = p.span[k] {
+            for t in [t0, t1] {
+                let s = cell_of(o.get(axis) + p.ray[k].d.get(axis) * t, axis);
+                s_lo = s_lo.min(s);
+                s_hi = s_hi.max(s);
+            }
+        }
+    }
+    // Corner rays and the frustum's planes (normals into the frustum).
+    let ci = corners(p);
+    let cdir = ci.map(|k| p.ray[k].d);
+    let flat_frustum = ci[0] == ci[1] || ci[1] == ci[2];
+    // Oriented by the mean corner direction, strictly inside the frustum
+    // (the central ray of an even packet can lie on a plane).
+    let inside = cdir[0] + cdir[1] + cdir[2] + cdir[3];
+    let mut planes = [V3::splat(S::ZERO); 4];
+    for q in 0..4 {
+        let nq = cdir[q].cross(cdir[(q + 1) % 4]);
+        planes[q] = if nq.dot(inside) < S::ZERO { -nq } else { nq };
+    }
+    let slices: Vec<i64> = if forward {
+        (s_lo..=s_hi).collect()
+    } else {
+        (s_lo..=s_hi).rev().collect()
+    };
+    for slice in slices {
+        if p.done.iter().all(|&d| d) {
+            break;
+        }
+        // The footprint: corner rays at the slice's planes (or the eye, for a
+        // plane behind it), extended to whole cells. A small margin of one
+        // rounding step keeps it conservative.
+        let a0 = origin.get(axis) + S::from_f64(slice as f64) * cs.get(axis);
+        let a1 = a0 + cs.get(axis);
+        let (mut bmin, mut bmax, mut cmin, mut cmax) =
+            (S::INFINITY, -S::INFINITY, S::INFINITY, -S::INFINITY);
+        for d in &cdir {
+            for plane in [a0, a1] {
+                let t = ((plane - o.get(axis)) / d.get(axis)).max(S::ZERO);
+                let q = o + *d * t;
+                bmin = bmin.min(q.get(b));
+                bmax = bmax.max(q.get(b));
+                cmin = cmin.min(q.get(c));
+                cmax = cmax.max(q.get(c));
+            }
+        }
+        let eps_b = S::gamma_bound(8) * (bmin.abs().max(bmax.abs()) + cs.get(b));
+        let eps_c = S::gamma_bound(8) * (cmin.abs().max(cmax.abs()) + cs.get(c));
+        let (ib0, ib1) = (cell_of(bmin - eps_b, b), cell_of(bmax + eps_b, b));
+        let (ic0, ic1) = (cell_of(cmin - eps_c, c), cell_of(cmax + eps_c, c));
+        for ic in ic0..=ic1 {
+            for ib in ib0..=ib1 {
+                let mut g = [0u32; 3];
+                g[axis] = slice as u32;
+                g[b] = ib as u32;
+                g[c] = ic as u32;
+                let cell = (g[0] + dims[0] * (g[1] + dims[1] * g[2])) as usize;
+                if flat.cells[cell].count == 0 {
+                    continue;
+                }
+                let lo = origin
+                    + cs.mul_elem(V3::new(
+                        S::from_u32(g[0]),
+                        S::from_u32(g[1]),
+                        S::from_u32(g[2]),
+                    ));
+                cell_packet(
+                    flat,
+                    p,
+                    buf,
+                    cell,
+                    (lo, lo + cs),
+                    &planes,
+                    flat_frustum,
+                    avx2,
+                );
+            }
+        }
+        for k in 0..n {
+            if p.best[k].is_some() {
+                p.done[k] = true;
+            }
+        }
+    }
+}
+
+/// One cell for the packet: cull, test the rays that cross the cell eight
+/// at a time, count per ray as `cpu-single` does, keep each ray's nearest
+/// surface of the slice.
+#[allow(clippy::too_many_arguments)]
+fn cell_packet<S: Real>(
+    flat: &FlatGrid<S>,
+    p: &mut Packet<S>,
+    buf: &mut CellBuf<S>,
+    cell: usize,
+    (lo, hi): (V3<S>, V3<S>),
+    planes: &[V3<S>; 4],
+    no_culling: bool,
+    avx2: bool,
+) {
+    let refs = flat.cell_tris(cell);
+    let points = flat.cell_points(cell);
+    let o = p.ray[0].o;
+    let omag = o.abs().max_element();
+    // Structure groups and the kept triangles.
+    buf.groups.clear();
+    buf.kept.clear();
+    let mut i = 0;
+    while i < refs.len() {
+        let s = flat.triangles[refs[i] as usize].structure;
+        let mut j = i + 1;
+        while j < refs.len() && flat.triangles[refs[j] as usize].structure == s {
+            j += 1;
+        }
+        let ka = buf.kept.len() as u32;
+        for q in i..j {
+            if no_culling || !culled(&flat.triangles[refs[q] as usize], o, planes) {
+                buf.kept.push(q as u32);
+            }
+        }
+        buf.groups.push(Group {
+            a: i as u32,
+            b: j as u32,
+            ka,
+            kb: buf.kept.len() as u32,
+            shared: None,
+        });
+        i = j;
+    }
+    if buf.kept.is_empty() {
+        // No ray of the packet can cross a triangle here: no surface.
+        return;
+    }
+    // The rays that cross the cell.
+    let mut active: Vec<(usize, S, S)> = Vec::new();
+    for k in 0..p.pixel.len() {
+        if p.done[k] {
+            continue;
+        }
+        if let Some((t_in, t_out)) = box_span(
+            &p.ray[k],
+            lo,
+            hi,
+            p.span[k].expect("active rays hit the grid"),
+        ) {
+            active.push((k, t_in, t_out));
+        }
+    }
+    for batch in active.chunks(LANES) {
+        let nl = batch.len();
+        buf.lanes.resize_with(LANES, Lane::default);
+        let mut rows = [p.rows[batch[0].0]; LANES];
+        for (l, &(k, t_in, t_out)) in batch.iter().enumerate() {
+            rows[l] = p.rows[k];
+            let lane = &mut buf.lanes[l];
+            lane.k = k;
+            lane.t_in = t_in;
+            lane.lo = t_in - slack(omag, t_in);
+            lane.hi = t_out + slack(omag, t_out);
+            lane.known = 0;
+            lane.any_exit = false;
+            lane.events.clear();
+            lane.unknown.clear();
+        }
+        let (mut tt, mut uu, mut vv) = ([S::ZERO; LANES], [S::ZERO; LANES], [S::ZERO; LANES]);
+        let (mut front, mut hit) = ([false; LANES], [false; LANES]);
+        for (gi, g) in buf.groups.iter().enumerate() {
+            for lane in buf.lanes.iter_mut().take(nl) {
+                lane.first = None;
+            }
+            for &q in &buf.kept[g.ka as usize..g.kb as usize] {
+                let id = refs[q as usize];
+                let tri = &flat.triangles[id as usize];
+                #[cfg(target_arch = "x86_64")]
+                if avx2 {
+                    // SAFETY: avx2 is true only when the CPU has AVX2.
+                    unsafe {
+                        test_lanes_avx2(
+                            tri, o, &rows, &mut tt, &mut uu, &mut vv, &mut front, &mut hit,
+                        )
+                    };
+                } else {
+                    test_lanes(
+                        tri, o, &rows, &mut tt, &mut uu, &mut vv, &mut front, &mut hit,
+                    );
+                }
+                #[cfg(not(target_arch = "x86_64"))]
+                {
+                    let _ = avx2;
+                    test_lanes(
+                        tri, o, &rows, &mut tt, &mut uu, &mut vv, &mut front, &mut hit,
+                    );
+                }
+                for l in 0..nl {
+                    let lane = &mut buf.lanes[l];
+                    if !hit[l] || tt[l] < lane.lo || tt[l] > lane.hi {
+                        continue;
+                    }
+                    let exit = is_exit(front[l], tri);
+                    lane.any_exit |= exit;
+                    lane.events.push(Event {
+                        t: tt[l],
+                        exit,
+                        tri: id,
+                        u: uu[l],
+                        v: vv[l],
+                    });
+                    let t = tt[l];
+                    if lane
+                        .first
+                        .is_none_or(|f| t < f.0 || (t == f.0 && !exit && f.1))
+                    {
+                        lane.first = Some((t, exit));
+                    }
+                }
+            }
+            for lane in buf.lanes.iter_mut().take(nl) {
+                match lane.first {
+                    Some((_, exit)) => lane.known -= i32::from(exit),
+                    None => lane.unknown.push(gi as u32),
+                }
+            }
+        }
+        // Per ray: the counter and the surface, as cpu-single.
+        for l in 0..nl {
+            let lane = &mut buf.lanes[l];
+            if !lane.any_exit {
+                continue;
+            }
+            let k = lane.k;
+            sort_events(&mut lane.events);
+            let keys = &mut buf.scratch.keys;
+            keys.clear();
+            keys.extend(lane.events.iter().map(|e| (e.t, e.exit)));
+            let exit_values = &mut buf.scratch.exit_values;
+            values_at_exits(keys, lane.known, omag, exit_values);
+            let pt = o + p.ray[k].d * lane.t_in;
+            let n_unknown = lane.unknown.len() as i32;
+            let mut inside = 0i32;
+            let mut possible = true;
+            for (idx, &gi) in lane.unknown.iter().enumerate() {
+                let reach = inside + (n_unknown - idx as i32);
+                if !exit_values.iter().any(|&v| v >= inside && v <= reach) {
+                    possible = false;
+                    break;
+                }
+                let g = &mut buf.groups[gi as usize];
+                let (a, b) = (g.a as usize, g.b as usize);
+                let is_in = if g.ka == g.kb {
+                    // Every triangle culled: one answer for the whole packet.
+                    *g.shared.get_or_insert_with(|| {
+                        inside_by_secondary(flat, pt, &refs[a..b], &points[a..b])
+                    })
+                } else {
+                    inside_by_secondary(flat, pt, &refs[a..b], &points[a..b])
+                };
+                inside += i32::from(is_in);
+            }
+            if !possible || !exit_values.contains(&inside) {
+                continue;
+            }
+            let mut counter = lane.known - inside;
+            let (t_near, t_far) = (p.t_near[k], p.t_far[k]);
+            if let Some(e) = resolve(keys, &mut counter, omag, |t| t >= t_near && t <= t_far) {
+                let e = lane.events[e];
+                if p.best[k].is_none_or(|b| e.t < b.t) {
+                    p.best[k] = Some(e);
+                }
+            }
+        }
+    }
+}

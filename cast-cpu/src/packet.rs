@@ -80,6 +80,8 @@ struct CellBuf<S: Real> {
     kept: Vec<u32>,
     groups: Vec<Group>,
     lanes: Vec<Lane<S>>,
+    /// Per footprint cell of the current slice: the rays that may cross it.
+    buckets: Vec<Vec<u32>>,
 }
 
 /// One ray of the current lane batch.
@@ -360,8 +362,9 @@ fn trace_packet<S: Real>(flat: &FlatGrid<S>, p: &mut Packet<S>, buf: &mut CellBu
     } else {
         (s_lo..=s_hi).rev().collect()
     };
+    let mut alive: Vec<u32> = (0..n as u32).filter(|&k| !p.done[k as usize]).collect();
     for slice in slices {
-        if p.done.iter().all(|&d| d) {
+        if alive.is_empty() {
             break;
         }
         // The footprint: corner rays at the slice's planes (or the eye, for a
@@ -385,8 +388,49 @@ fn trace_packet<S: Real>(flat: &FlatGrid<S>, p: &mut Packet<S>, buf: &mut CellBu
         let eps_c = S::gamma_bound(8) * (cmin.abs().max(cmax.abs()) + cs.get(c));
         let (ib0, ib1) = (cell_of(bmin - eps_b, b), cell_of(bmax + eps_b, b));
         let (ic0, ic1) = (cell_of(cmin - eps_c, c), cell_of(cmax + eps_c, c));
+        // Each active ray's own cells in the slice (its points at the slab
+        // planes), bucketed per footprint cell: a cell tests only the rays
+        // that can cross it.
+        let (wb, wc) = ((ib1 - ib0 + 1) as usize, (ic1 - ic0 + 1) as usize);
+        buf.buckets.resize_with(wb * wc, Vec::new);
+        for bucket in buf.buckets.iter_mut().take(wb * wc) {
+            bucket.clear();
+        }
+        for &k in &alive {
+            let k = k as usize;
+            let (span0, span1) = p.span[k].expect("active rays hit the grid");
+            let d = p.ray[k].d;
+            let (ta, tb) = (
+                (a0 - o.get(axis)) / d.get(axis),
+                (a1 - o.get(axis)) / d.get(axis),
+            );
+            let (t0, t1) = (ta.min(tb).max(span0), ta.max(tb).min(span1));
+            if t0 > t1 {
+                continue;
+            }
+            let (q0, q1) = (o + d * t0, o + d * t1);
+            let (lb, hb) = (q0.get(b).min(q1.get(b)), q0.get(b).max(q1.get(b)));
+            let (lc, hc) = (q0.get(c).min(q1.get(c)), q0.get(c).max(q1.get(c)));
+            let rb = (
+                cell_of(lb - eps_b, b).max(ib0),
+                cell_of(hb + eps_b, b).min(ib1),
+            );
+            let rc = (
+                cell_of(lc - eps_c, c).max(ic0),
+                cell_of(hc + eps_c, c).min(ic1),
+            );
+            for ic in rc.0..=rc.1 {
+                for ib in rb.0..=rb.1 {
+                    buf.buckets[(ib - ib0) as usize + wb * (ic - ic0) as usize].push(k as u32);
+                }
+            }
+        }
         for ic in ic0..=ic1 {
             for ib in ib0..=ib1 {
+                let slot = (ib - ib0) as usize + wb * (ic - ic0) as usize;
+                if buf.buckets[slot].is_empty() {
+                    continue;
+                }
                 let mut g = [0u32; 3];
                 g[axis] = slice as u32;
                 g[b] = ib as u32;
@@ -401,6 +445,9 @@ fn trace_packet<S: Real>(flat: &FlatGrid<S>, p: &mut Packet<S>, buf: &mut CellBu
                         S::from_u32(g[1]),
                         S::from_u32(g[2]),
                     ));
+                let rays = std::mem::take(&mut buf.buckets[slot]);
+                // Culling pays off only when several rays share the cell.
+                let no_culling = flat_frustum || rays.len() < 4;
                 cell_packet(
                     flat,
                     p,
@@ -408,16 +455,18 @@ fn trace_packet<S: Real>(flat: &FlatGrid<S>, p: &mut Packet<S>, buf: &mut CellBu
                     cell,
                     (lo, lo + cs),
                     &planes,
-                    flat_frustum,
+                    no_culling,
                     avx2,
+                    &rays,
                 );
+                buf.buckets[slot] = rays;
             }
         }
-        for k in 0..n {
-            if p.best[k].is_some() {
-                p.done[k] = true;
-            }
-        }
+        alive.retain(|&k| {
+            let hit = p.best[k as usize].is_some();
+            p.done[k as usize] |= hit;
+            !hit
+        });
     }
 }
 
@@ -434,6 +483,7 @@ fn cell_packet<S: Real>(
     planes: &[V3<S>; 4],
     no_culling: bool,
     avx2: bool,
+    rays: &[u32],
 ) {
     let refs = flat.cell_tris(cell);
     let points = flat.cell_points(cell);
@@ -470,7 +520,8 @@ fn cell_packet<S: Real>(
     }
     // The rays that cross the cell.
     let mut active: Vec<(usize, S, S)> = Vec::new();
-    for k in 0..p.pixel.len() {
+    for &k in rays {
+        let k = k as usize;
         if p.done[k] {
             continue;
         }

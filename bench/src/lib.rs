@@ -6,6 +6,8 @@
 //!   volume" of the incremental-update benchmarks.
 //! - [`build_classified`] — grid shape + classification of every volume,
 //!   the full scene build the benchmarks time.
+//! - [`plot`] — the SVG charts of `cargo xtask bench` (run time against
+//!   error, time against the number of volumes), drawn with `plotters`.
 //!
 //! # Must not know
 //! Nothing is off limits: `bench` sits on top of every crate.
@@ -18,6 +20,8 @@
 //! assert!(holes.iter().all(|h| h.triangles.len() == 192));
 //! ```
 #![deny(missing_docs)]
+
+pub mod plot;
 
 use classify::ClassifiedGrid;
 use grid::glam::DVec3;

@@ -31,6 +31,7 @@
 #![deny(missing_docs)]
 
 pub mod accuracy;
+pub mod bvh;
 pub mod counting;
 pub mod nearest;
 pub mod oracle;
@@ -91,6 +92,8 @@ pub enum GridNeed {
     /// Every triangle in every cell it touches, over the box of every
     /// structure (`grid::Cover::All`), unclassified.
     Complete,
+    /// A BVH over every triangle ([`bvh::BvhScene`], see [`cast_bvh`]).
+    Bvh,
 }
 
 /// A registered caster.
@@ -124,6 +127,11 @@ const REGISTRY: &[CasterInfo] = &[
         name: "cpu-boolean",
         summary: "complete unclassified grid, one counter along the whole ray (thesis SingleBooleanRayCaster)",
         grid: GridNeed::Complete,
+    },
+    CasterInfo {
+        name: "cpu-bvh",
+        summary: "ablation: obvhs BVH over every triangle, no grid, exact counting of all crossings along the ray",
+        grid: GridNeed::Bvh,
     },
     CasterInfo {
         name: "cpu-nearest",
@@ -227,6 +235,11 @@ pub fn cast_with(
         .validate()
         .map_err(|e| CastError::Camera(e.to_string()))?;
     let info = find(name).ok_or_else(|| CastError::UnknownCaster(name.to_string()))?;
+    if info.grid == GridNeed::Bvh {
+        return Err(CastError::Grid(format!(
+            "{name} casts on a BVH: use cast_bvh"
+        )));
+    }
     if info.grid == GridNeed::None {
         return Ok(match precision {
             Precision::F32 => oracle::cast::<f32>(scene, camera, threads),
@@ -263,5 +276,29 @@ pub fn cast_with(
         (Flat::F64(f), Some(m)) => counting::cast(scene, f, camera, threads, m),
         (Flat::F32(f), None) => nearest::cast(f, camera, threads),
         (Flat::F64(f), None) => nearest::cast(f, camera, threads),
+    })
+}
+
+/// `cpu-bvh`: one frame on a BVH built by [`bvh::BvhScene::build`].
+pub fn cast_bvh(
+    scene: &Scene,
+    bvh: &bvh::BvhScene,
+    precision: Precision,
+    camera: &Camera,
+    threads: usize,
+) -> Result<HitBuffer, CastError> {
+    camera
+        .validate()
+        .map_err(|e| CastError::Camera(e.to_string()))?;
+    if bvh.triangles != scene.triangle_count() {
+        return Err(CastError::Grid(format!(
+            "BVH holds {} triangles, the scene {}",
+            bvh.triangles,
+            scene.triangle_count()
+        )));
+    }
+    Ok(match precision {
+        Precision::F32 => bvh::cast::<f32>(scene, bvh, camera, threads),
+        Precision::F64 => bvh::cast::<f64>(scene, bvh, camera, threads),
     })
 }

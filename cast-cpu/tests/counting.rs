@@ -47,17 +47,37 @@ fn check_all(name: &str, t: &Tester, res: Resolution, f32_allowed: usize) {
         ] {
             let (_, acc) = t.run(caster, flat, p);
             let allowed = if p == Precision::F64 { 0 } else { f32_allowed };
-            assert!(
-                acc.wrong <= allowed,
-                "{name} {caster} {p}: {} wrong ({} hit/miss, {} depth) of {}, {} grazing",
-                acc.wrong,
-                acc.hit_miss,
-                acc.depth,
-                acc.pixels,
-                acc.grazing
-            );
+            check_allowed(name, caster, p, &acc, allowed);
         }
+        let bvh = cast_cpu::bvh::BvhScene::build(&t.scene);
+        let hits = cast_cpu::cast_bvh(&t.scene, &bvh, p, &t.camera, 2).unwrap();
+        let acc = t.check(&hits, p);
+        check_allowed(
+            name,
+            "cpu-bvh",
+            p,
+            &acc,
+            if p == Precision::F64 { 0 } else { f32_allowed },
+        );
     }
+}
+
+fn check_allowed(
+    name: &str,
+    caster: &str,
+    p: Precision,
+    acc: &cast_cpu::accuracy::Accuracy,
+    allowed: usize,
+) {
+    assert!(
+        acc.wrong <= allowed,
+        "{name} {caster} {p}: {} wrong ({} hit/miss, {} depth) of {}, {} grazing",
+        acc.wrong,
+        acc.hit_miss,
+        acc.depth,
+        acc.pixels,
+        acc.grazing
+    );
 }
 
 #[test]
@@ -235,4 +255,28 @@ fn the_measure_catches_a_wrong_caster() {
     // And the boolean caster on a classified (incomplete) grid goes wrong too.
     let (_, acc) = t.run("cpu-boolean", Some(&cl), Precision::F64);
     assert!(acc.wrong > 10, "{acc:?}");
+}
+
+#[test]
+fn bvh_updates_by_insertion_match_a_rebuild() {
+    let mut scene = generate("drill:20:4").unwrap();
+    let mut bvh = cast_cpu::bvh::BvhScene::build(&scene);
+    let holes = [
+        grid::generate::drill_hole(DVec3::new(0.2, 0.6, 0.1), DVec3::NEG_Y, 0.15, 0.6),
+        grid::generate::drill_hole(DVec3::new(-0.3, 0.6, -0.2), DVec3::NEG_Y, 0.1, 0.4),
+    ];
+    for h in holes {
+        let id = scene.add_volume(h, "hole").unwrap();
+        bvh.add_structure(&scene, id);
+    }
+    let cam = small(48, 36);
+    let rebuilt = cast_cpu::bvh::BvhScene::build(&scene);
+    for p in [Precision::F64, Precision::F32] {
+        let a = cast_cpu::cast_bvh(&scene, &bvh, p, &cam, 2).unwrap();
+        let b = cast_cpu::cast_bvh(&scene, &rebuilt, p, &cam, 2).unwrap();
+        assert_eq!(a.t, b.t, "{p}");
+    }
+    let t = Tester::new(scene.clone(), cam);
+    let a = cast_cpu::cast_bvh(&scene, &bvh, Precision::F64, &cam, 2).unwrap();
+    assert_eq!(t.check(&a, Precision::F64).wrong, 0);
 }

@@ -5,6 +5,7 @@
 //! Run `cargo xtask help`.
 
 mod args;
+mod bench;
 mod compare;
 mod embed;
 mod progress;
@@ -26,6 +27,7 @@ commands:
       --eye x,y,z --target x,y,z --up x,y,z --fovy DEG --near N --far F
       --grid NX,NY,NZ|auto   grid resolution (default auto)
       --no-classify          keep every triangle in every cell it touches
+      --packet N             packet side of cpu-packet (default 8)
       --png FILE --exr FILE  outputs (8-bit sRGB PNG, OpenEXR hit buffer)
       --frames N             cast N times, report the median (default 1)
       --threads N            worker threads (default: all cores)
@@ -41,6 +43,12 @@ commands:
       Flattens a shader source: includes inlined, #line markers, other
       directives kept; writes the text, or with --rust a Rust file with
       `pub const NAME: &str`; lists the files read on stderr.
+  bench [--quick] [--scene S]... [--caster C]... [--precision P]... [--frames N] [--size WxH] [--out DIR]
+      Every scene x caster x precision: build, frame time (median, min),
+      rays/s, memory, wrong and grazing pixels against the exact reference,
+      update times (grid add_volume vs BVH insert/rebuild); writes
+      target/bench/results.json, results.md, time_vs_error.svg,
+      time_vs_volumes.svg, and bench/RESULTS.md on a full unfiltered run.
   help                       this text
 ";
 
@@ -50,6 +58,7 @@ fn main() {
         Some("render") => render::run(&argv[1..]),
         Some("compare") => compare::run(&argv[1..]),
         Some("embed") => embed::run(&argv[1..]),
+        Some("bench") => bench::run(&argv[1..]),
         None | Some("help") | Some("--help") | Some("-h") => {
             print!("{USAGE}");
             Ok(())

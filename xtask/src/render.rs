@@ -29,6 +29,7 @@ const FLAGS: &[(&str, Arity)] = &[
     ("list-casters", Arity::Switch),
     ("no-classify", Arity::Switch),
     ("reference", Arity::One),
+    ("packet", Arity::One),
     ("json", Arity::Switch),
 ];
 
@@ -221,8 +222,15 @@ pub fn run(argv: &[String]) -> Result<()> {
     let (mut grid_ms, mut classify_ms) = (0.0, None);
     let mut stats = None;
     let t = Instant::now();
+    let mut bvh = None;
     let (flat, cell_refs, grid_bytes, flatten_ms) = if info.grid == cast_cpu::GridNeed::None {
         (None, 0, 0, 0.0)
+    } else if info.grid == cast_cpu::GridNeed::Bvh {
+        let b = cast_cpu::bvh::BvhScene::build(&scene);
+        grid_ms = ms(t);
+        let bytes = b.bytes();
+        bvh = Some(b);
+        (None, 0, bytes, 0.0)
     } else if classified {
         let p = Progress::new("classifying volumes");
         let update = |f: f64| p.update(f);
@@ -246,11 +254,27 @@ pub fn run(argv: &[String]) -> Result<()> {
         (Some(flat), grid.ref_count(), grid.heap_bytes(), ms(t))
     };
 
+    let options = cast_cpu::CastOptions {
+        packet: a
+            .parse_opt("packet")?
+            .unwrap_or(cast_cpu::packet::DEFAULT_PACKET),
+    };
     let mut times = Vec::with_capacity(frames);
     let mut hits = None;
     for _ in 0..frames {
         let t = Instant::now();
-        let h = cast_cpu::cast(caster, &scene, flat.as_ref(), precision, &camera, threads)?;
+        let h = match &bvh {
+            Some(b) => cast_cpu::cast_bvh(&scene, b, precision, &camera, threads)?,
+            None => cast_cpu::cast_with(
+                caster,
+                &scene,
+                flat.as_ref(),
+                precision,
+                &camera,
+                threads,
+                &options,
+            )?,
+        };
         times.push(ms(t));
         hits = Some(h);
     }

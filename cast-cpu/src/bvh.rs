@@ -1,0 +1,167 @@
+//! `cpu-bvh`: the ablation that answers what the grid and its
+//! classification buy. An `obvhs` BVH over every triangle of the scene (no
+//! grid, no classification); each ray gathers the crossings of every leaf
+//! it visits (`ray_traverse_anyhit`), de-duplicates, sorts and counts them
+//! with the same tie rule as the other casters, from the eye's exact
+//! containment.
+//!
+//! Traversal is obvhs's, in f32; the hit tests are ours (watertight, with
+//! the tie rule — obvhs's own triangle test is not watertight), in the
+//! caster's precision. For f64 the leaf boxes are rounded outward from the
+//! f64 triangles and grown by the f32 traversal's rounding, so no
+//! triangle the f64 test would hit is pruned.
+//!
+//! Updates: [`BvhScene::add_structure`] inserts a new volume's triangles
+//! into the built tree (obvhs's incremental insertion), the counterpart of
+//! `classify::ClassifiedGrid::add_volume`; [`BvhScene::build`] is the full
+//! rebuild.
+
+use crate::counting::{counter_at, resolve};
+use crate::nearest::clip_interval;
+use crate::oracle::triangle_records;
+use crate::par;
+use crate::tri::{watertight, Ray, WatertightRay};
+use grid::flat::TRI_FLAG_STOCK;
+use grid::glam::Vec3A;
+use grid::{Camera, Hit, HitBuffer, Real, Scene};
+use obvhs::aabb::Aabb as BAabb;
+use obvhs::bvh2::Bvh2;
+
+/// A triangle's box for the f32 tree, rounded outward and grown by the
+/// relative rounding of f32 slab tests (γ_f32(8) of its magnitude).
+struct OutwardBox(BAabb);
+
+impl obvhs::Boundable for OutwardBox {
+    fn aabb(&self) -> BAabb {
+        self.0
+    }
+}
+
+fn outward_box(t: &[grid::glam::DVec3; 3]) -> BAabb {
+    let b = grid::Aabb::from_points(t);
+    let grow =
+        <f32 as Real>::gamma_bound(8) as f64 * (b.min.abs().max(b.max.abs()).max_element() + 1e-30);
+    let down = |x: f64| {
+        let f = (x - grow) as f32;
+        if f as f64 > x - grow {
+            f.next_down()
+        } else {
+            f
+        }
+    };
+    let up = |x: f64| {
+        let f = (x + grow) as f32;
+        if (f as f64) < x + grow {
+            f.next_up()
+        } else {
+            f
+        }
+    };
+    BAabb::new(
+        Vec3A::new(down(b.min.x), down(b.min.y), down(b.min.z)),
+        Vec3A::new(up(b.max.x), up(b.max.y), up(b.max.z)),
+    )
+}
+
+/// The BVH over a scene's triangles.
+pub struct BvhScene {
+    /// The tree (primitive ids are global triangle ids).
+    pub bvh: Bvh2,
+    /// Triangles inserted.
+    pub triangles: usize,
+}
+
+impl BvhScene {
+    /// Builds the tree over every triangle (obvhs's medium preset).
+    pub fn build(scene: &Scene) -> Self {
+        let boxes: Vec<OutwardBox> = scene
+            .triangles()
+            .iter()
+            .map(|t| OutwardBox(outward_box(t)))
+            .collect();
+        let bvh = obvhs::bvh2::builder::build_bvh2(
+            &boxes,
+            obvhs::BvhBuildParams::medium_build(),
+            &mut Default::default(),
+        );
+        Self {
+            bvh,
+            triangles: scene.triangle_count(),
+        }
+    }
+
+    /// Inserts the triangles of structure `id` (added to `scene` after the
+    /// build) one by one.
+    pub fn add_structure(&mut self, scene: &Scene, id: u32) {
+        let info = &scene.structures()[id as usize];
+        for t in info.first_triangle..info.first_triangle + info.triangle_count {
+            self.bvh
+                .insert_primitive(outward_box(&scene.triangle(t)), t);
+        }
+        self.triangles = self
+            .triangles
+            .max((info.first_triangle + info.triangle_count) as usize);
+    }
+
+    /// Host bytes of the tree.
+    pub fn bytes(&self) -> usize {
+        self.bvh.nodes.len() * std::mem::size_of::<obvhs::bvh2::node::Bvh2Node>()
+            + self.bvh.primitive_indices.len() * 4
+    }
+}
+
+/// One frame with the BVH caster in precision `S`.
+pub fn cast<S: Real>(scene: &Scene, bvh: &BvhScene, camera: &Camera, threads: usize) -> HitBuffer {
+    let tris = triangle_records::<S>(scene);
+    let eye_counter = counter_at(scene, camera.eye);
+    let frame = camera.frame();
+    let o32 = camera.eye.as_vec3();
+    par::frame(
+        camera,
+        threads,
+        Vec::new,
+        |events: &mut Vec<(S, bool, u32, S, S)>, _, _, d| {
+            let (t0, t1) = clip_interval(camera, d.dot(frame.f));
+            let ray = Ray::<S>::new(camera.eye, d);
+            let wray = WatertightRay::new(ray.o, ray.d);
+            events.clear();
+            let r = obvhs::ray::Ray::new(
+                Vec3A::from(o32),
+                Vec3A::from(d.as_vec3()),
+                0.0,
+                t1 as f32 * (1.0 + 1e-5),
+            );
+            bvh.bvh.ray_traverse_anyhit(r, |_, slot| {
+                let id = bvh.bvh.primitive_indices[slot];
+                let tri = &tris[id as usize];
+                if let Some(h) = watertight(&wray, tri) {
+                    if h.t > S::ZERO {
+                        let exit = (tri.flags & TRI_FLAG_STOCK != 0) == h.front;
+                        events.push((h.t, exit, id, h.u, h.v));
+                    }
+                }
+            });
+            events.sort_unstable_by(|a, b| {
+                a.0.partial_cmp(&b.0)
+                    .unwrap_or(std::cmp::Ordering::Equal)
+                    .then(a.1.cmp(&b.1))
+                    .then(a.2.cmp(&b.2))
+            });
+            // A triangle in several leaves (split builds) is met once.
+            events.dedup_by_key(|e| (e.2, e.0.to_f64().to_bits()));
+            let keys: Vec<(S, bool)> = events.iter().map(|e| (e.0, e.1)).collect();
+            let mut counter = eye_counter;
+            let (t0, t1) = (S::from_f64(t0), S::from_f64(t1));
+            let omag = ray.o.abs().max_element();
+            let k = resolve(&keys, &mut counter, omag, |t| t >= t0 && t <= t1)?;
+            let (t, _, id, u, v) = events[k];
+            Some(Hit {
+                t: t.to_f64(),
+                triangle: id,
+                structure: tris[id as usize].structure,
+                u: u.to_f64(),
+                v: v.to_f64(),
+            })
+        },
+    )
+}

@@ -433,6 +433,9 @@ pub fn run(argv: &[String]) -> Result<()> {
     plots(&out_dir, &records, &updates)?;
     if !quick && !filtered {
         let results_md = root.join("bench/RESULTS.md");
+        for svg in ["time_vs_error.svg", "time_vs_volumes.svg"] {
+            std::fs::copy(out_dir.join(svg), root.join("bench").join(svg))?;
+        }
         std::fs::write(&results_md, results_page(&machine, &table))?;
         eprintln!("[bench] wrote {}", results_md.display());
     }
@@ -562,6 +565,8 @@ Wrong pixels: against the analytic sponge (Menger scenes, every pixel) or\n\
 `cpu-oracle` (other scenes, a regular subset of pixels), outside the\n\
 grazing set; see `cast_cpu::accuracy`.\n\n\
 ## {machine}\n\n{table}\n\
+![run time against error](time_vs_error.svg)\n\n\
+![time against the number of volumes](time_vs_volumes.svg)\n\n\
 ## The thesis (2013), for comparison\n\n\
 GTX 660 (OpenCL) and a quad-core i7 (CPU packet caster), 1024×768, ms:\n\n\
 | caster | precision | Menger sponge 5 | cylinder head | multi impeller |\n\

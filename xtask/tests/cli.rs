@@ -289,3 +289,70 @@ fn embed_writes_flattened_text_and_rust() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("main.comp:2"));
 }
+
+#[test]
+fn bench_writes_results_table_and_charts() {
+    let d = tmp("bench");
+    let out = xtask()
+        .args([
+            "bench",
+            "--scene",
+            "menger:2",
+            "drill:5",
+            "--caster",
+            "cpu-single",
+            "cpu-bvh",
+            "--precision",
+            "f32",
+        ])
+        .args(["--size", "48x32", "--frames", "1", "--out"])
+        .arg(&d)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("results.json")).unwrap()).unwrap();
+    let runs = v["runs"].as_array().unwrap();
+    assert_eq!(runs.len(), 4);
+    for r in runs {
+        for key in [
+            "scene",
+            "caster",
+            "precision",
+            "machine",
+            "build_ms",
+            "frame_ms_median",
+            "frame_ms_min",
+            "rays_per_s",
+            "host_bytes",
+            "wrong_pixels",
+            "grazing_pixels",
+            "reference",
+        ] {
+            assert!(r.get(key).is_some(), "missing {key} in {r}");
+        }
+        assert_eq!(r["wrong_pixels"], 0, "{r}");
+    }
+    assert_eq!(runs[0]["reference"], "menger-exact");
+    assert!(runs[2]["reference"]
+        .as_str()
+        .unwrap()
+        .starts_with("cpu-oracle"));
+    assert_eq!(v["updates"].as_array().unwrap().len(), 2);
+    let md = std::fs::read_to_string(d.join("results.md")).unwrap();
+    assert!(md.contains("| menger:2 | cpu-bvh | f32 |"), "{md}");
+    for svg in ["time_vs_error.svg", "time_vs_volumes.svg"] {
+        assert!(std::fs::read_to_string(d.join(svg))
+            .unwrap()
+            .contains("<svg"));
+    }
+    let bad = xtask()
+        .args(["bench", "--caster", "cpu-nope"])
+        .output()
+        .unwrap();
+    assert_eq!(bad.status.code(), Some(2));
+}

@@ -80,6 +80,8 @@ struct CellBuf<S: Real> {
     kept: Vec<u32>,
     groups: Vec<Group>,
     lanes: Vec<Lane<S>>,
+    /// The rays crossing the current cell, with their interval.
+    active: Vec<(usize, S, S)>,
     /// Per footprint cell of the current slice: the rays that may cross it.
     buckets: Vec<Vec<u32>>,
 }
@@ -108,6 +110,7 @@ fn test_lanes<S: Real>(
     tri: &TriRecord<S>,
     o: V3<S>,
     rows: &[[V3<S>; 3]; LANES],
+    range: &[(S, S); LANES],
     out_t: &mut [S; LANES],
     out_u: &mut [S; LANES],
     out_v: &mut [S; LANES],
@@ -142,8 +145,15 @@ fn test_lanes<S: Real>(
         let drop_w = w == z && !owns(ax, ay, bx, by);
         let t = u * a.dot(mz) + v * b.dot(mz) + w * c.dot(mz);
         let inv = S::ONE / det;
-        out_hit[l] = !mixed & (det != z) & !drop_u & !drop_v & !drop_w;
-        out_t[l] = t * inv;
+        let tl = t * inv;
+        out_hit[l] = !mixed
+            & (det != z)
+            & !drop_u
+            & !drop_v
+            & !drop_w
+            & (tl >= range[l].0)
+            & (tl <= range[l].1);
+        out_t[l] = tl;
         out_u[l] = v * inv;
         out_v[l] = w * inv;
         out_front[l] = front;
@@ -161,13 +171,14 @@ unsafe fn test_lanes_avx2<S: Real>(
     tri: &TriRecord<S>,
     o: V3<S>,
     rows: &[[V3<S>; 3]; LANES],
+    range: &[(S, S); LANES],
     out_t: &mut [S; LANES],
     out_u: &mut [S; LANES],
     out_v: &mut [S; LANES],
     out_front: &mut [bool; LANES],
     out_hit: &mut [bool; LANES],
 ) {
-    test_lanes(tri, o, rows, out_t, out_u, out_v, out_front, out_hit)
+    test_lanes(tri, o, rows, range, out_t, out_u, out_v, out_front, out_hit)
 }
 
 /// Whether the AVX2 kernel runs: the CPU has AVX2 and the environment
@@ -328,9 +339,10 @@ fn trace_packet<S: Real>(flat: &FlatGrid<S>, p: &mut Packet<S>, buf: &mut CellBu
     let cs = V3::from_array(m.cell_size);
     let inv_cs = V3::from_array(m.inv_cell_size);
     let dims = m.dims;
+    // Truncation equals floor for non-negative values and every negative
+    // value clamps to 0 either way (floor is a libm call without SSE4.1).
     let cell_of = |x: S, k: usize| {
         ((x - origin.get(k)) * inv_cs.get(k))
-            .floor()
             .to_i64()
             .clamp(0, dims[k] as i64 - 1)
     };
@@ -400,10 +412,8 @@ fn trace_packet<S: Real>(flat: &FlatGrid<S>, p: &mut Packet<S>, buf: &mut CellBu
             let k = k as usize;
             let (span0, span1) = p.span[k].expect("active rays hit the grid");
             let d = p.ray[k].d;
-            let (ta, tb) = (
-                (a0 - o.get(axis)) / d.get(axis),
-                (a1 - o.get(axis)) / d.get(axis),
-            );
+            let inv = p.ray[k].inv_d.get(axis);
+            let (ta, tb) = ((a0 - o.get(axis)) * inv, (a1 - o.get(axis)) * inv);
             let (t0, t1) = (ta.min(tb).max(span0), ta.max(tb).min(span1));
             if t0 > t1 {
                 continue;
@@ -519,7 +529,8 @@ fn cell_packet<S: Real>(
         return;
     }
     // The rays that cross the cell.
-    let mut active: Vec<(usize, S, S)> = Vec::new();
+    let mut active = std::mem::take(&mut buf.active);
+    active.clear();
     for &k in rays {
         let k = k as usize;
         if p.done[k] {
@@ -538,6 +549,7 @@ fn cell_packet<S: Real>(
         let nl = batch.len();
         buf.lanes.resize_with(LANES, Lane::default);
         let mut rows = [p.rows[batch[0].0]; LANES];
+        let mut range = [(S::INFINITY, -S::INFINITY); LANES];
         for (l, &(k, t_in, t_out)) in batch.iter().enumerate() {
             rows[l] = p.rows[k];
             let lane = &mut buf.lanes[l];
@@ -545,6 +557,7 @@ fn cell_packet<S: Real>(
             lane.t_in = t_in;
             lane.lo = t_in - slack(omag, t_in);
             lane.hi = t_out + slack(omag, t_out);
+            range[l] = (lane.lo, lane.hi);
             lane.known = 0;
             lane.any_exit = false;
             lane.events.clear();
@@ -564,26 +577,31 @@ fn cell_packet<S: Real>(
                     // SAFETY: avx2 is true only when the CPU has AVX2.
                     unsafe {
                         test_lanes_avx2(
-                            tri, o, &rows, &mut tt, &mut uu, &mut vv, &mut front, &mut hit,
+                            tri, o, &rows, &range, &mut tt, &mut uu, &mut vv, &mut front, &mut hit,
                         )
                     };
                 } else {
                     test_lanes(
-                        tri, o, &rows, &mut tt, &mut uu, &mut vv, &mut front, &mut hit,
+                        tri, o, &rows, &range, &mut tt, &mut uu, &mut vv, &mut front, &mut hit,
                     );
                 }
                 #[cfg(not(target_arch = "x86_64"))]
                 {
                     let _ = avx2;
                     test_lanes(
-                        tri, o, &rows, &mut tt, &mut uu, &mut vv, &mut front, &mut hit,
+                        tri, o, &rows, &range, &mut tt, &mut uu, &mut vv, &mut front, &mut hit,
                     );
                 }
-                for l in 0..nl {
+                // Only the lanes that hit, as a bit mask.
+                let mut bits = 0u32;
+                for l in 0..LANES {
+                    bits |= u32::from(hit[l]) << l;
+                }
+                bits &= (1u32 << nl) - 1;
+                while bits != 0 {
+                    let l = bits.trailing_zeros() as usize;
+                    bits &= bits - 1;
                     let lane = &mut buf.lanes[l];
-                    if !hit[l] || tt[l] < lane.lo || tt[l] > lane.hi {
-                        continue;
-                    }
                     let exit = is_exit(front[l], tri);
                     lane.any_exit |= exit;
                     lane.events.push(Event {
@@ -657,4 +675,5 @@ fn cell_packet<S: Real>(
             }
         }
     }
+    buf.active = active;
 }

@@ -16,7 +16,7 @@
 //! `classify::ClassifiedGrid::add_volume`; [`BvhScene::build`] is the full
 //! rebuild.
 
-use crate::counting::{counter_at, resolve};
+use crate::counting::{counter_at, visible_crossing, Crossing};
 use crate::nearest::clip_interval;
 use crate::oracle::triangle_records;
 use crate::par;
@@ -120,17 +120,14 @@ pub fn cast<S: Real>(scene: &Scene, bvh: &BvhScene, camera: &Camera, threads: us
         camera,
         threads,
         Vec::new,
-        |events: &mut Vec<(S, bool, u32, S, S)>, _, _, d| {
+        |events: &mut Vec<Crossing<S>>, _, _, d| {
             let (t0, t1) = clip_interval(camera, d.dot(frame.f));
             let ray = Ray::<S>::new(camera.eye, d);
             let wray = WatertightRay::new(ray.o, ray.d);
             events.clear();
-            let r = obvhs::ray::Ray::new(
-                Vec3A::from(o32),
-                Vec3A::from(d.as_vec3()),
-                0.0,
-                t1 as f32 * (1.0 + 1e-5),
-            );
+            // No far bound: every crossing up to the far plane must be counted,
+            // and `visible_crossing` drops hits beyond it.
+            let r = obvhs::ray::Ray::new_inf(Vec3A::from(o32), Vec3A::from(d.as_vec3()));
             bvh.bvh.ray_traverse_anyhit(r, |_, slot| {
                 let id = bvh.bvh.primitive_indices[slot];
                 let tri = &tris[id as usize];
@@ -141,20 +138,9 @@ pub fn cast<S: Real>(scene: &Scene, bvh: &BvhScene, camera: &Camera, threads: us
                     }
                 }
             });
-            events.sort_unstable_by(|a, b| {
-                a.0.partial_cmp(&b.0)
-                    .unwrap_or(std::cmp::Ordering::Equal)
-                    .then(a.1.cmp(&b.1))
-                    .then(a.2.cmp(&b.2))
-            });
-            // A triangle in several leaves (split builds) is met once.
-            events.dedup_by_key(|e| (e.2, e.0.to_f64().to_bits()));
-            let keys: Vec<(S, bool)> = events.iter().map(|e| (e.0, e.1)).collect();
-            let mut counter = eye_counter;
             let (t0, t1) = (S::from_f64(t0), S::from_f64(t1));
-            let omag = ray.o.abs().max_element();
-            let k = resolve(&keys, &mut counter, omag, |t| t >= t0 && t <= t1)?;
-            let (t, _, id, u, v) = events[k];
+            let (t, _, id, u, v) =
+                visible_crossing(events, eye_counter, ray.o.abs().max_element(), (t0, t1))?;
             Some(Hit {
                 t: t.to_f64(),
                 triangle: id,

@@ -68,6 +68,33 @@ pub(crate) fn sort_events<S: Real>(ev: &mut [Event<S>]) {
     });
 }
 
+/// A crossing of a whole-ray caster: `(t, exit, triangle, u, v)`.
+pub(crate) type Crossing<S> = (S, bool, u32, S, S);
+
+/// The visible crossing among every crossing of a ray (`t > 0`, any order,
+/// possibly repeated when a triangle sits in several BVH leaves): sorted
+/// with the tie rule, de-duplicated, counted from `eye_counter`, accepted
+/// within `[t0, t1]`. Shared by the oracle, the per-ray reference and
+/// `cpu-bvh`.
+pub(crate) fn visible_crossing<S: Real>(
+    events: &mut Vec<Crossing<S>>,
+    eye_counter: i32,
+    omag: S,
+    (t0, t1): (S, S),
+) -> Option<Crossing<S>> {
+    events.sort_unstable_by(|a, b| {
+        a.0.partial_cmp(&b.0)
+            .unwrap_or(std::cmp::Ordering::Equal)
+            .then(a.1.cmp(&b.1))
+            .then(a.2.cmp(&b.2))
+    });
+    events.dedup_by_key(|e| (e.2, e.0.to_f64().to_bits()));
+    let keys: Vec<(S, bool)> = events.iter().map(|e| (e.0, e.1)).collect();
+    let mut counter = eye_counter;
+    let k = resolve(&keys, &mut counter, omag, |t| t >= t0 && t <= t1)?;
+    Some(events[k])
+}
+
 /// Applies depth-sorted crossings `(t, exit)` to `counter` and returns the
 /// index of the exit that brings it to 0 (the visible surface), if any.
 ///

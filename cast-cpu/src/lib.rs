@@ -6,17 +6,29 @@
 //!   CasterFactory); `--caster` and `--list-casters` use it.
 //! - [`cast`] — runs a caster on a [`Flat`] scene (f32 or f64) for a
 //!   [`grid::Camera`] and returns the [`grid::HitBuffer`].
+//! - [`counting`] — `cpu-single` (the default: counter rebuilt per surface
+//!   cell, secondary rays only where the primary ray does not decide),
+//!   `cpu-cell` (secondary rays for every structure), `cpu-boolean` (one
+//!   counter along the whole ray, complete grid).
+//! - [`packet`] — `cpu-packet`: square ray packets, slice traversal,
+//!   frustum culling, an 8-lane SIMD kernel.
+//! - [`bvh`] — `cpu-bvh`: the BVH ablation (obvhs).
+//! - [`oracle`] — `cpu-oracle`: every triangle, global counting; the exact
+//!   reference. [`reference`] adds the analytic Menger sponge.
+//! - [`accuracy`] — wrong and grazing pixels against a reference, with a
+//!   derived tolerance; [`tester::Tester`] runs a scene through casters.
 //! - [`nearest`] — `cpu-nearest`: 3D DDA (Amanatides & Woo) through the
 //!   grid, nearest triangle hit per ray, no counting (the thesis's
 //!   SingleRayCaster). Wrong for subtraction scenes by design: it is the
 //!   first building block and a baseline.
 //! - [`brute_force_nearest`] — every triangle for every ray; the test oracle
 //!   of `cpu-nearest`.
-//! - [`tri`] — the ray–triangle test shared by every caster.
+//! - [`tri`] — the ray–triangle tests shared by every caster
+//!   (Möller–Trumbore, watertight with a tie rule).
 //!
 //! # Must not know
 //! Classification internals, Vulkan, files, the command line. Depends on
-//! `grid` only.
+//! `grid` (and `obvhs` for the BVH ablation); `classify` only in tests.
 //!
 //! # Example
 //! ```

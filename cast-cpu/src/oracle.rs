@@ -2,7 +2,7 @@
 //! every structure against every ray, global counting over all hits from
 //! the eye's exact containment. `O(pixels × triangles)`: slow by design.
 
-use crate::counting::{counter_at, resolve};
+use crate::counting::{counter_at, visible_crossing, Crossing};
 use crate::nearest::clip_interval;
 use crate::par;
 use crate::tri::{watertight, Ray, WatertightRay};
@@ -41,7 +41,7 @@ pub fn cast<S: Real>(scene: &Scene, camera: &Camera, threads: usize) -> HitBuffe
         camera,
         threads,
         Vec::new,
-        |events: &mut Vec<(S, bool, u32, S, S)>, _, _, d| {
+        |events: &mut Vec<Crossing<S>>, _, _, d| {
             let (t0, t1) = clip_interval(camera, d.dot(frame.f));
             let ray = Ray::<S>::new(camera.eye, d);
             let wray = WatertightRay::new(ray.o, ray.d);
@@ -54,18 +54,9 @@ pub fn cast<S: Real>(scene: &Scene, camera: &Camera, threads: usize) -> HitBuffe
                     }
                 }
             }
-            events.sort_unstable_by(|a, b| {
-                a.0.partial_cmp(&b.0)
-                    .unwrap_or(std::cmp::Ordering::Equal)
-                    .then(a.1.cmp(&b.1))
-            });
-            let keys: Vec<(S, bool)> = events.iter().map(|e| (e.0, e.1)).collect();
-            let mut counter = eye_counter;
             let (t0, t1) = (S::from_f64(t0), S::from_f64(t1));
-            let k = resolve(&keys, &mut counter, ray.o.abs().max_element(), |t| {
-                t >= t0 && t <= t1
-            })?;
-            let (t, _, id, u, v) = events[k];
+            let (t, _, id, u, v) =
+                visible_crossing(events, eye_counter, ray.o.abs().max_element(), (t0, t1))?;
             Some(Hit {
                 t: t.to_f64(),
                 triangle: id,

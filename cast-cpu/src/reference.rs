@@ -2,7 +2,7 @@
 //! analytic Menger sponge (a 3D DDA over the level-L lattice of the cube,
 //! in f64, with the sponge's digit rule — no triangles at all).
 
-use crate::counting::{counter_at, resolve};
+use crate::counting::{counter_at, visible_crossing};
 use crate::nearest::clip_interval;
 use crate::oracle::triangle_records;
 use crate::par;
@@ -105,12 +105,8 @@ fn oracle_ray(
             ))
         })
         .collect();
-    events.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-    let keys: Vec<(f64, bool)> = events.iter().map(|e| (e.0, e.1)).collect();
-    let mut counter = eye_counter;
-    let omag = o.abs().max_element();
-    let k = resolve(&keys, &mut counter, omag, |t| t >= t0 && t <= t1)?;
-    let (t, _, id, u, v) = events[k];
+    let (t, _, id, u, v) =
+        visible_crossing(&mut events, eye_counter, o.abs().max_element(), (t0, t1))?;
     Some(Hit {
         t,
         triangle: id,

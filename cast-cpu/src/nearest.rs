@@ -71,8 +71,11 @@ impl<S: Real> Dda<S> {
         let mut t_next = V3::splat(S::INFINITY);
         let mut t_delta = V3::splat(S::INFINITY);
         for k in 0..3 {
+            // The entry point is in the grid box (up to rounding), so `rel`
+            // is ≥ −ε: truncation equals floor after the clamp, without
+            // floor's libm call (no SSE4.1 in the x86-64 baseline).
             let rel = (p.get(k) - lo.get(k)) * inv_cs.get(k);
-            cell[k] = rel.floor().to_i64().clamp(0, dims[k] - 1);
+            cell[k] = rel.to_i64().clamp(0, dims[k] - 1);
             let d = ray.d.get(k);
             let (st, boundary) = if d > S::ZERO {
                 (1, cell[k] + 1)

@@ -13,7 +13,7 @@
 
 use crate::nearest::{clip_interval, Dda};
 use crate::par;
-use crate::tri::{watertight, Ray, WatertightRay};
+use crate::tri::{intersect, watertight, Ray, TestRay, TriTest, WatertightRay};
 use grid::flat::{FlatGrid, TriRecord, TRI_FLAG_STOCK};
 use grid::glam::DVec3;
 use grid::{Camera, Hit, HitBuffer, Real, Scene, V3};
@@ -131,9 +131,11 @@ pub fn resolve<S: Real>(
     None
 }
 
-/// Per-worker buffers.
+/// Per-worker buffers, and the triangle test the worker uses.
 #[derive(Default)]
 pub struct Scratch<S> {
+    /// The ray–triangle test of the primary and secondary rays.
+    pub test: TriTest,
     events: Vec<Event<S>>,
     pub(crate) keys: Vec<(S, bool)>,
     unknown: Vec<(u32, u32)>,
@@ -155,6 +157,7 @@ pub fn slack<S: Real>(omag: S, t: S) -> S {
 /// along it. Every triangle the segment can meet lies in the cell (the cell
 /// is convex), so the group is complete for it.
 pub(crate) fn inside_by_secondary<S: Real>(
+    test: TriTest,
     flat: &FlatGrid<S>,
     p: V3<S>,
     group: &[u32],
@@ -165,11 +168,11 @@ pub(crate) fn inside_by_secondary<S: Real>(
         if d.x == S::ZERO && d.y == S::ZERO && d.z == S::ZERO {
             continue;
         }
-        let ray = WatertightRay::new(p, d);
+        let ray = TestRay::new(p, d);
         let mut best: Option<(S, bool)> = None;
         for &id in group {
             let tri = &flat.triangles[id as usize];
-            if let Some(h) = watertight(&ray, tri) {
+            if let Some(h) = intersect(test, &ray, tri) {
                 if h.t > S::ZERO && h.t <= S::ONE + S::gamma_bound(16) {
                     let key = (h.t, is_exit(h.front, tri));
                     // Nearest; at equal distance the entry (tie rule).
@@ -195,8 +198,9 @@ pub(crate) fn inside_by_secondary<S: Real>(
 /// [`Mode::CellPrimary`]) and whether any event is an exit. The reference
 /// ranges of the other structures go to `unknown`.
 fn gather<S: Real>(
+    test: TriTest,
     flat: &FlatGrid<S>,
-    wray: &WatertightRay<S>,
+    wray: &TestRay<S>,
     refs: &[u32],
     (lo, p_lo): (S, V3<S>),
     (hi, p_hi): (S, V3<S>),
@@ -222,7 +226,7 @@ fn gather<S: Real>(
             if same_side(tri, p_lo, p_hi) {
                 continue;
             }
-            if let Some(h) = watertight(wray, tri) {
+            if let Some(h) = intersect(test, wray, tri) {
                 if h.t >= lo && h.t <= hi {
                     let exit = is_exit(h.front, tri);
                     any_exit |= exit;
@@ -343,7 +347,8 @@ pub(crate) fn trace_event<S: Real>(
     scratch: &mut Scratch<S>,
 ) -> Option<Event<S>> {
     let omag = ray.o.abs().max_element();
-    let wray = WatertightRay::new(ray.o, ray.d);
+    let test = scratch.test;
+    let wray = TestRay::new(ray.o, ray.d);
     // The global counter starts at the eye, so its walk starts there too.
     let t_start = if mode == Mode::Global {
         S::ZERO
@@ -363,6 +368,7 @@ pub(crate) fn trace_event<S: Real>(
         let lo = t_in - slack(omag, t_in);
         let hi = t_out + slack(omag, t_out);
         let (known, any_exit) = gather(
+            test,
             flat,
             &wray,
             refs,
@@ -405,7 +411,13 @@ pub(crate) fn trace_event<S: Real>(
                     break;
                 }
                 let (a, b) = (a as usize, b as usize);
-                k += i32::from(inside_by_secondary(flat, p, &refs[a..b], &points[a..b]));
+                k += i32::from(inside_by_secondary(
+                    test,
+                    flat,
+                    p,
+                    &refs[a..b],
+                    &points[a..b],
+                ));
             }
             if !possible || !scratch.exit_values.contains(&k) {
                 continue;
@@ -419,7 +431,7 @@ pub(crate) fn trace_event<S: Real>(
                 .iter()
                 .filter(|&&(a, b)| {
                     let (a, b) = (a as usize, b as usize);
-                    inside_by_secondary(flat, p, &refs[a..b], &points[a..b])
+                    inside_by_secondary(test, flat, p, &refs[a..b], &points[a..b])
                 })
                 .count();
             counter = known - inside as i32;
@@ -482,6 +494,7 @@ pub fn cast<S: Real>(
     camera: &Camera,
     threads: usize,
     mode: Mode,
+    test: TriTest,
 ) -> HitBuffer {
     let frame = camera.frame();
     let eye_counter = if mode == Mode::Global {
@@ -489,7 +502,11 @@ pub fn cast<S: Real>(
     } else {
         0
     };
-    par::frame(camera, threads, Scratch::default, |scratch, _, _, d| {
+    let init = || Scratch {
+        test,
+        ..Scratch::default()
+    };
+    par::frame(camera, threads, init, |scratch, _, _, d| {
         let (t0, t1) = clip_interval(camera, d.dot(frame.f));
         let ray = Ray::<S>::new(camera.eye, d);
         trace(

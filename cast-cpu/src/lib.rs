@@ -200,12 +200,15 @@ impl std::error::Error for CastError {}
 pub struct CastOptions {
     /// Side of `cpu-packet`'s square packets (1 = single rays).
     pub packet: u32,
+    /// Ray–triangle test of `cpu-single`, `cpu-cell` and `cpu-boolean`.
+    pub triangle_test: tri::TriTest,
 }
 
 impl Default for CastOptions {
     fn default() -> Self {
         Self {
             packet: packet::DEFAULT_PACKET,
+            triangle_test: tri::TriTest::default(),
         }
     }
 }
@@ -284,8 +287,12 @@ pub fn cast_with(
         _ => None,
     };
     Ok(match (flat, mode) {
-        (Flat::F32(f), Some(m)) => counting::cast(scene, f, camera, threads, m),
-        (Flat::F64(f), Some(m)) => counting::cast(scene, f, camera, threads, m),
+        (Flat::F32(f), Some(m)) => {
+            counting::cast(scene, f, camera, threads, m, options.triangle_test)
+        }
+        (Flat::F64(f), Some(m)) => {
+            counting::cast(scene, f, camera, threads, m, options.triangle_test)
+        }
         (Flat::F32(f), None) => nearest::cast(f, camera, threads),
         (Flat::F64(f), None) => nearest::cast(f, camera, threads),
     })

@@ -33,7 +33,7 @@ use crate::counting::{
 };
 use crate::nearest::{box_span, clip_interval};
 use crate::par;
-use crate::tri::{Ray, WatertightRay};
+use crate::tri::{Ray, TriTest, WatertightRay};
 use grid::flat::{FlatGrid, TriRecord};
 use grid::glam::DVec3;
 use grid::{Camera, HitBuffer, Real, V3};
@@ -655,10 +655,16 @@ fn cell_packet<S: Real>(
                 let is_in = if g.ka == g.kb {
                     // Every triangle culled: one answer for the whole packet.
                     *g.shared.get_or_insert_with(|| {
-                        inside_by_secondary(flat, pt, &refs[a..b], &points[a..b])
+                        inside_by_secondary(
+                            TriTest::Watertight,
+                            flat,
+                            pt,
+                            &refs[a..b],
+                            &points[a..b],
+                        )
                     })
                 } else {
-                    inside_by_secondary(flat, pt, &refs[a..b], &points[a..b])
+                    inside_by_secondary(TriTest::Watertight, flat, pt, &refs[a..b], &points[a..b])
                 };
                 inside += i32::from(is_in);
             }

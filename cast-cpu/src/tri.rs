@@ -336,3 +336,76 @@ mod tests {
         }
     }
 }
+
+/// Which ray–triangle test the counting casters use.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum TriTest {
+    /// [`watertight`] with the tie rule (the default).
+    #[default]
+    Watertight,
+    /// [`moller_trumbore`], edges inclusive, facing from the determinant's
+    /// sign: faster, but a ray through a shared edge may cross both
+    /// triangles or neither.
+    MollerTrumbore,
+}
+
+impl std::str::FromStr for TriTest {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "watertight" => Ok(TriTest::Watertight),
+            "moller-trumbore" => Ok(TriTest::MollerTrumbore),
+            _ => Err(format!(
+                "unknown triangle test `{s}` (watertight, moller-trumbore)"
+            )),
+        }
+    }
+}
+
+/// A ray prepared for either test.
+#[derive(Clone, Copy, Debug)]
+pub struct TestRay<S: Real> {
+    /// The watertight form.
+    pub w: WatertightRay<S>,
+    /// Origin and direction for Möller–Trumbore.
+    pub r: Ray<S>,
+}
+
+impl<S: Real> TestRay<S> {
+    /// Prepares origin `o` and direction `d` (any length, not zero).
+    #[inline(always)]
+    pub fn new(o: V3<S>, d: V3<S>) -> Self {
+        Self {
+            w: WatertightRay::new(o, d),
+            r: Ray {
+                o,
+                d,
+                inv_d: V3::new(S::ONE / d.x, S::ONE / d.y, S::ONE / d.z),
+            },
+        }
+    }
+}
+
+/// The chosen test, with facing.
+#[inline(always)]
+pub fn intersect<S: Real>(
+    test: TriTest,
+    ray: &TestRay<S>,
+    tri: &TriRecord<S>,
+) -> Option<FacingHit<S>> {
+    match test {
+        TriTest::Watertight => watertight(&ray.w, tri),
+        TriTest::MollerTrumbore => {
+            let h = moller_trumbore(&ray.r, tri)?;
+            // det = e1·(d×e2) = −d·((v1−v0)×(v2−v0)): positive on the front.
+            let n = (V3::from_array(tri.v1) - V3::from_array(tri.v0))
+                .cross(V3::from_array(tri.v2) - V3::from_array(tri.v0));
+            Some(FacingHit {
+                t: h.t,
+                u: h.u,
+                v: h.v,
+                front: n.dot(ray.r.d) < S::ZERO,
+            })
+        }
+    }
+}

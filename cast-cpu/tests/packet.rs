@@ -72,7 +72,10 @@ fn packets_of_every_size_agree_with_cpu_single() {
             for (name, cam) in cameras() {
                 let single = cast("cpu-single", &scene, Some(&f), p, &cam, 2).unwrap();
                 for size in [1, 2, 4, 8, 16] {
-                    let opts = CastOptions { packet: size };
+                    let opts = CastOptions {
+                        packet: size,
+                        ..CastOptions::default()
+                    };
                     let packet =
                         cast_with("cpu-packet", &scene, Some(&f), p, &cam, 2, &opts).unwrap();
                     let d = differing(&single, &packet);
@@ -120,7 +123,10 @@ fn bad_packet_sizes_are_errors() {
             Precision::F32,
             &Camera::default(),
             1,
-            &CastOptions { packet: size },
+            &CastOptions {
+                packet: size,
+                ..CastOptions::default()
+            },
         );
         assert!(r.is_err());
     }

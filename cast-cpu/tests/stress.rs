@@ -337,3 +337,40 @@ fn seeded_random_oriented_boxes_against_the_oracle() {
         );
     }
 }
+
+#[test]
+fn moller_trumbore_is_selectable_and_watertight_is_not_worse() {
+    // On a sponge seen along an axis, rays run through shared edges of the
+    // tunnel walls' triangle pairs.
+    let t = Tester::new(
+        generate("menger:2").unwrap(),
+        cam(DVec3::new(0.0, 0.0, 5.0), DVec3::ZERO, DVec3::Y),
+    );
+    let shape = GridBuilder::new(&t.scene).shape().unwrap();
+    let mut cg = ClassifiedGrid::new(&t.scene, shape);
+    cg.add_volumes(&t.scene, 1..t.scene.structure_count() as u32, 2);
+    let flat = Flat::new(&t.scene, &cg, Precision::F64);
+    let mut wrong = Vec::new();
+    for test in [
+        cast_cpu::tri::TriTest::Watertight,
+        cast_cpu::tri::TriTest::MollerTrumbore,
+    ] {
+        let opts = cast_cpu::CastOptions {
+            triangle_test: test,
+            ..Default::default()
+        };
+        let h = cast_cpu::cast_with(
+            "cpu-single",
+            &t.scene,
+            Some(&flat),
+            Precision::F64,
+            &t.camera,
+            2,
+            &opts,
+        )
+        .unwrap();
+        wrong.push(t.check(&h, Precision::F64).wrong);
+    }
+    assert_eq!(wrong[0], 0);
+    assert!(wrong[1] >= wrong[0]);
+}

@@ -30,6 +30,7 @@ const FLAGS: &[(&str, Arity)] = &[
     ("no-classify", Arity::Switch),
     ("reference", Arity::One),
     ("packet", Arity::One),
+    ("triangle-test", Arity::One),
     ("json", Arity::Switch),
 ];
 
@@ -258,6 +259,7 @@ pub fn run(argv: &[String]) -> Result<()> {
         packet: a
             .parse_opt("packet")?
             .unwrap_or(cast_cpu::packet::DEFAULT_PACKET),
+        triangle_test: a.parse_opt("triangle-test")?.unwrap_or_default(),
     };
     let mut times = Vec::with_capacity(frames);
     let mut hits = None;

@@ -131,11 +131,37 @@ pub fn resolve<S: Real>(
     None
 }
 
+/// The window below which two distinct crossings may be misordered by
+/// precision `S`: four times the tie slack ([`slack`]), since the vertices
+/// themselves were rounded to `S` (about one more rounding of their
+/// magnitude), amplified up to four times by incidence angles to 75°.
+#[inline(always)]
+pub fn near_tie<S: Real>(omag: S, t: S) -> S {
+    S::gamma_bound(64) * (omag + t.abs())
+}
+
+/// Whether consecutive crossings of a depth-sorted list come closer than
+/// [`near_tie`] while not being (within a few ulps) the same distance:
+/// then a finer precision may order them differently. Crossings within
+/// 1/16 of the tie slack are taken as coplanar faces (a flush tunnel end
+/// and the stock face): the tie rule groups them in every precision, so a
+/// recast would only repeat the answer.
+fn has_near_tie<S: Real>(ev: &[(S, bool)], omag: S) -> bool {
+    ev.windows(2).any(|w| {
+        let dt = w[1].0 - w[0].0;
+        dt > slack(omag, w[1].0) * S::from_f64(1.0 / 16.0) && dt <= near_tie(omag, w[1].0)
+    })
+}
+
 /// Per-worker buffers, and the triangle test the worker uses.
 #[derive(Default)]
 pub struct Scratch<S> {
     /// The ray–triangle test of the primary and secondary rays.
     pub test: TriTest,
+    /// Set by [`trace`] when the answer rests on crossings this precision
+    /// cannot order with confidence (see [`near_tie`]); read by the
+    /// adaptive caster.
+    pub uncertain: bool,
     events: Vec<Event<S>>,
     pub(crate) keys: Vec<(S, bool)>,
     unknown: Vec<(u32, u32)>,
@@ -348,6 +374,7 @@ pub(crate) fn trace_event<S: Real>(
 ) -> Option<Event<S>> {
     let omag = ray.o.abs().max_element();
     let test = scratch.test;
+    scratch.uncertain = false;
     let wray = TestRay::new(ray.o, ray.d);
     // The global counter starts at the eye, so its walk starts there too.
     let t_start = if mode == Mode::Global {
@@ -392,6 +419,7 @@ pub(crate) fn trace_event<S: Real>(
         scratch
             .keys
             .extend(scratch.events.iter().map(|e| (e.t, e.exit)));
+        scratch.uncertain |= has_near_tie(&scratch.keys, omag);
         if mode == Mode::CellPrimary {
             // The structures the primary ray leaves undecided are constant
             // over the cell: `k` of them contain the cell entry and lower
@@ -519,4 +547,49 @@ pub fn cast<S: Real>(
             scratch,
         )
     })
+}
+
+/// The adaptive frame: every ray in f32; the rays whose f32 answer rests on
+/// crossings closer than [`near_tie`] are cast again in f64 and their f64
+/// answer is kept. Returns the frame and how many rays were recast.
+pub fn cast_adaptive(
+    scene: &Scene,
+    flat32: &FlatGrid<f32>,
+    flat64: &FlatGrid<f64>,
+    camera: &Camera,
+    threads: usize,
+    mode: Mode,
+    test: TriTest,
+) -> (HitBuffer, usize) {
+    let frame = camera.frame();
+    let eye_counter = if mode == Mode::Global {
+        counter_at(scene, camera.eye)
+    } else {
+        0
+    };
+    let recast = std::sync::atomic::AtomicUsize::new(0);
+    let init = || {
+        (
+            Scratch::<f32> {
+                test,
+                ..Scratch::default()
+            },
+            Scratch::<f64> {
+                test,
+                ..Scratch::default()
+            },
+        )
+    };
+    let hits = par::frame(camera, threads, init, |(s32, s64), _, _, d| {
+        let (t0, t1) = clip_interval(camera, d.dot(frame.f));
+        let r32 = Ray::<f32>::new(camera.eye, d);
+        let hit = trace(flat32, &r32, t0 as f32, t1 as f32, mode, eye_counter, s32);
+        if !s32.uncertain {
+            return hit;
+        }
+        recast.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        let r64 = Ray::<f64>::new(camera.eye, d);
+        trace(flat64, &r64, t0, t1, mode, eye_counter, s64)
+    });
+    (hits, recast.into_inner())
 }

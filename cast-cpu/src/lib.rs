@@ -321,3 +321,41 @@ pub fn cast_bvh(
         Precision::F64 => bvh::cast::<f64>(scene, bvh, camera, threads),
     })
 }
+
+/// `--precision adaptive`: casts `name` (`cpu-single`, `cpu-cell` or
+/// `cpu-boolean`) in f32 and recasts in f64 the rays whose f32 answer rests
+/// on near-tied crossings (see [`counting::near_tie`]). Needs the grid in
+/// both precisions. Returns the frame and the number of rays recast.
+pub fn cast_adaptive(
+    name: &str,
+    scene: &Scene,
+    flat32: &FlatGrid<f32>,
+    flat64: &FlatGrid<f64>,
+    camera: &Camera,
+    threads: usize,
+    options: &CastOptions,
+) -> Result<(HitBuffer, usize), CastError> {
+    use counting::Mode;
+    camera
+        .validate()
+        .map_err(|e| CastError::Camera(e.to_string()))?;
+    let mode = match name {
+        "cpu-single" => Mode::CellPrimary,
+        "cpu-cell" => Mode::CellSecondary,
+        "cpu-boolean" => Mode::Global,
+        _ => {
+            return Err(CastError::Grid(format!(
+                "{name} has no adaptive precision (cpu-single, cpu-cell, cpu-boolean do)"
+            )))
+        }
+    };
+    Ok(counting::cast_adaptive(
+        scene,
+        flat32,
+        flat64,
+        camera,
+        threads,
+        mode,
+        options.triangle_test,
+    ))
+}

@@ -374,3 +374,52 @@ fn moller_trumbore_is_selectable_and_watertight_is_not_worse() {
     assert_eq!(wrong[0], 0);
     assert!(wrong[1] >= wrong[0]);
 }
+
+#[test]
+fn adaptive_precision_recasts_only_uncertain_rays_and_matches_f64() {
+    for spec in ["menger:3", "menger-flush:2", "random:20:3"] {
+        let t = Tester::new(
+            generate(spec).unwrap(),
+            cam(DVec3::new(2.2, 1.8, 2.6), DVec3::ZERO, DVec3::Y),
+        );
+        let shape = GridBuilder::new(&t.scene).shape().unwrap();
+        let mut cg = ClassifiedGrid::new(&t.scene, shape);
+        cg.add_volumes(&t.scene, 1..t.scene.structure_count() as u32, 2);
+        let f32g = grid::flat::FlatGrid::<f32>::new(&t.scene, &cg);
+        let f64g = grid::flat::FlatGrid::<f64>::new(&t.scene, &cg);
+        let (h, recast) = cast_cpu::cast_adaptive(
+            "cpu-single",
+            &t.scene,
+            &f32g,
+            &f64g,
+            &t.camera,
+            2,
+            &Default::default(),
+        )
+        .unwrap();
+        let acc = t.check(&h, Precision::F32);
+        assert_eq!(acc.wrong, 0, "{spec}: {acc:?}");
+        assert!(
+            recast < h.len() / 4,
+            "{spec}: {recast} of {} rays recast",
+            h.len()
+        );
+    }
+    let scene = generate("menger:1").unwrap();
+    let shape = GridBuilder::new(&scene).shape().unwrap();
+    let cg = ClassifiedGrid::new(&scene, shape);
+    let (a, b) = (
+        grid::flat::FlatGrid::<f32>::new(&scene, &cg),
+        grid::flat::FlatGrid::<f64>::new(&scene, &cg),
+    );
+    assert!(cast_cpu::cast_adaptive(
+        "cpu-nearest",
+        &scene,
+        &a,
+        &b,
+        &Camera::default(),
+        1,
+        &Default::default()
+    )
+    .is_err());
+}

@@ -22,7 +22,9 @@ commands:
       menger-flush:3, a scene file .toml, or a mesh file used as the stock;
       default menger:4) and writes the picture and hit buffer.
       --caster NAME          caster (default cpu-nearest); --list-casters
-      --precision f32|f64    arithmetic precision (default f32)
+      --precision f32|f64|adaptive
+                             arithmetic precision (default f32); adaptive casts
+                             in f32 and recasts near-tied rays in f64
       --size WxH             image size (default 1024x768)
       --eye x,y,z --target x,y,z --up x,y,z --fovy DEG --near N --far F
       --grid NX,NY,NZ|auto   grid resolution (default auto)

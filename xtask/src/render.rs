@@ -188,7 +188,18 @@ pub fn run(argv: &[String]) -> Result<()> {
     if cast_cpu::find(caster).is_none() {
         bail!("{}", cast_cpu::CastError::UnknownCaster(caster.into()));
     }
-    let precision: Precision = a.parse_opt("precision")?.unwrap_or_default();
+    // `adaptive` casts in f32 and recasts uncertain rays in f64.
+    let adaptive = a.get("precision") == Some("adaptive");
+    let precision: Precision = if adaptive {
+        Precision::F32
+    } else {
+        a.parse_opt("precision")
+            .map_err(|e| anyhow::anyhow!("{e} (or adaptive)"))?
+            .unwrap_or_default()
+    };
+    if adaptive && !matches!(caster, "cpu-single" | "cpu-cell" | "cpu-boolean") {
+        bail!("--precision adaptive needs cpu-single, cpu-cell or cpu-boolean");
+    }
     let frames: usize = a.parse_opt("frames")?.unwrap_or(1);
     if frames == 0 {
         bail!("--frames must be at least 1");
@@ -224,6 +235,7 @@ pub fn run(argv: &[String]) -> Result<()> {
     let mut stats = None;
     let t = Instant::now();
     let mut bvh = None;
+    let mut flat64 = None;
     let (flat, cell_refs, grid_bytes, flatten_ms) = if info.grid == cast_cpu::GridNeed::None {
         (None, 0, 0, 0.0)
     } else if info.grid == cast_cpu::GridNeed::Bvh {
@@ -243,6 +255,9 @@ pub fn run(argv: &[String]) -> Result<()> {
         stats = Some(s);
         let t = Instant::now();
         let flat = cast_cpu::Flat::new(&scene, &cg, precision);
+        if adaptive {
+            flat64 = Some(cast_cpu::Flat::new(&scene, &cg, Precision::F64));
+        }
         (Some(flat), s.cell_refs, s.bytes, ms(t))
     } else {
         let p = Progress::new("building grid");
@@ -252,6 +267,9 @@ pub fn run(argv: &[String]) -> Result<()> {
         grid_ms = ms(t);
         let t = Instant::now();
         let flat = cast_cpu::Flat::new(&scene, &grid, precision);
+        if adaptive {
+            flat64 = Some(cast_cpu::Flat::new(&scene, &grid, Precision::F64));
+        }
         (Some(flat), grid.ref_count(), grid.heap_bytes(), ms(t))
     };
 
@@ -263,11 +281,19 @@ pub fn run(argv: &[String]) -> Result<()> {
     };
     let mut times = Vec::with_capacity(frames);
     let mut hits = None;
+    let mut recast = None;
     for _ in 0..frames {
         let t = Instant::now();
-        let h = match &bvh {
-            Some(b) => cast_cpu::cast_bvh(&scene, b, precision, &camera, threads)?,
-            None => cast_cpu::cast_with(
+        let h = match (&bvh, &flat, &flat64) {
+            (_, Some(cast_cpu::Flat::F32(f32g)), Some(cast_cpu::Flat::F64(f64g))) => {
+                let (h, n) = cast_cpu::cast_adaptive(
+                    caster, &scene, f32g, f64g, &camera, threads, &options,
+                )?;
+                recast = Some(n);
+                h
+            }
+            (Some(b), _, _) => cast_cpu::cast_bvh(&scene, b, precision, &camera, threads)?,
+            _ => cast_cpu::cast_with(
                 caster,
                 &scene,
                 flat.as_ref(),
@@ -305,7 +331,8 @@ pub fn run(argv: &[String]) -> Result<()> {
     let summary = serde_json::json!({
         "scene": scene.name,
         "caster": caster,
-        "precision": precision.name(),
+        "precision": if adaptive { "adaptive" } else { precision.name() },
+        "recast_rays": recast,
         "device": cpu_device(threads),
         "width": camera.width,
         "height": camera.height,

@@ -360,14 +360,38 @@ fn bench_writes_results_table_and_charts() {
 #[test]
 fn adaptive_precision_in_render() {
     let out = xtask()
-        .args(["render", "menger:2", "--size", "48x36", "--precision", "adaptive", "--json", "--reference", "exact"])
+        .args([
+            "render",
+            "menger:2",
+            "--size",
+            "48x36",
+            "--precision",
+            "adaptive",
+            "--json",
+            "--reference",
+            "exact",
+        ])
         .output()
         .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v["precision"], "adaptive");
     assert!(v["recast_rays"].as_u64().is_some());
     assert_eq!(v["wrong_pixels"], 0);
-    let bad = xtask().args(["render", "menger:1", "--precision", "adaptive", "--caster", "cpu-bvh"]).output().unwrap();
+    let bad = xtask()
+        .args([
+            "render",
+            "menger:1",
+            "--precision",
+            "adaptive",
+            "--caster",
+            "cpu-bvh",
+        ])
+        .output()
+        .unwrap();
     assert_eq!(bad.status.code(), Some(2));
 }

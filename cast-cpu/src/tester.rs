@@ -28,12 +28,7 @@ impl Tester {
         let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
         let r = Reference::for_scene(&scene, camera.eye);
         let reference = r.frame(&camera, threads);
-        let extent = scene
-            .structures()
-            .iter()
-            .fold(grid::Aabb::EMPTY, |b, s| b.union(s.bounds))
-            .extent()
-            .max_element();
+        let extent = scene.bounds().extent().max_element();
         let tol = Tolerance::new(Precision::F32, &camera, extent);
         let grazing = grazing_mask(&r, &camera, &tol, threads);
         Self {

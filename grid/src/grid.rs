@@ -119,11 +119,7 @@ impl<'a> GridBuilder<'a> {
     pub fn shape(&self) -> Result<GridShape, GridError> {
         let covered = match self.cover {
             Cover::Stock => self.scene.stock_bounds(),
-            Cover::All => self
-                .scene
-                .structures()
-                .iter()
-                .fold(Aabb::EMPTY, |b, s| b.union(s.bounds)),
+            Cover::All => self.scene.bounds(),
         };
         if covered.is_empty() || !covered.min.is_finite() || !covered.max.is_finite() {
             return Err(GridError::BadBounds);

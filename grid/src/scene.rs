@@ -106,6 +106,13 @@ impl Scene {
         self.structures[0].bounds
     }
 
+    /// The bounding box of every structure (the stock and all volumes).
+    pub fn bounds(&self) -> Aabb {
+        self.structures
+            .iter()
+            .fold(Aabb::EMPTY, |b, s| b.union(s.bounds))
+    }
+
     /// Vertices of triangle `id`.
     #[inline]
     pub fn triangle(&self, id: u32) -> [DVec3; 3] {

@@ -266,12 +266,7 @@ pub fn run(argv: &[String]) -> Result<()> {
             height: h,
             ..scene.camera.unwrap_or_default()
         };
-        let extent = scene
-            .structures()
-            .iter()
-            .fold(grid::Aabb::EMPTY, |b, s| b.union(s.bounds))
-            .extent()
-            .max_element();
+        let extent = scene.bounds().extent().max_element();
         eprintln!(
             "[bench] {}: {} structures, {} triangles",
             scene.name,

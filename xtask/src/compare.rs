@@ -54,12 +54,7 @@ pub fn run(argv: &[String]) -> Result<()> {
             if (camera.width, camera.height) != (test_hits.width, test_hits.height) {
                 bail!("--size does not match the images");
             }
-            let extent = scene
-                .structures()
-                .iter()
-                .fold(grid::Aabb::EMPTY, |b, s| b.union(s.bounds))
-                .extent()
-                .max_element();
+            let extent = scene.bounds().extent().max_element();
             let r = Reference::for_scene(&scene, camera.eye);
             let g = grazing_mask(
                 &r,

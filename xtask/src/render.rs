@@ -414,12 +414,7 @@ pub fn accuracy_against(
 ) -> Result<(String, cast_cpu::accuracy::Accuracy)> {
     use cast_cpu::accuracy::{compare, grazing_mask, Tolerance};
     use cast_cpu::reference::Reference;
-    let extent = scene
-        .structures()
-        .iter()
-        .fold(grid::Aabb::EMPTY, |b, s| b.union(s.bounds))
-        .extent()
-        .max_element();
+    let extent = scene.bounds().extent().max_element();
     let (name, r) = match reference {
         "exact" => {
             let r = Reference::for_scene(scene, camera.eye);

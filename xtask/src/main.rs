@@ -7,6 +7,7 @@
 mod args;
 mod bench;
 mod compare;
+mod devices;
 mod embed;
 mod progress;
 mod render;
@@ -53,6 +54,7 @@ commands:
       update times (grid add_volume vs BVH insert/rebuild); writes
       target/bench/results.json, results.md, time_vs_error.svg,
       time_vs_volumes.svg, and bench/RESULTS.md on a full unfiltered run.
+  devices [--json]           the Vulkan devices, in the order casters choose them
   help                       this text
 ";
 
@@ -63,6 +65,7 @@ fn main() {
         Some("compare") => compare::run(&argv[1..]),
         Some("embed") => embed::run(&argv[1..]),
         Some("bench") => bench::run(&argv[1..]),
+        Some("devices") => devices::run(&argv[1..]),
         None | Some("help") | Some("--help") | Some("-h") => {
             print!("{USAGE}");
             Ok(())

@@ -395,3 +395,17 @@ fn adaptive_precision_in_render() {
         .unwrap();
     assert_eq!(bad.status.code(), Some(2));
 }
+
+#[test]
+fn devices_lists_vulkan_devices_as_json() {
+    let out = xtask().args(["devices", "--json"]).output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let list = v.as_array().unwrap();
+    assert!(!list.is_empty());
+    assert!(list[0]["name"].as_str().is_some_and(|n| !n.is_empty()));
+}

@@ -1,0 +1,232 @@
+//! The loader, the instance and the physical devices.
+
+use ash::vk;
+use std::ffi::CStr;
+use std::fmt;
+use std::path::Path;
+
+/// An error from the Vulkan layer of the casters.
+#[derive(Debug)]
+pub enum VkError {
+    /// No Vulkan loader (`libvulkan.so.1`) could be opened.
+    NoLoader(String),
+    /// A Vulkan call failed.
+    Call {
+        /// What was being done.
+        what: &'static str,
+        /// The result code.
+        result: vk::Result,
+    },
+    /// No device matches the request.
+    NoDevice(String),
+}
+
+impl fmt::Display for VkError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            VkError::NoLoader(m) => write!(
+                f,
+                "no Vulkan loader found ({m}); install a Vulkan driver and loader (Debian: libvulkan1 and mesa-vulkan-drivers for the CPU driver)"
+            ),
+            VkError::Call { what, result } => write!(f, "Vulkan: {what} failed: {result}"),
+            VkError::NoDevice(m) => write!(f, "{m}"),
+        }
+    }
+}
+
+impl std::error::Error for VkError {}
+
+/// What kind of device it is.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum DeviceKind {
+    /// A discrete GPU (preferred).
+    Discrete,
+    /// A GPU sharing memory with the CPU.
+    Integrated,
+    /// A virtual GPU.
+    Virtual,
+    /// Anything else.
+    Other,
+    /// A CPU implementation such as lavapipe (last).
+    Cpu,
+}
+
+/// The facts about a device the casters need.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DeviceInfo {
+    /// Position in [`Vulkan::devices`] (the selection order).
+    pub index: usize,
+    /// The driver's device name.
+    pub name: String,
+    /// Kind.
+    pub kind: DeviceKind,
+    /// Supported API version as `major.minor.patch`.
+    pub api_version: (u32, u32, u32),
+    /// Whether `shaderFloat64` is available (the f64 casters need it).
+    pub float64: bool,
+    /// Subgroup size.
+    pub subgroup_size: u32,
+    /// Largest storage buffer range in bytes.
+    pub max_storage_buffer_range: u64,
+    /// Nanoseconds per timestamp tick (0: no timestamps on compute queues).
+    pub timestamp_period_ns: f32,
+}
+
+/// The opened loader and an instance.
+pub struct Vulkan {
+    _entry: ash::Entry,
+    instance: ash::Instance,
+    devices: Vec<DeviceInfo>,
+}
+
+fn call<T>(what: &'static str, r: Result<T, vk::Result>) -> Result<T, VkError> {
+    r.map_err(|result| VkError::Call { what, result })
+}
+
+impl Vulkan {
+    /// Opens the system's loader and creates an instance (API 1.2).
+    pub fn new() -> Result<Self, VkError> {
+        // SAFETY: loading the Vulkan loader library runs its initialisers;
+        // that is the loader's documented use.
+        let entry = unsafe { ash::Entry::load() }.map_err(|e| VkError::NoLoader(e.to_string()))?;
+        Self::with_entry(entry)
+    }
+
+    /// Like [`Vulkan::new`] with the loader library at `path` (tests, and
+    /// programs that ship their own loader).
+    pub fn with_loader(path: &Path) -> Result<Self, VkError> {
+        // SAFETY: as in `new`.
+        let entry = unsafe { ash::Entry::load_from(path) }
+            .map_err(|e| VkError::NoLoader(format!("{}: {e}", path.display())))?;
+        Self::with_entry(entry)
+    }
+
+    fn with_entry(entry: ash::Entry) -> Result<Self, VkError> {
+        let app = vk::ApplicationInfo::default()
+            .application_name(c"subcast")
+            .engine_name(c"subcast")
+            .api_version(vk::API_VERSION_1_2);
+        let info = vk::InstanceCreateInfo::default().application_info(&app);
+        // SAFETY: the create info and what it points to outlive the call.
+        let instance = call("vkCreateInstance", unsafe {
+            entry.create_instance(&info, None)
+        })?;
+        let mut v = Self {
+            _entry: entry,
+            instance,
+            devices: Vec::new(),
+        };
+        v.devices = v.enumerate()?;
+        Ok(v)
+    }
+
+    fn enumerate(&self) -> Result<Vec<DeviceInfo>, VkError> {
+        // SAFETY: the instance is alive.
+        let physical = call("vkEnumeratePhysicalDevices", unsafe {
+            self.instance.enumerate_physical_devices()
+        })?;
+        let mut out: Vec<DeviceInfo> = physical
+            .into_iter()
+            .map(|pd| {
+                let mut subgroup = vk::PhysicalDeviceSubgroupProperties::default();
+                let mut props2 = vk::PhysicalDeviceProperties2::default().push_next(&mut subgroup);
+                // SAFETY: `pd` comes from this instance; the chain is valid.
+                unsafe {
+                    self.instance
+                        .get_physical_device_properties2(pd, &mut props2)
+                };
+                let p = props2.properties;
+                // SAFETY: as above.
+                let features = unsafe { self.instance.get_physical_device_features(pd) };
+                // SAFETY: the driver writes a NUL-terminated name.
+                let name = unsafe { CStr::from_ptr(p.device_name.as_ptr()) }
+                    .to_string_lossy()
+                    .into_owned();
+                let kind = match p.device_type {
+                    vk::PhysicalDeviceType::DISCRETE_GPU => DeviceKind::Discrete,
+                    vk::PhysicalDeviceType::INTEGRATED_GPU => DeviceKind::Integrated,
+                    vk::PhysicalDeviceType::VIRTUAL_GPU => DeviceKind::Virtual,
+                    vk::PhysicalDeviceType::CPU => DeviceKind::Cpu,
+                    _ => DeviceKind::Other,
+                };
+                DeviceInfo {
+                    index: 0,
+                    name,
+                    kind,
+                    api_version: (
+                        vk::api_version_major(p.api_version),
+                        vk::api_version_minor(p.api_version),
+                        vk::api_version_patch(p.api_version),
+                    ),
+                    float64: features.shader_float64 == vk::TRUE,
+                    subgroup_size: subgroup.subgroup_size,
+                    max_storage_buffer_range: p.limits.max_storage_buffer_range as u64,
+                    timestamp_period_ns: if p.limits.timestamp_compute_and_graphics == vk::TRUE {
+                        p.limits.timestamp_period
+                    } else {
+                        0.0
+                    },
+                }
+            })
+            .collect();
+        // Discrete GPUs first, CPU implementations last; stable otherwise.
+        out.sort_by_key(|d| d.kind);
+        for (i, d) in out.iter_mut().enumerate() {
+            d.index = i;
+        }
+        Ok(out)
+    }
+
+    /// Every physical device, in selection order.
+    pub fn devices(&self) -> &[DeviceInfo] {
+        &self.devices
+    }
+
+    /// The device a `--device` argument names: an index into
+    /// [`Vulkan::devices`], or a case-insensitive part of the name; `None`
+    /// picks the first (a discrete GPU when there is one).
+    pub fn select(&self, spec: Option<&str>) -> Result<&DeviceInfo, VkError> {
+        let list = || {
+            self.devices
+                .iter()
+                .map(|d| format!("{}: {}", d.index, d.name))
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        match spec {
+            None => self
+                .devices
+                .first()
+                .ok_or_else(|| VkError::NoDevice("no Vulkan device found".into())),
+            Some(s) => {
+                if let Ok(i) = s.parse::<usize>() {
+                    return self.devices.get(i).ok_or_else(|| {
+                        VkError::NoDevice(format!("no Vulkan device {i} (devices: {})", list()))
+                    });
+                }
+                let needle = s.to_lowercase();
+                self.devices
+                    .iter()
+                    .find(|d| d.name.to_lowercase().contains(&needle))
+                    .ok_or_else(|| {
+                        VkError::NoDevice(format!(
+                            "no Vulkan device matches `{s}` (devices: {})",
+                            list()
+                        ))
+                    })
+            }
+        }
+    }
+}
+
+impl Drop for Vulkan {
+    fn drop(&mut self) {
+        // SAFETY: nothing created from the instance outlives `self`.
+        unsafe { self.instance.destroy_instance(None) };
+    }
+}
+
+/// The devices of the system's Vulkan (a convenience for listings).
+pub fn devices() -> Result<Vec<DeviceInfo>, VkError> {
+    Ok(Vulkan::new()?.devices().to_vec())
+}

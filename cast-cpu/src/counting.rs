@@ -164,7 +164,7 @@ pub struct Scratch<S> {
     pub uncertain: bool,
     events: Vec<Event<S>>,
     pub(crate) keys: Vec<(S, bool)>,
-    unknown: Vec<(u32, u32)>,
+    unknown: Vec<(u32, u32, Option<bool>)>,
     pub(crate) exit_values: Vec<i32>,
     carry: Vec<u32>,
 }
@@ -181,14 +181,16 @@ pub fn slack<S: Real>(omag: S, t: S) -> S {
 /// in the cell are `group`: a secondary ray from `p` to a reference point of
 /// the structure, answered by the facing of the structure's nearest hit
 /// along it. Every triangle the segment can meet lies in the cell (the cell
-/// is convex), so the group is complete for it.
-pub(crate) fn inside_by_secondary<S: Real>(
+/// is convex), so the group is complete for it. `None` when no target gives
+/// a hit (the segment lies in the face's plane: `p` on a cell boundary that
+/// a face of the structure lies in).
+fn secondary<S: Real>(
     test: TriTest,
     flat: &FlatGrid<S>,
     p: V3<S>,
     group: &[u32],
     points: &[[S; 3]],
-) -> bool {
+) -> Option<bool> {
     for target in points {
         let d = V3::from_array(*target) - p;
         if d.x == S::ZERO && d.y == S::ZERO && d.z == S::ZERO {
@@ -209,13 +211,36 @@ pub(crate) fn inside_by_secondary<S: Real>(
             }
         }
         if let Some((_, exit)) = best {
-            return exit;
+            return Some(exit);
         }
     }
-    // No target gave a hit (a degenerate cell): the thesis's test, the side
-    // of the first triangle's plane.
+    None
+}
+
+/// Whether the structure of `group` contains the ray's points `origins[0]`
+/// (and, where the structure has no crossing in the cell, every point of the
+/// ray in the cell): secondary rays from each origin in turn; if all are
+/// degenerate, the primary ray's first crossing of the structure in the
+/// cell (`decided`), else the thesis's test, the side of the first
+/// triangle's plane.
+pub(crate) fn inside_by_secondary<S: Real>(
+    test: TriTest,
+    flat: &FlatGrid<S>,
+    origins: &[V3<S>],
+    decided: Option<bool>,
+    group: &[u32],
+    points: &[[S; 3]],
+) -> bool {
+    for &p in origins {
+        if let Some(v) = secondary(test, flat, p, group, points) {
+            return v;
+        }
+    }
+    if let Some(v) = decided {
+        return v;
+    }
     let tri = &flat.triangles[group[0] as usize];
-    V3::from_array(tri.normal).dot(V3::from_array(points[0]) - p) > S::ZERO
+    V3::from_array(tri.normal).dot(V3::from_array(points[0]) - origins[0]) > S::ZERO
 }
 
 /// Events of the cell's references in `[lo, hi]`. Returns the counter
@@ -232,7 +257,7 @@ fn gather<S: Real>(
     (hi, p_hi): (S, V3<S>),
     mode: Mode,
     events: &mut Vec<Event<S>>,
-    unknown: &mut Vec<(u32, u32)>,
+    unknown: &mut Vec<(u32, u32, Option<bool>)>,
 ) -> (i32, bool) {
     events.clear();
     unknown.clear();
@@ -272,7 +297,7 @@ fn gather<S: Real>(
         match (mode, first) {
             (Mode::Global, _) => {}
             (Mode::CellPrimary, Some((_, exit))) => counter -= i32::from(exit),
-            _ => unknown.push((i as u32, j as u32)),
+            (_, first) => unknown.push((i as u32, j as u32, first.map(|f| f.1))),
         }
         i = j;
     }
@@ -428,11 +453,17 @@ pub(crate) fn trace_event<S: Real>(
             // one structure at a time, and the cell is skipped as soon as no
             // exit value lies in the range `k` can still reach.
             values_at_exits(&scratch.keys, known, omag, &mut scratch.exit_values);
-            let p = ray.o + ray.d * t_in;
+            // These structures have no crossing in the cell, so any point of
+            // the ray in the cell will do: the midpoint first, away from the
+            // cell's boundary planes where faces tend to lie (regression: an
+            // entry point on a shared face made every secondary ray lie in
+            // the face's plane).
+            let p_mid = ray.o + ray.d * ((t_in + t_out) * S::from_f64(0.5));
+            let origins = [p_mid, ray.o + ray.d * t_in];
             let n = scratch.unknown.len() as i32;
             let mut k = 0i32;
             let mut possible = true;
-            for (idx, &(a, b)) in scratch.unknown.iter().enumerate() {
+            for (idx, &(a, b, _)) in scratch.unknown.iter().enumerate() {
                 let reach = k + (n - idx as i32);
                 if !scratch.exit_values.iter().any(|&v| v >= k && v <= reach) {
                     possible = false;
@@ -442,7 +473,8 @@ pub(crate) fn trace_event<S: Real>(
                 k += i32::from(inside_by_secondary(
                     test,
                     flat,
-                    p,
+                    &origins,
+                    None,
                     &refs[a..b],
                     &points[a..b],
                 ));
@@ -452,14 +484,23 @@ pub(crate) fn trace_event<S: Real>(
             }
             counter = known - k;
         } else if mode == Mode::CellSecondary {
-            // The thesis's separate pass: a secondary ray for every structure.
-            let p = ray.o + ray.d * t_in;
+            // The thesis's separate pass: a secondary ray for every structure,
+            // from the cell entry. A structure without crossings in the cell
+            // may also be asked at the midpoint; one with crossings falls
+            // back to its first crossing when the secondary ray is degenerate.
+            let p_in = ray.o + ray.d * t_in;
+            let p_mid = ray.o + ray.d * ((t_in + t_out) * S::from_f64(0.5));
             let inside = scratch
                 .unknown
                 .iter()
-                .filter(|&&(a, b)| {
+                .filter(|&&(a, b, first)| {
                     let (a, b) = (a as usize, b as usize);
-                    inside_by_secondary(test, flat, p, &refs[a..b], &points[a..b])
+                    let origins: &[V3<S>] = if first.is_some() {
+                        &[p_in]
+                    } else {
+                        &[p_in, p_mid]
+                    };
+                    inside_by_secondary(test, flat, origins, first, &refs[a..b], &points[a..b])
                 })
                 .count();
             counter = known - inside as i32;

@@ -91,6 +91,7 @@ struct CellBuf<S: Real> {
 struct Lane<S: Real> {
     k: usize,
     t_in: S,
+    t_out: S,
     lo: S,
     hi: S,
     known: i32,
@@ -555,6 +556,7 @@ fn cell_packet<S: Real>(
             let lane = &mut buf.lanes[l];
             lane.k = k;
             lane.t_in = t_in;
+            lane.t_out = t_out;
             lane.lo = t_in - slack(omag, t_in);
             lane.hi = t_out + slack(omag, t_out);
             range[l] = (lane.lo, lane.hi);
@@ -640,7 +642,12 @@ fn cell_packet<S: Real>(
             keys.extend(lane.events.iter().map(|e| (e.t, e.exit)));
             let exit_values = &mut buf.scratch.exit_values;
             values_at_exits(keys, lane.known, omag, exit_values);
-            let pt = o + p.ray[k].d * lane.t_in;
+            // No crossing of these structures in the cell: the midpoint of
+            // the ray's interval first (see cpu-single), then the entry.
+            let origins = [
+                o + p.ray[k].d * ((lane.t_in + lane.t_out) * S::from_f64(0.5)),
+                o + p.ray[k].d * lane.t_in,
+            ];
             let n_unknown = lane.unknown.len() as i32;
             let mut inside = 0i32;
             let mut possible = true;
@@ -658,13 +665,21 @@ fn cell_packet<S: Real>(
                         inside_by_secondary(
                             TriTest::Watertight,
                             flat,
-                            pt,
+                            &origins,
+                            None,
                             &refs[a..b],
                             &points[a..b],
                         )
                     })
                 } else {
-                    inside_by_secondary(TriTest::Watertight, flat, pt, &refs[a..b], &points[a..b])
+                    inside_by_secondary(
+                        TriTest::Watertight,
+                        flat,
+                        &origins,
+                        None,
+                        &refs[a..b],
+                        &points[a..b],
+                    )
                 };
                 inside += i32::from(is_in);
             }

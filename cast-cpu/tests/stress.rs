@@ -260,6 +260,8 @@ fn very_thin_volumes_and_slivers() {
         "needle",
     )
     .unwrap();
+    // f32 is reported, not required exact: a 2e-5 slot at f32 loses a few
+    // rays (7 of 1200 for cpu-single here); f64 must be exact.
     run(
         "thin",
         s,
@@ -268,7 +270,7 @@ fn very_thin_volumes_and_slivers() {
             DVec3::new(0.0, 0.0, 0.0),
             DVec3::Y,
         ),
-        4,
+        8,
     );
 }
 

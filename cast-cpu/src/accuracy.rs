@@ -23,7 +23,8 @@
 use crate::nearest::clip_interval;
 use crate::par;
 use crate::reference::Reference;
-use grid::{Camera, HitBuffer, Precision};
+use grid::glam::DVec3;
+use grid::{Camera, Hit, HitBuffer, Precision};
 use std::sync::Mutex;
 
 /// The nudge angle of the grazing test: 10⁻⁵ rad, about 100 times the
@@ -127,6 +128,30 @@ pub fn compare(
     a
 }
 
+/// The reference answer of the ray through unit direction `d`, and whether
+/// it is grazing: the answer changes under a nudge of [`NUDGE`] radians
+/// along ±right and ±up (see the module documentation).
+pub fn trace_grazing(
+    reference: &Reference,
+    camera: &Camera,
+    tol: &Tolerance,
+    d: DVec3,
+) -> (Option<Hit>, bool) {
+    let f = camera.frame();
+    let (t0, t1) = clip_interval(camera, d.dot(f.f));
+    let centre = reference.trace(camera.eye, d, t0, t1);
+    let grazing = [f.r, -f.r, f.v, -f.v].iter().any(|off| {
+        let dn = (d + *off * NUDGE).normalize();
+        let (n0, n1) = clip_interval(camera, dn.dot(f.f));
+        match (centre, reference.trace(camera.eye, dn, n0, n1)) {
+            (None, None) => false,
+            (Some(a), Some(b)) => !tol.same(a.t, b.t) && (a.t - b.t).abs() > 64.0 * NUDGE * a.t,
+            _ => true,
+        }
+    });
+    (centre, grazing)
+}
+
 /// The grazing mask of a frame: pixels whose reference answer changes under
 /// a nudge of [`NUDGE`] radians along ±right and ±up.
 pub fn grazing_mask(
@@ -135,35 +160,19 @@ pub fn grazing_mask(
     tol: &Tolerance,
     threads: usize,
 ) -> Vec<bool> {
-    let f = camera.frame();
     let mask = Mutex::new(vec![false; camera.width as usize * camera.height as usize]);
-    let hits = par::frame(
+    par::frame(
         camera,
         threads,
         || (),
         |_, i, j, d| {
-            let (t0, t1) = clip_interval(camera, d.dot(f.f));
-            let centre = reference.trace(camera.eye, d, t0, t1);
-            for off in [f.r, -f.r, f.v, -f.v] {
-                let dn = (d + off * NUDGE).normalize();
-                let (n0, n1) = clip_interval(camera, dn.dot(f.f));
-                let nudged = reference.trace(camera.eye, dn, n0, n1);
-                let differs = match (centre, nudged) {
-                    (None, None) => false,
-                    (Some(a), Some(b)) => {
-                        !tol.same(a.t, b.t) && (a.t - b.t).abs() > 64.0 * NUDGE * a.t
-                    }
-                    _ => true,
-                };
-                if differs {
-                    mask.lock().unwrap_or_else(|e| e.into_inner())
-                        [(j * camera.width + i) as usize] = true;
-                    break;
-                }
+            let (centre, grazing) = trace_grazing(reference, camera, tol, d);
+            if grazing {
+                mask.lock().unwrap_or_else(|e| e.into_inner())[(j * camera.width + i) as usize] =
+                    true;
             }
             centre
         },
     );
-    drop(hits);
     mask.into_inner().unwrap_or_else(|e| e.into_inner())
 }

@@ -8,18 +8,7 @@ fn main() {
     match cast_vulkan::devices() {
         Ok(devs) => {
             for d in devs {
-                println!(
-                    "{}: {} ({:?}, Vulkan {}.{}.{}, f64 {}, subgroup {}, max storage buffer {} MiB)",
-                    d.index,
-                    d.name,
-                    d.kind,
-                    d.api_version.0,
-                    d.api_version.1,
-                    d.api_version.2,
-                    d.float64,
-                    d.subgroup_size,
-                    d.max_storage_buffer_range >> 20
-                );
+                println!("{d}");
             }
         }
         Err(e) => {

@@ -72,6 +72,24 @@ pub struct DeviceInfo {
     pub timestamp_period_ns: f32,
 }
 
+impl fmt::Display for DeviceInfo {
+    /// One line: index, name, kind, API version, f64, subgroup size and the
+    /// largest storage buffer.
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let (ma, mi, pa) = self.api_version;
+        write!(
+            f,
+            "{}: {} ({:?}, Vulkan {ma}.{mi}.{pa}, f64 {}, subgroup {}, max storage buffer {} MiB)",
+            self.index,
+            self.name,
+            self.kind,
+            if self.float64 { "yes" } else { "no" },
+            self.subgroup_size,
+            self.max_storage_buffer_range >> 20
+        )
+    }
+}
+
 /// The opened loader and an instance.
 pub struct Vulkan {
     _entry: ash::Entry,

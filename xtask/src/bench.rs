@@ -6,7 +6,7 @@ use crate::args::{self, Args, Arity};
 use crate::render::{cpu_device, peak_rss_bytes};
 use anyhow::{bail, Context, Result};
 use bench::plot::{chart, Scale, Series};
-use cast_cpu::accuracy::{compare, grazing_mask, Tolerance};
+use cast_cpu::accuracy::{compare, grazing_mask, trace_grazing, Tolerance};
 use cast_cpu::reference::Reference;
 use cast_cpu::{CastOptions, Flat, GridNeed};
 use classify::ClassifiedGrid;
@@ -150,22 +150,7 @@ fn reference(scene: &Scene, camera: &Camera, threads: usize, extent: f64) -> Ref
                         .iter()
                         .map(|&(i, j)| {
                             let d = f.ray_dir(camera.width, camera.height, i, j);
-                            let (t0, t1) = (camera.near / d.dot(f.f), camera.far / d.dot(f.f));
-                            let h = r.trace(camera.eye, d, t0, t1);
-                            let g = [f.r, -f.r, f.v, -f.v].iter().any(|off| {
-                                let dn = (d + *off * cast_cpu::accuracy::NUDGE).normalize();
-                                let c = dn.dot(f.f);
-                                let hn = r.trace(camera.eye, dn, camera.near / c, camera.far / c);
-                                match (h, hn) {
-                                    (None, None) => false,
-                                    (Some(a), Some(b)) => {
-                                        !tol.same(a.t, b.t)
-                                            && (a.t - b.t).abs()
-                                                > 64.0 * cast_cpu::accuracy::NUDGE * a.t
-                                    }
-                                    _ => true,
-                                }
-                            });
+                            let (h, g) = trace_grazing(r, camera, &tol, d);
                             ((j * camera.width + i) as usize, h, g)
                         })
                         .collect::<Vec<_>>()

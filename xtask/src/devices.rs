@@ -23,18 +23,7 @@ pub fn run(argv: &[String]) -> Result<()> {
         println!("{}", serde_json::Value::Array(v));
     } else {
         for d in &devs {
-            println!(
-                "{}: {} ({:?}, Vulkan {}.{}.{}, f64 {}, subgroup {}, max storage buffer {} MiB)",
-                d.index,
-                d.name,
-                d.kind,
-                d.api_version.0,
-                d.api_version.1,
-                d.api_version.2,
-                if d.float64 { "yes" } else { "no" },
-                d.subgroup_size,
-                d.max_storage_buffer_range >> 20
-            );
+            println!("{d}");
         }
     }
     Ok(())

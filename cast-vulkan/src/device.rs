@@ -4,6 +4,7 @@ use ash::vk;
 use std::ffi::CStr;
 use std::fmt;
 use std::path::Path;
+use std::sync::{Arc, Mutex};
 
 /// An error from the Vulkan layer of the casters.
 #[derive(Debug)]
@@ -19,6 +20,32 @@ pub enum VkError {
     },
     /// No device matches the request.
     NoDevice(String),
+    /// Validation was asked for but `VK_LAYER_KHRONOS_validation` is absent.
+    NoValidationLayer,
+    /// An f64 caster on a device without `shaderFloat64`.
+    NoFloat64(String),
+    /// The device was lost (or a submission failed): this [`crate::Gpu`] is
+    /// unusable; create a new one.
+    DeviceLost(String),
+    /// Memory could not be allocated.
+    Memory(String),
+    /// A buffer is larger than the device can bind.
+    TooLarge {
+        /// Which buffer.
+        what: &'static str,
+        /// Its size in bytes.
+        bytes: u64,
+        /// The device's `maxStorageBufferRange`.
+        limit: u64,
+    },
+    /// A shader could not be compiled or loaded.
+    Shader(String),
+    /// A caster name the registry does not know.
+    UnknownCaster(String),
+    /// A bad setting (key or value).
+    Setting(String),
+    /// `vk-selftest` found host and shader layouts disagreeing.
+    LayoutMismatch(String),
 }
 
 impl fmt::Display for VkError {
@@ -30,6 +57,37 @@ impl fmt::Display for VkError {
             ),
             VkError::Call { what, result } => write!(f, "Vulkan: {what} failed: {result}"),
             VkError::NoDevice(m) => write!(f, "{m}"),
+            VkError::NoValidationLayer => write!(
+                f,
+                "Vulkan validation was requested but VK_LAYER_KHRONOS_validation is not installed (Debian: vulkan-validationlayers)"
+            ),
+            VkError::NoFloat64(d) => write!(
+                f,
+                "the f64 casters need shaderFloat64, which {d} does not offer; use --precision f32"
+            ),
+            VkError::DeviceLost(m) => write!(
+                f,
+                "the Vulkan device was lost ({m}); create the driver again"
+            ),
+            VkError::Memory(m) => write!(f, "Vulkan memory: {m}"),
+            VkError::TooLarge { what, bytes, limit } => write!(
+                f,
+                "the {what} buffer needs {bytes} bytes, more than the device binds ({limit}); split the scene (out-of-core) or use a coarser grid"
+            ),
+            VkError::Shader(m) => write!(f, "shader: {m}"),
+            VkError::UnknownCaster(n) => write!(
+                f,
+                "unknown Vulkan caster `{n}` (known: {})",
+                crate::registry()
+                    .iter()
+                    .map(|c| c.name)
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ),
+            VkError::Setting(m) => write!(f, "setting: {m}"),
+            VkError::LayoutMismatch(m) => {
+                write!(f, "vk-selftest: host and shader layouts differ: {m}")
+            }
         }
     }
 }
@@ -92,22 +150,69 @@ impl fmt::Display for DeviceInfo {
 
 /// The opened loader and an instance.
 pub struct Vulkan {
-    _entry: ash::Entry,
-    instance: ash::Instance,
+    pub(crate) entry: ash::Entry,
+    pub(crate) instance: ash::Instance,
     devices: Vec<DeviceInfo>,
+    /// Physical device handles, in the order of `devices`.
+    pub(crate) physical: Vec<vk::PhysicalDevice>,
+    debug: Option<(ash::ext::debug_utils::Instance, vk::DebugUtilsMessengerEXT)>,
+    /// Validation messages (warnings and errors) received so far.
+    pub(crate) messages: Arc<Mutex<Vec<String>>>,
 }
 
-fn call<T>(what: &'static str, r: Result<T, vk::Result>) -> Result<T, VkError> {
+const VALIDATION_LAYER: &CStr = c"VK_LAYER_KHRONOS_validation";
+
+/// Collects validation warnings and errors into the `Vec<String>` behind
+/// `user_data`.
+unsafe extern "system" fn on_message(
+    severity: vk::DebugUtilsMessageSeverityFlagsEXT,
+    _types: vk::DebugUtilsMessageTypeFlagsEXT,
+    data: *const vk::DebugUtilsMessengerCallbackDataEXT<'_>,
+    user_data: *mut std::ffi::c_void,
+) -> vk::Bool32 {
+    if severity.intersects(
+        vk::DebugUtilsMessageSeverityFlagsEXT::WARNING
+            | vk::DebugUtilsMessageSeverityFlagsEXT::ERROR,
+    ) && !data.is_null()
+        && !user_data.is_null()
+    {
+        // SAFETY: the layer passes valid callback data for the call; the
+        // user data is the `Mutex` owned by the `Vulkan`, which destroys
+        // the messenger before dropping it.
+        let (msg, sink) = unsafe {
+            let d = &*data;
+            let msg = if d.p_message.is_null() {
+                String::from("(no message)")
+            } else {
+                CStr::from_ptr(d.p_message).to_string_lossy().into_owned()
+            };
+            (msg, &*(user_data as *const Mutex<Vec<String>>))
+        };
+        if let Ok(mut v) = sink.lock() {
+            v.push(msg);
+        }
+    }
+    vk::FALSE
+}
+
+pub(crate) fn call<T>(what: &'static str, r: Result<T, vk::Result>) -> Result<T, VkError> {
     r.map_err(|result| VkError::Call { what, result })
 }
 
 impl Vulkan {
     /// Opens the system's loader and creates an instance (API 1.2).
     pub fn new() -> Result<Self, VkError> {
+        Self::with_validation(false)
+    }
+
+    /// Like [`Vulkan::new`], with the Khronos validation layer on when
+    /// `validation` is set: every warning and error it reports is collected
+    /// ([`Vulkan::validation_messages`]); the tests fail on any.
+    pub fn with_validation(validation: bool) -> Result<Self, VkError> {
         // SAFETY: loading the Vulkan loader library runs its initialisers;
         // that is the loader's documented use.
         let entry = unsafe { ash::Entry::load() }.map_err(|e| VkError::NoLoader(e.to_string()))?;
-        Self::with_entry(entry)
+        Self::with_entry(entry, validation)
     }
 
     /// Like [`Vulkan::new`] with the loader library at `path` (tests, and
@@ -116,34 +221,86 @@ impl Vulkan {
         // SAFETY: as in `new`.
         let entry = unsafe { ash::Entry::load_from(path) }
             .map_err(|e| VkError::NoLoader(format!("{}: {e}", path.display())))?;
-        Self::with_entry(entry)
+        Self::with_entry(entry, false)
     }
 
-    fn with_entry(entry: ash::Entry) -> Result<Self, VkError> {
+    fn with_entry(entry: ash::Entry, validation: bool) -> Result<Self, VkError> {
         let app = vk::ApplicationInfo::default()
             .application_name(c"subcast")
             .engine_name(c"subcast")
             .api_version(vk::API_VERSION_1_2);
-        let info = vk::InstanceCreateInfo::default().application_info(&app);
+        let layers = [VALIDATION_LAYER.as_ptr()];
+        let extensions = [ash::ext::debug_utils::NAME.as_ptr()];
+        let mut info = vk::InstanceCreateInfo::default().application_info(&app);
+        if validation {
+            // SAFETY: a plain query of the loader.
+            let available = call("vkEnumerateInstanceLayerProperties", unsafe {
+                entry.enumerate_instance_layer_properties()
+            })?;
+            let found = available.iter().any(|l| {
+                // SAFETY: the loader writes NUL-terminated names.
+                let name = unsafe { CStr::from_ptr(l.layer_name.as_ptr()) };
+                name == VALIDATION_LAYER
+            });
+            if !found {
+                return Err(VkError::NoValidationLayer);
+            }
+            info = info
+                .enabled_layer_names(&layers)
+                .enabled_extension_names(&extensions);
+        }
         // SAFETY: the create info and what it points to outlive the call.
         let instance = call("vkCreateInstance", unsafe {
             entry.create_instance(&info, None)
         })?;
+        let messages = Arc::new(Mutex::new(Vec::new()));
         let mut v = Self {
-            _entry: entry,
+            entry,
             instance,
             devices: Vec::new(),
+            physical: Vec::new(),
+            debug: None,
+            messages,
         };
-        v.devices = v.enumerate()?;
+        if validation {
+            let du = ash::ext::debug_utils::Instance::new(&v.entry, &v.instance);
+            let info = vk::DebugUtilsMessengerCreateInfoEXT::default()
+                .message_severity(
+                    vk::DebugUtilsMessageSeverityFlagsEXT::WARNING
+                        | vk::DebugUtilsMessageSeverityFlagsEXT::ERROR,
+                )
+                .message_type(
+                    vk::DebugUtilsMessageTypeFlagsEXT::GENERAL
+                        | vk::DebugUtilsMessageTypeFlagsEXT::VALIDATION
+                        | vk::DebugUtilsMessageTypeFlagsEXT::PERFORMANCE,
+                )
+                .pfn_user_callback(Some(on_message))
+                .user_data(Arc::as_ptr(&v.messages) as *mut std::ffi::c_void);
+            // SAFETY: the callback's user data (the Mutex) lives as long as
+            // `v`, whose Drop destroys the messenger first.
+            let m = call("vkCreateDebugUtilsMessengerEXT", unsafe {
+                du.create_debug_utils_messenger(&info, None)
+            })?;
+            v.debug = Some((du, m));
+        }
+        let (devices, physical) = v.enumerate()?;
+        v.devices = devices;
+        v.physical = physical;
         Ok(v)
     }
 
-    fn enumerate(&self) -> Result<Vec<DeviceInfo>, VkError> {
+    /// The validation warnings and errors received so far (empty without
+    /// validation).
+    pub fn validation_messages(&self) -> Vec<String> {
+        self.messages.lock().map(|v| v.clone()).unwrap_or_default()
+    }
+
+    fn enumerate(&self) -> Result<(Vec<DeviceInfo>, Vec<vk::PhysicalDevice>), VkError> {
         // SAFETY: the instance is alive.
         let physical = call("vkEnumeratePhysicalDevices", unsafe {
             self.instance.enumerate_physical_devices()
         })?;
-        let mut out: Vec<DeviceInfo> = physical
+        let mut out: Vec<(DeviceInfo, vk::PhysicalDevice)> = physical
             .into_iter()
             .map(|pd| {
                 let mut subgroup = vk::PhysicalDeviceSubgroupProperties::default();
@@ -167,32 +324,36 @@ impl Vulkan {
                     vk::PhysicalDeviceType::CPU => DeviceKind::Cpu,
                     _ => DeviceKind::Other,
                 };
-                DeviceInfo {
-                    index: 0,
-                    name,
-                    kind,
-                    api_version: (
-                        vk::api_version_major(p.api_version),
-                        vk::api_version_minor(p.api_version),
-                        vk::api_version_patch(p.api_version),
-                    ),
-                    float64: features.shader_float64 == vk::TRUE,
-                    subgroup_size: subgroup.subgroup_size,
-                    max_storage_buffer_range: p.limits.max_storage_buffer_range as u64,
-                    timestamp_period_ns: if p.limits.timestamp_compute_and_graphics == vk::TRUE {
-                        p.limits.timestamp_period
-                    } else {
-                        0.0
+                (
+                    DeviceInfo {
+                        index: 0,
+                        name,
+                        kind,
+                        api_version: (
+                            vk::api_version_major(p.api_version),
+                            vk::api_version_minor(p.api_version),
+                            vk::api_version_patch(p.api_version),
+                        ),
+                        float64: features.shader_float64 == vk::TRUE,
+                        subgroup_size: subgroup.subgroup_size,
+                        max_storage_buffer_range: p.limits.max_storage_buffer_range as u64,
+                        timestamp_period_ns: if p.limits.timestamp_compute_and_graphics == vk::TRUE
+                        {
+                            p.limits.timestamp_period
+                        } else {
+                            0.0
+                        },
                     },
-                }
+                    pd,
+                )
             })
             .collect();
         // Discrete GPUs first, CPU implementations last; stable otherwise.
-        out.sort_by_key(|d| d.kind);
+        out.sort_by_key(|d| d.0.kind);
         for (i, d) in out.iter_mut().enumerate() {
-            d.index = i;
+            d.0.index = i;
         }
-        Ok(out)
+        Ok(out.into_iter().unzip())
     }
 
     /// Every physical device, in selection order.
@@ -240,7 +401,12 @@ impl Vulkan {
 impl Drop for Vulkan {
     fn drop(&mut self) {
         // SAFETY: nothing created from the instance outlives `self`.
-        unsafe { self.instance.destroy_instance(None) };
+        unsafe {
+            if let Some((du, m)) = self.debug.take() {
+                du.destroy_debug_utils_messenger(m, None);
+            }
+            self.instance.destroy_instance(None)
+        };
     }
 }
 

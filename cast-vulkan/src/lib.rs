@@ -1,33 +1,53 @@
 //! Vulkan compute casters through `ash` and `gpu-allocator`, GLSL compiled
 //! by glslang in a build script, f32 and f64 from one source.
 //!
-//! # Brief overview (what exists now)
-//! - [`devices`] / [`Vulkan`] — the loader opened at run time (a program
+//! # Brief overview
+//! - [`Vulkan`] / [`devices`] — the loader opened at run time (a program
 //!   starts without Vulkan installed and [`VkError::NoLoader`] says so), an
-//!   instance, and the physical devices with the facts the casters need
-//!   ([`DeviceInfo`]: kind, API version, f64 support, subgroup size,
-//!   largest storage buffer, timestamp period), ordered discrete GPU first,
-//!   CPU implementations (lavapipe) last; [`Vulkan::select`] picks one by
-//!   index or name.
-//!
-//! # Will own (issue "Vulkan compute casters")
-//! Staging uploads of the flattened grid, the `vk-*` casters and their
-//! shaders under `shaders/`, GPU timestamps, recovery from a lost device,
-//! host/shader struct checks through the SPIR-V.
+//!   instance (optionally with the validation layer), the physical devices
+//!   ordered discrete GPU first, CPU implementations (lavapipe) last.
+//! - [`Gpu`] — the driver for one device, created from [`Settings`] (the
+//!   thesis's key/value options): logical device, gpu-allocator memory,
+//!   staging uploads to device-local memory, a fenced submission, GPU
+//!   timestamps, and recovery: a lost device is reported
+//!   ([`VkError::DeviceLost`]) and a new `Gpu` works in the same process.
+//! - [`registry`] / [`find`] — the `vk-*` casters; [`Gpu::upload_scene`]
+//!   puts a [`grid::flat::FlatGrid`] on the device, [`Gpu::cast`] /
+//!   [`Gpu::cast_adaptive`] return a [`Frame`] with the hit buffer of
+//!   CONVENTIONS.md and the GPU time.
+//! - [`shaders`] — the compiled variants (`shaders/*.comp` × definitions ×
+//!   precision, embedded), the embedded flattened sources, run-time
+//!   compilation and [`Gpu::reload`] from disk.
+//! - [`layout`] — the host side of the shader structs beyond `grid::flat`
+//!   (checked against the SPIR-V by a test and against the device by
+//!   `vk-selftest`).
 //!
 //! # Must not know
 //! Classification internals, files, the command line. The only crate that
-//! names `ash`. Depends on `grid`; `cast-cpu` only as a test oracle.
+//! names `ash`. Depends on `grid` and `cl-embed`; `cast-cpu` only as a test
+//! oracle.
 //!
 //! # Example
 //! ```no_run
-//! let vk = cast_vulkan::Vulkan::new().expect("a Vulkan loader");
-//! for d in vk.devices() {
-//!     println!("{}: {} ({:?})", d.index, d.name, d.kind);
-//! }
+//! use grid::{generate, Camera, GridBuilder, Precision};
+//! let scene = generate::generate("menger:2").unwrap();
+//! let g = GridBuilder::new(&scene).build().unwrap();
+//! let flat = grid::flat::FlatGrid::<f32>::new(&scene, &g);
+//! let mut gpu = cast_vulkan::Gpu::new(&cast_vulkan::Settings::default()).unwrap();
+//! gpu.upload_scene(&flat).unwrap();
+//! let frame = gpu.cast("vk-single", Precision::F32, &Camera::default()).unwrap();
+//! println!("{} hits in {:.3} ms on {}", frame.hits.hit_count(), frame.cast_ms, gpu.info().name);
 //! ```
 #![deny(missing_docs)]
 
+mod caster;
 mod device;
+mod gpu;
+pub mod layout;
+mod settings;
+pub mod shaders;
 
+pub use caster::{find, registry, CasterInfo, Frame, DEFAULT_CASTER};
 pub use device::{devices, DeviceInfo, DeviceKind, VkError, Vulkan};
+pub use gpu::Gpu;
+pub use settings::{Settings, TriangleTest};

@@ -292,7 +292,7 @@ fn gltf_data_uri_external_and_glb_with_node_transform() {
     same_solid(&load_mesh(&write(&d, "b.gltf", j)).unwrap(), &moved);
     // GLB.
     let mut json = gltf_json(&m, None, bin.len()).into_bytes();
-    while json.len() % 4 != 0 {
+    while !json.len().is_multiple_of(4) {
         json.push(b' ');
     }
     let total = 12 + 8 + json.len() + 8 + bin.len();

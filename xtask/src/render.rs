@@ -32,6 +32,9 @@ const FLAGS: &[(&str, Arity)] = &[
     ("packet", Arity::One),
     ("triangle-test", Arity::One),
     ("json", Arity::Switch),
+    ("device", Arity::One),
+    ("workgroup", Arity::One),
+    ("set", Arity::Many),
 ];
 
 /// The default scene when none is given.
@@ -182,11 +185,23 @@ pub fn run(argv: &[String]) -> Result<()> {
         for c in cast_cpu::registry() {
             println!("{:<14} {}", c.name, c.summary);
         }
+        for c in cast_vulkan::registry() {
+            println!("{:<14} {}", c.name, c.summary);
+        }
         return Ok(());
     }
     let caster = a.get("caster").unwrap_or(cast_cpu::DEFAULT_CASTER);
-    if cast_cpu::find(caster).is_none() {
-        bail!("{}", cast_cpu::CastError::UnknownCaster(caster.into()));
+    let vk_info = cast_vulkan::find(caster);
+    if cast_cpu::find(caster).is_none() && vk_info.is_none() {
+        bail!(
+            "{}; Vulkan casters: {}",
+            cast_cpu::CastError::UnknownCaster(caster.into()),
+            cast_vulkan::registry()
+                .iter()
+                .map(|c| c.name)
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
     }
     // `adaptive` casts in f32 and recasts uncertain rays in f64.
     let adaptive = a.get("precision") == Some("adaptive");
@@ -197,9 +212,37 @@ pub fn run(argv: &[String]) -> Result<()> {
             .map_err(|e| anyhow::anyhow!("{e} (or adaptive)"))?
             .unwrap_or_default()
     };
-    if adaptive && !matches!(caster, "cpu-single" | "cpu-cell" | "cpu-boolean") {
-        bail!("--precision adaptive needs cpu-single, cpu-cell or cpu-boolean");
+    if adaptive
+        && !matches!(
+            caster,
+            "cpu-single" | "cpu-cell" | "cpu-boolean" | "vk-single" | "vk-cell"
+        )
+    {
+        bail!("--precision adaptive needs cpu-single, cpu-cell, cpu-boolean, vk-single or vk-cell");
     }
+    // The Vulkan driver's settings: --device, --workgroup, --triangle-test
+    // and any `--set key=value`.
+    let vk_settings = match vk_info {
+        None => None,
+        Some(_) => {
+            let mut s = cast_vulkan::Settings::default();
+            s.set("caster", caster)?;
+            s.precision = precision;
+            if let Some(d) = a.get("device") {
+                s.set("device", d)?;
+            }
+            if let Some(w) = a.get("workgroup") {
+                s.set("workgroup", w)?;
+            }
+            if let Some(t) = a.get("triangle-test") {
+                s.set("triangle-test", t)?;
+            }
+            for kv in a.all("set") {
+                s.parse(&kv)?;
+            }
+            Some(s)
+        }
+    };
     let frames: usize = a.parse_opt("frames")?.unwrap_or(1);
     if frames == 0 {
         bail!("--frames must be at least 1");
@@ -219,9 +262,13 @@ pub fn run(argv: &[String]) -> Result<()> {
     let camera = camera(&a, &scene)?;
     let res = resolution(&a, &scene)?;
 
-    let info = cast_cpu::find(caster).expect("checked above");
-    let classified = info.grid == cast_cpu::GridNeed::Classified && !a.has("no-classify");
-    let cover = if info.grid == cast_cpu::GridNeed::Complete {
+    let grid_need = match (cast_cpu::find(caster), vk_info) {
+        (Some(info), _) => info.grid,
+        (None, Some(v)) if v.needs_scene => cast_cpu::GridNeed::Classified,
+        _ => cast_cpu::GridNeed::None,
+    };
+    let classified = grid_need == cast_cpu::GridNeed::Classified && !a.has("no-classify");
+    let cover = if grid_need == cast_cpu::GridNeed::Complete {
         Cover::All
     } else {
         Cover::Stock
@@ -236,9 +283,9 @@ pub fn run(argv: &[String]) -> Result<()> {
     let t = Instant::now();
     let mut bvh = None;
     let mut flat64 = None;
-    let (flat, cell_refs, grid_bytes, flatten_ms) = if info.grid == cast_cpu::GridNeed::None {
+    let (flat, cell_refs, grid_bytes, flatten_ms) = if grid_need == cast_cpu::GridNeed::None {
         (None, 0, 0, 0.0)
-    } else if info.grid == cast_cpu::GridNeed::Bvh {
+    } else if grid_need == cast_cpu::GridNeed::Bvh {
         let b = cast_cpu::bvh::BvhScene::build(&scene);
         grid_ms = ms(t);
         let bytes = b.bytes();
@@ -280,9 +327,60 @@ pub fn run(argv: &[String]) -> Result<()> {
         triangle_test: a.parse_opt("triangle-test")?.unwrap_or_default(),
     };
     let mut times = Vec::with_capacity(frames);
+    let mut frame_times = Vec::with_capacity(frames);
     let mut hits = None;
     let mut recast = None;
-    for _ in 0..frames {
+    let mut device = cpu_device(threads);
+    let mut upload_ms = None;
+    let mut overflow_recast = None;
+    if let Some(settings) = &vk_settings {
+        let mut gpu = cast_vulkan::Gpu::new(settings)?;
+        device = format!("vulkan: {}", gpu.info());
+        let t = Instant::now();
+        for f in [&flat, &flat64].into_iter().flatten() {
+            match f {
+                cast_cpu::Flat::F32(g) => gpu.upload_scene(g)?,
+                cast_cpu::Flat::F64(g) => gpu.upload_scene(g)?,
+            }
+        }
+        upload_ms = Some(ms(t));
+        // One untimed warm-up frame: pipeline creation and first-touch
+        // costs stay out of the medians.
+        if frames > 1 {
+            if adaptive {
+                gpu.cast_adaptive(caster, &camera)?;
+            } else {
+                gpu.cast(caster, precision, &camera)?;
+            }
+        }
+        for _ in 0..frames {
+            let f = if adaptive {
+                gpu.cast_adaptive(caster, &camera)?
+            } else {
+                gpu.cast(caster, precision, &camera)?
+            };
+            times.push(f.cast_ms + f.recast_ms);
+            frame_times.push(f.frame_ms);
+            if adaptive {
+                recast = Some(f.recast);
+            }
+            overflow_recast = Some(f.overflow_recast);
+            if !f.unresolved.is_empty() {
+                eprintln!(
+                    "warning: {} pixels overflowed the large per-ray buffers and are shown as misses",
+                    f.unresolved.len()
+                );
+            }
+            hits = Some(f.hits);
+        }
+        if caster == "vk-selftest" {
+            eprintln!(
+                "vk-selftest: host and device layouts agree ({})",
+                gpu.info().name
+            );
+        }
+    }
+    for _ in 0..if vk_settings.is_some() { 0 } else { frames } {
         let t = Instant::now();
         let h = match (&bvh, &flat, &flat64) {
             (_, Some(cast_cpu::Flat::F32(f32g)), Some(cast_cpu::Flat::F64(f64g))) => {
@@ -304,11 +402,13 @@ pub fn run(argv: &[String]) -> Result<()> {
             )?,
         };
         times.push(ms(t));
+        frame_times.push(ms(t));
         hits = Some(h);
     }
     let hits = hits.expect("at least one frame");
     let cast_ms_min = times.iter().copied().fold(f64::INFINITY, f64::min);
     let cast_ms = median(&mut times);
+    let frame_ms = median(&mut frame_times);
 
     let accuracy = match a.get("reference") {
         None => None,
@@ -333,7 +433,7 @@ pub fn run(argv: &[String]) -> Result<()> {
         "caster": caster,
         "precision": if adaptive { "adaptive" } else { precision.name() },
         "recast_rays": recast,
-        "device": cpu_device(threads),
+        "device": device,
         "width": camera.width,
         "height": camera.height,
         "structures": scene.structure_count(),
@@ -348,6 +448,9 @@ pub fn run(argv: &[String]) -> Result<()> {
         "build_ms": grid_ms + classify_ms.unwrap_or(0.0) + flatten_ms,
         "cast_ms": cast_ms,
         "cast_ms_min": cast_ms_min,
+        "frame_ms": frame_ms,
+        "upload_ms": upload_ms,
+        "overflow_recast": overflow_recast,
         "frames": frames,
         "load_ms": load_ms,
         "grid_ms": grid_ms,

@@ -99,7 +99,7 @@ pub(super) fn read(path: &Path, bytes: &[u8]) -> Result<Mesh, MeshError> {
                     Some(i) => i.into_u32().collect(),
                     None => (0..n).collect(),
                 };
-                if idx.len() % 3 != 0 {
+                if !idx.len().is_multiple_of(3) {
                     return Err(err(format!(
                         "mesh {}: index count not a multiple of 3",
                         gm.index()

@@ -1,0 +1,75 @@
+#!/bin/bash
+# The GPU benchmark of the Vulkan casters, in one device call: correctness
+# against the exact reference and timings of every vk-* caster and
+# precision on menger:5 at 1024x768 (median of 30 frames after a warm-up),
+# cpu-single on the same machine for the ratio, work-group sizes, and the
+# larger scenes of the performance issue. Prints a table last; full JSON
+# lines go to $OUT/results.jsonl.
+#
+# Run from the repository root on the device machine, with the release
+# xtask binary at .gpu/xtask (built on the development machine) and the
+# Vulkan loader .debs in .gl/ (see bench/gpu/README.md).
+set -u
+for f in .gl/*.deb; do dpkg -x "$f" /; done
+ldconfig
+if ! ldconfig -p | grep -q libvulkan.so.1; then echo "no Vulkan loader"; fi
+X=${XTASK:-.gpu/xtask}
+OUT=${OUT:-/tmp/gpu-out}
+mkdir -p "$OUT"
+: >"$OUT/results.jsonl"
+nvidia-smi --query-gpu=name,clocks.sm,clocks.mem,temperature.gpu --format=csv 2>/dev/null | tee "$OUT/gpu.txt"
+if ! "$X" devices >"$OUT/devices.txt" 2>&1; then
+    export VK_DRIVER_FILES=/usr/local/nvidia/share/vulkan/icd.d/nvidia_icd.json
+    "$X" devices >"$OUT/devices.txt" 2>&1
+fi
+cat "$OUT/devices.txt"
+THREADS=$(nproc)
+
+# run LABEL TIMEOUT ARGS...: one render, its JSON line tagged with LABEL.
+run() {
+    local label=$1 limit=$2
+    shift 2
+    local line
+    line=$(timeout "$limit" "$X" render "$@" --json 2>>"$OUT/stderr.log" | tail -1)
+    if [ -z "$line" ]; then line='{"error":"failed or timed out"}'; fi
+    echo "{\"label\":\"$label\",\"r\":$line}" >>"$OUT/results.jsonl"
+    echo "$label: $line" | cut -c1-300
+}
+
+M5="menger:5 --frames 30"
+run "vk-selftest f32" 60 menger:1 --caster vk-selftest
+run "vk-selftest f64" 60 menger:1 --caster vk-selftest --precision f64
+run "cpu-single f32" 120 menger:5 --frames 5 --caster cpu-single --reference exact --threads "$THREADS"
+run "cpu-single f64" 120 menger:5 --frames 5 --caster cpu-single --precision f64 --reference exact --threads "$THREADS"
+for c in vk-nearest vk-cell vk-single; do
+    for p in f32 f64; do
+        run "$c $p" 120 $M5 --caster $c --precision $p --reference exact
+    done
+done
+run "vk-single adaptive" 120 $M5 --caster vk-single --precision adaptive --reference exact
+run "vk-cell adaptive" 120 $M5 --caster vk-cell --precision adaptive --reference exact
+for wg in 8x4 16x8 32x4 16x16; do
+    run "vk-single f32 wg $wg" 60 $M5 --caster vk-single --workgroup $wg
+done
+run "vk-single f32 3840x2160" 120 menger:5 --frames 20 --size 3840x2160 --caster vk-single
+run "vk-single f32 menger:6" 200 menger:6 --frames 20 --caster vk-single --reference exact --threads "$THREADS"
+for s in drill:10000 random:10000:1; do
+    run "cpu-single f32 $s" 200 $s --frames 3 --caster cpu-single --threads "$THREADS" --exr "$OUT/ref.exr"
+    run "vk-single f32 $s" 200 $s --frames 20 --caster vk-single --reference "$OUT/ref.exr"
+done
+rm -f "$OUT/ref.exr"
+
+python3 - "$OUT/results.jsonl" <<'PY'
+import json, sys
+rows = [json.loads(l) for l in open(sys.argv[1])]
+print()
+print(f"{'run':<28} {'cast ms':>9} {'frame ms':>9} {'wrong':>7} {'recast':>7} {'hits':>8}")
+for row in rows:
+    r = row["r"]
+    if "error" in r:
+        print(f"{row['label']:<28} {r['error']}")
+        continue
+    f = lambda k, fmt: (fmt % r[k]) if r.get(k) is not None else "-"
+    print(f"{row['label']:<28} {f('cast_ms', '%9.3f')} {f('frame_ms', '%9.3f')} {f('wrong_pixels', '%7d')} {f('recast_rays', '%7d')} {f('hit_pixels', '%8d')}")
+print(rows[-1]["r"].get("device", "") if rows else "")
+PY

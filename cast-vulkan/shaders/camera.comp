@@ -1,0 +1,45 @@
+// vk-camera (the thesis's second test caster): the fixed cube [-0.5, 0.5]^3
+// through the real camera, by the slab test; the triangle answers the face
+// (0: -x, 1: +x, 2: -y, 3: +y, 4: -z, 5: +z) and (u, v) the hit point's two
+// other coordinates shifted to [0, 1]. Proves the camera and the clip
+// interval against the host's.
+#version 460
+#include "common.glsl"
+
+void main() {
+    uint px, py, idx;
+    if (!pixel_of_invocation(px, py, idx)) {
+        return;
+    }
+    V3 d = ray_dir(px, py);
+    V3 o = params.eye;
+    T cos_f = dot(d, params.f);
+    T t0 = params.near_clip / cos_f;
+    T t1 = params.far_clip / cos_f;
+    int face = -1;
+    for (int k = 0; k < 3; k++) {
+        if (d[k] == T(0)) {
+            if (abs(o[k]) > T(0.5)) {
+                t1 = -BIG;
+            }
+            continue;
+        }
+        T a = (T(-0.5) - o[k]) / d[k];
+        T b = (T(0.5) - o[k]) / d[k];
+        T lo = min(a, b);
+        if (lo > t0) {
+            t0 = lo;
+            face = 2 * k + (a < b ? 0 : 1);
+        }
+        t1 = min(t1, max(a, b));
+    }
+    if (face < 0 || t0 > t1) {
+        write_miss(idx, 0u);
+        return;
+    }
+    V3 p = o + d * t0;
+    int k = face / 2;
+    T u = p[(k + 1) % 3] + T(0.5);
+    T v = p[(k + 2) % 3] + T(0.5);
+    write_hit(idx, t0, u, v, uint(face), 0u);
+}

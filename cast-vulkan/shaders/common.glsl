@@ -1,0 +1,157 @@
+// Shared definitions of every caster shader: the precision switch, the
+// buffer records (the same layout as `grid::flat`, scalar block layout), the
+// bindings and the frame parameters. One source for f32 and f64: `T`, `V3`
+// follow `USE_F64`.
+#pragma once
+#extension GL_EXT_scalar_block_layout : require
+
+#ifdef USE_F64
+#define T double
+#define V3 dvec3
+// Unit roundoff of f64.
+#define UNIT_ROUNDOFF (1.0lf / 9007199254740992.0lf)
+#define BIG 1.0e300lf
+#else
+#define T float
+#define V3 vec3
+// Unit roundoff of f32.
+#define UNIT_ROUNDOFF (1.0 / 16777216.0)
+#define BIG 1.0e30
+#endif
+
+// pbrt's gamma(n) = n u / (1 - n u) (grid::Real::gamma_bound).
+T gamma_bound(uint n) {
+    precise T ne = T(n) * T(UNIT_ROUNDOFF);
+    return ne / (T(1) - ne);
+}
+
+// grid::flat::GridMeta
+struct Meta {
+    V3 origin;
+    V3 max_corner;
+    V3 cell_size;
+    V3 inv_cell_size;
+    uvec3 dims;
+    uint n_cells;
+    uint n_refs;
+    uint n_triangles;
+    uint n_structures;
+    uint pad;
+};
+
+// grid::flat::CellRecord
+struct Cell {
+    uint first;
+    uint count;
+};
+
+// grid::flat::TriRecord
+struct Tri {
+    V3 v0;
+    V3 v1;
+    V3 v2;
+    V3 normal;
+    uint structure;
+    uint id;
+    uint flags;
+    uint pad;
+};
+
+#define TRI_FLAG_STOCK 1u
+
+// cast_vulkan::layout::Params: the camera and the frame.
+struct Params {
+    V3 eye;
+    V3 f;
+    V3 r;
+    V3 v;
+    T th;
+    T aspect;
+    T near_clip;
+    T far_clip;
+    uint width;
+    uint height;
+    // PARAM_* bits.
+    uint flags;
+    // Pixels listed in `list` (PARAM_LIST), else 0.
+    uint list_count;
+};
+
+// Cast only the pixels in `list` (the adaptive recast, CPU fallbacks).
+#define PARAM_LIST 1u
+
+// cast_vulkan::layout::PixelOut: one pixel's answer. A miss has tri = ~0u.
+struct PixelOut {
+    float t;
+    float u;
+    float v;
+    uint tri;
+    // PIXEL_* bits.
+    uint flags;
+};
+
+// The answer rests on crossings this precision cannot order with
+// confidence (near ties): recast in f64 for the adaptive precision.
+#define PIXEL_UNCERTAIN 1u
+// A per-ray buffer overflowed: the host recasts the pixel on the CPU.
+#define PIXEL_OVERFLOW 2u
+
+layout(std430, scalar, set = 0, binding = 0) readonly buffer MetaBuf { Meta meta; };
+layout(std430, scalar, set = 0, binding = 1) readonly buffer CellBuf { Cell cells[]; };
+layout(std430, scalar, set = 0, binding = 2) readonly buffer RefTriBuf { uint ref_tris[]; };
+layout(std430, scalar, set = 0, binding = 3) readonly buffer RefPointBuf { V3 ref_points[]; };
+layout(std430, scalar, set = 0, binding = 4) readonly buffer TriBuf { Tri tris[]; };
+layout(std430, scalar, set = 0, binding = 5) readonly buffer ParamBuf { Params params; };
+#ifndef SELFTEST
+layout(std430, scalar, set = 0, binding = 6) writeonly buffer OutBuf { PixelOut pixels[]; };
+#endif
+layout(std430, scalar, set = 0, binding = 7) readonly buffer ListBuf { uint list[]; };
+
+layout(local_size_x_id = 0, local_size_y_id = 1, local_size_z = 1) in;
+
+// The pixel of this invocation, or false when it has none.
+bool pixel_of_invocation(out uint px, out uint py, out uint idx) {
+    if ((params.flags & PARAM_LIST) != 0u) {
+        uint k = gl_GlobalInvocationID.x + gl_GlobalInvocationID.y * gl_NumWorkGroups.x * gl_WorkGroupSize.x;
+        if (k >= params.list_count) {
+            return false;
+        }
+        idx = list[k];
+        px = idx % params.width;
+        py = idx / params.width;
+        return true;
+    }
+    px = gl_GlobalInvocationID.x;
+    py = gl_GlobalInvocationID.y;
+    if (px >= params.width || py >= params.height) {
+        return false;
+    }
+    idx = py * params.width + px;
+    return true;
+}
+
+// CONVENTIONS.md: the unit ray direction through pixel (i, j).
+V3 ray_dir(uint i, uint j) {
+    precise T px = (T(2) * (T(i) + T(0.5)) / T(params.width) - T(1)) * params.th * params.aspect;
+    precise T py = (T(1) - T(2) * (T(j) + T(0.5)) / T(params.height)) * params.th;
+    precise V3 d = params.f + params.r * px + params.v * py;
+    return d / sqrt(dot(d, d));
+}
+
+#ifndef SELFTEST
+void write_miss(uint idx, uint flags) {
+    pixels[idx].t = uintBitsToFloat(0x7F800000u);
+    pixels[idx].u = 0.0;
+    pixels[idx].v = 0.0;
+    pixels[idx].tri = 0xFFFFFFFFu;
+    pixels[idx].flags = flags;
+}
+
+void write_hit(uint idx, T t, T u, T v, uint tri, uint flags) {
+    pixels[idx].t = float(t);
+    pixels[idx].u = float(u);
+    pixels[idx].v = float(v);
+    pixels[idx].tri = tri;
+    pixels[idx].flags = flags;
+}
+#endif

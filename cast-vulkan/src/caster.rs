@@ -1,0 +1,831 @@
+//! The `vk-*` casters: the registry, the scene upload, the frame (one
+//! dispatch, timestamps around it, the read-back), the list passes that
+//! recast chosen pixels (overflowing per-ray buffers with the large-buffer
+//! variant; the adaptive precision's uncertain rays in f64), and the
+//! layout self-test.
+
+use crate::gpu::{Buffer, PipelineKey, BINDINGS};
+use crate::layout::{Params, PixelOut, PARAM_LIST, PIXEL_OVERFLOW, PIXEL_UNCERTAIN};
+use crate::settings::TriangleTest;
+use crate::{Gpu, VkError};
+use ash::vk;
+use bytemuck::Pod;
+use gpu_allocator::MemoryLocation;
+use grid::flat::{CellRecord, FlatGrid, GridMeta, TriRecord};
+use grid::{Camera, Hit, HitBuffer, Precision, Real};
+use std::time::Instant;
+
+/// A registered Vulkan caster.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct CasterInfo {
+    /// Registry name.
+    pub name: &'static str,
+    /// One line for `--list-casters`.
+    pub summary: &'static str,
+    /// The shader variant it runs.
+    pub variant: &'static str,
+    /// The large-buffer variant for pixels that overflow, if any.
+    pub big: Option<&'static str>,
+    /// Whether it reads the scene (else no upload is needed).
+    pub needs_scene: bool,
+    /// Whether it counts (the adaptive precision applies).
+    pub counting: bool,
+}
+
+/// The default Vulkan caster.
+pub const DEFAULT_CASTER: &str = "vk-single";
+
+const REGISTRY: &[CasterInfo] = &[
+    CasterInfo {
+        name: "vk-gradient",
+        summary: "test caster: a gradient over the image, no scene",
+        variant: "gradient",
+        big: None,
+        needs_scene: false,
+        counting: false,
+    },
+    CasterInfo {
+        name: "vk-camera",
+        summary: "test caster: the fixed cube [-0.5, 0.5]^3 through the real camera",
+        variant: "camera",
+        big: None,
+        needs_scene: false,
+        counting: false,
+    },
+    CasterInfo {
+        name: "vk-selftest",
+        summary: "device-side struct layouts against the host's; fails loudly on a mismatch",
+        variant: "selftest",
+        big: None,
+        needs_scene: false,
+        counting: false,
+    },
+    CasterInfo {
+        name: "vk-nearest",
+        summary: "3D DDA, nearest hit, no counting (wrong for subtraction scenes by design)",
+        variant: "nearest",
+        big: None,
+        needs_scene: true,
+        counting: false,
+    },
+    CasterInfo {
+        name: "vk-cell",
+        summary: "counter rebuilt per surface cell by secondary rays for every structure",
+        variant: "cell",
+        big: Some("cell-big"),
+        needs_scene: true,
+        counting: true,
+    },
+    CasterInfo {
+        name: "vk-single",
+        summary: "the default: primary hits first, secondary rays only where needed",
+        variant: "single",
+        big: Some("single-big"),
+        needs_scene: true,
+        counting: true,
+    },
+];
+
+/// Every Vulkan caster.
+pub fn registry() -> &'static [CasterInfo] {
+    REGISTRY
+}
+
+/// The Vulkan caster `name`.
+pub fn find(name: &str) -> Option<&'static CasterInfo> {
+    REGISTRY.iter().find(|c| c.name == name)
+}
+
+/// One cast frame.
+#[derive(Clone, Debug)]
+pub struct Frame {
+    /// The hit buffer (CONVENTIONS.md).
+    pub hits: HitBuffer,
+    /// GPU time of the main dispatch (timestamps), ms; the host's time
+    /// around the submission where the device has no timestamps.
+    pub cast_ms: f64,
+    /// GPU time of the list passes (overflow and adaptive recasts), ms.
+    pub recast_ms: f64,
+    /// Everything: parameters, dispatches, read-back and hit buffer, ms.
+    pub frame_ms: f64,
+    /// Pixels whose answer was uncertain in the cast precision.
+    pub uncertain: usize,
+    /// Pixels recast in f64 (adaptive).
+    pub recast: usize,
+    /// Pixels recast with the large per-ray buffers.
+    pub overflow_recast: usize,
+    /// Pixels that overflowed even the large buffers (answered as misses;
+    /// none on any scene we know).
+    pub unresolved: Vec<u32>,
+}
+
+/// The scene's buffers on the device in one precision.
+struct SceneBufs {
+    bufs: [Buffer; 5],
+    structures: Vec<u32>,
+    bytes: u64,
+}
+
+/// Per-driver buffers.
+#[derive(Default)]
+pub(crate) struct State {
+    scenes: [Option<SceneBufs>; 2],
+    dummy: Option<Buffer>,
+    out: Option<Buffer>,
+    readback: Option<Buffer>,
+    params: Option<Buffer>,
+    list: Option<Buffer>,
+}
+
+impl State {
+    pub(crate) fn into_buffers(self) -> Vec<Buffer> {
+        let mut v = Vec::new();
+        for s in self.scenes.into_iter().flatten() {
+            v.extend(s.bufs);
+        }
+        v.extend(
+            [self.dummy, self.out, self.readback, self.params, self.list]
+                .into_iter()
+                .flatten(),
+        );
+        v
+    }
+}
+
+/// Copies bytes into records (the mapped bytes need not be aligned).
+fn collect<T: Pod>(bytes: &[u8]) -> Vec<T> {
+    let mut v = vec![T::zeroed(); bytes.len() / std::mem::size_of::<T>()];
+    bytemuck::cast_slice_mut::<T, u8>(&mut v).copy_from_slice(bytes);
+    v
+}
+
+fn slot(f64: bool) -> usize {
+    usize::from(f64)
+}
+
+fn bytes_of<T: Pod>(v: &[T]) -> &[u8] {
+    bytemuck::cast_slice(v)
+}
+
+/// The words of a value (an f64 as its low then high word).
+fn words_of<T: Pod>(x: T) -> Vec<u32> {
+    bytemuck::cast_slice::<u8, u32>(bytemuck::bytes_of(&x)).to_vec()
+}
+
+impl Gpu {
+    /// Uploads a flattened grid in its precision (replacing an earlier one
+    /// in that precision) through staging buffers.
+    pub fn upload_scene<S: Real + Pod>(&mut self, flat: &FlatGrid<S>) -> Result<(), VkError>
+    where
+        GridMeta<S>: Pod,
+        TriRecord<S>: Pod,
+    {
+        self.check()?;
+        let f64 = std::mem::size_of::<S>() == 8;
+        self.need_f64(f64)?;
+        let limit = self.info().max_storage_buffer_range;
+        let parts: [(&'static str, &[u8]); 5] = [
+            ("meta", bytemuck::bytes_of(&flat.meta)),
+            ("cells", bytes_of::<CellRecord>(&flat.cells)),
+            ("ref_tris", bytes_of(&flat.ref_tris)),
+            ("ref_points", bytes_of(&flat.ref_points)),
+            ("triangles", bytes_of(&flat.triangles)),
+        ];
+        for (what, b) in &parts {
+            if b.len() as u64 > limit {
+                return Err(VkError::TooLarge {
+                    what,
+                    bytes: b.len() as u64,
+                    limit,
+                });
+            }
+        }
+        if let Some(old) = self.state.scenes[slot(f64)].take() {
+            for b in old.bufs {
+                self.free(b);
+            }
+        }
+        let mut done: Vec<Buffer> = Vec::new();
+        for (what, b) in &parts {
+            match self.upload(what, b) {
+                Ok(buf) => done.push(buf),
+                Err(e) => {
+                    for b in done {
+                        self.free(b);
+                    }
+                    return Err(e);
+                }
+            }
+        }
+        let bytes = parts.iter().map(|p| p.1.len() as u64).sum();
+        let bufs: [Buffer; 5] = match done.try_into() {
+            Ok(b) => b,
+            Err(_) => unreachable!("five parts"),
+        };
+        self.state.scenes[slot(f64)] = Some(SceneBufs {
+            bufs,
+            structures: flat.triangles.iter().map(|t| t.structure).collect(),
+            bytes,
+        });
+        Ok(())
+    }
+
+    /// Bytes of the scene uploaded in `precision` (0: none).
+    pub fn scene_bytes(&self, precision: Precision) -> u64 {
+        self.state.scenes[slot(precision == Precision::F64)]
+            .as_ref()
+            .map_or(0, |s| s.bytes)
+    }
+
+    /// Makes sure `which` holds at least `size` bytes.
+    fn ensure(
+        &mut self,
+        which: fn(&mut crate::caster::State) -> &mut Option<Buffer>,
+        name: &str,
+        size: u64,
+        usage: vk::BufferUsageFlags,
+        location: MemoryLocation,
+    ) -> Result<(), VkError> {
+        let have = which(&mut self.state).as_ref().map_or(0, |b| b.size);
+        if have >= size && have > 0 {
+            return Ok(());
+        }
+        if let Some(old) = which(&mut self.state).take() {
+            self.free(old);
+        }
+        let b = self.buffer(name, size, usage, location)?;
+        *which(&mut self.state) = Some(b);
+        Ok(())
+    }
+
+    fn frame_buffers(&mut self, pixels: u64, list: u64) -> Result<(), VkError> {
+        let storage = vk::BufferUsageFlags::STORAGE_BUFFER;
+        let out_bytes = pixels * std::mem::size_of::<PixelOut>() as u64;
+        self.ensure(
+            |s| &mut s.out,
+            "pixels",
+            out_bytes,
+            storage | vk::BufferUsageFlags::TRANSFER_SRC,
+            MemoryLocation::GpuOnly,
+        )?;
+        self.ensure(
+            |s| &mut s.readback,
+            "read-back",
+            out_bytes,
+            vk::BufferUsageFlags::TRANSFER_DST,
+            MemoryLocation::GpuToCpu,
+        )?;
+        self.ensure(
+            |s| &mut s.params,
+            "params",
+            std::mem::size_of::<Params<f64>>() as u64,
+            storage,
+            MemoryLocation::CpuToGpu,
+        )?;
+        self.ensure(
+            |s| &mut s.list,
+            "list",
+            list * 4,
+            storage,
+            MemoryLocation::CpuToGpu,
+        )?;
+        self.ensure(
+            |s| &mut s.dummy,
+            "dummy",
+            256,
+            storage,
+            MemoryLocation::GpuOnly,
+        )
+    }
+
+    /// One dispatch of `pipeline` over `groups` work groups with the scene
+    /// of `f64` (or dummies), timestamps around it, and the copy of the
+    /// first `copy_bytes` of the output into the read-back buffer.
+    fn dispatch(
+        &mut self,
+        pipeline: vk::Pipeline,
+        f64: bool,
+        groups: [u32; 2],
+        copy_bytes: u64,
+    ) -> Result<(), VkError> {
+        let dummy = self.state.dummy.as_ref().expect("frame buffers").raw;
+        let mut raw = [(dummy, vk::WHOLE_SIZE); BINDINGS as usize];
+        if let Some(s) = &self.state.scenes[slot(f64)] {
+            for (k, b) in s.bufs.iter().enumerate() {
+                raw[k] = (b.raw, vk::WHOLE_SIZE);
+            }
+        }
+        let st = &self.state;
+        raw[5] = (st.params.as_ref().expect("params").raw, vk::WHOLE_SIZE);
+        let out = st.out.as_ref().expect("out");
+        raw[6] = (out.raw, vk::WHOLE_SIZE);
+        raw[7] = (st.list.as_ref().expect("list").raw, vk::WHOLE_SIZE);
+        let readback = st.readback.as_ref().expect("read-back").raw;
+        let out_raw = out.raw;
+        let infos: Vec<[vk::DescriptorBufferInfo; 1]> = raw
+            .iter()
+            .map(|&(b, r)| [vk::DescriptorBufferInfo::default().buffer(b).range(r)])
+            .collect();
+        let writes: Vec<vk::WriteDescriptorSet> = infos
+            .iter()
+            .enumerate()
+            .map(|(k, i)| {
+                vk::WriteDescriptorSet::default()
+                    .dst_set(self.set)
+                    .dst_binding(k as u32)
+                    .descriptor_type(vk::DescriptorType::STORAGE_BUFFER)
+                    .buffer_info(i)
+            })
+            .collect();
+        // SAFETY: the set is not in use (every submission is waited for).
+        unsafe { self.device().update_descriptor_sets(&writes, &[]) };
+        let (layout, set, queries) = (self.pipeline_layout, self.set, self.queries);
+        self.submit(|d, cmd| {
+            // SAFETY: recording into the begun command buffer with live
+            // objects of this device.
+            unsafe {
+                if let Some(q) = queries {
+                    d.cmd_reset_query_pool(cmd, q, 0, 2);
+                    d.cmd_write_timestamp(cmd, vk::PipelineStageFlags::TOP_OF_PIPE, q, 0);
+                }
+                d.cmd_bind_pipeline(cmd, vk::PipelineBindPoint::COMPUTE, pipeline);
+                d.cmd_bind_descriptor_sets(
+                    cmd,
+                    vk::PipelineBindPoint::COMPUTE,
+                    layout,
+                    0,
+                    &[set],
+                    &[],
+                );
+                d.cmd_dispatch(cmd, groups[0].max(1), groups[1].max(1), 1);
+                if let Some(q) = queries {
+                    d.cmd_write_timestamp(cmd, vk::PipelineStageFlags::BOTTOM_OF_PIPE, q, 1);
+                }
+                let to_copy = [vk::MemoryBarrier::default()
+                    .src_access_mask(vk::AccessFlags::SHADER_WRITE)
+                    .dst_access_mask(vk::AccessFlags::TRANSFER_READ)];
+                d.cmd_pipeline_barrier(
+                    cmd,
+                    vk::PipelineStageFlags::COMPUTE_SHADER,
+                    vk::PipelineStageFlags::TRANSFER,
+                    vk::DependencyFlags::empty(),
+                    &to_copy,
+                    &[],
+                    &[],
+                );
+                let region = [vk::BufferCopy::default().size(copy_bytes.max(4))];
+                d.cmd_copy_buffer(cmd, out_raw, readback, &region);
+                let to_host = [vk::MemoryBarrier::default()
+                    .src_access_mask(vk::AccessFlags::TRANSFER_WRITE)
+                    .dst_access_mask(vk::AccessFlags::HOST_READ)];
+                d.cmd_pipeline_barrier(
+                    cmd,
+                    vk::PipelineStageFlags::TRANSFER,
+                    vk::PipelineStageFlags::HOST,
+                    vk::DependencyFlags::empty(),
+                    &to_host,
+                    &[],
+                    &[],
+                );
+            }
+        })
+    }
+
+    fn write_params<S: Real>(&mut self, camera: &Camera, list: &[u32]) -> Result<(), VkError>
+    where
+        Params<S>: Pod,
+    {
+        let mut p = Params::<S>::new(camera);
+        if !list.is_empty() {
+            p.flags |= PARAM_LIST;
+            p.list_count = list.len() as u32;
+        }
+        let mut pb = self.state.params.take().expect("params");
+        let r = self.write(&mut pb, bytemuck::bytes_of(&p));
+        self.state.params = Some(pb);
+        r?;
+        if !list.is_empty() {
+            let mut lb = self.state.list.take().expect("list");
+            let r = self.write(&mut lb, bytes_of(list));
+            self.state.list = Some(lb);
+            r?;
+        }
+        Ok(())
+    }
+
+    fn extra_defines(&self, info: &CasterInfo) -> Vec<&'static str> {
+        if info.counting && self.settings.triangle_test == TriangleTest::MollerTrumbore {
+            vec!["TRI_TEST_MT"]
+        } else {
+            Vec::new()
+        }
+    }
+
+    /// Casts `variant` over the whole image (`list` empty) or the listed
+    /// pixels; returns the GPU milliseconds. The output stays on the
+    /// device and in the read-back buffer.
+    fn pass(
+        &mut self,
+        info: &CasterInfo,
+        variant: &'static str,
+        f64: bool,
+        camera: &Camera,
+        list: &[u32],
+    ) -> Result<f64, VkError> {
+        let wg = self.settings.workgroup;
+        let key = PipelineKey {
+            variant,
+            f64,
+            extra: self.extra_defines(info),
+            workgroup: wg,
+        };
+        let pipeline = self.pipeline(key)?;
+        if f64 {
+            self.write_params::<f64>(camera, list)?;
+        } else {
+            self.write_params::<f32>(camera, list)?;
+        }
+        let groups = if list.is_empty() {
+            [camera.width.div_ceil(wg[0]), camera.height.div_ceil(wg[1])]
+        } else {
+            [(list.len() as u32).div_ceil(wg[0] * wg[1]), 1]
+        };
+        let pixels = camera.width as u64 * camera.height as u64;
+        let t = Instant::now();
+        self.dispatch(
+            pipeline,
+            f64,
+            groups,
+            pixels * std::mem::size_of::<PixelOut>() as u64,
+        )?;
+        Ok(self
+            .timestamps_ms()
+            .unwrap_or_else(|| t.elapsed().as_secs_f64() * 1e3))
+    }
+
+    fn read_pixels(&self, n: usize) -> Vec<PixelOut> {
+        let m = self
+            .state
+            .readback
+            .as_ref()
+            .and_then(|b| b.mapped())
+            .expect("mapped read-back");
+        collect(&m[..n * std::mem::size_of::<PixelOut>()])
+    }
+
+    /// Casts one frame with caster `name` in `precision`.
+    pub fn cast(
+        &mut self,
+        name: &str,
+        precision: Precision,
+        camera: &Camera,
+    ) -> Result<Frame, VkError> {
+        self.cast_frame(name, precision, false, camera)
+    }
+
+    /// The adaptive precision: the frame in f32, then the pixels whose f32
+    /// answer was uncertain recast in f64 (both scenes must be uploaded).
+    pub fn cast_adaptive(&mut self, name: &str, camera: &Camera) -> Result<Frame, VkError> {
+        self.cast_frame(name, Precision::F32, true, camera)
+    }
+
+    fn cast_frame(
+        &mut self,
+        name: &str,
+        precision: Precision,
+        adaptive: bool,
+        camera: &Camera,
+    ) -> Result<Frame, VkError> {
+        let t0 = Instant::now();
+        self.check()?;
+        let info = *find(name).ok_or_else(|| VkError::UnknownCaster(name.into()))?;
+        camera
+            .validate()
+            .map_err(|e| VkError::Setting(e.to_string()))?;
+        let f64 = precision == Precision::F64;
+        self.need_f64(f64 || adaptive)?;
+        if adaptive && !info.counting {
+            return Err(VkError::Setting(format!(
+                "the adaptive precision needs a counting caster, not {name}"
+            )));
+        }
+        let needed: &[bool] = if adaptive { &[false, true] } else { &[f64] };
+        for &p in needed {
+            if info.needs_scene && self.state.scenes[slot(p)].is_none() {
+                return Err(VkError::Setting(format!(
+                    "{name} needs a scene uploaded in {}",
+                    if p { "f64" } else { "f32" }
+                )));
+            }
+        }
+        if name == "vk-selftest" {
+            if f64 {
+                self.selftest::<f64>()?;
+            } else {
+                self.selftest::<f32>()?;
+            }
+            return Ok(Frame {
+                hits: HitBuffer::new(camera.width, camera.height),
+                cast_ms: 0.0,
+                recast_ms: 0.0,
+                frame_ms: t0.elapsed().as_secs_f64() * 1e3,
+                uncertain: 0,
+                recast: 0,
+                overflow_recast: 0,
+                unresolved: Vec::new(),
+            });
+        }
+        let n = camera.width as usize * camera.height as usize;
+        self.frame_buffers(n as u64, n as u64)?;
+        let cast_ms = self.pass(&info, info.variant, f64, camera, &[])?;
+        let mut px = self.read_pixels(n);
+        let mut recast_ms = 0.0;
+        let mut overflow_recast = 0;
+        let mut unresolved = Vec::new();
+        let fix_overflow = |gpu: &mut Gpu,
+                            px: &mut Vec<PixelOut>,
+                            f64: bool,
+                            ms: &mut f64,
+                            count: &mut usize,
+                            unresolved: &mut Vec<u32>|
+         -> Result<(), VkError> {
+            let over: Vec<u32> = (0..n as u32)
+                .filter(|&i| px[i as usize].flags & PIXEL_OVERFLOW != 0)
+                .collect();
+            if over.is_empty() {
+                return Ok(());
+            }
+            let Some(big) = info.big else {
+                unresolved.extend(over);
+                return Ok(());
+            };
+            *count += over.len();
+            *ms += gpu.pass(&info, big, f64, camera, &over)?;
+            *px = gpu.read_pixels(n);
+            unresolved.extend(
+                over.iter()
+                    .filter(|&&i| px[i as usize].flags & PIXEL_OVERFLOW != 0),
+            );
+            Ok(())
+        };
+        fix_overflow(
+            self,
+            &mut px,
+            f64,
+            &mut recast_ms,
+            &mut overflow_recast,
+            &mut unresolved,
+        )?;
+        let uncertain = px.iter().filter(|p| p.flags & PIXEL_UNCERTAIN != 0).count();
+        let mut recast = 0;
+        if adaptive {
+            let list: Vec<u32> = (0..n as u32)
+                .filter(|&i| px[i as usize].flags & PIXEL_UNCERTAIN != 0)
+                .collect();
+            if !list.is_empty() {
+                recast = list.len();
+                recast_ms += self.pass(&info, info.variant, true, camera, &list)?;
+                px = self.read_pixels(n);
+                unresolved.clear();
+                fix_overflow(
+                    self,
+                    &mut px,
+                    true,
+                    &mut recast_ms,
+                    &mut overflow_recast,
+                    &mut unresolved,
+                )?;
+            }
+        }
+        let structures: &[u32] = if info.needs_scene {
+            &self.state.scenes[slot(f64)]
+                .as_ref()
+                .expect("checked")
+                .structures
+        } else {
+            &[]
+        };
+        let hits = to_hit_buffer(camera, &px, structures);
+        Ok(Frame {
+            hits,
+            cast_ms,
+            recast_ms,
+            frame_ms: t0.elapsed().as_secs_f64() * 1e3,
+            uncertain,
+            recast,
+            overflow_recast,
+            unresolved,
+        })
+    }
+
+    /// `vk-selftest`: writes known, distinct values into every member of
+    /// every shared record, lets the shader read them through its struct
+    /// definitions and write them back word by word, and compares.
+    pub fn selftest<S: Real + Pod>(&mut self) -> Result<(), VkError>
+    where
+        GridMeta<S>: Pod,
+        TriRecord<S>: Pod,
+        Params<S>: Pod,
+    {
+        let f64 = std::mem::size_of::<S>() == 8;
+        self.need_f64(f64)?;
+        // Distinct values: member k of the test holds k + 1 (+ 0.5 for a
+        // real, so that the fraction is checked too).
+        let k = std::cell::Cell::new(0u32);
+        let next = || {
+            k.set(k.get() + 1);
+            k.get()
+        };
+        let r = || S::from_f64(next() as f64 + 0.5);
+        let v3 = || [r(), r(), r()];
+        let meta = GridMeta::<S> {
+            origin: v3(),
+            max: v3(),
+            cell_size: v3(),
+            inv_cell_size: v3(),
+            dims: [next(), next(), next()],
+            n_cells: next(),
+            n_refs: next(),
+            n_triangles: next(),
+            n_structures: next(),
+            _pad: next(),
+        };
+        let cells = [
+            CellRecord {
+                first: next(),
+                count: next(),
+            },
+            CellRecord {
+                first: next(),
+                count: next(),
+            },
+        ];
+        let ref_tris = [next(), next()];
+        let rv = || [r(), r(), r()];
+        let ref_points = [rv(), rv()];
+        let tri = || TriRecord::<S> {
+            v0: [r(), r(), r()],
+            v1: [r(), r(), r()],
+            v2: [r(), r(), r()],
+            normal: [r(), r(), r()],
+            structure: next(),
+            id: next(),
+            flags: next(),
+            _pad: next(),
+        };
+        let tris = [tri(), tri()];
+        let params = Params::<S> {
+            eye: [r(), r(), r()],
+            f: [r(), r(), r()],
+            r: [r(), r(), r()],
+            v: [r(), r(), r()],
+            th: r(),
+            aspect: r(),
+            near: r(),
+            far: r(),
+            width: next(),
+            height: next(),
+            flags: next(),
+            list_count: next(),
+        };
+        let list = [next(), next()];
+        // Expected words, named.
+        let mut want: Vec<(String, u32)> = Vec::new();
+        let mut put = |name: &str, w: Vec<u32>| {
+            for x in w {
+                want.push((name.to_string(), x));
+            }
+        };
+        let v3w = |v: [S; 3]| v.iter().flat_map(|&x| words_of(x)).collect::<Vec<u32>>();
+        put("Meta.origin", v3w(meta.origin));
+        put("Meta.max", v3w(meta.max));
+        put("Meta.cell_size", v3w(meta.cell_size));
+        put("Meta.inv_cell_size", v3w(meta.inv_cell_size));
+        put("Meta.dims", meta.dims.to_vec());
+        put("Meta.n_cells", vec![meta.n_cells]);
+        put("Meta.n_refs", vec![meta.n_refs]);
+        put("Meta.n_triangles", vec![meta.n_triangles]);
+        put("Meta.n_structures", vec![meta.n_structures]);
+        put("Meta._pad", vec![meta._pad]);
+        for i in 0..2 {
+            put(&format!("cells[{i}].first"), vec![cells[i].first]);
+            put(&format!("cells[{i}].count"), vec![cells[i].count]);
+            put(&format!("ref_tris[{i}]"), vec![ref_tris[i]]);
+            put(&format!("ref_points[{i}]"), v3w(ref_points[i]));
+            let t = &tris[i];
+            put(&format!("tris[{i}].v0"), v3w(t.v0));
+            put(&format!("tris[{i}].v1"), v3w(t.v1));
+            put(&format!("tris[{i}].v2"), v3w(t.v2));
+            put(&format!("tris[{i}].normal"), v3w(t.normal));
+            put(&format!("tris[{i}].structure"), vec![t.structure]);
+            put(&format!("tris[{i}].id"), vec![t.id]);
+            put(&format!("tris[{i}].flags"), vec![t.flags]);
+            put(&format!("tris[{i}]._pad"), vec![t._pad]);
+        }
+        put("Params.eye", v3w(params.eye));
+        put("Params.f", v3w(params.f));
+        put("Params.r", v3w(params.r));
+        put("Params.v", v3w(params.v));
+        put("Params.th", words_of(params.th));
+        put("Params.aspect", words_of(params.aspect));
+        put("Params.near", words_of(params.near));
+        put("Params.far", words_of(params.far));
+        put("Params.width", vec![params.width]);
+        put("Params.height", vec![params.height]);
+        put("Params.flags", vec![params.flags]);
+        put("Params.list_count", vec![params.list_count]);
+        put("list[0]", vec![list[0]]);
+        put("list[1]", vec![list[1]]);
+
+        // Upload as a scene of its own, then restore nothing: the test
+        // scene replaces the scene of this precision, so run it first.
+        let flat = FlatGrid::<S> {
+            meta,
+            cells: cells.to_vec(),
+            ref_tris: ref_tris.to_vec(),
+            ref_points: ref_points.to_vec(),
+            triangles: tris.to_vec(),
+        };
+        let saved = self.state.scenes[slot(f64)].take();
+        let res = (|| {
+            self.upload_scene(&flat)?;
+            self.frame_buffers(want.len().div_ceil(5) as u64 + 1, 2)?;
+            let pipeline = self.pipeline(PipelineKey {
+                variant: "selftest",
+                f64,
+                extra: Vec::new(),
+                workgroup: self.settings.workgroup,
+            })?;
+            // The parameters are written raw (not from a camera).
+            let mut pb = self.state.params.take().expect("params");
+            let w = self.write(&mut pb, bytemuck::bytes_of(&params));
+            self.state.params = Some(pb);
+            w?;
+            let mut lb = self.state.list.take().expect("list");
+            let w = self.write(&mut lb, bytes_of(&list));
+            self.state.list = Some(lb);
+            w?;
+            self.dispatch(pipeline, f64, [1, 1], want.len() as u64 * 4)?;
+            let m = self
+                .state
+                .readback
+                .as_ref()
+                .and_then(|b| b.mapped())
+                .expect("mapped");
+            let got: Vec<u32> = collect(&m[..want.len() * 4]);
+            Ok::<_, VkError>(got)
+        })();
+        if let Some(s) = self.state.scenes[slot(f64)].take() {
+            for b in s.bufs {
+                self.free(b);
+            }
+        }
+        self.state.scenes[slot(f64)] = saved;
+        let got = res?;
+        let mut bad = Vec::new();
+        for (i, ((name, w), g)) in want.iter().zip(&got).enumerate() {
+            let w = *w;
+            if w != *g {
+                bad.push(format!(
+                    "{name} (word {i}): host {w:#x}, shader read {g:#x}"
+                ));
+            }
+        }
+        if bad.is_empty() {
+            Ok(())
+        } else {
+            Err(VkError::LayoutMismatch(format!(
+                "{} ({}): {}",
+                if f64 { "f64" } else { "f32" },
+                self.info().name,
+                bad.join("; ")
+            )))
+        }
+    }
+}
+
+/// The hit buffer of the pixel answers (structure looked up by triangle;
+/// the test casters have none and answer 0).
+fn to_hit_buffer(camera: &Camera, px: &[PixelOut], structures: &[u32]) -> HitBuffer {
+    let mut hits = HitBuffer::new(camera.width, camera.height);
+    let frame = camera.frame();
+    for j in 0..camera.height {
+        for i in 0..camera.width {
+            let idx = (j * camera.width + i) as usize;
+            let p = px[idx];
+            if p.tri == u32::MAX {
+                continue;
+            }
+            let d = frame.ray_dir(camera.width, camera.height, i, j);
+            let hit = Hit {
+                t: p.t as f64,
+                triangle: p.tri,
+                structure: structures.get(p.tri as usize).copied().unwrap_or(0),
+                u: p.u as f64,
+                v: p.v as f64,
+            };
+            hits.set(idx, Some(hit), d.dot(frame.f), camera);
+        }
+    }
+    hits
+}

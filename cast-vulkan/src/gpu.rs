@@ -1,0 +1,637 @@
+//! The logical device: queue, memory (gpu-allocator), staging uploads,
+//! submission with a fence, GPU timestamps, pipelines, and recovery from a
+//! lost device.
+//!
+//! Contract: a [`Gpu`] that reported [`VkError::DeviceLost`] answers every
+//! later call with the same error; drop it and create a new one (the
+//! process goes on; nothing global is left behind).
+
+use crate::device::call;
+use crate::{DeviceInfo, Settings, VkError, Vulkan};
+use ash::vk;
+use gpu_allocator::vulkan::{
+    Allocation, AllocationCreateDesc, AllocationScheme, Allocator, AllocatorCreateDesc,
+};
+use gpu_allocator::MemoryLocation;
+use std::collections::HashMap;
+use std::mem::ManuallyDrop;
+
+/// Storage-buffer bindings of every caster shader (`common.glsl`).
+pub(crate) const BINDINGS: u32 = 8;
+
+/// How long a submission may run before the device counts as lost.
+const SUBMIT_TIMEOUT_NS: u64 = 120_000_000_000;
+
+/// A buffer and its memory.
+pub(crate) struct Buffer {
+    pub(crate) raw: vk::Buffer,
+    alloc: Option<Allocation>,
+    /// Size in bytes (at least 16: Vulkan has no empty buffers).
+    pub(crate) size: u64,
+}
+
+impl Buffer {
+    /// The mapped bytes of a host-visible buffer.
+    pub(crate) fn mapped(&self) -> Option<&[u8]> {
+        self.alloc
+            .as_ref()
+            .and_then(|a| a.mapped_slice())
+            .map(|s| &s[..self.size as usize])
+    }
+
+    fn mapped_mut(&mut self) -> Option<&mut [u8]> {
+        let n = self.size as usize;
+        self.alloc
+            .as_mut()
+            .and_then(|a| a.mapped_slice_mut())
+            .map(|s| &mut s[..n])
+    }
+}
+
+/// A pipeline's identity: variant name, precision, extra definitions
+/// (run-time compiled when not empty), work-group size.
+#[derive(Clone, Debug, PartialEq, Eq, Hash)]
+pub(crate) struct PipelineKey {
+    pub(crate) variant: &'static str,
+    pub(crate) f64: bool,
+    pub(crate) extra: Vec<&'static str>,
+    pub(crate) workgroup: [u32; 2],
+}
+
+/// The logical device of one physical device, ready to cast.
+pub struct Gpu {
+    device: ash::Device,
+    queue: vk::Queue,
+    allocator: ManuallyDrop<Allocator>,
+    pool: vk::CommandPool,
+    pub(crate) cmd: vk::CommandBuffer,
+    fence: vk::Fence,
+    pub(crate) queries: Option<vk::QueryPool>,
+    pub(crate) set_layout: vk::DescriptorSetLayout,
+    pub(crate) pipeline_layout: vk::PipelineLayout,
+    desc_pool: vk::DescriptorPool,
+    pub(crate) set: vk::DescriptorSet,
+    pipelines: HashMap<PipelineKey, vk::Pipeline>,
+    /// Sources reloaded from disk, by root file (`Gpu::reload`).
+    reloaded: HashMap<String, String>,
+    info: DeviceInfo,
+    float64: bool,
+    lost: Option<String>,
+    fail_next: bool,
+    pub(crate) settings: Settings,
+    pub(crate) state: crate::caster::State,
+    vk: Vulkan,
+}
+
+impl Gpu {
+    /// Opens the loader, picks the device of `settings.device` and creates
+    /// the logical device (Vulkan 1.2 with `scalarBlockLayout`;
+    /// `shaderFloat64` where the device has it).
+    pub fn new(settings: &Settings) -> Result<Self, VkError> {
+        let vk = Vulkan::with_validation(settings.validation)?;
+        let info = vk.select(settings.device.as_deref())?.clone();
+        let pd = vk.physical[info.index];
+        if info.api_version < (1, 2, 0) {
+            return Err(VkError::NoDevice(format!(
+                "{} offers Vulkan {}.{}; the casters need 1.2",
+                info.name, info.api_version.0, info.api_version.1
+            )));
+        }
+        let instance = &vk.instance;
+        // SAFETY: `pd` comes from this instance.
+        let families = unsafe { instance.get_physical_device_queue_family_properties(pd) };
+        let (family, fprops) = families
+            .iter()
+            .enumerate()
+            .find(|(_, f)| f.queue_flags.contains(vk::QueueFlags::COMPUTE))
+            .ok_or_else(|| VkError::NoDevice(format!("{} has no compute queue", info.name)))?;
+        let family = family as u32;
+        let mut f12 = vk::PhysicalDeviceVulkan12Features::default();
+        let mut f2 = vk::PhysicalDeviceFeatures2::default().push_next(&mut f12);
+        // SAFETY: as above; the chain is valid.
+        unsafe { instance.get_physical_device_features2(pd, &mut f2) };
+        let have_f64 = f2.features.shader_float64 == vk::TRUE;
+        if f12.scalar_block_layout != vk::TRUE {
+            return Err(VkError::NoDevice(format!(
+                "{} lacks scalarBlockLayout, which the casters' buffers use",
+                info.name
+            )));
+        }
+        let features = vk::PhysicalDeviceFeatures::default().shader_float64(have_f64);
+        let mut want12 = vk::PhysicalDeviceVulkan12Features::default().scalar_block_layout(true);
+        let prio = [1.0f32];
+        let qinfo = [vk::DeviceQueueCreateInfo::default()
+            .queue_family_index(family)
+            .queue_priorities(&prio)];
+        let dinfo = vk::DeviceCreateInfo::default()
+            .queue_create_infos(&qinfo)
+            .enabled_features(&features)
+            .push_next(&mut want12);
+        // SAFETY: the create info and its chain outlive the call.
+        let device = call("vkCreateDevice", unsafe {
+            instance.create_device(pd, &dinfo, None)
+        })?;
+        // From here on, `Gpu`'s Drop cleans up whatever was made.
+        // SAFETY: the family was requested with one queue.
+        let queue = unsafe { device.get_device_queue(family, 0) };
+        let allocator = Allocator::new(&AllocatorCreateDesc {
+            instance: instance.clone(),
+            device: device.clone(),
+            physical_device: pd,
+            debug_settings: Default::default(),
+            buffer_device_address: false,
+            allocation_sizes: Default::default(),
+        })
+        .map_err(|e| VkError::Memory(e.to_string()));
+        let allocator = match allocator {
+            Ok(a) => a,
+            Err(e) => {
+                // SAFETY: nothing was created from the device yet.
+                unsafe { device.destroy_device(None) };
+                return Err(e);
+            }
+        };
+        let mut gpu = Self {
+            device,
+            queue,
+            allocator: ManuallyDrop::new(allocator),
+            pool: vk::CommandPool::null(),
+            cmd: vk::CommandBuffer::null(),
+            fence: vk::Fence::null(),
+            queries: None,
+            set_layout: vk::DescriptorSetLayout::null(),
+            pipeline_layout: vk::PipelineLayout::null(),
+            desc_pool: vk::DescriptorPool::null(),
+            set: vk::DescriptorSet::null(),
+            pipelines: HashMap::new(),
+            reloaded: HashMap::new(),
+            info,
+            float64: have_f64,
+            lost: None,
+            fail_next: false,
+            settings: settings.clone(),
+            state: Default::default(),
+            vk,
+        };
+        gpu.init_objects(family, fprops.timestamp_valid_bits > 0)?;
+        Ok(gpu)
+    }
+
+    fn init_objects(&mut self, family: u32, timestamps: bool) -> Result<(), VkError> {
+        let d = &self.device;
+        // SAFETY (whole block): plain object creation on a live device with
+        // create infos that outlive each call.
+        unsafe {
+            self.pool = call(
+                "vkCreateCommandPool",
+                d.create_command_pool(
+                    &vk::CommandPoolCreateInfo::default()
+                        .queue_family_index(family)
+                        .flags(vk::CommandPoolCreateFlags::RESET_COMMAND_BUFFER),
+                    None,
+                ),
+            )?;
+            self.cmd = call(
+                "vkAllocateCommandBuffers",
+                d.allocate_command_buffers(
+                    &vk::CommandBufferAllocateInfo::default()
+                        .command_pool(self.pool)
+                        .level(vk::CommandBufferLevel::PRIMARY)
+                        .command_buffer_count(1),
+                ),
+            )?[0];
+            self.fence = call(
+                "vkCreateFence",
+                d.create_fence(&vk::FenceCreateInfo::default(), None),
+            )?;
+            if timestamps && self.info.timestamp_period_ns > 0.0 {
+                self.queries = Some(call(
+                    "vkCreateQueryPool",
+                    d.create_query_pool(
+                        &vk::QueryPoolCreateInfo::default()
+                            .query_type(vk::QueryType::TIMESTAMP)
+                            .query_count(2),
+                        None,
+                    ),
+                )?);
+            }
+            let bindings: Vec<_> = (0..BINDINGS)
+                .map(|b| {
+                    vk::DescriptorSetLayoutBinding::default()
+                        .binding(b)
+                        .descriptor_type(vk::DescriptorType::STORAGE_BUFFER)
+                        .descriptor_count(1)
+                        .stage_flags(vk::ShaderStageFlags::COMPUTE)
+                })
+                .collect();
+            self.set_layout = call(
+                "vkCreateDescriptorSetLayout",
+                d.create_descriptor_set_layout(
+                    &vk::DescriptorSetLayoutCreateInfo::default().bindings(&bindings),
+                    None,
+                ),
+            )?;
+            let layouts = [self.set_layout];
+            self.pipeline_layout = call(
+                "vkCreatePipelineLayout",
+                d.create_pipeline_layout(
+                    &vk::PipelineLayoutCreateInfo::default().set_layouts(&layouts),
+                    None,
+                ),
+            )?;
+            let sizes = [vk::DescriptorPoolSize::default()
+                .ty(vk::DescriptorType::STORAGE_BUFFER)
+                .descriptor_count(BINDINGS)];
+            self.desc_pool = call(
+                "vkCreateDescriptorPool",
+                d.create_descriptor_pool(
+                    &vk::DescriptorPoolCreateInfo::default()
+                        .max_sets(1)
+                        .pool_sizes(&sizes),
+                    None,
+                ),
+            )?;
+            self.set = call(
+                "vkAllocateDescriptorSets",
+                d.allocate_descriptor_sets(
+                    &vk::DescriptorSetAllocateInfo::default()
+                        .descriptor_pool(self.desc_pool)
+                        .set_layouts(&layouts),
+                ),
+            )?[0];
+        }
+        Ok(())
+    }
+
+    /// The device in use.
+    pub fn info(&self) -> &DeviceInfo {
+        &self.info
+    }
+
+    /// Whether f64 casters can run here.
+    pub fn has_float64(&self) -> bool {
+        self.float64
+    }
+
+    /// The settings this driver was created with (casts may override
+    /// precision and caster).
+    pub fn settings(&self) -> &Settings {
+        &self.settings
+    }
+
+    /// Validation warnings and errors so far (validation on only).
+    pub fn validation_messages(&self) -> Vec<String> {
+        self.vk.validation_messages()
+    }
+
+    /// Test hook: the next submission fails as a lost device would, and
+    /// this driver becomes unusable (proves that the failure is reported
+    /// and that a new driver works in the same process).
+    pub fn inject_failure(&mut self) {
+        self.fail_next = true;
+    }
+
+    /// Whether the device was lost (then every call fails).
+    pub fn is_lost(&self) -> bool {
+        self.lost.is_some()
+    }
+
+    pub(crate) fn check(&self) -> Result<(), VkError> {
+        match &self.lost {
+            Some(m) => Err(VkError::DeviceLost(m.clone())),
+            None => Ok(()),
+        }
+    }
+
+    pub(crate) fn need_f64(&self, f64: bool) -> Result<(), VkError> {
+        if f64 && !self.float64 {
+            return Err(VkError::NoFloat64(self.info.name.clone()));
+        }
+        Ok(())
+    }
+
+    /// Creates a buffer of `size` bytes.
+    pub(crate) fn buffer(
+        &mut self,
+        name: &str,
+        size: u64,
+        usage: vk::BufferUsageFlags,
+        location: MemoryLocation,
+    ) -> Result<Buffer, VkError> {
+        self.check()?;
+        let size = size.max(16);
+        // SAFETY: a plain creation on a live device.
+        let raw = call("vkCreateBuffer", unsafe {
+            self.device.create_buffer(
+                &vk::BufferCreateInfo::default()
+                    .size(size)
+                    .usage(usage)
+                    .sharing_mode(vk::SharingMode::EXCLUSIVE),
+                None,
+            )
+        })?;
+        // SAFETY: `raw` is a live buffer of this device.
+        let requirements = unsafe { self.device.get_buffer_memory_requirements(raw) };
+        let alloc = self.allocator.allocate(&AllocationCreateDesc {
+            name,
+            requirements,
+            location,
+            linear: true,
+            allocation_scheme: AllocationScheme::GpuAllocatorManaged,
+        });
+        let alloc = match alloc {
+            Ok(a) => a,
+            Err(e) => {
+                // SAFETY: unbound and unused.
+                unsafe { self.device.destroy_buffer(raw, None) };
+                return Err(VkError::Memory(format!("{name} ({size} bytes): {e}")));
+            }
+        };
+        // SAFETY: the allocation satisfies the requirements of `raw`.
+        let bound = call("vkBindBufferMemory", unsafe {
+            self.device
+                .bind_buffer_memory(raw, alloc.memory(), alloc.offset())
+        });
+        let b = Buffer {
+            raw,
+            alloc: Some(alloc),
+            size,
+        };
+        if let Err(e) = bound {
+            self.free(b);
+            return Err(e);
+        }
+        Ok(b)
+    }
+
+    /// Frees a buffer (after the work using it completed).
+    pub(crate) fn free(&mut self, mut b: Buffer) {
+        if let Some(a) = b.alloc.take() {
+            let _ = self.allocator.free(a);
+        }
+        // SAFETY: every submission waits for its fence, so no work uses it.
+        unsafe { self.device.destroy_buffer(b.raw, None) };
+    }
+
+    /// A host-visible buffer holding `bytes`.
+    pub(crate) fn host_buffer(
+        &mut self,
+        name: &str,
+        bytes: &[u8],
+        usage: vk::BufferUsageFlags,
+    ) -> Result<Buffer, VkError> {
+        let mut b = self.buffer(name, bytes.len() as u64, usage, MemoryLocation::CpuToGpu)?;
+        let Some(m) = b.mapped_mut() else {
+            self.free(b);
+            return Err(VkError::Memory(format!(
+                "{name}: host-visible memory not mapped"
+            )));
+        };
+        m[..bytes.len()].copy_from_slice(bytes);
+        Ok(b)
+    }
+
+    /// Writes `bytes` into the start of a host-visible buffer.
+    pub(crate) fn write(&mut self, b: &mut Buffer, bytes: &[u8]) -> Result<(), VkError> {
+        let m = b
+            .mapped_mut()
+            .ok_or_else(|| VkError::Memory("buffer not mapped".into()))?;
+        m[..bytes.len()].copy_from_slice(bytes);
+        Ok(())
+    }
+
+    /// A device-local storage buffer filled with `bytes` through a staging
+    /// buffer (device-local memory need not be host-visible on a GPU).
+    pub(crate) fn upload(&mut self, name: &str, bytes: &[u8]) -> Result<Buffer, VkError> {
+        let dst = self.buffer(
+            name,
+            bytes.len() as u64,
+            vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::TRANSFER_DST,
+            MemoryLocation::GpuOnly,
+        )?;
+        let staging = match self.host_buffer("staging", bytes, vk::BufferUsageFlags::TRANSFER_SRC) {
+            Ok(s) => s,
+            Err(e) => {
+                self.free(dst);
+                return Err(e);
+            }
+        };
+        let (src, dst_raw, size) = (staging.raw, dst.raw, bytes.len().max(1) as u64);
+        let res = self.submit(|d, cmd| {
+            let region = [vk::BufferCopy::default().size(size)];
+            // SAFETY: both buffers are live and large enough.
+            unsafe { d.cmd_copy_buffer(cmd, src, dst_raw, &region) };
+        });
+        self.free(staging);
+        match res {
+            Ok(()) => Ok(dst),
+            Err(e) => {
+                self.free(dst);
+                Err(e)
+            }
+        }
+    }
+
+    /// Records the commands of `record` into the command buffer, submits
+    /// them and waits. A failure marks the device lost.
+    pub(crate) fn submit(
+        &mut self,
+        record: impl FnOnce(&ash::Device, vk::CommandBuffer),
+    ) -> Result<(), VkError> {
+        self.check()?;
+        let d = &self.device;
+        // SAFETY: the command buffer is idle (every submission is waited
+        // for) and belongs to this device.
+        let res = unsafe {
+            call(
+                "vkBeginCommandBuffer",
+                d.begin_command_buffer(
+                    self.cmd,
+                    &vk::CommandBufferBeginInfo::default()
+                        .flags(vk::CommandBufferUsageFlags::ONE_TIME_SUBMIT),
+                ),
+            )
+            .and_then(|()| {
+                record(d, self.cmd);
+                call("vkEndCommandBuffer", d.end_command_buffer(self.cmd))
+            })
+        };
+        res?;
+        if std::mem::take(&mut self.fail_next) {
+            let m = "injected failure (Gpu::inject_failure)".to_string();
+            self.lost = Some(m.clone());
+            return Err(VkError::DeviceLost(m));
+        }
+        let cmds = [self.cmd];
+        let info = [vk::SubmitInfo::default().command_buffers(&cmds)];
+        // SAFETY: the queue, the recorded command buffer and the unsignalled
+        // fence belong to this device.
+        let res = unsafe {
+            d.queue_submit(self.queue, &info, self.fence)
+                .and_then(|()| d.wait_for_fences(&[self.fence], true, SUBMIT_TIMEOUT_NS))
+                .and_then(|()| d.reset_fences(&[self.fence]))
+        };
+        match res {
+            Ok(()) => Ok(()),
+            Err(r) => {
+                let m = format!("a submission failed: {r}");
+                self.lost = Some(m.clone());
+                Err(VkError::DeviceLost(m))
+            }
+        }
+    }
+
+    /// The two timestamps of the last cast, in milliseconds apart.
+    pub(crate) fn timestamps_ms(&self) -> Option<f64> {
+        let q = self.queries?;
+        let mut ts = [0u64; 2];
+        // SAFETY: both queries were written by the completed submission.
+        let ok = unsafe {
+            self.device
+                .get_query_pool_results(q, 0, &mut ts, vk::QueryResultFlags::TYPE_64)
+        };
+        ok.ok()?;
+        Some(ts[1].wrapping_sub(ts[0]) as f64 * self.info.timestamp_period_ns as f64 * 1e-6)
+    }
+
+    /// Replaces the sources of every variant with root `root` by the
+    /// flattened files of `dir` (development: edit, `reload`, cast). The
+    /// pipelines are rebuilt on next use.
+    pub fn reload(&mut self, dir: &std::path::Path) -> Result<usize, VkError> {
+        let mut roots: Vec<&str> = crate::shaders::variants().iter().map(|v| v.root).collect();
+        roots.sort_unstable();
+        roots.dedup();
+        let mut fresh = HashMap::new();
+        for root in roots {
+            let text = crate::shaders::flatten_from_disk(dir, root)?;
+            fresh.insert(root.to_string(), text);
+        }
+        // Compile everything first: a broken edit leaves the old pipelines.
+        let mut compiled = HashMap::new();
+        for key in self.pipelines.keys() {
+            let v = crate::shaders::variant(key.variant, key.f64).expect("known variant");
+            let mut defs: Vec<&str> = v.defines.to_vec();
+            defs.extend(key.extra.iter().copied());
+            if v.f64 {
+                defs.push("USE_F64");
+            }
+            compiled.insert(key.clone(), crate::shaders::compile(&fresh[v.root], &defs)?);
+        }
+        self.reloaded = fresh;
+        let old: Vec<_> = self.pipelines.drain().collect();
+        for (_, p) in old {
+            // SAFETY: no submission is in flight.
+            unsafe { self.device.destroy_pipeline(p, None) };
+        }
+        let n = compiled.len();
+        for (key, words) in compiled {
+            let p = self.make_pipeline(&words, key.workgroup)?;
+            self.pipelines.insert(key, p);
+        }
+        Ok(n)
+    }
+
+    /// The pipeline for `key`, built on first use.
+    pub(crate) fn pipeline(&mut self, key: PipelineKey) -> Result<vk::Pipeline, VkError> {
+        self.check()?;
+        if let Some(p) = self.pipelines.get(&key) {
+            return Ok(*p);
+        }
+        let v = crate::shaders::variant(key.variant, key.f64)
+            .ok_or_else(|| VkError::Shader(format!("no variant {}", key.variant)))?;
+        let words = match self.reloaded.get(v.root) {
+            None if key.extra.is_empty() => crate::shaders::words(v.spirv)?,
+            src => {
+                let text = match src {
+                    Some(t) => t.as_str(),
+                    None => crate::shaders::embedded_source(v.root).expect("embedded"),
+                };
+                let mut defs: Vec<&str> = v.defines.to_vec();
+                defs.extend(key.extra.iter().copied());
+                if v.f64 {
+                    defs.push("USE_F64");
+                }
+                crate::shaders::compile(text, &defs)?
+            }
+        };
+        let p = self.make_pipeline(&words, key.workgroup)?;
+        self.pipelines.insert(key, p);
+        Ok(p)
+    }
+
+    fn make_pipeline(&mut self, words: &[u32], wg: [u32; 2]) -> Result<vk::Pipeline, VkError> {
+        let d = &self.device;
+        // SAFETY: valid SPIR-V from glslang; create infos outlive the calls.
+        unsafe {
+            let module = call(
+                "vkCreateShaderModule",
+                d.create_shader_module(&vk::ShaderModuleCreateInfo::default().code(words), None),
+            )?;
+            let entries = [
+                vk::SpecializationMapEntry::default()
+                    .constant_id(0)
+                    .offset(0)
+                    .size(4),
+                vk::SpecializationMapEntry::default()
+                    .constant_id(1)
+                    .offset(4)
+                    .size(4),
+            ];
+            let data: Vec<u8> = bytemuck::cast_slice(&wg).to_vec();
+            let spec = vk::SpecializationInfo::default()
+                .map_entries(&entries)
+                .data(&data);
+            let stage = vk::PipelineShaderStageCreateInfo::default()
+                .stage(vk::ShaderStageFlags::COMPUTE)
+                .module(module)
+                .name(c"main")
+                .specialization_info(&spec);
+            let info = [vk::ComputePipelineCreateInfo::default()
+                .stage(stage)
+                .layout(self.pipeline_layout)];
+            let res = d.create_compute_pipelines(vk::PipelineCache::null(), &info, None);
+            d.destroy_shader_module(module, None);
+            match res {
+                Ok(p) => Ok(p[0]),
+                Err((_, r)) => Err(VkError::Call {
+                    what: "vkCreateComputePipelines",
+                    result: r,
+                }),
+            }
+        }
+    }
+
+    pub(crate) fn device(&self) -> &ash::Device {
+        &self.device
+    }
+}
+
+impl Drop for Gpu {
+    fn drop(&mut self) {
+        // SAFETY: every submission was waited for (or the device is lost,
+        // where destruction is still allowed); objects are destroyed child
+        // first, the allocator before the device.
+        unsafe {
+            let _ = self.device.device_wait_idle();
+            let bufs = std::mem::take(&mut self.state).into_buffers();
+            for b in bufs {
+                self.free(b);
+            }
+            for (_, p) in self.pipelines.drain() {
+                self.device.destroy_pipeline(p, None);
+            }
+            self.device.destroy_descriptor_pool(self.desc_pool, None);
+            self.device
+                .destroy_pipeline_layout(self.pipeline_layout, None);
+            self.device
+                .destroy_descriptor_set_layout(self.set_layout, None);
+            if let Some(q) = self.queries {
+                self.device.destroy_query_pool(q, None);
+            }
+            self.device.destroy_fence(self.fence, None);
+            self.device.destroy_command_pool(self.pool, None);
+            ManuallyDrop::drop(&mut self.allocator);
+            self.device.destroy_device(None);
+        }
+    }
+}

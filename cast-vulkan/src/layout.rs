@@ -1,0 +1,99 @@
+//! The records the host shares with the shaders beyond `grid::flat`'s
+//! (which the shaders read as they are): the frame parameters and the
+//! per-pixel answer. Each mirrors a struct of `shaders/common.glsl` in
+//! scalar block layout; `tests/layout.rs` checks every member offset and
+//! size against the compiled SPIR-V, and `vk-selftest` against the device.
+
+use bytemuck::{Pod, Zeroable};
+use grid::{Camera, Real};
+
+/// `Params` of `common.glsl`: the camera and the frame.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Params<S> {
+    /// Eye point.
+    pub eye: [S; 3],
+    /// Forward unit vector.
+    pub f: [S; 3],
+    /// Right unit vector.
+    pub r: [S; 3],
+    /// Up unit vector.
+    pub v: [S; 3],
+    /// `tan(fovy / 2)`.
+    pub th: S,
+    /// Width over height.
+    pub aspect: S,
+    /// Near clip plane.
+    pub near: S,
+    /// Far clip plane.
+    pub far: S,
+    /// Image width.
+    pub width: u32,
+    /// Image height.
+    pub height: u32,
+    /// `PARAM_*` bits.
+    pub flags: u32,
+    /// Pixels in the list buffer (with [`PARAM_LIST`]).
+    pub list_count: u32,
+}
+
+/// [`Params::flags`]: cast only the listed pixels.
+pub const PARAM_LIST: u32 = 1;
+
+/// `PixelOut` of `common.glsl`: one pixel's answer (`tri == u32::MAX`: a
+/// miss).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, Default, Pod, Zeroable)]
+pub struct PixelOut {
+    /// Ray parameter of the hit.
+    pub t: f32,
+    /// Barycentric `u`.
+    pub u: f32,
+    /// Barycentric `v`.
+    pub v: f32,
+    /// Global triangle id.
+    pub tri: u32,
+    /// `PIXEL_*` bits.
+    pub flags: u32,
+}
+
+/// [`PixelOut::flags`]: the answer rests on crossings too close for this
+/// precision (recast in f64 by the adaptive precision).
+pub const PIXEL_UNCERTAIN: u32 = 1;
+/// [`PixelOut::flags`]: a per-ray buffer overflowed; recast with the large
+/// buffers.
+pub const PIXEL_OVERFLOW: u32 = 2;
+
+macro_rules! pod {
+    ($($t:ty = $size:expr),* $(,)?) => {$(
+        // SAFETY: repr(C), every field is Pod, and the size assertion below
+        // proves there is no implicit padding.
+        unsafe impl Zeroable for $t {}
+        unsafe impl Pod for $t {}
+        const _: () = assert!(std::mem::size_of::<$t>() == $size);
+    )*};
+}
+pod!(Params<f32> = 80, Params<f64> = 144);
+const _: () = assert!(std::mem::size_of::<PixelOut>() == 20);
+
+impl<S: Real> Params<S> {
+    /// The parameters of `camera`'s frame, rounded to `S`.
+    pub fn new(camera: &Camera) -> Self {
+        let fr = camera.frame();
+        let a = |v: grid::glam::DVec3| [S::from_f64(v.x), S::from_f64(v.y), S::from_f64(v.z)];
+        Self {
+            eye: a(camera.eye),
+            f: a(fr.f),
+            r: a(fr.r),
+            v: a(fr.v),
+            th: S::from_f64(fr.th),
+            aspect: S::from_f64(fr.aspect),
+            near: S::from_f64(camera.near),
+            far: S::from_f64(camera.far),
+            width: camera.width,
+            height: camera.height,
+            flags: 0,
+            list_count: 0,
+        }
+    }
+}

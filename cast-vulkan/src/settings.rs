@@ -1,0 +1,171 @@
+//! The driver's key/value settings (the thesis's driver options):
+//! `precision`, `workgroup`, `caster`, `device`, `memory-budget`,
+//! `triangle-test`, `validation`.
+
+use crate::VkError;
+use grid::Precision;
+
+/// Which ray–triangle test the counting shaders use.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Hash)]
+pub enum TriangleTest {
+    /// The watertight test with its tie rule (the default).
+    #[default]
+    Watertight,
+    /// Möller–Trumbore (compiled at run time with `TRI_TEST_MT`).
+    MollerTrumbore,
+}
+
+/// The settings of a [`crate::Gpu`] and its casts.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Settings {
+    /// Device: an index or a part of the name (`None`: the first, a
+    /// discrete GPU when there is one).
+    pub device: Option<String>,
+    /// Caster name (`vk-single` by default).
+    pub caster: String,
+    /// Precision of the casts.
+    pub precision: Precision,
+    /// Work-group size in pixels, `[x, y]`.
+    pub workgroup: [u32; 2],
+    /// Out-of-core memory budget in bytes (`None`: what the device allows).
+    pub memory_budget: Option<u64>,
+    /// The triangle test of the counting casters.
+    pub triangle_test: TriangleTest,
+    /// The Khronos validation layer on (tests).
+    pub validation: bool,
+}
+
+impl Default for Settings {
+    fn default() -> Self {
+        Self {
+            device: None,
+            caster: crate::DEFAULT_CASTER.into(),
+            precision: Precision::F32,
+            workgroup: [8, 8],
+            memory_budget: None,
+            triangle_test: TriangleTest::Watertight,
+            validation: false,
+        }
+    }
+}
+
+impl Settings {
+    /// The known keys.
+    pub const KEYS: &'static [&'static str] = &[
+        "precision",
+        "workgroup",
+        "caster",
+        "device",
+        "memory-budget",
+        "triangle-test",
+        "validation",
+    ];
+
+    /// Sets `key` to `value`: `precision=f32|f64`, `workgroup=XxY` (or
+    /// `N` for `N×1`), `caster=NAME`, `device=INDEX|NAME`,
+    /// `memory-budget=BYTES`, `triangle-test=watertight|moller-trumbore`,
+    /// `validation=on|off`.
+    pub fn set(&mut self, key: &str, value: &str) -> Result<(), VkError> {
+        let bad = |what: &str| Err(VkError::Setting(format!("{key}={value}: {what}")));
+        match key {
+            "precision" => match value.parse() {
+                Ok(p) => self.precision = p,
+                Err(_) => return bad("expected f32 or f64"),
+            },
+            "workgroup" => {
+                let parts: Vec<&str> = value.split(['x', 'X', ',']).collect();
+                let nums: Option<Vec<u32>> = parts.iter().map(|p| p.trim().parse().ok()).collect();
+                let wg = match nums.as_deref() {
+                    Some([x]) => [*x, 1],
+                    Some([x, y]) => [*x, *y],
+                    _ => return bad("expected XxY, for example 8x8"),
+                };
+                if wg[0] == 0 || wg[1] == 0 || wg[0] * wg[1] > 1024 {
+                    return bad("each side at least 1, at most 1024 invocations");
+                }
+                self.workgroup = wg;
+            }
+            "caster" => {
+                if crate::find(value).is_none() {
+                    return Err(VkError::UnknownCaster(value.into()));
+                }
+                self.caster = value.into();
+            }
+            "device" => self.device = Some(value.into()),
+            "memory-budget" => match value.parse::<u64>() {
+                Ok(b) if b > 0 => self.memory_budget = Some(b),
+                _ => return bad("expected a positive number of bytes"),
+            },
+            "triangle-test" => {
+                self.triangle_test = match value {
+                    "watertight" => TriangleTest::Watertight,
+                    "moller-trumbore" => TriangleTest::MollerTrumbore,
+                    _ => return bad("expected watertight or moller-trumbore"),
+                }
+            }
+            "validation" => {
+                self.validation = match value {
+                    "on" | "true" | "1" => true,
+                    "off" | "false" | "0" => false,
+                    _ => return bad("expected on or off"),
+                }
+            }
+            _ => {
+                return Err(VkError::Setting(format!(
+                    "unknown key `{key}` (known: {})",
+                    Self::KEYS.join(", ")
+                )))
+            }
+        }
+        Ok(())
+    }
+
+    /// Applies `key=value` pairs separated by commas or whitespace.
+    pub fn parse(&mut self, list: &str) -> Result<(), VkError> {
+        for kv in list.split([',', ' ', '\n']).filter(|s| !s.is_empty()) {
+            let Some((k, v)) = kv.split_once('=') else {
+                return Err(VkError::Setting(format!("`{kv}`: expected key=value")));
+            };
+            self.set(k.trim(), v.trim())?;
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn settings_parse_and_reject_bad_values() {
+        let mut s = Settings::default();
+        s.parse("precision=f64, workgroup=16x4 caster=vk-cell device=1,memory-budget=4096")
+            .unwrap();
+        assert_eq!(s.precision, Precision::F64);
+        assert_eq!(s.workgroup, [16, 4]);
+        assert_eq!(s.caster, "vk-cell");
+        assert_eq!(s.device.as_deref(), Some("1"));
+        assert_eq!(s.memory_budget, Some(4096));
+        s.set("workgroup", "64").unwrap();
+        assert_eq!(s.workgroup, [64, 1]);
+        for bad in [
+            "precision=f16",
+            "workgroup=0x8",
+            "workgroup=64x64",
+            "workgroup=a",
+            "caster=cpu-single",
+            "memory-budget=-3",
+            "colour=red",
+            "novalue",
+            "triangle-test=fast",
+        ] {
+            let mut t = Settings::default();
+            let e = t.parse(bad).unwrap_err();
+            assert!(
+                matches!(e, VkError::Setting(_) | VkError::UnknownCaster(_)),
+                "{bad}: {e}"
+            );
+            assert_eq!(t, Settings::default(), "{bad} changed the settings");
+        }
+    }
+}

@@ -1,0 +1,134 @@
+//! The compiled shader variants (built by `build.rs` with glslang from the
+//! `cl-embed`-flattened sources, both embedded in the binary), and run-time
+//! recompilation: other definitions (`TRI_TEST_MT`) or sources reloaded
+//! from disk during development (`reload`).
+
+use crate::VkError;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+/// One compiled variant.
+#[derive(Clone, Copy, Debug)]
+pub struct Variant {
+    /// Name (`single`, `nearest`, …).
+    pub name: &'static str,
+    /// Built with `USE_F64`.
+    pub f64: bool,
+    /// Root source file under `shaders/`.
+    pub root: &'static str,
+    /// Definitions besides `USE_F64`.
+    pub defines: &'static [&'static str],
+    /// SPIR-V bytes.
+    pub spirv: &'static [u8],
+}
+
+include!(concat!(env!("OUT_DIR"), "/variants.rs"));
+
+/// Every compiled variant.
+pub fn variants() -> &'static [Variant] {
+    VARIANTS
+}
+
+/// The variant `name` in f64 or f32.
+pub fn variant(name: &str, f64: bool) -> Option<&'static Variant> {
+    VARIANTS.iter().find(|v| v.name == name && v.f64 == f64)
+}
+
+/// The embedded flattened source of root file `root`.
+pub fn embedded_source(root: &str) -> Option<&'static str> {
+    SOURCES.iter().find(|s| s.0 == root).map(|s| s.1)
+}
+
+/// SPIR-V bytes as words.
+pub fn words(bytes: &[u8]) -> Result<Vec<u32>, VkError> {
+    ash::util::read_spv(&mut std::io::Cursor::new(bytes))
+        .map_err(|e| VkError::Shader(format!("bad SPIR-V: {e}")))
+}
+
+/// The shader folder of this source tree (for [`flatten_from_disk`]).
+pub fn source_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("shaders")
+}
+
+/// Flattens root `root` from the folder `dir` (development reload).
+pub fn flatten_from_disk(dir: &Path, root: &str) -> Result<String, VkError> {
+    cl_embed::Flattener::new()
+        .base(dir)
+        .flatten(&dir.join(root))
+        .map(|f| f.text)
+        .map_err(|e| VkError::Shader(format!("{root}: {e}")))
+}
+
+/// Compiles flattened GLSL compute source with glslang (`glslangValidator`
+/// on the `PATH`, or `GLSLANG_VALIDATOR`) and the definitions.
+pub fn compile(source: &str, defines: &[&str]) -> Result<Vec<u32>, VkError> {
+    let exe = std::env::var_os("GLSLANG_VALIDATOR").unwrap_or_else(|| "glslangValidator".into());
+    let dir = std::env::temp_dir().join(format!(
+        "cast-vulkan-{}-{}",
+        std::process::id(),
+        std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_nanos())
+    ));
+    std::fs::create_dir_all(&dir)
+        .map_err(|e| VkError::Shader(format!("{}: {e}", dir.display())))?;
+    let out = dir.join("out.spv");
+    let src = dir.join("source.comp");
+    std::fs::write(&src, source).map_err(|e| VkError::Shader(format!("{}: {e}", src.display())))?;
+    let mut cmd = Command::new(&exe);
+    cmd.args(["-V", "--target-env", "vulkan1.2", "-S", "comp"]);
+    for d in defines {
+        cmd.arg(format!("-D{d}"));
+    }
+    cmd.arg("-o").arg(&out).arg(&src);
+    let res = cmd.output().map_err(|e| {
+        VkError::Shader(format!(
+            "cannot run {} ({e}): run-time compilation needs glslang (Debian: glslang-tools)",
+            exe.to_string_lossy()
+        ))
+    })?;
+    let spv = std::fs::read(&out);
+    let _ = std::fs::remove_dir_all(&dir);
+    if !res.status.success() {
+        return Err(VkError::Shader(format!(
+            "glslang failed with {defines:?}:\n{}{}",
+            String::from_utf8_lossy(&res.stdout),
+            String::from_utf8_lossy(&res.stderr)
+        )));
+    }
+    words(&spv.map_err(|e| VkError::Shader(format!("glslang wrote no SPIR-V: {e}")))?)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_caster_has_both_precisions_and_valid_spirv() {
+        for c in crate::registry() {
+            for f64 in [false, true] {
+                let v = variant(c.variant, f64).unwrap_or_else(|| panic!("{} {f64}", c.name));
+                let w = words(v.spirv).unwrap();
+                assert_eq!(w[0], 0x0723_0203, "SPIR-V magic");
+                assert!(embedded_source(v.root).unwrap().contains("#version 460"));
+            }
+        }
+    }
+
+    #[test]
+    fn embedded_source_recompiles_to_the_same_spirv() {
+        let v = variant("single", false).unwrap();
+        let src = embedded_source(v.root).unwrap();
+        let w = compile(src, v.defines).unwrap();
+        assert_eq!(w, words(v.spirv).unwrap());
+        // And the disk tree flattens to the embedded text.
+        assert_eq!(flatten_from_disk(&source_dir(), v.root).unwrap(), src);
+    }
+
+    #[test]
+    fn compile_errors_are_reported_with_glslang_output() {
+        let e = compile("#version 460\nvoid main() { undefined_thing(); }\n", &[]).unwrap_err();
+        let VkError::Shader(m) = e else { panic!("{e}") };
+        assert!(m.contains("undefined_thing"), "{m}");
+    }
+}

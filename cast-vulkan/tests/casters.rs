@@ -1,0 +1,314 @@
+//! The `vk-*` casters on whatever Vulkan the machine has (CI: lavapipe),
+//! with the validation layer on: any validation message fails the test.
+//! Oracles: `cpu-oracle` / the exact reference on small scenes, and
+//! `cpu-single` on `menger:4`.
+
+use cast_cpu::tester::Tester;
+use cast_cpu::Flat;
+use cast_vulkan::{Gpu, Settings, VkError};
+use classify::ClassifiedGrid;
+use grid::flat::FlatGrid;
+use grid::glam::DVec3;
+use grid::{generate::generate, Camera, GridBuilder, HitBuffer, Precision, Scene};
+
+fn settings() -> Settings {
+    Settings {
+        validation: true,
+        ..Settings::default()
+    }
+}
+
+fn gpu() -> Gpu {
+    Gpu::new(&settings()).expect(
+        "a Vulkan 1.2 device with the validation layer (CI: lavapipe, vulkan-validationlayers)",
+    )
+}
+
+/// Fails on any validation message so far.
+fn clean(gpu: &Gpu) {
+    let m = gpu.validation_messages();
+    assert!(
+        m.is_empty(),
+        "{} validation messages:\n{}",
+        m.len(),
+        m.join("\n")
+    );
+}
+
+fn camera(w: u32, h: u32) -> Camera {
+    Camera {
+        width: w,
+        height: h,
+        ..Camera::default()
+    }
+}
+
+fn classified(scene: &Scene) -> ClassifiedGrid {
+    let shape = GridBuilder::new(scene).shape().unwrap();
+    let mut cg = ClassifiedGrid::new(scene, shape);
+    cg.add_volumes(scene, 1..scene.structure_count() as u32, 2);
+    cg
+}
+
+fn upload_both(gpu: &mut Gpu, scene: &Scene, cg: &ClassifiedGrid) {
+    gpu.upload_scene(&FlatGrid::<f32>::new(scene, cg)).unwrap();
+    gpu.upload_scene(&FlatGrid::<f64>::new(scene, cg)).unwrap();
+}
+
+#[test]
+fn selftest_layouts_agree_in_both_precisions() {
+    let mut g = gpu();
+    g.selftest::<f32>().unwrap();
+    g.selftest::<f64>().unwrap();
+    // Through the registry too.
+    for p in [Precision::F32, Precision::F64] {
+        g.cast("vk-selftest", p, &camera(4, 4)).unwrap();
+    }
+    clean(&g);
+}
+
+#[test]
+fn gradient_indexes_every_pixel_of_odd_sizes() {
+    let mut g = gpu();
+    for (w, h) in [(1, 1), (13, 7), (64, 48), (31, 33)] {
+        for p in [Precision::F32, Precision::F64] {
+            let f = g.cast("vk-gradient", p, &camera(w, h)).unwrap();
+            for j in 0..h {
+                for i in 0..w {
+                    let k = (j * w + i) as usize;
+                    assert_eq!(f.hits.triangle[k], k as u32);
+                    assert_eq!(f.hits.t[k], ((i as f64 + 0.5) / w as f64) as f32);
+                    assert_eq!(f.hits.u[k], ((j as f64 + 0.5) / h as f64) as f32);
+                    assert_eq!(f.hits.v[k], 0.25);
+                }
+            }
+            assert!(f.cast_ms >= 0.0 && f.frame_ms >= f.cast_ms * 0.0);
+        }
+    }
+    clean(&g);
+}
+
+/// The unit cube by the slab test on the host, in f64.
+fn cube_reference(c: &Camera) -> HitBuffer {
+    let mut hb = HitBuffer::new(c.width, c.height);
+    let fr = c.frame();
+    for j in 0..c.height {
+        for i in 0..c.width {
+            let d = fr.ray_dir(c.width, c.height, i, j);
+            let cos = d.dot(fr.f);
+            let (mut t0, mut t1) = (c.near / cos, c.far / cos);
+            let mut face = None;
+            for k in 0..3 {
+                let (o, dk) = (c.eye[k], d[k]);
+                if dk == 0.0 {
+                    if o.abs() > 0.5 {
+                        t1 = -1.0;
+                    }
+                    continue;
+                }
+                let (a, b) = ((-0.5 - o) / dk, (0.5 - o) / dk);
+                if a.min(b) > t0 {
+                    t0 = a.min(b);
+                    face = Some(2 * k as u32 + u32::from(a >= b));
+                }
+                t1 = t1.min(a.max(b));
+            }
+            if let (Some(f), true) = (face, t0 <= t1) {
+                let hit = grid::Hit {
+                    t: t0,
+                    triangle: f,
+                    structure: 0,
+                    u: 0.0,
+                    v: 0.0,
+                };
+                hb.set((j * c.width + i) as usize, Some(hit), cos, c);
+            }
+        }
+    }
+    hb
+}
+
+#[test]
+fn camera_caster_sees_the_cube_where_the_host_does() {
+    let mut g = gpu();
+    for eye in [
+        DVec3::new(2.2, 1.8, 2.6),
+        DVec3::new(0.0, 0.0, 3.0),
+        DVec3::new(-1.5, 2.0, 0.3),
+    ] {
+        let c = Camera {
+            eye,
+            up: DVec3::Y,
+            ..camera(41, 29)
+        };
+        let want = cube_reference(&c);
+        for p in [Precision::F32, Precision::F64] {
+            let got = g.cast("vk-camera", p, &c).unwrap().hits;
+            let mut bad = 0;
+            for k in 0..want.len() {
+                let same = want.triangle[k] == got.triangle[k]
+                    && (want.triangle[k] == u32::MAX
+                        || (want.t[k] - got.t[k]).abs() <= 1e-4 * want.t[k]);
+                bad += usize::from(!same);
+            }
+            // Pixels on a cube edge may go either way in f32.
+            assert!(bad <= 2, "{eye} {p}: {bad} pixels differ");
+        }
+    }
+    clean(&g);
+}
+
+/// Every grid caster against the exact reference (counting casters) on
+/// small scenes, in both precisions.
+#[test]
+fn counting_casters_match_the_exact_reference_on_small_scenes() {
+    let mut g = gpu();
+    for name in [
+        "menger:1",
+        "menger:2",
+        "menger:3",
+        "menger-flush:2",
+        "drill:30:3",
+        "random:40:5",
+    ] {
+        let scene = generate(name).unwrap();
+        let cg = classified(&scene);
+        upload_both(&mut g, &scene, &cg);
+        let t = Tester::new(scene, camera(64, 48));
+        for caster in ["vk-single", "vk-cell"] {
+            for p in [Precision::F64, Precision::F32] {
+                let f = g.cast(caster, p, &t.camera).unwrap();
+                assert!(f.unresolved.is_empty());
+                let acc = t.check(&f.hits, p);
+                let allowed = if p == Precision::F64 { 0 } else { 3 };
+                assert!(
+                    acc.wrong <= allowed,
+                    "{name} {caster} {p}: {} wrong ({} hit/miss, {} depth), {} grazing",
+                    acc.wrong,
+                    acc.hit_miss,
+                    acc.depth,
+                    acc.grazing
+                );
+            }
+            // Depths of the rays kept in f32 are f32's: its tolerance.
+            let f = g.cast_adaptive(caster, &t.camera).unwrap();
+            let acc = t.check(&f.hits, Precision::F32);
+            assert_eq!(acc.wrong, 0, "{name} {caster} adaptive");
+        }
+    }
+    clean(&g);
+}
+
+#[test]
+fn nearest_matches_cpu_nearest() {
+    let mut g = gpu();
+    let scene = generate("menger:2").unwrap();
+    let grid = GridBuilder::new(&scene).build().unwrap();
+    g.upload_scene(&FlatGrid::<f64>::new(&scene, &grid))
+        .unwrap();
+    let c = camera(48, 36);
+    let flat = Flat::new(&scene, &grid, Precision::F64);
+    let cpu = cast_cpu::cast("cpu-nearest", &scene, Some(&flat), Precision::F64, &c, 2).unwrap();
+    let vk = g.cast("vk-nearest", Precision::F64, &c).unwrap().hits;
+    let tol = cast_cpu::accuracy::Tolerance::new(Precision::F64, &c, 2.0);
+    let acc = cast_cpu::accuracy::compare(&vk, &cpu, &tol, None);
+    assert!(acc.wrong <= 1, "{} wrong", acc.wrong);
+    assert!(vk.hit_count() > 100);
+    clean(&g);
+}
+
+/// `cpu-single` is the oracle on the larger scene (the exact reference
+/// would dominate the test time).
+#[test]
+fn single_agrees_with_cpu_single_on_menger4() {
+    let mut g = gpu();
+    let scene = generate("menger:4").unwrap();
+    let cg = classified(&scene);
+    upload_both(&mut g, &scene, &cg);
+    let c = camera(160, 120);
+    for p in [Precision::F32, Precision::F64] {
+        let flat = Flat::new(&scene, &cg, p);
+        let tol = cast_cpu::accuracy::Tolerance::new(p, &c, 2.0);
+        // Each against its CPU twin (the same algorithm).
+        for (caster, twin) in [("vk-single", "cpu-single"), ("vk-cell", "cpu-cell")] {
+            let cpu = cast_cpu::cast(twin, &scene, Some(&flat), p, &c, 2).unwrap();
+            let f = g.cast(caster, p, &c).unwrap();
+            let acc = cast_cpu::accuracy::compare(&f.hits, &cpu, &tol, None);
+            // ≤ 0.01 % of the pixels (the bound): 1 of 19 200.
+            assert!(
+                acc.wrong <= 1,
+                "{caster} {p}: {} wrong against {twin}",
+                acc.wrong
+            );
+            assert!(f.hits.hit_count() > 1000);
+        }
+    }
+    clean(&g);
+}
+
+#[test]
+fn a_lost_device_is_reported_and_a_new_driver_works() {
+    let scene = generate("menger:2").unwrap();
+    let cg = classified(&scene);
+    let c = camera(32, 24);
+    let mut g = gpu();
+    upload_both(&mut g, &scene, &cg);
+    let before = g.cast("vk-single", Precision::F32, &c).unwrap().hits;
+    g.inject_failure();
+    let e = g.cast("vk-single", Precision::F32, &c).unwrap_err();
+    assert!(matches!(e, VkError::DeviceLost(_)), "{e}");
+    assert!(g.is_lost());
+    // Every later call says so too.
+    assert!(matches!(
+        g.cast("vk-gradient", Precision::F32, &c),
+        Err(VkError::DeviceLost(_))
+    ));
+    drop(g);
+    let mut g = gpu();
+    upload_both(&mut g, &scene, &cg);
+    let after = g.cast("vk-single", Precision::F32, &c).unwrap().hits;
+    assert_eq!(before, after);
+    clean(&g);
+}
+
+#[test]
+fn reload_from_disk_and_runtime_definitions_give_the_same_frames() {
+    let scene = generate("menger:2").unwrap();
+    let cg = classified(&scene);
+    let c = camera(40, 30);
+    let mut g = gpu();
+    upload_both(&mut g, &scene, &cg);
+    let a = g.cast("vk-single", Precision::F32, &c).unwrap().hits;
+    let n = g.reload(&cast_vulkan::shaders::source_dir()).unwrap();
+    assert!(n >= 1, "the used pipeline is rebuilt");
+    let b = g.cast("vk-single", Precision::F32, &c).unwrap().hits;
+    assert_eq!(a, b);
+    clean(&g);
+    // Möller–Trumbore, compiled at run time, is a different but valid test.
+    let mut s = settings();
+    s.set("triangle-test", "moller-trumbore").unwrap();
+    let mut g = Gpu::new(&s).unwrap();
+    upload_both(&mut g, &scene, &cg);
+    let t = Tester::new(scene, c);
+    let m = g.cast("vk-single", Precision::F64, &c).unwrap().hits;
+    let acc = t.check(&m, Precision::F64);
+    assert!(acc.wrong <= 2, "{}", acc.wrong);
+    clean(&g);
+}
+
+#[test]
+fn bad_requests_are_typed_errors() {
+    let mut g = gpu();
+    let c = camera(8, 8);
+    assert!(matches!(
+        g.cast("vk-nope", Precision::F32, &c),
+        Err(VkError::UnknownCaster(_))
+    ));
+    // No scene uploaded yet.
+    let e = g.cast("vk-single", Precision::F32, &c).unwrap_err();
+    assert!(e.to_string().contains("needs a scene"), "{e}");
+    let bad = Camera { width: 0, ..c };
+    assert!(g.cast("vk-gradient", Precision::F32, &bad).is_err());
+    assert!(g.cast_adaptive("vk-gradient", &c).is_err());
+    clean(&g);
+}

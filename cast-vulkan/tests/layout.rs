@@ -1,0 +1,133 @@
+//! Host and shader structs are defined once on each side and must agree:
+//! this test reads the compiled SPIR-V (naga) and checks every member
+//! offset, every struct size and every array stride of the shared records
+//! against the Rust definitions, in both precisions. (`vk-selftest` checks
+//! the same against the device.)
+
+use cast_vulkan::layout::{Params, PixelOut};
+use cast_vulkan::shaders::variant;
+use grid::flat::{CellRecord, GridMeta, TriRecord};
+use naga::{Module, TypeInner};
+use std::mem::{offset_of, size_of};
+
+fn module(name: &str, f64: bool) -> Module {
+    let v = variant(name, f64).unwrap();
+    naga::front::spv::parse_u8_slice(v.spirv, &naga::front::spv::Options::default())
+        .unwrap_or_else(|e| panic!("naga cannot read {name} (f64 {f64}): {e}"))
+}
+
+/// Member offsets of struct `name`, by member name.
+fn members(m: &Module, name: &str) -> Vec<(String, u32)> {
+    let (_, ty) = m
+        .types
+        .iter()
+        .find(|(_, t)| {
+            t.name.as_deref() == Some(name) && matches!(t.inner, TypeInner::Struct { .. })
+        })
+        .unwrap_or_else(|| panic!("no struct {name} in the SPIR-V"));
+    let TypeInner::Struct { members, .. } = &ty.inner else {
+        unreachable!()
+    };
+    members
+        .iter()
+        .map(|mb| (mb.name.clone().unwrap_or_default(), mb.offset))
+        .collect()
+}
+
+/// The strides of the runtime arrays whose element type satisfies `elem`.
+fn strides(m: &Module, elem: &dyn Fn(&naga::Type) -> bool) -> Vec<u32> {
+    m.types
+        .iter()
+        .filter_map(|(_, t)| match t.inner {
+            TypeInner::Array {
+                base,
+                size: naga::ArraySize::Dynamic,
+                stride,
+            } if elem(&m.types[base]) => Some(stride),
+            _ => None,
+        })
+        .collect()
+}
+
+fn check(m: &Module, name: &str, want: &[(&str, usize)], size: usize) {
+    let got = members(m, name);
+    let want: Vec<(String, u32)> = want
+        .iter()
+        .map(|(n, o)| (n.to_string(), *o as u32))
+        .collect();
+    assert_eq!(got, want, "{name}: member names and offsets");
+    let s = strides(m, &|t| t.name.as_deref() == Some(name));
+    assert!(
+        s.iter().all(|&x| x as usize == size),
+        "{name}: array strides {s:?}, host size {size}"
+    );
+}
+
+macro_rules! layout_of {
+    ($t:ty: $($shader:literal = $field:ident),* $(,)?) => {
+        &[$(($shader, offset_of!($t, $field))),*]
+    };
+}
+
+fn check_precision<S>(f64: bool)
+where
+    S: grid::Real,
+{
+    let m = module("layout", f64);
+    check(
+        &m,
+        "Meta",
+        layout_of!(GridMeta<S>: "origin" = origin, "max_corner" = max, "cell_size" = cell_size,
+            "inv_cell_size" = inv_cell_size, "dims" = dims, "n_cells" = n_cells, "n_refs" = n_refs,
+            "n_triangles" = n_triangles, "n_structures" = n_structures, "pad" = _pad),
+        size_of::<GridMeta<S>>(),
+    );
+    check(
+        &m,
+        "Cell",
+        layout_of!(CellRecord: "first" = first, "count" = count),
+        size_of::<CellRecord>(),
+    );
+    check(
+        &m,
+        "Tri",
+        layout_of!(TriRecord<S>: "v0" = v0, "v1" = v1, "v2" = v2, "normal" = normal,
+            "structure" = structure, "id" = id, "flags" = flags, "pad" = _pad),
+        size_of::<TriRecord<S>>(),
+    );
+    assert_eq!(
+        strides(&m, &|t| matches!(
+            t.inner,
+            TypeInner::Vector {
+                size: naga::VectorSize::Tri,
+                ..
+            }
+        )),
+        vec![3 * size_of::<S>() as u32],
+        "ref_points stride"
+    );
+    check(
+        &m,
+        "Params",
+        layout_of!(Params<S>: "eye" = eye, "f" = f, "r" = r, "v" = v, "th" = th, "aspect" = aspect,
+            "near_clip" = near, "far_clip" = far, "width" = width, "height" = height,
+            "flags" = flags, "list_count" = list_count),
+        size_of::<Params<S>>(),
+    );
+    check(
+        &m,
+        "PixelOut",
+        layout_of!(PixelOut: "t" = t, "u" = u, "v" = v, "tri" = tri, "flags" = flags),
+        size_of::<PixelOut>(),
+    );
+}
+
+#[test]
+fn spirv_layouts_match_the_host_structs_in_f32() {
+    check_precision::<f32>(false);
+}
+
+#[test]
+fn spirv_layouts_match_the_host_structs_in_f64() {
+    check_precision::<f64>(true);
+}

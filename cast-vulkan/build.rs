@@ -19,6 +19,7 @@ const VARIANTS: &[(&str, &str, &[&str])] = &[
     ("nearest", "cast.comp", &["MODE_NEAREST"]),
     ("cell", "cast.comp", &["MODE_CELL"]),
     ("single", "cast.comp", &["MODE_SINGLE"]),
+    ("packet", "cast.comp", &["MODE_SINGLE", "MODE_PACKET"]),
     (
         "cell-big",
         "cast.comp",

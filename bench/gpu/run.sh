@@ -41,13 +41,17 @@ run "vk-selftest f32" 60 menger:1 --caster vk-selftest
 run "vk-selftest f64" 60 menger:1 --caster vk-selftest --precision f64
 run "cpu-single f32" 120 menger:5 --frames 5 --caster cpu-single --reference exact --threads "$THREADS"
 run "cpu-single f64" 120 menger:5 --frames 5 --caster cpu-single --precision f64 --reference exact --threads "$THREADS"
-for c in vk-nearest vk-cell vk-single; do
+for c in vk-nearest vk-cell vk-single vk-packet; do
     for p in f32 f64; do
         run "$c $p" 120 $M5 --caster $c --precision $p --reference exact
     done
 done
 run "vk-single adaptive" 120 $M5 --caster vk-single --precision adaptive --reference exact
 run "vk-cell adaptive" 120 $M5 --caster vk-cell --precision adaptive --reference exact
+for wg in 16x16 32x8; do
+    run "vk-packet f32 wg $wg" 120 $M5 --caster vk-packet --workgroup $wg --reference exact
+done
+run "vk-packet f64 37x29 16x16" 60 menger:3 --size 37x29 --caster vk-packet --workgroup 16x16 --precision f64 --reference exact
 for wg in 8x4 16x8 32x4 16x16; do
     run "vk-single f32 wg $wg" 60 $M5 --caster vk-single --workgroup $wg
 done

@@ -18,14 +18,16 @@ void main() {
     T t1 = params.far_clip / cos_f;
     int face = -1;
     for (int k = 0; k < 3; k++) {
-        if (d[k] == T(0)) {
-            if (abs(o[k]) > T(0.5)) {
+        T dk = at(d, k);
+        T ok = at(o, k);
+        if (dk == T(0)) {
+            if (abs(ok) > T(0.5)) {
                 t1 = -BIG;
             }
             continue;
         }
-        T a = (T(-0.5) - o[k]) / d[k];
-        T b = (T(0.5) - o[k]) / d[k];
+        T a = (T(-0.5) - ok) / dk;
+        T b = (T(0.5) - ok) / dk;
         T lo = min(a, b);
         if (lo > t0) {
             t0 = lo;
@@ -39,7 +41,7 @@ void main() {
     }
     V3 p = o + d * t0;
     int k = face / 2;
-    T u = p[(k + 1) % 3] + T(0.5);
-    T v = p[(k + 2) % 3] + T(0.5);
+    T u = at(p, (k + 1) % 3) + T(0.5);
+    T v = at(p, (k + 2) % 3) + T(0.5);
     write_hit(idx, t0, u, v, uint(face), 0u);
 }

@@ -19,20 +19,53 @@
 #define MAX_UNK 32
 #endif
 
+#ifdef MODE_PACKET
+#ifndef PACKET_CAP
+// Triangles of one cell staged in shared memory; larger cells are read
+// from global memory, unculled.
+#define PACKET_CAP 128
+#endif
+shared Tri sh_tri[PACKET_CAP];
+shared bool sh_keep[PACKET_CAP];
+shared bool sh_staged;
+// Reference k of the current cell.
+Tri tri_at(uint first, uint k) {
+    if (sh_staged) {
+        return sh_tri[k];
+    }
+    return tris[ref_tris[first + k]];
+}
+// Whether the frustum test removed reference k from the primary tests.
+bool culled(uint k) {
+    return sh_staged && !sh_keep[k];
+}
+#else
+Tri tri_at(uint first, uint k) {
+    return tris[ref_tris[first + k]];
+}
+bool culled(uint k) {
+    return false;
+}
+#endif
+
 // The interval of the ray in the box [lo, hi] within [t_in, t_out]
 // (cast_cpu::nearest::box_span).
+bool slab(T o, T d, T inv_d, T lo, T hi, inout T t_in, inout T t_out) {
+    if (d == T(0)) {
+        return !(o < lo || o > hi);
+    }
+    precise T a = (lo - o) * inv_d;
+    precise T b = (hi - o) * inv_d;
+    t_in = max(t_in, min(a, b));
+    t_out = min(t_out, max(a, b));
+    return true;
+}
+
 bool box_span(V3 o, V3 d, V3 inv_d, V3 lo, V3 hi, inout T t_in, inout T t_out) {
-    for (int k = 0; k < 3; k++) {
-        if (d[k] == T(0)) {
-            if (o[k] < lo[k] || o[k] > hi[k]) {
-                return false;
-            }
-            continue;
-        }
-        precise T a = (lo[k] - o[k]) * inv_d[k];
-        precise T b = (hi[k] - o[k]) * inv_d[k];
-        t_in = max(t_in, min(a, b));
-        t_out = min(t_out, max(a, b));
+    if (!slab(o.x, d.x, inv_d.x, lo.x, hi.x, t_in, t_out)
+        || !slab(o.y, d.y, inv_d.y, lo.y, hi.y, t_in, t_out)
+        || !slab(o.z, d.z, inv_d.z, lo.z, hi.z, t_in, t_out)) {
+        return false;
     }
     return t_in <= t_out;
 }
@@ -48,6 +81,31 @@ struct Dda {
     bool done;
 };
 
+// One axis of the walk's start: the cell of the entry point p, the step,
+// the next boundary and the boundary spacing in t.
+void dda_axis(T o, T d, T inv_d, T lo, T cs, T inv_cs, T p, int dim,
+              out int cell, out int stp, out T t_max, out T t_delta) {
+    precise T rel = (p - lo) * inv_cs;
+    // Truncation equals floor after the clamp (rel >= -eps).
+    int c = clamp(int(max(rel, T(-1))), 0, dim - 1);
+    cell = c;
+    if (d > T(0)) {
+        stp = 1;
+        precise T b = lo + T(c + 1) * cs;
+        t_max = (b - o) * inv_d;
+        t_delta = cs * abs(inv_d);
+    } else if (d < T(0)) {
+        stp = -1;
+        precise T b = lo + T(c) * cs;
+        t_max = (b - o) * inv_d;
+        t_delta = cs * abs(inv_d);
+    } else {
+        stp = 0;
+        t_max = BIG;
+        t_delta = BIG;
+    }
+}
+
 bool dda_start(V3 o, V3 d, V3 inv_d, T t_min, T t_max, out Dda w) {
     V3 lo = meta.origin;
     T t0 = t_min;
@@ -57,27 +115,12 @@ bool dda_start(V3 o, V3 d, V3 inv_d, T t_min, T t_max, out Dda w) {
     }
     precise V3 p = o + d * t0;
     ivec3 dims = ivec3(meta.dims);
-    for (int k = 0; k < 3; k++) {
-        precise T rel = (p[k] - lo[k]) * meta.inv_cell_size[k];
-        // Truncation equals floor after the clamp (rel >= -eps).
-        int c = clamp(int(max(rel, T(-1))), 0, dims[k] - 1);
-        w.cell[k] = c;
-        if (d[k] > T(0)) {
-            w.stp[k] = 1;
-            precise T b = lo[k] + T(c + 1) * meta.cell_size[k];
-            w.t_max[k] = (b - o[k]) * inv_d[k];
-            w.t_delta[k] = meta.cell_size[k] * abs(inv_d[k]);
-        } else if (d[k] < T(0)) {
-            w.stp[k] = -1;
-            precise T b = lo[k] + T(c) * meta.cell_size[k];
-            w.t_max[k] = (b - o[k]) * inv_d[k];
-            w.t_delta[k] = meta.cell_size[k] * abs(inv_d[k]);
-        } else {
-            w.stp[k] = 0;
-            w.t_max[k] = BIG;
-            w.t_delta[k] = BIG;
-        }
-    }
+    dda_axis(o.x, d.x, inv_d.x, lo.x, meta.cell_size.x, meta.inv_cell_size.x, p.x, dims.x,
+             w.cell.x, w.stp.x, w.t_max.x, w.t_delta.x);
+    dda_axis(o.y, d.y, inv_d.y, lo.y, meta.cell_size.y, meta.inv_cell_size.y, p.y, dims.y,
+             w.cell.y, w.stp.y, w.t_max.y, w.t_delta.y);
+    dda_axis(o.z, d.z, inv_d.z, lo.z, meta.cell_size.z, meta.inv_cell_size.z, p.z, dims.z,
+             w.cell.z, w.stp.z, w.t_max.z, w.t_delta.z);
     w.t = t0;
     w.t_end = t1;
     w.done = false;
@@ -91,17 +134,26 @@ bool dda_next(inout Dda w, out uint cell, out T t_in, out T t_out) {
     }
     int k = (w.t_max.x <= w.t_max.y && w.t_max.x <= w.t_max.z) ? 0 : (w.t_max.y <= w.t_max.z ? 1 : 2);
     cell = uint(w.cell.x) + meta.dims.x * (uint(w.cell.y) + meta.dims.y * uint(w.cell.z));
+    T tk = at(w.t_max, k);
     t_in = w.t;
-    t_out = min(w.t_max[k], w.t_end);
-    if (w.t_max[k] >= w.t_end) {
+    t_out = min(tk, w.t_end);
+    if (tk >= w.t_end) {
         w.done = true;
+        return true;
+    }
+    w.t = tk;
+    if (k == 0) {
+        w.cell.x += w.stp.x;
+        w.done = w.cell.x < 0 || w.cell.x >= int(meta.dims.x);
+        w.t_max.x = w.t_max.x + w.t_delta.x;
+    } else if (k == 1) {
+        w.cell.y += w.stp.y;
+        w.done = w.cell.y < 0 || w.cell.y >= int(meta.dims.y);
+        w.t_max.y = w.t_max.y + w.t_delta.y;
     } else {
-        w.cell[k] += w.stp[k];
-        if (w.cell[k] < 0 || w.cell[k] >= int(meta.dims[k])) {
-            w.done = true;
-        }
-        w.t = w.t_max[k];
-        w.t_max[k] = w.t_max[k] + w.t_delta[k];
+        w.cell.z += w.stp.z;
+        w.done = w.cell.z < 0 || w.cell.z >= int(meta.dims.z);
+        w.t_max.z = w.t_max.z + w.t_delta.z;
     }
     return true;
 }
@@ -160,7 +212,7 @@ uint secondary(V3 p, uint first, uint a, uint b) {
         bool bexit = false;
         T limit = T(1) + gamma_bound(16u);
         for (uint k = a; k < b; k++) {
-            Tri tri = tris[ref_tris[first + k]];
+            Tri tri = tri_at(first, k);
             THit h;
             if (intersect_tri(ray, tri, h) && h.t > T(0) && h.t <= limit) {
                 bool ex = is_exit(h.front, tri.flags);
@@ -192,7 +244,7 @@ bool inside_by_secondary(V3 p0, V3 p1, bool use_p1, uint decided, uint first, ui
     if (s != 0u) {
         return s == 2u;
     }
-    Tri tri = tris[ref_tris[first + a]];
+    Tri tri = tri_at(first, a);
     precise V3 q = ref_points[first + a] - p0;
     return pdot(tri.normal, q) > T(0);
 }
@@ -279,27 +331,158 @@ bool has_near_tie(T omag) {
 }
 #endif
 
+
+#if defined(MODE_CELL) || defined(MODE_SINGLE)
+// One surface cell of one ray (cast_cpu::counting::trace_event's loop
+// body): the counter rebuilt at the cell, the cell's crossings in depth
+// order. 1: the visible hit is in this cell (hit_t, hit_id); 0: none;
+// -1: a per-ray buffer overflowed (PIXEL_OVERFLOW set).
+int cell_hit(Cell cell, T t_in, T t_out, V3 o, V3 d, WRay wray, T omag, T t_near, T t_far,
+             inout uint flags, out T hit_t, out uint hit_id) {
+    hit_t = T(0);
+    hit_id = 0u;
+    if (cell.count > 0xFFFFu) {
+        flags |= PIXEL_OVERFLOW;
+        return -1;
+    }
+    T lo = t_in - slack(omag, t_in);
+    T hi = t_out + slack(omag, t_out);
+    precise V3 p_lo = o + d * lo;
+    precise V3 p_hi = o + d * hi;
+    // Gather: the crossings, the structures the primary ray decides
+    // (MODE_SINGLE) and the undecided ones.
+    n_ev = 0u;
+    n_unk = 0u;
+    int known = 0;
+    bool any_exit = false;
+    bool overflow = false;
+    uint gs = 0u;
+    uint cur = tri_at(cell.first, 0u).structure;
+    // First crossing of the current structure: 0 none, 1 entry, 2 exit.
+    uint first_kind = 0u;
+    T first_t = T(0);
+    for (uint k = 0u; k <= cell.count; k++) {
+        Tri tri;
+        bool end = k == cell.count;
+        if (!end) {
+            tri = tri_at(cell.first, k);
+        }
+        if (end || tri.structure != cur) {
+#ifdef MODE_SINGLE
+            if (first_kind != 0u) {
+                known -= first_kind == 2u ? 1 : 0;
+            } else
+#endif
+            if (n_unk < MAX_UNK) {
+                unk[n_unk] = gs | (k << 16);
+                unk_first[n_unk] = first_kind;
+                n_unk++;
+            } else {
+                overflow = true;
+            }
+            if (end) {
+                break;
+            }
+            cur = tri.structure;
+            gs = k;
+            first_kind = 0u;
+        }
+        if (culled(k) || same_side(tri, p_lo, p_hi)) {
+            continue;
+        }
+        THit h;
+        if (intersect_tri(wray, tri, h) && h.t >= lo && h.t <= hi) {
+            bool ex = is_exit(h.front, tri.flags);
+            any_exit = any_exit || ex;
+            if (n_ev < MAX_EV) {
+                push_event(h.t, tri.id | (ex ? 0x80000000u : 0u));
+            } else {
+                overflow = true;
+            }
+            if (first_kind == 0u || h.t < first_t || (h.t == first_t && !ex && first_kind == 2u)) {
+                first_kind = ex ? 2u : 1u;
+                first_t = h.t;
+            }
+        }
+    }
+    if (overflow) {
+        flags |= PIXEL_OVERFLOW;
+        return -1;
+    }
+#ifdef MODE_SINGLE
+    if (!any_exit) {
+        return 0;
+    }
+#endif
+    if (has_near_tie(omag)) {
+        flags |= PIXEL_UNCERTAIN;
+    }
+    int counter;
+    precise V3 p_in = o + d * t_in;
+    precise V3 p_mid = o + d * ((t_in + t_out) * T(0.5));
+#ifdef MODE_SINGLE
+    values_at_exits(known, omag);
+    int n = int(n_unk);
+    int kin = 0;
+    bool possible = true;
+    for (uint u = 0u; u < n_unk; u++) {
+        int reach = kin + (n - int(u));
+        if (!has_exit_value_in(kin, reach)) {
+            possible = false;
+            break;
+        }
+        uint a = unk[u] & 0xFFFFu;
+        uint b = unk[u] >> 16;
+        kin += inside_by_secondary(p_mid, p_in, true, 0u, cell.first, a, b) ? 1 : 0;
+    }
+    if (!possible || !has_exit_value_in(kin, kin)) {
+        return 0;
+    }
+    counter = known - kin;
+#else
+    int inside = 0;
+    for (uint u = 0u; u < n_unk; u++) {
+        uint a = unk[u] & 0xFFFFu;
+        uint b = unk[u] >> 16;
+        uint fk = unk_first[u];
+        inside += inside_by_secondary(p_in, p_mid, fk == 0u, fk, cell.first, a, b) ? 1 : 0;
+    }
+    counter = known - inside;
+#endif
+    int e = resolve(counter, omag, t_near, t_far);
+    if (e >= 0) {
+        hit_id = ev_k[e] & 0x7FFFFFFFu;
+        hit_t = ev_t[e];
+        return 1;
+    }
+    return 0;
+}
+#endif
+
+// The ray of pixel (px, py): direction, clip interval, reciprocal.
+void setup_ray(uint px, uint py, out V3 d, out T t_near, out T t_far, out V3 inv_d) {
+    d = ray_dir(px, py);
+    // cos of the angle to the view axis, for the clip interval.
+    T cos_f = dot(d, params.f);
+    t_near = params.near_clip / cos_f;
+    t_far = params.far_clip / cos_f;
+    inv_d = V3(d.x != T(0) ? T(1) / d.x : BIG, d.y != T(0) ? T(1) / d.y : BIG,
+               d.z != T(0) ? T(1) / d.z : BIG);
+}
+
+#ifdef MODE_NEAREST
 void main() {
     uint px, py, idx;
     if (!pixel_of_invocation(px, py, idx)) {
         return;
     }
-    V3 d = ray_dir(px, py);
     V3 o = params.eye;
-    // cos of the angle to the view axis, for the clip interval.
-    T cos_f = dot(d, params.f);
-    T t_near = params.near_clip / cos_f;
-    T t_far = params.far_clip / cos_f;
-    V3 inv_d;
-    for (int k = 0; k < 3; k++) {
-        inv_d[k] = d[k] != T(0) ? T(1) / d[k] : BIG;
-    }
-    WRay wray = make_wray(o, d);
-    uint flags = 0u;
+    V3 d, inv_d;
+    T t_near, t_far;
+    setup_ray(px, py, d, t_near, t_far, inv_d);
     Dda walk;
-#ifdef MODE_NEAREST
     if (!dda_start(o, d, inv_d, t_near, t_far, walk)) {
-        write_miss(idx, flags);
+        write_miss(idx, 0u);
         return;
     }
     uint c;
@@ -322,13 +505,26 @@ void main() {
             }
         }
         if (have) {
-            write_hit(idx, best.t, best.u, best.v, best_id, flags);
+            write_hit(idx, best.t, best.u, best.v, best_id, 0u);
             return;
         }
     }
-    write_miss(idx, flags);
+    write_miss(idx, 0u);
+}
 #else
-    T omag = max(max(abs(o.x), abs(o.y)), abs(o.z));
+// Writes the visible hit (hit_id, hit_t), with barycentrics from the
+// primary ray's test of that triangle.
+void write_visible(uint idx, WRay wray, T hit_t, uint hit_id, uint flags) {
+    Tri tri = tris[hit_id];
+    THit h;
+    intersect_tri(wray, tri, h);
+    write_hit(idx, hit_t, h.u, h.v, hit_id, flags);
+}
+
+// One ray through the grid by the DDA (cast_cpu::counting::trace_event).
+void trace_single(uint idx, V3 o, V3 d, V3 inv_d, WRay wray, T omag, T t_near, T t_far) {
+    uint flags = 0u;
+    Dda walk;
     if (!dda_start(o, d, inv_d, t_near, t_far, walk)) {
         write_miss(idx, flags);
         return;
@@ -340,128 +536,289 @@ void main() {
         if (cell.count == 0u) {
             continue;
         }
-        if (cell.count > 0xFFFFu) {
-            flags |= PIXEL_OVERFLOW;
+        T hit_t;
+        uint hit_id;
+        int r = cell_hit(cell, t_in, t_out, o, d, wray, omag, t_near, t_far, flags, hit_t, hit_id);
+        if (r > 0) {
+            write_visible(idx, wray, hit_t, hit_id, flags);
+            return;
+        }
+        if (r < 0) {
             break;
         }
-        T lo = t_in - slack(omag, t_in);
-        T hi = t_out + slack(omag, t_out);
-        precise V3 p_lo = o + d * lo;
-        precise V3 p_hi = o + d * hi;
-        // Gather: the crossings, the structures the primary ray decides
-        // (MODE_SINGLE) and the undecided ones.
-        n_ev = 0u;
-        n_unk = 0u;
-        int known = 0;
-        bool any_exit = false;
-        bool overflow = false;
-        uint gs = 0u;
-        uint cur = tris[ref_tris[cell.first]].structure;
-        // First crossing of the current structure: 0 none, 1 entry, 2 exit.
-        uint first_kind = 0u;
-        T first_t = T(0);
-        for (uint k = 0u; k <= cell.count; k++) {
-            Tri tri;
-            bool end = k == cell.count;
-            if (!end) {
-                tri = tris[ref_tris[cell.first + k]];
-            }
-            if (end || tri.structure != cur) {
-#ifdef MODE_SINGLE
-                if (first_kind != 0u) {
-                    known -= first_kind == 2u ? 1 : 0;
-                } else
-#endif
-                if (n_unk < MAX_UNK) {
-                    unk[n_unk] = gs | (k << 16);
-                    unk_first[n_unk] = first_kind;
-                    n_unk++;
-                } else {
-                    overflow = true;
-                }
-                if (end) {
-                    break;
-                }
-                cur = tri.structure;
-                gs = k;
-                first_kind = 0u;
-            }
-            if (same_side(tri, p_lo, p_hi)) {
-                continue;
-            }
-            THit h;
-            if (intersect_tri(wray, tri, h) && h.t >= lo && h.t <= hi) {
-                bool ex = is_exit(h.front, tri.flags);
-                any_exit = any_exit || ex;
-                if (n_ev < MAX_EV) {
-                    push_event(h.t, tri.id | (ex ? 0x80000000u : 0u));
-                } else {
-                    overflow = true;
-                }
-                if (first_kind == 0u || h.t < first_t || (h.t == first_t && !ex && first_kind == 2u)) {
-                    first_kind = ex ? 2u : 1u;
-                    first_t = h.t;
-                }
-            }
-        }
-        if (overflow) {
-            flags |= PIXEL_OVERFLOW;
-            break;
-        }
-#ifdef MODE_SINGLE
-        if (!any_exit) {
-            continue;
-        }
-#endif
-        if (has_near_tie(omag)) {
-            flags |= PIXEL_UNCERTAIN;
-        }
-        int counter;
-        precise V3 p_in = o + d * t_in;
-        precise V3 p_mid = o + d * ((t_in + t_out) * T(0.5));
-#ifdef MODE_SINGLE
-        values_at_exits(known, omag);
-        int n = int(n_unk);
-        int kin = 0;
-        bool possible = true;
-        for (uint u = 0u; u < n_unk; u++) {
-            int reach = kin + (n - int(u));
-            if (!has_exit_value_in(kin, reach)) {
-                possible = false;
-                break;
-            }
-            uint a = unk[u] & 0xFFFFu;
-            uint b = unk[u] >> 16;
-            kin += inside_by_secondary(p_mid, p_in, true, 0u, cell.first, a, b) ? 1 : 0;
-        }
-        if (!possible || !has_exit_value_in(kin, kin)) {
-            continue;
-        }
-        counter = known - kin;
+    }
+    write_miss(idx, flags);
+}
+
+#ifndef MODE_PACKET
+void main() {
+    uint px, py, idx;
+    if (!pixel_of_invocation(px, py, idx)) {
+        return;
+    }
+    V3 o = params.eye;
+    V3 d, inv_d;
+    T t_near, t_far;
+    setup_ray(px, py, d, t_near, t_far, inv_d);
+    T omag = max(max(abs(o.x), abs(o.y)), abs(o.z));
+    trace_single(idx, o, d, inv_d, make_wray(o, d), omag, t_near, t_far);
+}
 #else
-        int inside = 0;
-        for (uint u = 0u; u < n_unk; u++) {
-            uint a = unk[u] & 0xFFFFu;
-            uint b = unk[u] >> 16;
-            uint fk = unk_first[u];
-            inside += inside_by_secondary(p_in, p_mid, fk == 0u, fk, cell.first, a, b) ? 1 : 0;
+// vk-packet (cast_cpu::packet on the GPU): one work group per packet of
+// pixels. The four corner rays go to shared memory; the packet walks the
+// grid slice by slice along the main axis of its central ray (Wald et al.
+// 2006); per slice the corner rays bound the footprint, extended to whole
+// cells; per cell the work group stages the triangles in shared memory and
+// culls them against the packet's frustum once, then every ray of the
+// packet that crosses the cell runs cpu-single's cell step on the staged
+// records (secondary rays test the whole structure, culled triangles
+// included, so culling never hides a triangle from them). A hit in one
+// slice is nearer than anything in a later slice; the packet stops when
+// every ray is done. Packets whose rays do not all move the same way
+// along the main axis are cast ray by ray.
+shared V3 sh_plane[4];
+shared int sh_axis;
+shared bool sh_coherent;
+shared int sh_smin;
+shared int sh_smax;
+shared uint sh_active;
+
+int slice_of(T x, int k) {
+    int s = int(max((x - at(meta.origin, k)) * at(meta.inv_cell_size, k), T(-1)));
+    return clamp(s, 0, int(atu(meta.dims, k)) - 1);
+}
+
+int cell_index_of(T x, int k) {
+    return clamp(int(floor((x - at(meta.origin, k)) * at(meta.inv_cell_size, k))), 0, int(atu(meta.dims, k)) - 1);
+}
+
+// Whether the triangle lies strictly outside one of the frustum's planes
+// (through the eye o), beyond the rounding bound of the side test.
+bool frustum_culled(Tri t, V3 o) {
+    for (int i = 0; i < 4; i++) {
+        V3 n = sh_plane[i];
+        precise V3 a = t.v0 - o;
+        precise V3 b = t.v1 - o;
+        precise V3 c = t.v2 - o;
+        T g = gamma_bound(16u);
+        if (pdot(n, a) < -g * dot(abs(n), abs(a)) && pdot(n, b) < -g * dot(abs(n), abs(b))
+            && pdot(n, c) < -g * dot(abs(n), abs(c))) {
+            return true;
         }
-        counter = known - inside;
-#endif
-        int e = resolve(counter, omag, t_near, t_far);
-        if (e >= 0) {
-            uint id = ev_k[e] & 0x7FFFFFFFu;
-            Tri tri = tris[id];
-            THit h;
-            intersect_tri(wray, tri, h);
-            write_hit(idx, ev_t[e], h.u, h.v, id, flags);
+    }
+    return false;
+}
+
+// The cells of slice s (along axis k) that the packet's corner rays (and
+// so every ray of the packet) cross: the footprint of the corner rays
+// between the slice's planes, widened by the rounding bound, to cells.
+void footprint(V3 corner[4], V3 o, T omag, int k, int s, out int iu0, out int iu1, out int iv0, out int iv1) {
+    int ua = (k + 1) % 3;
+    int va = (k + 2) % 3;
+    T g = gamma_bound(16u);
+    T a = at(meta.origin, k) + T(s) * at(meta.cell_size, k);
+    T b = a + at(meta.cell_size, k);
+    T umin = BIG, umax = -BIG, vmin = BIG, vmax = -BIG;
+    for (int c = 0; c < 4; c++) {
+        V3 cd = corner[c];
+        for (int e = 0; e < 2; e++) {
+            T t = max(((e == 0 ? a : b) - at(o, k)) / at(cd, k), T(0));
+            V3 p = o + cd * t;
+            umin = min(umin, at(p, ua));
+            umax = max(umax, at(p, ua));
+            vmin = min(vmin, at(p, va));
+            vmax = max(vmax, at(p, va));
+        }
+    }
+    T eu = g * (omag + abs(umin) + abs(umax));
+    T ev = g * (omag + abs(vmin) + abs(vmax));
+    iu0 = cell_index_of(umin - eu, ua);
+    iu1 = cell_index_of(umax + eu, ua);
+    iv0 = cell_index_of(vmin - ev, va);
+    iv1 = cell_index_of(vmax + ev, va);
+}
+
+void main() {
+    uint px = gl_GlobalInvocationID.x;
+    uint py = gl_GlobalInvocationID.y;
+    bool valid = px < params.width && py < params.height;
+    uint idx = py * params.width + px;
+    uint li = gl_LocalInvocationIndex;
+    uint group = WG_X * WG_Y;
+    V3 o = params.eye;
+    V3 d, inv_d;
+    T t_near, t_far;
+    // Invocations past the image border walk along (barriers) with a
+    // clamped ray and write nothing.
+    setup_ray(min(px, params.width - 1u), min(py, params.height - 1u), d, t_near, t_far, inv_d);
+    WRay wray = make_wray(o, d);
+    T omag = max(max(abs(o.x), abs(o.y)), abs(o.z));
+    V3 corner[4];
+    {
+        uint x0 = gl_WorkGroupID.x * WG_X;
+        uint y0 = gl_WorkGroupID.y * WG_Y;
+        uint x1 = min(x0 + WG_X - 1u, params.width - 1u);
+        uint y1 = min(y0 + WG_Y - 1u, params.height - 1u);
+        // Counter-clockwise around the packet: (x0,y0) (x1,y0) (x1,y1) (x0,y1).
+        corner[0] = ray_dir(x0, y0);
+        corner[1] = ray_dir(x1, y0);
+        corner[2] = ray_dir(x1, y1);
+        corner[3] = ray_dir(x0, y1);
+    }
+    if (li == 0u) {
+        sh_smin = 0x7FFFFFFF;
+        sh_smax = -1;
+        // Nothing staged: the single-ray fallback reads global memory
+        // (regression: it read stale shared records and missed hits).
+        sh_staged = false;
+    }
+    barrier();
+    if (li == 0u) {
+        V3 m = corner[0] + corner[1] + corner[2] + corner[3];
+        V3 am = abs(m);
+        int k = (am.x >= am.y && am.x >= am.z) ? 0 : (am.y >= am.z ? 1 : 2);
+        bool ok = true;
+        for (int i = 0; i < 4; i++) {
+            T c = at(corner[i], k);
+            ok = ok && c != T(0) && ((c > T(0)) == (at(m, k) > T(0)));
+        }
+        sh_axis = k;
+        sh_coherent = ok;
+        for (int i = 0; i < 4; i++) {
+            V3 n = pcross(corner[i], corner[(i + 1) % 4]);
+            sh_plane[i] = pdot(n, m) < T(0) ? -n : n;
+        }
+    }
+    barrier();
+    if (!sh_coherent) {
+        if (valid) {
+            trace_single(idx, o, d, inv_d, wray, omag, t_near, t_far);
+        }
+        return;
+    }
+    int k = sh_axis;
+    int ua = (k + 1) % 3;
+    int va = (k + 2) % 3;
+    T r0 = t_near;
+    T r1 = t_far;
+    bool span = valid && box_span(o, d, inv_d, meta.origin, meta.max_corner, r0, r1);
+    int s_out = 0;
+    if (span) {
+        int s_in = slice_of(at(o, k) + at(d, k) * r0, k);
+        s_out = slice_of(at(o, k) + at(d, k) * r1, k);
+        atomicMin(sh_smin, min(s_in, s_out));
+        atomicMax(sh_smax, max(s_in, s_out));
+    }
+    barrier();
+    int smin = sh_smin;
+    int smax = sh_smax;
+    int step = at(corner[0], k) > T(0) ? 1 : -1;
+    bool done = !span;
+    uint flags = 0u;
+    bool have = false;
+    T best_t = T(0);
+    uint best_id = 0u;
+    bool over = false;
+    T over_t = BIG;
+    T g = gamma_bound(16u);
+    int nslices = smax >= smin ? smax - smin + 1 : 0;
+    if (params.loop_budget != 0u) {
+        // The same decision in every invocation (uniform): packets too
+        // wide in cells for the device's loop budget go ray by ray.
+        uint planned = 0u;
+        for (int i = 0; i < nslices; i++) {
+            int iu0, iu1, iv0, iv1;
+            footprint(corner, o, omag, k, smin + i, iu0, iu1, iv0, iv1);
+            planned += uint((iu1 - iu0 + 1) * (iv1 - iv0 + 1));
+        }
+        if (planned > params.loop_budget) {
+            if (valid) {
+                trace_single(idx, o, d, inv_d, wray, omag, t_near, t_far);
+            }
             return;
         }
     }
-    if ((flags & PIXEL_OVERFLOW) != 0u) {
-        write_miss(idx, flags);
-        return;
+    for (int i = 0; i < nslices; i++) {
+        int s = step > 0 ? smin + i : smax - i;
+        int iu0, iu1, iv0, iv1;
+        footprint(corner, o, omag, k, s, iu0, iu1, iv0, iv1);
+        for (int iv = iv0; iv <= iv1; iv++) {
+            for (int iu = iu0; iu <= iu1; iu++) {
+                // (s, iu, iv) on axes (k, k+1, k+2).
+                ivec3 cc = k == 0 ? ivec3(s, iu, iv) : (k == 1 ? ivec3(iv, s, iu) : ivec3(iu, iv, s));
+                uint ci = uint(cc.x) + meta.dims.x * (uint(cc.y) + meta.dims.y * uint(cc.z));
+                Cell cell = cells[ci];
+                if (cell.count == 0u) {
+                    continue;
+                }
+                barrier();
+                bool staged = cell.count <= uint(PACKET_CAP);
+                if (li == 0u) {
+                    sh_staged = staged;
+                }
+                if (staged) {
+                    for (uint r = li; r < cell.count; r += group) {
+                        Tri t = tris[ref_tris[cell.first + r]];
+                        sh_tri[r] = t;
+                        sh_keep[r] = !frustum_culled(t, o);
+                    }
+                }
+                barrier();
+                if (!done) {
+                    V3 lo = meta.origin + V3(cc) * meta.cell_size;
+                    V3 hi = lo + meta.cell_size;
+                    V3 eps = g * (V3(omag) + abs(lo) + abs(hi));
+                    T ti = r0;
+                    T to = r1;
+                    if (box_span(o, d, inv_d, lo - eps, hi + eps, ti, to)) {
+                        T ht;
+                        uint hid;
+                        uint cf = 0u;
+                        int r = cell_hit(cell, ti, to, o, d, wray, omag, t_near, t_far, cf, ht, hid);
+                        flags |= cf & PIXEL_UNCERTAIN;
+                        if (r > 0 && (!have || ht < best_t)) {
+                            have = true;
+                            best_t = ht;
+                            best_id = hid;
+                        }
+                        if (r < 0) {
+                            over = true;
+                            over_t = min(over_t, ti);
+                        }
+                    }
+                }
+            }
+        }
+        // A cell that overflowed matters only if it may hold a nearer hit
+        // than the slice's best (cells of a slice come in no ray order).
+        if (over && !(have && best_t < over_t - slack(omag, over_t))) {
+            flags |= PIXEL_OVERFLOW;
+            have = false;
+            done = true;
+        }
+        if (have || (step > 0 ? s >= s_out : s <= s_out)) {
+            done = true;
+        }
+        barrier();
+        if (li == 0u) {
+            sh_active = 0u;
+        }
+        barrier();
+        if (!done) {
+            atomicAdd(sh_active, 1u);
+        }
+        barrier();
+        if (sh_active == 0u) {
+            break;
+        }
     }
-    write_miss(idx, flags);
-#endif
+    if (valid) {
+        if (have && (flags & PIXEL_OVERFLOW) == 0u) {
+            write_visible(idx, wray, best_t, best_id, flags);
+        } else {
+            write_miss(idx, flags);
+        }
+    }
 }
+#endif
+#endif

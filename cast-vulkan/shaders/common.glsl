@@ -19,6 +19,19 @@
 #define BIG 1.0e30
 #endif
 
+// Components by a run-time axis, as selects: the shaders never index a
+// vector with a dynamic index (`v[k]`), which compilers may lower to
+// local memory.
+T at(V3 v, int k) {
+    return k == 0 ? v.x : (k == 1 ? v.y : v.z);
+}
+int ati(ivec3 v, int k) {
+    return k == 0 ? v.x : (k == 1 ? v.y : v.z);
+}
+uint atu(uvec3 v, int k) {
+    return k == 0 ? v.x : (k == 1 ? v.y : v.z);
+}
+
 // pbrt's gamma(n) = n u / (1 - n u) (grid::Real::gamma_bound).
 T gamma_bound(uint n) {
     precise T ne = T(n) * T(UNIT_ROUNDOFF);
@@ -75,6 +88,13 @@ struct Params {
     uint flags;
     // Pixels listed in `list` (PARAM_LIST), else 0.
     uint list_count;
+    // The work-group size the pipeline was specialized with.
+    uvec2 workgroup;
+    // vk-packet: a packet whose footprint spans more cells than this is
+    // cast ray by ray (0: no limit). Set on llvmpipe, which ends every loop
+    // of an invocation after 65 535 iterations in all.
+    uint loop_budget;
+    uint pad;
 };
 
 // Cast only the pixels in `list` (the adaptive recast, CPU fallbacks).
@@ -107,12 +127,17 @@ layout(std430, scalar, set = 0, binding = 6) writeonly buffer OutBuf { PixelOut 
 #endif
 layout(std430, scalar, set = 0, binding = 7) readonly buffer ListBuf { uint list[]; };
 
+// The work-group size is set by specialization (Settings::workgroup); the
+// code reads it from params.workgroup, the value the host's dispatch
+// arithmetic used, so there is one source for both.
 layout(local_size_x_id = 0, local_size_y_id = 1, local_size_z = 1) in;
+#define WG_X params.workgroup.x
+#define WG_Y params.workgroup.y
 
 // The pixel of this invocation, or false when it has none.
 bool pixel_of_invocation(out uint px, out uint py, out uint idx) {
     if ((params.flags & PARAM_LIST) != 0u) {
-        uint k = gl_GlobalInvocationID.x + gl_GlobalInvocationID.y * gl_NumWorkGroups.x * gl_WorkGroupSize.x;
+        uint k = gl_GlobalInvocationID.x + gl_GlobalInvocationID.y * gl_NumWorkGroups.x * WG_X;
         if (k >= params.list_count) {
             return false;
         }

@@ -72,6 +72,10 @@ void main() {
     put_u(params.height);
     put_u(params.flags);
     put_u(params.list_count);
+    put_u(params.workgroup.x);
+    put_u(params.workgroup.y);
+    put_u(params.loop_budget);
+    put_u(params.pad);
     put_u(list[0]);
     put_u(list[1]);
 }

@@ -32,6 +32,10 @@ pub struct CasterInfo {
     pub counting: bool,
 }
 
+/// The most footprint cells a `vk-packet` packet may span on a CPU device
+/// (llvmpipe) before it is cast ray by ray.
+const LLVMPIPE_PACKET_CELLS: u32 = 2048;
+
 /// The default Vulkan caster.
 pub const DEFAULT_CASTER: &str = "vk-single";
 
@@ -80,6 +84,14 @@ const REGISTRY: &[CasterInfo] = &[
         name: "vk-single",
         summary: "the default: primary hits first, secondary rays only where needed",
         variant: "single",
+        big: Some("single-big"),
+        needs_scene: true,
+        counting: true,
+    },
+    CasterInfo {
+        name: "vk-packet",
+        summary: "one work group per packet: slice traversal, frustum culling into shared memory",
+        variant: "packet",
         big: Some("single-big"),
         needs_scene: true,
         counting: true,
@@ -395,7 +407,13 @@ impl Gpu {
     where
         Params<S>: Pod,
     {
-        let mut p = Params::<S>::new(camera);
+        let mut p = Params::<S>::new(camera, self.settings.workgroup);
+        if self.info().kind == crate::DeviceKind::Cpu {
+            // llvmpipe's loop limit (65 535 iterations per invocation, all
+            // loops together) leaves room for about this many footprint
+            // cells besides the rays' own work.
+            p.loop_budget = LLVMPIPE_PACKET_CELLS;
+        }
         if !list.is_empty() {
             p.flags |= PARAM_LIST;
             p.list_count = list.len() as u32;
@@ -584,7 +602,14 @@ impl Gpu {
                 .collect();
             if !list.is_empty() {
                 recast = list.len();
-                recast_ms += self.pass(&info, info.variant, true, camera, &list)?;
+                // The packet shader casts whole packets; listed rays go
+                // through the single-ray shader (same answers).
+                let variant = if info.variant == "packet" {
+                    "single"
+                } else {
+                    info.variant
+                };
+                recast_ms += self.pass(&info, variant, true, camera, &list)?;
                 px = self.read_pixels(n);
                 unresolved.clear();
                 fix_overflow(
@@ -687,6 +712,9 @@ impl Gpu {
             height: next(),
             flags: next(),
             list_count: next(),
+            workgroup: [next(), next()],
+            loop_budget: next(),
+            _pad: next(),
         };
         let list = [next(), next()];
         // Expected words, named.
@@ -734,6 +762,9 @@ impl Gpu {
         put("Params.height", vec![params.height]);
         put("Params.flags", vec![params.flags]);
         put("Params.list_count", vec![params.list_count]);
+        put("Params.workgroup", params.workgroup.to_vec());
+        put("Params.loop_budget", vec![params.loop_budget]);
+        put("Params._pad", vec![params._pad]);
         put("list[0]", vec![list[0]]);
         put("list[1]", vec![list[1]]);
 
@@ -805,27 +836,60 @@ impl Gpu {
 }
 
 /// The hit buffer of the pixel answers (structure looked up by triangle;
-/// the test casters have none and answer 0).
+/// the test casters have none and answer 0). Rows in parallel: this is
+/// most of the host's share of a frame (a direction and a depth per hit).
 fn to_hit_buffer(camera: &Camera, px: &[PixelOut], structures: &[u32]) -> HitBuffer {
-    let mut hits = HitBuffer::new(camera.width, camera.height);
+    let (w, h) = (camera.width as usize, camera.height as usize);
     let frame = camera.frame();
-    for j in 0..camera.height {
-        for i in 0..camera.width {
-            let idx = (j * camera.width + i) as usize;
-            let p = px[idx];
-            if p.tri == u32::MAX {
-                continue;
-            }
-            let d = frame.ray_dir(camera.width, camera.height, i, j);
-            let hit = Hit {
-                t: p.t as f64,
-                triangle: p.tri,
-                structure: structures.get(p.tri as usize).copied().unwrap_or(0),
-                u: p.u as f64,
-                v: p.v as f64,
-            };
-            hits.set(idx, Some(hit), d.dot(frame.f), camera);
-        }
+    let threads = std::thread::available_parallelism()
+        .map_or(1, |n| n.get())
+        .min(h.max(1));
+    let rows_per = h.div_ceil(threads.max(1)).max(1);
+    let parts: Vec<HitBuffer> = std::thread::scope(|sc| {
+        let handles: Vec<_> = (0..h)
+            .step_by(rows_per)
+            .map(|j0| {
+                let j1 = (j0 + rows_per).min(h);
+                sc.spawn(move || {
+                    let mut part = HitBuffer::new(camera.width, (j1 - j0) as u32);
+                    for j in j0..j1 {
+                        for i in 0..w {
+                            let p = px[j * w + i];
+                            if p.tri == u32::MAX {
+                                continue;
+                            }
+                            let d = frame.ray_dir(camera.width, camera.height, i as u32, j as u32);
+                            let hit = Hit {
+                                t: p.t as f64,
+                                triangle: p.tri,
+                                structure: structures.get(p.tri as usize).copied().unwrap_or(0),
+                                u: p.u as f64,
+                                v: p.v as f64,
+                            };
+                            part.set((j - j0) * w + i, Some(hit), d.dot(frame.f), camera);
+                        }
+                    }
+                    part
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| h.join().expect("hit buffer thread"))
+            .collect()
+    });
+    let mut hits = HitBuffer::new(camera.width, camera.height);
+    let mut at = 0;
+    for part in parts {
+        let n = part.len();
+        hits.t[at..at + n].copy_from_slice(&part.t);
+        hits.z[at..at + n].copy_from_slice(&part.z);
+        hits.depth[at..at + n].copy_from_slice(&part.depth);
+        hits.u[at..at + n].copy_from_slice(&part.u);
+        hits.v[at..at + n].copy_from_slice(&part.v);
+        hits.triangle[at..at + n].copy_from_slice(&part.triangle);
+        hits.structure[at..at + n].copy_from_slice(&part.structure);
+        at += n;
     }
     hits
 }

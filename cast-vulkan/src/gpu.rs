@@ -279,6 +279,12 @@ impl Gpu {
         &self.settings
     }
 
+    /// The settings, to change between casts (`workgroup`,
+    /// `triangle-test`; the device and validation are fixed at creation).
+    pub fn settings_mut(&mut self) -> &mut Settings {
+        &mut self.settings
+    }
+
     /// Validation warnings and errors so far (validation on only).
     pub fn validation_messages(&self) -> Vec<String> {
         self.vk.validation_messages()

@@ -35,6 +35,15 @@ pub struct Params<S> {
     pub flags: u32,
     /// Pixels in the list buffer (with [`PARAM_LIST`]).
     pub list_count: u32,
+    /// The work-group size of the pipeline (`Settings::workgroup`), the
+    /// value the host's dispatch arithmetic used.
+    pub workgroup: [u32; 2],
+    /// `vk-packet`: packets whose footprint spans more cells are cast ray
+    /// by ray (0: no limit); set on llvmpipe, which ends every loop of an
+    /// invocation after 65 535 iterations in all.
+    pub loop_budget: u32,
+    /// Unused, zero.
+    pub _pad: u32,
 }
 
 /// [`Params::flags`]: cast only the listed pixels.
@@ -73,12 +82,13 @@ macro_rules! pod {
         const _: () = assert!(std::mem::size_of::<$t>() == $size);
     )*};
 }
-pod!(Params<f32> = 80, Params<f64> = 144);
+pod!(Params<f32> = 96, Params<f64> = 160);
 const _: () = assert!(std::mem::size_of::<PixelOut>() == 20);
 
 impl<S: Real> Params<S> {
-    /// The parameters of `camera`'s frame, rounded to `S`.
-    pub fn new(camera: &Camera) -> Self {
+    /// The parameters of `camera`'s frame, rounded to `S`, for a pipeline
+    /// of work-group size `workgroup`.
+    pub fn new(camera: &Camera, workgroup: [u32; 2]) -> Self {
         let fr = camera.frame();
         let a = |v: grid::glam::DVec3| [S::from_f64(v.x), S::from_f64(v.y), S::from_f64(v.z)];
         Self {
@@ -94,6 +104,9 @@ impl<S: Real> Params<S> {
             height: camera.height,
             flags: 0,
             list_count: 0,
+            workgroup,
+            loop_budget: 0,
+            _pad: 0,
         }
     }
 }

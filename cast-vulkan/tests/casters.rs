@@ -175,7 +175,7 @@ fn counting_casters_match_the_exact_reference_on_small_scenes() {
         let cg = classified(&scene);
         upload_both(&mut g, &scene, &cg);
         let t = Tester::new(scene, camera(64, 48));
-        for caster in ["vk-single", "vk-cell"] {
+        for caster in ["vk-single", "vk-cell", "vk-packet"] {
             for p in [Precision::F64, Precision::F32] {
                 let f = g.cast(caster, p, &t.camera).unwrap();
                 assert!(f.unresolved.is_empty());
@@ -230,7 +230,11 @@ fn single_agrees_with_cpu_single_on_menger4() {
         let flat = Flat::new(&scene, &cg, p);
         let tol = cast_cpu::accuracy::Tolerance::new(p, &c, 2.0);
         // Each against its CPU twin (the same algorithm).
-        for (caster, twin) in [("vk-single", "cpu-single"), ("vk-cell", "cpu-cell")] {
+        for (caster, twin) in [
+            ("vk-single", "cpu-single"),
+            ("vk-cell", "cpu-cell"),
+            ("vk-packet", "cpu-single"),
+        ] {
             let cpu = cast_cpu::cast(twin, &scene, Some(&flat), p, &c, 2).unwrap();
             let f = g.cast(caster, p, &c).unwrap();
             let acc = cast_cpu::accuracy::compare(&f.hits, &cpu, &tol, None);
@@ -310,5 +314,53 @@ fn bad_requests_are_typed_errors() {
     let bad = Camera { width: 0, ..c };
     assert!(g.cast("vk-gradient", Precision::F32, &bad).is_err());
     assert!(g.cast_adaptive("vk-gradient", &c).is_err());
+    clean(&g);
+}
+
+/// Packets at odd image sizes (partial packets at the borders), cameras
+/// inside the grid and views along an axis (where packets are not coherent
+/// and fall back to single rays), against the exact reference.
+#[test]
+fn packet_handles_borders_inside_cameras_and_axis_views() {
+    let scene = generate("menger:3").unwrap();
+    let cg = classified(&scene);
+    let mut g = gpu();
+    upload_both(&mut g, &scene, &cg);
+    let views = [
+        (DVec3::new(2.2, 1.8, 2.6), DVec3::ZERO, 37, 29),
+        (
+            DVec3::new(0.0, 0.0, 0.45),
+            DVec3::new(0.1, 0.05, -1.0),
+            40,
+            30,
+        ),
+        (DVec3::new(0.0, 0.0, 3.0), DVec3::ZERO, 33, 17),
+        (DVec3::new(0.3, 3.0, 0.2), DVec3::new(0.3, 0.0, 0.2), 24, 24),
+    ];
+    for (eye, target, w, h) in views {
+        let up = if eye.y == 3.0 { DVec3::Z } else { DVec3::Y };
+        let c = Camera {
+            eye,
+            target,
+            up,
+            ..camera(w, h)
+        };
+        let t = Tester::new(scene.clone(), c);
+        // On llvmpipe, packets wider than its loop budget (65 535 loop
+        // iterations per invocation) go ray by ray; small ones walk.
+        for wg in ["8x8", "4x4", "1x1", "16x16", "32x4", "3x5"] {
+            g.settings_mut().set("workgroup", wg).unwrap();
+            for p in [Precision::F64, Precision::F32] {
+                let f = g.cast("vk-packet", p, &c).unwrap();
+                let acc = t.check(&f.hits, p);
+                let allowed = if p == Precision::F64 { 0 } else { 2 };
+                assert!(
+                    acc.wrong <= allowed,
+                    "eye {eye} {w}x{h} packet {wg} {p}: {} wrong",
+                    acc.wrong
+                );
+            }
+        }
+    }
     clean(&g);
 }

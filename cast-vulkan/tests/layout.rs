@@ -111,7 +111,8 @@ where
         "Params",
         layout_of!(Params<S>: "eye" = eye, "f" = f, "r" = r, "v" = v, "th" = th, "aspect" = aspect,
             "near_clip" = near, "far_clip" = far, "width" = width, "height" = height,
-            "flags" = flags, "list_count" = list_count),
+            "flags" = flags, "list_count" = list_count, "workgroup" = workgroup,
+            "loop_budget" = loop_budget, "pad" = _pad),
         size_of::<Params<S>>(),
     );
     check(

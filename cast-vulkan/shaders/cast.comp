@@ -521,11 +521,21 @@ void write_visible(uint idx, WRay wray, T hit_t, uint hit_id, uint flags) {
     write_hit(idx, hit_t, h.u, h.v, hit_id, flags);
 }
 
-// One ray through the grid by the DDA (cast_cpu::counting::trace_event).
-void trace_single(uint idx, V3 o, V3 d, V3 inv_d, WRay wray, T omag, T t_near, T t_far) {
+// Notes the entry of the first cell that left the ray uncertain.
+void note_uncertain(uint before, uint after, T t_in) {
+    if ((after & PIXEL_UNCERTAIN) != 0u && (before & PIXEL_UNCERTAIN) == 0u
+        && (g_restart == 0.0 || float(t_in) < g_restart)) {
+        g_restart = float(t_in);
+    }
+}
+
+// One ray through the grid by the DDA (cast_cpu::counting::trace_event),
+// walking from t_start (>= t_near; the cells before it are known to hold
+// no visible surface), answers accepted in [t_near, t_far].
+void trace_from(uint idx, V3 o, V3 d, V3 inv_d, WRay wray, T omag, T t_start, T t_near, T t_far) {
     uint flags = 0u;
     Dda walk;
-    if (!dda_start(o, d, inv_d, t_near, t_far, walk)) {
+    if (!dda_start(o, d, inv_d, t_start, t_far, walk)) {
         write_miss(idx, flags);
         return;
     }
@@ -538,7 +548,9 @@ void trace_single(uint idx, V3 o, V3 d, V3 inv_d, WRay wray, T omag, T t_near, T
         }
         T hit_t;
         uint hit_id;
+        uint before = flags;
         int r = cell_hit(cell, t_in, t_out, o, d, wray, omag, t_near, t_far, flags, hit_t, hit_id);
+        note_uncertain(before, flags, t_in);
         if (r > 0) {
             write_visible(idx, wray, hit_t, hit_id, flags);
             return;
@@ -548,6 +560,10 @@ void trace_single(uint idx, V3 o, V3 d, V3 inv_d, WRay wray, T omag, T t_near, T
         }
     }
     write_miss(idx, flags);
+}
+
+void trace_single(uint idx, V3 o, V3 d, V3 inv_d, WRay wray, T omag, T t_near, T t_far) {
+    trace_from(idx, o, d, inv_d, wray, omag, t_near, t_near, t_far);
 }
 
 #ifndef MODE_PACKET
@@ -561,7 +577,15 @@ void main() {
     T t_near, t_far;
     setup_ray(px, py, d, t_near, t_far, inv_d);
     T omag = max(max(abs(o.x), abs(o.y)), abs(o.z));
-    trace_single(idx, o, d, inv_d, make_wray(o, d), omag, t_near, t_far);
+    T t_start = t_near;
+    if ((params.flags & PARAM_RESTART) != 0u && pixels[idx].restart > 0.0) {
+        // Back off by the f32 rounding of the entry parameter (the pass
+        // that noted it may have run in f32): starting early is always
+        // right, only slower.
+        T r = T(pixels[idx].restart);
+        t_start = max(t_near, r - T(64.0 / 16777216.0) * (omag + abs(r)));
+    }
+    trace_from(idx, o, d, inv_d, make_wray(o, d), omag, t_start, t_near, t_far);
 }
 #else
 // vk-packet (cast_cpu::packet on the GPU): one work group per packet of
@@ -775,6 +799,7 @@ void main() {
                         uint hid;
                         uint cf = 0u;
                         int r = cell_hit(cell, ti, to, o, d, wray, omag, t_near, t_far, cf, ht, hid);
+                        note_uncertain(0u, cf, ti);
                         flags |= cf & PIXEL_UNCERTAIN;
                         if (r > 0 && (!have || ht < best_t)) {
                             have = true;

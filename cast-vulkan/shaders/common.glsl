@@ -97,8 +97,11 @@ struct Params {
     uint pad;
 };
 
-// Cast only the pixels in `list` (the adaptive recast, CPU fallbacks).
+// Cast only the pixels in `list` (the adaptive recast, overflow recasts).
 #define PARAM_LIST 1u
+// With PARAM_LIST: start each listed ray where the previous pass found its
+// first uncertain cell (PixelOut.restart) instead of at the eye.
+#define PARAM_RESTART 2u
 
 // cast_vulkan::layout::PixelOut: one pixel's answer. A miss has tri = ~0u.
 struct PixelOut {
@@ -108,6 +111,9 @@ struct PixelOut {
     uint tri;
     // PIXEL_* bits.
     uint flags;
+    // Where the ray met its first uncertain cell (t at the cell entry; 0:
+    // none): an adaptive recast in f64 starts there.
+    float restart;
 };
 
 // The answer rests on crossings this precision cannot order with
@@ -123,7 +129,7 @@ layout(std430, scalar, set = 0, binding = 3) readonly buffer RefPointBuf { V3 re
 layout(std430, scalar, set = 0, binding = 4) readonly buffer TriBuf { Tri tris[]; };
 layout(std430, scalar, set = 0, binding = 5) readonly buffer ParamBuf { Params params; };
 #ifndef SELFTEST
-layout(std430, scalar, set = 0, binding = 6) writeonly buffer OutBuf { PixelOut pixels[]; };
+layout(std430, scalar, set = 0, binding = 6) buffer OutBuf { PixelOut pixels[]; };
 #endif
 layout(std430, scalar, set = 0, binding = 7) readonly buffer ListBuf { uint list[]; };
 
@@ -164,12 +170,16 @@ V3 ray_dir(uint i, uint j) {
 }
 
 #ifndef SELFTEST
+// Set by a caster at its first uncertain cell; written with the answer.
+float g_restart = 0.0;
+
 void write_miss(uint idx, uint flags) {
     pixels[idx].t = uintBitsToFloat(0x7F800000u);
     pixels[idx].u = 0.0;
     pixels[idx].v = 0.0;
     pixels[idx].tri = 0xFFFFFFFFu;
     pixels[idx].flags = flags;
+    pixels[idx].restart = g_restart;
 }
 
 void write_hit(uint idx, T t, T u, T v, uint tri, uint flags) {
@@ -178,5 +188,6 @@ void write_hit(uint idx, T t, T u, T v, uint tri, uint flags) {
     pixels[idx].v = float(v);
     pixels[idx].tri = tri;
     pixels[idx].flags = flags;
+    pixels[idx].restart = g_restart;
 }
 #endif

@@ -5,7 +5,7 @@
 //! layout self-test.
 
 use crate::gpu::{Buffer, PipelineKey, BINDINGS};
-use crate::layout::{Params, PixelOut, PARAM_LIST, PIXEL_OVERFLOW, PIXEL_UNCERTAIN};
+use crate::layout::{Params, PixelOut, PARAM_LIST, PARAM_RESTART, PIXEL_OVERFLOW, PIXEL_UNCERTAIN};
 use crate::settings::TriangleTest;
 use crate::{Gpu, VkError};
 use ash::vk;
@@ -403,7 +403,12 @@ impl Gpu {
         })
     }
 
-    fn write_params<S: Real>(&mut self, camera: &Camera, list: &[u32]) -> Result<(), VkError>
+    fn write_params<S: Real>(
+        &mut self,
+        camera: &Camera,
+        list: &[u32],
+        restart: bool,
+    ) -> Result<(), VkError>
     where
         Params<S>: Pod,
     {
@@ -417,6 +422,9 @@ impl Gpu {
         if !list.is_empty() {
             p.flags |= PARAM_LIST;
             p.list_count = list.len() as u32;
+            if restart {
+                p.flags |= PARAM_RESTART;
+            }
         }
         let mut pb = self.state.params.take().expect("params");
         let r = self.write(&mut pb, bytemuck::bytes_of(&p));
@@ -449,6 +457,7 @@ impl Gpu {
         f64: bool,
         camera: &Camera,
         list: &[u32],
+        restart: bool,
     ) -> Result<f64, VkError> {
         let wg = self.settings.workgroup;
         let key = PipelineKey {
@@ -459,9 +468,9 @@ impl Gpu {
         };
         let pipeline = self.pipeline(key)?;
         if f64 {
-            self.write_params::<f64>(camera, list)?;
+            self.write_params::<f64>(camera, list, restart)?;
         } else {
-            self.write_params::<f32>(camera, list)?;
+            self.write_params::<f32>(camera, list, restart)?;
         }
         let groups = if list.is_empty() {
             [camera.width.div_ceil(wg[0]), camera.height.div_ceil(wg[1])]
@@ -555,7 +564,7 @@ impl Gpu {
         }
         let n = camera.width as usize * camera.height as usize;
         self.frame_buffers(n as u64, n as u64)?;
-        let cast_ms = self.pass(&info, info.variant, f64, camera, &[])?;
+        let cast_ms = self.pass(&info, info.variant, f64, camera, &[], false)?;
         let mut px = self.read_pixels(n);
         let mut recast_ms = 0.0;
         let mut overflow_recast = 0;
@@ -578,7 +587,7 @@ impl Gpu {
                 return Ok(());
             };
             *count += over.len();
-            *ms += gpu.pass(&info, big, f64, camera, &over)?;
+            *ms += gpu.pass(&info, big, f64, camera, &over, false)?;
             *px = gpu.read_pixels(n);
             unresolved.extend(
                 over.iter()
@@ -609,7 +618,9 @@ impl Gpu {
                 } else {
                     info.variant
                 };
-                recast_ms += self.pass(&info, variant, true, camera, &list)?;
+                // From each ray's first uncertain cell: the f32 pass found
+                // no visible surface before it.
+                recast_ms += self.pass(&info, variant, true, camera, &list, true)?;
                 px = self.read_pixels(n);
                 unresolved.clear();
                 fix_overflow(

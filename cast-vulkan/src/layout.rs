@@ -48,6 +48,9 @@ pub struct Params<S> {
 
 /// [`Params::flags`]: cast only the listed pixels.
 pub const PARAM_LIST: u32 = 1;
+/// [`Params::flags`]: with [`PARAM_LIST`], start each ray at
+/// [`PixelOut::restart`] (the adaptive recast).
+pub const PARAM_RESTART: u32 = 2;
 
 /// `PixelOut` of `common.glsl`: one pixel's answer (`tri == u32::MAX`: a
 /// miss).
@@ -64,6 +67,9 @@ pub struct PixelOut {
     pub tri: u32,
     /// `PIXEL_*` bits.
     pub flags: u32,
+    /// Ray parameter of the entry of the first uncertain cell (0: none);
+    /// the adaptive recast starts there ([`PARAM_RESTART`]).
+    pub restart: f32,
 }
 
 /// [`PixelOut::flags`]: the answer rests on crossings too close for this
@@ -83,7 +89,7 @@ macro_rules! pod {
     )*};
 }
 pod!(Params<f32> = 96, Params<f64> = 160);
-const _: () = assert!(std::mem::size_of::<PixelOut>() == 20);
+const _: () = assert!(std::mem::size_of::<PixelOut>() == 24);
 
 impl<S: Real> Params<S> {
     /// The parameters of `camera`'s frame, rounded to `S`, for a pipeline

@@ -118,7 +118,7 @@ where
     check(
         &m,
         "PixelOut",
-        layout_of!(PixelOut: "t" = t, "u" = u, "v" = v, "tri" = tri, "flags" = flags),
+        layout_of!(PixelOut: "t" = t, "u" = u, "v" = v, "tri" = tri, "flags" = flags, "restart" = restart),
         size_of::<PixelOut>(),
     );
 }

@@ -608,6 +608,12 @@ pub fn cast_adaptive(
     } else {
         0
     };
+    // A grid f32 cannot resolve goes to f64 whole (see
+    // `GridMeta::f32_resolves`).
+    if !flat32.meta.f32_resolves() {
+        let hits = cast(scene, flat64, camera, threads, mode, test);
+        return (hits, camera.width as usize * camera.height as usize);
+    }
     let recast = std::sync::atomic::AtomicUsize::new(0);
     let init = || {
         (

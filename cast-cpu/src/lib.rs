@@ -15,6 +15,8 @@
 //! - [`bvh`] — `cpu-bvh`: the BVH ablation (obvhs).
 //! - [`oracle`] — `cpu-oracle`: every triangle, global counting; the exact
 //!   reference. [`reference`] adds the analytic Menger sponge.
+//! - [`stress`] — the numerical stress cases shared by the CPU and GPU
+//!   suites.
 //! - [`accuracy`] — wrong and grazing pixels against a reference, with a
 //!   derived tolerance; [`tester::Tester`] runs a scene through casters.
 //! - [`nearest`] — `cpu-nearest`: 3D DDA (Amanatides & Woo) through the
@@ -50,6 +52,7 @@ pub mod oracle;
 pub mod packet;
 mod par;
 pub mod reference;
+pub mod stress;
 pub mod tester;
 pub mod tri;
 

@@ -136,6 +136,8 @@ struct SceneBufs {
     bufs: [Buffer; 5],
     structures: Vec<u32>,
     bytes: u64,
+    /// f32 resolves the grid (`GridMeta::f32_resolves`; true for f64).
+    f32_resolves: bool,
 }
 
 /// Per-driver buffers.
@@ -238,6 +240,23 @@ impl Gpu {
             bufs,
             structures: flat.triangles.iter().map(|t| t.structure).collect(),
             bytes,
+            f32_resolves: {
+                let m = &flat.meta;
+                let c = |v: [S; 3]| v.map(|x| x.to_f64() as f32);
+                GridMeta::<f32> {
+                    origin: c(m.origin),
+                    max: c(m.max),
+                    cell_size: c(m.cell_size),
+                    inv_cell_size: c(m.inv_cell_size),
+                    dims: m.dims,
+                    n_cells: m.n_cells,
+                    n_refs: m.n_refs,
+                    n_triangles: m.n_triangles,
+                    n_structures: m.n_structures,
+                    _pad: 0,
+                }
+                .f32_resolves()
+            },
         });
         Ok(())
     }
@@ -564,6 +583,15 @@ impl Gpu {
         }
         let n = camera.width as usize * camera.height as usize;
         self.frame_buffers(n as u64, n as u64)?;
+        // A grid f32 cannot resolve: the adaptive frame is the f64 frame.
+        let resolves = self.state.scenes[slot(false)]
+            .as_ref()
+            .is_none_or(|s| s.f32_resolves);
+        let (f64, adaptive, whole) = if adaptive && !resolves {
+            (true, false, true)
+        } else {
+            (f64, adaptive, false)
+        };
         let cast_ms = self.pass(&info, info.variant, f64, camera, &[], false)?;
         let mut px = self.read_pixels(n);
         let mut recast_ms = 0.0;
@@ -604,7 +632,7 @@ impl Gpu {
             &mut unresolved,
         )?;
         let uncertain = px.iter().filter(|p| p.flags & PIXEL_UNCERTAIN != 0).count();
-        let mut recast = 0;
+        let mut recast = if whole { n } else { 0 };
         if adaptive {
             let list: Vec<u32> = (0..n as u32)
                 .filter(|&i| px[i as usize].flags & PIXEL_UNCERTAIN != 0)

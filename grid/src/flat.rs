@@ -157,6 +157,25 @@ pub fn morton_order(dims: [u32; 3]) -> Vec<u32> {
     out
 }
 
+impl GridMeta<f32> {
+    /// Whether f32 resolves this grid: the spacing of f32 numbers at the
+    /// grid's largest coordinate is below 2⁻¹² of its smallest cell edge
+    /// (12 bits to place a vertex within a cell). Far from the origin it is
+    /// not — at 10⁴ with 0.1 cells one ulp is 1 % of a cell and vertices
+    /// move by it when rounded — and an adaptive cast goes to f64 for the
+    /// whole frame: the near-tie test cannot see geometry that rounding
+    /// already moved.
+    pub fn f32_resolves(&self) -> bool {
+        let big = self
+            .origin
+            .iter()
+            .chain(self.max.iter())
+            .fold(0.0f32, |m, &x| m.max(x.abs())) as f64;
+        let cell = self.cell_size.iter().fold(f32::INFINITY, |m, &x| m.min(x)) as f64;
+        f32::EPSILON as f64 * big <= cell * (1.0 / 4096.0)
+    }
+}
+
 impl<S: Real> FlatGrid<S> {
     /// Flattens `grid` (a plain or classified grid built over `scene`),
     /// computing every reference point in f64 before rounding. Parallel

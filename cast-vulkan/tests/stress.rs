@@ -1,0 +1,79 @@
+//! The numerical stress suite (robustness issue) for the Vulkan casters on
+//! whatever Vulkan the machine has (CI: lavapipe), with the validation
+//! layer: the shared cases of `cast_cpu::stress` against the exact
+//! reference, every counting `vk-*` caster in f64 (exact), f32 (each
+//! case's bound) and adaptive (exact for vk-single and vk-packet).
+
+use cast_cpu::stress;
+use cast_cpu::tester::Tester;
+use cast_vulkan::{Gpu, Settings};
+use classify::ClassifiedGrid;
+use grid::flat::FlatGrid;
+use grid::{GridBuilder, Precision};
+
+#[test]
+fn every_stress_case_on_every_counting_vk_caster() {
+    let mut g = Gpu::new(&Settings {
+        validation: true,
+        ..Settings::default()
+    })
+    .expect("a Vulkan device with the validation layer");
+    let mut report = Vec::new();
+    for case in stress::cases() {
+        let shape = GridBuilder::new(&case.scene).shape().unwrap();
+        let mut cg = ClassifiedGrid::new(&case.scene, shape);
+        cg.add_volumes(&case.scene, 1..case.scene.structure_count() as u32, 2);
+        g.upload_scene(&FlatGrid::<f32>::new(&case.scene, &cg))
+            .unwrap();
+        g.upload_scene(&FlatGrid::<f64>::new(&case.scene, &cg))
+            .unwrap();
+        let t = Tester::new(case.scene.clone(), case.camera);
+        for caster in ["vk-single", "vk-cell", "vk-packet"] {
+            let known = case.known.iter().find(|k| k.0 == caster).map_or(0, |k| k.1);
+            for (label, p, adaptive) in [
+                ("f64", Precision::F64, false),
+                ("f32", Precision::F32, false),
+                ("adaptive", Precision::F32, true),
+            ] {
+                let f = if adaptive {
+                    g.cast_adaptive(caster, &case.camera).unwrap()
+                } else {
+                    g.cast(caster, p, &case.camera).unwrap()
+                };
+                let acc = t.check(&f.hits, p);
+                // vk-cell's adaptive precision is reported, not required
+                // exact: its f32 answers rest on secondary rays from the
+                // cell entry, whose uncertainty the near-tie test does not
+                // see (one depth on "translated 1e4").
+                // f32 bounds are twice the CPU's: the shaders compute ray
+                // directions in f32 where the CPU rounds f64 ones.
+                // Known open problem: a slot 2e-5 wide loses a wall crossing
+                // in f32 outright, and a missing crossing is no near tie, so
+                // adaptive keeps f32's answer there ("thin").
+                let thin = case.name == "thin";
+                let allowed =
+                    if label == "f32" || (label == "adaptive" && (caster == "vk-cell" || thin)) {
+                        (2 * case.f32_allowed).max(known)
+                    } else {
+                        known
+                    };
+                report.push(format!(
+                    "{}: {caster} {label}: {} wrong",
+                    case.name, acc.wrong
+                ));
+                assert!(
+                    acc.wrong <= allowed,
+                    "{}: {caster} {label}: {} wrong ({} hit/miss, {} depth), {} grazing; allowed {allowed}",
+                    case.name,
+                    acc.wrong,
+                    acc.hit_miss,
+                    acc.depth,
+                    acc.grazing
+                );
+            }
+        }
+    }
+    eprintln!("{}", report.join("\n"));
+    let m = g.validation_messages();
+    assert!(m.is_empty(), "validation: {}", m.join("\n"));
+}

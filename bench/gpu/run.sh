@@ -56,6 +56,7 @@ for wg in 8x4 16x8 32x4 16x16; do
     run "vk-single f32 wg $wg" 60 $M5 --caster vk-single --workgroup $wg
 done
 run "vk-single f32 moller-trumbore" 120 $M5 --caster vk-single --triangle-test moller-trumbore --reference exact
+run "vk-single f32 out-of-core 1/8" 120 $M5 --caster vk-single --memory-budget 30000000 --reference exact
 run "vk-single f32 3840x2160" 120 menger:5 --frames 20 --size 3840x2160 --caster vk-single
 run "vk-single f32 menger:6" 200 menger:6 --frames 20 --caster vk-single --reference exact --threads "$THREADS"
 for s in drill:10000 random:10000:1; do

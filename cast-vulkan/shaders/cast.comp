@@ -395,7 +395,9 @@ int cell_hit(Cell cell, T t_in, T t_out, V3 o, V3 d, WRay wray, T omag, T t_near
             bool ex = is_exit(h.front, tri.flags);
             any_exit = any_exit || ex;
             if (n_ev < MAX_EV) {
-                push_event(h.t, tri.id | (ex ? 0x80000000u : 0u));
+                // The buffer index (an out-of-core part's own numbering);
+                // the global id is read when the hit is written.
+                push_event(h.t, ref_tris[cell.first + k] | (ex ? 0x80000000u : 0u));
             } else {
                 overflow = true;
             }
@@ -505,20 +507,21 @@ void main() {
             }
         }
         if (have) {
-            write_hit(idx, best.t, best.u, best.v, best_id, 0u);
+            write_hit(idx, best.t, best.u, best.v, tris[best_id].id, 0u);
             return;
         }
     }
     write_miss(idx, 0u);
 }
 #else
-// Writes the visible hit (hit_id, hit_t), with barycentrics from the
+// Writes the visible hit (buffer index hit_id, hit_t) under its global
+// triangle id, with barycentrics from the
 // primary ray's test of that triangle.
 void write_visible(uint idx, WRay wray, T hit_t, uint hit_id, uint flags) {
     Tri tri = tris[hit_id];
     THit h;
     intersect_tri(wray, tri, h);
-    write_hit(idx, hit_t, h.u, h.v, hit_id, flags);
+    write_hit(idx, hit_t, h.u, h.v, tri.id, flags);
 }
 
 // Notes the entry of the first cell that left the ray uncertain.
@@ -578,11 +581,12 @@ void main() {
     setup_ray(px, py, d, t_near, t_far, inv_d);
     T omag = max(max(abs(o.x), abs(o.y)), abs(o.z));
     T t_start = t_near;
-    if ((params.flags & PARAM_RESTART) != 0u && pixels[idx].restart > 0.0) {
+    float rs = (params.flags & PARAM_RESTART) != 0u ? uintBitsToFloat(list[params.list_count + g_list_k]) : 0.0;
+    if (rs > 0.0) {
         // Back off by the f32 rounding of the entry parameter (the pass
         // that noted it may have run in f32): starting early is always
         // right, only slower.
-        T r = T(pixels[idx].restart);
+        T r = T(rs);
         t_start = max(t_near, r - T(64.0 / 16777216.0) * (omag + abs(r)));
     }
     trace_from(idx, o, d, inv_d, make_wray(o, d), omag, t_start, t_near, t_far);

@@ -99,8 +99,9 @@ struct Params {
 
 // Cast only the pixels in `list` (the adaptive recast, overflow recasts).
 #define PARAM_LIST 1u
-// With PARAM_LIST: start each listed ray where the previous pass found its
-// first uncertain cell (PixelOut.restart) instead of at the eye.
+// With PARAM_LIST: start each listed ray at the parameter that follows the
+// list (list[list_count + k], float bits: where the previous passes found
+// its first uncertain cell) instead of at the eye.
 #define PARAM_RESTART 2u
 
 // cast_vulkan::layout::PixelOut: one pixel's answer. A miss has tri = ~0u.
@@ -129,7 +130,7 @@ layout(std430, scalar, set = 0, binding = 3) readonly buffer RefPointBuf { V3 re
 layout(std430, scalar, set = 0, binding = 4) readonly buffer TriBuf { Tri tris[]; };
 layout(std430, scalar, set = 0, binding = 5) readonly buffer ParamBuf { Params params; };
 #ifndef SELFTEST
-layout(std430, scalar, set = 0, binding = 6) buffer OutBuf { PixelOut pixels[]; };
+layout(std430, scalar, set = 0, binding = 6) writeonly buffer OutBuf { PixelOut pixels[]; };
 #endif
 layout(std430, scalar, set = 0, binding = 7) readonly buffer ListBuf { uint list[]; };
 
@@ -140,6 +141,9 @@ layout(local_size_x_id = 0, local_size_y_id = 1, local_size_z = 1) in;
 #define WG_X params.workgroup.x
 #define WG_Y params.workgroup.y
 
+// The list position of this invocation's pixel (PARAM_LIST).
+uint g_list_k = 0u;
+
 // The pixel of this invocation, or false when it has none.
 bool pixel_of_invocation(out uint px, out uint py, out uint idx) {
     if ((params.flags & PARAM_LIST) != 0u) {
@@ -147,6 +151,7 @@ bool pixel_of_invocation(out uint px, out uint py, out uint idx) {
         if (k >= params.list_count) {
             return false;
         }
+        g_list_k = k;
         idx = list[k];
         px = idx % params.width;
         py = idx / params.width;

@@ -12,6 +12,7 @@ use ash::vk;
 use bytemuck::Pod;
 use gpu_allocator::MemoryLocation;
 use grid::flat::{CellRecord, FlatGrid, GridMeta, TriRecord};
+use grid::split::{Budget, SplitTree};
 use grid::{Camera, Hit, HitBuffer, Precision, Real};
 use std::time::Instant;
 
@@ -131,9 +132,24 @@ pub struct Frame {
     pub unresolved: Vec<u32>,
 }
 
+/// GPU times and recast counts of a frame, summed over its passes.
+#[derive(Default)]
+struct Acc {
+    cast_ms: f64,
+    recast_ms: f64,
+    overflow_recast: usize,
+    unresolved: Vec<u32>,
+}
+
 /// The scene's buffers on the device in one precision.
 struct SceneBufs {
-    bufs: [Buffer; 5],
+    /// The out-of-core parts' buffers (one part when the grid fits).
+    parts: Vec<[Buffer; 5]>,
+    /// Their BSP, for the front-to-back order.
+    tree: SplitTree,
+    /// Grid origin and reciprocal cell size (the eye's cell coordinates).
+    origin: [f64; 3],
+    inv_cell: [f64; 3],
     structures: Vec<u32>,
     bytes: u64,
     /// f32 resolves the grid (`GridMeta::f32_resolves`; true for f64).
@@ -155,7 +171,7 @@ impl State {
     pub(crate) fn into_buffers(self) -> Vec<Buffer> {
         let mut v = Vec::new();
         for s in self.scenes.into_iter().flatten() {
-            v.extend(s.bufs);
+            v.extend(s.parts.into_iter().flatten());
         }
         v.extend(
             [self.dummy, self.out, self.readback, self.params, self.list]
@@ -197,68 +213,100 @@ impl Gpu {
         self.check()?;
         let f64 = std::mem::size_of::<S>() == 8;
         self.need_f64(f64)?;
-        let limit = self.info().max_storage_buffer_range;
-        let parts: [(&'static str, &[u8]); 5] = [
-            ("meta", bytemuck::bytes_of(&flat.meta)),
-            ("cells", bytes_of::<CellRecord>(&flat.cells)),
-            ("ref_tris", bytes_of(&flat.ref_tris)),
-            ("ref_points", bytes_of(&flat.ref_points)),
-            ("triangles", bytes_of(&flat.triangles)),
-        ];
-        for (what, b) in &parts {
-            if b.len() as u64 > limit {
-                return Err(VkError::TooLarge {
-                    what,
-                    bytes: b.len() as u64,
-                    limit,
-                });
-            }
-        }
-        if let Some(old) = self.state.scenes[slot(f64)].take() {
-            for b in old.bufs {
-                self.free(b);
-            }
-        }
-        let mut done: Vec<Buffer> = Vec::new();
-        for (what, b) in &parts {
-            match self.upload(what, b) {
-                Ok(buf) => done.push(buf),
-                Err(e) => {
-                    for b in done {
-                        self.free(b);
-                    }
-                    return Err(e);
-                }
-            }
-        }
-        let bytes = parts.iter().map(|p| p.1.len() as u64).sum();
-        let bufs: [Buffer; 5] = match done.try_into() {
-            Ok(b) => b,
-            Err(_) => unreachable!("five parts"),
+        // Out-of-core: parts that fit the budget and the device's binding
+        // limit (one part, the whole grid, when it fits).
+        let budget = Budget {
+            part_bytes: self.settings.memory_budget.unwrap_or(u64::MAX),
+            binding_bytes: self.info().max_storage_buffer_range,
         };
-        self.state.scenes[slot(f64)] = Some(SceneBufs {
-            bufs,
-            structures: flat.triangles.iter().map(|t| t.structure).collect(),
-            bytes,
-            f32_resolves: {
-                let m = &flat.meta;
-                let c = |v: [S; 3]| v.map(|x| x.to_f64() as f32);
-                GridMeta::<f32> {
-                    origin: c(m.origin),
-                    max: c(m.max),
-                    cell_size: c(m.cell_size),
-                    inv_cell_size: c(m.inv_cell_size),
-                    dims: m.dims,
-                    n_cells: m.n_cells,
-                    n_refs: m.n_refs,
-                    n_triangles: m.n_triangles,
-                    n_structures: m.n_structures,
-                    _pad: 0,
+        let (parts, tree) = flat
+            .split(&budget)
+            .map_err(|e| VkError::Memory(e.to_string()))?;
+        let flats: Vec<&FlatGrid<S>> = parts.iter().map(|p| &p.flat).collect();
+        self.install(flat, &flats, tree)
+    }
+
+    /// Uploads `parts` (with their BSP) as the scene of `whole`'s
+    /// precision, replacing the earlier one.
+    fn install<S: Real + Pod>(
+        &mut self,
+        whole: &FlatGrid<S>,
+        parts: &[&FlatGrid<S>],
+        tree: SplitTree,
+    ) -> Result<(), VkError>
+    where
+        GridMeta<S>: Pod,
+        TriRecord<S>: Pod,
+    {
+        let f64 = std::mem::size_of::<S>() == 8;
+        if let Some(old) = self.state.scenes[slot(f64)].take() {
+            for p in old.parts {
+                for b in p {
+                    self.free(b);
                 }
-                .f32_resolves()
-            },
+            }
+        }
+        let mut uploaded: Vec<[Buffer; 5]> = Vec::new();
+        let mut bytes = 0u64;
+        for f in parts {
+            let bufs: [(&'static str, &[u8]); 5] = [
+                ("meta", bytemuck::bytes_of(&f.meta)),
+                ("cells", bytes_of::<CellRecord>(&f.cells)),
+                ("ref_tris", bytes_of(&f.ref_tris)),
+                ("ref_points", bytes_of(&f.ref_points)),
+                ("triangles", bytes_of(&f.triangles)),
+            ];
+            let mut done: Vec<Buffer> = Vec::new();
+            for (what, b) in &bufs {
+                match self.upload(what, b) {
+                    Ok(buf) => done.push(buf),
+                    Err(e) => {
+                        for b in done.into_iter().chain(uploaded.into_iter().flatten()) {
+                            self.free(b);
+                        }
+                        return Err(e);
+                    }
+                }
+            }
+            bytes += bufs.iter().map(|p| p.1.len() as u64).sum::<u64>();
+            match done.try_into() {
+                Ok(b) => uploaded.push(b),
+                Err(_) => unreachable!("five buffers"),
+            }
+        }
+        let m = &whole.meta;
+        let c = |v: [S; 3]| v.map(|x| x.to_f64() as f32);
+        let f32_resolves = GridMeta::<f32> {
+            origin: c(m.origin),
+            max: c(m.max),
+            cell_size: c(m.cell_size),
+            inv_cell_size: c(m.inv_cell_size),
+            dims: m.dims,
+            n_cells: m.n_cells,
+            n_refs: m.n_refs,
+            n_triangles: m.n_triangles,
+            n_structures: m.n_structures,
+            _pad: 0,
+        }
+        .f32_resolves();
+        self.state.scenes[slot(f64)] = Some(SceneBufs {
+            parts: uploaded,
+            tree,
+            origin: m.origin.map(|x| x.to_f64()),
+            inv_cell: m.inv_cell_size.map(|x| x.to_f64()),
+            structures: whole.triangles.iter().map(|t| t.structure).collect(),
+            bytes,
+            f32_resolves,
         });
         Ok(())
+    }
+
+    /// How many out-of-core parts the scene in `precision` was split into
+    /// (0: none uploaded).
+    pub fn scene_parts(&self, precision: Precision) -> usize {
+        self.state.scenes[slot(precision == Precision::F64)]
+            .as_ref()
+            .map_or(0, |s| s.parts.len())
     }
 
     /// Bytes of the scene uploaded in `precision` (0: none).
@@ -336,13 +384,14 @@ impl Gpu {
         &mut self,
         pipeline: vk::Pipeline,
         f64: bool,
+        part: usize,
         groups: [u32; 2],
         copy_bytes: u64,
     ) -> Result<(), VkError> {
         let dummy = self.state.dummy.as_ref().expect("frame buffers").raw;
         let mut raw = [(dummy, vk::WHOLE_SIZE); BINDINGS as usize];
         if let Some(s) = &self.state.scenes[slot(f64)] {
-            for (k, b) in s.bufs.iter().enumerate() {
+            for (k, b) in s.parts[part].iter().enumerate() {
                 raw[k] = (b.raw, vk::WHOLE_SIZE);
             }
         }
@@ -440,7 +489,12 @@ impl Gpu {
         }
         if !list.is_empty() {
             p.flags |= PARAM_LIST;
-            p.list_count = list.len() as u32;
+            // With restart the list is pixels then their start parameters.
+            p.list_count = if restart {
+                list.len() as u32 / 2
+            } else {
+                list.len() as u32
+            };
             if restart {
                 p.flags |= PARAM_RESTART;
             }
@@ -474,6 +528,7 @@ impl Gpu {
         info: &CasterInfo,
         variant: &'static str,
         f64: bool,
+        part: usize,
         camera: &Camera,
         list: &[u32],
         restart: bool,
@@ -491,22 +546,134 @@ impl Gpu {
         } else {
             self.write_params::<f32>(camera, list, restart)?;
         }
+        let listed = if restart { list.len() / 2 } else { list.len() } as u32;
         let groups = if list.is_empty() {
             [camera.width.div_ceil(wg[0]), camera.height.div_ceil(wg[1])]
         } else {
-            [(list.len() as u32).div_ceil(wg[0] * wg[1]), 1]
+            [listed.div_ceil(wg[0] * wg[1]), 1]
         };
         let pixels = camera.width as u64 * camera.height as u64;
         let t = Instant::now();
         self.dispatch(
             pipeline,
             f64,
+            part,
             groups,
             pixels * std::mem::size_of::<PixelOut>() as u64,
         )?;
         Ok(self
             .timestamps_ms()
             .unwrap_or_else(|| t.elapsed().as_secs_f64() * 1e3))
+    }
+
+    /// Casts the listed pixels (all when `list` is `None`) through the
+    /// scene's out-of-core parts front to back for the camera's eye: each
+    /// part gets the pixels no nearer part hit, and the pixels that
+    /// overflow a part's per-ray buffers are recast there with the large
+    /// ones. One part (the grid fits) is one pass.
+    fn run_parts(
+        &mut self,
+        info: &CasterInfo,
+        f64: bool,
+        camera: &Camera,
+        list: Option<Vec<u32>>,
+        restart: Option<&[f32]>,
+        acc: &mut Acc,
+    ) -> Result<Vec<PixelOut>, VkError> {
+        let n = camera.width as usize * camera.height as usize;
+        let order = match (&self.state.scenes[slot(f64)], info.needs_scene) {
+            (Some(s), true) => {
+                let e = camera.eye.to_array();
+                s.tree
+                    .front_to_back([0, 1, 2].map(|k| (e[k] - s.origin[k]) * s.inv_cell[k]))
+            }
+            _ => vec![0],
+        };
+        // The packet shader casts whole packets; listed rays go through
+        // the single-ray shader (same algorithm).
+        let list_variant = if info.variant == "packet" {
+            "single"
+        } else {
+            info.variant
+        };
+        // A listed pass's buffer: the pixels, then (restart) their start
+        // parameters as f32 bits.
+        let listing = |l: &[u32]| -> Vec<u32> {
+            let mut v = l.to_vec();
+            if let Some(r) = restart {
+                v.extend(l.iter().map(|&i| r[i as usize].to_bits()));
+            }
+            v
+        };
+        let first_is_frame = list.is_none();
+        let mut pending = list;
+        let mut px: Vec<PixelOut> = Vec::new();
+        // Uncertainty and the first uncertain cell accumulate over the
+        // parts a ray passes (each pass writes only its own).
+        let mut unc = vec![0u32; n];
+        let mut first_unc = vec![0f32; n];
+        for (k, &part) in order.iter().enumerate() {
+            if pending.as_ref().is_some_and(|l| l.is_empty()) {
+                break;
+            }
+            let set: Vec<u32> = pending.take().unwrap_or_else(|| (0..n as u32).collect());
+            let (variant, buf) = if k == 0 && first_is_frame {
+                (info.variant, Vec::new())
+            } else {
+                (list_variant, listing(&set))
+            };
+            let ms = self.pass(info, variant, f64, part, camera, &buf, restart.is_some())?;
+            if k == 0 && first_is_frame {
+                acc.cast_ms += ms;
+            } else {
+                acc.recast_ms += ms;
+            }
+            px = self.read_pixels(n);
+            let over: Vec<u32> = set
+                .iter()
+                .copied()
+                .filter(|&i| px[i as usize].flags & PIXEL_OVERFLOW != 0)
+                .collect();
+            if !over.is_empty() {
+                match info.big {
+                    Some(big) => {
+                        acc.overflow_recast += over.len();
+                        let buf = listing(&over);
+                        acc.recast_ms +=
+                            self.pass(info, big, f64, part, camera, &buf, restart.is_some())?;
+                        px = self.read_pixels(n);
+                        acc.unresolved.extend(
+                            over.iter()
+                                .filter(|&&i| px[i as usize].flags & PIXEL_OVERFLOW != 0),
+                        );
+                    }
+                    None => acc.unresolved.extend(&over),
+                }
+            }
+            for &i in &set {
+                let p = px[i as usize];
+                let i = i as usize;
+                unc[i] |= p.flags & PIXEL_UNCERTAIN;
+                if first_unc[i] == 0.0 {
+                    first_unc[i] = p.restart;
+                }
+            }
+            pending = Some(
+                set.into_iter()
+                    .filter(|&i| {
+                        let p = px[i as usize];
+                        p.tri == u32::MAX && p.flags & PIXEL_OVERFLOW == 0
+                    })
+                    .collect(),
+            );
+        }
+        for (i, p) in px.iter_mut().enumerate() {
+            p.flags |= unc[i];
+            if first_unc[i] != 0.0 {
+                p.restart = first_unc[i];
+            }
+        }
+        Ok(px)
     }
 
     fn read_pixels(&self, n: usize) -> Vec<PixelOut> {
@@ -582,7 +749,7 @@ impl Gpu {
             });
         }
         let n = camera.width as usize * camera.height as usize;
-        self.frame_buffers(n as u64, n as u64)?;
+        self.frame_buffers(n as u64, 2 * n as u64)?;
         // A grid f32 cannot resolve: the adaptive frame is the f64 frame.
         let resolves = self.state.scenes[slot(false)]
             .as_ref()
@@ -592,45 +759,8 @@ impl Gpu {
         } else {
             (f64, adaptive, false)
         };
-        let cast_ms = self.pass(&info, info.variant, f64, camera, &[], false)?;
-        let mut px = self.read_pixels(n);
-        let mut recast_ms = 0.0;
-        let mut overflow_recast = 0;
-        let mut unresolved = Vec::new();
-        let fix_overflow = |gpu: &mut Gpu,
-                            px: &mut Vec<PixelOut>,
-                            f64: bool,
-                            ms: &mut f64,
-                            count: &mut usize,
-                            unresolved: &mut Vec<u32>|
-         -> Result<(), VkError> {
-            let over: Vec<u32> = (0..n as u32)
-                .filter(|&i| px[i as usize].flags & PIXEL_OVERFLOW != 0)
-                .collect();
-            if over.is_empty() {
-                return Ok(());
-            }
-            let Some(big) = info.big else {
-                unresolved.extend(over);
-                return Ok(());
-            };
-            *count += over.len();
-            *ms += gpu.pass(&info, big, f64, camera, &over, false)?;
-            *px = gpu.read_pixels(n);
-            unresolved.extend(
-                over.iter()
-                    .filter(|&&i| px[i as usize].flags & PIXEL_OVERFLOW != 0),
-            );
-            Ok(())
-        };
-        fix_overflow(
-            self,
-            &mut px,
-            f64,
-            &mut recast_ms,
-            &mut overflow_recast,
-            &mut unresolved,
-        )?;
+        let mut acc = Acc::default();
+        let mut px = self.run_parts(&info, f64, camera, None, None, &mut acc)?;
         let uncertain = px.iter().filter(|p| p.flags & PIXEL_UNCERTAIN != 0).count();
         let mut recast = if whole { n } else { 0 };
         if adaptive {
@@ -639,28 +769,19 @@ impl Gpu {
                 .collect();
             if !list.is_empty() {
                 recast = list.len();
-                // The packet shader casts whole packets; listed rays go
-                // through the single-ray shader (same answers).
-                let variant = if info.variant == "packet" {
-                    "single"
-                } else {
-                    info.variant
-                };
+                acc.unresolved.clear();
                 // From each ray's first uncertain cell: the f32 pass found
                 // no visible surface before it.
-                recast_ms += self.pass(&info, variant, true, camera, &list, true)?;
-                px = self.read_pixels(n);
-                unresolved.clear();
-                fix_overflow(
-                    self,
-                    &mut px,
-                    true,
-                    &mut recast_ms,
-                    &mut overflow_recast,
-                    &mut unresolved,
-                )?;
+                let starts: Vec<f32> = px.iter().map(|p| p.restart).collect();
+                px = self.run_parts(&info, true, camera, Some(list), Some(&starts), &mut acc)?;
             }
         }
+        let (cast_ms, recast_ms, overflow_recast, unresolved) = (
+            acc.cast_ms,
+            acc.recast_ms,
+            acc.overflow_recast,
+            acc.unresolved,
+        );
         let structures: &[u32] = if info.needs_scene {
             &self.state.scenes[slot(f64)]
                 .as_ref()
@@ -818,7 +939,7 @@ impl Gpu {
         };
         let saved = self.state.scenes[slot(f64)].take();
         let res = (|| {
-            self.upload_scene(&flat)?;
+            self.install(&flat, &[&flat], SplitTree::Leaf(0))?;
             self.frame_buffers(want.len().div_ceil(5) as u64 + 1, 2)?;
             let pipeline = self.pipeline(PipelineKey {
                 variant: "selftest",
@@ -835,7 +956,7 @@ impl Gpu {
             let w = self.write(&mut lb, bytes_of(&list));
             self.state.list = Some(lb);
             w?;
-            self.dispatch(pipeline, f64, [1, 1], want.len() as u64 * 4)?;
+            self.dispatch(pipeline, f64, 0, [1, 1], want.len() as u64 * 4)?;
             let m = self
                 .state
                 .readback
@@ -846,7 +967,7 @@ impl Gpu {
             Ok::<_, VkError>(got)
         })();
         if let Some(s) = self.state.scenes[slot(f64)].take() {
-            for b in s.bufs {
+            for b in s.parts.into_iter().flatten() {
                 self.free(b);
             }
         }

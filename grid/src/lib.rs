@@ -46,6 +46,8 @@ pub mod io;
 mod mesh;
 mod real;
 pub mod rng;
+pub mod split;
+
 mod scene;
 
 pub use camera::{Camera, CameraError, CameraFrame};

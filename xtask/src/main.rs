@@ -22,7 +22,7 @@ commands:
       Casts SCENE (a generator such as menger:5, drill:1000, random:500:7,
       menger-flush:3, a scene file .toml, or a mesh file used as the stock;
       default menger:4) and writes the picture and hit buffer.
-      --caster NAME          caster (default cpu-nearest); --list-casters
+      --caster NAME          caster (default cpu-single; vk-* on the GPU); --list-casters
       --precision f32|f64|adaptive
                              arithmetic precision (default f32); adaptive casts
                              in f32 and recasts near-tied rays in f64
@@ -40,6 +40,14 @@ commands:
                              count wrong pixels against a reference (exact:
                              analytic for Menger scenes, else the oracle)
       --json                 print one JSON object with the measurements
+      Vulkan casters (vk-single, vk-cell, vk-packet, vk-nearest, vk-gradient,
+      vk-camera, vk-selftest) also take:
+      --device INDEX|NAME    the device (default: a discrete GPU first)
+      --workgroup XxY        work-group size in pixels (default 8x8)
+      --memory-budget BYTES  out-of-core: split the grid into parts of at most
+                             BYTES each (default: what one binding allows)
+      --set KEY=VALUE        any driver setting (precision, workgroup, caster,
+                             device, memory-budget, triangle-test, validation)
   compare TEST.exr REF.exr [--precision f32|f64] [--scene SCENE [camera options]]
       Wrong pixels of TEST against REF (hit/miss or depth beyond the derived
       tolerance of the precision, default f32); with --scene, grazing pixels

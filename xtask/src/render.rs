@@ -35,6 +35,7 @@ const FLAGS: &[(&str, Arity)] = &[
     ("device", Arity::One),
     ("workgroup", Arity::One),
     ("set", Arity::Many),
+    ("memory-budget", Arity::One),
 ];
 
 /// The default scene when none is given.
@@ -237,6 +238,9 @@ pub fn run(argv: &[String]) -> Result<()> {
             if let Some(t) = a.get("triangle-test") {
                 s.set("triangle-test", t)?;
             }
+            if let Some(b) = a.get("memory-budget") {
+                s.set("memory-budget", b)?;
+            }
             for kv in a.all("set") {
                 s.parse(&kv)?;
             }
@@ -333,6 +337,7 @@ pub fn run(argv: &[String]) -> Result<()> {
     let mut device = cpu_device(threads);
     let mut upload_ms = None;
     let mut overflow_recast = None;
+    let mut parts = None;
     if let Some(settings) = &vk_settings {
         let mut gpu = cast_vulkan::Gpu::new(settings)?;
         device = format!("vulkan: {}", gpu.info());
@@ -344,6 +349,7 @@ pub fn run(argv: &[String]) -> Result<()> {
             }
         }
         upload_ms = Some(ms(t));
+        parts = Some(gpu.scene_parts(precision));
         // One untimed warm-up frame: pipeline creation and first-touch
         // costs stay out of the medians.
         if frames > 1 {
@@ -451,6 +457,7 @@ pub fn run(argv: &[String]) -> Result<()> {
         "frame_ms": frame_ms,
         "upload_ms": upload_ms,
         "overflow_recast": overflow_recast,
+        "parts": parts,
         "frames": frames,
         "load_ms": load_ms,
         "grid_ms": grid_ms,

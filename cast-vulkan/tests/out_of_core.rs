@@ -1,0 +1,89 @@
+//! Out-of-core casting on whatever Vulkan the machine has (CI: lavapipe,
+//! validation on): for memory budgets from "everything fits" down to a
+//! sixteenth of the scene, the grid is split into parts cast front to back
+//! and the hit buffer is bitwise the in-core one (same caster, same
+//! precision): every part keeps the whole grid's meta and cell numbering,
+//! so rays walk the same cells with the same parameters.
+
+use cast_vulkan::{Gpu, Settings};
+use classify::ClassifiedGrid;
+use grid::flat::FlatGrid;
+use grid::glam::DVec3;
+use grid::{generate::generate, Camera, GridBuilder, Precision};
+
+#[test]
+fn every_budget_gives_the_in_core_hit_buffer_bitwise() {
+    let scene = generate("menger:3").unwrap();
+    let shape = GridBuilder::new(&scene).shape().unwrap();
+    let mut cg = ClassifiedGrid::new(&scene, shape);
+    cg.add_volumes(&scene, 1..scene.structure_count() as u32, 2);
+    let f32g = FlatGrid::<f32>::new(&scene, &cg);
+    let f64g = FlatGrid::<f64>::new(&scene, &cg);
+    let cams = [
+        Camera {
+            width: 64,
+            height: 48,
+            ..Camera::default()
+        },
+        // From inside the grid, looking across the split planes.
+        Camera {
+            eye: DVec3::new(0.0, 0.0, 0.45),
+            target: DVec3::new(0.3, -0.2, -1.0),
+            width: 48,
+            height: 40,
+            ..Camera::default()
+        },
+    ];
+    let settings = |budget: Option<u64>| Settings {
+        validation: true,
+        memory_budget: budget,
+        ..Settings::default()
+    };
+    let mut whole = Gpu::new(&settings(None)).unwrap();
+    whole.upload_scene(&f32g).unwrap();
+    whole.upload_scene(&f64g).unwrap();
+    assert_eq!(whole.scene_parts(Precision::F32), 1);
+    let cells_bytes = (f64g.cells.len() * 8) as u64;
+    for div in [1u64, 2, 4, 8, 16] {
+        // A part carries the whole cell array (8 bytes a cell) besides its
+        // share of the references and triangles.
+        let budget = (f64g.bytes() as u64 - cells_bytes) / div + cells_bytes + 256;
+        let mut g = Gpu::new(&settings(Some(budget))).unwrap();
+        g.upload_scene(&f32g).unwrap();
+        g.upload_scene(&f64g).unwrap();
+        let parts = g.scene_parts(Precision::F64);
+        assert!(
+            div == 1 || parts > div as usize / 2,
+            "1/{div}: {parts} parts"
+        );
+        for c in &cams {
+            for caster in ["vk-single", "vk-cell"] {
+                for p in [Precision::F32, Precision::F64] {
+                    let a = whole.cast(caster, p, c).unwrap().hits;
+                    let b = g.cast(caster, p, c).unwrap().hits;
+                    assert!(a == b, "1/{div} ({parts} parts) {caster} {p} eye {}", c.eye);
+                }
+                let a = whole.cast_adaptive(caster, c).unwrap().hits;
+                let b = g.cast_adaptive(caster, c).unwrap().hits;
+                assert!(a == b, "1/{div} {caster} adaptive");
+            }
+        }
+        let m = g.validation_messages();
+        assert!(m.is_empty(), "{}", m.join("\n"));
+    }
+}
+
+#[test]
+fn a_cell_over_the_budget_is_a_clear_error() {
+    // Parts cannot be smaller than one cell (and the whole cell array).
+    let scene = generate("menger:2").unwrap();
+    let g0 = GridBuilder::new(&scene).build().unwrap();
+    let flat = FlatGrid::<f32>::new(&scene, &g0);
+    let mut g = Gpu::new(&Settings {
+        memory_budget: Some(64),
+        ..Settings::default()
+    })
+    .unwrap();
+    let e = g.upload_scene(&flat).unwrap_err();
+    assert!(e.to_string().contains("alone needs"), "{e}");
+}

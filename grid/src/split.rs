@@ -1,0 +1,294 @@
+//! Out-of-core splitting of a flattened grid: the grid's cell box is split
+//! recursively in halves, alternating axes, until every part's buffers fit
+//! a budget; each part is a [`FlatGrid`] of the *whole* grid (same meta,
+//! same cell indexing, so a ray walks the same cells with the same
+//! parameters as in the whole grid, bit for bit) in which only the part's
+//! cells hold references, and only the triangles those reference are kept.
+//!
+//! In a part, `ref_tris` index the part's own `triangles`, whose
+//! [`TriRecord::id`] keeps the global triangle id (the id casters report).
+//! The [`SplitTree`] gives the parts front to back for an eye: a ray from
+//! the eye meets the parts in that order (a BSP property), so the first
+//! part that hits a pixel holds its nearest hit.
+
+use crate::flat::{CellRecord, FlatGrid, TriRecord};
+use crate::Real;
+use std::fmt;
+
+/// The BSP over the parts.
+#[derive(Clone, Debug, PartialEq)]
+pub enum SplitTree {
+    /// Part index.
+    Leaf(usize),
+    /// Cells with coordinate `< at` along `axis` are in `lo`.
+    Node {
+        /// Split axis.
+        axis: usize,
+        /// First cell coordinate of `hi`.
+        at: u32,
+        /// The lower half.
+        lo: Box<SplitTree>,
+        /// The upper half.
+        hi: Box<SplitTree>,
+    },
+}
+
+impl SplitTree {
+    /// Part indices front to back for an eye at cell coordinates
+    /// `eye_cell` (the eye's position in units of cells from the grid
+    /// origin; outside the grid is fine).
+    pub fn front_to_back(&self, eye_cell: [f64; 3]) -> Vec<usize> {
+        let mut out = Vec::new();
+        self.walk(eye_cell, &mut out);
+        out
+    }
+
+    fn walk(&self, eye: [f64; 3], out: &mut Vec<usize>) {
+        match self {
+            SplitTree::Leaf(i) => out.push(*i),
+            SplitTree::Node { axis, at, lo, hi } => {
+                if eye[*axis] < *at as f64 {
+                    lo.walk(eye, out);
+                    hi.walk(eye, out);
+                } else {
+                    hi.walk(eye, out);
+                    lo.walk(eye, out);
+                }
+            }
+        }
+    }
+}
+
+/// One part: the cell box `[lo, hi)` and its buffers.
+#[derive(Clone, Debug)]
+pub struct Part<S: Real> {
+    /// First cell coordinates.
+    pub lo: [u32; 3],
+    /// One past the last cell coordinates.
+    pub hi: [u32; 3],
+    /// The part's buffers (whole-grid meta and cell indexing).
+    pub flat: FlatGrid<S>,
+}
+
+/// Why a grid cannot be split to fit.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SplitError(pub String);
+
+impl fmt::Display for SplitError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "out-of-core split: {}", self.0)
+    }
+}
+impl std::error::Error for SplitError {}
+
+/// The size limits of a part.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Budget {
+    /// Bytes of all five buffers of a part together.
+    pub part_bytes: u64,
+    /// Bytes of any one buffer (a device's `maxStorageBufferRange`).
+    pub binding_bytes: u64,
+}
+
+impl<S: Real> Part<S> {
+    fn fits(&self, b: &Budget) -> bool {
+        let f = &self.flat;
+        let largest = [
+            f.cells.len() * std::mem::size_of::<CellRecord>(),
+            f.ref_tris.len() * 4,
+            f.ref_points.len() * std::mem::size_of::<[S; 3]>(),
+            f.triangles.len() * std::mem::size_of::<TriRecord<S>>(),
+        ]
+        .into_iter()
+        .max()
+        .unwrap_or(0) as u64;
+        f.bytes() as u64 <= b.part_bytes && largest <= b.binding_bytes
+    }
+}
+
+impl<S: Real> FlatGrid<S> {
+    /// The part of this grid over the cell box `[lo, hi)`.
+    pub fn part(&self, lo: [u32; 3], hi: [u32; 3]) -> Part<S> {
+        let dims = self.meta.dims;
+        let mut cells = vec![CellRecord::default(); self.cells.len()];
+        let mut ref_tris = Vec::new();
+        let mut ref_points = Vec::new();
+        let mut local = vec![u32::MAX; self.triangles.len()];
+        let mut triangles: Vec<TriRecord<S>> = Vec::new();
+        // Morton order of the whole grid, restricted to the box, keeps the
+        // references of cells a ray visits in turn close together.
+        for c in crate::flat::morton_order(dims) {
+            let c = c as usize;
+            let (x, y, z) = (
+                (c % dims[0] as usize) as u32,
+                ((c / dims[0] as usize) % dims[1] as usize) as u32,
+                (c / (dims[0] as usize * dims[1] as usize)) as u32,
+            );
+            if x < lo[0] || x >= hi[0] || y < lo[1] || y >= hi[1] || z < lo[2] || z >= hi[2] {
+                continue;
+            }
+            let cell = self.cells[c];
+            if cell.count == 0 {
+                continue;
+            }
+            cells[c] = CellRecord {
+                first: ref_tris.len() as u32,
+                count: cell.count,
+            };
+            for (&t, &p) in self.cell_tris(c).iter().zip(self.cell_points(c)) {
+                if local[t as usize] == u32::MAX {
+                    local[t as usize] = triangles.len() as u32;
+                    triangles.push(self.triangles[t as usize]);
+                }
+                ref_tris.push(local[t as usize]);
+                ref_points.push(p);
+            }
+        }
+        let mut meta = self.meta;
+        meta.n_refs = ref_tris.len() as u32;
+        meta.n_triangles = triangles.len() as u32;
+        Part {
+            lo,
+            hi,
+            flat: FlatGrid {
+                meta,
+                cells,
+                ref_tris,
+                ref_points,
+                triangles,
+            },
+        }
+    }
+
+    /// Splits this grid into parts that fit `budget`: the whole grid when
+    /// it fits, else halves along alternating axes (x, y, z, …, skipping
+    /// axes one cell thick), recursively. Fails when a single cell does
+    /// not fit.
+    pub fn split(&self, budget: &Budget) -> Result<(Vec<Part<S>>, SplitTree), SplitError> {
+        let mut parts = Vec::new();
+        let tree = self.split_box([0; 3], self.meta.dims, 0, budget, &mut parts)?;
+        Ok((parts, tree))
+    }
+
+    fn split_box(
+        &self,
+        lo: [u32; 3],
+        hi: [u32; 3],
+        depth: usize,
+        budget: &Budget,
+        parts: &mut Vec<Part<S>>,
+    ) -> Result<SplitTree, SplitError> {
+        let part = self.part(lo, hi);
+        if part.fits(budget) {
+            parts.push(part);
+            return Ok(SplitTree::Leaf(parts.len() - 1));
+        }
+        let Some(axis) = (0..3).map(|k| (depth + k) % 3).find(|&a| hi[a] - lo[a] > 1) else {
+            return Err(SplitError(format!(
+                "cell {lo:?} alone needs {} bytes (largest buffer included), over the budget of {} bytes a part and {} a buffer",
+                part.flat.bytes(),
+                budget.part_bytes,
+                budget.binding_bytes
+            )));
+        };
+        drop(part);
+        let at = lo[axis] + (hi[axis] - lo[axis]) / 2;
+        let (mut hi_lo, mut lo_hi) = (hi, lo);
+        hi_lo[axis] = at;
+        lo_hi[axis] = at;
+        let a = self.split_box(lo, hi_lo, depth + 1, budget, parts)?;
+        let b = self.split_box(lo_hi, hi, depth + 1, budget, parts)?;
+        Ok(SplitTree::Node {
+            axis,
+            at,
+            lo: Box::new(a),
+            hi: Box::new(b),
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{generate::generate, GridBuilder};
+
+    #[test]
+    fn parts_tile_the_references_and_keep_global_ids() {
+        let scene = generate("menger:2").unwrap();
+        let g = GridBuilder::new(&scene).build().unwrap();
+        let flat = FlatGrid::<f32>::new(&scene, &g);
+        let whole = flat.bytes() as u64;
+        for div in [1u64, 2, 4, 16] {
+            let budget = Budget {
+                part_bytes: whole / div + (flat.cells.len() * 8) as u64,
+                binding_bytes: u64::MAX,
+            };
+            let (parts, tree) = flat.split(&budget).unwrap();
+            assert_eq!(
+                parts.len() == 1,
+                div == 1,
+                "div {div}: {} parts",
+                parts.len()
+            );
+            // Every cell's references appear in exactly one part, with the
+            // same global triangles and points.
+            for c in 0..flat.cells.len() {
+                let owners: Vec<&Part<f32>> =
+                    parts.iter().filter(|p| p.flat.cells[c].count > 0).collect();
+                if flat.cells[c].count == 0 {
+                    assert!(owners.is_empty());
+                    continue;
+                }
+                assert_eq!(owners.len(), 1, "cell {c}");
+                let p = &owners[0].flat;
+                let ids: Vec<u32> = p
+                    .cell_tris(c)
+                    .iter()
+                    .map(|&t| p.triangles[t as usize].id)
+                    .collect();
+                assert_eq!(ids, flat.cell_tris(c));
+                assert_eq!(p.cell_points(c), flat.cell_points(c));
+            }
+            for p in &parts {
+                assert!(p.fits(&budget));
+                assert_eq!(p.flat.meta.origin, flat.meta.origin);
+            }
+            let order = tree.front_to_back([-5.0, 3.0, 40.0]);
+            let mut sorted = order.clone();
+            sorted.sort();
+            assert_eq!(sorted, (0..parts.len()).collect::<Vec<_>>());
+        }
+    }
+
+    #[test]
+    fn front_to_back_puts_the_eyes_side_first() {
+        let t = SplitTree::Node {
+            axis: 0,
+            at: 4,
+            lo: Box::new(SplitTree::Leaf(0)),
+            hi: Box::new(SplitTree::Node {
+                axis: 1,
+                at: 2,
+                lo: Box::new(SplitTree::Leaf(1)),
+                hi: Box::new(SplitTree::Leaf(2)),
+            }),
+        };
+        assert_eq!(t.front_to_back([0.0, 0.0, 0.0]), vec![0, 1, 2]);
+        assert_eq!(t.front_to_back([9.0, 5.0, 0.0]), vec![2, 1, 0]);
+        assert_eq!(t.front_to_back([9.0, 1.0, 0.0]), vec![1, 2, 0]);
+    }
+
+    #[test]
+    fn a_cell_over_the_budget_is_a_clear_error() {
+        let scene = generate("menger:1").unwrap();
+        let g = GridBuilder::new(&scene).build().unwrap();
+        let flat = FlatGrid::<f64>::new(&scene, &g);
+        let e = flat
+            .split(&Budget {
+                part_bytes: 64,
+                binding_bytes: u64::MAX,
+            })
+            .unwrap_err();
+        assert!(e.to_string().contains("alone needs"), "{e}");
+    }
+}

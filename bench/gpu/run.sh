@@ -57,6 +57,10 @@ for wg in 8x4 16x8 32x4 16x16; do
 done
 run "vk-single f32 moller-trumbore" 120 $M5 --caster vk-single --triangle-test moller-trumbore --reference exact
 run "vk-single f32 out-of-core 1/8" 120 $M5 --caster vk-single --memory-budget 30000000 --reference exact
+# Incremental updates: the last 2000 of menger:5's volumes one at a time,
+# a frame after each (the summary line is kept).
+run "vk-single f32 animate 1 (last 2000)" 200 menger:5 --caster vk-single --animate 1 --animate-from 12044
+run "vk-single f32 animate 1 from empty (2000)" 200 menger:5 --caster vk-single --animate 1 --animate-volumes 2000
 run "vk-single f32 3840x2160" 120 menger:5 --frames 20 --size 3840x2160 --caster vk-single
 run "vk-single f32 menger:6" 200 menger:6 --frames 20 --caster vk-single --reference exact --threads "$THREADS"
 for s in drill:10000 random:10000:1; do

@@ -142,15 +142,15 @@ struct Acc {
 }
 
 /// The scene's buffers on the device in one precision.
-struct SceneBufs {
+pub(crate) struct SceneBufs {
     /// The out-of-core parts' buffers (one part when the grid fits).
-    parts: Vec<[Buffer; 5]>,
+    pub(crate) parts: Vec<[Buffer; 5]>,
     /// Their BSP, for the front-to-back order.
     tree: SplitTree,
     /// Grid origin and reciprocal cell size (the eye's cell coordinates).
     origin: [f64; 3],
     inv_cell: [f64; 3],
-    structures: Vec<u32>,
+    pub(crate) structures: Vec<u32>,
     bytes: u64,
     /// f32 resolves the grid (`GridMeta::f32_resolves`; true for f64).
     f32_resolves: bool,
@@ -159,7 +159,9 @@ struct SceneBufs {
 /// Per-driver buffers.
 #[derive(Default)]
 pub(crate) struct State {
-    scenes: [Option<SceneBufs>; 2],
+    pub(crate) scenes: [Option<SceneBufs>; 2],
+    /// Incremental-update mirrors of live scenes (`Gpu::upload_live`).
+    pub(crate) live: [Option<crate::live::Live>; 2],
     dummy: Option<Buffer>,
     out: Option<Buffer>,
     readback: Option<Buffer>,
@@ -238,14 +240,6 @@ impl Gpu {
         GridMeta<S>: Pod,
         TriRecord<S>: Pod,
     {
-        let f64 = std::mem::size_of::<S>() == 8;
-        if let Some(old) = self.state.scenes[slot(f64)].take() {
-            for p in old.parts {
-                for b in p {
-                    self.free(b);
-                }
-            }
-        }
         let mut uploaded: Vec<[Buffer; 5]> = Vec::new();
         let mut bytes = 0u64;
         for f in parts {
@@ -274,6 +268,26 @@ impl Gpu {
                 Err(_) => unreachable!("five buffers"),
             }
         }
+        self.install_buffers(whole, uploaded, tree);
+        let _ = bytes;
+        Ok(())
+    }
+
+    /// Installs uploaded part buffers as the scene of `whole`'s precision.
+    pub(crate) fn install_buffers<S: Real>(
+        &mut self,
+        whole: &FlatGrid<S>,
+        parts: Vec<[Buffer; 5]>,
+        tree: SplitTree,
+    ) {
+        let f64 = std::mem::size_of::<S>() == 8;
+        if let Some(old) = self.state.scenes[slot(f64)].take() {
+            for b in old.parts.into_iter().flatten() {
+                self.free(b);
+            }
+        }
+        self.state.live[slot(f64)] = None;
+        let bytes = parts.iter().flatten().map(|b| b.size).sum();
         let m = &whole.meta;
         let c = |v: [S; 3]| v.map(|x| x.to_f64() as f32);
         let f32_resolves = GridMeta::<f32> {
@@ -290,7 +304,7 @@ impl Gpu {
         }
         .f32_resolves();
         self.state.scenes[slot(f64)] = Some(SceneBufs {
-            parts: uploaded,
+            parts,
             tree,
             origin: m.origin.map(|x| x.to_f64()),
             inv_cell: m.inv_cell_size.map(|x| x.to_f64()),
@@ -298,7 +312,6 @@ impl Gpu {
             bytes,
             f32_resolves,
         });
-        Ok(())
     }
 
     /// How many out-of-core parts the scene in `precision` was split into

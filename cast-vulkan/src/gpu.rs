@@ -409,9 +409,20 @@ impl Gpu {
     /// A device-local storage buffer filled with `bytes` through a staging
     /// buffer (device-local memory need not be host-visible on a GPU).
     pub(crate) fn upload(&mut self, name: &str, bytes: &[u8]) -> Result<Buffer, VkError> {
+        self.upload_capacity(name, bytes, bytes.len() as u64)
+    }
+
+    /// [`Gpu::upload`] into a buffer of at least `capacity` bytes (room to
+    /// grow in place: incremental updates).
+    pub(crate) fn upload_capacity(
+        &mut self,
+        name: &str,
+        bytes: &[u8],
+        capacity: u64,
+    ) -> Result<Buffer, VkError> {
         let dst = self.buffer(
             name,
-            bytes.len() as u64,
+            capacity.max(bytes.len() as u64),
             vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::TRANSFER_DST,
             MemoryLocation::GpuOnly,
         )?;
@@ -436,6 +447,40 @@ impl Gpu {
                 Err(e)
             }
         }
+    }
+
+    /// Copies pieces of `bytes` into device buffers in one submission:
+    /// `(destination, offset in bytes, offset in the destination, size)`.
+    pub(crate) fn copy_into(
+        &mut self,
+        bytes: &[u8],
+        copies: &[(vk::Buffer, u64, u64, u64)],
+    ) -> Result<(), VkError> {
+        if copies.is_empty() {
+            return Ok(());
+        }
+        let staging = self.host_buffer("staging", bytes, vk::BufferUsageFlags::TRANSFER_SRC)?;
+        let src = staging.raw;
+        // Regions grouped by destination, in order.
+        let mut groups: Vec<(vk::Buffer, Vec<vk::BufferCopy>)> = Vec::new();
+        for &(dst, from, to, size) in copies {
+            let r = vk::BufferCopy::default()
+                .src_offset(from)
+                .dst_offset(to)
+                .size(size);
+            match groups.last_mut() {
+                Some((d, v)) if *d == dst => v.push(r),
+                _ => groups.push((dst, vec![r])),
+            }
+        }
+        let res = self.submit(|d, cmd| {
+            for (dst, regions) in &groups {
+                // SAFETY: every region lies inside both live buffers.
+                unsafe { d.cmd_copy_buffer(cmd, src, *dst, regions) };
+            }
+        });
+        self.free(staging);
+        res
     }
 
     /// Records the commands of `record` into the command buffer, submits

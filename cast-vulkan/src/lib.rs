@@ -15,6 +15,12 @@
 //!   puts a [`grid::flat::FlatGrid`] on the device, [`Gpu::cast`] /
 //!   [`Gpu::cast_adaptive`] return a [`Frame`] with the hit buffer of
 //!   CONVENTIONS.md and the GPU time.
+//! - [`Gpu::upload_live`] / [`Gpu::update_live`] — incremental updates: a
+//!   scene kept current volume by volume from the classification's change
+//!   lists (a reference pool with free ranges, appended triangles,
+//!   compaction when it pays off).
+//! - Out-of-core: [`Gpu::upload_scene`] splits a grid over the memory
+//!   budget or a binding into parts (`grid::split`) cast front to back.
 //! - [`shaders`] — the compiled variants (`shaders/*.comp` × definitions ×
 //!   precision, embedded), the embedded flattened sources, run-time
 //!   compilation and [`Gpu::reload`] from disk.
@@ -44,10 +50,12 @@ mod caster;
 mod device;
 mod gpu;
 pub mod layout;
+mod live;
 mod settings;
 pub mod shaders;
 
 pub use caster::{find, registry, CasterInfo, Frame, DEFAULT_CASTER};
 pub use device::{devices, DeviceInfo, DeviceKind, VkError, Vulkan};
 pub use gpu::Gpu;
+pub use live::UpdateStats;
 pub use settings::{Settings, TriangleTest};

@@ -132,6 +132,28 @@ fn arr<S: Real>(v: glam::DVec3) -> [S; 3] {
     [S::from_f64(v.x), S::from_f64(v.y), S::from_f64(v.z)]
 }
 
+/// The record of scene triangle `id`, rounded to `S`.
+pub fn tri_record<S: Real>(scene: &Scene, id: u32) -> TriRecord<S> {
+    let t = scene.triangle(id);
+    let structure = scene.structure_of(id);
+    TriRecord {
+        v0: arr(t[0]),
+        v1: arr(t[1]),
+        v2: arr(t[2]),
+        normal: arr(scene.facing_normal(id)),
+        structure,
+        id,
+        flags: if structure == 0 { TRI_FLAG_STOCK } else { 0 },
+        _pad: 0,
+    }
+}
+
+/// The reference point of triangle `t` in cell box `cell`: its clipped
+/// centroid, computed in f64, rounded to `S`.
+pub fn ref_point<S: Real>(scene: &Scene, t: u32, cell: &crate::Aabb) -> [S; 3] {
+    arr(clipped_centroid(scene.triangle(t), cell))
+}
+
 /// The cells of a grid in Morton (Z-curve) order of their coordinates.
 pub fn morton_order(dims: [u32; 3]) -> Vec<u32> {
     let bits = dims
@@ -207,24 +229,8 @@ impl<S: Real> FlatGrid<S> {
             cells[c as usize] = CellRecord { first: acc, count };
             acc += count;
         }
-        let triangles = scene
-            .triangles()
-            .iter()
-            .enumerate()
-            .map(|(id, t)| {
-                let id = id as u32;
-                let structure = scene.structure_of(id);
-                TriRecord {
-                    v0: arr(t[0]),
-                    v1: arr(t[1]),
-                    v2: arr(t[2]),
-                    normal: arr(scene.facing_normal(id)),
-                    structure,
-                    id,
-                    flags: if structure == 0 { TRI_FLAG_STOCK } else { 0 },
-                    _pad: 0,
-                }
-            })
+        let triangles = (0..scene.triangle_count() as u32)
+            .map(|id| tri_record(scene, id))
             .collect();
         // References, parallel over contiguous ranges of the Morton order.
         let total = acc as usize;
@@ -248,7 +254,7 @@ impl<S: Real> FlatGrid<S> {
                         let cell = shape.cell_box(x, y, z);
                         for &t in grid.cell_refs(c as usize) {
                             tris[k] = t;
-                            pts[k] = arr(clipped_centroid(scene.triangle(t), &cell));
+                            pts[k] = ref_point(scene, t, &cell);
                             k += 1;
                         }
                     }

@@ -46,6 +46,10 @@ commands:
       --workgroup XxY        work-group size in pixels (default 8x8)
       --memory-budget BYTES  out-of-core: split the grid into parts of at most
                              BYTES each (default: what one binding allows)
+      --animate N            replay the scene: add its volumes N at a time to a
+                             live GPU scene and cast after each batch (JSON
+                             lines); --animate-volumes K stops after K volumes,
+                             --animate-from F starts with volumes 1..F in place
       --set KEY=VALUE        any driver setting (precision, workgroup, caster,
                              device, memory-budget, triangle-test, validation)
   compare TEST.exr REF.exr [--precision f32|f64] [--scene SCENE [camera options]]

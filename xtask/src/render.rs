@@ -36,6 +36,9 @@ const FLAGS: &[(&str, Arity)] = &[
     ("workgroup", Arity::One),
     ("set", Arity::Many),
     ("memory-budget", Arity::One),
+    ("animate", Arity::One),
+    ("animate-volumes", Arity::One),
+    ("animate-from", Arity::One),
 ];
 
 /// The default scene when none is given.
@@ -265,6 +268,19 @@ pub fn run(argv: &[String]) -> Result<()> {
     }
     let camera = camera(&a, &scene)?;
     let res = resolution(&a, &scene)?;
+    if let Some(n) = a.parse_opt::<usize>("animate")? {
+        let Some(settings) = &vk_settings else {
+            bail!("--animate needs a Vulkan caster (vk-single, vk-cell, vk-packet)");
+        };
+        if n == 0 {
+            bail!("--animate must be at least 1");
+        }
+        let limit = a.parse_opt::<usize>("animate-volumes")?;
+        let from = a.parse_opt::<u32>("animate-from")?.unwrap_or(1).max(1);
+        return animate(
+            &scene, &camera, res, settings, caster, precision, n, limit, from, threads,
+        );
+    }
 
     let grid_need = match (cast_cpu::find(caster), vk_info) {
         (Some(info), _) => info.grid,
@@ -509,6 +525,83 @@ pub fn run(argv: &[String]) -> Result<()> {
             precision
         );
     }
+    Ok(())
+}
+
+/// `--animate N`: the scene's volumes added N at a time to a live GPU scene
+/// (classification change lists, incremental upload), a frame cast after
+/// each batch; one JSON line per batch, then a summary line.
+fn animate(
+    scene: &Scene,
+    camera: &Camera,
+    res: Resolution,
+    settings: &cast_vulkan::Settings,
+    caster: &str,
+    precision: Precision,
+    n: usize,
+    limit: Option<usize>,
+    from: u32,
+    threads: usize,
+) -> Result<()> {
+    let shape = GridBuilder::new(scene).resolution(res).shape()?;
+    let mut cg = ClassifiedGrid::new(scene, shape);
+    // Volumes before `from` are there before the replay starts.
+    let total = scene.structure_count() as u32;
+    let from = from.min(total);
+    cg.add_volumes(scene, 1..from, threads);
+    let mut gpu = cast_vulkan::Gpu::new(settings)?;
+    let f64 = precision == Precision::F64;
+    if f64 {
+        gpu.upload_live::<f64>(scene, &cg)?;
+    } else {
+        gpu.upload_live::<f32>(scene, &cg)?;
+    }
+    let last = limit.map_or(total, |k| (from + k as u32).min(total));
+    let (mut classify_sum, mut update_sum, mut cast_sum, mut frame_sum) = (0.0, 0.0, 0.0, 0.0);
+    let start = Instant::now();
+    let mut next = from;
+    let mut batch = 0;
+    while next < last {
+        let end = (next + n as u32).min(last);
+        let t = Instant::now();
+        let changes = cg.add_volumes(scene, next..end, threads);
+        let classify_ms = ms(t);
+        let stats = if f64 {
+            gpu.update_live::<f64>(scene, &cg, &changes.cells)?
+        } else {
+            gpu.update_live::<f32>(scene, &cg, &changes.cells)?
+        };
+        let f = gpu.cast(caster, precision, camera)?;
+        classify_sum += classify_ms;
+        update_sum += stats.ms;
+        cast_sum += f.cast_ms + f.recast_ms;
+        frame_sum += f.frame_ms;
+        println!(
+            "{}",
+            serde_json::json!({
+                "batch": batch, "volumes": end - 1, "classify_ms": classify_ms,
+                "update_ms": stats.ms, "update_bytes": stats.bytes, "cells": stats.cells,
+                "rebuilt": stats.rebuilt, "cast_ms": f.cast_ms + f.recast_ms, "frame_ms": f.frame_ms,
+                "hit_pixels": f.hits.hit_count(),
+            })
+        );
+        next = end;
+        batch += 1;
+    }
+    let added = (next - from) as f64;
+    let wall = start.elapsed().as_secs_f64();
+    println!(
+        "{}",
+        serde_json::json!({
+            "scene": scene.name, "caster": caster, "precision": precision.name(),
+            "device": format!("vulkan: {}", gpu.info()), "batch_size": n, "batches": batch,
+            "volumes": added, "classify_ms": classify_sum, "update_ms": update_sum,
+            "cast_ms": cast_sum, "frame_ms": frame_sum,
+            "volumes_per_s_wall": added / wall.max(1e-9),
+            "volumes_per_s_gpu": added / ((update_sum + cast_sum) / 1e3).max(1e-9),
+            "update_plus_cast_ms_per_batch": (update_sum + cast_sum) / (batch.max(1) as f64),
+        })
+    );
     Ok(())
 }
 

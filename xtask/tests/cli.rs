@@ -409,3 +409,85 @@ fn devices_lists_vulkan_devices_as_json() {
     assert!(!list.is_empty());
     assert!(list[0]["name"].as_str().is_some_and(|n| !n.is_empty()));
 }
+
+#[test]
+fn render_on_vulkan_reports_the_device_and_gpu_times() {
+    let out = xtask()
+        .args([
+            "render",
+            "menger:2",
+            "--caster",
+            "vk-single",
+            "--size",
+            "40x30",
+        ])
+        .args(["--frames", "2", "--json", "--reference", "exact"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let line = String::from_utf8_lossy(&out.stdout);
+    let v: serde_json::Value = serde_json::from_str(line.lines().last().unwrap()).unwrap();
+    assert!(v["device"].as_str().unwrap().starts_with("vulkan: "), "{v}");
+    for k in ["cast_ms", "frame_ms", "upload_ms"] {
+        assert!(v[k].as_f64().is_some_and(|x| x >= 0.0), "{k}: {v}");
+    }
+    assert_eq!(v["parts"], 1);
+    assert_eq!(v["wrong_pixels"], 0);
+    // An unknown device is a clear error.
+    let out = xtask()
+        .args([
+            "render",
+            "menger:1",
+            "--caster",
+            "vk-single",
+            "--device",
+            "no-such-gpu",
+        ])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("no-such-gpu"));
+}
+
+#[test]
+fn animate_replays_the_volumes_with_a_json_line_per_batch() {
+    let out = xtask()
+        .args([
+            "render",
+            "menger:2",
+            "--caster",
+            "vk-single",
+            "--size",
+            "32x24",
+        ])
+        .args(["--animate", "5"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    let lines: Vec<serde_json::Value> = text
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    let summary = lines.last().unwrap();
+    let volumes = summary["volumes"].as_f64().unwrap() as usize;
+    assert!(volumes > 0);
+    assert_eq!(lines.len() - 1, volumes.div_ceil(5), "one line per batch");
+    assert!(summary["volumes_per_s_wall"].as_f64().unwrap() > 0.0);
+    for l in &lines[..lines.len() - 1] {
+        assert!(l["update_ms"].as_f64().is_some() && l["cast_ms"].as_f64().is_some());
+    }
+    let out = xtask()
+        .args(["render", "menger:1", "--animate", "5"])
+        .output()
+        .unwrap();
+    assert!(!out.status.success(), "--animate needs a Vulkan caster");
+}

@@ -1,0 +1,338 @@
+//! Incremental GPU updates: a scene uploaded with room to grow, then kept
+//! current volume by volume from the change lists of the classification
+//! (the cells whose class or references changed) — no re-flattening, no
+//! full upload.
+//!
+//! The reference buffers are a pool: a changed cell's old range is freed
+//! and its new references go to a first-fit free range (neighbouring free
+//! ranges merge). New scene triangles are appended. When the pool has no
+//! range large enough, or more than half of it is free, or the triangle
+//! buffer is full, the scene is uploaded again whole with fresh headroom
+//! (compaction: it pays off then, and restores the Morton order).
+//!
+//! Thread safety: a [`Gpu`] is used through `&mut self`; to add volumes
+//! from one thread while another casts, share it behind a `Mutex` (as
+//! `tests/live.rs` does): an update and a cast never overlap, and a cast
+//! sees the scene before or after an update, never half of it.
+
+use crate::gpu::Buffer;
+use crate::{Gpu, VkError};
+use bytemuck::Pod;
+use grid::flat::{ref_point, tri_record, CellRecord, FlatGrid, GridMeta, TriRecord};
+use grid::split::SplitTree;
+use grid::{CellRefs, Real, Scene};
+use std::time::Instant;
+
+/// What an update did.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct UpdateStats {
+    /// Cells rewritten.
+    pub cells: usize,
+    /// References written.
+    pub refs: usize,
+    /// Triangles appended.
+    pub triangles: usize,
+    /// Whether the scene was uploaded again whole (compaction or growth).
+    pub rebuilt: bool,
+    /// Bytes copied to the device.
+    pub bytes: usize,
+    /// Host time of the update, submission and wait included, ms.
+    pub ms: f64,
+}
+
+/// Host mirror of a live scene's layout.
+pub(crate) struct Live {
+    cells: Vec<CellRecord>,
+    /// Free ranges of the reference pool, `(first, len)`, sorted.
+    free: Vec<(u32, u32)>,
+    ref_capacity: u32,
+    ref_used: u32,
+    tri_count: u32,
+    tri_capacity: u32,
+    n_structures: u32,
+}
+
+impl Live {
+    fn alloc(&mut self, len: u32) -> Option<u32> {
+        let k = self.free.iter().position(|&(_, l)| l >= len)?;
+        let (first, l) = self.free[k];
+        if l == len {
+            self.free.remove(k);
+        } else {
+            self.free[k] = (first + len, l - len);
+        }
+        self.ref_used += len;
+        Some(first)
+    }
+
+    fn release(&mut self, first: u32, len: u32) {
+        if len == 0 {
+            return;
+        }
+        self.ref_used -= len;
+        let k = self.free.partition_point(|&(f, _)| f < first);
+        self.free.insert(k, (first, len));
+        // Merge with the next, then with the previous.
+        if k + 1 < self.free.len() && self.free[k].0 + self.free[k].1 == self.free[k + 1].0 {
+            self.free[k].1 += self.free[k + 1].1;
+            self.free.remove(k + 1);
+        }
+        if k > 0 && self.free[k - 1].0 + self.free[k - 1].1 == self.free[k].0 {
+            self.free[k - 1].1 += self.free[k].1;
+            self.free.remove(k);
+        }
+    }
+}
+
+fn slot<S>() -> usize {
+    usize::from(std::mem::size_of::<S>() == 8)
+}
+
+impl Gpu {
+    /// Uploads the scene in precision `S` for incremental updates: in one
+    /// part, with room for half as many references and triangles again.
+    pub fn upload_live<S: Real + Pod>(
+        &mut self,
+        scene: &Scene,
+        grid: &(impl CellRefs + ?Sized),
+    ) -> Result<(), VkError>
+    where
+        GridMeta<S>: Pod,
+        TriRecord<S>: Pod,
+    {
+        self.check()?;
+        let f64 = slot::<S>() == 1;
+        self.need_f64(f64)?;
+        let flat = FlatGrid::<S>::new(scene, grid);
+        let n_refs = flat.ref_tris.len() as u32;
+        let n_tris = flat.triangles.len() as u32;
+        let ref_capacity = (n_refs + n_refs / 2).max(4096);
+        let tri_capacity = (n_tris + n_tris / 2).max(1024);
+        let limit = self.info().max_storage_buffer_range;
+        let point = std::mem::size_of::<[S; 3]>() as u64;
+        let tri = std::mem::size_of::<TriRecord<S>>() as u64;
+        for (what, bytes) in [
+            ("ref_points", ref_capacity as u64 * point),
+            ("triangles", tri_capacity as u64 * tri),
+        ] {
+            if bytes > limit {
+                return Err(VkError::TooLarge { what, bytes, limit });
+            }
+        }
+        let caps = [
+            std::mem::size_of::<GridMeta<S>>() as u64,
+            (flat.cells.len() * 8) as u64,
+            ref_capacity as u64 * 4,
+            ref_capacity as u64 * point,
+            tri_capacity as u64 * tri,
+        ];
+        let parts: [(&'static str, &[u8]); 5] = [
+            ("meta", bytemuck::bytes_of(&flat.meta)),
+            ("cells", bytemuck::cast_slice(&flat.cells)),
+            ("ref_tris", bytemuck::cast_slice(&flat.ref_tris)),
+            ("ref_points", bytemuck::cast_slice(&flat.ref_points)),
+            ("triangles", bytemuck::cast_slice(&flat.triangles)),
+        ];
+        let mut done: Vec<Buffer> = Vec::new();
+        for ((what, b), cap) in parts.iter().zip(caps) {
+            match self.upload_capacity(what, b, cap) {
+                Ok(buf) => done.push(buf),
+                Err(e) => {
+                    for b in done {
+                        self.free(b);
+                    }
+                    return Err(e);
+                }
+            }
+        }
+        let bufs: [Buffer; 5] = match done.try_into() {
+            Ok(b) => b,
+            Err(_) => unreachable!("five buffers"),
+        };
+        self.install_buffers(&flat, vec![bufs], SplitTree::Leaf(0));
+        self.state.live[usize::from(f64)] = Some(Live {
+            cells: flat.cells.clone(),
+            free: if ref_capacity > n_refs {
+                vec![(n_refs, ref_capacity - n_refs)]
+            } else {
+                Vec::new()
+            },
+            ref_capacity,
+            ref_used: n_refs,
+            tri_count: n_tris,
+            tri_capacity,
+            n_structures: flat.meta.n_structures,
+        });
+        Ok(())
+    }
+
+    /// Brings the live scene of precision `S` up to date: appends the
+    /// scene's triangles beyond those uploaded and rewrites the cells
+    /// `changed` (linear indices, from the classification's change list)
+    /// with their current references in `grid`. One submission.
+    pub fn update_live<S: Real + Pod>(
+        &mut self,
+        scene: &Scene,
+        grid: &(impl CellRefs + ?Sized),
+        changed: &[u32],
+    ) -> Result<UpdateStats, VkError>
+    where
+        GridMeta<S>: Pod,
+        TriRecord<S>: Pod,
+    {
+        let t0 = Instant::now();
+        self.check()?;
+        let f64 = slot::<S>() == 1;
+        let Some(mut live) = self.state.live[usize::from(f64)].take() else {
+            return Err(VkError::Setting(
+                "update_live needs upload_live first (in this precision)".into(),
+            ));
+        };
+        let rebuild = |gpu: &mut Gpu| -> Result<UpdateStats, VkError> {
+            gpu.upload_live::<S>(scene, grid)?;
+            Ok(UpdateStats {
+                cells: changed.len(),
+                rebuilt: true,
+                ms: t0.elapsed().as_secs_f64() * 1e3,
+                ..UpdateStats::default()
+            })
+        };
+        let n_tris = scene.triangle_count() as u32;
+        if n_tris > live.tri_capacity {
+            return rebuild(self);
+        }
+        let shape = *grid.shape();
+        let mut bytes: Vec<u8> = Vec::new();
+        // (which buffer: 1 cells, 2 ref_tris, 3 ref_points, 4 triangles,
+        // 0 meta; offset in `bytes`, offset in the buffer, size).
+        let mut copies: Vec<(usize, u64, u64, u64)> = Vec::new();
+        let mut push = |bytes: &mut Vec<u8>, buf: usize, dst: u64, data: &[u8]| {
+            copies.push((buf, bytes.len() as u64, dst, data.len() as u64));
+            bytes.extend_from_slice(data);
+        };
+        let tri_size = std::mem::size_of::<TriRecord<S>>() as u64;
+        let new_tris: Vec<TriRecord<S>> = (live.tri_count..n_tris)
+            .map(|id| tri_record(scene, id))
+            .collect();
+        if !new_tris.is_empty() {
+            push(
+                &mut bytes,
+                4,
+                live.tri_count as u64 * tri_size,
+                bytemuck::cast_slice(&new_tris),
+            );
+        }
+        let mut stats = UpdateStats {
+            triangles: new_tris.len(),
+            ..UpdateStats::default()
+        };
+        let point_size = std::mem::size_of::<[S; 3]>() as u64;
+        for &c in changed {
+            let c = c as usize;
+            let old = live.cells[c];
+            live.release(old.first, old.count);
+            let refs = grid.cell_refs(c);
+            let count = refs.len() as u32;
+            let first = if count == 0 {
+                0
+            } else {
+                match live.alloc(count) {
+                    Some(f) => f,
+                    None => return rebuild(self),
+                }
+            };
+            if count > 0 {
+                let [x, y, z] = shape.coords(c);
+                let cell = shape.cell_box(x, y, z);
+                let points: Vec<[S; 3]> =
+                    refs.iter().map(|&t| ref_point(scene, t, &cell)).collect();
+                push(&mut bytes, 2, first as u64 * 4, bytemuck::cast_slice(refs));
+                push(
+                    &mut bytes,
+                    3,
+                    first as u64 * point_size,
+                    bytemuck::cast_slice(&points),
+                );
+            }
+            let rec = CellRecord { first, count };
+            live.cells[c] = rec;
+            push(&mut bytes, 1, c as u64 * 8, bytemuck::bytes_of(&rec));
+            stats.cells += 1;
+            stats.refs += count as usize;
+        }
+        // Compaction pays off once more than half of the pool is free.
+        if live.ref_used < live.ref_capacity / 2 && live.ref_capacity > 8192 {
+            return rebuild(self);
+        }
+        live.tri_count = n_tris;
+        live.n_structures = scene.structure_count() as u32;
+        let mut meta = self.live_meta::<S>(&shape, &live);
+        meta.n_refs = live.ref_used;
+        push(&mut bytes, 0, 0, bytemuck::bytes_of(&meta));
+        let raws: Vec<ash::vk::Buffer> = {
+            let s = self.state.scenes[usize::from(f64)]
+                .as_ref()
+                .expect("a live scene is installed");
+            s.parts[0].iter().map(|b| b.raw).collect()
+        };
+        let copies: Vec<_> = copies
+            .into_iter()
+            .map(|(b, from, to, size)| (raws[b], from, to, size))
+            .collect();
+        stats.bytes = bytes.len();
+        self.copy_into(&bytes, &copies)?;
+        if let Some(s) = self.state.scenes[usize::from(f64)].as_mut() {
+            s.structures.extend(new_tris.iter().map(|t| t.structure));
+        }
+        self.state.live[usize::from(f64)] = Some(live);
+        stats.ms = t0.elapsed().as_secs_f64() * 1e3;
+        Ok(stats)
+    }
+
+    fn live_meta<S: Real>(&self, shape: &grid::GridShape, live: &Live) -> GridMeta<S> {
+        let a = |v: grid::glam::DVec3| [S::from_f64(v.x), S::from_f64(v.y), S::from_f64(v.z)];
+        GridMeta {
+            origin: a(shape.bounds.min),
+            max: a(shape.bounds.max),
+            cell_size: a(shape.cell_size),
+            inv_cell_size: a(1.0 / shape.cell_size),
+            dims: shape.dims,
+            n_cells: shape.cell_count() as u32,
+            n_refs: live.ref_used,
+            n_triangles: live.tri_count,
+            n_structures: live.n_structures,
+            _pad: 0,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_pool_reuses_and_merges_freed_ranges() {
+        let mut l = Live {
+            cells: Vec::new(),
+            free: vec![(0, 100)],
+            ref_capacity: 100,
+            ref_used: 0,
+            tri_count: 0,
+            tri_capacity: 0,
+            n_structures: 0,
+        };
+        let a = l.alloc(10).unwrap();
+        let b = l.alloc(20).unwrap();
+        let c = l.alloc(30).unwrap();
+        assert_eq!((a, b, c), (0, 10, 30));
+        assert_eq!(l.ref_used, 60);
+        l.release(b, 20);
+        assert_eq!(l.alloc(15), Some(10), "first fit reuses the hole");
+        l.release(10, 15);
+        l.release(a, 10);
+        l.release(c, 30);
+        assert_eq!(l.free, vec![(0, 100)], "neighbours merge back");
+        assert_eq!(l.ref_used, 0);
+        assert_eq!(l.alloc(101), None);
+    }
+}

@@ -30,6 +30,25 @@ const VARIANTS: &[(&str, &str, &[&str])] = &[
         "cast.comp",
         &["MODE_SINGLE", "MAX_EV=256", "MAX_UNK=256"],
     ),
+    // Moller-Trumbore twins (Settings::triangle_test), so that choosing the
+    // test needs no glslang at run time.
+    ("cell-mt", "cast.comp", &["MODE_CELL", "TRI_TEST_MT"]),
+    ("single-mt", "cast.comp", &["MODE_SINGLE", "TRI_TEST_MT"]),
+    (
+        "packet-mt",
+        "cast.comp",
+        &["MODE_SINGLE", "MODE_PACKET", "TRI_TEST_MT"],
+    ),
+    (
+        "cell-big-mt",
+        "cast.comp",
+        &["MODE_CELL", "MAX_EV=256", "MAX_UNK=256", "TRI_TEST_MT"],
+    ),
+    (
+        "single-big-mt",
+        "cast.comp",
+        &["MODE_SINGLE", "MAX_EV=256", "MAX_UNK=256", "TRI_TEST_MT"],
+    ),
 ];
 
 fn glslang() -> PathBuf {

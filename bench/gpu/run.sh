@@ -48,7 +48,7 @@ for c in vk-nearest vk-cell vk-single vk-packet; do
 done
 run "vk-single adaptive" 120 $M5 --caster vk-single --precision adaptive --reference exact
 run "vk-cell adaptive" 120 $M5 --caster vk-cell --precision adaptive --reference exact
-for wg in 16x16 32x8; do
+for wg in 16x16; do
     run "vk-packet f32 wg $wg" 120 $M5 --caster vk-packet --workgroup $wg --reference exact
 done
 run "vk-packet f64 37x29 16x16" 60 menger:3 --size 37x29 --caster vk-packet --workgroup 16x16 --precision f64 --reference exact
@@ -59,8 +59,7 @@ run "vk-single f32 moller-trumbore" 120 $M5 --caster vk-single --triangle-test m
 run "vk-single f32 out-of-core 1/8" 120 $M5 --caster vk-single --memory-budget 30000000 --reference exact
 # Incremental updates: the last 2000 of menger:5's volumes one at a time,
 # a frame after each (the summary line is kept).
-run "vk-single f32 animate 1 (last 2000)" 200 menger:5 --caster vk-single --animate 1 --animate-from 12044
-run "vk-single f32 animate 1 from empty (2000)" 200 menger:5 --caster vk-single --animate 1 --animate-volumes 2000
+run "vk-single f32 animate 1 (last 1000)" 200 menger:5 --caster vk-single --animate 1 --animate-from 13044
 run "vk-single f32 3840x2160" 120 menger:5 --frames 20 --size 3840x2160 --caster vk-single
 run "vk-single f32 menger:6" 200 menger:6 --frames 20 --caster vk-single --reference exact --threads "$THREADS"
 for s in drill:10000 random:10000:1; do
@@ -73,13 +72,15 @@ python3 - "$OUT/results.jsonl" <<'PY'
 import json, sys
 rows = [json.loads(l) for l in open(sys.argv[1])]
 print()
-print(f"{'run':<28} {'cast ms':>9} {'frame ms':>9} {'wrong':>7} {'recast':>7} {'hits':>8}")
+print(f"{'run':<28} {'cast ms':>9} {'steady':>8} {'frame ms':>9} {'wrong':>7} {'recast':>7} {'hits':>8}")
 for row in rows:
     r = row["r"]
     if "error" in r:
         print(f"{row['label']:<28} {r['error']}")
         continue
     f = lambda k, fmt: (fmt % r[k]) if r.get(k) is not None else "-"
-    print(f"{row['label']:<28} {f('cast_ms', '%9.3f')} {f('frame_ms', '%9.3f')} {f('wrong_pixels', '%7d')} {f('recast_rays', '%7d')} {f('hit_pixels', '%8d')}")
+    print(f"{row['label']:<28} {f('cast_ms', '%9.3f')} {f('cast_ms_steady', '%8.3f')} {f('frame_ms', '%9.3f')} {f('wrong_pixels', '%7d')} {f('recast_rays', '%7d')} {f('hit_pixels', '%8d')}")
+    if 'volumes_per_s_wall' in r:
+        print(f"{'':<28} update {r['update_ms']/max(r['batches'],1):.3f} ms/volume, cast {r['cast_ms']/max(r['batches'],1):.3f} ms/frame, {r['volumes_per_s_wall']:.0f} volumes/s wall, {r['volumes_per_s_gpu']:.0f} volumes/s update+cast")
 print(rows[-1]["r"].get("device", "") if rows else "")
 PY

@@ -400,6 +400,7 @@ impl Gpu {
         part: usize,
         groups: [u32; 2],
         copy_bytes: u64,
+        repeat: u32,
     ) -> Result<(), VkError> {
         let dummy = self.state.dummy.as_ref().expect("frame buffers").raw;
         let mut raw = [(dummy, vk::WHOLE_SIZE); BINDINGS as usize];
@@ -438,7 +439,7 @@ impl Gpu {
             // objects of this device.
             unsafe {
                 if let Some(q) = queries {
-                    d.cmd_reset_query_pool(cmd, q, 0, 2);
+                    d.cmd_reset_query_pool(cmd, q, 0, repeat + 1);
                     d.cmd_write_timestamp(cmd, vk::PipelineStageFlags::TOP_OF_PIPE, q, 0);
                 }
                 d.cmd_bind_pipeline(cmd, vk::PipelineBindPoint::COMPUTE, pipeline);
@@ -450,9 +451,32 @@ impl Gpu {
                     &[set],
                     &[],
                 );
-                d.cmd_dispatch(cmd, groups[0].max(1), groups[1].max(1), 1);
-                if let Some(q) = queries {
-                    d.cmd_write_timestamp(cmd, vk::PipelineStageFlags::BOTTOM_OF_PIPE, q, 1);
+                for i in 0..repeat {
+                    if i > 0 {
+                        // Each repetition after the previous one (they
+                        // write the same pixels): timed one by one.
+                        let serial = [vk::MemoryBarrier::default()
+                            .src_access_mask(vk::AccessFlags::SHADER_WRITE)
+                            .dst_access_mask(vk::AccessFlags::SHADER_WRITE)];
+                        d.cmd_pipeline_barrier(
+                            cmd,
+                            vk::PipelineStageFlags::COMPUTE_SHADER,
+                            vk::PipelineStageFlags::COMPUTE_SHADER,
+                            vk::DependencyFlags::empty(),
+                            &serial,
+                            &[],
+                            &[],
+                        );
+                    }
+                    d.cmd_dispatch(cmd, groups[0].max(1), groups[1].max(1), 1);
+                    if let Some(q) = queries {
+                        d.cmd_write_timestamp(
+                            cmd,
+                            vk::PipelineStageFlags::BOTTOM_OF_PIPE,
+                            q,
+                            i + 1,
+                        );
+                    }
                 }
                 let to_copy = [vk::MemoryBarrier::default()
                     .src_access_mask(vk::AccessFlags::SHADER_WRITE)
@@ -573,6 +597,7 @@ impl Gpu {
             part,
             groups,
             pixels * std::mem::size_of::<PixelOut>() as u64,
+            1,
         )?;
         Ok(self
             .timestamps_ms()
@@ -697,6 +722,54 @@ impl Gpu {
             .and_then(|b| b.mapped())
             .expect("mapped read-back");
         collect(&m[..n * std::mem::size_of::<PixelOut>()])
+    }
+
+    /// Steady-state GPU time of caster `name`'s main pass: `n` dispatches
+    /// back to back in one submission (at most [`crate::gpu::MAX_REPEAT`]),
+    /// each timed by timestamps, so the clocks stay up between them (a
+    /// frame with its read-back leaves the GPU idle long enough to slow
+    /// down). List passes (adaptive, overflow) are not included; a scene in
+    /// several parts times its first part only.
+    pub fn time_dispatches(
+        &mut self,
+        name: &str,
+        precision: Precision,
+        camera: &Camera,
+        n: u32,
+    ) -> Result<Vec<f64>, VkError> {
+        self.check()?;
+        let info = *find(name).ok_or_else(|| VkError::UnknownCaster(name.into()))?;
+        let f64 = precision == Precision::F64;
+        self.need_f64(f64)?;
+        if self.queries.is_none() {
+            return Err(VkError::Setting(format!(
+                "{} has no timestamps on its compute queue",
+                self.info().name
+            )));
+        }
+        if info.needs_scene && self.state.scenes[slot(f64)].is_none() {
+            return Err(VkError::Setting(format!("{name} needs a scene uploaded")));
+        }
+        let n = n.clamp(1, crate::gpu::MAX_REPEAT);
+        let px = camera.width as u64 * camera.height as u64;
+        self.frame_buffers(px, 2 * px)?;
+        let wg = self.settings.workgroup;
+        let key = PipelineKey {
+            variant: info.variant,
+            f64,
+            extra: self.extra_defines(&info),
+            workgroup: wg,
+        };
+        let pipeline = self.pipeline(key)?;
+        if f64 {
+            self.write_params::<f64>(camera, &[], false)?;
+        } else {
+            self.write_params::<f32>(camera, &[], false)?;
+        }
+        let groups = [camera.width.div_ceil(wg[0]), camera.height.div_ceil(wg[1])];
+        self.dispatch(pipeline, f64, 0, groups, 4, n)?;
+        self.timestamps_each(n)
+            .ok_or_else(|| VkError::Setting("timestamps unavailable".into()))
     }
 
     /// Casts one frame with caster `name` in `precision`.
@@ -969,7 +1042,7 @@ impl Gpu {
             let w = self.write(&mut lb, bytes_of(&list));
             self.state.list = Some(lb);
             w?;
-            self.dispatch(pipeline, f64, 0, [1, 1], want.len() as u64 * 4)?;
+            self.dispatch(pipeline, f64, 0, [1, 1], want.len() as u64 * 4, 1)?;
             let m = self
                 .state
                 .readback

@@ -19,6 +19,10 @@ use std::mem::ManuallyDrop;
 /// Storage-buffer bindings of every caster shader (`common.glsl`).
 pub(crate) const BINDINGS: u32 = 8;
 
+/// Most dispatches one steady-state timing submission repeats
+/// ([`Gpu::time_dispatches`]).
+pub const MAX_REPEAT: u32 = 64;
+
 /// How long a submission may run before the device counts as lost.
 const SUBMIT_TIMEOUT_NS: u64 = 120_000_000_000;
 
@@ -210,7 +214,7 @@ impl Gpu {
                     d.create_query_pool(
                         &vk::QueryPoolCreateInfo::default()
                             .query_type(vk::QueryType::TIMESTAMP)
-                            .query_count(2),
+                            .query_count(MAX_REPEAT + 1),
                         None,
                     ),
                 )?);
@@ -532,17 +536,27 @@ impl Gpu {
         }
     }
 
-    /// The two timestamps of the last cast, in milliseconds apart.
+    /// The time of the first dispatch of the last submission, ms.
     pub(crate) fn timestamps_ms(&self) -> Option<f64> {
+        self.timestamps_each(1).map(|v| v[0])
+    }
+
+    /// The times of the `n` dispatches of the last submission, ms.
+    pub(crate) fn timestamps_each(&self, n: u32) -> Option<Vec<f64>> {
         let q = self.queries?;
-        let mut ts = [0u64; 2];
-        // SAFETY: both queries were written by the completed submission.
+        let mut ts = vec![0u64; n as usize + 1];
+        // SAFETY: queries 0..=n were written by the completed submission.
         let ok = unsafe {
             self.device
                 .get_query_pool_results(q, 0, &mut ts, vk::QueryResultFlags::TYPE_64)
         };
         ok.ok()?;
-        Some(ts[1].wrapping_sub(ts[0]) as f64 * self.info.timestamp_period_ns as f64 * 1e-6)
+        let period = self.info.timestamp_period_ns as f64 * 1e-6;
+        Some(
+            ts.windows(2)
+                .map(|w| w[1].wrapping_sub(w[0]) as f64 * period)
+                .collect(),
+        )
     }
 
     /// Replaces the sources of every variant with root `root` by the
@@ -590,8 +604,14 @@ impl Gpu {
         }
         let v = crate::shaders::variant(key.variant, key.f64)
             .ok_or_else(|| VkError::Shader(format!("no variant {}", key.variant)))?;
+        // A compiled twin with the extra definitions (`-mt`: Möller–
+        // Trumbore) spares run-time compilation.
+        let twin = (key.extra == ["TRI_TEST_MT"])
+            .then(|| crate::shaders::variant(&format!("{}-mt", key.variant), key.f64))
+            .flatten();
         let words = match self.reloaded.get(v.root) {
             None if key.extra.is_empty() => crate::shaders::words(v.spirv)?,
+            None if twin.is_some() => crate::shaders::words(twin.expect("checked").spirv)?,
             src => {
                 let text = match src {
                     Some(t) => t.as_str(),

@@ -227,7 +227,38 @@ impl Gpu {
             ..UpdateStats::default()
         };
         let point_size = std::mem::size_of::<[S; 3]>() as u64;
-        for &c in changed {
+        // The reference points (clipped centroids: most of an update's host
+        // time) of every changed cell, on all cores.
+        let threads = std::thread::available_parallelism()
+            .map_or(1, |n| n.get())
+            .min(changed.len().div_ceil(16).max(1));
+        let per = changed.len().div_ceil(threads).max(1);
+        let cell_points: Vec<Vec<[S; 3]>> = std::thread::scope(|sc| {
+            let handles: Vec<_> = changed
+                .chunks(per)
+                .map(|chunk| {
+                    sc.spawn(move || {
+                        chunk
+                            .iter()
+                            .map(|&c| {
+                                let c = c as usize;
+                                let [x, y, z] = shape.coords(c);
+                                let cell = shape.cell_box(x, y, z);
+                                grid.cell_refs(c)
+                                    .iter()
+                                    .map(|&t| ref_point::<S>(scene, t, &cell))
+                                    .collect::<Vec<_>>()
+                            })
+                            .collect::<Vec<_>>()
+                    })
+                })
+                .collect();
+            handles
+                .into_iter()
+                .flat_map(|h| h.join().expect("reference points"))
+                .collect()
+        });
+        for (k, &c) in changed.iter().enumerate() {
             let c = c as usize;
             let old = live.cells[c];
             live.release(old.first, old.count);
@@ -242,16 +273,13 @@ impl Gpu {
                 }
             };
             if count > 0 {
-                let [x, y, z] = shape.coords(c);
-                let cell = shape.cell_box(x, y, z);
-                let points: Vec<[S; 3]> =
-                    refs.iter().map(|&t| ref_point(scene, t, &cell)).collect();
+                let points = &cell_points[k];
                 push(&mut bytes, 2, first as u64 * 4, bytemuck::cast_slice(refs));
                 push(
                     &mut bytes,
                     3,
                     first as u64 * point_size,
-                    bytemuck::cast_slice(&points),
+                    bytemuck::cast_slice(points),
                 );
             }
             let rec = CellRecord { first, count };

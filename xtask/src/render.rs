@@ -354,6 +354,7 @@ pub fn run(argv: &[String]) -> Result<()> {
     let mut upload_ms = None;
     let mut overflow_recast = None;
     let mut parts = None;
+    let mut steady: Option<(f64, f64)> = None;
     if let Some(settings) = &vk_settings {
         let mut gpu = cast_vulkan::Gpu::new(settings)?;
         device = format!("vulkan: {}", gpu.info());
@@ -400,6 +401,14 @@ pub fn run(argv: &[String]) -> Result<()> {
                 "vk-selftest: host and device layouts agree ({})",
                 gpu.info().name
             );
+        } else if !adaptive && gpu.scene_parts(precision) <= 1 && frames > 1 {
+            // Steady state: dispatches back to back, clocks up.
+            if let Ok(mut v) =
+                gpu.time_dispatches(caster, precision, &camera, frames.min(64) as u32)
+            {
+                let min = v.iter().copied().fold(f64::INFINITY, f64::min);
+                steady = Some((median(&mut v), min));
+            }
         }
     }
     for _ in 0..if vk_settings.is_some() { 0 } else { frames } {
@@ -474,6 +483,8 @@ pub fn run(argv: &[String]) -> Result<()> {
         "upload_ms": upload_ms,
         "overflow_recast": overflow_recast,
         "parts": parts,
+        "cast_ms_steady": steady.map(|s| s.0),
+        "cast_ms_steady_min": steady.map(|s| s.1),
         "frames": frames,
         "load_ms": load_ms,
         "grid_ms": grid_ms,

@@ -37,6 +37,20 @@ run() {
 }
 
 M5="menger:5 --frames 30"
+if [ "${1:-}" = quick ]; then
+    # The few numbers a short lease allows: steady-state GPU times.
+    run "vk-single f32" 60 $M5 --caster vk-single
+    run "vk-single f64" 60 $M5 --caster vk-single --precision f64
+    run "vk-single adaptive" 60 $M5 --caster vk-single --precision adaptive
+    run "vk-packet f32" 60 $M5 --caster vk-packet
+    run "vk-single f32 moller-trumbore" 60 $M5 --caster vk-single --triangle-test moller-trumbore
+    run "vk-single f32 3840x2160" 60 menger:5 --frames 30 --size 3840x2160 --caster vk-single
+    run "vk-single f32 out-of-core 1/8" 60 $M5 --caster vk-single --memory-budget 30000000
+    run "vk-single f32 animate 1 (last 300)" 90 menger:5 --caster vk-single --animate 1 --animate-from 13744
+    run "vk-single f32 menger:6" 90 menger:6 --frames 30 --caster vk-single
+    SKIP_FULL=1
+fi
+if [ -z "${SKIP_FULL:-}" ]; then
 run "vk-selftest f32" 60 menger:1 --caster vk-selftest
 run "vk-selftest f64" 60 menger:1 --caster vk-selftest --precision f64
 run "cpu-single f32" 120 menger:5 --frames 5 --caster cpu-single --reference exact --threads "$THREADS"
@@ -67,6 +81,7 @@ for s in drill:10000 random:10000:1; do
     run "vk-single f32 $s" 200 $s --frames 20 --caster vk-single --reference "$OUT/ref.exr"
 done
 rm -f "$OUT/ref.exr"
+fi
 
 python3 - "$OUT/results.jsonl" <<'PY'
 import json, sys

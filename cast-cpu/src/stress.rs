@@ -27,7 +27,8 @@ pub struct Case {
     pub known: Vec<(&'static str, usize)>,
 }
 
-fn cam(eye: DVec3, target: DVec3, up: DVec3) -> Camera {
+/// The suite's 40×30 camera.
+pub fn cam(eye: DVec3, target: DVec3, up: DVec3) -> Camera {
     Camera {
         eye,
         target,

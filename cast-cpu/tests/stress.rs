@@ -3,23 +3,12 @@
 //! cameras built to break counting casters. f64 must have no wrong pixel
 //! outside the grazing set; f32 is reported (and bounded loosely).
 
-use cast_cpu::stress;
+use cast_cpu::stress::{self, cam};
 use cast_cpu::tester::Tester;
 use cast_cpu::Flat;
 use classify::ClassifiedGrid;
 use grid::glam::DVec3;
 use grid::{generate::generate, Camera, Cover, GridBuilder, Precision, Scene};
-
-fn cam(eye: DVec3, target: DVec3, up: DVec3) -> Camera {
-    Camera {
-        eye,
-        target,
-        up,
-        width: 40,
-        height: 30,
-        ..Camera::default()
-    }
-}
 
 /// A shared stress case through [`run_with`].
 fn run_case(c: stress::Case) {

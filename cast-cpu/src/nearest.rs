@@ -48,7 +48,14 @@ pub struct Dda<S: Real> {
     cell: [i64; 3],
     step: [i64; 3],
     t_max: V3<S>,
-    t_delta: V3<S>,
+    /// Ray origin, reciprocal direction, grid origin and cell size: each
+    /// boundary's parameter is computed from its index, never accumulated
+    /// (the GPU walk does the same, and a walk started at an out-of-core
+    /// part's boundary meets the whole walk's parameters).
+    o: V3<S>,
+    inv_d: V3<S>,
+    lo: V3<S>,
+    cs: V3<S>,
     dims: [i64; 3],
     t: S,
     t_end: S,
@@ -69,7 +76,6 @@ impl<S: Real> Dda<S> {
         let mut cell = [0i64; 3];
         let mut step = [0i64; 3];
         let mut t_next = V3::splat(S::INFINITY);
-        let mut t_delta = V3::splat(S::INFINITY);
         for k in 0..3 {
             // The entry point is in the grid box (up to rounding), so `rel`
             // is ≥ −ε: truncation equals floor after the clamp, without
@@ -88,16 +94,17 @@ impl<S: Real> Dda<S> {
             if st != 0 {
                 let bpos = lo.get(k) + S::from_f64(boundary as f64) * cs.get(k);
                 let tn = (bpos - ray.o.get(k)) * ray.inv_d.get(k);
-                let td = cs.get(k) * ray.inv_d.get(k).abs();
                 set(&mut t_next, k, tn);
-                set(&mut t_delta, k, td);
             }
         }
         Some(Self {
             cell,
             step,
             t_max: t_next,
-            t_delta,
+            o: ray.o,
+            inv_d: ray.inv_d,
+            lo,
+            cs,
             dims,
             t: t0,
             t_end: t1,
@@ -144,7 +151,9 @@ impl<S: Real> Iterator for Dda<S> {
                 self.done = true;
             }
             self.t = self.t_max.get(k);
-            let nt = self.t_max.get(k) + self.t_delta.get(k);
+            let boundary = self.cell[k] + i64::from(self.step[k] > 0);
+            let bpos = self.lo.get(k) + S::from_f64(boundary as f64) * self.cs.get(k);
+            let nt = (bpos - self.o.get(k)) * self.inv_d.get(k);
             set(&mut self.t_max, k, nt);
         }
         Some(item)

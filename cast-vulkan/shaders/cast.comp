@@ -75,55 +75,84 @@ struct Dda {
     ivec3 cell;
     ivec3 stp;
     V3 t_max;
-    V3 t_delta;
     T t;
     T t_end;
     bool done;
+    // The cell range walked: [lo, hi) (an out-of-core part; the grid).
+    ivec3 lo;
+    ivec3 hi;
+    // The ray.
+    V3 o;
+    V3 inv_d;
 };
 
-// One axis of the walk's start: the cell of the entry point p, the step,
-// the next boundary and the boundary spacing in t.
-void dda_axis(T o, T d, T inv_d, T lo, T cs, T inv_cs, T p, int dim,
-              out int cell, out int stp, out T t_max, out T t_delta) {
-    precise T rel = (p - lo) * inv_cs;
+// The ray parameter of cell boundary i along one axis. Every boundary is
+// computed from its index (not accumulated), so a walk that starts at a
+// part's boundary meets the same parameters as the walk of the whole grid.
+T boundary_t(T o, T inv_d, T origin, T cs, int i) {
+    precise T b = origin + T(i) * cs;
+    precise T t = (b - o) * inv_d;
+    return t;
+}
+
+// One axis of the walk's start: the cell of the entry point p (within the
+// range [clo, chi)), the step and the next boundary.
+void dda_axis(T o, T d, T inv_d, T origin, T cs, T inv_cs, T p, int clo, int chi,
+              out int cell, out int stp, out T t_max) {
+    precise T rel = (p - origin) * inv_cs;
     // Truncation equals floor after the clamp (rel >= -eps).
-    int c = clamp(int(max(rel, T(-1))), 0, dim - 1);
+    int c = clamp(int(max(rel, T(-1))), clo, chi - 1);
     cell = c;
     if (d > T(0)) {
         stp = 1;
-        precise T b = lo + T(c + 1) * cs;
-        t_max = (b - o) * inv_d;
-        t_delta = cs * abs(inv_d);
+        t_max = boundary_t(o, inv_d, origin, cs, c + 1);
     } else if (d < T(0)) {
         stp = -1;
-        precise T b = lo + T(c) * cs;
-        t_max = (b - o) * inv_d;
-        t_delta = cs * abs(inv_d);
+        t_max = boundary_t(o, inv_d, origin, cs, c);
     } else {
         stp = 0;
         t_max = BIG;
-        t_delta = BIG;
     }
 }
 
+// The box of cells [lo, hi) along one axis: the grid's own corners at its
+// ends (the in-core walk's box), boundaries inside.
+T range_lo(int lo, T origin, T cs) {
+    return lo == 0 ? origin : origin + T(lo) * cs;
+}
+T range_hi(int hi, int dim, T origin, T cs, T max_corner) {
+    return hi == dim ? max_corner : origin + T(hi) * cs;
+}
+
 bool dda_start(V3 o, V3 d, V3 inv_d, T t_min, T t_max, out Dda w) {
-    V3 lo = meta.origin;
+    ivec3 dims = ivec3(meta.dims);
+    ivec3 lo = ivec3(params.part_lo);
+    ivec3 hi = ivec3(min(params.part_hi, meta.dims));
+    V3 org = meta.origin;
+    V3 cs = meta.cell_size;
+    precise V3 blo = V3(range_lo(lo.x, org.x, cs.x), range_lo(lo.y, org.y, cs.y), range_lo(lo.z, org.z, cs.z));
+    precise V3 bhi = V3(range_hi(hi.x, dims.x, org.x, cs.x, meta.max_corner.x),
+                        range_hi(hi.y, dims.y, org.y, cs.y, meta.max_corner.y),
+                        range_hi(hi.z, dims.z, org.z, cs.z, meta.max_corner.z));
     T t0 = t_min;
     T t1 = t_max;
-    if (!box_span(o, d, inv_d, lo, meta.max_corner, t0, t1)) {
+    if (!box_span(o, d, inv_d, blo, bhi, t0, t1)) {
         return false;
     }
     precise V3 p = o + d * t0;
-    ivec3 dims = ivec3(meta.dims);
-    dda_axis(o.x, d.x, inv_d.x, lo.x, meta.cell_size.x, meta.inv_cell_size.x, p.x, dims.x,
-             w.cell.x, w.stp.x, w.t_max.x, w.t_delta.x);
-    dda_axis(o.y, d.y, inv_d.y, lo.y, meta.cell_size.y, meta.inv_cell_size.y, p.y, dims.y,
-             w.cell.y, w.stp.y, w.t_max.y, w.t_delta.y);
-    dda_axis(o.z, d.z, inv_d.z, lo.z, meta.cell_size.z, meta.inv_cell_size.z, p.z, dims.z,
-             w.cell.z, w.stp.z, w.t_max.z, w.t_delta.z);
+    dda_axis(o.x, d.x, inv_d.x, org.x, cs.x, meta.inv_cell_size.x, p.x, lo.x, hi.x,
+             w.cell.x, w.stp.x, w.t_max.x);
+    dda_axis(o.y, d.y, inv_d.y, org.y, cs.y, meta.inv_cell_size.y, p.y, lo.y, hi.y,
+             w.cell.y, w.stp.y, w.t_max.y);
+    dda_axis(o.z, d.z, inv_d.z, org.z, cs.z, meta.inv_cell_size.z, p.z, lo.z, hi.z,
+             w.cell.z, w.stp.z, w.t_max.z);
     w.t = t0;
     w.t_end = t1;
     w.done = false;
+    w.lo = lo;
+    w.hi = hi;
+    w.o = o;
+    w.inv_d = inv_d;
     return true;
 }
 
@@ -142,18 +171,20 @@ bool dda_next(inout Dda w, out uint cell, out T t_in, out T t_out) {
         return true;
     }
     w.t = tk;
+    V3 o = w.o;
+    V3 inv = w.inv_d;
     if (k == 0) {
         w.cell.x += w.stp.x;
-        w.done = w.cell.x < 0 || w.cell.x >= int(meta.dims.x);
-        w.t_max.x = w.t_max.x + w.t_delta.x;
+        w.done = w.cell.x < w.lo.x || w.cell.x >= w.hi.x;
+        w.t_max.x = boundary_t(o.x, inv.x, meta.origin.x, meta.cell_size.x, w.cell.x + (w.stp.x > 0 ? 1 : 0));
     } else if (k == 1) {
         w.cell.y += w.stp.y;
-        w.done = w.cell.y < 0 || w.cell.y >= int(meta.dims.y);
-        w.t_max.y = w.t_max.y + w.t_delta.y;
+        w.done = w.cell.y < w.lo.y || w.cell.y >= w.hi.y;
+        w.t_max.y = boundary_t(o.y, inv.y, meta.origin.y, meta.cell_size.y, w.cell.y + (w.stp.y > 0 ? 1 : 0));
     } else {
         w.cell.z += w.stp.z;
-        w.done = w.cell.z < 0 || w.cell.z >= int(meta.dims.z);
-        w.t_max.z = w.t_max.z + w.t_delta.z;
+        w.done = w.cell.z < w.lo.z || w.cell.z >= w.hi.z;
+        w.t_max.z = boundary_t(o.z, inv.z, meta.origin.z, meta.cell_size.z, w.cell.z + (w.stp.z > 0 ? 1 : 0));
     }
     return true;
 }

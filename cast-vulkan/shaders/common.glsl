@@ -95,6 +95,10 @@ struct Params {
     // of an invocation after 65 535 iterations in all.
     uint loop_budget;
     uint pad;
+    // The cells [part_lo, part_hi) the single-ray walk covers: an
+    // out-of-core part's box, or the whole grid.
+    uvec3 part_lo;
+    uvec3 part_hi;
 };
 
 // Cast only the pixels in `list` (the adaptive recast, overflow recasts).

@@ -76,6 +76,12 @@ void main() {
     put_u(params.workgroup.y);
     put_u(params.loop_budget);
     put_u(params.pad);
+    put_u(params.part_lo.x);
+    put_u(params.part_lo.y);
+    put_u(params.part_lo.z);
+    put_u(params.part_hi.x);
+    put_u(params.part_hi.y);
+    put_u(params.part_hi.z);
     put_u(list[0]);
     put_u(list[1]);
 }

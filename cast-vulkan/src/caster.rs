@@ -132,6 +132,9 @@ pub struct Frame {
     pub unresolved: Vec<u32>,
 }
 
+/// A box of cells `[lo, hi)`.
+pub(crate) type CellBox = ([u32; 3], [u32; 3]);
+
 /// GPU times and recast counts of a frame, summed over its passes.
 #[derive(Default)]
 struct Acc {
@@ -145,6 +148,8 @@ struct Acc {
 pub(crate) struct SceneBufs {
     /// The out-of-core parts' buffers (one part when the grid fits).
     pub(crate) parts: Vec<[Buffer; 5]>,
+    /// Their cell boxes, `[lo, hi)`.
+    boxes: Vec<CellBox>,
     /// Their BSP, for the front-to-back order.
     tree: SplitTree,
     /// Grid origin and reciprocal cell size (the eye's cell coordinates).
@@ -252,7 +257,8 @@ impl Gpu {
             .split(&budget)
             .map_err(|e| VkError::Memory(e.to_string()))?;
         let flats: Vec<&FlatGrid<S>> = parts.iter().map(|p| &p.flat).collect();
-        self.install(flat, &flats, tree)
+        let boxes: Vec<CellBox> = parts.iter().map(|p| (p.lo, p.hi)).collect();
+        self.install(flat, &flats, boxes, tree)
     }
 
     /// Uploads `parts` (with their BSP) as the scene of `whole`'s
@@ -261,6 +267,7 @@ impl Gpu {
         &mut self,
         whole: &FlatGrid<S>,
         parts: &[&FlatGrid<S>],
+        boxes: Vec<CellBox>,
         tree: SplitTree,
     ) -> Result<(), VkError>
     where
@@ -295,7 +302,7 @@ impl Gpu {
                 Err(_) => unreachable!("five buffers"),
             }
         }
-        self.install_buffers(whole, uploaded, tree);
+        self.install_buffers(whole, uploaded, boxes, tree);
         let _ = bytes;
         Ok(())
     }
@@ -305,6 +312,7 @@ impl Gpu {
         &mut self,
         whole: &FlatGrid<S>,
         parts: Vec<[Buffer; 5]>,
+        boxes: Vec<CellBox>,
         tree: SplitTree,
     ) {
         let f64 = std::mem::size_of::<S>() == 8;
@@ -332,6 +340,7 @@ impl Gpu {
         .f32_resolves();
         self.state.scenes[slot(f64)] = Some(SceneBufs {
             parts,
+            boxes,
             tree,
             origin: m.origin.map(|x| x.to_f64()),
             inv_cell: m.inv_cell_size.map(|x| x.to_f64()),
@@ -537,11 +546,15 @@ impl Gpu {
         camera: &Camera,
         list: &[u32],
         restart: bool,
+        part: usize,
     ) -> Result<(), VkError>
     where
         Params<S>: Pod,
     {
         let mut p = Params::<S>::new(camera, self.settings.workgroup);
+        if let Some(s) = &self.state.scenes[slot(std::mem::size_of::<S>() == 8)] {
+            (p.part_lo, p.part_hi) = s.boxes[part];
+        }
         if self.info().kind == crate::DeviceKind::Cpu {
             // llvmpipe's loop limit (65 535 iterations per invocation, all
             // loops together) leaves room for about this many footprint
@@ -603,9 +616,9 @@ impl Gpu {
         };
         let pipeline = self.pipeline(key)?;
         if f64 {
-            self.write_params::<f64>(camera, list, restart)?;
+            self.write_params::<f64>(camera, list, restart, part)?;
         } else {
-            self.write_params::<f32>(camera, list, restart)?;
+            self.write_params::<f32>(camera, list, restart, part)?;
         }
         let listed = if restart { list.len() / 2 } else { list.len() } as u32;
         let groups = if list.is_empty() {
@@ -786,9 +799,9 @@ impl Gpu {
         };
         let pipeline = self.pipeline(key)?;
         if f64 {
-            self.write_params::<f64>(camera, &[], false)?;
+            self.write_params::<f64>(camera, &[], false, 0)?;
         } else {
-            self.write_params::<f32>(camera, &[], false)?;
+            self.write_params::<f32>(camera, &[], false, 0)?;
         }
         let groups = [camera.width.div_ceil(wg[0]), camera.height.div_ceil(wg[1])];
         self.dispatch(pipeline, f64, 0, groups, 4, n)?;
@@ -985,6 +998,8 @@ impl Gpu {
             workgroup: [next(), next()],
             loop_budget: next(),
             _pad: next(),
+            part_lo: [next(), next(), next()],
+            part_hi: [next(), next(), next()],
         };
         let list = [next(), next()];
         // Expected words, named.
@@ -1035,6 +1050,8 @@ impl Gpu {
         put("Params.workgroup", params.workgroup.to_vec());
         put("Params.loop_budget", vec![params.loop_budget]);
         put("Params._pad", vec![params._pad]);
+        put("Params.part_lo", params.part_lo.to_vec());
+        put("Params.part_hi", params.part_hi.to_vec());
         put("list[0]", vec![list[0]]);
         put("list[1]", vec![list[1]]);
 
@@ -1049,7 +1066,12 @@ impl Gpu {
         };
         let saved = self.state.scenes[slot(f64)].take();
         let res = (|| {
-            self.install(&flat, &[&flat], SplitTree::Leaf(0))?;
+            self.install(
+                &flat,
+                &[&flat],
+                vec![([0; 3], meta.dims)],
+                SplitTree::Leaf(0),
+            )?;
             self.frame_buffers(want.len().div_ceil(5) as u64 + 1, 2)?;
             let pipeline = self.pipeline(PipelineKey {
                 variant: "selftest",

@@ -44,6 +44,11 @@ pub struct Params<S> {
     pub loop_budget: u32,
     /// Unused, zero.
     pub _pad: u32,
+    /// First cell of the box the single-ray walk covers (an out-of-core
+    /// part; zeros: the grid).
+    pub part_lo: [u32; 3],
+    /// One past the last cell of that box (the grid's dims: the grid).
+    pub part_hi: [u32; 3],
 }
 
 /// [`Params::flags`]: cast only the listed pixels.
@@ -88,7 +93,7 @@ macro_rules! pod {
         const _: () = assert!(std::mem::size_of::<$t>() == $size);
     )*};
 }
-pod!(Params<f32> = 96, Params<f64> = 160);
+pod!(Params<f32> = 120, Params<f64> = 184);
 const _: () = assert!(std::mem::size_of::<PixelOut>() == 24);
 
 impl<S: Real> Params<S> {
@@ -113,6 +118,8 @@ impl<S: Real> Params<S> {
             workgroup,
             loop_budget: 0,
             _pad: 0,
+            part_lo: [0; 3],
+            part_hi: [u32::MAX; 3],
         }
     }
 }

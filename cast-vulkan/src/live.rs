@@ -149,7 +149,12 @@ impl Gpu {
             Ok(b) => b,
             Err(_) => unreachable!("five buffers"),
         };
-        self.install_buffers(&flat, vec![bufs], SplitTree::Leaf(0));
+        self.install_buffers(
+            &flat,
+            vec![bufs],
+            vec![([0; 3], flat.meta.dims)],
+            SplitTree::Leaf(0),
+        );
         self.state.live[usize::from(f64)] = Some(Live {
             cells: flat.cells.clone(),
             free: if ref_capacity > n_refs {

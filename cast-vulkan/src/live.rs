@@ -106,11 +106,17 @@ impl Gpu {
         let flat = FlatGrid::<S>::new(scene, grid);
         let n_refs = flat.ref_tris.len() as u32;
         let n_tris = flat.triangles.len() as u32;
-        let ref_capacity = (n_refs + n_refs / 2).max(4096);
-        let tri_capacity = (n_tris + n_tris / 2).max(1024);
         let limit = self.info().max_storage_buffer_range;
         let point = std::mem::size_of::<[S; 3]>() as u64;
         let tri = std::mem::size_of::<TriRecord<S>>() as u64;
+        // Half as much again, within one binding where that is all there
+        // is room for (lavapipe: 128 MiB).
+        let fit = |n: u32, min: u32, size: u64| {
+            let want = (n + n / 2).max(min) as u64;
+            want.min(limit / size).max(n as u64) as u32
+        };
+        let ref_capacity = fit(n_refs, 4096, point);
+        let tri_capacity = fit(n_tris, 1024, tri);
         for (what, bytes) in [
             ("ref_points", ref_capacity as u64 * point),
             ("triangles", tri_capacity as u64 * tri),

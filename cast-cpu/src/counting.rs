@@ -167,6 +167,45 @@ pub struct Scratch<S> {
     unknown: Vec<(u32, u32, Option<bool>)>,
     pub(crate) exit_values: Vec<i32>,
     carry: Vec<u32>,
+    /// Work counters (the performance model's inputs), summed over the
+    /// rays this scratch traced.
+    pub stats: RayStats,
+}
+
+/// What rays cost: the counts a performance model needs.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct RayStats {
+    /// Rays traced.
+    pub rays: u64,
+    /// Grid cells walked (cell records read).
+    pub cells: u64,
+    /// Cells with references.
+    pub surface_cells: u64,
+    /// References read by primary rays (id and triangle record each).
+    pub refs: u64,
+    /// Primary ray–triangle tests (references not skipped by the
+    /// same-side test).
+    pub tests: u64,
+    /// Crossings found.
+    pub events: u64,
+    /// Structures decided by secondary rays.
+    pub secondary_groups: u64,
+    /// References those secondary rays test (at least one target each).
+    pub secondary_refs: u64,
+}
+
+impl RayStats {
+    /// The sum of two counts.
+    pub fn add(&mut self, o: &RayStats) {
+        self.rays += o.rays;
+        self.cells += o.cells;
+        self.surface_cells += o.surface_cells;
+        self.refs += o.refs;
+        self.tests += o.tests;
+        self.events += o.events;
+        self.secondary_groups += o.secondary_groups;
+        self.secondary_refs += o.secondary_refs;
+    }
 }
 
 /// The slack on a ray parameter `t` for a ray from an origin of magnitude
@@ -249,6 +288,7 @@ pub(crate) fn inside_by_secondary<S: Real>(
 /// [`Mode::CellPrimary`]) and whether any event is an exit. The reference
 /// ranges of the other structures go to `unknown`.
 fn gather<S: Real>(
+    stats: &mut RayStats,
     test: TriTest,
     flat: &FlatGrid<S>,
     wray: &TestRay<S>,
@@ -277,8 +317,10 @@ fn gather<S: Real>(
             if same_side(tri, p_lo, p_hi) {
                 continue;
             }
+            stats.tests += 1;
             if let Some(h) = intersect(test, wray, tri) {
                 if h.t >= lo && h.t <= hi {
+                    stats.events += 1;
                     let exit = is_exit(h.front, tri);
                     any_exit |= exit;
                     events.push(Event {
@@ -410,16 +452,21 @@ pub(crate) fn trace_event<S: Real>(
     let walk = Dda::new(flat, ray, t_start, t_far)?;
     let mut counter = eye_counter;
     scratch.carry.clear();
+    scratch.stats.rays += 1;
     for (c, t_in, t_out) in walk {
         let cell = flat.cells[c];
+        scratch.stats.cells += 1;
         if cell.count == 0 {
             continue;
         }
+        scratch.stats.surface_cells += 1;
+        scratch.stats.refs += cell.count as u64;
         let refs = flat.cell_tris(c);
         let points = flat.cell_points(c);
         let lo = t_in - slack(omag, t_in);
         let hi = t_out + slack(omag, t_out);
         let (known, any_exit) = gather(
+            &mut scratch.stats,
             test,
             flat,
             &wray,
@@ -470,6 +517,8 @@ pub(crate) fn trace_event<S: Real>(
                     break;
                 }
                 let (a, b) = (a as usize, b as usize);
+                scratch.stats.secondary_groups += 1;
+                scratch.stats.secondary_refs += (b - a) as u64;
                 k += i32::from(inside_by_secondary(
                     test,
                     flat,
@@ -520,6 +569,34 @@ pub(crate) fn trace_event<S: Real>(
         }
     }
     None
+}
+
+/// The work counters of `cpu-single` (the same algorithm as `vk-single`)
+/// over a whole frame: the inputs of the GPU performance model. One
+/// thread; the frame's answers are discarded.
+pub fn frame_stats<S: Real>(flat: &FlatGrid<S>, camera: &Camera, test: TriTest) -> RayStats {
+    let frame = camera.frame();
+    let mut scratch = Scratch::<S> {
+        test,
+        ..Scratch::default()
+    };
+    for j in 0..camera.height {
+        for i in 0..camera.width {
+            let d = frame.ray_dir(camera.width, camera.height, i, j);
+            let (t0, t1) = clip_interval(camera, d.dot(frame.f));
+            let ray = Ray::<S>::new(camera.eye, d);
+            let _ = trace_event(
+                flat,
+                &ray,
+                S::from_f64(t0),
+                S::from_f64(t1),
+                Mode::CellPrimary,
+                0,
+                &mut scratch,
+            );
+        }
+    }
+    scratch.stats
 }
 
 /// The counter at point `p`: minus the number of subtraction volumes

@@ -40,6 +40,8 @@ commands:
                              count wrong pixels against a reference (exact:
                              analytic for Menger scenes, else the oracle)
       --json                 print one JSON object with the measurements
+      --stats                add the counting casters' work per ray (cells,
+                             references, tests, secondary rays) to --json
       Vulkan casters (vk-single, vk-cell, vk-packet, vk-nearest, vk-gradient,
       vk-camera, vk-selftest) also take:
       --device INDEX|NAME    the device (default: a discrete GPU first)

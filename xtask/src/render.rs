@@ -39,6 +39,7 @@ const FLAGS: &[(&str, Arity)] = &[
     ("animate", Arity::One),
     ("animate-volumes", Arity::One),
     ("animate-from", Arity::One),
+    ("stats", Arity::Switch),
 ];
 
 /// The default scene when none is given.
@@ -496,6 +497,27 @@ pub fn run(argv: &[String]) -> Result<()> {
         "peak_rss_bytes": peak_rss_bytes(),
     });
     let mut summary = summary;
+    // --stats: cpu-single's (= vk-single's) work per ray, one thread.
+    if a.has("stats") {
+        let test = options.triangle_test;
+        let st = match &flat {
+            Some(cast_cpu::Flat::F32(f)) => cast_cpu::counting::frame_stats(f, &camera, test),
+            Some(cast_cpu::Flat::F64(f)) => cast_cpu::counting::frame_stats(f, &camera, test),
+            None => bail!("--stats needs a grid caster"),
+        };
+        let per = |x: u64| x as f64 / st.rays.max(1) as f64;
+        if let Some(obj) = summary.as_object_mut() {
+            obj.insert(
+                "stats_per_ray".into(),
+                serde_json::json!({
+                    "cells": per(st.cells), "surface_cells": per(st.surface_cells),
+                    "refs": per(st.refs), "tests": per(st.tests), "events": per(st.events),
+                    "secondary_groups": per(st.secondary_groups),
+                    "secondary_refs": per(st.secondary_refs), "rays": st.rays,
+                }),
+            );
+        }
+    }
     if let (Some((name, acc)), Some(obj)) = (&accuracy, summary.as_object_mut()) {
         obj.insert("reference".into(), serde_json::json!(name));
         obj.insert("wrong_pixels".into(), serde_json::json!(acc.wrong));

@@ -280,3 +280,28 @@ fn bvh_updates_by_insertion_match_a_rebuild() {
     let a = cast_cpu::cast_bvh(&scene, &bvh, Precision::F64, &cam, 2).unwrap();
     assert_eq!(t.check(&a, Precision::F64).wrong, 0);
 }
+
+#[test]
+fn frame_stats_count_the_work_of_cpu_single() {
+    let scene = grid::generate::generate("menger:2").unwrap();
+    let g = grid::GridBuilder::new(&scene).build().unwrap();
+    let flat = grid::flat::FlatGrid::<f64>::new(&scene, &g);
+    let camera = grid::Camera {
+        width: 40,
+        height: 30,
+        ..grid::Camera::default()
+    };
+    let s = cast_cpu::counting::frame_stats(&flat, &camera, cast_cpu::tri::TriTest::Watertight);
+    assert!(s.rays > 0 && s.rays <= 1200, "{s:?}");
+    assert!(s.cells >= s.surface_cells && s.surface_cells > 0, "{s:?}");
+    assert!(
+        s.refs >= s.tests && s.tests >= s.events && s.events > 0,
+        "{s:?}"
+    );
+    // A view of the whole sponge: every entering ray meets a surface cell.
+    assert!(s.surface_cells >= s.rays, "{s:?}");
+    // The counts add up.
+    let mut twice = s;
+    twice.add(&s);
+    assert_eq!(twice.refs, 2 * s.refs);
+}

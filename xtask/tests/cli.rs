@@ -491,3 +491,23 @@ fn animate_replays_the_volumes_with_a_json_line_per_batch() {
         .unwrap();
     assert!(!out.status.success(), "--animate needs a Vulkan caster");
 }
+
+#[test]
+fn stats_report_the_work_per_ray() {
+    let out = xtask()
+        .args(["render", "menger:2", "--size", "32x24", "--json", "--stats"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value =
+        serde_json::from_str(String::from_utf8_lossy(&out.stdout).lines().last().unwrap()).unwrap();
+    let st = &v["stats_per_ray"];
+    for k in ["cells", "refs", "tests", "events", "secondary_groups"] {
+        assert!(st[k].as_f64().is_some_and(|x| x >= 0.0), "{k}: {v}");
+    }
+    assert!(st["cells"].as_f64().unwrap() >= 1.0);
+}

@@ -51,7 +51,8 @@ commands:
       --animate N            replay the scene: add its volumes N at a time to a
                              live GPU scene and cast after each batch (JSON
                              lines); --animate-volumes K stops after K volumes,
-                             --animate-from F starts with volumes 1..F in place
+                             --animate-from F starts with volumes 1..F in place,
+                             --no-readback keeps each frame on the device
       --set KEY=VALUE        any driver setting (precision, workgroup, caster,
                              device, memory-budget, triangle-test, validation)
   compare TEST.exr REF.exr [--precision f32|f64] [--scene SCENE [camera options]]

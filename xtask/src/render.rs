@@ -40,6 +40,7 @@ const FLAGS: &[(&str, Arity)] = &[
     ("animate-volumes", Arity::One),
     ("animate-from", Arity::One),
     ("stats", Arity::Switch),
+    ("no-readback", Arity::Switch),
 ];
 
 /// The default scene when none is given.
@@ -278,8 +279,9 @@ pub fn run(argv: &[String]) -> Result<()> {
         }
         let limit = a.parse_opt::<usize>("animate-volumes")?;
         let from = a.parse_opt::<u32>("animate-from")?.unwrap_or(1).max(1);
+        let readback = !a.has("no-readback");
         return animate(
-            &scene, &camera, res, settings, caster, precision, n, limit, from, threads,
+            &scene, &camera, res, settings, caster, precision, n, limit, from, readback, threads,
         );
     }
 
@@ -574,6 +576,7 @@ fn animate(
     n: usize,
     limit: Option<usize>,
     from: u32,
+    readback: bool,
     threads: usize,
 ) -> Result<()> {
     let shape = GridBuilder::new(scene).resolution(res).shape()?;
@@ -604,18 +607,31 @@ fn animate(
         } else {
             gpu.update_live::<f32>(scene, &cg, &changes.cells)?
         };
-        let f = gpu.cast(caster, precision, camera)?;
+        // Without read-back the frame stays on the device, as a viewer's
+        // would (main pass only: no overflow or adaptive recasts).
+        let (cast_ms, frame_ms, hit_pixels) = if readback {
+            let f = gpu.cast(caster, precision, camera)?;
+            (
+                f.cast_ms + f.recast_ms,
+                f.frame_ms,
+                Some(f.hits.hit_count()),
+            )
+        } else {
+            let t = Instant::now();
+            let v = gpu.time_dispatches(caster, precision, camera, 1)?;
+            (v[0], ms(t), None)
+        };
         classify_sum += classify_ms;
         update_sum += stats.ms;
-        cast_sum += f.cast_ms + f.recast_ms;
-        frame_sum += f.frame_ms;
+        cast_sum += cast_ms;
+        frame_sum += frame_ms;
         println!(
             "{}",
             serde_json::json!({
                 "batch": batch, "volumes": end - 1, "classify_ms": classify_ms,
                 "update_ms": stats.ms, "update_bytes": stats.bytes, "cells": stats.cells,
-                "rebuilt": stats.rebuilt, "cast_ms": f.cast_ms + f.recast_ms, "frame_ms": f.frame_ms,
-                "hit_pixels": f.hits.hit_count(),
+                "rebuilt": stats.rebuilt, "cast_ms": cast_ms, "frame_ms": frame_ms,
+                "hit_pixels": hit_pixels,
             })
         );
         next = end;
@@ -628,6 +644,7 @@ fn animate(
         serde_json::json!({
             "scene": scene.name, "caster": caster, "precision": precision.name(),
             "device": format!("vulkan: {}", gpu.info()), "batch_size": n, "batches": batch,
+            "readback": readback,
             "volumes": added, "classify_ms": classify_sum, "update_ms": update_sum,
             "cast_ms": cast_sum, "frame_ms": frame_sum,
             "volumes_per_s_wall": added / wall.max(1e-9),

@@ -486,6 +486,30 @@ fn animate_replays_the_volumes_with_a_json_line_per_batch() {
         assert!(l["update_ms"].as_f64().is_some() && l["cast_ms"].as_f64().is_some());
     }
     let out = xtask()
+        .args([
+            "render",
+            "menger:2",
+            "--caster",
+            "vk-single",
+            "--size",
+            "32x24",
+        ])
+        .args(["--animate", "7", "--no-readback", "--animate-from", "3"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    let summary: serde_json::Value = serde_json::from_str(text.lines().last().unwrap()).unwrap();
+    assert_eq!(summary["readback"], false);
+    assert_eq!(
+        summary["volumes"].as_f64().unwrap() as usize,
+        volumes + 1 - 3
+    );
+    let out = xtask()
         .args(["render", "menger:1", "--animate", "5"])
         .output()
         .unwrap();

@@ -410,27 +410,37 @@ fn devices_lists_vulkan_devices_as_json() {
     assert!(list[0]["name"].as_str().is_some_and(|n| !n.is_empty()));
 }
 
-#[test]
-fn render_on_vulkan_reports_the_device_and_gpu_times() {
-    let out = xtask()
-        .args([
-            "render",
-            "menger:2",
-            "--caster",
-            "vk-single",
-            "--size",
-            "40x30",
-        ])
-        .args(["--frames", "2", "--json", "--reference", "exact"])
-        .output()
-        .unwrap();
+/// Runs xtask with `args`, asserts success, returns stdout.
+fn run_ok(args: &[&str]) -> String {
+    let out = xtask().args(args).output().unwrap();
     assert!(
         out.status.success(),
-        "{}",
+        "{args:?}: {}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let line = String::from_utf8_lossy(&out.stdout);
-    let v: serde_json::Value = serde_json::from_str(line.lines().last().unwrap()).unwrap();
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+/// The last stdout line of a run, as JSON.
+fn last_json(stdout: &str) -> serde_json::Value {
+    serde_json::from_str(stdout.lines().last().expect("output")).unwrap()
+}
+
+#[test]
+fn render_on_vulkan_reports_the_device_and_gpu_times() {
+    let v = last_json(&run_ok(&[
+        "render",
+        "menger:2",
+        "--caster",
+        "vk-single",
+        "--size",
+        "40x30",
+        "--frames",
+        "2",
+        "--json",
+        "--reference",
+        "exact",
+    ]));
     assert!(v["device"].as_str().unwrap().starts_with("vulkan: "), "{v}");
     for k in ["cast_ms", "frame_ms", "upload_ms"] {
         assert!(v[k].as_f64().is_some_and(|x| x >= 0.0), "{k}: {v}");
@@ -455,24 +465,16 @@ fn render_on_vulkan_reports_the_device_and_gpu_times() {
 
 #[test]
 fn animate_replays_the_volumes_with_a_json_line_per_batch() {
-    let out = xtask()
-        .args([
-            "render",
-            "menger:2",
-            "--caster",
-            "vk-single",
-            "--size",
-            "32x24",
-        ])
-        .args(["--animate", "5"])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let text = String::from_utf8_lossy(&out.stdout);
+    let text = run_ok(&[
+        "render",
+        "menger:2",
+        "--caster",
+        "vk-single",
+        "--size",
+        "32x24",
+        "--animate",
+        "5",
+    ]);
     let lines: Vec<serde_json::Value> = text
         .lines()
         .map(|l| serde_json::from_str(l).unwrap())
@@ -485,25 +487,19 @@ fn animate_replays_the_volumes_with_a_json_line_per_batch() {
     for l in &lines[..lines.len() - 1] {
         assert!(l["update_ms"].as_f64().is_some() && l["cast_ms"].as_f64().is_some());
     }
-    let out = xtask()
-        .args([
-            "render",
-            "menger:2",
-            "--caster",
-            "vk-single",
-            "--size",
-            "32x24",
-        ])
-        .args(["--animate", "7", "--no-readback", "--animate-from", "3"])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let text = String::from_utf8_lossy(&out.stdout);
-    let summary: serde_json::Value = serde_json::from_str(text.lines().last().unwrap()).unwrap();
+    let summary = last_json(&run_ok(&[
+        "render",
+        "menger:2",
+        "--caster",
+        "vk-single",
+        "--size",
+        "32x24",
+        "--animate",
+        "7",
+        "--no-readback",
+        "--animate-from",
+        "3",
+    ]));
     assert_eq!(summary["readback"], false);
     assert_eq!(
         summary["volumes"].as_f64().unwrap() as usize,
@@ -518,17 +514,9 @@ fn animate_replays_the_volumes_with_a_json_line_per_batch() {
 
 #[test]
 fn stats_report_the_work_per_ray() {
-    let out = xtask()
-        .args(["render", "menger:2", "--size", "32x24", "--json", "--stats"])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value =
-        serde_json::from_str(String::from_utf8_lossy(&out.stdout).lines().last().unwrap()).unwrap();
+    let v = last_json(&run_ok(&[
+        "render", "menger:2", "--size", "32x24", "--json", "--stats",
+    ]));
     let st = &v["stats_per_ray"];
     for k in ["cells", "refs", "tests", "events", "secondary_groups"] {
         assert!(st[k].as_f64().is_some_and(|x| x >= 0.0), "{k}: {v}");

@@ -653,6 +653,7 @@ impl Gpu {
         camera: &Camera,
         list: Option<Vec<u32>>,
         restart: Option<&[f32]>,
+        main: bool,
         acc: &mut Acc,
     ) -> Result<Vec<PixelOut>, VkError> {
         let n = camera.width as usize * camera.height as usize;
@@ -698,7 +699,7 @@ impl Gpu {
                 (list_variant, listing(&set))
             };
             let ms = self.pass(info, variant, f64, part, camera, &buf, restart.is_some())?;
-            if k == 0 && first_is_frame {
+            if k == 0 && main {
                 acc.cast_ms += ms;
             } else {
                 acc.recast_ms += ms;
@@ -832,6 +833,20 @@ impl Gpu {
         adaptive: bool,
         camera: &Camera,
     ) -> Result<Frame, VkError> {
+        self.cast_subset(name, precision, adaptive, camera, None)
+    }
+
+    /// [`Gpu::cast`] / [`Gpu::cast_adaptive`] of the pixels `subset` only
+    /// (all when `None`); the other pixels answer misses. The sort-first
+    /// multi-device caster gives each driver its rows this way.
+    pub(crate) fn cast_subset(
+        &mut self,
+        name: &str,
+        precision: Precision,
+        adaptive: bool,
+        camera: &Camera,
+        subset: Option<&[u32]>,
+    ) -> Result<Frame, VkError> {
         let t0 = Instant::now();
         self.check()?;
         let info = *find(name).ok_or_else(|| VkError::UnknownCaster(name.into()))?;
@@ -883,7 +898,31 @@ impl Gpu {
             (f64, adaptive, false)
         };
         let mut acc = Acc::default();
-        let mut px = self.run_parts(&info, f64, camera, None, None, &mut acc)?;
+        let mut px = self.run_parts(
+            &info,
+            f64,
+            camera,
+            subset.map(|s| s.to_vec()),
+            None,
+            true,
+            &mut acc,
+        )?;
+        if let Some(sub) = subset {
+            // Pixels of other drivers: misses here (the buffer holds stale
+            // answers there).
+            let mut mine = vec![false; n];
+            for &i in sub {
+                mine[i as usize] = true;
+            }
+            for (i, p) in px.iter_mut().enumerate() {
+                if !mine[i] {
+                    *p = PixelOut {
+                        tri: u32::MAX,
+                        ..PixelOut::default()
+                    };
+                }
+            }
+        }
         let uncertain = px.iter().filter(|p| p.flags & PIXEL_UNCERTAIN != 0).count();
         let mut recast = if whole { n } else { 0 };
         if adaptive {
@@ -896,7 +935,15 @@ impl Gpu {
                 // From each ray's first uncertain cell: the f32 pass found
                 // no visible surface before it.
                 let starts: Vec<f32> = px.iter().map(|p| p.restart).collect();
-                px = self.run_parts(&info, true, camera, Some(list), Some(&starts), &mut acc)?;
+                px = self.run_parts(
+                    &info,
+                    true,
+                    camera,
+                    Some(list),
+                    Some(&starts),
+                    false,
+                    &mut acc,
+                )?;
             }
         }
         let (cast_ms, recast_ms, overflow_recast, unresolved) = (

@@ -21,6 +21,8 @@
 //!   compaction when it pays off).
 //! - Out-of-core: [`Gpu::upload_scene`] splits a grid over the memory
 //!   budget or a binding into parts (`grid::split`) cast front to back.
+//! - [`MultiGpu`] — several devices (or logical drivers) casting one
+//!   frame sort-first, bitwise the single-device frame.
 //! - [`shaders`] — the compiled variants (`shaders/*.comp` × definitions ×
 //!   precision, embedded), the embedded flattened sources, run-time
 //!   compilation and [`Gpu::reload`] from disk.
@@ -51,6 +53,7 @@ mod device;
 mod gpu;
 pub mod layout;
 mod live;
+mod multi;
 mod settings;
 pub mod shaders;
 
@@ -58,4 +61,5 @@ pub use caster::{find, registry, CasterInfo, Frame, DEFAULT_CASTER};
 pub use device::{devices, DeviceInfo, DeviceKind, VkError, Vulkan};
 pub use gpu::Gpu;
 pub use live::UpdateStats;
+pub use multi::MultiGpu;
 pub use settings::{Settings, TriangleTest};

@@ -45,6 +45,8 @@ commands:
       Vulkan casters (vk-single, vk-cell, vk-packet, vk-nearest, vk-gradient,
       vk-camera, vk-selftest) also take:
       --device INDEX|NAME    the device (default: a discrete GPU first)
+      --devices all|N|LIST   several devices casting one frame sort-first (N:
+                             N drivers on the default device)
       --workgroup XxY        work-group size in pixels (default 8x8)
       --memory-budget BYTES  out-of-core: split the grid into parts of at most
                              BYTES each (default: what one binding allows)

@@ -41,6 +41,7 @@ const FLAGS: &[(&str, Arity)] = &[
     ("animate-from", Arity::One),
     ("stats", Arity::Switch),
     ("no-readback", Arity::Switch),
+    ("devices", Arity::One),
 ];
 
 /// The default scene when none is given.
@@ -358,7 +359,45 @@ pub fn run(argv: &[String]) -> Result<()> {
     let mut overflow_recast = None;
     let mut parts = None;
     let mut steady: Option<(f64, f64)> = None;
-    if let Some(settings) = &vk_settings {
+    let multi = match (&vk_settings, a.get("devices")) {
+        (Some(_), Some(spec)) => Some(device_list(spec)?),
+        (None, Some(_)) => bail!("--devices needs a Vulkan caster"),
+        _ => None,
+    };
+    if let (Some(settings), Some(list)) = (&vk_settings, &multi) {
+        // Several drivers, sort-first (cast_vulkan::MultiGpu).
+        let mut m = cast_vulkan::MultiGpu::new(settings, list)?;
+        device = format!(
+            "vulkan x{}: {}",
+            m.gpus().len(),
+            m.gpus()
+                .iter()
+                .map(|g| g.info().name.clone())
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+        let t = Instant::now();
+        for f in [&flat, &flat64].into_iter().flatten() {
+            match f {
+                cast_cpu::Flat::F32(g) => m.upload_scene(g)?,
+                cast_cpu::Flat::F64(g) => m.upload_scene(g)?,
+            }
+        }
+        upload_ms = Some(ms(t));
+        if frames > 1 {
+            m.cast(caster, precision, adaptive, &camera)?;
+        }
+        for _ in 0..frames {
+            let f = m.cast(caster, precision, adaptive, &camera)?;
+            times.push(f.cast_ms);
+            frame_times.push(f.frame_ms);
+            if adaptive {
+                recast = Some(f.recast);
+            }
+            overflow_recast = Some(f.overflow_recast);
+            hits = Some(f.hits);
+        }
+    } else if let Some(settings) = &vk_settings {
         let mut gpu = cast_vulkan::Gpu::new(settings)?;
         device = format!("vulkan: {}", gpu.info());
         let t = Instant::now();
@@ -561,6 +600,28 @@ pub fn run(argv: &[String]) -> Result<()> {
         );
     }
     Ok(())
+}
+
+/// `--devices all|N|LIST`: every device, N drivers on the default device
+/// (the multi-device path on a one-device machine), or device specs
+/// separated by commas.
+fn device_list(spec: &str) -> Result<Vec<Option<String>>> {
+    if spec == "all" {
+        return Ok(cast_vulkan::devices()?
+            .iter()
+            .map(|d| Some(d.index.to_string()))
+            .collect());
+    }
+    if let Ok(n) = spec.parse::<usize>() {
+        if n == 0 {
+            bail!("--devices must name at least one device");
+        }
+        return Ok(vec![None; n]);
+    }
+    Ok(spec
+        .split(',')
+        .map(|s| Some(s.trim().to_string()))
+        .collect())
 }
 
 /// `--animate N`: the scene's volumes added N at a time to a live GPU scene

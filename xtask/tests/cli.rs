@@ -447,6 +447,26 @@ fn render_on_vulkan_reports_the_device_and_gpu_times() {
     }
     assert_eq!(v["parts"], 1);
     assert_eq!(v["wrong_pixels"], 0);
+    // Two drivers on the one device: the multi-device path.
+    let m = last_json(&run_ok(&[
+        "render",
+        "menger:2",
+        "--caster",
+        "vk-single",
+        "--size",
+        "40x30",
+        "--devices",
+        "2",
+        "--json",
+        "--reference",
+        "exact",
+    ]));
+    assert!(
+        m["device"].as_str().unwrap().starts_with("vulkan x2: "),
+        "{m}"
+    );
+    assert_eq!(m["wrong_pixels"], 0);
+    assert_eq!(m["hit_pixels"], v["hit_pixels"]);
     // An unknown device is a clear error.
     let out = xtask()
         .args([

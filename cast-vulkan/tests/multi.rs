@@ -1,0 +1,52 @@
+//! Several drivers casting one frame sort-first: on lavapipe (one device)
+//! as several logical drivers of the same device, the code path of a
+//! multi-GPU machine. Bitwise the single-driver frame.
+
+use cast_vulkan::{Gpu, MultiGpu, Settings};
+use classify::ClassifiedGrid;
+use grid::flat::FlatGrid;
+use grid::{generate::generate, Camera, GridBuilder, Precision};
+
+#[test]
+fn several_drivers_cast_the_single_driver_frame_bitwise() {
+    let scene = generate("menger:3").unwrap();
+    let shape = GridBuilder::new(&scene).shape().unwrap();
+    let mut cg = ClassifiedGrid::new(&scene, shape);
+    cg.add_volumes(&scene, 1..scene.structure_count() as u32, 2);
+    let f32g = FlatGrid::<f32>::new(&scene, &cg);
+    let f64g = FlatGrid::<f64>::new(&scene, &cg);
+    let settings = Settings {
+        validation: true,
+        ..Settings::default()
+    };
+    let mut one = Gpu::new(&settings).unwrap();
+    one.upload_scene(&f32g).unwrap();
+    one.upload_scene(&f64g).unwrap();
+    for drivers in [1usize, 2, 3] {
+        let mut m = MultiGpu::new(&settings, &vec![None; drivers]).unwrap();
+        assert_eq!(m.gpus().len(), drivers);
+        m.upload_scene(&f32g).unwrap();
+        m.upload_scene(&f64g).unwrap();
+        // 37 rows: bands of 8 rows leave some drivers a short band.
+        let c = Camera {
+            width: 45,
+            height: 37,
+            ..Camera::default()
+        };
+        for caster in ["vk-single", "vk-cell"] {
+            for p in [Precision::F32, Precision::F64] {
+                let a = one.cast(caster, p, &c).unwrap().hits;
+                let b = m.cast(caster, p, false, &c).unwrap().hits;
+                assert!(a == b, "{drivers} drivers, {caster} {p}");
+            }
+            let a = one.cast_adaptive(caster, &c).unwrap().hits;
+            let b = m.cast(caster, Precision::F32, true, &c).unwrap().hits;
+            assert!(a == b, "{drivers} drivers, {caster} adaptive");
+        }
+        for g in m.gpus() {
+            let msgs = g.validation_messages();
+            assert!(msgs.is_empty(), "{}", msgs.join("\n"));
+        }
+    }
+    assert!(MultiGpu::new(&settings, &[]).is_err());
+}

@@ -37,6 +37,13 @@ run() {
 }
 
 M5="menger:5 --frames 30"
+NGPU=$(nvidia-smi -L 2>/dev/null | wc -l)
+if [ "${NGPU:-0}" -ge 2 ]; then
+    # Several GPUs (the multi-GPU issue): sort-first on all of them.
+    run "vk-single f32 menger:6 x1" 120 menger:6 --frames 20 --caster vk-single
+    run "vk-single f32 menger:6 all GPUs" 120 menger:6 --frames 20 --caster vk-single --devices all
+    run "vk-single f32 menger:5 all GPUs" 60 $M5 --caster vk-single --devices all
+fi
 if [ "${1:-}" = quick ]; then
     # The few numbers a short lease allows: steady-state GPU times.
     run "vk-single f32" 60 $M5 --caster vk-single

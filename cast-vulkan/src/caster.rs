@@ -130,6 +130,9 @@ pub struct Frame {
     /// Pixels that overflowed even the large buffers (answered as misses;
     /// none on any scene we know).
     pub unresolved: Vec<u32>,
+    /// Per pixel, the out-of-core part holding its hit (its index among
+    /// the scene's parts; `u32::MAX`: a miss; empty for the test casters).
+    pub hit_part: Vec<u32>,
 }
 
 /// A box of cells `[lo, hi)`.
@@ -142,6 +145,8 @@ struct Acc {
     recast_ms: f64,
     overflow_recast: usize,
     unresolved: Vec<u32>,
+    /// Per pixel, the (global) part holding the hit.
+    hit_part: Vec<u32>,
 }
 
 /// The scene's buffers on the device in one precision.
@@ -150,6 +155,9 @@ pub(crate) struct SceneBufs {
     pub(crate) parts: Vec<[Buffer; 5]>,
     /// Their cell boxes, `[lo, hi)`.
     boxes: Vec<CellBox>,
+    /// Their indices among the parts of the whole scene (sort-last: a
+    /// driver holds some of them).
+    global_ids: Vec<u32>,
     /// Their BSP, for the front-to-back order.
     tree: SplitTree,
     /// Grid origin and reciprocal cell size (the eye's cell coordinates).
@@ -307,6 +315,33 @@ impl Gpu {
         Ok(())
     }
 
+    /// Uploads the parts `ids` of a split scene (sort-last: this driver's
+    /// share), walked in the global front-to-back order of `tree`.
+    pub(crate) fn upload_parts<S: Real + Pod>(
+        &mut self,
+        whole: &FlatGrid<S>,
+        parts: &[grid::split::Part<S>],
+        ids: &[usize],
+        tree: &SplitTree,
+    ) -> Result<(), VkError>
+    where
+        GridMeta<S>: Pod,
+        TriRecord<S>: Pod,
+    {
+        self.check()?;
+        self.need_f64(std::mem::size_of::<S>() == 8)?;
+        let local = tree
+            .restrict(ids)
+            .ok_or_else(|| VkError::Setting("a driver without parts".into()))?;
+        let flats: Vec<&FlatGrid<S>> = ids.iter().map(|&i| &parts[i].flat).collect();
+        let boxes: Vec<CellBox> = ids.iter().map(|&i| (parts[i].lo, parts[i].hi)).collect();
+        self.install(whole, &flats, boxes, local)?;
+        if let Some(s) = self.state.scenes[slot(std::mem::size_of::<S>() == 8)].as_mut() {
+            s.global_ids = ids.iter().map(|&i| i as u32).collect();
+        }
+        Ok(())
+    }
+
     /// Installs uploaded part buffers as the scene of `whole`'s precision.
     pub(crate) fn install_buffers<S: Real>(
         &mut self,
@@ -338,9 +373,11 @@ impl Gpu {
             _pad: 0,
         }
         .f32_resolves();
+        let global_ids = (0..parts.len() as u32).collect();
         self.state.scenes[slot(f64)] = Some(SceneBufs {
             parts,
             boxes,
+            global_ids,
             tree,
             origin: m.origin.map(|x| x.to_f64()),
             inv_cell: m.inv_cell_size.map(|x| x.to_f64()),
@@ -682,6 +719,16 @@ impl Gpu {
             v
         };
         let first_is_frame = list.is_none();
+        let global: Vec<u32> = self.state.scenes[slot(f64)]
+            .as_ref()
+            .map_or_else(|| vec![0], |s| s.global_ids.clone());
+        if acc.hit_part.len() != n {
+            acc.hit_part = vec![u32::MAX; n];
+        }
+        match &list {
+            Some(l) => l.iter().for_each(|&i| acc.hit_part[i as usize] = u32::MAX),
+            None => acc.hit_part.iter_mut().for_each(|h| *h = u32::MAX),
+        }
         let mut pending = list;
         let mut px: Vec<PixelOut> = Vec::new();
         // Uncertainty and the first uncertain cell accumulate over the
@@ -729,6 +776,9 @@ impl Gpu {
             for &i in &set {
                 let p = px[i as usize];
                 let i = i as usize;
+                if p.tri != u32::MAX {
+                    acc.hit_part[i] = global.get(part).copied().unwrap_or(0);
+                }
                 unc[i] |= p.flags & PIXEL_UNCERTAIN;
                 if first_unc[i] == 0.0 {
                     first_unc[i] = p.restart;
@@ -884,6 +934,7 @@ impl Gpu {
                 recast: 0,
                 overflow_recast: 0,
                 unresolved: Vec::new(),
+                hit_part: Vec::new(),
             });
         }
         let n = camera.width as usize * camera.height as usize;
@@ -946,6 +997,7 @@ impl Gpu {
                 )?;
             }
         }
+        let hit_part = std::mem::take(&mut acc.hit_part);
         let (cast_ms, recast_ms, overflow_recast, unresolved) = (
             acc.cast_ms,
             acc.recast_ms,
@@ -970,6 +1022,7 @@ impl Gpu {
             recast,
             overflow_recast,
             unresolved,
+            hit_part,
         })
     }
 

@@ -6,10 +6,17 @@
 //! computed exactly as one driver would compute it, so the frame is
 //! bitwise the single-device frame.
 //!
-//! Sort-last (each device owns out-of-core parts, merged by depth) is the
-//! distribution for scenes that fit no single device; the parts and their
-//! front-to-back order exist (`grid::split`), the merge across devices
-//! does not yet.
+//! Sort-last ([`MultiGpu::upload_scene_sort_last`]) is the distribution
+//! for scenes that fit no single device: the scene is split into
+//! out-of-core parts (`grid::split`) dealt round-robin to the drivers; each
+//! casts every pixel over its own parts front to back, and a pixel takes
+//! the hit of the part that comes first in the global front-to-back order
+//! — the out-of-core rule, so the frame is bitwise the one-driver
+//! out-of-core frame with the same budget.
+//!
+//! Choosing: sort-first when the scene fits every device (no merge by
+//! depth, every device busy on its rows, incremental updates to all);
+//! sort-last when it does not (memory scales with the devices).
 //!
 //! Several logical drivers on one physical device (`MultiGpu::new` with a
 //! repeated device) exercise the code path where only one device is lent
@@ -18,15 +25,26 @@
 use crate::{Frame, Gpu, Settings, VkError};
 use bytemuck::Pod;
 use grid::flat::{FlatGrid, GridMeta, TriRecord};
+use grid::split::{Budget, SplitTree};
 use grid::{Camera, HitBuffer, Precision, Real};
 use std::time::Instant;
 
 /// Rows per band of the sort-first split.
 const BAND: u32 = 8;
 
+/// The sort-last layout of one precision.
+struct SortLast {
+    tree: SplitTree,
+    origin: [f64; 3],
+    inv_cell: [f64; 3],
+    /// Drivers that hold parts.
+    owners: Vec<usize>,
+}
+
 /// Drivers for several devices.
 pub struct MultiGpu {
     gpus: Vec<Gpu>,
+    last: [Option<SortLast>; 2],
 }
 
 impl MultiGpu {
@@ -46,7 +64,10 @@ impl MultiGpu {
                 })
             })
             .collect::<Result<Vec<_>, _>>()?;
-        Ok(Self { gpus })
+        Ok(Self {
+            gpus,
+            last: [None, None],
+        })
     }
 
     /// The drivers.
@@ -63,7 +84,52 @@ impl MultiGpu {
         for g in &mut self.gpus {
             g.upload_scene(flat)?;
         }
+        self.last[usize::from(std::mem::size_of::<S>() == 8)] = None;
         Ok(())
+    }
+
+    /// Sort-last: splits the scene into parts of at most `part_bytes`
+    /// (and each device's binding limit) and deals them round-robin to the
+    /// drivers. Returns the number of parts.
+    pub fn upload_scene_sort_last<S: Real + Pod>(
+        &mut self,
+        flat: &FlatGrid<S>,
+        part_bytes: u64,
+    ) -> Result<usize, VkError>
+    where
+        GridMeta<S>: Pod,
+        TriRecord<S>: Pod,
+    {
+        let binding = self
+            .gpus
+            .iter()
+            .map(|g| g.info().max_storage_buffer_range)
+            .min()
+            .unwrap_or(u64::MAX);
+        let (parts, tree) = flat
+            .split(&Budget {
+                part_bytes,
+                binding_bytes: binding,
+            })
+            .map_err(|e| VkError::Memory(e.to_string()))?;
+        let n = self.gpus.len();
+        let mut owners = Vec::new();
+        for (g, gpu) in self.gpus.iter_mut().enumerate() {
+            let ids: Vec<usize> = (0..parts.len()).filter(|i| i % n == g).collect();
+            if ids.is_empty() {
+                continue;
+            }
+            gpu.upload_parts(flat, &parts, &ids, &tree)?;
+            owners.push(g);
+        }
+        let m = &flat.meta;
+        self.last[usize::from(std::mem::size_of::<S>() == 8)] = Some(SortLast {
+            tree,
+            origin: m.origin.map(|x| x.to_f64()),
+            inv_cell: m.inv_cell_size.map(|x| x.to_f64()),
+            owners,
+        });
+        Ok(parts.len())
     }
 
     /// Casts one frame (`adaptive`: the adaptive precision) on all drivers
@@ -76,6 +142,15 @@ impl MultiGpu {
         camera: &Camera,
     ) -> Result<Frame, VkError> {
         let t0 = Instant::now();
+        if let Some(sl) = &self.last[usize::from(precision == Precision::F64)] {
+            if adaptive {
+                return Err(VkError::Setting(
+                    "the adaptive precision is sort-first only (a sort-last driver cannot see the uncertainty of the others' parts)"
+                        .into(),
+                ));
+            }
+            return self.cast_sort_last(name, precision, camera, t0, sl.owners.clone());
+        }
         let n = self.gpus.len() as u32;
         let (w, h) = (camera.width, camera.height);
         let lists: Vec<Vec<u32>> = (0..n)
@@ -117,6 +192,7 @@ impl MultiGpu {
             recast: 0,
             overflow_recast: 0,
             unresolved: Vec::new(),
+            hit_part: Vec::new(),
         };
         for (f, l) in frames
             .into_iter()
@@ -142,5 +218,72 @@ impl MultiGpu {
         out.hits = hits;
         out.frame_ms = t0.elapsed().as_secs_f64() * 1e3;
         Ok(out)
+    }
+
+    fn cast_sort_last(
+        &mut self,
+        name: &str,
+        precision: Precision,
+        camera: &Camera,
+        t0: Instant,
+        owners: Vec<usize>,
+    ) -> Result<Frame, VkError> {
+        let frames: Vec<Result<Frame, VkError>> = std::thread::scope(|sc| {
+            let handles: Vec<_> = self
+                .gpus
+                .iter_mut()
+                .enumerate()
+                .filter(|(g, _)| owners.contains(g))
+                .map(|(_, g)| sc.spawn(move || g.cast(name, precision, camera)))
+                .collect();
+            handles
+                .into_iter()
+                .map(|h| h.join().expect("driver thread"))
+                .collect()
+        });
+        let frames: Vec<Frame> = frames.into_iter().collect::<Result<_, _>>()?;
+        let sl = self.last[usize::from(precision == Precision::F64)]
+            .as_ref()
+            .expect("sort-last layout");
+        let e = camera.eye.to_array();
+        let order = sl
+            .tree
+            .front_to_back([0, 1, 2].map(|k| (e[k] - sl.origin[k]) * sl.inv_cell[k]));
+        let mut rank = vec![u32::MAX; order.len()];
+        for (r, &p) in order.iter().enumerate() {
+            rank[p] = r as u32;
+        }
+        let (w, h) = (camera.width, camera.height);
+        let mut hits = HitBuffer::new(w, h);
+        for i in 0..hits.len() {
+            // The hit of the part first in the global order.
+            let best = frames
+                .iter()
+                .filter(|f| f.hit_part.get(i).is_some_and(|&p| p != u32::MAX))
+                .min_by_key(|f| rank[f.hit_part[i] as usize]);
+            if let Some(f) = best {
+                hits.t[i] = f.hits.t[i];
+                hits.z[i] = f.hits.z[i];
+                hits.depth[i] = f.hits.depth[i];
+                hits.u[i] = f.hits.u[i];
+                hits.v[i] = f.hits.v[i];
+                hits.triangle[i] = f.hits.triangle[i];
+                hits.structure[i] = f.hits.structure[i];
+            }
+        }
+        Ok(Frame {
+            hits,
+            cast_ms: frames
+                .iter()
+                .map(|f| f.cast_ms + f.recast_ms)
+                .fold(0.0, f64::max),
+            recast_ms: 0.0,
+            frame_ms: t0.elapsed().as_secs_f64() * 1e3,
+            uncertain: frames.iter().map(|f| f.uncertain).sum(),
+            recast: 0,
+            overflow_recast: frames.iter().map(|f| f.overflow_recast).sum(),
+            unresolved: frames.into_iter().flat_map(|f| f.unresolved).collect(),
+            hit_part: Vec::new(),
+        })
     }
 }

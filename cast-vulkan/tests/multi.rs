@@ -50,3 +50,62 @@ fn several_drivers_cast_the_single_driver_frame_bitwise() {
     }
     assert!(MultiGpu::new(&settings, &[]).is_err());
 }
+
+#[test]
+fn sort_last_drivers_cast_the_out_of_core_frame_bitwise() {
+    let scene = generate("menger:3").unwrap();
+    let shape = GridBuilder::new(&scene).shape().unwrap();
+    let mut cg = ClassifiedGrid::new(&scene, shape);
+    cg.add_volumes(&scene, 1..scene.structure_count() as u32, 2);
+    let f32g = FlatGrid::<f32>::new(&scene, &cg);
+    let f64g = FlatGrid::<f64>::new(&scene, &cg);
+    // About a fifth of the scene a part (a part carries every cell).
+    let cells = (f64g.cells.len() * 8) as u64;
+    let budget = (f64g.bytes() as u64 - cells) / 5 + cells + 256;
+    let settings = Settings {
+        validation: true,
+        ..Settings::default()
+    };
+    let mut one = Gpu::new(&Settings {
+        memory_budget: Some(budget),
+        ..settings.clone()
+    })
+    .unwrap();
+    one.upload_scene(&f32g).unwrap();
+    one.upload_scene(&f64g).unwrap();
+    assert!(one.scene_parts(Precision::F64) >= 4);
+    let cams = [
+        Camera {
+            width: 40,
+            height: 32,
+            ..Camera::default()
+        },
+        Camera {
+            eye: grid::glam::DVec3::new(0.0, 0.0, 0.45),
+            target: grid::glam::DVec3::new(0.3, -0.2, -1.0),
+            width: 36,
+            height: 30,
+            ..Camera::default()
+        },
+    ];
+    for drivers in [2usize, 3] {
+        let mut m = MultiGpu::new(&settings, &vec![None; drivers]).unwrap();
+        let parts = m.upload_scene_sort_last(&f32g, budget).unwrap();
+        assert_eq!(parts, one.scene_parts(Precision::F32));
+        m.upload_scene_sort_last(&f64g, budget).unwrap();
+        for c in &cams {
+            for caster in ["vk-single", "vk-cell"] {
+                for p in [Precision::F32, Precision::F64] {
+                    let a = one.cast(caster, p, c).unwrap().hits;
+                    let b = m.cast(caster, p, false, c).unwrap().hits;
+                    assert!(
+                        a == b,
+                        "{drivers} drivers sort-last, {caster} {p}, eye {}",
+                        c.eye
+                    );
+                }
+            }
+        }
+        assert!(m.cast("vk-single", Precision::F32, true, &cams[0]).is_err());
+    }
+}

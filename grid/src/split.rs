@@ -43,6 +43,25 @@ impl SplitTree {
         out
     }
 
+    /// The tree over the parts `keep` only (leaves renumbered to their
+    /// positions in `keep`; nodes left with one side collapse). `None` when
+    /// no part is kept. The order of the kept parts is unchanged, so a
+    /// device owning some parts walks them in the global order.
+    pub fn restrict(&self, keep: &[usize]) -> Option<SplitTree> {
+        match self {
+            SplitTree::Leaf(i) => keep.iter().position(|k| k == i).map(SplitTree::Leaf),
+            SplitTree::Node { axis, at, lo, hi } => match (lo.restrict(keep), hi.restrict(keep)) {
+                (Some(a), Some(b)) => Some(SplitTree::Node {
+                    axis: *axis,
+                    at: *at,
+                    lo: Box::new(a),
+                    hi: Box::new(b),
+                }),
+                (a, b) => a.or(b),
+            },
+        }
+    }
+
     fn walk(&self, eye: [f64; 3], out: &mut Vec<usize>) {
         match self {
             SplitTree::Leaf(i) => out.push(*i),
@@ -276,6 +295,12 @@ mod tests {
         assert_eq!(t.front_to_back([0.0, 0.0, 0.0]), vec![0, 1, 2]);
         assert_eq!(t.front_to_back([9.0, 5.0, 0.0]), vec![2, 1, 0]);
         assert_eq!(t.front_to_back([9.0, 1.0, 0.0]), vec![1, 2, 0]);
+        // Restricted to parts 0 and 2 (renumbered 0, 1): the same order.
+        let r = t.restrict(&[0, 2]).unwrap();
+        assert_eq!(r.front_to_back([9.0, 5.0, 0.0]), vec![1, 0]);
+        assert_eq!(r.front_to_back([0.0, 0.0, 0.0]), vec![0, 1]);
+        assert_eq!(t.restrict(&[1]).unwrap(), SplitTree::Leaf(0));
+        assert!(t.restrict(&[]).is_none());
     }
 
     #[test]

@@ -45,8 +45,10 @@ commands:
       Vulkan casters (vk-single, vk-cell, vk-packet, vk-nearest, vk-gradient,
       vk-camera, vk-selftest) also take:
       --device INDEX|NAME    the device (default: a discrete GPU first)
-      --devices all|N|LIST   several devices casting one frame sort-first (N:
-                             N drivers on the default device)
+      --devices all|N|LIST   several devices casting one frame (N: N drivers on
+                             the default device); --distribution sort-first|
+                             sort-last (default: sort-last when the scene does
+                             not fit one device or --memory-budget is given)
       --workgroup XxY        work-group size in pixels (default 8x8)
       --memory-budget BYTES  out-of-core: split the grid into parts of at most
                              BYTES each (default: what one binding allows)

@@ -42,6 +42,7 @@ const FLAGS: &[(&str, Arity)] = &[
     ("stats", Arity::Switch),
     ("no-readback", Arity::Switch),
     ("devices", Arity::One),
+    ("distribution", Arity::One),
 ];
 
 /// The default scene when none is given.
@@ -376,14 +377,40 @@ pub fn run(argv: &[String]) -> Result<()> {
                 .collect::<Vec<_>>()
                 .join(", ")
         );
+        // Sort-first when the scene fits every device, sort-last (parts
+        // dealt to the devices, merged by depth) when it does not or a
+        // memory budget asks for parts.
+        let binding = m
+            .gpus()
+            .iter()
+            .map(|g| g.info().max_storage_buffer_range)
+            .min()
+            .unwrap_or(u64::MAX);
+        let fits = flat.as_ref().is_none_or(|f| (f.bytes() as u64) < binding);
+        let dist = match a.get("distribution") {
+            Some("sort-first") => "sort-first",
+            Some("sort-last") => "sort-last",
+            Some(d) => bail!("--distribution {d}: expected sort-first or sort-last"),
+            None if settings.memory_budget.is_some() || !fits => "sort-last",
+            None => "sort-first",
+        };
         let t = Instant::now();
         for f in [&flat, &flat64].into_iter().flatten() {
-            match f {
-                cast_cpu::Flat::F32(g) => m.upload_scene(g)?,
-                cast_cpu::Flat::F64(g) => m.upload_scene(g)?,
+            if dist == "sort-last" {
+                let b = settings.memory_budget.unwrap_or(binding);
+                parts = Some(match f {
+                    cast_cpu::Flat::F32(g) => m.upload_scene_sort_last(g, b)?,
+                    cast_cpu::Flat::F64(g) => m.upload_scene_sort_last(g, b)?,
+                });
+            } else {
+                match f {
+                    cast_cpu::Flat::F32(g) => m.upload_scene(g)?,
+                    cast_cpu::Flat::F64(g) => m.upload_scene(g)?,
+                }
             }
         }
         upload_ms = Some(ms(t));
+        device = format!("{device} ({dist})");
         if frames > 1 {
             m.cast(caster, precision, adaptive, &camera)?;
         }

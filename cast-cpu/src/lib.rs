@@ -14,7 +14,7 @@
 //!   frustum culling, an 8-lane SIMD kernel.
 //! - [`bvh`] — `cpu-bvh`: the BVH ablation (obvhs).
 //! - [`oracle`] — `cpu-oracle`: every triangle, global counting; the exact
-//!   reference. [`reference`] adds the analytic Menger sponge.
+//!   reference. [`mod@reference`] adds the analytic Menger sponge.
 //! - [`stress`] — the numerical stress cases shared by the CPU and GPU
 //!   suites.
 //! - [`accuracy`] — wrong and grazing pixels against a reference, with a

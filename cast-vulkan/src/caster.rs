@@ -813,7 +813,7 @@ impl Gpu {
     }
 
     /// Steady-state GPU time of caster `name`'s main pass: `n` dispatches
-    /// back to back in one submission (at most [`crate::gpu::MAX_REPEAT`]),
+    /// back to back in one submission (at most 64),
     /// each timed by timestamps, so the clocks stay up between them (a
     /// frame with its read-back leaves the GPU idle long enough to slow
     /// down). List passes (adaptive, overflow) are not included; a scene in

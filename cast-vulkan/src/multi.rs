@@ -88,6 +88,46 @@ impl MultiGpu {
         Ok(())
     }
 
+    /// Sort-first incremental updates: every driver holds the whole live
+    /// scene ([`Gpu::upload_live`]).
+    pub fn upload_live<S: Real + Pod>(
+        &mut self,
+        scene: &grid::Scene,
+        grid: &(impl grid::CellRefs + ?Sized),
+    ) -> Result<(), VkError>
+    where
+        GridMeta<S>: Pod,
+        TriRecord<S>: Pod,
+    {
+        for g in &mut self.gpus {
+            g.upload_live::<S>(scene, grid)?;
+        }
+        self.last[usize::from(std::mem::size_of::<S>() == 8)] = None;
+        Ok(())
+    }
+
+    /// Sends an update ([`Gpu::update_live`]) to every driver: in sort-first
+    /// every device owns every cell. Returns the slowest driver's stats.
+    pub fn update_live<S: Real + Pod>(
+        &mut self,
+        scene: &grid::Scene,
+        grid: &(impl grid::CellRefs + ?Sized),
+        changed: &[u32],
+    ) -> Result<crate::UpdateStats, VkError>
+    where
+        GridMeta<S>: Pod,
+        TriRecord<S>: Pod,
+    {
+        let mut worst = crate::UpdateStats::default();
+        for g in &mut self.gpus {
+            let s = g.update_live::<S>(scene, grid, changed)?;
+            if s.ms >= worst.ms {
+                worst = s;
+            }
+        }
+        Ok(worst)
+    }
+
     /// Sort-last: splits the scene into parts of at most `part_bytes`
     /// (and each device's binding limit) and deals them round-robin to the
     /// drivers. Returns the number of parts.

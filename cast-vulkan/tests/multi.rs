@@ -109,3 +109,32 @@ fn sort_last_drivers_cast_the_out_of_core_frame_bitwise() {
         assert!(m.cast("vk-single", Precision::F32, true, &cams[0]).is_err());
     }
 }
+
+#[test]
+fn sort_first_live_updates_reach_every_driver() {
+    let scene = generate("menger:2").unwrap();
+    let shape = GridBuilder::new(&scene).shape().unwrap();
+    let mut cg = ClassifiedGrid::new(&scene, shape);
+    let settings = Settings {
+        validation: true,
+        ..Settings::default()
+    };
+    let mut m = MultiGpu::new(&settings, &[None, None]).unwrap();
+    m.upload_live::<f32>(&scene, &cg).unwrap();
+    let c = Camera {
+        width: 33,
+        height: 25,
+        ..Camera::default()
+    };
+    let n = scene.structure_count() as u32;
+    for id in 1..n {
+        let ch = cg.add_volume(&scene, id);
+        m.update_live::<f32>(&scene, &cg, &ch.cells).unwrap();
+    }
+    let mut one = Gpu::new(&settings).unwrap();
+    one.upload_scene(&FlatGrid::<f32>::new(&scene, &cg))
+        .unwrap();
+    let a = one.cast("vk-single", Precision::F32, &c).unwrap().hits;
+    let b = m.cast("vk-single", Precision::F32, false, &c).unwrap().hits;
+    assert!(a == b);
+}

@@ -240,14 +240,7 @@ impl MultiGpu {
         {
             let f = f?;
             for &i in l {
-                let i = i as usize;
-                hits.t[i] = f.hits.t[i];
-                hits.z[i] = f.hits.z[i];
-                hits.depth[i] = f.hits.depth[i];
-                hits.u[i] = f.hits.u[i];
-                hits.v[i] = f.hits.v[i];
-                hits.triangle[i] = f.hits.triangle[i];
-                hits.structure[i] = f.hits.structure[i];
+                hits.copy_pixel(&f.hits, i as usize);
             }
             out.cast_ms = out.cast_ms.max(f.cast_ms + f.recast_ms);
             out.uncertain += f.uncertain;
@@ -302,13 +295,7 @@ impl MultiGpu {
                 .filter(|f| f.hit_part.get(i).is_some_and(|&p| p != u32::MAX))
                 .min_by_key(|f| rank[f.hit_part[i] as usize]);
             if let Some(f) = best {
-                hits.t[i] = f.hits.t[i];
-                hits.z[i] = f.hits.z[i];
-                hits.depth[i] = f.hits.depth[i];
-                hits.u[i] = f.hits.u[i];
-                hits.v[i] = f.hits.v[i];
-                hits.triangle[i] = f.hits.triangle[i];
-                hits.structure[i] = f.hits.structure[i];
+                hits.copy_pixel(&f.hits, i);
             }
         }
         Ok(Frame {

@@ -2,6 +2,8 @@
 //! as several logical drivers of the same device, the code path of a
 //! multi-GPU machine. Bitwise the single-driver frame.
 
+mod common;
+
 use cast_vulkan::{Gpu, MultiGpu, Settings};
 use classify::ClassifiedGrid;
 use grid::flat::FlatGrid;
@@ -9,12 +11,7 @@ use grid::{generate::generate, Camera, GridBuilder, Precision};
 
 #[test]
 fn several_drivers_cast_the_single_driver_frame_bitwise() {
-    let scene = generate("menger:3").unwrap();
-    let shape = GridBuilder::new(&scene).shape().unwrap();
-    let mut cg = ClassifiedGrid::new(&scene, shape);
-    cg.add_volumes(&scene, 1..scene.structure_count() as u32, 2);
-    let f32g = FlatGrid::<f32>::new(&scene, &cg);
-    let f64g = FlatGrid::<f64>::new(&scene, &cg);
+    let (_, f32g, f64g) = common::classified_flats("menger:3");
     let settings = Settings {
         validation: true,
         ..Settings::default()
@@ -53,12 +50,7 @@ fn several_drivers_cast_the_single_driver_frame_bitwise() {
 
 #[test]
 fn sort_last_drivers_cast_the_out_of_core_frame_bitwise() {
-    let scene = generate("menger:3").unwrap();
-    let shape = GridBuilder::new(&scene).shape().unwrap();
-    let mut cg = ClassifiedGrid::new(&scene, shape);
-    cg.add_volumes(&scene, 1..scene.structure_count() as u32, 2);
-    let f32g = FlatGrid::<f32>::new(&scene, &cg);
-    let f64g = FlatGrid::<f64>::new(&scene, &cg);
+    let (_, f32g, f64g) = common::classified_flats("menger:3");
     // About a fifth of the scene a part (a part carries every cell).
     let cells = (f64g.cells.len() * 8) as u64;
     let budget = (f64g.bytes() as u64 - cells) / 5 + cells + 256;

@@ -5,20 +5,16 @@
 //! precision): every part keeps the whole grid's meta and cell numbering,
 //! so rays walk the same cells with the same parameters.
 
+mod common;
+
 use cast_vulkan::{Gpu, Settings};
-use classify::ClassifiedGrid;
 use grid::flat::FlatGrid;
 use grid::glam::DVec3;
 use grid::{generate::generate, Camera, GridBuilder, Precision};
 
 #[test]
 fn every_budget_gives_the_in_core_hit_buffer_bitwise() {
-    let scene = generate("menger:3").unwrap();
-    let shape = GridBuilder::new(&scene).shape().unwrap();
-    let mut cg = ClassifiedGrid::new(&scene, shape);
-    cg.add_volumes(&scene, 1..scene.structure_count() as u32, 2);
-    let f32g = FlatGrid::<f32>::new(&scene, &cg);
-    let f64g = FlatGrid::<f64>::new(&scene, &cg);
+    let (_, f32g, f64g) = common::classified_flats("menger:3");
     let cams = [
         Camera {
             width: 64,

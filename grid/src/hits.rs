@@ -95,6 +95,17 @@ impl HitBuffer {
         }
     }
 
+    /// Copies pixel `i` of `from` (a buffer of the same size) into `self`.
+    pub fn copy_pixel(&mut self, from: &HitBuffer, i: usize) {
+        self.t[i] = from.t[i];
+        self.z[i] = from.z[i];
+        self.depth[i] = from.depth[i];
+        self.u[i] = from.u[i];
+        self.v[i] = from.v[i];
+        self.triangle[i] = from.triangle[i];
+        self.structure[i] = from.structure[i];
+    }
+
     /// Number of pixels that hit something.
     pub fn hit_count(&self) -> usize {
         self.triangle.iter().filter(|&&t| t != u32::MAX).count()

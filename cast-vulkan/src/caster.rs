@@ -283,7 +283,6 @@ impl Gpu {
         TriRecord<S>: Pod,
     {
         let mut uploaded: Vec<[Buffer; 5]> = Vec::new();
-        let mut bytes = 0u64;
         for f in parts {
             let bufs: [(&'static str, &[u8]); 5] = [
                 ("meta", bytemuck::bytes_of(&f.meta)),
@@ -304,14 +303,12 @@ impl Gpu {
                     }
                 }
             }
-            bytes += bufs.iter().map(|p| p.1.len() as u64).sum::<u64>();
             match done.try_into() {
                 Ok(b) => uploaded.push(b),
                 Err(_) => unreachable!("five buffers"),
             }
         }
         self.install_buffers(whole, uploaded, boxes, tree);
-        let _ = bytes;
         Ok(())
     }
 
@@ -359,20 +356,7 @@ impl Gpu {
         self.state.live[slot(f64)] = None;
         let bytes = parts.iter().flatten().map(|b| b.size).sum();
         let m = &whole.meta;
-        let c = |v: [S; 3]| v.map(|x| x.to_f64() as f32);
-        let f32_resolves = GridMeta::<f32> {
-            origin: c(m.origin),
-            max: c(m.max),
-            cell_size: c(m.cell_size),
-            inv_cell_size: c(m.inv_cell_size),
-            dims: m.dims,
-            n_cells: m.n_cells,
-            n_refs: m.n_refs,
-            n_triangles: m.n_triangles,
-            n_structures: m.n_structures,
-            _pad: 0,
-        }
-        .f32_resolves();
+        let f32_resolves = m.f32_resolves();
         let global_ids = (0..parts.len() as u32).collect();
         self.state.scenes[slot(f64)] = Some(SceneBufs {
             parts,
@@ -644,6 +628,35 @@ impl Gpu {
         list: &[u32],
         restart: bool,
     ) -> Result<f64, VkError> {
+        let (pipeline, groups) =
+            self.prepare_pass(info, variant, f64, part, camera, list, restart)?;
+        let pixels = camera.width as u64 * camera.height as u64;
+        let t = Instant::now();
+        self.dispatch(
+            pipeline,
+            f64,
+            part,
+            groups,
+            pixels * std::mem::size_of::<PixelOut>() as u64,
+            1,
+        )?;
+        Ok(self
+            .timestamps_ms()
+            .unwrap_or_else(|| t.elapsed().as_secs_f64() * 1e3))
+    }
+
+    /// The pipeline, written parameters and work groups of a pass of
+    /// `variant` over the whole image (`list` empty) or the listed pixels.
+    fn prepare_pass(
+        &mut self,
+        info: &CasterInfo,
+        variant: &'static str,
+        f64: bool,
+        part: usize,
+        camera: &Camera,
+        list: &[u32],
+        restart: bool,
+    ) -> Result<(vk::Pipeline, [u32; 2]), VkError> {
         let wg = self.settings.workgroup;
         let key = PipelineKey {
             variant,
@@ -663,19 +676,7 @@ impl Gpu {
         } else {
             [listed.div_ceil(wg[0] * wg[1]), 1]
         };
-        let pixels = camera.width as u64 * camera.height as u64;
-        let t = Instant::now();
-        self.dispatch(
-            pipeline,
-            f64,
-            part,
-            groups,
-            pixels * std::mem::size_of::<PixelOut>() as u64,
-            1,
-        )?;
-        Ok(self
-            .timestamps_ms()
-            .unwrap_or_else(|| t.elapsed().as_secs_f64() * 1e3))
+        Ok((pipeline, groups))
     }
 
     /// Casts the listed pixels (all when `list` is `None`) through the
@@ -841,20 +842,8 @@ impl Gpu {
         let n = n.clamp(1, crate::gpu::MAX_REPEAT);
         let px = camera.width as u64 * camera.height as u64;
         self.frame_buffers(px, 2 * px)?;
-        let wg = self.settings.workgroup;
-        let key = PipelineKey {
-            variant: info.variant,
-            f64,
-            extra: self.extra_defines(&info),
-            workgroup: wg,
-        };
-        let pipeline = self.pipeline(key)?;
-        if f64 {
-            self.write_params::<f64>(camera, &[], false, 0)?;
-        } else {
-            self.write_params::<f32>(camera, &[], false, 0)?;
-        }
-        let groups = [camera.width.div_ceil(wg[0]), camera.height.div_ceil(wg[1])];
+        let (pipeline, groups) =
+            self.prepare_pass(&info, info.variant, f64, 0, camera, &[], false)?;
         self.dispatch(pipeline, f64, 0, groups, 4, n)?;
         self.timestamps_each(n)
             .ok_or_else(|| VkError::Setting("timestamps unavailable".into()))

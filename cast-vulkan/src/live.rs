@@ -305,8 +305,7 @@ impl Gpu {
         }
         live.tri_count = n_tris;
         live.n_structures = scene.structure_count() as u32;
-        let mut meta = self.live_meta::<S>(&shape, &live);
-        meta.n_refs = live.ref_used;
+        let meta = GridMeta::<S>::new(&shape, live.ref_used, live.tri_count, live.n_structures);
         push(&mut bytes, 0, 0, bytemuck::bytes_of(&meta));
         let raws: Vec<ash::vk::Buffer> = {
             let s = self.state.scenes[usize::from(f64)]
@@ -326,22 +325,6 @@ impl Gpu {
         self.state.live[usize::from(f64)] = Some(live);
         stats.ms = t0.elapsed().as_secs_f64() * 1e3;
         Ok(stats)
-    }
-
-    fn live_meta<S: Real>(&self, shape: &grid::GridShape, live: &Live) -> GridMeta<S> {
-        let a = |v: grid::glam::DVec3| [S::from_f64(v.x), S::from_f64(v.y), S::from_f64(v.z)];
-        GridMeta {
-            origin: a(shape.bounds.min),
-            max: a(shape.bounds.max),
-            cell_size: a(shape.cell_size),
-            inv_cell_size: a(1.0 / shape.cell_size),
-            dims: shape.dims,
-            n_cells: shape.cell_count() as u32,
-            n_refs: live.ref_used,
-            n_triangles: live.tri_count,
-            n_structures: live.n_structures,
-            _pad: 0,
-        }
     }
 }
 

@@ -30,7 +30,7 @@
 
 use crate::geom::clipped_centroid;
 use crate::grid::CellRefs;
-use crate::{Real, Scene};
+use crate::{GridShape, Real, Scene};
 use bytemuck::{Pod, Zeroable};
 
 /// Grid metadata.
@@ -179,21 +179,41 @@ pub fn morton_order(dims: [u32; 3]) -> Vec<u32> {
     out
 }
 
-impl GridMeta<f32> {
-    /// Whether f32 resolves this grid: the spacing of f32 numbers at the
-    /// grid's largest coordinate is below 2⁻¹² of its smallest cell edge
-    /// (12 bits to place a vertex within a cell). Far from the origin it is
-    /// not — at 10⁴ with 0.1 cells one ulp is 1 % of a cell and vertices
-    /// move by it when rounded — and an adaptive cast goes to f64 for the
-    /// whole frame: the near-tie test cannot see geometry that rounding
-    /// already moved.
+impl<S: Real> GridMeta<S> {
+    /// The metadata of a grid of `shape` holding the given counts.
+    pub fn new(shape: &GridShape, n_refs: u32, n_triangles: u32, n_structures: u32) -> Self {
+        GridMeta {
+            origin: arr(shape.bounds.min),
+            max: arr(shape.bounds.max),
+            cell_size: arr(shape.cell_size),
+            inv_cell_size: arr(1.0 / shape.cell_size),
+            dims: shape.dims,
+            n_cells: shape.cell_count() as u32,
+            n_refs,
+            n_triangles,
+            n_structures,
+            _pad: 0,
+        }
+    }
+
+    /// Whether f32 resolves this grid (its coordinates rounded to f32): the
+    /// spacing of f32 numbers at the grid's largest coordinate is below
+    /// 2⁻¹² of its smallest cell edge (12 bits to place a vertex within a
+    /// cell). Far from the origin it is not — at 10⁴ with 0.1 cells one ulp
+    /// is 1 % of a cell and vertices move by it when rounded — and an
+    /// adaptive cast goes to f64 for the whole frame: the near-tie test
+    /// cannot see geometry that rounding already moved.
     pub fn f32_resolves(&self) -> bool {
+        let f = |x: S| x.to_f64() as f32;
         let big = self
             .origin
             .iter()
             .chain(self.max.iter())
-            .fold(0.0f32, |m, &x| m.max(x.abs())) as f64;
-        let cell = self.cell_size.iter().fold(f32::INFINITY, |m, &x| m.min(x)) as f64;
+            .fold(0.0f32, |m, &x| m.max(f(x).abs())) as f64;
+        let cell = self
+            .cell_size
+            .iter()
+            .fold(f32::INFINITY, |m, &x| m.min(f(x))) as f64;
         f32::EPSILON as f64 * big <= cell * (1.0 / 4096.0)
     }
 }
@@ -204,22 +224,14 @@ impl<S: Real> FlatGrid<S> {
     /// over cells.
     pub fn new(scene: &Scene, grid: &(impl CellRefs + ?Sized)) -> Self {
         let shape = *grid.shape();
-        let b = shape.bounds;
-        let cs = shape.cell_size;
         let dims = shape.dims;
         let n_cells = shape.cell_count();
-        let meta = GridMeta {
-            origin: arr(b.min),
-            max: arr(b.max),
-            cell_size: arr(cs),
-            inv_cell_size: arr(1.0 / cs),
-            dims,
-            n_cells: n_cells as u32,
-            n_refs: grid.ref_count() as u32,
-            n_triangles: scene.triangle_count() as u32,
-            n_structures: scene.structure_count() as u32,
-            _pad: 0,
-        };
+        let meta = GridMeta::new(
+            &shape,
+            grid.ref_count() as u32,
+            scene.triangle_count() as u32,
+            scene.structure_count() as u32,
+        );
         // Cell ranges in Morton order of the cells.
         let order = morton_order(dims);
         let mut cells = vec![CellRecord::default(); n_cells];

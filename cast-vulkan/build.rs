@@ -49,6 +49,11 @@ const VARIANTS: &[(&str, &str, &[&str])] = &[
         "cast.comp",
         &["MODE_SINGLE", "MAX_EV=256", "MAX_UNK=256", "TRI_TEST_MT"],
     ),
+    // The viewer's presentation (crate::present): shading of the cast
+    // answer, and the overlay's raster stages (stage from the extension).
+    ("present", "present.comp", &[]),
+    ("overlay-vert", "overlay.vert", &[]),
+    ("overlay-frag", "overlay.frag", &[]),
 ];
 
 fn glslang() -> PathBuf {
@@ -57,15 +62,15 @@ fn glslang() -> PathBuf {
         .unwrap_or_else(|| PathBuf::from("glslangValidator"))
 }
 
-/// Compiles flattened GLSL `text` (named `name` in messages) with the
-/// definitions to SPIR-V at `out`.
-fn compile(text_path: &Path, defines: &[String], out: &Path) {
+/// Compiles the flattened GLSL at `text_path` as a `stage` shader (comp,
+/// vert, frag) with the definitions to SPIR-V at `out`.
+fn compile(text_path: &Path, stage: &str, defines: &[String], out: &Path) {
     let mut cmd = Command::new(glslang());
     cmd.arg("-V")
         .arg("--target-env")
         .arg("vulkan1.2")
         .arg("-S")
-        .arg("comp");
+        .arg(stage);
     for d in defines {
         cmd.arg(format!("-D{d}"));
     }
@@ -122,7 +127,14 @@ fn main() {
                 defs.push("USE_F64".into());
             }
             let file = format!("{name}_{}.spv", if f64 { "f64" } else { "f32" });
-            compile(&out.join(format!("{root}.flat")), &defs, &out.join(&file));
+            // The stage is the root's extension: comp, vert or frag.
+            let stage = root.rsplit('.').next().unwrap_or("comp");
+            compile(
+                &out.join(format!("{root}.flat")),
+                stage,
+                &defs,
+                &out.join(&file),
+            );
             writeln!(
                 gen,
                 "    Variant {{ name: {name:?}, f64: {f64}, root: {root:?}, defines: &{defines:?}, spirv: include_bytes!(concat!(env!(\"OUT_DIR\"), \"/{file}\")) }},"

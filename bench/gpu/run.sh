@@ -54,6 +54,7 @@ if [ "${1:-}" = quick ]; then
     run "vk-single f32 3840x2160" 60 menger:5 --frames 30 --size 3840x2160 --caster vk-single
     run "vk-single f32 out-of-core 1/8" 60 $M5 --caster vk-single --memory-budget 30000000
     run "vk-single f32 animate 1 (last 300)" 90 menger:5 --caster vk-single --animate 1 --animate-from 13744
+    run "vk-single f32 animate 1 no read-back" 90 menger:5 --caster vk-single --animate 1 --animate-from 13744 --no-readback
     run "vk-single f32 menger:6" 90 menger:6 --frames 30 --caster vk-single
     SKIP_FULL=1
 fi
@@ -81,6 +82,7 @@ run "vk-single f32 out-of-core 1/8" 120 $M5 --caster vk-single --memory-budget 3
 # Incremental updates: the last 2000 of menger:5's volumes one at a time,
 # a frame after each (the summary line is kept).
 run "vk-single f32 animate 1 (last 1000)" 200 menger:5 --caster vk-single --animate 1 --animate-from 13044
+run "vk-single f32 animate 1 no read-back" 200 menger:5 --caster vk-single --animate 1 --animate-from 13044 --no-readback
 run "vk-single f32 3840x2160" 120 menger:5 --frames 20 --size 3840x2160 --caster vk-single
 run "vk-single f32 menger:6" 200 menger:6 --frames 20 --caster vk-single --reference exact --threads "$THREADS"
 for s in drill:10000 random:10000:1; do

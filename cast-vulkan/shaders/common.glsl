@@ -108,18 +108,7 @@ struct Params {
 // its first uncertain cell) instead of at the eye.
 #define PARAM_RESTART 2u
 
-// cast_vulkan::layout::PixelOut: one pixel's answer. A miss has tri = ~0u.
-struct PixelOut {
-    float t;
-    float u;
-    float v;
-    uint tri;
-    // PIXEL_* bits.
-    uint flags;
-    // Where the ray met its first uncertain cell (t at the cell entry; 0:
-    // none): an adaptive recast in f64 starts there.
-    float restart;
-};
+#include "pixel.glsl"
 
 // The answer rests on crossings this precision cannot order with
 // confidence (near ties): recast in f64 for the adaptive precision.

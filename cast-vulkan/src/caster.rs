@@ -176,7 +176,8 @@ pub(crate) struct State {
     /// Incremental-update mirrors of live scenes (`Gpu::upload_live`).
     pub(crate) live: [Option<crate::live::Live>; 2],
     dummy: Option<Buffer>,
-    out: Option<Buffer>,
+    /// The pixel answers of the last cast (the presenter shades them).
+    pub(crate) out: Option<Buffer>,
     readback: Option<Buffer>,
     params: Option<Buffer>,
     list: Option<Buffer>,

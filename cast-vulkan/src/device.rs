@@ -212,7 +212,18 @@ impl Vulkan {
         // SAFETY: loading the Vulkan loader library runs its initialisers;
         // that is the loader's documented use.
         let entry = unsafe { ash::Entry::load() }.map_err(|e| VkError::NoLoader(e.to_string()))?;
-        Self::with_entry(entry, validation)
+        Self::with_entry(entry, validation, &[])
+    }
+
+    /// Like [`Vulkan::with_validation`], with the instance extensions
+    /// `extensions` enabled as well (a window surface's, for presenting).
+    pub fn with_extensions(
+        validation: bool,
+        extensions: &[*const std::ffi::c_char],
+    ) -> Result<Self, VkError> {
+        // SAFETY: as in `with_validation`.
+        let entry = unsafe { ash::Entry::load() }.map_err(|e| VkError::NoLoader(e.to_string()))?;
+        Self::with_entry(entry, validation, extensions)
     }
 
     /// Like [`Vulkan::new`] with the loader library at `path` (tests, and
@@ -221,17 +232,26 @@ impl Vulkan {
         // SAFETY: as in `new`.
         let entry = unsafe { ash::Entry::load_from(path) }
             .map_err(|e| VkError::NoLoader(format!("{}: {e}", path.display())))?;
-        Self::with_entry(entry, false)
+        Self::with_entry(entry, false, &[])
     }
 
-    fn with_entry(entry: ash::Entry, validation: bool) -> Result<Self, VkError> {
+    fn with_entry(
+        entry: ash::Entry,
+        validation: bool,
+        wanted: &[*const std::ffi::c_char],
+    ) -> Result<Self, VkError> {
         let app = vk::ApplicationInfo::default()
             .application_name(c"subcast")
             .engine_name(c"subcast")
             .api_version(vk::API_VERSION_1_2);
         let layers = [VALIDATION_LAYER.as_ptr()];
-        let extensions = [ash::ext::debug_utils::NAME.as_ptr()];
-        let mut info = vk::InstanceCreateInfo::default().application_info(&app);
+        let mut extensions = wanted.to_vec();
+        if validation {
+            extensions.push(ash::ext::debug_utils::NAME.as_ptr());
+        }
+        let mut info = vk::InstanceCreateInfo::default()
+            .application_info(&app)
+            .enabled_extension_names(&extensions);
         if validation {
             // SAFETY: a plain query of the loader.
             let available = call("vkEnumerateInstanceLayerProperties", unsafe {
@@ -245,9 +265,7 @@ impl Vulkan {
             if !found {
                 return Err(VkError::NoValidationLayer);
             }
-            info = info
-                .enabled_layer_names(&layers)
-                .enabled_extension_names(&extensions);
+            info = info.enabled_layer_names(&layers);
         }
         // SAFETY: the create info and what it points to outlive the call.
         let instance = call("vkCreateInstance", unsafe {

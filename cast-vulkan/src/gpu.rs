@@ -29,7 +29,7 @@ const SUBMIT_TIMEOUT_NS: u64 = 120_000_000_000;
 /// A buffer and its memory.
 pub(crate) struct Buffer {
     pub(crate) raw: vk::Buffer,
-    alloc: Option<Allocation>,
+    pub(crate) alloc: Option<Allocation>,
     /// Size in bytes (at least 16: Vulkan has no empty buffers).
     pub(crate) size: u64,
 }
@@ -65,8 +65,8 @@ pub(crate) struct PipelineKey {
 /// The logical device of one physical device, ready to cast.
 pub struct Gpu {
     device: ash::Device,
-    queue: vk::Queue,
-    allocator: ManuallyDrop<Allocator>,
+    pub(crate) queue: vk::Queue,
+    pub(crate) allocator: ManuallyDrop<Allocator>,
     pool: vk::CommandPool,
     pub(crate) cmd: vk::CommandBuffer,
     fence: vk::Fence,
@@ -84,7 +84,11 @@ pub struct Gpu {
     fail_next: bool,
     pub(crate) settings: Settings,
     pub(crate) state: crate::caster::State,
-    vk: Vulkan,
+    /// The queue family (the presenter checks its surface support).
+    pub(crate) family: u32,
+    /// Created by [`Gpu::for_display`].
+    pub(crate) present: bool,
+    pub(crate) vk: Vulkan,
 }
 
 impl Gpu {
@@ -93,6 +97,26 @@ impl Gpu {
     /// `shaderFloat64` where the device has it).
     pub fn new(settings: &Settings) -> Result<Self, VkError> {
         let vk = Vulkan::with_validation(settings.validation)?;
+        Self::on(vk, settings, false)
+    }
+
+    /// Like [`Gpu::new`], able to present to windows of `display`
+    /// ([`crate::Presenter::for_window`]): the instance gets the display's
+    /// surface extensions, the device `VK_KHR_swapchain` and a queue that
+    /// computes and draws.
+    pub fn for_display(
+        settings: &Settings,
+        display: raw_window_handle::RawDisplayHandle,
+    ) -> Result<Self, VkError> {
+        let exts = call(
+            "the surface extensions of the display",
+            ash_window::enumerate_required_extensions(display),
+        )?;
+        let vk = Vulkan::with_extensions(settings.validation, exts)?;
+        Self::on(vk, settings, true)
+    }
+
+    fn on(vk: Vulkan, settings: &Settings, present: bool) -> Result<Self, VkError> {
         let info = vk.select(settings.device.as_deref())?.clone();
         let pd = vk.physical[info.index];
         if info.api_version < (1, 2, 0) {
@@ -104,11 +128,17 @@ impl Gpu {
         let instance = &vk.instance;
         // SAFETY: `pd` comes from this instance.
         let families = unsafe { instance.get_physical_device_queue_family_properties(pd) };
+        // Presenting draws the overlay as well: a queue that does both.
+        let need = if present {
+            vk::QueueFlags::COMPUTE | vk::QueueFlags::GRAPHICS
+        } else {
+            vk::QueueFlags::COMPUTE
+        };
         let (family, fprops) = families
             .iter()
             .enumerate()
-            .find(|(_, f)| f.queue_flags.contains(vk::QueueFlags::COMPUTE))
-            .ok_or_else(|| VkError::NoDevice(format!("{} has no compute queue", info.name)))?;
+            .find(|(_, f)| f.queue_flags.contains(need))
+            .ok_or_else(|| VkError::NoDevice(format!("{} has no {need:?} queue", info.name)))?;
         let family = family as u32;
         let mut f12 = vk::PhysicalDeviceVulkan12Features::default();
         let mut f2 = vk::PhysicalDeviceFeatures2::default().push_next(&mut f12);
@@ -127,10 +157,29 @@ impl Gpu {
         let qinfo = [vk::DeviceQueueCreateInfo::default()
             .queue_family_index(family)
             .queue_priorities(&prio)];
-        let dinfo = vk::DeviceCreateInfo::default()
+        let dev_exts = [ash::khr::swapchain::NAME.as_ptr()];
+        let mut dinfo = vk::DeviceCreateInfo::default()
             .queue_create_infos(&qinfo)
             .enabled_features(&features)
             .push_next(&mut want12);
+        if present {
+            // SAFETY: a plain query of a physical device of this instance.
+            let have = call("vkEnumerateDeviceExtensionProperties", unsafe {
+                instance.enumerate_device_extension_properties(pd)
+            })?;
+            let found = have.iter().any(|e| {
+                // SAFETY: the driver writes NUL-terminated names.
+                let name = unsafe { std::ffi::CStr::from_ptr(e.extension_name.as_ptr()) };
+                name == ash::khr::swapchain::NAME
+            });
+            if !found {
+                return Err(VkError::NoDevice(format!(
+                    "{} cannot present (no VK_KHR_swapchain)",
+                    info.name
+                )));
+            }
+            dinfo = dinfo.enabled_extension_names(&dev_exts);
+        }
         // SAFETY: the create info and its chain outlive the call.
         let device = call("vkCreateDevice", unsafe {
             instance.create_device(pd, &dinfo, None)
@@ -175,6 +224,8 @@ impl Gpu {
             fail_next: false,
             settings: settings.clone(),
             state: Default::default(),
+            family,
+            present,
             vk,
         };
         gpu.init_objects(family, fprops.timestamp_valid_bits > 0)?;

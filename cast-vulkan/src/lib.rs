@@ -23,6 +23,10 @@
 //!   budget or a binding into parts (`grid::split`) cast front to back.
 //! - [`MultiGpu`] — several devices (or logical drivers) casting one
 //!   frame sort-first, bitwise the single-device frame.
+//! - [`Presenter`] — the viewer's presentation: the last cast shaded on
+//!   the device into a window's swapchain ([`Gpu::for_display`]) or an
+//!   off-screen image, with a text overlay and overlay meshes depth-tested
+//!   against the cast depth; no read-back of the image.
 //! - [`shaders`] — the compiled variants (`shaders/*.comp` × definitions ×
 //!   precision, embedded), the embedded flattened sources, run-time
 //!   compilation and [`Gpu::reload`] from disk.
@@ -31,7 +35,8 @@
 //!   `vk-selftest`).
 //!
 //! # Must not know
-//! Classification internals, files, the command line. The only crate that
+//! Classification internals, files, the command line, windowing libraries
+//! (windows come as raw handles). The only crate that
 //! names `ash`. Depends on `grid` and `cl-embed`; `cast-cpu` only as a test
 //! oracle.
 //!
@@ -54,6 +59,7 @@ mod gpu;
 pub mod layout;
 mod live;
 mod multi;
+pub mod present;
 mod settings;
 pub mod shaders;
 
@@ -62,4 +68,5 @@ pub use device::{devices, DeviceInfo, DeviceKind, VkError, Vulkan};
 pub use gpu::Gpu;
 pub use live::UpdateStats;
 pub use multi::MultiGpu;
+pub use present::{Presented, Presenter};
 pub use settings::{Settings, TriangleTest};

@@ -132,3 +132,50 @@ fn spirv_layouts_match_the_host_structs_in_f32() {
 fn spirv_layouts_match_the_host_structs_in_f64() {
     check_precision::<f64>(true);
 }
+
+/// The span (size) of struct `name`.
+fn span(m: &Module, name: &str) -> u32 {
+    m.types
+        .iter()
+        .find_map(|(_, t)| match &t.inner {
+            TypeInner::Struct { span, .. } if t.name.as_deref() == Some(name) => Some(*span),
+            _ => None,
+        })
+        .unwrap_or_else(|| panic!("no struct {name} in the SPIR-V"))
+}
+
+#[test]
+fn the_presentation_shaders_match_their_host_structs() {
+    use cast_vulkan::present::{OverlayParams, PresentParams};
+    let m = module("present", false);
+    check(
+        &m,
+        "PresentParams",
+        layout_of!(PresentParams: "f" = f, "r" = r, "v" = v, "size" = size,
+            "text_size" = text_size, "far_plane" = far_plane, "flags" = flags,
+            "normal_count" = normal_count),
+        size_of::<PresentParams>(),
+    );
+    check(
+        &m,
+        "PixelOut",
+        layout_of!(PixelOut: "t" = t, "u" = u, "v" = v, "tri" = tri, "flags" = flags, "restart" = restart),
+        size_of::<PixelOut>(),
+    );
+    // The host struct pads to 16 bytes past the shader's last member.
+    assert!(span(&m, "PresentParams") as usize <= size_of::<PresentParams>());
+    for stage in ["overlay-vert", "overlay-frag"] {
+        let m = module(stage, false);
+        check(
+            &m,
+            "OverlayParams",
+            layout_of!(OverlayParams: "clip_from_world" = clip_from_world, "eye" = eye,
+                "color" = color, "misc" = misc),
+            size_of::<OverlayParams>(),
+        );
+        assert_eq!(
+            span(&m, "OverlayParams") as usize,
+            size_of::<OverlayParams>()
+        );
+    }
+}

@@ -415,7 +415,8 @@ impl Gpu {
             |s| &mut s.out,
             "pixels",
             out_bytes,
-            storage | vk::BufferUsageFlags::TRANSFER_SRC,
+            // TRANSFER_DST: Gpu::upload_pixels.
+            storage | vk::BufferUsageFlags::TRANSFER_SRC | vk::BufferUsageFlags::TRANSFER_DST,
             MemoryLocation::GpuOnly,
         )?;
         self.ensure(
@@ -1014,6 +1015,28 @@ impl Gpu {
             unresolved,
             hit_part,
         })
+    }
+
+    /// Puts a hit buffer cast elsewhere (a CPU caster) into the device's
+    /// pixel answers, as if this driver had cast it: the presenter shows
+    /// it ([`crate::Presenter::present`]).
+    pub fn upload_pixels(&mut self, hits: &HitBuffer) -> Result<(), VkError> {
+        self.check()?;
+        let n = hits.width as usize * hits.height as usize;
+        self.frame_buffers(n as u64, 2 * n as u64)?;
+        let px: Vec<PixelOut> = (0..n)
+            .map(|i| PixelOut {
+                t: hits.t[i] as f32,
+                u: hits.u[i],
+                v: hits.v[i],
+                tri: hits.triangle[i],
+                flags: 0,
+                restart: 0.0,
+            })
+            .collect();
+        let out = self.state.out.as_ref().expect("frame buffers").raw;
+        let bytes = bytes_of(&px);
+        self.copy_into(bytes, &[(out, 0, 0, bytes.len().max(4) as u64)])
     }
 
     /// `vk-selftest`: writes known, distinct values into every member of

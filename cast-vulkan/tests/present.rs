@@ -67,6 +67,32 @@ fn the_device_shading_is_the_host_shading_of_the_cast() {
 }
 
 #[test]
+fn a_cpu_cast_uploaded_to_the_device_presents_as_its_host_shading() {
+    let (scene, _, f64g) = common::classified_flats("menger:2");
+    let cam = camera();
+    let hits = cast_cpu::cast(
+        "cpu-single",
+        &scene,
+        Some(&cast_cpu::Flat::F64(f64g)),
+        Precision::F64,
+        &cam,
+        2,
+    )
+    .unwrap();
+    let mut g = Gpu::new(&settings()).unwrap();
+    let mut p = Presenter::headless(&mut g, cam.width, cam.height).unwrap();
+    p.set_scene(&mut g, &scene).unwrap();
+    g.upload_pixels(&hits).unwrap();
+    p.present(&mut g, &cam).unwrap();
+    let got = red(&p.read_view(&mut g).unwrap());
+    let want = hits.shade(&scene, &cam);
+    assert!(want.iter().zip(&got).all(|(a, b)| a.abs_diff(*b) <= 1));
+    assert!(hits.hit_count() > 1000);
+    assert_eq!(g.validation_messages(), Vec::<String>::new());
+    p.destroy(&mut g);
+}
+
+#[test]
 fn the_text_overlay_covers_its_box_only() {
     let (scene, f32g, _) = common::classified_flats("menger:1");
     let mut g = Gpu::new(&settings()).unwrap();

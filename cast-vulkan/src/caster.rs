@@ -1026,7 +1026,7 @@ impl Gpu {
         self.frame_buffers(n as u64, 2 * n as u64)?;
         let px: Vec<PixelOut> = (0..n)
             .map(|i| PixelOut {
-                t: hits.t[i] as f32,
+                t: hits.t[i],
                 u: hits.u[i],
                 v: hits.v[i],
                 tri: hits.triangle[i],

@@ -1,7 +1,8 @@
 //! `cargo xtask`: the project's command line.
 //!
-//! Commands: `render` (cast a scene to PNG / EXR / JSON), `compare` (the
-//! accuracy measure between two hit buffers), `embed` (shader flattening).
+//! Commands: `render` (cast a scene to PNG / EXR / JSON), `view` (the
+//! interactive viewer), `compare` (the accuracy measure between two hit
+//! buffers), `embed` (shader flattening).
 //! Run `cargo xtask help`.
 
 mod args;
@@ -11,6 +12,7 @@ mod devices;
 mod embed;
 mod progress;
 mod render;
+mod view;
 
 use anyhow::Result;
 
@@ -73,6 +75,19 @@ commands:
       update times (grid add_volume vs BVH insert/rebuild); writes
       target/bench/results.json, results.md, time_vs_error.svg,
       time_vs_volumes.svg, and bench/RESULTS.md on a full unfiltered run.
+  view [SCENE | --stock FILE --subtract FILE...] [options]
+      The interactive viewer: a window showing the cast (Vulkan presentation
+      on the same device; CPU casters' images uploaded to it). Mouse: left
+      drag orbits, right/middle or shift-left drag pans, wheel zooms. Keys:
+      C / shift-C caster, P precision (f32, f64, adaptive), R reset camera,
+      S screenshot, O text overlay, T tool overlay, Q / Esc quit. Console
+      commands on stdin (type help). Casts only when something changed.
+      --size WxH (window, default 1280x800), camera options and --grid as
+      render; --caster, --precision, --device, --workgroup, --memory-budget,
+      --set KEY=VALUE, --threads; --overlay FILE (a mesh drawn into the
+      cast, depth-tested; default: the last added volume), --animate N
+      (start with the stock, add N volumes per frame), --no-text,
+      --validation (the Vulkan validation layer).
   devices [--json]           the Vulkan devices, in the order casters choose them
   help                       this text
 ";
@@ -85,6 +100,7 @@ fn main() {
         Some("embed") => embed::run(&argv[1..]),
         Some("bench") => bench::run(&argv[1..]),
         Some("devices") => devices::run(&argv[1..]),
+        Some("view") => view::run(&argv[1..]),
         None | Some("help") | Some("--help") | Some("-h") => {
             print!("{USAGE}");
             Ok(())

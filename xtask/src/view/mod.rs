@@ -1,0 +1,1031 @@
+//! `cargo xtask view`: the interactive viewer.
+//!
+//! A window (winit) presenting the caster's output on the same Vulkan
+//! device through a swapchain ([`cast_vulkan::Presenter`]: the image is
+//! shaded on the device and never read back for display). Orbit / pan /
+//! zoom with the mouse; keys switch caster and precision, reset the camera,
+//! take screenshots and toggle the overlays; console commands on stdin
+//! ([`console`]). The CPU casters' images go through the same presentation
+//! (uploaded hit buffers). Casting happens only when something changed:
+//! an idle viewer waits for events and uses no GPU.
+
+pub mod console;
+pub mod orbit;
+pub mod text;
+
+use crate::args::{Args, Arity};
+use crate::progress::Progress;
+use crate::render::{camera, load_scene, resolution};
+use anyhow::{anyhow, bail, Context, Result};
+use cast_vulkan::{Gpu, Presented, Presenter, Settings};
+use classify::ClassifiedGrid;
+use console::Command;
+use grid::flat::FlatGrid;
+use grid::glam::DVec3;
+use grid::{io, Camera, GridBuilder, GridShape, HitBuffer, Precision, Resolution, Scene};
+use orbit::Orbit;
+use std::collections::VecDeque;
+use std::io::BufRead;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Instant;
+use winit::application::ApplicationHandler;
+use winit::dpi::{PhysicalPosition, PhysicalSize};
+use winit::event::{ElementState, MouseButton, MouseScrollDelta, WindowEvent};
+use winit::event_loop::{ActiveEventLoop, ControlFlow, EventLoop};
+use winit::keyboard::{Key, ModifiersState, NamedKey};
+use winit::raw_window_handle::{HasDisplayHandle, HasWindowHandle};
+use winit::window::{Window, WindowId};
+
+const FLAGS: &[(&str, Arity)] = &[
+    ("stock", Arity::One),
+    ("subtract", Arity::Many),
+    ("caster", Arity::One),
+    ("precision", Arity::One),
+    ("size", Arity::One),
+    ("eye", Arity::One),
+    ("target", Arity::One),
+    ("up", Arity::One),
+    ("fovy", Arity::One),
+    ("near", Arity::One),
+    ("far", Arity::One),
+    ("grid", Arity::One),
+    ("threads", Arity::One),
+    ("device", Arity::One),
+    ("workgroup", Arity::One),
+    ("memory-budget", Arity::One),
+    ("set", Arity::Many),
+    ("overlay", Arity::One),
+    ("animate", Arity::One),
+    ("validation", Arity::Switch),
+    ("no-text", Arity::Switch),
+];
+
+/// The casters the `C` key cycles through.
+const CYCLE: &[&str] = &[
+    "vk-single",
+    "vk-cell",
+    "vk-packet",
+    "vk-nearest",
+    "cpu-single",
+    "cpu-packet",
+    "cpu-cell",
+];
+
+/// The three precisions of the viewer.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Mode {
+    F32,
+    F64,
+    Adaptive,
+}
+
+impl Mode {
+    fn parse(s: &str) -> Result<Self> {
+        Ok(match s {
+            "f32" => Mode::F32,
+            "f64" => Mode::F64,
+            "adaptive" => Mode::Adaptive,
+            _ => bail!("precision `{s}` is not f32, f64 or adaptive"),
+        })
+    }
+
+    fn name(self) -> &'static str {
+        match self {
+            Mode::F32 => "f32",
+            Mode::F64 => "f64",
+            Mode::Adaptive => "adaptive",
+        }
+    }
+
+    fn next(self) -> Self {
+        match self {
+            Mode::F32 => Mode::F64,
+            Mode::F64 => Mode::Adaptive,
+            Mode::Adaptive => Mode::F32,
+        }
+    }
+
+    /// The precisions whose scene the mode casts with.
+    fn needs(self) -> &'static [Precision] {
+        match self {
+            Mode::F32 => &[Precision::F32],
+            Mode::F64 => &[Precision::F64],
+            Mode::Adaptive => &[Precision::F32, Precision::F64],
+        }
+    }
+}
+
+fn slot(p: Precision) -> usize {
+    usize::from(p == Precision::F64)
+}
+
+/// The scene as the viewer holds it: the volumes `1..added` merged into
+/// the classified grid, and what of it is on the device.
+struct World {
+    scene: Scene,
+    shape: GridShape,
+    cg: ClassifiedGrid,
+    /// Volumes `1..added` are in `cg`.
+    added: u32,
+    /// Per precision: the device holds a live scene kept current.
+    live: [bool; 2],
+    /// Per precision: the device holds a static (out-of-core) upload of
+    /// `cg` with this many volumes.
+    fixed: [Option<u32>; 2],
+    /// The CPU casters' flattened grids, with the `added` they show.
+    cpu: [Option<(u32, cast_cpu::Flat)>; 2],
+}
+
+impl World {
+    fn new(scene: Scene, res: Resolution, threads: usize, all: bool) -> Result<Self> {
+        let shape = GridBuilder::new(&scene).resolution(res).shape()?;
+        let mut w = Self {
+            cg: ClassifiedGrid::new(&scene, shape),
+            scene,
+            shape,
+            added: 1,
+            live: [false; 2],
+            fixed: [None; 2],
+            cpu: [None, None],
+        };
+        if all {
+            let n = w.scene.structure_count() as u32;
+            let p = Progress::new("classifying volumes");
+            w.cg.add_volumes_with_progress(&w.scene, 1..n, threads, &|f| p.update(f));
+            p.finish();
+            w.added = n;
+        }
+        Ok(w)
+    }
+
+    /// Starts over with the stock only (a replay).
+    fn restart(&mut self) {
+        self.cg = ClassifiedGrid::new(&self.scene, self.shape);
+        self.added = 1;
+        self.live = [false; 2];
+        self.fixed = [None; 2];
+        self.cpu = [None, None];
+    }
+
+    /// Merges the next `n` volumes (at most the scene's), updating the
+    /// live device scenes; returns how many were added.
+    fn add(&mut self, gpu: Option<&mut Gpu>, n: u32, threads: usize) -> Result<u32> {
+        let total = self.scene.structure_count() as u32;
+        let end = (self.added + n).min(total);
+        if end == self.added {
+            return Ok(0);
+        }
+        let changes = self.cg.add_volumes(&self.scene, self.added..end, threads);
+        let k = end - self.added;
+        self.added = end;
+        if let Some(gpu) = gpu {
+            for p in [Precision::F32, Precision::F64] {
+                if self.live[slot(p)] {
+                    match p {
+                        Precision::F32 => {
+                            gpu.update_live::<f32>(&self.scene, &self.cg, &changes.cells)?
+                        }
+                        Precision::F64 => {
+                            gpu.update_live::<f64>(&self.scene, &self.cg, &changes.cells)?
+                        }
+                    };
+                }
+            }
+        }
+        Ok(k)
+    }
+
+    /// Puts the scene on the device in `p`: live (incremental updates)
+    /// unless a memory budget asks for out-of-core parts.
+    fn ensure_device(&mut self, gpu: &mut Gpu, p: Precision) -> Result<()> {
+        let s = slot(p);
+        if gpu.settings().memory_budget.is_some() {
+            if self.fixed[s] != Some(self.added) {
+                let p_ = Progress::new("uploading");
+                match p {
+                    Precision::F32 => {
+                        gpu.upload_scene(&FlatGrid::<f32>::new(&self.scene, &self.cg))?
+                    }
+                    Precision::F64 => {
+                        gpu.upload_scene(&FlatGrid::<f64>::new(&self.scene, &self.cg))?
+                    }
+                }
+                p_.finish();
+                self.fixed[s] = Some(self.added);
+                self.live[s] = false;
+            }
+        } else if !self.live[s] {
+            match p {
+                Precision::F32 => gpu.upload_live::<f32>(&self.scene, &self.cg)?,
+                Precision::F64 => gpu.upload_live::<f64>(&self.scene, &self.cg)?,
+            }
+            self.live[s] = true;
+            self.fixed[s] = None;
+        }
+        Ok(())
+    }
+
+    /// The CPU casters' grid in `p`, flattened again when volumes came.
+    fn cpu_flat(&mut self, p: Precision) -> &cast_cpu::Flat {
+        let s = slot(p);
+        if self.cpu[s].as_ref().is_none_or(|(n, _)| *n != self.added) {
+            self.cpu[s] = Some((self.added, cast_cpu::Flat::new(&self.scene, &self.cg, p)));
+        }
+        &self.cpu[s].as_ref().expect("just made").1
+    }
+
+    /// The triangles of the last added volume (the tool just used).
+    fn last_tool(&self) -> Vec<[DVec3; 3]> {
+        if self.added < 2 {
+            return Vec::new();
+        }
+        let s = &self.scene.structures()[self.added as usize - 1];
+        (s.first_triangle..s.first_triangle + s.triangle_count)
+            .map(|t| self.scene.triangle(t))
+            .collect()
+    }
+}
+
+/// What the last frame took.
+#[derive(Clone, Copy, Debug, Default)]
+struct Timing {
+    /// GPU time of the cast (timestamps; CPU casters: wall time), ms.
+    cast_ms: f64,
+    /// The cast call on the host, read-back included, ms.
+    frame_ms: f64,
+    /// The presentation submission, ms.
+    present_ms: f64,
+    /// Volumes added before the frame and their update time, ms.
+    update_ms: f64,
+}
+
+/// The running viewer.
+struct Viewer {
+    world: World,
+    res: Resolution,
+    threads: usize,
+    settings: Settings,
+    caster: String,
+    mode: Mode,
+    camera: Camera,
+    home: Camera,
+    orbit: Orbit,
+    window: Option<Arc<Window>>,
+    gpu: Option<Gpu>,
+    presenter: Option<Presenter>,
+    /// The last cast's hit buffer (screenshots).
+    hits: Option<HitBuffer>,
+    timing: Timing,
+    needs_cast: bool,
+    needs_present: bool,
+    /// Volumes per frame while replaying.
+    animate: Option<u32>,
+    text_on: bool,
+    tool_on: bool,
+    /// The `--overlay` mesh (else the last added volume is the tool).
+    overlay_mesh: Option<Vec<[DVec3; 3]>>,
+    /// What the presenter's mesh shows: `Some(None)` none, `Some(Some(n))`
+    /// the tool of `n` volumes (0: the `--overlay` mesh); `None`: not set.
+    mesh_for: Option<Option<u32>>,
+    pending: VecDeque<Command>,
+    drag: Option<MouseButton>,
+    cursor: PhysicalPosition<f64>,
+    modifiers: ModifiersState,
+    shots: u32,
+    error: Option<anyhow::Error>,
+    frames: u64,
+}
+
+/// Runs `view`.
+pub fn run(argv: &[String]) -> Result<()> {
+    let a = Args::parse(argv, FLAGS)?;
+    let threads: usize = match a.parse_opt::<usize>("threads")? {
+        Some(0) => bail!("--threads must be at least 1"),
+        Some(n) => n,
+        None => std::thread::available_parallelism().map_or(1, |n| n.get()),
+    };
+    let scene = load_scene(&a)?;
+    for w in &scene.warnings {
+        eprintln!("warning: {w}");
+    }
+    let mut cam = camera(&a, &scene)?;
+    if a.get("size").is_none() {
+        (cam.width, cam.height) = (1280, 800);
+    }
+    let res = resolution(&a, &scene)?;
+    let mut settings = Settings::default();
+    if let Some(d) = a.get("device") {
+        settings.set("device", d)?;
+    }
+    if let Some(w) = a.get("workgroup") {
+        settings.set("workgroup", w)?;
+    }
+    if let Some(b) = a.get("memory-budget") {
+        settings.set("memory-budget", b)?;
+    }
+    settings.validation = a.has("validation");
+    for kv in a.all("set") {
+        settings.parse(&kv)?;
+    }
+    let caster = a.get("caster").unwrap_or(cast_vulkan::DEFAULT_CASTER);
+    check_caster(caster)?;
+    let mode = Mode::parse(a.get("precision").unwrap_or("f32"))?;
+    let overlay_mesh = match a.get("overlay") {
+        None => None,
+        Some(f) => {
+            let m = io::load_mesh(Path::new(f)).with_context(|| format!("--overlay {f}"))?;
+            Some(
+                m.triangles
+                    .iter()
+                    .map(|t| t.map(|i| m.positions[i as usize]))
+                    .collect(),
+            )
+        }
+    };
+    let animate = a.parse_opt::<u32>("animate")?;
+    if animate == Some(0) {
+        bail!("--animate must be at least 1");
+    }
+    let world = World::new(scene, res, threads, animate.is_none())?;
+    let mut viewer = Viewer {
+        world,
+        res,
+        threads,
+        settings,
+        caster: caster.to_string(),
+        mode,
+        camera: cam,
+        home: cam,
+        orbit: Orbit::from_camera(&cam),
+        window: None,
+        gpu: None,
+        presenter: None,
+        hits: None,
+        timing: Timing::default(),
+        needs_cast: true,
+        needs_present: true,
+        animate,
+        text_on: !a.has("no-text"),
+        tool_on: true,
+        overlay_mesh,
+        mesh_for: None,
+        pending: VecDeque::new(),
+        drag: None,
+        cursor: PhysicalPosition::new(0.0, 0.0),
+        modifiers: ModifiersState::empty(),
+        shots: 0,
+        error: None,
+        frames: 0,
+    };
+    // The up vector of the orbit is +y; keep the user's other settings.
+    viewer.orbit.apply(&mut viewer.camera);
+    let event_loop = EventLoop::<Command>::with_user_event()
+        .build()
+        .map_err(|e| anyhow!("cannot open a window: {e} (is DISPLAY set?)"))?;
+    event_loop.set_control_flow(ControlFlow::Wait);
+    let proxy = event_loop.create_proxy();
+    // The console: one thread reads stdin and hands commands to the loop;
+    // at the end of input it stops (the window stays).
+    std::thread::spawn(move || {
+        for line in std::io::stdin().lock().lines() {
+            let Ok(line) = line else { break };
+            match console::parse(&line) {
+                Ok(Some(c)) => {
+                    if proxy.send_event(c).is_err() {
+                        break;
+                    }
+                }
+                Ok(None) => {}
+                Err(e) => eprintln!("error: {e}"),
+            }
+        }
+    });
+    event_loop
+        .run_app(&mut viewer)
+        .map_err(|e| anyhow!("event loop: {e}"))?;
+    if let (Some(p), Some(g)) = (viewer.presenter.take(), viewer.gpu.as_mut()) {
+        p.destroy(g);
+    }
+    if let Some(g) = &viewer.gpu {
+        let m = g.validation_messages();
+        if !m.is_empty() && viewer.error.is_none() {
+            bail!("{} validation messages, the first: {}", m.len(), m[0]);
+        }
+    }
+    match viewer.error.take() {
+        Some(e) => Err(e),
+        None => Ok(()),
+    }
+}
+
+fn check_caster(name: &str) -> Result<()> {
+    let vk = cast_vulkan::find(name).is_some_and(|c| c.needs_scene);
+    let cpu =
+        cast_cpu::find(name).is_some_and(|c| matches!(c.grid, cast_cpu::GridNeed::Classified));
+    if vk || cpu {
+        Ok(())
+    } else {
+        bail!("the viewer casts with {} (not `{name}`)", CYCLE.join(", "))
+    }
+}
+
+impl Viewer {
+    fn fail(&mut self, el: &ActiveEventLoop, e: anyhow::Error) {
+        self.error = Some(e);
+        el.exit();
+    }
+
+    fn request(&self) {
+        if let Some(w) = &self.window {
+            w.request_redraw();
+        }
+    }
+
+    fn device_name(&self) -> String {
+        self.gpu
+            .as_ref()
+            .map_or_else(String::new, |g| g.info().name.clone())
+    }
+
+    fn status_line(&self) -> String {
+        format!(
+            "{} {} | cast {:.2} ms | frame {:.1} ms | present {:.2} ms | {} | {}/{} volumes | {}x{} | {} casts",
+            self.caster,
+            self.mode.name(),
+            self.timing.cast_ms,
+            self.timing.frame_ms,
+            self.timing.present_ms,
+            self.device_name(),
+            self.world.added - 1,
+            self.world.scene.structure_count() - 1,
+            self.camera.width,
+            self.camera.height,
+            self.frames
+        )
+    }
+
+    fn text_lines(&self) -> Vec<String> {
+        let mut v = vec![
+            format!(
+                "{} {}  cast {:.2} ms  frame {:.1} ms",
+                self.caster,
+                self.mode.name(),
+                self.timing.cast_ms,
+                self.timing.frame_ms
+            ),
+            self.device_name(),
+            format!(
+                "{} of {} volumes  {} triangles  {}x{}",
+                self.world.added - 1,
+                self.world.scene.structure_count() - 1,
+                self.world.scene.triangle_count(),
+                self.camera.width,
+                self.camera.height
+            ),
+        ];
+        if let Some(n) = self.animate {
+            v.push(format!(
+                "replaying {n} per frame  update {:.2} ms",
+                self.timing.update_ms
+            ));
+        }
+        v
+    }
+
+    /// Creates the window, the device driver and the presenter.
+    fn open(&mut self, el: &ActiveEventLoop) -> Result<()> {
+        let attrs = Window::default_attributes()
+            .with_title(format!("subcast — {}", self.world.scene.name))
+            .with_inner_size(PhysicalSize::new(self.camera.width, self.camera.height));
+        let window = Arc::new(el.create_window(attrs).context("creating the window")?);
+        let display = window
+            .display_handle()
+            .map_err(|e| anyhow!("display handle: {e}"))?
+            .as_raw();
+        let handle = window
+            .window_handle()
+            .map_err(|e| anyhow!("window handle: {e}"))?
+            .as_raw();
+        let mut gpu = Gpu::for_display(&self.settings, display)
+            .context("a Vulkan device that can present to this window")?;
+        let size = window.inner_size();
+        // SAFETY: the window (and its display) outlive the presenter, which
+        // `run` destroys after the event loop returns; the window is
+        // dropped with the viewer after that.
+        let mut p =
+            unsafe { Presenter::for_window(&mut gpu, display, handle, size.width, size.height) }?;
+        p.set_scene(&mut gpu, &self.world.scene)?;
+        (self.camera.width, self.camera.height) = p.size();
+        eprintln!("viewer: {} on {}", self.world.scene.name, gpu.info());
+        self.gpu = Some(gpu);
+        self.presenter = Some(p);
+        self.window = Some(window);
+        Ok(())
+    }
+
+    /// Applies one console command (a screenshot waits in [`Viewer::drain`]
+    /// until the frame is current).
+    fn command(&mut self, el: &ActiveEventLoop, c: Command) -> Result<()> {
+        match c {
+            Command::Quit => el.exit(),
+            Command::Help => print!("{}", console::HELP),
+            Command::Status => println!("{}", self.status_line()),
+            Command::Load(spec) => {
+                let a = Args::parse(std::slice::from_ref(&spec), FLAGS)?;
+                let scene = load_scene(&a)?;
+                let res = scene.resolution.map_or(Resolution::Auto, Resolution::Fixed);
+                self.res = res;
+                let cam = Camera {
+                    width: self.camera.width,
+                    height: self.camera.height,
+                    ..scene.camera.unwrap_or_default()
+                };
+                self.world = World::new(scene, self.res, self.threads, true)?;
+                let (g, p) = parts(&mut self.gpu, &mut self.presenter)?;
+                p.set_scene(g, &self.world.scene)?;
+                self.home = cam;
+                self.set_camera(cam);
+                self.animate = None;
+                self.mesh_for = None;
+                if let Some(w) = &self.window {
+                    w.set_title(&format!("subcast — {}", self.world.scene.name));
+                }
+                println!("loaded {}", self.world.scene.name);
+            }
+            Command::Subtract(file) => {
+                let mesh = io::load_mesh(Path::new(&file))?;
+                let id = self.world.scene.add_volume(mesh, &file)?;
+                let (g, p) = parts(&mut self.gpu, &mut self.presenter)?;
+                p.set_scene(g, &self.world.scene)?;
+                // Merge everything up to and including the new volume.
+                let n = id + 1 - self.world.added;
+                let t = Instant::now();
+                self.world.add(self.gpu.as_mut(), n, self.threads)?;
+                self.timing.update_ms = t.elapsed().as_secs_f64() * 1e3;
+                self.needs_cast = true;
+                println!("subtracted {file} (volume {id})");
+            }
+            Command::Caster(name) => {
+                check_caster(&name)?;
+                self.caster = name;
+                self.needs_cast = true;
+            }
+            Command::Precision(p) => {
+                self.mode = Mode::parse(&p)?;
+                self.needs_cast = true;
+            }
+            Command::Set(k, v) => {
+                if matches!(k.as_str(), "device" | "validation") {
+                    bail!("`{k}` is fixed for the window's life: start the viewer with --{k}");
+                }
+                if k == "caster" {
+                    return self.command(el, Command::Caster(v));
+                }
+                if k == "precision" {
+                    return self.command(el, Command::Precision(v));
+                }
+                let v = if k == "memory-budget" && v == "auto" {
+                    String::new()
+                } else {
+                    v
+                };
+                let g = self.gpu.as_mut().ok_or_else(|| anyhow!("no device yet"))?;
+                if k == "memory-budget" && v.is_empty() {
+                    g.settings_mut().memory_budget = None;
+                } else {
+                    g.settings_mut().set(&k, &v)?;
+                }
+                if k == "memory-budget" {
+                    self.world.live = [false; 2];
+                    self.world.fixed = [None; 2];
+                }
+                self.needs_cast = true;
+            }
+            Command::Reload(dir) => {
+                let dir = dir.map_or_else(cast_vulkan::shaders::source_dir, PathBuf::from);
+                let g = self.gpu.as_mut().ok_or_else(|| anyhow!("no device yet"))?;
+                let n = g.reload(&dir)?;
+                println!("reloaded {n} shader variants from {}", dir.display());
+                self.needs_cast = true;
+            }
+            Command::Animate(n) => {
+                if n == 0 {
+                    self.animate = None;
+                } else {
+                    if self.world.added as usize == self.world.scene.structure_count() {
+                        self.world.restart();
+                    }
+                    self.animate = Some(n as u32);
+                    self.needs_cast = true;
+                }
+            }
+            Command::Screenshot(stem) => self.screenshot(&stem)?,
+            Command::Eye(e) => {
+                let mut c = self.camera;
+                c.eye = DVec3::from_array(e);
+                self.set_camera(c);
+            }
+            Command::Target(t) => {
+                let mut c = self.camera;
+                c.target = DVec3::from_array(t);
+                self.set_camera(c);
+            }
+            Command::Fovy(f) => {
+                self.camera.fovy_deg = f;
+                self.needs_cast = true;
+            }
+            Command::Reset => {
+                let mut c = self.home;
+                (c.width, c.height) = (self.camera.width, self.camera.height);
+                self.set_camera(c);
+            }
+            Command::Overlay(on) => {
+                self.text_on = on;
+                self.needs_present = true;
+            }
+            Command::Tool(on) => {
+                self.tool_on = on;
+                self.mesh_for = None;
+                self.needs_present = true;
+            }
+        }
+        Ok(())
+    }
+
+    fn set_camera(&mut self, c: Camera) {
+        if let Err(e) = c.validate() {
+            eprintln!("error: {e}; camera unchanged");
+            return;
+        }
+        self.orbit = Orbit::from_camera(&c);
+        self.camera = c;
+        self.orbit.apply(&mut self.camera);
+        self.needs_cast = true;
+    }
+
+    /// Writes FILE.png and FILE.exr of the cast (what `render` writes for
+    /// the same view) and FILE-view.png of the window.
+    fn screenshot(&mut self, stem: &str) -> Result<()> {
+        let stem = stem.strip_suffix(".png").unwrap_or(stem);
+        let hits = self
+            .hits
+            .clone()
+            .ok_or_else(|| anyhow!("nothing cast yet"))?;
+        let (png, exr, view) = (
+            PathBuf::from(format!("{stem}.png")),
+            PathBuf::from(format!("{stem}.exr")),
+            PathBuf::from(format!("{stem}-view.png")),
+        );
+        if let Some(d) = png.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(d).with_context(|| format!("creating {}", d.display()))?;
+        }
+        io::write_png(
+            &png,
+            hits.width,
+            hits.height,
+            &hits.shade(&self.world.scene, &self.camera),
+        )?;
+        io::write_exr(&exr, &hits)?;
+        let (g, p) = parts(&mut self.gpu, &mut self.presenter)?;
+        let rgba = p.read_view(g)?;
+        let (w, h) = p.size();
+        write_rgb_png(&view, w, h, &rgba)?;
+        println!(
+            "screenshot {} {} {}",
+            png.display(),
+            exr.display(),
+            view.display()
+        );
+        Ok(())
+    }
+
+    /// Casts (when something changed) and presents.
+    fn frame(&mut self) -> Result<()> {
+        if self.gpu.is_none() {
+            return Ok(());
+        }
+        let mut update_ms = None;
+        if let Some(n) = self.animate {
+            let t = Instant::now();
+            let k = self.world.add(self.gpu.as_mut(), n, self.threads)?;
+            update_ms = Some(t.elapsed().as_secs_f64() * 1e3);
+            if k == 0 {
+                self.animate = None;
+                println!("replay done: {} volumes", self.world.added - 1);
+            } else {
+                self.needs_cast = true;
+            }
+        }
+        if let Some(u) = update_ms {
+            self.timing.update_ms = u;
+        }
+        // The tool overlay follows the last added volume.
+        let want_mesh = if self.tool_on {
+            if self.overlay_mesh.is_some() {
+                Some(0)
+            } else {
+                Some(self.world.added)
+            }
+        } else {
+            None
+        };
+        if self.mesh_for != Some(want_mesh) {
+            let tris = match want_mesh {
+                None => Vec::new(),
+                Some(_) => self
+                    .overlay_mesh
+                    .clone()
+                    .unwrap_or_else(|| self.world.last_tool()),
+            };
+            let (g, p) = parts(&mut self.gpu, &mut self.presenter)?;
+            p.set_mesh(g, &tris, [0.95, 0.45, 0.1])?;
+            self.mesh_for = Some(want_mesh);
+            self.needs_present = true;
+        }
+        if self.needs_cast {
+            self.cast()?;
+            self.needs_cast = false;
+            self.needs_present = true;
+            self.frames += 1;
+        }
+        let lines = if self.text_on {
+            self.text_lines()
+        } else {
+            Vec::new()
+        };
+        let width = self.camera.width;
+        let camera = self.camera;
+        let (g, p) = parts(&mut self.gpu, &mut self.presenter)?;
+        let mask = text::rasterise(&lines, 1, width);
+        p.set_text(g, mask.width, mask.height, &mask.coverage)?;
+        match p.present(g, &camera)? {
+            Presented::Shown { ms } => self.timing.present_ms = ms,
+            Presented::Outdated => {
+                let size = self
+                    .window
+                    .as_ref()
+                    .map(|w| w.inner_size())
+                    .unwrap_or(PhysicalSize::new(camera.width, camera.height));
+                self.resize(size)?;
+                return Ok(());
+            }
+        }
+        self.needs_present = false;
+        if let Some(w) = &self.window {
+            w.set_title(&format!(
+                "subcast — {} — {} {} {:.2} ms",
+                self.world.scene.name,
+                self.caster,
+                self.mode.name(),
+                self.timing.cast_ms
+            ));
+        }
+        Ok(())
+    }
+
+    fn cast(&mut self) -> Result<()> {
+        let t = Instant::now();
+        let camera = self.camera;
+        let name = self.caster.clone();
+        let mode = self.mode;
+        if cast_vulkan::find(&name).is_some() {
+            let g = self.gpu.as_mut().expect("checked");
+            for &p in mode.needs() {
+                self.world.ensure_device(g, p)?;
+            }
+            let f = match mode {
+                Mode::Adaptive => g.cast_adaptive(&name, &camera)?,
+                Mode::F32 => g.cast(&name, Precision::F32, &camera)?,
+                Mode::F64 => g.cast(&name, Precision::F64, &camera)?,
+            };
+            self.timing.cast_ms = f.cast_ms + f.recast_ms;
+            self.hits = Some(f.hits);
+        } else {
+            let threads = self.threads;
+            let hits = match mode {
+                Mode::Adaptive => {
+                    self.world.cpu_flat(Precision::F32);
+                    self.world.cpu_flat(Precision::F64);
+                    let w = &self.world;
+                    let (
+                        Some((_, cast_cpu::Flat::F32(f32g))),
+                        Some((_, cast_cpu::Flat::F64(f64g))),
+                    ) = (&w.cpu[0], &w.cpu[1])
+                    else {
+                        unreachable!("both precisions flattened")
+                    };
+                    cast_cpu::cast_adaptive(
+                        &name,
+                        &w.scene,
+                        f32g,
+                        f64g,
+                        &camera,
+                        threads,
+                        &cast_cpu::CastOptions::default(),
+                    )?
+                    .0
+                }
+                Mode::F32 | Mode::F64 => {
+                    let p = if mode == Mode::F64 {
+                        Precision::F64
+                    } else {
+                        Precision::F32
+                    };
+                    self.world.cpu_flat(p);
+                    let w = &self.world;
+                    let flat = &w.cpu[slot(p)].as_ref().expect("flattened").1;
+                    cast_cpu::cast(&name, &w.scene, Some(flat), p, &camera, threads)?
+                }
+            };
+            self.timing.cast_ms = t.elapsed().as_secs_f64() * 1e3;
+            self.gpu.as_mut().expect("checked").upload_pixels(&hits)?;
+            self.hits = Some(hits);
+        }
+        self.timing.frame_ms = t.elapsed().as_secs_f64() * 1e3;
+        Ok(())
+    }
+
+    fn resize(&mut self, size: PhysicalSize<u32>) -> Result<()> {
+        if size.width == 0 || size.height == 0 {
+            return Ok(()); // minimised
+        }
+        let (g, p) = parts(&mut self.gpu, &mut self.presenter)?;
+        p.resize(g, size.width, size.height)?;
+        (self.camera.width, self.camera.height) = p.size();
+        self.needs_cast = true;
+        self.request();
+        Ok(())
+    }
+
+    fn key(&mut self, el: &ActiveEventLoop, key: &Key) -> Result<()> {
+        match key {
+            Key::Named(NamedKey::Escape) => el.exit(),
+            Key::Character(s) => match s.to_lowercase().as_str() {
+                "q" => el.exit(),
+                "c" => {
+                    let k = CYCLE.iter().position(|c| *c == self.caster).map_or(0, |k| {
+                        if self.modifiers.shift_key() {
+                            (k + CYCLE.len() - 1) % CYCLE.len()
+                        } else {
+                            (k + 1) % CYCLE.len()
+                        }
+                    });
+                    self.caster = CYCLE[k].to_string();
+                    self.needs_cast = true;
+                }
+                "p" => {
+                    self.mode = self.mode.next();
+                    self.needs_cast = true;
+                }
+                "r" => self.command(el, Command::Reset)?,
+                "s" => {
+                    self.shots += 1;
+                    let stem = format!("screenshot-{}", self.shots);
+                    self.command(el, Command::Screenshot(stem))?;
+                }
+                "o" => self.command(el, Command::Overlay(!self.text_on))?,
+                "t" => self.command(el, Command::Tool(!self.tool_on))?,
+                _ => {}
+            },
+            _ => {}
+        }
+        Ok(())
+    }
+
+    /// Runs the queued console commands up to the first screenshot that
+    /// needs a fresh frame (it runs after the next frame).
+    fn drain(&mut self, el: &ActiveEventLoop) {
+        while let Some(c) = self.pending.front() {
+            if matches!(c, Command::Screenshot(_))
+                && (self.needs_cast || self.needs_present || self.hits.is_none())
+            {
+                break;
+            }
+            let c = self.pending.pop_front().expect("front");
+            if let Err(e) = self.command(el, c) {
+                eprintln!("error: {e:#}");
+            }
+        }
+    }
+}
+
+impl ApplicationHandler<Command> for Viewer {
+    fn resumed(&mut self, el: &ActiveEventLoop) {
+        if self.window.is_none() {
+            if let Err(e) = self.open(el) {
+                self.fail(el, e);
+                return;
+            }
+            self.request();
+        }
+    }
+
+    fn user_event(&mut self, el: &ActiveEventLoop, c: Command) {
+        self.pending.push_back(c);
+        self.drain(el);
+        if self.needs_cast || self.needs_present || !self.pending.is_empty() {
+            self.request();
+        }
+    }
+
+    fn window_event(&mut self, el: &ActiveEventLoop, _id: WindowId, event: WindowEvent) {
+        let r: Result<()> = match event {
+            WindowEvent::CloseRequested => {
+                el.exit();
+                Ok(())
+            }
+            WindowEvent::Resized(size) => self.resize(size),
+            WindowEvent::RedrawRequested => {
+                let r = self.frame();
+                self.drain(el);
+                if self.needs_cast || self.animate.is_some() || !self.pending.is_empty() {
+                    self.request();
+                }
+                r
+            }
+            WindowEvent::ModifiersChanged(m) => {
+                self.modifiers = m.state();
+                Ok(())
+            }
+            WindowEvent::KeyboardInput { event, .. } if event.state == ElementState::Pressed => {
+                let r = self.key(el, &event.logical_key);
+                self.request();
+                r
+            }
+            WindowEvent::MouseInput { state, button, .. } => {
+                self.drag = (state == ElementState::Pressed).then_some(button);
+                Ok(())
+            }
+            WindowEvent::CursorMoved { position, .. } => {
+                let (dx, dy) = (position.x - self.cursor.x, position.y - self.cursor.y);
+                self.cursor = position;
+                match self.drag {
+                    Some(MouseButton::Left) if !self.modifiers.shift_key() => {
+                        self.orbit.rotate(dx, dy);
+                        self.orbit.apply(&mut self.camera);
+                        self.needs_cast = true;
+                        self.request();
+                    }
+                    Some(MouseButton::Left | MouseButton::Right | MouseButton::Middle) => {
+                        self.orbit.pan(&self.camera, dx, dy);
+                        self.orbit.apply(&mut self.camera);
+                        self.needs_cast = true;
+                        self.request();
+                    }
+                    _ => {}
+                }
+                Ok(())
+            }
+            WindowEvent::MouseWheel { delta, .. } => {
+                let steps = match delta {
+                    MouseScrollDelta::LineDelta(_, y) => y as f64,
+                    MouseScrollDelta::PixelDelta(p) => p.y / 40.0,
+                };
+                self.orbit.zoom(steps);
+                self.orbit.apply(&mut self.camera);
+                self.needs_cast = true;
+                self.request();
+                Ok(())
+            }
+            _ => Ok(()),
+        };
+        if let Err(e) = r {
+            // A device lost or a failed cast ends the viewer with the
+            // error; bad input only prints.
+            if e.downcast_ref::<cast_vulkan::VkError>()
+                .is_some_and(|v| matches!(v, cast_vulkan::VkError::DeviceLost(_)))
+            {
+                self.fail(el, e);
+            } else {
+                eprintln!("error: {e:#}");
+            }
+        }
+    }
+}
+
+/// The driver and the presenter, once the window is open.
+fn parts<'a>(
+    gpu: &'a mut Option<Gpu>,
+    presenter: &'a mut Option<Presenter>,
+) -> Result<(&'a mut Gpu, &'a mut Presenter)> {
+    match (gpu.as_mut(), presenter.as_mut()) {
+        (Some(g), Some(p)) => Ok((g, p)),
+        _ => bail!("no window yet"),
+    }
+}
+
+/// Writes R, G, B, A bytes as an 8-bit RGB PNG.
+fn write_rgb_png(path: &Path, width: u32, height: u32, rgba: &[u8]) -> Result<()> {
+    let f = std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
+    let mut e = png::Encoder::new(std::io::BufWriter::new(f), width, height);
+    e.set_color(png::ColorType::Rgb);
+    e.set_depth(png::BitDepth::Eight);
+    let mut w = e.write_header()?;
+    let rgb: Vec<u8> = rgba
+        .chunks_exact(4)
+        .flat_map(|p| [p[0], p[1], p[2]])
+        .collect();
+    w.write_image_data(&rgb)?;
+    Ok(())
+}

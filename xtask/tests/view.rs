@@ -1,0 +1,353 @@
+//! `cargo xtask view` end to end: the viewer starts under Xvfb (lavapipe in
+//! CI, the validation layer on), renders, answers console commands, and its
+//! screenshot is what `cargo xtask render` writes for the same view.
+//!
+//! Needs `Xvfb` (Debian: xvfb); `.ci/run` installs it. Without it these
+//! tests fail and say so.
+
+use std::io::{BufRead, BufReader, Write};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("xtask-view-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// A private X server, killed on drop.
+struct Xvfb {
+    child: Child,
+    display: String,
+}
+
+impl Xvfb {
+    fn start(seed: u32) -> Self {
+        for k in 0..20 {
+            let n = 100 + (std::process::id() + seed * 7 + k) % 400;
+            let display = format!(":{n}");
+            let lock = format!("/tmp/.X{n}-lock");
+            if Path::new(&lock).exists() {
+                continue;
+            }
+            let child = Command::new("Xvfb")
+                .args([
+                    display.as_str(),
+                    "-screen",
+                    "0",
+                    "640x480x24",
+                    "-nolisten",
+                    "tcp",
+                ])
+                .stdout(Stdio::null())
+                .stderr(Stdio::null())
+                .spawn();
+            let mut child = match child {
+                Ok(c) => c,
+                Err(e) => {
+                    panic!("cannot start Xvfb ({e}): install xvfb (Debian) to test the viewer")
+                }
+            };
+            // Up when its socket exists.
+            let sock = format!("/tmp/.X11-unix/X{n}");
+            let t = Instant::now();
+            while t.elapsed() < Duration::from_secs(10) {
+                if Path::new(&sock).exists() {
+                    return Self { child, display };
+                }
+                if let Ok(Some(_)) = child.try_wait() {
+                    break;
+                }
+                std::thread::sleep(Duration::from_millis(50));
+            }
+            let _ = child.kill();
+        }
+        panic!("no free X display for Xvfb");
+    }
+}
+
+impl Drop for Xvfb {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// A running viewer with its console.
+struct Viewer {
+    child: Child,
+    lines: mpsc::Receiver<String>,
+    stdin: std::process::ChildStdin,
+    _x: Xvfb,
+}
+
+impl Viewer {
+    fn start(seed: u32, args: &[&str]) -> Self {
+        let x = Xvfb::start(seed);
+        let mut child = Command::new(env!("CARGO_BIN_EXE_xtask"))
+            .arg("view")
+            .args(args)
+            .args(["--validation", "--threads", "2"])
+            .env("DISPLAY", &x.display)
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        let (tx, rx) = mpsc::channel();
+        for out in [
+            Box::new(child.stdout.take().unwrap()) as Box<dyn std::io::Read + Send>,
+            Box::new(child.stderr.take().unwrap()),
+        ] {
+            let tx = tx.clone();
+            std::thread::spawn(move || {
+                for l in BufReader::new(out).lines().map_while(Result::ok) {
+                    if tx.send(l).is_err() {
+                        break;
+                    }
+                }
+            });
+        }
+        let stdin = child.stdin.take().unwrap();
+        Self {
+            child,
+            lines: rx,
+            stdin,
+            _x: x,
+        }
+    }
+
+    fn send(&mut self, line: &str) {
+        writeln!(self.stdin, "{line}").unwrap();
+        self.stdin.flush().unwrap();
+    }
+
+    /// The first output line containing `needle` (within two minutes).
+    fn wait_for(&self, needle: &str) -> String {
+        let end = Instant::now() + Duration::from_secs(120);
+        let mut seen = Vec::new();
+        while let Some(left) = end.checked_duration_since(Instant::now()) {
+            match self.lines.recv_timeout(left) {
+                Ok(l) if l.contains(needle) => return l,
+                Ok(l) => seen.push(l),
+                Err(_) => break,
+            }
+        }
+        panic!(
+            "no line with `{needle}`; the viewer said:\n{}",
+            seen.join("\n")
+        );
+    }
+
+    /// Sends quit and waits for a clean exit.
+    fn quit(mut self) {
+        self.send("quit");
+        let end = Instant::now() + Duration::from_secs(60);
+        loop {
+            if let Some(s) = self.child.try_wait().unwrap() {
+                let rest: Vec<String> = self.lines.try_iter().collect();
+                assert!(s.success(), "the viewer failed: {}", rest.join("\n"));
+                return;
+            }
+            assert!(Instant::now() < end, "the viewer did not quit");
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+}
+
+fn render(args: &[&str], png: &Path, exr: &Path) {
+    let out = Command::new(env!("CARGO_BIN_EXE_xtask"))
+        .arg("render")
+        .args(args)
+        .arg("--png")
+        .arg(png)
+        .arg("--exr")
+        .arg(exr)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// The decoded pixels of a PNG (gray or RGB) as RGB.
+fn rgb(path: &Path) -> (u32, u32, Vec<u8>) {
+    let d = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(path).unwrap()));
+    let mut r = d.read_info().unwrap();
+    let mut buf = vec![0; r.output_buffer_size().unwrap()];
+    let info = r.next_frame(&mut buf).unwrap();
+    let px = &buf[..info.buffer_size()];
+    let v = match info.color_type {
+        png::ColorType::Grayscale => px.iter().flat_map(|&g| [g, g, g]).collect(),
+        png::ColorType::Rgb => px.to_vec(),
+        c => panic!("unexpected PNG colour type {c:?}"),
+    };
+    (info.width, info.height, v)
+}
+
+#[test]
+fn a_console_screenshot_is_what_render_writes_for_the_same_view() {
+    let d = tmp("shot");
+    let mut v = Viewer::start(
+        1,
+        &["menger:2", "--size", "160x120", "--eye", "2.5,1.2,2.0"],
+    );
+    v.send("overlay off");
+    v.send("tool off");
+    let stem = d.join("a");
+    v.send(&format!("screenshot {}", stem.display()));
+    v.wait_for("screenshot ");
+    // Another caster and precision, then the same for render.
+    v.send("caster vk-cell");
+    v.send("precision f64");
+    let stem_b = d.join("b");
+    v.send(&format!("screenshot {}", stem_b.display()));
+    v.wait_for("screenshot ");
+    v.quit();
+    let view = ["menger:2", "--size", "160x120", "--eye", "2.5,1.2,2.0"];
+    for (stem, extra) in [
+        (&stem, &["--caster", "vk-single"][..]),
+        (&stem_b, &["--caster", "vk-cell", "--precision", "f64"][..]),
+    ] {
+        let (png, exr) = (d.join("r.png"), d.join("r.exr"));
+        let args: Vec<&str> = view.iter().chain(extra).copied().collect();
+        render(&args, &png, &exr);
+        let shot = |ext: &str| PathBuf::from(format!("{}{ext}", stem.display()));
+        assert_eq!(
+            std::fs::read(shot(".png")).unwrap(),
+            std::fs::read(&png).unwrap(),
+            "{extra:?}: the screenshot PNG is render's"
+        );
+        assert_eq!(
+            grid::io::read_exr(&shot(".exr")).unwrap(),
+            grid::io::read_exr(&exr).unwrap(),
+            "{extra:?}: the hit buffers are equal"
+        );
+        // The window's image: the device shading of the same cast.
+        let (w, h, want) = rgb(&png);
+        let (vw, vh, got) = rgb(&shot("-view.png"));
+        assert_eq!((vw, vh), (w, h));
+        let worst = want
+            .iter()
+            .zip(&got)
+            .map(|(a, b)| a.abs_diff(*b))
+            .max()
+            .unwrap();
+        assert!(
+            worst <= 1,
+            "{extra:?}: the window differs by {worst} levels"
+        );
+    }
+}
+
+#[test]
+fn bad_console_input_is_reported_and_the_viewer_goes_on() {
+    let d = tmp("bad");
+    let mut v = Viewer::start(2, &["menger:1", "--size", "64x48"]);
+    v.send("frobnicate");
+    v.wait_for("unknown command `frobnicate`");
+    v.send("precision f16");
+    v.wait_for("is not f32, f64 or adaptive");
+    v.send("caster cpu-oracle");
+    v.wait_for("the viewer casts with");
+    v.send("load no-such-generator:9");
+    v.wait_for("error:");
+    v.send(&format!("subtract {}", d.join("missing.stl").display()));
+    v.wait_for("error:");
+    v.send("set device=1");
+    v.wait_for("fixed for the window's life");
+    v.send("eye 0,0,0");
+    v.send("target 0,0,0");
+    v.wait_for("camera unchanged");
+    v.send("status");
+    let s = v.wait_for("casts");
+    assert!(s.contains("vk-single f32"), "{s}");
+    v.quit();
+}
+
+#[test]
+fn an_idle_viewer_does_not_cast_and_the_cpu_casters_show_through_it() {
+    let d = tmp("idle");
+    let mut v = Viewer::start(
+        3,
+        &["menger:2", "--size", "96x72", "--caster", "cpu-single"],
+    );
+    let casts = |s: &str| -> u64 {
+        s.rsplit('|')
+            .next()
+            .unwrap()
+            .trim()
+            .trim_end_matches(" casts")
+            .parse()
+            .unwrap()
+    };
+    // Until the first frame is there.
+    let mut first = String::new();
+    for _ in 0..200 {
+        v.send("status");
+        first = v.wait_for("casts");
+        if casts(&first) > 0 {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    std::thread::sleep(Duration::from_millis(1500));
+    v.send("status");
+    let again = v.wait_for("casts");
+    assert_eq!(casts(&first), casts(&again), "{first} / {again}");
+    assert!(casts(&again) >= 1);
+    v.send("overlay off");
+    v.send("tool off");
+    let stem = d.join("cpu");
+    v.send(&format!("screenshot {}", stem.display()));
+    v.wait_for("screenshot ");
+    // A camera change casts again.
+    v.send("fovy 30");
+    v.send("status");
+    v.wait_for("casts");
+    v.quit();
+    let (png, exr) = (d.join("r.png"), d.join("r.exr"));
+    render(
+        &["menger:2", "--size", "96x72", "--caster", "cpu-single"],
+        &png,
+        &exr,
+    );
+    assert_eq!(
+        std::fs::read(d.join("cpu.png")).unwrap(),
+        std::fs::read(&png).unwrap()
+    );
+    let (_, _, want) = rgb(&png);
+    let (_, _, got) = rgb(&d.join("cpu-view.png"));
+    assert!(want.iter().zip(&got).all(|(a, b)| a.abs_diff(*b) <= 1));
+}
+
+#[test]
+fn the_replay_adds_every_volume_and_ends_with_the_full_scene() {
+    let d = tmp("replay");
+    let mut v = Viewer::start(4, &["menger:2", "--size", "64x48", "--animate", "4"]);
+    let done = v.wait_for("replay done");
+    assert!(done.contains("27 volumes"), "{done}");
+    v.send("overlay off");
+    v.send("tool off");
+    let stem = d.join("end");
+    v.send(&format!("screenshot {}", stem.display()));
+    v.wait_for("screenshot ");
+    // A second replay from the console, one volume per frame.
+    v.send("animate 1");
+    v.wait_for("replay done");
+    v.quit();
+    let (png, exr) = (d.join("r.png"), d.join("r.exr"));
+    render(
+        &["menger:2", "--size", "64x48", "--caster", "vk-single"],
+        &png,
+        &exr,
+    );
+    assert_eq!(
+        grid::io::read_exr(&d.join("end.exr")).unwrap(),
+        grid::io::read_exr(&exr).unwrap()
+    );
+}

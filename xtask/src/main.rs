@@ -61,6 +61,9 @@ commands:
                              --no-readback keeps each frame on the device
       --set KEY=VALUE        any driver setting (precision, workgroup, caster,
                              device, memory-budget, triangle-test, validation)
+      --present              also time the viewer's presentation of the frame
+                             off screen (device shading, overlay pass):
+                             present_ms in --json
   compare TEST.exr REF.exr [--precision f32|f64] [--scene SCENE [camera options]]
       Wrong pixels of TEST against REF (hit/miss or depth beyond the derived
       tolerance of the precision, default f32); with --scene, grazing pixels

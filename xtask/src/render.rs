@@ -43,6 +43,7 @@ const FLAGS: &[(&str, Arity)] = &[
     ("no-readback", Arity::Switch),
     ("devices", Arity::One),
     ("distribution", Arity::One),
+    ("present", Arity::Switch),
 ];
 
 /// The default scene when none is given.
@@ -360,6 +361,7 @@ pub fn run(argv: &[String]) -> Result<()> {
     let mut overflow_recast = None;
     let mut parts = None;
     let mut steady: Option<(f64, f64)> = None;
+    let mut present_ms: Option<f64> = None;
     let multi = match (&vk_settings, a.get("devices")) {
         (Some(_), Some(spec)) => Some(device_list(spec)?),
         (None, Some(_)) => bail!("--devices needs a Vulkan caster"),
@@ -479,6 +481,24 @@ pub fn run(argv: &[String]) -> Result<()> {
                 steady = Some((median(&mut v), min));
             }
         }
+        if a.has("present") && caster != "vk-selftest" {
+            // The viewer's presentation of the last frame, off screen:
+            // shading on the device, overlay pass, composite.
+            let mut p = cast_vulkan::Presenter::headless(&mut gpu, camera.width, camera.height)?;
+            let r = (|| -> Result<f64> {
+                p.set_scene(&mut gpu, &scene)?;
+                let mut v = Vec::new();
+                for _ in 0..frames.max(2) {
+                    if let cast_vulkan::Presented::Shown { ms } = p.present(&mut gpu, &camera)? {
+                        v.push(ms);
+                    }
+                }
+                v.remove(0);
+                Ok(median(&mut v))
+            })();
+            p.destroy(&mut gpu);
+            present_ms = Some(r?);
+        }
     }
     for _ in 0..if vk_settings.is_some() { 0 } else { frames } {
         let t = Instant::now();
@@ -553,6 +573,7 @@ pub fn run(argv: &[String]) -> Result<()> {
         "overflow_recast": overflow_recast,
         "parts": parts,
         "cast_ms_steady": steady.map(|s| s.0),
+        "present_ms": present_ms,
         "cast_ms_steady_min": steady.map(|s| s.1),
         "frames": frames,
         "load_ms": load_ms,

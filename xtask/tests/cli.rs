@@ -447,6 +447,21 @@ fn render_on_vulkan_reports_the_device_and_gpu_times() {
     }
     assert_eq!(v["parts"], 1);
     assert_eq!(v["wrong_pixels"], 0);
+    assert!(v["present_ms"].is_null(), "only with --present");
+    // The viewer's presentation, off screen.
+    let p = last_json(&run_ok(&[
+        "render",
+        "menger:2",
+        "--caster",
+        "vk-single",
+        "--size",
+        "40x30",
+        "--frames",
+        "2",
+        "--json",
+        "--present",
+    ]));
+    assert!(p["present_ms"].as_f64().is_some_and(|x| x > 0.0), "{p}");
     // Two drivers on the one device: the multi-device path.
     let m = last_json(&run_ok(&[
         "render",

@@ -56,6 +56,7 @@ if [ "${1:-}" = quick ]; then
     run "vk-single f32 animate 1 (last 300)" 90 menger:5 --caster vk-single --animate 1 --animate-from 13744
     run "vk-single f32 animate 1 no read-back" 90 menger:5 --caster vk-single --animate 1 --animate-from 13744 --no-readback
     run "vk-single f32 menger:6" 90 menger:6 --frames 30 --caster vk-single
+    run "vk-single f32 1920x1080 +present" 60 menger:5 --frames 30 --size 1920x1080 --caster vk-single --present
     SKIP_FULL=1
 fi
 if [ -z "${SKIP_FULL:-}" ]; then
@@ -84,6 +85,7 @@ run "vk-single f32 out-of-core 1/8" 120 $M5 --caster vk-single --memory-budget 3
 run "vk-single f32 animate 1 (last 1000)" 200 menger:5 --caster vk-single --animate 1 --animate-from 13044
 run "vk-single f32 animate 1 no read-back" 200 menger:5 --caster vk-single --animate 1 --animate-from 13044 --no-readback
 run "vk-single f32 3840x2160" 120 menger:5 --frames 20 --size 3840x2160 --caster vk-single
+run "vk-single f32 1920x1080 +present" 120 menger:5 --frames 30 --size 1920x1080 --caster vk-single --present
 run "vk-single f32 menger:6" 200 menger:6 --frames 20 --caster vk-single --reference exact --threads "$THREADS"
 for s in drill:10000 random:10000:1; do
     run "cpu-single f32 $s" 200 $s --frames 3 --caster cpu-single --threads "$THREADS" --exr "$OUT/ref.exr"
@@ -104,6 +106,8 @@ for row in rows:
         continue
     f = lambda k, fmt: (fmt % r[k]) if r.get(k) is not None else "-"
     print(f"{row['label']:<28} {f('cast_ms', '%9.3f')} {f('cast_ms_steady', '%8.3f')} {f('frame_ms', '%9.3f')} {f('wrong_pixels', '%7d')} {f('recast_rays', '%7d')} {f('hit_pixels', '%8d')}")
+    if r.get('present_ms') is not None:
+        print(f"{'':<28} viewer presentation (device shading + overlay pass + composite) {r['present_ms']:.3f} ms host")
     if 'volumes_per_s_wall' in r:
         print(f"{'':<28} update {r['update_ms']/max(r['batches'],1):.3f} ms/volume, cast {r['cast_ms']/max(r['batches'],1):.3f} ms/frame, {r['volumes_per_s_wall']:.0f} volumes/s wall, {r['volumes_per_s_gpu']:.0f} volumes/s update+cast")
 print(rows[-1]["r"].get("device", "") if rows else "")

@@ -305,10 +305,19 @@ fn an_idle_viewer_does_not_cast_and_the_cpu_casters_show_through_it() {
     let stem = d.join("cpu");
     v.send(&format!("screenshot {}", stem.display()));
     v.wait_for("screenshot ");
-    // A camera change casts again.
+    // A camera change casts again; bench casts N frames and reports.
     v.send("fovy 30");
+    v.send("bench 3");
+    let b = v.wait_for("bench {");
+    let j: serde_json::Value = serde_json::from_str(b.trim_start_matches("bench ")).unwrap();
+    assert_eq!(j["frames"], 3, "{j}");
+    assert_eq!(j["caster"], "cpu-single");
+    for k in ["cast_ms", "present_ms", "window_frame_ms"] {
+        assert!(j[k].as_f64().is_some_and(|x| x > 0.0), "{k}: {j}");
+    }
     v.send("status");
-    v.wait_for("casts");
+    let after = v.wait_for("casts");
+    assert!(casts(&after) >= casts(&again) + 3, "{after}");
     v.quit();
     let (png, exr) = (d.join("r.png"), d.join("r.exr"));
     render(

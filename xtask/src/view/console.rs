@@ -23,6 +23,8 @@ commands:
   overlay on|off          the text overlay
   tool on|off             the overlay mesh (the last added volume or --overlay)
   status                  one line: caster, precision, device, frame time
+  bench N                 turn the camera a little N times, casting each frame; then
+                          one JSON line: median cast, frame, present and window-frame ms
   help                    this text
   quit                    close the viewer
 ";
@@ -60,6 +62,8 @@ pub enum Command {
     Tool(bool),
     /// Print the status line.
     Status,
+    /// Time N frames, the camera turning between them.
+    Bench(usize),
     /// Print the help.
     Help,
     /// Close the viewer.
@@ -162,6 +166,13 @@ pub fn parse(line: &str) -> Result<Option<Command>, ConsoleError> {
                 ConsoleError(format!("`animate`: `{n}` is not a number of volumes"))
             })?)
         }
+        "bench" => {
+            let n = one(cmd, args, "a number of frames")?;
+            match n.parse::<usize>() {
+                Ok(k) if k > 0 => Command::Bench(k),
+                _ => return err(format!("`bench`: `{n}` is not a number of frames")),
+            }
+        }
         "screenshot" => {
             if rest.is_empty() {
                 return err("`screenshot` needs a file name");
@@ -230,6 +241,7 @@ mod tests {
             ("overlay off", Command::Overlay(false)),
             ("tool on", Command::Tool(true)),
             ("status", Command::Status),
+            ("bench 20", Command::Bench(20)),
             ("help", Command::Help),
             ("quit", Command::Quit),
             ("exit", Command::Quit),
@@ -265,6 +277,8 @@ mod tests {
             ("overlay maybe", "is not on or off"),
             ("quit now", "takes no arguments"),
             ("screenshot", "needs a file name"),
+            ("bench 0", "is not a number of frames"),
+            ("bench", "needs a number of frames"),
         ];
         for (line, want) in cases {
             let e = parse(line).unwrap_err();

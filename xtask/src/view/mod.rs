@@ -15,7 +15,7 @@ pub mod text;
 
 use crate::args::{Args, Arity};
 use crate::progress::Progress;
-use crate::render::{camera, load_scene, resolution};
+use crate::render::{camera, load_scene, median, ms, resolution};
 use anyhow::{anyhow, bail, Context, Result};
 use cast_vulkan::{Gpu, Presented, Presenter, Settings};
 use classify::ClassifiedGrid;
@@ -295,6 +295,9 @@ struct Viewer {
     shots: u32,
     error: Option<anyhow::Error>,
     frames: u64,
+    /// `bench N`: frames left and the samples so far (cast, frame,
+    /// present, whole window frame; ms).
+    bench: Option<(usize, Vec<[f64; 4]>)>,
 }
 
 /// Runs `view`.
@@ -377,6 +380,7 @@ pub fn run(argv: &[String]) -> Result<()> {
         shots: 0,
         error: None,
         frames: 0,
+        bench: None,
     };
     // The up vector of the orbit is +y; keep the user's other settings.
     viewer.orbit.apply(&mut viewer.camera);
@@ -531,6 +535,10 @@ impl Viewer {
             Command::Quit => el.exit(),
             Command::Help => print!("{}", console::HELP),
             Command::Status => println!("{}", self.status_line()),
+            Command::Bench(n) => {
+                self.bench = Some((n, Vec::new()));
+                self.needs_cast = true;
+            }
             Command::Load(spec) => {
                 let a = Args::parse(std::slice::from_ref(&spec), FLAGS)?;
                 let scene = load_scene(&a)?;
@@ -705,6 +713,12 @@ impl Viewer {
         if self.gpu.is_none() {
             return Ok(());
         }
+        let t_frame = Instant::now();
+        if self.bench.as_ref().is_some_and(|b| b.0 > 0) {
+            self.orbit.rotate(3.0, 0.0);
+            self.orbit.apply(&mut self.camera);
+            self.needs_cast = true;
+        }
         let mut update_ms = None;
         if let Some(n) = self.animate {
             let t = Instant::now();
@@ -772,6 +786,29 @@ impl Viewer {
             }
         }
         self.needs_present = false;
+        let device = self.device_name();
+        if let Some((left, samples)) = &mut self.bench {
+            let t = self.timing;
+            samples.push([t.cast_ms, t.frame_ms, t.present_ms, ms(t_frame)]);
+            *left -= 1;
+            if *left == 0 {
+                let mut cols: Vec<Vec<f64>> = (0..4)
+                    .map(|k| samples.iter().map(|s| s[k]).collect())
+                    .collect();
+                let m: Vec<f64> = cols.iter_mut().map(|c| median(c)).collect();
+                println!(
+                    "bench {}",
+                    serde_json::json!({
+                        "scene": self.world.scene.name, "caster": self.caster,
+                        "precision": self.mode.name(), "device": device,
+                        "width": self.camera.width, "height": self.camera.height,
+                        "frames": samples.len(), "cast_ms": m[0], "cast_call_ms": m[1],
+                        "present_ms": m[2], "window_frame_ms": m[3],
+                    })
+                );
+                self.bench = None;
+            }
+        }
         if let Some(w) = &self.window {
             w.set_title(&format!(
                 "subcast — {} — {} {} {:.2} ms",
@@ -894,9 +931,13 @@ impl Viewer {
     }
 
     /// Runs the queued console commands up to the first screenshot that
-    /// needs a fresh frame (it runs after the next frame).
+    /// needs a fresh frame (it runs after the next frame); while a `bench`
+    /// runs, the commands after it wait for its end.
     fn drain(&mut self, el: &ActiveEventLoop) {
         while let Some(c) = self.pending.front() {
+            if self.bench.is_some() {
+                break;
+            }
             if matches!(c, Command::Screenshot(_))
                 && (self.needs_cast || self.needs_present || self.hits.is_none())
             {
@@ -939,7 +980,11 @@ impl ApplicationHandler<Command> for Viewer {
             WindowEvent::RedrawRequested => {
                 let r = self.frame();
                 self.drain(el);
-                if self.needs_cast || self.animate.is_some() || !self.pending.is_empty() {
+                if self.needs_cast
+                    || self.animate.is_some()
+                    || self.bench.is_some()
+                    || !self.pending.is_empty()
+                {
                     self.request();
                 }
                 r

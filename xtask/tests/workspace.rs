@@ -98,6 +98,10 @@ fn dependency_direction_follows_architecture() {
         ("ash", "cast-vulkan"),
         ("gpu-allocator", "cast-vulkan"),
         ("obvhs", "cast-cpu"),
+        // Windows: the libraries see raw handles only; the event loop is
+        // the command line's.
+        ("ash-window", "cast-vulkan"),
+        ("winit", "xtask"),
     ] {
         if let Some(users) = external.get(pkg) {
             assert!(

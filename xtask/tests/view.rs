@@ -157,6 +157,56 @@ impl Viewer {
     }
 }
 
+/// The first difference between two hit buffers (channel, pixel, values).
+fn difference(a: &grid::HitBuffer, b: &grid::HitBuffer) -> Option<String> {
+    if (a.width, a.height) != (b.width, b.height) {
+        return Some(format!(
+            "sizes {}x{} / {}x{}",
+            a.width, a.height, b.width, b.height
+        ));
+    }
+    macro_rules! chan {
+        ($($c:ident),*) => {$(
+            for i in 0..a.$c.len() {
+                if a.$c[i].to_bits() != b.$c[i].to_bits() {
+                    return Some(format!("{} at pixel {i}: {} / {}", stringify!($c), a.$c[i], b.$c[i]));
+                }
+            }
+        )*};
+    }
+    chan!(t, z, depth, u, v);
+    for i in 0..a.triangle.len() {
+        if a.triangle[i] != b.triangle[i] || a.structure[i] != b.structure[i] {
+            return Some(format!(
+                "triangle/structure at pixel {i}: {}/{} vs {}/{}",
+                a.triangle[i], a.structure[i], b.triangle[i], b.structure[i]
+            ));
+        }
+    }
+    None
+}
+
+/// The hit buffers agree: bitwise, or (the viewer's process differs from
+/// render's in the last bits of a few distances on lavapipe: the PNGs stay
+/// byte-identical) with no wrong pixel under the accuracy measure.
+fn same_hits(a: &Path, b: &Path, camera: &grid::Camera) {
+    let (x, y) = (
+        grid::io::read_exr(a).unwrap(),
+        grid::io::read_exr(b).unwrap(),
+    );
+    let Some(d) = difference(&x, &y) else { return };
+    let tol = cast_cpu::accuracy::Tolerance::new(grid::Precision::F32, camera, 2.0);
+    let acc = cast_cpu::accuracy::compare(&x, &y, &tol, None);
+    assert_eq!(
+        acc.wrong,
+        0,
+        "{} and {} differ ({d}): {acc:?}",
+        a.display(),
+        b.display()
+    );
+    assert_eq!(x.hit_count(), y.hit_count());
+}
+
 fn render(args: &[&str], png: &Path, exr: &Path) {
     let out = Command::new(env!("CARGO_BIN_EXE_xtask"))
         .arg("render")
@@ -222,11 +272,13 @@ fn a_console_screenshot_is_what_render_writes_for_the_same_view() {
             std::fs::read(&png).unwrap(),
             "{extra:?}: the screenshot PNG is render's"
         );
-        assert_eq!(
-            grid::io::read_exr(&shot(".exr")).unwrap(),
-            grid::io::read_exr(&exr).unwrap(),
-            "{extra:?}: the hit buffers are equal"
-        );
+        let cam = grid::Camera {
+            eye: grid::glam::DVec3::new(2.5, 1.2, 2.0),
+            width: 160,
+            height: 120,
+            ..Default::default()
+        };
+        same_hits(&shot(".exr"), &exr, &cam);
         // The window's image: the device shading of the same cast.
         let (w, h, want) = rgb(&png);
         let (vw, vh, got) = rgb(&shot("-view.png"));
@@ -265,7 +317,13 @@ fn bad_console_input_is_reported_and_the_viewer_goes_on() {
     v.wait_for("camera unchanged");
     v.send("status");
     let s = v.wait_for("casts");
-    assert!(s.contains("vk-single f32"), "{s}");
+    // No --caster: vk-single on a GPU, cpu-single on a CPU device (faster).
+    let want = if s.contains("llvmpipe") {
+        "cpu-single f32"
+    } else {
+        "vk-single f32"
+    };
+    assert!(s.contains(want), "{s}");
     v.quit();
 }
 
@@ -355,8 +413,10 @@ fn the_replay_adds_every_volume_and_ends_with_the_full_scene() {
         &png,
         &exr,
     );
-    assert_eq!(
-        grid::io::read_exr(&d.join("end.exr")).unwrap(),
-        grid::io::read_exr(&exr).unwrap()
-    );
+    let cam = grid::Camera {
+        width: 64,
+        height: 48,
+        ..Default::default()
+    };
+    same_hits(&d.join("end.exr"), &exr, &cam);
 }

@@ -298,6 +298,8 @@ struct Viewer {
     /// `bench N`: frames left and the samples so far (cast, frame,
     /// present, whole window frame; ms).
     bench: Option<(usize, Vec<[f64; 4]>)>,
+    /// The caster was not chosen by the user (see [`Viewer::open`]).
+    auto_caster: bool,
 }
 
 /// Runs `view`.
@@ -331,6 +333,9 @@ pub fn run(argv: &[String]) -> Result<()> {
     for kv in a.all("set") {
         settings.parse(&kv)?;
     }
+    // No caster asked for: the Vulkan one, unless the device turns out to
+    // be a CPU implementation (then cpu-single is faster; see `open`).
+    let auto_caster = a.get("caster").is_none();
     let caster = a.get("caster").unwrap_or(cast_vulkan::DEFAULT_CASTER);
     check_caster(caster)?;
     let mode = Mode::parse(a.get("precision").unwrap_or("f32"))?;
@@ -381,9 +386,10 @@ pub fn run(argv: &[String]) -> Result<()> {
         error: None,
         frames: 0,
         bench: None,
+        auto_caster,
     };
-    // The up vector of the orbit is +y; keep the user's other settings.
-    viewer.orbit.apply(&mut viewer.camera);
+    // The camera stays exactly as given (the orbit's eye would differ in
+    // the last bits) until the mouse moves it.
     let event_loop = EventLoop::<Command>::with_user_event()
         .build()
         .map_err(|e| anyhow!("cannot open a window: {e} (is DISPLAY set?)"))?;
@@ -522,6 +528,17 @@ impl Viewer {
         p.set_scene(&mut gpu, &self.world.scene)?;
         (self.camera.width, self.camera.height) = p.size();
         eprintln!("viewer: {} on {}", self.world.scene.name, gpu.info());
+        // No GPU, only a CPU implementation of Vulkan (lavapipe): the CPU
+        // caster is several times faster there; its image is presented
+        // the same way.
+        if self.auto_caster && gpu.info().kind == cast_vulkan::DeviceKind::Cpu {
+            self.caster = cast_cpu::DEFAULT_CASTER.to_string();
+            eprintln!(
+                "viewer: {} is a CPU device: casting with {} (C switches caster)",
+                gpu.info().name,
+                self.caster
+            );
+        }
         self.gpu = Some(gpu);
         self.presenter = Some(p);
         self.window = Some(window);
@@ -668,7 +685,6 @@ impl Viewer {
         }
         self.orbit = Orbit::from_camera(&c);
         self.camera = c;
-        self.orbit.apply(&mut self.camera);
         self.needs_cast = true;
     }
 

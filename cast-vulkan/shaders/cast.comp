@@ -35,6 +35,12 @@ Tri tri_at(uint first, uint k) {
     }
     return tris[ref_tris[first + k]];
 }
+uint tri_structure(uint first, uint k) {
+    if (sh_staged) {
+        return sh_tri[k].structure;
+    }
+    return tris[ref_tris[first + k]].structure;
+}
 // Whether the frustum test removed reference k from the primary tests.
 bool culled(uint k) {
     return sh_staged && !sh_keep[k];
@@ -42,6 +48,11 @@ bool culled(uint k) {
 #else
 Tri tri_at(uint first, uint k) {
     return tris[ref_tris[first + k]];
+}
+// Member by member: the grouping and the same-side test read only the
+// record's first sector (common.glsl's Tri order).
+uint tri_structure(uint first, uint k) {
+    return tris[ref_tris[first + k]].structure;
 }
 bool culled(uint k) {
     return false;
@@ -199,14 +210,28 @@ T near_tie(T omag, T t) {
 
 // cast_cpu::counting::same_side: the segment lies strictly on one side of
 // the triangle's plane beyond the rounding bound.
-bool same_side(Tri tri, V3 p_lo, V3 p_hi) {
-    precise V3 a = p_lo - tri.v0;
-    precise V3 b = p_hi - tri.v0;
-    precise T sa = pdot(tri.normal, a);
-    precise T sb = pdot(tri.normal, b);
+bool same_side_of(V3 v0, V3 normal, V3 p_lo, V3 p_hi) {
+    precise V3 a = p_lo - v0;
+    precise V3 b = p_hi - v0;
+    precise T sa = pdot(normal, a);
+    precise T sb = pdot(normal, b);
     precise V3 s = abs(a) + abs(b);
     precise T e = gamma_bound(16u) * (s.x + s.y + s.z);
     return (sa > e && sb > e) || (sa < -e && sb < -e);
+}
+bool same_side(Tri tri, V3 p_lo, V3 p_hi) {
+    return same_side_of(tri.v0, tri.normal, p_lo, p_hi);
+}
+// The same-side test of reference k of the cell at `first`, reading v0 and
+// the normal only.
+bool tri_same_side(uint first, uint k, V3 p_lo, V3 p_hi) {
+#ifdef MODE_PACKET
+    if (sh_staged) {
+        return same_side(sh_tri[k], p_lo, p_hi);
+    }
+#endif
+    uint r = ref_tris[first + k];
+    return same_side_of(tris[r].v0, tris[r].normal, p_lo, p_hi);
 }
 
 #if defined(MODE_CELL) || defined(MODE_SINGLE)
@@ -388,17 +413,14 @@ int cell_hit(Cell cell, T t_in, T t_out, V3 o, V3 d, WRay wray, T omag, T t_near
     bool any_exit = false;
     bool overflow = false;
     uint gs = 0u;
-    uint cur = tri_at(cell.first, 0u).structure;
+    uint cur = tri_structure(cell.first, 0u);
     // First crossing of the current structure: 0 none, 1 entry, 2 exit.
     uint first_kind = 0u;
     T first_t = T(0);
     for (uint k = 0u; k <= cell.count; k++) {
-        Tri tri;
         bool end = k == cell.count;
-        if (!end) {
-            tri = tri_at(cell.first, k);
-        }
-        if (end || tri.structure != cur) {
+        uint tri_s = end ? 0u : tri_structure(cell.first, k);
+        if (end || tri_s != cur) {
 #ifdef MODE_SINGLE
             if (first_kind != 0u) {
                 known -= first_kind == 2u ? 1 : 0;
@@ -414,13 +436,14 @@ int cell_hit(Cell cell, T t_in, T t_out, V3 o, V3 d, WRay wray, T omag, T t_near
             if (end) {
                 break;
             }
-            cur = tri.structure;
+            cur = tri_s;
             gs = k;
             first_kind = 0u;
         }
-        if (culled(k) || same_side(tri, p_lo, p_hi)) {
+        if (culled(k) || tri_same_side(cell.first, k, p_lo, p_hi)) {
             continue;
         }
+        Tri tri = tri_at(cell.first, k);
         THit h;
         if (intersect_tri(wray, tri, h) && h.t >= lo && h.t <= hi) {
             bool ex = is_exit(h.front, tri.flags);

@@ -59,14 +59,17 @@ struct Cell {
 };
 
 // grid::flat::TriRecord
+// What the same-side test and the grouping by structure read comes first
+// (v0, normal, structure, flags: the first 32 bytes in f32, one memory
+// sector); the other vertices and the id follow.
 struct Tri {
     V3 v0;
-    V3 v1;
-    V3 v2;
     V3 normal;
     uint structure;
-    uint id;
     uint flags;
+    V3 v1;
+    V3 v2;
+    uint id;
     uint pad;
 };
 

@@ -91,8 +91,8 @@ where
     check(
         &m,
         "Tri",
-        layout_of!(TriRecord<S>: "v0" = v0, "v1" = v1, "v2" = v2, "normal" = normal,
-            "structure" = structure, "id" = id, "flags" = flags, "pad" = _pad),
+        layout_of!(TriRecord<S>: "v0" = v0, "normal" = normal, "structure" = structure,
+            "flags" = flags, "v1" = v1, "v2" = v2, "id" = id, "pad" = _pad),
         size_of::<TriRecord<S>>(),
     );
     assert_eq!(

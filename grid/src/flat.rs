@@ -75,19 +75,19 @@ pub struct CellRecord {
 pub struct TriRecord<S> {
     /// First vertex.
     pub v0: [S; 3],
-    /// Second vertex.
-    pub v1: [S; 3],
-    /// Third vertex.
-    pub v2: [S; 3],
     /// Unit normal pointing out of the subtraction volume the triangle
     /// bounds (inward for the stock, which counts as an inverted volume).
     pub normal: [S; 3],
     /// Structure id (0 = stock).
     pub structure: u32,
-    /// Global triangle id.
-    pub id: u32,
     /// Bit 0: the triangle belongs to the stock.
     pub flags: u32,
+    /// Second vertex.
+    pub v1: [S; 3],
+    /// Third vertex.
+    pub v2: [S; 3],
+    /// Global triangle id.
+    pub id: u32,
     /// Unused, zero.
     pub _pad: u32,
 }
@@ -354,9 +354,13 @@ mod tests {
     #[test]
     fn record_layouts_are_pinned() {
         use std::mem::{align_of, offset_of};
-        assert_eq!(offset_of!(TriRecord<f32>, normal), 36);
-        assert_eq!(offset_of!(TriRecord<f32>, structure), 48);
-        assert_eq!(offset_of!(TriRecord<f64>, structure), 96);
+        // What the same-side test reads is the first 32 bytes in f32.
+        assert_eq!(offset_of!(TriRecord<f32>, normal), 12);
+        assert_eq!(offset_of!(TriRecord<f32>, flags), 28);
+        assert_eq!(offset_of!(TriRecord<f32>, v1), 32);
+        assert_eq!(offset_of!(TriRecord<f64>, structure), 48);
+        assert_eq!(std::mem::size_of::<TriRecord<f32>>(), 64);
+        assert_eq!(std::mem::size_of::<TriRecord<f64>>(), 112);
         assert_eq!(offset_of!(GridMeta<f32>, dims), 48);
         assert_eq!(offset_of!(GridMeta<f64>, dims), 96);
         assert_eq!(align_of::<TriRecord<f64>>(), 8);

@@ -30,13 +30,27 @@ run() {
     local label=$1 limit=$2
     shift 2
     local line
-    line=$(timeout "$limit" "$X" render "$@" --json 2>>"$OUT/stderr.log" | tail -1)
+    line=$(timeout "$limit" "${X}" render "$@" --json 2>>"$OUT/stderr.log" | tail -1)
     if [ -z "$line" ]; then line='{"error":"failed or timed out"}'; fi
     echo "{\"label\":\"$label\",\"r\":$line}" >>"$OUT/results.jsonl"
     echo "$label: $line" | cut -c1-300
 }
 
 M5="menger:5 --frames 30"
+if [ -x .gpu/xtask-base ]; then
+    # A/B: earlier binaries (.gpu/xtask-base, optionally .gpu/xtask-mid)
+    # against this one, interleaved, same machine.
+    for round in 1 2; do
+        for p in f32 f64; do
+            for b in base mid; do
+                if [ -x .gpu/xtask-$b ]; then
+                    X=.gpu/xtask-$b run "$b vk-single $p ($round)" 60 $M5 --caster vk-single --precision $p
+                fi
+            done
+            run "new vk-single $p ($round)" 60 $M5 --caster vk-single --precision $p
+        done
+    done
+fi
 NGPU=$(nvidia-smi -L 2>/dev/null | wc -l)
 if [ "${NGPU:-0}" -ge 2 ]; then
     # Several GPUs (the multi-GPU issue): sort-first on all of them.

@@ -364,3 +364,59 @@ fn packet_handles_borders_inside_cameras_and_axis_views() {
     }
     clean(&g);
 }
+
+/// Stock minus `n` thin slabs across x, all in one cell of a 1×1×1 grid:
+/// every ray through them gathers 2n crossings in that cell.
+fn slabs(n: usize) -> Scene {
+    let mut s = Scene::new(
+        "slabs",
+        grid::Mesh::cuboid(DVec3::splat(-1.0), DVec3::splat(1.0)),
+        "stock",
+    )
+    .unwrap();
+    for k in 0..n {
+        let x = -0.9 + 1.8 * k as f64 / n as f64;
+        let m = grid::Mesh::cuboid(
+            DVec3::new(x, -0.5, -0.5),
+            DVec3::new(x + 0.6 / n as f64, 0.5, 0.5),
+        );
+        s.add_volume(m, "slab").unwrap();
+    }
+    s
+}
+
+#[test]
+fn rays_overflowing_the_per_ray_buffers_are_recast_and_exact() {
+    // 20 slabs: 40 crossings in a cell, past the 16-entry buffers (not the
+    // 256-entry ones of the recast).
+    let scene = slabs(20);
+    let shape = GridBuilder::new(&scene)
+        .resolution(grid::Resolution::Fixed([1, 1, 1]))
+        .shape()
+        .unwrap();
+    let mut cg = ClassifiedGrid::new(&scene, shape);
+    cg.add_volumes(&scene, 1..scene.structure_count() as u32, 2);
+    let mut g = gpu();
+    upload_both(&mut g, &scene, &cg);
+    // Looking down −x through the slabs' faces at the stock's open side.
+    let cam = Camera {
+        eye: DVec3::new(3.0, 0.2, 0.3),
+        target: DVec3::new(0.0, 0.1, 0.0),
+        ..camera(40, 30)
+    };
+    let t = Tester::new(scene, cam);
+    for caster in ["vk-single", "vk-cell"] {
+        for p in [Precision::F64, Precision::F32] {
+            let f = g.cast(caster, p, &t.camera).unwrap();
+            assert!(
+                f.overflow_recast > 100,
+                "{caster} {p}: {} recast",
+                f.overflow_recast
+            );
+            assert!(f.unresolved.is_empty(), "{caster} {p}");
+            let acc = t.check(&f.hits, p);
+            assert_eq!(acc.wrong, 0, "{caster} {p}: {acc:?}");
+        }
+    }
+    clean(&g);
+}

@@ -38,6 +38,12 @@ pub struct UpdateStats {
     pub bytes: usize,
     /// Host time of the update, submission and wait included, ms.
     pub ms: f64,
+    /// Reference points computed (the references new to their cell; the
+    /// others come from the host mirror).
+    pub points_computed: usize,
+    /// Of `ms`, the host's preparation (records, reference points, pool)
+    /// before the copy is submitted, ms.
+    pub prepare_ms: f64,
 }
 
 /// Host mirror of a live scene's layout.
@@ -50,6 +56,11 @@ pub(crate) struct Live {
     tri_count: u32,
     tri_capacity: u32,
     n_structures: u32,
+    /// Mirror of the reference pool: triangle ids and the reference
+    /// points' bytes (one `[S; 3]` each), so that an update computes the
+    /// points of the references new to a cell only.
+    refs: Vec<u32>,
+    points: Vec<u8>,
 }
 
 impl Live {
@@ -173,6 +184,16 @@ impl Gpu {
             tri_count: n_tris,
             tri_capacity,
             n_structures: flat.meta.n_structures,
+            refs: {
+                let mut r = flat.ref_tris.clone();
+                r.resize(ref_capacity as usize, 0);
+                r
+            },
+            points: {
+                let mut b = bytemuck::cast_slice::<[S; 3], u8>(&flat.ref_points).to_vec();
+                b.resize(ref_capacity as usize * point as usize, 0);
+                b
+            },
         });
         Ok(())
     }
@@ -238,37 +259,63 @@ impl Gpu {
             ..UpdateStats::default()
         };
         let point_size = std::mem::size_of::<[S; 3]>() as u64;
-        // The reference points (clipped centroids: most of an update's host
-        // time) of every changed cell, on all cores.
+        let ps = point_size as usize;
+        // Each changed cell's references and points: the points of the
+        // references it had already come from the mirror; only the new
+        // ones are computed (clipped centroids: most of an update's host
+        // time), on all cores when there are many.
+        let mut cell_points: Vec<Vec<u8>> = Vec::with_capacity(changed.len());
+        let mut missing: Vec<(usize, usize, u32)> = Vec::new();
+        for (k, &c) in changed.iter().enumerate() {
+            let old = live.cells[c as usize];
+            let (o0, o1) = (old.first as usize, (old.first + old.count) as usize);
+            let old_refs = &live.refs[o0..o1];
+            let sorted = old_refs.windows(2).all(|w| w[0] < w[1]);
+            let refs = grid.cell_refs(c as usize);
+            let mut pts = vec![0u8; refs.len() * ps];
+            for (i, &t) in refs.iter().enumerate() {
+                let at = if sorted {
+                    old_refs.binary_search(&t).ok()
+                } else {
+                    old_refs.iter().position(|&r| r == t)
+                };
+                match at {
+                    Some(j) => pts[i * ps..(i + 1) * ps]
+                        .copy_from_slice(&live.points[(o0 + j) * ps..(o0 + j + 1) * ps]),
+                    None => missing.push((k, i, t)),
+                }
+            }
+            cell_points.push(pts);
+        }
+        let point_of = |&(k, _, t): &(usize, usize, u32)| -> [S; 3] {
+            let c = changed[k] as usize;
+            let [x, y, z] = shape.coords(c);
+            ref_point::<S>(scene, t, &shape.cell_box(x, y, z))
+        };
+        // Threads pay off past a few thousand points (spawning costs tens
+        // of microseconds each).
         let threads = std::thread::available_parallelism()
             .map_or(1, |n| n.get())
-            .min(changed.len().div_ceil(16).max(1));
-        let per = changed.len().div_ceil(threads).max(1);
-        let cell_points: Vec<Vec<[S; 3]>> = std::thread::scope(|sc| {
-            let handles: Vec<_> = changed
-                .chunks(per)
-                .map(|chunk| {
-                    sc.spawn(move || {
-                        chunk
-                            .iter()
-                            .map(|&c| {
-                                let c = c as usize;
-                                let [x, y, z] = shape.coords(c);
-                                let cell = shape.cell_box(x, y, z);
-                                grid.cell_refs(c)
-                                    .iter()
-                                    .map(|&t| ref_point::<S>(scene, t, &cell))
-                                    .collect::<Vec<_>>()
-                            })
-                            .collect::<Vec<_>>()
-                    })
-                })
-                .collect();
-            handles
-                .into_iter()
-                .flat_map(|h| h.join().expect("reference points"))
-                .collect()
-        });
+            .min(missing.len().div_ceil(2048).max(1));
+        let computed: Vec<[S; 3]> = if threads <= 1 {
+            missing.iter().map(point_of).collect()
+        } else {
+            let per = missing.len().div_ceil(threads);
+            std::thread::scope(|sc| {
+                let handles: Vec<_> = missing
+                    .chunks(per)
+                    .map(|chunk| sc.spawn(move || chunk.iter().map(point_of).collect::<Vec<_>>()))
+                    .collect();
+                handles
+                    .into_iter()
+                    .flat_map(|h| h.join().expect("reference points"))
+                    .collect()
+            })
+        };
+        for (&(k, i, _), p) in missing.iter().zip(&computed) {
+            cell_points[k][i * ps..(i + 1) * ps].copy_from_slice(bytemuck::bytes_of(p));
+        }
+        stats.points_computed = missing.len();
         for (k, &c) in changed.iter().enumerate() {
             let c = c as usize;
             let old = live.cells[c];
@@ -285,13 +332,11 @@ impl Gpu {
             };
             if count > 0 {
                 let points = &cell_points[k];
+                let (f, n) = (first as usize, count as usize);
+                live.refs[f..f + n].copy_from_slice(refs);
+                live.points[f * ps..(f + n) * ps].copy_from_slice(points);
                 push(&mut bytes, 2, first as u64 * 4, bytemuck::cast_slice(refs));
-                push(
-                    &mut bytes,
-                    3,
-                    first as u64 * point_size,
-                    bytemuck::cast_slice(points),
-                );
+                push(&mut bytes, 3, first as u64 * point_size, points);
             }
             let rec = CellRecord { first, count };
             live.cells[c] = rec;
@@ -318,6 +363,7 @@ impl Gpu {
             .map(|(b, from, to, size)| (raws[b], from, to, size))
             .collect();
         stats.bytes = bytes.len();
+        stats.prepare_ms = t0.elapsed().as_secs_f64() * 1e3;
         self.copy_into(&bytes, &copies)?;
         if let Some(s) = self.state.scenes[usize::from(f64)].as_mut() {
             s.structures.extend(new_tris.iter().map(|t| t.structure));
@@ -342,6 +388,8 @@ mod tests {
             tri_count: 0,
             tri_capacity: 0,
             n_structures: 0,
+            refs: Vec::new(),
+            points: Vec::new(),
         };
         let a = l.alloc(10).unwrap();
         let b = l.alloc(20).unwrap();

@@ -708,6 +708,7 @@ fn animate(
     }
     let last = limit.map_or(total, |k| (from + k as u32).min(total));
     let (mut classify_sum, mut update_sum, mut cast_sum, mut frame_sum) = (0.0, 0.0, 0.0, 0.0);
+    let mut prepare_sum = 0.0;
     let start = Instant::now();
     let mut next = from;
     let mut batch = 0;
@@ -737,13 +738,16 @@ fn animate(
         };
         classify_sum += classify_ms;
         update_sum += stats.ms;
+        prepare_sum += stats.prepare_ms;
         cast_sum += cast_ms;
         frame_sum += frame_ms;
         println!(
             "{}",
             serde_json::json!({
                 "batch": batch, "volumes": end - 1, "classify_ms": classify_ms,
-                "update_ms": stats.ms, "update_bytes": stats.bytes, "cells": stats.cells,
+                "update_ms": stats.ms, "update_prepare_ms": stats.prepare_ms,
+                "points_computed": stats.points_computed,
+                "update_bytes": stats.bytes, "cells": stats.cells,
                 "rebuilt": stats.rebuilt, "cast_ms": cast_ms, "frame_ms": frame_ms,
                 "hit_pixels": hit_pixels,
             })
@@ -760,6 +764,7 @@ fn animate(
             "device": format!("vulkan: {}", gpu.info()), "batch_size": n, "batches": batch,
             "readback": readback,
             "volumes": added, "classify_ms": classify_sum, "update_ms": update_sum,
+            "update_prepare_ms": prepare_sum,
             "cast_ms": cast_sum, "frame_ms": frame_sum,
             "volumes_per_s_wall": added / wall.max(1e-9),
             "volumes_per_s_gpu": added / ((update_sum + cast_sum) / 1e3).max(1e-9),

@@ -420,3 +420,45 @@ fn the_replay_adds_every_volume_and_ends_with_the_full_scene() {
     };
     same_hits(&d.join("end.exr"), &exr, &cam);
 }
+
+#[test]
+fn an_overlay_mesh_is_drawn_into_the_window_and_not_into_the_cast() {
+    let d = tmp("overlay");
+    // A box sticking out of the stock's top face.
+    let stl = d.join("box.stl");
+    let m = grid::Mesh::cuboid(
+        grid::glam::DVec3::new(-0.4, 0.2, -0.2),
+        grid::glam::DVec3::new(0.6, 1.3, 0.6),
+    );
+    std::fs::write(&stl, grid::io::to_binary_stl(&m)).unwrap();
+    let mut v = Viewer::start(
+        5,
+        &[
+            "menger:2",
+            "--size",
+            "96x72",
+            "--caster",
+            "vk-single",
+            "--overlay",
+            stl.to_str().unwrap(),
+        ],
+    );
+    v.send("overlay off");
+    let stem = d.join("with");
+    v.send(&format!("screenshot {}", stem.display()));
+    v.wait_for("screenshot ");
+    v.send("tool off");
+    let stem2 = d.join("without");
+    v.send(&format!("screenshot {}", stem2.display()));
+    v.wait_for("screenshot ");
+    v.quit();
+    let coloured = |p: &Path| rgb(p).2.chunks_exact(3).filter(|c| c[0] != c[1]).count();
+    let with = coloured(&d.join("with-view.png"));
+    assert!(with > 200, "the box shows ({with} pixels)");
+    assert_eq!(coloured(&d.join("without-view.png")), 0);
+    // The cast itself is the same either way.
+    assert_eq!(
+        std::fs::read(d.join("with.png")).unwrap(),
+        std::fs::read(d.join("without.png")).unwrap()
+    );
+}

@@ -32,6 +32,10 @@ layout(push_constant, std430) uniform PresentParams {
     uint flags;
     // Triangles with a normal (ids at or past it shade as 1).
     uint normal_count;
+    // The cast's pixel size in image pixels (1: full resolution; s: the
+    // cast is ceil(width / s) × ceil(height / s), each answer covering an
+    // s × s block: the viewer while the camera moves on a slow device).
+    uint scale;
 } pc;
 
 #define PRESENT_BGRA 1u
@@ -42,9 +46,11 @@ void main() {
         return;
     }
     uint idx = ij.y * pc.size.x + ij.x;
+    uint s = max(pc.scale, 1u);
+    uint src = (ij.y / s) * ((pc.size.x + s - 1u) / s) + ij.x / s;
     // Member by member (a whole-struct copy is OpCopyLogical, which the
     // layout test's SPIR-V reader does not take).
-    uint tri = pixels[idx].tri;
+    uint tri = pixels[src].tri;
     float g = 0.0;
     float d = 1.0;
     if (tri != ~0u) {
@@ -55,7 +61,7 @@ void main() {
         g = tri < pc.normal_count ? abs(dot(normals[tri].xyz, dir)) : 1.0;
         float n = pc.v.w;
         float fa = pc.far_plane;
-        float z = pixels[idx].t * dot(dir, pc.f.xyz);
+        float z = pixels[src].t * dot(dir, pc.f.xyz);
         d = ((fa + n) / (fa - n) - 2.0 * fa * n / ((fa - n) * z) + 1.0) * 0.5;
     }
     uint gray = uint(round(clamp(g, 0.0, 1.0) * 255.0));

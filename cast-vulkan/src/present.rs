@@ -48,8 +48,9 @@ pub struct PresentParams {
     pub flags: u32,
     /// Triangles with a normal in the normal buffer.
     pub normal_count: u32,
-    /// Padding to 16 bytes.
-    pub pad: u32,
+    /// The cast's pixel size in image pixels (see
+    /// [`Presenter::present_scaled`]).
+    pub scale: u32,
 }
 
 /// [`PresentParams::flags`]: the target wants B, G, R, A bytes.
@@ -926,6 +927,19 @@ impl Presenter {
     /// Shades the last cast of `gpu` (for `camera`, whose size must be the
     /// presenter's), draws the overlays and shows the result.
     pub fn present(&mut self, gpu: &mut Gpu, camera: &Camera) -> Result<Presented, VkError> {
+        self.present_scaled(gpu, camera, 1)
+    }
+
+    /// [`Presenter::present`] of a cast made at `1 / scale` of the
+    /// resolution (`ceil(width / scale) × ceil(height / scale)` pixels, the
+    /// same view): each of its answers fills a `scale × scale` block. A
+    /// viewer on a slow device casts so while the camera moves.
+    pub fn present_scaled(
+        &mut self,
+        gpu: &mut Gpu,
+        camera: &Camera,
+        scale: u32,
+    ) -> Result<Presented, VkError> {
         gpu.check()?;
         let t0 = std::time::Instant::now();
         if (camera.width, camera.height) != (self.width, self.height) {
@@ -934,7 +948,8 @@ impl Presenter {
                 camera.width, camera.height, self.width, self.height
             )));
         }
-        let px = self.width as u64 * self.height as u64;
+        let scale = scale.max(1);
+        let px = self.width.div_ceil(scale) as u64 * self.height.div_ceil(scale) as u64;
         let out = match gpu.state.out.as_ref() {
             Some(b) if b.size >= px * std::mem::size_of::<crate::layout::PixelOut>() as u64 => {
                 b.raw
@@ -1009,7 +1024,7 @@ impl Presenter {
             far_plane: camera.far as f32,
             flags: if self.bgra() { PRESENT_BGRA } else { 0 },
             normal_count: self.normal_count,
-            pad: 0,
+            scale,
         };
         let o = overlay_params(camera, self.mesh_color);
         let cmd = self.cmd;

@@ -153,7 +153,7 @@ fn the_presentation_shaders_match_their_host_structs() {
         "PresentParams",
         layout_of!(PresentParams: "f" = f, "r" = r, "v" = v, "size" = size,
             "text_size" = text_size, "far_plane" = far_plane, "flags" = flags,
-            "normal_count" = normal_count),
+            "normal_count" = normal_count, "scale" = scale),
         size_of::<PresentParams>(),
     );
     check(
@@ -162,8 +162,10 @@ fn the_presentation_shaders_match_their_host_structs() {
         layout_of!(PixelOut: "t" = t, "u" = u, "v" = v, "tri" = tri, "flags" = flags, "restart" = restart),
         size_of::<PixelOut>(),
     );
-    // The host struct pads to 16 bytes past the shader's last member.
-    assert!(span(&m, "PresentParams") as usize <= size_of::<PresentParams>());
+    assert_eq!(
+        span(&m, "PresentParams") as usize,
+        size_of::<PresentParams>()
+    );
     for stage in ["overlay-vert", "overlay-frag"] {
         let m = module(stage, false);
         check(

@@ -188,6 +188,46 @@ fn the_overlay_mesh_shows_exactly_where_it_is_in_front_of_the_cast() {
 }
 
 #[test]
+fn a_cast_at_a_lower_resolution_fills_blocks_of_the_image() {
+    let (scene, f32g, _) = common::classified_flats("menger:2");
+    let mut g = Gpu::new(&settings()).unwrap();
+    g.upload_scene(&f32g).unwrap();
+    let cam = Camera {
+        width: 95,
+        height: 71,
+        ..camera()
+    };
+    let mut p = Presenter::headless(&mut g, cam.width, cam.height).unwrap();
+    p.set_scene(&mut g, &scene).unwrap();
+    let small = Camera {
+        width: cam.width.div_ceil(3),
+        height: cam.height.div_ceil(3),
+        ..cam
+    };
+    let frame = g.cast("vk-single", Precision::F32, &small).unwrap();
+    p.present_scaled(&mut g, &cam, 3).unwrap();
+    let got = red(&p.read_view(&mut g).unwrap());
+    let hits = &frame.hits;
+    // Each image pixel shows its block's answer: a miss is black, a hit is
+    // lit (the shading uses the image pixel's own direction).
+    let mut lit = 0;
+    for j in 0..cam.height {
+        for i in 0..cam.width {
+            let k = ((j / 3) * small.width + i / 3) as usize;
+            let g = got[(j * cam.width + i) as usize];
+            if hits.triangle[k] == u32::MAX {
+                assert_eq!(g, 0, "({i}, {j}) is a miss");
+            } else {
+                lit += usize::from(g > 0);
+            }
+        }
+    }
+    assert!(lit > 1000, "{lit}");
+    assert_eq!(g.validation_messages(), Vec::<String>::new());
+    p.destroy(&mut g);
+}
+
+#[test]
 fn present_before_any_cast_is_an_error_not_a_crash() {
     let mut g = Gpu::new(&settings()).unwrap();
     let cam = camera();

@@ -363,6 +363,19 @@ fn an_idle_viewer_does_not_cast_and_the_cpu_casters_show_through_it() {
     let stem = d.join("cpu");
     v.send(&format!("screenshot {}", stem.display()));
     v.wait_for("screenshot ");
+    // Mouse-like motion, then a screenshot: taken at full resolution once
+    // the motion settles.
+    v.send("orbit 30 10");
+    v.send("zoom 1");
+    v.send("pan 5 5");
+    let moved = d.join("moved");
+    v.send(&format!("screenshot {}", moved.display()));
+    v.wait_for("screenshot ");
+    assert_eq!(
+        grid::io::read_exr(&d.join("moved.exr")).unwrap().width,
+        96,
+        "full resolution"
+    );
     // A camera change casts again; bench casts N frames and reports.
     v.send("fovy 30");
     v.send("bench 3");

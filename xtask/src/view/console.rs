@@ -19,6 +19,7 @@ commands:
   screenshot FILE         FILE.png and FILE.exr of the cast (as render writes them)
                           and FILE-view.png of the window (overlays included)
   eye X,Y,Z | target X,Y,Z | fovy DEG    set the camera
+  orbit DX DY | pan DX DY | zoom STEPS   move it as the mouse does (pixels, wheel steps)
   reset                   the scene's camera again
   overlay on|off          the text overlay
   tool on|off             the overlay mesh (the last added volume or --overlay)
@@ -54,6 +55,10 @@ pub enum Command {
     Target([f64; 3]),
     /// Field of view in degrees.
     Fovy(f64),
+    /// A mouse drag: `orbit` (true) or `pan` (false) by pixels.
+    Drag(bool, f64, f64),
+    /// Wheel steps (positive: closer).
+    Zoom(f64),
     /// The scene's camera again.
     Reset,
     /// Text overlay on or off.
@@ -188,6 +193,27 @@ pub fn parse(line: &str) -> Result<Option<Command>, ConsoleError> {
                 _ => return err(format!("`fovy`: `{f}` is not an angle in (0, 180) degrees")),
             }
         }
+        "orbit" | "pan" => {
+            let num = |x: &str| {
+                x.parse::<f64>()
+                    .ok()
+                    .filter(|v| v.is_finite())
+                    .ok_or_else(|| {
+                        ConsoleError(format!("`{cmd}`: `{x}` is not a number of pixels"))
+                    })
+            };
+            match args {
+                [dx, dy] => Command::Drag(cmd == "orbit", num(dx)?, num(dy)?),
+                _ => return err(format!("`{cmd}` takes DX DY (pixels)")),
+            }
+        }
+        "zoom" => {
+            let z = one(cmd, args, "wheel steps")?;
+            match z.parse::<f64>() {
+                Ok(v) if v.is_finite() => Command::Zoom(v),
+                _ => return err(format!("`zoom`: `{z}` is not a number of steps")),
+            }
+        }
         "reset" | "status" | "help" | "quit" | "exit" if !args.is_empty() => {
             return err(format!("`{cmd}` takes no arguments"))
         }
@@ -237,6 +263,9 @@ mod tests {
             ("eye 1,2,3", Command::Eye([1.0, 2.0, 3.0])),
             ("target 0,0,-1.5", Command::Target([0.0, 0.0, -1.5])),
             ("fovy 30", Command::Fovy(30.0)),
+            ("orbit 10 -5", Command::Drag(true, 10.0, -5.0)),
+            ("pan 3 4", Command::Drag(false, 3.0, 4.0)),
+            ("zoom -2", Command::Zoom(-2.0)),
             ("reset", Command::Reset),
             ("overlay off", Command::Overlay(false)),
             ("tool on", Command::Tool(true)),
@@ -278,6 +307,9 @@ mod tests {
             ("quit now", "takes no arguments"),
             ("screenshot", "needs a file name"),
             ("bench 0", "is not a number of frames"),
+            ("orbit 1", "takes DX DY"),
+            ("pan a 1", "`a` is not a number"),
+            ("zoom far", "is not a number of steps"),
             ("bench", "needs a number of frames"),
         ];
         for (line, want) in cases {

@@ -300,6 +300,26 @@ struct Viewer {
     bench: Option<(usize, Vec<[f64; 4]>)>,
     /// The caster was not chosen by the user (see [`Viewer::open`]).
     auto_caster: bool,
+    /// The last mouse motion of the camera (drag or wheel).
+    moved: Option<Instant>,
+    /// The pixel size of the last cast (1: full resolution).
+    scale: u32,
+    /// Cast time of the last full-resolution frame, ms.
+    full_ms: f64,
+}
+
+/// A frame time the mouse still feels as immediate, ms.
+const INTERACTIVE_MS: f64 = 40.0;
+/// Without motion for this long, the image is cast at full resolution.
+const SETTLE: std::time::Duration = std::time::Duration::from_millis(150);
+
+/// The pixel size that brings a full-resolution cast of `full_ms` under
+/// [`INTERACTIVE_MS`] (the cast's work scales with its pixels), 1 to 8.
+fn interactive_scale(full_ms: f64) -> u32 {
+    if full_ms <= INTERACTIVE_MS {
+        return 1;
+    }
+    ((full_ms / INTERACTIVE_MS).sqrt().ceil() as u32).clamp(1, 8)
 }
 
 /// Runs `view`.
@@ -387,6 +407,9 @@ pub fn run(argv: &[String]) -> Result<()> {
         frames: 0,
         bench: None,
         auto_caster,
+        moved: None,
+        scale: 1,
+        full_ms: 0.0,
     };
     // The camera stays exactly as given (the orbit's eye would differ in
     // the last bits) until the mouse moves it.
@@ -460,7 +483,7 @@ impl Viewer {
 
     fn status_line(&self) -> String {
         format!(
-            "{} {} | cast {:.2} ms | frame {:.1} ms | present {:.2} ms | {} | {}/{} volumes | {}x{} | {} casts",
+            "{} {} | cast {:.2} ms | frame {:.1} ms | present {:.2} ms | {} | {}/{} volumes | {}x{} at 1/{} | {} casts",
             self.caster,
             self.mode.name(),
             self.timing.cast_ms,
@@ -471,6 +494,7 @@ impl Viewer {
             self.world.scene.structure_count() - 1,
             self.camera.width,
             self.camera.height,
+            self.scale,
             self.frames
         )
     }
@@ -660,6 +684,22 @@ impl Viewer {
                 self.camera.fovy_deg = f;
                 self.needs_cast = true;
             }
+            Command::Drag(orbit, dx, dy) => {
+                if orbit {
+                    self.orbit.rotate(dx, dy);
+                } else {
+                    self.orbit.pan(&self.camera, dx, dy);
+                }
+                self.orbit.apply(&mut self.camera);
+                self.moved = Some(Instant::now());
+                self.needs_cast = true;
+            }
+            Command::Zoom(steps) => {
+                self.orbit.zoom(steps);
+                self.orbit.apply(&mut self.camera);
+                self.moved = Some(Instant::now());
+                self.needs_cast = true;
+            }
             Command::Reset => {
                 let mut c = self.home;
                 (c.width, c.height) = (self.camera.width, self.camera.height);
@@ -774,7 +814,18 @@ impl Viewer {
             self.needs_present = true;
         }
         if self.needs_cast {
+            // While the mouse moves the camera on a slow device: fewer,
+            // larger pixels; full resolution once it rests.
+            let moving = self.moved.is_some_and(|t| t.elapsed() < SETTLE);
+            self.scale = if moving && self.bench.is_none() {
+                interactive_scale(self.full_ms)
+            } else {
+                1
+            };
             self.cast()?;
+            if self.scale == 1 {
+                self.full_ms = self.timing.cast_ms.max(self.timing.frame_ms);
+            }
             self.needs_cast = false;
             self.needs_present = true;
             self.frames += 1;
@@ -789,7 +840,7 @@ impl Viewer {
         let (g, p) = parts(&mut self.gpu, &mut self.presenter)?;
         let mask = text::rasterise(&lines, 1, width);
         p.set_text(g, mask.width, mask.height, &mask.coverage)?;
-        match p.present(g, &camera)? {
+        match p.present_scaled(g, &camera, self.scale)? {
             Presented::Shown { ms } => self.timing.present_ms = ms,
             Presented::Outdated => {
                 let size = self
@@ -839,7 +890,11 @@ impl Viewer {
 
     fn cast(&mut self) -> Result<()> {
         let t = Instant::now();
-        let camera = self.camera;
+        let camera = Camera {
+            width: self.camera.width.div_ceil(self.scale),
+            height: self.camera.height.div_ceil(self.scale),
+            ..self.camera
+        };
         let name = self.caster.clone();
         let mode = self.mode;
         if cast_vulkan::find(&name).is_some() {
@@ -955,7 +1010,7 @@ impl Viewer {
                 break;
             }
             if matches!(c, Command::Screenshot(_))
-                && (self.needs_cast || self.needs_present || self.hits.is_none())
+                && (self.needs_cast || self.needs_present || self.hits.is_none() || self.scale > 1)
             {
                 break;
             }
@@ -968,6 +1023,25 @@ impl Viewer {
 }
 
 impl ApplicationHandler<Command> for Viewer {
+    fn about_to_wait(&mut self, el: &ActiveEventLoop) {
+        // A reduced-resolution image is refined once the mouse rests.
+        if self.scale > 1 {
+            match self.moved.map(|t| t.elapsed()) {
+                Some(e) if e < SETTLE => {
+                    el.set_control_flow(ControlFlow::WaitUntil(Instant::now() + (SETTLE - e)));
+                }
+                _ => {
+                    self.scale = 1;
+                    self.needs_cast = true;
+                    el.set_control_flow(ControlFlow::Wait);
+                    self.request();
+                }
+            }
+        } else {
+            el.set_control_flow(ControlFlow::Wait);
+        }
+    }
+
     fn resumed(&mut self, el: &ActiveEventLoop) {
         if self.window.is_none() {
             if let Err(e) = self.open(el) {
@@ -1025,12 +1099,14 @@ impl ApplicationHandler<Command> for Viewer {
                     Some(MouseButton::Left) if !self.modifiers.shift_key() => {
                         self.orbit.rotate(dx, dy);
                         self.orbit.apply(&mut self.camera);
+                        self.moved = Some(Instant::now());
                         self.needs_cast = true;
                         self.request();
                     }
                     Some(MouseButton::Left | MouseButton::Right | MouseButton::Middle) => {
                         self.orbit.pan(&self.camera, dx, dy);
                         self.orbit.apply(&mut self.camera);
+                        self.moved = Some(Instant::now());
                         self.needs_cast = true;
                         self.request();
                     }
@@ -1045,6 +1121,7 @@ impl ApplicationHandler<Command> for Viewer {
                 };
                 self.orbit.zoom(steps);
                 self.orbit.apply(&mut self.camera);
+                self.moved = Some(Instant::now());
                 self.needs_cast = true;
                 self.request();
                 Ok(())
@@ -1089,4 +1166,23 @@ fn write_rgb_png(path: &Path, width: u32, height: u32, rgba: &[u8]) -> Result<()
         .collect();
     w.write_image_data(&rgb)?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_interactive_scale_brings_the_cast_under_the_budget() {
+        assert_eq!(interactive_scale(10.0), 1);
+        assert_eq!(interactive_scale(INTERACTIVE_MS), 1);
+        for ms in [50.0, 160.0, 450.0, 1500.0] {
+            let s = interactive_scale(ms);
+            assert!(s > 1 && ms / (s * s) as f64 <= INTERACTIVE_MS, "{ms}: {s}");
+            // Not coarser than needed.
+            let t = s - 1;
+            assert!(ms / (t * t) as f64 > INTERACTIVE_MS, "{ms}: {s}");
+        }
+        assert_eq!(interactive_scale(1e9), 8);
+    }
 }

@@ -462,9 +462,26 @@ fn an_overlay_mesh_is_drawn_into_the_window_and_not_into_the_cast() {
     v.wait_for("screenshot ");
     v.send("tool off");
     let stem2 = d.join("without");
+    let stem3 = d.join("cut");
     v.send(&format!("screenshot {}", stem2.display()));
     v.wait_for("screenshot ");
+    // The same box subtracted from the console: a new volume, a new image.
+    v.send(&format!("subtract {}", stl.display()));
+    v.wait_for("subtracted");
+    v.send(&format!("screenshot {}", stem3.display()));
+    v.wait_for("screenshot ");
+    v.send("load menger:1");
+    v.wait_for("loaded menger:1");
+    v.send("status");
+    let s = v.wait_for("casts");
+    assert!(s.contains("3/3 volumes"), "{s}");
     v.quit();
+    let cut = grid::io::read_exr(&d.join("cut.exr")).unwrap();
+    let before = grid::io::read_exr(&d.join("without.exr")).unwrap();
+    let changed = (0..cut.len())
+        .filter(|&i| cut.triangle[i] != before.triangle[i])
+        .count();
+    assert!(changed > 50, "the subtraction shows ({changed} pixels)");
     let coloured = |p: &Path| rgb(p).2.chunks_exact(3).filter(|c| c[0] != c[1]).count();
     let with = coloured(&d.join("with-view.png"));
     assert!(with > 200, "the box shows ({with} pixels)");

@@ -60,9 +60,9 @@ if [ "${NGPU:-0}" -ge 2 ]; then
 fi
 if [ "${1:-}" = quick ]; then
     # The few numbers a short lease allows: steady-state GPU times.
-    run "vk-single f32" 60 $M5 --caster vk-single
-    run "vk-single f64" 60 $M5 --caster vk-single --precision f64
-    run "vk-single adaptive" 60 $M5 --caster vk-single --precision adaptive
+    run "vk-single f32" 60 $M5 --caster vk-single --reference exact
+    run "vk-single f64" 60 $M5 --caster vk-single --precision f64 --reference exact
+    run "vk-single adaptive" 60 $M5 --caster vk-single --precision adaptive --reference exact
     run "vk-packet f32" 60 $M5 --caster vk-packet
     run "vk-single f32 moller-trumbore" 60 $M5 --caster vk-single --triangle-test moller-trumbore
     run "vk-single f32 3840x2160" 60 menger:5 --frames 30 --size 3840x2160 --caster vk-single

@@ -49,6 +49,8 @@ const VARIANTS: &[(&str, &str, &[&str])] = &[
         "cast.comp",
         &["MODE_SINGLE", "MAX_EV=256", "MAX_UNK=256", "TRI_TEST_MT"],
     ),
+    // The instrumented build: work counters (Gpu::cast_stats).
+    ("single-stats", "cast.comp", &["MODE_SINGLE", "STATS"]),
     // The viewer's presentation (crate::present): shading of the cast
     // answer, and the overlay's raster stages (stage from the extension).
     ("present", "present.comp", &[]),

@@ -71,6 +71,7 @@ if [ "${1:-}" = quick ]; then
     run "vk-single f32 animate 1 no read-back" 90 menger:5 --caster vk-single --animate 1 --animate-from 13744 --no-readback
     run "vk-single f32 menger:6" 90 menger:6 --frames 30 --caster vk-single
     run "vk-single f32 1920x1080 +present" 60 menger:5 --frames 30 --size 1920x1080 --caster vk-single --present
+    run "vk-single f32 instrumented" 60 menger:5 --caster vk-single --stats
     SKIP_FULL=1
 fi
 if [ -z "${SKIP_FULL:-}" ]; then
@@ -120,6 +121,9 @@ for row in rows:
         continue
     f = lambda k, fmt: (fmt % r[k]) if r.get(k) is not None else "-"
     print(f"{row['label']:<28} {f('cast_ms', '%9.3f')} {f('cast_ms_steady', '%8.3f')} {f('frame_ms', '%9.3f')} {f('wrong_pixels', '%7d')} {f('recast_rays', '%7d')} {f('hit_pixels', '%8d')}")
+    if r.get('gpu_stats_per_ray') is not None:
+        g = r['gpu_stats_per_ray']
+        print(f"{'':<28} device counters per ray: {g['cells']:.2f} cells, {g['refs']:.1f} refs, {g['tests']:.1f} tests, {g['secondary_refs']:.1f} secondary refs ({g['rays']} rays)")
     if r.get('present_ms') is not None:
         print(f"{'':<28} viewer presentation (device shading + overlay pass + composite) {r['present_ms']:.3f} ms host")
     if 'volumes_per_s_wall' in r:

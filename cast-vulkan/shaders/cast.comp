@@ -445,7 +445,9 @@ int cell_hit(Cell cell, T t_in, T t_out, V3 o, V3 d, WRay wray, T omag, T t_near
         }
         Tri tri = tri_at(cell.first, k);
         THit h;
+        STAT(ST_TESTS, 1u);
         if (intersect_tri(wray, tri, h) && h.t >= lo && h.t <= hi) {
+            STAT(ST_EVENTS, 1u);
             bool ex = is_exit(h.front, tri.flags);
             any_exit = any_exit || ex;
             if (n_ev < MAX_EV) {
@@ -489,6 +491,8 @@ int cell_hit(Cell cell, T t_in, T t_out, V3 o, V3 d, WRay wray, T omag, T t_near
         }
         uint a = unk[u] & 0xFFFFu;
         uint b = unk[u] >> 16;
+        STAT(ST_GROUPS, 1u);
+        STAT(ST_SREFS, b - a);
         kin += inside_by_secondary(p_mid, p_in, true, 0u, cell.first, a, b) ? 1 : 0;
     }
     if (!possible || !has_exit_value_in(kin, kin)) {
@@ -596,13 +600,17 @@ void trace_from(uint idx, V3 o, V3 d, V3 inv_d, WRay wray, T omag, T t_start, T 
         write_miss(idx, flags);
         return;
     }
+    STAT(ST_RAYS, 1u);
     uint c;
     T t_in, t_out;
     while (dda_next(walk, c, t_in, t_out)) {
         Cell cell = cells[c];
+        STAT(ST_CELLS, 1u);
         if (cell.count == 0u) {
             continue;
         }
+        STAT(ST_SURFACE, 1u);
+        STAT(ST_REFS, cell.count);
         T hit_t;
         uint hit_id;
         uint before = flags;

@@ -174,7 +174,36 @@ V3 ray_dir(uint i, uint j) {
 // Set by a caster at its first uncertain cell; written with the answer.
 float g_restart = 0.0;
 
+#ifdef STATS
+// The instrumented build (variant single-stats, Gpu::cast_stats): work
+// counters of this invocation's ray, added to the frame's totals when its
+// pixel is written. The order of cast_cpu::counting::RayStats.
+layout(std430, set = 0, binding = 8) buffer StatsBuf { uint stats_total[]; };
+#define ST_RAYS 0
+#define ST_CELLS 1
+#define ST_SURFACE 2
+#define ST_REFS 3
+#define ST_TESTS 4
+#define ST_EVENTS 5
+#define ST_GROUPS 6
+#define ST_SREFS 7
+#define ST_N 8
+uint st[ST_N] = uint[ST_N](0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u);
+#define STAT(k, n) st[k] += (n)
+void stats_flush() {
+    for (int k = 0; k < ST_N; k++) {
+        if (st[k] != 0u) {
+            atomicAdd(stats_total[k], st[k]);
+        }
+    }
+}
+#else
+#define STAT(k, n)
+void stats_flush() {}
+#endif
+
 void write_miss(uint idx, uint flags) {
+    stats_flush();
     pixels[idx].t = uintBitsToFloat(0x7F800000u);
     pixels[idx].u = 0.0;
     pixels[idx].v = 0.0;
@@ -184,6 +213,7 @@ void write_miss(uint idx, uint flags) {
 }
 
 void write_hit(uint idx, T t, T u, T v, uint tri, uint flags) {
+    stats_flush();
     pixels[idx].t = float(t);
     pixels[idx].u = float(u);
     pixels[idx].v = float(v);

@@ -109,6 +109,9 @@ pub fn find(name: &str) -> Option<&'static CasterInfo> {
     REGISTRY.iter().find(|c| c.name == name)
 }
 
+/// Counters of [`Gpu::cast_stats`].
+pub const STAT_COUNTERS: usize = 8;
+
 /// One cast frame.
 #[derive(Clone, Debug)]
 pub struct Frame {
@@ -181,6 +184,8 @@ pub(crate) struct State {
     readback: Option<Buffer>,
     params: Option<Buffer>,
     list: Option<Buffer>,
+    /// The instrumented build's counters (`Gpu::cast_stats`).
+    stats: Option<Buffer>,
 }
 
 impl State {
@@ -190,9 +195,16 @@ impl State {
             v.extend(s.parts.into_iter().flatten());
         }
         v.extend(
-            [self.dummy, self.out, self.readback, self.params, self.list]
-                .into_iter()
-                .flatten(),
+            [
+                self.dummy,
+                self.out,
+                self.readback,
+                self.params,
+                self.list,
+                self.stats,
+            ]
+            .into_iter()
+            .flatten(),
         );
         v
     }
@@ -473,6 +485,9 @@ impl Gpu {
         let out = st.out.as_ref().expect("out");
         raw[6] = (out.raw, vk::WHOLE_SIZE);
         raw[7] = (st.list.as_ref().expect("list").raw, vk::WHOLE_SIZE);
+        if let Some(b) = &st.stats {
+            raw[8] = (b.raw, vk::WHOLE_SIZE);
+        }
         let readback = st.readback.as_ref().expect("read-back").raw;
         let out_raw = out.raw;
         let infos: Vec<[vk::DescriptorBufferInfo; 1]> = raw
@@ -537,6 +552,8 @@ impl Gpu {
                         );
                     }
                 }
+                // To the copy, and to the host (the instrumented build's
+                // counters are read where the shader wrote them).
                 memory_barrier(
                     d,
                     cmd,
@@ -545,8 +562,8 @@ impl Gpu {
                         vk::AccessFlags::SHADER_WRITE,
                     ),
                     (
-                        vk::PipelineStageFlags::TRANSFER,
-                        vk::AccessFlags::TRANSFER_READ,
+                        vk::PipelineStageFlags::TRANSFER | vk::PipelineStageFlags::HOST,
+                        vk::AccessFlags::TRANSFER_READ | vk::AccessFlags::HOST_READ,
                     ),
                 );
                 let region = [vk::BufferCopy::default().size(copy_bytes.max(4))];
@@ -849,6 +866,55 @@ impl Gpu {
         self.dispatch(pipeline, f64, 0, groups, 4, n)?;
         self.timestamps_each(n)
             .ok_or_else(|| VkError::Setting("timestamps unavailable".into()))
+    }
+
+    /// The instrumented build of `vk-single`: one main pass over the frame
+    /// (the first out-of-core part) counting the work of its rays, in the
+    /// order of `cast_cpu::counting::RayStats` — rays entering the grid,
+    /// cells walked, surface cells, references read, primary tests,
+    /// crossings, structures decided by secondary rays and their
+    /// references. The inputs of the performance model (bench/PERF.md),
+    /// counted on the device.
+    pub fn cast_stats(
+        &mut self,
+        precision: Precision,
+        camera: &Camera,
+    ) -> Result<[u64; STAT_COUNTERS], VkError> {
+        self.check()?;
+        let info = *find("vk-single").expect("registered");
+        let f64 = precision == Precision::F64;
+        self.need_f64(f64)?;
+        if self.state.scenes[slot(f64)].is_none() {
+            return Err(VkError::Setting("cast_stats needs a scene uploaded".into()));
+        }
+        let px = camera.width as u64 * camera.height as u64;
+        self.frame_buffers(px, 2 * px)?;
+        self.ensure(
+            |s| &mut s.stats,
+            "stats",
+            4 * STAT_COUNTERS as u64,
+            vk::BufferUsageFlags::STORAGE_BUFFER,
+            MemoryLocation::CpuToGpu,
+        )?;
+        let mut b = self.state.stats.take().expect("made");
+        let r = self.write(&mut b, &[0u8; 4 * STAT_COUNTERS]);
+        self.state.stats = Some(b);
+        r?;
+        let (pipeline, groups) =
+            self.prepare_pass(&info, "single-stats", f64, 0, camera, &[], false)?;
+        self.dispatch(pipeline, f64, 0, groups, 4, 1)?;
+        let m = self
+            .state
+            .stats
+            .as_ref()
+            .and_then(|b| b.mapped())
+            .ok_or_else(|| VkError::Memory("stats not mapped".into()))?;
+        let words: Vec<u32> = collect(&m[..4 * STAT_COUNTERS]);
+        let mut out = [0u64; STAT_COUNTERS];
+        for (o, w) in out.iter_mut().zip(words) {
+            *o = w as u64;
+        }
+        Ok(out)
     }
 
     /// Casts one frame with caster `name` in `precision`.

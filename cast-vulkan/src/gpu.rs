@@ -16,8 +16,9 @@ use gpu_allocator::MemoryLocation;
 use std::collections::HashMap;
 use std::mem::ManuallyDrop;
 
-/// Storage-buffer bindings of every caster shader (`common.glsl`).
-pub(crate) const BINDINGS: u32 = 8;
+/// Storage-buffer bindings of every caster shader (`common.glsl`; the
+/// last, 8, holds the instrumented build's counters).
+pub(crate) const BINDINGS: u32 = 9;
 
 /// Most dispatches one steady-state timing submission repeats
 /// ([`Gpu::time_dispatches`]).

@@ -420,3 +420,50 @@ fn rays_overflowing_the_per_ray_buffers_are_recast_and_exact() {
     }
     clean(&g);
 }
+
+#[test]
+fn the_instrumented_build_counts_the_work_of_cpu_single() {
+    let scene = generate("menger:3").unwrap();
+    let cg = classified(&scene);
+    let mut g = gpu();
+    upload_both(&mut g, &scene, &cg);
+    let cam = camera(96, 72);
+    for p in [Precision::F64, Precision::F32] {
+        let got = g.cast_stats(p, &cam).unwrap();
+        let want = match p {
+            Precision::F64 => cast_cpu::counting::frame_stats(
+                &FlatGrid::<f64>::new(&scene, &cg),
+                &cam,
+                cast_cpu::tri::TriTest::Watertight,
+            ),
+            Precision::F32 => cast_cpu::counting::frame_stats(
+                &FlatGrid::<f32>::new(&scene, &cg),
+                &cam,
+                cast_cpu::tri::TriTest::Watertight,
+            ),
+        };
+        let want = [
+            want.rays,
+            want.cells,
+            want.surface_cells,
+            want.refs,
+            want.tests,
+            want.events,
+            want.secondary_groups,
+            want.secondary_refs,
+        ];
+        for (k, (&a, &b)) in got.iter().zip(&want).enumerate() {
+            // The same algorithm; directions rounded differently in f32.
+            let tol = if p == Precision::F64 { 0.002 } else { 0.01 };
+            assert!(
+                (a as f64 - b as f64).abs() <= tol * b as f64 + 2.0,
+                "{p} counter {k}: GPU {a}, CPU {b} (all: {got:?} vs {want:?})"
+            );
+        }
+        assert!(got[0] > 3000 && got[4] > 0 && got[6] > 0, "{got:?}");
+    }
+    // The frame still casts normally afterwards.
+    let f = g.cast("vk-single", Precision::F32, &cam).unwrap();
+    assert!(f.hits.hit_count() > 3000);
+    clean(&g);
+}

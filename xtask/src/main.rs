@@ -43,7 +43,9 @@ commands:
                              analytic for Menger scenes, else the oracle)
       --json                 print one JSON object with the measurements
       --stats                add the counting casters' work per ray (cells,
-                             references, tests, secondary rays) to --json
+                             references, tests, secondary rays) to --json;
+                             with vk-single also counted on the device by the
+                             instrumented build (gpu_stats_per_ray)
       Vulkan casters (vk-single, vk-cell, vk-packet, vk-nearest, vk-gradient,
       vk-camera, vk-selftest) also take:
       --device INDEX|NAME    the device (default: a discrete GPU first)

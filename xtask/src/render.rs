@@ -367,6 +367,7 @@ pub fn run(argv: &[String]) -> Result<()> {
     let mut parts = None;
     let mut steady: Option<(f64, f64)> = None;
     let mut present_ms: Option<f64> = None;
+    let mut gpu_stats: Option<[u64; cast_vulkan::STAT_COUNTERS]> = None;
     let multi = match (&vk_settings, a.get("devices")) {
         (Some(_), Some(spec)) => Some(device_list(spec)?),
         (None, Some(_)) => bail!("--devices needs a Vulkan caster"),
@@ -485,6 +486,10 @@ pub fn run(argv: &[String]) -> Result<()> {
                 let min = v.iter().copied().fold(f64::INFINITY, f64::min);
                 steady = Some((median(&mut v), min));
             }
+        }
+        if a.has("stats") && caster == "vk-single" && !adaptive {
+            // The instrumented build: the same counters, on the device.
+            gpu_stats = Some(gpu.cast_stats(precision, &camera)?);
         }
         if a.has("present") && caster != "vk-selftest" {
             // The viewer's presentation of the last frame, off screen:
@@ -610,6 +615,17 @@ pub fn run(argv: &[String]) -> Result<()> {
                     "secondary_refs": per(st.secondary_refs), "rays": st.rays,
                 }),
             );
+            if let Some(g) = gpu_stats {
+                let per = |x: u64| x as f64 / g[0].max(1) as f64;
+                obj.insert(
+                    "gpu_stats_per_ray".into(),
+                    serde_json::json!({
+                        "cells": per(g[1]), "surface_cells": per(g[2]), "refs": per(g[3]),
+                        "tests": per(g[4]), "events": per(g[5]), "secondary_groups": per(g[6]),
+                        "secondary_refs": per(g[7]), "rays": g[0],
+                    }),
+                );
+            }
         }
     }
     if let (Some((name, acc)), Some(obj)) = (&accuracy, summary.as_object_mut()) {

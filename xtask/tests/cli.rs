@@ -557,4 +557,33 @@ fn stats_report_the_work_per_ray() {
         assert!(st[k].as_f64().is_some_and(|x| x >= 0.0), "{k}: {v}");
     }
     assert!(st["cells"].as_f64().unwrap() >= 1.0);
+    assert!(
+        v["gpu_stats_per_ray"].is_null(),
+        "cpu-single has no device counters"
+    );
+    // vk-single: the instrumented build counts the same work on the device.
+    let g = last_json(&run_ok(&[
+        "render",
+        "menger:2",
+        "--size",
+        "32x24",
+        "--json",
+        "--stats",
+        "--caster",
+        "vk-single",
+        "--precision",
+        "f64",
+    ]));
+    let (c, d) = (&g["stats_per_ray"], &g["gpu_stats_per_ray"]);
+    for k in [
+        "cells",
+        "refs",
+        "tests",
+        "events",
+        "secondary_groups",
+        "secondary_refs",
+    ] {
+        let (a, b) = (c[k].as_f64().unwrap(), d[k].as_f64().unwrap());
+        assert!((a - b).abs() <= 0.01 * a + 1e-9, "{k}: cpu {a}, gpu {b}");
+    }
 }

@@ -85,11 +85,16 @@ struct Viewer {
 
 impl Viewer {
     fn start(seed: u32, args: &[&str]) -> Self {
+        Self::start_env(seed, args, &[])
+    }
+
+    fn start_env(seed: u32, args: &[&str], env: &[(&str, &str)]) -> Self {
         let x = Xvfb::start(seed);
         let mut child = Command::new(env!("CARGO_BIN_EXE_xtask"))
             .arg("view")
             .args(args)
             .args(["--validation", "--threads", "2"])
+            .envs(env.iter().copied())
             .env("DISPLAY", &x.display)
             .stdin(Stdio::piped())
             .stdout(Stdio::piped())
@@ -491,4 +496,45 @@ fn an_overlay_mesh_is_drawn_into_the_window_and_not_into_the_cast() {
         std::fs::read(d.join("with.png")).unwrap(),
         std::fs::read(d.join("without.png")).unwrap()
     );
+}
+
+#[test]
+fn without_vulkan_the_viewer_shows_the_cpu_caster_in_software() {
+    let d = tmp("soft");
+    // The loader finds no driver.
+    let none = [
+        ("VK_ICD_FILENAMES", "/nonexistent/icd.json"),
+        ("VK_DRIVER_FILES", "/nonexistent/icd.json"),
+    ];
+    let mut v = Viewer::start_env(
+        6,
+        &["menger:2", "--size", "96x72", "--caster", "vk-single"],
+        &none,
+    );
+    v.wait_for("in software");
+    v.send("caster vk-cell");
+    v.wait_for("the viewer casts with the CPU casters here");
+    v.send("overlay off");
+    let stem = d.join("soft");
+    v.send(&format!("screenshot {}", stem.display()));
+    v.wait_for("screenshot ");
+    v.send("status");
+    let s = v.wait_for("casts");
+    assert!(
+        s.contains("cpu-single f32") && s.contains("software"),
+        "{s}"
+    );
+    v.quit();
+    let (png, exr) = (d.join("r.png"), d.join("r.exr"));
+    render(
+        &["menger:2", "--size", "96x72", "--caster", "cpu-single"],
+        &png,
+        &exr,
+    );
+    assert_eq!(
+        std::fs::read(d.join("soft.png")).unwrap(),
+        std::fs::read(&png).unwrap()
+    );
+    // The window shows exactly the cast's shading (host-drawn).
+    assert_eq!(rgb(&d.join("soft-view.png")).2, rgb(&png).2);
 }

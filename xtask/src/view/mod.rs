@@ -260,6 +260,87 @@ struct Timing {
     update_ms: f64,
 }
 
+/// The software presentation (no usable Vulkan): the window's pixels
+/// written by the host.
+struct Soft {
+    _context: softbuffer::Context<Arc<Window>>,
+    surface: softbuffer::Surface<Arc<Window>, Arc<Window>>,
+    /// The last image shown, R, G, B, A (screenshots).
+    view: Vec<u8>,
+    size: (u32, u32),
+}
+
+impl Soft {
+    fn new(window: &Arc<Window>) -> Result<Self> {
+        let context = softbuffer::Context::new(window.clone())
+            .map_err(|e| anyhow!("software presentation: {e}"))?;
+        let surface = softbuffer::Surface::new(&context, window.clone())
+            .map_err(|e| anyhow!("software presentation: {e}"))?;
+        let s = window.inner_size();
+        let mut soft = Self {
+            _context: context,
+            surface,
+            view: Vec::new(),
+            size: (0, 0),
+        };
+        soft.resize(s.width, s.height)?;
+        Ok(soft)
+    }
+
+    fn resize(&mut self, w: u32, h: u32) -> Result<()> {
+        let (w, h) = (w.max(1), h.max(1));
+        let nz = |x: u32| std::num::NonZeroU32::new(x).expect("at least 1");
+        self.surface
+            .resize(nz(w), nz(h))
+            .map_err(|e| anyhow!("software presentation: {e}"))?;
+        self.size = (w, h);
+        Ok(())
+    }
+
+    /// Shows `gray` (one byte per pixel of a `scale`-reduced image) with the
+    /// text overlay blended as `present.comp` does.
+    fn present(&mut self, gray: &[u8], scale: u32, mask: &text::Mask) -> Result<f64> {
+        let t = Instant::now();
+        let (w, h) = self.size;
+        let sw = w.div_ceil(scale);
+        let mut view = vec![0u8; (w * h * 4) as usize];
+        for j in 0..h {
+            for i in 0..w {
+                let g = gray
+                    .get(((j / scale) * sw + i / scale) as usize)
+                    .copied()
+                    .unwrap_or(0) as f64;
+                let mut rgb = [g, g, g];
+                if i < mask.width && j < mask.height {
+                    rgb = if mask.coverage[(j * mask.width + i) as usize] != 0 {
+                        [255.0, 230.0, 90.0]
+                    } else {
+                        rgb.map(|c| c * 0.35)
+                    };
+                }
+                let k = ((j * w + i) * 4) as usize;
+                view[k..k + 4].copy_from_slice(&[
+                    rgb[0].round() as u8,
+                    rgb[1].round() as u8,
+                    rgb[2].round() as u8,
+                    255,
+                ]);
+            }
+        }
+        let mut buf = self
+            .surface
+            .buffer_mut()
+            .map_err(|e| anyhow!("software presentation: {e}"))?;
+        for (d, p) in buf.iter_mut().zip(view.chunks_exact(4)) {
+            *d = (p[0] as u32) << 16 | (p[1] as u32) << 8 | p[2] as u32;
+        }
+        buf.present()
+            .map_err(|e| anyhow!("software presentation: {e}"))?;
+        self.view = view;
+        Ok(t.elapsed().as_secs_f64() * 1e3)
+    }
+}
+
 /// The running viewer.
 struct Viewer {
     world: World,
@@ -274,6 +355,9 @@ struct Viewer {
     window: Option<Arc<Window>>,
     gpu: Option<Gpu>,
     presenter: Option<Presenter>,
+    /// Without a usable Vulkan device: the CPU caster's image drawn by
+    /// softbuffer.
+    soft: Option<Soft>,
     /// The last cast's hit buffer (screenshots).
     hits: Option<HitBuffer>,
     timing: Timing,
@@ -389,6 +473,7 @@ pub fn run(argv: &[String]) -> Result<()> {
         window: None,
         gpu: None,
         presenter: None,
+        soft: None,
         hits: None,
         timing: Timing::default(),
         needs_cast: true,
@@ -476,9 +561,11 @@ impl Viewer {
     }
 
     fn device_name(&self) -> String {
-        self.gpu
-            .as_ref()
-            .map_or_else(String::new, |g| g.info().name.clone())
+        match (&self.gpu, &self.soft) {
+            (Some(g), _) => g.info().name.clone(),
+            (None, Some(_)) => "software (no Vulkan)".into(),
+            _ => String::new(),
+        }
     }
 
     fn status_line(&self) -> String {
@@ -541,14 +628,34 @@ impl Viewer {
             .window_handle()
             .map_err(|e| anyhow!("window handle: {e}"))?
             .as_raw();
-        let mut gpu = Gpu::for_display(&self.settings, display)
-            .context("a Vulkan device that can present to this window")?;
         let size = window.inner_size();
-        // SAFETY: the window (and its display) outlive the presenter, which
-        // `run` destroys after the event loop returns; the window is
-        // dropped with the viewer after that.
-        let mut p =
-            unsafe { Presenter::for_window(&mut gpu, display, handle, size.width, size.height) }?;
+        let vulkan = Gpu::for_display(&self.settings, display).and_then(|mut gpu| {
+            // SAFETY: the window (and its display) outlive the presenter,
+            // which `run` destroys after the event loop returns; the window
+            // is dropped with the viewer after that.
+            let p = unsafe {
+                Presenter::for_window(&mut gpu, display, handle, size.width, size.height)
+            };
+            p.map(|p| (gpu, p))
+        });
+        let (mut gpu, mut p) = match vulkan {
+            Ok(v) => v,
+            Err(e) => {
+                // No GPU usable: the CPU caster's image, drawn by the host.
+                eprintln!(
+                    "viewer: no Vulkan presentation ({e}); showing {} in software",
+                    cast_cpu::DEFAULT_CASTER
+                );
+                if cast_vulkan::find(&self.caster).is_some() {
+                    self.caster = cast_cpu::DEFAULT_CASTER.to_string();
+                }
+                let soft = Soft::new(&window)?;
+                (self.camera.width, self.camera.height) = soft.size;
+                self.soft = Some(soft);
+                self.window = Some(window);
+                return Ok(());
+            }
+        };
         p.set_scene(&mut gpu, &self.world.scene)?;
         (self.camera.width, self.camera.height) = p.size();
         eprintln!("viewer: {} on {}", self.world.scene.name, gpu.info());
@@ -591,8 +698,9 @@ impl Viewer {
                     ..scene.camera.unwrap_or_default()
                 };
                 self.world = World::new(scene, self.res, self.threads, true)?;
-                let (g, p) = parts(&mut self.gpu, &mut self.presenter)?;
-                p.set_scene(g, &self.world.scene)?;
+                if let (Some(g), Some(p)) = (self.gpu.as_mut(), self.presenter.as_mut()) {
+                    p.set_scene(g, &self.world.scene)?;
+                }
                 self.home = cam;
                 self.set_camera(cam);
                 self.animate = None;
@@ -605,8 +713,9 @@ impl Viewer {
             Command::Subtract(file) => {
                 let mesh = io::load_mesh(Path::new(&file))?;
                 let id = self.world.scene.add_volume(mesh, &file)?;
-                let (g, p) = parts(&mut self.gpu, &mut self.presenter)?;
-                p.set_scene(g, &self.world.scene)?;
+                if let (Some(g), Some(p)) = (self.gpu.as_mut(), self.presenter.as_mut()) {
+                    p.set_scene(g, &self.world.scene)?;
+                }
                 // Merge everything up to and including the new volume.
                 let n = id + 1 - self.world.added;
                 let t = Instant::now();
@@ -617,6 +726,9 @@ impl Viewer {
             }
             Command::Caster(name) => {
                 check_caster(&name)?;
+                if self.gpu.is_none() && cast_vulkan::find(&name).is_some() {
+                    bail!("no Vulkan device: the viewer casts with the CPU casters here");
+                }
                 self.caster = name;
                 self.needs_cast = true;
             }
@@ -751,9 +863,13 @@ impl Viewer {
             &hits.shade(&self.world.scene, &self.camera),
         )?;
         io::write_exr(&exr, &hits)?;
-        let (g, p) = parts(&mut self.gpu, &mut self.presenter)?;
-        let rgba = p.read_view(g)?;
-        let (w, h) = p.size();
+        let (rgba, (w, h)) = match &self.soft {
+            Some(soft) => (soft.view.clone(), soft.size),
+            None => {
+                let (g, p) = parts(&mut self.gpu, &mut self.presenter)?;
+                (p.read_view(g)?, p.size())
+            }
+        };
         write_rgb_png(&view, w, h, &rgba)?;
         println!(
             "screenshot {} {} {}",
@@ -766,7 +882,7 @@ impl Viewer {
 
     /// Casts (when something changed) and presents.
     fn frame(&mut self) -> Result<()> {
-        if self.gpu.is_none() {
+        if self.gpu.is_none() && self.soft.is_none() {
             return Ok(());
         }
         let t_frame = Instant::now();
@@ -800,7 +916,7 @@ impl Viewer {
         } else {
             None
         };
-        if self.mesh_for != Some(want_mesh) {
+        if self.mesh_for != Some(want_mesh) && self.gpu.is_some() {
             let tris = match want_mesh {
                 None => Vec::new(),
                 Some(_) => self
@@ -837,8 +953,23 @@ impl Viewer {
         };
         let width = self.camera.width;
         let camera = self.camera;
-        let (g, p) = parts(&mut self.gpu, &mut self.presenter)?;
         let mask = text::rasterise(&lines, 1, width);
+        if let Some(soft) = &mut self.soft {
+            let small = Camera {
+                width: camera.width.div_ceil(self.scale),
+                height: camera.height.div_ceil(self.scale),
+                ..camera
+            };
+            let gray = self
+                .hits
+                .as_ref()
+                .map(|h| h.shade(&self.world.scene, &small))
+                .unwrap_or_default();
+            self.timing.present_ms = soft.present(&gray, self.scale, &mask)?;
+            self.needs_present = false;
+            return Ok(());
+        }
+        let (g, p) = parts(&mut self.gpu, &mut self.presenter)?;
         p.set_text(g, mask.width, mask.height, &mask.coverage)?;
         match p.present_scaled(g, &camera, self.scale)? {
             Presented::Shown { ms } => self.timing.present_ms = ms,
@@ -947,7 +1078,9 @@ impl Viewer {
                 }
             };
             self.timing.cast_ms = t.elapsed().as_secs_f64() * 1e3;
-            self.gpu.as_mut().expect("checked").upload_pixels(&hits)?;
+            if let Some(g) = self.gpu.as_mut() {
+                g.upload_pixels(&hits)?;
+            }
             self.hits = Some(hits);
         }
         self.timing.frame_ms = t.elapsed().as_secs_f64() * 1e3;
@@ -958,9 +1091,14 @@ impl Viewer {
         if size.width == 0 || size.height == 0 {
             return Ok(()); // minimised
         }
-        let (g, p) = parts(&mut self.gpu, &mut self.presenter)?;
-        p.resize(g, size.width, size.height)?;
-        (self.camera.width, self.camera.height) = p.size();
+        if let Some(soft) = &mut self.soft {
+            soft.resize(size.width, size.height)?;
+            (self.camera.width, self.camera.height) = soft.size;
+        } else {
+            let (g, p) = parts(&mut self.gpu, &mut self.presenter)?;
+            p.resize(g, size.width, size.height)?;
+            (self.camera.width, self.camera.height) = p.size();
+        }
         self.needs_cast = true;
         self.request();
         Ok(())
@@ -979,6 +1117,10 @@ impl Viewer {
                             (k + 1) % CYCLE.len()
                         }
                     });
+                    let mut k = k;
+                    while self.gpu.is_none() && cast_vulkan::find(CYCLE[k]).is_some() {
+                        k = (k + 1) % CYCLE.len();
+                    }
                     self.caster = CYCLE[k].to_string();
                     self.needs_cast = true;
                 }

@@ -214,7 +214,7 @@ impl State {
 ///
 /// # Safety
 /// `cmd` is in the recording state on device `d`.
-unsafe fn memory_barrier(
+pub(crate) unsafe fn memory_barrier(
     d: &ash::Device,
     cmd: vk::CommandBuffer,
     src: (vk::PipelineStageFlags, vk::AccessFlags),

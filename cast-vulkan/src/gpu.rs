@@ -238,28 +238,7 @@ impl Gpu {
         // SAFETY (whole block): plain object creation on a live device with
         // create infos that outlive each call.
         unsafe {
-            self.pool = call(
-                "vkCreateCommandPool",
-                d.create_command_pool(
-                    &vk::CommandPoolCreateInfo::default()
-                        .queue_family_index(family)
-                        .flags(vk::CommandPoolCreateFlags::RESET_COMMAND_BUFFER),
-                    None,
-                ),
-            )?;
-            self.cmd = call(
-                "vkAllocateCommandBuffers",
-                d.allocate_command_buffers(
-                    &vk::CommandBufferAllocateInfo::default()
-                        .command_pool(self.pool)
-                        .level(vk::CommandBufferLevel::PRIMARY)
-                        .command_buffer_count(1),
-                ),
-            )?[0];
-            self.fence = call(
-                "vkCreateFence",
-                d.create_fence(&vk::FenceCreateInfo::default(), None),
-            )?;
+            command_objects(d, family, &mut self.pool, &mut self.cmd, &mut self.fence)?;
             if timestamps && self.info.timestamp_period_ns > 0.0 {
                 self.queries = Some(call(
                     "vkCreateQueryPool",
@@ -271,22 +250,7 @@ impl Gpu {
                     ),
                 )?);
             }
-            let bindings: Vec<_> = (0..BINDINGS)
-                .map(|b| {
-                    vk::DescriptorSetLayoutBinding::default()
-                        .binding(b)
-                        .descriptor_type(vk::DescriptorType::STORAGE_BUFFER)
-                        .descriptor_count(1)
-                        .stage_flags(vk::ShaderStageFlags::COMPUTE)
-                })
-                .collect();
-            self.set_layout = call(
-                "vkCreateDescriptorSetLayout",
-                d.create_descriptor_set_layout(
-                    &vk::DescriptorSetLayoutCreateInfo::default().bindings(&bindings),
-                    None,
-                ),
-            )?;
+            self.set_layout = storage_set_layout(d, BINDINGS, vk::ShaderStageFlags::COMPUTE)?;
             let layouts = [self.set_layout];
             self.pipeline_layout = call(
                 "vkCreatePipelineLayout",
@@ -295,26 +259,13 @@ impl Gpu {
                     None,
                 ),
             )?;
-            let sizes = [vk::DescriptorPoolSize::default()
-                .ty(vk::DescriptorType::STORAGE_BUFFER)
-                .descriptor_count(BINDINGS)];
-            self.desc_pool = call(
-                "vkCreateDescriptorPool",
-                d.create_descriptor_pool(
-                    &vk::DescriptorPoolCreateInfo::default()
-                        .max_sets(1)
-                        .pool_sizes(&sizes),
-                    None,
-                ),
+            one_set(
+                d,
+                self.set_layout,
+                BINDINGS,
+                &mut self.desc_pool,
+                &mut self.set,
             )?;
-            self.set = call(
-                "vkAllocateDescriptorSets",
-                d.allocate_descriptor_sets(
-                    &vk::DescriptorSetAllocateInfo::default()
-                        .descriptor_pool(self.desc_pool)
-                        .set_layouts(&layouts),
-                ),
-            )?[0];
         }
         Ok(())
     }
@@ -727,6 +678,114 @@ impl Gpu {
     pub(crate) fn device(&self) -> &ash::Device {
         &self.device
     }
+}
+
+/// A resettable command pool of `family`, one primary command buffer from
+/// it and an unsignalled fence, each written to its slot as soon as it
+/// exists (the owner's Drop frees what a failure leaves).
+///
+/// # Safety
+/// `d` is a live device with a queue of `family`.
+pub(crate) unsafe fn command_objects(
+    d: &ash::Device,
+    family: u32,
+    pool: &mut vk::CommandPool,
+    cmd: &mut vk::CommandBuffer,
+    fence: &mut vk::Fence,
+) -> Result<(), VkError> {
+    // SAFETY (whole block): creation with create infos that outlive the calls.
+    unsafe {
+        *pool = call(
+            "vkCreateCommandPool",
+            d.create_command_pool(
+                &vk::CommandPoolCreateInfo::default()
+                    .queue_family_index(family)
+                    .flags(vk::CommandPoolCreateFlags::RESET_COMMAND_BUFFER),
+                None,
+            ),
+        )?;
+        *cmd = call(
+            "vkAllocateCommandBuffers",
+            d.allocate_command_buffers(
+                &vk::CommandBufferAllocateInfo::default()
+                    .command_pool(*pool)
+                    .level(vk::CommandBufferLevel::PRIMARY)
+                    .command_buffer_count(1),
+            ),
+        )?[0];
+        *fence = call(
+            "vkCreateFence",
+            d.create_fence(&vk::FenceCreateInfo::default(), None),
+        )?;
+    }
+    Ok(())
+}
+
+/// A set layout of `n` storage buffers (bindings `0..n`) for `stages`.
+///
+/// # Safety
+/// `d` is a live device.
+pub(crate) unsafe fn storage_set_layout(
+    d: &ash::Device,
+    n: u32,
+    stages: vk::ShaderStageFlags,
+) -> Result<vk::DescriptorSetLayout, VkError> {
+    let bindings: Vec<_> = (0..n)
+        .map(|b| {
+            vk::DescriptorSetLayoutBinding::default()
+                .binding(b)
+                .descriptor_type(vk::DescriptorType::STORAGE_BUFFER)
+                .descriptor_count(1)
+                .stage_flags(stages)
+        })
+        .collect();
+    // SAFETY: the create info outlives the call.
+    call("vkCreateDescriptorSetLayout", unsafe {
+        d.create_descriptor_set_layout(
+            &vk::DescriptorSetLayoutCreateInfo::default().bindings(&bindings),
+            None,
+        )
+    })
+}
+
+/// A descriptor pool for one set of `n` storage buffers, and that set of
+/// `layout`, each written to its slot as soon as it exists.
+///
+/// # Safety
+/// `d` is a live device; `layout` one of its set layouts of `n` storage
+/// buffers.
+pub(crate) unsafe fn one_set(
+    d: &ash::Device,
+    layout: vk::DescriptorSetLayout,
+    n: u32,
+    pool: &mut vk::DescriptorPool,
+    set: &mut vk::DescriptorSet,
+) -> Result<(), VkError> {
+    let sizes = [vk::DescriptorPoolSize::default()
+        .ty(vk::DescriptorType::STORAGE_BUFFER)
+        .descriptor_count(n)];
+    let layouts = [layout];
+    // SAFETY (whole block): creation with create infos that outlive the calls.
+    unsafe {
+        *pool = call(
+            "vkCreateDescriptorPool",
+            d.create_descriptor_pool(
+                &vk::DescriptorPoolCreateInfo::default()
+                    .max_sets(1)
+                    .pool_sizes(&sizes),
+                None,
+            ),
+        )?;
+        *set = call(
+            "vkAllocateDescriptorSets",
+            d.allocate_descriptor_sets(
+                &vk::DescriptorSetAllocateInfo::default()
+                    .descriptor_pool(*pool)
+                    .set_layouts(&layouts),
+            ),
+        )?[0];
+    }
+    Ok(())
 }
 
 impl Drop for Gpu {

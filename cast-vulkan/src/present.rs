@@ -17,8 +17,9 @@
 //! Must not know: windowing libraries. A window comes as raw handles
 //! (`raw-window-handle`); the caller owns the event loop.
 
+use crate::caster::memory_barrier;
 use crate::device::call;
-use crate::gpu::Buffer;
+use crate::gpu::{command_objects, one_set, storage_set_layout, Buffer};
 use crate::{Gpu, VkError};
 use ash::vk;
 use bytemuck::{Pod, Zeroable};
@@ -283,27 +284,12 @@ impl Presenter {
         // SAFETY (whole block): object creation on a live device with create
         // infos that outlive each call.
         unsafe {
-            self.pool = call(
-                "vkCreateCommandPool",
-                d.create_command_pool(
-                    &vk::CommandPoolCreateInfo::default()
-                        .queue_family_index(gpu.family)
-                        .flags(vk::CommandPoolCreateFlags::RESET_COMMAND_BUFFER),
-                    None,
-                ),
-            )?;
-            self.cmd = call(
-                "vkAllocateCommandBuffers",
-                d.allocate_command_buffers(
-                    &vk::CommandBufferAllocateInfo::default()
-                        .command_pool(self.pool)
-                        .level(vk::CommandBufferLevel::PRIMARY)
-                        .command_buffer_count(1),
-                ),
-            )?[0];
-            self.fence = call(
-                "vkCreateFence",
-                d.create_fence(&vk::FenceCreateInfo::default(), None),
+            command_objects(
+                &d,
+                gpu.family,
+                &mut self.pool,
+                &mut self.cmd,
+                &mut self.fence,
             )?;
             if let Some(w) = &mut self.window {
                 w.acquired = call(
@@ -316,22 +302,7 @@ impl Presenter {
                 )?;
             }
             let stages = vk::ShaderStageFlags::COMPUTE | vk::ShaderStageFlags::FRAGMENT;
-            let bindings: Vec<_> = (0..5)
-                .map(|b| {
-                    vk::DescriptorSetLayoutBinding::default()
-                        .binding(b)
-                        .descriptor_type(vk::DescriptorType::STORAGE_BUFFER)
-                        .descriptor_count(1)
-                        .stage_flags(stages)
-                })
-                .collect();
-            self.set_layout = call(
-                "vkCreateDescriptorSetLayout",
-                d.create_descriptor_set_layout(
-                    &vk::DescriptorSetLayoutCreateInfo::default().bindings(&bindings),
-                    None,
-                ),
-            )?;
+            self.set_layout = storage_set_layout(&d, 5, stages)?;
             let layouts = [self.set_layout];
             let shade_pc = [vk::PushConstantRange::default()
                 .stage_flags(vk::ShaderStageFlags::COMPUTE)
@@ -357,26 +328,7 @@ impl Presenter {
                     None,
                 ),
             )?;
-            let sizes = [vk::DescriptorPoolSize::default()
-                .ty(vk::DescriptorType::STORAGE_BUFFER)
-                .descriptor_count(5)];
-            self.desc_pool = call(
-                "vkCreateDescriptorPool",
-                d.create_descriptor_pool(
-                    &vk::DescriptorPoolCreateInfo::default()
-                        .max_sets(1)
-                        .pool_sizes(&sizes),
-                    None,
-                ),
-            )?;
-            self.set = call(
-                "vkAllocateDescriptorSets",
-                d.allocate_descriptor_sets(
-                    &vk::DescriptorSetAllocateInfo::default()
-                        .descriptor_pool(self.desc_pool)
-                        .set_layouts(&layouts),
-                ),
-            )?[0];
+            one_set(&d, self.set_layout, 5, &mut self.desc_pool, &mut self.set)?;
             self.render_pass = self.make_render_pass(&d)?;
             self.shade = self.make_shade(&d)?;
             self.overlay = self.make_overlay(&d)?;
@@ -1049,7 +1001,7 @@ impl Presenter {
             )?;
             // The cast's writes (its submission was waited for; the barrier
             // makes them visible to this pass).
-            barrier(
+            memory_barrier(
                 &d,
                 cmd,
                 (
@@ -1078,7 +1030,7 @@ impl Presenter {
                 bytemuck::bytes_of(&p),
             );
             d.cmd_dispatch(cmd, w.div_ceil(8), h.div_ceil(8), 1);
-            barrier(
+            memory_barrier(
                 &d,
                 cmd,
                 (
@@ -1090,18 +1042,7 @@ impl Presenter {
                     vk::AccessFlags::TRANSFER_READ | vk::AccessFlags::SHADER_READ,
                 ),
             );
-            transition(
-                &d,
-                cmd,
-                color,
-                vk::ImageLayout::UNDEFINED,
-                vk::ImageLayout::TRANSFER_DST_OPTIMAL,
-                (vk::PipelineStageFlags::TRANSFER, vk::AccessFlags::empty()),
-                (
-                    vk::PipelineStageFlags::TRANSFER,
-                    vk::AccessFlags::TRANSFER_WRITE,
-                ),
-            );
+            to_transfer_dst(&d, cmd, color);
             d.cmd_copy_buffer_to_image(
                 cmd,
                 color_buf,
@@ -1176,18 +1117,7 @@ impl Presenter {
             d.cmd_end_render_pass(cmd);
             // The composite is in TRANSFER_SRC_OPTIMAL now.
             if let Some(img) = swap_image {
-                transition(
-                    &d,
-                    cmd,
-                    img,
-                    vk::ImageLayout::UNDEFINED,
-                    vk::ImageLayout::TRANSFER_DST_OPTIMAL,
-                    (vk::PipelineStageFlags::TRANSFER, vk::AccessFlags::empty()),
-                    (
-                        vk::PipelineStageFlags::TRANSFER,
-                        vk::AccessFlags::TRANSFER_WRITE,
-                    ),
-                );
+                to_transfer_dst(&d, cmd, img);
                 d.cmd_copy_image(
                     cmd,
                     color,
@@ -1311,7 +1241,7 @@ impl Presenter {
                             depth: 1,
                         })],
                 );
-                barrier(
+                memory_barrier(
                     d,
                     cmd,
                     (
@@ -1447,27 +1377,25 @@ fn layers() -> vk::ImageSubresourceLayers {
         .layer_count(1)
 }
 
+/// An image whose contents are about to be overwritten, made ready to be
+/// copied into.
+///
 /// # Safety
-/// `cmd` is recording on device `d`.
-unsafe fn barrier(
-    d: &ash::Device,
-    cmd: vk::CommandBuffer,
-    src: (vk::PipelineStageFlags, vk::AccessFlags),
-    dst: (vk::PipelineStageFlags, vk::AccessFlags),
-) {
-    let b = [vk::MemoryBarrier::default()
-        .src_access_mask(src.1)
-        .dst_access_mask(dst.1)];
-    // SAFETY: the caller's recording command buffer.
+/// As [`transition`].
+unsafe fn to_transfer_dst(d: &ash::Device, cmd: vk::CommandBuffer, image: vk::Image) {
+    // SAFETY: the caller's recording command buffer and image.
     unsafe {
-        d.cmd_pipeline_barrier(
+        transition(
+            d,
             cmd,
-            src.0,
-            dst.0,
-            vk::DependencyFlags::empty(),
-            &b,
-            &[],
-            &[],
+            image,
+            vk::ImageLayout::UNDEFINED,
+            vk::ImageLayout::TRANSFER_DST_OPTIMAL,
+            (vk::PipelineStageFlags::TRANSFER, vk::AccessFlags::empty()),
+            (
+                vk::PipelineStageFlags::TRANSFER,
+                vk::AccessFlags::TRANSFER_WRITE,
+            ),
         )
     };
 }

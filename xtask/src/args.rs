@@ -10,6 +10,29 @@ pub struct Args {
     pub positional: Vec<String>,
 }
 
+/// The camera options of every command that casts or compares a view.
+pub const CAMERA_FLAGS: &[(&str, Arity)] = &[
+    ("size", Arity::One),
+    ("eye", Arity::One),
+    ("target", Arity::One),
+    ("up", Arity::One),
+    ("fovy", Arity::One),
+    ("near", Arity::One),
+    ("far", Arity::One),
+];
+
+/// The scene options besides a positional SCENE (render, view).
+pub const SCENE_FLAGS: &[(&str, Arity)] = &[
+    ("stock", Arity::One),
+    ("subtract", Arity::Many),
+    ("grid", Arity::One),
+];
+
+/// Flag tables joined into one.
+pub fn flags(parts: &[&[(&'static str, Arity)]]) -> Vec<(&'static str, Arity)> {
+    parts.concat()
+}
+
 /// How a flag takes values.
 #[derive(Clone, Copy, PartialEq)]
 pub enum Arity {

@@ -1,7 +1,7 @@
 //! `cargo xtask compare TEST.exr REF.exr`: the accuracy measure between two
 //! hit buffers.
 
-use crate::args::{Args, Arity};
+use crate::args::{self, Args, Arity};
 use anyhow::{bail, Result};
 use cast_cpu::accuracy::{compare, grazing_mask, Tolerance};
 use cast_cpu::reference::Reference;
@@ -11,20 +11,13 @@ use std::path::Path;
 const FLAGS: &[(&str, Arity)] = &[
     ("precision", Arity::One),
     ("scene", Arity::One),
-    ("size", Arity::One),
-    ("eye", Arity::One),
-    ("target", Arity::One),
-    ("up", Arity::One),
-    ("fovy", Arity::One),
-    ("near", Arity::One),
-    ("far", Arity::One),
     ("threads", Arity::One),
     ("json", Arity::Switch),
 ];
 
 /// Runs `compare`.
 pub fn run(argv: &[String]) -> Result<()> {
-    let a = Args::parse(argv, FLAGS)?;
+    let a = Args::parse(argv, &args::flags(&[FLAGS, args::CAMERA_FLAGS]))?;
     let [test, reference] = a.positional.as_slice() else {
         bail!("usage: cargo xtask compare TEST.exr REF.exr [--precision f32|f64] [--scene SCENE]");
     };

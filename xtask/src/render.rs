@@ -10,18 +10,8 @@ use std::path::Path;
 use std::time::Instant;
 
 const FLAGS: &[(&str, Arity)] = &[
-    ("stock", Arity::One),
-    ("subtract", Arity::Many),
     ("caster", Arity::One),
     ("precision", Arity::One),
-    ("size", Arity::One),
-    ("eye", Arity::One),
-    ("target", Arity::One),
-    ("up", Arity::One),
-    ("fovy", Arity::One),
-    ("near", Arity::One),
-    ("far", Arity::One),
-    ("grid", Arity::One),
     ("png", Arity::One),
     ("exr", Arity::One),
     ("frames", Arity::One),
@@ -194,7 +184,10 @@ pub fn median(v: &mut [f64]) -> f64 {
 
 /// Runs `render`.
 pub fn run(argv: &[String]) -> Result<()> {
-    let a = Args::parse(argv, FLAGS)?;
+    let a = Args::parse(
+        argv,
+        &args::flags(&[FLAGS, args::SCENE_FLAGS, args::CAMERA_FLAGS]),
+    )?;
     if a.has("list-casters") {
         for c in cast_cpu::registry() {
             println!("{:<14} {}", c.name, c.summary);

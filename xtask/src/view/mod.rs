@@ -13,7 +13,7 @@ pub mod console;
 pub mod orbit;
 pub mod text;
 
-use crate::args::{Args, Arity};
+use crate::args::{self, Args, Arity};
 use crate::progress::Progress;
 use crate::render::{camera, load_scene, median, ms, resolution};
 use anyhow::{anyhow, bail, Context, Result};
@@ -38,18 +38,8 @@ use winit::raw_window_handle::{HasDisplayHandle, HasWindowHandle};
 use winit::window::{Window, WindowId};
 
 const FLAGS: &[(&str, Arity)] = &[
-    ("stock", Arity::One),
-    ("subtract", Arity::Many),
     ("caster", Arity::One),
     ("precision", Arity::One),
-    ("size", Arity::One),
-    ("eye", Arity::One),
-    ("target", Arity::One),
-    ("up", Arity::One),
-    ("fovy", Arity::One),
-    ("near", Arity::One),
-    ("far", Arity::One),
-    ("grid", Arity::One),
     ("threads", Arity::One),
     ("device", Arity::One),
     ("workgroup", Arity::One),
@@ -408,7 +398,10 @@ fn interactive_scale(full_ms: f64) -> u32 {
 
 /// Runs `view`.
 pub fn run(argv: &[String]) -> Result<()> {
-    let a = Args::parse(argv, FLAGS)?;
+    let a = Args::parse(
+        argv,
+        &args::flags(&[FLAGS, args::SCENE_FLAGS, args::CAMERA_FLAGS]),
+    )?;
     let threads: usize = match a.parse_opt::<usize>("threads")? {
         Some(0) => bail!("--threads must be at least 1"),
         Some(n) => n,
@@ -688,7 +681,10 @@ impl Viewer {
                 self.needs_cast = true;
             }
             Command::Load(spec) => {
-                let a = Args::parse(std::slice::from_ref(&spec), FLAGS)?;
+                let a = Args::parse(
+                    std::slice::from_ref(&spec),
+                    &args::flags(&[FLAGS, args::SCENE_FLAGS, args::CAMERA_FLAGS]),
+                )?;
                 let scene = load_scene(&a)?;
                 let res = scene.resolution.map_or(Resolution::Auto, Resolution::Fixed);
                 self.res = res;

@@ -490,23 +490,8 @@ impl Gpu {
         }
         let readback = st.readback.as_ref().expect("read-back").raw;
         let out_raw = out.raw;
-        let infos: Vec<[vk::DescriptorBufferInfo; 1]> = raw
-            .iter()
-            .map(|&(b, r)| [vk::DescriptorBufferInfo::default().buffer(b).range(r)])
-            .collect();
-        let writes: Vec<vk::WriteDescriptorSet> = infos
-            .iter()
-            .enumerate()
-            .map(|(k, i)| {
-                vk::WriteDescriptorSet::default()
-                    .dst_set(self.set)
-                    .dst_binding(k as u32)
-                    .descriptor_type(vk::DescriptorType::STORAGE_BUFFER)
-                    .buffer_info(i)
-            })
-            .collect();
         // SAFETY: the set is not in use (every submission is waited for).
-        unsafe { self.device().update_descriptor_sets(&writes, &[]) };
+        unsafe { crate::gpu::write_storage_set(self.device(), self.set, &raw) };
         let (layout, set, queries) = (self.pipeline_layout, self.set, self.queries);
         self.submit(|d, cmd| {
             // SAFETY: recording into the begun command buffer with live

@@ -788,6 +788,35 @@ pub(crate) unsafe fn one_set(
     Ok(())
 }
 
+/// Points bindings `0..` of `set` at `buffers` (buffer, range).
+///
+/// # Safety
+/// `set` is not in use by pending work (every submission is waited for);
+/// the buffers are live storage buffers of `d`.
+pub(crate) unsafe fn write_storage_set(
+    d: &ash::Device,
+    set: vk::DescriptorSet,
+    buffers: &[(vk::Buffer, u64)],
+) {
+    let infos: Vec<[vk::DescriptorBufferInfo; 1]> = buffers
+        .iter()
+        .map(|&(b, r)| [vk::DescriptorBufferInfo::default().buffer(b).range(r)])
+        .collect();
+    let writes: Vec<vk::WriteDescriptorSet> = infos
+        .iter()
+        .enumerate()
+        .map(|(k, i)| {
+            vk::WriteDescriptorSet::default()
+                .dst_set(set)
+                .dst_binding(k as u32)
+                .descriptor_type(vk::DescriptorType::STORAGE_BUFFER)
+                .buffer_info(i)
+        })
+        .collect();
+    // SAFETY: the caller's idle set and live buffers.
+    unsafe { d.update_descriptor_sets(&writes, &[]) };
+}
+
 impl Drop for Gpu {
     fn drop(&mut self) {
         // SAFETY: every submission was waited for (or the device is lost,

@@ -19,7 +19,7 @@
 
 use crate::caster::memory_barrier;
 use crate::device::call;
-use crate::gpu::{command_objects, one_set, storage_set_layout, Buffer};
+use crate::gpu::{command_objects, one_set, storage_set_layout, write_storage_set, Buffer};
 use crate::{Gpu, VkError};
 use ash::vk;
 use bytemuck::{Pod, Zeroable};
@@ -920,27 +920,9 @@ impl Presenter {
             self.depth_buf.as_ref().expect("resize").raw,
             self.text_buf.as_ref().expect("init").raw,
         ];
-        let infos: Vec<[vk::DescriptorBufferInfo; 1]> = bufs
-            .iter()
-            .map(|&b| {
-                [vk::DescriptorBufferInfo::default()
-                    .buffer(b)
-                    .range(vk::WHOLE_SIZE)]
-            })
-            .collect();
-        let writes: Vec<vk::WriteDescriptorSet> = infos
-            .iter()
-            .enumerate()
-            .map(|(k, i)| {
-                vk::WriteDescriptorSet::default()
-                    .dst_set(self.set)
-                    .dst_binding(k as u32)
-                    .descriptor_type(vk::DescriptorType::STORAGE_BUFFER)
-                    .buffer_info(i)
-            })
-            .collect();
+        let ranges: Vec<(vk::Buffer, u64)> = bufs.iter().map(|&b| (b, vk::WHOLE_SIZE)).collect();
         // SAFETY: the set is idle (every submission is waited for).
-        unsafe { d.update_descriptor_sets(&writes, &[]) };
+        unsafe { write_storage_set(&d, self.set, &ranges) };
 
         // Acquire first: a stale swapchain is reported before recording.
         let mut image_index = None;

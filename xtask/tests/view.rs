@@ -146,6 +146,12 @@ impl Viewer {
         );
     }
 
+    /// A screenshot with this stem, waited for.
+    fn shoot(&mut self, stem: &Path) {
+        self.send(&format!("screenshot {}", stem.display()));
+        self.wait_for("screenshot ");
+    }
+
     /// Sends quit and waits for a clean exit.
     fn quit(mut self) {
         self.send("quit");
@@ -249,19 +255,25 @@ fn a_console_screenshot_is_what_render_writes_for_the_same_view() {
     let d = tmp("shot");
     let mut v = Viewer::start(
         1,
-        &["menger:2", "--size", "160x120", "--eye", "2.5,1.2,2.0"],
+        &[
+            "menger:2",
+            "--size",
+            "160x120",
+            "--eye",
+            "2.5,1.2,2.0",
+            "--caster",
+            "vk-single",
+        ],
     );
     v.send("overlay off");
     v.send("tool off");
     let stem = d.join("a");
-    v.send(&format!("screenshot {}", stem.display()));
-    v.wait_for("screenshot ");
+    v.shoot(&stem);
     // Another caster and precision, then the same for render.
     v.send("caster vk-cell");
     v.send("precision f64");
     let stem_b = d.join("b");
-    v.send(&format!("screenshot {}", stem_b.display()));
-    v.wait_for("screenshot ");
+    v.shoot(&stem_b);
     v.quit();
     let view = ["menger:2", "--size", "160x120", "--eye", "2.5,1.2,2.0"];
     for (stem, extra) in [
@@ -366,16 +378,14 @@ fn an_idle_viewer_does_not_cast_and_the_cpu_casters_show_through_it() {
     v.send("overlay off");
     v.send("tool off");
     let stem = d.join("cpu");
-    v.send(&format!("screenshot {}", stem.display()));
-    v.wait_for("screenshot ");
+    v.shoot(&stem);
     // Mouse-like motion, then a screenshot: taken at full resolution once
     // the motion settles.
     v.send("orbit 30 10");
     v.send("zoom 1");
     v.send("pan 5 5");
     let moved = d.join("moved");
-    v.send(&format!("screenshot {}", moved.display()));
-    v.wait_for("screenshot ");
+    v.shoot(&moved);
     assert_eq!(
         grid::io::read_exr(&d.join("moved.exr")).unwrap().width,
         96,
@@ -419,8 +429,7 @@ fn the_replay_adds_every_volume_and_ends_with_the_full_scene() {
     v.send("overlay off");
     v.send("tool off");
     let stem = d.join("end");
-    v.send(&format!("screenshot {}", stem.display()));
-    v.wait_for("screenshot ");
+    v.shoot(&stem);
     // A second replay from the console, one volume per frame.
     v.send("animate 1");
     v.wait_for("replay done");
@@ -463,18 +472,15 @@ fn an_overlay_mesh_is_drawn_into_the_window_and_not_into_the_cast() {
     );
     v.send("overlay off");
     let stem = d.join("with");
-    v.send(&format!("screenshot {}", stem.display()));
-    v.wait_for("screenshot ");
+    v.shoot(&stem);
     v.send("tool off");
     let stem2 = d.join("without");
     let stem3 = d.join("cut");
-    v.send(&format!("screenshot {}", stem2.display()));
-    v.wait_for("screenshot ");
+    v.shoot(&stem2);
     // The same box subtracted from the console: a new volume, a new image.
     v.send(&format!("subtract {}", stl.display()));
     v.wait_for("subtracted");
-    v.send(&format!("screenshot {}", stem3.display()));
-    v.wait_for("screenshot ");
+    v.shoot(&stem3);
     v.send("load menger:1");
     v.wait_for("loaded menger:1");
     v.send("status");
@@ -516,8 +522,7 @@ fn without_vulkan_the_viewer_shows_the_cpu_caster_in_software() {
     v.wait_for("the viewer casts with the CPU casters here");
     v.send("overlay off");
     let stem = d.join("soft");
-    v.send(&format!("screenshot {}", stem.display()));
-    v.wait_for("screenshot ");
+    v.shoot(&stem);
     v.send("status");
     let s = v.wait_for("casts");
     assert!(

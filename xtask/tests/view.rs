@@ -146,6 +146,35 @@ impl Viewer {
         );
     }
 
+    /// Runs xdotool on this viewer's X server (mouse, keys, window size).
+    fn xdotool(&self, args: &[&str]) -> String {
+        let out = Command::new("xdotool")
+            .args(args)
+            .env("DISPLAY", &self._x.display)
+            .output()
+            .unwrap_or_else(|e| panic!("cannot run xdotool ({e}): install xdotool (Debian)"));
+        assert!(
+            out.status.success(),
+            "xdotool {args:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        String::from_utf8_lossy(&out.stdout).trim().to_string()
+    }
+
+    /// The first status line that satisfies `ok` (polled for 20 s).
+    fn status_until(&mut self, what: &str, ok: impl Fn(&str) -> bool) -> String {
+        let mut last = String::new();
+        for _ in 0..400 {
+            self.send("status");
+            last = self.wait_for("casts");
+            if ok(&last) {
+                return last;
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        panic!("never {what}; last status: {last}");
+    }
+
     /// A screenshot with this stem, waited for.
     fn shoot(&mut self, stem: &Path) {
         self.send(&format!("screenshot {}", stem.display()));
@@ -216,6 +245,24 @@ fn same_hits(a: &Path, b: &Path, camera: &grid::Camera) {
         b.display()
     );
     assert_eq!(x.hit_count(), y.hit_count());
+}
+
+/// The cast count of a status line.
+fn casts_of(s: &str) -> u64 {
+    s.rsplit('|')
+        .next()
+        .unwrap()
+        .trim()
+        .trim_end_matches(" casts")
+        .parse()
+        .unwrap()
+}
+
+/// The eye of a status line.
+fn eye_of(s: &str) -> [f64; 3] {
+    let e = s.split("eye ").nth(1).unwrap().split(' ').next().unwrap();
+    let v: Vec<f64> = e.split(',').map(|x| x.parse().unwrap()).collect();
+    [v[0], v[1], v[2]]
 }
 
 fn render(args: &[&str], png: &Path, exr: &Path) {
@@ -542,4 +589,42 @@ fn without_vulkan_the_viewer_shows_the_cpu_caster_in_software() {
     );
     // The window shows exactly the cast's shading (host-drawn).
     assert_eq!(rgb(&d.join("soft-view.png")).2, rgb(&png).2);
+}
+
+#[test]
+fn the_mouse_orbits_and_zooms_keys_switch_and_the_window_resizes() {
+    let mut v = Viewer::start(7, &["menger:2", "--size", "96x72", "--caster", "vk-single"]);
+    let first = v.status_until("a first frame", |s| casts_of(s) > 0);
+    let wid = v.xdotool(&["search", "--sync", "--name", "subcast"]);
+    let wid = wid.lines().next().unwrap().to_string();
+    let r = |e: [f64; 3]| (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]).sqrt();
+    let e0 = eye_of(&first);
+    // A left drag to the right: the eye turns about +y at the same height
+    // and distance.
+    v.xdotool(&["mousemove", "--window", &wid, "20", "36"]);
+    v.xdotool(&["mousedown", "1"]);
+    v.xdotool(&["mousemove", "--window", &wid, "70", "36"]);
+    v.xdotool(&["mouseup", "1"]);
+    let turned = v.status_until("turned by the drag", |s| {
+        let e = eye_of(s);
+        (e0[0] - e[0]).abs() + (e0[2] - e[2]).abs() > 0.1
+    });
+    let e1 = eye_of(&turned);
+    assert!(
+        (e0[1] - e1[1]).abs() < 1e-3 && (r(e0) - r(e1)).abs() < 1e-3,
+        "{turned}"
+    );
+    // The wheel zooms in: the eye comes closer.
+    // (XTEST events: winit's XInput2 ignores the synthetic ones that
+    // `--window` sends.)
+    v.xdotool(&["click", "4"]);
+    v.status_until("closer after the wheel", |s| r(eye_of(s)) < r(e1) - 1e-3);
+    // P switches precision.
+    v.xdotool(&["windowfocus", "--sync", &wid]);
+    v.xdotool(&["key", "p"]);
+    v.status_until("f64 after P", |s| s.contains("vk-single f64"));
+    // A new window size: the next cast has it.
+    v.xdotool(&["windowsize", &wid, "120", "90"]);
+    v.status_until("120x90 after the resize", |s| s.contains("120x90"));
+    v.quit();
 }

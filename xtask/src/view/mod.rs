@@ -563,7 +563,7 @@ impl Viewer {
 
     fn status_line(&self) -> String {
         format!(
-            "{} {} | cast {:.2} ms | frame {:.1} ms | present {:.2} ms | {} | {}/{} volumes | {}x{} at 1/{} | {} casts",
+            "{} {} | cast {:.2} ms | frame {:.1} ms | present {:.2} ms | {} | {}/{} volumes | eye {:.4},{:.4},{:.4} | {}x{} at 1/{} | {} casts",
             self.caster,
             self.mode.name(),
             self.timing.cast_ms,
@@ -572,6 +572,9 @@ impl Viewer {
             self.device_name(),
             self.world.added - 1,
             self.world.scene.structure_count() - 1,
+            self.camera.eye.x,
+            self.camera.eye.y,
+            self.camera.eye.z,
             self.camera.width,
             self.camera.height,
             self.scale,

@@ -282,6 +282,20 @@ fn render(args: &[&str], png: &Path, exr: &Path) {
     );
 }
 
+/// `render` of `args` (a CPU caster) writes the PNG `shot` is, byte for
+/// byte; returns render's PNG.
+fn png_is_renders(shot: &Path, dir: &Path, args: &[&str]) -> PathBuf {
+    let (png, exr) = (dir.join("r.png"), dir.join("r.exr"));
+    render(args, &png, &exr);
+    assert_eq!(
+        std::fs::read(shot).unwrap(),
+        std::fs::read(&png).unwrap(),
+        "{} is not render's {args:?}",
+        shot.display()
+    );
+    png
+}
+
 /// The decoded pixels of a PNG (gray or RGB) as RGB.
 fn rgb(path: &Path) -> (u32, u32, Vec<u8>) {
     let d = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(path).unwrap()));
@@ -398,15 +412,7 @@ fn an_idle_viewer_does_not_cast_and_the_cpu_casters_show_through_it() {
         3,
         &["menger:2", "--size", "96x72", "--caster", "cpu-single"],
     );
-    let casts = |s: &str| -> u64 {
-        s.rsplit('|')
-            .next()
-            .unwrap()
-            .trim()
-            .trim_end_matches(" casts")
-            .parse()
-            .unwrap()
-    };
+    let casts = casts_of;
     // Until the first frame is there.
     let mut first = String::new();
     for _ in 0..200 {
@@ -452,15 +458,10 @@ fn an_idle_viewer_does_not_cast_and_the_cpu_casters_show_through_it() {
     let after = v.wait_for("casts");
     assert!(casts(&after) >= casts(&again) + 3, "{after}");
     v.quit();
-    let (png, exr) = (d.join("r.png"), d.join("r.exr"));
-    render(
+    let png = png_is_renders(
+        &d.join("cpu.png"),
+        &d,
         &["menger:2", "--size", "96x72", "--caster", "cpu-single"],
-        &png,
-        &exr,
-    );
-    assert_eq!(
-        std::fs::read(d.join("cpu.png")).unwrap(),
-        std::fs::read(&png).unwrap()
     );
     let (_, _, want) = rgb(&png);
     let (_, _, got) = rgb(&d.join("cpu-view.png"));
@@ -577,15 +578,10 @@ fn without_vulkan_the_viewer_shows_the_cpu_caster_in_software() {
         "{s}"
     );
     v.quit();
-    let (png, exr) = (d.join("r.png"), d.join("r.exr"));
-    render(
+    let png = png_is_renders(
+        &d.join("soft.png"),
+        &d,
         &["menger:2", "--size", "96x72", "--caster", "cpu-single"],
-        &png,
-        &exr,
-    );
-    assert_eq!(
-        std::fs::read(d.join("soft.png")).unwrap(),
-        std::fs::read(&png).unwrap()
     );
     // The window shows exactly the cast's shading (host-drawn).
     assert_eq!(rgb(&d.join("soft-view.png")).2, rgb(&png).2);

@@ -3,6 +3,8 @@
 //! Oracles: `cpu-oracle` / the exact reference on small scenes, and
 //! `cpu-single` on `menger:4`.
 
+mod common;
+
 use cast_cpu::tester::Tester;
 use cast_cpu::Flat;
 use cast_vulkan::{Gpu, Settings, VkError};
@@ -12,10 +14,7 @@ use grid::glam::DVec3;
 use grid::{generate::generate, Camera, GridBuilder, HitBuffer, Precision, Scene};
 
 fn settings() -> Settings {
-    Settings {
-        validation: true,
-        ..Settings::default()
-    }
+    common::validated()
 }
 
 fn gpu() -> Gpu {
@@ -36,11 +35,7 @@ fn clean(gpu: &Gpu) {
 }
 
 fn camera(w: u32, h: u32) -> Camera {
-    Camera {
-        width: w,
-        height: h,
-        ..Camera::default()
-    }
+    common::sized(w, h)
 }
 
 fn classified(scene: &Scene) -> ClassifiedGrid {

@@ -5,6 +5,8 @@
 //! buffers are rebuilt when they fill up; an update and casts from two
 //! threads through a `Mutex` (the documented contract).
 
+mod common;
+
 use cast_vulkan::{Gpu, Settings};
 use classify::ClassifiedGrid;
 use grid::flat::FlatGrid;
@@ -13,18 +15,11 @@ use grid::{generate::generate, Camera, GridBuilder, Mesh, Precision, Scene};
 use std::sync::{Arc, Mutex};
 
 fn settings() -> Settings {
-    Settings {
-        validation: true,
-        ..Settings::default()
-    }
+    common::validated()
 }
 
 fn camera() -> Camera {
-    Camera {
-        width: 48,
-        height: 36,
-        ..Camera::default()
-    }
+    common::sized(48, 36)
 }
 
 /// The frames of a fresh full upload of `cg`.

@@ -10,18 +10,11 @@ use grid::glam::DVec3;
 use grid::{Camera, Mesh, Precision};
 
 fn settings() -> Settings {
-    Settings {
-        validation: true,
-        ..Settings::default()
-    }
+    common::validated()
 }
 
 fn camera() -> Camera {
-    Camera {
-        width: 96,
-        height: 72,
-        ..Camera::default()
-    }
+    common::sized(96, 72)
 }
 
 /// The gray channel of an RGBA view.

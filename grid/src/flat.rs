@@ -69,7 +69,9 @@ pub struct CellRecord {
     pub count: u32,
 }
 
-/// One triangle of the scene.
+/// One triangle of the scene. What the casters' same-side test and their
+/// grouping by structure read comes first (`v0`, `normal`, `structure`,
+/// `flags`: one 32-byte memory sector in f32), the rest after.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct TriRecord<S> {

@@ -89,11 +89,12 @@ commands:
       commands on stdin (type help). Casts only when something changed.
       --size WxH (window, default 1280x800), camera options and --grid as
       render; --caster, --precision, --device, --workgroup, --memory-budget,
-      --set KEY=VALUE, --threads (default caster: vk-single on a GPU,
-      cpu-single when the only Vulkan device is a CPU one); --overlay FILE (a mesh drawn into the
-      cast, depth-tested; default: the last added volume), --animate N
-      (start with the stock, add N volumes per frame), --no-text,
-      --validation (the Vulkan validation layer).
+      --set KEY=VALUE, --threads. Default caster: vk-single on a GPU,
+      cpu-single when the only Vulkan device is a CPU one; without a usable
+      Vulkan device, cpu-single's image drawn in software. --overlay FILE
+      (a mesh drawn into the cast, depth-tested; default: the last added
+      volume), --animate N (start with the stock, add N volumes per frame),
+      --no-text, --validation (the Vulkan validation layer).
   devices [--json]           the Vulkan devices, in the order casters choose them
   help                       this text
 ";

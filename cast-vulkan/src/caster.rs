@@ -817,6 +817,30 @@ impl Gpu {
         collect(&m[..n * std::mem::size_of::<PixelOut>()])
     }
 
+    /// `repeat` dispatches of `variant`'s main pass over the whole frame
+    /// (the first out-of-core part), without list passes or read-back of
+    /// the answers; `setup` runs once the frame buffers exist. `who` names
+    /// the request in errors.
+    fn main_pass(
+        &mut self,
+        who: &str,
+        info: &CasterInfo,
+        variant: &'static str,
+        f64: bool,
+        camera: &Camera,
+        repeat: u32,
+        setup: impl FnOnce(&mut Self) -> Result<(), VkError>,
+    ) -> Result<(), VkError> {
+        if info.needs_scene && self.state.scenes[slot(f64)].is_none() {
+            return Err(VkError::Setting(format!("{who} needs a scene uploaded")));
+        }
+        let px = camera.width as u64 * camera.height as u64;
+        self.frame_buffers(px, 2 * px)?;
+        setup(self)?;
+        let (pipeline, groups) = self.prepare_pass(info, variant, f64, 0, camera, &[], false)?;
+        self.dispatch(pipeline, f64, 0, groups, 4, repeat)
+    }
+
     /// Steady-state GPU time of caster `name`'s main pass: `n` dispatches
     /// back to back in one submission (at most 64),
     /// each timed by timestamps, so the clocks stay up between them (a
@@ -840,15 +864,8 @@ impl Gpu {
                 self.info().name
             )));
         }
-        if info.needs_scene && self.state.scenes[slot(f64)].is_none() {
-            return Err(VkError::Setting(format!("{name} needs a scene uploaded")));
-        }
         let n = n.clamp(1, crate::gpu::MAX_REPEAT);
-        let px = camera.width as u64 * camera.height as u64;
-        self.frame_buffers(px, 2 * px)?;
-        let (pipeline, groups) =
-            self.prepare_pass(&info, info.variant, f64, 0, camera, &[], false)?;
-        self.dispatch(pipeline, f64, 0, groups, 4, n)?;
+        self.main_pass(name, &info, info.variant, f64, camera, n, |_| Ok(()))?;
         self.timestamps_each(n)
             .ok_or_else(|| VkError::Setting("timestamps unavailable".into()))
     }
@@ -869,25 +886,19 @@ impl Gpu {
         let info = *find("vk-single").expect("registered");
         let f64 = precision == Precision::F64;
         self.need_f64(f64)?;
-        if self.state.scenes[slot(f64)].is_none() {
-            return Err(VkError::Setting("cast_stats needs a scene uploaded".into()));
-        }
-        let px = camera.width as u64 * camera.height as u64;
-        self.frame_buffers(px, 2 * px)?;
-        self.ensure(
-            |s| &mut s.stats,
-            "stats",
-            4 * STAT_COUNTERS as u64,
-            vk::BufferUsageFlags::STORAGE_BUFFER,
-            MemoryLocation::CpuToGpu,
-        )?;
-        let mut b = self.state.stats.take().expect("made");
-        let r = self.write(&mut b, &[0u8; 4 * STAT_COUNTERS]);
-        self.state.stats = Some(b);
-        r?;
-        let (pipeline, groups) =
-            self.prepare_pass(&info, "single-stats", f64, 0, camera, &[], false)?;
-        self.dispatch(pipeline, f64, 0, groups, 4, 1)?;
+        self.main_pass("cast_stats", &info, "single-stats", f64, camera, 1, |gpu| {
+            gpu.ensure(
+                |s| &mut s.stats,
+                "stats",
+                4 * STAT_COUNTERS as u64,
+                vk::BufferUsageFlags::STORAGE_BUFFER,
+                MemoryLocation::CpuToGpu,
+            )?;
+            let mut b = gpu.state.stats.take().expect("made");
+            let r = gpu.write(&mut b, &[0u8; 4 * STAT_COUNTERS]);
+            gpu.state.stats = Some(b);
+            r
+        })?;
         let m = self
             .state
             .stats

@@ -192,7 +192,6 @@ impl World {
         let s = slot(p);
         if gpu.settings().memory_budget.is_some() {
             if self.fixed[s] != Some(self.added) {
-                let p_ = Progress::new("uploading");
                 match p {
                     Precision::F32 => {
                         gpu.upload_scene(&FlatGrid::<f32>::new(&self.scene, &self.cg))?
@@ -201,7 +200,6 @@ impl World {
                         gpu.upload_scene(&FlatGrid::<f64>::new(&self.scene, &self.cg))?
                     }
                 }
-                p_.finish();
                 self.fixed[s] = Some(self.added);
                 self.live[s] = false;
             }
@@ -719,7 +717,7 @@ impl Viewer {
                 let n = id + 1 - self.world.added;
                 let t = Instant::now();
                 self.world.add(self.gpu.as_mut(), n, self.threads)?;
-                self.timing.update_ms = t.elapsed().as_secs_f64() * 1e3;
+                self.timing.update_ms = ms(t);
                 self.needs_cast = true;
                 println!("subtracted {file} (volume {id})");
             }
@@ -745,13 +743,8 @@ impl Viewer {
                 if k == "precision" {
                     return self.command(el, Command::Precision(v));
                 }
-                let v = if k == "memory-budget" && v == "auto" {
-                    String::new()
-                } else {
-                    v
-                };
                 let g = self.gpu.as_mut().ok_or_else(|| anyhow!("no device yet"))?;
-                if k == "memory-budget" && v.is_empty() {
+                if k == "memory-budget" && (v == "auto" || v.is_empty()) {
                     g.settings_mut().memory_budget = None;
                 } else {
                     g.settings_mut().set(&k, &v)?;
@@ -890,20 +883,16 @@ impl Viewer {
             self.orbit.apply(&mut self.camera);
             self.needs_cast = true;
         }
-        let mut update_ms = None;
         if let Some(n) = self.animate {
             let t = Instant::now();
             let k = self.world.add(self.gpu.as_mut(), n, self.threads)?;
-            update_ms = Some(t.elapsed().as_secs_f64() * 1e3);
+            self.timing.update_ms = ms(t);
             if k == 0 {
                 self.animate = None;
                 println!("replay done: {} volumes", self.world.added - 1);
             } else {
                 self.needs_cast = true;
             }
-        }
-        if let Some(u) = update_ms {
-            self.timing.update_ms = u;
         }
         // The tool overlay follows the last added volume.
         let want_mesh = if self.tool_on {

@@ -449,11 +449,11 @@ pub(crate) fn trace_event<S: Real>(
     } else {
         t_near
     };
-    let walk = Dda::new(flat, ray, t_start, t_far)?;
+    let mut walk = Dda::new(flat, ray, t_start, t_far)?;
     let mut counter = eye_counter;
     scratch.carry.clear();
     scratch.stats.rays += 1;
-    for (c, t_in, t_out) in walk {
+    while let Some((c, t_in, t_out)) = walk.next_occupied(&flat.occupancy) {
         let cell = flat.cells[c];
         scratch.stats.cells += 1;
         if cell.count == 0 {

@@ -3,7 +3,7 @@
 
 use crate::par;
 use crate::tri::{moller_trumbore, Ray};
-use grid::flat::FlatGrid;
+use grid::flat::{FlatGrid, Occupancy};
 use grid::{Aabb, Camera, Hit, HitBuffer, Real, Scene, V3};
 
 /// The ray parameter interval `[t_near, t_far]` that the camera's clip
@@ -116,6 +116,86 @@ impl<S: Real> Dda<S> {
     fn index(&self) -> usize {
         (self.cell[0] + self.dims[0] * (self.cell[1] + self.dims[1] * self.cell[2])) as usize
     }
+
+    /// The ray parameter of cell boundary `b` along axis `k` (boundary `b`
+    /// is the plane below cell `b`).
+    #[inline(always)]
+    fn boundary_t(&self, k: usize, b: i64) -> S {
+        let bpos = self.lo.get(k) + S::from_f64(b as f64) * self.cs.get(k);
+        (bpos - self.o.get(k)) * self.inv_d.get(k)
+    }
+
+    /// [`Iterator::next`], passing over the bricks `occ` marks empty: the
+    /// cells it yields are those the plain walk yields, minus cells of
+    /// empty bricks, with the same intervals (the walk's state after a
+    /// jump is the state stepping would reach, boundary for boundary).
+    #[inline]
+    pub fn next_occupied(&mut self, occ: &Occupancy) -> Option<(usize, S, S)> {
+        while !self.done && !occ.occupied(self.cell.map(|c| c as u32)) {
+            self.leave_brick(occ.shift);
+        }
+        self.next()
+    }
+
+    /// Moves the walk to the first cell after the current brick, or ends it
+    /// when the ray's interval ends first.
+    fn leave_brick(&mut self, shift: u32) {
+        // The brick's far boundary along each axis the ray moves along.
+        let mut tb = V3::splat(S::INFINITY);
+        let mut far = [0i64; 3];
+        for k in 0..3 {
+            let st = self.step[k];
+            if st == 0 {
+                continue;
+            }
+            let b = self.cell[k] >> shift;
+            far[k] = if st > 0 {
+                ((b + 1) << shift).min(self.dims[k])
+            } else {
+                b << shift
+            };
+            set(&mut tb, k, self.boundary_t(k, far[k]));
+        }
+        // The axis the walk leaves the brick by, with the walk's tie rule
+        // (the lowest axis first).
+        let a = if tb.x <= tb.y && tb.x <= tb.z {
+            0
+        } else if tb.y <= tb.z {
+            1
+        } else {
+            2
+        };
+        let t_exit = tb.get(a);
+        if t_exit >= self.t_end {
+            self.done = true;
+            return;
+        }
+        // The other axes take every boundary the walk takes before it
+        // crosses `a`'s: those before `t_exit`, and at `t_exit` those of a
+        // lower axis. None of them is the brick's far boundary (that one
+        // is after `t_exit`, or at it on a higher axis), so the loops stay
+        // in the brick: at most `2^shift − 1` steps.
+        for k in 0..3 {
+            let st = self.step[k];
+            if k == a || st == 0 {
+                continue;
+            }
+            while self.t_max.get(k) < t_exit || (self.t_max.get(k) == t_exit && k < a) {
+                self.cell[k] += st;
+                let nt = self.boundary_t(k, self.cell[k] + i64::from(st > 0));
+                set(&mut self.t_max, k, nt);
+            }
+        }
+        let st = self.step[a];
+        let next = if st > 0 { far[a] } else { far[a] - 1 };
+        self.cell[a] = next;
+        if next < 0 || next >= self.dims[a] {
+            self.done = true;
+        }
+        self.t = t_exit;
+        let nt = self.boundary_t(a, next + i64::from(st > 0));
+        set(&mut self.t_max, a, nt);
+    }
 }
 
 fn set<S: Real>(v: &mut V3<S>, k: usize, x: S) {
@@ -151,9 +231,7 @@ impl<S: Real> Iterator for Dda<S> {
                 self.done = true;
             }
             self.t = self.t_max.get(k);
-            let boundary = self.cell[k] + i64::from(self.step[k] > 0);
-            let bpos = self.lo.get(k) + S::from_f64(boundary as f64) * self.cs.get(k);
-            let nt = (bpos - self.o.get(k)) * self.inv_d.get(k);
+            let nt = self.boundary_t(k, self.cell[k] + i64::from(self.step[k] > 0));
             set(&mut self.t_max, k, nt);
         }
         Some(item)
@@ -162,14 +240,14 @@ impl<S: Real> Iterator for Dda<S> {
 
 /// Nearest hit of one ray through the grid within `[t_min, t_max]`.
 pub fn trace<S: Real>(flat: &FlatGrid<S>, ray: &Ray<S>, t_min: S, t_max: S) -> Option<Hit> {
-    let walk = Dda::new(flat, ray, t_min, t_max)?;
+    let mut walk = Dda::new(flat, ray, t_min, t_max)?;
     // Only hits inside the current cell's ray interval count: every triangle
     // that could be hit before such a hit is referenced by this cell or an
     // earlier one, and a hit outside the interval (before the grid, or in a
     // later cell) belongs to another cell. The slack γ(8)·t absorbs rounding
     // of the boundary parameters; a hit just outside is also referenced by
     // the neighbouring cell.
-    for (c, t_in, t_out) in walk {
+    while let Some((c, t_in, t_out)) = walk.next_occupied(&flat.occupancy) {
         let cell = flat.cells[c];
         let lo = t_in - S::gamma_bound(8) * t_in.abs();
         let hi = t_out + S::gamma_bound(8) * t_out.abs();

@@ -200,6 +200,67 @@ bool dda_next(inout Dda w, out uint cell, out T t_in, out T t_out) {
     return true;
 }
 
+// Whether the brick of the walk's cell may hold references
+// (grid::flat::Occupancy::occupied).
+bool dda_occupied(Dda w) {
+    uint s = meta.occ_shift;
+    uvec3 b = uvec3(w.cell) >> s;
+    uvec3 bd = (meta.dims + uvec3((1u << s) - 1u)) >> s;
+    uint i = b.x + bd.x * (b.y + bd.y * b.z);
+    return (occ_bits[i >> 5] & (1u << (i & 31u))) != 0u;
+}
+
+// Moves the walk to the first cell after its brick, or ends it when the
+// ray's interval or the walked range ends first
+// (cast_cpu::nearest::Dda::leave_brick: the state stepping would reach,
+// boundary for boundary, the tie rule included).
+void dda_leave_brick(inout Dda w) {
+    int s = int(meta.occ_shift);
+    V3 tb = V3(BIG);
+    ivec3 far_b = ivec3(0);
+    for (int k = 0; k < 3; k++) {
+        int st = w.stp[k];
+        if (st == 0) {
+            continue;
+        }
+        int b = w.cell[k] >> s;
+        far_b[k] = st > 0 ? min((b + 1) << s, w.hi[k]) : max(b << s, w.lo[k]);
+        tb[k] = boundary_t(w.o[k], w.inv_d[k], meta.origin[k], meta.cell_size[k], far_b[k]);
+    }
+    int a = (tb.x <= tb.y && tb.x <= tb.z) ? 0 : (tb.y <= tb.z ? 1 : 2);
+    T t_exit = tb[a];
+    if (t_exit >= w.t_end) {
+        w.done = true;
+        return;
+    }
+    for (int k = 0; k < 3; k++) {
+        int st = w.stp[k];
+        if (k == a || st == 0) {
+            continue;
+        }
+        // At most 2^s - 1 boundaries before the brick's far one.
+        while (w.t_max[k] < t_exit || (w.t_max[k] == t_exit && k < a)) {
+            w.cell[k] += st;
+            w.t_max[k] = boundary_t(w.o[k], w.inv_d[k], meta.origin[k], meta.cell_size[k],
+                                    w.cell[k] + (st > 0 ? 1 : 0));
+        }
+    }
+    int st = w.stp[a];
+    int nc = st > 0 ? far_b[a] : far_b[a] - 1;
+    w.cell[a] = nc;
+    w.done = nc < w.lo[a] || nc >= w.hi[a];
+    w.t = t_exit;
+    w.t_max[a] = boundary_t(w.o[a], w.inv_d[a], meta.origin[a], meta.cell_size[a], nc + (st > 0 ? 1 : 0));
+}
+
+// dda_next, passing over the bricks the occupancy bits mark empty.
+bool dda_next_occupied(inout Dda w, out uint cell, out T t_in, out T t_out) {
+    while (!w.done && !dda_occupied(w)) {
+        dda_leave_brick(w);
+    }
+    return dda_next(w, cell, t_in, t_out);
+}
+
 // cast_cpu::counting::slack and near_tie.
 T slack(T omag, T t) {
     return gamma_bound(16u) * (omag + abs(t));
@@ -547,7 +608,7 @@ void main() {
     }
     uint c;
     T t_in, t_out;
-    while (dda_next(walk, c, t_in, t_out)) {
+    while (dda_next_occupied(walk, c, t_in, t_out)) {
         Cell cell = cells[c];
         T lo = t_in - gamma_bound(8u) * abs(t_in);
         T hi = t_out + gamma_bound(8u) * abs(t_out);
@@ -603,7 +664,7 @@ void trace_from(uint idx, V3 o, V3 d, V3 inv_d, WRay wray, T omag, T t_start, T 
     STAT(ST_RAYS, 1u);
     uint c;
     T t_in, t_out;
-    while (dda_next(walk, c, t_in, t_out)) {
+    while (dda_next_occupied(walk, c, t_in, t_out)) {
         Cell cell = cells[c];
         STAT(ST_CELLS, 1u);
         if (cell.count == 0u) {

@@ -49,7 +49,7 @@ struct Meta {
     uint n_refs;
     uint n_triangles;
     uint n_structures;
-    uint pad;
+    uint occ_shift;
 };
 
 // grid::flat::CellRecord
@@ -129,6 +129,9 @@ layout(std430, scalar, set = 0, binding = 5) readonly buffer ParamBuf { Params p
 layout(std430, scalar, set = 0, binding = 6) writeonly buffer OutBuf { PixelOut pixels[]; };
 #endif
 layout(std430, scalar, set = 0, binding = 7) readonly buffer ListBuf { uint list[]; };
+// grid::flat::Occupancy: bit b of the array is brick b (bricks of
+// 2^meta.occ_shift cells per axis, linear order).
+layout(std430, scalar, set = 0, binding = 9) readonly buffer OccBuf { uint occ_bits[]; };
 
 // The work-group size is set by specialization (Settings::workgroup); the
 // code reads it from params.workgroup, the value the host's dispatch

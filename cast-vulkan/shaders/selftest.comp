@@ -45,7 +45,7 @@ void main() {
     put_u(meta.n_refs);
     put_u(meta.n_triangles);
     put_u(meta.n_structures);
-    put_u(meta.pad);
+    put_u(meta.occ_shift);
     for (uint i = 0u; i < 2u; i++) {
         put_u(cells[i].first);
         put_u(cells[i].count);
@@ -84,4 +84,6 @@ void main() {
     put_u(params.part_hi.z);
     put_u(list[0]);
     put_u(list[1]);
+    put_u(occ_bits[0]);
+    put_u(occ_bits[1]);
 }

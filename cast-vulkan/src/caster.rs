@@ -4,7 +4,7 @@
 //! variant; the adaptive precision's uncertain rays in f64), and the
 //! layout self-test.
 
-use crate::gpu::{Buffer, PipelineKey, BINDINGS};
+use crate::gpu::{Buffer, PipelineKey, BINDINGS, SCENE_BINDINGS, SCENE_BUFFERS};
 use crate::layout::{Params, PixelOut, PARAM_LIST, PARAM_RESTART, PIXEL_OVERFLOW, PIXEL_UNCERTAIN};
 use crate::settings::TriangleTest;
 use crate::{Gpu, VkError};
@@ -155,7 +155,7 @@ struct Acc {
 /// The scene's buffers on the device in one precision.
 pub(crate) struct SceneBufs {
     /// The out-of-core parts' buffers (one part when the grid fits).
-    pub(crate) parts: Vec<[Buffer; 5]>,
+    pub(crate) parts: Vec<[Buffer; SCENE_BUFFERS]>,
     /// Their cell boxes, `[lo, hi)`.
     boxes: Vec<CellBox>,
     /// Their indices among the parts of the whole scene (sort-last: a
@@ -295,14 +295,15 @@ impl Gpu {
         GridMeta<S>: Pod,
         TriRecord<S>: Pod,
     {
-        let mut uploaded: Vec<[Buffer; 5]> = Vec::new();
+        let mut uploaded: Vec<[Buffer; SCENE_BUFFERS]> = Vec::new();
         for f in parts {
-            let bufs: [(&'static str, &[u8]); 5] = [
+            let bufs: [(&'static str, &[u8]); SCENE_BUFFERS] = [
                 ("meta", bytemuck::bytes_of(&f.meta)),
                 ("cells", bytes_of::<CellRecord>(&f.cells)),
                 ("ref_tris", bytes_of(&f.ref_tris)),
                 ("ref_points", bytes_of(&f.ref_points)),
                 ("triangles", bytes_of(&f.triangles)),
+                ("occupancy", bytes_of(&f.occupancy.bits)),
             ];
             let mut done: Vec<Buffer> = Vec::new();
             for (what, b) in &bufs {
@@ -318,7 +319,7 @@ impl Gpu {
             }
             match done.try_into() {
                 Ok(b) => uploaded.push(b),
-                Err(_) => unreachable!("five buffers"),
+                Err(_) => unreachable!("one buffer each"),
             }
         }
         self.install_buffers(whole, uploaded, boxes, tree);
@@ -356,7 +357,7 @@ impl Gpu {
     pub(crate) fn install_buffers<S: Real>(
         &mut self,
         whole: &FlatGrid<S>,
-        parts: Vec<[Buffer; 5]>,
+        parts: Vec<[Buffer; SCENE_BUFFERS]>,
         boxes: Vec<CellBox>,
         tree: SplitTree,
     ) {
@@ -477,7 +478,7 @@ impl Gpu {
         let mut raw = [(dummy, vk::WHOLE_SIZE); BINDINGS as usize];
         if let Some(s) = &self.state.scenes[slot(f64)] {
             for (k, b) in s.parts[part].iter().enumerate() {
-                raw[k] = (b.raw, vk::WHOLE_SIZE);
+                raw[SCENE_BINDINGS[k] as usize] = (b.raw, vk::WHOLE_SIZE);
             }
         }
         let st = &self.state;
@@ -1131,7 +1132,7 @@ impl Gpu {
             n_refs: next(),
             n_triangles: next(),
             n_structures: next(),
-            _pad: next(),
+            occ_shift: 2,
         };
         let cells = [
             CellRecord {
@@ -1194,7 +1195,7 @@ impl Gpu {
         put("Meta.n_refs", vec![meta.n_refs]);
         put("Meta.n_triangles", vec![meta.n_triangles]);
         put("Meta.n_structures", vec![meta.n_structures]);
-        put("Meta._pad", vec![meta._pad]);
+        put("Meta.occ_shift", vec![meta.occ_shift]);
         for i in 0..2 {
             put(&format!("cells[{i}].first"), vec![cells[i].first]);
             put(&format!("cells[{i}].count"), vec![cells[i].count]);
@@ -1229,6 +1230,11 @@ impl Gpu {
         put("Params.part_hi", params.part_hi.to_vec());
         put("list[0]", vec![list[0]]);
         put("list[1]", vec![list[1]]);
+        // The occupancy binding: one word of raw bits (a u64 as its low
+        // then high half).
+        let occ = [next(), next()];
+        put("occ_bits[0]", vec![occ[0]]);
+        put("occ_bits[1]", vec![occ[1]]);
 
         // Upload as a scene of its own, then restore nothing: the test
         // scene replaces the scene of this precision, so run it first.
@@ -1238,6 +1244,11 @@ impl Gpu {
             ref_tris: ref_tris.to_vec(),
             ref_points: ref_points.to_vec(),
             triangles: tris.to_vec(),
+            occupancy: grid::flat::Occupancy {
+                shift: meta.occ_shift,
+                dims: [1; 3],
+                bits: vec![occ[0] as u64 | (occ[1] as u64) << 32],
+            },
         };
         let saved = self.state.scenes[slot(f64)].take();
         let res = (|| {

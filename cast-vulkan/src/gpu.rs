@@ -16,9 +16,17 @@ use gpu_allocator::MemoryLocation;
 use std::collections::HashMap;
 use std::mem::ManuallyDrop;
 
-/// Storage-buffer bindings of every caster shader (`common.glsl`; the
-/// last, 8, holds the instrumented build's counters).
-pub(crate) const BINDINGS: u32 = 9;
+/// Storage-buffer bindings of every caster shader (`common.glsl`; 8 holds
+/// the instrumented build's counters, 9 the scene's occupancy bits).
+pub(crate) const BINDINGS: u32 = 10;
+
+/// The buffers of an uploaded scene (part): meta, cells, ref_tris,
+/// ref_points, triangles, occupancy bits.
+pub(crate) const SCENE_BUFFERS: usize = 6;
+
+/// The binding of each scene buffer (common.glsl): 5 to 8 are the frame's
+/// own (parameters, output, list, statistics).
+pub(crate) const SCENE_BINDINGS: [u32; SCENE_BUFFERS] = [0, 1, 2, 3, 4, 9];
 
 /// Most dispatches one steady-state timing submission repeats
 /// ([`Gpu::time_dispatches`]).

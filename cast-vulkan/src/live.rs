@@ -15,10 +15,10 @@
 //! `tests/live.rs` does): an update and a cast never overlap, and a cast
 //! sees the scene before or after an update, never half of it.
 
-use crate::gpu::Buffer;
+use crate::gpu::{Buffer, SCENE_BUFFERS};
 use crate::{Gpu, VkError};
 use bytemuck::Pod;
-use grid::flat::{ref_point, tri_record, CellRecord, FlatGrid, GridMeta, TriRecord};
+use grid::flat::{ref_point, tri_record, CellRecord, FlatGrid, GridMeta, Occupancy, TriRecord};
 use grid::split::SplitTree;
 use grid::{CellRefs, Real, Scene};
 use std::time::Instant;
@@ -49,6 +49,9 @@ pub struct UpdateStats {
 /// Host mirror of a live scene's layout.
 pub(crate) struct Live {
     cells: Vec<CellRecord>,
+    /// Mirror of the occupancy bits: a cell that gains references sets its
+    /// brick's bit; one that loses them leaves it (conservative).
+    occupancy: Occupancy,
     /// Free ranges of the reference pool, `(first, len)`, sorted.
     free: Vec<(u32, u32)>,
     ref_capacity: u32,
@@ -142,13 +145,15 @@ impl Gpu {
             ref_capacity as u64 * 4,
             ref_capacity as u64 * point,
             tri_capacity as u64 * tri,
+            (flat.occupancy.bits.len() * 8) as u64,
         ];
-        let parts: [(&'static str, &[u8]); 5] = [
+        let parts: [(&'static str, &[u8]); SCENE_BUFFERS] = [
             ("meta", bytemuck::bytes_of(&flat.meta)),
             ("cells", bytemuck::cast_slice(&flat.cells)),
             ("ref_tris", bytemuck::cast_slice(&flat.ref_tris)),
             ("ref_points", bytemuck::cast_slice(&flat.ref_points)),
             ("triangles", bytemuck::cast_slice(&flat.triangles)),
+            ("occupancy", bytemuck::cast_slice(&flat.occupancy.bits)),
         ];
         let mut done: Vec<Buffer> = Vec::new();
         for ((what, b), cap) in parts.iter().zip(caps) {
@@ -162,9 +167,9 @@ impl Gpu {
                 }
             }
         }
-        let bufs: [Buffer; 5] = match done.try_into() {
+        let bufs: [Buffer; SCENE_BUFFERS] = match done.try_into() {
             Ok(b) => b,
-            Err(_) => unreachable!("five buffers"),
+            Err(_) => unreachable!("one buffer each"),
         };
         self.install_buffers(
             &flat,
@@ -174,6 +179,7 @@ impl Gpu {
         );
         self.state.live[usize::from(f64)] = Some(Live {
             cells: flat.cells.clone(),
+            occupancy: flat.occupancy.clone(),
             free: if ref_capacity > n_refs {
                 vec![(n_refs, ref_capacity - n_refs)]
             } else {
@@ -236,7 +242,8 @@ impl Gpu {
         let shape = *grid.shape();
         let mut bytes: Vec<u8> = Vec::new();
         // (which buffer: 1 cells, 2 ref_tris, 3 ref_points, 4 triangles,
-        // 0 meta; offset in `bytes`, offset in the buffer, size).
+        // 0 meta, 5 occupancy; offset in `bytes`, offset in the buffer,
+        // size).
         let mut copies: Vec<(usize, u64, u64, u64)> = Vec::new();
         let mut push = |bytes: &mut Vec<u8>, buf: usize, dst: u64, data: &[u8]| {
             copies.push((buf, bytes.len() as u64, dst, data.len() as u64));
@@ -341,6 +348,14 @@ impl Gpu {
             let rec = CellRecord { first, count };
             live.cells[c] = rec;
             push(&mut bytes, 1, c as u64 * 8, bytemuck::bytes_of(&rec));
+            if count > 0 {
+                let xyz = shape.coords(c);
+                if !live.occupancy.occupied(xyz) {
+                    let w = live.occupancy.mark(xyz);
+                    let word = live.occupancy.bits[w];
+                    push(&mut bytes, 5, w as u64 * 8, bytemuck::bytes_of(&word));
+                }
+            }
             stats.cells += 1;
             stats.refs += count as usize;
         }
@@ -382,6 +397,7 @@ mod tests {
     fn the_pool_reuses_and_merges_freed_ranges() {
         let mut l = Live {
             cells: Vec::new(),
+            occupancy: Occupancy::new([0; 3], &[], 2),
             free: vec![(0, 100)],
             ref_capacity: 100,
             ref_used: 0,

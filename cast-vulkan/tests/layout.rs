@@ -79,7 +79,7 @@ where
         "Meta",
         layout_of!(GridMeta<S>: "origin" = origin, "max_corner" = max, "cell_size" = cell_size,
             "inv_cell_size" = inv_cell_size, "dims" = dims, "n_cells" = n_cells, "n_refs" = n_refs,
-            "n_triangles" = n_triangles, "n_structures" = n_structures, "pad" = _pad),
+            "n_triangles" = n_triangles, "n_structures" = n_structures, "occ_shift" = occ_shift),
         size_of::<GridMeta<S>>(),
     );
     check(

@@ -55,8 +55,8 @@ pub struct GridMeta<S> {
     pub n_triangles: u32,
     /// Number of structures.
     pub n_structures: u32,
-    /// Unused, zero.
-    pub _pad: u32,
+    /// log2 of the occupancy bricks' edge in cells ([`Occupancy::shift`]).
+    pub occ_shift: u32,
 }
 
 /// One cell: its references are `refs[first .. first + count]`.
@@ -67,6 +67,69 @@ pub struct CellRecord {
     pub first: u32,
     /// Number of references.
     pub count: u32,
+}
+
+/// Which bricks of `2^shift` cells per axis hold a cell with references:
+/// one bit per brick. A walk that enters an empty brick leaves it in one
+/// step instead of visiting (and reading the record of) each of its cells —
+/// on `menger:5` at 200³ the rays walk 10.9 cells for 1.8 surface cells.
+/// The bits are a conservative summary: a set bit may cover only empty
+/// cells (never the reverse), so a grid whose cells lost references stays
+/// correct with its old bits.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Occupancy {
+    /// log2 of the brick edge in cells.
+    pub shift: u32,
+    /// Bricks per axis.
+    pub dims: [u32; 3],
+    /// Bit `b % 64` of word `b / 64` is brick `b = bx + dx·(by + dy·bz)`.
+    pub bits: Vec<u64>,
+}
+
+impl Occupancy {
+    /// The brick edge of [`FlatGrid`]s: 4 cells (64 cells a brick; 16 KB of
+    /// bits at 200³, which stays in the first-level cache).
+    pub const SHIFT: u32 = 2;
+
+    /// The bricks of a grid of `dims` cells with `cells` (linear order).
+    pub fn new(dims: [u32; 3], cells: &[CellRecord], shift: u32) -> Self {
+        let b = dims.map(|d| d.div_ceil(1 << shift));
+        let n = b[0] as usize * b[1] as usize * b[2] as usize;
+        let mut occ = Occupancy {
+            shift,
+            dims: b,
+            bits: vec![0; n.div_ceil(64)],
+        };
+        let (nx, ny) = (dims[0] as usize, dims[1] as usize);
+        for (c, cell) in cells.iter().enumerate() {
+            if cell.count > 0 {
+                let (x, y, z) = (c % nx, (c / nx) % ny, c / (nx * ny));
+                occ.mark([x as u32, y as u32, z as u32]);
+            }
+        }
+        occ
+    }
+
+    #[inline(always)]
+    fn brick(&self, cell: [u32; 3]) -> usize {
+        let [x, y, z] = cell.map(|v| (v >> self.shift) as usize);
+        x + self.dims[0] as usize * (y + self.dims[1] as usize * z)
+    }
+
+    /// Marks the brick of `cell` occupied; returns the index of the word
+    /// that holds its bit.
+    pub fn mark(&mut self, cell: [u32; 3]) -> usize {
+        let b = self.brick(cell);
+        self.bits[b / 64] |= 1 << (b % 64);
+        b / 64
+    }
+
+    /// Whether the brick of `cell` may hold references.
+    #[inline(always)]
+    pub fn occupied(&self, cell: [u32; 3]) -> bool {
+        let b = self.brick(cell);
+        self.bits[b / 64] >> (b % 64) & 1 != 0
+    }
 }
 
 /// One triangle of the scene. What the casters' same-side test and their
@@ -128,6 +191,9 @@ pub struct FlatGrid<S: Real> {
     pub ref_points: Vec<[S; 3]>,
     /// Triangles by global id.
     pub triangles: Vec<TriRecord<S>>,
+    /// The bricks of cells with references (empty-space skipping); keep it
+    /// in step with `cells` ([`FlatGrid::validate`] checks it).
+    pub occupancy: Occupancy,
 }
 
 fn arr<S: Real>(v: glam::DVec3) -> [S; 3] {
@@ -194,7 +260,7 @@ impl<S: Real> GridMeta<S> {
             n_refs,
             n_triangles,
             n_structures,
-            _pad: 0,
+            occ_shift: Occupancy::SHIFT,
         }
     }
 
@@ -275,12 +341,14 @@ impl<S: Real> FlatGrid<S> {
                 });
             }
         });
+        let occupancy = Occupancy::new(dims, &cells, meta.occ_shift);
         Self {
             meta,
             cells,
             ref_tris,
             ref_points,
             triangles,
+            occupancy,
         }
     }
 
@@ -298,13 +366,14 @@ impl<S: Real> FlatGrid<S> {
         &self.ref_points[cell.first as usize..(cell.first + cell.count) as usize]
     }
 
-    /// Bytes of the five buffers together.
+    /// Bytes of the five buffers and the occupancy bits together.
     pub fn bytes(&self) -> usize {
         std::mem::size_of::<GridMeta<S>>()
             + self.cells.len() * std::mem::size_of::<CellRecord>()
             + self.ref_tris.len() * 4
             + self.ref_points.len() * std::mem::size_of::<[S; 3]>()
             + self.triangles.len() * std::mem::size_of::<TriRecord<S>>()
+            + self.occupancy.bits.len() * 8
     }
 
     /// Checks that the buffers agree with each other: cell ranges tile the
@@ -342,6 +411,21 @@ impl<S: Real> FlatGrid<S> {
             .find(|(i, t)| t.id as usize != *i)
         {
             return Err(format!("triangle {i} has the wrong id"));
+        }
+        let dims = self.meta.dims;
+        let occ = &self.occupancy;
+        if occ.dims != dims.map(|d| d.div_ceil(1 << occ.shift))
+            || occ.bits.len()
+                != (occ.dims.iter().map(|&d| d as usize).product::<usize>()).div_ceil(64)
+        {
+            return Err("occupancy has the wrong size".into());
+        }
+        let (nx, ny) = (dims[0] as usize, dims[1] as usize);
+        for (c, cell) in self.cells.iter().enumerate() {
+            let xyz = [c % nx, (c / nx) % ny, c / (nx * ny)].map(|v| v as u32);
+            if cell.count > 0 && !occ.occupied(xyz) {
+                return Err(format!("cell {c} has references in a brick marked empty"));
+            }
         }
         Ok(())
     }
@@ -395,7 +479,9 @@ mod tests {
         let bytes = f32g.bytes();
         assert_eq!(
             bytes,
-            80 + 8 * 990 + 16 * grid.ref_count() + 64 * scene.triangle_count()
+            80 + 8 * 990 + 16 * grid.ref_count() + 64 * scene.triangle_count() + 8
         );
+        // 9×10×11 cells: 3×3×3 bricks of 4³, one word of bits.
+        assert_eq!(f32g.occupancy.dims, [3, 3, 3]);
     }
 }

@@ -11,7 +11,7 @@
 //! the eye meets the parts in that order (a BSP property), so the first
 //! part that hits a pixel holds its nearest hit.
 
-use crate::flat::{CellRecord, FlatGrid, TriRecord};
+use crate::flat::{CellRecord, FlatGrid, Occupancy, TriRecord};
 use crate::Real;
 use std::fmt;
 
@@ -166,6 +166,7 @@ impl<S: Real> FlatGrid<S> {
         let mut meta = self.meta;
         meta.n_refs = ref_tris.len() as u32;
         meta.n_triangles = triangles.len() as u32;
+        let occupancy = Occupancy::new(meta.dims, &cells, meta.occ_shift);
         Part {
             lo,
             hi,
@@ -175,6 +176,7 @@ impl<S: Real> FlatGrid<S> {
                 ref_tris,
                 ref_points,
                 triangles,
+                occupancy,
             },
         }
     }

@@ -6,8 +6,11 @@ use grid::{Camera, CameraFrame, Hit, HitBuffer};
 use std::sync::Mutex;
 
 /// Rows handed to a worker at a time by [`frame`] (small enough to balance,
-/// large enough that taking the lock is rare).
-const ROWS_PER_TASK: usize = 4;
+/// large enough that taking the lock is rare, and the height of its tiles).
+const ROWS_PER_TASK: usize = 16;
+
+/// Columns of the tiles [`frame`] walks a band in.
+const TILE_COLUMNS: usize = 16;
 
 /// A band of rows of every channel of the hit buffer.
 pub struct Band<'a> {
@@ -124,12 +127,18 @@ pub fn frame<T>(
         ROWS_PER_TASK,
         init,
         |scratch, first_row, rows, out| {
-            for r in 0..rows as u32 {
-                let j = first_row as u32 + r;
-                for i in 0..camera.width {
-                    let d = f.ray_dir(camera.width, camera.height, i, j);
-                    let hit = pixel(scratch, i, j, d);
-                    out.set(i, r, hit, d);
+            // Tiles of TILE_COLUMNS × rows: neighbouring rays one after
+            // another, so the cells, references and triangles one ray
+            // fetched are still cached for the next.
+            for i0 in (0..camera.width).step_by(TILE_COLUMNS) {
+                let i1 = (i0 + TILE_COLUMNS as u32).min(camera.width);
+                for r in 0..rows as u32 {
+                    let j = first_row as u32 + r;
+                    for i in i0..i1 {
+                        let d = f.ray_dir(camera.width, camera.height, i, j);
+                        let hit = pixel(scratch, i, j, d);
+                        out.set(i, r, hit, d);
+                    }
                 }
             }
         },

@@ -70,6 +70,11 @@ if [ "${1:-}" = quick ]; then
     run "vk-single f32 animate 1 (last 300)" 90 menger:5 --caster vk-single --animate 1 --animate-from 13744
     run "vk-single f32 animate 1 no read-back" 90 menger:5 --caster vk-single --animate 1 --animate-from 13744 --no-readback
     run "vk-single f32 menger:6" 90 menger:6 --frames 30 --caster vk-single
+    # Finer grids: with empty-space skipping the walk no longer pays per
+    # empty cell.
+    run "vk-single f32 200^3" 60 $M5 --caster vk-single --grid 200,200,200
+    run "vk-single adaptive 200^3" 60 $M5 --caster vk-single --precision adaptive --grid 200,200,200
+    run "vk-single f32 menger:6 300^3" 120 menger:6 --frames 30 --caster vk-single --grid 300,300,300
     run "vk-single f32 1920x1080 +present" 60 menger:5 --frames 30 --size 1920x1080 --caster vk-single --present
     run "vk-single f32 instrumented" 60 menger:5 --caster vk-single --stats
     SKIP_FULL=1

@@ -442,7 +442,6 @@ pub(crate) fn trace_event<S: Real>(
     let omag = ray.o.abs().max_element();
     let test = scratch.test;
     scratch.uncertain = false;
-    let wray = TestRay::new(ray.o, ray.d);
     // The global counter starts at the eye, so its walk starts there too.
     let t_start = if mode == Mode::Global {
         S::ZERO
@@ -450,6 +449,8 @@ pub(crate) fn trace_event<S: Real>(
         t_near
     };
     let mut walk = Dda::new(flat, ray, t_start, t_far)?;
+    // After the walk's start: half the rays of a frame miss the grid.
+    let wray = TestRay::from_ray(ray);
     let mut counter = eye_counter;
     scratch.carry.clear();
     scratch.stats.rays += 1;

@@ -384,6 +384,15 @@ impl<S: Real> TestRay<S> {
             },
         }
     }
+
+    /// Prepares `ray` (its reciprocal direction reused).
+    #[inline(always)]
+    pub fn from_ray(ray: &Ray<S>) -> Self {
+        Self {
+            w: WatertightRay::new(ray.o, ray.d),
+            r: *ray,
+        }
+    }
 }
 
 /// The chosen test, with facing.

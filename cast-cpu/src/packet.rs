@@ -446,6 +446,11 @@ fn trace_packet<S: Real>(flat: &FlatGrid<S>, p: &mut Packet<S>, buf: &mut CellBu
                 g[axis] = slice as u32;
                 g[b] = ib as u32;
                 g[c] = ic as u32;
+                // The brick's bit first: it is in the first-level cache,
+                // the cell record of an empty cell mostly is not.
+                if !flat.occupancy.occupied(g) {
+                    continue;
+                }
                 let cell = (g[0] + dims[0] * (g[1] + dims[1] * g[2])) as usize;
                 if flat.cells[cell].count == 0 {
                     continue;

@@ -2,7 +2,8 @@
 //! (CPU and GPU), in f32 or f64.
 //!
 //! Five buffers (thesis Fig. 13, with the triangle geometry de-duplicated and
-//! the references split by use):
+//! the references split by use), and a bit per brick of cells for
+//! empty-space skipping ([`Occupancy`]):
 //!
 //! | buffer | record | f32 | f64 |
 //! | --- | --- | --- | --- |
@@ -11,6 +12,7 @@
 //! | ref_tris | `u32` per cell reference: the global triangle id | 4 B | 4 B |
 //! | ref_points | `[S; 3]` per cell reference: the reference point (clipped centroid) | 12 B | 24 B |
 //! | triangles | [`TriRecord`] per scene triangle: vertices, facing normal, structure, global id | 64 B | 112 B |
+//! | occupancy | one bit per brick of 4³ cells ([`Occupancy`]) | 1/512 B a cell | same |
 //!
 //! Why this layout:
 //! - the thesis stored the full triangle per reference; on `menger:5` at

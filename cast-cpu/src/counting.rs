@@ -287,12 +287,14 @@ pub(crate) fn inside_by_secondary<S: Real>(
 /// event is an exit: the cell entry is inside them; only in
 /// [`Mode::CellPrimary`]) and whether any event is an exit. The reference
 /// ranges of the other structures go to `unknown`.
+#[inline(always)]
 fn gather<S: Real>(
     stats: &mut RayStats,
     test: TriTest,
     flat: &FlatGrid<S>,
     wray: &TestRay<S>,
     refs: &[u32],
+    points: &[[S; 3]],
     (lo, p_lo): (S, V3<S>),
     (hi, p_hi): (S, V3<S>),
     mode: Mode,
@@ -339,7 +341,12 @@ fn gather<S: Real>(
         match (mode, first) {
             (Mode::Global, _) => {}
             (Mode::CellPrimary, Some((_, exit))) => counter -= i32::from(exit),
-            (_, first) => unknown.push((i as u32, j as u32, first.map(|f| f.1))),
+            (_, first) => {
+                // Its secondary ray will read the group's reference points
+                // (scattered over a large array): ask for them now.
+                prefetch(points.as_ptr().wrapping_add(i));
+                unknown.push((i as u32, j as u32, first.map(|f| f.1)))
+            }
         }
         i = j;
     }
@@ -352,15 +359,22 @@ fn gather<S: Real>(
 /// ray on `menger:5`).
 #[inline(always)]
 fn prefetch_triangles<S: Real>(flat: &FlatGrid<S>, refs: &[u32]) {
-    #[cfg(target_arch = "x86_64")]
     for &id in refs {
-        let p = flat.triangles.as_ptr().wrapping_add(id as usize) as *const i8;
-        // SAFETY: prefetching is a hint and never faults, even for an
-        // address outside the buffer (none is: ids are validated).
-        unsafe { std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(p) };
+        prefetch(flat.triangles.as_ptr().wrapping_add(id as usize));
     }
+}
+
+/// A hint to fetch the cache line of `p`.
+#[inline(always)]
+fn prefetch<T>(p: *const T) {
+    // SAFETY: prefetching is a hint and never faults, even for an address
+    // outside any buffer.
+    #[cfg(target_arch = "x86_64")]
+    unsafe {
+        std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(p as *const i8)
+    };
     #[cfg(not(target_arch = "x86_64"))]
-    let _ = (flat, refs);
+    let _ = p;
 }
 
 /// Whether the ray segment `p_lo → p_hi` lies strictly on one side of the
@@ -417,6 +431,7 @@ pub(crate) fn to_hit<S: Real>(flat: &FlatGrid<S>, e: &Event<S>) -> Hit {
 
 /// The visible hit of one ray. `t_near`/`t_far` clip the answer;
 /// `eye_counter` is the counter at the eye (used by [`Mode::Global`] only).
+#[inline]
 pub fn trace<S: Real>(
     flat: &FlatGrid<S>,
     ray: &Ray<S>,
@@ -429,7 +444,10 @@ pub fn trace<S: Real>(
     trace_event(flat, ray, t_near, t_far, mode, eye_counter, scratch).map(|e| to_hit(flat, &e))
 }
 
-/// [`trace`], answering with the crossing itself.
+/// [`trace`], answering with the crossing itself. Inlined into each frame
+/// loop: the ray then stays in registers (passed by reference, its fresh
+/// stores stalled the first loads).
+#[inline(always)]
 pub(crate) fn trace_event<S: Real>(
     flat: &FlatGrid<S>,
     ray: &Ray<S>,
@@ -472,6 +490,7 @@ pub(crate) fn trace_event<S: Real>(
             flat,
             &wray,
             refs,
+            points,
             (lo, ray.o + ray.d * lo),
             (hi, ray.o + ray.d * hi),
             mode,

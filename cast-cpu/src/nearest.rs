@@ -65,6 +65,7 @@ pub struct Dda<S: Real> {
 impl<S: Real> Dda<S> {
     /// Starts a walk of `ray` over `[t_min, t_max]`; `None` when the ray
     /// misses the grid box inside that interval.
+    #[inline(always)]
     pub fn new(flat: &FlatGrid<S>, ray: &Ray<S>, t_min: S, t_max: S) -> Option<Self> {
         let m = &flat.meta;
         let lo = V3::from_array(m.origin);
@@ -129,7 +130,7 @@ impl<S: Real> Dda<S> {
     /// cells it yields are those the plain walk yields, minus cells of
     /// empty bricks, with the same intervals (the walk's state after a
     /// jump is the state stepping would reach, boundary for boundary).
-    #[inline]
+    #[inline(always)]
     pub fn next_occupied(&mut self, occ: &Occupancy) -> Option<(usize, S, S)> {
         while !self.done && !occ.occupied(self.cell.map(|c| c as u32)) {
             self.leave_brick(occ.shift);
@@ -210,6 +211,7 @@ impl<S: Real> Iterator for Dda<S> {
     /// (cell index, t entering, t leaving).
     type Item = (usize, S, S);
 
+    #[inline(always)]
     fn next(&mut self) -> Option<Self::Item> {
         if self.done {
             return None;

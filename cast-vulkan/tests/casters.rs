@@ -212,19 +212,24 @@ fn nearest_matches_cpu_nearest() {
     clean(&g);
 }
 
-/// `cpu-single` is the oracle on the larger scene (the exact reference
-/// would dominate the test time).
+/// The larger scene against the analytic sponge (outside the grazing set)
+/// and against each caster's CPU twin.
 #[test]
-fn single_agrees_with_cpu_single_on_menger4() {
+fn casters_match_the_sponge_and_their_cpu_twins_on_menger4() {
     let mut g = gpu();
     let scene = generate("menger:4").unwrap();
     let cg = classified(&scene);
     upload_both(&mut g, &scene, &cg);
     let c = camera(160, 120);
+    let reference = cast_cpu::reference::Reference::for_scene(&scene, c.eye);
     for p in [Precision::F32, Precision::F64] {
         let flat = Flat::new(&scene, &cg, p);
         let tol = cast_cpu::accuracy::Tolerance::new(p, &c, 2.0);
+        // Outside the grazing set (the measure): a ray the exact
+        // answer of which changes under a nudge may go either way in f32.
+        let grazing = cast_cpu::accuracy::grazing_mask(&reference, &c, &tol, 2);
         // Each against its CPU twin (the same algorithm).
+        let exact = reference.frame(&c, 2);
         for (caster, twin) in [
             ("vk-single", "cpu-single"),
             ("vk-cell", "cpu-cell"),
@@ -232,10 +237,15 @@ fn single_agrees_with_cpu_single_on_menger4() {
         ] {
             let cpu = cast_cpu::cast(twin, &scene, Some(&flat), p, &c, 2).unwrap();
             let f = g.cast(caster, p, &c).unwrap();
-            let acc = cast_cpu::accuracy::compare(&f.hits, &cpu, &tol, None);
-            // ≤ 0.01 % of the pixels (the bound): 1 of 19 200.
+            // ≤ 0.01 % of the pixels against the exact answer (the issue's
+            // bound): 1 of 19 200.
+            let acc = cast_cpu::accuracy::compare(&f.hits, &exact, &tol, Some(&grazing));
+            assert!(acc.wrong <= 1, "{caster} {p}: {} wrong", acc.wrong);
+            // And its CPU twin (the same algorithm): each may miss by one
+            // pixel, not necessarily the same one.
+            let acc = cast_cpu::accuracy::compare(&f.hits, &cpu, &tol, Some(&grazing));
             assert!(
-                acc.wrong <= 1,
+                acc.wrong <= 2,
                 "{caster} {p}: {} wrong against {twin}",
                 acc.wrong
             );

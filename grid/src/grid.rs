@@ -20,21 +20,27 @@ pub enum Resolution {
     Fixed([u32; 3]),
 }
 
-/// The automatic resolution rule: about `λ = 6` cells per triangle of the
-/// scene, with cells as close to cubes as the stock's box allows and each
-/// axis clamped to `8..=1024` (total capped at [`MAX_CELLS`]).
+/// The automatic resolution rule: about `λ = 48` cells per triangle of the
+/// scene, at most [`AUTO_CELLS`] cells, with cells as close to cubes as the
+/// stock's box allows and each axis clamped to `8..=1024`.
 ///
-/// Why 6: the counting casters pay per reference and per cell step; the
+/// Why 48: the counting casters pay per reference and per surface cell; the
 /// classified grid drops references of cells inside volumes, which rewards
-/// fine cells. At λ = 6 `menger:5` gets 100³ — the thesis's grid — and
-/// `menger:6` 200³.
+/// fine cells, and empty cells cost no walk steps since the walk skips
+/// empty bricks. `menger:5` gets 201³ (the thesis's λ = 6 gave 100³):
+/// 6.8 references and 3.0 cell steps per ray instead of 33.5 and 5.9, and
+/// `cpu-single` takes half the time. The cap keeps the cell records at
+/// 64 MB (`menger:6`: 203³).
 pub fn auto_resolution(bounds: &Aabb, triangles: usize) -> [u32; 3] {
     let e = bounds.extent();
-    let target = (6.0 * triangles as f64).clamp(512.0, MAX_CELLS as f64);
+    let target = (48.0 * triangles as f64).clamp(512.0, AUTO_CELLS as f64);
     let side = (e.x * e.y * e.z / target).cbrt();
     let dims = (e / side).round().to_array();
     dims.map(|d| (d as u32).clamp(8, 1024))
 }
+
+/// The most cells [`auto_resolution`] chooses: 2²³.
+pub const AUTO_CELLS: u64 = 1 << 23;
 
 /// The padding added around the stock's box on every side: `2⁻¹⁰` of the
 /// largest extent, so no stock face lies on the grid boundary and rays that
@@ -446,9 +452,11 @@ mod tests {
     use crate::generate::{menger, random};
 
     #[test]
-    fn auto_resolution_gives_thesis_grid_for_menger5() {
+    fn auto_resolution_gives_twice_the_thesis_grid_for_menger5() {
         let b = padded_bounds(&Aabb::new(DVec3::splat(-1.0), DVec3::ONE));
-        assert_eq!(auto_resolution(&b, 168_528), [100, 100, 100]);
+        assert_eq!(auto_resolution(&b, 168_528), [201, 201, 201]);
+        // menger:6: the cap.
+        assert_eq!(auto_resolution(&b, 1_348_224), [203, 203, 203]);
         assert_eq!(auto_resolution(&b, 12), [8, 8, 8]);
     }
 

@@ -47,6 +47,7 @@ if [ -x .gpu/xtask-base ]; then
                     X=.gpu/xtask-$b run "$b vk-single $p ($round)" 60 $M5 --caster vk-single --precision $p
                 fi
             done
+            run "new 100^3 vk-single $p ($round)" 60 $M5 --caster vk-single --precision $p --grid 100,100,100
             run "new vk-single $p ($round)" 60 $M5 --caster vk-single --precision $p
         done
     done
@@ -70,10 +71,9 @@ if [ "${1:-}" = quick ]; then
     run "vk-single f32 animate 1 (last 300)" 90 menger:5 --caster vk-single --animate 1 --animate-from 13744
     run "vk-single f32 animate 1 no read-back" 90 menger:5 --caster vk-single --animate 1 --animate-from 13744 --no-readback
     run "vk-single f32 menger:6" 90 menger:6 --frames 30 --caster vk-single
-    # Finer grids: with empty-space skipping the walk no longer pays per
-    # empty cell.
-    run "vk-single f32 200^3" 60 $M5 --caster vk-single --grid 200,200,200
-    run "vk-single adaptive 200^3" 60 $M5 --caster vk-single --precision adaptive --grid 200,200,200
+    # Other grids than the default (201³ for menger:5): the thesis's 100³,
+    # a finer one for menger:6.
+    run "vk-single adaptive 100^3" 60 $M5 --caster vk-single --precision adaptive --grid 100,100,100
     run "vk-single f32 menger:6 300^3" 120 menger:6 --frames 30 --caster vk-single --grid 300,300,300
     run "vk-single f32 1920x1080 +present" 60 menger:5 --frames 30 --size 1920x1080 --caster vk-single --present
     run "vk-single f32 instrumented" 60 menger:5 --caster vk-single --stats

@@ -40,7 +40,10 @@ M5="menger:5 --frames 30"
 if [ -x .gpu/xtask-base ]; then
     # A/B: earlier binaries (.gpu/xtask-base, optionally .gpu/xtask-mid)
     # against this one, interleaved, same machine.
-    for round in 1 2; do
+    # One round in quick mode (a short lease), two otherwise.
+    ROUNDS=2
+    if [ "${1:-}" = quick ]; then ROUNDS=1; fi
+    for round in $(seq $ROUNDS); do
         for p in f32 f64; do
             for b in base mid; do
                 if [ -x .gpu/xtask-$b ]; then

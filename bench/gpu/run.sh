@@ -37,24 +37,27 @@ run() {
 }
 
 M5="menger:5 --frames 30"
-if [ -x .gpu/xtask-base ]; then
-    # A/B: earlier binaries (.gpu/xtask-base, optionally .gpu/xtask-mid)
-    # against this one, interleaved, same machine.
-    # One round in quick mode (a short lease), two otherwise.
-    ROUNDS=2
-    if [ "${1:-}" = quick ]; then ROUNDS=1; fi
-    for round in $(seq $ROUNDS); do
-        for p in f32 f64; do
-            for b in base mid; do
-                if [ -x .gpu/xtask-$b ]; then
-                    X=.gpu/xtask-$b run "$b vk-single $p ($round)" 60 $M5 --caster vk-single --precision $p
-                fi
+# A/B: earlier binaries (.gpu/xtask-base, optionally .gpu/xtask-mid)
+# against this one, interleaved, same machine.
+ab() {
+    if [ -x .gpu/xtask-base ]; then
+        # One round in quick mode (a short lease, after the numbers that
+        # matter most), two otherwise.
+        ROUNDS=2
+        if [ "${1:-}" = quick ]; then ROUNDS=1; fi
+        for round in $(seq $ROUNDS); do
+            for p in f32 f64; do
+                for b in base mid; do
+                    if [ -x .gpu/xtask-$b ]; then
+                        X=.gpu/xtask-$b run "$b vk-single $p ($round)" 60 $M5 --caster vk-single --precision $p
+                    fi
+                done
+                run "new 100^3 vk-single $p ($round)" 60 $M5 --caster vk-single --precision $p --grid 100,100,100
+                run "new vk-single $p ($round)" 60 $M5 --caster vk-single --precision $p
             done
-            run "new 100^3 vk-single $p ($round)" 60 $M5 --caster vk-single --precision $p --grid 100,100,100
-            run "new vk-single $p ($round)" 60 $M5 --caster vk-single --precision $p
         done
-    done
-fi
+    fi
+}
 NGPU=$(nvidia-smi -L 2>/dev/null | wc -l)
 if [ "${NGPU:-0}" -ge 2 ]; then
     # Several GPUs (the multi-GPU issue): sort-first on all of them.
@@ -80,9 +83,11 @@ if [ "${1:-}" = quick ]; then
     run "vk-single f32 menger:6 300^3" 120 menger:6 --frames 30 --caster vk-single --grid 300,300,300
     run "vk-single f32 1920x1080 +present" 60 menger:5 --frames 30 --size 1920x1080 --caster vk-single --present
     run "vk-single f32 instrumented" 60 menger:5 --caster vk-single --stats
+    ab quick
     SKIP_FULL=1
 fi
 if [ -z "${SKIP_FULL:-}" ]; then
+ab
 run "vk-selftest f32" 60 menger:1 --caster vk-selftest
 run "vk-selftest f64" 60 menger:1 --caster vk-selftest --precision f64
 run "cpu-single f32" 120 menger:5 --frames 5 --caster cpu-single --reference exact --threads "$THREADS"

@@ -73,7 +73,8 @@ if [ "${1:-}" = quick ]; then
     run "vk-packet f32" 60 $M5 --caster vk-packet
     run "vk-single f32 moller-trumbore" 60 $M5 --caster vk-single --triangle-test moller-trumbore
     run "vk-single f32 3840x2160" 60 menger:5 --frames 30 --size 3840x2160 --caster vk-single
-    run "vk-single f32 out-of-core 1/8" 60 $M5 --caster vk-single --memory-budget 30000000
+    # 1/8 of menger:5's f32 buffers at the default 201³ (392 MB).
+    run "vk-single f32 out-of-core 1/8" 60 $M5 --caster vk-single --memory-budget 49000000
     run "vk-single f32 animate 1 (last 300)" 90 menger:5 --caster vk-single --animate 1 --animate-from 13744
     run "vk-single f32 animate 1 no read-back" 90 menger:5 --caster vk-single --animate 1 --animate-from 13744 --no-readback
     run "vk-single f32 menger:6" 90 menger:6 --frames 30 --caster vk-single
@@ -107,7 +108,7 @@ for wg in 8x4 16x8 32x4 16x16; do
     run "vk-single f32 wg $wg" 60 $M5 --caster vk-single --workgroup $wg
 done
 run "vk-single f32 moller-trumbore" 120 $M5 --caster vk-single --triangle-test moller-trumbore --reference exact
-run "vk-single f32 out-of-core 1/8" 120 $M5 --caster vk-single --memory-budget 30000000 --reference exact
+run "vk-single f32 out-of-core 1/8" 120 $M5 --caster vk-single --memory-budget 49000000 --reference exact
 # Incremental updates: the last 2000 of menger:5's volumes one at a time,
 # a frame after each (the summary line is kept).
 run "vk-single f32 animate 1 (last 1000)" 200 menger:5 --caster vk-single --animate 1 --animate-from 13044

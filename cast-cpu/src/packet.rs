@@ -401,6 +401,21 @@ fn trace_packet<S: Real>(flat: &FlatGrid<S>, p: &mut Packet<S>, buf: &mut CellBu
         let eps_c = S::gamma_bound(8) * (cmin.abs().max(cmax.abs()) + cs.get(c));
         let (ib0, ib1) = (cell_of(bmin - eps_b, b), cell_of(bmax + eps_b, b));
         let (ic0, ic1) = (cell_of(cmin - eps_c, c), cell_of(cmax + eps_c, c));
+        // A footprint over empty bricks only holds no surface: the next
+        // slice (the bricks' bits are in the first-level cache).
+        let sh = flat.occupancy.shift;
+        let any_occupied = ((ic0 >> sh)..=(ic1 >> sh)).any(|bc| {
+            ((ib0 >> sh)..=(ib1 >> sh)).any(|bb| {
+                let mut g = [0u32; 3];
+                g[axis] = slice as u32;
+                g[b] = (bb << sh) as u32;
+                g[c] = (bc << sh) as u32;
+                flat.occupancy.occupied(g)
+            })
+        });
+        if !any_occupied {
+            continue;
+        }
         // Each active ray's own cells in the slice (its points at the slab
         // planes), bucketed per footprint cell: a cell tests only the rays
         // that can cross it.

@@ -66,24 +66,27 @@ if [ "${NGPU:-0}" -ge 2 ]; then
     run "vk-single f32 menger:5 all GPUs" 60 $M5 --caster vk-single --devices all
 fi
 if [ "${1:-}" = quick ]; then
-    # The few numbers a short lease allows: steady-state GPU times.
+    # The few numbers a short lease allows, the most wanted first (a lease
+    # cut short keeps what results.jsonl holds).
     run "vk-single f32" 60 $M5 --caster vk-single --reference exact
+    run "vk-single f32 100^3" 60 $M5 --caster vk-single --grid 100,100,100
+    if [ -x .gpu/xtask-base ]; then
+        X=.gpu/xtask-base run "base vk-single f32 (100^3)" 60 $M5 --caster vk-single
+    fi
     run "vk-single f64" 60 $M5 --caster vk-single --precision f64 --reference exact
     run "vk-single adaptive" 60 $M5 --caster vk-single --precision adaptive --reference exact
-    run "vk-packet f32" 60 $M5 --caster vk-packet
-    run "vk-single f32 moller-trumbore" 60 $M5 --caster vk-single --triangle-test moller-trumbore
+    run "vk-single f32 menger:6" 90 menger:6 --frames 30 --caster vk-single
     run "vk-single f32 3840x2160" 60 menger:5 --frames 30 --size 3840x2160 --caster vk-single
+    run "vk-single f32 animate 1 no read-back" 90 menger:5 --caster vk-single --animate 1 --animate-from 13744 --no-readback
     # 1/8 of menger:5's f32 buffers at the default 201³ (392 MB).
     run "vk-single f32 out-of-core 1/8" 60 $M5 --caster vk-single --memory-budget 49000000
-    run "vk-single f32 animate 1 (last 300)" 90 menger:5 --caster vk-single --animate 1 --animate-from 13744
-    run "vk-single f32 animate 1 no read-back" 90 menger:5 --caster vk-single --animate 1 --animate-from 13744 --no-readback
-    run "vk-single f32 menger:6" 90 menger:6 --frames 30 --caster vk-single
-    # Other grids than the default (201³ for menger:5): the thesis's 100³,
-    # a finer one for menger:6.
-    run "vk-single adaptive 100^3" 60 $M5 --caster vk-single --precision adaptive --grid 100,100,100
-    run "vk-single f32 menger:6 300^3" 120 menger:6 --frames 30 --caster vk-single --grid 300,300,300
     run "vk-single f32 1920x1080 +present" 60 menger:5 --frames 30 --size 1920x1080 --caster vk-single --present
     run "vk-single f32 instrumented" 60 menger:5 --caster vk-single --stats
+    run "vk-packet f32" 60 $M5 --caster vk-packet
+    run "vk-single f32 moller-trumbore" 60 $M5 --caster vk-single --triangle-test moller-trumbore
+    run "vk-single f32 animate 1 (last 300)" 90 menger:5 --caster vk-single --animate 1 --animate-from 13744
+    run "vk-single adaptive 100^3" 60 $M5 --caster vk-single --precision adaptive --grid 100,100,100
+    run "vk-single f32 menger:6 300^3" 120 menger:6 --frames 30 --caster vk-single --grid 300,300,300
     ab quick
     SKIP_FULL=1
 fi

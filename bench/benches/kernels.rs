@@ -97,6 +97,19 @@ fn dda_and_cell(c: &mut Criterion) {
     c.bench_function("dda_walk_256_cube_diagonal", |b| {
         b.iter(|| black_box(Dda::new(&flat, &ray, 0.0, 100.0).map_or(0, |w| w.count())))
     });
+    // The same walk passing over empty bricks (the cube's faces only hold
+    // references: the inside is skipped 4³ cells at a time).
+    c.bench_function("dda_walk_256_cube_diagonal_skipping", |b| {
+        b.iter(|| {
+            black_box(Dda::new(&flat, &ray, 0.0, 100.0).map_or(0, |mut w| {
+                let mut n = 0;
+                while w.next_occupied(&flat.occupancy).is_some() {
+                    n += 1;
+                }
+                n
+            }))
+        })
+    });
     // One cell holding every triangle of menger:2: a ray's counting there.
     let one = GridBuilder::new(&scene)
         .resolution(Resolution::Fixed([1, 1, 1]))

@@ -272,7 +272,7 @@ impl Gpu {
         // limit (one part, the whole grid, when it fits).
         let budget = Budget {
             part_bytes: self.settings.memory_budget.unwrap_or(u64::MAX),
-            binding_bytes: self.info().max_storage_buffer_range,
+            binding_bytes: self.binding_limit(),
         };
         let (parts, tree) = flat
             .split(&budget)

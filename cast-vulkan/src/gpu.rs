@@ -283,6 +283,13 @@ impl Gpu {
         &self.info
     }
 
+    /// The largest storage buffer the casters bind: the device's limit, or
+    /// [`Settings::max_binding`] when that is lower.
+    pub fn binding_limit(&self) -> u64 {
+        let own = self.info.max_storage_buffer_range;
+        self.settings.max_binding.map_or(own, |m| m.min(own))
+    }
+
     /// Whether f64 casters can run here.
     pub fn has_float64(&self) -> bool {
         self.float64

@@ -120,7 +120,7 @@ impl Gpu {
         let flat = FlatGrid::<S>::new(scene, grid);
         let n_refs = flat.ref_tris.len() as u32;
         let n_tris = flat.triangles.len() as u32;
-        let limit = self.info().max_storage_buffer_range;
+        let limit = self.binding_limit();
         let point = std::mem::size_of::<[S; 3]>() as u64;
         let tri = std::mem::size_of::<TriRecord<S>>() as u64;
         // Half as much again, within one binding where that is all there

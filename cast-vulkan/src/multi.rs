@@ -143,7 +143,7 @@ impl MultiGpu {
         let binding = self
             .gpus
             .iter()
-            .map(|g| g.info().max_storage_buffer_range)
+            .map(|g| g.binding_limit())
             .min()
             .unwrap_or(u64::MAX);
         let (parts, tree) = flat

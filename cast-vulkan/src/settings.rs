@@ -29,6 +29,10 @@ pub struct Settings {
     pub workgroup: [u32; 2],
     /// Out-of-core memory budget in bytes (`None`: what the device allows).
     pub memory_budget: Option<u64>,
+    /// The largest storage buffer to bind, in bytes, if below the device's
+    /// own limit (`None`: the device's): emulates a smaller device, for
+    /// example to try out-of-core parts or the viewer's fallback.
+    pub max_binding: Option<u64>,
     /// The triangle test of the counting casters.
     pub triangle_test: TriangleTest,
     /// The Khronos validation layer on (tests).
@@ -43,6 +47,7 @@ impl Default for Settings {
             precision: Precision::F32,
             workgroup: [8, 8],
             memory_budget: None,
+            max_binding: None,
             triangle_test: TriangleTest::Watertight,
             validation: false,
         }
@@ -57,13 +62,14 @@ impl Settings {
         "caster",
         "device",
         "memory-budget",
+        "max-binding",
         "triangle-test",
         "validation",
     ];
 
     /// Sets `key` to `value`: `precision=f32|f64`, `workgroup=XxY` (or
     /// `N` for `N×1`), `caster=NAME`, `device=INDEX|NAME`,
-    /// `memory-budget=BYTES`, `triangle-test=watertight|moller-trumbore`,
+    /// `memory-budget=BYTES`, `max-binding=BYTES`, `triangle-test=watertight|moller-trumbore`,
     /// `validation=on|off`.
     pub fn set(&mut self, key: &str, value: &str) -> Result<(), VkError> {
         let bad = |what: &str| Err(VkError::Setting(format!("{key}={value}: {what}")));
@@ -95,6 +101,10 @@ impl Settings {
             "memory-budget" => match value.parse::<u64>() {
                 Ok(b) if b > 0 => self.memory_budget = Some(b),
                 _ => return bad("expected a positive number of bytes"),
+            },
+            "max-binding" => match value.parse::<u64>() {
+                Ok(b) if b >= 4096 => self.max_binding = Some(b),
+                _ => return bad("expected a number of bytes, at least 4096"),
             },
             "triangle-test" => {
                 self.triangle_test = match value {

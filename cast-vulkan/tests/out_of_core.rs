@@ -83,3 +83,47 @@ fn a_cell_over_the_budget_is_a_clear_error() {
     let e = g.upload_scene(&flat).unwrap_err();
     assert!(e.to_string().contains("alone needs"), "{e}");
 }
+
+#[test]
+fn a_lower_binding_limit_splits_the_scene_and_refuses_a_live_upload() {
+    let (scene, f32g, _) = common::classified_flats("menger:3");
+    let whole_settings = Settings {
+        validation: true,
+        ..Settings::default()
+    };
+    let mut whole = Gpu::new(&whole_settings).unwrap();
+    whole.upload_scene(&f32g).unwrap();
+    // Half the largest buffer (the reference points), and room for the
+    // cell array every part carries whole.
+    let limit = (f32g.ref_points.len() * 12 / 2).max(f32g.cells.len() * 8 + 4096) as u64;
+    assert!(
+        limit < (f32g.ref_points.len() * 12) as u64,
+        "menger:3 is too small for the test"
+    );
+    let mut small = Gpu::new(&Settings {
+        max_binding: Some(limit),
+        ..whole_settings.clone()
+    })
+    .unwrap();
+    assert_eq!(small.binding_limit(), limit);
+    small.upload_scene(&f32g).unwrap();
+    assert!(small.scene_parts(Precision::F32) >= 2);
+    let c = Camera {
+        width: 64,
+        height: 48,
+        ..Camera::default()
+    };
+    let a = whole.cast("vk-single", Precision::F32, &c).unwrap().hits;
+    let b = small.cast("vk-single", Precision::F32, &c).unwrap().hits;
+    assert!(a == b, "the split frame differs");
+    // A live scene is one part: it cannot fit.
+    let shape = GridBuilder::new(&scene).shape().unwrap();
+    let mut cg = classify::ClassifiedGrid::new(&scene, shape);
+    cg.add_volumes(&scene, 1..scene.structure_count() as u32, 2);
+    match small.upload_live::<f32>(&scene, &cg) {
+        Err(cast_vulkan::VkError::TooLarge { limit: l, .. }) => assert_eq!(l, limit),
+        other => panic!("expected TooLarge, got {other:?}"),
+    }
+    let m = small.validation_messages();
+    assert!(m.is_empty(), "{}", m.join("\n"));
+}

@@ -624,3 +624,29 @@ fn the_mouse_orbits_and_zooms_keys_switch_and_the_window_resizes() {
     v.status_until("120x90 after the resize", |s| s.contains("120x90"));
     v.quit();
 }
+
+#[test]
+fn a_scene_too_large_for_a_live_upload_is_cast_from_out_of_core_parts() {
+    // A binding limit below the 93 KB of reference points (16³ cells):
+    // the live upload, one part, cannot fit; the viewer says so once and
+    // casts from out-of-core parts (the 32 KB cell array fits each).
+    let mut v = Viewer::start(
+        8,
+        &[
+            "menger:2",
+            "--size",
+            "64x48",
+            "--caster",
+            "vk-single",
+            "--grid",
+            "16,16,16",
+            "--set",
+            "max-binding=60000",
+        ],
+    );
+    let out = v.wait_for("out-of-core parts");
+    assert!(out.contains("more than the device binds"), "{out}");
+    let s = v.status_until("a frame from the parts", |s| casts_of(s) > 0);
+    assert!(s.contains("vk-single f32"), "{s}");
+    v.quit();
+}

@@ -123,6 +123,9 @@ struct World {
     /// Per precision: the device holds a static (out-of-core) upload of
     /// `cg` with this many volumes.
     fixed: [Option<u32>; 2],
+    /// Per precision: the scene does not fit a live upload on this device
+    /// (a buffer beyond its binding limit): static parts instead.
+    no_live: [bool; 2],
     /// The CPU casters' flattened grids, with the `added` they show.
     cpu: [Option<(u32, cast_cpu::Flat)>; 2],
 }
@@ -137,6 +140,7 @@ impl World {
             added: 1,
             live: [false; 2],
             fixed: [None; 2],
+            no_live: [false; 2],
             cpu: [None, None],
         };
         if all {
@@ -171,15 +175,27 @@ impl World {
         self.added = end;
         if let Some(gpu) = gpu {
             for p in [Precision::F32, Precision::F64] {
-                if self.live[slot(p)] {
-                    match p {
+                let s = slot(p);
+                if self.live[s] {
+                    let r = match p {
                         Precision::F32 => {
-                            gpu.update_live::<f32>(&self.scene, &self.cg, &changes.cells)?
+                            gpu.update_live::<f32>(&self.scene, &self.cg, &changes.cells)
                         }
                         Precision::F64 => {
-                            gpu.update_live::<f64>(&self.scene, &self.cg, &changes.cells)?
+                            gpu.update_live::<f64>(&self.scene, &self.cg, &changes.cells)
                         }
                     };
+                    match r {
+                        Ok(_) => {}
+                        // The scene outgrew one binding (the update's
+                        // rebuild failed): out-of-core parts from now on.
+                        Err(e @ cast_vulkan::VkError::TooLarge { .. }) => {
+                            println!("note: {e}; {p} casts use out-of-core parts from now on");
+                            self.live[s] = false;
+                            self.no_live[s] = true;
+                        }
+                        Err(e) => return Err(e.into()),
+                    }
                 }
             }
         }
@@ -187,29 +203,40 @@ impl World {
     }
 
     /// Puts the scene on the device in `p`: live (incremental updates)
-    /// unless a memory budget asks for out-of-core parts.
+    /// unless a memory budget asks for out-of-core parts, or the scene is
+    /// too large for one binding of the device (then out-of-core parts,
+    /// uploaded again after each change).
     fn ensure_device(&mut self, gpu: &mut Gpu, p: Precision) -> Result<()> {
         let s = slot(p);
-        if gpu.settings().memory_budget.is_some() {
-            if self.fixed[s] != Some(self.added) {
-                match p {
-                    Precision::F32 => {
-                        gpu.upload_scene(&FlatGrid::<f32>::new(&self.scene, &self.cg))?
-                    }
-                    Precision::F64 => {
-                        gpu.upload_scene(&FlatGrid::<f64>::new(&self.scene, &self.cg))?
-                    }
+        if !self.live[s] && !self.no_live[s] && gpu.settings().memory_budget.is_none() {
+            let r = match p {
+                Precision::F32 => gpu.upload_live::<f32>(&self.scene, &self.cg),
+                Precision::F64 => gpu.upload_live::<f64>(&self.scene, &self.cg),
+            };
+            match r {
+                Ok(()) => {
+                    self.live[s] = true;
+                    self.fixed[s] = None;
+                    return Ok(());
                 }
-                self.fixed[s] = Some(self.added);
-                self.live[s] = false;
+                Err(e @ cast_vulkan::VkError::TooLarge { .. }) => {
+                    println!(
+                        "note: {e}; {p} casts use out-of-core parts, uploaded again after each change"
+                    );
+                    self.no_live[s] = true;
+                }
+                Err(e) => return Err(e.into()),
             }
-        } else if !self.live[s] {
+        }
+        if (gpu.settings().memory_budget.is_some() || self.no_live[s])
+            && self.fixed[s] != Some(self.added)
+        {
             match p {
-                Precision::F32 => gpu.upload_live::<f32>(&self.scene, &self.cg)?,
-                Precision::F64 => gpu.upload_live::<f64>(&self.scene, &self.cg)?,
+                Precision::F32 => gpu.upload_scene(&FlatGrid::<f32>::new(&self.scene, &self.cg))?,
+                Precision::F64 => gpu.upload_scene(&FlatGrid::<f64>::new(&self.scene, &self.cg))?,
             }
-            self.live[s] = true;
-            self.fixed[s] = None;
+            self.fixed[s] = Some(self.added);
+            self.live[s] = false;
         }
         Ok(())
     }
@@ -749,9 +776,10 @@ impl Viewer {
                 } else {
                     g.settings_mut().set(&k, &v)?;
                 }
-                if k == "memory-budget" {
+                if k == "memory-budget" || k == "max-binding" {
                     self.world.live = [false; 2];
                     self.world.fixed = [None; 2];
+                    self.world.no_live = [false; 2];
                 }
                 self.needs_cast = true;
             }
@@ -926,11 +954,14 @@ impl Viewer {
             } else {
                 1
             };
+            // Cleared first: a cast that fails is reported once and tried
+            // again only when something changes (it used to be retried,
+            // and reported, every frame).
+            self.needs_cast = false;
             self.cast()?;
             if self.scale == 1 {
                 self.full_ms = self.timing.cast_ms.max(self.timing.frame_ms);
             }
-            self.needs_cast = false;
             self.needs_present = true;
             self.frames += 1;
         }

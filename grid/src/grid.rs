@@ -28,7 +28,7 @@ pub enum Resolution {
 /// classified grid drops references of cells inside volumes, which rewards
 /// fine cells, and empty cells cost no walk steps since the walk skips
 /// empty bricks. `menger:5` gets 201³ (the thesis's λ = 6 gave 100³):
-/// 6.8 references and 3.0 cell steps per ray instead of 33.5 and 5.9, and
+/// 7.3 references and 3.2 cell steps per ray instead of 33.5 and 5.9, and
 /// `cpu-single` takes half the time. The cap keeps the cell records at
 /// 64 MB (`menger:6`: 203³).
 pub fn auto_resolution(bounds: &Aabb, triangles: usize) -> [u32; 3] {

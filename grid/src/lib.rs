@@ -57,7 +57,7 @@ pub use geom::Aabb;
 pub use glam;
 pub use grid::{
     auto_resolution, padded_bounds, CellRefs, Cover, Grid, GridBuilder, GridShape, Resolution,
-    MAX_CELLS,
+    AUTO_CELLS, MAX_CELLS,
 };
 pub use hits::{Hit, HitBuffer};
 pub use mesh::{Mesh, MeshReport};

@@ -210,47 +210,89 @@ bool dda_occupied(Dda w) {
     return (occ_bits[i >> 5] & (1u << (i & 31u))) != 0u;
 }
 
+// One axis of dda_leave_brick: the far boundary of the brick of cell c
+// in the step direction (within the walked range [lo, hi)) and its
+// parameter (BIG for an axis the ray does not move along).
+void brick_far(int c, int st, int lo, int hi, int s, T o, T inv, T org, T cs,
+               out int far_b, out T tb) {
+    far_b = 0;
+    tb = BIG;
+    if (st != 0) {
+        int b = c >> s;
+        far_b = st > 0 ? min((b + 1) << s, hi) : max(b << s, lo);
+        tb = boundary_t(o, inv, org, cs, far_b);
+    }
+}
+
+// One axis that is not the exit axis: every boundary the walk takes before
+// the exit, and at the exit parameter too for a lower axis (the walk's
+// tie rule). At most 2^s - 1 steps: the brick's far boundary is later.
+void brick_catch_up(inout int c, inout T t_max, int st, bool ties, T t_exit, T o, T inv, T org,
+                    T cs) {
+    if (st != 0) {
+        while (t_max < t_exit || (ties && t_max == t_exit)) {
+            c += st;
+            t_max = boundary_t(o, inv, org, cs, c + (st > 0 ? 1 : 0));
+        }
+    }
+}
+
+// The exit axis: into the first cell after the brick.
+void brick_cross(inout int c, inout T t_max, int st, int far_b, int lo, int hi, T o, T inv,
+                 T org, T cs, out bool done) {
+    int nc = st > 0 ? far_b : far_b - 1;
+    c = nc;
+    done = nc < lo || nc >= hi;
+    t_max = boundary_t(o, inv, org, cs, nc + (st > 0 ? 1 : 0));
+}
+
 // Moves the walk to the first cell after its brick, or ends it when the
 // ray's interval or the walked range ends first
 // (cast_cpu::nearest::Dda::leave_brick: the state stepping would reach,
-// boundary for boundary, the tie rule included).
+// boundary for boundary, the tie rule included). Axis by axis, without
+// run-time vector indices.
 void dda_leave_brick(inout Dda w) {
     int s = int(meta.occ_shift);
-    V3 tb = V3(BIG);
-    ivec3 far_b = ivec3(0);
-    for (int k = 0; k < 3; k++) {
-        int st = w.stp[k];
-        if (st == 0) {
-            continue;
-        }
-        int b = w.cell[k] >> s;
-        far_b[k] = st > 0 ? min((b + 1) << s, w.hi[k]) : max(b << s, w.lo[k]);
-        tb[k] = boundary_t(w.o[k], w.inv_d[k], meta.origin[k], meta.cell_size[k], far_b[k]);
-    }
+    ivec3 fb;
+    V3 tb;
+    brick_far(w.cell.x, w.stp.x, w.lo.x, w.hi.x, s, w.o.x, w.inv_d.x, meta.origin.x,
+              meta.cell_size.x, fb.x, tb.x);
+    brick_far(w.cell.y, w.stp.y, w.lo.y, w.hi.y, s, w.o.y, w.inv_d.y, meta.origin.y,
+              meta.cell_size.y, fb.y, tb.y);
+    brick_far(w.cell.z, w.stp.z, w.lo.z, w.hi.z, s, w.o.z, w.inv_d.z, meta.origin.z,
+              meta.cell_size.z, fb.z, tb.z);
     int a = (tb.x <= tb.y && tb.x <= tb.z) ? 0 : (tb.y <= tb.z ? 1 : 2);
-    T t_exit = tb[a];
+    T t_exit = at(tb, a);
     if (t_exit >= w.t_end) {
         w.done = true;
         return;
     }
-    for (int k = 0; k < 3; k++) {
-        int st = w.stp[k];
-        if (k == a || st == 0) {
-            continue;
-        }
-        // At most 2^s - 1 boundaries before the brick's far one.
-        while (w.t_max[k] < t_exit || (w.t_max[k] == t_exit && k < a)) {
-            w.cell[k] += st;
-            w.t_max[k] = boundary_t(w.o[k], w.inv_d[k], meta.origin[k], meta.cell_size[k],
-                                    w.cell[k] + (st > 0 ? 1 : 0));
-        }
+    if (a != 0) {
+        // x is below the exit axis: it takes the ties too.
+        brick_catch_up(w.cell.x, w.t_max.x, w.stp.x, true, t_exit, w.o.x, w.inv_d.x,
+                       meta.origin.x, meta.cell_size.x);
     }
-    int st = w.stp[a];
-    int nc = st > 0 ? far_b[a] : far_b[a] - 1;
-    w.cell[a] = nc;
-    w.done = nc < w.lo[a] || nc >= w.hi[a];
+    if (a != 1) {
+        brick_catch_up(w.cell.y, w.t_max.y, w.stp.y, a > 1, t_exit, w.o.y, w.inv_d.y,
+                       meta.origin.y, meta.cell_size.y);
+    }
+    if (a != 2) {
+        brick_catch_up(w.cell.z, w.t_max.z, w.stp.z, false, t_exit, w.o.z, w.inv_d.z,
+                       meta.origin.z, meta.cell_size.z);
+    }
+    bool done;
+    if (a == 0) {
+        brick_cross(w.cell.x, w.t_max.x, w.stp.x, fb.x, w.lo.x, w.hi.x, w.o.x, w.inv_d.x,
+                    meta.origin.x, meta.cell_size.x, done);
+    } else if (a == 1) {
+        brick_cross(w.cell.y, w.t_max.y, w.stp.y, fb.y, w.lo.y, w.hi.y, w.o.y, w.inv_d.y,
+                    meta.origin.y, meta.cell_size.y, done);
+    } else {
+        brick_cross(w.cell.z, w.t_max.z, w.stp.z, fb.z, w.lo.z, w.hi.z, w.o.z, w.inv_d.z,
+                    meta.origin.z, meta.cell_size.z, done);
+    }
+    w.done = done;
     w.t = t_exit;
-    w.t_max[a] = boundary_t(w.o[a], w.inv_d[a], meta.origin[a], meta.cell_size[a], nc + (st > 0 ? 1 : 0));
 }
 
 // dda_next, passing over the bricks the occupancy bits mark empty.

@@ -686,6 +686,17 @@ fn device_list(spec: &str) -> Result<Vec<Option<String>>> {
         .collect())
 }
 
+/// A live scene is one part: when it outgrows a binding, out-of-core
+/// cannot help the replay; say what can.
+fn live_error(e: cast_vulkan::VkError) -> anyhow::Error {
+    match e {
+        cast_vulkan::VkError::TooLarge { .. } => anyhow::anyhow!(
+            "{e}\n--animate keeps the scene in one part: use a coarser --grid (the viewer casts such a scene from out-of-core parts)"
+        ),
+        e => e.into(),
+    }
+}
+
 /// `--animate N`: the scene's volumes added N at a time to a live GPU scene
 /// (classification change lists, incremental upload), a frame cast after
 /// each batch; one JSON line per batch, then a summary line.
@@ -710,11 +721,12 @@ fn animate(
     cg.add_volumes(scene, 1..from, threads);
     let mut gpu = cast_vulkan::Gpu::new(settings)?;
     let f64 = precision == Precision::F64;
-    if f64 {
-        gpu.upload_live::<f64>(scene, &cg)?;
+    let up = if f64 {
+        gpu.upload_live::<f64>(scene, &cg)
     } else {
-        gpu.upload_live::<f32>(scene, &cg)?;
-    }
+        gpu.upload_live::<f32>(scene, &cg)
+    };
+    up.map_err(live_error)?;
     let last = limit.map_or(total, |k| (from + k as u32).min(total));
     let (mut classify_sum, mut update_sum, mut cast_sum, mut frame_sum) = (0.0, 0.0, 0.0, 0.0);
     let mut prepare_sum = 0.0;
@@ -727,10 +739,11 @@ fn animate(
         let changes = cg.add_volumes(scene, next..end, threads);
         let classify_ms = ms(t);
         let stats = if f64 {
-            gpu.update_live::<f64>(scene, &cg, &changes.cells)?
+            gpu.update_live::<f64>(scene, &cg, &changes.cells)
         } else {
-            gpu.update_live::<f32>(scene, &cg, &changes.cells)?
-        };
+            gpu.update_live::<f32>(scene, &cg, &changes.cells)
+        }
+        .map_err(live_error)?;
         // Without read-back the frame stays on the device, as a viewer's
         // would (main pass only: no overflow or adaptive recasts).
         let (cast_ms, frame_ms, hit_pixels) = if readback {

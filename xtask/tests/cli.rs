@@ -545,6 +545,31 @@ fn animate_replays_the_volumes_with_a_json_line_per_batch() {
         .output()
         .unwrap();
     assert!(!out.status.success(), "--animate needs a Vulkan caster");
+    // A scene over the (emulated) binding limit: a clear error naming the
+    // way out.
+    let out = xtask()
+        .args([
+            "render",
+            "menger:2",
+            "--caster",
+            "vk-single",
+            "--size",
+            "32x24",
+            "--grid",
+            "16,16,16",
+            "--set",
+            "max-binding=60000",
+            "--animate",
+            "5",
+        ])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(
+        err.contains("more than the device binds") && err.contains("coarser --grid"),
+        "{err}"
+    );
 }
 
 #[test]

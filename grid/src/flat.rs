@@ -414,20 +414,17 @@ impl<S: Real> FlatGrid<S> {
         {
             return Err(format!("triangle {i} has the wrong id"));
         }
-        let dims = self.meta.dims;
+        // The bits must cover those the cells call for (more are allowed).
         let occ = &self.occupancy;
-        if occ.dims != dims.map(|d| d.div_ceil(1 << occ.shift))
-            || occ.bits.len()
-                != (occ.dims.iter().map(|&d| d as usize).product::<usize>()).div_ceil(64)
-        {
+        let want = Occupancy::new(self.meta.dims, &self.cells, occ.shift);
+        if occ.dims != want.dims || occ.bits.len() != want.bits.len() {
             return Err("occupancy has the wrong size".into());
         }
-        let (nx, ny) = (dims[0] as usize, dims[1] as usize);
-        for (c, cell) in self.cells.iter().enumerate() {
-            let xyz = [c % nx, (c / nx) % ny, c / (nx * ny)].map(|v| v as u32);
-            if cell.count > 0 && !occ.occupied(xyz) {
-                return Err(format!("cell {c} has references in a brick marked empty"));
-            }
+        if let Some(w) = (0..want.bits.len()).find(|&w| want.bits[w] & !occ.bits[w] != 0) {
+            return Err(format!(
+                "bricks {}.. hold references but are marked empty",
+                w * 64
+            ));
         }
         Ok(())
     }
@@ -485,5 +482,12 @@ mod tests {
         );
         // 9×10×11 cells: 3×3×3 bricks of 4³, one word of bits.
         assert_eq!(f32g.occupancy.dims, [3, 3, 3]);
+        // Extra bits are allowed, missing ones are not.
+        let mut more = f32g.clone();
+        more.occupancy.bits[0] = u64::MAX;
+        more.validate().unwrap();
+        let mut fewer = f32g.clone();
+        fewer.occupancy.bits[0] = 0;
+        assert!(fewer.validate().unwrap_err().contains("marked empty"));
     }
 }

@@ -597,27 +597,21 @@ pub fn run(argv: &[String]) -> Result<()> {
             Some(cast_cpu::Flat::F64(f)) => cast_cpu::counting::frame_stats(f, &camera, test),
             None => bail!("--stats needs a grid caster"),
         };
-        let per = |x: u64| x as f64 / st.rays.max(1) as f64;
         if let Some(obj) = summary.as_object_mut() {
-            obj.insert(
-                "stats_per_ray".into(),
-                serde_json::json!({
-                    "cells": per(st.cells), "surface_cells": per(st.surface_cells),
-                    "refs": per(st.refs), "tests": per(st.tests), "events": per(st.events),
-                    "secondary_groups": per(st.secondary_groups),
-                    "secondary_refs": per(st.secondary_refs), "rays": st.rays,
-                }),
-            );
+            obj.insert("stats_per_ray".into(), per_ray_json(&st));
             if let Some(g) = gpu_stats {
-                let per = |x: u64| x as f64 / g[0].max(1) as f64;
-                obj.insert(
-                    "gpu_stats_per_ray".into(),
-                    serde_json::json!({
-                        "cells": per(g[1]), "surface_cells": per(g[2]), "refs": per(g[3]),
-                        "tests": per(g[4]), "events": per(g[5]), "secondary_groups": per(g[6]),
-                        "secondary_refs": per(g[7]), "rays": g[0],
-                    }),
-                );
+                // The device's counters come in RayStats' order.
+                let st = cast_cpu::counting::RayStats {
+                    rays: g[0],
+                    cells: g[1],
+                    surface_cells: g[2],
+                    refs: g[3],
+                    tests: g[4],
+                    events: g[5],
+                    secondary_groups: g[6],
+                    secondary_refs: g[7],
+                };
+                obj.insert("gpu_stats_per_ray".into(), per_ray_json(&st));
             }
         }
     }
@@ -684,6 +678,17 @@ fn device_list(spec: &str) -> Result<Vec<Option<String>>> {
         .split(',')
         .map(|s| Some(s.trim().to_string()))
         .collect())
+}
+
+/// Work counters per ray, for the `--stats` JSON.
+fn per_ray_json(st: &cast_cpu::counting::RayStats) -> serde_json::Value {
+    let per = |x: u64| x as f64 / st.rays.max(1) as f64;
+    serde_json::json!({
+        "cells": per(st.cells), "surface_cells": per(st.surface_cells),
+        "refs": per(st.refs), "tests": per(st.tests), "events": per(st.events),
+        "secondary_groups": per(st.secondary_groups),
+        "secondary_refs": per(st.secondary_refs), "rays": st.rays,
+    })
 }
 
 /// A live scene is one part: when it outgrows a binding, out-of-core

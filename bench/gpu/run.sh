@@ -76,6 +76,8 @@ if [ "${1:-}" = quick ]; then
     run "vk-single f64" 60 $M5 --caster vk-single --precision f64 --reference exact
     run "vk-single adaptive" 60 $M5 --caster vk-single --precision adaptive --reference exact
     run "vk-single f32 menger:6" 90 menger:6 --frames 30 --caster vk-single
+    # The ratio to cpu-single, on this machine's CPUs.
+    run "cpu-single f32" 60 menger:5 --frames 5 --caster cpu-single --threads "$THREADS"
     run "vk-single f32 3840x2160" 60 menger:5 --frames 30 --size 3840x2160 --caster vk-single
     run "vk-single f32 animate 1 no read-back" 90 menger:5 --caster vk-single --animate 1 --animate-from 13744 --no-readback
     # 1/8 of menger:5's f32 buffers at the default 201³ (392 MB).
@@ -83,6 +85,9 @@ if [ "${1:-}" = quick ]; then
     run "vk-single f32 1920x1080 +present" 60 menger:5 --frames 30 --size 1920x1080 --caster vk-single --present
     run "vk-single f32 instrumented" 60 menger:5 --caster vk-single --stats
     run "vk-packet f32" 60 $M5 --caster vk-packet
+    for s in drill:10000 random:10000:1; do
+        run "vk-single f32 $s" 90 $s --frames 20 --caster vk-single
+    done
     run "vk-single f32 moller-trumbore" 60 $M5 --caster vk-single --triangle-test moller-trumbore
     run "vk-single f32 animate 1 (last 300)" 90 menger:5 --caster vk-single --animate 1 --animate-from 13744
     run "vk-single adaptive 100^3" 60 $M5 --caster vk-single --precision adaptive --grid 100,100,100

@@ -226,25 +226,16 @@ fn difference(a: &grid::HitBuffer, b: &grid::HitBuffer) -> Option<String> {
     None
 }
 
-/// The hit buffers agree: bitwise, or (the viewer's process differs from
-/// render's in the last bits of a few distances on lavapipe: the PNGs stay
-/// byte-identical) with no wrong pixel under the accuracy measure.
-fn same_hits(a: &Path, b: &Path, camera: &grid::Camera) {
+/// The hit buffers are bitwise equal (same caster, precision, camera and
+/// grid: the viewer's cast is render's).
+fn same_hits(a: &Path, b: &Path) {
     let (x, y) = (
         grid::io::read_exr(a).unwrap(),
         grid::io::read_exr(b).unwrap(),
     );
-    let Some(d) = difference(&x, &y) else { return };
-    let tol = cast_cpu::accuracy::Tolerance::new(grid::Precision::F32, camera, 2.0);
-    let acc = cast_cpu::accuracy::compare(&x, &y, &tol, None);
-    assert_eq!(
-        acc.wrong,
-        0,
-        "{} and {} differ ({d}): {acc:?}",
-        a.display(),
-        b.display()
-    );
-    assert_eq!(x.hit_count(), y.hit_count());
+    if let Some(d) = difference(&x, &y) {
+        panic!("{} and {} differ: {d}", a.display(), b.display());
+    }
 }
 
 /// The cast count of a status line.
@@ -350,13 +341,7 @@ fn a_console_screenshot_is_what_render_writes_for_the_same_view() {
             std::fs::read(&png).unwrap(),
             "{extra:?}: the screenshot PNG is render's"
         );
-        let cam = grid::Camera {
-            eye: grid::glam::DVec3::new(2.5, 1.2, 2.0),
-            width: 160,
-            height: 120,
-            ..Default::default()
-        };
-        same_hits(&shot(".exr"), &exr, &cam);
+        same_hits(&shot(".exr"), &exr);
         // The window's image: the device shading of the same cast.
         let (w, h, want) = rgb(&png);
         let (vw, vh, got) = rgb(&shot("-view.png"));
@@ -481,19 +466,31 @@ fn the_replay_adds_every_volume_and_ends_with_the_full_scene() {
     // A second replay from the console, one volume per frame.
     v.send("animate 1");
     v.wait_for("replay done");
+    // The caster the viewer chose (none given: cpu-single on a CPU
+    // device, vk-single on a GPU) is the one render must use: the CPU and
+    // device casts differ in the last bits of f32 distances (regression:
+    // comparing against vk-single made a lavapipe run differ bitwise).
+    v.send("status");
+    let status = v.wait_for("casts");
+    let head = status.split(" | cast ").next().unwrap();
+    let words: Vec<&str> = head.split_whitespace().collect();
+    let (caster, precision) = (words[words.len() - 2], words[words.len() - 1]);
     v.quit();
     let (png, exr) = (d.join("r.png"), d.join("r.exr"));
     render(
-        &["menger:2", "--size", "64x48", "--caster", "vk-single"],
+        &[
+            "menger:2",
+            "--size",
+            "64x48",
+            "--caster",
+            caster,
+            "--precision",
+            precision,
+        ],
         &png,
         &exr,
     );
-    let cam = grid::Camera {
-        width: 64,
-        height: 48,
-        ..Default::default()
-    };
-    same_hits(&d.join("end.exr"), &exr, &cam);
+    same_hits(&d.join("end.exr"), &exr);
 }
 
 #[test]

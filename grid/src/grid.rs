@@ -12,8 +12,8 @@ pub const MAX_CELLS: u64 = 1 << 27;
 /// Grid resolution: fixed cell counts, or chosen from the scene.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum Resolution {
-    /// `cells ≈ 6 × triangles`, cubic cells, each axis in `8..=1024` (see
-    /// [`auto_resolution`]).
+    /// About 48 cells per triangle, cubic cells, each axis in `8..=1024`
+    /// (see [`auto_resolution`]).
     #[default]
     Auto,
     /// Exactly these cell counts.
@@ -242,6 +242,17 @@ impl GridShape {
         }
     }
 
+    /// The same box with about half as many cells (each axis scaled by
+    /// 2^(-1/3), at least 8): what a scene that outgrew a buffer binding is
+    /// rebuilt with. `None` when no axis can shrink.
+    pub fn coarser(&self) -> Option<Self> {
+        let f = 0.5f64.cbrt();
+        let dims = self
+            .dims
+            .map(|d| ((d as f64 * f).round() as u32).max(8).min(d));
+        (dims != self.dims).then(|| Self::new(self.bounds, dims))
+    }
+
     /// Number of cells.
     pub fn cell_count(&self) -> usize {
         self.dims.iter().map(|&d| d as usize).product()
@@ -450,6 +461,27 @@ impl Grid {
 mod tests {
     use super::*;
     use crate::generate::{menger, random};
+
+    #[test]
+    fn a_coarser_shape_halves_the_cells_over_the_same_box_down_to_eight_per_axis() {
+        let b = Aabb::new(DVec3::ZERO, DVec3::new(2.0, 1.0, 1.0));
+        let cube = GridShape::new(b, [201, 201, 201]);
+        let c = cube.coarser().unwrap();
+        assert_eq!(c.dims, [160, 160, 160]);
+        assert_eq!(c.bounds, b);
+        let ratio = c.cell_count() as f64 / cube.cell_count() as f64;
+        assert!((0.45..0.55).contains(&ratio), "{ratio}");
+        let mut s = GridShape::new(b, [402, 201, 9]);
+        assert_eq!(s.coarser().unwrap().dims, [319, 160, 8]);
+        let mut steps = 0;
+        while let Some(n) = s.coarser() {
+            assert!(n.cell_count() < s.cell_count());
+            s = n;
+            steps += 1;
+        }
+        assert_eq!(s.dims, [8, 8, 8]);
+        assert!(steps < 20, "{steps}");
+    }
 
     #[test]
     fn auto_resolution_gives_twice_the_thesis_grid_for_menger5() {

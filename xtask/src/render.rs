@@ -691,14 +691,54 @@ fn per_ray_json(st: &cast_cpu::counting::RayStats) -> serde_json::Value {
     })
 }
 
-/// A live scene is one part: when it outgrows a binding, out-of-core
-/// cannot help the replay; say what can.
+/// A live scene is one part: when it outgrows a binding on a grid the user
+/// chose, out-of-core cannot help the replay; say what can.
 fn live_error(e: cast_vulkan::VkError) -> anyhow::Error {
     match e {
         cast_vulkan::VkError::TooLarge { .. } => anyhow::anyhow!(
             "{e}\n--animate keeps the scene in one part: use a coarser --grid (the viewer casts such a scene from out-of-core parts)"
         ),
         e => e.into(),
+    }
+}
+
+/// Uploads the live scene `cg` (volumes `1..added` in it). On the automatic
+/// resolution a scene that outgrows a binding (`refused`, or found so
+/// here) is classified again on a coarser grid over the same box until it
+/// fits; a note names the grid. A grid the user chose stays, with the
+/// error.
+#[allow(clippy::too_many_arguments)]
+fn upload_live_fitting(
+    gpu: &mut cast_vulkan::Gpu,
+    scene: &Scene,
+    cg: &mut ClassifiedGrid,
+    f64: bool,
+    auto: bool,
+    added: u32,
+    threads: usize,
+    mut refused: Option<cast_vulkan::VkError>,
+) -> Result<()> {
+    use grid::CellRefs;
+    loop {
+        if let Some(e) = refused.take() {
+            let coarser = match cg.shape().coarser() {
+                Some(c) if auto => c,
+                _ => return Err(live_error(e)),
+            };
+            let [x, y, z] = coarser.dims;
+            eprintln!("note: {e}; the live scene continues on a coarser {x}x{y}x{z} grid");
+            *cg = ClassifiedGrid::new(scene, coarser);
+            cg.add_volumes(scene, 1..added, threads);
+        }
+        let r = if f64 {
+            gpu.upload_live::<f64>(scene, cg)
+        } else {
+            gpu.upload_live::<f32>(scene, cg)
+        };
+        match r {
+            Err(e @ cast_vulkan::VkError::TooLarge { .. }) => refused = Some(e),
+            r => return Ok(r?),
+        }
     }
 }
 
@@ -726,12 +766,8 @@ fn animate(
     cg.add_volumes(scene, 1..from, threads);
     let mut gpu = cast_vulkan::Gpu::new(settings)?;
     let f64 = precision == Precision::F64;
-    let up = if f64 {
-        gpu.upload_live::<f64>(scene, &cg)
-    } else {
-        gpu.upload_live::<f32>(scene, &cg)
-    };
-    up.map_err(live_error)?;
+    let auto = res == Resolution::Auto;
+    upload_live_fitting(&mut gpu, scene, &mut cg, f64, auto, from, threads, None)?;
     let last = limit.map_or(total, |k| (from + k as u32).min(total));
     let (mut classify_sum, mut update_sum, mut cast_sum, mut frame_sum) = (0.0, 0.0, 0.0, 0.0);
     let mut prepare_sum = 0.0;
@@ -743,12 +779,25 @@ fn animate(
         let t = Instant::now();
         let changes = cg.add_volumes(scene, next..end, threads);
         let classify_ms = ms(t);
-        let stats = if f64 {
+        let update = if f64 {
             gpu.update_live::<f64>(scene, &cg, &changes.cells)
         } else {
             gpu.update_live::<f32>(scene, &cg, &changes.cells)
-        }
-        .map_err(live_error)?;
+        };
+        let stats = match update {
+            Err(e @ cast_vulkan::VkError::TooLarge { .. }) => {
+                // Outgrown: a coarser grid, uploaded whole (timed as the
+                // batch's update).
+                let t = Instant::now();
+                upload_live_fitting(&mut gpu, scene, &mut cg, f64, auto, end, threads, Some(e))?;
+                cast_vulkan::UpdateStats {
+                    rebuilt: true,
+                    ms: ms(t),
+                    ..Default::default()
+                }
+            }
+            r => r?,
+        };
         // Without read-back the frame stays on the device, as a viewer's
         // would (main pass only: no overflow or adaptive recasts).
         let (cast_ms, frame_ms, hit_pixels) = if readback {
@@ -776,7 +825,7 @@ fn animate(
                 "points_computed": stats.points_computed,
                 "update_bytes": stats.bytes, "cells": stats.cells,
                 "rebuilt": stats.rebuilt, "cast_ms": cast_ms, "frame_ms": frame_ms,
-                "hit_pixels": hit_pixels,
+                "hit_pixels": hit_pixels, "grid": grid::CellRefs::shape(&cg).dims,
             })
         );
         next = end;
@@ -789,7 +838,7 @@ fn animate(
         serde_json::json!({
             "scene": scene.name, "caster": caster, "precision": precision.name(),
             "device": format!("vulkan: {}", gpu.info()), "batch_size": n, "batches": batch,
-            "readback": readback,
+            "readback": readback, "grid": grid::CellRefs::shape(&cg).dims,
             "volumes": added, "classify_ms": classify_sum, "update_ms": update_sum,
             "update_prepare_ms": prepare_sum,
             "cast_ms": cast_sum, "frame_ms": frame_sum,

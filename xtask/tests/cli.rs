@@ -545,8 +545,66 @@ fn animate_replays_the_volumes_with_a_json_line_per_batch() {
         .output()
         .unwrap();
     assert!(!out.status.success(), "--animate needs a Vulkan caster");
-    // A scene over the (emulated) binding limit: a clear error naming the
-    // way out.
+    // A scene that outgrows the (emulated) binding limit on the automatic
+    // grid goes on, classified again on coarser grids; the last frame is
+    // the static cast of that grid's.
+    let out = xtask()
+        .args([
+            "render",
+            "menger:2",
+            "--caster",
+            "vk-single",
+            "--size",
+            "32x24",
+            "--set",
+            "max-binding=60000",
+            "--animate",
+            "5",
+        ])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    assert!(err.contains("continues on a coarser"), "{err}");
+    let lines = String::from_utf8_lossy(&out.stdout).to_string();
+    let summary = last_json(&lines);
+    assert_eq!(summary["volumes"], 27.0, "{summary}");
+    let dims: Vec<u64> = summary["grid"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|d| d.as_u64().unwrap())
+        .collect();
+    let last_batch: serde_json::Value =
+        serde_json::from_str(lines.lines().rev().nth(1).unwrap()).unwrap();
+    let grid = format!("{},{},{}", dims[0], dims[1], dims[2]);
+    let auto = last_json(&run_ok(&[
+        "render",
+        "menger:2",
+        "--size",
+        "32x24",
+        "--json",
+        "--caster",
+        "vk-single",
+    ]));
+    assert!(dims[0] < auto["grid"][0].as_u64().unwrap(), "{summary}");
+    let fixed = last_json(&run_ok(&[
+        "render",
+        "menger:2",
+        "--size",
+        "32x24",
+        "--json",
+        "--caster",
+        "vk-single",
+        "--grid",
+        &grid,
+    ]));
+    assert_eq!(
+        last_batch["hit_pixels"], fixed["hit_pixels"],
+        "{last_batch}"
+    );
+    assert!(last_batch["hit_pixels"].as_u64().unwrap() > 0);
+    // A grid the user chose stays: a clear error naming the way out.
     let out = xtask()
         .args([
             "render",

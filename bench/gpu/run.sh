@@ -69,10 +69,6 @@ if [ "${1:-}" = quick ]; then
     # The few numbers a short lease allows, the most wanted first (a lease
     # cut short keeps what results.jsonl holds).
     run "vk-single f32" 60 $M5 --caster vk-single --reference exact
-    run "vk-single f32 100^3" 60 $M5 --caster vk-single --grid 100,100,100
-    if [ -x .gpu/xtask-base ]; then
-        X=.gpu/xtask-base run "base vk-single f32 (100^3)" 60 $M5 --caster vk-single
-    fi
     run "vk-single f64" 60 $M5 --caster vk-single --precision f64 --reference exact
     run "vk-single adaptive" 60 $M5 --caster vk-single --precision adaptive --reference exact
     run "vk-single f32 menger:6" 90 menger:6 --frames 30 --caster vk-single
@@ -88,6 +84,10 @@ if [ "${1:-}" = quick ]; then
     for s in drill:10000 random:10000:1; do
         run "vk-single f32 $s" 90 $s --frames 20 --caster vk-single
     done
+    run "vk-single f32 100^3" 60 $M5 --caster vk-single --grid 100,100,100
+    if [ -x .gpu/xtask-base ]; then
+        X=.gpu/xtask-base run "base vk-single f32 (100^3)" 60 $M5 --caster vk-single
+    fi
     run "vk-single f32 moller-trumbore" 60 $M5 --caster vk-single --triangle-test moller-trumbore
     run "vk-single f32 animate 1 (last 300)" 90 menger:5 --caster vk-single --animate 1 --animate-from 13744
     run "vk-single adaptive 100^3" 60 $M5 --caster vk-single --precision adaptive --grid 100,100,100

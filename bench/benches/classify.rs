@@ -1,11 +1,13 @@
 //! Classification benchmarks (issue "Cell classification and incremental
 //! scene updates"): the full `menger:5` build at 100³, `menger:6` at 160³,
 //! and adding one small volume (a drill hole) to built `menger:5` and
-//! `drill:1000` scenes.
+//! `drill:1000` scenes; flattening `menger:5` at the default grid whole
+//! and renewed after one more hole (reference points reused).
 //!
 //! `cargo bench -p bench --bench classify`
 
 use criterion::{criterion_group, criterion_main, Criterion};
+use grid::flat::FlatGrid;
 use grid::{generate::generate, Resolution};
 use std::time::{Duration, Instant};
 
@@ -57,5 +59,23 @@ fn add_one_volume(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, full_build, add_one_volume);
+fn flatten(c: &mut Criterion) {
+    let mut g = c.benchmark_group("flatten");
+    g.sample_size(10);
+    let mut scene = generate("menger:5").unwrap();
+    let mut cg = bench::build_classified(&scene, Resolution::Auto, threads()).unwrap();
+    let prev = FlatGrid::<f32>::new(&scene, &cg);
+    let hole = bench::holes(&scene, 1, 7).remove(0);
+    let id = scene.add_volume(hole, "hole").unwrap();
+    cg.add_volume(&scene, id);
+    g.bench_function("menger5_new", |b| {
+        b.iter(|| FlatGrid::<f32>::new(&scene, &cg))
+    });
+    g.bench_function("menger5_renew_after_one_hole", |b| {
+        b.iter(|| FlatGrid::<f32>::renew(&prev, &scene, &cg))
+    });
+    g.finish();
+}
+
+criterion_group!(benches, full_build, add_one_volume, flatten);
 criterion_main!(benches);

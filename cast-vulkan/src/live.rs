@@ -18,7 +18,9 @@
 use crate::gpu::{Buffer, SCENE_BUFFERS};
 use crate::{Gpu, VkError};
 use bytemuck::Pod;
-use grid::flat::{ref_point, tri_record, CellRecord, FlatGrid, GridMeta, Occupancy, TriRecord};
+use grid::flat::{
+    find_ref, ref_point, tri_record, CellRecord, FlatGrid, GridMeta, Occupancy, TriRecord,
+};
 use grid::split::SplitTree;
 use grid::{CellRefs, Real, Scene};
 use std::time::Instant;
@@ -281,12 +283,7 @@ impl Gpu {
             let refs = grid.cell_refs(c as usize);
             let mut pts = vec![0u8; refs.len() * ps];
             for (i, &t) in refs.iter().enumerate() {
-                let at = if sorted {
-                    old_refs.binary_search(&t).ok()
-                } else {
-                    old_refs.iter().position(|&r| r == t)
-                };
-                match at {
+                match find_ref(old_refs, sorted, t) {
                     Some(j) => pts[i * ps..(i + 1) * ps]
                         .copy_from_slice(&live.points[(o0 + j) * ps..(o0 + j + 1) * ps]),
                     None => missing.push((k, i, t)),

@@ -258,3 +258,71 @@ fn volume_missing_the_grid_changes_nothing() {
     assert!(cg.add_volume(&scene, 4).cells.is_empty());
     assert_eq!(before.classes(), cg.classes());
 }
+
+/// `FlatGrid::renew` of a grid that gained volumes (and a scene that
+/// gained triangles) is `FlatGrid::new` of it, bitwise, in both
+/// precisions; a previous grid of another resolution or another scene is
+/// not used.
+#[test]
+fn a_renewed_flat_grid_is_the_new_one_bitwise() {
+    use grid::flat::FlatGrid;
+    fn check<S: grid::Real>(scene: &Scene, cg: &ClassifiedGrid, prev: &FlatGrid<S>) -> FlatGrid<S> {
+        let renewed = FlatGrid::<S>::renew(prev, scene, cg);
+        renewed.validate().unwrap();
+        assert!(renewed == FlatGrid::<S>::new(scene, cg), "{}", S::NAME);
+        renewed
+    }
+    let scene = generate("menger:3").unwrap();
+    let shape = GridBuilder::new(&scene).shape().unwrap();
+    let mut cg = ClassifiedGrid::new(&scene, shape);
+    let (mut f32s, mut f64s) = (
+        FlatGrid::<f32>::new(&scene, &cg),
+        FlatGrid::<f64>::new(&scene, &cg),
+    );
+    let n = scene.structure_count() as u32;
+    let mut next = 1;
+    for batch in [1u32, 3, 40, 200, n] {
+        let end = (next + batch).min(n);
+        cg.add_volumes(&scene, next..end, 2);
+        next = end;
+        f32s = check(&scene, &cg, &f32s);
+        f64s = check(&scene, &cg, &f64s);
+    }
+    // Another resolution, then another scene of as many triangles.
+    let coarse = GridBuilder::new(&scene)
+        .resolution(Resolution::Fixed([9, 10, 11]))
+        .shape()
+        .unwrap();
+    let mut other = ClassifiedGrid::new(&scene, coarse);
+    other.add_volumes(&scene, 1..n, 2);
+    check(&scene, &other, &f32s);
+    // (flush tunnel ends: other triangles under the same ids)
+    let moved = generate("menger-flush:3").unwrap();
+    let mut cg_moved = ClassifiedGrid::new(&moved, *grid::CellRefs::shape(&cg));
+    cg_moved.add_volumes(&moved, 1..n, 2);
+    check(&moved, &cg_moved, &f64s);
+    // A scene that grows: new meshes append triangles.
+    let mut growing = Scene::new(
+        "block",
+        Mesh::cuboid(DVec3::splat(-1.0), DVec3::ONE),
+        "stock",
+    )
+    .unwrap();
+    let shape = GridBuilder::new(&growing)
+        .resolution(Resolution::Fixed([12, 12, 12]))
+        .shape()
+        .unwrap();
+    let mut cg = ClassifiedGrid::new(&growing, shape);
+    let mut flat = FlatGrid::<f32>::new(&growing, &cg);
+    for k in 0..6 {
+        let c = DVec3::new(-0.6 + 0.25 * k as f64, 0.7, 0.1);
+        let id = growing
+            .add_volume(
+                Mesh::cuboid(c - DVec3::splat(0.1), c + DVec3::new(0.1, 0.6, 0.1)),
+                "hole",
+            )
+            .unwrap();
+        cg.add_volume(&growing, id);
+        flat = check(&growing, &cg, &flat);
+    }
+}

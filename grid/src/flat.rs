@@ -180,7 +180,7 @@ pod!(
 const _: () = assert!(std::mem::size_of::<CellRecord>() == 8);
 
 /// The flattened grid in precision `S`.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct FlatGrid<S: Real> {
     /// Metadata.
     pub meta: GridMeta<S>,
@@ -224,6 +224,17 @@ pub fn ref_point<S: Real>(scene: &Scene, t: u32, cell: &crate::Aabb) -> [S; 3] {
     arr(clipped_centroid(scene.triangle(t), cell))
 }
 
+/// Where triangle `t` is among a cell's references `refs` (`sorted`: in
+/// ascending order, searched by halves; else scanned).
+#[inline]
+pub fn find_ref(refs: &[u32], sorted: bool, t: u32) -> Option<usize> {
+    if sorted {
+        refs.binary_search(&t).ok()
+    } else {
+        refs.iter().position(|&r| r == t)
+    }
+}
+
 /// The cells of a grid in Morton (Z-curve) order of their coordinates.
 pub fn morton_order(dims: [u32; 3]) -> Vec<u32> {
     let bits = dims
@@ -235,13 +246,18 @@ pub fn morton_order(dims: [u32; 3]) -> Vec<u32> {
     // Walk every code of the enclosing power-of-two cube; skip the cells
     // outside the grid. Codes interleave x (bit 0), y, z.
     let total = 1u64 << (3 * bits);
+    // Each coordinate's bits, gathered from every third bit of the code.
+    let compact = |code: u64| -> u32 {
+        let mut v = code & 0x1249_2492_4924_9249;
+        v = (v ^ (v >> 2)) & 0x10c3_0c30_c30c_30c3;
+        v = (v ^ (v >> 4)) & 0x100f_00f0_0f00_f00f;
+        v = (v ^ (v >> 8)) & 0x001f_0000_ff00_00ff;
+        v = (v ^ (v >> 16)) & 0x001f_0000_0000_ffff;
+        v = (v ^ (v >> 32)) & 0x001f_ffff;
+        v as u32
+    };
     for code in 0..total {
-        let (mut x, mut y, mut z) = (0u32, 0u32, 0u32);
-        for b in 0..bits {
-            x |= (((code >> (3 * b)) & 1) as u32) << b;
-            y |= (((code >> (3 * b + 1)) & 1) as u32) << b;
-            z |= (((code >> (3 * b + 2)) & 1) as u32) << b;
-        }
+        let (x, y, z) = (compact(code), compact(code >> 1), compact(code >> 2));
         if x < dims[0] && y < dims[1] && z < dims[2] {
             out.push(x + dims[0] * (y + dims[1] * z));
         }
@@ -293,6 +309,21 @@ impl<S: Real> FlatGrid<S> {
     /// computing every reference point in f64 before rounding. Parallel
     /// over cells.
     pub fn new(scene: &Scene, grid: &(impl CellRefs + ?Sized)) -> Self {
+        Self::build(scene, grid, None)
+    }
+
+    /// [`FlatGrid::new`] of a grid that changed since `prev` flattened it
+    /// (volumes added, triangles appended to the scene): the reference
+    /// point of a triangle that a cell referenced already comes from
+    /// `prev` instead of being clipped again (clipping is most of
+    /// flattening), so the result is `new`'s, bitwise, in a fraction of its
+    /// time. A `prev` over another grid box or resolution, or whose
+    /// triangles are not the scene's first ones, is not used.
+    pub fn renew(prev: &Self, scene: &Scene, grid: &(impl CellRefs + ?Sized)) -> Self {
+        Self::build(scene, grid, Some(prev))
+    }
+
+    fn build(scene: &Scene, grid: &(impl CellRefs + ?Sized), prev: Option<&Self>) -> Self {
         let shape = *grid.shape();
         let dims = shape.dims;
         let n_cells = shape.cell_count();
@@ -311,9 +342,15 @@ impl<S: Real> FlatGrid<S> {
             cells[c as usize] = CellRecord { first: acc, count };
             acc += count;
         }
-        let triangles = (0..scene.triangle_count() as u32)
+        let triangles: Vec<TriRecord<S>> = (0..scene.triangle_count() as u32)
             .map(|id| tri_record(scene, id))
             .collect();
+        let prev = prev.filter(|p| {
+            (p.meta.dims, p.meta.origin, p.meta.cell_size)
+                == (meta.dims, meta.origin, meta.cell_size)
+                && p.triangles.len() <= triangles.len()
+                && p.triangles.iter().zip(&triangles).all(|(a, b)| a == b)
+        });
         // References, parallel over contiguous ranges of the Morton order.
         let total = acc as usize;
         let mut ref_tris = vec![0u32; total];
@@ -332,11 +369,30 @@ impl<S: Real> FlatGrid<S> {
                 s.spawn(move || {
                     let mut k = 0;
                     for &c in part {
+                        let refs = grid.cell_refs(c as usize);
+                        if refs.is_empty() {
+                            continue;
+                        }
                         let [x, y, z] = shape.coords(c as usize);
                         let cell = shape.cell_box(x, y, z);
-                        for &t in grid.cell_refs(c as usize) {
+                        let (old_tris, old_points) = match prev {
+                            Some(p) => (p.cell_tris(c as usize), p.cell_points(c as usize)),
+                            None => (&[][..], &[][..]),
+                        };
+                        if refs.len() == old_tris.len() && refs.iter().eq(old_tris) {
+                            // An unchanged cell (most of them).
+                            tris[k..k + refs.len()].copy_from_slice(refs);
+                            pts[k..k + refs.len()].copy_from_slice(old_points);
+                            k += refs.len();
+                            continue;
+                        }
+                        let sorted = old_tris.windows(2).all(|w| w[0] < w[1]);
+                        for &t in refs {
                             tris[k] = t;
-                            pts[k] = ref_point(scene, t, &cell);
+                            pts[k] = match find_ref(old_tris, sorted, t) {
+                                Some(j) => old_points[j],
+                                None => ref_point(scene, t, &cell),
+                            };
                             k += 1;
                         }
                     }
@@ -435,6 +491,27 @@ mod tests {
     use super::*;
     use crate::generate::menger;
     use crate::{GridBuilder, Resolution};
+
+    #[test]
+    fn morton_order_sorts_the_cells_by_interleaved_coordinate_bits() {
+        for dims in [[1, 1, 1], [3, 5, 2], [8, 8, 8], [17, 9, 33], [130, 3, 70]] {
+            let key = |c: u32| {
+                let (x, y, z) = (
+                    c % dims[0],
+                    (c / dims[0]) % dims[1],
+                    c / (dims[0] * dims[1]),
+                );
+                (0..21).fold(0u64, |k, b| {
+                    k | (((x >> b) & 1) as u64) << (3 * b)
+                        | (((y >> b) & 1) as u64) << (3 * b + 1)
+                        | (((z >> b) & 1) as u64) << (3 * b + 2)
+                })
+            };
+            let mut want: Vec<u32> = (0..dims.iter().product::<u32>()).collect();
+            want.sort_by_key(|&c| key(c));
+            assert_eq!(morton_order(dims), want, "{dims:?}");
+        }
+    }
 
     #[test]
     fn record_layouts_are_pinned() {

@@ -80,6 +80,16 @@ impl Flat {
         }
     }
 
+    /// [`Flat::new`] of a grid that changed since `self` flattened it, in
+    /// `self`'s precision, reusing its reference points
+    /// ([`FlatGrid::renew`]: the same buffers, faster).
+    pub fn renew(&self, scene: &Scene, grid: &(impl CellRefs + ?Sized)) -> Self {
+        match self {
+            Flat::F32(f) => Flat::F32(FlatGrid::renew(f, scene, grid)),
+            Flat::F64(f) => Flat::F64(FlatGrid::renew(f, scene, grid)),
+        }
+    }
+
     /// The precision of the buffers.
     pub fn precision(&self) -> Precision {
         match self {

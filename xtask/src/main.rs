@@ -57,7 +57,8 @@ commands:
       --memory-budget BYTES  out-of-core: split the grid into parts of at most
                              BYTES each (default: what one binding allows)
       --animate N            replay the scene: add its volumes N at a time to a
-                             live GPU scene and cast after each batch (JSON
+                             live GPU scene (CPU casters: the grid renewed)
+                             and cast after each batch (JSON
                              lines); --animate-volumes K stops after K volumes,
                              --animate-from F starts with volumes 1..F in place,
                              --no-readback keeps each frame on the device

@@ -272,14 +272,22 @@ pub fn run(argv: &[String]) -> Result<()> {
     let camera = camera(&a, &scene)?;
     let res = resolution(&a, &scene)?;
     if let Some(n) = a.parse_opt::<usize>("animate")? {
-        let Some(settings) = &vk_settings else {
-            bail!("--animate needs a Vulkan caster (vk-single, vk-cell, vk-packet)");
-        };
         if n == 0 {
             bail!("--animate must be at least 1");
         }
         let limit = a.parse_opt::<usize>("animate-volumes")?;
         let from = a.parse_opt::<u32>("animate-from")?.unwrap_or(1).max(1);
+        let Some(settings) = &vk_settings else {
+            let classified =
+                cast_cpu::find(caster).is_some_and(|c| c.grid == cast_cpu::GridNeed::Classified);
+            if !classified || adaptive {
+                bail!(
+                    "--animate needs a caster of the classified grid: vk-single, vk-cell, vk-packet, or on the CPU cpu-single, cpu-cell, cpu-packet (f32 or f64)"
+                );
+            }
+            let replay = Replay { n, limit, from };
+            return animate_cpu(&scene, &camera, res, caster, precision, replay, threads);
+        };
         let readback = !a.has("no-readback");
         return animate(
             &scene, &camera, res, settings, caster, precision, n, limit, from, readback, threads,
@@ -844,6 +852,80 @@ fn animate(
             "cast_ms": cast_sum, "frame_ms": frame_sum,
             "volumes_per_s_wall": added / wall.max(1e-9),
             "volumes_per_s_gpu": added / ((update_sum + cast_sum) / 1e3).max(1e-9),
+            "update_plus_cast_ms_per_batch": (update_sum + cast_sum) / (batch.max(1) as f64),
+        })
+    );
+    Ok(())
+}
+
+/// What `--animate` replays: `n` volumes a batch, at most `limit` of them,
+/// starting with volume `from`.
+struct Replay {
+    n: usize,
+    limit: Option<usize>,
+    from: u32,
+}
+
+/// `--animate N` with a CPU caster: the classified grid gains the volumes
+/// N at a time; after each batch the grid is flattened again with the
+/// reference points of the references it had reused (`Flat::renew`) and a
+/// frame is cast. One JSON line per batch, then a summary line.
+fn animate_cpu(
+    scene: &Scene,
+    camera: &Camera,
+    res: Resolution,
+    caster: &str,
+    precision: Precision,
+    replay: Replay,
+    threads: usize,
+) -> Result<()> {
+    let shape = GridBuilder::new(scene).resolution(res).shape()?;
+    let mut cg = ClassifiedGrid::new(scene, shape);
+    let total = scene.structure_count() as u32;
+    let from = replay.from.min(total);
+    cg.add_volumes(scene, 1..from, threads);
+    let mut flat = cast_cpu::Flat::new(scene, &cg, precision);
+    let last = replay.limit.map_or(total, |k| (from + k as u32).min(total));
+    let (mut classify_sum, mut update_sum, mut cast_sum) = (0.0, 0.0, 0.0);
+    let start = Instant::now();
+    let (mut next, mut batch) = (from, 0);
+    while next < last {
+        let end = (next + replay.n as u32).min(last);
+        let t = Instant::now();
+        let changes = cg.add_volumes(scene, next..end, threads);
+        let classify_ms = ms(t);
+        let t = Instant::now();
+        flat = flat.renew(scene, &cg);
+        let update_ms = ms(t);
+        let t = Instant::now();
+        let hits = cast_cpu::cast(caster, scene, Some(&flat), precision, camera, threads)?;
+        let cast_ms = ms(t);
+        classify_sum += classify_ms;
+        update_sum += update_ms;
+        cast_sum += cast_ms;
+        println!(
+            "{}",
+            serde_json::json!({
+                "batch": batch, "volumes": end - 1, "classify_ms": classify_ms,
+                "update_ms": update_ms, "cells": changes.cells.len(), "cast_ms": cast_ms,
+                "frame_ms": cast_ms, "hit_pixels": hits.hit_count(),
+                "grid": grid::CellRefs::shape(&cg).dims,
+            })
+        );
+        next = end;
+        batch += 1;
+    }
+    let added = (next - from) as f64;
+    let wall = start.elapsed().as_secs_f64();
+    println!(
+        "{}",
+        serde_json::json!({
+            "scene": scene.name, "caster": caster, "precision": precision.name(),
+            "device": cpu_device(threads), "batch_size": replay.n, "batches": batch,
+            "grid": grid::CellRefs::shape(&cg).dims,
+            "volumes": added, "classify_ms": classify_sum, "update_ms": update_sum,
+            "cast_ms": cast_sum, "frame_ms": cast_sum,
+            "volumes_per_s_wall": added / wall.max(1e-9),
             "update_plus_cast_ms_per_batch": (update_sum + cast_sum) / (batch.max(1) as f64),
         })
     );

@@ -541,10 +541,50 @@ fn animate_replays_the_volumes_with_a_json_line_per_batch() {
         volumes + 1 - 3
     );
     let out = xtask()
-        .args(["render", "menger:1", "--animate", "5"])
+        .args([
+            "render",
+            "menger:1",
+            "--caster",
+            "cpu-oracle",
+            "--animate",
+            "5",
+        ])
         .output()
         .unwrap();
-    assert!(!out.status.success(), "--animate needs a Vulkan caster");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(err.contains("caster of the classified grid"), "{err}");
+    // The CPU casters replay too: the grid renewed after each batch; the
+    // last frame is the static cast's.
+    for caster in ["cpu-single", "cpu-packet"] {
+        let text = run_ok(&[
+            "render",
+            "menger:2",
+            "--caster",
+            caster,
+            "--size",
+            "32x24",
+            "--animate",
+            "4",
+        ]);
+        let lines: Vec<serde_json::Value> = text
+            .lines()
+            .map(|l| serde_json::from_str(l).unwrap())
+            .collect();
+        let summary = lines.last().unwrap();
+        assert_eq!(summary["volumes"], 27.0, "{summary}");
+        assert_eq!(lines.len() - 1, 27usize.div_ceil(4), "one line per batch");
+        let last = &lines[lines.len() - 2];
+        let fixed = last_json(&run_ok(&[
+            "render", "menger:2", "--caster", caster, "--size", "32x24", "--json",
+        ]));
+        assert_eq!(last["hit_pixels"], fixed["hit_pixels"], "{caster}: {last}");
+        let first = &lines[0];
+        assert!(
+            first["hit_pixels"] != last["hit_pixels"] || first["cells"] != last["cells"],
+            "the volumes change the frame: {first} / {last}"
+        );
+    }
     // A scene that outgrows the (emulated) binding limit on the automatic
     // grid goes on, classified again on coarser grids; the last frame is
     // the static cast of that grid's.

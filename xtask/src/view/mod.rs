@@ -241,11 +241,16 @@ impl World {
         Ok(())
     }
 
-    /// The CPU casters' grid in `p`, flattened again when volumes came.
+    /// The CPU casters' grid in `p`, renewed when volumes came (the
+    /// reference points of unchanged references reused).
     fn cpu_flat(&mut self, p: Precision) -> &cast_cpu::Flat {
         let s = slot(p);
         if self.cpu[s].as_ref().is_none_or(|(n, _)| *n != self.added) {
-            self.cpu[s] = Some((self.added, cast_cpu::Flat::new(&self.scene, &self.cg, p)));
+            let flat = match self.cpu[s].take() {
+                Some((_, prev)) => prev.renew(&self.scene, &self.cg),
+                None => cast_cpu::Flat::new(&self.scene, &self.cg, p),
+            };
+            self.cpu[s] = Some((self.added, flat));
         }
         &self.cpu[s].as_ref().expect("just made").1
     }

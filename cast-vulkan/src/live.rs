@@ -22,7 +22,7 @@ use grid::flat::{
     find_ref, ref_point, tri_record, CellRecord, FlatGrid, GridMeta, Occupancy, TriRecord,
 };
 use grid::split::SplitTree;
-use grid::{CellRefs, Real, Scene};
+use grid::{CellRefs, GridShape, Real, Scene};
 use std::time::Instant;
 
 /// What an update did.
@@ -69,6 +69,23 @@ pub(crate) struct Live {
 }
 
 impl Live {
+    /// The mirror as a flat grid of `shape` (not compact: cells point
+    /// into the pool), for [`FlatGrid::renew`].
+    fn into_flat<S: Real + Pod>(self, scene: &Scene, shape: &GridShape) -> FlatGrid<S> {
+        let mut ref_points = vec![[S::ZERO; 3]; self.refs.len()];
+        bytemuck::cast_slice_mut::<[S; 3], u8>(&mut ref_points).copy_from_slice(&self.points);
+        FlatGrid {
+            meta: GridMeta::new(shape, self.ref_used, self.tri_count, self.n_structures),
+            cells: self.cells,
+            ref_tris: self.refs,
+            ref_points,
+            triangles: (0..self.tri_count)
+                .map(|id| tri_record(scene, id))
+                .collect(),
+            occupancy: self.occupancy,
+        }
+    }
+
     fn alloc(&mut self, len: u32) -> Option<u32> {
         let k = self.free.iter().position(|&(_, l)| l >= len)?;
         let (first, l) = self.free[k];
@@ -116,10 +133,28 @@ impl Gpu {
         GridMeta<S>: Pod,
         TriRecord<S>: Pod,
     {
+        self.upload_live_from::<S>(scene, grid, None)
+    }
+
+    /// [`Gpu::upload_live`], flattening with the reference points of `prev`
+    /// where it has them ([`FlatGrid::renew`]).
+    fn upload_live_from<S: Real + Pod>(
+        &mut self,
+        scene: &Scene,
+        grid: &(impl CellRefs + ?Sized),
+        prev: Option<&FlatGrid<S>>,
+    ) -> Result<(), VkError>
+    where
+        GridMeta<S>: Pod,
+        TriRecord<S>: Pod,
+    {
         self.check()?;
         let f64 = slot::<S>() == 1;
         self.need_f64(f64)?;
-        let flat = FlatGrid::<S>::new(scene, grid);
+        let flat = match prev {
+            Some(p) => FlatGrid::<S>::renew(p, scene, grid),
+            None => FlatGrid::<S>::new(scene, grid),
+        };
         let n_refs = flat.ref_tris.len() as u32;
         let n_tris = flat.triangles.len() as u32;
         let limit = self.binding_limit();
@@ -228,8 +263,11 @@ impl Gpu {
                 "update_live needs upload_live first (in this precision)".into(),
             ));
         };
-        let rebuild = |gpu: &mut Gpu| -> Result<UpdateStats, VkError> {
-            gpu.upload_live::<S>(scene, grid)?;
+        // Uploaded again whole: the mirror (consistent cell by cell at every
+        // return below) lends its reference points to the new flattening.
+        let rebuild = |gpu: &mut Gpu, live: Live| -> Result<UpdateStats, VkError> {
+            let prev = live.into_flat::<S>(scene, grid.shape());
+            gpu.upload_live_from::<S>(scene, grid, Some(&prev))?;
             Ok(UpdateStats {
                 cells: changed.len(),
                 rebuilt: true,
@@ -239,7 +277,7 @@ impl Gpu {
         };
         let n_tris = scene.triangle_count() as u32;
         if n_tris > live.tri_capacity {
-            return rebuild(self);
+            return rebuild(self, live);
         }
         let shape = *grid.shape();
         let mut bytes: Vec<u8> = Vec::new();
@@ -331,7 +369,7 @@ impl Gpu {
             } else {
                 match live.alloc(count) {
                     Some(f) => f,
-                    None => return rebuild(self),
+                    None => return rebuild(self, live),
                 }
             };
             if count > 0 {
@@ -358,7 +396,7 @@ impl Gpu {
         }
         // Compaction pays off once more than half of the pool is free.
         if live.ref_used < live.ref_capacity / 2 && live.ref_capacity > 8192 {
-            return rebuild(self);
+            return rebuild(self, live);
         }
         live.tri_count = n_tris;
         live.n_structures = scene.structure_count() as u32;

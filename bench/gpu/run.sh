@@ -84,6 +84,8 @@ if [ "${1:-}" = quick ]; then
     for s in drill:10000 random:10000:1; do
         run "vk-single f32 $s" 90 $s --frames 20 --caster vk-single
     done
+    # The whole job from the stock, volume by volume (#8: volumes per second).
+    run "vk-single f32 animate 1 all no read-back" 150 menger:5 --caster vk-single --animate 1 --no-readback
     run "vk-single f32 100^3" 60 $M5 --caster vk-single --grid 100,100,100
     if [ -x .gpu/xtask-base ]; then
         X=.gpu/xtask-base run "base vk-single f32 (100^3)" 60 $M5 --caster vk-single

@@ -285,6 +285,9 @@ pub fn run(argv: &[String]) -> Result<()> {
                     "--animate needs a caster of the classified grid: vk-single, vk-cell, vk-packet, or on the CPU cpu-single, cpu-cell, cpu-packet (f32 or f64)"
                 );
             }
+            if a.has("no-readback") {
+                bail!("--no-readback keeps device frames on the device: a CPU caster has none");
+            }
             let replay = Replay { n, limit, from };
             return animate_cpu(&scene, &camera, res, caster, precision, replay, threads);
         };

@@ -554,6 +554,13 @@ fn animate_replays_the_volumes_with_a_json_line_per_batch() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success());
     assert!(err.contains("caster of the classified grid"), "{err}");
+    let out = xtask()
+        .args(["render", "menger:1", "--animate", "5", "--no-readback"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(err.contains("a CPU caster has none"), "{err}");
     // The CPU casters replay too: the grid renewed after each batch; the
     // last frame is the static cast's.
     for caster in ["cpu-single", "cpu-packet"] {

@@ -18,7 +18,8 @@
 //! - [`Gpu::upload_live`] / [`Gpu::update_live`] — incremental updates: a
 //!   scene kept current volume by volume from the classification's change
 //!   lists (a reference pool with free ranges, appended triangles,
-//!   compaction when it pays off).
+//!   compaction when it pays off; the example `machining_job` shows the
+//!   loop a CAM application runs).
 //! - Out-of-core: [`Gpu::upload_scene`] splits a grid over the memory
 //!   budget or a binding into parts (`grid::split`) cast front to back.
 //! - [`MultiGpu`] — several devices (or logical drivers) casting one

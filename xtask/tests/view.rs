@@ -17,7 +17,28 @@ fn tmp(name: &str) -> PathBuf {
     d
 }
 
-/// A private X server, killed on drop.
+/// Whether an X lock file names a process that no longer runs (Xvfb
+/// takes such a display over).
+fn stale_lock(lock: &Path) -> bool {
+    std::fs::read_to_string(lock)
+        .ok()
+        .and_then(|s| s.trim().parse::<u32>().ok())
+        .is_some_and(|pid| !Path::new(&format!("/proc/{pid}")).exists())
+}
+
+#[test]
+fn a_lock_file_of_a_dead_x_server_is_stale_and_a_live_ones_is_not() {
+    let d = tmp("locks");
+    let mut dead = Command::new("true").spawn().unwrap();
+    dead.wait().unwrap();
+    let (a, b) = (d.join("dead-lock"), d.join("live-lock"));
+    std::fs::write(&a, format!("{:>10}\n", dead.id())).unwrap();
+    std::fs::write(&b, format!("{:>10}\n", std::process::id())).unwrap();
+    assert!(stale_lock(&a));
+    assert!(!stale_lock(&b));
+}
+
+/// A private X server, stopped on drop.
 struct Xvfb {
     child: Child,
     display: String,
@@ -29,8 +50,14 @@ impl Xvfb {
             let n = 100 + (std::process::id() + seed * 7 + k) % 400;
             let display = format!(":{n}");
             let lock = format!("/tmp/.X{n}-lock");
+            let sock = format!("/tmp/.X11-unix/X{n}");
             if Path::new(&lock).exists() {
-                continue;
+                if !stale_lock(Path::new(&lock)) {
+                    continue;
+                }
+                // A dead server's files: its socket would pass for ours.
+                let _ = std::fs::remove_file(&lock);
+                let _ = std::fs::remove_file(&sock);
             }
             let child = Command::new("Xvfb")
                 .args([
@@ -51,7 +78,6 @@ impl Xvfb {
                 }
             };
             // Up when its socket exists.
-            let sock = format!("/tmp/.X11-unix/X{n}");
             let t = Instant::now();
             while t.elapsed() < Duration::from_secs(10) {
                 if Path::new(&sock).exists() {
@@ -70,6 +96,18 @@ impl Xvfb {
 
 impl Drop for Xvfb {
     fn drop(&mut self) {
+        // SIGTERM first: a killed Xvfb leaves its lock file behind, and
+        // enough of those left no display free (regression).
+        let _ = Command::new("kill")
+            .args(["-TERM", &self.child.id().to_string()])
+            .status();
+        let t = Instant::now();
+        while t.elapsed() < Duration::from_secs(2) {
+            if let Ok(Some(_)) = self.child.try_wait() {
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
         let _ = self.child.kill();
         let _ = self.child.wait();
     }

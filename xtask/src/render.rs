@@ -275,8 +275,11 @@ pub fn run(argv: &[String]) -> Result<()> {
         if n == 0 {
             bail!("--animate must be at least 1");
         }
-        let limit = a.parse_opt::<usize>("animate-volumes")?;
-        let from = a.parse_opt::<u32>("animate-from")?.unwrap_or(1).max(1);
+        let replay = Replay {
+            n,
+            limit: a.parse_opt::<usize>("animate-volumes")?,
+            from: a.parse_opt::<u32>("animate-from")?.unwrap_or(1).max(1),
+        };
         let Some(settings) = &vk_settings else {
             let classified =
                 cast_cpu::find(caster).is_some_and(|c| c.grid == cast_cpu::GridNeed::Classified);
@@ -288,12 +291,11 @@ pub fn run(argv: &[String]) -> Result<()> {
             if a.has("no-readback") {
                 bail!("--no-readback keeps device frames on the device: a CPU caster has none");
             }
-            let replay = Replay { n, limit, from };
             return animate_cpu(&scene, &camera, res, caster, precision, replay, threads);
         };
         let readback = !a.has("no-readback");
         return animate(
-            &scene, &camera, res, settings, caster, precision, n, limit, from, readback, threads,
+            &scene, &camera, res, settings, caster, precision, replay, readback, threads,
         );
     }
 
@@ -753,6 +755,33 @@ fn upload_live_fitting(
     }
 }
 
+/// What `--animate` replays: `n` volumes a batch, at most `limit` of them,
+/// starting with volume `from`.
+struct Replay {
+    n: usize,
+    limit: Option<usize>,
+    from: u32,
+}
+
+impl Replay {
+    /// The classified grid with the volumes before the replay in place,
+    /// the first volume replayed and the end of the replay.
+    fn start(
+        &self,
+        scene: &Scene,
+        res: Resolution,
+        threads: usize,
+    ) -> Result<(ClassifiedGrid, u32, u32)> {
+        let shape = GridBuilder::new(scene).resolution(res).shape()?;
+        let mut cg = ClassifiedGrid::new(scene, shape);
+        let total = scene.structure_count() as u32;
+        let from = self.from.min(total);
+        cg.add_volumes(scene, 1..from, threads);
+        let last = self.limit.map_or(total, |k| (from + k as u32).min(total));
+        Ok((cg, from, last))
+    }
+}
+
 /// `--animate N`: the scene's volumes added N at a time to a live GPU scene
 /// (classification change lists, incremental upload), a frame cast after
 /// each batch; one JSON line per batch, then a summary line.
@@ -763,23 +792,16 @@ fn animate(
     settings: &cast_vulkan::Settings,
     caster: &str,
     precision: Precision,
-    n: usize,
-    limit: Option<usize>,
-    from: u32,
+    replay: Replay,
     readback: bool,
     threads: usize,
 ) -> Result<()> {
-    let shape = GridBuilder::new(scene).resolution(res).shape()?;
-    let mut cg = ClassifiedGrid::new(scene, shape);
-    // Volumes before `from` are there before the replay starts.
-    let total = scene.structure_count() as u32;
-    let from = from.min(total);
-    cg.add_volumes(scene, 1..from, threads);
+    let (mut cg, from, last) = replay.start(scene, res, threads)?;
+    let n = replay.n;
     let mut gpu = cast_vulkan::Gpu::new(settings)?;
     let f64 = precision == Precision::F64;
     let auto = res == Resolution::Auto;
     upload_live_fitting(&mut gpu, scene, &mut cg, f64, auto, from, threads, None)?;
-    let last = limit.map_or(total, |k| (from + k as u32).min(total));
     let (mut classify_sum, mut update_sum, mut cast_sum, mut frame_sum) = (0.0, 0.0, 0.0, 0.0);
     let mut prepare_sum = 0.0;
     let start = Instant::now();
@@ -861,14 +883,6 @@ fn animate(
     Ok(())
 }
 
-/// What `--animate` replays: `n` volumes a batch, at most `limit` of them,
-/// starting with volume `from`.
-struct Replay {
-    n: usize,
-    limit: Option<usize>,
-    from: u32,
-}
-
 /// `--animate N` with a CPU caster: the classified grid gains the volumes
 /// N at a time; after each batch the grid is flattened again with the
 /// reference points of the references it had reused (`Flat::renew`) and a
@@ -882,13 +896,8 @@ fn animate_cpu(
     replay: Replay,
     threads: usize,
 ) -> Result<()> {
-    let shape = GridBuilder::new(scene).resolution(res).shape()?;
-    let mut cg = ClassifiedGrid::new(scene, shape);
-    let total = scene.structure_count() as u32;
-    let from = replay.from.min(total);
-    cg.add_volumes(scene, 1..from, threads);
+    let (mut cg, from, last) = replay.start(scene, res, threads)?;
     let mut flat = cast_cpu::Flat::new(scene, &cg, precision);
-    let last = replay.limit.map_or(total, |k| (from + k as u32).min(total));
     let (mut classify_sum, mut update_sum, mut cast_sum) = (0.0, 0.0, 0.0);
     let start = Instant::now();
     let (mut next, mut batch) = (from, 0);

@@ -421,6 +421,21 @@ fn run_ok(args: &[&str]) -> String {
     String::from_utf8_lossy(&out.stdout).into_owned()
 }
 
+/// Runs xtask with `args`, asserts failure, returns stderr.
+fn run_err(args: &[&str]) -> String {
+    let out = xtask().args(args).output().unwrap();
+    assert!(!out.status.success(), "{args:?} succeeded");
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+/// Every stdout line of a run, as JSON.
+fn json_lines(stdout: &str) -> Vec<serde_json::Value> {
+    stdout
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
+}
+
 /// The last stdout line of a run, as JSON.
 fn last_json(stdout: &str) -> serde_json::Value {
     serde_json::from_str(stdout.lines().last().expect("output")).unwrap()
@@ -483,19 +498,15 @@ fn render_on_vulkan_reports_the_device_and_gpu_times() {
     assert_eq!(m["wrong_pixels"], 0);
     assert_eq!(m["hit_pixels"], v["hit_pixels"]);
     // An unknown device is a clear error.
-    let out = xtask()
-        .args([
-            "render",
-            "menger:1",
-            "--caster",
-            "vk-single",
-            "--device",
-            "no-such-gpu",
-        ])
-        .output()
-        .unwrap();
-    assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("no-such-gpu"));
+    let err = run_err(&[
+        "render",
+        "menger:1",
+        "--caster",
+        "vk-single",
+        "--device",
+        "no-such-gpu",
+    ]);
+    assert!(err.contains("no-such-gpu"), "{err}");
 }
 
 #[test]
@@ -510,10 +521,7 @@ fn animate_replays_the_volumes_with_a_json_line_per_batch() {
         "--animate",
         "5",
     ]);
-    let lines: Vec<serde_json::Value> = text
-        .lines()
-        .map(|l| serde_json::from_str(l).unwrap())
-        .collect();
+    let lines = json_lines(&text);
     let summary = lines.last().unwrap();
     let volumes = summary["volumes"].as_f64().unwrap() as usize;
     assert!(volumes > 0);
@@ -540,26 +548,16 @@ fn animate_replays_the_volumes_with_a_json_line_per_batch() {
         summary["volumes"].as_f64().unwrap() as usize,
         volumes + 1 - 3
     );
-    let out = xtask()
-        .args([
-            "render",
-            "menger:1",
-            "--caster",
-            "cpu-oracle",
-            "--animate",
-            "5",
-        ])
-        .output()
-        .unwrap();
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(!out.status.success());
+    let err = run_err(&[
+        "render",
+        "menger:1",
+        "--caster",
+        "cpu-oracle",
+        "--animate",
+        "5",
+    ]);
     assert!(err.contains("caster of the classified grid"), "{err}");
-    let out = xtask()
-        .args(["render", "menger:1", "--animate", "5", "--no-readback"])
-        .output()
-        .unwrap();
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(!out.status.success());
+    let err = run_err(&["render", "menger:1", "--animate", "5", "--no-readback"]);
     assert!(err.contains("a CPU caster has none"), "{err}");
     // The CPU casters replay too: the grid renewed after each batch; the
     // last frame is the static cast's.
@@ -574,10 +572,7 @@ fn animate_replays_the_volumes_with_a_json_line_per_batch() {
             "--animate",
             "4",
         ]);
-        let lines: Vec<serde_json::Value> = text
-            .lines()
-            .map(|l| serde_json::from_str(l).unwrap())
-            .collect();
+        let lines = json_lines(&text);
         let summary = lines.last().unwrap();
         assert_eq!(summary["volumes"], 27.0, "{summary}");
         assert_eq!(lines.len() - 1, 27usize.div_ceil(4), "one line per batch");
@@ -613,8 +608,8 @@ fn animate_replays_the_volumes_with_a_json_line_per_batch() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "{err}");
     assert!(err.contains("continues on a coarser"), "{err}");
-    let lines = String::from_utf8_lossy(&out.stdout).to_string();
-    let summary = last_json(&lines);
+    let lines = json_lines(&String::from_utf8_lossy(&out.stdout));
+    let summary = lines.last().unwrap();
     assert_eq!(summary["volumes"], 27.0, "{summary}");
     let dims: Vec<u64> = summary["grid"]
         .as_array()
@@ -622,8 +617,7 @@ fn animate_replays_the_volumes_with_a_json_line_per_batch() {
         .iter()
         .map(|d| d.as_u64().unwrap())
         .collect();
-    let last_batch: serde_json::Value =
-        serde_json::from_str(lines.lines().rev().nth(1).unwrap()).unwrap();
+    let last_batch = &lines[lines.len() - 2];
     let grid = format!("{},{},{}", dims[0], dims[1], dims[2]);
     let auto = last_json(&run_ok(&[
         "render",
@@ -652,25 +646,20 @@ fn animate_replays_the_volumes_with_a_json_line_per_batch() {
     );
     assert!(last_batch["hit_pixels"].as_u64().unwrap() > 0);
     // A grid the user chose stays: a clear error naming the way out.
-    let out = xtask()
-        .args([
-            "render",
-            "menger:2",
-            "--caster",
-            "vk-single",
-            "--size",
-            "32x24",
-            "--grid",
-            "16,16,16",
-            "--set",
-            "max-binding=60000",
-            "--animate",
-            "5",
-        ])
-        .output()
-        .unwrap();
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(!out.status.success());
+    let err = run_err(&[
+        "render",
+        "menger:2",
+        "--caster",
+        "vk-single",
+        "--size",
+        "32x24",
+        "--grid",
+        "16,16,16",
+        "--set",
+        "max-binding=60000",
+        "--animate",
+        "5",
+    ]);
     assert!(
         err.contains("more than the device binds") && err.contains("coarser --grid"),
         "{err}"

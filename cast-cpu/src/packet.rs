@@ -31,9 +31,9 @@ use crate::counting::{
     inside_by_secondary, is_exit, resolve, slack, sort_events, to_hit, trace_event,
     values_at_exits, Event, Mode, Scratch,
 };
-use crate::nearest::{box_span, clip_interval};
+use crate::nearest::box_span;
 use crate::par;
-use crate::tri::{Ray, TriTest, WatertightRay};
+use crate::tri::{Ray, TriTest};
 use grid::flat::{FlatGrid, TriRecord};
 use grid::glam::DVec3;
 use grid::{Camera, HitBuffer, Real, V3};
@@ -50,14 +50,17 @@ struct Packet<S: Real> {
     pixel: Vec<(u32, u32)>,
     dir: Vec<DVec3>,
     ray: Vec<Ray<S>>,
-    /// Shear rows with the packet's main axis as `kz` (SIMD kernel).
-    rows: Vec<[V3<S>; 3]>,
+    /// Shear `(sx, sy, sz)` of each ray along the packet's axis
+    /// permutation `perm` (see [`LaneShear`]).
+    shear: Vec<[S; 3]>,
+    perm: [usize; 3],
     t_near: Vec<S>,
     t_far: Vec<S>,
     /// Grid interval of each ray within its clip interval (`None`: misses).
     span: Vec<Option<(S, S)>>,
     best: Vec<Option<Event<S>>>,
     done: Vec<bool>,
+    setup: Setup<S>,
 }
 
 /// A structure's references in a cell, `refs[a..b]`, and its kept
@@ -101,16 +104,31 @@ struct Lane<S: Real> {
     unknown: Vec<u32>,
 }
 
+/// The shear of [`LANES`] rays that share the axis permutation `k =
+/// [kx, ky, kz]` of their packet: per lane `sx = d[kx]/d[kz]`, `sy =
+/// d[ky]/d[kz]`, `sz = 1/d[kz]` (Woop, Benthin, Wald 2013).
+#[derive(Clone, Copy)]
+struct LaneShear<S> {
+    k: [usize; 3],
+    sx: [S; LANES],
+    sy: [S; LANES],
+    sz: [S; LANES],
+}
+
 /// Watertight tests of one triangle against [`LANES`] rays sharing the
-/// origin `o`, each with its shear rows (`mx`, `my`, `mz`): branch-free,
-/// every lane computed, the answer as a mask. The arithmetic is
-/// [`crate::tri::watertight`]'s, tie rule included.
+/// origin `o` and the axis permutation of `sh`: branch-free, every lane
+/// computed, the answer as a mask. The arithmetic is
+/// [`crate::tri::watertight`]'s with the rows of
+/// [`crate::tri::WatertightRay::with_axis`]: `x' = p[kx] − sx·p[kz]` is what the dot
+/// product with the row computes, exactly (its other terms are products
+/// with 0 and 1), so the answers are bitwise those of the scalar test
+/// (tested), at a third of its multiplications.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn test_lanes<S: Real>(
     tri: &TriRecord<S>,
     o: V3<S>,
-    rows: &[[V3<S>; 3]; LANES],
+    sh: &LaneShear<S>,
     range: &[(S, S); LANES],
     out_t: &mut [S; LANES],
     out_u: &mut [S; LANES],
@@ -121,12 +139,16 @@ fn test_lanes<S: Real>(
     let a = V3::from_array(tri.v0) - o;
     let b = V3::from_array(tri.v1) - o;
     let c = V3::from_array(tri.v2) - o;
+    let [kx, ky, kz] = sh.k;
+    let (a0, a1, a2) = (a.get(kx), a.get(ky), a.get(kz));
+    let (b0, b1, b2) = (b.get(kx), b.get(ky), b.get(kz));
+    let (c0, c1, c2) = (c.get(kx), c.get(ky), c.get(kz));
     let z = S::ZERO;
     for l in 0..LANES {
-        let [mx, my, mz] = rows[l];
-        let (ax, ay) = (a.dot(mx), a.dot(my));
-        let (bx, by) = (b.dot(mx), b.dot(my));
-        let (cx, cy) = (c.dot(mx), c.dot(my));
+        let (sx, sy, sz) = (sh.sx[l], sh.sy[l], sh.sz[l]);
+        let (ax, ay) = (a0 - sx * a2, a1 - sy * a2);
+        let (bx, by) = (b0 - sx * b2, b1 - sy * b2);
+        let (cx, cy) = (c0 - sx * c2, c1 - sy * c2);
         let u = cx * by - cy * bx;
         let v = ax * cy - ay * cx;
         let w = bx * ay - by * ax;
@@ -144,7 +166,7 @@ fn test_lanes<S: Real>(
         let drop_u = u == z && !owns(bx, by, cx, cy);
         let drop_v = v == z && !owns(cx, cy, ax, ay);
         let drop_w = w == z && !owns(ax, ay, bx, by);
-        let t = u * a.dot(mz) + v * b.dot(mz) + w * c.dot(mz);
+        let t = u * (a2 * sz) + v * (b2 * sz) + w * (c2 * sz);
         let inv = S::ONE / det;
         let tl = t * inv;
         out_hit[l] = !mixed
@@ -171,7 +193,7 @@ fn test_lanes<S: Real>(
 unsafe fn test_lanes_avx2<S: Real>(
     tri: &TriRecord<S>,
     o: V3<S>,
-    rows: &[[V3<S>; 3]; LANES],
+    sh: &LaneShear<S>,
     range: &[(S, S); LANES],
     out_t: &mut [S; LANES],
     out_u: &mut [S; LANES],
@@ -179,7 +201,7 @@ unsafe fn test_lanes_avx2<S: Real>(
     out_front: &mut [bool; LANES],
     out_hit: &mut [bool; LANES],
 ) {
-    test_lanes(tri, o, rows, range, out_t, out_u, out_v, out_front, out_hit)
+    test_lanes(tri, o, sh, range, out_t, out_u, out_v, out_front, out_hit)
 }
 
 /// Whether the AVX2 kernel runs: the CPU has AVX2 and the environment
@@ -232,7 +254,7 @@ pub fn cast<S: Real>(flat: &FlatGrid<S>, camera: &Camera, threads: usize, size: 
             let y1 = y0 + rows as u32;
             for x0 in (0..camera.width).step_by(size as usize) {
                 let x1 = (x0 + size).min(camera.width);
-                load_packet(packet, flat, camera, &frame, (x0, x1), (y0, y1));
+                load_packet(packet, flat, camera, &frame, (x0, x1), (y0, y1), avx2);
                 trace_packet(flat, packet, buf, avx2);
                 for k in 0..packet.pixel.len() {
                     let (i, j) = packet.pixel[k];
@@ -251,37 +273,178 @@ fn load_packet<S: Real>(
     frame: &grid::CameraFrame,
     (x0, x1): (u32, u32),
     (y0, y1): (u32, u32),
+    avx2: bool,
 ) {
     p.pixel.clear();
     p.dir.clear();
     p.ray.clear();
-    p.rows.clear();
+    p.shear.clear();
     p.t_near.clear();
     p.t_far.clear();
     p.span.clear();
     p.best.clear();
     p.done.clear();
-    for j in y0..y1 {
-        for i in x0..x1 {
-            let d = frame.ray_dir(camera.width, camera.height, i, j);
-            let (t0, t1) = clip_interval(camera, d.dot(frame.f));
-            let ray = Ray::<S>::new(camera.eye, d);
-            let (t0, t1) = (S::from_f64(t0), S::from_f64(t1));
-            let span = box_span(
-                &ray,
-                V3::from_array(flat.meta.origin),
-                V3::from_array(flat.meta.max),
-                (t0, t1),
-            );
-            p.span.push(span);
-            p.done.push(span.is_none());
-            p.pixel.push((i, j));
-            p.dir.push(d);
-            p.ray.push(ray);
-            p.t_near.push(t0);
-            p.t_far.push(t1);
-            p.best.push(None);
+    // The rays' shared terms: one weight per column and per row.
+    p.setup.px.clear();
+    p.setup
+        .px
+        .extend((x0..x1).map(|i| frame.px(camera.width, i)));
+    p.setup.py.clear();
+    p.setup
+        .py
+        .extend((y0..y1).map(|j| frame.py(camera.height, j)));
+    #[cfg(target_arch = "x86_64")]
+    if avx2 {
+        // SAFETY: avx2 is true only when the CPU has AVX2.
+        unsafe { p.setup.run_avx2(frame, camera.near, camera.far) };
+    } else {
+        p.setup.run(frame, camera.near, camera.far);
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        let _ = avx2;
+        p.setup.run(frame, camera.near, camera.far);
+    }
+    let o = V3::<S>::from_dvec3(camera.eye);
+    let (lo, hi) = (
+        V3::from_array(flat.meta.origin),
+        V3::from_array(flat.meta.max),
+    );
+    let w = (x1 - x0) as usize;
+    let st = &p.setup;
+    for k in 0..w * (y1 - y0) as usize {
+        let d = DVec3::new(st.x[k], st.y[k], st.z[k]);
+        let (t0, t1) = (S::from_f64(st.t0[k]), S::from_f64(st.t1[k]));
+        let ray = Ray {
+            o,
+            d: V3::new(st.dx[k], st.dy[k], st.dz[k]),
+            inv_d: V3::new(st.ix[k], st.iy[k], st.iz[k]),
+        };
+        let span = box_span(&ray, lo, hi, (t0, t1));
+        p.span.push(span);
+        p.done.push(span.is_none());
+        p.pixel.push((x0 + (k % w) as u32, y0 + (k / w) as u32));
+        p.dir.push(d);
+        p.ray.push(ray);
+        p.t_near.push(t0);
+        p.t_far.push(t1);
+        p.best.push(None);
+    }
+}
+
+/// A packet's ray setup in arrays, one lane per ray, so that the compiler
+/// vectorises the square roots and divisions that dominate it (four f64
+/// lanes with AVX2): the directions are [`grid::CameraFrame::ray_dir`]'s
+/// and the clip interval [`crate::nearest::clip_interval`]'s, operation for operation, so
+/// every ray is bitwise `cpu-single`'s (tested).
+#[derive(Default)]
+struct Setup<S> {
+    /// Column and row weights of the packet ([`grid::CameraFrame::px`]).
+    px: Vec<f64>,
+    py: Vec<f64>,
+    /// Unit directions (f64), row-major.
+    x: Vec<f64>,
+    y: Vec<f64>,
+    z: Vec<f64>,
+    /// Clip interval (f64).
+    t0: Vec<f64>,
+    t1: Vec<f64>,
+    /// Directions rounded to `S`, and their reciprocals.
+    dx: Vec<S>,
+    dy: Vec<S>,
+    dz: Vec<S>,
+    ix: Vec<S>,
+    iy: Vec<S>,
+    iz: Vec<S>,
+}
+
+impl<S: Real> Setup<S> {
+    #[inline(always)]
+    fn run(&mut self, frame: &grid::CameraFrame, near: f64, far: f64) {
+        const L: usize = LANES;
+        let (w, h) = (self.px.len(), self.py.len());
+        let n = w * h;
+        // Whole batches of L lanes (the last one padded).
+        let nl = n.div_ceil(L) * L;
+        for v in [
+            &mut self.x,
+            &mut self.y,
+            &mut self.z,
+            &mut self.t0,
+            &mut self.t1,
+        ] {
+            v.resize(nl, 0.0);
         }
+        for v in [
+            &mut self.dx,
+            &mut self.dy,
+            &mut self.dz,
+            &mut self.ix,
+            &mut self.iy,
+            &mut self.iz,
+        ] {
+            v.resize(nl, S::ZERO);
+        }
+        // Per ray weights (padding lanes repeat the last ray).
+        let mut pk = [0.0f64; L];
+        let mut qk = [0.0f64; L];
+        let (f, r, u) = (frame.f, frame.r, frame.v);
+        for c in (0..nl).step_by(L) {
+            for l in 0..L {
+                let k = (c + l).min(n - 1);
+                pk[l] = self.px[k % w];
+                qk[l] = self.py[k / w];
+            }
+            let (mut xs, mut ys, mut zs) = ([0.0f64; L], [0.0f64; L], [0.0f64; L]);
+            let (mut t0s, mut t1s) = ([0.0f64; L], [0.0f64; L]);
+            for l in 0..L {
+                let (px, py) = (pk[l], qk[l]);
+                // (f + r·px + v·py).normalize(), glam's order of operations.
+                let vx = f.x + r.x * px + u.x * py;
+                let vy = f.y + r.y * px + u.y * py;
+                let vz = f.z + r.z * px + u.z * py;
+                let rl = 1.0 / (vx * vx + vy * vy + vz * vz).sqrt();
+                let (dx, dy, dz) = (vx * rl, vy * rl, vz * rl);
+                let cos = dx * f.x + dy * f.y + dz * f.z;
+                xs[l] = dx;
+                ys[l] = dy;
+                zs[l] = dz;
+                t0s[l] = near / cos;
+                t1s[l] = far / cos;
+            }
+            let (mut dx, mut dy, mut dz) = ([S::ZERO; L], [S::ZERO; L], [S::ZERO; L]);
+            let (mut ix, mut iy, mut iz) = ([S::ZERO; L], [S::ZERO; L], [S::ZERO; L]);
+            for l in 0..L {
+                dx[l] = S::from_f64(xs[l]);
+                dy[l] = S::from_f64(ys[l]);
+                dz[l] = S::from_f64(zs[l]);
+                ix[l] = S::ONE / dx[l];
+                iy[l] = S::ONE / dy[l];
+                iz[l] = S::ONE / dz[l];
+            }
+            let at = c..c + L;
+            self.x[at.clone()].copy_from_slice(&xs);
+            self.y[at.clone()].copy_from_slice(&ys);
+            self.z[at.clone()].copy_from_slice(&zs);
+            self.t0[at.clone()].copy_from_slice(&t0s);
+            self.t1[at.clone()].copy_from_slice(&t1s);
+            self.dx[at.clone()].copy_from_slice(&dx);
+            self.dy[at.clone()].copy_from_slice(&dy);
+            self.dz[at.clone()].copy_from_slice(&dz);
+            self.ix[at.clone()].copy_from_slice(&ix);
+            self.iy[at.clone()].copy_from_slice(&iy);
+            self.iz[at].copy_from_slice(&iz);
+        }
+    }
+
+    /// [`Setup::run`] compiled with AVX2 enabled.
+    ///
+    /// # Safety
+    /// The CPU must support AVX2 ([`simd_avx2`]).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn run_avx2(&mut self, frame: &grid::CameraFrame, near: f64, far: f64) {
+        self.run(frame, near, far)
     }
 }
 
@@ -328,11 +491,18 @@ fn trace_packet<S: Real>(flat: &FlatGrid<S>, p: &mut Packet<S>, buf: &mut CellBu
         }
         return;
     }
-    p.rows.extend(
-        p.ray
-            .iter()
-            .map(|r| WatertightRay::with_axis(r.o, r.d, axis).rows()),
-    );
+    // The axis permutation of `WatertightRay::with_axis` (kx, ky swapped
+    // when the rays move down the axis, to keep the winding), and each
+    // ray's shear; `1/d[kz]` is the ray's own reciprocal.
+    let (mut kx, mut ky) = ((axis + 1) % 3, (axis + 2) % 3);
+    if !forward {
+        std::mem::swap(&mut kx, &mut ky);
+    }
+    p.perm = [kx, ky, axis];
+    p.shear.extend(p.ray.iter().map(|r| {
+        let inv = r.inv_d.get(axis);
+        [r.d.get(kx) * inv, r.d.get(ky) * inv, inv]
+    }));
     let (b, c) = ((axis + 1) % 3, (axis + 2) % 3);
     let m = &flat.meta;
     let o = p.ray[0].o;
@@ -569,10 +739,16 @@ fn cell_packet<S: Real>(
     for batch in active.chunks(LANES) {
         let nl = batch.len();
         buf.lanes.resize_with(LANES, Lane::default);
-        let mut rows = [p.rows[batch[0].0]; LANES];
+        let [sx, sy, sz] = p.shear[batch[0].0];
+        let mut sh = LaneShear {
+            k: p.perm,
+            sx: [sx; LANES],
+            sy: [sy; LANES],
+            sz: [sz; LANES],
+        };
         let mut range = [(S::INFINITY, -S::INFINITY); LANES];
         for (l, &(k, t_in, t_out)) in batch.iter().enumerate() {
-            rows[l] = p.rows[k];
+            [sh.sx[l], sh.sy[l], sh.sz[l]] = p.shear[k];
             let lane = &mut buf.lanes[l];
             lane.k = k;
             lane.t_in = t_in;
@@ -599,19 +775,19 @@ fn cell_packet<S: Real>(
                     // SAFETY: avx2 is true only when the CPU has AVX2.
                     unsafe {
                         test_lanes_avx2(
-                            tri, o, &rows, &range, &mut tt, &mut uu, &mut vv, &mut front, &mut hit,
+                            tri, o, &sh, &range, &mut tt, &mut uu, &mut vv, &mut front, &mut hit,
                         )
                     };
                 } else {
                     test_lanes(
-                        tri, o, &rows, &range, &mut tt, &mut uu, &mut vv, &mut front, &mut hit,
+                        tri, o, &sh, &range, &mut tt, &mut uu, &mut vv, &mut front, &mut hit,
                     );
                 }
                 #[cfg(not(target_arch = "x86_64"))]
                 {
                     let _ = avx2;
                     test_lanes(
-                        tri, o, &rows, &range, &mut tt, &mut uu, &mut vv, &mut front, &mut hit,
+                        tri, o, &sh, &range, &mut tt, &mut uu, &mut vv, &mut front, &mut hit,
                     );
                 }
                 // Only the lanes that hit, as a bit mask.
@@ -717,4 +893,139 @@ fn cell_packet<S: Real>(
         }
     }
     buf.active = active;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::nearest::clip_interval;
+    use crate::tri::{watertight, WatertightRay};
+    use grid::rng::SplitMix64;
+
+    /// The lane kernel must answer bitwise as the scalar watertight test
+    /// with the packet axis's rows, ties included: vertices on a coarse
+    /// lattice and rays through lattice points make edge functions zero.
+    #[test]
+    fn lane_kernel_is_bitwise_the_scalar_watertight_test() {
+        let mut rng = SplitMix64::new(7);
+        let lattice = |rng: &mut SplitMix64| (rng.below(9) as f64 - 4.0) * 0.25;
+        let mut ties = 0;
+        for round in 0..1000 {
+            let v =
+                |rng: &mut SplitMix64| [lattice(rng), lattice(rng), lattice(rng)].map(|x| x as f32);
+            let tri = TriRecord {
+                v0: v(&mut rng),
+                v1: v(&mut rng),
+                v2: v(&mut rng),
+                normal: [0.0; 3],
+                structure: 0,
+                flags: 0,
+                id: 0,
+                _pad: 0,
+            };
+            let axis = round % 3;
+            let forward = round % 2 == 0;
+            let point = |rng: &mut SplitMix64| V3::from_array(v(rng));
+            let o = point(&mut rng);
+            let mut sh = LaneShear {
+                k: [0; 3],
+                sx: [0.0; LANES],
+                sy: [0.0; LANES],
+                sz: [0.0; LANES],
+            };
+            let (mut kx, mut ky) = ((axis + 1) % 3, (axis + 2) % 3);
+            if !forward {
+                std::mem::swap(&mut kx, &mut ky);
+            }
+            sh.k = [kx, ky, axis];
+            let mut rays = Vec::new();
+            for l in 0..LANES {
+                // Towards a lattice point (a vertex or edge tie) or anywhere.
+                let target = if l % 2 == 0 {
+                    point(&mut rng)
+                } else {
+                    V3::new(
+                        rng.range(-1.0, 1.0) as f32,
+                        rng.range(-1.0, 1.0) as f32,
+                        rng.range(-1.0, 1.0) as f32,
+                    )
+                };
+                let mut d = target - o;
+                let along = d.get(axis).abs().max(0.125);
+                let mut a = d.to_array();
+                a[axis] = if forward { along } else { -along };
+                d = V3::from_array(a);
+                let ray = Ray {
+                    o,
+                    d,
+                    inv_d: V3::new(1.0 / d.x, 1.0 / d.y, 1.0 / d.z),
+                };
+                let inv = ray.inv_d.get(axis);
+                [sh.sx[l], sh.sy[l], sh.sz[l]] = [d.get(kx) * inv, d.get(ky) * inv, inv];
+                rays.push(ray);
+            }
+            let range = [(f32::NEG_INFINITY, f32::INFINITY); LANES];
+            let (mut t, mut u, mut w) = ([0.0; LANES], [0.0; LANES], [0.0; LANES]);
+            let (mut front, mut hit) = ([false; LANES], [false; LANES]);
+            test_lanes(
+                &tri, o, &sh, &range, &mut t, &mut u, &mut w, &mut front, &mut hit,
+            );
+            for (l, ray) in rays.iter().enumerate() {
+                let wr = WatertightRay::with_axis(ray.o, ray.d, axis);
+                let want = watertight(&wr, &tri);
+                assert_eq!(hit[l], want.is_some(), "round {round} lane {l}");
+                if let Some(h) = want {
+                    assert_eq!(
+                        (t[l], u[l], w[l], front[l]),
+                        (h.t, h.u, h.v, h.front),
+                        "round {round} lane {l}"
+                    );
+                    ties += usize::from(h.u == 0.0 || h.v == 0.0 || h.u + h.v == 1.0);
+                }
+            }
+        }
+        // The lattice makes edge and vertex hits common: the tie rule runs.
+        assert!(ties > 20, "{ties} tied hits");
+    }
+
+    /// The packet's vectorised setup must give every ray bitwise the
+    /// direction, clip interval and reciprocal `cpu-single` computes, in
+    /// both kernels and at image borders.
+    #[test]
+    fn packet_rays_are_bitwise_the_single_rays() {
+        let camera = Camera {
+            width: 37,
+            height: 29,
+            fovy_deg: 71.0,
+            eye: DVec3::new(0.3, -2.1, 3.7),
+            ..Camera::default()
+        };
+        let frame = camera.frame();
+        for avx2 in [false, simd_avx2()] {
+            let mut setup = Setup::<f32>::default();
+            for (x0, x1, y0, y1) in [(0, 8, 0, 8), (32, 37, 24, 29), (5, 6, 7, 8)] {
+                setup.px = (x0..x1).map(|i| frame.px(camera.width, i)).collect();
+                setup.py = (y0..y1).map(|j| frame.py(camera.height, j)).collect();
+                #[cfg(target_arch = "x86_64")]
+                if avx2 {
+                    unsafe { setup.run_avx2(&frame, camera.near, camera.far) };
+                } else {
+                    setup.run(&frame, camera.near, camera.far);
+                }
+                #[cfg(not(target_arch = "x86_64"))]
+                setup.run(&frame, camera.near, camera.far);
+                let w = (x1 - x0) as usize;
+                for k in 0..w * (y1 - y0) as usize {
+                    let (i, j) = (x0 + (k % w) as u32, y0 + (k / w) as u32);
+                    let d = frame.ray_dir(camera.width, camera.height, i, j);
+                    assert_eq!(DVec3::new(setup.x[k], setup.y[k], setup.z[k]), d);
+                    let (t0, t1) = clip_interval(&camera, d.dot(frame.f));
+                    assert_eq!((setup.t0[k], setup.t1[k]), (t0, t1));
+                    let ray = Ray::<f32>::new(camera.eye, d);
+                    assert_eq!(V3::new(setup.dx[k], setup.dy[k], setup.dz[k]), ray.d);
+                    assert_eq!(V3::new(setup.ix[k], setup.iy[k], setup.iz[k]), ray.inv_d);
+                }
+            }
+        }
+    }
 }

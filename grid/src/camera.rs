@@ -128,9 +128,22 @@ impl CameraFrame {
     /// The unit ray direction through pixel (`i`, `j`) of a `w`×`h` image.
     #[inline]
     pub fn ray_dir(&self, w: u32, h: u32, i: u32, j: u32) -> DVec3 {
-        let px = (2.0 * (i as f64 + 0.5) / w as f64 - 1.0) * self.th * self.aspect;
-        let py = (1.0 - 2.0 * (j as f64 + 0.5) / h as f64) * self.th;
-        (self.f + self.r * px + self.v * py).normalize()
+        (self.f + self.r * self.px(w, i) + self.v * self.py(h, j)).normalize()
+    }
+
+    /// The right-vector weight of column `i` of a `w`-pixel-wide image in
+    /// [`CameraFrame::ray_dir`] (a packet caster computes it once per
+    /// column).
+    #[inline]
+    pub fn px(&self, w: u32, i: u32) -> f64 {
+        (2.0 * (i as f64 + 0.5) / w as f64 - 1.0) * self.th * self.aspect
+    }
+
+    /// The up-vector weight of row `j` of an `h`-pixel-high image in
+    /// [`CameraFrame::ray_dir`].
+    #[inline]
+    pub fn py(&self, h: u32, j: u32) -> f64 {
+        (1.0 - 2.0 * (j as f64 + 0.5) / h as f64) * self.th
     }
 }
 

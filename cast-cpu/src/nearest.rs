@@ -25,8 +25,21 @@ pub(crate) fn box_span<S: Real>(
     hi: V3<S>,
     span: (S, S),
 ) -> Option<(S, S)> {
+    box_span_axes(ray, lo, hi, span, [0, 1, 2])
+}
+
+/// [`box_span`] over the slabs of `axes` only: a span already clipped to
+/// the other slabs (a packet's slice) gives the same interval as the box.
+#[inline(always)]
+pub(crate) fn box_span_axes<S: Real, const N: usize>(
+    ray: &Ray<S>,
+    lo: V3<S>,
+    hi: V3<S>,
+    span: (S, S),
+    axes: [usize; N],
+) -> Option<(S, S)> {
     let (mut t_in, mut t_out) = span;
-    for k in 0..3 {
+    for k in axes {
         let (o, d) = (ray.o.get(k), ray.d.get(k));
         if d == S::ZERO {
             if o < lo.get(k) || o > hi.get(k) {

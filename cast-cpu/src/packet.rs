@@ -31,7 +31,7 @@ use crate::counting::{
     inside_by_secondary, is_exit, resolve, slack, sort_events, to_hit, trace_event,
     values_at_exits, Event, Mode, Scratch,
 };
-use crate::nearest::box_span;
+use crate::nearest::{box_span, box_span_axes};
 use crate::par;
 use crate::tri::{Ray, TriTest};
 use grid::flat::{FlatGrid, TriRecord};
@@ -85,8 +85,9 @@ struct CellBuf<S: Real> {
     lanes: Vec<Lane<S>>,
     /// The rays crossing the current cell, with their interval.
     active: Vec<(usize, S, S)>,
-    /// Per footprint cell of the current slice: the rays that may cross it.
-    buckets: Vec<Vec<u32>>,
+    /// Per footprint cell of the current slice: the rays that may cross it,
+    /// with their interval in the slice.
+    buckets: Vec<Vec<(u32, S, S)>>,
 }
 
 /// One ray of the current lane batch.
@@ -617,7 +618,8 @@ fn trace_packet<S: Real>(flat: &FlatGrid<S>, p: &mut Packet<S>, buf: &mut CellBu
             );
             for ic in rc.0..=rc.1 {
                 for ib in rb.0..=rb.1 {
-                    buf.buckets[(ib - ib0) as usize + wb * (ic - ic0) as usize].push(k as u32);
+                    buf.buckets[(ib - ib0) as usize + wb * (ic - ic0) as usize]
+                        .push((k as u32, t0, t1));
                 }
             }
         }
@@ -659,6 +661,7 @@ fn trace_packet<S: Real>(flat: &FlatGrid<S>, p: &mut Packet<S>, buf: &mut CellBu
                     no_culling,
                     avx2,
                     &rays,
+                    [b, c],
                 );
                 buf.buckets[slot] = rays;
             }
@@ -684,7 +687,8 @@ fn cell_packet<S: Real>(
     planes: &[V3<S>; 4],
     no_culling: bool,
     avx2: bool,
-    rays: &[u32],
+    rays: &[(u32, S, S)],
+    axes: [usize; 2],
 ) {
     let refs = flat.cell_tris(cell);
     let points = flat.cell_points(cell);
@@ -722,17 +726,11 @@ fn cell_packet<S: Real>(
     // The rays that cross the cell.
     let mut active = std::mem::take(&mut buf.active);
     active.clear();
-    for &k in rays {
+    for &(k, t0, t1) in rays {
         let k = k as usize;
-        if p.done[k] {
-            continue;
-        }
-        if let Some((t_in, t_out)) = box_span(
-            &p.ray[k],
-            lo,
-            hi,
-            p.span[k].expect("active rays hit the grid"),
-        ) {
+        // The slice's interval is the ray's span clipped to the main axis's
+        // slab: the cell's other two slabs give `box_span` of the cell.
+        if let Some((t_in, t_out)) = box_span_axes(&p.ray[k], lo, hi, (t0, t1), axes) {
             active.push((k, t_in, t_out));
         }
     }

@@ -31,7 +31,7 @@ use crate::counting::{
     inside_by_secondary, is_exit, resolve, slack, sort_events, to_hit, trace_event,
     values_at_exits, Event, Mode, Scratch,
 };
-use crate::nearest::{box_span, box_span_axes};
+use crate::nearest::box_span_axes;
 use crate::par;
 use crate::tri::{Ray, TriTest};
 use grid::flat::{FlatGrid, TriRecord};
@@ -294,26 +294,32 @@ fn load_packet<S: Real>(
     p.setup
         .py
         .extend((y0..y1).map(|j| frame.py(camera.height, j)));
+    let o = V3::<S>::from_dvec3(camera.eye);
+    let boxed = (
+        o,
+        V3::from_array(flat.meta.origin),
+        V3::from_array(flat.meta.max),
+    );
     #[cfg(target_arch = "x86_64")]
     if avx2 {
         // SAFETY: avx2 is true only when the CPU has AVX2.
-        unsafe { p.setup.run_avx2(frame, camera.near, camera.far) };
+        unsafe { p.setup.run_avx2(frame, camera.near, camera.far, boxed) };
     } else {
-        p.setup.run(frame, camera.near, camera.far);
+        p.setup.run(frame, camera.near, camera.far, boxed);
     }
     #[cfg(not(target_arch = "x86_64"))]
     {
         let _ = avx2;
-        p.setup.run(frame, camera.near, camera.far);
+        p.setup.run(frame, camera.near, camera.far, boxed);
     }
-    let o = V3::<S>::from_dvec3(camera.eye);
-    let (lo, hi) = (
-        V3::from_array(flat.meta.origin),
-        V3::from_array(flat.meta.max),
-    );
     let w = (x1 - x0) as usize;
+    let n = w * (y1 - y0) as usize;
     let st = &p.setup;
-    for k in 0..w * (y1 - y0) as usize {
+    // A packet that misses the grid leaves its pixels as they are: misses.
+    if !st.enters[..n].iter().any(|&e| e) {
+        return;
+    }
+    for k in 0..n {
         let d = DVec3::new(st.x[k], st.y[k], st.z[k]);
         let (t0, t1) = (S::from_f64(st.t0[k]), S::from_f64(st.t1[k]));
         let ray = Ray {
@@ -321,7 +327,7 @@ fn load_packet<S: Real>(
             d: V3::new(st.dx[k], st.dy[k], st.dz[k]),
             inv_d: V3::new(st.ix[k], st.iy[k], st.iz[k]),
         };
-        let span = box_span(&ray, lo, hi, (t0, t1));
+        let span = st.enters[k].then_some((st.g0[k], st.g1[k]));
         p.span.push(span);
         p.done.push(span.is_none());
         p.pixel.push((x0 + (k % w) as u32, y0 + (k / w) as u32));
@@ -332,6 +338,9 @@ fn load_packet<S: Real>(
         p.best.push(None);
     }
 }
+
+/// The rays' origin and the grid box `(o, lo, hi)`.
+type Boxed<S> = (V3<S>, V3<S>, V3<S>);
 
 /// A packet's ray setup in arrays, one lane per ray, so that the compiler
 /// vectorises the square roots and divisions that dominate it (four f64
@@ -357,11 +366,16 @@ struct Setup<S> {
     ix: Vec<S>,
     iy: Vec<S>,
     iz: Vec<S>,
+    /// The ray's interval in the grid box within its clip interval
+    /// ([`crate::nearest::box_span`]'s), and whether it is not empty.
+    g0: Vec<S>,
+    g1: Vec<S>,
+    enters: Vec<bool>,
 }
 
 impl<S: Real> Setup<S> {
     #[inline(always)]
-    fn run(&mut self, frame: &grid::CameraFrame, near: f64, far: f64) {
+    fn run(&mut self, frame: &grid::CameraFrame, near: f64, far: f64, (o, lo, hi): Boxed<S>) {
         const L: usize = LANES;
         let (w, h) = (self.px.len(), self.py.len());
         let n = w * h;
@@ -383,9 +397,12 @@ impl<S: Real> Setup<S> {
             &mut self.ix,
             &mut self.iy,
             &mut self.iz,
+            &mut self.g0,
+            &mut self.g1,
         ] {
             v.resize(nl, S::ZERO);
         }
+        self.enters.resize(nl, false);
         // Per ray weights (padding lanes repeat the last ray).
         let mut pk = [0.0f64; L];
         let mut qk = [0.0f64; L];
@@ -423,7 +440,33 @@ impl<S: Real> Setup<S> {
                 iy[l] = S::ONE / dy[l];
                 iz[l] = S::ONE / dz[l];
             }
+            // box_span of the grid box, branch-free: an axis the ray does
+            // not move along keeps the interval when the origin is in its
+            // slab (boundary included) and empties it otherwise.
+            let (mut g0, mut g1) = ([S::ZERO; L], [S::ZERO; L]);
+            let mut enters = [false; L];
+            for l in 0..L {
+                let (mut t_in, mut t_out) = (S::from_f64(t0s[l]), S::from_f64(t1s[l]));
+                let mut outside = false;
+                for (k, (d, inv)) in [(dx[l], ix[l]), (dy[l], iy[l]), (dz[l], iz[l])]
+                    .into_iter()
+                    .enumerate()
+                {
+                    let (ok, lk, hk) = (o.get(k), lo.get(k), hi.get(k));
+                    let (a, b) = ((lk - ok) * inv, (hk - ok) * inv);
+                    let still = d == S::ZERO;
+                    outside |= still & ((ok < lk) | (ok > hk));
+                    t_in = if still { t_in } else { t_in.max(a.min(b)) };
+                    t_out = if still { t_out } else { t_out.min(a.max(b)) };
+                }
+                g0[l] = t_in;
+                g1[l] = t_out;
+                enters[l] = !outside & (t_in <= t_out);
+            }
             let at = c..c + L;
+            self.g0[at.clone()].copy_from_slice(&g0);
+            self.g1[at.clone()].copy_from_slice(&g1);
+            self.enters[at.clone()].copy_from_slice(&enters);
             self.x[at.clone()].copy_from_slice(&xs);
             self.y[at.clone()].copy_from_slice(&ys);
             self.z[at.clone()].copy_from_slice(&zs);
@@ -444,8 +487,8 @@ impl<S: Real> Setup<S> {
     /// The CPU must support AVX2 ([`simd_avx2`]).
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    unsafe fn run_avx2(&mut self, frame: &grid::CameraFrame, near: f64, far: f64) {
-        self.run(frame, near, far)
+    unsafe fn run_avx2(&mut self, frame: &grid::CameraFrame, near: f64, far: f64, boxed: Boxed<S>) {
+        self.run(frame, near, far, boxed)
     }
 }
 
@@ -896,7 +939,7 @@ fn cell_packet<S: Real>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::nearest::clip_interval;
+    use crate::nearest::{box_span, clip_interval};
     use crate::tri::{watertight, WatertightRay};
     use grid::rng::SplitMix64;
 
@@ -991,39 +1034,75 @@ mod tests {
     /// both kernels and at image borders.
     #[test]
     fn packet_rays_are_bitwise_the_single_rays() {
-        let camera = Camera {
+        let oblique = Camera {
             width: 37,
             height: 29,
             fovy_deg: 71.0,
             eye: DVec3::new(0.3, -2.1, 3.7),
             ..Camera::default()
         };
-        let frame = camera.frame();
-        for avx2 in [false, simd_avx2()] {
-            let mut setup = Setup::<f32>::default();
-            for (x0, x1, y0, y1) in [(0, 8, 0, 8), (32, 37, 24, 29), (5, 6, 7, 8)] {
-                setup.px = (x0..x1).map(|i| frame.px(camera.width, i)).collect();
-                setup.py = (y0..y1).map(|j| frame.py(camera.height, j)).collect();
-                #[cfg(target_arch = "x86_64")]
-                if avx2 {
-                    unsafe { setup.run_avx2(&frame, camera.near, camera.far) };
-                } else {
-                    setup.run(&frame, camera.near, camera.far);
-                }
-                #[cfg(not(target_arch = "x86_64"))]
-                setup.run(&frame, camera.near, camera.far);
-                let w = (x1 - x0) as usize;
-                for k in 0..w * (y1 - y0) as usize {
-                    let (i, j) = (x0 + (k % w) as u32, y0 + (k / w) as u32);
-                    let d = frame.ray_dir(camera.width, camera.height, i, j);
-                    assert_eq!(DVec3::new(setup.x[k], setup.y[k], setup.z[k]), d);
-                    let (t0, t1) = clip_interval(&camera, d.dot(frame.f));
-                    assert_eq!((setup.t0[k], setup.t1[k]), (t0, t1));
-                    let ray = Ray::<f32>::new(camera.eye, d);
-                    assert_eq!(V3::new(setup.dx[k], setup.dy[k], setup.dz[k]), ray.d);
-                    assert_eq!(V3::new(setup.ix[k], setup.iy[k], setup.iz[k]), ray.inv_d);
+        // An odd width along an axis: the central column's rays have a zero
+        // x component, and the origin lies on the boundary of some boxes.
+        let along = Camera {
+            eye: DVec3::new(0.0, 0.0, 4.0),
+            target: DVec3::ZERO,
+            ..oblique
+        };
+        let boxes = [
+            ([-1.0, -1.0, -1.0], [1.0, 1.0, 1.0]),
+            ([0.0, -1.0, -1.0], [1.0, 1.0, 1.0]),
+            ([-0.5, -0.5, -0.5], [0.0, 0.5, 0.5]),
+            ([2.0, 2.0, 2.0], [3.0, 3.0, 3.0]),
+        ];
+        let (mut entered, mut still) = (0, 0);
+        for (camera, (lo, hi)) in [oblique, along]
+            .into_iter()
+            .flat_map(|c| boxes.map(|b| (c, b)))
+        {
+            let frame = camera.frame();
+            let boxed = (
+                V3::<f32>::from_dvec3(camera.eye),
+                V3::from_array(lo),
+                V3::from_array(hi),
+            );
+            for avx2 in [false, simd_avx2()] {
+                let mut setup = Setup::<f32>::default();
+                for (x0, x1, y0, y1) in [
+                    (0, 8, 0, 8),
+                    (16, 24, 8, 16),
+                    (32, 37, 24, 29),
+                    (5, 6, 7, 8),
+                ] {
+                    setup.px = (x0..x1).map(|i| frame.px(camera.width, i)).collect();
+                    setup.py = (y0..y1).map(|j| frame.py(camera.height, j)).collect();
+                    #[cfg(target_arch = "x86_64")]
+                    if avx2 {
+                        unsafe { setup.run_avx2(&frame, camera.near, camera.far, boxed) };
+                    } else {
+                        setup.run(&frame, camera.near, camera.far, boxed);
+                    }
+                    #[cfg(not(target_arch = "x86_64"))]
+                    setup.run(&frame, camera.near, camera.far, boxed);
+                    let w = (x1 - x0) as usize;
+                    for k in 0..w * (y1 - y0) as usize {
+                        let (i, j) = (x0 + (k % w) as u32, y0 + (k / w) as u32);
+                        let d = frame.ray_dir(camera.width, camera.height, i, j);
+                        assert_eq!(DVec3::new(setup.x[k], setup.y[k], setup.z[k]), d);
+                        let (t0, t1) = clip_interval(&camera, d.dot(frame.f));
+                        assert_eq!((setup.t0[k], setup.t1[k]), (t0, t1));
+                        let ray = Ray::<f32>::new(camera.eye, d);
+                        assert_eq!(V3::new(setup.dx[k], setup.dy[k], setup.dz[k]), ray.d);
+                        assert_eq!(V3::new(setup.ix[k], setup.iy[k], setup.iz[k]), ray.inv_d);
+                        let span = box_span(&ray, boxed.1, boxed.2, (t0 as f32, t1 as f32));
+                        let got = setup.enters[k].then_some((setup.g0[k], setup.g1[k]));
+                        assert_eq!(got, span, "pixel {i},{j} box {boxed:?}");
+                        entered += usize::from(span.is_some());
+                        still += usize::from(ray.d.x == 0.0);
+                    }
                 }
             }
         }
+        assert!(entered > 100, "{entered} rays entered a box");
+        assert!(still > 0, "no ray with a zero component");
     }
 }

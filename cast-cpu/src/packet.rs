@@ -135,8 +135,7 @@ fn test_lanes<S: Real>(
     out_u: &mut [S; LANES],
     out_v: &mut [S; LANES],
     out_front: &mut [bool; LANES],
-    out_hit: &mut [bool; LANES],
-) {
+) -> u32 {
     let a = V3::from_array(tri.v0) - o;
     let b = V3::from_array(tri.v1) - o;
     let c = V3::from_array(tri.v2) - o;
@@ -145,6 +144,7 @@ fn test_lanes<S: Real>(
     let (b0, b1, b2) = (b.get(kx), b.get(ky), b.get(kz));
     let (c0, c1, c2) = (c.get(kx), c.get(ky), c.get(kz));
     let z = S::ZERO;
+    let mut bits = 0u32;
     for l in 0..LANES {
         let (sx, sy, sz) = (sh.sx[l], sh.sy[l], sh.sz[l]);
         let (ax, ay) = (a0 - sx * a2, a1 - sy * a2);
@@ -170,18 +170,20 @@ fn test_lanes<S: Real>(
         let t = u * (a2 * sz) + v * (b2 * sz) + w * (c2 * sz);
         let inv = S::ONE / det;
         let tl = t * inv;
-        out_hit[l] = !mixed
+        let hit = !mixed
             & (det != z)
             & !drop_u
             & !drop_v
             & !drop_w
             & (tl >= range[l].0)
             & (tl <= range[l].1);
+        bits |= u32::from(hit) << l;
         out_t[l] = tl;
         out_u[l] = v * inv;
         out_v[l] = w * inv;
         out_front[l] = front;
     }
+    bits
 }
 
 /// The kernel compiled with AVX2 enabled (chosen at run time).
@@ -200,9 +202,8 @@ unsafe fn test_lanes_avx2<S: Real>(
     out_u: &mut [S; LANES],
     out_v: &mut [S; LANES],
     out_front: &mut [bool; LANES],
-    out_hit: &mut [bool; LANES],
-) {
-    test_lanes(tri, o, sh, range, out_t, out_u, out_v, out_front, out_hit)
+) -> u32 {
+    test_lanes(tri, o, sh, range, out_t, out_u, out_v, out_front)
 }
 
 /// Whether the AVX2 kernel runs: the CPU has AVX2 and the environment
@@ -803,7 +804,8 @@ fn cell_packet<S: Real>(
             lane.unknown.clear();
         }
         let (mut tt, mut uu, mut vv) = ([S::ZERO; LANES], [S::ZERO; LANES], [S::ZERO; LANES]);
-        let (mut front, mut hit) = ([false; LANES], [false; LANES]);
+        let mut front = [false; LANES];
+        let live = (1u32 << nl) - 1;
         for (gi, g) in buf.groups.iter().enumerate() {
             for lane in buf.lanes.iter_mut().take(nl) {
                 lane.first = None;
@@ -812,31 +814,21 @@ fn cell_packet<S: Real>(
                 let id = refs[q as usize];
                 let tri = &flat.triangles[id as usize];
                 #[cfg(target_arch = "x86_64")]
-                if avx2 {
-                    // SAFETY: avx2 is true only when the CPU has AVX2.
+                // SAFETY: avx2 is true only when the CPU has AVX2.
+                let bits = if avx2 {
                     unsafe {
-                        test_lanes_avx2(
-                            tri, o, &sh, &range, &mut tt, &mut uu, &mut vv, &mut front, &mut hit,
-                        )
-                    };
+                        test_lanes_avx2(tri, o, &sh, &range, &mut tt, &mut uu, &mut vv, &mut front)
+                    }
                 } else {
-                    test_lanes(
-                        tri, o, &sh, &range, &mut tt, &mut uu, &mut vv, &mut front, &mut hit,
-                    );
-                }
+                    test_lanes(tri, o, &sh, &range, &mut tt, &mut uu, &mut vv, &mut front)
+                };
                 #[cfg(not(target_arch = "x86_64"))]
-                {
+                let bits = {
                     let _ = avx2;
-                    test_lanes(
-                        tri, o, &sh, &range, &mut tt, &mut uu, &mut vv, &mut front, &mut hit,
-                    );
-                }
-                // Only the lanes that hit, as a bit mask.
-                let mut bits = 0u32;
-                for l in 0..LANES {
-                    bits |= u32::from(hit[l]) << l;
-                }
-                bits &= (1u32 << nl) - 1;
+                    test_lanes(tri, o, &sh, &range, &mut tt, &mut uu, &mut vv, &mut front)
+                };
+                // Only the lanes that hit.
+                let mut bits = bits & live;
                 while bits != 0 {
                     let l = bits.trailing_zeros() as usize;
                     bits &= bits - 1;
@@ -1007,14 +999,12 @@ mod tests {
             }
             let range = [(f32::NEG_INFINITY, f32::INFINITY); LANES];
             let (mut t, mut u, mut w) = ([0.0; LANES], [0.0; LANES], [0.0; LANES]);
-            let (mut front, mut hit) = ([false; LANES], [false; LANES]);
-            test_lanes(
-                &tri, o, &sh, &range, &mut t, &mut u, &mut w, &mut front, &mut hit,
-            );
+            let mut front = [false; LANES];
+            let bits = test_lanes(&tri, o, &sh, &range, &mut t, &mut u, &mut w, &mut front);
             for (l, ray) in rays.iter().enumerate() {
                 let wr = WatertightRay::with_axis(ray.o, ray.d, axis);
                 let want = watertight(&wr, &tri);
-                assert_eq!(hit[l], want.is_some(), "round {round} lane {l}");
+                assert_eq!(bits >> l & 1 == 1, want.is_some(), "round {round} lane {l}");
                 if let Some(h) = want {
                     assert_eq!(
                         (t[l], u[l], w[l], front[l]),

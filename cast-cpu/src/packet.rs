@@ -667,8 +667,14 @@ fn trace_packet<S: Real>(flat: &FlatGrid<S>, p: &mut Packet<S>, buf: &mut CellBu
                 }
             }
         }
-        for ic in ic0..=ic1 {
-            for ib in ib0..=ib1 {
+        // Cells in the order the rays meet them (the central ray's sense on
+        // each axis): a ray with a surface in an early cell skips the later
+        // ones it crosses beyond it.
+        let order = |lo: i64, hi: i64, up: bool| {
+            (0..=hi - lo).map(move |q| if up { lo + q } else { hi - q })
+        };
+        for ic in order(ic0, ic1, centre.get(c) >= S::ZERO) {
+            for ib in order(ib0, ib1, centre.get(b) >= S::ZERO) {
                 let slot = (ib - ib0) as usize + wb * (ic - ic0) as usize;
                 if buf.buckets[slot].is_empty() {
                     continue;
@@ -775,6 +781,11 @@ fn cell_packet<S: Real>(
         // The slice's interval is the ray's span clipped to the main axis's
         // slab: the cell's other two slabs give `box_span` of the cell.
         if let Some((t_in, t_out)) = box_span_axes(&p.ray[k], lo, hi, (t0, t1), axes) {
+            // Every crossing here lies beyond `t_in − slack`: none can come
+            // before a surface the ray found in an earlier cell of the slice.
+            if p.best[k].is_some_and(|b| t_in - slack(omag, t_in) > b.t) {
+                continue;
+            }
             active.push((k, t_in, t_out));
         }
     }

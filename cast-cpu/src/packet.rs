@@ -3,15 +3,20 @@
 //! "Ray tracing animated scenes using coherent grid traversal"; thesis
 //! §2.4, §3.4).
 //!
-//! Per slice the four corner rays, intersected with the slice's front and
-//! back planes, bound the packet's footprint, extended to whole cells. Per
-//! cell, the triangles are culled once against the packet's frustum (four
-//! planes through the eye and adjacent corner rays), then every ray of the
-//! packet that crosses the cell is tested against the kept triangles, eight
-//! rays at a time ([`LANES`]) by a branch-free kernel that the compiler
-//! vectorises (AVX2 when the CPU has it, chosen at run time; plain SSE2
-//! otherwise — the same IEEE operations either way, so the results do not
-//! depend on the CPU). Counting, secondary rays and ties are `cpu-single`'s:
+//! The packet's rays are set up together, in lanes (directions, clip
+//! interval, reciprocals and grid span: bitwise `cpu-single`'s rays); a
+//! packet that misses the grid ends there. Per slice the four corner rays,
+//! intersected with the slice's front and back planes, bound the packet's
+//! footprint, extended to whole cells. Per cell, the triangles are culled
+//! once against the packet's frustum (four planes through the eye and
+//! adjacent corner rays), then every ray of the packet that crosses the
+//! cell is tested against the kept triangles, eight rays at a time
+//! ([`LANES`]) by a branch-free kernel that the compiler vectorises (AVX2
+//! when the CPU has it, chosen at run time; plain SSE2 otherwise — the
+//! same IEEE operations either way, so the results do not depend on the
+//! CPU). The cells of a slice go in the rays' order, and a
+//! ray skips a cell that begins beyond the surface it already found in the
+//! slice. Counting, secondary rays and ties are `cpu-single`'s:
 //!
 //! - secondary rays always test the structure's *whole* group of triangles
 //!   in the cell, so culling can never hide a triangle from them (the

@@ -412,27 +412,17 @@ impl<S: Real> Setup<S> {
         // Per ray weights (padding lanes repeat the last ray).
         let mut pk = [0.0f64; L];
         let mut qk = [0.0f64; L];
-        let (f, r, u) = (frame.f, frame.r, frame.v);
+        let f = frame.f;
         for c in (0..nl).step_by(L) {
             for l in 0..L {
                 let k = (c + l).min(n - 1);
                 pk[l] = self.px[k % w];
                 qk[l] = self.py[k / w];
             }
-            let (mut xs, mut ys, mut zs) = ([0.0f64; L], [0.0f64; L], [0.0f64; L]);
+            let [xs, ys, zs] = frame.dir_lanes(&pk, &qk);
             let (mut t0s, mut t1s) = ([0.0f64; L], [0.0f64; L]);
             for l in 0..L {
-                let (px, py) = (pk[l], qk[l]);
-                // (f + r·px + v·py).normalize(), glam's order of operations.
-                let vx = f.x + r.x * px + u.x * py;
-                let vy = f.y + r.y * px + u.y * py;
-                let vz = f.z + r.z * px + u.z * py;
-                let rl = 1.0 / (vx * vx + vy * vy + vz * vz).sqrt();
-                let (dx, dy, dz) = (vx * rl, vy * rl, vz * rl);
-                let cos = dx * f.x + dy * f.y + dz * f.z;
-                xs[l] = dx;
-                ys[l] = dy;
-                zs[l] = dz;
+                let cos = xs[l] * f.x + ys[l] * f.y + zs[l] * f.z;
                 t0s[l] = near / cos;
                 t1s[l] = far / cos;
             }

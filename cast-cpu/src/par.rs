@@ -121,6 +121,8 @@ pub fn frame<T>(
     pixel: impl Fn(&mut T, u32, u32, DVec3) -> Option<Hit> + Sync,
 ) -> HitBuffer {
     let f = camera.frame();
+    let avx2 = crate::packet::simd_avx2();
+    let px: Vec<f64> = (0..camera.width).map(|i| f.px(camera.width, i)).collect();
     bands(
         camera,
         threads,
@@ -132,10 +134,15 @@ pub fn frame<T>(
             // fetched are still cached for the next.
             for i0 in (0..camera.width).step_by(TILE_COLUMNS) {
                 let i1 = (i0 + TILE_COLUMNS as u32).min(camera.width);
+                let tile_px: [f64; TILE_COLUMNS] =
+                    std::array::from_fn(|q| px[(i0 as usize + q).min(i1 as usize - 1)]);
                 for r in 0..rows as u32 {
                     let j = first_row as u32 + r;
+                    // The row's directions in lanes, bitwise `ray_dir`'s.
+                    let [x, y, z] = tile_dirs(&f, &tile_px, f.py(camera.height, j), avx2);
                     for i in i0..i1 {
-                        let d = f.ray_dir(camera.width, camera.height, i, j);
+                        let q = (i - i0) as usize;
+                        let d = DVec3::new(x[q], y[q], z[q]);
                         let hit = pixel(scratch, i, j, d);
                         out.set(i, r, hit, d);
                     }
@@ -143,4 +150,70 @@ pub fn frame<T>(
             }
         },
     )
+}
+
+/// The unit directions of a tile row ([`CameraFrame::dir_lanes`]), with
+/// AVX2 when `avx2` says the CPU has it.
+#[inline(always)]
+fn tile_dirs(
+    f: &CameraFrame,
+    px: &[f64; TILE_COLUMNS],
+    py: f64,
+    avx2: bool,
+) -> [[f64; TILE_COLUMNS]; 3] {
+    #[cfg(target_arch = "x86_64")]
+    if avx2 {
+        // SAFETY: avx2 is true only when the CPU has AVX2.
+        return unsafe { tile_dirs_avx2(f, px, py) };
+    }
+    let _ = avx2;
+    f.dir_lanes(px, &[py; TILE_COLUMNS])
+}
+
+/// [`tile_dirs`] compiled with AVX2 enabled.
+///
+/// # Safety
+/// The CPU must support AVX2 ([`crate::packet::simd_avx2`]).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn tile_dirs_avx2(
+    f: &CameraFrame,
+    px: &[f64; TILE_COLUMNS],
+    py: f64,
+) -> [[f64; TILE_COLUMNS]; 3] {
+    f.dir_lanes(px, &[py; TILE_COLUMNS])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::sync::atomic::{AtomicUsize, Ordering};
+
+    /// The frame loop's lane directions (tile rows, the last tile partly
+    /// padded) must be bitwise the camera's `ray_dir`.
+    #[test]
+    fn frame_directions_are_bitwise_ray_dir() {
+        let camera = Camera {
+            width: 37,
+            height: 21,
+            fovy_deg: 63.0,
+            eye: DVec3::new(-1.3, 0.7, 2.9),
+            ..Camera::default()
+        };
+        let (seen, wrong) = (AtomicUsize::new(0), AtomicUsize::new(0));
+        frame(
+            &camera,
+            2,
+            || (),
+            |_, i, j, d| {
+                seen.fetch_add(1, Ordering::Relaxed);
+                if d != camera.ray_dir(i, j) {
+                    wrong.fetch_add(1, Ordering::Relaxed);
+                }
+                None
+            },
+        );
+        assert_eq!(seen.into_inner(), 37 * 21);
+        assert_eq!(wrong.into_inner(), 0);
+    }
 }

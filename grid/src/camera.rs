@@ -131,6 +131,28 @@ impl CameraFrame {
         (self.f + self.r * self.px(w, i) + self.v * self.py(h, j)).normalize()
     }
 
+    /// [`CameraFrame::ray_dir`] of `L` rays at once, from their weights
+    /// ([`CameraFrame::px`], [`CameraFrame::py`]), as x, y and z arrays:
+    /// the same operations in loops over lanes that a compiler vectorises
+    /// (the square root and division dominate a ray's setup), so the
+    /// answers are bitwise `ray_dir`'s.
+    #[inline(always)]
+    pub fn dir_lanes<const L: usize>(&self, px: &[f64; L], py: &[f64; L]) -> [[f64; L]; 3] {
+        let (f, r, u) = (self.f, self.r, self.v);
+        let mut out = [[0.0; L]; 3];
+        for l in 0..L {
+            // (f + r·px + v·py).normalize(), glam's order of operations.
+            let vx = f.x + r.x * px[l] + u.x * py[l];
+            let vy = f.y + r.y * px[l] + u.y * py[l];
+            let vz = f.z + r.z * px[l] + u.z * py[l];
+            let rl = 1.0 / (vx * vx + vy * vy + vz * vz).sqrt();
+            out[0][l] = vx * rl;
+            out[1][l] = vy * rl;
+            out[2][l] = vz * rl;
+        }
+        out
+    }
+
     /// The right-vector weight of column `i` of a `w`-pixel-wide image in
     /// [`CameraFrame::ray_dir`] (a packet caster computes it once per
     /// column).
@@ -150,6 +172,30 @@ impl CameraFrame {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn lane_directions_are_bitwise_ray_dir() {
+        let cam = Camera {
+            width: 37,
+            height: 29,
+            fovy_deg: 71.0,
+            eye: DVec3::new(0.3, -2.1, 3.7),
+            ..Camera::default()
+        };
+        let frame = cam.frame();
+        for j in 0..cam.height {
+            for i0 in (0..cam.width).step_by(8) {
+                let px: [f64; 8] = std::array::from_fn(|l| frame.px(cam.width, i0 + l as u32));
+                let [x, y, z] = frame.dir_lanes(&px, &[frame.py(cam.height, j); 8]);
+                for l in 0..8 {
+                    let i = i0 + l as u32;
+                    if i < cam.width {
+                        assert_eq!(DVec3::new(x[l], y[l], z[l]), cam.ray_dir(i, j));
+                    }
+                }
+            }
+        }
+    }
 
     #[test]
     fn centre_ray_looks_at_target_and_corners_are_symmetric() {

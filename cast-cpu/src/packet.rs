@@ -460,20 +460,28 @@ impl<S: Real> Setup<S> {
                 enters[l] = !outside & (t_in <= t_out);
             }
             let at = c..c + L;
-            self.g0[at.clone()].copy_from_slice(&g0);
-            self.g1[at.clone()].copy_from_slice(&g1);
             self.enters[at.clone()].copy_from_slice(&enters);
-            self.x[at.clone()].copy_from_slice(&xs);
-            self.y[at.clone()].copy_from_slice(&ys);
-            self.z[at.clone()].copy_from_slice(&zs);
-            self.t0[at.clone()].copy_from_slice(&t0s);
-            self.t1[at.clone()].copy_from_slice(&t1s);
-            self.dx[at.clone()].copy_from_slice(&dx);
-            self.dy[at.clone()].copy_from_slice(&dy);
-            self.dz[at.clone()].copy_from_slice(&dz);
-            self.ix[at.clone()].copy_from_slice(&ix);
-            self.iy[at.clone()].copy_from_slice(&iy);
-            self.iz[at].copy_from_slice(&iz);
+            for (to, from) in [
+                (&mut self.x, &xs),
+                (&mut self.y, &ys),
+                (&mut self.z, &zs),
+                (&mut self.t0, &t0s),
+                (&mut self.t1, &t1s),
+            ] {
+                to[at.clone()].copy_from_slice(from);
+            }
+            for (to, from) in [
+                (&mut self.dx, &dx),
+                (&mut self.dy, &dy),
+                (&mut self.dz, &dz),
+                (&mut self.ix, &ix),
+                (&mut self.iy, &iy),
+                (&mut self.iz, &iz),
+                (&mut self.g0, &g0),
+                (&mut self.g1, &g1),
+            ] {
+                to[at.clone()].copy_from_slice(from);
+            }
         }
     }
 

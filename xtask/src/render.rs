@@ -865,22 +865,40 @@ fn animate(
         batch += 1;
     }
     let added = (next - from) as f64;
-    let wall = start.elapsed().as_secs_f64();
-    println!(
-        "{}",
-        serde_json::json!({
-            "scene": scene.name, "caster": caster, "precision": precision.name(),
-            "device": format!("vulkan: {}", gpu.info()), "batch_size": n, "batches": batch,
-            "readback": readback, "grid": grid::CellRefs::shape(&cg).dims,
-            "volumes": added, "classify_ms": classify_sum, "update_ms": update_sum,
-            "update_prepare_ms": prepare_sum,
-            "cast_ms": cast_sum, "frame_ms": frame_sum,
-            "volumes_per_s_wall": added / wall.max(1e-9),
-            "volumes_per_s_gpu": added / ((update_sum + cast_sum) / 1e3).max(1e-9),
-            "update_plus_cast_ms_per_batch": (update_sum + cast_sum) / (batch.max(1) as f64),
-        })
+    let mut summary = replay_summary(
+        (scene, caster, precision),
+        format!("vulkan: {}", gpu.info()),
+        &cg,
+        (n, batch, added, start),
+        [classify_sum, update_sum, cast_sum, frame_sum],
     );
+    summary["readback"] = readback.into();
+    summary["update_prepare_ms"] = prepare_sum.into();
+    summary["volumes_per_s_gpu"] = (added / ((update_sum + cast_sum) / 1e3).max(1e-9)).into();
+    println!("{summary}");
     Ok(())
+}
+
+/// A replay's summary line: its sums `[classify, update, cast, frame]` (ms)
+/// over `batches` batches of `batch_size` volumes, `added` volumes since
+/// `start`, and the grid it ended on.
+fn replay_summary(
+    (scene, caster, precision): (&Scene, &str, Precision),
+    device: String,
+    cg: &ClassifiedGrid,
+    (batch_size, batches, added, start): (usize, usize, f64, Instant),
+    [classify, update, cast, frame]: [f64; 4],
+) -> serde_json::Value {
+    let wall = start.elapsed().as_secs_f64();
+    serde_json::json!({
+        "scene": scene.name, "caster": caster, "precision": precision.name(),
+        "device": device, "batch_size": batch_size, "batches": batches,
+        "grid": grid::CellRefs::shape(cg).dims,
+        "volumes": added, "classify_ms": classify, "update_ms": update,
+        "cast_ms": cast, "frame_ms": frame,
+        "volumes_per_s_wall": added / wall.max(1e-9),
+        "update_plus_cast_ms_per_batch": (update + cast) / (batches.max(1) as f64),
+    })
 }
 
 /// `--animate N` with a CPU caster: the classified grid gains the volumes
@@ -928,19 +946,14 @@ fn animate_cpu(
         batch += 1;
     }
     let added = (next - from) as f64;
-    let wall = start.elapsed().as_secs_f64();
-    println!(
-        "{}",
-        serde_json::json!({
-            "scene": scene.name, "caster": caster, "precision": precision.name(),
-            "device": cpu_device(threads), "batch_size": replay.n, "batches": batch,
-            "grid": grid::CellRefs::shape(&cg).dims,
-            "volumes": added, "classify_ms": classify_sum, "update_ms": update_sum,
-            "cast_ms": cast_sum, "frame_ms": cast_sum,
-            "volumes_per_s_wall": added / wall.max(1e-9),
-            "update_plus_cast_ms_per_batch": (update_sum + cast_sum) / (batch.max(1) as f64),
-        })
+    let summary = replay_summary(
+        (scene, caster, precision),
+        cpu_device(threads),
+        &cg,
+        (replay.n, batch, added, start),
+        [classify_sum, update_sum, cast_sum, cast_sum],
     );
+    println!("{summary}");
     Ok(())
 }
 

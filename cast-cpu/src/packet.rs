@@ -46,6 +46,14 @@ use grid::{Camera, HitBuffer, Real, V3};
 /// Rays per SIMD batch.
 pub const LANES: usize = 8;
 
+/// Lanes of the kernel for a batch of at most half [`LANES`] rays.
+const HALF: usize = LANES / 2;
+
+/// The first [`HALF`] lanes of a batch's array.
+fn half_of<T>(a: &mut [T; LANES]) -> &mut [T; HALF] {
+    (&mut a[..HALF]).try_into().expect("half of the lanes")
+}
+
 /// Default packet side (8×8 rays).
 pub const DEFAULT_PACKET: u32 = 8;
 
@@ -110,18 +118,18 @@ struct Lane<S: Real> {
     unknown: Vec<u32>,
 }
 
-/// The shear of [`LANES`] rays that share the axis permutation `k =
+/// The shear of `N` rays that share the axis permutation `k =
 /// [kx, ky, kz]` of their packet: per lane `sx = d[kx]/d[kz]`, `sy =
 /// d[ky]/d[kz]`, `sz = 1/d[kz]` (Woop, Benthin, Wald 2013).
 #[derive(Clone, Copy)]
-struct LaneShear<S> {
+struct LaneShear<S, const N: usize> {
     k: [usize; 3],
-    sx: [S; LANES],
-    sy: [S; LANES],
-    sz: [S; LANES],
+    sx: [S; N],
+    sy: [S; N],
+    sz: [S; N],
 }
 
-/// Watertight tests of one triangle against [`LANES`] rays sharing the
+/// Watertight tests of one triangle against `N` rays sharing the
 /// origin `o` and the axis permutation of `sh`: branch-free, every lane
 /// computed, the answer as a mask. The arithmetic is
 /// [`crate::tri::watertight`]'s with the rows of
@@ -131,15 +139,15 @@ struct LaneShear<S> {
 /// (tested), at a third of its multiplications.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn test_lanes<S: Real>(
+fn test_lanes<S: Real, const N: usize>(
     tri: &TriRecord<S>,
     o: V3<S>,
-    sh: &LaneShear<S>,
-    range: &[(S, S); LANES],
-    out_t: &mut [S; LANES],
-    out_u: &mut [S; LANES],
-    out_v: &mut [S; LANES],
-    out_front: &mut [bool; LANES],
+    sh: &LaneShear<S, N>,
+    range: &[(S, S); N],
+    out_t: &mut [S; N],
+    out_u: &mut [S; N],
+    out_v: &mut [S; N],
+    out_front: &mut [bool; N],
 ) -> u32 {
     let a = V3::from_array(tri.v0) - o;
     let b = V3::from_array(tri.v1) - o;
@@ -150,7 +158,7 @@ fn test_lanes<S: Real>(
     let (c0, c1, c2) = (c.get(kx), c.get(ky), c.get(kz));
     let z = S::ZERO;
     let mut bits = 0u32;
-    for l in 0..LANES {
+    for l in 0..N {
         let (sx, sy, sz) = (sh.sx[l], sh.sy[l], sh.sz[l]);
         let (ax, ay) = (a0 - sx * a2, a1 - sy * a2);
         let (bx, by) = (b0 - sx * b2, b1 - sy * b2);
@@ -198,16 +206,39 @@ fn test_lanes<S: Real>(
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 #[allow(clippy::too_many_arguments)]
-unsafe fn test_lanes_avx2<S: Real>(
+unsafe fn test_lanes_avx2<S: Real, const N: usize>(
     tri: &TriRecord<S>,
     o: V3<S>,
-    sh: &LaneShear<S>,
-    range: &[(S, S); LANES],
-    out_t: &mut [S; LANES],
-    out_u: &mut [S; LANES],
-    out_v: &mut [S; LANES],
-    out_front: &mut [bool; LANES],
+    sh: &LaneShear<S, N>,
+    range: &[(S, S); N],
+    out_t: &mut [S; N],
+    out_u: &mut [S; N],
+    out_v: &mut [S; N],
+    out_front: &mut [bool; N],
 ) -> u32 {
+    test_lanes(tri, o, sh, range, out_t, out_u, out_v, out_front)
+}
+
+/// The kernel for `N` lanes, AVX2 when `avx2` says the CPU has it.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn kernel<S: Real, const N: usize>(
+    avx2: bool,
+    tri: &TriRecord<S>,
+    o: V3<S>,
+    sh: &LaneShear<S, N>,
+    range: &[(S, S); N],
+    out_t: &mut [S; N],
+    out_u: &mut [S; N],
+    out_v: &mut [S; N],
+    out_front: &mut [bool; N],
+) -> u32 {
+    #[cfg(target_arch = "x86_64")]
+    if avx2 {
+        // SAFETY: avx2 is true only when the CPU has AVX2.
+        return unsafe { test_lanes_avx2(tri, o, sh, range, out_t, out_u, out_v, out_front) };
+    }
+    let _ = avx2;
     test_lanes(tri, o, sh, range, out_t, out_u, out_v, out_front)
 }
 
@@ -820,6 +851,16 @@ fn cell_packet<S: Real>(
         let (mut tt, mut uu, mut vv) = ([S::ZERO; LANES], [S::ZERO; LANES], [S::ZERO; LANES]);
         let mut front = [false; LANES];
         let live = (1u32 << nl) - 1;
+        let half = (nl <= HALF).then(|| {
+            let r: [(S, S); HALF] = std::array::from_fn(|l| range[l]);
+            let sh = LaneShear {
+                k: sh.k,
+                sx: std::array::from_fn(|l| sh.sx[l]),
+                sy: std::array::from_fn(|l| sh.sy[l]),
+                sz: std::array::from_fn(|l| sh.sz[l]),
+            };
+            (sh, r)
+        });
         for (gi, g) in buf.groups.iter().enumerate() {
             for lane in buf.lanes.iter_mut().take(nl) {
                 lane.first = None;
@@ -827,19 +868,16 @@ fn cell_packet<S: Real>(
             for &q in &buf.kept[g.ka as usize..g.kb as usize] {
                 let id = refs[q as usize];
                 let tri = &flat.triangles[id as usize];
-                #[cfg(target_arch = "x86_64")]
-                // SAFETY: avx2 is true only when the CPU has AVX2.
-                let bits = if avx2 {
-                    unsafe {
-                        test_lanes_avx2(tri, o, &sh, &range, &mut tt, &mut uu, &mut vv, &mut front)
-                    }
+                let bits = if let Some((sh, range)) = &half {
+                    // Half the lanes suffice (most batches: a cell holds a
+                    // few of the packet's rays).
+                    let (t, u, v) = (half_of(&mut tt), half_of(&mut uu), half_of(&mut vv));
+                    let f = half_of(&mut front);
+                    kernel(avx2, tri, o, sh, range, t, u, v, f)
                 } else {
-                    test_lanes(tri, o, &sh, &range, &mut tt, &mut uu, &mut vv, &mut front)
-                };
-                #[cfg(not(target_arch = "x86_64"))]
-                let bits = {
-                    let _ = avx2;
-                    test_lanes(tri, o, &sh, &range, &mut tt, &mut uu, &mut vv, &mut front)
+                    kernel(
+                        avx2, tri, o, &sh, &range, &mut tt, &mut uu, &mut vv, &mut front,
+                    )
                 };
                 // Only the lanes that hit.
                 let mut bits = bits & live;
@@ -954,10 +992,19 @@ mod tests {
     /// lattice and rays through lattice points make edge functions zero.
     #[test]
     fn lane_kernel_is_bitwise_the_scalar_watertight_test() {
+        lane_kernel_check::<LANES>(false);
+        lane_kernel_check::<HALF>(false);
+        if simd_avx2() {
+            lane_kernel_check::<LANES>(true);
+            lane_kernel_check::<HALF>(true);
+        }
+    }
+
+    fn lane_kernel_check<const N: usize>(avx2: bool) {
         let mut rng = SplitMix64::new(7);
         let lattice = |rng: &mut SplitMix64| (rng.below(9) as f64 - 4.0) * 0.25;
         let mut ties = 0;
-        for round in 0..1000 {
+        for round in 0..8000 / N {
             let v =
                 |rng: &mut SplitMix64| [lattice(rng), lattice(rng), lattice(rng)].map(|x| x as f32);
             let tri = TriRecord {
@@ -976,9 +1023,9 @@ mod tests {
             let o = point(&mut rng);
             let mut sh = LaneShear {
                 k: [0; 3],
-                sx: [0.0; LANES],
-                sy: [0.0; LANES],
-                sz: [0.0; LANES],
+                sx: [0.0; N],
+                sy: [0.0; N],
+                sz: [0.0; N],
             };
             let (mut kx, mut ky) = ((axis + 1) % 3, (axis + 2) % 3);
             if !forward {
@@ -986,7 +1033,7 @@ mod tests {
             }
             sh.k = [kx, ky, axis];
             let mut rays = Vec::new();
-            for l in 0..LANES {
+            for l in 0..N {
                 // Towards a lattice point (a vertex or edge tie) or anywhere.
                 let target = if l % 2 == 0 {
                     point(&mut rng)
@@ -1011,10 +1058,12 @@ mod tests {
                 [sh.sx[l], sh.sy[l], sh.sz[l]] = [d.get(kx) * inv, d.get(ky) * inv, inv];
                 rays.push(ray);
             }
-            let range = [(f32::NEG_INFINITY, f32::INFINITY); LANES];
-            let (mut t, mut u, mut w) = ([0.0; LANES], [0.0; LANES], [0.0; LANES]);
-            let mut front = [false; LANES];
-            let bits = test_lanes(&tri, o, &sh, &range, &mut t, &mut u, &mut w, &mut front);
+            let range = [(f32::NEG_INFINITY, f32::INFINITY); N];
+            let (mut t, mut u, mut w) = ([0.0; N], [0.0; N], [0.0; N]);
+            let mut front = [false; N];
+            let bits = kernel(
+                avx2, &tri, o, &sh, &range, &mut t, &mut u, &mut w, &mut front,
+            );
             for (l, ray) in rays.iter().enumerate() {
                 let wr = WatertightRay::with_axis(ray.o, ray.d, axis);
                 let want = watertight(&wr, &tri);

@@ -38,7 +38,7 @@ use crate::counting::{
 };
 use crate::nearest::box_span_axes;
 use crate::par;
-use crate::tri::{Ray, TriTest};
+use crate::tri::{shear_axes, Ray, TriTest};
 use grid::flat::{FlatGrid, TriRecord};
 use grid::glam::DVec3;
 use grid::{Camera, HitBuffer, Real, V3};
@@ -337,18 +337,8 @@ fn load_packet<S: Real>(
         V3::from_array(flat.meta.origin),
         V3::from_array(flat.meta.max),
     );
-    #[cfg(target_arch = "x86_64")]
-    if avx2 {
-        // SAFETY: avx2 is true only when the CPU has AVX2.
-        unsafe { p.setup.run_avx2(frame, camera.near, camera.far, boxed) };
-    } else {
-        p.setup.run(frame, camera.near, camera.far, boxed);
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        let _ = avx2;
-        p.setup.run(frame, camera.near, camera.far, boxed);
-    }
+    p.setup
+        .run_with(avx2, frame, camera.near, camera.far, boxed);
     let w = (x1 - x0) as usize;
     let n = w * (y1 - y0) as usize;
     let st = &p.setup;
@@ -411,6 +401,26 @@ struct Setup<S> {
 }
 
 impl<S: Real> Setup<S> {
+    /// [`Setup::run`], with AVX2 when `avx2` says the CPU has it.
+    #[inline(always)]
+    fn run_with(
+        &mut self,
+        avx2: bool,
+        frame: &grid::CameraFrame,
+        near: f64,
+        far: f64,
+        boxed: Boxed<S>,
+    ) {
+        #[cfg(target_arch = "x86_64")]
+        if avx2 {
+            // SAFETY: avx2 is true only when the CPU has AVX2.
+            unsafe { self.run_avx2(frame, near, far, boxed) };
+            return;
+        }
+        let _ = avx2;
+        self.run(frame, near, far, boxed)
+    }
+
     #[inline(always)]
     fn run(&mut self, frame: &grid::CameraFrame, near: f64, far: f64, (o, lo, hi): Boxed<S>) {
         const L: usize = LANES;
@@ -570,14 +580,10 @@ fn trace_packet<S: Real>(flat: &FlatGrid<S>, p: &mut Packet<S>, buf: &mut CellBu
         }
         return;
     }
-    // The axis permutation of `WatertightRay::with_axis` (kx, ky swapped
-    // when the rays move down the axis, to keep the winding), and each
-    // ray's shear; `1/d[kz]` is the ray's own reciprocal.
-    let (mut kx, mut ky) = ((axis + 1) % 3, (axis + 2) % 3);
-    if !forward {
-        std::mem::swap(&mut kx, &mut ky);
-    }
-    p.perm = [kx, ky, axis];
+    // The axis permutation of `WatertightRay::with_axis`, and each ray's
+    // shear; `1/d[kz]` is the ray's own reciprocal.
+    p.perm = shear_axes(axis, !forward);
+    let [kx, ky, _] = p.perm;
     p.shear.extend(p.ray.iter().map(|r| {
         let inv = r.inv_d.get(axis);
         [r.d.get(kx) * inv, r.d.get(ky) * inv, inv]
@@ -1128,14 +1134,7 @@ mod tests {
                 ] {
                     setup.px = (x0..x1).map(|i| frame.px(camera.width, i)).collect();
                     setup.py = (y0..y1).map(|j| frame.py(camera.height, j)).collect();
-                    #[cfg(target_arch = "x86_64")]
-                    if avx2 {
-                        unsafe { setup.run_avx2(&frame, camera.near, camera.far, boxed) };
-                    } else {
-                        setup.run(&frame, camera.near, camera.far, boxed);
-                    }
-                    #[cfg(not(target_arch = "x86_64"))]
-                    setup.run(&frame, camera.near, camera.far, boxed);
+                    setup.run_with(avx2, &frame, camera.near, camera.far, boxed);
                     let w = (x1 - x0) as usize;
                     for k in 0..w * (y1 - y0) as usize {
                         let (i, j) = (x0 + (k % w) as u32, y0 + (k / w) as u32);

@@ -137,12 +137,8 @@ impl<S: Real> WatertightRay<S> {
     /// rays along the packet's axis. Any non-zero axis keeps the test
     /// watertight; the largest is merely the most precise.
     pub fn with_axis(o: V3<S>, d: V3<S>, kz: usize) -> Self {
-        let mut kx = (kz + 1) % 3;
-        let mut ky = (kx + 1) % 3;
         let dz = d.get(kz);
-        if dz < S::ZERO {
-            std::mem::swap(&mut kx, &mut ky);
-        }
+        let [kx, ky, _] = shear_axes(kz, dz < S::ZERO);
         let inv = S::ONE / dz;
         let row = |k: usize, shear: S| {
             let mut v = [S::ZERO; 3];
@@ -159,10 +155,17 @@ impl<S: Real> WatertightRay<S> {
             mz: V3::from_array(mz),
         }
     }
+}
 
-    /// The shear rows `[mx, my, mz]`.
-    pub fn rows(&self) -> [V3<S>; 3] {
-        [self.mx, self.my, self.mz]
+/// The axis permutation `[kx, ky, kz]` of a shear along main axis `kz`
+/// ([`WatertightRay::with_axis`]): kx and ky follow kz cyclically, swapped
+/// for a ray moving down the axis (`negative`) to keep the winding.
+pub fn shear_axes(kz: usize, negative: bool) -> [usize; 3] {
+    let (kx, ky) = ((kz + 1) % 3, (kz + 2) % 3);
+    if negative {
+        [ky, kx, kz]
+    } else {
+        [kx, ky, kz]
     }
 }
 

@@ -51,6 +51,9 @@ const VARIANTS: &[(&str, &str, &[&str])] = &[
     ),
     // The instrumented build: work counters (Gpu::cast_stats).
     ("single-stats", "cast.comp", &["MODE_SINGLE", "STATS"]),
+    // The list collection of a frame kept on the device
+    // (Gpu::cast_on_device).
+    ("collect", "collect.comp", &[]),
     // The viewer's presentation (crate::present): shading of the cast
     // answer, and the overlay's raster stages (stage from the extension).
     ("present", "present.comp", &[]),

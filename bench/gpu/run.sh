@@ -71,6 +71,10 @@ if [ "${1:-}" = quick ]; then
     run "vk-single f32" 60 $M5 --caster vk-single --reference exact
     run "vk-single f64" 60 $M5 --caster vk-single --precision f64 --reference exact
     run "vk-single adaptive" 60 $M5 --caster vk-single --precision adaptive --reference exact
+    # The viewer's way: the frame kept on the device, its recast lists
+    # made there (frame ms without the read-back).
+    run "vk-single f32 on device" 60 $M5 --caster vk-single --no-readback --reference exact
+    run "vk-single adaptive on device" 60 $M5 --caster vk-single --precision adaptive --no-readback --reference exact
     run "vk-single f32 menger:6" 90 menger:6 --frames 30 --caster vk-single
     # The ratio to cpu-single, on this machine's CPUs.
     run "cpu-single f32" 60 menger:5 --frames 5 --caster cpu-single --threads "$THREADS"
@@ -78,7 +82,7 @@ if [ "${1:-}" = quick ]; then
     run "vk-single f32 animate 1 no read-back" 90 menger:5 --caster vk-single --animate 1 --animate-from 13744 --no-readback
     # 1/8 of menger:5's f32 buffers at the default 201³ (392 MB).
     run "vk-single f32 out-of-core 1/8" 60 $M5 --caster vk-single --memory-budget 49000000
-    run "vk-single f32 1920x1080 +present" 60 menger:5 --frames 30 --size 1920x1080 --caster vk-single --present
+    run "vk-single f32 1920x1080 +present" 60 menger:5 --frames 30 --size 1920x1080 --caster vk-single --present --no-readback
     run "vk-single f32 instrumented" 60 menger:5 --caster vk-single --stats
     run "vk-packet f32" 60 $M5 --caster vk-packet
     for s in drill:10000 random:10000:1; do
@@ -124,7 +128,9 @@ run "vk-single f32 out-of-core 1/8" 120 $M5 --caster vk-single --memory-budget 4
 run "vk-single f32 animate 1 (last 1000)" 200 menger:5 --caster vk-single --animate 1 --animate-from 13044
 run "vk-single f32 animate 1 no read-back" 200 menger:5 --caster vk-single --animate 1 --animate-from 13044 --no-readback
 run "vk-single f32 3840x2160" 120 menger:5 --frames 20 --size 3840x2160 --caster vk-single
-run "vk-single f32 1920x1080 +present" 120 menger:5 --frames 30 --size 1920x1080 --caster vk-single --present
+run "vk-single f32 1920x1080 +present" 120 menger:5 --frames 30 --size 1920x1080 --caster vk-single --present --no-readback
+run "vk-single f32 on device" 120 $M5 --caster vk-single --no-readback --reference exact
+run "vk-single adaptive on device" 120 $M5 --caster vk-single --precision adaptive --no-readback --reference exact
 run "vk-single f32 menger:6" 200 menger:6 --frames 20 --caster vk-single --reference exact --threads "$THREADS"
 for s in drill:10000 random:10000:1; do
     run "cpu-single f32 $s" 200 $s --frames 3 --caster cpu-single --threads "$THREADS" --exr "$OUT/ref.exr"

@@ -746,7 +746,7 @@ void main() {
     setup_ray(px, py, d, t_near, t_far, inv_d);
     T omag = max(max(abs(o.x), abs(o.y)), abs(o.z));
     T t_start = t_near;
-    float rs = (params.flags & PARAM_RESTART) != 0u ? uintBitsToFloat(list[params.list_count + g_list_k]) : 0.0;
+    float rs = (params.flags & PARAM_RESTART) != 0u ? uintBitsToFloat(list[params.restart_offset + g_list_k]) : 0.0;
     if (rs > 0.0) {
         // Back off by the f32 rounding of the entry parameter (the pass
         // that noted it may have run in f32): starting early is always

@@ -97,7 +97,9 @@ struct Params {
     // cast ray by ray (0: no limit). Set on llvmpipe, which ends every loop
     // of an invocation after 65 535 iterations in all.
     uint loop_budget;
-    uint pad;
+    // With PARAM_RESTART: the listed ray k starts at the parameter in
+    // list[restart_offset + k].
+    uint restart_offset;
     // The cells [part_lo, part_hi) the single-ray walk covers: an
     // out-of-core part's box, or the whole grid.
     uvec3 part_lo;
@@ -106,8 +108,8 @@ struct Params {
 
 // Cast only the pixels in `list` (the adaptive recast, overflow recasts).
 #define PARAM_LIST 1u
-// With PARAM_LIST: start each listed ray at the parameter that follows the
-// list (list[list_count + k], float bits: where the previous passes found
+// With PARAM_LIST: start each listed ray at the parameter the list holds for
+// it (list[restart_offset + k], float bits: where the previous passes found
 // its first uncertain cell) instead of at the eye.
 #define PARAM_RESTART 2u
 

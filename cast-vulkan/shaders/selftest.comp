@@ -75,7 +75,7 @@ void main() {
     put_u(params.workgroup.x);
     put_u(params.workgroup.y);
     put_u(params.loop_budget);
-    put_u(params.pad);
+    put_u(params.restart_offset);
     put_u(params.part_lo.x);
     put_u(params.part_lo.y);
     put_u(params.part_lo.z);

@@ -99,6 +99,19 @@ const REGISTRY: &[CasterInfo] = &[
     },
 ];
 
+impl CasterInfo {
+    /// The variant that casts its listed rays: the packet shader casts
+    /// whole packets, its listed rays go through the single-ray shader
+    /// (the same algorithm).
+    fn list_variant(&self) -> &'static str {
+        if self.variant == "packet" {
+            "single"
+        } else {
+            self.variant
+        }
+    }
+}
+
 /// Every Vulkan caster.
 pub fn registry() -> &'static [CasterInfo] {
     REGISTRY
@@ -152,6 +165,67 @@ struct Acc {
     hit_part: Vec<u32>,
 }
 
+/// What a dispatch's submission does after the pass.
+#[derive(Clone, Copy)]
+enum Tail {
+    /// Copies the first bytes of the pixel answers to the read-back buffer.
+    ReadBack(u64),
+    /// Lists the pixels to recast (`collect.comp`, over the `pixels` of the
+    /// frame into lists of `cap` entries) and copies the counters to the
+    /// read-back buffer.
+    Collect {
+        pipeline: vk::Pipeline,
+        pixels: u32,
+        cap: u32,
+    },
+}
+
+/// How a pass picks its pixels: the whole image (`count` 0) or the first
+/// `count` entries of the bound list, with their start parameters from
+/// word `restart_offset` of it.
+#[derive(Clone, Copy, Default)]
+struct Listing {
+    count: u32,
+    restart_offset: Option<u32>,
+}
+
+/// Words of the collection buffer's header (`collect.comp`): the overflow
+/// and uncertain counters, the pixel count and the capacity of a list,
+/// padding to 256 bytes (the largest storage-buffer offset alignment).
+const COLLECT_HEADER: u64 = 64;
+
+/// The work groups of the collection over `pixels` (64 invocations each,
+/// rows of at most 65 535 groups).
+fn collect_groups(pixels: u32) -> [u32; 2] {
+    let groups = pixels.div_ceil(64).max(1);
+    let gx = groups.min(65_535);
+    [gx, groups.div_ceil(gx)]
+}
+
+/// A frame cast by [`Gpu::cast_on_device`]: the answers stay on the device
+/// ([`Gpu::read_hits`] reads them; the presenter shades them there).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct DeviceFrame {
+    /// GPU time of the main dispatch, ms (as [`Frame::cast_ms`]).
+    pub cast_ms: f64,
+    /// GPU time of the list collections and the list passes, ms.
+    pub recast_ms: f64,
+    /// Everything on the host's clock, ms.
+    pub frame_ms: f64,
+    /// As [`Frame::uncertain`].
+    pub uncertain: usize,
+    /// As [`Frame::recast`].
+    pub recast: usize,
+    /// As [`Frame::overflow_recast`].
+    pub overflow_recast: usize,
+    /// Pixels that overflowed even the large buffers ([`Frame::unresolved`]).
+    pub unresolved: usize,
+    /// The frame went the host's way ([`Gpu::cast`]'s passes with their
+    /// read-backs): a scene in several out-of-core parts, or a recast that
+    /// overflowed in f64.
+    pub host_lists: bool,
+}
+
 /// The scene's buffers on the device in one precision.
 pub(crate) struct SceneBufs {
     /// The out-of-core parts' buffers (one part when the grid fits).
@@ -172,6 +246,13 @@ pub(crate) struct SceneBufs {
     f32_resolves: bool,
 }
 
+/// What the pixel answers on the device are a frame of.
+#[derive(Clone, Copy)]
+struct LastFrame {
+    size: [u32; 2],
+    scene: Option<bool>,
+}
+
 /// Per-driver buffers.
 #[derive(Default)]
 pub(crate) struct State {
@@ -186,6 +267,12 @@ pub(crate) struct State {
     list: Option<Buffer>,
     /// The instrumented build's counters (`Gpu::cast_stats`).
     stats: Option<Buffer>,
+    /// The size of the frame the pixel answers hold, and the scene it was
+    /// cast from (f64, else f32; none for the test casters).
+    last_frame: Option<LastFrame>,
+    /// The lists of a frame kept on the device (`Gpu::cast_on_device`,
+    /// `collect.comp`).
+    collect: Option<Buffer>,
 }
 
 impl State {
@@ -202,6 +289,7 @@ impl State {
                 self.params,
                 self.list,
                 self.stats,
+                self.collect,
             ]
             .into_iter()
             .flatten(),
@@ -463,43 +551,75 @@ impl Gpu {
     }
 
     /// One dispatch of `pipeline` over `groups` work groups with the scene
-    /// of `f64` (or dummies), timestamps around it, and the copy of the
-    /// first `copy_bytes` of the output into the read-back buffer.
+    /// of `f64` (or dummies), timestamps around it, then `tail`: the copy of
+    /// the first bytes of the output into the read-back buffer, or the list
+    /// collection. The list binding is the host's list buffer, or (`list_at`)
+    /// the collection buffer from that byte offset.
     fn dispatch(
         &mut self,
         pipeline: vk::Pipeline,
         f64: bool,
         part: usize,
         groups: [u32; 2],
-        copy_bytes: u64,
+        tail: Tail,
+        list_at: Option<u64>,
         repeat: u32,
     ) -> Result<(), VkError> {
         let dummy = self.state.dummy.as_ref().expect("frame buffers").raw;
-        let mut raw = [(dummy, vk::WHOLE_SIZE); BINDINGS as usize];
+        let mut raw = [(dummy, 0, vk::WHOLE_SIZE); BINDINGS as usize];
         if let Some(s) = &self.state.scenes[slot(f64)] {
             for (k, b) in s.parts[part].iter().enumerate() {
-                raw[SCENE_BINDINGS[k] as usize] = (b.raw, vk::WHOLE_SIZE);
+                raw[SCENE_BINDINGS[k] as usize] = (b.raw, 0, vk::WHOLE_SIZE);
             }
         }
         let st = &self.state;
-        raw[5] = (st.params.as_ref().expect("params").raw, vk::WHOLE_SIZE);
+        raw[5] = (st.params.as_ref().expect("params").raw, 0, vk::WHOLE_SIZE);
         let out = st.out.as_ref().expect("out");
-        raw[6] = (out.raw, vk::WHOLE_SIZE);
-        raw[7] = (st.list.as_ref().expect("list").raw, vk::WHOLE_SIZE);
+        raw[6] = (out.raw, 0, vk::WHOLE_SIZE);
+        raw[7] = (st.list.as_ref().expect("list").raw, 0, vk::WHOLE_SIZE);
         if let Some(b) = &st.stats {
-            raw[8] = (b.raw, vk::WHOLE_SIZE);
+            raw[8] = (b.raw, 0, vk::WHOLE_SIZE);
+        }
+        let collect = st.collect.as_ref().map(|b| b.raw);
+        if let Some(at) = list_at {
+            raw[7] = (collect.expect("collection buffer"), at, vk::WHOLE_SIZE);
+        }
+        if let Tail::Collect { .. } = tail {
+            raw[8] = (collect.expect("collection buffer"), 0, vk::WHOLE_SIZE);
         }
         let readback = st.readback.as_ref().expect("read-back").raw;
         let out_raw = out.raw;
         // SAFETY: the set is not in use (every submission is waited for).
         unsafe { crate::gpu::write_storage_set(self.device(), self.set, &raw) };
         let (layout, set, queries) = (self.pipeline_layout, self.set, self.queries);
+        let stamps = repeat + 1 + u32::from(matches!(tail, Tail::Collect { .. }));
         self.submit(|d, cmd| {
             // SAFETY: recording into the begun command buffer with live
             // objects of this device.
             unsafe {
                 if let Some(q) = queries {
-                    d.cmd_reset_query_pool(cmd, q, 0, repeat + 1);
+                    d.cmd_reset_query_pool(cmd, q, 0, stamps);
+                }
+                if let (Tail::Collect { pixels, cap, .. }, Some(c)) = (tail, collect) {
+                    // The counters start at zero; the pixel count and the
+                    // lists' capacity for the shader.
+                    d.cmd_fill_buffer(cmd, c, 0, 8, 0);
+                    d.cmd_fill_buffer(cmd, c, 8, 4, pixels);
+                    d.cmd_fill_buffer(cmd, c, 12, 4, cap);
+                    memory_barrier(
+                        d,
+                        cmd,
+                        (
+                            vk::PipelineStageFlags::TRANSFER,
+                            vk::AccessFlags::TRANSFER_WRITE,
+                        ),
+                        (
+                            vk::PipelineStageFlags::COMPUTE_SHADER,
+                            vk::AccessFlags::SHADER_READ | vk::AccessFlags::SHADER_WRITE,
+                        ),
+                    );
+                }
+                if let Some(q) = queries {
                     d.cmd_write_timestamp(cmd, vk::PipelineStageFlags::TOP_OF_PIPE, q, 0);
                 }
                 d.cmd_bind_pipeline(cmd, vk::PipelineBindPoint::COMPUTE, pipeline);
@@ -538,6 +658,40 @@ impl Gpu {
                         );
                     }
                 }
+                let (src, bytes) = match tail {
+                    Tail::ReadBack(bytes) => (out_raw, bytes),
+                    Tail::Collect {
+                        pipeline: cp,
+                        pixels,
+                        ..
+                    } => {
+                        // The answers, to the collection.
+                        memory_barrier(
+                            d,
+                            cmd,
+                            (
+                                vk::PipelineStageFlags::COMPUTE_SHADER,
+                                vk::AccessFlags::SHADER_WRITE,
+                            ),
+                            (
+                                vk::PipelineStageFlags::COMPUTE_SHADER,
+                                vk::AccessFlags::SHADER_READ,
+                            ),
+                        );
+                        d.cmd_bind_pipeline(cmd, vk::PipelineBindPoint::COMPUTE, cp);
+                        let [gx, gy] = collect_groups(pixels);
+                        d.cmd_dispatch(cmd, gx, gy, 1);
+                        if let Some(q) = queries {
+                            d.cmd_write_timestamp(
+                                cmd,
+                                vk::PipelineStageFlags::BOTTOM_OF_PIPE,
+                                q,
+                                repeat + 1,
+                            );
+                        }
+                        (collect.expect("collection buffer"), 16)
+                    }
+                };
                 // To the copy, and to the host (the instrumented build's
                 // counters are read where the shader wrote them).
                 memory_barrier(
@@ -552,8 +706,8 @@ impl Gpu {
                         vk::AccessFlags::TRANSFER_READ | vk::AccessFlags::HOST_READ,
                     ),
                 );
-                let region = [vk::BufferCopy::default().size(copy_bytes.max(4))];
-                d.cmd_copy_buffer(cmd, out_raw, readback, &region);
+                let region = [vk::BufferCopy::default().size(bytes.max(4))];
+                d.cmd_copy_buffer(cmd, src, readback, &region);
                 memory_barrier(
                     d,
                     cmd,
@@ -570,8 +724,7 @@ impl Gpu {
     fn write_params<S: Real>(
         &mut self,
         camera: &Camera,
-        list: &[u32],
-        restart: bool,
+        listing: Listing,
         part: usize,
     ) -> Result<(), VkError>
     where
@@ -587,29 +740,18 @@ impl Gpu {
             // cells besides the rays' own work.
             p.loop_budget = LLVMPIPE_PACKET_CELLS;
         }
-        if !list.is_empty() {
+        if listing.count > 0 {
             p.flags |= PARAM_LIST;
-            // With restart the list is pixels then their start parameters.
-            p.list_count = if restart {
-                list.len() as u32 / 2
-            } else {
-                list.len() as u32
-            };
-            if restart {
+            p.list_count = listing.count;
+            if let Some(at) = listing.restart_offset {
                 p.flags |= PARAM_RESTART;
+                p.restart_offset = at;
             }
         }
         let mut pb = self.state.params.take().expect("params");
         let r = self.write(&mut pb, bytemuck::bytes_of(&p));
         self.state.params = Some(pb);
-        r?;
-        if !list.is_empty() {
-            let mut lb = self.state.list.take().expect("list");
-            let r = self.write(&mut lb, bytes_of(list));
-            self.state.list = Some(lb);
-            r?;
-        }
-        Ok(())
+        r
     }
 
     fn extra_defines(&self, info: &CasterInfo) -> Vec<&'static str> {
@@ -642,7 +784,8 @@ impl Gpu {
             f64,
             part,
             groups,
-            pixels * std::mem::size_of::<PixelOut>() as u64,
+            Tail::ReadBack(pixels * std::mem::size_of::<PixelOut>() as u64),
+            None,
             1,
         )?;
         Ok(self
@@ -651,7 +794,8 @@ impl Gpu {
     }
 
     /// The pipeline, written parameters and work groups of a pass of
-    /// `variant` over the whole image (`list` empty) or the listed pixels.
+    /// `variant` over the whole image (`list` empty) or the listed pixels
+    /// (with `restart`, their start parameters follow them).
     fn prepare_pass(
         &mut self,
         info: &CasterInfo,
@@ -662,6 +806,32 @@ impl Gpu {
         list: &[u32],
         restart: bool,
     ) -> Result<(vk::Pipeline, [u32; 2]), VkError> {
+        if !list.is_empty() {
+            let mut lb = self.state.list.take().expect("list");
+            let r = self.write(&mut lb, bytes_of(list));
+            self.state.list = Some(lb);
+            r?;
+        }
+        let count = if restart { list.len() / 2 } else { list.len() } as u32;
+        let listing = Listing {
+            count,
+            restart_offset: restart.then_some(count),
+        };
+        self.prepare_listed(info, variant, f64, part, camera, listing)
+    }
+
+    /// The pipeline, written parameters and work groups of a pass of
+    /// `variant` over the whole image (`listing.count` 0) or the pixels of
+    /// the bound list.
+    fn prepare_listed(
+        &mut self,
+        info: &CasterInfo,
+        variant: &'static str,
+        f64: bool,
+        part: usize,
+        camera: &Camera,
+        listing: Listing,
+    ) -> Result<(vk::Pipeline, [u32; 2]), VkError> {
         let wg = self.settings.workgroup;
         let key = PipelineKey {
             variant,
@@ -671,15 +841,14 @@ impl Gpu {
         };
         let pipeline = self.pipeline(key)?;
         if f64 {
-            self.write_params::<f64>(camera, list, restart, part)?;
+            self.write_params::<f64>(camera, listing, part)?;
         } else {
-            self.write_params::<f32>(camera, list, restart, part)?;
+            self.write_params::<f32>(camera, listing, part)?;
         }
-        let listed = if restart { list.len() / 2 } else { list.len() } as u32;
-        let groups = if list.is_empty() {
+        let groups = if listing.count == 0 {
             [camera.width.div_ceil(wg[0]), camera.height.div_ceil(wg[1])]
         } else {
-            [listed.div_ceil(wg[0] * wg[1]), 1]
+            [listing.count.div_ceil(wg[0] * wg[1]), 1]
         };
         Ok((pipeline, groups))
     }
@@ -708,13 +877,7 @@ impl Gpu {
             }
             _ => vec![0],
         };
-        // The packet shader casts whole packets; listed rays go through
-        // the single-ray shader (same algorithm).
-        let list_variant = if info.variant == "packet" {
-            "single"
-        } else {
-            info.variant
-        };
+        let list_variant = info.list_variant();
         // A listed pass's buffer: the pixels, then (restart) their start
         // parameters as f32 bits.
         let listing = |l: &[u32]| -> Vec<u32> {
@@ -839,7 +1002,7 @@ impl Gpu {
         self.frame_buffers(px, 2 * px)?;
         setup(self)?;
         let (pipeline, groups) = self.prepare_pass(info, variant, f64, 0, camera, &[], false)?;
-        self.dispatch(pipeline, f64, 0, groups, 4, repeat)
+        self.dispatch(pipeline, f64, 0, groups, Tail::ReadBack(4), None, repeat)
     }
 
     /// Steady-state GPU time of caster `name`'s main pass: `n` dispatches
@@ -940,24 +1103,21 @@ impl Gpu {
         self.cast_subset(name, precision, adaptive, camera, None)
     }
 
-    /// [`Gpu::cast`] / [`Gpu::cast_adaptive`] of the pixels `subset` only
-    /// (all when `None`); the other pixels answer misses. The sort-first
-    /// multi-device caster gives each driver its rows this way.
-    pub(crate) fn cast_subset(
+    /// The caster `name`, checked for a frame of `camera` in f64 (else
+    /// f32) or the adaptive precision: known, a valid camera, the scenes it
+    /// reads uploaded.
+    fn frame_info(
         &mut self,
         name: &str,
-        precision: Precision,
+        f64: bool,
         adaptive: bool,
         camera: &Camera,
-        subset: Option<&[u32]>,
-    ) -> Result<Frame, VkError> {
-        let t0 = Instant::now();
+    ) -> Result<CasterInfo, VkError> {
         self.check()?;
         let info = *find(name).ok_or_else(|| VkError::UnknownCaster(name.into()))?;
         camera
             .validate()
             .map_err(|e| VkError::Setting(e.to_string()))?;
-        let f64 = precision == Precision::F64;
         self.need_f64(f64 || adaptive)?;
         if adaptive && !info.counting {
             return Err(VkError::Setting(format!(
@@ -973,6 +1133,249 @@ impl Gpu {
                 )));
             }
         }
+        Ok(info)
+    }
+
+    /// Casts one frame as [`Gpu::cast`] (`adaptive`: as
+    /// [`Gpu::cast_adaptive`], `precision` aside) and leaves it on the
+    /// device: a collection pass lists the pixels to recast there
+    /// (overflowing per-ray buffers, uncertain answers), the list passes
+    /// read those lists, and only two counters come back to the host per
+    /// pass — no read-back of the pixel buffer and no hit buffer, most of
+    /// [`Frame::frame_ms`] at 1024×768. The answers are [`Gpu::cast`]'s bit
+    /// for bit (tested); [`Gpu::read_hits`] reads them, the presenter shades
+    /// them where they are. A scene in several out-of-core parts, and a
+    /// recast in f64 that overflows, go the host's way
+    /// ([`DeviceFrame::host_lists`]).
+    pub fn cast_on_device(
+        &mut self,
+        name: &str,
+        precision: Precision,
+        adaptive: bool,
+        camera: &Camera,
+    ) -> Result<DeviceFrame, VkError> {
+        let t0 = Instant::now();
+        let f64 = precision == Precision::F64 && !adaptive;
+        let info = self.frame_info(name, f64, adaptive, camera)?;
+        let parts = |g: &Self, p: bool| {
+            g.state.scenes[slot(p)]
+                .as_ref()
+                .map_or(1, |s| s.parts.len())
+        };
+        let several =
+            info.needs_scene && (parts(self, f64) > 1 || (adaptive && parts(self, true) > 1));
+        if name == "vk-selftest" || several {
+            return self.device_frame_by_host(name, precision, adaptive, camera);
+        }
+        // A grid f32 cannot resolve: the adaptive frame is the f64 frame.
+        let resolves = self.state.scenes[slot(false)]
+            .as_ref()
+            .is_none_or(|s| s.f32_resolves);
+        let (f64, adaptive, whole) = if adaptive && !resolves {
+            (true, false, true)
+        } else {
+            (f64, adaptive, false)
+        };
+        let n = camera.width * camera.height;
+        self.frame_buffers(u64::from(n), 2 * u64::from(n))?;
+        // Lists of 256-byte multiples (binding offsets).
+        let cap = n.next_multiple_of(COLLECT_HEADER as u32);
+        self.ensure(
+            |s| &mut s.collect,
+            "collection",
+            (COLLECT_HEADER + 3 * u64::from(cap)) * 4,
+            vk::BufferUsageFlags::STORAGE_BUFFER
+                | vk::BufferUsageFlags::TRANSFER_DST
+                | vk::BufferUsageFlags::TRANSFER_SRC,
+            MemoryLocation::GpuOnly,
+        )?;
+        let key = PipelineKey {
+            variant: "collect",
+            f64: false,
+            extra: Vec::new(),
+            workgroup: self.settings.workgroup,
+        };
+        let tail = Tail::Collect {
+            pipeline: self.pipeline(key)?,
+            pixels: n,
+            cap,
+        };
+        let mut fr = DeviceFrame {
+            recast: if whole { n as usize } else { 0 },
+            ..DeviceFrame::default()
+        };
+        let whole_image = Listing::default();
+        let (pipeline, groups) =
+            self.prepare_listed(&info, info.variant, f64, 0, camera, whole_image)?;
+        self.dispatch(pipeline, f64, 0, groups, tail, None, 1)?;
+        let (ms, lists_ms, [mut over, mut unc]) = self.collected(t0);
+        fr.cast_ms += ms;
+        fr.recast_ms += lists_ms;
+        if over > 0 {
+            if let Some(big) = info.big {
+                fr.overflow_recast += over as usize;
+                let l = Listing {
+                    count: over,
+                    restart_offset: None,
+                };
+                let (pipeline, groups) = self.prepare_listed(&info, big, f64, 0, camera, l)?;
+                self.dispatch(pipeline, f64, 0, groups, tail, Some(COLLECT_HEADER * 4), 1)?;
+                let (ms, lists_ms, counts) = self.collected(t0);
+                fr.recast_ms += ms + lists_ms;
+                [over, unc] = counts;
+            }
+        }
+        fr.unresolved = over as usize;
+        fr.uncertain = unc as usize;
+        if adaptive && unc > 0 {
+            if over > 0 {
+                // The f64 pass's overflow could not be told from f32's.
+                return self.device_frame_by_host(name, precision, true, camera);
+            }
+            fr.recast = unc as usize;
+            let l = Listing {
+                count: unc,
+                restart_offset: Some(cap),
+            };
+            let (pipeline, groups) =
+                self.prepare_listed(&info, info.list_variant(), true, 0, camera, l)?;
+            let at = (COLLECT_HEADER + u64::from(cap)) * 4;
+            self.dispatch(pipeline, true, 0, groups, tail, Some(at), 1)?;
+            let (ms, lists_ms, [over64, _]) = self.collected(t0);
+            fr.recast_ms += ms + lists_ms;
+            if over64 > 0 {
+                // Its overflow recast starts at the f32 pass's parameters,
+                // which the host's lists keep.
+                return self.device_frame_by_host(name, precision, true, camera);
+            }
+        }
+        self.state.last_frame = Some(LastFrame {
+            size: [camera.width, camera.height],
+            scene: info.needs_scene.then_some(f64),
+        });
+        fr.frame_ms = t0.elapsed().as_secs_f64() * 1e3;
+        Ok(fr)
+    }
+
+    /// [`Gpu::cast_on_device`] through the host's lists.
+    fn device_frame_by_host(
+        &mut self,
+        name: &str,
+        precision: Precision,
+        adaptive: bool,
+        camera: &Camera,
+    ) -> Result<DeviceFrame, VkError> {
+        let f = self.cast_subset(name, precision, adaptive, camera, None)?;
+        Ok(DeviceFrame {
+            cast_ms: f.cast_ms,
+            recast_ms: f.recast_ms,
+            frame_ms: f.frame_ms,
+            uncertain: f.uncertain,
+            recast: f.recast,
+            overflow_recast: f.overflow_recast,
+            unresolved: f.unresolved.len(),
+            host_lists: true,
+        })
+    }
+
+    /// After a pass with the collection: its GPU time and the collection's
+    /// (host time since `t0` without timestamps), and the counters (pixels
+    /// that overflowed, pixels uncertain).
+    fn collected(&self, t0: Instant) -> (f64, f64, [u32; 2]) {
+        let m = self
+            .state
+            .readback
+            .as_ref()
+            .and_then(|b| b.mapped())
+            .expect("mapped read-back");
+        let c: Vec<u32> = collect(&m[..8]);
+        let (ms, lists_ms) = match self.timestamps_each(2) {
+            Some(t) => (t[0], t[1]),
+            None => (t0.elapsed().as_secs_f64() * 1e3, 0.0),
+        };
+        (ms, lists_ms, [c[0], c[1]])
+    }
+
+    /// The hit buffer of the answers the device holds for `camera`'s frame
+    /// (the last cast of that size: [`Gpu::cast_on_device`]).
+    pub fn read_hits(&mut self, camera: &Camera) -> Result<HitBuffer, VkError> {
+        self.check()?;
+        let n = camera.width as usize * camera.height as usize;
+        let bytes = (n * std::mem::size_of::<PixelOut>()) as u64;
+        let Some(last) = self
+            .state
+            .last_frame
+            .filter(|l| l.size == [camera.width, camera.height])
+        else {
+            return Err(VkError::Setting(format!(
+                "no frame of {}x{} on the device",
+                camera.width, camera.height
+            )));
+        };
+        let (out, readback) = (
+            self.state.out.as_ref().expect("checked").raw,
+            self.state.readback.as_ref().expect("with the pixels").raw,
+        );
+        self.submit(|d, cmd| {
+            // SAFETY: recording into the begun command buffer with live
+            // buffers of this device.
+            unsafe {
+                memory_barrier(
+                    d,
+                    cmd,
+                    (
+                        vk::PipelineStageFlags::COMPUTE_SHADER,
+                        vk::AccessFlags::SHADER_WRITE,
+                    ),
+                    (
+                        vk::PipelineStageFlags::TRANSFER,
+                        vk::AccessFlags::TRANSFER_READ,
+                    ),
+                );
+                d.cmd_copy_buffer(
+                    cmd,
+                    out,
+                    readback,
+                    &[vk::BufferCopy::default().size(bytes.max(4))],
+                );
+                memory_barrier(
+                    d,
+                    cmd,
+                    (
+                        vk::PipelineStageFlags::TRANSFER,
+                        vk::AccessFlags::TRANSFER_WRITE,
+                    ),
+                    (vk::PipelineStageFlags::HOST, vk::AccessFlags::HOST_READ),
+                );
+            }
+        })?;
+        let px = self.read_pixels(n);
+        let structures: &[u32] = match last.scene {
+            Some(f64) => {
+                &self.state.scenes[slot(f64)]
+                    .as_ref()
+                    .expect("cast")
+                    .structures
+            }
+            None => &[],
+        };
+        Ok(to_hit_buffer(camera, &px, structures))
+    }
+
+    /// [`Gpu::cast`] / [`Gpu::cast_adaptive`] of the pixels `subset` only
+    /// (all when `None`); the other pixels answer misses. The sort-first
+    /// multi-device caster gives each driver its rows this way.
+    pub(crate) fn cast_subset(
+        &mut self,
+        name: &str,
+        precision: Precision,
+        adaptive: bool,
+        camera: &Camera,
+        subset: Option<&[u32]>,
+    ) -> Result<Frame, VkError> {
+        let t0 = Instant::now();
+        let f64 = precision == Precision::F64;
+        let info = self.frame_info(name, f64, adaptive, camera)?;
         if name == "vk-selftest" {
             if f64 {
                 self.selftest::<f64>()?;
@@ -1067,6 +1470,10 @@ impl Gpu {
             &[]
         };
         let hits = to_hit_buffer(camera, &px, structures);
+        self.state.last_frame = Some(LastFrame {
+            size: [camera.width, camera.height],
+            scene: info.needs_scene.then_some(f64),
+        });
         Ok(Frame {
             hits,
             cast_ms,
@@ -1173,7 +1580,7 @@ impl Gpu {
             list_count: next(),
             workgroup: [next(), next()],
             loop_budget: next(),
-            _pad: next(),
+            restart_offset: next(),
             part_lo: [next(), next(), next()],
             part_hi: [next(), next(), next()],
         };
@@ -1225,7 +1632,7 @@ impl Gpu {
         put("Params.list_count", vec![params.list_count]);
         put("Params.workgroup", params.workgroup.to_vec());
         put("Params.loop_budget", vec![params.loop_budget]);
-        put("Params._pad", vec![params._pad]);
+        put("Params.restart_offset", vec![params.restart_offset]);
         put("Params.part_lo", params.part_lo.to_vec());
         put("Params.part_hi", params.part_hi.to_vec());
         put("list[0]", vec![list[0]]);
@@ -1274,7 +1681,15 @@ impl Gpu {
             let w = self.write(&mut lb, bytes_of(&list));
             self.state.list = Some(lb);
             w?;
-            self.dispatch(pipeline, f64, 0, [1, 1], want.len() as u64 * 4, 1)?;
+            self.dispatch(
+                pipeline,
+                f64,
+                0,
+                [1, 1],
+                Tail::ReadBack(want.len() as u64 * 4),
+                None,
+                1,
+            )?;
             let m = self
                 .state
                 .readback

@@ -803,7 +803,7 @@ pub(crate) unsafe fn one_set(
     Ok(())
 }
 
-/// Points bindings `0..` of `set` at `buffers` (buffer, range).
+/// Points bindings `0..` of `set` at `buffers` (buffer, offset, range).
 ///
 /// # Safety
 /// `set` is not in use by pending work (every submission is waited for);
@@ -811,11 +811,16 @@ pub(crate) unsafe fn one_set(
 pub(crate) unsafe fn write_storage_set(
     d: &ash::Device,
     set: vk::DescriptorSet,
-    buffers: &[(vk::Buffer, u64)],
+    buffers: &[(vk::Buffer, u64, u64)],
 ) {
     let infos: Vec<[vk::DescriptorBufferInfo; 1]> = buffers
         .iter()
-        .map(|&(b, r)| [vk::DescriptorBufferInfo::default().buffer(b).range(r)])
+        .map(|&(b, offset, r)| {
+            [vk::DescriptorBufferInfo::default()
+                .buffer(b)
+                .offset(offset)
+                .range(r)]
+        })
         .collect();
     let writes: Vec<vk::WriteDescriptorSet> = infos
         .iter()

@@ -42,8 +42,10 @@ pub struct Params<S> {
     /// by ray (0: no limit); set on llvmpipe, which ends every loop of an
     /// invocation after 65 535 iterations in all.
     pub loop_budget: u32,
-    /// Unused, zero.
-    pub _pad: u32,
+    /// With [`PARAM_RESTART`]: where the listed rays' start parameters
+    /// begin in the list buffer (entry `k` starts at word
+    /// `restart_offset + k`).
+    pub restart_offset: u32,
     /// First cell of the box the single-ray walk covers (an out-of-core
     /// part; zeros: the grid).
     pub part_lo: [u32; 3],
@@ -53,8 +55,9 @@ pub struct Params<S> {
 
 /// [`Params::flags`]: cast only the listed pixels.
 pub const PARAM_LIST: u32 = 1;
-/// [`Params::flags`]: with [`PARAM_LIST`], start each ray at
-/// [`PixelOut::restart`] (the adaptive recast).
+/// [`Params::flags`]: with [`PARAM_LIST`], start each ray at the
+/// parameter at [`Params::restart_offset`] in the list (a
+/// [`PixelOut::restart`] of an earlier pass: the adaptive recast).
 pub const PARAM_RESTART: u32 = 2;
 
 /// `PixelOut` of `common.glsl`: one pixel's answer (`tri == u32::MAX`: a
@@ -117,7 +120,7 @@ impl<S: Real> Params<S> {
             list_count: 0,
             workgroup,
             loop_budget: 0,
-            _pad: 0,
+            restart_offset: 0,
             part_lo: [0; 3],
             part_hi: [u32::MAX; 3],
         }

@@ -920,7 +920,8 @@ impl Presenter {
             self.depth_buf.as_ref().expect("resize").raw,
             self.text_buf.as_ref().expect("init").raw,
         ];
-        let ranges: Vec<(vk::Buffer, u64)> = bufs.iter().map(|&b| (b, vk::WHOLE_SIZE)).collect();
+        let ranges: Vec<(vk::Buffer, u64, u64)> =
+            bufs.iter().map(|&b| (b, 0, vk::WHOLE_SIZE)).collect();
         // SAFETY: the set is idle (every submission is waited for).
         unsafe { write_storage_set(&d, self.set, &ranges) };
 

@@ -60,8 +60,10 @@ commands:
                              live GPU scene (CPU casters: the grid renewed)
                              and cast after each batch (JSON
                              lines); --animate-volumes K stops after K volumes,
-                             --animate-from F starts with volumes 1..F in place,
-                             --no-readback keeps each frame on the device
+                             --animate-from F starts with volumes 1..F in place
+      --no-readback          keep each frame on the device, as the viewer does
+                             (recast lists made there; frame_ms without the
+                             read-back; the answers read once at the end)
       --set KEY=VALUE        any driver setting (precision, workgroup, caster,
                              device, memory-budget, triangle-test, validation)
       --present              also time the viewer's presentation of the frame

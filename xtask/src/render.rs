@@ -271,6 +271,9 @@ pub fn run(argv: &[String]) -> Result<()> {
     }
     let camera = camera(&a, &scene)?;
     let res = resolution(&a, &scene)?;
+    if a.has("no-readback") && vk_settings.is_none() {
+        bail!("--no-readback keeps device frames on the device: a CPU caster has none");
+    }
     if let Some(n) = a.parse_opt::<usize>("animate")? {
         if n == 0 {
             bail!("--animate must be at least 1");
@@ -287,9 +290,6 @@ pub fn run(argv: &[String]) -> Result<()> {
                 bail!(
                     "--animate needs a caster of the classified grid: vk-single, vk-cell, vk-packet, or on the CPU cpu-single, cpu-cell, cpu-packet (f32 or f64)"
                 );
-            }
-            if a.has("no-readback") {
-                bail!("--no-readback keeps device frames on the device: a CPU caster has none");
             }
             return animate_cpu(&scene, &camera, res, caster, precision, replay, threads);
         };
@@ -425,6 +425,11 @@ pub fn run(argv: &[String]) -> Result<()> {
         }
         upload_ms = Some(ms(t));
         device = format!("{device} ({dist})");
+        if a.has("no-readback") {
+            bail!(
+                "--no-readback: one device only (several devices merge their frames on the host)"
+            );
+        }
         if frames > 1 {
             m.cast(caster, precision, adaptive, &camera)?;
         }
@@ -452,14 +457,37 @@ pub fn run(argv: &[String]) -> Result<()> {
         parts = Some(gpu.scene_parts(precision));
         // One untimed warm-up frame: pipeline creation and first-touch
         // costs stay out of the medians.
+        let on_device = a.has("no-readback");
         if frames > 1 {
-            if adaptive {
+            if on_device {
+                gpu.cast_on_device(caster, precision, adaptive, &camera)?;
+            } else if adaptive {
                 gpu.cast_adaptive(caster, &camera)?;
             } else {
                 gpu.cast(caster, precision, &camera)?;
             }
         }
-        for _ in 0..frames {
+        // The viewer's way: each frame stays on the device (its recast
+        // lists made there), the answers read once after the last.
+        for _ in 0..if on_device { frames } else { 0 } {
+            let f = gpu.cast_on_device(caster, precision, adaptive, &camera)?;
+            times.push(f.cast_ms + f.recast_ms);
+            frame_times.push(f.frame_ms);
+            if adaptive {
+                recast = Some(f.recast);
+            }
+            overflow_recast = Some(f.overflow_recast);
+            if f.unresolved > 0 {
+                eprintln!(
+                    "warning: {} pixels overflowed the large per-ray buffers and are shown as misses",
+                    f.unresolved
+                );
+            }
+        }
+        if on_device {
+            hits = Some(gpu.read_hits(&camera)?);
+        }
+        for _ in 0..if on_device { 0 } else { frames } {
             let f = if adaptive {
                 gpu.cast_adaptive(caster, &camera)?
             } else {
@@ -832,7 +860,7 @@ fn animate(
             r => r?,
         };
         // Without read-back the frame stays on the device, as a viewer's
-        // would (main pass only: no overflow or adaptive recasts).
+        // does (its recast lists made there).
         let (cast_ms, frame_ms, hit_pixels) = if readback {
             let f = gpu.cast(caster, precision, camera)?;
             (
@@ -841,9 +869,8 @@ fn animate(
                 Some(f.hits.hit_count()),
             )
         } else {
-            let t = Instant::now();
-            let v = gpu.time_dispatches(caster, precision, camera, 1)?;
-            (v[0], ms(t), None)
+            let f = gpu.cast_on_device(caster, precision, false, camera)?;
+            (f.cast_ms + f.recast_ms, f.frame_ms, None)
         };
         classify_sum += classify_ms;
         update_sum += stats.ms;

@@ -477,6 +477,30 @@ fn render_on_vulkan_reports_the_device_and_gpu_times() {
         "--present",
     ]));
     assert!(p["present_ms"].as_f64().is_some_and(|x| x > 0.0), "{p}");
+    // The viewer's way (recast lists made on the device, the answers read
+    // once at the end): the same image, adaptive precision too.
+    for precision in ["f32", "adaptive"] {
+        let d = last_json(&run_ok(&[
+            "render",
+            "menger:2",
+            "--caster",
+            "vk-single",
+            "--size",
+            "40x30",
+            "--frames",
+            "2",
+            "--json",
+            "--reference",
+            "exact",
+            "--precision",
+            precision,
+            "--no-readback",
+        ]));
+        assert_eq!(d["wrong_pixels"], 0, "{precision}: {d}");
+        assert_eq!(d["hit_pixels"], v["hit_pixels"], "{precision}: {d}");
+    }
+    let err = run_err(&["render", "menger:1", "--no-readback"]);
+    assert!(err.contains("a CPU caster has none"), "{err}");
     // Two drivers on the one device: the multi-device path.
     let m = last_json(&run_ok(&[
         "render",

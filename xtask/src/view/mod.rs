@@ -378,8 +378,11 @@ struct Viewer {
     /// Without a usable Vulkan device: the CPU caster's image drawn by
     /// softbuffer.
     soft: Option<Soft>,
-    /// The last cast's hit buffer (screenshots).
+    /// The last cast's hit buffer (screenshots): a CPU caster's, or read
+    /// from the device on demand (a Vulkan caster's frame stays there).
     hits: Option<HitBuffer>,
+    /// The camera of the last Vulkan cast, whose answers the device holds.
+    on_device: Option<Camera>,
     timing: Timing,
     needs_cast: bool,
     needs_present: bool,
@@ -498,6 +501,7 @@ pub fn run(argv: &[String]) -> Result<()> {
         presenter: None,
         soft: None,
         hits: None,
+        on_device: None,
         timing: Timing::default(),
         needs_cast: true,
         needs_present: true,
@@ -869,10 +873,11 @@ impl Viewer {
     /// the same view) and FILE-view.png of the window.
     fn screenshot(&mut self, stem: &str) -> Result<()> {
         let stem = stem.strip_suffix(".png").unwrap_or(stem);
-        let hits = self
-            .hits
-            .clone()
-            .ok_or_else(|| anyhow!("nothing cast yet"))?;
+        let hits = match (&self.hits, &self.on_device, &mut self.gpu) {
+            (Some(h), _, _) => h.clone(),
+            (None, Some(c), Some(g)) => g.read_hits(c)?,
+            _ => bail!("nothing cast yet"),
+        };
         let (png, exr, view) = (
             PathBuf::from(format!("{stem}.png")),
             PathBuf::from(format!("{stem}.exr")),
@@ -1057,13 +1062,16 @@ impl Viewer {
             for &p in mode.needs() {
                 self.world.ensure_device(g, p)?;
             }
+            // The frame stays on the device: the presenter shades it there,
+            // a screenshot reads it back.
             let f = match mode {
-                Mode::Adaptive => g.cast_adaptive(&name, &camera)?,
-                Mode::F32 => g.cast(&name, Precision::F32, &camera)?,
-                Mode::F64 => g.cast(&name, Precision::F64, &camera)?,
+                Mode::Adaptive => g.cast_on_device(&name, Precision::F32, true, &camera)?,
+                Mode::F32 => g.cast_on_device(&name, Precision::F32, false, &camera)?,
+                Mode::F64 => g.cast_on_device(&name, Precision::F64, false, &camera)?,
             };
             self.timing.cast_ms = f.cast_ms + f.recast_ms;
-            self.hits = Some(f.hits);
+            self.hits = None;
+            self.on_device = Some(camera);
         } else {
             let threads = self.threads;
             let hits = match mode {
@@ -1106,6 +1114,7 @@ impl Viewer {
                 g.upload_pixels(&hits)?;
             }
             self.hits = Some(hits);
+            self.on_device = None;
         }
         self.timing.frame_ms = t.elapsed().as_secs_f64() * 1e3;
         Ok(())
@@ -1176,7 +1185,10 @@ impl Viewer {
                 break;
             }
             if matches!(c, Command::Screenshot(_))
-                && (self.needs_cast || self.needs_present || self.hits.is_none() || self.scale > 1)
+                && (self.needs_cast
+                    || self.needs_present
+                    || (self.hits.is_none() && self.on_device.is_none())
+                    || self.scale > 1)
             {
                 break;
             }

@@ -1,0 +1,193 @@
+//! Frames kept on the device (`Gpu::cast_on_device`, the viewer's path):
+//! the lists of pixels to recast are made by the collection pass on the
+//! device, and the answers read afterwards (`Gpu::read_hits`) are those of
+//! the host-listed frame (`Gpu::cast`, `Gpu::cast_adaptive`) bit for bit,
+//! with the same counts — on lavapipe with the validation layer in CI.
+
+mod common;
+
+use cast_vulkan::{DeviceFrame, Frame, Gpu, Settings};
+use classify::ClassifiedGrid;
+use grid::flat::FlatGrid;
+use grid::glam::DVec3;
+use grid::{generate::generate, Camera, GridBuilder, Precision, Scene};
+
+fn gpu(settings: &Settings) -> Gpu {
+    Gpu::new(settings).expect(
+        "a Vulkan 1.2 device with the validation layer (CI: lavapipe, vulkan-validationlayers)",
+    )
+}
+
+fn clean(gpu: &Gpu) {
+    let m = gpu.validation_messages();
+    assert!(
+        m.is_empty(),
+        "{} validation messages:\n{}",
+        m.len(),
+        m.join("\n")
+    );
+}
+
+fn upload(g: &mut Gpu, scene: &Scene, grid: Option<[u32; 3]>) {
+    let mut b = GridBuilder::new(scene);
+    if let Some(d) = grid {
+        b = b.resolution(grid::Resolution::Fixed(d));
+    }
+    let mut cg = ClassifiedGrid::new(scene, b.shape().unwrap());
+    cg.add_volumes(scene, 1..scene.structure_count() as u32, 2);
+    g.upload_scene(&FlatGrid::<f32>::new(scene, &cg)).unwrap();
+    g.upload_scene(&FlatGrid::<f64>::new(scene, &cg)).unwrap();
+}
+
+/// The host-listed frame and the device-kept one of the same request:
+/// equal answers and counts. Returns the device frame.
+fn same_frame(g: &mut Gpu, caster: &str, mode: &str, cam: &Camera, what: &str) -> DeviceFrame {
+    let (host, dev): (Frame, DeviceFrame) = match mode {
+        "adaptive" => (
+            g.cast_adaptive(caster, cam).unwrap(),
+            g.cast_on_device(caster, Precision::F32, true, cam).unwrap(),
+        ),
+        p => {
+            let p: Precision = p.parse().unwrap();
+            (
+                g.cast(caster, p, cam).unwrap(),
+                g.cast_on_device(caster, p, false, cam).unwrap(),
+            )
+        }
+    };
+    let hits = g.read_hits(cam).unwrap();
+    assert!(
+        hits == host.hits,
+        "{what} {caster} {mode}: the answers differ"
+    );
+    assert_eq!(
+        (
+            dev.uncertain,
+            dev.recast,
+            dev.overflow_recast,
+            dev.unresolved
+        ),
+        (
+            host.uncertain,
+            host.recast,
+            host.overflow_recast,
+            host.unresolved.len()
+        ),
+        "{what} {caster} {mode}: counts"
+    );
+    dev
+}
+
+#[test]
+fn frames_kept_on_the_device_are_the_host_listed_frames() {
+    let mut g = gpu(&common::validated());
+    let mut recast = 0;
+    for name in ["menger:2", "menger-flush:2", "drill:30:3", "random:40:5"] {
+        let scene = generate(name).unwrap();
+        upload(&mut g, &scene, None);
+        // An odd size: a partial last collection group.
+        let cam = common::sized(61, 47);
+        for caster in ["vk-single", "vk-cell", "vk-packet"] {
+            for mode in ["f32", "f64", "adaptive"] {
+                let f = same_frame(&mut g, caster, mode, &cam, name);
+                assert!(!f.host_lists, "{name} {caster} {mode}: listed by the host");
+                recast += f.recast;
+            }
+        }
+        for caster in ["vk-nearest", "vk-gradient", "vk-camera"] {
+            same_frame(&mut g, caster, "f32", &cam, name);
+        }
+    }
+    // The f64 list pass from the device's list ran.
+    assert!(recast > 0, "no adaptive recast on these scenes");
+    clean(&g);
+}
+
+/// Stock minus `n` thin slabs across x (in one cell of a 1×1×1 grid, every
+/// ray through them gathers 2n crossings there).
+fn slabs(n: usize) -> Scene {
+    let mut s = Scene::new(
+        "slabs",
+        grid::Mesh::cuboid(DVec3::splat(-1.0), DVec3::splat(1.0)),
+        "stock",
+    )
+    .unwrap();
+    for k in 0..n {
+        let x = -0.9 + 1.8 * k as f64 / n as f64;
+        let m = grid::Mesh::cuboid(
+            DVec3::new(x, -0.5, -0.5),
+            DVec3::new(x + 0.6 / n as f64, 0.5, 0.5),
+        );
+        s.add_volume(m, "slab").unwrap();
+    }
+    s
+}
+
+#[test]
+fn overflowing_rays_are_listed_and_recast_on_the_device() {
+    let mut g = gpu(&common::validated());
+    // 20 slabs: 40 crossings in the cell, past the 16-entry buffers.
+    upload(&mut g, &slabs(20), Some([1, 1, 1]));
+    let cam = Camera {
+        eye: DVec3::new(3.0, 0.2, 0.3),
+        target: DVec3::new(0.0, 0.1, 0.0),
+        ..common::sized(40, 30)
+    };
+    for caster in ["vk-single", "vk-cell"] {
+        for mode in ["f32", "f64"] {
+            let f = same_frame(&mut g, caster, mode, &cam, "slabs");
+            assert!(f.overflow_recast > 100, "{caster} {mode}: {f:?}");
+            assert!(!f.host_lists, "{caster} {mode}");
+        }
+        // Whichever way the adaptive frame goes (an f64 recast that
+        // overflows goes the host's), it is the host's frame.
+        same_frame(&mut g, caster, "adaptive", &cam, "slabs");
+    }
+    clean(&g);
+}
+
+#[test]
+fn a_scene_in_parts_goes_the_hosts_way_with_the_same_answers() {
+    let scene = generate("menger:2").unwrap();
+    let mut b = GridBuilder::new(&scene);
+    b = b.resolution(grid::Resolution::Fixed([12, 12, 12]));
+    let mut cg = ClassifiedGrid::new(&scene, b.shape().unwrap());
+    cg.add_volumes(&scene, 1..scene.structure_count() as u32, 2);
+    let (f32g, f64g) = (
+        FlatGrid::<f32>::new(&scene, &cg),
+        FlatGrid::<f64>::new(&scene, &cg),
+    );
+    // A quarter of the f32 scene a part: several parts in each precision.
+    let settings = Settings {
+        memory_budget: Some(f32g.bytes() as u64 / 4),
+        ..common::validated()
+    };
+    let mut g = gpu(&settings);
+    g.upload_scene(&f32g).unwrap();
+    g.upload_scene(&f64g).unwrap();
+    assert!(g.scene_parts(Precision::F32) > 1);
+    let cam = common::sized(48, 36);
+    for mode in ["f32", "f64", "adaptive"] {
+        let f = same_frame(&mut g, "vk-single", mode, &cam, "menger:2 in parts");
+        assert!(f.host_lists, "{mode}");
+    }
+    clean(&g);
+}
+
+#[test]
+fn reading_a_frame_the_device_does_not_hold_is_an_error() {
+    let mut g = gpu(&common::validated());
+    let scene = generate("menger:1").unwrap();
+    upload(&mut g, &scene, None);
+    let cam = common::sized(16, 12);
+    assert!(g.read_hits(&cam).is_err(), "nothing cast yet");
+    g.cast_on_device("vk-single", Precision::F32, false, &cam)
+        .unwrap();
+    assert!(g.read_hits(&common::sized(12, 16)).is_err(), "another size");
+    assert!(g.read_hits(&cam).is_ok());
+    // A request the host path refuses is refused here too.
+    assert!(g
+        .cast_on_device("vk-gradient", Precision::F32, true, &cam)
+        .is_err());
+    clean(&g);
+}

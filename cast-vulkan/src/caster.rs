@@ -325,6 +325,35 @@ pub(crate) unsafe fn memory_barrier(
     };
 }
 
+/// Records the copy of the first `bytes` of `src` into `dst` (at least one
+/// word) and a barrier that makes them visible to the host.
+///
+/// # Safety
+/// `cmd` is in the recording state on device `d`; the buffers are live,
+/// `src` readable by transfers (after a barrier the caller recorded).
+unsafe fn copy_for_host(
+    d: &ash::Device,
+    cmd: vk::CommandBuffer,
+    src: vk::Buffer,
+    dst: vk::Buffer,
+    bytes: u64,
+) {
+    let region = [vk::BufferCopy::default().size(bytes.max(4))];
+    // SAFETY: the caller's live command buffer and buffers.
+    unsafe {
+        d.cmd_copy_buffer(cmd, src, dst, &region);
+        memory_barrier(
+            d,
+            cmd,
+            (
+                vk::PipelineStageFlags::TRANSFER,
+                vk::AccessFlags::TRANSFER_WRITE,
+            ),
+            (vk::PipelineStageFlags::HOST, vk::AccessFlags::HOST_READ),
+        );
+    }
+}
+
 /// Copies bytes into records (the mapped bytes need not be aligned).
 fn collect<T: Pod>(bytes: &[u8]) -> Vec<T> {
     let mut v = vec![T::zeroed(); bytes.len() / std::mem::size_of::<T>()];
@@ -706,17 +735,7 @@ impl Gpu {
                         vk::AccessFlags::TRANSFER_READ | vk::AccessFlags::HOST_READ,
                     ),
                 );
-                let region = [vk::BufferCopy::default().size(bytes.max(4))];
-                d.cmd_copy_buffer(cmd, src, readback, &region);
-                memory_barrier(
-                    d,
-                    cmd,
-                    (
-                        vk::PipelineStageFlags::TRANSFER,
-                        vk::AccessFlags::TRANSFER_WRITE,
-                    ),
-                    (vk::PipelineStageFlags::HOST, vk::AccessFlags::HOST_READ),
-                );
+                copy_for_host(d, cmd, src, readback, bytes);
             }
         })
     }
@@ -1332,21 +1351,7 @@ impl Gpu {
                         vk::AccessFlags::TRANSFER_READ,
                     ),
                 );
-                d.cmd_copy_buffer(
-                    cmd,
-                    out,
-                    readback,
-                    &[vk::BufferCopy::default().size(bytes.max(4))],
-                );
-                memory_barrier(
-                    d,
-                    cmd,
-                    (
-                        vk::PipelineStageFlags::TRANSFER,
-                        vk::AccessFlags::TRANSFER_WRITE,
-                    ),
-                    (vk::PipelineStageFlags::HOST, vk::AccessFlags::HOST_READ),
-                );
+                copy_for_host(d, cmd, out, readback, bytes);
             }
         })?;
         let px = self.read_pixels(n);

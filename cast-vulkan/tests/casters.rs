@@ -370,31 +370,11 @@ fn packet_handles_borders_inside_cameras_and_axis_views() {
     clean(&g);
 }
 
-/// Stock minus `n` thin slabs across x, all in one cell of a 1×1×1 grid:
-/// every ray through them gathers 2n crossings in that cell.
-fn slabs(n: usize) -> Scene {
-    let mut s = Scene::new(
-        "slabs",
-        grid::Mesh::cuboid(DVec3::splat(-1.0), DVec3::splat(1.0)),
-        "stock",
-    )
-    .unwrap();
-    for k in 0..n {
-        let x = -0.9 + 1.8 * k as f64 / n as f64;
-        let m = grid::Mesh::cuboid(
-            DVec3::new(x, -0.5, -0.5),
-            DVec3::new(x + 0.6 / n as f64, 0.5, 0.5),
-        );
-        s.add_volume(m, "slab").unwrap();
-    }
-    s
-}
-
 #[test]
 fn rays_overflowing_the_per_ray_buffers_are_recast_and_exact() {
     // 20 slabs: 40 crossings in a cell, past the 16-entry buffers (not the
     // 256-entry ones of the recast).
-    let scene = slabs(20);
+    let scene = common::slabs(20);
     let shape = GridBuilder::new(&scene)
         .resolution(grid::Resolution::Fixed([1, 1, 1]))
         .shape()

@@ -103,31 +103,11 @@ fn frames_kept_on_the_device_are_the_host_listed_frames() {
     clean(&g);
 }
 
-/// Stock minus `n` thin slabs across x (in one cell of a 1×1×1 grid, every
-/// ray through them gathers 2n crossings there).
-fn slabs(n: usize) -> Scene {
-    let mut s = Scene::new(
-        "slabs",
-        grid::Mesh::cuboid(DVec3::splat(-1.0), DVec3::splat(1.0)),
-        "stock",
-    )
-    .unwrap();
-    for k in 0..n {
-        let x = -0.9 + 1.8 * k as f64 / n as f64;
-        let m = grid::Mesh::cuboid(
-            DVec3::new(x, -0.5, -0.5),
-            DVec3::new(x + 0.6 / n as f64, 0.5, 0.5),
-        );
-        s.add_volume(m, "slab").unwrap();
-    }
-    s
-}
-
 #[test]
 fn overflowing_rays_are_listed_and_recast_on_the_device() {
     let mut g = gpu(&common::validated());
     // 20 slabs: 40 crossings in the cell, past the 16-entry buffers.
-    upload(&mut g, &slabs(20), Some([1, 1, 1]));
+    upload(&mut g, &common::slabs(20), Some([1, 1, 1]));
     let cam = Camera {
         eye: DVec3::new(3.0, 0.2, 0.3),
         target: DVec3::new(0.0, 0.1, 0.0),

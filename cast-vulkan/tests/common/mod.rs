@@ -35,3 +35,26 @@ pub fn sized(width: u32, height: u32) -> grid::Camera {
         ..grid::Camera::default()
     }
 }
+
+/// Stock minus `n` thin slabs across x: in one cell of a 1×1×1 grid every
+/// ray through them gathers 2n crossings there (past the per-ray buffers
+/// from n = 9).
+#[allow(dead_code)]
+pub fn slabs(n: usize) -> Scene {
+    use grid::glam::DVec3;
+    let mut s = Scene::new(
+        "slabs",
+        grid::Mesh::cuboid(DVec3::splat(-1.0), DVec3::splat(1.0)),
+        "stock",
+    )
+    .unwrap();
+    for k in 0..n {
+        let x = -0.9 + 1.8 * k as f64 / n as f64;
+        let m = grid::Mesh::cuboid(
+            DVec3::new(x, -0.5, -0.5),
+            DVec3::new(x + 0.6 / n as f64, 0.5, 0.5),
+        );
+        s.add_volume(m, "slab").unwrap();
+    }
+    s
+}

@@ -78,6 +78,7 @@ if [ "${1:-}" = quick ]; then
     run "vk-single f32 menger:6" 90 menger:6 --frames 30 --caster vk-single
     # The ratio to cpu-single, on this machine's CPUs.
     run "cpu-single f32" 60 menger:5 --frames 5 --caster cpu-single --threads "$THREADS"
+    run "cpu-single f64" 60 menger:5 --frames 5 --caster cpu-single --precision f64 --threads "$THREADS"
     run "vk-single f32 3840x2160" 60 menger:5 --frames 30 --size 3840x2160 --caster vk-single
     run "vk-single f32 animate 1 no read-back" 90 menger:5 --caster vk-single --animate 1 --animate-from 13744 --no-readback
     # 1/8 of menger:5's f32 buffers at the default 201³ (392 MB).

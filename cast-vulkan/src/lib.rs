@@ -14,7 +14,10 @@
 //! - [`registry`] / [`find`] — the `vk-*` casters; [`Gpu::upload_scene`]
 //!   puts a [`grid::flat::FlatGrid`] on the device, [`Gpu::cast`] /
 //!   [`Gpu::cast_adaptive`] return a [`Frame`] with the hit buffer of
-//!   CONVENTIONS.md and the GPU time.
+//!   CONVENTIONS.md and the GPU time; [`Gpu::cast_on_device`] casts the
+//!   same frame and keeps it on the device (its recast lists made there,
+//!   a [`DeviceFrame`] of times and counts back; [`Gpu::read_hits`] reads
+//!   the answers when wanted): the viewer's path.
 //! - [`Gpu::upload_live`] / [`Gpu::update_live`] — incremental updates: a
 //!   scene kept current volume by volume from the classification's change
 //!   lists (a reference pool with free ranges, appended triangles,

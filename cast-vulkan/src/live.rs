@@ -4,8 +4,8 @@
 //! full upload.
 //!
 //! The reference buffers are a pool: a changed cell's old range is freed
-//! and its new references go to a first-fit free range (neighbouring free
-//! ranges merge). New scene triangles are appended. When the pool has no
+//! and its new references go to the smallest free range that holds them
+//! (neighbouring free ranges merge; both steps O(log n)). New scene triangles are appended. When the pool has no
 //! range large enough, or more than half of it is free, or the triangle
 //! buffer is full, the scene is uploaded again whole with fresh headroom
 //! (compaction: it pays off then, and restores the Morton order).
@@ -23,6 +23,7 @@ use grid::flat::{
 };
 use grid::split::SplitTree;
 use grid::{CellRefs, GridShape, Real, Scene};
+use std::collections::{BTreeMap, BTreeSet};
 use std::time::Instant;
 
 /// What an update did.
@@ -54,8 +55,8 @@ pub(crate) struct Live {
     /// Mirror of the occupancy bits: a cell that gains references sets its
     /// brick's bit; one that loses them leaves it (conservative).
     occupancy: Occupancy,
-    /// Free ranges of the reference pool, `(first, len)`, sorted.
-    free: Vec<(u32, u32)>,
+    /// Free ranges of the reference pool.
+    free: FreeRanges,
     ref_capacity: u32,
     ref_used: u32,
     tri_count: u32,
@@ -87,13 +88,7 @@ impl Live {
     }
 
     fn alloc(&mut self, len: u32) -> Option<u32> {
-        let k = self.free.iter().position(|&(_, l)| l >= len)?;
-        let (first, l) = self.free[k];
-        if l == len {
-            self.free.remove(k);
-        } else {
-            self.free[k] = (first + len, l - len);
-        }
+        let first = self.free.take(len)?;
         self.ref_used += len;
         Some(first)
     }
@@ -103,17 +98,72 @@ impl Live {
             return;
         }
         self.ref_used -= len;
-        let k = self.free.partition_point(|&(f, _)| f < first);
-        self.free.insert(k, (first, len));
-        // Merge with the next, then with the previous.
-        if k + 1 < self.free.len() && self.free[k].0 + self.free[k].1 == self.free[k + 1].0 {
-            self.free[k].1 += self.free[k + 1].1;
-            self.free.remove(k + 1);
+        self.free.give(first, len);
+    }
+}
+
+/// The free ranges of the reference pool, found by length (best fit) and
+/// by start (merging neighbours), each step O(log n): a replay leaves tens
+/// of thousands of small freed ranges, which a first-fit scan of a sorted
+/// list walked on every allocation (33 ms of a 37 ms update on the H100
+/// machine, 8 000 volumes into `menger:5` at 201³).
+#[derive(Clone, Debug, Default)]
+struct FreeRanges {
+    by_start: BTreeMap<u32, u32>,
+    by_len: BTreeSet<(u32, u32)>,
+}
+
+impl FreeRanges {
+    /// One free range `[first, first + len)`.
+    fn new(first: u32, len: u32) -> Self {
+        let mut f = Self::default();
+        if len > 0 {
+            f.insert(first, len);
         }
-        if k > 0 && self.free[k - 1].0 + self.free[k - 1].1 == self.free[k].0 {
-            self.free[k - 1].1 += self.free[k].1;
-            self.free.remove(k);
+        f
+    }
+
+    fn insert(&mut self, first: u32, len: u32) {
+        self.by_start.insert(first, len);
+        self.by_len.insert((len, first));
+    }
+
+    fn remove(&mut self, first: u32, len: u32) {
+        self.by_start.remove(&first);
+        self.by_len.remove(&(len, first));
+    }
+
+    /// The start of `len` entries cut from the smallest range that holds
+    /// them (the lowest such range among equals).
+    fn take(&mut self, len: u32) -> Option<u32> {
+        let &(l, first) = self.by_len.range((len, 0)..).next()?;
+        self.remove(first, l);
+        if l > len {
+            self.insert(first + len, l - len);
         }
+        Some(first)
+    }
+
+    /// Frees `[first, first + len)`, merged with free neighbours.
+    fn give(&mut self, mut first: u32, mut len: u32) {
+        if let Some(&next) = self.by_start.get(&(first + len)) {
+            self.remove(first + len, next);
+            len += next;
+        }
+        if let Some((&pf, &pl)) = self.by_start.range(..first).next_back() {
+            if pf + pl == first {
+                self.remove(pf, pl);
+                first = pf;
+                len += pl;
+            }
+        }
+        self.insert(first, len);
+    }
+
+    /// The ranges `(first, len)` in order.
+    #[cfg(test)]
+    fn ranges(&self) -> Vec<(u32, u32)> {
+        self.by_start.iter().map(|(&f, &l)| (f, l)).collect()
     }
 }
 
@@ -217,11 +267,7 @@ impl Gpu {
         self.state.live[usize::from(f64)] = Some(Live {
             cells: flat.cells.clone(),
             occupancy: flat.occupancy.clone(),
-            free: if ref_capacity > n_refs {
-                vec![(n_refs, ref_capacity - n_refs)]
-            } else {
-                Vec::new()
-            },
+            free: FreeRanges::new(n_refs, ref_capacity.saturating_sub(n_refs)),
             ref_capacity,
             ref_used: n_refs,
             tri_count: n_tris,
@@ -433,7 +479,7 @@ mod tests {
         let mut l = Live {
             cells: Vec::new(),
             occupancy: Occupancy::new([0; 3], &[], 2),
-            free: vec![(0, 100)],
+            free: FreeRanges::new(0, 100),
             ref_capacity: 100,
             ref_used: 0,
             tri_count: 0,
@@ -452,8 +498,69 @@ mod tests {
         l.release(10, 15);
         l.release(a, 10);
         l.release(c, 30);
-        assert_eq!(l.free, vec![(0, 100)], "neighbours merge back");
+        assert_eq!(l.free.ranges(), vec![(0, 100)], "neighbours merge back");
         assert_eq!(l.ref_used, 0);
         assert_eq!(l.alloc(101), None);
+    }
+
+    /// Regression (first-fit scans of thousands of fragments made replays
+    /// slow): the indexed free ranges against a bitmap of the pool, over a
+    /// seeded sequence that fragments it — allocations never overlap and
+    /// stay inside the pool, an allocation fails only when no free run is
+    /// long enough, and freed neighbours always merge.
+    #[test]
+    fn free_ranges_match_a_bitmap_of_the_pool_under_fragmentation() {
+        const CAP: u32 = 4096;
+        let mut f = FreeRanges::new(0, CAP);
+        let mut used = vec![false; CAP as usize];
+        let mut live: Vec<(u32, u32)> = Vec::new();
+        let mut seed = 0x9e37_79b9_u32;
+        let mut next = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 17;
+            seed ^= seed << 5;
+            seed
+        };
+        for step in 0..20_000 {
+            if live.is_empty() || next() % 3 != 0 {
+                let len = 1 + next() % 40;
+                let longest = used
+                    .split(|&u| u)
+                    .map(|run| run.len() as u32)
+                    .max()
+                    .unwrap_or(0);
+                match f.take(len) {
+                    Some(first) => {
+                        assert!(first + len <= CAP, "step {step}");
+                        for u in &mut used[first as usize..(first + len) as usize] {
+                            assert!(!*u, "step {step}: overlap at {first}+{len}");
+                            *u = true;
+                        }
+                        live.push((first, len));
+                    }
+                    None => assert!(longest < len, "step {step}: {len} fits a run of {longest}"),
+                }
+            } else {
+                let (first, len) = live.swap_remove(next() as usize % live.len());
+                used[first as usize..(first + len) as usize].fill(false);
+                f.give(first, len);
+            }
+            if step % 500 == 0 {
+                // The ranges are exactly the maximal free runs.
+                let mut runs = Vec::new();
+                let mut i = 0;
+                while i < used.len() {
+                    if used[i] {
+                        i += 1;
+                        continue;
+                    }
+                    let j = (i..used.len()).find(|&j| used[j]).unwrap_or(used.len());
+                    runs.push((i as u32, (j - i) as u32));
+                    i = j;
+                }
+                assert_eq!(f.ranges(), runs, "step {step}");
+                assert_eq!(f.by_len.len(), f.by_start.len());
+            }
+        }
     }
 }

@@ -167,13 +167,22 @@ bool dda_start(V3 o, V3 d, V3 inv_d, T t_min, T t_max, out Dda w) {
     return true;
 }
 
-// The next cell: its linear index and the ray interval in it.
+// The index in `cells` of cell `c` of the walked box [lo, hi): the box's
+// own linear order (grid::split::Part: a part holds its box's cells only;
+// the whole grid's order in core).
+uint part_cell(ivec3 c, ivec3 lo, ivec3 hi) {
+    uvec3 r = uvec3(c - lo);
+    uvec3 n = uvec3(hi - lo);
+    return r.x + n.x * (r.y + n.y * r.z);
+}
+
+// The next cell: its index in `cells` and the ray interval in it.
 bool dda_next(inout Dda w, out uint cell, out T t_in, out T t_out) {
     if (w.done) {
         return false;
     }
     int k = (w.t_max.x <= w.t_max.y && w.t_max.x <= w.t_max.z) ? 0 : (w.t_max.y <= w.t_max.z ? 1 : 2);
-    cell = uint(w.cell.x) + meta.dims.x * (uint(w.cell.y) + meta.dims.y * uint(w.cell.z));
+    cell = part_cell(w.cell, w.lo, w.hi);
     T tk = at(w.t_max, k);
     t_in = w.t;
     t_out = min(tk, w.t_end);
@@ -939,8 +948,13 @@ void main() {
             for (int iu = iu0; iu <= iu1; iu++) {
                 // (s, iu, iv) on axes (k, k+1, k+2).
                 ivec3 cc = k == 0 ? ivec3(s, iu, iv) : (k == 1 ? ivec3(iv, s, iu) : ivec3(iu, iv, s));
-                uint ci = uint(cc.x) + meta.dims.x * (uint(cc.y) + meta.dims.y * uint(cc.z));
-                Cell cell = cells[ci];
+                // Footprint cells outside the part's box hold nothing here.
+                ivec3 plo = ivec3(params.part_lo);
+                ivec3 phi = ivec3(min(params.part_hi, meta.dims));
+                if (any(lessThan(cc, plo)) || any(greaterThanEqual(cc, phi))) {
+                    continue;
+                }
+                Cell cell = cells[part_cell(cc, plo, phi)];
                 if (cell.count == 0u) {
                     continue;
                 }

@@ -2,8 +2,8 @@
 //! validation on): for memory budgets from "everything fits" down to a
 //! sixteenth of the scene, the grid is split into parts cast front to back
 //! and the hit buffer is bitwise the in-core one (same caster, same
-//! precision): every part keeps the whole grid's meta and cell numbering,
-//! so rays walk the same cells with the same parameters.
+//! precision): every part keeps the whole grid's meta, so rays walk the
+//! same cells with the same parameters, and holds its box's cells only.
 
 mod common;
 
@@ -39,11 +39,10 @@ fn every_budget_gives_the_in_core_hit_buffer_bitwise() {
     whole.upload_scene(&f32g).unwrap();
     whole.upload_scene(&f64g).unwrap();
     assert_eq!(whole.scene_parts(Precision::F32), 1);
-    let cells_bytes = (f64g.cells.len() * 8) as u64;
     for div in [1u64, 2, 4, 8, 16] {
-        // A part carries the whole cell array (8 bytes a cell) besides its
-        // share of the references and triangles.
-        let budget = (f64g.bytes() as u64 - cells_bytes) / div + cells_bytes + 256;
+        // A part's share of the scene, its cells included (a part holds
+        // its box's cells only).
+        let budget = f64g.bytes() as u64 / div + 256;
         let mut g = Gpu::new(&settings(Some(budget))).unwrap();
         g.upload_scene(&f32g).unwrap();
         g.upload_scene(&f64g).unwrap();
@@ -53,7 +52,9 @@ fn every_budget_gives_the_in_core_hit_buffer_bitwise() {
             "1/{div}: {parts} parts"
         );
         for c in &cams {
-            for caster in ["vk-single", "vk-cell"] {
+            // vk-packet: the first part's packets walk footprints that
+            // leave the part's box.
+            for caster in ["vk-single", "vk-cell", "vk-packet"] {
                 for p in [Precision::F32, Precision::F64] {
                     let a = whole.cast(caster, p, c).unwrap().hits;
                     let b = g.cast(caster, p, c).unwrap().hits;

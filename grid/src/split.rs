@@ -1,9 +1,12 @@
 //! Out-of-core splitting of a flattened grid: the grid's cell box is split
 //! recursively in halves, alternating axes, until every part's buffers fit
-//! a budget; each part is a [`FlatGrid`] of the *whole* grid (same meta,
-//! same cell indexing, so a ray walks the same cells with the same
-//! parameters as in the whole grid, bit for bit) in which only the part's
-//! cells hold references, and only the triangles those reference are kept.
+//! a budget; each part is a [`FlatGrid`] with the *whole* grid's meta (so a
+//! ray walks the same cells with the same parameters as in the whole grid,
+//! bit for bit) whose `cells` are its box's only, in the box's own linear
+//! order ([`Part::cell`]; the whole grid's order when the box is the grid),
+//! and only the triangles those cells reference are kept. The occupancy
+//! bits cover the whole grid (a few KB). A part's size is thus its share of
+//! the scene: the cell array too shrinks with the budget.
 //!
 //! In a part, `ref_tris` index the part's own `triangles`, whose
 //! [`TriRecord::id`] keeps the global triangle id (the id casters report).
@@ -85,7 +88,7 @@ pub struct Part<S: Real> {
     pub lo: [u32; 3],
     /// One past the last cell coordinates.
     pub hi: [u32; 3],
-    /// The part's buffers (whole-grid meta and cell indexing).
+    /// The part's buffers: the whole grid's meta, the box's cells.
     pub flat: FlatGrid<S>,
 }
 
@@ -110,6 +113,23 @@ pub struct Budget {
 }
 
 impl<S: Real> Part<S> {
+    /// The index in the part's `cells` of grid cell `xyz` of the box
+    /// `[lo, hi)`: the box's own linear order.
+    fn local(lo: [u32; 3], hi: [u32; 3], xyz: [u32; 3]) -> usize {
+        let n = [0, 1, 2].map(|k| (hi[k] - lo[k]) as usize);
+        let r = [0, 1, 2].map(|k| (xyz[k] - lo[k]) as usize);
+        r[0] + n[0] * (r[1] + n[1] * r[2])
+    }
+
+    /// The part's record of grid cell `xyz` (empty outside its box).
+    pub fn cell(&self, xyz: [u32; 3]) -> CellRecord {
+        if (0..3).all(|k| xyz[k] >= self.lo[k] && xyz[k] < self.hi[k]) {
+            self.flat.cells[Self::local(self.lo, self.hi, xyz)]
+        } else {
+            CellRecord::default()
+        }
+    }
+
     fn fits(&self, b: &Budget) -> bool {
         let f = &self.flat;
         let largest = [
@@ -129,7 +149,9 @@ impl<S: Real> FlatGrid<S> {
     /// The part of this grid over the cell box `[lo, hi)`.
     pub fn part(&self, lo: [u32; 3], hi: [u32; 3]) -> Part<S> {
         let dims = self.meta.dims;
-        let mut cells = vec![CellRecord::default(); self.cells.len()];
+        let n = [0, 1, 2].map(|k| (hi[k] - lo[k]) as usize);
+        let mut cells = vec![CellRecord::default(); n[0] * n[1] * n[2]];
+        let mut occupancy = Occupancy::new(dims, &[], self.meta.occ_shift);
         let mut ref_tris = Vec::new();
         let mut ref_points = Vec::new();
         let mut local = vec![u32::MAX; self.triangles.len()];
@@ -150,10 +172,11 @@ impl<S: Real> FlatGrid<S> {
             if cell.count == 0 {
                 continue;
             }
-            cells[c] = CellRecord {
+            cells[Part::<S>::local(lo, hi, [x, y, z])] = CellRecord {
                 first: ref_tris.len() as u32,
                 count: cell.count,
             };
+            occupancy.mark([x, y, z]);
             for (&t, &p) in self.cell_tris(c).iter().zip(self.cell_points(c)) {
                 if local[t as usize] == u32::MAX {
                     local[t as usize] = triangles.len() as u32;
@@ -166,7 +189,6 @@ impl<S: Real> FlatGrid<S> {
         let mut meta = self.meta;
         meta.n_refs = ref_tris.len() as u32;
         meta.n_triangles = triangles.len() as u32;
-        let occupancy = Occupancy::new(meta.dims, &cells, meta.occ_shift);
         Part {
             lo,
             hi,
@@ -233,6 +255,31 @@ mod tests {
     use super::*;
     use crate::{generate::generate, GridBuilder};
 
+    /// Regression: every part kept the whole grid's cell array, so a
+    /// budget below it (1/8 of `menger:5` at the 201³ default) could not
+    /// be met at all.
+    #[test]
+    fn a_budget_below_the_cell_array_splits_the_cells_too() {
+        let scene = generate("menger:2").unwrap();
+        let g = GridBuilder::new(&scene)
+            .resolution(crate::Resolution::Fixed([40, 40, 40]))
+            .build()
+            .unwrap();
+        let flat = FlatGrid::<f32>::new(&scene, &g);
+        let cells_bytes = (flat.cells.len() * std::mem::size_of::<CellRecord>()) as u64;
+        let budget = Budget {
+            part_bytes: flat.bytes() as u64 / 8,
+            binding_bytes: u64::MAX,
+        };
+        assert!(
+            budget.part_bytes < cells_bytes,
+            "the case: {budget:?}, cells {cells_bytes}"
+        );
+        let (parts, _) = flat.split(&budget).unwrap();
+        assert!(parts.len() >= 8, "{} parts", parts.len());
+        assert!(parts.iter().all(|p| p.fits(&budget)));
+    }
+
     #[test]
     fn parts_tile_the_references_and_keep_global_ids() {
         let scene = generate("menger:2").unwrap();
@@ -253,23 +300,30 @@ mod tests {
             );
             // Every cell's references appear in exactly one part, with the
             // same global triangles and points.
+            let d = flat.meta.dims.map(|v| v as usize);
             for c in 0..flat.cells.len() {
+                let xyz = [c % d[0], (c / d[0]) % d[1], c / (d[0] * d[1])].map(|v| v as u32);
                 let owners: Vec<&Part<f32>> =
-                    parts.iter().filter(|p| p.flat.cells[c].count > 0).collect();
+                    parts.iter().filter(|p| p.cell(xyz).count > 0).collect();
                 if flat.cells[c].count == 0 {
                     assert!(owners.is_empty());
                     continue;
                 }
                 assert_eq!(owners.len(), 1, "cell {c}");
-                let p = &owners[0].flat;
+                let o = owners[0];
+                let (p, l) = (&o.flat, Part::<f32>::local(o.lo, o.hi, xyz));
                 let ids: Vec<u32> = p
-                    .cell_tris(c)
+                    .cell_tris(l)
                     .iter()
                     .map(|&t| p.triangles[t as usize].id)
                     .collect();
                 assert_eq!(ids, flat.cell_tris(c));
-                assert_eq!(p.cell_points(c), flat.cell_points(c));
+                assert_eq!(p.cell_points(l), flat.cell_points(c));
+                assert!(p.occupancy.occupied(xyz), "cell {c}: its brick is marked");
             }
+            // A part holds its box's cells only.
+            let cells: usize = parts.iter().map(|p| p.flat.cells.len()).sum();
+            assert_eq!(cells, flat.cells.len(), "div {div}");
             for p in &parts {
                 assert!(p.fits(&budget));
                 assert_eq!(p.flat.meta.origin, flat.meta.origin);

@@ -141,16 +141,34 @@ pub fn near_tie<S: Real>(omag: S, t: S) -> S {
 }
 
 /// Whether consecutive crossings of a depth-sorted list come closer than
-/// [`near_tie`] while not being (within a few ulps) the same distance:
-/// then a finer precision may order them differently. Crossings within
-/// 1/16 of the tie slack are taken as coplanar faces (a flush tunnel end
-/// and the stock face): the tie rule groups them in every precision, so a
-/// recast would only repeat the answer.
-fn has_near_tie<S: Real>(ev: &[(S, bool)], omag: S) -> bool {
+/// [`near_tie`] without lying on one plane: then a finer precision may
+/// order them differently. Crossings of coplanar faces (a flush tunnel end
+/// and the stock face) are exempt when they come within 1/16 of the tie
+/// slack: the tie rule groups them in every precision, so a recast would
+/// only repeat the answer. Equal distances alone do not make faces
+/// coplanar (regression: a stock face and a volume's face 1.9e-6 apart,
+/// equal in a GPU's f32, left a wrong pixel of `menger:5` unflagged).
+fn has_near_tie<S: Real>(flat: &FlatGrid<S>, ev: &[Event<S>], omag: S) -> bool {
     ev.windows(2).any(|w| {
-        let dt = w[1].0 - w[0].0;
-        dt > slack(omag, w[1].0) * S::from_f64(1.0 / 16.0) && dt <= near_tie(omag, w[1].0)
+        let dt = w[1].t - w[0].t;
+        dt <= near_tie(omag, w[1].t)
+            && (dt > slack(omag, w[1].t) * S::from_f64(1.0 / 16.0)
+                || !coplanar(
+                    &flat.triangles[w[0].tri as usize],
+                    &flat.triangles[w[1].tri as usize],
+                ))
     })
+}
+
+/// Whether two triangles lie on one plane, to the rounding of their
+/// records: parallel unit normals and the second's `v0` on the first's
+/// plane (both within `γ(16)` of the magnitudes involved).
+pub fn coplanar<S: Real>(a: &TriRecord<S>, b: &TriRecord<S>) -> bool {
+    let (na, nb) = (V3::from_array(a.normal), V3::from_array(b.normal));
+    let (va, vb) = (V3::from_array(a.v0), V3::from_array(b.v0));
+    let g = S::gamma_bound(16);
+    let m = va.abs().max_element().max(vb.abs().max_element());
+    na.dot(nb).abs() >= S::ONE - g && na.dot(vb - va).abs() <= g * (m + m)
 }
 
 /// Per-worker buffers, and the triangle test the worker uses.
@@ -511,7 +529,7 @@ pub(crate) fn trace_event<S: Real>(
         scratch
             .keys
             .extend(scratch.events.iter().map(|e| (e.t, e.exit)));
-        scratch.uncertain |= has_near_tie(&scratch.keys, omag);
+        scratch.uncertain |= has_near_tie(flat, &scratch.events, omag);
         if mode == Mode::CellPrimary {
             // The structures the primary ray leaves undecided are constant
             // over the cell: `k` of them contain the cell entry and lower

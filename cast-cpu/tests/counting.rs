@@ -305,3 +305,50 @@ fn frame_stats_count_the_work_of_cpu_single() {
     twice.add(&s);
     assert_eq!(twice.refs, 2 * s.refs);
 }
+
+fn record(v: [[f64; 3]; 3]) -> grid::flat::TriRecord<f32> {
+    let [a, b, c] = v.map(grid::glam::DVec3::from_array);
+    let n = (b - a).cross(c - a).normalize();
+    let f = |p: grid::glam::DVec3| p.as_vec3().to_array();
+    grid::flat::TriRecord {
+        v0: f(a),
+        v1: f(b),
+        v2: f(c),
+        normal: f(n),
+        structure: 1,
+        flags: 0,
+        id: 0,
+        _pad: 0,
+    }
+}
+
+/// Regression: crossings at equal f32 distances were taken as coplanar
+/// faces (exempt from the adaptive recast), though a stock face and a
+/// tunnel wall meeting at an edge are not — a wrong pixel of `menger:5`
+/// on the GPU. Coplanarity is a property of the planes.
+#[test]
+fn coplanar_is_decided_by_the_planes_not_by_the_distances() {
+    use cast_cpu::counting::coplanar;
+    let stock = record([[1.0, -1.0, -1.0], [1.0, 1.0, -1.0], [1.0, -1.0, 1.0]]);
+    // The same plane from other vertices, facing the other way (a flush
+    // tunnel end).
+    let flush = record([[1.0, 0.2, 0.3], [1.0, 0.1, 0.9], [1.0, 0.7, 0.4]]);
+    // A tunnel wall meeting the stock face at an edge.
+    let wall = record([[1.0, 0.5, 0.0], [0.9, 0.5, 0.0], [1.0, 0.5, 0.1]]);
+    // A parallel plane 1e-3 inside.
+    let parallel = record([[0.999, -1.0, -1.0], [0.999, 1.0, -1.0], [0.999, -1.0, 1.0]]);
+    // A rotated plane through the same points, rounded to f32.
+    let tilted = |o: f64| {
+        record([
+            [0.3 + o, 0.6, 0.1],
+            [0.7 + o, -0.2, 0.5],
+            [0.1 + o, 0.9, -0.8],
+        ])
+    };
+    assert!(coplanar(&stock, &flush));
+    assert!(coplanar(&flush, &stock));
+    assert!(!coplanar(&stock, &wall));
+    assert!(!coplanar(&stock, &parallel));
+    assert!(coplanar(&tilted(0.0), &tilted(0.0)));
+    assert!(!coplanar(&tilted(0.0), &tilted(1e-3)));
+}

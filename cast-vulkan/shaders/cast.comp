@@ -487,11 +487,28 @@ bool has_exit_value_in(int lo, int hi) {
     return false;
 }
 
+// cast_cpu::counting::coplanar, of the triangles at buffer indices a, b.
+bool coplanar(uint a, uint b) {
+    V3 na = tris[a].normal;
+    V3 nb = tris[b].normal;
+    V3 va = tris[a].v0;
+    V3 vb = tris[b].v0;
+    T g = gamma_bound(16u);
+    V3 aa = abs(va);
+    V3 ab = abs(vb);
+    T m = max(max(max(aa.x, aa.y), aa.z), max(max(ab.x, ab.y), ab.z));
+    precise T c = abs(pdot(na, nb));
+    precise T off = abs(pdot(na, vb - va));
+    return c >= T(1) - g && off <= g * (m + m);
+}
+
 // cast_cpu::counting::has_near_tie.
 bool has_near_tie(T omag) {
     for (uint i = 1u; i < n_ev; i++) {
         T dt = ev_t[i] - ev_t[i - 1u];
-        if (dt > slack(omag, ev_t[i]) * T(1.0 / 16.0) && dt <= near_tie(omag, ev_t[i])) {
+        if (dt <= near_tie(omag, ev_t[i])
+            && (dt > slack(omag, ev_t[i]) * T(1.0 / 16.0)
+                || !coplanar(ev_k[i - 1u] & 0x7FFFFFFFu, ev_k[i] & 0x7FFFFFFFu))) {
             return true;
         }
     }

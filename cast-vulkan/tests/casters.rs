@@ -452,3 +452,21 @@ fn the_instrumented_build_counts_the_work_of_cpu_single() {
     assert!(f.hits.hit_count() > 3000);
     clean(&g);
 }
+
+/// Regression: the f32 pass took two crossings 1.9e-6 apart (a stock face
+/// and a tunnel wall meeting at an edge), equal in the device's f32, for
+/// coplanar faces and did not flag the ray; its f32 answer was wrong (one
+/// pixel of `menger:5`, on lavapipe and the H100). The adaptive frame of
+/// the benchmark view is exact.
+#[test]
+fn adaptive_flags_equal_distances_of_faces_that_are_not_coplanar() {
+    let scene = generate("menger:5").unwrap();
+    let cg = classified(&scene);
+    let mut g = gpu();
+    upload_both(&mut g, &scene, &cg);
+    let t = Tester::new(scene, Camera::default());
+    let f = g.cast_adaptive("vk-single", &t.camera).unwrap();
+    let acc = t.check(&f.hits, Precision::F32);
+    assert_eq!(acc.wrong, 0, "{acc:?}, {} recast", f.recast);
+    clean(&g);
+}

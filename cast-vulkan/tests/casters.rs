@@ -18,21 +18,10 @@ fn settings() -> Settings {
 }
 
 fn gpu() -> Gpu {
-    Gpu::new(&settings()).expect(
-        "a Vulkan 1.2 device with the validation layer (CI: lavapipe, vulkan-validationlayers)",
-    )
+    common::gpu(&settings())
 }
 
-/// Fails on any validation message so far.
-fn clean(gpu: &Gpu) {
-    let m = gpu.validation_messages();
-    assert!(
-        m.is_empty(),
-        "{} validation messages:\n{}",
-        m.len(),
-        m.join("\n")
-    );
-}
+use common::clean;
 
 fn camera(w: u32, h: u32) -> Camera {
     common::sized(w, h)

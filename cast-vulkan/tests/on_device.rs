@@ -12,21 +12,7 @@ use grid::flat::FlatGrid;
 use grid::glam::DVec3;
 use grid::{generate::generate, Camera, GridBuilder, Precision, Scene};
 
-fn gpu(settings: &Settings) -> Gpu {
-    Gpu::new(settings).expect(
-        "a Vulkan 1.2 device with the validation layer (CI: lavapipe, vulkan-validationlayers)",
-    )
-}
-
-fn clean(gpu: &Gpu) {
-    let m = gpu.validation_messages();
-    assert!(
-        m.is_empty(),
-        "{} validation messages:\n{}",
-        m.len(),
-        m.join("\n")
-    );
-}
+use common::{clean, gpu};
 
 fn upload(g: &mut Gpu, scene: &Scene, grid: Option<[u32; 3]>) {
     let mut b = GridBuilder::new(scene);

@@ -1,6 +1,6 @@
 //! Helpers shared by the Vulkan test files.
 
-use cast_vulkan::Settings;
+use cast_vulkan::{Gpu, Settings};
 use classify::ClassifiedGrid;
 use grid::flat::FlatGrid;
 use grid::{generate::generate, GridBuilder, Scene};
@@ -57,4 +57,24 @@ pub fn slabs(n: usize) -> Scene {
         s.add_volume(m, "slab").unwrap();
     }
     s
+}
+
+/// A driver with `settings` on the machine's Vulkan device.
+#[allow(dead_code)]
+pub fn gpu(settings: &Settings) -> Gpu {
+    Gpu::new(settings).expect(
+        "a Vulkan 1.2 device with the validation layer (CI: lavapipe, vulkan-validationlayers)",
+    )
+}
+
+/// Fails on any validation message so far.
+#[allow(dead_code)]
+pub fn clean(gpu: &Gpu) {
+    let m = gpu.validation_messages();
+    assert!(
+        m.is_empty(),
+        "{} validation messages:\n{}",
+        m.len(),
+        m.join("\n")
+    );
 }

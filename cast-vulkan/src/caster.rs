@@ -273,6 +273,8 @@ pub(crate) struct State {
     /// The lists of a frame kept on the device (`Gpu::cast_on_device`,
     /// `collect.comp`).
     collect: Option<Buffer>,
+    /// The staging buffer kept between copies (`Gpu::copy_into`).
+    pub(crate) staging: Option<Buffer>,
 }
 
 impl State {
@@ -290,6 +292,7 @@ impl State {
                 self.list,
                 self.stats,
                 self.collect,
+                self.staging,
             ]
             .into_iter()
             .flatten(),

@@ -20,6 +20,11 @@ use std::mem::ManuallyDrop;
 /// the instrumented build's counters, 9 the scene's occupancy bits).
 pub(crate) const BINDINGS: u32 = 10;
 
+/// The largest staging buffer kept between copies (`Gpu::copy_into`):
+/// live updates and pixel uploads reuse it; a whole scene's upload takes
+/// its own and gives it back.
+const KEPT_STAGING: u64 = 64 << 20;
+
 /// The buffers of an uploaded scene (part): meta, cells, ref_tris,
 /// ref_points, triangles, occupancy bits.
 pub(crate) const SCENE_BUFFERS: usize = 6;
@@ -481,7 +486,7 @@ impl Gpu {
         if copies.is_empty() {
             return Ok(());
         }
-        let staging = self.host_buffer("staging", bytes, vk::BufferUsageFlags::TRANSFER_SRC)?;
+        let staging = self.staging_for(bytes)?;
         let src = staging.raw;
         // Regions grouped by destination, in order.
         let mut groups: Vec<(vk::Buffer, Vec<vk::BufferCopy>)> = Vec::new();
@@ -501,8 +506,51 @@ impl Gpu {
                 unsafe { d.cmd_copy_buffer(cmd, src, *dst, regions) };
             }
         });
-        self.free(staging);
+        if staging.size <= KEPT_STAGING && res.is_ok() {
+            self.state.staging = Some(staging);
+        } else {
+            self.free(staging);
+        }
         res
+    }
+
+    /// A host-visible transfer source holding `bytes`: the kept staging
+    /// buffer when it is large enough (an update a frame must not pay for a
+    /// fresh host allocation each time), else a new one, sized to a power
+    /// of two when it may be kept.
+    fn staging_for(&mut self, bytes: &[u8]) -> Result<Buffer, VkError> {
+        let need = bytes.len().max(1) as u64;
+        let mut b = match self.state.staging.take() {
+            Some(b) if b.size >= need => b,
+            old => {
+                if let Some(o) = old {
+                    self.free(o);
+                }
+                let size = if need <= KEPT_STAGING {
+                    need.next_power_of_two().clamp(64 << 10, KEPT_STAGING)
+                } else {
+                    need
+                };
+                self.buffer(
+                    "staging",
+                    size,
+                    vk::BufferUsageFlags::TRANSFER_SRC,
+                    MemoryLocation::CpuToGpu,
+                )?
+            }
+        };
+        match b.mapped_mut() {
+            Some(m) => {
+                m[..bytes.len()].copy_from_slice(bytes);
+                Ok(b)
+            }
+            None => {
+                self.free(b);
+                Err(VkError::Memory(
+                    "staging: host-visible memory not mapped".into(),
+                ))
+            }
+        }
     }
 
     /// Records the commands of `record` into the command buffer, submits

@@ -161,6 +161,8 @@ for row in rows:
         continue
     f = lambda k, fmt: (fmt % r[k]) if r.get(k) is not None else "-"
     print(f"{row['label']:<28} {f('cast_ms', '%9.3f')} {f('cast_ms_steady', '%8.3f')} {f('frame_ms', '%9.3f')} {f('wrong_pixels', '%7d')} {f('recast_rays', '%7d')} {f('hit_pixels', '%8d')}")
+    if r.get('recast_ms'):
+        print(f"{'':<28} of which list passes (recasts, collection) {r['recast_ms']:.3f} ms")
     if r.get('gpu_stats_per_ray') is not None:
         g = r['gpu_stats_per_ray']
         print(f"{'':<28} device counters per ray: {g['cells']:.2f} cells, {g['refs']:.1f} refs, {g['tests']:.1f} tests, {g['secondary_refs']:.1f} secondary refs ({g['rays']} rays)")

@@ -364,6 +364,8 @@ pub fn run(argv: &[String]) -> Result<()> {
         triangle_test: a.parse_opt("triangle-test")?.unwrap_or_default(),
     };
     let mut times = Vec::with_capacity(frames);
+    // Of `times`, the Vulkan list passes (recasts, collections).
+    let mut recast_times: Vec<f64> = Vec::new();
     let mut frame_times = Vec::with_capacity(frames);
     let mut hits = None;
     let mut recast = None;
@@ -472,6 +474,7 @@ pub fn run(argv: &[String]) -> Result<()> {
         for _ in 0..if on_device { frames } else { 0 } {
             let f = gpu.cast_on_device(caster, precision, adaptive, &camera)?;
             times.push(f.cast_ms + f.recast_ms);
+            recast_times.push(f.recast_ms);
             frame_times.push(f.frame_ms);
             if adaptive {
                 recast = Some(f.recast);
@@ -494,6 +497,7 @@ pub fn run(argv: &[String]) -> Result<()> {
                 gpu.cast(caster, precision, &camera)?
             };
             times.push(f.cast_ms + f.recast_ms);
+            recast_times.push(f.recast_ms);
             frame_times.push(f.frame_ms);
             if adaptive {
                 recast = Some(f.recast);
@@ -573,6 +577,7 @@ pub fn run(argv: &[String]) -> Result<()> {
     let cast_ms_min = times.iter().copied().fold(f64::INFINITY, f64::min);
     let cast_ms = median(&mut times);
     let frame_ms = median(&mut frame_times);
+    let recast_ms = (!recast_times.is_empty()).then(|| median(&mut recast_times));
 
     let accuracy = match a.get("reference") {
         None => None,
@@ -612,6 +617,7 @@ pub fn run(argv: &[String]) -> Result<()> {
         "build_ms": grid_ms + classify_ms.unwrap_or(0.0) + flatten_ms,
         "cast_ms": cast_ms,
         "cast_ms_min": cast_ms_min,
+        "recast_ms": recast_ms,
         "frame_ms": frame_ms,
         "upload_ms": upload_ms,
         "overflow_recast": overflow_recast,

@@ -498,6 +498,12 @@ fn render_on_vulkan_reports_the_device_and_gpu_times() {
         ]));
         assert_eq!(d["wrong_pixels"], 0, "{precision}: {d}");
         assert_eq!(d["hit_pixels"], v["hit_pixels"], "{precision}: {d}");
+        // The list passes' share of cast_ms (at least the collection).
+        let r = d["recast_ms"].as_f64().unwrap();
+        assert!(
+            r > 0.0 && r <= d["cast_ms"].as_f64().unwrap(),
+            "{precision}: {d}"
+        );
     }
     let err = run_err(&["render", "menger:1", "--no-readback"]);
     assert!(err.contains("a CPU caster has none"), "{err}");

@@ -151,6 +151,23 @@ pub struct Frame {
     pub hit_part: Vec<u32>,
 }
 
+impl Frame {
+    /// The frame's times and counts without its answers, as
+    /// [`Gpu::cast_on_device`] reports them (listed by the host).
+    pub fn summary(&self) -> DeviceFrame {
+        DeviceFrame {
+            cast_ms: self.cast_ms,
+            recast_ms: self.recast_ms,
+            frame_ms: self.frame_ms,
+            uncertain: self.uncertain,
+            recast: self.recast,
+            overflow_recast: self.overflow_recast,
+            unresolved: self.unresolved.len(),
+            host_lists: true,
+        }
+    }
+}
+
 /// A box of cells `[lo, hi)`.
 pub(crate) type CellBox = ([u32; 3], [u32; 3]);
 
@@ -1158,6 +1175,20 @@ impl Gpu {
         Ok(info)
     }
 
+    /// The passes a frame takes, `(f64, adaptive, whole)`: a grid f32
+    /// cannot resolve makes the adaptive frame the f64 frame, every pixel
+    /// counted as recast (`whole`).
+    fn adaptive_plan(&self, f64: bool, adaptive: bool) -> (bool, bool, bool) {
+        let resolves = self.state.scenes[slot(false)]
+            .as_ref()
+            .is_none_or(|s| s.f32_resolves);
+        if adaptive && !resolves {
+            (true, false, true)
+        } else {
+            (f64, adaptive, false)
+        }
+    }
+
     /// Casts one frame as [`Gpu::cast`] (`adaptive`: as
     /// [`Gpu::cast_adaptive`], `precision` aside) and leaves it on the
     /// device: a collection pass lists the pixels to recast there
@@ -1189,15 +1220,7 @@ impl Gpu {
         if name == "vk-selftest" || several {
             return self.device_frame_by_host(name, precision, adaptive, camera);
         }
-        // A grid f32 cannot resolve: the adaptive frame is the f64 frame.
-        let resolves = self.state.scenes[slot(false)]
-            .as_ref()
-            .is_none_or(|s| s.f32_resolves);
-        let (f64, adaptive, whole) = if adaptive && !resolves {
-            (true, false, true)
-        } else {
-            (f64, adaptive, false)
-        };
+        let (f64, adaptive, whole) = self.adaptive_plan(f64, adaptive);
         let n = camera.width * camera.height;
         self.frame_buffers(u64::from(n), 2 * u64::from(n))?;
         // Lists of 256-byte multiples (binding offsets).
@@ -1226,11 +1249,11 @@ impl Gpu {
             recast: if whole { n as usize } else { 0 },
             ..DeviceFrame::default()
         };
-        let whole_image = Listing::default();
-        let (pipeline, groups) =
-            self.prepare_listed(&info, info.variant, f64, 0, camera, whole_image)?;
-        self.dispatch(pipeline, f64, 0, groups, tail, None, 1)?;
-        let (ms, lists_ms, [mut over, mut unc]) = self.collected(t0);
+        let pass = |g: &mut Self, variant, f64, listing, list_at| {
+            g.device_pass(&info, variant, f64, camera, listing, list_at, tail, t0)
+        };
+        let (ms, lists_ms, [mut over, mut unc]) =
+            pass(self, info.variant, f64, Listing::default(), None)?;
         fr.cast_ms += ms;
         fr.recast_ms += lists_ms;
         if over > 0 {
@@ -1240,9 +1263,7 @@ impl Gpu {
                     count: over,
                     restart_offset: None,
                 };
-                let (pipeline, groups) = self.prepare_listed(&info, big, f64, 0, camera, l)?;
-                self.dispatch(pipeline, f64, 0, groups, tail, Some(COLLECT_HEADER * 4), 1)?;
-                let (ms, lists_ms, counts) = self.collected(t0);
+                let (ms, lists_ms, counts) = pass(self, big, f64, l, Some(COLLECT_HEADER * 4))?;
                 fr.recast_ms += ms + lists_ms;
                 [over, unc] = counts;
             }
@@ -1259,11 +1280,8 @@ impl Gpu {
                 count: unc,
                 restart_offset: Some(cap),
             };
-            let (pipeline, groups) =
-                self.prepare_listed(&info, info.list_variant(), true, 0, camera, l)?;
             let at = (COLLECT_HEADER + u64::from(cap)) * 4;
-            self.dispatch(pipeline, true, 0, groups, tail, Some(at), 1)?;
-            let (ms, lists_ms, [over64, _]) = self.collected(t0);
+            let (ms, lists_ms, [over64, _]) = pass(self, info.list_variant(), true, l, Some(at))?;
             fr.recast_ms += ms + lists_ms;
             if over64 > 0 {
                 // Its overflow recast starts at the f32 pass's parameters,
@@ -1287,17 +1305,29 @@ impl Gpu {
         adaptive: bool,
         camera: &Camera,
     ) -> Result<DeviceFrame, VkError> {
-        let f = self.cast_subset(name, precision, adaptive, camera, None)?;
-        Ok(DeviceFrame {
-            cast_ms: f.cast_ms,
-            recast_ms: f.recast_ms,
-            frame_ms: f.frame_ms,
-            uncertain: f.uncertain,
-            recast: f.recast,
-            overflow_recast: f.overflow_recast,
-            unresolved: f.unresolved.len(),
-            host_lists: true,
-        })
+        Ok(self
+            .cast_subset(name, precision, adaptive, camera, None)?
+            .summary())
+    }
+
+    /// One pass of [`Gpu::cast_on_device`] (the first out-of-core part,
+    /// the only one) followed by the collection: its GPU time, the
+    /// collection's, and the counters.
+    #[allow(clippy::too_many_arguments)]
+    fn device_pass(
+        &mut self,
+        info: &CasterInfo,
+        variant: &'static str,
+        f64: bool,
+        camera: &Camera,
+        listing: Listing,
+        list_at: Option<u64>,
+        tail: Tail,
+        t0: Instant,
+    ) -> Result<(f64, f64, [u32; 2]), VkError> {
+        let (pipeline, groups) = self.prepare_listed(info, variant, f64, 0, camera, listing)?;
+        self.dispatch(pipeline, f64, 0, groups, tail, list_at, 1)?;
+        Ok(self.collected(t0))
     }
 
     /// After a pass with the collection: its GPU time and the collection's
@@ -1404,15 +1434,7 @@ impl Gpu {
         }
         let n = camera.width as usize * camera.height as usize;
         self.frame_buffers(n as u64, 2 * n as u64)?;
-        // A grid f32 cannot resolve: the adaptive frame is the f64 frame.
-        let resolves = self.state.scenes[slot(false)]
-            .as_ref()
-            .is_none_or(|s| s.f32_resolves);
-        let (f64, adaptive, whole) = if adaptive && !resolves {
-            (true, false, true)
-        } else {
-            (f64, adaptive, false)
-        };
+        let (f64, adaptive, whole) = self.adaptive_plan(f64, adaptive);
         let mut acc = Acc::default();
         let mut px = self.run_parts(
             &info,

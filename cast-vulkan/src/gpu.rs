@@ -539,16 +539,11 @@ impl Gpu {
                 )?
             }
         };
-        match b.mapped_mut() {
-            Some(m) => {
-                m[..bytes.len()].copy_from_slice(bytes);
-                Ok(b)
-            }
-            None => {
+        match self.write(&mut b, bytes) {
+            Ok(()) => Ok(b),
+            Err(e) => {
                 self.free(b);
-                Err(VkError::Memory(
-                    "staging: host-visible memory not mapped".into(),
-                ))
+                Err(e)
             }
         }
     }

@@ -457,22 +457,32 @@ pub fn run(argv: &[String]) -> Result<()> {
         }
         upload_ms = Some(ms(t));
         parts = Some(gpu.scene_parts(precision));
+        // With --no-readback the viewer's way: each frame stays on the
+        // device (its recast lists made there), the answers read once
+        // after the last.
+        let on_device = a.has("no-readback");
+        let cast = |gpu: &mut cast_vulkan::Gpu| -> Result<_> {
+            Ok(if on_device {
+                (
+                    gpu.cast_on_device(caster, precision, adaptive, &camera)?,
+                    None,
+                )
+            } else {
+                let f = if adaptive {
+                    gpu.cast_adaptive(caster, &camera)?
+                } else {
+                    gpu.cast(caster, precision, &camera)?
+                };
+                (f.summary(), Some(f.hits))
+            })
+        };
         // One untimed warm-up frame: pipeline creation and first-touch
         // costs stay out of the medians.
-        let on_device = a.has("no-readback");
         if frames > 1 {
-            if on_device {
-                gpu.cast_on_device(caster, precision, adaptive, &camera)?;
-            } else if adaptive {
-                gpu.cast_adaptive(caster, &camera)?;
-            } else {
-                gpu.cast(caster, precision, &camera)?;
-            }
+            cast(&mut gpu)?;
         }
-        // The viewer's way: each frame stays on the device (its recast
-        // lists made there), the answers read once after the last.
-        for _ in 0..if on_device { frames } else { 0 } {
-            let f = gpu.cast_on_device(caster, precision, adaptive, &camera)?;
+        for _ in 0..frames {
+            let (f, h) = cast(&mut gpu)?;
             times.push(f.cast_ms + f.recast_ms);
             recast_times.push(f.recast_ms);
             frame_times.push(f.frame_ms);
@@ -486,30 +496,10 @@ pub fn run(argv: &[String]) -> Result<()> {
                     f.unresolved
                 );
             }
+            hits = h;
         }
         if on_device {
             hits = Some(gpu.read_hits(&camera)?);
-        }
-        for _ in 0..if on_device { 0 } else { frames } {
-            let f = if adaptive {
-                gpu.cast_adaptive(caster, &camera)?
-            } else {
-                gpu.cast(caster, precision, &camera)?
-            };
-            times.push(f.cast_ms + f.recast_ms);
-            recast_times.push(f.recast_ms);
-            frame_times.push(f.frame_ms);
-            if adaptive {
-                recast = Some(f.recast);
-            }
-            overflow_recast = Some(f.overflow_recast);
-            if !f.unresolved.is_empty() {
-                eprintln!(
-                    "warning: {} pixels overflowed the large per-ray buffers and are shown as misses",
-                    f.unresolved.len()
-                );
-            }
-            hits = Some(f.hits);
         }
         if caster == "vk-selftest" {
             eprintln!(

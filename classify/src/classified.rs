@@ -7,6 +7,9 @@ use grid::{CellRefs, GridShape, Scene};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 
+/// Box cells (and surface pairs) a merge worker should have at least.
+const MERGE_CELLS_PER_WORKER: usize = 16_384;
+
 /// Thesis Table 1: the class of a cell that was `prev` after a volume whose
 /// class there is `new`.
 pub fn merge(prev: Class, new: Class) -> Class {
@@ -138,8 +141,15 @@ impl ClassifiedGrid {
                 (0..n).map(|_| Mutex::new(None)).collect();
             let next = AtomicUsize::new(0);
             let shape = self.shape;
+            // One volume (a live update) is classified here: a thread costs
+            // tens of microseconds to start, more than a small volume.
+            let workers = if n == 1 { 0 } else { threads.min(n) };
+            if workers == 0 {
+                *slots[0].lock().unwrap_or_else(|e| e.into_inner()) =
+                    Some(classify_volume(&shape, scene, start));
+            }
             std::thread::scope(|s| {
-                for _ in 0..threads.min(n) {
+                for _ in 0..workers {
                     s.spawn(|| loop {
                         let k = next.fetch_add(1, Ordering::Relaxed);
                         if k >= n {
@@ -179,10 +189,24 @@ impl ClassifiedGrid {
             );
             self.volumes = self.volumes.max(vc.structure + 1);
         }
+        let nz = self.shape.dims[2] as usize;
+        // A worker per slab pays off only with enough cells to visit
+        // (starting one costs about as much as merging ~10^4 cells): the
+        // replay of small volumes merges on this thread.
+        let work: usize = batch
+            .iter()
+            .map(|vc| vc.classes.len() + vc.surface.len())
+            .sum();
+        let parts = threads.min(work / MERGE_CELLS_PER_WORKER + 1).clamp(1, nz);
+        self.merge_in_slabs(batch, parts)
+    }
+
+    /// [`Self::merge_batch`] on `parts` slabs of z-layers (1: this thread).
+    fn merge_in_slabs(&mut self, batch: &[VolumeClasses], parts: usize) -> Changes {
         let shape = self.shape;
         let layer = (shape.dims[0] * shape.dims[1]) as usize;
         let nz = shape.dims[2] as usize;
-        let parts = threads.clamp(1, nz);
+        let parts = parts.clamp(1, nz);
         let per = nz.div_ceil(parts);
         let mut results: Vec<(Vec<u32>, isize)> = Vec::new();
         if parts == 1 {
@@ -384,5 +408,37 @@ impl CellRefs for ClassifiedGrid {
     }
     fn ref_count(&self) -> usize {
         self.ref_count
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use grid::{generate::generate, GridBuilder, Resolution};
+
+    /// The slab workers (used for large batches only) merge exactly as one
+    /// thread does, changes included, for slab counts that do and do not
+    /// divide the layers.
+    #[test]
+    fn merging_in_slabs_equals_merging_on_one_thread() {
+        let scene = generate("drill:40:3").unwrap();
+        let shape = GridBuilder::new(&scene)
+            .resolution(Resolution::Fixed([17, 11, 13]))
+            .shape()
+            .unwrap();
+        let n = scene.structure_count() as u32;
+        let batch: Vec<VolumeClasses> =
+            (1..n).map(|v| classify_volume(&shape, &scene, v)).collect();
+        let mut one = ClassifiedGrid::new(&scene, shape);
+        let ch1 = one.merge_in_slabs(&batch, 1);
+        for parts in [2, 5, 13, 40] {
+            let mut many = ClassifiedGrid::new(&scene, shape);
+            let ch = many.merge_in_slabs(&batch, parts);
+            assert_eq!(ch, ch1, "{parts} slabs");
+            assert_eq!(many.classes, one.classes, "{parts} slabs");
+            assert_eq!(many.refs, one.refs, "{parts} slabs");
+            assert_eq!(many.ref_count, one.ref_count, "{parts} slabs");
+        }
+        assert!(!ch1.cells.is_empty());
     }
 }

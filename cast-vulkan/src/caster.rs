@@ -276,6 +276,9 @@ pub(crate) struct State {
     pub(crate) scenes: [Option<SceneBufs>; 2],
     /// Incremental-update mirrors of live scenes (`Gpu::upload_live`).
     pub(crate) live: [Option<crate::live::Live>; 2],
+    /// An update prepared during a cast (`Gpu::cast_on_device_while`),
+    /// not yet copied (`Gpu::finish_update`).
+    pub(crate) pending_update: Option<crate::live::Prepared>,
     dummy: Option<Buffer>,
     /// The pixel answers of the last cast (the presenter shades them).
     pub(crate) out: Option<Buffer>,
@@ -292,6 +295,9 @@ pub(crate) struct State {
     collect: Option<Buffer>,
     /// The staging buffer kept between copies (`Gpu::copy_into`).
     pub(crate) staging: Option<Buffer>,
+    /// Copies recorded at the start of the next submission
+    /// (`Gpu::copy_deferred`), from this staging buffer.
+    pub(crate) deferred: Option<crate::gpu::Deferred>,
 }
 
 impl State {
@@ -310,6 +316,7 @@ impl State {
                 self.stats,
                 self.collect,
                 self.staging,
+                self.deferred.map(|d| d.staging),
             ]
             .into_iter()
             .flatten(),
@@ -505,6 +512,15 @@ impl Gpu {
             }
         }
         self.state.live[slot(f64)] = None;
+        // A prepared update of the scene replaced is void.
+        if self
+            .state
+            .pending_update
+            .as_ref()
+            .is_some_and(|p| p.f64 == f64)
+        {
+            self.state.pending_update = None;
+        }
         let bytes = parts.iter().flatten().map(|b| b.size).sum();
         let m = &whole.meta;
         let f32_resolves = m.f32_resolves();
@@ -604,6 +620,7 @@ impl Gpu {
     /// the first bytes of the output into the read-back buffer, or the list
     /// collection. The list binding is the host's list buffer, or (`list_at`)
     /// the collection buffer from that byte offset.
+    #[allow(clippy::too_many_arguments)]
     fn dispatch(
         &mut self,
         pipeline: vk::Pipeline,
@@ -613,6 +630,32 @@ impl Gpu {
         tail: Tail,
         list_at: Option<u64>,
         repeat: u32,
+    ) -> Result<(), VkError> {
+        self.dispatch_then(
+            pipeline,
+            f64,
+            part,
+            groups,
+            tail,
+            list_at,
+            repeat,
+            &mut || {},
+        )
+    }
+
+    /// [`Self::dispatch`] running `between` on the host while the device
+    /// works ([`Gpu::submit_then`]).
+    #[allow(clippy::too_many_arguments)]
+    fn dispatch_then(
+        &mut self,
+        pipeline: vk::Pipeline,
+        f64: bool,
+        part: usize,
+        groups: [u32; 2],
+        tail: Tail,
+        list_at: Option<u64>,
+        repeat: u32,
+        between: &mut dyn FnMut(),
     ) -> Result<(), VkError> {
         let dummy = self.state.dummy.as_ref().expect("frame buffers").raw;
         let mut raw = [(dummy, 0, vk::WHOLE_SIZE); BINDINGS as usize];
@@ -642,122 +685,125 @@ impl Gpu {
         unsafe { crate::gpu::write_storage_set(self.device(), self.set, &raw) };
         let (layout, set, queries) = (self.pipeline_layout, self.set, self.queries);
         let stamps = repeat + 1 + u32::from(matches!(tail, Tail::Collect { .. }));
-        self.submit(|d, cmd| {
-            // SAFETY: recording into the begun command buffer with live
-            // objects of this device.
-            unsafe {
-                if let Some(q) = queries {
-                    d.cmd_reset_query_pool(cmd, q, 0, stamps);
-                }
-                if let (Tail::Collect { pixels, cap, .. }, Some(c)) = (tail, collect) {
-                    // The counters start at zero; the pixel count and the
-                    // lists' capacity for the shader.
-                    d.cmd_fill_buffer(cmd, c, 0, 8, 0);
-                    d.cmd_fill_buffer(cmd, c, 8, 4, pixels);
-                    d.cmd_fill_buffer(cmd, c, 12, 4, cap);
-                    memory_barrier(
-                        d,
-                        cmd,
-                        (
-                            vk::PipelineStageFlags::TRANSFER,
-                            vk::AccessFlags::TRANSFER_WRITE,
-                        ),
-                        (
-                            vk::PipelineStageFlags::COMPUTE_SHADER,
-                            vk::AccessFlags::SHADER_READ | vk::AccessFlags::SHADER_WRITE,
-                        ),
-                    );
-                }
-                if let Some(q) = queries {
-                    d.cmd_write_timestamp(cmd, vk::PipelineStageFlags::TOP_OF_PIPE, q, 0);
-                }
-                d.cmd_bind_pipeline(cmd, vk::PipelineBindPoint::COMPUTE, pipeline);
-                d.cmd_bind_descriptor_sets(
-                    cmd,
-                    vk::PipelineBindPoint::COMPUTE,
-                    layout,
-                    0,
-                    &[set],
-                    &[],
-                );
-                for i in 0..repeat {
-                    if i > 0 {
-                        // Each repetition after the previous one (they
-                        // write the same pixels): timed one by one.
-                        memory_barrier(
-                            d,
-                            cmd,
-                            (
-                                vk::PipelineStageFlags::COMPUTE_SHADER,
-                                vk::AccessFlags::SHADER_WRITE,
-                            ),
-                            (
-                                vk::PipelineStageFlags::COMPUTE_SHADER,
-                                vk::AccessFlags::SHADER_WRITE,
-                            ),
-                        );
-                    }
-                    d.cmd_dispatch(cmd, groups[0].max(1), groups[1].max(1), 1);
+        self.submit_then(
+            |d, cmd| {
+                // SAFETY: recording into the begun command buffer with live
+                // objects of this device.
+                unsafe {
                     if let Some(q) = queries {
-                        d.cmd_write_timestamp(
-                            cmd,
-                            vk::PipelineStageFlags::BOTTOM_OF_PIPE,
-                            q,
-                            i + 1,
-                        );
+                        d.cmd_reset_query_pool(cmd, q, 0, stamps);
                     }
-                }
-                let (src, bytes) = match tail {
-                    Tail::ReadBack(bytes) => (out_raw, bytes),
-                    Tail::Collect {
-                        pipeline: cp,
-                        pixels,
-                        ..
-                    } => {
-                        // The answers, to the collection.
+                    if let (Tail::Collect { pixels, cap, .. }, Some(c)) = (tail, collect) {
+                        // The counters start at zero; the pixel count and the
+                        // lists' capacity for the shader.
+                        d.cmd_fill_buffer(cmd, c, 0, 8, 0);
+                        d.cmd_fill_buffer(cmd, c, 8, 4, pixels);
+                        d.cmd_fill_buffer(cmd, c, 12, 4, cap);
                         memory_barrier(
                             d,
                             cmd,
                             (
-                                vk::PipelineStageFlags::COMPUTE_SHADER,
-                                vk::AccessFlags::SHADER_WRITE,
+                                vk::PipelineStageFlags::TRANSFER,
+                                vk::AccessFlags::TRANSFER_WRITE,
                             ),
                             (
                                 vk::PipelineStageFlags::COMPUTE_SHADER,
-                                vk::AccessFlags::SHADER_READ,
+                                vk::AccessFlags::SHADER_READ | vk::AccessFlags::SHADER_WRITE,
                             ),
                         );
-                        d.cmd_bind_pipeline(cmd, vk::PipelineBindPoint::COMPUTE, cp);
-                        let [gx, gy] = collect_groups(pixels);
-                        d.cmd_dispatch(cmd, gx, gy, 1);
+                    }
+                    if let Some(q) = queries {
+                        d.cmd_write_timestamp(cmd, vk::PipelineStageFlags::TOP_OF_PIPE, q, 0);
+                    }
+                    d.cmd_bind_pipeline(cmd, vk::PipelineBindPoint::COMPUTE, pipeline);
+                    d.cmd_bind_descriptor_sets(
+                        cmd,
+                        vk::PipelineBindPoint::COMPUTE,
+                        layout,
+                        0,
+                        &[set],
+                        &[],
+                    );
+                    for i in 0..repeat {
+                        if i > 0 {
+                            // Each repetition after the previous one (they
+                            // write the same pixels): timed one by one.
+                            memory_barrier(
+                                d,
+                                cmd,
+                                (
+                                    vk::PipelineStageFlags::COMPUTE_SHADER,
+                                    vk::AccessFlags::SHADER_WRITE,
+                                ),
+                                (
+                                    vk::PipelineStageFlags::COMPUTE_SHADER,
+                                    vk::AccessFlags::SHADER_WRITE,
+                                ),
+                            );
+                        }
+                        d.cmd_dispatch(cmd, groups[0].max(1), groups[1].max(1), 1);
                         if let Some(q) = queries {
                             d.cmd_write_timestamp(
                                 cmd,
                                 vk::PipelineStageFlags::BOTTOM_OF_PIPE,
                                 q,
-                                repeat + 1,
+                                i + 1,
                             );
                         }
-                        (collect.expect("collection buffer"), 16)
                     }
-                };
-                // To the copy, and to the host (the instrumented build's
-                // counters are read where the shader wrote them).
-                memory_barrier(
-                    d,
-                    cmd,
-                    (
-                        vk::PipelineStageFlags::COMPUTE_SHADER,
-                        vk::AccessFlags::SHADER_WRITE,
-                    ),
-                    (
-                        vk::PipelineStageFlags::TRANSFER | vk::PipelineStageFlags::HOST,
-                        vk::AccessFlags::TRANSFER_READ | vk::AccessFlags::HOST_READ,
-                    ),
-                );
-                copy_for_host(d, cmd, src, readback, bytes);
-            }
-        })
+                    let (src, bytes) = match tail {
+                        Tail::ReadBack(bytes) => (out_raw, bytes),
+                        Tail::Collect {
+                            pipeline: cp,
+                            pixels,
+                            ..
+                        } => {
+                            // The answers, to the collection.
+                            memory_barrier(
+                                d,
+                                cmd,
+                                (
+                                    vk::PipelineStageFlags::COMPUTE_SHADER,
+                                    vk::AccessFlags::SHADER_WRITE,
+                                ),
+                                (
+                                    vk::PipelineStageFlags::COMPUTE_SHADER,
+                                    vk::AccessFlags::SHADER_READ,
+                                ),
+                            );
+                            d.cmd_bind_pipeline(cmd, vk::PipelineBindPoint::COMPUTE, cp);
+                            let [gx, gy] = collect_groups(pixels);
+                            d.cmd_dispatch(cmd, gx, gy, 1);
+                            if let Some(q) = queries {
+                                d.cmd_write_timestamp(
+                                    cmd,
+                                    vk::PipelineStageFlags::BOTTOM_OF_PIPE,
+                                    q,
+                                    repeat + 1,
+                                );
+                            }
+                            (collect.expect("collection buffer"), 16)
+                        }
+                    };
+                    // To the copy, and to the host (the instrumented build's
+                    // counters are read where the shader wrote them).
+                    memory_barrier(
+                        d,
+                        cmd,
+                        (
+                            vk::PipelineStageFlags::COMPUTE_SHADER,
+                            vk::AccessFlags::SHADER_WRITE,
+                        ),
+                        (
+                            vk::PipelineStageFlags::TRANSFER | vk::PipelineStageFlags::HOST,
+                            vk::AccessFlags::TRANSFER_READ | vk::AccessFlags::HOST_READ,
+                        ),
+                    );
+                    copy_for_host(d, cmd, src, readback, bytes);
+                }
+            },
+            between,
+        )
     }
 
     fn write_params<S: Real>(
@@ -1207,6 +1253,20 @@ impl Gpu {
         adaptive: bool,
         camera: &Camera,
     ) -> Result<DeviceFrame, VkError> {
+        self.cast_on_device_then(name, precision, adaptive, camera, &mut || {})
+    }
+
+    /// [`Gpu::cast_on_device`] running `between` on the host once, while
+    /// the device casts the first pass (before it, where the frame goes the
+    /// host's way).
+    pub(crate) fn cast_on_device_then(
+        &mut self,
+        name: &str,
+        precision: Precision,
+        adaptive: bool,
+        camera: &Camera,
+        between: &mut dyn FnMut(),
+    ) -> Result<DeviceFrame, VkError> {
         let t0 = Instant::now();
         let f64 = precision == Precision::F64 && !adaptive;
         let info = self.frame_info(name, f64, adaptive, camera)?;
@@ -1218,6 +1278,7 @@ impl Gpu {
         let several =
             info.needs_scene && (parts(self, f64) > 1 || (adaptive && parts(self, true) > 1));
         if name == "vk-selftest" || several {
+            between();
             return self.device_frame_by_host(name, precision, adaptive, camera);
         }
         let (f64, adaptive, whole) = self.adaptive_plan(f64, adaptive);
@@ -1249,11 +1310,20 @@ impl Gpu {
             recast: if whole { n as usize } else { 0 },
             ..DeviceFrame::default()
         };
-        let pass = |g: &mut Self, variant, f64, listing, list_at| {
-            g.device_pass(&info, variant, f64, camera, listing, list_at, tail, t0)
+        let pass = |g: &mut Self, variant, f64, listing, list_at, between: &mut dyn FnMut()| {
+            g.device_pass(
+                &info,
+                variant,
+                f64,
+                camera,
+                (listing, list_at),
+                tail,
+                t0,
+                between,
+            )
         };
         let (ms, lists_ms, [mut over, mut unc]) =
-            pass(self, info.variant, f64, Listing::default(), None)?;
+            pass(self, info.variant, f64, Listing::default(), None, between)?;
         fr.cast_ms += ms;
         fr.recast_ms += lists_ms;
         if over > 0 {
@@ -1263,7 +1333,8 @@ impl Gpu {
                     count: over,
                     restart_offset: None,
                 };
-                let (ms, lists_ms, counts) = pass(self, big, f64, l, Some(COLLECT_HEADER * 4))?;
+                let (ms, lists_ms, counts) =
+                    pass(self, big, f64, l, Some(COLLECT_HEADER * 4), &mut || {})?;
                 fr.recast_ms += ms + lists_ms;
                 [over, unc] = counts;
             }
@@ -1281,7 +1352,8 @@ impl Gpu {
                 restart_offset: Some(cap),
             };
             let at = (COLLECT_HEADER + u64::from(cap)) * 4;
-            let (ms, lists_ms, [over64, _]) = pass(self, info.list_variant(), true, l, Some(at))?;
+            let (ms, lists_ms, [over64, _]) =
+                pass(self, info.list_variant(), true, l, Some(at), &mut || {})?;
             fr.recast_ms += ms + lists_ms;
             if over64 > 0 {
                 // Its overflow recast starts at the f32 pass's parameters,
@@ -1320,13 +1392,13 @@ impl Gpu {
         variant: &'static str,
         f64: bool,
         camera: &Camera,
-        listing: Listing,
-        list_at: Option<u64>,
+        (listing, list_at): (Listing, Option<u64>),
         tail: Tail,
         t0: Instant,
+        between: &mut dyn FnMut(),
     ) -> Result<(f64, f64, [u32; 2]), VkError> {
         let (pipeline, groups) = self.prepare_listed(info, variant, f64, 0, camera, listing)?;
-        self.dispatch(pipeline, f64, 0, groups, tail, list_at, 1)?;
+        self.dispatch_then(pipeline, f64, 0, groups, tail, list_at, 1, between)?;
         Ok(self.collected(t0))
     }
 

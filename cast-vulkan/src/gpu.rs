@@ -397,8 +397,13 @@ impl Gpu {
         Ok(b)
     }
 
-    /// Frees a buffer (after the work using it completed).
+    /// Frees a buffer (after the work using it completed; deferred copies,
+    /// which may write it, are submitted first).
     pub(crate) fn free(&mut self, mut b: Buffer) {
+        if self.state.deferred.is_some() {
+            // A failure marks the device lost: freeing is allowed then.
+            let _ = self.flush();
+        }
         if let Some(a) = b.alloc.take() {
             let _ = self.allocator.free(a);
         }
@@ -483,11 +488,23 @@ impl Gpu {
         bytes: &[u8],
         copies: &[(vk::Buffer, u64, u64, u64)],
     ) -> Result<(), VkError> {
+        self.copy_deferred(bytes, copies)?;
+        self.flush()
+    }
+
+    /// [`Gpu::copy_into`] recorded at the start of the next submission
+    /// (a live update then costs no submission of its own: the next frame
+    /// copies it first). Copies deferred before are submitted first.
+    pub(crate) fn copy_deferred(
+        &mut self,
+        bytes: &[u8],
+        copies: &[(vk::Buffer, u64, u64, u64)],
+    ) -> Result<(), VkError> {
         if copies.is_empty() {
             return Ok(());
         }
+        self.flush()?;
         let staging = self.staging_for(bytes)?;
-        let src = staging.raw;
         // Regions grouped by destination, in order.
         let mut groups: Vec<(vk::Buffer, Vec<vk::BufferCopy>)> = Vec::new();
         for &(dst, from, to, size) in copies {
@@ -500,18 +517,16 @@ impl Gpu {
                 _ => groups.push((dst, vec![r])),
             }
         }
-        let res = self.submit(|d, cmd| {
-            for (dst, regions) in &groups {
-                // SAFETY: every region lies inside both live buffers.
-                unsafe { d.cmd_copy_buffer(cmd, src, *dst, regions) };
-            }
-        });
-        if staging.size <= KEPT_STAGING && res.is_ok() {
-            self.state.staging = Some(staging);
-        } else {
-            self.free(staging);
+        self.state.deferred = Some(Deferred { staging, groups });
+        Ok(())
+    }
+
+    /// Submits the deferred copies, if any, now.
+    pub(crate) fn flush(&mut self) -> Result<(), VkError> {
+        if self.state.deferred.is_none() {
+            return Ok(());
         }
-        res
+        self.submit(|_, _| {})
     }
 
     /// A host-visible transfer source holding `bytes`: the kept staging
@@ -554,10 +569,22 @@ impl Gpu {
         &mut self,
         record: impl FnOnce(&ash::Device, vk::CommandBuffer),
     ) -> Result<(), VkError> {
+        self.submit_then(record, &mut || {})
+    }
+
+    /// [`Gpu::submit`] running `between` on the host after the submission,
+    /// while the device works, before the wait.
+    pub(crate) fn submit_then(
+        &mut self,
+        record: impl FnOnce(&ash::Device, vk::CommandBuffer),
+        between: &mut dyn FnMut(),
+    ) -> Result<(), VkError> {
         self.check()?;
+        let deferred = self.state.deferred.take();
         let d = &self.device;
         // SAFETY: the command buffer is idle (every submission is waited
-        // for) and belongs to this device.
+        // for) and belongs to this device; the deferred copies' buffers are
+        // live (a buffer is freed only after they were submitted).
         let res = unsafe {
             call(
                 "vkBeginCommandBuffer",
@@ -568,11 +595,34 @@ impl Gpu {
                 ),
             )
             .and_then(|()| {
+                if let Some(df) = &deferred {
+                    for (dst, regions) in &df.groups {
+                        d.cmd_copy_buffer(self.cmd, df.staging.raw, *dst, regions);
+                    }
+                    // Before whatever this submission does with them.
+                    crate::caster::memory_barrier(
+                        d,
+                        self.cmd,
+                        (
+                            vk::PipelineStageFlags::TRANSFER,
+                            vk::AccessFlags::TRANSFER_WRITE,
+                        ),
+                        (
+                            vk::PipelineStageFlags::ALL_COMMANDS,
+                            vk::AccessFlags::MEMORY_READ | vk::AccessFlags::MEMORY_WRITE,
+                        ),
+                    );
+                }
                 record(d, self.cmd);
                 call("vkEndCommandBuffer", d.end_command_buffer(self.cmd))
             })
         };
-        res?;
+        if let Err(e) = res {
+            if let Some(df) = deferred {
+                self.free(df.staging);
+            }
+            return Err(e);
+        }
         if std::mem::take(&mut self.fail_next) {
             let m = "injected failure (Gpu::inject_failure)".to_string();
             self.lost = Some(m.clone());
@@ -582,11 +632,21 @@ impl Gpu {
         let info = [vk::SubmitInfo::default().command_buffers(&cmds)];
         // SAFETY: the queue, the recorded command buffer and the unsignalled
         // fence belong to this device.
-        let res = unsafe {
-            d.queue_submit(self.queue, &info, self.fence)
-                .and_then(|()| d.wait_for_fences(&[self.fence], true, SUBMIT_TIMEOUT_NS))
-                .and_then(|()| d.reset_fences(&[self.fence]))
-        };
+        let res = unsafe { d.queue_submit(self.queue, &info, self.fence) }.and_then(|()| {
+            between();
+            // SAFETY: the fence belongs to this device and was submitted.
+            unsafe {
+                d.wait_for_fences(&[self.fence], true, SUBMIT_TIMEOUT_NS)
+                    .and_then(|()| d.reset_fences(&[self.fence]))
+            }
+        });
+        if let Some(df) = deferred {
+            if df.staging.size <= KEPT_STAGING && res.is_ok() && self.state.staging.is_none() {
+                self.state.staging = Some(df.staging);
+            } else {
+                self.free(df.staging);
+            }
+        }
         match res {
             Ok(()) => Ok(()),
             Err(r) => {
@@ -878,6 +938,13 @@ pub(crate) unsafe fn write_storage_set(
         .collect();
     // SAFETY: the caller's idle set and live buffers.
     unsafe { d.update_descriptor_sets(&writes, &[]) };
+}
+
+/// Copies waiting for the next submission: from `staging`, regions
+/// grouped by destination buffer.
+pub(crate) struct Deferred {
+    pub(crate) staging: Buffer,
+    pub(crate) groups: Vec<(vk::Buffer, Vec<vk::BufferCopy>)>,
 }
 
 impl Drop for Gpu {

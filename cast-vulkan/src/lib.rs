@@ -70,7 +70,7 @@ pub mod shaders;
 pub use caster::{find, registry, CasterInfo, DeviceFrame, Frame, DEFAULT_CASTER, STAT_COUNTERS};
 pub use device::{devices, DeviceInfo, DeviceKind, VkError, Vulkan};
 pub use gpu::Gpu;
-pub use live::UpdateStats;
+pub use live::{LiveHost, UpdateStats};
 pub use multi::MultiGpu;
 pub use present::{Presented, Presenter};
 pub use settings::{Settings, TriangleTest};

@@ -16,13 +16,13 @@
 //! sees the scene before or after an update, never half of it.
 
 use crate::gpu::{Buffer, SCENE_BUFFERS};
-use crate::{Gpu, VkError};
+use crate::{DeviceFrame, Gpu, VkError};
 use bytemuck::Pod;
 use grid::flat::{
     find_ref, ref_point, tri_record, CellRecord, FlatGrid, GridMeta, Occupancy, TriRecord,
 };
 use grid::split::SplitTree;
-use grid::{CellRefs, GridShape, Real, Scene};
+use grid::{Camera, CellRefs, GridShape, Precision, Real, Scene};
 use std::collections::{BTreeMap, BTreeSet};
 use std::time::Instant;
 
@@ -39,7 +39,9 @@ pub struct UpdateStats {
     pub rebuilt: bool,
     /// Bytes copied to the device.
     pub bytes: usize,
-    /// Host time of the update, submission and wait included, ms.
+    /// Host time of the update, ms: preparation and the staging write;
+    /// the copy itself is recorded at the start of the next submission
+    /// (the next frame), a whole upload (`rebuilt`) is waited for.
     pub ms: f64,
     /// Reference points computed (the references new to their cell; the
     /// others come from the host mirror).
@@ -290,7 +292,8 @@ impl Gpu {
     /// Brings the live scene of precision `S` up to date: appends the
     /// scene's triangles beyond those uploaded and rewrites the cells
     /// `changed` (linear indices, from the classification's change list)
-    /// with their current references in `grid`. One submission.
+    /// with their current references in `grid`. The copy runs first in
+    /// the next submission (the next cast): no submission of its own.
     pub fn update_live<S: Real + Pod>(
         &mut self,
         scene: &Scene,
@@ -303,27 +306,231 @@ impl Gpu {
     {
         let t0 = Instant::now();
         self.check()?;
+        self.no_pending_update()?;
         let f64 = slot::<S>() == 1;
-        let Some(mut live) = self.state.live[usize::from(f64)].take() else {
-            return Err(VkError::Setting(
-                "update_live needs upload_live first (in this precision)".into(),
-            ));
+        let Some(live) = self.state.live[usize::from(f64)].as_mut() else {
+            return Err(no_live());
         };
-        // Uploaded again whole: the mirror (consistent cell by cell at every
-        // return below) lends its reference points to the new flattening.
-        let rebuild = |gpu: &mut Gpu, live: Live| -> Result<UpdateStats, VkError> {
+        let prepared = live.prepare::<S>(scene, grid, changed, t0);
+        self.apply_update::<S>(scene, grid, prepared, t0)
+    }
+
+    /// Casts a frame on the device as [`Gpu::cast_on_device`] and, while
+    /// the device casts it, runs `host` on this thread: the work for the
+    /// next frame that needs no device — classifying the next volumes,
+    /// and preparing their update with [`LiveHost::prepare_update`]
+    /// (records, reference points, pool). [`Gpu::finish_update`] then
+    /// copies what was prepared. A replay so overlaps the host's share of
+    /// an update with the frame before it, instead of adding the two.
+    ///
+    /// `host` runs once (on an error before the cast it may not run). Until
+    /// the prepared update is finished, the device holds the scene as it
+    /// was and casts show it; updating or preparing again is refused.
+    pub fn cast_on_device_while<R>(
+        &mut self,
+        name: &str,
+        precision: Precision,
+        adaptive: bool,
+        camera: &Camera,
+        host: impl FnOnce(&mut LiveHost<'_>) -> R,
+    ) -> Result<(DeviceFrame, R), VkError> {
+        self.no_pending_update()?;
+        let mut live = std::mem::take(&mut self.state.live);
+        let mut pending = None;
+        let mut host = Some(host);
+        let mut out = None;
+        let res = self.cast_on_device_then(name, precision, adaptive, camera, &mut || {
+            if let Some(h) = host.take() {
+                out = Some(h(&mut LiveHost {
+                    live: &mut live,
+                    pending: &mut pending,
+                }));
+            }
+        });
+        self.state.live = live;
+        self.state.pending_update = pending;
+        let frame = res?;
+        let out = out.ok_or_else(|| {
+            VkError::Setting("the host work did not run (the cast failed first)".into())
+        })?;
+        Ok((frame, out))
+    }
+
+    /// Copies the update [`LiveHost::prepare_update`] prepared during the
+    /// last [`Gpu::cast_on_device_while`] to the device (or uploads the
+    /// scene again whole where the pool ran out: compaction, growth), for
+    /// the `scene` and `grid` it was prepared from. `None` when nothing was
+    /// prepared. `ms` counts the preparation and this call.
+    pub fn finish_update<S: Real + Pod>(
+        &mut self,
+        scene: &Scene,
+        grid: &(impl CellRefs + ?Sized),
+    ) -> Result<Option<UpdateStats>, VkError>
+    where
+        GridMeta<S>: Pod,
+        TriRecord<S>: Pod,
+    {
+        let Some(p) = self.state.pending_update.take() else {
+            return Ok(None);
+        };
+        if p.f64 != (slot::<S>() == 1) {
+            let f64 = p.f64;
+            self.state.pending_update = Some(p);
+            return Err(VkError::Setting(format!(
+                "the prepared update is in {}",
+                if f64 { "f64" } else { "f32" }
+            )));
+        }
+        // Its preparation's time, then this call's.
+        let t0 = Instant::now() - std::time::Duration::from_secs_f64(p.prepare_ms / 1e3);
+        self.apply_update::<S>(scene, grid, p, t0).map(Some)
+    }
+
+    fn no_pending_update(&self) -> Result<(), VkError> {
+        if self.state.pending_update.is_some() {
+            return Err(VkError::Setting(
+                "an update prepared during a cast awaits Gpu::finish_update".into(),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Copies a prepared update to the device, or uploads the scene again
+    /// whole where it asked for that; `t0`: when its preparation began.
+    fn apply_update<S: Real + Pod>(
+        &mut self,
+        scene: &Scene,
+        grid: &(impl CellRefs + ?Sized),
+        p: Prepared,
+        t0: Instant,
+    ) -> Result<UpdateStats, VkError>
+    where
+        GridMeta<S>: Pod,
+        TriRecord<S>: Pod,
+    {
+        let f64 = p.f64;
+        let mut stats = p.stats;
+        if p.rebuild {
+            // Uploaded again whole: the mirror (consistent cell by cell
+            // where the preparation stopped) lends its reference points to
+            // the new flattening.
+            let live = self.state.live[usize::from(f64)]
+                .take()
+                .ok_or_else(no_live)?;
             let prev = live.into_flat::<S>(scene, grid.shape());
-            gpu.upload_live_from::<S>(scene, grid, Some(&prev))?;
-            Ok(UpdateStats {
-                cells: changed.len(),
+            self.upload_live_from::<S>(scene, grid, Some(&prev))?;
+            return Ok(UpdateStats {
+                cells: stats.cells,
                 rebuilt: true,
                 ms: t0.elapsed().as_secs_f64() * 1e3,
                 ..UpdateStats::default()
-            })
+            });
+        }
+        let raws: Vec<ash::vk::Buffer> = {
+            let s = self.state.scenes[usize::from(f64)]
+                .as_ref()
+                .expect("a live scene is installed");
+            s.parts[0].iter().map(|b| b.raw).collect()
+        };
+        let copies: Vec<_> = p
+            .copies
+            .into_iter()
+            .map(|(b, from, to, size)| (raws[b], from, to, size))
+            .collect();
+        self.copy_deferred(&p.bytes, &copies)?;
+        if let Some(s) = self.state.scenes[usize::from(f64)].as_mut() {
+            s.structures.extend(p.structures);
+        }
+        stats.ms = t0.elapsed().as_secs_f64() * 1e3;
+        Ok(stats)
+    }
+}
+
+fn no_live() -> VkError {
+    VkError::Setting("update_live needs upload_live first (in this precision)".into())
+}
+
+/// An update prepared on the host: the bytes and regions to copy (buffer
+/// index, offset in `bytes`, offset in the buffer, size), or a request to
+/// upload the scene again whole.
+pub(crate) struct Prepared {
+    pub(crate) f64: bool,
+    rebuild: bool,
+    bytes: Vec<u8>,
+    copies: Vec<(usize, u64, u64, u64)>,
+    /// The structures of the triangles appended.
+    structures: Vec<u32>,
+    stats: UpdateStats,
+    prepare_ms: f64,
+}
+
+/// The host's side of the live scenes while [`Gpu::cast_on_device_while`]
+/// casts: it prepares updates, and has no device.
+pub struct LiveHost<'a> {
+    live: &'a mut [Option<Live>; 2],
+    pending: &'a mut Option<Prepared>,
+}
+
+impl LiveHost<'_> {
+    /// Prepares the update [`Gpu::update_live`] would make (the host
+    /// mirror moves on now); [`Gpu::finish_update`] copies it after the
+    /// frame. One prepared update at a time.
+    pub fn prepare_update<S: Real + Pod>(
+        &mut self,
+        scene: &Scene,
+        grid: &(impl CellRefs + ?Sized),
+        changed: &[u32],
+    ) -> Result<(), VkError>
+    where
+        GridMeta<S>: Pod,
+        TriRecord<S>: Pod,
+    {
+        let t0 = Instant::now();
+        if self.pending.is_some() {
+            return Err(VkError::Setting(
+                "one update is prepared already: finish it first".into(),
+            ));
+        }
+        let live = self.live[slot::<S>()].as_mut().ok_or_else(no_live)?;
+        *self.pending = Some(live.prepare::<S>(scene, grid, changed, t0));
+        Ok(())
+    }
+}
+
+impl Live {
+    /// The host's part of an update (see [`Gpu::update_live`]): the mirror
+    /// takes the new cells, triangles and pool ranges, and the bytes to
+    /// copy are gathered; where the pool cannot take them (or should be
+    /// compacted, or the triangles outgrow their buffer) the result asks
+    /// for a whole upload instead, the mirror consistent cell by cell.
+    fn prepare<S: Real + Pod>(
+        &mut self,
+        scene: &Scene,
+        grid: &(impl CellRefs + ?Sized),
+        changed: &[u32],
+        t0: Instant,
+    ) -> Prepared
+    where
+        GridMeta<S>: Pod,
+        TriRecord<S>: Pod,
+    {
+        let live = self;
+        let f64 = slot::<S>() == 1;
+        let rebuild = |stats: UpdateStats| Prepared {
+            f64,
+            rebuild: true,
+            bytes: Vec::new(),
+            copies: Vec::new(),
+            structures: Vec::new(),
+            stats: UpdateStats {
+                cells: changed.len(),
+                ..stats
+            },
+            prepare_ms: t0.elapsed().as_secs_f64() * 1e3,
         };
         let n_tris = scene.triangle_count() as u32;
         if n_tris > live.tri_capacity {
-            return rebuild(self, live);
+            return rebuild(UpdateStats::default());
         }
         let shape = *grid.shape();
         let mut bytes: Vec<u8> = Vec::new();
@@ -415,7 +622,7 @@ impl Gpu {
             } else {
                 match live.alloc(count) {
                     Some(f) => f,
-                    None => return rebuild(self, live),
+                    None => return rebuild(UpdateStats::default()),
                 }
             };
             if count > 0 {
@@ -442,31 +649,24 @@ impl Gpu {
         }
         // Compaction pays off once more than half of the pool is free.
         if live.ref_used < live.ref_capacity / 2 && live.ref_capacity > 8192 {
-            return rebuild(self, live);
+            return rebuild(UpdateStats::default());
         }
         live.tri_count = n_tris;
         live.n_structures = scene.structure_count() as u32;
         let meta = GridMeta::<S>::new(&shape, live.ref_used, live.tri_count, live.n_structures);
         push(&mut bytes, 0, 0, bytemuck::bytes_of(&meta));
-        let raws: Vec<ash::vk::Buffer> = {
-            let s = self.state.scenes[usize::from(f64)]
-                .as_ref()
-                .expect("a live scene is installed");
-            s.parts[0].iter().map(|b| b.raw).collect()
-        };
-        let copies: Vec<_> = copies
-            .into_iter()
-            .map(|(b, from, to, size)| (raws[b], from, to, size))
-            .collect();
         stats.bytes = bytes.len();
-        stats.prepare_ms = t0.elapsed().as_secs_f64() * 1e3;
-        self.copy_into(&bytes, &copies)?;
-        if let Some(s) = self.state.scenes[usize::from(f64)].as_mut() {
-            s.structures.extend(new_tris.iter().map(|t| t.structure));
+        let prepare_ms = t0.elapsed().as_secs_f64() * 1e3;
+        stats.prepare_ms = prepare_ms;
+        Prepared {
+            f64,
+            rebuild: false,
+            bytes,
+            copies,
+            structures: new_tris.iter().map(|t| t.structure).collect(),
+            stats,
+            prepare_ms,
         }
-        self.state.live[usize::from(f64)] = Some(live);
-        stats.ms = t0.elapsed().as_secs_f64() * 1e3;
-        Ok(stats)
     }
 }
 

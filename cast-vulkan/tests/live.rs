@@ -153,3 +153,216 @@ fn updates_from_one_thread_while_another_casts() {
     assert!(a == fresh(&scene, &cg)[0]);
     assert!(frames >= 1);
 }
+
+/// The replay's overlap: each batch classified and its update prepared
+/// while the device casts the frame before it. The frame cast meanwhile
+/// shows the scene before the batch; after `finish_update` the casts equal
+/// a full upload's, in both precisions, and the stats equal
+/// `update_live`'s.
+#[test]
+fn updates_prepared_during_a_cast_equal_update_live() {
+    let scene = generate("menger:3").unwrap();
+    let shape = GridBuilder::new(&scene).shape().unwrap();
+    for p in [Precision::F32, Precision::F64] {
+        let mut cg = ClassifiedGrid::new(&scene, shape);
+        let mut plain_cg = ClassifiedGrid::new(&scene, shape);
+        let mut g = Gpu::new(&settings()).unwrap();
+        let mut plain = Gpu::new(&settings()).unwrap();
+        let f64 = p == Precision::F64;
+        if f64 {
+            g.upload_live::<f64>(&scene, &cg).unwrap();
+            plain.upload_live::<f64>(&scene, &plain_cg).unwrap();
+        } else {
+            g.upload_live::<f32>(&scene, &cg).unwrap();
+            plain.upload_live::<f32>(&scene, &plain_cg).unwrap();
+        }
+        let n = scene.structure_count() as u32;
+        let mut before = fresh(&scene, &cg);
+        let mut next = 1u32;
+        for batch in [1u32, 3, 40, 200, n] {
+            let end = (next + batch).min(n);
+            let (frame, cells) = g
+                .cast_on_device_while("vk-single", p, false, &camera(), |h| {
+                    let changes = cg.add_volumes(&scene, next..end, 2);
+                    if f64 {
+                        h.prepare_update::<f64>(&scene, &cg, &changes.cells)
+                            .unwrap();
+                    } else {
+                        h.prepare_update::<f32>(&scene, &cg, &changes.cells)
+                            .unwrap();
+                    }
+                    changes.cells
+                })
+                .unwrap();
+            assert!(frame.unresolved == 0);
+            let during = g.read_hits(&camera()).unwrap();
+            assert!(
+                during == before[usize::from(f64)],
+                "{p}: the frame shows the scene before volume {next}"
+            );
+            let got = if f64 {
+                g.finish_update::<f64>(&scene, &cg).unwrap()
+            } else {
+                g.finish_update::<f32>(&scene, &cg).unwrap()
+            }
+            .expect("an update was prepared");
+            let plain_changes = plain_cg.add_volumes(&scene, next..end, 1);
+            assert_eq!(plain_changes.cells, cells);
+            let want = if f64 {
+                plain.update_live::<f64>(&scene, &plain_cg, &cells).unwrap()
+            } else {
+                plain.update_live::<f32>(&scene, &plain_cg, &cells).unwrap()
+            };
+            assert_eq!(
+                (
+                    got.cells,
+                    got.refs,
+                    got.triangles,
+                    got.rebuilt,
+                    got.bytes,
+                    got.points_computed
+                ),
+                (
+                    want.cells,
+                    want.refs,
+                    want.triangles,
+                    want.rebuilt,
+                    want.bytes,
+                    want.points_computed
+                ),
+                "{p}, volumes {next}..{end}"
+            );
+            next = end;
+            before = fresh(&scene, &cg);
+            let after = g.cast("vk-single", p, &camera()).unwrap().hits;
+            assert!(
+                after == before[usize::from(f64)],
+                "{p}: after {next} volumes"
+            );
+            if next == n {
+                break;
+            }
+        }
+        let m = g.validation_messages();
+        assert!(m.is_empty(), "{}", m.join("\n"));
+    }
+}
+
+/// A prepared update is finished once, in its precision; until then the
+/// live scene refuses other updates, and a fresh upload voids it.
+#[test]
+fn a_prepared_update_must_be_finished_before_the_next() {
+    let scene = generate("menger:2").unwrap();
+    let shape = GridBuilder::new(&scene).shape().unwrap();
+    let mut cg = ClassifiedGrid::new(&scene, shape);
+    let mut g = Gpu::new(&settings()).unwrap();
+    g.upload_live::<f32>(&scene, &cg).unwrap();
+    assert!(
+        g.finish_update::<f32>(&scene, &cg).unwrap().is_none(),
+        "nothing prepared"
+    );
+    let prepare = |g: &mut Gpu, cg: &mut ClassifiedGrid, id: u32| {
+        g.cast_on_device_while("vk-single", Precision::F32, false, &camera(), |h| {
+            let changes = cg.add_volume(&scene, id);
+            let first = h.prepare_update::<f32>(&scene, &*cg, &changes.cells);
+            let second = h.prepare_update::<f32>(&scene, &*cg, &changes.cells);
+            (first, second, changes.cells)
+        })
+        .unwrap()
+        .1
+    };
+    let (first, second, cells) = prepare(&mut g, &mut cg, 1);
+    first.unwrap();
+    assert!(second.is_err(), "one prepared update at a time");
+    let e = g.update_live::<f32>(&scene, &cg, &cells).unwrap_err();
+    assert!(e.to_string().contains("finish_update"), "{e}");
+    let e = g
+        .cast_on_device_while("vk-single", Precision::F32, false, &camera(), |_| ())
+        .unwrap_err();
+    assert!(e.to_string().contains("finish_update"), "{e}");
+    assert!(
+        g.finish_update::<f64>(&scene, &cg).is_err(),
+        "prepared in f32"
+    );
+    assert!(g.finish_update::<f32>(&scene, &cg).unwrap().is_some());
+    assert!(
+        g.finish_update::<f32>(&scene, &cg).unwrap().is_none(),
+        "finished once"
+    );
+    // Prepared, then voided by a whole upload of the grid as it is.
+    let _ = prepare(&mut g, &mut cg, 2);
+    g.upload_live::<f32>(&scene, &cg).unwrap();
+    assert!(g.finish_update::<f32>(&scene, &cg).unwrap().is_none());
+    let a = g.cast("vk-single", Precision::F32, &camera()).unwrap().hits;
+    assert!(a == fresh(&scene, &cg)[0]);
+}
+
+/// The prepared path's rebuild: a scene that fills
+/// its triangle buffer while updates are prepared during casts is
+/// uploaded again by `finish_update` and casts what a full upload does.
+#[test]
+fn a_prepared_update_that_outgrows_the_buffers_rebuilds() {
+    let mut scene = Scene::new(
+        "block",
+        Mesh::cuboid(DVec3::splat(-1.0), DVec3::ONE),
+        "stock",
+    )
+    .unwrap();
+    let shape = GridBuilder::new(&scene)
+        .resolution(grid::Resolution::Fixed([16, 16, 16]))
+        .shape()
+        .unwrap();
+    let mut cg = ClassifiedGrid::new(&scene, shape);
+    let mut g = Gpu::new(&settings()).unwrap();
+    g.upload_live::<f32>(&scene, &cg).unwrap();
+    let mut rebuilt = 0;
+    for k in 0..100 {
+        let (i, j) = ((k % 10) as f64, (k / 10) as f64);
+        let c = DVec3::new(-0.85 + 0.18 * i, 0.8, -0.85 + 0.18 * j);
+        let id = scene
+            .add_volume(
+                Mesh::cuboid(c - DVec3::splat(0.05), c + DVec3::new(0.05, 0.5, 0.05)),
+                "hole",
+            )
+            .unwrap();
+        g.cast_on_device_while("vk-single", Precision::F32, false, &camera(), |h| {
+            let changes = cg.add_volume(&scene, id);
+            h.prepare_update::<f32>(&scene, &cg, &changes.cells)
+                .unwrap();
+        })
+        .unwrap();
+        let s = g.finish_update::<f32>(&scene, &cg).unwrap().unwrap();
+        rebuilt += usize::from(s.rebuilt);
+    }
+    assert!(rebuilt >= 1, "1 212 triangles outgrow the first 1 024");
+    let a = g.cast("vk-single", Precision::F32, &camera()).unwrap().hits;
+    assert!(a == fresh(&scene, &cg)[0]);
+    assert!(a.hit_count() > 100);
+}
+
+/// An update's copy waits for the next submission; buffers it writes that
+/// are freed before (a whole upload replacing the scene, larger frame
+/// buffers) get it first: the validation layer sees no destroyed buffer
+/// in use, and the casts equal a full upload's.
+#[test]
+fn deferred_update_copies_run_before_their_buffers_go() {
+    let scene = generate("menger:2").unwrap();
+    let shape = GridBuilder::new(&scene).shape().unwrap();
+    let mut cg = ClassifiedGrid::new(&scene, shape);
+    let mut g = Gpu::new(&settings()).unwrap();
+    g.upload_live::<f32>(&scene, &cg).unwrap();
+    let n = scene.structure_count() as u32;
+    let changes = cg.add_volumes(&scene, 1..n / 2, 2);
+    g.update_live::<f32>(&scene, &cg, &changes.cells).unwrap();
+    // Replaced before any cast: the old buffers go with the copy done.
+    g.upload_live::<f32>(&scene, &cg).unwrap();
+    // Two updates in a row: the first is submitted before the second.
+    for r in [n / 2..3 * n / 4, 3 * n / 4..n] {
+        let changes = cg.add_volumes(&scene, r, 2);
+        g.update_live::<f32>(&scene, &cg, &changes.cells).unwrap();
+    }
+    let a = g.cast("vk-single", Precision::F32, &camera()).unwrap().hits;
+    assert!(a == fresh(&scene, &cg)[0]);
+    let m = g.validation_messages();
+    assert!(m.is_empty(), "{}", m.join("\n"));
+}

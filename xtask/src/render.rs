@@ -808,7 +808,11 @@ impl Replay {
 
 /// `--animate N`: the scene's volumes added N at a time to a live GPU scene
 /// (classification change lists, incremental upload), a frame cast after
-/// each batch; one JSON line per batch, then a summary line.
+/// each batch; one JSON line per batch, then a summary line. Without
+/// read-back the next batch is classified and its update prepared on the
+/// host while the device casts the frame before it
+/// ([`cast_vulkan::Gpu::cast_on_device_while`]), as a viewer's replay does.
+#[allow(clippy::too_many_arguments)]
 fn animate(
     scene: &Scene,
     camera: &Camera,
@@ -821,58 +825,78 @@ fn animate(
     threads: usize,
 ) -> Result<()> {
     let (mut cg, from, last) = replay.start(scene, res, threads)?;
-    let n = replay.n;
+    let n = replay.n as u32;
     let mut gpu = cast_vulkan::Gpu::new(settings)?;
     let f64 = precision == Precision::F64;
     let auto = res == Resolution::Auto;
     upload_live_fitting(&mut gpu, scene, &mut cg, f64, auto, from, threads, None)?;
-    let (mut classify_sum, mut update_sum, mut cast_sum, mut frame_sum) = (0.0, 0.0, 0.0, 0.0);
-    let mut prepare_sum = 0.0;
+    let mut sums = Sums::default();
     let start = Instant::now();
     let mut next = from;
     let mut batch = 0;
-    while next < last {
-        let end = (next + n as u32).min(last);
+    // The batch whose frame is cast next: its volumes' end, classification
+    // time and update (prepared during the frame before, when overlapped).
+    let mut ready: Option<(u32, f64, cast_vulkan::UpdateStats)> = None;
+    if next < last {
+        let end = (next + n).min(last);
         let t = Instant::now();
         let changes = cg.add_volumes(scene, next..end, threads);
         let classify_ms = ms(t);
-        let update = if f64 {
-            gpu.update_live::<f64>(scene, &cg, &changes.cells)
-        } else {
-            gpu.update_live::<f32>(scene, &cg, &changes.cells)
-        };
-        let stats = match update {
-            Err(e @ cast_vulkan::VkError::TooLarge { .. }) => {
-                // Outgrown: a coarser grid, uploaded whole (timed as the
-                // batch's update).
-                let t = Instant::now();
-                upload_live_fitting(&mut gpu, scene, &mut cg, f64, auto, end, threads, Some(e))?;
-                cast_vulkan::UpdateStats {
-                    rebuilt: true,
-                    ms: ms(t),
-                    ..Default::default()
-                }
-            }
-            r => r?,
-        };
-        // Without read-back the frame stays on the device, as a viewer's
-        // does (its recast lists made there).
-        let (cast_ms, frame_ms, hit_pixels) = if readback {
+        let stats = update_live_fitting(
+            &mut gpu,
+            scene,
+            &mut cg,
+            f64,
+            auto,
+            end,
+            threads,
+            &changes.cells,
+        )?;
+        ready = Some((end, classify_ms, stats));
+        next = end;
+    }
+    let mut frame_start = Instant::now();
+    while let Some((end, classify_ms, stats)) = ready.take() {
+        // The frame of the volumes before `end`; meanwhile (without
+        // read-back) the next batch is classified and prepared.
+        let (cast_ms, frame_ms, hit_pixels, following) = if readback {
             let f = gpu.cast(caster, precision, camera)?;
+            let following = if next < last {
+                let e = (next + n).min(last);
+                let t = Instant::now();
+                let changes = cg.add_volumes(scene, next..e, threads);
+                Some((e, ms(t), Some(changes.cells), None))
+            } else {
+                None
+            };
             (
                 f.cast_ms + f.recast_ms,
                 f.frame_ms,
                 Some(f.hits.hit_count()),
+                following,
             )
         } else {
-            let f = gpu.cast_on_device(caster, precision, false, camera)?;
-            (f.cast_ms + f.recast_ms, f.frame_ms, None)
+            let (f, following) =
+                gpu.cast_on_device_while(caster, precision, false, camera, |h| {
+                    if next >= last {
+                        return None;
+                    }
+                    let e = (next + n).min(last);
+                    let t = Instant::now();
+                    let changes = cg.add_volumes(scene, next..e, threads);
+                    let classify_ms = ms(t);
+                    let r = if f64 {
+                        h.prepare_update::<f64>(scene, &cg, &changes.cells)
+                    } else {
+                        h.prepare_update::<f32>(scene, &cg, &changes.cells)
+                    };
+                    Some((e, classify_ms, None, Some(r)))
+                })?;
+            (f.cast_ms + f.recast_ms, f.frame_ms, None, following)
         };
-        classify_sum += classify_ms;
-        update_sum += stats.ms;
-        prepare_sum += stats.prepare_ms;
-        cast_sum += cast_ms;
-        frame_sum += frame_ms;
+        let wall_ms = ms(frame_start);
+        frame_start = Instant::now();
+        sums.add(classify_ms, &stats, cast_ms, frame_ms);
         println!(
             "{}",
             serde_json::json!({
@@ -881,25 +905,118 @@ fn animate(
                 "points_computed": stats.points_computed,
                 "update_bytes": stats.bytes, "cells": stats.cells,
                 "rebuilt": stats.rebuilt, "cast_ms": cast_ms, "frame_ms": frame_ms,
+                "wall_ms": wall_ms,
                 "hit_pixels": hit_pixels, "grid": grid::CellRefs::shape(&cg).dims,
             })
         );
-        next = end;
         batch += 1;
+        if let Some((e, classify_ms, changes, prepared)) = following {
+            let stats = match (changes, prepared) {
+                (Some(cells), _) => {
+                    update_live_fitting(&mut gpu, scene, &mut cg, f64, auto, e, threads, &cells)?
+                }
+                (None, Some(r)) => {
+                    r?;
+                    let done = if f64 {
+                        gpu.finish_update::<f64>(scene, &cg)
+                    } else {
+                        gpu.finish_update::<f32>(scene, &cg)
+                    };
+                    match done {
+                        Err(err @ cast_vulkan::VkError::TooLarge { .. }) => {
+                            refit(&mut gpu, scene, &mut cg, f64, auto, e, threads, err)?
+                        }
+                        r => r?.expect("an update was prepared"),
+                    }
+                }
+                (None, None) => unreachable!("a batch is classified one way"),
+            };
+            ready = Some((e, classify_ms, stats));
+            next = e;
+        }
     }
     let added = (next - from) as f64;
     let mut summary = replay_summary(
         (scene, caster, precision),
         format!("vulkan: {}", gpu.info()),
         &cg,
-        (n, batch, added, start),
-        [classify_sum, update_sum, cast_sum, frame_sum],
+        (replay.n, batch, added, start),
+        [sums.classify, sums.update, sums.cast, sums.frame],
     );
     summary["readback"] = readback.into();
-    summary["update_prepare_ms"] = prepare_sum.into();
-    summary["volumes_per_s_gpu"] = (added / ((update_sum + cast_sum) / 1e3).max(1e-9)).into();
+    summary["overlapped"] = (!readback).into();
+    summary["update_prepare_ms"] = sums.prepare.into();
+    summary["volumes_per_s_gpu"] = (added / ((sums.update + sums.cast) / 1e3).max(1e-9)).into();
     println!("{summary}");
     Ok(())
+}
+
+/// A replay's sums over its batches, ms.
+#[derive(Default)]
+struct Sums {
+    classify: f64,
+    update: f64,
+    prepare: f64,
+    cast: f64,
+    frame: f64,
+}
+
+impl Sums {
+    fn add(&mut self, classify: f64, u: &cast_vulkan::UpdateStats, cast: f64, frame: f64) {
+        self.classify += classify;
+        self.update += u.ms;
+        self.prepare += u.prepare_ms;
+        self.cast += cast;
+        self.frame += frame;
+    }
+}
+
+/// One update of the live scene by the cells `changed` (volumes before
+/// `end` classified); a scene that outgrows a binding continues on a
+/// coarser grid, uploaded whole (timed as the update).
+#[allow(clippy::too_many_arguments)]
+fn update_live_fitting(
+    gpu: &mut cast_vulkan::Gpu,
+    scene: &Scene,
+    cg: &mut ClassifiedGrid,
+    f64: bool,
+    auto: bool,
+    end: u32,
+    threads: usize,
+    changed: &[u32],
+) -> Result<cast_vulkan::UpdateStats> {
+    let update = if f64 {
+        gpu.update_live::<f64>(scene, cg, changed)
+    } else {
+        gpu.update_live::<f32>(scene, cg, changed)
+    };
+    match update {
+        Err(e @ cast_vulkan::VkError::TooLarge { .. }) => {
+            refit(gpu, scene, cg, f64, auto, end, threads, e)
+        }
+        r => Ok(r?),
+    }
+}
+
+/// The live scene outgrew a binding (`e`): a coarser grid, uploaded whole.
+#[allow(clippy::too_many_arguments)]
+fn refit(
+    gpu: &mut cast_vulkan::Gpu,
+    scene: &Scene,
+    cg: &mut ClassifiedGrid,
+    f64: bool,
+    auto: bool,
+    end: u32,
+    threads: usize,
+    e: cast_vulkan::VkError,
+) -> Result<cast_vulkan::UpdateStats> {
+    let t = Instant::now();
+    upload_live_fitting(gpu, scene, cg, f64, auto, end, threads, Some(e))?;
+    Ok(cast_vulkan::UpdateStats {
+        rebuilt: true,
+        ms: ms(t),
+        ..Default::default()
+    })
 }
 
 /// A replay's summary line: its sums `[classify, update, cast, frame]` (ms)

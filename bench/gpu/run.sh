@@ -75,40 +75,40 @@ if [ "${1:-}" = quick ]; then
     # made there (frame ms without the read-back).
     run "vk-single f32 on device" 60 $M5 --caster vk-single --no-readback --reference exact
     run "vk-single adaptive on device" 60 $M5 --caster vk-single --precision adaptive --no-readback --reference exact
-    run "vk-single f32 menger:6" 90 menger:6 --frames 30 --caster vk-single
-    # The ratio to cpu-single, on this machine's CPUs.
-    run "cpu-single f32" 60 menger:5 --frames 5 --caster cpu-single --threads "$THREADS"
-    run "cpu-single f64" 60 menger:5 --frames 5 --caster cpu-single --precision f64 --threads "$THREADS"
-    # 4K: the seventh session's run had a median of 10.7 ms but a minimum
-    # of 1.94 ms (the steady loop too): kept on the device, and the
-    # steady loop, to see which.
-    run "vk-single f32 3840x2160" 60 menger:5 --frames 30 --size 3840x2160 --caster vk-single
-    run "vk-single f32 3840x2160 on device" 60 menger:5 --frames 30 --size 3840x2160 --caster vk-single --no-readback
+    # The f64 recast of ~3 100 scattered rays is latency-bound: listed rays
+    # spread over 4 / 32 invocations each (less divergence per subgroup).
+    for sp in 4 32; do
+        run "vk-single adaptive on device spread $sp" 60 $M5 --caster vk-single --precision adaptive --no-readback --set list-spread=$sp
+    done
+    # A replay's last 300 volumes, one at a time, the host's share of each
+    # update overlapped with the frame before (#8: <= 5 ms, >= 1000/s).
     run "vk-single f32 animate 1 no read-back" 90 menger:5 --caster vk-single --animate 1 --animate-from 13744 --no-readback
     # 1/8 of menger:5's f32 buffers at the default 201³ (392 MB): a part
     # holds its box's cells only since the seventh session.
     run "vk-single f32 out-of-core 1/8" 60 $M5 --caster vk-single --memory-budget 49000000 --reference exact
-    run "vk-single f32 1920x1080 +present" 60 menger:5 --frames 30 --size 1920x1080 --caster vk-single --present --no-readback
-    run "vk-single f32 moller-trumbore" 60 $M5 --caster vk-single --triangle-test moller-trumbore --reference exact
+    run "vk-single f32 menger:6" 90 menger:6 --frames 30 --caster vk-single
     # menger:6 (2.2 ms at the automatic 203³ against the 2 ms goal): other
     # grids, 243 = 3^5 aligned with the sponge's level-5 walls.
     for g in 162 243; do
         run "vk-single f32 menger:6 $g^3" 120 menger:6 --frames 30 --caster vk-single --grid $g,$g,$g
     done
-    run "vk-single f32 instrumented" 60 menger:5 --caster vk-single --stats
-    run "vk-packet f32" 60 $M5 --caster vk-packet
+    # 4K: the seventh session's run had a median of 10.7 ms but a minimum
+    # of 1.94 ms (the steady loop too): kept on the device, and the
+    # steady loop, to see which.
+    run "vk-single f32 3840x2160 on device" 60 menger:5 --frames 30 --size 3840x2160 --caster vk-single --no-readback
+    run "vk-single f32 3840x2160" 60 menger:5 --frames 30 --size 3840x2160 --caster vk-single
+    # The ratio to cpu-single, on this machine's CPUs.
+    run "cpu-single f32" 60 menger:5 --frames 5 --caster cpu-single --threads "$THREADS"
+    run "cpu-single f64" 60 menger:5 --frames 5 --caster cpu-single --precision f64 --threads "$THREADS"
+    run "vk-single f32 moller-trumbore" 60 $M5 --caster vk-single --triangle-test moller-trumbore --reference exact
+    run "vk-single f32 1920x1080 +present" 60 menger:5 --frames 30 --size 1920x1080 --caster vk-single --present --no-readback
     for s in drill:10000 random:10000:1; do
         run "vk-single f32 $s" 90 $s --frames 20 --caster vk-single
     done
-    # The whole job from the stock, volume by volume (#8: volumes per second).
-    run "vk-single f32 animate 1 all no read-back" 240 menger:5 --caster vk-single --animate 1 --no-readback
-    run "vk-single f32 100^3" 60 $M5 --caster vk-single --grid 100,100,100
-    if [ -x .gpu/xtask-base ]; then
-        X=.gpu/xtask-base run "base vk-single f32 (100^3)" 60 $M5 --caster vk-single
-    fi
     run "vk-single f32 animate 1 (last 300)" 90 menger:5 --caster vk-single --animate 1 --animate-from 13744
-    run "vk-single adaptive 100^3" 60 $M5 --caster vk-single --precision adaptive --grid 100,100,100
-    ab quick
+    run "vk-packet f32" 60 $M5 --caster vk-packet
+    # The whole job from the stock, volume by volume (#8: volumes per second).
+    run "vk-single f32 animate 1 all no read-back" 150 menger:5 --caster vk-single --animate 1 --no-readback
     SKIP_FULL=1
 fi
 if [ -z "${SKIP_FULL:-}" ]; then

@@ -637,6 +637,65 @@ pub fn frame_stats<S: Real>(flat: &FlatGrid<S>, camera: &Camera, test: TriTest) 
     scratch.stats
 }
 
+/// The work of an adaptive frame (`cpu-single`'s, = `vk-single`'s), one
+/// thread: every ray in f32, the rays f32 left uncertain counted apart,
+/// and their recast in f64 from the start.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct AdaptiveStats {
+    /// Every ray's f32 trace.
+    pub all: RayStats,
+    /// The f32 traces of the rays left uncertain (part of `all`).
+    pub uncertain: RayStats,
+    /// Their f64 recasts.
+    pub recast: RayStats,
+}
+
+/// [`frame_stats`] of the adaptive frame ([`cast_adaptive`]'s rays): what
+/// the rays it recasts cost against the average ray, the input of the
+/// recast pass's share in the performance model.
+pub fn adaptive_stats(
+    flat32: &FlatGrid<f32>,
+    flat64: &FlatGrid<f64>,
+    camera: &Camera,
+    test: TriTest,
+) -> AdaptiveStats {
+    let frame = camera.frame();
+    let mut s32 = Scratch::<f32> {
+        test,
+        ..Scratch::default()
+    };
+    let mut s64 = Scratch::<f64> {
+        test,
+        ..Scratch::default()
+    };
+    let mut out = AdaptiveStats::default();
+    for j in 0..camera.height {
+        for i in 0..camera.width {
+            let d = frame.ray_dir(camera.width, camera.height, i, j);
+            let (t0, t1) = clip_interval(camera, d.dot(frame.f));
+            s32.stats = RayStats::default();
+            let r32 = Ray::<f32>::new(camera.eye, d);
+            let _ = trace_event(
+                flat32,
+                &r32,
+                t0 as f32,
+                t1 as f32,
+                Mode::CellPrimary,
+                0,
+                &mut s32,
+            );
+            out.all.add(&s32.stats);
+            if s32.uncertain {
+                out.uncertain.add(&s32.stats);
+                let r64 = Ray::<f64>::new(camera.eye, d);
+                let _ = trace_event(flat64, &r64, t0, t1, Mode::CellPrimary, 0, &mut s64);
+            }
+        }
+    }
+    out.recast = s64.stats;
+    out
+}
+
 /// The counter at point `p`: minus the number of subtraction volumes
 /// containing it, the inverted stock included (exact point-in-mesh by
 /// crossing parity, f64, every triangle: once per frame).

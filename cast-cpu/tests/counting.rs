@@ -306,6 +306,40 @@ fn frame_stats_count_the_work_of_cpu_single() {
     assert_eq!(twice.refs, 2 * s.refs);
 }
 
+#[test]
+fn adaptive_stats_count_the_recast_rays_apart() {
+    let scene = grid::generate::generate("menger:3").unwrap();
+    let g = grid::GridBuilder::new(&scene).build().unwrap();
+    let f32g = grid::flat::FlatGrid::<f32>::new(&scene, &g);
+    let f64g = grid::flat::FlatGrid::<f64>::new(&scene, &g);
+    let camera = grid::Camera {
+        width: 96,
+        height: 72,
+        ..grid::Camera::default()
+    };
+    let test = cast_cpu::tri::TriTest::Watertight;
+    let a = cast_cpu::counting::adaptive_stats(&f32g, &f64g, &camera, test);
+    // The whole frame is frame_stats' f32 frame.
+    assert_eq!(a.all, cast_cpu::counting::frame_stats(&f32g, &camera, test));
+    // As many recasts as the adaptive caster makes, each a whole f64 ray.
+    let (_, n) = cast_cpu::counting::cast_adaptive(
+        &scene,
+        &f32g,
+        &f64g,
+        &camera,
+        1,
+        cast_cpu::counting::Mode::CellPrimary,
+        test,
+    );
+    assert!(n > 0, "menger:3 has rays f32 cannot decide");
+    assert_eq!(a.uncertain.rays, n as u64);
+    assert_eq!(a.recast.rays, n as u64);
+    assert!(
+        a.uncertain.cells <= a.all.cells && a.recast.cells > 0,
+        "{a:?}"
+    );
+}
+
 fn record(v: [[f64; 3]; 3]) -> grid::flat::TriRecord<f32> {
     let [a, b, c] = v.map(grid::glam::DVec3::from_array);
     let n = (b - a).cross(c - a).normalize();

@@ -104,6 +104,10 @@ struct Params {
     // out-of-core part's box, or the whole grid.
     uvec3 part_lo;
     uvec3 part_hi;
+    // With PARAM_LIST: invocations per listed ray (the first of each
+    // list_spread consecutive ones casts it; 0 counts as 1).
+    uint list_spread;
+    uint _pad;
 };
 
 // Cast only the pixels in `list` (the adaptive recast, overflow recasts).
@@ -148,7 +152,17 @@ uint g_list_k = 0u;
 // The pixel of this invocation, or false when it has none.
 bool pixel_of_invocation(out uint px, out uint py, out uint idx) {
     if ((params.flags & PARAM_LIST) != 0u) {
-        uint k = gl_GlobalInvocationID.x + gl_GlobalInvocationID.y * gl_NumWorkGroups.x * WG_X;
+        // Consecutive entries to consecutive invocations of a work group,
+        // so a subgroup takes neighbouring list entries (the collection
+        // lists pixels in about scan order: neighbouring rays, similar
+        // paths) rather than rows of entries a whole dispatch apart.
+        uint group = gl_WorkGroupID.x + gl_WorkGroupID.y * gl_NumWorkGroups.x;
+        uint slot = group * (WG_X * WG_Y) + gl_LocalInvocationIndex;
+        uint spread = max(params.list_spread, 1u);
+        if (slot % spread != 0u) {
+            return false;
+        }
+        uint k = slot / spread;
         if (k >= params.list_count) {
             return false;
         }

@@ -213,6 +213,11 @@ const COLLECT_HEADER: u64 = 64;
 
 /// The work groups of the collection over `pixels` (64 invocations each,
 /// rows of at most 65 535 groups).
+/// The most rays a list pass spreads over several invocations each
+/// ([`crate::Settings::list_spread`]): beyond, the pass has work enough to
+/// hide latency.
+pub const SPREAD_MAX_RAYS: u32 = 1 << 16;
+
 fn collect_groups(pixels: u32) -> [u32; 2] {
     let groups = pixels.div_ceil(64).max(1);
     let gx = groups.min(65_535);
@@ -828,6 +833,7 @@ impl Gpu {
         if listing.count > 0 {
             p.flags |= PARAM_LIST;
             p.list_count = listing.count;
+            p.list_spread = self.list_spread(listing.count);
             if let Some(at) = listing.restart_offset {
                 p.flags |= PARAM_RESTART;
                 p.restart_offset = at;
@@ -908,6 +914,16 @@ impl Gpu {
     /// The pipeline, written parameters and work groups of a pass of
     /// `variant` over the whole image (`listing.count` 0) or the pixels of
     /// the bound list.
+    /// Invocations per listed ray for a list pass of `count` rays
+    /// ([`Settings::list_spread`](crate::Settings::list_spread)).
+    fn list_spread(&self, count: u32) -> u32 {
+        if count <= SPREAD_MAX_RAYS {
+            self.settings.list_spread.clamp(1, 32)
+        } else {
+            1
+        }
+    }
+
     fn prepare_listed(
         &mut self,
         info: &CasterInfo,
@@ -933,7 +949,8 @@ impl Gpu {
         let groups = if listing.count == 0 {
             [camera.width.div_ceil(wg[0]), camera.height.div_ceil(wg[1])]
         } else {
-            [listing.count.div_ceil(wg[0] * wg[1]), 1]
+            let slots = listing.count * self.list_spread(listing.count);
+            [slots.div_ceil(wg[0] * wg[1]), 1]
         };
         Ok((pipeline, groups))
     }
@@ -1685,6 +1702,8 @@ impl Gpu {
             restart_offset: next(),
             part_lo: [next(), next(), next()],
             part_hi: [next(), next(), next()],
+            list_spread: next(),
+            _pad: 0,
         };
         let list = [next(), next()];
         // Expected words, named.
@@ -1737,6 +1756,7 @@ impl Gpu {
         put("Params.restart_offset", vec![params.restart_offset]);
         put("Params.part_lo", params.part_lo.to_vec());
         put("Params.part_hi", params.part_hi.to_vec());
+        put("Params.list_spread", vec![params.list_spread]);
         put("list[0]", vec![list[0]]);
         put("list[1]", vec![list[1]]);
         // The occupancy binding: one word of raw bits (a u64 as its low

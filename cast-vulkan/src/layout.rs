@@ -51,6 +51,11 @@ pub struct Params<S> {
     pub part_lo: [u32; 3],
     /// One past the last cell of that box (the grid's dims: the grid).
     pub part_hi: [u32; 3],
+    /// With [`PARAM_LIST`]: invocations per listed ray (the first of each
+    /// `list_spread` consecutive ones casts it; 0 counts as 1).
+    pub list_spread: u32,
+    /// Keeps the f64 struct free of implicit padding.
+    pub _pad: u32,
 }
 
 /// [`Params::flags`]: cast only the listed pixels.
@@ -96,7 +101,7 @@ macro_rules! pod {
         const _: () = assert!(std::mem::size_of::<$t>() == $size);
     )*};
 }
-pod!(Params<f32> = 120, Params<f64> = 184);
+pod!(Params<f32> = 128, Params<f64> = 192);
 const _: () = assert!(std::mem::size_of::<PixelOut>() == 24);
 
 impl<S: Real> Params<S> {
@@ -123,6 +128,8 @@ impl<S: Real> Params<S> {
             restart_offset: 0,
             part_lo: [0; 3],
             part_hi: [u32::MAX; 3],
+            list_spread: 1,
+            _pad: 0,
         }
     }
 }

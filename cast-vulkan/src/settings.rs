@@ -37,6 +37,13 @@ pub struct Settings {
     pub triangle_test: TriangleTest,
     /// The Khronos validation layer on (tests).
     pub validation: bool,
+    /// Invocations per listed ray in a list pass of few rays (the adaptive
+    /// recast, overflow recasts): 1, 2, 4, … 32. Such a pass is bound by
+    /// the latency of its slowest subgroup; listed rays are scattered and
+    /// diverge, and spreading them over lanes trades idle lanes for less
+    /// divergence. Passes of more than [`crate::caster::SPREAD_MAX_RAYS`]
+    /// rays use 1.
+    pub list_spread: u32,
 }
 
 impl Default for Settings {
@@ -50,6 +57,7 @@ impl Default for Settings {
             max_binding: None,
             triangle_test: TriangleTest::Watertight,
             validation: false,
+            list_spread: 1,
         }
     }
 }
@@ -65,12 +73,13 @@ impl Settings {
         "max-binding",
         "triangle-test",
         "validation",
+        "list-spread",
     ];
 
     /// Sets `key` to `value`: `precision=f32|f64`, `workgroup=XxY` (or
     /// `N` for `N×1`), `caster=NAME`, `device=INDEX|NAME`,
     /// `memory-budget=BYTES`, `max-binding=BYTES`, `triangle-test=watertight|moller-trumbore`,
-    /// `validation=on|off`.
+    /// `validation=on|off`, `list-spread=1|2|4|8|16|32`.
     pub fn set(&mut self, key: &str, value: &str) -> Result<(), VkError> {
         let bad = |what: &str| Err(VkError::Setting(format!("{key}={value}: {what}")));
         match key {
@@ -120,6 +129,10 @@ impl Settings {
                     _ => return bad("expected on or off"),
                 }
             }
+            "list-spread" => match value.parse::<u32>() {
+                Ok(n) if n.is_power_of_two() && n <= 32 => self.list_spread = n,
+                _ => return bad("expected 1, 2, 4, 8, 16 or 32"),
+            },
             _ => {
                 return Err(VkError::Setting(format!(
                     "unknown key `{key}` (known: {})",
@@ -158,6 +171,8 @@ mod tests {
         assert_eq!(s.memory_budget, Some(4096));
         s.set("workgroup", "64").unwrap();
         assert_eq!(s.workgroup, [64, 1]);
+        s.set("list-spread", "8").unwrap();
+        assert_eq!(s.list_spread, 8);
         for bad in [
             "precision=f16",
             "workgroup=0x8",
@@ -168,6 +183,9 @@ mod tests {
             "colour=red",
             "novalue",
             "triangle-test=fast",
+            "list-spread=3",
+            "list-spread=64",
+            "list-spread=0",
         ] {
             let mut t = Settings::default();
             let e = t.parse(bad).unwrap_err();

@@ -112,7 +112,8 @@ where
         layout_of!(Params<S>: "eye" = eye, "f" = f, "r" = r, "v" = v, "th" = th, "aspect" = aspect,
             "near_clip" = near, "far_clip" = far, "width" = width, "height" = height,
             "flags" = flags, "list_count" = list_count, "workgroup" = workgroup,
-            "loop_budget" = loop_budget, "restart_offset" = restart_offset, "part_lo" = part_lo, "part_hi" = part_hi),
+            "loop_budget" = loop_budget, "restart_offset" = restart_offset, "part_lo" = part_lo, "part_hi" = part_hi,
+            "list_spread" = list_spread, "_pad" = _pad),
         size_of::<Params<S>>(),
     );
     check(

@@ -157,3 +157,38 @@ fn reading_a_frame_the_device_does_not_hold_is_an_error() {
         .is_err());
     clean(&g);
 }
+
+/// `Settings::list_spread`: list passes with each listed ray on the first
+/// of 2 … 32 invocations answer bit for bit as with one invocation each —
+/// the adaptive recast and overflow recasts, listed on the device and by
+/// the host.
+#[test]
+fn spread_list_passes_answer_as_packed_ones() {
+    let mut g = gpu(&common::validated());
+    let scene = generate("menger-flush:2").unwrap();
+    let cam = common::sized(61, 47);
+    let slabs_cam = Camera {
+        eye: DVec3::new(3.0, 0.2, 0.3),
+        target: DVec3::new(0.0, 0.1, 0.0),
+        ..common::sized(40, 30)
+    };
+    let mut want = Vec::new();
+    for spread in [1, 2, 8, 32] {
+        g.settings_mut().list_spread = spread;
+        upload(&mut g, &scene, None);
+        let f = same_frame(&mut g, "vk-single", "adaptive", &cam, "menger-flush:2");
+        assert!(f.recast > 0, "spread {spread}: nothing recast");
+        let a = g.read_hits(&cam).unwrap();
+        upload(&mut g, &common::slabs(20), Some([1, 1, 1]));
+        let f = same_frame(&mut g, "vk-single", "f32", &slabs_cam, "slabs");
+        assert!(f.overflow_recast > 100, "spread {spread}: {f:?}");
+        let b = g.read_hits(&slabs_cam).unwrap();
+        if spread == 1 {
+            want = vec![a, b];
+        } else {
+            assert!(a == want[0], "spread {spread}: adaptive answers differ");
+            assert!(b == want[1], "spread {spread}: overflow answers differ");
+        }
+    }
+    clean(&g);
+}

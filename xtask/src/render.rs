@@ -629,13 +629,26 @@ pub fn run(argv: &[String]) -> Result<()> {
     // --stats: cpu-single's (= vk-single's) work per ray, one thread.
     if a.has("stats") {
         let test = options.triangle_test;
-        let st = match &flat {
-            Some(cast_cpu::Flat::F32(f)) => cast_cpu::counting::frame_stats(f, &camera, test),
-            Some(cast_cpu::Flat::F64(f)) => cast_cpu::counting::frame_stats(f, &camera, test),
-            None => bail!("--stats needs a grid caster"),
+        let mut recast_stats = None;
+        let st = match (&flat, &flat64) {
+            (Some(cast_cpu::Flat::F32(f)), Some(cast_cpu::Flat::F64(f64g))) => {
+                // Adaptive: the recast rays' work apart, per recast ray.
+                let a = cast_cpu::counting::adaptive_stats(f, f64g, &camera, test);
+                recast_stats = Some(serde_json::json!({
+                    "uncertain_f32_per_ray": per_ray_json(&a.uncertain),
+                    "recast_f64_per_ray": per_ray_json(&a.recast),
+                }));
+                a.all
+            }
+            (Some(cast_cpu::Flat::F32(f)), _) => cast_cpu::counting::frame_stats(f, &camera, test),
+            (Some(cast_cpu::Flat::F64(f)), _) => cast_cpu::counting::frame_stats(f, &camera, test),
+            (None, _) => bail!("--stats needs a grid caster"),
         };
         if let Some(obj) = summary.as_object_mut() {
             obj.insert("stats_per_ray".into(), per_ray_json(&st));
+            if let Some(r) = recast_stats {
+                obj.insert("adaptive_stats".into(), r);
+            }
             if let Some(g) = gpu_stats {
                 // The device's counters come in RayStats' order.
                 let st = cast_cpu::counting::RayStats {

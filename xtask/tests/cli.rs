@@ -560,7 +560,7 @@ fn animate_replays_the_volumes_with_a_json_line_per_batch() {
     for l in &lines[..lines.len() - 1] {
         assert!(l["update_ms"].as_f64().is_some() && l["cast_ms"].as_f64().is_some());
     }
-    let summary = last_json(&run_ok(&[
+    let text = run_ok(&[
         "render",
         "menger:2",
         "--caster",
@@ -572,8 +572,20 @@ fn animate_replays_the_volumes_with_a_json_line_per_batch() {
         "--no-readback",
         "--animate-from",
         "3",
-    ]));
+    ]);
+    let lines = json_lines(&text);
+    let summary = lines.last().unwrap();
     assert_eq!(summary["readback"], false);
+    // The next batch prepared while the device casts: every batch still
+    // has its line, with the time between frames.
+    assert_eq!(summary["overlapped"], true);
+    assert_eq!(
+        lines.len() - 1,
+        summary["batches"].as_u64().unwrap() as usize
+    );
+    for l in &lines[..lines.len() - 1] {
+        assert!(l["wall_ms"].as_f64().unwrap() > 0.0, "{l}");
+    }
     assert_eq!(
         summary["volumes"].as_f64().unwrap() as usize,
         volumes + 1 - 3

@@ -61,9 +61,9 @@ fn volume_by_volume_updates_cast_what_a_full_upload_casts() {
     assert!(m.is_empty(), "{}", m.join("\n"));
 }
 
-#[test]
-fn a_growing_scene_appends_triangles_and_rebuilds_when_full() {
-    let mut scene = Scene::new(
+/// A block of stock on a 16³ grid, for scenes that grow.
+fn block() -> (Scene, grid::GridShape) {
+    let scene = Scene::new(
         "block",
         Mesh::cuboid(DVec3::splat(-1.0), DVec3::ONE),
         "stock",
@@ -73,20 +73,33 @@ fn a_growing_scene_appends_triangles_and_rebuilds_when_full() {
         .resolution(grid::Resolution::Fixed([16, 16, 16]))
         .shape()
         .unwrap();
+    (scene, shape)
+}
+
+/// Adds hole `k` of a row of `per_row` small boxes `pitch` apart to
+/// `scene` (12 triangles); its structure id.
+fn add_hole(scene: &mut Scene, k: usize, per_row: usize, pitch: f64) -> u32 {
+    let (i, j) = ((k % per_row) as f64, (k / per_row) as f64);
+    let x0 = -0.5 * pitch * (per_row - 1) as f64;
+    let c = DVec3::new(x0 + pitch * i, 0.8, x0 + pitch * j);
+    scene
+        .add_volume(
+            Mesh::cuboid(c - DVec3::splat(0.05), c + DVec3::new(0.05, 0.5, 0.05)),
+            "hole",
+        )
+        .unwrap()
+}
+
+#[test]
+fn a_growing_scene_appends_triangles_and_rebuilds_when_full() {
+    let (mut scene, shape) = block();
     let mut cg = ClassifiedGrid::new(&scene, shape);
     let mut g = Gpu::new(&settings()).unwrap();
     g.upload_live::<f32>(&scene, &cg).unwrap();
     let mut rebuilt = 0;
     // 120 small boxes: 1 452 triangles, past the first capacity (1 024).
     for k in 0..120 {
-        let (i, j) = ((k % 11) as f64, (k / 11) as f64);
-        let c = DVec3::new(-0.9 + 0.16 * i, 0.8, -0.9 + 0.16 * j);
-        let id = scene
-            .add_volume(
-                Mesh::cuboid(c - DVec3::splat(0.05), c + DVec3::new(0.05, 0.5, 0.05)),
-                "hole",
-            )
-            .unwrap();
+        let id = add_hole(&mut scene, k, 11, 0.16);
         let changes = cg.add_volume(&scene, id);
         let s = g.update_live::<f32>(&scene, &cg, &changes.cells).unwrap();
         rebuilt += usize::from(s.rebuilt);
@@ -302,29 +315,13 @@ fn a_prepared_update_must_be_finished_before_the_next() {
 /// uploaded again by `finish_update` and casts what a full upload does.
 #[test]
 fn a_prepared_update_that_outgrows_the_buffers_rebuilds() {
-    let mut scene = Scene::new(
-        "block",
-        Mesh::cuboid(DVec3::splat(-1.0), DVec3::ONE),
-        "stock",
-    )
-    .unwrap();
-    let shape = GridBuilder::new(&scene)
-        .resolution(grid::Resolution::Fixed([16, 16, 16]))
-        .shape()
-        .unwrap();
+    let (mut scene, shape) = block();
     let mut cg = ClassifiedGrid::new(&scene, shape);
     let mut g = Gpu::new(&settings()).unwrap();
     g.upload_live::<f32>(&scene, &cg).unwrap();
     let mut rebuilt = 0;
     for k in 0..100 {
-        let (i, j) = ((k % 10) as f64, (k / 10) as f64);
-        let c = DVec3::new(-0.85 + 0.18 * i, 0.8, -0.85 + 0.18 * j);
-        let id = scene
-            .add_volume(
-                Mesh::cuboid(c - DVec3::splat(0.05), c + DVec3::new(0.05, 0.5, 0.05)),
-                "hole",
-            )
-            .unwrap();
+        let id = add_hole(&mut scene, k, 10, 0.18);
         g.cast_on_device_while("vk-single", Precision::F32, false, &camera(), |h| {
             let changes = cg.add_volume(&scene, id);
             h.prepare_update::<f32>(&scene, &cg, &changes.cells)

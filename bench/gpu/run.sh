@@ -101,14 +101,10 @@ if [ "${1:-}" = quick ]; then
     run "cpu-single f32" 60 menger:5 --frames 5 --caster cpu-single --threads "$THREADS"
     run "cpu-single f64" 60 menger:5 --frames 5 --caster cpu-single --precision f64 --threads "$THREADS"
     run "vk-single f32 moller-trumbore" 60 $M5 --caster vk-single --triangle-test moller-trumbore --reference exact
-    run "vk-single f32 1920x1080 +present" 60 menger:5 --frames 30 --size 1920x1080 --caster vk-single --present --no-readback
-    for s in drill:10000 random:10000:1; do
-        run "vk-single f32 $s" 90 $s --frames 20 --caster vk-single
-    done
-    run "vk-single f32 animate 1 (last 300)" 90 menger:5 --caster vk-single --animate 1 --animate-from 13744
-    run "vk-packet f32" 60 $M5 --caster vk-packet
-    # The whole job from the stock, volume by volume (#8: volumes per second).
-    run "vk-single f32 animate 1 all no read-back" 150 menger:5 --caster vk-single --animate 1 --no-readback
+    # The whole job from the stock, volume by volume (#8: volumes per
+    # second). drill:10000, random:10000:1, vk-packet and the viewer's
+    # presentation (measured in the seventh session) are in the full run.
+    run "vk-single f32 animate 1 all no read-back" 120 menger:5 --caster vk-single --animate 1 --no-readback
     SKIP_FULL=1
 fi
 if [ -z "${SKIP_FULL:-}" ]; then

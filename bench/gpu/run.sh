@@ -87,9 +87,9 @@ if [ "${1:-}" = quick ]; then
     # holds its box's cells only since the seventh session.
     run "vk-single f32 out-of-core 1/8" 60 $M5 --caster vk-single --memory-budget 49000000 --reference exact
     run "vk-single f32 menger:6" 90 menger:6 --frames 30 --caster vk-single
-    # menger:6 (2.2 ms at the automatic 203³ against the 2 ms goal): other
-    # grids, 243 = 3^5 aligned with the sponge's level-5 walls.
-    for g in 162 243; do
+    # menger:6 (2.2 ms at the automatic 203³ against the 2 ms goal): another
+    # grid, 243 = 3^5 aligned with the sponge's level-5 walls.
+    for g in 243; do
         run "vk-single f32 menger:6 $g^3" 120 menger:6 --frames 30 --caster vk-single --grid $g,$g,$g
     done
     # 4K: the seventh session's run had a median of 10.7 ms but a minimum
@@ -104,7 +104,7 @@ if [ "${1:-}" = quick ]; then
     # The whole job from the stock, volume by volume (#8: volumes per
     # second). drill:10000, random:10000:1, vk-packet and the viewer's
     # presentation (measured in the seventh session) are in the full run.
-    run "vk-single f32 animate 1 all no read-back" 120 menger:5 --caster vk-single --animate 1 --no-readback
+    run "vk-single f32 animate 1 all no read-back" 90 menger:5 --caster vk-single --animate 1 --no-readback
     SKIP_FULL=1
 fi
 if [ -z "${SKIP_FULL:-}" ]; then

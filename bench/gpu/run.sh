@@ -66,18 +66,18 @@ if [ "${NGPU:-0}" -ge 2 ]; then
     run "vk-single f32 menger:5 all GPUs" 60 $M5 --caster vk-single --devices all
 fi
 if [ "${1:-}" = min ]; then
-    # Under 5 minutes, for a lease cut short by failed starts: one number
-    # for each target still open, nothing else.
-    run "vk-single f32 on device" 60 $M5 --caster vk-single --no-readback --reference exact
+    # A few minutes, for a lease cut short by failed starts: one number for
+    # each target still open, the most wanted first (a call cut short
+    # keeps what results.jsonl holds).
     run "vk-single adaptive on device" 60 $M5 --caster vk-single --precision adaptive --no-readback --reference exact
-    for sp in 32 4; do
-        run "vk-single adaptive on device spread $sp" 60 $M5 --caster vk-single --precision adaptive --no-readback --set list-spread=$sp
-    done
+    run "vk-single f32 on device" 60 $M5 --caster vk-single --no-readback
+    run "vk-single adaptive on device spread 32" 60 $M5 --caster vk-single --precision adaptive --no-readback --set list-spread=32
     run "vk-single f32 animate 1 no read-back" 60 menger:5 --caster vk-single --animate 1 --animate-from 13744 --no-readback
-    run "vk-single f32 out-of-core 1/8" 60 $M5 --caster vk-single --memory-budget 49000000 --reference exact
+    run "vk-single f32 out-of-core 1/8" 60 $M5 --caster vk-single --memory-budget 49000000
     run "vk-single f32 3840x2160 on device" 60 menger:5 --frames 30 --size 3840x2160 --caster vk-single --no-readback
-    run "vk-single f32 menger:6" 90 menger:6 --frames 30 --caster vk-single
     run "vk-single f32 menger:6 243^3" 90 menger:6 --frames 30 --caster vk-single --grid 243,243,243
+    run "vk-single adaptive on device spread 4" 60 $M5 --caster vk-single --precision adaptive --no-readback --set list-spread=4
+    run "vk-single f32 menger:6" 90 menger:6 --frames 30 --caster vk-single
     run "vk-single f32 animate 1 all no read-back" 60 menger:5 --caster vk-single --animate 1 --no-readback
     SKIP_FULL=1
 fi

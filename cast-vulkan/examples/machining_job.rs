@@ -2,7 +2,10 @@
 //! the crates: the stock goes to the device once, the tool volumes are
 //! added in batches (the classification's change list updates only the
 //! cells that changed: no re-flattening, no full upload), and a frame is
-//! cast after each batch. The last frame is written as a PNG.
+//! cast after each batch. Frames stay on the device, and while the device
+//! casts one the host classifies the next batch and prepares its update
+//! (`Gpu::cast_on_device_while`), so the two overlap. The last frame is
+//! read back and written as a PNG.
 //!
 //! ```text
 //! cargo run --release -p cast-vulkan --example machining_job -- drill:500 50 job.png
@@ -38,28 +41,51 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
 
     let camera = Camera::default();
     let volumes = scene.structure_count() as u32;
-    let mut next = 1;
-    let mut hits = gpu.cast("vk-single", Precision::F32, &camera)?.hits;
-    while next < volumes {
-        let end = (next + batch.max(1)).min(volumes);
+    let mut shown = 0; // the volumes the next frame shows
+    let mut next = 1; // the first volume not classified yet
+    loop {
         let t = Instant::now();
-        let changes = cg.add_volumes(&scene, next..end, threads);
-        let classify_ms = t.elapsed().as_secs_f64() * 1e3;
-        let update = gpu.update_live::<f32>(&scene, &cg, &changes.cells)?;
-        let frame = gpu.cast("vk-single", Precision::F32, &camera)?;
+        // The frame of the volumes before `shown`; meanwhile the next
+        // batch is classified and its update prepared on the host.
+        let (frame, classified) =
+            gpu.cast_on_device_while("vk-single", Precision::F32, false, &camera, |host| {
+                if next >= volumes {
+                    return Ok(None);
+                }
+                let end = (next + batch.max(1)).min(volumes);
+                let changes = cg.add_volumes(&scene, next..end, threads);
+                host.prepare_update::<f32>(&scene, &cg, &changes.cells)?;
+                Ok::<_, cast_vulkan::VkError>(Some((end, changes.cells.len())))
+            })?;
         println!(
-            "{:>6} volumes: classify {classify_ms:.2} ms, update {:.2} ms ({} cells{}), cast {:.2} ms",
-            end - 1,
-            update.ms,
-            update.cells,
-            // A pool that filled up is uploaded again whole, with room to
-            // grow (geometric: rare once the scene has its size).
-            if update.rebuilt { ", buffers rebuilt" } else { "" },
-            frame.cast_ms
+            "{:>6} volumes: cast {:.2} ms, {:.2} ms since the last frame",
+            shown,
+            frame.cast_ms,
+            t.elapsed().as_secs_f64() * 1e3
         );
-        hits = frame.hits;
+        let Some((end, cells)) = classified? else {
+            break;
+        };
+        // Stages the prepared update; the next frame's submission copies
+        // it first. A pool that filled up is uploaded again whole, with
+        // room to grow (geometric: rare once the scene has its size).
+        let update = gpu
+            .finish_update::<f32>(&scene, &cg)?
+            .expect("an update was prepared");
+        println!(
+            "        +{} volumes: {cells} cells, update {:.2} ms{}",
+            end - next,
+            update.ms,
+            if update.rebuilt {
+                ", buffers rebuilt"
+            } else {
+                ""
+            },
+        );
         next = end;
+        shown = end - 1;
     }
+    let hits = gpu.read_hits(&camera)?;
     io::write_png(
         Path::new(out),
         hits.width,

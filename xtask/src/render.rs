@@ -919,6 +919,9 @@ fn animate(
                 "update_bytes": stats.bytes, "cells": stats.cells,
                 "rebuilt": stats.rebuilt, "cast_ms": cast_ms, "frame_ms": frame_ms,
                 "wall_ms": wall_ms,
+                // From the batch's arrival to its frame when nothing
+                // overlaps: classification, update, frame.
+                "latency_ms": classify_ms + stats.ms + frame_ms,
                 "hit_pixels": hit_pixels, "grid": grid::CellRefs::shape(&cg).dims,
             })
         );
@@ -959,6 +962,8 @@ fn animate(
     summary["readback"] = readback.into();
     summary["overlapped"] = (!readback).into();
     summary["update_prepare_ms"] = sums.prepare.into();
+    summary["latency_ms_per_batch"] =
+        ((sums.classify + sums.update + sums.frame) / (batch.max(1) as f64)).into();
     summary["volumes_per_s_gpu"] = (added / ((sums.update + sums.cast) / 1e3).max(1e-9)).into();
     println!("{summary}");
     Ok(())

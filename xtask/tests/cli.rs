@@ -585,6 +585,13 @@ fn animate_replays_the_volumes_with_a_json_line_per_batch() {
     );
     for l in &lines[..lines.len() - 1] {
         assert!(l["wall_ms"].as_f64().unwrap() > 0.0, "{l}");
+        let parts = l["classify_ms"].as_f64().unwrap()
+            + l["update_ms"].as_f64().unwrap()
+            + l["frame_ms"].as_f64().unwrap();
+        assert!(
+            (l["latency_ms"].as_f64().unwrap() - parts).abs() < 1e-9,
+            "{l}"
+        );
     }
     assert_eq!(
         summary["volumes"].as_f64().unwrap() as usize,

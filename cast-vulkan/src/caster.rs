@@ -219,7 +219,12 @@ const COLLECT_HEADER: u64 = 64;
 pub const SPREAD_MAX_RAYS: u32 = 1 << 16;
 
 fn collect_groups(pixels: u32) -> [u32; 2] {
-    let groups = pixels.div_ceil(64).max(1);
+    list_groups(pixels.div_ceil(64))
+}
+
+/// `groups` work groups as rows of at most 65 535 (at least one).
+fn list_groups(groups: u32) -> [u32; 2] {
+    let groups = groups.max(1);
     let gx = groups.min(65_535);
     [gx, groups.div_ceil(gx)]
 }
@@ -949,8 +954,11 @@ impl Gpu {
         let groups = if listing.count == 0 {
             [camera.width.div_ceil(wg[0]), camera.height.div_ceil(wg[1])]
         } else {
+            // Two-dimensional past 65 535 groups (the least
+            // maxComputeWorkGroupCount[0] Vulkan allows, lavapipe's); the
+            // shader numbers groups row by row.
             let slots = listing.count * self.list_spread(listing.count);
-            [slots.div_ceil(wg[0] * wg[1]), 1]
+            list_groups(slots.div_ceil(wg[0] * wg[1]))
         };
         Ok((pipeline, groups))
     }

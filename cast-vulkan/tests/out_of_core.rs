@@ -128,3 +128,34 @@ fn a_lower_binding_limit_splits_the_scene_and_refuses_a_live_upload() {
     let m = small.validation_messages();
     assert!(m.is_empty(), "{}", m.join("\n"));
 }
+
+/// Regression (a list pass dispatched `count / 64` work groups along x
+/// alone: past 65 535 groups, lavapipe's limit, 4 194 240 listed pixels,
+/// the dispatch broke the device's limits): a later part's list of over
+/// 4.2 million pixels is cast in a two-dimensional grid of work groups,
+/// with the in-core answers.
+#[test]
+fn a_list_of_millions_of_pixels_stays_within_the_work_group_limits() {
+    let (_, f32g, _) = common::classified_flats("menger:1");
+    // Most rays miss the sponge: nearly every pixel is listed for the
+    // second part.
+    let cam = Camera {
+        eye: DVec3::new(0.0, 0.0, 9.0),
+        target: DVec3::ZERO,
+        ..common::sized(2200, 2000)
+    };
+    let mut whole = Gpu::new(&common::validated()).unwrap();
+    whole.upload_scene(&f32g).unwrap();
+    let mut g = Gpu::new(&Settings {
+        memory_budget: Some(f32g.bytes() as u64 / 2 + 256),
+        ..common::validated()
+    })
+    .unwrap();
+    g.upload_scene(&f32g).unwrap();
+    assert!(g.scene_parts(Precision::F32) >= 2);
+    let a = whole.cast("vk-single", Precision::F32, &cam).unwrap().hits;
+    let b = g.cast("vk-single", Precision::F32, &cam).unwrap().hits;
+    assert!(a.hit_count() > 0 && a.hit_count() < a.len() / 4);
+    assert!(a == b);
+    common::clean(&g);
+}

@@ -45,7 +45,9 @@ commands:
       --stats                add the counting casters' work per ray (cells,
                              references, tests, secondary rays) to --json;
                              with vk-single also counted on the device by the
-                             instrumented build (gpu_stats_per_ray)
+                             instrumented build (gpu_stats_per_ray); with
+                             --precision adaptive the recast rays' own work
+                             in f32 and f64 (adaptive_stats)
       Vulkan casters (vk-single, vk-cell, vk-packet, vk-nearest, vk-gradient,
       vk-camera, vk-selftest) also take:
       --device INDEX|NAME    the device (default: a discrete GPU first)
@@ -65,7 +67,8 @@ commands:
                              (recast lists made there; frame_ms without the
                              read-back; the answers read once at the end)
       --set KEY=VALUE        any driver setting (precision, workgroup, caster,
-                             device, memory-budget, triangle-test, validation)
+                             device, memory-budget, max-binding,
+                             triangle-test, validation, list-spread)
       --present              also time the viewer's presentation of the frame
                              off screen (device shading, overlay pass):
                              present_ms in --json

@@ -755,3 +755,16 @@ fn stats_report_the_work_per_ray() {
         assert!((a - b).abs() <= 0.01 * a + 1e-9, "{k}: cpu {a}, gpu {b}");
     }
 }
+
+/// The help names every driver setting `--set` takes (the list is kept by
+/// hand beside `Settings::KEYS`).
+#[test]
+fn help_names_every_driver_setting() {
+    let help = run_ok(&["help"])
+        .split_whitespace()
+        .collect::<Vec<_>>()
+        .join(" ");
+    for key in cast_vulkan::Settings::KEYS {
+        assert!(help.contains(key), "help lacks --set {key}");
+    }
+}

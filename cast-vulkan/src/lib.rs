@@ -21,8 +21,11 @@
 //! - [`Gpu::upload_live`] / [`Gpu::update_live`] — incremental updates: a
 //!   scene kept current volume by volume from the classification's change
 //!   lists (a reference pool with free ranges, appended triangles,
-//!   compaction when it pays off; the example `machining_job` shows the
-//!   loop a CAM application runs).
+//!   compaction when it pays off; an update's copy goes with the next
+//!   submission). [`Gpu::cast_on_device_while`] casts a frame while the
+//!   host classifies the next volumes and prepares their update
+//!   ([`LiveHost::prepare_update`]), [`Gpu::finish_update`] stages it;
+//!   the example `machining_job` shows the loop a CAM application runs.
 //! - Out-of-core: [`Gpu::upload_scene`] splits a grid over the memory
 //!   budget or a binding into parts (`grid::split`) cast front to back.
 //! - [`MultiGpu`] — several devices (or logical drivers) casting one

@@ -70,7 +70,9 @@ pub mod present;
 mod settings;
 pub mod shaders;
 
-pub use caster::{find, registry, CasterInfo, DeviceFrame, Frame, DEFAULT_CASTER, STAT_COUNTERS};
+pub use caster::{
+    find, registry, CasterInfo, DeviceFrame, Frame, DEFAULT_CASTER, SPREAD_MAX_RAYS, STAT_COUNTERS,
+};
 pub use device::{devices, DeviceInfo, DeviceKind, VkError, Vulkan};
 pub use gpu::Gpu;
 pub use live::{LiveHost, UpdateStats};

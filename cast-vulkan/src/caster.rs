@@ -294,6 +294,8 @@ pub(crate) struct State {
     pub(crate) out: Option<Buffer>,
     readback: Option<Buffer>,
     params: Option<Buffer>,
+    /// What the next dispatch writes into `params` first.
+    params_bytes: Vec<u8>,
     list: Option<Buffer>,
     /// The instrumented build's counters (`Gpu::cast_stats`).
     stats: Option<Buffer>,
@@ -606,8 +608,8 @@ impl Gpu {
             |s| &mut s.params,
             "params",
             std::mem::size_of::<Params<f64>>() as u64,
-            storage,
-            MemoryLocation::CpuToGpu,
+            storage | vk::BufferUsageFlags::TRANSFER_DST,
+            MemoryLocation::GpuOnly,
         )?;
         self.ensure(
             |s| &mut s.list,
@@ -674,8 +676,12 @@ impl Gpu {
                 raw[SCENE_BINDINGS[k] as usize] = (b.raw, 0, vk::WHOLE_SIZE);
             }
         }
+        // The last parameters set (a dispatch without new ones repeats
+        // them).
+        let params_bytes = self.state.params_bytes.clone();
         let st = &self.state;
-        raw[5] = (st.params.as_ref().expect("params").raw, 0, vk::WHOLE_SIZE);
+        let params_raw = st.params.as_ref().expect("params").raw;
+        raw[5] = (params_raw, 0, vk::WHOLE_SIZE);
         let out = st.out.as_ref().expect("out");
         raw[6] = (out.raw, 0, vk::WHOLE_SIZE);
         raw[7] = (st.list.as_ref().expect("list").raw, 0, vk::WHOLE_SIZE);
@@ -700,6 +706,23 @@ impl Gpu {
                 // SAFETY: recording into the begun command buffer with live
                 // objects of this device.
                 unsafe {
+                    if !params_bytes.is_empty() {
+                        // At most 65 536 bytes, a multiple of 4: Params is
+                        // 128 or 192.
+                        d.cmd_update_buffer(cmd, params_raw, 0, &params_bytes);
+                        memory_barrier(
+                            d,
+                            cmd,
+                            (
+                                vk::PipelineStageFlags::TRANSFER,
+                                vk::AccessFlags::TRANSFER_WRITE,
+                            ),
+                            (
+                                vk::PipelineStageFlags::COMPUTE_SHADER,
+                                vk::AccessFlags::SHADER_READ,
+                            ),
+                        );
+                    }
                     if let Some(q) = queries {
                         d.cmd_reset_query_pool(cmd, q, 0, stamps);
                     }
@@ -844,10 +867,17 @@ impl Gpu {
                 p.restart_offset = at;
             }
         }
-        let mut pb = self.state.params.take().expect("params");
-        let r = self.write(&mut pb, bytemuck::bytes_of(&p));
-        self.state.params = Some(pb);
-        r
+        self.set_params(bytemuck::bytes_of(&p));
+        Ok(())
+    }
+
+    /// The parameters of the next dispatch: `dispatch` writes them into the
+    /// device-local parameter buffer at the start of its command buffer
+    /// (`vkCmdUpdateBuffer`), so every invocation reads them from device
+    /// memory, never over the bus from a host-visible heap.
+    fn set_params(&mut self, bytes: &[u8]) {
+        self.state.params_bytes.clear();
+        self.state.params_bytes.extend_from_slice(bytes);
     }
 
     fn extra_defines(&self, info: &CasterInfo) -> Vec<&'static str> {
@@ -1803,10 +1833,7 @@ impl Gpu {
                 workgroup: self.settings.workgroup,
             })?;
             // The parameters are written raw (not from a camera).
-            let mut pb = self.state.params.take().expect("params");
-            let w = self.write(&mut pb, bytemuck::bytes_of(&params));
-            self.state.params = Some(pb);
-            w?;
+            self.set_params(bytemuck::bytes_of(&params));
             let mut lb = self.state.list.take().expect("list");
             let w = self.write(&mut lb, bytes_of(&list));
             self.state.list = Some(lb);

@@ -615,8 +615,8 @@ impl Gpu {
             |s| &mut s.list,
             "list",
             list * 4,
-            storage,
-            MemoryLocation::CpuToGpu,
+            storage | vk::BufferUsageFlags::TRANSFER_DST,
+            MemoryLocation::GpuOnly,
         )?;
         self.ensure(
             |s| &mut s.dummy,
@@ -871,6 +871,14 @@ impl Gpu {
         Ok(())
     }
 
+    /// The host's list for the next pass, into the device-local list
+    /// buffer: copied first in the pass's submission (from the kept
+    /// staging buffer), so the listed rays read it from device memory.
+    fn write_list(&mut self, bytes: &[u8]) -> Result<(), VkError> {
+        let raw = self.state.list.as_ref().expect("list").raw;
+        self.copy_deferred(bytes, &[(raw, 0, 0, bytes.len() as u64)])
+    }
+
     /// The parameters of the next dispatch: `dispatch` writes them into the
     /// device-local parameter buffer at the start of its command buffer
     /// (`vkCmdUpdateBuffer`), so every invocation reads them from device
@@ -933,10 +941,7 @@ impl Gpu {
         restart: bool,
     ) -> Result<(vk::Pipeline, [u32; 2]), VkError> {
         if !list.is_empty() {
-            let mut lb = self.state.list.take().expect("list");
-            let r = self.write(&mut lb, bytes_of(list));
-            self.state.list = Some(lb);
-            r?;
+            self.write_list(bytes_of(list))?;
         }
         let count = if restart { list.len() / 2 } else { list.len() } as u32;
         let listing = Listing {
@@ -1834,10 +1839,7 @@ impl Gpu {
             })?;
             // The parameters are written raw (not from a camera).
             self.set_params(bytemuck::bytes_of(&params));
-            let mut lb = self.state.list.take().expect("list");
-            let w = self.write(&mut lb, bytes_of(&list));
-            self.state.list = Some(lb);
-            w?;
+            self.write_list(bytes_of(&list))?;
             self.dispatch(
                 pipeline,
                 f64,

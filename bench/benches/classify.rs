@@ -1,7 +1,8 @@
 //! Classification benchmarks (issue "Cell classification and incremental
 //! scene updates"): the full `menger:5` build at 100³, `menger:6` at 160³,
 //! and adding one small volume (a drill hole) to built `menger:5` and
-//! `drill:1000` scenes; flattening `menger:5` at the default grid whole
+//! `drill:1000` scenes (`add_volume`, and `add_volumes` of one volume with
+//! every core offered, as a replay calls it); flattening `menger:5` at the default grid whole
 //! and renewed after one more hole (reference points reused).
 //!
 //! `cargo bench -p bench --bench classify`
@@ -51,6 +52,21 @@ fn add_one_volume(c: &mut Criterion) {
                         .unwrap();
                     next += 1;
                     std::hint::black_box(cg.add_volume(&scene, id));
+                }
+                t.elapsed()
+            })
+        });
+        // The replay's call: `add_volumes` of one volume with every core
+        // offered (it used to start a thread per core for it).
+        g.bench_function(format!("{spec}_drill_hole_add_volumes"), |b| {
+            b.iter_custom(|iters| {
+                let t = Instant::now();
+                for _ in 0..iters {
+                    let id = scene
+                        .add_volume(holes[next % holes.len()].clone(), "hole")
+                        .unwrap();
+                    next += 1;
+                    std::hint::black_box(cg.add_volumes(&scene, id..id + 1, threads()));
                 }
                 t.elapsed()
             })

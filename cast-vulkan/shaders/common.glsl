@@ -152,17 +152,24 @@ uint g_list_k = 0u;
 // The pixel of this invocation, or false when it has none.
 bool pixel_of_invocation(out uint px, out uint py, out uint idx) {
     if ((params.flags & PARAM_LIST) != 0u) {
-        // Consecutive entries to consecutive invocations of a work group,
-        // so a subgroup takes neighbouring list entries (the collection
-        // lists pixels in about scan order: neighbouring rays, similar
-        // paths) rather than rows of entries a whole dispatch apart.
-        uint group = gl_WorkGroupID.x + gl_WorkGroupID.y * gl_NumWorkGroups.x;
-        uint slot = group * (WG_X * WG_Y) + gl_LocalInvocationIndex;
-        uint spread = max(params.list_spread, 1u);
-        if (slot % spread != 0u) {
-            return false;
+        uint spread = params.list_spread;
+        uint k;
+        if (spread <= 1u) {
+            // Entry k to global invocation (x, y), rows of the dispatch's
+            // width (work groups in one or more rows of groups).
+            k = gl_GlobalInvocationID.x + gl_GlobalInvocationID.y * gl_NumWorkGroups.x * WG_X;
+        } else {
+            // Spread: consecutive entries to the first of every `spread`
+            // consecutive invocations of a work group, so a subgroup
+            // takes neighbouring entries (neighbouring pixels), one per
+            // `spread` lanes.
+            uint group = gl_WorkGroupID.x + gl_WorkGroupID.y * gl_NumWorkGroups.x;
+            uint slot = group * (WG_X * WG_Y) + gl_LocalInvocationIndex;
+            if (slot % spread != 0u) {
+                return false;
+            }
+            k = slot / spread;
         }
-        uint k = slot / spread;
         if (k >= params.list_count) {
             return false;
         }

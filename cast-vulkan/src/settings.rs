@@ -41,8 +41,9 @@ pub struct Settings {
     /// recast, overflow recasts): 1, 2, 4, … 32. Such a pass is bound by
     /// the latency of its slowest subgroup; listed rays are scattered and
     /// diverge, and spreading them over lanes trades idle lanes for less
-    /// divergence. Passes of more than [`crate::SPREAD_MAX_RAYS`]
-    /// rays use 1.
+    /// divergence; above 1, a work group's consecutive invocations take
+    /// consecutive list entries. Passes of more than
+    /// [`crate::SPREAD_MAX_RAYS`] rays use 1.
     pub list_spread: u32,
 }
 

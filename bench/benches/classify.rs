@@ -7,9 +7,10 @@
 //!
 //! `cargo bench -p bench --bench classify`
 
+use classify::ClassifiedGrid;
 use criterion::{criterion_group, criterion_main, Criterion};
 use grid::flat::FlatGrid;
-use grid::{generate::generate, Resolution};
+use grid::{generate::generate, Resolution, Scene};
 use std::time::{Duration, Instant};
 
 fn threads() -> usize {
@@ -43,34 +44,30 @@ fn add_one_volume(c: &mut Criterion) {
         let mut next = 0;
         // Each iteration validates and adds the next hole to the scene and
         // merges it into the classified grid: the whole incremental update.
-        g.bench_function(format!("{spec}_drill_hole"), |b| {
-            b.iter_custom(|iters| {
-                let t = Instant::now();
-                for _ in 0..iters {
-                    let id = scene
-                        .add_volume(holes[next % holes.len()].clone(), "hole")
-                        .unwrap();
-                    next += 1;
-                    std::hint::black_box(cg.add_volume(&scene, id));
-                }
-                t.elapsed()
-            })
-        });
-        // The replay's call: `add_volumes` of one volume with every core
-        // offered (it used to start a thread per core for it).
-        g.bench_function(format!("{spec}_drill_hole_add_volumes"), |b| {
-            b.iter_custom(|iters| {
-                let t = Instant::now();
-                for _ in 0..iters {
-                    let id = scene
-                        .add_volume(holes[next % holes.len()].clone(), "hole")
-                        .unwrap();
-                    next += 1;
-                    std::hint::black_box(cg.add_volumes(&scene, id..id + 1, threads()));
-                }
-                t.elapsed()
-            })
-        });
+        // `add_volumes` of one volume with every core offered is the
+        // replay's call (it used to start a thread per core for it).
+        type Merge = fn(&mut ClassifiedGrid, &Scene, u32) -> classify::Changes;
+        let ways: [(&str, Merge); 2] = [
+            ("drill_hole", |cg, scene, id| cg.add_volume(scene, id)),
+            ("drill_hole_add_volumes", |cg, scene, id| {
+                cg.add_volumes(scene, id..id + 1, threads())
+            }),
+        ];
+        for (name, merge) in ways {
+            g.bench_function(format!("{spec}_{name}"), |b| {
+                b.iter_custom(|iters| {
+                    let t = Instant::now();
+                    for _ in 0..iters {
+                        let id = scene
+                            .add_volume(holes[next % holes.len()].clone(), "hole")
+                            .unwrap();
+                        next += 1;
+                        std::hint::black_box(merge(&mut cg, &scene, id));
+                    }
+                    t.elapsed()
+                })
+            });
+        }
     }
     g.finish();
 }

@@ -617,13 +617,12 @@ impl Gpu {
                 call("vkEndCommandBuffer", d.end_command_buffer(self.cmd))
             })
         };
-        if let Err(e) = res {
+        let injected = res.is_ok() && std::mem::take(&mut self.fail_next);
+        if res.is_err() || injected {
             if let Some(df) = deferred {
                 self.free(df.staging);
             }
-            return Err(e);
-        }
-        if std::mem::take(&mut self.fail_next) {
+            res?;
             let m = "injected failure (Gpu::inject_failure)".to_string();
             self.lost = Some(m.clone());
             return Err(VkError::DeviceLost(m));

@@ -613,28 +613,47 @@ pub(crate) fn trace_event<S: Real>(
 /// over a whole frame: the inputs of the GPU performance model. One
 /// thread; the frame's answers are discarded.
 pub fn frame_stats<S: Real>(flat: &FlatGrid<S>, camera: &Camera, test: TriTest) -> RayStats {
-    let frame = camera.frame();
     let mut scratch = Scratch::<S> {
         test,
         ..Scratch::default()
     };
+    each_ray(camera, |d, t0, t1| {
+        count_ray(flat, camera.eye, d, (t0, t1), &mut scratch)
+    });
+    scratch.stats
+}
+
+/// Every pixel's unit ray direction and clip interval, in scan order.
+fn each_ray(camera: &Camera, mut f: impl FnMut(DVec3, f64, f64)) {
+    let frame = camera.frame();
     for j in 0..camera.height {
         for i in 0..camera.width {
             let d = frame.ray_dir(camera.width, camera.height, i, j);
             let (t0, t1) = clip_interval(camera, d.dot(frame.f));
-            let ray = Ray::<S>::new(camera.eye, d);
-            let _ = trace_event(
-                flat,
-                &ray,
-                S::from_f64(t0),
-                S::from_f64(t1),
-                Mode::CellPrimary,
-                0,
-                &mut scratch,
-            );
+            f(d, t0, t1);
         }
     }
-    scratch.stats
+}
+
+/// `cpu-single`'s trace of one ray in `S`, for its work counters in
+/// `scratch` (the answer is discarded).
+fn count_ray<S: Real>(
+    flat: &FlatGrid<S>,
+    eye: DVec3,
+    d: DVec3,
+    (t0, t1): (f64, f64),
+    scratch: &mut Scratch<S>,
+) {
+    let ray = Ray::<S>::new(eye, d);
+    let _ = trace_event(
+        flat,
+        &ray,
+        S::from_f64(t0),
+        S::from_f64(t1),
+        Mode::CellPrimary,
+        0,
+        scratch,
+    );
 }
 
 /// The work of an adaptive frame (`cpu-single`'s, = `vk-single`'s), one
@@ -659,7 +678,6 @@ pub fn adaptive_stats(
     camera: &Camera,
     test: TriTest,
 ) -> AdaptiveStats {
-    let frame = camera.frame();
     let mut s32 = Scratch::<f32> {
         test,
         ..Scratch::default()
@@ -669,29 +687,15 @@ pub fn adaptive_stats(
         ..Scratch::default()
     };
     let mut out = AdaptiveStats::default();
-    for j in 0..camera.height {
-        for i in 0..camera.width {
-            let d = frame.ray_dir(camera.width, camera.height, i, j);
-            let (t0, t1) = clip_interval(camera, d.dot(frame.f));
-            s32.stats = RayStats::default();
-            let r32 = Ray::<f32>::new(camera.eye, d);
-            let _ = trace_event(
-                flat32,
-                &r32,
-                t0 as f32,
-                t1 as f32,
-                Mode::CellPrimary,
-                0,
-                &mut s32,
-            );
-            out.all.add(&s32.stats);
-            if s32.uncertain {
-                out.uncertain.add(&s32.stats);
-                let r64 = Ray::<f64>::new(camera.eye, d);
-                let _ = trace_event(flat64, &r64, t0, t1, Mode::CellPrimary, 0, &mut s64);
-            }
+    each_ray(camera, |d, t0, t1| {
+        s32.stats = RayStats::default();
+        count_ray(flat32, camera.eye, d, (t0, t1), &mut s32);
+        out.all.add(&s32.stats);
+        if s32.uncertain {
+            out.uncertain.add(&s32.stats);
+            count_ray(flat64, camera.eye, d, (t0, t1), &mut s64);
         }
-    }
+    });
     out.recast = s64.stats;
     out
 }

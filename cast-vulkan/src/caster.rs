@@ -211,13 +211,13 @@ struct Listing {
 /// padding to 256 bytes (the largest storage-buffer offset alignment).
 const COLLECT_HEADER: u64 = 64;
 
-/// The work groups of the collection over `pixels` (64 invocations each,
-/// rows of at most 65 535 groups).
 /// The most rays a list pass spreads over several invocations each
 /// ([`crate::Settings::list_spread`]): beyond, the pass has work enough to
 /// hide latency.
 pub const SPREAD_MAX_RAYS: u32 = 1 << 16;
 
+/// The work groups of the collection over `pixels` (64 invocations each,
+/// rows of at most 65 535 groups).
 fn collect_groups(pixels: u32) -> [u32; 2] {
     list_groups(pixels.div_ceil(64))
 }
@@ -839,12 +839,7 @@ impl Gpu {
         )
     }
 
-    fn write_params<S: Real>(
-        &mut self,
-        camera: &Camera,
-        listing: Listing,
-        part: usize,
-    ) -> Result<(), VkError>
+    fn write_params<S: Real>(&mut self, camera: &Camera, listing: Listing, part: usize)
     where
         Params<S>: Pod,
     {
@@ -868,7 +863,6 @@ impl Gpu {
             }
         }
         self.set_params(bytemuck::bytes_of(&p));
-        Ok(())
     }
 
     /// The host's list for the next pass, into the device-local list
@@ -951,9 +945,6 @@ impl Gpu {
         self.prepare_listed(info, variant, f64, part, camera, listing)
     }
 
-    /// The pipeline, written parameters and work groups of a pass of
-    /// `variant` over the whole image (`listing.count` 0) or the pixels of
-    /// the bound list.
     /// Invocations per listed ray for a list pass of `count` rays
     /// ([`Settings::list_spread`](crate::Settings::list_spread)).
     fn list_spread(&self, count: u32) -> u32 {
@@ -964,6 +955,9 @@ impl Gpu {
         }
     }
 
+    /// The pipeline, written parameters and work groups of a pass of
+    /// `variant` over the whole image (`listing.count` 0) or the pixels of
+    /// the bound list.
     fn prepare_listed(
         &mut self,
         info: &CasterInfo,
@@ -982,9 +976,9 @@ impl Gpu {
         };
         let pipeline = self.pipeline(key)?;
         if f64 {
-            self.write_params::<f64>(camera, listing, part)?;
+            self.write_params::<f64>(camera, listing, part);
         } else {
-            self.write_params::<f32>(camera, listing, part)?;
+            self.write_params::<f32>(camera, listing, part);
         }
         let groups = if listing.count == 0 {
             [camera.width.div_ceil(wg[0]), camera.height.div_ceil(wg[1])]

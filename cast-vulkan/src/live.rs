@@ -5,8 +5,8 @@
 //!
 //! The reference buffers are a pool: a changed cell's old range is freed
 //! and its new references go to the smallest free range that holds them
-//! (neighbouring free ranges merge; both steps O(log n)). New scene triangles are appended. When the pool has no
-//! range large enough, or more than half of it is free, or the triangle
+//! (neighbouring free ranges merge; both steps O(log n)). New scene
+//! triangles are appended. When the pool has no range large enough, or more than half of it is free, or the triangle
 //! buffer is full, the scene is uploaded again whole with fresh headroom
 //! (compaction: it pays off then, and restores the Morton order).
 //!
@@ -382,7 +382,7 @@ impl Gpu {
             )));
         }
         // Its preparation's time, then this call's.
-        let t0 = Instant::now() - std::time::Duration::from_secs_f64(p.prepare_ms / 1e3);
+        let t0 = Instant::now() - std::time::Duration::from_secs_f64(p.stats.prepare_ms / 1e3);
         self.apply_update::<S>(scene, grid, p, t0).map(Some)
     }
 
@@ -460,8 +460,8 @@ pub(crate) struct Prepared {
     copies: Vec<(usize, u64, u64, u64)>,
     /// The structures of the triangles appended.
     structures: Vec<u32>,
+    /// What it did so far (`prepare_ms` included).
     stats: UpdateStats,
-    prepare_ms: f64,
 }
 
 /// The host's side of the live scenes while [`Gpu::cast_on_device_while`]
@@ -516,7 +516,7 @@ impl Live {
     {
         let live = self;
         let f64 = slot::<S>() == 1;
-        let rebuild = |stats: UpdateStats| Prepared {
+        let rebuild = || Prepared {
             f64,
             rebuild: true,
             bytes: Vec::new(),
@@ -524,13 +524,13 @@ impl Live {
             structures: Vec::new(),
             stats: UpdateStats {
                 cells: changed.len(),
-                ..stats
+                prepare_ms: t0.elapsed().as_secs_f64() * 1e3,
+                ..UpdateStats::default()
             },
-            prepare_ms: t0.elapsed().as_secs_f64() * 1e3,
         };
         let n_tris = scene.triangle_count() as u32;
         if n_tris > live.tri_capacity {
-            return rebuild(UpdateStats::default());
+            return rebuild();
         }
         let shape = *grid.shape();
         let mut bytes: Vec<u8> = Vec::new();
@@ -622,7 +622,7 @@ impl Live {
             } else {
                 match live.alloc(count) {
                     Some(f) => f,
-                    None => return rebuild(UpdateStats::default()),
+                    None => return rebuild(),
                 }
             };
             if count > 0 {
@@ -649,15 +649,14 @@ impl Live {
         }
         // Compaction pays off once more than half of the pool is free.
         if live.ref_used < live.ref_capacity / 2 && live.ref_capacity > 8192 {
-            return rebuild(UpdateStats::default());
+            return rebuild();
         }
         live.tri_count = n_tris;
         live.n_structures = scene.structure_count() as u32;
         let meta = GridMeta::<S>::new(&shape, live.ref_used, live.tri_count, live.n_structures);
         push(&mut bytes, 0, 0, bytemuck::bytes_of(&meta));
         stats.bytes = bytes.len();
-        let prepare_ms = t0.elapsed().as_secs_f64() * 1e3;
-        stats.prepare_ms = prepare_ms;
+        stats.prepare_ms = t0.elapsed().as_secs_f64() * 1e3;
         Prepared {
             f64,
             rebuild: false,
@@ -665,7 +664,6 @@ impl Live {
             copies,
             structures: new_tris.iter().map(|t| t.structure).collect(),
             stats,
-            prepare_ms,
         }
     }
 }

@@ -143,23 +143,23 @@ impl ClassifiedGrid {
             let shape = self.shape;
             // One volume (a live update) is classified here: a thread costs
             // tens of microseconds to start, more than a small volume.
-            let workers = if n == 1 { 0 } else { threads.min(n) };
-            if workers == 0 {
+            if n == 1 {
                 *slots[0].lock().unwrap_or_else(|e| e.into_inner()) =
                     Some(classify_volume(&shape, scene, start));
+            } else {
+                std::thread::scope(|s| {
+                    for _ in 0..threads.min(n) {
+                        s.spawn(|| loop {
+                            let k = next.fetch_add(1, Ordering::Relaxed);
+                            if k >= n {
+                                return;
+                            }
+                            let vc = classify_volume(&shape, scene, start + k as u32);
+                            *slots[k].lock().unwrap_or_else(|e| e.into_inner()) = Some(vc);
+                        });
+                    }
+                });
             }
-            std::thread::scope(|s| {
-                for _ in 0..workers {
-                    s.spawn(|| loop {
-                        let k = next.fetch_add(1, Ordering::Relaxed);
-                        if k >= n {
-                            return;
-                        }
-                        let vc = classify_volume(&shape, scene, start + k as u32);
-                        *slots[k].lock().unwrap_or_else(|e| e.into_inner()) = Some(vc);
-                    });
-                }
-            });
             let batch: Vec<VolumeClasses> = slots
                 .into_iter()
                 .map(|s| {
@@ -189,7 +189,6 @@ impl ClassifiedGrid {
             );
             self.volumes = self.volumes.max(vc.structure + 1);
         }
-        let nz = self.shape.dims[2] as usize;
         // A worker per slab pays off only with enough cells to visit
         // (starting one costs about as much as merging ~10^4 cells): the
         // replay of small volumes merges on this thread.
@@ -197,8 +196,7 @@ impl ClassifiedGrid {
             .iter()
             .map(|vc| vc.classes.len() + vc.surface.len())
             .sum();
-        let parts = threads.min(work / MERGE_CELLS_PER_WORKER + 1).clamp(1, nz);
-        self.merge_in_slabs(batch, parts)
+        self.merge_in_slabs(batch, threads.min(work / MERGE_CELLS_PER_WORKER + 1))
     }
 
     /// [`Self::merge_batch`] on `parts` slabs of z-layers (1: this thread).

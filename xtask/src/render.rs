@@ -850,21 +850,9 @@ fn animate(
     // The batch whose frame is cast next: its volumes' end, classification
     // time and update (prepared during the frame before, when overlapped).
     let mut ready: Option<(u32, f64, cast_vulkan::UpdateStats)> = None;
-    if next < last {
-        let end = (next + n).min(last);
-        let t = Instant::now();
-        let changes = cg.add_volumes(scene, next..end, threads);
-        let classify_ms = ms(t);
-        let stats = update_live_fitting(
-            &mut gpu,
-            scene,
-            &mut cg,
-            f64,
-            auto,
-            end,
-            threads,
-            &changes.cells,
-        )?;
+    if let Some((end, classify_ms, cells)) = classify_batch(&mut cg, scene, next..last, n, threads)
+    {
+        let stats = update_live_fitting(&mut gpu, scene, &mut cg, f64, auto, end, threads, &cells)?;
         ready = Some((end, classify_ms, stats));
         next = end;
     }
@@ -874,14 +862,8 @@ fn animate(
         // read-back) the next batch is classified and prepared.
         let (cast_ms, frame_ms, hit_pixels, following) = if readback {
             let f = gpu.cast(caster, precision, camera)?;
-            let following = if next < last {
-                let e = (next + n).min(last);
-                let t = Instant::now();
-                let changes = cg.add_volumes(scene, next..e, threads);
-                Some((e, ms(t), Some(changes.cells), None))
-            } else {
-                None
-            };
+            let following = classify_batch(&mut cg, scene, next..last, n, threads)
+                .map(|(e, classify_ms, cells)| (e, classify_ms, NextUpdate::Classified(cells)));
             (
                 f.cast_ms + f.recast_ms,
                 f.frame_ms,
@@ -891,19 +873,14 @@ fn animate(
         } else {
             let (f, following) =
                 gpu.cast_on_device_while(caster, precision, false, camera, |h| {
-                    if next >= last {
-                        return None;
-                    }
-                    let e = (next + n).min(last);
-                    let t = Instant::now();
-                    let changes = cg.add_volumes(scene, next..e, threads);
-                    let classify_ms = ms(t);
+                    let (e, classify_ms, cells) =
+                        classify_batch(&mut cg, scene, next..last, n, threads)?;
                     let r = if f64 {
-                        h.prepare_update::<f64>(scene, &cg, &changes.cells)
+                        h.prepare_update::<f64>(scene, &cg, &cells)
                     } else {
-                        h.prepare_update::<f32>(scene, &cg, &changes.cells)
+                        h.prepare_update::<f32>(scene, &cg, &cells)
                     };
-                    Some((e, classify_ms, None, Some(r)))
+                    Some((e, classify_ms, NextUpdate::Prepared(r)))
                 })?;
             (f.cast_ms + f.recast_ms, f.frame_ms, None, following)
         };
@@ -926,26 +903,21 @@ fn animate(
             })
         );
         batch += 1;
-        if let Some((e, classify_ms, changes, prepared)) = following {
-            let stats = match (changes, prepared) {
-                (Some(cells), _) => {
+        if let Some((e, classify_ms, update)) = following {
+            let stats = match update {
+                NextUpdate::Classified(cells) => {
                     update_live_fitting(&mut gpu, scene, &mut cg, f64, auto, e, threads, &cells)?
                 }
-                (None, Some(r)) => {
+                NextUpdate::Prepared(r) => {
                     r?;
                     let done = if f64 {
                         gpu.finish_update::<f64>(scene, &cg)
                     } else {
                         gpu.finish_update::<f32>(scene, &cg)
                     };
-                    match done {
-                        Err(err @ cast_vulkan::VkError::TooLarge { .. }) => {
-                            refit(&mut gpu, scene, &mut cg, f64, auto, e, threads, err)?
-                        }
-                        r => r?.expect("an update was prepared"),
-                    }
+                    let done = done.map(|s| s.expect("an update was prepared"));
+                    or_refit(&mut gpu, scene, &mut cg, f64, auto, e, threads, done)?
                 }
-                (None, None) => unreachable!("a batch is classified one way"),
             };
             ready = Some((e, classify_ms, stats));
             next = e;
@@ -967,6 +939,32 @@ fn animate(
     summary["volumes_per_s_gpu"] = (added / ((sums.update + sums.cast) / 1e3).max(1e-9)).into();
     println!("{summary}");
     Ok(())
+}
+
+/// How the next batch's update is on its way: classified (its changed
+/// cells), or prepared during the frame before.
+enum NextUpdate {
+    Classified(Vec<u32>),
+    Prepared(Result<(), cast_vulkan::VkError>),
+}
+
+/// Classifies the next batch of at most `n` of the volumes `range` (none
+/// when it is empty): its end, the classification's time and the changed
+/// cells.
+fn classify_batch(
+    cg: &mut ClassifiedGrid,
+    scene: &Scene,
+    range: std::ops::Range<u32>,
+    n: u32,
+    threads: usize,
+) -> Option<(u32, f64, Vec<u32>)> {
+    if range.is_empty() {
+        return None;
+    }
+    let end = (range.start + n).min(range.end);
+    let t = Instant::now();
+    let changes = cg.add_volumes(scene, range.start..end, threads);
+    Some((end, ms(t), changes.cells))
 }
 
 /// A replay's sums over its batches, ms.
@@ -1008,17 +1006,13 @@ fn update_live_fitting(
     } else {
         gpu.update_live::<f32>(scene, cg, changed)
     };
-    match update {
-        Err(e @ cast_vulkan::VkError::TooLarge { .. }) => {
-            refit(gpu, scene, cg, f64, auto, end, threads, e)
-        }
-        r => Ok(r?),
-    }
+    or_refit(gpu, scene, cg, f64, auto, end, threads, update)
 }
 
-/// The live scene outgrew a binding (`e`): a coarser grid, uploaded whole.
+/// An update's result; where the live scene outgrew a binding, it goes on
+/// at a coarser grid, uploaded whole (timed as the update).
 #[allow(clippy::too_many_arguments)]
-fn refit(
+fn or_refit(
     gpu: &mut cast_vulkan::Gpu,
     scene: &Scene,
     cg: &mut ClassifiedGrid,
@@ -1026,15 +1020,20 @@ fn refit(
     auto: bool,
     end: u32,
     threads: usize,
-    e: cast_vulkan::VkError,
+    update: Result<cast_vulkan::UpdateStats, cast_vulkan::VkError>,
 ) -> Result<cast_vulkan::UpdateStats> {
-    let t = Instant::now();
-    upload_live_fitting(gpu, scene, cg, f64, auto, end, threads, Some(e))?;
-    Ok(cast_vulkan::UpdateStats {
-        rebuilt: true,
-        ms: ms(t),
-        ..Default::default()
-    })
+    match update {
+        Err(e @ cast_vulkan::VkError::TooLarge { .. }) => {
+            let t = Instant::now();
+            upload_live_fitting(gpu, scene, cg, f64, auto, end, threads, Some(e))?;
+            Ok(cast_vulkan::UpdateStats {
+                rebuilt: true,
+                ms: ms(t),
+                ..Default::default()
+            })
+        }
+        r => Ok(r?),
+    }
 }
 
 /// A replay's summary line: its sums `[classify, update, cast, frame]` (ms)

@@ -30,6 +30,39 @@ const VARIANTS: &[(&str, &str, &[&str])] = &[
         "cast.comp",
         &["MODE_SINGLE", "MAX_EV=256", "MAX_UNK=256"],
     ),
+    // The adaptive precision in one pass: uncertain cells answered in f64
+    // by the f32 invocation (f64.glsl; its f64 build is the plain one).
+    (
+        "single-inline",
+        "cast.comp",
+        &["MODE_SINGLE", "ADAPTIVE_INLINE"],
+    ),
+    (
+        "single-big-inline",
+        "cast.comp",
+        &[
+            "MODE_SINGLE",
+            "MAX_EV=256",
+            "MAX_UNK=256",
+            "ADAPTIVE_INLINE",
+        ],
+    ),
+    (
+        "single-inline-mt",
+        "cast.comp",
+        &["MODE_SINGLE", "ADAPTIVE_INLINE", "TRI_TEST_MT"],
+    ),
+    (
+        "single-big-inline-mt",
+        "cast.comp",
+        &[
+            "MODE_SINGLE",
+            "MAX_EV=256",
+            "MAX_UNK=256",
+            "ADAPTIVE_INLINE",
+            "TRI_TEST_MT",
+        ],
+    ),
     // Moller-Trumbore twins (Settings::triangle_test), so that choosing the
     // test needs no glslang at run time.
     ("cell-mt", "cast.comp", &["MODE_CELL", "TRI_TEST_MT"]),

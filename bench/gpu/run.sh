@@ -71,12 +71,14 @@ if [ "${1:-}" = min ]; then
     # keeps what results.jsonl holds).
     run "vk-single adaptive on device" 60 $M5 --caster vk-single --precision adaptive --no-readback --reference exact
     run "vk-single f32 on device" 60 $M5 --caster vk-single --no-readback
-    run "vk-single adaptive on device spread 32" 60 $M5 --caster vk-single --precision adaptive --no-readback --set list-spread=32
+    run "vk-single adaptive recast on device" 60 $M5 --caster vk-single --precision adaptive --no-readback --set adaptive=recast
+    run "vk-single adaptive recast on device spread 32" 60 $M5 --caster vk-single --precision adaptive --no-readback --set adaptive=recast,list-spread=32
+    run "vk-single adaptive (host lists)" 60 $M5 --caster vk-single --precision adaptive --reference exact
     run "vk-single f32 animate 1 no read-back" 60 menger:5 --caster vk-single --animate 1 --animate-from 13744 --no-readback
     run "vk-single f32 out-of-core 1/8" 60 $M5 --caster vk-single --memory-budget 49000000
     run "vk-single f32 3840x2160 on device" 60 menger:5 --frames 30 --size 3840x2160 --caster vk-single --no-readback
     run "vk-single f32 menger:6 243^3" 90 menger:6 --frames 30 --caster vk-single --grid 243,243,243
-    run "vk-single adaptive on device spread 4" 60 $M5 --caster vk-single --precision adaptive --no-readback --set list-spread=4
+    run "vk-single adaptive recast on device spread 4" 60 $M5 --caster vk-single --precision adaptive --no-readback --set adaptive=recast,list-spread=4
     run "vk-single f32 menger:6" 90 menger:6 --frames 30 --caster vk-single
     run "vk-single f32 animate 1 all no read-back" 60 menger:5 --caster vk-single --animate 1 --no-readback
     SKIP_FULL=1
@@ -91,10 +93,12 @@ if [ "${1:-}" = quick ]; then
     # made there (frame ms without the read-back).
     run "vk-single f32 on device" 60 $M5 --caster vk-single --no-readback --reference exact
     run "vk-single adaptive on device" 60 $M5 --caster vk-single --precision adaptive --no-readback --reference exact
-    # The f64 recast of ~3 100 scattered rays is latency-bound: listed rays
-    # spread over 4 / 32 invocations each (less divergence per subgroup).
+    # Against the recast of the uncertain rays in a list pass after the
+    # f32 pass (latency-bound: ~3 100 scattered rays), plain and spread
+    # over 4 / 32 invocations each (less divergence per subgroup).
+    run "vk-single adaptive recast on device" 60 $M5 --caster vk-single --precision adaptive --no-readback --set adaptive=recast
     for sp in 4 32; do
-        run "vk-single adaptive on device spread $sp" 60 $M5 --caster vk-single --precision adaptive --no-readback --set list-spread=$sp
+        run "vk-single adaptive recast on device spread $sp" 60 $M5 --caster vk-single --precision adaptive --no-readback --set adaptive=recast,list-spread=$sp
     done
     # A replay's last 300 volumes, one at a time, the host's share of each
     # update overlapped with the frame before (#8: <= 5 ms, >= 1000/s).

@@ -14,11 +14,13 @@ layout(local_size_x = 64, local_size_y = 1, local_size_z = 1) in;
 // PIXEL_* of common.glsl.
 #define PIXEL_UNCERTAIN 1u
 #define PIXEL_OVERFLOW 2u
+#define PIXEL_RESOLVED 4u
 
 layout(std430, scalar, set = 0, binding = 6) readonly buffer OutBuf { PixelOut pixels[]; };
 // cast_vulkan::caster::COLLECT_*: a header of COLLECT_HEADER words (the
-// counters, zeroed by the host before the pass, then the pixel count and
-// the capacity of a list), then the overflow list, the uncertain list and
+// counters of words 0 and 1, zeroed by the host before the pass, then the
+// pixel count and the capacity of a list, then the counter of pixels
+// answered in part in f64 by the adaptive build, zeroed too), then the overflow list, the uncertain list and
 // the uncertain pixels' restart parameters (float bits), `cap` words each.
 layout(std430, set = 0, binding = 8) buffer CollectBuf { uint words[]; };
 
@@ -35,6 +37,9 @@ void main() {
     if ((flags & PIXEL_OVERFLOW) != 0u) {
         uint k = atomicAdd(words[0], 1u);
         words[COLLECT_HEADER + k] = idx;
+    }
+    if ((flags & PIXEL_RESOLVED) != 0u) {
+        atomicAdd(words[4], 1u);
     }
     if ((flags & PIXEL_UNCERTAIN) != 0u) {
         uint k = atomicAdd(words[1], 1u);

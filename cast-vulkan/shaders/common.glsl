@@ -32,25 +32,7 @@ uint atu(uvec3 v, int k) {
     return k == 0 ? v.x : (k == 1 ? v.y : v.z);
 }
 
-// pbrt's gamma(n) = n u / (1 - n u) (grid::Real::gamma_bound).
-T gamma_bound(uint n) {
-    precise T ne = T(n) * T(UNIT_ROUNDOFF);
-    return ne / (T(1) - ne);
-}
-
-// grid::flat::GridMeta
-struct Meta {
-    V3 origin;
-    V3 max_corner;
-    V3 cell_size;
-    V3 inv_cell_size;
-    uvec3 dims;
-    uint n_cells;
-    uint n_refs;
-    uint n_triangles;
-    uint n_structures;
-    uint occ_shift;
-};
+#include "records.glsl"
 
 // grid::flat::CellRecord
 struct Cell {
@@ -58,57 +40,7 @@ struct Cell {
     uint count;
 };
 
-// grid::flat::TriRecord
-// What the same-side test and the grouping by structure read comes first
-// (v0, normal, structure, flags: the first 32 bytes in f32, one memory
-// sector); the other vertices and the id follow.
-struct Tri {
-    V3 v0;
-    V3 normal;
-    uint structure;
-    uint flags;
-    V3 v1;
-    V3 v2;
-    uint id;
-    uint pad;
-};
-
 #define TRI_FLAG_STOCK 1u
-
-// cast_vulkan::layout::Params: the camera and the frame.
-struct Params {
-    V3 eye;
-    V3 f;
-    V3 r;
-    V3 v;
-    T th;
-    T aspect;
-    T near_clip;
-    T far_clip;
-    uint width;
-    uint height;
-    // PARAM_* bits.
-    uint flags;
-    // Pixels listed in `list` (PARAM_LIST), else 0.
-    uint list_count;
-    // The work-group size the pipeline was specialized with.
-    uvec2 workgroup;
-    // vk-packet: a packet whose footprint spans more cells than this is
-    // cast ray by ray (0: no limit). Set on llvmpipe, which ends every loop
-    // of an invocation after 65 535 iterations in all.
-    uint loop_budget;
-    // With PARAM_RESTART: the listed ray k starts at the parameter in
-    // list[restart_offset + k].
-    uint restart_offset;
-    // The cells [part_lo, part_hi) the single-ray walk covers: an
-    // out-of-core part's box, or the whole grid.
-    uvec3 part_lo;
-    uvec3 part_hi;
-    // With PARAM_LIST: invocations per listed ray (the first of each
-    // list_spread consecutive ones casts it; 0 counts as 1).
-    uint list_spread;
-    uint _pad;
-};
 
 // Cast only the pixels in `list` (the adaptive recast, overflow recasts).
 #define PARAM_LIST 1u
@@ -124,6 +56,9 @@ struct Params {
 #define PIXEL_UNCERTAIN 1u
 // A per-ray buffer overflowed: the host recasts the pixel on the CPU.
 #define PIXEL_OVERFLOW 2u
+// The adaptive build answered one or more of the ray's cells in f64 in the
+// same pass (f64.glsl): counted, nothing left to recast.
+#define PIXEL_RESOLVED 4u
 
 layout(std430, scalar, set = 0, binding = 0) readonly buffer MetaBuf { Meta meta; };
 layout(std430, scalar, set = 0, binding = 1) readonly buffer CellBuf { Cell cells[]; };
@@ -188,13 +123,7 @@ bool pixel_of_invocation(out uint px, out uint py, out uint idx) {
     return true;
 }
 
-// CONVENTIONS.md: the unit ray direction through pixel (i, j).
-V3 ray_dir(uint i, uint j) {
-    precise T px = (T(2) * (T(i) + T(0.5)) / T(params.width) - T(1)) * params.th * params.aspect;
-    precise T py = (T(1) - T(2) * (T(j) + T(0.5)) / T(params.height)) * params.th;
-    precise V3 d = params.f + params.r * px + params.v * py;
-    return d / sqrt(dot(d, d));
-}
+#include "ray.glsl"
 
 #ifndef SELFTEST
 // Set by a caster at its first uncertain cell; written with the answer.

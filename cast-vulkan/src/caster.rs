@@ -4,9 +4,11 @@
 //! variant; the adaptive precision's uncertain rays in f64), and the
 //! layout self-test.
 
-use crate::gpu::{Buffer, PipelineKey, BINDINGS, SCENE_BINDINGS, SCENE_BUFFERS};
-use crate::layout::{Params, PixelOut, PARAM_LIST, PARAM_RESTART, PIXEL_OVERFLOW, PIXEL_UNCERTAIN};
-use crate::settings::TriangleTest;
+use crate::gpu::{Buffer, PipelineKey, BINDINGS, PARAMS64_AT, SCENE_BINDINGS, SCENE_BUFFERS};
+use crate::layout::{
+    Params, PixelOut, PARAM_LIST, PARAM_RESTART, PIXEL_OVERFLOW, PIXEL_RESOLVED, PIXEL_UNCERTAIN,
+};
+use crate::settings::{AdaptiveMode, TriangleTest};
 use crate::{Gpu, VkError};
 use ash::vk;
 use bytemuck::Pod;
@@ -112,6 +114,12 @@ impl CasterInfo {
     }
 }
 
+/// Whether `variant` is an adaptive build (`f64.glsl`): its f32 pass reads
+/// the f64 scene and parameters too.
+fn is_inline(variant: &str) -> bool {
+    variant.ends_with("-inline")
+}
+
 /// Every Vulkan caster.
 pub fn registry() -> &'static [CasterInfo] {
     REGISTRY
@@ -139,8 +147,12 @@ pub struct Frame {
     pub frame_ms: f64,
     /// Pixels whose answer was uncertain in the cast precision.
     pub uncertain: usize,
-    /// Pixels recast in f64 (adaptive).
+    /// Pixels given f64 answers (adaptive): in the f32 pass or recast.
     pub recast: usize,
+    /// Of `recast`, the pixels whose uncertain cells the adaptive build
+    /// answered in f64 within the f32 pass ([`crate::AdaptiveMode::Inline`]);
+    /// the others were recast by a list pass.
+    pub in_pass: usize,
     /// Pixels recast with the large per-ray buffers.
     pub overflow_recast: usize,
     /// Pixels that overflowed even the large buffers (answered as misses;
@@ -161,6 +173,7 @@ impl Frame {
             frame_ms: self.frame_ms,
             uncertain: self.uncertain,
             recast: self.recast,
+            in_pass: self.in_pass,
             overflow_recast: self.overflow_recast,
             unresolved: self.unresolved.len(),
             host_lists: true,
@@ -207,9 +220,13 @@ struct Listing {
 }
 
 /// Words of the collection buffer's header (`collect.comp`): the overflow
-/// and uncertain counters, the pixel count and the capacity of a list,
-/// padding to 256 bytes (the largest storage-buffer offset alignment).
+/// and uncertain counters, the pixel count and the capacity of a list, the
+/// counter of pixels answered in part in f64 in the pass (word 4), padding
+/// to 256 bytes (the largest storage-buffer offset alignment).
 const COLLECT_HEADER: u64 = 64;
+
+/// Bytes of the header the host reads back after a collection: words 0-4.
+const COLLECT_READ: u64 = 20;
 
 /// The most rays a list pass spreads over several invocations each
 /// ([`crate::Settings::list_spread`]): beyond, the pass has work enough to
@@ -243,6 +260,8 @@ pub struct DeviceFrame {
     pub uncertain: usize,
     /// As [`Frame::recast`].
     pub recast: usize,
+    /// As [`Frame::in_pass`].
+    pub in_pass: usize,
     /// As [`Frame::overflow_recast`].
     pub overflow_recast: usize,
     /// Pixels that overflowed even the large buffers ([`Frame::unresolved`]).
@@ -271,6 +290,10 @@ pub(crate) struct SceneBufs {
     bytes: u64,
     /// f32 resolves the grid (`GridMeta::f32_resolves`; true for f64).
     f32_resolves: bool,
+    /// The whole grid's dimensions and counts (cells, references,
+    /// triangles, structures): the adaptive build indexes the f64 scene
+    /// with the f32 scene's cells and references, so both must agree.
+    shape: [u32; 7],
 }
 
 /// What the pixel answers on the device are a frame of.
@@ -547,6 +570,15 @@ impl Gpu {
             structures: whole.triangles.iter().map(|t| t.structure).collect(),
             bytes,
             f32_resolves,
+            shape: [
+                m.dims[0],
+                m.dims[1],
+                m.dims[2],
+                m.n_cells,
+                m.n_refs,
+                m.n_triangles,
+                m.n_structures,
+            ],
         });
     }
 
@@ -607,7 +639,7 @@ impl Gpu {
         self.ensure(
             |s| &mut s.params,
             "params",
-            std::mem::size_of::<Params<f64>>() as u64,
+            PARAMS64_AT + std::mem::size_of::<Params<f64>>() as u64,
             storage | vk::BufferUsageFlags::TRANSFER_DST,
             MemoryLocation::GpuOnly,
         )?;
@@ -676,12 +708,21 @@ impl Gpu {
                 raw[SCENE_BINDINGS[k] as usize] = (b.raw, 0, vk::WHOLE_SIZE);
             }
         }
+        // The f64 scene beside an f32 pass, for the adaptive build (its
+        // first part: the build runs where the scene is one part).
+        if let (false, Some(s)) = (f64, &self.state.scenes[1]) {
+            let b = &s.parts[0];
+            raw[10] = (b[0].raw, 0, vk::WHOLE_SIZE);
+            raw[11] = (b[3].raw, 0, vk::WHOLE_SIZE);
+            raw[12] = (b[4].raw, 0, vk::WHOLE_SIZE);
+        }
         // The last parameters set (a dispatch without new ones repeats
         // them).
         let params_bytes = self.state.params_bytes.clone();
         let st = &self.state;
         let params_raw = st.params.as_ref().expect("params").raw;
         raw[5] = (params_raw, 0, vk::WHOLE_SIZE);
+        raw[13] = (params_raw, PARAMS64_AT, vk::WHOLE_SIZE);
         let out = st.out.as_ref().expect("out");
         raw[6] = (out.raw, 0, vk::WHOLE_SIZE);
         raw[7] = (st.list.as_ref().expect("list").raw, 0, vk::WHOLE_SIZE);
@@ -732,6 +773,7 @@ impl Gpu {
                         d.cmd_fill_buffer(cmd, c, 0, 8, 0);
                         d.cmd_fill_buffer(cmd, c, 8, 4, pixels);
                         d.cmd_fill_buffer(cmd, c, 12, 4, cap);
+                        d.cmd_fill_buffer(cmd, c, 16, 4, 0);
                         memory_barrier(
                             d,
                             cmd,
@@ -815,7 +857,7 @@ impl Gpu {
                                     repeat + 1,
                                 );
                             }
-                            (collect.expect("collection buffer"), 16)
+                            (collect.expect("collection buffer"), COLLECT_READ)
                         }
                     };
                     // To the copy, and to the host (the instrumented build's
@@ -979,6 +1021,17 @@ impl Gpu {
             self.write_params::<f64>(camera, listing, part);
         } else {
             self.write_params::<f32>(camera, listing, part);
+            if is_inline(variant) {
+                // The f64 instance's parameters follow at PARAMS64_AT.
+                let mut p = Params::<f64>::new(camera, wg);
+                if let Some(s) = &self.state.scenes[1] {
+                    (p.part_lo, p.part_hi) = s.boxes[0];
+                }
+                let mut bytes = std::mem::take(&mut self.state.params_bytes);
+                bytes.resize(PARAMS64_AT as usize, 0);
+                bytes.extend_from_slice(bytemuck::bytes_of(&p));
+                self.set_params(&bytes);
+            }
         }
         let groups = if listing.count == 0 {
             [camera.width.div_ceil(wg[0]), camera.height.div_ceil(wg[1])]
@@ -1289,6 +1342,35 @@ impl Gpu {
         }
     }
 
+    /// The caster of an adaptive frame: `info` itself, or its adaptive
+    /// build ([`AdaptiveMode::Inline`]: uncertain cells answered in f64 in
+    /// the f32 pass) where that applies — `vk-single`, both precisions'
+    /// scenes uploaded whole (one part each, not live: the build indexes
+    /// the f64 scene with the f32 scene's cells and references) over the
+    /// same grid.
+    fn adaptive_caster(&self, info: &CasterInfo) -> (CasterInfo, bool) {
+        let fits = |f64: bool| {
+            self.state.scenes[slot(f64)]
+                .as_ref()
+                .filter(|s| s.parts.len() == 1 && self.state.live[slot(f64)].is_none())
+                .map(|s| s.shape)
+        };
+        let inline = self.settings.adaptive == AdaptiveMode::Inline
+            && info.variant == "single"
+            && fits(false).is_some()
+            && fits(false) == fits(true);
+        if inline {
+            let built = CasterInfo {
+                variant: "single-inline",
+                big: Some("single-big-inline"),
+                ..*info
+            };
+            (built, true)
+        } else {
+            (*info, false)
+        }
+    }
+
     /// Casts one frame as [`Gpu::cast`] (`adaptive`: as
     /// [`Gpu::cast_adaptive`], `precision` aside) and leaves it on the
     /// device: a collection pass lists the pixels to recast there
@@ -1336,6 +1418,11 @@ impl Gpu {
             return self.device_frame_by_host(name, precision, adaptive, camera);
         }
         let (f64, adaptive, whole) = self.adaptive_plan(f64, adaptive);
+        let (info, inline) = if adaptive {
+            self.adaptive_caster(&info)
+        } else {
+            (info, false)
+        };
         let n = camera.width * camera.height;
         self.frame_buffers(u64::from(n), 2 * u64::from(n))?;
         // Lists of 256-byte multiples (binding offsets).
@@ -1376,7 +1463,7 @@ impl Gpu {
                 between,
             )
         };
-        let (ms, lists_ms, [mut over, mut unc]) =
+        let (ms, lists_ms, [mut over, mut unc, mut resolved]) =
             pass(self, info.variant, f64, Listing::default(), None, between)?;
         fr.cast_ms += ms;
         fr.recast_ms += lists_ms;
@@ -1390,23 +1477,31 @@ impl Gpu {
                 let (ms, lists_ms, counts) =
                     pass(self, big, f64, l, Some(COLLECT_HEADER * 4), &mut || {})?;
                 fr.recast_ms += ms + lists_ms;
-                [over, unc] = counts;
+                [over, unc, resolved] = counts;
             }
         }
         fr.unresolved = over as usize;
         fr.uncertain = unc as usize;
+        if inline {
+            // Answered in the pass: the rays with an f64 cell.
+            fr.uncertain = (resolved + unc) as usize;
+            fr.recast = resolved as usize;
+            fr.in_pass = resolved as usize;
+        }
+        // Rays with more uncertain cells than the adaptive build answers
+        // in the pass are listed as without it.
         if adaptive && unc > 0 {
             if over > 0 {
                 // The f64 pass's overflow could not be told from f32's.
                 return self.device_frame_by_host(name, precision, true, camera);
             }
-            fr.recast = unc as usize;
+            fr.recast += unc as usize;
             let l = Listing {
                 count: unc,
                 restart_offset: Some(cap),
             };
             let at = (COLLECT_HEADER + u64::from(cap)) * 4;
-            let (ms, lists_ms, [over64, _]) =
+            let (ms, lists_ms, [over64, ..]) =
                 pass(self, info.list_variant(), true, l, Some(at), &mut || {})?;
             fr.recast_ms += ms + lists_ms;
             if over64 > 0 {
@@ -1450,7 +1545,7 @@ impl Gpu {
         tail: Tail,
         t0: Instant,
         between: &mut dyn FnMut(),
-    ) -> Result<(f64, f64, [u32; 2]), VkError> {
+    ) -> Result<(f64, f64, [u32; 3]), VkError> {
         let (pipeline, groups) = self.prepare_listed(info, variant, f64, 0, camera, listing)?;
         self.dispatch_then(pipeline, f64, 0, groups, tail, list_at, 1, between)?;
         Ok(self.collected(t0))
@@ -1458,20 +1553,21 @@ impl Gpu {
 
     /// After a pass with the collection: its GPU time and the collection's
     /// (host time since `t0` without timestamps), and the counters (pixels
-    /// that overflowed, pixels uncertain).
-    fn collected(&self, t0: Instant) -> (f64, f64, [u32; 2]) {
+    /// that overflowed, pixels uncertain, pixels with cells answered in f64
+    /// in the pass).
+    fn collected(&self, t0: Instant) -> (f64, f64, [u32; 3]) {
         let m = self
             .state
             .readback
             .as_ref()
             .and_then(|b| b.mapped())
             .expect("mapped read-back");
-        let c: Vec<u32> = collect(&m[..8]);
+        let c: Vec<u32> = collect(&m[..COLLECT_READ as usize]);
         let (ms, lists_ms) = match self.timestamps_each(2) {
             Some(t) => (t[0], t[1]),
             None => (t0.elapsed().as_secs_f64() * 1e3, 0.0),
         };
-        (ms, lists_ms, [c[0], c[1]])
+        (ms, lists_ms, [c[0], c[1], c[4]])
     }
 
     /// The hit buffer of the answers the device holds for `camera`'s frame
@@ -1553,6 +1649,7 @@ impl Gpu {
                 frame_ms: t0.elapsed().as_secs_f64() * 1e3,
                 uncertain: 0,
                 recast: 0,
+                in_pass: 0,
                 overflow_recast: 0,
                 unresolved: Vec::new(),
                 hit_part: Vec::new(),
@@ -1561,6 +1658,11 @@ impl Gpu {
         let n = camera.width as usize * camera.height as usize;
         self.frame_buffers(n as u64, 2 * n as u64)?;
         let (f64, adaptive, whole) = self.adaptive_plan(f64, adaptive);
+        let (info, inline) = if adaptive {
+            self.adaptive_caster(&info)
+        } else {
+            (info, false)
+        };
         let mut acc = Acc::default();
         let mut px = self.run_parts(
             &info,
@@ -1587,14 +1689,22 @@ impl Gpu {
                 }
             }
         }
-        let uncertain = px.iter().filter(|p| p.flags & PIXEL_UNCERTAIN != 0).count();
+        let mut uncertain = px.iter().filter(|p| p.flags & PIXEL_UNCERTAIN != 0).count();
         let mut recast = if whole { n } else { 0 };
+        let mut in_pass = 0;
+        if inline {
+            // Answered in the pass: the rays with an f64 cell (those with
+            // more uncertain cells than the build answers are listed below).
+            in_pass = px.iter().filter(|p| p.flags & PIXEL_RESOLVED != 0).count();
+            uncertain += in_pass;
+            recast = in_pass;
+        }
         if adaptive {
             let list: Vec<u32> = (0..n as u32)
                 .filter(|&i| px[i as usize].flags & PIXEL_UNCERTAIN != 0)
                 .collect();
             if !list.is_empty() {
-                recast = list.len();
+                recast += list.len();
                 acc.unresolved.clear();
                 // From each ray's first uncertain cell: the f32 pass found
                 // no visible surface before it.
@@ -1637,6 +1747,7 @@ impl Gpu {
             frame_ms: t0.elapsed().as_secs_f64() * 1e3,
             uncertain,
             recast,
+            in_pass,
             overflow_recast,
             unresolved,
             hit_part,

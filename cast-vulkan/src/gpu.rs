@@ -17,8 +17,15 @@ use std::collections::HashMap;
 use std::mem::ManuallyDrop;
 
 /// Storage-buffer bindings of every caster shader (`common.glsl`; 8 holds
-/// the instrumented build's counters, 9 the scene's occupancy bits).
-pub(crate) const BINDINGS: u32 = 10;
+/// the instrumented build's counters, 9 the scene's occupancy bits; 10 to
+/// 13 the f64 scene's metadata, reference points and triangles and the f64
+/// parameters, which the adaptive build's f64 instance reads, `f64.glsl`).
+pub(crate) const BINDINGS: u32 = 14;
+
+/// Where the f64 parameters of an adaptive build's pass start in the
+/// parameter buffer (binding 13), bytes: after the f32 ones, at an offset
+/// every device's storage-buffer alignment divides.
+pub(crate) const PARAMS64_AT: u64 = 256;
 
 /// The largest staging buffer kept between copies (`Gpu::copy_into`):
 /// live updates and pixel uploads reuse it; a whole scene's upload takes

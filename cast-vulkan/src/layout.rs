@@ -91,6 +91,9 @@ pub const PIXEL_UNCERTAIN: u32 = 1;
 /// [`PixelOut::flags`]: a per-ray buffer overflowed; recast with the large
 /// buffers.
 pub const PIXEL_OVERFLOW: u32 = 2;
+/// [`PixelOut::flags`]: the adaptive build answered one or more of the
+/// ray's cells in f64 in the same pass ([`crate::AdaptiveMode::Inline`]).
+pub const PIXEL_RESOLVED: u32 = 4;
 
 macro_rules! pod {
     ($($t:ty = $size:expr),* $(,)?) => {$(

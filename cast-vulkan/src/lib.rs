@@ -78,4 +78,4 @@ pub use gpu::Gpu;
 pub use live::{LiveHost, UpdateStats};
 pub use multi::MultiGpu;
 pub use present::{Presented, Presenter};
-pub use settings::{Settings, TriangleTest};
+pub use settings::{AdaptiveMode, Settings, TriangleTest};

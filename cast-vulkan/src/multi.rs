@@ -230,6 +230,7 @@ impl MultiGpu {
             frame_ms: 0.0,
             uncertain: 0,
             recast: 0,
+            in_pass: 0,
             overflow_recast: 0,
             unresolved: Vec::new(),
             hit_part: Vec::new(),
@@ -245,6 +246,7 @@ impl MultiGpu {
             out.cast_ms = out.cast_ms.max(f.cast_ms + f.recast_ms);
             out.uncertain += f.uncertain;
             out.recast += f.recast;
+            out.in_pass += f.in_pass;
             out.overflow_recast += f.overflow_recast;
             out.unresolved.extend(f.unresolved);
         }
@@ -308,6 +310,7 @@ impl MultiGpu {
             frame_ms: t0.elapsed().as_secs_f64() * 1e3,
             uncertain: frames.iter().map(|f| f.uncertain).sum(),
             recast: 0,
+            in_pass: 0,
             overflow_recast: frames.iter().map(|f| f.overflow_recast).sum(),
             unresolved: frames.into_iter().flat_map(|f| f.unresolved).collect(),
             hit_part: Vec::new(),

@@ -1,6 +1,6 @@
 //! The driver's key/value settings (the thesis's driver options):
 //! `precision`, `workgroup`, `caster`, `device`, `memory-budget`,
-//! `triangle-test`, `validation`.
+//! `triangle-test`, `validation`, `list-spread`, `adaptive`.
 
 use crate::VkError;
 use grid::Precision;
@@ -13,6 +13,19 @@ pub enum TriangleTest {
     Watertight,
     /// Möller–Trumbore (compiled at run time with `TRI_TEST_MT`).
     MollerTrumbore,
+}
+
+/// How the adaptive precision answers the rays f32 cannot decide.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Hash)]
+pub enum AdaptiveMode {
+    /// In the f32 pass: each uncertain cell is evaluated again in f64 by
+    /// the same invocation, the walk goes on in f32 (the default; in-core
+    /// `vk-single` scenes, the recast elsewhere).
+    #[default]
+    Inline,
+    /// A list pass after the f32 pass recasts the uncertain rays in f64
+    /// from their first uncertain cell.
+    Recast,
 }
 
 /// The settings of a [`crate::Gpu`] and its casts.
@@ -45,6 +58,8 @@ pub struct Settings {
     /// consecutive list entries. Passes of more than
     /// [`crate::SPREAD_MAX_RAYS`] rays use 1.
     pub list_spread: u32,
+    /// How the adaptive precision answers uncertain rays.
+    pub adaptive: AdaptiveMode,
 }
 
 impl Default for Settings {
@@ -59,6 +74,7 @@ impl Default for Settings {
             triangle_test: TriangleTest::Watertight,
             validation: false,
             list_spread: 1,
+            adaptive: AdaptiveMode::Inline,
         }
     }
 }
@@ -75,12 +91,14 @@ impl Settings {
         "triangle-test",
         "validation",
         "list-spread",
+        "adaptive",
     ];
 
     /// Sets `key` to `value`: `precision=f32|f64`, `workgroup=XxY` (or
     /// `N` for `N×1`), `caster=NAME`, `device=INDEX|NAME`,
     /// `memory-budget=BYTES`, `max-binding=BYTES`, `triangle-test=watertight|moller-trumbore`,
-    /// `validation=on|off`, `list-spread=1|2|4|8|16|32`.
+    /// `validation=on|off`, `list-spread=1|2|4|8|16|32`,
+    /// `adaptive=inline|recast`.
     pub fn set(&mut self, key: &str, value: &str) -> Result<(), VkError> {
         let bad = |what: &str| Err(VkError::Setting(format!("{key}={value}: {what}")));
         match key {
@@ -134,6 +152,13 @@ impl Settings {
                 Ok(n) if n.is_power_of_two() && n <= 32 => self.list_spread = n,
                 _ => return bad("expected 1, 2, 4, 8, 16 or 32"),
             },
+            "adaptive" => {
+                self.adaptive = match value {
+                    "inline" => AdaptiveMode::Inline,
+                    "recast" => AdaptiveMode::Recast,
+                    _ => return bad("expected inline or recast"),
+                }
+            }
             _ => {
                 return Err(VkError::Setting(format!(
                     "unknown key `{key}` (known: {})",
@@ -174,6 +199,8 @@ mod tests {
         assert_eq!(s.workgroup, [64, 1]);
         s.set("list-spread", "8").unwrap();
         assert_eq!(s.list_spread, 8);
+        s.set("adaptive", "recast").unwrap();
+        assert_eq!(s.adaptive, AdaptiveMode::Recast);
         for bad in [
             "precision=f16",
             "workgroup=0x8",
@@ -187,6 +214,7 @@ mod tests {
             "list-spread=3",
             "list-spread=64",
             "list-spread=0",
+            "adaptive=f64",
         ] {
             let mut t = Settings::default();
             let e = t.parse(bad).unwrap_err();

@@ -6,7 +6,8 @@
 
 mod common;
 
-use cast_vulkan::{DeviceFrame, Frame, Gpu, Settings};
+use cast_cpu::tester::Tester;
+use cast_vulkan::{AdaptiveMode, DeviceFrame, Frame, Gpu, Settings};
 use classify::ClassifiedGrid;
 use grid::flat::FlatGrid;
 use grid::glam::DVec3;
@@ -50,12 +51,14 @@ fn same_frame(g: &mut Gpu, caster: &str, mode: &str, cam: &Camera, what: &str) -
         (
             dev.uncertain,
             dev.recast,
+            dev.in_pass,
             dev.overflow_recast,
             dev.unresolved
         ),
         (
             host.uncertain,
             host.recast,
+            host.in_pass,
             host.overflow_recast,
             host.unresolved.len()
         ),
@@ -190,5 +193,52 @@ fn spread_list_passes_answer_as_packed_ones() {
             assert!(b == want[1], "spread {spread}: overflow answers differ");
         }
     }
+    clean(&g);
+}
+
+/// The adaptive build (`AdaptiveMode::Inline`, the default): the cells f32
+/// cannot decide are answered in f64 within the f32 pass, exact against
+/// the reference as the recast of whole rays is, on the host's path and
+/// the device's alike (no list pass where every uncertain ray has few
+/// such cells). Coarse grids give rays more uncertain cells than the pass
+/// answers (and buffers that overflow); the list passes recast those, and
+/// the frame stays exact.
+#[test]
+fn the_adaptive_build_answers_uncertain_cells_in_the_pass_and_lists_the_rest() {
+    let mut g = gpu(&common::validated());
+    let mut listed = 0;
+    for (name, grid) in [
+        ("menger-flush:2", None),
+        ("menger:2", None),
+        ("menger:3", Some([9, 9, 9])),
+        ("menger:4", Some([8, 8, 8])),
+    ] {
+        let scene = generate(name).unwrap();
+        upload(&mut g, &scene, grid);
+        let t = Tester::new(scene, common::sized(96, 72));
+        for mode in [AdaptiveMode::Inline, AdaptiveMode::Recast] {
+            g.settings_mut().adaptive = mode;
+            let f = g.cast_adaptive("vk-single", &t.camera).unwrap();
+            let acc = t.check(&f.hits, Precision::F32);
+            assert_eq!(acc.wrong, 0, "{name} {mode:?}: {acc:?}");
+            assert!(f.recast > 0, "{name} {mode:?}: nothing uncertain");
+            if mode == AdaptiveMode::Inline {
+                assert!(f.in_pass > 0, "{name}: nothing answered in the pass");
+                assert_eq!(f.uncertain, f.recast, "{name}");
+                listed += f.recast - f.in_pass;
+            } else {
+                assert_eq!(f.in_pass, 0, "{name}");
+            }
+            let d = same_frame(&mut g, "vk-single", "adaptive", &t.camera, name);
+            // (The coarse grids' f64 recasts overflow the per-ray buffers,
+            // which the host's lists take.)
+            assert!(!d.host_lists || grid.is_some(), "{name} {mode:?}: {d:?}");
+        }
+    }
+    assert!(
+        listed > 0,
+        "no ray had more uncertain cells than the pass answers"
+    );
+    g.settings_mut().adaptive = AdaptiveMode::Inline;
     clean(&g);
 }

@@ -68,7 +68,8 @@ commands:
                              read-back; the answers read once at the end)
       --set KEY=VALUE        any driver setting (precision, workgroup, caster,
                              device, memory-budget, max-binding,
-                             triangle-test, validation, list-spread)
+                             triangle-test, validation, list-spread,
+                             adaptive=inline|recast)
       --present              also time the viewer's presentation of the frame
                              off screen (device shading, overlay pass):
                              present_ms in --json

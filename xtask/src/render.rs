@@ -369,6 +369,9 @@ pub fn run(argv: &[String]) -> Result<()> {
     let mut frame_times = Vec::with_capacity(frames);
     let mut hits = None;
     let mut recast = None;
+    // Of those, the rays answered in f64 within the f32 pass (vk-single's
+    // adaptive build).
+    let mut in_pass = None;
     let mut device = cpu_device(threads);
     let mut upload_ms = None;
     let mut overflow_recast = None;
@@ -488,6 +491,7 @@ pub fn run(argv: &[String]) -> Result<()> {
             frame_times.push(f.frame_ms);
             if adaptive {
                 recast = Some(f.recast);
+                in_pass = Some(f.in_pass);
             }
             overflow_recast = Some(f.overflow_recast);
             if f.unresolved > 0 {
@@ -592,6 +596,7 @@ pub fn run(argv: &[String]) -> Result<()> {
         "caster": caster,
         "precision": if adaptive { "adaptive" } else { precision.name() },
         "recast_rays": recast,
+        "recast_in_pass": in_pass,
         "device": device,
         "width": camera.width,
         "height": camera.height,

@@ -1,0 +1,377 @@
+// The cell step of the counting casters (cast_cpu::counting::trace_event's
+// loop body) and what it reads: included once per precision (no include
+// guard). The adaptive build's f64 instance (f64.glsl) renames its
+// precision-bound names first; the state that holds no real number is
+// declared once and shared, its values live for one cell step only.
+
+// The references of a cell (MODE_PACKET: staged in shared memory by the
+// work group; the f64 instance of the adaptive build reads global memory).
+#if defined(MODE_PACKET) && !defined(SECOND_PRECISION)
+// Reference k of the current cell.
+Tri tri_at(uint first, uint k) {
+    if (sh_staged) {
+        return sh_tri[k];
+    }
+    return tris[ref_tris[first + k]];
+}
+uint tri_structure(uint first, uint k) {
+    if (sh_staged) {
+        return sh_tri[k].structure;
+    }
+    return tris[ref_tris[first + k]].structure;
+}
+// Whether the frustum test removed reference k from the primary tests.
+bool culled(uint k) {
+    return sh_staged && !sh_keep[k];
+}
+#else
+Tri tri_at(uint first, uint k) {
+    return tris[ref_tris[first + k]];
+}
+// Member by member: the grouping and the same-side test read only the
+// record's first sector (common.glsl's Tri order).
+uint tri_structure(uint first, uint k) {
+    return tris[ref_tris[first + k]].structure;
+}
+bool culled(uint k) {
+    return false;
+}
+#endif
+// cast_cpu::counting::slack and near_tie.
+T slack(T omag, T t) {
+    return gamma_bound(16u) * (omag + abs(t));
+}
+T near_tie(T omag, T t) {
+    return gamma_bound(64u) * (omag + abs(t));
+}
+
+// cast_cpu::counting::same_side: the segment lies strictly on one side of
+// the triangle's plane beyond the rounding bound.
+bool same_side_of(V3 v0, V3 normal, V3 p_lo, V3 p_hi) {
+    precise V3 a = p_lo - v0;
+    precise V3 b = p_hi - v0;
+    precise T sa = pdot(normal, a);
+    precise T sb = pdot(normal, b);
+    precise V3 s = abs(a) + abs(b);
+    precise T e = gamma_bound(16u) * (s.x + s.y + s.z);
+    return (sa > e && sb > e) || (sa < -e && sb < -e);
+}
+bool same_side(Tri tri, V3 p_lo, V3 p_hi) {
+    return same_side_of(tri.v0, tri.normal, p_lo, p_hi);
+}
+// The same-side test of reference k of the cell at `first`, reading v0 and
+// the normal only.
+bool tri_same_side(uint first, uint k, V3 p_lo, V3 p_hi) {
+#if defined(MODE_PACKET) && !defined(SECOND_PRECISION)
+    if (sh_staged) {
+        return same_side(sh_tri[k], p_lo, p_hi);
+    }
+#endif
+    uint r = ref_tris[first + k];
+    return same_side_of(tris[r].v0, tris[r].normal, p_lo, p_hi);
+}
+
+#if defined(MODE_CELL) || defined(MODE_SINGLE)
+// The crossings of the current cell, depth-sorted (entries first at equal
+// depth): distance, and the triangle id with bit 31 set for an exit.
+T ev_t[MAX_EV];
+#ifndef SECOND_PRECISION
+// The state without reals: one declaration for both instances.
+uint ev_k[MAX_EV];
+uint n_ev;
+// Undecided structures: reference range [lo, hi) relative to the cell's
+// first reference, 16 bits each, and bit 31 of... see `unk_first`.
+uint unk[MAX_UNK];
+// For MODE_CELL: 0 no primary crossing, 1 first crossing an entry, 2 an exit.
+uint unk_first[MAX_UNK];
+uint n_unk;
+// The counter after each exit, all undecided structures outside.
+int exit_values[MAX_EV];
+uint n_exit_values;
+
+bool ev_exit(uint k) {
+    return (ev_k[k] & 0x80000000u) != 0u;
+}
+
+bool has_exit_value_in(int lo, int hi) {
+    for (uint i = 0u; i < n_exit_values; i++) {
+        if (exit_values[i] >= lo && exit_values[i] <= hi) {
+            return true;
+        }
+    }
+    return false;
+}
+#endif
+
+// Nearest-first secondary ray from p towards the group's reference points;
+// 0: no answer, 1: outside (entry first), 2: inside (exit first).
+uint secondary(V3 p, uint first, uint a, uint b) {
+    for (uint r = a; r < b; r++) {
+        precise V3 d = ref_points[first + r] - p;
+        if (d.x == T(0) && d.y == T(0) && d.z == T(0)) {
+            continue;
+        }
+        WRay ray = make_wray(p, d);
+        bool have = false;
+        T bt = T(0);
+        bool bexit = false;
+        T limit = T(1) + gamma_bound(16u);
+        for (uint k = a; k < b; k++) {
+            Tri tri = tri_at(first, k);
+            THit h;
+            if (intersect_tri(ray, tri, h) && h.t > T(0) && h.t <= limit) {
+                bool ex = is_exit(h.front, tri.flags);
+                if (!have || h.t < bt || (h.t == bt && !ex && bexit)) {
+                    have = true;
+                    bt = h.t;
+                    bexit = ex;
+                }
+            }
+        }
+        if (have) {
+            return bexit ? 2u : 1u;
+        }
+    }
+    return 0u;
+}
+
+// cast_cpu::counting::inside_by_secondary for origins p0 then (if
+// use_p1) p1, falling back to `decided` (0: none) and then the side of the
+// first triangle's plane.
+bool inside_by_secondary(V3 p0, V3 p1, bool use_p1, uint decided, uint first, uint a, uint b) {
+    uint s = secondary(p0, first, a, b);
+    if (s == 0u && use_p1) {
+        s = secondary(p1, first, a, b);
+    }
+    if (s == 0u) {
+        s = decided;
+    }
+    if (s != 0u) {
+        return s == 2u;
+    }
+    Tri tri = tri_at(first, a);
+    precise V3 q = ref_points[first + a] - p0;
+    return pdot(tri.normal, q) > T(0);
+}
+
+// Sorted insertion with the tie rule (entries before exits).
+void push_event(T t, uint key) {
+    bool exit = (key & 0x80000000u) != 0u;
+    uint i = n_ev;
+    while (i > 0u && (t < ev_t[i - 1u] || (t == ev_t[i - 1u] && !exit && ev_exit(i - 1u)))) {
+        ev_t[i] = ev_t[i - 1u];
+        ev_k[i] = ev_k[i - 1u];
+        i--;
+    }
+    ev_t[i] = t;
+    ev_k[i] = key;
+    n_ev++;
+}
+
+// cast_cpu::counting::resolve over the cell's events from `counter`:
+// the index of the exit that brings it to 0 within [t_near, t_far], or -1.
+int resolve(inout int counter, T omag, T t_near, T t_far) {
+    uint i = 0u;
+    while (i < n_ev) {
+        T end_t = ev_t[i] + slack(omag, ev_t[i]);
+        uint j = i;
+        int entries = 0;
+        while (j < n_ev && ev_t[j] <= end_t) {
+            entries += ev_exit(j) ? 0 : 1;
+            j++;
+        }
+        counter -= entries;
+        for (uint k = i; k < j; k++) {
+            if (ev_exit(k)) {
+                counter += 1;
+                if (counter == 0 && ev_t[k] >= t_near && ev_t[k] <= t_far) {
+                    return int(k);
+                }
+            }
+        }
+        i = j;
+    }
+    return -1;
+}
+
+// cast_cpu::counting::values_at_exits.
+void values_at_exits(int counter, T omag) {
+    n_exit_values = 0u;
+    uint i = 0u;
+    while (i < n_ev) {
+        T end_t = ev_t[i] + slack(omag, ev_t[i]);
+        uint j = i;
+        while (j < n_ev && ev_t[j] <= end_t) {
+            counter -= ev_exit(j) ? 0 : 1;
+            j++;
+        }
+        for (uint k = i; k < j; k++) {
+            if (ev_exit(k)) {
+                counter += 1;
+                exit_values[n_exit_values++] = counter;
+            }
+        }
+        i = j;
+    }
+}
+
+// cast_cpu::counting::coplanar, of the triangles at buffer indices a, b.
+bool coplanar(uint a, uint b) {
+    V3 na = tris[a].normal;
+    V3 nb = tris[b].normal;
+    V3 va = tris[a].v0;
+    V3 vb = tris[b].v0;
+    T g = gamma_bound(16u);
+    V3 aa = abs(va);
+    V3 ab = abs(vb);
+    T m = max(max(max(aa.x, aa.y), aa.z), max(max(ab.x, ab.y), ab.z));
+    precise T c = abs(pdot(na, nb));
+    precise T off = abs(pdot(na, vb - va));
+    return c >= T(1) - g && off <= g * (m + m);
+}
+
+// cast_cpu::counting::has_near_tie.
+bool has_near_tie(T omag) {
+    for (uint i = 1u; i < n_ev; i++) {
+        T dt = ev_t[i] - ev_t[i - 1u];
+        if (dt <= near_tie(omag, ev_t[i])
+            && (dt > slack(omag, ev_t[i]) * T(1.0 / 16.0)
+                || !coplanar(ev_k[i - 1u] & 0x7FFFFFFFu, ev_k[i] & 0x7FFFFFFFu))) {
+            return true;
+        }
+    }
+    return false;
+}
+#endif
+
+
+#if defined(MODE_CELL) || defined(MODE_SINGLE)
+// One surface cell of one ray (cast_cpu::counting::trace_event's loop
+// body): the counter rebuilt at the cell, the cell's crossings in depth
+// order. 1: the visible hit is in this cell (hit_t, hit_id); 0: none;
+// -1: a per-ray buffer overflowed (PIXEL_OVERFLOW set).
+int cell_hit(Cell cell, T t_in, T t_out, V3 o, V3 d, WRay wray, T omag, T t_near, T t_far,
+             inout uint flags, out T hit_t, out uint hit_id) {
+    hit_t = T(0);
+    hit_id = 0u;
+    if (cell.count > 0xFFFFu) {
+        flags |= PIXEL_OVERFLOW;
+        return -1;
+    }
+    T lo = t_in - slack(omag, t_in);
+    T hi = t_out + slack(omag, t_out);
+    precise V3 p_lo = o + d * lo;
+    precise V3 p_hi = o + d * hi;
+    // Gather: the crossings, the structures the primary ray decides
+    // (MODE_SINGLE) and the undecided ones.
+    n_ev = 0u;
+    n_unk = 0u;
+    int known = 0;
+    bool any_exit = false;
+    bool overflow = false;
+    uint gs = 0u;
+    uint cur = tri_structure(cell.first, 0u);
+    // First crossing of the current structure: 0 none, 1 entry, 2 exit.
+    uint first_kind = 0u;
+    T first_t = T(0);
+    for (uint k = 0u; k <= cell.count; k++) {
+        bool end = k == cell.count;
+        uint tri_s = end ? 0u : tri_structure(cell.first, k);
+        if (end || tri_s != cur) {
+#ifdef MODE_SINGLE
+            if (first_kind != 0u) {
+                known -= first_kind == 2u ? 1 : 0;
+            } else
+#endif
+            if (n_unk < MAX_UNK) {
+                unk[n_unk] = gs | (k << 16);
+                unk_first[n_unk] = first_kind;
+                n_unk++;
+            } else {
+                overflow = true;
+            }
+            if (end) {
+                break;
+            }
+            cur = tri_s;
+            gs = k;
+            first_kind = 0u;
+        }
+        if (culled(k) || tri_same_side(cell.first, k, p_lo, p_hi)) {
+            continue;
+        }
+        Tri tri = tri_at(cell.first, k);
+        THit h;
+        STAT(ST_TESTS, 1u);
+        if (intersect_tri(wray, tri, h) && h.t >= lo && h.t <= hi) {
+            STAT(ST_EVENTS, 1u);
+            bool ex = is_exit(h.front, tri.flags);
+            any_exit = any_exit || ex;
+            if (n_ev < MAX_EV) {
+                // The buffer index (an out-of-core part's own numbering);
+                // the global id is read when the hit is written.
+                push_event(h.t, ref_tris[cell.first + k] | (ex ? 0x80000000u : 0u));
+            } else {
+                overflow = true;
+            }
+            if (first_kind == 0u || h.t < first_t || (h.t == first_t && !ex && first_kind == 2u)) {
+                first_kind = ex ? 2u : 1u;
+                first_t = h.t;
+            }
+        }
+    }
+    if (overflow) {
+        flags |= PIXEL_OVERFLOW;
+        return -1;
+    }
+#ifdef MODE_SINGLE
+    if (!any_exit) {
+        return 0;
+    }
+#endif
+    if (has_near_tie(omag)) {
+        flags |= PIXEL_UNCERTAIN;
+    }
+    int counter;
+    precise V3 p_in = o + d * t_in;
+    precise V3 p_mid = o + d * ((t_in + t_out) * T(0.5));
+#ifdef MODE_SINGLE
+    values_at_exits(known, omag);
+    int n = int(n_unk);
+    int kin = 0;
+    bool possible = true;
+    for (uint u = 0u; u < n_unk; u++) {
+        int reach = kin + (n - int(u));
+        if (!has_exit_value_in(kin, reach)) {
+            possible = false;
+            break;
+        }
+        uint a = unk[u] & 0xFFFFu;
+        uint b = unk[u] >> 16;
+        STAT(ST_GROUPS, 1u);
+        STAT(ST_SREFS, b - a);
+        kin += inside_by_secondary(p_mid, p_in, true, 0u, cell.first, a, b) ? 1 : 0;
+    }
+    if (!possible || !has_exit_value_in(kin, kin)) {
+        return 0;
+    }
+    counter = known - kin;
+#else
+    int inside = 0;
+    for (uint u = 0u; u < n_unk; u++) {
+        uint a = unk[u] & 0xFFFFu;
+        uint b = unk[u] >> 16;
+        uint fk = unk_first[u];
+        inside += inside_by_secondary(p_in, p_mid, fk == 0u, fk, cell.first, a, b) ? 1 : 0;
+    }
+    counter = known - inside;
+#endif
+    int e = resolve(counter, omag, t_near, t_far);
+    if (e >= 0) {
+        hit_id = ev_k[e] & 0x7FFFFFFFu;
+        hit_t = ev_t[e];
+        return 1;
+    }
+    return 0;
+}
+#endif

@@ -7,7 +7,7 @@
 
 mod common;
 
-use cast_vulkan::{Gpu, Settings};
+use cast_vulkan::{AdaptiveMode, Gpu, Settings};
 use grid::flat::FlatGrid;
 use grid::glam::DVec3;
 use grid::{generate::generate, Camera, GridBuilder, Precision};
@@ -60,6 +60,12 @@ fn every_budget_gives_the_in_core_hit_buffer_bitwise() {
                     let b = g.cast(caster, p, c).unwrap().hits;
                     assert!(a == b, "1/{div} ({parts} parts) {caster} {p} eye {}", c.eye);
                 }
+                // Scenes in parts take the list pass; so do the one-part
+                // scenes here (their default, answering uncertain cells in
+                // the f32 pass, keeps f32 depths where the recast has f64
+                // ones: both exact, tests/on_device.rs).
+                whole.settings_mut().adaptive = AdaptiveMode::Recast;
+                g.settings_mut().adaptive = AdaptiveMode::Recast;
                 let a = whole.cast_adaptive(caster, c).unwrap().hits;
                 let b = g.cast_adaptive(caster, c).unwrap().hits;
                 assert!(a == b, "1/{div} {caster} adaptive");

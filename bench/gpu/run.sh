@@ -69,8 +69,8 @@ if [ "${1:-}" = min ]; then
     # A few minutes, for a lease cut short by failed starts: one number for
     # each target still open, the most wanted first (a call cut short
     # keeps what results.jsonl holds).
-    run "vk-single adaptive on device" 60 $M5 --caster vk-single --precision adaptive --no-readback --reference exact
-    run "vk-single f32 on device" 60 $M5 --caster vk-single --no-readback
+    run "vk-single adaptive on device" 60 $M5 --caster vk-single --precision adaptive --no-readback --reference exact --pipeline-stats
+    run "vk-single f32 on device" 60 $M5 --caster vk-single --no-readback --pipeline-stats
     run "vk-single adaptive recast on device" 60 $M5 --caster vk-single --precision adaptive --no-readback --set adaptive=recast
     run "vk-single adaptive recast on device spread 32" 60 $M5 --caster vk-single --precision adaptive --no-readback --set adaptive=recast,list-spread=32
     run "vk-single adaptive (host lists)" 60 $M5 --caster vk-single --precision adaptive --reference exact
@@ -91,8 +91,8 @@ if [ "${1:-}" = quick ]; then
     run "vk-single adaptive" 60 $M5 --caster vk-single --precision adaptive --reference exact
     # The viewer's way: the frame kept on the device, its recast lists
     # made there (frame ms without the read-back).
-    run "vk-single f32 on device" 60 $M5 --caster vk-single --no-readback --reference exact
-    run "vk-single adaptive on device" 60 $M5 --caster vk-single --precision adaptive --no-readback --reference exact
+    run "vk-single f32 on device" 60 $M5 --caster vk-single --no-readback --reference exact --pipeline-stats
+    run "vk-single adaptive on device" 60 $M5 --caster vk-single --precision adaptive --no-readback --reference exact --pipeline-stats
     # Against the recast of the uncertain rays in a list pass after the
     # f32 pass (latency-bound: ~3 100 scattered rays), plain and spread
     # over 4 / 32 invocations each (less divergence per subgroup).
@@ -182,6 +182,11 @@ for row in rows:
     if r.get('gpu_stats_per_ray') is not None:
         g = r['gpu_stats_per_ray']
         print(f"{'':<28} device counters per ray: {g['cells']:.2f} cells, {g['refs']:.1f} refs, {g['tests']:.1f} tests, {g['secondary_refs']:.1f} secondary refs ({g['rays']} rays)")
+    if r.get('recast_in_pass'):
+        print(f"{'':<28} of which answered in the f32 pass: {r['recast_in_pass']} rays")
+    ps = r.get('pipeline_stats')
+    if ps:
+        print(f"{'':<28} pipeline: " + ", ".join(f"{k} {v}" for k, v in ps.items())[:300])
     if r.get('present_ms') is not None:
         print(f"{'':<28} viewer presentation (device shading + overlay pass + composite) {r['present_ms']:.3f} ms host")
     if 'volumes_per_s_wall' in r:

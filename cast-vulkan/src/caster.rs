@@ -1269,6 +1269,36 @@ impl Gpu {
         Ok(out)
     }
 
+    /// The driver's statistics of the main pass's pipeline of caster
+    /// `name` in `precision` (`adaptive`: the adaptive frame's, which is
+    /// the adaptive build where the uploaded scenes allow it) as the next
+    /// cast would build it: `(name, value)` pairs as the driver reports
+    /// them, such as registers and spills. An error where the device does
+    /// not report them (`VK_KHR_pipeline_executable_properties`).
+    pub fn pipeline_statistics(
+        &mut self,
+        name: &str,
+        precision: Precision,
+        adaptive: bool,
+    ) -> Result<Vec<(String, String)>, VkError> {
+        self.check()?;
+        let info = *find(name).ok_or_else(|| VkError::UnknownCaster(name.into()))?;
+        let f64 = precision == Precision::F64 && !adaptive;
+        self.need_f64(f64 || adaptive)?;
+        let (info, _) = if adaptive {
+            self.adaptive_caster(&info)
+        } else {
+            (info, false)
+        };
+        let key = PipelineKey {
+            variant: info.variant,
+            f64,
+            extra: self.extra_defines(&info),
+            workgroup: self.settings.workgroup,
+        };
+        self.statistics_of(key)
+    }
+
     /// Casts one frame with caster `name` in `precision`.
     pub fn cast(
         &mut self,

@@ -101,6 +101,9 @@ pub struct Gpu {
     reloaded: HashMap<String, String>,
     info: DeviceInfo,
     float64: bool,
+    /// `VK_KHR_pipeline_executable_properties`, where the driver has it:
+    /// pipelines capture their statistics ([`Gpu::pipeline_statistics`]).
+    exec_props: Option<ash::khr::pipeline_executable_properties::Device>,
     lost: Option<String>,
     fail_next: bool,
     pub(crate) settings: Settings,
@@ -178,29 +181,47 @@ impl Gpu {
         let qinfo = [vk::DeviceQueueCreateInfo::default()
             .queue_family_index(family)
             .queue_priorities(&prio)];
-        let dev_exts = [ash::khr::swapchain::NAME.as_ptr()];
+        // SAFETY: a plain query of a physical device of this instance.
+        let have = call("vkEnumerateDeviceExtensionProperties", unsafe {
+            instance.enumerate_device_extension_properties(pd)
+        })?;
+        let has_ext = |want: &std::ffi::CStr| {
+            have.iter().any(|e| {
+                // SAFETY: the driver writes NUL-terminated names.
+                let name = unsafe { std::ffi::CStr::from_ptr(e.extension_name.as_ptr()) };
+                name == want
+            })
+        };
+        // Pipeline statistics (registers, spills: Gpu::pipeline_statistics)
+        // where the driver reports them.
+        let mut pexec = vk::PhysicalDevicePipelineExecutablePropertiesFeaturesKHR::default();
+        let stats = has_ext(ash::khr::pipeline_executable_properties::NAME) && {
+            let mut f = vk::PhysicalDeviceFeatures2::default().push_next(&mut pexec);
+            // SAFETY: as above; the chain is valid.
+            unsafe { instance.get_physical_device_features2(pd, &mut f) };
+            pexec.pipeline_executable_info == vk::TRUE
+        };
+        let mut want_exec = vk::PhysicalDevicePipelineExecutablePropertiesFeaturesKHR::default()
+            .pipeline_executable_info(true);
+        let mut dev_exts = Vec::new();
         let mut dinfo = vk::DeviceCreateInfo::default()
             .queue_create_infos(&qinfo)
             .enabled_features(&features)
             .push_next(&mut want12);
+        if stats {
+            dev_exts.push(ash::khr::pipeline_executable_properties::NAME.as_ptr());
+            dinfo = dinfo.push_next(&mut want_exec);
+        }
         if present {
-            // SAFETY: a plain query of a physical device of this instance.
-            let have = call("vkEnumerateDeviceExtensionProperties", unsafe {
-                instance.enumerate_device_extension_properties(pd)
-            })?;
-            let found = have.iter().any(|e| {
-                // SAFETY: the driver writes NUL-terminated names.
-                let name = unsafe { std::ffi::CStr::from_ptr(e.extension_name.as_ptr()) };
-                name == ash::khr::swapchain::NAME
-            });
-            if !found {
+            if !has_ext(ash::khr::swapchain::NAME) {
                 return Err(VkError::NoDevice(format!(
                     "{} cannot present (no VK_KHR_swapchain)",
                     info.name
                 )));
             }
-            dinfo = dinfo.enabled_extension_names(&dev_exts);
+            dev_exts.push(ash::khr::swapchain::NAME.as_ptr());
         }
+        dinfo = dinfo.enabled_extension_names(&dev_exts);
         // SAFETY: the create info and its chain outlive the call.
         let device = call("vkCreateDevice", unsafe {
             instance.create_device(pd, &dinfo, None)
@@ -225,7 +246,10 @@ impl Gpu {
                 return Err(e);
             }
         };
+        let exec_props =
+            stats.then(|| ash::khr::pipeline_executable_properties::Device::new(instance, &device));
         let mut gpu = Self {
+            exec_props,
             device,
             queue,
             allocator: ManuallyDrop::new(allocator),
@@ -723,6 +747,72 @@ impl Gpu {
         Ok(n)
     }
 
+    /// The driver's statistics of the pipeline for `key` (built if need
+    /// be): per executable, `(name, value)` pairs as the driver names them
+    /// (NVIDIA and Mesa: registers, spills, local memory, instructions).
+    /// An error where the device lacks
+    /// `VK_KHR_pipeline_executable_properties`.
+    pub(crate) fn statistics_of(
+        &mut self,
+        key: PipelineKey,
+    ) -> Result<Vec<(String, String)>, VkError> {
+        let pipeline = self.pipeline(key)?;
+        let ext = self.exec_props.as_ref().ok_or_else(|| {
+            VkError::Setting(format!(
+                "{} does not report pipeline statistics (no VK_KHR_pipeline_executable_properties)",
+                self.info.name
+            ))
+        })?;
+        let text = |c: &[std::ffi::c_char]| {
+            // SAFETY: the driver writes NUL-terminated strings.
+            unsafe { std::ffi::CStr::from_ptr(c.as_ptr()) }
+                .to_string_lossy()
+                .into_owned()
+        };
+        let mut out = Vec::new();
+        // SAFETY: a pipeline of this device, created with
+        // CAPTURE_STATISTICS_KHR.
+        let execs = call("vkGetPipelineExecutablePropertiesKHR", unsafe {
+            ext.get_pipeline_executable_properties(
+                &vk::PipelineInfoKHR::default().pipeline(pipeline),
+            )
+        })?;
+        for (i, e) in execs.iter().enumerate() {
+            let prefix = if execs.len() > 1 {
+                format!("{}: ", text(&e.name))
+            } else {
+                String::new()
+            };
+            let info = vk::PipelineExecutableInfoKHR::default()
+                .pipeline(pipeline)
+                .executable_index(i as u32);
+            // SAFETY: as above, an index the driver listed.
+            let stats = call("vkGetPipelineExecutableStatisticsKHR", unsafe {
+                ext.get_pipeline_executable_statistics(&info)
+            })?;
+            for st in stats {
+                // SAFETY: the union member the format names.
+                let value = unsafe {
+                    match st.format {
+                        vk::PipelineExecutableStatisticFormatKHR::BOOL32 => {
+                            (st.value.b32 == vk::TRUE).to_string()
+                        }
+                        vk::PipelineExecutableStatisticFormatKHR::INT64 => st.value.i64.to_string(),
+                        vk::PipelineExecutableStatisticFormatKHR::UINT64 => {
+                            st.value.u64.to_string()
+                        }
+                        vk::PipelineExecutableStatisticFormatKHR::FLOAT64 => {
+                            st.value.f64.to_string()
+                        }
+                        _ => "?".into(),
+                    }
+                };
+                out.push((format!("{prefix}{}", text(&st.name)), value));
+            }
+        }
+        Ok(out)
+    }
+
     /// The pipeline for `key`, built on first use.
     pub(crate) fn pipeline(&mut self, key: PipelineKey) -> Result<vk::Pipeline, VkError> {
         self.check()?;
@@ -784,7 +874,13 @@ impl Gpu {
                 .module(module)
                 .name(c"main")
                 .specialization_info(&spec);
+            let flags = if self.exec_props.is_some() {
+                vk::PipelineCreateFlags::CAPTURE_STATISTICS_KHR
+            } else {
+                vk::PipelineCreateFlags::empty()
+            };
             let info = [vk::ComputePipelineCreateInfo::default()
+                .flags(flags)
                 .stage(stage)
                 .layout(self.pipeline_layout)];
             let res = d.create_compute_pipelines(vk::PipelineCache::null(), &info, None);

@@ -459,3 +459,33 @@ fn adaptive_flags_equal_distances_of_faces_that_are_not_coplanar() {
     assert_eq!(acc.wrong, 0, "{acc:?}, {} recast", f.recast);
     clean(&g);
 }
+
+/// `Gpu::pipeline_statistics`: the driver's statistics of the pipeline a
+/// cast would use — where it reports them (lavapipe does), non-empty, and
+/// those of the adaptive build (both scenes uploaded) are its own, not the
+/// plain f32 pass's; elsewhere a typed error.
+#[test]
+fn pipeline_statistics_are_the_pipelines_a_cast_uses() {
+    let mut g = gpu();
+    let scene = generate("menger:2").unwrap();
+    let cg = classified(&scene);
+    upload_both(&mut g, &scene, &cg);
+    match g.pipeline_statistics("vk-single", Precision::F32, false) {
+        Ok(f32s) => {
+            eprintln!("vk-single f32: {f32s:?}");
+            assert!(!f32s.is_empty());
+            let adaptive = g
+                .pipeline_statistics("vk-single", Precision::F32, true)
+                .unwrap();
+            eprintln!("vk-single adaptive: {adaptive:?}");
+            assert!(!adaptive.is_empty());
+            assert_ne!(adaptive, f32s, "the adaptive build's own pipeline");
+        }
+        Err(e) => assert!(matches!(e, VkError::Setting(_)), "{e}"),
+    }
+    assert!(matches!(
+        g.pipeline_statistics("vk-none", Precision::F32, false),
+        Err(VkError::UnknownCaster(_))
+    ));
+    clean(&g);
+}

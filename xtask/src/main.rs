@@ -70,6 +70,9 @@ commands:
                              device, memory-budget, max-binding,
                              triangle-test, validation, list-spread,
                              adaptive=inline|recast)
+      --pipeline-stats       the driver's statistics of the main pass's pipeline
+                             (registers, spills: VK_KHR_pipeline_executable_
+                             properties) as pipeline_stats in --json
       --present              also time the viewer's presentation of the frame
                              off screen (device shading, overlay pass):
                              present_ms in --json

@@ -34,6 +34,7 @@ const FLAGS: &[(&str, Arity)] = &[
     ("devices", Arity::One),
     ("distribution", Arity::One),
     ("present", Arity::Switch),
+    ("pipeline-stats", Arity::Switch),
 ];
 
 /// The default scene when none is given.
@@ -378,6 +379,8 @@ pub fn run(argv: &[String]) -> Result<()> {
     let mut parts = None;
     let mut steady: Option<(f64, f64)> = None;
     let mut present_ms: Option<f64> = None;
+    // The driver's statistics of the main pass's pipeline (--pipeline-stats).
+    let mut pipeline_stats: Option<serde_json::Value> = None;
     let mut gpu_stats: Option<[u64; cast_vulkan::STAT_COUNTERS]> = None;
     let multi = match (&vk_settings, a.get("devices")) {
         (Some(_), Some(spec)) => Some(device_list(spec)?),
@@ -523,6 +526,15 @@ pub fn run(argv: &[String]) -> Result<()> {
             // The instrumented build: the same counters, on the device.
             gpu_stats = Some(gpu.cast_stats(precision, &camera)?);
         }
+        if a.has("pipeline-stats") {
+            pipeline_stats = Some(match gpu.pipeline_statistics(caster, precision, adaptive) {
+                Ok(v) => serde_json::json!(v
+                    .into_iter()
+                    .map(|(k, v)| (k, serde_json::Value::String(v)))
+                    .collect::<serde_json::Map<_, _>>()),
+                Err(e) => serde_json::json!({ "error": e.to_string() }),
+            });
+        }
         if a.has("present") && caster != "vk-selftest" {
             // The viewer's presentation of the last frame, off screen:
             // shading on the device, overlay pass, composite.
@@ -619,6 +631,7 @@ pub fn run(argv: &[String]) -> Result<()> {
         "parts": parts,
         "cast_ms_steady": steady.map(|s| s.0),
         "present_ms": present_ms,
+        "pipeline_stats": pipeline_stats,
         "cast_ms_steady_min": steady.map(|s| s.1),
         "frames": frames,
         "load_ms": load_ms,

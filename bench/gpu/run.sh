@@ -30,6 +30,12 @@ run() {
     local label=$1 limit=$2
     shift 2
     local line
+    # BUDGET=S: no run starts after S seconds of the script, so the table
+    # still prints inside the device call's limit.
+    if [ -n "${BUDGET:-}" ] && [ $((SECONDS + limit)) -gt "$BUDGET" ]; then
+        echo "{\"label\":\"$label\",\"r\":{\"error\":\"skipped: BUDGET\"}}" >>"$OUT/results.jsonl"
+        return
+    fi
     line=$(timeout "$limit" "${X}" render "$@" --json 2>>"$OUT/stderr.log" | tail -1)
     if [ -z "$line" ]; then line='{"error":"failed or timed out"}'; fi
     echo "{\"label\":\"$label\",\"r\":$line}" >>"$OUT/results.jsonl"

@@ -83,6 +83,9 @@ if [ "${1:-}" = min ]; then
     run "vk-single f32 out-of-core 1/8" 60 $M5 --caster vk-single --memory-budget 49000000
     run "vk-single f32 3840x2160 on device" 60 menger:5 --frames 30 --size 3840x2160 --caster vk-single --no-readback
     run "vk-single f32 menger:6 243^3" 90 menger:6 --frames 30 --caster vk-single --grid 243,243,243
+    run "vk-single f32 MT on device" 60 $M5 --caster vk-single --no-readback --triangle-test moller-trumbore --reference exact
+    run "vk-single adaptive MT on device" 60 $M5 --caster vk-single --precision adaptive --no-readback --triangle-test moller-trumbore --reference exact
+    run "vk-single f32 menger:6 MT" 90 menger:6 --frames 30 --caster vk-single --triangle-test moller-trumbore
     run "vk-single adaptive recast on device spread 32" 60 $M5 --caster vk-single --precision adaptive --no-readback --set adaptive=recast,list-spread=32
     run "vk-single adaptive recast on device spread 4" 60 $M5 --caster vk-single --precision adaptive --no-readback --set adaptive=recast,list-spread=4
     run "vk-single f32 menger:6" 90 menger:6 --frames 30 --caster vk-single

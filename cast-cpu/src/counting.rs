@@ -13,7 +13,7 @@
 
 use crate::nearest::{clip_interval, Dda};
 use crate::par;
-use crate::tri::{intersect, watertight, Ray, TestRay, TriTest, WatertightRay};
+use crate::tri::{intersect_flagged, watertight, EdgeWatch, Ray, TestRay, TriTest, WatertightRay};
 use grid::flat::{FlatGrid, TriRecord, TRI_FLAG_STOCK};
 use grid::glam::DVec3;
 use grid::{Camera, Hit, HitBuffer, Real, Scene, V3};
@@ -177,9 +177,14 @@ pub struct Scratch<S> {
     /// The ray–triangle test of the primary and secondary rays.
     pub test: TriTest,
     /// Set by [`trace`] when the answer rests on crossings this precision
-    /// cannot order with confidence (see [`near_tie`]); read by the
+    /// cannot order with confidence (see [`near_tie`]), or, with `edges`,
+    /// on a Möller–Trumbore test within rounding of an edge; read by the
     /// adaptive caster.
     pub uncertain: bool,
+    /// Flag rays whose Möller–Trumbore tests pass within rounding of an
+    /// edge as uncertain (the adaptive f32 pass; the watertight test is
+    /// exact on shared edges and needs none).
+    pub edges: bool,
     events: Vec<Event<S>>,
     pub(crate) keys: Vec<(S, bool)>,
     unknown: Vec<(u32, u32, Option<bool>)>,
@@ -242,7 +247,7 @@ pub fn slack<S: Real>(omag: S, t: S) -> S {
 /// a hit (the segment lies in the face's plane: `p` on a cell boundary that
 /// a face of the structure lies in).
 fn secondary<S: Real>(
-    test: TriTest,
+    (test, edges): (TriTest, &mut EdgeWatch),
     flat: &FlatGrid<S>,
     p: V3<S>,
     group: &[u32],
@@ -257,7 +262,7 @@ fn secondary<S: Real>(
         let mut best: Option<(S, bool)> = None;
         for &id in group {
             let tri = &flat.triangles[id as usize];
-            if let Some(h) = intersect(test, &ray, tri) {
+            if let Some(h) = intersect_flagged(test, &ray, tri, edges) {
                 if h.t > S::ZERO && h.t <= S::ONE + S::gamma_bound(16) {
                     let key = (h.t, is_exit(h.front, tri));
                     // Nearest; at equal distance the entry (tie rule).
@@ -281,7 +286,7 @@ fn secondary<S: Real>(
 /// cell (`decided`), else the thesis's test, the side of the first
 /// triangle's plane.
 pub(crate) fn inside_by_secondary<S: Real>(
-    test: TriTest,
+    (test, edges): (TriTest, &mut EdgeWatch),
     flat: &FlatGrid<S>,
     origins: &[V3<S>],
     decided: Option<bool>,
@@ -289,7 +294,7 @@ pub(crate) fn inside_by_secondary<S: Real>(
     points: &[[S; 3]],
 ) -> bool {
     for &p in origins {
-        if let Some(v) = secondary(test, flat, p, group, points) {
+        if let Some(v) = secondary((test, &mut *edges), flat, p, group, points) {
             return v;
         }
     }
@@ -308,7 +313,7 @@ pub(crate) fn inside_by_secondary<S: Real>(
 #[inline(always)]
 fn gather<S: Real>(
     stats: &mut RayStats,
-    test: TriTest,
+    (test, edges): (TriTest, &mut EdgeWatch),
     flat: &FlatGrid<S>,
     wray: &TestRay<S>,
     refs: &[u32],
@@ -338,7 +343,7 @@ fn gather<S: Real>(
                 continue;
             }
             stats.tests += 1;
-            if let Some(h) = intersect(test, wray, tri) {
+            if let Some(h) = intersect_flagged(test, wray, tri, edges) {
                 if h.t >= lo && h.t <= hi {
                     stats.events += 1;
                     let exit = is_exit(h.front, tri);
@@ -477,6 +482,7 @@ pub(crate) fn trace_event<S: Real>(
 ) -> Option<Event<S>> {
     let omag = ray.o.abs().max_element();
     let test = scratch.test;
+    let watch_edges = scratch.edges && test == TriTest::MollerTrumbore;
     scratch.uncertain = false;
     // The global counter starts at the eye, so its walk starts there too.
     let t_start = if mode == Mode::Global {
@@ -502,9 +508,13 @@ pub(crate) fn trace_event<S: Real>(
         let points = flat.cell_points(c);
         let lo = t_in - slack(omag, t_in);
         let hi = t_out + slack(omag, t_out);
+        let mut edges = EdgeWatch {
+            on: watch_edges,
+            seen: false,
+        };
         let (known, any_exit) = gather(
             &mut scratch.stats,
-            test,
+            (test, &mut edges),
             flat,
             &wray,
             refs,
@@ -515,6 +525,9 @@ pub(crate) fn trace_event<S: Real>(
             &mut scratch.events,
             &mut scratch.unknown,
         );
+        // A crossing lost or doubled at an edge is no near tie: flagged
+        // here, before any answer rests on the cell.
+        scratch.uncertain |= edges.seen;
         if mode == Mode::Global {
             // Each crossing counts once: skip those already counted near the
             // previous cell's exit.
@@ -558,7 +571,7 @@ pub(crate) fn trace_event<S: Real>(
                 scratch.stats.secondary_groups += 1;
                 scratch.stats.secondary_refs += (b - a) as u64;
                 k += i32::from(inside_by_secondary(
-                    test,
+                    (test, &mut edges),
                     flat,
                     &origins,
                     None,
@@ -566,6 +579,8 @@ pub(crate) fn trace_event<S: Real>(
                     &points[a..b],
                 ));
             }
+            // The secondary rays' tests too.
+            scratch.uncertain |= edges.seen;
             if !possible || !scratch.exit_values.contains(&k) {
                 continue;
             }
@@ -587,11 +602,19 @@ pub(crate) fn trace_event<S: Real>(
                     } else {
                         &[p_in, p_mid]
                     };
-                    inside_by_secondary(test, flat, origins, first, &refs[a..b], &points[a..b])
+                    inside_by_secondary(
+                        (test, &mut edges),
+                        flat,
+                        origins,
+                        first,
+                        &refs[a..b],
+                        &points[a..b],
+                    )
                 })
                 .count();
             counter = known - inside as i32;
         }
+        scratch.uncertain |= edges.seen;
         let accept = |t: S| t >= t_near && t <= t_far;
         if let Some(k) = resolve(&scratch.keys, &mut counter, omag, accept) {
             return Some(scratch.events[k]);
@@ -680,6 +703,7 @@ pub fn adaptive_stats(
 ) -> AdaptiveStats {
     let mut s32 = Scratch::<f32> {
         test,
+        edges: true,
         ..Scratch::default()
     };
     let mut s64 = Scratch::<f64> {
@@ -797,6 +821,7 @@ pub fn cast_adaptive(
         (
             Scratch::<f32> {
                 test,
+                edges: true,
                 ..Scratch::default()
             },
             Scratch::<f64> {

@@ -38,7 +38,7 @@ use crate::counting::{
 };
 use crate::nearest::box_span_axes;
 use crate::par;
-use crate::tri::{shear_axes, Ray, TriTest};
+use crate::tri::{shear_axes, EdgeWatch, Ray, TriTest};
 use grid::flat::{FlatGrid, TriRecord};
 use grid::glam::DVec3;
 use grid::{Camera, HitBuffer, Real, V3};
@@ -950,7 +950,7 @@ fn cell_packet<S: Real>(
                     // Every triangle culled: one answer for the whole packet.
                     *g.shared.get_or_insert_with(|| {
                         inside_by_secondary(
-                            TriTest::Watertight,
+                            (TriTest::Watertight, &mut EdgeWatch::default()),
                             flat,
                             &origins,
                             None,
@@ -960,7 +960,7 @@ fn cell_packet<S: Real>(
                     })
                 } else {
                     inside_by_secondary(
-                        TriTest::Watertight,
+                        (TriTest::Watertight, &mut EdgeWatch::default()),
                         flat,
                         &origins,
                         None,

@@ -67,6 +67,73 @@ pub fn moller_trumbore<S: Real>(ray: &Ray<S>, tri: &TriRecord<S>) -> Option<TriH
     })
 }
 
+/// [`moller_trumbore`] (the same answer, bit for bit) that also tells
+/// whether the ray passes within rounding of one of the triangle's edges:
+/// a barycentric coordinate (scaled by the determinant) no larger than
+/// its error bound while the other two are not beyond theirs on the
+/// outside. There the answer may differ from the exact one, and two
+/// triangles sharing the edge may both take the crossing or both miss it
+/// (Möller–Trumbore is not watertight); the adaptive precision recasts
+/// such rays. Bounds: `γ(16)` times the sums of absolute products that
+/// make each coordinate (`s·(d×e2)`, `d·(s×e1)`, and the determinant for
+/// the third), generous for the few operations involved.
+#[inline(always)]
+pub fn moller_trumbore_edges<S: Real>(
+    ray: &Ray<S>,
+    tri: &TriRecord<S>,
+    near_edge: &mut bool,
+) -> Option<TriHit<S>> {
+    let v0 = V3::from_array(tri.v0);
+    let e1 = V3::from_array(tri.v1) - v0;
+    let e2 = V3::from_array(tri.v2) - v0;
+    let p = ray.d.cross(e2);
+    let det = e1.dot(p);
+    let s = ray.o - v0;
+    let q = s.cross(e1);
+    let su = s.dot(p);
+    let sv = ray.d.dot(q);
+    let abs_cross = |a: V3<S>, b: V3<S>| {
+        let (a, b) = (a.abs(), b.abs());
+        V3::new(
+            a.y * b.z + a.z * b.y,
+            a.z * b.x + a.x * b.z,
+            a.x * b.y + a.y * b.x,
+        )
+    };
+    let g = S::gamma_bound(16);
+    let pa = abs_cross(ray.d, e2);
+    let bu = g * s.abs().dot(pa);
+    let bv = g * ray.d.abs().dot(abs_cross(s, e1));
+    let bw = bu + bv + g * e1.abs().dot(pa);
+    let sign = if det < S::ZERO { -S::ONE } else { S::ONE };
+    let (u, v, w) = (su * sign, sv * sign, (det - su - sv) * sign);
+    let on = |x: S, b: S| x.abs() <= b;
+    let inside = |x: S, b: S| x >= -b;
+    if (on(u, bu) && inside(v, bv) && inside(w, bw))
+        || (on(v, bv) && inside(u, bu) && inside(w, bw))
+        || (on(w, bw) && inside(u, bu) && inside(v, bv))
+    {
+        *near_edge = true;
+    }
+    if det == S::ZERO {
+        return None;
+    }
+    let inv = S::ONE / det;
+    let u = su * inv;
+    if u < S::ZERO || u > S::ONE {
+        return None;
+    }
+    let v = sv * inv;
+    if v < S::ZERO || u + v > S::ONE {
+        return None;
+    }
+    Some(TriHit {
+        t: e2.dot(q) * inv,
+        u,
+        v,
+    })
+}
+
 /// A ray prepared for the watertight test (Woop, Benthin, Wald 2013): the
 /// axis permutation and shear that map the direction onto +z, stored as
 /// three row vectors so that a vertex is transformed by dot products
@@ -259,6 +326,85 @@ mod tests {
         }
     }
 
+    /// `moller_trumbore_edges` answers as `moller_trumbore`, bit for bit;
+    /// it flags rays aimed at points of an edge (hit or missed) and leaves
+    /// rays well inside or well outside unflagged.
+    #[test]
+    fn moller_trumbore_edges_answers_alike_and_flags_edge_rays() {
+        let mut r = SplitMix64::new(11);
+        let (mut flagged_edge, mut edge_rays, mut flagged_inner) = (0, 0, 0);
+        for k in 0..20_000 {
+            let mut p = || [r.range(-1.0, 1.0), r.range(-1.0, 1.0), r.range(-1.0, 1.0)];
+            let t = rec([p(), p(), p()]);
+            let o =
+                grid::glam::DVec3::new(r.range(-3.0, 3.0), r.range(-3.0, 3.0), r.range(-3.0, 3.0));
+            let (v0, v1, v2) = (
+                grid::glam::DVec3::from(t.v0),
+                grid::glam::DVec3::from(t.v1),
+                grid::glam::DVec3::from(t.v2),
+            );
+            // Every other ray at a point of edge v1–v2 (u + v = 1), the
+            // others at the centroid.
+            let on_edge = k % 2 == 0;
+            let at = if on_edge {
+                let a = r.range(0.05, 0.95);
+                v1 * a + v2 * (1.0 - a)
+            } else {
+                (v0 + v1 + v2) / 3.0
+            };
+            let d = (at - o).normalize();
+            for f32 in [false, true] {
+                let mut near = false;
+                let (plain, flagged) = if f32 {
+                    let t32 = TriRecord::<f32> {
+                        v0: t.v0.map(|x| x as f32),
+                        v1: t.v1.map(|x| x as f32),
+                        v2: t.v2.map(|x| x as f32),
+                        normal: [0.0; 3],
+                        structure: 0,
+                        id: 0,
+                        flags: 0,
+                        _pad: 0,
+                    };
+                    let ray = Ray::<f32>::new(o, d);
+                    let a = moller_trumbore(&ray, &t32).map(|h| (h.t as f64, h.u as f64));
+                    (
+                        a,
+                        moller_trumbore_edges(&ray, &t32, &mut near)
+                            .map(|h| (h.t as f64, h.u as f64)),
+                    )
+                } else {
+                    let ray = Ray::<f64>::new(o, d);
+                    let a = moller_trumbore(&ray, &t).map(|h| (h.t, h.u));
+                    (
+                        a,
+                        moller_trumbore_edges(&ray, &t, &mut near).map(|h| (h.t, h.u)),
+                    )
+                };
+                assert_eq!(plain, flagged, "ray {k}");
+                // Triangles seen edge-on are flagged from everywhere: only
+                // the others count.
+                let n = (v1 - v0).cross(v2 - v0).normalize();
+                if n.dot(d).abs() > 0.1 {
+                    if on_edge {
+                        edge_rays += 1;
+                        flagged_edge += usize::from(near);
+                    } else {
+                        flagged_inner += usize::from(near);
+                    }
+                }
+            }
+        }
+        assert_eq!(
+            flagged_edge, edge_rays,
+            "every ray at an edge point flagged"
+        );
+        assert!(
+            flagged_inner * 100 < edge_rays,
+            "{flagged_inner} centroid rays flagged"
+        );
+    }
+
     #[test]
     fn watertight_agrees_with_moller_trumbore_and_facing_is_geometric() {
         let mut r = SplitMix64::new(3);
@@ -405,10 +551,38 @@ pub fn intersect<S: Real>(
     ray: &TestRay<S>,
     tri: &TriRecord<S>,
 ) -> Option<FacingHit<S>> {
+    intersect_flagged(test, ray, tri, &mut EdgeWatch::default())
+}
+
+/// Whether to watch for rays near a triangle edge, and whether one was
+/// seen ([`intersect_flagged`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct EdgeWatch {
+    /// Möller–Trumbore tests check their edges (the adaptive f32 pass).
+    pub on: bool,
+    /// A test found its ray within rounding of an edge.
+    pub seen: bool,
+}
+
+/// [`intersect`]; with `edges.on`, Möller–Trumbore also sets `edges.seen`
+/// when the ray passes within rounding of an edge
+/// ([`moller_trumbore_edges`]; the watertight test needs no such flag:
+/// shared edges are exact there).
+#[inline(always)]
+pub fn intersect_flagged<S: Real>(
+    test: TriTest,
+    ray: &TestRay<S>,
+    tri: &TriRecord<S>,
+    edges: &mut EdgeWatch,
+) -> Option<FacingHit<S>> {
     match test {
         TriTest::Watertight => watertight(&ray.w, tri),
         TriTest::MollerTrumbore => {
-            let h = moller_trumbore(&ray.r, tri)?;
+            let h = if edges.on {
+                moller_trumbore_edges(&ray.r, tri, &mut edges.seen)?
+            } else {
+                moller_trumbore(&ray.r, tri)?
+            };
             // det = e1·(d×e2) = −d·((v1−v0)×(v2−v0)): positive on the front.
             let n = (V3::from_array(tri.v1) - V3::from_array(tri.v0))
                 .cross(V3::from_array(tri.v2) - V3::from_array(tri.v0));

@@ -386,3 +386,33 @@ fn coplanar_is_decided_by_the_planes_not_by_the_distances() {
     assert!(coplanar(&tilted(0.0), &tilted(0.0)));
     assert!(!coplanar(&tilted(0.0), &tilted(1e-3)));
 }
+
+/// Regression: with Möller–Trumbore (not watertight) the adaptive frame of
+/// `menger:5` had 4 wrong pixels: rays through shared edges lost or
+/// doubled a crossing in f32, which no near tie shows. The adaptive f32
+/// pass flags tests within rounding of an edge
+/// (`tri::moller_trumbore_edges`); the benchmark view is exact with either
+/// test.
+#[test]
+fn adaptive_moller_trumbore_flags_rays_through_edges() {
+    use cast_cpu::tri::TriTest;
+    let scene = generate("menger:5").unwrap();
+    let shape = GridBuilder::new(&scene).shape().unwrap();
+    let mut cg = ClassifiedGrid::new(&scene, shape);
+    cg.add_volumes(&scene, 1..scene.structure_count() as u32, 2);
+    let f32g = grid::flat::FlatGrid::<f32>::new(&scene, &cg);
+    let f64g = grid::flat::FlatGrid::<f64>::new(&scene, &cg);
+    let t = Tester::new(scene, Camera::default());
+    for test in [TriTest::MollerTrumbore, TriTest::Watertight] {
+        let options = cast_cpu::CastOptions {
+            triangle_test: test,
+            ..Default::default()
+        };
+        let (h, recast) =
+            cast_cpu::cast_adaptive("cpu-single", &t.scene, &f32g, &f64g, &t.camera, 2, &options)
+                .unwrap();
+        let acc = t.check(&h, Precision::F32);
+        assert_eq!(acc.wrong, 0, "{test:?}: {acc:?}, {recast} recast");
+        assert!(recast < 5000, "{test:?}: {recast} recast");
+    }
+}

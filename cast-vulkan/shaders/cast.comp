@@ -457,7 +457,23 @@ void main() {
     V3 o = params.eye;
     V3 d, inv_d;
     T t_near, t_far;
+#ifdef INLINE64
+    // The f64 ray rounded to f32, as cast_cpu's f32 casters take it (the
+    // f32 arithmetic of ray_dir moves the ray by a few units of f32
+    // roundoff, enough to put it on the other side of an edge than the
+    // exact ray without any near tie along it), and the f64 instance's
+    // ray the same.
+    dvec3 d64, inv64;
+    double tn64, tf64;
+    setup_ray64(px, py, d64, tn64, tf64, inv64);
+    d = V3(d64);
+    t_near = T(tn64);
+    t_far = T(tf64);
+    inv_d = V3(d.x != T(0) ? T(1) / d.x : BIG, d.y != T(0) ? T(1) / d.y : BIG,
+               d.z != T(0) ? T(1) / d.z : BIG);
+#else
     setup_ray(px, py, d, t_near, t_far, inv_d);
+#endif
     T omag = max(max(abs(o.x), abs(o.y)), abs(o.z));
     T t_start = t_near;
     float rs = (params.flags & PARAM_RESTART) != 0u ? uintBitsToFloat(list[params.restart_offset + g_list_k]) : 0.0;

@@ -254,6 +254,9 @@ int cell_hit(Cell cell, T t_in, T t_out, V3 o, V3 d, WRay wray, T omag, T t_near
              inout uint flags, out T hit_t, out uint hit_id) {
     hit_t = T(0);
     hit_id = 0u;
+#if defined(EDGE_WATCH) && !defined(SECOND_PRECISION)
+    g_near_edge = false;
+#endif
     if (cell.count > 0xFFFFu) {
         flags |= PIXEL_OVERFLOW;
         return -1;
@@ -324,6 +327,13 @@ int cell_hit(Cell cell, T t_in, T t_out, V3 o, V3 d, WRay wray, T omag, T t_near
         flags |= PIXEL_OVERFLOW;
         return -1;
     }
+#if defined(EDGE_WATCH) && !defined(SECOND_PRECISION)
+    // A crossing lost or doubled at an edge is no near tie: flagged here,
+    // before any answer rests on the cell.
+    if (g_near_edge) {
+        flags |= PIXEL_UNCERTAIN;
+    }
+#endif
 #ifdef MODE_SINGLE
     if (!any_exit) {
         return 0;
@@ -352,6 +362,12 @@ int cell_hit(Cell cell, T t_in, T t_out, V3 o, V3 d, WRay wray, T omag, T t_near
         STAT(ST_SREFS, b - a);
         kin += inside_by_secondary(p_mid, p_in, true, 0u, cell.first, a, b) ? 1 : 0;
     }
+#if defined(EDGE_WATCH) && !defined(SECOND_PRECISION)
+    // The secondary rays' tests too.
+    if (g_near_edge) {
+        flags |= PIXEL_UNCERTAIN;
+    }
+#endif
     if (!possible || !has_exit_value_in(kin, kin)) {
         return 0;
     }
@@ -365,6 +381,11 @@ int cell_hit(Cell cell, T t_in, T t_out, V3 o, V3 d, WRay wray, T omag, T t_near
         inside += inside_by_secondary(p_in, p_mid, fk == 0u, fk, cell.first, a, b) ? 1 : 0;
     }
     counter = known - inside;
+#if defined(EDGE_WATCH) && !defined(SECOND_PRECISION)
+    if (g_near_edge) {
+        flags |= PIXEL_UNCERTAIN;
+    }
+#endif
 #endif
     int e = resolve(counter, omag, t_near, t_far);
     if (e >= 0) {

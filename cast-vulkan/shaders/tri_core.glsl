@@ -114,12 +114,50 @@ V3 pcross(V3 a, V3 b) {
     return c;
 }
 
+#if defined(TRI_TEST_MT) && defined(ADAPTIVE_INLINE) && !defined(SECOND_PRECISION)
+// The adaptive build's f32 pass watches Moller-Trumbore's edges
+// (cast_cpu::tri::moller_trumbore_edges): set when a test's ray passes
+// within rounding of an edge, where the test may lose or double a crossing
+// (it is not watertight); the cell is then uncertain.
+#define EDGE_WATCH
+bool g_near_edge = false;
+
+V3 abs_cross(V3 a, V3 b) {
+    V3 x = abs(a);
+    V3 y = abs(b);
+    precise V3 c = V3(x.y * y.z + x.z * y.y, x.z * y.x + x.x * y.z, x.x * y.y + x.y * y.x);
+    return c;
+}
+
+// cast_cpu::tri::moller_trumbore_edges's test on the scaled barycentrics.
+void watch_edges(V3 d, V3 e1, V3 e2, V3 s, V3 p, V3 q, T det) {
+    precise T su = pdot(s, p);
+    precise T sv = pdot(d, q);
+    T g = gamma_bound(16u);
+    V3 pa = abs_cross(d, e2);
+    precise T bu = g * pdot(abs(s), pa);
+    precise T bv = g * pdot(abs(d), abs_cross(s, e1));
+    precise T bw = bu + bv + g * pdot(abs(e1), pa);
+    T sg = det < T(0) ? T(-1) : T(1);
+    precise T u = su * sg;
+    precise T v = sv * sg;
+    precise T w = (det - su - sv) * sg;
+    if ((abs(u) <= bu && v >= -bv && w >= -bw) || (abs(v) <= bv && u >= -bu && w >= -bw)
+        || (abs(w) <= bw && u >= -bu && v >= -bv)) {
+        g_near_edge = true;
+    }
+}
+#endif
+
 // Moller-Trumbore, edges inclusive, facing from the geometric normal.
 bool moller_trumbore(V3 o, V3 d, V3 v0, V3 v1, V3 v2, out THit h) {
     precise V3 e1 = v1 - v0;
     precise V3 e2 = v2 - v0;
     precise V3 p = pcross(d, e2);
     precise T det = pdot(e1, p);
+#if defined(EDGE_WATCH) && !defined(SECOND_PRECISION)
+    watch_edges(d, e1, e2, o - v0, p, pcross(o - v0, e1), det);
+#endif
     if (det == T(0)) {
         return false;
     }

@@ -7,7 +7,7 @@
 mod common;
 
 use cast_cpu::tester::Tester;
-use cast_vulkan::{AdaptiveMode, DeviceFrame, Frame, Gpu, Settings};
+use cast_vulkan::{AdaptiveMode, DeviceFrame, Frame, Gpu, Settings, TriangleTest};
 use classify::ClassifiedGrid;
 use grid::flat::FlatGrid;
 use grid::glam::DVec3;
@@ -216,11 +216,16 @@ fn the_adaptive_build_answers_uncertain_cells_in_the_pass_and_lists_the_rest() {
         let scene = generate(name).unwrap();
         upload(&mut g, &scene, grid);
         let t = Tester::new(scene, common::sized(96, 72));
-        for mode in [AdaptiveMode::Inline, AdaptiveMode::Recast] {
+        for (mode, test) in [
+            (AdaptiveMode::Inline, TriangleTest::Watertight),
+            (AdaptiveMode::Inline, TriangleTest::MollerTrumbore),
+            (AdaptiveMode::Recast, TriangleTest::Watertight),
+        ] {
             g.settings_mut().adaptive = mode;
+            g.settings_mut().triangle_test = test;
             let f = g.cast_adaptive("vk-single", &t.camera).unwrap();
             let acc = t.check(&f.hits, Precision::F32);
-            assert_eq!(acc.wrong, 0, "{name} {mode:?}: {acc:?}");
+            assert_eq!(acc.wrong, 0, "{name} {mode:?} {test:?}: {acc:?}");
             assert!(f.recast > 0, "{name} {mode:?}: nothing uncertain");
             if mode == AdaptiveMode::Inline {
                 assert!(f.in_pass > 0, "{name}: nothing answered in the pass");
@@ -239,6 +244,27 @@ fn the_adaptive_build_answers_uncertain_cells_in_the_pass_and_lists_the_rest() {
         listed > 0,
         "no ray had more uncertain cells than the pass answers"
     );
-    g.settings_mut().adaptive = AdaptiveMode::Inline;
+    clean(&g);
+}
+
+/// Regression: the f32 pass computed its ray in f32 (`ray_dir`), a few
+/// units of roundoff off the exact ray: enough to pass an edge on the
+/// other side than the exact ray, with no near tie along it — 3 wrong
+/// pixels in the adaptive frame of `menger-flush:4` (lavapipe, either way
+/// of answering uncertain rays). The adaptive build takes the f64 ray
+/// rounded to f32, as the CPU casters do: exact with either test.
+#[test]
+fn the_adaptive_builds_f32_ray_is_the_f64_ray_rounded() {
+    let mut g = gpu(&common::validated());
+    let scene = generate("menger-flush:4").unwrap();
+    upload(&mut g, &scene, None);
+    let t = Tester::new(scene, Camera::default());
+    for test in [TriangleTest::Watertight, TriangleTest::MollerTrumbore] {
+        g.settings_mut().triangle_test = test;
+        let f = g.cast_adaptive("vk-single", &t.camera).unwrap();
+        assert!(f.in_pass > 0, "{test:?}: not the adaptive build");
+        let acc = t.check(&f.hits, Precision::F32);
+        assert_eq!(acc.wrong, 0, "{test:?}: {acc:?}");
+    }
     clean(&g);
 }

@@ -18,9 +18,10 @@ pub enum TriangleTest {
 /// How the adaptive precision answers the rays f32 cannot decide.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Hash)]
 pub enum AdaptiveMode {
-    /// In the f32 pass: each uncertain cell is evaluated again in f64 by
-    /// the same invocation, the walk goes on in f32 (the default; in-core
-    /// `vk-single` scenes, the recast elsewhere).
+    /// In the f32 pass: the walk notes the cells f32 cannot decide (up to
+    /// 4) and the same invocation answers them in f64 after it (the
+    /// default; `vk-single` with both precisions' scenes uploaded whole,
+    /// not live; the recast elsewhere and for rays with more such cells).
     #[default]
     Inline,
     /// A list pass after the f32 pass recasts the uncertain rays in f64

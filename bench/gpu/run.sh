@@ -75,19 +75,19 @@ if [ "${1:-}" = min ]; then
     # A few minutes, for a lease cut short by failed starts: one number for
     # each target still open, the most wanted first (a call cut short
     # keeps what results.jsonl holds).
-    run "vk-single adaptive on device" 60 $M5 --caster vk-single --precision adaptive --no-readback --reference exact --pipeline-stats
-    run "vk-single f32 on device" 60 $M5 --caster vk-single --no-readback --pipeline-stats
-    run "vk-single adaptive recast on device" 60 $M5 --caster vk-single --precision adaptive --no-readback --set adaptive=recast
-    run "vk-single adaptive (host lists)" 60 $M5 --caster vk-single --precision adaptive --reference exact
+    run "vk-single adaptive on device" 40 $M5 --caster vk-single --precision adaptive --no-readback --reference exact --pipeline-stats
+    run "vk-single f32 on device" 40 $M5 --caster vk-single --no-readback --pipeline-stats
+    run "vk-single adaptive recast on device" 40 $M5 --caster vk-single --precision adaptive --no-readback --set adaptive=recast
+    run "vk-single adaptive MT on device" 40 $M5 --caster vk-single --precision adaptive --no-readback --triangle-test moller-trumbore --reference exact
+    run "vk-single f32 3840x2160 on device" 40 menger:5 --frames 30 --size 3840x2160 --caster vk-single --no-readback
+    run "vk-single f32 MT on device" 40 $M5 --caster vk-single --no-readback --triangle-test moller-trumbore --reference exact
     run "vk-single f32 animate 1 no read-back" 60 menger:5 --caster vk-single --animate 1 --animate-from 13744 --no-readback
-    run "vk-single f32 out-of-core 1/8" 60 $M5 --caster vk-single --memory-budget 49000000
-    run "vk-single f32 3840x2160 on device" 60 menger:5 --frames 30 --size 3840x2160 --caster vk-single --no-readback
+    run "vk-single adaptive (host lists)" 40 $M5 --caster vk-single --precision adaptive --reference exact
+    run "vk-single f32 out-of-core 1/8" 40 $M5 --caster vk-single --memory-budget 49000000
     run "vk-single f32 menger:6 243^3" 90 menger:6 --frames 30 --caster vk-single --grid 243,243,243
-    run "vk-single f32 MT on device" 60 $M5 --caster vk-single --no-readback --triangle-test moller-trumbore --reference exact
-    run "vk-single adaptive MT on device" 60 $M5 --caster vk-single --precision adaptive --no-readback --triangle-test moller-trumbore --reference exact
     run "vk-single f32 menger:6 MT" 90 menger:6 --frames 30 --caster vk-single --triangle-test moller-trumbore
-    run "vk-single adaptive recast on device spread 32" 60 $M5 --caster vk-single --precision adaptive --no-readback --set adaptive=recast,list-spread=32
-    run "vk-single adaptive recast on device spread 4" 60 $M5 --caster vk-single --precision adaptive --no-readback --set adaptive=recast,list-spread=4
+    run "vk-single adaptive recast on device spread 32" 40 $M5 --caster vk-single --precision adaptive --no-readback --set adaptive=recast,list-spread=32
+    run "vk-single adaptive recast on device spread 4" 40 $M5 --caster vk-single --precision adaptive --no-readback --set adaptive=recast,list-spread=4
     run "vk-single f32 menger:6" 90 menger:6 --frames 30 --caster vk-single
     run "vk-single f32 animate 1 all no read-back" 60 menger:5 --caster vk-single --animate 1 --no-readback
     SKIP_FULL=1

@@ -482,7 +482,6 @@ pub(crate) fn trace_event<S: Real>(
 ) -> Option<Event<S>> {
     let omag = ray.o.abs().max_element();
     let test = scratch.test;
-    let watch_edges = scratch.edges && test == TriTest::MollerTrumbore;
     scratch.uncertain = false;
     // The global counter starts at the eye, so its walk starts there too.
     let t_start = if mode == Mode::Global {
@@ -509,7 +508,7 @@ pub(crate) fn trace_event<S: Real>(
         let lo = t_in - slack(omag, t_in);
         let hi = t_out + slack(omag, t_out);
         let mut edges = EdgeWatch {
-            on: watch_edges,
+            on: scratch.edges,
             seen: false,
         };
         let (known, any_exit) = gather(

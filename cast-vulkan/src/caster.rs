@@ -4,7 +4,10 @@
 //! variant; the adaptive precision's uncertain rays in f64), and the
 //! layout self-test.
 
-use crate::gpu::{Buffer, PipelineKey, BINDINGS, PARAMS64_AT, SCENE_BINDINGS, SCENE_BUFFERS};
+use crate::gpu::{
+    Buffer, PipelineKey, BINDINGS, F64_SCENE_BINDINGS, PARAMS64_AT, PARAMS64_BINDING,
+    SCENE_BINDINGS, SCENE_BUFFERS,
+};
 use crate::layout::{
     Params, PixelOut, PARAM_LIST, PARAM_RESTART, PIXEL_OVERFLOW, PIXEL_RESOLVED, PIXEL_UNCERTAIN,
 };
@@ -711,10 +714,9 @@ impl Gpu {
         // The f64 scene beside an f32 pass, for the adaptive build (its
         // first part: the build runs where the scene is one part).
         if let (false, Some(s)) = (f64, &self.state.scenes[1]) {
-            let b = &s.parts[0];
-            raw[10] = (b[0].raw, 0, vk::WHOLE_SIZE);
-            raw[11] = (b[3].raw, 0, vk::WHOLE_SIZE);
-            raw[12] = (b[4].raw, 0, vk::WHOLE_SIZE);
+            for (k, binding) in F64_SCENE_BINDINGS {
+                raw[binding as usize] = (s.parts[0][k].raw, 0, vk::WHOLE_SIZE);
+            }
         }
         // The last parameters set (a dispatch without new ones repeats
         // them).
@@ -722,7 +724,7 @@ impl Gpu {
         let st = &self.state;
         let params_raw = st.params.as_ref().expect("params").raw;
         raw[5] = (params_raw, 0, vk::WHOLE_SIZE);
-        raw[13] = (params_raw, PARAMS64_AT, vk::WHOLE_SIZE);
+        raw[PARAMS64_BINDING as usize] = (params_raw, PARAMS64_AT, vk::WHOLE_SIZE);
         let out = st.out.as_ref().expect("out");
         raw[6] = (out.raw, 0, vk::WHOLE_SIZE);
         raw[7] = (st.list.as_ref().expect("list").raw, 0, vk::WHOLE_SIZE);
@@ -1285,11 +1287,7 @@ impl Gpu {
         let info = *find(name).ok_or_else(|| VkError::UnknownCaster(name.into()))?;
         let f64 = precision == Precision::F64 && !adaptive;
         self.need_f64(f64 || adaptive)?;
-        let (info, _) = if adaptive {
-            self.adaptive_caster(&info)
-        } else {
-            (info, false)
-        };
+        let (info, _) = self.adaptive_caster(&info, adaptive);
         let key = PipelineKey {
             variant: info.variant,
             f64,
@@ -1378,14 +1376,16 @@ impl Gpu {
     /// scenes uploaded whole (one part each, not live: the build indexes
     /// the f64 scene with the f32 scene's cells and references) over the
     /// same grid.
-    fn adaptive_caster(&self, info: &CasterInfo) -> (CasterInfo, bool) {
+    /// Not `adaptive`: `info` as it is.
+    fn adaptive_caster(&self, info: &CasterInfo, adaptive: bool) -> (CasterInfo, bool) {
         let fits = |f64: bool| {
             self.state.scenes[slot(f64)]
                 .as_ref()
                 .filter(|s| s.parts.len() == 1 && self.state.live[slot(f64)].is_none())
                 .map(|s| s.shape)
         };
-        let inline = self.settings.adaptive == AdaptiveMode::Inline
+        let inline = adaptive
+            && self.settings.adaptive == AdaptiveMode::Inline
             && info.variant == "single"
             && fits(false).is_some()
             && fits(false) == fits(true);
@@ -1448,11 +1448,7 @@ impl Gpu {
             return self.device_frame_by_host(name, precision, adaptive, camera);
         }
         let (f64, adaptive, whole) = self.adaptive_plan(f64, adaptive);
-        let (info, inline) = if adaptive {
-            self.adaptive_caster(&info)
-        } else {
-            (info, false)
-        };
+        let (info, inline) = self.adaptive_caster(&info, adaptive);
         let n = camera.width * camera.height;
         self.frame_buffers(u64::from(n), 2 * u64::from(n))?;
         // Lists of 256-byte multiples (binding offsets).
@@ -1688,11 +1684,7 @@ impl Gpu {
         let n = camera.width as usize * camera.height as usize;
         self.frame_buffers(n as u64, 2 * n as u64)?;
         let (f64, adaptive, whole) = self.adaptive_plan(f64, adaptive);
-        let (info, inline) = if adaptive {
-            self.adaptive_caster(&info)
-        } else {
-            (info, false)
-        };
+        let (info, inline) = self.adaptive_caster(&info, adaptive);
         let mut acc = Acc::default();
         let mut px = self.run_parts(
             &info,

@@ -40,6 +40,16 @@ pub(crate) const SCENE_BUFFERS: usize = 6;
 /// own (parameters, output, list, statistics).
 pub(crate) const SCENE_BINDINGS: [u32; SCENE_BUFFERS] = [0, 1, 2, 3, 4, 9];
 
+/// The f64 scene's buffers an f32 pass of the adaptive build reads
+/// (`f64.glsl`): `(index among a part's SCENE_BUFFERS, binding)` for the
+/// metadata, reference points and triangles; cells, references and
+/// occupancy are the f32 scene's.
+pub(crate) const F64_SCENE_BINDINGS: [(usize, u32); 3] = [(0, 10), (3, 11), (4, 12)];
+
+/// The binding of the f64 parameters (at [`PARAMS64_AT`] in the parameter
+/// buffer).
+pub(crate) const PARAMS64_BINDING: u32 = 13;
+
 /// Most dispatches one steady-state timing submission repeats
 /// ([`Gpu::time_dispatches`]).
 pub const MAX_REPEAT: u32 = 64;

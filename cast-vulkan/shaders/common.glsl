@@ -83,6 +83,10 @@ layout(local_size_x_id = 0, local_size_y_id = 1, local_size_z = 1) in;
 
 // The list position of this invocation's pixel (PARAM_LIST).
 uint g_list_k = 0u;
+// A list entry's high bit (collect.comp's ENTRY_CARRY): an earlier
+// out-of-core part left the pixel uncertain. PIXEL_UNCERTAIN then, ORed
+// into the answer (write_hit, write_miss); else 0.
+uint g_carry = 0u;
 
 // The pixel of this invocation, or false when it has none.
 bool pixel_of_invocation(out uint px, out uint py, out uint idx) {
@@ -109,7 +113,9 @@ bool pixel_of_invocation(out uint px, out uint py, out uint idx) {
             return false;
         }
         g_list_k = k;
-        idx = list[k];
+        uint entry = list[k];
+        idx = entry & 0x7FFFFFFFu;
+        g_carry = (entry & 0x80000000u) != 0u ? PIXEL_UNCERTAIN : 0u;
         px = idx % params.width;
         py = idx / params.width;
         return true;
@@ -163,7 +169,7 @@ void write_miss(uint idx, uint flags) {
     pixels[idx].u = 0.0;
     pixels[idx].v = 0.0;
     pixels[idx].tri = 0xFFFFFFFFu;
-    pixels[idx].flags = flags;
+    pixels[idx].flags = flags | g_carry;
     pixels[idx].restart = g_restart;
 }
 
@@ -173,7 +179,7 @@ void write_hit(uint idx, T t, T u, T v, uint tri, uint flags) {
     pixels[idx].u = float(u);
     pixels[idx].v = float(v);
     pixels[idx].tri = tri;
-    pixels[idx].flags = flags;
+    pixels[idx].flags = flags | g_carry;
     pixels[idx].restart = g_restart;
 }
 #endif

@@ -210,8 +210,43 @@ enum Tail {
         pipeline: vk::Pipeline,
         pixels: u32,
         cap: u32,
+        plan: CollectPlan,
     },
 }
+
+/// What a collection lists (`collect.comp`'s header words 5-9): the
+/// frame's recast lists, or a step of the out-of-core walk over parts.
+#[derive(Clone, Copy, Default)]
+struct CollectPlan {
+    /// `COLLECT_MODE_*`.
+    mode: u32,
+    /// Word offset of the source list (0: the whole frame).
+    src: u32,
+    /// Entries of the source list.
+    count: u32,
+    /// Word offset of the pending list.
+    dst: u32,
+    /// Entries the pending list holds already.
+    pending: u32,
+}
+
+impl CollectPlan {
+    /// The invocations the collection needs.
+    fn invocations(&self, pixels: u32) -> u32 {
+        if self.mode == COLLECT_MODE_FRAME || self.src == 0 {
+            pixels
+        } else {
+            self.count
+        }
+    }
+}
+
+/// `collect.comp`'s modes.
+const COLLECT_MODE_FRAME: u32 = 0;
+const COLLECT_MODE_PART: u32 = 1;
+const COLLECT_MODE_PART_BIG: u32 = 2;
+/// `collect.comp`'s `ENTRY_CARRY`: the high bit of a list entry.
+const ENTRY_CARRY: u32 = 1 << 31;
 
 /// How a pass picks its pixels: the whole image (`count` 0) or the first
 /// `count` entries of the bound list, with their start parameters from
@@ -224,12 +259,17 @@ struct Listing {
 
 /// Words of the collection buffer's header (`collect.comp`): the overflow
 /// and uncertain counters, the pixel count and the capacity of a list, the
-/// counter of pixels answered in part in f64 in the pass (word 4), padding
-/// to 256 bytes (the largest storage-buffer offset alignment).
+/// counter of pixels answered in part in f64 in the pass (word 4), the
+/// [`CollectPlan`] (words 5-9), padding to 256 bytes (the largest
+/// storage-buffer offset alignment).
 const COLLECT_HEADER: u64 = 64;
 
-/// Bytes of the header the host reads back after a collection: words 0-4.
-const COLLECT_READ: u64 = 20;
+/// Words of the header the host writes before and reads back after a
+/// collection: words 0-9.
+const COLLECT_WORDS: usize = 10;
+
+/// Bytes of the header the host reads back after a collection.
+const COLLECT_READ: u64 = COLLECT_WORDS as u64 * 4;
 
 /// The most rays a list pass spreads over several invocations each
 /// ([`crate::Settings::list_spread`]): beyond, the pass has work enough to
@@ -270,8 +310,8 @@ pub struct DeviceFrame {
     /// Pixels that overflowed even the large buffers ([`Frame::unresolved`]).
     pub unresolved: usize,
     /// The frame went the host's way ([`Gpu::cast`]'s passes with their
-    /// read-backs): a scene in several out-of-core parts, or a recast that
-    /// overflowed in f64.
+    /// read-backs): an adaptive frame over a scene in several out-of-core
+    /// parts, or a recast that overflowed in f64.
     pub host_lists: bool,
 }
 
@@ -769,13 +809,29 @@ impl Gpu {
                     if let Some(q) = queries {
                         d.cmd_reset_query_pool(cmd, q, 0, stamps);
                     }
-                    if let (Tail::Collect { pixels, cap, .. }, Some(c)) = (tail, collect) {
-                        // The counters start at zero; the pixel count and the
-                        // lists' capacity for the shader.
-                        d.cmd_fill_buffer(cmd, c, 0, 8, 0);
-                        d.cmd_fill_buffer(cmd, c, 8, 4, pixels);
-                        d.cmd_fill_buffer(cmd, c, 12, 4, cap);
-                        d.cmd_fill_buffer(cmd, c, 16, 4, 0);
+                    if let (
+                        Tail::Collect {
+                            pixels, cap, plan, ..
+                        },
+                        Some(c),
+                    ) = (tail, collect)
+                    {
+                        // The counters start at zero (the pending list's at
+                        // what it holds); the pixel count, the lists'
+                        // capacity and the plan for the shader.
+                        let words: [u32; COLLECT_WORDS] = [
+                            0,
+                            0,
+                            pixels,
+                            cap,
+                            0,
+                            plan.mode,
+                            plan.src,
+                            plan.count,
+                            plan.dst,
+                            plan.pending,
+                        ];
+                        d.cmd_update_buffer(cmd, c, 0, bytemuck::bytes_of(&words));
                         memory_barrier(
                             d,
                             cmd,
@@ -833,6 +889,7 @@ impl Gpu {
                         Tail::Collect {
                             pipeline: cp,
                             pixels,
+                            plan,
                             ..
                         } => {
                             // The answers, to the collection.
@@ -849,7 +906,7 @@ impl Gpu {
                                 ),
                             );
                             d.cmd_bind_pipeline(cmd, vk::PipelineBindPoint::COMPUTE, cp);
-                            let [gx, gy] = collect_groups(pixels);
+                            let [gx, gy] = collect_groups(plan.invocations(pixels));
                             d.cmd_dispatch(cmd, gx, gy, 1);
                             if let Some(q) = queries {
                                 d.cmd_write_timestamp(
@@ -1409,9 +1466,10 @@ impl Gpu {
     /// pass — no read-back of the pixel buffer and no hit buffer, most of
     /// [`Frame::frame_ms`] at 1024×768. The answers are [`Gpu::cast`]'s bit
     /// for bit (tested); [`Gpu::read_hits`] reads them, the presenter shades
-    /// them where they are. A scene in several out-of-core parts, and a
-    /// recast in f64 that overflows, go the host's way
-    /// ([`DeviceFrame::host_lists`]).
+    /// them where they are. A scene in several out-of-core parts is walked
+    /// part by part on the device too (the collection lists each part's
+    /// misses for the next); an adaptive frame over parts, and a recast in
+    /// f64 that overflows, go the host's way ([`DeviceFrame::host_lists`]).
     pub fn cast_on_device(
         &mut self,
         name: &str,
@@ -1436,20 +1494,30 @@ impl Gpu {
         let t0 = Instant::now();
         let f64 = precision == Precision::F64 && !adaptive;
         let info = self.frame_info(name, f64, adaptive, camera)?;
+        if name == "vk-selftest" {
+            between();
+            return self.device_frame_by_host(name, precision, adaptive, camera);
+        }
+        let (f64, adaptive, whole) = self.adaptive_plan(f64, adaptive);
         let parts = |g: &Self, p: bool| {
             g.state.scenes[slot(p)]
                 .as_ref()
                 .map_or(1, |s| s.parts.len())
         };
-        let several =
-            info.needs_scene && (parts(self, f64) > 1 || (adaptive && parts(self, true) > 1));
-        if name == "vk-selftest" || several {
+        let several = info.needs_scene && parts(self, f64) > 1;
+        if several && adaptive {
+            // The recast in f64 starts each ray where its f32 walk over
+            // the parts became uncertain, which the host's lists keep.
             between();
             return self.device_frame_by_host(name, precision, adaptive, camera);
         }
-        let (f64, adaptive, whole) = self.adaptive_plan(f64, adaptive);
-        let (info, inline) = self.adaptive_caster(&info, adaptive);
         let n = camera.width * camera.height;
+        if n >= ENTRY_CARRY {
+            return Err(VkError::Setting(format!(
+                "{}x{}: more pixels than a list entry can name",
+                camera.width, camera.height
+            )));
+        }
         self.frame_buffers(u64::from(n), 2 * u64::from(n))?;
         // Lists of 256-byte multiples (binding offsets).
         let cap = n.next_multiple_of(COLLECT_HEADER as u32);
@@ -1468,10 +1536,19 @@ impl Gpu {
             extra: Vec::new(),
             workgroup: self.settings.workgroup,
         };
+        let collector = self.pipeline(key)?;
+        if several {
+            let mut fr =
+                self.walk_parts_on_device(&info, f64, camera, collector, cap, t0, between)?;
+            fr.recast = if whole { n as usize } else { 0 };
+            return Ok(fr);
+        }
+        let (info, inline) = self.adaptive_caster(&info, adaptive);
         let tail = Tail::Collect {
-            pipeline: self.pipeline(key)?,
+            pipeline: collector,
             pixels: n,
             cap,
+            plan: CollectPlan::default(),
         };
         let mut fr = DeviceFrame {
             recast: if whole { n as usize } else { 0 },
@@ -1572,28 +1649,210 @@ impl Gpu {
         t0: Instant,
         between: &mut dyn FnMut(),
     ) -> Result<(f64, f64, [u32; 3]), VkError> {
-        let (pipeline, groups) = self.prepare_listed(info, variant, f64, 0, camera, listing)?;
-        self.dispatch_then(pipeline, f64, 0, groups, tail, list_at, 1, between)?;
-        Ok(self.collected(t0))
+        let (ms, lists_ms, c) = self.device_part_pass(
+            info,
+            variant,
+            f64,
+            0,
+            camera,
+            (listing, list_at),
+            tail,
+            t0,
+            between,
+        )?;
+        Ok((ms, lists_ms, [c[0], c[1], c[4]]))
     }
 
-    /// After a pass with the collection: its GPU time and the collection's
-    /// (host time since `t0` without timestamps), and the counters (pixels
-    /// that overflowed, pixels uncertain, pixels with cells answered in f64
-    /// in the pass).
-    fn collected(&self, t0: Instant) -> (f64, f64, [u32; 3]) {
+    /// [`Self::device_pass`] over out-of-core part `part`, returning the
+    /// whole header the collection wrote.
+    #[allow(clippy::too_many_arguments)]
+    fn device_part_pass(
+        &mut self,
+        info: &CasterInfo,
+        variant: &'static str,
+        f64: bool,
+        part: usize,
+        camera: &Camera,
+        (listing, list_at): (Listing, Option<u64>),
+        tail: Tail,
+        t0: Instant,
+        between: &mut dyn FnMut(),
+    ) -> Result<(f64, f64, [u32; COLLECT_WORDS]), VkError> {
+        let (pipeline, groups) = self.prepare_listed(info, variant, f64, part, camera, listing)?;
+        self.dispatch_then(pipeline, f64, part, groups, tail, list_at, 1, between)?;
+        Ok(self.collected(t0, 1))
+    }
+
+    /// Casts the frame through the scene's out-of-core parts front to back
+    /// and leaves it on the device ([`Gpu::cast_on_device`] of a scene in
+    /// parts): the first part's pass casts the whole frame, and after each
+    /// part's passes the collection lists its misses for the next part
+    /// (`COLLECT_MODE_PART`: overflowing pixels to the part's overflow
+    /// recast, whose collection lists its misses too). The two pending
+    /// lists alternate between the collection buffer's second and third
+    /// list; a list entry carries whether an earlier part left the pixel
+    /// uncertain (`ENTRY_CARRY`), so the answers and the counts are those
+    /// of [`Self::run_parts`] (tested). Only counters come back per part; a
+    /// last collection over the frame counts the uncertain and unresolved
+    /// pixels.
+    #[allow(clippy::too_many_arguments)]
+    fn walk_parts_on_device(
+        &mut self,
+        info: &CasterInfo,
+        f64: bool,
+        camera: &Camera,
+        collector: vk::Pipeline,
+        cap: u32,
+        t0: Instant,
+        between: &mut dyn FnMut(),
+    ) -> Result<DeviceFrame, VkError> {
+        let n = camera.width * camera.height;
+        let order = {
+            let s = self.state.scenes[slot(f64)]
+                .as_ref()
+                .expect("a scene in parts");
+            let e = camera.eye.to_array();
+            s.tree
+                .front_to_back([0, 1, 2].map(|k| (e[k] - s.origin[k]) * s.inv_cell[k]))
+        };
+        let header = COLLECT_HEADER as u32;
+        let pending_at = [header + cap, header + 2 * cap];
+        let tail = |plan| Tail::Collect {
+            pipeline: collector,
+            pixels: n,
+            cap,
+            plan,
+        };
+        let mut fr = DeviceFrame::default();
+        let mut first: Option<&mut dyn FnMut()> = Some(between);
+        let mut pending = n;
+        for (k, &part) in order.iter().enumerate() {
+            if pending == 0 {
+                break;
+            }
+            // Part k reads the list part k - 1 wrote and writes the other.
+            let (src, dst) = (pending_at[(k + 1) % 2], pending_at[k % 2]);
+            let (variant, listing, list_at, plan) = if k == 0 {
+                (
+                    info.variant,
+                    Listing::default(),
+                    None,
+                    CollectPlan {
+                        mode: COLLECT_MODE_PART,
+                        dst,
+                        ..CollectPlan::default()
+                    },
+                )
+            } else {
+                (
+                    info.list_variant(),
+                    Listing {
+                        count: pending,
+                        restart_offset: None,
+                    },
+                    Some(u64::from(src) * 4),
+                    CollectPlan {
+                        mode: COLLECT_MODE_PART,
+                        src,
+                        count: pending,
+                        dst,
+                        pending: 0,
+                    },
+                )
+            };
+            let mut none = || {};
+            let between: &mut dyn FnMut() = first.take().unwrap_or(&mut none);
+            let (ms, lists_ms, c) = self.device_part_pass(
+                info,
+                variant,
+                f64,
+                part,
+                camera,
+                (listing, list_at),
+                tail(plan),
+                t0,
+                between,
+            )?;
+            if k == 0 {
+                fr.cast_ms += ms;
+            } else {
+                fr.recast_ms += ms;
+            }
+            fr.recast_ms += lists_ms;
+            let over = c[0];
+            pending = c[9];
+            if over > 0 {
+                if let Some(big) = info.big {
+                    fr.overflow_recast += over as usize;
+                    let l = Listing {
+                        count: over,
+                        restart_offset: None,
+                    };
+                    let plan = CollectPlan {
+                        mode: COLLECT_MODE_PART_BIG,
+                        src: header,
+                        count: over,
+                        dst,
+                        pending,
+                    };
+                    let (ms, lists_ms, c) = self.device_part_pass(
+                        info,
+                        big,
+                        f64,
+                        part,
+                        camera,
+                        (l, Some(COLLECT_HEADER * 4)),
+                        tail(plan),
+                        t0,
+                        &mut || {},
+                    )?;
+                    fr.recast_ms += ms + lists_ms;
+                    pending = c[9];
+                }
+            }
+        }
+        // The counts of the frame: a collection without a pass.
+        self.dispatch_then(
+            collector,
+            f64,
+            0,
+            [0, 0],
+            tail(CollectPlan::default()),
+            None,
+            0,
+            &mut || {},
+        )?;
+        let (_, lists_ms, c) = self.collected(t0, 0);
+        fr.recast_ms += lists_ms;
+        fr.unresolved = c[0] as usize;
+        fr.uncertain = c[1] as usize;
+        self.state.last_frame = Some(LastFrame {
+            size: [camera.width, camera.height],
+            scene: info.needs_scene.then_some(f64),
+        });
+        fr.frame_ms = t0.elapsed().as_secs_f64() * 1e3;
+        Ok(fr)
+    }
+
+    /// After a submission of `repeat` (0 or 1) passes and the collection:
+    /// the pass's GPU time and the collection's (host time since `t0`
+    /// without timestamps), and the header words the collection wrote
+    /// (counters: overflow, uncertain, answered in f64 in the pass, pending).
+    fn collected(&self, t0: Instant, repeat: u32) -> (f64, f64, [u32; COLLECT_WORDS]) {
         let m = self
             .state
             .readback
             .as_ref()
             .and_then(|b| b.mapped())
             .expect("mapped read-back");
-        let c: Vec<u32> = collect(&m[..COLLECT_READ as usize]);
-        let (ms, lists_ms) = match self.timestamps_each(2) {
-            Some(t) => (t[0], t[1]),
-            None => (t0.elapsed().as_secs_f64() * 1e3, 0.0),
+        let mut c = [0u32; COLLECT_WORDS];
+        c.copy_from_slice(&collect::<u32>(&m[..COLLECT_READ as usize]));
+        let (ms, lists_ms) = match (self.timestamps_each(repeat + 1), repeat) {
+            (Some(t), 1) => (t[0], t[1]),
+            (Some(t), _) => (0.0, t[0]),
+            (None, _) => (t0.elapsed().as_secs_f64() * 1e3, 0.0),
         };
-        (ms, lists_ms, [c[0], c[1], c[4]])
+        (ms, lists_ms, c)
     }
 
     /// The hit buffer of the answers the device holds for `camera`'s frame

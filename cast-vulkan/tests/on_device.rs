@@ -115,30 +115,95 @@ fn overflowing_rays_are_listed_and_recast_on_the_device() {
     clean(&g);
 }
 
-#[test]
-fn a_scene_in_parts_goes_the_hosts_way_with_the_same_answers() {
-    let scene = generate("menger:2").unwrap();
-    let mut b = GridBuilder::new(&scene);
-    b = b.resolution(grid::Resolution::Fixed([12, 12, 12]));
-    let mut cg = ClassifiedGrid::new(&scene, b.shape().unwrap());
-    cg.add_volumes(&scene, 1..scene.structure_count() as u32, 2);
+/// Uploads `scene` over a `dims` grid with `share` of its bytes a part in
+/// each precision; returns the driver.
+fn in_parts(scene: &Scene, dims: [u32; 3], share: f64) -> Gpu {
+    let b = GridBuilder::new(scene).resolution(grid::Resolution::Fixed(dims));
+    let mut cg = ClassifiedGrid::new(scene, b.shape().unwrap());
+    cg.add_volumes(scene, 1..scene.structure_count() as u32, 2);
     let (f32g, f64g) = (
-        FlatGrid::<f32>::new(&scene, &cg),
-        FlatGrid::<f64>::new(&scene, &cg),
+        FlatGrid::<f32>::new(scene, &cg),
+        FlatGrid::<f64>::new(scene, &cg),
     );
-    // A quarter of the f32 scene a part: several parts in each precision.
+    let budget = |bytes: usize| Some((bytes as f64 * share) as u64);
     let settings = Settings {
-        memory_budget: Some(f32g.bytes() as u64 / 4),
+        memory_budget: budget(f32g.bytes()),
         ..common::validated()
     };
     let mut g = gpu(&settings);
     g.upload_scene(&f32g).unwrap();
+    g.settings_mut().memory_budget = budget(f64g.bytes());
     g.upload_scene(&f64g).unwrap();
-    assert!(g.scene_parts(Precision::F32) > 1);
-    let cam = common::sized(48, 36);
-    for mode in ["f32", "f64", "adaptive"] {
-        let f = same_frame(&mut g, "vk-single", mode, &cam, "menger:2 in parts");
-        assert!(f.host_lists, "{mode}");
+    g
+}
+
+/// A scene in out-of-core parts is walked on the device (the collection
+/// lists each part's misses for the next), with the host walk's answers
+/// and counts — uncertainty carried from part to part included; the
+/// adaptive frame, whose f64 recast starts where the f32 walk became
+/// uncertain, goes the host's way.
+#[test]
+fn a_scene_in_parts_is_walked_on_the_device_with_the_host_walks_answers() {
+    let mut uncertain = 0;
+    for (name, share) in [
+        ("menger:2", 0.25),
+        ("menger-flush:2", 0.125),
+        ("drill:30:3", 0.17),
+    ] {
+        let scene = generate(name).unwrap();
+        let mut g = in_parts(&scene, [12, 12, 12], share);
+        for p in [Precision::F32, Precision::F64] {
+            assert!(g.scene_parts(p) > 2, "{name} {p:?}");
+        }
+        // Eyes on both sides of the splits: other front-to-back orders.
+        for (k, eye) in [DVec3::new(3.0, 2.0, 4.0), DVec3::new(-2.5, -3.0, 1.5)]
+            .into_iter()
+            .enumerate()
+        {
+            let cam = Camera {
+                eye,
+                ..common::sized(53, 41)
+            };
+            for caster in ["vk-single", "vk-cell"] {
+                for mode in ["f32", "f64"] {
+                    let what = format!("{name} in parts, eye {k}");
+                    let f = same_frame(&mut g, caster, mode, &cam, &what);
+                    assert!(!f.host_lists, "{what} {caster} {mode}: listed by the host");
+                    uncertain += f.uncertain;
+                }
+            }
+            let f = same_frame(&mut g, "vk-single", "adaptive", &cam, name);
+            assert!(f.host_lists, "{name} adaptive");
+        }
+        clean(&g);
+    }
+    assert!(
+        uncertain > 0,
+        "no uncertain pixel in parts: the carry is untested"
+    );
+}
+
+/// Overflowing rays in every part: each part's overflow recast lists its
+/// misses for the next part as the main pass does.
+#[test]
+fn overflowing_rays_in_parts_are_recast_part_by_part_on_the_device() {
+    // 20 slabs along x in every cell (40 crossings), a cell a part (each
+    // part holds every triangle: about half the bytes).
+    let mut g = in_parts(&common::slabs(20), [1, 2, 2], 0.52);
+    for p in [Precision::F32, Precision::F64] {
+        assert_eq!(g.scene_parts(p), 4, "{p:?}");
+    }
+    let cam = Camera {
+        eye: DVec3::new(3.0, 0.2, 0.3),
+        target: DVec3::new(0.0, 0.1, 0.0),
+        ..common::sized(40, 30)
+    };
+    for caster in ["vk-single", "vk-cell"] {
+        for mode in ["f32", "f64"] {
+            let f = same_frame(&mut g, caster, mode, &cam, "slabs in parts");
+            assert!(f.overflow_recast > 100, "{caster} {mode}: {f:?}");
+            assert!(!f.host_lists, "{caster} {mode}");
+        }
     }
     clean(&g);
 }

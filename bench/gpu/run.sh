@@ -84,6 +84,7 @@ if [ "${1:-}" = min ]; then
     run "vk-single f32 animate 1 no read-back" 60 menger:5 --caster vk-single --animate 1 --animate-from 13744 --no-readback
     run "vk-single adaptive (host lists)" 40 $M5 --caster vk-single --precision adaptive --reference exact
     run "vk-single f32 out-of-core 1/8" 40 $M5 --caster vk-single --memory-budget 49000000
+    run "vk-single f32 out-of-core 1/8 on device" 40 $M5 --caster vk-single --memory-budget 49000000 --no-readback
     run "vk-single f32 menger:6 243^3" 90 menger:6 --frames 30 --caster vk-single --grid 243,243,243
     run "vk-single f32 menger:6 MT" 90 menger:6 --frames 30 --caster vk-single --triangle-test moller-trumbore
     run "vk-single adaptive recast on device spread 32" 40 $M5 --caster vk-single --precision adaptive --no-readback --set adaptive=recast,list-spread=32
@@ -115,6 +116,8 @@ if [ "${1:-}" = quick ]; then
     # 1/8 of menger:5's f32 buffers at the default 201³ (392 MB): a part
     # holds its box's cells only since the seventh session.
     run "vk-single f32 out-of-core 1/8" 60 $M5 --caster vk-single --memory-budget 49000000 --reference exact
+    # The parts walked on the device (only counters back per part).
+    run "vk-single f32 out-of-core 1/8 on device" 60 $M5 --caster vk-single --memory-budget 49000000 --no-readback --reference exact
     run "vk-single f32 menger:6" 90 menger:6 --frames 30 --caster vk-single
     # menger:6 (2.2 ms at the automatic 203³ against the 2 ms goal): another
     # grid, 243 = 3^5 aligned with the sponge's level-5 walls.
@@ -158,6 +161,7 @@ for wg in 8x4 16x8 32x4 16x16; do
 done
 run "vk-single f32 moller-trumbore" 120 $M5 --caster vk-single --triangle-test moller-trumbore --reference exact
 run "vk-single f32 out-of-core 1/8" 120 $M5 --caster vk-single --memory-budget 49000000 --reference exact
+run "vk-single f32 out-of-core 1/8 on device" 120 $M5 --caster vk-single --memory-budget 49000000 --no-readback --reference exact
 # Incremental updates: the last 2000 of menger:5's volumes one at a time,
 # a frame after each (the summary line is kept).
 run "vk-single f32 animate 1 (last 1000)" 200 menger:5 --caster vk-single --animate 1 --animate-from 13044

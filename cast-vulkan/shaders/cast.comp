@@ -484,6 +484,16 @@ void main() {
         T r = T(rs);
         t_start = max(t_near, r - T(64.0 / 16777216.0) * (omag + abs(r)));
     }
+    if ((params.flags & PARAM_PARTS) != 0u) {
+        // A part's box test is nested in this one (span.glsl's slab is
+        // monotone in the box), so a miss here is a miss in every part.
+        T t0 = t_start;
+        T t1 = t_far;
+        if (!box_span(o, d, inv_d, meta.origin, meta.max_corner, t0, t1)) {
+            write_miss(idx, PIXEL_OUTSIDE);
+            return;
+        }
+    }
 #ifdef INLINE64
     // The adaptive build's passes start at the eye (its list passes are
     // overflow recasts).

@@ -48,6 +48,16 @@ struct Cell {
 // it (list[restart_offset + k], float bits: where the previous passes found
 // its first uncertain cell) instead of at the eye.
 #define PARAM_RESTART 2u
+// With PARAM_LIST: the count and the entries are where the device wrote
+// them (the out-of-core walk, collect.comp): the count at
+// list[params.list_base], the entries from list[params.list_base +
+// LIST_HEAD] on; params.list_count is ignored.
+#define PARAM_COUNTED 4u
+// The scene is in several out-of-core parts: a ray that misses the whole
+// grid's box answers a miss with PIXEL_OUTSIDE (no part can hit it; every
+// part's box test is nested in the grid's, operation by operation).
+#define PARAM_PARTS 8u
+#define LIST_HEAD 64u
 
 #include "pixel.glsl"
 
@@ -59,6 +69,9 @@ struct Cell {
 // The adaptive build answered one or more of the ray's cells in f64 in the
 // same pass (f64.glsl): counted, nothing left to recast.
 #define PIXEL_RESOLVED 4u
+// The ray misses the whole grid's box (PARAM_PARTS): the walk over parts
+// drops it.
+#define PIXEL_OUTSIDE 8u
 
 layout(std430, scalar, set = 0, binding = 0) readonly buffer MetaBuf { Meta meta; };
 layout(std430, scalar, set = 0, binding = 1) readonly buffer CellBuf { Cell cells[]; };
@@ -109,11 +122,17 @@ bool pixel_of_invocation(out uint px, out uint py, out uint idx) {
             }
             k = slot / spread;
         }
-        if (k >= params.list_count) {
+        uint count = params.list_count;
+        uint base = 0u;
+        if ((params.flags & PARAM_COUNTED) != 0u) {
+            count = list[params.list_base];
+            base = params.list_base + LIST_HEAD;
+        }
+        if (k >= count) {
             return false;
         }
         g_list_k = k;
-        uint entry = list[k];
+        uint entry = list[base + k];
         idx = entry & 0x7FFFFFFFu;
         g_carry = (entry & 0x80000000u) != 0u ? PIXEL_UNCERTAIN : 0u;
         px = idx % params.width;

@@ -68,6 +68,9 @@ struct Params {
     // With PARAM_LIST: invocations per listed ray (the first of each
     // list_spread consecutive ones casts it; 0 counts as 1).
     uint list_spread;
-    uint _pad;
+    // With PARAM_COUNTED: where the list's head begins in the list
+    // binding (words; collect.comp's list head: the count, then the
+    // entries from LIST_HEAD on).
+    uint list_base;
 };
 

@@ -83,6 +83,7 @@ void main() {
     put_u(params.part_hi.y);
     put_u(params.part_hi.z);
     put_u(params.list_spread);
+    put_u(params.list_base);
     put_u(list[0]);
     put_u(list[1]);
     put_u(occ_bits[0]);

@@ -9,7 +9,8 @@ use crate::gpu::{
     SCENE_BINDINGS, SCENE_BUFFERS,
 };
 use crate::layout::{
-    Params, PixelOut, PARAM_LIST, PARAM_RESTART, PIXEL_OVERFLOW, PIXEL_RESOLVED, PIXEL_UNCERTAIN,
+    Params, PixelOut, LIST_HEAD, PARAM_COUNTED, PARAM_LIST, PARAM_PARTS, PARAM_RESTART,
+    PIXEL_OUTSIDE, PIXEL_OVERFLOW, PIXEL_RESOLVED, PIXEL_UNCERTAIN,
 };
 use crate::settings::{AdaptiveMode, TriangleTest};
 use crate::{Gpu, VkError};
@@ -210,41 +211,15 @@ enum Tail {
         pipeline: vk::Pipeline,
         pixels: u32,
         cap: u32,
-        plan: CollectPlan,
     },
 }
 
-/// What a collection lists (`collect.comp`'s header words 5-9): the
-/// frame's recast lists, or a step of the out-of-core walk over parts.
-#[derive(Clone, Copy, Default)]
-struct CollectPlan {
-    /// `COLLECT_MODE_*`.
-    mode: u32,
-    /// Word offset of the source list (0: the whole frame).
-    src: u32,
-    /// Entries of the source list.
-    count: u32,
-    /// Word offset of the pending list.
-    dst: u32,
-    /// Entries the pending list holds already.
-    pending: u32,
-}
-
-impl CollectPlan {
-    /// The invocations the collection needs.
-    fn invocations(&self, pixels: u32) -> u32 {
-        if self.mode == COLLECT_MODE_FRAME || self.src == 0 {
-            pixels
-        } else {
-            self.count
-        }
-    }
-}
-
-/// `collect.comp`'s modes.
+/// `collect.comp`'s modes: the frame's recast lists; the steps of the
+/// out-of-core walk on the device.
 const COLLECT_MODE_FRAME: u32 = 0;
 const COLLECT_MODE_PART: u32 = 1;
 const COLLECT_MODE_PART_BIG: u32 = 2;
+const COLLECT_MODE_FINISH: u32 = 3;
 /// `collect.comp`'s `ENTRY_CARRY`: the high bit of a list entry.
 const ENTRY_CARRY: u32 = 1 << 31;
 
@@ -255,18 +230,21 @@ const ENTRY_CARRY: u32 = 1 << 31;
 struct Listing {
     count: u32,
     restart_offset: Option<u32>,
+    /// The list's count and entries are where the device wrote them, a
+    /// list head at this word of the list binding ([`PARAM_COUNTED`]).
+    counted: Option<u32>,
 }
 
 /// Words of the collection buffer's header (`collect.comp`): the overflow
 /// and uncertain counters, the pixel count and the capacity of a list, the
 /// counter of pixels answered in part in f64 in the pass (word 4), the
-/// [`CollectPlan`] (words 5-9), padding to 256 bytes (the largest
-/// storage-buffer offset alignment).
+/// out-of-core walk's step (words 5-10) and overflow counter (word 11),
+/// padding to 256 bytes (the largest storage-buffer offset alignment).
 const COLLECT_HEADER: u64 = 64;
 
-/// Words of the header the host writes before and reads back after a
-/// collection: words 0-9.
-const COLLECT_WORDS: usize = 10;
+/// Words of the header the host reads back after a collection: words
+/// 0-11 (`collect.comp`).
+const COLLECT_WORDS: usize = 12;
 
 /// Bytes of the header the host reads back after a collection.
 const COLLECT_READ: u64 = COLLECT_WORDS as u64 * 4;
@@ -744,40 +722,23 @@ impl Gpu {
         repeat: u32,
         between: &mut dyn FnMut(),
     ) -> Result<(), VkError> {
-        let dummy = self.state.dummy.as_ref().expect("frame buffers").raw;
-        let mut raw = [(dummy, 0, vk::WHOLE_SIZE); BINDINGS as usize];
-        if let Some(s) = &self.state.scenes[slot(f64)] {
-            for (k, b) in s.parts[part].iter().enumerate() {
-                raw[SCENE_BINDINGS[k] as usize] = (b.raw, 0, vk::WHOLE_SIZE);
-            }
-        }
-        // The f64 scene beside an f32 pass, for the adaptive build (its
-        // first part: the build runs where the scene is one part).
-        if let (false, Some(s)) = (f64, &self.state.scenes[1]) {
-            for (k, binding) in F64_SCENE_BINDINGS {
-                raw[binding as usize] = (s.parts[0][k].raw, 0, vk::WHOLE_SIZE);
-            }
-        }
+        let st = &self.state;
+        let collect = st.collect.as_ref().map(|b| b.raw);
+        let list = match list_at {
+            Some(at) => (collect.expect("collection buffer"), at),
+            None => (st.list.as_ref().expect("list").raw, 0),
+        };
+        let eight = match tail {
+            Tail::Collect { .. } => Some(collect.expect("collection buffer")),
+            Tail::ReadBack(_) => st.stats.as_ref().map(|b| b.raw),
+        };
+        let raw = self.bindings(f64, part, list, eight);
         // The last parameters set (a dispatch without new ones repeats
         // them).
         let params_bytes = self.state.params_bytes.clone();
         let st = &self.state;
         let params_raw = st.params.as_ref().expect("params").raw;
-        raw[5] = (params_raw, 0, vk::WHOLE_SIZE);
-        raw[PARAMS64_BINDING as usize] = (params_raw, PARAMS64_AT, vk::WHOLE_SIZE);
         let out = st.out.as_ref().expect("out");
-        raw[6] = (out.raw, 0, vk::WHOLE_SIZE);
-        raw[7] = (st.list.as_ref().expect("list").raw, 0, vk::WHOLE_SIZE);
-        if let Some(b) = &st.stats {
-            raw[8] = (b.raw, 0, vk::WHOLE_SIZE);
-        }
-        let collect = st.collect.as_ref().map(|b| b.raw);
-        if let Some(at) = list_at {
-            raw[7] = (collect.expect("collection buffer"), at, vk::WHOLE_SIZE);
-        }
-        if let Tail::Collect { .. } = tail {
-            raw[8] = (collect.expect("collection buffer"), 0, vk::WHOLE_SIZE);
-        }
         let readback = st.readback.as_ref().expect("read-back").raw;
         let out_raw = out.raw;
         // SAFETY: the set is not in use (every submission is waited for).
@@ -809,28 +770,10 @@ impl Gpu {
                     if let Some(q) = queries {
                         d.cmd_reset_query_pool(cmd, q, 0, stamps);
                     }
-                    if let (
-                        Tail::Collect {
-                            pixels, cap, plan, ..
-                        },
-                        Some(c),
-                    ) = (tail, collect)
-                    {
-                        // The counters start at zero (the pending list's at
-                        // what it holds); the pixel count, the lists'
-                        // capacity and the plan for the shader.
-                        let words: [u32; COLLECT_WORDS] = [
-                            0,
-                            0,
-                            pixels,
-                            cap,
-                            0,
-                            plan.mode,
-                            plan.src,
-                            plan.count,
-                            plan.dst,
-                            plan.pending,
-                        ];
+                    if let (Tail::Collect { pixels, cap, .. }, Some(c)) = (tail, collect) {
+                        // The counters start at zero; the pixel count, the
+                        // lists' capacity and the frame mode for the shader.
+                        let words: [u32; 6] = [0, 0, pixels, cap, 0, COLLECT_MODE_FRAME];
                         d.cmd_update_buffer(cmd, c, 0, bytemuck::bytes_of(&words));
                         memory_barrier(
                             d,
@@ -889,7 +832,6 @@ impl Gpu {
                         Tail::Collect {
                             pipeline: cp,
                             pixels,
-                            plan,
                             ..
                         } => {
                             // The answers, to the collection.
@@ -906,7 +848,7 @@ impl Gpu {
                                 ),
                             );
                             d.cmd_bind_pipeline(cmd, vk::PipelineBindPoint::COMPUTE, cp);
-                            let [gx, gy] = collect_groups(plan.invocations(pixels));
+                            let [gx, gy] = collect_groups(pixels);
                             d.cmd_dispatch(cmd, gx, gy, 1);
                             if let Some(q) = queries {
                                 d.cmd_write_timestamp(
@@ -940,6 +882,54 @@ impl Gpu {
         )
     }
 
+    /// The descriptors of a pass over part `part` of the scene in `f64`'s
+    /// precision: its scene buffers (and the f64 scene's first part beside
+    /// an f32 pass, for the adaptive build), the parameters, the pixels,
+    /// `list` (buffer, offset) at the list binding and `eight` (the
+    /// collection or the instrumented build's counters) at binding 8;
+    /// the dummy buffer elsewhere.
+    fn bindings(
+        &self,
+        f64: bool,
+        part: usize,
+        list: (vk::Buffer, u64),
+        eight: Option<vk::Buffer>,
+    ) -> [(vk::Buffer, u64, u64); BINDINGS as usize] {
+        let st = &self.state;
+        let dummy = st.dummy.as_ref().expect("frame buffers").raw;
+        let mut raw = [(dummy, 0, vk::WHOLE_SIZE); BINDINGS as usize];
+        if let Some(s) = &st.scenes[slot(f64)] {
+            for (k, b) in s.parts[part].iter().enumerate() {
+                raw[SCENE_BINDINGS[k] as usize] = (b.raw, 0, vk::WHOLE_SIZE);
+            }
+        }
+        // The f64 scene beside an f32 pass, for the adaptive build (its
+        // first part: the build runs where the scene is one part).
+        if let (false, Some(s)) = (f64, &st.scenes[1]) {
+            for (k, binding) in F64_SCENE_BINDINGS {
+                raw[binding as usize] = (s.parts[0][k].raw, 0, vk::WHOLE_SIZE);
+            }
+        }
+        let params = st.params.as_ref().expect("params").raw;
+        raw[5] = (params, 0, vk::WHOLE_SIZE);
+        raw[PARAMS64_BINDING as usize] = (params, PARAMS64_AT, vk::WHOLE_SIZE);
+        raw[6] = (st.out.as_ref().expect("out").raw, 0, vk::WHOLE_SIZE);
+        raw[7] = (list.0, list.1, vk::WHOLE_SIZE);
+        if let Some(b) = eight {
+            raw[8] = (b, 0, vk::WHOLE_SIZE);
+        }
+        raw
+    }
+
+    /// [`Self::write_params`] in `f64`'s precision.
+    fn write_params_of(&mut self, f64: bool, camera: &Camera, listing: Listing, part: usize) {
+        if f64 {
+            self.write_params::<f64>(camera, listing, part);
+        } else {
+            self.write_params::<f32>(camera, listing, part);
+        }
+    }
+
     fn write_params<S: Real>(&mut self, camera: &Camera, listing: Listing, part: usize)
     where
         Params<S>: Pod,
@@ -947,6 +937,9 @@ impl Gpu {
         let mut p = Params::<S>::new(camera, self.settings.workgroup);
         if let Some(s) = &self.state.scenes[slot(std::mem::size_of::<S>() == 8)] {
             (p.part_lo, p.part_hi) = s.boxes[part];
+            if s.parts.len() > 1 {
+                p.flags |= PARAM_PARTS;
+            }
         }
         if self.info().kind == crate::DeviceKind::Cpu {
             // llvmpipe's loop limit (65 535 iterations per invocation, all
@@ -954,7 +947,10 @@ impl Gpu {
             // cells besides the rays' own work.
             p.loop_budget = LLVMPIPE_PACKET_CELLS;
         }
-        if listing.count > 0 {
+        if let Some(base) = listing.counted {
+            p.flags |= PARAM_LIST | PARAM_COUNTED;
+            p.list_base = base;
+        } else if listing.count > 0 {
             p.flags |= PARAM_LIST;
             p.list_count = listing.count;
             p.list_spread = self.list_spread(listing.count);
@@ -1042,6 +1038,7 @@ impl Gpu {
         let listing = Listing {
             count,
             restart_offset: restart.then_some(count),
+            counted: None,
         };
         self.prepare_listed(info, variant, f64, part, camera, listing)
     }
@@ -1208,7 +1205,7 @@ impl Gpu {
                 set.into_iter()
                     .filter(|&i| {
                         let p = px[i as usize];
-                        p.tri == u32::MAX && p.flags & PIXEL_OVERFLOW == 0
+                        p.tri == u32::MAX && p.flags & (PIXEL_OVERFLOW | PIXEL_OUTSIDE) == 0
                     })
                     .collect(),
             );
@@ -1524,10 +1521,12 @@ impl Gpu {
         self.ensure(
             |s| &mut s.collect,
             "collection",
-            (COLLECT_HEADER + 3 * u64::from(cap)) * 4,
+            // The frame's three lists, or the walk's three with their heads.
+            (COLLECT_HEADER + 3 * u64::from(LIST_HEAD + cap)) * 4,
             vk::BufferUsageFlags::STORAGE_BUFFER
                 | vk::BufferUsageFlags::TRANSFER_DST
-                | vk::BufferUsageFlags::TRANSFER_SRC,
+                | vk::BufferUsageFlags::TRANSFER_SRC
+                | vk::BufferUsageFlags::INDIRECT_BUFFER,
             MemoryLocation::GpuOnly,
         )?;
         let key = PipelineKey {
@@ -1548,7 +1547,6 @@ impl Gpu {
             pipeline: collector,
             pixels: n,
             cap,
-            plan: CollectPlan::default(),
         };
         let mut fr = DeviceFrame {
             recast: if whole { n as usize } else { 0 },
@@ -1576,6 +1574,7 @@ impl Gpu {
                 let l = Listing {
                     count: over,
                     restart_offset: None,
+                    counted: None,
                 };
                 let (ms, lists_ms, counts) =
                     pass(self, big, f64, l, Some(COLLECT_HEADER * 4), &mut || {})?;
@@ -1602,6 +1601,7 @@ impl Gpu {
             let l = Listing {
                 count: unc,
                 restart_offset: Some(cap),
+                counted: None,
             };
             let at = (COLLECT_HEADER + u64::from(cap)) * 4;
             let (ms, lists_ms, [over64, ..]) =
@@ -1649,52 +1649,25 @@ impl Gpu {
         t0: Instant,
         between: &mut dyn FnMut(),
     ) -> Result<(f64, f64, [u32; 3]), VkError> {
-        let (ms, lists_ms, c) = self.device_part_pass(
-            info,
-            variant,
-            f64,
-            0,
-            camera,
-            (listing, list_at),
-            tail,
-            t0,
-            between,
-        )?;
+        let (pipeline, groups) = self.prepare_listed(info, variant, f64, 0, camera, listing)?;
+        self.dispatch_then(pipeline, f64, 0, groups, tail, list_at, 1, between)?;
+        let (ms, lists_ms, c) = self.collected(t0, 1);
         Ok((ms, lists_ms, [c[0], c[1], c[4]]))
-    }
-
-    /// [`Self::device_pass`] over out-of-core part `part`, returning the
-    /// whole header the collection wrote.
-    #[allow(clippy::too_many_arguments)]
-    fn device_part_pass(
-        &mut self,
-        info: &CasterInfo,
-        variant: &'static str,
-        f64: bool,
-        part: usize,
-        camera: &Camera,
-        (listing, list_at): (Listing, Option<u64>),
-        tail: Tail,
-        t0: Instant,
-        between: &mut dyn FnMut(),
-    ) -> Result<(f64, f64, [u32; COLLECT_WORDS]), VkError> {
-        let (pipeline, groups) = self.prepare_listed(info, variant, f64, part, camera, listing)?;
-        self.dispatch_then(pipeline, f64, part, groups, tail, list_at, 1, between)?;
-        Ok(self.collected(t0, 1))
     }
 
     /// Casts the frame through the scene's out-of-core parts front to back
     /// and leaves it on the device ([`Gpu::cast_on_device`] of a scene in
-    /// parts): the first part's pass casts the whole frame, and after each
-    /// part's passes the collection lists its misses for the next part
-    /// (`COLLECT_MODE_PART`: overflowing pixels to the part's overflow
-    /// recast, whose collection lists its misses too). The two pending
-    /// lists alternate between the collection buffer's second and third
-    /// list; a list entry carries whether an earlier part left the pixel
-    /// uncertain (`ENTRY_CARRY`), so the answers and the counts are those
-    /// of [`Self::run_parts`] (tested). Only counters come back per part; a
-    /// last collection over the frame counts the uncertain and unresolved
-    /// pixels.
+    /// parts), in one submission: the first part's pass casts the whole
+    /// frame; after each part's pass the collection (`COLLECT_MODE_PART`)
+    /// lists its misses for the next part and its overflowing pixels for
+    /// the part's overflow recast, whose collection lists its misses too;
+    /// a one-invocation step writes the sizes of the next passes over a
+    /// list, which run as indirect dispatches and read the list's count
+    /// where the device wrote it ([`PARAM_COUNTED`]). The two pending lists
+    /// alternate; an entry's high bit (`ENTRY_CARRY`) says an earlier part
+    /// left the pixel uncertain, so the answers and the counts are those of
+    /// [`Self::run_parts`] (tested). A last collection over the frame counts
+    /// the uncertain and unresolved pixels, the only words read back.
     #[allow(clippy::too_many_arguments)]
     fn walk_parts_on_device(
         &mut self,
@@ -1715,122 +1688,223 @@ impl Gpu {
             s.tree
                 .front_to_back([0, 1, 2].map(|k| (e[k] - s.origin[k]) * s.inv_cell[k]))
         };
+        let wg = self.settings.workgroup;
         let header = COLLECT_HEADER as u32;
-        let pending_at = [header + cap, header + 2 * cap];
-        let tail = |plan| Tail::Collect {
-            pipeline: collector,
-            pixels: n,
-            cap,
-            plan,
-        };
-        let mut fr = DeviceFrame::default();
-        let mut first: Option<&mut dyn FnMut()> = Some(between);
-        let mut pending = n;
-        for (k, &part) in order.iter().enumerate() {
-            if pending == 0 {
-                break;
-            }
-            // Part k reads the list part k - 1 wrote and writes the other.
-            let (src, dst) = (pending_at[(k + 1) % 2], pending_at[k % 2]);
-            let (variant, listing, list_at, plan) = if k == 0 {
-                (
-                    info.variant,
-                    Listing::default(),
-                    None,
-                    CollectPlan {
-                        mode: COLLECT_MODE_PART,
-                        dst,
-                        ..CollectPlan::default()
-                    },
-                )
-            } else {
-                (
-                    info.list_variant(),
-                    Listing {
-                        count: pending,
-                        restart_offset: None,
-                    },
-                    Some(u64::from(src) * 4),
-                    CollectPlan {
-                        mode: COLLECT_MODE_PART,
-                        src,
-                        count: pending,
-                        dst,
-                        pending: 0,
-                    },
-                )
-            };
-            let mut none = || {};
-            let between: &mut dyn FnMut() = first.take().unwrap_or(&mut none);
-            let (ms, lists_ms, c) = self.device_part_pass(
-                info,
+        let over_at = header;
+        let pending_at = [header + LIST_HEAD + cap, header + 2 * (LIST_HEAD + cap)];
+        let extra = self.extra_defines(info);
+        let pipeline = |g: &mut Self, variant| {
+            g.pipeline(PipelineKey {
                 variant,
                 f64,
-                part,
-                camera,
-                (listing, list_at),
-                tail(plan),
-                t0,
-                between,
-            )?;
-            if k == 0 {
-                fr.cast_ms += ms;
-            } else {
-                fr.recast_ms += ms;
-            }
-            fr.recast_ms += lists_ms;
-            let over = c[0];
-            pending = c[9];
-            if over > 0 {
-                if let Some(big) = info.big {
-                    fr.overflow_recast += over as usize;
-                    let l = Listing {
-                        count: over,
-                        restart_offset: None,
-                    };
-                    let plan = CollectPlan {
-                        mode: COLLECT_MODE_PART_BIG,
-                        src: header,
-                        count: over,
-                        dst,
-                        pending,
-                    };
-                    let (ms, lists_ms, c) = self.device_part_pass(
-                        info,
-                        big,
-                        f64,
-                        part,
-                        camera,
-                        (l, Some(COLLECT_HEADER * 4)),
-                        tail(plan),
-                        t0,
-                        &mut || {},
-                    )?;
-                    fr.recast_ms += ms + lists_ms;
-                    pending = c[9];
-                }
-            }
+                extra: extra.clone(),
+                workgroup: wg,
+            })
+        };
+        let first_pass = pipeline(self, info.variant)?;
+        let list_pass = pipeline(self, info.list_variant())?;
+        let big_pass = match info.big {
+            Some(b) => Some(pipeline(self, b)?),
+            None => None,
+        };
+        // Each part's parameters (its box; the list it reads) and lists.
+        struct Step {
+            main: Vec<u8>,
+            big: Vec<u8>,
+            src: u32,
+            dst: u32,
         }
-        // The counts of the frame: a collection without a pass.
-        self.dispatch_then(
-            collector,
-            f64,
-            0,
-            [0, 0],
-            tail(CollectPlan::default()),
-            None,
-            0,
-            &mut || {},
+        let mut steps = Vec::with_capacity(order.len());
+        for (k, &part) in order.iter().enumerate() {
+            let (src, dst) = if k == 0 {
+                (0, pending_at[0])
+            } else {
+                (pending_at[(k + 1) % 2], pending_at[k % 2])
+            };
+            let listing = |at| Listing {
+                counted: (at > 0).then_some(at),
+                ..Listing::default()
+            };
+            self.write_params_of(f64, camera, listing(src), part);
+            let main = std::mem::take(&mut self.state.params_bytes);
+            self.write_params_of(f64, camera, listing(over_at), part);
+            let big = std::mem::take(&mut self.state.params_bytes);
+            steps.push(Step {
+                main,
+                big,
+                src,
+                dst,
+            });
+        }
+        let collect = self.state.collect.as_ref().expect("collection").raw;
+        let sets = self.walk_sets(order.len())?.to_vec();
+        for (&set, &part) in sets.iter().zip(&order) {
+            let raw = self.bindings(f64, part, (collect, 0), Some(collect));
+            // SAFETY: the walk's sets are not in use (every submission is
+            // waited for).
+            unsafe { crate::gpu::write_storage_set(self.device(), set, &raw) };
+        }
+        let params = self.state.params.as_ref().expect("params").raw;
+        let readback = self.state.readback.as_ref().expect("read-back").raw;
+        let (layout, queries) = (self.pipeline_layout, self.queries);
+        let frame_groups = [camera.width.div_ceil(wg[0]), camera.height.div_ceil(wg[1])];
+        let wg_invocations = wg[0] * wg[1];
+        self.submit_then(
+            |d, cmd| {
+                // SAFETY (whole block): recording into the begun command
+                // buffer with live objects of this device; every step is
+                // ordered after the last by a full barrier (compute,
+                // transfers and indirect reads).
+                unsafe {
+                    let barrier = || {
+                        memory_barrier(
+                            d,
+                            cmd,
+                            (
+                                vk::PipelineStageFlags::COMPUTE_SHADER
+                                    | vk::PipelineStageFlags::TRANSFER,
+                                vk::AccessFlags::SHADER_WRITE | vk::AccessFlags::TRANSFER_WRITE,
+                            ),
+                            (
+                                vk::PipelineStageFlags::COMPUTE_SHADER
+                                    | vk::PipelineStageFlags::TRANSFER
+                                    | vk::PipelineStageFlags::DRAW_INDIRECT,
+                                vk::AccessFlags::SHADER_READ
+                                    | vk::AccessFlags::SHADER_WRITE
+                                    | vk::AccessFlags::TRANSFER_READ
+                                    | vk::AccessFlags::TRANSFER_WRITE
+                                    | vk::AccessFlags::INDIRECT_COMMAND_READ,
+                            ),
+                        )
+                    };
+                    // The collection's step: mode, source, pending and
+                    // overflow lists (words 5-10).
+                    let step = |mode: u32, src: u32, dst: u32| {
+                        let w = [mode, src, 0, dst, over_at, wg_invocations];
+                        d.cmd_update_buffer(cmd, collect, 5 * 4, bytemuck::bytes_of(&w));
+                        barrier();
+                    };
+                    let bind = |p: vk::Pipeline, set: vk::DescriptorSet| {
+                        d.cmd_bind_pipeline(cmd, vk::PipelineBindPoint::COMPUTE, p);
+                        d.cmd_bind_descriptor_sets(
+                            cmd,
+                            vk::PipelineBindPoint::COMPUTE,
+                            layout,
+                            0,
+                            &[set],
+                            &[],
+                        );
+                    };
+                    let finish = |src: u32, set| {
+                        step(COLLECT_MODE_FINISH, src, 0);
+                        bind(collector, set);
+                        d.cmd_dispatch(cmd, 1, 1, 1);
+                        barrier();
+                    };
+                    if let Some(q) = queries {
+                        d.cmd_reset_query_pool(cmd, q, 0, 3);
+                    }
+                    // The header and the lists' counts start at zero.
+                    d.cmd_fill_buffer(cmd, collect, 0, COLLECT_HEADER * 4, 0);
+                    for at in [over_at, pending_at[0], pending_at[1]] {
+                        d.cmd_fill_buffer(cmd, collect, u64::from(at) * 4, 4, 0);
+                    }
+                    barrier();
+                    d.cmd_update_buffer(cmd, collect, 2 * 4, bytemuck::bytes_of(&[n, cap]));
+                    if let Some(q) = queries {
+                        d.cmd_write_timestamp(cmd, vk::PipelineStageFlags::TOP_OF_PIPE, q, 0);
+                    }
+                    for (k, (st, &set)) in steps.iter().zip(&sets).enumerate() {
+                        if k > 0 {
+                            // The lists this part writes: empty.
+                            d.cmd_fill_buffer(cmd, collect, u64::from(st.dst) * 4, 4, 0);
+                            d.cmd_fill_buffer(cmd, collect, u64::from(over_at) * 4, 4, 0);
+                        }
+                        d.cmd_update_buffer(cmd, params, 0, &st.main);
+                        barrier();
+                        if k == 0 {
+                            bind(first_pass, set);
+                            d.cmd_dispatch(cmd, frame_groups[0].max(1), frame_groups[1].max(1), 1);
+                            if let Some(q) = queries {
+                                d.cmd_write_timestamp(
+                                    cmd,
+                                    vk::PipelineStageFlags::BOTTOM_OF_PIPE,
+                                    q,
+                                    1,
+                                );
+                            }
+                        } else {
+                            bind(list_pass, set);
+                            d.cmd_dispatch_indirect(cmd, collect, (u64::from(st.src) + 1) * 4);
+                        }
+                        barrier();
+                        step(COLLECT_MODE_PART, st.src, st.dst);
+                        bind(collector, set);
+                        if k == 0 {
+                            let [gx, gy] = collect_groups(n);
+                            d.cmd_dispatch(cmd, gx, gy, 1);
+                        } else {
+                            d.cmd_dispatch_indirect(cmd, collect, (u64::from(st.src) + 4) * 4);
+                        }
+                        barrier();
+                        if let Some(big) = big_pass {
+                            finish(over_at, set);
+                            d.cmd_update_buffer(cmd, params, 0, &st.big);
+                            barrier();
+                            bind(big, set);
+                            d.cmd_dispatch_indirect(cmd, collect, (u64::from(over_at) + 1) * 4);
+                            barrier();
+                            step(COLLECT_MODE_PART_BIG, over_at, st.dst);
+                            bind(collector, set);
+                            d.cmd_dispatch_indirect(cmd, collect, (u64::from(over_at) + 4) * 4);
+                            barrier();
+                        }
+                        finish(st.dst, set);
+                    }
+                    // The frame's counts: uncertain and still overflowing.
+                    d.cmd_fill_buffer(cmd, collect, 0, 2 * 4, 0);
+                    step(COLLECT_MODE_FRAME, 0, 0);
+                    bind(collector, sets[0]);
+                    let [gx, gy] = collect_groups(n);
+                    d.cmd_dispatch(cmd, gx, gy, 1);
+                    if let Some(q) = queries {
+                        d.cmd_write_timestamp(cmd, vk::PipelineStageFlags::BOTTOM_OF_PIPE, q, 2);
+                    }
+                    memory_barrier(
+                        d,
+                        cmd,
+                        (
+                            vk::PipelineStageFlags::COMPUTE_SHADER,
+                            vk::AccessFlags::SHADER_WRITE,
+                        ),
+                        (
+                            vk::PipelineStageFlags::TRANSFER,
+                            vk::AccessFlags::TRANSFER_READ,
+                        ),
+                    );
+                    copy_for_host(d, cmd, collect, readback, COLLECT_READ);
+                }
+            },
+            between,
         )?;
-        let (_, lists_ms, c) = self.collected(t0, 0);
-        fr.recast_ms += lists_ms;
-        fr.unresolved = c[0] as usize;
-        fr.uncertain = c[1] as usize;
+        let (cast_ms, rest_ms, c) = self.collected(t0, 1);
+        let fr = DeviceFrame {
+            cast_ms,
+            recast_ms: rest_ms,
+            unresolved: c[0] as usize,
+            uncertain: c[1] as usize,
+            overflow_recast: if info.big.is_some() {
+                c[11] as usize
+            } else {
+                0
+            },
+            frame_ms: t0.elapsed().as_secs_f64() * 1e3,
+            ..DeviceFrame::default()
+        };
         self.state.last_frame = Some(LastFrame {
             size: [camera.width, camera.height],
             scene: info.needs_scene.then_some(f64),
         });
-        fr.frame_ms = t0.elapsed().as_secs_f64() * 1e3;
         Ok(fr)
     }
 
@@ -2132,7 +2206,7 @@ impl Gpu {
             part_lo: [next(), next(), next()],
             part_hi: [next(), next(), next()],
             list_spread: next(),
-            _pad: 0,
+            list_base: next(),
         };
         let list = [next(), next()];
         // Expected words, named.
@@ -2186,6 +2260,7 @@ impl Gpu {
         put("Params.part_lo", params.part_lo.to_vec());
         put("Params.part_hi", params.part_hi.to_vec());
         put("Params.list_spread", vec![params.list_spread]);
+        put("Params.list_base", vec![params.list_base]);
         put("list[0]", vec![list[0]]);
         put("list[1]", vec![list[1]]);
         // The occupancy binding: one word of raw bits (a u64 as its low

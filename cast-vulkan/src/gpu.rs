@@ -106,6 +106,10 @@ pub struct Gpu {
     pub(crate) pipeline_layout: vk::PipelineLayout,
     desc_pool: vk::DescriptorPool,
     pub(crate) set: vk::DescriptorSet,
+    /// Sets of the out-of-core walk on the device, one per part (a
+    /// submission binds each part's scene in turn), and their pool.
+    walk_pool: vk::DescriptorPool,
+    walk_sets: Vec<vk::DescriptorSet>,
     pipelines: HashMap<PipelineKey, vk::Pipeline>,
     /// Sources reloaded from disk, by root file (`Gpu::reload`).
     reloaded: HashMap<String, String>,
@@ -271,6 +275,8 @@ impl Gpu {
             pipeline_layout: vk::PipelineLayout::null(),
             desc_pool: vk::DescriptorPool::null(),
             set: vk::DescriptorSet::null(),
+            walk_pool: vk::DescriptorPool::null(),
+            walk_sets: Vec::new(),
             pipelines: HashMap::new(),
             reloaded: HashMap::new(),
             info,
@@ -322,6 +328,45 @@ impl Gpu {
             )?;
         }
         Ok(())
+    }
+
+    /// At least `count` descriptor sets of the pipelines' layout besides
+    /// [`Self::set`] (none in use: every submission is waited for); the
+    /// pool grows by doubling.
+    pub(crate) fn walk_sets(&mut self, count: usize) -> Result<&[vk::DescriptorSet], VkError> {
+        if self.walk_sets.len() < count {
+            let want = count.next_power_of_two().max(4);
+            let d = &self.device;
+            // SAFETY: the old pool's sets are not in use (every submission
+            // is waited for); creation with infos that outlive the calls.
+            unsafe {
+                d.destroy_descriptor_pool(self.walk_pool, None);
+                self.walk_pool = vk::DescriptorPool::null();
+                self.walk_sets.clear();
+                let sizes = [vk::DescriptorPoolSize::default()
+                    .ty(vk::DescriptorType::STORAGE_BUFFER)
+                    .descriptor_count(BINDINGS * want as u32)];
+                self.walk_pool = call(
+                    "vkCreateDescriptorPool",
+                    d.create_descriptor_pool(
+                        &vk::DescriptorPoolCreateInfo::default()
+                            .max_sets(want as u32)
+                            .pool_sizes(&sizes),
+                        None,
+                    ),
+                )?;
+                let layouts = vec![self.set_layout; want];
+                self.walk_sets = call(
+                    "vkAllocateDescriptorSets",
+                    d.allocate_descriptor_sets(
+                        &vk::DescriptorSetAllocateInfo::default()
+                            .descriptor_pool(self.walk_pool)
+                            .set_layouts(&layouts),
+                    ),
+                )?;
+            }
+        }
+        Ok(&self.walk_sets[..count])
     }
 
     /// The device in use.
@@ -1074,6 +1119,7 @@ impl Drop for Gpu {
                 self.device.destroy_pipeline(p, None);
             }
             self.device.destroy_descriptor_pool(self.desc_pool, None);
+            self.device.destroy_descriptor_pool(self.walk_pool, None);
             self.device
                 .destroy_pipeline_layout(self.pipeline_layout, None);
             self.device

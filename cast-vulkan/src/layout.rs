@@ -54,8 +54,11 @@ pub struct Params<S> {
     /// With [`PARAM_LIST`]: invocations per listed ray (the first of each
     /// `list_spread` consecutive ones casts it; 0 counts as 1).
     pub list_spread: u32,
-    /// Keeps the f64 struct free of implicit padding.
-    pub _pad: u32,
+    /// With [`PARAM_COUNTED`]: the word where the list's head begins in
+    /// the list buffer (its entry count, then the entries from
+    /// [`LIST_HEAD`] words on); the device wrote both. Also keeps the f64
+    /// struct free of implicit padding.
+    pub list_base: u32,
 }
 
 /// [`Params::flags`]: cast only the listed pixels.
@@ -64,6 +67,17 @@ pub const PARAM_LIST: u32 = 1;
 /// parameter at [`Params::restart_offset`] in the list (a
 /// [`PixelOut::restart`] of an earlier pass: the adaptive recast).
 pub const PARAM_RESTART: u32 = 2;
+/// [`Params::flags`]: with [`PARAM_LIST`], the list's count and entries
+/// are where the device wrote them, at [`Params::list_base`] (the
+/// out-of-core walk on the device); [`Params::list_count`] is ignored.
+pub const PARAM_COUNTED: u32 = 4;
+/// [`Params::flags`]: the scene is in several out-of-core parts: a ray
+/// that misses the whole grid's box answers a miss with [`PIXEL_OUTSIDE`].
+pub const PARAM_PARTS: u32 = 8;
+/// Words of a device-written list's head before its entries: the count,
+/// the indirect dispatch sizes of a cast pass and of a collection over
+/// the list (`collect.comp`), padding to 256 bytes.
+pub const LIST_HEAD: u32 = 64;
 
 /// `PixelOut` of `common.glsl`: one pixel's answer (`tri == u32::MAX`: a
 /// miss).
@@ -94,6 +108,10 @@ pub const PIXEL_OVERFLOW: u32 = 2;
 /// [`PixelOut::flags`]: the adaptive build answered one or more of the
 /// ray's cells in f64 in the same pass ([`crate::AdaptiveMode::Inline`]).
 pub const PIXEL_RESOLVED: u32 = 4;
+/// [`PixelOut::flags`]: the ray misses the whole grid's box (set with
+/// [`PARAM_PARTS`]): no out-of-core part can hit it, so the walk over
+/// parts drops it after the first.
+pub const PIXEL_OUTSIDE: u32 = 8;
 
 macro_rules! pod {
     ($($t:ty = $size:expr),* $(,)?) => {$(
@@ -132,7 +150,7 @@ impl<S: Real> Params<S> {
             part_lo: [0; 3],
             part_hi: [u32::MAX; 3],
             list_spread: 1,
-            _pad: 0,
+            list_base: 0,
         }
     }
 }

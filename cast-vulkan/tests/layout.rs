@@ -113,7 +113,7 @@ where
             "near_clip" = near, "far_clip" = far, "width" = width, "height" = height,
             "flags" = flags, "list_count" = list_count, "workgroup" = workgroup,
             "loop_budget" = loop_budget, "restart_offset" = restart_offset, "part_lo" = part_lo, "part_hi" = part_hi,
-            "list_spread" = list_spread, "_pad" = _pad),
+            "list_spread" = list_spread, "list_base" = list_base),
         size_of::<Params<S>>(),
     );
     check(

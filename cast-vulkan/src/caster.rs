@@ -9,8 +9,9 @@ use crate::gpu::{
     SCENE_BINDINGS, SCENE_BUFFERS,
 };
 use crate::layout::{
-    Params, PixelOut, LIST_HEAD, PARAM_COUNTED, PARAM_LIST, PARAM_PARTS, PARAM_RESTART,
-    PIXEL_OUTSIDE, PIXEL_OVERFLOW, PIXEL_RESOLVED, PIXEL_UNCERTAIN,
+    Params, PixelOut, COLLECT_HEADER, COLLECT_MODE_FINISH, COLLECT_MODE_FRAME, COLLECT_MODE_PART,
+    COLLECT_MODE_PART_BIG, ENTRY_CARRY, LIST_HEAD, PARAM_COUNTED, PARAM_LIST, PARAM_PARTS,
+    PARAM_RESTART, PIXEL_OUTSIDE, PIXEL_OVERFLOW, PIXEL_RESOLVED, PIXEL_UNCERTAIN,
 };
 use crate::settings::{AdaptiveMode, TriangleTest};
 use crate::{Gpu, VkError};
@@ -214,15 +215,6 @@ enum Tail {
     },
 }
 
-/// `collect.comp`'s modes: the frame's recast lists; the steps of the
-/// out-of-core walk on the device.
-const COLLECT_MODE_FRAME: u32 = 0;
-const COLLECT_MODE_PART: u32 = 1;
-const COLLECT_MODE_PART_BIG: u32 = 2;
-const COLLECT_MODE_FINISH: u32 = 3;
-/// `collect.comp`'s `ENTRY_CARRY`: the high bit of a list entry.
-const ENTRY_CARRY: u32 = 1 << 31;
-
 /// How a pass picks its pixels: the whole image (`count` 0) or the first
 /// `count` entries of the bound list, with their start parameters from
 /// word `restart_offset` of it.
@@ -234,13 +226,6 @@ struct Listing {
     /// list head at this word of the list binding ([`PARAM_COUNTED`]).
     counted: Option<u32>,
 }
-
-/// Words of the collection buffer's header (`collect.comp`): the overflow
-/// and uncertain counters, the pixel count and the capacity of a list, the
-/// counter of pixels answered in part in f64 in the pass (word 4), the
-/// out-of-core walk's step (words 5-10) and overflow counter (word 11),
-/// padding to 256 bytes (the largest storage-buffer offset alignment).
-const COLLECT_HEADER: u64 = 64;
 
 /// Words of the header the host reads back after a collection: words
 /// 0-11 (`collect.comp`).

@@ -113,6 +113,47 @@ pub const PIXEL_RESOLVED: u32 = 4;
 /// parts drops it after the first.
 pub const PIXEL_OUTSIDE: u32 = 8;
 
+/// Words of the collection buffer's header (`collect.comp`): the overflow
+/// and uncertain counters, the pixel count and the capacity of a list, the
+/// counter of pixels answered in part in f64 in the pass (word 4), the
+/// out-of-core walk's step (words 5-10) and overflow counter (word 11),
+/// padding to 256 bytes (the largest storage-buffer offset alignment).
+pub const COLLECT_HEADER: u64 = 64;
+/// `collect.comp`'s modes: the frame's recast lists (overflow, uncertain);
+/// the out-of-core walk's collection after a part's pass, after its
+/// overflow recast, and the step writing a list's dispatch sizes.
+pub const COLLECT_MODE_FRAME: u32 = 0;
+/// See [`COLLECT_MODE_FRAME`].
+pub const COLLECT_MODE_PART: u32 = 1;
+/// See [`COLLECT_MODE_FRAME`].
+pub const COLLECT_MODE_PART_BIG: u32 = 2;
+/// See [`COLLECT_MODE_FRAME`].
+pub const COLLECT_MODE_FINISH: u32 = 3;
+/// The high bit of an entry of a device-written list: an earlier
+/// out-of-core part left the pixel uncertain (the cast ORs
+/// [`PIXEL_UNCERTAIN`] into its answer).
+pub const ENTRY_CARRY: u32 = 1 << 31;
+
+/// The constants above as the shaders `#define` them (name, value), for
+/// the test that holds both sides equal.
+pub const SHADER_CONSTANTS: &[(&str, u64)] = &[
+    ("PARAM_LIST", PARAM_LIST as u64),
+    ("PARAM_RESTART", PARAM_RESTART as u64),
+    ("PARAM_COUNTED", PARAM_COUNTED as u64),
+    ("PARAM_PARTS", PARAM_PARTS as u64),
+    ("LIST_HEAD", LIST_HEAD as u64),
+    ("PIXEL_UNCERTAIN", PIXEL_UNCERTAIN as u64),
+    ("PIXEL_OVERFLOW", PIXEL_OVERFLOW as u64),
+    ("PIXEL_RESOLVED", PIXEL_RESOLVED as u64),
+    ("PIXEL_OUTSIDE", PIXEL_OUTSIDE as u64),
+    ("COLLECT_HEADER", COLLECT_HEADER),
+    ("COLLECT_MODE_FRAME", COLLECT_MODE_FRAME as u64),
+    ("COLLECT_MODE_PART", COLLECT_MODE_PART as u64),
+    ("COLLECT_MODE_PART_BIG", COLLECT_MODE_PART_BIG as u64),
+    ("COLLECT_MODE_FINISH", COLLECT_MODE_FINISH as u64),
+    ("ENTRY_CARRY", ENTRY_CARRY as u64),
+];
+
 macro_rules! pod {
     ($($t:ty = $size:expr),* $(,)?) => {$(
         // SAFETY: repr(C), every field is Pod, and the size assertion below

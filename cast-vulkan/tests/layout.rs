@@ -182,3 +182,38 @@ fn the_presentation_shaders_match_their_host_structs() {
         );
     }
 }
+
+/// Every shared constant a shader `#define`s has the host's value, and
+/// each is defined somewhere (`layout::SHADER_CONSTANTS`).
+#[test]
+fn shader_constants_are_the_hosts() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("shaders");
+    let mut seen = std::collections::HashSet::new();
+    for e in std::fs::read_dir(&dir).unwrap() {
+        let path = e.unwrap().path();
+        let text = std::fs::read_to_string(&path).unwrap();
+        for line in text.lines() {
+            let mut w = line.split_whitespace();
+            let (Some("#define"), Some(name), Some(value)) = (w.next(), w.next(), w.next()) else {
+                continue;
+            };
+            let Some(&(_, want)) = cast_vulkan::layout::SHADER_CONSTANTS
+                .iter()
+                .find(|(n, _)| *n == name)
+            else {
+                continue;
+            };
+            let v = value.trim_end_matches('u');
+            let got = match v.strip_prefix("0x") {
+                Some(h) => u64::from_str_radix(h, 16),
+                None => v.parse(),
+            }
+            .unwrap_or_else(|_| panic!("{}: {name} = {value}", path.display()));
+            assert_eq!(got, want, "{}: {name}", path.display());
+            seen.insert(name.to_string());
+        }
+    }
+    for (name, _) in cast_vulkan::layout::SHADER_CONSTANTS {
+        assert!(seen.contains(*name), "no shader defines {name}");
+    }
+}

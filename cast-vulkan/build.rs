@@ -87,6 +87,9 @@ const VARIANTS: &[(&str, &str, &[&str])] = &[
     // The list collection of a frame kept on the device
     // (Gpu::cast_on_device).
     ("collect", "collect.comp", &[]),
+    // The same appending a subgroup's entries with one atomic, in lane
+    // order (devices with subgroup ballots).
+    ("collect-ballot", "collect.comp", &["BALLOT"]),
     // The viewer's presentation (crate::present): shading of the cast
     // answer, and the overlay's raster stages (stage from the extension).
     ("present", "present.comp", &[]),

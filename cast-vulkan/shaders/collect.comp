@@ -9,6 +9,9 @@
 // The order within a list is the order of the atomic additions; every
 // listed ray is cast on its own, so the answers do not depend on it.
 #extension GL_EXT_scalar_block_layout : require
+#ifdef BALLOT
+#extension GL_KHR_shader_subgroup_ballot : require
+#endif
 #include "pixel.glsl"
 
 layout(local_size_x = 64, local_size_y = 1, local_size_z = 1) in;
@@ -52,9 +55,20 @@ layout(std430, set = 0, binding = 8) buffer CollectBuf { uint words[]; };
 // as the host's walk over parts accumulates it).
 #define ENTRY_CARRY 0x80000000u
 
-// Appends `entry` to the list whose head is at word `head`.
+// Appends `entry` to the list whose head is at word `head` (BALLOT: the
+// active invocations of the subgroup together, one atomic, their entries
+// consecutive in lane order: neighbouring pixels stay neighbours).
 void append(uint head, uint entry) {
+#ifdef BALLOT
+    uvec4 b = subgroupBallot(true);
+    uint base = 0u;
+    if (subgroupElect()) {
+        base = atomicAdd(words[head], subgroupBallotBitCount(b));
+    }
+    uint k = subgroupBroadcastFirst(base) + subgroupBallotExclusiveBitCount(b);
+#else
     uint k = atomicAdd(words[head], 1u);
+#endif
     words[head + LIST_HEAD + k] = entry;
 }
 

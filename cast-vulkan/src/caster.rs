@@ -1514,8 +1514,9 @@ impl Gpu {
                 | vk::BufferUsageFlags::INDIRECT_BUFFER,
             MemoryLocation::GpuOnly,
         )?;
+        let ballot = self.settings.ballot && self.info().subgroup_ballot;
         let key = PipelineKey {
-            variant: "collect",
+            variant: if ballot { "collect-ballot" } else { "collect" },
             f64: false,
             extra: Vec::new(),
             workgroup: self.settings.workgroup,

@@ -124,6 +124,9 @@ pub struct DeviceInfo {
     pub float64: bool,
     /// Subgroup size.
     pub subgroup_size: u32,
+    /// Subgroup ballots in compute shaders (the collection appends a
+    /// subgroup's entries with one atomic).
+    pub subgroup_ballot: bool,
     /// Largest storage buffer range in bytes.
     pub max_storage_buffer_range: u64,
     /// Nanoseconds per timestamp tick (0: no timestamps on compute queues).
@@ -131,18 +134,19 @@ pub struct DeviceInfo {
 }
 
 impl fmt::Display for DeviceInfo {
-    /// One line: index, name, kind, API version, f64, subgroup size and the
-    /// largest storage buffer.
+    /// One line: index, name, kind, API version, f64, subgroup size (and
+    /// ballots) and the largest storage buffer.
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         let (ma, mi, pa) = self.api_version;
         write!(
             f,
-            "{}: {} ({:?}, Vulkan {ma}.{mi}.{pa}, f64 {}, subgroup {}, max storage buffer {} MiB)",
+            "{}: {} ({:?}, Vulkan {ma}.{mi}.{pa}, f64 {}, subgroup {}{}, max storage buffer {} MiB)",
             self.index,
             self.name,
             self.kind,
             if self.float64 { "yes" } else { "no" },
             self.subgroup_size,
+            if self.subgroup_ballot { " with ballot" } else { "" },
             self.max_storage_buffer_range >> 20
         )
     }
@@ -354,6 +358,12 @@ impl Vulkan {
                         ),
                         float64: features.shader_float64 == vk::TRUE,
                         subgroup_size: subgroup.subgroup_size,
+                        subgroup_ballot: subgroup
+                            .supported_operations
+                            .contains(vk::SubgroupFeatureFlags::BALLOT)
+                            && subgroup
+                                .supported_stages
+                                .contains(vk::ShaderStageFlags::COMPUTE),
                         max_storage_buffer_range: p.limits.max_storage_buffer_range as u64,
                         timestamp_period_ns: if p.limits.timestamp_compute_and_graphics == vk::TRUE
                         {

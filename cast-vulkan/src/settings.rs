@@ -1,6 +1,6 @@
 //! The driver's key/value settings (the thesis's driver options):
 //! `precision`, `workgroup`, `caster`, `device`, `memory-budget`,
-//! `triangle-test`, `validation`, `list-spread`, `adaptive`.
+//! `triangle-test`, `validation`, `list-spread`, `adaptive`, `ballot`.
 
 use crate::VkError;
 use grid::Precision;
@@ -61,6 +61,10 @@ pub struct Settings {
     pub list_spread: u32,
     /// How the adaptive precision answers uncertain rays.
     pub adaptive: AdaptiveMode,
+    /// The collections append a subgroup's entries with one atomic where
+    /// the device has subgroup ballots (off: one atomic per entry, as on a
+    /// device without them).
+    pub ballot: bool,
 }
 
 impl Default for Settings {
@@ -76,6 +80,7 @@ impl Default for Settings {
             validation: false,
             list_spread: 1,
             adaptive: AdaptiveMode::Inline,
+            ballot: true,
         }
     }
 }
@@ -93,13 +98,14 @@ impl Settings {
         "validation",
         "list-spread",
         "adaptive",
+        "ballot",
     ];
 
     /// Sets `key` to `value`: `precision=f32|f64`, `workgroup=XxY` (or
     /// `N` for `N×1`), `caster=NAME`, `device=INDEX|NAME`,
     /// `memory-budget=BYTES`, `max-binding=BYTES`, `triangle-test=watertight|moller-trumbore`,
     /// `validation=on|off`, `list-spread=1|2|4|8|16|32`,
-    /// `adaptive=inline|recast`.
+    /// `adaptive=inline|recast`, `ballot=on|off`.
     pub fn set(&mut self, key: &str, value: &str) -> Result<(), VkError> {
         let bad = |what: &str| Err(VkError::Setting(format!("{key}={value}: {what}")));
         match key {
@@ -142,11 +148,16 @@ impl Settings {
                     _ => return bad("expected watertight or moller-trumbore"),
                 }
             }
-            "validation" => {
-                self.validation = match value {
+            "validation" | "ballot" => {
+                let on = match value {
                     "on" | "true" | "1" => true,
                     "off" | "false" | "0" => false,
                     _ => return bad("expected on or off"),
+                };
+                if key == "ballot" {
+                    self.ballot = on;
+                } else {
+                    self.validation = on;
                 }
             }
             "list-spread" => match value.parse::<u32>() {
@@ -202,6 +213,8 @@ mod tests {
         assert_eq!(s.list_spread, 8);
         s.set("adaptive", "recast").unwrap();
         assert_eq!(s.adaptive, AdaptiveMode::Recast);
+        s.set("ballot", "off").unwrap();
+        assert!(!s.ballot);
         for bad in [
             "precision=f16",
             "workgroup=0x8",
@@ -216,6 +229,7 @@ mod tests {
             "list-spread=64",
             "list-spread=0",
             "adaptive=f64",
+            "ballot=maybe",
         ] {
             let mut t = Settings::default();
             let e = t.parse(bad).unwrap_err();

@@ -166,10 +166,15 @@ fn a_scene_in_parts_is_walked_on_the_device_with_the_host_walks_answers() {
             };
             for caster in ["vk-single", "vk-cell"] {
                 for mode in ["f32", "f64"] {
-                    let what = format!("{name} in parts, eye {k}");
-                    let f = same_frame(&mut g, caster, mode, &cam, &what);
-                    assert!(!f.host_lists, "{what} {caster} {mode}: listed by the host");
-                    uncertain += f.uncertain;
+                    // The collection's appends by subgroup ballot (where
+                    // the device has them) and one by one.
+                    for ballot in [true, false] {
+                        g.settings_mut().ballot = ballot;
+                        let what = format!("{name} in parts, eye {k}, ballot {ballot}");
+                        let f = same_frame(&mut g, caster, mode, &cam, &what);
+                        assert!(!f.host_lists, "{what} {caster} {mode}: listed by the host");
+                        uncertain += f.uncertain;
+                    }
                 }
             }
             let f = same_frame(&mut g, "vk-single", "adaptive", &cam, name);
@@ -200,9 +205,12 @@ fn overflowing_rays_in_parts_are_recast_part_by_part_on_the_device() {
     };
     for caster in ["vk-single", "vk-cell"] {
         for mode in ["f32", "f64"] {
-            let f = same_frame(&mut g, caster, mode, &cam, "slabs in parts");
-            assert!(f.overflow_recast > 100, "{caster} {mode}: {f:?}");
-            assert!(!f.host_lists, "{caster} {mode}");
+            for ballot in [true, false] {
+                g.settings_mut().ballot = ballot;
+                let f = same_frame(&mut g, caster, mode, &cam, "slabs in parts");
+                assert!(f.overflow_recast > 100, "{caster} {mode} {ballot}: {f:?}");
+                assert!(!f.host_lists, "{caster} {mode} {ballot}");
+            }
         }
     }
     clean(&g);

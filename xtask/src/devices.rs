@@ -15,6 +15,7 @@ pub fn run(argv: &[String]) -> Result<()> {
                     "index": d.index, "name": d.name, "kind": format!("{:?}", d.kind),
                     "api_version": format!("{}.{}.{}", d.api_version.0, d.api_version.1, d.api_version.2),
                     "float64": d.float64, "subgroup_size": d.subgroup_size,
+                    "subgroup_ballot": d.subgroup_ballot,
                     "max_storage_buffer_range": d.max_storage_buffer_range,
                     "timestamp_period_ns": d.timestamp_period_ns,
                 })

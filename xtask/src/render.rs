@@ -373,6 +373,8 @@ pub fn run(argv: &[String]) -> Result<()> {
     // Of those, the rays answered in f64 within the f32 pass (vk-single's
     // adaptive build).
     let mut in_pass = None;
+    // A frame asked to stay on the device went the host's lists.
+    let mut host_lists = None;
     let mut device = cpu_device(threads);
     let mut upload_ms = None;
     let mut overflow_recast = None;
@@ -497,6 +499,9 @@ pub fn run(argv: &[String]) -> Result<()> {
                 in_pass = Some(f.in_pass);
             }
             overflow_recast = Some(f.overflow_recast);
+            if on_device {
+                host_lists = Some(f.host_lists);
+            }
             if f.unresolved > 0 {
                 eprintln!(
                     "warning: {} pixels overflowed the large per-ray buffers and are shown as misses",
@@ -609,6 +614,7 @@ pub fn run(argv: &[String]) -> Result<()> {
         "precision": if adaptive { "adaptive" } else { precision.name() },
         "recast_rays": recast,
         "recast_in_pass": in_pass,
+        "host_lists": host_lists,
         "device": device,
         "width": camera.width,
         "height": camera.height,

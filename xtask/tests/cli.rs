@@ -504,6 +504,31 @@ fn render_on_vulkan_reports_the_device_and_gpu_times() {
             r > 0.0 && r <= d["cast_ms"].as_f64().unwrap(),
             "{precision}: {d}"
         );
+        assert_eq!(d["host_lists"], false, "{precision}: {d}");
+    }
+    // Out-of-core parts walked on the device: the same image; adaptive
+    // goes the host's lists, and says so.
+    for (precision, host) in [("f32", false), ("adaptive", true)] {
+        let d = last_json(&run_ok(&[
+            "render",
+            "menger:2",
+            "--caster",
+            "vk-single",
+            "--size",
+            "40x30",
+            "--json",
+            "--reference",
+            "exact",
+            "--precision",
+            precision,
+            "--memory-budget",
+            "20000",
+            "--no-readback",
+        ]));
+        assert!(d["parts"].as_u64().unwrap() > 1, "{d}");
+        assert_eq!(d["wrong_pixels"], 0, "{precision}: {d}");
+        assert_eq!(d["hit_pixels"], v["hit_pixels"], "{precision}: {d}");
+        assert_eq!(d["host_lists"], host, "{precision}: {d}");
     }
     let err = run_err(&["render", "menger:1", "--no-readback"]);
     assert!(err.contains("a CPU caster has none"), "{err}");

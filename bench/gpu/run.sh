@@ -82,11 +82,11 @@ if [ "${1:-}" = min ]; then
     run "vk-single f32 3840x2160 on device" 40 menger:5 --frames 30 --size 3840x2160 --caster vk-single --no-readback
     run "vk-single f32 MT on device" 40 $M5 --caster vk-single --no-readback --triangle-test moller-trumbore --reference exact
     run "vk-single f32 animate 1 no read-back" 60 menger:5 --caster vk-single --animate 1 --animate-from 13744 --no-readback
-    run "vk-single adaptive (host lists)" 40 $M5 --caster vk-single --precision adaptive --reference exact
-    run "vk-single f32 out-of-core 1/8" 40 $M5 --caster vk-single --memory-budget 49000000
     run "vk-single f32 out-of-core 1/8 on device" 40 $M5 --caster vk-single --memory-budget 49000000 --no-readback
     run "vk-single f32 menger:6 243^3" 90 menger:6 --frames 30 --caster vk-single --grid 243,243,243
+    run "vk-single f32 out-of-core 1/8" 40 $M5 --caster vk-single --memory-budget 49000000
     run "vk-single f32 menger:6 MT" 90 menger:6 --frames 30 --caster vk-single --triangle-test moller-trumbore
+    run "vk-single adaptive (host lists)" 40 $M5 --caster vk-single --precision adaptive --reference exact
     run "vk-single adaptive recast on device spread 32" 40 $M5 --caster vk-single --precision adaptive --no-readback --set adaptive=recast,list-spread=32
     run "vk-single adaptive recast on device spread 4" 40 $M5 --caster vk-single --precision adaptive --no-readback --set adaptive=recast,list-spread=4
     run "vk-single f32 menger:6" 90 menger:6 --frames 30 --caster vk-single

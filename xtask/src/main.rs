@@ -69,7 +69,7 @@ commands:
       --set KEY=VALUE        any driver setting (precision, workgroup, caster,
                              device, memory-budget, max-binding,
                              triangle-test, validation, list-spread,
-                             adaptive=inline|recast)
+                             adaptive=inline|recast, ballot=on|off)
       --pipeline-stats       the driver's statistics of the main pass's pipeline
                              (registers, spills: VK_KHR_pipeline_executable_
                              properties) as pipeline_stats in --json

@@ -57,7 +57,8 @@ fn ray_triangle(c: &mut Criterion) {
             structure: 1,
             id: 0,
             flags: 0,
-            _pad: 0,
+            opposite: Default::default(),
+            _pad: Default::default(),
         })
         .collect();
     let o = DVec3::new(0.1, 0.2, 4.0);

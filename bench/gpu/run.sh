@@ -77,6 +77,13 @@ if [ "${1:-}" = min ]; then
     # keeps what results.jsonl holds).
     run "vk-single adaptive on device" 40 $M5 --caster vk-single --precision adaptive --no-readback --reference exact --pipeline-stats
     run "vk-single f32 on device" 40 $M5 --caster vk-single --no-readback --pipeline-stats
+    # A/B against the build before this session's last change (the box
+    # structures' comparisons instead of secondary rays), where present.
+    if [ -x .gpu/xtask-mid ]; then
+        X=.gpu/xtask-mid run "mid vk-single f32 on device" 40 $M5 --caster vk-single --no-readback
+        X=.gpu/xtask-mid run "mid vk-single f32 menger:6" 90 menger:6 --frames 30 --caster vk-single --no-readback
+        run "vk-single f32 menger:6 on device" 90 menger:6 --frames 30 --caster vk-single --no-readback
+    fi
     run "vk-single adaptive recast on device" 40 $M5 --caster vk-single --precision adaptive --no-readback --set adaptive=recast
     run "vk-single adaptive MT on device" 40 $M5 --caster vk-single --precision adaptive --no-readback --triangle-test moller-trumbore --reference exact
     run "vk-single f32 3840x2160 on device" 40 menger:5 --frames 30 --size 3840x2160 --caster vk-single --no-readback

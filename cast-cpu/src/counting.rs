@@ -14,7 +14,7 @@
 use crate::nearest::{clip_interval, Dda};
 use crate::par;
 use crate::tri::{intersect_flagged, watertight, EdgeWatch, Ray, TestRay, TriTest, WatertightRay};
-use grid::flat::{FlatGrid, TriRecord, TRI_FLAG_STOCK};
+use grid::flat::{FlatGrid, TriRecord, TRI_FLAG_BOX, TRI_FLAG_STOCK};
 use grid::glam::DVec3;
 use grid::{Camera, Hit, HitBuffer, Real, Scene, V3};
 
@@ -305,6 +305,23 @@ pub(crate) fn inside_by_secondary<S: Real>(
     V3::from_array(tri.normal).dot(V3::from_array(points[0]) - origins[0]) > S::ZERO
 }
 
+/// Whether the structure of `group` contains `p`, where the structure is a
+/// box and `p` is not on its boundary: three pairs of comparisons instead
+/// of a secondary ray ([`TriRecord::box_contains`]; exact). Asked only for
+/// structures without a crossing in the cell, at the midpoint of the ray's
+/// interval there (`cpu-single`, `cpu-packet`), whose containment holds
+/// for the whole interval; at the cell entry (`cpu-cell`'s structures with
+/// crossings) a rounded point beyond a face the ray crosses at the entry
+/// would count that crossing twice, so there the secondary ray decides.
+#[inline]
+pub(crate) fn box_answer<S: Real>(flat: &FlatGrid<S>, group: &[u32], p: V3<S>) -> Option<bool> {
+    let t = &flat.triangles[*group.first()? as usize];
+    if t.flags & TRI_FLAG_BOX == 0 {
+        return None;
+    }
+    t.box_contains(p.to_array())
+}
+
 /// Events of the cell's references in `[lo, hi]`. Returns the counter
 /// contribution of the structures the primary ray decides (their first
 /// event is an exit: the cell entry is inside them; only in
@@ -568,6 +585,11 @@ pub(crate) fn trace_event<S: Real>(
                 }
                 let (a, b) = (a as usize, b as usize);
                 scratch.stats.secondary_groups += 1;
+                // A box structure answers by comparisons: no secondary ray.
+                if let Some(v) = box_answer(flat, &refs[a..b], origins[0]) {
+                    k += i32::from(v);
+                    continue;
+                }
                 scratch.stats.secondary_refs += (b - a) as u64;
                 k += i32::from(inside_by_secondary(
                     (test, &mut edges),
@@ -743,7 +765,8 @@ pub fn counter_at(scene: &Scene, p: DVec3) -> i32 {
                 structure: 0,
                 id: 0,
                 flags: 0,
-                _pad: 0,
+                opposite: Default::default(),
+                _pad: Default::default(),
             };
             if watertight(&ray, &rec).is_some_and(|h| h.t > 0.0) {
                 crossings += 1;
@@ -841,4 +864,69 @@ pub fn cast_adaptive(
         trace(flat64, &r64, t0, t1, mode, eye_counter, s64)
     });
     (hits, recast.into_inner())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use grid::rng::SplitMix64;
+    use grid::{GridBuilder, Resolution};
+
+    /// The box structures' comparisons answer as the secondary rays they
+    /// replace: every structure group of every cell of two sponges (flush
+    /// tunnel ends included), at seeded points inside the cell, in both
+    /// precisions, wherever both answer.
+    #[test]
+    fn box_answers_are_the_secondary_rays_answers() {
+        fn check<S: Real>(name: &str) -> usize {
+            let scene = grid::generate::generate(name).unwrap();
+            let grid = GridBuilder::new(&scene)
+                .resolution(Resolution::Fixed([9, 9, 9]))
+                .build()
+                .unwrap();
+            let shape = *grid::CellRefs::shape(&grid);
+            let flat = FlatGrid::<S>::new(&scene, &grid);
+            let mut rng = SplitMix64::new(11);
+            let mut compared = 0;
+            for c in 0..flat.cells.len() {
+                let refs = flat.cell_tris(c);
+                let points = flat.cell_points(c);
+                let [x, y, z] = shape.coords(c);
+                let cell = shape.cell_box(x, y, z);
+                let mut a = 0;
+                while a < refs.len() {
+                    let s = flat.triangles[refs[a] as usize].structure;
+                    let b = a + refs[a..]
+                        .iter()
+                        .take_while(|&&t| flat.triangles[t as usize].structure == s)
+                        .count();
+                    for _ in 0..4 {
+                        let p = V3::from_array(std::array::from_fn(|k| {
+                            S::from_f64(rng.range(cell.min[k], cell.max[k]))
+                        }));
+                        let Some(by_box) = box_answer(&flat, &refs[a..b], p) else {
+                            continue;
+                        };
+                        let ray = secondary(
+                            (TriTest::Watertight, &mut EdgeWatch::default()),
+                            &flat,
+                            p,
+                            &refs[a..b],
+                            &points[a..b],
+                        );
+                        if let Some(by_ray) = ray {
+                            assert_eq!(by_box, by_ray, "{name} cell {c} structure {s} at {p:?}");
+                            compared += 1;
+                        }
+                    }
+                    a = b;
+                }
+            }
+            compared
+        }
+        for name in ["menger:2", "menger-flush:2"] {
+            assert!(check::<f64>(name) > 1000, "{name}");
+            assert!(check::<f32>(name) > 1000, "{name}");
+        }
+    }
 }

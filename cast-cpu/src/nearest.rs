@@ -329,7 +329,8 @@ pub fn brute_force_nearest(
             structure: scene.structure_of(id as u32),
             id: id as u32,
             flags: 0,
-            _pad: 0,
+            opposite: Default::default(),
+            _pad: Default::default(),
         })
         .collect();
     par::frame(

@@ -26,7 +26,8 @@ pub fn triangle_records<S: Real>(scene: &Scene) -> Vec<TriRecord<S>> {
                 structure,
                 id: id as u32,
                 flags: if structure == 0 { TRI_FLAG_STOCK } else { 0 },
-                _pad: 0,
+                opposite: Default::default(),
+                _pad: Default::default(),
             }
         })
         .collect()

@@ -33,7 +33,7 @@
 //! cast ray by ray with `cpu-single`.
 
 use crate::counting::{
-    inside_by_secondary, is_exit, resolve, slack, sort_events, to_hit, trace_event,
+    box_answer, inside_by_secondary, is_exit, resolve, slack, sort_events, to_hit, trace_event,
     values_at_exits, Event, Mode, Scratch,
 };
 use crate::nearest::box_span_axes;
@@ -949,6 +949,20 @@ fn cell_packet<S: Real>(
                 let is_in = if g.ka == g.kb {
                     // Every triangle culled: one answer for the whole packet.
                     *g.shared.get_or_insert_with(|| {
+                        box_answer(flat, &refs[a..b], origins[0]).unwrap_or_else(|| {
+                            inside_by_secondary(
+                                (TriTest::Watertight, &mut EdgeWatch::default()),
+                                flat,
+                                &origins,
+                                None,
+                                &refs[a..b],
+                                &points[a..b],
+                            )
+                        })
+                    })
+                } else {
+                    // A box structure by comparisons, as cpu-single.
+                    box_answer(flat, &refs[a..b], origins[0]).unwrap_or_else(|| {
                         inside_by_secondary(
                             (TriTest::Watertight, &mut EdgeWatch::default()),
                             flat,
@@ -958,15 +972,6 @@ fn cell_packet<S: Real>(
                             &points[a..b],
                         )
                     })
-                } else {
-                    inside_by_secondary(
-                        (TriTest::Watertight, &mut EdgeWatch::default()),
-                        flat,
-                        &origins,
-                        None,
-                        &refs[a..b],
-                        &points[a..b],
-                    )
                 };
                 inside += i32::from(is_in);
             }
@@ -1021,7 +1026,8 @@ mod tests {
                 structure: 0,
                 flags: 0,
                 id: 0,
-                _pad: 0,
+                opposite: Default::default(),
+                _pad: Default::default(),
             };
             let axis = round % 3;
             let forward = round % 2 == 0;

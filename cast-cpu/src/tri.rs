@@ -322,7 +322,8 @@ mod tests {
             structure: 0,
             id: 0,
             flags: 0,
-            _pad: 0,
+            opposite: Default::default(),
+            _pad: Default::default(),
         }
     }
 
@@ -364,7 +365,8 @@ mod tests {
                         structure: 0,
                         id: 0,
                         flags: 0,
-                        _pad: 0,
+                        opposite: Default::default(),
+                        _pad: Default::default(),
                     };
                     let ray = Ray::<f32>::new(o, d);
                     let a = moller_trumbore(&ray, &t32).map(|h| (h.t as f64, h.u as f64));

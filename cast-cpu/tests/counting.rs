@@ -352,7 +352,8 @@ fn record(v: [[f64; 3]; 3]) -> grid::flat::TriRecord<f32> {
         structure: 1,
         flags: 0,
         id: 0,
-        _pad: 0,
+        opposite: Default::default(),
+        _pad: Default::default(),
     }
 }
 

@@ -135,6 +135,41 @@ uint secondary(V3 p, uint first, uint a, uint b) {
     return 0u;
 }
 
+// grid::flat::TriRecord::box_contains of a TRI_FLAG_BOX triangle: 1 the
+// structure contains p (a volume's inside, the stock's outside), 0 it does
+// not, -1 p is on the box's boundary (min, max and comparisons: exact).
+int box_contains(Tri t, V3 p) {
+    V3 lo = min(min(t.v0, t.v1), t.v2);
+    V3 hi = max(max(t.v0, t.v1), t.v2);
+    V3 n = abs(t.normal);
+    if (n.x >= n.y && n.x >= n.z) {
+        lo.x = min(t.v0.x, t.opposite);
+        hi.x = max(t.v0.x, t.opposite);
+    } else if (n.y >= n.z) {
+        lo.y = min(t.v0.y, t.opposite);
+        hi.y = max(t.v0.y, t.opposite);
+    } else {
+        lo.z = min(t.v0.z, t.opposite);
+        hi.z = max(t.v0.z, t.opposite);
+    }
+    int stock = (t.flags & TRI_FLAG_STOCK) != 0u ? 1 : 0;
+    if (any(lessThan(p, lo)) || any(greaterThan(p, hi))) {
+        return stock;
+    }
+    if (all(greaterThan(p, lo)) && all(lessThan(p, hi))) {
+        return 1 - stock;
+    }
+    return -1;
+}
+
+// cast_cpu::counting::box_answer: the box structure's answer for p, or -1
+// (not a box, or p on its boundary). Asked only for structures without a
+// crossing in the cell, at the midpoint of the ray's interval (see there).
+int box_answer(uint first, uint a, V3 p) {
+    Tri t = tri_at(first, a);
+    return (t.flags & TRI_FLAG_BOX) != 0u ? box_contains(t, p) : -1;
+}
+
 // cast_cpu::counting::inside_by_secondary for origins p0 then (if
 // use_p1) p1, falling back to `decided` (0: none) and then the side of the
 // first triangle's plane.
@@ -359,6 +394,12 @@ int cell_hit(Cell cell, T t_in, T t_out, V3 o, V3 d, WRay wray, T omag, T t_near
         uint a = unk[u] & 0xFFFFu;
         uint b = unk[u] >> 16;
         STAT(ST_GROUPS, 1u);
+        // A box structure answers by comparisons: no secondary ray.
+        int bx = box_answer(cell.first, a, p_mid);
+        if (bx >= 0) {
+            kin += bx;
+            continue;
+        }
         STAT(ST_SREFS, b - a);
         kin += inside_by_secondary(p_mid, p_in, true, 0u, cell.first, a, b) ? 1 : 0;
     }

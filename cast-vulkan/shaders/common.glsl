@@ -41,6 +41,9 @@ struct Cell {
 };
 
 #define TRI_FLAG_STOCK 1u
+// grid::flat::TRI_FLAG_BOX: the structure is an axis-aligned box that the
+// triangle's face and `opposite` give.
+#define TRI_FLAG_BOX 2u
 
 // Cast only the pixels in `list` (the adaptive recast, overflow recasts).
 #define PARAM_LIST 1u

@@ -32,8 +32,13 @@ struct Tri {
     uint flags;
     V3 v1;
     V3 v2;
+    // With TRI_FLAG_BOX: the structure's box coordinate on the far side of
+    // this triangle's face (grid::flat::TriRecord::box_of).
+    T opposite;
     uint id;
+#if defined(USE_F64) || defined(SECOND_PRECISION)
     uint pad;
+#endif
 };
 
 // cast_vulkan::layout::Params: the camera and the frame.

@@ -58,7 +58,7 @@ void main() {
         put_u(tris[i].structure);
         put_u(tris[i].id);
         put_u(tris[i].flags);
-        put_u(tris[i].pad);
+        put_t(tris[i].opposite);
     }
     put_v3(params.eye);
     put_v3(params.f);

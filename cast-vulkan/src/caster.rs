@@ -2170,7 +2170,8 @@ impl Gpu {
             structure: next(),
             id: next(),
             flags: next(),
-            _pad: next(),
+            opposite: r(),
+            _pad: Default::default(),
         };
         let tris = [tri(), tri()];
         let params = Params::<S> {
@@ -2226,7 +2227,7 @@ impl Gpu {
             put(&format!("tris[{i}].structure"), vec![t.structure]);
             put(&format!("tris[{i}].id"), vec![t.id]);
             put(&format!("tris[{i}].flags"), vec![t.flags]);
-            put(&format!("tris[{i}]._pad"), vec![t._pad]);
+            put(&format!("tris[{i}].opposite"), words_of(t.opposite));
         }
         put("Params.eye", v3w(params.eye));
         put("Params.f", v3w(params.f));

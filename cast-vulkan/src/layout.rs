@@ -137,6 +137,8 @@ pub const ENTRY_CARRY: u32 = 1 << 31;
 /// The constants above as the shaders `#define` them (name, value), for
 /// the test that holds both sides equal.
 pub const SHADER_CONSTANTS: &[(&str, u64)] = &[
+    ("TRI_FLAG_STOCK", grid::flat::TRI_FLAG_STOCK as u64),
+    ("TRI_FLAG_BOX", grid::flat::TRI_FLAG_BOX as u64),
     ("PARAM_LIST", PARAM_LIST as u64),
     ("PARAM_RESTART", PARAM_RESTART as u64),
     ("PARAM_COUNTED", PARAM_COUNTED as u64),

@@ -88,13 +88,14 @@ where
         layout_of!(CellRecord: "first" = first, "count" = count),
         size_of::<CellRecord>(),
     );
-    check(
-        &m,
-        "Tri",
-        layout_of!(TriRecord<S>: "v0" = v0, "normal" = normal, "structure" = structure,
-            "flags" = flags, "v1" = v1, "v2" = v2, "id" = id, "pad" = _pad),
-        size_of::<TriRecord<S>>(),
-    );
+    let mut tri = layout_of!(TriRecord<S>: "v0" = v0, "normal" = normal, "structure" = structure,
+            "flags" = flags, "v1" = v1, "v2" = v2, "opposite" = opposite, "id" = id)
+    .to_vec();
+    if f64 {
+        // The explicit padding that ends the f64 record.
+        tri.push(("pad", offset_of!(TriRecord<S>, _pad)));
+    }
+    check(&m, "Tri", &tri, size_of::<TriRecord<S>>());
     assert_eq!(
         strides(&m, &|t| matches!(
             t.inner,

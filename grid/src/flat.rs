@@ -11,7 +11,7 @@
 //! | cells | [`CellRecord`] per cell: first reference, count | 8 B | 8 B |
 //! | ref_tris | `u32` per cell reference: the global triangle id | 4 B | 4 B |
 //! | ref_points | `[S; 3]` per cell reference: the reference point (clipped centroid) | 12 B | 24 B |
-//! | triangles | [`TriRecord`] per scene triangle: vertices, facing normal, structure, global id | 64 B | 112 B |
+//! | triangles | [`TriRecord`] per scene triangle: vertices, facing normal, structure, flags, box coordinate, global id | 64 B | 120 B |
 //! | occupancy | one bit per brick of 4³ cells ([`Occupancy`]) | 1/512 B a cell | same |
 //!
 //! Why this layout:
@@ -139,7 +139,7 @@ impl Occupancy {
 /// `flags`: one 32-byte memory sector in f32), the rest after.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct TriRecord<S> {
+pub struct TriRecord<S: Real> {
     /// First vertex.
     pub v0: [S; 3],
     /// Unit normal pointing out of the subtraction volume the triangle
@@ -147,20 +147,76 @@ pub struct TriRecord<S> {
     pub normal: [S; 3],
     /// Structure id (0 = stock).
     pub structure: u32,
-    /// Bit 0: the triangle belongs to the stock.
+    /// `TRI_FLAG_*` bits.
     pub flags: u32,
     /// Second vertex.
     pub v1: [S; 3],
     /// Third vertex.
     pub v2: [S; 3],
+    /// With [`TRI_FLAG_BOX`]: the coordinate of the structure's box on the
+    /// far side from this triangle's face, along the face's axis (the
+    /// triangle itself spans the face: the box is its in-plane extent
+    /// times [its face coordinate, `opposite`]); else zero.
+    pub opposite: S,
     /// Global triangle id.
     pub id: u32,
-    /// Unused, zero.
-    pub _pad: u32,
+    /// Explicit padding (f64), zero.
+    pub _pad: S::TriPad,
 }
 
 /// [`TriRecord::flags`] bit: a stock triangle.
 pub const TRI_FLAG_STOCK: u32 = 1;
+/// [`TriRecord::flags`] bit: the triangle's structure is an axis-aligned
+/// box ([`crate::StructureInfo::is_box`]) and this triangle spans one of
+/// its faces: [`TriRecord::box_of`] gives the box exactly, and whether a
+/// point is inside the structure is three pairs of comparisons.
+pub const TRI_FLAG_BOX: u32 = 2;
+
+impl<S: Real> TriRecord<S> {
+    /// With [`TRI_FLAG_BOX`]: the structure's box `(lo, hi)` in this
+    /// precision, from the triangle and [`TriRecord::opposite`] (min and
+    /// max only: exact).
+    pub fn box_of(&self) -> ([S; 3], [S; 3]) {
+        let a = box_axis(&self.normal);
+        let mut lo = [S::ZERO; 3];
+        let mut hi = [S::ZERO; 3];
+        for k in 0..3 {
+            let (x, y, z) = (self.v0[k], self.v1[k], self.v2[k]);
+            lo[k] = x.min(y).min(z);
+            hi[k] = x.max(y).max(z);
+        }
+        lo[a] = self.v0[a].min(self.opposite);
+        hi[a] = self.v0[a].max(self.opposite);
+        (lo, hi)
+    }
+
+    /// With [`TRI_FLAG_BOX`]: whether the structure contains `p` in the
+    /// counting sense (a volume's inside; the stock's outside), or `None`
+    /// on the box's boundary, where the comparisons cannot tell.
+    pub fn box_contains(&self, p: [S; 3]) -> Option<bool> {
+        let (lo, hi) = self.box_of();
+        let mut inside = true;
+        for k in 0..3 {
+            if p[k] < lo[k] || p[k] > hi[k] {
+                return Some(self.flags & TRI_FLAG_STOCK != 0);
+            }
+            inside &= p[k] > lo[k] && p[k] < hi[k];
+        }
+        inside.then_some(self.flags & TRI_FLAG_STOCK == 0)
+    }
+}
+
+/// The axis of an axis-aligned unit normal: its largest component.
+fn box_axis<S: Real>(n: &[S; 3]) -> usize {
+    let (x, y, z) = (n[0].abs(), n[1].abs(), n[2].abs());
+    if x >= y && x >= z {
+        0
+    } else if y >= z {
+        1
+    } else {
+        2
+    }
+}
 
 macro_rules! pod {
     ($($t:ty = $size:expr),* $(,)?) => {$(
@@ -175,7 +231,7 @@ pod!(
     GridMeta<f32> = 80,
     GridMeta<f64> = 128,
     TriRecord<f32> = 64,
-    TriRecord<f64> = 112,
+    TriRecord<f64> = 120,
 );
 const _: () = assert!(std::mem::size_of::<CellRecord>() == 8);
 
@@ -206,6 +262,23 @@ fn arr<S: Real>(v: glam::DVec3) -> [S; 3] {
 pub fn tri_record<S: Real>(scene: &Scene, id: u32) -> TriRecord<S> {
     let t = scene.triangle(id);
     let structure = scene.structure_of(id);
+    let info = &scene.structures()[structure as usize];
+    let mut flags = if structure == 0 { TRI_FLAG_STOCK } else { 0 };
+    let mut opposite = S::ZERO;
+    if info.is_box {
+        // The face's axis; the far side of the box along it.
+        let n = scene.normal(id).abs();
+        let a = if n.x >= n.y && n.x >= n.z {
+            0
+        } else if n.y >= n.z {
+            1
+        } else {
+            2
+        };
+        let (lo, hi) = (info.bounds.min[a], info.bounds.max[a]);
+        flags |= TRI_FLAG_BOX;
+        opposite = S::from_f64(if t[0][a] == lo { hi } else { lo });
+    }
     TriRecord {
         v0: arr(t[0]),
         v1: arr(t[1]),
@@ -213,8 +286,9 @@ pub fn tri_record<S: Real>(scene: &Scene, id: u32) -> TriRecord<S> {
         normal: arr(scene.facing_normal(id)),
         structure,
         id,
-        flags: if structure == 0 { TRI_FLAG_STOCK } else { 0 },
-        _pad: 0,
+        flags,
+        opposite,
+        _pad: Default::default(),
     }
 }
 
@@ -521,11 +595,61 @@ mod tests {
         assert_eq!(offset_of!(TriRecord<f32>, flags), 28);
         assert_eq!(offset_of!(TriRecord<f32>, v1), 32);
         assert_eq!(offset_of!(TriRecord<f64>, structure), 48);
+        assert_eq!(offset_of!(TriRecord<f32>, opposite), 56);
+        assert_eq!(offset_of!(TriRecord<f64>, opposite), 104);
         assert_eq!(std::mem::size_of::<TriRecord<f32>>(), 64);
-        assert_eq!(std::mem::size_of::<TriRecord<f64>>(), 112);
+        assert_eq!(std::mem::size_of::<TriRecord<f64>>(), 120);
         assert_eq!(offset_of!(GridMeta<f32>, dims), 48);
         assert_eq!(offset_of!(GridMeta<f64>, dims), 96);
         assert_eq!(align_of::<TriRecord<f64>>(), 8);
+    }
+
+    /// `TriRecord::box_contains` of every triangle of a box structure
+    /// against containment in its box, computed directly, at seeded points
+    /// inside, outside and on the boundary, in both precisions; the stock
+    /// answers inverted. Other structures carry no box.
+    #[test]
+    fn box_records_answer_containment_exactly() {
+        fn check<S: Real>(scene: &Scene) {
+            let mut rng = crate::rng::SplitMix64::new(7);
+            for id in 0..scene.triangle_count() as u32 {
+                let t = tri_record::<S>(scene, id);
+                let info = &scene.structures()[t.structure as usize];
+                assert_eq!(t.flags & TRI_FLAG_BOX != 0, info.is_box, "triangle {id}");
+                if !info.is_box {
+                    continue;
+                }
+                let (lo, hi) = t.box_of();
+                let b = info.bounds;
+                assert_eq!(lo, arr::<S>(b.min), "triangle {id}");
+                assert_eq!(hi, arr::<S>(b.max), "triangle {id}");
+                let stock = t.structure == 0;
+                for _ in 0..16 {
+                    // Each coordinate inside, outside or on a face.
+                    let p: [S; 3] = std::array::from_fn(|k| match rng.below(4) {
+                        0 => lo[k],
+                        1 => hi[k],
+                        2 => S::from_f64(rng.range(b.min[k] - 1.0, b.max[k] + 1.0)),
+                        _ => S::from_f64(rng.range(b.min[k], b.max[k])),
+                    });
+                    let out = (0..3).any(|k| p[k] < lo[k] || p[k] > hi[k]);
+                    let strict = (0..3).all(|k| p[k] > lo[k] && p[k] < hi[k]);
+                    let want = if out {
+                        Some(stock)
+                    } else if strict {
+                        Some(!stock)
+                    } else {
+                        None
+                    };
+                    assert_eq!(t.box_contains(p), want, "triangle {id} at {p:?}");
+                }
+            }
+        }
+        let scene = menger(2, false);
+        check::<f32>(&scene);
+        check::<f64>(&scene);
+        let drill = crate::generate::generate("drill:5:1").unwrap();
+        check::<f32>(&drill);
     }
 
     #[test]

@@ -37,6 +37,10 @@ pub trait Real:
 {
     /// Name used on the command line and in reports (`"f32"`, `"f64"`).
     const NAME: &'static str;
+    /// The explicit padding that ends a [`crate::flat::TriRecord`] in this
+    /// precision (none in f32; 4 bytes in f64, where the record's last
+    /// `u32` would leave them implicit).
+    type TriPad: Copy + Debug + Default + PartialEq + Send + Sync + 'static;
     /// Machine epsilon (unit roundoff × 2).
     const EPSILON: Self;
     /// Positive infinity.
@@ -77,9 +81,10 @@ pub trait Real:
 }
 
 macro_rules! impl_real {
-    ($t:ty, $name:literal) => {
+    ($t:ty, $name:literal, $pad:ty) => {
         impl Real for $t {
             const NAME: &'static str = $name;
+            type TriPad = $pad;
             const EPSILON: Self = <$t>::EPSILON;
             const INFINITY: Self = <$t>::INFINITY;
             const MAX: Self = <$t>::MAX;
@@ -128,8 +133,8 @@ macro_rules! impl_real {
         }
     };
 }
-impl_real!(f32, "f32");
-impl_real!(f64, "f64");
+impl_real!(f32, "f32", [u32; 0]);
+impl_real!(f64, "f64", [u32; 1]);
 
 /// A 3-vector in precision `S`. Plain data; `#[repr(C)]` so `[S; 3]` and
 /// `V3<S>` have the same layout.

@@ -17,6 +17,45 @@ pub struct StructureInfo {
     pub triangle_count: u32,
     /// Its bounding box.
     pub bounds: Aabb,
+    /// The structure is its bounding box (every triangle spans a face of
+    /// it, facing out): whether it contains a point is a comparison per
+    /// axis ([`crate::flat::TRI_FLAG_BOX`]).
+    pub is_box: bool,
+}
+
+/// Whether the closed, validated mesh `tris` is the box `b`: every triangle
+/// lies in a face plane of `b`, spans that face's extent in the two other
+/// axes and faces out of it. (A closed surface on the box's boundary is the
+/// boundary, once.)
+fn is_box(tris: &[[DVec3; 3]], b: &Aabb) -> bool {
+    let (lo, hi) = (b.min.to_array(), b.max.to_array());
+    if (0..3).any(|k| !(lo[k] < hi[k])) || tris.len() < 12 {
+        return false;
+    }
+    tris.iter().all(|t| {
+        let v = t.map(|p| p.to_array());
+        (0..3).any(|a| {
+            let c = v[0][a];
+            let side = if c == lo[a] {
+                -1.0
+            } else if c == hi[a] {
+                1.0
+            } else {
+                return false;
+            };
+            let n = (t[1] - t[0]).cross(t[2] - t[0]).to_array();
+            v.iter().all(|p| p[a] == c)
+                && n[a] * side > 0.0
+                && (0..3).filter(|&k| k != a).all(|k| {
+                    let (mn, mx) = v
+                        .iter()
+                        .fold((f64::INFINITY, f64::NEG_INFINITY), |(m, x), p| {
+                            (m.min(p[k]), x.max(p[k]))
+                        });
+                    mn == lo[k] && mx == hi[k]
+                })
+        })
+    })
 }
 
 /// A stock mesh minus subtraction volumes, stored as a triangle soup indexed
@@ -71,6 +110,7 @@ impl Scene {
             return Err(SceneError::TooManyTriangles);
         }
         let id = self.structures.len() as u32;
+        let bounds = mesh.bounds();
         self.tris.extend(
             mesh.triangles
                 .iter()
@@ -81,7 +121,8 @@ impl Scene {
             name: name.to_string(),
             first_triangle: first as u32,
             triangle_count: count as u32,
-            bounds: mesh.bounds(),
+            bounds,
+            is_box: is_box(&self.tris[first..], &bounds),
         });
         Ok((id, report))
     }
@@ -157,6 +198,61 @@ impl Scene {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Axis-aligned cuboids are boxes; rotated ones, cuboids with a face
+    /// split in four, and every drill (cylinders) are not; every volume of
+    /// a Menger sponge and its stock are.
+    #[test]
+    fn box_structures_are_recognised() {
+        let mut s = Scene::new("t", Mesh::cuboid(DVec3::splat(-1.0), DVec3::ONE), "stock").unwrap();
+        s.add_volume(Mesh::cuboid(DVec3::ZERO, DVec3::new(0.5, 0.25, 2.0)), "box")
+            .unwrap();
+        let turned = Mesh::cuboid(DVec3::ZERO, DVec3::ONE).transformed(|p| {
+            let (c, si) = (0.3f64.cos(), 0.3f64.sin());
+            DVec3::new(c * p.x - si * p.y, si * p.x + c * p.y, p.z)
+        });
+        s.add_volume(turned, "turned").unwrap();
+        // The +z face of the unit cube as four triangles around its centre:
+        // on the box's boundary, but no triangle spans the face.
+        let mut split = Mesh::cuboid(DVec3::ZERO, DVec3::ONE);
+        let top: Vec<usize> = (0..split.triangles.len())
+            .filter(|&i| {
+                split.triangles[i]
+                    .iter()
+                    .all(|&v| split.positions[v as usize].z == 1.0)
+            })
+            .collect();
+        assert_eq!(top.len(), 2);
+        let centre = split.positions.len() as u32;
+        split.positions.push(DVec3::new(0.5, 0.5, 1.0));
+        let corners: Vec<u32> = {
+            let mut c: Vec<u32> = top.iter().flat_map(|&i| split.triangles[i]).collect();
+            c.sort_unstable();
+            c.dedup();
+            c
+        };
+        let at = |v: u32| split.positions[v as usize];
+        let mut ring = corners.clone();
+        ring.sort_by(|&a, &b| {
+            let ang = |v: u32| (at(v).y - 0.5).atan2(at(v).x - 0.5);
+            ang(a).partial_cmp(&ang(b)).unwrap()
+        });
+        for &i in top.iter().rev() {
+            split.triangles.remove(i);
+        }
+        for k in 0..4 {
+            split.triangles.push([ring[k], ring[(k + 1) % 4], centre]);
+        }
+        s.add_volume(split, "split").unwrap();
+        let got: Vec<bool> = s.structures().iter().map(|i| i.is_box).collect();
+        assert_eq!(got, [true, true, false, false]);
+        for name in ["menger:2", "menger-flush:2"] {
+            let m = crate::generate::generate(name).unwrap();
+            assert!(m.structures().iter().all(|i| i.is_box), "{name}");
+        }
+        let d = crate::generate::generate("drill:20:3").unwrap();
+        assert!(d.structures()[1..].iter().all(|i| !i.is_box), "drills");
+    }
 
     #[test]
     fn ids_are_global_and_stable() {

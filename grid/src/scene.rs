@@ -29,7 +29,7 @@ pub struct StructureInfo {
 /// boundary, once.)
 fn is_box(tris: &[[DVec3; 3]], b: &Aabb) -> bool {
     let (lo, hi) = (b.min.to_array(), b.max.to_array());
-    if (0..3).any(|k| !(lo[k] < hi[k])) || tris.len() < 12 {
+    if (0..3).any(|k| lo[k] >= hi[k] || lo[k].is_nan()) || tris.len() < 12 {
         return false;
     }
     tris.iter().all(|t| {

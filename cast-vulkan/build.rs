@@ -63,6 +63,46 @@ const VARIANTS: &[(&str, &str, &[&str])] = &[
             "TRI_TEST_MT",
         ],
     ),
+    // The adaptive recast's f32 pass: the f64 ray rounded to f32 (as the
+    // CPU casters and the adaptive build take it), the plain f32 walk.
+    (
+        "single-r64",
+        "cast.comp",
+        &["MODE_SINGLE", "ADAPTIVE_INLINE", "RAY64_ONLY"],
+    ),
+    (
+        "single-big-r64",
+        "cast.comp",
+        &[
+            "MODE_SINGLE",
+            "MAX_EV=256",
+            "MAX_UNK=256",
+            "ADAPTIVE_INLINE",
+            "RAY64_ONLY",
+        ],
+    ),
+    (
+        "single-r64-mt",
+        "cast.comp",
+        &[
+            "MODE_SINGLE",
+            "ADAPTIVE_INLINE",
+            "RAY64_ONLY",
+            "TRI_TEST_MT",
+        ],
+    ),
+    (
+        "single-big-r64-mt",
+        "cast.comp",
+        &[
+            "MODE_SINGLE",
+            "MAX_EV=256",
+            "MAX_UNK=256",
+            "ADAPTIVE_INLINE",
+            "RAY64_ONLY",
+            "TRI_TEST_MT",
+        ],
+    ),
     // Moller-Trumbore twins (Settings::triangle_test), so that choosing the
     // test needs no glslang at run time.
     ("cell-mt", "cast.comp", &["MODE_CELL", "TRI_TEST_MT"]),

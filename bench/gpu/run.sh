@@ -71,6 +71,21 @@ if [ "${NGPU:-0}" -ge 2 ]; then
     run "vk-single f32 menger:6 all GPUs" 120 menger:6 --frames 20 --caster vk-single --devices all
     run "vk-single f32 menger:5 all GPUs" 60 $M5 --caster vk-single --devices all
 fi
+if [ "${1:-}" = close ]; then
+    # The open targets' numbers only, after the tenth session's first
+    # lease: the adaptive recast (the default since) with its f32 pass on
+    # the rounded f64 ray, its exactness, f64, then the out-of-core walk,
+    # menger:6 and 4K (measured in that lease).
+    run "vk-single f32 on device" 30 $M5 --caster vk-single --no-readback --reference exact
+    run "vk-single adaptive on device" 30 $M5 --caster vk-single --precision adaptive --no-readback --reference exact
+    run "menger-flush:5 adaptive on device" 30 menger-flush:5 --frames 30 --caster vk-single --precision adaptive --no-readback --reference exact
+    run "vk-single f64 on device" 30 $M5 --caster vk-single --precision f64 --no-readback --reference exact
+    run "vk-single adaptive MT on device" 30 $M5 --caster vk-single --precision adaptive --no-readback --triangle-test moller-trumbore --reference exact
+    run "vk-single f32 out-of-core 1/8 on device" 40 $M5 --caster vk-single --memory-budget 49000000 --no-readback
+    run "vk-single f32 menger:6 on device" 60 menger:6 --frames 30 --caster vk-single --no-readback
+    run "vk-single f32 3840x2160 on device" 30 menger:5 --frames 30 --size 3840x2160 --caster vk-single --no-readback
+    SKIP_FULL=1
+fi
 if [ "${1:-}" = min ]; then
     # A few minutes, for a lease cut short by failed starts: one number for
     # each target still open, the most wanted first (a call cut short

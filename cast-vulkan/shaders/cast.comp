@@ -494,11 +494,13 @@ void main() {
             return;
         }
     }
-#ifdef INLINE64
+#if defined(INLINE64) && !defined(RAY64_ONLY)
     // The adaptive build's passes start at the eye (its list passes are
     // overflow recasts).
     trace_adaptive(idx, o, d, inv_d, make_wray(o, d), omag, t_near, t_far);
 #else
+    // RAY64_ONLY (single-r64, the adaptive recast's f32 pass): the f64 ray
+    // rounded, the plain walk; uncertain rays are listed for the f64 pass.
     trace_from(idx, o, d, inv_d, make_wray(o, d), omag, t_start, t_near, t_far);
 #endif
 }

@@ -122,7 +122,7 @@ impl CasterInfo {
 /// Whether `variant` is an adaptive build (`f64.glsl`): its f32 pass reads
 /// the f64 scene and parameters too.
 fn is_inline(variant: &str) -> bool {
-    variant.ends_with("-inline")
+    variant.ends_with("-inline") || variant.ends_with("-r64")
 }
 
 /// Every Vulkan caster.
@@ -1435,6 +1435,15 @@ impl Gpu {
                 ..*info
             };
             (built, true)
+        } else if adaptive && info.variant == "single" {
+            // The recast's f32 pass takes the f64 ray rounded, as the CPU
+            // casters and the build do (only the f64 parameters needed).
+            let rounded = CasterInfo {
+                variant: "single-r64",
+                big: Some("single-big-r64"),
+                ..*info
+            };
+            (rounded, false)
         } else {
             (*info, false)
         }

@@ -19,13 +19,15 @@ pub enum TriangleTest {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Hash)]
 pub enum AdaptiveMode {
     /// In the f32 pass: the walk notes the cells f32 cannot decide (up to
-    /// 4) and the same invocation answers them in f64 after it (the
-    /// default; `vk-single` with both precisions' scenes uploaded whole,
-    /// not live; the recast elsewhere and for rays with more such cells).
-    #[default]
+    /// 4) and the same invocation answers them in f64 after it
+    /// (`vk-single` with both precisions' scenes uploaded whole, not live;
+    /// the recast elsewhere and for rays with more such cells). On the
+    /// H200 its f64 phase took the pass from 96 to 233 registers: 6.3 ms
+    /// against 0.52 for f32 (the recast: 0.66 ms).
     Inline,
     /// A list pass after the f32 pass recasts the uncertain rays in f64
-    /// from their first uncertain cell.
+    /// from their first uncertain cell (the default).
+    #[default]
     Recast,
 }
 
@@ -57,7 +59,9 @@ pub struct Settings {
     /// diverge, and spreading them over lanes trades idle lanes for less
     /// divergence; above 1, a work group's consecutive invocations take
     /// consecutive list entries. Passes of more than
-    /// [`crate::SPREAD_MAX_RAYS`] rays use 1.
+    /// [`crate::SPREAD_MAX_RAYS`] rays use 1. Default 32: the adaptive
+    /// recast of `menger:5` (3 140 rays) took 0.234 ms at 1, 0.158 at 4 and
+    /// 0.145 at 32 on the H200.
     pub list_spread: u32,
     /// How the adaptive precision answers uncertain rays.
     pub adaptive: AdaptiveMode,
@@ -78,8 +82,8 @@ impl Default for Settings {
             max_binding: None,
             triangle_test: TriangleTest::Watertight,
             validation: false,
-            list_spread: 1,
-            adaptive: AdaptiveMode::Inline,
+            list_spread: 32,
+            adaptive: AdaptiveMode::Recast,
             ballot: true,
         }
     }
@@ -211,8 +215,8 @@ mod tests {
         assert_eq!(s.workgroup, [64, 1]);
         s.set("list-spread", "8").unwrap();
         assert_eq!(s.list_spread, 8);
-        s.set("adaptive", "recast").unwrap();
-        assert_eq!(s.adaptive, AdaptiveMode::Recast);
+        s.set("adaptive", "inline").unwrap();
+        assert_eq!(s.adaptive, AdaptiveMode::Inline);
         s.set("ballot", "off").unwrap();
         assert!(!s.ballot);
         for bad in [

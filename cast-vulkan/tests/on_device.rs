@@ -269,7 +269,7 @@ fn spread_list_passes_answer_as_packed_ones() {
     clean(&g);
 }
 
-/// The adaptive build (`AdaptiveMode::Inline`, the default): the cells f32
+/// The adaptive build (`AdaptiveMode::Inline`): the cells f32
 /// cannot decide are answered in f64 within the f32 pass, exact against
 /// the reference as the recast of whole rays is, on the host's path and
 /// the device's alike (no list pass where every uncertain ray has few
@@ -324,20 +324,31 @@ fn the_adaptive_build_answers_uncertain_cells_in_the_pass_and_lists_the_rest() {
 /// units of roundoff off the exact ray: enough to pass an edge on the
 /// other side than the exact ray, with no near tie along it — 3 wrong
 /// pixels in the adaptive frame of `menger-flush:4` (lavapipe, either way
-/// of answering uncertain rays). The adaptive build takes the f64 ray
-/// rounded to f32, as the CPU casters do: exact with either test.
+/// of answering uncertain rays). The adaptive build and the recast's f32
+/// pass (`single-r64`) take the f64 ray rounded to f32, as the CPU casters
+/// do: exact with either test.
 #[test]
 fn the_adaptive_builds_f32_ray_is_the_f64_ray_rounded() {
     let mut g = gpu(&common::validated());
     let scene = generate("menger-flush:4").unwrap();
     upload(&mut g, &scene, None);
     let t = Tester::new(scene, Camera::default());
-    for test in [TriangleTest::Watertight, TriangleTest::MollerTrumbore] {
+    for (mode, test) in [
+        (AdaptiveMode::Inline, TriangleTest::Watertight),
+        (AdaptiveMode::Inline, TriangleTest::MollerTrumbore),
+        (AdaptiveMode::Recast, TriangleTest::Watertight),
+        (AdaptiveMode::Recast, TriangleTest::MollerTrumbore),
+    ] {
         g.settings_mut().triangle_test = test;
+        g.settings_mut().adaptive = mode;
         let f = g.cast_adaptive("vk-single", &t.camera).unwrap();
-        assert!(f.in_pass > 0, "{test:?}: not the adaptive build");
+        assert_eq!(
+            f.in_pass > 0,
+            mode == AdaptiveMode::Inline,
+            "{mode:?} {test:?}"
+        );
         let acc = t.check(&f.hits, Precision::F32);
-        assert_eq!(acc.wrong, 0, "{test:?}: {acc:?}");
+        assert_eq!(acc.wrong, 0, "{mode:?} {test:?}: {acc:?}");
     }
     clean(&g);
 }

@@ -946,22 +946,9 @@ fn cell_packet<S: Real>(
                 }
                 let g = &mut buf.groups[gi as usize];
                 let (a, b) = (g.a as usize, g.b as usize);
-                let is_in = if g.ka == g.kb {
-                    // Every triangle culled: one answer for the whole packet.
-                    *g.shared.get_or_insert_with(|| {
-                        box_answer(flat, &refs[a..b], origins[0]).unwrap_or_else(|| {
-                            inside_by_secondary(
-                                (TriTest::Watertight, &mut EdgeWatch::default()),
-                                flat,
-                                &origins,
-                                None,
-                                &refs[a..b],
-                                &points[a..b],
-                            )
-                        })
-                    })
-                } else {
-                    // A box structure by comparisons, as cpu-single.
+                // A box structure by comparisons, as cpu-single; else a
+                // secondary ray.
+                let answer = || {
                     box_answer(flat, &refs[a..b], origins[0]).unwrap_or_else(|| {
                         inside_by_secondary(
                             (TriTest::Watertight, &mut EdgeWatch::default()),
@@ -972,6 +959,12 @@ fn cell_packet<S: Real>(
                             &points[a..b],
                         )
                     })
+                };
+                let is_in = if g.ka == g.kb {
+                    // Every triangle culled: one answer for the whole packet.
+                    *g.shared.get_or_insert_with(answer)
+                } else {
+                    answer()
                 };
                 inside += i32::from(is_in);
             }

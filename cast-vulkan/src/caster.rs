@@ -422,6 +422,36 @@ unsafe fn copy_for_host(
     }
 }
 
+/// [`copy_for_host`] of what compute shaders wrote, after the barrier
+/// that orders their writes before the copy.
+///
+/// # Safety
+/// As [`copy_for_host`].
+unsafe fn copy_written_for_host(
+    d: &ash::Device,
+    cmd: vk::CommandBuffer,
+    src: vk::Buffer,
+    dst: vk::Buffer,
+    bytes: u64,
+) {
+    // SAFETY: the caller's live command buffer and buffers.
+    unsafe {
+        memory_barrier(
+            d,
+            cmd,
+            (
+                vk::PipelineStageFlags::COMPUTE_SHADER,
+                vk::AccessFlags::SHADER_WRITE,
+            ),
+            (
+                vk::PipelineStageFlags::TRANSFER,
+                vk::AccessFlags::TRANSFER_READ,
+            ),
+        );
+        copy_for_host(d, cmd, src, dst, bytes);
+    }
+}
+
 /// Copies bytes into records (the mapped bytes need not be aligned).
 fn collect<T: Pod>(bytes: &[u8]) -> Vec<T> {
     let mut v = vec![T::zeroed(); bytes.len() / std::mem::size_of::<T>()];
@@ -1865,19 +1895,7 @@ impl Gpu {
                     if let Some(q) = queries {
                         d.cmd_write_timestamp(cmd, vk::PipelineStageFlags::BOTTOM_OF_PIPE, q, 2);
                     }
-                    memory_barrier(
-                        d,
-                        cmd,
-                        (
-                            vk::PipelineStageFlags::COMPUTE_SHADER,
-                            vk::AccessFlags::SHADER_WRITE,
-                        ),
-                        (
-                            vk::PipelineStageFlags::TRANSFER,
-                            vk::AccessFlags::TRANSFER_READ,
-                        ),
-                    );
-                    copy_for_host(d, cmd, collect, readback, COLLECT_READ);
+                    copy_written_for_host(d, cmd, collect, readback, COLLECT_READ);
                 }
             },
             between,
@@ -1948,19 +1966,7 @@ impl Gpu {
             // SAFETY: recording into the begun command buffer with live
             // buffers of this device.
             unsafe {
-                memory_barrier(
-                    d,
-                    cmd,
-                    (
-                        vk::PipelineStageFlags::COMPUTE_SHADER,
-                        vk::AccessFlags::SHADER_WRITE,
-                    ),
-                    (
-                        vk::PipelineStageFlags::TRANSFER,
-                        vk::AccessFlags::TRANSFER_READ,
-                    ),
-                );
-                copy_for_host(d, cmd, out, readback, bytes);
+                copy_written_for_host(d, cmd, out, readback, bytes);
             }
         })?;
         let px = self.read_pixels(n);

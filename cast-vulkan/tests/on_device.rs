@@ -92,16 +92,21 @@ fn frames_kept_on_the_device_are_the_host_listed_frames() {
     clean(&g);
 }
 
+/// A camera looking at `common::slabs` across the slabs.
+fn slabs_camera() -> Camera {
+    Camera {
+        eye: DVec3::new(3.0, 0.2, 0.3),
+        target: DVec3::new(0.0, 0.1, 0.0),
+        ..common::sized(40, 30)
+    }
+}
+
 #[test]
 fn overflowing_rays_are_listed_and_recast_on_the_device() {
     let mut g = gpu(&common::validated());
     // 20 slabs: 40 crossings in the cell, past the 16-entry buffers.
     upload(&mut g, &common::slabs(20), Some([1, 1, 1]));
-    let cam = Camera {
-        eye: DVec3::new(3.0, 0.2, 0.3),
-        target: DVec3::new(0.0, 0.1, 0.0),
-        ..common::sized(40, 30)
-    };
+    let cam = slabs_camera();
     for caster in ["vk-single", "vk-cell"] {
         for mode in ["f32", "f64"] {
             let f = same_frame(&mut g, caster, mode, &cam, "slabs");
@@ -198,11 +203,7 @@ fn overflowing_rays_in_parts_are_recast_part_by_part_on_the_device() {
     for p in [Precision::F32, Precision::F64] {
         assert_eq!(g.scene_parts(p), 4, "{p:?}");
     }
-    let cam = Camera {
-        eye: DVec3::new(3.0, 0.2, 0.3),
-        target: DVec3::new(0.0, 0.1, 0.0),
-        ..common::sized(40, 30)
-    };
+    let cam = slabs_camera();
     for caster in ["vk-single", "vk-cell"] {
         for mode in ["f32", "f64"] {
             for ballot in [true, false] {

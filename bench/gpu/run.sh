@@ -84,6 +84,8 @@ if [ "${1:-}" = close ]; then
     run "vk-single f32 out-of-core 1/8 on device" 40 $M5 --caster vk-single --memory-budget 49000000 --no-readback
     run "vk-single f32 menger:6 on device" 60 menger:6 --frames 30 --caster vk-single --no-readback
     run "vk-single f32 3840x2160 on device" 30 menger:5 --frames 30 --size 3840x2160 --caster vk-single --no-readback
+    # The ratio to cpu-single in the same call (#11).
+    run "cpu-single f32" 30 menger:5 --frames 5 --caster cpu-single --threads "$THREADS"
     SKIP_FULL=1
 fi
 if [ "${1:-}" = min ]; then

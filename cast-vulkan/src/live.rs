@@ -611,6 +611,8 @@ impl Live {
             cell_points[k][i * ps..(i + 1) * ps].copy_from_slice(bytemuck::bytes_of(p));
         }
         stats.points_computed = missing.len();
+        // Destination ranges (offset, bytes) per buffer index.
+        let mut ranges: [Vec<(u64, u64)>; 6] = Default::default();
         for (k, &c) in changed.iter().enumerate() {
             let c = c as usize;
             let old = live.cells[c];
@@ -630,22 +632,40 @@ impl Live {
                 let (f, n) = (first as usize, count as usize);
                 live.refs[f..f + n].copy_from_slice(refs);
                 live.points[f * ps..(f + n) * ps].copy_from_slice(points);
-                push(&mut bytes, 2, first as u64 * 4, bytemuck::cast_slice(refs));
-                push(&mut bytes, 3, first as u64 * point_size, points);
+                ranges[2].push((first as u64 * 4, count as u64 * 4));
+                ranges[3].push((first as u64 * point_size, count as u64 * point_size));
             }
             let rec = CellRecord { first, count };
             live.cells[c] = rec;
-            push(&mut bytes, 1, c as u64 * 8, bytemuck::bytes_of(&rec));
+            ranges[1].push((c as u64 * 8, 8));
             if count > 0 {
                 let xyz = shape.coords(c);
                 if !live.occupancy.occupied(xyz) {
                     let w = live.occupancy.mark(xyz);
-                    let word = live.occupancy.bits[w];
-                    push(&mut bytes, 5, w as u64 * 8, bytemuck::bytes_of(&word));
+                    ranges[5].push((w as u64 * 8, 8));
                 }
             }
             stats.cells += 1;
             stats.refs += count as usize;
+        }
+        // The changed ranges of the cells, the pool and the occupancy bits,
+        // copied from the mirror (which now holds what the device will)
+        // with the small gaps between them: a few long copies instead of
+        // three per changed cell (one vkCmdCopyBuffer region each, ~1 200
+        // for a drill hole in menger:5, each a separate transfer).
+        let mirrors: [&[u8]; 6] = [
+            &[],
+            bytemuck::cast_slice(&live.cells),
+            bytemuck::cast_slice(&live.refs),
+            &live.points,
+            &[],
+            bytemuck::cast_slice(&live.occupancy.bits),
+        ];
+        for (buf, list) in ranges.iter_mut().enumerate() {
+            for (at, len) in coalesce(list, COPY_GAP) {
+                let (a, b) = (at as usize, (at + len) as usize);
+                push(&mut bytes, buf, at, &mirrors[buf][a..b]);
+            }
         }
         // Compaction pays off once more than half of the pool is free.
         if live.ref_used < live.ref_capacity / 2 && live.ref_capacity > 8192 {
@@ -666,6 +686,27 @@ impl Live {
             stats,
         }
     }
+}
+
+/// Gaps up to this many bytes between changed ranges of a buffer are
+/// copied along with them (from the mirror) rather than split into
+/// another copy region.
+const COPY_GAP: u64 = 4096;
+
+/// `ranges` (offset, length) sorted and merged wherever the gap between
+/// two is at most `gap` bytes (overlaps merge too).
+fn coalesce(ranges: &mut [(u64, u64)], gap: u64) -> Vec<(u64, u64)> {
+    ranges.sort_unstable();
+    let mut out: Vec<(u64, u64)> = Vec::new();
+    for &(at, len) in ranges.iter() {
+        match out.last_mut() {
+            Some((a, l)) if at <= *a + *l + gap => {
+                *l = (*l).max(at + len - *a);
+            }
+            _ => out.push((at, len)),
+        }
+    }
+    out
 }
 
 #[cfg(test)]
@@ -758,6 +799,43 @@ mod tests {
                 }
                 assert_eq!(f.ranges(), runs, "step {step}");
                 assert_eq!(f.by_len.len(), f.by_start.len());
+            }
+        }
+    }
+
+    #[test]
+    fn coalesced_ranges_cover_every_range_and_merge_small_gaps_only() {
+        let mut r = vec![(100, 8), (0, 8), (16, 8), (5000, 4), (108, 8), (10, 2)];
+        assert_eq!(
+            coalesce(&mut r, 8),
+            vec![(0, 24), (100, 16), (5000, 4)],
+            "gaps of at most 8 bytes merge, overlaps too"
+        );
+        let mut none: Vec<(u64, u64)> = Vec::new();
+        assert!(coalesce(&mut none, 4096).is_empty());
+        // Seeded: every input byte is covered, and merged ranges are
+        // separated by more than the gap.
+        let mut x = 0x9E37_79B9_7F4A_7C15u64;
+        let mut next = || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            x
+        };
+        for _ in 0..100 {
+            let mut r: Vec<(u64, u64)> = (0..50)
+                .map(|_| (next() % 100_000, 1 + next() % 64))
+                .collect();
+            let input = r.clone();
+            let out = coalesce(&mut r, 256);
+            for w in out.windows(2) {
+                assert!(w[1].0 > w[0].0 + w[0].1 + 256, "{w:?}");
+            }
+            for (a, l) in input {
+                assert!(
+                    out.iter().any(|&(b, m)| b <= a && a + l <= b + m),
+                    "({a}, {l}) lost"
+                );
             }
         }
     }

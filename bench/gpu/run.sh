@@ -82,6 +82,8 @@ if [ "${1:-}" = close ]; then
     run "vk-single f64 on device" 30 $M5 --caster vk-single --precision f64 --no-readback --reference exact
     run "vk-single adaptive MT on device" 30 $M5 --caster vk-single --precision adaptive --no-readback --triangle-test moller-trumbore --reference exact
     run "vk-single f32 out-of-core 1/8 on device" 40 $M5 --caster vk-single --memory-budget 49000000 --no-readback
+    # The replay with the update copies coalesced (a9234c1).
+    run "vk-single f32 animate 1 no read-back" 60 menger:5 --caster vk-single --animate 1 --animate-from 13744 --no-readback
     run "vk-single f32 menger:6 on device" 60 menger:6 --frames 30 --caster vk-single --no-readback
     run "vk-single f32 3840x2160 on device" 30 menger:5 --frames 30 --size 3840x2160 --caster vk-single --no-readback
     # The ratio to cpu-single in the same call (#11).

@@ -50,15 +50,12 @@ fn ray_triangle(c: &mut Criterion) {
     let tris: Vec<TriRecord<f32>> = random_triangles(4096)
         .iter()
         .map(|t| TriRecord {
-            v0: V3::<f32>::from_dvec3(t[0]).to_array(),
-            v1: V3::<f32>::from_dvec3(t[1]).to_array(),
-            v2: V3::<f32>::from_dvec3(t[2]).to_array(),
-            normal: [0.0; 3],
             structure: 1,
-            id: 0,
-            flags: 0,
-            opposite: Default::default(),
-            _pad: Default::default(),
+            ..TriRecord::bare(
+                V3::<f32>::from_dvec3(t[0]).to_array(),
+                V3::<f32>::from_dvec3(t[1]).to_array(),
+                V3::<f32>::from_dvec3(t[2]).to_array(),
+            )
         })
         .collect();
     let o = DVec3::new(0.1, 0.2, 4.0);

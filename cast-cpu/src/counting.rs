@@ -757,17 +757,7 @@ pub fn counter_at(scene: &Scene, p: DVec3) -> i32 {
         let mut crossings = 0u32;
         for t in info.first_triangle..info.first_triangle + info.triangle_count {
             let v = scene.triangle(t);
-            let rec = TriRecord {
-                v0: v[0].to_array(),
-                v1: v[1].to_array(),
-                v2: v[2].to_array(),
-                normal: [0.0; 3],
-                structure: 0,
-                id: 0,
-                flags: 0,
-                opposite: Default::default(),
-                _pad: Default::default(),
-            };
+            let rec = TriRecord::bare(v[0].to_array(), v[1].to_array(), v[2].to_array());
             if watertight(&ray, &rec).is_some_and(|h| h.t > 0.0) {
                 crossings += 1;
             }

@@ -6,30 +6,14 @@ use crate::counting::{counter_at, visible_crossing, Crossing};
 use crate::nearest::clip_interval;
 use crate::par;
 use crate::tri::{watertight, Ray, WatertightRay};
-use grid::flat::{TriRecord, TRI_FLAG_STOCK};
-use grid::{Camera, Hit, HitBuffer, Real, Scene, V3};
+use grid::flat::{tri_record, TriRecord, TRI_FLAG_STOCK};
+use grid::{Camera, Hit, HitBuffer, Real, Scene};
 
-/// All of `scene`'s triangles as records in precision `S`.
+/// All of `scene`'s triangles as records in precision `S`
+/// ([`grid::flat::tri_record`]).
 pub fn triangle_records<S: Real>(scene: &Scene) -> Vec<TriRecord<S>> {
-    let arr = |v: grid::glam::DVec3| V3::<S>::from_dvec3(v).to_array();
-    scene
-        .triangles()
-        .iter()
-        .enumerate()
-        .map(|(id, t)| {
-            let structure = scene.structure_of(id as u32);
-            TriRecord {
-                v0: arr(t[0]),
-                v1: arr(t[1]),
-                v2: arr(t[2]),
-                normal: arr(scene.facing_normal(id as u32)),
-                structure,
-                id: id as u32,
-                flags: if structure == 0 { TRI_FLAG_STOCK } else { 0 },
-                opposite: Default::default(),
-                _pad: Default::default(),
-            }
-        })
+    (0..scene.triangle_count() as u32)
+        .map(|id| tri_record(scene, id))
         .collect()
 }
 

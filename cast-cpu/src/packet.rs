@@ -1011,17 +1011,7 @@ mod tests {
         for round in 0..8000 / N {
             let v =
                 |rng: &mut SplitMix64| [lattice(rng), lattice(rng), lattice(rng)].map(|x| x as f32);
-            let tri = TriRecord {
-                v0: v(&mut rng),
-                v1: v(&mut rng),
-                v2: v(&mut rng),
-                normal: [0.0; 3],
-                structure: 0,
-                flags: 0,
-                id: 0,
-                opposite: Default::default(),
-                _pad: Default::default(),
-            };
+            let tri = TriRecord::bare(v(&mut rng), v(&mut rng), v(&mut rng));
             let axis = round % 3;
             let forward = round % 2 == 0;
             let point = |rng: &mut SplitMix64| V3::from_array(v(rng));

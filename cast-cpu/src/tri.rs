@@ -314,17 +314,7 @@ mod tests {
     use grid::rng::SplitMix64;
 
     fn rec(v: [[f64; 3]; 3]) -> TriRecord<f64> {
-        TriRecord {
-            v0: v[0],
-            v1: v[1],
-            v2: v[2],
-            normal: [0.0; 3],
-            structure: 0,
-            id: 0,
-            flags: 0,
-            opposite: Default::default(),
-            _pad: Default::default(),
-        }
+        TriRecord::bare(v[0], v[1], v[2])
     }
 
     /// `moller_trumbore_edges` answers as `moller_trumbore`, bit for bit;
@@ -357,17 +347,11 @@ mod tests {
             for f32 in [false, true] {
                 let mut near = false;
                 let (plain, flagged) = if f32 {
-                    let t32 = TriRecord::<f32> {
-                        v0: t.v0.map(|x| x as f32),
-                        v1: t.v1.map(|x| x as f32),
-                        v2: t.v2.map(|x| x as f32),
-                        normal: [0.0; 3],
-                        structure: 0,
-                        id: 0,
-                        flags: 0,
-                        opposite: Default::default(),
-                        _pad: Default::default(),
-                    };
+                    let t32 = TriRecord::<f32>::bare(
+                        t.v0.map(|x| x as f32),
+                        t.v1.map(|x| x as f32),
+                        t.v2.map(|x| x as f32),
+                    );
                     let ray = Ray::<f32>::new(o, d);
                     let a = moller_trumbore(&ray, &t32).map(|h| (h.t as f64, h.u as f64));
                     (

@@ -345,15 +345,9 @@ fn record(v: [[f64; 3]; 3]) -> grid::flat::TriRecord<f32> {
     let n = (b - a).cross(c - a).normalize();
     let f = |p: grid::glam::DVec3| p.as_vec3().to_array();
     grid::flat::TriRecord {
-        v0: f(a),
-        v1: f(b),
-        v2: f(c),
         normal: f(n),
         structure: 1,
-        flags: 0,
-        id: 0,
-        opposite: Default::default(),
-        _pad: Default::default(),
+        ..grid::flat::TriRecord::bare(f(a), f(b), f(c))
     }
 }
 

@@ -1752,8 +1752,13 @@ impl Gpu {
             };
             self.write_params_of(f64, camera, listing(src), part);
             let main = std::mem::take(&mut self.state.params_bytes);
-            self.write_params_of(f64, camera, listing(over_at), part);
-            let big = std::mem::take(&mut self.state.params_bytes);
+            // The overflow recast's, where the caster has one.
+            let big = if big_pass.is_some() {
+                self.write_params_of(f64, camera, listing(over_at), part);
+                std::mem::take(&mut self.state.params_bytes)
+            } else {
+                Vec::new()
+            };
             steps.push(Step {
                 main,
                 big,

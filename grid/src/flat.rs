@@ -173,6 +173,22 @@ pub const TRI_FLAG_STOCK: u32 = 1;
 pub const TRI_FLAG_BOX: u32 = 2;
 
 impl<S: Real> TriRecord<S> {
+    /// A record of the vertices alone (zero normal, structure 0, no flags,
+    /// id 0): for tests of the triangle tests, which read nothing else.
+    pub fn bare(v0: [S; 3], v1: [S; 3], v2: [S; 3]) -> Self {
+        TriRecord {
+            v0,
+            normal: [S::ZERO; 3],
+            structure: 0,
+            flags: 0,
+            v1,
+            v2,
+            opposite: S::ZERO,
+            id: 0,
+            _pad: Default::default(),
+        }
+    }
+
     /// With [`TRI_FLAG_BOX`]: the structure's box `(lo, hi)` in this
     /// precision, from the triangle and [`TriRecord::opposite`] (min and
     /// max only: exact).
@@ -267,14 +283,7 @@ pub fn tri_record<S: Real>(scene: &Scene, id: u32) -> TriRecord<S> {
     let mut opposite = S::ZERO;
     if info.is_box {
         // The face's axis; the far side of the box along it.
-        let n = scene.normal(id).abs();
-        let a = if n.x >= n.y && n.x >= n.z {
-            0
-        } else if n.y >= n.z {
-            1
-        } else {
-            2
-        };
+        let a = box_axis(&scene.normal(id).to_array());
         let (lo, hi) = (info.bounds.min[a], info.bounds.max[a]);
         flags |= TRI_FLAG_BOX;
         opposite = S::from_f64(if t[0][a] == lo { hi } else { lo });

@@ -79,6 +79,12 @@ if [ "${1:-}" = close ]; then
     run "vk-single f32 on device" 30 $M5 --caster vk-single --no-readback --reference exact
     run "vk-single adaptive on device" 30 $M5 --caster vk-single --precision adaptive --no-readback --reference exact
     run "menger-flush:5 adaptive on device" 30 menger-flush:5 --frames 30 --caster vk-single --precision adaptive --no-readback --reference exact
+    # The build before the margin flag (the surface past a cell's own
+    # interval left uncertain), where present: its cost on the card.
+    if [ -x .gpu/xtask-head ]; then
+        X=.gpu/xtask-head run "head vk-single adaptive on device" 30 $M5 --caster vk-single --precision adaptive --no-readback
+        X=.gpu/xtask-head run "head vk-single f32 on device" 30 $M5 --caster vk-single --no-readback
+    fi
     run "vk-single f64 on device" 30 $M5 --caster vk-single --precision f64 --no-readback --reference exact
     run "vk-single adaptive MT on device" 30 $M5 --caster vk-single --precision adaptive --no-readback --triangle-test moller-trumbore --reference exact
     run "vk-single f32 out-of-core 1/8 on device" 40 $M5 --caster vk-single --memory-budget 49000000 --no-readback

@@ -62,7 +62,7 @@ impl Tolerance {
 }
 
 /// Disagreements of a buffer with a reference.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Accuracy {
     /// Pixels compared.
     pub pixels: usize,
@@ -76,12 +76,48 @@ pub struct Accuracy {
     pub wrong: usize,
     /// Wrong pixels that are grazing.
     pub wrong_grazing: usize,
+    /// The first [`LISTED_WRONG`] wrong pixels outside the grazing set, in
+    /// raster order, as pixel indices (`y * width + x`); [`u32::MAX`] past
+    /// the last (see [`Accuracy::listed_wrong`]).
+    pub first_wrong: [u32; LISTED_WRONG],
+}
+
+/// How many wrong pixels an [`Accuracy`] lists by position.
+pub const LISTED_WRONG: usize = 16;
+
+impl Default for Accuracy {
+    fn default() -> Self {
+        Self {
+            pixels: 0,
+            hit_miss: 0,
+            depth: 0,
+            grazing: 0,
+            wrong: 0,
+            wrong_grazing: 0,
+            first_wrong: [u32::MAX; LISTED_WRONG],
+        }
+    }
 }
 
 impl Accuracy {
     /// Wrong pixels outside the grazing set, as a percentage.
     pub fn wrong_percent(&self) -> f64 {
         100.0 * self.wrong as f64 / self.pixels.max(1) as f64
+    }
+
+    /// The listed wrong pixels (at most [`LISTED_WRONG`]), as indices.
+    pub fn listed_wrong(&self) -> impl Iterator<Item = u32> + '_ {
+        self.first_wrong
+            .iter()
+            .copied()
+            .take_while(|&i| i != u32::MAX)
+    }
+
+    /// The listed wrong pixels as `[x, y]` in an image `width` wide.
+    pub fn listed_wrong_xy(&self, width: u32) -> Vec<[u32; 2]> {
+        self.listed_wrong()
+            .map(|i| [i % width, i / width])
+            .collect()
     }
 }
 
@@ -121,6 +157,9 @@ pub fn compare(
             if g {
                 a.wrong_grazing += 1;
             } else {
+                if a.wrong < LISTED_WRONG {
+                    a.first_wrong[a.wrong] = i as u32;
+                }
                 a.wrong += 1;
             }
         }
@@ -175,4 +214,47 @@ pub fn grazing_mask(
         },
     );
     mask.into_inner().unwrap_or_else(|e| e.into_inner())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The listed wrong pixels are the first wrong ones outside the grazing
+    /// set, in raster order, at most `LISTED_WRONG` of them.
+    #[test]
+    fn wrong_pixels_are_listed_in_raster_order_outside_the_grazing_set() {
+        let (w, h) = (12u32, 6u32);
+        let reference = HitBuffer::new(w, h);
+        let mut test = reference.clone();
+        let mut grazing = vec![false; (w * h) as usize];
+        // Every third pixel hits in the test only; pixel 3 is grazing.
+        for i in (0..(w * h) as usize).step_by(3) {
+            test.triangle[i] = 1;
+            test.t[i] = 1.0;
+        }
+        grazing[3] = true;
+        let tol = Tolerance {
+            rel: 1e-6,
+            base: 1.0,
+        };
+        let a = compare(&test, &reference, &tol, Some(&grazing));
+        assert_eq!(a.wrong, 23);
+        assert_eq!(a.wrong_grazing, 1);
+        let listed: Vec<u32> = a.listed_wrong().collect();
+        let expected: Vec<u32> = (0..w * h)
+            .step_by(3)
+            .filter(|&i| i != 3)
+            .take(LISTED_WRONG)
+            .collect();
+        assert_eq!(listed.len(), LISTED_WRONG);
+        assert_eq!(listed, expected);
+        assert_eq!(a.listed_wrong_xy(w)[..2], [[0, 0], [6, 0]]);
+        assert_eq!(
+            compare(&reference, &reference, &tol, None)
+                .listed_wrong()
+                .count(),
+            0
+        );
+    }
 }

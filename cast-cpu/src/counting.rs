@@ -638,6 +638,14 @@ pub(crate) fn trace_event<S: Real>(
         scratch.uncertain |= edges.seen;
         let accept = |t: S| t >= t_near && t <= t_far;
         if let Some(k) = resolve(&scratch.keys, &mut counter, omag, accept) {
+            // A surface in the window's margin, outside the cell's own
+            // interval: there the ray is in a neighbouring cell, whose
+            // structures this cell's counter does not know (regression:
+            // a stock face just past a boundary cell's exit, where a flush
+            // tunnel end in the next cell opens, six wrong pixels of
+            // `menger-flush:5` at 201³ left unflagged).
+            let t = scratch.events[k].t;
+            scratch.uncertain |= mode != Mode::Global && (t < t_in || t > t_out);
             return Some(scratch.events[k]);
         }
         if mode == Mode::Global {

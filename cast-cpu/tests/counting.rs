@@ -411,3 +411,73 @@ fn adaptive_moller_trumbore_flags_rays_through_edges() {
         assert!(recast < 5000, "{test:?}: {recast} recast");
     }
 }
+
+/// Regression: the adaptive frame of `menger-flush:5` at the default 201³
+/// had 6 wrong pixels. Each ray enters the padded grid in a boundary cell
+/// whose window reaches, by its slack, a stock face just past the cell's
+/// exit — where a flush tunnel end opens in the next cell, a structure the
+/// boundary cell's counter does not know. f32 accepted the stock face there
+/// without a near tie. A surface outside the cell's own interval is now
+/// uncertain: each of these rays is either right in f32 or recast.
+#[test]
+fn surface_in_a_cells_margin_is_uncertain() {
+    use cast_cpu::accuracy::Tolerance;
+    use cast_cpu::counting::{trace, Mode, Scratch};
+    use cast_cpu::nearest::clip_interval;
+    use cast_cpu::reference::Reference;
+    use cast_cpu::tri::Ray;
+    let scene = generate("menger-flush:5").unwrap();
+    let shape = GridBuilder::new(&scene).shape().unwrap();
+    assert_eq!(
+        shape.dims,
+        [201, 201, 201],
+        "the grid the pixels were found on"
+    );
+    let mut cg = ClassifiedGrid::new(&scene, shape);
+    cg.add_volumes(&scene, 1..scene.structure_count() as u32, 2);
+    let f32g = grid::flat::FlatGrid::<f32>::new(&scene, &cg);
+    let camera = Camera::default();
+    let frame = camera.frame();
+    let exact = Reference::for_scene(&scene, camera.eye);
+    let extent = scene.bounds().extent().max_element();
+    let tol = Tolerance::new(Precision::F32, &camera, extent);
+    let mut scratch = Scratch::<f32>::default();
+    scratch.edges = true;
+    let pixels = [
+        (868, 178),
+        (726, 258),
+        (391, 282),
+        (767, 373),
+        (432, 451),
+        (585, 525),
+    ];
+    let mut flagged = 0;
+    for (i, j) in pixels {
+        let d = frame.ray_dir(camera.width, camera.height, i, j);
+        let (t0, t1) = clip_interval(&camera, d.dot(frame.f));
+        let ray = Ray::<f32>::new(camera.eye, d);
+        let h = trace(
+            &f32g,
+            &ray,
+            t0 as f32,
+            t1 as f32,
+            Mode::CellPrimary,
+            0,
+            &mut scratch,
+        );
+        let e = exact.trace(camera.eye, d, t0, t1);
+        let right = match (h, e) {
+            (Some(a), Some(b)) => tol.same(a.t, b.t),
+            (a, b) => a.is_none() && b.is_none(),
+        };
+        assert!(
+            right || scratch.uncertain,
+            "pixel ({i}, {j}): f32 {h:?}, exact {e:?}, not flagged"
+        );
+        flagged += usize::from(scratch.uncertain);
+    }
+    assert!(
+        flagged > 0,
+        "none of the rays is in a margin any more: the test lost its case"
+    );
+}

@@ -430,6 +430,12 @@ int cell_hit(Cell cell, T t_in, T t_out, V3 o, V3 d, WRay wray, T omag, T t_near
 #endif
     int e = resolve(counter, omag, t_near, t_far);
     if (e >= 0) {
+        // A surface in the window's margin, outside the cell's own
+        // interval: there the ray is in a neighbouring cell, whose
+        // structures this cell's counter does not know (as the CPU's).
+        if (ev_t[e] < t_in || ev_t[e] > t_out) {
+            flags |= PIXEL_UNCERTAIN;
+        }
         hit_id = ev_k[e] & 0x7FFFFFFFu;
         hit_t = ev_t[e];
         return 1;

@@ -78,6 +78,7 @@ pub fn run(argv: &[String]) -> Result<()> {
             serde_json::json!({
                 "pixels": acc.pixels,
                 "wrong_pixels": acc.wrong,
+                "wrong_at": acc.listed_wrong_xy(test_hits.width),
                 "wrong_percent": acc.wrong_percent(),
                 "hit_miss": acc.hit_miss,
                 "depth": acc.depth,

@@ -40,7 +40,8 @@ commands:
       --threads N            worker threads (default: all cores)
       --reference exact|cpu-oracle|FILE.exr
                              count wrong pixels against a reference (exact:
-                             analytic for Menger scenes, else the oracle)
+                             analytic for Menger scenes, else the oracle);
+                             --json lists the first 16 as wrong_at [x, y]
       --json                 print one JSON object with the measurements
       --stats                add the counting casters' work per ray (cells,
                              references, tests, secondary rays) to --json;
@@ -79,7 +80,8 @@ commands:
   compare TEST.exr REF.exr [--precision f32|f64] [--scene SCENE [camera options]]
       Wrong pixels of TEST against REF (hit/miss or depth beyond the derived
       tolerance of the precision, default f32); with --scene, grazing pixels
-      of that scene and camera are found and reported separately.
+      of that scene and camera are found and reported separately; --json
+      lists the first 16 wrong pixels as wrong_at [x, y].
   embed ROOT [-I DIR]... [-o OUT] [--rust NAME] [--base DIR]
       Flattens a shader source: includes inlined, #line markers, other
       directives kept; writes the text, or with --rust a Rust file with

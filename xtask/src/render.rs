@@ -692,6 +692,12 @@ pub fn run(argv: &[String]) -> Result<()> {
     if let (Some((name, acc)), Some(obj)) = (&accuracy, summary.as_object_mut()) {
         obj.insert("reference".into(), serde_json::json!(name));
         obj.insert("wrong_pixels".into(), serde_json::json!(acc.wrong));
+        // Where the first few are, as [x, y] (for a look with --eye/--size
+        // or the debugger).
+        obj.insert(
+            "wrong_at".into(),
+            serde_json::json!(acc.listed_wrong_xy(hits.width)),
+        );
         obj.insert(
             "wrong_percent".into(),
             serde_json::json!(acc.wrong_percent()),

@@ -231,6 +231,8 @@ fn reference_and_compare_report_wrong_and_grazing_pixels() {
     );
     let c: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert!(c["wrong_pixels"].as_u64().unwrap() > 50, "{c}");
+    // The first wrong pixels by position (16 listed of the > 50).
+    assert_eq!(c["wrong_at"].as_array().unwrap().len(), 16, "{c}");
     let out = xtask().arg("compare").arg(&a).arg(&a).output().unwrap();
     assert!(String::from_utf8_lossy(&out.stdout).contains(" 0 wrong"));
     let out = xtask().args(["compare", "only-one.exr"]).output().unwrap();

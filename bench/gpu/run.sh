@@ -87,6 +87,7 @@ if [ "${1:-}" = close ]; then
     fi
     run "vk-single f64 on device" 30 $M5 --caster vk-single --precision f64 --no-readback --reference exact
     run "vk-single adaptive MT on device" 30 $M5 --caster vk-single --precision adaptive --no-readback --triangle-test moller-trumbore --reference exact
+    run "vk-cell adaptive on device" 30 $M5 --caster vk-cell --precision adaptive --no-readback --reference exact
     run "vk-single f32 out-of-core 1/8 on device" 40 $M5 --caster vk-single --memory-budget 49000000 --no-readback
     # The replay with the update copies coalesced (a9234c1).
     run "vk-single f32 animate 1 no read-back" 60 menger:5 --caster vk-single --animate 1 --animate-from 13744 --no-readback

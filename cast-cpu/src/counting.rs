@@ -634,6 +634,11 @@ pub(crate) fn trace_event<S: Real>(
                 })
                 .count();
             counter = known - inside as i32;
+            // A crossing within rounding of the cell entry: the secondary
+            // ray from there may see the entry point past its face and
+            // count the crossing again (or miss it).
+            let near_entry = t_in + slack(omag, t_in);
+            scratch.uncertain |= scratch.events.iter().any(|e| e.t <= near_entry);
         }
         scratch.uncertain |= edges.seen;
         let accept = |t: S| t >= t_near && t <= t_far;

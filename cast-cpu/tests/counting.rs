@@ -412,21 +412,17 @@ fn adaptive_moller_trumbore_flags_rays_through_edges() {
     }
 }
 
-/// Regression: the adaptive frame of `menger-flush:5` at the default 201³
-/// had 6 wrong pixels. Each ray enters the padded grid in a boundary cell
-/// whose window reaches, by its slack, a stock face just past the cell's
-/// exit — where a flush tunnel end opens in the next cell, a structure the
-/// boundary cell's counter does not know. f32 accepted the stock face there
-/// without a near tie. A surface outside the cell's own interval is now
-/// uncertain: each of these rays is either right in f32 or recast.
-#[test]
-fn surface_in_a_cells_margin_is_uncertain() {
+/// Traces `pixels` of `spec` (default camera and grid) in the adaptive f32
+/// pass of `mode` and asserts each answer is right against the exact
+/// reference or flagged uncertain (then recast in f64); returns how many
+/// were flagged.
+fn right_or_flagged(spec: &str, mode: cast_cpu::counting::Mode, pixels: &[(u32, u32)]) -> usize {
     use cast_cpu::accuracy::Tolerance;
-    use cast_cpu::counting::{trace, Mode, Scratch};
+    use cast_cpu::counting::{trace, Scratch};
     use cast_cpu::nearest::clip_interval;
     use cast_cpu::reference::Reference;
     use cast_cpu::tri::Ray;
-    let scene = generate("menger-flush:5").unwrap();
+    let scene = generate(spec).unwrap();
     let shape = GridBuilder::new(&scene).shape().unwrap();
     assert_eq!(
         shape.dims,
@@ -443,6 +439,35 @@ fn surface_in_a_cells_margin_is_uncertain() {
     let tol = Tolerance::new(Precision::F32, &camera, extent);
     let mut scratch = Scratch::<f32>::default();
     scratch.edges = true;
+    let mut flagged = 0;
+    for &(i, j) in pixels {
+        let d = frame.ray_dir(camera.width, camera.height, i, j);
+        let (t0, t1) = clip_interval(&camera, d.dot(frame.f));
+        let ray = Ray::<f32>::new(camera.eye, d);
+        let h = trace(&f32g, &ray, t0 as f32, t1 as f32, mode, 0, &mut scratch);
+        let e = exact.trace(camera.eye, d, t0, t1);
+        let right = match (h, e) {
+            (Some(a), Some(b)) => tol.same(a.t, b.t),
+            (a, b) => a.is_none() && b.is_none(),
+        };
+        assert!(
+            right || scratch.uncertain,
+            "{spec} {mode:?} pixel ({i}, {j}): f32 {h:?}, exact {e:?}, not flagged"
+        );
+        flagged += usize::from(scratch.uncertain);
+    }
+    flagged
+}
+
+/// Regression: the adaptive frame of `menger-flush:5` at the default 201³
+/// had 6 wrong pixels. Each ray enters the padded grid in a boundary cell
+/// whose window reaches, by its slack, a stock face just past the cell's
+/// exit — where a flush tunnel end opens in the next cell, a structure the
+/// boundary cell's counter does not know. f32 accepted the stock face there
+/// without a near tie. A surface outside the cell's own interval is now
+/// uncertain: each of these rays is either right in f32 or recast.
+#[test]
+fn surface_in_a_cells_margin_is_uncertain() {
     let pixels = [
         (868, 178),
         (726, 258),
@@ -451,33 +476,47 @@ fn surface_in_a_cells_margin_is_uncertain() {
         (432, 451),
         (585, 525),
     ];
-    let mut flagged = 0;
-    for (i, j) in pixels {
-        let d = frame.ray_dir(camera.width, camera.height, i, j);
-        let (t0, t1) = clip_interval(&camera, d.dot(frame.f));
-        let ray = Ray::<f32>::new(camera.eye, d);
-        let h = trace(
-            &f32g,
-            &ray,
-            t0 as f32,
-            t1 as f32,
-            Mode::CellPrimary,
-            0,
-            &mut scratch,
-        );
-        let e = exact.trace(camera.eye, d, t0, t1);
-        let right = match (h, e) {
-            (Some(a), Some(b)) => tol.same(a.t, b.t),
-            (a, b) => a.is_none() && b.is_none(),
-        };
-        assert!(
-            right || scratch.uncertain,
-            "pixel ({i}, {j}): f32 {h:?}, exact {e:?}, not flagged"
-        );
-        flagged += usize::from(scratch.uncertain);
-    }
+    let flagged = right_or_flagged(
+        "menger-flush:5",
+        cast_cpu::counting::Mode::CellPrimary,
+        &pixels,
+    );
     assert!(
         flagged > 0,
         "none of the rays is in a margin any more: the test lost its case"
+    );
+}
+
+/// Regression: `cpu-cell`'s adaptive frame of `menger:5` had 123 wrong
+/// pixels. Its secondary rays start at the cell entry; a face crossed
+/// within rounding of that point (found in the window's margin) was seen
+/// by the secondary ray as already passed and counted again by the
+/// primary ray, or the other way round, with no near tie. Such a crossing
+/// now leaves the ray uncertain (and the surface-in-the-margin rule covers
+/// the rest).
+#[test]
+fn cell_caster_crossing_at_the_cell_entry_is_uncertain() {
+    let pixels = [
+        (506, 92),
+        (535, 143),
+        (143, 145),
+        (488, 157),
+        (184, 229),
+        (204, 256),
+        (444, 264),
+        (550, 315),
+        (808, 315),
+        (439, 337),
+        (168, 339),
+        (741, 416),
+        (311, 438),
+        (679, 451),
+        (188, 465),
+        (316, 477),
+    ];
+    let flagged = right_or_flagged("menger:5", cast_cpu::counting::Mode::CellSecondary, &pixels);
+    assert!(
+        flagged > 0,
+        "none of the rays is flagged any more: the test lost its case"
     );
 }

@@ -422,6 +422,15 @@ int cell_hit(Cell cell, T t_in, T t_out, V3 o, V3 d, WRay wray, T omag, T t_near
         inside += inside_by_secondary(p_in, p_mid, fk == 0u, fk, cell.first, a, b) ? 1 : 0;
     }
     counter = known - inside;
+    // A crossing within rounding of the cell entry: the secondary ray from
+    // there may see the entry point past its face and count the crossing
+    // again (or miss it).
+    T near_entry = t_in + slack(omag, t_in);
+    for (uint k = 0u; k < n_ev; k++) {
+        if (ev_t[k] <= near_entry) {
+            flags |= PIXEL_UNCERTAIN;
+        }
+    }
 #if defined(EDGE_WATCH) && !defined(SECOND_PRECISION)
     if (g_near_edge) {
         flags |= PIXEL_UNCERTAIN;

@@ -293,7 +293,7 @@ pub(crate) struct SceneBufs {
     origin: [f64; 3],
     inv_cell: [f64; 3],
     pub(crate) structures: Vec<u32>,
-    bytes: u64,
+    pub(crate) bytes: u64,
     /// f32 resolves the grid (`GridMeta::f32_resolves`; true for f64).
     f32_resolves: bool,
     /// The whole grid's dimensions and counts (cells, references,

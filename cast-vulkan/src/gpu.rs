@@ -541,7 +541,7 @@ impl Gpu {
         let dst = self.buffer(
             name,
             capacity.max(bytes.len() as u64),
-            vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::TRANSFER_DST,
+            crate::live::LIVE_USAGE,
             MemoryLocation::GpuOnly,
         )?;
         let staging = match self.host_buffer("staging", bytes, vk::BufferUsageFlags::TRANSFER_SRC) {

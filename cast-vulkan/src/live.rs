@@ -6,9 +6,14 @@
 //! The reference buffers are a pool: a changed cell's old range is freed
 //! and its new references go to the smallest free range that holds them
 //! (neighbouring free ranges merge; both steps O(log n)). New scene
-//! triangles are appended. When the pool has no range large enough, or more than half of it is free, or the triangle
-//! buffer is full, the scene is uploaded again whole with fresh headroom
-//! (compaction: it pays off then, and restores the Morton order).
+//! triangles are appended. When the pool has no range large enough, or the
+//! triangle buffer is full, the buffer grows on the device by half again:
+//! a bigger buffer, the old contents copied over by the device (tens of
+//! milliseconds for a `menger:5` pool, against seconds for flattening and
+//! uploading the scene again). Only where one binding has no room for the
+//! growth, or two thirds of the pool are free, is the scene uploaded again
+//! whole with fresh headroom (compaction: it pays off then, and restores
+//! the Morton order).
 //!
 //! Thread safety: a [`Gpu`] is used through `&mut self`; to add volumes
 //! from one thread while another casts, share it behind a `Mutex` (as
@@ -35,8 +40,13 @@ pub struct UpdateStats {
     pub refs: usize,
     /// Triangles appended.
     pub triangles: usize,
-    /// Whether the scene was uploaded again whole (compaction or growth).
+    /// Whether the scene was uploaded again whole (compaction, or growth
+    /// past what one binding allows).
     pub rebuilt: bool,
+    /// Whether the reference pool or the triangle buffer grew on the
+    /// device for this update (a bigger buffer, the old contents copied
+    /// over by the device: no upload from the host).
+    pub grown: bool,
     /// Bytes copied to the device.
     pub bytes: usize,
     /// Host time of the update, ms: preparation and the staging write;
@@ -64,6 +74,8 @@ pub(crate) struct Live {
     tri_count: u32,
     tri_capacity: u32,
     n_structures: u32,
+    /// The device's binding limit, bytes: how far the buffers may grow.
+    limit: u64,
     /// Mirror of the reference pool: triangle ids and the reference
     /// points' bytes (one `[S; 3]` each), so that an update computes the
     /// points of the references new to a cell only.
@@ -102,6 +114,31 @@ impl Live {
         self.ref_used -= len;
         self.free.give(first, len);
     }
+
+    /// Grows the reference pool (mirror and free ranges) so that `len`
+    /// more references fit after its current end: by half again, at least
+    /// `len`, within one binding of reference points. False where the
+    /// binding has no room (the pool is compacted instead).
+    fn grow_pool(&mut self, len: u32, point_size: u64) -> bool {
+        let old = self.ref_capacity;
+        let most = (self.limit / point_size).min(u64::from(u32::MAX)) as u32;
+        let new = old.saturating_add((old / 2).max(len)).min(most);
+        if new < old.saturating_add(len) {
+            return false;
+        }
+        self.free.give(old, new - old);
+        self.ref_capacity = new;
+        self.refs.resize(new as usize, 0);
+        self.points.resize(new as usize * point_size as usize, 0);
+        true
+    }
+}
+
+/// New capacities for an update's buffers, where they grew.
+#[derive(Clone, Copy, Debug, Default)]
+struct Growth {
+    refs: Option<u32>,
+    tris: Option<u32>,
 }
 
 /// The free ranges of the reference pool, found by length (best fit) and
@@ -275,6 +312,7 @@ impl Gpu {
             tri_count: n_tris,
             tri_capacity,
             n_structures: flat.meta.n_structures,
+            limit,
             refs: {
                 let mut r = flat.ref_tris.clone();
                 r.resize(ref_capacity as usize, 0);
@@ -357,8 +395,9 @@ impl Gpu {
     }
 
     /// Copies the update [`LiveHost::prepare_update`] prepared during the
-    /// last [`Gpu::cast_on_device_while`] to the device (or uploads the
-    /// scene again whole where the pool ran out: compaction, growth), for
+    /// last [`Gpu::cast_on_device_while`] to the device, growing buffers
+    /// that ran out (or uploads the scene again whole: compaction, growth
+    /// past one binding), for
     /// the `scene` and `grid` it was prepared from. `None` when nothing was
     /// prepared. `ms` counts the preparation and this call.
     pub fn finish_update<S: Real + Pod>(
@@ -426,6 +465,7 @@ impl Gpu {
                 ..UpdateStats::default()
             });
         }
+        self.grow_live::<S>(f64, p.growth)?;
         let raws: Vec<ash::vk::Buffer> = {
             let s = self.state.scenes[usize::from(f64)]
                 .as_ref()
@@ -446,6 +486,67 @@ impl Gpu {
     }
 }
 
+impl Gpu {
+    /// Replaces the live scene's reference and triangle buffers that
+    /// `growth` names with bigger ones holding the old contents (copied by
+    /// the device, after any copies still deferred).
+    fn grow_live<S: Real + Pod>(&mut self, f64: bool, growth: Growth) -> Result<(), VkError>
+    where
+        TriRecord<S>: Pod,
+    {
+        let point = std::mem::size_of::<[S; 3]>() as u64;
+        let tri = std::mem::size_of::<TriRecord<S>>() as u64;
+        // (buffer index, name, new size)
+        let mut grow: Vec<(usize, &str, u64)> = Vec::new();
+        if let Some(n) = growth.refs {
+            grow.push((2, "ref_tris", u64::from(n) * 4));
+            grow.push((3, "ref_points", u64::from(n) * point));
+        }
+        if let Some(n) = growth.tris {
+            grow.push((4, "triangles", u64::from(n) * tri));
+        }
+        for (k, name, size) in grow {
+            let new = self.buffer(
+                name,
+                size,
+                LIVE_USAGE,
+                gpu_allocator::MemoryLocation::GpuOnly,
+            )?;
+            let (old_raw, old_size) = {
+                let s = self.state.scenes[usize::from(f64)]
+                    .as_ref()
+                    .expect("a live scene is installed");
+                (s.parts[0][k].raw, s.parts[0][k].size)
+            };
+            let new_raw = new.raw;
+            let res = self.submit(|d, cmd| {
+                let region = [ash::vk::BufferCopy::default().size(old_size.min(size))];
+                // SAFETY: both buffers are live; the old one's contents fit.
+                unsafe { d.cmd_copy_buffer(cmd, old_raw, new_raw, &region) };
+            });
+            if let Err(e) = res {
+                self.free(new);
+                return Err(e);
+            }
+            let s = self.state.scenes[usize::from(f64)]
+                .as_mut()
+                .expect("a live scene is installed");
+            s.bytes = s.bytes - old_size + new.size;
+            let old = std::mem::replace(&mut s.parts[0][k], new);
+            self.free(old);
+        }
+        Ok(())
+    }
+}
+
+/// The usage of a live scene's buffers: storage, written by copies, and
+/// read by the copy that grows one.
+pub(crate) const LIVE_USAGE: ash::vk::BufferUsageFlags = ash::vk::BufferUsageFlags::from_raw(
+    ash::vk::BufferUsageFlags::STORAGE_BUFFER.as_raw()
+        | ash::vk::BufferUsageFlags::TRANSFER_DST.as_raw()
+        | ash::vk::BufferUsageFlags::TRANSFER_SRC.as_raw(),
+);
+
 fn no_live() -> VkError {
     VkError::Setting("update_live needs upload_live first (in this precision)".into())
 }
@@ -456,6 +557,8 @@ fn no_live() -> VkError {
 pub(crate) struct Prepared {
     pub(crate) f64: bool,
     rebuild: bool,
+    /// Buffers to grow on the device before the copies.
+    growth: Growth,
     bytes: Vec<u8>,
     copies: Vec<(usize, u64, u64, u64)>,
     /// The structures of the triangles appended.
@@ -500,9 +603,10 @@ impl LiveHost<'_> {
 impl Live {
     /// The host's part of an update (see [`Gpu::update_live`]): the mirror
     /// takes the new cells, triangles and pool ranges, and the bytes to
-    /// copy are gathered; where the pool cannot take them (or should be
-    /// compacted, or the triangles outgrow their buffer) the result asks
-    /// for a whole upload instead, the mirror consistent cell by cell.
+    /// copy are gathered, and the buffers to grow where the pool or the
+    /// triangles ran out; where one binding has no room for that (or the
+    /// pool should be compacted) the result asks for a whole upload
+    /// instead, the mirror consistent cell by cell.
     fn prepare<S: Real + Pod>(
         &mut self,
         scene: &Scene,
@@ -519,6 +623,7 @@ impl Live {
         let rebuild = || Prepared {
             f64,
             rebuild: true,
+            growth: Growth::default(),
             bytes: Vec::new(),
             copies: Vec::new(),
             structures: Vec::new(),
@@ -529,8 +634,17 @@ impl Live {
             },
         };
         let n_tris = scene.triangle_count() as u32;
+        let tri_size = std::mem::size_of::<TriRecord<S>>() as u64;
+        let mut growth = Growth::default();
         if n_tris > live.tri_capacity {
-            return rebuild();
+            // Half as much again, within one binding; else uploaded again.
+            let most = (live.limit / tri_size).min(u64::from(u32::MAX)) as u32;
+            let want = n_tris.saturating_add(n_tris / 2).min(most);
+            if want < n_tris {
+                return rebuild();
+            }
+            live.tri_capacity = want;
+            growth.tris = Some(want);
         }
         let shape = *grid.shape();
         let mut bytes: Vec<u8> = Vec::new();
@@ -542,7 +656,6 @@ impl Live {
             copies.push((buf, bytes.len() as u64, dst, data.len() as u64));
             bytes.extend_from_slice(data);
         };
-        let tri_size = std::mem::size_of::<TriRecord<S>>() as u64;
         let new_tris: Vec<TriRecord<S>> = (live.tri_count..n_tris)
             .map(|id| tri_record(scene, id))
             .collect();
@@ -624,6 +737,12 @@ impl Live {
             } else {
                 match live.alloc(count) {
                     Some(f) => f,
+                    // The pool grows on the device where the binding has
+                    // room (no upload), else it is compacted.
+                    None if live.grow_pool(count, point_size) => {
+                        growth.refs = Some(live.ref_capacity);
+                        live.alloc(count).expect("room after growth")
+                    }
                     None => return rebuild(),
                 }
             };
@@ -667,8 +786,9 @@ impl Live {
                 push(&mut bytes, buf, at, &mirrors[buf][a..b]);
             }
         }
-        // Compaction pays off once more than half of the pool is free.
-        if live.ref_used < live.ref_capacity / 2 && live.ref_capacity > 8192 {
+        // Compaction pays off once two thirds of the pool are free (the
+        // pool grows by half again: right after a growth a third is).
+        if live.ref_used < live.ref_capacity / 3 && live.ref_capacity > 8192 {
             return rebuild();
         }
         live.tri_count = n_tris;
@@ -676,10 +796,12 @@ impl Live {
         let meta = GridMeta::<S>::new(&shape, live.ref_used, live.tri_count, live.n_structures);
         push(&mut bytes, 0, 0, bytemuck::bytes_of(&meta));
         stats.bytes = bytes.len();
+        stats.grown = growth.refs.is_some() || growth.tris.is_some();
         stats.prepare_ms = t0.elapsed().as_secs_f64() * 1e3;
         Prepared {
             f64,
             rebuild: false,
+            growth,
             bytes,
             copies,
             structures: new_tris.iter().map(|t| t.structure).collect(),
@@ -724,8 +846,9 @@ mod tests {
             tri_count: 0,
             tri_capacity: 0,
             n_structures: 0,
-            refs: Vec::new(),
-            points: Vec::new(),
+            limit: 1 << 20,
+            refs: vec![0; 100],
+            points: vec![0; 1200],
         };
         let a = l.alloc(10).unwrap();
         let b = l.alloc(20).unwrap();
@@ -740,6 +863,20 @@ mod tests {
         assert_eq!(l.free.ranges(), vec![(0, 100)], "neighbours merge back");
         assert_eq!(l.ref_used, 0);
         assert_eq!(l.alloc(101), None);
+        // Growth: by half again (at least the request), the new room
+        // merged with a free tail, within the binding (12-byte points).
+        let a = l.alloc(90).unwrap();
+        assert_eq!(l.alloc(20), None);
+        assert!(l.grow_pool(20, 12));
+        assert_eq!(l.ref_capacity, 150);
+        assert_eq!((l.refs.len(), l.points.len()), (150, 1800));
+        assert_eq!(l.free.ranges(), vec![(90, 60)], "the old tail merges");
+        assert_eq!(l.alloc(20), Some(90));
+        l.release(a, 90);
+        l.limit = 160 * 12;
+        assert!(!l.grow_pool(100, 12), "no room in the binding");
+        assert!(l.grow_pool(10, 12));
+        assert_eq!(l.ref_capacity, 160, "capped at the binding");
     }
 
     /// Regression (first-fit scans of thousands of fragments made replays

@@ -2,12 +2,12 @@
 //! lavapipe, validation on): a scene kept current volume by volume from
 //! the classification's change lists casts bitwise what a full upload of
 //! the same classified grid casts; the scene may grow (new meshes), the
-//! buffers are rebuilt when they fill up; an update and casts from two
+//! buffers grow on the device when they fill up; an update and casts from two
 //! threads through a `Mutex` (the documented contract).
 
 mod common;
 
-use cast_vulkan::{Gpu, Settings};
+use cast_vulkan::{Gpu, Settings, VkError};
 use classify::ClassifiedGrid;
 use grid::flat::FlatGrid;
 use grid::glam::DVec3;
@@ -90,25 +90,27 @@ fn add_hole(scene: &mut Scene, k: usize, per_row: usize, pitch: f64) -> u32 {
         .unwrap()
 }
 
+/// A scene that outgrows its buffers' first capacities (triangles and
+/// the reference pool) grows them on the device — a bigger buffer, the old
+/// contents copied over by the device — and is never uploaded again whole.
 #[test]
-fn a_growing_scene_appends_triangles_and_rebuilds_when_full() {
+fn a_growing_scene_grows_its_buffers_on_the_device() {
     let (mut scene, shape) = block();
     let mut cg = ClassifiedGrid::new(&scene, shape);
     let mut g = Gpu::new(&settings()).unwrap();
     g.upload_live::<f32>(&scene, &cg).unwrap();
-    let mut rebuilt = 0;
+    let (mut grown, mut rebuilt) = (0, 0);
     // 120 small boxes: 1 452 triangles, past the first capacity (1 024).
     for k in 0..120 {
         let id = add_hole(&mut scene, k, 11, 0.16);
         let changes = cg.add_volume(&scene, id);
         let s = g.update_live::<f32>(&scene, &cg, &changes.cells).unwrap();
+        grown += usize::from(s.grown);
         rebuilt += usize::from(s.rebuilt);
-        assert!(s.rebuilt || s.triangles == 12, "{s:?}");
+        assert!(s.triangles == 12, "{s:?}");
     }
-    assert!(
-        rebuilt >= 1,
-        "the triangle buffer filled up and was rebuilt"
-    );
+    assert!(grown >= 1, "the triangle buffer filled up and grew");
+    assert_eq!(rebuilt, 0, "growth needs no whole upload");
     let mut full = Gpu::new(&settings()).unwrap();
     full.upload_scene(&FlatGrid::<f32>::new(&scene, &cg))
         .unwrap();
@@ -310,16 +312,18 @@ fn a_prepared_update_must_be_finished_before_the_next() {
     assert!(a == fresh(&scene, &cg)[0]);
 }
 
-/// The prepared path's rebuild: a scene that fills
-/// its triangle buffer while updates are prepared during casts is
-/// uploaded again by `finish_update` and casts what a full upload does.
+/// The prepared path's growth: a scene that fills its triangle buffer
+/// while updates are prepared during casts grows it in `finish_update`
+/// and casts what a full upload does; where one binding has no room for
+/// the growth (`max-binding`), it is uploaded again whole instead, and
+/// where even that does not fit, the error says so.
 #[test]
-fn a_prepared_update_that_outgrows_the_buffers_rebuilds() {
+fn a_prepared_update_that_outgrows_the_buffers_grows_them() {
     let (mut scene, shape) = block();
     let mut cg = ClassifiedGrid::new(&scene, shape);
     let mut g = Gpu::new(&settings()).unwrap();
     g.upload_live::<f32>(&scene, &cg).unwrap();
-    let mut rebuilt = 0;
+    let (mut grown, mut rebuilt) = (0, 0);
     for k in 0..100 {
         let id = add_hole(&mut scene, k, 10, 0.18);
         g.cast_on_device_while("vk-single", Precision::F32, false, &camera(), |h| {
@@ -329,12 +333,46 @@ fn a_prepared_update_that_outgrows_the_buffers_rebuilds() {
         })
         .unwrap();
         let s = g.finish_update::<f32>(&scene, &cg).unwrap().unwrap();
+        grown += usize::from(s.grown);
         rebuilt += usize::from(s.rebuilt);
     }
-    assert!(rebuilt >= 1, "1 212 triangles outgrow the first 1 024");
+    assert!(grown >= 1, "1 212 triangles outgrow the first 1 024");
+    assert_eq!(rebuilt, 0);
     let a = g.cast("vk-single", Precision::F32, &camera()).unwrap().hits;
     assert!(a == fresh(&scene, &cg)[0]);
     assert!(a.hit_count() > 100);
+    let m = g.validation_messages();
+    assert!(m.is_empty(), "{}", m.join("\n"));
+
+    // The triangle binding capped at the first capacity's 1 024 records
+    // (64 bytes each in f32): the 1 025th triangle cannot fit one binding.
+    let (mut scene, shape) = block();
+    let mut cg = ClassifiedGrid::new(&scene, shape);
+    let mut capped = settings();
+    capped.max_binding = Some(1024 * 64);
+    let mut g = Gpu::new(&capped).unwrap();
+    g.upload_live::<f32>(&scene, &cg).unwrap();
+    let mut failed = None;
+    for k in 0..100 {
+        let id = add_hole(&mut scene, k, 10, 0.18);
+        let changes = cg.add_volume(&scene, id);
+        if let Err(e) = g.update_live::<f32>(&scene, &cg, &changes.cells) {
+            failed = Some((k, e));
+            break;
+        }
+    }
+    let (k, e) = failed.expect("past one binding");
+    assert!(scene.triangle_count() > 1024 && k < 90, "hole {k}");
+    assert!(
+        matches!(
+            e,
+            VkError::TooLarge {
+                what: "triangles",
+                ..
+            }
+        ),
+        "{e}"
+    );
 }
 
 /// An update's copy waits for the next submission; buffers it writes that

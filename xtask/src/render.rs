@@ -924,7 +924,8 @@ fn animate(
                 "update_ms": stats.ms, "update_prepare_ms": stats.prepare_ms,
                 "points_computed": stats.points_computed,
                 "update_bytes": stats.bytes, "cells": stats.cells,
-                "rebuilt": stats.rebuilt, "cast_ms": cast_ms, "frame_ms": frame_ms,
+                "rebuilt": stats.rebuilt, "grown": stats.grown,
+                "cast_ms": cast_ms, "frame_ms": frame_ms,
                 "wall_ms": wall_ms,
                 // From the batch's arrival to its frame when nothing
                 // overlaps: classification, update, frame.
@@ -964,6 +965,8 @@ fn animate(
     summary["readback"] = readback.into();
     summary["overlapped"] = (!readback).into();
     summary["update_prepare_ms"] = sums.prepare.into();
+    summary["rebuilt_updates"] = sums.rebuilt.into();
+    summary["grown_updates"] = sums.grown.into();
     summary["latency_ms_per_batch"] =
         ((sums.classify + sums.update + sums.frame) / (batch.max(1) as f64)).into();
     summary["volumes_per_s_gpu"] = (added / ((sums.update + sums.cast) / 1e3).max(1e-9)).into();
@@ -1005,10 +1008,16 @@ struct Sums {
     prepare: f64,
     cast: f64,
     frame: f64,
+    /// Updates that uploaded the scene again whole / grew a buffer on the
+    /// device.
+    rebuilt: usize,
+    grown: usize,
 }
 
 impl Sums {
     fn add(&mut self, classify: f64, u: &cast_vulkan::UpdateStats, cast: f64, frame: f64) {
+        self.rebuilt += usize::from(u.rebuilt);
+        self.grown += usize::from(u.grown);
         self.classify += classify;
         self.update += u.ms;
         self.prepare += u.prepare_ms;

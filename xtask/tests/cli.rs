@@ -687,6 +687,15 @@ fn animate_replays_the_volumes_with_a_json_line_per_batch() {
     let lines = json_lines(&String::from_utf8_lossy(&out.stdout));
     let summary = lines.last().unwrap();
     assert_eq!(summary["volumes"], 27.0, "{summary}");
+    // Whole uploads and growths on the device are counted; every batch
+    // line says which it was.
+    assert!(
+        summary["rebuilt_updates"].is_u64() && summary["grown_updates"].is_u64(),
+        "{summary}"
+    );
+    assert!(lines[..lines.len() - 1]
+        .iter()
+        .all(|l| l["grown"].is_boolean()));
     let dims: Vec<u64> = summary["grid"]
         .as_array()
         .unwrap()

@@ -95,6 +95,9 @@ if [ "${1:-}" = close ]; then
     run "vk-single f32 3840x2160 on device" 30 menger:5 --frames 30 --size 3840x2160 --caster vk-single --no-readback
     # The ratio to cpu-single in the same call (#11).
     run "cpu-single f32" 30 menger:5 --frames 5 --caster cpu-single --threads "$THREADS"
+    # The whole replay from the stock, buffers grown on the device (no
+    # whole uploads, 086763d); a run cut short keeps its last batch line.
+    run "vk-single f32 animate 1 all no read-back" 80 menger:5 --caster vk-single --animate 1 --no-readback
     SKIP_FULL=1
 fi
 if [ "${1:-}" = min ]; then

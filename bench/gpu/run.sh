@@ -72,32 +72,31 @@ if [ "${NGPU:-0}" -ge 2 ]; then
     run "vk-single f32 menger:5 all GPUs" 60 $M5 --caster vk-single --devices all
 fi
 if [ "${1:-}" = close ]; then
-    # The open targets' numbers only, after the tenth session's first
-    # lease: the adaptive recast (the default since) with its f32 pass on
-    # the rounded f64 ray, its exactness, f64, then the out-of-core walk,
-    # menger:6 and 4K (measured in that lease).
+    # The open targets' numbers only, the most wanted first (a call cut
+    # short keeps what results.jsonl holds): the adaptive recast (the
+    # default) with its f32 pass on the rounded f64 ray and the margin
+    # flag, its exactness, f64, the replay (update copies coalesced,
+    # buffers grown on the device), the ratio to cpu-single, then the
+    # rest measured in the tenth session's lease.
     run "vk-single f32 on device" 30 $M5 --caster vk-single --no-readback --reference exact
     run "vk-single adaptive on device" 30 $M5 --caster vk-single --precision adaptive --no-readback --reference exact
     run "menger-flush:5 adaptive on device" 30 menger-flush:5 --frames 30 --caster vk-single --precision adaptive --no-readback --reference exact
-    # The build before the margin flag (the surface past a cell's own
-    # interval left uncertain), where present: its cost on the card.
-    if [ -x .gpu/xtask-head ]; then
-        X=.gpu/xtask-head run "head vk-single adaptive on device" 30 $M5 --caster vk-single --precision adaptive --no-readback
-        X=.gpu/xtask-head run "head vk-single f32 on device" 30 $M5 --caster vk-single --no-readback
-    fi
-    run "vk-single f64 on device" 30 $M5 --caster vk-single --precision f64 --no-readback --reference exact
-    run "vk-single adaptive MT on device" 30 $M5 --caster vk-single --precision adaptive --no-readback --triangle-test moller-trumbore --reference exact
-    run "vk-cell adaptive on device" 30 $M5 --caster vk-cell --precision adaptive --no-readback --reference exact
-    run "vk-single f32 out-of-core 1/8 on device" 40 $M5 --caster vk-single --memory-budget 49000000 --no-readback
-    # The replay with the update copies coalesced (a9234c1).
     run "vk-single f32 animate 1 no read-back" 60 menger:5 --caster vk-single --animate 1 --animate-from 13744 --no-readback
-    run "vk-single f32 menger:6 on device" 60 menger:6 --frames 30 --caster vk-single --no-readback
-    run "vk-single f32 3840x2160 on device" 30 menger:5 --frames 30 --size 3840x2160 --caster vk-single --no-readback
+    run "vk-single f64 on device" 30 $M5 --caster vk-single --precision f64 --no-readback --reference exact
     # The ratio to cpu-single in the same call (#11).
     run "cpu-single f32" 30 menger:5 --frames 5 --caster cpu-single --threads "$THREADS"
-    # The whole replay from the stock, buffers grown on the device (no
-    # whole uploads, 086763d); a run cut short keeps its last batch line.
+    # The build before the margin flag, where present: its cost here.
+    if [ -x .gpu/xtask-head ]; then
+        X=.gpu/xtask-head run "head vk-single adaptive on device" 30 $M5 --caster vk-single --precision adaptive --no-readback
+    fi
+    run "vk-single f32 menger:6 on device" 60 menger:6 --frames 30 --caster vk-single --no-readback
+    run "vk-single f32 3840x2160 on device" 30 menger:5 --frames 30 --size 3840x2160 --caster vk-single --no-readback
+    # The whole replay from the stock; a run cut short keeps its last
+    # batch line.
     run "vk-single f32 animate 1 all no read-back" 80 menger:5 --caster vk-single --animate 1 --no-readback
+    run "vk-cell adaptive on device" 30 $M5 --caster vk-cell --precision adaptive --no-readback --reference exact
+    run "vk-single adaptive MT on device" 30 $M5 --caster vk-single --precision adaptive --no-readback --triangle-test moller-trumbore --reference exact
+    run "vk-single f32 out-of-core 1/8 on device" 40 $M5 --caster vk-single --memory-budget 49000000 --no-readback
     SKIP_FULL=1
 fi
 if [ "${1:-}" = min ]; then

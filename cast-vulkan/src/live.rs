@@ -76,6 +76,8 @@ pub(crate) struct Live {
     n_structures: u32,
     /// The device's binding limit, bytes: how far the buffers may grow.
     limit: u64,
+    /// The fewest new reference points worth a thread of their own.
+    points_per_thread: usize,
     /// Mirror of the reference pool: triangle ids and the reference
     /// points' bytes (one `[S; 3]` each), so that an update computes the
     /// points of the references new to a cell only.
@@ -313,6 +315,7 @@ impl Gpu {
             tri_capacity,
             n_structures: flat.meta.n_structures,
             limit,
+            points_per_thread: points_per_thread(self.info().kind),
             refs: {
                 let mut r = flat.ref_tris.clone();
                 r.resize(ref_capacity as usize, 0);
@@ -700,11 +703,9 @@ impl Live {
             let [x, y, z] = shape.coords(c);
             ref_point::<S>(scene, t, &shape.cell_box(x, y, z))
         };
-        // Threads pay off past a few thousand points (spawning costs tens
-        // of microseconds each).
         let threads = std::thread::available_parallelism()
             .map_or(1, |n| n.get())
-            .min(missing.len().div_ceil(2048).max(1));
+            .min(missing.len().div_ceil(live.points_per_thread).max(1));
         let computed: Vec<[S; 3]> = if threads <= 1 {
             missing.iter().map(point_of).collect()
         } else {
@@ -810,6 +811,19 @@ impl Live {
     }
 }
 
+/// The fewest new reference points worth a thread (each ~0.3 µs; a thread
+/// costs tens of microseconds to start): 256 beside a GPU, whose frame
+/// leaves the host's cores idle while an update is prepared; 2 048 on a
+/// CPU device (lavapipe), whose frame runs on those same cores (there, 256
+/// made a `menger:5` replay's preparation twice as slow on 2 cores).
+fn points_per_thread(kind: crate::DeviceKind) -> usize {
+    if kind == crate::DeviceKind::Cpu {
+        2048
+    } else {
+        256
+    }
+}
+
 /// Gaps up to this many bytes between changed ranges of a buffer are
 /// copied along with them (from the mirror) rather than split into
 /// another copy region.
@@ -847,6 +861,7 @@ mod tests {
             tri_capacity: 0,
             n_structures: 0,
             limit: 1 << 20,
+            points_per_thread: 256,
             refs: vec![0; 100],
             points: vec![0; 1200],
         };
@@ -877,6 +892,22 @@ mod tests {
         assert!(!l.grow_pool(100, 12), "no room in the binding");
         assert!(l.grow_pool(10, 12));
         assert_eq!(l.ref_capacity, 160, "capped at the binding");
+    }
+
+    /// Beside a GPU the host's cores are free during a frame: the new
+    /// reference points go to threads from a few hundred on; on a CPU
+    /// device only from thousands (its frame runs on those cores).
+    #[test]
+    fn reference_points_take_threads_sooner_beside_a_gpu() {
+        use crate::DeviceKind;
+        for k in [
+            DeviceKind::Discrete,
+            DeviceKind::Integrated,
+            DeviceKind::Virtual,
+        ] {
+            assert!(points_per_thread(k) <= 256, "{k:?}");
+        }
+        assert!(points_per_thread(DeviceKind::Cpu) >= 2048);
     }
 
     /// Regression (first-fit scans of thousands of fragments made replays

@@ -636,8 +636,11 @@ pub(crate) fn trace_event<S: Real>(
             counter = known - inside as i32;
             // A crossing within rounding of the cell entry: the secondary
             // ray from there may see the entry point past its face and
-            // count the crossing again (or miss it).
-            let near_entry = t_in + slack(omag, t_in);
+            // count the crossing again (or miss it). Within `near_tie`,
+            // not the slack: a sliver face's distance errs by more (a
+            // `menger:5` tunnel wall, 2.02 × 0.008, off by 2.8 slacks in
+            // a device's f32, counted in the cell after its own).
+            let near_entry = t_in + near_tie(omag, t_in);
             scratch.uncertain |= scratch.events.iter().any(|e| e.t <= near_entry);
         }
         scratch.uncertain |= edges.seen;

@@ -424,8 +424,8 @@ int cell_hit(Cell cell, T t_in, T t_out, V3 o, V3 d, WRay wray, T omag, T t_near
     counter = known - inside;
     // A crossing within rounding of the cell entry: the secondary ray from
     // there may see the entry point past its face and count the crossing
-    // again (or miss it).
-    T near_entry = t_in + slack(omag, t_in);
+    // again (or miss it); within near_tie, for sliver faces (as the CPU's).
+    T near_entry = t_in + near_tie(omag, t_in);
     for (uint k = 0u; k < n_ev; k++) {
         if (ev_t[k] <= near_entry) {
             flags |= PIXEL_UNCERTAIN;

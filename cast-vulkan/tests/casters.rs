@@ -459,11 +459,12 @@ fn adaptive_flags_equal_distances_of_faces_that_are_not_coplanar() {
     assert_eq!(acc.wrong, 0, "{acc:?}, {} recast", f.recast);
     // Regression: vk-cell's adaptive frame had 140 wrong pixels, crossings
     // within rounding of the cell entry (where its secondary rays start)
-    // counted twice or not at all without a flag. One is left on lavapipe
-    // (a box corner clipped two slacks past a cell entry; README).
+    // counted twice or not at all without a flag; then 1, a sliver tunnel
+    // wall's crossing 2.8 slacks past a cell entry in lavapipe's f32 (now
+    // flagged within near_tie).
     let f = g.cast_adaptive("vk-cell", &t.camera).unwrap();
     let acc = t.check(&f.hits, Precision::F32);
-    assert!(acc.wrong <= 1, "vk-cell: {acc:?}, {} recast", f.recast);
+    assert_eq!(acc.wrong, 0, "vk-cell: {acc:?}, {} recast", f.recast);
     clean(&g);
 }
 

@@ -686,10 +686,23 @@ impl Live {
             let old = live.cells[c as usize];
             let (o0, o1) = (old.first as usize, (old.first + old.count) as usize);
             let old_refs = &live.refs[o0..o1];
-            let sorted = old_refs.windows(2).all(|w| w[0] < w[1]);
             let refs = grid.cell_refs(c as usize);
             let mut pts = vec![0u8; refs.len() * ps];
-            for (i, &t) in refs.iter().enumerate() {
+            // Most often (a volume's triangles have the highest ids) the
+            // cell keeps its references in order and gains new ones after
+            // them: their points come over in one copy.
+            let kept = if refs.len() >= old_refs.len() && refs[..old_refs.len()] == *old_refs {
+                pts[..old_refs.len() * ps].copy_from_slice(&live.points[o0 * ps..o1 * ps]);
+                old_refs.len()
+            } else {
+                0
+            };
+            let sorted = kept == 0 && old_refs.windows(2).all(|w| w[0] < w[1]);
+            for (i, &t) in refs.iter().enumerate().skip(kept) {
+                if kept > 0 {
+                    missing.push((k, i, t));
+                    continue;
+                }
                 match find_ref(old_refs, sorted, t) {
                     Some(j) => pts[i * ps..(i + 1) * ps]
                         .copy_from_slice(&live.points[(o0 + j) * ps..(o0 + j + 1) * ps]),

@@ -468,7 +468,13 @@ impl Gpu {
                 ..UpdateStats::default()
             });
         }
-        self.grow_live::<S>(f64, p.growth)?;
+        if let Err(e) = self.grow_live::<S>(f64, p.growth) {
+            // Device memory ran out part way: the mirror has grown past
+            // the device's buffers, so the live scene is no longer one to
+            // update (update_live asks for a fresh upload_live).
+            self.state.live[usize::from(f64)] = None;
+            return Err(e);
+        }
         let raws: Vec<ash::vk::Buffer> = {
             let s = self.state.scenes[usize::from(f64)]
                 .as_ref()

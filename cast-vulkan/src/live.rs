@@ -123,7 +123,7 @@ impl Live {
     /// binding has no room (the pool is compacted instead).
     fn grow_pool(&mut self, len: u32, point_size: u64) -> bool {
         let old = self.ref_capacity;
-        let most = (self.limit / point_size).min(u64::from(u32::MAX)) as u32;
+        let most = in_binding(self.limit, point_size);
         let new = old.saturating_add((old / 2).max(len)).min(most);
         if new < old.saturating_add(len) {
             return false;
@@ -134,6 +134,12 @@ impl Live {
         self.points.resize(new as usize * point_size as usize, 0);
         true
     }
+}
+
+/// How many records of `size` bytes one binding of `limit` bytes holds
+/// (a pool index is a `u32`).
+fn in_binding(limit: u64, size: u64) -> u32 {
+    (limit / size).min(u64::from(u32::MAX)) as u32
 }
 
 /// New capacities for an update's buffers, where they grew.
@@ -514,33 +520,61 @@ impl Gpu {
         if let Some(n) = growth.tris {
             grow.push((4, "triangles", u64::from(n) * tri));
         }
+        if grow.is_empty() {
+            return Ok(());
+        }
+        // The bigger buffers (buffer index, buffer, bytes to carry over).
+        let mut made: Vec<(usize, Buffer, u64)> = Vec::with_capacity(grow.len());
         for (k, name, size) in grow {
-            let new = self.buffer(
+            match self.buffer(
                 name,
                 size,
                 LIVE_USAGE,
                 gpu_allocator::MemoryLocation::GpuOnly,
-            )?;
-            let (old_raw, old_size) = {
-                let s = self.state.scenes[usize::from(f64)]
-                    .as_ref()
-                    .expect("a live scene is installed");
-                (s.parts[0][k].raw, s.parts[0][k].size)
-            };
-            let new_raw = new.raw;
-            let res = self.submit(|d, cmd| {
-                let region = [ash::vk::BufferCopy::default().size(old_size.min(size))];
-                // SAFETY: both buffers are live; the old one's contents fit.
-                unsafe { d.cmd_copy_buffer(cmd, old_raw, new_raw, &region) };
-            });
-            if let Err(e) = res {
-                self.free(new);
-                return Err(e);
+            ) {
+                Ok(b) => {
+                    let old = self.state.scenes[usize::from(f64)]
+                        .as_ref()
+                        .expect("a live scene is installed")
+                        .parts[0][k]
+                        .size;
+                    made.push((k, b, old.min(size)));
+                }
+                Err(e) => {
+                    for (_, b, _) in made {
+                        self.free(b);
+                    }
+                    return Err(e);
+                }
             }
+        }
+        // Every old buffer's contents into its successor, one submission.
+        let copies: Vec<_> = {
+            let s = self.state.scenes[usize::from(f64)]
+                .as_ref()
+                .expect("a live scene is installed");
+            made.iter()
+                .map(|(k, b, n)| (s.parts[0][*k].raw, b.raw, *n))
+                .collect()
+        };
+        let res = self.submit(|d, cmd| {
+            for &(src, dst, n) in &copies {
+                let region = [ash::vk::BufferCopy::default().size(n)];
+                // SAFETY: both buffers are live; the old one's contents fit.
+                unsafe { d.cmd_copy_buffer(cmd, src, dst, &region) };
+            }
+        });
+        if let Err(e) = res {
+            for (_, b, _) in made {
+                self.free(b);
+            }
+            return Err(e);
+        }
+        for (k, new, _) in made {
             let s = self.state.scenes[usize::from(f64)]
                 .as_mut()
                 .expect("a live scene is installed");
-            s.bytes = s.bytes - old_size + new.size;
+            s.bytes = s.bytes - s.parts[0][k].size + new.size;
             let old = std::mem::replace(&mut s.parts[0][k], new);
             self.free(old);
         }
@@ -647,8 +681,9 @@ impl Live {
         let mut growth = Growth::default();
         if n_tris > live.tri_capacity {
             // Half as much again, within one binding; else uploaded again.
-            let most = (live.limit / tri_size).min(u64::from(u32::MAX)) as u32;
-            let want = n_tris.saturating_add(n_tris / 2).min(most);
+            let want = n_tris
+                .saturating_add(n_tris / 2)
+                .min(in_binding(live.limit, tri_size));
             if want < n_tris {
                 return rebuild();
             }
@@ -703,16 +738,16 @@ impl Live {
             } else {
                 0
             };
-            let sorted = kept == 0 && old_refs.windows(2).all(|w| w[0] < w[1]);
-            for (i, &t) in refs.iter().enumerate().skip(kept) {
-                if kept > 0 {
-                    missing.push((k, i, t));
-                    continue;
-                }
-                match find_ref(old_refs, sorted, t) {
-                    Some(j) => pts[i * ps..(i + 1) * ps]
-                        .copy_from_slice(&live.points[(o0 + j) * ps..(o0 + j + 1) * ps]),
-                    None => missing.push((k, i, t)),
+            if kept > 0 {
+                missing.extend((kept..refs.len()).map(|i| (k, i, refs[i])));
+            } else {
+                let sorted = old_refs.windows(2).all(|w| w[0] < w[1]);
+                for (i, &t) in refs.iter().enumerate() {
+                    match find_ref(old_refs, sorted, t) {
+                        Some(j) => pts[i * ps..(i + 1) * ps]
+                            .copy_from_slice(&live.points[(o0 + j) * ps..(o0 + j + 1) * ps]),
+                        None => missing.push((k, i, t)),
+                    }
                 }
             }
             cell_points.push(pts);

@@ -317,22 +317,7 @@ pub fn brute_force_nearest(
     threads: usize,
 ) -> HitBuffer {
     let frame = camera.frame();
-    let tris: Vec<grid::flat::TriRecord<f64>> = scene
-        .triangles()
-        .iter()
-        .enumerate()
-        .map(|(id, t)| grid::flat::TriRecord {
-            v0: t[0].to_array(),
-            v1: t[1].to_array(),
-            v2: t[2].to_array(),
-            normal: scene.facing_normal(id as u32).to_array(),
-            structure: scene.structure_of(id as u32),
-            id: id as u32,
-            flags: 0,
-            opposite: Default::default(),
-            _pad: Default::default(),
-        })
-        .collect();
+    let tris = crate::oracle::triangle_records::<f64>(scene);
     par::frame(
         camera,
         threads,

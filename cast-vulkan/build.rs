@@ -103,6 +103,81 @@ const VARIANTS: &[(&str, &str, &[&str])] = &[
             "TRI_TEST_MT",
         ],
     ),
+    // The joined walk over out-of-core parts (every part bound at once,
+    // each ray walking them front to back in one pass: common.glsl's
+    // PARTS_JOINED) of the four above, and their Moller-Trumbore twins.
+    (
+        "single-joined",
+        "cast.comp",
+        &["MODE_SINGLE", "PARTS_JOINED"],
+    ),
+    (
+        "single-big-joined",
+        "cast.comp",
+        &["MODE_SINGLE", "MAX_EV=256", "MAX_UNK=256", "PARTS_JOINED"],
+    ),
+    (
+        "single-r64-joined",
+        "cast.comp",
+        &[
+            "MODE_SINGLE",
+            "ADAPTIVE_INLINE",
+            "RAY64_ONLY",
+            "PARTS_JOINED",
+        ],
+    ),
+    (
+        "single-big-r64-joined",
+        "cast.comp",
+        &[
+            "MODE_SINGLE",
+            "MAX_EV=256",
+            "MAX_UNK=256",
+            "ADAPTIVE_INLINE",
+            "RAY64_ONLY",
+            "PARTS_JOINED",
+        ],
+    ),
+    (
+        "single-joined-mt",
+        "cast.comp",
+        &["MODE_SINGLE", "PARTS_JOINED", "TRI_TEST_MT"],
+    ),
+    (
+        "single-big-joined-mt",
+        "cast.comp",
+        &[
+            "MODE_SINGLE",
+            "MAX_EV=256",
+            "MAX_UNK=256",
+            "PARTS_JOINED",
+            "TRI_TEST_MT",
+        ],
+    ),
+    (
+        "single-r64-joined-mt",
+        "cast.comp",
+        &[
+            "MODE_SINGLE",
+            "ADAPTIVE_INLINE",
+            "RAY64_ONLY",
+            "PARTS_JOINED",
+            "TRI_TEST_MT",
+        ],
+    ),
+    (
+        "single-big-r64-joined-mt",
+        "cast.comp",
+        &[
+            "MODE_SINGLE",
+            "MAX_EV=256",
+            "MAX_UNK=256",
+            "ADAPTIVE_INLINE",
+            "RAY64_ONLY",
+            "PARTS_JOINED",
+            "TRI_TEST_MT",
+        ],
+    ),
     // Moller-Trumbore twins (Settings::triangle_test), so that choosing the
     // test needs no glslang at run time.
     ("cell-mt", "cast.comp", &["MODE_CELL", "TRI_TEST_MT"]),

@@ -69,8 +69,8 @@ void dda_axis(T o, T d, T inv_d, T origin, T cs, T inv_cs, T p, int clo, int chi
 
 bool dda_start(V3 o, V3 d, V3 inv_d, T t_min, T t_max, out Dda w) {
     ivec3 dims = ivec3(meta.dims);
-    ivec3 lo = ivec3(params.part_lo);
-    ivec3 hi = ivec3(min(params.part_hi, meta.dims));
+    ivec3 lo = ivec3(PART_LO);
+    ivec3 hi = ivec3(min(PART_HI, meta.dims));
     V3 org = meta.origin;
     V3 cs = meta.cell_size;
     precise V3 blo = V3(range_lo(lo.x, org.x, cs.x), range_lo(lo.y, org.y, cs.y), range_lo(lo.z, org.z, cs.z));
@@ -357,7 +357,7 @@ void trace_from(uint idx, V3 o, V3 d, V3 inv_d, WRay wray, T omag, T t_start, T 
     write_miss(idx, flags);
 }
 
-#ifdef INLINE64
+#if defined(INLINE64) && !defined(RAY64_ONLY)
 #ifndef UNC_CELLS
 // Uncertain cells of one ray answered in f64 in the pass; a ray with more
 // is recast whole by the list pass (PIXEL_UNCERTAIN, as without the build).
@@ -498,6 +498,23 @@ void main() {
     // The adaptive build's passes start at the eye (its list passes are
     // overflow recasts).
     trace_adaptive(idx, o, d, inv_d, make_wray(o, d), omag, t_near, t_far);
+#elif defined(PARTS_JOINED)
+    // The parts front to back for the eye (every ray from it meets them
+    // in this order); a part the ray misses answers at its box test. Its
+    // answers are those of the passes over the parts (tested): the walk
+    // in each part is theirs, a miss carries its uncertainty on.
+    WRay wray = make_wray(o, d);
+    uint n_parts = part_table[0];
+    for (uint k = 0u; k < n_parts; k++) {
+        enter_part(part_table[3u + k]);
+        g_part_missed = false;
+        trace_from(idx, o, d, inv_d, wray, omag, t_start, t_near, t_far);
+        if (!g_part_missed) {
+            return;
+        }
+    }
+    // A miss in every part: as the last part's pass writes it.
+    write_miss_now(idx, 0u);
 #else
     // RAY64_ONLY (single-r64, the adaptive recast's f32 pass): the f64 ray
     // rounded, the plain walk; uncertain rays are listed for the f64 pass.

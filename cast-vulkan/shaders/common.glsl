@@ -77,10 +77,60 @@ struct Cell {
 #define PIXEL_OUTSIDE 8u
 
 layout(std430, scalar, set = 0, binding = 0) readonly buffer MetaBuf { Meta meta; };
+#ifndef PARTS_JOINED
 layout(std430, scalar, set = 0, binding = 1) readonly buffer CellBuf { Cell cells[]; };
 layout(std430, scalar, set = 0, binding = 2) readonly buffer RefTriBuf { uint ref_tris[]; };
 layout(std430, scalar, set = 0, binding = 3) readonly buffer RefPointBuf { V3 ref_points[]; };
 layout(std430, scalar, set = 0, binding = 4) readonly buffer TriBuf { Tri tris[]; };
+#else
+// The joined walk over out-of-core parts (vk-single's `-joined` variants,
+// Gpu::cast_on_device of a scene in parts): every part's buffers reached
+// by their device addresses, those of the part the ray is in (g_*); each
+// ray walks the parts front to back in one invocation (cast.comp's main),
+// so a frame is one pass as in core. Every part shares the whole grid's
+// metadata (binding 0). The table (binding 14, host caster::joined_table):
+// the part count, where the boxes and the addresses start, the parts'
+// indices front to back for the eye, each part's cell box lo.xyz, hi.xyz,
+// then each part's addresses of cells, references, reference points,
+// triangles and occupancy (uvec2 each).
+#extension GL_EXT_buffer_reference : require
+#extension GL_EXT_buffer_reference_uvec2 : require
+layout(buffer_reference, std430, scalar, buffer_reference_align = 4) readonly buffer CellRef { Cell c[]; };
+layout(buffer_reference, std430, scalar, buffer_reference_align = 4) readonly buffer RefTriRef { uint r[]; };
+layout(buffer_reference, std430, scalar, buffer_reference_align = 4) readonly buffer RefPointRef { V3 p[]; };
+layout(buffer_reference, std430, scalar, buffer_reference_align = 4) readonly buffer TriRef { Tri t[]; };
+layout(buffer_reference, std430, scalar, buffer_reference_align = 4) readonly buffer OccRef { uint b[]; };
+layout(std430, scalar, set = 0, binding = 14) readonly buffer PartTable { uint part_table[]; };
+// The part the ray walks: its cell box and buffers.
+uvec3 g_part_lo = uvec3(0u);
+uvec3 g_part_hi = uvec3(0u);
+CellRef g_cells;
+RefTriRef g_ref_tris;
+RefPointRef g_ref_points;
+TriRef g_tris;
+OccRef g_occ;
+// Set by write_miss: the ray left the part without an answer; the walk
+// goes on in the next part.
+bool g_part_missed = false;
+#define cells g_cells.c
+#define ref_tris g_ref_tris.r
+#define ref_points g_ref_points.p
+#define tris g_tris.t
+#define occ_bits g_occ.b
+
+// Enters part p of the table: its box and buffers.
+void enter_part(uint p) {
+    uint at = part_table[1] + 6u * p;
+    g_part_lo = uvec3(part_table[at], part_table[at + 1u], part_table[at + 2u]);
+    g_part_hi = uvec3(part_table[at + 3u], part_table[at + 4u], part_table[at + 5u]);
+    uint a = part_table[2] + 10u * p;
+    g_cells = CellRef(uvec2(part_table[a], part_table[a + 1u]));
+    g_ref_tris = RefTriRef(uvec2(part_table[a + 2u], part_table[a + 3u]));
+    g_ref_points = RefPointRef(uvec2(part_table[a + 4u], part_table[a + 5u]));
+    g_tris = TriRef(uvec2(part_table[a + 6u], part_table[a + 7u]));
+    g_occ = OccRef(uvec2(part_table[a + 8u], part_table[a + 9u]));
+}
+#endif
 layout(std430, scalar, set = 0, binding = 5) readonly buffer ParamBuf { Params params; };
 #ifndef SELFTEST
 layout(std430, scalar, set = 0, binding = 6) writeonly buffer OutBuf { PixelOut pixels[]; };
@@ -88,7 +138,15 @@ layout(std430, scalar, set = 0, binding = 6) writeonly buffer OutBuf { PixelOut 
 layout(std430, scalar, set = 0, binding = 7) readonly buffer ListBuf { uint list[]; };
 // grid::flat::Occupancy: bit b of the array is brick b (bricks of
 // 2^meta.occ_shift cells per axis, linear order).
+#ifndef PARTS_JOINED
 layout(std430, scalar, set = 0, binding = 9) readonly buffer OccBuf { uint occ_bits[]; };
+// The cell box of the walk: the part's (params), the grid in core.
+#define PART_LO params.part_lo
+#define PART_HI params.part_hi
+#else
+#define PART_LO g_part_lo
+#define PART_HI g_part_hi
+#endif
 
 // The work-group size is set by specialization (Settings::workgroup); the
 // code reads it from params.workgroup, the value the host's dispatch
@@ -185,7 +243,7 @@ void stats_flush() {
 void stats_flush() {}
 #endif
 
-void write_miss(uint idx, uint flags) {
+void write_miss_now(uint idx, uint flags) {
     stats_flush();
     pixels[idx].t = uintBitsToFloat(0x7F800000u);
     pixels[idx].u = 0.0;
@@ -193,6 +251,19 @@ void write_miss(uint idx, uint flags) {
     pixels[idx].tri = 0xFFFFFFFFu;
     pixels[idx].flags = flags | g_carry;
     pixels[idx].restart = g_restart;
+}
+
+void write_miss(uint idx, uint flags) {
+#ifdef PARTS_JOINED
+    if ((flags & (PIXEL_OVERFLOW | PIXEL_OUTSIDE)) == 0u) {
+        // On to the next part, this one's uncertainty carried (the
+        // passes' ENTRY_CARRY); the walk writes the miss after the last.
+        g_carry |= flags & PIXEL_UNCERTAIN;
+        g_part_missed = true;
+        return;
+    }
+#endif
+    write_miss_now(idx, flags);
 }
 
 void write_hit(uint idx, T t, T u, T v, uint tri, uint flags) {

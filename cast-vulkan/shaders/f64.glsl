@@ -28,8 +28,10 @@
 #define WRay WRay64
 #define THit THit64
 #define meta meta64
+#ifndef RAY64_ONLY
 #define tris tris64
 #define ref_points ref_points64
+#endif
 #define params params64
 #define ray_dir ray_dir64
 #define setup_ray setup_ray64
@@ -43,11 +45,17 @@
 #include "records.glsl"
 
 layout(std430, scalar, set = 0, binding = 10) readonly buffer Meta64Buf { Meta meta; };
-layout(std430, scalar, set = 0, binding = 11) readonly buffer RefPoint64Buf { V3 ref_points[]; };
-layout(std430, scalar, set = 0, binding = 12) readonly buffer Tri64Buf { Tri tris[]; };
 layout(std430, scalar, set = 0, binding = 13) readonly buffer Param64Buf { Params params; };
 
 #include "ray.glsl"
+
+// RAY64_ONLY (the adaptive recast's f32 pass) takes the f64 ray only: the
+// f64 instance of the cell step is left out, and with it the f64 scene's
+// points and triangles (and their names: the joined walk's are macros).
+#ifndef RAY64_ONLY
+layout(std430, scalar, set = 0, binding = 11) readonly buffer RefPoint64Buf { V3 ref_points[]; };
+layout(std430, scalar, set = 0, binding = 12) readonly buffer Tri64Buf { Tri tris[]; };
+
 #include "span.glsl"
 #include "tri_core.glsl"
 #include "cell.glsl"
@@ -116,6 +124,7 @@ void write_visible_f64(uint idx, Ray64 r, T hit_t, uint hit_id, uint flags) {
     intersect_tri(r.wray, tri, h);
     write_hit(idx, float(hit_t), float(h.u), float(h.v), tri.id, flags);
 }
+#endif
 
 #undef cell_hit
 #undef ev_t
@@ -126,8 +135,10 @@ void write_visible_f64(uint idx, Ray64 r, T hit_t, uint hit_id, uint flags) {
 #undef setup_ray
 #undef ray_dir
 #undef params
+#ifndef RAY64_ONLY
 #undef ref_points
 #undef tris
+#endif
 #undef meta
 #undef THit
 #undef WRay

@@ -5,8 +5,8 @@
 //! layout self-test.
 
 use crate::gpu::{
-    Buffer, PipelineKey, BINDINGS, F64_SCENE_BINDINGS, PARAMS64_AT, PARAMS64_BINDING,
-    SCENE_BINDINGS, SCENE_BUFFERS,
+    Buffer, PipelineKey, BINDINGS, F64_SCENE_BINDINGS, JOINED_MAX, PARAMS64_AT, PARAMS64_BINDING,
+    SCENE_BINDINGS, SCENE_BUFFERS, TABLE_AT, TABLE_BINDING, TABLE_WORDS,
 };
 use crate::layout::{
     Params, PixelOut, COLLECT_HEADER, COLLECT_MODE_FINISH, COLLECT_MODE_FRAME, COLLECT_MODE_PART,
@@ -122,7 +122,8 @@ impl CasterInfo {
 /// Whether `variant` is an adaptive build (`f64.glsl`): its f32 pass reads
 /// the f64 scene and parameters too.
 fn is_inline(variant: &str) -> bool {
-    variant.ends_with("-inline") || variant.ends_with("-r64")
+    let v = variant.strip_suffix("-joined").unwrap_or(variant);
+    v.ends_with("-inline") || v.ends_with("-r64")
 }
 
 /// Every Vulkan caster.
@@ -182,12 +183,56 @@ impl Frame {
             overflow_recast: self.overflow_recast,
             unresolved: self.unresolved.len(),
             host_lists: true,
+            joined: false,
         }
     }
 }
 
 /// A box of cells `[lo, hi)`.
 pub(crate) type CellBox = ([u32; 3], [u32; 3]);
+
+/// The `part` of a pass that walks every part of the scene at once (the
+/// joined walk: `-joined` variants, every part's buffers bound).
+const JOINED: usize = usize::MAX;
+
+/// The joined twin of a `vk-single` variant (common.glsl's `PARTS_JOINED`).
+fn joined_variant(variant: &'static str) -> Option<&'static str> {
+    Some(match variant {
+        "single" => "single-joined",
+        "single-big" => "single-big-joined",
+        "single-r64" => "single-r64-joined",
+        "single-big-r64" => "single-big-r64-joined",
+        _ => return None,
+    })
+}
+
+/// The joined walk's part table (common.glsl): the count and where the
+/// boxes and the addresses start (words), the parts' indices in `order`
+/// (front to back for the eye), every part's box, then every part's
+/// buffer addresses (cells, references, reference points, triangles,
+/// occupancy; low word first).
+fn joined_table(order: &[usize], boxes: &[CellBox], addresses: &[[u64; 5]]) -> Vec<u32> {
+    let max = JOINED_MAX as usize;
+    let (boxes_at, addresses_at) = (3 + max, 3 + 7 * max);
+    let mut t = vec![0u32; TABLE_WORDS as usize];
+    t[..3].copy_from_slice(&[order.len() as u32, boxes_at as u32, addresses_at as u32]);
+    for (k, &p) in order.iter().enumerate() {
+        t[3 + k] = p as u32;
+    }
+    for (p, (lo, hi)) in boxes.iter().enumerate() {
+        let at = boxes_at + 6 * p;
+        t[at..at + 3].copy_from_slice(lo);
+        t[at + 3..at + 6].copy_from_slice(hi);
+    }
+    for (p, a) in addresses.iter().enumerate() {
+        for (k, &x) in a.iter().enumerate() {
+            let at = addresses_at + 10 * p + 2 * k;
+            t[at] = x as u32;
+            t[at + 1] = (x >> 32) as u32;
+        }
+    }
+    t
+}
 
 /// GPU times and recast counts of a frame, summed over its passes.
 #[derive(Default)]
@@ -274,8 +319,11 @@ pub struct DeviceFrame {
     pub unresolved: usize,
     /// The frame went the host's way ([`Gpu::cast`]'s passes with their
     /// read-backs): an adaptive frame over a scene in several out-of-core
-    /// parts, or a recast that overflowed in f64.
+    /// parts walked pass by pass, or a recast that overflowed in f64.
     pub host_lists: bool,
+    /// The scene's out-of-core parts were walked in one pass, every part
+    /// reached by its buffer addresses ([`crate::Settings::joined`]).
+    pub joined: bool,
 }
 
 /// The scene's buffers on the device in one precision.
@@ -287,6 +335,10 @@ pub(crate) struct SceneBufs {
     /// Their indices among the parts of the whole scene (sort-last: a
     /// driver holds some of them).
     global_ids: Vec<u32>,
+    /// Their device addresses of cells, references, reference points,
+    /// triangles and occupancy, for the joined walk (empty without buffer
+    /// addresses).
+    addresses: Vec<[u64; 5]>,
     /// Their BSP, for the front-to-back order.
     tree: SplitTree,
     /// Grid origin and reciprocal cell size (the eye's cell coordinates).
@@ -596,10 +648,19 @@ impl Gpu {
         let m = &whole.meta;
         let f32_resolves = m.f32_resolves();
         let global_ids = (0..parts.len() as u32).collect();
+        let addresses = if self.joined {
+            parts
+                .iter()
+                .map(|p| [1, 2, 3, 4, 5].map(|k| self.address(&p[k])))
+                .collect()
+        } else {
+            Vec::new()
+        };
         self.state.scenes[slot(f64)] = Some(SceneBufs {
             parts,
             boxes,
             global_ids,
+            addresses,
             tree,
             origin: m.origin.map(|x| x.to_f64()),
             inv_cell: m.inv_cell_size.map(|x| x.to_f64()),
@@ -675,7 +736,7 @@ impl Gpu {
         self.ensure(
             |s| &mut s.params,
             "params",
-            PARAMS64_AT + std::mem::size_of::<Params<f64>>() as u64,
+            TABLE_AT + TABLE_WORDS * 4,
             storage | vk::BufferUsageFlags::TRANSFER_DST,
             MemoryLocation::GpuOnly,
         )?;
@@ -914,6 +975,8 @@ impl Gpu {
         let dummy = st.dummy.as_ref().expect("frame buffers").raw;
         let mut raw = [(dummy, 0, vk::WHOLE_SIZE); BINDINGS as usize];
         if let Some(s) = &st.scenes[slot(f64)] {
+            // The joined walk reads the metadata (every part's) at binding 0.
+            let part = if part == JOINED { 0 } else { part };
             for (k, b) in s.parts[part].iter().enumerate() {
                 raw[SCENE_BINDINGS[k] as usize] = (b.raw, 0, vk::WHOLE_SIZE);
             }
@@ -930,10 +993,29 @@ impl Gpu {
         raw[PARAMS64_BINDING as usize] = (params, PARAMS64_AT, vk::WHOLE_SIZE);
         raw[6] = (st.out.as_ref().expect("out").raw, 0, vk::WHOLE_SIZE);
         raw[7] = (list.0, list.1, vk::WHOLE_SIZE);
+        raw[TABLE_BINDING as usize] = (params, TABLE_AT, vk::WHOLE_SIZE);
         if let Some(b) = eight {
             raw[8] = (b, 0, vk::WHOLE_SIZE);
         }
         raw
+    }
+
+    /// Whether a frame of `info` kept on the device walks the scene's
+    /// parts in one pass ([`crate::Settings::joined`]): `vk-single`, a
+    /// device with buffer addresses, the scene (both precisions' for the
+    /// adaptive one) in at most [`JOINED_MAX`] parts, none live.
+    fn joins(&self, info: &CasterInfo, f64: bool, adaptive: bool) -> bool {
+        let fits = |p: bool| {
+            self.state.scenes[slot(p)]
+                .as_ref()
+                .is_some_and(|s| s.parts.len() <= JOINED_MAX as usize)
+                && self.state.live[slot(p)].is_none()
+        };
+        self.joined
+            && self.settings.joined
+            && info.variant == "single"
+            && fits(f64)
+            && (!adaptive || fits(true))
     }
 
     /// [`Self::write_params`] in `f64`'s precision.
@@ -951,7 +1033,11 @@ impl Gpu {
     {
         let mut p = Params::<S>::new(camera, self.settings.workgroup);
         if let Some(s) = &self.state.scenes[slot(std::mem::size_of::<S>() == 8)] {
-            (p.part_lo, p.part_hi) = s.boxes[part];
+            (p.part_lo, p.part_hi) = if part == JOINED {
+                ([0; 3], [s.shape[0], s.shape[1], s.shape[2]])
+            } else {
+                s.boxes[part]
+            };
             if s.parts.len() > 1 {
                 p.flags |= PARAM_PARTS;
             }
@@ -1103,6 +1189,21 @@ impl Gpu {
                 bytes.extend_from_slice(bytemuck::bytes_of(&p));
                 self.set_params(&bytes);
             }
+        }
+        if part == JOINED {
+            // The part table follows at TABLE_AT, the order for this eye.
+            let s = self.state.scenes[slot(f64)]
+                .as_ref()
+                .expect("a scene in parts");
+            let e = camera.eye.to_array();
+            let order = s
+                .tree
+                .front_to_back([0, 1, 2].map(|k| (e[k] - s.origin[k]) * s.inv_cell[k]));
+            let table = joined_table(&order, &s.boxes, &s.addresses);
+            let mut bytes = std::mem::take(&mut self.state.params_bytes);
+            bytes.resize(TABLE_AT as usize, 0);
+            bytes.extend_from_slice(bytes_of(&table));
+            self.set_params(&bytes);
         }
         let groups = if listing.count == 0 {
             [camera.width.div_ceil(wg[0]), camera.height.div_ceil(wg[1])]
@@ -1488,9 +1589,13 @@ impl Gpu {
     /// [`Frame::frame_ms`] at 1024×768. The answers are [`Gpu::cast`]'s bit
     /// for bit (tested); [`Gpu::read_hits`] reads them, the presenter shades
     /// them where they are. A scene in several out-of-core parts is walked
-    /// part by part on the device too (the collection lists each part's
-    /// misses for the next); an adaptive frame over parts, and a recast in
-    /// f64 that overflows, go the host's way ([`DeviceFrame::host_lists`]).
+    /// in one pass by `vk-single` where the device has buffer addresses
+    /// ([`crate::Settings::joined`], [`DeviceFrame::joined`]): each ray
+    /// walks the parts front to back, every part's buffers reached by
+    /// their addresses, so the frame is an in-core frame's passes. Else
+    /// part by part on the device (the collection lists each part's misses
+    /// for the next); an adaptive frame over parts walked so, and a recast
+    /// in f64 that overflows, go the host's way ([`DeviceFrame::host_lists`]).
     pub fn cast_on_device(
         &mut self,
         name: &str,
@@ -1526,6 +1631,9 @@ impl Gpu {
                 .map_or(1, |s| s.parts.len())
         };
         let several = info.needs_scene && parts(self, f64) > 1;
+        // Parts walked in one pass are a frame as in core.
+        let joined = several && self.joins(&info, f64, adaptive);
+        let several = several && !joined;
         if several && adaptive {
             // The recast in f64 starts each ray where its f32 walk over
             // the parts became uncertain, which the host's lists keep.
@@ -1567,7 +1675,14 @@ impl Gpu {
             fr.recast = if whole { n as usize } else { 0 };
             return Ok(fr);
         }
-        let (info, inline) = self.adaptive_caster(&info, adaptive);
+        let (mut info, inline) = self.adaptive_caster(&info, adaptive);
+        let part = if joined {
+            info.variant = joined_variant(info.variant).expect("a joined twin");
+            info.big = info.big.and_then(joined_variant);
+            JOINED
+        } else {
+            0
+        };
         let tail = Tail::Collect {
             pipeline: collector,
             pixels: n,
@@ -1575,6 +1690,7 @@ impl Gpu {
         };
         let mut fr = DeviceFrame {
             recast: if whole { n as usize } else { 0 },
+            joined,
             ..DeviceFrame::default()
         };
         let pass = |g: &mut Self, variant, f64, listing, list_at, between: &mut dyn FnMut()| {
@@ -1582,6 +1698,7 @@ impl Gpu {
                 &info,
                 variant,
                 f64,
+                part,
                 camera,
                 (listing, list_at),
                 tail,
@@ -1659,8 +1776,8 @@ impl Gpu {
             .summary())
     }
 
-    /// One pass of [`Gpu::cast_on_device`] (the first out-of-core part,
-    /// the only one) followed by the collection: its GPU time, the
+    /// One pass of [`Gpu::cast_on_device`] (over `part`: the only one, or
+    /// every part joined) followed by the collection: its GPU time, the
     /// collection's, and the counters.
     #[allow(clippy::too_many_arguments)]
     fn device_pass(
@@ -1668,14 +1785,15 @@ impl Gpu {
         info: &CasterInfo,
         variant: &'static str,
         f64: bool,
+        part: usize,
         camera: &Camera,
         (listing, list_at): (Listing, Option<u64>),
         tail: Tail,
         t0: Instant,
         between: &mut dyn FnMut(),
     ) -> Result<(f64, f64, [u32; 3]), VkError> {
-        let (pipeline, groups) = self.prepare_listed(info, variant, f64, 0, camera, listing)?;
-        self.dispatch_then(pipeline, f64, 0, groups, tail, list_at, 1, between)?;
+        let (pipeline, groups) = self.prepare_listed(info, variant, f64, part, camera, listing)?;
+        self.dispatch_then(pipeline, f64, part, groups, tail, list_at, 1, between)?;
         let (ms, lists_ms, c) = self.collected(t0, 1);
         Ok((ms, lists_ms, [c[0], c[1], c[4]]))
     }

@@ -19,8 +19,29 @@ use std::mem::ManuallyDrop;
 /// Storage-buffer bindings of every caster shader (`common.glsl`; 8 holds
 /// the instrumented build's counters, 9 the scene's occupancy bits; 10 to
 /// 13 the f64 scene's metadata, reference points and triangles and the f64
-/// parameters, which the adaptive build's f64 instance reads, `f64.glsl`).
-pub(crate) const BINDINGS: u32 = 14;
+/// parameters, which the adaptive build's f64 instance reads, `f64.glsl`;
+/// 14 the joined walk's part table).
+pub(crate) const BINDINGS: u32 = 15;
+
+/// Most out-of-core parts the joined walk takes (the size of its part
+/// table): a scene in more parts is walked pass by pass.
+pub const JOINED_MAX: u32 = 64;
+
+/// The binding of the joined walk's part table (at [`TABLE_AT`] in the
+/// parameter buffer).
+pub(crate) const TABLE_BINDING: u32 = 14;
+
+/// Where the joined walk's part table starts in the parameter buffer,
+/// bytes (after the f64 parameters, at a multiple of every device's
+/// storage-buffer alignment).
+pub(crate) const TABLE_AT: u64 = 1024;
+
+/// Words of the part table (common.glsl, `caster::joined_table`): the
+/// count and two offsets, the front-to-back order (`JOINED_MAX` entries),
+/// each part's box (6 words each), each part's device addresses of cells,
+/// references, reference points, triangles and occupancy (5 × 2 words
+/// each).
+pub(crate) const TABLE_WORDS: u64 = 3 + 17 * JOINED_MAX as u64;
 
 /// Where the f64 parameters of an adaptive build's pass start in the
 /// parameter buffer (binding 13), bytes: after the f32 ones, at an offset
@@ -115,6 +136,10 @@ pub struct Gpu {
     reloaded: HashMap<String, String>,
     info: DeviceInfo,
     float64: bool,
+    /// Buffer device addresses are on (`bufferDeviceAddress`): the joined
+    /// walk over out-of-core parts reaches every part's buffers by their
+    /// addresses, in one pass.
+    pub(crate) joined: bool,
     /// `VK_KHR_pipeline_executable_properties`, where the driver has it:
     /// pipelines capture their statistics ([`Gpu::pipeline_statistics`]).
     exec_props: Option<ash::khr::pipeline_executable_properties::Device>,
@@ -190,7 +215,12 @@ impl Gpu {
             )));
         }
         let features = vk::PhysicalDeviceFeatures::default().shader_float64(have_f64);
-        let mut want12 = vk::PhysicalDeviceVulkan12Features::default().scalar_block_layout(true);
+        // The joined walk over out-of-core parts: every part's buffers
+        // reached by their device addresses.
+        let joined = f12.buffer_device_address == vk::TRUE;
+        let mut want12 = vk::PhysicalDeviceVulkan12Features::default()
+            .scalar_block_layout(true)
+            .buffer_device_address(joined);
         let prio = [1.0f32];
         let qinfo = [vk::DeviceQueueCreateInfo::default()
             .queue_family_index(family)
@@ -248,7 +278,7 @@ impl Gpu {
             device: device.clone(),
             physical_device: pd,
             debug_settings: Default::default(),
-            buffer_device_address: false,
+            buffer_device_address: joined,
             allocation_sizes: Default::default(),
         })
         .map_err(|e| VkError::Memory(e.to_string()));
@@ -281,6 +311,7 @@ impl Gpu {
             reloaded: HashMap::new(),
             info,
             float64: have_f64,
+            joined,
             lost: None,
             fail_next: false,
             settings: settings.clone(),
@@ -430,6 +461,18 @@ impl Gpu {
     }
 
     /// Creates a buffer of `size` bytes.
+    /// The device address of `b` (a storage buffer; the joined walk's
+    /// devices only).
+    pub(crate) fn address(&self, b: &Buffer) -> u64 {
+        debug_assert!(self.joined);
+        // SAFETY: a live buffer of this device made with
+        // SHADER_DEVICE_ADDRESS (Gpu::buffer where `joined`).
+        unsafe {
+            self.device
+                .get_buffer_device_address(&vk::BufferDeviceAddressInfo::default().buffer(b.raw))
+        }
+    }
+
     pub(crate) fn buffer(
         &mut self,
         name: &str,
@@ -439,6 +482,12 @@ impl Gpu {
     ) -> Result<Buffer, VkError> {
         self.check()?;
         let size = size.max(16);
+        let usage = if self.joined && usage.contains(vk::BufferUsageFlags::STORAGE_BUFFER) {
+            // Any storage buffer may be a part the joined walk reaches.
+            usage | vk::BufferUsageFlags::SHADER_DEVICE_ADDRESS
+        } else {
+            usage
+        };
         // SAFETY: a plain creation on a live device.
         let raw = call("vkCreateBuffer", unsafe {
             self.device.create_buffer(

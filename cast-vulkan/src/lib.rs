@@ -74,7 +74,7 @@ pub use caster::{
     find, registry, CasterInfo, DeviceFrame, Frame, DEFAULT_CASTER, SPREAD_MAX_RAYS, STAT_COUNTERS,
 };
 pub use device::{devices, DeviceInfo, DeviceKind, VkError, Vulkan};
-pub use gpu::Gpu;
+pub use gpu::{Gpu, JOINED_MAX};
 pub use live::{LiveHost, UpdateStats};
 pub use multi::MultiGpu;
 pub use present::{Presented, Presenter};

@@ -1,6 +1,7 @@
 //! The driver's key/value settings (the thesis's driver options):
 //! `precision`, `workgroup`, `caster`, `device`, `memory-budget`,
-//! `triangle-test`, `validation`, `list-spread`, `adaptive`, `ballot`.
+//! `triangle-test`, `validation`, `list-spread`, `adaptive`, `ballot`,
+//! `joined`.
 
 use crate::VkError;
 use grid::Precision;
@@ -69,6 +70,11 @@ pub struct Settings {
     /// the device has subgroup ballots (off: one atomic per entry, as on a
     /// device without them).
     pub ballot: bool,
+    /// A frame kept on the device over a scene in out-of-core parts walks
+    /// them in one pass, every part bound at once (`vk-single`, at most
+    /// [`crate::JOINED_MAX`] parts, devices with non-uniform indexing of
+    /// buffer arrays; off: a pass per part with lists between them).
+    pub joined: bool,
 }
 
 impl Default for Settings {
@@ -85,6 +91,7 @@ impl Default for Settings {
             list_spread: 32,
             adaptive: AdaptiveMode::Recast,
             ballot: true,
+            joined: true,
         }
     }
 }
@@ -103,13 +110,14 @@ impl Settings {
         "list-spread",
         "adaptive",
         "ballot",
+        "joined",
     ];
 
     /// Sets `key` to `value`: `precision=f32|f64`, `workgroup=XxY` (or
     /// `N` for `N×1`), `caster=NAME`, `device=INDEX|NAME`,
     /// `memory-budget=BYTES`, `max-binding=BYTES`, `triangle-test=watertight|moller-trumbore`,
     /// `validation=on|off`, `list-spread=1|2|4|8|16|32`,
-    /// `adaptive=inline|recast`, `ballot=on|off`.
+    /// `adaptive=inline|recast`, `ballot=on|off`, `joined=on|off`.
     pub fn set(&mut self, key: &str, value: &str) -> Result<(), VkError> {
         let bad = |what: &str| Err(VkError::Setting(format!("{key}={value}: {what}")));
         match key {
@@ -152,7 +160,7 @@ impl Settings {
                     _ => return bad("expected watertight or moller-trumbore"),
                 }
             }
-            "validation" | "ballot" => {
+            "validation" | "ballot" | "joined" => {
                 let on = match value {
                     "on" | "true" | "1" => true,
                     "off" | "false" | "0" => false,
@@ -160,6 +168,8 @@ impl Settings {
                 };
                 if key == "ballot" {
                     self.ballot = on;
+                } else if key == "joined" {
+                    self.joined = on;
                 } else {
                     self.validation = on;
                 }
@@ -219,6 +229,8 @@ mod tests {
         assert_eq!(s.adaptive, AdaptiveMode::Inline);
         s.set("ballot", "off").unwrap();
         assert!(!s.ballot);
+        s.set("joined", "off").unwrap();
+        assert!(!s.joined);
         for bad in [
             "precision=f16",
             "workgroup=0x8",

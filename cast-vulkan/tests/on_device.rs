@@ -48,22 +48,32 @@ fn same_frame(g: &mut Gpu, caster: &str, mode: &str, cam: &Camera, what: &str) -
         "{what} {caster} {mode}: the answers differ"
     );
     assert_eq!(
-        (
-            dev.uncertain,
-            dev.recast,
-            dev.in_pass,
-            dev.overflow_recast,
-            dev.unresolved
-        ),
+        (dev.uncertain, dev.recast, dev.in_pass, dev.unresolved),
         (
             host.uncertain,
             host.recast,
             host.in_pass,
-            host.overflow_recast,
             host.unresolved.len()
         ),
         "{what} {caster} {mode}: counts"
     );
+    // The host walks parts pass by pass and counts a ray's overflow
+    // recast in each part it overflows; the joined walk recasts the ray
+    // once over every part.
+    let joined = g.settings().joined && caster == "vk-single" && g.scene_parts(Precision::F32) > 1;
+    if joined {
+        assert!(
+            dev.overflow_recast <= host.overflow_recast,
+            "{what} {caster} {mode}: {} overflow recasts, the host's {}",
+            dev.overflow_recast,
+            host.overflow_recast
+        );
+    } else {
+        assert_eq!(
+            dev.overflow_recast, host.overflow_recast,
+            "{what} {caster} {mode}: overflow recasts"
+        );
+    }
     dev
 }
 
@@ -142,11 +152,13 @@ fn in_parts(scene: &Scene, dims: [u32; 3], share: f64) -> Gpu {
     g
 }
 
-/// A scene in out-of-core parts is walked on the device (the collection
-/// lists each part's misses for the next), with the host walk's answers
-/// and counts — uncertainty carried from part to part included; the
-/// adaptive frame, whose f64 recast starts where the f32 walk became
-/// uncertain, goes the host's way.
+/// A scene in out-of-core parts is walked on the device with the host
+/// walk's answers and counts — uncertainty carried from part to part
+/// included — both ways: `vk-single` in one pass over every part bound at
+/// once (`Settings::joined`, its adaptive frame too, the f64 recast
+/// starting where the f32 walk became uncertain), and pass by pass (the
+/// collection lists each part's misses for the next), where the adaptive
+/// frame goes the host's way.
 #[test]
 fn a_scene_in_parts_is_walked_on_the_device_with_the_host_walks_answers() {
     let mut uncertain = 0;
@@ -169,21 +181,32 @@ fn a_scene_in_parts_is_walked_on_the_device_with_the_host_walks_answers() {
                 eye,
                 ..common::sized(53, 41)
             };
-            for caster in ["vk-single", "vk-cell"] {
-                for mode in ["f32", "f64"] {
-                    // The collection's appends by subgroup ballot (where
-                    // the device has them) and one by one.
-                    for ballot in [true, false] {
-                        g.settings_mut().ballot = ballot;
-                        let what = format!("{name} in parts, eye {k}, ballot {ballot}");
-                        let f = same_frame(&mut g, caster, mode, &cam, &what);
-                        assert!(!f.host_lists, "{what} {caster} {mode}: listed by the host");
-                        uncertain += f.uncertain;
+            for joined in [true, false] {
+                g.settings_mut().joined = joined;
+                for caster in ["vk-single", "vk-cell"] {
+                    for mode in ["f32", "f64"] {
+                        // The collection's appends by subgroup ballot
+                        // (where the device has them) and one by one.
+                        for ballot in [true, false] {
+                            g.settings_mut().ballot = ballot;
+                            let what = format!(
+                                "{name} in parts, eye {k}, ballot {ballot}, joined {joined}"
+                            );
+                            let f = same_frame(&mut g, caster, mode, &cam, &what);
+                            assert!(!f.host_lists, "{what} {caster} {mode}: listed by the host");
+                            assert_eq!(
+                                f.joined,
+                                joined && caster == "vk-single",
+                                "{what} {caster}"
+                            );
+                            uncertain += f.uncertain;
+                        }
                     }
                 }
+                let f = same_frame(&mut g, "vk-single", "adaptive", &cam, name);
+                assert_eq!(f.host_lists, !joined, "{name} adaptive, joined {joined}");
+                assert_eq!(f.joined, joined, "{name} adaptive");
             }
-            let f = same_frame(&mut g, "vk-single", "adaptive", &cam, name);
-            assert!(f.host_lists, "{name} adaptive");
         }
         clean(&g);
     }
@@ -191,6 +214,23 @@ fn a_scene_in_parts_is_walked_on_the_device_with_the_host_walks_answers() {
         uncertain > 0,
         "no uncertain pixel in parts: the carry is untested"
     );
+}
+
+/// A scene in more parts than the joined walk's table holds is walked pass
+/// by pass, with the same answers.
+#[test]
+fn more_parts_than_the_joined_walk_takes_are_walked_pass_by_pass() {
+    let scene = generate("menger:2").unwrap();
+    let mut g = in_parts(&scene, [16, 16, 16], 0.02);
+    assert!(
+        g.scene_parts(Precision::F32) > cast_vulkan::JOINED_MAX as usize,
+        "{} parts",
+        g.scene_parts(Precision::F32)
+    );
+    let cam = common::sized(40, 30);
+    let f = same_frame(&mut g, "vk-single", "f32", &cam, "menger:2 in many parts");
+    assert!(!f.joined && !f.host_lists, "{f:?}");
+    clean(&g);
 }
 
 /// Overflowing rays in every part: each part's overflow recast lists its
@@ -204,13 +244,18 @@ fn overflowing_rays_in_parts_are_recast_part_by_part_on_the_device() {
         assert_eq!(g.scene_parts(p), 4, "{p:?}");
     }
     let cam = slabs_camera();
-    for caster in ["vk-single", "vk-cell"] {
-        for mode in ["f32", "f64"] {
-            for ballot in [true, false] {
-                g.settings_mut().ballot = ballot;
-                let f = same_frame(&mut g, caster, mode, &cam, "slabs in parts");
-                assert!(f.overflow_recast > 100, "{caster} {mode} {ballot}: {f:?}");
-                assert!(!f.host_lists, "{caster} {mode} {ballot}");
+    for joined in [true, false] {
+        g.settings_mut().joined = joined;
+        for caster in ["vk-single", "vk-cell"] {
+            for mode in ["f32", "f64"] {
+                for ballot in [true, false] {
+                    g.settings_mut().ballot = ballot;
+                    let f = same_frame(&mut g, caster, mode, &cam, "slabs in parts");
+                    let what = format!("{caster} {mode} ballot {ballot} joined {joined}");
+                    assert!(f.overflow_recast > 100, "{what}: {f:?}");
+                    assert!(!f.host_lists, "{what}");
+                    assert_eq!(f.joined, joined && caster == "vk-single", "{what}");
+                }
             }
         }
     }

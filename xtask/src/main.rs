@@ -70,7 +70,8 @@ commands:
       --set KEY=VALUE        any driver setting (precision, workgroup, caster,
                              device, memory-budget, max-binding,
                              triangle-test, validation, list-spread,
-                             adaptive=inline|recast, ballot=on|off)
+                             adaptive=inline|recast, ballot=on|off,
+                             joined=on|off: out-of-core parts in one pass)
       --pipeline-stats       the driver's statistics of the main pass's pipeline
                              (registers, spills: VK_KHR_pipeline_executable_
                              properties) as pipeline_stats in --json

@@ -375,6 +375,8 @@ pub fn run(argv: &[String]) -> Result<()> {
     let mut in_pass = None;
     // A frame asked to stay on the device went the host's lists.
     let mut host_lists = None;
+    // A frame over out-of-core parts walked them in one pass.
+    let mut joined = None;
     let mut device = cpu_device(threads);
     let mut upload_ms = None;
     let mut overflow_recast = None;
@@ -501,6 +503,7 @@ pub fn run(argv: &[String]) -> Result<()> {
             overflow_recast = Some(f.overflow_recast);
             if on_device {
                 host_lists = Some(f.host_lists);
+                joined = Some(f.joined);
             }
             if f.unresolved > 0 {
                 eprintln!(
@@ -615,6 +618,7 @@ pub fn run(argv: &[String]) -> Result<()> {
         "recast_rays": recast,
         "recast_in_pass": in_pass,
         "host_lists": host_lists,
+        "joined": joined,
         "device": device,
         "width": camera.width,
         "height": camera.height,

@@ -81,15 +81,17 @@ if [ "${1:-}" = close ]; then
     run "vk-single f32 on device" 30 $M5 --caster vk-single --no-readback --reference exact
     run "vk-single adaptive on device" 30 $M5 --caster vk-single --precision adaptive --no-readback --reference exact
     run "menger-flush:5 adaptive on device" 30 menger-flush:5 --frames 30 --caster vk-single --precision adaptive --no-readback --reference exact
-    # The joined walk over out-of-core parts (one pass, every part by its
-    # buffer addresses), where its build is present: 1/8 against in core
-    # with the same binary (#8: <= 3x).
-    if [ -x .gpu/xtask-joined ]; then
-        X=.gpu/xtask-joined run "joined out-of-core 1/8 on device" 30 $M5 --caster vk-single --memory-budget 49000000 --no-readback --reference exact
-        X=.gpu/xtask-joined run "joined build in core f32 on device" 30 $M5 --caster vk-single --no-readback
-        X=.gpu/xtask-joined run "joined out-of-core 1/8 adaptive on device" 30 $M5 --caster vk-single --precision adaptive --memory-budget 49000000 --no-readback --reference exact
-        X=.gpu/xtask-joined run "pass-by-pass out-of-core 1/8 on device" 30 $M5 --caster vk-single --memory-budget 49000000 --no-readback --set joined=off
+    # The build before the joined walk, where present: in core (every
+    # storage buffer made with SHADER_DEVICE_ADDRESS since).
+    if [ -x .gpu/xtask-prev ]; then
+        X=.gpu/xtask-prev run "prev vk-single f32 on device" 30 $M5 --caster vk-single --no-readback
     fi
+    # The joined walk over out-of-core parts (one pass, every part by its
+    # buffer addresses): 1/8 against in core above (#8: <= 3x), adaptive
+    # over parts, and the pass-by-pass walk.
+    run "joined out-of-core 1/8 on device" 30 $M5 --caster vk-single --memory-budget 49000000 --no-readback --reference exact
+    run "joined out-of-core 1/8 adaptive on device" 30 $M5 --caster vk-single --precision adaptive --memory-budget 49000000 --no-readback --reference exact
+    run "pass-by-pass out-of-core 1/8 on device" 30 $M5 --caster vk-single --memory-budget 49000000 --no-readback --set joined=off
     run "vk-single f32 animate 1 no read-back" 60 menger:5 --caster vk-single --animate 1 --animate-from 13744 --no-readback
     run "vk-single f64 on device" 30 $M5 --caster vk-single --precision f64 --no-readback --reference exact
     # The ratio to cpu-single in the same call (#11).
@@ -105,7 +107,6 @@ if [ "${1:-}" = close ]; then
     run "vk-single f32 animate 1 all no read-back" 80 menger:5 --caster vk-single --animate 1 --no-readback
     run "vk-cell adaptive on device" 30 $M5 --caster vk-cell --precision adaptive --no-readback --reference exact
     run "vk-single adaptive MT on device" 30 $M5 --caster vk-single --precision adaptive --no-readback --triangle-test moller-trumbore --reference exact
-    run "vk-single f32 out-of-core 1/8 on device" 40 $M5 --caster vk-single --memory-budget 49000000 --no-readback
     SKIP_FULL=1
 fi
 if [ "${1:-}" = min ]; then

@@ -508,9 +508,15 @@ fn render_on_vulkan_reports_the_device_and_gpu_times() {
         );
         assert_eq!(d["host_lists"], false, "{precision}: {d}");
     }
-    // Out-of-core parts walked on the device: the same image; adaptive
-    // goes the host's lists, and says so.
-    for (precision, host) in [("f32", false), ("adaptive", true)] {
+    // Out-of-core parts walked on the device: the same image, in one pass
+    // (joined, adaptive too) or part by part (adaptive then goes the
+    // host's lists), and says so.
+    for (precision, joined, host) in [
+        ("f32", "on", false),
+        ("adaptive", "on", false),
+        ("f32", "off", false),
+        ("adaptive", "off", true),
+    ] {
         let d = last_json(&run_ok(&[
             "render",
             "menger:2",
@@ -526,11 +532,14 @@ fn render_on_vulkan_reports_the_device_and_gpu_times() {
             "--memory-budget",
             "20000",
             "--no-readback",
+            "--set",
+            &format!("joined={joined}"),
         ]));
         assert!(d["parts"].as_u64().unwrap() > 1, "{d}");
         assert_eq!(d["wrong_pixels"], 0, "{precision}: {d}");
         assert_eq!(d["hit_pixels"], v["hit_pixels"], "{precision}: {d}");
-        assert_eq!(d["host_lists"], host, "{precision}: {d}");
+        assert_eq!(d["host_lists"], host, "{precision} {joined}: {d}");
+        assert_eq!(d["joined"], joined == "on", "{precision} {joined}: {d}");
     }
     let err = run_err(&["render", "menger:1", "--no-readback"]);
     assert!(err.contains("a CPU caster has none"), "{err}");

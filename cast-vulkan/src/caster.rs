@@ -165,7 +165,8 @@ pub struct Frame {
     /// none on any scene we know).
     pub unresolved: Vec<u32>,
     /// Per pixel, the out-of-core part holding its hit (its index among
-    /// the scene's parts; `u32::MAX`: a miss; empty for the test casters).
+    /// the scene's parts; `u32::MAX`: a miss; empty for the test casters
+    /// and for parts walked in one pass, [`crate::Settings::joined`]).
     pub hit_part: Vec<u32>,
 }
 
@@ -335,6 +336,10 @@ pub(crate) struct SceneBufs {
     /// Their indices among the parts of the whole scene (sort-last: a
     /// driver holds some of them).
     global_ids: Vec<u32>,
+    /// The parts are a share of the scene's (sort-last): its frames name
+    /// each hit's part ([`Frame::hit_part`]), so they are walked part by
+    /// part.
+    share: bool,
     /// Their device addresses of cells, references, reference points,
     /// triangles and occupancy, for the joined walk (empty without buffer
     /// addresses).
@@ -616,6 +621,7 @@ impl Gpu {
         self.install(whole, &flats, boxes, local)?;
         if let Some(s) = self.state.scenes[slot(std::mem::size_of::<S>() == 8)].as_mut() {
             s.global_ids = ids.iter().map(|&i| i as u32).collect();
+            s.share = true;
         }
         Ok(())
     }
@@ -660,6 +666,7 @@ impl Gpu {
             parts,
             boxes,
             global_ids,
+            share: false,
             addresses,
             tree,
             origin: m.origin.map(|x| x.to_f64()),
@@ -1008,7 +1015,7 @@ impl Gpu {
         let fits = |p: bool| {
             self.state.scenes[slot(p)]
                 .as_ref()
-                .is_some_and(|s| s.parts.len() <= JOINED_MAX as usize)
+                .is_some_and(|s| s.parts.len() <= JOINED_MAX as usize && !s.share)
                 && self.state.live[slot(p)].is_none()
         };
         self.joined
@@ -1234,6 +1241,8 @@ impl Gpu {
     ) -> Result<Vec<PixelOut>, VkError> {
         let n = camera.width as usize * camera.height as usize;
         let order = match (&self.state.scenes[slot(f64)], info.needs_scene) {
+            // The joined walk: every part in one pass.
+            _ if info.variant.ends_with("-joined") => vec![JOINED],
             (Some(s), true) => {
                 let e = camera.eye.to_array();
                 s.tree
@@ -1309,7 +1318,7 @@ impl Gpu {
             for &i in &set {
                 let p = px[i as usize];
                 let i = i as usize;
-                if p.tri != u32::MAX {
+                if p.tri != u32::MAX && part != JOINED {
                     acc.hit_part[i] = global.get(part).copied().unwrap_or(0);
                 }
                 unc[i] |= p.flags & PIXEL_UNCERTAIN;
@@ -2141,7 +2150,20 @@ impl Gpu {
         let n = camera.width as usize * camera.height as usize;
         self.frame_buffers(n as u64, 2 * n as u64)?;
         let (f64, adaptive, whole) = self.adaptive_plan(f64, adaptive);
-        let (info, inline) = self.adaptive_caster(&info, adaptive);
+        let several = |g: &Self| {
+            g.state.scenes[slot(f64)]
+                .as_ref()
+                .is_some_and(|s| s.parts.len() > 1)
+        };
+        let joined = subset.is_none()
+            && info.needs_scene
+            && several(self)
+            && self.joins(&info, f64, adaptive);
+        let (mut info, inline) = self.adaptive_caster(&info, adaptive);
+        if joined {
+            info.variant = joined_variant(info.variant).expect("a joined twin");
+            info.big = info.big.and_then(joined_variant);
+        }
         let mut acc = Acc::default();
         let mut px = self.run_parts(
             &info,
@@ -2199,7 +2221,11 @@ impl Gpu {
                 )?;
             }
         }
-        let hit_part = std::mem::take(&mut acc.hit_part);
+        let hit_part = if joined {
+            Vec::new()
+        } else {
+            std::mem::take(&mut acc.hit_part)
+        };
         let (cast_ms, recast_ms, overflow_recast, unresolved) = (
             acc.cast_ms,
             acc.recast_ms,

@@ -3,7 +3,8 @@
 //! sixteenth of the scene, the grid is split into parts cast front to back
 //! and the hit buffer is bitwise the in-core one (same caster, same
 //! precision): every part keeps the whole grid's meta, so rays walk the
-//! same cells with the same parameters, and holds its box's cells only.
+//! same cells with the same parameters, and holds its box's cells only —
+//! the parts walked pass by pass or (vk-single) in one pass.
 
 mod common;
 
@@ -57,8 +58,20 @@ fn every_budget_gives_the_in_core_hit_buffer_bitwise() {
             for caster in ["vk-single", "vk-cell", "vk-packet"] {
                 for p in [Precision::F32, Precision::F64] {
                     let a = whole.cast(caster, p, c).unwrap().hits;
-                    let b = g.cast(caster, p, c).unwrap().hits;
-                    assert!(a == b, "1/{div} ({parts} parts) {caster} {p} eye {}", c.eye);
+                    // vk-single: the parts in one pass (joined) and pass
+                    // by pass.
+                    for joined in [true, false] {
+                        g.settings_mut().joined = joined;
+                        let f = g.cast(caster, p, c).unwrap();
+                        assert!(
+                            a == f.hits,
+                            "1/{div} ({parts} parts) {caster} {p} eye {}, joined {joined}",
+                            c.eye
+                        );
+                        // The joined walk names no hit's part.
+                        let one_pass = joined && caster == "vk-single" && parts > 1;
+                        assert_eq!(f.hit_part.is_empty(), one_pass, "1/{div} {caster}");
+                    }
                 }
                 // Scenes in parts take the list pass; so do the one-part
                 // scenes here (their default, answering uncertain cells in
@@ -67,8 +80,11 @@ fn every_budget_gives_the_in_core_hit_buffer_bitwise() {
                 whole.settings_mut().adaptive = AdaptiveMode::Recast;
                 g.settings_mut().adaptive = AdaptiveMode::Recast;
                 let a = whole.cast_adaptive(caster, c).unwrap().hits;
-                let b = g.cast_adaptive(caster, c).unwrap().hits;
-                assert!(a == b, "1/{div} {caster} adaptive");
+                for joined in [true, false] {
+                    g.settings_mut().joined = joined;
+                    let b = g.cast_adaptive(caster, c).unwrap().hits;
+                    assert!(a == b, "1/{div} {caster} adaptive, joined {joined}");
+                }
             }
         }
         let m = g.validation_messages();

@@ -92,6 +92,7 @@ if [ "${1:-}" = close ]; then
     run "joined out-of-core 1/8 on device" 30 $M5 --caster vk-single --memory-budget 49000000 --no-readback --reference exact
     run "joined out-of-core 1/8 adaptive on device" 30 $M5 --caster vk-single --precision adaptive --memory-budget 49000000 --no-readback --reference exact
     run "pass-by-pass out-of-core 1/8 on device" 30 $M5 --caster vk-single --memory-budget 49000000 --no-readback --set joined=off
+    run "joined out-of-core 1/8 host read-back" 30 $M5 --caster vk-single --memory-budget 49000000
     run "vk-single f32 animate 1 no read-back" 60 menger:5 --caster vk-single --animate 1 --animate-from 13744 --no-readback
     run "vk-single f64 on device" 30 $M5 --caster vk-single --precision f64 --no-readback --reference exact
     # The ratio to cpu-single in the same call (#11).

@@ -67,19 +67,27 @@ void dda_axis(T o, T d, T inv_d, T origin, T cs, T inv_cs, T p, int clo, int chi
     }
 }
 
-bool dda_start(V3 o, V3 d, V3 inv_d, T t_min, T t_max, out Dda w) {
+// The ray's interval [t0, t1] in the box of cells [lo, hi): false when it
+// misses the box.
+bool cells_span(V3 o, V3 d, V3 inv_d, ivec3 lo, ivec3 hi, inout T t0, inout T t1) {
     ivec3 dims = ivec3(meta.dims);
-    ivec3 lo = ivec3(PART_LO);
-    ivec3 hi = ivec3(min(PART_HI, meta.dims));
     V3 org = meta.origin;
     V3 cs = meta.cell_size;
     precise V3 blo = V3(range_lo(lo.x, org.x, cs.x), range_lo(lo.y, org.y, cs.y), range_lo(lo.z, org.z, cs.z));
     precise V3 bhi = V3(range_hi(hi.x, dims.x, org.x, cs.x, meta.max_corner.x),
                         range_hi(hi.y, dims.y, org.y, cs.y, meta.max_corner.y),
                         range_hi(hi.z, dims.z, org.z, cs.z, meta.max_corner.z));
+    return box_span(o, d, inv_d, blo, bhi, t0, t1);
+}
+
+bool dda_start(V3 o, V3 d, V3 inv_d, T t_min, T t_max, out Dda w) {
+    ivec3 lo = ivec3(PART_LO);
+    ivec3 hi = ivec3(min(PART_HI, meta.dims));
+    V3 org = meta.origin;
+    V3 cs = meta.cell_size;
     T t0 = t_min;
     T t1 = t_max;
-    if (!box_span(o, d, inv_d, blo, bhi, t0, t1)) {
+    if (!cells_span(o, d, inv_d, lo, hi, t0, t1)) {
         return false;
     }
     precise V3 p = o + d * t0;
@@ -323,17 +331,65 @@ void note_uncertain(uint before, uint after, T t_in) {
 // One ray through the grid by the DDA (cast_cpu::counting::trace_event),
 // walking from t_start (>= t_near; the cells before it are known to hold
 // no visible surface), answers accepted in [t_near, t_far].
+#ifdef PARTS_JOINED
+// The joined walk over out-of-core parts (common.glsl): from table
+// position k on, the first part the ray meets, entered (its box and
+// buffers) with the walk started in it; false when none is left. The
+// parts come front to back for the eye, the order every ray from it meets
+// them in, and each part's walk is the pass-by-pass walk's.
+bool joined_start(inout uint k, V3 o, V3 d, V3 inv_d, T t_min, T t_max, out Dda w) {
+    uint n = part_table[0];
+    while (k < n) {
+        uint p = part_table[3u + k];
+        k++;
+        uint at = part_table[1] + 6u * p;
+        g_part_lo = uvec3(part_table[at], part_table[at + 1u], part_table[at + 2u]);
+        g_part_hi = uvec3(part_table[at + 3u], part_table[at + 4u], part_table[at + 5u]);
+        if (dda_start(o, d, inv_d, t_min, t_max, w)) {
+            enter_part(p);
+            return true;
+        }
+    }
+    return false;
+}
+
+// dda_next_occupied over the parts: at the end of a part's walk, on into
+// the next part the ray meets. One loop for every part, so that the
+// invocations of a subgroup walk their own parts independently (a loop of
+// walks, part by part, would run each subgroup's parts one after another).
+bool joined_next(inout Dda w, inout uint k, V3 o, V3 d, V3 inv_d, T t_min, T t_max,
+                 out uint cell, out T t_in, out T t_out) {
+    while (!dda_next_occupied(w, cell, t_in, t_out)) {
+        if (!joined_start(k, o, d, inv_d, t_min, t_max, w)) {
+            return false;
+        }
+    }
+    return true;
+}
+#endif
+
 void trace_from(uint idx, V3 o, V3 d, V3 inv_d, WRay wray, T omag, T t_start, T t_near, T t_far) {
     uint flags = 0u;
     Dda walk;
+#ifdef PARTS_JOINED
+    // A part's uncertainty stays in flags through the later parts, as
+    // the pass-by-pass walk carries it (ENTRY_CARRY).
+    uint part_k = 0u;
+    if (!joined_start(part_k, o, d, inv_d, t_start, t_far, walk)) {
+#else
     if (!dda_start(o, d, inv_d, t_start, t_far, walk)) {
+#endif
         write_miss(idx, flags);
         return;
     }
     STAT(ST_RAYS, 1u);
     uint c;
     T t_in, t_out;
+#ifdef PARTS_JOINED
+    while (joined_next(walk, part_k, o, d, inv_d, t_start, t_far, c, t_in, t_out)) {
+#else
     while (dda_next_occupied(walk, c, t_in, t_out)) {
+#endif
         Cell cell = cells[c];
         STAT(ST_CELLS, 1u);
         if (cell.count == 0u) {
@@ -498,26 +554,10 @@ void main() {
     // The adaptive build's passes start at the eye (its list passes are
     // overflow recasts).
     trace_adaptive(idx, o, d, inv_d, make_wray(o, d), omag, t_near, t_far);
-#elif defined(PARTS_JOINED)
-    // The parts front to back for the eye (every ray from it meets them
-    // in this order); a part the ray misses answers at its box test. Its
-    // answers are those of the passes over the parts (tested): the walk
-    // in each part is theirs, a miss carries its uncertainty on.
-    WRay wray = make_wray(o, d);
-    uint n_parts = part_table[0];
-    for (uint k = 0u; k < n_parts; k++) {
-        enter_part(part_table[3u + k]);
-        g_part_missed = false;
-        trace_from(idx, o, d, inv_d, wray, omag, t_start, t_near, t_far);
-        if (!g_part_missed) {
-            return;
-        }
-    }
-    // A miss in every part: as the last part's pass writes it.
-    write_miss_now(idx, 0u);
 #else
     // RAY64_ONLY (single-r64, the adaptive recast's f32 pass): the f64 ray
     // rounded, the plain walk; uncertain rays are listed for the f64 pass.
+    // PARTS_JOINED: the walk goes through every part (trace_from).
     trace_from(idx, o, d, inv_d, make_wray(o, d), omag, t_start, t_near, t_far);
 #endif
 }

@@ -86,8 +86,8 @@ layout(std430, scalar, set = 0, binding = 4) readonly buffer TriBuf { Tri tris[]
 // The joined walk over out-of-core parts (vk-single's `-joined` variants,
 // Gpu::cast_on_device of a scene in parts): every part's buffers reached
 // by their device addresses, those of the part the ray is in (g_*); each
-// ray walks the parts front to back in one invocation (cast.comp's main),
-// so a frame is one pass as in core. Every part shares the whole grid's
+// ray walks the parts front to back in one invocation (cast.comp's
+// joined_next), so a frame is one pass as in core. Every part shares the whole grid's
 // metadata (binding 0). The table (binding 14, host caster::joined_table):
 // the part count, where the boxes and the addresses start, the parts'
 // indices front to back for the eye, each part's cell box lo.xyz, hi.xyz,
@@ -109,20 +109,14 @@ RefTriRef g_ref_tris;
 RefPointRef g_ref_points;
 TriRef g_tris;
 OccRef g_occ;
-// Set by write_miss: the ray left the part without an answer; the walk
-// goes on in the next part.
-bool g_part_missed = false;
 #define cells g_cells.c
 #define ref_tris g_ref_tris.r
 #define ref_points g_ref_points.p
 #define tris g_tris.t
 #define occ_bits g_occ.b
 
-// Enters part p of the table: its box and buffers.
+// Enters the buffers of part p of the table.
 void enter_part(uint p) {
-    uint at = part_table[1] + 6u * p;
-    g_part_lo = uvec3(part_table[at], part_table[at + 1u], part_table[at + 2u]);
-    g_part_hi = uvec3(part_table[at + 3u], part_table[at + 4u], part_table[at + 5u]);
     uint a = part_table[2] + 10u * p;
     g_cells = CellRef(uvec2(part_table[a], part_table[a + 1u]));
     g_ref_tris = RefTriRef(uvec2(part_table[a + 2u], part_table[a + 3u]));
@@ -243,7 +237,7 @@ void stats_flush() {
 void stats_flush() {}
 #endif
 
-void write_miss_now(uint idx, uint flags) {
+void write_miss(uint idx, uint flags) {
     stats_flush();
     pixels[idx].t = uintBitsToFloat(0x7F800000u);
     pixels[idx].u = 0.0;
@@ -251,19 +245,6 @@ void write_miss_now(uint idx, uint flags) {
     pixels[idx].tri = 0xFFFFFFFFu;
     pixels[idx].flags = flags | g_carry;
     pixels[idx].restart = g_restart;
-}
-
-void write_miss(uint idx, uint flags) {
-#ifdef PARTS_JOINED
-    if ((flags & (PIXEL_OVERFLOW | PIXEL_OUTSIDE)) == 0u) {
-        // On to the next part, this one's uncertainty carried (the
-        // passes' ENTRY_CARRY); the walk writes the miss after the last.
-        g_carry |= flags & PIXEL_UNCERTAIN;
-        g_part_missed = true;
-        return;
-    }
-#endif
-    write_miss_now(idx, flags);
 }
 
 void write_hit(uint idx, T t, T u, T v, uint tri, uint flags) {

@@ -152,10 +152,32 @@ fn in_parts(scene: &Scene, dims: [u32; 3], share: f64) -> Gpu {
     g
 }
 
+/// Every walk of a scene in parts on the device — in one pass (joined,
+/// `vk-single`) and part by part, `vk-single` and `vk-cell`, f32 and f64,
+/// the collection's appends by subgroup ballot (where the device has them)
+/// and one by one — against the host walk ([`same_frame`]), then `check`.
+fn each_walk(g: &mut Gpu, cam: &Camera, what: &str, mut check: impl FnMut(&DeviceFrame, &str)) {
+    for joined in [true, false] {
+        g.settings_mut().joined = joined;
+        for caster in ["vk-single", "vk-cell"] {
+            for mode in ["f32", "f64"] {
+                for ballot in [true, false] {
+                    g.settings_mut().ballot = ballot;
+                    let what = format!("{what} {caster} {mode}, ballot {ballot}, joined {joined}");
+                    let f = same_frame(g, caster, mode, cam, &what);
+                    assert!(!f.host_lists, "{what}: listed by the host");
+                    assert_eq!(f.joined, joined && caster == "vk-single", "{what}");
+                    check(&f, &what);
+                }
+            }
+        }
+    }
+}
+
 /// A scene in out-of-core parts is walked on the device with the host
 /// walk's answers and counts — uncertainty carried from part to part
-/// included — both ways: `vk-single` in one pass over every part bound at
-/// once (`Settings::joined`, its adaptive frame too, the f64 recast
+/// included — both ways: `vk-single` in one pass over every part, each
+/// reached by its buffer addresses (`Settings::joined`, its adaptive frame too, the f64 recast
 /// starting where the f32 walk became uncertain), and pass by pass (the
 /// collection lists each part's misses for the next), where the adaptive
 /// frame goes the host's way.
@@ -181,28 +203,16 @@ fn a_scene_in_parts_is_walked_on_the_device_with_the_host_walks_answers() {
                 eye,
                 ..common::sized(53, 41)
             };
+            each_walk(
+                &mut g,
+                &cam,
+                &format!("{name} in parts, eye {k}"),
+                |f, _| {
+                    uncertain += f.uncertain;
+                },
+            );
             for joined in [true, false] {
                 g.settings_mut().joined = joined;
-                for caster in ["vk-single", "vk-cell"] {
-                    for mode in ["f32", "f64"] {
-                        // The collection's appends by subgroup ballot
-                        // (where the device has them) and one by one.
-                        for ballot in [true, false] {
-                            g.settings_mut().ballot = ballot;
-                            let what = format!(
-                                "{name} in parts, eye {k}, ballot {ballot}, joined {joined}"
-                            );
-                            let f = same_frame(&mut g, caster, mode, &cam, &what);
-                            assert!(!f.host_lists, "{what} {caster} {mode}: listed by the host");
-                            assert_eq!(
-                                f.joined,
-                                joined && caster == "vk-single",
-                                "{what} {caster}"
-                            );
-                            uncertain += f.uncertain;
-                        }
-                    }
-                }
                 let f = same_frame(&mut g, "vk-single", "adaptive", &cam, name);
                 assert_eq!(f.host_lists, !joined, "{name} adaptive, joined {joined}");
                 assert_eq!(f.joined, joined, "{name} adaptive");
@@ -244,21 +254,9 @@ fn overflowing_rays_in_parts_are_recast_part_by_part_on_the_device() {
         assert_eq!(g.scene_parts(p), 4, "{p:?}");
     }
     let cam = slabs_camera();
-    for joined in [true, false] {
-        g.settings_mut().joined = joined;
-        for caster in ["vk-single", "vk-cell"] {
-            for mode in ["f32", "f64"] {
-                for ballot in [true, false] {
-                    g.settings_mut().ballot = ballot;
-                    let f = same_frame(&mut g, caster, mode, &cam, "slabs in parts");
-                    let what = format!("{caster} {mode} ballot {ballot} joined {joined}");
-                    assert!(f.overflow_recast > 100, "{what}: {f:?}");
-                    assert!(!f.host_lists, "{what}");
-                    assert_eq!(f.joined, joined && caster == "vk-single", "{what}");
-                }
-            }
-        }
-    }
+    each_walk(&mut g, &cam, "slabs in parts", |f, what| {
+        assert!(f.overflow_recast > 100, "{what}: {f:?}");
+    });
     clean(&g);
 }
 

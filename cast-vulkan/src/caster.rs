@@ -168,6 +168,9 @@ pub struct Frame {
     /// the scene's parts; `u32::MAX`: a miss; empty for the test casters
     /// and for parts walked in one pass, [`crate::Settings::joined`]).
     pub hit_part: Vec<u32>,
+    /// The scene's out-of-core parts were walked in one pass
+    /// ([`crate::Settings::joined`]).
+    pub joined: bool,
 }
 
 impl Frame {
@@ -184,7 +187,7 @@ impl Frame {
             overflow_recast: self.overflow_recast,
             unresolved: self.unresolved.len(),
             host_lists: true,
-            joined: false,
+            joined: self.joined,
         }
     }
 }
@@ -2145,6 +2148,7 @@ impl Gpu {
                 overflow_recast: 0,
                 unresolved: Vec::new(),
                 hit_part: Vec::new(),
+                joined: false,
             });
         }
         let n = camera.width as usize * camera.height as usize;
@@ -2256,6 +2260,7 @@ impl Gpu {
             overflow_recast,
             unresolved,
             hit_part,
+            joined,
         })
     }
 

@@ -234,6 +234,7 @@ impl MultiGpu {
             overflow_recast: 0,
             unresolved: Vec::new(),
             hit_part: Vec::new(),
+            joined: false,
         };
         for (f, l) in frames
             .into_iter()
@@ -314,6 +315,7 @@ impl MultiGpu {
             overflow_recast: frames.iter().map(|f| f.overflow_recast).sum(),
             unresolved: frames.into_iter().flat_map(|f| f.unresolved).collect(),
             hit_part: Vec::new(),
+            joined: false,
         })
     }
 }

@@ -71,6 +71,7 @@ fn every_budget_gives_the_in_core_hit_buffer_bitwise() {
                         // The joined walk names no hit's part.
                         let one_pass = joined && caster == "vk-single" && parts > 1;
                         assert_eq!(f.hit_part.is_empty(), one_pass, "1/{div} {caster}");
+                        assert_eq!(f.joined, one_pass, "1/{div} {caster}");
                     }
                 }
                 // Scenes in parts take the list pass; so do the one-part

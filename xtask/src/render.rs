@@ -503,8 +503,8 @@ pub fn run(argv: &[String]) -> Result<()> {
             overflow_recast = Some(f.overflow_recast);
             if on_device {
                 host_lists = Some(f.host_lists);
-                joined = Some(f.joined);
             }
+            joined = Some(f.joined);
             if f.unresolved > 0 {
                 eprintln!(
                     "warning: {} pixels overflowed the large per-ray buffers and are shown as misses",

@@ -80,23 +80,23 @@ if [ "${1:-}" = close ]; then
     # rest measured in the tenth session's lease.
     run "vk-single f32 on device" 30 $M5 --caster vk-single --no-readback --reference exact
     run "vk-single adaptive on device" 30 $M5 --caster vk-single --precision adaptive --no-readback --reference exact
+    # The joined walk over out-of-core parts (one pass, every part by its
+    # buffer addresses): 1/8 against in core above (#8: <= 3x).
+    run "joined out-of-core 1/8 on device" 30 $M5 --caster vk-single --memory-budget 49000000 --no-readback --reference exact
+    run "vk-single f32 animate 1 no read-back" 60 menger:5 --caster vk-single --animate 1 --animate-from 13744 --no-readback
+    run "vk-single f64 on device" 30 $M5 --caster vk-single --precision f64 --no-readback --reference exact
+    # The ratio to cpu-single in the same call (#11).
+    run "cpu-single f32" 30 menger:5 --frames 5 --caster cpu-single --threads "$THREADS"
     run "menger-flush:5 adaptive on device" 30 menger-flush:5 --frames 30 --caster vk-single --precision adaptive --no-readback --reference exact
+    # Adaptive over parts, the pass-by-pass walk, the read-back path.
+    run "joined out-of-core 1/8 adaptive on device" 30 $M5 --caster vk-single --precision adaptive --memory-budget 49000000 --no-readback --reference exact
+    run "pass-by-pass out-of-core 1/8 on device" 30 $M5 --caster vk-single --memory-budget 49000000 --no-readback --set joined=off
+    run "joined out-of-core 1/8 host read-back" 30 $M5 --caster vk-single --memory-budget 49000000
     # The build before the joined walk, where present: in core (every
     # storage buffer made with SHADER_DEVICE_ADDRESS since).
     if [ -x .gpu/xtask-prev ]; then
         X=.gpu/xtask-prev run "prev vk-single f32 on device" 30 $M5 --caster vk-single --no-readback
     fi
-    # The joined walk over out-of-core parts (one pass, every part by its
-    # buffer addresses): 1/8 against in core above (#8: <= 3x), adaptive
-    # over parts, and the pass-by-pass walk.
-    run "joined out-of-core 1/8 on device" 30 $M5 --caster vk-single --memory-budget 49000000 --no-readback --reference exact
-    run "joined out-of-core 1/8 adaptive on device" 30 $M5 --caster vk-single --precision adaptive --memory-budget 49000000 --no-readback --reference exact
-    run "pass-by-pass out-of-core 1/8 on device" 30 $M5 --caster vk-single --memory-budget 49000000 --no-readback --set joined=off
-    run "joined out-of-core 1/8 host read-back" 30 $M5 --caster vk-single --memory-budget 49000000
-    run "vk-single f32 animate 1 no read-back" 60 menger:5 --caster vk-single --animate 1 --animate-from 13744 --no-readback
-    run "vk-single f64 on device" 30 $M5 --caster vk-single --precision f64 --no-readback --reference exact
-    # The ratio to cpu-single in the same call (#11).
-    run "cpu-single f32" 30 menger:5 --frames 5 --caster cpu-single --threads "$THREADS"
     # The build before the margin flag, where present: its cost here.
     if [ -x .gpu/xtask-head ]; then
         X=.gpu/xtask-head run "head vk-single adaptive on device" 30 $M5 --caster vk-single --precision adaptive --no-readback

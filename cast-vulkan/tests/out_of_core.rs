@@ -8,7 +8,7 @@
 
 mod common;
 
-use cast_vulkan::{AdaptiveMode, Gpu, Settings};
+use cast_vulkan::{AdaptiveMode, Gpu, Settings, TriangleTest};
 use grid::flat::FlatGrid;
 use grid::glam::DVec3;
 use grid::{generate::generate, Camera, GridBuilder, Precision};
@@ -91,6 +91,40 @@ fn every_budget_gives_the_in_core_hit_buffer_bitwise() {
         let m = g.validation_messages();
         assert!(m.is_empty(), "{}", m.join("\n"));
     }
+}
+
+/// The joined walk's Möller–Trumbore twins (`-joined-mt`): at 1/8 of the
+/// scene, the in-core frame bitwise, f32 and adaptive.
+#[test]
+fn the_joined_walk_with_moller_trumbore_is_the_in_core_frame() {
+    let (_, f32g, f64g) = common::classified_flats("menger:3");
+    let settings = |budget: Option<u64>| Settings {
+        validation: true,
+        memory_budget: budget,
+        triangle_test: TriangleTest::MollerTrumbore,
+        adaptive: AdaptiveMode::Recast,
+        ..Settings::default()
+    };
+    let mut whole = Gpu::new(&settings(None)).unwrap();
+    let mut g = Gpu::new(&settings(Some(f64g.bytes() as u64 / 8 + 256))).unwrap();
+    for d in [&mut whole, &mut g] {
+        d.upload_scene(&f32g).unwrap();
+        d.upload_scene(&f64g).unwrap();
+    }
+    assert!(g.scene_parts(Precision::F32) > 2);
+    let c = Camera {
+        width: 64,
+        height: 48,
+        ..Camera::default()
+    };
+    let a = whole.cast("vk-single", Precision::F32, &c).unwrap();
+    let b = g.cast("vk-single", Precision::F32, &c).unwrap();
+    assert!(b.joined && a.hits == b.hits, "f32");
+    let a = whole.cast_adaptive("vk-single", &c).unwrap();
+    let b = g.cast_adaptive("vk-single", &c).unwrap();
+    assert!(b.joined && a.hits == b.hits, "adaptive");
+    let m = g.validation_messages();
+    assert!(m.is_empty(), "{}", m.join("\n"));
 }
 
 #[test]

@@ -100,7 +100,9 @@ layout(buffer_reference, std430, scalar, buffer_reference_align = 4) readonly bu
 layout(buffer_reference, std430, scalar, buffer_reference_align = 4) readonly buffer RefPointRef { V3 p[]; };
 layout(buffer_reference, std430, scalar, buffer_reference_align = 4) readonly buffer TriRef { Tri t[]; };
 layout(buffer_reference, std430, scalar, buffer_reference_align = 4) readonly buffer OccRef { uint b[]; };
-layout(std430, scalar, set = 0, binding = 14) readonly buffer PartTable { uint part_table[]; };
+// gpu::TABLE_BINDING.
+#define PART_TABLE_BINDING 14
+layout(std430, scalar, set = 0, binding = PART_TABLE_BINDING) readonly buffer PartTable { uint part_table[]; };
 // The part the ray walks: its cell box and buffers.
 uvec3 g_part_lo = uvec3(0u);
 uvec3 g_part_hi = uvec3(0u);

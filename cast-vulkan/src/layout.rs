@@ -154,6 +154,7 @@ pub const SHADER_CONSTANTS: &[(&str, u64)] = &[
     ("COLLECT_MODE_PART_BIG", COLLECT_MODE_PART_BIG as u64),
     ("COLLECT_MODE_FINISH", COLLECT_MODE_FINISH as u64),
     ("ENTRY_CARRY", ENTRY_CARRY as u64),
+    ("PART_TABLE_BINDING", crate::gpu::TABLE_BINDING as u64),
 ];
 
 macro_rules! pod {

@@ -110,6 +110,16 @@ impl CasterInfo {
     /// The variant that casts its listed rays: the packet shader casts
     /// whole packets, its listed rays go through the single-ray shader
     /// (the same algorithm).
+    /// The same caster walking every out-of-core part in one pass (its
+    /// variants' joined twins; `vk-single`'s only, [`Gpu::joins`]).
+    fn joined(self) -> Self {
+        CasterInfo {
+            variant: joined_variant(self.variant).expect("a joined twin"),
+            big: self.big.and_then(joined_variant),
+            ..self
+        }
+    }
+
     fn list_variant(&self) -> &'static str {
         if self.variant == "packet" {
             "single"
@@ -1010,10 +1020,11 @@ impl Gpu {
         raw
     }
 
-    /// Whether a frame of `info` kept on the device walks the scene's
-    /// parts in one pass ([`crate::Settings::joined`]): `vk-single`, a
-    /// device with buffer addresses, the scene (both precisions' for the
-    /// adaptive one) in at most [`JOINED_MAX`] parts, none live.
+    /// Whether a frame of `info` (kept on the device or read back) walks
+    /// the scene's parts in one pass ([`crate::Settings::joined`]):
+    /// `vk-single`, a device with buffer addresses, the scene (both
+    /// precisions' for the adaptive one) in at most [`JOINED_MAX`] parts,
+    /// all of them (not a sort-last share), none live.
     fn joins(&self, info: &CasterInfo, f64: bool, adaptive: bool) -> bool {
         let fits = |p: bool| {
             self.state.scenes[slot(p)]
@@ -1689,8 +1700,7 @@ impl Gpu {
         }
         let (mut info, inline) = self.adaptive_caster(&info, adaptive);
         let part = if joined {
-            info.variant = joined_variant(info.variant).expect("a joined twin");
-            info.big = info.big.and_then(joined_variant);
+            info = info.joined();
             JOINED
         } else {
             0
@@ -2165,8 +2175,7 @@ impl Gpu {
             && self.joins(&info, f64, adaptive);
         let (mut info, inline) = self.adaptive_caster(&info, adaptive);
         if joined {
-            info.variant = joined_variant(info.variant).expect("a joined twin");
-            info.big = info.big.and_then(joined_variant);
+            info = info.joined();
         }
         let mut acc = Acc::default();
         let mut px = self.run_parts(

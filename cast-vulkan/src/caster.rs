@@ -2571,3 +2571,56 @@ fn to_hit_buffer(camera: &Camera, px: &[PixelOut], structures: &[u32]) -> HitBuf
     }
     hits
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The joined twin of the adaptive recast's f32 pass (`single-r64-joined`)
+    /// was not taken for an adaptive build, so its pass read no f64
+    /// parameters and missed every ray (576 of 2 173 pixels of `menger:2`
+    /// in parts, tests/on_device.rs).
+    #[test]
+    fn joined_twins_of_adaptive_builds_take_the_f64_parameters() {
+        for v in ["single-r64", "single-big-r64", "single-inline"] {
+            assert!(is_inline(v), "{v}");
+            if let Some(j) = joined_variant(v) {
+                assert!(is_inline(j), "{j}");
+            }
+        }
+        for v in ["single", "single-big", "single-joined", "single-big-joined"] {
+            assert!(!is_inline(v), "{v}");
+        }
+    }
+
+    /// Every joined twin is compiled (`build.rs`'s `variants()`), in both
+    /// precisions, with its Möller–Trumbore twin.
+    #[test]
+    fn every_joined_twin_is_built() {
+        for v in ["single", "single-big", "single-r64", "single-big-r64"] {
+            let j = joined_variant(v).expect("a twin");
+            for f64 in [false, true] {
+                assert!(crate::shaders::variant(j, f64).is_some(), "{j} {f64}");
+                let mt = format!("{j}-mt");
+                assert!(crate::shaders::variant(&mt, f64).is_some(), "{mt} {f64}");
+            }
+        }
+        assert!(joined_variant("cell").is_none());
+    }
+
+    /// The part table: the count and the offsets the shader reads first,
+    /// then the order, the boxes and the addresses at those offsets.
+    #[test]
+    fn the_part_table_puts_each_field_where_its_header_says() {
+        let boxes = [([0, 0, 0], [2, 4, 4]), ([2, 0, 0], [4, 4, 4])];
+        let addresses = [[0x1_0000_0010, 2, 3, 4, 5], [6, 7, 8, 9, 0xA_0000_000B]];
+        let t = joined_table(&[1, 0], &boxes, &addresses);
+        assert_eq!(t.len() as u64, TABLE_WORDS);
+        assert_eq!(&t[..5], &[2, 3 + JOINED_MAX, 3 + 7 * JOINED_MAX, 1, 0]);
+        let b = t[1] as usize + 6;
+        assert_eq!(&t[b..b + 6], &[2, 0, 0, 4, 4, 4]);
+        let a = t[2] as usize;
+        assert_eq!(&t[a..a + 2], &[0x10, 0x1]);
+        assert_eq!(&t[a + 18..a + 20], &[0xB, 0xA]);
+    }
+}

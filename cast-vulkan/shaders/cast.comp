@@ -328,9 +328,6 @@ void note_uncertain(uint before, uint after, T t_in) {
     }
 }
 
-// One ray through the grid by the DDA (cast_cpu::counting::trace_event),
-// walking from t_start (>= t_near; the cells before it are known to hold
-// no visible surface), answers accepted in [t_near, t_far].
 #ifdef PARTS_JOINED
 // The joined walk over out-of-core parts (common.glsl): from table
 // position k on, the first part the ray meets, entered (its box and
@@ -368,6 +365,9 @@ bool joined_next(inout Dda w, inout uint k, V3 o, V3 d, V3 inv_d, T t_min, T t_m
 }
 #endif
 
+// One ray through the grid by the DDA (cast_cpu::counting::trace_event),
+// walking from t_start (>= t_near; the cells before it are known to hold
+// no visible surface), answers accepted in [t_near, t_far].
 void trace_from(uint idx, V3 o, V3 d, V3 inv_d, WRay wray, T omag, T t_start, T t_near, T t_far) {
     uint flags = 0u;
     Dda walk;

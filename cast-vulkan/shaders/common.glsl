@@ -84,11 +84,12 @@ layout(std430, scalar, set = 0, binding = 3) readonly buffer RefPointBuf { V3 re
 layout(std430, scalar, set = 0, binding = 4) readonly buffer TriBuf { Tri tris[]; };
 #else
 // The joined walk over out-of-core parts (vk-single's `-joined` variants,
-// Gpu::cast_on_device of a scene in parts): every part's buffers reached
-// by their device addresses, those of the part the ray is in (g_*); each
-// ray walks the parts front to back in one invocation (cast.comp's
-// joined_next), so a frame is one pass as in core. Every part shares the whole grid's
-// metadata (binding 0). The table (binding 14, host caster::joined_table):
+// Gpu::cast_on_device and Gpu::cast of a scene in parts): every part's
+// buffers reached by their device addresses, those of the part the ray is
+// in (g_*); each ray walks the parts front to back in one invocation
+// (cast.comp's joined_next), so a frame is one pass as in core. Every
+// part shares the whole grid's metadata (binding 0). The table (binding
+// 14, host caster::joined_table):
 // the part count, where the boxes and the addresses start, the parts'
 // indices front to back for the eye, each part's cell box lo.xyz, hi.xyz,
 // then each part's addresses of cells, references, reference points,

@@ -107,9 +107,6 @@ const REGISTRY: &[CasterInfo] = &[
 ];
 
 impl CasterInfo {
-    /// The variant that casts its listed rays: the packet shader casts
-    /// whole packets, its listed rays go through the single-ray shader
-    /// (the same algorithm).
     /// The same caster walking every out-of-core part in one pass (its
     /// variants' joined twins; `vk-single`'s only, [`Gpu::joins`]).
     fn joined(self) -> Self {
@@ -120,6 +117,9 @@ impl CasterInfo {
         }
     }
 
+    /// The variant that casts its listed rays: the packet shader casts
+    /// whole packets, its listed rays go through the single-ray shader
+    /// (the same algorithm).
     fn list_variant(&self) -> &'static str {
         if self.variant == "packet" {
             "single"
@@ -206,8 +206,25 @@ impl Frame {
 pub(crate) type CellBox = ([u32; 3], [u32; 3]);
 
 /// The `part` of a pass that walks every part of the scene at once (the
-/// joined walk: `-joined` variants, every part's buffers bound).
+/// joined walk: `-joined` variants, every part reached through the part
+/// table's buffer addresses).
 const JOINED: usize = usize::MAX;
+
+/// The buffers of a part (indices among [`SCENE_BUFFERS`]) whose addresses
+/// the part table holds: all but the metadata, which every part shares.
+const TABLE_BUFFERS: [usize; 5] = [1, 2, 3, 4, 5];
+
+/// The out-of-core parts of a split grid front to back for `eye` (world
+/// coordinates), by the split's BSP over cell coordinates.
+pub(crate) fn eye_order(
+    tree: &SplitTree,
+    origin: [f64; 3],
+    inv_cell: [f64; 3],
+    eye: grid::glam::DVec3,
+) -> Vec<usize> {
+    let e = eye.to_array();
+    tree.front_to_back([0, 1, 2].map(|k| (e[k] - origin[k]) * inv_cell[k]))
+}
 
 /// The joined twin of a `vk-single` variant (common.glsl's `PARTS_JOINED`).
 fn joined_variant(variant: &'static str) -> Option<&'static str> {
@@ -670,7 +687,7 @@ impl Gpu {
         let addresses = if self.joined {
             parts
                 .iter()
-                .map(|p| [1, 2, 3, 4, 5].map(|k| self.address(&p[k])))
+                .map(|p| TABLE_BUFFERS.map(|k| self.address(&p[k])))
                 .collect()
         } else {
             Vec::new()
@@ -1216,10 +1233,7 @@ impl Gpu {
             let s = self.state.scenes[slot(f64)]
                 .as_ref()
                 .expect("a scene in parts");
-            let e = camera.eye.to_array();
-            let order = s
-                .tree
-                .front_to_back([0, 1, 2].map(|k| (e[k] - s.origin[k]) * s.inv_cell[k]));
+            let order = eye_order(&s.tree, s.origin, s.inv_cell, camera.eye);
             let table = joined_table(&order, &s.boxes, &s.addresses);
             let mut bytes = std::mem::take(&mut self.state.params_bytes);
             bytes.resize(TABLE_AT as usize, 0);
@@ -1257,11 +1271,7 @@ impl Gpu {
         let order = match (&self.state.scenes[slot(f64)], info.needs_scene) {
             // The joined walk: every part in one pass.
             _ if info.variant.ends_with("-joined") => vec![JOINED],
-            (Some(s), true) => {
-                let e = camera.eye.to_array();
-                s.tree
-                    .front_to_back([0, 1, 2].map(|k| (e[k] - s.origin[k]) * s.inv_cell[k]))
-            }
+            (Some(s), true) => eye_order(&s.tree, s.origin, s.inv_cell, camera.eye),
             _ => vec![0],
         };
         let list_variant = info.list_variant();
@@ -1849,9 +1859,7 @@ impl Gpu {
             let s = self.state.scenes[slot(f64)]
                 .as_ref()
                 .expect("a scene in parts");
-            let e = camera.eye.to_array();
-            s.tree
-                .front_to_back([0, 1, 2].map(|k| (e[k] - s.origin[k]) * s.inv_cell[k]))
+            eye_order(&s.tree, s.origin, s.inv_cell, camera.eye)
         };
         let wg = self.settings.workgroup;
         let header = COLLECT_HEADER as u32;
@@ -2164,15 +2172,11 @@ impl Gpu {
         let n = camera.width as usize * camera.height as usize;
         self.frame_buffers(n as u64, 2 * n as u64)?;
         let (f64, adaptive, whole) = self.adaptive_plan(f64, adaptive);
-        let several = |g: &Self| {
-            g.state.scenes[slot(f64)]
-                .as_ref()
-                .is_some_and(|s| s.parts.len() > 1)
-        };
-        let joined = subset.is_none()
-            && info.needs_scene
-            && several(self)
-            && self.joins(&info, f64, adaptive);
+        let several = self.state.scenes[slot(f64)]
+            .as_ref()
+            .is_some_and(|s| s.parts.len() > 1);
+        let joined =
+            subset.is_none() && info.needs_scene && several && self.joins(&info, f64, adaptive);
         let (mut info, inline) = self.adaptive_caster(&info, adaptive);
         if joined {
             info = info.joined();

@@ -460,7 +460,6 @@ impl Gpu {
         Ok(())
     }
 
-    /// Creates a buffer of `size` bytes.
     /// The device address of `b` (a storage buffer; the joined walk's
     /// devices only).
     pub(crate) fn address(&self, b: &Buffer) -> u64 {
@@ -473,6 +472,7 @@ impl Gpu {
         }
     }
 
+    /// Creates a buffer of `size` bytes.
     pub(crate) fn buffer(
         &mut self,
         name: &str,

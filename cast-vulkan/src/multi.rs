@@ -281,10 +281,7 @@ impl MultiGpu {
         let sl = self.last[usize::from(precision == Precision::F64)]
             .as_ref()
             .expect("sort-last layout");
-        let e = camera.eye.to_array();
-        let order = sl
-            .tree
-            .front_to_back([0, 1, 2].map(|k| (e[k] - sl.origin[k]) * sl.inv_cell[k]));
+        let order = crate::caster::eye_order(&sl.tree, sl.origin, sl.inv_cell, camera.eye);
         let mut rank = vec![u32::MAX; order.len()];
         for (r, &p) in order.iter().enumerate() {
             rank[p] = r as u32;

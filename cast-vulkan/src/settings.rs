@@ -70,10 +70,11 @@ pub struct Settings {
     /// the device has subgroup ballots (off: one atomic per entry, as on a
     /// device without them).
     pub ballot: bool,
-    /// A frame kept on the device over a scene in out-of-core parts walks
-    /// them in one pass, every part bound at once (`vk-single`, at most
-    /// [`crate::JOINED_MAX`] parts, devices with non-uniform indexing of
-    /// buffer arrays; off: a pass per part with lists between them).
+    /// A frame over a scene in out-of-core parts walks them in one pass,
+    /// each ray reaching every part through its buffers' device addresses
+    /// (`vk-single`, at most [`crate::JOINED_MAX`] parts, devices with
+    /// `bufferDeviceAddress`; kept on the device and read back alike; off:
+    /// a pass per part).
     pub joined: bool,
 }
 

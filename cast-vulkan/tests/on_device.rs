@@ -48,32 +48,24 @@ fn same_frame(g: &mut Gpu, caster: &str, mode: &str, cam: &Camera, what: &str) -
         "{what} {caster} {mode}: the answers differ"
     );
     assert_eq!(
-        (dev.uncertain, dev.recast, dev.in_pass, dev.unresolved),
+        (
+            dev.uncertain,
+            dev.recast,
+            dev.in_pass,
+            dev.overflow_recast,
+            dev.unresolved,
+            dev.joined
+        ),
         (
             host.uncertain,
             host.recast,
             host.in_pass,
-            host.unresolved.len()
+            host.overflow_recast,
+            host.unresolved.len(),
+            host.joined
         ),
         "{what} {caster} {mode}: counts"
     );
-    // The host walks parts pass by pass and counts a ray's overflow
-    // recast in each part it overflows; the joined walk recasts the ray
-    // once over every part.
-    let joined = g.settings().joined && caster == "vk-single" && g.scene_parts(Precision::F32) > 1;
-    if joined {
-        assert!(
-            dev.overflow_recast <= host.overflow_recast,
-            "{what} {caster} {mode}: {} overflow recasts, the host's {}",
-            dev.overflow_recast,
-            host.overflow_recast
-        );
-    } else {
-        assert_eq!(
-            dev.overflow_recast, host.overflow_recast,
-            "{what} {caster} {mode}: overflow recasts"
-        );
-    }
     dev
 }
 
@@ -177,10 +169,10 @@ fn each_walk(g: &mut Gpu, cam: &Camera, what: &str, mut check: impl FnMut(&Devic
 /// A scene in out-of-core parts is walked on the device with the host
 /// walk's answers and counts — uncertainty carried from part to part
 /// included — both ways: `vk-single` in one pass over every part, each
-/// reached by its buffer addresses (`Settings::joined`, its adaptive frame too, the f64 recast
-/// starting where the f32 walk became uncertain), and pass by pass (the
-/// collection lists each part's misses for the next), where the adaptive
-/// frame goes the host's way.
+/// reached by its buffer addresses (`Settings::joined`, its adaptive frame
+/// too, the f64 recast starting where the f32 walk became uncertain), and
+/// pass by pass (the collection lists each part's misses for the next),
+/// where the adaptive frame goes the host's way.
 #[test]
 fn a_scene_in_parts_is_walked_on_the_device_with_the_host_walks_answers() {
     let mut uncertain = 0;

@@ -86,6 +86,38 @@ pub(crate) struct Live {
 }
 
 impl Live {
+    /// The mirror of `flat` uploaded with room for `ref_capacity`
+    /// references and `tri_capacity` triangles, in bindings of `limit`
+    /// bytes.
+    fn new<S: Real + Pod>(
+        flat: &FlatGrid<S>,
+        ref_capacity: u32,
+        tri_capacity: u32,
+        limit: u64,
+        points_per_thread: usize,
+    ) -> Self {
+        let n_refs = flat.ref_tris.len() as u32;
+        let point = std::mem::size_of::<[S; 3]>();
+        let mut refs = flat.ref_tris.clone();
+        refs.resize(ref_capacity as usize, 0);
+        let mut points = bytemuck::cast_slice::<[S; 3], u8>(&flat.ref_points).to_vec();
+        points.resize(ref_capacity as usize * point, 0);
+        Live {
+            cells: flat.cells.clone(),
+            occupancy: flat.occupancy.clone(),
+            free: FreeRanges::new(n_refs, ref_capacity.saturating_sub(n_refs)),
+            ref_capacity,
+            ref_used: n_refs,
+            tri_count: flat.triangles.len() as u32,
+            tri_capacity,
+            n_structures: flat.meta.n_structures,
+            limit,
+            points_per_thread,
+            refs,
+            points,
+        }
+    }
+
     /// The mirror as a flat grid of `shape` (not compact: cells point
     /// into the pool), for [`FlatGrid::renew`].
     fn into_flat<S: Real + Pod>(self, scene: &Scene, shape: &GridShape) -> FlatGrid<S> {
@@ -153,17 +185,34 @@ struct Growth {
 /// by start (merging neighbours), each step O(log n): a replay leaves tens
 /// of thousands of small freed ranges, which a first-fit scan of a sorted
 /// list walked on every allocation (33 ms of a 37 ms update on the H100
-/// machine, 8 000 volumes into `menger:5` at 201³).
+/// machine, 8 000 volumes into `menger:5` at 201³). In front of the trees,
+/// freed ranges of at most [`QUICK_MAX`] entries wait in lists by length,
+/// unmerged, for the next request of their length (or a shorter one,
+/// split): a cell's references are freed and allocated again in every
+/// update that touches it, and the trees' seven steps a cell took 0.26 of
+/// a 0.70 ms update (`menger:5` replay at 201³, the development box; 0.05
+/// with the lists). Where neither the lists nor the trees hold a request,
+/// the lists are merged into the trees first, so a request fails only
+/// where no free run is long enough.
 #[derive(Clone, Debug, Default)]
 struct FreeRanges {
     by_start: BTreeMap<u32, u32>,
     by_len: BTreeSet<(u32, u32)>,
+    /// `quick[len]`: starts of free ranges of `len` entries, not in the
+    /// trees.
+    quick: Vec<Vec<u32>>,
 }
+
+/// The longest free range kept in [`FreeRanges`]' quick lists.
+const QUICK_MAX: u32 = 64;
 
 impl FreeRanges {
     /// One free range `[first, first + len)`.
     fn new(first: u32, len: u32) -> Self {
-        let mut f = Self::default();
+        let mut f = Self {
+            quick: vec![Vec::new(); QUICK_MAX as usize + 1],
+            ..Self::default()
+        };
         if len > 0 {
             f.insert(first, len);
         }
@@ -180,9 +229,32 @@ impl FreeRanges {
         self.by_len.remove(&(len, first));
     }
 
-    /// The start of `len` entries cut from the smallest range that holds
-    /// them (the lowest such range among equals).
+    /// The start of `len` entries: a quick list's range of that length,
+    /// else cut from the shortest quick range that holds them, else from
+    /// the smallest range of the trees that does (the lowest among
+    /// equals); the quick lists merged into the trees before a miss.
     fn take(&mut self, len: u32) -> Option<u32> {
+        if len == 0 {
+            return None;
+        }
+        if len <= QUICK_MAX {
+            for l in len..=QUICK_MAX {
+                if let Some(first) = self.quick[l as usize].pop() {
+                    if l > len {
+                        self.quick[(l - len) as usize].push(first + len);
+                    }
+                    return Some(first);
+                }
+            }
+        }
+        if let Some(first) = self.take_tree(len) {
+            return Some(first);
+        }
+        self.consolidate();
+        self.take_tree(len)
+    }
+
+    fn take_tree(&mut self, len: u32) -> Option<u32> {
         let &(l, first) = self.by_len.range((len, 0)..).next()?;
         self.remove(first, l);
         if l > len {
@@ -191,8 +263,20 @@ impl FreeRanges {
         Some(first)
     }
 
-    /// Frees `[first, first + len)`, merged with free neighbours.
-    fn give(&mut self, mut first: u32, mut len: u32) {
+    /// Frees `[first, first + len)`: to a quick list if short, else into
+    /// the trees, merged with free neighbours there.
+    fn give(&mut self, first: u32, len: u32) {
+        if len == 0 {
+            return;
+        }
+        if len <= QUICK_MAX {
+            self.quick[len as usize].push(first);
+        } else {
+            self.give_tree(first, len);
+        }
+    }
+
+    fn give_tree(&mut self, mut first: u32, mut len: u32) {
         if let Some(&next) = self.by_start.get(&(first + len)) {
             self.remove(first + len, next);
             len += next;
@@ -207,9 +291,19 @@ impl FreeRanges {
         self.insert(first, len);
     }
 
-    /// The ranges `(first, len)` in order.
+    /// Every quick list's ranges merged into the trees.
+    fn consolidate(&mut self) {
+        for l in 1..self.quick.len() {
+            for first in std::mem::take(&mut self.quick[l]) {
+                self.give_tree(first, l as u32);
+            }
+        }
+    }
+
+    /// The ranges `(first, len)` in order, merged.
     #[cfg(test)]
-    fn ranges(&self) -> Vec<(u32, u32)> {
+    fn ranges(&mut self) -> Vec<(u32, u32)> {
+        self.consolidate();
         self.by_start.iter().map(|(&f, &l)| (f, l)).collect()
     }
 }
@@ -311,28 +405,13 @@ impl Gpu {
             vec![([0; 3], flat.meta.dims)],
             SplitTree::Leaf(0),
         );
-        self.state.live[usize::from(f64)] = Some(Live {
-            cells: flat.cells.clone(),
-            occupancy: flat.occupancy.clone(),
-            free: FreeRanges::new(n_refs, ref_capacity.saturating_sub(n_refs)),
+        self.state.live[usize::from(f64)] = Some(Live::new(
+            &flat,
             ref_capacity,
-            ref_used: n_refs,
-            tri_count: n_tris,
             tri_capacity,
-            n_structures: flat.meta.n_structures,
             limit,
-            points_per_thread: points_per_thread(self.info().kind),
-            refs: {
-                let mut r = flat.ref_tris.clone();
-                r.resize(ref_capacity as usize, 0);
-                r
-            },
-            points: {
-                let mut b = bytemuck::cast_slice::<[S; 3], u8>(&flat.ref_points).to_vec();
-                b.resize(ref_capacity as usize * point as usize, 0);
-                b
-            },
-        });
+            points_per_thread(self.info().kind),
+        ));
         Ok(())
     }
 
@@ -865,16 +944,17 @@ impl Live {
     }
 }
 
-/// The fewest new reference points worth a thread (each ~0.3 µs; a thread
-/// costs tens of microseconds to start): 256 beside a GPU, whose frame
-/// leaves the host's cores idle while an update is prepared; 2 048 on a
-/// CPU device (lavapipe), whose frame runs on those same cores (there, 256
-/// made a `menger:5` replay's preparation twice as slow on 2 cores).
+/// The fewest new reference points worth a thread (each ~0.15 µs on the
+/// development box; a scoped thread's start and join cost ~0.1 ms there:
+/// the 1 380 new points of a `menger:5` replay step at 201³ took 0.213 ms
+/// on one thread and 0.256 on two): 2 048 beside a GPU, whose frame leaves
+/// the host's cores idle while an update is prepared; 8 192 on a CPU
+/// device (lavapipe), whose frame runs on those same cores.
 fn points_per_thread(kind: crate::DeviceKind) -> usize {
     if kind == crate::DeviceKind::Cpu {
-        2048
+        8192
     } else {
-        256
+        2048
     }
 }
 
@@ -959,9 +1039,43 @@ mod tests {
             DeviceKind::Integrated,
             DeviceKind::Virtual,
         ] {
-            assert!(points_per_thread(k) <= 256, "{k:?}");
+            assert!(
+                points_per_thread(k) < points_per_thread(DeviceKind::Cpu),
+                "{k:?}"
+            );
+            // A thread pays for its start: a thousand points at least.
+            assert!(points_per_thread(k) >= 1024, "{k:?}");
         }
-        assert!(points_per_thread(DeviceKind::Cpu) >= 2048);
+    }
+
+    /// A short freed range waits in its quick list (the trees untouched)
+    /// for the next request of its length, or a shorter one that splits
+    /// it; long ones merge in the trees at once; a request neither holds
+    /// merges the lists first.
+    #[test]
+    fn short_freed_ranges_are_reused_from_quick_lists() {
+        let mut f = FreeRanges::new(0, 1000);
+        let a = f.take(10).unwrap();
+        let b = f.take(30).unwrap();
+        let c = f.take(100).unwrap();
+        assert_eq!((a, b, c), (0, 10, 40));
+        let trees = f.by_start.clone();
+        f.give(b, 30);
+        assert_eq!(f.by_start, trees, "short: the trees untouched");
+        assert_eq!(f.take(30), Some(b), "its length again: the same range");
+        f.give(b, 30);
+        assert_eq!(f.take(20), Some(b), "shorter: split");
+        assert_eq!(f.take(10), Some(b + 20), "the rest waits as a 10");
+        f.give(c, 100);
+        assert!(f.by_start.contains_key(&c), "long: into the trees");
+        // Free: [10, 40) in the lists, [40, 1000) merged in the trees.
+        f.give(b, 20);
+        f.give(b + 20, 10);
+        assert_eq!(f.take(991), None, "longer than all that is free");
+        assert_eq!(f.take(961), Some(b), "found once the lists merge");
+        f.give(b, 961);
+        f.give(a, 10);
+        assert_eq!(f.ranges(), vec![(0, 1000)]);
     }
 
     /// Regression (first-fit scans of thousands of fragments made replays

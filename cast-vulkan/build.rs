@@ -141,7 +141,13 @@ const VARIANTS: &[(&str, &str, &[&str])] = &[
 /// The variants with a joined twin (`{name}-joined`, and `{name}-joined-mt`
 /// from `{name}-mt`): the walk over out-of-core parts in one pass, every
 /// part reached by its buffer addresses (common.glsl's `PARTS_JOINED`).
-const JOINED: &[&str] = &["single", "single-big", "single-r64", "single-big-r64"];
+const JOINED: &[&str] = &[
+    "single",
+    "single-big",
+    "single-r64",
+    "single-big-r64",
+    "single-stats",
+];
 
 /// Every variant: the table, then the joined twins.
 fn variants() -> Vec<(String, &'static str, Vec<&'static str>)> {
@@ -151,10 +157,11 @@ fn variants() -> Vec<(String, &'static str, Vec<&'static str>)> {
         .collect();
     for base in JOINED {
         for (suffix, twin) in [("", base.to_string()), ("-mt", format!("{base}-mt"))] {
-            let &(_, root, defines) = VARIANTS
-                .iter()
-                .find(|x| x.0 == twin)
-                .unwrap_or_else(|| panic!("no variant {twin} to join"));
+            // The instrumented build has no Möller–Trumbore twin.
+            let Some(&(_, root, defines)) = VARIANTS.iter().find(|x| x.0 == twin) else {
+                assert!(!suffix.is_empty(), "no variant {twin} to join");
+                continue;
+            };
             let mut defs = defines.to_vec();
             defs.push("PARTS_JOINED");
             v.push((format!("{base}-joined{suffix}"), root, defs));

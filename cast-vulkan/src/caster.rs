@@ -1379,9 +1379,11 @@ impl Gpu {
     }
 
     /// `repeat` dispatches of `variant`'s main pass over the whole frame
-    /// (the first out-of-core part), without list passes or read-back of
-    /// the answers; `setup` runs once the frame buffers exist. `who` names
-    /// the request in errors.
+    /// (over scene part `part`, or every part for the joined walk's
+    /// [`JOINED`]), without list passes or read-back of the answers;
+    /// `setup` runs once the frame buffers exist. `who` names the request
+    /// in errors.
+    #[allow(clippy::too_many_arguments)]
     fn main_pass(
         &mut self,
         who: &str,
@@ -1389,6 +1391,7 @@ impl Gpu {
         variant: &'static str,
         f64: bool,
         camera: &Camera,
+        part: usize,
         repeat: u32,
         setup: impl FnOnce(&mut Self) -> Result<(), VkError>,
     ) -> Result<(), VkError> {
@@ -1398,8 +1401,8 @@ impl Gpu {
         let px = camera.width as u64 * camera.height as u64;
         self.frame_buffers(px, 2 * px)?;
         setup(self)?;
-        let (pipeline, groups) = self.prepare_pass(info, variant, f64, 0, camera, &[], false)?;
-        self.dispatch(pipeline, f64, 0, groups, Tail::ReadBack(4), None, repeat)
+        let (pipeline, groups) = self.prepare_pass(info, variant, f64, part, camera, &[], false)?;
+        self.dispatch(pipeline, f64, part, groups, Tail::ReadBack(4), None, repeat)
     }
 
     /// Steady-state GPU time of caster `name`'s main pass: `n` dispatches
@@ -1426,7 +1429,7 @@ impl Gpu {
             )));
         }
         let n = n.clamp(1, crate::gpu::MAX_REPEAT);
-        self.main_pass(name, &info, info.variant, f64, camera, n, |_| Ok(()))?;
+        self.main_pass(name, &info, info.variant, f64, camera, 0, n, |_| Ok(()))?;
         self.timestamps_each(n)
             .ok_or_else(|| VkError::Setting("timestamps unavailable".into()))
     }
@@ -1447,7 +1450,18 @@ impl Gpu {
         let info = *find("vk-single").expect("registered");
         let f64 = precision == Precision::F64;
         self.need_f64(f64)?;
-        self.main_pass("cast_stats", &info, "single-stats", f64, camera, 1, |gpu| {
+        // A scene in parts: counted by the joined walk where it applies,
+        // else in the first part only.
+        let joined = self.state.scenes[slot(f64)]
+            .as_ref()
+            .is_some_and(|s| s.parts.len() > 1)
+            && self.joins(&info, f64, false);
+        let (variant, part) = if joined {
+            ("single-stats-joined", JOINED)
+        } else {
+            ("single-stats", 0)
+        };
+        self.main_pass("cast_stats", &info, variant, f64, camera, part, 1, |gpu| {
             gpu.ensure(
                 |s| &mut s.stats,
                 "stats",
@@ -1476,8 +1490,8 @@ impl Gpu {
 
     /// The driver's statistics of the main pass's pipeline of caster
     /// `name` in `precision` (`adaptive`: the adaptive frame's, which is
-    /// the adaptive build where the uploaded scenes allow it) as the next
-    /// cast would build it: `(name, value)` pairs as the driver reports
+    /// the adaptive build where the uploaded scenes allow it; the joined
+    /// walk's twin over out-of-core parts) as the next cast would build it: `(name, value)` pairs as the driver reports
     /// them, such as registers and spills. An error where the device does
     /// not report them (`VK_KHR_pipeline_executable_properties`).
     pub fn pipeline_statistics(
@@ -1490,7 +1504,14 @@ impl Gpu {
         let info = *find(name).ok_or_else(|| VkError::UnknownCaster(name.into()))?;
         let f64 = precision == Precision::F64 && !adaptive;
         self.need_f64(f64 || adaptive)?;
-        let (info, _) = self.adaptive_caster(&info, adaptive);
+        let several = self.state.scenes[slot(f64)]
+            .as_ref()
+            .is_some_and(|s| s.parts.len() > 1);
+        let joined = info.needs_scene && several && self.joins(&info, f64, adaptive);
+        let (mut info, _) = self.adaptive_caster(&info, adaptive);
+        if joined {
+            info = info.joined();
+        }
         let key = PipelineKey {
             variant: info.variant,
             f64,

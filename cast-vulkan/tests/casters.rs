@@ -469,8 +469,9 @@ fn adaptive_flags_equal_distances_of_faces_that_are_not_coplanar() {
 }
 
 /// `Gpu::pipeline_statistics`: the driver's statistics of the pipeline a
-/// cast would use — where it reports them (lavapipe does), non-empty, and
-/// those of the adaptive build (both scenes uploaded) are its own, not the
+/// cast would use — where it reports them (NVIDIA does; lavapipe of Mesa
+/// 22.3 does not), non-empty, and those of the adaptive build (both scenes
+/// uploaded) and of the joined walk over parts are their own, not the
 /// plain f32 pass's; elsewhere a typed error.
 #[test]
 fn pipeline_statistics_are_the_pipelines_a_cast_uses() {
@@ -478,6 +479,21 @@ fn pipeline_statistics_are_the_pipelines_a_cast_uses() {
     let scene = generate("menger:2").unwrap();
     let cg = classified(&scene);
     upload_both(&mut g, &scene, &cg);
+    // The scene in parts, cast by the joined walk.
+    let f64g = FlatGrid::<f64>::new(&scene, &cg);
+    let mut parts = common::gpu(&Settings {
+        memory_budget: Some(f64g.bytes() as u64 / 4 + 256),
+        ..settings()
+    });
+    parts
+        .upload_scene(&FlatGrid::<f32>::new(&scene, &cg))
+        .unwrap();
+    parts.upload_scene(&f64g).unwrap();
+    assert!(parts.scene_parts(Precision::F32) > 1);
+    let frame = parts
+        .cast("vk-single", Precision::F32, &camera(8, 6))
+        .unwrap();
+    assert!(frame.joined);
     match g.pipeline_statistics("vk-single", Precision::F32, false) {
         Ok(f32s) => {
             eprintln!("vk-single f32: {f32s:?}");
@@ -488,12 +504,22 @@ fn pipeline_statistics_are_the_pipelines_a_cast_uses() {
             eprintln!("vk-single adaptive: {adaptive:?}");
             assert!(!adaptive.is_empty());
             assert_ne!(adaptive, f32s, "the adaptive build's own pipeline");
+            // A scene in parts: the joined walk's twin, as its cast uses.
+            let joined = parts
+                .pipeline_statistics("vk-single", Precision::F32, false)
+                .unwrap();
+            eprintln!("vk-single f32 joined: {joined:?}");
+            assert_ne!(joined, f32s, "the joined twin's own pipeline");
         }
-        Err(e) => assert!(matches!(e, VkError::Setting(_)), "{e}"),
+        Err(e) => {
+            eprintln!("no statistics: {e}");
+            assert!(matches!(e, VkError::Setting(_)), "{e}")
+        }
     }
     assert!(matches!(
         g.pipeline_statistics("vk-none", Precision::F32, false),
         Err(VkError::UnknownCaster(_))
     ));
     clean(&g);
+    clean(&parts);
 }

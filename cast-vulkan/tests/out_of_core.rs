@@ -216,3 +216,39 @@ fn a_list_of_millions_of_pixels_stays_within_the_work_group_limits() {
     assert!(a == b);
     common::clean(&g);
 }
+
+/// The instrumented build over parts (`Gpu::cast_stats`) counts the joined
+/// walk's work: every ray once, and the surface cells, references, tests
+/// and crossings of the in-core walk (only the empty cells walked may
+/// differ: the brick skipping restarts at each part's boundary).
+#[test]
+fn the_joined_walk_counts_the_in_core_work() {
+    let (_, f32g, _) = common::classified_flats("menger:3");
+    let camera = Camera {
+        width: 40,
+        height: 30,
+        ..Camera::default()
+    };
+    let count = |budget: Option<u64>| {
+        let mut g = Gpu::new(&Settings {
+            validation: true,
+            memory_budget: budget,
+            ..Settings::default()
+        })
+        .unwrap();
+        g.upload_scene(&f32g).unwrap();
+        let parts = g.scene_parts(Precision::F32);
+        let c = g.cast_stats(Precision::F32, &camera).unwrap();
+        common::clean(&g);
+        (parts, c)
+    };
+    let (one, whole) = count(None);
+    assert_eq!(one, 1);
+    let (parts, joined) = count(Some(f32g.bytes() as u64 / 8 + 256));
+    assert!(parts > 4, "{parts} parts");
+    assert!(whole[0] > 0, "{whole:?}");
+    // rays, surface cells, references, tests, crossings, secondary.
+    for k in [0, 2, 3, 4, 5, 6, 7] {
+        assert_eq!(joined[k], whole[k], "counter {k}: {joined:?} against {whole:?}");
+    }
+}

@@ -128,6 +128,8 @@ const VARIANTS: &[(&str, &str, &[&str])] = &[
     // The list collection of a frame kept on the device
     // (Gpu::cast_on_device).
     ("collect", "collect.comp", &[]),
+    // A live update's scatter (Gpu::copy_deferred).
+    ("scatter", "scatter.comp", &[]),
     // The same appending a subgroup's entries with one atomic, in lane
     // order (devices with subgroup ballots).
     ("collect-ballot", "collect.comp", &["BALLOT"]),

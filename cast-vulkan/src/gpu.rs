@@ -132,6 +132,9 @@ pub struct Gpu {
     walk_pool: vk::DescriptorPool,
     walk_sets: Vec<vk::DescriptorSet>,
     pipelines: HashMap<PipelineKey, vk::Pipeline>,
+    /// The live updates' scatter (`scatter.comp`): its layout (push
+    /// constants only) and pipeline, made on first use.
+    scatter: Option<(vk::PipelineLayout, vk::Pipeline)>,
     /// Sources reloaded from disk, by root file (`Gpu::reload`).
     reloaded: HashMap<String, String>,
     info: DeviceInfo,
@@ -308,6 +311,7 @@ impl Gpu {
             walk_pool: vk::DescriptorPool::null(),
             walk_sets: Vec::new(),
             pipelines: HashMap::new(),
+            scatter: None,
             reloaded: HashMap::new(),
             info,
             float64: have_f64,
@@ -469,6 +473,73 @@ impl Gpu {
         unsafe {
             self.device
                 .get_buffer_device_address(&vk::BufferDeviceAddressInfo::default().buffer(b.raw))
+        }
+    }
+
+    /// The device address of buffer `raw` (made with
+    /// `SHADER_DEVICE_ADDRESS`: a storage buffer while addresses are on).
+    pub(crate) fn raw_address(&self, raw: vk::Buffer) -> u64 {
+        // SAFETY: a live buffer of this device, made with the usage.
+        unsafe {
+            self.device
+                .get_buffer_device_address(&vk::BufferDeviceAddressInfo::default().buffer(raw))
+        }
+    }
+
+    /// Makes the scatter's layout and pipeline if they are not made yet.
+    fn scatter_pipeline(&mut self) -> Result<(), VkError> {
+        if self.scatter.is_some() {
+            return Ok(());
+        }
+        let v = crate::shaders::variant("scatter", false)
+            .ok_or_else(|| VkError::Shader("no variant scatter".into()))?;
+        let words = crate::shaders::words(v.spirv)?;
+        let d = &self.device;
+        let range = [vk::PushConstantRange::default()
+            .stage_flags(vk::ShaderStageFlags::COMPUTE)
+            .size(std::mem::size_of::<ScatterPush>() as u32)];
+        // SAFETY: valid SPIR-V from glslang; create infos outlive the calls;
+        // what a failure leaves is destroyed here.
+        unsafe {
+            let layout = call(
+                "vkCreatePipelineLayout",
+                d.create_pipeline_layout(
+                    &vk::PipelineLayoutCreateInfo::default().push_constant_ranges(&range),
+                    None,
+                ),
+            )?;
+            let module = match call(
+                "vkCreateShaderModule",
+                d.create_shader_module(&vk::ShaderModuleCreateInfo::default().code(&words), None),
+            ) {
+                Ok(m) => m,
+                Err(e) => {
+                    d.destroy_pipeline_layout(layout, None);
+                    return Err(e);
+                }
+            };
+            let stage = vk::PipelineShaderStageCreateInfo::default()
+                .stage(vk::ShaderStageFlags::COMPUTE)
+                .module(module)
+                .name(c"main");
+            let info = [vk::ComputePipelineCreateInfo::default()
+                .stage(stage)
+                .layout(layout)];
+            let res = d.create_compute_pipelines(vk::PipelineCache::null(), &info, None);
+            d.destroy_shader_module(module, None);
+            match res {
+                Ok(p) => {
+                    self.scatter = Some((layout, p[0]));
+                    Ok(())
+                }
+                Err((_, r)) => {
+                    d.destroy_pipeline_layout(layout, None);
+                    Err(VkError::Call {
+                        what: "vkCreateComputePipelines",
+                        result: r,
+                    })
+                }
+            }
         }
     }
 
@@ -639,6 +710,38 @@ impl Gpu {
             return Ok(());
         }
         self.flush()?;
+        // One dispatch scattering the packed bytes where buffer addresses
+        // allow it (the region table after the bytes, 16-byte aligned).
+        let scatter = self
+            .settings
+            .scatter
+            .unwrap_or(self.info.kind != crate::DeviceKind::Cpu);
+        let regions = if self.joined && scatter && copies.len() >= SCATTER_MIN_COPIES {
+            scatter_regions(copies, |b| self.raw_address(b))
+        } else {
+            None
+        };
+        if let Some(regions) = regions {
+            self.scatter_pipeline()?;
+            let mut packed = bytes.to_vec();
+            packed.resize(bytes.len().next_multiple_of(16), 0);
+            let table_at = packed.len() as u64;
+            packed.extend_from_slice(bytemuck::cast_slice(&regions));
+            let staging = self.staging_for(&packed)?;
+            let src = self.address(&staging);
+            let table = src + table_at;
+            let push = ScatterPush {
+                src: [src as u32, (src >> 32) as u32],
+                regions: [table as u32, (table >> 32) as u32],
+                first: 0,
+            };
+            self.state.deferred = Some(Deferred {
+                staging,
+                groups: Vec::new(),
+                scatter: Some((push, regions.len() as u32)),
+            });
+            return Ok(());
+        }
         let staging = self.staging_for(bytes)?;
         // Regions grouped by destination, in order.
         let mut groups: Vec<(vk::Buffer, Vec<vk::BufferCopy>)> = Vec::new();
@@ -652,7 +755,11 @@ impl Gpu {
                 _ => groups.push((dst, vec![r])),
             }
         }
-        self.state.deferred = Some(Deferred { staging, groups });
+        self.state.deferred = Some(Deferred {
+            staging,
+            groups,
+            scatter: None,
+        });
         Ok(())
     }
 
@@ -681,10 +788,11 @@ impl Gpu {
                 } else {
                     need
                 };
+                // STORAGE_BUFFER: the scatter reads it by its address.
                 self.buffer(
                     "staging",
                     size,
-                    vk::BufferUsageFlags::TRANSFER_SRC,
+                    vk::BufferUsageFlags::TRANSFER_SRC | vk::BufferUsageFlags::STORAGE_BUFFER,
                     MemoryLocation::CpuToGpu,
                 )?
             }
@@ -734,13 +842,32 @@ impl Gpu {
                     for (dst, regions) in &df.groups {
                         d.cmd_copy_buffer(self.cmd, df.staging.raw, *dst, regions);
                     }
+                    if let (Some((push, n)), Some((layout, pipeline))) = (df.scatter, self.scatter)
+                    {
+                        d.cmd_bind_pipeline(self.cmd, vk::PipelineBindPoint::COMPUTE, pipeline);
+                        let mut first = 0;
+                        while first < n {
+                            let p = ScatterPush { first, ..push };
+                            d.cmd_push_constants(
+                                self.cmd,
+                                layout,
+                                vk::ShaderStageFlags::COMPUTE,
+                                0,
+                                bytemuck::bytes_of(&p),
+                            );
+                            let groups = (n - first).min(SCATTER_GROUPS);
+                            d.cmd_dispatch(self.cmd, groups, 1, 1);
+                            first += groups;
+                        }
+                    }
                     // Before whatever this submission does with them.
                     crate::caster::memory_barrier(
                         d,
                         self.cmd,
                         (
-                            vk::PipelineStageFlags::TRANSFER,
-                            vk::AccessFlags::TRANSFER_WRITE,
+                            vk::PipelineStageFlags::TRANSFER
+                                | vk::PipelineStageFlags::COMPUTE_SHADER,
+                            vk::AccessFlags::TRANSFER_WRITE | vk::AccessFlags::SHADER_WRITE,
                         ),
                         (
                             vk::PipelineStageFlags::ALL_COMMANDS,
@@ -1151,6 +1278,70 @@ pub(crate) unsafe fn write_storage_set(
 pub(crate) struct Deferred {
     pub(crate) staging: Buffer,
     pub(crate) groups: Vec<(vk::Buffer, Vec<vk::BufferCopy>)>,
+    /// The scatter instead of the copies: the push constants (the region
+    /// table follows the bytes in the staging buffer) and the regions.
+    pub(crate) scatter: Option<(ScatterPush, u32)>,
+}
+
+/// One region of a live update's scatter (`scatter.comp`'s `Regions`):
+/// the destination's device address, the first source word, the words.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+pub(crate) struct ScatterRegion {
+    pub(crate) dst: [u32; 2],
+    pub(crate) src_word: u32,
+    pub(crate) words: u32,
+}
+
+/// `scatter.comp`'s push constants: the staging buffer's address, the
+/// region table's, the first region of the dispatch.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+pub(crate) struct ScatterPush {
+    pub(crate) src: [u32; 2],
+    pub(crate) regions: [u32; 2],
+    pub(crate) first: u32,
+}
+
+/// Work groups of one scatter dispatch at most (the guaranteed
+/// `maxComputeWorkGroupCount[0]`); more regions take several.
+const SCATTER_GROUPS: u32 = 65_535;
+
+/// Words of a scatter region at most: a longer range takes several work
+/// groups.
+const SCATTER_WORDS: u64 = 4096;
+
+/// Copies worth a scatter: fewer go as `vkCmdCopyBuffer` regions (a
+/// host list, an image).
+const SCATTER_MIN_COPIES: usize = 4;
+
+/// The scatter's region table for `copies` (destination buffer, offset in
+/// the packed bytes, offset in the destination, size) whose destinations
+/// are at `address`, ranges longer than [`SCATTER_WORDS`] split: `None`
+/// where a range is not whole words.
+pub(crate) fn scatter_regions(
+    copies: &[(vk::Buffer, u64, u64, u64)],
+    address: impl Fn(vk::Buffer) -> u64,
+) -> Option<Vec<ScatterRegion>> {
+    let mut out = Vec::with_capacity(copies.len());
+    for &(dst, from, to, size) in copies {
+        if from % 4 != 0 || to % 4 != 0 || size % 4 != 0 {
+            return None;
+        }
+        let base = address(dst) + to;
+        let mut k = 0;
+        while k < size / 4 {
+            let words = (size / 4 - k).min(SCATTER_WORDS);
+            let a = base + 4 * k;
+            out.push(ScatterRegion {
+                dst: [a as u32, (a >> 32) as u32],
+                src_word: u32::try_from(from / 4 + k).ok()?,
+                words: words as u32,
+            });
+            k += words;
+        }
+    }
+    Some(out)
 }
 
 impl Drop for Gpu {
@@ -1167,6 +1358,10 @@ impl Drop for Gpu {
             for (_, p) in self.pipelines.drain() {
                 self.device.destroy_pipeline(p, None);
             }
+            if let Some((layout, p)) = self.scatter.take() {
+                self.device.destroy_pipeline(p, None);
+                self.device.destroy_pipeline_layout(layout, None);
+            }
             self.device.destroy_descriptor_pool(self.desc_pool, None);
             self.device.destroy_descriptor_pool(self.walk_pool, None);
             self.device
@@ -1181,5 +1376,50 @@ impl Drop for Gpu {
             ManuallyDrop::drop(&mut self.allocator);
             self.device.destroy_device(None);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ash::vk::Handle;
+
+    /// The scatter's regions: word offsets from byte offsets, destination
+    /// addresses per buffer, long ranges split at `SCATTER_WORDS`, ranges
+    /// that are not whole words refused (the copies take them).
+    #[test]
+    fn scatter_regions_split_long_ranges_and_refuse_partial_words() {
+        let (a, b) = (vk::Buffer::from_raw(1), vk::Buffer::from_raw(2));
+        let address = |buf: vk::Buffer| if buf == a { 0x1_0000_0000 } else { 0x2000 };
+        let long = 4 * SCATTER_WORDS + 8;
+        let r = scatter_regions(&[(a, 0, 16, 8), (b, 8, 4, long)], address).unwrap();
+        let at = |x: u64| [x as u32, (x >> 32) as u32];
+        assert_eq!(
+            r,
+            vec![
+                ScatterRegion {
+                    dst: at(0x1_0000_0010),
+                    src_word: 0,
+                    words: 2
+                },
+                ScatterRegion {
+                    dst: at(0x2004),
+                    src_word: 2,
+                    words: SCATTER_WORDS as u32
+                },
+                ScatterRegion {
+                    dst: at(0x2004 + 4 * SCATTER_WORDS),
+                    src_word: 2 + SCATTER_WORDS as u32,
+                    words: 2
+                },
+            ]
+        );
+        assert_eq!(scatter_regions(&[(a, 0, 0, 6)], address), None);
+        assert_eq!(scatter_regions(&[(a, 2, 0, 8)], address), None);
+        assert_eq!(scatter_regions(&[(a, 0, 0, 0)], address), Some(Vec::new()));
+        // scatter.comp reads a region as a uvec4 and the push constants at
+        // offsets 0, 8, 16.
+        assert_eq!(std::mem::size_of::<ScatterRegion>(), 16);
+        assert_eq!(std::mem::size_of::<ScatterPush>(), 20);
     }
 }

@@ -1,7 +1,7 @@
 //! The driver's key/value settings (the thesis's driver options):
 //! `precision`, `workgroup`, `caster`, `device`, `memory-budget`,
 //! `triangle-test`, `validation`, `list-spread`, `adaptive`, `ballot`,
-//! `joined`.
+//! `joined`, `scatter`.
 
 use crate::VkError;
 use grid::Precision;
@@ -76,6 +76,14 @@ pub struct Settings {
     /// `bufferDeviceAddress`; kept on the device and read back alike; off:
     /// a pass per part).
     pub joined: bool,
+    /// Whether a live update reaches the device in one compute dispatch
+    /// that scatters its packed bytes (`scatter.comp`, devices with
+    /// `bufferDeviceAddress`) rather than one `vkCmdCopyBuffer` region per
+    /// changed range (~900 for a `menger:5` replay step at 201³). `None`
+    /// (the default): beside a GPU yes, on a CPU device no (lavapipe runs
+    /// the regions as memcpys, and the dispatch's ~900 work groups made
+    /// its replay frame 1.04 -> 1.58 ms).
+    pub scatter: Option<bool>,
 }
 
 impl Default for Settings {
@@ -93,6 +101,7 @@ impl Default for Settings {
             adaptive: AdaptiveMode::Recast,
             ballot: true,
             joined: true,
+            scatter: None,
         }
     }
 }
@@ -112,13 +121,15 @@ impl Settings {
         "adaptive",
         "ballot",
         "joined",
+        "scatter",
     ];
 
     /// Sets `key` to `value`: `precision=f32|f64`, `workgroup=XxY` (or
     /// `N` for `N×1`), `caster=NAME`, `device=INDEX|NAME`,
     /// `memory-budget=BYTES`, `max-binding=BYTES`, `triangle-test=watertight|moller-trumbore`,
     /// `validation=on|off`, `list-spread=1|2|4|8|16|32`,
-    /// `adaptive=inline|recast`, `ballot=on|off`, `joined=on|off`.
+    /// `adaptive=inline|recast`, `ballot=on|off`, `joined=on|off`,
+    /// `scatter=on|off|auto`.
     pub fn set(&mut self, key: &str, value: &str) -> Result<(), VkError> {
         let bad = |what: &str| Err(VkError::Setting(format!("{key}={value}: {what}")));
         match key {
@@ -161,7 +172,8 @@ impl Settings {
                     _ => return bad("expected watertight or moller-trumbore"),
                 }
             }
-            "validation" | "ballot" | "joined" => {
+            "scatter" if value == "auto" => self.scatter = None,
+            "validation" | "ballot" | "joined" | "scatter" => {
                 let on = match value {
                     "on" | "true" | "1" => true,
                     "off" | "false" | "0" => false,
@@ -171,6 +183,8 @@ impl Settings {
                     self.ballot = on;
                 } else if key == "joined" {
                     self.joined = on;
+                } else if key == "scatter" {
+                    self.scatter = Some(on);
                 } else {
                     self.validation = on;
                 }
@@ -232,6 +246,10 @@ mod tests {
         assert!(!s.ballot);
         s.set("joined", "off").unwrap();
         assert!(!s.joined);
+        s.set("scatter", "off").unwrap();
+        assert_eq!(s.scatter, Some(false));
+        s.set("scatter", "auto").unwrap();
+        assert_eq!(s.scatter, None);
         for bad in [
             "precision=f16",
             "workgroup=0x8",

@@ -30,12 +30,23 @@ fn fresh(scene: &Scene, cg: &ClassifiedGrid) -> [grid::HitBuffer; 2] {
     [Precision::F32, Precision::F64].map(|p| g.cast("vk-single", p, &camera()).unwrap().hits)
 }
 
+/// Both ways an update reaches the device: the scatter dispatch (the
+/// default beside a GPU) and the copy regions.
 #[test]
 fn volume_by_volume_updates_cast_what_a_full_upload_casts() {
+    for scatter in [true, false] {
+        updates_cast_what_a_full_upload_casts(Settings {
+            scatter: Some(scatter),
+            ..settings()
+        });
+    }
+}
+
+fn updates_cast_what_a_full_upload_casts(settings: Settings) {
     let scene = generate("menger:3").unwrap();
     let shape = GridBuilder::new(&scene).shape().unwrap();
     let mut cg = ClassifiedGrid::new(&scene, shape);
-    let mut g = Gpu::new(&settings()).unwrap();
+    let mut g = Gpu::new(&settings).unwrap();
     g.upload_live::<f32>(&scene, &cg).unwrap();
     g.upload_live::<f64>(&scene, &cg).unwrap();
     let n = scene.structure_count() as u32;

@@ -71,7 +71,9 @@ commands:
                              device, memory-budget, max-binding,
                              triangle-test, validation, list-spread,
                              adaptive=inline|recast, ballot=on|off,
-                             joined=on|off: out-of-core parts in one pass)
+                             joined=on|off: out-of-core parts in one pass,
+                             scatter=on|off|auto: a live update in one
+                             dispatch, auto: beside a GPU)
       --pipeline-stats       the driver's statistics of the main pass's pipeline
                              (registers, spills: VK_KHR_pipeline_executable_
                              properties) as pipeline_stats in --json

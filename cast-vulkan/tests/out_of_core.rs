@@ -249,6 +249,9 @@ fn the_joined_walk_counts_the_in_core_work() {
     assert!(whole[0] > 0, "{whole:?}");
     // rays, surface cells, references, tests, crossings, secondary.
     for k in [0, 2, 3, 4, 5, 6, 7] {
-        assert_eq!(joined[k], whole[k], "counter {k}: {joined:?} against {whole:?}");
+        assert_eq!(
+            joined[k], whole[k],
+            "counter {k}: {joined:?} against {whole:?}"
+        );
     }
 }

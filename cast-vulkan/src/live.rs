@@ -83,6 +83,9 @@ pub(crate) struct Live {
     /// points of the references new to a cell only.
     refs: Vec<u32>,
     points: Vec<u8>,
+    /// The changed cells' points of the last update, kept for its
+    /// capacity (a fresh buffer each update cost page faults).
+    scratch: Vec<u8>,
 }
 
 impl Live {
@@ -115,6 +118,7 @@ impl Live {
             points_per_thread,
             refs,
             points,
+            scratch: Vec::new(),
         }
     }
 
@@ -800,14 +804,21 @@ impl Live {
         // references it had already come from the mirror; only the new
         // ones are computed (clipped centroids: most of an update's host
         // time), on all cores when there are many.
-        let mut cell_points: Vec<Vec<u8>> = Vec::with_capacity(changed.len());
+        // One buffer of every changed cell's points, cell k's from
+        // point_at[k] (a buffer per cell cost an allocation each).
+        let mut point_at: Vec<usize> = Vec::with_capacity(changed.len() + 1);
+        let mut points = std::mem::take(&mut live.scratch);
+        points.clear();
         let mut missing: Vec<(usize, usize, u32)> = Vec::new();
         for (k, &c) in changed.iter().enumerate() {
             let old = live.cells[c as usize];
             let (o0, o1) = (old.first as usize, (old.first + old.count) as usize);
             let old_refs = &live.refs[o0..o1];
             let refs = grid.cell_refs(c as usize);
-            let mut pts = vec![0u8; refs.len() * ps];
+            let at = points.len();
+            point_at.push(at);
+            points.resize(at + refs.len() * ps, 0);
+            let pts = &mut points[at..];
             // Most often (a volume's triangles have the highest ids) the
             // cell keeps its references in order and gains new ones after
             // them: their points come over in one copy.
@@ -829,8 +840,8 @@ impl Live {
                     }
                 }
             }
-            cell_points.push(pts);
         }
+        point_at.push(points.len());
         let point_of = |&(k, _, t): &(usize, usize, u32)| -> [S; 3] {
             let c = changed[k] as usize;
             let [x, y, z] = shape.coords(c);
@@ -855,7 +866,8 @@ impl Live {
             })
         };
         for (&(k, i, _), p) in missing.iter().zip(&computed) {
-            cell_points[k][i * ps..(i + 1) * ps].copy_from_slice(bytemuck::bytes_of(p));
+            let at = point_at[k] + i * ps;
+            points[at..at + ps].copy_from_slice(bytemuck::bytes_of(p));
         }
         stats.points_computed = missing.len();
         // Destination ranges (offset, bytes) per buffer index.
@@ -881,10 +893,10 @@ impl Live {
                 }
             };
             if count > 0 {
-                let points = &cell_points[k];
+                let cell_points = &points[point_at[k]..point_at[k + 1]];
                 let (f, n) = (first as usize, count as usize);
                 live.refs[f..f + n].copy_from_slice(refs);
-                live.points[f * ps..(f + n) * ps].copy_from_slice(points);
+                live.points[f * ps..(f + n) * ps].copy_from_slice(cell_points);
                 ranges[2].push((first as u64 * 4, count as u64 * 4));
                 ranges[3].push((first as u64 * point_size, count as u64 * point_size));
             }
@@ -901,6 +913,7 @@ impl Live {
             stats.cells += 1;
             stats.refs += count as usize;
         }
+        live.scratch = points;
         // The changed ranges of the cells, the pool and the occupancy bits,
         // copied from the mirror (which now holds what the device will)
         // with the small gaps between them: a few long copies instead of
@@ -998,6 +1011,7 @@ mod tests {
             points_per_thread: 256,
             refs: vec![0; 100],
             points: vec![0; 1200],
+            scratch: Vec::new(),
         };
         let a = l.alloc(10).unwrap();
         let b = l.alloc(20).unwrap();

@@ -110,6 +110,74 @@ if [ "${1:-}" = close ]; then
     run "vk-single adaptive MT on device" 30 $M5 --caster vk-single --precision adaptive --no-readback --triangle-test moller-trumbore --reference exact
     SKIP_FULL=1
 fi
+if [ "${1:-}" = joined ]; then
+    # Why the joined walk over 16 parts cost 7.1x in core on the H100
+    # (3.75 against 0.53 ms; 1.13x on lavapipe, whose "in core" was two
+    # parts): the pipelines' registers and spills, the walk over 2, 4, 8
+    # and 16 parts, the parts' pointers marked restrict (a build of its
+    # own: lavapipe's compiler rejects it), then the replay against the
+    # build before (quick free lists, fewer point threads).
+    run "vk-single f32 on device" 30 $M5 --caster vk-single --no-readback --pipeline-stats
+    run "joined 1/8 on device" 30 $M5 --caster vk-single --memory-budget 49000000 --no-readback --pipeline-stats
+    if [ -x .gpu/xtask-restrict ]; then
+        X=.gpu/xtask-restrict run "restrict joined 1/8 on device" 30 $M5 --caster vk-single --memory-budget 49000000 --no-readback --pipeline-stats
+    fi
+    run "vk-single f32 animate 1 no read-back" 60 menger:5 --caster vk-single --animate 1 --animate-from 13744 --no-readback
+    if [ -x .gpu/xtask-base ]; then
+        X=.gpu/xtask-base run "base f32 animate 1 no read-back" 60 menger:5 --caster vk-single --animate 1 --animate-from 13744 --no-readback
+    fi
+    for b in 196000000 98000000 24500000; do
+        run "joined 1/$((392000000 / b)) on device" 30 $M5 --caster vk-single --memory-budget $b --no-readback
+    done
+    run "pass-by-pass 1/2 on device" 30 $M5 --caster vk-single --memory-budget 196000000 --no-readback --set joined=off
+    run "vk-single adaptive on device" 30 $M5 --caster vk-single --precision adaptive --no-readback --pipeline-stats
+    run "vk-single f32 animate 1 all no read-back" 80 menger:5 --caster vk-single --animate 1 --no-readback
+    SKIP_FULL=1
+fi
+if [ "${1:-}" = scatter ]; then
+    # A live update in one scatter dispatch against ~900 copy regions
+    # (the replay's frame took 1.1 ms beside 0.53 of cast), then the work
+    # of the joined walk counted on the device at 4 and 8 parts (0.69 and
+    # 3.67 ms: the same pipeline, so the same code).
+    run "replay scatter" 60 menger:5 --caster vk-single --animate 1 --animate-from 13744 --no-readback
+    run "replay copies" 60 menger:5 --caster vk-single --animate 1 --animate-from 13744 --no-readback --set scatter=off
+    run "joined 1/2 stats" 30 menger:5 --frames 5 --caster vk-single --memory-budget 196000000 --no-readback --stats --pipeline-stats
+    run "joined 1/4 stats" 30 menger:5 --frames 5 --caster vk-single --memory-budget 98000000 --no-readback --stats --pipeline-stats
+    run "in core stats" 30 menger:5 --frames 5 --caster vk-single --no-readback --stats
+    for wg in 32x1 16x16; do
+        run "joined 1/4 workgroup $wg" 30 $M5 --caster vk-single --memory-budget 98000000 --no-readback --workgroup $wg
+    done
+    run "replay all scatter" 80 menger:5 --caster vk-single --animate 1 --no-readback
+    SKIP_FULL=1
+fi
+if [ "${1:-}" = parts ]; then
+    # The joined walk's step from 4 to 8 parts (0.69 -> 3.67 ms, the same
+    # pipeline and the same work counted on the device): the pass-by-pass
+    # walk at 4 and 8 parts, and dedicated allocations for every device
+    # buffer (.gpu/xtask-exp reads SUBCAST_DEDICATED), then the replay's
+    # scatter against copies twice, interleaved (one call gave 415 and 836
+    # volumes/s, the whole replay with the scatter 913).
+    run "pass-by-pass 1/4" 30 $M5 --caster vk-single --memory-budget 98000000 --no-readback --set joined=off
+    run "joined 1/4" 30 $M5 --caster vk-single --memory-budget 98000000 --no-readback
+    if [ -x .gpu/xtask-exp ]; then
+        for b in 196000000 98000000; do
+            SUBCAST_DEDICATED=1 X=.gpu/xtask-exp run "dedicated joined $b" 30 $M5 --caster vk-single --memory-budget $b --no-readback
+        done
+        SUBCAST_DEDICATED=1 X=.gpu/xtask-exp run "dedicated in core" 30 $M5 --caster vk-single --no-readback
+    fi
+    for round in 1 2; do
+        run "replay copies $round" 60 menger:5 --caster vk-single --animate 1 --animate-from 13744 --no-readback --set scatter=off
+        run "replay scatter $round" 60 menger:5 --caster vk-single --animate 1 --animate-from 13744 --no-readback
+    done
+    # The adaptive recast's spread on the H100 (1.36x f32 at 32; the
+    # H200 gave 1.26x).
+    run "f32 on device" 30 $M5 --caster vk-single --no-readback
+    for sp in 32 16 8 4; do
+        run "adaptive spread $sp" 30 $M5 --caster vk-single --precision adaptive --no-readback --set list-spread=$sp
+    done
+    run "replay all copies" 80 menger:5 --caster vk-single --animate 1 --no-readback --set scatter=off
+    SKIP_FULL=1
+fi
 if [ "${1:-}" = min ]; then
     # A few minutes, for a lease cut short by failed starts: one number for
     # each target still open, the most wanted first (a call cut short
@@ -236,6 +304,8 @@ for row in rows:
         continue
     f = lambda k, fmt: (fmt % r[k]) if r.get(k) is not None else "-"
     print(f"{row['label']:<28} {f('cast_ms', '%9.3f')} {f('cast_ms_steady', '%8.3f')} {f('frame_ms', '%9.3f')} {f('wrong_pixels', '%7d')} {f('recast_rays', '%7d')} {f('hit_pixels', '%8d')}")
+    if (r.get('parts') or 1) > 1:
+        print(f"{'':<28} {r['parts']} parts, joined: {r.get('joined')}")
     if r.get('recast_ms'):
         print(f"{'':<28} of which list passes (recasts, collection) {r['recast_ms']:.3f} ms")
     if r.get('gpu_stats_per_ray') is not None:

@@ -152,29 +152,29 @@ if [ "${1:-}" = scatter ]; then
 fi
 if [ "${1:-}" = parts ]; then
     # The joined walk's step from 4 to 8 parts (0.69 -> 3.67 ms, the same
-    # pipeline and the same work counted on the device): the pass-by-pass
-    # walk at 4 and 8 parts, and dedicated allocations for every device
-    # buffer (.gpu/xtask-exp reads SUBCAST_DEDICATED), then the replay's
+    # pipeline and the same work counted on the device): dedicated
+    # allocations for every device buffer (.gpu/xtask-exp reads
+    # SUBCAST_DEDICATED), the pass-by-pass walk at 8 parts; the replay's
     # scatter against copies twice, interleaved (one call gave 415 and 836
-    # volumes/s, the whole replay with the scatter 913).
-    run "pass-by-pass 1/4" 30 $M5 --caster vk-single --memory-budget 98000000 --no-readback --set joined=off
+    # volumes/s, the whole replay with the scatter 913); the adaptive
+    # recast's spread on the H100 (1.36x f32 at 32; the H200 gave 1.26x).
     run "joined 1/4" 30 $M5 --caster vk-single --memory-budget 98000000 --no-readback
     if [ -x .gpu/xtask-exp ]; then
-        for b in 196000000 98000000; do
-            SUBCAST_DEDICATED=1 X=.gpu/xtask-exp run "dedicated joined $b" 30 $M5 --caster vk-single --memory-budget $b --no-readback
-        done
-        SUBCAST_DEDICATED=1 X=.gpu/xtask-exp run "dedicated in core" 30 $M5 --caster vk-single --no-readback
+        SUBCAST_DEDICATED=1 X=.gpu/xtask-exp run "dedicated joined 1/4" 30 $M5 --caster vk-single --memory-budget 98000000 --no-readback
     fi
+    run "pass-by-pass 1/4" 30 $M5 --caster vk-single --memory-budget 98000000 --no-readback --set joined=off
     for round in 1 2; do
-        run "replay copies $round" 60 menger:5 --caster vk-single --animate 1 --animate-from 13744 --no-readback --set scatter=off
-        run "replay scatter $round" 60 menger:5 --caster vk-single --animate 1 --animate-from 13744 --no-readback
+        run "replay copies $round" 40 menger:5 --caster vk-single --animate 1 --animate-from 13744 --no-readback --set scatter=off
+        run "replay scatter $round" 40 menger:5 --caster vk-single --animate 1 --animate-from 13744 --no-readback
     done
-    # The adaptive recast's spread on the H100 (1.36x f32 at 32; the
-    # H200 gave 1.26x).
     run "f32 on device" 30 $M5 --caster vk-single --no-readback
-    for sp in 32 16 8 4; do
+    for sp in 32 8 4; do
         run "adaptive spread $sp" 30 $M5 --caster vk-single --precision adaptive --no-readback --set list-spread=$sp
     done
+    if [ -x .gpu/xtask-exp ]; then
+        SUBCAST_DEDICATED=1 X=.gpu/xtask-exp run "dedicated joined 1/2" 30 $M5 --caster vk-single --memory-budget 196000000 --no-readback
+        SUBCAST_DEDICATED=1 X=.gpu/xtask-exp run "dedicated in core" 30 $M5 --caster vk-single --no-readback
+    fi
     run "replay all copies" 80 menger:5 --caster vk-single --animate 1 --no-readback --set scatter=off
     SKIP_FULL=1
 fi

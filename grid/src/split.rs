@@ -14,7 +14,7 @@
 //! the eye meets the parts in that order (a BSP property), so the first
 //! part that hits a pixel holds its nearest hit.
 
-use crate::flat::{CellRecord, FlatGrid, Occupancy, TriRecord};
+use crate::flat::{CellRecord, FlatGrid, GridMeta, Occupancy, TriRecord};
 use crate::Real;
 use std::fmt;
 
@@ -62,6 +62,19 @@ impl SplitTree {
                 }),
                 (a, b) => a.or(b),
             },
+        }
+    }
+
+    /// The part holding grid cell `xyz`.
+    fn leaf_of(&self, xyz: [u32; 3]) -> usize {
+        let mut t = self;
+        loop {
+            match t {
+                SplitTree::Leaf(i) => return *i,
+                SplitTree::Node { axis, at, lo, hi } => {
+                    t = if xyz[*axis] < *at { lo } else { hi };
+                }
+            }
         }
     }
 
@@ -130,6 +143,9 @@ impl<S: Real> Part<S> {
         }
     }
 
+    /// Whether the part fits `b` (the split sizes boxes by
+    /// `FlatGrid::box_bytes`, which counts what this measures).
+    #[cfg(test)]
     fn fits(&self, b: &Budget) -> bool {
         let f = &self.flat;
         let largest = [
@@ -148,68 +164,154 @@ impl<S: Real> Part<S> {
 impl<S: Real> FlatGrid<S> {
     /// The part of this grid over the cell box `[lo, hi)`.
     pub fn part(&self, lo: [u32; 3], hi: [u32; 3]) -> Part<S> {
+        let inside = |xyz: [u32; 3]| (0..3).all(|k| xyz[k] >= lo[k] && xyz[k] < hi[k]);
+        self.build_parts(&[(lo, hi)], |xyz| inside(xyz).then_some(0))
+            .pop()
+            .expect("one part")
+    }
+
+    /// The parts over the cell boxes `boxes`, in one pass over the grid's
+    /// cells in Morton order (the order keeps the references of cells a
+    /// ray visits in turn close together): `leaf_of` names the box of a
+    /// cell, if any.
+    fn build_parts(
+        &self,
+        boxes: &[([u32; 3], [u32; 3])],
+        leaf_of: impl Fn([u32; 3]) -> Option<usize>,
+    ) -> Vec<Part<S>> {
         let dims = self.meta.dims;
-        let n = [0, 1, 2].map(|k| (hi[k] - lo[k]) as usize);
-        let mut cells = vec![CellRecord::default(); n[0] * n[1] * n[2]];
-        let mut occupancy = Occupancy::new(dims, &[], self.meta.occ_shift);
-        let mut ref_tris = Vec::new();
-        let mut ref_points = Vec::new();
-        let mut local = vec![u32::MAX; self.triangles.len()];
-        let mut triangles: Vec<TriRecord<S>> = Vec::new();
-        // Morton order of the whole grid, restricted to the box, keeps the
-        // references of cells a ray visits in turn close together.
+        struct Builder<S: Real> {
+            cells: Vec<CellRecord>,
+            occupancy: Occupancy,
+            ref_tris: Vec<u32>,
+            ref_points: Vec<[S; 3]>,
+            local: Vec<u32>,
+            triangles: Vec<TriRecord<S>>,
+        }
+        let mut builders: Vec<Builder<S>> = boxes
+            .iter()
+            .map(|&(lo, hi)| {
+                let n = [0, 1, 2].map(|k| (hi[k] - lo[k]) as usize);
+                Builder {
+                    cells: vec![CellRecord::default(); n[0] * n[1] * n[2]],
+                    occupancy: Occupancy::new(dims, &[], self.meta.occ_shift),
+                    ref_tris: Vec::new(),
+                    ref_points: Vec::new(),
+                    local: vec![u32::MAX; self.triangles.len()],
+                    triangles: Vec::new(),
+                }
+            })
+            .collect();
         for c in crate::flat::morton_order(dims) {
             let c = c as usize;
-            let (x, y, z) = (
-                (c % dims[0] as usize) as u32,
-                ((c / dims[0] as usize) % dims[1] as usize) as u32,
-                (c / (dims[0] as usize * dims[1] as usize)) as u32,
-            );
-            if x < lo[0] || x >= hi[0] || y < lo[1] || y >= hi[1] || z < lo[2] || z >= hi[2] {
-                continue;
-            }
             let cell = self.cells[c];
             if cell.count == 0 {
                 continue;
             }
-            cells[Part::<S>::local(lo, hi, [x, y, z])] = CellRecord {
-                first: ref_tris.len() as u32,
+            let xyz = [
+                (c % dims[0] as usize) as u32,
+                ((c / dims[0] as usize) % dims[1] as usize) as u32,
+                (c / (dims[0] as usize * dims[1] as usize)) as u32,
+            ];
+            let Some(k) = leaf_of(xyz) else {
+                continue;
+            };
+            let (lo, hi) = boxes[k];
+            let b = &mut builders[k];
+            b.cells[Part::<S>::local(lo, hi, xyz)] = CellRecord {
+                first: b.ref_tris.len() as u32,
                 count: cell.count,
             };
-            occupancy.mark([x, y, z]);
+            b.occupancy.mark(xyz);
             for (&t, &p) in self.cell_tris(c).iter().zip(self.cell_points(c)) {
-                if local[t as usize] == u32::MAX {
-                    local[t as usize] = triangles.len() as u32;
-                    triangles.push(self.triangles[t as usize]);
+                if b.local[t as usize] == u32::MAX {
+                    b.local[t as usize] = b.triangles.len() as u32;
+                    b.triangles.push(self.triangles[t as usize]);
                 }
-                ref_tris.push(local[t as usize]);
-                ref_points.push(p);
+                b.ref_tris.push(b.local[t as usize]);
+                b.ref_points.push(p);
             }
         }
-        let mut meta = self.meta;
-        meta.n_refs = ref_tris.len() as u32;
-        meta.n_triangles = triangles.len() as u32;
-        Part {
-            lo,
-            hi,
-            flat: FlatGrid {
-                meta,
-                cells,
-                ref_tris,
-                ref_points,
-                triangles,
-                occupancy,
-            },
+        boxes
+            .iter()
+            .zip(builders)
+            .map(|(&(lo, hi), b)| {
+                let mut meta = self.meta;
+                meta.n_refs = b.ref_tris.len() as u32;
+                meta.n_triangles = b.triangles.len() as u32;
+                Part {
+                    lo,
+                    hi,
+                    flat: FlatGrid {
+                        meta,
+                        cells: b.cells,
+                        ref_tris: b.ref_tris,
+                        ref_points: b.ref_points,
+                        triangles: b.triangles,
+                        occupancy: b.occupancy,
+                    },
+                }
+            })
+            .collect()
+    }
+
+    /// What the part over `[lo, hi)` would hold — its bytes and its
+    /// largest buffer's ([`Part::fits`]'s terms) — counted without building
+    /// it: the box's cells and references, and its distinct triangles
+    /// (`seen[t] == mark` once triangle `t` is counted for this box).
+    fn box_bytes(&self, lo: [u32; 3], hi: [u32; 3], seen: &mut [u32], mark: u32) -> (u64, u64) {
+        let d = self.meta.dims.map(|v| v as usize);
+        let n = [0, 1, 2].map(|k| (hi[k] - lo[k]) as u64);
+        let (mut refs, mut tris) = (0u64, 0u64);
+        for z in lo[2] as usize..hi[2] as usize {
+            for y in lo[1] as usize..hi[1] as usize {
+                let row = d[0] * (y + d[1] * z);
+                for x in lo[0] as usize..hi[0] as usize {
+                    let c = row + x;
+                    refs += u64::from(self.cells[c].count);
+                    for &t in self.cell_tris(c) {
+                        if seen[t as usize] != mark {
+                            seen[t as usize] = mark;
+                            tris += 1;
+                        }
+                    }
+                }
+            }
         }
+        let cells = n[0] * n[1] * n[2] * std::mem::size_of::<CellRecord>() as u64;
+        let buffers = [
+            cells,
+            refs * 4,
+            refs * std::mem::size_of::<[S; 3]>() as u64,
+            tris * std::mem::size_of::<TriRecord<S>>() as u64,
+        ];
+        let bytes = std::mem::size_of::<GridMeta<S>>() as u64
+            + buffers.iter().sum::<u64>()
+            + self.occupancy.bits.len() as u64 * 8;
+        (bytes, buffers.into_iter().max().unwrap_or(0))
     }
 
     /// Splits this grid into parts that fit `budget`: the whole grid when
     /// it fits, else halves along alternating axes (x, y, z, …, skipping
     /// axes one cell thick), recursively. Fails when a single cell does
-    /// not fit.
+    /// not fit. The boxes are sized by counting (no part is built until
+    /// its box fits), then every part is built in one pass over the grid
+    /// (a part built and dropped at every level of the tree, each pass over
+    /// the whole grid, took 7 s for `menger:5`'s 16 parts at 201³ on the
+    /// H100 machine, 0.66 s for the whole scene).
     pub fn split(&self, budget: &Budget) -> Result<(Vec<Part<S>>, SplitTree), SplitError> {
-        let mut parts = Vec::new();
-        let tree = self.split_box([0; 3], self.meta.dims, 0, budget, &mut parts)?;
+        let mut boxes = Vec::new();
+        let mut seen = vec![u32::MAX; self.triangles.len()];
+        let mut mark = 0;
+        let tree = self.split_box(
+            [0; 3],
+            self.meta.dims,
+            0,
+            budget,
+            &mut boxes,
+            (&mut seen, &mut mark),
+        )?;
+        let parts = self.build_parts(&boxes, |xyz| Some(tree.leaf_of(xyz)));
         Ok((parts, tree))
     }
 
@@ -219,28 +321,27 @@ impl<S: Real> FlatGrid<S> {
         hi: [u32; 3],
         depth: usize,
         budget: &Budget,
-        parts: &mut Vec<Part<S>>,
+        boxes: &mut Vec<([u32; 3], [u32; 3])>,
+        (seen, mark): (&mut [u32], &mut u32),
     ) -> Result<SplitTree, SplitError> {
-        let part = self.part(lo, hi);
-        if part.fits(budget) {
-            parts.push(part);
-            return Ok(SplitTree::Leaf(parts.len() - 1));
+        let (bytes, largest) = self.box_bytes(lo, hi, seen, *mark);
+        *mark += 1;
+        if bytes <= budget.part_bytes && largest <= budget.binding_bytes {
+            boxes.push((lo, hi));
+            return Ok(SplitTree::Leaf(boxes.len() - 1));
         }
         let Some(axis) = (0..3).map(|k| (depth + k) % 3).find(|&a| hi[a] - lo[a] > 1) else {
             return Err(SplitError(format!(
-                "cell {lo:?} alone needs {} bytes (largest buffer included), over the budget of {} bytes a part and {} a buffer",
-                part.flat.bytes(),
-                budget.part_bytes,
-                budget.binding_bytes
+                "cell {lo:?} alone needs {bytes} bytes (largest buffer included), over the budget of {} bytes a part and {} a buffer",
+                budget.part_bytes, budget.binding_bytes
             )));
         };
-        drop(part);
         let at = lo[axis] + (hi[axis] - lo[axis]) / 2;
         let (mut hi_lo, mut lo_hi) = (hi, lo);
         hi_lo[axis] = at;
         lo_hi[axis] = at;
-        let a = self.split_box(lo, hi_lo, depth + 1, budget, parts)?;
-        let b = self.split_box(lo_hi, hi, depth + 1, budget, parts)?;
+        let a = self.split_box(lo, hi_lo, depth + 1, budget, boxes, (seen, mark))?;
+        let b = self.split_box(lo_hi, hi, depth + 1, budget, boxes, (seen, mark))?;
         Ok(SplitTree::Node {
             axis,
             at,
@@ -332,6 +433,59 @@ mod tests {
             let mut sorted = order.clone();
             sorted.sort();
             assert_eq!(sorted, (0..parts.len()).collect::<Vec<_>>());
+        }
+    }
+
+    /// The split sizes boxes by counting and builds every part in one pass:
+    /// the counts are the built parts' sizes for seeded boxes, and the
+    /// split's parts equal the parts built box by box.
+    #[test]
+    fn counted_box_sizes_and_one_pass_parts_equal_parts_built_alone() {
+        let scene = generate("menger:3").unwrap();
+        let g = GridBuilder::new(&scene)
+            .resolution(crate::Resolution::Fixed([23, 17, 19]))
+            .build()
+            .unwrap();
+        let flat = FlatGrid::<f64>::new(&scene, &g);
+        let d = flat.meta.dims;
+        let mut seen = vec![u32::MAX; flat.triangles.len()];
+        let mut x = 0x2545_F491_u32;
+        let mut next = |m: u32| {
+            x ^= x << 13;
+            x ^= x >> 17;
+            x ^= x << 5;
+            x % m
+        };
+        for mark in 0..40 {
+            let lo = [0, 1, 2].map(|k| next(d[k]));
+            let hi = [0, 1, 2].map(|k| lo[k] + 1 + next(d[k] - lo[k]));
+            let p = flat.part(lo, hi);
+            let f = &p.flat;
+            let largest = [
+                f.cells.len() * 8,
+                f.ref_tris.len() * 4,
+                f.ref_points.len() * 24,
+                f.triangles.len() * std::mem::size_of::<TriRecord<f64>>(),
+            ]
+            .into_iter()
+            .max()
+            .unwrap() as u64;
+            assert_eq!(
+                flat.box_bytes(lo, hi, &mut seen, mark),
+                (f.bytes() as u64, largest),
+                "{lo:?}..{hi:?}"
+            );
+        }
+        let budget = Budget {
+            part_bytes: flat.bytes() as u64 / 5,
+            binding_bytes: u64::MAX,
+        };
+        let (parts, _) = flat.split(&budget).unwrap();
+        assert!(parts.len() >= 5, "{} parts", parts.len());
+        for p in &parts {
+            let alone = flat.part(p.lo, p.hi);
+            assert_eq!(p.flat, alone.flat, "{:?}..{:?}", p.lo, p.hi);
+            assert!(p.fits(&budget));
         }
     }
 

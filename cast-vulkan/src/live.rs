@@ -190,7 +190,9 @@ struct Growth {
 /// of thousands of small freed ranges, which a first-fit scan of a sorted
 /// list walked on every allocation (33 ms of a 37 ms update on the H100
 /// machine, 8 000 volumes into `menger:5` at 201³). In front of the trees,
-/// freed ranges of at most [`QUICK_MAX`] entries wait in lists by length,
+/// freed ranges of at most [`QUICK_MAX`] entries wait in lists by length
+/// (a bit mask of the non-empty ones finds the shortest that holds a
+/// request),
 /// unmerged, for the next request of their length (or a shorter one,
 /// split): a cell's references are freed and allocated again in every
 /// update that touches it, and the trees' seven steps a cell took 0.26 of
@@ -205,10 +207,12 @@ struct FreeRanges {
     /// `quick[len]`: starts of free ranges of `len` entries, not in the
     /// trees.
     quick: Vec<Vec<u32>>,
+    /// Bit `len` set: `quick[len]` is not empty.
+    quick_mask: u128,
 }
 
 /// The longest free range kept in [`FreeRanges`]' quick lists.
-const QUICK_MAX: u32 = 64;
+const QUICK_MAX: u32 = 127;
 
 impl FreeRanges {
     /// One free range `[first, first + len)`.
@@ -242,13 +246,14 @@ impl FreeRanges {
             return None;
         }
         if len <= QUICK_MAX {
-            for l in len..=QUICK_MAX {
-                if let Some(first) = self.quick[l as usize].pop() {
-                    if l > len {
-                        self.quick[(l - len) as usize].push(first + len);
-                    }
-                    return Some(first);
+            let fits = self.quick_mask >> len;
+            if fits != 0 {
+                let l = len + fits.trailing_zeros();
+                let first = self.quick_pop(l);
+                if l > len {
+                    self.quick_push(first + len, l - len);
                 }
+                return Some(first);
             }
         }
         if let Some(first) = self.take_tree(len) {
@@ -274,10 +279,25 @@ impl FreeRanges {
             return;
         }
         if len <= QUICK_MAX {
-            self.quick[len as usize].push(first);
+            self.quick_push(first, len);
         } else {
             self.give_tree(first, len);
         }
+    }
+
+    fn quick_push(&mut self, first: u32, len: u32) {
+        self.quick[len as usize].push(first);
+        self.quick_mask |= 1 << len;
+    }
+
+    /// A range of `len` from its non-empty quick list.
+    fn quick_pop(&mut self, len: u32) -> u32 {
+        let q = &mut self.quick[len as usize];
+        let first = q.pop().expect("a non-empty list");
+        if q.is_empty() {
+            self.quick_mask &= !(1 << len);
+        }
+        first
     }
 
     fn give_tree(&mut self, mut first: u32, mut len: u32) {
@@ -295,13 +315,42 @@ impl FreeRanges {
         self.insert(first, len);
     }
 
-    /// Every quick list's ranges merged into the trees.
+    /// Every quick list's ranges merged into the trees: one merge of the
+    /// sorted lists with the trees' ranges, the trees built again from the
+    /// result (a tree step per listed range took ~25 ms for the ~40 000
+    /// ranges a replay lists between two merges).
     fn consolidate(&mut self) {
-        for l in 1..self.quick.len() {
-            for first in std::mem::take(&mut self.quick[l]) {
-                self.give_tree(first, l as u32);
+        if self.quick_mask == 0 {
+            return;
+        }
+        let mut listed: Vec<(u32, u32)> = Vec::new();
+        for (l, q) in self.quick.iter_mut().enumerate() {
+            listed.extend(q.drain(..).map(|f| (f, l as u32)));
+        }
+        self.quick_mask = 0;
+        listed.sort_unstable();
+        let tree = std::mem::take(&mut self.by_start);
+        let mut merged: Vec<(u32, u32)> = Vec::with_capacity(tree.len() + listed.len());
+        let mut a = tree.into_iter().peekable();
+        let mut b = listed.into_iter().peekable();
+        loop {
+            let next = match (a.peek(), b.peek()) {
+                (Some(x), Some(y)) if x.0 <= y.0 => a.next(),
+                (Some(_), Some(_)) => b.next(),
+                (Some(_), None) => a.next(),
+                (None, Some(_)) => b.next(),
+                (None, None) => break,
+            };
+            let (f, l) = next.expect("peeked");
+            match merged.last_mut() {
+                Some((pf, pl)) if *pf + *pl == f => *pl += l,
+                _ => merged.push((f, l)),
             }
         }
+        let mut by_len: Vec<(u32, u32)> = merged.iter().map(|&(f, l)| (l, f)).collect();
+        by_len.sort_unstable();
+        self.by_start = merged.into_iter().collect();
+        self.by_len = by_len.into_iter().collect();
     }
 
     /// The ranges `(first, len)` in order, merged.
@@ -1071,7 +1120,7 @@ mod tests {
         let mut f = FreeRanges::new(0, 1000);
         let a = f.take(10).unwrap();
         let b = f.take(30).unwrap();
-        let c = f.take(100).unwrap();
+        let c = f.take(200).unwrap();
         assert_eq!((a, b, c), (0, 10, 40));
         let trees = f.by_start.clone();
         f.give(b, 30);
@@ -1080,7 +1129,7 @@ mod tests {
         f.give(b, 30);
         assert_eq!(f.take(20), Some(b), "shorter: split");
         assert_eq!(f.take(10), Some(b + 20), "the rest waits as a 10");
-        f.give(c, 100);
+        f.give(c, 200);
         assert!(f.by_start.contains_key(&c), "long: into the trees");
         // Free: [10, 40) in the lists, [40, 1000) merged in the trees.
         f.give(b, 20);
@@ -1112,7 +1161,8 @@ mod tests {
         };
         for step in 0..20_000 {
             if live.is_empty() || next() % 3 != 0 {
-                let len = 1 + next() % 40;
+                // Both sides of QUICK_MAX: the lists and the trees.
+                let len = 1 + next() % (2 * QUICK_MAX);
                 let longest = used
                     .split(|&u| u)
                     .map(|run| run.len() as u32)

@@ -73,41 +73,35 @@ if [ "${NGPU:-0}" -ge 2 ]; then
 fi
 if [ "${1:-}" = close ]; then
     # The open targets' numbers only, the most wanted first (a call cut
-    # short keeps what results.jsonl holds): the adaptive recast (the
-    # default) with its f32 pass on the rounded f64 ray and the margin
-    # flag, its exactness, f64, the replay (update copies coalesced,
-    # buffers grown on the device), the ratio to cpu-single, then the
-    # rest measured in the tenth session's lease.
+    # short keeps what results.jsonl holds): the whole replay (#8: >= 1000
+    # volumes/s; 913 with the scatter in the thirteenth session's call 3,
+    # before the last two preparation cuts), the scatter against copies on
+    # the last 300 twice, interleaved (415 against 836 in one call), the
+    # joined walk's step at 8 parts (#8: 1/8 <= 3x; 0.69 ms at 4 parts,
+    # 3.67 at 8, same pipeline and work) with dedicated allocations where
+    # .gpu/xtask-exp is carried, the adaptive ratio (#10: <= 1.3x; 1.36x
+    # on the H100) over the recast's spread.
+    run "vk-single f32 animate 1 all no read-back" 80 menger:5 --caster vk-single --animate 1 --no-readback
+    for round in 1 2; do
+        run "replay scatter $round" 40 menger:5 --caster vk-single --animate 1 --animate-from 13744 --no-readback
+        run "replay copies $round" 40 menger:5 --caster vk-single --animate 1 --animate-from 13744 --no-readback --set scatter=off
+    done
     run "vk-single f32 on device" 30 $M5 --caster vk-single --no-readback --reference exact
     run "vk-single adaptive on device" 30 $M5 --caster vk-single --precision adaptive --no-readback --reference exact
-    # The joined walk over out-of-core parts (one pass, every part by its
-    # buffer addresses): 1/8 against in core above (#8: <= 3x).
+    for sp in 8 4; do
+        run "adaptive spread $sp" 30 $M5 --caster vk-single --precision adaptive --no-readback --set list-spread=$sp
+    done
+    run "joined 1/2 on device" 30 $M5 --caster vk-single --memory-budget 196000000 --no-readback
     run "joined out-of-core 1/8 on device" 30 $M5 --caster vk-single --memory-budget 49000000 --no-readback --reference exact
-    run "vk-single f32 animate 1 no read-back" 60 menger:5 --caster vk-single --animate 1 --animate-from 13744 --no-readback
-    run "vk-single f64 on device" 30 $M5 --caster vk-single --precision f64 --no-readback --reference exact
-    # The ratio to cpu-single in the same call (#11).
-    run "cpu-single f32" 30 menger:5 --frames 5 --caster cpu-single --threads "$THREADS"
+    run "pass-by-pass 1/4" 30 $M5 --caster vk-single --memory-budget 98000000 --no-readback --set joined=off
+    if [ -x .gpu/xtask-exp ]; then
+        SUBCAST_DEDICATED=1 X=.gpu/xtask-exp run "dedicated joined 1/4" 30 $M5 --caster vk-single --memory-budget 98000000 --no-readback
+    fi
     run "menger-flush:5 adaptive on device" 30 menger-flush:5 --frames 30 --caster vk-single --precision adaptive --no-readback --reference exact
-    # Adaptive over parts, the pass-by-pass walk, the read-back path.
-    run "joined out-of-core 1/8 adaptive on device" 30 $M5 --caster vk-single --precision adaptive --memory-budget 49000000 --no-readback --reference exact
-    run "pass-by-pass out-of-core 1/8 on device" 30 $M5 --caster vk-single --memory-budget 49000000 --no-readback --set joined=off
-    run "joined out-of-core 1/8 host read-back" 30 $M5 --caster vk-single --memory-budget 49000000
-    # The build before the joined walk, where present: in core (every
-    # storage buffer made with SHADER_DEVICE_ADDRESS since).
-    if [ -x .gpu/xtask-prev ]; then
-        X=.gpu/xtask-prev run "prev vk-single f32 on device" 30 $M5 --caster vk-single --no-readback
-    fi
-    # The build before the margin flag, where present: its cost here.
-    if [ -x .gpu/xtask-head ]; then
-        X=.gpu/xtask-head run "head vk-single adaptive on device" 30 $M5 --caster vk-single --precision adaptive --no-readback
-    fi
+    run "vk-single f64 on device" 30 $M5 --caster vk-single --precision f64 --no-readback --reference exact
+    run "cpu-single f32" 30 menger:5 --frames 5 --caster cpu-single --threads "$THREADS"
     run "vk-single f32 menger:6 on device" 60 menger:6 --frames 30 --caster vk-single --no-readback
     run "vk-single f32 3840x2160 on device" 30 menger:5 --frames 30 --size 3840x2160 --caster vk-single --no-readback
-    # The whole replay from the stock; a run cut short keeps its last
-    # batch line.
-    run "vk-single f32 animate 1 all no read-back" 80 menger:5 --caster vk-single --animate 1 --no-readback
-    run "vk-cell adaptive on device" 30 $M5 --caster vk-cell --precision adaptive --no-readback --reference exact
-    run "vk-single adaptive MT on device" 30 $M5 --caster vk-single --precision adaptive --no-readback --triangle-test moller-trumbore --reference exact
     SKIP_FULL=1
 fi
 if [ "${1:-}" = joined ]; then

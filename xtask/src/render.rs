@@ -1075,6 +1075,29 @@ fn or_refit(
                 ..Default::default()
             })
         }
+        // A compacted pool that still fills most of a binding would be
+        // compacted again within a few hundred volumes, each a whole
+        // upload (lavapipe's 128 MiB: three or four of ~1 s before each
+        // coarser grid of a menger:5 replay): on to the coarser grid now.
+        Ok(s) if s.rebuilt && auto => {
+            let point = if f64 { 24 } else { 12 };
+            let bytes = grid::CellRefs::ref_count(&*cg) as u64 * point;
+            let limit = gpu.binding_limit();
+            if bytes.saturating_mul(8) < limit.saturating_mul(7) {
+                return Ok(s);
+            }
+            let t = Instant::now();
+            let full = cast_vulkan::VkError::TooLarge {
+                what: "ref_points (compacted, over 7/8 of one binding)",
+                bytes,
+                limit,
+            };
+            upload_live_fitting(gpu, scene, cg, f64, auto, end, threads, Some(full))?;
+            Ok(cast_vulkan::UpdateStats {
+                ms: s.ms + ms(t),
+                ..s
+            })
+        }
         r => Ok(r?),
     }
 }

@@ -760,6 +760,37 @@ fn animate_replays_the_volumes_with_a_json_line_per_batch() {
     );
 }
 
+/// Regression (a pool compacted within 1/8 of its binding was compacted
+/// again a few volumes later, each a whole upload: 16 whole uploads in
+/// lavapipe's `menger:5` replay): a replay whose compacted pool still
+/// fills most of the binding goes on to a coarser grid at once, so every
+/// whole upload is at a grid of its own.
+#[test]
+fn a_nearly_full_compacted_pool_goes_coarser_at_once() {
+    let out = run_ok(&[
+        "render",
+        "menger:3",
+        "--caster",
+        "vk-single",
+        "--size",
+        "16x12",
+        "--set",
+        "max-binding=400000",
+        "--animate",
+        "1",
+        "--no-readback",
+        "--json",
+    ]);
+    let lines = json_lines(&out);
+    let grids: Vec<u64> = lines
+        .iter()
+        .filter(|l| l["rebuilt"] == true)
+        .map(|l| l["grid"][0].as_u64().unwrap())
+        .collect();
+    assert!(grids.len() >= 3, "{grids:?}");
+    assert!(grids.windows(2).all(|w| w[1] < w[0]), "{grids:?}");
+}
+
 #[test]
 fn stats_report_the_work_per_ray() {
     let v = last_json(&run_ok(&[

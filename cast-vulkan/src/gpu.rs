@@ -518,26 +518,14 @@ impl Gpu {
                     return Err(e);
                 }
             };
-            let stage = vk::PipelineShaderStageCreateInfo::default()
-                .stage(vk::ShaderStageFlags::COMPUTE)
-                .module(module)
-                .name(c"main");
-            let info = [vk::ComputePipelineCreateInfo::default()
-                .stage(stage)
-                .layout(layout)];
-            let res = d.create_compute_pipelines(vk::PipelineCache::null(), &info, None);
-            d.destroy_shader_module(module, None);
-            match res {
+            match compute_pipeline(d, module, layout) {
                 Ok(p) => {
-                    self.scatter = Some((layout, p[0]));
+                    self.scatter = Some((layout, p));
                     Ok(())
                 }
-                Err((_, r)) => {
+                Err(e) => {
                     d.destroy_pipeline_layout(layout, None);
-                    Err(VkError::Call {
-                        what: "vkCreateComputePipelines",
-                        result: r,
-                    })
+                    Err(e)
                 }
             }
         }
@@ -1129,6 +1117,34 @@ impl Gpu {
     pub(crate) fn device(&self) -> &ash::Device {
         &self.device
     }
+}
+
+/// The compute pipeline of `module`'s `main` with `layout`; the module is
+/// destroyed either way.
+///
+/// # Safety
+/// `d` is a live device; `module` and `layout` belong to it.
+pub(crate) unsafe fn compute_pipeline(
+    d: &ash::Device,
+    module: vk::ShaderModule,
+    layout: vk::PipelineLayout,
+) -> Result<vk::Pipeline, VkError> {
+    let stage = vk::PipelineShaderStageCreateInfo::default()
+        .stage(vk::ShaderStageFlags::COMPUTE)
+        .module(module)
+        .name(c"main");
+    let info = [vk::ComputePipelineCreateInfo::default()
+        .stage(stage)
+        .layout(layout)];
+    // SAFETY: the caller's device, module and layout; the create info
+    // outlives the call.
+    let res = unsafe { d.create_compute_pipelines(vk::PipelineCache::null(), &info, None) };
+    // SAFETY: no longer needed once the pipeline exists (or failed).
+    unsafe { d.destroy_shader_module(module, None) };
+    res.map(|p| p[0]).map_err(|(_, result)| VkError::Call {
+        what: "vkCreateComputePipelines",
+        result,
+    })
 }
 
 /// A resettable command pool of `family`, one primary command buffer from

@@ -428,21 +428,8 @@ impl Presenter {
     unsafe fn make_shade(&self, d: &ash::Device) -> Result<vk::Pipeline, VkError> {
         // SAFETY: the caller's device.
         let module = unsafe { Self::module(d, "present")? };
-        let stage = vk::PipelineShaderStageCreateInfo::default()
-            .stage(vk::ShaderStageFlags::COMPUTE)
-            .module(module)
-            .name(c"main");
-        let info = [vk::ComputePipelineCreateInfo::default()
-            .stage(stage)
-            .layout(self.shade_layout)];
-        // SAFETY: the module and layout are live.
-        let res = unsafe { d.create_compute_pipelines(vk::PipelineCache::null(), &info, None) };
-        // SAFETY: no longer needed once the pipeline exists.
-        unsafe { d.destroy_shader_module(module, None) };
-        res.map(|p| p[0]).map_err(|(_, result)| VkError::Call {
-            what: "vkCreateComputePipelines",
-            result,
-        })
+        // SAFETY: the module and layout are live on the caller's device.
+        unsafe { crate::gpu::compute_pipeline(d, module, self.shade_layout) }
     }
 
     /// # Safety

@@ -97,6 +97,11 @@ if [ "${1:-}" = close ]; then
     if [ -x .gpu/xtask-exp ]; then
         SUBCAST_DEDICATED=1 X=.gpu/xtask-exp run "dedicated joined 1/4" 30 $M5 --caster vk-single --memory-budget 98000000 --no-readback
     fi
+    # The joined walk's part loop flattened (one step an iteration), where
+    # the experiment binary is carried.
+    if [ -x .gpu/xtask-exp2 ]; then
+        X=.gpu/xtask-exp2 run "flat-loop joined 1/4" 30 $M5 --caster vk-single --memory-budget 98000000 --no-readback
+    fi
     run "menger-flush:5 adaptive on device" 30 menger-flush:5 --frames 30 --caster vk-single --precision adaptive --no-readback --reference exact
     run "vk-single f64 on device" 30 $M5 --caster vk-single --precision f64 --no-readback --reference exact
     run "cpu-single f32" 30 menger:5 --frames 5 --caster cpu-single --threads "$THREADS"

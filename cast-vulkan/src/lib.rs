@@ -22,7 +22,7 @@
 //!   scene kept current volume by volume from the classification's change
 //!   lists (a reference pool with free ranges, appended triangles,
 //!   compaction when it pays off; an update's copy goes with the next
-//!   submission). [`Gpu::cast_on_device_while`] casts a frame while the
+//!   submission, beside a GPU as one scatter dispatch). [`Gpu::cast_on_device_while`] casts a frame while the
 //!   host classifies the next volumes and prepares their update
 //!   ([`LiveHost::prepare_update`]), [`Gpu::finish_update`] stages it;
 //!   the example `machining_job` shows the loop a CAM application runs.

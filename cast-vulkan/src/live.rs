@@ -26,9 +26,12 @@ use bytemuck::Pod;
 use grid::flat::{
     find_ref, ref_point, tri_record, CellRecord, FlatGrid, GridMeta, Occupancy, TriRecord,
 };
+use grid::geom::clipped_centroid;
+use grid::glam::DVec3;
 use grid::split::SplitTree;
-use grid::{Camera, CellRefs, GridShape, Precision, Real, Scene};
+use grid::{Aabb, Camera, CellRefs, GridShape, Precision, Real, Scene};
 use std::collections::{BTreeMap, BTreeSet};
+use std::sync::mpsc::{channel, Receiver, Sender};
 use std::time::Instant;
 
 /// What an update did.
@@ -86,6 +89,9 @@ pub(crate) struct Live {
     /// The changed cells' points of the last update, kept for its
     /// capacity (a fresh buffer each update cost page faults).
     scratch: Vec<u8>,
+    /// Threads kept for the reference points of updates with many new
+    /// ones, made on first use.
+    workers: Option<PointWorkers>,
 }
 
 impl Live {
@@ -119,6 +125,7 @@ impl Live {
             refs,
             points,
             scratch: Vec::new(),
+            workers: None,
         }
     }
 
@@ -902,17 +909,25 @@ impl Live {
         let computed: Vec<[S; 3]> = if threads <= 1 {
             missing.iter().map(point_of).collect()
         } else {
-            let per = missing.len().div_ceil(threads);
-            std::thread::scope(|sc| {
-                let handles: Vec<_> = missing
-                    .chunks(per)
-                    .map(|chunk| sc.spawn(move || chunk.iter().map(point_of).collect::<Vec<_>>()))
-                    .collect();
-                handles
-                    .into_iter()
-                    .flat_map(|h| h.join().expect("reference points"))
-                    .collect()
-            })
+            // The kept workers take all chunks but the last, which this
+            // thread computes meanwhile; each point is the clipped
+            // centroid ref_point rounds (grid::flat::ref_point).
+            let inputs: Vec<PointInput> = missing
+                .iter()
+                .map(|&(k, _, t)| {
+                    let [x, y, z] = shape.coords(changed[k] as usize);
+                    (scene.triangle(t), shape.cell_box(x, y, z))
+                })
+                .collect();
+            let workers = live.workers.get_or_insert_with(|| {
+                let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+                PointWorkers::new(cores.clamp(2, 16) - 1)
+            });
+            let centroids = workers.run(inputs, threads);
+            centroids
+                .into_iter()
+                .map(|v| [S::from_f64(v.x), S::from_f64(v.y), S::from_f64(v.z)])
+                .collect()
         };
         for (&(k, i, _), p) in missing.iter().zip(&computed) {
             let at = point_at[k] + i * ps;
@@ -1006,6 +1021,73 @@ impl Live {
     }
 }
 
+/// A reference point's input: the triangle and the cell box.
+type PointInput = ([DVec3; 3], Aabb);
+
+/// Threads kept for reference points: a scoped thread's start and join
+/// cost ~0.1 ms, as much as ~700 points, so an update's points went to
+/// threads only from thousands; kept threads wait on a channel.
+struct PointWorkers {
+    jobs: Vec<Sender<Vec<PointInput>>>,
+    done: Receiver<(usize, Vec<DVec3>)>,
+    handles: Vec<std::thread::JoinHandle<()>>,
+}
+
+impl PointWorkers {
+    fn new(n: usize) -> Self {
+        let (done_tx, done) = channel();
+        let mut jobs = Vec::with_capacity(n);
+        let mut handles = Vec::with_capacity(n);
+        for w in 0..n {
+            let (tx, rx) = channel::<Vec<PointInput>>();
+            let done_tx = done_tx.clone();
+            handles.push(std::thread::spawn(move || {
+                for job in rx {
+                    let out = job.iter().map(|(v, b)| clipped_centroid(*v, b)).collect();
+                    if done_tx.send((w, out)).is_err() {
+                        break;
+                    }
+                }
+            }));
+            jobs.push(tx);
+        }
+        Self {
+            jobs,
+            done,
+            handles,
+        }
+    }
+
+    /// The clipped centroids of `inputs`, in order, in at most `threads`
+    /// chunks: a chunk a worker, the last on the calling thread.
+    fn run(&mut self, inputs: Vec<PointInput>, threads: usize) -> Vec<DVec3> {
+        let n = threads.clamp(1, self.jobs.len() + 1);
+        let per = inputs.len().div_ceil(n).max(1);
+        let mut chunks: Vec<Vec<PointInput>> = inputs.chunks(per).map(|c| c.to_vec()).collect();
+        let mine = chunks.pop().unwrap_or_default();
+        let sent = chunks.len();
+        for (tx, c) in self.jobs.iter().zip(chunks) {
+            tx.send(c).expect("a reference point worker");
+        }
+        let own: Vec<DVec3> = mine.iter().map(|(v, b)| clipped_centroid(*v, b)).collect();
+        let mut parts: Vec<Vec<DVec3>> = vec![Vec::new(); sent];
+        for _ in 0..sent {
+            let (w, out) = self.done.recv().expect("a reference point worker");
+            parts[w] = out;
+        }
+        parts.into_iter().flatten().chain(own).collect()
+    }
+}
+
+impl Drop for PointWorkers {
+    fn drop(&mut self) {
+        self.jobs.clear();
+        for h in self.handles.drain(..) {
+            let _ = h.join();
+        }
+    }
+}
+
 /// The fewest new reference points worth a thread (each ~0.15 µs on the
 /// development box; a scoped thread's start and join cost ~0.1 ms there:
 /// the 1 380 new points of a `menger:5` replay step at 201³ took 0.213 ms
@@ -1061,6 +1143,7 @@ mod tests {
             refs: vec![0; 100],
             points: vec![0; 1200],
             scratch: Vec::new(),
+            workers: None,
         };
         let a = l.alloc(10).unwrap();
         let b = l.alloc(20).unwrap();
@@ -1109,6 +1192,61 @@ mod tests {
             // A thread pays for its start: a thousand points at least.
             assert!(points_per_thread(k) >= 1024, "{k:?}");
         }
+    }
+
+    /// The kept workers give the clipped centroids in input order, as one
+    /// thread computes them, for any split into chunks, and again after a
+    /// run (they wait for the next).
+    #[test]
+    fn kept_point_workers_keep_the_order_of_one_thread() {
+        let mut x = 0x1234_5678_u64;
+        let mut next = || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            (x % 1000) as f64 / 500.0 - 1.0
+        };
+        let inputs: Vec<([DVec3; 3], Aabb)> = (0..301)
+            .map(|_| {
+                let v = [0, 1, 2].map(|_| DVec3::new(next(), next(), next()));
+                let c = DVec3::new(next(), next(), next()) * 0.5;
+                (v, Aabb::new(c - DVec3::splat(0.3), c + DVec3::splat(0.3)))
+            })
+            .collect();
+        let want: Vec<DVec3> = inputs
+            .iter()
+            .map(|(v, b)| clipped_centroid(*v, b))
+            .collect();
+        let mut w = PointWorkers::new(3);
+        for threads in [1, 2, 4, 9, 4] {
+            assert_eq!(w.run(inputs.clone(), threads), want, "{threads} threads");
+        }
+        assert!(w.run(Vec::new(), 4).is_empty());
+    }
+
+    /// An update's bytes are the same whether its reference points go to
+    /// the kept workers (a point a thread at least) or stay on one thread.
+    #[test]
+    fn prepared_updates_do_not_depend_on_the_point_threads() {
+        let scene = grid::generate::generate("menger:2").unwrap();
+        let shape = grid::GridBuilder::new(&scene).shape().unwrap();
+        let prepared = |ppt: usize| {
+            let mut cg = classify::ClassifiedGrid::new(&scene, shape);
+            let flat = FlatGrid::<f32>::new(&scene, &cg);
+            let n = flat.ref_tris.len() as u32;
+            let mut live = Live::new(&flat, (n + n / 2).max(4096), 1 << 16, 1 << 30, ppt);
+            let mut out = Vec::new();
+            for v in 1..scene.structure_count() as u32 {
+                let ch = cg.add_volumes(&scene, v..v + 1, 1);
+                let p = live.prepare::<f32>(&scene, &cg, &ch.cells, Instant::now());
+                assert!(!p.rebuild);
+                out.push((p.bytes, p.copies, p.stats.points_computed));
+            }
+            out
+        };
+        let (one, many) = (prepared(usize::MAX), prepared(1));
+        assert!(one.iter().any(|u| u.2 > 1), "points were computed");
+        assert!(one == many);
     }
 
     /// A short freed range waits in its quick list (the trees untouched)

@@ -1039,10 +1039,14 @@ impl Gpu {
 
     /// Whether a frame of `info` (kept on the device or read back) walks
     /// the scene's parts in one pass ([`crate::Settings::joined`]):
-    /// `vk-single`, a device with buffer addresses, the scene (both
-    /// precisions' for the adaptive one) in at most [`JOINED_MAX`] parts,
-    /// all of them (not a sort-last share), none live.
+    /// `vk-single`, a device with buffer addresses, the scene of `f64` in
+    /// several parts, it (and for the adaptive frame both precisions'
+    /// scenes) in at most [`JOINED_MAX`] parts, all of them (not a
+    /// sort-last share), none live.
     fn joins(&self, info: &CasterInfo, f64: bool, adaptive: bool) -> bool {
+        let several = self.state.scenes[slot(f64)]
+            .as_ref()
+            .is_some_and(|s| s.parts.len() > 1);
         let fits = |p: bool| {
             self.state.scenes[slot(p)]
                 .as_ref()
@@ -1052,6 +1056,7 @@ impl Gpu {
         self.joined
             && self.settings.joined
             && info.variant == "single"
+            && several
             && fits(f64)
             && (!adaptive || fits(true))
     }
@@ -1452,11 +1457,7 @@ impl Gpu {
         self.need_f64(f64)?;
         // A scene in parts: counted by the joined walk where it applies,
         // else in the first part only.
-        let joined = self.state.scenes[slot(f64)]
-            .as_ref()
-            .is_some_and(|s| s.parts.len() > 1)
-            && self.joins(&info, f64, false);
-        let (variant, part) = if joined {
+        let (variant, part) = if self.joins(&info, f64, false) {
             ("single-stats-joined", JOINED)
         } else {
             ("single-stats", 0)
@@ -1504,10 +1505,7 @@ impl Gpu {
         let info = *find(name).ok_or_else(|| VkError::UnknownCaster(name.into()))?;
         let f64 = precision == Precision::F64 && !adaptive;
         self.need_f64(f64 || adaptive)?;
-        let several = self.state.scenes[slot(f64)]
-            .as_ref()
-            .is_some_and(|s| s.parts.len() > 1);
-        let joined = info.needs_scene && several && self.joins(&info, f64, adaptive);
+        let joined = self.joins(&info, f64, adaptive);
         let (mut info, _) = self.adaptive_caster(&info, adaptive);
         if joined {
             info = info.joined();
@@ -1686,7 +1684,7 @@ impl Gpu {
         };
         let several = info.needs_scene && parts(self, f64) > 1;
         // Parts walked in one pass are a frame as in core.
-        let joined = several && self.joins(&info, f64, adaptive);
+        let joined = self.joins(&info, f64, adaptive);
         let several = several && !joined;
         if several && adaptive {
             // The recast in f64 starts each ray where its f32 walk over
@@ -2193,11 +2191,7 @@ impl Gpu {
         let n = camera.width as usize * camera.height as usize;
         self.frame_buffers(n as u64, 2 * n as u64)?;
         let (f64, adaptive, whole) = self.adaptive_plan(f64, adaptive);
-        let several = self.state.scenes[slot(f64)]
-            .as_ref()
-            .is_some_and(|s| s.parts.len() > 1);
-        let joined =
-            subset.is_none() && info.needs_scene && several && self.joins(&info, f64, adaptive);
+        let joined = subset.is_none() && self.joins(&info, f64, adaptive);
         let (mut info, inline) = self.adaptive_caster(&info, adaptive);
         if joined {
             info = info.joined();

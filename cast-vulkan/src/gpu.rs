@@ -467,19 +467,15 @@ impl Gpu {
     /// The device address of `b` (a storage buffer; the joined walk's
     /// devices only).
     pub(crate) fn address(&self, b: &Buffer) -> u64 {
+        self.raw_address(b.raw)
+    }
+
+    /// The device address of buffer `raw` (a storage buffer; devices with
+    /// buffer addresses only).
+    pub(crate) fn raw_address(&self, raw: vk::Buffer) -> u64 {
         debug_assert!(self.joined);
         // SAFETY: a live buffer of this device made with
         // SHADER_DEVICE_ADDRESS (Gpu::buffer where `joined`).
-        unsafe {
-            self.device
-                .get_buffer_device_address(&vk::BufferDeviceAddressInfo::default().buffer(b.raw))
-        }
-    }
-
-    /// The device address of buffer `raw` (made with
-    /// `SHADER_DEVICE_ADDRESS`: a storage buffer while addresses are on).
-    pub(crate) fn raw_address(&self, raw: vk::Buffer) -> u64 {
-        // SAFETY: a live buffer of this device, made with the usage.
         unsafe {
             self.device
                 .get_buffer_device_address(&vk::BufferDeviceAddressInfo::default().buffer(raw))

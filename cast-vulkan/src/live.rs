@@ -926,7 +926,7 @@ impl Live {
             let centroids = workers.run(inputs, threads);
             centroids
                 .into_iter()
-                .map(|v| [S::from_f64(v.x), S::from_f64(v.y), S::from_f64(v.z)])
+                .map(|v| grid::V3::<S>::from_dvec3(v).to_array())
                 .collect()
         };
         for (&(k, i, _), p) in missing.iter().zip(&computed) {

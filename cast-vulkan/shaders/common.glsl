@@ -96,10 +96,21 @@ layout(std430, scalar, set = 0, binding = 4) readonly buffer TriBuf { Tri tris[]
 // triangles and occupancy (uvec2 each).
 #extension GL_EXT_buffer_reference : require
 #extension GL_EXT_buffer_reference_uvec2 : require
-layout(buffer_reference, std430, scalar, buffer_reference_align = 4) readonly buffer CellRef { Cell c[]; };
+// The alignments the records' strides keep from a 16-byte aligned buffer
+// start (Gpu::buffer aligns every storage buffer of a joined device so):
+// told to the compiler, a record is read in wide loads as through a
+// binding. Cell: 8 bytes; Tri: 64 bytes in f32, 120 in f64; V3: 12 or 24.
+#ifdef USE_F64
+#define TRI_ALIGN 8
+#define V3_ALIGN 8
+#else
+#define TRI_ALIGN 16
+#define V3_ALIGN 4
+#endif
+layout(buffer_reference, std430, scalar, buffer_reference_align = 8) readonly buffer CellRef { Cell c[]; };
 layout(buffer_reference, std430, scalar, buffer_reference_align = 4) readonly buffer RefTriRef { uint r[]; };
-layout(buffer_reference, std430, scalar, buffer_reference_align = 4) readonly buffer RefPointRef { V3 p[]; };
-layout(buffer_reference, std430, scalar, buffer_reference_align = 4) readonly buffer TriRef { Tri t[]; };
+layout(buffer_reference, std430, scalar, buffer_reference_align = V3_ALIGN) readonly buffer RefPointRef { V3 p[]; };
+layout(buffer_reference, std430, scalar, buffer_reference_align = TRI_ALIGN) readonly buffer TriRef { Tri t[]; };
 layout(buffer_reference, std430, scalar, buffer_reference_align = 4) readonly buffer OccRef { uint b[]; };
 // gpu::TABLE_BINDING.
 #define PART_TABLE_BINDING 14

@@ -26,6 +26,9 @@ pub(crate) const BINDINGS: u32 = 15;
 /// Most out-of-core parts the joined walk takes (the size of its part
 /// table): a scene in more parts is walked pass by pass.
 pub const JOINED_MAX: u32 = 64;
+/// The least alignment of a buffer's device address where the joined walk
+/// may read it (common.glsl's `buffer_reference_align`s).
+pub(crate) const JOINED_ALIGN: u64 = 16;
 
 /// The binding of the joined walk's part table (at [`TABLE_AT`] in the
 /// parameter buffer).
@@ -554,7 +557,13 @@ impl Gpu {
             )
         })?;
         // SAFETY: `raw` is a live buffer of this device.
-        let requirements = unsafe { self.device.get_buffer_memory_requirements(raw) };
+        let mut requirements = unsafe { self.device.get_buffer_memory_requirements(raw) };
+        if self.joined {
+            // The joined walk reads records through buffer addresses with
+            // the alignment their strides keep from a 16-byte start
+            // (common.glsl's TRI_ALIGN).
+            requirements.alignment = requirements.alignment.max(JOINED_ALIGN);
+        }
         let alloc = self.allocator.allocate(&AllocationCreateDesc {
             name,
             requirements,

@@ -125,6 +125,12 @@ const VARIANTS: &[(&str, &str, &[&str])] = &[
     ),
     // The instrumented build: work counters (Gpu::cast_stats).
     ("single-stats", "cast.comp", &["MODE_SINGLE", "STATS"]),
+    // The same with clock counters (devices with VK_KHR_shader_clock).
+    (
+        "single-clock",
+        "cast.comp",
+        &["MODE_SINGLE", "STATS", "STATS_CLOCK"],
+    ),
     // The list collection of a frame kept on the device
     // (Gpu::cast_on_device).
     ("collect", "collect.comp", &[]),
@@ -149,6 +155,7 @@ const JOINED: &[&str] = &[
     "single-r64",
     "single-big-r64",
     "single-stats",
+    "single-clock",
 ];
 
 /// Every variant: the table, then the joined twins.

@@ -123,6 +123,12 @@ if [ "${1:-}" = step ]; then
         run "replay scatter $round" 40 menger:5 --caster vk-single --animate 1 --animate-from 13744 --no-readback
         run "replay copies $round" 40 menger:5 --caster vk-single --animate 1 --animate-from 13744 --no-readback --set scatter=off
     done
+    # Reference points a worker thread (SUBCAST_PPT; 2048 beside a GPU).
+    if [ -x .gpu/xtask-exp ]; then
+        for ppt in 2048 512 256 2048; do
+            SUBCAST_PPT=$ppt X=.gpu/xtask-exp run "replay ppt $ppt" 40 menger:5 --caster vk-single --animate 1 --animate-from 13744 --no-readback
+        done
+    fi
     run "vk-single f32 on device" 30 $M5 --caster vk-single --no-readback --reference exact
     run "vk-single adaptive on device" 30 $M5 --caster vk-single --precision adaptive --no-readback --reference exact
     for sp in 8 4; do
@@ -140,6 +146,11 @@ if [ "${1:-}" = step ]; then
         done
         X=.gpu/xtask-old run "old f32 in core" 30 $M5 --caster vk-single --no-readback
     fi
+    # The clocked instrumented build: subgroup clock ticks per ray in the
+    # walk, the part changes and the cells' work, in core and over parts.
+    run "clock in core" 30 menger:5 --frames 3 --caster vk-single --no-readback --stats
+    run "clock joined 1/2" 30 menger:5 --frames 3 --caster vk-single --memory-budget 196000000 --no-readback --stats
+    run "clock joined 1/4" 30 menger:5 --frames 3 --caster vk-single --memory-budget 98000000 --no-readback --stats
     run "pass-by-pass 1/4" 30 $M5 --caster vk-single --memory-budget 98000000 --no-readback --set joined=off
     for eye in 0.3,0.2,4 4,0.3,0.2; do
         run "eye $eye in core" 30 $M5 --caster vk-single --no-readback --eye $eye
@@ -359,6 +370,8 @@ for row in rows:
     if r.get('gpu_stats_per_ray') is not None:
         g = r['gpu_stats_per_ray']
         print(f"{'':<28} device counters per ray: {g['cells']:.2f} cells, {g['refs']:.1f} refs, {g['tests']:.1f} tests, {g['secondary_refs']:.1f} secondary refs ({g['rays']} rays)")
+        if g.get('clock_ray'):
+            print(f"{'':<28} clock ticks per ray: {g['clock_ray']:.0f} (walk {g['clock_walk']:.0f}, part changes {g['clock_parts']:.0f}, cells {g['clock_cells']:.0f})")
     if r.get('recast_in_pass'):
         print(f"{'':<28} of which answered in the f32 pass: {r['recast_in_pass']} rays")
     ps = r.get('pipeline_stats')

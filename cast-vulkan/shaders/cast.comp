@@ -356,12 +356,27 @@ bool joined_start(inout uint k, V3 o, V3 d, V3 inv_d, T t_min, T t_max, out Dda 
 // walks, part by part, would run each subgroup's parts one after another).
 bool joined_next(inout Dda w, inout uint k, V3 o, V3 d, V3 inv_d, T t_min, T t_max,
                  out uint cell, out T t_in, out T t_out) {
+    uint c0 = CLK();
     while (!dda_next_occupied(w, cell, t_in, t_out)) {
-        if (!joined_start(k, o, d, inv_d, t_min, t_max, w)) {
+        CLK_ADD(ST_CLK_WALK, c0);
+        uint c1 = CLK();
+        bool more = joined_start(k, o, d, inv_d, t_min, t_max, w);
+        CLK_ADD(ST_CLK_PART, c1);
+        if (!more) {
             return false;
         }
+        c0 = CLK();
     }
+    CLK_ADD(ST_CLK_WALK, c0);
     return true;
+}
+#else
+// dda_next_occupied, timed by the clocked build.
+bool walk_next(inout Dda w, out uint cell, out T t_in, out T t_out) {
+    uint c0 = CLK();
+    bool more = dda_next_occupied(w, cell, t_in, t_out);
+    CLK_ADD(ST_CLK_WALK, c0);
+    return more;
 }
 #endif
 
@@ -371,11 +386,15 @@ bool joined_next(inout Dda w, inout uint k, V3 o, V3 d, V3 inv_d, T t_min, T t_m
 void trace_from(uint idx, V3 o, V3 d, V3 inv_d, WRay wray, T omag, T t_start, T t_near, T t_far) {
     uint flags = 0u;
     Dda walk;
+    CLK_RAY_START();
 #ifdef PARTS_JOINED
     // A part's uncertainty stays in flags through the later parts, as
     // the pass-by-pass walk carries it (ENTRY_CARRY).
     uint part_k = 0u;
-    if (!joined_start(part_k, o, d, inv_d, t_start, t_far, walk)) {
+    uint c1 = CLK();
+    bool entered = joined_start(part_k, o, d, inv_d, t_start, t_far, walk);
+    CLK_ADD(ST_CLK_PART, c1);
+    if (!entered) {
 #else
     if (!dda_start(o, d, inv_d, t_start, t_far, walk)) {
 #endif
@@ -388,7 +407,7 @@ void trace_from(uint idx, V3 o, V3 d, V3 inv_d, WRay wray, T omag, T t_start, T 
 #ifdef PARTS_JOINED
     while (joined_next(walk, part_k, o, d, inv_d, t_start, t_far, c, t_in, t_out)) {
 #else
-    while (dda_next_occupied(walk, c, t_in, t_out)) {
+    while (walk_next(walk, c, t_in, t_out)) {
 #endif
         Cell cell = cells[c];
         STAT(ST_CELLS, 1u);

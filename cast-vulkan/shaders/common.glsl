@@ -236,10 +236,36 @@ layout(std430, set = 0, binding = 8) buffer StatsBuf { uint stats_total[]; };
 #define ST_EVENTS 5
 #define ST_GROUPS 6
 #define ST_SREFS 7
-#define ST_N 8
-uint st[ST_N] = uint[ST_N](0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u);
+// STATS_CLOCK (the clocked build, devices with the subgroup clock of
+// VK_KHR_shader_clock): the ray's clock ticks in 16s, from its walk's start
+// to its answer, in the walk's steps to the next occupied cell, and in the
+// changes of part (the joined walk's box tests and entries); the rest is
+// the cells' work. Zero without the clock.
+#define ST_CLK_RAY 8
+#define ST_CLK_WALK 9
+#define ST_CLK_PART 10
+#define ST_N 11
+uint st[ST_N] = uint[ST_N](0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u);
 #define STAT(k, n) st[k] += (n)
+#ifdef STATS_CLOCK
+#extension GL_ARB_shader_clock : require
+// The subgroup's clock (low word: the intervals timed are far shorter
+// than its wrap).
+#define CLK() clock2x32ARB().x
+#define CLK_ADD(k, t0) st[k] += (CLK() - (t0)) >> 4u
+uint g_clk_ray = 0u;
+#define CLK_RAY_START() g_clk_ray = CLK()
+#else
+#define CLK() 0u
+#define CLK_ADD(k, t0)
+#define CLK_RAY_START()
+#endif
 void stats_flush() {
+#ifdef STATS_CLOCK
+    if (g_clk_ray != 0u) {
+        CLK_ADD(ST_CLK_RAY, g_clk_ray);
+    }
+#endif
     for (int k = 0; k < ST_N; k++) {
         if (st[k] != 0u) {
             atomicAdd(stats_total[k], st[k]);
@@ -248,6 +274,9 @@ void stats_flush() {
 }
 #else
 #define STAT(k, n)
+#define CLK() 0u
+#define CLK_ADD(k, t0)
+#define CLK_RAY_START()
 void stats_flush() {}
 #endif
 

@@ -146,8 +146,12 @@ pub fn find(name: &str) -> Option<&'static CasterInfo> {
     REGISTRY.iter().find(|c| c.name == name)
 }
 
-/// Counters of [`Gpu::cast_stats`].
-pub const STAT_COUNTERS: usize = 8;
+/// Counters of [`Gpu::cast_stats`]: the eight of
+/// `cast_cpu::counting::RayStats`, then the clocked build's three (the
+/// subgroup clock's ticks over the rays, in 16s: whole rays, the walk's
+/// steps to occupied cells, changes of out-of-core part; zero where the
+/// device has no shader clock).
+pub const STAT_COUNTERS: usize = 11;
 
 /// One cast frame.
 #[derive(Clone, Debug)]
@@ -1444,8 +1448,11 @@ impl Gpu {
     /// order of `cast_cpu::counting::RayStats` — rays entering the grid,
     /// cells walked, surface cells, references read, primary tests,
     /// crossings, structures decided by secondary rays and their
-    /// references. The inputs of the performance model (bench/PERF.md),
-    /// counted on the device.
+    /// references — then, where the device has the subgroup clock
+    /// (`VK_KHR_shader_clock`), the clock's ticks (in 16s) of whole rays,
+    /// of the walk between occupied cells and of changes of part. The
+    /// inputs of the performance model (bench/PERF.md), counted on the
+    /// device.
     pub fn cast_stats(
         &mut self,
         precision: Precision,
@@ -1457,10 +1464,11 @@ impl Gpu {
         self.need_f64(f64)?;
         // A scene in parts: counted by the joined walk where it applies,
         // else in the first part only.
-        let (variant, part) = if self.joins(&info, f64, false) {
-            ("single-stats-joined", JOINED)
-        } else {
-            ("single-stats", 0)
+        let (variant, part) = match (self.joins(&info, f64, false), self.clock) {
+            (true, false) => ("single-stats-joined", JOINED),
+            (true, true) => ("single-clock-joined", JOINED),
+            (false, false) => ("single-stats", 0),
+            (false, true) => ("single-clock", 0),
         };
         self.main_pass("cast_stats", &info, variant, f64, camera, part, 1, |gpu| {
             gpu.ensure(

@@ -146,6 +146,9 @@ pub struct Gpu {
     /// walk over out-of-core parts reaches every part's buffers by their
     /// addresses, in one pass.
     pub(crate) joined: bool,
+    /// The subgroup clock of `VK_KHR_shader_clock` is on: the instrumented
+    /// build times its rays ([`Gpu::cast_stats`]).
+    pub(crate) clock: bool,
     /// `VK_KHR_pipeline_executable_properties`, where the driver has it:
     /// pipelines capture their statistics ([`Gpu::pipeline_statistics`]).
     exec_props: Option<ash::khr::pipeline_executable_properties::Device>,
@@ -253,6 +256,17 @@ impl Gpu {
         };
         let mut want_exec = vk::PhysicalDevicePipelineExecutablePropertiesFeaturesKHR::default()
             .pipeline_executable_info(true);
+        // The subgroup clock (the clocked instrumented build) where the
+        // driver has it.
+        let mut fclock = vk::PhysicalDeviceShaderClockFeaturesKHR::default();
+        let clock = has_ext(ash::khr::shader_clock::NAME) && {
+            let mut f = vk::PhysicalDeviceFeatures2::default().push_next(&mut fclock);
+            // SAFETY: as above; the chain is valid.
+            unsafe { instance.get_physical_device_features2(pd, &mut f) };
+            fclock.shader_subgroup_clock == vk::TRUE
+        };
+        let mut want_clock =
+            vk::PhysicalDeviceShaderClockFeaturesKHR::default().shader_subgroup_clock(true);
         let mut dev_exts = Vec::new();
         let mut dinfo = vk::DeviceCreateInfo::default()
             .queue_create_infos(&qinfo)
@@ -261,6 +275,10 @@ impl Gpu {
         if stats {
             dev_exts.push(ash::khr::pipeline_executable_properties::NAME.as_ptr());
             dinfo = dinfo.push_next(&mut want_exec);
+        }
+        if clock {
+            dev_exts.push(ash::khr::shader_clock::NAME.as_ptr());
+            dinfo = dinfo.push_next(&mut want_clock);
         }
         if present {
             if !has_ext(ash::khr::swapchain::NAME) {
@@ -299,6 +317,7 @@ impl Gpu {
         let exec_props =
             stats.then(|| ash::khr::pipeline_executable_properties::Device::new(instance, &device));
         let mut gpu = Self {
+            clock,
             exec_props,
             device,
             queue,
@@ -405,6 +424,12 @@ impl Gpu {
             }
         }
         Ok(&self.walk_sets[..count])
+    }
+
+    /// Whether the instrumented build times its rays by the subgroup clock
+    /// (`VK_KHR_shader_clock`; [`Gpu::cast_stats`]'s last counters).
+    pub fn shader_clock(&self) -> bool {
+        self.clock
     }
 
     /// The device in use.

@@ -8,7 +8,7 @@
 
 mod common;
 
-use cast_vulkan::{AdaptiveMode, Gpu, Settings, TriangleTest};
+use cast_vulkan::{AdaptiveMode, DeviceKind, Gpu, Settings, TriangleTest};
 use grid::flat::FlatGrid;
 use grid::glam::DVec3;
 use grid::{generate::generate, Camera, GridBuilder, Precision};
@@ -239,6 +239,8 @@ fn the_joined_walk_counts_the_in_core_work() {
         g.upload_scene(&f32g).unwrap();
         let parts = g.scene_parts(Precision::F32);
         let c = g.cast_stats(Precision::F32, &camera).unwrap();
+        // Lavapipe has the subgroup clock: the clocked build runs in CI.
+        assert!(g.shader_clock() || g.info().kind != DeviceKind::Cpu);
         common::clean(&g);
         (parts, c)
     };
@@ -254,4 +256,11 @@ fn the_joined_walk_counts_the_in_core_work() {
             "counter {k}: {joined:?} against {whole:?}"
         );
     }
+    // The clocked build: whole rays outlast their walks and part changes;
+    // in core there is no change of part, over parts every ray has one.
+    let [ray, walk, part] = [whole[8], whole[9], whole[10]];
+    assert!(ray > 0 && walk > 0 && ray >= walk, "{whole:?}");
+    assert_eq!(part, 0, "{whole:?}");
+    let [ray, walk, part] = [joined[8], joined[9], joined[10]];
+    assert!(part > 0 && ray >= walk + part, "{joined:?}");
 }

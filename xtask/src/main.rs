@@ -46,7 +46,10 @@ commands:
       --stats                add the counting casters' work per ray (cells,
                              references, tests, secondary rays) to --json;
                              with vk-single also counted on the device by the
-                             instrumented build (gpu_stats_per_ray); with
+                             instrumented build (gpu_stats_per_ray; where the
+                             device has VK_KHR_shader_clock also subgroup
+                             clock ticks per ray: clock_ray, clock_walk,
+                             clock_parts, clock_cells); with
                              --precision adaptive the recast rays' own work
                              in f32 and f64 (adaptive_stats)
       Vulkan casters (vk-single, vk-cell, vk-packet, vk-nearest, vk-gradient,

@@ -689,7 +689,17 @@ pub fn run(argv: &[String]) -> Result<()> {
                     secondary_groups: g[6],
                     secondary_refs: g[7],
                 };
-                obj.insert("gpu_stats_per_ray".into(), per_ray_json(&st));
+                let mut per = per_ray_json(&st);
+                if g[8] > 0 {
+                    // The clocked build: subgroup clock ticks per ray, the
+                    // cells' work what the walk and part changes leave.
+                    let tick = |x: u64| 16.0 * x as f64 / st.rays.max(1) as f64;
+                    per["clock_ray"] = tick(g[8]).into();
+                    per["clock_walk"] = tick(g[9]).into();
+                    per["clock_parts"] = tick(g[10]).into();
+                    per["clock_cells"] = (tick(g[8]) - tick(g[9]) - tick(g[10])).into();
+                }
+                obj.insert("gpu_stats_per_ray".into(), per);
             }
         }
     }

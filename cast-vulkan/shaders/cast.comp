@@ -329,42 +329,74 @@ void note_uncertain(uint before, uint after, T t_in) {
 }
 
 #ifdef PARTS_JOINED
-// The joined walk over out-of-core parts (common.glsl): from table
-// position k on, the first part the ray meets, entered (its box and
-// buffers) with the walk started in it; false when none is left. The
-// parts come front to back for the eye, the order every ray from it meets
-// them in, and each part's walk is the pass-by-pass walk's.
-bool joined_start(inout uint k, V3 o, V3 d, V3 inv_d, T t_min, T t_max, out Dda w) {
-    uint n = part_table[0];
-    while (k < n) {
-        uint p = part_table[3u + k];
-        k++;
-        uint at = part_table[1] + 6u * p;
-        g_part_lo = uvec3(part_table[at], part_table[at + 1u], part_table[at + 2u]);
-        g_part_hi = uvec3(part_table[at + 3u], part_table[at + 4u], part_table[at + 5u]);
-        if (dda_start(o, d, inv_d, t_min, t_max, w)) {
-            enter_part(p);
-            return true;
+// The joined walk over out-of-core parts (common.glsl): the in-core walk
+// over the whole grid, each cell read from the part that holds it. The
+// walk is clamped to its part's box (the brick skipping and the range
+// checks); where it steps out of the box into the grid, the split tree
+// names the part of the cell it stepped into, and the walk goes on there
+// from the same state: the cells, their order and their intervals are the
+// in-core walk's, bit for bit.
+
+// The part holding cell c of the grid (the split tree's leaf).
+uint part_of(ivec3 c) {
+    uint node = 0u;
+    for (uint i = 0u; i < uint(JOINED_MAX); i++) {
+        uint a = 3u + 4u * node;
+        uint axis = part_table[a];
+        int v = axis == 0u ? c.x : (axis == 1u ? c.y : c.z);
+        uint next = v < int(part_table[a + 1u]) ? part_table[a + 2u] : part_table[a + 3u];
+        if ((next & uint(TABLE_LEAF)) != 0u) {
+            return next & ~uint(TABLE_LEAF);
         }
+        node = next;
     }
-    return false;
+    return 0u;
 }
 
-// dda_next_occupied over the parts: at the end of a part's walk, on into
-// the next part the ray meets. One loop for every part, so that the
-// invocations of a subgroup walk their own parts independently (a loop of
-// walks, part by part, would run each subgroup's parts one after another).
-bool joined_next(inout Dda w, inout uint k, V3 o, V3 d, V3 inv_d, T t_min, T t_max,
+// Enters the part of the walk's cell: its buffers, and its box as the
+// walk's range.
+void enter_part_of(inout Dda w) {
+    uint p = part_of(w.cell);
+    uint at = part_table[1] + 6u * p;
+    g_part_lo = uvec3(part_table[at], part_table[at + 1u], part_table[at + 2u]);
+    g_part_hi = uvec3(part_table[at + 3u], part_table[at + 4u], part_table[at + 5u]);
+    w.lo = ivec3(g_part_lo);
+    w.hi = ivec3(min(g_part_hi, meta.dims));
+    enter_part(p);
+}
+
+// The walk's start: the in-core start over the whole grid, in the part of
+// its first cell; false when the ray misses the grid.
+bool joined_start(V3 o, V3 d, V3 inv_d, T t_min, T t_max, out Dda w) {
+    g_part_lo = uvec3(0u);
+    g_part_hi = meta.dims;
+    if (!dda_start(o, d, inv_d, t_min, t_max, w)) {
+        return false;
+    }
+    enter_part_of(w);
+    return true;
+}
+
+// dda_next_occupied over the parts: where the walk ended by leaving its
+// part's box into the grid, on in the part of the cell it stepped into
+// (the walk ends otherwise when its interval ends, its cell then still in
+// the box, or when it leaves the grid). One loop for every part, so that
+// the invocations of a subgroup walk their own parts independently.
+bool joined_next(inout Dda w, V3 o, V3 d, V3 inv_d, T t_min, T t_max,
                  out uint cell, out T t_in, out T t_out) {
     uint c0 = CLK();
     while (!dda_next_occupied(w, cell, t_in, t_out)) {
         CLK_ADD(ST_CLK_WALK, c0);
         uint c1 = CLK();
-        bool more = joined_start(k, o, d, inv_d, t_min, t_max, w);
-        CLK_ADD(ST_CLK_PART, c1);
-        if (!more) {
+        bool in_box = all(greaterThanEqual(w.cell, w.lo)) && all(lessThan(w.cell, w.hi));
+        bool in_grid = all(greaterThanEqual(w.cell, ivec3(0))) && all(lessThan(w.cell, ivec3(meta.dims)));
+        if (in_box || !in_grid) {
+            CLK_ADD(ST_CLK_PART, c1);
             return false;
         }
+        enter_part_of(w);
+        w.done = false;
+        CLK_ADD(ST_CLK_PART, c1);
         c0 = CLK();
     }
     CLK_ADD(ST_CLK_WALK, c0);
@@ -390,9 +422,8 @@ void trace_from(uint idx, V3 o, V3 d, V3 inv_d, WRay wray, T omag, T t_start, T 
 #ifdef PARTS_JOINED
     // A part's uncertainty stays in flags through the later parts, as
     // the pass-by-pass walk carries it (ENTRY_CARRY).
-    uint part_k = 0u;
     uint c1 = CLK();
-    bool entered = joined_start(part_k, o, d, inv_d, t_start, t_far, walk);
+    bool entered = joined_start(o, d, inv_d, t_start, t_far, walk);
     CLK_ADD(ST_CLK_PART, c1);
     if (!entered) {
 #else
@@ -405,7 +436,7 @@ void trace_from(uint idx, V3 o, V3 d, V3 inv_d, WRay wray, T omag, T t_start, T 
     uint c;
     T t_in, t_out;
 #ifdef PARTS_JOINED
-    while (joined_next(walk, part_k, o, d, inv_d, t_start, t_far, c, t_in, t_out)) {
+    while (joined_next(walk, o, d, inv_d, t_start, t_far, c, t_in, t_out)) {
 #else
     while (walk_next(walk, c, t_in, t_out)) {
 #endif

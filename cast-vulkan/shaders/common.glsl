@@ -89,11 +89,14 @@ layout(std430, scalar, set = 0, binding = 4) readonly buffer TriBuf { Tri tris[]
 // in (g_*); each ray walks the parts front to back in one invocation
 // (cast.comp's joined_next), so a frame is one pass as in core. Every
 // part shares the whole grid's metadata (binding 0). The table (binding
-// 14, host caster::joined_table):
-// the part count, where the boxes and the addresses start, the parts'
-// indices front to back for the eye, each part's cell box lo.xyz, hi.xyz,
-// then each part's addresses of cells, references, reference points,
-// triangles and occupancy (uvec2 each).
+// 14, host caster::joined_table): the part count, where the boxes and the
+// addresses start, from word 3 the split tree's nodes (axis, the upper
+// side's first cell, the lower child, the upper child; a child with
+// TABLE_LEAF set is a part, else a node), each part's cell box lo.xyz,
+// hi.xyz, then each part's addresses of cells, references, reference
+// points, triangles and occupancy (uvec2 each).
+#define JOINED_MAX 64
+#define TABLE_LEAF 2147483648
 #extension GL_EXT_buffer_reference : require
 #extension GL_EXT_buffer_reference_uvec2 : require
 // The alignments the records' strides keep from a 16-byte aligned buffer

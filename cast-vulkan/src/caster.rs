@@ -242,17 +242,43 @@ fn joined_variant(variant: &'static str) -> Option<&'static str> {
 }
 
 /// The joined walk's part table (common.glsl): the count and where the
-/// boxes and the addresses start (words), the parts' indices in `order`
-/// (front to back for the eye), every part's box, then every part's
-/// buffer addresses (cells, references, reference points, triangles,
-/// occupancy; low word first).
-fn joined_table(order: &[usize], boxes: &[CellBox], addresses: &[[u64; 5]]) -> Vec<u32> {
+/// boxes and the addresses start (words), the split tree's nodes from word
+/// 3 (the root first; axis, the upper side's first cell, the lower child,
+/// the upper child; a child with [`TABLE_LEAF`] set is that part, else a
+/// node), every part's box, then every part's buffer addresses (cells,
+/// references, reference points, triangles, occupancy; low word first).
+/// A ray finds the part of a cell by the tree, so the walk goes on from
+/// part to part as the in-core walk goes from cell to cell.
+fn joined_table(tree: &SplitTree, boxes: &[CellBox], addresses: &[[u64; 5]]) -> Vec<u32> {
     let max = JOINED_MAX as usize;
-    let (boxes_at, addresses_at) = (3 + max, 3 + 7 * max);
+    let (boxes_at, addresses_at) = (TABLE_NODES + 4 * max, TABLE_NODES + 10 * max);
     let mut t = vec![0u32; TABLE_WORDS as usize];
-    t[..3].copy_from_slice(&[order.len() as u32, boxes_at as u32, addresses_at as u32]);
-    for (k, &p) in order.iter().enumerate() {
-        t[3 + k] = p as u32;
+    t[..3].copy_from_slice(&[boxes.len() as u32, boxes_at as u32, addresses_at as u32]);
+    let mut nodes: Vec<[u32; 4]> = Vec::new();
+    // The node of `tree` appended (its children after it), or a leaf's
+    // child word.
+    fn put(tree: &SplitTree, nodes: &mut Vec<[u32; 4]>) -> u32 {
+        match tree {
+            SplitTree::Leaf(p) => TABLE_LEAF | *p as u32,
+            SplitTree::Node { axis, at, lo, hi } => {
+                let k = nodes.len();
+                nodes.push([*axis as u32, *at, 0, 0]);
+                let l = put(lo, nodes);
+                let h = put(hi, nodes);
+                nodes[k][2] = l;
+                nodes[k][3] = h;
+                k as u32
+            }
+        }
+    }
+    if let SplitTree::Leaf(p) = tree {
+        // One part: a root whose both sides are it.
+        nodes.push([0, 0, TABLE_LEAF | *p as u32, TABLE_LEAF | *p as u32]);
+    } else {
+        put(tree, &mut nodes);
+    }
+    for (k, n) in nodes.iter().enumerate() {
+        t[TABLE_NODES + 4 * k..TABLE_NODES + 4 * k + 4].copy_from_slice(n);
     }
     for (p, (lo, hi)) in boxes.iter().enumerate() {
         let at = boxes_at + 6 * p;
@@ -268,6 +294,11 @@ fn joined_table(order: &[usize], boxes: &[CellBox], addresses: &[[u64; 5]]) -> V
     }
     t
 }
+
+/// Where the split tree's nodes start in the part table (words).
+const TABLE_NODES: usize = 3;
+/// A part table child that is a part (its index in the low bits).
+pub(crate) const TABLE_LEAF: u32 = 0x8000_0000;
 
 /// GPU times and recast counts of a frame, summed over its passes.
 #[derive(Default)]
@@ -1238,12 +1269,11 @@ impl Gpu {
             }
         }
         if part == JOINED {
-            // The part table follows at TABLE_AT, the order for this eye.
+            // The part table follows at TABLE_AT.
             let s = self.state.scenes[slot(f64)]
                 .as_ref()
                 .expect("a scene in parts");
-            let order = eye_order(&s.tree, s.origin, s.inv_cell, camera.eye);
-            let table = joined_table(&order, &s.boxes, &s.addresses);
+            let table = joined_table(&s.tree, &s.boxes, &s.addresses);
             let mut bytes = std::mem::take(&mut self.state.params_bytes);
             bytes.resize(TABLE_AT as usize, 0);
             bytes.extend_from_slice(bytes_of(&table));
@@ -2636,18 +2666,44 @@ mod tests {
     }
 
     /// The part table: the count and the offsets the shader reads first,
-    /// then the order, the boxes and the addresses at those offsets.
+    /// the tree's nodes, the boxes and the addresses at those offsets.
     #[test]
     fn the_part_table_puts_each_field_where_its_header_says() {
-        let boxes = [([0, 0, 0], [2, 4, 4]), ([2, 0, 0], [4, 4, 4])];
-        let addresses = [[0x1_0000_0010, 2, 3, 4, 5], [6, 7, 8, 9, 0xA_0000_000B]];
-        let t = joined_table(&[1, 0], &boxes, &addresses);
+        let boxes = [
+            ([0, 0, 0], [2, 4, 4]),
+            ([2, 0, 0], [4, 2, 4]),
+            ([2, 2, 0], [4, 4, 4]),
+        ];
+        let leaf = |p| Box::new(SplitTree::Leaf(p));
+        let tree = SplitTree::Node {
+            axis: 0,
+            at: 2,
+            lo: leaf(0),
+            hi: Box::new(SplitTree::Node {
+                axis: 1,
+                at: 2,
+                lo: leaf(1),
+                hi: leaf(2),
+            }),
+        };
+        let addresses = [
+            [0x1_0000_0010, 2, 3, 4, 5],
+            [6, 7, 8, 9, 0xA_0000_000B],
+            [0; 5],
+        ];
+        let t = joined_table(&tree, &boxes, &addresses);
         assert_eq!(t.len() as u64, TABLE_WORDS);
-        assert_eq!(&t[..5], &[2, 3 + JOINED_MAX, 3 + 7 * JOINED_MAX, 1, 0]);
+        assert_eq!(&t[..3], &[3, 3 + 4 * JOINED_MAX, 3 + 10 * JOINED_MAX]);
+        // The root, then its upper side's node.
+        assert_eq!(&t[3..7], &[0, 2, TABLE_LEAF, 1]);
+        assert_eq!(&t[7..11], &[1, 2, TABLE_LEAF | 1, TABLE_LEAF | 2]);
         let b = t[1] as usize + 6;
-        assert_eq!(&t[b..b + 6], &[2, 0, 0, 4, 4, 4]);
+        assert_eq!(&t[b..b + 6], &[2, 0, 0, 4, 2, 4]);
         let a = t[2] as usize;
         assert_eq!(&t[a..a + 2], &[0x10, 0x1]);
+        // A single part: a root with it on both sides.
+        let one = joined_table(&SplitTree::Leaf(0), &boxes[..1], &addresses[..1]);
+        assert_eq!(&one[3..7], &[0, 0, TABLE_LEAF, TABLE_LEAF]);
         assert_eq!(&t[a + 18..a + 20], &[0xB, 0xA]);
     }
 }

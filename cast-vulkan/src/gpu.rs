@@ -40,11 +40,11 @@ pub(crate) const TABLE_BINDING: u32 = 14;
 pub(crate) const TABLE_AT: u64 = 1024;
 
 /// Words of the part table (common.glsl, `caster::joined_table`): the
-/// count and two offsets, the front-to-back order (`JOINED_MAX` entries),
-/// each part's box (6 words each), each part's device addresses of cells,
-/// references, reference points, triangles and occupancy (5 × 2 words
-/// each).
-pub(crate) const TABLE_WORDS: u64 = 3 + 17 * JOINED_MAX as u64;
+/// count and two offsets, the split tree's nodes (at most `JOINED_MAX`, 4
+/// words each), each part's box (6 words each), each part's device
+/// addresses of cells, references, reference points, triangles and
+/// occupancy (5 × 2 words each).
+pub(crate) const TABLE_WORDS: u64 = 3 + 20 * JOINED_MAX as u64;
 
 /// Where the f64 parameters of an adaptive build's pass start in the
 /// parameter buffer (binding 13), bytes: after the f32 ones, at an offset

@@ -155,6 +155,8 @@ pub const SHADER_CONSTANTS: &[(&str, u64)] = &[
     ("COLLECT_MODE_FINISH", COLLECT_MODE_FINISH as u64),
     ("ENTRY_CARRY", ENTRY_CARRY as u64),
     ("PART_TABLE_BINDING", crate::gpu::TABLE_BINDING as u64),
+    ("JOINED_MAX", crate::gpu::JOINED_MAX as u64),
+    ("TABLE_LEAF", crate::caster::TABLE_LEAF as u64),
 ];
 
 macro_rules! pod {

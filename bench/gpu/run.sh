@@ -134,13 +134,15 @@ if [ "${1:-}" = step ]; then
     for sp in 8 4; do
         run "adaptive spread $sp" 30 $M5 --caster vk-single --precision adaptive --no-readback --set list-spread=$sp
     done
-    for b in 196000000 150000000 120000000 98000000; do
+    for b in 196000000 150000000 98000000; do
         run "joined budget $b" 30 $M5 --caster vk-single --memory-budget $b --no-readback
     done
+    run "joined 1/8 exact" 30 $M5 --caster vk-single --memory-budget 49000000 --no-readback --reference exact
+    run "joined 1/8 adaptive exact" 30 $M5 --caster vk-single --precision adaptive --memory-budget 49000000 --no-readback --reference exact
     # The joined walk's records read with their alignments (common.glsl's
     # TRI_ALIGN) against the build before (.gpu/xtask-old), interleaved.
     if [ -x .gpu/xtask-old ]; then
-        for b in 196000000 98000000; do
+        for b in 196000000 98000000 49000000; do
             X=.gpu/xtask-old run "old joined budget $b" 30 $M5 --caster vk-single --memory-budget $b --no-readback
             run "new joined budget $b" 30 $M5 --caster vk-single --memory-budget $b --no-readback
         done
@@ -151,6 +153,7 @@ if [ "${1:-}" = step ]; then
     run "clock in core" 30 menger:5 --frames 3 --caster vk-single --no-readback --stats
     run "clock joined 1/2" 30 menger:5 --frames 3 --caster vk-single --memory-budget 196000000 --no-readback --stats
     run "clock joined 1/4" 30 menger:5 --frames 3 --caster vk-single --memory-budget 98000000 --no-readback --stats
+    run "clock joined 1/8" 30 menger:5 --frames 3 --caster vk-single --memory-budget 49000000 --no-readback --stats
     run "pass-by-pass 1/4" 30 $M5 --caster vk-single --memory-budget 98000000 --no-readback --set joined=off
     for eye in 0.3,0.2,4 4,0.3,0.2; do
         run "eye $eye in core" 30 $M5 --caster vk-single --no-readback --eye $eye

@@ -110,65 +110,57 @@ if [ "${1:-}" = close ]; then
     SKIP_FULL=1
 fi
 if [ "${1:-}" = step ]; then
-    # The fourteenth session's call: the open targets' numbers (#8's whole
-    # replay and the scatter against copies, #10's adaptive ratio), then
-    # the joined walk's step at 8 parts (0.69 ms at 4 parts, 3.67 at 8 in
-    # the thirteenth session) taken apart: budgets between 1/2 and 1/4,
-    # the pass-by-pass walk at 8 parts, cameras along an axis (rays that
-    # cross few split planes), the split's axes rotated and dedicated
-    # allocations (the experiment binary .gpu/xtask-exp, its switches
-    # SUBCAST_SPLIT_SHIFT and SUBCAST_DEDICATED).
-    run "vk-single f32 animate 1 all no read-back" 80 menger:5 --caster vk-single --animate 1 --no-readback
-    for round in 1 2; do
-        run "replay scatter $round" 40 menger:5 --caster vk-single --animate 1 --animate-from 13744 --no-readback
-        run "replay copies $round" 40 menger:5 --caster vk-single --animate 1 --animate-from 13744 --no-readback --set scatter=off
+    # The fourteenth session's call, the most wanted first (a call cut
+    # short keeps what results.jsonl holds): #8's out-of-core 1/8 with the
+    # joined walk that follows the split tree (.gpu/xtask) against the
+    # walk that tested the parts' boxes (.gpu/xtask-old, 7ca64d9), the
+    # clocked build's ticks per ray, #8's whole replay and the reference
+    # points' threads (SUBCAST_PPT of .gpu/xtask-exp), #10's adaptive
+    # ratio over the recast's spread, then the old walk's step at 8 parts
+    # taken apart (cameras along an axis, the split's axes rotated by
+    # SUBCAST_SPLIT_SHIFT, dedicated allocations by SUBCAST_DEDICATED).
+    run "vk-single f32 on device" 30 $M5 --caster vk-single --no-readback --reference exact
+    run "joined 1/8 exact" 30 $M5 --caster vk-single --memory-budget 49000000 --no-readback --reference exact
+    if [ -x .gpu/xtask-old ]; then
+        X=.gpu/xtask-old run "old joined 1/8" 30 $M5 --caster vk-single --memory-budget 49000000 --no-readback
+        X=.gpu/xtask-old run "old f32 in core" 30 $M5 --caster vk-single --no-readback
+    fi
+    for b in 196000000 98000000; do
+        run "joined budget $b" 30 $M5 --caster vk-single --memory-budget $b --no-readback
     done
-    # Reference points a worker thread (SUBCAST_PPT; 2048 beside a GPU).
+    run "clock in core" 30 menger:5 --frames 3 --caster vk-single --no-readback --stats
+    run "clock joined 1/4" 30 menger:5 --frames 3 --caster vk-single --memory-budget 98000000 --no-readback --stats
+    run "clock joined 1/8" 30 menger:5 --frames 3 --caster vk-single --memory-budget 49000000 --no-readback --stats
+    run "vk-single f32 animate 1 all no read-back" 80 menger:5 --caster vk-single --animate 1 --no-readback
     if [ -x .gpu/xtask-exp ]; then
-        for ppt in 2048 512 256 2048; do
+        for ppt in 2048 512 256; do
             SUBCAST_PPT=$ppt X=.gpu/xtask-exp run "replay ppt $ppt" 40 menger:5 --caster vk-single --animate 1 --animate-from 13744 --no-readback
         done
     fi
-    run "vk-single f32 on device" 30 $M5 --caster vk-single --no-readback --reference exact
+    run "replay copies" 40 menger:5 --caster vk-single --animate 1 --animate-from 13744 --no-readback --set scatter=off
     run "vk-single adaptive on device" 30 $M5 --caster vk-single --precision adaptive --no-readback --reference exact
     for sp in 8 4; do
         run "adaptive spread $sp" 30 $M5 --caster vk-single --precision adaptive --no-readback --set list-spread=$sp
     done
-    for b in 196000000 150000000 98000000; do
-        run "joined budget $b" 30 $M5 --caster vk-single --memory-budget $b --no-readback
-    done
-    run "joined 1/8 exact" 30 $M5 --caster vk-single --memory-budget 49000000 --no-readback --reference exact
     run "joined 1/8 adaptive exact" 30 $M5 --caster vk-single --precision adaptive --memory-budget 49000000 --no-readback --reference exact
-    # The joined walk's records read with their alignments (common.glsl's
-    # TRI_ALIGN) against the build before (.gpu/xtask-old), interleaved.
     if [ -x .gpu/xtask-old ]; then
-        for b in 196000000 98000000 49000000; do
-            X=.gpu/xtask-old run "old joined budget $b" 30 $M5 --caster vk-single --memory-budget $b --no-readback
-            run "new joined budget $b" 30 $M5 --caster vk-single --memory-budget $b --no-readback
+        X=.gpu/xtask-old run "old joined 1/2" 30 $M5 --caster vk-single --memory-budget 196000000 --no-readback
+        X=.gpu/xtask-old run "old joined 1/4" 30 $M5 --caster vk-single --memory-budget 98000000 --no-readback
+        for eye in 0.3,0.2,4 4,0.3,0.2; do
+            X=.gpu/xtask-old run "old eye $eye joined 1/2" 30 $M5 --caster vk-single --memory-budget 196000000 --no-readback --eye $eye
+            X=.gpu/xtask-old run "old eye $eye joined 1/4" 30 $M5 --caster vk-single --memory-budget 98000000 --no-readback --eye $eye
+            run "eye $eye in core" 30 $M5 --caster vk-single --no-readback --eye $eye
         done
-        X=.gpu/xtask-old run "old f32 in core" 30 $M5 --caster vk-single --no-readback
     fi
-    # The clocked instrumented build: subgroup clock ticks per ray in the
-    # walk, the part changes and the cells' work, in core and over parts.
-    run "clock in core" 30 menger:5 --frames 3 --caster vk-single --no-readback --stats
-    run "clock joined 1/2" 30 menger:5 --frames 3 --caster vk-single --memory-budget 196000000 --no-readback --stats
-    run "clock joined 1/4" 30 menger:5 --frames 3 --caster vk-single --memory-budget 98000000 --no-readback --stats
-    run "clock joined 1/8" 30 menger:5 --frames 3 --caster vk-single --memory-budget 49000000 --no-readback --stats
-    run "pass-by-pass 1/4" 30 $M5 --caster vk-single --memory-budget 98000000 --no-readback --set joined=off
-    for eye in 0.3,0.2,4 4,0.3,0.2; do
-        run "eye $eye in core" 30 $M5 --caster vk-single --no-readback --eye $eye
-        run "eye $eye joined 1/2" 30 $M5 --caster vk-single --memory-budget 196000000 --no-readback --eye $eye
-        run "eye $eye joined 1/4" 30 $M5 --caster vk-single --memory-budget 98000000 --no-readback --eye $eye
-    done
     if [ -x .gpu/xtask-exp ]; then
-        SUBCAST_DEDICATED=1 X=.gpu/xtask-exp run "dedicated joined 1/4" 30 $M5 --caster vk-single --memory-budget 98000000 --no-readback
-        SUBCAST_DEDICATED=1 X=.gpu/xtask-exp run "dedicated joined 1/2" 30 $M5 --caster vk-single --memory-budget 196000000 --no-readback
+        SUBCAST_DEDICATED=1 X=.gpu/xtask-exp run "old dedicated joined 1/4" 30 $M5 --caster vk-single --memory-budget 98000000 --no-readback
         for sh in 1 2; do
-            SUBCAST_SPLIT_SHIFT=$sh X=.gpu/xtask-exp run "split shift $sh joined 1/2" 30 $M5 --caster vk-single --memory-budget 196000000 --no-readback
-            SUBCAST_SPLIT_SHIFT=$sh X=.gpu/xtask-exp run "split shift $sh joined 1/4" 30 $M5 --caster vk-single --memory-budget 98000000 --no-readback
+            SUBCAST_SPLIT_SHIFT=$sh X=.gpu/xtask-exp run "old split shift $sh joined 1/2" 30 $M5 --caster vk-single --memory-budget 196000000 --no-readback
+            SUBCAST_SPLIT_SHIFT=$sh X=.gpu/xtask-exp run "old split shift $sh joined 1/4" 30 $M5 --caster vk-single --memory-budget 98000000 --no-readback
         done
     fi
-    run "joined 1/4 again" 30 $M5 --caster vk-single --memory-budget 98000000 --no-readback
+    run "pass-by-pass 1/4" 30 $M5 --caster vk-single --memory-budget 98000000 --no-readback --set joined=off
+    run "vk-single f64 on device" 30 $M5 --caster vk-single --precision f64 --no-readback --reference exact
     run "vk-single f32 again" 30 $M5 --caster vk-single --no-readback
     SKIP_FULL=1
 fi

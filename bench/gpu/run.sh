@@ -133,7 +133,7 @@ if [ "${1:-}" = step ]; then
     run "clock joined 1/8" 30 menger:5 --frames 3 --caster vk-single --memory-budget 49000000 --no-readback --stats
     run "vk-single f32 animate 1 all no read-back" 80 menger:5 --caster vk-single --animate 1 --no-readback
     if [ -x .gpu/xtask-exp ]; then
-        for ppt in 2048 512 256; do
+        for ppt in 512 2048 256; do
             SUBCAST_PPT=$ppt X=.gpu/xtask-exp run "replay ppt $ppt" 40 menger:5 --caster vk-single --animate 1 --animate-from 13744 --no-readback
         done
     fi

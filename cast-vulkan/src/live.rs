@@ -1088,17 +1088,19 @@ impl Drop for PointWorkers {
     }
 }
 
-/// The fewest new reference points worth a thread (each ~0.15 µs on the
-/// development box; a scoped thread's start and join cost ~0.1 ms there:
-/// the 1 380 new points of a `menger:5` replay step at 201³ took 0.213 ms
-/// on one thread and 0.256 on two): 2 048 beside a GPU, whose frame leaves
-/// the host's cores idle while an update is prepared; 8 192 on a CPU
-/// device (lavapipe), whose frame runs on those same cores.
+/// The fewest new reference points worth a kept worker thread: handing a
+/// chunk over and getting it back costs ~15 µs on the development box (64
+/// points: 8.6 µs on the calling thread alone, 22.6 with a worker), the
+/// work of ~60 points at the replay's ~0.25 µs each (1 380 points: 0.34 ms
+/// on one thread, 0.17 on two): 512 beside a GPU, whose frame leaves the
+/// host's cores idle while an update is prepared (2 048 was sized by
+/// scoped threads, whose start cost ~0.1 ms); 8 192 on a CPU device
+/// (lavapipe), whose frame runs on those same cores.
 fn points_per_thread(kind: crate::DeviceKind) -> usize {
     if kind == crate::DeviceKind::Cpu {
         8192
     } else {
-        2048
+        512
     }
 }
 
@@ -1189,8 +1191,8 @@ mod tests {
                 points_per_thread(k) < points_per_thread(DeviceKind::Cpu),
                 "{k:?}"
             );
-            // A thread pays for its start: a thousand points at least.
-            assert!(points_per_thread(k) >= 1024, "{k:?}");
+            // A chunk pays for its hand-over (~15 µs, ~60 points).
+            assert!(points_per_thread(k) >= 256, "{k:?}");
         }
     }
 

@@ -382,8 +382,7 @@ bool joined_start(V3 o, V3 d, V3 inv_d, T t_min, T t_max, out Dda w) {
 // (the walk ends otherwise when its interval ends, its cell then still in
 // the box, or when it leaves the grid). One loop for every part, so that
 // the invocations of a subgroup walk their own parts independently.
-bool joined_next(inout Dda w, V3 o, V3 d, V3 inv_d, T t_min, T t_max,
-                 out uint cell, out T t_in, out T t_out) {
+bool joined_next(inout Dda w, out uint cell, out T t_in, out T t_out) {
     uint c0 = CLK();
     while (!dda_next_occupied(w, cell, t_in, t_out)) {
         CLK_ADD(ST_CLK_WALK, c0);
@@ -436,7 +435,7 @@ void trace_from(uint idx, V3 o, V3 d, V3 inv_d, WRay wray, T omag, T t_start, T 
     uint c;
     T t_in, t_out;
 #ifdef PARTS_JOINED
-    while (joined_next(walk, o, d, inv_d, t_start, t_far, c, t_in, t_out)) {
+    while (joined_next(walk, c, t_in, t_out)) {
 #else
     while (walk_next(walk, c, t_in, t_out)) {
 #endif

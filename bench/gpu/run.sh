@@ -125,23 +125,26 @@ if [ "${1:-}" = step ]; then
         X=.gpu/xtask-old run "old joined 1/8" 30 $M5 --caster vk-single --memory-budget 49000000 --no-readback
         X=.gpu/xtask-old run "old f32 in core" 30 $M5 --caster vk-single --no-readback
     fi
+    run "clock in core" 30 menger:5 --frames 3 --caster vk-single --no-readback --stats
+    run "clock joined 1/8" 30 menger:5 --frames 3 --caster vk-single --memory-budget 49000000 --no-readback --stats
+    run "vk-single f32 animate 1 all no read-back" 80 menger:5 --caster vk-single --animate 1 --no-readback
+    run "replay last 300" 30 menger:5 --caster vk-single --animate 1 --animate-from 13744 --no-readback
+    if [ -x .gpu/xtask-exp ]; then
+        SUBCAST_PPT=2048 X=.gpu/xtask-exp run "old replay ppt 2048" 30 menger:5 --caster vk-single --animate 1 --animate-from 13744 --no-readback
+    fi
+    run "vk-single adaptive on device" 30 $M5 --caster vk-single --precision adaptive --no-readback --reference exact
+    run "adaptive spread 8" 30 $M5 --caster vk-single --precision adaptive --no-readback --set list-spread=8
     for b in 196000000 98000000; do
         run "joined budget $b" 30 $M5 --caster vk-single --memory-budget $b --no-readback
     done
-    run "clock in core" 30 menger:5 --frames 3 --caster vk-single --no-readback --stats
     run "clock joined 1/4" 30 menger:5 --frames 3 --caster vk-single --memory-budget 98000000 --no-readback --stats
-    run "clock joined 1/8" 30 menger:5 --frames 3 --caster vk-single --memory-budget 49000000 --no-readback --stats
-    run "vk-single f32 animate 1 all no read-back" 80 menger:5 --caster vk-single --animate 1 --no-readback
     if [ -x .gpu/xtask-exp ]; then
-        for ppt in 512 2048 256; do
-            SUBCAST_PPT=$ppt X=.gpu/xtask-exp run "replay ppt $ppt" 40 menger:5 --caster vk-single --animate 1 --animate-from 13744 --no-readback
+        for ppt in 512 256; do
+            SUBCAST_PPT=$ppt X=.gpu/xtask-exp run "old replay ppt $ppt" 40 menger:5 --caster vk-single --animate 1 --animate-from 13744 --no-readback
         done
     fi
     run "replay copies" 40 menger:5 --caster vk-single --animate 1 --animate-from 13744 --no-readback --set scatter=off
-    run "vk-single adaptive on device" 30 $M5 --caster vk-single --precision adaptive --no-readback --reference exact
-    for sp in 8 4; do
-        run "adaptive spread $sp" 30 $M5 --caster vk-single --precision adaptive --no-readback --set list-spread=$sp
-    done
+    run "adaptive spread 4" 30 $M5 --caster vk-single --precision adaptive --no-readback --set list-spread=4
     run "joined 1/8 adaptive exact" 30 $M5 --caster vk-single --precision adaptive --memory-budget 49000000 --no-readback --reference exact
     if [ -x .gpu/xtask-old ]; then
         X=.gpu/xtask-old run "old joined 1/2" 30 $M5 --caster vk-single --memory-budget 196000000 --no-readback

@@ -109,6 +109,19 @@ if [ "${1:-}" = close ]; then
     run "vk-single f32 3840x2160 on device" 30 menger:5 --frames 30 --size 3840x2160 --caster vk-single --no-readback
     SKIP_FULL=1
 fi
+if [ "${1:-}" = ooc ]; then
+    # The shortest call: #8's out-of-core 1/8 with the tree walk against
+    # 7ca64d9's, and where the clocked build puts a ray's time.
+    run "vk-single f32 on device" 20 $M5 --caster vk-single --no-readback
+    run "joined 1/8 exact" 25 $M5 --caster vk-single --memory-budget 49000000 --no-readback --reference exact
+    if [ -x .gpu/xtask-old ]; then
+        X=.gpu/xtask-old run "old joined 1/8" 20 $M5 --caster vk-single --memory-budget 49000000 --no-readback
+    fi
+    run "clock joined 1/8" 20 menger:5 --frames 3 --caster vk-single --memory-budget 49000000 --no-readback --stats
+    run "clock in core" 20 menger:5 --frames 3 --caster vk-single --no-readback --stats
+    run "replay last 300" 25 menger:5 --caster vk-single --animate 1 --animate-from 13744 --no-readback
+    SKIP_FULL=1
+fi
 if [ "${1:-}" = step ]; then
     # The fourteenth session's call, the most wanted first (a call cut
     # short keeps what results.jsonl holds): #8's out-of-core 1/8 with the

@@ -1681,8 +1681,10 @@ impl Gpu {
     /// them where they are. A scene in several out-of-core parts is walked
     /// in one pass by `vk-single` where the device has buffer addresses
     /// ([`crate::Settings::joined`], [`DeviceFrame::joined`]): each ray
-    /// walks the parts front to back, every part's buffers reached by
-    /// their addresses, so the frame is an in-core frame's passes. Else
+    /// walks the whole grid as in core, each cell read from the part that
+    /// holds it (the split tree in the part table names it), every part's
+    /// buffers reached by their addresses, so the frame is an in-core
+    /// frame's passes. Else
     /// part by part on the device (the collection lists each part's misses
     /// for the next); an adaptive frame over parts walked so, and a recast
     /// in f64 that overflows, go the host's way ([`DeviceFrame::host_lists`]).

@@ -28,8 +28,9 @@
 //!   the example `machining_job` shows the loop a CAM application runs.
 //! - Out-of-core: [`Gpu::upload_scene`] splits a grid over the memory
 //!   budget or a binding into parts (`grid::split`) cast front to back:
-//!   by `vk-single` in one pass, each ray walking every part through its
-//!   buffers' device addresses ([`Settings::joined`], at most
+//!   by `vk-single` in one pass, each ray walking the whole grid as in
+//!   core, every part reached through its buffers' device addresses and
+//!   found by the split tree ([`Settings::joined`], at most
 //!   [`JOINED_MAX`] parts), else part by part.
 //! - [`MultiGpu`] — several devices (or logical drivers) casting one
 //!   frame sort-first, bitwise the single-device frame.

@@ -86,8 +86,9 @@ layout(std430, scalar, set = 0, binding = 4) readonly buffer TriBuf { Tri tris[]
 // The joined walk over out-of-core parts (vk-single's `-joined` variants,
 // Gpu::cast_on_device and Gpu::cast of a scene in parts): every part's
 // buffers reached by their device addresses, those of the part the ray is
-// in (g_*); each ray walks the parts front to back in one invocation
-// (cast.comp's joined_next), so a frame is one pass as in core. Every
+// in (g_*); each ray walks the whole grid in one invocation, entering
+// the part of each cell it steps into (cast.comp's joined_next), so a
+// frame is one pass as in core. Every
 // part shares the whole grid's metadata (binding 0). The table (binding
 // 14, host caster::joined_table): the part count, where the boxes and the
 // addresses start, from word 3 the split tree's nodes (axis, the upper
@@ -242,7 +243,7 @@ layout(std430, set = 0, binding = 8) buffer StatsBuf { uint stats_total[]; };
 // STATS_CLOCK (the clocked build, devices with the subgroup clock of
 // VK_KHR_shader_clock): the ray's clock ticks in 16s, from its walk's start
 // to its answer, in the walk's steps to the next occupied cell, and in the
-// changes of part (the joined walk's box tests and entries); the rest is
+// changes of part (the joined walk's tree descents and entries); the rest is
 // the cells' work. Zero without the clock.
 #define ST_CLK_RAY 8
 #define ST_CLK_WALK 9

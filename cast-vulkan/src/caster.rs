@@ -271,11 +271,10 @@ fn joined_table(tree: &SplitTree, boxes: &[CellBox], addresses: &[[u64; 5]]) -> 
             }
         }
     }
-    if let SplitTree::Leaf(p) = tree {
+    let root = put(tree, &mut nodes);
+    if nodes.is_empty() {
         // One part: a root whose both sides are it.
-        nodes.push([0, 0, TABLE_LEAF | *p as u32, TABLE_LEAF | *p as u32]);
-    } else {
-        put(tree, &mut nodes);
+        nodes.push([0, 0, root, root]);
     }
     for (k, n) in nodes.iter().enumerate() {
         t[TABLE_NODES + 4 * k..TABLE_NODES + 4 * k + 4].copy_from_slice(n);

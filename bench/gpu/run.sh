@@ -140,8 +140,17 @@ if [ "${1:-}" = step ]; then
     fi
     run "clock in core" 30 menger:5 --frames 3 --caster vk-single --no-readback --stats
     run "clock joined 1/8" 30 menger:5 --frames 3 --caster vk-single --memory-budget 49000000 --no-readback --stats
+    if [ -x .gpu/xtask-exp2 ]; then
+        X=.gpu/xtask-exp2 run "flat-loop joined 1/8" 30 $M5 --caster vk-single --memory-budget 49000000 --no-readback
+    fi
     run "vk-single f32 animate 1 all no read-back" 80 menger:5 --caster vk-single --animate 1 --no-readback
     run "replay last 300" 30 menger:5 --caster vk-single --animate 1 --animate-from 13744 --no-readback
+    if [ -x .gpu/xtask-exp2 ]; then
+        # 29733b1's replay: classification and preparation one after the
+        # other beside each frame (HEAD: side by side, a batch ahead).
+        X=.gpu/xtask-exp2 run "serial replay last 300" 30 menger:5 --caster vk-single --animate 1 --animate-from 13744 --no-readback
+        run "replay last 300 (2)" 30 menger:5 --caster vk-single --animate 1 --animate-from 13744 --no-readback
+    fi
     if [ -x .gpu/xtask-exp ]; then
         SUBCAST_PPT=2048 X=.gpu/xtask-exp run "old replay ppt 2048" 30 menger:5 --caster vk-single --animate 1 --animate-from 13744 --no-readback
     fi

@@ -354,6 +354,69 @@ impl CellRefs for Grid {
     }
 }
 
+/// The references of some cells of a grid, copied: what an update of
+/// those cells reads (`cast_vulkan`'s prepared update) while the grid goes
+/// on to the next batch of volumes on another thread. Reading a cell it
+/// does not hold is a contract violation and panics, naming the cell.
+#[derive(Clone, Debug)]
+pub struct CellRefsOf {
+    shape: GridShape,
+    /// The cells held, ascending, with their references'
+    /// `refs[at[k]..at[k + 1]]`.
+    cells: Vec<u32>,
+    at: Vec<usize>,
+    refs: Vec<u32>,
+}
+
+impl CellRefsOf {
+    /// The references of `cells` (any order, repeats allowed) of `grid`.
+    pub fn of(grid: &(impl CellRefs + ?Sized), cells: &[u32]) -> Self {
+        let mut sorted = cells.to_vec();
+        sorted.sort_unstable();
+        sorted.dedup();
+        let mut at = Vec::with_capacity(sorted.len() + 1);
+        let mut refs = Vec::new();
+        for &c in &sorted {
+            at.push(refs.len());
+            refs.extend_from_slice(grid.cell_refs(c as usize));
+        }
+        at.push(refs.len());
+        CellRefsOf {
+            shape: *grid.shape(),
+            cells: sorted,
+            at,
+            refs,
+        }
+    }
+
+    /// The cells held, ascending.
+    pub fn cells(&self) -> &[u32] {
+        &self.cells
+    }
+}
+
+impl CellRefs for CellRefsOf {
+    fn shape(&self) -> &GridShape {
+        &self.shape
+    }
+    fn cell_refs(&self, c: usize) -> &[u32] {
+        match u32::try_from(c)
+            .ok()
+            .and_then(|c| self.cells.binary_search(&c).ok())
+        {
+            Some(k) => &self.refs[self.at[k]..self.at[k + 1]],
+            None => panic!(
+                "cell {c} is not among the {} cells copied",
+                self.cells.len()
+            ),
+        }
+    }
+    /// The references of the cells held.
+    fn ref_count(&self) -> usize {
+        self.refs.len()
+    }
+}
+
 impl Grid {
     /// The grid's geometry.
     pub fn shape(&self) -> &GridShape {
@@ -512,6 +575,39 @@ mod tests {
         let b = GridBuilder::new(&scene).threads(5).build().unwrap();
         assert_eq!(a.cell_starts(), b.cell_starts());
         assert_eq!(a.refs, b.refs);
+    }
+
+    /// A copy of some cells' references reads as the grid did for those
+    /// cells (given in any order, with repeats), counts just theirs, and
+    /// refuses the others by name.
+    #[test]
+    fn cell_refs_of_some_cells_read_as_the_grid() {
+        let scene = menger(2, false);
+        let g = GridBuilder::new(&scene)
+            .resolution(Resolution::Fixed([9, 9, 9]))
+            .build()
+            .unwrap();
+        let n = g.shape().cell_count() as u32;
+        let cells: Vec<u32> = (0..n).rev().step_by(7).chain([0, 7, 7]).collect();
+        let copy = CellRefsOf::of(&g, &cells);
+        assert!(copy.cells().windows(2).all(|w| w[0] < w[1]));
+        let mut want = 0;
+        for &c in copy.cells() {
+            assert_eq!(
+                copy.cell_refs(c as usize),
+                g.cell_refs(c as usize),
+                "cell {c}"
+            );
+            want += g.cell_refs(c as usize).len();
+        }
+        assert!(want > 0);
+        assert_eq!(copy.ref_count(), want);
+        assert_eq!(copy.shape(), g.shape());
+        let other = (0..n).find(|c| !copy.cells().contains(c)).unwrap() as usize;
+        let refused = std::panic::catch_unwind(|| copy.cell_refs(other).len());
+        let msg = refused.unwrap_err();
+        let msg = msg.downcast_ref::<String>().unwrap();
+        assert!(msg.contains(&format!("cell {other} ")), "{msg}");
     }
 
     #[test]

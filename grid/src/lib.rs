@@ -56,8 +56,8 @@ pub use geom::Aabb;
 /// The glam version this crate's API uses.
 pub use glam;
 pub use grid::{
-    auto_resolution, padded_bounds, CellRefs, Cover, Grid, GridBuilder, GridShape, Resolution,
-    AUTO_CELLS, MAX_CELLS,
+    auto_resolution, padded_bounds, CellRefs, CellRefsOf, Cover, Grid, GridBuilder, GridShape,
+    Resolution, AUTO_CELLS, MAX_CELLS,
 };
 pub use hits::{Hit, HitBuffer};
 pub use mesh::{Mesh, MeshReport};

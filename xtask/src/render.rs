@@ -866,9 +866,10 @@ impl Replay {
 /// `--animate N`: the scene's volumes added N at a time to a live GPU scene
 /// (classification change lists, incremental upload), a frame cast after
 /// each batch; one JSON line per batch, then a summary line. Without
-/// read-back the next batch is classified and its update prepared on the
-/// host while the device casts the frame before it
-/// ([`cast_vulkan::Gpu::cast_on_device_while`]), as a viewer's replay does.
+/// read-back the host runs a batch ahead: while the device casts a frame
+/// ([`cast_vulkan::Gpu::cast_on_device_while`]) the next batch's update is
+/// prepared from a copy of its cells' references ([`grid::CellRefsOf`])
+/// and, on another thread, the batch after it is classified.
 #[allow(clippy::too_many_arguments)]
 fn animate(
     scene: &Scene,
@@ -900,10 +901,25 @@ fn animate(
         ready = Some((end, classify_ms, stats));
         next = end;
     }
+    // Without read-back the replay runs one batch ahead: during a frame
+    // the batch after it is prepared from a copy of its cells'
+    // references while the batch after that is classified on another
+    // thread (the host's two shares of an update side by side, not one
+    // after the other).
+    let mut ahead: Option<(u32, f64, Vec<u32>)> = None;
+    if !readback {
+        ahead = classify_batch(&mut cg, scene, next..last, n, threads);
+        if let Some((e, _, _)) = &ahead {
+            next = *e;
+        }
+    }
     let mut frame_start = Instant::now();
     while let Some((end, classify_ms, stats)) = ready.take() {
         // The frame of the volumes before `end`; meanwhile (without
-        // read-back) the next batch is classified and prepared.
+        // read-back) the next batch is prepared and the one after it
+        // classified.
+        // The host's work beside the frame (overlapped), ms.
+        let mut host_ms: Option<f64> = None;
         let (cast_ms, frame_ms, hit_pixels, following) = if readback {
             let f = gpu.cast(caster, precision, camera)?;
             let following = classify_batch(&mut cg, scene, next..last, n, threads)
@@ -915,22 +931,38 @@ fn animate(
                 following,
             )
         } else {
+            let this = ahead.take();
+            let copy = this
+                .as_ref()
+                .map(|(_, _, cells)| grid::CellRefsOf::of(&cg, cells));
+            let cg = &mut cg;
             let (f, following) =
                 gpu.cast_on_device_while(caster, precision, false, camera, |h| {
-                    let (e, classify_ms, cells) =
-                        classify_batch(&mut cg, scene, next..last, n, threads)?;
-                    let r = if f64 {
-                        h.prepare_update::<f64>(scene, &cg, &cells)
-                    } else {
-                        h.prepare_update::<f32>(scene, &cg, &cells)
-                    };
-                    Some((e, classify_ms, NextUpdate::Prepared(r)))
+                    let (e, classify_ms, cells) = this?;
+                    let copy = copy.expect("copied with the batch");
+                    let t = Instant::now();
+                    std::thread::scope(|s| {
+                        let after = s.spawn(|| classify_batch(cg, scene, next..last, n, threads));
+                        let r = if f64 {
+                            h.prepare_update::<f64>(scene, &copy, &cells)
+                        } else {
+                            h.prepare_update::<f32>(scene, &copy, &cells)
+                        };
+                        let after = after.join().expect("the classification thread");
+                        Some((e, classify_ms, NextUpdate::Prepared(r), after, ms(t)))
+                    })
                 })?;
+            let following = following.map(|(e, classify_ms, update, after, host)| {
+                ahead = after;
+                host_ms = Some(host);
+                (e, classify_ms, update)
+            });
             (f.cast_ms + f.recast_ms, f.frame_ms, None, following)
         };
         let wall_ms = ms(frame_start);
         frame_start = Instant::now();
         sums.add(classify_ms, &stats, cast_ms, frame_ms);
+        sums.host += host_ms.unwrap_or(0.0);
         println!(
             "{}",
             serde_json::json!({
@@ -940,7 +972,7 @@ fn animate(
                 "update_bytes": stats.bytes, "cells": stats.cells,
                 "rebuilt": stats.rebuilt, "grown": stats.grown,
                 "cast_ms": cast_ms, "frame_ms": frame_ms,
-                "wall_ms": wall_ms,
+                "wall_ms": wall_ms, "host_ms": host_ms,
                 // From the batch's arrival to its frame when nothing
                 // overlaps: classification, update, frame.
                 "latency_ms": classify_ms + stats.ms + frame_ms,
@@ -955,17 +987,34 @@ fn animate(
                 }
                 NextUpdate::Prepared(r) => {
                     r?;
+                    // A whole upload (compaction) holds the batch
+                    // classified ahead as well: its update then finds
+                    // the device as it would make it.
                     let done = if f64 {
                         gpu.finish_update::<f64>(scene, &cg)
                     } else {
                         gpu.finish_update::<f32>(scene, &cg)
                     };
                     let done = done.map(|s| s.expect("an update was prepared"));
-                    or_refit(&mut gpu, scene, &mut cg, f64, auto, e, threads, done)?
+                    if let Some((a, _, _)) = &ahead {
+                        next = *a;
+                    }
+                    let shape = *grid::CellRefs::shape(&cg);
+                    let s = or_refit(&mut gpu, scene, &mut cg, f64, auto, next, threads, done)?;
+                    if *grid::CellRefs::shape(&cg) != shape {
+                        // On a coarser grid, classified again up to the
+                        // batch ahead: its cells are all in place.
+                        if let Some((_, _, cells)) = &mut ahead {
+                            cells.clear();
+                        }
+                    }
+                    s
                 }
             };
             ready = Some((e, classify_ms, stats));
-            next = e;
+            if readback {
+                next = e;
+            }
         }
     }
     let added = (next - from) as f64;
@@ -978,7 +1027,19 @@ fn animate(
     );
     summary["readback"] = readback.into();
     summary["overlapped"] = (!readback).into();
+    if !readback {
+        // The last frame read back once, after the timing: the replay's
+        // answer.
+        let f = gpu.cast(caster, precision, camera)?;
+        summary["final_hit_pixels"] = f.hits.hit_count().into();
+    }
     summary["update_prepare_ms"] = sums.prepare.into();
+    if !readback {
+        // Beside each frame: the next batch's preparation and, side by
+        // side, the classification of the one after it (a frame lasts at
+        // least this long).
+        summary["host_ms_per_batch"] = (sums.host / (batch.max(1) as f64)).into();
+    }
     summary["rebuilt_updates"] = sums.rebuilt.into();
     summary["grown_updates"] = sums.grown.into();
     summary["latency_ms_per_batch"] =
@@ -1020,6 +1081,8 @@ struct Sums {
     classify: f64,
     update: f64,
     prepare: f64,
+    /// The host's work beside the frames (overlapped replays).
+    host: f64,
     cast: f64,
     frame: f64,
     /// Updates that uploaded the scene again whole / grew a buffer on the

@@ -633,6 +633,22 @@ fn animate_replays_the_volumes_with_a_json_line_per_batch() {
         summary["volumes"].as_f64().unwrap() as usize,
         volumes + 1 - 3
     );
+    // Prepared one batch ahead of its classification, the replay ends on
+    // the static cast's frame.
+    let fixed = last_json(&run_ok(&[
+        "render",
+        "menger:2",
+        "--caster",
+        "vk-single",
+        "--size",
+        "32x24",
+        "--json",
+    ]));
+    assert!(fixed["hit_pixels"].as_u64().unwrap() > 0);
+    assert_eq!(
+        summary["final_hit_pixels"], fixed["hit_pixels"],
+        "{summary}"
+    );
     let err = run_err(&[
         "render",
         "menger:1",
@@ -789,6 +805,27 @@ fn a_nearly_full_compacted_pool_goes_coarser_at_once() {
         .collect();
     assert!(grids.len() >= 3, "{grids:?}");
     assert!(grids.windows(2).all(|w| w[1] < w[0]), "{grids:?}");
+    // Whole uploads and coarser grids while a batch is classified ahead:
+    // the replay still ends on the static cast of its last grid.
+    let summary = lines.last().unwrap();
+    let dims = &summary["grid"];
+    let grid = format!("{},{},{}", dims[0], dims[1], dims[2]);
+    let fixed = last_json(&run_ok(&[
+        "render",
+        "menger:3",
+        "--caster",
+        "vk-single",
+        "--size",
+        "16x12",
+        "--grid",
+        &grid,
+        "--json",
+    ]));
+    assert!(fixed["hit_pixels"].as_u64().unwrap() > 0);
+    assert_eq!(
+        summary["final_hit_pixels"], fixed["hit_pixels"],
+        "{summary}"
+    );
 }
 
 #[test]

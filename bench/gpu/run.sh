@@ -155,6 +155,13 @@ if [ "${1:-}" = step ]; then
         SUBCAST_PPT=2048 X=.gpu/xtask-exp run "old replay ppt 2048" 30 menger:5 --caster vk-single --animate 1 --animate-from 13744 --no-readback
     fi
     run "vk-single adaptive on device" 30 $M5 --caster vk-single --precision adaptive --no-readback --reference exact
+    # The default triangle test (auto: Moller-Trumbore in the adaptive f32
+    # pass) against the watertight test throughout, and f32 again.
+    run "adaptive watertight" 30 $M5 --caster vk-single --precision adaptive --no-readback --reference exact --set triangle-test=watertight
+    run "vk-single f32 (2)" 30 $M5 --caster vk-single --no-readback
+    run "vk-single adaptive (2)" 30 $M5 --caster vk-single --precision adaptive --no-readback
+    run "menger-flush:5 adaptive" 30 menger-flush:5 --frames 30 --caster vk-single --precision adaptive --no-readback --reference exact
+    run "menger-flush:5 adaptive watertight" 30 menger-flush:5 --frames 30 --caster vk-single --precision adaptive --no-readback --reference exact --set triangle-test=watertight
     run "adaptive spread 8" 30 $M5 --caster vk-single --precision adaptive --no-readback --set list-spread=8
     for b in 196000000 98000000; do
         run "joined budget $b" 30 $M5 --caster vk-single --memory-budget $b --no-readback

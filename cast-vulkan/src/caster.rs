@@ -13,7 +13,7 @@ use crate::layout::{
     COLLECT_MODE_PART_BIG, ENTRY_CARRY, LIST_HEAD, PARAM_COUNTED, PARAM_LIST, PARAM_PARTS,
     PARAM_RESTART, PIXEL_OUTSIDE, PIXEL_OVERFLOW, PIXEL_RESOLVED, PIXEL_UNCERTAIN,
 };
-use crate::settings::{AdaptiveMode, TriangleTest};
+use crate::settings::AdaptiveMode;
 use crate::{Gpu, VkError};
 use ash::vk;
 use bytemuck::Pod;
@@ -1157,8 +1157,9 @@ impl Gpu {
         self.state.params_bytes.extend_from_slice(bytes);
     }
 
-    fn extra_defines(&self, info: &CasterInfo) -> Vec<&'static str> {
-        if info.counting && self.settings.triangle_test == TriangleTest::MollerTrumbore {
+    /// The definitions variant `variant` of `info` is compiled with.
+    fn extra_defines(&self, info: &CasterInfo, variant: &str) -> Vec<&'static str> {
+        if info.counting && self.settings.triangle_test.moller_trumbore_in(variant) {
             vec!["TRI_TEST_MT"]
         } else {
             Vec::new()
@@ -1247,7 +1248,7 @@ impl Gpu {
         let key = PipelineKey {
             variant,
             f64,
-            extra: self.extra_defines(info),
+            extra: self.extra_defines(info, variant),
             workgroup: wg,
         };
         let pipeline = self.pipeline(key)?;
@@ -1550,7 +1551,7 @@ impl Gpu {
         let key = PipelineKey {
             variant: info.variant,
             f64,
-            extra: self.extra_defines(&info),
+            extra: self.extra_defines(&info, info.variant),
             workgroup: self.settings.workgroup,
         };
         self.statistics_of(key)
@@ -1923,12 +1924,12 @@ impl Gpu {
         let header = COLLECT_HEADER as u32;
         let over_at = header;
         let pending_at = [header + LIST_HEAD + cap, header + 2 * (LIST_HEAD + cap)];
-        let extra = self.extra_defines(info);
         let pipeline = |g: &mut Self, variant| {
+            let extra = g.extra_defines(info, variant);
             g.pipeline(PipelineKey {
                 variant,
                 f64,
-                extra: extra.clone(),
+                extra,
                 workgroup: wg,
             })
         };

@@ -508,6 +508,11 @@ impl Gpu {
     /// (records, reference points, pool). [`Gpu::finish_update`] then
     /// copies what was prepared. A replay so overlaps the host's share of
     /// an update with the frame before it, instead of adding the two.
+    /// `LiveHost::prepare_update` reads only the changed cells of `grid`:
+    /// given a copy of their references ([`grid::CellRefsOf`]) it lets
+    /// the classified grid take the next volumes on another thread
+    /// meanwhile (`cargo xtask render --animate N --no-readback` runs so,
+    /// a batch ahead).
     ///
     /// `host` runs once (on an error before the cast it may not run). Until
     /// the prepared update is finished, the device holds the scene as it

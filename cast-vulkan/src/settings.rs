@@ -9,11 +9,36 @@ use grid::Precision;
 /// Which ray–triangle test the counting shaders use.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Hash)]
 pub enum TriangleTest {
-    /// The watertight test with its tie rule (the default).
+    /// Each pass the better trade-off (the default): Möller–Trumbore in
+    /// `vk-single`'s adaptive f32 pass, whose rays within rounding of an
+    /// edge are flagged and recast in f64 (exact on the stress suite
+    /// either way; on the H100 the adaptive frame took 0.652 ms against
+    /// 0.717 watertight), the watertight test everywhere else (f32 frames
+    /// with fewer wrong pixels: 7 against 10 on `menger:5`).
     #[default]
+    Auto,
+    /// The watertight test with its tie rule in every pass.
     Watertight,
-    /// Möller–Trumbore (compiled at run time with `TRI_TEST_MT`).
+    /// Möller–Trumbore (`TRI_TEST_MT`, precompiled twins) in every pass.
     MollerTrumbore,
+}
+
+impl TriangleTest {
+    /// Whether shader variant `variant` of a counting caster runs
+    /// Möller–Trumbore under this choice.
+    pub fn moller_trumbore_in(self, variant: &str) -> bool {
+        match self {
+            TriangleTest::Watertight => false,
+            TriangleTest::MollerTrumbore => true,
+            // vk-single's adaptive f32 passes (the recast's and the
+            // build's, in core or joined over parts), which watch the
+            // edges.
+            TriangleTest::Auto => matches!(
+                variant.strip_suffix("-joined").unwrap_or(variant),
+                "single-r64" | "single-big-r64" | "single-inline" | "single-big-inline"
+            ),
+        }
+    }
 }
 
 /// How the adaptive precision answers the rays f32 cannot decide.
@@ -95,7 +120,7 @@ impl Default for Settings {
             workgroup: [8, 8],
             memory_budget: None,
             max_binding: None,
-            triangle_test: TriangleTest::Watertight,
+            triangle_test: TriangleTest::Auto,
             validation: false,
             list_spread: 32,
             adaptive: AdaptiveMode::Recast,
@@ -167,9 +192,10 @@ impl Settings {
             },
             "triangle-test" => {
                 self.triangle_test = match value {
+                    "auto" => TriangleTest::Auto,
                     "watertight" => TriangleTest::Watertight,
                     "moller-trumbore" => TriangleTest::MollerTrumbore,
-                    _ => return bad("expected watertight or moller-trumbore"),
+                    _ => return bad("expected auto, watertight or moller-trumbore"),
                 }
             }
             "scatter" if value == "auto" => self.scatter = None,
@@ -250,6 +276,11 @@ mod tests {
         assert_eq!(s.scatter, Some(false));
         s.set("scatter", "auto").unwrap();
         assert_eq!(s.scatter, None);
+        assert_eq!(Settings::default().triangle_test, TriangleTest::Auto);
+        s.set("triangle-test", "watertight").unwrap();
+        assert_eq!(s.triangle_test, TriangleTest::Watertight);
+        s.set("triangle-test", "auto").unwrap();
+        assert_eq!(s.triangle_test, TriangleTest::Auto);
         for bad in [
             "precision=f16",
             "workgroup=0x8",
@@ -273,6 +304,37 @@ mod tests {
                 "{bad}: {e}"
             );
             assert_eq!(t, Settings::default(), "{bad} changed the settings");
+        }
+    }
+
+    /// The default takes Möller–Trumbore in vk-single's adaptive f32
+    /// passes only (in core and joined), never in f32 or f64 frames; the
+    /// explicit choices hold in every pass.
+    #[test]
+    fn the_automatic_triangle_test_is_moller_trumbore_in_the_adaptive_f32_passes() {
+        let adaptive = [
+            "single-r64",
+            "single-big-r64",
+            "single-r64-joined",
+            "single-inline",
+        ];
+        let others = [
+            "single",
+            "single-big",
+            "single-joined",
+            "packet",
+            "cell",
+            "single-stats",
+        ];
+        for v in adaptive {
+            assert!(TriangleTest::Auto.moller_trumbore_in(v), "{v}");
+        }
+        for v in others {
+            assert!(!TriangleTest::Auto.moller_trumbore_in(v), "{v}");
+        }
+        for v in adaptive.iter().chain(&others) {
+            assert!(TriangleTest::MollerTrumbore.moller_trumbore_in(v), "{v}");
+            assert!(!TriangleTest::Watertight.moller_trumbore_in(v), "{v}");
         }
     }
 }

@@ -2,11 +2,12 @@
 //! whatever Vulkan the machine has (CI: lavapipe), with the validation
 //! layer: the shared cases of `cast_cpu::stress` against the exact
 //! reference, every counting `vk-*` caster in f64 (exact), f32 (each
-//! case's bound) and adaptive (exact for vk-single and vk-packet).
+//! case's bound) and adaptive (exact for vk-single and vk-packet; for
+//! vk-single with the default triangle test and the watertight one).
 
 use cast_cpu::stress;
 use cast_cpu::tester::Tester;
-use cast_vulkan::{Gpu, Settings};
+use cast_vulkan::{Gpu, Settings, TriangleTest};
 use classify::ClassifiedGrid;
 use grid::flat::FlatGrid;
 use grid::{GridBuilder, Precision};
@@ -30,11 +31,23 @@ fn every_stress_case_on_every_counting_vk_caster() {
         let t = Tester::new(case.scene.clone(), case.camera);
         for caster in ["vk-single", "vk-cell", "vk-packet"] {
             let known = case.known.iter().find(|k| k.0 == caster).map_or(0, |k| k.1);
+            // The default triangle test (vk-single's adaptive f32 pass in
+            // Möller–Trumbore, watching the edges), and vk-single's
+            // adaptive precision with the watertight test throughout.
             for (label, p, adaptive) in [
                 ("f64", Precision::F64, false),
                 ("f32", Precision::F32, false),
                 ("adaptive", Precision::F32, true),
+                ("adaptive watertight", Precision::F32, true),
             ] {
+                if label == "adaptive watertight" && caster != "vk-single" {
+                    continue;
+                }
+                g.settings_mut().triangle_test = if label == "adaptive watertight" {
+                    TriangleTest::Watertight
+                } else {
+                    TriangleTest::Auto
+                };
                 let f = if adaptive {
                     g.cast_adaptive(caster, &case.camera).unwrap()
                 } else {
@@ -51,12 +64,13 @@ fn every_stress_case_on_every_counting_vk_caster() {
                 // in f32 outright, and a missing crossing is no near tie, so
                 // adaptive keeps f32's answer there ("thin").
                 let thin = case.name == "thin";
-                let allowed =
-                    if label == "f32" || (label == "adaptive" && (caster == "vk-cell" || thin)) {
-                        (2 * case.f32_allowed).max(known)
-                    } else {
-                        known
-                    };
+                let allowed = if label == "f32"
+                    || (label.starts_with("adaptive") && (caster == "vk-cell" || thin))
+                {
+                    (2 * case.f32_allowed).max(known)
+                } else {
+                    known
+                };
                 report.push(format!(
                     "{}: {caster} {label}: {} wrong",
                     case.name, acc.wrong

@@ -33,8 +33,10 @@ commands:
       --grid NX,NY,NZ|auto   grid resolution (default auto)
       --no-classify          keep every triangle in every cell it touches
       --packet N             packet side of cpu-packet (default 8)
-      --triangle-test watertight|moller-trumbore
+      --triangle-test auto|watertight|moller-trumbore
                              ray-triangle test of the counting casters
+                             (auto: Moller-Trumbore in vk-single's
+                             adaptive f32 pass, watertight elsewhere)
       --png FILE --exr FILE  outputs (8-bit sRGB PNG, OpenEXR hit buffer)
       --frames N             cast N times, report the median (default 1)
       --threads N            worker threads (default: all cores)

@@ -362,7 +362,13 @@ pub fn run(argv: &[String]) -> Result<()> {
         packet: a
             .parse_opt("packet")?
             .unwrap_or(cast_cpu::packet::DEFAULT_PACKET),
-        triangle_test: a.parse_opt("triangle-test")?.unwrap_or_default(),
+        // `auto` (the Vulkan default) is the CPU casters' default test.
+        triangle_test: match a.get("triangle-test") {
+            None | Some("auto") => cast_cpu::tri::TriTest::default(),
+            Some(t) => t
+                .parse()
+                .map_err(|e: String| anyhow::anyhow!("--triangle-test: {e}"))?,
+        },
     };
     let mut times = Vec::with_capacity(frames);
     // Of `times`, the Vulkan list passes (recasts, collections).

@@ -112,6 +112,22 @@ fn render_options_are_honoured_and_bad_input_is_a_clear_error() {
     let v: serde_json::Value = serde_json::from_slice(&ok.stdout).unwrap();
     assert_eq!(v["precision"], "f64");
     assert_eq!(v["height"], 17);
+    // Every triangle test by name, `auto` (the Vulkan default) on the CPU
+    // too: there it is the watertight test, pixel for pixel.
+    let hits = |test: &str| {
+        last_json(&run_ok(&[
+            "render",
+            "menger:2",
+            "--size",
+            "48x32",
+            "--json",
+            "--triangle-test",
+            test,
+        ]))["hit_pixels"]
+            .clone()
+    };
+    assert_eq!(hits("auto"), hits("watertight"));
+    assert!(hits("moller-trumbore").as_u64().unwrap() > 0);
     for (args, needle) in [
         (vec!["render", "--caster", "nope"], "unknown CPU caster"),
         (vec!["render", "menger:99"], "level"),
@@ -124,6 +140,10 @@ fn render_options_are_honoured_and_bad_input_is_a_clear_error() {
         (vec!["render", "no/such/file.stl"], "neither a generator"),
         (vec!["render", "--subtract", "a.stl"], "needs --stock"),
         (vec!["render", "--bogus"], "unknown option"),
+        (
+            vec!["render", "--triangle-test", "fast"],
+            "unknown triangle test",
+        ),
         (vec!["frobnicate"], "unknown command"),
     ] {
         let out = xtask().args(&args).output().unwrap();

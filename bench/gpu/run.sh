@@ -127,9 +127,12 @@ if [ "${1:-}" = step ]; then
     # short keeps what results.jsonl holds): #8's out-of-core 1/8 with the
     # joined walk that follows the split tree (.gpu/xtask) against the
     # walk that tested the parts' boxes (.gpu/xtask-old, 7ca64d9), the
-    # clocked build's ticks per ray, #8's whole replay and the reference
-    # points' threads (SUBCAST_PPT of .gpu/xtask-exp), #10's adaptive
-    # ratio over the recast's spread, then the old walk's step at 8 parts
+    # clocked build's ticks per ray, #8's whole replay and its last 300 a
+    # batch ahead against one after the other (.gpu/xtask-exp2, 29733b1 +
+    # flat-loop.patch), #10's adaptive ratio with the automatic triangle
+    # test against the watertight one (menger:5 and menger-flush:5), the
+    # reference points' threads (SUBCAST_PPT of .gpu/xtask-exp), the
+    # recast's spread, then the old walk's step at 8 parts
     # taken apart (cameras along an axis, the split's axes rotated by
     # SUBCAST_SPLIT_SHIFT, dedicated allocations by SUBCAST_DEDICATED).
     run "vk-single f32 on device" 30 $M5 --caster vk-single --no-readback --reference exact
@@ -151,9 +154,6 @@ if [ "${1:-}" = step ]; then
         X=.gpu/xtask-exp2 run "serial replay last 300" 30 menger:5 --caster vk-single --animate 1 --animate-from 13744 --no-readback
         run "replay last 300 (2)" 30 menger:5 --caster vk-single --animate 1 --animate-from 13744 --no-readback
     fi
-    if [ -x .gpu/xtask-exp ]; then
-        SUBCAST_PPT=2048 X=.gpu/xtask-exp run "old replay ppt 2048" 30 menger:5 --caster vk-single --animate 1 --animate-from 13744 --no-readback
-    fi
     run "vk-single adaptive on device" 30 $M5 --caster vk-single --precision adaptive --no-readback --reference exact
     # The default triangle test (auto: Moller-Trumbore in the adaptive f32
     # pass) against the watertight test throughout, and f32 again.
@@ -162,6 +162,9 @@ if [ "${1:-}" = step ]; then
     run "vk-single adaptive (2)" 30 $M5 --caster vk-single --precision adaptive --no-readback
     run "menger-flush:5 adaptive" 30 menger-flush:5 --frames 30 --caster vk-single --precision adaptive --no-readback --reference exact
     run "menger-flush:5 adaptive watertight" 30 menger-flush:5 --frames 30 --caster vk-single --precision adaptive --no-readback --reference exact --set triangle-test=watertight
+    if [ -x .gpu/xtask-exp ]; then
+        SUBCAST_PPT=2048 X=.gpu/xtask-exp run "old replay ppt 2048" 30 menger:5 --caster vk-single --animate 1 --animate-from 13744 --no-readback
+    fi
     run "adaptive spread 8" 30 $M5 --caster vk-single --precision adaptive --no-readback --set list-spread=8
     for b in 196000000 98000000; do
         run "joined budget $b" 30 $M5 --caster vk-single --memory-budget $b --no-readback

@@ -744,7 +744,7 @@ pub fn adaptive_stats(
         ..Scratch::default()
     };
     let mut s64 = Scratch::<f64> {
-        test,
+        test: RECAST_TEST,
         ..Scratch::default()
     };
     let mut out = AdaptiveStats::default();
@@ -820,9 +820,20 @@ pub fn cast<S: Real>(
     })
 }
 
-/// The adaptive frame: every ray in f32; the rays whose f32 answer rests on
-/// crossings closer than [`near_tie`] are cast again in f64 and their f64
-/// answer is kept. Returns the frame and how many rays were recast.
+/// The triangle test of the adaptive precision's f64 recast, whatever the
+/// f32 pass takes: the watertight test, so that the arbiter is exact at
+/// shared edges. Möller–Trumbore is not watertight in f64 either
+/// (regression: `cpu-boolean`'s adaptive frame with Möller–Trumbore
+/// doubled the stock's entry on its diagonal in the f64 recast of the
+/// rays the f32 pass flagged there, two wrong pixels of the "axis"
+/// stress case).
+pub const RECAST_TEST: TriTest = TriTest::Watertight;
+
+/// The adaptive frame: every ray in f32 with `test`; the rays whose f32
+/// answer rests on crossings closer than [`near_tie`] (or, with
+/// Möller–Trumbore, on a test within rounding of an edge) are cast again
+/// in f64 with [`RECAST_TEST`] and their f64 answer is kept. Returns the
+/// frame and how many rays were recast.
 pub fn cast_adaptive(
     scene: &Scene,
     flat32: &FlatGrid<f32>,
@@ -841,7 +852,7 @@ pub fn cast_adaptive(
     // A grid f32 cannot resolve goes to f64 whole (see
     // `GridMeta::f32_resolves`).
     if !flat32.meta.f32_resolves() {
-        let hits = cast(scene, flat64, camera, threads, mode, test);
+        let hits = cast(scene, flat64, camera, threads, mode, RECAST_TEST);
         return (hits, camera.width as usize * camera.height as usize);
     }
     let recast = std::sync::atomic::AtomicUsize::new(0);
@@ -853,7 +864,7 @@ pub fn cast_adaptive(
                 ..Scratch::default()
             },
             Scratch::<f64> {
-                test,
+                test: RECAST_TEST,
                 ..Scratch::default()
             },
         )

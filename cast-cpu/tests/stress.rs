@@ -58,6 +58,61 @@ fn run_with(name: &str, scene: Scene, camera: Camera, f32_allowed: usize, known:
             );
         }
     }
+    adaptive_on(name, &t, f32_allowed, known);
+}
+
+/// The adaptive precision of every caster that has one, with either
+/// triangle test: f64's answer (as `known` allows f64) for cpu-single
+/// and cpu-boolean; cpu-cell's, whose f32 answers rest on secondary rays
+/// from the cell entry, within the f32 bound.
+fn adaptive_on(name: &str, t: &Tester, f32_allowed: usize, known: &[(&str, usize)]) {
+    use cast_cpu::tri::TriTest;
+    let shape = GridBuilder::new(&t.scene).shape().unwrap();
+    let mut cg = ClassifiedGrid::new(&t.scene, shape);
+    cg.add_volumes(&t.scene, 1..t.scene.structure_count() as u32, 2);
+    let all = GridBuilder::new(&t.scene)
+        .cover(Cover::All)
+        .build()
+        .unwrap();
+    let classified = (
+        grid::flat::FlatGrid::<f32>::new(&t.scene, &cg),
+        grid::flat::FlatGrid::<f64>::new(&t.scene, &cg),
+    );
+    let covered = (
+        grid::flat::FlatGrid::<f32>::new(&t.scene, &all),
+        grid::flat::FlatGrid::<f64>::new(&t.scene, &all),
+    );
+    for (caster, (f32g, f64g)) in [
+        ("cpu-single", &classified),
+        ("cpu-cell", &classified),
+        ("cpu-boolean", &covered),
+    ] {
+        for test in [TriTest::Watertight, TriTest::MollerTrumbore] {
+            let options = cast_cpu::CastOptions {
+                triangle_test: test,
+                ..Default::default()
+            };
+            let (h, _) =
+                cast_cpu::cast_adaptive(caster, &t.scene, f32g, f64g, &t.camera, 2, &options)
+                    .unwrap();
+            let acc = t.check(&h, Precision::F32);
+            let known_f64 = known.iter().find(|k| k.0 == caster).map_or(0, |k| k.1);
+            let allowed = if caster == "cpu-cell" {
+                f32_allowed.max(known_f64)
+            } else {
+                known_f64
+            };
+            eprintln!("{name}: {caster} adaptive {test:?}: {} wrong", acc.wrong);
+            assert!(
+                acc.wrong <= allowed,
+                "{name}: {caster} adaptive {test:?}: {} wrong ({} hit/miss, {} depth), {} grazing; allowed {allowed}",
+                acc.wrong,
+                acc.hit_miss,
+                acc.depth,
+                acc.grazing
+            );
+        }
+    }
 }
 
 #[test]

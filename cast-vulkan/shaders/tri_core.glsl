@@ -179,9 +179,12 @@ bool moller_trumbore(V3 o, V3 d, V3 v0, V3 v1, V3 v2, out THit h) {
     return true;
 }
 
-// The test the caster was built with (TRI_TEST_MT: Moller-Trumbore).
+// The test the caster was built with (TRI_TEST_MT: Moller-Trumbore); the
+// adaptive build's f64 phase (SECOND_PRECISION) is the arbiter of the
+// cells f32 cannot decide and always takes the watertight test, exact at
+// shared edges (cast_cpu::counting::RECAST_TEST).
 bool intersect_tri(WRay ray, Tri tri, out THit h) {
-#ifdef TRI_TEST_MT
+#if defined(TRI_TEST_MT) && !defined(SECOND_PRECISION)
     return moller_trumbore(ray.o, ray.d, tri.v0, tri.v1, tri.v2, h);
 #else
     return watertight(ray, tri.v0, tri.v1, tri.v2, h);

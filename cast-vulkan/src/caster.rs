@@ -1157,9 +1157,10 @@ impl Gpu {
         self.state.params_bytes.extend_from_slice(bytes);
     }
 
-    /// The definitions variant `variant` of `info` is compiled with.
-    fn extra_defines(&self, info: &CasterInfo, variant: &str) -> Vec<&'static str> {
-        if info.counting && self.settings.triangle_test.moller_trumbore_in(variant) {
+    /// The definitions variant `variant` of `info` is compiled with, in
+    /// f64 or f32.
+    fn extra_defines(&self, info: &CasterInfo, variant: &str, f64: bool) -> Vec<&'static str> {
+        if info.counting && self.settings.triangle_test.moller_trumbore_in(variant, f64) {
             vec!["TRI_TEST_MT"]
         } else {
             Vec::new()
@@ -1248,7 +1249,7 @@ impl Gpu {
         let key = PipelineKey {
             variant,
             f64,
-            extra: self.extra_defines(info, variant),
+            extra: self.extra_defines(info, variant, f64),
             workgroup: wg,
         };
         let pipeline = self.pipeline(key)?;
@@ -1551,7 +1552,7 @@ impl Gpu {
         let key = PipelineKey {
             variant: info.variant,
             f64,
-            extra: self.extra_defines(&info, info.variant),
+            extra: self.extra_defines(&info, info.variant, f64),
             workgroup: self.settings.workgroup,
         };
         self.statistics_of(key)
@@ -1925,7 +1926,7 @@ impl Gpu {
         let over_at = header;
         let pending_at = [header + LIST_HEAD + cap, header + 2 * (LIST_HEAD + cap)];
         let pipeline = |g: &mut Self, variant| {
-            let extra = g.extra_defines(info, variant);
+            let extra = g.extra_defines(info, variant, f64);
             g.pipeline(PipelineKey {
                 variant,
                 f64,

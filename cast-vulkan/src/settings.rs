@@ -11,32 +11,41 @@ use grid::Precision;
 pub enum TriangleTest {
     /// Each pass the better trade-off (the default): Möller–Trumbore in
     /// `vk-single`'s adaptive f32 pass, whose rays within rounding of an
-    /// edge are flagged and recast in f64 (exact on the stress suite
-    /// either way; on the H100 the adaptive frame took 0.652 ms against
-    /// 0.717 watertight), the watertight test everywhere else (f32 frames
-    /// with fewer wrong pixels: 7 against 10 on `menger:5`).
+    /// edge are flagged and recast in f64, watertight (exact on the stress
+    /// suite either way; on the H100 the adaptive frame took 0.652 ms
+    /// against 0.717 watertight), the watertight test everywhere else (f32
+    /// frames with fewer wrong pixels: 7 against 10 on `menger:5`).
     #[default]
     Auto,
     /// The watertight test with its tie rule in every pass.
     Watertight,
-    /// Möller–Trumbore (`TRI_TEST_MT`, precompiled twins) in every pass.
+    /// Möller–Trumbore (`TRI_TEST_MT`, precompiled twins) in every pass
+    /// but the adaptive recast in f64.
     MollerTrumbore,
 }
 
 impl TriangleTest {
-    /// Whether shader variant `variant` of a counting caster runs
-    /// Möller–Trumbore under this choice.
-    pub fn moller_trumbore_in(self, variant: &str) -> bool {
+    /// Whether shader variant `variant` of a counting caster, in f64 or
+    /// f32, runs Möller–Trumbore under this choice. The adaptive recast in
+    /// f64 (vk-single's `*-r64` variants in f64) always takes the
+    /// watertight test, as `cast_cpu::counting::RECAST_TEST`: the arbiter
+    /// must be exact at shared edges, where Möller–Trumbore is not in f64
+    /// either.
+    pub fn moller_trumbore_in(self, variant: &str, f64: bool) -> bool {
+        let v = variant.strip_suffix("-joined").unwrap_or(variant);
+        let recast = f64 && matches!(v, "single-r64" | "single-big-r64");
         match self {
             TriangleTest::Watertight => false,
-            TriangleTest::MollerTrumbore => true,
+            TriangleTest::MollerTrumbore => !recast,
             // vk-single's adaptive f32 passes (the recast's and the
             // build's, in core or joined over parts), which watch the
             // edges.
-            TriangleTest::Auto => matches!(
-                variant.strip_suffix("-joined").unwrap_or(variant),
-                "single-r64" | "single-big-r64" | "single-inline" | "single-big-inline"
-            ),
+            TriangleTest::Auto => {
+                !f64 && matches!(
+                    v,
+                    "single-r64" | "single-big-r64" | "single-inline" | "single-big-inline"
+                )
+            }
         }
     }
 }
@@ -309,7 +318,8 @@ mod tests {
 
     /// The default takes Möller–Trumbore in vk-single's adaptive f32
     /// passes only (in core and joined), never in f32 or f64 frames; the
-    /// explicit choices hold in every pass.
+    /// explicit choices hold in every pass but the adaptive recast in f64,
+    /// which stays watertight.
     #[test]
     fn the_automatic_triangle_test_is_moller_trumbore_in_the_adaptive_f32_passes() {
         let adaptive = [
@@ -327,14 +337,31 @@ mod tests {
             "single-stats",
         ];
         for v in adaptive {
-            assert!(TriangleTest::Auto.moller_trumbore_in(v), "{v}");
-        }
-        for v in others {
-            assert!(!TriangleTest::Auto.moller_trumbore_in(v), "{v}");
+            assert!(TriangleTest::Auto.moller_trumbore_in(v, false), "{v}");
         }
         for v in adaptive.iter().chain(&others) {
-            assert!(TriangleTest::MollerTrumbore.moller_trumbore_in(v), "{v}");
-            assert!(!TriangleTest::Watertight.moller_trumbore_in(v), "{v}");
+            assert!(!TriangleTest::Auto.moller_trumbore_in(v, true), "{v} f64");
+            assert!(
+                !TriangleTest::Watertight.moller_trumbore_in(v, false),
+                "{v}"
+            );
+            assert!(
+                TriangleTest::MollerTrumbore.moller_trumbore_in(v, false),
+                "{v}"
+            );
+        }
+        for v in others {
+            assert!(!TriangleTest::Auto.moller_trumbore_in(v, false), "{v}");
+            assert!(
+                TriangleTest::MollerTrumbore.moller_trumbore_in(v, true),
+                "{v} f64"
+            );
+        }
+        for v in ["single-r64", "single-big-r64", "single-r64-joined"] {
+            assert!(
+                !TriangleTest::MollerTrumbore.moller_trumbore_in(v, true),
+                "{v} f64"
+            );
         }
     }
 }

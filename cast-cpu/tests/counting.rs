@@ -412,6 +412,44 @@ fn adaptive_moller_trumbore_flags_rays_through_edges() {
     }
 }
 
+/// Regression: `cpu-boolean`'s adaptive frame with Möller–Trumbore had two
+/// wrong pixels on the stress suite's axis view: rays through the stock
+/// face's diagonal, flagged by the f32 pass, doubled the stock's entry
+/// again in an f64 recast that took Möller–Trumbore too (one counter along
+/// the ray keeps the error). The recast takes the watertight test
+/// (`counting::RECAST_TEST`).
+#[test]
+fn the_adaptive_recast_is_watertight_on_the_stock_diagonal() {
+    use cast_cpu::tri::TriTest;
+    assert_eq!(cast_cpu::counting::RECAST_TEST, TriTest::Watertight);
+    let c = cast_cpu::stress::axis_parallel_rays_and_rays_along_grid_planes().remove(0);
+    assert_eq!(c.name, "axis");
+    let t = Tester::new(c.scene, c.camera);
+    let all = GridBuilder::new(&t.scene)
+        .cover(grid::Cover::All)
+        .build()
+        .unwrap();
+    let f32g = grid::flat::FlatGrid::<f32>::new(&t.scene, &all);
+    let f64g = grid::flat::FlatGrid::<f64>::new(&t.scene, &all);
+    let options = cast_cpu::CastOptions {
+        triangle_test: TriTest::MollerTrumbore,
+        ..Default::default()
+    };
+    let (h, recast) = cast_cpu::cast_adaptive(
+        "cpu-boolean",
+        &t.scene,
+        &f32g,
+        &f64g,
+        &t.camera,
+        2,
+        &options,
+    )
+    .unwrap();
+    let acc = t.check(&h, Precision::F32);
+    assert!(recast > 0, "the diagonal's rays are flagged");
+    assert_eq!(acc.wrong, 0, "{acc:?}, {recast} recast");
+}
+
 /// Traces `pixels` of `spec` (default camera and grid) in the adaptive f32
 /// pass of `mode` and asserts each answer is right against the exact
 /// reference or flagged uncertain (then recast in f64); returns how many

@@ -438,6 +438,6 @@ for row in rows:
     if r.get('present_ms') is not None:
         print(f"{'':<28} viewer presentation (device shading + overlay pass + composite) {r['present_ms']:.3f} ms host")
     if 'volumes_per_s_wall' in r:
-        print(f"{'':<28} update {r['update_ms']/max(r['batches'],1):.3f} ms/volume (host preparation {r.get('update_prepare_ms', 0)/max(r['batches'],1):.3f}), classify {r['classify_ms']/max(r['batches'],1):.3f}, cast {r['cast_ms']/max(r['batches'],1):.3f} ms/frame, {r['volumes_per_s_wall']:.0f} volumes/s wall, {r['volumes_per_s_gpu']:.0f} volumes/s update+cast, latency {r.get('latency_ms_per_batch', 0):.3f} ms/volume")
+        print(f"{'':<28} update {r['update_ms']/max(r['batches'],1):.3f} ms/volume (host preparation {r.get('update_prepare_ms', 0)/max(r['batches'],1):.3f}), classify {r['classify_ms']/max(r['batches'],1):.3f}, cast {r['cast_ms']/max(r['batches'],1):.3f} ms/frame, {r['volumes_per_s_wall']:.0f} volumes/s wall, {r['volumes_per_s_gpu']:.0f} volumes/s update+cast, latency {r.get('latency_ms_per_batch', 0):.3f} ms/volume, frame {r['frame_ms']/max(r['batches'],1):.3f}, host beside it {r.get('host_ms_per_batch') or 0:.3f}")
 print(rows[-1]["r"].get("device", "") if rows else "")
 PY

@@ -595,18 +595,22 @@ fn render_on_vulkan_reports_the_device_and_gpu_times() {
     assert!(err.contains("no-such-gpu"), "{err}");
 }
 
-#[test]
-fn animate_replays_the_volumes_with_a_json_line_per_batch() {
-    let text = run_ok(&[
+/// `render menger:2 --caster vk-single --size 32x24` with `extra`.
+fn vk_menger2(extra: &[&str]) -> String {
+    let base = [
         "render",
         "menger:2",
         "--caster",
         "vk-single",
         "--size",
         "32x24",
-        "--animate",
-        "5",
-    ]);
+    ];
+    run_ok(&[&base[..], extra].concat())
+}
+
+#[test]
+fn animate_replays_the_volumes_with_a_json_line_per_batch() {
+    let text = vk_menger2(&["--animate", "5"]);
     let lines = json_lines(&text);
     let summary = lines.last().unwrap();
     let volumes = summary["volumes"].as_f64().unwrap() as usize;
@@ -616,19 +620,7 @@ fn animate_replays_the_volumes_with_a_json_line_per_batch() {
     for l in &lines[..lines.len() - 1] {
         assert!(l["update_ms"].as_f64().is_some() && l["cast_ms"].as_f64().is_some());
     }
-    let text = run_ok(&[
-        "render",
-        "menger:2",
-        "--caster",
-        "vk-single",
-        "--size",
-        "32x24",
-        "--animate",
-        "7",
-        "--no-readback",
-        "--animate-from",
-        "3",
-    ]);
+    let text = vk_menger2(&["--animate", "7", "--no-readback", "--animate-from", "3"]);
     let lines = json_lines(&text);
     let summary = lines.last().unwrap();
     assert_eq!(summary["readback"], false);
@@ -655,15 +647,7 @@ fn animate_replays_the_volumes_with_a_json_line_per_batch() {
     );
     // Prepared one batch ahead of its classification, the replay ends on
     // the static cast's frame.
-    let fixed = last_json(&run_ok(&[
-        "render",
-        "menger:2",
-        "--caster",
-        "vk-single",
-        "--size",
-        "32x24",
-        "--json",
-    ]));
+    let fixed = last_json(&vk_menger2(&["--json"]));
     assert!(fixed["hit_pixels"].as_u64().unwrap() > 0);
     assert_eq!(
         summary["final_hit_pixels"], fixed["hit_pixels"],

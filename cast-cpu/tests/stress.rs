@@ -20,19 +20,18 @@ fn run_case(c: stress::Case) {
 /// pixels allowed)` of known open problems); f32: at most `f32_allowed`.
 fn run_with(name: &str, scene: Scene, camera: Camera, f32_allowed: usize, known: &[(&str, usize)]) {
     let t = Tester::new(scene, camera);
+    // The classified grid and the grid of every triangle (cpu-boolean's),
+    // flattened in each precision below.
+    let shape = GridBuilder::new(&t.scene).shape().unwrap();
+    let mut cg = ClassifiedGrid::new(&t.scene, shape);
+    cg.add_volumes(&t.scene, 1..t.scene.structure_count() as u32, 2);
+    let all = GridBuilder::new(&t.scene)
+        .cover(Cover::All)
+        .build()
+        .unwrap();
     for p in [Precision::F64, Precision::F32] {
-        let shape = GridBuilder::new(&t.scene).shape().unwrap();
-        let mut cg = ClassifiedGrid::new(&t.scene, shape);
-        cg.add_volumes(&t.scene, 1..t.scene.structure_count() as u32, 2);
         let cl = Flat::new(&t.scene, &cg, p);
-        let co = Flat::new(
-            &t.scene,
-            &GridBuilder::new(&t.scene)
-                .cover(Cover::All)
-                .build()
-                .unwrap(),
-            p,
-        );
+        let co = Flat::new(&t.scene, &all, p);
         for (caster, flat) in [
             ("cpu-single", Some(&cl)),
             ("cpu-packet", Some(&cl)),
@@ -58,29 +57,28 @@ fn run_with(name: &str, scene: Scene, camera: Camera, f32_allowed: usize, known:
             );
         }
     }
-    adaptive_on(name, &t, f32_allowed, known);
+    adaptive_on(name, &t, (&cg, &all), f32_allowed, known);
 }
 
 /// The adaptive precision of every caster that has one, with either
 /// triangle test: f64's answer (as `known` allows f64) for cpu-single
 /// and cpu-boolean; cpu-cell's, whose f32 answers rest on secondary rays
 /// from the cell entry, within the f32 bound.
-fn adaptive_on(name: &str, t: &Tester, f32_allowed: usize, known: &[(&str, usize)]) {
+fn adaptive_on(
+    name: &str,
+    t: &Tester,
+    (cg, all): (&ClassifiedGrid, &grid::Grid),
+    f32_allowed: usize,
+    known: &[(&str, usize)],
+) {
     use cast_cpu::tri::TriTest;
-    let shape = GridBuilder::new(&t.scene).shape().unwrap();
-    let mut cg = ClassifiedGrid::new(&t.scene, shape);
-    cg.add_volumes(&t.scene, 1..t.scene.structure_count() as u32, 2);
-    let all = GridBuilder::new(&t.scene)
-        .cover(Cover::All)
-        .build()
-        .unwrap();
     let classified = (
-        grid::flat::FlatGrid::<f32>::new(&t.scene, &cg),
-        grid::flat::FlatGrid::<f64>::new(&t.scene, &cg),
+        grid::flat::FlatGrid::<f32>::new(&t.scene, cg),
+        grid::flat::FlatGrid::<f64>::new(&t.scene, cg),
     );
     let covered = (
-        grid::flat::FlatGrid::<f32>::new(&t.scene, &all),
-        grid::flat::FlatGrid::<f64>::new(&t.scene, &all),
+        grid::flat::FlatGrid::<f32>::new(&t.scene, all),
+        grid::flat::FlatGrid::<f64>::new(&t.scene, all),
     );
     for (caster, (f32g, f64g)) in [
         ("cpu-single", &classified),

@@ -938,15 +938,14 @@ fn animate(
             )
         } else {
             let this = ahead.take();
-            let copy = this
-                .as_ref()
-                .map(|(_, _, cells)| grid::CellRefsOf::of(&cg, cells));
             let cg = &mut cg;
             let (f, following) =
                 gpu.cast_on_device_while(caster, precision, false, camera, |h| {
                     let (e, classify_ms, cells) = this?;
-                    let copy = copy.expect("copied with the batch");
                     let t = Instant::now();
+                    // The batch's cells as classified, before the grid
+                    // moves on.
+                    let copy = grid::CellRefsOf::of(&*cg, &cells);
                     std::thread::scope(|s| {
                         let after = s.spawn(|| classify_batch(cg, scene, next..last, n, threads));
                         let r = if f64 {

@@ -43,6 +43,23 @@ run() {
 }
 
 M5="menger:5 --frames 30"
+# stress TIMEOUT: the numerical stress suite on the Vulkan casters, host
+# and device recast lists; its rows to $OUT/stress*.jsonl, one line each.
+stress() {
+    local limit=$1 how
+    for how in host on-device; do
+        if [ -n "${BUDGET:-}" ] && [ $((SECONDS + limit)) -gt "$BUDGET" ]; then
+            echo "stress $how: skipped: BUDGET"
+            continue
+        fi
+        local extra=()
+        if [ $how = on-device ]; then extra=(--on-device); fi
+        timeout "$limit" "${X}" stress --caster vk-single,vk-cell,vk-packet "${extra[@]}" --json \
+            >"$OUT/stress-$how.jsonl" 2>>"$OUT/stderr.log"
+        echo "stress $how: rc $? $(tail -1 "$OUT/stress-$how.jsonl" | cut -c1-200)"
+        grep '"ok":false' "$OUT/stress-$how.jsonl" | head -5
+    done
+}
 # A/B: earlier binaries (.gpu/xtask-base, optionally .gpu/xtask-mid)
 # against this one, interleaved, same machine.
 ab() {
@@ -129,6 +146,7 @@ if [ "${1:-}" = short ]; then
     run "vk-single adaptive (2)" 20 $M5 --caster vk-single --precision adaptive --no-readback
     run "menger-flush:5 adaptive" 20 menger-flush:5 --frames 30 --caster vk-single --precision adaptive --no-readback --reference exact
     run "menger-flush:5 adaptive watertight" 20 menger-flush:5 --frames 30 --caster vk-single --precision adaptive --no-readback --reference exact --set triangle-test=watertight
+    stress 40
     run "clock joined 1/8" 20 menger:5 --frames 3 --caster vk-single --memory-budget 49000000 --no-readback --stats
     run "clock in core" 20 menger:5 --frames 3 --caster vk-single --no-readback --stats
     if [ -x .gpu/xtask-exp2 ]; then

@@ -27,6 +27,48 @@ pub struct Case {
     pub known: Vec<(&'static str, usize)>,
 }
 
+/// How a caster runs a case, for [`Case::allowed`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Mode {
+    /// f64 throughout.
+    F64,
+    /// f32 throughout.
+    F32,
+    /// f32 with the undecided rays recast in f64 (either triangle test).
+    Adaptive,
+}
+
+impl Case {
+    /// The wrong pixels (outside the grazing set) `caster` may show on
+    /// this case in `mode`: f64 and adaptive none but a known open
+    /// problem's; f32 the case's bound, twice that for the Vulkan casters
+    /// (`vk-*`: the shaders compute ray directions in f32 where the CPU
+    /// rounds f64 ones). The cell casters' adaptive answers rest on
+    /// secondary rays from the cell entry, whose uncertainty the near-tie
+    /// test does not see, so they keep the f32 bound; so does a Vulkan
+    /// adaptive frame on "thin" (a slot 2e-5 wide loses a wall crossing in
+    /// f32 outright, and a missing crossing is no near tie).
+    pub fn allowed(&self, caster: &str, mode: Mode) -> usize {
+        let known = self.known.iter().find(|k| k.0 == caster).map_or(0, |k| k.1);
+        let vulkan = caster.starts_with("vk-");
+        let f32_bound = if vulkan {
+            2 * self.f32_allowed
+        } else {
+            self.f32_allowed
+        };
+        let f32_like = match mode {
+            Mode::F64 => false,
+            Mode::F32 => true,
+            Mode::Adaptive => caster.ends_with("-cell") || (vulkan && self.name == "thin"),
+        };
+        if f32_like {
+            f32_bound.max(known)
+        } else {
+            known
+        }
+    }
+}
+
 /// The suite's 40×30 camera.
 pub fn cam(eye: DVec3, target: DVec3, up: DVec3) -> Camera {
     Camera {
@@ -348,4 +390,37 @@ pub fn cases() -> Vec<Case> {
     v.extend(cameras_inside_a_volume_the_stock_and_on_a_grid_boundary());
     v.extend(seeded_random_oriented_boxes_against_the_oracle());
     v
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bounds_follow_caster_mode_and_known_problems() {
+        let mut c = case(
+            "x",
+            block_with_holes(),
+            cam(DVec3::splat(3.0), DVec3::ZERO, DVec3::Y),
+            3,
+        );
+        c.known = vec![("cpu-cell", 10)];
+        // (caster, mode, allowed)
+        for (caster, mode, want) in [
+            ("cpu-single", Mode::F64, 0),
+            ("cpu-single", Mode::F32, 3),
+            ("cpu-single", Mode::Adaptive, 0),
+            ("vk-single", Mode::F32, 6),
+            ("vk-single", Mode::Adaptive, 0),
+            ("cpu-cell", Mode::F64, 10),
+            ("cpu-cell", Mode::Adaptive, 10),
+            ("vk-cell", Mode::Adaptive, 6),
+            ("vk-packet", Mode::Adaptive, 0),
+        ] {
+            assert_eq!(c.allowed(caster, mode), want, "{caster} {mode:?}");
+        }
+        c.name = "thin".into();
+        assert_eq!(c.allowed("vk-single", Mode::Adaptive), 6);
+        assert_eq!(c.allowed("cpu-single", Mode::Adaptive), 0);
+    }
 }

@@ -3,23 +3,20 @@
 //! cameras built to break counting casters. f64 must have no wrong pixel
 //! outside the grazing set; f32 is reported (and bounded loosely).
 
-use cast_cpu::stress::{self, cam};
+use cast_cpu::stress::{self, cam, Mode};
 use cast_cpu::tester::Tester;
 use cast_cpu::Flat;
 use classify::ClassifiedGrid;
 use grid::glam::DVec3;
-use grid::{generate::generate, Camera, Cover, GridBuilder, Precision, Scene};
+use grid::{generate::generate, Camera, Cover, GridBuilder, Precision};
 
-/// A shared stress case through [`run_with`].
+/// Every counting caster in both precisions and adaptive, against the
+/// bounds of [`stress::Case::allowed`]: f64 0 wrong outside the grazing
+/// set (but for the per-caster exceptions of known open problems), f32 at
+/// most the case's bound.
 fn run_case(c: stress::Case) {
-    run_with(&c.name, c.scene, c.camera, c.f32_allowed, &c.known);
-}
-
-/// Every counting caster in both precisions; f64: 0 wrong outside the
-/// grazing set (but for the per-caster exceptions `(caster, f64 wrong
-/// pixels allowed)` of known open problems); f32: at most `f32_allowed`.
-fn run_with(name: &str, scene: Scene, camera: Camera, f32_allowed: usize, known: &[(&str, usize)]) {
-    let t = Tester::new(scene, camera);
+    let name = &c.name;
+    let t = Tester::new(c.scene.clone(), c.camera);
     // The classified grid and the grid of every triangle (cpu-boolean's),
     // flattened in each precision below.
     let shape = GridBuilder::new(&t.scene).shape().unwrap();
@@ -29,7 +26,7 @@ fn run_with(name: &str, scene: Scene, camera: Camera, f32_allowed: usize, known:
         .cover(Cover::All)
         .build()
         .unwrap();
-    for p in [Precision::F64, Precision::F32] {
+    for (p, mode) in [(Precision::F64, Mode::F64), (Precision::F32, Mode::F32)] {
         let cl = Flat::new(&t.scene, &cg, p);
         let co = Flat::new(&t.scene, &all, p);
         for (caster, flat) in [
@@ -40,14 +37,8 @@ fn run_with(name: &str, scene: Scene, camera: Camera, f32_allowed: usize, known:
             ("cpu-oracle", None),
         ] {
             let (_, acc) = t.run(caster, flat, p);
-            let known_f64 = known.iter().find(|k| k.0 == caster).map_or(0, |k| k.1);
-            let allowed = if p == Precision::F64 {
-                known_f64
-            } else {
-                f32_allowed.max(known_f64)
-            };
             assert!(
-                acc.wrong <= allowed,
+                acc.wrong <= c.allowed(caster, mode),
                 "{name}: {caster} {p}: {} wrong ({} hit/miss, {} depth), {} grazing of {}",
                 acc.wrong,
                 acc.hit_miss,
@@ -57,21 +48,16 @@ fn run_with(name: &str, scene: Scene, camera: Camera, f32_allowed: usize, known:
             );
         }
     }
-    adaptive_on(name, &t, (&cg, &all), f32_allowed, known);
+    adaptive_on(&c, &t, (&cg, &all));
 }
 
 /// The adaptive precision of every caster that has one, with either
 /// triangle test: f64's answer (as `known` allows f64) for cpu-single
 /// and cpu-boolean; cpu-cell's, whose f32 answers rest on secondary rays
 /// from the cell entry, within the f32 bound.
-fn adaptive_on(
-    name: &str,
-    t: &Tester,
-    (cg, all): (&ClassifiedGrid, &grid::Grid),
-    f32_allowed: usize,
-    known: &[(&str, usize)],
-) {
+fn adaptive_on(c: &stress::Case, t: &Tester, (cg, all): (&ClassifiedGrid, &grid::Grid)) {
     use cast_cpu::tri::TriTest;
+    let name = &c.name;
     let classified = (
         grid::flat::FlatGrid::<f32>::new(&t.scene, cg),
         grid::flat::FlatGrid::<f64>::new(&t.scene, cg),
@@ -94,12 +80,7 @@ fn adaptive_on(
                 cast_cpu::cast_adaptive(caster, &t.scene, f32g, f64g, &t.camera, 2, &options)
                     .unwrap();
             let acc = t.check(&h, Precision::F32);
-            let known_f64 = known.iter().find(|k| k.0 == caster).map_or(0, |k| k.1);
-            let allowed = if caster == "cpu-cell" {
-                f32_allowed.max(known_f64)
-            } else {
-                known_f64
-            };
+            let allowed = c.allowed(caster, Mode::Adaptive);
             eprintln!("{name}: {caster} adaptive {test:?}: {} wrong", acc.wrong);
             assert!(
                 acc.wrong <= allowed,

@@ -5,7 +5,7 @@
 //! case's bound) and adaptive (exact for vk-single and vk-packet; for
 //! vk-single with the default triangle test and the watertight one).
 
-use cast_cpu::stress;
+use cast_cpu::stress::{self, Mode};
 use cast_cpu::tester::Tester;
 use cast_vulkan::{Gpu, Settings, TriangleTest};
 use classify::ClassifiedGrid;
@@ -30,10 +30,6 @@ fn every_stress_case_on_every_counting_vk_caster() {
             .unwrap();
         let t = Tester::new(case.scene.clone(), case.camera);
         for caster in ["vk-single", "vk-cell", "vk-packet"] {
-            let known = case.known.iter().find(|k| k.0 == caster).map_or(0, |k| k.1);
-            // The default triangle test (vk-single's adaptive f32 pass in
-            // Möller–Trumbore, watching the edges), and vk-single's
-            // adaptive precision with the watertight test throughout.
             for (label, p, adaptive) in [
                 ("f64", Precision::F64, false),
                 ("f32", Precision::F32, false),
@@ -54,23 +50,14 @@ fn every_stress_case_on_every_counting_vk_caster() {
                     g.cast(caster, p, &case.camera).unwrap()
                 };
                 let acc = t.check(&f.hits, p);
-                // vk-cell's adaptive precision is reported, not required
-                // exact: its f32 answers rest on secondary rays from the
-                // cell entry, whose uncertainty the near-tie test does not
-                // see (one depth on "translated 1e4").
-                // f32 bounds are twice the CPU's: the shaders compute ray
-                // directions in f32 where the CPU rounds f64 ones.
-                // Known open problem: a slot 2e-5 wide loses a wall crossing
-                // in f32 outright, and a missing crossing is no near tie, so
-                // adaptive keeps f32's answer there ("thin").
-                let thin = case.name == "thin";
-                let allowed = if label == "f32"
-                    || (label.starts_with("adaptive") && (caster == "vk-cell" || thin))
-                {
-                    (2 * case.f32_allowed).max(known)
-                } else {
-                    known
-                };
+                let allowed = case.allowed(
+                    caster,
+                    match (p, adaptive) {
+                        (_, true) => Mode::Adaptive,
+                        (Precision::F64, _) => Mode::F64,
+                        _ => Mode::F32,
+                    },
+                );
                 report.push(format!(
                     "{}: {caster} {label}: {} wrong",
                     case.name, acc.wrong

@@ -2,7 +2,8 @@
 //!
 //! Commands: `render` (cast a scene to PNG / EXR / JSON), `view` (the
 //! interactive viewer), `compare` (the accuracy measure between two hit
-//! buffers), `embed` (shader flattening).
+//! buffers), `embed` (shader flattening), `bench`, `devices`, `stress`
+//! (the numerical stress suite on this machine's casters).
 //! Run `cargo xtask help`.
 
 mod args;
@@ -12,6 +13,7 @@ mod devices;
 mod embed;
 mod progress;
 mod render;
+mod stress;
 mod view;
 
 use anyhow::Result;
@@ -115,6 +117,17 @@ commands:
       (a mesh drawn into the cast, depth-tested; default: the last added
       volume), --animate N (start with the stock, add N volumes per frame),
       --no-text, --validation (the Vulkan validation layer).
+  stress [--caster NAME...] [--case WORD...] [--list] [--json] [--on-device]
+      The numerical stress suite (rays through vertices and edges, face
+      planes, coplanar and shared faces, far and scaled scenes, thin volumes,
+      slivers, cameras inside, seeded random boxes; 40x30 each) against the
+      exact reference: every counting caster (CPU ones and, where a Vulkan
+      device opens, vk-single, vk-cell, vk-packet) in f64, f32 and adaptive,
+      one row per case, caster and run with its wrong pixels and the bound
+      it is held to (f64 and adaptive: 0). Fails when a row is over.
+      --case keeps cases whose name holds a word; --list names them;
+      --on-device lists the recast rays on the device (the viewer's path);
+      --device, --set KEY=VALUE and --threads as render.
   devices [--json]           the Vulkan devices, in the order casters choose them
   help                       this text
 ";
@@ -127,6 +140,7 @@ fn main() {
         Some("embed") => embed::run(&argv[1..]),
         Some("bench") => bench::run(&argv[1..]),
         Some("devices") => devices::run(&argv[1..]),
+        Some("stress") => stress::run(&argv[1..]),
         Some("view") => view::run(&argv[1..]),
         None | Some("help") | Some("--help") | Some("-h") => {
             print!("{USAGE}");

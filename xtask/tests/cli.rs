@@ -885,3 +885,69 @@ fn help_names_every_driver_setting() {
         assert!(help.contains(key), "help lacks --set {key}");
     }
 }
+
+#[test]
+fn stress_holds_every_row_to_its_case_bound() {
+    assert!(run_ok(&["stress", "--list"]).lines().any(|l| l == "thin"));
+    let out = run_ok(&[
+        "stress",
+        "--case",
+        "thin",
+        "corner",
+        "--caster",
+        "cpu-cell,cpu-oracle",
+        "--caster",
+        "vk-single",
+        "--json",
+    ]);
+    let lines = json_lines(&out);
+    let (rows, summary) = lines.split_at(lines.len() - 1);
+    // Two cases (thin, corner; "thin" holds no other name) × (cpu-cell:
+    // f64, f32, adaptive both ways; cpu-oracle: f64, f32; vk-single: f64,
+    // f32, adaptive auto and watertight).
+    assert_eq!(rows.len(), 2 * (4 + 2 + 4), "{out}");
+    assert_eq!(summary[0]["rows"], 20);
+    assert_eq!(summary[0]["over"], 0);
+    assert!(summary[0]["device"].as_str().is_some());
+    for r in rows {
+        let (wrong, allowed) = (r["wrong"].as_u64().unwrap(), r["allowed"].as_u64().unwrap());
+        assert_eq!(r["ok"], wrong <= allowed, "{r}");
+        let run = r["run"].as_str().unwrap();
+        // f64 is held exact everywhere, adaptive but for the cell caster
+        // (and vk on thin) too; f32 to the case's bound, twice on vk.
+        let exact = run == "f64"
+            || (run.starts_with("adaptive") && r["caster"] != "cpu-cell" && r["case"] != "thin");
+        assert_eq!(allowed == 0, exact, "{r}");
+        assert!(r["pixels"].as_u64() == Some(40 * 30), "{r}");
+    }
+    let thin_f32 = |c: &str| {
+        rows.iter()
+            .find(|r| r["case"] == "thin" && r["caster"] == c && r["run"] == "f32")
+            .unwrap()["allowed"]
+            .as_u64()
+            .unwrap()
+    };
+    assert_eq!(thin_f32("vk-single"), 2 * thin_f32("cpu-oracle"));
+    // The viewer's path (recast lists on the device) gives the same rows.
+    let dev = run_ok(&[
+        "stress",
+        "--case",
+        "corner",
+        "--caster",
+        "vk-single",
+        "--on-device",
+        "--json",
+    ]);
+    let same: Vec<_> = rows
+        .iter()
+        .filter(|r| r["case"] == "corner" && r["caster"] == "vk-single")
+        .collect();
+    let dev = json_lines(&dev);
+    assert_eq!(dev.len() - 1, same.len());
+    for (a, b) in dev.iter().zip(same) {
+        assert_eq!(a, b);
+    }
+    assert!(run_err(&["stress", "--case", "no such case"]).contains("no stress case matches"));
+    assert!(run_err(&["stress", "--caster", "cpu-nearest"]).contains("counting casters"));
+    assert!(run_err(&["stress", "menger:2"]).contains("no positional"));
+}

@@ -127,32 +127,34 @@ if [ "${1:-}" = close ]; then
     SKIP_FULL=1
 fi
 if [ "${1:-}" = short ]; then
-    # The fifteenth session's shortest call, the most wanted first: #8's
-    # out-of-core 1/8 (tree walk against 7ca64d9's), the replay's last 300
-    # a batch ahead against one after the other (.gpu/xtask-exp2), #10's
-    # adaptive ratio with the automatic and the watertight triangle test.
+    # The shortest call, what decides the issues first: #8's out-of-core
+    # 1/8 and replay (its last 300, then the whole job), #10's adaptive
+    # ratio with the automatic and the watertight triangle test, then
+    # menger-flush:5 both ways, the stress suite on the card, and the
+    # comparisons: the replay one batch after the other (.gpu/xtask-exp2),
+    # 7ca64d9's walk over parts, the clocked build.
     run "vk-single f32 on device" 20 $M5 --caster vk-single --no-readback --reference exact
     run "joined 1/8 exact" 25 $M5 --caster vk-single --memory-budget 49000000 --no-readback --reference exact
-    if [ -x .gpu/xtask-old ]; then
-        X=.gpu/xtask-old run "old joined 1/8" 20 $M5 --caster vk-single --memory-budget 49000000 --no-readback
-    fi
     run "replay last 300" 25 menger:5 --caster vk-single --animate 1 --animate-from 13744 --no-readback
-    if [ -x .gpu/xtask-exp2 ]; then
-        X=.gpu/xtask-exp2 run "serial replay last 300" 25 menger:5 --caster vk-single --animate 1 --animate-from 13744 --no-readback
-    fi
     run "vk-single adaptive on device" 20 $M5 --caster vk-single --precision adaptive --no-readback --reference exact
     run "adaptive watertight" 20 $M5 --caster vk-single --precision adaptive --no-readback --reference exact --set triangle-test=watertight
     run "vk-single f32 (2)" 20 $M5 --caster vk-single --no-readback
     run "vk-single adaptive (2)" 20 $M5 --caster vk-single --precision adaptive --no-readback
+    run "vk-single f32 animate 1 all no read-back" 45 menger:5 --caster vk-single --animate 1 --no-readback
     run "menger-flush:5 adaptive" 20 menger-flush:5 --frames 30 --caster vk-single --precision adaptive --no-readback --reference exact
     run "menger-flush:5 adaptive watertight" 20 menger-flush:5 --frames 30 --caster vk-single --precision adaptive --no-readback --reference exact --set triangle-test=watertight
     stress 40
+    if [ -x .gpu/xtask-exp2 ]; then
+        X=.gpu/xtask-exp2 run "serial replay last 300" 25 menger:5 --caster vk-single --animate 1 --animate-from 13744 --no-readback
+    fi
+    if [ -x .gpu/xtask-old ]; then
+        X=.gpu/xtask-old run "old joined 1/8" 20 $M5 --caster vk-single --memory-budget 49000000 --no-readback
+    fi
     run "clock joined 1/8" 20 menger:5 --frames 3 --caster vk-single --memory-budget 49000000 --no-readback --stats
     run "clock in core" 20 menger:5 --frames 3 --caster vk-single --no-readback --stats
     if [ -x .gpu/xtask-exp2 ]; then
         X=.gpu/xtask-exp2 run "flat-loop joined 1/8" 20 $M5 --caster vk-single --memory-budget 49000000 --no-readback
     fi
-    run "vk-single f32 animate 1 all no read-back" 60 menger:5 --caster vk-single --animate 1 --no-readback
     SKIP_FULL=1
 fi
 if [ "${1:-}" = ooc ]; then

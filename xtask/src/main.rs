@@ -41,6 +41,9 @@ commands:
                              adaptive f32 pass, watertight elsewhere)
       --png FILE --exr FILE  outputs (8-bit sRGB PNG, OpenEXR hit buffer)
       --frames N             cast N times, report the median (default 1)
+      --warmup-ms MS         Vulkan casters with --frames N > 1: untimed frames
+                             first, one at least and as many as fill MS
+                             (default 250: clocks up after pipeline compiles)
       --threads N            worker threads (default: all cores)
       --reference exact|cpu-oracle|FILE.exr
                              count wrong pixels against a reference (exact:

@@ -15,6 +15,7 @@ const FLAGS: &[(&str, Arity)] = &[
     ("png", Arity::One),
     ("exr", Arity::One),
     ("frames", Arity::One),
+    ("warmup-ms", Arity::One),
     ("threads", Arity::One),
     ("list-casters", Arity::Switch),
     ("no-classify", Arity::Switch),
@@ -182,6 +183,12 @@ pub fn median(v: &mut [f64]) -> f64 {
         (v[n / 2 - 1] + v[n / 2]) / 2.0
     }
 }
+
+/// The Vulkan casters' untimed warm-up with `--frames N > 1`, ms of frames
+/// (one frame at least; `--warmup-ms`).
+const DEFAULT_WARMUP_MS: f64 = 250.0;
+/// The most warm-up frames, whatever `--warmup-ms` asks.
+const MAX_WARMUP_FRAMES: usize = 1000;
 
 /// Runs `render`.
 pub fn run(argv: &[String]) -> Result<()> {
@@ -388,6 +395,12 @@ pub fn run(argv: &[String]) -> Result<()> {
     let mut overflow_recast = None;
     let mut parts = None;
     let mut steady: Option<(f64, f64)> = None;
+    // Untimed frames cast before the timed ones (Vulkan casters).
+    let mut warmup_frames = 0usize;
+    let warmup_ms: f64 = a.parse_opt("warmup-ms")?.unwrap_or(DEFAULT_WARMUP_MS);
+    if !(warmup_ms >= 0.0 && warmup_ms <= 60_000.0) {
+        bail!("--warmup-ms must be in 0..=60000");
+    }
     let mut present_ms: Option<f64> = None;
     // The driver's statistics of the main pass's pipeline (--pipeline-stats).
     let mut pipeline_stats: Option<serde_json::Value> = None;
@@ -492,10 +505,21 @@ pub fn run(argv: &[String]) -> Result<()> {
                 (f.summary(), Some(f.hits))
             })
         };
-        // One untimed warm-up frame: pipeline creation and first-touch
-        // costs stay out of the medians.
+        // Untimed warm-up frames, one at least and as many as fill
+        // --warmup-ms: pipeline creation and first-touch costs stay out of
+        // the medians, and a GPU left idle while its pipelines compiled
+        // (seconds on a cold driver cache) has time to raise its clocks
+        // (with one warm-up frame, the H100's first adaptive process on a
+        // fresh machine ran ~5x the later ones' time; cause unconfirmed).
         if frames > 1 {
-            cast(&mut gpu)?;
+            let w = Instant::now();
+            loop {
+                cast(&mut gpu)?;
+                warmup_frames += 1;
+                if ms(w) >= warmup_ms || warmup_frames >= MAX_WARMUP_FRAMES {
+                    break;
+                }
+            }
         }
         for _ in 0..frames {
             let (f, h) = cast(&mut gpu)?;
@@ -650,6 +674,7 @@ pub fn run(argv: &[String]) -> Result<()> {
         "pipeline_stats": pipeline_stats,
         "cast_ms_steady_min": steady.map(|s| s.1),
         "frames": frames,
+        "warmup_frames": warmup_frames,
         "load_ms": load_ms,
         "grid_ms": grid_ms,
         "flatten_ms": flatten_ms,

@@ -485,6 +485,28 @@ fn render_on_vulkan_reports_the_device_and_gpu_times() {
     assert_eq!(v["parts"], 1);
     assert_eq!(v["wrong_pixels"], 0);
     assert!(v["present_ms"].is_null(), "only with --present");
+    // Warm-up frames fill --warmup-ms (default 250), one at least.
+    let warm = |ms: &str| {
+        last_json(&run_ok(&[
+            "render",
+            "menger:2",
+            "--caster",
+            "vk-single",
+            "--size",
+            "16x12",
+            "--frames",
+            "2",
+            "--json",
+            "--warmup-ms",
+            ms,
+        ]))["warmup_frames"]
+            .as_u64()
+            .unwrap()
+    };
+    assert_eq!(warm("0"), 1);
+    assert!(warm("400") > 1, "frames of ~ms fill 400 ms");
+    assert!(v["warmup_frames"].as_u64().unwrap() >= 1, "{v}");
+    assert!(run_err(&["render", "menger:1", "--warmup-ms", "-1"]).contains("--warmup-ms"));
     // The viewer's presentation, off screen.
     let p = last_json(&run_ok(&[
         "render",

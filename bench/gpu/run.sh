@@ -157,6 +157,45 @@ if [ "${1:-}" = short ]; then
     fi
     SKIP_FULL=1
 fi
+if [ "${1:-}" = confirm ]; then
+    # The sixteenth session's last call: a build with its build script run
+    # afresh (the calls before carried one whose variant table lacked the
+    # clocked build), #10's ratio, #8's parts and replay, the clock.
+    run "vk-single f32 on device" 20 $M5 --caster vk-single --no-readback --reference exact
+    run "vk-single adaptive on device" 20 $M5 --caster vk-single --precision adaptive --no-readback --reference exact
+    run "vk-single adaptive (2)" 20 $M5 --caster vk-single --precision adaptive --no-readback
+    run "vk-single f32 (2)" 20 $M5 --caster vk-single --no-readback
+    run "joined 1/8 exact" 25 $M5 --caster vk-single --memory-budget 49000000 --no-readback --reference exact
+    run "clock in core" 20 menger:5 --frames 3 --caster vk-single --no-readback --stats
+    run "clock joined 1/8" 20 menger:5 --frames 3 --caster vk-single --memory-budget 49000000 --no-readback --stats
+    run "replay last 300" 25 menger:5 --caster vk-single --animate 1 --animate-from 13744 --no-readback
+    run "whole replay" 45 menger:5 --caster vk-single --animate 1 --no-readback
+    SKIP_FULL=1
+fi
+if [ "${1:-}" = ahead ]; then
+    # The sixteenth session's second call: the replay of one build
+    # (.gpu/xtask; then: bench/gpu/points-ahead.patch, the reference
+    # points computed ahead on the classification thread, not kept)
+    # against another (.gpu/xtask-prev), the whole job and its last 300,
+    # interleaved; #10's adaptive frame again (the first one of the call
+    # before took 3.3 ms against 0.65 in the same call).
+    run "vk-single f32 on device" 20 $M5 --caster vk-single --no-readback --reference exact
+    run "vk-single adaptive on device" 20 $M5 --caster vk-single --precision adaptive --no-readback --reference exact
+    run "vk-single adaptive on device (2)" 20 $M5 --caster vk-single --precision adaptive --no-readback --reference exact
+    run "vk-single f32 (2)" 20 $M5 --caster vk-single --no-readback
+    run "vk-single adaptive (3)" 20 $M5 --caster vk-single --precision adaptive --no-readback
+    for round in 1 2; do
+        run "whole replay ($round)" 45 menger:5 --caster vk-single --animate 1 --no-readback
+        if [ -x .gpu/xtask-prev ]; then
+            X=.gpu/xtask-prev run "prev whole replay ($round)" 45 menger:5 --caster vk-single --animate 1 --no-readback
+        fi
+        run "replay last 300 ($round)" 25 menger:5 --caster vk-single --animate 1 --animate-from 13744 --no-readback
+        if [ -x .gpu/xtask-prev ]; then
+            X=.gpu/xtask-prev run "prev replay last 300 ($round)" 25 menger:5 --caster vk-single --animate 1 --animate-from 13744 --no-readback
+        fi
+    done
+    SKIP_FULL=1
+fi
 if [ "${1:-}" = ooc ]; then
     # The shortest call: #8's out-of-core 1/8 with the tree walk against
     # 7ca64d9's, and where the clocked build puts a ray's time.

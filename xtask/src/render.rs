@@ -398,7 +398,7 @@ pub fn run(argv: &[String]) -> Result<()> {
     // Untimed frames cast before the timed ones (Vulkan casters).
     let mut warmup_frames = 0usize;
     let warmup_ms: f64 = a.parse_opt("warmup-ms")?.unwrap_or(DEFAULT_WARMUP_MS);
-    if !(warmup_ms >= 0.0 && warmup_ms <= 60_000.0) {
+    if !(0.0..=60_000.0).contains(&warmup_ms) {
         bail!("--warmup-ms must be in 0..=60000");
     }
     let mut present_ms: Option<f64> = None;

@@ -36,10 +36,25 @@ run() {
         echo "{\"label\":\"$label\",\"r\":{\"error\":\"skipped: BUDGET\"}}" >>"$OUT/results.jsonl"
         return
     fi
+    # The SM clock sampled every 100 ms through the run (the suspect of
+    # the slow first processes of the sixteenth session): min/median/max.
+    local clocks="" poller=""
+    if command -v nvidia-smi >/dev/null; then
+        clocks=$(mktemp)
+        nvidia-smi --query-gpu=clocks.sm --format=csv,noheader,nounits -lms 100 >"$clocks" 2>/dev/null &
+        poller=$!
+    fi
     line=$(timeout "$limit" "${X}" render "$@" --json 2>>"$OUT/stderr.log" | tail -1)
     if [ -z "$line" ]; then line='{"error":"failed or timed out"}'; fi
-    echo "{\"label\":\"$label\",\"r\":$line}" >>"$OUT/results.jsonl"
-    echo "$label: $line" | cut -c1-300
+    local sm="null"
+    if [ -n "$poller" ]; then
+        kill "$poller" 2>/dev/null
+        wait "$poller" 2>/dev/null
+        sm=$(sort -n "$clocks" | awk '{v[NR]=$1} END {if (NR) printf "[%d,%d,%d]", v[1], v[int((NR+1)/2)], v[NR]; else printf "null"}')
+        rm -f "$clocks"
+    fi
+    echo "{\"label\":\"$label\",\"sm_mhz\":$sm,\"r\":$line}" >>"$OUT/results.jsonl"
+    echo "$label: sm_mhz $sm $line" | cut -c1-300
 }
 
 M5="menger:5 --frames 30"
@@ -480,6 +495,8 @@ for row in rows:
         continue
     f = lambda k, fmt: (fmt % r[k]) if r.get(k) is not None else "-"
     print(f"{row['label']:<28} {f('cast_ms', '%9.3f')} {f('cast_ms_steady', '%8.3f')} {f('frame_ms', '%9.3f')} {f('wrong_pixels', '%7d')} {f('recast_rays', '%7d')} {f('hit_pixels', '%8d')}")
+    if row.get("sm_mhz"):
+        print(f"{'':<28} SM clock min/median/max through the run: {row['sm_mhz']} MHz")
     if (r.get('parts') or 1) > 1:
         print(f"{'':<28} {r['parts']} parts, joined: {r.get('joined')}")
     if r.get('recast_ms'):

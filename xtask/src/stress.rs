@@ -12,6 +12,7 @@ use cast_cpu::stress::{self, Mode};
 use cast_cpu::tester::Tester;
 use cast_cpu::tri::TriTest;
 use cast_cpu::Flat;
+use cast_vulkan::TriangleTest;
 use classify::ClassifiedGrid;
 use grid::flat::FlatGrid;
 use grid::{Cover, GridBuilder, Precision};
@@ -38,74 +39,59 @@ const CPU_CASTERS: &[&str] = &[
 ];
 const VK_CASTERS: &[&str] = &["vk-single", "vk-cell", "vk-packet"];
 
-/// One way a caster runs a case: its label, precision, whether adaptive,
-/// and the triangle test.
+/// One way a caster runs a case: its label, how (f64, f32, adaptive) and
+/// the triangle test (`Auto`: the caster's default; the CPU casters take
+/// it as watertight, as `render` does).
 #[derive(Clone, Copy)]
 struct Run {
     label: &'static str,
-    precision: Precision,
     mode: Mode,
-    test: Test,
+    test: TriangleTest,
 }
 
-/// The triangle test of a run: the caster's default, or named.
-#[derive(Clone, Copy, PartialEq)]
-enum Test {
-    Default,
-    Watertight,
-    MollerTrumbore,
+impl Run {
+    /// The precision the frame is cast and checked in (adaptive: f32).
+    fn precision(&self) -> Precision {
+        if self.mode == Mode::F64 {
+            Precision::F64
+        } else {
+            Precision::F32
+        }
+    }
 }
 
 /// The runs of `caster`: f64 and f32; adaptive where the caster has it
 /// (the CPU ones with either triangle test, vk-single with the automatic
 /// and the watertight one).
 fn runs(caster: &str) -> Vec<Run> {
-    let run = |label, precision, mode, test| Run {
-        label,
-        precision,
-        mode,
-        test,
-    };
+    let run = |label, mode, test| Run { label, mode, test };
     let mut v = vec![
-        run("f64", Precision::F64, Mode::F64, Test::Default),
-        run("f32", Precision::F32, Mode::F32, Test::Default),
+        run("f64", Mode::F64, TriangleTest::Auto),
+        run("f32", Mode::F32, TriangleTest::Auto),
     ];
     match caster {
         "cpu-single" | "cpu-cell" | "cpu-boolean" => {
             v.push(run(
                 "adaptive watertight",
-                Precision::F32,
                 Mode::Adaptive,
-                Test::Watertight,
+                TriangleTest::Watertight,
             ));
             v.push(run(
                 "adaptive moller-trumbore",
-                Precision::F32,
                 Mode::Adaptive,
-                Test::MollerTrumbore,
+                TriangleTest::MollerTrumbore,
             ));
         }
         "vk-single" => {
-            v.push(run(
-                "adaptive",
-                Precision::F32,
-                Mode::Adaptive,
-                Test::Default,
-            ));
+            v.push(run("adaptive", Mode::Adaptive, TriangleTest::Auto));
             v.push(run(
                 "adaptive watertight",
-                Precision::F32,
                 Mode::Adaptive,
-                Test::Watertight,
+                TriangleTest::Watertight,
             ));
         }
         "vk-cell" | "vk-packet" => {
-            v.push(run(
-                "adaptive",
-                Precision::F32,
-                Mode::Adaptive,
-                Test::Default,
-            ));
+            v.push(run("adaptive", Mode::Adaptive, TriangleTest::Auto));
         }
         _ => {}
     }
@@ -227,19 +213,15 @@ pub fn run(argv: &[String]) -> Result<()> {
             for r in runs(caster) {
                 let hits = if caster.starts_with("vk-") {
                     let g = gpu.as_mut().expect("a Vulkan device for vk-*");
-                    g.settings_mut().triangle_test = match r.test {
-                        Test::Watertight => cast_vulkan::TriangleTest::Watertight,
-                        Test::MollerTrumbore => cast_vulkan::TriangleTest::MollerTrumbore,
-                        Test::Default => cast_vulkan::TriangleTest::Auto,
-                    };
+                    g.settings_mut().triangle_test = r.test;
                     let adaptive = r.mode == Mode::Adaptive;
                     if on_device {
-                        g.cast_on_device(caster, r.precision, adaptive, &case.camera)?;
+                        g.cast_on_device(caster, r.precision(), adaptive, &case.camera)?;
                         g.read_hits(&case.camera)?
                     } else if adaptive {
                         g.cast_adaptive(caster, &case.camera)?.hits
                     } else {
-                        g.cast(caster, r.precision, &case.camera)?.hits
+                        g.cast(caster, r.precision(), &case.camera)?.hits
                     }
                 } else {
                     let f = flats.as_ref().expect("flattened grids for cpu-*");
@@ -253,9 +235,10 @@ pub fn run(argv: &[String]) -> Result<()> {
                         }
                     };
                     let options = cast_cpu::CastOptions {
-                        triangle_test: match r.test {
-                            Test::MollerTrumbore => TriTest::MollerTrumbore,
-                            _ => TriTest::Watertight,
+                        triangle_test: if r.test == TriangleTest::MollerTrumbore {
+                            TriTest::MollerTrumbore
+                        } else {
+                            TriTest::Watertight
                         },
                         ..Default::default()
                     };
@@ -276,19 +259,19 @@ pub fn run(argv: &[String]) -> Result<()> {
                         )?
                         .0
                     } else {
-                        let flat = (caster != "cpu-oracle").then(|| grid(r.precision));
+                        let flat = (caster != "cpu-oracle").then(|| grid(r.precision()));
                         cast_cpu::cast_with(
                             caster,
                             &case.scene,
                             flat,
-                            r.precision,
+                            r.precision(),
                             &case.camera,
                             threads,
                             &options,
                         )?
                     }
                 };
-                let acc = t.check(&hits, r.precision);
+                let acc = t.check(&hits, r.precision());
                 let allowed = case.allowed(caster, r.mode);
                 let ok = acc.wrong <= allowed;
                 rows += 1;

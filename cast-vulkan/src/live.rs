@@ -89,6 +89,13 @@ pub(crate) struct Live {
     /// The changed cells' points of the last update, kept for its
     /// capacity (a fresh buffer each update cost page faults).
     scratch: Vec<u8>,
+    /// The last update's gathered bytes, given back once copied to the
+    /// staging buffer: the next update's, without the page faults of a
+    /// fresh buffer.
+    spare: Vec<u8>,
+    /// The host's cores, asked once (each ask reads cgroup files: ~35 µs
+    /// an update on the development box).
+    cores: usize,
     /// Threads kept for the reference points of updates with many new
     /// ones, made on first use.
     workers: Option<PointWorkers>,
@@ -125,6 +132,8 @@ impl Live {
             refs,
             points,
             scratch: Vec::new(),
+            spare: Vec::new(),
+            cores: std::thread::available_parallelism().map_or(1, |n| n.get()),
             workers: None,
         }
     }
@@ -267,6 +276,26 @@ impl FreeRanges {
             return Some(first);
         }
         self.consolidate();
+        self.take_tree(len)
+    }
+
+    /// Like [`FreeRanges::take`] without merging the quick lists on a
+    /// miss.
+    fn take_unmerged(&mut self, len: u32) -> Option<u32> {
+        if len == 0 {
+            return None;
+        }
+        if len <= QUICK_MAX {
+            let fits = self.quick_mask >> len;
+            if fits != 0 {
+                let l = len + fits.trailing_zeros();
+                let first = self.quick_pop(l);
+                if l > len {
+                    self.quick_push(first + len, l - len);
+                }
+                return Some(first);
+            }
+        }
         self.take_tree(len)
     }
 
@@ -640,6 +669,9 @@ impl Gpu {
         if let Some(s) = self.state.scenes[usize::from(f64)].as_mut() {
             s.structures.extend(p.structures);
         }
+        if let Some(live) = self.state.live[usize::from(f64)].as_mut() {
+            live.spare = p.bytes;
+        }
         stats.ms = t0.elapsed().as_secs_f64() * 1e3;
         Ok(stats)
     }
@@ -835,7 +867,8 @@ impl Live {
             growth.tris = Some(want);
         }
         let shape = *grid.shape();
-        let mut bytes: Vec<u8> = Vec::new();
+        let mut bytes: Vec<u8> = std::mem::take(&mut live.spare);
+        bytes.clear();
         // (which buffer: 1 cells, 2 ref_tris, 3 ref_points, 4 triangles,
         // 0 meta, 5 occupancy; offset in `bytes`, offset in the buffer,
         // size).
@@ -908,15 +941,16 @@ impl Live {
             let [x, y, z] = shape.coords(c);
             ref_point::<S>(scene, t, &shape.cell_box(x, y, z))
         };
-        let threads = std::thread::available_parallelism()
-            .map_or(1, |n| n.get())
+        let threads = live
+            .cores
             .min(missing.len().div_ceil(live.points_per_thread).max(1));
-        let computed: Vec<[S; 3]> = if threads <= 1 {
-            missing.iter().map(point_of).collect()
-        } else {
-            // The kept workers take all chunks but the last, which this
-            // thread computes meanwhile; each point is the clipped
-            // centroid ref_point rounds (grid::flat::ref_point).
+        // Many new points: the kept workers compute them while this thread
+        // places the cells in the pool below (0.24 ms of a 0.72 ms update
+        // of the menger:5 replay at 201³ on the development box), then
+        // they go straight to the mirror; each point is the clipped
+        // centroid ref_point rounds (grid::flat::ref_point).
+        let mut workers = live.workers.take();
+        let handed = if threads > 1 {
             let inputs: Vec<PointInput> = missing
                 .iter()
                 .map(|&(k, _, t)| {
@@ -924,23 +958,34 @@ impl Live {
                     (scene.triangle(t), shape.cell_box(x, y, z))
                 })
                 .collect();
-            let workers = live.workers.get_or_insert_with(|| {
-                let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-                PointWorkers::new(cores.clamp(2, 16) - 1)
-            });
-            let centroids = workers.run(inputs, threads);
-            centroids
-                .into_iter()
-                .map(|v| grid::V3::<S>::from_dvec3(v).to_array())
-                .collect()
+            let cores = live.cores;
+            let w = workers.get_or_insert_with(|| PointWorkers::new(cores.clamp(2, 16) - 1));
+            Some(w.send(inputs, threads))
+        } else {
+            None
         };
-        for (&(k, i, _), p) in missing.iter().zip(&computed) {
-            let at = point_at[k] + i * ps;
-            points[at..at + ps].copy_from_slice(bytemuck::bytes_of(p));
-        }
         stats.points_computed = missing.len();
         // Destination ranges (offset, bytes) per buffer index.
         let mut ranges: [Vec<(u64, u64)>; 6] = Default::default();
+        // Each placed cell's first reference in the pool; fewer than
+        // `changed` where the pool ran out (then uploaded again whole).
+        let mut firsts: Vec<u32> = Vec::with_capacity(changed.len());
+        let mut out_of_room = false;
+        // The changed cells' references in one block where one free range
+        // holds them all (taken before their old ranges are freed, without
+        // merging the quick lists): one pool step instead of one a cell,
+        // and the mirror written in order (0.56 → 0.49 ms an update of the
+        // menger:5 replay at 201³ on the development box, the pool as
+        // large at the end). Else (a third of that replay's updates, once
+        // the pool's end is used up) a range a cell, from the freed ones.
+        let total: u32 = changed
+            .iter()
+            .map(|&c| grid.cell_refs(c as usize).len() as u32)
+            .sum();
+        let mut block = live.free.take_unmerged(total);
+        if block.is_some() {
+            live.ref_used += total;
+        }
         for (k, &c) in changed.iter().enumerate() {
             let c = c as usize;
             let old = live.cells[c];
@@ -949,6 +994,9 @@ impl Live {
             let count = refs.len() as u32;
             let first = if count == 0 {
                 0
+            } else if let Some(f) = block.as_mut() {
+                *f += count;
+                *f - count
             } else {
                 match live.alloc(count) {
                     Some(f) => f,
@@ -958,10 +1006,19 @@ impl Live {
                         growth.refs = Some(live.ref_capacity);
                         live.alloc(count).expect("room after growth")
                     }
-                    None => return rebuild(),
+                    None => {
+                        // Uploaded again whole: this cell and those after
+                        // it keep their old records (their old points
+                        // still in the mirror, lent to the new
+                        // flattening).
+                        out_of_room = true;
+                        break;
+                    }
                 }
             };
+            firsts.push(first);
             if count > 0 {
+                // The new points' places are filled below.
                 let cell_points = &points[point_at[k]..point_at[k + 1]];
                 let (f, n) = (first as usize, count as usize);
                 live.refs[f..f + n].copy_from_slice(refs);
@@ -981,6 +1038,31 @@ impl Live {
             }
             stats.cells += 1;
             stats.refs += count as usize;
+        }
+        let computed: Vec<[S; 3]> = match (handed, workers.as_mut()) {
+            (Some(h), Some(w)) => w
+                .collect(h)
+                .into_iter()
+                .map(|v| grid::V3::<S>::from_dvec3(v).to_array())
+                .collect(),
+            _ => missing
+                .iter()
+                .filter(|m| m.0 < firsts.len())
+                .map(point_of)
+                .collect(),
+        };
+        live.workers = workers;
+        // The new points of the placed cells (in `missing` order, by cell).
+        for (&(k, i, _), p) in missing.iter().zip(&computed) {
+            if k >= firsts.len() {
+                break;
+            }
+            let at = (firsts[k] as usize + i) * ps;
+            live.points[at..at + ps].copy_from_slice(bytemuck::bytes_of(p));
+        }
+        if out_of_room {
+            live.scratch = points;
+            return rebuild();
         }
         live.scratch = points;
         // The changed ranges of the cells, the pool and the occupancy bits,
@@ -1029,6 +1111,13 @@ impl Live {
 /// A reference point's input: the triangle and the cell box.
 type PointInput = ([DVec3; 3], Aabb);
 
+/// Chunks handed to [`PointWorkers`]: how many went to workers (worker
+/// `w` has the `w`-th), and the last one where it waits for the caller.
+struct Handed {
+    sent: usize,
+    own: Vec<PointInput>,
+}
+
 /// Threads kept for reference points: a scoped thread's start and join
 /// cost ~0.1 ms, as much as ~700 points, so an update's points went to
 /// threads only from thousands; kept threads wait on a channel.
@@ -1064,19 +1153,40 @@ impl PointWorkers {
     }
 
     /// The clipped centroids of `inputs`, in order, in at most `threads`
-    /// chunks: a chunk a worker, the last on the calling thread.
+    /// chunks (see [`PointWorkers::send`]).
+    #[cfg(test)]
     fn run(&mut self, inputs: Vec<PointInput>, threads: usize) -> Vec<DVec3> {
+        let h = self.send(inputs, threads);
+        self.collect(h)
+    }
+
+    /// Hands `inputs` to the workers in at most `threads` chunks, a chunk
+    /// a worker; where there are more chunks than workers the last waits
+    /// for the calling thread in [`PointWorkers::collect`]. The calling
+    /// thread is free meanwhile.
+    fn send(&mut self, inputs: Vec<PointInput>, threads: usize) -> Handed {
         let n = threads.clamp(1, self.jobs.len() + 1);
         let per = inputs.len().div_ceil(n).max(1);
         let mut chunks: Vec<Vec<PointInput>> = inputs.chunks(per).map(|c| c.to_vec()).collect();
-        let mine = chunks.pop().unwrap_or_default();
+        let own = if chunks.len() > self.jobs.len() {
+            chunks.pop().unwrap_or_default()
+        } else {
+            Vec::new()
+        };
         let sent = chunks.len();
         for (tx, c) in self.jobs.iter().zip(chunks) {
             tx.send(c).expect("a reference point worker");
         }
-        let own: Vec<DVec3> = mine.iter().map(|(v, b)| clipped_centroid(*v, b)).collect();
-        let mut parts: Vec<Vec<DVec3>> = vec![Vec::new(); sent];
-        for _ in 0..sent {
+        Handed { sent, own }
+    }
+
+    /// The clipped centroids of what [`PointWorkers::send`] handed over,
+    /// in order: the chunk kept for this thread computed now, the
+    /// workers' waited for.
+    fn collect(&mut self, h: Handed) -> Vec<DVec3> {
+        let own: Vec<DVec3> = h.own.iter().map(|(v, b)| clipped_centroid(*v, b)).collect();
+        let mut parts: Vec<Vec<DVec3>> = vec![Vec::new(); h.sent];
+        for _ in 0..h.sent {
             let (w, out) = self.done.recv().expect("a reference point worker");
             parts[w] = out;
         }
@@ -1150,6 +1260,8 @@ mod tests {
             refs: vec![0; 100],
             points: vec![0; 1200],
             scratch: Vec::new(),
+            spare: Vec::new(),
+            cores: 1,
             workers: None,
         };
         let a = l.alloc(10).unwrap();
@@ -1232,16 +1344,19 @@ mod tests {
     }
 
     /// An update's bytes are the same whether its reference points go to
-    /// the kept workers (a point a thread at least) or stay on one thread.
+    /// the kept workers while the cells are placed (all of them, or all
+    /// but a chunk the calling thread computes after placing) or stay on
+    /// one thread.
     #[test]
     fn prepared_updates_do_not_depend_on_the_point_threads() {
         let scene = grid::generate::generate("menger:2").unwrap();
         let shape = grid::GridBuilder::new(&scene).shape().unwrap();
-        let prepared = |ppt: usize| {
+        let prepared = |ppt: usize, cores: usize| {
             let mut cg = classify::ClassifiedGrid::new(&scene, shape);
             let flat = FlatGrid::<f32>::new(&scene, &cg);
             let n = flat.ref_tris.len() as u32;
             let mut live = Live::new(&flat, (n + n / 2).max(4096), 1 << 16, 1 << 30, ppt);
+            live.cores = cores;
             let mut out = Vec::new();
             for v in 1..scene.structure_count() as u32 {
                 let ch = cg.add_volumes(&scene, v..v + 1, 1);
@@ -1251,9 +1366,71 @@ mod tests {
             }
             out
         };
-        let (one, many) = (prepared(usize::MAX), prepared(1));
+        let one = prepared(usize::MAX, 1);
         assert!(one.iter().any(|u| u.2 > 1), "points were computed");
-        assert!(one == many);
+        // A point a thread on 2 cores: two chunks, one worker. On 64 cores
+        // (15 workers) with a quarter of the largest update's points a
+        // thread: up to 4 chunks, all to workers.
+        assert!(one == prepared(1, 2));
+        let most = one.iter().map(|u| u.2).max().unwrap();
+        assert!(one == prepared(most.div_ceil(4), 64));
+    }
+
+    /// Every update, in one block or a range a cell (once the block finds
+    /// no room): the cells' ranges never overlap, hold the grid's
+    /// references and their points, and the pool counts what they use.
+    #[test]
+    fn placed_cells_match_the_grid_in_blocks_and_cell_by_cell() {
+        let scene = grid::generate::generate("menger:2").unwrap();
+        let shape = grid::GridBuilder::new(&scene).shape().unwrap();
+        let mut cg = classify::ClassifiedGrid::new(&scene, shape);
+        let flat = FlatGrid::<f32>::new(&scene, &cg);
+        let n = flat.ref_tris.len() as u32;
+        // Little room: the pool's end runs out early and grows.
+        let mut live = Live::new(&flat, n + 64, 1 << 16, 1 << 30, 256);
+        let (mut blocks, mut cell_by_cell) = (0, 0);
+        for v in 1..scene.structure_count() as u32 {
+            let ch = cg.add_volumes(&scene, v..v + 1, 1);
+            let p = live.prepare::<f32>(&scene, &cg, &ch.cells, Instant::now());
+            assert!(!p.rebuild);
+            let placed: Vec<CellRecord> = ch
+                .cells
+                .iter()
+                .map(|&c| live.cells[c as usize])
+                .filter(|r| r.count > 0)
+                .collect();
+            if placed
+                .windows(2)
+                .all(|w| w[0].first + w[0].count == w[1].first)
+            {
+                blocks += 1;
+            } else {
+                cell_by_cell += 1;
+            }
+            let mut used = vec![false; live.ref_capacity as usize];
+            let mut total = 0;
+            for (c, r) in live.cells.iter().enumerate() {
+                let refs = cg.cell_refs(c);
+                assert_eq!(r.count as usize, refs.len(), "volume {v} cell {c}");
+                let (f, e) = (r.first as usize, (r.first + r.count) as usize);
+                assert_eq!(&live.refs[f..e], refs, "volume {v} cell {c}");
+                let [x, y, z] = shape.coords(c);
+                for (i, &t) in refs.iter().enumerate() {
+                    let p = ref_point::<f32>(&scene, t, &shape.cell_box(x, y, z));
+                    assert_eq!(
+                        &live.points[(f + i) * 12..(f + i + 1) * 12],
+                        bytemuck::bytes_of(&p)
+                    );
+                }
+                for u in &mut used[f..e] {
+                    assert!(!*u, "volume {v}: cell {c} overlaps another");
+                    *u = true;
+                }
+                total += r.count;
+            }
+            assert_eq!(live.ref_used, total, "volume {v}");
+        }
+        assert!(blocks > 0 && cell_by_cell > 0, "{blocks} {cell_by_cell}");
     }
 
     /// A short freed range waits in its quick list (the trees untouched)

@@ -184,8 +184,8 @@ pub fn median(v: &mut [f64]) -> f64 {
     }
 }
 
-/// The Vulkan casters' untimed warm-up with `--frames N > 1`, ms of frames
-/// (one frame at least; `--warmup-ms`).
+/// The Vulkan casters' untimed warm-up with `--frames N > 1`: one frame,
+/// then ms of frames after it (`--warmup-ms`).
 const DEFAULT_WARMUP_MS: f64 = 250.0;
 /// The most warm-up frames, whatever `--warmup-ms` asks.
 const MAX_WARMUP_FRAMES: usize = 1000;
@@ -505,20 +505,21 @@ pub fn run(argv: &[String]) -> Result<()> {
                 (f.summary(), Some(f.hits))
             })
         };
-        // Untimed warm-up frames, one at least and as many as fill
-        // --warmup-ms: pipeline creation and first-touch costs stay out of
-        // the medians, and a GPU left idle while its pipelines compiled
-        // (seconds on a cold driver cache) has time to raise its clocks
-        // (with one warm-up frame, the H100's first adaptive process on a
-        // fresh machine ran ~5x the later ones' time; cause unconfirmed).
+        // Untimed warm-up frames: the first (pipeline creation and
+        // first-touch costs stay out of the medians), then as many as
+        // fill --warmup-ms after it, so that a GPU left idle while its
+        // pipelines compiled (seconds on a cold driver cache) has time to
+        // raise its clocks (with one warm-up frame, the H100's first
+        // adaptive process on a fresh machine ran ~5x the later ones'
+        // time; cause unconfirmed). The first frame's compilation used to
+        // count as warm-up: a cold cache left one frame only.
         if frames > 1 {
+            cast(&mut gpu)?;
+            warmup_frames += 1;
             let w = Instant::now();
-            loop {
+            while ms(w) < warmup_ms && warmup_frames < MAX_WARMUP_FRAMES {
                 cast(&mut gpu)?;
                 warmup_frames += 1;
-                if ms(w) >= warmup_ms || warmup_frames >= MAX_WARMUP_FRAMES {
-                    break;
-                }
             }
         }
         for _ in 0..frames {

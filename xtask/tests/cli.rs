@@ -486,8 +486,10 @@ fn render_on_vulkan_reports_the_device_and_gpu_times() {
     assert_eq!(v["wrong_pixels"], 0);
     assert!(v["present_ms"].is_null(), "only with --present");
     // Warm-up frames fill --warmup-ms (default 250), one at least.
+    // Mesa's shader cache off: each process compiles its pipelines in
+    // its first frame (far longer than 1 ms on lavapipe).
     let warm = |ms: &str| {
-        last_json(&run_ok(&[
+        let args = [
             "render",
             "menger:2",
             "--caster",
@@ -499,12 +501,29 @@ fn render_on_vulkan_reports_the_device_and_gpu_times() {
             "--json",
             "--warmup-ms",
             ms,
-        ]))["warmup_frames"]
+        ];
+        let out = xtask()
+            .args(args)
+            .env("MESA_SHADER_CACHE_DISABLE", "true")
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        last_json(&String::from_utf8_lossy(&out.stdout))["warmup_frames"]
             .as_u64()
             .unwrap()
     };
     assert_eq!(warm("0"), 1);
-    assert!(warm("400") > 1, "frames of ~ms fill 400 ms");
+    assert!(warm("400") >= 5, "frames of ~ms fill 400 ms");
+    // Regression (a cold cache's compilation in the first frame counted
+    // as warm-up, leaving one frame): the time counts after the first.
+    assert!(
+        warm("1") >= 2,
+        "the first frame's compilation is not warm-up"
+    );
     assert!(v["warmup_frames"].as_u64().unwrap() >= 1, "{v}");
     assert!(run_err(&["render", "menger:1", "--warmup-ms", "-1"]).contains("--warmup-ms"));
     // The viewer's presentation, off screen.

@@ -187,6 +187,17 @@ if [ "${1:-}" = confirm ]; then
     run "whole replay" 45 menger:5 --caster vk-single --animate 1 --no-readback
     SKIP_FULL=1
 fi
+if [ "${1:-}" = again ]; then
+    # The seventeenth session's second call: the whole replay, which
+    # varied most between the sixteenth session's machines (566-986
+    # volumes/s), again on one machine; the adaptive frame once more.
+    for round in 1 2 3; do
+        run "whole replay ($round)" 45 menger:5 --caster vk-single --animate 1 --no-readback
+    done
+    run "vk-single f32" 20 $M5 --caster vk-single --no-readback
+    run "vk-single adaptive" 20 $M5 --caster vk-single --precision adaptive --no-readback
+    SKIP_FULL=1
+fi
 if [ "${1:-}" = ahead ]; then
     # The sixteenth session's second call: the replay of one build
     # (.gpu/xtask; then: bench/gpu/points-ahead.patch, the reference

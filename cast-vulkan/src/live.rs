@@ -1135,14 +1135,18 @@ impl PointWorkers {
         for w in 0..n {
             let (tx, rx) = channel::<Vec<PointInput>>();
             let done_tx = done_tx.clone();
-            handles.push(std::thread::spawn(move || {
-                for job in rx {
-                    let out = job.iter().map(|(v, b)| clipped_centroid(*v, b)).collect();
-                    if done_tx.send((w, out)).is_err() {
-                        break;
+            // Named for profilers and debuggers.
+            let spawned = std::thread::Builder::new()
+                .name(format!("subcast-points-{w}"))
+                .spawn(move || {
+                    for job in rx {
+                        let out = job.iter().map(|(v, b)| clipped_centroid(*v, b)).collect();
+                        if done_tx.send((w, out)).is_err() {
+                            break;
+                        }
                     }
-                }
-            }));
+                });
+            handles.push(spawned.expect("a reference point worker thread"));
             jobs.push(tx);
         }
         Self {

@@ -5,7 +5,9 @@
 //!
 //! The reference buffers are a pool: a changed cell's old range is freed
 //! and its new references go to the smallest free range that holds them
-//! (neighbouring free ranges merge; both steps O(log n)). New scene
+//! (neighbouring free ranges merge; both steps O(log n)); where one free
+//! range holds all of an update's changed cells, they take it as one
+//! block, written in order. New scene
 //! triangles are appended. When the pool has no range large enough, or the
 //! triangle buffer is full, the buffer grows on the device by half again:
 //! a bigger buffer, the old contents copied over by the device (tens of

@@ -730,11 +730,7 @@ impl Gpu {
         self.flush()?;
         // One dispatch scattering the packed bytes where buffer addresses
         // allow it (the region table after the bytes, 16-byte aligned).
-        let scatter = self
-            .settings
-            .scatter
-            .unwrap_or(self.info.kind != crate::DeviceKind::Cpu);
-        let regions = if self.joined && scatter && copies.len() >= SCATTER_MIN_COPIES {
+        let regions = if self.scatters() && copies.len() >= SCATTER_MIN_COPIES {
             scatter_regions(copies, |b| self.raw_address(b))
         } else {
             None
@@ -779,6 +775,17 @@ impl Gpu {
             scatter: None,
         });
         Ok(())
+    }
+
+    /// Whether deferred copies of many regions go in one scatter dispatch
+    /// (buffer addresses, and `Settings::scatter`, on by default beside a
+    /// GPU) rather than a copy region each.
+    pub(crate) fn scatters(&self) -> bool {
+        self.joined
+            && self
+                .settings
+                .scatter
+                .unwrap_or(self.info.kind != crate::DeviceKind::Cpu)
     }
 
     /// Submits the deferred copies, if any, now.

@@ -98,6 +98,9 @@ pub(crate) struct Live {
     /// The host's cores, asked once (each ask reads cgroup files: ~35 µs
     /// an update on the development box).
     cores: usize,
+    /// Gaps up to this many bytes between changed ranges are copied with
+    /// them ([`copy_gap`]).
+    copy_gap: u64,
     /// Threads kept for the reference points of updates with many new
     /// ones, made on first use.
     workers: Option<PointWorkers>,
@@ -136,6 +139,7 @@ impl Live {
             scratch: Vec::new(),
             spare: Vec::new(),
             cores: std::thread::available_parallelism().map_or(1, |n| n.get()),
+            copy_gap: copy_gap(false),
             workers: None,
         }
     }
@@ -496,13 +500,15 @@ impl Gpu {
             vec![([0; 3], flat.meta.dims)],
             SplitTree::Leaf(0),
         );
-        self.state.live[usize::from(f64)] = Some(Live::new(
+        let mut live = Live::new(
             &flat,
             ref_capacity,
             tri_capacity,
             limit,
             points_per_thread(self.info().kind),
-        ));
+        );
+        live.copy_gap = copy_gap(self.scatters());
+        self.state.live[usize::from(f64)] = Some(live);
         Ok(())
     }
 
@@ -1081,7 +1087,7 @@ impl Live {
             bytemuck::cast_slice(&live.occupancy.bits),
         ];
         for (buf, list) in ranges.iter_mut().enumerate() {
-            for (at, len) in coalesce(list, COPY_GAP) {
+            for (at, len) in coalesce(list, live.copy_gap) {
                 let (a, b) = (at as usize, (at + len) as usize);
                 push(&mut bytes, buf, at, &mirrors[buf][a..b]);
             }
@@ -1227,8 +1233,19 @@ fn points_per_thread(kind: crate::DeviceKind) -> usize {
 
 /// Gaps up to this many bytes between changed ranges of a buffer are
 /// copied along with them (from the mirror) rather than split into
-/// another copy region.
-const COPY_GAP: u64 = 4096;
+/// another region: 4 KB where each region is a `vkCmdCopyBuffer` region
+/// (a separate transfer: ~1 200 of them doubled a replay frame on
+/// lavapipe), 256 bytes where the regions go in one scatter dispatch, a
+/// work group each (the menger:5 replay at 201³: 53 KB and 311 regions an
+/// update against 327 KB and 136, most of it cell records between the
+/// changed ones, copied three times on the host on the way).
+fn copy_gap(scatter: bool) -> u64 {
+    if scatter {
+        256
+    } else {
+        4096
+    }
+}
 
 /// `ranges` (offset, length) sorted and merged wherever the gap between
 /// two is at most `gap` bytes (overlaps merge too).
@@ -1268,6 +1285,7 @@ mod tests {
             scratch: Vec::new(),
             spare: Vec::new(),
             cores: 1,
+            copy_gap: copy_gap(false),
             workers: None,
         };
         let a = l.alloc(10).unwrap();
@@ -1380,6 +1398,89 @@ mod tests {
         assert!(one == prepared(1, 2));
         let most = one.iter().map(|u| u.2).max().unwrap();
         assert!(one == prepared(most.div_ceil(4), 64));
+    }
+
+    /// An update's copies, applied to a copy of the device's buffers (grown
+    /// where the update grew them), leave them equal to the mirror, for
+    /// the scatter's short gaps as for the copy regions' long ones; the
+    /// short gaps copy fewer bytes in more regions.
+    #[test]
+    fn the_copies_bring_the_device_to_the_mirror_for_either_gap() {
+        let scene = grid::generate::generate("menger:2").unwrap();
+        let shape = grid::GridBuilder::new(&scene).shape().unwrap();
+        let mut totals = Vec::new();
+        for scatter in [false, true] {
+            let mut cg = classify::ClassifiedGrid::new(&scene, shape);
+            let flat = FlatGrid::<f32>::new(&scene, &cg);
+            let n = flat.ref_tris.len() as u32;
+            let (refs_cap, tris_cap) = (n + 64, flat.triangles.len() as u32 + 16);
+            let mut live = Live::new(&flat, refs_cap, tris_cap, 1 << 30, 256);
+            live.copy_gap = copy_gap(scatter);
+            let sized = |b: &[u8], len: usize| {
+                let mut v = b.to_vec();
+                v.resize(len, 0);
+                v
+            };
+            let tri = std::mem::size_of::<TriRecord<f32>>();
+            let mut dev: Vec<Vec<u8>> = vec![
+                bytemuck::bytes_of(&flat.meta).to_vec(),
+                bytemuck::cast_slice(&flat.cells).to_vec(),
+                sized(bytemuck::cast_slice(&flat.ref_tris), refs_cap as usize * 4),
+                sized(
+                    bytemuck::cast_slice(&flat.ref_points),
+                    refs_cap as usize * 12,
+                ),
+                sized(
+                    bytemuck::cast_slice(&flat.triangles),
+                    tris_cap as usize * tri,
+                ),
+                bytemuck::cast_slice(&flat.occupancy.bits).to_vec(),
+            ];
+            let (mut bytes, mut regions) = (0, 0);
+            for v in 1..scene.structure_count() as u32 {
+                let ch = cg.add_volumes(&scene, v..v + 1, 1);
+                let p = live.prepare::<f32>(&scene, &cg, &ch.cells, Instant::now());
+                assert!(!p.rebuild);
+                if let Some(r) = p.growth.refs {
+                    dev[2].resize(r as usize * 4, 0);
+                    dev[3].resize(r as usize * 12, 0);
+                }
+                if let Some(t) = p.growth.tris {
+                    dev[4].resize(t as usize * tri, 0);
+                }
+                for &(b, from, to, size) in &p.copies {
+                    let (f, t, n) = (from as usize, to as usize, size as usize);
+                    dev[b][t..t + n].copy_from_slice(&p.bytes[f..f + n]);
+                }
+                bytes += p.bytes.len();
+                regions += p.copies.len();
+                assert_eq!(
+                    dev[1],
+                    bytemuck::cast_slice::<_, u8>(&live.cells),
+                    "volume {v}"
+                );
+                assert_eq!(
+                    dev[2],
+                    bytemuck::cast_slice::<_, u8>(&live.refs),
+                    "volume {v}"
+                );
+                assert_eq!(dev[3], live.points, "volume {v}");
+                assert_eq!(dev[5], bytemuck::cast_slice::<_, u8>(&live.occupancy.bits));
+                let tris: Vec<TriRecord<f32>> = (0..live.tri_count)
+                    .map(|id| tri_record(&scene, id))
+                    .collect();
+                assert_eq!(
+                    &dev[4][..tris.len() * tri],
+                    bytemuck::cast_slice::<_, u8>(&tris)
+                );
+                let meta =
+                    GridMeta::<f32>::new(&shape, live.ref_used, live.tri_count, live.n_structures);
+                assert_eq!(dev[0], bytemuck::bytes_of(&meta), "volume {v}");
+            }
+            totals.push((bytes, regions));
+        }
+        let ([long, short], [few, many]) = ([totals[0].0, totals[1].0], [totals[0].1, totals[1].1]);
+        assert!(short < long && many > few, "{totals:?}");
     }
 
     /// Every update, in one block or a range a cell (once the block finds

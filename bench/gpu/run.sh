@@ -187,6 +187,26 @@ if [ "${1:-}" = confirm ]; then
     run "whole replay" 45 menger:5 --caster vk-single --animate 1 --no-readback
     SKIP_FULL=1
 fi
+if [ "${1:-}" = secondary ]; then
+    # The seventeenth session's last call: the secondary rays' order
+    # checked against the crossings' error bounds (.gpu/xtask) against the
+    # build before (.gpu/xtask-prev), interleaved: f32 and adaptive on
+    # menger:5 and menger-flush:5 (more code in every cell step: occupancy),
+    # vk-cell adaptive; then the stress suite, now exact for every
+    # caster's adaptive frame.
+    for round in 1 2; do
+        run "f32 ($round)" 20 $M5 --caster vk-single --no-readback
+        X=.gpu/xtask-prev run "prev f32 ($round)" 20 $M5 --caster vk-single --no-readback
+        run "adaptive ($round)" 20 $M5 --caster vk-single --precision adaptive --no-readback --reference exact
+        X=.gpu/xtask-prev run "prev adaptive ($round)" 20 $M5 --caster vk-single --precision adaptive --no-readback --reference exact
+    done
+    run "flush adaptive" 25 menger-flush:5 --frames 30 --caster vk-single --precision adaptive --no-readback --reference exact
+    X=.gpu/xtask-prev run "prev flush adaptive" 25 menger-flush:5 --frames 30 --caster vk-single --precision adaptive --no-readback --reference exact
+    run "vk-cell adaptive" 25 $M5 --caster vk-cell --precision adaptive --no-readback --reference exact
+    X=.gpu/xtask-prev run "prev vk-cell adaptive" 25 $M5 --caster vk-cell --precision adaptive --no-readback --reference exact
+    stress 40
+    SKIP_FULL=1
+fi
 if [ "${1:-}" = again ]; then
     # The seventeenth session's second call: the whole replay, which
     # varied most between the sixteenth session's machines (566-986

@@ -13,7 +13,10 @@
 
 use crate::nearest::{clip_interval, Dda};
 use crate::par;
-use crate::tri::{intersect_flagged, watertight, EdgeWatch, Ray, TestRay, TriTest, WatertightRay};
+use crate::tri::{
+    intersect_flagged, watertight, watertight_t_bound, EdgeWatch, Ray, TestRay, TriTest,
+    WatertightRay,
+};
 use grid::flat::{FlatGrid, TriRecord, TRI_FLAG_BOX, TRI_FLAG_STOCK};
 use grid::glam::DVec3;
 use grid::{Camera, Hit, HitBuffer, Real, Scene, V3};
@@ -259,24 +262,75 @@ fn secondary<S: Real>(
             continue;
         }
         let ray = TestRay::new(p, d);
-        let mut best: Option<(S, bool)> = None;
+        // The nearest crossing and, for the tie check below, the nearest
+        // of the other facing and the one nearest the origin behind it.
+        let mut best: Option<(S, bool, u32)> = None;
+        let mut other: [Option<(S, u32)>; 2] = [None, None];
+        let mut behind: Option<(S, u32)> = None;
         for &id in group {
             let tri = &flat.triangles[id as usize];
             if let Some(h) = intersect_flagged(test, &ray, tri, edges) {
                 if h.t > S::ZERO && h.t <= S::ONE + S::gamma_bound(16) {
-                    let key = (h.t, is_exit(h.front, tri));
+                    let key = (h.t, is_exit(h.front, tri), id);
+                    let o = &mut other[usize::from(key.1)];
+                    if o.is_none_or(|o| key.0 < o.0) {
+                        *o = Some((key.0, id));
+                    }
                     // Nearest; at equal distance the entry (tie rule).
                     if best.is_none_or(|b| key.0 < b.0 || (key.0 == b.0 && !key.1 && b.1)) {
                         best = Some(key);
                     }
+                } else if h.t <= S::ZERO && behind.is_none_or(|b| h.t > b.0) {
+                    behind = Some((h.t, id));
                 }
             }
         }
-        if let Some((_, exit)) = best {
+        if let Some((t, exit, id)) = best {
+            edges.seen |= secondary_unsure(&ray, flat, (t, id), other[usize::from(!exit)], behind);
             return Some(exit);
         }
     }
     None
+}
+
+/// Whether a secondary ray's answer, the facing of its nearest crossing
+/// `nearest` (t, triangle), rests on an order this precision cannot
+/// confirm: the nearest crossing of the other facing (`other`) or the
+/// crossing nearest the origin behind it (`behind`, t ≤ 0) lies within
+/// the two crossings' error bounds ([`watertight_t_bound`]; unbounded
+/// counts as unsure), the one behind within its bound of the origin, or
+/// the nearest itself within its bound of the origin. The near-tie test of the primary ray does not see this: a
+/// sliver's crossing can be off by far more than a few roundings (the
+/// stress suite's "thin" wedge, whose 1e-4 end cap an f32 secondary ray
+/// found 2e-4 early, before the face it crosses first: `cpu-cell` and
+/// `vk-packet` counted the cell entry inside the wedge).
+fn secondary_unsure<S: Real>(
+    ray: &TestRay<S>,
+    flat: &FlatGrid<S>,
+    (t, id): (S, u32),
+    other: Option<(S, u32)>,
+    behind: Option<(S, u32)>,
+) -> bool {
+    let bound = |id: u32| watertight_t_bound(&ray.w, &flat.triangles[id as usize]);
+    let Some(bt) = bound(id) else {
+        return true;
+    };
+    if t <= bt {
+        return true;
+    }
+    if let Some((u, uid)) = other {
+        match bound(uid) {
+            Some(bu) if u - t > bt + bu => {}
+            _ => return true,
+        }
+    }
+    if let Some((u, uid)) = behind {
+        match bound(uid) {
+            Some(bu) if u + bu < S::ZERO => {}
+            _ => return true,
+        }
+    }
+    false
 }
 
 /// Whether the structure of `group` contains the ray's points `origins[0]`

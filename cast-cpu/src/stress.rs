@@ -41,13 +41,13 @@ pub enum Mode {
 impl Case {
     /// The wrong pixels (outside the grazing set) `caster` may show on
     /// this case in `mode`: f64 and adaptive none but a known open
-    /// problem's; f32 the case's bound, twice that for the Vulkan casters
-    /// (`vk-*`: the shaders compute ray directions in f32 where the CPU
-    /// rounds f64 ones). The cell casters' adaptive answers rest on
-    /// secondary rays from the cell entry, whose uncertainty the near-tie
-    /// test does not see, so they keep the f32 bound; so does a Vulkan
-    /// adaptive frame on "thin" (a slot 2e-5 wide loses a wall crossing in
-    /// f32 outright, and a missing crossing is no near tie).
+    /// problem's (none today); f32 the case's bound, twice that for the
+    /// Vulkan casters (`vk-*`: the shaders compute ray directions in f32
+    /// where the CPU rounds f64 ones). The cell casters' adaptive answers,
+    /// which rest on secondary rays from the cell entry, and the Vulkan
+    /// casters' on "thin" kept the f32 bound until the secondary rays'
+    /// order was checked against the crossings' error bounds
+    /// (`counting::secondary_unsure`).
     pub fn allowed(&self, caster: &str, mode: Mode) -> usize {
         let known = self.known.iter().find(|k| k.0 == caster).map_or(0, |k| k.1);
         let vulkan = caster.starts_with("vk-");
@@ -56,12 +56,7 @@ impl Case {
         } else {
             self.f32_allowed
         };
-        let f32_like = match mode {
-            Mode::F64 => false,
-            Mode::F32 => true,
-            Mode::Adaptive => caster.ends_with("-cell") || (vulkan && self.name == "thin"),
-        };
-        if f32_like {
+        if mode == Mode::F32 {
             f32_bound.max(known)
         } else {
             known
@@ -215,18 +210,16 @@ pub fn coplanar_and_shared_faces() -> Vec<Case> {
         "flush",
     )
     .unwrap();
-    // Known open problem: cpu-cell (secondary rays for every structure, the
-    // thesis's variant) misjudges a few cells where the shared face lies on
-    // a cell boundary (x = 0 at 8³); cpu-single decides them by the primary
-    // ray and is exact. Bounded here so a regression still fails.
-    let mut c = case(
+    // The shared face lies on a cell boundary (x = 0 at 8³), where
+    // cpu-cell's secondary rays (for every structure, the thesis's
+    // variant) once misjudged a few cells; exact since (its f64 bound of
+    // 10 was dropped in the seventeenth session, every caster 0 wrong).
+    out.push(case(
         "shared faces",
         s,
         cam(DVec3::new(1.5, 3.0, 2.5), DVec3::ZERO, DVec3::Y),
         2,
-    );
-    c.known = vec![("cpu-cell", 10), ("vk-cell", 10)];
-    out.push(c);
+    ));
     out
 }
 
@@ -413,14 +406,20 @@ mod tests {
             ("vk-single", Mode::F32, 6),
             ("vk-single", Mode::Adaptive, 0),
             ("cpu-cell", Mode::F64, 10),
+            ("cpu-cell", Mode::F32, 10),
             ("cpu-cell", Mode::Adaptive, 10),
-            ("vk-cell", Mode::Adaptive, 6),
+            ("vk-cell", Mode::Adaptive, 0),
+            ("vk-cell", Mode::F32, 6),
             ("vk-packet", Mode::Adaptive, 0),
         ] {
             assert_eq!(c.allowed(caster, mode), want, "{caster} {mode:?}");
         }
+        // Regression (the cell casters' adaptive frames and the Vulkan
+        // ones on "thin" were allowed f32's wrong pixels): exact now.
         c.name = "thin".into();
-        assert_eq!(c.allowed("vk-single", Mode::Adaptive), 6);
-        assert_eq!(c.allowed("cpu-single", Mode::Adaptive), 0);
+        c.known.clear();
+        for caster in ["vk-single", "vk-cell", "vk-packet", "cpu-cell"] {
+            assert_eq!(c.allowed(caster, Mode::Adaptive), 0, "{caster}");
+        }
     }
 }

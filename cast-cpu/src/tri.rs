@@ -308,10 +308,127 @@ pub fn watertight<S: Real>(ray: &WatertightRay<S>, tri: &TriRecord<S>) -> Option
     })
 }
 
+/// A bound on the error of [`watertight`]'s `t` for `tri` (the ray's
+/// parameter of its crossing of the triangle's plane, as computed against
+/// the exact value for the same rounded inputs), or `None` where the
+/// determinant's error bound reaches the determinant (the crossing may lie
+/// anywhere). Forward error analysis of the test's steps, first order,
+/// each rounding `γ(n)` (Higham): the projected coordinates carry
+/// `γ(4)·‖v − o‖₁` (x, y: a subtraction and a dot product with the ray's
+/// shear, whose components are at most 1) and `γ(2)·|z|` (z); an edge
+/// function `e = p·q − r·s` then `γ(2)(|pq| + |rs|)` plus the propagated
+/// `(|p| + |q| + |r| + |s|)·δ`; the determinant (their sum) and `t`'s
+/// numerator `Σ e·z` follow, and the division. It grows as the
+/// determinant shrinks: a sliver seen along its long side (a 1e-4 end cap
+/// of the stress suite's "thin" wedge: `t` off by 2e-4 in f32) gets a wide
+/// bound where a well-shaped triangle's is a few roundings.
+pub fn watertight_t_bound<S: Real>(ray: &WatertightRay<S>, tri: &TriRecord<S>) -> Option<S> {
+    let g = S::gamma_bound;
+    let a = V3::from_array(tri.v0) - ray.o;
+    let b = V3::from_array(tri.v1) - ray.o;
+    let c = V3::from_array(tri.v2) - ray.o;
+    let (ax, ay, az) = (a.dot(ray.mx), a.dot(ray.my), a.dot(ray.mz));
+    let (bx, by, bz) = (b.dot(ray.mx), b.dot(ray.my), b.dot(ray.mz));
+    let (cx, cy, cz) = (c.dot(ray.mx), c.dot(ray.my), c.dot(ray.mz));
+    let l1 = |p: V3<S>| p.x.abs() + p.y.abs() + p.z.abs();
+    let d_xy = g(5) * l1(a).max(l1(b)).max(l1(c));
+    let zmax = az.abs().max(bz.abs()).max(cz.abs());
+    let d_z = g(3) * zmax;
+    // Each edge function's error: rounding of its two products and their
+    // difference, and its four coordinates' errors.
+    let edge = |p: S, q: S, r: S, s: S| {
+        g(3) * ((p * q).abs() + (r * s).abs()) + (p.abs() + q.abs() + r.abs() + s.abs()) * d_xy
+    };
+    let u = cx * by - cy * bx;
+    let v = ax * cy - ay * cx;
+    let w = bx * ay - by * ax;
+    let (eu, ev, ew) = (
+        edge(cx, by, cy, bx),
+        edge(ax, cy, ay, cx),
+        edge(bx, ay, by, ax),
+    );
+    let det = u + v + w;
+    let sum = u.abs() + v.abs() + w.abs();
+    let e_det = g(3) * sum + eu + ev + ew;
+    if e_det >= det.abs() {
+        return None;
+    }
+    let num = u * az + v * bz + w * cz;
+    let e_num = g(4) * (u.abs() * az.abs() + v.abs() * bz.abs() + w.abs() * cz.abs())
+        + (eu + ev + ew) * zmax
+        + sum * d_z;
+    let t = (num / det).abs();
+    Some((e_num + t * e_det) / (det.abs() - e_det) * (S::ONE + g(3)) + g(3) * t)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use grid::rng::SplitMix64;
+
+    /// The bound holds: f32's `t` lies within it of f64's for the same
+    /// f32 inputs, for random triangles and slivers; it is a few
+    /// roundings for well-shaped triangles and wide for slivers seen
+    /// along their long side.
+    #[test]
+    fn watertight_t_bound_holds_and_follows_the_shape() {
+        let mut r = SplitMix64::new(17);
+        let (mut checked, mut slivers_wide, mut shaped, mut shaped_tight) = (0, 0, 0, 0);
+        for k in 0..20_000 {
+            let mut p = || [r.range(-1.0, 1.0), r.range(-1.0, 1.0), r.range(-1.0, 1.0)];
+            let (v0, mut v1, v2) = (p(), p(), p());
+            let sliver = k % 2 == 1;
+            if sliver {
+                // v1 within 1e-4 of the segment v0–v2.
+                let a = r.range(0.1, 0.9);
+                for i in 0..3 {
+                    v1[i] = v0[i] + (v2[i] - v0[i]) * a + r.range(-1e-4, 1e-4);
+                }
+            }
+            let f = |v: [f64; 3]| v.map(|x| x as f32 as f64);
+            let (v0, v1, v2) = (f(v0), f(v1), f(v2));
+            let o = f([r.range(-3.0, 3.0), r.range(-3.0, 3.0), r.range(-3.0, 3.0)]);
+            let (bu, bv) = (r.range(0.0, 0.5), r.range(0.0, 0.5));
+            let at: [f64; 3] =
+                std::array::from_fn(|i| v0[i] + (v1[i] - v0[i]) * bu + (v2[i] - v0[i]) * bv);
+            let d = f(std::array::from_fn(|i| at[i] - o[i]));
+            let t32 = TriRecord::<f32>::bare(
+                v0.map(|x| x as f32),
+                v1.map(|x| x as f32),
+                v2.map(|x| x as f32),
+            );
+            let t64 = TriRecord::<f64>::bare(v0, v1, v2);
+            let ray32 = WatertightRay::new(
+                V3::<f32>::from_array(o.map(|x| x as f32)),
+                V3::from_array(d.map(|x| x as f32)),
+            );
+            let ray64 = WatertightRay::new(V3::<f64>::from_array(o), V3::from_array(d));
+            let (Some(h32), Some(h64)) = (watertight(&ray32, &t32), watertight(&ray64, &t64))
+            else {
+                continue;
+            };
+            let Some(b) = watertight_t_bound(&ray32, &t32) else {
+                continue;
+            };
+            checked += 1;
+            let err = (f64::from(h32.t) - h64.t).abs();
+            assert!(err <= f64::from(b), "k {k}: error {err} over the bound {b}");
+            if sliver && f64::from(b) > 1e3 * f64::from(f32::EPSILON) {
+                slivers_wide += 1;
+            }
+            if !sliver {
+                shaped += 1;
+                if f64::from(b) < 1e4 * f64::from(f32::EPSILON) * (1.0 + h64.t.abs()) {
+                    shaped_tight += 1;
+                }
+            }
+        }
+        assert!(checked > 5000, "{checked}");
+        assert!(slivers_wide > 100, "{slivers_wide}");
+        // Random triangles, most of them tight (some are slivers or seen
+        // edge-on by chance).
+        assert!(shaped_tight * 10 > shaped * 8, "{shaped_tight} of {shaped}");
+    }
 
     fn rec(v: [[f64; 3]; 3]) -> TriRecord<f64> {
         TriRecord::bare(v[0], v[1], v[2])
@@ -546,7 +663,9 @@ pub fn intersect<S: Real>(
 pub struct EdgeWatch {
     /// Möller–Trumbore tests check their edges (the adaptive f32 pass).
     pub on: bool,
-    /// A test found its ray within rounding of an edge.
+    /// A test found its ray within rounding of an edge, or (whatever
+    /// `on` says) a secondary ray could not confirm the order its answer
+    /// rests on (`counting`'s secondary rays, [`watertight_t_bound`]).
     pub seen: bool,
 }
 

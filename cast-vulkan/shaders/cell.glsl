@@ -103,6 +103,37 @@ bool has_exit_value_in(int lo, int hi) {
 }
 #endif
 
+#if !defined(SECOND_PRECISION) && !defined(USE_F64)
+// cast_cpu::counting::secondary_unsure: set when a secondary ray's answer
+// rests on an order this precision cannot confirm (a crossing of the other
+// facing, or one just behind the origin, within the error bounds of the
+// nearest; or the nearest within its bound of the origin); the cell is
+// then uncertain.
+#define SECONDARY_WATCH
+bool g_secondary_unsure = false;
+
+bool bound_of(WRay ray, uint first, uint k, out T bound) {
+    Tri tri = tri_at(first, k);
+    return watertight_t_bound(ray, tri.v0, tri.v1, tri.v2, bound);
+}
+
+bool secondary_unsure(WRay ray, uint first, T t, uint k, bool have_o, T ot, uint ok,
+                      bool have_b, T bt, uint bk) {
+    T b0;
+    if (!bound_of(ray, first, k, b0) || t <= b0) {
+        return true;
+    }
+    T b1;
+    if (have_o && (!bound_of(ray, first, ok, b1) || ot - t <= b0 + b1)) {
+        return true;
+    }
+    if (have_b && (!bound_of(ray, first, bk, b1) || bt + b1 >= T(0))) {
+        return true;
+    }
+    return false;
+}
+#endif
+
 // Nearest-first secondary ray from p towards the group's reference points;
 // 0: no answer, 1: outside (entry first), 2: inside (exit first).
 uint secondary(V3 p, uint first, uint a, uint b) {
@@ -116,19 +147,57 @@ uint secondary(V3 p, uint first, uint a, uint b) {
         T bt = T(0);
         bool bexit = false;
         T limit = T(1) + gamma_bound(16u);
+#if defined(SECONDARY_WATCH) && !defined(SECOND_PRECISION)
+        // The nearest crossing's triangle, the nearest of each facing and
+        // the crossing nearest the origin behind it.
+        uint bk = 0u;
+        bool have_f[2] = bool[2](false, false);
+        T ft[2] = T[2](T(0), T(0));
+        uint fk[2] = uint[2](0u, 0u);
+        bool have_bh = false;
+        T bh_t = T(0);
+        uint bh_k = 0u;
+#endif
         for (uint k = a; k < b; k++) {
             Tri tri = tri_at(first, k);
             THit h;
-            if (intersect_tri(ray, tri, h) && h.t > T(0) && h.t <= limit) {
+            if (!intersect_tri(ray, tri, h)) {
+                continue;
+            }
+            if (h.t > T(0) && h.t <= limit) {
                 bool ex = is_exit(h.front, tri.flags);
+#if defined(SECONDARY_WATCH) && !defined(SECOND_PRECISION)
+                uint f = ex ? 1u : 0u;
+                if (!have_f[f] || h.t < ft[f]) {
+                    have_f[f] = true;
+                    ft[f] = h.t;
+                    fk[f] = k;
+                }
+#endif
                 if (!have || h.t < bt || (h.t == bt && !ex && bexit)) {
                     have = true;
                     bt = h.t;
                     bexit = ex;
+#if defined(SECONDARY_WATCH) && !defined(SECOND_PRECISION)
+                    bk = k;
+#endif
                 }
             }
+#if defined(SECONDARY_WATCH) && !defined(SECOND_PRECISION)
+            else if (h.t <= T(0) && (!have_bh || h.t > bh_t)) {
+                have_bh = true;
+                bh_t = h.t;
+                bh_k = k;
+            }
+#endif
         }
         if (have) {
+#if defined(SECONDARY_WATCH) && !defined(SECOND_PRECISION)
+            uint o = bexit ? 0u : 1u;
+            if (secondary_unsure(ray, first, bt, bk, have_f[o], ft[o], fk[o], have_bh, bh_t, bh_k)) {
+                g_secondary_unsure = true;
+            }
+#endif
             return bexit ? 2u : 1u;
         }
     }
@@ -292,6 +361,9 @@ int cell_hit(Cell cell, T t_in, T t_out, V3 o, V3 d, WRay wray, T omag, T t_near
 #if defined(EDGE_WATCH) && !defined(SECOND_PRECISION)
     g_near_edge = false;
 #endif
+#if defined(SECONDARY_WATCH) && !defined(SECOND_PRECISION)
+    g_secondary_unsure = false;
+#endif
     if (cell.count > 0xFFFFu) {
         flags |= PIXEL_OVERFLOW;
         return -1;
@@ -409,6 +481,11 @@ int cell_hit(Cell cell, T t_in, T t_out, V3 o, V3 d, WRay wray, T omag, T t_near
         flags |= PIXEL_UNCERTAIN;
     }
 #endif
+#if defined(SECONDARY_WATCH) && !defined(SECOND_PRECISION)
+    if (g_secondary_unsure) {
+        flags |= PIXEL_UNCERTAIN;
+    }
+#endif
     if (!possible || !has_exit_value_in(kin, kin)) {
         return 0;
     }
@@ -433,6 +510,11 @@ int cell_hit(Cell cell, T t_in, T t_out, V3 o, V3 d, WRay wray, T omag, T t_near
     }
 #if defined(EDGE_WATCH) && !defined(SECOND_PRECISION)
     if (g_near_edge) {
+        flags |= PIXEL_UNCERTAIN;
+    }
+#endif
+#if defined(SECONDARY_WATCH) && !defined(SECOND_PRECISION)
+    if (g_secondary_unsure) {
         flags |= PIXEL_UNCERTAIN;
     }
 #endif

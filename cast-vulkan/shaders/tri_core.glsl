@@ -109,6 +109,53 @@ bool watertight(WRay ray, V3 v0, V3 v1, V3 v2, out THit h) {
     return true;
 }
 
+// cast_cpu::tri::watertight_t_bound: a bound on watertight()'s t error for
+// the triangle (forward error analysis, first order), false where the
+// determinant's error bound reaches the determinant (unbounded). Wide for
+// slivers seen along their long side, a few roundings for well-shaped
+// triangles.
+bool watertight_t_bound(WRay ray, V3 v0, V3 v1, V3 v2, out T bound) {
+    precise V3 a = v0 - ray.o;
+    precise V3 b = v1 - ray.o;
+    precise V3 c = v2 - ray.o;
+    precise T ax = pdot(a, ray.mx);
+    precise T ay = pdot(a, ray.my);
+    precise T az = pdot(a, ray.mz);
+    precise T bx = pdot(b, ray.mx);
+    precise T by = pdot(b, ray.my);
+    precise T bz = pdot(b, ray.mz);
+    precise T cx = pdot(c, ray.mx);
+    precise T cy = pdot(c, ray.my);
+    precise T cz = pdot(c, ray.mz);
+    V3 aa = abs(a);
+    V3 ab = abs(b);
+    V3 ac = abs(c);
+    T dxy = gamma_bound(5u)
+        * max(max(aa.x + aa.y + aa.z, ab.x + ab.y + ab.z), ac.x + ac.y + ac.z);
+    T zmax = max(max(abs(az), abs(bz)), abs(cz));
+    T dz = gamma_bound(3u) * zmax;
+    precise T u = cx * by - cy * bx;
+    precise T v = ax * cy - ay * cx;
+    precise T w = bx * ay - by * ax;
+    T g3 = gamma_bound(3u);
+    T eu = g3 * (abs(cx * by) + abs(cy * bx)) + (abs(cx) + abs(by) + abs(cy) + abs(bx)) * dxy;
+    T ev = g3 * (abs(ax * cy) + abs(ay * cx)) + (abs(ax) + abs(cy) + abs(ay) + abs(cx)) * dxy;
+    T ew = g3 * (abs(bx * ay) + abs(by * ax)) + (abs(bx) + abs(ay) + abs(by) + abs(ax)) * dxy;
+    precise T det = u + v + w;
+    T sum = abs(u) + abs(v) + abs(w);
+    T edet = g3 * sum + eu + ev + ew;
+    bound = T(0);
+    if (edet >= abs(det)) {
+        return false;
+    }
+    precise T num = u * az + v * bz + w * cz;
+    T enm = gamma_bound(4u) * (abs(u) * abs(az) + abs(v) * abs(bz) + abs(w) * abs(cz))
+        + (eu + ev + ew) * zmax + sum * dz;
+    T t = abs(num / det);
+    bound = (enm + t * edet) / (abs(det) - edet) * (T(1) + g3) + g3 * t;
+    return true;
+}
+
 V3 pcross(V3 a, V3 b) {
     precise V3 c = V3(a.y * b.z - b.y * a.z, a.z * b.x - b.z * a.x, a.x * b.y - b.x * a.y);
     return c;

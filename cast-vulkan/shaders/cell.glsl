@@ -103,12 +103,16 @@ bool has_exit_value_in(int lo, int hi) {
 }
 #endif
 
-#if !defined(SECOND_PRECISION) && !defined(USE_F64)
+#if !defined(SECOND_PRECISION) && !defined(USE_F64) && (defined(MODE_CELL) || defined(MODE_PACKET))
 // cast_cpu::counting::secondary_unsure: set when a secondary ray's answer
 // rests on an order this precision cannot confirm (a crossing of the other
 // facing, or one just behind the origin, within the error bounds of the
 // nearest; or the nearest within its bound of the origin); the cell is
-// then uncertain.
+// then uncertain. Not in vk-single's builds: its code in every cell step
+// cost vk-single 6-7 % of its f32 and adaptive frames on the H200
+// (seventeenth session), where its answers on the stress suite are exact
+// without it (box structures answer by comparisons, and the adaptive
+// pass's edge watch flags the sliver rays).
 #define SECONDARY_WATCH
 bool g_secondary_unsure = false;
 

@@ -6,7 +6,8 @@
 //! seeded random oriented boxes. Shared by the CPU suite
 //! (`cast-cpu/tests/stress.rs`) and the Vulkan suite
 //! (`cast-vulkan/tests/stress.rs`): each case names the wrong pixels f32
-//! may show and any known per-caster exceptions; f64 must be exact.
+//! may show and any known per-caster exceptions; f64 and adaptive must be
+//! exact.
 
 use grid::glam::DVec3;
 use grid::rng::SplitMix64;

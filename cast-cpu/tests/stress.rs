@@ -52,9 +52,8 @@ fn run_case(c: stress::Case) {
 }
 
 /// The adaptive precision of every caster that has one, with either
-/// triangle test: f64's answer (as `known` allows f64) for cpu-single
-/// and cpu-boolean; cpu-cell's, whose f32 answers rest on secondary rays
-/// from the cell entry, within the f32 bound.
+/// triangle test: f64's answer (as `known` allows f64) for cpu-single,
+/// cpu-cell and cpu-boolean.
 fn adaptive_on(c: &stress::Case, t: &Tester, (cg, all): (&ClassifiedGrid, &grid::Grid)) {
     use cast_cpu::tri::TriTest;
     let name = &c.name;

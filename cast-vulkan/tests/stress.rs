@@ -2,8 +2,8 @@
 //! whatever Vulkan the machine has (CI: lavapipe), with the validation
 //! layer: the shared cases of `cast_cpu::stress` against the exact
 //! reference, every counting `vk-*` caster in f64 (exact), f32 (each
-//! case's bound) and adaptive (exact for vk-single and vk-packet; for
-//! vk-single with the default triangle test and the watertight one).
+//! case's bound) and adaptive (exact; for vk-single with the default
+//! triangle test and the watertight one).
 
 use cast_cpu::stress::{self, Mode};
 use cast_cpu::tester::Tester;

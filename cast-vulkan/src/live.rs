@@ -264,22 +264,11 @@ impl FreeRanges {
     /// the smallest range of the trees that does (the lowest among
     /// equals); the quick lists merged into the trees before a miss.
     fn take(&mut self, len: u32) -> Option<u32> {
+        if let Some(first) = self.take_unmerged(len) {
+            return Some(first);
+        }
         if len == 0 {
             return None;
-        }
-        if len <= QUICK_MAX {
-            let fits = self.quick_mask >> len;
-            if fits != 0 {
-                let l = len + fits.trailing_zeros();
-                let first = self.quick_pop(l);
-                if l > len {
-                    self.quick_push(first + len, l - len);
-                }
-                return Some(first);
-            }
-        }
-        if let Some(first) = self.take_tree(len) {
-            return Some(first);
         }
         self.consolidate();
         self.take_tree(len)

@@ -434,7 +434,16 @@ fn devices_lists_vulkan_devices_as_json() {
 
 /// Runs xtask with `args`, asserts success, returns stdout.
 fn run_ok(args: &[&str]) -> String {
-    let out = xtask().args(args).output().unwrap();
+    run_ok_in(args, &[])
+}
+
+/// [`run_ok`] with environment variables `env` set.
+fn run_ok_in(args: &[&str], env: &[(&str, &str)]) -> String {
+    let out = xtask()
+        .args(args)
+        .envs(env.iter().copied())
+        .output()
+        .unwrap();
     assert!(
         out.status.success(),
         "{args:?}: {}",
@@ -502,17 +511,7 @@ fn render_on_vulkan_reports_the_device_and_gpu_times() {
             "--warmup-ms",
             ms,
         ];
-        let out = xtask()
-            .args(args)
-            .env("MESA_SHADER_CACHE_DISABLE", "true")
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        last_json(&String::from_utf8_lossy(&out.stdout))["warmup_frames"]
+        last_json(&run_ok_in(&args, &[("MESA_SHADER_CACHE_DISABLE", "true")]))["warmup_frames"]
             .as_u64()
             .unwrap()
     };

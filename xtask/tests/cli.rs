@@ -953,10 +953,10 @@ fn stress_holds_every_row_to_its_case_bound() {
         let (wrong, allowed) = (r["wrong"].as_u64().unwrap(), r["allowed"].as_u64().unwrap());
         assert_eq!(r["ok"], wrong <= allowed, "{r}");
         let run = r["run"].as_str().unwrap();
-        // f64 is held exact everywhere, adaptive but for the cell caster
-        // (and vk on thin) too; f32 to the case's bound, twice on vk.
-        let exact = run == "f64"
-            || (run.starts_with("adaptive") && r["caster"] != "cpu-cell" && r["case"] != "thin");
+        // f64 and adaptive are held exact everywhere (the cell caster's
+        // adaptive and vk's on thin too, since the secondary rays' order
+        // is checked); f32 to the case's bound, twice on vk.
+        let exact = run == "f64" || run.starts_with("adaptive");
         assert_eq!(allowed == 0, exact, "{r}");
         assert!(r["pixels"].as_u64() == Some(40 * 30), "{r}");
     }

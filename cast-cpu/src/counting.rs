@@ -185,8 +185,9 @@ pub struct Scratch<S> {
     /// adaptive caster.
     pub uncertain: bool,
     /// Flag rays whose Möller–Trumbore tests pass within rounding of an
-    /// edge as uncertain (the adaptive f32 pass; the watertight test is
-    /// exact on shared edges and needs none).
+    /// edge (the watertight test is exact on shared edges and needs none)
+    /// or whose secondary rays cannot confirm their crossings' order as
+    /// uncertain: the adaptive f32 pass.
     pub edges: bool,
     events: Vec<Event<S>>,
     pub(crate) keys: Vec<(S, bool)>,
@@ -286,7 +287,11 @@ fn secondary<S: Real>(
             }
         }
         if let Some((t, exit, id)) = best {
-            edges.seen |= secondary_unsure(&ray, flat, (t, id), other[usize::from(!exit)], behind);
+            // Only the adaptive f32 pass reads the flag.
+            if edges.on {
+                edges.seen |=
+                    secondary_unsure(&ray, flat, (t, id), other[usize::from(!exit)], behind);
+            }
             return Some(exit);
         }
     }

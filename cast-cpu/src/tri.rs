@@ -661,11 +661,12 @@ pub fn intersect<S: Real>(
 /// seen ([`intersect_flagged`]).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct EdgeWatch {
-    /// Möller–Trumbore tests check their edges (the adaptive f32 pass).
+    /// The adaptive f32 pass: Möller–Trumbore tests check their edges,
+    /// and `counting`'s secondary rays the order of their crossings.
     pub on: bool,
-    /// A test found its ray within rounding of an edge, or (whatever
-    /// `on` says) a secondary ray could not confirm the order its answer
-    /// rests on (`counting`'s secondary rays, [`watertight_t_bound`]).
+    /// A test found its ray within rounding of an edge, or a secondary
+    /// ray could not confirm the order its answer rests on
+    /// ([`watertight_t_bound`]).
     pub seen: bool,
 }
 

@@ -901,11 +901,15 @@ impl Live {
         let mut points = std::mem::take(&mut live.scratch);
         points.clear();
         let mut missing: Vec<(usize, usize, u32)> = Vec::new();
+        // Each changed cell's references, looked up once (a search each in
+        // a copy of the batch's cells).
+        let mut refs_of: Vec<&[u32]> = Vec::with_capacity(changed.len());
         for (k, &c) in changed.iter().enumerate() {
             let old = live.cells[c as usize];
             let (o0, o1) = (old.first as usize, (old.first + old.count) as usize);
             let old_refs = &live.refs[o0..o1];
             let refs = grid.cell_refs(c as usize);
+            refs_of.push(refs);
             let at = points.len();
             point_at.push(at);
             points.resize(at + refs.len() * ps, 0);
@@ -975,10 +979,7 @@ impl Live {
         // menger:5 replay at 201³ on the development box, the pool as
         // large at the end). Else (a third of that replay's updates, once
         // the pool's end is used up) a range a cell, from the freed ones.
-        let total: u32 = changed
-            .iter()
-            .map(|&c| grid.cell_refs(c as usize).len() as u32)
-            .sum();
+        let total = (points.len() / ps) as u32;
         let mut block = live.free.take_unmerged(total);
         if block.is_some() {
             live.ref_used += total;
@@ -987,7 +988,7 @@ impl Live {
             let c = c as usize;
             let old = live.cells[c];
             live.release(old.first, old.count);
-            let refs = grid.cell_refs(c);
+            let refs = refs_of[k];
             let count = refs.len() as u32;
             let first = if count == 0 {
                 0

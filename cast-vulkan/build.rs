@@ -1,5 +1,5 @@
 //! Compiles every (shader × definitions × precision) variant of
-//! `shaders/` to SPIR-V with glslang, after flattening each root with
+//! `shaders/` to SPIR-V with glslang (linked in, `src/glsl.rs`), after flattening each root with
 //! `cl-embed` (which also gives the embedded sources for run-time
 //! recompilation), and writes `variants.rs` listing them.
 //!
@@ -9,7 +9,11 @@
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
-use std::process::Command;
+
+// The compile function the crate uses at run time (one compiler, one
+// answer for one source).
+#[path = "src/glsl.rs"]
+mod glsl;
 
 /// (variant name, root file, definitions).
 const VARIANTS: &[(&str, &str, &[&str])] = &[
@@ -179,39 +183,21 @@ fn variants() -> Vec<(String, &'static str, Vec<&'static str>)> {
     v
 }
 
-fn glslang() -> PathBuf {
-    std::env::var_os("GLSLANG_VALIDATOR")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from("glslangValidator"))
-}
-
-/// Compiles the flattened GLSL at `text_path` as a `stage` shader (comp,
-/// vert, frag) with the definitions to SPIR-V at `out`.
-fn compile(text_path: &Path, stage: &str, defines: &[String], out: &Path) {
-    let mut cmd = Command::new(glslang());
-    cmd.arg("-V")
-        .arg("--target-env")
-        .arg("vulkan1.2")
-        .arg("-S")
-        .arg(stage);
-    for d in defines {
-        cmd.arg(format!("-D{d}"));
-    }
-    cmd.arg("-o").arg(out).arg(text_path);
-    let res = cmd.output().unwrap_or_else(|e| {
-        panic!(
-            "cannot run glslangValidator ({e}); install glslang-tools (Debian) or set GLSLANG_VALIDATOR"
-        )
-    });
-    if !res.status.success() {
-        panic!(
-            "glslang failed on {} with {:?}:\n{}{}",
-            text_path.display(),
-            defines,
-            String::from_utf8_lossy(&res.stdout),
-            String::from_utf8_lossy(&res.stderr)
-        );
-    }
+/// Compiles the flattened GLSL at `text_path` (its root's extension names
+/// the stage) with the definitions to SPIR-V at `out`.
+fn compile(text_path: &Path, root: &str, defines: &[String], out: &Path) {
+    let text = std::fs::read_to_string(text_path).unwrap();
+    let defs: Vec<&str> = defines.iter().map(String::as_str).collect();
+    let words = glsl::stage_of(root)
+        .and_then(|stage| glsl::compile(&text, stage, &defs))
+        .unwrap_or_else(|e| {
+            panic!(
+                "glslang failed on {} with {defines:?}:\n{e}",
+                text_path.display()
+            )
+        });
+    let bytes: Vec<u8> = words.iter().flat_map(|w| w.to_le_bytes()).collect();
+    std::fs::write(out, bytes).unwrap();
 }
 
 fn main() {
@@ -219,7 +205,6 @@ fn main() {
     let shaders = manifest.join("shaders");
     let out = PathBuf::from(std::env::var_os("OUT_DIR").unwrap());
     println!("cargo:rerun-if-changed=shaders");
-    println!("cargo:rerun-if-env-changed=GLSLANG_VALIDATOR");
 
     let all = variants();
     let mut roots: Vec<&str> = all.iter().map(|v| v.1).collect();
@@ -251,11 +236,9 @@ fn main() {
                 defs.push("USE_F64".into());
             }
             let file = format!("{name}_{}.spv", if f64 { "f64" } else { "f32" });
-            // The stage is the root's extension: comp, vert or frag.
-            let stage = root.rsplit('.').next().unwrap_or("comp");
             compile(
                 &out.join(format!("{root}.flat")),
-                stage,
+                root,
                 &defs,
                 &out.join(&file),
             );

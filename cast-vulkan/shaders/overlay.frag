@@ -1,6 +1,6 @@
 #version 460
 // The overlay's fragments: depth-tested against the cast depth of their
-// pixel (the contract: CONVENTIONS.md depth), then by the depth attachment
+// pixel (the contract: docs/CONVENTIONS.md depth), then by the depth attachment
 // against each other.
 #extension GL_EXT_scalar_block_layout : require
 layout(std430, set = 0, binding = 3) readonly buffer DepthBuf { float cast_depth[]; };

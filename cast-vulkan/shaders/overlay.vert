@@ -1,7 +1,7 @@
 #version 460
 // The overlay pass of the viewer: ordinary rasterised geometry (the tool of
 // the last added volume, or --overlay FILE) drawn into the cast image.
-// Positions are world coordinates; the matrix is the CONVENTIONS.md camera's
+// Positions are world coordinates; the matrix is the docs/CONVENTIONS.md camera's
 // OpenGL projection × view, so gl_FragCoord.z is the cast's `depth`.
 layout(location = 0) in vec3 position;
 layout(location = 1) in vec3 normal;
@@ -23,7 +23,7 @@ void main() {
     gl_Position = pc.clip_from_world * vec4(position, 1.0);
     // Vulkan clip space: y down, depth [0, 1]. The matrix is OpenGL's
     // (depth [-1, 1]): the window depth (z / w + 1) / 2 is the
-    // CONVENTIONS.md depth.
+    // docs/CONVENTIONS.md depth.
     gl_Position.y = -gl_Position.y;
     gl_Position.z = (gl_Position.z + gl_Position.w) * 0.5;
 }

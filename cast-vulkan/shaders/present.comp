@@ -1,7 +1,7 @@
 #version 460
 // The presentation pass of the viewer (cast_vulkan::Presenter): shades the
 // caster's answer (the pixel buffer, never read back to the host) as
-// CONVENTIONS.md does, gray = |dot(n, dir)| of the hit triangle's normal on
+// docs/CONVENTIONS.md does, gray = |dot(n, dir)| of the hit triangle's normal on
 // black, packs it in the window's byte order, writes the OpenGL depth of
 // each pixel for the overlay's depth test, and blends the text overlay.
 #extension GL_EXT_scalar_block_layout : require

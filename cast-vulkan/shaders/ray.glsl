@@ -1,7 +1,7 @@
 // The pixel's ray in the precision of `T`: included once per precision
 // (no include guard; see cell.glsl).
 
-// CONVENTIONS.md: the unit ray direction through pixel (i, j).
+// docs/CONVENTIONS.md: the unit ray direction through pixel (i, j).
 V3 ray_dir(uint i, uint j) {
     precise T px = (T(2) * (T(i) + T(0.5)) / T(params.width) - T(1)) * params.th * params.aspect;
     precise T py = (T(1) - T(2) * (T(j) + T(0.5)) / T(params.height)) * params.th;

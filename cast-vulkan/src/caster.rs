@@ -156,7 +156,7 @@ pub const STAT_COUNTERS: usize = 11;
 /// One cast frame.
 #[derive(Clone, Debug)]
 pub struct Frame {
-    /// The hit buffer (CONVENTIONS.md).
+    /// The hit buffer (docs/CONVENTIONS.md).
     pub hits: HitBuffer,
     /// GPU time of the main dispatch (timestamps), ms; the host's time
     /// around the submission where the device has no timestamps.

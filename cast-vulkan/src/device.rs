@@ -404,7 +404,9 @@ impl Vulkan {
             None => self
                 .devices
                 .first()
-                .ok_or_else(|| VkError::NoDevice("no Vulkan device found".into())),
+                .ok_or_else(|| VkError::NoDevice(
+                    "no Vulkan device found: install a Vulkan driver (Debian: mesa-vulkan-drivers for the CPU driver lavapipe)".into(),
+                )),
             Some(s) => {
                 if let Ok(i) = s.parse::<usize>() {
                     return self.devices.get(i).ok_or_else(|| {

@@ -1,5 +1,6 @@
 //! Vulkan compute casters through `ash` and `gpu-allocator`, GLSL compiled
-//! by glslang in a build script, f32 and f64 from one source.
+//! by glslang linked into the build (no system package), f32 and f64 from
+//! one source.
 //!
 //! # Brief overview
 //! - [`Vulkan`] / [`devices`] — the loader opened at run time (a program
@@ -14,7 +15,7 @@
 //! - [`registry`] / [`find`] — the `vk-*` casters; [`Gpu::upload_scene`]
 //!   puts a [`grid::flat::FlatGrid`] on the device, [`Gpu::cast`] /
 //!   [`Gpu::cast_adaptive`] return a [`Frame`] with the hit buffer of
-//!   CONVENTIONS.md and the GPU time; [`Gpu::cast_on_device`] casts the
+//!   docs/CONVENTIONS.md and the GPU time; [`Gpu::cast_on_device`] casts the
 //!   same frame and keeps it on the device (its recast lists made there,
 //!   a [`DeviceFrame`] of times and counts back; [`Gpu::read_hits`] reads
 //!   the answers when wanted): the viewer's path.
@@ -66,6 +67,7 @@
 
 mod caster;
 mod device;
+mod glsl;
 mod gpu;
 pub mod layout;
 mod live;

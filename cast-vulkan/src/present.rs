@@ -5,7 +5,7 @@
 //!
 //! Per frame ([`Presenter::present`]), one submission:
 //! 1. `present.comp` shades the pixel answers of the last cast
-//!    (CONVENTIONS.md shading, gray `|dot(n, dir)|`), writes each pixel's
+//!    (docs/CONVENTIONS.md shading, gray `|dot(n, dir)|`), writes each pixel's
 //!    OpenGL depth into a buffer and blends the text overlay;
 //! 2. the colour is copied into the composite image;
 //! 3. a render pass draws the overlay mesh into it; `overlay.frag` discards
@@ -1275,7 +1275,7 @@ impl Presenter {
 }
 
 /// The overlay's push constants for `camera`: the OpenGL projection × view
-/// of CONVENTIONS.md's camera (its window depth is the cast's `depth`), and
+/// of docs/CONVENTIONS.md's camera (its window depth is the cast's `depth`), and
 /// the depth bias: the depth change of a 2⁻¹⁶ relative error of the view
 /// depth at the target's distance (the f32 hit distance's error, with room
 /// for the interpolation of the rasteriser), at least 4 ulps of 1.0.
@@ -1303,7 +1303,7 @@ pub fn overlay_params(camera: &Camera, color: [f32; 3]) -> OverlayParams {
         1.0,
     ]);
     // OpenGL's perspective: clip z / w = (f + n)/(f − n) − 2fn/((f − n)·z)
-    // for a view depth z, so the window depth is CONVENTIONS.md's.
+    // for a view depth z, so the window depth is docs/CONVENTIONS.md's.
     let proj = DMat4::from_cols_array(&[
         1.0 / (fr.th * fr.aspect),
         0.0,

@@ -1,11 +1,11 @@
 //! The compiled shader variants (built by `build.rs` with glslang from the
 //! `cl-embed`-flattened sources, both embedded in the binary), and run-time
-//! recompilation: other definitions (`TRI_TEST_MT`) or sources reloaded
-//! from disk during development (`reload`).
+//! recompilation through the same linked-in glslang ([`crate::glsl`]):
+//! other definitions or sources reloaded from disk during development
+//! (`reload`).
 
 use crate::VkError;
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
 /// One compiled variant.
 #[derive(Clone, Copy, Debug)]
@@ -59,44 +59,11 @@ pub fn flatten_from_disk(dir: &Path, root: &str) -> Result<String, VkError> {
         .map_err(|e| VkError::Shader(format!("{root}: {e}")))
 }
 
-/// Compiles flattened GLSL compute source with glslang (`glslangValidator`
-/// on the `PATH`, or `GLSLANG_VALIDATOR`) and the definitions.
+/// Compiles flattened GLSL compute source with the definitions (glslang
+/// linked in: the same compiler as the build's variants).
 pub fn compile(source: &str, defines: &[&str]) -> Result<Vec<u32>, VkError> {
-    let exe = std::env::var_os("GLSLANG_VALIDATOR").unwrap_or_else(|| "glslangValidator".into());
-    let dir = std::env::temp_dir().join(format!(
-        "cast-vulkan-{}-{}",
-        std::process::id(),
-        std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map_or(0, |d| d.as_nanos())
-    ));
-    std::fs::create_dir_all(&dir)
-        .map_err(|e| VkError::Shader(format!("{}: {e}", dir.display())))?;
-    let out = dir.join("out.spv");
-    let src = dir.join("source.comp");
-    std::fs::write(&src, source).map_err(|e| VkError::Shader(format!("{}: {e}", src.display())))?;
-    let mut cmd = Command::new(&exe);
-    cmd.args(["-V", "--target-env", "vulkan1.2", "-S", "comp"]);
-    for d in defines {
-        cmd.arg(format!("-D{d}"));
-    }
-    cmd.arg("-o").arg(&out).arg(&src);
-    let res = cmd.output().map_err(|e| {
-        VkError::Shader(format!(
-            "cannot run {} ({e}): run-time compilation needs glslang (Debian: glslang-tools)",
-            exe.to_string_lossy()
-        ))
-    })?;
-    let spv = std::fs::read(&out);
-    let _ = std::fs::remove_dir_all(&dir);
-    if !res.status.success() {
-        return Err(VkError::Shader(format!(
-            "glslang failed with {defines:?}:\n{}{}",
-            String::from_utf8_lossy(&res.stdout),
-            String::from_utf8_lossy(&res.stderr)
-        )));
-    }
-    words(&spv.map_err(|e| VkError::Shader(format!("glslang wrote no SPIR-V: {e}")))?)
+    crate::glsl::compile(source, glslang::ShaderStage::Compute, defines)
+        .map_err(|e| VkError::Shader(format!("glslang failed with {defines:?}:\n{e}")))
 }
 
 #[cfg(test)]

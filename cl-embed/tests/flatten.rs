@@ -210,8 +210,19 @@ fn glslang_reports_errors_at_the_original_file_and_line() {
         .arg("-o")
         .arg(d.join("out.spv"))
         .output();
-    let run =
-        run.expect("glslangValidator not found: install Debian's glslang-tools (.ci/run does)");
+    // The command-line tool's own `#line` handling is what this test
+    // checks; without it (a machine with Rust alone) it says so and
+    // passes, except under CI, which installs it.
+    let run = match run {
+        Ok(run) => run,
+        Err(e) if std::env::var_os("CI").is_none() => {
+            eprintln!(
+                "skipped: glslangValidator not found ({e}); Debian: apt-get install glslang-tools"
+            );
+            return;
+        }
+        Err(e) => panic!("glslangValidator not found under CI ({e}): install glslang-tools"),
+    };
     let log =
         String::from_utf8_lossy(&run.stdout).to_string() + &String::from_utf8_lossy(&run.stderr);
     assert!(

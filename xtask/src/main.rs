@@ -3,7 +3,8 @@
 //! Commands: `render` (cast a scene to PNG / EXR / JSON), `view` (the
 //! interactive viewer), `compare` (the accuracy measure between two hit
 //! buffers), `embed` (shader flattening), `bench`, `devices`, `stress`
-//! (the numerical stress suite on this machine's casters).
+//! (the numerical stress suite on this machine's casters), `test` (the
+//! whole suite with its system packages).
 //! Run `cargo xtask help`.
 
 mod args;
@@ -14,6 +15,7 @@ mod embed;
 mod progress;
 mod render;
 mod stress;
+mod test;
 mod view;
 
 use anyhow::Result;
@@ -131,6 +133,11 @@ commands:
       --case keeps cases whose name holds a word; --list names them;
       --on-device lists the recast rays on the device (the viewer's path);
       --device, --set KEY=VALUE and --threads as render.
+  test [--no-install] [CARGO TEST ARGS...]
+      The whole test suite: installs the Debian packages the Vulkan and
+      viewer tests need where it may (root with apt-get; else it prints the
+      command and stops; --no-install only checks), then runs
+      `cargo test --workspace` with the remaining arguments.
   devices [--json]           the Vulkan devices, in the order casters choose them
   help                       this text
 ";
@@ -145,6 +152,7 @@ fn main() {
         Some("devices") => devices::run(&argv[1..]),
         Some("stress") => stress::run(&argv[1..]),
         Some("view") => view::run(&argv[1..]),
+        Some("test") => test::run(&argv[1..]),
         None | Some("help") | Some("--help") | Some("-h") => {
             print!("{USAGE}");
             Ok(())

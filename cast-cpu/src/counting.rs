@@ -103,7 +103,7 @@ pub(crate) fn visible_crossing<S: Real>(
 ///
 /// Ties and near-ties: crossings closer than the rounding bound
 /// [`slack`]`(omag, t)` of the first of them form one group, and within a
-/// group every entry is applied before any exit (CONVENTIONS.md). Two
+/// group every entry is applied before any exit (docs/CONVENTIONS.md). Two
 /// coplanar faces — a flush tunnel end and the stock face — compute their
 /// distances with different roundings; without the grouping the order of
 /// their crossings would be a coin toss and a skin could appear.

@@ -112,7 +112,7 @@ pub fn bands<T>(
 }
 
 /// Runs `pixel(scratch, i, j, dir)` for every pixel (with `dir` the unit
-/// ray direction of CONVENTIONS.md) on `threads` threads, each worker with
+/// ray direction of docs/CONVENTIONS.md) on `threads` threads, each worker with
 /// its own `scratch` from `init`.
 pub fn frame<T>(
     camera: &Camera,

@@ -213,8 +213,8 @@ pub fn coplanar_and_shared_faces() -> Vec<Case> {
     .unwrap();
     // The shared face lies on a cell boundary (x = 0 at 8³), where
     // cpu-cell's secondary rays (for every structure, the thesis's
-    // variant) once misjudged a few cells; exact since (its f64 bound of
-    // 10 was dropped in the seventeenth session, every caster 0 wrong).
+    // variant) once misjudged a few cells; every caster is held to 0
+    // wrong pixels here.
     out.push(case(
         "shared faces",
         s,

@@ -109,10 +109,10 @@ bool has_exit_value_in(int lo, int hi) {
 // facing, or one just behind the origin, within the error bounds of the
 // nearest; or the nearest within its bound of the origin); the cell is
 // then uncertain. Not in vk-single's builds: its code in every cell step
-// cost vk-single 6-7 % of its f32 and adaptive frames on the H200
-// (seventeenth session), where its answers on the stress suite are exact
-// without it (box structures answer by comparisons, and the adaptive
-// pass's edge watch flags the sliver rays).
+// costs vk-single's f32 and adaptive frames several per cent (bench/PERF.md),
+// and its answers on the stress suite are exact without it (box
+// structures answer by comparisons, and the adaptive pass's edge watch
+// flags the sliver rays).
 #define SECONDARY_WATCH
 bool g_secondary_unsure = false;
 

@@ -95,8 +95,8 @@ pub(crate) struct Live {
     /// staging buffer: the next update's, without the page faults of a
     /// fresh buffer.
     spare: Vec<u8>,
-    /// The host's cores, asked once (each ask reads cgroup files: ~35 µs
-    /// an update on the development box).
+    /// The host's cores, asked once (each ask reads cgroup files, too
+    /// slow for every update).
     cores: usize,
     /// Gaps up to this many bytes between changed ranges are copied with
     /// them ([`copy_gap`]).
@@ -210,16 +210,14 @@ struct Growth {
 /// The free ranges of the reference pool, found by length (best fit) and
 /// by start (merging neighbours), each step O(log n): a replay leaves tens
 /// of thousands of small freed ranges, which a first-fit scan of a sorted
-/// list walked on every allocation (33 ms of a 37 ms update on the H100
-/// machine, 8 000 volumes into `menger:5` at 201³). In front of the trees,
+/// list would walk on every allocation. In front of the trees,
 /// freed ranges of at most [`QUICK_MAX`] entries wait in lists by length
 /// (a bit mask of the non-empty ones finds the shortest that holds a
 /// request),
 /// unmerged, for the next request of their length (or a shorter one,
 /// split): a cell's references are freed and allocated again in every
-/// update that touches it, and the trees' seven steps a cell took 0.26 of
-/// a 0.70 ms update (`menger:5` replay at 201³, the development box; 0.05
-/// with the lists). Where neither the lists nor the trees hold a request,
+/// update that touches it, and the lists spare the trees' steps for most
+/// of them (bench/PERF.md). Where neither the lists nor the trees hold a request,
 /// the lists are merged into the trees first, so a request fails only
 /// where no free run is long enough.
 #[derive(Clone, Debug, Default)]
@@ -348,8 +346,8 @@ impl FreeRanges {
 
     /// Every quick list's ranges merged into the trees: one merge of the
     /// sorted lists with the trees' ranges, the trees built again from the
-    /// result (a tree step per listed range took ~25 ms for the ~40 000
-    /// ranges a replay lists between two merges).
+    /// result (cheaper than a tree step per listed range, for the tens of
+    /// thousands of ranges a replay lists between two merges).
     fn consolidate(&mut self) {
         if self.quick_mask == 0 {
             return;
@@ -946,9 +944,8 @@ impl Live {
             .cores
             .min(missing.len().div_ceil(live.points_per_thread).max(1));
         // Many new points: the kept workers compute them while this thread
-        // places the cells in the pool below (0.24 ms of a 0.72 ms update
-        // of the menger:5 replay at 201³ on the development box), then
-        // they go straight to the mirror; each point is the clipped
+        // places the cells in the pool below, then they go straight to the
+        // mirror; each point is the clipped
         // centroid ref_point rounds (grid::flat::ref_point).
         let mut workers = live.workers.take();
         let handed = if threads > 1 {
@@ -975,10 +972,8 @@ impl Live {
         // The changed cells' references in one block where one free range
         // holds them all (taken before their old ranges are freed, without
         // merging the quick lists): one pool step instead of one a cell,
-        // and the mirror written in order (0.56 → 0.49 ms an update of the
-        // menger:5 replay at 201³ on the development box, the pool as
-        // large at the end). Else (a third of that replay's updates, once
-        // the pool's end is used up) a range a cell, from the freed ones.
+        // and the mirror written in order. Else (once the pool's end is
+        // used up) a range a cell, from the freed ones.
         let total = (points.len() / ps) as u32;
         let mut block = live.free.take_unmerged(total);
         if block.is_some() {
@@ -1117,8 +1112,8 @@ struct Handed {
 }
 
 /// Threads kept for reference points: a scoped thread's start and join
-/// cost ~0.1 ms, as much as ~700 points, so an update's points went to
-/// threads only from thousands; kept threads wait on a channel.
+/// cost as much as hundreds of points, and a replay makes thousands of
+/// updates; kept threads wait on a channel.
 struct PointWorkers {
     jobs: Vec<Sender<Vec<PointInput>>>,
     done: Receiver<(usize, Vec<DVec3>)>,
@@ -1205,14 +1200,11 @@ impl Drop for PointWorkers {
     }
 }
 
-/// The fewest new reference points worth a kept worker thread: handing a
-/// chunk over and getting it back costs ~15 µs on the development box (64
-/// points: 8.6 µs on the calling thread alone, 22.6 with a worker), the
-/// work of ~60 points at the replay's ~0.25 µs each (1 380 points: 0.34 ms
-/// on one thread, 0.17 on two): 512 beside a GPU, whose frame leaves the
-/// host's cores idle while an update is prepared (2 048 was sized by
-/// scoped threads, whose start cost ~0.1 ms); 8 192 on a CPU device
-/// (lavapipe), whose frame runs on those same cores.
+/// The fewest new reference points worth a kept worker thread (handing a
+/// chunk over and getting it back costs the work of some 60 points;
+/// bench/PERF.md): 512 beside a GPU, whose frame leaves the host's cores
+/// idle while an update is prepared; 8 192 on a CPU device (lavapipe),
+/// whose frame runs on those same cores.
 fn points_per_thread(kind: crate::DeviceKind) -> usize {
     if kind == crate::DeviceKind::Cpu {
         8192
@@ -1224,11 +1216,10 @@ fn points_per_thread(kind: crate::DeviceKind) -> usize {
 /// Gaps up to this many bytes between changed ranges of a buffer are
 /// copied along with them (from the mirror) rather than split into
 /// another region: 4 KB where each region is a `vkCmdCopyBuffer` region
-/// (a separate transfer: ~1 200 of them doubled a replay frame on
-/// lavapipe), 256 bytes where the regions go in one scatter dispatch, a
-/// work group each (the menger:5 replay at 201³: 53 KB and 311 regions an
-/// update against 327 KB and 136, most of it cell records between the
-/// changed ones, copied three times on the host on the way).
+/// (a separate transfer, each with its own cost), 256 bytes where the
+/// regions go in one scatter dispatch, a work group each (wider gaps
+/// would copy mostly unchanged cell records, three times on the host on
+/// the way).
 fn copy_gap(scatter: bool) -> u64 {
     if scatter {
         256

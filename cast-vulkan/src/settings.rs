@@ -11,10 +11,10 @@ use grid::Precision;
 pub enum TriangleTest {
     /// Each pass the better trade-off (the default): Möller–Trumbore in
     /// `vk-single`'s adaptive f32 pass, whose rays within rounding of an
-    /// edge are flagged and recast in f64, watertight (exact on the stress
-    /// suite either way; on the H100 the adaptive frame took 0.652 ms
-    /// against 0.717 watertight), the watertight test everywhere else (f32
-    /// frames with fewer wrong pixels: 7 against 10 on `menger:5`).
+    /// edge are flagged and recast in f64 (exact on the stress suite either
+    /// way, and the faster of the two there: docs/DESIGN.md), the
+    /// watertight test everywhere else (its f32 frames have fewer wrong
+    /// pixels).
     #[default]
     Auto,
     /// The watertight test with its tie rule in every pass.
@@ -56,9 +56,9 @@ pub enum AdaptiveMode {
     /// In the f32 pass: the walk notes the cells f32 cannot decide (up to
     /// 4) and the same invocation answers them in f64 after it
     /// (`vk-single` with both precisions' scenes uploaded whole, not live;
-    /// the recast elsewhere and for rays with more such cells). On the
-    /// H200 its f64 phase took the pass from 96 to 233 registers: 6.3 ms
-    /// against 0.52 for f32 (the recast: 0.66 ms).
+    /// the recast elsewhere and for rays with more such cells). Exact, but
+    /// its f64 phase costs the f32 pass its occupancy, so it is slower
+    /// than the recast on the GPUs measured (docs/DESIGN.md).
     Inline,
     /// A list pass after the f32 pass recasts the uncertain rays in f64
     /// from their first uncertain cell (the default).
@@ -94,9 +94,8 @@ pub struct Settings {
     /// diverge, and spreading them over lanes trades idle lanes for less
     /// divergence; above 1, a work group's consecutive invocations take
     /// consecutive list entries. Passes of more than
-    /// [`crate::SPREAD_MAX_RAYS`] rays use 1. Default 32: the adaptive
-    /// recast of `menger:5` (3 140 rays) took 0.234 ms at 1, 0.158 at 4 and
-    /// 0.145 at 32 on the H200.
+    /// [`crate::SPREAD_MAX_RAYS`] rays use 1. Default 32, the fastest
+    /// adaptive recast measured (bench/PERF.md).
     pub list_spread: u32,
     /// How the adaptive precision answers uncertain rays.
     pub adaptive: AdaptiveMode,
@@ -113,10 +112,9 @@ pub struct Settings {
     /// Whether a live update reaches the device in one compute dispatch
     /// that scatters its packed bytes (`scatter.comp`, devices with
     /// `bufferDeviceAddress`) rather than one `vkCmdCopyBuffer` region per
-    /// changed range (~900 for a `menger:5` replay step at 201³). `None`
-    /// (the default): beside a GPU yes, on a CPU device no (lavapipe runs
-    /// the regions as memcpys, and the dispatch's ~900 work groups made
-    /// its replay frame 1.04 -> 1.58 ms).
+    /// changed range. `None` (the default): beside a GPU yes, on a CPU
+    /// device no (lavapipe runs the regions as memcpys, faster there than
+    /// a dispatch of as many work groups).
     pub scatter: Option<bool>,
 }
 

@@ -1,10 +1,10 @@
-//! The pinhole camera of CONVENTIONS.md (OpenGL-compatible).
+//! The pinhole camera of docs/CONVENTIONS.md (OpenGL-compatible).
 
 use glam::DVec3;
 use std::fmt;
 
 /// Pinhole camera: eye, target, up, vertical field of view, image size and
-/// clip planes. Rays follow CONVENTIONS.md exactly.
+/// clip planes. Rays follow docs/CONVENTIONS.md exactly.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Camera {
     /// Eye point (ray origin).
@@ -26,7 +26,7 @@ pub struct Camera {
 }
 
 impl Default for Camera {
-    /// The default benchmark camera of CONVENTIONS.md.
+    /// The default benchmark camera of docs/CONVENTIONS.md.
     fn default() -> Self {
         Self {
             eye: DVec3::new(2.2, 1.8, 2.6),

@@ -1,4 +1,4 @@
-//! Scene generators: `menger:L`, `menger-flush:L` (CONVENTIONS.md), and the
+//! Scene generators: `menger:L`, `menger-flush:L` (docs/CONVENTIONS.md), and the
 //! CAM-like `drill:N[:SEED]` and `random:N[:SEED]`.
 //!
 //! # `drill:N[:SEED]` (seed 1 by default)
@@ -102,7 +102,7 @@ fn must(r: Result<u32, SceneError>) {
     r.expect("generator produced an invalid mesh");
 }
 
-/// The level-`level` Menger sponge scene of CONVENTIONS.md; `flush` makes the
+/// The level-`level` Menger sponge scene of docs/CONVENTIONS.md; `flush` makes the
 /// tunnels span exactly `[-1, 1]` (coplanar with the stock faces).
 pub fn menger(level: u32, flush: bool) -> Scene {
     let name = format!("{}:{level}", if flush { "menger-flush" } else { "menger" });

@@ -1,4 +1,4 @@
-//! Per-pixel caster output (the hit buffer of CONVENTIONS.md) and shading.
+//! Per-pixel caster output (the hit buffer of docs/CONVENTIONS.md) and shading.
 
 use crate::{Camera, Scene};
 

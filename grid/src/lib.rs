@@ -15,7 +15,7 @@
 //! - [`flat::FlatGrid`] — plain-old-data buffers every caster shares, in f32
 //!   or f64 ([`Real`]).
 //! - [`Camera`], [`HitBuffer`] — the camera and per-pixel outputs of
-//!   CONVENTIONS.md.
+//!   docs/CONVENTIONS.md.
 //!
 //! # Must not know
 //! Casting algorithms, classification, Vulkan, the command line. Depends on

@@ -1,5 +1,5 @@
 //! The scene: one stock minus subtraction volumes, as structures with stable
-//! global triangle ids (CONVENTIONS.md "Scene model").
+//! global triangle ids (docs/CONVENTIONS.md "The scene").
 
 use crate::error::SceneError;
 use crate::mesh::{Mesh, MeshReport};

@@ -1,5 +1,5 @@
 //! Output files: 8-bit sRGB PNG for pictures, OpenEXR for the hit buffer
-//! (CONVENTIONS.md "Files").
+//! (docs/CONVENTIONS.md "Files").
 
 use crate::HitBuffer;
 use std::fmt;

@@ -103,7 +103,7 @@ pub enum Scale {
     PerAxis([f64; 3]),
 }
 
-/// Camera overrides (CONVENTIONS.md defaults).
+/// Camera overrides (docs/CONVENTIONS.md defaults).
 #[derive(Debug, Deserialize, Clone, PartialEq, Default)]
 #[serde(deny_unknown_fields)]
 pub struct CameraSpec {

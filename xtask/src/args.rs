@@ -26,6 +26,11 @@ pub const SCENE_FLAGS: &[(&str, Arity)] = &[
     ("stock", Arity::One),
     ("subtract", Arity::Many),
     ("grid", Arity::One),
+    ("gcode", Arity::One),
+    ("tools", Arity::One),
+    ("stock-box", Arity::One),
+    ("tolerance", Arity::One),
+    ("tbl-units", Arity::One),
 ];
 
 /// Flag tables joined into one.

@@ -12,6 +12,7 @@ mod bench;
 mod compare;
 mod devices;
 mod embed;
+mod job;
 mod progress;
 mod render;
 mod stress;
@@ -28,6 +29,17 @@ commands:
       Casts SCENE (a generator such as menger:5, drill:1000, random:500:7,
       menger-flush:3, a scene file .toml, or a mesh file used as the stock;
       default menger:4) and writes the picture and hit buffer.
+      --gcode JOB --tools TABLE
+                             a machining job as the scene: the program's
+                             moves swept by its tools (TABLE: .toml, or
+                             LinuxCNC .tbl with --tbl-units mm|in); the
+                             stock --stock-box x0,y0,z0,x1,y1,z1 (mm),
+                             --stock FILE, or the toolpath's box below Z 0;
+                             --tolerance MM (default 0.01) for arcs and
+                             round tools; the camera frames the stock
+                             (Z up). --json adds moves, volumes,
+                             program_lines, moves_skipped, moves_merged,
+                             gcode_ms, sweep_ms
       --caster NAME          caster (default cpu-single; vk-* on the GPU); --list-casters
       --precision f32|f64|adaptive
                              arithmetic precision (default f32); adaptive casts

@@ -41,9 +41,21 @@ const FLAGS: &[(&str, Arity)] = &[
 /// The default scene when none is given.
 pub const DEFAULT_SCENE: &str = "menger:4";
 
-/// Loads the scene named by the positional argument or by `--stock` /
-/// `--subtract`.
+/// Loads the scene named by the positional argument, by `--stock` /
+/// `--subtract`, or by `--gcode` / `--tools`.
 pub fn load_scene(a: &Args) -> Result<Scene> {
+    Ok(load_scene_job(a)?.0)
+}
+
+/// [`load_scene`], with what `--json` reports of a machining job.
+pub fn load_scene_job(a: &Args) -> Result<(Scene, Option<crate::job::JobInfo>)> {
+    if let Some((scene, info)) = crate::job::load(a)? {
+        return Ok((scene, Some(info)));
+    }
+    load_mesh_scene(a).map(|s| (s, None))
+}
+
+fn load_mesh_scene(a: &Args) -> Result<Scene> {
     let stock = a.get("stock");
     let subtract = a.all("subtract");
     if a.positional.len() > 1 {
@@ -94,7 +106,7 @@ pub fn load_scene(a: &Args) -> Result<Scene> {
     bail!("`{spec}` is neither a generator (menger:L, menger-flush:L, drill:N, random:N:SEED) nor an existing file")
 }
 
-/// The camera: the scene's (or CONVENTIONS.md's default) with command-line
+/// The camera: the scene's (or docs/CONVENTIONS.md's default) with command-line
 /// overrides.
 pub fn camera(a: &Args, scene: &Scene) -> Result<Camera> {
     let mut c = scene.camera.unwrap_or_default();
@@ -272,7 +284,7 @@ pub fn run(argv: &[String]) -> Result<()> {
     };
 
     let t = Instant::now();
-    let scene = load_scene(&a)?;
+    let (scene, job) = load_scene_job(&a)?;
     let load_ms = ms(t);
     for w in &scene.warnings {
         eprintln!("warning: {w}");
@@ -686,6 +698,15 @@ pub fn run(argv: &[String]) -> Result<()> {
         "peak_rss_bytes": peak_rss_bytes(),
     });
     let mut summary = summary;
+    if let Some(j) = &job {
+        summary["moves"] = j.moves.into();
+        summary["volumes"] = j.volumes.into();
+        summary["program_lines"] = j.lines.into();
+        summary["moves_skipped"] = j.skipped.into();
+        summary["moves_merged"] = j.merged.into();
+        summary["gcode_ms"] = j.gcode_ms.into();
+        summary["sweep_ms"] = j.sweep_ms.into();
+    }
     // --stats: cpu-single's (= vk-single's) work per ray, one thread.
     if a.has("stats") {
         let test = options.triangle_test;
@@ -785,7 +806,7 @@ pub fn run(argv: &[String]) -> Result<()> {
 }
 
 /// `--devices all|N|LIST`: every device, N drivers on the default device
-/// (the multi-device path on a one-device machine), or device specs
+/// (the multi-device path tried with one device), or device specs
 /// separated by commas.
 fn device_list(spec: &str) -> Result<Vec<Option<String>>> {
     if spec == "all" {

@@ -68,6 +68,7 @@ fn dependency_direction_follows_architecture() {
         ("classify", &["grid"]),
         ("cast-cpu", &["grid"]),
         ("cast-vulkan", &["grid", "cl-embed"]),
+        ("gcode-job", &["grid"]),
         ("bench", &["grid", "classify", "cast-cpu", "cast-vulkan"]),
         (
             "xtask",
@@ -77,6 +78,7 @@ fn dependency_direction_follows_architecture() {
                 "cast-cpu",
                 "cast-vulkan",
                 "cl-embed",
+                "gcode-job",
                 "bench",
             ],
         ),
@@ -121,6 +123,7 @@ fn every_source_file_opens_with_a_module_doc() {
         "cast-cpu",
         "cast-vulkan",
         "cl-embed",
+        "gcode-job",
         "bench",
         "xtask",
     ] {
@@ -142,5 +145,141 @@ fn every_source_file_opens_with_a_module_doc() {
     assert!(
         missing.is_empty(),
         "files without a `//!` header: {missing:?}"
+    );
+}
+
+/// The files a tidy check reads: the tracked (and new, not ignored) files
+/// with these extensions, outside test fixtures.
+fn tidy_files() -> Vec<std::path::PathBuf> {
+    let out = std::process::Command::new("git")
+        .args(["ls-files", "--cached", "--others", "--exclude-standard"])
+        .current_dir(root())
+        .output();
+    let listed: Vec<String> = match out {
+        Ok(o) if o.status.success() => String::from_utf8_lossy(&o.stdout)
+            .lines()
+            .map(str::to_string)
+            .collect(),
+        // Not a git checkout (a source archive): walk the tree.
+        _ => {
+            let mut all = Vec::new();
+            let mut stack = vec![root().to_path_buf()];
+            while let Some(dir) = stack.pop() {
+                for e in std::fs::read_dir(&dir).unwrap() {
+                    let p = e.unwrap().path();
+                    let name = p.file_name().unwrap().to_string_lossy().to_string();
+                    if p.is_dir() {
+                        if !name.starts_with('.') && name != "target" {
+                            stack.push(p);
+                        }
+                    } else {
+                        all.push(p.strip_prefix(root()).unwrap().display().to_string());
+                    }
+                }
+            }
+            all
+        }
+    };
+    listed
+        .into_iter()
+        .filter(|p| {
+            [".md", ".rs", ".glsl", ".comp", ".sh"]
+                .iter()
+                .any(|x| p.ends_with(x))
+                && !p.split('/').any(|c| c == "fixtures")
+        })
+        .map(|p| root().join(p))
+        .filter(|p| p.is_file())
+        .collect()
+}
+
+/// What a line says of how the work was organised rather than of the
+/// product, if anything: words for the people and the schedule behind a
+/// change, and `#N` references to an issue tracker a clone does not have.
+fn organisational(line: &str) -> Option<&'static str> {
+    let l = line.to_lowercase();
+    let words: Vec<&str> = l
+        .split(|c: char| !c.is_alphanumeric())
+        .filter(|w| !w.is_empty())
+        .collect();
+    for (i, w) in words.iter().enumerate() {
+        let next = words.get(i + 1).copied().unwrap_or("");
+        match *w {
+            "session" | "sessions" => return Some("session"),
+            "lease" => return Some("lease"),
+            "fresh" if next == "h100" || next == "h200" => return Some("fresh H100/H200"),
+            "development" if next == "box" => return Some("development box"),
+            "device" if next == "machine" => return Some("device machine"),
+            "call" if next.chars().all(|c| c.is_ascii_digit()) && !next.is_empty() => {
+                return Some("call N")
+            }
+            _ => {}
+        }
+    }
+    let b = l.as_bytes();
+    for i in 0..b.len() {
+        let issue_ref = b[i] == b'#'
+            && b.get(i + 1).is_some_and(u8::is_ascii_digit)
+            && (i == 0 || !(b[i - 1].is_ascii_alphanumeric() || b[i - 1] == b'&'));
+        if issue_ref {
+            return Some("#N issue number");
+        }
+    }
+    None
+}
+
+#[test]
+fn tidy_organisational_words_fail_the_check() {
+    for bad in [
+        "measured in the seventeenth session",
+        "Sessions differ",
+        "the lease ran out",
+        "on a fresh H100",
+        "timed on the development box",
+        "the device machine has no Rust",
+        "see call 12",
+        "fixes #8",
+        "(#10's target)",
+    ] {
+        assert!(organisational(bad).is_some(), "{bad}");
+    }
+    for good in [
+        "#[derive(Debug)]",
+        "#line 12 \"cell.glsl\"",
+        "a call to cast()",
+        "the H100 (commit abc1234, 2026-12-23)",
+        "&#8212;",
+        "format!(\"{x:#?}\")",
+        "a called function",
+    ] {
+        assert!(organisational(good).is_none(), "{good}");
+    }
+}
+
+#[test]
+fn tidy_no_words_about_how_the_work_was_organised() {
+    let this = Path::new(file!()).file_name().unwrap().to_owned();
+    let mut found = Vec::new();
+    for path in tidy_files() {
+        if path.file_name() == Some(&this) {
+            continue;
+        }
+        let text = std::fs::read_to_string(&path).unwrap_or_default();
+        for (n, line) in text.lines().enumerate() {
+            if let Some(what) = organisational(line) {
+                found.push(format!(
+                    "{}:{}: {what}: {}",
+                    path.strip_prefix(root()).unwrap().display(),
+                    n + 1,
+                    line.trim()
+                ));
+            }
+        }
+    }
+    assert!(
+        found.is_empty(),
+        "{} lines speak of how the work was organised, not of the product (name commit, device and date instead):\n{}",
+        found.len(),
+        found.join("\n")
     );
 }

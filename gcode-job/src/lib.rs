@@ -1,0 +1,207 @@
+//! Machining jobs from G-code: a program and a tool table become the
+//! subtraction volumes of a scene, each mapped back to its program line
+//! and tool.
+//!
+//! # Brief overview
+//! - [`words`] — a line split into words and comments (any case and
+//!   spacing, `( )` and `;` comments, `%`, `N`, block delete).
+//! - [`program`] — the interpreter: modal state across lines (`G0`–`G3`,
+//!   planes, units, distance modes, work offsets with `G10`, `G92`, tool
+//!   length `G43`/`G49`, `G28`, drilling cycles `G73`/`G81`–`G89`, `T` +
+//!   `M6`) into the tool tip's straight moves in mm, arcs split into chords
+//!   within the tolerance. Unsupported constructs (cutter compensation,
+//!   parameters, subroutines, extra axes) are errors naming the line and
+//!   the word; what cannot change the cut is a warning.
+//! - [`tools`] — tool tables (this crate's TOML, LinuxCNC's `.tbl`): flat,
+//!   ball, bull nose and V-bit tools.
+//! - [`sweep`] — a tool as a convex polyhedron and the exact volume it
+//!   sweeps along a straight move, as a closed mesh.
+//! - [`Job`] — the moves swept into volumes: moves above or beside the
+//!   stock and zero-length moves skipped, collinear runs merged.
+//!
+//! The conventions (tool tip, coordinates, rapids) are in
+//! `docs/CONVENTIONS.md`, "Machining jobs".
+//!
+//! # Why our own reader
+//! The Rust G-code crates read words (`gcode`, `g-code`), none the modal
+//! semantics this needs (arcs in three planes, offsets, cycles), and their
+//! errors carry no line for what they skip; the word level is the small
+//! part (`words.rs`).
+//!
+//! # Must not know
+//! Grids, classification, casting, Vulkan, the command line. Depends on
+//! `grid` for meshes and boxes, `toml`/`serde` for the tool table.
+
+pub mod error;
+pub mod program;
+pub mod sweep;
+pub mod tools;
+pub mod words;
+
+pub use error::JobError;
+pub use program::{Move, MoveKind, Program};
+pub use sweep::ToolSolid;
+pub use tools::{Shape, Tool, ToolTable};
+
+use grid::glam::DVec3;
+use grid::{Aabb, Mesh};
+use std::collections::BTreeMap;
+
+/// One subtraction volume of a job: the sweep of one move, or of a run of
+/// collinear moves of one tool merged.
+#[derive(Clone, Debug)]
+pub struct Volume {
+    /// The swept volume.
+    pub mesh: Mesh,
+    /// The program lines of its first and last move (1-based).
+    pub lines: (usize, usize),
+    /// The moves it sweeps (indices into [`Program::moves`]).
+    pub moves: (usize, usize),
+    /// The tool.
+    pub tool: u32,
+    /// How the tool moved.
+    pub kind: MoveKind,
+    /// The operation (index into [`Program::operations`]).
+    pub operation: Option<usize>,
+}
+
+/// A program swept into volumes.
+#[derive(Clone, Debug)]
+pub struct Job {
+    /// The program read.
+    pub program: Program,
+    /// The stock's box, mm (given, or the toolpath's below Z 0).
+    pub stock: Aabb,
+    /// The volumes in program order.
+    pub volumes: Vec<Volume>,
+    /// Moves not swept: zero length.
+    pub skipped_zero: usize,
+    /// Moves not swept: clear of the stock (above it or beside it).
+    pub skipped_clear: usize,
+    /// Moves merged into the one before (collinear, same tool and kind).
+    pub merged: usize,
+}
+
+impl Job {
+    /// Reads and sweeps a program. `stock`: the stock's box in mm, or
+    /// `None` for the box of the toolpath below Z 0 grown in X and Y by
+    /// the widest tool's diameter. `tolerance`: the chord error of arcs
+    /// and of the tools' round parts, mm.
+    pub fn new(
+        source_name: &str,
+        text: &str,
+        tools: &ToolTable,
+        tolerance: f64,
+        stock: Option<Aabb>,
+    ) -> Result<Job, JobError> {
+        let program = program::read(source_name, text, tools, tolerance)?;
+        let mut solids: BTreeMap<u32, ToolSolid> = BTreeMap::new();
+        for m in &program.moves {
+            if solids.contains_key(&m.tool) {
+                continue;
+            }
+            let tool = tools.get(m.tool).ok_or(JobError::NoTool {
+                source_name: source_name.to_string(),
+                line: m.line,
+                tool: Some(m.tool),
+            })?;
+            solids.insert(m.tool, ToolSolid::new(tool, tolerance));
+        }
+        let stock = match stock {
+            Some(b) => b,
+            None => default_stock(&program, &solids).ok_or_else(|| {
+                JobError::Sweep(format!(
+                    "{source_name}: no move goes below Z 0, so there is no default stock: give the stock's box"
+                ))
+            })?,
+        };
+        let mut job = Job {
+            program,
+            stock,
+            volumes: Vec::new(),
+            skipped_zero: 0,
+            skipped_clear: 0,
+            merged: 0,
+        };
+        // Runs of moves to sweep: (first, last, from, to).
+        let mut runs: Vec<(usize, usize, DVec3, DVec3)> = Vec::new();
+        for (i, m) in job.program.moves.iter().enumerate() {
+            if m.from == m.to {
+                job.skipped_zero += 1;
+                continue;
+            }
+            let s = &solids[&m.tool];
+            let lo = m.from.min(m.to) - DVec3::new(s.radius, s.radius, 0.0);
+            let hi = m.from.max(m.to) + DVec3::new(s.radius, s.radius, s.length);
+            let clear = (0..3).any(|a| hi[a] <= stock.min[a] || lo[a] >= stock.max[a]);
+            if clear {
+                job.skipped_clear += 1;
+                continue;
+            }
+            if let Some(last) = runs.last_mut() {
+                let prev = &job.program.moves[last.1];
+                if last.1 + 1 == i
+                    && prev.tool == m.tool
+                    && prev.kind == m.kind
+                    && m.from == last.3
+                    && collinear(last.2, last.3, m.to)
+                {
+                    last.1 = i;
+                    last.3 = m.to;
+                    job.merged += 1;
+                    continue;
+                }
+            }
+            runs.push((i, i, m.from, m.to));
+        }
+        for (first, last, from, to) in runs {
+            let (a, b) = (&job.program.moves[first], &job.program.moves[last]);
+            job.volumes.push(Volume {
+                mesh: solids[&a.tool].sweep(from, to),
+                lines: (a.line, b.line),
+                moves: (first, last),
+                tool: a.tool,
+                kind: a.kind,
+                operation: a.operation,
+            });
+        }
+        Ok(job)
+    }
+
+    /// Triangles of all volumes.
+    pub fn triangle_count(&self) -> usize {
+        self.volumes.iter().map(|v| v.mesh.triangles.len()).sum()
+    }
+}
+
+/// Whether `c` continues the segment a→b in its direction, within 1e-9 mm
+/// of its line (merging then sweeps the same volume to within that).
+fn collinear(a: DVec3, b: DVec3, c: DVec3) -> bool {
+    let (d1, d2) = (b - a, c - b);
+    if d1.dot(d2) <= 0.0 {
+        return false;
+    }
+    let dir = (c - a).normalize();
+    let off = (b - a) - dir * (b - a).dot(dir);
+    off.length() <= 1e-9
+}
+
+fn default_stock(program: &Program, solids: &BTreeMap<u32, ToolSolid>) -> Option<Aabb> {
+    let mut b = Aabb::EMPTY;
+    let mut widest: f64 = 0.0;
+    for m in &program.moves {
+        for p in [m.from, m.to] {
+            if p.z < 0.0 {
+                b = b.grow(p);
+                widest = widest.max(solids[&m.tool].radius * 2.0);
+            }
+        }
+    }
+    if b.is_empty() {
+        return None;
+    }
+    Some(Aabb {
+        min: DVec3::new(b.min.x - widest, b.min.y - widest, b.min.z),
+        max: DVec3::new(b.max.x + widest, b.max.y + widest, 0.0),
+    })
+}

@@ -1,0 +1,124 @@
+//! `--gcode JOB --tools TABLE`: a machining job as the scene — the stock
+//! (`--stock-box`, `--stock FILE`, or the toolpath's box below Z 0) minus
+//! the volumes the tools sweep (`gcode_job`), with a camera that frames
+//! the stock (Z up) unless the camera options say otherwise.
+
+use crate::args::Args;
+use crate::render::ms;
+use anyhow::{bail, Context, Result};
+use gcode_job::{Job, ToolTable};
+use grid::glam::DVec3;
+use grid::{io, Aabb, Camera, Mesh, Scene};
+use std::path::Path;
+use std::time::Instant;
+
+/// What `--json` reports of a job.
+pub struct JobInfo {
+    /// Straight moves read (arcs as their chords).
+    pub moves: usize,
+    /// Volumes swept (after skipping and merging).
+    pub volumes: usize,
+    /// Reading the program, ms.
+    pub gcode_ms: f64,
+    /// Sweeping and adding the volumes to the scene, ms.
+    pub sweep_ms: f64,
+    /// Program lines read.
+    pub lines: usize,
+    /// Moves skipped (zero length, clear of the stock) and merged.
+    pub skipped: usize,
+    /// Moves merged into the move before.
+    pub merged: usize,
+}
+
+/// Parses `x0,y0,z0,x1,y1,z1`.
+fn stock_box(s: &str) -> Result<Aabb> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|x| x.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .with_context(|| format!("--stock-box {s}: six numbers x0,y0,z0,x1,y1,z1 (mm)"))?;
+    if v.len() != 6 || v.iter().any(|x| !x.is_finite()) {
+        bail!("--stock-box {s}: six finite numbers x0,y0,z0,x1,y1,z1 (mm)");
+    }
+    let (a, b) = (DVec3::new(v[0], v[1], v[2]), DVec3::new(v[3], v[4], v[5]));
+    let bx = Aabb::new(a.min(b), a.max(b));
+    if bx.extent().min_element() <= 0.0 {
+        bail!("--stock-box {s}: the box is flat");
+    }
+    Ok(bx)
+}
+
+/// The scene of `--gcode`, or `None` without it.
+pub fn load(a: &Args) -> Result<Option<(Scene, JobInfo)>> {
+    let Some(gcode) = a.get("gcode") else {
+        for flag in ["tools", "stock-box", "tolerance", "tbl-units"] {
+            if a.get(flag).is_some() {
+                bail!("--{flag} needs --gcode");
+            }
+        }
+        return Ok(None);
+    };
+    if !a.positional.is_empty() || !a.all("subtract").is_empty() {
+        bail!("--gcode makes the scene: give no SCENE and no --subtract");
+    }
+    let tools_path = a
+        .get("tools")
+        .context("--gcode needs --tools TABLE (.toml or LinuxCNC .tbl)")?;
+    let tolerance: f64 = a.parse_opt("tolerance")?.unwrap_or(0.01);
+    let tbl_units = a.get("tbl-units").unwrap_or("mm");
+    let tools = ToolTable::load(Path::new(tools_path), tbl_units)?;
+    let t = Instant::now();
+    let text = std::fs::read_to_string(gcode).with_context(|| format!("reading {gcode}"))?;
+    let stock_mesh = match (a.get("stock"), a.get("stock-box")) {
+        (Some(_), Some(_)) => bail!("give --stock FILE or --stock-box, not both"),
+        (Some(f), None) => Some(io::load_mesh(Path::new(f))?),
+        (None, Some(b)) => {
+            let b = stock_box(b)?;
+            Some(Mesh::cuboid(b.min, b.max))
+        }
+        (None, None) => None,
+    };
+    let given = stock_mesh.as_ref().map(|m| m.bounds());
+    let job = Job::new(gcode, &text, &tools, tolerance, given)?;
+    let gcode_ms = ms(t);
+    let t = Instant::now();
+    let stock = stock_mesh.unwrap_or_else(|| Mesh::cuboid(job.stock.min, job.stock.max));
+    let name = Path::new(gcode)
+        .file_stem()
+        .map_or("job".into(), |s| s.to_string_lossy().into_owned());
+    let mut scene = Scene::new(name, stock, "stock")?;
+    for v in &job.volumes {
+        let label = format!("{gcode}:{} T{}", v.lines.0, v.tool);
+        scene.add_volume(v.mesh.clone(), &label)?;
+    }
+    scene.warnings.extend(job.program.warnings.iter().cloned());
+    scene.camera = Some(framing(&job.stock));
+    let info = JobInfo {
+        moves: job.program.moves.len(),
+        volumes: job.volumes.len(),
+        gcode_ms,
+        sweep_ms: ms(t),
+        lines: job.program.lines,
+        skipped: job.skipped_zero + job.skipped_clear,
+        merged: job.merged,
+    };
+    Ok(Some((scene, info)))
+}
+
+/// A camera that fits `b` in view, Z up, from the front right above (the
+/// benchmark camera's direction with Y and Z swapped).
+pub fn framing(b: &Aabb) -> Camera {
+    let c = Camera::default();
+    let centre = b.center();
+    let radius = (b.extent().length() / 2.0).max(1e-9);
+    let dir = DVec3::new(2.2, -2.6, 1.8).normalize();
+    let dist = radius / (c.fovy_deg.to_radians() / 2.0).sin() * 1.05;
+    Camera {
+        eye: centre + dir * dist,
+        target: centre,
+        up: DVec3::Z,
+        near: (dist - radius * 1.1).max(dist * 1e-3),
+        far: dist + radius * 1.1,
+        ..c
+    }
+}

@@ -997,28 +997,23 @@ fn render_gcode_job_reports_moves_and_frames_the_stock() {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
         .parent()
         .unwrap();
-    let out = xtask()
-        .args(["render", "--gcode"])
-        .arg(root.join("scenes/jobs/bracket.nc"))
-        .arg("--tools")
-        .arg(root.join("scenes/jobs/tools.toml"))
-        .args([
-            "--stock-box",
-            "0,0,-10,90,65,0",
-            "--tolerance",
-            "0.05",
-            "--size",
-            "64x48",
-            "--json",
-        ])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let job = root.join("scenes/jobs/bracket.nc").display().to_string();
+    let tools = root.join("scenes/jobs/tools.toml").display().to_string();
+    let out = run_ok(&[
+        "render",
+        "--gcode",
+        &job,
+        "--tools",
+        &tools,
+        "--stock-box",
+        "0,0,-10,90,65,0",
+        "--tolerance",
+        "0.05",
+        "--size",
+        "64x48",
+        "--json",
+    ]);
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
     for key in ["moves", "volumes", "gcode_ms", "sweep_ms", "program_lines"] {
         assert!(v.get(key).is_some(), "missing `{key}` in {v}");
     }
@@ -1027,22 +1022,11 @@ fn render_gcode_job_reports_moves_and_frames_the_stock() {
     // The framing camera sees the stock: most of the picture is the part.
     assert!(v["hit_pixels"].as_u64().unwrap() > 64 * 48 / 4, "{v}");
     // Bad programs: the file and the line.
-    let d = tmp("gcode");
-    let bad = d.join("bad.nc");
+    let bad = tmp("gcode").join("bad.nc");
     std::fs::write(&bad, "G21\nT1 M6\nG0 X0 Y0 Z1\nG41 X1\n").unwrap();
-    let out = xtask()
-        .args(["render", "--gcode"])
-        .arg(&bad)
-        .arg("--tools")
-        .arg(root.join("scenes/jobs/tools.toml"))
-        .output()
-        .unwrap();
-    assert!(!out.status.success());
-    let e = String::from_utf8_lossy(&out.stderr);
+    let bad = bad.display().to_string();
+    let e = run_err(&["render", "--gcode", &bad, "--tools", &tools]);
     assert!(e.contains("bad.nc:4: `G41`: cutter compensation"), "{e}");
-    let out = xtask()
-        .args(["render", "--tools", "x.toml"])
-        .output()
-        .unwrap();
-    assert!(String::from_utf8_lossy(&out.stderr).contains("--tools needs --gcode"));
+    let e = run_err(&["render", "--tools", "x.toml"]);
+    assert!(e.contains("--tools needs --gcode"), "{e}");
 }

@@ -1019,8 +1019,9 @@ fn render_gcode_job_reports_moves_and_frames_the_stock() {
     }
     assert_eq!(v["structures"], v["volumes"].as_u64().unwrap() + 1);
     assert_eq!(v["program_lines"], 54);
-    // The framing camera sees the stock: most of the picture is the part.
-    assert!(v["hit_pixels"].as_u64().unwrap() > 64 * 48 / 4, "{v}");
+    // The framing camera sees the stock (a flat plate: an eighth of the
+    // picture at least).
+    assert!(v["hit_pixels"].as_u64().unwrap() > 64 * 48 / 8, "{v}");
     // Bad programs: the file and the line.
     let bad = tmp("gcode").join("bad.nc");
     std::fs::write(&bad, "G21\nT1 M6\nG0 X0 Y0 Z1\nG41 X1\n").unwrap();

@@ -202,19 +202,43 @@ fn organisational(line: &str) -> Option<&'static str> {
         .split(|c: char| !c.is_alphanumeric())
         .filter(|w| !w.is_empty())
         .collect();
-    for (i, w) in words.iter().enumerate() {
-        let next = words.get(i + 1).copied().unwrap_or("");
+    for w in &words {
         match *w {
             "session" | "sessions" => return Some("session"),
             "lease" => return Some("lease"),
-            "fresh" if next == "h100" || next == "h200" => return Some("fresh H100/H200"),
-            "development" if next == "box" => return Some("development box"),
-            "device" if next == "machine" => return Some("device machine"),
-            "call" if next.chars().all(|c| c.is_ascii_digit()) && !next.is_empty() => {
-                return Some("call N")
-            }
             _ => {}
         }
+    }
+    // Phrases: the words apart by spaces only (`"device": machine` is code).
+    let phrase = |p: &str| {
+        l.match_indices(p).any(|(i, _)| {
+            let before = l[..i].chars().next_back();
+            let after = l[i + p.len()..].chars().next();
+            !before.is_some_and(char::is_alphanumeric) && !after.is_some_and(char::is_alphanumeric)
+        })
+    };
+    for (p, what) in [
+        ("fresh h100", "fresh H100/H200"),
+        ("fresh h200", "fresh H100/H200"),
+        ("development box", "development box"),
+        ("device machine", "device machine"),
+    ] {
+        if phrase(p) {
+            return Some(what);
+        }
+    }
+    let call_n = l.match_indices("call ").any(|(i, _)| {
+        !l[..i]
+            .chars()
+            .next_back()
+            .is_some_and(char::is_alphanumeric)
+            && l[i + 5..]
+                .chars()
+                .next()
+                .is_some_and(|c| c.is_ascii_digit())
+    });
+    if call_n {
+        return Some("call N");
     }
     let b = l.as_bytes();
     for i in 0..b.len() {
@@ -251,6 +275,8 @@ fn tidy_organisational_words_fail_the_check() {
         "&#8212;",
         "format!(\"{x:#?}\")",
         "a called function",
+        "\"device\": machine,",
+        "recall 3 times",
     ] {
         assert!(organisational(good).is_none(), "{good}");
     }

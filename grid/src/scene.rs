@@ -78,6 +78,9 @@ pub struct Scene {
     pub resolution: Option<[u32; 3]>,
     /// Warnings collected while validating meshes.
     pub warnings: Vec<String>,
+    /// A machining job a scene file names (paths resolved), for the
+    /// caller to sweep and add (`gcode-job`).
+    pub job: Option<crate::io::JobSpec>,
 }
 
 impl Scene {
@@ -91,6 +94,7 @@ impl Scene {
             camera: None,
             resolution: None,
             warnings: Vec::new(),
+            job: None,
         };
         s.push(stock, stock_name)?;
         Ok(s)

@@ -1,13 +1,15 @@
-//! `--gcode JOB --tools TABLE`: a machining job as the scene — the stock
-//! (`--stock-box`, `--stock FILE`, or the toolpath's box below Z 0) minus
-//! the volumes the tools sweep (`gcode_job`), with a camera that frames
-//! the stock (Z up) unless the camera options say otherwise.
+//! `--gcode JOB --tools TABLE` (or a scene file's `[job]`): a machining
+//! job as the scene — the stock (`--stock-box`, `--stock FILE`, the scene
+//! file's, or the toolpath's box below Z 0) minus the volumes the tools
+//! sweep (`gcode_job`), with a camera that frames the stock (Z up) unless
+//! the scene file or the camera options say otherwise.
 
 use crate::args::Args;
 use crate::render::ms;
 use anyhow::{bail, Context, Result};
 use gcode_job::{Job, ToolTable};
 use grid::glam::DVec3;
+use grid::io::JobSpec;
 use grid::{io, Aabb, Camera, Mesh, Scene};
 use std::path::Path;
 use std::time::Instant;
@@ -28,6 +30,8 @@ pub struct JobInfo {
     pub skipped: usize,
     /// Moves merged into the move before.
     pub merged: usize,
+    /// Each volume's last program line, in structure order.
+    pub lines_of: Vec<usize>,
 }
 
 /// Parses `x0,y0,z0,x1,y1,z1`.
@@ -61,15 +65,16 @@ pub fn load(a: &Args) -> Result<Option<(Scene, JobInfo)>> {
     if !a.positional.is_empty() || !a.all("subtract").is_empty() {
         bail!("--gcode makes the scene: give no SCENE and no --subtract");
     }
-    let tools_path = a
+    let tools = a
         .get("tools")
         .context("--gcode needs --tools TABLE (.toml or LinuxCNC .tbl)")?;
-    let tolerance: f64 = a.parse_opt("tolerance")?.unwrap_or(0.01);
-    let tbl_units = a.get("tbl-units").unwrap_or("mm");
-    let tools = ToolTable::load(Path::new(tools_path), tbl_units)?;
-    let t = Instant::now();
-    let text = std::fs::read_to_string(gcode).with_context(|| format!("reading {gcode}"))?;
-    let stock_mesh = match (a.get("stock"), a.get("stock-box")) {
+    let spec = JobSpec {
+        gcode: gcode.into(),
+        tools: tools.into(),
+        tolerance: a.parse_opt("tolerance")?,
+        tbl_units: a.get("tbl-units").map(str::to_string),
+    };
+    let stock = match (a.get("stock"), a.get("stock-box")) {
         (Some(_), Some(_)) => bail!("give --stock FILE or --stock-box, not both"),
         (Some(f), None) => Some(io::load_mesh(Path::new(f))?),
         (None, Some(b)) => {
@@ -78,21 +83,53 @@ pub fn load(a: &Args) -> Result<Option<(Scene, JobInfo)>> {
         }
         (None, None) => None,
     };
-    let given = stock_mesh.as_ref().map(|m| m.bounds());
-    let job = Job::new(gcode, &text, &tools, tolerance, given)?;
-    let gcode_ms = ms(t);
-    let t = Instant::now();
-    let stock = stock_mesh.unwrap_or_else(|| Mesh::cuboid(job.stock.min, job.stock.max));
     let name = Path::new(gcode)
         .file_stem()
         .map_or("job".into(), |s| s.to_string_lossy().into_owned());
-    let mut scene = Scene::new(name, stock, "stock")?;
+    let (scene, info) = sweep_into(&spec, Start::Stock(name, stock))?;
+    Ok(Some((scene, info)))
+}
+
+/// Where a job's volumes go.
+pub enum Start {
+    /// A new scene of this name, with this stock (or the toolpath's box).
+    Stock(String, Option<Mesh>),
+    /// A scene file's scene: its stock and volumes stay, the job's follow.
+    Scene(Box<Scene>),
+}
+
+/// Reads and sweeps the job of `spec` into a scene.
+pub fn sweep_into(spec: &JobSpec, start: Start) -> Result<(Scene, JobInfo)> {
+    let tools = ToolTable::load(&spec.tools, spec.tbl_units.as_deref().unwrap_or("mm"))?;
+    let tolerance = spec.tolerance.unwrap_or(0.01);
+    let t = Instant::now();
+    let gcode = spec.gcode.display().to_string();
+    let text = std::fs::read_to_string(&spec.gcode).with_context(|| format!("reading {gcode}"))?;
+    let given = match &start {
+        Start::Stock(_, m) => m.as_ref().map(|m| m.bounds()),
+        Start::Scene(s) => Some(s.stock_bounds()),
+    };
+    let job = Job::new(&gcode, &text, &tools, tolerance, given)?;
+    let gcode_ms = ms(t);
+    let t = Instant::now();
+    let mut scene = match start {
+        Start::Stock(name, stock) => {
+            let stock = stock.unwrap_or_else(|| Mesh::cuboid(job.stock.min, job.stock.max));
+            let mut s = Scene::new(name, stock, "stock")?;
+            s.camera = Some(framing(&job.stock));
+            s
+        }
+        Start::Scene(s) => {
+            let mut s = *s;
+            s.camera = s.camera.or(Some(framing(&job.stock)));
+            s
+        }
+    };
     for v in &job.volumes {
         let label = format!("{gcode}:{} T{}", v.lines.0, v.tool);
         scene.add_volume(v.mesh.clone(), &label)?;
     }
     scene.warnings.extend(job.program.warnings.iter().cloned());
-    scene.camera = Some(framing(&job.stock));
     let info = JobInfo {
         moves: job.program.moves.len(),
         volumes: job.volumes.len(),
@@ -101,8 +138,9 @@ pub fn load(a: &Args) -> Result<Option<(Scene, JobInfo)>> {
         lines: job.program.lines,
         skipped: job.skipped_zero + job.skipped_clear,
         merged: job.merged,
+        lines_of: job.volumes.iter().map(|v| v.lines.1).collect(),
     };
-    Ok(Some((scene, info)))
+    Ok((scene, info))
 }
 
 /// A camera that fits `b` in view, Z up, from the front right above (the

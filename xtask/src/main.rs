@@ -88,6 +88,8 @@ commands:
                              and cast after each batch (JSON
                              lines); --animate-volumes K stops after K volumes,
                              --animate-from F starts with volumes 1..F in place
+                             (a machining job's lines name the program line
+                             reached: line)
       --no-readback          keep each frame on the device, as the viewer does
                              (recast lists made there; frame_ms without the
                              read-back; the answers read once at the end)

@@ -52,7 +52,13 @@ pub fn load_scene_job(a: &Args) -> Result<(Scene, Option<crate::job::JobInfo>)> 
     if let Some((scene, info)) = crate::job::load(a)? {
         return Ok((scene, Some(info)));
     }
-    load_mesh_scene(a).map(|s| (s, None))
+    let mut scene = load_mesh_scene(a)?;
+    if let Some(spec) = scene.job.take() {
+        let (scene, info) =
+            crate::job::sweep_into(&spec, crate::job::Start::Scene(Box::new(scene)))?;
+        return Ok((scene, Some(info)));
+    }
+    Ok((scene, None))
 }
 
 fn load_mesh_scene(a: &Args) -> Result<Scene> {
@@ -302,6 +308,7 @@ pub fn run(argv: &[String]) -> Result<()> {
             n,
             limit: a.parse_opt::<usize>("animate-volumes")?,
             from: a.parse_opt::<u32>("animate-from")?.unwrap_or(1).max(1),
+            lines: job.as_ref().map(|j| j.lines_of.clone()).unwrap_or_default(),
         };
         let Some(settings) = &vk_settings else {
             let classified =
@@ -895,6 +902,17 @@ struct Replay {
     n: usize,
     limit: Option<usize>,
     from: u32,
+    /// A machining job's last program line of each volume (structure
+    /// s at index s − 1); empty for other scenes.
+    lines: Vec<usize>,
+}
+
+impl Replay {
+    /// The program line a replay has reached once structures up to
+    /// `last` are in (`None` outside a machining job).
+    fn line(&self, last: u32) -> Option<usize> {
+        self.lines.get((last as usize).checked_sub(1)?).copied()
+    }
 }
 
 impl Replay {
@@ -1019,6 +1037,7 @@ fn animate(
             "{}",
             serde_json::json!({
                 "batch": batch, "volumes": end - 1, "classify_ms": classify_ms,
+                "line": replay.line(end - 1),
                 "update_ms": stats.ms, "update_prepare_ms": stats.prepare_ms,
                 "points_computed": stats.points_computed,
                 "update_bytes": stats.bytes, "cells": stats.cells,
@@ -1285,6 +1304,7 @@ fn animate_cpu(
             "{}",
             serde_json::json!({
                 "batch": batch, "volumes": end - 1, "classify_ms": classify_ms,
+                "line": replay.line(end - 1),
                 "update_ms": update_ms, "cells": changes.cells.len(), "cast_ms": cast_ms,
                 "frame_ms": cast_ms, "hit_pixels": hits.hit_count(),
                 "grid": grid::CellRefs::shape(&cg).dims,

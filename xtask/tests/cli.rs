@@ -1031,3 +1031,26 @@ fn render_gcode_job_reports_moves_and_frames_the_stock() {
     let e = run_err(&["render", "--tools", "x.toml"]);
     assert!(e.contains("--tools needs --gcode"), "{e}");
 }
+
+#[test]
+fn a_scene_files_job_and_its_replay_name_the_program_lines() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap();
+    let file = root.join("scenes/jobs/bracket.toml").display().to_string();
+    let out = run_ok(&["render", &file, "--size", "48x36", "--json"]);
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["program_lines"], 54);
+    assert_eq!(v["structures"], v["volumes"].as_u64().unwrap() + 1);
+    // The replay's lines name the program line each batch reached, in
+    // program order, ending at the last cutting line.
+    let out = run_ok(&["render", &file, "--size", "24x18", "--animate", "40"]);
+    let lines: Vec<u64> = out
+        .lines()
+        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+        .filter_map(|v| v["line"].as_u64())
+        .collect();
+    assert!(lines.len() >= 4, "{out}");
+    assert!(lines.windows(2).all(|w| w[0] <= w[1]), "{lines:?}");
+    assert_eq!(*lines.last().unwrap(), 51, "{lines:?}");
+}

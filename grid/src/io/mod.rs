@@ -17,7 +17,7 @@ use crate::Mesh;
 use std::path::Path;
 
 pub use image::{read_exr, write_exr, write_png};
-pub use scene_file::{load_scene_file, SceneFile};
+pub use scene_file::{load_scene_file, JobSpec, SceneFile};
 pub use stl::{to_ascii_stl, to_binary_stl};
 
 /// Reads a mesh file, choosing the format by extension (`.stl`, `.ply`,

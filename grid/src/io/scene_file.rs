@@ -27,6 +27,12 @@
 //!
 //! [grid]
 //! resolution = [100, 100, 100]         # or "auto"
+//!
+//! [job]                                # a machining job (gcode-job), optional
+//! gcode = "bracket.nc"                 # relative to this file
+//! tools = "tools.toml"                 # or a LinuxCNC .tbl
+//! tolerance = 0.01                     # mm, optional
+//! tbl_units = "mm"                     # a .tbl table's units, optional
 //! ```
 //!
 //! Transforms apply scale, then rotation (degrees about x, then y, then z),
@@ -54,6 +60,24 @@ pub struct SceneFile {
     pub camera: Option<CameraSpec>,
     /// Grid settings.
     pub grid: Option<GridSpec>,
+    /// A machining job whose swept volumes follow the `subtract` ones.
+    pub job: Option<JobSpec>,
+}
+
+/// A machining job in a scene file (`[job]`): a G-code program and its tool
+/// table, paths relative to the scene file. This crate only reads the keys;
+/// reading the program and sweeping its tools is the `gcode-job` crate's.
+#[derive(Debug, Deserialize, Clone, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct JobSpec {
+    /// The program.
+    pub gcode: PathBuf,
+    /// The tool table (`.toml`, or LinuxCNC `.tbl`).
+    pub tools: PathBuf,
+    /// The chord error of arcs and round tools, mm.
+    pub tolerance: Option<f64>,
+    /// The units of a `.tbl` table's numbers: "mm" or "in".
+    pub tbl_units: Option<String>,
 }
 
 /// One or more meshes with an optional transform.
@@ -229,6 +253,11 @@ pub fn load_scene_file(path: &Path, progress: &dyn Fn(usize, usize)) -> Result<S
     if let Some(c) = &file.camera {
         scene.camera = Some(c.apply(Camera::default()));
     }
+    scene.job = file.job.as_ref().map(|j| JobSpec {
+        gcode: dir.join(&j.gcode),
+        tools: dir.join(&j.tools),
+        ..j.clone()
+    });
     if let Some(GridSpec {
         resolution: Some(r),
     }) = &file.grid

@@ -11,6 +11,9 @@
 #                                   viewer's presentation (~8 min)
 #   bash bench/gpu/run.sh ab        .gpu/xtask-base against .gpu/xtask, interleaved
 #                                   rounds of the quick rows and the whole replay
+#   bash bench/gpu/run.sh jobs      the machining jobs of scenes/jobs: build, vk-single
+#                                   f32 / adaptive / f64 against cpu-single f64,
+#                                   cpu-packet against cpu-single, a replay (~5 min)
 #
 # The Vulkan loader comes from the .debs in .gl/ (bench/gpu/README.md).
 set -u
@@ -67,8 +70,22 @@ ab)
         done
     done
     ;;
+jobs)
+    T=scenes/jobs/tools.toml
+    for j in pocket6k finish15k; do
+        J="--gcode scenes/jobs/$j.nc --tools $T"
+        run "$j cpu-single f64 (reference)" 120 $J --frames 3 --caster cpu-single --precision f64 --threads "$THREADS" --exr "$OUT/ref.exr"
+        run "$j cpu-single f32" 120 $J --frames 5 --caster cpu-single --threads "$THREADS" --reference "$OUT/ref.exr"
+        run "$j cpu-packet f32" 120 $J --frames 5 --caster cpu-packet --threads "$THREADS" --reference "$OUT/ref.exr"
+        run "$j vk-single f32" 120 $J --frames 30 --caster vk-single --no-readback --reference "$OUT/ref.exr"
+        run "$j vk-single adaptive" 120 $J --frames 30 --caster vk-single --precision adaptive --no-readback --reference "$OUT/ref.exr"
+        run "$j vk-single f64" 120 $J --frames 30 --caster vk-single --precision f64 --no-readback --reference "$OUT/ref.exr"
+        run "$j replay, 100 volumes a frame" 150 $J --caster vk-single --animate 100 --no-readback
+    done
+    rm -f "$OUT/ref.exr"
+    ;;
 *)
-    echo "unknown mode $MODE (quick, full, ab)"
+    echo "unknown mode $MODE (quick, full, ab, jobs)"
     exit 2
     ;;
 esac
@@ -94,7 +111,7 @@ python3 - "$OUT/results.jsonl" <<'PY'
 import json, sys
 rows = [json.loads(l) for l in open(sys.argv[1])]
 print()
-print(f"{'run':<34} {'cast ms':>9} {'min':>8} {'wrong':>6} {'recast':>7} {'volumes/s':>10} {'ms/volume':>10}")
+print(f"{'run':<34} {'cast ms':>9} {'min':>8} {'wrong':>6} {'recast':>7} {'volumes/s':>10} {'ms/volume':>10} {'build ms':>9}")
 for row in rows:
     r = row["r"]
     if "error" in r:
@@ -106,7 +123,8 @@ for row in rows:
     cast = r.get('cast_ms')
     if 'volumes_per_s_wall' in r and r.get('batches'):
         cast = r['cast_ms'] / r['batches']
-    print(f"{row['label']:<34} {cast if cast is not None else float('nan'):9.3f} {f('cast_ms_min', '%8.3f')} {f('wrong_pixels', '%6d')} {f('recast_rays', '%7d')} {vps:>10} {lat:>10}")
+    build = (r.get('load_ms') or 0) + (r.get('build_ms') or 0)
+    print(f"{row['label']:<34} {cast if cast is not None else float('nan'):9.3f} {f('cast_ms_min', '%8.3f')} {f('wrong_pixels', '%6d')} {f('recast_rays', '%7d')} {vps:>10} {lat:>10} {build:9.0f}")
 if rows:
     print(rows[-1]["r"].get("device", ""))
 PY

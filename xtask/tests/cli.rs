@@ -1054,3 +1054,52 @@ fn a_scene_files_job_and_its_replay_name_the_program_lines() {
     assert!(lines.windows(2).all(|w| w[0] <= w[1]), "{lines:?}");
     assert_eq!(*lines.last().unwrap(), 51, "{lines:?}");
 }
+
+#[test]
+fn vulkan_casts_a_gcode_job_as_the_cpu_casts_it_in_f64() {
+    // cpu-single f64 matches the tools' lower envelope (gcode-job's
+    // tests/cast.rs); vk-single in every precision matches it here.
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap();
+    let job = root.join("scenes/jobs/bracket.nc").display().to_string();
+    let tools = root.join("scenes/jobs/tools.toml").display().to_string();
+    let reference = tmp("gcode-vk").join("ref.exr").display().to_string();
+    let base = [
+        "render",
+        "--gcode",
+        &job,
+        "--tools",
+        &tools,
+        "--stock-box",
+        "0,0,-10,90,65,0",
+        "--size",
+        "96x72",
+        "--json",
+    ];
+    let with = |extra: &[&str]| {
+        let mut v: Vec<&str> = base.to_vec();
+        v.extend_from_slice(extra);
+        last_json(&run_ok(&v))
+    };
+    with(&[
+        "--caster",
+        "cpu-single",
+        "--precision",
+        "f64",
+        "--exr",
+        &reference,
+    ]);
+    for p in ["f32", "adaptive", "f64"] {
+        let v = with(&[
+            "--caster",
+            "vk-single",
+            "--precision",
+            p,
+            "--reference",
+            &reference,
+        ]);
+        assert!(v["device"].as_str().unwrap().starts_with("vulkan: "), "{v}");
+        assert_eq!(v["wrong_pixels"], 0, "{p}: {v}");
+    }
+}

@@ -9,6 +9,10 @@ use crate::words::{parse_line, Word};
 use crate::{JobError, ToolTable};
 use grid::glam::DVec3;
 
+/// The most chords one arc may take (a larger radius or number of turns at
+/// the tolerance is refused rather than filling the memory).
+pub const MAX_ARC_CHORDS: usize = 1_000_000;
+
 /// How the tool moved.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum MoveKind {
@@ -728,7 +732,19 @@ impl State<'_> {
             std::f64::consts::FRAC_PI_2
         }
         .min(std::f64::consts::FRAC_PI_2);
-        let chords = (sweep.abs() / step).ceil().max(1.0) as usize;
+        let chords = (sweep.abs() / step).ceil().max(1.0);
+        if chords > MAX_ARC_CHORDS as f64 {
+            return Err(self.err(
+                line,
+                &first,
+                format!(
+                    "an arc of radius {r} mm over {:.0}° needs {chords:.0} chords at {} mm, more than {MAX_ARC_CHORDS}",
+                    sweep.abs().to_degrees(),
+                    self.tolerance
+                ),
+            ));
+        }
+        let chords = chords as usize;
         let mut prev = start;
         for k in 1..=chords {
             let f = k as f64 / chords as f64;

@@ -291,6 +291,14 @@ fn unsupported_and_malformed_programs_name_the_line_and_word() {
         ("G21\nM98 P100\n", "job.nc:2: `M98`: subprograms"),
         ("G21\nG10 L1 P1 Z3\n", "job.nc:2: `G10`: only G10 L2"),
         ("G21\nT1 M6\nG0 X1 X2\n", "job.nc:3: `X2`: X twice"),
+        (
+            "G21\nT1 M6\nG0 X0 Y0 Z0\nG2 X0 Y0 I1 P100000000\n",
+            "job.nc:4: `X0`: an arc of radius 1 mm over",
+        ),
+        (
+            "G21\nT1 M6\nG0 X0 Y0 Z0\nG2 X2000000000000 Y0 R1000000000000\n",
+            "job.nc:4: `X2000000000000`: an arc of radius 1000000000000 mm",
+        ),
     ] {
         let e = err(text);
         assert!(e.starts_with(says), "{text:?}: {e}");

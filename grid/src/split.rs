@@ -296,9 +296,8 @@ impl<S: Real> FlatGrid<S> {
     /// axes one cell thick), recursively. Fails when a single cell does
     /// not fit. The boxes are sized by counting (no part is built until
     /// its box fits), then every part is built in one pass over the grid
-    /// (a part built and dropped at every level of the tree, each pass over
-    /// the whole grid, took 7 s for `menger:5`'s 16 parts at 201³ on the
-    /// H100 machine, 0.66 s for the whole scene).
+    /// (rather than a part built and dropped at every level of the tree,
+    /// each a pass over the whole grid; bench/PERF.md).
     pub fn split(&self, budget: &Budget) -> Result<(Vec<Part<S>>, SplitTree), SplitError> {
         let mut boxes = Vec::new();
         let mut seen = vec![u32::MAX; self.triangles.len()];

@@ -992,13 +992,17 @@ fn stress_holds_every_row_to_its_case_bound() {
     assert!(run_err(&["stress", "menger:2"]).contains("no positional"));
 }
 
-#[test]
-fn render_gcode_job_reports_moves_and_frames_the_stock() {
+/// The path of `name` in the repository's `scenes/jobs`.
+fn example_job(name: &str) -> String {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
         .parent()
         .unwrap();
-    let job = root.join("scenes/jobs/bracket.nc").display().to_string();
-    let tools = root.join("scenes/jobs/tools.toml").display().to_string();
+    root.join("scenes/jobs").join(name).display().to_string()
+}
+
+#[test]
+fn render_gcode_job_reports_moves_and_frames_the_stock() {
+    let [job, tools] = [example_job("bracket.nc"), example_job("tools.toml")];
     let out = run_ok(&[
         "render",
         "--gcode",
@@ -1034,10 +1038,7 @@ fn render_gcode_job_reports_moves_and_frames_the_stock() {
 
 #[test]
 fn a_scene_files_job_and_its_replay_name_the_program_lines() {
-    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .unwrap();
-    let file = root.join("scenes/jobs/bracket.toml").display().to_string();
+    let file = example_job("bracket.toml");
     let out = run_ok(&["render", &file, "--size", "48x36", "--json"]);
     let v: serde_json::Value = serde_json::from_str(&out).unwrap();
     assert_eq!(v["program_lines"], 54);
@@ -1059,11 +1060,7 @@ fn a_scene_files_job_and_its_replay_name_the_program_lines() {
 fn vulkan_casts_a_gcode_job_as_the_cpu_casts_it_in_f64() {
     // cpu-single f64 matches the tools' lower envelope (gcode-job's
     // tests/cast.rs); vk-single in every precision matches it here.
-    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .unwrap();
-    let job = root.join("scenes/jobs/bracket.nc").display().to_string();
-    let tools = root.join("scenes/jobs/tools.toml").display().to_string();
+    let [job, tools] = [example_job("bracket.nc"), example_job("tools.toml")];
     let reference = tmp("gcode-vk").join("ref.exr").display().to_string();
     let base = [
         "render",

@@ -95,6 +95,19 @@ impl Job {
         stock: Option<Aabb>,
     ) -> Result<Job, JobError> {
         let program = program::read(source_name, text, tools, tolerance)?;
+        Job::from_program(program, tools, tolerance, stock)
+    }
+
+    /// Sweeps a program already read ([`program::read`] with the same
+    /// tools and tolerance): [`Job::new`] without the reading.
+    pub fn from_program(
+        program: Program,
+        tools: &ToolTable,
+        tolerance: f64,
+        stock: Option<Aabb>,
+    ) -> Result<Job, JobError> {
+        let source_name = program.name.clone();
+        let source_name = source_name.as_str();
         let mut solids: BTreeMap<u32, ToolSolid> = BTreeMap::new();
         for m in &program.moves {
             if solids.contains_key(&m.tool) {

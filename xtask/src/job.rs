@@ -18,19 +18,19 @@ use std::time::Instant;
 pub struct JobInfo {
     /// Straight moves read (arcs as their chords).
     pub moves: usize,
-    /// Volumes swept (after skipping and merging).
-    pub volumes: usize,
-    /// Reading the program, ms.
+    /// Reading the program into moves, ms.
     pub gcode_ms: f64,
-    /// Sweeping and adding the volumes to the scene, ms.
+    /// Sweeping the moves and adding the volumes to the scene (which
+    /// validates each), ms.
     pub sweep_ms: f64,
     /// Program lines read.
     pub lines: usize,
-    /// Moves skipped (zero length, clear of the stock) and merged.
+    /// Moves skipped: zero length, or clear of the stock.
     pub skipped: usize,
     /// Moves merged into the move before.
     pub merged: usize,
-    /// Each volume's last program line, in structure order.
+    /// Each volume's last program line, in structure order (one entry a
+    /// volume swept).
     pub lines_of: Vec<usize>,
 }
 
@@ -109,9 +109,10 @@ pub fn sweep_into(spec: &JobSpec, start: Start) -> Result<(Scene, JobInfo)> {
         Start::Stock(_, m) => m.as_ref().map(|m| m.bounds()),
         Start::Scene(s) => Some(s.stock_bounds()),
     };
-    let job = Job::new(&gcode, &text, &tools, tolerance, given)?;
+    let program = gcode_job::program::read(&gcode, &text, &tools, tolerance)?;
     let gcode_ms = ms(t);
     let t = Instant::now();
+    let job = Job::from_program(program, &tools, tolerance, given)?;
     let mut scene = match start {
         Start::Stock(name, stock) => {
             let stock = stock.unwrap_or_else(|| Mesh::cuboid(job.stock.min, job.stock.max));
@@ -125,20 +126,20 @@ pub fn sweep_into(spec: &JobSpec, start: Start) -> Result<(Scene, JobInfo)> {
             s
         }
     };
-    for v in &job.volumes {
+    let lines_of = job.volumes.iter().map(|v| v.lines.1).collect();
+    for v in job.volumes {
         let label = format!("{gcode}:{} T{}", v.lines.0, v.tool);
-        scene.add_volume(v.mesh.clone(), &label)?;
+        scene.add_volume(v.mesh, &label)?;
     }
-    scene.warnings.extend(job.program.warnings.iter().cloned());
+    scene.warnings.extend(job.program.warnings);
     let info = JobInfo {
         moves: job.program.moves.len(),
-        volumes: job.volumes.len(),
         gcode_ms,
         sweep_ms: ms(t),
         lines: job.program.lines,
         skipped: job.skipped_zero + job.skipped_clear,
         merged: job.merged,
-        lines_of: job.volumes.iter().map(|v| v.lines.1).collect(),
+        lines_of,
     };
     Ok((scene, info))
 }

@@ -707,7 +707,7 @@ pub fn run(argv: &[String]) -> Result<()> {
     let mut summary = summary;
     if let Some(j) = &job {
         summary["moves"] = j.moves.into();
-        summary["volumes"] = j.volumes.into();
+        summary["volumes"] = j.lines_of.len().into();
         summary["program_lines"] = j.lines.into();
         summary["moves_skipped"] = j.skipped.into();
         summary["moves_merged"] = j.merged.into();

@@ -3,7 +3,8 @@
 //!
 //! # Tolerance (derived)
 //! A caster in precision `S` computes `t` from coordinates of magnitude at
-//! most `M = |eye|∞ + t + E` (`E`: the scene's extent): the ray direction
+//! most `M = |eye|∞ + t + E` (`E`: the scene's extent; an orthographic
+//! camera adds the spread of its ray origins): the ray direction
 //! (normalisation, ~6 roundings), the offset to the vertices (1), the shear
 //! (2), the edge functions (3), the scaled distance (3) and the division
 //! (1) — 16 roundings, each of relative size `ε/2`. We allow twice that,
@@ -18,13 +19,15 @@
 //! met at angle θ by about `t·NUDGE·tan θ`, so a larger change is another
 //! surface, or a face met within 0.9° of parallel). Such a ray passes within
 //! a hair of an edge or along a face, where any finite precision may
-//! legitimately differ.
+//! legitimately differ. An orthographic camera's rays are all parallel:
+//! they are moved sideways by `NUDGE·(|eye|∞ + E)` instead, along the
+//! diagonals of right and up as well (a ray along the edge of two faces
+//! parallel to the view stays in one of them under a nudge along one axis).
 
-use crate::nearest::clip_interval;
 use crate::par;
 use crate::reference::Reference;
 use grid::glam::DVec3;
-use grid::{Camera, Hit, HitBuffer, Precision};
+use grid::{Camera, Hit, HitBuffer, PixelRay, Precision};
 use std::sync::Mutex;
 
 /// The nudge angle of the grazing test: 10⁻⁵ rad, about 100 times the
@@ -49,9 +52,18 @@ impl Tolerance {
             Precision::F32 => <f32 as grid::Real>::gamma_bound(32) as f64,
             Precision::F64 => <f64 as grid::Real>::gamma_bound(32),
         };
+        // An orthographic camera's origins lie up to half its view's
+        // diagonal from the eye.
+        let spread = match camera.ortho {
+            Some(_) => {
+                let f = camera.frame();
+                f.th * (1.0 + f.aspect)
+            }
+            None => 0.0,
+        };
         Self {
             rel,
-            base: camera.eye.abs().max_element() + extent,
+            base: camera.eye.abs().max_element() + spread + extent,
         }
     }
 
@@ -167,24 +179,55 @@ pub fn compare(
     a
 }
 
-/// The reference answer of the ray through unit direction `d`, and whether
-/// it is grazing: the answer changes under a nudge of [`NUDGE`] radians
-/// along ±right and ±up (see the module documentation).
+/// The reference answer of a pixel's ray, and whether it is grazing: the
+/// answer changes under a nudge of [`NUDGE`] radians along ±right and ±up
+/// (see the module documentation). An orthographic camera's parallel rays
+/// are nudged sideways instead, by `NUDGE` times the tolerance's scale,
+/// along the diagonals too.
 pub fn trace_grazing(
     reference: &Reference,
     camera: &Camera,
     tol: &Tolerance,
-    d: DVec3,
+    ray: &PixelRay,
 ) -> (Option<Hit>, bool) {
     let f = camera.frame();
-    let (t0, t1) = clip_interval(camera, d.dot(f.f));
-    let centre = reference.trace(camera.eye, d, t0, t1);
-    let grazing = [f.r, -f.r, f.v, -f.v].iter().any(|off| {
-        let dn = (d + *off * NUDGE).normalize();
-        let (n0, n1) = clip_interval(camera, dn.dot(f.f));
-        match (centre, reference.trace(camera.eye, dn, n0, n1)) {
+    let centre = reference.trace_ray(ray);
+    let shift = NUDGE * tol.base;
+    // Parallel rays along an edge of two faces parallel to the view axis
+    // (a top view of a box's corner) stay in a face under a nudge along r
+    // or v alone: the diagonals too.
+    let diagonals = [f.r + f.v, f.r - f.v, -f.r + f.v, -f.r - f.v].map(|d| d.normalize());
+    let offsets: &[DVec3] = if f.ortho {
+        &[
+            f.r,
+            -f.r,
+            f.v,
+            -f.v,
+            diagonals[0],
+            diagonals[1],
+            diagonals[2],
+            diagonals[3],
+        ]
+    } else {
+        &[f.r, -f.r, f.v, -f.v]
+    };
+    let grazing = offsets.iter().any(|off| {
+        let (nudged, moved) = if f.ortho {
+            (
+                reference.trace(ray.o + *off * shift, ray.d, ray.t0, ray.t1),
+                shift,
+            )
+        } else {
+            let dn = (ray.d + *off * NUDGE).normalize();
+            let (n0, n1) = f.clip(camera, dn);
+            (
+                reference.trace(ray.o, dn, n0, n1),
+                NUDGE * centre.map_or(0.0, |h| h.t),
+            )
+        };
+        match (centre, nudged) {
             (None, None) => false,
-            (Some(a), Some(b)) => !tol.same(a.t, b.t) && (a.t - b.t).abs() > 64.0 * NUDGE * a.t,
+            (Some(a), Some(b)) => !tol.same(a.t, b.t) && (a.t - b.t).abs() > 64.0 * moved,
             _ => true,
         }
     });
@@ -204,8 +247,8 @@ pub fn grazing_mask(
         camera,
         threads,
         || (),
-        |_, i, j, d| {
-            let (centre, grazing) = trace_grazing(reference, camera, tol, d);
+        |_, i, j, ray| {
+            let (centre, grazing) = trace_grazing(reference, camera, tol, ray);
             if grazing {
                 mask.lock().unwrap_or_else(|e| e.into_inner())[(j * camera.width + i) as usize] =
                     true;

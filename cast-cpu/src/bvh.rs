@@ -2,8 +2,9 @@
 //! classification buy. An `obvhs` BVH over every triangle of the scene (no
 //! grid, no classification); each ray gathers the crossings of every leaf
 //! it visits (`ray_traverse_anyhit`), de-duplicates, sorts and counts them
-//! with the same tie rule as the other casters, from the eye's exact
-//! containment.
+//! with the same tie rule as the other casters, from the exact containment
+//! of the ray's origin (the eye's, once; an orthographic view's per ray,
+//! by a parity ray through the tree).
 //!
 //! Traversal is obvhs's, in f32; the hit tests are ours (watertight, with
 //! the tie rule — obvhs's own triangle test is not watertight), in the
@@ -16,14 +17,14 @@
 //! `classify::ClassifiedGrid::add_volume`; [`BvhScene::build`] is the full
 //! rebuild.
 
-use crate::counting::{counter_at, visible_crossing, Crossing};
-use crate::nearest::clip_interval;
+use crate::counting::{counter_at, counter_dir, counter_of_crossings, visible_crossing, Crossing};
 use crate::oracle::triangle_records;
 use crate::par;
 use crate::tri::{watertight, Ray, WatertightRay};
 use grid::flat::TRI_FLAG_STOCK;
+use grid::glam::DVec3;
 use grid::glam::Vec3A;
-use grid::{Camera, Hit, HitBuffer, Real, Scene};
+use grid::{Camera, Hit, HitBuffer, Real, Scene, V3};
 use obvhs::aabb::Aabb as BAabb;
 use obvhs::bvh2::Bvh2;
 
@@ -113,21 +114,31 @@ impl BvhScene {
 /// One frame with the BVH caster in precision `S`.
 pub fn cast<S: Real>(scene: &Scene, bvh: &BvhScene, camera: &Camera, threads: usize) -> HitBuffer {
     let tris = triangle_records::<S>(scene);
-    let eye_counter = counter_at(scene, camera.eye);
-    let frame = camera.frame();
-    let o32 = camera.eye.as_vec3();
+    // Parallel rays start at points of their own: their counters by parity
+    // rays through the tree, in f64 (counter_at's test).
+    let parity = camera.ortho.map(|_| triangle_records::<f64>(scene));
+    let eye_counter = if parity.is_none() {
+        counter_at(scene, camera.eye)
+    } else {
+        0
+    };
     par::frame(
         camera,
         threads,
-        Vec::new,
-        |events: &mut Vec<Crossing<S>>, _, _, d| {
-            let (t0, t1) = clip_interval(camera, d.dot(frame.f));
-            let ray = Ray::<S>::new(camera.eye, d);
+        || (Vec::new(), Vec::new()),
+        |(events, crossed): &mut (Vec<Crossing<S>>, Vec<u32>), _, _, pr| {
+            let (t0, t1) = (pr.t0, pr.t1);
+            let eye_counter = match &parity {
+                None => eye_counter,
+                Some(t64) => bvh.counter_at(t64, pr.o, crossed),
+            };
+            let ray = Ray::<S>::new(pr.o, pr.d);
             let wray = WatertightRay::new(ray.o, ray.d);
             events.clear();
             // No far bound: every crossing up to the far plane must be counted,
             // and `visible_crossing` drops hits beyond it.
-            let r = obvhs::ray::Ray::new_inf(Vec3A::from(o32), Vec3A::from(d.as_vec3()));
+            let r =
+                obvhs::ray::Ray::new_inf(Vec3A::from(pr.o.as_vec3()), Vec3A::from(pr.d.as_vec3()));
             bvh.bvh.ray_traverse_anyhit(r, |_, slot| {
                 let id = bvh.bvh.primitive_indices[slot];
                 let tri = &tris[id as usize];
@@ -150,4 +161,28 @@ pub fn cast<S: Real>(scene: &Scene, bvh: &BvhScene, camera: &Camera, threads: us
             })
         },
     )
+}
+
+impl BvhScene {
+    /// [`counter_at`]`(scene, p)` through the tree: the parity ray's
+    /// crossings of the f64 records `tris` in the leaves it visits
+    /// (`crossed` is scratch).
+    fn counter_at(
+        &self,
+        tris: &[grid::flat::TriRecord<f64>],
+        p: DVec3,
+        crossed: &mut Vec<u32>,
+    ) -> i32 {
+        let d = counter_dir();
+        let ray = WatertightRay::<f64>::new(V3::from_dvec3(p), V3::from_dvec3(d));
+        crossed.clear();
+        let r = obvhs::ray::Ray::new_inf(Vec3A::from(p.as_vec3()), Vec3A::from(d.as_vec3()));
+        self.bvh.ray_traverse_anyhit(r, |_, slot| {
+            let tri = &tris[self.bvh.primitive_indices[slot] as usize];
+            if watertight(&ray, tri).is_some_and(|h| h.t > 0.0) {
+                crossed.push(tri.structure);
+            }
+        });
+        counter_of_crossings(crossed)
+    }
 }

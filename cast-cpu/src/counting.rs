@@ -11,7 +11,7 @@
 //!   structure in the cell answers for it; secondary rays only for the
 //!   structures the primary ray does not hit there.
 
-use crate::nearest::{clip_interval, Dda};
+use crate::nearest::Dda;
 use crate::par;
 use crate::tri::{
     intersect_flagged, watertight, watertight_t_bound, EdgeWatch, Ray, TestRay, TriTest,
@@ -19,7 +19,7 @@ use crate::tri::{
 };
 use grid::flat::{FlatGrid, TriRecord, TRI_FLAG_BOX, TRI_FLAG_STOCK};
 use grid::glam::DVec3;
-use grid::{Camera, Hit, HitBuffer, Real, Scene, V3};
+use grid::{Camera, Hit, HitBuffer, PixelRay, Real, Scene, V3};
 
 /// How the counter is found.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -736,39 +736,28 @@ pub fn frame_stats<S: Real>(flat: &FlatGrid<S>, camera: &Camera, test: TriTest) 
         test,
         ..Scratch::default()
     };
-    each_ray(camera, |d, t0, t1| {
-        count_ray(flat, camera.eye, d, (t0, t1), &mut scratch)
-    });
+    each_ray(camera, |pr| count_ray(flat, pr, &mut scratch));
     scratch.stats
 }
 
-/// Every pixel's unit ray direction and clip interval, in scan order.
-fn each_ray(camera: &Camera, mut f: impl FnMut(DVec3, f64, f64)) {
-    let frame = camera.frame();
+/// Every pixel's ray, in scan order.
+fn each_ray(camera: &Camera, mut f: impl FnMut(&PixelRay)) {
     for j in 0..camera.height {
         for i in 0..camera.width {
-            let d = frame.ray_dir(camera.width, camera.height, i, j);
-            let (t0, t1) = clip_interval(camera, d.dot(frame.f));
-            f(d, t0, t1);
+            f(&camera.ray(i, j));
         }
     }
 }
 
 /// `cpu-single`'s trace of one ray in `S`, for its work counters in
 /// `scratch` (the answer is discarded).
-fn count_ray<S: Real>(
-    flat: &FlatGrid<S>,
-    eye: DVec3,
-    d: DVec3,
-    (t0, t1): (f64, f64),
-    scratch: &mut Scratch<S>,
-) {
-    let ray = Ray::<S>::new(eye, d);
+fn count_ray<S: Real>(flat: &FlatGrid<S>, pr: &PixelRay, scratch: &mut Scratch<S>) {
+    let ray = Ray::<S>::new(pr.o, pr.d);
     let _ = trace_event(
         flat,
         &ray,
-        S::from_f64(t0),
-        S::from_f64(t1),
+        S::from_f64(pr.t0),
+        S::from_f64(pr.t1),
         Mode::CellPrimary,
         0,
         scratch,
@@ -807,13 +796,13 @@ pub fn adaptive_stats(
         ..Scratch::default()
     };
     let mut out = AdaptiveStats::default();
-    each_ray(camera, |d, t0, t1| {
+    each_ray(camera, |pr| {
         s32.stats = RayStats::default();
-        count_ray(flat32, camera.eye, d, (t0, t1), &mut s32);
+        count_ray(flat32, pr, &mut s32);
         out.all.add(&s32.stats);
         if s32.uncertain {
             out.uncertain.add(&s32.stats);
-            count_ray(flat64, camera.eye, d, (t0, t1), &mut s64);
+            count_ray(flat64, pr, &mut s64);
         }
     });
     out.recast = s64.stats;
@@ -824,8 +813,7 @@ pub fn adaptive_stats(
 /// containing it, the inverted stock included (exact point-in-mesh by
 /// crossing parity, f64, every triangle: once per frame).
 pub fn counter_at(scene: &Scene, p: DVec3) -> i32 {
-    // An irrational direction: no alignment with generated geometry.
-    let d = DVec3::new(0.471_592_653_6, 0.272_843_189_7, 0.838_235_294_1).normalize();
+    let d = counter_dir();
     let ray = WatertightRay::<f64>::new(V3::from_dvec3(p), V3::from_dvec3(d));
     let mut counter = 0;
     for (id, info) in scene.structures().iter().enumerate() {
@@ -845,6 +833,60 @@ pub fn counter_at(scene: &Scene, p: DVec3) -> i32 {
     counter
 }
 
+/// The direction of [`counter_at`]'s parity rays: irrational, so that it is
+/// aligned with no generated geometry.
+pub(crate) fn counter_dir() -> DVec3 {
+    DVec3::new(0.471_592_653_6, 0.272_843_189_7, 0.838_235_294_1).normalize()
+}
+
+/// The counter of a point from the structures its parity ray crossed (one
+/// entry per crossing, any order; sorted here): minus the volumes crossed
+/// an odd number of times, minus one more when the stock (structure 0) was
+/// crossed an even number of times (the point is outside it).
+pub(crate) fn counter_of_crossings(structures: &mut [u32]) -> i32 {
+    structures.sort_unstable();
+    let mut counter = 0;
+    let mut stock_inside = false;
+    for run in structures.chunk_by(|a, b| a == b) {
+        let odd = run.len() % 2 == 1;
+        if run[0] == 0 {
+            stock_inside = odd;
+        } else {
+            counter -= i32::from(odd);
+        }
+    }
+    counter - i32::from(!stock_inside)
+}
+
+/// The counter at the origins of a frame's rays, for the casters that
+/// count from the origin ([`Mode::Global`], the oracle, the BVH): one
+/// point-in-mesh test per frame for a pinhole camera (every ray starts at
+/// the eye), one per ray for an orthographic camera (each ray starts at its
+/// own point of the view plane), `O(triangles)` each.
+pub(crate) struct OriginCounter<'a> {
+    scene: &'a Scene,
+    /// The eye's counter (pinhole), or `None`: per ray.
+    eye: Option<i32>,
+}
+
+impl<'a> OriginCounter<'a> {
+    /// The counter for `camera`'s rays (`needed` false: every answer is 0,
+    /// nothing is computed).
+    pub(crate) fn new(scene: &'a Scene, camera: &Camera, needed: bool) -> Self {
+        let eye = match (needed, camera.ortho) {
+            (false, _) => Some(0),
+            (true, None) => Some(counter_at(scene, camera.eye)),
+            (true, Some(_)) => None,
+        };
+        Self { scene, eye }
+    }
+
+    /// The counter at the origin `o` of one of the frame's rays.
+    pub(crate) fn at(&self, o: DVec3) -> i32 {
+        self.eye.unwrap_or_else(|| counter_at(self.scene, o))
+    }
+}
+
 /// A whole frame with a counting caster.
 pub fn cast<S: Real>(
     scene: &Scene,
@@ -854,26 +896,20 @@ pub fn cast<S: Real>(
     mode: Mode,
     test: TriTest,
 ) -> HitBuffer {
-    let frame = camera.frame();
-    let eye_counter = if mode == Mode::Global {
-        counter_at(scene, camera.eye)
-    } else {
-        0
-    };
+    let origin_counter = OriginCounter::new(scene, camera, mode == Mode::Global);
     let init = || Scratch {
         test,
         ..Scratch::default()
     };
-    par::frame(camera, threads, init, |scratch, _, _, d| {
-        let (t0, t1) = clip_interval(camera, d.dot(frame.f));
-        let ray = Ray::<S>::new(camera.eye, d);
+    par::frame(camera, threads, init, |scratch, _, _, pr| {
+        let ray = Ray::<S>::new(pr.o, pr.d);
         trace(
             flat,
             &ray,
-            S::from_f64(t0),
-            S::from_f64(t1),
+            S::from_f64(pr.t0),
+            S::from_f64(pr.t1),
             mode,
-            eye_counter,
+            origin_counter.at(pr.o),
             scratch,
         )
     })
@@ -902,12 +938,7 @@ pub fn cast_adaptive(
     mode: Mode,
     test: TriTest,
 ) -> (HitBuffer, usize) {
-    let frame = camera.frame();
-    let eye_counter = if mode == Mode::Global {
-        counter_at(scene, camera.eye)
-    } else {
-        0
-    };
+    let origin_counter = OriginCounter::new(scene, camera, mode == Mode::Global);
     // A grid f32 cannot resolve goes to f64 whole (see
     // `GridMeta::f32_resolves`).
     if !flat32.meta.f32_resolves() {
@@ -928,15 +959,16 @@ pub fn cast_adaptive(
             },
         )
     };
-    let hits = par::frame(camera, threads, init, |(s32, s64), _, _, d| {
-        let (t0, t1) = clip_interval(camera, d.dot(frame.f));
-        let r32 = Ray::<f32>::new(camera.eye, d);
+    let hits = par::frame(camera, threads, init, |(s32, s64), _, _, pr| {
+        let (t0, t1) = (pr.t0, pr.t1);
+        let eye_counter = origin_counter.at(pr.o);
+        let r32 = Ray::<f32>::new(pr.o, pr.d);
         let hit = trace(flat32, &r32, t0 as f32, t1 as f32, mode, eye_counter, s32);
         if !s32.uncertain {
             return hit;
         }
         recast.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-        let r64 = Ray::<f64>::new(camera.eye, d);
+        let r64 = Ray::<f64>::new(pr.o, pr.d);
         trace(flat64, &r64, t0, t1, mode, eye_counter, s64)
     });
     (hits, recast.into_inner())

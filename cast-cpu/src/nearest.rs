@@ -6,12 +6,6 @@ use crate::tri::{moller_trumbore, Ray};
 use grid::flat::{FlatGrid, Occupancy};
 use grid::{Aabb, Camera, Hit, HitBuffer, Real, Scene, V3};
 
-/// The ray parameter interval `[t_near, t_far]` that the camera's clip
-/// planes leave for a ray whose direction makes `cos_f` with the view axis.
-pub fn clip_interval(camera: &Camera, cos_f: f64) -> (f64, f64) {
-    (camera.near / cos_f, camera.far / cos_f)
-}
-
 /// The interval of `ray` in the closed box `[lo, hi]`, within `span`.
 ///
 /// An axis the ray does not move along is inside the slab when the origin
@@ -293,15 +287,13 @@ pub fn cast<S: Real>(flat: &FlatGrid<S>, camera: &Camera, threads: usize) -> Hit
 where
     FlatGrid<S>: Sync,
 {
-    let frame = camera.frame();
     par::frame(
         camera,
         threads,
         || (),
-        |_, _, _, d| {
-            let (t0, t1) = clip_interval(camera, d.dot(frame.f));
-            let ray = Ray::<S>::new(camera.eye, d);
-            trace(flat, &ray, S::from_f64(t0), S::from_f64(t1))
+        |_, _, _, pr| {
+            let ray = Ray::<S>::new(pr.o, pr.d);
+            trace(flat, &ray, S::from_f64(pr.t0), S::from_f64(pr.t1))
         },
     )
 }
@@ -316,19 +308,18 @@ pub fn brute_force_nearest(
     camera: &Camera,
     threads: usize,
 ) -> HitBuffer {
-    let frame = camera.frame();
     let tris = crate::oracle::triangle_records::<f64>(scene);
     par::frame(
         camera,
         threads,
         || (),
-        |_, _, _, d| {
-            let (t0, t1) = clip_interval(camera, d.dot(frame.f));
-            let ray = Ray::<f64>::new(camera.eye, d);
+        |_, _, _, pr| {
+            let (t0, t1) = (pr.t0, pr.t1);
+            let ray = Ray::<f64>::new(pr.o, pr.d);
             let mut best: Option<Hit> = None;
             for tri in &tris {
                 if let Some(h) = moller_trumbore(&ray, tri) {
-                    let inside = region.contains(camera.eye + d * h.t);
+                    let inside = region.contains(pr.o + pr.d * h.t);
                     if inside && h.t >= t0 && h.t <= t1 && best.is_none_or(|b| h.t < b.t) {
                         best = Some(Hit {
                             t: h.t,

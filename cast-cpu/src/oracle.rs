@@ -1,9 +1,8 @@
 //! `cpu-oracle`: the exact reference for tests — no grid, every triangle of
 //! every structure against every ray, global counting over all hits from
-//! the eye's exact containment. `O(pixels × triangles)`: slow by design.
+//! the ray origin's exact containment. `O(pixels × triangles)`: slow by design.
 
-use crate::counting::{counter_at, visible_crossing, Crossing};
-use crate::nearest::clip_interval;
+use crate::counting::{visible_crossing, Crossing, OriginCounter};
 use crate::par;
 use crate::tri::{watertight, Ray, WatertightRay};
 use grid::flat::{tri_record, TriRecord, TRI_FLAG_STOCK};
@@ -20,15 +19,15 @@ pub fn triangle_records<S: Real>(scene: &Scene) -> Vec<TriRecord<S>> {
 /// The oracle for a whole frame in precision `S` (the reference is `f64`).
 pub fn cast<S: Real>(scene: &Scene, camera: &Camera, threads: usize) -> HitBuffer {
     let tris = triangle_records::<S>(scene);
-    let eye_counter = counter_at(scene, camera.eye);
-    let frame = camera.frame();
+    let origin_counter = OriginCounter::new(scene, camera, true);
     par::frame(
         camera,
         threads,
         Vec::new,
-        |events: &mut Vec<Crossing<S>>, _, _, d| {
-            let (t0, t1) = clip_interval(camera, d.dot(frame.f));
-            let ray = Ray::<S>::new(camera.eye, d);
+        |events: &mut Vec<Crossing<S>>, _, _, pr| {
+            let (t0, t1) = (pr.t0, pr.t1);
+            let eye_counter = origin_counter.at(pr.o);
+            let ray = Ray::<S>::new(pr.o, pr.d);
             let wray = WatertightRay::new(ray.o, ray.d);
             events.clear();
             for tri in &tris {

@@ -30,7 +30,8 @@
 //! done with its nearest hit of the first slice that has one; the packet
 //! stops when all its rays are done. Packets whose rays do not all move the
 //! same way along the main axis, or that use an axis component of zero, are
-//! cast ray by ray with `cpu-single`.
+//! cast ray by ray with `cpu-single`, and so is an orthographic view (its
+//! parallel rays share no apex for the frustum).
 
 use crate::counting::{
     box_answer, inside_by_secondary, is_exit, resolve, slack, sort_events, to_hit, trace_event,
@@ -281,6 +282,16 @@ fn culled<S: Real>(tri: &TriRecord<S>, o: V3<S>, planes: &[V3<S>; 4]) -> bool {
 pub fn cast<S: Real>(flat: &FlatGrid<S>, camera: &Camera, threads: usize, size: u32) -> HitBuffer {
     let size = size.max(1);
     let frame = camera.frame();
+    if frame.ortho {
+        // Parallel rays from points of their own share no apex for the
+        // frustum planes: an orthographic view is cast ray by ray, as
+        // `cpu-single` casts it.
+        return par::frame(camera, threads, Scratch::default, |scratch, _, _, pr| {
+            let ray = Ray::<S>::new(pr.o, pr.d);
+            let (t0, t1) = (S::from_f64(pr.t0), S::from_f64(pr.t1));
+            trace_event(flat, &ray, t0, t1, Mode::CellPrimary, 0, scratch).map(|e| to_hit(flat, &e))
+        });
+    }
     let avx2 = simd_avx2();
     par::bands(
         camera,
@@ -372,7 +383,7 @@ type Boxed<S> = (V3<S>, V3<S>, V3<S>);
 /// A packet's ray setup in arrays, one lane per ray, so that the compiler
 /// vectorises the square roots and divisions that dominate it (four f64
 /// lanes with AVX2): the directions are [`grid::CameraFrame::ray_dir`]'s
-/// and the clip interval [`crate::nearest::clip_interval`]'s, operation for operation, so
+/// and the clip interval [`grid::CameraFrame::clip`]'s, operation for operation, so
 /// every ray is bitwise `cpu-single`'s (tested).
 #[derive(Default)]
 struct Setup<S> {
@@ -987,7 +998,7 @@ fn cell_packet<S: Real>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::nearest::{box_span, clip_interval};
+    use crate::nearest::box_span;
     use crate::tri::{watertight, WatertightRay};
     use grid::rng::SplitMix64;
 
@@ -1129,7 +1140,7 @@ mod tests {
                         let (i, j) = (x0 + (k % w) as u32, y0 + (k / w) as u32);
                         let d = frame.ray_dir(camera.width, camera.height, i, j);
                         assert_eq!(DVec3::new(setup.x[k], setup.y[k], setup.z[k]), d);
-                        let (t0, t1) = clip_interval(&camera, d.dot(frame.f));
+                        let (t0, t1) = frame.clip(&camera, d);
                         assert_eq!((setup.t0[k], setup.t1[k]), (t0, t1));
                         let ray = Ray::<f32>::new(camera.eye, d);
                         assert_eq!(V3::new(setup.dx[k], setup.dy[k], setup.dz[k]), ray.d);

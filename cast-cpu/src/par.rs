@@ -2,7 +2,7 @@
 //! workers from a queue, answers written straight into the hit buffer.
 
 use grid::glam::DVec3;
-use grid::{Camera, CameraFrame, Hit, HitBuffer};
+use grid::{Camera, CameraFrame, Hit, HitBuffer, PixelRay};
 use std::sync::Mutex;
 
 /// Rows handed to a worker at a time by [`frame`] (small enough to balance,
@@ -33,7 +33,7 @@ impl Band<'_> {
     pub fn set(&mut self, i: u32, r: u32, hit: Option<Hit>, d: DVec3) {
         let k = r as usize * self.width + i as usize;
         if let Some(h) = hit {
-            let z = h.t * d.dot(self.frame.f);
+            let z = h.t * self.frame.cos_f(d);
             self.t[k] = h.t as f32;
             self.z[k] = z as f32;
             self.depth[k] = self.camera.depth(z) as f32;
@@ -111,14 +111,14 @@ pub fn bands<T>(
     out
 }
 
-/// Runs `pixel(scratch, i, j, dir)` for every pixel (with `dir` the unit
-/// ray direction of docs/CONVENTIONS.md) on `threads` threads, each worker with
-/// its own `scratch` from `init`.
+/// Runs `pixel(scratch, i, j, ray)` for every pixel (with `ray` the pixel's
+/// ray of docs/CONVENTIONS.md: [`Camera::ray`], bitwise) on `threads`
+/// threads, each worker with its own `scratch` from `init`.
 pub fn frame<T>(
     camera: &Camera,
     threads: usize,
     init: impl Fn() -> T + Sync,
-    pixel: impl Fn(&mut T, u32, u32, DVec3) -> Option<Hit> + Sync,
+    pixel: impl Fn(&mut T, u32, u32, &PixelRay) -> Option<Hit> + Sync,
 ) -> HitBuffer {
     let f = camera.frame();
     let avx2 = crate::packet::simd_avx2();
@@ -138,12 +138,20 @@ pub fn frame<T>(
                     std::array::from_fn(|q| px[(i0 as usize + q).min(i1 as usize - 1)]);
                 for r in 0..rows as u32 {
                     let j = first_row as u32 + r;
+                    let py = f.py(camera.height, j);
                     // The row's directions in lanes, bitwise `ray_dir`'s.
-                    let [x, y, z] = tile_dirs(&f, &tile_px, f.py(camera.height, j), avx2);
+                    let [x, y, z] = tile_dirs(&f, &tile_px, py, avx2);
                     for i in i0..i1 {
                         let q = (i - i0) as usize;
                         let d = DVec3::new(x[q], y[q], z[q]);
-                        let hit = pixel(scratch, i, j, d);
+                        let (t0, t1) = f.clip(camera, d);
+                        let ray = PixelRay {
+                            o: f.origin(tile_px[q], py),
+                            d,
+                            t0,
+                            t1,
+                        };
+                        let hit = pixel(scratch, i, j, &ray);
                         out.set(i, r, hit, d);
                     }
                 }
@@ -189,31 +197,38 @@ mod tests {
     use super::*;
     use std::sync::atomic::{AtomicUsize, Ordering};
 
-    /// The frame loop's lane directions (tile rows, the last tile partly
-    /// padded) must be bitwise the camera's `ray_dir`.
+    /// The frame loop's rays (lane directions in tile rows, the last tile
+    /// partly padded; origins; clip intervals) must be bitwise the camera's
+    /// `ray`, for a pinhole and an orthographic camera.
     #[test]
-    fn frame_directions_are_bitwise_ray_dir() {
-        let camera = Camera {
+    fn frame_rays_are_bitwise_camera_rays() {
+        let pinhole = Camera {
             width: 37,
             height: 21,
             fovy_deg: 63.0,
             eye: DVec3::new(-1.3, 0.7, 2.9),
             ..Camera::default()
         };
-        let (seen, wrong) = (AtomicUsize::new(0), AtomicUsize::new(0));
-        frame(
-            &camera,
-            2,
-            || (),
-            |_, i, j, d| {
-                seen.fetch_add(1, Ordering::Relaxed);
-                if d != camera.ray_dir(i, j) {
-                    wrong.fetch_add(1, Ordering::Relaxed);
-                }
-                None
-            },
-        );
-        assert_eq!(seen.into_inner(), 37 * 21);
-        assert_eq!(wrong.into_inner(), 0);
+        let ortho = Camera {
+            ortho: Some(2.7),
+            ..pinhole
+        };
+        for camera in [pinhole, ortho] {
+            let (seen, wrong) = (AtomicUsize::new(0), AtomicUsize::new(0));
+            frame(
+                &camera,
+                2,
+                || (),
+                |_, i, j, ray| {
+                    seen.fetch_add(1, Ordering::Relaxed);
+                    if *ray != camera.ray(i, j) || ray.d != camera.ray_dir(i, j) {
+                        wrong.fetch_add(1, Ordering::Relaxed);
+                    }
+                    None
+                },
+            );
+            assert_eq!(seen.into_inner(), 37 * 21);
+            assert_eq!(wrong.into_inner(), 0, "{camera:?}");
+        }
     }
 }

@@ -2,14 +2,13 @@
 //! analytic Menger sponge (a 3D DDA over the level-L lattice of the cube,
 //! in f64, with the sponge's digit rule — no triangles at all).
 
-use crate::counting::{counter_at, visible_crossing};
-use crate::nearest::clip_interval;
+use crate::counting::{counter_at, counter_dir, counter_of_crossings, visible_crossing};
 use crate::oracle::triangle_records;
 use crate::par;
 use crate::tri::{watertight, WatertightRay};
 use grid::flat::{TriRecord, TRI_FLAG_STOCK};
 use grid::glam::DVec3;
-use grid::{Camera, Hit, HitBuffer, Scene, V3};
+use grid::{Camera, Hit, HitBuffer, PixelRay, Scene, V3};
 
 /// Something that answers a single ray exactly.
 pub enum Reference {
@@ -17,8 +16,9 @@ pub enum Reference {
     Oracle {
         /// The scene's triangles in f64.
         tris: Vec<TriRecord<f64>>,
-        /// The counter at the eye.
-        eye_counter: i32,
+        /// The counter at the eye, or `None`: at each ray's origin (an
+        /// orthographic camera's), by a parity ray over `tris`.
+        eye_counter: Option<i32>,
     },
     /// The analytic level-L Menger sponge (for `menger:L` and
     /// `menger-flush:L`, whose solids are the same).
@@ -29,17 +29,20 @@ pub enum Reference {
 }
 
 impl Reference {
-    /// The oracle for `scene` seen from `eye`.
-    pub fn oracle(scene: &Scene, eye: DVec3) -> Self {
+    /// The oracle for `scene` seen by `camera`.
+    pub fn oracle(scene: &Scene, camera: &Camera) -> Self {
         Reference::Oracle {
             tris: triangle_records::<f64>(scene),
-            eye_counter: counter_at(scene, eye),
+            eye_counter: camera
+                .ortho
+                .is_none()
+                .then(|| counter_at(scene, camera.eye)),
         }
     }
 
-    /// The best exact reference for a scene: analytic for Menger scenes
-    /// (by name), the oracle otherwise.
-    pub fn for_scene(scene: &Scene, eye: DVec3) -> Self {
+    /// The best exact reference for a scene seen by `camera`: analytic for
+    /// Menger scenes (by name), the oracle otherwise.
+    pub fn for_scene(scene: &Scene, camera: &Camera) -> Self {
         let level = ["menger:", "menger-flush:"]
             .iter()
             .find_map(|p| scene.name.strip_prefix(p))
@@ -48,15 +51,24 @@ impl Reference {
             Some(level) if scene.structure_count() == 1 + 3 * (8usize.pow(level) - 1) / 7 => {
                 Reference::Menger { level }
             }
-            _ => Reference::oracle(scene, eye),
+            _ => Reference::oracle(scene, camera),
         }
     }
 
-    /// The visible hit of the ray from the eye `o` along unit `d` with view
-    /// depth clip `[t0, t1]` (as ray parameters).
+    /// The visible hit of a pixel's ray.
+    pub fn trace_ray(&self, ray: &PixelRay) -> Option<Hit> {
+        self.trace(ray.o, ray.d, ray.t0, ray.t1)
+    }
+
+    /// The visible hit of the ray from `o` (the eye, or with an
+    /// orthographic camera a point of its view plane) along unit `d` with
+    /// view depth clip `[t0, t1]` (as ray parameters).
     pub fn trace(&self, o: DVec3, d: DVec3, t0: f64, t1: f64) -> Option<Hit> {
         match self {
-            Reference::Oracle { tris, eye_counter } => oracle_ray(tris, *eye_counter, o, d, t0, t1),
+            Reference::Oracle { tris, eye_counter } => {
+                let counter = eye_counter.unwrap_or_else(|| records_counter_at(tris, o));
+                oracle_ray(tris, counter, o, d, t0, t1)
+            }
             Reference::Menger { level } => menger_ray(*level, o, d, t0, t1).map(|t| Hit {
                 t,
                 triangle: 0,
@@ -70,17 +82,19 @@ impl Reference {
     /// A whole frame (the reference hit buffer). Menger hits carry
     /// triangle and structure 0: only hit/miss and depth are meaningful.
     pub fn frame(&self, camera: &Camera, threads: usize) -> HitBuffer {
-        let f = camera.frame();
-        par::frame(
-            camera,
-            threads,
-            || (),
-            |_, _, _, d| {
-                let (t0, t1) = clip_interval(camera, d.dot(f.f));
-                self.trace(camera.eye, d, t0, t1)
-            },
-        )
+        par::frame(camera, threads, || (), |_, _, _, ray| self.trace_ray(ray))
     }
+}
+
+/// [`counter_at`] from the scene's f64 records.
+fn records_counter_at(tris: &[TriRecord<f64>], p: DVec3) -> i32 {
+    let ray = WatertightRay::<f64>::new(V3::from_dvec3(p), V3::from_dvec3(counter_dir()));
+    let mut crossed: Vec<u32> = tris
+        .iter()
+        .filter(|tri| watertight(&ray, tri).is_some_and(|h| h.t > 0.0))
+        .map(|tri| tri.structure)
+        .collect();
+    counter_of_crossings(&mut crossed)
 }
 
 fn oracle_ray(

@@ -26,7 +26,7 @@ impl Tester {
     /// and its grazing mask.
     pub fn new(scene: Scene, camera: Camera) -> Self {
         let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
-        let r = Reference::for_scene(&scene, camera.eye);
+        let r = Reference::for_scene(&scene, &camera);
         let reference = r.frame(&camera, threads);
         let extent = scene.bounds().extent().max_element();
         let tol = Tolerance::new(Precision::F32, &camera, extent);

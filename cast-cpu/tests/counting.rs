@@ -457,7 +457,6 @@ fn the_adaptive_recast_is_watertight_on_the_stock_diagonal() {
 fn right_or_flagged(spec: &str, mode: cast_cpu::counting::Mode, pixels: &[(u32, u32)]) -> usize {
     use cast_cpu::accuracy::Tolerance;
     use cast_cpu::counting::{trace, Scratch};
-    use cast_cpu::nearest::clip_interval;
     use cast_cpu::reference::Reference;
     use cast_cpu::tri::Ray;
     let scene = generate(spec).unwrap();
@@ -471,19 +470,25 @@ fn right_or_flagged(spec: &str, mode: cast_cpu::counting::Mode, pixels: &[(u32, 
     cg.add_volumes(&scene, 1..scene.structure_count() as u32, 2);
     let f32g = grid::flat::FlatGrid::<f32>::new(&scene, &cg);
     let camera = Camera::default();
-    let frame = camera.frame();
-    let exact = Reference::for_scene(&scene, camera.eye);
+    let exact = Reference::for_scene(&scene, &camera);
     let extent = scene.bounds().extent().max_element();
     let tol = Tolerance::new(Precision::F32, &camera, extent);
     let mut scratch = Scratch::<f32>::default();
     scratch.edges = true;
     let mut flagged = 0;
     for &(i, j) in pixels {
-        let d = frame.ray_dir(camera.width, camera.height, i, j);
-        let (t0, t1) = clip_interval(&camera, d.dot(frame.f));
-        let ray = Ray::<f32>::new(camera.eye, d);
-        let h = trace(&f32g, &ray, t0 as f32, t1 as f32, mode, 0, &mut scratch);
-        let e = exact.trace(camera.eye, d, t0, t1);
+        let pr = camera.ray(i, j);
+        let ray = Ray::<f32>::new(pr.o, pr.d);
+        let h = trace(
+            &f32g,
+            &ray,
+            pr.t0 as f32,
+            pr.t1 as f32,
+            mode,
+            0,
+            &mut scratch,
+        );
+        let e = exact.trace_ray(&pr);
         let right = match (h, e) {
             (Some(a), Some(b)) => tol.same(a.t, b.t),
             (a, b) => a.is_none() && b.is_none(),
@@ -557,4 +562,98 @@ fn cell_caster_crossing_at_the_cell_entry_is_uncertain() {
         flagged > 0,
         "none of the rays is flagged any more: the test lost its case"
     );
+}
+
+/// Orthographic cameras (parallel rays from per-pixel origins) through
+/// every CPU caster against the reference: along an axis (rays exactly on
+/// cell boundaries and in the planes of faces), oblique, and with the view
+/// plane inside the material (every origin its own counter), on a sponge
+/// (analytic reference) and on random and drilled scenes (the oracle, each
+/// ray's counter from its own origin).
+#[test]
+fn orthographic_views_match_the_reference() {
+    let top = Camera {
+        eye: DVec3::new(0.0, 0.0, 4.0),
+        target: DVec3::ZERO,
+        ortho: Some(2.4),
+        ..small(40, 30)
+    };
+    let oblique = Camera {
+        eye: DVec3::new(2.2, 1.8, 2.6),
+        ortho: Some(3.1),
+        ..small(44, 32)
+    };
+    let inside = Camera {
+        eye: DVec3::new(0.3, 0.2, 0.45),
+        target: DVec3::new(-0.7, -0.9, -1.0),
+        near: 0.01,
+        ortho: Some(1.7),
+        ..small(40, 30)
+    };
+    for spec in ["menger:2", "random:25:9", "drill:30:2"] {
+        let scene = generate(spec).unwrap();
+        for (k, cam) in [top, oblique, inside].into_iter().enumerate() {
+            let t = Tester::new(scene.clone(), cam);
+            assert!(t.reference.hit_count() > 200, "{spec} camera {k}");
+            check_all(&format!("{spec} ortho camera {k}"), &t, Resolution::Auto, 2);
+        }
+    }
+}
+
+/// The orthographic top view of `menger:1` by its geometry alone: a pixel
+/// over the top face sees it at `t = z = eye.z − 1` (depth linear in `z`),
+/// a pixel over the central tunnel sees through, a pixel beside the cube
+/// sees nothing — whatever the caster.
+#[test]
+fn orthographic_top_view_of_a_sponge_by_its_geometry() {
+    let scene = generate("menger:1").unwrap();
+    let cam = Camera {
+        eye: DVec3::new(0.0, 0.0, 4.0),
+        target: DVec3::ZERO,
+        ortho: Some(3.0),
+        ..small(30, 30)
+    };
+    let f = cam.frame();
+    let flat = classified_flat(&scene, Resolution::Auto, Precision::F64);
+    let complete = complete_flat(&scene, Resolution::Auto, Precision::F64);
+    for caster in [
+        "cpu-single",
+        "cpu-packet",
+        "cpu-cell",
+        "cpu-boolean",
+        "cpu-oracle",
+    ] {
+        let g = match caster {
+            "cpu-oracle" => None,
+            "cpu-boolean" => Some(&complete),
+            _ => Some(&flat),
+        };
+        let hits = cast_cpu::cast(caster, &scene, g, Precision::F64, &cam, 2).unwrap();
+        for j in 0..cam.height {
+            for i in 0..cam.width {
+                let k = (j * cam.width + i) as usize;
+                let o = cam.ray(i, j).o;
+                assert_eq!(o.z, 4.0);
+                assert_eq!(
+                    o,
+                    f.eye + f.r * f.px(cam.width, i) + f.v * f.py(cam.height, j)
+                );
+                let (x, y) = (o.x.abs(), o.y.abs());
+                let want = if x > 1.0 || y > 1.0 || (x < 1.0 / 3.0 && y < 1.0 / 3.0) {
+                    None
+                } else {
+                    Some(3.0)
+                };
+                let got = (hits.triangle[k] != u32::MAX).then_some(hits.t[k] as f64);
+                assert_eq!(got, want, "{caster} pixel ({i}, {j}) at {o}");
+                if want.is_some() {
+                    assert_eq!(hits.z[k], 3.0, "{caster}: z = t");
+                    assert_eq!(
+                        hits.depth[k] as f64,
+                        ((3.0 - cam.near) / (cam.far - cam.near)) as f32 as f64
+                    );
+                }
+            }
+        }
+    }
 }

@@ -12,8 +12,8 @@ void main() {
         return;
     }
     V3 d = ray_dir(px, py);
-    V3 o = params.eye;
-    T cos_f = dot(d, params.f);
+    V3 o = ray_origin(px, py);
+    T cos_f = (params.flags & PARAM_ORTHO) != 0u ? T(1) : dot(d, params.f);
     T t0 = params.near_clip / cos_f;
     T t1 = params.far_clip / cos_f;
     int face = -1;

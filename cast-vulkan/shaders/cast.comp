@@ -274,7 +274,7 @@ void main() {
     if (!pixel_of_invocation(px, py, idx)) {
         return;
     }
-    V3 o = params.eye;
+    V3 o = ray_origin(px, py);
     V3 d, inv_d;
     T t_near, t_far;
     setup_ray(px, py, d, t_near, t_far, inv_d);
@@ -559,7 +559,7 @@ void main() {
     if (!pixel_of_invocation(px, py, idx)) {
         return;
     }
-    V3 o = params.eye;
+    V3 o = ray_origin(px, py);
     V3 d, inv_d;
     T t_near, t_far;
 #ifdef INLINE64
@@ -571,6 +571,7 @@ void main() {
     dvec3 d64, inv64;
     double tn64, tf64;
     setup_ray64(px, py, d64, tn64, tf64, inv64);
+    o = V3(ray_origin64(px, py));
     d = V3(d64);
     t_near = T(tn64);
     t_far = T(tf64);
@@ -692,11 +693,11 @@ void main() {
     uint idx = py * params.width + px;
     uint li = gl_LocalInvocationIndex;
     uint group = WG_X * WG_Y;
-    V3 o = params.eye;
-    V3 d, inv_d;
-    T t_near, t_far;
     // Invocations past the image border walk along (barriers) with a
     // clamped ray and write nothing.
+    V3 o = ray_origin(min(px, params.width - 1u), min(py, params.height - 1u));
+    V3 d, inv_d;
+    T t_near, t_far;
     setup_ray(min(px, params.width - 1u), min(py, params.height - 1u), d, t_near, t_far, inv_d);
     WRay wray = make_wray(o, d);
     T omag = max(max(abs(o.x), abs(o.y)), abs(o.z));
@@ -730,7 +731,9 @@ void main() {
             ok = ok && c != T(0) && ((c > T(0)) == (at(m, k) > T(0)));
         }
         sh_axis = k;
-        sh_coherent = ok;
+        // Parallel rays from origins of their own share no apex for the
+        // frustum planes: an orthographic view goes ray by ray.
+        sh_coherent = ok && (params.flags & PARAM_ORTHO) == 0u;
         for (int i = 0; i < 4; i++) {
             V3 n = pcross(corner[i], corner[(i + 1) % 4]);
             sh_plane[i] = pdot(n, m) < T(0) ? -n : n;

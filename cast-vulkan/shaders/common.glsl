@@ -60,6 +60,9 @@ struct Cell {
 // grid's box answers a miss with PIXEL_OUTSIDE (no part can hit it; every
 // part's box test is nested in the grid's, operation by operation).
 #define PARAM_PARTS 8u
+// An orthographic camera (grid::Camera::ortho): parallel rays along f from
+// per-pixel origins (ray.glsl's ray_origin), th half the view's height.
+#define PARAM_ORTHO 16u
 #define LIST_HEAD 64u
 
 #include "pixel.glsl"

@@ -34,6 +34,7 @@
 #endif
 #define params params64
 #define ray_dir ray_dir64
+#define ray_origin ray_origin64
 #define setup_ray setup_ray64
 #define tri_at tri_at64
 #define tri_structure tri_structure64
@@ -78,7 +79,7 @@ struct Ray64 {
 
 Ray64 ray64_of(uint px, uint py) {
     Ray64 r;
-    r.o = params.eye;
+    r.o = ray_origin(px, py);
     setup_ray(px, py, r.d, r.t_near, r.t_far, r.inv_d);
     r.omag = max(max(abs(r.o.x), abs(r.o.y)), abs(r.o.z));
     r.wray = make_wray(r.o, r.d);
@@ -134,6 +135,7 @@ void write_visible_f64(uint idx, Ray64 r, T hit_t, uint hit_id, uint flags) {
 #undef tri_at
 #undef setup_ray
 #undef ray_dir
+#undef ray_origin
 #undef params
 #ifndef RAY64_ONLY
 #undef ref_points

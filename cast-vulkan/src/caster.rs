@@ -1311,7 +1311,7 @@ impl Gpu {
         let order = match (&self.state.scenes[slot(f64)], info.needs_scene) {
             // The joined walk: every part in one pass.
             _ if info.variant.ends_with("-joined") => vec![JOINED],
-            (Some(s), true) => eye_order(&s.tree, s.origin, s.inv_cell, camera.eye),
+            (Some(s), true) => eye_order(&s.tree, s.origin, s.inv_cell, camera.order_point()),
             _ => vec![0],
         };
         let list_variant = info.list_variant();
@@ -1919,7 +1919,7 @@ impl Gpu {
             let s = self.state.scenes[slot(f64)]
                 .as_ref()
                 .expect("a scene in parts");
-            eye_order(&s.tree, s.origin, s.inv_cell, camera.eye)
+            eye_order(&s.tree, s.origin, s.inv_cell, camera.order_point())
         };
         let wg = self.settings.workgroup;
         let header = COLLECT_HEADER as u32;
@@ -2604,7 +2604,7 @@ fn to_hit_buffer(camera: &Camera, px: &[PixelOut], structures: &[u32]) -> HitBuf
                                 u: p.u as f64,
                                 v: p.v as f64,
                             };
-                            part.set((j - j0) * w + i, Some(hit), d.dot(frame.f), camera);
+                            part.set((j - j0) * w + i, Some(hit), frame.cos_f(d), camera);
                         }
                     }
                     part

@@ -74,6 +74,10 @@ pub const PARAM_COUNTED: u32 = 4;
 /// [`Params::flags`]: the scene is in several out-of-core parts: a ray
 /// that misses the whole grid's box answers a miss with [`PIXEL_OUTSIDE`].
 pub const PARAM_PARTS: u32 = 8;
+/// [`Params::flags`]: an orthographic camera ([`grid::Camera::ortho`]):
+/// parallel rays along `f` from per-pixel origins, `th` half the view's
+/// height.
+pub const PARAM_ORTHO: u32 = 16;
 /// Words of a device-written list's head before its entries: the count,
 /// the indirect dispatch sizes of a cast pass and of a collection over
 /// the list (`collect.comp`), padding to 256 bytes.
@@ -143,6 +147,7 @@ pub const SHADER_CONSTANTS: &[(&str, u64)] = &[
     ("PARAM_RESTART", PARAM_RESTART as u64),
     ("PARAM_COUNTED", PARAM_COUNTED as u64),
     ("PARAM_PARTS", PARAM_PARTS as u64),
+    ("PARAM_ORTHO", PARAM_ORTHO as u64),
     ("LIST_HEAD", LIST_HEAD as u64),
     ("PIXEL_UNCERTAIN", PIXEL_UNCERTAIN as u64),
     ("PIXEL_OVERFLOW", PIXEL_OVERFLOW as u64),
@@ -188,7 +193,11 @@ impl<S: Real> Params<S> {
             far: S::from_f64(camera.far),
             width: camera.width,
             height: camera.height,
-            flags: 0,
+            flags: if camera.ortho.is_some() {
+                PARAM_ORTHO
+            } else {
+                0
+            },
             list_count: 0,
             workgroup,
             loop_budget: 0,

@@ -78,12 +78,12 @@ fn cube_reference(c: &Camera) -> HitBuffer {
     let fr = c.frame();
     for j in 0..c.height {
         for i in 0..c.width {
-            let d = fr.ray_dir(c.width, c.height, i, j);
-            let cos = d.dot(fr.f);
-            let (mut t0, mut t1) = (c.near / cos, c.far / cos);
+            let ray = c.ray(i, j);
+            let (d, cos) = (ray.d, fr.cos_f(ray.d));
+            let (mut t0, mut t1) = (ray.t0, ray.t1);
             let mut face = None;
             for k in 0..3 {
-                let (o, dk) = (c.eye[k], d[k]);
+                let (o, dk) = (ray.o[k], d[k]);
                 if dk == 0.0 {
                     if o.abs() > 0.5 {
                         t1 = -1.0;
@@ -120,13 +120,21 @@ fn camera_caster_sees_the_cube_where_the_host_does() {
         DVec3::new(0.0, 0.0, 3.0),
         DVec3::new(-1.5, 2.0, 0.3),
     ] {
-        let c = Camera {
+        let pinhole = Camera {
             eye,
             up: DVec3::Y,
             ..camera(41, 29)
         };
-        let want = cube_reference(&c);
-        for p in [Precision::F32, Precision::F64] {
+        let ortho = Camera {
+            ortho: Some(1.4),
+            ..pinhole
+        };
+        for (c, p) in [pinhole, ortho]
+            .into_iter()
+            .flat_map(|c| [(c, Precision::F32), (c, Precision::F64)])
+        {
+            let want = cube_reference(&c);
+            assert!(want.hit_count() > 100, "{c:?}");
             let got = g.cast("vk-camera", p, &c).unwrap().hits;
             let mut bad = 0;
             for k in 0..want.len() {
@@ -136,7 +144,11 @@ fn camera_caster_sees_the_cube_where_the_host_does() {
                 bad += usize::from(!same);
             }
             // Pixels on a cube edge may go either way in f32.
-            assert!(bad <= 2, "{eye} {p}: {bad} pixels differ");
+            assert!(
+                bad <= 2,
+                "{eye} {p} ortho {:?}: {bad} pixels differ",
+                c.ortho
+            );
         }
     }
     clean(&g);
@@ -210,7 +222,7 @@ fn casters_match_the_sponge_and_their_cpu_twins_on_menger4() {
     let cg = classified(&scene);
     upload_both(&mut g, &scene, &cg);
     let c = camera(160, 120);
-    let reference = cast_cpu::reference::Reference::for_scene(&scene, c.eye);
+    let reference = cast_cpu::reference::Reference::for_scene(&scene, &c);
     for p in [Precision::F32, Precision::F64] {
         let flat = Flat::new(&scene, &cg, p);
         let tol = cast_cpu::accuracy::Tolerance::new(p, &c, 2.0);
@@ -314,6 +326,67 @@ fn bad_requests_are_typed_errors() {
 /// Packets at odd image sizes (partial packets at the borders), cameras
 /// inside the grid and views along an axis (where packets are not coherent
 /// and fall back to single rays), against the exact reference.
+/// Orthographic cameras (parallel rays from per-pixel origins) on every
+/// grid caster against the exact reference, in both precisions and
+/// adaptive: along an axis, oblique, and with the view plane inside the
+/// material; `vk-nearest` against `cpu-nearest`.
+#[test]
+fn orthographic_views_match_the_exact_reference() {
+    let mut g = gpu();
+    let cams = [
+        Camera {
+            eye: DVec3::new(0.0, 0.0, 4.0),
+            target: DVec3::ZERO,
+            ortho: Some(2.4),
+            ..camera(40, 30)
+        },
+        Camera {
+            ortho: Some(3.1),
+            ..camera(44, 32)
+        },
+        Camera {
+            eye: DVec3::new(0.3, 0.2, 0.45),
+            target: DVec3::new(-0.7, -0.9, -1.0),
+            near: 0.01,
+            ortho: Some(1.7),
+            ..camera(40, 30)
+        },
+    ];
+    for name in ["menger:2", "random:40:5"] {
+        let scene = generate(name).unwrap();
+        let cg = classified(&scene);
+        upload_both(&mut g, &scene, &cg);
+        let flat = cast_cpu::Flat::new(&scene, &cg, Precision::F64);
+        for (k, c) in cams.iter().enumerate() {
+            let t = Tester::new(scene.clone(), *c);
+            assert!(t.reference.hit_count() > 200, "{name} camera {k}");
+            for caster in ["vk-single", "vk-cell", "vk-packet"] {
+                for p in [Precision::F64, Precision::F32] {
+                    let f = g.cast(caster, p, c).unwrap();
+                    let acc = t.check(&f.hits, p);
+                    let allowed = if p == Precision::F64 { 0 } else { 3 };
+                    assert!(
+                        acc.wrong <= allowed,
+                        "{name} camera {k} {caster} {p}: {} wrong ({} hit/miss, {} depth)",
+                        acc.wrong,
+                        acc.hit_miss,
+                        acc.depth
+                    );
+                }
+                let f = g.cast_adaptive(caster, c).unwrap();
+                let acc = t.check(&f.hits, Precision::F32);
+                assert_eq!(acc.wrong, 0, "{name} camera {k} {caster} adaptive");
+            }
+            let cpu = cast_cpu::cast("cpu-nearest", &scene, Some(&flat), Precision::F64, c, 2);
+            let vk = g.cast("vk-nearest", Precision::F64, c).unwrap().hits;
+            let tol = cast_cpu::accuracy::Tolerance::new(Precision::F64, c, 2.0);
+            let acc = cast_cpu::accuracy::compare(&vk, &cpu.unwrap(), &tol, None);
+            assert_eq!(acc.wrong, 0, "{name} camera {k} vk-nearest: {acc:?}");
+        }
+    }
+    clean(&g);
+}
+
 #[test]
 fn packet_handles_borders_inside_cameras_and_axis_views() {
     let scene = generate("menger:3").unwrap();

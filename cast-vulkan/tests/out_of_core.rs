@@ -30,6 +30,17 @@ fn every_budget_gives_the_in_core_hit_buffer_bitwise() {
             height: 40,
             ..Camera::default()
         },
+        // Orthographic, the view plane across the split planes: the parts
+        // ordered from behind it.
+        Camera {
+            eye: DVec3::new(0.2, 0.1, 0.3),
+            target: DVec3::new(-0.5, -0.6, -1.0),
+            near: 0.01,
+            width: 48,
+            height: 40,
+            ortho: Some(1.6),
+            ..Camera::default()
+        },
     ];
     let settings = |budget: Option<u64>| Settings {
         validation: true,

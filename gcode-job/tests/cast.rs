@@ -1,7 +1,8 @@
 //! A swept job through the casters: every hit away from walls lies on the
 //! independent height map (the tools' lower envelope) within twice the
 //! tolerance normal to the surface — cpu-single and cpu-packet, f32 and
-//! f64, on the classified grid.
+//! f64, on the classified grid, in a steep pinhole view and an orthographic
+//! top view.
 
 mod common;
 
@@ -57,8 +58,9 @@ fn casters_hit_the_tools_lower_envelope() {
     for v in &job.volumes {
         scene.add_volume(v.mesh.clone(), "move").unwrap();
     }
-    // Looking down steeply from the front, Z up.
-    let camera = Camera {
+    // Looking down steeply from the front, Z up; and the orthographic top
+    // view a machinist checks depths with.
+    let steep = Camera {
         eye: DVec3::new(19.0, -14.0, 55.0),
         target: DVec3::new(19.0, 14.0, -2.0),
         up: DVec3::Z,
@@ -68,11 +70,25 @@ fn casters_hit_the_tools_lower_envelope() {
         far: 200.0,
         ..Camera::default()
     };
+    let top = Camera {
+        eye: DVec3::new(19.0, 14.0, 20.0),
+        target: DVec3::new(19.0, 14.0, -10.0),
+        up: DVec3::Y,
+        ortho: Some(33.0),
+        ..steep
+    };
     let mut cg = ClassifiedGrid::new(&scene, GridBuilder::new(&scene).shape().unwrap());
     cg.add_volumes(&scene, 1..scene.structure_count() as u32, 2);
-    let frame = camera.frame();
-    for precision in [Precision::F32, Precision::F64] {
+    for (camera, precision) in [steep, top]
+        .into_iter()
+        .flat_map(|c| [(c, Precision::F32), (c, Precision::F64)])
+    {
         let flat = cast_cpu::Flat::new(&scene, &cg, precision);
+        let view = if camera.ortho.is_some() {
+            "top"
+        } else {
+            "steep"
+        };
         for caster in ["cpu-single", "cpu-packet"] {
             let hits = cast_cpu::cast(caster, &scene, Some(&flat), precision, &camera, 2).unwrap();
             let (mut compared, mut wrong) = (0, 0);
@@ -83,7 +99,8 @@ fn casters_hit_the_tools_lower_envelope() {
                     if !t.is_finite() {
                         continue;
                     }
-                    let p = camera.eye + frame.ray_dir(camera.width, camera.height, i, j) * t;
+                    let ray = camera.ray(i, j);
+                    let p = ray.o + ray.d * t;
                     // The top view's surface only: inside the stock's
                     // footprint, away from walls.
                     let inside = p.x > stock.min.x + 0.1
@@ -100,14 +117,14 @@ fn casters_hit_the_tools_lower_envelope() {
                     if p.z < want - bound || p.z > want + bound {
                         wrong += 1;
                         eprintln!(
-                            "{caster} {precision:?} ({i}, {j}) at {p}: {} against {want}",
+                            "{view} {caster} {precision:?} ({i}, {j}) at {p}: {} against {want}",
                             p.z
                         );
                     }
                 }
             }
-            assert!(compared > 4000, "{caster} {precision:?}: {compared}");
-            assert_eq!(wrong, 0, "{caster} {precision:?} of {compared}");
+            assert!(compared > 4000, "{view} {caster} {precision:?}: {compared}");
+            assert_eq!(wrong, 0, "{view} {caster} {precision:?} of {compared}");
         }
     }
 }

@@ -1,10 +1,12 @@
-//! The pinhole camera of docs/CONVENTIONS.md (OpenGL-compatible).
+//! The camera of docs/CONVENTIONS.md (OpenGL-compatible): a pinhole, or an
+//! orthographic view whose rays are parallel.
 
 use glam::DVec3;
 use std::fmt;
 
-/// Pinhole camera: eye, target, up, vertical field of view, image size and
-/// clip planes. Rays follow docs/CONVENTIONS.md exactly.
+/// Camera: eye, target, up, vertical field of view (or the orthographic
+/// view's height), image size and clip planes. Rays follow
+/// docs/CONVENTIONS.md exactly.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Camera {
     /// Eye point (ray origin).
@@ -23,6 +25,10 @@ pub struct Camera {
     pub near: f64,
     /// Far clip plane (view depth).
     pub far: f64,
+    /// `Some(h)`: an orthographic view `h` scene units high (`fovy_deg` is
+    /// then unused): pixel (i, j)'s ray starts at `eye + px·r + py·v` and
+    /// runs along `f`; its `t` is measured from that origin and `z = t`.
+    pub ortho: Option<f64>,
 }
 
 impl Default for Camera {
@@ -37,6 +43,7 @@ impl Default for Camera {
             height: 768,
             near: 0.1,
             far: 100.0,
+            ortho: None,
         }
     }
 }
@@ -61,10 +68,28 @@ pub struct CameraFrame {
     pub r: DVec3,
     /// Up unit vector `v`.
     pub v: DVec3,
-    /// `tan(fovy/2)`.
+    /// `tan(fovy/2)`; half the view's height for an orthographic camera.
     pub th: f64,
     /// `W/H`.
     pub aspect: f64,
+    /// The eye.
+    pub eye: DVec3,
+    /// Whether the view is orthographic (parallel rays from per-pixel
+    /// origins).
+    pub ortho: bool,
+}
+
+/// One pixel's ray: origin, unit direction and the clip interval of `t`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PixelRay {
+    /// Origin: the eye, or the pixel's point of the orthographic view plane.
+    pub o: DVec3,
+    /// Unit direction.
+    pub d: DVec3,
+    /// `t` at the near clip plane.
+    pub t0: f64,
+    /// `t` at the far clip plane.
+    pub t1: f64,
 }
 
 impl Camera {
@@ -82,8 +107,15 @@ impl Camera {
         if !(self.near > 0.0 && self.far > self.near && self.far.is_finite()) {
             return err("need 0 < near < far < inf");
         }
-        if !(self.fovy_deg > 0.0 && self.fovy_deg < 180.0) {
-            return err("fovy must be in (0, 180) degrees");
+        match self.ortho {
+            Some(h) if !(h > 0.0 && h.is_finite()) => {
+                return err("the orthographic view's height must be positive and finite");
+            }
+            Some(_) => {}
+            None if !(self.fovy_deg > 0.0 && self.fovy_deg < 180.0) => {
+                return err("fovy must be in (0, 180) degrees");
+            }
+            None => {}
         }
         let f = self.target - self.eye;
         if f.length_squared() == 0.0 {
@@ -95,7 +127,8 @@ impl Camera {
         Ok(())
     }
 
-    /// The camera frame (`f`, `r`, `v`, `tan(fovy/2)`).
+    /// The camera frame (`f`, `r`, `v`, `tan(fovy/2)` or half the
+    /// orthographic height).
     pub fn frame(&self) -> CameraFrame {
         let f = (self.target - self.eye).normalize();
         let r = f.cross(self.up).normalize();
@@ -104,8 +137,13 @@ impl Camera {
             f,
             r,
             v,
-            th: (self.fovy_deg.to_radians() / 2.0).tan(),
+            th: match self.ortho {
+                Some(h) => h / 2.0,
+                None => (self.fovy_deg.to_radians() / 2.0).tan(),
+            },
             aspect: self.width as f64 / self.height as f64,
+            eye: self.eye,
+            ortho: self.ortho.is_some(),
         }
     }
 
@@ -114,13 +152,41 @@ impl Camera {
         self.frame().ray_dir(self.width, self.height, i, j)
     }
 
-    /// OpenGL window depth of view depth `z` (1 for a miss).
+    /// The ray of pixel (`i`, `j`): origin, direction and clip interval.
+    pub fn ray(&self, i: u32, j: u32) -> PixelRay {
+        let fr = self.frame();
+        let (px, py) = (fr.px(self.width, i), fr.py(self.height, j));
+        let d = fr.dir(px, py);
+        let (t0, t1) = fr.clip(self, d);
+        PixelRay {
+            o: fr.origin(px, py),
+            d,
+            t0,
+            t1,
+        }
+    }
+
+    /// A point the out-of-core parts are ordered from (a BSP's front to
+    /// back): the eye, or for parallel rays a point far behind the view
+    /// plane, so that every ray meets the parts in the order seen from it.
+    pub fn order_point(&self) -> DVec3 {
+        match self.ortho {
+            None => self.eye,
+            Some(_) => self.eye - self.frame().f * 1e30,
+        }
+    }
+
+    /// OpenGL window depth of view depth `z` (1 for a miss): perspective,
+    /// or linear in `z` for an orthographic camera.
     pub fn depth(&self, z: f64) -> f64 {
         if !z.is_finite() {
             return 1.0;
         }
         let (n, f) = (self.near, self.far);
-        ((f + n) / (f - n) - 2.0 * f * n / ((f - n) * z) + 1.0) / 2.0
+        match self.ortho {
+            Some(_) => (z - n) / (f - n),
+            None => ((f + n) / (f - n) - 2.0 * f * n / ((f - n) * z) + 1.0) / 2.0,
+        }
     }
 }
 
@@ -128,7 +194,47 @@ impl CameraFrame {
     /// The unit ray direction through pixel (`i`, `j`) of a `w`×`h` image.
     #[inline]
     pub fn ray_dir(&self, w: u32, h: u32, i: u32, j: u32) -> DVec3 {
-        (self.f + self.r * self.px(w, i) + self.v * self.py(h, j)).normalize()
+        self.dir(self.px(w, i), self.py(h, j))
+    }
+
+    /// The unit direction of the ray of weights (`px`, `py`): `f` for an
+    /// orthographic camera.
+    #[inline]
+    pub fn dir(&self, px: f64, py: f64) -> DVec3 {
+        if self.ortho {
+            self.f
+        } else {
+            (self.f + self.r * px + self.v * py).normalize()
+        }
+    }
+
+    /// The origin of the ray of weights (`px`, `py`): the eye, or
+    /// `eye + px·r + py·v` for an orthographic camera.
+    #[inline]
+    pub fn origin(&self, px: f64, py: f64) -> DVec3 {
+        if self.ortho {
+            self.eye + self.r * px + self.v * py
+        } else {
+            self.eye
+        }
+    }
+
+    /// The cosine of direction `d` to the view axis, which turns `t` into
+    /// view depth `z`: exactly 1 for an orthographic camera.
+    #[inline]
+    pub fn cos_f(&self, d: DVec3) -> f64 {
+        if self.ortho {
+            1.0
+        } else {
+            d.dot(self.f)
+        }
+    }
+
+    /// The clip interval `[t_near, t_far]` of direction `d`.
+    #[inline]
+    pub fn clip(&self, camera: &Camera, d: DVec3) -> (f64, f64) {
+        let c = self.cos_f(d);
+        (camera.near / c, camera.far / c)
     }
 
     /// [`CameraFrame::ray_dir`] of `L` rays at once, from their weights
@@ -140,6 +246,9 @@ impl CameraFrame {
     pub fn dir_lanes<const L: usize>(&self, px: &[f64; L], py: &[f64; L]) -> [[f64; L]; 3] {
         let (f, r, u) = (self.f, self.r, self.v);
         let mut out = [[0.0; L]; 3];
+        if self.ortho {
+            return [[f.x; L], [f.y; L], [f.z; L]];
+        }
         for l in 0..L {
             // (f + r·px + v·py).normalize(), glam's order of operations.
             let vx = f.x + r.x * px[l] + u.x * py[l];
@@ -219,6 +328,48 @@ mod tests {
         assert!(c.depth(c.near).abs() < 1e-12);
         assert!((c.depth(c.far) - 1.0).abs() < 1e-12);
         assert_eq!(c.depth(f64::INFINITY), 1.0);
+    }
+
+    #[test]
+    fn orthographic_rays_are_parallel_from_the_view_plane() {
+        let c = Camera {
+            width: 8,
+            height: 4,
+            ortho: Some(2.0),
+            eye: DVec3::new(1.0, 2.0, 10.0),
+            target: DVec3::new(1.0, 2.0, 0.0),
+            up: DVec3::Y,
+            ..Camera::default()
+        };
+        let f = c.frame();
+        assert_eq!((f.f, f.r, f.v, f.th), (-DVec3::Z, DVec3::X, DVec3::Y, 1.0));
+        // Pixel (i, j)'s origin: 2·(i + ½)/W − 1 of the half width (2),
+        // 1 − 2·(j + ½)/H of the half height (1).
+        for (i, j, x, y) in [(0, 0, -1.75, 0.75), (7, 3, 1.75, -0.75), (4, 1, 0.25, 0.25)] {
+            let r = c.ray(i, j);
+            assert_eq!(r.d, -DVec3::Z);
+            assert!(
+                (r.o - DVec3::new(1.0 + x, 2.0 + y, 10.0)).length() < 1e-15,
+                "{r:?}"
+            );
+            assert_eq!((r.t0, r.t1), (c.near, c.far), "t is view depth");
+        }
+        // Window depth is linear in z; the BSP order point lies behind.
+        assert_eq!(c.depth(c.near), 0.0);
+        assert_eq!(c.depth(c.far), 1.0);
+        assert!((c.depth((c.near + c.far) / 2.0) - 0.5).abs() < 1e-15);
+        assert!(c.order_point().z > 1e29);
+        for bad in [0.0, -1.0, f64::INFINITY, f64::NAN] {
+            let e = Camera {
+                ortho: Some(bad),
+                ..c
+            }
+            .validate()
+            .unwrap_err();
+            assert!(e.0.contains("orthographic"), "{e}");
+        }
+        // The field of view does not matter to an orthographic camera.
+        assert!(Camera { fovy_deg: 0.0, ..c }.validate().is_ok());
     }
 
     #[test]

@@ -19,6 +19,7 @@ pub const CAMERA_FLAGS: &[(&str, Arity)] = &[
     ("fovy", Arity::One),
     ("near", Arity::One),
     ("far", Arity::One),
+    ("ortho", Arity::One),
 ];
 
 /// The scene options besides a positional SCENE (render, view).

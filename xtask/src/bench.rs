@@ -100,7 +100,7 @@ struct RefFrame {
 }
 
 fn reference(scene: &Scene, camera: &Camera, threads: usize, extent: f64) -> RefFrame {
-    let r = Reference::for_scene(scene, camera.eye);
+    let r = Reference::for_scene(scene, camera);
     let n = camera.width as usize * camera.height as usize;
     if matches!(r, Reference::Menger { .. }) {
         let hits = r.frame(camera, threads);
@@ -149,8 +149,7 @@ fn reference(scene: &Scene, camera: &Camera, threads: usize, extent: f64) -> Ref
                     chunk
                         .iter()
                         .map(|&(i, j)| {
-                            let d = f.ray_dir(camera.width, camera.height, i, j);
-                            let (h, g) = trace_grazing(r, camera, &tol, d);
+                            let (h, g) = trace_grazing(r, camera, &tol, &camera.ray(i, j));
                             ((j * camera.width + i) as usize, h, g)
                         })
                         .collect::<Vec<_>>()
@@ -172,7 +171,7 @@ fn reference(scene: &Scene, camera: &Camera, threads: usize, extent: f64) -> Ref
                 (k % camera.width as usize) as u32,
                 (k / camera.width as usize) as u32,
             );
-            hits.set(k, Some(h), d.dot(f.f), camera);
+            hits.set(k, Some(h), f.cos_f(d), camera);
         }
     }
     RefFrame {
@@ -244,7 +243,10 @@ pub fn run(argv: &[String]) -> Result<()> {
     let mut updates: Vec<Value> = Vec::new();
     for spec in scenes(&a, &root)? {
         let t = Instant::now();
-        let scene = crate::render::load_scene(&Args::parse(std::slice::from_ref(&spec), &[])?)?;
+        let (scene, job) =
+            crate::render::load_scene_job(&Args::parse(std::slice::from_ref(&spec), &[])?)?;
+        // A machining job's moves (before arcs are split), else none.
+        let moves = job.as_ref().map(|j| j.moves);
         let load_ms = ms(t);
         let camera = Camera {
             width: w,
@@ -362,7 +364,8 @@ pub fn run(argv: &[String]) -> Result<()> {
                 );
                 records.push(json!({
                     "scene": scene.name, "caster": caster, "precision": p.name(), "machine": machine,
-                    "device": machine, "width": w, "height": h, "structures": scene.structure_count(),
+                    "device": machine, "width": w, "height": h, "moves": moves,
+                    "structures": scene.structure_count(),
                     "triangles": scene.triangle_count(), "grid": shape.dims, "cell_refs": stats.cell_refs,
                     "load_ms": load_ms, "build_ms": build_ms, "classify_ms": classify_ms,
                     "flatten_ms": flatten_ms, "upload_ms": null, "frame_ms_median": median_ms,
@@ -397,7 +400,8 @@ pub fn run(argv: &[String]) -> Result<()> {
             .then(|| cast_cpu::bvh::BvhScene::build(&scene2));
         let rebuild_ms = rebuilt.map(|_| ms(t));
         updates.push(json!({
-            "scene": scene.name, "machine": machine, "structures": scene.structure_count(),
+            "scene": scene.name, "machine": machine, "moves": moves,
+            "structures": scene.structure_count(), "triangles": scene.triangle_count(),
             "grid_add_volume_ms_median": median(grid_t),
             "bvh_insert_ms_median": (!bvh_t.is_empty()).then(|| median(bvh_t)),
             "bvh_rebuild_ms": rebuild_ms, "classify_all_ms": classify_ms,
@@ -458,12 +462,14 @@ fn markdown(records: &[Value], updates: &[Value]) -> String {
             r["grazing_pixels"],
         );
     }
-    s += "\n| scene | structures | classify all ms | add one volume ms (grid) | insert one volume ms (BVH) | rebuild ms (BVH) |\n| --- | ---: | ---: | ---: | ---: | ---: |\n";
+    s += "\n| scene | moves | structures | triangles | classify all ms | add one volume ms (grid) | insert one volume ms (BVH) | rebuild ms (BVH) |\n| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n";
     for u in updates {
         s += &format!(
-            "| {} | {} | {} | {} | {} | {} |\n",
+            "| {} | {} | {} | {} | {} | {} | {} | {} |\n",
             u["scene"].as_str().unwrap_or(""),
+            u["moves"].as_u64().map_or("–".into(), |m| m.to_string()),
             u["structures"],
+            u["triangles"],
             f(&u["classify_all_ms"]),
             f(&u["grid_add_volume_ms_median"]),
             f(&u["bvh_insert_ms_median"]),

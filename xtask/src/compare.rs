@@ -48,7 +48,7 @@ pub fn run(argv: &[String]) -> Result<()> {
                 bail!("--size does not match the images");
             }
             let extent = scene.bounds().extent().max_element();
-            let r = Reference::for_scene(&scene, camera.eye);
+            let r = Reference::for_scene(&scene, &camera);
             let g = grazing_mask(
                 &r,
                 &camera,

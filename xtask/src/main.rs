@@ -12,6 +12,7 @@ mod bench;
 mod compare;
 mod devices;
 mod embed;
+mod heightmap;
 mod job;
 mod progress;
 mod render;
@@ -46,6 +47,9 @@ commands:
                              in f32 and recasts near-tied rays in f64
       --size WxH             image size (default 1024x768)
       --eye x,y,z --target x,y,z --up x,y,z --fovy DEG --near N --far F
+      --ortho H              orthographic view H scene units high (parallel
+                             rays; t from each pixel's point of the view
+                             plane, z = t)
       --grid NX,NY,NZ|auto   grid resolution (default auto)
       --no-classify          keep every triangle in every cell it touches
       --packet N             packet side of cpu-packet (default 8)
@@ -106,6 +110,18 @@ commands:
       --present              also time the viewer's presentation of the frame
                              off screen (device shading, overlay pass):
                              present_ms in --json
+  heightmap [SCENE | --gcode JOB --tools TABLE ...] [--pixel MM] --exr FILE --png FILE
+      The stock's top view, orthographic (looking down -Z, rows +Y first):
+      each pixel's height z = eye.z - t of the visible surface. --pixel MM
+      the side of a pixel (default: 1024 pixels along the stock's longer
+      side). --exr: channels height (f32, NaN where no material is left
+      under the pixel) and structure (the volume that cut it, 0 the
+      stock's face). --png: 16 bits, 0 no material, else 1 + (z - z0) /
+      (z1 - z0) * 65534 with z0, z1 the stock's bottom and top (tEXt chunks
+      subcast:z0, subcast:z1, subcast:pixel, subcast:x0, subcast:y1).
+      Takes render's scene, grid, caster and precision options; --json
+      adds heightmap {pixel, x0, y1, z0, z1, height_min, height_max,
+      no_material_pixels}.
   compare TEST.exr REF.exr [--precision f32|f64] [--scene SCENE [camera options]]
       Wrong pixels of TEST against REF (hit/miss or depth beyond the derived
       tolerance of the precision, default f32); with --scene, grazing pixels
@@ -160,6 +176,7 @@ fn main() {
     let argv: Vec<String> = std::env::args().skip(1).collect();
     let result: Result<()> = match argv.first().map(String::as_str) {
         Some("render") => render::run(&argv[1..]),
+        Some("heightmap") => heightmap::run(&argv[1..]),
         Some("compare") => compare::run(&argv[1..]),
         Some("embed") => embed::run(&argv[1..]),
         Some("bench") => bench::run(&argv[1..]),

@@ -137,6 +137,9 @@ pub fn camera(a: &Args, scene: &Scene) -> Result<Camera> {
     if let Some(f) = a.parse_opt::<f64>("far")? {
         c.far = f;
     }
+    if let Some(h) = a.parse_opt::<f64>("ortho")? {
+        c.ortho = Some(h);
+    }
     c.validate()?;
     Ok(c)
 }
@@ -210,10 +213,45 @@ const MAX_WARMUP_FRAMES: usize = 1000;
 
 /// Runs `render`.
 pub fn run(argv: &[String]) -> Result<()> {
-    let a = Args::parse(
-        argv,
-        &args::flags(&[FLAGS, args::SCENE_FLAGS, args::CAMERA_FLAGS]),
-    )?;
+    run_as(argv, Output::Render)
+}
+
+/// What a cast is written as.
+#[derive(Clone, Copy, PartialEq, Eq)]
+pub enum Output {
+    /// `render`: the camera's picture (`--png`) and hit buffer (`--exr`).
+    Render,
+    /// `heightmap`: the stock's orthographic top view as heights
+    /// ([`crate::heightmap::TopView`]).
+    Heightmap,
+}
+
+/// `render`, or with [`Output::Heightmap`] the `heightmap` command.
+pub fn run_as(argv: &[String], output: Output) -> Result<()> {
+    let heightmap = output == Output::Heightmap;
+    let a = if heightmap {
+        let a = Args::parse(
+            argv,
+            &args::flags(&[FLAGS, args::SCENE_FLAGS, crate::heightmap::FLAGS]),
+        )?;
+        for flag in [
+            "animate",
+            "animate-volumes",
+            "animate-from",
+            "present",
+            "devices",
+        ] {
+            if a.has(flag) {
+                bail!("heightmap: --{flag} is for render");
+            }
+        }
+        a
+    } else {
+        Args::parse(
+            argv,
+            &args::flags(&[FLAGS, args::SCENE_FLAGS, args::CAMERA_FLAGS]),
+        )?
+    };
     if a.has("list-casters") {
         for c in cast_cpu::registry() {
             println!("{:<14} {}", c.name, c.summary);
@@ -295,7 +333,18 @@ pub fn run(argv: &[String]) -> Result<()> {
     for w in &scene.warnings {
         eprintln!("warning: {w}");
     }
-    let camera = camera(&a, &scene)?;
+    let top = if heightmap {
+        Some(crate::heightmap::TopView::of_scene(
+            &scene,
+            a.parse_opt::<f64>("pixel")?,
+        )?)
+    } else {
+        None
+    };
+    let camera = match &top {
+        Some(v) => v.camera,
+        None => camera(&a, &scene)?,
+    };
     let res = resolution(&a, &scene)?;
     if a.has("no-readback") && vk_settings.is_none() {
         bail!("--no-readback keeps device frames on the device: a CPU caster has none");
@@ -650,16 +699,25 @@ pub fn run(argv: &[String]) -> Result<()> {
         )?),
     };
 
-    if let Some(png) = a.get("png") {
-        io::write_png(
-            Path::new(png),
-            hits.width,
-            hits.height,
-            &hits.shade(&scene, &camera),
-        )?;
-    }
-    if let Some(exr) = a.get("exr") {
-        io::write_exr(Path::new(exr), &hits)?;
+    let mut heights = None;
+    if let Some(v) = &top {
+        heights = Some(v.write(
+            &hits,
+            a.get("exr").map(Path::new),
+            a.get("png").map(Path::new),
+        )?);
+    } else {
+        if let Some(png) = a.get("png") {
+            io::write_png(
+                Path::new(png),
+                hits.width,
+                hits.height,
+                &hits.shade(&scene, &camera),
+            )?;
+        }
+        if let Some(exr) = a.get("exr") {
+            io::write_exr(Path::new(exr), &hits)?;
+        }
     }
     let summary = serde_json::json!({
         "scene": scene.name,
@@ -705,6 +763,9 @@ pub fn run(argv: &[String]) -> Result<()> {
         "peak_rss_bytes": peak_rss_bytes(),
     });
     let mut summary = summary;
+    if let (Some(v), Some(h)) = (&top, &heights) {
+        summary["heightmap"] = v.json(h);
+    }
     if let Some(j) = &job {
         summary["moves"] = j.moves.into();
         summary["volumes"] = j.lines_of.len().into();
@@ -1340,7 +1401,7 @@ pub fn accuracy_against(
     let extent = scene.bounds().extent().max_element();
     let (name, r) = match reference {
         "exact" => {
-            let r = Reference::for_scene(scene, camera.eye);
+            let r = Reference::for_scene(scene, camera);
             let name = if matches!(r, Reference::Menger { .. }) {
                 "menger-exact"
             } else {
@@ -1350,7 +1411,7 @@ pub fn accuracy_against(
         }
         "cpu-oracle" => (
             "cpu-oracle".to_string(),
-            Some(Reference::oracle(scene, camera.eye)),
+            Some(Reference::oracle(scene, camera)),
         ),
         file => (file.to_string(), None),
     };

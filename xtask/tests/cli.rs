@@ -1100,3 +1100,159 @@ fn vulkan_casts_a_gcode_job_as_the_cpu_casts_it_in_f64() {
         assert_eq!(v["wrong_pixels"], 0, "{p}: {v}");
     }
 }
+
+/// `--ortho H`: an orthographic view on the command line, exact against
+/// the reference; a bad height is refused.
+#[test]
+fn render_orthographic_views_are_exact() {
+    for caster in ["cpu-single", "cpu-packet", "cpu-boolean"] {
+        let out = run_ok(&[
+            "render",
+            "menger:2",
+            "--ortho",
+            "2.6",
+            "--eye",
+            "0.3,0.2,4",
+            "--target",
+            "0,0,0",
+            "--size",
+            "64x48",
+            "--caster",
+            caster,
+            "--reference",
+            "exact",
+            "--json",
+        ]);
+        let j = last_json(&out);
+        assert_eq!(j["wrong_pixels"], 0, "{caster}: {j}");
+        assert!(j["hit_pixels"].as_u64().unwrap() > 1000, "{caster}: {j}");
+    }
+    let e = run_err(&["render", "menger:1", "--ortho", "-1"]);
+    assert!(e.contains("orthographic view's height"), "{e}");
+}
+
+/// `heightmap` of a pocket and a through hole, by their geometry: the
+/// pocket floor at −2, the stock's top at 0, no material in the hole —
+/// in the 16-bit PNG (read back, its scale from its tEXt chunks) and in
+/// `--json`.
+#[test]
+fn heightmap_of_a_pocket_and_a_through_hole_by_their_geometry() {
+    let d = tmp("heightmap");
+    let job = d.join("pocket.nc");
+    std::fs::write(
+        &job,
+        "%\n(POCKET)\nG21 G90 G17\nT1 M6\nG0 X5 Y5 Z2\nG1 Z-2 F100\nX15\nY15\nX5\nY5\nG0 Z2\n\
+         (THROUGH HOLE)\nT2 M6\nG0 X17 Y3\nG1 Z-6\nG0 Z2\nM30\n%\n",
+    )
+    .unwrap();
+    let tools = d.join("tools.toml");
+    std::fs::write(
+        &tools,
+        "units = \"mm\"\n[[tool]]\nnumber = 1\nshape = \"flat\"\ndiameter = 4\nlength = 20\n\
+         [[tool]]\nnumber = 2\nshape = \"flat\"\ndiameter = 2\nlength = 20\n",
+    )
+    .unwrap();
+    let (png, exr) = (d.join("h.png"), d.join("h.exr"));
+    for caster in ["cpu-single", "cpu-packet"] {
+        let out = run_ok(&[
+            "heightmap",
+            "--gcode",
+            job.to_str().unwrap(),
+            "--tools",
+            tools.to_str().unwrap(),
+            "--stock-box",
+            "0,0,-5,20,20,0",
+            "--pixel",
+            "0.25",
+            "--caster",
+            caster,
+            "--png",
+            png.to_str().unwrap(),
+            "--exr",
+            exr.to_str().unwrap(),
+            "--json",
+        ]);
+        let j = last_json(&out);
+        let h = &j["heightmap"];
+        assert_eq!(
+            (j["width"].as_u64(), j["height"].as_u64()),
+            (Some(80), Some(80)),
+            "{j}"
+        );
+        assert!(
+            (h["height_min"].as_f64().unwrap() + 2.0).abs() < 1e-4,
+            "{h}"
+        );
+        assert!(h["height_max"].as_f64().unwrap().abs() < 1e-4, "{h}");
+        // The hole: about π·1² / 0.25² pixels.
+        let holes = h["no_material_pixels"].as_u64().unwrap();
+        assert!((40..=60).contains(&holes), "{holes}");
+        assert!(std::fs::metadata(&exr).unwrap().len() > 0);
+
+        let dec = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(&png).unwrap()));
+        let mut reader = dec.read_info().unwrap();
+        let info = reader.info();
+        assert_eq!(info.bit_depth, png::BitDepth::Sixteen);
+        let text = |k: &str| -> f64 {
+            let c = info
+                .uncompressed_latin1_text
+                .iter()
+                .find(|c| c.keyword == k)
+                .unwrap();
+            c.text.parse().unwrap()
+        };
+        let (z0, z1, pixel, x0, y1) = (
+            text("subcast:z0"),
+            text("subcast:z1"),
+            text("subcast:pixel"),
+            text("subcast:x0"),
+            text("subcast:y1"),
+        );
+        assert_eq!((z0, z1, pixel), (-5.0, 0.0, 0.25));
+        let mut buf = vec![0; reader.output_buffer_size().unwrap()];
+        reader.next_frame(&mut buf).unwrap();
+        let value = |i: usize, j: usize| {
+            u16::from_be_bytes([buf[2 * (j * 80 + i)], buf[2 * (j * 80 + i) + 1]])
+        };
+        // The distance from (x, y) to the pocket's path (the square's sides).
+        let to_square = |x: f64, y: f64| -> f64 {
+            let seg = |ax: f64, ay: f64, bx: f64, by: f64| {
+                let (dx, dy) = (bx - ax, by - ay);
+                let s = (((x - ax) * dx + (y - ay) * dy) / (dx * dx + dy * dy)).clamp(0.0, 1.0);
+                (x - ax - s * dx).hypot(y - ay - s * dy)
+            };
+            seg(5.0, 5.0, 15.0, 5.0)
+                .min(seg(15.0, 5.0, 15.0, 15.0))
+                .min(seg(15.0, 15.0, 5.0, 15.0))
+                .min(seg(5.0, 15.0, 5.0, 5.0))
+        };
+        let (mut floor, mut top, mut hole) = (0, 0, 0);
+        for j in 0..80 {
+            for i in 0..80 {
+                let (x, y) = (x0 + (i as f64 + 0.5) * pixel, y1 - (j as f64 + 0.5) * pixel);
+                let (sq, drill) = (to_square(x, y), (x - 17.0).hypot(y - 3.0));
+                let z = |v: u16| z0 + (v as f64 - 1.0) * (z1 - z0) / 65534.0;
+                let v = value(i, j);
+                let margin = 0.05;
+                if drill < 1.0 - margin {
+                    assert_eq!(v, 0, "{caster} ({i}, {j}) in the hole");
+                    hole += 1;
+                } else if sq < 2.0 - margin && drill > 1.0 + margin {
+                    assert!((z(v) + 2.0).abs() < 1e-3, "{caster} ({i}, {j}): {}", z(v));
+                    floor += 1;
+                } else if sq > 2.0 + margin && drill > 1.0 + margin {
+                    assert!(z(v).abs() < 1e-3, "{caster} ({i}, {j}): {}", z(v));
+                    top += 1;
+                }
+            }
+        }
+        assert!(
+            floor > 1500 && top > 3000 && hole > 30,
+            "{floor} {top} {hole}"
+        );
+    }
+    let e = run_err(&["heightmap", "menger:1", "--eye", "1,1,1"]);
+    assert!(e.contains("unknown option `--eye`"), "{e}");
+    let e = run_err(&["heightmap", "menger:1", "--pixel", "0"]);
+    assert!(e.contains("--pixel"), "{e}");
+}

@@ -45,37 +45,91 @@ pub fn write_png(path: &Path, width: u32, height: u32, gray: &[u8]) -> Result<()
     w.finish().map_err(|e| ierr(path, e))
 }
 
-/// Writes the hit buffer as a single-layer OpenEXR file with channels `t`,
-/// `z`, `depth`, `u`, `v` (f32) and `triangle`, `structure` (u32),
-/// ZIP-compressed (lossless).
-pub fn write_exr(path: &Path, hits: &HitBuffer) -> Result<(), ImageError> {
+/// Writes a 16-bit grayscale PNG (one value per pixel, rows top to
+/// bottom, no colour space: the values are data) with `text` as its tEXt
+/// chunks (keyword, value).
+pub fn write_png16(
+    path: &Path,
+    width: u32,
+    height: u32,
+    values: &[u16],
+    text: &[(&str, String)],
+) -> Result<(), ImageError> {
+    if values.len() != width as usize * height as usize {
+        return Err(ierr(path, "pixel count does not match the size"));
+    }
+    let file = std::fs::File::create(path).map_err(|e| ierr(path, e))?;
+    let mut enc = png::Encoder::new(std::io::BufWriter::new(file), width, height);
+    enc.set_color(png::ColorType::Grayscale);
+    enc.set_depth(png::BitDepth::Sixteen);
+    for (k, v) in text {
+        enc.add_text_chunk(k.to_string(), v.clone())
+            .map_err(|e| ierr(path, e))?;
+    }
+    let mut w = enc.write_header().map_err(|e| ierr(path, e))?;
+    // PNG stores 16-bit samples big-endian.
+    let bytes: Vec<u8> = values.iter().flat_map(|v| v.to_be_bytes()).collect();
+    w.write_image_data(&bytes).map_err(|e| ierr(path, e))?;
+    w.finish().map_err(|e| ierr(path, e))
+}
+
+/// Writes f32 and u32 channels of one `width`×`height` layer as an OpenEXR
+/// file (ZIP-compressed, lossless), e.g. a height map and the structure
+/// that made each pixel.
+pub fn write_exr_channels(
+    path: &Path,
+    width: u32,
+    height: u32,
+    floats: &[(&str, &[f32])],
+    uints: &[(&str, &[u32])],
+) -> Result<(), ImageError> {
     use exr::prelude::*;
-    let size = (hits.width as usize, hits.height as usize);
-    let f = |name: &str, v: &[f32]| AnyChannel::new(name, FlatSamples::F32(v.to_vec()));
-    let u = |name: &str, v: &[u32]| AnyChannel::new(name, FlatSamples::U32(v.to_vec()));
-    let channels = AnyChannels::sort(SmallVec::from_vec(vec![
-        f("t", &hits.t),
-        f("z", &hits.z),
-        f("depth", &hits.depth),
-        f("u", &hits.u),
-        f("v", &hits.v),
-        u("triangle", &hits.triangle),
-        u("structure", &hits.structure),
-    ]));
+    let n = width as usize * height as usize;
+    if floats.iter().any(|c| c.1.len() != n) || uints.iter().any(|c| c.1.len() != n) {
+        return Err(ierr(path, "pixel count does not match the size"));
+    }
+    let mut list: Vec<AnyChannel<FlatSamples>> = floats
+        .iter()
+        .map(|(name, v)| AnyChannel::new(*name, FlatSamples::F32(v.to_vec())))
+        .collect();
+    list.extend(
+        uints
+            .iter()
+            .map(|(name, v)| AnyChannel::new(*name, FlatSamples::U32(v.to_vec()))),
+    );
     let layer = Layer::new(
-        size,
+        (width as usize, height as usize),
         LayerAttributes::default(),
         Encoding {
             compression: Compression::ZIP16,
             ..Encoding::default()
         },
-        channels,
+        AnyChannels::sort(SmallVec::from_vec(list)),
     );
     Image::from_layer(layer)
         .write()
         .non_parallel()
         .to_file(path)
         .map_err(|e| ierr(path, e))
+}
+
+/// Writes the hit buffer as a single-layer OpenEXR file with channels `t`,
+/// `z`, `depth`, `u`, `v` (f32) and `triangle`, `structure` (u32),
+/// ZIP-compressed (lossless).
+pub fn write_exr(path: &Path, hits: &HitBuffer) -> Result<(), ImageError> {
+    write_exr_channels(
+        path,
+        hits.width,
+        hits.height,
+        &[
+            ("t", &hits.t),
+            ("z", &hits.z),
+            ("depth", &hits.depth),
+            ("u", &hits.u),
+            ("v", &hits.v),
+        ],
+        &[("triangle", &hits.triangle), ("structure", &hits.structure)],
+    )
 }
 
 /// Reads a hit buffer written by [`write_exr`] (or any EXR with those seven

@@ -16,7 +16,7 @@ use crate::error::{Location, MeshError};
 use crate::Mesh;
 use std::path::Path;
 
-pub use image::{read_exr, write_exr, write_png};
+pub use image::{read_exr, write_exr, write_exr_channels, write_png, write_png16};
 pub use scene_file::{load_scene_file, JobSpec, SceneFile};
 pub use stl::{to_ascii_stl, to_binary_stl};
 

@@ -24,6 +24,7 @@
 //! height = 768
 //! near = 0.1
 //! far = 100.0
+//! # ortho = 2.5                        # an orthographic view 2.5 units high
 //!
 //! [grid]
 //! resolution = [100, 100, 100]         # or "auto"
@@ -147,6 +148,8 @@ pub struct CameraSpec {
     pub near: Option<f64>,
     /// Far plane.
     pub far: Option<f64>,
+    /// An orthographic view this many scene units high (replaces `fovy`).
+    pub ortho: Option<f64>,
 }
 
 /// Grid settings.
@@ -201,6 +204,7 @@ impl CameraSpec {
             height: self.height.unwrap_or(base.height),
             near: self.near.unwrap_or(base.near),
             far: self.far.unwrap_or(base.far),
+            ortho: self.ortho.or(base.ortho),
         }
     }
 }
@@ -386,6 +390,18 @@ fn wildcard_match(p: &[u8], s: &[u8]) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_camera_may_be_orthographic() {
+        let f = parse_scene_file(
+            Path::new("s.toml"),
+            "[stock]\nbox = { min = [0, 0, 0], max = [1, 1, 1] }\n[camera]\northo = 2.5\n",
+        )
+        .unwrap();
+        let c = f.camera.unwrap().apply(Camera::default());
+        assert_eq!(c.ortho, Some(2.5));
+        assert_eq!(c.eye, Camera::default().eye);
+    }
 
     #[test]
     fn wildcards() {

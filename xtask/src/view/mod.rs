@@ -445,6 +445,9 @@ pub fn run(argv: &[String]) -> Result<()> {
         eprintln!("warning: {w}");
     }
     let mut cam = camera(&a, &scene)?;
+    if cam.ortho.is_some() {
+        bail!("the viewer shows pinhole views: an orthographic camera (--ortho, a scene file's `ortho`) is for render and heightmap");
+    }
     if a.get("size").is_none() {
         (cam.width, cam.height) = (1280, 800);
     }
@@ -728,6 +731,8 @@ impl Viewer {
                 let cam = Camera {
                     width: self.camera.width,
                     height: self.camera.height,
+                    // The viewer shows pinhole views only.
+                    ortho: None,
                     ..scene.camera.unwrap_or_default()
                 };
                 self.world = World::new(scene, self.res, self.threads, true)?;

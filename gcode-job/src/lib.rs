@@ -30,7 +30,8 @@
 //!
 //! # Must not know
 //! Grids, classification, casting, Vulkan, the command line. Depends on
-//! `grid` for meshes and boxes, `toml`/`serde` for the tool table.
+//! `grid` for meshes and boxes, `toml`/`serde` for the tool table, `rayon`
+//! for sweeping the moves in parallel.
 
 pub mod error;
 pub mod program;
@@ -167,17 +168,23 @@ impl Job {
             }
             runs.push((i, i, m.from, m.to));
         }
-        for (first, last, from, to) in runs {
-            let (a, b) = (&job.program.moves[first], &job.program.moves[last]);
-            job.volumes.push(Volume {
-                mesh: solids[&a.tool].sweep(from, to),
-                lines: (a.line, b.line),
-                moves: (first, last),
-                tool: a.tool,
-                kind: a.kind,
-                operation: a.operation,
-            });
-        }
+        // Each run sweeps alone: on every core, collected in program order.
+        use rayon::prelude::*;
+        let moves = &job.program.moves;
+        job.volumes = runs
+            .par_iter()
+            .map(|&(first, last, from, to)| {
+                let (a, b) = (&moves[first], &moves[last]);
+                Volume {
+                    mesh: solids[&a.tool].sweep(from, to),
+                    lines: (a.line, b.line),
+                    moves: (first, last),
+                    tool: a.tool,
+                    kind: a.kind,
+                    operation: a.operation,
+                }
+            })
+            .collect();
         Ok(job)
     }
 

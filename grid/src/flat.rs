@@ -318,7 +318,13 @@ pub fn find_ref(refs: &[u32], sorted: bool, t: u32) -> Option<usize> {
     }
 }
 
-/// The cells of a grid in Morton (Z-curve) order of their coordinates.
+/// The cells of a grid in Morton (Z-curve) order of their coordinates
+/// (codes interleave x in bit 0, then y, then z).
+///
+/// A descent of the implicit octree over the enclosing power-of-two cube
+/// that skips every subcube outside the grid: `O(cells)`, where walking
+/// every code of the cube costs its volume (regression: a 529 × 386 × 41
+/// job's grid walked 2³⁰ codes, 4 s of its 5.3 s flattening).
 pub fn morton_order(dims: [u32; 3]) -> Vec<u32> {
     let bits = dims
         .iter()
@@ -326,23 +332,27 @@ pub fn morton_order(dims: [u32; 3]) -> Vec<u32> {
         .max()
         .unwrap_or(0);
     let mut out = Vec::with_capacity(dims.iter().map(|&d| d as usize).product());
-    // Walk every code of the enclosing power-of-two cube; skip the cells
-    // outside the grid. Codes interleave x (bit 0), y, z.
-    let total = 1u64 << (3 * bits);
-    // Each coordinate's bits, gathered from every third bit of the code.
-    let compact = |code: u64| -> u32 {
-        let mut v = code & 0x1249_2492_4924_9249;
-        v = (v ^ (v >> 2)) & 0x10c3_0c30_c30c_30c3;
-        v = (v ^ (v >> 4)) & 0x100f_00f0_0f00_f00f;
-        v = (v ^ (v >> 8)) & 0x001f_0000_ff00_00ff;
-        v = (v ^ (v >> 16)) & 0x001f_0000_0000_ffff;
-        v = (v ^ (v >> 32)) & 0x001f_ffff;
-        v as u32
-    };
-    for code in 0..total {
-        let (x, y, z) = (compact(code), compact(code >> 1), compact(code >> 2));
-        if x < dims[0] && y < dims[1] && z < dims[2] {
-            out.push(x + dims[0] * (y + dims[1] * z));
+    if dims.contains(&0) {
+        return out;
+    }
+    // Subcubes by their corner and side, children pushed in reverse code
+    // order so that they are visited in code order.
+    let mut stack: Vec<([u32; 3], u32)> = vec![([0; 3], 1 << bits)];
+    while let Some((c, side)) = stack.pop() {
+        if side == 1 {
+            out.push(c[0] + dims[0] * (c[1] + dims[1] * c[2]));
+            continue;
+        }
+        let h = side / 2;
+        for k in (0..8u32).rev() {
+            let child = [
+                c[0] + (k & 1) * h,
+                c[1] + ((k >> 1) & 1) * h,
+                c[2] + ((k >> 2) & 1) * h,
+            ];
+            if child[0] < dims[0] && child[1] < dims[1] && child[2] < dims[2] {
+                stack.push((child, h));
+            }
         }
     }
     out
@@ -425,7 +435,9 @@ impl<S: Real> FlatGrid<S> {
             cells[c as usize] = CellRecord { first: acc, count };
             acc += count;
         }
+        use rayon::prelude::*;
         let triangles: Vec<TriRecord<S>> = (0..scene.triangle_count() as u32)
+            .into_par_iter()
             .map(|id| tri_record(scene, id))
             .collect();
         let prev = prev.filter(|p| {
@@ -434,52 +446,58 @@ impl<S: Real> FlatGrid<S> {
                 && p.triangles.len() <= triangles.len()
                 && p.triangles.iter().zip(&triangles).all(|(a, b)| a == b)
         });
-        // References, parallel over contiguous ranges of the Morton order.
+        // References, parallel over contiguous ranges of the Morton order
+        // holding about equal numbers of references (a job's references
+        // crowd into the cells of its floors), several per worker so that
+        // the work-stealing pool evens them out.
         let total = acc as usize;
         let mut ref_tris = vec![0u32; total];
         let mut ref_points = vec![[S::ZERO; 3]; total];
-        let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
-        let per = order.len().div_ceil(threads).max(1);
-        std::thread::scope(|s| {
-            let mut tris_rest: &mut [u32] = &mut ref_tris;
-            let mut pts_rest: &mut [[S; 3]] = &mut ref_points;
-            for part in order.chunks(per) {
-                let len: usize = part.iter().map(|&c| cells[c as usize].count as usize).sum();
-                let (tris, t_tail) = tris_rest.split_at_mut(len);
-                let (pts, p_tail) = pts_rest.split_at_mut(len);
-                tris_rest = t_tail;
-                pts_rest = p_tail;
-                s.spawn(move || {
-                    let mut k = 0;
-                    for &c in part {
-                        let refs = grid.cell_refs(c as usize);
-                        if refs.is_empty() {
-                            continue;
-                        }
-                        let [x, y, z] = shape.coords(c as usize);
-                        let cell = shape.cell_box(x, y, z);
-                        let (old_tris, old_points) = match prev {
-                            Some(p) => (p.cell_tris(c as usize), p.cell_points(c as usize)),
-                            None => (&[][..], &[][..]),
-                        };
-                        if refs.len() == old_tris.len() && refs.iter().eq(old_tris) {
-                            // An unchanged cell (most of them).
-                            tris[k..k + refs.len()].copy_from_slice(refs);
-                            pts[k..k + refs.len()].copy_from_slice(old_points);
-                            k += refs.len();
-                            continue;
-                        }
-                        let sorted = old_tris.windows(2).all(|w| w[0] < w[1]);
-                        for &t in refs {
-                            tris[k] = t;
-                            pts[k] = match find_ref(old_tris, sorted, t) {
-                                Some(j) => old_points[j],
-                                None => ref_point(scene, t, &cell),
-                            };
-                            k += 1;
-                        }
-                    }
-                });
+        let target = total.div_ceil(8 * rayon::current_num_threads()).max(1);
+        let mut pieces = Vec::new();
+        {
+            let (mut tris_rest, mut pts_rest) = (&mut ref_tris[..], &mut ref_points[..]);
+            let (mut start, mut len) = (0, 0);
+            for (k, &c) in order.iter().enumerate() {
+                len += cells[c as usize].count as usize;
+                if len >= target || k + 1 == order.len() {
+                    let (tris, t_tail) = std::mem::take(&mut tris_rest).split_at_mut(len);
+                    let (pts, p_tail) = std::mem::take(&mut pts_rest).split_at_mut(len);
+                    (tris_rest, pts_rest) = (t_tail, p_tail);
+                    pieces.push((&order[start..=k], tris, pts));
+                    (start, len) = (k + 1, 0);
+                }
+            }
+        }
+        pieces.into_par_iter().for_each(|(part, tris, pts)| {
+            let mut k = 0;
+            for &c in part {
+                let refs = grid.cell_refs(c as usize);
+                if refs.is_empty() {
+                    continue;
+                }
+                let [x, y, z] = shape.coords(c as usize);
+                let cell = shape.cell_box(x, y, z);
+                let (old_tris, old_points) = match prev {
+                    Some(p) => (p.cell_tris(c as usize), p.cell_points(c as usize)),
+                    None => (&[][..], &[][..]),
+                };
+                if refs.len() == old_tris.len() && refs.iter().eq(old_tris) {
+                    // An unchanged cell (most of them).
+                    tris[k..k + refs.len()].copy_from_slice(refs);
+                    pts[k..k + refs.len()].copy_from_slice(old_points);
+                    k += refs.len();
+                    continue;
+                }
+                let sorted = old_tris.windows(2).all(|w| w[0] < w[1]);
+                for &t in refs {
+                    tris[k] = t;
+                    pts[k] = match find_ref(old_tris, sorted, t) {
+                        Some(j) => old_points[j],
+                        None => ref_point(scene, t, &cell),
+                    };
+                    k += 1;
+                }
             }
         });
         let occupancy = Occupancy::new(dims, &cells, meta.occ_shift);
@@ -577,7 +595,15 @@ mod tests {
 
     #[test]
     fn morton_order_sorts_the_cells_by_interleaved_coordinate_bits() {
-        for dims in [[1, 1, 1], [3, 5, 2], [8, 8, 8], [17, 9, 33], [130, 3, 70]] {
+        for dims in [
+            [1, 1, 1],
+            [3, 5, 2],
+            [8, 8, 8],
+            [17, 9, 33],
+            [130, 3, 70],
+            [200, 1, 3],
+            [1, 1, 40],
+        ] {
             let key = |c: u32| {
                 let (x, y, z) = (
                     c % dims[0],

@@ -102,11 +102,48 @@ impl Scene {
 
     /// Adds a subtraction volume (validated) and returns its structure id.
     pub fn add_volume(&mut self, mesh: Mesh, name: &str) -> Result<u32, SceneError> {
-        self.push(mesh, name).map(|(id, _)| id)
+        self.push(mesh, name)
     }
 
-    fn push(&mut self, mesh: Mesh, name: &str) -> Result<(u32, MeshReport), SceneError> {
+    /// [`Scene::add_volume`] of every `(mesh, name)` in order, the meshes
+    /// validated in parallel (validation is most of adding a volume).
+    /// Returns the new structures' ids; on an error (the first volume's in
+    /// order that has one) nothing is added.
+    pub fn add_volumes(
+        &mut self,
+        volumes: Vec<(Mesh, String)>,
+    ) -> Result<std::ops::Range<u32>, SceneError> {
+        use rayon::prelude::*;
+        let checked: Vec<Result<(Mesh, MeshReport, String), SceneError>> = volumes
+            .into_par_iter()
+            .map(|(mesh, name)| {
+                let (mesh, report) = mesh.validate(&name)?;
+                Ok((mesh, report, name))
+            })
+            .collect();
+        let checked: Vec<(Mesh, MeshReport, String)> =
+            checked.into_iter().collect::<Result<_, _>>()?;
+        let count: usize = checked.iter().map(|(m, _, _)| m.triangles.len()).sum();
+        if self.tris.len() + count > u32::MAX as usize - 1
+            || self.structures.len() + checked.len() > u32::MAX as usize - 1
+        {
+            return Err(SceneError::TooManyTriangles);
+        }
+        let first = self.structures.len() as u32;
+        for (mesh, report, name) in checked {
+            self.append(mesh, report, &name)?;
+        }
+        Ok(first..self.structures.len() as u32)
+    }
+
+    fn push(&mut self, mesh: Mesh, name: &str) -> Result<u32, SceneError> {
         let (mesh, report) = mesh.validate(name)?;
+        self.append(mesh, report, name)
+    }
+
+    /// Appends a validated mesh as the next structure (its validation's
+    /// warnings to the scene's).
+    fn append(&mut self, mesh: Mesh, report: MeshReport, name: &str) -> Result<u32, SceneError> {
         self.warnings.extend(report.warnings(name));
         let first = self.tris.len();
         let count = mesh.triangles.len();
@@ -128,7 +165,7 @@ impl Scene {
             bounds,
             is_box: is_box(&self.tris[first..], &bounds),
         });
-        Ok((id, report))
+        Ok(id)
     }
 
     /// Number of structures (stock included).
@@ -202,6 +239,40 @@ impl Scene {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn adding_volumes_at_once_is_adding_them_one_by_one() {
+        let stock = || Mesh::cuboid(DVec3::splat(-1.0), DVec3::ONE);
+        let vols: Vec<(Mesh, String)> = (0..9)
+            .map(|k| {
+                let lo = DVec3::new(k as f64 * 0.1 - 0.9, -0.5, -0.5);
+                (Mesh::cuboid(lo, lo + DVec3::splat(0.3)), format!("v{k}"))
+            })
+            .collect();
+        let mut one = Scene::new("t", stock(), "stock").unwrap();
+        for (m, n) in vols.clone() {
+            one.add_volume(m, &n).unwrap();
+        }
+        let mut all = Scene::new("t", stock(), "stock").unwrap();
+        assert_eq!(all.add_volumes(vols.clone()).unwrap(), 1..10);
+        assert_eq!(all.triangles(), one.triangles());
+        assert_eq!(all.triangle_structures(), one.triangle_structures());
+        let names = |s: &Scene| {
+            s.structures()
+                .iter()
+                .map(|i| i.name.clone())
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(names(&all), names(&one));
+        // A bad mesh among them: its error, and nothing added.
+        let mut open = Mesh::cuboid(DVec3::ZERO, DVec3::ONE);
+        open.triangles.pop();
+        let mut bad = vols;
+        bad.insert(4, (open, "open".into()));
+        let e = all.add_volumes(bad).unwrap_err();
+        assert!(e.to_string().contains("open"), "{e}");
+        assert_eq!(all.structure_count(), 10);
+    }
 
     /// Axis-aligned cuboids are boxes; rotated ones, cuboids with a face
     /// split in four, and every drill (cylinders) are not; every volume of

@@ -127,10 +127,15 @@ pub fn sweep_into(spec: &JobSpec, start: Start) -> Result<(Scene, JobInfo)> {
         }
     };
     let lines_of = job.volumes.iter().map(|v| v.lines.1).collect();
-    for v in job.volumes {
-        let label = format!("{gcode}:{} T{}", v.lines.0, v.tool);
-        scene.add_volume(v.mesh, &label)?;
-    }
+    let labelled = job
+        .volumes
+        .into_iter()
+        .map(|v| {
+            let label = format!("{gcode}:{} T{}", v.lines.0, v.tool);
+            (v.mesh, label)
+        })
+        .collect();
+    scene.add_volumes(labelled)?;
     scene.warnings.extend(job.program.warnings);
     let info = JobInfo {
         moves: job.program.moves.len(),

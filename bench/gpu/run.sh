@@ -14,6 +14,9 @@
 #   bash bench/gpu/run.sh jobs      the machining jobs of scenes/jobs: build, vk-single
 #                                   f32 / adaptive / f64 against cpu-single f64,
 #                                   cpu-packet against cpu-single, a replay (~5 min)
+#   bash bench/gpu/run.sh ortho     orthographic views: the jobs' height maps (top view,
+#                                   1024 pixels along the stock) on vk-single against
+#                                   cpu-single f64, menger:5 from above (~3 min)
 #
 # The Vulkan loader comes from the .debs in .gl/ (bench/gpu/README.md).
 set -u
@@ -33,13 +36,14 @@ cat "$OUT/devices.txt"
 THREADS=$(nproc)
 M5="menger:5 --frames 30"
 
-# run LABEL TIMEOUT ARGS...: one render with binary $X, its JSON line
-# tagged with LABEL.
+# run LABEL TIMEOUT ARGS...: one $CMD (render, or heightmap) with binary
+# $X, its JSON line tagged with LABEL.
+CMD=render
 run() {
     local label=$1 limit=$2
     shift 2
     local line
-    line=$(timeout "$limit" "$X" render "$@" --json 2>>"$OUT/stderr.log" | tail -1)
+    line=$(timeout "$limit" "$X" $CMD "$@" --json 2>>"$OUT/stderr.log" | tail -1)
     if [ -z "$line" ]; then line='{"error":"failed or timed out"}'; fi
     echo "{\"label\":\"$label\",\"r\":$line}" >>"$OUT/results.jsonl"
     echo "$label: $line" | cut -c1-200
@@ -84,8 +88,22 @@ jobs)
     done
     rm -f "$OUT/ref.exr"
     ;;
+ortho)
+    run "menger:5 from above, f32" 60 $M5 --ortho 2.6 --eye 0.3,0.2,4 --target 0,0,0 --caster vk-single --no-readback --reference exact
+    run "menger:5 from above, adaptive" 60 $M5 --ortho 2.6 --eye 0.3,0.2,4 --target 0,0,0 --caster vk-single --precision adaptive --no-readback --reference exact
+    CMD=heightmap
+    T=scenes/jobs/tools.toml
+    for j in pocket6k finish15k; do
+        J="--gcode scenes/jobs/$j.nc --tools $T"
+        run "$j height map cpu-single f64 (ref.)" 180 $J --frames 3 --caster cpu-single --precision f64 --threads "$THREADS" --hits "$OUT/ref.exr"
+        run "$j height map vk-single f32" 120 $J --frames 30 --caster vk-single --no-readback --reference "$OUT/ref.exr" --png "$OUT/$j-height.png"
+        run "$j height map vk-single adaptive" 120 $J --frames 30 --caster vk-single --precision adaptive --no-readback --reference "$OUT/ref.exr"
+    done
+    CMD=render
+    rm -f "$OUT/ref.exr"
+    ;;
 *)
-    echo "unknown mode $MODE (quick, full, ab, jobs)"
+    echo "unknown mode $MODE (quick, full, ab, jobs, ortho)"
     exit 2
     ;;
 esac

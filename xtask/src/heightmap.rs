@@ -10,7 +10,7 @@ use grid::{io, Aabb, Camera, HitBuffer, Scene};
 use std::path::Path;
 
 /// The options `heightmap` adds to `render`'s.
-pub const FLAGS: &[(&str, Arity)] = &[("pixel", Arity::One)];
+pub const FLAGS: &[(&str, Arity)] = &[("pixel", Arity::One), ("hits", Arity::One)];
 
 /// Pixels along the longer side of the stock without `--pixel`.
 pub const DEFAULT_SIDE: u32 = 1024;

@@ -119,9 +119,10 @@ commands:
       stock's face). --png: 16 bits, 0 no material, else 1 + (z - z0) /
       (z1 - z0) * 65534 with z0, z1 the stock's bottom and top (tEXt chunks
       subcast:z0, subcast:z1, subcast:pixel, subcast:x0, subcast:y1).
-      Takes render's scene, grid, caster and precision options; --json
-      adds heightmap {pixel, x0, y1, z0, z1, height_min, height_max,
-      no_material_pixels}.
+      --hits FILE.exr the top view's hit buffer (render's --exr), to
+      compare with --reference. Takes render's scene, grid, caster,
+      precision, --frames and --reference options; --json adds heightmap
+      {pixel, x0, y1, z0, z1, height_min, height_max, no_material_pixels}.
   compare TEST.exr REF.exr [--precision f32|f64] [--scene SCENE [camera options]]
       Wrong pixels of TEST against REF (hit/miss or depth beyond the derived
       tolerance of the precision, default f32); with --scene, grazing pixels

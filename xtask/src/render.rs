@@ -706,6 +706,9 @@ pub fn run_as(argv: &[String], output: Output) -> Result<()> {
             a.get("exr").map(Path::new),
             a.get("png").map(Path::new),
         )?);
+        if let Some(exr) = a.get("hits") {
+            io::write_exr(Path::new(exr), &hits)?;
+        }
     } else {
         if let Some(png) = a.get("png") {
             io::write_png(

@@ -1251,6 +1251,43 @@ fn heightmap_of_a_pocket_and_a_through_hole_by_their_geometry() {
             "{floor} {top} {hole}"
         );
     }
+    // The top view's hit buffer, and another caster against it.
+    let hits = d.join("hits.exr");
+    let args = |caster: &'static str, extra: Vec<String>| -> Vec<String> {
+        let mut v: Vec<String> = ["heightmap", "--gcode"].map(String::from).to_vec();
+        v.push(job.display().to_string());
+        v.push("--tools".into());
+        v.push(tools.display().to_string());
+        for x in [
+            "--stock-box",
+            "0,0,-5,20,20,0",
+            "--pixel",
+            "0.25",
+            "--json",
+            "--caster",
+            caster,
+        ] {
+            v.push(x.into());
+        }
+        v.extend(extra);
+        v
+    };
+    let a = args(
+        "cpu-single",
+        vec![
+            "--precision".into(),
+            "f64".into(),
+            "--hits".into(),
+            hits.display().to_string(),
+        ],
+    );
+    run_ok(&a.iter().map(String::as_str).collect::<Vec<_>>());
+    let a = args(
+        "cpu-packet",
+        vec!["--reference".into(), hits.display().to_string()],
+    );
+    let j = last_json(&run_ok(&a.iter().map(String::as_str).collect::<Vec<_>>()));
+    assert!(j["wrong_pixels"].as_u64().unwrap() <= 2, "{j}");
     let e = run_err(&["heightmap", "menger:1", "--eye", "1,1,1"]);
     assert!(e.contains("unknown option `--eye`"), "{e}");
     let e = run_err(&["heightmap", "menger:1", "--pixel", "0"]);

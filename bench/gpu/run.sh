@@ -96,8 +96,9 @@ ortho)
     for j in pocket6k finish15k; do
         J="--gcode scenes/jobs/$j.nc --tools $T"
         run "$j height map cpu-single f64 (ref.)" 180 $J --frames 3 --caster cpu-single --precision f64 --threads "$THREADS" --hits "$OUT/ref.exr"
-        run "$j height map vk-single f32" 120 $J --frames 30 --caster vk-single --no-readback --reference "$OUT/ref.exr" --png "$OUT/$j-height.png"
+        run "$j height map vk-single f32" 150 $J --frames 30 --caster vk-single --no-readback --reference "$OUT/ref.exr" --png "$OUT/$j-height.png" --truth 4
         run "$j height map vk-single adaptive" 120 $J --frames 30 --caster vk-single --precision adaptive --no-readback --reference "$OUT/ref.exr"
+        run "$j height map vk-single f64" 150 $J --frames 30 --caster vk-single --precision f64 --no-readback --truth 4
     done
     CMD=render
     rm -f "$OUT/ref.exr"
@@ -143,6 +144,10 @@ for row in rows:
         cast = r['cast_ms'] / r['batches']
     build = (r.get('load_ms') or 0) + (r.get('build_ms') or 0)
     print(f"{row['label']:<34} {cast if cast is not None else float('nan'):9.3f} {f('cast_ms_min', '%8.3f')} {f('wrong_pixels', '%6d')} {f('recast_rays', '%7d')} {vps:>10} {lat:>10} {build:9.0f}")
+for row in rows:
+    t = row["r"].get("truth")
+    if t:
+        print(f"{row['label']:<34} against the envelope: {t['wrong']} wrong of {t['compared']} (every {t['stride']}th, {t['near_walls']} near walls), max error {t['max_error_mm']:.4f} mm")
 if rows:
     print(rows[-1]["r"].get("device", ""))
 PY

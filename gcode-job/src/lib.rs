@@ -18,6 +18,9 @@
 //!   sweeps along a straight move, as a closed mesh.
 //! - [`Job`] — the moves swept into volumes: moves above or beside the
 //!   stock and zero-length moves skipped, collinear runs merged.
+//! - [`envelope`] — the job's height map from the tools' analytic profiles
+//!   along the moves, independent of the sweeps: what top views are
+//!   checked against.
 //!
 //! The conventions (tool tip, coordinates, rapids) are in
 //! `docs/CONVENTIONS.md`, "Machining jobs".
@@ -33,12 +36,14 @@
 //! `grid` for meshes and boxes, `toml`/`serde` for the tool table, `rayon`
 //! for sweeping the moves in parallel.
 
+pub mod envelope;
 pub mod error;
 pub mod program;
 pub mod sweep;
 pub mod tools;
 pub mod words;
 
+pub use envelope::Envelope;
 pub use error::JobError;
 pub use program::{Move, MoveKind, Program};
 pub use sweep::ToolSolid;

@@ -4,8 +4,6 @@
 //! f64, on the classified grid, in a steep pinhole view and an orthographic
 //! top view.
 
-mod common;
-
 use classify::ClassifiedGrid;
 use gcode_job::{Job, ToolTable};
 use grid::glam::DVec3;
@@ -77,6 +75,7 @@ fn casters_hit_the_tools_lower_envelope() {
         ortho: Some(33.0),
         ..steep
     };
+    let envelope = gcode_job::Envelope::new(&job, &table);
     let mut cg = ClassifiedGrid::new(&scene, GridBuilder::new(&scene).shape().unwrap());
     cg.add_volumes(&scene, 1..scene.structure_count() as u32, 2);
     for (camera, precision) in [steep, top]
@@ -107,12 +106,12 @@ fn casters_hit_the_tools_lower_envelope() {
                         && p.x < stock.max.x - 0.1
                         && p.y > stock.min.y + 0.1
                         && p.y < stock.max.y - 0.1;
-                    let s = common::slope(&job, &table, p.x, p.y);
+                    let s = envelope.slope(p.x, p.y, 0.05);
                     if !inside || s > 1.0 {
                         continue;
                     }
                     compared += 1;
-                    let want = common::truth(&job, &table, p.x, p.y);
+                    let want = envelope.height(p.x, p.y);
                     let bound = 2.0 * tol * (1.0 + s * s).sqrt() + 1e-4;
                     if p.z < want - bound || p.z > want + bound {
                         wrong += 1;

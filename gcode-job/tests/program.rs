@@ -3,9 +3,7 @@
 //! hand in inches), and the swept job against an independent height map
 //! of the tools' lower envelope.
 
-mod common;
-
-use common::envelope;
+use gcode_job::envelope::move_envelope as envelope;
 use gcode_job::{Job, JobError, MoveKind, Program, ToolTable};
 use grid::glam::DVec3;
 use grid::Aabb;

@@ -10,7 +10,16 @@ use grid::{io, Aabb, Camera, HitBuffer, Scene};
 use std::path::Path;
 
 /// The options `heightmap` adds to `render`'s.
-pub const FLAGS: &[(&str, Arity)] = &[("pixel", Arity::One), ("hits", Arity::One)];
+pub const FLAGS: &[(&str, Arity)] = &[
+    ("pixel", Arity::One),
+    ("hits", Arity::One),
+    ("truth", Arity::One),
+];
+
+/// A pixel within this distance (mm) of a wall is not held to the
+/// envelope: where the height jumps, a pixel's centre and the wall's
+/// tessellation decide which side it sees.
+pub const WALL_MM: f64 = 0.05;
 
 /// Pixels along the longer side of the stock without `--pixel`.
 pub const DEFAULT_SIDE: u32 = 1024;
@@ -191,6 +200,119 @@ impl TopView {
     }
 }
 
+/// The heights against a job's envelope ([`gcode_job::Envelope`]).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct TruthCheck {
+    /// Every `stride`-th pixel in both directions was looked at.
+    pub stride: u32,
+    /// Pixels compared.
+    pub compared: usize,
+    /// Pixels within [`WALL_MM`] of a wall (the envelope's slope over it
+    /// above 1), not compared.
+    pub near_walls: usize,
+    /// Compared pixels whose height is off by more than twice the
+    /// tolerance (normal to the surface), or that see material where the
+    /// envelope cuts through or none where it leaves some.
+    pub wrong: usize,
+    /// The largest difference among the compared pixels, mm.
+    pub max_error: f64,
+    /// The first wrong pixels, [column, row].
+    pub wrong_at: Vec<[u32; 2]>,
+}
+
+impl TopView {
+    /// Compares `heights` with the envelope of `job`'s moves at every
+    /// `stride`-th pixel: a pixel without material counts as the stock's
+    /// bottom.
+    pub fn check_truth(
+        &self,
+        heights: &[f32],
+        env: &gcode_job::Envelope,
+        tolerance: f64,
+        stride: u32,
+    ) -> TruthCheck {
+        let (w, h) = (self.camera.width, self.camera.height);
+        let stride = stride.max(1);
+        let rows: Vec<u32> = (0..h).step_by(stride as usize).collect();
+        let per_row = |j: u32| {
+            let mut c = TruthCheck::default();
+            for i in (0..w).step_by(stride as usize) {
+                let x = self.x0 + (i as f64 + 0.5) * self.pixel;
+                let y = self.y1 - (j as f64 + 0.5) * self.pixel;
+                let s = env.slope(x, y, WALL_MM);
+                if s > 1.0 {
+                    c.near_walls += 1;
+                    continue;
+                }
+                let want = env.height(x, y);
+                let got = heights[(j * w + i) as usize];
+                let got = if got.is_nan() { self.z0 } else { got as f64 };
+                let err = (got - want).abs();
+                c.compared += 1;
+                c.max_error = c.max_error.max(err);
+                if err > 2.0 * tolerance * (1.0 + s * s).sqrt() + 1e-4 {
+                    c.wrong += 1;
+                    c.wrong_at.push([i, j]);
+                }
+            }
+            c
+        };
+        let parts: Vec<TruthCheck> = std::thread::scope(|sc| {
+            let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+            let chunk = rows.len().div_ceil(threads).max(1);
+            let handles: Vec<_> = rows
+                .chunks(chunk)
+                .map(|js| {
+                    sc.spawn(move || {
+                        let mut c = TruthCheck::default();
+                        for &j in js {
+                            let r = per_row(j);
+                            c.compared += r.compared;
+                            c.near_walls += r.near_walls;
+                            c.wrong += r.wrong;
+                            c.max_error = c.max_error.max(r.max_error);
+                            c.wrong_at.extend(r.wrong_at);
+                        }
+                        c
+                    })
+                })
+                .collect();
+            handles
+                .into_iter()
+                .map(|h| h.join().expect("truth worker"))
+                .collect()
+        });
+        let mut out = TruthCheck {
+            stride,
+            ..TruthCheck::default()
+        };
+        for p in parts {
+            out.compared += p.compared;
+            out.near_walls += p.near_walls;
+            out.wrong += p.wrong;
+            out.max_error = out.max_error.max(p.max_error);
+            out.wrong_at.extend(p.wrong_at);
+        }
+        out.wrong_at.truncate(16);
+        out
+    }
+}
+
+impl TruthCheck {
+    /// The check's facts for `--json`.
+    pub fn json(&self) -> serde_json::Value {
+        serde_json::json!({
+            "stride": self.stride,
+            "compared": self.compared,
+            "near_walls": self.near_walls,
+            "wrong": self.wrong,
+            "wrong_fraction": self.wrong as f64 / self.compared.max(1) as f64,
+            "max_error_mm": self.max_error,
+            "wrong_at": self.wrong_at,
+        })
+    }
+}
+
 /// `cargo xtask heightmap`: `render` with the top view.
 pub fn run(argv: &[String]) -> Result<()> {
     crate::render::run_as(argv, crate::render::Output::Heightmap)
@@ -224,6 +346,50 @@ mod tests {
         assert_eq!((w.camera.width, w.camera.height), (167, 100));
         assert!(TopView::of(&stock, Some(0.0)).is_err());
         assert!(TopView::of(&stock, Some(1e-6)).is_err(), "too many pixels");
+    }
+
+    #[test]
+    fn the_truth_check_finds_heights_off_the_envelope() {
+        let tools = gcode_job::ToolTable::from_toml(
+            "t.toml",
+            "[[tool]]\nnumber = 1\nshape = \"ball\"\ndiameter = 4\nlength = 20\n",
+        )
+        .unwrap();
+        let stock = Aabb::new(DVec3::new(0.0, 0.0, -5.0), DVec3::new(20.0, 10.0, 0.0));
+        let job = gcode_job::Job::new(
+            "j.nc",
+            "G21 G90\nT1 M6\nG0 X2 Y5 Z1\nG1 Z-2 F100\nX18\nG0 Z1\n",
+            &tools,
+            0.01,
+            Some(stock),
+        )
+        .unwrap();
+        let env = gcode_job::Envelope::new(&job, &tools);
+        let v = TopView::of(&stock, Some(0.25)).unwrap();
+        let (w, h) = (v.camera.width, v.camera.height);
+        let at = |k: usize| {
+            let (i, j) = ((k as u32 % w) as f64, (k as u32 / w) as f64);
+            env.height(v.x0 + (i + 0.5) * v.pixel, v.y1 - (j + 0.5) * v.pixel)
+        };
+        let exact: Vec<f32> = (0..(w * h) as usize).map(|k| at(k) as f32).collect();
+        let c = v.check_truth(&exact, &env, 0.01, 1);
+        assert_eq!((c.wrong, c.stride), (0, 1), "{c:?}");
+        assert!(
+            c.compared > 2000 && c.near_walls > 0 && c.max_error < 1e-5,
+            "{c:?}"
+        );
+        // The stock left uncut: every pixel over the slot's floor is wrong.
+        let uncut = vec![0.0f32; (w * h) as usize];
+        let c = v.check_truth(&uncut, &env, 0.01, 1);
+        let deep = (0..(w * h) as usize).filter(|&k| at(k) < -0.03).count();
+        assert!(
+            c.wrong > 0 && c.wrong <= deep && c.wrong_at.len() == 16,
+            "{c:?}"
+        );
+        // The slot's floor under the pixel centres nearest its axis.
+        assert!(c.max_error > 1.99 && c.max_error <= 2.0, "{c:?}");
+        // Every other pixel.
+        assert!(v.check_truth(&exact, &env, 0.01, 2).compared * 3 < c.compared);
     }
 
     #[test]

@@ -32,6 +32,13 @@ pub struct JobInfo {
     /// Each volume's last program line, in structure order (one entry a
     /// volume swept).
     pub lines_of: Vec<usize>,
+    /// The job, its volumes handed to the scene (the program's moves and
+    /// the stock's box remain: `heightmap --truth`'s envelope).
+    pub job: Job,
+    /// The tool table it was swept with.
+    pub tools: ToolTable,
+    /// The sweep's tolerance, mm.
+    pub tolerance: f64,
 }
 
 /// Parses `x0,y0,z0,x1,y1,z1`.
@@ -112,7 +119,7 @@ pub fn sweep_into(spec: &JobSpec, start: Start) -> Result<(Scene, JobInfo)> {
     let program = gcode_job::program::read(&gcode, &text, &tools, tolerance)?;
     let gcode_ms = ms(t);
     let t = Instant::now();
-    let job = Job::from_program(program, &tools, tolerance, given)?;
+    let mut job = Job::from_program(program, &tools, tolerance, given)?;
     let mut scene = match start {
         Start::Stock(name, stock) => {
             let stock = stock.unwrap_or_else(|| Mesh::cuboid(job.stock.min, job.stock.max));
@@ -127,8 +134,7 @@ pub fn sweep_into(spec: &JobSpec, start: Start) -> Result<(Scene, JobInfo)> {
         }
     };
     let lines_of = job.volumes.iter().map(|v| v.lines.1).collect();
-    let labelled = job
-        .volumes
+    let labelled = std::mem::take(&mut job.volumes)
         .into_iter()
         .map(|v| {
             let label = format!("{gcode}:{} T{}", v.lines.0, v.tool);
@@ -136,7 +142,9 @@ pub fn sweep_into(spec: &JobSpec, start: Start) -> Result<(Scene, JobInfo)> {
         })
         .collect();
     scene.add_volumes(labelled)?;
-    scene.warnings.extend(job.program.warnings);
+    scene
+        .warnings
+        .extend(std::mem::take(&mut job.program.warnings));
     let info = JobInfo {
         moves: job.program.moves.len(),
         gcode_ms,
@@ -145,6 +153,9 @@ pub fn sweep_into(spec: &JobSpec, start: Start) -> Result<(Scene, JobInfo)> {
         skipped: job.skipped_zero + job.skipped_clear,
         merged: job.merged,
         lines_of,
+        job,
+        tools,
+        tolerance,
     };
     Ok((scene, info))
 }

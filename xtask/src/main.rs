@@ -120,7 +120,11 @@ commands:
       (z1 - z0) * 65534 with z0, z1 the stock's bottom and top (tEXt chunks
       subcast:z0, subcast:z1, subcast:pixel, subcast:x0, subcast:y1).
       --hits FILE.exr the top view's hit buffer (render's --exr), to
-      compare with --reference. Takes render's scene, grid, caster,
+      compare with --reference. --truth N (a machining job): every N-th
+      pixel's height against the tools' analytic envelope along the moves
+      (gcode_job::Envelope), pixels within 0.05 mm of a wall left out;
+      --json adds truth {stride, compared, near_walls, wrong (off by more
+      than twice the tolerance), wrong_fraction, max_error_mm, wrong_at, ms}. Takes render's scene, grid, caster,
       precision, --frames and --reference options; --json adds heightmap
       {pixel, x0, y1, z0, z1, height_min, height_max, no_material_pixels}.
   compare TEST.exr REF.exr [--precision f32|f64] [--scene SCENE [camera options]]

@@ -768,6 +768,16 @@ pub fn run_as(argv: &[String], output: Output) -> Result<()> {
     let mut summary = summary;
     if let (Some(v), Some(h)) = (&top, &heights) {
         summary["heightmap"] = v.json(h);
+        if let Some(stride) = a.parse_opt::<u32>("truth")? {
+            let Some(j) = &job else {
+                bail!("heightmap --truth compares with a machining job's envelope: give --gcode (or a scene file's [job])");
+            };
+            let env = gcode_job::Envelope::new(&j.job, &j.tools);
+            let t = Instant::now();
+            let check = v.check_truth(h, &env, j.tolerance, stride);
+            summary["truth"] = check.json();
+            summary["truth"]["ms"] = ms(t).into();
+        }
     }
     if let Some(j) = &job {
         summary["moves"] = j.moves.into();

@@ -1288,6 +1288,15 @@ fn heightmap_of_a_pocket_and_a_through_hole_by_their_geometry() {
     );
     let j = last_json(&run_ok(&a.iter().map(String::as_str).collect::<Vec<_>>()));
     assert!(j["wrong_pixels"].as_u64().unwrap() <= 2, "{j}");
+    // Against the tools' envelope, every pixel.
+    let a = args("cpu-single", vec!["--truth".into(), "1".into()]);
+    let j = last_json(&run_ok(&a.iter().map(String::as_str).collect::<Vec<_>>()));
+    let t = &j["truth"];
+    assert_eq!(t["wrong"], 0, "{t}");
+    assert!(t["compared"].as_u64().unwrap() > 5000, "{t}");
+    assert!(t["max_error_mm"].as_f64().unwrap() < 0.02, "{t}");
+    let e = run_err(&["heightmap", "menger:1", "--truth", "1"]);
+    assert!(e.contains("--truth compares with a machining job"), "{e}");
     let e = run_err(&["heightmap", "menger:1", "--eye", "1,1,1"]);
     assert!(e.contains("unknown option `--eye`"), "{e}");
     let e = run_err(&["heightmap", "menger:1", "--pixel", "0"]);

@@ -166,6 +166,56 @@ impl Camera {
         }
     }
 
+    /// A camera that fits box `b` in view: looking at its centre from the
+    /// direction `back` (from the centre towards the eye), `up` up, the
+    /// nearest eye on that line from which every corner of the box is
+    /// inside the frustum with a margin of 5 %, near and far planes around
+    /// the box; the default camera's size and field of view.
+    pub fn framing(b: &crate::Aabb, back: DVec3, up: DVec3) -> Camera {
+        let c = Camera::default();
+        let centre = b.center();
+        let back = back.normalize();
+        let f = -back;
+        let r = f.cross(up).normalize();
+        let v = r.cross(f);
+        let th = (c.fovy_deg.to_radians() / 2.0).tan();
+        let aspect = c.width as f64 / c.height as f64;
+        // A corner o (from the centre) at depth dist − o·back must have
+        // |o·r| ≤ th·aspect·depth and |o·v| ≤ th·depth.
+        let mut dist: f64 = 0.0;
+        let mut reach: f64 = 0.0;
+        for k in 0..8 {
+            let corner = DVec3::new(
+                if k & 1 == 0 { b.min.x } else { b.max.x },
+                if k & 2 == 0 { b.min.y } else { b.max.y },
+                if k & 4 == 0 { b.min.z } else { b.max.z },
+            );
+            let o = corner - centre;
+            let along = o.dot(back);
+            dist = dist
+                .max(o.dot(r).abs() / (th * aspect) + along)
+                .max(o.dot(v).abs() / th + along);
+            reach = reach.max(o.length());
+        }
+        let dist = (dist * 1.05).max(reach * 1e-3).max(1e-9);
+        Camera {
+            eye: centre + back * dist,
+            target: centre,
+            up,
+            near: (dist - reach * 1.1).max(dist * 1e-3),
+            far: dist + reach * 1.1,
+            ..c
+        }
+    }
+
+    /// The default camera for a scene of box `b` that is not one of the
+    /// unit-scale generators (a user's part): [`Camera::framing`] from the
+    /// default camera's direction, Y up.
+    pub fn fitting(b: &crate::Aabb) -> Camera {
+        let d = Camera::default();
+        Camera::framing(b, d.eye - d.target, d.up)
+    }
+
     /// A point the out-of-core parts are ordered from (a BSP's front to
     /// back): the eye, or for parallel rays a point far behind the view
     /// plane, so that every ray meets the parts in the order seen from it.
@@ -370,6 +420,37 @@ mod tests {
         }
         // The field of view does not matter to an orthographic camera.
         assert!(Camera { fovy_deg: 0.0, ..c }.validate().is_ok());
+    }
+
+    #[test]
+    fn a_fitting_camera_sees_every_corner_of_the_box() {
+        let b = crate::Aabb::new(
+            DVec3::new(100.0, -40.0, 3.0),
+            DVec3::new(303.0, 265.0, 60.0),
+        );
+        let c = Camera::fitting(&b);
+        assert!(c.validate().is_ok());
+        let f = c.frame();
+        for k in 0..8 {
+            let p = DVec3::new(
+                if k & 1 == 0 { b.min.x } else { b.max.x },
+                if k & 2 == 0 { b.min.y } else { b.max.y },
+                if k & 4 == 0 { b.min.z } else { b.max.z },
+            );
+            let o = p - c.eye;
+            let z = o.dot(f.f);
+            assert!(z > c.near && z < c.far, "corner {k}: depth {z}");
+            assert!(o.dot(f.r).abs() <= f.th * f.aspect * z, "corner {k}");
+            assert!(o.dot(f.v).abs() <= f.th * z, "corner {k}");
+        }
+        // From the default camera's side.
+        let d = Camera::default();
+        assert!(
+            (c.eye - c.target)
+                .normalize()
+                .dot((d.eye - d.target).normalize())
+                > 1.0 - 1e-12
+        );
     }
 
     #[test]

@@ -161,42 +161,7 @@ pub fn sweep_into(spec: &JobSpec, start: Start) -> Result<(Scene, JobInfo)> {
 }
 
 /// A camera that fits `b` in view, Z up, from the front right above (the
-/// benchmark camera's direction with Y and Z swapped): the nearest eye on
-/// that line from which every corner of the box is inside the frustum,
-/// with a margin of 5 %.
+/// benchmark camera's direction with Y and Z swapped).
 pub fn framing(b: &Aabb) -> Camera {
-    let c = Camera::default();
-    let centre = b.center();
-    let back = DVec3::new(2.2, -2.6, 1.8).normalize();
-    let f = -back;
-    let r = f.cross(DVec3::Z).normalize();
-    let v = r.cross(f);
-    let th = (c.fovy_deg.to_radians() / 2.0).tan();
-    let aspect = c.width as f64 / c.height as f64;
-    // A corner o (from the centre) at depth dist − o·back must have
-    // |o·r| ≤ th·aspect·depth and |o·v| ≤ th·depth.
-    let mut dist: f64 = 0.0;
-    let mut reach: f64 = 0.0;
-    for k in 0..8 {
-        let corner = DVec3::new(
-            if k & 1 == 0 { b.min.x } else { b.max.x },
-            if k & 2 == 0 { b.min.y } else { b.max.y },
-            if k & 4 == 0 { b.min.z } else { b.max.z },
-        );
-        let o = corner - centre;
-        let along = o.dot(back);
-        dist = dist
-            .max(o.dot(r).abs() / (th * aspect) + along)
-            .max(o.dot(v).abs() / th + along);
-        reach = reach.max(o.length());
-    }
-    let dist = (dist * 1.05).max(reach * 1e-3).max(1e-9);
-    Camera {
-        eye: centre + back * dist,
-        target: centre,
-        up: DVec3::Z,
-        near: (dist - reach * 1.1).max(dist * 1e-3),
-        far: dist + reach * 1.1,
-        ..c
-    }
+    Camera::framing(b, DVec3::new(2.2, -2.6, 1.8), DVec3::Z)
 }

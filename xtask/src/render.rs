@@ -86,6 +86,7 @@ fn load_mesh_scene(a: &Args) -> Result<Scene> {
             p.update((k + 1) as f64 / subtract.len() as f64);
         }
         p.finish();
+        scene.camera = Some(Camera::fitting(&scene.bounds()));
         return Ok(scene);
     }
     if !subtract.is_empty() {
@@ -107,7 +108,10 @@ fn load_mesh_scene(a: &Args) -> Result<Scene> {
     }
     if path.exists() {
         let mesh = io::load_mesh(path)?;
-        return Ok(Scene::new(spec, mesh, spec)?);
+        let mut scene = Scene::new(spec, mesh, spec)?;
+        // A user's part, in its own units: framed.
+        scene.camera = Some(Camera::fitting(&scene.bounds()));
+        return Ok(scene);
     }
     bail!("`{spec}` is neither a generator (menger:L, menger-flush:L, drill:N, random:N:SEED) nor an existing file")
 }

@@ -1302,3 +1302,48 @@ fn heightmap_of_a_pocket_and_a_through_hole_by_their_geometry() {
     let e = run_err(&["heightmap", "menger:1", "--pixel", "0"]);
     assert!(e.contains("--pixel"), "{e}");
 }
+
+/// Regression: a part in millimetres rendered with no camera options gave a
+/// black picture (the unit cube's benchmark camera sat inside it). A mesh
+/// file, a stock with volumes and a scene file without a camera are now
+/// framed: the part fills the picture, with the stock's faces and the
+/// pocket's floor both seen.
+#[test]
+fn a_part_in_millimetres_is_framed_without_camera_options() {
+    use grid::glam::DVec3;
+    let d = tmp("framed");
+    let stock = grid::Mesh::cuboid(
+        DVec3::new(100.0, -40.0, 0.0),
+        DVec3::new(303.0, 265.0, 12.0),
+    );
+    let pocket = grid::Mesh::cuboid(DVec3::new(150.0, 0.0, 6.0), DVec3::new(250.0, 200.0, 20.0));
+    let (s, p) = (d.join("plate.stl"), d.join("pocket.stl"));
+    std::fs::write(&s, grid::io::to_binary_stl(&stock)).unwrap();
+    std::fs::write(&p, grid::io::to_binary_stl(&pocket)).unwrap();
+    let scene = d.join("plate.toml");
+    std::fs::write(
+        &scene,
+        "[stock]\nfile = \"plate.stl\"\n[[subtract]]\nfile = \"pocket.stl\"\n",
+    )
+    .unwrap();
+    let (s, p, scene) = (
+        s.to_str().unwrap(),
+        p.to_str().unwrap(),
+        scene.to_str().unwrap(),
+    );
+    for args in [
+        vec!["render", s],
+        vec!["render", "--stock", s, "--subtract", p],
+        vec!["render", scene],
+    ] {
+        let mut a = args.clone();
+        a.extend(["--size", "96x72", "--json"]);
+        let j = last_json(&run_ok(&a));
+        let hit = j["hit_pixels"].as_u64().unwrap();
+        assert!(hit > 96 * 72 / 5, "{args:?}: {hit} pixels hit");
+        assert!(hit < 96 * 72, "{args:?}: the part fills the whole picture");
+        if args.len() > 2 {
+            assert_eq!(j["structures"], 2, "{args:?}");
+        }
+    }
+}

@@ -254,8 +254,16 @@ pub fn load_scene_file(path: &Path, progress: &dyn Fn(usize, usize)) -> Result<S
         scene.add_volume(m, &n)?;
         progress(k + 2, total);
     }
-    if let Some(c) = &file.camera {
-        scene.camera = Some(c.apply(Camera::default()));
+    // A scene in its own units is framed unless the file places the
+    // camera (a job's scene is framed by its stock once it is swept).
+    let fitted = Camera::fitting(&scene.bounds());
+    match &file.camera {
+        Some(c) if c.eye.is_some() || c.target.is_some() => {
+            scene.camera = Some(c.apply(Camera::default()));
+        }
+        Some(c) => scene.camera = Some(c.apply(fitted)),
+        None if file.job.is_none() => scene.camera = Some(fitted),
+        None => {}
     }
     scene.job = file.job.as_ref().map(|j| JobSpec {
         gcode: dir.join(&j.gcode),

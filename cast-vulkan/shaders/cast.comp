@@ -12,11 +12,11 @@
 
 #ifndef MAX_EV
 // Crossings of one ray in one cell; more sets PIXEL_OVERFLOW.
-#define MAX_EV 16
+#define MAX_EV 32
 #endif
 #ifndef MAX_UNK
 // Undecided structures of one ray in one cell; more sets PIXEL_OVERFLOW.
-#define MAX_UNK 16
+#define MAX_UNK 32
 #endif
 
 #ifdef MODE_PACKET

@@ -434,7 +434,7 @@ fn packet_handles_borders_inside_cameras_and_axis_views() {
 
 #[test]
 fn rays_overflowing_the_per_ray_buffers_are_recast_and_exact() {
-    // 20 slabs: 40 crossings in a cell, past the 16-entry buffers (not the
+    // 20 slabs: 40 crossings in a cell, past the 32-entry buffers (not the
     // 256-entry ones of the recast).
     let scene = common::slabs(20);
     let shape = GridBuilder::new(&scene)

@@ -106,7 +106,7 @@ fn slabs_camera() -> Camera {
 #[test]
 fn overflowing_rays_are_listed_and_recast_on_the_device() {
     let mut g = gpu(&common::validated());
-    // 20 slabs: 40 crossings in the cell, past the 16-entry buffers.
+    // 20 slabs: 40 crossings in the cell, past the 32-entry buffers.
     upload(&mut g, &common::slabs(20), Some([1, 1, 1]));
     let cam = slabs_camera();
     for caster in ["vk-single", "vk-cell"] {
@@ -239,9 +239,10 @@ fn more_parts_than_the_joined_walk_takes_are_walked_pass_by_pass() {
 /// misses for the next part as the main pass does.
 #[test]
 fn overflowing_rays_in_parts_are_recast_part_by_part_on_the_device() {
-    // 20 slabs along x in every cell (40 crossings), a cell a part (each
+    // 40 slabs along x in every cell (80 crossings, past the 32-entry
+    // buffers wherever a ray crosses most of a cell), a cell a part (each
     // part holds every triangle: about half the bytes).
-    let mut g = in_parts(&common::slabs(20), [1, 2, 2], 0.52);
+    let mut g = in_parts(&common::slabs(40), [1, 2, 2], 0.52);
     for p in [Precision::F32, Precision::F64] {
         assert_eq!(g.scene_parts(p), 4, "{p:?}");
     }

@@ -35,14 +35,7 @@ pub fn write_png(path: &Path, width: u32, height: u32, gray: &[u8]) -> Result<()
     if gray.len() != width as usize * height as usize {
         return Err(ierr(path, "pixel count does not match the size"));
     }
-    let file = std::fs::File::create(path).map_err(|e| ierr(path, e))?;
-    let mut enc = png::Encoder::new(std::io::BufWriter::new(file), width, height);
-    enc.set_color(png::ColorType::Grayscale);
-    enc.set_depth(png::BitDepth::Eight);
-    enc.set_source_srgb(png::SrgbRenderingIntent::Perceptual);
-    let mut w = enc.write_header().map_err(|e| ierr(path, e))?;
-    w.write_image_data(gray).map_err(|e| ierr(path, e))?;
-    w.finish().map_err(|e| ierr(path, e))
+    write_gray_png(path, (width, height), png::BitDepth::Eight, &[], gray)
 }
 
 /// Writes a 16-bit grayscale PNG (one value per pixel, rows top to
@@ -58,18 +51,33 @@ pub fn write_png16(
     if values.len() != width as usize * height as usize {
         return Err(ierr(path, "pixel count does not match the size"));
     }
+    // PNG stores 16-bit samples big-endian.
+    let bytes: Vec<u8> = values.iter().flat_map(|v| v.to_be_bytes()).collect();
+    write_gray_png(path, (width, height), png::BitDepth::Sixteen, text, &bytes)
+}
+
+/// A grayscale PNG of `depth` from its sample bytes: 8-bit pictures marked
+/// sRGB, 16-bit data without a colour space.
+fn write_gray_png(
+    path: &Path,
+    (width, height): (u32, u32),
+    depth: png::BitDepth,
+    text: &[(&str, String)],
+    data: &[u8],
+) -> Result<(), ImageError> {
     let file = std::fs::File::create(path).map_err(|e| ierr(path, e))?;
     let mut enc = png::Encoder::new(std::io::BufWriter::new(file), width, height);
     enc.set_color(png::ColorType::Grayscale);
-    enc.set_depth(png::BitDepth::Sixteen);
+    enc.set_depth(depth);
+    if depth == png::BitDepth::Eight {
+        enc.set_source_srgb(png::SrgbRenderingIntent::Perceptual);
+    }
     for (k, v) in text {
         enc.add_text_chunk(k.to_string(), v.clone())
             .map_err(|e| ierr(path, e))?;
     }
     let mut w = enc.write_header().map_err(|e| ierr(path, e))?;
-    // PNG stores 16-bit samples big-endian.
-    let bytes: Vec<u8> = values.iter().flat_map(|v| v.to_be_bytes()).collect();
-    w.write_image_data(&bytes).map_err(|e| ierr(path, e))?;
+    w.write_image_data(data).map_err(|e| ierr(path, e))?;
     w.finish().map_err(|e| ierr(path, e))
 }
 

@@ -266,12 +266,7 @@ impl TopView {
                     sc.spawn(move || {
                         let mut c = TruthCheck::default();
                         for &j in js {
-                            let r = per_row(j);
-                            c.compared += r.compared;
-                            c.near_walls += r.near_walls;
-                            c.wrong += r.wrong;
-                            c.max_error = c.max_error.max(r.max_error);
-                            c.wrong_at.extend(r.wrong_at);
+                            c.add(per_row(j));
                         }
                         c
                     })
@@ -287,11 +282,7 @@ impl TopView {
             ..TruthCheck::default()
         };
         for p in parts {
-            out.compared += p.compared;
-            out.near_walls += p.near_walls;
-            out.wrong += p.wrong;
-            out.max_error = out.max_error.max(p.max_error);
-            out.wrong_at.extend(p.wrong_at);
+            out.add(p);
         }
         out.wrong_at.truncate(16);
         out
@@ -299,6 +290,16 @@ impl TopView {
 }
 
 impl TruthCheck {
+    /// Adds the counts of another part of the image (its wrong pixels
+    /// after this one's).
+    fn add(&mut self, r: TruthCheck) {
+        self.compared += r.compared;
+        self.near_walls += r.near_walls;
+        self.wrong += r.wrong;
+        self.max_error = self.max_error.max(r.max_error);
+        self.wrong_at.extend(r.wrong_at);
+    }
+
     /// The check's facts for `--json`.
     pub fn json(&self) -> serde_json::Value {
         serde_json::json!({

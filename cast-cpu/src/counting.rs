@@ -811,26 +811,31 @@ pub fn adaptive_stats(
 
 /// The counter at point `p`: minus the number of subtraction volumes
 /// containing it, the inverted stock included (exact point-in-mesh by
-/// crossing parity, f64, every triangle: once per frame).
+/// crossing parity, f64, every triangle: once per frame for a pinhole
+/// camera, once per ray for an orthographic one).
 pub fn counter_at(scene: &Scene, p: DVec3) -> i32 {
-    let d = counter_dir();
-    let ray = WatertightRay::<f64>::new(V3::from_dvec3(p), V3::from_dvec3(d));
-    let mut counter = 0;
-    for (id, info) in scene.structures().iter().enumerate() {
-        let mut crossings = 0u32;
-        for t in info.first_triangle..info.first_triangle + info.triangle_count {
+    counter_by_parity(
+        p,
+        (0..scene.triangle_count() as u32).map(|t| {
             let v = scene.triangle(t);
             let rec = TriRecord::bare(v[0].to_array(), v[1].to_array(), v[2].to_array());
-            if watertight(&ray, &rec).is_some_and(|h| h.t > 0.0) {
-                crossings += 1;
-            }
-        }
-        let inside_mesh = crossings % 2 == 1;
-        // The stock counts when p is outside it (inverted volume).
-        let inside_volume = if id == 0 { !inside_mesh } else { inside_mesh };
-        counter -= i32::from(inside_volume);
-    }
-    counter
+            (scene.structure_of(t), rec)
+        }),
+    )
+}
+
+/// [`counter_at`] over triangles given as (structure, f64 record): the
+/// parity ray along [`counter_dir`], counted by [`counter_of_crossings`].
+pub(crate) fn counter_by_parity(
+    p: DVec3,
+    tris: impl Iterator<Item = (u32, TriRecord<f64>)>,
+) -> i32 {
+    let ray = WatertightRay::<f64>::new(V3::from_dvec3(p), V3::from_dvec3(counter_dir()));
+    let mut crossed: Vec<u32> = tris
+        .filter(|(_, rec)| watertight(&ray, rec).is_some_and(|h| h.t > 0.0))
+        .map(|(s, _)| s)
+        .collect();
+    counter_of_crossings(&mut crossed)
 }
 
 /// The direction of [`counter_at`]'s parity rays: irrational, so that it is

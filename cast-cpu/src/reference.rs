@@ -2,7 +2,7 @@
 //! analytic Menger sponge (a 3D DDA over the level-L lattice of the cube,
 //! in f64, with the sponge's digit rule — no triangles at all).
 
-use crate::counting::{counter_at, counter_dir, counter_of_crossings, visible_crossing};
+use crate::counting::{counter_at, counter_by_parity, visible_crossing};
 use crate::oracle::triangle_records;
 use crate::par;
 use crate::tri::{watertight, WatertightRay};
@@ -66,7 +66,9 @@ impl Reference {
     pub fn trace(&self, o: DVec3, d: DVec3, t0: f64, t1: f64) -> Option<Hit> {
         match self {
             Reference::Oracle { tris, eye_counter } => {
-                let counter = eye_counter.unwrap_or_else(|| records_counter_at(tris, o));
+                let counter = eye_counter.unwrap_or_else(|| {
+                    counter_by_parity(o, tris.iter().map(|r| (r.structure, *r)))
+                });
                 oracle_ray(tris, counter, o, d, t0, t1)
             }
             Reference::Menger { level } => menger_ray(*level, o, d, t0, t1).map(|t| Hit {
@@ -84,17 +86,6 @@ impl Reference {
     pub fn frame(&self, camera: &Camera, threads: usize) -> HitBuffer {
         par::frame(camera, threads, || (), |_, _, _, ray| self.trace_ray(ray))
     }
-}
-
-/// [`counter_at`] from the scene's f64 records.
-fn records_counter_at(tris: &[TriRecord<f64>], p: DVec3) -> i32 {
-    let ray = WatertightRay::<f64>::new(V3::from_dvec3(p), V3::from_dvec3(counter_dir()));
-    let mut crossed: Vec<u32> = tris
-        .iter()
-        .filter(|tri| watertight(&ray, tri).is_some_and(|h| h.t > 0.0))
-        .map(|tri| tri.structure)
-        .collect();
-    counter_of_crossings(&mut crossed)
 }
 
 fn oracle_ray(

@@ -742,9 +742,10 @@ pub fn frame_stats<S: Real>(flat: &FlatGrid<S>, camera: &Camera, test: TriTest) 
 
 /// Every pixel's ray, in scan order.
 fn each_ray(camera: &Camera, mut f: impl FnMut(&PixelRay)) {
+    let frame = camera.frame();
     for j in 0..camera.height {
         for i in 0..camera.width {
-            f(&camera.ray(i, j));
+            f(&frame.ray(camera, i, j));
         }
     }
 }

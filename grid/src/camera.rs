@@ -154,16 +154,7 @@ impl Camera {
 
     /// The ray of pixel (`i`, `j`): origin, direction and clip interval.
     pub fn ray(&self, i: u32, j: u32) -> PixelRay {
-        let fr = self.frame();
-        let (px, py) = (fr.px(self.width, i), fr.py(self.height, j));
-        let d = fr.dir(px, py);
-        let (t0, t1) = fr.clip(self, d);
-        PixelRay {
-            o: fr.origin(px, py),
-            d,
-            t0,
-            t1,
-        }
+        self.frame().ray(self, i, j)
     }
 
     /// A camera that fits box `b` in view: looking at its centre from the
@@ -245,6 +236,21 @@ impl CameraFrame {
     #[inline]
     pub fn ray_dir(&self, w: u32, h: u32, i: u32, j: u32) -> DVec3 {
         self.dir(self.px(w, i), self.py(h, j))
+    }
+
+    /// The ray of pixel (`i`, `j`) of `camera` (whose frame this is):
+    /// [`Camera::ray`] with the frame computed once for many pixels.
+    #[inline]
+    pub fn ray(&self, camera: &Camera, i: u32, j: u32) -> PixelRay {
+        let (px, py) = (self.px(camera.width, i), self.py(camera.height, j));
+        let d = self.dir(px, py);
+        let (t0, t1) = self.clip(camera, d);
+        PixelRay {
+            o: self.origin(px, py),
+            d,
+            t0,
+            t1,
+        }
     }
 
     /// The unit direction of the ray of weights (`px`, `py`): `f` for an

@@ -26,7 +26,6 @@
 
 use crate::par;
 use crate::reference::Reference;
-use grid::glam::DVec3;
 use grid::{Camera, Hit, HitBuffer, PixelRay, Precision};
 use std::sync::Mutex;
 
@@ -196,21 +195,17 @@ pub fn trace_grazing(
     // Parallel rays along an edge of two faces parallel to the view axis
     // (a top view of a box's corner) stay in a face under a nudge along r
     // or v alone: the diagonals too.
-    let diagonals = [f.r + f.v, f.r - f.v, -f.r + f.v, -f.r - f.v].map(|d| d.normalize());
-    let offsets: &[DVec3] = if f.ortho {
-        &[
-            f.r,
-            -f.r,
-            f.v,
-            -f.v,
-            diagonals[0],
-            diagonals[1],
-            diagonals[2],
-            diagonals[3],
-        ]
-    } else {
-        &[f.r, -f.r, f.v, -f.v]
-    };
+    let offsets = [
+        f.r,
+        -f.r,
+        f.v,
+        -f.v,
+        (f.r + f.v).normalize(),
+        (f.r - f.v).normalize(),
+        (f.v - f.r).normalize(),
+        -(f.r + f.v).normalize(),
+    ];
+    let offsets = &offsets[..if f.ortho { 8 } else { 4 }];
     let grazing = offsets.iter().any(|off| {
         let (nudged, moved) = if f.ortho {
             (

@@ -331,11 +331,17 @@ pub fn run_as(argv: &[String], output: Output) -> Result<()> {
         None => std::thread::available_parallelism().map_or(1, |n| n.get()),
     };
 
+    // heightmap --truth N: checked before the scene is built.
+    let truth: Option<u32> = a.parse_opt("truth")?;
+
     let t = Instant::now();
     let (scene, job) = load_scene_job(&a)?;
     let load_ms = ms(t);
     for w in &scene.warnings {
         eprintln!("warning: {w}");
+    }
+    if truth.is_some() && job.is_none() {
+        bail!("heightmap --truth compares with a machining job's envelope: give --gcode (or a scene file's [job])");
     }
     let top = if heightmap {
         Some(crate::heightmap::TopView::of_scene(
@@ -772,10 +778,7 @@ pub fn run_as(argv: &[String], output: Output) -> Result<()> {
     let mut summary = summary;
     if let (Some(v), Some(h)) = (&top, &heights) {
         summary["heightmap"] = v.json(h);
-        if let Some(stride) = a.parse_opt::<u32>("truth")? {
-            let Some(j) = &job else {
-                bail!("heightmap --truth compares with a machining job's envelope: give --gcode (or a scene file's [job])");
-            };
+        if let (Some(stride), Some(j)) = (truth, &job) {
             let env = gcode_job::Envelope::new(&j.job, &j.tools);
             let t = Instant::now();
             let check = v.check_truth(h, &env, j.tolerance, stride);

@@ -11,11 +11,10 @@ void main() {
     if (!pixel_of_invocation(px, py, idx)) {
         return;
     }
-    V3 d = ray_dir(px, py);
     V3 o = ray_origin(px, py);
-    T cos_f = (params.flags & PARAM_ORTHO) != 0u ? T(1) : dot(d, params.f);
-    T t0 = params.near_clip / cos_f;
-    T t1 = params.far_clip / cos_f;
+    V3 d, inv_d;
+    T t0, t1;
+    setup_ray(px, py, d, t0, t1, inv_d);
     int face = -1;
     for (int k = 0; k < 3; k++) {
         T dk = at(d, k);

@@ -35,6 +35,7 @@
 #define params params64
 #define ray_dir ray_dir64
 #define ray_origin ray_origin64
+#define pixel_weights pixel_weights64
 #define setup_ray setup_ray64
 #define tri_at tri_at64
 #define tri_structure tri_structure64
@@ -136,6 +137,7 @@ void write_visible_f64(uint idx, Ray64 r, T hit_t, uint hit_id, uint flags) {
 #undef setup_ray
 #undef ray_dir
 #undef ray_origin
+#undef pixel_weights
 #undef params
 #ifndef RAY64_ONLY
 #undef ref_points

@@ -158,6 +158,78 @@ impl TriBoxTester {
         }
         true
     }
+
+    /// The centres along one row of cells that may pass [`Self::overlaps`]:
+    /// the row runs along `axis` through `row` (its `axis` component is
+    /// ignored), `cell` is the cells' size along `axis`. Each axis's test is
+    /// linear along the row, so the centres that pass form an interval;
+    /// this is that interval's estimate, within a quarter cell of the
+    /// computed one, or [`RowSpan::Unknown`] where an axis nearly parallel
+    /// to the row makes the estimate coarser than that.
+    pub fn row_span(&self, row: DVec3, axis: usize, cell: f64) -> RowSpan {
+        // The box axes across the row: the same per-component arithmetic
+        // as `overlaps`, so exactly its answer for every cell of the row.
+        for j in 0..3 {
+            if j != axis
+                && (self.bounds.min[j] - row[j] > self.h[j]
+                    || self.bounds.max[j] - row[j] < -self.h[j])
+            {
+                return RowSpan::Empty;
+            }
+        }
+        let mut base = row;
+        base[axis] = 0.0;
+        let reach = (self.bounds.min[axis].abs().max(self.bounds.max[axis].abs()) + cell) * 2.0;
+        let (mut t0, mut t1) = (
+            self.bounds.min[axis] - self.h[axis],
+            self.bounds.max[axis] + self.h[axis],
+        );
+        for k in 0..self.n_axes {
+            let a = self.axes[k];
+            // With `a[axis] == 0` the term along the row is an exact zero:
+            // `s0` is bitwise the `s` of `overlaps` for every cell.
+            let s0 = a.dot(base);
+            let lo = self.lo[k] - self.r[k] - s0;
+            let hi = self.hi[k] + self.r[k] - s0;
+            let ak = a[axis];
+            if ak == 0.0 {
+                if lo > 0.0 || hi < 0.0 {
+                    return RowSpan::Empty;
+                }
+                continue;
+            }
+            // A few roundings of the magnitudes involved, divided by `ak`.
+            let mag =
+                self.lo[k].abs() + self.hi[k].abs() + self.r[k] + s0.abs() + (ak * reach).abs();
+            if gamma64(8) * mag > 0.25 * cell * ak.abs() {
+                return RowSpan::Unknown;
+            }
+            let (a0, a1) = if ak > 0.0 {
+                (lo / ak, hi / ak)
+            } else {
+                (hi / ak, lo / ak)
+            };
+            t0 = t0.max(a0);
+            t1 = t1.min(a1);
+        }
+        if t0 > t1 + cell {
+            RowSpan::Empty
+        } else {
+            RowSpan::Span(t0, t1)
+        }
+    }
+}
+
+/// What [`TriBoxTester::row_span`] knows of a row of cells.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum RowSpan {
+    /// No cell of the row passes.
+    Empty,
+    /// The passing centres lie within a quarter cell of `[t0, t1]` (their
+    /// coordinate along the row).
+    Span(f64, f64),
+    /// No estimate: test every cell.
+    Unknown,
 }
 
 /// Most vertices a triangle clipped by a box can have (3 + one per plane).

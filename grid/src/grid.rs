@@ -2,7 +2,7 @@
 //! assignment.
 
 use crate::error::GridError;
-use crate::geom::{gamma64, TriBoxTester};
+use crate::geom::{gamma64, RowSpan, TriBoxTester};
 use crate::{Aabb, Scene};
 use glam::DVec3;
 
@@ -38,6 +38,11 @@ pub fn auto_resolution(bounds: &Aabb, triangles: usize) -> [u32; 3] {
     let dims = (e / side).round().to_array();
     dims.map(|d| (d as u32).clamp(8, 1024))
 }
+
+/// A triangle's cells are found row by row (two tests a row, see
+/// [`GridShape::for_each_cell_xyz_of_triangle`]) where its range spans more
+/// than this many cells beyond the first along some axis.
+const ROW_SPAN_MIN_CELLS: u32 = 3;
 
 /// The most cells [`auto_resolution`] chooses: 2²³.
 pub const AUTO_CELLS: u64 = 1 << 23;
@@ -313,17 +318,90 @@ impl GridShape {
     }
 
     /// Like [`Self::for_each_cell_of_triangle`], with cell coordinates.
-    pub fn for_each_cell_xyz_of_triangle(&self, t: [DVec3; 3], mut f: impl FnMut([u32; 3])) {
-        let tester = TriBoxTester::new(t, self.cell_size * 0.5);
-        let Some((lo, hi)) = self.cell_range(&tester.bounds()) else {
+    pub fn for_each_cell_xyz_of_triangle(&self, t: [DVec3; 3], f: impl FnMut([u32; 3])) {
+        let all = (
+            [0; 3],
+            [self.dims[0] - 1, self.dims[1] - 1, self.dims[2] - 1],
+        );
+        self.for_each_cell_xyz_of_triangle_in(t, all, f)
+    }
+
+    /// [`Self::for_each_cell_xyz_of_triangle`] restricted to the cells of
+    /// the inclusive range `within`: the same cells there, none elsewhere,
+    /// and no test for the others.
+    pub fn for_each_cell_xyz_of_triangle_in(
+        &self,
+        t: [DVec3; 3],
+        within: ([u32; 3], [u32; 3]),
+        mut f: impl FnMut([u32; 3]),
+    ) {
+        let Some((mut lo, mut hi)) = self.cell_range(&Aabb::from_points(&t)) else {
             return;
         };
-        for z in lo[2]..=hi[2] {
-            for y in lo[1]..=hi[1] {
-                for x in lo[0]..=hi[0] {
-                    if tester.overlaps(self.cell_center(x, y, z)) {
-                        f([x, y, z]);
+        for k in 0..3 {
+            lo[k] = lo[k].max(within.0[k]);
+            hi[k] = hi[k].min(within.1[k]);
+            if lo[k] > hi[k] {
+                return;
+            }
+        }
+        let tester = TriBoxTester::new(t, self.cell_size * 0.5);
+        let n = [hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]];
+        // Along the longest side of the range, a row's passing cells are an
+        // interval (the test is linear along it): its two ends are found
+        // with the test, the cells between them taken without it. Tall
+        // triangles (a tool's flank from its floor to the stock's top) are
+        // most of a machining job's tests.
+        let a = (0..3).max_by_key(|&k| (n[k], k)).unwrap();
+        if n[a] < ROW_SPAN_MIN_CELLS {
+            for z in lo[2]..=hi[2] {
+                for y in lo[1]..=hi[1] {
+                    for x in lo[0]..=hi[0] {
+                        if tester.overlaps(self.cell_center(x, y, z)) {
+                            f([x, y, z]);
+                        }
                     }
+                }
+            }
+            return;
+        }
+        let (b, c) = ((a + 1) % 3, (a + 2) % 3);
+        let cs = self.cell_size[a];
+        let o = self.bounds.min[a];
+        let mut p = [0u32; 3];
+        for jc in lo[c]..=hi[c] {
+            for jb in lo[b]..=hi[b] {
+                p[b] = jb;
+                p[c] = jc;
+                p[a] = lo[a];
+                let row = self.cell_center(p[0], p[1], p[2]);
+                let (i0, i1) = match tester.row_span(row, a, cs) {
+                    RowSpan::Empty => continue,
+                    RowSpan::Unknown => (lo[a], hi[a]),
+                    RowSpan::Span(t0, t1) => {
+                        // One cell beyond the estimate on each side.
+                        let i0 = ((t0 - o) / cs - 1.5).floor().max(lo[a] as f64);
+                        let i1 = ((t1 - o) / cs + 0.5).ceil().min(hi[a] as f64);
+                        if i0 > i1 {
+                            continue;
+                        }
+                        (i0 as u32, i1 as u32)
+                    }
+                };
+                let pass = |i: u32, p: &mut [u32; 3]| {
+                    p[a] = i;
+                    tester.overlaps(self.cell_center(p[0], p[1], p[2]))
+                };
+                let Some(first) = (i0..=i1).find(|&i| pass(i, &mut p)) else {
+                    continue;
+                };
+                let last = (first..=i1)
+                    .rev()
+                    .find(|&i| pass(i, &mut p))
+                    .unwrap_or(first);
+                for i in first..=last {
+                    p[a] = i;
+                    f(p);
                 }
             }
         }
@@ -524,6 +602,78 @@ impl Grid {
 mod tests {
     use super::*;
     use crate::generate::{menger, random};
+
+    /// Every cell of the range tested, the way cells were found before the
+    /// row spans.
+    fn cells_by_testing_each(shape: &GridShape, t: [DVec3; 3]) -> Vec<[u32; 3]> {
+        let tester = TriBoxTester::new(t, shape.cell_size * 0.5);
+        let mut out = Vec::new();
+        if let Some((lo, hi)) = shape.cell_range(&tester.bounds()) {
+            for z in lo[2]..=hi[2] {
+                for y in lo[1]..=hi[1] {
+                    for x in lo[0]..=hi[0] {
+                        if tester.overlaps(shape.cell_center(x, y, z)) {
+                            out.push([x, y, z]);
+                        }
+                    }
+                }
+            }
+        }
+        out.sort_unstable();
+        out
+    }
+
+    #[test]
+    fn row_spans_find_exactly_the_cells_testing_each_cell_finds() {
+        let mut r = crate::rng::SplitMix64::new(31);
+        let b = Aabb::new(DVec3::new(-3.0, 1.0, -0.5), DVec3::new(9.0, 5.0, 2.5));
+        let shape = GridShape::new(b, [61, 23, 17]);
+        let cell = shape.cell_size;
+        let (mut rows, mut cells) = (0, 0);
+        for case in 0..6000 {
+            let mut p = || DVec3::new(r.range(-4.0, 10.0), r.range(0.0, 6.0), r.range(-1.0, 3.0));
+            let mut v = [p(), p(), p()];
+            match case % 6 {
+                // Tall and thin, as a tool's flank: nearly parallel to z.
+                0 => {
+                    v[1] = v[0] + DVec3::new(cell.x * 0.7, cell.y * 0.3, 0.0);
+                    v[2] = v[0] + DVec3::new(r.range(-1e-7, 1e-7), 1e-9, 2.8);
+                }
+                // Exactly axis-parallel, on cell boundaries and centres.
+                1 => {
+                    let x = shape.bounds.min.x + cell.x * (r.below(61) as f64 * 0.5);
+                    for q in &mut v {
+                        q.x = x;
+                    }
+                }
+                // Horizontal floors on a cell face.
+                2 => {
+                    let z = shape.bounds.min.z + cell.z * r.below(18) as f64;
+                    for q in &mut v {
+                        q.z = z;
+                    }
+                }
+                // Small: within a cell or two.
+                3 => {
+                    v[1] = v[0] + (v[1] - v[0]) * 0.02;
+                    v[2] = v[0] + (v[2] - v[0]) * 0.03;
+                }
+                // Slivers along a row.
+                4 => v[2] = v[0] + (v[1] - v[0]) * r.range(0.0, 1.0) + DVec3::splat(1e-6),
+                _ => {}
+            }
+            let want = cells_by_testing_each(&shape, v);
+            let mut got = Vec::new();
+            shape.for_each_cell_xyz_of_triangle(v, |c| got.push(c));
+            got.sort_unstable();
+            assert_eq!(got, want, "case {case}: {v:?}");
+            cells += want.len();
+            if let Some((lo, hi)) = shape.cell_range(&Aabb::from_points(&v)) {
+                rows += (0..3).any(|a| hi[a] - lo[a] >= ROW_SPAN_MIN_CELLS) as usize;
+            }
+        }
+        assert!(rows > 3000 && cells > 100_000, "{rows} {cells}");
+    }
 
     #[test]
     fn a_coarser_shape_halves_the_cells_over_the_same_box_down_to_eight_per_axis() {

@@ -1,11 +1,14 @@
 //! The classified grid: classes per cell, references in surface cells only,
 //! merged volume by volume.
 
-use crate::volume::{classify_volume, VolumeClasses};
+use crate::volume::{classify_volume, classify_volume_where, VolumeClasses};
 use crate::Class;
 use grid::{CellRefs, GridShape, Scene};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
+
+/// Volumes a batch of [`ClassifiedGrid::add_volumes`] gives each worker.
+const VOLUMES_PER_WORKER_AND_BATCH: u32 = 64;
 
 /// Box cells (and surface pairs) a merge worker should have at least.
 const MERGE_CELLS_PER_WORKER: usize = 16_384;
@@ -53,6 +56,11 @@ pub struct ClassifiedGrid {
     refs: Vec<Vec<u32>>,
     ref_count: usize,
     volumes: u32,
+    /// Per column (x, y): one more than the highest z whose cell is not
+    /// outside, 0 when the whole column is. Outside is final (Table 1), so
+    /// tops only fall, and a volume need not be classified above the
+    /// highest top under it.
+    tops: Vec<u32>,
 }
 
 impl ClassifiedGrid {
@@ -66,6 +74,7 @@ impl ClassifiedGrid {
             refs: vec![Vec::new(); n],
             ref_count: 0,
             volumes: 1,
+            tops: vec![shape.dims[2]; (shape.dims[0] * shape.dims[1]) as usize],
         };
         let vc = classify_volume(&shape, scene, 0);
         for (l, &c) in vc.classes.iter().enumerate() {
@@ -78,7 +87,47 @@ impl ClassifiedGrid {
             g.refs[c as usize].push(t);
         }
         g.ref_count = vc.surface.len();
+        g.lower_tops(([0, 0], [shape.dims[0], shape.dims[1]]));
         g
+    }
+
+    /// Lowers the tops of the columns `lo..hi` (x, y, exclusive) to their
+    /// highest cell that is not outside.
+    fn lower_tops(&mut self, (lo, hi): ([u32; 2], [u32; 2])) {
+        let nx = self.shape.dims[0];
+        for y in lo[1]..hi[1] {
+            for x in lo[0]..hi[0] {
+                let top = &mut self.tops[(x + nx * y) as usize];
+                while *top > 0 && self.classes[self.shape.index(x, y, *top - 1)] == Class::Outside {
+                    *top -= 1;
+                }
+            }
+        }
+    }
+
+    /// The z-layers below which structure `id` can change a cell: the
+    /// highest top of the columns under its box.
+    fn z_end(&self, scene: &Scene, id: u32) -> u32 {
+        let Some((lo, hi)) = self
+            .shape
+            .cell_range(&scene.structures()[id as usize].bounds)
+        else {
+            return 0;
+        };
+        let nx = self.shape.dims[0];
+        let mut end = 0;
+        for y in lo[1]..=hi[1] {
+            let row = &self.tops[(lo[0] + nx * y) as usize..=(hi[0] + nx * y) as usize];
+            end = end.max(row.iter().copied().max().unwrap_or(0));
+        }
+        end
+    }
+
+    /// Structure `id` classified where it can change the grid.
+    fn classify(&self, scene: &Scene, id: u32) -> VolumeClasses {
+        classify_volume_where(&self.shape, scene, id, self.z_end(scene, id), |c| {
+            self.classes[c] == Class::Outside
+        })
     }
 
     /// The grid's geometry.
@@ -104,7 +153,7 @@ impl ClassifiedGrid {
     /// Merges structure `id` of `scene` (a volume added after those already
     /// merged) and returns the cells that changed.
     pub fn add_volume(&mut self, scene: &Scene, id: u32) -> Changes {
-        let vc = classify_volume(&self.shape, scene, id);
+        let vc = self.classify(scene, id);
         self.merge_batch(&[vc], 1)
     }
 
@@ -131,8 +180,10 @@ impl ClassifiedGrid {
         let threads = threads.max(1);
         let mut changed = Vec::new();
         let total = ids.len().max(1);
-        // Batches bound the memory of classified-but-unmerged volumes.
-        let batch = 512 * threads as u32;
+        // Batches bound the memory of classified-but-unmerged volumes, and
+        // a batch's volumes see the tops of before it: small batches let a
+        // job's later passes skip what its earlier ones removed.
+        let batch = VOLUMES_PER_WORKER_AND_BATCH * threads as u32;
         let mut start = ids.start;
         while start < ids.end {
             let end = (start + batch).min(ids.end);
@@ -140,12 +191,12 @@ impl ClassifiedGrid {
             let slots: Vec<Mutex<Option<VolumeClasses>>> =
                 (0..n).map(|_| Mutex::new(None)).collect();
             let next = AtomicUsize::new(0);
-            let shape = self.shape;
+            let this = &*self;
             // One volume (a live update) is classified here: a thread costs
             // tens of microseconds to start, more than a small volume.
             if n == 1 {
                 *slots[0].lock().unwrap_or_else(|e| e.into_inner()) =
-                    Some(classify_volume(&shape, scene, start));
+                    Some(this.classify(scene, start));
             } else {
                 std::thread::scope(|s| {
                     for _ in 0..threads.min(n) {
@@ -154,7 +205,7 @@ impl ClassifiedGrid {
                             if k >= n {
                                 return;
                             }
-                            let vc = classify_volume(&shape, scene, start + k as u32);
+                            let vc = this.classify(scene, start + k as u32);
                             *slots[k].lock().unwrap_or_else(|e| e.into_inner()) = Some(vc);
                         });
                     }
@@ -196,7 +247,12 @@ impl ClassifiedGrid {
             .iter()
             .map(|vc| vc.classes.len() + vc.surface.len())
             .sum();
-        self.merge_in_slabs(batch, threads.min(work / MERGE_CELLS_PER_WORKER + 1))
+        let changes = self.merge_in_slabs(batch, threads.min(work / MERGE_CELLS_PER_WORKER + 1));
+        for vc in batch {
+            let [x, y, _] = vc.lo;
+            self.lower_tops(([x, y], [x + vc.size[0], y + vc.size[1]]));
+        }
+        changes
     }
 
     /// [`Self::merge_batch`] on `parts` slabs of z-layers (1: this thread).
@@ -276,6 +332,7 @@ impl ClassifiedGrid {
             }
         }
         s.bytes = self.classes.len()
+            + self.tops.len() * 4
             + self.refs.len() * std::mem::size_of::<Vec<u32>>()
             + self.refs.iter().map(|r| r.capacity() * 4).sum::<usize>();
         s
@@ -413,6 +470,93 @@ impl CellRefs for ClassifiedGrid {
 mod tests {
     use super::*;
     use grid::{generate::generate, GridBuilder, Resolution};
+
+    /// Classes and references by folding every volume's full-box classes
+    /// through Table 1, cell by cell: what the grid was before volumes were
+    /// classified below the tops of their columns only.
+    fn fold_full_boxes(scene: &Scene, shape: GridShape) -> (Vec<Class>, Vec<Vec<u32>>) {
+        let n = shape.cell_count();
+        let (mut classes, mut refs) = (vec![Class::Outside; n], vec![Vec::new(); n]);
+        for v in 0..scene.structure_count() as u32 {
+            let vc = classify_volume(&shape, scene, v);
+            for (l, &new) in vc.classes.iter().enumerate() {
+                let g = vc.global(&shape, l);
+                classes[g] = if v == 0 { new } else { merge(classes[g], new) };
+                if classes[g] != Class::Surface {
+                    refs[g].clear();
+                }
+            }
+            for &(g, t) in &vc.surface {
+                if classes[g as usize] == Class::Surface {
+                    refs[g as usize].push(t);
+                }
+            }
+        }
+        (classes, refs)
+    }
+
+    /// A pocket's later passes reach up into material its first pass
+    /// removed: they are classified below the columns' tops only, and the
+    /// grid is the one of full boxes, one by one and in batches.
+    #[test]
+    fn volumes_are_classified_below_the_tops_with_the_full_boxes_result() {
+        use grid::glam::DVec3;
+        use grid::Mesh;
+        let mut scene =
+            Scene::new("pocket", Mesh::cuboid(DVec3::ZERO, DVec3::ONE), "stock").unwrap();
+        // The top 0.3 removed over most of the stock, then tools from above.
+        scene
+            .add_volume(
+                Mesh::cuboid(DVec3::new(0.1, 0.1, 0.7), DVec3::new(0.9, 1.2, 1.5)),
+                "layer 1",
+            )
+            .unwrap();
+        let mut r = grid::rng::SplitMix64::new(5);
+        for _ in 0..40 {
+            let (x, y) = (r.range(0.0, 0.9), r.range(0.0, 0.9));
+            let z = r.range(0.2, 0.8);
+            let w = r.range(0.03, 0.2);
+            scene
+                .add_volume(
+                    Mesh::cuboid(DVec3::new(x, y, z), DVec3::new(x + w, y + w, 1.6)),
+                    "tool",
+                )
+                .unwrap();
+        }
+        let shape = GridBuilder::new(&scene)
+            .resolution(Resolution::Fixed([23, 19, 29]))
+            .shape()
+            .unwrap();
+        let (classes, refs) = fold_full_boxes(&scene, shape);
+        let n = scene.structure_count() as u32;
+        let mut one = ClassifiedGrid::new(&scene, shape);
+        one.add_volume(&scene, 1);
+        let clipped = (2..n)
+            .filter(|&v| {
+                one.classify(&scene, v).size[2] < classify_volume(&shape, &scene, v).size[2]
+            })
+            .count();
+        assert!(clipped > 20, "{clipped} of {} volumes clipped", n - 2);
+        for v in 2..n {
+            one.add_volume(&scene, v);
+        }
+        let mut batch = ClassifiedGrid::new(&scene, shape);
+        batch.add_volumes(&scene, 1..n, 3);
+        for g in [&one, &batch] {
+            assert_eq!(g.classes, classes);
+            assert_eq!(g.refs, refs);
+            g.validate(&scene).unwrap();
+            let nx = shape.dims[0];
+            for (col, &top) in g.tops.iter().enumerate() {
+                let (x, y) = (col as u32 % nx, col as u32 / nx);
+                let want = (0..shape.dims[2])
+                    .rev()
+                    .find(|&z| g.classes[shape.index(x, y, z)] != Class::Outside)
+                    .map_or(0, |z| z + 1);
+                assert_eq!(top, want, "column {x}, {y}");
+            }
+        }
+    }
 
     /// The slab workers (used for large batches only) merge exactly as one
     /// thread does, changes included, for slab counts that do and do not

@@ -34,6 +34,15 @@
 //!   triangle, and a triangle touching the cell would have made it a
 //!   surface cell.
 //!
+//! # What a volume need not visit
+//! Outside is final (Table 1's first row). The grid keeps, per column of
+//! cells, the top of what is not outside; a volume is classified only below
+//! the highest top under its box, and keeps no references in cells already
+//! outside. A pocket's later passes reach up through what its earlier ones
+//! removed: those cells cost nothing. The batch of
+//! [`ClassifiedGrid::add_volumes`] sees the grid of before it, so batches are
+//! kept small; the result does not depend on what was skipped.
+//!
 //! # Merge (thesis Table 1)
 //! | previous \ volume | outside | surface | inside |
 //! | --- | --- | --- | --- |

@@ -58,12 +58,41 @@ fn owns_edge(a: [f64; 2], b: [f64; 2]) -> bool {
     d[1] < 0.0 || (d[1] == 0.0 && d[0] > 0.0)
 }
 
+/// Marks the `n` cells from local index `first`, `stride` apart, inside
+/// where no triangle made them surface cells.
+#[inline]
+fn mark_inside(classes: &mut [Class], first: usize, n: usize, stride: usize) {
+    for l in (first..).step_by(stride).take(n) {
+        if classes[l] != Class::Surface {
+            classes[l] = Class::Inside;
+        }
+    }
+}
+
 /// Classifies structure `id` of `scene` against the grid `shape`: surface
 /// cells from the conservative triangle assignment, the others of its box by
 /// winding numbers along cell rows.
 pub fn classify_volume(shape: &GridShape, scene: &Scene, id: u32) -> VolumeClasses {
+    classify_volume_where(shape, scene, id, shape.dims[2], |_| false)
+}
+
+/// [`classify_volume`] for a grid whose cells from z-layer `z_end` up, and
+/// those for which `outside(global cell)` holds, are outside: a volume
+/// changes nothing there (Table 1), so the box ends below `z_end` (empty
+/// when the volume starts at or above it) and those cells keep no surface
+/// references (their class is left to the rows; it does not matter).
+pub(crate) fn classify_volume_where(
+    shape: &GridShape,
+    scene: &Scene,
+    id: u32,
+    z_end: u32,
+    outside: impl Fn(usize) -> bool,
+) -> VolumeClasses {
     let info = &scene.structures()[id as usize];
-    let Some((lo, hi)) = shape.cell_range(&info.bounds) else {
+    let range = shape
+        .cell_range(&info.bounds)
+        .filter(|(lo, _)| lo[2] < z_end);
+    let Some((lo, mut hi)) = range else {
         return VolumeClasses {
             structure: id,
             lo: [0; 3],
@@ -72,6 +101,7 @@ pub fn classify_volume(shape: &GridShape, scene: &Scene, id: u32) -> VolumeClass
             surface: Vec::new(),
         };
     };
+    hi[2] = hi[2].min(z_end - 1);
     let size = [hi[0] - lo[0] + 1, hi[1] - lo[1] + 1, hi[2] - lo[2] + 1];
     let n_local = size.iter().map(|&s| s as usize).product();
     let mut classes = vec![Class::Outside; n_local];
@@ -85,19 +115,20 @@ pub fn classify_volume(shape: &GridShape, scene: &Scene, id: u32) -> VolumeClass
     // cell the triangles stay in id order.
     let mut pairs: Vec<(u32, u32, u32)> = Vec::with_capacity(info.triangle_count as usize * 4);
     for t in tris.clone() {
-        shape.for_each_cell_xyz_of_triangle(scene.triangle(t), |[x, y, z]| {
-            pairs.push((local(x, y, z) as u32, shape.index(x, y, z) as u32, t));
+        shape.for_each_cell_xyz_of_triangle_in(scene.triangle(t), (lo, hi), |[x, y, z]| {
+            let g = shape.index(x, y, z);
+            if !outside(g) {
+                pairs.push((local(x, y, z) as u32, g as u32, t));
+            }
         });
     }
     let mut start = vec![0u32; n_local + 1];
     for &(l, _, _) in &pairs {
         start[l as usize + 1] += 1;
+        classes[l as usize] = Class::Surface;
     }
     for l in 0..n_local {
         start[l + 1] += start[l];
-        if start[l + 1] > start[l] {
-            classes[l] = Class::Surface;
-        }
     }
     let mut surface = vec![(0u32, 0u32); pairs.len()];
     for (l, g, t) in pairs {
@@ -187,28 +218,32 @@ pub fn classify_volume(shape: &GridShape, scene: &Scene, id: u32) -> VolumeClass
     }
     crossings.sort_unstable_by(|l, r| l.0.cmp(&r.0).then(l.1.total_cmp(&r.1)));
 
-    // Sweep each row that has crossings; rows without any are outside.
+    // Sweep each row that has crossings; rows without any are outside. A
+    // cell's winding number is the sum over the crossings before its
+    // centre; between two crossings it is one number for a run of cells.
+    let centres: Vec<f64> = (0..size[a])
+        .map(|ia| o[a] + (lo[a] + ia) as f64 * cs[a] + 0.5 * cs[a])
+        .collect();
+    let stride = |k: usize| [1, size[0], size[0] * size[1]][k] as usize;
+    let (sa, sb, sc) = (stride(a), stride(b), stride(c));
     let mut k = 0;
     while k < crossings.len() {
         let row = crossings[k].0;
         let end = k + crossings[k..].iter().take_while(|x| x.0 == row).count();
-        let (ib, ic) = (row % nb, row / nb);
+        let base = (row % nb) as usize * sb + (row / nb) as usize * sc;
         let mut winding = 0i32;
-        let mut next = k;
-        for ia in 0..size[a] {
-            let centre = o[a] + (lo[a] + ia) as f64 * cs[a] + 0.5 * cs[a];
-            while next < end && crossings[next].1 < centre {
-                winding += crossings[next].2 as i32;
-                next += 1;
+        let mut ia = 0;
+        for &(_, x, sign) in &crossings[k..end] {
+            // The cells from `ia` whose centres are not past `x`.
+            let stop = ia + centres[ia..].partition_point(|&centre| centre <= x);
+            if winding != 0 {
+                mark_inside(&mut classes, base + ia * sa, stop - ia, sa);
             }
-            let mut g = [0u32; 3];
-            g[a] = lo[a] + ia;
-            g[b] = lo[b] + ib;
-            g[c] = lo[c] + ic;
-            let l = local(g[0], g[1], g[2]);
-            if classes[l] != Class::Surface && winding != 0 {
-                classes[l] = Class::Inside;
-            }
+            ia = stop;
+            winding += sign as i32;
+        }
+        if winding != 0 {
+            mark_inside(&mut classes, base + ia * sa, centres.len() - ia, sa);
         }
         k = end;
     }

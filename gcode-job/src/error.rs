@@ -90,11 +90,6 @@ impl fmt::Display for JobError {
     }
 }
 
-impl std::error::Error for JobError {
-    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
-        match self {
-            JobError::Io { source, .. } => Some(source),
-            _ => None,
-        }
-    }
-}
+/// The message names the cause (an I/O error's text included), so
+/// `source` is `None`: a chain of contexts prints it once.
+impl std::error::Error for JobError {}

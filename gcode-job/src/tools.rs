@@ -111,7 +111,7 @@ impl ToolTable {
     /// Reads a table: `.tbl` as LinuxCNC's format (numbers in `units`,
     /// "mm" or "in"), anything else as this crate's TOML.
     pub fn load(path: &Path, tbl_units: &str) -> Result<Self, JobError> {
-        let text = std::fs::read_to_string(path).map_err(|source| JobError::Io {
+        let text = grid::io::read_input_text(path).map_err(|source| JobError::Io {
             path: path.to_path_buf(),
             source,
         })?;

@@ -48,6 +48,11 @@ impl Default for Camera {
     }
 }
 
+/// The most pixels an image may have: 8192 × 8192, whose hit buffer (28
+/// bytes a pixel) is 1.9 GB. Checked before anything is allocated, for a
+/// size given on the command line, in a scene file or read from a file.
+pub const MAX_PIXELS: u64 = 1 << 26;
+
 /// Why a camera cannot be used.
 #[derive(Clone, Debug, PartialEq)]
 pub struct CameraError(pub String);
@@ -100,6 +105,12 @@ impl Camera {
         let err = |m: &str| Err(CameraError(m.into()));
         if self.width == 0 || self.height == 0 {
             return err("image size must be positive");
+        }
+        if self.width as u64 * self.height as u64 > MAX_PIXELS {
+            return Err(CameraError(format!(
+                "an image of {} x {} pixels is larger than the {MAX_PIXELS} pixels (8192 x 8192) allowed",
+                self.width, self.height
+            )));
         }
         if !(self.eye.is_finite() && self.target.is_finite() && self.up.is_finite()) {
             return err("eye, target and up must be finite");
@@ -337,6 +348,22 @@ impl CameraFrame {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A scene file's camera size skipped the check `--size` had (a 40 GB
+    /// hit buffer was allocated).
+    #[test]
+    fn a_camera_larger_than_the_pixel_limit_is_invalid_wherever_it_comes_from() {
+        let c = |width, height| Camera {
+            width,
+            height,
+            ..Camera::default()
+        };
+        assert!(c(8192, 8192).validate().is_ok());
+        let e = c(8192, 8193).validate().unwrap_err();
+        assert!(e.0.contains("8192 x 8193"), "{e}");
+        assert!(c(100_000, 100_000).validate().is_err());
+        assert!(c(u32::MAX, u32::MAX).validate().is_err());
+    }
 
     #[test]
     fn lane_directions_are_bitwise_ray_dir() {

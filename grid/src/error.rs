@@ -82,6 +82,14 @@ pub enum MeshError {
         /// Mesh source.
         source_name: String,
     },
+    /// The mesh's coordinates are so large that its volume is not a finite
+    /// number.
+    VolumeOverflow {
+        /// Mesh source.
+        source_name: String,
+        /// The largest coordinate's magnitude.
+        largest: f64,
+    },
 }
 
 impl fmt::Display for MeshError {
@@ -116,18 +124,20 @@ impl fmt::Display for MeshError {
             MeshError::ZeroVolume { source_name } => {
                 write!(f, "{source_name}: closed mesh encloses zero volume")
             }
+            MeshError::VolumeOverflow {
+                source_name,
+                largest,
+            } => write!(
+                f,
+                "{source_name}: coordinates up to {largest:e} are too large: the enclosed volume overflows f64"
+            ),
         }
     }
 }
 
-impl std::error::Error for MeshError {
-    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
-        match self {
-            MeshError::Io { source, .. } => Some(source),
-            _ => None,
-        }
-    }
-}
+/// The message names the cause (an I/O error's text included), so
+/// `source` is `None`: a chain of contexts prints it once.
+impl std::error::Error for MeshError {}
 
 /// An error in a scene description or a generator specification.
 #[derive(Debug)]
@@ -179,15 +189,9 @@ impl fmt::Display for SceneError {
     }
 }
 
-impl std::error::Error for SceneError {
-    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
-        match self {
-            SceneError::Mesh(e) => Some(e),
-            SceneError::Io { source, .. } => Some(source),
-            _ => None,
-        }
-    }
-}
+/// The message names the cause (an I/O error's text included), so
+/// `source` is `None`: a chain of contexts prints it once.
+impl std::error::Error for SceneError {}
 
 impl From<MeshError> for SceneError {
     fn from(e: MeshError) -> Self {

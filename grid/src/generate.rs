@@ -63,24 +63,30 @@ pub fn generate(spec: &str) -> Result<Scene, SceneError> {
         "menger" | "menger-flush" => {
             max_args(1)?;
             let l = num(0, "level")?;
-            if l > 7 {
-                return Err(bad("level must be 0..=7"));
+            if l > 6 {
+                return Err(bad(
+                    "level must be 0..=6 (level 7 has 67 million triangles, about 18 GB to build)",
+                ));
             }
             Ok(menger(l as u32, kind == "menger-flush"))
         }
         "drill" => {
             max_args(2)?;
             let n = num(0, "hole count")?;
-            if n > 10_000_000 {
-                return Err(bad("at most 10 000 000 holes"));
+            if n > 200_000 {
+                return Err(bad(
+                    "at most 200 000 holes (192 triangles each: 38 million triangles, about 10 GB to build)",
+                ));
             }
             Ok(drill(n as usize, seed(1)?))
         }
         "random" => {
             max_args(2)?;
             let n = num(0, "volume count")?;
-            if n > 10_000_000 {
-                return Err(bad("at most 10 000 000 volumes"));
+            if n > 250_000 {
+                return Err(bad(
+                    "at most 250 000 volumes (about 150 triangles each: 37 million triangles, about 10 GB to build)",
+                ));
             }
             Ok(random(n as usize, seed(1)?))
         }
@@ -373,6 +379,9 @@ mod tests {
             "menger",
             "menger:x",
             "menger:9",
+            "menger:7",
+            "drill:200001",
+            "random:250001",
             "drill:",
             "random:1:2:3",
             "cube:1",

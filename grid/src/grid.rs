@@ -6,8 +6,10 @@ use crate::geom::{gamma64, RowSpan, TriBoxTester};
 use crate::{Aabb, Scene};
 use glam::DVec3;
 
-/// Most cells a grid may have (2^27 = 134 M cells, 1 GiB of cell ranges).
-pub const MAX_CELLS: u64 = 1 << 27;
+/// Most cells a grid may have: 2^26 = 67 M cells (406³), about 40 bytes a
+/// cell while it is classified and flattened: 2.7 GB before the first
+/// reference.
+pub const MAX_CELLS: u64 = 1 << 26;
 
 /// Grid resolution: fixed cell counts, or chosen from the scene.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
@@ -144,7 +146,9 @@ impl<'a> GridBuilder<'a> {
         if dims.contains(&0) || n_cells > MAX_CELLS {
             return Err(GridError::BadResolution {
                 dims,
-                message: format!("need 1..=2^27 cells in all, each axis > 0 (asked {n_cells})"),
+                message: format!(
+                    "{n_cells} cells asked; a grid has 1 to {MAX_CELLS} (406³; about 40 bytes a cell to build), each axis at least 1"
+                ),
             });
         }
         Ok(GridShape::new(bounds, dims))

@@ -50,7 +50,7 @@ pub mod split;
 
 mod scene;
 
-pub use camera::{Camera, CameraError, CameraFrame, PixelRay};
+pub use camera::{Camera, CameraError, CameraFrame, PixelRay, MAX_PIXELS};
 pub use error::{GridError, Location, MeshError, SceneError};
 pub use geom::Aabb;
 /// The glam version this crate's API uses.

@@ -223,7 +223,14 @@ impl Mesh {
             }
         }
         let vol = self.signed_volume();
-        if vol == 0.0 || !vol.is_finite() {
+        if !vol.is_finite() {
+            let b = self.bounds();
+            return Err(MeshError::VolumeOverflow {
+                source_name: name(),
+                largest: b.min.abs().max(b.max.abs()).max_element(),
+            });
+        }
+        if vol == 0.0 {
             return Err(MeshError::ZeroVolume {
                 source_name: name(),
             });

@@ -418,6 +418,10 @@ fn scene_file_globs_transforms_and_errors() {
             "auto",
         ),
         ("[stock\n", "bad.toml: TOML parse error at line 1"),
+        (
+            "[stock]\nfile = \"stock.stl\"\n[[subtract]]\nfiles = []\n",
+            "`files = []` names no mesh",
+        ),
     ] {
         let p = write(&d, "bad.toml", text);
         let e = grid::io::load_scene_file(&p, &|_, _| {})
@@ -425,4 +429,167 @@ fn scene_file_globs_transforms_and_errors() {
             .to_string();
         assert!(e.contains(needle), "{text:?}: {e}");
     }
+}
+
+/// `part()` as glTF with an external buffer, `edit` applied to the JSON.
+fn gltf_edited(d: &Path, name: &str, edit: impl Fn(String) -> String) -> Result<Mesh, MeshError> {
+    let m = part();
+    let bin = gltf_bin(&m);
+    write(d, "part.bin", &bin);
+    let j = edit(gltf_json(&m, Some("part.bin"), bin.len()));
+    load_mesh(&write(d, name, j))
+}
+
+#[test]
+fn gltf_indices_of_byte_short_or_float_type_are_errors_not_panics() {
+    let d = tmp("gltf-index-types");
+    for (ty, name) in [(5120, "I8"), (5122, "I16"), (5126, "F32")] {
+        let r = gltf_edited(&d, "i.gltf", |j| {
+            j.replace("\"componentType\":5125", &format!("\"componentType\":{ty}"))
+        });
+        let (_, msg) = parse_err(r);
+        assert!(
+            msg.contains("index accessor 1") && msg.contains(name),
+            "{msg}"
+        );
+    }
+}
+
+#[test]
+fn gltf_positions_that_are_not_float_vec3_are_errors_not_misread() {
+    let d = tmp("gltf-position-types");
+    let cases = [
+        ("\"componentType\":5120,", "I8"),
+        ("\"componentType\":5122,", "I16"),
+        ("\"componentType\":5125,", "U32"),
+        ("\"componentType\":5126,\"normalized\":true,", "normalized"),
+    ];
+    for (ty, name) in cases {
+        let r = gltf_edited(&d, "p.gltf", |j| {
+            j.replacen("\"componentType\":5126,", ty, 1)
+        });
+        let (_, msg) = parse_err(r);
+        assert!(
+            msg.contains("POSITION accessor 0") && msg.contains(name),
+            "{msg}"
+        );
+    }
+    let r = gltf_edited(&d, "v2.gltf", |j| {
+        j.replacen("\"type\":\"VEC3\"", "\"type\":\"VEC2\"", 1)
+    });
+    let (_, msg) = parse_err(r);
+    assert!(msg.contains("Vec2"), "{msg}");
+}
+
+#[test]
+fn gltf_strips_and_fans_are_triangles_and_lines_are_named() {
+    let d = tmp("gltf-modes");
+    let mode = |m: u32| {
+        move |j: String| j.replace("\"indices\":1}", &format!("\"indices\":1,\"mode\":{m}}}"))
+    };
+    let list = gltf_edited(&d, "list.gltf", |j| j).unwrap();
+    let idx: Vec<u32> = part().triangles.iter().flatten().copied().collect();
+    let n = idx.len();
+    // Strip: triangle i is (i, i+1, i+2), every odd one reversed.
+    let strip = gltf_edited(&d, "strip.gltf", mode(5)).unwrap();
+    assert_eq!(strip.triangles.len(), n - 2);
+    assert_eq!(strip.triangles[0], [idx[0], idx[1], idx[2]]);
+    assert_eq!(strip.triangles[1], [idx[1], idx[3], idx[2]]);
+    // Fan: triangle i is (i+1, i+2, 0).
+    let fan = gltf_edited(&d, "fan.gltf", mode(6)).unwrap();
+    assert_eq!(fan.triangles.len(), n - 2);
+    assert_eq!(fan.triangles[2], [idx[3], idx[4], idx[0]]);
+    assert_eq!(list.positions, strip.positions);
+    let (_, msg) = parse_err(gltf_edited(&d, "lines.gltf", mode(1)));
+    assert!(
+        msg.contains("Lines") && msg.contains("mesh 0 primitive 0"),
+        "{msg}"
+    );
+}
+
+#[test]
+fn obj_faces_of_two_vertices_are_errors_naming_the_line() {
+    let d = tmp("obj-short");
+    let text = "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\nf 1 2\n";
+    let (at, msg) = parse_err(load_mesh(&write(&d, "two.obj", text)));
+    assert_eq!(at, Location::Line(5));
+    assert!(msg.contains("has 2"), "{msg}");
+    let (at, _) = parse_err(load_mesh(&write(&d, "one.obj", "v 0 0 0\nf 1 # one\n")));
+    assert_eq!(at, Location::Line(2));
+}
+
+#[test]
+fn an_overflowing_box_says_its_coordinates_are_too_large_not_zero_volume() {
+    let m = Mesh::cuboid(DVec3::splat(-1e200), DVec3::splat(1e200));
+    let e = m.validate("huge").unwrap_err();
+    assert!(matches!(e, MeshError::VolumeOverflow { .. }), "{e:?}");
+    assert!(e.to_string().contains("too large"), "{e}");
+}
+
+/// A PNG given as an EXR said "file identifier missing"; a tiny EXR
+/// claiming a 100000 x 100000 data window made the reader allocate 40 GB.
+#[test]
+fn exr_reader_names_other_files_and_refuses_a_huge_data_window() {
+    let d = tmp("exr-bad");
+    let png = d.join("a.png");
+    grid::io::write_png(&png, 2, 2, &[0, 64, 128, 255]).unwrap();
+    let e = grid::io::read_exr(&png).unwrap_err().to_string();
+    assert!(e.contains("not an OpenEXR file (it is a PNG image)"), "{e}");
+    let exr = d.join("small.exr");
+    grid::io::write_exr(&exr, &grid::HitBuffer::new(3, 2)).unwrap();
+    assert_eq!(grid::io::read_exr(&exr).unwrap().width, 3);
+    // The data window: box2i, xmin ymin xmax ymax.
+    let mut bytes = std::fs::read(&exr).unwrap();
+    let key = b"dataWindow\0box2i\0";
+    let at = bytes.windows(key.len()).position(|w| w == key).unwrap() + key.len() + 4;
+    bytes[at + 8..at + 16]
+        .copy_from_slice(&[&99_999i32.to_le_bytes()[..], &99_999i32.to_le_bytes()[..]].concat());
+    let huge = write(&d, "huge.exr", &bytes);
+    let e = grid::io::read_exr(&huge).unwrap_err().to_string();
+    assert!(e.contains("100000 x 100000"), "{e}");
+}
+
+/// Found by the fuzz test: the glTF crate's validation indexed the
+/// accessors of a primitive's POSITION without a bound and panicked.
+#[test]
+fn gltf_a_primitive_naming_a_missing_accessor_is_an_error_not_a_panic() {
+    let d = tmp("gltf-missing-accessor");
+    let r = gltf_edited(&d, "a.gltf", |j| {
+        j.replace("\"accessors\"", "\"accessor3\"")
+    });
+    let (_, msg) = parse_err(r);
+    assert!(msg.contains("names accessor 0, but there are 0"), "{msg}");
+    let r = gltf_edited(&d, "b.gltf", |j| {
+        j.replace("\"indices\":1", "\"indices\":7")
+    });
+    let (_, msg) = parse_err(r);
+    assert!(msg.contains("names accessor 7"), "{msg}");
+}
+
+/// Found by the fuzz test: a GLB header whose length is under 12 bytes
+/// overflowed a subtraction inside the glTF crate.
+#[test]
+fn glb_with_a_header_length_under_twelve_is_an_error_not_an_overflow() {
+    let d = tmp("glb-short");
+    let mut glb = b"glTF".to_vec();
+    glb.extend_from_slice(&2u32.to_le_bytes());
+    glb.extend_from_slice(&5u32.to_le_bytes());
+    glb.extend_from_slice(&[0; 20]);
+    let (_, msg) = parse_err(load_mesh(&write(&d, "a.glb", &glb)));
+    assert!(msg.contains("GLB header: length Some(5)"), "{msg}");
+    let (_, msg) = parse_err(load_mesh(&write(&d, "b.glb", b"glTF\x02\0\0")));
+    assert!(msg.contains("length None"), "{msg}");
+}
+
+/// Found by the fuzz test: an accessor's count near 2^64 / stride
+/// overflowed the bounds check (a panic in debug builds, a wrong check in
+/// release ones).
+#[test]
+fn gltf_an_accessor_count_that_overflows_is_an_error() {
+    let d = tmp("gltf-count");
+    let r = gltf_edited(&d, "a.gltf", |j| {
+        j.replacen("\"count\":", "\"count\":1537228672809129301", 1)
+    });
+    let (_, msg) = parse_err(r);
+    assert!(msg.contains("reaches past its buffer"), "{msg}");
 }

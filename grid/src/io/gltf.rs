@@ -6,11 +6,27 @@ use super::parse_err;
 use crate::error::{Location, MeshError};
 use crate::Mesh;
 use glam::{DMat4, DVec3, Mat4};
+use gltf::accessor::{DataType, Dimensions};
 use std::path::Path;
 
 pub(super) fn read(path: &Path, bytes: &[u8]) -> Result<Mesh, MeshError> {
     let err = |m: String| parse_err(path, Location::Whole, m);
-    let gltf = gltf::Gltf::from_slice(bytes).map_err(|e| err(format!("glTF: {e}")))?;
+    // The GLB header's length is subtracted from without a check inside
+    // the glTF crate (a length under 12 overflowed): checked here.
+    if bytes.starts_with(b"glTF") {
+        let length = bytes
+            .get(8..12)
+            .map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as usize);
+        if !length.is_some_and(|n| (12..=bytes.len()).contains(&n)) {
+            return Err(err(format!(
+                "GLB header: length {length:?} is not between 12 and the file's {} bytes",
+                bytes.len()
+            )));
+        }
+    }
+    let gltf =
+        gltf::Gltf::from_slice_without_validation(bytes).map_err(|e| err(format!("glTF: {e}")))?;
+    validate(gltf.document.as_json()).map_err(&err)?;
     let mut buffers: Vec<Vec<u8>> = Vec::new();
     for b in gltf.document.buffers() {
         let data = match b.source() {
@@ -35,7 +51,7 @@ pub(super) fn read(path: &Path, bytes: &[u8]) -> Result<Mesh, MeshError> {
                         .parent()
                         .unwrap_or(Path::new("."))
                         .join(percent_decode(uri));
-                    std::fs::read(&p).map_err(|e| {
+                    super::read_input(&p).map_err(|e| {
                         err(format!(
                             "buffer {}: cannot read `{}`: {e}",
                             b.index(),
@@ -64,6 +80,9 @@ pub(super) fn read(path: &Path, bytes: &[u8]) -> Result<Mesh, MeshError> {
         Some(s) => s.nodes().collect(),
         None => gltf.document.nodes().collect(),
     };
+    // Primitives without faces (points, lines) are skipped; a file of
+    // nothing else is an error naming them.
+    let mut skipped: Vec<String> = Vec::new();
     let mut stack: Vec<(gltf::Node, DMat4, u32)> =
         roots.into_iter().map(|n| (n, DMat4::IDENTITY, 0)).collect();
     while let Some((node, parent, depth)) = stack.pop() {
@@ -74,15 +93,33 @@ pub(super) fn read(path: &Path, bytes: &[u8]) -> Result<Mesh, MeshError> {
         let m = parent * local;
         if let Some(gm) = node.mesh() {
             for prim in gm.primitives() {
-                if prim.mode() != gltf::mesh::Mode::Triangles {
+                use gltf::mesh::Mode;
+                let mode = prim.mode();
+                if !matches!(
+                    mode,
+                    Mode::Triangles | Mode::TriangleStrip | Mode::TriangleFan
+                ) {
+                    skipped.push(format!(
+                        "mesh {} primitive {}: {mode:?}",
+                        gm.index(),
+                        prim.index()
+                    ));
                     continue;
                 }
                 let Some(acc) = prim.get(&gltf::Semantic::Positions) else {
                     continue;
                 };
                 check_accessor(&acc, &buffers).map_err(&err)?;
+                check_type(&acc, "POSITION", &[DataType::F32], Dimensions::Vec3).map_err(&err)?;
                 if let Some(ia) = prim.indices() {
                     check_accessor(&ia, &buffers).map_err(&err)?;
+                    check_type(
+                        &ia,
+                        "index",
+                        &[DataType::U8, DataType::U16, DataType::U32],
+                        Dimensions::Scalar,
+                    )
+                    .map_err(&err)?;
                 }
                 let reader = prim.reader(|b| buffers.get(b.index()).map(|v| &v[..]));
                 let base = mesh.positions.len() as u32;
@@ -98,6 +135,19 @@ pub(super) fn read(path: &Path, bytes: &[u8]) -> Result<Mesh, MeshError> {
                 let idx: Vec<u32> = match reader.read_indices() {
                     Some(i) => i.into_u32().collect(),
                     None => (0..n).collect(),
+                };
+                // Strips and fans as lists (glTF 2.0 §3.7.2.1's orders).
+                let idx: Vec<u32> = match mode {
+                    Mode::TriangleStrip => (0..idx.len().saturating_sub(2))
+                        .flat_map(|i| {
+                            let (b, c) = if i % 2 == 0 { (1, 2) } else { (2, 1) };
+                            [idx[i], idx[i + b], idx[i + c]]
+                        })
+                        .collect(),
+                    Mode::TriangleFan => (1..idx.len().saturating_sub(1))
+                        .flat_map(|i| [idx[i], idx[i + 1], idx[0]])
+                        .collect(),
+                    _ => idx,
                 };
                 if !idx.len().is_multiple_of(3) {
                     return Err(err(format!(
@@ -121,7 +171,71 @@ pub(super) fn read(path: &Path, bytes: &[u8]) -> Result<Mesh, MeshError> {
             stack.push((c, m, depth + 1));
         }
     }
+    if mesh.triangles.is_empty() && !skipped.is_empty() {
+        return Err(err(format!(
+            "no triangle primitive, only points or lines ({})",
+            skipped.join(", ")
+        )));
+    }
     Ok(mesh)
+}
+
+/// The glTF crate's validation, after the check it lacks: its hook for
+/// POSITION indexes the accessors without a bound (a primitive naming a
+/// missing accessor panicked inside it).
+fn validate(root: &gltf::json::Root) -> Result<(), String> {
+    use gltf::json::validation::Validate;
+    let n = root.accessors.len();
+    for (m, mesh) in root.meshes.iter().enumerate() {
+        for (p, prim) in mesh.primitives.iter().enumerate() {
+            let bad = prim
+                .attributes
+                .values()
+                .chain(prim.indices.as_ref())
+                .find(|a| a.value() >= n);
+            if let Some(a) = bad {
+                return Err(format!(
+                    "glTF: mesh {m} primitive {p} names accessor {}, but there are {n}",
+                    a.value()
+                ));
+            }
+        }
+    }
+    let mut errors = Vec::new();
+    root.validate(root, gltf::json::Path::new, &mut |path, error| {
+        errors.push(format!("{}: {error}", path()))
+    });
+    if errors.is_empty() {
+        Ok(())
+    } else {
+        Err(format!("glTF: invalid: {}", errors.join(", ")))
+    }
+}
+
+/// Rejects accessors of a type the reader would misread (the glTF crate
+/// reads positions as f32 VEC3 whatever they are, and panics on indices of
+/// signed or float types).
+fn check_type(
+    acc: &gltf::Accessor,
+    what: &str,
+    types: &[DataType],
+    dims: Dimensions,
+) -> Result<(), String> {
+    if types.contains(&acc.data_type()) && acc.dimensions() == dims && !acc.normalized() {
+        return Ok(());
+    }
+    let norm = if acc.normalized() { "normalized " } else { "" };
+    Err(format!(
+        "{what} accessor {} is {:?} of {norm}{:?}; supported: {dims:?} of {}",
+        acc.index(),
+        acc.dimensions(),
+        acc.data_type(),
+        types
+            .iter()
+            .map(|t| format!("{t:?}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    ))
 }
 
 /// Rejects accessors whose data lies outside their buffer (the reader would
@@ -138,15 +252,19 @@ fn check_accessor(acc: &gltf::Accessor, buffers: &[Vec<u8>]) -> Result<(), Strin
         .ok_or_else(|| format!("accessor {}: missing buffer", acc.index()))?;
     let elem = acc.size();
     let stride = view.stride().unwrap_or(elem);
-    let need = if acc.count() == 0 {
-        0
-    } else {
-        acc.offset() + stride * (acc.count() - 1) + elem
+    // Counts and offsets are the file's claims: checked arithmetic.
+    let need = match acc.count() {
+        0 => Some(0),
+        n => stride
+            .checked_mul(n - 1)
+            .and_then(|s| s.checked_add(acc.offset()))
+            .and_then(|s| s.checked_add(elem)),
     };
-    if need > view.length() || view.offset() + view.length() > buf.len() {
-        return Err(format!("accessor {} reaches past its buffer", acc.index()));
+    let view_end = view.offset().checked_add(view.length());
+    match (need, view_end) {
+        (Some(need), Some(end)) if need <= view.length() && end <= buf.len() => Ok(()),
+        _ => Err(format!("accessor {} reaches past its buffer", acc.index())),
     }
-    Ok(())
 }
 
 fn percent_decode(s: &str) -> String {

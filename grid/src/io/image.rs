@@ -65,8 +65,27 @@ fn write_gray_png(
     text: &[(&str, String)],
     data: &[u8],
 ) -> Result<(), ImageError> {
+    super::replace_file(
+        path,
+        |tmp| encode_gray_png(tmp, (width, height), depth, text, data),
+        |e| ierr(path, e),
+    )
+    .map_err(|e| ImageError {
+        path: path.to_path_buf(),
+        ..e
+    })
+}
+
+fn encode_gray_png(
+    path: &Path,
+    (width, height): (u32, u32),
+    depth: png::BitDepth,
+    text: &[(&str, String)],
+    data: &[u8],
+) -> Result<(), ImageError> {
     let file = std::fs::File::create(path).map_err(|e| ierr(path, e))?;
-    let mut enc = png::Encoder::new(std::io::BufWriter::new(file), width, height);
+    let mut w = std::io::BufWriter::new(file);
+    let mut enc = png::Encoder::new(&mut w, width, height);
     enc.set_color(png::ColorType::Grayscale);
     enc.set_depth(depth);
     if depth == png::BitDepth::Eight {
@@ -76,9 +95,11 @@ fn write_gray_png(
         enc.add_text_chunk(k.to_string(), v.clone())
             .map_err(|e| ierr(path, e))?;
     }
-    let mut w = enc.write_header().map_err(|e| ierr(path, e))?;
-    w.write_image_data(data).map_err(|e| ierr(path, e))?;
-    w.finish().map_err(|e| ierr(path, e))
+    let mut pw = enc.write_header().map_err(|e| ierr(path, e))?;
+    pw.write_image_data(data).map_err(|e| ierr(path, e))?;
+    pw.finish().map_err(|e| ierr(path, e))?;
+    use std::io::Write;
+    w.flush().map_err(|e| ierr(path, e))
 }
 
 /// Writes f32 and u32 channels of one `width`×`height` layer as an OpenEXR
@@ -114,11 +135,18 @@ pub fn write_exr_channels(
         },
         AnyChannels::sort(SmallVec::from_vec(list)),
     );
-    Image::from_layer(layer)
-        .write()
-        .non_parallel()
-        .to_file(path)
-        .map_err(|e| ierr(path, e))
+    let image = Image::from_layer(layer);
+    super::replace_file(
+        path,
+        |tmp| {
+            image
+                .write()
+                .non_parallel()
+                .to_file(tmp)
+                .map_err(|e| ierr(path, e))
+        },
+        |e| ierr(path, e),
+    )
 }
 
 /// Writes the hit buffer as a single-layer OpenEXR file with channels `t`,
@@ -144,6 +172,39 @@ pub fn write_exr(path: &Path, hits: &HitBuffer) -> Result<(), ImageError> {
 /// channels and types).
 pub fn read_exr(path: &Path) -> Result<HitBuffer, ImageError> {
     use exr::prelude::*;
+    // The magic number first: another kind of file is named, not parsed.
+    let mut magic = [0u8; 4];
+    {
+        use std::io::Read;
+        let mut f = std::fs::File::open(path).map_err(|e| ierr(path, e))?;
+        let n = f.read(&mut magic).map_err(|e| ierr(path, e))?;
+        if n < 4 || magic != [0x76, 0x2f, 0x31, 0x01] {
+            let kind = if magic.starts_with(b"\x89PNG") {
+                " (it is a PNG image)"
+            } else {
+                ""
+            };
+            return Err(ierr(path, format!("not an OpenEXR file{kind}")));
+        }
+    }
+    // The header next: a data window is a claim, checked before the
+    // pixels are allocated.
+    let meta = exr::meta::MetaData::read_from_file(path, false).map_err(|e| ierr(path, e))?;
+    let Some(header) = meta.headers.first() else {
+        return Err(ierr(path, "no layer"));
+    };
+    let size = header.layer_size;
+    if size.width() as u64 * size.height() as u64 > crate::MAX_PIXELS {
+        return Err(ierr(
+            path,
+            format!(
+                "a data window of {} x {} pixels is larger than the {} allowed",
+                size.width(),
+                size.height(),
+                crate::MAX_PIXELS
+            ),
+        ));
+    }
     let image = read()
         .no_deep_data()
         .largest_resolution_level()

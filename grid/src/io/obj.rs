@@ -35,13 +35,24 @@ impl<R: BufRead> BufRead for LineCounter<R> {
     }
 }
 
-pub(super) fn read(path: &Path) -> Result<Mesh, MeshError> {
-    let file = std::fs::File::open(path).map_err(|source| MeshError::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
+pub(super) fn read(path: &Path, bytes: &[u8]) -> Result<Mesh, MeshError> {
+    // The reader drops faces of fewer than three vertices without a word.
+    for (k, line) in bytes.split(|&b| b == b'\n').enumerate() {
+        let line = String::from_utf8_lossy(line);
+        let mut words = line.split_whitespace();
+        if words.next() == Some("f") {
+            let n = words.take_while(|w| !w.starts_with('#')).count();
+            if n < 3 {
+                return Err(parse_err(
+                    path,
+                    Location::Line(k + 1),
+                    format!("a face needs at least 3 vertices, this one has {n}"),
+                ));
+            }
+        }
+    }
     let mut reader = LineCounter {
-        inner: std::io::BufReader::new(file),
+        inner: bytes,
         lines: 0,
     };
     let opts = tobj::LoadOptions {

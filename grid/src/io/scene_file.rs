@@ -220,7 +220,7 @@ pub fn parse_scene_file(path: &Path, text: &str) -> Result<SceneFile, SceneError
 /// Loads a scene file and every mesh it names; `progress` is called with
 /// (meshes done, meshes in all).
 pub fn load_scene_file(path: &Path, progress: &dyn Fn(usize, usize)) -> Result<Scene, SceneError> {
-    let text = std::fs::read_to_string(path).map_err(|source| SceneError::Io {
+    let text = super::read_input_text(path).map_err(|source| SceneError::Io {
         path: path.to_path_buf(),
         source,
     })?;
@@ -327,6 +327,9 @@ fn expand(
         return Err(bad(
             "each mesh entry needs exactly one of `file`, `files`, `box`".into(),
         ));
+    }
+    if s.files.as_ref().is_some_and(Vec::is_empty) {
+        return Err(bad("`files = []` names no mesh".into()));
     }
     if let Some(b) = s.cuboid {
         if !(0..3).all(|a| b.min[a] < b.max[a]) {

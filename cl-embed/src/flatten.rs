@@ -1,8 +1,9 @@
 //! The flattener (see the crate documentation for the output's rules).
 
-use std::collections::HashSet;
+use std::collections::{HashMap, HashSet};
 use std::fmt;
 use std::path::{Path, PathBuf};
+use std::rc::Rc;
 
 /// A flattened shader and the files it was made of.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -27,6 +28,13 @@ impl fmt::Display for At {
         write!(f, "{}:{}", self.file.display(), self.line)
     }
 }
+
+/// The deepest nesting of includes (the root counts as one).
+pub const MAX_INCLUDE_DEPTH: usize = 64;
+/// The most lines a flattened text may have.
+pub const MAX_OUTPUT_LINES: usize = 1 << 18;
+/// The largest file read: 16 MiB.
+pub const MAX_FILE_BYTES: u64 = 16 << 20;
 
 /// Why a file could not be flattened.
 #[derive(Debug)]
@@ -65,6 +73,17 @@ pub enum EmbedError {
         byte: usize,
         /// The `#include` that named it (none for the root).
         included_from: Option<At>,
+    },
+    /// Includes nested deeper than [`MAX_INCLUDE_DEPTH`].
+    TooDeep {
+        /// The `#include` one level too deep.
+        at: At,
+    },
+    /// The output would pass [`MAX_OUTPUT_LINES`] (a file included from
+    /// many places, each of which is included from many).
+    TooLong {
+        /// The `#include` that passed the limit.
+        at: At,
     },
     /// A file could not be read.
     Io {
@@ -115,6 +134,14 @@ impl fmt::Display for EmbedError {
                     from(included_from)
                 )
             }
+            EmbedError::TooDeep { at } => write!(
+                f,
+                "{at}: includes nested deeper than {MAX_INCLUDE_DEPTH} files"
+            ),
+            EmbedError::TooLong { at } => write!(
+                f,
+                "{at}: the flattened text passes {MAX_OUTPUT_LINES} lines (a file included from many places?)"
+            ),
             EmbedError::Io {
                 file,
                 included_from,
@@ -126,14 +153,9 @@ impl fmt::Display for EmbedError {
     }
 }
 
-impl std::error::Error for EmbedError {
-    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
-        match self {
-            EmbedError::Io { source, .. } => Some(source),
-            _ => None,
-        }
-    }
-}
+/// The message names the cause (an I/O error's text included), so
+/// `source` is `None`: a chain of contexts prints it once.
+impl std::error::Error for EmbedError {}
 
 /// Flattens shader sources: include directories and the base folder of the
 /// names written into `#line` markers.
@@ -165,6 +187,7 @@ struct State<'f> {
     body: Vec<String>,
     files: Vec<PathBuf>,
     emitted_once: HashSet<PathBuf>,
+    texts: HashMap<PathBuf, Rc<str>>,
     stack: Vec<(PathBuf, At)>,
     depth: usize,
     version_seen: bool,
@@ -203,6 +226,7 @@ impl Flattener {
             body: Vec::new(),
             files: Vec::new(),
             emitted_once: HashSet::new(),
+            texts: HashMap::new(),
             stack: Vec::new(),
             depth: 0,
             version_seen: false,
@@ -218,6 +242,26 @@ impl Flattener {
             files: st.files,
         })
     }
+}
+
+/// Reads a file of at most [`MAX_FILE_BYTES`] (a device that never ends
+/// included by mistake is refused, not read until memory runs out).
+fn read_limited(path: &Path) -> std::io::Result<Vec<u8>> {
+    use std::io::Read;
+    let mut bytes = Vec::new();
+    std::fs::File::open(path)?
+        .take(MAX_FILE_BYTES + 1)
+        .read_to_end(&mut bytes)?;
+    if bytes.len() as u64 > MAX_FILE_BYTES {
+        return Err(std::io::Error::new(
+            std::io::ErrorKind::FileTooLarge,
+            format!(
+                "larger than the {} MiB a shader file may have",
+                MAX_FILE_BYTES >> 20
+            ),
+        ));
+    }
+    Ok(bytes)
 }
 
 fn canonical(p: &Path) -> PathBuf {
@@ -382,16 +426,26 @@ impl State<'_> {
 
     fn file(&mut self, path: &Path, from: Option<At>) -> Result<(), EmbedError> {
         let canon = canonical(path);
-        let bytes = std::fs::read(path).map_err(|source| EmbedError::Io {
-            file: path.to_path_buf(),
-            included_from: from.clone(),
-            source,
-        })?;
-        let text = String::from_utf8(bytes).map_err(|e| EmbedError::NotUtf8 {
-            file: path.to_path_buf(),
-            byte: e.utf8_error().valid_up_to(),
-            included_from: from.clone(),
-        })?;
+        // A file included from many places is read once.
+        let text = match self.texts.get(&canon) {
+            Some(t) => t.clone(),
+            None => {
+                let bytes = read_limited(path).map_err(|source| EmbedError::Io {
+                    file: path.to_path_buf(),
+                    included_from: from.clone(),
+                    source,
+                })?;
+                let text: Rc<str> = String::from_utf8(bytes)
+                    .map_err(|e| EmbedError::NotUtf8 {
+                        file: path.to_path_buf(),
+                        byte: e.utf8_error().valid_up_to(),
+                        included_from: from.clone(),
+                    })?
+                    .into();
+                self.texts.insert(canon.clone(), text.clone());
+                text
+            }
+        };
         let lines: Vec<&str> = text
             .lines()
             .map(|l| l.strip_suffix('\r').unwrap_or(l))
@@ -489,6 +543,12 @@ impl State<'_> {
             }
             match kind {
                 Line::Include { name: inc, system } => {
+                    if self.stack.len() >= MAX_INCLUDE_DEPTH {
+                        return Err(EmbedError::TooDeep { at });
+                    }
+                    if self.body.len() > MAX_OUTPUT_LINES {
+                        return Err(EmbedError::TooLong { at });
+                    }
                     let target = self.resolve(inc, system, path, &at)?;
                     self.file(&target, Some(at))?;
                     self.body
@@ -541,6 +601,16 @@ impl State<'_> {
     }
 }
 
+/// Rust's keywords, strict and reserved (2024 edition): not a constant's
+/// name.
+const RUST_KEYWORDS: &[&str] = &[
+    "Self", "abstract", "as", "async", "await", "become", "box", "break", "const", "continue",
+    "crate", "do", "dyn", "else", "enum", "extern", "false", "final", "fn", "for", "gen", "if",
+    "impl", "in", "let", "loop", "macro", "match", "mod", "move", "mut", "override", "priv", "pub",
+    "ref", "return", "self", "static", "struct", "super", "trait", "true", "try", "type", "typeof",
+    "unsafe", "unsized", "use", "virtual", "where", "while", "yield",
+];
+
 /// The flattened text as Rust source: one `pub const NAME: &str`, with a
 /// generated-file header naming `root`.
 pub fn rust_source(name: &str, root: &Path, text: &str) -> Result<String, String> {
@@ -549,9 +619,19 @@ pub fn rust_source(name: &str, root: &Path, text: &str) -> Result<String, String
         .next()
         .is_some_and(|c| c.is_ascii_alphabetic() || c == '_')
         && name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_');
-    if !valid {
+    if !valid || name == "_" {
         return Err(format!("`{name}` is not a Rust identifier"));
     }
+    if RUST_KEYWORDS.contains(&name) {
+        return Err(format!("`{name}` is a Rust keyword, not a constant's name"));
+    }
+    // The path goes into comments: one line, whatever its bytes.
+    let shown: String = root
+        .display()
+        .to_string()
+        .chars()
+        .map(|c| if c.is_control() { '?' } else { c })
+        .collect();
     // A raw string needs more `#` than any `"#…` run in the text.
     let mut hashes = 1;
     while text.contains(&format!("\"{}", "#".repeat(hashes))) {
@@ -559,8 +639,6 @@ pub fn rust_source(name: &str, root: &Path, text: &str) -> Result<String, String
     }
     let h = "#".repeat(hashes);
     Ok(format!(
-        "// @generated by `cargo xtask embed {}`: do not edit.\n\n/// Flattened shader source of `{}`.\npub const {name}: &str = r{h}\"{text}\"{h};\n",
-        root.display(),
-        root.display()
+        "// @generated by `cargo xtask embed {shown}`: do not edit.\n\n/// Flattened shader source of `{shown}`.\npub const {name}: &str = r{h}\"{text}\"{h};\n"
     ))
 }

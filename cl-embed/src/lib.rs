@@ -60,4 +60,7 @@
 
 mod flatten;
 
-pub use flatten::{rust_source, EmbedError, Flattened, Flattener};
+pub use flatten::{
+    rust_source, EmbedError, Flattened, Flattener, MAX_FILE_BYTES, MAX_INCLUDE_DEPTH,
+    MAX_OUTPUT_LINES,
+};

@@ -186,6 +186,63 @@ fn rust_source_is_a_const_with_a_safe_raw_string() {
     assert!(rust_source("1BAD", Path::new("x"), "").is_err());
 }
 
+#[test]
+fn rust_source_refuses_keywords_and_keeps_a_strange_path_on_one_line() {
+    for name in ["fn", "type", "self", "_"] {
+        assert!(rust_source(name, Path::new("x"), "").is_err(), "{name}");
+    }
+    let s = rust_source("OK", Path::new("a\nb.comp"), "x").unwrap();
+    assert!(s.contains("embed a?b.comp`"), "{s}");
+    assert_eq!(s.lines().filter(|l| l.starts_with("pub const")).count(), 1);
+}
+
+/// A chain of includes far deeper than the limit (it overflowed the stack)
+/// is an error naming the line one level too deep.
+#[test]
+fn an_include_chain_ten_thousand_deep_is_an_error_not_a_stack_overflow() {
+    let files: Vec<(String, Vec<u8>)> = (0..10_000)
+        .map(|i| {
+            (
+                format!("f{i}.glsl"),
+                format!("#include \"f{}.glsl\"\n", i + 1).into_bytes(),
+            )
+        })
+        .chain([("f10000.glsl".to_string(), b"x\n".to_vec())])
+        .collect();
+    let refs: Vec<(&str, &[u8])> = files.iter().map(|(n, b)| (n.as_str(), &b[..])).collect();
+    let d = tree("deep", &refs);
+    match Flattener::new().flatten(&d.join("f0.glsl")) {
+        Err(EmbedError::TooDeep { at }) => {
+            let want = format!("f{}.glsl", cl_embed::MAX_INCLUDE_DEPTH - 1);
+            assert!(at.file.ends_with(&want) && at.line == 1, "{at}");
+        }
+        other => panic!("{other:?}"),
+    }
+    // At the limit it still flattens.
+    let ok = cl_embed::MAX_INCLUDE_DEPTH - 1;
+    std::fs::write(d.join(format!("f{ok}.glsl")), "y\n").unwrap();
+    let flat = Flattener::new().flatten(&d.join("f0.glsl")).unwrap();
+    assert!(flat.text.contains("\ny\n"));
+}
+
+/// Each file includes the next twice: 2^40 copies. It stops at the
+/// output limit instead of running for ever.
+#[test]
+fn an_include_diamond_is_stopped_at_the_output_limit() {
+    let files: Vec<(String, Vec<u8>)> = (0..40)
+        .map(|i| {
+            let inc = format!("#include \"d{}.glsl\"\n", i + 1);
+            (format!("d{i}.glsl"), format!("{inc}{inc}").into_bytes())
+        })
+        .chain([("d40.glsl".to_string(), b"z\n".to_vec())])
+        .collect();
+    let refs: Vec<(&str, &[u8])> = files.iter().map(|(n, b)| (n.as_str(), &b[..])).collect();
+    let d = tree("diamond", &refs);
+    let e = Flattener::new().flatten(&d.join("d0.glsl")).unwrap_err();
+    assert!(matches!(e, EmbedError::TooLong { .. }), "{e:?}");
+    assert!(e.to_string().contains("lines"), "{e}");
+}
+
 /// A planted error in an included file, compiled by glslang from the
 /// flattened text, is reported at the original file and line.
 #[test]

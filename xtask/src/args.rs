@@ -44,8 +44,11 @@ pub fn flags(parts: &[&[(&'static str, Arity)]]) -> Vec<(&'static str, Arity)> {
 pub enum Arity {
     /// No value.
     Switch,
-    /// Exactly one value.
+    /// Exactly one value, given once (a second one is an error, not a
+    /// silent replacement).
     One,
+    /// One value each time, given any number of times.
+    Repeated,
     /// One or more values (up to the next flag).
     Many,
 }
@@ -53,7 +56,7 @@ pub enum Arity {
 impl Args {
     /// Parses `argv` against the known flags.
     pub fn parse(argv: &[String], flags: &[(&str, Arity)]) -> Result<Self> {
-        let mut items = Vec::new();
+        let mut items: Vec<(String, Vec<String>)> = Vec::new();
         let mut positional = Vec::new();
         let mut i = 0;
         while i < argv.len() {
@@ -75,7 +78,7 @@ impl Args {
                             bail!("`--{name}` takes no value");
                         }
                     }
-                    Arity::One => match inline {
+                    Arity::One | Arity::Repeated => match inline {
                         Some(v) => vals.push(v),
                         None => {
                             let v = argv
@@ -94,6 +97,15 @@ impl Args {
                         if vals.is_empty() {
                             bail!("`--{name}` needs at least one value");
                         }
+                    }
+                }
+                if arity == Arity::One {
+                    if let Some((_, old)) = items.iter().find(|(n, _)| n == name) {
+                        bail!(
+                            "`--{name}` given twice ({} and {}); it takes one value",
+                            old[0],
+                            vals[0]
+                        );
                     }
                 }
                 items.push((name.to_string(), vals));
@@ -164,8 +176,11 @@ pub fn size(s: &str) -> Result<(u32, u32)> {
         .ok_or_else(|| anyhow!("--size {s}: expected WxH"))?;
     let w: u32 = w.parse().map_err(|_| anyhow!("--size {s}: bad width"))?;
     let h: u32 = h.parse().map_err(|_| anyhow!("--size {s}: bad height"))?;
-    if w == 0 || h == 0 || w as u64 * h as u64 > 1 << 28 {
-        bail!("--size {s}: need 1..=2^28 pixels");
+    if w == 0 || h == 0 || w as u64 * h as u64 > grid::MAX_PIXELS {
+        bail!(
+            "--size {s}: need 1 to {} pixels (8192 x 8192)",
+            grid::MAX_PIXELS
+        );
     }
     Ok((w, h))
 }

@@ -408,23 +408,26 @@ pub fn run(argv: &[String]) -> Result<()> {
         }));
     }
     let results = json!({ "machine": machine, "runs": records, "updates": updates });
-    std::fs::write(
-        out_dir.join("results.json"),
-        serde_json::to_string_pretty(&results)?,
+    grid::io::write_file(
+        &out_dir.join("results.json"),
+        serde_json::to_string_pretty(&results)?.as_bytes(),
     )?;
     let table = markdown(&records, &updates);
-    std::fs::write(out_dir.join("results.md"), &table)?;
+    grid::io::write_file(&out_dir.join("results.md"), table.as_bytes())?;
     plots(&out_dir, &records, &updates)?;
     if !quick && !filtered {
         let results_md = root.join("bench/RESULTS.md");
         for svg in ["time_vs_error.svg", "time_vs_volumes.svg"] {
-            std::fs::copy(out_dir.join(svg), root.join("bench").join(svg))?;
+            grid::io::write_file(
+                &root.join("bench").join(svg),
+                &std::fs::read(out_dir.join(svg))?,
+            )?;
         }
         // The GPU section comes from the device runs (bench/gpu/run.sh),
         // which this machine cannot repeat: kept from its own file.
         let gpu = std::fs::read_to_string(root.join("bench/gpu/RESULTS.md")).unwrap_or_default();
         let heading = format!("CPU: {machine} — {}, {}", commit(&root), utc_date());
-        std::fs::write(&results_md, results_page(&heading, &table, &gpu))?;
+        grid::io::write_file(&results_md, results_page(&heading, &table, &gpu).as_bytes())?;
         eprintln!("[bench] wrote {}", results_md.display());
     }
     print!("{table}");

@@ -6,7 +6,7 @@ use anyhow::{bail, Context, Result};
 use std::path::Path;
 
 const FLAGS: &[(&str, Arity)] = &[
-    ("include", Arity::One),
+    ("include", Arity::Repeated),
     ("output", Arity::One),
     ("rust", Arity::One),
     ("base", Arity::One),
@@ -35,6 +35,9 @@ pub fn run(argv: &[String]) -> Result<()> {
     let root = Path::new(root);
     let mut f = cl_embed::Flattener::new();
     for d in a.all("include") {
+        if !Path::new(&d).is_dir() {
+            bail!("-I {d}: no such folder");
+        }
         f = f.include_dir(d);
     }
     if let Some(b) = a.get("base") {
@@ -45,8 +48,18 @@ pub fn run(argv: &[String]) -> Result<()> {
         Some(name) => cl_embed::rust_source(name, root, &flat.text).map_err(anyhow::Error::msg)?,
         None => flat.text,
     };
+    if let Some(out) = a.get("output") {
+        // Overwriting a file the text was made of would lose it.
+        let canon = |p: &Path| std::fs::canonicalize(p).ok();
+        if let Some(o) = canon(Path::new(out)) {
+            if flat.files.iter().any(|f| canon(f).as_ref() == Some(&o)) {
+                bail!("-o {out}: that file is one of the inputs; write elsewhere");
+            }
+        }
+    }
     match a.get("output") {
-        Some(out) => std::fs::write(out, text).with_context(|| format!("writing {out}"))?,
+        Some(out) => grid::io::write_file(Path::new(out), text.as_bytes())
+            .with_context(|| format!("writing {out}"))?,
         None => print!("{text}"),
     }
     for file in &flat.files {

@@ -6,7 +6,7 @@
 use crate::args::Arity;
 use anyhow::{bail, Result};
 use grid::glam::DVec3;
-use grid::{io, Aabb, Camera, HitBuffer, Scene};
+use grid::{io, Aabb, Camera, HitBuffer, Scene, MAX_PIXELS};
 use std::path::Path;
 
 /// The options `heightmap` adds to `render`'s.
@@ -23,10 +23,6 @@ pub const WALL_MM: f64 = 0.05;
 
 /// Pixels along the longer side of the stock without `--pixel`.
 pub const DEFAULT_SIDE: u32 = 1024;
-
-/// The most pixels a height map may have (the frame's buffers are a few
-/// tens of bytes a pixel).
-const MAX_PIXELS: u64 = 1 << 26;
 
 /// The top view of a stock: the camera and the pixels' places.
 #[derive(Clone, Copy, Debug, PartialEq)]

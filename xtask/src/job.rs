@@ -111,7 +111,8 @@ pub fn sweep_into(spec: &JobSpec, start: Start) -> Result<(Scene, JobInfo)> {
     let tolerance = spec.tolerance.unwrap_or(0.01);
     let t = Instant::now();
     let gcode = spec.gcode.display().to_string();
-    let text = std::fs::read_to_string(&spec.gcode).with_context(|| format!("reading {gcode}"))?;
+    let text =
+        grid::io::read_input_text(&spec.gcode).with_context(|| format!("reading {gcode}"))?;
     let given = match &start {
         Start::Stock(_, m) => m.as_ref().map(|m| m.bounds()),
         Start::Scene(s) => Some(s.stock_bounds()),

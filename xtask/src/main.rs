@@ -78,7 +78,8 @@ commands:
                              --precision adaptive the recast rays' own work
                              in f32 and f64 (adaptive_stats)
       Vulkan casters (vk-single, vk-cell, vk-packet, vk-nearest, vk-gradient,
-      vk-camera, vk-selftest) also take:
+      vk-camera, vk-selftest) also take (with a CPU caster these options
+      are an error, not ignored):
       --device INDEX|NAME    the device (default: a discrete GPU first)
       --devices all|N|LIST   several devices casting one frame (N: N drivers on
                              the default device); --distribution sort-first|
@@ -157,6 +158,13 @@ commands:
       (a mesh drawn into the cast, depth-tested; default: the last added
       volume), --animate N (start with the stock, add N volumes per frame),
       --no-text, --validation (the Vulkan validation layer).
+  Limits (checked before anything is allocated; beyond them an error):
+      input files 2 GiB; images 8192 x 8192 pixels (command line, scene
+      file or EXR read); grids 2^26 cells; menger:6, drill:200000,
+      random:250000; --frames 1000000; shader includes 64 deep and
+      262144 lines flattened. An option given twice is an error (--set,
+      --subtract, -I repeat). Outputs are written beside their target and
+      renamed into place, so an interrupted run leaves the old file.
   stress [--caster NAME...] [--case WORD...] [--list] [--json] [--on-device]
       The numerical stress suite (rays through vertices and edges, face
       planes, coplanar and shared faces, far and scaled scenes, thin volumes,

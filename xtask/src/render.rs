@@ -212,6 +212,17 @@ pub fn median(v: &mut [f64]) -> f64 {
 /// The Vulkan casters' untimed warm-up with `--frames N > 1`: one frame,
 /// then ms of frames after it (`--warmup-ms`).
 const DEFAULT_WARMUP_MS: f64 = 250.0;
+/// Flags only a Vulkan caster reads.
+const VULKAN_ONLY_FLAGS: [&str; 6] = [
+    "device",
+    "devices",
+    "workgroup",
+    "memory-budget",
+    "set",
+    "distribution",
+];
+/// The most frames `--frames` may ask.
+const MAX_FRAMES: usize = 1_000_000;
 /// The most warm-up frames, whatever `--warmup-ms` asks.
 const MAX_WARMUP_FRAMES: usize = 1000;
 
@@ -256,6 +267,13 @@ pub fn run_as(argv: &[String], output: Output) -> Result<()> {
             &args::flags(&[FLAGS, args::SCENE_FLAGS, args::CAMERA_FLAGS]),
         )?
     };
+    for flag in ["png", "exr"] {
+        if a.get(flag) == Some("-") {
+            bail!(
+                "--{flag} -: images are written to files, not to standard output; give a file name"
+            );
+        }
+    }
     if a.has("list-casters") {
         for c in cast_cpu::registry() {
             println!("{:<14} {}", c.name, c.summary);
@@ -321,9 +339,20 @@ pub fn run_as(argv: &[String], output: Output) -> Result<()> {
             Some(s)
         }
     };
+    // Options of the Vulkan driver, refused where they would be ignored.
+    if vk_info.is_none() {
+        for flag in VULKAN_ONLY_FLAGS {
+            if a.has(flag) {
+                bail!("--{flag} is an option of the Vulkan casters; {caster} runs on the CPU");
+            }
+        }
+    }
+    if a.has("distribution") && !a.has("devices") {
+        bail!("--distribution deals a scene to several devices: give --devices");
+    }
     let frames: usize = a.parse_opt("frames")?.unwrap_or(1);
-    if frames == 0 {
-        bail!("--frames must be at least 1");
+    if !(1..=MAX_FRAMES).contains(&frames) {
+        bail!("--frames {frames}: need 1 to {MAX_FRAMES} (each frame's times are kept)");
     }
     let threads: usize = match a.parse_opt::<usize>("threads")? {
         Some(0) => bail!("--threads must be at least 1"),
@@ -359,14 +388,31 @@ pub fn run_as(argv: &[String], output: Output) -> Result<()> {
     if a.has("no-readback") && vk_settings.is_none() {
         bail!("--no-readback keeps device frames on the device: a CPU caster has none");
     }
-    if let Some(n) = a.parse_opt::<usize>("animate")? {
+    let animate_n = a.parse_opt::<usize>("animate")?;
+    for flag in ["animate-volumes", "animate-from"] {
+        if animate_n.is_none() && a.has(flag) {
+            bail!("--{flag} belongs to --animate N, which is not given");
+        }
+    }
+    if let Some(n) = animate_n {
         if n == 0 {
             bail!("--animate must be at least 1");
+        }
+        if a.has("memory-budget") {
+            bail!("--memory-budget splits a built scene into parts; --animate's scene grows on the device in one part");
+        }
+        let volumes = scene.structure_count() as u32 - 1;
+        if volumes == 0 {
+            bail!("--animate replays the scene's volumes: it has none, only the stock");
+        }
+        let from = a.parse_opt::<u32>("animate-from")?.unwrap_or(1);
+        if !(1..=volumes).contains(&from) {
+            bail!("--animate-from {from}: the scene's volumes are 1 to {volumes}");
         }
         let replay = Replay {
             n,
             limit: a.parse_opt::<usize>("animate-volumes")?,
-            from: a.parse_opt::<u32>("animate-from")?.unwrap_or(1).max(1),
+            from,
             lines: job.as_ref().map(|j| j.lines_of.clone()).unwrap_or_default(),
         };
         let Some(settings) = &vk_settings else {
@@ -731,6 +777,19 @@ pub fn run_as(argv: &[String], output: Output) -> Result<()> {
         if let Some(exr) = a.get("exr") {
             io::write_exr(Path::new(exr), &hits)?;
         }
+    }
+    if hits.hit_count() == 0 {
+        let inside = scene.stock_bounds().contains(camera.eye);
+        eprintln!(
+            "warning: no pixel sees the part: the eye {:?} looks at {:?}{}",
+            camera.eye.to_array(),
+            camera.target.to_array(),
+            if inside {
+                " from inside the stock's box (from within the material a ray sees nothing)"
+            } else {
+                ""
+            }
+        );
     }
     let summary = serde_json::json!({
         "scene": scene.name,

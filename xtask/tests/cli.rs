@@ -1347,3 +1347,164 @@ fn a_part_in_millimetres_is_framed_without_camera_options() {
         }
     }
 }
+
+/// Input a new user can give by mistake, each once accepted, ignored,
+/// crashing or eating the machine: now an error (exit 2) naming what is
+/// wrong, before anything large is allocated.
+#[test]
+fn bad_input_is_a_clear_error_before_anything_is_allocated() {
+    let d = tmp("bad-input");
+    let file = |name: &str, text: &str| {
+        let p = d.join(name);
+        std::fs::write(&p, text).unwrap();
+        p.to_str().unwrap().to_string()
+    };
+    let stock = "[stock]\nbox = { min = [0, 0, 0], max = [1, 1, 1] }\n";
+    let huge_camera = file(
+        "huge.toml",
+        &format!("{stock}[camera]\nwidth = 100000\nheight = 100000\n"),
+    );
+    let no_files = file(
+        "nofiles.toml",
+        &format!("{stock}[[subtract]]\nfiles = []\n"),
+    );
+    let shader = file("s.glsl", "void main() {}\n");
+    let cases: Vec<(Vec<&str>, &str)> = vec![
+        (
+            vec!["render", "menger:1", "--frames", "5000000000"],
+            "need 1 to 1000000",
+        ),
+        (vec!["render", "menger:7"], "level must be 0..=6"),
+        (vec!["render", "drill:10000000"], "at most 200 000 holes"),
+        (
+            vec!["render", "menger:1", "--grid", "512,512,512"],
+            "134217728 cells asked",
+        ),
+        (vec!["render", &huge_camera], "100000 x 100000 pixels"),
+        (
+            vec!["render", "menger:1", "--size", "100000x100000"],
+            "8192 x 8192",
+        ),
+        (vec!["render", &no_files], "names no mesh"),
+        (
+            vec!["render", "menger:1", "--png", "-"],
+            "not to standard output",
+        ),
+        (
+            vec!["render", "menger:1", "--exr", "-"],
+            "not to standard output",
+        ),
+        (
+            vec!["render", "--stock", "a.stl", "--stock", "b.stl"],
+            "`--stock` given twice",
+        ),
+        (
+            vec!["render", "menger:1", "--memory-budget", "1000"],
+            "--memory-budget is an option of the Vulkan casters",
+        ),
+        (
+            vec!["render", "menger:1", "--device", "0"],
+            "--device is an option",
+        ),
+        (
+            vec!["render", "menger:1", "--workgroup", "64"],
+            "--workgroup is an option",
+        ),
+        (
+            vec!["render", "menger:1", "--set", "unknown=1"],
+            "--set is an option",
+        ),
+        (
+            vec!["render", "menger:1", "--distribution", "foo"],
+            "--distribution is an option",
+        ),
+        (
+            vec!["render", "menger:1", "--animate-from", "2"],
+            "belongs to --animate",
+        ),
+        (
+            vec![
+                "render",
+                "menger:1",
+                "--animate",
+                "1",
+                "--animate-from",
+                "99",
+            ],
+            "volumes are 1 to 3",
+        ),
+        (
+            vec![
+                "render",
+                "menger:1",
+                "--caster",
+                "vk-single",
+                "--animate",
+                "1",
+                "--memory-budget",
+                "99999",
+            ],
+            "--animate's scene grows",
+        ),
+        (vec!["embed", &shader, "-o", &shader], "one of the inputs"),
+        (vec!["embed", &shader, "--rust", "fn"], "Rust keyword"),
+        (
+            vec!["embed", &shader, "-I", "/no/such/folder"],
+            "no such folder",
+        ),
+    ];
+    for (args, needle) in cases {
+        let out = xtask().args(&args).output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(needle), "{args:?}: {err}");
+    }
+    assert_eq!(
+        std::fs::read_to_string(&shader).unwrap(),
+        "void main() {}\n"
+    );
+}
+
+/// A missing mesh of a scene file was named three times ("X: …: X: …").
+#[test]
+fn an_error_names_its_file_and_cause_once() {
+    let d = tmp("once");
+    let scene = d.join("s.toml");
+    std::fs::write(
+        &scene,
+        "[stock]\nbox = { min = [0, 0, 0], max = [1, 1, 1] }\n[[subtract]]\nfile = \"missing.stl\"\n",
+    )
+    .unwrap();
+    let empty = d.join("empty.stl");
+    std::fs::write(&empty, "solid e\nendsolid e\n").unwrap();
+    for (args, needle) in [
+        (vec!["render", scene.to_str().unwrap()], "missing.stl"),
+        (
+            vec!["render", empty.to_str().unwrap()],
+            "no non-degenerate triangle",
+        ),
+    ] {
+        let err = run_err(&args);
+        assert_eq!(err.matches(needle).count(), 1, "{args:?}: {err}");
+    }
+}
+
+/// A camera that sees nothing (inside the stock, or looking away) gave an
+/// empty picture without a word.
+#[test]
+fn a_picture_without_a_hit_is_a_warning() {
+    let out = xtask()
+        .args(["render", "menger:0", "--size", "16x12"])
+        .args(["--eye", "0.1,0.1,0.1", "--target", "0.2,0.2,0.2"])
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("warning: no pixel sees the part"), "{err}");
+    assert!(err.contains("inside the stock's box"), "{err}");
+    let ok = xtask()
+        .args(["render", "menger:1", "--size", "16x12"])
+        .output()
+        .unwrap();
+    assert!(!String::from_utf8_lossy(&ok.stderr).contains("no pixel"));
+}

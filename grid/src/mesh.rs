@@ -24,6 +24,9 @@ pub struct MeshReport {
     pub vertices_welded: usize,
     /// Whether the mesh faced inward and was flipped.
     pub flipped: bool,
+    /// T-junctions repaired: vertices of one face lying on an edge of its
+    /// neighbour, which was split there.
+    pub t_junctions_split: usize,
 }
 
 impl MeshReport {
@@ -41,6 +44,12 @@ impl MeshReport {
                 "{source_name}: mesh faced inward (negative volume); flipped"
             ));
         }
+        if self.t_junctions_split > 0 {
+            w.push(format!(
+                "{source_name}: {} T-junction(s) repaired (a face's edge met by shorter edges of its neighbours, split where they meet it)",
+                self.t_junctions_split
+            ));
+        }
         w
     }
 }
@@ -52,6 +61,95 @@ impl Mesh {
             positions,
             triangles,
         }
+    }
+
+    /// Repairs T-junctions: where an edge used by one triangle only has
+    /// vertices of other such edges on it (within a few f32 roundings of
+    /// its end points' magnitudes: CAD exports in single precision), its
+    /// triangle is split at them, so that every edge is shared exactly.
+    /// Returns the number of vertices inserted into edges. Real gaps are
+    /// left for the closedness check to report.
+    fn split_t_junctions(&mut self) -> usize {
+        let mut inserted = 0;
+        // A triangle split on one edge may have another: a few passes.
+        for _ in 0..8 {
+            let mut uses: HashMap<(u32, u32), u32> = HashMap::new();
+            for t in &self.triangles {
+                for k in 0..3 {
+                    let (a, b) = (t[k], t[(k + 1) % 3]);
+                    *uses.entry((a.min(b), a.max(b))).or_default() += 1;
+                }
+            }
+            let open: Vec<(u32, u32)> = uses
+                .iter()
+                .filter(|(_, &n)| n == 1)
+                .map(|(&e, _)| e)
+                .collect();
+            if open.is_empty() {
+                break;
+            }
+            // The open edges' vertices, by x, to find those near an edge.
+            let mut verts: Vec<u32> = open.iter().flat_map(|&(a, b)| [a, b]).collect();
+            verts.sort_unstable();
+            verts.dedup();
+            let pos = &self.positions;
+            verts.sort_by(|&i, &j| pos[i as usize].x.total_cmp(&pos[j as usize].x));
+            let xs: Vec<f64> = verts.iter().map(|&v| pos[v as usize].x).collect();
+            let on_edge = |a: u32, b: u32| -> Vec<u32> {
+                let (pa, pb) = (pos[a as usize], pos[b as usize]);
+                let d = pb - pa;
+                let len2 = d.length_squared();
+                let tol =
+                    4.0 * f32::EPSILON as f64 * (pa.abs().max_element() + pb.abs().max_element());
+                let lo = xs.partition_point(|&x| x < pa.x.min(pb.x) - tol);
+                let hi = xs.partition_point(|&x| x <= pa.x.max(pb.x) + tol);
+                let mut found: Vec<(f64, u32)> = verts[lo..hi]
+                    .iter()
+                    .filter(|&&v| v != a && v != b)
+                    .filter_map(|&v| {
+                        let q = pos[v as usize] - pa;
+                        let t = q.dot(d) / len2;
+                        let off = (q - d * t).length();
+                        (t > 0.0 && t < 1.0 && off <= tol).then_some((t, v))
+                    })
+                    .collect();
+                found.sort_by(|x, y| x.0.total_cmp(&y.0));
+                found.into_iter().map(|(_, v)| v).collect()
+            };
+            let is_open = |a: u32, b: u32| uses.get(&(a.min(b), a.max(b))) == Some(&1);
+            let mut out = Vec::with_capacity(self.triangles.len());
+            let mut changed = false;
+            for &t in &self.triangles {
+                let split = (0..3).find_map(|k| {
+                    let (a, b) = (t[k], t[(k + 1) % 3]);
+                    if !is_open(a, b) {
+                        return None;
+                    }
+                    let mid = on_edge(a, b);
+                    (!mid.is_empty()).then_some((k, mid))
+                });
+                let Some((k, mid)) = split else {
+                    out.push(t);
+                    continue;
+                };
+                // (a, m1, c), (m1, m2, c), …, (mn, b, c): the same face.
+                let (a, b, c) = (t[k], t[(k + 1) % 3], t[(k + 2) % 3]);
+                let chain: Vec<u32> = std::iter::once(a)
+                    .chain(mid.iter().copied())
+                    .chain([b])
+                    .collect();
+                for w in chain.windows(2) {
+                    out.push([w[0], w[1], c]);
+                }
+                inserted += mid.len();
+                changed = true;
+            }
+            self.triangles = out;
+            if !changed {
+                break;
+            }
+        }
+        inserted
     }
 
     /// An axis-aligned box as a closed 12-triangle mesh, outward normals.
@@ -187,14 +285,24 @@ impl Mesh {
             });
         }
         // Edge use: key (lo, hi) -> (uses, forward uses).
-        let mut edges: HashMap<(u32, u32), (u32, u32)> =
-            HashMap::with_capacity(self.triangles.len() * 3 / 2);
-        for t in &self.triangles {
-            for k in 0..3 {
-                let (a, b) = (t[k], t[(k + 1) % 3]);
-                let e = edges.entry((a.min(b), a.max(b))).or_default();
-                e.0 += 1;
-                e.1 += u32::from(a < b);
+        let edge_uses = |triangles: &[[u32; 3]]| {
+            let mut edges: HashMap<(u32, u32), (u32, u32)> =
+                HashMap::with_capacity(triangles.len() * 3 / 2);
+            for t in triangles {
+                for k in 0..3 {
+                    let (a, b) = (t[k], t[(k + 1) % 3]);
+                    let e = edges.entry((a.min(b), a.max(b))).or_default();
+                    e.0 += 1;
+                    e.1 += u32::from(a < b);
+                }
+            }
+            edges
+        };
+        let mut edges = edge_uses(&self.triangles);
+        if edges.values().any(|&(uses, _)| uses == 1) {
+            report.t_junctions_split = self.split_t_junctions();
+            if report.t_junctions_split > 0 {
+                edges = edge_uses(&self.triangles);
             }
         }
         let edge_pts = |a: u32, b: u32| {
@@ -251,6 +359,64 @@ mod tests {
 
     fn cube() -> Mesh {
         Mesh::cuboid(DVec3::ZERO, DVec3::ONE)
+    }
+
+    /// A unit cube whose front face (y = 0) is a fan around `m`, a point
+    /// on its top front edge, while the top face keeps that edge whole: a
+    /// T-junction, as CAD exports have them.
+    fn cube_with_t_junction(m: DVec3) -> Mesh {
+        let mut c = cube();
+        let pos = c.positions.clone();
+        c.triangles
+            .retain(|t| !t.iter().all(|&i| pos[i as usize].y == 0.0));
+        let find = |p: DVec3| pos.iter().position(|&q| q == p).unwrap() as u32;
+        let mi = c.positions.len() as u32;
+        c.positions.push(m);
+        let ring = [
+            find(DVec3::new(0.0, 0.0, 0.0)),
+            find(DVec3::new(1.0, 0.0, 0.0)),
+            find(DVec3::new(1.0, 0.0, 1.0)),
+            mi,
+            find(DVec3::new(0.0, 0.0, 1.0)),
+        ];
+        let centre = c.positions.len() as u32;
+        c.positions.push(DVec3::new(0.5, 0.0, 0.5));
+        for k in 0..5 {
+            let mut t = [ring[k], ring[(k + 1) % 5], centre];
+            let p = t.map(|i| c.positions[i as usize]);
+            if (p[1] - p[0]).cross(p[2] - p[0]).y > 0.0 {
+                t.swap(1, 2);
+            }
+            c.triangles.push(t);
+        }
+        c
+    }
+
+    /// A CAD part with T-junctions was refused as "not closed" though it
+    /// has no gap.
+    #[test]
+    fn a_t_junction_is_repaired_with_a_warning_and_a_gap_is_still_refused() {
+        for m in [
+            DVec3::new(0.5, 0.0, 1.0),
+            // Off the edge by a rounding of single precision.
+            DVec3::new(0.25, 3e-8, 1.0 - 2e-8),
+        ] {
+            let (v, r) = cube_with_t_junction(m).validate("cad").unwrap();
+            assert_eq!(r.t_junctions_split, 1, "{m}");
+            assert!((v.signed_volume() - 1.0).abs() < 1e-6);
+            assert!(r.warnings("cad").iter().any(|w| w.contains("1 T-junction")));
+        }
+        // Off the edge by far more: a gap, named by its edge.
+        let e = cube_with_t_junction(DVec3::new(0.5, 1e-3, 1.0))
+            .validate("gap")
+            .unwrap_err();
+        assert!(matches!(e, MeshError::NotClosed { .. }), "{e:?}");
+        let mut holed = cube();
+        holed.triangles.pop();
+        assert!(matches!(
+            holed.validate("hole"),
+            Err(MeshError::NotClosed { .. })
+        ));
     }
 
     #[test]

@@ -184,7 +184,7 @@ pub fn find(name: &str) -> Option<&'static CasterInfo> {
 }
 
 /// Why a cast could not run.
-#[derive(Clone, Debug, PartialEq, Eq)]
+#[derive(Clone, Debug, PartialEq)]
 pub enum CastError {
     /// No caster has that name.
     UnknownCaster(String),
@@ -193,6 +193,12 @@ pub enum CastError {
     /// The caster needs a flattened grid and none was given, or its
     /// precision differs from the one asked for.
     Grid(String),
+    /// An f32 cast of a scene and camera reaching beyond
+    /// [`grid::F32_MAX_REACH`] (its products would overflow): cast in f64.
+    BeyondF32 {
+        /// The largest coordinate the cast reaches.
+        reach: f64,
+    },
 }
 
 impl fmt::Display for CastError {
@@ -203,6 +209,11 @@ impl fmt::Display for CastError {
                 write!(f, "unknown CPU caster `{n}` (known: {})", names.join(", "))
             }
             CastError::Camera(m) | CastError::Grid(m) => write!(f, "{m}"),
+            CastError::BeyondF32 { reach } => write!(
+                f,
+                "the scene and camera reach {reach:.3e} scene units; f32 casts are exact up to {:.3e} (2^40): use f64, or move the scene near the origin",
+                grid::F32_MAX_REACH
+            ),
         }
     }
 }
@@ -275,6 +286,9 @@ pub fn cast_with(
         });
     }
     let flat = flat.ok_or_else(|| CastError::Grid(format!("{name} needs a flattened grid")))?;
+    if precision == Precision::F32 {
+        grid::check_f32_reach(scene, camera).map_err(|reach| CastError::BeyondF32 { reach })?;
+    }
     if flat.precision() != precision {
         return Err(CastError::Grid(format!(
             "grid flattened in {} but {precision} asked for",
@@ -362,6 +376,11 @@ pub fn cast_adaptive(
             )))
         }
     };
+    // Beyond f32's reach every ray is the f64 one: never worse than f64.
+    if grid::check_f32_reach(scene, camera).is_err() {
+        let hits = counting::cast(scene, flat64, camera, threads, mode, options.triangle_test);
+        return Ok((hits, camera.width as usize * camera.height as usize));
+    }
     Ok(counting::cast_adaptive(
         scene,
         flat32,

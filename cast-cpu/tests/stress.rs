@@ -227,3 +227,59 @@ fn adaptive_precision_recasts_only_uncertain_rays_and_matches_f64() {
     )
     .is_err());
 }
+
+/// Beyond ~7e12 scene units f32 and adaptive returned an empty picture
+/// (the ray–triangle products overflow f32): f32 is refused, adaptive
+/// casts every ray in f64 and equals the f64 cast.
+#[test]
+fn beyond_f32_reach_f32_is_refused_and_adaptive_is_the_f64_cast() {
+    let scene = stress::transformed(&generate("menger:2").unwrap(), |p| p * 1e13);
+    let camera = Camera {
+        width: 40,
+        height: 30,
+        ..Camera::fitting(&scene.bounds())
+    };
+    assert!(grid::check_f32_reach(&scene, &camera).is_err());
+    let shape = GridBuilder::new(&scene).shape().unwrap();
+    let mut cg = ClassifiedGrid::new(&scene, shape);
+    cg.add_volumes(&scene, 1..scene.structure_count() as u32, 2);
+    let (f32g, f64g) = (
+        grid::flat::FlatGrid::<f32>::new(&scene, &cg),
+        grid::flat::FlatGrid::<f64>::new(&scene, &cg),
+    );
+    let r = cast_cpu::cast(
+        "cpu-single",
+        &scene,
+        Some(&Flat::F32(f32g.clone())),
+        Precision::F32,
+        &camera,
+        2,
+    );
+    assert!(
+        matches!(r, Err(cast_cpu::CastError::BeyondF32 { .. })),
+        "{r:?}"
+    );
+    let want = cast_cpu::cast(
+        "cpu-single",
+        &scene,
+        Some(&Flat::F64(f64g.clone())),
+        Precision::F64,
+        &camera,
+        2,
+    )
+    .unwrap();
+    assert!(want.hit_count() > 100);
+    let (got, recast) = cast_cpu::cast_adaptive(
+        "cpu-single",
+        &scene,
+        &f32g,
+        &f64g,
+        &camera,
+        2,
+        &Default::default(),
+    )
+    .unwrap();
+    assert_eq!(recast, 40 * 30);
+    assert_eq!(got.t, want.t);
+    assert_eq!(got.triangle, want.triangle);
+}

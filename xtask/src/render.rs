@@ -297,8 +297,8 @@ pub fn run_as(argv: &[String], output: Output) -> Result<()> {
         );
     }
     // `adaptive` casts in f32 and recasts uncertain rays in f64.
-    let adaptive = a.get("precision") == Some("adaptive");
-    let precision: Precision = if adaptive {
+    let mut adaptive = a.get("precision") == Some("adaptive");
+    let mut precision: Precision = if adaptive {
         Precision::F32
     } else {
         a.parse_opt("precision")
@@ -315,7 +315,7 @@ pub fn run_as(argv: &[String], output: Output) -> Result<()> {
     }
     // The Vulkan driver's settings: --device, --workgroup, --triangle-test
     // and any `--set key=value`.
-    let vk_settings = match vk_info {
+    let mut vk_settings = match vk_info {
         None => None,
         Some(_) => {
             let mut s = cast_vulkan::Settings::default();
@@ -384,6 +384,22 @@ pub fn run_as(argv: &[String], output: Output) -> Result<()> {
         Some(v) => v.camera,
         None => camera(&a, &scene)?,
     };
+    // Beyond f32's reach: f32 is refused, adaptive casts every ray in f64.
+    if let Err(reach) = grid::check_f32_reach(&scene, &camera) {
+        if adaptive {
+            eprintln!(
+                "warning: the scene and camera reach {reach:.3e} scene units, beyond f32's {:.3e}: adaptive casts every ray in f64",
+                grid::F32_MAX_REACH
+            );
+            adaptive = false;
+            precision = Precision::F64;
+            if let Some(s) = &mut vk_settings {
+                s.precision = precision;
+            }
+        } else if precision == Precision::F32 {
+            return Err(cast_cpu::CastError::BeyondF32 { reach }.into());
+        }
+    }
     let res = resolution(&a, &scene)?;
     if a.has("no-readback") && vk_settings.is_none() {
         bail!("--no-readback keeps device frames on the device: a CPU caster has none");

@@ -1508,3 +1508,46 @@ fn a_picture_without_a_hit_is_a_warning() {
         .unwrap();
     assert!(!String::from_utf8_lossy(&ok.stderr).contains("no pixel"));
 }
+
+/// Beyond ~7e12 scene units f32 and adaptive gave an empty picture where
+/// f64 had 119 hits: f32 is an error naming the reach, adaptive warns and
+/// casts in f64.
+#[test]
+fn a_scene_beyond_f32_reach_is_refused_in_f32_and_cast_in_f64_by_adaptive() {
+    let d = tmp("far");
+    let scene = d.join("far.toml");
+    std::fs::write(
+        &scene,
+        "[stock]\nbox = { min = [0, 0, 0], max = [1e13, 1e13, 1e13] }\n[[subtract]]\nbox = { min = [2e12, 2e12, 5e12], max = [6e12, 6e12, 2e13] }\n",
+    )
+    .unwrap();
+    let s = scene.to_str().unwrap();
+    let err = run_err(&["render", s, "--size", "32x24"]);
+    assert!(err.contains("f32 casts are exact up to"), "{err}");
+    let f64 = last_json(&run_ok(&[
+        "render",
+        s,
+        "--size",
+        "32x24",
+        "--json",
+        "--precision",
+        "f64",
+    ]));
+    let out = xtask()
+        .args([
+            "render",
+            s,
+            "--size",
+            "32x24",
+            "--json",
+            "--precision",
+            "adaptive",
+        ])
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("adaptive casts every ray in f64"));
+    let adaptive = last_json(&String::from_utf8_lossy(&out.stdout));
+    assert!(f64["hit_pixels"].as_u64().unwrap() > 50);
+    assert_eq!(adaptive["hit_pixels"], f64["hit_pixels"]);
+}

@@ -154,7 +154,7 @@ impl ClassifiedGrid {
     /// merged) and returns the cells that changed.
     pub fn add_volume(&mut self, scene: &Scene, id: u32) -> Changes {
         let vc = self.classify(scene, id);
-        self.merge_batch(&[vc], 1)
+        self.merge_batch(&[vc], 1, true)
     }
 
     /// Merges the structures `ids` (in order) with `threads` workers: the
@@ -176,6 +176,31 @@ impl ClassifiedGrid {
         ids: std::ops::Range<u32>,
         threads: usize,
         progress: &(dyn Fn(f64) + Sync),
+    ) -> Changes {
+        self.add(scene, ids, threads, progress, true)
+    }
+
+    /// [`Self::add_volumes_with_progress`] without the change list: the
+    /// same grid, for a build that uploads it whole (listing, sorting and
+    /// deduplicating every changed cell of a full scene cost more than a
+    /// tenth of its merge).
+    pub fn build_volumes(
+        &mut self,
+        scene: &Scene,
+        ids: std::ops::Range<u32>,
+        threads: usize,
+        progress: &(dyn Fn(f64) + Sync),
+    ) {
+        self.add(scene, ids, threads, progress, false);
+    }
+
+    fn add(
+        &mut self,
+        scene: &Scene,
+        ids: std::ops::Range<u32>,
+        threads: usize,
+        progress: &(dyn Fn(f64) + Sync),
+        record: bool,
     ) -> Changes {
         let threads = threads.max(1);
         let mut changed = Vec::new();
@@ -219,7 +244,7 @@ impl ClassifiedGrid {
                         .expect("volume classified")
                 })
                 .collect();
-            changed.extend(self.merge_batch(&batch, threads).cells);
+            changed.extend(self.merge_batch(&batch, threads, record).cells);
             progress((end - ids.start) as f64 / total as f64);
             start = end;
         }
@@ -232,7 +257,7 @@ impl ClassifiedGrid {
     /// z-layers, one per worker; each worker applies every volume to its own
     /// slab (a contiguous range of linear cell indices), so the result is
     /// the same as applying the volumes one by one.
-    fn merge_batch(&mut self, batch: &[VolumeClasses], threads: usize) -> Changes {
+    fn merge_batch(&mut self, batch: &[VolumeClasses], threads: usize, record: bool) -> Changes {
         for vc in batch {
             debug_assert_eq!(
                 vc.structure, self.volumes,
@@ -247,7 +272,8 @@ impl ClassifiedGrid {
             .iter()
             .map(|vc| vc.classes.len() + vc.surface.len())
             .sum();
-        let changes = self.merge_in_slabs(batch, threads.min(work / MERGE_CELLS_PER_WORKER + 1));
+        let parts = threads.min(work / MERGE_CELLS_PER_WORKER + 1);
+        let changes = self.merge_in_slabs(batch, parts, record);
         for vc in batch {
             let [x, y, _] = vc.lo;
             self.lower_tops(([x, y], [x + vc.size[0], y + vc.size[1]]));
@@ -256,7 +282,7 @@ impl ClassifiedGrid {
     }
 
     /// [`Self::merge_batch`] on `parts` slabs of z-layers (1: this thread).
-    fn merge_in_slabs(&mut self, batch: &[VolumeClasses], parts: usize) -> Changes {
+    fn merge_in_slabs(&mut self, batch: &[VolumeClasses], parts: usize, record: bool) -> Changes {
         let shape = self.shape;
         let layer = (shape.dims[0] * shape.dims[1]) as usize;
         let nz = shape.dims[2] as usize;
@@ -275,7 +301,7 @@ impl ClassifiedGrid {
                     nz as u32,
                     &mut self.classes,
                     &mut self.refs,
-                    &mut changed,
+                    record.then_some(&mut changed),
                 );
             }
             results.push((changed, delta));
@@ -296,7 +322,8 @@ impl ClassifiedGrid {
                         let mut changed = Vec::new();
                         let mut delta = 0isize;
                         for vc in batch {
-                            delta += apply_slab(&shape, vc, zlo, zhi, c, r, &mut changed);
+                            let ch = record.then_some(&mut changed);
+                            delta += apply_slab(&shape, vc, zlo, zhi, c, r, ch);
                         }
                         (changed, delta)
                     }));
@@ -402,7 +429,7 @@ fn apply_slab(
     zhi: u32,
     classes: &mut [Class],
     refs: &mut [Vec<u32>],
-    changed: &mut Vec<u32>,
+    mut changed: Option<&mut Vec<u32>>,
 ) -> isize {
     let [sx, sy, sz] = vc.size;
     let base = shape.index(0, 0, zlo);
@@ -423,7 +450,9 @@ fn apply_slab(
                     classes[i] = Class::Outside;
                     delta -= refs[i].len() as isize;
                     refs[i] = Vec::new();
-                    changed.push(g as u32);
+                    if let Some(c) = changed.as_deref_mut() {
+                        c.push(g as u32);
+                    }
                 }
             }
         }
@@ -447,7 +476,9 @@ fn apply_slab(
             }
             refs[i].extend(vc.surface[k..end].iter().map(|x| x.1));
             delta += (end - k) as isize;
-            changed.push(g as u32);
+            if let Some(c) = changed.as_deref_mut() {
+                c.push(g as u32);
+            }
         }
         k = end;
     }
@@ -542,7 +573,10 @@ mod tests {
         }
         let mut batch = ClassifiedGrid::new(&scene, shape);
         batch.add_volumes(&scene, 1..n, 3);
-        for g in [&one, &batch] {
+        let mut built = ClassifiedGrid::new(&scene, shape);
+        built.build_volumes(&scene, 1..n, 3, &|_| {});
+        assert_eq!(built.ref_count, batch.ref_count);
+        for g in [&one, &batch, &built] {
             assert_eq!(g.classes, classes);
             assert_eq!(g.refs, refs);
             g.validate(&scene).unwrap();
@@ -572,10 +606,10 @@ mod tests {
         let batch: Vec<VolumeClasses> =
             (1..n).map(|v| classify_volume(&shape, &scene, v)).collect();
         let mut one = ClassifiedGrid::new(&scene, shape);
-        let ch1 = one.merge_in_slabs(&batch, 1);
+        let ch1 = one.merge_in_slabs(&batch, 1, true);
         for parts in [2, 5, 13, 40] {
             let mut many = ClassifiedGrid::new(&scene, shape);
-            let ch = many.merge_in_slabs(&batch, parts);
+            let ch = many.merge_in_slabs(&batch, parts, true);
             assert_eq!(ch, ch1, "{parts} slabs");
             assert_eq!(many.classes, one.classes, "{parts} slabs");
             assert_eq!(many.refs, one.refs, "{parts} slabs");

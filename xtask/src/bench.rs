@@ -267,7 +267,7 @@ pub fn run(argv: &[String]) -> Result<()> {
         let shape = GridBuilder::new(&scene).threads(threads).shape()?;
         let t = Instant::now();
         let mut cg = ClassifiedGrid::new(&scene, shape);
-        cg.add_volumes(&scene, 1..scene.structure_count() as u32, threads);
+        cg.build_volumes(&scene, 1..scene.structure_count() as u32, threads, &|_| {});
         let classify_ms = ms(t);
         let stats = cg.stats();
         let needs_complete = casters.iter().any(|c| c == "cpu-boolean");

@@ -480,7 +480,7 @@ pub fn run_as(argv: &[String], output: Output) -> Result<()> {
         let p = Progress::new("classifying volumes");
         let update = |f: f64| p.update(f);
         let mut cg = ClassifiedGrid::new(&scene, shape);
-        cg.add_volumes_with_progress(&scene, 1..scene.structure_count() as u32, threads, &update);
+        cg.build_volumes(&scene, 1..scene.structure_count() as u32, threads, &update);
         p.finish();
         classify_ms = Some(ms(t));
         let s = cg.stats();
@@ -1038,7 +1038,7 @@ fn upload_live_fitting(
             let [x, y, z] = coarser.dims;
             eprintln!("note: {e}; the live scene continues on a coarser {x}x{y}x{z} grid");
             *cg = ClassifiedGrid::new(scene, coarser);
-            cg.add_volumes(scene, 1..added, threads);
+            cg.build_volumes(scene, 1..added, threads, &|_| {});
         }
         let r = if f64 {
             gpu.upload_live::<f64>(scene, cg)
@@ -1084,7 +1084,7 @@ impl Replay {
         let mut cg = ClassifiedGrid::new(scene, shape);
         let total = scene.structure_count() as u32;
         let from = self.from.min(total);
-        cg.add_volumes(scene, 1..from, threads);
+        cg.build_volumes(scene, 1..from, threads, &|_| {});
         let last = self.limit.map_or(total, |k| (from + k as u32).min(total));
         Ok((cg, from, last))
     }

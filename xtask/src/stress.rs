@@ -187,7 +187,12 @@ pub fn run(argv: &[String]) -> Result<()> {
         let t = Tester::new(case.scene.clone(), case.camera);
         let shape = GridBuilder::new(&case.scene).shape()?;
         let mut cg = ClassifiedGrid::new(&case.scene, shape);
-        cg.add_volumes(&case.scene, 1..case.scene.structure_count() as u32, threads);
+        cg.build_volumes(
+            &case.scene,
+            1..case.scene.structure_count() as u32,
+            threads,
+            &|_| {},
+        );
         let needs = |p: &str| casters.iter().any(|c| c.starts_with(p));
         // cpu-boolean's grid keeps every triangle in every cell it touches.
         let all = if casters.contains(&"cpu-boolean") {

@@ -146,7 +146,7 @@ impl World {
         if all {
             let n = w.scene.structure_count() as u32;
             let p = Progress::new("classifying volumes");
-            w.cg.add_volumes_with_progress(&w.scene, 1..n, threads, &|f| p.update(f));
+            w.cg.build_volumes(&w.scene, 1..n, threads, &|f| p.update(f));
             p.finish();
             w.added = n;
         }

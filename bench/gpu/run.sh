@@ -11,6 +11,8 @@
 #                                   viewer's presentation (~8 min)
 #   bash bench/gpu/run.sh ab        .gpu/xtask-base against .gpu/xtask, interleaved
 #                                   rounds of the quick rows and the whole replay
+#   bash bench/gpu/run.sh build     .gpu/xtask-base against .gpu/xtask: menger:5 and
+#                                   pocket6k built, and replayed live (~4 min)
 #   bash bench/gpu/run.sh jobs      the machining jobs of scenes/jobs: build, vk-single
 #                                   f32 / adaptive / f64 against cpu-single f64,
 #                                   cpu-packet against cpu-single, a replay (~5 min)
@@ -74,6 +76,22 @@ ab)
         done
     done
     ;;
+build)
+    # The host's build and the live replay, .gpu/xtask-base against
+    # .gpu/xtask, interleaved: classification and flattening of menger:5
+    # and pocket6k, and their replays.
+    J="--gcode scenes/jobs/pocket6k.nc --tools scenes/jobs/tools.toml"
+    for round in 1 2; do
+        for b in base new; do
+            X=.gpu/xtask
+            if [ $b = base ]; then X=.gpu/xtask-base; fi
+            run "$b ($round) menger:5 build" 60 menger:5 --frames 5 --caster vk-single --no-readback
+            run "$b ($round) menger:5 whole replay" 90 menger:5 --caster vk-single --animate 1 --no-readback
+            run "$b ($round) pocket6k build" 90 $J --frames 5 --caster vk-single --no-readback
+            run "$b ($round) pocket6k replay 100" 150 $J --caster vk-single --animate 100 --no-readback
+        done
+    done
+    ;;
 jobs)
     T=scenes/jobs/tools.toml
     for j in pocket6k finish15k; do
@@ -104,7 +122,7 @@ ortho)
     rm -f "$OUT/ref.exr"
     ;;
 *)
-    echo "unknown mode $MODE (quick, full, ab, jobs, ortho)"
+    echo "unknown mode $MODE (quick, full, ab, build, jobs, ortho)"
     exit 2
     ;;
 esac
@@ -130,7 +148,7 @@ python3 - "$OUT/results.jsonl" <<'PY'
 import json, sys
 rows = [json.loads(l) for l in open(sys.argv[1])]
 print()
-print(f"{'run':<34} {'cast ms':>9} {'min':>8} {'wrong':>6} {'recast':>7} {'volumes/s':>10} {'ms/volume':>10} {'build ms':>9}")
+print(f"{'run':<34} {'cast ms':>9} {'min':>8} {'wrong':>6} {'recast':>7} {'volumes/s':>10} {'ms/volume':>10} {'build ms':>9} {'classify':>8} {'flatten':>8} {'upload':>7}")
 for row in rows:
     r = row["r"]
     if "error" in r:
@@ -143,7 +161,7 @@ for row in rows:
     if 'volumes_per_s_wall' in r and r.get('batches'):
         cast = r['cast_ms'] / r['batches']
     build = (r.get('load_ms') or 0) + (r.get('build_ms') or 0)
-    print(f"{row['label']:<34} {cast if cast is not None else float('nan'):9.3f} {f('cast_ms_min', '%8.3f')} {f('wrong_pixels', '%6d')} {f('recast_rays', '%7d')} {vps:>10} {lat:>10} {build:9.0f}")
+    print(f"{row['label']:<34} {cast if cast is not None else float('nan'):9.3f} {f('cast_ms_min', '%8.3f')} {f('wrong_pixels', '%6d')} {f('recast_rays', '%7d')} {vps:>10} {lat:>10} {build:9.0f} {f('classify_ms', '%8.0f')} {f('flatten_ms', '%8.0f')} {f('upload_ms', '%7.0f')}")
 for row in rows:
     t = row["r"].get("truth")
     if t:

@@ -61,6 +61,8 @@ pub struct ClassifiedGrid {
     /// tops only fall, and a volume need not be classified above the
     /// highest top under it.
     tops: Vec<u32>,
+    /// Structures found overlapping themselves, in merge order.
+    overlapping: Vec<u32>,
 }
 
 impl ClassifiedGrid {
@@ -75,8 +77,12 @@ impl ClassifiedGrid {
             ref_count: 0,
             volumes: 1,
             tops: vec![shape.dims[2]; (shape.dims[0] * shape.dims[1]) as usize],
+            overlapping: Vec::new(),
         };
         let vc = classify_volume(&shape, scene, 0);
+        if vc.overlaps_itself {
+            g.overlapping.push(0);
+        }
         for (l, &c) in vc.classes.iter().enumerate() {
             if c == Class::Inside {
                 g.classes[vc.global(&shape, l)] = Class::Inside;
@@ -143,6 +149,16 @@ impl ClassifiedGrid {
     /// All classes by linear cell index.
     pub fn classes(&self) -> &[Class] {
         &self.classes
+    }
+
+    /// The structures merged so far whose meshes overlap themselves (a
+    /// winding number other than 0 or 1 at a classified cell's centre):
+    /// the counting casters count such a mesh's layers, not their union,
+    /// and disagree with each other where it does. Found where it matters,
+    /// below the tops of material; an overlap thinner than a cell can be
+    /// missed.
+    pub fn self_overlapping(&self) -> &[u32] {
+        &self.overlapping
     }
 
     /// Number of structures merged so far (the stock counts).
@@ -259,6 +275,9 @@ impl ClassifiedGrid {
     /// the same as applying the volumes one by one.
     fn merge_batch(&mut self, batch: &[VolumeClasses], threads: usize, record: bool) -> Changes {
         for vc in batch {
+            if vc.overlaps_itself {
+                self.overlapping.push(vc.structure);
+            }
             debug_assert_eq!(
                 vc.structure, self.volumes,
                 "volumes must be merged in id order"

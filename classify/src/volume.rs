@@ -18,6 +18,10 @@ pub struct VolumeClasses {
     pub classes: Vec<Class>,
     /// (global cell, triangle) of every surface cell reference, sorted.
     pub surface: Vec<(u32, u32)>,
+    /// A winding number other than 0 and 1 at some cell centre: the mesh
+    /// overlaps itself (or has a part turned inside out). Counting casters
+    /// count such a volume's crossings, not its union: they disagree there.
+    pub overlaps_itself: bool,
 }
 
 impl VolumeClasses {
@@ -99,6 +103,7 @@ pub(crate) fn classify_volume_where(
             size: [0; 3],
             classes: Vec::new(),
             surface: Vec::new(),
+            overlaps_itself: false,
         };
     };
     hi[2] = hi[2].min(z_end - 1);
@@ -226,6 +231,7 @@ pub(crate) fn classify_volume_where(
         .collect();
     let stride = |k: usize| [1, size[0], size[0] * size[1]][k] as usize;
     let (sa, sb, sc) = (stride(a), stride(b), stride(c));
+    let mut overlaps_itself = false;
     let mut k = 0;
     while k < crossings.len() {
         let row = crossings[k].0;
@@ -236,6 +242,7 @@ pub(crate) fn classify_volume_where(
         for &(_, x, sign) in &crossings[k..end] {
             // The cells from `ia` whose centres are not past `x`.
             let stop = ia + centres[ia..].partition_point(|&centre| centre <= x);
+            overlaps_itself |= stop > ia && !(0..=1).contains(&winding);
             if winding != 0 {
                 mark_inside(&mut classes, base + ia * sa, stop - ia, sa);
             }
@@ -243,6 +250,7 @@ pub(crate) fn classify_volume_where(
             winding += sign as i32;
         }
         if winding != 0 {
+            overlaps_itself |= ia < centres.len() && winding != 1;
             mark_inside(&mut classes, base + ia * sa, centres.len() - ia, sa);
         }
         k = end;
@@ -253,5 +261,6 @@ pub(crate) fn classify_volume_where(
         size,
         classes,
         surface,
+        overlaps_itself,
     }
 }

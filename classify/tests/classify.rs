@@ -326,3 +326,32 @@ fn a_renewed_flat_grid_is_the_new_one_bitwise() {
         flat = check(&growing, &cg, &flat);
     }
 }
+
+/// A self-intersecting subtraction mesh was accepted, and the counting
+/// casters disagreed with the oracle on 7 % of the pixels: it is now
+/// found while it is classified.
+#[test]
+fn a_volume_that_overlaps_itself_is_found() {
+    let cube =
+        |lo: f64, hi: f64, z0: f64| Mesh::cuboid(DVec3::new(lo, lo, z0), DVec3::new(hi, hi, 1.5));
+    let mut twice = cube(0.1, 0.6, 0.5);
+    let other = cube(0.3, 0.8, 0.3);
+    let base = twice.positions.len() as u32;
+    twice.positions.extend(&other.positions);
+    twice
+        .triangles
+        .extend(other.triangles.iter().map(|t| t.map(|i| i + base)));
+    let mut scene = Scene::new("overlap", Mesh::cuboid(DVec3::ZERO, DVec3::ONE), "stock").unwrap();
+    scene.add_volume(cube(0.7, 0.9, 0.2), "plain").unwrap();
+    scene.add_volume(twice, "twice").unwrap();
+    for threads in [1, 2] {
+        assert_eq!(classified(&scene, None, threads).self_overlapping(), [2]);
+    }
+    for spec in ["menger:2", "drill:25:3", "random:30:4"] {
+        let s = generate(spec).unwrap();
+        assert!(
+            classified(&s, None, 2).self_overlapping().is_empty(),
+            "{spec}"
+        );
+    }
+}

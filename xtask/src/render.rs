@@ -212,6 +212,18 @@ pub fn median(v: &mut [f64]) -> f64 {
 /// The Vulkan casters' untimed warm-up with `--frames N > 1`: one frame,
 /// then ms of frames after it (`--warmup-ms`).
 const DEFAULT_WARMUP_MS: f64 = 250.0;
+/// Warns of every structure whose mesh overlaps itself (found by the
+/// classification): the counting casters count its layers, not their
+/// union.
+pub fn warn_self_overlapping(scene: &Scene, cg: &ClassifiedGrid) {
+    for &id in cg.self_overlapping() {
+        eprintln!(
+            "warning: structure {id} (`{}`) overlaps itself: the counting casters count its layers, not their union, and may disagree where it does; split it into volumes that do not",
+            scene.structures()[id as usize].name
+        );
+    }
+}
+
 /// Flags only a Vulkan caster reads.
 const VULKAN_ONLY_FLAGS: [&str; 6] = [
     "device",
@@ -483,6 +495,7 @@ pub fn run_as(argv: &[String], output: Output) -> Result<()> {
         cg.build_volumes(&scene, 1..scene.structure_count() as u32, threads, &update);
         p.finish();
         classify_ms = Some(ms(t));
+        warn_self_overlapping(&scene, &cg);
         let s = cg.stats();
         stats = Some(s);
         let t = Instant::now();

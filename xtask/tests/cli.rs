@@ -1551,3 +1551,35 @@ fn a_scene_beyond_f32_reach_is_refused_in_f32_and_cast_in_f64_by_adaptive() {
     assert!(f64["hit_pixels"].as_u64().unwrap() > 50);
     assert_eq!(adaptive["hit_pixels"], f64["hit_pixels"]);
 }
+
+/// A self-intersecting subtraction mesh was accepted without a word while
+/// the casters disagreed on it.
+#[test]
+fn a_volume_that_overlaps_itself_is_a_warning() {
+    use grid::glam::DVec3;
+    let d = tmp("overlap");
+    let mut twice = grid::Mesh::cuboid(DVec3::new(0.1, 0.1, 0.5), DVec3::new(0.6, 0.6, 1.5));
+    let other = grid::Mesh::cuboid(DVec3::new(0.3, 0.3, 0.3), DVec3::new(0.8, 0.8, 1.5));
+    let base = twice.positions.len() as u32;
+    twice.positions.extend(&other.positions);
+    twice
+        .triangles
+        .extend(other.triangles.iter().map(|t| t.map(|i| i + base)));
+    std::fs::write(d.join("twice.stl"), grid::io::to_binary_stl(&twice)).unwrap();
+    let scene = d.join("s.toml");
+    std::fs::write(
+        &scene,
+        "[stock]\nbox = { min = [0, 0, 0], max = [1, 1, 1] }\n[[subtract]]\nfile = \"twice.stl\"\n",
+    )
+    .unwrap();
+    let out = xtask()
+        .args(["render", scene.to_str().unwrap(), "--size", "16x12"])
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("structure 1") && err.contains("overlaps itself"),
+        "{err}"
+    );
+}

@@ -53,6 +53,13 @@ use grid::glam::DVec3;
 use grid::{Aabb, Mesh};
 use std::collections::BTreeMap;
 
+/// The most triangles one tool's tessellation may have (a tolerance far
+/// below the tool's size asks for billions).
+pub const MAX_TOOL_TRIANGLES: usize = 2_000_000;
+/// The most triangles a job's sweeps may have in all: 40 million, about
+/// 10 GB to classify and flatten.
+pub const MAX_JOB_TRIANGLES: usize = 40_000_000;
+
 /// One subtraction volume of a job: the sweep of one move, or of a run of
 /// collinear moves of one tool merged.
 #[derive(Clone, Debug)]
@@ -124,6 +131,13 @@ impl Job {
                 line: m.line,
                 tool: Some(m.tool),
             })?;
+            let estimate = ToolSolid::triangle_estimate(tool, tolerance);
+            if estimate > MAX_TOOL_TRIANGLES as f64 {
+                return Err(JobError::Sweep(format!(
+                    "{source_name}: line {}: tool {} ({} mm) at a tolerance of {tolerance} mm would be about {estimate:.0} triangles, more than {MAX_TOOL_TRIANGLES}: a coarser tolerance",
+                    m.line, m.tool, tool.diameter
+                )));
+            }
             solids.insert(m.tool, ToolSolid::new(tool, tolerance));
         }
         let stock = match stock {
@@ -144,6 +158,7 @@ impl Job {
         };
         // Runs of moves to sweep: (first, last, from, to).
         let mut runs: Vec<(usize, usize, DVec3, DVec3)> = Vec::new();
+        let mut triangles = 0usize;
         for (i, m) in job.program.moves.iter().enumerate() {
             if m.from == m.to {
                 job.skipped_zero += 1;
@@ -172,6 +187,14 @@ impl Job {
                 }
             }
             runs.push((i, i, m.from, m.to));
+            // A sweep has about as many faces as its tool, and twice at most.
+            triangles += 2 * s.triangles.len();
+            if triangles > MAX_JOB_TRIANGLES {
+                return Err(JobError::Sweep(format!(
+                    "{source_name}: line {}: the moves up to here would be more than {MAX_JOB_TRIANGLES} triangles (about 10 GB to build) at a tolerance of {tolerance} mm: a coarser tolerance, or the program in parts",
+                    m.line
+                )));
+            }
         }
         // Each run sweeps alone: on every core, collected in program order.
         use rayon::prelude::*;

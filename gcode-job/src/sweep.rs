@@ -48,6 +48,13 @@ fn angle_step(r: f64, tol: f64) -> f64 {
     }
 }
 
+/// Segments around a tool of radius `r` at `tol`: a multiple of 4, at
+/// least 8.
+fn segments_around(r: f64, tol: f64) -> f64 {
+    let n = (std::f64::consts::TAU / angle_step(r, tol)).ceil();
+    ((n / 4.0).ceil() * 4.0).max(8.0)
+}
+
 /// The profile (radius, height) from the tip up, and whether its first
 /// point is a flat bottom (radius > 0).
 fn profile(tool: &Tool, tol: f64) -> Vec<(f64, f64)> {
@@ -94,15 +101,22 @@ fn profile(tool: &Tool, tol: f64) -> Vec<(f64, f64)> {
 }
 
 impl ToolSolid {
+    /// About how many triangles [`ToolSolid::new`] makes of `tool` at
+    /// `tol` (segments around times rings, twice): what is checked before
+    /// a tolerance far below the tool's size fills the memory.
+    pub fn triangle_estimate(tool: &Tool, tol: f64) -> f64 {
+        let rings = profile(tool, tol).len() as f64;
+        2.0 * segments_around(tool.diameter / 2.0, tol) * rings
+    }
+
     /// Tessellates `tool` so that no point of its surface is farther than
     /// `tol` from the polyhedron (vertices on the surface; the number of
     /// segments around is a multiple of 4, so the tool's extreme points
     /// along X and Y are vertices).
     pub fn new(tool: &Tool, tol: f64) -> ToolSolid {
         let r = tool.diameter / 2.0;
-        let around = ((std::f64::consts::TAU / angle_step(r, tol)).ceil() as usize).div_ceil(4) * 4;
+        let around = segments_around(r, tol) as usize;
         let reach = profile(tool, tol).iter().fold(0.0f64, |m, p| m.max(p.0));
-        let around = around.max(8);
         let prof = profile(tool, tol);
         let mut positions = Vec::new();
         let mut triangles: Vec<[u32; 3]> = Vec::new();

@@ -61,3 +61,29 @@ fn mutated_programs_give_a_job_or_a_located_error() {
     }
     assert!(ok > 0 && refused > 0, "{ok} read, {refused} refused");
 }
+
+/// A tolerance far below the tools' size asked for billions of triangles
+/// and filled the memory: refused by its estimate, before tessellating.
+#[test]
+fn a_tolerance_that_would_fill_the_memory_is_refused_first() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap();
+    let text = std::fs::read_to_string(root.join("scenes/jobs/bracket.nc")).unwrap();
+    let tools = ToolTable::load(&root.join("scenes/jobs/tools.toml"), "mm").unwrap();
+    let stock = Aabb::new(DVec3::new(0.0, 0.0, -10.0), DVec3::new(90.0, 65.0, 0.0));
+    // The estimate is the tessellation's size within a factor of two.
+    for n in [11, 12, 13, 14] {
+        let tool = tools.get(n).unwrap();
+        for tol in [0.01, 0.001] {
+            let real = gcode_job::ToolSolid::new(tool, tol).triangles.len() as f64;
+            let est = gcode_job::ToolSolid::triangle_estimate(tool, tol);
+            assert!(
+                est > real * 0.5 && est < real * 4.0,
+                "T{n} at {tol}: {est} for {real}"
+            );
+        }
+    }
+    let e = Job::new("tiny.nc", &text, &tools, 1e-9, Some(stock)).unwrap_err();
+    assert!(e.to_string().contains("a coarser tolerance"), "{e}");
+}

@@ -547,6 +547,12 @@ fn exr_reader_names_other_files_and_refuses_a_huge_data_window() {
     let huge = write(&d, "huge.exr", &bytes);
     let e = grid::io::read_exr(&huge).unwrap_err().to_string();
     assert!(e.contains("100000 x 100000"), "{e}");
+    // Within the pixel limit, but more than the file can hold.
+    bytes[at + 8..at + 16]
+        .copy_from_slice(&[&7_999i32.to_le_bytes()[..], &7_999i32.to_le_bytes()[..]].concat());
+    let big = write(&d, "big.exr", &bytes);
+    let e = grid::io::read_exr(&big).unwrap_err().to_string();
+    assert!(e.contains("8000 x 8000 pixels cannot be in a file"), "{e}");
 }
 
 /// Found by the fuzz test: the glTF crate's validation indexed the

@@ -205,6 +205,21 @@ pub fn read_exr(path: &Path) -> Result<HitBuffer, ImageError> {
             ),
         ));
     }
+    // Against the file: ZIP, the densest of EXR's compressions, packs at
+    // most about 1 032 bytes into one; the seven channels are 28 bytes a
+    // pixel.
+    let file_len = std::fs::metadata(path).map_err(|e| ierr(path, e))?.len();
+    let claimed = size.width() as u64 * size.height() as u64 * 28;
+    if claimed > file_len.saturating_mul(1100) + (1 << 20) {
+        return Err(ierr(
+            path,
+            format!(
+                "a data window of {} x {} pixels cannot be in a file of {file_len} bytes",
+                size.width(),
+                size.height()
+            ),
+        ));
+    }
     let image = read()
         .no_deep_data()
         .largest_resolution_level()

@@ -212,18 +212,6 @@ pub fn median(v: &mut [f64]) -> f64 {
 /// The Vulkan casters' untimed warm-up with `--frames N > 1`: one frame,
 /// then ms of frames after it (`--warmup-ms`).
 const DEFAULT_WARMUP_MS: f64 = 250.0;
-/// Warns of every structure whose mesh overlaps itself (found by the
-/// classification): the counting casters count its layers, not their
-/// union.
-pub fn warn_self_overlapping(scene: &Scene, cg: &ClassifiedGrid) {
-    for &id in cg.self_overlapping() {
-        eprintln!(
-            "warning: structure {id} (`{}`) overlaps itself: the counting casters count its layers, not their union, and may disagree where it does; split it into volumes that do not",
-            scene.structures()[id as usize].name
-        );
-    }
-}
-
 /// Flags only a Vulkan caster reads.
 const VULKAN_ONLY_FLAGS: [&str; 6] = [
     "device",
@@ -237,6 +225,18 @@ const VULKAN_ONLY_FLAGS: [&str; 6] = [
 const MAX_FRAMES: usize = 1_000_000;
 /// The most warm-up frames, whatever `--warmup-ms` asks.
 const MAX_WARMUP_FRAMES: usize = 1000;
+
+/// Warns of every structure whose mesh overlaps itself (found by the
+/// classification): the counting casters count its layers, not their
+/// union.
+fn warn_self_overlapping(scene: &Scene, cg: &ClassifiedGrid) {
+    for &id in cg.self_overlapping() {
+        eprintln!(
+            "warning: structure {id} (`{}`) overlaps itself: the counting casters count its layers, not their union, and may disagree where it does; split it into volumes that do not",
+            scene.structures()[id as usize].name
+        );
+    }
+}
 
 /// Runs `render`.
 pub fn run(argv: &[String]) -> Result<()> {

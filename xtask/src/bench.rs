@@ -24,6 +24,7 @@ const FLAGS: &[(&str, Arity)] = &[
     ("size", Arity::One),
     ("out", Arity::One),
     ("threads", Arity::One),
+    ("scaling", Arity::Switch),
 ];
 
 const FULL_SCENES: &[&str] = &[
@@ -239,6 +240,12 @@ pub fn run(argv: &[String]) -> Result<()> {
         .unwrap_or_else(|| root.join("target/bench"));
     std::fs::create_dir_all(&out_dir)?;
     let machine = cpu_device(threads);
+    if a.has("scaling") {
+        let table = crate::scaling::run(&out_dir, quick, &machine)?;
+        print!("{table}");
+        eprintln!("[bench] scaling results in {}", out_dir.display());
+        return Ok(());
+    }
     let mut records: Vec<Value> = Vec::new();
     let mut updates: Vec<Value> = Vec::new();
     for spec in scenes(&a, &root)? {

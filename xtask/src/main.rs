@@ -16,6 +16,7 @@ mod heightmap;
 mod job;
 mod progress;
 mod render;
+mod scaling;
 mod stress;
 mod test;
 mod view;
@@ -143,6 +144,11 @@ commands:
       update times (grid add_volume vs BVH insert/rebuild); writes
       target/bench/results.json, results.md, time_vs_error.svg,
       time_vs_volumes.svg, and bench/RESULTS.md on a full unfiltered run.
+      --scaling instead: the build (classification + flattening) of
+      menger:5 on 1, 2, 4, 8, 16 threads (up to the cores) and of
+      random:N:1 for 1 000 ... 112 000 volumes on every core (--quick:
+      menger:3, 100 ... 1 000); writes scaling.json, scaling.md,
+      build_vs_threads.svg, build_vs_volumes.svg.
   view [SCENE | --stock FILE --subtract FILE...] [options]
       The interactive viewer: a window showing the cast (Vulkan presentation
       on the same device; CPU casters' images uploaded to it). Mouse: left

@@ -1583,3 +1583,50 @@ fn a_volume_that_overlaps_itself_is_a_warning() {
         "{err}"
     );
 }
+
+/// The build's scaling against threads and volumes, as the bench writes
+/// it: a row per thread count up to the cores and per volume count, their
+/// charts, and more volumes costing more references.
+#[test]
+fn bench_scaling_writes_build_against_threads_and_volumes() {
+    let d = tmp("scaling");
+    let out = xtask()
+        .args([
+            "bench",
+            "--scaling",
+            "--quick",
+            "--out",
+            d.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let j: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("scaling.json")).unwrap()).unwrap();
+    let threads: Vec<u64> = j["by_threads"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r["threads"].as_u64().unwrap())
+        .collect();
+    let cores = std::thread::available_parallelism().unwrap().get() as u64;
+    assert_eq!(threads[0], 1);
+    assert_eq!(*threads.last().unwrap(), cores);
+    let vols = j["by_volumes"].as_array().unwrap();
+    assert_eq!(vols.len(), 3);
+    for w in vols.windows(2) {
+        assert!(w[1]["structures"].as_u64() > w[0]["structures"].as_u64());
+        assert!(w[1]["cell_refs"].as_u64() > w[0]["cell_refs"].as_u64());
+    }
+    for r in j["by_threads"].as_array().unwrap().iter().chain(vols) {
+        assert!(r["build_ms"].as_f64().unwrap() > 0.0, "{r}");
+    }
+    for f in ["scaling.md", "build_vs_threads.svg", "build_vs_volumes.svg"] {
+        assert!(std::fs::metadata(d.join(f)).unwrap().len() > 100, "{f}");
+    }
+    assert!(String::from_utf8_lossy(&out.stdout).contains("| `random:1000:1` |"));
+}

@@ -353,9 +353,10 @@ impl GridShape {
         let n = [hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]];
         // Along the longest side of the range, a row's passing cells are an
         // interval (the test is linear along it): its two ends are found
-        // with the test, the cells between them taken without it. Tall
-        // triangles (a tool's flank from its floor to the stock's top) are
-        // most of a machining job's tests.
+        // with the test, the cells between them taken without it (where
+        // rounding alone would fail one of them, it is kept: conservative).
+        // Tall triangles (a tool's flank from its floor to the stock's
+        // top) are most of a machining job's tests.
         let a = (0..3).max_by_key(|&k| (n[k], k)).unwrap();
         if n[a] < ROW_SPAN_MIN_CELLS {
             for z in lo[2]..=hi[2] {

@@ -10,14 +10,20 @@ use grid::Aabb;
 
 const ALPHABET: &[u8] = b"GMXYZIJKRFSTHPQLNO0123456789.-+ ()%;#[]\n\t/eE";
 
-#[test]
-fn mutated_programs_give_a_job_or_a_located_error() {
+/// The bracket job of `scenes/jobs`: its program, tools and stock.
+fn bracket() -> (String, ToolTable, Aabb) {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
         .parent()
         .unwrap();
     let text = std::fs::read_to_string(root.join("scenes/jobs/bracket.nc")).unwrap();
     let tools = ToolTable::load(&root.join("scenes/jobs/tools.toml"), "mm").unwrap();
     let stock = Aabb::new(DVec3::new(0.0, 0.0, -10.0), DVec3::new(90.0, 65.0, 0.0));
+    (text, tools, stock)
+}
+
+#[test]
+fn mutated_programs_give_a_job_or_a_located_error() {
+    let (text, tools, stock) = bracket();
     let mut rng = SplitMix64::new(31);
     let (mut ok, mut refused) = (0, 0);
     for _ in 0..400 {
@@ -66,12 +72,7 @@ fn mutated_programs_give_a_job_or_a_located_error() {
 /// and filled the memory: refused by its estimate, before tessellating.
 #[test]
 fn a_tolerance_that_would_fill_the_memory_is_refused_first() {
-    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .unwrap();
-    let text = std::fs::read_to_string(root.join("scenes/jobs/bracket.nc")).unwrap();
-    let tools = ToolTable::load(&root.join("scenes/jobs/tools.toml"), "mm").unwrap();
-    let stock = Aabb::new(DVec3::new(0.0, 0.0, -10.0), DVec3::new(90.0, 65.0, 0.0));
+    let (text, tools, stock) = bracket();
     // The estimate is the tessellation's size within a factor of two.
     for n in [11, 12, 13, 14] {
         let tool = tools.get(n).unwrap();

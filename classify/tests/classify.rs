@@ -336,11 +336,7 @@ fn a_volume_that_overlaps_itself_is_found() {
         |lo: f64, hi: f64, z0: f64| Mesh::cuboid(DVec3::new(lo, lo, z0), DVec3::new(hi, hi, 1.5));
     let mut twice = cube(0.1, 0.6, 0.5);
     let other = cube(0.3, 0.8, 0.3);
-    let base = twice.positions.len() as u32;
-    twice.positions.extend(&other.positions);
-    twice
-        .triangles
-        .extend(other.triangles.iter().map(|t| t.map(|i| i + base)));
+    twice.append(&other);
     let mut scene = Scene::new("overlap", Mesh::cuboid(DVec3::ZERO, DVec3::ONE), "stock").unwrap();
     scene.add_volume(cube(0.7, 0.9, 0.2), "plain").unwrap();
     scene.add_volume(twice, "twice").unwrap();

@@ -1560,11 +1560,7 @@ fn a_volume_that_overlaps_itself_is_a_warning() {
     let d = tmp("overlap");
     let mut twice = grid::Mesh::cuboid(DVec3::new(0.1, 0.1, 0.5), DVec3::new(0.6, 0.6, 1.5));
     let other = grid::Mesh::cuboid(DVec3::new(0.3, 0.3, 0.3), DVec3::new(0.8, 0.8, 1.5));
-    let base = twice.positions.len() as u32;
-    twice.positions.extend(&other.positions);
-    twice
-        .triangles
-        .extend(other.triangles.iter().map(|t| t.map(|i| i + base)));
+    twice.append(&other);
     std::fs::write(d.join("twice.stl"), grid::io::to_binary_stl(&twice)).unwrap();
     let scene = d.join("s.toml");
     std::fs::write(

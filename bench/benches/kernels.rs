@@ -3,9 +3,9 @@
 //!
 //! `cargo bench -p bench --bench kernels`
 
-use cast_cpu::counting::{trace, Mode, Scratch};
-use cast_cpu::nearest::Dda;
-use cast_cpu::tri::{moller_trumbore, watertight, Ray, WatertightRay};
+use cast_cpu::count::walk::{trace, Mode, Scratch};
+use cast_cpu::ray::dda::Dda;
+use cast_cpu::ray::tri::{moller_trumbore, watertight, Ray, WatertightRay};
 use criterion::{criterion_group, criterion_main, Criterion};
 use grid::flat::{FlatGrid, TriRecord};
 use grid::geom::TriBoxTester;

@@ -1,32 +1,31 @@
 //! CPU ray casters over the flattened grid ([`grid::flat::FlatGrid`]), each
 //! in f32 and f64 from one implementation, multi-threaded over image rows.
 //!
-//! # Brief overview
-//! - [`registry`] / [`find`] — the casters by name (the thesis's
-//!   CasterFactory); `--caster` and `--list-casters` use it.
-//! - [`cast`] — runs a caster on a [`Flat`] scene (f32 or f64) for a
-//!   [`grid::Camera`] and returns the [`grid::HitBuffer`].
-//! - [`counting`] — `cpu-single` (the default: counter rebuilt per surface
-//!   cell, secondary rays only where the primary ray does not decide),
-//!   `cpu-cell` (secondary rays for every structure), `cpu-boolean` (one
-//!   counter along the whole ray, complete grid).
-//! - [`packet`] — `cpu-packet`: square ray packets, slice traversal,
-//!   frustum culling, an 8-lane SIMD kernel.
-//! - [`bvh`] — `cpu-bvh`: the BVH ablation (obvhs).
-//! - [`oracle`] — `cpu-oracle`: every triangle, global counting; the exact
-//!   reference. [`mod@reference`] adds the analytic Menger sponge.
-//! - [`stress`] — the numerical stress cases shared by the CPU and GPU
-//!   suites.
-//! - [`accuracy`] — wrong and grazing pixels against a reference, with a
-//!   derived tolerance; [`tester::Tester`] runs a scene through casters.
-//! - [`nearest`] — `cpu-nearest`: 3D DDA (Amanatides & Woo) through the
-//!   grid, nearest triangle hit per ray, no counting (the thesis's
-//!   SingleRayCaster). Wrong for subtraction scenes by design: it is the
-//!   first building block and a baseline.
-//! - [`brute_force_nearest`] — every triangle for every ray; the test oracle
-//!   of `cpu-nearest`.
-//! - [`tri`] — the ray–triangle tests shared by every caster
-//!   (Möller–Trumbore, watertight with a tie rule).
+//! # Layers
+//! Each module uses only the ones above it in this list (checked by the
+//! workspace test):
+//! - [`ray`] — what one ray needs: the ray–triangle tests ([`ray::tri`]:
+//!   Möller–Trumbore, watertight with a tie rule), the grid walk
+//!   ([`ray::dda`]), triangle records without a grid, SIMD detection.
+//! - [`count`] — counting along one ray: crossings as events, secondary
+//!   rays, the counter at a point, the walk with its counter rebuilt per
+//!   surface cell ([`count::walk::trace`]).
+//! - `frame` — the parallel frame loop: bands of rows from a queue, 16×16
+//!   tiles, a tile row's directions in lanes.
+//! - [`casters`] — one file a caster, importing no other caster:
+//!   [`casters::counting`] (`cpu-single`, the default; `cpu-cell`;
+//!   `cpu-boolean`; the adaptive frame), [`casters::packet`]
+//!   (`cpu-packet`: square packets, slice traversal, frustum culling,
+//!   8-lane SIMD), [`casters::bvh`] (`cpu-bvh`, the obvhs ablation),
+//!   [`casters::nearest`] (`cpu-nearest`: nearest hit, no counting, the
+//!   thesis's SingleRayCaster; wrong for subtractions by design),
+//!   [`casters::oracle`] (`cpu-oracle`: every triangle, global counting).
+//! - [`verify`] — the exact references (per-ray oracle, analytic Menger
+//!   sponge), the accuracy measure, the [`verify::tester::Tester`], the
+//!   numerical stress cases shared by the CPU and GPU suites.
+//! - this file — the registry ([`registry`], [`find`]: the thesis's
+//!   CasterFactory) and [`cast`], which runs a caster on a [`Flat`] scene
+//!   for a [`grid::Camera`] and returns the [`grid::HitBuffer`].
 //!
 //! # Must not know
 //! Classification internals, Vulkan, files, the command line. Depends on
@@ -44,23 +43,19 @@
 //! ```
 #![deny(missing_docs)]
 
-pub mod accuracy;
-pub mod bvh;
-pub mod counting;
-pub mod nearest;
-pub mod oracle;
-pub mod packet;
-mod par;
-pub mod reference;
-pub mod stress;
-pub mod tester;
-pub mod tri;
+pub mod casters;
+pub mod count;
+mod frame;
+pub mod ray;
+pub mod verify;
 
+use casters::{bvh, counting, nearest, oracle, packet};
 use grid::flat::FlatGrid;
 use grid::{Camera, CellRefs, HitBuffer, Precision, Scene};
+use ray::tri;
 use std::fmt;
 
-pub use nearest::brute_force_nearest;
+pub use casters::nearest::brute_force_nearest;
 
 /// The flattened scene in the precision a caster runs in.
 #[derive(Clone, Debug)]
@@ -269,7 +264,7 @@ pub fn cast_with(
     threads: usize,
     options: &CastOptions,
 ) -> Result<HitBuffer, CastError> {
-    use counting::Mode;
+    use count::Mode;
     camera
         .validate()
         .map_err(|e| CastError::Camera(e.to_string()))?;
@@ -351,7 +346,7 @@ pub fn cast_bvh(
 
 /// `--precision adaptive`: casts `name` (`cpu-single`, `cpu-cell` or
 /// `cpu-boolean`) in f32 and recasts in f64 the rays whose f32 answer rests
-/// on near-tied crossings (see [`counting::near_tie`]). Needs the grid in
+/// on near-tied crossings (see [`count::near_tie`]). Needs the grid in
 /// both precisions. Returns the frame and the number of rays recast.
 pub fn cast_adaptive(
     name: &str,
@@ -362,7 +357,7 @@ pub fn cast_adaptive(
     threads: usize,
     options: &CastOptions,
 ) -> Result<(HitBuffer, usize), CastError> {
-    use counting::Mode;
+    use count::Mode;
     camera
         .validate()
         .map_err(|e| CastError::Camera(e.to_string()))?;

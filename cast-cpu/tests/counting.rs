@@ -2,7 +2,7 @@
 //! scenes, `cpu-oracle` otherwise), both precisions, on the scenes of the
 //! boolean-casters issue, unusual cameras and loaded files.
 
-use cast_cpu::tester::Tester;
+use cast_cpu::verify::tester::Tester;
 use cast_cpu::Flat;
 use classify::ClassifiedGrid;
 use grid::glam::DVec3;
@@ -49,7 +49,7 @@ fn check_all(name: &str, t: &Tester, res: Resolution, f32_allowed: usize) {
             let allowed = if p == Precision::F64 { 0 } else { f32_allowed };
             check_allowed(name, caster, p, &acc, allowed);
         }
-        let bvh = cast_cpu::bvh::BvhScene::build(&t.scene);
+        let bvh = cast_cpu::casters::bvh::BvhScene::build(&t.scene);
         let hits = cast_cpu::cast_bvh(&t.scene, &bvh, p, &t.camera, 2).unwrap();
         let acc = t.check(&hits, p);
         check_allowed(
@@ -66,7 +66,7 @@ fn check_allowed(
     name: &str,
     caster: &str,
     p: Precision,
-    acc: &cast_cpu::accuracy::Accuracy,
+    acc: &cast_cpu::verify::accuracy::Accuracy,
     allowed: usize,
 ) {
     assert!(
@@ -260,7 +260,7 @@ fn the_measure_catches_a_wrong_caster() {
 #[test]
 fn bvh_updates_by_insertion_match_a_rebuild() {
     let mut scene = generate("drill:20:4").unwrap();
-    let mut bvh = cast_cpu::bvh::BvhScene::build(&scene);
+    let mut bvh = cast_cpu::casters::bvh::BvhScene::build(&scene);
     let holes = [
         grid::generate::drill_hole(DVec3::new(0.2, 0.6, 0.1), DVec3::NEG_Y, 0.15, 0.6),
         grid::generate::drill_hole(DVec3::new(-0.3, 0.6, -0.2), DVec3::NEG_Y, 0.1, 0.4),
@@ -270,7 +270,7 @@ fn bvh_updates_by_insertion_match_a_rebuild() {
         bvh.add_structure(&scene, id);
     }
     let cam = small(48, 36);
-    let rebuilt = cast_cpu::bvh::BvhScene::build(&scene);
+    let rebuilt = cast_cpu::casters::bvh::BvhScene::build(&scene);
     for p in [Precision::F64, Precision::F32] {
         let a = cast_cpu::cast_bvh(&scene, &bvh, p, &cam, 2).unwrap();
         let b = cast_cpu::cast_bvh(&scene, &rebuilt, p, &cam, 2).unwrap();
@@ -291,7 +291,11 @@ fn frame_stats_count_the_work_of_cpu_single() {
         height: 30,
         ..grid::Camera::default()
     };
-    let s = cast_cpu::counting::frame_stats(&flat, &camera, cast_cpu::tri::TriTest::Watertight);
+    let s = cast_cpu::casters::counting::frame_stats(
+        &flat,
+        &camera,
+        cast_cpu::ray::tri::TriTest::Watertight,
+    );
     assert!(s.rays > 0 && s.rays <= 1200, "{s:?}");
     assert!(s.cells >= s.surface_cells && s.surface_cells > 0, "{s:?}");
     assert!(
@@ -317,18 +321,21 @@ fn adaptive_stats_count_the_recast_rays_apart() {
         height: 72,
         ..grid::Camera::default()
     };
-    let test = cast_cpu::tri::TriTest::Watertight;
-    let a = cast_cpu::counting::adaptive_stats(&f32g, &f64g, &camera, test);
+    let test = cast_cpu::ray::tri::TriTest::Watertight;
+    let a = cast_cpu::casters::counting::adaptive_stats(&f32g, &f64g, &camera, test);
     // The whole frame is frame_stats' f32 frame.
-    assert_eq!(a.all, cast_cpu::counting::frame_stats(&f32g, &camera, test));
+    assert_eq!(
+        a.all,
+        cast_cpu::casters::counting::frame_stats(&f32g, &camera, test)
+    );
     // As many recasts as the adaptive caster makes, each a whole f64 ray.
-    let (_, n) = cast_cpu::counting::cast_adaptive(
+    let (_, n) = cast_cpu::casters::counting::cast_adaptive(
         &scene,
         &f32g,
         &f64g,
         &camera,
         1,
-        cast_cpu::counting::Mode::CellPrimary,
+        cast_cpu::count::Mode::CellPrimary,
         test,
     );
     assert!(n > 0, "menger:3 has rays f32 cannot decide");
@@ -357,7 +364,7 @@ fn record(v: [[f64; 3]; 3]) -> grid::flat::TriRecord<f32> {
 /// on the GPU. Coplanarity is a property of the planes.
 #[test]
 fn coplanar_is_decided_by_the_planes_not_by_the_distances() {
-    use cast_cpu::counting::coplanar;
+    use cast_cpu::count::coplanar;
     let stock = record([[1.0, -1.0, -1.0], [1.0, 1.0, -1.0], [1.0, -1.0, 1.0]]);
     // The same plane from other vertices, facing the other way (a flush
     // tunnel end).
@@ -386,11 +393,11 @@ fn coplanar_is_decided_by_the_planes_not_by_the_distances() {
 /// `menger:5` had 4 wrong pixels: rays through shared edges lost or
 /// doubled a crossing in f32, which no near tie shows. The adaptive f32
 /// pass flags tests within rounding of an edge
-/// (`tri::moller_trumbore_edges`); the benchmark view is exact with either
+/// (`ray::tri::moller_trumbore_edges`); the benchmark view is exact with either
 /// test.
 #[test]
 fn adaptive_moller_trumbore_flags_rays_through_edges() {
-    use cast_cpu::tri::TriTest;
+    use cast_cpu::ray::tri::TriTest;
     let scene = generate("menger:5").unwrap();
     let shape = GridBuilder::new(&scene).shape().unwrap();
     let mut cg = ClassifiedGrid::new(&scene, shape);
@@ -417,12 +424,15 @@ fn adaptive_moller_trumbore_flags_rays_through_edges() {
 /// face's diagonal, flagged by the f32 pass, doubled the stock's entry
 /// again in an f64 recast that took Möller–Trumbore too (one counter along
 /// the ray keeps the error). The recast takes the watertight test
-/// (`counting::RECAST_TEST`).
+/// (`casters::counting::RECAST_TEST`).
 #[test]
 fn the_adaptive_recast_is_watertight_on_the_stock_diagonal() {
-    use cast_cpu::tri::TriTest;
-    assert_eq!(cast_cpu::counting::RECAST_TEST, TriTest::Watertight);
-    let c = cast_cpu::stress::axis_parallel_rays_and_rays_along_grid_planes().remove(0);
+    use cast_cpu::ray::tri::TriTest;
+    assert_eq!(
+        cast_cpu::casters::counting::RECAST_TEST,
+        TriTest::Watertight
+    );
+    let c = cast_cpu::verify::stress::axis_parallel_rays_and_rays_along_grid_planes().remove(0);
     assert_eq!(c.name, "axis");
     let t = Tester::new(c.scene, c.camera);
     let all = GridBuilder::new(&t.scene)
@@ -454,11 +464,11 @@ fn the_adaptive_recast_is_watertight_on_the_stock_diagonal() {
 /// pass of `mode` and asserts each answer is right against the exact
 /// reference or flagged uncertain (then recast in f64); returns how many
 /// were flagged.
-fn right_or_flagged(spec: &str, mode: cast_cpu::counting::Mode, pixels: &[(u32, u32)]) -> usize {
-    use cast_cpu::accuracy::Tolerance;
-    use cast_cpu::counting::{trace, Scratch};
-    use cast_cpu::reference::Reference;
-    use cast_cpu::tri::Ray;
+fn right_or_flagged(spec: &str, mode: cast_cpu::count::Mode, pixels: &[(u32, u32)]) -> usize {
+    use cast_cpu::count::walk::{trace, Scratch};
+    use cast_cpu::ray::tri::Ray;
+    use cast_cpu::verify::accuracy::Tolerance;
+    use cast_cpu::verify::reference::Reference;
     let scene = generate(spec).unwrap();
     let shape = GridBuilder::new(&scene).shape().unwrap();
     assert_eq!(
@@ -521,7 +531,7 @@ fn surface_in_a_cells_margin_is_uncertain() {
     ];
     let flagged = right_or_flagged(
         "menger-flush:5",
-        cast_cpu::counting::Mode::CellPrimary,
+        cast_cpu::count::Mode::CellPrimary,
         &pixels,
     );
     assert!(
@@ -557,7 +567,7 @@ fn cell_caster_crossing_at_the_cell_entry_is_uncertain() {
         (188, 465),
         (316, 477),
     ];
-    let flagged = right_or_flagged("menger:5", cast_cpu::counting::Mode::CellSecondary, &pixels);
+    let flagged = right_or_flagged("menger:5", cast_cpu::count::Mode::CellSecondary, &pixels);
     assert!(
         flagged > 0,
         "none of the rays is flagged any more: the test lost its case"

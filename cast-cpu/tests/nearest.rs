@@ -255,12 +255,12 @@ fn unknown_caster_and_bad_camera_are_errors() {
 /// one, or the one passing over empty bricks.
 fn surface_walk<S: grid::Real>(
     flat: &grid::flat::FlatGrid<S>,
-    ray: &cast_cpu::tri::Ray<S>,
+    ray: &cast_cpu::ray::tri::Ray<S>,
     skip: bool,
 ) -> (Vec<(usize, S, S)>, usize) {
     let mut out = Vec::new();
     let mut visited = 0;
-    if let Some(mut walk) = cast_cpu::nearest::Dda::new(flat, ray, S::ZERO, S::from_f64(1e3)) {
+    if let Some(mut walk) = cast_cpu::ray::dda::Dda::new(flat, ray, S::ZERO, S::from_f64(1e3)) {
         loop {
             let step = if skip {
                 walk.next_occupied(&flat.occupancy)
@@ -336,7 +336,7 @@ fn compare_walks<S: grid::Real>(
 ) -> (usize, usize) {
     let (mut total, mut skipped) = (0, 0);
     for (i, &(o, d)) in rays.iter().enumerate() {
-        let r = cast_cpu::tri::Ray::<S>::new(o, d);
+        let r = cast_cpu::ray::tri::Ray::<S>::new(o, d);
         let ((a, va), (b, vb)) = (surface_walk(flat, &r, false), surface_walk(flat, &r, true));
         let bits = |v: Vec<(usize, S, S)>| -> Vec<(usize, f64, f64)> {
             v.into_iter()

@@ -1,7 +1,7 @@
 //! `cpu-packet` against `cpu-single` and the exact reference: packet sizes,
 //! odd image sizes, cameras inside the grid and along an axis.
 
-use cast_cpu::tester::Tester;
+use cast_cpu::verify::tester::Tester;
 use cast_cpu::{cast, cast_with, CastOptions, Flat};
 use classify::ClassifiedGrid;
 use grid::glam::DVec3;

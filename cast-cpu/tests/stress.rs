@@ -3,8 +3,8 @@
 //! cameras built to break counting casters. f64 must have no wrong pixel
 //! outside the grazing set; f32 is reported (and bounded loosely).
 
-use cast_cpu::stress::{self, cam, Mode};
-use cast_cpu::tester::Tester;
+use cast_cpu::verify::stress::{self, cam, Mode};
+use cast_cpu::verify::tester::Tester;
 use cast_cpu::Flat;
 use classify::ClassifiedGrid;
 use grid::glam::DVec3;
@@ -55,7 +55,7 @@ fn run_case(c: stress::Case) {
 /// triangle test: f64's answer (as `known` allows f64) for cpu-single,
 /// cpu-cell and cpu-boolean.
 fn adaptive_on(c: &stress::Case, t: &Tester, (cg, all): (&ClassifiedGrid, &grid::Grid)) {
-    use cast_cpu::tri::TriTest;
+    use cast_cpu::ray::tri::TriTest;
     let name = &c.name;
     let classified = (
         grid::flat::FlatGrid::<f32>::new(&t.scene, cg),
@@ -156,8 +156,8 @@ fn moller_trumbore_is_selectable_and_watertight_is_not_worse() {
     let flat = Flat::new(&t.scene, &cg, Precision::F64);
     let mut wrong = Vec::new();
     for test in [
-        cast_cpu::tri::TriTest::Watertight,
-        cast_cpu::tri::TriTest::MollerTrumbore,
+        cast_cpu::ray::tri::TriTest::Watertight,
+        cast_cpu::ray::tri::TriTest::MollerTrumbore,
     ] {
         let opts = cast_cpu::CastOptions {
             triangle_test: test,

@@ -1,6 +1,6 @@
 // The grid casters: one invocation per pixel, cast_cpu's algorithms line
-// for line (cast_cpu::nearest, cast_cpu::counting). The caster is chosen by
-// a definition:
+// for line (cast_cpu::casters::nearest, cast_cpu::casters::counting). The
+// caster is chosen by a definition:
 //   MODE_NEAREST  vk-nearest: nearest hit, no counting
 //   MODE_CELL     vk-cell: the counter rebuilt per cell by secondary rays
 //                 for every structure (the thesis's separate pass)
@@ -31,7 +31,7 @@ shared bool sh_staged;
 #endif
 #include "span.glsl"
 
-// Amanatides-Woo DDA state (cast_cpu::nearest::Dda).
+// Amanatides-Woo DDA state (cast_cpu::ray::dda::Dda).
 struct Dda {
     ivec3 cell;
     ivec3 stp;
@@ -197,7 +197,7 @@ void brick_cross(inout int c, inout T t_max, int st, int far_b, int lo, int hi, 
 
 // Moves the walk to the first cell after its brick, or ends it when the
 // ray's interval or the walked range ends first
-// (cast_cpu::nearest::Dda::leave_brick: the state stepping would reach,
+// (cast_cpu::ray::dda::Dda::leave_brick: the state stepping would reach,
 // boundary for boundary, the tie rule included). Axis by axis, without
 // run-time vector indices.
 void dda_leave_brick(inout Dda w) {
@@ -411,7 +411,7 @@ bool walk_next(inout Dda w, out uint cell, out T t_in, out T t_out) {
 }
 #endif
 
-// One ray through the grid by the DDA (cast_cpu::counting::trace_event),
+// One ray through the grid by the DDA (cast_cpu::count::walk::trace_event),
 // walking from t_start (>= t_near; the cells before it are known to hold
 // no visible surface), answers accepted in [t_near, t_far].
 void trace_from(uint idx, V3 o, V3 d, V3 inv_d, WRay wray, T omag, T t_start, T t_near, T t_far) {

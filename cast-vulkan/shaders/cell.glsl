@@ -1,4 +1,4 @@
-// The cell step of the counting casters (cast_cpu::counting::trace_event's
+// The cell step of the counting casters (cast_cpu::count::walk::trace_event's
 // loop body) and what it reads: included once per precision (no include
 // guard). The adaptive build's f64 instance (f64.glsl) renames its
 // precision-bound names first; the state that holds no real number is
@@ -37,7 +37,7 @@ bool culled(uint k) {
     return false;
 }
 #endif
-// cast_cpu::counting::slack and near_tie.
+// cast_cpu::count::events::slack and near_tie.
 T slack(T omag, T t) {
     return gamma_bound(16u) * (omag + abs(t));
 }
@@ -45,7 +45,7 @@ T near_tie(T omag, T t) {
     return gamma_bound(64u) * (omag + abs(t));
 }
 
-// cast_cpu::counting::same_side: the segment lies strictly on one side of
+// cast_cpu::count::events::same_side: the segment lies strictly on one side of
 // the triangle's plane beyond the rounding bound.
 bool same_side_of(V3 v0, V3 normal, V3 p_lo, V3 p_hi) {
     precise V3 a = p_lo - v0;
@@ -104,7 +104,7 @@ bool has_exit_value_in(int lo, int hi) {
 #endif
 
 #if !defined(SECOND_PRECISION) && !defined(USE_F64) && (defined(MODE_CELL) || defined(MODE_PACKET))
-// cast_cpu::counting::secondary_unsure: set when a secondary ray's answer
+// cast_cpu::count::secondary::secondary_unsure: set when a secondary ray's answer
 // rests on an order this precision cannot confirm (a crossing of the other
 // facing, or one just behind the origin, within the error bounds of the
 // nearest; or the nearest within its bound of the origin); the cell is
@@ -235,7 +235,7 @@ int box_contains(Tri t, V3 p) {
     return -1;
 }
 
-// cast_cpu::counting::box_answer: the box structure's answer for p, or -1
+// cast_cpu::count::secondary::box_answer: the box structure's answer for p, or -1
 // (not a box, or p on its boundary). Asked only for structures without a
 // crossing in the cell, at the midpoint of the ray's interval (see there).
 int box_answer(uint first, uint a, V3 p) {
@@ -243,7 +243,7 @@ int box_answer(uint first, uint a, V3 p) {
     return (t.flags & TRI_FLAG_BOX) != 0u ? box_contains(t, p) : -1;
 }
 
-// cast_cpu::counting::inside_by_secondary for origins p0 then (if
+// cast_cpu::count::secondary::inside_by_secondary for origins p0 then (if
 // use_p1) p1, falling back to `decided` (0: none) and then the side of the
 // first triangle's plane.
 bool inside_by_secondary(V3 p0, V3 p1, bool use_p1, uint decided, uint first, uint a, uint b) {
@@ -276,7 +276,7 @@ void push_event(T t, uint key) {
     n_ev++;
 }
 
-// cast_cpu::counting::resolve over the cell's events from `counter`:
+// cast_cpu::count::events::resolve over the cell's events from `counter`:
 // the index of the exit that brings it to 0 within [t_near, t_far], or -1.
 int resolve(inout int counter, T omag, T t_near, T t_far) {
     uint i = 0u;
@@ -302,7 +302,7 @@ int resolve(inout int counter, T omag, T t_near, T t_far) {
     return -1;
 }
 
-// cast_cpu::counting::values_at_exits.
+// cast_cpu::count::events::values_at_exits.
 void values_at_exits(int counter, T omag) {
     n_exit_values = 0u;
     uint i = 0u;
@@ -323,7 +323,7 @@ void values_at_exits(int counter, T omag) {
     }
 }
 
-// cast_cpu::counting::coplanar, of the triangles at buffer indices a, b.
+// cast_cpu::count::events::coplanar, of the triangles at buffer indices a, b.
 bool coplanar(uint a, uint b) {
     V3 na = tris[a].normal;
     V3 nb = tris[b].normal;
@@ -338,7 +338,7 @@ bool coplanar(uint a, uint b) {
     return c >= T(1) - g && off <= g * (m + m);
 }
 
-// cast_cpu::counting::has_near_tie.
+// cast_cpu::count::events::has_near_tie.
 bool has_near_tie(T omag) {
     for (uint i = 1u; i < n_ev; i++) {
         T dt = ev_t[i] - ev_t[i - 1u];
@@ -354,7 +354,7 @@ bool has_near_tie(T omag) {
 
 
 #if defined(MODE_CELL) || defined(MODE_SINGLE)
-// One surface cell of one ray (cast_cpu::counting::trace_event's loop
+// One surface cell of one ray (cast_cpu::count::walk::trace_event's loop
 // body): the counter rebuilt at the cell, the cell's crossings in depth
 // order. 1: the visible hit is in this cell (hit_t, hit_id); 0: none;
 // -1: a per-ray buffer overflowed (PIXEL_OVERFLOW set).

@@ -233,7 +233,7 @@ float g_restart = 0.0;
 #ifdef STATS
 // The instrumented build (variant single-stats, Gpu::cast_stats): work
 // counters of this invocation's ray, added to the frame's totals when its
-// pixel is written. The order of cast_cpu::counting::RayStats.
+// pixel is written. The order of cast_cpu::count::walk::RayStats.
 layout(std430, set = 0, binding = 8) buffer StatsBuf { uint stats_total[]; };
 #define ST_RAYS 0
 #define ST_CELLS 1

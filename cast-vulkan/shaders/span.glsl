@@ -2,7 +2,7 @@
 // `T`: included once per precision (no include guard; see cell.glsl).
 
 // The interval of the ray in the box [lo, hi] within [t_in, t_out]
-// (cast_cpu::nearest::box_span).
+// (cast_cpu::ray::dda::box_span).
 bool slab(T o, T d, T inv_d, T lo, T hi, inout T t_in, inout T t_out) {
     if (d == T(0)) {
         return !(o < lo || o > hi);

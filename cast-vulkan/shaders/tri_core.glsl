@@ -109,7 +109,7 @@ bool watertight(WRay ray, V3 v0, V3 v1, V3 v2, out THit h) {
     return true;
 }
 
-// cast_cpu::tri::watertight_t_bound: a bound on watertight()'s t error for
+// cast_cpu::ray::tri::watertight_t_bound: a bound on watertight()'s t error for
 // the triangle (forward error analysis, first order), false where the
 // determinant's error bound reaches the determinant (unbounded). Wide for
 // slivers seen along their long side, a few roundings for well-shaped
@@ -163,7 +163,7 @@ V3 pcross(V3 a, V3 b) {
 
 #if defined(TRI_TEST_MT) && defined(ADAPTIVE_INLINE) && !defined(SECOND_PRECISION)
 // The adaptive build's f32 pass watches Moller-Trumbore's edges
-// (cast_cpu::tri::moller_trumbore_edges): set when a test's ray passes
+// (cast_cpu::ray::tri::moller_trumbore_edges): set when a test's ray passes
 // within rounding of an edge, where the test may lose or double a crossing
 // (it is not watertight); the cell is then uncertain.
 #define EDGE_WATCH
@@ -176,7 +176,7 @@ V3 abs_cross(V3 a, V3 b) {
     return c;
 }
 
-// cast_cpu::tri::moller_trumbore_edges's test on the scaled barycentrics.
+// cast_cpu::ray::tri::moller_trumbore_edges's test on the scaled barycentrics.
 void watch_edges(V3 d, V3 e1, V3 e2, V3 s, V3 p, V3 q, T det) {
     precise T su = pdot(s, p);
     precise T sv = pdot(d, q);
@@ -229,7 +229,7 @@ bool moller_trumbore(V3 o, V3 d, V3 v0, V3 v1, V3 v2, out THit h) {
 // The test the caster was built with (TRI_TEST_MT: Moller-Trumbore); the
 // adaptive build's f64 phase (SECOND_PRECISION) is the arbiter of the
 // cells f32 cannot decide and always takes the watertight test, exact at
-// shared edges (cast_cpu::counting::RECAST_TEST).
+// shared edges (cast_cpu::casters::counting::RECAST_TEST).
 bool intersect_tri(WRay ray, Tri tri, out THit h) {
 #if defined(TRI_TEST_MT) && !defined(SECOND_PRECISION)
     return moller_trumbore(ray.o, ray.d, tri.v0, tri.v1, tri.v2, h);
@@ -240,7 +240,7 @@ bool intersect_tri(WRay ray, Tri tri, out THit h) {
 
 #ifndef SECOND_PRECISION
 // Whether a hit of `tri` with facing `front` leaves the volume it bounds
-// (cast_cpu::counting::is_exit).
+// (cast_cpu::count::events::is_exit).
 bool is_exit(bool front, uint flags) {
     return ((flags & TRI_FLAG_STOCK) != 0u) == front;
 }

@@ -147,7 +147,7 @@ pub fn find(name: &str) -> Option<&'static CasterInfo> {
 }
 
 /// Counters of [`Gpu::cast_stats`]: the eight of
-/// `cast_cpu::counting::RayStats`, then the clocked build's three (the
+/// `cast_cpu::count::RayStats`, then the clocked build's three (the
 /// subgroup clock's ticks over the rays, in 16s: whole rays, the walk's
 /// steps to occupied cells, changes of out-of-core part; zero where the
 /// device has no shader clock).
@@ -1476,7 +1476,7 @@ impl Gpu {
 
     /// The instrumented build of `vk-single`: one main pass over the frame
     /// (the first out-of-core part) counting the work of its rays, in the
-    /// order of `cast_cpu::counting::RayStats` — rays entering the grid,
+    /// order of `cast_cpu::count::RayStats` — rays entering the grid,
     /// cells walked, surface cells, references read, primary tests,
     /// crossings, structures decided by secondary rays and their
     /// references — then, where the device has the subgroup clock

@@ -28,7 +28,7 @@ impl TriangleTest {
     /// Whether shader variant `variant` of a counting caster, in f64 or
     /// f32, runs Möller–Trumbore under this choice. The adaptive recast in
     /// f64 (vk-single's `*-r64` variants in f64) always takes the
-    /// watertight test, as `cast_cpu::counting::RECAST_TEST`: the arbiter
+    /// watertight test, as `cast_cpu::casters::counting::RECAST_TEST`: the arbiter
     /// must be exact at shared edges, where Möller–Trumbore is not in f64
     /// either.
     pub fn moller_trumbore_in(self, variant: &str, f64: bool) -> bool {

@@ -5,7 +5,7 @@
 
 mod common;
 
-use cast_cpu::tester::Tester;
+use cast_cpu::verify::tester::Tester;
 use cast_cpu::Flat;
 use cast_vulkan::{Gpu, Settings, VkError};
 use classify::ClassifiedGrid;
@@ -206,8 +206,8 @@ fn nearest_matches_cpu_nearest() {
     let flat = Flat::new(&scene, &grid, Precision::F64);
     let cpu = cast_cpu::cast("cpu-nearest", &scene, Some(&flat), Precision::F64, &c, 2).unwrap();
     let vk = g.cast("vk-nearest", Precision::F64, &c).unwrap().hits;
-    let tol = cast_cpu::accuracy::Tolerance::new(Precision::F64, &c, 2.0);
-    let acc = cast_cpu::accuracy::compare(&vk, &cpu, &tol, None);
+    let tol = cast_cpu::verify::accuracy::Tolerance::new(Precision::F64, &c, 2.0);
+    let acc = cast_cpu::verify::accuracy::compare(&vk, &cpu, &tol, None);
     assert!(acc.wrong <= 1, "{} wrong", acc.wrong);
     assert!(vk.hit_count() > 100);
     clean(&g);
@@ -222,13 +222,13 @@ fn casters_match_the_sponge_and_their_cpu_twins_on_menger4() {
     let cg = classified(&scene);
     upload_both(&mut g, &scene, &cg);
     let c = camera(160, 120);
-    let reference = cast_cpu::reference::Reference::for_scene(&scene, &c);
+    let reference = cast_cpu::verify::reference::Reference::for_scene(&scene, &c);
     for p in [Precision::F32, Precision::F64] {
         let flat = Flat::new(&scene, &cg, p);
-        let tol = cast_cpu::accuracy::Tolerance::new(p, &c, 2.0);
+        let tol = cast_cpu::verify::accuracy::Tolerance::new(p, &c, 2.0);
         // Outside the grazing set (the measure): a ray the exact
         // answer of which changes under a nudge may go either way in f32.
-        let grazing = cast_cpu::accuracy::grazing_mask(&reference, &c, &tol, 2);
+        let grazing = cast_cpu::verify::accuracy::grazing_mask(&reference, &c, &tol, 2);
         // Each against its CPU twin (the same algorithm).
         let exact = reference.frame(&c, 2);
         for (caster, twin) in [
@@ -240,11 +240,11 @@ fn casters_match_the_sponge_and_their_cpu_twins_on_menger4() {
             let f = g.cast(caster, p, &c).unwrap();
             // ≤ 0.01 % of the pixels against the exact answer (the issue's
             // bound): 1 of 19 200.
-            let acc = cast_cpu::accuracy::compare(&f.hits, &exact, &tol, Some(&grazing));
+            let acc = cast_cpu::verify::accuracy::compare(&f.hits, &exact, &tol, Some(&grazing));
             assert!(acc.wrong <= 1, "{caster} {p}: {} wrong", acc.wrong);
             // And its CPU twin (the same algorithm): each may miss by one
             // pixel, not necessarily the same one.
-            let acc = cast_cpu::accuracy::compare(&f.hits, &cpu, &tol, Some(&grazing));
+            let acc = cast_cpu::verify::accuracy::compare(&f.hits, &cpu, &tol, Some(&grazing));
             assert!(
                 acc.wrong <= 2,
                 "{caster} {p}: {} wrong against {twin}",
@@ -379,8 +379,8 @@ fn orthographic_views_match_the_exact_reference() {
             }
             let cpu = cast_cpu::cast("cpu-nearest", &scene, Some(&flat), Precision::F64, c, 2);
             let vk = g.cast("vk-nearest", Precision::F64, c).unwrap().hits;
-            let tol = cast_cpu::accuracy::Tolerance::new(Precision::F64, c, 2.0);
-            let acc = cast_cpu::accuracy::compare(&vk, &cpu.unwrap(), &tol, None);
+            let tol = cast_cpu::verify::accuracy::Tolerance::new(Precision::F64, c, 2.0);
+            let acc = cast_cpu::verify::accuracy::compare(&vk, &cpu.unwrap(), &tol, None);
             assert_eq!(acc.wrong, 0, "{name} camera {k} vk-nearest: {acc:?}");
         }
     }
@@ -478,15 +478,15 @@ fn the_instrumented_build_counts_the_work_of_cpu_single() {
     for p in [Precision::F64, Precision::F32] {
         let got = g.cast_stats(p, &cam).unwrap();
         let want = match p {
-            Precision::F64 => cast_cpu::counting::frame_stats(
+            Precision::F64 => cast_cpu::casters::counting::frame_stats(
                 &FlatGrid::<f64>::new(&scene, &cg),
                 &cam,
-                cast_cpu::tri::TriTest::Watertight,
+                cast_cpu::ray::tri::TriTest::Watertight,
             ),
-            Precision::F32 => cast_cpu::counting::frame_stats(
+            Precision::F32 => cast_cpu::casters::counting::frame_stats(
                 &FlatGrid::<f32>::new(&scene, &cg),
                 &cam,
-                cast_cpu::tri::TriTest::Watertight,
+                cast_cpu::ray::tri::TriTest::Watertight,
             ),
         };
         let want = [

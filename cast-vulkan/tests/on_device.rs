@@ -6,7 +6,7 @@
 
 mod common;
 
-use cast_cpu::tester::Tester;
+use cast_cpu::verify::tester::Tester;
 use cast_vulkan::{AdaptiveMode, DeviceFrame, Frame, Gpu, Settings, TriangleTest};
 use classify::ClassifiedGrid;
 use grid::flat::FlatGrid;

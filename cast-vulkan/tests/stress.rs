@@ -1,12 +1,12 @@
 //! The numerical stress suite (robustness issue) for the Vulkan casters on
 //! whatever Vulkan the machine has (CI: lavapipe), with the validation
-//! layer: the shared cases of `cast_cpu::stress` against the exact
+//! layer: the shared cases of `cast_cpu::verify::stress` against the exact
 //! reference, every counting `vk-*` caster in f64 (exact), f32 (each
 //! case's bound) and adaptive (exact; for vk-single with the default
 //! triangle test and the watertight one).
 
-use cast_cpu::stress::{self, Mode};
-use cast_cpu::tester::Tester;
+use cast_cpu::verify::stress::{self, Mode};
+use cast_cpu::verify::tester::Tester;
 use cast_vulkan::{Gpu, Settings, TriangleTest};
 use classify::ClassifiedGrid;
 use grid::flat::FlatGrid;

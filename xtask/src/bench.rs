@@ -6,8 +6,8 @@ use crate::args::{self, Args, Arity};
 use crate::render::{cpu_device, peak_rss_bytes};
 use anyhow::{bail, Context, Result};
 use bench::plot::{chart, Scale, Series};
-use cast_cpu::accuracy::{compare, grazing_mask, trace_grazing, Tolerance};
-use cast_cpu::reference::Reference;
+use cast_cpu::verify::accuracy::{compare, grazing_mask, trace_grazing, Tolerance};
+use cast_cpu::verify::reference::Reference;
 use cast_cpu::{CastOptions, Flat, GridNeed};
 use classify::ClassifiedGrid;
 use grid::{Camera, Cover, GridBuilder, HitBuffer, Precision, Scene};
@@ -294,7 +294,7 @@ pub fn run(argv: &[String]) -> Result<()> {
         let bvh = casters
             .iter()
             .any(|c| c == "cpu-bvh")
-            .then(|| cast_cpu::bvh::BvhScene::build(&scene));
+            .then(|| cast_cpu::casters::bvh::BvhScene::build(&scene));
         let bvh_ms = ms(t);
         for &p in &precisions {
             let t = Instant::now();
@@ -404,7 +404,7 @@ pub fn run(argv: &[String]) -> Result<()> {
         let t = Instant::now();
         let rebuilt = bvh2
             .is_some()
-            .then(|| cast_cpu::bvh::BvhScene::build(&scene2));
+            .then(|| cast_cpu::casters::bvh::BvhScene::build(&scene2));
         let rebuild_ms = rebuilt.map(|_| ms(t));
         updates.push(json!({
             "scene": scene.name, "machine": machine, "moves": moves,
@@ -608,7 +608,7 @@ JSON are in `target/bench/`; the GPU section is `bench/gpu/RESULTS.md`). 1024×7
 one warm-up frame (a caster whose first frame exceeds 10 s is timed once).\n\
 Wrong pixels: against the analytic sponge (Menger scenes, every pixel) or\n\
 `cpu-oracle` (other scenes, a regular subset of pixels), outside the\n\
-grazing set; see `cast_cpu::accuracy`.\n\n\
+grazing set; see `cast_cpu::verify::accuracy`.\n\n\
 ## {heading}\n\n{table}\n\
 ![run time against error](time_vs_error.svg)\n\n\
 ![time against the number of volumes](time_vs_volumes.svg)\n\n\

@@ -3,8 +3,8 @@
 
 use crate::args::{self, Args, Arity};
 use anyhow::{bail, Result};
-use cast_cpu::accuracy::{compare, grazing_mask, Tolerance};
-use cast_cpu::reference::Reference;
+use cast_cpu::verify::accuracy::{compare, grazing_mask, Tolerance};
+use cast_cpu::verify::reference::Reference;
 use grid::{io, Precision};
 use std::path::Path;
 

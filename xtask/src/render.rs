@@ -483,7 +483,7 @@ pub fn run_as(argv: &[String], output: Output) -> Result<()> {
     let (flat, cell_refs, grid_bytes, flatten_ms) = if grid_need == cast_cpu::GridNeed::None {
         (None, 0, 0, 0.0)
     } else if grid_need == cast_cpu::GridNeed::Bvh {
-        let b = cast_cpu::bvh::BvhScene::build(&scene);
+        let b = cast_cpu::casters::bvh::BvhScene::build(&scene);
         grid_ms = ms(t);
         let bytes = b.bytes();
         bvh = Some(b);
@@ -521,10 +521,10 @@ pub fn run_as(argv: &[String], output: Output) -> Result<()> {
     let options = cast_cpu::CastOptions {
         packet: a
             .parse_opt("packet")?
-            .unwrap_or(cast_cpu::packet::DEFAULT_PACKET),
+            .unwrap_or(cast_cpu::casters::packet::DEFAULT_PACKET),
         // `auto` (the Vulkan default) is the CPU casters' default test.
         triangle_test: match a.get("triangle-test") {
-            None | Some("auto") => cast_cpu::tri::TriTest::default(),
+            None | Some("auto") => cast_cpu::ray::tri::TriTest::default(),
             Some(t) => t
                 .parse()
                 .map_err(|e: String| anyhow::anyhow!("--triangle-test: {e}"))?,
@@ -890,15 +890,19 @@ pub fn run_as(argv: &[String], output: Output) -> Result<()> {
         let st = match (&flat, &flat64) {
             (Some(cast_cpu::Flat::F32(f)), Some(cast_cpu::Flat::F64(f64g))) => {
                 // Adaptive: the recast rays' work apart, per recast ray.
-                let a = cast_cpu::counting::adaptive_stats(f, f64g, &camera, test);
+                let a = cast_cpu::casters::counting::adaptive_stats(f, f64g, &camera, test);
                 recast_stats = Some(serde_json::json!({
                     "uncertain_f32_per_ray": per_ray_json(&a.uncertain),
                     "recast_f64_per_ray": per_ray_json(&a.recast),
                 }));
                 a.all
             }
-            (Some(cast_cpu::Flat::F32(f)), _) => cast_cpu::counting::frame_stats(f, &camera, test),
-            (Some(cast_cpu::Flat::F64(f)), _) => cast_cpu::counting::frame_stats(f, &camera, test),
+            (Some(cast_cpu::Flat::F32(f)), _) => {
+                cast_cpu::casters::counting::frame_stats(f, &camera, test)
+            }
+            (Some(cast_cpu::Flat::F64(f)), _) => {
+                cast_cpu::casters::counting::frame_stats(f, &camera, test)
+            }
             (None, _) => bail!("--stats needs a grid caster"),
         };
         if let Some(obj) = summary.as_object_mut() {
@@ -908,7 +912,7 @@ pub fn run_as(argv: &[String], output: Output) -> Result<()> {
             }
             if let Some(g) = gpu_stats {
                 // The device's counters come in RayStats' order.
-                let st = cast_cpu::counting::RayStats {
+                let st = cast_cpu::count::RayStats {
                     rays: g[0],
                     cells: g[1],
                     surface_cells: g[2],
@@ -1004,7 +1008,7 @@ fn device_list(spec: &str) -> Result<Vec<Option<String>>> {
 }
 
 /// Work counters per ray, for the `--stats` JSON.
-fn per_ray_json(st: &cast_cpu::counting::RayStats) -> serde_json::Value {
+fn per_ray_json(st: &cast_cpu::count::RayStats) -> serde_json::Value {
     let per = |x: u64| x as f64 / st.rays.max(1) as f64;
     serde_json::json!({
         "cells": per(st.cells), "surface_cells": per(st.surface_cells),
@@ -1503,9 +1507,9 @@ pub fn accuracy_against(
     hits: &grid::HitBuffer,
     precision: Precision,
     threads: usize,
-) -> Result<(String, cast_cpu::accuracy::Accuracy)> {
-    use cast_cpu::accuracy::{compare, grazing_mask, Tolerance};
-    use cast_cpu::reference::Reference;
+) -> Result<(String, cast_cpu::verify::accuracy::Accuracy)> {
+    use cast_cpu::verify::accuracy::{compare, grazing_mask, Tolerance};
+    use cast_cpu::verify::reference::Reference;
     let extent = scene.bounds().extent().max_element();
     let (name, r) = match reference {
         "exact" => {

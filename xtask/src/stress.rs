@@ -1,4 +1,4 @@
-//! `cargo xtask stress`: the numerical stress suite (`cast_cpu::stress`'s
+//! `cargo xtask stress`: the numerical stress suite (`cast_cpu::verify::stress`'s
 //! cases) on this machine's casters — the CPU ones and, where a Vulkan
 //! device opens, the Vulkan ones on it — against the exact reference, one
 //! row per case, caster and precision, each held to the case's bound
@@ -8,9 +8,9 @@
 
 use crate::args::{Args, Arity};
 use anyhow::{anyhow, bail, Result};
-use cast_cpu::stress::{self, Mode};
-use cast_cpu::tester::Tester;
-use cast_cpu::tri::TriTest;
+use cast_cpu::ray::tri::TriTest;
+use cast_cpu::verify::stress::{self, Mode};
+use cast_cpu::verify::tester::Tester;
 use cast_cpu::Flat;
 use cast_vulkan::TriangleTest;
 use classify::ClassifiedGrid;

@@ -48,7 +48,7 @@ impl Case {
     /// which rest on secondary rays from the cell entry, and the Vulkan
     /// casters' on "thin" kept the f32 bound until the secondary rays'
     /// order was checked against the crossings' error bounds
-    /// (`counting::secondary_unsure`).
+    /// (`count::secondary::secondary_unsure`).
     pub fn allowed(&self, caster: &str, mode: Mode) -> usize {
         let known = self.known.iter().find(|k| k.0 == caster).map_or(0, |k| k.1);
         let vulkan = caster.starts_with("vk-");

@@ -33,13 +33,13 @@
 //! cast ray by ray with `cpu-single`, and so is an orthographic view (its
 //! parallel rays share no apex for the frustum).
 
-use crate::counting::{
-    box_answer, inside_by_secondary, is_exit, resolve, slack, sort_events, to_hit, trace_event,
-    values_at_exits, Event, Mode, Scratch,
-};
-use crate::nearest::box_span_axes;
-use crate::par;
-use crate::tri::{shear_axes, EdgeWatch, Ray, TriTest};
+use crate::count::events::{is_exit, resolve, slack, sort_events, to_hit, values_at_exits, Event};
+use crate::count::secondary::{box_answer, inside_by_secondary};
+use crate::count::walk::{trace_event, Mode, Scratch};
+use crate::frame;
+use crate::ray::dda::box_span_axes;
+use crate::ray::simd::simd_avx2;
+use crate::ray::tri::{shear_axes, EdgeWatch, Ray, TriTest};
 use grid::flat::{FlatGrid, TriRecord};
 use grid::glam::DVec3;
 use grid::{Camera, HitBuffer, Real, V3};
@@ -133,8 +133,8 @@ struct LaneShear<S, const N: usize> {
 /// Watertight tests of one triangle against `N` rays sharing the
 /// origin `o` and the axis permutation of `sh`: branch-free, every lane
 /// computed, the answer as a mask. The arithmetic is
-/// [`crate::tri::watertight`]'s with the rows of
-/// [`crate::tri::WatertightRay::with_axis`]: `x' = p[kx] − sx·p[kz]` is what the dot
+/// [`crate::ray::tri::watertight`]'s with the rows of
+/// [`crate::ray::tri::WatertightRay::with_axis`]: `x' = p[kx] − sx·p[kz]` is what the dot
 /// product with the row computes, exactly (its other terms are products
 /// with 0 and 1), so the answers are bitwise those of the scalar test
 /// (tested), at a third of its multiplications.
@@ -243,23 +243,6 @@ fn kernel<S: Real, const N: usize>(
     test_lanes(tri, o, sh, range, out_t, out_u, out_v, out_front)
 }
 
-/// Whether the AVX2 kernel runs: the CPU has AVX2 and the environment
-/// does not set `CAST_CPU_NO_SIMD` (which forces the portable kernel, for
-/// tests and comparisons).
-pub fn simd_avx2() -> bool {
-    if std::env::var_os("CAST_CPU_NO_SIMD").is_some() {
-        return false;
-    }
-    #[cfg(target_arch = "x86_64")]
-    {
-        std::arch::is_x86_feature_detected!("avx2")
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
-    }
-}
-
 /// Frustum culling: whether all three vertices lie outside one of the
 /// planes (normals point into the frustum) by more than the side test's
 /// rounding bound.
@@ -286,14 +269,14 @@ pub fn cast<S: Real>(flat: &FlatGrid<S>, camera: &Camera, threads: usize, size: 
         // Parallel rays from points of their own share no apex for the
         // frustum planes: an orthographic view is cast ray by ray, as
         // `cpu-single` casts it.
-        return par::frame(camera, threads, Scratch::default, |scratch, _, _, pr| {
+        return frame::frame(camera, threads, Scratch::default, |scratch, _, _, pr| {
             let ray = Ray::<S>::new(pr.o, pr.d);
             let (t0, t1) = (S::from_f64(pr.t0), S::from_f64(pr.t1));
             trace_event(flat, &ray, t0, t1, Mode::CellPrimary, 0, scratch).map(|e| to_hit(flat, &e))
         });
     }
     let avx2 = simd_avx2();
-    par::bands(
+    frame::bands(
         camera,
         threads,
         size as usize,
@@ -405,7 +388,7 @@ struct Setup<S> {
     iy: Vec<S>,
     iz: Vec<S>,
     /// The ray's interval in the grid box within its clip interval
-    /// ([`crate::nearest::box_span`]'s), and whether it is not empty.
+    /// ([`crate::ray::dda::box_span`]'s), and whether it is not empty.
     g0: Vec<S>,
     g1: Vec<S>,
     enters: Vec<bool>,
@@ -998,8 +981,8 @@ fn cell_packet<S: Real>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::nearest::box_span;
-    use crate::tri::{watertight, WatertightRay};
+    use crate::ray::dda::box_span;
+    use crate::ray::tri::{watertight, WatertightRay};
     use grid::rng::SplitMix64;
 
     /// The lane kernel must answer bitwise as the scalar watertight test

@@ -17,10 +17,11 @@
 //! `classify::ClassifiedGrid::add_volume`; [`BvhScene::build`] is the full
 //! rebuild.
 
-use crate::counting::{counter_at, counter_dir, counter_of_crossings, visible_crossing, Crossing};
-use crate::oracle::triangle_records;
-use crate::par;
-use crate::tri::{watertight, Ray, WatertightRay};
+use crate::count::events::{visible_crossing, Crossing};
+use crate::count::origin::{counter_at, counter_dir, counter_of_crossings};
+use crate::frame;
+use crate::ray::records::triangle_records;
+use crate::ray::tri::{watertight, Ray, WatertightRay};
 use grid::flat::TRI_FLAG_STOCK;
 use grid::glam::DVec3;
 use grid::glam::Vec3A;
@@ -122,7 +123,7 @@ pub fn cast<S: Real>(scene: &Scene, bvh: &BvhScene, camera: &Camera, threads: us
     } else {
         0
     };
-    par::frame(
+    frame::frame(
         camera,
         threads,
         || (Vec::new(), Vec::new()),

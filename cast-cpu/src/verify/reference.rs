@@ -2,10 +2,11 @@
 //! analytic Menger sponge (a 3D DDA over the level-L lattice of the cube,
 //! in f64, with the sponge's digit rule — no triangles at all).
 
-use crate::counting::{counter_at, counter_by_parity, visible_crossing};
-use crate::oracle::triangle_records;
-use crate::par;
-use crate::tri::{watertight, WatertightRay};
+use crate::count::events::visible_crossing;
+use crate::count::origin::{counter_at, counter_by_parity};
+use crate::frame;
+use crate::ray::records::triangle_records;
+use crate::ray::tri::{watertight, WatertightRay};
 use grid::flat::{TriRecord, TRI_FLAG_STOCK};
 use grid::glam::DVec3;
 use grid::{Camera, Hit, HitBuffer, PixelRay, Scene, V3};
@@ -84,7 +85,7 @@ impl Reference {
     /// A whole frame (the reference hit buffer). Menger hits carry
     /// triangle and structure 0: only hit/miss and depth are meaningful.
     pub fn frame(&self, camera: &Camera, threads: usize) -> HitBuffer {
-        par::frame(camera, threads, || (), |_, _, _, ray| self.trace_ray(ray))
+        frame::frame(camera, threads, || (), |_, _, _, ray| self.trace_ray(ray))
     }
 }
 

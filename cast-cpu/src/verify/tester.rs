@@ -3,8 +3,8 @@
 //! `cast-vulkan`'s). The caller builds the grids (a classified grid comes
 //! from the `classify` crate, which this crate does not depend on).
 
-use crate::accuracy::{compare, grazing_mask, Accuracy, Tolerance};
-use crate::reference::Reference;
+use crate::verify::accuracy::{compare, grazing_mask, Accuracy, Tolerance};
+use crate::verify::reference::Reference;
 use crate::{cast, Flat};
 use grid::{Camera, HitBuffer, Precision, Scene};
 

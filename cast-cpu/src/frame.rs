@@ -121,7 +121,7 @@ pub fn frame<T>(
     pixel: impl Fn(&mut T, u32, u32, &PixelRay) -> Option<Hit> + Sync,
 ) -> HitBuffer {
     let f = camera.frame();
-    let avx2 = crate::packet::simd_avx2();
+    let avx2 = crate::ray::simd::simd_avx2();
     let px: Vec<f64> = (0..camera.width).map(|i| f.px(camera.width, i)).collect();
     bands(
         camera,
@@ -181,7 +181,7 @@ fn tile_dirs(
 /// [`tile_dirs`] compiled with AVX2 enabled.
 ///
 /// # Safety
-/// The CPU must support AVX2 ([`crate::packet::simd_avx2`]).
+/// The CPU must support AVX2 ([`crate::ray::simd::simd_avx2`]).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 unsafe fn tile_dirs_avx2(

@@ -24,8 +24,8 @@
 //! diagonals of right and up as well (a ray along the edge of two faces
 //! parallel to the view stays in one of them under a nudge along one axis).
 
-use crate::par;
-use crate::reference::Reference;
+use crate::frame;
+use crate::verify::reference::Reference;
 use grid::{Camera, Hit, HitBuffer, PixelRay, Precision};
 use std::sync::Mutex;
 
@@ -238,7 +238,7 @@ pub fn grazing_mask(
     threads: usize,
 ) -> Vec<bool> {
     let mask = Mutex::new(vec![false; camera.width as usize * camera.height as usize]);
-    par::frame(
+    frame::frame(
         camera,
         threads,
         || (),

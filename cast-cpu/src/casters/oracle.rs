@@ -2,25 +2,19 @@
 //! every structure against every ray, global counting over all hits from
 //! the ray origin's exact containment. `O(pixels × triangles)`: slow by design.
 
-use crate::counting::{visible_crossing, Crossing, OriginCounter};
-use crate::par;
-use crate::tri::{watertight, Ray, WatertightRay};
-use grid::flat::{tri_record, TriRecord, TRI_FLAG_STOCK};
+use crate::count::events::{visible_crossing, Crossing};
+use crate::count::origin::OriginCounter;
+use crate::frame;
+use crate::ray::records::triangle_records;
+use crate::ray::tri::{watertight, Ray, WatertightRay};
+use grid::flat::TRI_FLAG_STOCK;
 use grid::{Camera, Hit, HitBuffer, Real, Scene};
-
-/// All of `scene`'s triangles as records in precision `S`
-/// ([`grid::flat::tri_record`]).
-pub fn triangle_records<S: Real>(scene: &Scene) -> Vec<TriRecord<S>> {
-    (0..scene.triangle_count() as u32)
-        .map(|id| tri_record(scene, id))
-        .collect()
-}
 
 /// The oracle for a whole frame in precision `S` (the reference is `f64`).
 pub fn cast<S: Real>(scene: &Scene, camera: &Camera, threads: usize) -> HitBuffer {
     let tris = triangle_records::<S>(scene);
     let origin_counter = OriginCounter::new(scene, camera, true);
-    par::frame(
+    frame::frame(
         camera,
         threads,
         Vec::new,

@@ -62,4 +62,4 @@ pub use grid::{
 pub use hits::{Hit, HitBuffer};
 pub use mesh::{Mesh, MeshReport};
 pub use real::{cast_reach, check_f32_reach, Precision, Real, F32_MAX_REACH, V3};
-pub use scene::{Scene, StructureInfo};
+pub use scene::{JobSpec, Scene, StructureInfo};

@@ -6,6 +6,22 @@ use crate::mesh::{Mesh, MeshReport};
 use crate::{Aabb, Camera};
 use glam::DVec3;
 
+/// A machining job a scene names: a G-code program and its tool table
+/// (paths as given, or resolved against a scene file's folder). This crate
+/// only carries it; reading the program and sweeping its tools is the
+/// `gcode-job` crate's.
+#[derive(Debug, Clone, PartialEq)]
+pub struct JobSpec {
+    /// The program.
+    pub gcode: std::path::PathBuf,
+    /// The tool table (`.toml`, or LinuxCNC `.tbl`).
+    pub tools: std::path::PathBuf,
+    /// The chord error of arcs and round tools, mm.
+    pub tolerance: Option<f64>,
+    /// The units of a `.tbl` table's numbers: "mm" or "in".
+    pub tbl_units: Option<String>,
+}
+
 /// Facts about one structure (the stock is structure 0).
 #[derive(Clone, Debug, PartialEq)]
 pub struct StructureInfo {
@@ -80,7 +96,7 @@ pub struct Scene {
     pub warnings: Vec<String>,
     /// A machining job a scene file names (paths resolved), for the
     /// caller to sweep and add (`gcode-job`).
-    pub job: Option<crate::io::JobSpec>,
+    pub job: Option<JobSpec>,
 }
 
 impl Scene {

@@ -9,7 +9,7 @@ use crate::render::ms;
 use anyhow::{bail, Context, Result};
 use gcode_job::{Job, ToolTable};
 use grid::glam::DVec3;
-use grid::io::JobSpec;
+use grid::JobSpec;
 use grid::{io, Aabb, Camera, Mesh, Scene};
 use std::path::Path;
 use std::time::Instant;

@@ -2,7 +2,7 @@
 //! every triangle primitive of every mesh reachable from the default scene
 //! (or of all root nodes when there is none), with its node transform.
 
-use super::parse_err;
+use super::read::parse_err;
 use crate::error::{Location, MeshError};
 use crate::Mesh;
 use glam::{DMat4, DVec3, Mat4};
@@ -51,7 +51,7 @@ pub(super) fn read(path: &Path, bytes: &[u8]) -> Result<Mesh, MeshError> {
                         .parent()
                         .unwrap_or(Path::new("."))
                         .join(percent_decode(uri));
-                    super::read_input(&p).map_err(|e| {
+                    super::read::read_input(&p).map_err(|e| {
                         err(format!(
                             "buffer {}: cannot read `{}`: {e}",
                             b.index(),

@@ -65,7 +65,7 @@ fn write_gray_png(
     text: &[(&str, String)],
     data: &[u8],
 ) -> Result<(), ImageError> {
-    super::replace_file(
+    super::read::replace_file(
         path,
         |tmp| encode_gray_png(tmp, (width, height), depth, text, data),
         |e| ierr(path, e),
@@ -136,7 +136,7 @@ pub fn write_exr_channels(
         AnyChannels::sort(SmallVec::from_vec(list)),
     );
     let image = Image::from_layer(layer);
-    super::replace_file(
+    super::read::replace_file(
         path,
         |tmp| {
             image

@@ -1,7 +1,7 @@
 //! Wavefront OBJ through `tobj` (f64 positions); every object of the file
 //! is merged, polygons are triangulated, materials are ignored.
 
-use super::parse_err;
+use super::read::parse_err;
 use crate::error::{Location, MeshError};
 use crate::Mesh;
 use glam::DVec3;

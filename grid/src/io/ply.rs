@@ -2,7 +2,7 @@
 //! `z`; faces a list property `vertex_indices` (or `vertex_index`); polygons
 //! are triangulated as fans. Other elements and properties are skipped.
 
-use super::parse_err;
+use super::read::parse_err;
 use crate::error::{Location, MeshError};
 use crate::Mesh;
 use glam::DVec3;

@@ -41,7 +41,7 @@
 
 use super::load_mesh;
 use crate::error::SceneError;
-use crate::{Camera, Mesh, Scene};
+use crate::{Camera, JobSpec, Mesh, Scene};
 use glam::{DMat4, DQuat, DVec3, EulerRot};
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
@@ -62,15 +62,14 @@ pub struct SceneFile {
     /// Grid settings.
     pub grid: Option<GridSpec>,
     /// A machining job whose swept volumes follow the `subtract` ones.
-    pub job: Option<JobSpec>,
+    pub job: Option<JobKeys>,
 }
 
-/// A machining job in a scene file (`[job]`): a G-code program and its tool
-/// table, paths relative to the scene file. This crate only reads the keys;
-/// reading the program and sweeping its tools is the `gcode-job` crate's.
+/// The keys of a scene file's `[job]` (paths relative to the file), read
+/// into [`crate::JobSpec`] with the paths resolved.
 #[derive(Debug, Deserialize, Clone, PartialEq)]
 #[serde(deny_unknown_fields)]
-pub struct JobSpec {
+pub struct JobKeys {
     /// The program.
     pub gcode: PathBuf,
     /// The tool table (`.toml`, or LinuxCNC `.tbl`).
@@ -220,7 +219,7 @@ pub fn parse_scene_file(path: &Path, text: &str) -> Result<SceneFile, SceneError
 /// Loads a scene file and every mesh it names; `progress` is called with
 /// (meshes done, meshes in all).
 pub fn load_scene_file(path: &Path, progress: &dyn Fn(usize, usize)) -> Result<Scene, SceneError> {
-    let text = super::read_input_text(path).map_err(|source| SceneError::Io {
+    let text = super::read::read_input_text(path).map_err(|source| SceneError::Io {
         path: path.to_path_buf(),
         source,
     })?;
@@ -268,7 +267,8 @@ pub fn load_scene_file(path: &Path, progress: &dyn Fn(usize, usize)) -> Result<S
     scene.job = file.job.as_ref().map(|j| JobSpec {
         gcode: dir.join(&j.gcode),
         tools: dir.join(&j.tools),
-        ..j.clone()
+        tolerance: j.tolerance,
+        tbl_units: j.tbl_units.clone(),
     });
     if let Some(GridSpec {
         resolution: Some(r),

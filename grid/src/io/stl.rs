@@ -1,7 +1,7 @@
 //! STL, binary and ASCII. Triangles arrive as a soup; validation welds
 //! identical vertices to recover the topology.
 
-use super::parse_err;
+use super::read::parse_err;
 use crate::error::{Location, MeshError};
 use crate::Mesh;
 use glam::DVec3;

@@ -322,3 +322,296 @@ fn tidy_no_words_about_how_the_work_was_organised() {
         found.join("\n")
     );
 }
+
+/// A crate's modules bottom-up: each entry is one layer, the module paths
+/// in it (`""` is the crate root, `a` a folder's `mod.rs`, `a::b` a file).
+/// A file may import (`crate::…`, `super::…`) only modules of layers below
+/// its own, never its own layer or one above. Test modules
+/// (`#[cfg(test)]` to the end of a file) are not checked.
+const LAYERS: &[(&str, &[&[&str]])] = &[
+    (
+        "cast-cpu",
+        &[
+            &["ray::tri"],
+            &["ray::dda", "ray::records", "ray::simd"],
+            &["ray"],
+            &["count::events", "count::origin"],
+            &["count::secondary"],
+            &["count::walk"],
+            &["count"],
+            &["frame"],
+            &[
+                "casters::bvh",
+                "casters::counting",
+                "casters::nearest",
+                "casters::oracle",
+                "casters::packet",
+            ],
+            &["casters"],
+            &[""],
+            &["verify::reference", "verify::stress"],
+            &["verify::accuracy"],
+            &["verify::tester"],
+            &["verify"],
+        ],
+    ),
+    (
+        "grid",
+        &[
+            &["error", "geom", "real", "rng"],
+            &["camera", "mesh", "io::read"],
+            &["io::obj", "io::ply", "io::stl", "io::gltf"],
+            &["io"],
+            &["scene"],
+            &["generate", "hits", "grid"],
+            &["io::image", "io::scene_file"],
+            &["flat"],
+            &["split"],
+            &[""],
+        ],
+    ),
+    // The root defines `Class`, which both modules use.
+    ("classify", &[&[""], &["volume"], &["classified"]]),
+    (
+        "gcode-job",
+        &[
+            &["error"],
+            &["words", "tools"],
+            &["program", "sweep"],
+            &[""],
+            &["envelope"],
+        ],
+    ),
+    ("cl-embed", &[&["flatten"], &[""]]),
+];
+
+/// The module path of a source file under `src/` (`lib.rs` → `""`,
+/// `a/mod.rs` → `a`, `a/b.rs` → `a::b`).
+fn module_of(src: &Path, file: &Path) -> String {
+    let rel = file.strip_prefix(src).unwrap().with_extension("");
+    let mut parts: Vec<String> = rel
+        .components()
+        .map(|c| c.as_os_str().to_string_lossy().into_owned())
+        .collect();
+    if matches!(parts.last().map(String::as_str), Some("lib" | "mod")) {
+        parts.pop();
+    }
+    parts.join("::")
+}
+
+/// A source text without comments and test modules (`#[cfg(test)]` at
+/// the start of a line, to the end of the file).
+fn code_of(text: &str) -> String {
+    text.lines()
+        .take_while(|l| !l.starts_with("#[cfg(test)]"))
+        .map(|l| l.find("//").map_or(l, |i| &l[..i]))
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
+/// The length of the path at the start of `s` (`a::b::C`).
+fn path_len(s: &str) -> usize {
+    s.find(|c: char| !(c.is_alphanumeric() || c == '_' || c == ':'))
+        .unwrap_or(s.len())
+}
+
+/// The paths `prefix` starts in `code`, each joined to `base`; a group
+/// `prefix{a, b::c}` gives each of its members.
+fn paths_after(code: &str, prefix: &str, base: &str) -> Vec<String> {
+    items_after(code, prefix, base)
+        .iter()
+        .map(|i| i[..path_len(i)].trim_end_matches("::").to_string())
+        .collect()
+}
+
+/// [`paths_after`]'s items as written (`a::B as C`).
+fn items_after(code: &str, prefix: &str, base: &str) -> Vec<String> {
+    let mut out = Vec::new();
+    let mut rest = code;
+    while let Some(i) = rest.find(prefix) {
+        let before = rest[..i].chars().last();
+        rest = &rest[i + prefix.len()..];
+        if !before.is_some_and(|c| c.is_alphanumeric() || c == '_' || c == ':') {
+            use_tree(rest, base, &mut out);
+        }
+    }
+    out
+}
+
+/// The items of the use tree at the start of `s` (`a::{b, c::{d, e as f}}`),
+/// each joined to `base`, into `out`; returns the length it read.
+fn use_tree(s: &str, base: &str, out: &mut Vec<String>) -> usize {
+    let join = |p: &str| {
+        [base, p.trim_end_matches("::")]
+            .into_iter()
+            .filter(|s| !s.is_empty())
+            .collect::<Vec<_>>()
+            .join("::")
+    };
+    let head = path_len(s);
+    let Some(group) = s[head..].strip_prefix('{') else {
+        let end = s.find([';', ',', '}', '\n']).unwrap_or(s.len());
+        out.push(join(s[..end].trim()));
+        return end;
+    };
+    let base = join(&s[..head]);
+    let mut k = 0;
+    loop {
+        let skip = group[k..].len() - group[k..].trim_start().len();
+        k += skip;
+        match group[k..].chars().next() {
+            None => return head + 1 + k,
+            Some('}') => return head + 2 + k,
+            Some(',') => k += 1,
+            Some(_) => k += use_tree(&group[k..], &base, out),
+        }
+    }
+}
+
+/// The module paths a source text of module `me` imports: through
+/// `crate::` and `super::`, and, in a crate root or `mod.rs`, a `use` of
+/// one of its own child modules (`use child::…`; a `pub use` there is a
+/// re-export, not an import). Comments and test modules are skipped.
+fn imported_paths(text: &str, me: &str) -> Vec<String> {
+    let code = code_of(text);
+    let mut parent: Vec<&str> = me.split("::").filter(|s| !s.is_empty()).collect();
+    parent.pop();
+    let mut out = paths_after(&code, "crate::", "");
+    out.extend(paths_after(&code, "super::", &parent.join("::")));
+    // A root or `mod.rs` naming a child module (`child::f()`, `use
+    // child::T`) imports it; its `pub use` re-exports do not.
+    let children: Vec<&str> = code
+        .lines()
+        .filter_map(|l| {
+            let l = l.trim();
+            let l = l.strip_prefix("pub ").unwrap_or(l);
+            let l = l.strip_prefix("pub(crate) ").unwrap_or(l);
+            l.strip_prefix("mod ")?.strip_suffix(';')
+        })
+        .collect();
+    let own: String = code
+        .split_inclusive(';')
+        .filter(|st| !st.trim().starts_with("pub use "))
+        .collect();
+    for c in children {
+        let base = [me, c]
+            .iter()
+            .filter(|s| !s.is_empty())
+            .copied()
+            .collect::<Vec<_>>()
+            .join("::");
+        out.extend(paths_after(&own, &format!("{c}::"), &base));
+    }
+    out
+}
+
+/// The crate root's re-exports: item name → the path it names
+/// (`pub use scene::{Scene, StructureInfo};` gives `Scene` → `scene::Scene`).
+fn reexports(root_text: &str) -> BTreeMap<String, String> {
+    let mut map = BTreeMap::new();
+    for stmt in code_of(root_text).split(';') {
+        let Some(rest) = stmt.trim().strip_prefix("pub use ") else {
+            continue;
+        };
+        let mut items = Vec::new();
+        use_tree(rest, "", &mut items);
+        for item in items {
+            let (path, alias) = match item.split_once(" as ") {
+                Some((p, a)) => (p.trim(), a.trim()),
+                None => (item.as_str(), item.rsplit("::").next().unwrap_or("")),
+            };
+            map.insert(alias.to_string(), path.to_string());
+        }
+    }
+    map
+}
+
+/// The layer of an imported path: that of the longest listed module it
+/// starts with (an item of the crate root is the root's).
+fn layer_of(layers: &[&[&str]], path: &str) -> Option<(usize, String)> {
+    let segs: Vec<&str> = path.split("::").collect();
+    (0..=segs.len()).rev().find_map(|n| {
+        let m = segs[..n].join("::");
+        layers
+            .iter()
+            .position(|l| l.contains(&m.as_str()))
+            .map(|i| (i, m))
+    })
+}
+
+/// The edges a crate's files break: `file → module` where the module's
+/// layer is not below the file's, and the modules the table does not list.
+fn layer_violations(krate: &str, layers: &[&[&str]]) -> Vec<String> {
+    let src = root().join(krate).join("src");
+    let mut files = Vec::new();
+    let mut stack = vec![src.clone()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                stack.push(p);
+            } else if p.extension().is_some_and(|x| x == "rs") {
+                files.push(p);
+            }
+        }
+    }
+    files.sort();
+    let root_text = std::fs::read_to_string(src.join("lib.rs")).unwrap();
+    let reexported = reexports(&root_text);
+    let mut bad = Vec::new();
+    for f in &files {
+        let me = module_of(&src, f);
+        let Some(mine) = layers.iter().position(|l| l.contains(&me.as_str())) else {
+            bad.push(format!("{krate}: module `{me}` is in no layer"));
+            continue;
+        };
+        let text = std::fs::read_to_string(f).unwrap();
+        for path in imported_paths(&text, &me) {
+            // `crate::Scene` is the module the root re-exports it from.
+            let (first, rest) = path.split_once("::").unwrap_or((&path, ""));
+            let path = match reexported.get(first) {
+                Some(full) if rest.is_empty() => full.clone(),
+                Some(full) => format!("{full}::{rest}"),
+                None => path.clone(),
+            };
+            match layer_of(layers, &path) {
+                Some((theirs, m)) if theirs >= mine && m != me => bad.push(format!(
+                    "{krate}: `{me}` (layer {mine}) imports `{path}` (`{m}`, layer {theirs})"
+                )),
+                None => bad.push(format!("{krate}: `{me}` imports `{path}`, in no layer")),
+                _ => {}
+            }
+        }
+    }
+    bad
+}
+
+#[test]
+fn modules_import_only_layers_below_their_own() {
+    let bad: Vec<String> = LAYERS
+        .iter()
+        .flat_map(|(krate, layers)| layer_violations(krate, layers))
+        .collect();
+    assert!(bad.is_empty(), "layer edges broken:\n{}", bad.join("\n"));
+}
+
+/// The check sees an upward import, a sideways one inside a group, and
+/// one through `super::`; a comment or a test module is not an import.
+#[test]
+fn layer_check_finds_upward_and_sideways_imports() {
+    let layers: &[&[&str]] = &[&["a::x", "a::y"], &["a"], &[""]];
+    let text = "use crate::{a::y::Thing, frame};\nuse super::x;\n// crate::a::z\n#[cfg(test)]\nuse crate::a;\n";
+    let got = imported_paths(text, "a::x");
+    assert_eq!(got, ["a::y::Thing", "frame", "a::x"]);
+    let root = "mod a;\npub use a::x::{One, Two as Three};\nuse a::y::{self, Four};\nfn f() { a::z::g() }\n";
+    assert_eq!(
+        imported_paths(root, ""),
+        ["a::y::self", "a::y::Four", "a::z::g"]
+    );
+    let map = reexports(root);
+    assert_eq!(map["Three"], "a::x::Two");
+    assert_eq!(map["One"], "a::x::One");
+    assert_eq!(layer_of(layers, "a::y::Thing"), Some((0, "a::y".into())));
+    assert_eq!(layer_of(layers, "frame"), Some((2, String::new())));
+    assert_eq!(layer_of(layers, "a::q"), Some((1, "a".into())));
+}

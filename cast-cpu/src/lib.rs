@@ -125,6 +125,10 @@ pub struct CasterInfo {
     pub summary: &'static str,
     /// The grid it is meant to run on.
     pub grid: GridNeed,
+    /// Whether it counts entries and exits (exact for subtractions).
+    pub counting: bool,
+    /// Whether it has the adaptive precision ([`cast_adaptive`]).
+    pub adaptive: bool,
 }
 
 const REGISTRY: &[CasterInfo] = &[
@@ -132,36 +136,50 @@ const REGISTRY: &[CasterInfo] = &[
         name: "cpu-single",
         summary: "classified grid, counter rebuilt per cell, secondary rays only where the primary ray does not decide (default)",
         grid: GridNeed::Classified,
+        counting: true,
+        adaptive: true,
     },
     CasterInfo {
         name: "cpu-packet",
         summary: "cpu-single's counting on square ray packets: slice traversal, frustum culling, 8-ray SIMD tests",
         grid: GridNeed::Classified,
+        counting: true,
+        adaptive: false,
     },
     CasterInfo {
         name: "cpu-cell",
         summary: "classified grid, counter rebuilt per cell by secondary rays for every structure (thesis SingleBooleanCellRayCaster)",
         grid: GridNeed::Classified,
+        counting: true,
+        adaptive: true,
     },
     CasterInfo {
         name: "cpu-boolean",
         summary: "complete unclassified grid, one counter along the whole ray (thesis SingleBooleanRayCaster)",
         grid: GridNeed::Complete,
+        counting: true,
+        adaptive: true,
     },
     CasterInfo {
         name: "cpu-bvh",
         summary: "ablation: obvhs BVH over every triangle, no grid, exact counting of all crossings along the ray",
         grid: GridNeed::Bvh,
+        counting: true,
+        adaptive: false,
     },
     CasterInfo {
         name: "cpu-nearest",
         summary: "3D DDA, nearest triangle hit, no counting (thesis SingleRayCaster; wrong for subtractions by design)",
         grid: GridNeed::Classified,
+        counting: false,
+        adaptive: false,
     },
     CasterInfo {
         name: "cpu-oracle",
         summary: "exact reference: no grid, every triangle, global counting (slow; f64 is the reference)",
         grid: GridNeed::None,
+        counting: true,
+        adaptive: false,
     },
 ];
 
@@ -264,7 +282,6 @@ pub fn cast_with(
     threads: usize,
     options: &CastOptions,
 ) -> Result<HitBuffer, CastError> {
-    use count::Mode;
     camera
         .validate()
         .map_err(|e| CastError::Camera(e.to_string()))?;
@@ -302,12 +319,7 @@ pub fn cast_with(
             Flat::F64(f) => packet::cast(f, camera, threads, options.packet),
         });
     }
-    let mode = match name {
-        "cpu-single" => Some(Mode::CellPrimary),
-        "cpu-cell" => Some(Mode::CellSecondary),
-        "cpu-boolean" => Some(Mode::Global),
-        _ => None,
-    };
+    let mode = counting_mode(name);
     Ok(match (flat, mode) {
         (Flat::F32(f), Some(m)) => {
             counting::cast(scene, f, camera, threads, m, options.triangle_test)
@@ -318,6 +330,18 @@ pub fn cast_with(
         (Flat::F32(f), None) => nearest::cast(f, camera, threads),
         (Flat::F64(f), None) => nearest::cast(f, camera, threads),
     })
+}
+
+/// The counting walk of the casters that run [`casters::counting`]: one
+/// per ray, the counter rebuilt per cell ([`count::Mode`]).
+fn counting_mode(name: &str) -> Option<count::Mode> {
+    use count::Mode;
+    match name {
+        "cpu-single" => Some(Mode::CellPrimary),
+        "cpu-cell" => Some(Mode::CellSecondary),
+        "cpu-boolean" => Some(Mode::Global),
+        _ => None,
+    }
 }
 
 /// `cpu-bvh`: one frame on a BVH built by [`bvh::BvhScene::build`].
@@ -357,20 +381,23 @@ pub fn cast_adaptive(
     threads: usize,
     options: &CastOptions,
 ) -> Result<(HitBuffer, usize), CastError> {
-    use count::Mode;
     camera
         .validate()
         .map_err(|e| CastError::Camera(e.to_string()))?;
-    let mode = match name {
-        "cpu-single" => Mode::CellPrimary,
-        "cpu-cell" => Mode::CellSecondary,
-        "cpu-boolean" => Mode::Global,
-        _ => {
-            return Err(CastError::Grid(format!(
-                "{name} has no adaptive precision (cpu-single, cpu-cell, cpu-boolean do)"
-            )))
-        }
-    };
+    let info = find(name).ok_or_else(|| CastError::UnknownCaster(name.to_string()))?;
+    let mode = counting_mode(name)
+        .filter(|_| info.adaptive)
+        .ok_or_else(|| {
+            let have: Vec<_> = REGISTRY
+                .iter()
+                .filter(|c| c.adaptive)
+                .map(|c| c.name)
+                .collect();
+            CastError::Grid(format!(
+                "{name} has no adaptive precision ({} do)",
+                have.join(", ")
+            ))
+        })?;
     // Beyond f32's reach every ray is the f64 one: never worse than f64.
     if grid::check_f32_reach(scene, camera).is_err() {
         let hits = counting::cast(scene, flat64, camera, threads, mode, options.triangle_test);

@@ -3,11 +3,12 @@
 //! cameras built to break counting casters. f64 must have no wrong pixel
 //! outside the grazing set; f32 is reported (and bounded loosely).
 
-use cast_cpu::verify::stress::{self, cam, Mode};
+use cast_cpu::verify::stress::{self, cam};
 use cast_cpu::verify::tester::Tester;
 use cast_cpu::Flat;
 use classify::ClassifiedGrid;
 use grid::glam::DVec3;
+use grid::PrecisionMode;
 use grid::{generate::generate, Camera, Cover, GridBuilder, Precision};
 
 /// Every counting caster in both precisions and adaptive, against the
@@ -26,7 +27,10 @@ fn run_case(c: stress::Case) {
         .cover(Cover::All)
         .build()
         .unwrap();
-    for (p, mode) in [(Precision::F64, Mode::F64), (Precision::F32, Mode::F32)] {
+    for (p, mode) in [
+        (Precision::F64, PrecisionMode::F64),
+        (Precision::F32, PrecisionMode::F32),
+    ] {
         let cl = Flat::new(&t.scene, &cg, p);
         let co = Flat::new(&t.scene, &all, p);
         for (caster, flat) in [
@@ -79,7 +83,7 @@ fn adaptive_on(c: &stress::Case, t: &Tester, (cg, all): (&ClassifiedGrid, &grid:
                 cast_cpu::cast_adaptive(caster, &t.scene, f32g, f64g, &t.camera, 2, &options)
                     .unwrap();
             let acc = t.check(&h, Precision::F32);
-            let allowed = c.allowed(caster, Mode::Adaptive);
+            let allowed = c.allowed(caster, PrecisionMode::Adaptive);
             eprintln!("{name}: {caster} adaptive {test:?}: {} wrong", acc.wrong);
             assert!(
                 acc.wrong <= allowed,

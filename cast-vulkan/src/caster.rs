@@ -36,8 +36,10 @@ pub struct CasterInfo {
     pub big: Option<&'static str>,
     /// Whether it reads the scene (else no upload is needed).
     pub needs_scene: bool,
-    /// Whether it counts (the adaptive precision applies).
+    /// Whether it counts entries and exits (exact for subtractions).
     pub counting: bool,
+    /// Whether it has the adaptive precision ([`Gpu::cast_adaptive`]).
+    pub adaptive: bool,
 }
 
 /// The most footprint cells a `vk-packet` packet may span on a CPU device
@@ -55,6 +57,7 @@ const REGISTRY: &[CasterInfo] = &[
         big: None,
         needs_scene: false,
         counting: false,
+        adaptive: false,
     },
     CasterInfo {
         name: "vk-camera",
@@ -63,6 +66,7 @@ const REGISTRY: &[CasterInfo] = &[
         big: None,
         needs_scene: false,
         counting: false,
+        adaptive: false,
     },
     CasterInfo {
         name: "vk-selftest",
@@ -71,6 +75,7 @@ const REGISTRY: &[CasterInfo] = &[
         big: None,
         needs_scene: false,
         counting: false,
+        adaptive: false,
     },
     CasterInfo {
         name: "vk-nearest",
@@ -79,6 +84,7 @@ const REGISTRY: &[CasterInfo] = &[
         big: None,
         needs_scene: true,
         counting: false,
+        adaptive: false,
     },
     CasterInfo {
         name: "vk-cell",
@@ -87,6 +93,7 @@ const REGISTRY: &[CasterInfo] = &[
         big: Some("cell-big"),
         needs_scene: true,
         counting: true,
+        adaptive: true,
     },
     CasterInfo {
         name: "vk-single",
@@ -95,6 +102,7 @@ const REGISTRY: &[CasterInfo] = &[
         big: Some("single-big"),
         needs_scene: true,
         counting: true,
+        adaptive: true,
     },
     CasterInfo {
         name: "vk-packet",
@@ -103,6 +111,7 @@ const REGISTRY: &[CasterInfo] = &[
         big: Some("single-big"),
         needs_scene: true,
         counting: true,
+        adaptive: true,
     },
 ];
 
@@ -1600,9 +1609,9 @@ impl Gpu {
             .validate()
             .map_err(|e| VkError::Setting(e.to_string()))?;
         self.need_f64(f64 || adaptive)?;
-        if adaptive && !info.counting {
+        if adaptive && !info.adaptive {
             return Err(VkError::Setting(format!(
-                "the adaptive precision needs a counting caster, not {name}"
+                "{name} has no adaptive precision"
             )));
         }
         let needed: &[bool] = if adaptive { &[false, true] } else { &[f64] };

@@ -5,11 +5,12 @@
 //! case's bound) and adaptive (exact; for vk-single with the default
 //! triangle test and the watertight one).
 
-use cast_cpu::verify::stress::{self, Mode};
+use cast_cpu::verify::stress;
 use cast_cpu::verify::tester::Tester;
 use cast_vulkan::{Gpu, Settings, TriangleTest};
 use classify::ClassifiedGrid;
 use grid::flat::FlatGrid;
+use grid::PrecisionMode;
 use grid::{GridBuilder, Precision};
 
 #[test]
@@ -53,9 +54,9 @@ fn every_stress_case_on_every_counting_vk_caster() {
                 let allowed = case.allowed(
                     caster,
                     match (p, adaptive) {
-                        (_, true) => Mode::Adaptive,
-                        (Precision::F64, _) => Mode::F64,
-                        _ => Mode::F32,
+                        (_, true) => PrecisionMode::Adaptive,
+                        (Precision::F64, _) => PrecisionMode::F64,
+                        _ => PrecisionMode::F32,
                     },
                 );
                 report.push(format!(

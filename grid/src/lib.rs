@@ -61,5 +61,5 @@ pub use grid::{
 };
 pub use hits::{Hit, HitBuffer};
 pub use mesh::{Mesh, MeshReport};
-pub use real::{cast_reach, check_f32_reach, Precision, Real, F32_MAX_REACH, V3};
-pub use scene::{JobSpec, Scene, StructureInfo};
+pub use real::{Precision, PrecisionMode, Real, V3};
+pub use scene::{cast_reach, check_f32_reach, JobSpec, Scene, StructureInfo, F32_MAX_REACH};

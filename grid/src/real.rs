@@ -274,6 +274,23 @@ mod tests {
     use super::*;
 
     #[test]
+    fn precision_modes_parse_their_names_and_cycle_through_all() {
+        let mut m = PrecisionMode::F32;
+        for _ in 0..PrecisionMode::ALL.len() {
+            assert_eq!(m.name().parse::<PrecisionMode>(), Ok(m));
+            assert_eq!(m.needs()[0], m.first_pass());
+            m = m.next();
+        }
+        assert_eq!(m, PrecisionMode::F32);
+        assert_eq!(
+            PrecisionMode::Adaptive.needs(),
+            [Precision::F32, Precision::F64]
+        );
+        assert!("f16".parse::<PrecisionMode>().is_err());
+        assert_eq!(PrecisionMode::from(Precision::F64), PrecisionMode::F64);
+    }
+
+    #[test]
     fn gamma_is_tiny_and_monotone() {
         assert!(f64::gamma_bound(1) > 0.0 && f64::gamma_bound(1) < 1.2e-16);
         assert!(f32::gamma_bound(3) > f32::gamma_bound(2));
@@ -313,33 +330,81 @@ impl Precision {
     }
 }
 
-/// The largest coordinate (scene or camera, in scene units) an f32 cast
-/// is exact for: 2^40 ≈ 1.1e12. The ray–triangle tests multiply three
-/// coordinates; beyond about 7e12 the products pass f32's largest finite
-/// value (3.4e38) and rays that hit come back as misses. The margin below
-/// the failure (4e12 still casts exactly) is a factor 250 on the products.
-pub const F32_MAX_REACH: f64 = (1u64 << 40) as f64;
-
-/// How far from the origin a cast of `scene` through `camera` reaches:
-/// the largest coordinate of the scene's box, the eye and the view's
-/// extent (an orthographic view plane's half width).
-pub fn cast_reach(scene: &crate::Scene, camera: &crate::Camera) -> f64 {
-    let b = scene.bounds();
-    let ortho = camera.ortho.map_or(0.0, |h| {
-        h * (camera.width.max(camera.height) as f64 / camera.height.max(1) as f64)
-    });
-    let scene_reach = b.min.abs().max(b.max.abs()).max_element();
-    scene_reach.max(camera.eye.abs().max_element() + ortho)
+/// How a frame is cast: in one precision throughout, or adaptive — f32,
+/// with the rays whose f32 answer is uncertain cast again in f64. What
+/// `--precision` names; the casters that have the adaptive mode say so in
+/// their registries.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub enum PrecisionMode {
+    /// f32 throughout.
+    #[default]
+    F32,
+    /// f64 throughout.
+    F64,
+    /// f32, the uncertain rays recast in f64.
+    Adaptive,
 }
 
-/// Whether an f32 cast of `scene` through `camera` stays within
-/// [`F32_MAX_REACH`]; `Err` with the reach when it does not.
-pub fn check_f32_reach(scene: &crate::Scene, camera: &crate::Camera) -> Result<(), f64> {
-    let reach = cast_reach(scene, camera);
-    if reach <= F32_MAX_REACH {
-        Ok(())
-    } else {
-        Err(reach)
+impl PrecisionMode {
+    /// Every mode, in the order a user cycles through them.
+    pub const ALL: [PrecisionMode; 3] = [Self::F32, Self::F64, Self::Adaptive];
+
+    /// The name `--precision` takes.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::F32 => "f32",
+            Self::F64 => "f64",
+            Self::Adaptive => "adaptive",
+        }
+    }
+
+    /// The precision of the frame's first pass (adaptive: f32), which its
+    /// answers are checked in.
+    pub fn first_pass(self) -> Precision {
+        match self {
+            Self::F64 => Precision::F64,
+            Self::F32 | Self::Adaptive => Precision::F32,
+        }
+    }
+
+    /// The precisions whose flattened scene the mode casts with.
+    pub fn needs(self) -> &'static [Precision] {
+        match self {
+            Self::F32 => &[Precision::F32],
+            Self::F64 => &[Precision::F64],
+            Self::Adaptive => &[Precision::F32, Precision::F64],
+        }
+    }
+
+    /// The mode after this one in [`PrecisionMode::ALL`], wrapping.
+    pub fn next(self) -> Self {
+        let i = Self::ALL.iter().position(|&m| m == self).unwrap_or(0);
+        Self::ALL[(i + 1) % Self::ALL.len()]
+    }
+}
+
+impl From<Precision> for PrecisionMode {
+    fn from(p: Precision) -> Self {
+        match p {
+            Precision::F32 => Self::F32,
+            Precision::F64 => Self::F64,
+        }
+    }
+}
+
+impl std::fmt::Display for PrecisionMode {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for PrecisionMode {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        Self::ALL
+            .into_iter()
+            .find(|m| m.name() == s)
+            .ok_or_else(|| format!("unknown precision `{s}` (expected f32, f64 or adaptive)"))
     }
 }
 

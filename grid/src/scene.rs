@@ -252,6 +252,36 @@ impl Scene {
     }
 }
 
+/// The largest coordinate (scene or camera, in scene units) an f32 cast
+/// is exact for: 2^40 ≈ 1.1e12. The ray–triangle tests multiply three
+/// coordinates; beyond about 7e12 the products pass f32's largest finite
+/// value (3.4e38) and rays that hit come back as misses. The margin below
+/// the failure (4e12 still casts exactly) is a factor 250 on the products.
+pub const F32_MAX_REACH: f64 = (1u64 << 40) as f64;
+
+/// How far from the origin a cast of `scene` through `camera` reaches:
+/// the largest coordinate of the scene's box, the eye and the view's
+/// extent (an orthographic view plane's half width).
+pub fn cast_reach(scene: &Scene, camera: &Camera) -> f64 {
+    let b = scene.bounds();
+    let ortho = camera.ortho.map_or(0.0, |h| {
+        h * (camera.width.max(camera.height) as f64 / camera.height.max(1) as f64)
+    });
+    let scene_reach = b.min.abs().max(b.max.abs()).max_element();
+    scene_reach.max(camera.eye.abs().max_element() + ortho)
+}
+
+/// Whether an f32 cast of `scene` through `camera` stays within
+/// [`F32_MAX_REACH`]; `Err` with the reach when it does not.
+pub fn check_f32_reach(scene: &Scene, camera: &Camera) -> Result<(), f64> {
+    let reach = cast_reach(scene, camera);
+    if reach <= F32_MAX_REACH {
+        Ok(())
+    } else {
+        Err(reach)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

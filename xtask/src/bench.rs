@@ -37,13 +37,14 @@ const FULL_SCENES: &[&str] = &[
     "random:1000:1",
 ];
 const QUICK_SCENES: &[&str] = &["menger:3", "menger:4", "drill:200", "random:200:1"];
-const CASTERS: &[&str] = &[
-    "cpu-single",
-    "cpu-packet",
-    "cpu-cell",
-    "cpu-boolean",
-    "cpu-bvh",
-];
+/// The casters the table times: the CPU counting casters on a grid or a
+/// BVH (not the oracle, which is the reference).
+fn table_casters() -> Vec<String> {
+    crate::casters::all()
+        .filter(|c| !c.device && c.counting && c.grid != crate::casters::GridNeed::None)
+        .map(|c| c.name.to_string())
+        .collect()
+}
 /// A caster whose first frame takes longer than this is timed once.
 const SLOW_FRAME_MS: f64 = 10_000.0;
 /// Holes added one by one for the update timings.
@@ -217,7 +218,7 @@ pub fn run(argv: &[String]) -> Result<()> {
         None => (1024, 768),
     };
     let casters: Vec<String> = match a.all("caster") {
-        c if c.is_empty() => CASTERS.iter().map(|s| s.to_string()).collect(),
+        c if c.is_empty() => table_casters(),
         c => c,
     };
     for c in &casters {

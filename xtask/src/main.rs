@@ -9,6 +9,7 @@
 
 mod args;
 mod bench;
+mod casters;
 mod compare;
 mod devices;
 mod embed;
@@ -43,6 +44,7 @@ commands:
                              program_lines, moves_skipped, moves_merged,
                              gcode_ms, sweep_ms
       --caster NAME          caster (default cpu-single; vk-* on the GPU); --list-casters
+                             names them with what each can do (counting, adaptive)
       --precision f32|f64|adaptive
                              arithmetic precision (default f32); adaptive casts
                              in f32 and recasts near-tied rays in f64

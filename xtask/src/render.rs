@@ -287,11 +287,8 @@ pub fn run_as(argv: &[String], output: Output) -> Result<()> {
         }
     }
     if a.has("list-casters") {
-        for c in cast_cpu::registry() {
-            println!("{:<14} {}", c.name, c.summary);
-        }
-        for c in cast_vulkan::registry() {
-            println!("{:<14} {}", c.name, c.summary);
+        for c in crate::casters::all() {
+            println!("{:<14} {:<20} {}", c.name, c.abilities(), c.summary);
         }
         return Ok(());
     }
@@ -317,13 +314,11 @@ pub fn run_as(argv: &[String], output: Output) -> Result<()> {
             .map_err(|e| anyhow::anyhow!("{e} (or adaptive)"))?
             .unwrap_or_default()
     };
-    if adaptive
-        && !matches!(
-            caster,
-            "cpu-single" | "cpu-cell" | "cpu-boolean" | "vk-single" | "vk-cell"
-        )
-    {
-        bail!("--precision adaptive needs cpu-single, cpu-cell, cpu-boolean, vk-single or vk-cell");
+    if adaptive && !crate::casters::find(caster).is_some_and(|c| c.adaptive) {
+        bail!(
+            "--precision adaptive needs {}",
+            crate::casters::names(|c| c.adaptive)
+        );
     }
     // The Vulkan driver's settings: --device, --workgroup, --triangle-test
     // and any `--set key=value`.

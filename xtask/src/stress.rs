@@ -9,12 +9,13 @@
 use crate::args::{Args, Arity};
 use anyhow::{anyhow, bail, Result};
 use cast_cpu::ray::tri::TriTest;
-use cast_cpu::verify::stress::{self, Mode};
+use cast_cpu::verify::stress;
 use cast_cpu::verify::tester::Tester;
-use cast_cpu::Flat;
+use cast_cpu::{Flat, GridNeed};
 use cast_vulkan::TriangleTest;
 use classify::ClassifiedGrid;
 use grid::flat::FlatGrid;
+use grid::PrecisionMode;
 use grid::{Cover, GridBuilder, Precision};
 use std::time::Instant;
 
@@ -29,15 +30,25 @@ const FLAGS: &[(&str, Arity)] = &[
     ("json", Arity::Switch),
 ];
 
-/// The counting casters the suite runs, CPU then Vulkan.
-const CPU_CASTERS: &[&str] = &[
-    "cpu-single",
-    "cpu-packet",
-    "cpu-cell",
-    "cpu-boolean",
-    "cpu-oracle",
-];
-const VK_CASTERS: &[&str] = &["vk-single", "vk-cell", "vk-packet"];
+/// The casters the suite runs on `device` (or the CPU): the counting ones
+/// that cast through a grid or none (`cpu-bvh` casts on a BVH), in
+/// registry order.
+fn suite(device: bool) -> Vec<&'static str> {
+    crate::casters::all()
+        .filter(|c| c.device == device && c.counting && c.grid != GridNeed::Bvh)
+        .map(|c| c.name)
+        .collect()
+}
+
+/// The grid a CPU caster casts on (`None` for a Vulkan one).
+fn cpu_grid(caster: &str) -> Option<GridNeed> {
+    cast_cpu::find(caster).map(|c| c.grid)
+}
+
+/// Whether `caster` runs on a Vulkan device.
+fn on_vulkan(caster: &str) -> bool {
+    crate::casters::find(caster).is_some_and(|c| c.device)
+}
 
 /// One way a caster runs a case: its label, how (f64, f32, adaptive) and
 /// the triangle test (`Auto`: the caster's default; the CPU casters take
@@ -45,14 +56,14 @@ const VK_CASTERS: &[&str] = &["vk-single", "vk-cell", "vk-packet"];
 #[derive(Clone, Copy)]
 struct Run {
     label: &'static str,
-    mode: Mode,
+    mode: PrecisionMode,
     test: TriangleTest,
 }
 
 impl Run {
     /// The precision the frame is cast and checked in (adaptive: f32).
     fn precision(&self) -> Precision {
-        if self.mode == Mode::F64 {
+        if self.mode == PrecisionMode::F64 {
             Precision::F64
         } else {
             Precision::F32
@@ -61,39 +72,37 @@ impl Run {
 }
 
 /// The runs of `caster`: f64 and f32; adaptive where the caster has it
-/// (the CPU ones with either triangle test, vk-single with the automatic
-/// and the watertight one).
+/// (the CPU ones with either triangle test, a Vulkan one with the
+/// automatic test, the default Vulkan caster with the watertight one too).
 fn runs(caster: &str) -> Vec<Run> {
     let run = |label, mode, test| Run { label, mode, test };
     let mut v = vec![
-        run("f64", Mode::F64, TriangleTest::Auto),
-        run("f32", Mode::F32, TriangleTest::Auto),
+        run("f64", PrecisionMode::F64, TriangleTest::Auto),
+        run("f32", PrecisionMode::F32, TriangleTest::Auto),
     ];
-    match caster {
-        "cpu-single" | "cpu-cell" | "cpu-boolean" => {
-            v.push(run(
-                "adaptive watertight",
-                Mode::Adaptive,
-                TriangleTest::Watertight,
-            ));
-            v.push(run(
-                "adaptive moller-trumbore",
-                Mode::Adaptive,
-                TriangleTest::MollerTrumbore,
-            ));
-        }
-        "vk-single" => {
-            v.push(run("adaptive", Mode::Adaptive, TriangleTest::Auto));
-            v.push(run(
-                "adaptive watertight",
-                Mode::Adaptive,
-                TriangleTest::Watertight,
-            ));
-        }
-        "vk-cell" | "vk-packet" => {
-            v.push(run("adaptive", Mode::Adaptive, TriangleTest::Auto));
-        }
-        _ => {}
+    let Some(c) = crate::casters::find(caster).filter(|c| c.adaptive) else {
+        return v;
+    };
+    if !c.device {
+        v.push(run(
+            "adaptive watertight",
+            PrecisionMode::Adaptive,
+            TriangleTest::Watertight,
+        ));
+        v.push(run(
+            "adaptive moller-trumbore",
+            PrecisionMode::Adaptive,
+            TriangleTest::MollerTrumbore,
+        ));
+        return v;
+    }
+    v.push(run("adaptive", PrecisionMode::Adaptive, TriangleTest::Auto));
+    if caster == cast_vulkan::DEFAULT_CASTER {
+        v.push(run(
+            "adaptive watertight",
+            PrecisionMode::Adaptive,
+            TriangleTest::Watertight,
+        ));
     }
     v
 }
@@ -140,16 +149,17 @@ pub fn run(argv: &[String]) -> Result<()> {
         .flat_map(|s| s.split(',').map(str::to_string))
         .filter(|s| !s.is_empty())
         .collect();
+    let (cpu, vk) = (suite(false), suite(true));
     for c in &named {
-        if !CPU_CASTERS.contains(&c.as_str()) && !VK_CASTERS.contains(&c.as_str()) {
+        if !cpu.contains(&c.as_str()) && !vk.contains(&c.as_str()) {
             bail!(
                 "--caster {c}: the stress suite runs the counting casters {} {}",
-                CPU_CASTERS.join(" "),
-                VK_CASTERS.join(" ")
+                cpu.join(" "),
+                vk.join(" ")
             );
         }
     }
-    let wants_vk = named.is_empty() || named.iter().any(|c| c.starts_with("vk-"));
+    let wants_vk = named.is_empty() || named.iter().any(|c| on_vulkan(c));
     let mut gpu = None;
     if wants_vk {
         let mut s = cast_vulkan::Settings::default();
@@ -171,9 +181,8 @@ pub fn run(argv: &[String]) -> Result<()> {
         }
     }
     let casters: Vec<&str> = if named.is_empty() {
-        CPU_CASTERS
-            .iter()
-            .chain(if gpu.is_some() { VK_CASTERS } else { &[] })
+        cpu.iter()
+            .chain(if gpu.is_some() { &vk[..] } else { &[] })
             .copied()
             .collect()
     } else {
@@ -193,14 +202,16 @@ pub fn run(argv: &[String]) -> Result<()> {
             threads,
             &|_| {},
         );
-        let needs = |p: &str| casters.iter().any(|c| c.starts_with(p));
-        // cpu-boolean's grid keeps every triangle in every cell it touches.
-        let all = if casters.contains(&"cpu-boolean") {
+        let needs = |device: bool| casters.iter().any(|&c| on_vulkan(c) == device);
+        // A complete grid (cpu-boolean's) keeps every triangle in every
+        // cell it touches.
+        let complete = |c: &str| cpu_grid(c) == Some(GridNeed::Complete);
+        let all = if casters.iter().any(|&c| complete(c)) {
             Some(GridBuilder::new(&case.scene).cover(Cover::All).build()?)
         } else {
             None
         };
-        let flats = if needs("cpu-") {
+        let flats = if needs(false) {
             Some([Precision::F32, Precision::F64].map(|p| {
                 let covered = all.as_ref().map(|g| Flat::new(&case.scene, g, p));
                 (Flat::new(&case.scene, &cg, p), covered)
@@ -209,17 +220,17 @@ pub fn run(argv: &[String]) -> Result<()> {
             None
         };
         if let Some(g) = gpu.as_mut() {
-            if needs("vk-") {
+            if needs(true) {
                 g.upload_scene(&FlatGrid::<f32>::new(&case.scene, &cg))?;
                 g.upload_scene(&FlatGrid::<f64>::new(&case.scene, &cg))?;
             }
         }
         for &caster in &casters {
             for r in runs(caster) {
-                let hits = if caster.starts_with("vk-") {
+                let hits = if on_vulkan(caster) {
                     let g = gpu.as_mut().expect("a Vulkan device for vk-*");
                     g.settings_mut().triangle_test = r.test;
-                    let adaptive = r.mode == Mode::Adaptive;
+                    let adaptive = r.mode == PrecisionMode::Adaptive;
                     if on_device {
                         g.cast_on_device(caster, r.precision(), adaptive, &case.camera)?;
                         g.read_hits(&case.camera)?
@@ -233,8 +244,8 @@ pub fn run(argv: &[String]) -> Result<()> {
                     let slot = |p: Precision| &f[usize::from(p == Precision::F64)];
                     let grid = |p: Precision| {
                         let (classified, covered) = slot(p);
-                        if caster == "cpu-boolean" {
-                            covered.as_ref().expect("cpu-boolean's grid")
+                        if complete(caster) {
+                            covered.as_ref().expect("the complete grid")
                         } else {
                             classified
                         }
@@ -247,7 +258,7 @@ pub fn run(argv: &[String]) -> Result<()> {
                         },
                         ..Default::default()
                     };
-                    if r.mode == Mode::Adaptive {
+                    if r.mode == PrecisionMode::Adaptive {
                         let (Flat::F32(f32g), Flat::F64(f64g)) =
                             (grid(Precision::F32), grid(Precision::F64))
                         else {
@@ -264,7 +275,8 @@ pub fn run(argv: &[String]) -> Result<()> {
                         )?
                         .0
                     } else {
-                        let flat = (caster != "cpu-oracle").then(|| grid(r.precision()));
+                        let flat =
+                            (cpu_grid(caster) != Some(GridNeed::None)).then(|| grid(r.precision()));
                         cast_cpu::cast_with(
                             caster,
                             &case.scene,

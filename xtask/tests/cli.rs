@@ -194,6 +194,15 @@ fn list_casters_names_every_cpu_caster() {
     ] {
         assert!(text.contains(c), "{c} missing in {text}");
     }
+    // Each line says what the caster can do.
+    let abilities = |name: &str| {
+        let l = text.lines().find(|l| l.starts_with(name)).unwrap();
+        l[15..35].trim().to_string()
+    };
+    assert_eq!(abilities("cpu-single "), "counting, adaptive");
+    assert_eq!(abilities("vk-packet "), "counting, adaptive");
+    assert_eq!(abilities("cpu-packet "), "counting");
+    assert_eq!(abilities("cpu-nearest "), "");
 }
 
 #[test]
@@ -379,31 +388,38 @@ fn bench_writes_results_table_and_charts() {
     assert_eq!(bad.status.code(), Some(2));
 }
 
+/// Every caster whose registry entry has the adaptive precision renders
+/// with it, exact (regression: `render` kept its own list, without
+/// `vk-packet`, whose adaptive frame the stress suite ran).
 #[test]
 fn adaptive_precision_in_render() {
-    let out = xtask()
-        .args([
-            "render",
-            "menger:2",
-            "--size",
-            "48x36",
-            "--precision",
-            "adaptive",
-            "--json",
-            "--reference",
-            "exact",
-        ])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    assert_eq!(v["precision"], "adaptive");
-    assert!(v["recast_rays"].as_u64().is_some());
-    assert_eq!(v["wrong_pixels"], 0);
+    for caster in ["cpu-single", "vk-packet"] {
+        let out = xtask()
+            .args([
+                "render",
+                "menger:2",
+                "--size",
+                "48x36",
+                "--caster",
+                caster,
+                "--precision",
+                "adaptive",
+                "--json",
+                "--reference",
+                "exact",
+            ])
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{caster}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        assert_eq!(v["precision"], "adaptive");
+        assert!(v["recast_rays"].as_u64().is_some(), "{caster}");
+        assert_eq!(v["wrong_pixels"], 0, "{caster}");
+    }
     let bad = xtask()
         .args([
             "render",
@@ -416,6 +432,7 @@ fn adaptive_precision_in_render() {
         .output()
         .unwrap();
     assert_eq!(bad.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("needs cpu-single, cpu-cell"));
 }
 
 #[test]

@@ -404,7 +404,7 @@ fn bad_console_input_is_reported_and_the_viewer_goes_on() {
     v.send("frobnicate");
     v.wait_for("unknown command `frobnicate`");
     v.send("precision f16");
-    v.wait_for("is not f32, f64 or adaptive");
+    v.wait_for("unknown precision `f16` (expected f32, f64 or adaptive)");
     v.send("caster cpu-oracle");
     v.wait_for("the viewer casts with");
     v.send("load no-such-generator:9");

@@ -327,7 +327,7 @@ fn tidy_no_words_about_how_the_work_was_organised() {
 /// in it (`""` is the crate root, `a` a folder's `mod.rs`, `a::b` a file).
 /// A file may import (`crate::…`, `super::…`) only modules of layers below
 /// its own, never its own layer or one above. Test modules
-/// (`#[cfg(test)]` to the end of a file) are not checked.
+/// (`#[cfg(test)]` to its closing brace in column 0) are not checked.
 const LAYERS: &[(&str, &[&[&str]])] = &[
     (
         "cast-cpu",
@@ -399,14 +399,22 @@ fn module_of(src: &Path, file: &Path) -> String {
     parts.join("::")
 }
 
-/// A source text without comments and test modules (`#[cfg(test)]` at
-/// the start of a line, to the end of the file).
+/// A source text without comments and test items (`#[cfg(test)]` at the
+/// start of a line, to the next closing brace in column 0).
 fn code_of(text: &str) -> String {
-    text.lines()
-        .take_while(|l| !l.starts_with("#[cfg(test)]"))
-        .map(|l| l.find("//").map_or(l, |i| &l[..i]))
-        .collect::<Vec<_>>()
-        .join("\n")
+    let mut out = Vec::new();
+    let mut in_test = false;
+    for l in text.lines() {
+        if l.starts_with("#[cfg(test)]") {
+            in_test = true;
+        } else if in_test {
+            // The test item ends at the first closing brace in column 0.
+            in_test = l != "}";
+        } else {
+            out.push(l.find("//").map_or(l, |i| &l[..i]));
+        }
+    }
+    out.join("\n")
 }
 
 /// The length of the path at the start of `s` (`a::b::C`).
@@ -600,9 +608,11 @@ fn modules_import_only_layers_below_their_own() {
 #[test]
 fn layer_check_finds_upward_and_sideways_imports() {
     let layers: &[&[&str]] = &[&["a::x", "a::y"], &["a"], &[""]];
-    let text = "use crate::{a::y::Thing, frame};\nuse super::x;\n// crate::a::z\n#[cfg(test)]\nuse crate::a;\n";
+    let text = "use crate::{a::y::Thing, frame};\nuse super::x;\n// crate::a::z\n#[cfg(test)]\nmod tests {\n    use crate::a;\n}\n";
     let got = imported_paths(text, "a::x");
     assert_eq!(got, ["a::y::Thing", "frame", "a::x"]);
+    let after = "#[cfg(test)]\nmod tests {\n}\nuse crate::a::y;\n";
+    assert_eq!(imported_paths(after, "a::x"), ["a::y"]);
     let root = "mod a;\npub use a::x::{One, Two as Three};\nuse a::y::{self, Four};\nfn f() { a::z::g() }\n";
     assert_eq!(
         imported_paths(root, ""),

@@ -11,6 +11,7 @@
 
 use grid::glam::DVec3;
 use grid::rng::SplitMix64;
+use grid::PrecisionMode;
 use grid::{generate::generate, Camera, GridBuilder, Mesh, Scene};
 
 /// One stress case.
@@ -28,17 +29,6 @@ pub struct Case {
     pub known: Vec<(&'static str, usize)>,
 }
 
-/// How a caster runs a case, for [`Case::allowed`].
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Mode {
-    /// f64 throughout.
-    F64,
-    /// f32 throughout.
-    F32,
-    /// f32 with the undecided rays recast in f64 (either triangle test).
-    Adaptive,
-}
-
 impl Case {
     /// The wrong pixels (outside the grazing set) `caster` may show on
     /// this case in `mode`: f64 and adaptive none but a known open
@@ -49,7 +39,7 @@ impl Case {
     /// casters' on "thin" kept the f32 bound until the secondary rays'
     /// order was checked against the crossings' error bounds
     /// (`count::secondary::secondary_unsure`).
-    pub fn allowed(&self, caster: &str, mode: Mode) -> usize {
+    pub fn allowed(&self, caster: &str, mode: PrecisionMode) -> usize {
         let known = self.known.iter().find(|k| k.0 == caster).map_or(0, |k| k.1);
         let vulkan = caster.starts_with("vk-");
         let f32_bound = if vulkan {
@@ -57,7 +47,7 @@ impl Case {
         } else {
             self.f32_allowed
         };
-        if mode == Mode::F32 {
+        if mode == PrecisionMode::F32 {
             f32_bound.max(known)
         } else {
             known
@@ -401,17 +391,17 @@ mod tests {
         c.known = vec![("cpu-cell", 10)];
         // (caster, mode, allowed)
         for (caster, mode, want) in [
-            ("cpu-single", Mode::F64, 0),
-            ("cpu-single", Mode::F32, 3),
-            ("cpu-single", Mode::Adaptive, 0),
-            ("vk-single", Mode::F32, 6),
-            ("vk-single", Mode::Adaptive, 0),
-            ("cpu-cell", Mode::F64, 10),
-            ("cpu-cell", Mode::F32, 10),
-            ("cpu-cell", Mode::Adaptive, 10),
-            ("vk-cell", Mode::Adaptive, 0),
-            ("vk-cell", Mode::F32, 6),
-            ("vk-packet", Mode::Adaptive, 0),
+            ("cpu-single", PrecisionMode::F64, 0),
+            ("cpu-single", PrecisionMode::F32, 3),
+            ("cpu-single", PrecisionMode::Adaptive, 0),
+            ("vk-single", PrecisionMode::F32, 6),
+            ("vk-single", PrecisionMode::Adaptive, 0),
+            ("cpu-cell", PrecisionMode::F64, 10),
+            ("cpu-cell", PrecisionMode::F32, 10),
+            ("cpu-cell", PrecisionMode::Adaptive, 10),
+            ("vk-cell", PrecisionMode::Adaptive, 0),
+            ("vk-cell", PrecisionMode::F32, 6),
+            ("vk-packet", PrecisionMode::Adaptive, 0),
         ] {
             assert_eq!(c.allowed(caster, mode), want, "{caster} {mode:?}");
         }
@@ -420,7 +410,7 @@ mod tests {
         c.name = "thin".into();
         c.known.clear();
         for caster in ["vk-single", "vk-cell", "vk-packet", "cpu-cell"] {
-            assert_eq!(c.allowed(caster, Mode::Adaptive), 0, "{caster}");
+            assert_eq!(c.allowed(caster, PrecisionMode::Adaptive), 0, "{caster}");
         }
     }
 }

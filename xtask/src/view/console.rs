@@ -147,8 +147,8 @@ pub fn parse(line: &str) -> Result<Option<Command>, ConsoleError> {
         "caster" => Command::Caster(one(cmd, args, "a caster name")?.into()),
         "precision" => {
             let p = one(cmd, args, "f32, f64 or adaptive")?;
-            if !matches!(p, "f32" | "f64" | "adaptive") {
-                return err(format!("`precision`: `{p}` is not f32, f64 or adaptive"));
+            if let Err(e) = p.parse::<grid::PrecisionMode>() {
+                return err(format!("`precision`: {e}"));
             }
             Command::Precision(p.into())
         }
@@ -294,7 +294,10 @@ mod tests {
             ("load", "needs a scene"),
             ("caster", "needs a caster name"),
             ("caster a b", "takes one argument"),
-            ("precision f16", "`f16` is not f32, f64 or adaptive"),
+            (
+                "precision f16",
+                "unknown precision `f16` (expected f32, f64 or adaptive)",
+            ),
             ("animate many", "`many` is not a number"),
             ("animate -1", "is not a number"),
             ("eye 1,2", "is not X,Y,Z"),

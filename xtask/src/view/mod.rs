@@ -22,7 +22,9 @@ use classify::ClassifiedGrid;
 use console::Command;
 use grid::flat::FlatGrid;
 use grid::glam::DVec3;
-use grid::{io, Camera, GridBuilder, GridShape, HitBuffer, Precision, Resolution, Scene};
+use grid::{
+    io, Camera, GridBuilder, GridShape, HitBuffer, Precision, PrecisionMode, Resolution, Scene,
+};
 use orbit::Orbit;
 use std::collections::VecDeque;
 use std::io::BufRead;
@@ -51,59 +53,14 @@ const FLAGS: &[(&str, Arity)] = &[
     ("no-text", Arity::Switch),
 ];
 
-/// The casters the `C` key cycles through.
-const CYCLE: &[&str] = &[
-    "vk-single",
-    "vk-cell",
-    "vk-packet",
-    "vk-nearest",
-    "cpu-single",
-    "cpu-packet",
-    "cpu-cell",
-];
-
-/// The three precisions of the viewer.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-enum Mode {
-    F32,
-    F64,
-    Adaptive,
-}
-
-impl Mode {
-    fn parse(s: &str) -> Result<Self> {
-        Ok(match s {
-            "f32" => Mode::F32,
-            "f64" => Mode::F64,
-            "adaptive" => Mode::Adaptive,
-            _ => bail!("precision `{s}` is not f32, f64 or adaptive"),
-        })
-    }
-
-    fn name(self) -> &'static str {
-        match self {
-            Mode::F32 => "f32",
-            Mode::F64 => "f64",
-            Mode::Adaptive => "adaptive",
-        }
-    }
-
-    fn next(self) -> Self {
-        match self {
-            Mode::F32 => Mode::F64,
-            Mode::F64 => Mode::Adaptive,
-            Mode::Adaptive => Mode::F32,
-        }
-    }
-
-    /// The precisions whose scene the mode casts with.
-    fn needs(self) -> &'static [Precision] {
-        match self {
-            Mode::F32 => &[Precision::F32],
-            Mode::F64 => &[Precision::F64],
-            Mode::Adaptive => &[Precision::F32, Precision::F64],
-        }
-    }
+/// The casters the viewer casts with (its scene is the classified grid),
+/// the Vulkan ones first: what the `C` key cycles through.
+fn viewer_casters() -> Vec<&'static str> {
+    let on_grid: Vec<_> = crate::casters::all()
+        .filter(|c| c.grid == cast_cpu::GridNeed::Classified)
+        .collect();
+    let (vk, cpu): (Vec<_>, Vec<_>) = on_grid.into_iter().partition(|c| c.device);
+    vk.iter().chain(&cpu).map(|c| c.name).collect()
 }
 
 fn slot(p: Precision) -> usize {
@@ -368,7 +325,7 @@ struct Viewer {
     threads: usize,
     settings: Settings,
     caster: String,
-    mode: Mode,
+    mode: PrecisionMode,
     camera: Camera,
     home: Camera,
     orbit: Orbit,
@@ -471,7 +428,11 @@ pub fn run(argv: &[String]) -> Result<()> {
     let auto_caster = a.get("caster").is_none();
     let caster = a.get("caster").unwrap_or(cast_vulkan::DEFAULT_CASTER);
     check_caster(caster)?;
-    let mode = Mode::parse(a.get("precision").unwrap_or("f32"))?;
+    let mode: PrecisionMode = a
+        .get("precision")
+        .unwrap_or("f32")
+        .parse()
+        .map_err(anyhow::Error::msg)?;
     let overlay_mesh = match a.get("overlay") {
         None => None,
         Some(f) => {
@@ -568,13 +529,11 @@ pub fn run(argv: &[String]) -> Result<()> {
 }
 
 fn check_caster(name: &str) -> Result<()> {
-    let vk = cast_vulkan::find(name).is_some_and(|c| c.needs_scene);
-    let cpu =
-        cast_cpu::find(name).is_some_and(|c| matches!(c.grid, cast_cpu::GridNeed::Classified));
-    if vk || cpu {
+    let known = viewer_casters();
+    if known.contains(&name) {
         Ok(())
     } else {
-        bail!("the viewer casts with {} (not `{name}`)", CYCLE.join(", "))
+        bail!("the viewer casts with {} (not `{name}`)", known.join(", "))
     }
 }
 
@@ -771,7 +730,7 @@ impl Viewer {
                 self.needs_cast = true;
             }
             Command::Precision(p) => {
-                self.mode = Mode::parse(&p)?;
+                self.mode = p.parse::<PrecisionMode>().map_err(anyhow::Error::msg)?;
                 self.needs_cast = true;
             }
             Command::Set(k, v) => {
@@ -1070,9 +1029,11 @@ impl Viewer {
             // The frame stays on the device: the presenter shades it there,
             // a screenshot reads it back.
             let f = match mode {
-                Mode::Adaptive => g.cast_on_device(&name, Precision::F32, true, &camera)?,
-                Mode::F32 => g.cast_on_device(&name, Precision::F32, false, &camera)?,
-                Mode::F64 => g.cast_on_device(&name, Precision::F64, false, &camera)?,
+                PrecisionMode::Adaptive => {
+                    g.cast_on_device(&name, Precision::F32, true, &camera)?
+                }
+                PrecisionMode::F32 => g.cast_on_device(&name, Precision::F32, false, &camera)?,
+                PrecisionMode::F64 => g.cast_on_device(&name, Precision::F64, false, &camera)?,
             };
             self.timing.cast_ms = f.cast_ms + f.recast_ms;
             self.hits = None;
@@ -1080,7 +1041,7 @@ impl Viewer {
         } else {
             let threads = self.threads;
             let hits = match mode {
-                Mode::Adaptive => {
+                PrecisionMode::Adaptive => {
                     self.world.cpu_flat(Precision::F32);
                     self.world.cpu_flat(Precision::F64);
                     let w = &self.world;
@@ -1102,8 +1063,8 @@ impl Viewer {
                     )?
                     .0
                 }
-                Mode::F32 | Mode::F64 => {
-                    let p = if mode == Mode::F64 {
+                PrecisionMode::F32 | PrecisionMode::F64 => {
+                    let p = if mode == PrecisionMode::F64 {
                         Precision::F64
                     } else {
                         Precision::F32
@@ -1148,18 +1109,19 @@ impl Viewer {
             Key::Character(s) => match s.to_lowercase().as_str() {
                 "q" => el.exit(),
                 "c" => {
-                    let k = CYCLE.iter().position(|c| *c == self.caster).map_or(0, |k| {
+                    let cycle = viewer_casters();
+                    let k = cycle.iter().position(|c| *c == self.caster).map_or(0, |k| {
                         if self.modifiers.shift_key() {
-                            (k + CYCLE.len() - 1) % CYCLE.len()
+                            (k + cycle.len() - 1) % cycle.len()
                         } else {
-                            (k + 1) % CYCLE.len()
+                            (k + 1) % cycle.len()
                         }
                     });
                     let mut k = k;
-                    while self.gpu.is_none() && cast_vulkan::find(CYCLE[k]).is_some() {
-                        k = (k + 1) % CYCLE.len();
+                    while self.gpu.is_none() && cast_vulkan::find(cycle[k]).is_some() {
+                        k = (k + 1) % cycle.len();
                     }
-                    self.caster = CYCLE[k].to_string();
+                    self.caster = cycle[k].to_string();
                     self.needs_cast = true;
                 }
                 "p" => {

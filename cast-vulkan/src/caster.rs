@@ -4,15 +4,18 @@
 //! variant; the adaptive precision's uncertain rays in f64), and the
 //! layout self-test.
 
-use crate::gpu::{
-    Buffer, PipelineKey, BINDINGS, F64_SCENE_BINDINGS, JOINED_MAX, PARAMS64_AT, PARAMS64_BINDING,
-    SCENE_BINDINGS, SCENE_BUFFERS, TABLE_AT, TABLE_BINDING, TABLE_WORDS,
-};
-use crate::layout::{
+use crate::abi::layout::{
     Params, PixelOut, COLLECT_HEADER, COLLECT_MODE_FINISH, COLLECT_MODE_FRAME, COLLECT_MODE_PART,
     COLLECT_MODE_PART_BIG, ENTRY_CARRY, LIST_HEAD, PARAM_COUNTED, PARAM_LIST, PARAM_PARTS,
     PARAM_RESTART, PIXEL_OUTSIDE, PIXEL_OVERFLOW, PIXEL_RESOLVED, PIXEL_UNCERTAIN,
 };
+use crate::abi::layout::{
+    BINDINGS, F64_SCENE_BINDINGS, JOINED_MAX, PARAMS64_AT, PARAMS64_BINDING, SCENE_BINDINGS,
+    SCENE_BUFFERS, TABLE_AT, TABLE_BINDING, TABLE_LEAF, TABLE_NODES, TABLE_WORDS,
+};
+use crate::abi::{Adaptive, Program, Stats, Variant};
+use crate::gpu::{memory_barrier, Buffer, PipelineKey};
+use crate::registry::{find, CasterInfo};
 use crate::settings::AdaptiveMode;
 use crate::{Gpu, VkError};
 use ash::vk;
@@ -23,137 +26,9 @@ use grid::split::{Budget, SplitTree};
 use grid::{Camera, Hit, HitBuffer, Precision, Real};
 use std::time::Instant;
 
-/// A registered Vulkan caster.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct CasterInfo {
-    /// Registry name.
-    pub name: &'static str,
-    /// One line for `--list-casters`.
-    pub summary: &'static str,
-    /// The shader variant it runs.
-    pub variant: &'static str,
-    /// The large-buffer variant for pixels that overflow, if any.
-    pub big: Option<&'static str>,
-    /// Whether it reads the scene (else no upload is needed).
-    pub needs_scene: bool,
-    /// Whether it counts entries and exits (exact for subtractions).
-    pub counting: bool,
-    /// Whether it has the adaptive precision ([`Gpu::cast_adaptive`]).
-    pub adaptive: bool,
-}
-
 /// The most footprint cells a `vk-packet` packet may span on a CPU device
 /// (llvmpipe) before it is cast ray by ray.
 const LLVMPIPE_PACKET_CELLS: u32 = 2048;
-
-/// The default Vulkan caster.
-pub const DEFAULT_CASTER: &str = "vk-single";
-
-const REGISTRY: &[CasterInfo] = &[
-    CasterInfo {
-        name: "vk-gradient",
-        summary: "test caster: a gradient over the image, no scene",
-        variant: "gradient",
-        big: None,
-        needs_scene: false,
-        counting: false,
-        adaptive: false,
-    },
-    CasterInfo {
-        name: "vk-camera",
-        summary: "test caster: the fixed cube [-0.5, 0.5]^3 through the real camera",
-        variant: "camera",
-        big: None,
-        needs_scene: false,
-        counting: false,
-        adaptive: false,
-    },
-    CasterInfo {
-        name: "vk-selftest",
-        summary: "device-side struct layouts against the host's; fails loudly on a mismatch",
-        variant: "selftest",
-        big: None,
-        needs_scene: false,
-        counting: false,
-        adaptive: false,
-    },
-    CasterInfo {
-        name: "vk-nearest",
-        summary: "3D DDA, nearest hit, no counting (wrong for subtraction scenes by design)",
-        variant: "nearest",
-        big: None,
-        needs_scene: true,
-        counting: false,
-        adaptive: false,
-    },
-    CasterInfo {
-        name: "vk-cell",
-        summary: "counter rebuilt per surface cell by secondary rays for every structure",
-        variant: "cell",
-        big: Some("cell-big"),
-        needs_scene: true,
-        counting: true,
-        adaptive: true,
-    },
-    CasterInfo {
-        name: "vk-single",
-        summary: "the default: primary hits first, secondary rays only where needed",
-        variant: "single",
-        big: Some("single-big"),
-        needs_scene: true,
-        counting: true,
-        adaptive: true,
-    },
-    CasterInfo {
-        name: "vk-packet",
-        summary: "one work group per packet: slice traversal, frustum culling into shared memory",
-        variant: "packet",
-        big: Some("single-big"),
-        needs_scene: true,
-        counting: true,
-        adaptive: true,
-    },
-];
-
-impl CasterInfo {
-    /// The same caster walking every out-of-core part in one pass (its
-    /// variants' joined twins; `vk-single`'s only, [`Gpu::joins`]).
-    fn joined(self) -> Self {
-        CasterInfo {
-            variant: joined_variant(self.variant).expect("a joined twin"),
-            big: self.big.and_then(joined_variant),
-            ..self
-        }
-    }
-
-    /// The variant that casts its listed rays: the packet shader casts
-    /// whole packets, its listed rays go through the single-ray shader
-    /// (the same algorithm).
-    fn list_variant(&self) -> &'static str {
-        if self.variant == "packet" {
-            "single"
-        } else {
-            self.variant
-        }
-    }
-}
-
-/// Whether `variant` is an adaptive build (`f64.glsl`): its f32 pass reads
-/// the f64 scene and parameters too.
-fn is_inline(variant: &str) -> bool {
-    let v = variant.strip_suffix("-joined").unwrap_or(variant);
-    v.ends_with("-inline") || v.ends_with("-r64")
-}
-
-/// Every Vulkan caster.
-pub fn registry() -> &'static [CasterInfo] {
-    REGISTRY
-}
-
-/// The Vulkan caster `name`.
-pub fn find(name: &str) -> Option<&'static CasterInfo> {
-    REGISTRY.iter().find(|c| c.name == name)
-}
 
 /// Counters of [`Gpu::cast_stats`]: the eight of
 /// `cast_cpu::count::RayStats`, then the clocked build's three (the
@@ -239,17 +114,6 @@ pub(crate) fn eye_order(
     tree.front_to_back([0, 1, 2].map(|k| (e[k] - origin[k]) * inv_cell[k]))
 }
 
-/// The joined twin of a `vk-single` variant (common.glsl's `PARTS_JOINED`).
-fn joined_variant(variant: &'static str) -> Option<&'static str> {
-    Some(match variant {
-        "single" => "single-joined",
-        "single-big" => "single-big-joined",
-        "single-r64" => "single-r64-joined",
-        "single-big-r64" => "single-big-r64-joined",
-        _ => return None,
-    })
-}
-
 /// The joined walk's part table (common.glsl): the count and where the
 /// boxes and the addresses start (words), the split tree's nodes from word
 /// 3 (the root first; axis, the upper side's first cell, the lower child,
@@ -302,11 +166,6 @@ fn joined_table(tree: &SplitTree, boxes: &[CellBox], addresses: &[[u64; 5]]) -> 
     }
     t
 }
-
-/// Where the split tree's nodes start in the part table (words).
-const TABLE_NODES: usize = 3;
-/// A part table child that is a part (its index in the low bits).
-pub(crate) const TABLE_LEAF: u32 = 0x8000_0000;
 
 /// GPU times and recast counts of a frame, summed over its passes.
 #[derive(Default)]
@@ -494,33 +353,6 @@ impl State {
         );
         v
     }
-}
-
-/// Records a global memory barrier from `src` to `dst` (stage, access).
-///
-/// # Safety
-/// `cmd` is in the recording state on device `d`.
-pub(crate) unsafe fn memory_barrier(
-    d: &ash::Device,
-    cmd: vk::CommandBuffer,
-    src: (vk::PipelineStageFlags, vk::AccessFlags),
-    dst: (vk::PipelineStageFlags, vk::AccessFlags),
-) {
-    let b = [vk::MemoryBarrier::default()
-        .src_access_mask(src.1)
-        .dst_access_mask(dst.1)];
-    // SAFETY: the caller records into a live command buffer of `d`.
-    unsafe {
-        d.cmd_pipeline_barrier(
-            cmd,
-            src.0,
-            dst.0,
-            vk::DependencyFlags::empty(),
-            &b,
-            &[],
-            &[],
-        )
-    };
 }
 
 /// Records the copy of the first `bytes` of `src` into `dst` (at least one
@@ -1098,7 +930,7 @@ impl Gpu {
         };
         self.joined
             && self.settings.joined
-            && info.variant == "single"
+            && info.variant == Variant::of(Program::Single)
             && several
             && fits(f64)
             && (!adaptive || fits(true))
@@ -1166,14 +998,14 @@ impl Gpu {
         self.state.params_bytes.extend_from_slice(bytes);
     }
 
-    /// The definitions variant `variant` of `info` is compiled with, in
-    /// f64 or f32.
-    fn extra_defines(&self, info: &CasterInfo, variant: &str, f64: bool) -> Vec<&'static str> {
-        if info.counting && self.settings.triangle_test.moller_trumbore_in(variant, f64) {
-            vec!["TRI_TEST_MT"]
-        } else {
-            Vec::new()
-        }
+    /// Variant `variant` of `info` with the triangle test the settings
+    /// choose for it, in f64 or f32.
+    fn with_test(&self, info: &CasterInfo, variant: Variant, f64: bool) -> Variant {
+        variant.mt(info.counting
+            && self
+                .settings
+                .triangle_test
+                .moller_trumbore_in(&variant, f64))
     }
 
     /// Casts `variant` over the whole image (`list` empty) or the listed
@@ -1182,7 +1014,7 @@ impl Gpu {
     fn pass(
         &mut self,
         info: &CasterInfo,
-        variant: &'static str,
+        variant: Variant,
         f64: bool,
         part: usize,
         camera: &Camera,
@@ -1213,7 +1045,7 @@ impl Gpu {
     fn prepare_pass(
         &mut self,
         info: &CasterInfo,
-        variant: &'static str,
+        variant: Variant,
         f64: bool,
         part: usize,
         camera: &Camera,
@@ -1248,7 +1080,7 @@ impl Gpu {
     fn prepare_listed(
         &mut self,
         info: &CasterInfo,
-        variant: &'static str,
+        variant: Variant,
         f64: bool,
         part: usize,
         camera: &Camera,
@@ -1256,9 +1088,8 @@ impl Gpu {
     ) -> Result<(vk::Pipeline, [u32; 2]), VkError> {
         let wg = self.settings.workgroup;
         let key = PipelineKey {
-            variant,
+            variant: self.with_test(info, variant, f64),
             f64,
-            extra: self.extra_defines(info, variant, f64),
             workgroup: wg,
         };
         let pipeline = self.pipeline(key)?;
@@ -1266,7 +1097,7 @@ impl Gpu {
             self.write_params::<f64>(camera, listing, part);
         } else {
             self.write_params::<f32>(camera, listing, part);
-            if is_inline(variant) {
+            if variant.is_adaptive() {
                 // The f64 instance's parameters follow at PARAMS64_AT.
                 let mut p = Params::<f64>::new(camera, wg);
                 if let Some(s) = &self.state.scenes[1] {
@@ -1319,7 +1150,7 @@ impl Gpu {
         let n = camera.width as usize * camera.height as usize;
         let order = match (&self.state.scenes[slot(f64)], info.needs_scene) {
             // The joined walk: every part in one pass.
-            _ if info.variant.ends_with("-joined") => vec![JOINED],
+            _ if info.variant.joined => vec![JOINED],
             (Some(s), true) => eye_order(&s.tree, s.origin, s.inv_cell, camera.order_point()),
             _ => vec![0],
         };
@@ -1437,7 +1268,7 @@ impl Gpu {
         &mut self,
         who: &str,
         info: &CasterInfo,
-        variant: &'static str,
+        variant: Variant,
         f64: bool,
         camera: &Camera,
         part: usize,
@@ -1504,11 +1335,16 @@ impl Gpu {
         self.need_f64(f64)?;
         // A scene in parts: counted by the joined walk where it applies,
         // else in the first part only.
-        let (variant, part) = match (self.joins(&info, f64, false), self.clock) {
-            (true, false) => ("single-stats-joined", JOINED),
-            (true, true) => ("single-clock-joined", JOINED),
-            (false, false) => ("single-stats", 0),
-            (false, true) => ("single-clock", 0),
+        let stats = if self.clock {
+            Stats::Clock
+        } else {
+            Stats::Counters
+        };
+        let v = Variant::of(Program::Single).stats(stats);
+        let (variant, part) = if self.joins(&info, f64, false) {
+            (v.joined(), JOINED)
+        } else {
+            (v, 0)
         };
         self.main_pass("cast_stats", &info, variant, f64, camera, part, 1, |gpu| {
             gpu.ensure(
@@ -1559,9 +1395,8 @@ impl Gpu {
             info = info.joined();
         }
         let key = PipelineKey {
-            variant: info.variant,
+            variant: self.with_test(&info, info.variant, f64),
             f64,
-            extra: self.extra_defines(&info, info.variant, f64),
             workgroup: self.settings.workgroup,
         };
         self.statistics_of(key)
@@ -1656,22 +1491,24 @@ impl Gpu {
         };
         let inline = adaptive
             && self.settings.adaptive == AdaptiveMode::Inline
-            && info.variant == "single"
+            && info.variant == Variant::of(Program::Single)
             && fits(false).is_some()
             && fits(false) == fits(true);
         if inline {
+            let v = Variant::of(Program::Single).adaptive(Adaptive::Inline);
             let built = CasterInfo {
-                variant: "single-inline",
-                big: Some("single-big-inline"),
+                variant: v,
+                big: Some(v.big()),
                 ..*info
             };
             (built, true)
-        } else if adaptive && info.variant == "single" {
+        } else if adaptive && info.variant == Variant::of(Program::Single) {
             // The recast's f32 pass takes the f64 ray rounded, as the CPU
             // casters and the build do (only the f64 parameters needed).
+            let v = Variant::of(Program::Single).adaptive(Adaptive::Recast);
             let rounded = CasterInfo {
-                variant: "single-r64",
-                big: Some("single-big-r64"),
+                variant: v,
+                big: Some(v.big()),
                 ..*info
             };
             (rounded, false)
@@ -1765,9 +1602,12 @@ impl Gpu {
         )?;
         let ballot = self.settings.ballot && self.info().subgroup_ballot;
         let key = PipelineKey {
-            variant: if ballot { "collect-ballot" } else { "collect" },
+            variant: Variant::of(if ballot {
+                Program::CollectBallot
+            } else {
+                Program::Collect
+            }),
             f64: false,
-            extra: Vec::new(),
             workgroup: self.settings.workgroup,
         };
         let collector = self.pipeline(key)?;
@@ -1884,7 +1724,7 @@ impl Gpu {
     fn device_pass(
         &mut self,
         info: &CasterInfo,
-        variant: &'static str,
+        variant: Variant,
         f64: bool,
         part: usize,
         camera: &Camera,
@@ -1935,11 +1775,10 @@ impl Gpu {
         let over_at = header;
         let pending_at = [header + LIST_HEAD + cap, header + 2 * (LIST_HEAD + cap)];
         let pipeline = |g: &mut Self, variant| {
-            let extra = g.extra_defines(info, variant, f64);
+            let variant = g.with_test(info, variant, f64);
             g.pipeline(PipelineKey {
                 variant,
                 f64,
-                extra,
                 workgroup: wg,
             })
         };
@@ -2527,9 +2366,8 @@ impl Gpu {
             )?;
             self.frame_buffers(want.len().div_ceil(5) as u64 + 1, 2)?;
             let pipeline = self.pipeline(PipelineKey {
-                variant: "selftest",
+                variant: Variant::of(Program::Selftest),
                 f64,
-                extra: Vec::new(),
                 workgroup: self.settings.workgroup,
             })?;
             // The parameters are written raw (not from a camera).
@@ -2644,6 +2482,7 @@ fn to_hit_buffer(camera: &Camera, px: &[PixelOut], structures: &[u32]) -> HitBuf
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::registry::registry;
 
     /// The joined twin of the adaptive recast's f32 pass (`single-r64-joined`)
     /// was not taken for an adaptive build, so its pass read no f64
@@ -2651,30 +2490,41 @@ mod tests {
     /// in parts, tests/on_device.rs).
     #[test]
     fn joined_twins_of_adaptive_builds_take_the_f64_parameters() {
-        for v in ["single-r64", "single-big-r64", "single-inline"] {
-            assert!(is_inline(v), "{v}");
-            if let Some(j) = joined_variant(v) {
-                assert!(is_inline(j), "{j}");
+        let single = Variant::of(Program::Single);
+        for v in [Adaptive::Recast, Adaptive::Inline].map(|a| single.adaptive(a)) {
+            for v in [v, v.big()] {
+                assert!(v.is_adaptive(), "{}", v.name());
+                assert!(v.joined().is_adaptive(), "{}", v.name());
             }
         }
-        for v in ["single", "single-big", "single-joined", "single-big-joined"] {
-            assert!(!is_inline(v), "{v}");
+        for v in [single, single.big(), single.joined(), single.big().joined()] {
+            assert!(!v.is_adaptive(), "{}", v.name());
         }
     }
 
-    /// Every joined twin is compiled (`build.rs`'s `variants()`), in both
-    /// precisions, with its Möller–Trumbore twin.
+    /// Every joined twin a caster takes is compiled, in both precisions,
+    /// with its Möller–Trumbore twin; the registry's variants and their
+    /// large-buffer and list variants too.
     #[test]
-    fn every_joined_twin_is_built() {
-        for v in ["single", "single-big", "single-r64", "single-big-r64"] {
-            let j = joined_variant(v).expect("a twin");
-            for f64 in [false, true] {
-                assert!(crate::shaders::variant(j, f64).is_some(), "{j} {f64}");
-                let mt = format!("{j}-mt");
-                assert!(crate::shaders::variant(&mt, f64).is_some(), "{mt} {f64}");
+    fn every_variant_a_caster_takes_is_built() {
+        let single = Variant::of(Program::Single);
+        for v in [single, single.adaptive(Adaptive::Recast)] {
+            for v in [v, v.big()].map(Variant::joined) {
+                for mt in [false, true] {
+                    for f64 in [false, true] {
+                        let v = v.mt(mt);
+                        assert!(crate::shaders::compiled(&v, f64).is_some(), "{}", v.name());
+                    }
+                }
             }
         }
-        assert!(joined_variant("cell").is_none());
+        for c in registry() {
+            let mut vs = vec![c.variant, c.list_variant()];
+            vs.extend(c.big);
+            for v in vs {
+                assert!(v.exists(), "{}: {}", c.name, v.name());
+            }
+        }
     }
 
     /// The part table: the count and the offsets the shader reads first,

@@ -6,6 +6,8 @@
 //! later call with the same error; drop it and create a new one (the
 //! process goes on; nothing global is left behind).
 
+use crate::abi::layout::{BINDINGS, JOINED_ALIGN};
+use crate::abi::{Program, Variant};
 use crate::device::call;
 use crate::{DeviceInfo, Settings, VkError, Vulkan};
 use ash::vk;
@@ -16,63 +18,18 @@ use gpu_allocator::MemoryLocation;
 use std::collections::HashMap;
 use std::mem::ManuallyDrop;
 
-/// Storage-buffer bindings of every caster shader (`common.glsl`; 8 holds
-/// the instrumented build's counters, 9 the scene's occupancy bits; 10 to
-/// 13 the f64 scene's metadata, reference points and triangles and the f64
-/// parameters, which the adaptive build's f64 instance reads, `f64.glsl`;
-/// 14 the joined walk's part table).
-pub(crate) const BINDINGS: u32 = 15;
-
-/// Most out-of-core parts the joined walk takes (the size of its part
-/// table): a scene in more parts is walked pass by pass.
-pub const JOINED_MAX: u32 = 64;
-/// The least alignment of a buffer's device address where the joined walk
-/// may read it (common.glsl's `buffer_reference_align`s).
-pub(crate) const JOINED_ALIGN: u64 = 16;
-
-/// The binding of the joined walk's part table (at [`TABLE_AT`] in the
-/// parameter buffer).
-pub(crate) const TABLE_BINDING: u32 = 14;
-
-/// Where the joined walk's part table starts in the parameter buffer,
-/// bytes (after the f64 parameters, at a multiple of every device's
-/// storage-buffer alignment).
-pub(crate) const TABLE_AT: u64 = 1024;
-
-/// Words of the part table (common.glsl, `caster::joined_table`): the
-/// count and two offsets, the split tree's nodes (at most `JOINED_MAX`, 4
-/// words each), each part's box (6 words each), each part's device
-/// addresses of cells, references, reference points, triangles and
-/// occupancy (5 × 2 words each).
-pub(crate) const TABLE_WORDS: u64 = 3 + 20 * JOINED_MAX as u64;
-
-/// Where the f64 parameters of an adaptive build's pass start in the
-/// parameter buffer (binding 13), bytes: after the f32 ones, at an offset
-/// every device's storage-buffer alignment divides.
-pub(crate) const PARAMS64_AT: u64 = 256;
+/// The usage of a live scene's buffers: storage, written by copies, and
+/// read by the copy that grows one.
+pub(crate) const LIVE_USAGE: ash::vk::BufferUsageFlags = ash::vk::BufferUsageFlags::from_raw(
+    ash::vk::BufferUsageFlags::STORAGE_BUFFER.as_raw()
+        | ash::vk::BufferUsageFlags::TRANSFER_DST.as_raw()
+        | ash::vk::BufferUsageFlags::TRANSFER_SRC.as_raw(),
+);
 
 /// The largest staging buffer kept between copies (`Gpu::copy_into`):
 /// live updates and pixel uploads reuse it; a whole scene's upload takes
 /// its own and gives it back.
 const KEPT_STAGING: u64 = 64 << 20;
-
-/// The buffers of an uploaded scene (part): meta, cells, ref_tris,
-/// ref_points, triangles, occupancy bits.
-pub(crate) const SCENE_BUFFERS: usize = 6;
-
-/// The binding of each scene buffer (common.glsl): 5 to 8 are the frame's
-/// own (parameters, output, list, statistics).
-pub(crate) const SCENE_BINDINGS: [u32; SCENE_BUFFERS] = [0, 1, 2, 3, 4, 9];
-
-/// The f64 scene's buffers an f32 pass of the adaptive build reads
-/// (`f64.glsl`): `(index among a part's SCENE_BUFFERS, binding)` for the
-/// metadata, reference points and triangles; cells, references and
-/// occupancy are the f32 scene's.
-pub(crate) const F64_SCENE_BINDINGS: [(usize, u32); 3] = [(0, 10), (3, 11), (4, 12)];
-
-/// The binding of the f64 parameters (at [`PARAMS64_AT`] in the parameter
-/// buffer).
-pub(crate) const PARAMS64_BINDING: u32 = 13;
 
 /// Most dispatches one steady-state timing submission repeats
 /// ([`Gpu::time_dispatches`]).
@@ -107,13 +64,22 @@ impl Buffer {
     }
 }
 
-/// A pipeline's identity: variant name, precision, extra definitions
-/// (run-time compiled when not empty), work-group size.
-#[derive(Clone, Debug, PartialEq, Eq, Hash)]
+/// The definitions variant `v` is compiled with in f64 or f32.
+fn defines(v: &Variant, f64: bool) -> Vec<&'static str> {
+    let mut d = v.defines();
+    if f64 {
+        d.push("USE_F64");
+    }
+    d
+}
+
+/// A pipeline's identity: variant, precision, work-group size. A variant
+/// that is not compiled ([`crate::abi::variant::all`]) is compiled at run
+/// time from its definitions.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub(crate) struct PipelineKey {
-    pub(crate) variant: &'static str,
+    pub(crate) variant: Variant,
     pub(crate) f64: bool,
-    pub(crate) extra: Vec<&'static str>,
     pub(crate) workgroup: [u32; 2],
 }
 
@@ -515,7 +481,7 @@ impl Gpu {
         if self.scatter.is_some() {
             return Ok(());
         }
-        let v = crate::shaders::variant("scatter", false)
+        let v = crate::shaders::compiled(&Variant::of(Program::Scatter), false)
             .ok_or_else(|| VkError::Shader("no variant scatter".into()))?;
         let words = crate::shaders::words(v.spirv)?;
         let d = &self.device;
@@ -679,7 +645,7 @@ impl Gpu {
         let dst = self.buffer(
             name,
             capacity.max(bytes.len() as u64),
-            crate::live::LIVE_USAGE,
+            LIVE_USAGE,
             MemoryLocation::GpuOnly,
         )?;
         let staging = match self.host_buffer("staging", bytes, vk::BufferUsageFlags::TRANSFER_SRC) {
@@ -886,7 +852,7 @@ impl Gpu {
                         }
                     }
                     // Before whatever this submission does with them.
-                    crate::caster::memory_barrier(
+                    memory_barrier(
                         d,
                         self.cmd,
                         (
@@ -981,13 +947,11 @@ impl Gpu {
         // Compile everything first: a broken edit leaves the old pipelines.
         let mut compiled = HashMap::new();
         for key in self.pipelines.keys() {
-            let v = crate::shaders::variant(key.variant, key.f64).expect("known variant");
-            let mut defs: Vec<&str> = v.defines.to_vec();
-            defs.extend(key.extra.iter().copied());
-            if v.f64 {
-                defs.push("USE_F64");
-            }
-            compiled.insert(key.clone(), crate::shaders::compile(&fresh[v.root], &defs)?);
+            let v = key.variant;
+            compiled.insert(
+                *key,
+                crate::shaders::compile(&fresh[v.root()], &defines(&v, key.f64))?,
+            );
         }
         self.reloaded = fresh;
         let old: Vec<_> = self.pipelines.drain().collect();
@@ -1075,27 +1039,22 @@ impl Gpu {
         if let Some(p) = self.pipelines.get(&key) {
             return Ok(*p);
         }
-        let v = crate::shaders::variant(key.variant, key.f64)
-            .ok_or_else(|| VkError::Shader(format!("no variant {}", key.variant)))?;
-        // A compiled twin with the extra definitions (`-mt`: Möller–
-        // Trumbore) spares run-time compilation.
-        let twin = (key.extra == ["TRI_TEST_MT"])
-            .then(|| crate::shaders::variant(&format!("{}-mt", key.variant), key.f64))
-            .flatten();
-        let words = match self.reloaded.get(v.root) {
-            None if key.extra.is_empty() => crate::shaders::words(v.spirv)?,
-            None if twin.is_some() => crate::shaders::words(twin.expect("checked").spirv)?,
-            src => {
+        // A compiled variant spares run-time compilation; one that is not
+        // built (an instrumented build with Möller–Trumbore) or reloaded
+        // sources are compiled here.
+        let v = key.variant;
+        let words = match (
+            self.reloaded.get(v.root()),
+            crate::shaders::compiled(&v, key.f64),
+        ) {
+            (None, Some(c)) => crate::shaders::words(c.spirv)?,
+            (src, _) => {
                 let text = match src {
                     Some(t) => t.as_str(),
-                    None => crate::shaders::embedded_source(v.root).expect("embedded"),
+                    None => crate::shaders::embedded_source(v.root())
+                        .ok_or_else(|| VkError::Shader(format!("no source {}", v.root())))?,
                 };
-                let mut defs: Vec<&str> = v.defines.to_vec();
-                defs.extend(key.extra.iter().copied());
-                if v.f64 {
-                    defs.push("USE_F64");
-                }
-                crate::shaders::compile(text, &defs)?
+                crate::shaders::compile(text, &defines(&v, key.f64))?
             }
         };
         let p = self.make_pipeline(&words, key.workgroup)?;
@@ -1430,6 +1389,33 @@ impl Drop for Gpu {
             self.device.destroy_device(None);
         }
     }
+}
+
+/// Records a global memory barrier from `src` to `dst` (stage, access).
+///
+/// # Safety
+/// `cmd` is in the recording state on device `d`.
+pub(crate) unsafe fn memory_barrier(
+    d: &ash::Device,
+    cmd: vk::CommandBuffer,
+    src: (vk::PipelineStageFlags, vk::AccessFlags),
+    dst: (vk::PipelineStageFlags, vk::AccessFlags),
+) {
+    let b = [vk::MemoryBarrier::default()
+        .src_access_mask(src.1)
+        .dst_access_mask(dst.1)];
+    // SAFETY: the caller records into a live command buffer of `d`.
+    unsafe {
+        d.cmd_pipeline_barrier(
+            cmd,
+            src.0,
+            dst.0,
+            vk::DependencyFlags::empty(),
+            &b,
+            &[],
+            &[],
+        )
+    };
 }
 
 #[cfg(test)]

@@ -42,9 +42,11 @@
 //! - [`shaders`] — the compiled variants (`shaders/*.comp` × definitions ×
 //!   precision, embedded), the embedded flattened sources, run-time
 //!   compilation and [`Gpu::reload`] from disk.
-//! - [`layout`] — the host side of the shader structs beyond `grid::flat`
-//!   (checked against the SPIR-V by a test and against the device by
-//!   `vk-selftest`).
+//! - [`abi`] — plain data shared with the shaders: the bindings, offsets
+//!   and records beyond `grid::flat` ([`abi::layout`], checked against the
+//!   SPIR-V by a test and against the device by `vk-selftest`) and the
+//!   shader variants as structs of their choices ([`abi::Variant`]), the
+//!   one description `build.rs` compiles.
 //!
 //! # Must not know
 //! Classification internals, files, the command line, windowing libraries
@@ -65,23 +67,24 @@
 //! ```
 #![deny(missing_docs)]
 
+pub mod abi;
 mod caster;
 mod device;
 mod glsl;
 mod gpu;
-pub mod layout;
 mod live;
 mod multi;
 pub mod present;
+mod registry;
 mod settings;
 pub mod shaders;
 
-pub use caster::{
-    find, registry, CasterInfo, DeviceFrame, Frame, DEFAULT_CASTER, SPREAD_MAX_RAYS, STAT_COUNTERS,
-};
+pub use abi::layout::JOINED_MAX;
+pub use caster::{DeviceFrame, Frame, SPREAD_MAX_RAYS, STAT_COUNTERS};
 pub use device::{devices, DeviceInfo, DeviceKind, VkError, Vulkan};
-pub use gpu::{Gpu, JOINED_MAX};
+pub use gpu::Gpu;
 pub use live::{LiveHost, UpdateStats};
 pub use multi::MultiGpu;
 pub use present::{Presented, Presenter};
+pub use registry::{find, registry, CasterInfo, DEFAULT_CASTER};
 pub use settings::{AdaptiveMode, Settings, TriangleTest};

@@ -22,7 +22,8 @@
 //! `tests/live.rs` does): an update and a cast never overlap, and a cast
 //! sees the scene before or after an update, never half of it.
 
-use crate::gpu::{Buffer, SCENE_BUFFERS};
+use crate::abi::layout::SCENE_BUFFERS;
+use crate::gpu::{Buffer, LIVE_USAGE};
 use crate::{DeviceFrame, Gpu, VkError};
 use bytemuck::Pod;
 use grid::flat::{
@@ -752,14 +753,6 @@ impl Gpu {
         Ok(())
     }
 }
-
-/// The usage of a live scene's buffers: storage, written by copies, and
-/// read by the copy that grows one.
-pub(crate) const LIVE_USAGE: ash::vk::BufferUsageFlags = ash::vk::BufferUsageFlags::from_raw(
-    ash::vk::BufferUsageFlags::STORAGE_BUFFER.as_raw()
-        | ash::vk::BufferUsageFlags::TRANSFER_DST.as_raw()
-        | ash::vk::BufferUsageFlags::TRANSFER_SRC.as_raw(),
-);
 
 fn no_live() -> VkError {
     VkError::Setting("update_live needs upload_live first (in this precision)".into())

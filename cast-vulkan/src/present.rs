@@ -17,9 +17,11 @@
 //! Must not know: windowing libraries. A window comes as raw handles
 //! (`raw-window-handle`); the caller owns the event loop.
 
-use crate::caster::memory_barrier;
+use crate::abi::{Program, Variant};
 use crate::device::call;
-use crate::gpu::{command_objects, one_set, storage_set_layout, write_storage_set, Buffer};
+use crate::gpu::{
+    command_objects, memory_barrier, one_set, storage_set_layout, write_storage_set, Buffer,
+};
 use crate::{Gpu, VkError};
 use ash::vk;
 use bytemuck::{Pod, Zeroable};
@@ -413,9 +415,9 @@ impl Presenter {
 
     /// # Safety
     /// `d` is the live device of this presenter.
-    unsafe fn module(d: &ash::Device, variant: &str) -> Result<vk::ShaderModule, VkError> {
-        let v = crate::shaders::variant(variant, false)
-            .ok_or_else(|| VkError::Shader(format!("no compiled variant {variant}")))?;
+    unsafe fn module(d: &ash::Device, program: Program) -> Result<vk::ShaderModule, VkError> {
+        let v = crate::shaders::compiled(&Variant::of(program), false)
+            .ok_or_else(|| VkError::Shader(format!("no compiled variant {program:?}")))?;
         let words = crate::shaders::words(v.spirv)?;
         // SAFETY: valid SPIR-V from the build script.
         call("vkCreateShaderModule", unsafe {
@@ -427,7 +429,7 @@ impl Presenter {
     /// `d` is the live device of this presenter.
     unsafe fn make_shade(&self, d: &ash::Device) -> Result<vk::Pipeline, VkError> {
         // SAFETY: the caller's device.
-        let module = unsafe { Self::module(d, "present")? };
+        let module = unsafe { Self::module(d, Program::Present)? };
         // SAFETY: the module and layout are live on the caller's device.
         unsafe { crate::gpu::compute_pipeline(d, module, self.shade_layout) }
     }
@@ -436,9 +438,9 @@ impl Presenter {
     /// `d` is the live device of this presenter.
     unsafe fn make_overlay(&self, d: &ash::Device) -> Result<vk::Pipeline, VkError> {
         // SAFETY: the caller's device.
-        let vert = unsafe { Self::module(d, "overlay-vert")? };
+        let vert = unsafe { Self::module(d, Program::OverlayVert)? };
         // SAFETY: as above.
-        let frag = match unsafe { Self::module(d, "overlay-frag") } {
+        let frag = match unsafe { Self::module(d, Program::OverlayFrag) } {
             Ok(f) => f,
             Err(e) => {
                 // SAFETY: unused.
@@ -890,7 +892,9 @@ impl Presenter {
         let scale = scale.max(1);
         let px = self.width.div_ceil(scale) as u64 * self.height.div_ceil(scale) as u64;
         let out = match gpu.state.out.as_ref() {
-            Some(b) if b.size >= px * std::mem::size_of::<crate::layout::PixelOut>() as u64 => {
+            Some(b)
+                if b.size >= px * std::mem::size_of::<crate::abi::layout::PixelOut>() as u64 =>
+            {
                 b.raw
             }
             _ => {

@@ -3,6 +3,7 @@
 //! `triangle-test`, `validation`, `list-spread`, `adaptive`, `ballot`,
 //! `joined`, `scatter`.
 
+use crate::abi::{Adaptive, Program, Variant};
 use crate::VkError;
 use grid::Precision;
 
@@ -31,21 +32,16 @@ impl TriangleTest {
     /// watertight test, as `cast_cpu::casters::counting::RECAST_TEST`: the arbiter
     /// must be exact at shared edges, where Möller–Trumbore is not in f64
     /// either.
-    pub fn moller_trumbore_in(self, variant: &str, f64: bool) -> bool {
-        let v = variant.strip_suffix("-joined").unwrap_or(variant);
-        let recast = f64 && matches!(v, "single-r64" | "single-big-r64");
+    pub fn moller_trumbore_in(self, variant: &Variant, f64: bool) -> bool {
+        let single = variant.program == Program::Single;
+        let recast = f64 && single && variant.adaptive == Adaptive::Recast;
         match self {
             TriangleTest::Watertight => false,
             TriangleTest::MollerTrumbore => !recast,
             // vk-single's adaptive f32 passes (the recast's and the
             // build's, in core or joined over parts), which watch the
             // edges.
-            TriangleTest::Auto => {
-                !f64 && matches!(
-                    v,
-                    "single-r64" | "single-big-r64" | "single-inline" | "single-big-inline"
-                )
-            }
+            TriangleTest::Auto => !f64 && single && variant.is_adaptive(),
         }
     }
 }
@@ -320,12 +316,19 @@ mod tests {
     /// which stays watertight.
     #[test]
     fn the_automatic_triangle_test_is_moller_trumbore_in_the_adaptive_f32_passes() {
+        let named = |n: &str| {
+            crate::abi::variant::all()
+                .into_iter()
+                .find(|v| v.name() == n)
+                .unwrap_or_else(|| panic!("no variant {n}"))
+        };
         let adaptive = [
             "single-r64",
             "single-big-r64",
             "single-r64-joined",
             "single-inline",
-        ];
+        ]
+        .map(named);
         let others = [
             "single",
             "single-big",
@@ -333,8 +336,9 @@ mod tests {
             "packet",
             "cell",
             "single-stats",
-        ];
-        for v in adaptive {
+        ]
+        .map(named);
+        for v in &adaptive {
             assert!(TriangleTest::Auto.moller_trumbore_in(v, false), "{v}");
         }
         for v in adaptive.iter().chain(&others) {
@@ -348,16 +352,16 @@ mod tests {
                 "{v}"
             );
         }
-        for v in others {
+        for v in &others {
             assert!(!TriangleTest::Auto.moller_trumbore_in(v, false), "{v}");
             assert!(
                 TriangleTest::MollerTrumbore.moller_trumbore_in(v, true),
                 "{v} f64"
             );
         }
-        for v in ["single-r64", "single-big-r64", "single-r64-joined"] {
+        for v in ["single-r64", "single-big-r64", "single-r64-joined"].map(named) {
             assert!(
-                !TriangleTest::MollerTrumbore.moller_trumbore_in(v, true),
+                !TriangleTest::MollerTrumbore.moller_trumbore_in(&v, true),
                 "{v} f64"
             );
         }

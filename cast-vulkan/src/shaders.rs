@@ -4,13 +4,14 @@
 //! other definitions or sources reloaded from disk during development
 //! (`reload`).
 
+use crate::abi::Variant;
 use crate::VkError;
 use std::path::{Path, PathBuf};
 
-/// One compiled variant.
+/// One compiled variant ([`crate::abi::Variant`] in f32 or f64).
 #[derive(Clone, Copy, Debug)]
-pub struct Variant {
-    /// Name (`single`, `nearest`, …).
+pub struct Compiled {
+    /// Its variant's name ([`crate::abi::Variant::name`]).
     pub name: &'static str,
     /// Built with `USE_F64`.
     pub f64: bool,
@@ -25,12 +26,19 @@ pub struct Variant {
 include!(concat!(env!("OUT_DIR"), "/variants.rs"));
 
 /// Every compiled variant.
-pub fn variants() -> &'static [Variant] {
+pub fn variants() -> &'static [Compiled] {
     VARIANTS
 }
 
-/// The variant `name` in f64 or f32.
-pub fn variant(name: &str, f64: bool) -> Option<&'static Variant> {
+/// Variant `v` compiled in f64 or f32, if it is built.
+pub fn compiled(v: &Variant, f64: bool) -> Option<&'static Compiled> {
+    let name = v.name();
+    VARIANTS.iter().find(|c| c.name == name && c.f64 == f64)
+}
+
+/// The compiled variant called `name` (`single`, `layout`, …) in f64 or
+/// f32.
+pub fn variant(name: &str, f64: bool) -> Option<&'static Compiled> {
     VARIANTS.iter().find(|v| v.name == name && v.f64 == f64)
 }
 
@@ -74,10 +82,26 @@ mod tests {
     fn every_caster_has_both_precisions_and_valid_spirv() {
         for c in crate::registry() {
             for f64 in [false, true] {
-                let v = variant(c.variant, f64).unwrap_or_else(|| panic!("{} {f64}", c.name));
+                let v = compiled(&c.variant, f64).unwrap_or_else(|| panic!("{} {f64}", c.name));
                 let w = words(v.spirv).unwrap();
                 assert_eq!(w[0], 0x0723_0203, "SPIR-V magic");
                 assert!(embedded_source(v.root).unwrap().contains("#version 460"));
+            }
+        }
+    }
+
+    /// The table is the description: every variant of `abi::variant::all`
+    /// in both precisions, each built with the variant's definitions, and
+    /// nothing else.
+    #[test]
+    fn the_compiled_table_is_the_variant_description() {
+        let all = crate::abi::variant::all();
+        assert_eq!(VARIANTS.len(), 2 * all.len());
+        for v in &all {
+            for f64 in [false, true] {
+                let c = compiled(v, f64).unwrap_or_else(|| panic!("{}", v.name()));
+                assert_eq!(c.defines, v.defines().as_slice(), "{}", v.name());
+                assert_eq!(c.root, v.root());
             }
         }
     }

@@ -4,7 +4,7 @@
 //! against the Rust definitions, in both precisions. (`vk-selftest` checks
 //! the same against the device.)
 
-use cast_vulkan::layout::{Params, PixelOut};
+use cast_vulkan::abi::layout::{Params, PixelOut};
 use cast_vulkan::shaders::variant;
 use grid::flat::{CellRecord, GridMeta, TriRecord};
 use naga::{Module, TypeInner};
@@ -198,7 +198,7 @@ fn shader_constants_are_the_hosts() {
             let (Some("#define"), Some(name), Some(value)) = (w.next(), w.next(), w.next()) else {
                 continue;
             };
-            let Some(&(_, want)) = cast_vulkan::layout::SHADER_CONSTANTS
+            let Some(&(_, want)) = cast_vulkan::abi::layout::SHADER_CONSTANTS
                 .iter()
                 .find(|(n, _)| *n == name)
             else {
@@ -214,7 +214,7 @@ fn shader_constants_are_the_hosts() {
             seen.insert(name.to_string());
         }
     }
-    for (name, _) in cast_vulkan::layout::SHADER_CONSTANTS {
+    for (name, _) in cast_vulkan::abi::layout::SHADER_CONSTANTS {
         assert!(seen.contains(*name), "no shader defines {name}");
     }
 }

@@ -383,6 +383,30 @@ const LAYERS: &[(&str, &[&[&str]])] = &[
         ],
     ),
     ("cl-embed", &[&["flatten"], &[""]]),
+    (
+        "cast-vulkan",
+        &[
+            &["glsl", "abi::variant", "abi::layout"],
+            &["abi"],
+            &["registry"],
+            &["device"],
+            &["shaders", "settings"],
+            &["gpu"],
+            &["live"],
+            &["caster"],
+            &["multi", "present"],
+            &[""],
+        ],
+    ),
+];
+
+/// Upward edges still to be cut, each `(crate, file module, imported
+/// module)`: `Gpu` holds the casters' state (`caster::State`), and the live
+/// scene's updates return the casters' `DeviceFrame`. The check fails on
+/// any other upward edge and on a listed one that no longer exists.
+const UPWARD_TO_CUT: &[(&str, &str, &str)] = &[
+    ("cast-vulkan", "gpu", "caster"),
+    ("cast-vulkan", "live", "caster"),
 ];
 
 /// The module path of a source file under `src/` (`lib.rs` → `""`,
@@ -547,9 +571,10 @@ fn layer_of(layers: &[&[&str]], path: &str) -> Option<(usize, String)> {
     })
 }
 
-/// The edges a crate's files break: `file → module` where the module's
-/// layer is not below the file's, and the modules the table does not list.
-fn layer_violations(krate: &str, layers: &[&[&str]]) -> Vec<String> {
+/// The edges a crate's files break, each (file's module, imported module,
+/// a line saying so): `file → module` where the module's layer is not
+/// below the file's, and the modules the table does not list.
+fn layer_violations(krate: &str, layers: &[&[&str]]) -> Vec<(String, String, String)> {
     let src = root().join(krate).join("src");
     let mut files = Vec::new();
     let mut stack = vec![src.clone()];
@@ -570,7 +595,11 @@ fn layer_violations(krate: &str, layers: &[&[&str]]) -> Vec<String> {
     for f in &files {
         let me = module_of(&src, f);
         let Some(mine) = layers.iter().position(|l| l.contains(&me.as_str())) else {
-            bad.push(format!("{krate}: module `{me}` is in no layer"));
+            bad.push((
+                me.clone(),
+                String::new(),
+                format!("{krate}: module `{me}` is in no layer"),
+            ));
             continue;
         };
         let text = std::fs::read_to_string(f).unwrap();
@@ -583,10 +612,18 @@ fn layer_violations(krate: &str, layers: &[&[&str]]) -> Vec<String> {
                 None => path.clone(),
             };
             match layer_of(layers, &path) {
-                Some((theirs, m)) if theirs >= mine && m != me => bad.push(format!(
-                    "{krate}: `{me}` (layer {mine}) imports `{path}` (`{m}`, layer {theirs})"
+                Some((theirs, m)) if theirs >= mine && m != me => bad.push((
+                    me.clone(),
+                    m.clone(),
+                    format!(
+                        "{krate}: `{me}` (layer {mine}) imports `{path}` (`{m}`, layer {theirs})"
+                    ),
                 )),
-                None => bad.push(format!("{krate}: `{me}` imports `{path}`, in no layer")),
+                None => bad.push((
+                    me.clone(),
+                    path.clone(),
+                    format!("{krate}: `{me}` imports `{path}`, in no layer"),
+                )),
                 _ => {}
             }
         }
@@ -596,11 +633,35 @@ fn layer_violations(krate: &str, layers: &[&[&str]]) -> Vec<String> {
 
 #[test]
 fn modules_import_only_layers_below_their_own() {
-    let bad: Vec<String> = LAYERS
+    let all: Vec<(String, String, String, String)> = LAYERS
         .iter()
-        .flat_map(|(krate, layers)| layer_violations(krate, layers))
+        .flat_map(|(krate, layers)| {
+            layer_violations(krate, layers)
+                .into_iter()
+                .map(move |(me, m, line)| (krate.to_string(), me, m, line))
+        })
         .collect();
-    assert!(bad.is_empty(), "layer edges broken:\n{}", bad.join("\n"));
+    let listed = |k: &str, me: &str, m: &str| UPWARD_TO_CUT.contains(&(k, me, m));
+    let bad: Vec<&String> = all
+        .iter()
+        .filter(|(k, me, m, _)| !listed(k, me, m))
+        .map(|(.., line)| line)
+        .collect();
+    assert!(
+        bad.is_empty(),
+        "layer edges broken:\n{}",
+        bad.iter()
+            .map(|s| s.as_str())
+            .collect::<Vec<_>>()
+            .join("\n")
+    );
+    for (k, me, m) in UPWARD_TO_CUT {
+        assert!(
+            all.iter()
+                .any(|(k2, me2, m2, _)| (k2.as_str(), me2.as_str(), m2.as_str()) == (*k, *me, *m)),
+            "{k}: `{me}` no longer imports `{m}`: drop it from UPWARD_TO_CUT"
+        );
+    }
 }
 
 /// The check sees an upward import, a sideways one inside a group, and

@@ -1,11 +1,70 @@
 //! The records the host shares with the shaders beyond `grid::flat`'s
-//! (which the shaders read as they are): the frame parameters and the
+//! (which the shaders read as they are): the bindings and offsets of the
+//! buffers, the part table's shape, the frame parameters and the
 //! per-pixel answer. Each mirrors a struct of `shaders/common.glsl` in
 //! scalar block layout; `tests/layout.rs` checks every member offset and
 //! size against the compiled SPIR-V, and `vk-selftest` against the device.
 
 use bytemuck::{Pod, Zeroable};
 use grid::{Camera, Real};
+
+/// Storage-buffer bindings of every caster shader (`common.glsl`; 8 holds
+/// the instrumented build's counters, 9 the scene's occupancy bits; 10 to
+/// 13 the f64 scene's metadata, reference points and triangles and the f64
+/// parameters, which the adaptive build's f64 instance reads, `f64.glsl`;
+/// 14 the joined walk's part table).
+pub(crate) const BINDINGS: u32 = 15;
+
+/// Most out-of-core parts the joined walk takes (the size of its part
+/// table): a scene in more parts is walked pass by pass.
+pub const JOINED_MAX: u32 = 64;
+/// The least alignment of a buffer's device address where the joined walk
+/// may read it (common.glsl's `buffer_reference_align`s).
+pub(crate) const JOINED_ALIGN: u64 = 16;
+
+/// The binding of the joined walk's part table (at [`TABLE_AT`] in the
+/// parameter buffer).
+pub(crate) const TABLE_BINDING: u32 = 14;
+
+/// Where the joined walk's part table starts in the parameter buffer,
+/// bytes (after the f64 parameters, at a multiple of every device's
+/// storage-buffer alignment).
+pub(crate) const TABLE_AT: u64 = 1024;
+
+/// Words of the part table (common.glsl, `caster::joined_table`): the
+/// count and two offsets, the split tree's nodes (at most `JOINED_MAX`, 4
+/// words each), each part's box (6 words each), each part's device
+/// addresses of cells, references, reference points, triangles and
+/// occupancy (5 × 2 words each).
+pub(crate) const TABLE_WORDS: u64 = 3 + 20 * JOINED_MAX as u64;
+
+/// Where the f64 parameters of an adaptive build's pass start in the
+/// parameter buffer (binding 13), bytes: after the f32 ones, at an offset
+/// every device's storage-buffer alignment divides.
+pub(crate) const PARAMS64_AT: u64 = 256;
+
+/// The buffers of an uploaded scene (part): meta, cells, ref_tris,
+/// ref_points, triangles, occupancy bits.
+pub(crate) const SCENE_BUFFERS: usize = 6;
+
+/// The binding of each scene buffer (common.glsl): 5 to 8 are the frame's
+/// own (parameters, output, list, statistics).
+pub(crate) const SCENE_BINDINGS: [u32; SCENE_BUFFERS] = [0, 1, 2, 3, 4, 9];
+
+/// The f64 scene's buffers an f32 pass of the adaptive build reads
+/// (`f64.glsl`): `(index among a part's SCENE_BUFFERS, binding)` for the
+/// metadata, reference points and triangles; cells, references and
+/// occupancy are the f32 scene's.
+pub(crate) const F64_SCENE_BINDINGS: [(usize, u32); 3] = [(0, 10), (3, 11), (4, 12)];
+
+/// The binding of the f64 parameters (at [`PARAMS64_AT`] in the parameter
+/// buffer).
+pub(crate) const PARAMS64_BINDING: u32 = 13;
+
+/// Where the split tree's nodes start in the part table (words).
+pub(crate) const TABLE_NODES: usize = 3;
+/// A part table child that is a part (its index in the low bits).
+pub(crate) const TABLE_LEAF: u32 = 0x8000_0000;
 
 /// `Params` of `common.glsl`: the camera and the frame.
 #[repr(C)]
@@ -159,9 +218,9 @@ pub const SHADER_CONSTANTS: &[(&str, u64)] = &[
     ("COLLECT_MODE_PART_BIG", COLLECT_MODE_PART_BIG as u64),
     ("COLLECT_MODE_FINISH", COLLECT_MODE_FINISH as u64),
     ("ENTRY_CARRY", ENTRY_CARRY as u64),
-    ("PART_TABLE_BINDING", crate::gpu::TABLE_BINDING as u64),
-    ("JOINED_MAX", crate::gpu::JOINED_MAX as u64),
-    ("TABLE_LEAF", crate::caster::TABLE_LEAF as u64),
+    ("PART_TABLE_BINDING", TABLE_BINDING as u64),
+    ("JOINED_MAX", JOINED_MAX as u64),
+    ("TABLE_LEAF", TABLE_LEAF as u64),
 ];
 
 macro_rules! pod {

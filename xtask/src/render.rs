@@ -5,7 +5,7 @@ use crate::progress::Progress;
 use anyhow::{bail, Context, Result};
 use classify::ClassifiedGrid;
 use grid::glam::DVec3;
-use grid::{generate, io, Camera, Cover, GridBuilder, Precision, Resolution, Scene};
+use grid::{generate, io, Camera, Cover, GridBuilder, Precision, PrecisionMode, Resolution, Scene};
 use std::path::Path;
 use std::time::Instant;
 
@@ -255,6 +255,57 @@ pub enum Output {
 
 /// `render`, or with [`Output::Heightmap`] the `heightmap` command.
 pub fn run_as(argv: &[String], output: Output) -> Result<()> {
+    let Some(mut req) = parse(argv, output)? else {
+        return Ok(());
+    };
+    let view = load(&mut req)?;
+    if let Some(n) = req.a.parse_opt::<usize>("animate")? {
+        return replay(&req, &view, n);
+    }
+    let built = build(&req, &view)?;
+    let frames = match (&req.vk, &req.devices) {
+        (Some(settings), Some(list)) => {
+            cast_on_devices(&req, &built, settings, list, &view.camera)?
+        }
+        (Some(settings), None) => cast_on_device(&req, &view, &built, settings)?,
+        (None, _) => cast_on_cpu(&req, &view, &built)?,
+    };
+    report(&req, &view, &built, frames)
+}
+
+/// What the command line asks for, checked before the scene is loaded.
+struct Request {
+    a: Args,
+    output: Output,
+    caster: String,
+    mode: PrecisionMode,
+    /// The Vulkan driver's settings (a Vulkan caster).
+    vk: Option<cast_vulkan::Settings>,
+    /// `--devices`: several drivers.
+    devices: Option<Vec<Option<String>>>,
+    frames: usize,
+    threads: usize,
+    warmup_ms: f64,
+    /// The CPU casters' options (also `--stats`'s triangle test).
+    options: cast_cpu::CastOptions,
+    /// `heightmap --truth N`.
+    truth: Option<u32>,
+}
+
+impl Request {
+    /// The precision of the frame's first pass.
+    fn precision(&self) -> Precision {
+        self.mode.first_pass()
+    }
+
+    fn adaptive(&self) -> bool {
+        self.mode == PrecisionMode::Adaptive
+    }
+}
+
+/// Parses and checks the arguments; `None` when `--list-casters` listed
+/// them and nothing is to be cast.
+fn parse(argv: &[String], output: Output) -> Result<Option<Request>> {
     let heightmap = output == Output::Heightmap;
     let a = if heightmap {
         let a = Args::parse(
@@ -290,14 +341,17 @@ pub fn run_as(argv: &[String], output: Output) -> Result<()> {
         for c in crate::casters::all() {
             println!("{:<14} {:<20} {}", c.name, c.abilities(), c.summary);
         }
-        return Ok(());
+        return Ok(None);
     }
-    let caster = a.get("caster").unwrap_or(cast_cpu::DEFAULT_CASTER);
-    let vk_info = cast_vulkan::find(caster);
-    if cast_cpu::find(caster).is_none() && vk_info.is_none() {
+    let caster = a
+        .get("caster")
+        .unwrap_or(cast_cpu::DEFAULT_CASTER)
+        .to_string();
+    let vk_info = cast_vulkan::find(&caster);
+    if cast_cpu::find(&caster).is_none() && vk_info.is_none() {
         bail!(
             "{}; Vulkan casters: {}",
-            cast_cpu::CastError::UnknownCaster(caster.into()),
+            cast_cpu::CastError::UnknownCaster(caster),
             cast_vulkan::registry()
                 .iter()
                 .map(|c| c.name)
@@ -306,45 +360,17 @@ pub fn run_as(argv: &[String], output: Output) -> Result<()> {
         );
     }
     // `adaptive` casts in f32 and recasts uncertain rays in f64.
-    let mut adaptive = a.get("precision") == Some("adaptive");
-    let mut precision: Precision = if adaptive {
-        Precision::F32
-    } else {
-        a.parse_opt("precision")
-            .map_err(|e| anyhow::anyhow!("{e} (or adaptive)"))?
-            .unwrap_or_default()
-    };
-    if adaptive && !crate::casters::find(caster).is_some_and(|c| c.adaptive) {
+    let mode: PrecisionMode = a.parse_opt("precision")?.unwrap_or_default();
+    if mode == PrecisionMode::Adaptive && !crate::casters::find(&caster).is_some_and(|c| c.adaptive)
+    {
         bail!(
             "--precision adaptive needs {}",
             crate::casters::names(|c| c.adaptive)
         );
     }
-    // The Vulkan driver's settings: --device, --workgroup, --triangle-test
-    // and any `--set key=value`.
-    let mut vk_settings = match vk_info {
+    let vk = match vk_info {
         None => None,
-        Some(_) => {
-            let mut s = cast_vulkan::Settings::default();
-            s.set("caster", caster)?;
-            s.precision = precision;
-            if let Some(d) = a.get("device") {
-                s.set("device", d)?;
-            }
-            if let Some(w) = a.get("workgroup") {
-                s.set("workgroup", w)?;
-            }
-            if let Some(t) = a.get("triangle-test") {
-                s.set("triangle-test", t)?;
-            }
-            if let Some(b) = a.get("memory-budget") {
-                s.set("memory-budget", b)?;
-            }
-            for kv in a.all("set") {
-                s.parse(&kv)?;
-            }
-            Some(s)
-        }
+        Some(_) => Some(vk_settings(&a, &caster, mode)?),
     };
     // Options of the Vulkan driver, refused where they would be ignored.
     if vk_info.is_none() {
@@ -366,153 +392,6 @@ pub fn run_as(argv: &[String], output: Output) -> Result<()> {
         Some(n) => n,
         None => std::thread::available_parallelism().map_or(1, |n| n.get()),
     };
-
-    // heightmap --truth N: checked before the scene is built.
-    let truth: Option<u32> = a.parse_opt("truth")?;
-
-    let t = Instant::now();
-    let (scene, job) = load_scene_job(&a)?;
-    let load_ms = ms(t);
-    for w in &scene.warnings {
-        eprintln!("warning: {w}");
-    }
-    if truth.is_some() && job.is_none() {
-        bail!("heightmap --truth compares with a machining job's envelope: give --gcode (or a scene file's [job])");
-    }
-    let top = if heightmap {
-        Some(crate::heightmap::TopView::of_scene(
-            &scene,
-            a.parse_opt::<f64>("pixel")?,
-        )?)
-    } else {
-        None
-    };
-    let camera = match &top {
-        Some(v) => v.camera,
-        None => camera(&a, &scene)?,
-    };
-    // Beyond f32's reach: f32 is refused, adaptive casts every ray in f64.
-    if let Err(reach) = grid::check_f32_reach(&scene, &camera) {
-        if adaptive {
-            eprintln!(
-                "warning: the scene and camera reach {reach:.3e} scene units, beyond f32's {:.3e}: adaptive casts every ray in f64",
-                grid::F32_MAX_REACH
-            );
-            adaptive = false;
-            precision = Precision::F64;
-            if let Some(s) = &mut vk_settings {
-                s.precision = precision;
-            }
-        } else if precision == Precision::F32 {
-            return Err(cast_cpu::CastError::BeyondF32 { reach }.into());
-        }
-    }
-    let res = resolution(&a, &scene)?;
-    if a.has("no-readback") && vk_settings.is_none() {
-        bail!("--no-readback keeps device frames on the device: a CPU caster has none");
-    }
-    let animate_n = a.parse_opt::<usize>("animate")?;
-    for flag in ["animate-volumes", "animate-from"] {
-        if animate_n.is_none() && a.has(flag) {
-            bail!("--{flag} belongs to --animate N, which is not given");
-        }
-    }
-    if let Some(n) = animate_n {
-        if n == 0 {
-            bail!("--animate must be at least 1");
-        }
-        if a.has("memory-budget") {
-            bail!("--memory-budget splits a built scene into parts; --animate's scene grows on the device in one part");
-        }
-        let volumes = scene.structure_count() as u32 - 1;
-        if volumes == 0 {
-            bail!("--animate replays the scene's volumes: it has none, only the stock");
-        }
-        let from = a.parse_opt::<u32>("animate-from")?.unwrap_or(1);
-        if !(1..=volumes).contains(&from) {
-            bail!("--animate-from {from}: the scene's volumes are 1 to {volumes}");
-        }
-        let replay = Replay {
-            n,
-            limit: a.parse_opt::<usize>("animate-volumes")?,
-            from,
-            lines: job.as_ref().map(|j| j.lines_of.clone()).unwrap_or_default(),
-        };
-        let Some(settings) = &vk_settings else {
-            let classified =
-                cast_cpu::find(caster).is_some_and(|c| c.grid == cast_cpu::GridNeed::Classified);
-            if !classified || adaptive {
-                bail!(
-                    "--animate needs a caster of the classified grid: vk-single, vk-cell, vk-packet, or on the CPU cpu-single, cpu-cell, cpu-packet (f32 or f64)"
-                );
-            }
-            return animate_cpu(&scene, &camera, res, caster, precision, replay, threads);
-        };
-        let readback = !a.has("no-readback");
-        return animate(
-            &scene, &camera, res, settings, caster, precision, replay, readback, threads,
-        );
-    }
-
-    let grid_need = match (cast_cpu::find(caster), vk_info) {
-        (Some(info), _) => info.grid,
-        (None, Some(v)) if v.needs_scene => cast_cpu::GridNeed::Classified,
-        _ => cast_cpu::GridNeed::None,
-    };
-    let classified = grid_need == cast_cpu::GridNeed::Classified && !a.has("no-classify");
-    let cover = if grid_need == cast_cpu::GridNeed::Complete {
-        Cover::All
-    } else {
-        Cover::Stock
-    };
-    let builder = GridBuilder::new(&scene)
-        .resolution(res)
-        .threads(threads)
-        .cover(cover);
-    let shape = builder.shape()?;
-    let (mut grid_ms, mut classify_ms) = (0.0, None);
-    let mut stats = None;
-    let t = Instant::now();
-    let mut bvh = None;
-    let mut flat64 = None;
-    let (flat, cell_refs, grid_bytes, flatten_ms) = if grid_need == cast_cpu::GridNeed::None {
-        (None, 0, 0, 0.0)
-    } else if grid_need == cast_cpu::GridNeed::Bvh {
-        let b = cast_cpu::casters::bvh::BvhScene::build(&scene);
-        grid_ms = ms(t);
-        let bytes = b.bytes();
-        bvh = Some(b);
-        (None, 0, bytes, 0.0)
-    } else if classified {
-        let p = Progress::new("classifying volumes");
-        let update = |f: f64| p.update(f);
-        let mut cg = ClassifiedGrid::new(&scene, shape);
-        cg.build_volumes(&scene, 1..scene.structure_count() as u32, threads, &update);
-        p.finish();
-        classify_ms = Some(ms(t));
-        warn_self_overlapping(&scene, &cg);
-        let s = cg.stats();
-        stats = Some(s);
-        let t = Instant::now();
-        let flat = cast_cpu::Flat::new(&scene, &cg, precision);
-        if adaptive {
-            flat64 = Some(cast_cpu::Flat::new(&scene, &cg, Precision::F64));
-        }
-        (Some(flat), s.cell_refs, s.bytes, ms(t))
-    } else {
-        let p = Progress::new("building grid");
-        let update = |f: f64| p.update(f);
-        let grid = builder.progress(&update).build()?;
-        p.finish();
-        grid_ms = ms(t);
-        let t = Instant::now();
-        let flat = cast_cpu::Flat::new(&scene, &grid, precision);
-        if adaptive {
-            flat64 = Some(cast_cpu::Flat::new(&scene, &grid, Precision::F64));
-        }
-        (Some(flat), grid.ref_count(), grid.heap_bytes(), ms(t))
-    };
-
     let options = cast_cpu::CastOptions {
         packet: a
             .parse_opt("packet")?
@@ -525,43 +404,314 @@ pub fn run_as(argv: &[String], output: Output) -> Result<()> {
                 .map_err(|e: String| anyhow::anyhow!("--triangle-test: {e}"))?,
         },
     };
-    let mut times = Vec::with_capacity(frames);
-    // Of `times`, the Vulkan list passes (recasts, collections).
-    let mut recast_times: Vec<f64> = Vec::new();
-    let mut frame_times = Vec::with_capacity(frames);
-    let mut hits = None;
-    let mut recast = None;
-    // Of those, the rays answered in f64 within the f32 pass (vk-single's
-    // adaptive build).
-    let mut in_pass = None;
-    // A frame asked to stay on the device went the host's lists.
-    let mut host_lists = None;
-    // A frame over out-of-core parts walked them in one pass.
-    let mut joined = None;
-    let mut device = cpu_device(threads);
-    let mut upload_ms = None;
-    let mut overflow_recast = None;
-    let mut parts = None;
-    let mut steady: Option<(f64, f64)> = None;
-    // Untimed frames cast before the timed ones (Vulkan casters).
-    let mut warmup_frames = 0usize;
     let warmup_ms: f64 = a.parse_opt("warmup-ms")?.unwrap_or(DEFAULT_WARMUP_MS);
     if !(0.0..=60_000.0).contains(&warmup_ms) {
         bail!("--warmup-ms must be in 0..=60000");
     }
-    let mut present_ms: Option<f64> = None;
-    // The driver's statistics of the main pass's pipeline (--pipeline-stats).
-    let mut pipeline_stats: Option<serde_json::Value> = None;
-    let mut gpu_stats: Option<[u64; cast_vulkan::STAT_COUNTERS]> = None;
-    let multi = match (&vk_settings, a.get("devices")) {
+    let devices = match (&vk, a.get("devices")) {
         (Some(_), Some(spec)) => Some(device_list(spec)?),
         (None, Some(_)) => bail!("--devices needs a Vulkan caster"),
         _ => None,
     };
-    if let (Some(settings), Some(list)) = (&vk_settings, &multi) {
-        // Several drivers, sort-first (cast_vulkan::MultiGpu).
-        let mut m = cast_vulkan::MultiGpu::new(settings, list)?;
-        device = format!(
+    // heightmap --truth N: checked before the scene is built.
+    let truth: Option<u32> = a.parse_opt("truth")?;
+    Ok(Some(Request {
+        a,
+        output,
+        caster,
+        mode,
+        vk,
+        devices,
+        frames,
+        threads,
+        warmup_ms,
+        options,
+        truth,
+    }))
+}
+
+/// The Vulkan driver's settings: the caster, the precision, --device,
+/// --workgroup, --triangle-test, --memory-budget and any `--set key=value`.
+fn vk_settings(a: &Args, caster: &str, mode: PrecisionMode) -> Result<cast_vulkan::Settings> {
+    let mut s = cast_vulkan::Settings::default();
+    s.set("caster", caster)?;
+    s.precision = mode.first_pass();
+    for key in ["device", "workgroup", "triangle-test", "memory-budget"] {
+        if let Some(v) = a.get(key) {
+            s.set(key, v)?;
+        }
+    }
+    for kv in a.all("set") {
+        s.parse(&kv)?;
+    }
+    Ok(s)
+}
+
+/// The scene and how it is looked at.
+struct View {
+    scene: Scene,
+    job: Option<crate::job::JobInfo>,
+    load_ms: f64,
+    /// `heightmap`: the stock's top view.
+    top: Option<crate::heightmap::TopView>,
+    camera: Camera,
+    res: Resolution,
+}
+
+/// Loads the scene and places the camera. Beyond f32's reach f32 is
+/// refused and adaptive becomes f64 (in `req`).
+fn load(req: &mut Request) -> Result<View> {
+    let a = &req.a;
+    let t = Instant::now();
+    let (scene, job) = load_scene_job(a)?;
+    let load_ms = ms(t);
+    for w in &scene.warnings {
+        eprintln!("warning: {w}");
+    }
+    if req.truth.is_some() && job.is_none() {
+        bail!("heightmap --truth compares with a machining job's envelope: give --gcode (or a scene file's [job])");
+    }
+    let top = if req.output == Output::Heightmap {
+        Some(crate::heightmap::TopView::of_scene(
+            &scene,
+            a.parse_opt::<f64>("pixel")?,
+        )?)
+    } else {
+        None
+    };
+    let camera = match &top {
+        Some(v) => v.camera,
+        None => camera(a, &scene)?,
+    };
+    if let Err(reach) = grid::check_f32_reach(&scene, &camera) {
+        if req.adaptive() {
+            eprintln!(
+                "warning: the scene and camera reach {reach:.3e} scene units, beyond f32's {:.3e}: adaptive casts every ray in f64",
+                grid::F32_MAX_REACH
+            );
+            req.mode = PrecisionMode::F64;
+            if let Some(s) = &mut req.vk {
+                s.precision = Precision::F64;
+            }
+        } else if req.mode == PrecisionMode::F32 {
+            return Err(cast_cpu::CastError::BeyondF32 { reach }.into());
+        }
+    }
+    let res = resolution(&req.a, &scene)?;
+    if req.a.has("no-readback") && req.vk.is_none() {
+        bail!("--no-readback keeps device frames on the device: a CPU caster has none");
+    }
+    for flag in ["animate-volumes", "animate-from"] {
+        if !req.a.has("animate") && req.a.has(flag) {
+            bail!("--{flag} belongs to --animate N, which is not given");
+        }
+    }
+    Ok(View {
+        scene,
+        job,
+        load_ms,
+        top,
+        camera,
+        res,
+    })
+}
+
+/// `--animate N`: the scene's volumes replayed N a frame.
+fn replay(req: &Request, view: &View, n: usize) -> Result<()> {
+    let (a, scene) = (&req.a, &view.scene);
+    if n == 0 {
+        bail!("--animate must be at least 1");
+    }
+    if a.has("memory-budget") {
+        bail!("--memory-budget splits a built scene into parts; --animate's scene grows on the device in one part");
+    }
+    let volumes = scene.structure_count() as u32 - 1;
+    if volumes == 0 {
+        bail!("--animate replays the scene's volumes: it has none, only the stock");
+    }
+    let from = a.parse_opt::<u32>("animate-from")?.unwrap_or(1);
+    if !(1..=volumes).contains(&from) {
+        bail!("--animate-from {from}: the scene's volumes are 1 to {volumes}");
+    }
+    let replay = Replay {
+        n,
+        limit: a.parse_opt::<usize>("animate-volumes")?,
+        from,
+        lines: view
+            .job
+            .as_ref()
+            .map(|j| j.lines_of.clone())
+            .unwrap_or_default(),
+    };
+    let (caster, precision) = (req.caster.as_str(), req.precision());
+    let Some(settings) = &req.vk else {
+        let classified =
+            cast_cpu::find(caster).is_some_and(|c| c.grid == cast_cpu::GridNeed::Classified);
+        if !classified || req.adaptive() {
+            bail!(
+                "--animate needs a caster of the classified grid: vk-single, vk-cell, vk-packet, or on the CPU cpu-single, cpu-cell, cpu-packet (f32 or f64)"
+            );
+        }
+        return animate_cpu(
+            scene,
+            &view.camera,
+            view.res,
+            caster,
+            precision,
+            replay,
+            req.threads,
+        );
+    };
+    let readback = !a.has("no-readback");
+    animate(
+        scene,
+        &view.camera,
+        view.res,
+        settings,
+        caster,
+        precision,
+        replay,
+        readback,
+        req.threads,
+    )
+}
+
+/// The scene as the caster reads it: a classified or complete grid
+/// flattened (both precisions for adaptive), a BVH, or nothing.
+struct Built {
+    shape: grid::GridShape,
+    classified: bool,
+    stats: Option<classify::Stats>,
+    grid_ms: f64,
+    classify_ms: Option<f64>,
+    flatten_ms: f64,
+    flat: Option<cast_cpu::Flat>,
+    flat64: Option<cast_cpu::Flat>,
+    bvh: Option<cast_cpu::casters::bvh::BvhScene>,
+    cell_refs: usize,
+    grid_bytes: usize,
+}
+
+impl Built {
+    fn build_ms(&self) -> f64 {
+        self.grid_ms + self.classify_ms.unwrap_or(0.0) + self.flatten_ms
+    }
+}
+
+/// Builds what the caster casts on.
+fn build(req: &Request, view: &View) -> Result<Built> {
+    let (scene, threads) = (&view.scene, req.threads);
+    let caster = req.caster.as_str();
+    let grid_need = crate::casters::find(caster).map_or(cast_cpu::GridNeed::None, |c| c.grid);
+    let classified = grid_need == cast_cpu::GridNeed::Classified && !req.a.has("no-classify");
+    let cover = if grid_need == cast_cpu::GridNeed::Complete {
+        Cover::All
+    } else {
+        Cover::Stock
+    };
+    let builder = GridBuilder::new(scene)
+        .resolution(view.res)
+        .threads(threads)
+        .cover(cover);
+    let shape = builder.shape()?;
+    let mut b = Built {
+        shape,
+        classified,
+        stats: None,
+        grid_ms: 0.0,
+        classify_ms: None,
+        flatten_ms: 0.0,
+        flat: None,
+        flat64: None,
+        bvh: None,
+        cell_refs: 0,
+        grid_bytes: 0,
+    };
+    let t = Instant::now();
+    let flatten = |b: &mut Built, grid: &dyn grid::CellRefs| {
+        let t = Instant::now();
+        b.flat = Some(cast_cpu::Flat::new(scene, grid, req.precision()));
+        if req.adaptive() {
+            b.flat64 = Some(cast_cpu::Flat::new(scene, grid, Precision::F64));
+        }
+        b.flatten_ms = ms(t);
+    };
+    match grid_need {
+        cast_cpu::GridNeed::None => {}
+        cast_cpu::GridNeed::Bvh => {
+            let bvh = cast_cpu::casters::bvh::BvhScene::build(scene);
+            b.grid_ms = ms(t);
+            b.grid_bytes = bvh.bytes();
+            b.bvh = Some(bvh);
+        }
+        _ if classified => {
+            let p = Progress::new("classifying volumes");
+            let update = |f: f64| p.update(f);
+            let mut cg = ClassifiedGrid::new(scene, shape);
+            cg.build_volumes(scene, 1..scene.structure_count() as u32, threads, &update);
+            p.finish();
+            b.classify_ms = Some(ms(t));
+            warn_self_overlapping(scene, &cg);
+            let s = cg.stats();
+            (b.stats, b.cell_refs, b.grid_bytes) = (Some(s), s.cell_refs, s.bytes);
+            flatten(&mut b, &cg);
+        }
+        _ => {
+            let p = Progress::new("building grid");
+            let update = |f: f64| p.update(f);
+            let grid = builder.progress(&update).build()?;
+            p.finish();
+            b.grid_ms = ms(t);
+            (b.cell_refs, b.grid_bytes) = (grid.ref_count(), grid.heap_bytes());
+            flatten(&mut b, &grid);
+        }
+    }
+    Ok(b)
+}
+
+/// The timed frames and what the cast reported.
+#[derive(Default)]
+struct Frames {
+    hits: Option<grid::HitBuffer>,
+    /// Each timed frame's cast (with its list passes), ms.
+    times: Vec<f64>,
+    /// Of `times`, the Vulkan list passes (recasts, collections).
+    recast_times: Vec<f64>,
+    frame_times: Vec<f64>,
+    recast: Option<usize>,
+    /// Of those, the rays answered in f64 within the f32 pass (vk-single's
+    /// adaptive build).
+    in_pass: Option<usize>,
+    /// A frame asked to stay on the device went the host's lists.
+    host_lists: Option<bool>,
+    /// A frame over out-of-core parts walked them in one pass.
+    joined: Option<bool>,
+    device: String,
+    upload_ms: Option<f64>,
+    overflow_recast: Option<usize>,
+    parts: Option<usize>,
+    steady: Option<(f64, f64)>,
+    /// Untimed frames cast before the timed ones (Vulkan casters).
+    warmup_frames: usize,
+    present_ms: Option<f64>,
+    /// The driver's statistics of the main pass's pipeline
+    /// (--pipeline-stats).
+    pipeline_stats: Option<serde_json::Value>,
+    gpu_stats: Option<[u64; cast_vulkan::STAT_COUNTERS]>,
+}
+
+/// Several drivers, sort-first or sort-last (cast_vulkan::MultiGpu).
+fn cast_on_devices(
+    req: &Request,
+    built: &Built,
+    settings: &cast_vulkan::Settings,
+    list: &[Option<String>],
+    camera: &Camera,
+) -> Result<Frames> {
+    let (caster, precision, adaptive) = (req.caster.as_str(), req.precision(), req.adaptive());
+    let mut m = cast_vulkan::MultiGpu::new(settings, list)?;
+    let mut out = Frames {
+        device: format!(
             "vulkan x{}: {}",
             m.gpus().len(),
             m.gpus()
@@ -569,299 +719,266 @@ pub fn run_as(argv: &[String], output: Output) -> Result<()> {
                 .map(|g| g.info().name.clone())
                 .collect::<Vec<_>>()
                 .join(", ")
-        );
-        // Sort-first when the scene fits every device, sort-last (parts
-        // dealt to the devices, merged by depth) when it does not or a
-        // memory budget asks for parts.
-        let binding = m
-            .gpus()
-            .iter()
-            .map(|g| g.info().max_storage_buffer_range)
-            .min()
-            .unwrap_or(u64::MAX);
-        let fits = flat.as_ref().is_none_or(|f| (f.bytes() as u64) < binding);
-        let dist = match a.get("distribution") {
-            Some("sort-first") => "sort-first",
-            Some("sort-last") => "sort-last",
-            Some(d) => bail!("--distribution {d}: expected sort-first or sort-last"),
-            None if settings.memory_budget.is_some() || !fits => "sort-last",
-            None => "sort-first",
-        };
-        let t = Instant::now();
-        for f in [&flat, &flat64].into_iter().flatten() {
-            if dist == "sort-last" {
-                let b = settings.memory_budget.unwrap_or(binding);
-                parts = Some(match f {
-                    cast_cpu::Flat::F32(g) => m.upload_scene_sort_last(g, b)?,
-                    cast_cpu::Flat::F64(g) => m.upload_scene_sort_last(g, b)?,
-                });
-            } else {
-                match f {
-                    cast_cpu::Flat::F32(g) => m.upload_scene(g)?,
-                    cast_cpu::Flat::F64(g) => m.upload_scene(g)?,
-                }
-            }
-        }
-        upload_ms = Some(ms(t));
-        device = format!("{device} ({dist})");
-        if a.has("no-readback") {
-            bail!(
-                "--no-readback: one device only (several devices merge their frames on the host)"
-            );
-        }
-        if frames > 1 {
-            m.cast(caster, precision, adaptive, &camera)?;
-        }
-        for _ in 0..frames {
-            let f = m.cast(caster, precision, adaptive, &camera)?;
-            times.push(f.cast_ms);
-            frame_times.push(f.frame_ms);
-            if adaptive {
-                recast = Some(f.recast);
-            }
-            overflow_recast = Some(f.overflow_recast);
-            hits = Some(f.hits);
-        }
-    } else if let Some(settings) = &vk_settings {
-        let mut gpu = cast_vulkan::Gpu::new(settings)?;
-        device = format!("vulkan: {}", gpu.info());
-        let t = Instant::now();
-        for f in [&flat, &flat64].into_iter().flatten() {
-            match f {
-                cast_cpu::Flat::F32(g) => gpu.upload_scene(g)?,
-                cast_cpu::Flat::F64(g) => gpu.upload_scene(g)?,
-            }
-        }
-        upload_ms = Some(ms(t));
-        parts = Some(gpu.scene_parts(precision));
-        // With --no-readback the viewer's way: each frame stays on the
-        // device (its recast lists made there), the answers read once
-        // after the last.
-        let on_device = a.has("no-readback");
-        let cast = |gpu: &mut cast_vulkan::Gpu| -> Result<_> {
-            Ok(if on_device {
-                (
-                    gpu.cast_on_device(caster, precision, adaptive, &camera)?,
-                    None,
-                )
-            } else {
-                let f = if adaptive {
-                    gpu.cast_adaptive(caster, &camera)?
-                } else {
-                    gpu.cast(caster, precision, &camera)?
-                };
-                (f.summary(), Some(f.hits))
-            })
-        };
-        // Untimed warm-up frames: the first (pipeline creation and
-        // first-touch costs stay out of the medians), then as many as
-        // fill --warmup-ms after it, so that a GPU left idle while its
-        // pipelines compiled (seconds on a cold driver cache) has time to
-        // raise its clocks (with one warm-up frame, the H100's first
-        // adaptive process on a fresh machine ran ~5x the later ones'
-        // time; cause unconfirmed). The first frame's compilation used to
-        // count as warm-up: a cold cache left one frame only.
-        if frames > 1 {
-            cast(&mut gpu)?;
-            warmup_frames += 1;
-            let w = Instant::now();
-            while ms(w) < warmup_ms && warmup_frames < MAX_WARMUP_FRAMES {
-                cast(&mut gpu)?;
-                warmup_frames += 1;
-            }
-        }
-        for _ in 0..frames {
-            let (f, h) = cast(&mut gpu)?;
-            times.push(f.cast_ms + f.recast_ms);
-            recast_times.push(f.recast_ms);
-            frame_times.push(f.frame_ms);
-            if adaptive {
-                recast = Some(f.recast);
-                in_pass = Some(f.in_pass);
-            }
-            overflow_recast = Some(f.overflow_recast);
-            if on_device {
-                host_lists = Some(f.host_lists);
-            }
-            joined = Some(f.joined);
-            if f.unresolved > 0 {
-                eprintln!(
-                    "warning: {} pixels overflowed the large per-ray buffers and are shown as misses",
-                    f.unresolved
-                );
-            }
-            hits = h;
-        }
-        if on_device {
-            hits = Some(gpu.read_hits(&camera)?);
-        }
-        if caster == "vk-selftest" {
-            eprintln!(
-                "vk-selftest: host and device layouts agree ({})",
-                gpu.info().name
-            );
-        } else if !adaptive && gpu.scene_parts(precision) <= 1 && frames > 1 {
-            // Steady state: dispatches back to back, clocks up.
-            if let Ok(mut v) =
-                gpu.time_dispatches(caster, precision, &camera, frames.min(64) as u32)
-            {
-                let min = v.iter().copied().fold(f64::INFINITY, f64::min);
-                steady = Some((median(&mut v), min));
-            }
-        }
-        if a.has("stats") && caster == "vk-single" && !adaptive {
-            // The instrumented build: the same counters, on the device.
-            gpu_stats = Some(gpu.cast_stats(precision, &camera)?);
-        }
-        if a.has("pipeline-stats") {
-            pipeline_stats = Some(match gpu.pipeline_statistics(caster, precision, adaptive) {
-                Ok(v) => serde_json::json!(v
-                    .into_iter()
-                    .map(|(k, v)| (k, serde_json::Value::String(v)))
-                    .collect::<serde_json::Map<_, _>>()),
-                Err(e) => serde_json::json!({ "error": e.to_string() }),
+        ),
+        ..Frames::default()
+    };
+    // Sort-first when the scene fits every device, sort-last (parts dealt
+    // to the devices, merged by depth) when it does not or a memory budget
+    // asks for parts.
+    let binding = m
+        .gpus()
+        .iter()
+        .map(|g| g.info().max_storage_buffer_range)
+        .min()
+        .unwrap_or(u64::MAX);
+    let fits = built
+        .flat
+        .as_ref()
+        .is_none_or(|f| (f.bytes() as u64) < binding);
+    let dist = match req.a.get("distribution") {
+        Some("sort-first") => "sort-first",
+        Some("sort-last") => "sort-last",
+        Some(d) => bail!("--distribution {d}: expected sort-first or sort-last"),
+        None if settings.memory_budget.is_some() || !fits => "sort-last",
+        None => "sort-first",
+    };
+    let t = Instant::now();
+    for f in [&built.flat, &built.flat64].into_iter().flatten() {
+        if dist == "sort-last" {
+            let b = settings.memory_budget.unwrap_or(binding);
+            out.parts = Some(match f {
+                cast_cpu::Flat::F32(g) => m.upload_scene_sort_last(g, b)?,
+                cast_cpu::Flat::F64(g) => m.upload_scene_sort_last(g, b)?,
             });
-        }
-        if a.has("present") && caster != "vk-selftest" {
-            // The viewer's presentation of the last frame, off screen:
-            // shading on the device, overlay pass, composite.
-            let mut p = cast_vulkan::Presenter::headless(&mut gpu, camera.width, camera.height)?;
-            let r = (|| -> Result<f64> {
-                p.set_scene(&mut gpu, &scene)?;
-                let mut v = Vec::new();
-                for _ in 0..frames.max(2) {
-                    if let cast_vulkan::Presented::Shown { ms } = p.present(&mut gpu, &camera)? {
-                        v.push(ms);
-                    }
-                }
-                v.remove(0);
-                Ok(median(&mut v))
-            })();
-            p.destroy(&mut gpu);
-            present_ms = Some(r?);
+        } else {
+            match f {
+                cast_cpu::Flat::F32(g) => m.upload_scene(g)?,
+                cast_cpu::Flat::F64(g) => m.upload_scene(g)?,
+            }
         }
     }
-    for _ in 0..if vk_settings.is_some() { 0 } else { frames } {
+    out.upload_ms = Some(ms(t));
+    out.device = format!("{} ({dist})", out.device);
+    if req.a.has("no-readback") {
+        bail!("--no-readback: one device only (several devices merge their frames on the host)");
+    }
+    if req.frames > 1 {
+        m.cast(caster, precision, adaptive, camera)?;
+    }
+    for _ in 0..req.frames {
+        let f = m.cast(caster, precision, adaptive, camera)?;
+        out.times.push(f.cast_ms);
+        out.frame_times.push(f.frame_ms);
+        if adaptive {
+            out.recast = Some(f.recast);
+        }
+        out.overflow_recast = Some(f.overflow_recast);
+        out.hits = Some(f.hits);
+    }
+    Ok(out)
+}
+
+/// One Vulkan driver: warm-up, the timed frames, and what `--stats`,
+/// `--pipeline-stats` and `--present` ask of the device.
+fn cast_on_device(
+    req: &Request,
+    view: &View,
+    built: &Built,
+    settings: &cast_vulkan::Settings,
+) -> Result<Frames> {
+    let (a, camera) = (&req.a, &view.camera);
+    let (caster, precision, adaptive) = (req.caster.as_str(), req.precision(), req.adaptive());
+    let mut gpu = cast_vulkan::Gpu::new(settings)?;
+    let mut out = Frames {
+        device: format!("vulkan: {}", gpu.info()),
+        ..Frames::default()
+    };
+    let t = Instant::now();
+    for f in [&built.flat, &built.flat64].into_iter().flatten() {
+        match f {
+            cast_cpu::Flat::F32(g) => gpu.upload_scene(g)?,
+            cast_cpu::Flat::F64(g) => gpu.upload_scene(g)?,
+        }
+    }
+    out.upload_ms = Some(ms(t));
+    out.parts = Some(gpu.scene_parts(precision));
+    // With --no-readback the viewer's way: each frame stays on the device
+    // (its recast lists made there), the answers read once after the last.
+    let on_device = a.has("no-readback");
+    let cast = |gpu: &mut cast_vulkan::Gpu| -> Result<_> {
+        Ok(if on_device {
+            (
+                gpu.cast_on_device(caster, precision, adaptive, camera)?,
+                None,
+            )
+        } else {
+            let f = if adaptive {
+                gpu.cast_adaptive(caster, camera)?
+            } else {
+                gpu.cast(caster, precision, camera)?
+            };
+            (f.summary(), Some(f.hits))
+        })
+    };
+    // Untimed warm-up frames: the first (pipeline creation and first-touch
+    // costs stay out of the medians), then as many as fill --warmup-ms
+    // after it, so that a GPU left idle while its pipelines compiled
+    // (seconds on a cold driver cache) has time to raise its clocks (with
+    // one warm-up frame, the H100's first adaptive process on a fresh
+    // machine ran ~5x the later ones' time; cause unconfirmed). The first
+    // frame's compilation used to count as warm-up: a cold cache left one
+    // frame only.
+    if req.frames > 1 {
+        cast(&mut gpu)?;
+        out.warmup_frames += 1;
+        let w = Instant::now();
+        while ms(w) < req.warmup_ms && out.warmup_frames < MAX_WARMUP_FRAMES {
+            cast(&mut gpu)?;
+            out.warmup_frames += 1;
+        }
+    }
+    for _ in 0..req.frames {
+        let (f, h) = cast(&mut gpu)?;
+        out.times.push(f.cast_ms + f.recast_ms);
+        out.recast_times.push(f.recast_ms);
+        out.frame_times.push(f.frame_ms);
+        if adaptive {
+            out.recast = Some(f.recast);
+            out.in_pass = Some(f.in_pass);
+        }
+        out.overflow_recast = Some(f.overflow_recast);
+        if on_device {
+            out.host_lists = Some(f.host_lists);
+        }
+        out.joined = Some(f.joined);
+        if f.unresolved > 0 {
+            eprintln!(
+                "warning: {} pixels overflowed the large per-ray buffers and are shown as misses",
+                f.unresolved
+            );
+        }
+        out.hits = h;
+    }
+    if on_device {
+        out.hits = Some(gpu.read_hits(camera)?);
+    }
+    if caster == "vk-selftest" {
+        eprintln!(
+            "vk-selftest: host and device layouts agree ({})",
+            gpu.info().name
+        );
+    } else if !adaptive && gpu.scene_parts(precision) <= 1 && req.frames > 1 {
+        // Steady state: dispatches back to back, clocks up.
+        if let Ok(mut v) = gpu.time_dispatches(caster, precision, camera, req.frames.min(64) as u32)
+        {
+            let min = v.iter().copied().fold(f64::INFINITY, f64::min);
+            out.steady = Some((median(&mut v), min));
+        }
+    }
+    if a.has("stats") && caster == "vk-single" && !adaptive {
+        // The instrumented build: the same counters, on the device.
+        out.gpu_stats = Some(gpu.cast_stats(precision, camera)?);
+    }
+    if a.has("pipeline-stats") {
+        out.pipeline_stats = Some(match gpu.pipeline_statistics(caster, precision, adaptive) {
+            Ok(v) => serde_json::json!(v
+                .into_iter()
+                .map(|(k, v)| (k, serde_json::Value::String(v)))
+                .collect::<serde_json::Map<_, _>>()),
+            Err(e) => serde_json::json!({ "error": e.to_string() }),
+        });
+    }
+    if a.has("present") && caster != "vk-selftest" {
+        // The viewer's presentation of the last frame, off screen: shading
+        // on the device, overlay pass, composite.
+        let mut p = cast_vulkan::Presenter::headless(&mut gpu, camera.width, camera.height)?;
+        let r = (|| -> Result<f64> {
+            p.set_scene(&mut gpu, &view.scene)?;
+            let mut v = Vec::new();
+            for _ in 0..req.frames.max(2) {
+                if let cast_vulkan::Presented::Shown { ms } = p.present(&mut gpu, camera)? {
+                    v.push(ms);
+                }
+            }
+            v.remove(0);
+            Ok(median(&mut v))
+        })();
+        p.destroy(&mut gpu);
+        out.present_ms = Some(r?);
+    }
+    Ok(out)
+}
+
+/// A CPU caster's timed frames.
+fn cast_on_cpu(req: &Request, view: &View, built: &Built) -> Result<Frames> {
+    let (scene, camera, threads) = (&view.scene, &view.camera, req.threads);
+    let caster = req.caster.as_str();
+    let mut out = Frames {
+        device: cpu_device(threads),
+        ..Frames::default()
+    };
+    for _ in 0..req.frames {
         let t = Instant::now();
-        let h = match (&bvh, &flat, &flat64) {
+        let h = match (&built.bvh, &built.flat, &built.flat64) {
             (_, Some(cast_cpu::Flat::F32(f32g)), Some(cast_cpu::Flat::F64(f64g))) => {
                 let (h, n) = cast_cpu::cast_adaptive(
-                    caster, &scene, f32g, f64g, &camera, threads, &options,
+                    caster,
+                    scene,
+                    f32g,
+                    f64g,
+                    camera,
+                    threads,
+                    &req.options,
                 )?;
-                recast = Some(n);
+                out.recast = Some(n);
                 h
             }
-            (Some(b), _, _) => cast_cpu::cast_bvh(&scene, b, precision, &camera, threads)?,
+            (Some(b), _, _) => cast_cpu::cast_bvh(scene, b, req.precision(), camera, threads)?,
             _ => cast_cpu::cast_with(
                 caster,
-                &scene,
-                flat.as_ref(),
-                precision,
-                &camera,
+                scene,
+                built.flat.as_ref(),
+                req.precision(),
+                camera,
                 threads,
-                &options,
+                &req.options,
             )?,
         };
-        times.push(ms(t));
-        frame_times.push(ms(t));
-        hits = Some(h);
+        out.times.push(ms(t));
+        out.frame_times.push(ms(t));
+        out.hits = Some(h);
     }
-    let hits = hits.expect("at least one frame");
-    let cast_ms_min = times.iter().copied().fold(f64::INFINITY, f64::min);
-    let cast_ms = median(&mut times);
-    let frame_ms = median(&mut frame_times);
-    let recast_ms = (!recast_times.is_empty()).then(|| median(&mut recast_times));
+    Ok(out)
+}
+
+/// Writes the images, checks against `--reference`, and prints the
+/// summary (`--json`) or a line.
+fn report(req: &Request, view: &View, built: &Built, mut frames: Frames) -> Result<()> {
+    let (a, scene, camera) = (&req.a, &view.scene, &view.camera);
+    let hits = frames.hits.take().expect("at least one frame");
+    let cast_ms_min = frames.times.iter().copied().fold(f64::INFINITY, f64::min);
+    let cast_ms = median(&mut frames.times);
+    let frame_ms = median(&mut frames.frame_times);
+    let recast_ms = (!frames.recast_times.is_empty()).then(|| median(&mut frames.recast_times));
 
     let accuracy = match a.get("reference") {
         None => None,
         Some(r) => Some(accuracy_against(
-            r, &scene, &camera, &hits, precision, threads,
+            r,
+            scene,
+            camera,
+            &hits,
+            req.precision(),
+            req.threads,
         )?),
     };
-
-    let mut heights = None;
-    if let Some(v) = &top {
-        heights = Some(v.write(
-            &hits,
-            a.get("exr").map(Path::new),
-            a.get("png").map(Path::new),
-        )?);
-        if let Some(exr) = a.get("hits") {
-            io::write_exr(Path::new(exr), &hits)?;
-        }
-    } else {
-        if let Some(png) = a.get("png") {
-            io::write_png(
-                Path::new(png),
-                hits.width,
-                hits.height,
-                &hits.shade(&scene, &camera),
-            )?;
-        }
-        if let Some(exr) = a.get("exr") {
-            io::write_exr(Path::new(exr), &hits)?;
-        }
-    }
-    if hits.hit_count() == 0 {
-        let inside = scene.stock_bounds().contains(camera.eye);
-        eprintln!(
-            "warning: no pixel sees the part: the eye {:?} looks at {:?}{}",
-            camera.eye.to_array(),
-            camera.target.to_array(),
-            if inside {
-                " from inside the stock's box (from within the material a ray sees nothing)"
-            } else {
-                ""
-            }
-        );
-    }
-    let summary = serde_json::json!({
-        "scene": scene.name,
-        "caster": caster,
-        "precision": if adaptive { "adaptive" } else { precision.name() },
-        "recast_rays": recast,
-        "recast_in_pass": in_pass,
-        "host_lists": host_lists,
-        "joined": joined,
-        "device": device,
-        "width": camera.width,
-        "height": camera.height,
-        "structures": scene.structure_count(),
-        "triangles": scene.triangle_count(),
-        "grid": shape.dims,
-        "cell_refs": cell_refs,
-        "classified": classified,
-        "cells_outside": stats.map(|s| s.outside),
-        "cells_surface": stats.map(|s| s.surface),
-        "cells_inside": stats.map(|s| s.inside),
-        "classify_ms": classify_ms,
-        "build_ms": grid_ms + classify_ms.unwrap_or(0.0) + flatten_ms,
-        "cast_ms": cast_ms,
-        "cast_ms_min": cast_ms_min,
-        "recast_ms": recast_ms,
-        "frame_ms": frame_ms,
-        "upload_ms": upload_ms,
-        "overflow_recast": overflow_recast,
-        "parts": parts,
-        "cast_ms_steady": steady.map(|s| s.0),
-        "present_ms": present_ms,
-        "pipeline_stats": pipeline_stats,
-        "cast_ms_steady_min": steady.map(|s| s.1),
-        "frames": frames,
-        "warmup_frames": warmup_frames,
-        "load_ms": load_ms,
-        "grid_ms": grid_ms,
-        "flatten_ms": flatten_ms,
-        "grid_bytes": grid_bytes,
-        "flat_bytes": flat.as_ref().map_or(0, |f| f.bytes()),
-        "hit_pixels": hits.hit_count(),
-        "threads": threads,
-        "peak_rss_bytes": peak_rss_bytes(),
-    });
-    let mut summary = summary;
-    if let (Some(v), Some(h)) = (&top, &heights) {
+    let heights = write_images(req, view, &hits)?;
+    let f = &frames;
+    let times = (cast_ms, cast_ms_min, recast_ms, frame_ms);
+    let mut summary = summary_json(req, view, built, f, &hits, times);
+    if let (Some(v), Some(h)) = (&view.top, &heights) {
         summary["heightmap"] = v.json(h);
-        if let (Some(stride), Some(j)) = (truth, &job) {
+        if let (Some(stride), Some(j)) = (req.truth, &view.job) {
             let env = gcode_job::Envelope::new(&j.job, &j.tools);
             let t = Instant::now();
             let check = v.check_truth(h, &env, j.tolerance, stride);
@@ -869,7 +986,7 @@ pub fn run_as(argv: &[String], output: Output) -> Result<()> {
             summary["truth"]["ms"] = ms(t).into();
         }
     }
-    if let Some(j) = &job {
+    if let Some(j) = &view.job {
         summary["moves"] = j.moves.into();
         summary["volumes"] = j.lines_of.len().into();
         summary["program_lines"] = j.lines.into();
@@ -878,79 +995,18 @@ pub fn run_as(argv: &[String], output: Output) -> Result<()> {
         summary["gcode_ms"] = j.gcode_ms.into();
         summary["sweep_ms"] = j.sweep_ms.into();
     }
-    // --stats: cpu-single's (= vk-single's) work per ray, one thread.
     if a.has("stats") {
-        let test = options.triangle_test;
-        let mut recast_stats = None;
-        let st = match (&flat, &flat64) {
-            (Some(cast_cpu::Flat::F32(f)), Some(cast_cpu::Flat::F64(f64g))) => {
-                // Adaptive: the recast rays' work apart, per recast ray.
-                let a = cast_cpu::casters::counting::adaptive_stats(f, f64g, &camera, test);
-                recast_stats = Some(serde_json::json!({
-                    "uncertain_f32_per_ray": per_ray_json(&a.uncertain),
-                    "recast_f64_per_ray": per_ray_json(&a.recast),
-                }));
-                a.all
-            }
-            (Some(cast_cpu::Flat::F32(f)), _) => {
-                cast_cpu::casters::counting::frame_stats(f, &camera, test)
-            }
-            (Some(cast_cpu::Flat::F64(f)), _) => {
-                cast_cpu::casters::counting::frame_stats(f, &camera, test)
-            }
-            (None, _) => bail!("--stats needs a grid caster"),
-        };
-        if let Some(obj) = summary.as_object_mut() {
-            obj.insert("stats_per_ray".into(), per_ray_json(&st));
-            if let Some(r) = recast_stats {
-                obj.insert("adaptive_stats".into(), r);
-            }
-            if let Some(g) = gpu_stats {
-                // The device's counters come in RayStats' order.
-                let st = cast_cpu::count::RayStats {
-                    rays: g[0],
-                    cells: g[1],
-                    surface_cells: g[2],
-                    refs: g[3],
-                    tests: g[4],
-                    events: g[5],
-                    secondary_groups: g[6],
-                    secondary_refs: g[7],
-                };
-                let mut per = per_ray_json(&st);
-                if g[8] > 0 {
-                    // The clocked build: subgroup clock ticks per ray, the
-                    // cells' work what the walk and part changes leave.
-                    let tick = |x: u64| 16.0 * x as f64 / st.rays.max(1) as f64;
-                    per["clock_ray"] = tick(g[8]).into();
-                    per["clock_walk"] = tick(g[9]).into();
-                    per["clock_parts"] = tick(g[10]).into();
-                    per["clock_cells"] = (tick(g[8]) - tick(g[9]) - tick(g[10])).into();
-                }
-                obj.insert("gpu_stats_per_ray".into(), per);
-            }
-        }
-    }
-    if let (Some((name, acc)), Some(obj)) = (&accuracy, summary.as_object_mut()) {
-        obj.insert("reference".into(), serde_json::json!(name));
-        obj.insert("wrong_pixels".into(), serde_json::json!(acc.wrong));
-        // Where the first few are, as [x, y] (for a look with --eye/--size
-        // or the debugger).
-        obj.insert(
-            "wrong_at".into(),
-            serde_json::json!(acc.listed_wrong_xy(hits.width)),
-        );
-        obj.insert(
-            "wrong_percent".into(),
-            serde_json::json!(acc.wrong_percent()),
-        );
-        obj.insert("grazing_pixels".into(), serde_json::json!(acc.grazing));
-        obj.insert(
-            "wrong_grazing_pixels".into(),
-            serde_json::json!(acc.wrong_grazing),
-        );
+        add_stats(&mut summary, req, built, camera, f.gpu_stats)?;
     }
     if let Some((name, acc)) = &accuracy {
+        summary["reference"] = serde_json::json!(name);
+        summary["wrong_pixels"] = serde_json::json!(acc.wrong);
+        // Where the first few are, as [x, y] (for a look with --eye/--size
+        // or the debugger).
+        summary["wrong_at"] = serde_json::json!(acc.listed_wrong_xy(hits.width));
+        summary["wrong_percent"] = serde_json::json!(acc.wrong_percent());
+        summary["grazing_pixels"] = serde_json::json!(acc.grazing);
+        summary["wrong_grazing_pixels"] = serde_json::json!(acc.wrong_grazing);
         if !a.has("json") {
             eprintln!(
                 "against {name}: {} wrong pixels ({:.4} %) outside {} grazing, {} wrong among them",
@@ -969,13 +1025,168 @@ pub fn run_as(argv: &[String], output: Output) -> Result<()> {
             scene.name,
             scene.structure_count(),
             scene.triangle_count(),
-            shape.dims,
-            cell_refs,
-            grid_ms + classify_ms.unwrap_or(0.0) + flatten_ms,
+            built.shape.dims,
+            built.cell_refs,
+            built.build_ms(),
             cast_ms,
-            caster,
-            precision
+            req.caster,
+            req.precision()
         );
+    }
+    Ok(())
+}
+
+/// The JSON summary's fields common to every cast; `times` are the cast's
+/// median and least, the list passes' median and the frame's median, ms.
+fn summary_json(
+    req: &Request,
+    view: &View,
+    built: &Built,
+    f: &Frames,
+    hits: &grid::HitBuffer,
+    (cast_ms, cast_ms_min, recast_ms, frame_ms): (f64, f64, Option<f64>, f64),
+) -> serde_json::Value {
+    let (scene, camera) = (&view.scene, &view.camera);
+    serde_json::json!({
+        "scene": scene.name,
+        "caster": req.caster,
+        "precision": req.mode.name(),
+        "recast_rays": f.recast,
+        "recast_in_pass": f.in_pass,
+        "host_lists": f.host_lists,
+        "joined": f.joined,
+        "device": f.device,
+        "width": camera.width,
+        "height": camera.height,
+        "structures": scene.structure_count(),
+        "triangles": scene.triangle_count(),
+        "grid": built.shape.dims,
+        "cell_refs": built.cell_refs,
+        "classified": built.classified,
+        "cells_outside": built.stats.map(|s| s.outside),
+        "cells_surface": built.stats.map(|s| s.surface),
+        "cells_inside": built.stats.map(|s| s.inside),
+        "classify_ms": built.classify_ms,
+        "build_ms": built.build_ms(),
+        "cast_ms": cast_ms,
+        "cast_ms_min": cast_ms_min,
+        "recast_ms": recast_ms,
+        "frame_ms": frame_ms,
+        "upload_ms": f.upload_ms,
+        "overflow_recast": f.overflow_recast,
+        "parts": f.parts,
+        "cast_ms_steady": f.steady.map(|s| s.0),
+        "present_ms": f.present_ms,
+        "pipeline_stats": f.pipeline_stats,
+        "cast_ms_steady_min": f.steady.map(|s| s.1),
+        "frames": req.frames,
+        "warmup_frames": f.warmup_frames,
+        "load_ms": view.load_ms,
+        "grid_ms": built.grid_ms,
+        "flatten_ms": built.flatten_ms,
+        "grid_bytes": built.grid_bytes,
+        "flat_bytes": built.flat.as_ref().map_or(0, |f| f.bytes()),
+        "hit_pixels": hits.hit_count(),
+        "threads": req.threads,
+        "peak_rss_bytes": peak_rss_bytes(),
+    })
+}
+
+/// Writes `--png`, `--exr` (and a height map's `--hits`); warns when no
+/// pixel sees the part. Returns a height map's heights.
+fn write_images(req: &Request, view: &View, hits: &grid::HitBuffer) -> Result<Option<Vec<f32>>> {
+    let (a, scene, camera) = (&req.a, &view.scene, &view.camera);
+    let mut heights = None;
+    if let Some(v) = &view.top {
+        heights = Some(v.write(
+            hits,
+            a.get("exr").map(Path::new),
+            a.get("png").map(Path::new),
+        )?);
+        if let Some(exr) = a.get("hits") {
+            io::write_exr(Path::new(exr), hits)?;
+        }
+    } else {
+        if let Some(png) = a.get("png") {
+            io::write_png(
+                Path::new(png),
+                hits.width,
+                hits.height,
+                &hits.shade(scene, camera),
+            )?;
+        }
+        if let Some(exr) = a.get("exr") {
+            io::write_exr(Path::new(exr), hits)?;
+        }
+    }
+    if hits.hit_count() == 0 {
+        let inside = scene.stock_bounds().contains(camera.eye);
+        eprintln!(
+            "warning: no pixel sees the part: the eye {:?} looks at {:?}{}",
+            camera.eye.to_array(),
+            camera.target.to_array(),
+            if inside {
+                " from inside the stock's box (from within the material a ray sees nothing)"
+            } else {
+                ""
+            }
+        );
+    }
+    Ok(heights)
+}
+
+/// `--stats`: cpu-single's (= vk-single's) work per ray, one thread, and
+/// the device's own counters where it counted.
+fn add_stats(
+    summary: &mut serde_json::Value,
+    req: &Request,
+    built: &Built,
+    camera: &Camera,
+    gpu_stats: Option<[u64; cast_vulkan::STAT_COUNTERS]>,
+) -> Result<()> {
+    let test = req.options.triangle_test;
+    let st = match (&built.flat, &built.flat64) {
+        (Some(cast_cpu::Flat::F32(f)), Some(cast_cpu::Flat::F64(f64g))) => {
+            // Adaptive: the recast rays' work apart, per recast ray.
+            let a = cast_cpu::casters::counting::adaptive_stats(f, f64g, camera, test);
+            summary["adaptive_stats"] = serde_json::json!({
+                "uncertain_f32_per_ray": per_ray_json(&a.uncertain),
+                "recast_f64_per_ray": per_ray_json(&a.recast),
+            });
+            a.all
+        }
+        (Some(cast_cpu::Flat::F32(f)), _) => {
+            cast_cpu::casters::counting::frame_stats(f, camera, test)
+        }
+        (Some(cast_cpu::Flat::F64(f)), _) => {
+            cast_cpu::casters::counting::frame_stats(f, camera, test)
+        }
+        (None, _) => bail!("--stats needs a grid caster"),
+    };
+    summary["stats_per_ray"] = per_ray_json(&st);
+    if let Some(g) = gpu_stats {
+        // The device's counters come in RayStats' order.
+        let st = cast_cpu::count::RayStats {
+            rays: g[0],
+            cells: g[1],
+            surface_cells: g[2],
+            refs: g[3],
+            tests: g[4],
+            events: g[5],
+            secondary_groups: g[6],
+            secondary_refs: g[7],
+        };
+        let mut per = per_ray_json(&st);
+        if g[8] > 0 {
+            // The clocked build: subgroup clock ticks per ray, the cells'
+            // work what the walk and part changes leave.
+            let tick = |x: u64| 16.0 * x as f64 / st.rays.max(1) as f64;
+            per["clock_ray"] = tick(g[8]).into();
+            per["clock_walk"] = tick(g[9]).into();
+            per["clock_parts"] = tick(g[10]).into();
+            per["clock_cells"] = (tick(g[8]) - tick(g[9]) - tick(g[10])).into();
+        }
+        summary["gpu_stats_per_ray"] = per;
     }
     Ok(())
 }

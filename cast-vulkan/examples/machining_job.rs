@@ -48,7 +48,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         // The frame of the volumes before `shown`; meanwhile the next
         // batch is classified and its update prepared on the host.
         let (frame, classified) =
-            gpu.cast_on_device_while("vk-single", Precision::F32, false, &camera, |host| {
+            gpu.cast_on_device_while("vk-single", Precision::F32, &camera, |host| {
                 if next >= volumes {
                     return Ok(None);
                 }

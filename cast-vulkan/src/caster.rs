@@ -13,17 +13,17 @@ use crate::abi::layout::{
     BINDINGS, F64_SCENE_BINDINGS, JOINED_MAX, PARAMS64_AT, PARAMS64_BINDING, SCENE_BINDINGS,
     SCENE_BUFFERS, TABLE_AT, TABLE_BINDING, TABLE_LEAF, TABLE_NODES, TABLE_WORDS,
 };
-use crate::abi::{Adaptive, Program, Stats, Variant};
+use crate::abi::{Program, Stats, Variant};
 use crate::gpu::{memory_barrier, Buffer, PipelineKey};
+use crate::plan::{FrameInput, FramePlan, SceneSummary};
 use crate::registry::{find, CasterInfo};
-use crate::settings::AdaptiveMode;
 use crate::{Gpu, VkError};
 use ash::vk;
 use bytemuck::Pod;
 use gpu_allocator::MemoryLocation;
 use grid::flat::{CellRecord, FlatGrid, GridMeta, TriRecord};
 use grid::split::{Budget, SplitTree};
-use grid::{Camera, Hit, HitBuffer, Precision, Real};
+use grid::{Camera, Hit, HitBuffer, Precision, PrecisionMode, Real};
 use std::time::Instant;
 
 /// The most footprint cells a `vk-packet` packet may span on a CPU device
@@ -165,6 +165,11 @@ fn joined_table(tree: &SplitTree, boxes: &[CellBox], addresses: &[[u64; 5]]) -> 
         }
     }
     t
+}
+
+/// A frame's mode as (the first pass in f64, the adaptive precision).
+fn split(mode: PrecisionMode) -> (bool, bool) {
+    (mode == PrecisionMode::F64, mode == PrecisionMode::Adaptive)
 }
 
 /// GPU times and recast counts of a frame, summed over its passes.
@@ -912,28 +917,28 @@ impl Gpu {
         raw
     }
 
-    /// Whether a frame of `info` (kept on the device or read back) walks
-    /// the scene's parts in one pass ([`crate::Settings::joined`]):
-    /// `vk-single`, a device with buffer addresses, the scene of `f64` in
-    /// several parts, it (and for the adaptive frame both precisions'
-    /// scenes) in at most [`JOINED_MAX`] parts, all of them (not a
-    /// sort-last share), none live.
-    fn joins(&self, info: &CasterInfo, f64: bool, adaptive: bool) -> bool {
-        let several = self.state.scenes[slot(f64)]
-            .as_ref()
-            .is_some_and(|s| s.parts.len() > 1);
-        let fits = |p: bool| {
-            self.state.scenes[slot(p)]
-                .as_ref()
-                .is_some_and(|s| s.parts.len() <= JOINED_MAX as usize && !s.share)
-                && self.state.live[slot(p)].is_none()
+    /// The plan of a frame of `info` (`f64`, or `adaptive`; `subset`:
+    /// some pixels only) over the scenes uploaded now ([`crate::plan`]).
+    fn plan(&self, info: &CasterInfo, f64: bool, adaptive: bool, subset: bool) -> FramePlan {
+        let summary = |p: bool| {
+            self.state.scenes[slot(p)].as_ref().map(|s| SceneSummary {
+                parts: s.parts.len(),
+                share: s.share,
+                live: self.state.live[slot(p)].is_some(),
+                shape: s.shape,
+                f32_resolves: s.f32_resolves,
+            })
         };
-        self.joined
-            && self.settings.joined
-            && info.variant == Variant::of(Program::Single)
-            && several
-            && fits(f64)
-            && (!adaptive || fits(true))
+        crate::plan::frame(&FrameInput {
+            caster: *info,
+            f64,
+            adaptive,
+            subset,
+            scenes: [summary(false), summary(true)],
+            device_joins: self.joined,
+            settings_joined: self.settings.joined,
+            adaptive_mode: self.settings.adaptive,
+        })
     }
 
     /// [`Self::write_params`] in `f64`'s precision.
@@ -1341,7 +1346,7 @@ impl Gpu {
             Stats::Counters
         };
         let v = Variant::of(Program::Single).stats(stats);
-        let (variant, part) = if self.joins(&info, f64, false) {
+        let (variant, part) = if self.plan(&info, f64, false, false).joined {
             (v.joined(), JOINED)
         } else {
             (v, 0)
@@ -1382,18 +1387,14 @@ impl Gpu {
     pub fn pipeline_statistics(
         &mut self,
         name: &str,
-        precision: Precision,
-        adaptive: bool,
+        mode: impl Into<PrecisionMode>,
     ) -> Result<Vec<(String, String)>, VkError> {
         self.check()?;
         let info = *find(name).ok_or_else(|| VkError::UnknownCaster(name.into()))?;
-        let f64 = precision == Precision::F64 && !adaptive;
+        let (f64, adaptive) = split(mode.into());
         self.need_f64(f64 || adaptive)?;
-        let joined = self.joins(&info, f64, adaptive);
-        let (mut info, _) = self.adaptive_caster(&info, adaptive);
-        if joined {
-            info = info.joined();
-        }
+        let plan = self.plan(&info, f64, adaptive, false);
+        let (info, f64) = (plan.caster, plan.f64);
         let key = PipelineKey {
             variant: self.with_test(&info, info.variant, f64),
             f64,
@@ -1402,30 +1403,17 @@ impl Gpu {
         self.statistics_of(key)
     }
 
-    /// Casts one frame with caster `name` in `precision`.
+    /// Casts one frame with caster `name` in `mode` (a [`Precision`], or
+    /// [`PrecisionMode::Adaptive`]: the frame in f32, then the pixels whose
+    /// f32 answer was uncertain recast in f64; both scenes must be
+    /// uploaded).
     pub fn cast(
         &mut self,
         name: &str,
-        precision: Precision,
+        mode: impl Into<PrecisionMode>,
         camera: &Camera,
     ) -> Result<Frame, VkError> {
-        self.cast_frame(name, precision, false, camera)
-    }
-
-    /// The adaptive precision: the frame in f32, then the pixels whose f32
-    /// answer was uncertain recast in f64 (both scenes must be uploaded).
-    pub fn cast_adaptive(&mut self, name: &str, camera: &Camera) -> Result<Frame, VkError> {
-        self.cast_frame(name, Precision::F32, true, camera)
-    }
-
-    fn cast_frame(
-        &mut self,
-        name: &str,
-        precision: Precision,
-        adaptive: bool,
-        camera: &Camera,
-    ) -> Result<Frame, VkError> {
-        self.cast_subset(name, precision, adaptive, camera, None)
+        self.cast_subset(name, mode.into(), camera, None)
     }
 
     /// The caster `name`, checked for a frame of `camera` in f64 (else
@@ -1434,10 +1422,10 @@ impl Gpu {
     fn frame_info(
         &mut self,
         name: &str,
-        f64: bool,
-        adaptive: bool,
+        mode: PrecisionMode,
         camera: &Camera,
     ) -> Result<CasterInfo, VkError> {
+        let (f64, adaptive) = split(mode);
         self.check()?;
         let info = *find(name).ok_or_else(|| VkError::UnknownCaster(name.into()))?;
         camera
@@ -1461,64 +1449,8 @@ impl Gpu {
         Ok(info)
     }
 
-    /// The passes a frame takes, `(f64, adaptive, whole)`: a grid f32
-    /// cannot resolve makes the adaptive frame the f64 frame, every pixel
-    /// counted as recast (`whole`).
-    fn adaptive_plan(&self, f64: bool, adaptive: bool) -> (bool, bool, bool) {
-        let resolves = self.state.scenes[slot(false)]
-            .as_ref()
-            .is_none_or(|s| s.f32_resolves);
-        if adaptive && !resolves {
-            (true, false, true)
-        } else {
-            (f64, adaptive, false)
-        }
-    }
-
-    /// The caster of an adaptive frame: `info` itself, or its adaptive
-    /// build ([`AdaptiveMode::Inline`]: uncertain cells answered in f64 in
-    /// the f32 pass) where that applies — `vk-single`, both precisions'
-    /// scenes uploaded whole (one part each, not live: the build indexes
-    /// the f64 scene with the f32 scene's cells and references) over the
-    /// same grid.
-    /// Not `adaptive`: `info` as it is.
-    fn adaptive_caster(&self, info: &CasterInfo, adaptive: bool) -> (CasterInfo, bool) {
-        let fits = |f64: bool| {
-            self.state.scenes[slot(f64)]
-                .as_ref()
-                .filter(|s| s.parts.len() == 1 && self.state.live[slot(f64)].is_none())
-                .map(|s| s.shape)
-        };
-        let inline = adaptive
-            && self.settings.adaptive == AdaptiveMode::Inline
-            && info.variant == Variant::of(Program::Single)
-            && fits(false).is_some()
-            && fits(false) == fits(true);
-        if inline {
-            let v = Variant::of(Program::Single).adaptive(Adaptive::Inline);
-            let built = CasterInfo {
-                variant: v,
-                big: Some(v.big()),
-                ..*info
-            };
-            (built, true)
-        } else if adaptive && info.variant == Variant::of(Program::Single) {
-            // The recast's f32 pass takes the f64 ray rounded, as the CPU
-            // casters and the build do (only the f64 parameters needed).
-            let v = Variant::of(Program::Single).adaptive(Adaptive::Recast);
-            let rounded = CasterInfo {
-                variant: v,
-                big: Some(v.big()),
-                ..*info
-            };
-            (rounded, false)
-        } else {
-            (*info, false)
-        }
-    }
-
     /// Casts one frame as [`Gpu::cast`] (`adaptive`: as
-    /// [`Gpu::cast_adaptive`], `precision` aside) and leaves it on the
+    /// [`Gpu::cast`] adaptive, `precision` aside) and leaves it on the
     /// device: a collection pass lists the pixels to recast there
     /// (overflowing per-ray buffers, uncertain answers), the list passes
     /// read those lists, and only two counters come back to the host per
@@ -1538,11 +1470,10 @@ impl Gpu {
     pub fn cast_on_device(
         &mut self,
         name: &str,
-        precision: Precision,
-        adaptive: bool,
+        mode: impl Into<PrecisionMode>,
         camera: &Camera,
     ) -> Result<DeviceFrame, VkError> {
-        self.cast_on_device_then(name, precision, adaptive, camera, &mut || {})
+        self.cast_on_device_then(name, mode.into(), camera, &mut || {})
     }
 
     /// [`Gpu::cast_on_device`] running `between` on the host once, while
@@ -1551,33 +1482,26 @@ impl Gpu {
     pub(crate) fn cast_on_device_then(
         &mut self,
         name: &str,
-        precision: Precision,
-        adaptive: bool,
+        mode: PrecisionMode,
         camera: &Camera,
         between: &mut dyn FnMut(),
     ) -> Result<DeviceFrame, VkError> {
         let t0 = Instant::now();
-        let f64 = precision == Precision::F64 && !adaptive;
-        let info = self.frame_info(name, f64, adaptive, camera)?;
+        let (f64, adaptive) = split(mode);
+        let info = self.frame_info(name, mode, camera)?;
         if name == "vk-selftest" {
             between();
-            return self.device_frame_by_host(name, precision, adaptive, camera);
+            return self.device_frame_by_host(name, mode, camera);
         }
-        let (f64, adaptive, whole) = self.adaptive_plan(f64, adaptive);
-        let parts = |g: &Self, p: bool| {
-            g.state.scenes[slot(p)]
-                .as_ref()
-                .map_or(1, |s| s.parts.len())
-        };
-        let several = info.needs_scene && parts(self, f64) > 1;
         // Parts walked in one pass are a frame as in core.
-        let joined = self.joins(&info, f64, adaptive);
-        let several = several && !joined;
+        let plan = self.plan(&info, f64, adaptive, false);
+        let (f64, adaptive, whole) = (plan.f64, plan.adaptive, plan.whole);
+        let (joined, several) = (plan.joined, plan.several);
         if several && adaptive {
             // The recast in f64 starts each ray where its f32 walk over
             // the parts became uncertain, which the host's lists keep.
             between();
-            return self.device_frame_by_host(name, precision, adaptive, camera);
+            return self.device_frame_by_host(name, mode, camera);
         }
         let n = camera.width * camera.height;
         if n >= ENTRY_CARRY {
@@ -1617,13 +1541,8 @@ impl Gpu {
             fr.recast = if whole { n as usize } else { 0 };
             return Ok(fr);
         }
-        let (mut info, inline) = self.adaptive_caster(&info, adaptive);
-        let part = if joined {
-            info = info.joined();
-            JOINED
-        } else {
-            0
-        };
+        let (info, inline) = (plan.caster, plan.inline);
+        let part = if joined { JOINED } else { 0 };
         let tail = Tail::Collect {
             pipeline: collector,
             pixels: n,
@@ -1678,7 +1597,7 @@ impl Gpu {
         if adaptive && unc > 0 {
             if over > 0 {
                 // The f64 pass's overflow could not be told from f32's.
-                return self.device_frame_by_host(name, precision, true, camera);
+                return self.device_frame_by_host(name, PrecisionMode::Adaptive, camera);
             }
             fr.recast += unc as usize;
             let l = Listing {
@@ -1693,7 +1612,7 @@ impl Gpu {
             if over64 > 0 {
                 // Its overflow recast starts at the f32 pass's parameters,
                 // which the host's lists keep.
-                return self.device_frame_by_host(name, precision, true, camera);
+                return self.device_frame_by_host(name, PrecisionMode::Adaptive, camera);
             }
         }
         self.state.last_frame = Some(LastFrame {
@@ -1708,13 +1627,10 @@ impl Gpu {
     fn device_frame_by_host(
         &mut self,
         name: &str,
-        precision: Precision,
-        adaptive: bool,
+        mode: PrecisionMode,
         camera: &Camera,
     ) -> Result<DeviceFrame, VkError> {
-        Ok(self
-            .cast_subset(name, precision, adaptive, camera, None)?
-            .summary())
+        Ok(self.cast_subset(name, mode, camera, None)?.summary())
     }
 
     /// One pass of [`Gpu::cast_on_device`] (over `part`: the only one, or
@@ -2043,20 +1959,19 @@ impl Gpu {
         Ok(to_hit_buffer(camera, &px, structures))
     }
 
-    /// [`Gpu::cast`] / [`Gpu::cast_adaptive`] of the pixels `subset` only
+    /// [`Gpu::cast`] of the pixels `subset` only
     /// (all when `None`); the other pixels answer misses. The sort-first
     /// multi-device caster gives each driver its rows this way.
     pub(crate) fn cast_subset(
         &mut self,
         name: &str,
-        precision: Precision,
-        adaptive: bool,
+        mode: PrecisionMode,
         camera: &Camera,
         subset: Option<&[u32]>,
     ) -> Result<Frame, VkError> {
         let t0 = Instant::now();
-        let f64 = precision == Precision::F64;
-        let info = self.frame_info(name, f64, adaptive, camera)?;
+        let (f64, adaptive) = split(mode);
+        let info = self.frame_info(name, mode, camera)?;
         if name == "vk-selftest" {
             if f64 {
                 self.selftest::<f64>()?;
@@ -2079,12 +1994,9 @@ impl Gpu {
         }
         let n = camera.width as usize * camera.height as usize;
         self.frame_buffers(n as u64, 2 * n as u64)?;
-        let (f64, adaptive, whole) = self.adaptive_plan(f64, adaptive);
-        let joined = subset.is_none() && self.joins(&info, f64, adaptive);
-        let (mut info, inline) = self.adaptive_caster(&info, adaptive);
-        if joined {
-            info = info.joined();
-        }
+        let plan = self.plan(&info, f64, adaptive, subset.is_some());
+        let (f64, adaptive, whole) = (plan.f64, plan.adaptive, plan.whole);
+        let (joined, info, inline) = (plan.joined, plan.caster, plan.inline);
         let mut acc = Acc::default();
         let mut px = self.run_parts(
             &info,
@@ -2482,6 +2394,7 @@ fn to_hit_buffer(camera: &Camera, px: &[PixelOut], structures: &[u32]) -> HitBuf
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::abi::Adaptive;
     use crate::registry::registry;
 
     /// The joined twin of the adaptive recast's f32 pass (`single-r64-joined`)

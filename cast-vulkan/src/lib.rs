@@ -13,9 +13,9 @@
 //!   timestamps, and recovery: a lost device is reported
 //!   ([`VkError::DeviceLost`]) and a new `Gpu` works in the same process.
 //! - [`registry`] / [`find`] — the `vk-*` casters; [`Gpu::upload_scene`]
-//!   puts a [`grid::flat::FlatGrid`] on the device, [`Gpu::cast`] /
-//!   [`Gpu::cast_adaptive`] return a [`Frame`] with the hit buffer of
-//!   docs/CONVENTIONS.md and the GPU time; [`Gpu::cast_on_device`] casts the
+//!   puts a [`grid::flat::FlatGrid`] on the device, [`Gpu::cast`] (in a
+//!   [`grid::PrecisionMode`]: f32, f64 or adaptive) returns a [`Frame`]
+//!   with the hit buffer of docs/CONVENTIONS.md and the GPU time; [`Gpu::cast_on_device`] casts the
 //!   same frame and keeps it on the device (its recast lists made there,
 //!   a [`DeviceFrame`] of times and counts back; [`Gpu::read_hits`] reads
 //!   the answers when wanted): the viewer's path.
@@ -74,6 +74,7 @@ mod glsl;
 mod gpu;
 mod live;
 mod multi;
+mod plan;
 pub mod present;
 mod registry;
 mod settings;

@@ -32,7 +32,7 @@ use grid::flat::{
 use grid::geom::clipped_centroid;
 use grid::glam::DVec3;
 use grid::split::SplitTree;
-use grid::{Aabb, Camera, CellRefs, GridShape, Precision, Real, Scene};
+use grid::{Aabb, Camera, CellRefs, GridShape, PrecisionMode, Real, Scene};
 use std::collections::{BTreeMap, BTreeSet};
 use std::sync::mpsc::{channel, Receiver, Sender};
 use std::time::Instant;
@@ -545,8 +545,7 @@ impl Gpu {
     pub fn cast_on_device_while<R>(
         &mut self,
         name: &str,
-        precision: Precision,
-        adaptive: bool,
+        mode: impl Into<PrecisionMode>,
         camera: &Camera,
         host: impl FnOnce(&mut LiveHost<'_>) -> R,
     ) -> Result<(DeviceFrame, R), VkError> {
@@ -555,7 +554,7 @@ impl Gpu {
         let mut pending = None;
         let mut host = Some(host);
         let mut out = None;
-        let res = self.cast_on_device_then(name, precision, adaptive, camera, &mut || {
+        let res = self.cast_on_device_then(name, mode.into(), camera, &mut || {
             if let Some(h) = host.take() {
                 out = Some(h(&mut LiveHost {
                     live: &mut live,

@@ -26,7 +26,7 @@ use crate::{Frame, Gpu, Settings, VkError};
 use bytemuck::Pod;
 use grid::flat::{FlatGrid, GridMeta, TriRecord};
 use grid::split::{Budget, SplitTree};
-use grid::{Camera, HitBuffer, Precision, Real};
+use grid::{Camera, HitBuffer, Precision, PrecisionMode, Real};
 use std::time::Instant;
 
 /// Rows per band of the sort-first split.
@@ -172,16 +172,17 @@ impl MultiGpu {
         Ok(parts.len())
     }
 
-    /// Casts one frame (`adaptive`: the adaptive precision) on all drivers
-    /// in parallel. `cast_ms` is the slowest driver's GPU time.
+    /// Casts one frame in `mode` on all drivers in parallel. `cast_ms` is
+    /// the slowest driver's GPU time.
     pub fn cast(
         &mut self,
         name: &str,
-        precision: Precision,
-        adaptive: bool,
+        mode: impl Into<PrecisionMode>,
         camera: &Camera,
     ) -> Result<Frame, VkError> {
         let t0 = Instant::now();
+        let mode = mode.into();
+        let (precision, adaptive) = (mode.first_pass(), mode == PrecisionMode::Adaptive);
         if let Some(sl) = &self.last[usize::from(precision == Precision::F64)] {
             if adaptive {
                 return Err(VkError::Setting(
@@ -211,8 +212,7 @@ impl MultiGpu {
                         if l.is_empty() {
                             return Ok(None);
                         }
-                        g.cast_subset(name, precision, adaptive, camera, Some(l))
-                            .map(Some)
+                        g.cast_subset(name, mode, camera, Some(l)).map(Some)
                     })
                 })
                 .collect();

@@ -20,7 +20,7 @@ pub struct CasterInfo {
     pub needs_scene: bool,
     /// Whether it counts entries and exits (exact for subtractions).
     pub counting: bool,
-    /// Whether it has the adaptive precision ([`crate::Gpu::cast_adaptive`]).
+    /// Whether it has the adaptive precision (`PrecisionMode::Adaptive`).
     pub adaptive: bool,
 }
 
@@ -95,7 +95,7 @@ const REGISTRY: &[CasterInfo] = &[
 
 impl CasterInfo {
     /// The same caster walking every out-of-core part in one pass (its
-    /// variants' joined twins; `vk-single`'s only, [`Gpu::joins`]).
+    /// variants' joined twins; `vk-single`'s only, `plan::frame`).
     pub(crate) fn joined(self) -> Self {
         CasterInfo {
             variant: self.variant.joined(),

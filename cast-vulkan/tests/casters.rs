@@ -11,6 +11,7 @@ use cast_vulkan::{Gpu, Settings, VkError};
 use classify::ClassifiedGrid;
 use grid::flat::FlatGrid;
 use grid::glam::DVec3;
+use grid::PrecisionMode;
 use grid::{generate::generate, Camera, GridBuilder, HitBuffer, Precision, Scene};
 
 fn settings() -> Settings {
@@ -187,7 +188,7 @@ fn counting_casters_match_the_exact_reference_on_small_scenes() {
                 );
             }
             // Depths of the rays kept in f32 are f32's: its tolerance.
-            let f = g.cast_adaptive(caster, &t.camera).unwrap();
+            let f = g.cast(caster, PrecisionMode::Adaptive, &t.camera).unwrap();
             let acc = t.check(&f.hits, Precision::F32);
             assert_eq!(acc.wrong, 0, "{name} {caster} adaptive");
         }
@@ -319,7 +320,7 @@ fn bad_requests_are_typed_errors() {
     assert!(e.to_string().contains("needs a scene"), "{e}");
     let bad = Camera { width: 0, ..c };
     assert!(g.cast("vk-gradient", Precision::F32, &bad).is_err());
-    assert!(g.cast_adaptive("vk-gradient", &c).is_err());
+    assert!(g.cast("vk-gradient", PrecisionMode::Adaptive, &c).is_err());
     clean(&g);
 }
 
@@ -373,7 +374,7 @@ fn orthographic_views_match_the_exact_reference() {
                         acc.depth
                     );
                 }
-                let f = g.cast_adaptive(caster, c).unwrap();
+                let f = g.cast(caster, PrecisionMode::Adaptive, c).unwrap();
                 let acc = t.check(&f.hits, Precision::F32);
                 assert_eq!(acc.wrong, 0, "{name} camera {k} {caster} adaptive");
             }
@@ -527,7 +528,9 @@ fn adaptive_flags_equal_distances_of_faces_that_are_not_coplanar() {
     let mut g = gpu();
     upload_both(&mut g, &scene, &cg);
     let t = Tester::new(scene, Camera::default());
-    let f = g.cast_adaptive("vk-single", &t.camera).unwrap();
+    let f = g
+        .cast("vk-single", PrecisionMode::Adaptive, &t.camera)
+        .unwrap();
     let acc = t.check(&f.hits, Precision::F32);
     assert_eq!(acc.wrong, 0, "{acc:?}, {} recast", f.recast);
     // Regression: vk-cell's adaptive frame had 140 wrong pixels, crossings
@@ -535,7 +538,9 @@ fn adaptive_flags_equal_distances_of_faces_that_are_not_coplanar() {
     // counted twice or not at all without a flag; then 1, a sliver tunnel
     // wall's crossing 2.8 slacks past a cell entry in lavapipe's f32 (now
     // flagged within near_tie).
-    let f = g.cast_adaptive("vk-cell", &t.camera).unwrap();
+    let f = g
+        .cast("vk-cell", PrecisionMode::Adaptive, &t.camera)
+        .unwrap();
     let acc = t.check(&f.hits, Precision::F32);
     assert_eq!(acc.wrong, 0, "vk-cell: {acc:?}, {} recast", f.recast);
     clean(&g);
@@ -567,19 +572,19 @@ fn pipeline_statistics_are_the_pipelines_a_cast_uses() {
         .cast("vk-single", Precision::F32, &camera(8, 6))
         .unwrap();
     assert!(frame.joined);
-    match g.pipeline_statistics("vk-single", Precision::F32, false) {
+    match g.pipeline_statistics("vk-single", Precision::F32) {
         Ok(f32s) => {
             eprintln!("vk-single f32: {f32s:?}");
             assert!(!f32s.is_empty());
             let adaptive = g
-                .pipeline_statistics("vk-single", Precision::F32, true)
+                .pipeline_statistics("vk-single", PrecisionMode::Adaptive)
                 .unwrap();
             eprintln!("vk-single adaptive: {adaptive:?}");
             assert!(!adaptive.is_empty());
             assert_ne!(adaptive, f32s, "the adaptive build's own pipeline");
             // A scene in parts: the joined walk's twin, as its cast uses.
             let joined = parts
-                .pipeline_statistics("vk-single", Precision::F32, false)
+                .pipeline_statistics("vk-single", Precision::F32)
                 .unwrap();
             eprintln!("vk-single f32 joined: {joined:?}");
             assert_ne!(joined, f32s, "the joined twin's own pipeline");
@@ -590,7 +595,7 @@ fn pipeline_statistics_are_the_pipelines_a_cast_uses() {
         }
     }
     assert!(matches!(
-        g.pipeline_statistics("vk-none", Precision::F32, false),
+        g.pipeline_statistics("vk-none", Precision::F32),
         Err(VkError::UnknownCaster(_))
     ));
     clean(&g);

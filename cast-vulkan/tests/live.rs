@@ -208,7 +208,7 @@ fn updates_prepared_during_a_cast_equal_update_live() {
         for batch in [1u32, 3, 40, 200, n] {
             let end = (next + batch).min(n);
             let (frame, cells) = g
-                .cast_on_device_while("vk-single", p, false, &camera(), |h| {
+                .cast_on_device_while("vk-single", p, &camera(), |h| {
                     let changes = cg.add_volumes(&scene, next..end, 2);
                     if f64 {
                         h.prepare_update::<f64>(&scene, &cg, &changes.cells)
@@ -288,7 +288,7 @@ fn a_prepared_update_must_be_finished_before_the_next() {
         "nothing prepared"
     );
     let prepare = |g: &mut Gpu, cg: &mut ClassifiedGrid, id: u32| {
-        g.cast_on_device_while("vk-single", Precision::F32, false, &camera(), |h| {
+        g.cast_on_device_while("vk-single", Precision::F32, &camera(), |h| {
             let changes = cg.add_volume(&scene, id);
             let first = h.prepare_update::<f32>(&scene, &*cg, &changes.cells);
             let second = h.prepare_update::<f32>(&scene, &*cg, &changes.cells);
@@ -303,7 +303,7 @@ fn a_prepared_update_must_be_finished_before_the_next() {
     let e = g.update_live::<f32>(&scene, &cg, &cells).unwrap_err();
     assert!(e.to_string().contains("finish_update"), "{e}");
     let e = g
-        .cast_on_device_while("vk-single", Precision::F32, false, &camera(), |_| ())
+        .cast_on_device_while("vk-single", Precision::F32, &camera(), |_| ())
         .unwrap_err();
     assert!(e.to_string().contains("finish_update"), "{e}");
     assert!(
@@ -337,7 +337,7 @@ fn a_prepared_update_that_outgrows_the_buffers_grows_them() {
     let (mut grown, mut rebuilt) = (0, 0);
     for k in 0..100 {
         let id = add_hole(&mut scene, k, 10, 0.18);
-        g.cast_on_device_while("vk-single", Precision::F32, false, &camera(), |h| {
+        g.cast_on_device_while("vk-single", Precision::F32, &camera(), |h| {
             let changes = cg.add_volume(&scene, id);
             h.prepare_update::<f32>(&scene, &cg, &changes.cells)
                 .unwrap();

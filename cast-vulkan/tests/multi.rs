@@ -7,6 +7,7 @@ mod common;
 use cast_vulkan::{Gpu, MultiGpu, Settings};
 use classify::ClassifiedGrid;
 use grid::flat::FlatGrid;
+use grid::PrecisionMode;
 use grid::{generate::generate, Camera, GridBuilder, Precision};
 
 #[test]
@@ -33,11 +34,11 @@ fn several_drivers_cast_the_single_driver_frame_bitwise() {
         for caster in ["vk-single", "vk-cell"] {
             for p in [Precision::F32, Precision::F64] {
                 let a = one.cast(caster, p, &c).unwrap().hits;
-                let b = m.cast(caster, p, false, &c).unwrap().hits;
+                let b = m.cast(caster, p, &c).unwrap().hits;
                 assert!(a == b, "{drivers} drivers, {caster} {p}");
             }
-            let a = one.cast_adaptive(caster, &c).unwrap().hits;
-            let b = m.cast(caster, Precision::F32, true, &c).unwrap().hits;
+            let a = one.cast(caster, PrecisionMode::Adaptive, &c).unwrap().hits;
+            let b = m.cast(caster, PrecisionMode::Adaptive, &c).unwrap().hits;
             assert!(a == b, "{drivers} drivers, {caster} adaptive");
         }
         for g in m.gpus() {
@@ -89,7 +90,7 @@ fn sort_last_drivers_cast_the_out_of_core_frame_bitwise() {
             for caster in ["vk-single", "vk-cell"] {
                 for p in [Precision::F32, Precision::F64] {
                     let a = one.cast(caster, p, c).unwrap().hits;
-                    let b = m.cast(caster, p, false, c).unwrap().hits;
+                    let b = m.cast(caster, p, c).unwrap().hits;
                     assert!(
                         a == b,
                         "{drivers} drivers sort-last, {caster} {p}, eye {}",
@@ -98,7 +99,9 @@ fn sort_last_drivers_cast_the_out_of_core_frame_bitwise() {
                 }
             }
         }
-        assert!(m.cast("vk-single", Precision::F32, true, &cams[0]).is_err());
+        assert!(m
+            .cast("vk-single", PrecisionMode::Adaptive, &cams[0])
+            .is_err());
     }
 }
 
@@ -127,6 +130,6 @@ fn sort_first_live_updates_reach_every_driver() {
     one.upload_scene(&FlatGrid::<f32>::new(&scene, &cg))
         .unwrap();
     let a = one.cast("vk-single", Precision::F32, &c).unwrap().hits;
-    let b = m.cast("vk-single", Precision::F32, false, &c).unwrap().hits;
+    let b = m.cast("vk-single", Precision::F32, &c).unwrap().hits;
     assert!(a == b);
 }

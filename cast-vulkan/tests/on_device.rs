@@ -1,7 +1,7 @@
 //! Frames kept on the device (`Gpu::cast_on_device`, the viewer's path):
 //! the lists of pixels to recast are made by the collection pass on the
 //! device, and the answers read afterwards (`Gpu::read_hits`) are those of
-//! the host-listed frame (`Gpu::cast`, `Gpu::cast_adaptive`) bit for bit,
+//! the host-listed frame (`Gpu::cast`, in each precision mode) bit for bit,
 //! with the same counts — on lavapipe with the validation layer in CI.
 
 mod common;
@@ -11,6 +11,7 @@ use cast_vulkan::{AdaptiveMode, DeviceFrame, Frame, Gpu, Settings, TriangleTest}
 use classify::ClassifiedGrid;
 use grid::flat::FlatGrid;
 use grid::glam::DVec3;
+use grid::PrecisionMode;
 use grid::{generate::generate, Camera, GridBuilder, Precision, Scene};
 
 use common::{clean, gpu};
@@ -31,14 +32,15 @@ fn upload(g: &mut Gpu, scene: &Scene, grid: Option<[u32; 3]>) {
 fn same_frame(g: &mut Gpu, caster: &str, mode: &str, cam: &Camera, what: &str) -> DeviceFrame {
     let (host, dev): (Frame, DeviceFrame) = match mode {
         "adaptive" => (
-            g.cast_adaptive(caster, cam).unwrap(),
-            g.cast_on_device(caster, Precision::F32, true, cam).unwrap(),
+            g.cast(caster, PrecisionMode::Adaptive, cam).unwrap(),
+            g.cast_on_device(caster, PrecisionMode::Adaptive, cam)
+                .unwrap(),
         ),
         p => {
             let p: Precision = p.parse().unwrap();
             (
                 g.cast(caster, p, cam).unwrap(),
-                g.cast_on_device(caster, p, false, cam).unwrap(),
+                g.cast_on_device(caster, p, cam).unwrap(),
             )
         }
     };
@@ -260,13 +262,12 @@ fn reading_a_frame_the_device_does_not_hold_is_an_error() {
     upload(&mut g, &scene, None);
     let cam = common::sized(16, 12);
     assert!(g.read_hits(&cam).is_err(), "nothing cast yet");
-    g.cast_on_device("vk-single", Precision::F32, false, &cam)
-        .unwrap();
+    g.cast_on_device("vk-single", Precision::F32, &cam).unwrap();
     assert!(g.read_hits(&common::sized(12, 16)).is_err(), "another size");
     assert!(g.read_hits(&cam).is_ok());
     // A request the host path refuses is refused here too.
     assert!(g
-        .cast_on_device("vk-gradient", Precision::F32, true, &cam)
+        .cast_on_device("vk-gradient", PrecisionMode::Adaptive, &cam)
         .is_err());
     clean(&g);
 }
@@ -333,7 +334,9 @@ fn the_adaptive_build_answers_uncertain_cells_in_the_pass_and_lists_the_rest() {
         ] {
             g.settings_mut().adaptive = mode;
             g.settings_mut().triangle_test = test;
-            let f = g.cast_adaptive("vk-single", &t.camera).unwrap();
+            let f = g
+                .cast("vk-single", PrecisionMode::Adaptive, &t.camera)
+                .unwrap();
             let acc = t.check(&f.hits, Precision::F32);
             assert_eq!(acc.wrong, 0, "{name} {mode:?} {test:?}: {acc:?}");
             assert!(f.recast > 0, "{name} {mode:?}: nothing uncertain");
@@ -378,7 +381,9 @@ fn the_adaptive_builds_f32_ray_is_the_f64_ray_rounded() {
     ] {
         g.settings_mut().triangle_test = test;
         g.settings_mut().adaptive = mode;
-        let f = g.cast_adaptive("vk-single", &t.camera).unwrap();
+        let f = g
+            .cast("vk-single", PrecisionMode::Adaptive, &t.camera)
+            .unwrap();
         assert_eq!(
             f.in_pass > 0,
             mode == AdaptiveMode::Inline,

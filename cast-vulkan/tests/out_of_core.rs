@@ -11,6 +11,7 @@ mod common;
 use cast_vulkan::{AdaptiveMode, DeviceKind, Gpu, Settings, TriangleTest};
 use grid::flat::FlatGrid;
 use grid::glam::DVec3;
+use grid::PrecisionMode;
 use grid::{generate::generate, Camera, GridBuilder, Precision};
 
 #[test]
@@ -91,10 +92,10 @@ fn every_budget_gives_the_in_core_hit_buffer_bitwise() {
                 // ones: both exact, tests/on_device.rs).
                 whole.settings_mut().adaptive = AdaptiveMode::Recast;
                 g.settings_mut().adaptive = AdaptiveMode::Recast;
-                let a = whole.cast_adaptive(caster, c).unwrap().hits;
+                let a = whole.cast(caster, PrecisionMode::Adaptive, c).unwrap().hits;
                 for joined in [true, false] {
                     g.settings_mut().joined = joined;
-                    let b = g.cast_adaptive(caster, c).unwrap().hits;
+                    let b = g.cast(caster, PrecisionMode::Adaptive, c).unwrap().hits;
                     assert!(a == b, "1/{div} {caster} adaptive, joined {joined}");
                 }
             }
@@ -131,8 +132,10 @@ fn the_joined_walk_with_moller_trumbore_is_the_in_core_frame() {
     let a = whole.cast("vk-single", Precision::F32, &c).unwrap();
     let b = g.cast("vk-single", Precision::F32, &c).unwrap();
     assert!(b.joined && a.hits == b.hits, "f32");
-    let a = whole.cast_adaptive("vk-single", &c).unwrap();
-    let b = g.cast_adaptive("vk-single", &c).unwrap();
+    let a = whole
+        .cast("vk-single", PrecisionMode::Adaptive, &c)
+        .unwrap();
+    let b = g.cast("vk-single", PrecisionMode::Adaptive, &c).unwrap();
     assert!(b.joined && a.hits == b.hits, "adaptive");
     let m = g.validation_messages();
     assert!(m.is_empty(), "{}", m.join("\n"));

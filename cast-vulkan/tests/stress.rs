@@ -46,7 +46,8 @@ fn every_stress_case_on_every_counting_vk_caster() {
                     TriangleTest::Auto
                 };
                 let f = if adaptive {
-                    g.cast_adaptive(caster, &case.camera).unwrap()
+                    g.cast(caster, PrecisionMode::Adaptive, &case.camera)
+                        .unwrap()
                 } else {
                     g.cast(caster, p, &case.camera).unwrap()
                 };

@@ -708,7 +708,7 @@ fn cast_on_devices(
     list: &[Option<String>],
     camera: &Camera,
 ) -> Result<Frames> {
-    let (caster, precision, adaptive) = (req.caster.as_str(), req.precision(), req.adaptive());
+    let (caster, mode, adaptive) = (req.caster.as_str(), req.mode, req.adaptive());
     let mut m = cast_vulkan::MultiGpu::new(settings, list)?;
     let mut out = Frames {
         device: format!(
@@ -763,10 +763,10 @@ fn cast_on_devices(
         bail!("--no-readback: one device only (several devices merge their frames on the host)");
     }
     if req.frames > 1 {
-        m.cast(caster, precision, adaptive, camera)?;
+        m.cast(caster, mode, camera)?;
     }
     for _ in 0..req.frames {
-        let f = m.cast(caster, precision, adaptive, camera)?;
+        let f = m.cast(caster, mode, camera)?;
         out.times.push(f.cast_ms);
         out.frame_times.push(f.frame_ms);
         if adaptive {
@@ -807,16 +807,9 @@ fn cast_on_device(
     let on_device = a.has("no-readback");
     let cast = |gpu: &mut cast_vulkan::Gpu| -> Result<_> {
         Ok(if on_device {
-            (
-                gpu.cast_on_device(caster, precision, adaptive, camera)?,
-                None,
-            )
+            (gpu.cast_on_device(caster, req.mode, camera)?, None)
         } else {
-            let f = if adaptive {
-                gpu.cast_adaptive(caster, camera)?
-            } else {
-                gpu.cast(caster, precision, camera)?
-            };
+            let f = gpu.cast(caster, req.mode, camera)?;
             (f.summary(), Some(f.hits))
         })
     };
@@ -880,7 +873,7 @@ fn cast_on_device(
         out.gpu_stats = Some(gpu.cast_stats(precision, camera)?);
     }
     if a.has("pipeline-stats") {
-        out.pipeline_stats = Some(match gpu.pipeline_statistics(caster, precision, adaptive) {
+        out.pipeline_stats = Some(match gpu.pipeline_statistics(caster, req.mode) {
             Ok(v) => serde_json::json!(v
                 .into_iter()
                 .map(|(k, v)| (k, serde_json::Value::String(v)))
@@ -1383,24 +1376,23 @@ fn animate(
         } else {
             let this = ahead.take();
             let cg = &mut cg;
-            let (f, following) =
-                gpu.cast_on_device_while(caster, precision, false, camera, |h| {
-                    let (e, classify_ms, cells) = this?;
-                    let t = Instant::now();
-                    // The batch's cells as classified, before the grid
-                    // moves on.
-                    let copy = grid::CellRefsOf::of(&*cg, &cells);
-                    std::thread::scope(|s| {
-                        let after = s.spawn(|| classify_batch(cg, scene, next..last, n, threads));
-                        let r = if f64 {
-                            h.prepare_update::<f64>(scene, &copy, &cells)
-                        } else {
-                            h.prepare_update::<f32>(scene, &copy, &cells)
-                        };
-                        let after = after.join().expect("the classification thread");
-                        Some((e, classify_ms, NextUpdate::Prepared(r), after, ms(t)))
-                    })
-                })?;
+            let (f, following) = gpu.cast_on_device_while(caster, precision, camera, |h| {
+                let (e, classify_ms, cells) = this?;
+                let t = Instant::now();
+                // The batch's cells as classified, before the grid
+                // moves on.
+                let copy = grid::CellRefsOf::of(&*cg, &cells);
+                std::thread::scope(|s| {
+                    let after = s.spawn(|| classify_batch(cg, scene, next..last, n, threads));
+                    let r = if f64 {
+                        h.prepare_update::<f64>(scene, &copy, &cells)
+                    } else {
+                        h.prepare_update::<f32>(scene, &copy, &cells)
+                    };
+                    let after = after.join().expect("the classification thread");
+                    Some((e, classify_ms, NextUpdate::Prepared(r), after, ms(t)))
+                })
+            })?;
             let following = following.map(|(e, classify_ms, update, after, host)| {
                 ahead = after;
                 host_ms = Some(host);

@@ -230,14 +230,11 @@ pub fn run(argv: &[String]) -> Result<()> {
                 let hits = if on_vulkan(caster) {
                     let g = gpu.as_mut().expect("a Vulkan device for vk-*");
                     g.settings_mut().triangle_test = r.test;
-                    let adaptive = r.mode == PrecisionMode::Adaptive;
                     if on_device {
-                        g.cast_on_device(caster, r.precision(), adaptive, &case.camera)?;
+                        g.cast_on_device(caster, r.mode, &case.camera)?;
                         g.read_hits(&case.camera)?
-                    } else if adaptive {
-                        g.cast_adaptive(caster, &case.camera)?.hits
                     } else {
-                        g.cast(caster, r.precision(), &case.camera)?.hits
+                        g.cast(caster, r.mode, &case.camera)?.hits
                     }
                 } else {
                     let f = flats.as_ref().expect("flattened grids for cpu-*");

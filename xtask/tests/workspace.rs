@@ -392,6 +392,7 @@ const LAYERS: &[(&str, &[&[&str]])] = &[
             &["device"],
             &["shaders", "settings"],
             &["gpu"],
+            &["plan"],
             &["live"],
             &["caster"],
             &["multi", "present"],

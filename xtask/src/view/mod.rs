@@ -1028,13 +1028,7 @@ impl Viewer {
             }
             // The frame stays on the device: the presenter shades it there,
             // a screenshot reads it back.
-            let f = match mode {
-                PrecisionMode::Adaptive => {
-                    g.cast_on_device(&name, Precision::F32, true, &camera)?
-                }
-                PrecisionMode::F32 => g.cast_on_device(&name, Precision::F32, false, &camera)?,
-                PrecisionMode::F64 => g.cast_on_device(&name, Precision::F64, false, &camera)?,
-            };
+            let f = g.cast_on_device(&name, mode, &camera)?;
             self.timing.cast_ms = f.cast_ms + f.recast_ms;
             self.hits = None;
             self.on_device = Some(camera);

@@ -23,13 +23,14 @@ layout(local_size_x = 64, local_size_y = 1, local_size_z = 1) in;
 #define PIXEL_OUTSIDE 8u
 
 layout(std430, scalar, set = 0, binding = 6) readonly buffer OutBuf { PixelOut pixels[]; };
-// cast_vulkan::caster::COLLECT_*: a header of COLLECT_HEADER words: 0 and 1
+// cast_vulkan::abi::layout::COLLECT_*: a header of COLLECT_HEADER words: 0 and 1
 // the overflow and uncertain counters of the frame mode, 2 the pixel count,
 // 3 the capacity of a list, 4 the counter of pixels answered in part in
 // f64 by the adaptive build; then what the host writes before each step of
-// the out-of-core walk (caster::WalkStep): 5 the mode, 6 the source list's
-// head (word offset; 0: the whole frame), 8 the pending list's head, 9 the
-// overflow list's head, 10 the invocations of a cast pass's work group;
+// the out-of-core walk (cast::on_device's walk_parts_on_device): 5 the
+// mode, 6 the source list's head (word offset; 0: the whole frame), 8 the
+// pending list's head, 9 the overflow list's head, 10 the invocations of a
+// cast pass's work group;
 // 11 counts the overflowing pixels of the walk's parts. In the frame mode
 // three lists of `cap` words follow (overflow, uncertain, the uncertain
 // pixels' restart parameters as float bits); the walk's lists each have a

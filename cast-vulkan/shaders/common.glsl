@@ -93,7 +93,7 @@ layout(std430, scalar, set = 0, binding = 4) readonly buffer TriBuf { Tri tris[]
 // the part of each cell it steps into (cast.comp's joined_next), so a
 // frame is one pass as in core. Every
 // part shares the whole grid's metadata (binding 0). The table (binding
-// 14, host caster::joined_table): the part count, where the boxes and the
+// 14, host cast::joined_table): the part count, where the boxes and the
 // addresses start, from word 3 the split tree's nodes (axis, the upper
 // side's first cell, the lower child, the upper child; a child with
 // TABLE_LEAF set is a part, else a node), each part's cell box lo.xyz,

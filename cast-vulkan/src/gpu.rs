@@ -121,7 +121,7 @@ pub struct Gpu {
     lost: Option<String>,
     fail_next: bool,
     pub(crate) settings: Settings,
-    pub(crate) state: crate::caster::State,
+    pub(crate) state: crate::cast::State,
     /// The queue family (the presenter checks its surface support).
     pub(crate) family: u32,
     /// Created by [`Gpu::for_display`].

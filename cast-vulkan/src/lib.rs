@@ -68,7 +68,7 @@
 #![deny(missing_docs)]
 
 pub mod abi;
-mod caster;
+mod cast;
 mod device;
 mod glsl;
 mod gpu;
@@ -81,7 +81,7 @@ mod settings;
 pub mod shaders;
 
 pub use abi::layout::JOINED_MAX;
-pub use caster::{DeviceFrame, Frame, SPREAD_MAX_RAYS, STAT_COUNTERS};
+pub use cast::{DeviceFrame, Frame, SPREAD_MAX_RAYS, STAT_COUNTERS};
 pub use device::{devices, DeviceInfo, DeviceKind, VkError, Vulkan};
 pub use gpu::Gpu;
 pub use live::{LiveHost, UpdateStats};

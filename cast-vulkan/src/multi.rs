@@ -281,8 +281,7 @@ impl MultiGpu {
         let sl = self.last[usize::from(precision == Precision::F64)]
             .as_ref()
             .expect("sort-last layout");
-        let order =
-            crate::caster::eye_order(&sl.tree, sl.origin, sl.inv_cell, camera.order_point());
+        let order = crate::cast::eye_order(&sl.tree, sl.origin, sl.inv_cell, camera.order_point());
         let mut rank = vec![u32::MAX; order.len()];
         for (r, &p) in order.iter().enumerate() {
             rank[p] = r as u32;

@@ -394,7 +394,15 @@ const LAYERS: &[(&str, &[&[&str]])] = &[
             &["gpu"],
             &["plan"],
             &["live"],
-            &["caster"],
+            &["cast"],
+            &[
+                "cast::scene",
+                "cast::record",
+                "cast::frame",
+                "cast::on_device",
+                "cast::stats",
+                "cast::selftest",
+            ],
             &["multi", "present"],
             &[""],
         ],
@@ -402,12 +410,12 @@ const LAYERS: &[(&str, &[&[&str]])] = &[
 ];
 
 /// Upward edges still to be cut, each `(crate, file module, imported
-/// module)`: `Gpu` holds the casters' state (`caster::State`), and the live
+/// module)`: `Gpu` holds the casters' state (`cast::State`), and the live
 /// scene's updates return the casters' `DeviceFrame`. The check fails on
 /// any other upward edge and on a listed one that no longer exists.
 const UPWARD_TO_CUT: &[(&str, &str, &str)] = &[
-    ("cast-vulkan", "gpu", "caster"),
-    ("cast-vulkan", "live", "caster"),
+    ("cast-vulkan", "gpu", "cast"),
+    ("cast-vulkan", "live", "cast"),
 ];
 
 /// The module path of a source file under `src/` (`lib.rs` → `""`,

@@ -31,7 +31,7 @@ pub(crate) const TABLE_BINDING: u32 = 14;
 /// storage-buffer alignment).
 pub(crate) const TABLE_AT: u64 = 1024;
 
-/// Words of the part table (common.glsl, `caster::joined_table`): the
+/// Words of the part table (common.glsl, `cast::joined_table`): the
 /// count and two offsets, the split tree's nodes (at most `JOINED_MAX`, 4
 /// words each), each part's box (6 words each), each part's device
 /// addresses of cells, references, reference points, triangles and

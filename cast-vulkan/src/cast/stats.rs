@@ -1,0 +1,119 @@
+//! Measuring: steady-state dispatch times, the instrumented build's
+//! counters, the driver's pipeline statistics.
+
+use super::*;
+
+impl Gpu {
+    /// Steady-state GPU time of caster `name`'s main pass: `n` dispatches
+    /// back to back in one submission (at most 64),
+    /// each timed by timestamps, so the clocks stay up between them (a
+    /// frame with its read-back leaves the GPU idle long enough to slow
+    /// down). List passes (adaptive, overflow) are not included; a scene in
+    /// several parts times its first part only.
+    pub fn time_dispatches(
+        &mut self,
+        name: &str,
+        precision: Precision,
+        camera: &Camera,
+        n: u32,
+    ) -> Result<Vec<f64>, VkError> {
+        self.check()?;
+        let info = *find(name).ok_or_else(|| VkError::UnknownCaster(name.into()))?;
+        let f64 = precision == Precision::F64;
+        self.need_f64(f64)?;
+        if self.queries.is_none() {
+            return Err(VkError::Setting(format!(
+                "{} has no timestamps on its compute queue",
+                self.info().name
+            )));
+        }
+        let n = n.clamp(1, crate::gpu::MAX_REPEAT);
+        self.main_pass(name, &info, info.variant, f64, camera, 0, n, |_| Ok(()))?;
+        self.timestamps_each(n)
+            .ok_or_else(|| VkError::Setting("timestamps unavailable".into()))
+    }
+
+    /// The instrumented build of `vk-single`: one main pass over the frame
+    /// (the first out-of-core part) counting the work of its rays, in the
+    /// order of `cast_cpu::count::RayStats` — rays entering the grid,
+    /// cells walked, surface cells, references read, primary tests,
+    /// crossings, structures decided by secondary rays and their
+    /// references — then, where the device has the subgroup clock
+    /// (`VK_KHR_shader_clock`), the clock's ticks (in 16s) of whole rays,
+    /// of the walk between occupied cells and of changes of part. The
+    /// inputs of the performance model (bench/PERF.md), counted on the
+    /// device.
+    pub fn cast_stats(
+        &mut self,
+        precision: Precision,
+        camera: &Camera,
+    ) -> Result<[u64; STAT_COUNTERS], VkError> {
+        self.check()?;
+        let info = *find("vk-single").expect("registered");
+        let f64 = precision == Precision::F64;
+        self.need_f64(f64)?;
+        // A scene in parts: counted by the joined walk where it applies,
+        // else in the first part only.
+        let stats = if self.clock {
+            Stats::Clock
+        } else {
+            Stats::Counters
+        };
+        let v = Variant::of(Program::Single).stats(stats);
+        let (variant, part) = if self.plan(&info, f64, false, false).joined {
+            (v.joined(), JOINED)
+        } else {
+            (v, 0)
+        };
+        self.main_pass("cast_stats", &info, variant, f64, camera, part, 1, |gpu| {
+            gpu.ensure(
+                |s| &mut s.stats,
+                "stats",
+                4 * STAT_COUNTERS as u64,
+                vk::BufferUsageFlags::STORAGE_BUFFER,
+                MemoryLocation::CpuToGpu,
+            )?;
+            let mut b = gpu.state.stats.take().expect("made");
+            let r = gpu.write(&mut b, &[0u8; 4 * STAT_COUNTERS]);
+            gpu.state.stats = Some(b);
+            r
+        })?;
+        let m = self
+            .state
+            .stats
+            .as_ref()
+            .and_then(|b| b.mapped())
+            .ok_or_else(|| VkError::Memory("stats not mapped".into()))?;
+        let words: Vec<u32> = collect(&m[..4 * STAT_COUNTERS]);
+        let mut out = [0u64; STAT_COUNTERS];
+        for (o, w) in out.iter_mut().zip(words) {
+            *o = w as u64;
+        }
+        Ok(out)
+    }
+
+    /// The driver's statistics of the main pass's pipeline of caster
+    /// `name` in `precision` (`adaptive`: the adaptive frame's, which is
+    /// the adaptive build where the uploaded scenes allow it; the joined
+    /// walk's twin over out-of-core parts) as the next cast would build it: `(name, value)` pairs as the driver reports
+    /// them, such as registers and spills. An error where the device does
+    /// not report them (`VK_KHR_pipeline_executable_properties`).
+    pub fn pipeline_statistics(
+        &mut self,
+        name: &str,
+        mode: impl Into<PrecisionMode>,
+    ) -> Result<Vec<(String, String)>, VkError> {
+        self.check()?;
+        let info = *find(name).ok_or_else(|| VkError::UnknownCaster(name.into()))?;
+        let (f64, adaptive) = split(mode.into());
+        self.need_f64(f64 || adaptive)?;
+        let plan = self.plan(&info, f64, adaptive, false);
+        let (info, f64) = (plan.caster, plan.f64);
+        let key = PipelineKey {
+            variant: self.with_test(&info, info.variant, f64),
+            f64,
+            workgroup: self.settings.workgroup,
+        };
+        self.statistics_of(key)
+    }
+}

@@ -391,10 +391,6 @@ impl FreeRanges {
     }
 }
 
-fn slot<S>() -> usize {
-    usize::from(std::mem::size_of::<S>() == 8)
-}
-
 impl Gpu {
     /// Uploads the scene in precision `S` for incremental updates: in one
     /// part, with room for half as many references and triangles again.
@@ -423,7 +419,7 @@ impl Gpu {
         TriRecord<S>: Pod,
     {
         self.check()?;
-        let f64 = slot::<S>() == 1;
+        let f64 = S::PRECISION.slot() == 1;
         self.need_f64(f64)?;
         let flat = match prev {
             Some(p) => FlatGrid::<S>::renew(p, scene, grid),
@@ -518,7 +514,7 @@ impl Gpu {
         let t0 = Instant::now();
         self.check()?;
         self.no_pending_update()?;
-        let f64 = slot::<S>() == 1;
+        let f64 = S::PRECISION.slot() == 1;
         let Some(live) = self.state.live[usize::from(f64)].as_mut() else {
             return Err(no_live());
         };
@@ -589,7 +585,7 @@ impl Gpu {
         let Some(p) = self.state.pending_update.take() else {
             return Ok(None);
         };
-        if p.f64 != (slot::<S>() == 1) {
+        if p.f64 != (S::PRECISION.slot() == 1) {
             let f64 = p.f64;
             self.state.pending_update = Some(p);
             return Err(VkError::Setting(format!(
@@ -800,7 +796,9 @@ impl LiveHost<'_> {
                 "one update is prepared already: finish it first".into(),
             ));
         }
-        let live = self.live[slot::<S>()].as_mut().ok_or_else(no_live)?;
+        let live = self.live[S::PRECISION.slot()]
+            .as_mut()
+            .ok_or_else(no_live)?;
         *self.pending = Some(live.prepare::<S>(scene, grid, changed, t0));
         Ok(())
     }
@@ -825,7 +823,7 @@ impl Live {
         TriRecord<S>: Pod,
     {
         let live = self;
-        let f64 = slot::<S>() == 1;
+        let f64 = S::PRECISION.slot() == 1;
         let rebuild = || Prepared {
             f64,
             rebuild: true,

@@ -183,7 +183,7 @@ impl MultiGpu {
         let t0 = Instant::now();
         let mode = mode.into();
         let (precision, adaptive) = (mode.first_pass(), mode == PrecisionMode::Adaptive);
-        if let Some(sl) = &self.last[usize::from(precision == Precision::F64)] {
+        if let Some(sl) = &self.last[precision.slot()] {
             if adaptive {
                 return Err(VkError::Setting(
                     "the adaptive precision is sort-first only (a sort-last driver cannot see the uncertainty of the others' parts)"
@@ -278,7 +278,7 @@ impl MultiGpu {
                 .collect()
         });
         let frames: Vec<Frame> = frames.into_iter().collect::<Result<_, _>>()?;
-        let sl = self.last[usize::from(precision == Precision::F64)]
+        let sl = self.last[precision.slot()]
             .as_ref()
             .expect("sort-last layout");
         let order = crate::cast::eye_order(&sl.tree, sl.origin, sl.inv_cell, camera.order_point());

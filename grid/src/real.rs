@@ -37,6 +37,8 @@ pub trait Real:
 {
     /// Name used on the command line and in reports (`"f32"`, `"f64"`).
     const NAME: &'static str;
+    /// The run-time name of this precision.
+    const PRECISION: Precision;
     /// The explicit padding that ends a [`crate::flat::TriRecord`] in this
     /// precision (none in f32; 4 bytes in f64, where the record's last
     /// `u32` would leave them implicit).
@@ -81,9 +83,10 @@ pub trait Real:
 }
 
 macro_rules! impl_real {
-    ($t:ty, $name:literal, $pad:ty) => {
+    ($t:ty, $name:literal, $precision:ident, $pad:ty) => {
         impl Real for $t {
             const NAME: &'static str = $name;
+            const PRECISION: Precision = Precision::$precision;
             type TriPad = $pad;
             const EPSILON: Self = <$t>::EPSILON;
             const INFINITY: Self = <$t>::INFINITY;
@@ -133,8 +136,8 @@ macro_rules! impl_real {
         }
     };
 }
-impl_real!(f32, "f32", [u32; 0]);
-impl_real!(f64, "f64", [u32; 1]);
+impl_real!(f32, "f32", F32, [u32; 0]);
+impl_real!(f64, "f64", F64, [u32; 1]);
 
 /// A 3-vector in precision `S`. Plain data; `#[repr(C)]` so `[S; 3]` and
 /// `V3<S>` have the same layout.
@@ -321,6 +324,15 @@ pub enum Precision {
 }
 
 impl Precision {
+    /// The index of this precision in a pair kept per precision (f32 0,
+    /// f64 1).
+    pub const fn slot(self) -> usize {
+        match self {
+            Precision::F32 => 0,
+            Precision::F64 => 1,
+        }
+    }
+
     /// `"f32"` or `"f64"`.
     pub fn name(self) -> &'static str {
         match self {

@@ -238,7 +238,7 @@ pub fn run(argv: &[String]) -> Result<()> {
                     }
                 } else {
                     let f = flats.as_ref().expect("flattened grids for cpu-*");
-                    let slot = |p: Precision| &f[usize::from(p == Precision::F64)];
+                    let slot = |p: Precision| &f[p.slot()];
                     let grid = |p: Precision| {
                         let (classified, covered) = slot(p);
                         if complete(caster) {

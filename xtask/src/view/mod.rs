@@ -63,10 +63,6 @@ fn viewer_casters() -> Vec<&'static str> {
     vk.iter().chain(&cpu).map(|c| c.name).collect()
 }
 
-fn slot(p: Precision) -> usize {
-    usize::from(p == Precision::F64)
-}
-
 /// The scene as the viewer holds it: the volumes `1..added` merged into
 /// the classified grid, and what of it is on the device.
 struct World {
@@ -132,7 +128,7 @@ impl World {
         self.added = end;
         if let Some(gpu) = gpu {
             for p in [Precision::F32, Precision::F64] {
-                let s = slot(p);
+                let s = p.slot();
                 if self.live[s] {
                     let r = match p {
                         Precision::F32 => {
@@ -164,7 +160,7 @@ impl World {
     /// too large for one binding of the device (then out-of-core parts,
     /// uploaded again after each change).
     fn ensure_device(&mut self, gpu: &mut Gpu, p: Precision) -> Result<()> {
-        let s = slot(p);
+        let s = p.slot();
         if !self.live[s] && !self.no_live[s] && gpu.settings().memory_budget.is_none() {
             let r = match p {
                 Precision::F32 => gpu.upload_live::<f32>(&self.scene, &self.cg),
@@ -201,7 +197,7 @@ impl World {
     /// The CPU casters' grid in `p`, renewed when volumes came (the
     /// reference points of unchanged references reused).
     fn cpu_flat(&mut self, p: Precision) -> &cast_cpu::Flat {
-        let s = slot(p);
+        let s = p.slot();
         if self.cpu[s].as_ref().is_none_or(|(n, _)| *n != self.added) {
             let flat = match self.cpu[s].take() {
                 Some((_, prev)) => prev.renew(&self.scene, &self.cg),
@@ -1065,7 +1061,7 @@ impl Viewer {
                     };
                     self.world.cpu_flat(p);
                     let w = &self.world;
-                    let flat = &w.cpu[slot(p)].as_ref().expect("flattened").1;
+                    let flat = &w.cpu[p.slot()].as_ref().expect("flattened").1;
                     cast_cpu::cast(&name, &w.scene, Some(flat), p, &camera, threads)?
                 }
             };

@@ -255,78 +255,121 @@ impl ClipPolygon {
 /// planes, without allocating; planes that every vertex satisfies are
 /// skipped).
 pub fn clip_triangle_to_box(tri: &[DVec3; 3], b: &Aabb) -> ClipPolygon {
-    // Two buffers used alternately: no copies of whole polygons.
+    // Two buffers used alternately: no copies of whole polygons. The
+    // planes in a fixed order (x, y, z; lower then upper side), each a step
+    // of its own with the axis and side constant (direct coordinate access
+    // instead of an index; the same arithmetic).
     let mut buf = [[DVec3::ZERO; MAX_CLIP_VERTICES + 1]; 2];
-    let mut len = [3usize, 0];
     buf[0][..3].copy_from_slice(tri);
-    let mut src = 0;
-    for axis in 0..3 {
-        for side in 0..2 {
-            let n = len[src];
-            if n == 0 {
-                break;
-            }
-            let (lo_side, bound) = if side == 0 {
-                (true, b.min[axis])
-            } else {
-                (false, b.max[axis])
-            };
-            // inside(p) >= 0 means kept.
-            let inside = |p: DVec3| {
-                if lo_side {
-                    p[axis] - bound
-                } else {
-                    bound - p[axis]
-                }
-            };
-            if buf[src][..n].iter().all(|&p| inside(p) >= 0.0) {
-                continue;
-            }
-            let dst = 1 - src;
-            let mut m = 0;
-            for i in 0..n {
-                let a = buf[src][i];
-                let c = buf[src][if i + 1 == n { 0 } else { i + 1 }];
-                let (da, dc) = (inside(a), inside(c));
-                if da >= 0.0 {
-                    buf[dst][m] = a;
-                    m += 1;
-                }
-                if (da >= 0.0) != (dc >= 0.0) {
-                    let t = da / (da - dc);
-                    let mut p = a + (c - a) * t;
-                    // Snap the clipped coordinate onto the plane exactly.
-                    p[axis] = bound;
-                    buf[dst][m] = p;
-                    m += 1;
-                }
-            }
-            len[dst] = m;
-            src = dst;
-        }
-    }
+    let mut at = (0, 3);
+    clip_step::<0, true>(&mut buf, &mut at, b.min.x);
+    clip_step::<0, false>(&mut buf, &mut at, b.max.x);
+    clip_step::<1, true>(&mut buf, &mut at, b.min.y);
+    clip_step::<1, false>(&mut buf, &mut at, b.max.y);
+    clip_step::<2, true>(&mut buf, &mut at, b.min.z);
+    clip_step::<2, false>(&mut buf, &mut at, b.max.z);
     ClipPolygon {
-        pts: buf[src],
-        len: len[src],
+        pts: buf[at.0],
+        len: at.1,
     }
 }
 
-/// Area-weighted centroid of a planar convex polygon; the vertex average
-/// where the polygon has no area (a segment or a point).
+/// [`clip_plane`] from the buffer `at.0` holding `at.1` vertices into the
+/// other, which then holds the polygon (`at` updated); nothing when the
+/// polygon is empty or every vertex is kept.
+#[inline(always)]
+fn clip_step<const AXIS: usize, const LO: bool>(
+    buf: &mut [[DVec3; MAX_CLIP_VERTICES + 1]; 2],
+    at: &mut (usize, usize),
+    bound: f64,
+) {
+    let (src, n) = *at;
+    if n == 0 {
+        return;
+    }
+    let [s0, s1] = buf;
+    let (from, to) = if src == 0 { (&s0[..n], s1) } else { (&s1[..n], s0) };
+    if let Some(m) = clip_plane::<AXIS, LO>(from, to, bound) {
+        *at = (1 - src, m);
+    }
+}
+
+/// One Sutherland–Hodgman step of [`clip_triangle_to_box`]: `poly` against
+/// the plane `p[AXIS] = bound` keeping the side `p[AXIS] >= bound` (`LO`)
+/// or `<= bound`, into `out`; `None` (nothing written) when every vertex is
+/// kept.
+#[inline(always)]
+fn clip_plane<const AXIS: usize, const LO: bool>(
+    poly: &[DVec3],
+    out: &mut [DVec3],
+    bound: f64,
+) -> Option<usize> {
+    // inside(p) >= 0 means kept.
+    let inside = |p: DVec3| {
+        let c = match AXIS {
+            0 => p.x,
+            1 => p.y,
+            _ => p.z,
+        };
+        if LO {
+            c - bound
+        } else {
+            bound - c
+        }
+    };
+    if poly.iter().all(|&p| inside(p) >= 0.0) {
+        return None;
+    }
+    let n = poly.len();
+    let mut m = 0;
+    for i in 0..n {
+        let a = poly[i];
+        let c = poly[if i + 1 == n { 0 } else { i + 1 }];
+        let (da, dc) = (inside(a), inside(c));
+        if da >= 0.0 {
+            out[m] = a;
+            m += 1;
+        }
+        if (da >= 0.0) != (dc >= 0.0) {
+            let t = da / (da - dc);
+            let mut p = a + (c - a) * t;
+            // Snap the clipped coordinate onto the plane exactly.
+            match AXIS {
+                0 => p.x = bound,
+                1 => p.y = bound,
+                _ => p.z = bound,
+            }
+            out[m] = p;
+            m += 1;
+        }
+    }
+    Some(m)
+}
+
+/// Area-weighted centroid of a planar convex polygon of at most
+/// `MAX_CLIP_VERTICES + 1` vertices (a clipped triangle); the vertex average
+/// where the polygon has no area (a segment or a point). `None` when it is
+/// empty or larger.
 pub fn polygon_centroid(poly: &[DVec3]) -> Option<DVec3> {
-    if poly.is_empty() {
+    if poly.is_empty() || poly.len() > MAX_CLIP_VERTICES + 1 {
         return None;
     }
     // Fan triangles' doubled area vectors are parallel (planar convex
     // polygon), so weighting by their projection on the total N avoids a
     // square root per triangle: w_i = c_i·N = |c_i|·|N|.
     let n = poly.len();
-    let fan = |i: usize| (poly[i] - poly[0]).cross(poly[i + 1] - poly[0]);
-    let total: DVec3 = (1..n.saturating_sub(1)).map(fan).sum();
+    // Each fan triangle's doubled area vector once (a clipped triangle has
+    // at most MAX_CLIP_VERTICES vertices); summed in order from zero.
+    let mut fans = [DVec3::ZERO; MAX_CLIP_VERTICES];
+    let mut total = DVec3::ZERO;
+    for i in 1..n.saturating_sub(1) {
+        fans[i] = (poly[i] - poly[0]).cross(poly[i + 1] - poly[0]);
+        total += fans[i];
+    }
     let mut area = 0.0;
     let mut acc = DVec3::ZERO;
     for i in 1..n.saturating_sub(1) {
-        let w = fan(i).dot(total);
+        let w = fans[i].dot(total);
         acc += (poly[0] + poly[i] + poly[i + 1]) * w;
         area += w;
     }

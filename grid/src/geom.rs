@@ -288,7 +288,11 @@ fn clip_step<const AXIS: usize, const LO: bool>(
         return;
     }
     let [s0, s1] = buf;
-    let (from, to) = if src == 0 { (&s0[..n], s1) } else { (&s1[..n], s0) };
+    let (from, to) = if src == 0 {
+        (&s0[..n], s1)
+    } else {
+        (&s1[..n], s0)
+    };
     if let Some(m) = clip_plane::<AXIS, LO>(from, to, bound) {
         *at = (1 - src, m);
     }

@@ -601,24 +601,6 @@ impl Gpu {
         unsafe { self.device.destroy_buffer(b.raw, None) };
     }
 
-    /// A host-visible buffer holding `bytes`.
-    pub(crate) fn host_buffer(
-        &mut self,
-        name: &str,
-        bytes: &[u8],
-        usage: vk::BufferUsageFlags,
-    ) -> Result<Buffer, VkError> {
-        let mut b = self.buffer(name, bytes.len() as u64, usage, MemoryLocation::CpuToGpu)?;
-        let Some(m) = b.mapped_mut() else {
-            self.free(b);
-            return Err(VkError::Memory(format!(
-                "{name}: host-visible memory not mapped"
-            )));
-        };
-        m[..bytes.len()].copy_from_slice(bytes);
-        Ok(b)
-    }
-
     /// Writes `bytes` into the start of a host-visible buffer.
     pub(crate) fn write(&mut self, b: &mut Buffer, bytes: &[u8]) -> Result<(), VkError> {
         let m = b
@@ -648,27 +630,39 @@ impl Gpu {
             LIVE_USAGE,
             MemoryLocation::GpuOnly,
         )?;
-        let staging = match self.host_buffer("staging", bytes, vk::BufferUsageFlags::TRANSFER_SRC) {
-            Ok(s) => s,
-            Err(e) => {
-                self.free(dst);
-                return Err(e);
-            }
-        };
-        let (src, dst_raw, size) = (staging.raw, dst.raw, bytes.len().max(1) as u64);
-        let res = self.submit(|d, cmd| {
-            let region = [vk::BufferCopy::default().size(size)];
-            // SAFETY: both buffers are live and large enough.
-            unsafe { d.cmd_copy_buffer(cmd, src, dst_raw, &region) };
-        });
-        self.free(staging);
-        match res {
+        match self.copy_through_staging(bytes, dst.raw) {
             Ok(()) => Ok(dst),
             Err(e) => {
                 self.free(dst);
                 Err(e)
             }
         }
+    }
+
+    /// Copies `bytes` to the start of device buffer `dst` through the kept
+    /// staging buffer, [`Settings::staging_chunk`] bytes a submission. A
+    /// host-visible buffer of a scene buffer's size, made for each upload,
+    /// cost its allocation and a fault per page written: most of a 400 MB
+    /// scene's upload.
+    fn copy_through_staging(&mut self, bytes: &[u8], dst: vk::Buffer) -> Result<(), VkError> {
+        self.flush()?;
+        let mut at = 0u64;
+        let chunk_bytes = self.settings.staging_chunk.max(4) as usize;
+        for chunk in bytes.chunks(chunk_bytes) {
+            let staging = self.staging_for(chunk)?;
+            let (src, size) = (staging.raw, chunk.len() as u64);
+            let res = self.submit(|d, cmd| {
+                let region = [vk::BufferCopy::default().dst_offset(at).size(size)];
+                // SAFETY: both buffers are live and large enough.
+                unsafe { d.cmd_copy_buffer(cmd, src, dst, &region) };
+            });
+            // The copy is done (every submission is waited for): the
+            // staging buffer is free for the next chunk.
+            self.state.staging = Some(staging);
+            res?;
+            at += size;
+        }
+        Ok(())
     }
 
     /// Copies pieces of `bytes` into device buffers in one submission:

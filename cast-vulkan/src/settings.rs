@@ -112,6 +112,10 @@ pub struct Settings {
     /// device no (lavapipe runs the regions as memcpys, faster there than
     /// a dispatch of as many work groups).
     pub scatter: Option<bool>,
+    /// The most bytes one copy through the kept staging buffer carries when
+    /// a scene buffer is uploaded (`staging-chunk`, default 64 MiB): the
+    /// staging buffer's size.
+    pub staging_chunk: u64,
 }
 
 impl Default for Settings {
@@ -130,6 +134,7 @@ impl Default for Settings {
             ballot: true,
             joined: true,
             scatter: None,
+            staging_chunk: 64 << 20,
         }
     }
 }
@@ -150,6 +155,7 @@ impl Settings {
         "ballot",
         "joined",
         "scatter",
+        "staging-chunk",
     ];
 
     /// Sets `key` to `value`: `precision=f32|f64`, `workgroup=XxY` (or
@@ -218,6 +224,10 @@ impl Settings {
                     self.validation = on;
                 }
             }
+            "staging-chunk" => match value.parse::<u64>() {
+                Ok(b) if b >= 4 && b % 4 == 0 => self.staging_chunk = b,
+                _ => return bad("expected a number of bytes, a multiple of 4"),
+            },
             "list-spread" => match value.parse::<u32>() {
                 Ok(n) if n.is_power_of_two() && n <= 32 => self.list_spread = n,
                 _ => return bad("expected 1, 2, 4, 8, 16 or 32"),

@@ -601,3 +601,26 @@ fn pipeline_statistics_are_the_pipelines_a_cast_uses() {
     clean(&g);
     clean(&parts);
 }
+
+/// A scene uploaded through staging copies of 4 KiB (`staging-chunk`) is
+/// the scene uploaded in one copy a buffer: each piece lands at its offset,
+/// so both precisions' frames are bitwise the same.
+#[test]
+fn uploads_in_small_staging_copies_cast_the_same_frames() {
+    let scene = generate("menger:3").unwrap();
+    let cg = classified(&scene);
+    let c = camera(48, 36);
+    let mut whole = gpu();
+    upload_both(&mut whole, &scene, &cg);
+    let mut s = settings();
+    s.set("staging-chunk", "4096").unwrap();
+    let mut pieces = common::gpu(&s);
+    upload_both(&mut pieces, &scene, &cg);
+    for p in [Precision::F32, Precision::F64] {
+        let a = whole.cast("vk-single", p, &c).unwrap().hits;
+        let b = pieces.cast("vk-single", p, &c).unwrap().hits;
+        assert!(a.hit_count() > 0);
+        assert_eq!(a, b, "{p}");
+    }
+    assert!(s.clone().set("staging-chunk", "4095").is_err());
+}

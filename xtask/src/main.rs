@@ -107,7 +107,8 @@ commands:
                              adaptive=inline|recast, ballot=on|off,
                              joined=on|off: out-of-core parts in one pass,
                              scatter=on|off|auto: a live update in one
-                             dispatch, auto: beside a GPU)
+                             dispatch, auto: beside a GPU, staging-chunk=BYTES:
+                             the most one staging copy of an upload carries)
       --pipeline-stats       the driver's statistics of the main pass's pipeline
                              (registers, spills: VK_KHR_pipeline_executable_
                              properties) as pipeline_stats in --json

@@ -27,9 +27,10 @@ pub(crate) const LIVE_USAGE: ash::vk::BufferUsageFlags = ash::vk::BufferUsageFla
 );
 
 /// The largest staging buffer kept between copies (`Gpu::copy_into`):
-/// live updates and pixel uploads reuse it; a whole scene's upload takes
-/// its own and gives it back.
-const KEPT_STAGING: u64 = 64 << 20;
+/// live updates, pixel uploads and scene uploads (in pieces of
+/// `Settings::staging_chunk`, by default this size) reuse it; a larger one
+/// is freed after its copy.
+const KEPT_STAGING: u64 = crate::settings::DEFAULT_STAGING_CHUNK;
 
 /// Most dispatches one steady-state timing submission repeats
 /// ([`Gpu::time_dispatches`]).
@@ -648,10 +649,17 @@ impl Gpu {
         self.flush()?;
         let mut at = 0u64;
         let chunk_bytes = self.settings.staging_chunk.max(4) as usize;
+        let mut res = Ok(());
         for chunk in bytes.chunks(chunk_bytes) {
-            let staging = self.staging_for(chunk)?;
+            let staging = match self.staging_for(chunk) {
+                Ok(b) => b,
+                Err(e) => {
+                    res = Err(e);
+                    break;
+                }
+            };
             let (src, size) = (staging.raw, chunk.len() as u64);
-            let res = self.submit(|d, cmd| {
+            res = self.submit(|d, cmd| {
                 let region = [vk::BufferCopy::default().dst_offset(at).size(size)];
                 // SAFETY: both buffers are live and large enough.
                 unsafe { d.cmd_copy_buffer(cmd, src, dst, &region) };
@@ -659,10 +667,20 @@ impl Gpu {
             // The copy is done (every submission is waited for): the
             // staging buffer is free for the next chunk.
             self.state.staging = Some(staging);
-            res?;
+            if res.is_err() {
+                break;
+            }
             at += size;
         }
-        Ok(())
+        // Kept as copy_deferred's are: up to KEPT_STAGING.
+        if let Some(b) = self.state.staging.take() {
+            if b.size <= KEPT_STAGING {
+                self.state.staging = Some(b);
+            } else {
+                self.free(b);
+            }
+        }
+        res
     }
 
     /// Copies pieces of `bytes` into device buffers in one submission:

@@ -46,6 +46,10 @@ impl TriangleTest {
     }
 }
 
+/// `Settings::staging_chunk`'s default: 64 MiB, the staging buffer the
+/// driver keeps between copies.
+pub(crate) const DEFAULT_STAGING_CHUNK: u64 = 64 << 20;
+
 /// How the adaptive precision answers the rays f32 cannot decide.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Hash)]
 pub enum AdaptiveMode {
@@ -134,7 +138,7 @@ impl Default for Settings {
             ballot: true,
             joined: true,
             scatter: None,
-            staging_chunk: 64 << 20,
+            staging_chunk: DEFAULT_STAGING_CHUNK,
         }
     }
 }

@@ -69,23 +69,25 @@
 
 pub mod abi;
 mod cast;
-mod device;
+mod error;
 mod glsl;
-mod gpu;
-mod live;
+
 mod multi;
+mod pipelines;
 mod plan;
 pub mod present;
 mod registry;
+mod scene;
 mod settings;
 pub mod shaders;
+mod vk;
 
 pub use abi::layout::JOINED_MAX;
-pub use cast::{DeviceFrame, Frame, SPREAD_MAX_RAYS, STAT_COUNTERS};
-pub use device::{devices, DeviceInfo, DeviceKind, VkError, Vulkan};
-pub use gpu::Gpu;
-pub use live::{LiveHost, UpdateStats};
+pub use cast::{DeviceFrame, Frame, Gpu, SPREAD_MAX_RAYS, STAT_COUNTERS};
+pub use error::VkError;
 pub use multi::MultiGpu;
 pub use present::{Presented, Presenter};
 pub use registry::{find, registry, CasterInfo, DEFAULT_CASTER};
+pub use scene::live::{LiveHost, UpdateStats};
 pub use settings::{AdaptiveMode, Settings, TriangleTest};
+pub use vk::{devices, DeviceInfo, DeviceKind, Vulkan};

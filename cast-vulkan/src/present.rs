@@ -18,18 +18,20 @@
 //! (`raw-window-handle`); the caller owns the event loop.
 
 use crate::abi::{Program, Variant};
-use crate::device::call;
-use crate::gpu::{
-    command_objects, memory_barrier, one_set, storage_set_layout, write_storage_set, Buffer,
+use crate::vk::buffer::Shared;
+use crate::vk::commands::{
+    command_objects, compute_pipeline, memory_barrier, one_set, storage_set_layout,
+    write_storage_set,
 };
+use crate::vk::image::{range, Image};
+use crate::vk::{call, Buffer, Memory};
 use crate::{Gpu, VkError};
 use ash::vk;
 use bytemuck::{Pod, Zeroable};
 use glam::{DMat4, DVec3};
-use gpu_allocator::vulkan::{Allocation, AllocationCreateDesc, AllocationScheme};
-use gpu_allocator::MemoryLocation;
 use grid::{Camera, Scene};
 use raw_window_handle::{RawDisplayHandle, RawWindowHandle};
+use std::sync::Arc;
 
 /// `present.comp`'s push constants (the shader's `PresentParams`).
 #[repr(C)]
@@ -73,13 +75,6 @@ pub struct OverlayParams {
     pub misc: [f32; 4],
 }
 
-/// An image and its memory and view.
-struct Image {
-    raw: vk::Image,
-    view: vk::ImageView,
-    alloc: Option<Allocation>,
-}
-
 /// What a [`Presenter::present`] did.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Presented {
@@ -106,8 +101,9 @@ struct Window {
 }
 
 /// The viewer's presentation on a [`Gpu`] (see the module documentation).
-/// Destroy it with [`Presenter::destroy`] before the `Gpu`.
+/// It frees what it made when dropped (the `Gpu` may go first).
 pub struct Presenter {
+    shared: Arc<Shared>,
     width: u32,
     height: u32,
     format: vk::Format,
@@ -144,15 +140,10 @@ impl Presenter {
     /// A presenter without a window: frames are composed into an off-screen
     /// image read with [`Presenter::read_view`] (tests, screenshots).
     pub fn headless(gpu: &mut Gpu, width: u32, height: u32) -> Result<Self, VkError> {
-        let mut p = Self::empty(vk::Format::R8G8B8A8_UNORM);
-        let r = p.init(gpu).and_then(|()| p.resize(gpu, width, height));
-        match r {
-            Ok(()) => Ok(p),
-            Err(e) => {
-                p.destroy(gpu);
-                Err(e)
-            }
-        }
+        let mut p = Self::empty(gpu, vk::Format::R8G8B8A8_UNORM);
+        // A failure drops (frees) what was made.
+        p.init(gpu).and_then(|()| p.resize(gpu, width, height))?;
+        Ok(p)
     }
 
     /// A presenter for a window; `gpu` must come from [`Gpu::for_display`]
@@ -168,7 +159,7 @@ impl Presenter {
         width: u32,
         height: u32,
     ) -> Result<Self, VkError> {
-        if !gpu.present {
+        if !gpu.dev.present {
             return Err(VkError::Setting(
                 "this Gpu cannot present: create it with Gpu::for_display".into(),
             ));
@@ -176,13 +167,20 @@ impl Presenter {
         // SAFETY: the caller guarantees live handles; the instance has the
         // display's surface extensions (Gpu::for_display).
         let surface = call("vkCreate*SurfaceKHR", unsafe {
-            ash_window::create_surface(&gpu.vk.entry, &gpu.vk.instance, display, window, None)
+            ash_window::create_surface(
+                &gpu.dev.vulkan().entry,
+                &gpu.dev.vulkan().instance,
+                display,
+                window,
+                None,
+            )
         })?;
-        let surface_fn = ash::khr::surface::Instance::new(&gpu.vk.entry, &gpu.vk.instance);
-        let pd = gpu.vk.physical[gpu.info().index];
+        let surface_fn =
+            ash::khr::surface::Instance::new(&gpu.dev.vulkan().entry, &gpu.dev.vulkan().instance);
+        let pd = gpu.dev.vulkan().physical[gpu.info().index];
         // SAFETY: the surface and the physical device belong to the instance.
         let supported =
-            unsafe { surface_fn.get_physical_device_surface_support(pd, gpu.family, surface) };
+            unsafe { surface_fn.get_physical_device_surface_support(pd, gpu.dev.family, surface) };
         if !matches!(supported, Ok(true)) {
             // SAFETY: created above, unused.
             unsafe { surface_fn.destroy_surface(surface, None) };
@@ -213,8 +211,9 @@ impl Presenter {
                     .first()
                     .map_or(vk::Format::B8G8R8A8_UNORM, |s| s.format),
             );
-        let swapchain_fn = ash::khr::swapchain::Device::new(&gpu.vk.instance, gpu.device());
-        let mut p = Self::empty(format);
+        let swapchain_fn =
+            ash::khr::swapchain::Device::new(&gpu.dev.vulkan().instance, gpu.dev.device());
+        let mut p = Self::empty(gpu, format);
         p.window = Some(Window {
             surface_fn,
             surface,
@@ -224,18 +223,14 @@ impl Presenter {
             acquired: vk::Semaphore::null(),
             done: vk::Semaphore::null(),
         });
-        let r = p.init(gpu).and_then(|()| p.resize(gpu, width, height));
-        match r {
-            Ok(()) => Ok(p),
-            Err(e) => {
-                p.destroy(gpu);
-                Err(e)
-            }
-        }
+        // A failure drops (frees) what was made.
+        p.init(gpu).and_then(|()| p.resize(gpu, width, height))?;
+        Ok(p)
     }
 
-    fn empty(format: vk::Format) -> Self {
+    fn empty(gpu: &Gpu, format: vk::Format) -> Self {
         Self {
+            shared: gpu.dev.shared().clone(),
             width: 0,
             height: 0,
             format,
@@ -282,13 +277,13 @@ impl Presenter {
     }
 
     fn init(&mut self, gpu: &mut Gpu) -> Result<(), VkError> {
-        let d = gpu.device().clone();
+        let d = gpu.dev.device().clone();
         // SAFETY (whole block): object creation on a live device with create
         // infos that outlive each call.
         unsafe {
             command_objects(
                 &d,
-                gpu.family,
+                gpu.dev.family,
                 &mut self.pool,
                 &mut self.cmd,
                 &mut self.fence,
@@ -337,7 +332,7 @@ impl Presenter {
         }
         // Nothing to shade with yet: one dummy normal, an empty text.
         self.set_text(gpu, 0, 0, &[])?;
-        self.normals = Some(gpu.upload("normals", &[0u8; 16])?);
+        self.normals = Some(gpu.dev.upload("normals", &[0u8; 16])?);
         Ok(())
     }
 
@@ -431,7 +426,7 @@ impl Presenter {
         // SAFETY: the caller's device.
         let module = unsafe { Self::module(d, Program::Present)? };
         // SAFETY: the module and layout are live on the caller's device.
-        unsafe { crate::gpu::compute_pipeline(d, module, self.shade_layout) }
+        unsafe { compute_pipeline(d, module, self.shade_layout) }
     }
 
     /// # Safety
@@ -525,113 +520,16 @@ impl Presenter {
         })
     }
 
-    fn image(
-        gpu: &mut Gpu,
-        name: &str,
-        format: vk::Format,
-        usage: vk::ImageUsageFlags,
-        aspect: vk::ImageAspectFlags,
-        width: u32,
-        height: u32,
-    ) -> Result<Image, VkError> {
-        let d = gpu.device().clone();
-        // SAFETY: a plain creation on a live device.
-        let raw = call("vkCreateImage", unsafe {
-            d.create_image(
-                &vk::ImageCreateInfo::default()
-                    .image_type(vk::ImageType::TYPE_2D)
-                    .format(format)
-                    .extent(vk::Extent3D {
-                        width,
-                        height,
-                        depth: 1,
-                    })
-                    .mip_levels(1)
-                    .array_layers(1)
-                    .samples(vk::SampleCountFlags::TYPE_1)
-                    .tiling(vk::ImageTiling::OPTIMAL)
-                    .usage(usage)
-                    .sharing_mode(vk::SharingMode::EXCLUSIVE)
-                    .initial_layout(vk::ImageLayout::UNDEFINED),
-                None,
-            )
-        })?;
-        // SAFETY: `raw` is a live image of this device.
-        let requirements = unsafe { d.get_image_memory_requirements(raw) };
-        let alloc = gpu.allocator.allocate(&AllocationCreateDesc {
-            name,
-            requirements,
-            location: MemoryLocation::GpuOnly,
-            linear: false,
-            allocation_scheme: AllocationScheme::GpuAllocatorManaged,
-        });
-        let alloc = match alloc {
-            Ok(a) => a,
-            Err(e) => {
-                // SAFETY: unbound and unused.
-                unsafe { d.destroy_image(raw, None) };
-                return Err(VkError::Memory(format!("{name}: {e}")));
-            }
-        };
-        let mut img = Image {
-            raw,
-            view: vk::ImageView::null(),
-            alloc: Some(alloc),
-        };
-        let a = img.alloc.as_ref().expect("just allocated");
-        // SAFETY: the allocation satisfies the image's requirements.
-        let bound = call("vkBindImageMemory", unsafe {
-            d.bind_image_memory(raw, a.memory(), a.offset())
-        });
-        let view = bound.and_then(|()| {
-            // SAFETY: a view of the whole, bound image.
-            call("vkCreateImageView", unsafe {
-                d.create_image_view(
-                    &vk::ImageViewCreateInfo::default()
-                        .image(raw)
-                        .view_type(vk::ImageViewType::TYPE_2D)
-                        .format(format)
-                        .subresource_range(range(aspect)),
-                    None,
-                )
-            })
-        });
-        match view {
-            Ok(v) => {
-                img.view = v;
-                Ok(img)
-            }
-            Err(e) => {
-                Self::free_image(gpu, img);
-                Err(e)
-            }
-        }
-    }
-
-    fn free_image(gpu: &mut Gpu, mut img: Image) {
-        let d = gpu.device().clone();
-        // SAFETY: the presenter waits for its submissions; nothing uses it.
-        unsafe {
-            if img.view != vk::ImageView::null() {
-                d.destroy_image_view(img.view, None);
-            }
-            d.destroy_image(img.raw, None);
-        }
-        if let Some(a) = img.alloc.take() {
-            let _ = gpu.allocator.free(a);
-        }
-    }
-
     /// Recreates what depends on the size: the swapchain (windows; its
     /// extent may differ from the request, see [`Presenter::size`]), the
     /// composite and depth images, the frame buffers.
     pub fn resize(&mut self, gpu: &mut Gpu, width: u32, height: u32) -> Result<(), VkError> {
-        let d = gpu.device().clone();
+        let d = gpu.dev.device().clone();
         // SAFETY: wait until nothing uses the old objects.
         let _ = unsafe { d.device_wait_idle() };
         let (mut width, mut height) = (width.max(1), height.max(1));
         if let Some(w) = &mut self.window {
-            let pd = gpu.vk.physical[gpu.info().index];
+            let pd = gpu.dev.vulkan().physical[gpu.info().index];
             // SAFETY: the surface and device belong to the instance.
             let caps = call("vkGetPhysicalDeviceSurfaceCapabilitiesKHR", unsafe {
                 w.surface_fn
@@ -691,11 +589,10 @@ impl Presenter {
                 w.swapchain_fn.get_swapchain_images(w.swapchain)
             })?;
         }
-        self.drop_sized(gpu);
+        self.drop_sized();
         self.width = width;
         self.height = height;
-        self.color = Some(Self::image(
-            gpu,
+        self.color = Some(gpu.dev.image(
             "composite",
             self.format,
             vk::ImageUsageFlags::COLOR_ATTACHMENT
@@ -705,8 +602,7 @@ impl Presenter {
             width,
             height,
         )?);
-        self.depth_img = Some(Self::image(
-            gpu,
+        self.depth_img = Some(gpu.dev.image(
             "overlay depth",
             DEPTH_FORMAT,
             vk::ImageUsageFlags::DEPTH_STENCIL_ATTACHMENT,
@@ -732,39 +628,33 @@ impl Presenter {
         })?;
         let px = width as u64 * height as u64 * 4;
         let storage = vk::BufferUsageFlags::STORAGE_BUFFER;
-        self.color_buf = Some(gpu.buffer(
+        self.color_buf = Some(gpu.dev.buffer(
             "shaded",
             px,
             storage | vk::BufferUsageFlags::TRANSFER_SRC,
-            MemoryLocation::GpuOnly,
+            Memory::GpuOnly,
         )?);
-        self.depth_buf = Some(gpu.buffer("cast depth", px, storage, MemoryLocation::GpuOnly)?);
+        self.depth_buf = Some(gpu.dev.buffer("cast depth", px, storage, Memory::GpuOnly)?);
         Ok(())
     }
 
-    fn drop_sized(&mut self, gpu: &mut Gpu) {
-        let d = gpu.device().clone();
+    /// Drops what depends on the size (the callers waited for the
+    /// device).
+    fn drop_sized(&mut self) {
         if self.framebuffer != vk::Framebuffer::null() {
             // SAFETY: idle (the callers wait).
-            unsafe { d.destroy_framebuffer(self.framebuffer, None) };
+            unsafe {
+                self.shared
+                    .device
+                    .destroy_framebuffer(self.framebuffer, None)
+            };
             self.framebuffer = vk::Framebuffer::null();
         }
-        for img in [self.color.take(), self.depth_img.take()]
-            .into_iter()
-            .flatten()
-        {
-            Self::free_image(gpu, img);
-        }
-        for b in [
-            self.color_buf.take(),
-            self.depth_buf.take(),
-            self.readback.take(),
-        ]
-        .into_iter()
-        .flatten()
-        {
-            gpu.free(b);
-        }
+        self.color = None;
+        self.depth_img = None;
+        self.color_buf = None;
+        self.depth_buf = None;
+        self.readback = None;
     }
 
     /// The normals of the scene's triangles by global id (the shading's
@@ -780,9 +670,9 @@ impl Presenter {
         if v.is_empty() {
             v.push([0.0; 4]);
         }
-        let b = gpu.upload("normals", bytemuck::cast_slice(&v))?;
+        let b = gpu.dev.upload("normals", bytemuck::cast_slice(&v))?;
         if let Some(old) = self.normals.replace(b) {
-            gpu.free(old);
+            drop(old);
         }
         self.normal_count = n as u32;
         Ok(())
@@ -810,17 +700,17 @@ impl Presenter {
         let fits = self.text_buf.as_ref().is_some_and(|b| b.size >= need);
         if !fits {
             if let Some(old) = self.text_buf.take() {
-                gpu.free(old);
+                drop(old);
             }
-            self.text_buf = Some(gpu.buffer(
+            self.text_buf = Some(gpu.dev.buffer(
                 "text",
                 need.max(256),
                 vk::BufferUsageFlags::STORAGE_BUFFER,
-                MemoryLocation::CpuToGpu,
+                Memory::Upload,
             )?);
         }
         let mut b = self.text_buf.take().expect("made");
-        let r = gpu.write(&mut b, &bytes);
+        let r = gpu.dev.write(&mut b, &bytes);
         self.text_buf = Some(b);
         r?;
         self.text_size = [width, height];
@@ -835,7 +725,7 @@ impl Presenter {
         color: [f32; 3],
     ) -> Result<(), VkError> {
         if let Some(old) = self.mesh.take() {
-            gpu.free(old);
+            drop(old);
         }
         self.mesh_vertices = 0;
         self.mesh_color = color;
@@ -850,14 +740,14 @@ impl Presenter {
             }
         }
         let bytes: &[u8] = bytemuck::cast_slice(&v);
-        let mut b = gpu.buffer(
+        let mut b = gpu.dev.buffer(
             "overlay mesh",
             bytes.len() as u64,
             vk::BufferUsageFlags::VERTEX_BUFFER,
-            MemoryLocation::CpuToGpu,
+            Memory::Upload,
         )?;
-        if let Err(e) = gpu.write(&mut b, bytes) {
-            gpu.free(b);
+        if let Err(e) = gpu.dev.write(&mut b, bytes) {
+            drop(b);
             return Err(e);
         }
         self.mesh = Some(b);
@@ -881,7 +771,7 @@ impl Presenter {
         camera: &Camera,
         scale: u32,
     ) -> Result<Presented, VkError> {
-        gpu.check()?;
+        gpu.dev.check()?;
         let t0 = std::time::Instant::now();
         if (camera.width, camera.height) != (self.width, self.height) {
             return Err(VkError::Setting(format!(
@@ -891,19 +781,14 @@ impl Presenter {
         }
         let scale = scale.max(1);
         let px = self.width.div_ceil(scale) as u64 * self.height.div_ceil(scale) as u64;
-        let out = match gpu.state.out.as_ref() {
-            Some(b)
-                if b.size >= px * std::mem::size_of::<crate::abi::layout::PixelOut>() as u64 =>
-            {
-                b.raw
-            }
-            _ => {
-                return Err(VkError::Setting(
-                    "present: no cast of this size to show (cast first)".into(),
-                ))
-            }
-        };
-        let d = gpu.device().clone();
+        let answers = gpu.pixel_answers();
+        if answers.size < px * std::mem::size_of::<crate::abi::layout::PixelOut>() as u64 {
+            return Err(VkError::Setting(
+                "present: no cast of this size to show (cast first)".into(),
+            ));
+        }
+        let out = answers.raw;
+        let d = gpu.dev.device().clone();
         let bufs = [
             out,
             self.normals.as_ref().expect("init").raw,
@@ -1140,7 +1025,7 @@ impl Presenter {
         // SAFETY: the queue, command buffer, semaphores and fence are live;
         // the fence is unsignalled.
         let r = unsafe {
-            d.queue_submit(gpu.queue, &[submit], self.fence)
+            d.queue_submit(gpu.dev.queue, &[submit], self.fence)
                 .and_then(|()| d.wait_for_fences(&[self.fence], true, 120_000_000_000))
                 .and_then(|()| d.reset_fences(&[self.fence]))
         };
@@ -1155,7 +1040,7 @@ impl Presenter {
             // that signals `done`.
             let r = unsafe {
                 win.swapchain_fn.queue_present(
-                    gpu.queue,
+                    gpu.dev.queue,
                     &vk::PresentInfoKHR::default()
                         .wait_semaphores(&waits)
                         .swapchains(&chains)
@@ -1186,19 +1071,19 @@ impl Presenter {
         let n = self.width as u64 * self.height as u64 * 4;
         if self.readback.as_ref().is_none_or(|b| b.size < n) {
             if let Some(old) = self.readback.take() {
-                gpu.free(old);
+                drop(old);
             }
-            self.readback = Some(gpu.buffer(
+            self.readback = Some(gpu.dev.buffer(
                 "view read-back",
                 n,
                 vk::BufferUsageFlags::TRANSFER_DST,
-                MemoryLocation::GpuToCpu,
+                Memory::Readback,
             )?);
         }
         let dst = self.readback.as_ref().expect("made").raw;
         let color = self.color.as_ref().expect("resize").raw;
         let (w, h) = (self.width, self.height);
-        gpu.submit(|d, cmd| {
+        gpu.dev.submit(|d, cmd| {
             // SAFETY: the composite is in TRANSFER_SRC_OPTIMAL after a
             // present (an unpresented one reads as undefined bytes).
             unsafe {
@@ -1239,22 +1124,18 @@ impl Presenter {
         }
         Ok(v)
     }
+}
 
-    /// Frees everything (call before dropping `gpu`).
-    pub fn destroy(mut self, gpu: &mut Gpu) {
-        let d = gpu.device().clone();
+impl Drop for Presenter {
+    /// Frees everything, after the device finished with it.
+    fn drop(&mut self) {
+        let d = self.shared.device.clone();
         // SAFETY: wait until nothing uses the objects, then destroy them
         // child first.
         unsafe {
             let _ = d.device_wait_idle();
         }
-        self.drop_sized(gpu);
-        for b in [self.text_buf.take(), self.normals.take(), self.mesh.take()]
-            .into_iter()
-            .flatten()
-        {
-            gpu.free(b);
-        }
+        self.drop_sized();
         // SAFETY: idle; null handles are ignored by the destroy calls.
         unsafe {
             d.destroy_pipeline(self.shade, None);
@@ -1336,13 +1217,6 @@ pub fn overlay_params(camera: &Camera, color: [f32; 3]) -> OverlayParams {
         color: [color[0], color[1], color[2], 1.0],
         misc: [camera.width as f32, bias as f32, 0.0, 0.0],
     }
-}
-
-fn range(aspect: vk::ImageAspectFlags) -> vk::ImageSubresourceRange {
-    vk::ImageSubresourceRange::default()
-        .aspect_mask(aspect)
-        .level_count(1)
-        .layer_count(1)
 }
 
 fn layers() -> vk::ImageSubresourceLayers {

@@ -46,9 +46,9 @@ impl TriangleTest {
     }
 }
 
-/// `Settings::staging_chunk`'s default: 64 MiB, the staging buffer the
-/// driver keeps between copies.
-pub(crate) const DEFAULT_STAGING_CHUNK: u64 = 64 << 20;
+/// `Settings::staging_chunk`'s default: the staging buffer the device
+/// keeps between copies.
+pub(crate) use crate::vk::KEPT_STAGING as DEFAULT_STAGING_CHUNK;
 
 /// How the adaptive precision answers the rays f32 cannot decide.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Hash)]

@@ -1,6 +1,6 @@
 //! The compiled shader variants (built by `build.rs` with glslang from the
 //! `cl-embed`-flattened sources, both embedded in the binary), and run-time
-//! recompilation through the same linked-in glslang ([`crate::glsl`]):
+//! recompilation through the same linked-in glslang (`glsl.rs`):
 //! other definitions or sources reloaded from disk during development
 //! (`reload`).
 

@@ -56,7 +56,7 @@ fn the_device_shading_is_the_host_shading_of_the_cast() {
             .all(|q| q[0] == q[1] && q[1] == q[2] && q[3] == 255));
     }
     assert_eq!(g.validation_messages(), Vec::<String>::new());
-    p.destroy(&mut g);
+    drop(p);
 }
 
 #[test]
@@ -82,7 +82,7 @@ fn a_cpu_cast_uploaded_to_the_device_presents_as_its_host_shading() {
     assert!(want.iter().zip(&got).all(|(a, b)| a.abs_diff(*b) <= 1));
     assert!(hits.hit_count() > 1000);
     assert_eq!(g.validation_messages(), Vec::<String>::new());
-    p.destroy(&mut g);
+    drop(p);
 }
 
 #[test]
@@ -107,7 +107,7 @@ fn the_text_overlay_covers_its_box_only() {
     assert_eq!(at(0, 0)[..3], [0, 0, 0]);
     assert!(at(10, 0)[0] == at(10, 0)[1]);
     assert_eq!(g.validation_messages(), Vec::<String>::new());
-    p.destroy(&mut g);
+    drop(p);
 }
 
 /// The entry distance of the ray `eye + t·dir` into the box, if any.
@@ -177,7 +177,7 @@ fn the_overlay_mesh_shows_exactly_where_it_is_in_front_of_the_cast() {
     let view = p.read_view(&mut g).unwrap();
     assert!(view.chunks_exact(4).all(|q| q[0] == q[1]));
     assert_eq!(g.validation_messages(), Vec::<String>::new());
-    p.destroy(&mut g);
+    drop(p);
 }
 
 #[test]
@@ -217,7 +217,7 @@ fn a_cast_at_a_lower_resolution_fills_blocks_of_the_image() {
     }
     assert!(lit > 1000, "{lit}");
     assert_eq!(g.validation_messages(), Vec::<String>::new());
-    p.destroy(&mut g);
+    drop(p);
 }
 
 #[test]
@@ -234,5 +234,5 @@ fn present_before_any_cast_is_an_error_not_a_crash() {
     };
     let e = p.present(&mut g, &small).unwrap_err();
     assert!(e.to_string().contains("presenter"), "{e}");
-    p.destroy(&mut g);
+    drop(p);
 }

@@ -896,7 +896,7 @@ fn cast_on_device(
             v.remove(0);
             Ok(median(&mut v))
         })();
-        p.destroy(&mut gpu);
+        drop(p);
         out.present_ms = Some(r?);
     }
     Ok(out)

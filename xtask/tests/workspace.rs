@@ -389,14 +389,20 @@ const LAYERS: &[(&str, &[&[&str]])] = &[
             &["glsl", "abi::variant", "abi::layout"],
             &["abi"],
             &["registry"],
-            &["device"],
+            &["error"],
+            &["vk::instance"],
+            &["vk::buffer", "vk::commands"],
+            &["vk::device"],
+            &["vk"],
             &["shaders", "settings"],
-            &["gpu"],
-            &["plan"],
-            &["live"],
+            &["pipelines", "plan"],
+            &["scene::live"],
+            &["scene"],
             &["cast"],
             &[
+                "cast::open",
                 "cast::scene",
+                "cast::live",
                 "cast::record",
                 "cast::frame",
                 "cast::on_device",
@@ -407,15 +413,6 @@ const LAYERS: &[(&str, &[&[&str]])] = &[
             &[""],
         ],
     ),
-];
-
-/// Upward edges still to be cut, each `(crate, file module, imported
-/// module)`: `Gpu` holds the casters' state (`cast::State`), and the live
-/// scene's updates return the casters' `DeviceFrame`. The check fails on
-/// any other upward edge and on a listed one that no longer exists.
-const UPWARD_TO_CUT: &[(&str, &str, &str)] = &[
-    ("cast-vulkan", "gpu", "cast"),
-    ("cast-vulkan", "live", "cast"),
 ];
 
 /// The module path of a source file under `src/` (`lib.rs` → `""`,
@@ -642,18 +639,9 @@ fn layer_violations(krate: &str, layers: &[&[&str]]) -> Vec<(String, String, Str
 
 #[test]
 fn modules_import_only_layers_below_their_own() {
-    let all: Vec<(String, String, String, String)> = LAYERS
+    let bad: Vec<String> = LAYERS
         .iter()
-        .flat_map(|(krate, layers)| {
-            layer_violations(krate, layers)
-                .into_iter()
-                .map(move |(me, m, line)| (krate.to_string(), me, m, line))
-        })
-        .collect();
-    let listed = |k: &str, me: &str, m: &str| UPWARD_TO_CUT.contains(&(k, me, m));
-    let bad: Vec<&String> = all
-        .iter()
-        .filter(|(k, me, m, _)| !listed(k, me, m))
+        .flat_map(|(krate, layers)| layer_violations(krate, layers))
         .map(|(.., line)| line)
         .collect();
     assert!(
@@ -664,13 +652,6 @@ fn modules_import_only_layers_below_their_own() {
             .collect::<Vec<_>>()
             .join("\n")
     );
-    for (k, me, m) in UPWARD_TO_CUT {
-        assert!(
-            all.iter()
-                .any(|(k2, me2, m2, _)| (k2.as_str(), me2.as_str(), m2.as_str()) == (*k, *me, *m)),
-            "{k}: `{me}` no longer imports `{m}`: drop it from UPWARD_TO_CUT"
-        );
-    }
 }
 
 /// The check sees an upward import, a sideways one inside a group, and

@@ -268,3 +268,100 @@ impl<S: Real> Params<S> {
         }
     }
 }
+
+/// One region of a live update's scatter (`scatter.comp`'s `Regions`):
+/// the destination's device address, the first source word, the words.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub(crate) struct ScatterRegion {
+    pub(crate) dst: [u32; 2],
+    pub(crate) src_word: u32,
+    pub(crate) words: u32,
+}
+
+/// `scatter.comp`'s push constants: the staging buffer's address, the
+/// region table's, the first region of the dispatch.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub(crate) struct ScatterPush {
+    pub(crate) src: [u32; 2],
+    pub(crate) regions: [u32; 2],
+    pub(crate) first: u32,
+}
+
+/// Words of a scatter region at most: a longer range takes several work
+/// groups.
+const SCATTER_WORDS: u64 = 4096;
+
+/// The scatter's region table for `copies` (destination buffer, offset in
+/// the packed bytes, offset in the destination, size) whose destinations
+/// are at `address`, ranges longer than [`SCATTER_WORDS`] split: `None`
+/// where a range is not whole words.
+pub(crate) fn scatter_regions<B: Copy>(
+    copies: &[(B, u64, u64, u64)],
+    address: impl Fn(B) -> u64,
+) -> Option<Vec<ScatterRegion>> {
+    let mut out = Vec::with_capacity(copies.len());
+    for &(dst, from, to, size) in copies {
+        if from % 4 != 0 || to % 4 != 0 || size % 4 != 0 {
+            return None;
+        }
+        let base = address(dst) + to;
+        let mut k = 0;
+        while k < size / 4 {
+            let words = (size / 4 - k).min(SCATTER_WORDS);
+            let a = base + 4 * k;
+            out.push(ScatterRegion {
+                dst: [a as u32, (a >> 32) as u32],
+                src_word: u32::try_from(from / 4 + k).ok()?,
+                words: words as u32,
+            });
+            k += words;
+        }
+    }
+    Some(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The scatter's regions: word offsets from byte offsets, destination
+    /// addresses per buffer, long ranges split at `SCATTER_WORDS`, ranges
+    /// that are not whole words refused (the copies take them).
+    #[test]
+    fn scatter_regions_split_long_ranges_and_refuse_partial_words() {
+        let (a, b) = (1u32, 2u32);
+        let address = |buf: u32| if buf == a { 0x1_0000_0000 } else { 0x2000 };
+        let long = 4 * SCATTER_WORDS + 8;
+        let r = scatter_regions(&[(a, 0, 16, 8), (b, 8, 4, long)], address).unwrap();
+        let at = |x: u64| [x as u32, (x >> 32) as u32];
+        assert_eq!(
+            r,
+            vec![
+                ScatterRegion {
+                    dst: at(0x1_0000_0010),
+                    src_word: 0,
+                    words: 2
+                },
+                ScatterRegion {
+                    dst: at(0x2004),
+                    src_word: 2,
+                    words: SCATTER_WORDS as u32
+                },
+                ScatterRegion {
+                    dst: at(0x2004 + 4 * SCATTER_WORDS),
+                    src_word: 2 + SCATTER_WORDS as u32,
+                    words: 2
+                },
+            ]
+        );
+        assert_eq!(scatter_regions(&[(a, 0, 0, 6)], address), None);
+        assert_eq!(scatter_regions(&[(a, 2, 0, 8)], address), None);
+        assert_eq!(scatter_regions(&[(a, 0, 0, 0)], address), Some(Vec::new()));
+        // scatter.comp reads a region as a uvec4 and the push constants at
+        // offsets 0, 8, 16.
+        assert_eq!(std::mem::size_of::<ScatterRegion>(), 16);
+        assert_eq!(std::mem::size_of::<ScatterPush>(), 20);
+    }
+}

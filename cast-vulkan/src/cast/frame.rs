@@ -32,6 +32,7 @@ impl Gpu {
             1,
         )?;
         Ok(self
+            .dev
             .timestamps_ms()
             .unwrap_or_else(|| t.elapsed().as_secs_f64() * 1e3))
     }
@@ -89,7 +90,7 @@ impl Gpu {
             f64,
             workgroup: wg,
         };
-        let pipeline = self.pipeline(key)?;
+        let pipeline = self.pipes.pipeline(&self.dev, key)?;
         if f64 {
             self.write_params::<f64>(camera, listing, part);
         } else {
@@ -246,12 +247,7 @@ impl Gpu {
     }
 
     pub(super) fn read_pixels(&self, n: usize) -> Vec<PixelOut> {
-        let m = self
-            .state
-            .readback
-            .as_ref()
-            .and_then(|b| b.mapped())
-            .expect("mapped read-back");
+        let m = self.state.frame.read_back();
         collect(&m[..n * std::mem::size_of::<PixelOut>()])
     }
 
@@ -305,12 +301,12 @@ impl Gpu {
         camera: &Camera,
     ) -> Result<CasterInfo, VkError> {
         let (f64, adaptive) = split(mode);
-        self.check()?;
+        self.dev.check()?;
         let info = *find(name).ok_or_else(|| VkError::UnknownCaster(name.into()))?;
         camera
             .validate()
             .map_err(|e| VkError::Setting(e.to_string()))?;
-        self.need_f64(f64 || adaptive)?;
+        self.dev.need_f64(f64 || adaptive)?;
         if adaptive && !info.adaptive {
             return Err(VkError::Setting(format!(
                 "{name} has no adaptive precision"
@@ -466,7 +462,7 @@ impl Gpu {
     /// pixel answers, as if this driver had cast it: the presenter shows
     /// it ([`crate::Presenter::present`]).
     pub fn upload_pixels(&mut self, hits: &HitBuffer) -> Result<(), VkError> {
-        self.check()?;
+        self.dev.check()?;
         let n = hits.width as usize * hits.height as usize;
         self.frame_buffers(n as u64, 2 * n as u64)?;
         let px: Vec<PixelOut> = (0..n)
@@ -479,8 +475,9 @@ impl Gpu {
                 restart: 0.0,
             })
             .collect();
-        let out = self.state.out.as_ref().expect("frame buffers").raw;
+        let out = self.state.frame.get(Slot::Out).raw;
         let bytes = bytes_of(&px);
-        self.copy_into(bytes, &[(out, 0, 0, bytes.len().max(4) as u64)])
+        self.dev
+            .copy_into(bytes, &[(out, 0, 0, bytes.len().max(4) as u64)])
     }
 }

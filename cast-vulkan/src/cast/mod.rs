@@ -6,7 +6,9 @@
 //! ([`stats`]) and the layout self-test ([`selftest`]).
 
 mod frame;
+mod live;
 mod on_device;
+mod open;
 mod record;
 mod scene;
 mod selftest;
@@ -22,13 +24,14 @@ use crate::abi::layout::{
     SCENE_BUFFERS, TABLE_AT, TABLE_BINDING, TABLE_LEAF, TABLE_NODES, TABLE_WORDS,
 };
 use crate::abi::{Program, Stats, Variant};
-use crate::gpu::{memory_barrier, Buffer, PipelineKey};
+use crate::pipelines::{PipelineKey, Pipelines};
 use crate::plan::{FrameInput, FramePlan, SceneSummary};
 use crate::registry::{find, CasterInfo};
-use crate::{Gpu, VkError};
+use crate::vk::commands::memory_barrier;
+use crate::vk::{Buffer, Device, Memory};
+use crate::{Settings, VkError};
 use ash::vk;
 use bytemuck::Pod;
-use gpu_allocator::MemoryLocation;
 use grid::flat::{CellRecord, FlatGrid, GridMeta, TriRecord};
 use grid::split::{Budget, SplitTree};
 use grid::{Camera, Hit, HitBuffer, Precision, PrecisionMode, Real};
@@ -44,6 +47,33 @@ const LLVMPIPE_PACKET_CELLS: u32 = 2048;
 /// steps to occupied cells, changes of out-of-core part; zero where the
 /// device has no shader clock).
 pub const STAT_COUNTERS: usize = 11;
+
+/// The driver for one device: the device (`crate::vk`), its pipelines
+/// and what the casters keep there (scenes, live mirrors, the frame's
+/// buffers). Each layer's objects free themselves; the device goes last.
+pub struct Gpu {
+    /// Dropped first: its buffers.
+    pub(crate) state: State,
+    pub(crate) pipes: Pipelines,
+    pub(crate) dev: Device,
+    pub(crate) settings: Settings,
+}
+
+impl Gpu {
+    /// The pixel answers of the last cast, on the device (the presenter
+    /// shades them).
+    pub(crate) fn pixel_answers(&self) -> &Buffer {
+        self.state.frame.get(Slot::Out)
+    }
+}
+
+impl Drop for Gpu {
+    fn drop(&mut self) {
+        // The buffers and pipelines are dropped after this, with no work
+        // left that uses them.
+        self.dev.wait_idle();
+    }
+}
 
 /// One cast frame.
 #[derive(Clone, Debug)]
@@ -311,60 +341,138 @@ struct LastFrame {
     scene: Option<bool>,
 }
 
-/// Per-driver buffers.
-#[derive(Default)]
+/// The buffers a frame binds, one per [`Slot`].
+pub(crate) struct FrameBuffers {
+    bufs: [Buffer; Slot::ALL.len()],
+}
+
+/// A buffer of the frame, with what it is made as.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Slot {
+    /// The pixel answers of the last cast (the presenter shades them).
+    Out,
+    /// The host's copy of the pixel answers.
+    ReadBack,
+    /// The frame parameters, the f64 parameters and the part table.
+    Params,
+    /// The host's list of pixels for a pass.
+    List,
+    /// Bound where a binding has nothing to hold.
+    Dummy,
+    /// The lists of a frame kept on the device (`collect.comp`).
+    Collect,
+    /// The instrumented build's counters (`Gpu::cast_stats`).
+    Stats,
+}
+
+impl Slot {
+    const ALL: [Slot; 7] = [
+        Slot::Out,
+        Slot::ReadBack,
+        Slot::Params,
+        Slot::List,
+        Slot::Dummy,
+        Slot::Collect,
+        Slot::Stats,
+    ];
+
+    /// Name, usage, memory and least size.
+    fn spec(self) -> (&'static str, vk::BufferUsageFlags, Memory, u64) {
+        let storage = vk::BufferUsageFlags::STORAGE_BUFFER;
+        let dst = vk::BufferUsageFlags::TRANSFER_DST;
+        let src = vk::BufferUsageFlags::TRANSFER_SRC;
+        match self {
+            // TRANSFER_DST: Gpu::upload_pixels.
+            Slot::Out => ("pixels", storage | src | dst, Memory::GpuOnly, 16),
+            Slot::ReadBack => ("read-back", dst, Memory::Readback, 16),
+            Slot::Params => (
+                "params",
+                storage | dst,
+                Memory::GpuOnly,
+                TABLE_AT + TABLE_WORDS * 4,
+            ),
+            Slot::List => ("list", storage | dst, Memory::GpuOnly, 16),
+            Slot::Dummy => ("dummy", storage, Memory::GpuOnly, 256),
+            Slot::Collect => (
+                "collection",
+                storage | dst | src | vk::BufferUsageFlags::INDIRECT_BUFFER,
+                Memory::GpuOnly,
+                16,
+            ),
+            Slot::Stats => ("stats", storage, Memory::Upload, 4 * STAT_COUNTERS as u64),
+        }
+    }
+}
+
+impl FrameBuffers {
+    /// Every slot at its least size, made together with the driver: a
+    /// frame never runs without them.
+    fn new(dev: &mut Device) -> Result<Self, VkError> {
+        let mut made = Vec::with_capacity(Slot::ALL.len());
+        for s in Slot::ALL {
+            let (name, usage, memory, least) = s.spec();
+            made.push(dev.buffer(name, least, usage, memory)?);
+        }
+        match made.try_into() {
+            Ok(bufs) => Ok(Self { bufs }),
+            Err(_) => unreachable!("one buffer a slot"),
+        }
+    }
+
+    pub(crate) fn get(&self, s: Slot) -> &Buffer {
+        &self.bufs[s as usize]
+    }
+
+    /// The read-back buffer's bytes (its memory is host-visible and kept
+    /// mapped by the allocator).
+    fn read_back(&self) -> &[u8] {
+        self.get(Slot::ReadBack)
+            .mapped()
+            .expect("read-back memory is mapped")
+    }
+
+    fn get_mut(&mut self, s: Slot) -> &mut Buffer {
+        &mut self.bufs[s as usize]
+    }
+
+    /// Makes sure slot `s` holds at least `size` bytes (a larger buffer
+    /// replaces a smaller one; its contents are not kept).
+    fn ensure(&mut self, dev: &mut Device, s: Slot, size: u64) -> Result<(), VkError> {
+        if self.get(s).size >= size {
+            return Ok(());
+        }
+        let (name, usage, memory, _) = s.spec();
+        *self.get_mut(s) = dev.buffer(name, size, usage, memory)?;
+        Ok(())
+    }
+}
+
+/// Per-driver state beside the device.
 pub(crate) struct State {
     pub(crate) scenes: [Option<SceneBufs>; 2],
     /// Incremental-update mirrors of live scenes (`Gpu::upload_live`).
-    pub(crate) live: [Option<crate::live::Live>; 2],
+    pub(crate) live: [Option<crate::scene::live::Live>; 2],
     /// An update prepared during a cast (`Gpu::cast_on_device_while`),
     /// not yet copied (`Gpu::finish_update`).
-    pub(crate) pending_update: Option<crate::live::Prepared>,
-    dummy: Option<Buffer>,
-    /// The pixel answers of the last cast (the presenter shades them).
-    pub(crate) out: Option<Buffer>,
-    readback: Option<Buffer>,
-    params: Option<Buffer>,
-    /// What the next dispatch writes into `params` first.
+    pub(crate) pending_update: Option<crate::scene::live::Prepared>,
+    pub(crate) frame: FrameBuffers,
+    /// What the next dispatch writes into the parameters first.
     params_bytes: Vec<u8>,
-    list: Option<Buffer>,
-    /// The instrumented build's counters (`Gpu::cast_stats`).
-    stats: Option<Buffer>,
     /// The size of the frame the pixel answers hold, and the scene it was
     /// cast from (f64, else f32; none for the test casters).
     last_frame: Option<LastFrame>,
-    /// The lists of a frame kept on the device (`Gpu::cast_on_device`,
-    /// `collect.comp`).
-    collect: Option<Buffer>,
-    /// The staging buffer kept between copies (`Gpu::copy_into`).
-    pub(crate) staging: Option<Buffer>,
-    /// Copies recorded at the start of the next submission
-    /// (`Gpu::copy_deferred`), from this staging buffer.
-    pub(crate) deferred: Option<crate::gpu::Deferred>,
 }
 
 impl State {
-    pub(crate) fn into_buffers(self) -> Vec<Buffer> {
-        let mut v = Vec::new();
-        for s in self.scenes.into_iter().flatten() {
-            v.extend(s.parts.into_iter().flatten());
-        }
-        v.extend(
-            [
-                self.dummy,
-                self.out,
-                self.readback,
-                self.params,
-                self.list,
-                self.stats,
-                self.collect,
-                self.staging,
-                self.deferred.map(|d| d.staging),
-            ]
-            .into_iter()
-            .flatten(),
-        );
-        v
+    fn new(dev: &mut Device) -> Result<Self, VkError> {
+        Ok(Self {
+            scenes: [None, None],
+            live: [None, None],
+            pending_update: None,
+            frame: FrameBuffers::new(dev)?,
+            params_bytes: Vec::new(),
+            last_frame: None,
+        })
     }
 }
 
@@ -511,6 +619,55 @@ mod tests {
     use super::*;
     use crate::abi::Adaptive;
     use crate::registry::registry;
+
+    /// What a driver and its presenter made is freed whichever goes
+    /// first, even with an update's copies still deferred (buffers dropped
+    /// then wait for a submission that never comes): the validation layer,
+    /// which names every object a destroyed device still has, names none.
+    /// A buffer leaked on purpose is named, so the check sees leaks.
+    #[test]
+    fn a_driver_dropped_before_its_presenter_with_copies_deferred_leaks_nothing() {
+        let scene = grid::generate::generate("menger:2").unwrap();
+        let shape = grid::GridBuilder::new(&scene).shape().unwrap();
+        for leak in [false, true] {
+            let mut cg = classify::ClassifiedGrid::new(&scene, shape);
+            let settings = Settings {
+                validation: true,
+                ..Settings::default()
+            };
+            let mut g = Gpu::new(&settings).unwrap();
+            let sink = g.dev.vulkan().messages.clone();
+            g.upload_live::<f32>(&scene, &cg).unwrap();
+            let p = crate::Presenter::headless(&mut g, 32, 24).unwrap();
+            let changes = cg.add_volumes(&scene, 1..4, 1);
+            let u = g.update_live::<f32>(&scene, &cg, &changes.cells).unwrap();
+            assert!(u.bytes > 0 && !u.rebuilt);
+            if leak {
+                // SAFETY: a plain creation on a live device, never used.
+                let b = unsafe {
+                    g.dev.device().create_buffer(
+                        &vk::BufferCreateInfo::default()
+                            .size(64)
+                            .usage(vk::BufferUsageFlags::STORAGE_BUFFER),
+                        None,
+                    )
+                };
+                b.unwrap();
+            }
+            drop(g);
+            drop(p);
+            let m = crate::vk::buffer::lock(&sink).clone();
+            let named = m
+                .iter()
+                .filter(|m| m.contains("not been destroyed"))
+                .count();
+            if leak {
+                assert!(named > 0, "the leaked buffer is not named: {m:?}");
+            } else {
+                assert!(m.is_empty(), "{}", m.join("\n"));
+            }
+        }
+    }
 
     /// The joined twin of the adaptive recast's f32 pass (`single-r64-joined`)
     /// was not taken for an adaptive build, so its pass read no f64

@@ -70,15 +70,9 @@ impl Gpu {
         // Lists of 256-byte multiples (binding offsets).
         let cap = n.next_multiple_of(COLLECT_HEADER as u32);
         self.ensure(
-            |s| &mut s.collect,
-            "collection",
+            Slot::Collect,
             // The frame's three lists, or the walk's three with their heads.
             (COLLECT_HEADER + 3 * u64::from(LIST_HEAD + cap)) * 4,
-            vk::BufferUsageFlags::STORAGE_BUFFER
-                | vk::BufferUsageFlags::TRANSFER_DST
-                | vk::BufferUsageFlags::TRANSFER_SRC
-                | vk::BufferUsageFlags::INDIRECT_BUFFER,
-            MemoryLocation::GpuOnly,
         )?;
         let ballot = self.settings.ballot && self.info().subgroup_ballot;
         let key = PipelineKey {
@@ -90,7 +84,7 @@ impl Gpu {
             f64: false,
             workgroup: self.settings.workgroup,
         };
-        let collector = self.pipeline(key)?;
+        let collector = self.pipes.pipeline(&self.dev, key)?;
         if several {
             let mut fr =
                 self.walk_parts_on_device(&info, f64, camera, collector, cap, t0, between)?;
@@ -248,11 +242,14 @@ impl Gpu {
         let pending_at = [header + LIST_HEAD + cap, header + 2 * (LIST_HEAD + cap)];
         let pipeline = |g: &mut Self, variant| {
             let variant = g.with_test(info, variant, f64);
-            g.pipeline(PipelineKey {
-                variant,
-                f64,
-                workgroup: wg,
-            })
+            g.pipes.pipeline(
+                &g.dev,
+                PipelineKey {
+                    variant,
+                    f64,
+                    workgroup: wg,
+                },
+            )
         };
         let first_pass = pipeline(self, info.variant)?;
         let list_pass = pipeline(self, info.list_variant())?;
@@ -294,20 +291,20 @@ impl Gpu {
                 dst,
             });
         }
-        let collect = self.state.collect.as_ref().expect("collection").raw;
-        let sets = self.walk_sets(order.len())?.to_vec();
+        let collect = self.state.frame.get(Slot::Collect).raw;
+        let sets = self.pipes.walk_sets(order.len())?.to_vec();
         for (&set, &part) in sets.iter().zip(&order) {
-            let raw = self.bindings(f64, part, (collect, 0), Some(collect));
+            let raw = self.bindings(f64, part, (collect, 0), collect);
             // SAFETY: the walk's sets are not in use (every submission is
             // waited for).
-            unsafe { crate::gpu::write_storage_set(self.device(), set, &raw) };
+            unsafe { crate::vk::commands::write_storage_set(self.dev.device(), set, &raw) };
         }
-        let params = self.state.params.as_ref().expect("params").raw;
-        let readback = self.state.readback.as_ref().expect("read-back").raw;
-        let (layout, queries) = (self.pipeline_layout, self.queries);
+        let params = self.state.frame.get(Slot::Params).raw;
+        let readback = self.state.frame.get(Slot::ReadBack).raw;
+        let (layout, queries) = (self.pipes.pipeline_layout, self.dev.queries);
         let frame_groups = [camera.width.div_ceil(wg[0]), camera.height.div_ceil(wg[1])];
         let wg_invocations = wg[0] * wg[1];
-        self.submit_then(
+        self.dev.submit_then(
             |d, cmd| {
                 // SAFETY (whole block): recording into the begun command
                 // buffer with live objects of this device; every step is
@@ -459,15 +456,10 @@ impl Gpu {
     /// without timestamps), and the header words the collection wrote
     /// (counters: overflow, uncertain, answered in f64 in the pass, pending).
     pub(super) fn collected(&self, t0: Instant, repeat: u32) -> (f64, f64, [u32; COLLECT_WORDS]) {
-        let m = self
-            .state
-            .readback
-            .as_ref()
-            .and_then(|b| b.mapped())
-            .expect("mapped read-back");
+        let m = self.state.frame.read_back();
         let mut c = [0u32; COLLECT_WORDS];
         c.copy_from_slice(&collect::<u32>(&m[..COLLECT_READ as usize]));
-        let (ms, lists_ms) = match (self.timestamps_each(repeat + 1), repeat) {
+        let (ms, lists_ms) = match (self.dev.timestamps_each(repeat + 1), repeat) {
             (Some(t), 1) => (t[0], t[1]),
             (Some(t), _) => (0.0, t[0]),
             (None, _) => (t0.elapsed().as_secs_f64() * 1e3, 0.0),
@@ -478,7 +470,7 @@ impl Gpu {
     /// The hit buffer of the answers the device holds for `camera`'s frame
     /// (the last cast of that size: [`Gpu::cast_on_device`]).
     pub fn read_hits(&mut self, camera: &Camera) -> Result<HitBuffer, VkError> {
-        self.check()?;
+        self.dev.check()?;
         let n = camera.width as usize * camera.height as usize;
         let bytes = (n * std::mem::size_of::<PixelOut>()) as u64;
         let Some(last) = self
@@ -492,10 +484,10 @@ impl Gpu {
             )));
         };
         let (out, readback) = (
-            self.state.out.as_ref().expect("checked").raw,
-            self.state.readback.as_ref().expect("with the pixels").raw,
+            self.state.frame.get(Slot::Out).raw,
+            self.state.frame.get(Slot::ReadBack).raw,
         );
-        self.submit(|d, cmd| {
+        self.dev.submit(|d, cmd| {
             // SAFETY: recording into the begun command buffer with live
             // buffers of this device.
             unsafe {

@@ -5,66 +5,19 @@
 use super::*;
 
 impl Gpu {
-    /// Makes sure `which` holds at least `size` bytes.
-    pub(super) fn ensure(
-        &mut self,
-        which: fn(&mut State) -> &mut Option<Buffer>,
-        name: &str,
-        size: u64,
-        usage: vk::BufferUsageFlags,
-        location: MemoryLocation,
-    ) -> Result<(), VkError> {
-        let have = which(&mut self.state).as_ref().map_or(0, |b| b.size);
-        if have >= size && have > 0 {
-            return Ok(());
-        }
-        if let Some(old) = which(&mut self.state).take() {
-            self.free(old);
-        }
-        let b = self.buffer(name, size, usage, location)?;
-        *which(&mut self.state) = Some(b);
-        Ok(())
+    /// The frame's buffers grown for `pixels` pixels and a host list of
+    /// `list` words.
+    pub(super) fn frame_buffers(&mut self, pixels: u64, list: u64) -> Result<(), VkError> {
+        let out_bytes = pixels * std::mem::size_of::<PixelOut>() as u64;
+        let (f, dev) = (&mut self.state.frame, &mut self.dev);
+        f.ensure(dev, Slot::Out, out_bytes)?;
+        f.ensure(dev, Slot::ReadBack, out_bytes)?;
+        f.ensure(dev, Slot::List, list * 4)
     }
 
-    pub(super) fn frame_buffers(&mut self, pixels: u64, list: u64) -> Result<(), VkError> {
-        let storage = vk::BufferUsageFlags::STORAGE_BUFFER;
-        let out_bytes = pixels * std::mem::size_of::<PixelOut>() as u64;
-        self.ensure(
-            |s| &mut s.out,
-            "pixels",
-            out_bytes,
-            // TRANSFER_DST: Gpu::upload_pixels.
-            storage | vk::BufferUsageFlags::TRANSFER_SRC | vk::BufferUsageFlags::TRANSFER_DST,
-            MemoryLocation::GpuOnly,
-        )?;
-        self.ensure(
-            |s| &mut s.readback,
-            "read-back",
-            out_bytes,
-            vk::BufferUsageFlags::TRANSFER_DST,
-            MemoryLocation::GpuToCpu,
-        )?;
-        self.ensure(
-            |s| &mut s.params,
-            "params",
-            TABLE_AT + TABLE_WORDS * 4,
-            storage | vk::BufferUsageFlags::TRANSFER_DST,
-            MemoryLocation::GpuOnly,
-        )?;
-        self.ensure(
-            |s| &mut s.list,
-            "list",
-            list * 4,
-            storage | vk::BufferUsageFlags::TRANSFER_DST,
-            MemoryLocation::GpuOnly,
-        )?;
-        self.ensure(
-            |s| &mut s.dummy,
-            "dummy",
-            256,
-            storage,
-            MemoryLocation::GpuOnly,
-        )
+    /// Makes sure the frame's buffer `slot` holds at least `size` bytes.
+    pub(super) fn ensure(&mut self, slot: Slot, size: u64) -> Result<(), VkError> {
+        self.state.frame.ensure(&mut self.dev, slot, size)
     }
 
     /// One dispatch of `pipeline` over `groups` work groups with the scene
@@ -96,7 +49,7 @@ impl Gpu {
     }
 
     /// [`Self::dispatch`] running `between` on the host while the device
-    /// works ([`Gpu::submit_then`]).
+    /// works (`Device::submit_then`).
     #[allow(clippy::too_many_arguments)]
     pub(super) fn dispatch_then(
         &mut self,
@@ -109,30 +62,29 @@ impl Gpu {
         repeat: u32,
         between: &mut dyn FnMut(),
     ) -> Result<(), VkError> {
-        let st = &self.state;
-        let collect = st.collect.as_ref().map(|b| b.raw);
+        let f = &self.state.frame;
+        let collect = f.get(Slot::Collect).raw;
         let list = match list_at {
-            Some(at) => (collect.expect("collection buffer"), at),
-            None => (st.list.as_ref().expect("list").raw, 0),
+            Some(at) => (collect, at),
+            None => (f.get(Slot::List).raw, 0),
         };
         let eight = match tail {
-            Tail::Collect { .. } => Some(collect.expect("collection buffer")),
-            Tail::ReadBack(_) => st.stats.as_ref().map(|b| b.raw),
+            Tail::Collect { .. } => collect,
+            Tail::ReadBack(_) => f.get(Slot::Stats).raw,
         };
         let raw = self.bindings(f64, part, list, eight);
         // The last parameters set (a dispatch without new ones repeats
         // them).
         let params_bytes = self.state.params_bytes.clone();
-        let st = &self.state;
-        let params_raw = st.params.as_ref().expect("params").raw;
-        let out = st.out.as_ref().expect("out");
-        let readback = st.readback.as_ref().expect("read-back").raw;
-        let out_raw = out.raw;
+        let f = &self.state.frame;
+        let params_raw = f.get(Slot::Params).raw;
+        let readback = f.get(Slot::ReadBack).raw;
+        let out_raw = f.get(Slot::Out).raw;
         // SAFETY: the set is not in use (every submission is waited for).
-        unsafe { crate::gpu::write_storage_set(self.device(), self.set, &raw) };
-        let (layout, set, queries) = (self.pipeline_layout, self.set, self.queries);
+        unsafe { crate::vk::commands::write_storage_set(self.dev.device(), self.pipes.set, &raw) };
+        let (layout, set, queries) = (self.pipes.pipeline_layout, self.pipes.set, self.dev.queries);
         let stamps = repeat + 1 + u32::from(matches!(tail, Tail::Collect { .. }));
-        self.submit_then(
+        self.dev.submit_then(
             |d, cmd| {
                 // SAFETY: recording into the begun command buffer with live
                 // objects of this device.
@@ -157,7 +109,8 @@ impl Gpu {
                     if let Some(q) = queries {
                         d.cmd_reset_query_pool(cmd, q, 0, stamps);
                     }
-                    if let (Tail::Collect { pixels, cap, .. }, Some(c)) = (tail, collect) {
+                    if let Tail::Collect { pixels, cap, .. } = tail {
+                        let c = collect;
                         // The counters start at zero; the pixel count, the
                         // lists' capacity and the frame mode for the shader.
                         let words: [u32; 6] = [0, 0, pixels, cap, 0, COLLECT_MODE_FRAME];
@@ -245,7 +198,7 @@ impl Gpu {
                                     repeat + 1,
                                 );
                             }
-                            (collect.expect("collection buffer"), COLLECT_READ)
+                            (collect, COLLECT_READ)
                         }
                     };
                     // To the copy, and to the host (the instrumented build's
@@ -280,10 +233,10 @@ impl Gpu {
         f64: bool,
         part: usize,
         list: (vk::Buffer, u64),
-        eight: Option<vk::Buffer>,
+        eight: vk::Buffer,
     ) -> [(vk::Buffer, u64, u64); BINDINGS as usize] {
         let st = &self.state;
-        let dummy = st.dummy.as_ref().expect("frame buffers").raw;
+        let dummy = st.frame.get(Slot::Dummy).raw;
         let mut raw = [(dummy, 0, vk::WHOLE_SIZE); BINDINGS as usize];
         if let Some(s) = &st.scenes[slot(f64)] {
             // The joined walk reads the metadata (every part's) at binding 0.
@@ -299,15 +252,13 @@ impl Gpu {
                 raw[binding as usize] = (s.parts[0][k].raw, 0, vk::WHOLE_SIZE);
             }
         }
-        let params = st.params.as_ref().expect("params").raw;
+        let params = st.frame.get(Slot::Params).raw;
         raw[5] = (params, 0, vk::WHOLE_SIZE);
         raw[PARAMS64_BINDING as usize] = (params, PARAMS64_AT, vk::WHOLE_SIZE);
-        raw[6] = (st.out.as_ref().expect("out").raw, 0, vk::WHOLE_SIZE);
+        raw[6] = (st.frame.get(Slot::Out).raw, 0, vk::WHOLE_SIZE);
         raw[7] = (list.0, list.1, vk::WHOLE_SIZE);
         raw[TABLE_BINDING as usize] = (params, TABLE_AT, vk::WHOLE_SIZE);
-        if let Some(b) = eight {
-            raw[8] = (b, 0, vk::WHOLE_SIZE);
-        }
+        raw[8] = (eight, 0, vk::WHOLE_SIZE);
         raw
     }
 
@@ -335,7 +286,7 @@ impl Gpu {
             adaptive,
             subset,
             scenes: [summary(false), summary(true)],
-            device_joins: self.joined,
+            device_joins: self.dev.joined,
             settings_joined: self.settings.joined,
             adaptive_mode: self.settings.adaptive,
         })
@@ -396,8 +347,9 @@ impl Gpu {
     /// buffer: copied first in the pass's submission (from the kept
     /// staging buffer), so the listed rays read it from device memory.
     pub(super) fn write_list(&mut self, bytes: &[u8]) -> Result<(), VkError> {
-        let raw = self.state.list.as_ref().expect("list").raw;
-        self.copy_deferred(bytes, &[(raw, 0, 0, bytes.len() as u64)])
+        let raw = self.state.frame.get(Slot::List).raw;
+        self.dev
+            .copy_deferred(bytes, &[(raw, 0, 0, bytes.len() as u64)], None)
     }
 
     /// The parameters of the next dispatch: `dispatch` writes them into the

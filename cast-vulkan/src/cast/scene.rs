@@ -12,9 +12,9 @@ impl Gpu {
         GridMeta<S>: Pod,
         TriRecord<S>: Pod,
     {
-        self.check()?;
+        self.dev.check()?;
         let f64 = std::mem::size_of::<S>() == 8;
-        self.need_f64(f64)?;
+        self.dev.need_f64(f64)?;
         // Out-of-core: parts that fit the budget and the device's binding
         // limit (one part, the whole grid, when it fits).
         let budget = Budget {
@@ -54,11 +54,11 @@ impl Gpu {
             ];
             let mut done: Vec<Buffer> = Vec::new();
             for (what, b) in &bufs {
-                match self.upload(what, b) {
+                match self.dev.upload(what, b) {
                     Ok(buf) => done.push(buf),
                     Err(e) => {
                         for b in done.into_iter().chain(uploaded.into_iter().flatten()) {
-                            self.free(b);
+                            drop(b);
                         }
                         return Err(e);
                     }
@@ -86,8 +86,8 @@ impl Gpu {
         GridMeta<S>: Pod,
         TriRecord<S>: Pod,
     {
-        self.check()?;
-        self.need_f64(std::mem::size_of::<S>() == 8)?;
+        self.dev.check()?;
+        self.dev.need_f64(std::mem::size_of::<S>() == 8)?;
         let local = tree
             .restrict(ids)
             .ok_or_else(|| VkError::Setting("a driver without parts".into()))?;
@@ -112,7 +112,7 @@ impl Gpu {
         let f64 = std::mem::size_of::<S>() == 8;
         if let Some(old) = self.state.scenes[slot(f64)].take() {
             for b in old.parts.into_iter().flatten() {
-                self.free(b);
+                drop(b);
             }
         }
         self.state.live[slot(f64)] = None;
@@ -129,10 +129,10 @@ impl Gpu {
         let m = &whole.meta;
         let f32_resolves = m.f32_resolves();
         let global_ids = (0..parts.len() as u32).collect();
-        let addresses = if self.joined {
+        let addresses = if self.dev.joined {
             parts
                 .iter()
-                .map(|p| TABLE_BUFFERS.map(|k| self.address(&p[k])))
+                .map(|p| TABLE_BUFFERS.map(|k| self.dev.address(&p[k])))
                 .collect()
         } else {
             Vec::new()

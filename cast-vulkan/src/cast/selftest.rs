@@ -14,7 +14,7 @@ impl Gpu {
         Params<S>: Pod,
     {
         let f64 = std::mem::size_of::<S>() == 8;
-        self.need_f64(f64)?;
+        self.dev.need_f64(f64)?;
         // Distinct values: member k of the test holds k + 1 (+ 0.5 for a
         // real, so that the fraction is checked too).
         let k = std::cell::Cell::new(0u32);
@@ -166,11 +166,14 @@ impl Gpu {
                 SplitTree::Leaf(0),
             )?;
             self.frame_buffers(want.len().div_ceil(5) as u64 + 1, 2)?;
-            let pipeline = self.pipeline(PipelineKey {
-                variant: Variant::of(Program::Selftest),
-                f64,
-                workgroup: self.settings.workgroup,
-            })?;
+            let pipeline = self.pipes.pipeline(
+                &self.dev,
+                PipelineKey {
+                    variant: Variant::of(Program::Selftest),
+                    f64,
+                    workgroup: self.settings.workgroup,
+                },
+            )?;
             // The parameters are written raw (not from a camera).
             self.set_params(bytemuck::bytes_of(&params));
             self.write_list(bytes_of(&list))?;
@@ -183,18 +186,13 @@ impl Gpu {
                 None,
                 1,
             )?;
-            let m = self
-                .state
-                .readback
-                .as_ref()
-                .and_then(|b| b.mapped())
-                .expect("mapped");
+            let m = self.state.frame.read_back();
             let got: Vec<u32> = collect(&m[..want.len() * 4]);
             Ok::<_, VkError>(got)
         })();
         if let Some(s) = self.state.scenes[slot(f64)].take() {
             for b in s.parts.into_iter().flatten() {
-                self.free(b);
+                drop(b);
             }
         }
         self.state.scenes[slot(f64)] = saved;

@@ -17,19 +17,20 @@ impl Gpu {
         camera: &Camera,
         n: u32,
     ) -> Result<Vec<f64>, VkError> {
-        self.check()?;
+        self.dev.check()?;
         let info = *find(name).ok_or_else(|| VkError::UnknownCaster(name.into()))?;
         let f64 = precision == Precision::F64;
-        self.need_f64(f64)?;
-        if self.queries.is_none() {
+        self.dev.need_f64(f64)?;
+        if self.dev.queries.is_none() {
             return Err(VkError::Setting(format!(
                 "{} has no timestamps on its compute queue",
                 self.info().name
             )));
         }
-        let n = n.clamp(1, crate::gpu::MAX_REPEAT);
+        let n = n.clamp(1, crate::vk::MAX_REPEAT);
         self.main_pass(name, &info, info.variant, f64, camera, 0, n, |_| Ok(()))?;
-        self.timestamps_each(n)
+        self.dev
+            .timestamps_each(n)
             .ok_or_else(|| VkError::Setting("timestamps unavailable".into()))
     }
 
@@ -48,13 +49,13 @@ impl Gpu {
         precision: Precision,
         camera: &Camera,
     ) -> Result<[u64; STAT_COUNTERS], VkError> {
-        self.check()?;
+        self.dev.check()?;
         let info = *find("vk-single").expect("registered");
         let f64 = precision == Precision::F64;
-        self.need_f64(f64)?;
+        self.dev.need_f64(f64)?;
         // A scene in parts: counted by the joined walk where it applies,
         // else in the first part only.
-        let stats = if self.clock {
+        let stats = if self.dev.clock {
             Stats::Clock
         } else {
             Stats::Counters
@@ -66,23 +67,16 @@ impl Gpu {
             (v, 0)
         };
         self.main_pass("cast_stats", &info, variant, f64, camera, part, 1, |gpu| {
-            gpu.ensure(
-                |s| &mut s.stats,
-                "stats",
-                4 * STAT_COUNTERS as u64,
-                vk::BufferUsageFlags::STORAGE_BUFFER,
-                MemoryLocation::CpuToGpu,
-            )?;
-            let mut b = gpu.state.stats.take().expect("made");
-            let r = gpu.write(&mut b, &[0u8; 4 * STAT_COUNTERS]);
-            gpu.state.stats = Some(b);
-            r
+            gpu.dev.write(
+                gpu.state.frame.get_mut(Slot::Stats),
+                &[0u8; 4 * STAT_COUNTERS],
+            )
         })?;
         let m = self
             .state
-            .stats
-            .as_ref()
-            .and_then(|b| b.mapped())
+            .frame
+            .get(Slot::Stats)
+            .mapped()
             .ok_or_else(|| VkError::Memory("stats not mapped".into()))?;
         let words: Vec<u32> = collect(&m[..4 * STAT_COUNTERS]);
         let mut out = [0u64; STAT_COUNTERS];
@@ -103,10 +97,10 @@ impl Gpu {
         name: &str,
         mode: impl Into<PrecisionMode>,
     ) -> Result<Vec<(String, String)>, VkError> {
-        self.check()?;
+        self.dev.check()?;
         let info = *find(name).ok_or_else(|| VkError::UnknownCaster(name.into()))?;
         let (f64, adaptive) = split(mode.into());
-        self.need_f64(f64 || adaptive)?;
+        self.dev.need_f64(f64 || adaptive)?;
         let plan = self.plan(&info, f64, adaptive, false);
         let (info, f64) = (plan.caster, plan.f64);
         let key = PipelineKey {
@@ -114,6 +108,6 @@ impl Gpu {
             f64,
             workgroup: self.settings.workgroup,
         };
-        self.statistics_of(key)
+        self.pipes.statistics_of(&self.dev, key)
     }
 }

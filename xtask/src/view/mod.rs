@@ -509,9 +509,8 @@ pub fn run(argv: &[String]) -> Result<()> {
     event_loop
         .run_app(&mut viewer)
         .map_err(|e| anyhow!("event loop: {e}"))?;
-    if let (Some(p), Some(g)) = (viewer.presenter.take(), viewer.gpu.as_mut()) {
-        p.destroy(g);
-    }
+    // The presenter (its surface and swapchain) goes before the window.
+    drop(viewer.presenter.take());
     if let Some(g) = &viewer.gpu {
         let m = g.validation_messages();
         if !m.is_empty() && viewer.error.is_none() {
@@ -619,7 +618,7 @@ impl Viewer {
         let size = window.inner_size();
         let vulkan = Gpu::for_display(&self.settings, display).and_then(|mut gpu| {
             // SAFETY: the window (and its display) outlive the presenter,
-            // which `run` destroys after the event loop returns; the window
+            // which `run` drops after the event loop returns; the window
             // is dropped with the viewer after that.
             let p = unsafe {
                 Presenter::for_window(&mut gpu, display, handle, size.width, size.height)

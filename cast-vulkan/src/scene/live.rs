@@ -17,22 +17,19 @@
 //! whole with fresh headroom (compaction: it pays off then, and restores
 //! the Morton order).
 //!
-//! Thread safety: a [`Gpu`] is used through `&mut self`; to add volumes
+//! Thread safety: a [`crate::Gpu`] is used through `&mut self`; to add volumes
 //! from one thread while another casts, share it behind a `Mutex` (as
 //! `tests/live.rs` does): an update and a cast never overlap, and a cast
 //! sees the scene before or after an update, never half of it.
 
-use crate::abi::layout::SCENE_BUFFERS;
-use crate::gpu::{Buffer, LIVE_USAGE};
-use crate::{DeviceFrame, Gpu, VkError};
+use crate::VkError;
 use bytemuck::Pod;
 use grid::flat::{
     find_ref, ref_point, tri_record, CellRecord, FlatGrid, GridMeta, Occupancy, TriRecord,
 };
 use grid::geom::clipped_centroid;
 use grid::glam::DVec3;
-use grid::split::SplitTree;
-use grid::{Aabb, Camera, CellRefs, GridShape, PrecisionMode, Real, Scene};
+use grid::{Aabb, CellRefs, GridShape, Real, Scene};
 use std::collections::{BTreeMap, BTreeSet};
 use std::sync::mpsc::{channel, Receiver, Sender};
 use std::time::Instant;
@@ -95,13 +92,13 @@ pub(crate) struct Live {
     /// The last update's gathered bytes, given back once copied to the
     /// staging buffer: the next update's, without the page faults of a
     /// fresh buffer.
-    spare: Vec<u8>,
+    pub(crate) spare: Vec<u8>,
     /// The host's cores, asked once (each ask reads cgroup files, too
     /// slow for every update).
     cores: usize,
     /// Gaps up to this many bytes between changed ranges are copied with
     /// them ([`copy_gap`]).
-    copy_gap: u64,
+    pub(crate) copy_gap: u64,
     /// Threads kept for the reference points of updates with many new
     /// ones, made on first use.
     workers: Option<PointWorkers>,
@@ -111,7 +108,7 @@ impl Live {
     /// The mirror of `flat` uploaded with room for `ref_capacity`
     /// references and `tri_capacity` triangles, in bindings of `limit`
     /// bytes.
-    fn new<S: Real + Pod>(
+    pub(crate) fn new<S: Real + Pod>(
         flat: &FlatGrid<S>,
         ref_capacity: u32,
         tri_capacity: u32,
@@ -147,7 +144,7 @@ impl Live {
 
     /// The mirror as a flat grid of `shape` (not compact: cells point
     /// into the pool), for [`FlatGrid::renew`].
-    fn into_flat<S: Real + Pod>(self, scene: &Scene, shape: &GridShape) -> FlatGrid<S> {
+    pub(crate) fn into_flat<S: Real + Pod>(self, scene: &Scene, shape: &GridShape) -> FlatGrid<S> {
         let mut ref_points = vec![[S::ZERO; 3]; self.refs.len()];
         bytemuck::cast_slice_mut::<[S; 3], u8>(&mut ref_points).copy_from_slice(&self.points);
         FlatGrid {
@@ -203,9 +200,9 @@ fn in_binding(limit: u64, size: u64) -> u32 {
 
 /// New capacities for an update's buffers, where they grew.
 #[derive(Clone, Copy, Debug, Default)]
-struct Growth {
-    refs: Option<u32>,
-    tris: Option<u32>,
+pub(crate) struct Growth {
+    pub(crate) refs: Option<u32>,
+    pub(crate) tris: Option<u32>,
 }
 
 /// The free ranges of the reference pool, found by length (best fit) and
@@ -391,365 +388,7 @@ impl FreeRanges {
     }
 }
 
-impl Gpu {
-    /// Uploads the scene in precision `S` for incremental updates: in one
-    /// part, with room for half as many references and triangles again.
-    pub fn upload_live<S: Real + Pod>(
-        &mut self,
-        scene: &Scene,
-        grid: &(impl CellRefs + ?Sized),
-    ) -> Result<(), VkError>
-    where
-        GridMeta<S>: Pod,
-        TriRecord<S>: Pod,
-    {
-        self.upload_live_from::<S>(scene, grid, None)
-    }
-
-    /// [`Gpu::upload_live`], flattening with the reference points of `prev`
-    /// where it has them ([`FlatGrid::renew`]).
-    fn upload_live_from<S: Real + Pod>(
-        &mut self,
-        scene: &Scene,
-        grid: &(impl CellRefs + ?Sized),
-        prev: Option<&FlatGrid<S>>,
-    ) -> Result<(), VkError>
-    where
-        GridMeta<S>: Pod,
-        TriRecord<S>: Pod,
-    {
-        self.check()?;
-        let f64 = S::PRECISION.slot() == 1;
-        self.need_f64(f64)?;
-        let flat = match prev {
-            Some(p) => FlatGrid::<S>::renew(p, scene, grid),
-            None => FlatGrid::<S>::new(scene, grid),
-        };
-        let n_refs = flat.ref_tris.len() as u32;
-        let n_tris = flat.triangles.len() as u32;
-        let limit = self.binding_limit();
-        let point = std::mem::size_of::<[S; 3]>() as u64;
-        let tri = std::mem::size_of::<TriRecord<S>>() as u64;
-        // Half as much again, within one binding where that is all there
-        // is room for (lavapipe: 128 MiB).
-        let fit = |n: u32, min: u32, size: u64| {
-            let want = (n + n / 2).max(min) as u64;
-            want.min(limit / size).max(n as u64) as u32
-        };
-        let ref_capacity = fit(n_refs, 4096, point);
-        let tri_capacity = fit(n_tris, 1024, tri);
-        for (what, bytes) in [
-            ("ref_points", ref_capacity as u64 * point),
-            ("triangles", tri_capacity as u64 * tri),
-        ] {
-            if bytes > limit {
-                return Err(VkError::TooLarge { what, bytes, limit });
-            }
-        }
-        let caps = [
-            std::mem::size_of::<GridMeta<S>>() as u64,
-            (flat.cells.len() * 8) as u64,
-            ref_capacity as u64 * 4,
-            ref_capacity as u64 * point,
-            tri_capacity as u64 * tri,
-            (flat.occupancy.bits.len() * 8) as u64,
-        ];
-        let parts: [(&'static str, &[u8]); SCENE_BUFFERS] = [
-            ("meta", bytemuck::bytes_of(&flat.meta)),
-            ("cells", bytemuck::cast_slice(&flat.cells)),
-            ("ref_tris", bytemuck::cast_slice(&flat.ref_tris)),
-            ("ref_points", bytemuck::cast_slice(&flat.ref_points)),
-            ("triangles", bytemuck::cast_slice(&flat.triangles)),
-            ("occupancy", bytemuck::cast_slice(&flat.occupancy.bits)),
-        ];
-        let mut done: Vec<Buffer> = Vec::new();
-        for ((what, b), cap) in parts.iter().zip(caps) {
-            match self.upload_capacity(what, b, cap) {
-                Ok(buf) => done.push(buf),
-                Err(e) => {
-                    for b in done {
-                        self.free(b);
-                    }
-                    return Err(e);
-                }
-            }
-        }
-        let bufs: [Buffer; SCENE_BUFFERS] = match done.try_into() {
-            Ok(b) => b,
-            Err(_) => unreachable!("one buffer each"),
-        };
-        self.install_buffers(
-            &flat,
-            vec![bufs],
-            vec![([0; 3], flat.meta.dims)],
-            SplitTree::Leaf(0),
-        );
-        let mut live = Live::new(
-            &flat,
-            ref_capacity,
-            tri_capacity,
-            limit,
-            points_per_thread(self.info().kind),
-        );
-        live.copy_gap = copy_gap(self.scatters());
-        self.state.live[usize::from(f64)] = Some(live);
-        Ok(())
-    }
-
-    /// Brings the live scene of precision `S` up to date: appends the
-    /// scene's triangles beyond those uploaded and rewrites the cells
-    /// `changed` (linear indices, from the classification's change list)
-    /// with their current references in `grid`. The copy runs first in
-    /// the next submission (the next cast): no submission of its own.
-    pub fn update_live<S: Real + Pod>(
-        &mut self,
-        scene: &Scene,
-        grid: &(impl CellRefs + ?Sized),
-        changed: &[u32],
-    ) -> Result<UpdateStats, VkError>
-    where
-        GridMeta<S>: Pod,
-        TriRecord<S>: Pod,
-    {
-        let t0 = Instant::now();
-        self.check()?;
-        self.no_pending_update()?;
-        let f64 = S::PRECISION.slot() == 1;
-        let Some(live) = self.state.live[usize::from(f64)].as_mut() else {
-            return Err(no_live());
-        };
-        let prepared = live.prepare::<S>(scene, grid, changed, t0);
-        self.apply_update::<S>(scene, grid, prepared, t0)
-    }
-
-    /// Casts a frame on the device as [`Gpu::cast_on_device`] and, while
-    /// the device casts it, runs `host` on this thread: the work for the
-    /// next frame that needs no device — classifying the next volumes,
-    /// and preparing their update with [`LiveHost::prepare_update`]
-    /// (records, reference points, pool). [`Gpu::finish_update`] then
-    /// copies what was prepared. A replay so overlaps the host's share of
-    /// an update with the frame before it, instead of adding the two.
-    /// `LiveHost::prepare_update` reads only the changed cells of `grid`:
-    /// given a copy of their references ([`grid::CellRefsOf`]) it lets
-    /// the classified grid take the next volumes on another thread
-    /// meanwhile (`cargo xtask render --animate N --no-readback` runs so,
-    /// a batch ahead).
-    ///
-    /// `host` runs once (on an error before the cast it may not run). Until
-    /// the prepared update is finished, the device holds the scene as it
-    /// was and casts show it; updating or preparing again is refused.
-    pub fn cast_on_device_while<R>(
-        &mut self,
-        name: &str,
-        mode: impl Into<PrecisionMode>,
-        camera: &Camera,
-        host: impl FnOnce(&mut LiveHost<'_>) -> R,
-    ) -> Result<(DeviceFrame, R), VkError> {
-        self.no_pending_update()?;
-        let mut live = std::mem::take(&mut self.state.live);
-        let mut pending = None;
-        let mut host = Some(host);
-        let mut out = None;
-        let res = self.cast_on_device_then(name, mode.into(), camera, &mut || {
-            if let Some(h) = host.take() {
-                out = Some(h(&mut LiveHost {
-                    live: &mut live,
-                    pending: &mut pending,
-                }));
-            }
-        });
-        self.state.live = live;
-        self.state.pending_update = pending;
-        let frame = res?;
-        let out = out.ok_or_else(|| {
-            VkError::Setting("the host work did not run (the cast failed first)".into())
-        })?;
-        Ok((frame, out))
-    }
-
-    /// Copies the update [`LiveHost::prepare_update`] prepared during the
-    /// last [`Gpu::cast_on_device_while`] to the device, growing buffers
-    /// that ran out (or uploads the scene again whole: compaction, growth
-    /// past one binding), for
-    /// the `scene` and `grid` it was prepared from. `None` when nothing was
-    /// prepared. `ms` counts the preparation and this call.
-    pub fn finish_update<S: Real + Pod>(
-        &mut self,
-        scene: &Scene,
-        grid: &(impl CellRefs + ?Sized),
-    ) -> Result<Option<UpdateStats>, VkError>
-    where
-        GridMeta<S>: Pod,
-        TriRecord<S>: Pod,
-    {
-        let Some(p) = self.state.pending_update.take() else {
-            return Ok(None);
-        };
-        if p.f64 != (S::PRECISION.slot() == 1) {
-            let f64 = p.f64;
-            self.state.pending_update = Some(p);
-            return Err(VkError::Setting(format!(
-                "the prepared update is in {}",
-                if f64 { "f64" } else { "f32" }
-            )));
-        }
-        // Its preparation's time, then this call's.
-        let t0 = Instant::now() - std::time::Duration::from_secs_f64(p.stats.prepare_ms / 1e3);
-        self.apply_update::<S>(scene, grid, p, t0).map(Some)
-    }
-
-    fn no_pending_update(&self) -> Result<(), VkError> {
-        if self.state.pending_update.is_some() {
-            return Err(VkError::Setting(
-                "an update prepared during a cast awaits Gpu::finish_update".into(),
-            ));
-        }
-        Ok(())
-    }
-
-    /// Copies a prepared update to the device, or uploads the scene again
-    /// whole where it asked for that; `t0`: when its preparation began.
-    fn apply_update<S: Real + Pod>(
-        &mut self,
-        scene: &Scene,
-        grid: &(impl CellRefs + ?Sized),
-        p: Prepared,
-        t0: Instant,
-    ) -> Result<UpdateStats, VkError>
-    where
-        GridMeta<S>: Pod,
-        TriRecord<S>: Pod,
-    {
-        let f64 = p.f64;
-        let mut stats = p.stats;
-        if p.rebuild {
-            // Uploaded again whole: the mirror (consistent cell by cell
-            // where the preparation stopped) lends its reference points to
-            // the new flattening.
-            let live = self.state.live[usize::from(f64)]
-                .take()
-                .ok_or_else(no_live)?;
-            let prev = live.into_flat::<S>(scene, grid.shape());
-            self.upload_live_from::<S>(scene, grid, Some(&prev))?;
-            return Ok(UpdateStats {
-                cells: stats.cells,
-                rebuilt: true,
-                ms: t0.elapsed().as_secs_f64() * 1e3,
-                ..UpdateStats::default()
-            });
-        }
-        if let Err(e) = self.grow_live::<S>(f64, p.growth) {
-            // Device memory ran out part way: the mirror has grown past
-            // the device's buffers, so the live scene is no longer one to
-            // update (update_live asks for a fresh upload_live).
-            self.state.live[usize::from(f64)] = None;
-            return Err(e);
-        }
-        let raws: Vec<ash::vk::Buffer> = {
-            let s = self.state.scenes[usize::from(f64)]
-                .as_ref()
-                .expect("a live scene is installed");
-            s.parts[0].iter().map(|b| b.raw).collect()
-        };
-        let copies: Vec<_> = p
-            .copies
-            .into_iter()
-            .map(|(b, from, to, size)| (raws[b], from, to, size))
-            .collect();
-        self.copy_deferred(&p.bytes, &copies)?;
-        if let Some(s) = self.state.scenes[usize::from(f64)].as_mut() {
-            s.structures.extend(p.structures);
-        }
-        if let Some(live) = self.state.live[usize::from(f64)].as_mut() {
-            live.spare = p.bytes;
-        }
-        stats.ms = t0.elapsed().as_secs_f64() * 1e3;
-        Ok(stats)
-    }
-}
-
-impl Gpu {
-    /// Replaces the live scene's reference and triangle buffers that
-    /// `growth` names with bigger ones holding the old contents (copied by
-    /// the device, after any copies still deferred).
-    fn grow_live<S: Real + Pod>(&mut self, f64: bool, growth: Growth) -> Result<(), VkError>
-    where
-        TriRecord<S>: Pod,
-    {
-        let point = std::mem::size_of::<[S; 3]>() as u64;
-        let tri = std::mem::size_of::<TriRecord<S>>() as u64;
-        // (buffer index, name, new size)
-        let mut grow: Vec<(usize, &str, u64)> = Vec::new();
-        if let Some(n) = growth.refs {
-            grow.push((2, "ref_tris", u64::from(n) * 4));
-            grow.push((3, "ref_points", u64::from(n) * point));
-        }
-        if let Some(n) = growth.tris {
-            grow.push((4, "triangles", u64::from(n) * tri));
-        }
-        if grow.is_empty() {
-            return Ok(());
-        }
-        // The bigger buffers (buffer index, buffer, bytes to carry over).
-        let mut made: Vec<(usize, Buffer, u64)> = Vec::with_capacity(grow.len());
-        for (k, name, size) in grow {
-            match self.buffer(
-                name,
-                size,
-                LIVE_USAGE,
-                gpu_allocator::MemoryLocation::GpuOnly,
-            ) {
-                Ok(b) => {
-                    let old = self.state.scenes[usize::from(f64)]
-                        .as_ref()
-                        .expect("a live scene is installed")
-                        .parts[0][k]
-                        .size;
-                    made.push((k, b, old.min(size)));
-                }
-                Err(e) => {
-                    for (_, b, _) in made {
-                        self.free(b);
-                    }
-                    return Err(e);
-                }
-            }
-        }
-        // Every old buffer's contents into its successor, one submission.
-        let copies: Vec<_> = {
-            let s = self.state.scenes[usize::from(f64)]
-                .as_ref()
-                .expect("a live scene is installed");
-            made.iter()
-                .map(|(k, b, n)| (s.parts[0][*k].raw, b.raw, *n))
-                .collect()
-        };
-        let res = self.submit(|d, cmd| {
-            for &(src, dst, n) in &copies {
-                let region = [ash::vk::BufferCopy::default().size(n)];
-                // SAFETY: both buffers are live; the old one's contents fit.
-                unsafe { d.cmd_copy_buffer(cmd, src, dst, &region) };
-            }
-        });
-        if let Err(e) = res {
-            for (_, b, _) in made {
-                self.free(b);
-            }
-            return Err(e);
-        }
-        for (k, new, _) in made {
-            let s = self.state.scenes[usize::from(f64)]
-                .as_mut()
-                .expect("a live scene is installed");
-            s.bytes = s.bytes - s.parts[0][k].size + new.size;
-            let old = std::mem::replace(&mut s.parts[0][k], new);
-            self.free(old);
-        }
-        Ok(())
-    }
-}
-
-fn no_live() -> VkError {
+pub(crate) fn no_live() -> VkError {
     VkError::Setting("update_live needs upload_live first (in this precision)".into())
 }
 
@@ -758,27 +397,27 @@ fn no_live() -> VkError {
 /// upload the scene again whole.
 pub(crate) struct Prepared {
     pub(crate) f64: bool,
-    rebuild: bool,
+    pub(crate) rebuild: bool,
     /// Buffers to grow on the device before the copies.
-    growth: Growth,
-    bytes: Vec<u8>,
-    copies: Vec<(usize, u64, u64, u64)>,
+    pub(crate) growth: Growth,
+    pub(crate) bytes: Vec<u8>,
+    pub(crate) copies: Vec<(usize, u64, u64, u64)>,
     /// The structures of the triangles appended.
-    structures: Vec<u32>,
+    pub(crate) structures: Vec<u32>,
     /// What it did so far (`prepare_ms` included).
-    stats: UpdateStats,
+    pub(crate) stats: UpdateStats,
 }
 
-/// The host's side of the live scenes while [`Gpu::cast_on_device_while`]
+/// The host's side of the live scenes while [`crate::Gpu::cast_on_device_while`]
 /// casts: it prepares updates, and has no device.
 pub struct LiveHost<'a> {
-    live: &'a mut [Option<Live>; 2],
-    pending: &'a mut Option<Prepared>,
+    pub(crate) live: &'a mut [Option<Live>; 2],
+    pub(crate) pending: &'a mut Option<Prepared>,
 }
 
 impl LiveHost<'_> {
-    /// Prepares the update [`Gpu::update_live`] would make (the host
-    /// mirror moves on now); [`Gpu::finish_update`] copies it after the
+    /// Prepares the update [`crate::Gpu::update_live`] would make (the host
+    /// mirror moves on now); [`crate::Gpu::finish_update`] copies it after the
     /// frame. One prepared update at a time.
     pub fn prepare_update<S: Real + Pod>(
         &mut self,
@@ -805,13 +444,13 @@ impl LiveHost<'_> {
 }
 
 impl Live {
-    /// The host's part of an update (see [`Gpu::update_live`]): the mirror
+    /// The host's part of an update (see [`crate::Gpu::update_live`]): the mirror
     /// takes the new cells, triangles and pool ranges, and the bytes to
     /// copy are gathered, and the buffers to grow where the pool or the
     /// triangles ran out; where one binding has no room for that (or the
     /// pool should be compacted) the result asks for a whole upload
     /// instead, the mirror consistent cell by cell.
-    fn prepare<S: Real + Pod>(
+    pub(crate) fn prepare<S: Real + Pod>(
         &mut self,
         scene: &Scene,
         grid: &(impl CellRefs + ?Sized),
@@ -1195,7 +834,7 @@ impl Drop for PointWorkers {
 /// bench/PERF.md): 512 beside a GPU, whose frame leaves the host's cores
 /// idle while an update is prepared; 8 192 on a CPU device (lavapipe),
 /// whose frame runs on those same cores.
-fn points_per_thread(kind: crate::DeviceKind) -> usize {
+pub(crate) fn points_per_thread(kind: crate::DeviceKind) -> usize {
     if kind == crate::DeviceKind::Cpu {
         8192
     } else {
@@ -1210,7 +849,7 @@ fn points_per_thread(kind: crate::DeviceKind) -> usize {
 /// regions go in one scatter dispatch, a work group each (wider gaps
 /// would copy mostly unchanged cell records, three times on the host on
 /// the way).
-fn copy_gap(scatter: bool) -> u64 {
+pub(crate) fn copy_gap(scatter: bool) -> u64 {
     if scatter {
         256
     } else {

@@ -1,0 +1,380 @@
+//! The casters' pipelines: the descriptor set layout of the bindings
+//! (`abi::layout::BINDINGS`), the sets, one compute pipeline per
+//! (variant, precision, work-group size) built on first use, the live
+//! updates' scatter, sources reloaded from disk, and the driver's
+//! statistics of a pipeline. Above the device: it names variants.
+
+use crate::abi::layout::{ScatterPush, BINDINGS};
+use crate::abi::{Program, Variant};
+use crate::vk::buffer::Shared;
+use crate::vk::commands::{compute_pipeline, one_set, storage_set_layout};
+use crate::vk::{call, Device, Scatter};
+use crate::VkError;
+use ash::vk;
+use std::collections::HashMap;
+use std::sync::Arc;
+
+/// The definitions variant `v` is compiled with in f64 or f32.
+fn defines(v: &Variant, f64: bool) -> Vec<&'static str> {
+    let mut d = v.defines();
+    if f64 {
+        d.push("USE_F64");
+    }
+    d
+}
+
+/// A pipeline's identity: variant, precision, work-group size. A variant
+/// that is not compiled ([`crate::abi::variant::all`]) is compiled at run
+/// time from its definitions.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub(crate) struct PipelineKey {
+    pub(crate) variant: Variant,
+    pub(crate) f64: bool,
+    pub(crate) workgroup: [u32; 2],
+}
+
+/// The pipelines of one device; destroyed when dropped.
+pub(crate) struct Pipelines {
+    shared: Arc<Shared>,
+    pub(crate) set_layout: vk::DescriptorSetLayout,
+    pub(crate) pipeline_layout: vk::PipelineLayout,
+    desc_pool: vk::DescriptorPool,
+    /// The set every single-scene dispatch binds.
+    pub(crate) set: vk::DescriptorSet,
+    /// Sets of the out-of-core walk on the device, one per part (a
+    /// submission binds each part's scene in turn), and their pool.
+    walk_pool: vk::DescriptorPool,
+    walk_sets: Vec<vk::DescriptorSet>,
+    pipelines: HashMap<PipelineKey, vk::Pipeline>,
+    /// The live updates' scatter (`scatter.comp`): its layout (push
+    /// constants only) and pipeline, made on first use.
+    scatter: Option<Scatter>,
+    /// Sources reloaded from disk, by root file (`Gpu::reload`).
+    reloaded: HashMap<String, String>,
+    /// Pipelines capture their statistics (the device reports them).
+    capture: bool,
+}
+
+impl Pipelines {
+    /// The layouts and the set of `dev`; pipelines come on first use.
+    pub(crate) fn new(dev: &Device) -> Result<Self, VkError> {
+        let mut p = Self {
+            shared: dev.shared().clone(),
+            set_layout: vk::DescriptorSetLayout::null(),
+            pipeline_layout: vk::PipelineLayout::null(),
+            desc_pool: vk::DescriptorPool::null(),
+            set: vk::DescriptorSet::null(),
+            walk_pool: vk::DescriptorPool::null(),
+            walk_sets: Vec::new(),
+            pipelines: HashMap::new(),
+            scatter: None,
+            reloaded: HashMap::new(),
+            capture: dev.exec_props.is_some(),
+        };
+        let d = &p.shared.device;
+        // SAFETY (whole block): plain object creation on a live device with
+        // create infos that outlive each call; Drop frees what a failure
+        // leaves.
+        unsafe {
+            p.set_layout = storage_set_layout(d, BINDINGS, vk::ShaderStageFlags::COMPUTE)?;
+            let layouts = [p.set_layout];
+            p.pipeline_layout = call(
+                "vkCreatePipelineLayout",
+                d.create_pipeline_layout(
+                    &vk::PipelineLayoutCreateInfo::default().set_layouts(&layouts),
+                    None,
+                ),
+            )?;
+            let d = p.shared.device.clone();
+            one_set(&d, p.set_layout, BINDINGS, &mut p.desc_pool, &mut p.set)?;
+        }
+        Ok(p)
+    }
+
+    /// At least `count` descriptor sets of the pipelines' layout besides
+    /// [`Self::set`] (none in use: every submission is waited for); the
+    /// pool grows by doubling.
+    pub(crate) fn walk_sets(&mut self, count: usize) -> Result<&[vk::DescriptorSet], VkError> {
+        if self.walk_sets.len() < count {
+            let want = count.next_power_of_two().max(4);
+            let d = &self.shared.device;
+            // SAFETY: the old pool's sets are not in use (every submission
+            // is waited for); creation with infos that outlive the calls.
+            unsafe {
+                d.destroy_descriptor_pool(self.walk_pool, None);
+                self.walk_pool = vk::DescriptorPool::null();
+                self.walk_sets.clear();
+                let sizes = [vk::DescriptorPoolSize::default()
+                    .ty(vk::DescriptorType::STORAGE_BUFFER)
+                    .descriptor_count(BINDINGS * want as u32)];
+                self.walk_pool = call(
+                    "vkCreateDescriptorPool",
+                    d.create_descriptor_pool(
+                        &vk::DescriptorPoolCreateInfo::default()
+                            .max_sets(want as u32)
+                            .pool_sizes(&sizes),
+                        None,
+                    ),
+                )?;
+                let layouts = vec![self.set_layout; want];
+                self.walk_sets = call(
+                    "vkAllocateDescriptorSets",
+                    d.allocate_descriptor_sets(
+                        &vk::DescriptorSetAllocateInfo::default()
+                            .descriptor_pool(self.walk_pool)
+                            .set_layouts(&layouts),
+                    ),
+                )?;
+            }
+        }
+        Ok(&self.walk_sets[..count])
+    }
+
+    /// Makes the scatter's layout and pipeline if they are not made yet.
+    pub(crate) fn scatter(&mut self) -> Result<Scatter, VkError> {
+        if let Some(s) = self.scatter {
+            return Ok(s);
+        }
+        let v = crate::shaders::compiled(&Variant::of(Program::Scatter), false)
+            .ok_or_else(|| VkError::Shader("no variant scatter".into()))?;
+        let words = crate::shaders::words(v.spirv)?;
+        let d = &self.shared.device;
+        let range = [vk::PushConstantRange::default()
+            .stage_flags(vk::ShaderStageFlags::COMPUTE)
+            .size(std::mem::size_of::<ScatterPush>() as u32)];
+        // SAFETY: valid SPIR-V from glslang; create infos outlive the calls;
+        // what a failure leaves is destroyed here.
+        unsafe {
+            let layout = call(
+                "vkCreatePipelineLayout",
+                d.create_pipeline_layout(
+                    &vk::PipelineLayoutCreateInfo::default().push_constant_ranges(&range),
+                    None,
+                ),
+            )?;
+            let module = match call(
+                "vkCreateShaderModule",
+                d.create_shader_module(&vk::ShaderModuleCreateInfo::default().code(&words), None),
+            ) {
+                Ok(m) => m,
+                Err(e) => {
+                    d.destroy_pipeline_layout(layout, None);
+                    return Err(e);
+                }
+            };
+            match compute_pipeline(d, module, layout) {
+                Ok(p) => {
+                    self.scatter = Some((layout, p));
+                    Ok((layout, p))
+                }
+                Err(e) => {
+                    d.destroy_pipeline_layout(layout, None);
+                    Err(e)
+                }
+            }
+        }
+    }
+
+    /// Replaces the sources of every variant with root `root` by the
+    /// flattened files of `dir` (development: edit, `reload`, cast). The
+    /// pipelines are rebuilt on next use.
+    pub(crate) fn reload(&mut self, dir: &std::path::Path) -> Result<usize, VkError> {
+        let mut roots: Vec<&str> = crate::shaders::variants().iter().map(|v| v.root).collect();
+        roots.sort_unstable();
+        roots.dedup();
+        let mut fresh = HashMap::new();
+        for root in roots {
+            let text = crate::shaders::flatten_from_disk(dir, root)?;
+            fresh.insert(root.to_string(), text);
+        }
+        // Compile everything first: a broken edit leaves the old pipelines.
+        let mut compiled = HashMap::new();
+        for key in self.pipelines.keys() {
+            let v = key.variant;
+            compiled.insert(
+                *key,
+                crate::shaders::compile(&fresh[v.root()], &defines(&v, key.f64))?,
+            );
+        }
+        self.reloaded = fresh;
+        let old: Vec<_> = self.pipelines.drain().collect();
+        for (_, p) in old {
+            // SAFETY: no submission is in flight.
+            unsafe { self.shared.device.destroy_pipeline(p, None) };
+        }
+        let n = compiled.len();
+        for (key, words) in compiled {
+            let p = self.make_pipeline(&words, key.workgroup)?;
+            self.pipelines.insert(key, p);
+        }
+        Ok(n)
+    }
+
+    /// The driver's statistics of the pipeline for `key` (built if need
+    /// be): per executable, `(name, value)` pairs as the driver names them
+    /// (NVIDIA and Mesa: registers, spills, local memory, instructions).
+    /// An error where the device lacks
+    /// `VK_KHR_pipeline_executable_properties`.
+    pub(crate) fn statistics_of(
+        &mut self,
+        dev: &Device,
+        key: PipelineKey,
+    ) -> Result<Vec<(String, String)>, VkError> {
+        let pipeline = self.pipeline(dev, key)?;
+        let ext = dev.exec_props.as_ref().ok_or_else(|| {
+            VkError::Setting(format!(
+                "{} does not report pipeline statistics (no VK_KHR_pipeline_executable_properties)",
+                dev.info().name
+            ))
+        })?;
+        let text = |c: &[std::ffi::c_char]| {
+            // SAFETY: the driver writes NUL-terminated strings.
+            unsafe { std::ffi::CStr::from_ptr(c.as_ptr()) }
+                .to_string_lossy()
+                .into_owned()
+        };
+        let mut out = Vec::new();
+        // SAFETY: a pipeline of this device, created with
+        // CAPTURE_STATISTICS_KHR.
+        let execs = call("vkGetPipelineExecutablePropertiesKHR", unsafe {
+            ext.get_pipeline_executable_properties(
+                &vk::PipelineInfoKHR::default().pipeline(pipeline),
+            )
+        })?;
+        for (i, e) in execs.iter().enumerate() {
+            let prefix = if execs.len() > 1 {
+                format!("{}: ", text(&e.name))
+            } else {
+                String::new()
+            };
+            let info = vk::PipelineExecutableInfoKHR::default()
+                .pipeline(pipeline)
+                .executable_index(i as u32);
+            // SAFETY: as above, an index the driver listed.
+            let stats = call("vkGetPipelineExecutableStatisticsKHR", unsafe {
+                ext.get_pipeline_executable_statistics(&info)
+            })?;
+            for st in stats {
+                // SAFETY: the union member the format names.
+                let value = unsafe {
+                    match st.format {
+                        vk::PipelineExecutableStatisticFormatKHR::BOOL32 => {
+                            (st.value.b32 == vk::TRUE).to_string()
+                        }
+                        vk::PipelineExecutableStatisticFormatKHR::INT64 => st.value.i64.to_string(),
+                        vk::PipelineExecutableStatisticFormatKHR::UINT64 => {
+                            st.value.u64.to_string()
+                        }
+                        vk::PipelineExecutableStatisticFormatKHR::FLOAT64 => {
+                            st.value.f64.to_string()
+                        }
+                        _ => "?".into(),
+                    }
+                };
+                out.push((format!("{prefix}{}", text(&st.name)), value));
+            }
+        }
+        Ok(out)
+    }
+
+    /// The pipeline for `key`, built on first use.
+    pub(crate) fn pipeline(
+        &mut self,
+        dev: &Device,
+        key: PipelineKey,
+    ) -> Result<vk::Pipeline, VkError> {
+        dev.check()?;
+        if let Some(p) = self.pipelines.get(&key) {
+            return Ok(*p);
+        }
+        // A compiled variant spares run-time compilation; one that is not
+        // built (an instrumented build with Möller–Trumbore) or reloaded
+        // sources are compiled here.
+        let v = key.variant;
+        let words = match (
+            self.reloaded.get(v.root()),
+            crate::shaders::compiled(&v, key.f64),
+        ) {
+            (None, Some(c)) => crate::shaders::words(c.spirv)?,
+            (src, _) => {
+                let text = match src {
+                    Some(t) => t.as_str(),
+                    None => crate::shaders::embedded_source(v.root())
+                        .ok_or_else(|| VkError::Shader(format!("no source {}", v.root())))?,
+                };
+                crate::shaders::compile(text, &defines(&v, key.f64))?
+            }
+        };
+        let p = self.make_pipeline(&words, key.workgroup)?;
+        self.pipelines.insert(key, p);
+        Ok(p)
+    }
+
+    fn make_pipeline(&mut self, words: &[u32], wg: [u32; 2]) -> Result<vk::Pipeline, VkError> {
+        let d = &self.shared.device;
+        // SAFETY: valid SPIR-V from glslang; create infos outlive the calls.
+        unsafe {
+            let module = call(
+                "vkCreateShaderModule",
+                d.create_shader_module(&vk::ShaderModuleCreateInfo::default().code(words), None),
+            )?;
+            let entries = [
+                vk::SpecializationMapEntry::default()
+                    .constant_id(0)
+                    .offset(0)
+                    .size(4),
+                vk::SpecializationMapEntry::default()
+                    .constant_id(1)
+                    .offset(4)
+                    .size(4),
+            ];
+            let data: Vec<u8> = bytemuck::cast_slice(&wg).to_vec();
+            let spec = vk::SpecializationInfo::default()
+                .map_entries(&entries)
+                .data(&data);
+            let stage = vk::PipelineShaderStageCreateInfo::default()
+                .stage(vk::ShaderStageFlags::COMPUTE)
+                .module(module)
+                .name(c"main")
+                .specialization_info(&spec);
+            let flags = if self.capture {
+                vk::PipelineCreateFlags::CAPTURE_STATISTICS_KHR
+            } else {
+                vk::PipelineCreateFlags::empty()
+            };
+            let info = [vk::ComputePipelineCreateInfo::default()
+                .flags(flags)
+                .stage(stage)
+                .layout(self.pipeline_layout)];
+            let res = d.create_compute_pipelines(vk::PipelineCache::null(), &info, None);
+            d.destroy_shader_module(module, None);
+            match res {
+                Ok(p) => Ok(p[0]),
+                Err((_, r)) => Err(VkError::Call {
+                    what: "vkCreateComputePipelines",
+                    result: r,
+                }),
+            }
+        }
+    }
+}
+
+impl Drop for Pipelines {
+    fn drop(&mut self) {
+        let d = &self.shared.device;
+        // SAFETY: the owner waited for the device; child objects first.
+        unsafe {
+            for (_, p) in self.pipelines.drain() {
+                d.destroy_pipeline(p, None);
+            }
+            if let Some((layout, p)) = self.scatter.take() {
+                d.destroy_pipeline(p, None);
+                d.destroy_pipeline_layout(layout, None);
+            }
+            d.destroy_descriptor_pool(self.desc_pool, None);
+            d.destroy_descriptor_pool(self.walk_pool, None);
+            d.destroy_pipeline_layout(self.pipeline_layout, None);
+            d.destroy_descriptor_set_layout(self.set_layout, None);
+        }
+    }
+}

@@ -92,7 +92,8 @@ fn main() {
             );
             writeln!(
                 gen,
-                "    Compiled {{ name: {name:?}, f64: {f64}, root: {root:?}, defines: &{defines:?}, spirv: include_bytes!(concat!(env!(\"OUT_DIR\"), \"/{file}\")) }},"
+                "    Compiled {{ name: {name:?}, precision: grid::Precision::{}, root: {root:?}, defines: &{defines:?}, spirv: include_bytes!(concat!(env!(\"OUT_DIR\"), \"/{file}\")) }},",
+                if f64 { "F64" } else { "F32" }
             )
             .unwrap();
         }

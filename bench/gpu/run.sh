@@ -9,8 +9,9 @@
 #   bash bench/gpu/run.sh full      quick, then every vk-* caster and precision, the
 #                                   whole replay, menger:6, 4K, drill and random, the
 #                                   viewer's presentation (~8 min)
-#   bash bench/gpu/run.sh ab        .gpu/xtask-base against .gpu/xtask, interleaved
-#                                   rounds of the quick rows and the whole replay
+#   bash bench/gpu/run.sh ab        .gpu/xtask-base against .gpu/xtask: menger:5's
+#                                   frames compared bitwise, interleaved rounds of
+#                                   the quick rows and the whole replay
 #   bash bench/gpu/run.sh build     .gpu/xtask-base against .gpu/xtask: menger:5 and
 #                                   pocket6k built, and replayed live (~4 min)
 #   bash bench/gpu/run.sh jobs      the machining jobs of scenes/jobs: build, vk-single
@@ -67,6 +68,20 @@ quick | full)
     run "cpu-single f32" 60 menger:5 --frames 5 --caster cpu-single --threads "$THREADS"
     ;;
 ab)
+    # The two builds' frames, bitwise: the hit buffers as EXR files.
+    for p in f32 adaptive f64 ooc; do
+        args="--precision $p"
+        if [ $p = ooc ]; then args="--memory-budget 49000000"; fi
+        for b in base new; do
+            X=.gpu/xtask
+            if [ $b = base ]; then X=.gpu/xtask-base; fi
+            "$X" render menger:5 --caster vk-single $args --exr "$OUT/$b-$p.exr" >/dev/null 2>>"$OUT/stderr.log"
+        done
+        if cmp -s "$OUT/base-$p.exr" "$OUT/new-$p.exr"; then same=true; else same=false; fi
+        echo "{\"label\":\"frames $p bitwise equal\",\"r\":{\"same\":$same}}" >>"$OUT/results.jsonl"
+        echo "frames $p: bitwise equal $same"
+        rm -f "$OUT/base-$p.exr" "$OUT/new-$p.exr"
+    done
     for round in 1 2; do
         for b in base new; do
             X=.gpu/xtask
@@ -153,6 +168,9 @@ for row in rows:
     r = row["r"]
     if "error" in r:
         print(f"{row['label']:<34} {r['error']}")
+        continue
+    if "same" in r:
+        print(f"{row['label']:<34} {'yes' if r['same'] else 'NO'}")
         continue
     f = lambda k, fmt: (fmt % r[k]) if r.get(k) is not None else "-"
     vps = f('volumes_per_s_wall', '%10.0f')

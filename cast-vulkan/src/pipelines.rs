@@ -11,13 +11,14 @@ use crate::vk::commands::{compute_pipeline, one_set, storage_set_layout};
 use crate::vk::{call, Device, Scatter};
 use crate::VkError;
 use ash::vk;
+use grid::Precision;
 use std::collections::HashMap;
 use std::sync::Arc;
 
-/// The definitions variant `v` is compiled with in f64 or f32.
-fn defines(v: &Variant, f64: bool) -> Vec<&'static str> {
+/// The definitions variant `v` is compiled with in `precision`.
+fn defines(v: &Variant, precision: Precision) -> Vec<&'static str> {
     let mut d = v.defines();
-    if f64 {
+    if precision == Precision::F64 {
         d.push("USE_F64");
     }
     d
@@ -29,7 +30,7 @@ fn defines(v: &Variant, f64: bool) -> Vec<&'static str> {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub(crate) struct PipelineKey {
     pub(crate) variant: Variant,
-    pub(crate) f64: bool,
+    pub(crate) precision: Precision,
     pub(crate) workgroup: [u32; 2],
 }
 
@@ -135,7 +136,7 @@ impl Pipelines {
         if let Some(s) = self.scatter {
             return Ok(s);
         }
-        let v = crate::shaders::compiled(&Variant::of(Program::Scatter), false)
+        let v = crate::shaders::compiled(&Variant::of(Program::Scatter), Precision::F32)
             .ok_or_else(|| VkError::Shader("no variant scatter".into()))?;
         let words = crate::shaders::words(v.spirv)?;
         let d = &self.shared.device;
@@ -193,7 +194,7 @@ impl Pipelines {
             let v = key.variant;
             compiled.insert(
                 *key,
-                crate::shaders::compile(&fresh[v.root()], &defines(&v, key.f64))?,
+                crate::shaders::compile(&fresh[v.root()], &defines(&v, key.precision))?,
             );
         }
         self.reloaded = fresh;
@@ -293,7 +294,7 @@ impl Pipelines {
         let v = key.variant;
         let words = match (
             self.reloaded.get(v.root()),
-            crate::shaders::compiled(&v, key.f64),
+            crate::shaders::compiled(&v, key.precision),
         ) {
             (None, Some(c)) => crate::shaders::words(c.spirv)?,
             (src, _) => {
@@ -302,7 +303,7 @@ impl Pipelines {
                     None => crate::shaders::embedded_source(v.root())
                         .ok_or_else(|| VkError::Shader(format!("no source {}", v.root())))?,
                 };
-                crate::shaders::compile(text, &defines(&v, key.f64))?
+                crate::shaders::compile(text, &defines(&v, key.precision))?
             }
         };
         let p = self.make_pipeline(&words, key.workgroup)?;

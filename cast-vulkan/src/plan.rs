@@ -9,6 +9,7 @@
 use crate::abi::{Adaptive, Program, Variant};
 use crate::registry::CasterInfo;
 use crate::settings::AdaptiveMode;
+use grid::{Precision, PrecisionMode};
 
 /// What the plan needs to know of one precision's uploaded scene.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -31,10 +32,8 @@ pub(crate) struct SceneSummary {
 pub(crate) struct FrameInput {
     /// The caster.
     pub(crate) caster: CasterInfo,
-    /// Cast in f64 (else f32; ignored when `adaptive`).
-    pub(crate) f64: bool,
-    /// The adaptive precision.
-    pub(crate) adaptive: bool,
+    /// The precision mode asked for.
+    pub(crate) mode: PrecisionMode,
     /// Only some pixels are cast (a share of several devices' frame).
     pub(crate) subset: bool,
     /// The uploaded scenes, f32 then f64.
@@ -50,8 +49,8 @@ pub(crate) struct FrameInput {
 /// The passes of a frame.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub(crate) struct FramePlan {
-    /// The first pass in f64.
-    pub(crate) f64: bool,
+    /// The first pass's precision.
+    pub(crate) first: Precision,
     /// Uncertain rays recast in f64 after it.
     pub(crate) adaptive: bool,
     /// Every pixel counts as recast: an adaptive frame over a grid f32
@@ -70,30 +69,31 @@ pub(crate) struct FramePlan {
 
 /// The plan of frame `i`.
 pub(crate) fn frame(i: &FrameInput) -> FramePlan {
-    let scene = |f64: bool| i.scenes[usize::from(f64)];
+    let scene = |p: Precision| i.scenes[p.slot()];
     // A grid f32 cannot resolve: the adaptive frame is the f64 frame.
-    let resolves = scene(false).is_none_or(|s| s.f32_resolves);
-    let (f64, adaptive, whole) = if i.adaptive && !resolves {
-        (true, false, true)
+    let resolves = scene(Precision::F32).is_none_or(|s| s.f32_resolves);
+    let asked = i.mode == PrecisionMode::Adaptive;
+    let (first, adaptive, whole) = if asked && !resolves {
+        (Precision::F64, false, true)
     } else {
-        (i.f64 && !i.adaptive, i.adaptive, false)
+        (i.mode.first_pass(), asked, false)
     };
     let single = i.caster.variant == Variant::of(Program::Single);
-    let parts = |p: bool| scene(p).map_or(1, |s| s.parts);
-    let fits_joined = |p: bool| {
+    let parts = |p: Precision| scene(p).map_or(1, |s| s.parts);
+    let fits_joined = |p: Precision| {
         scene(p).is_some_and(|s| s.parts <= crate::JOINED_MAX as usize && !s.share && !s.live)
     };
     let joined = !i.subset
         && i.device_joins
         && i.settings_joined
         && single
-        && parts(f64) > 1
-        && fits_joined(f64)
-        && (!adaptive || fits_joined(true));
-    let several = i.caster.needs_scene && parts(f64) > 1 && !joined;
+        && parts(first) > 1
+        && fits_joined(first)
+        && (!adaptive || fits_joined(Precision::F64));
+    let several = i.caster.needs_scene && parts(first) > 1 && !joined;
     // The adaptive build indexes the f64 scene with the f32 scene's cells
     // and references: both whole (one part, not live) over the same grid.
-    let whole_shape = |p: bool| {
+    let whole_shape = |p: Precision| {
         scene(p)
             .filter(|s| s.parts == 1 && !s.live)
             .map(|s| s.shape)
@@ -101,8 +101,8 @@ pub(crate) fn frame(i: &FrameInput) -> FramePlan {
     let inline = adaptive
         && i.adaptive_mode == AdaptiveMode::Inline
         && single
-        && whole_shape(false).is_some()
-        && whole_shape(false) == whole_shape(true);
+        && whole_shape(Precision::F32).is_some()
+        && whole_shape(Precision::F32) == whole_shape(Precision::F64);
     let mut caster = i.caster;
     if adaptive && single {
         // The recast's f32 pass takes the f64 ray rounded, as the CPU
@@ -123,7 +123,7 @@ pub(crate) fn frame(i: &FrameInput) -> FramePlan {
         caster = caster.joined();
     }
     FramePlan {
-        f64,
+        first,
         adaptive,
         whole,
         joined,
@@ -167,8 +167,8 @@ mod tests {
         }
         let mut n = 0;
         for &caster in registry() {
-            for (f64, adaptive) in [(false, false), (true, false), (false, true)] {
-                if adaptive && !caster.adaptive {
+            for mode in PrecisionMode::ALL {
+                if mode == PrecisionMode::Adaptive && !caster.adaptive {
                     continue;
                 }
                 for s32 in &summaries {
@@ -180,8 +180,7 @@ mod tests {
                                 for adaptive_mode in [AdaptiveMode::Inline, AdaptiveMode::Recast] {
                                     let i = FrameInput {
                                         caster,
-                                        f64,
-                                        adaptive,
+                                        mode,
                                         subset,
                                         scenes: [*s32, *s64],
                                         device_joins,
@@ -202,17 +201,19 @@ mod tests {
 
     fn check(i: &FrameInput, p: &FramePlan) {
         let resolves = i.scenes[0].is_none_or(|s| s.f32_resolves);
+        let asked = i.mode == PrecisionMode::Adaptive;
         // Precision: as asked, but adaptive over a grid f32 cannot
         // resolve is the f64 frame, every pixel recast.
-        assert_eq!(p.whole, i.adaptive && !resolves, "{i:?}");
-        assert_eq!(p.adaptive, i.adaptive && resolves, "{i:?}");
-        assert_eq!(p.f64, (i.f64 && !i.adaptive) || p.whole, "{i:?}");
+        assert_eq!(p.whole, asked && !resolves, "{i:?}");
+        assert_eq!(p.adaptive, asked && resolves, "{i:?}");
+        let f64 = i.mode == PrecisionMode::F64 || p.whole;
+        assert_eq!(p.first == Precision::F64, f64, "{i:?}");
         // The joined walk: vk-single's only, where device and settings
         // allow it, over several parts each precision's scene can join.
         if p.joined {
             assert!(i.device_joins && i.settings_joined && !i.subset, "{i:?}");
             assert_eq!(i.caster.variant, Variant::of(Program::Single));
-            let s = i.scenes[usize::from(p.f64)].expect("a scene");
+            let s = i.scenes[p.first.slot()].expect("a scene");
             assert!(s.parts > 1 && s.parts <= crate::JOINED_MAX as usize && !s.share && !s.live);
             assert!(p.caster.variant.joined && !p.several);
         } else {

@@ -411,7 +411,7 @@ impl Presenter {
     /// # Safety
     /// `d` is the live device of this presenter.
     unsafe fn module(d: &ash::Device, program: Program) -> Result<vk::ShaderModule, VkError> {
-        let v = crate::shaders::compiled(&Variant::of(program), false)
+        let v = crate::shaders::compiled(&Variant::of(program), grid::Precision::F32)
             .ok_or_else(|| VkError::Shader(format!("no compiled variant {program:?}")))?;
         let words = crate::shaders::words(v.spirv)?;
         // SAFETY: valid SPIR-V from the build script.

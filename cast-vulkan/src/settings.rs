@@ -26,13 +26,14 @@ pub enum TriangleTest {
 }
 
 impl TriangleTest {
-    /// Whether shader variant `variant` of a counting caster, in f64 or
-    /// f32, runs Möller–Trumbore under this choice. The adaptive recast in
+    /// Whether shader variant `variant` of a counting caster, in
+    /// `precision`, runs Möller–Trumbore under this choice. The adaptive recast in
     /// f64 (vk-single's `*-r64` variants in f64) always takes the
     /// watertight test, as `cast_cpu::casters::counting::RECAST_TEST`: the arbiter
     /// must be exact at shared edges, where Möller–Trumbore is not in f64
     /// either.
-    pub fn moller_trumbore_in(self, variant: &Variant, f64: bool) -> bool {
+    pub fn moller_trumbore_in(self, variant: &Variant, precision: Precision) -> bool {
+        let f64 = precision == Precision::F64;
         let single = variant.program == Program::Single;
         let recast = f64 && single && variant.adaptive == Adaptive::Recast;
         match self {
@@ -353,29 +354,38 @@ mod tests {
         ]
         .map(named);
         for v in &adaptive {
-            assert!(TriangleTest::Auto.moller_trumbore_in(v, false), "{v}");
+            assert!(
+                TriangleTest::Auto.moller_trumbore_in(v, Precision::F32),
+                "{v}"
+            );
         }
         for v in adaptive.iter().chain(&others) {
-            assert!(!TriangleTest::Auto.moller_trumbore_in(v, true), "{v} f64");
             assert!(
-                !TriangleTest::Watertight.moller_trumbore_in(v, false),
+                !TriangleTest::Auto.moller_trumbore_in(v, Precision::F64),
+                "{v} f64"
+            );
+            assert!(
+                !TriangleTest::Watertight.moller_trumbore_in(v, Precision::F32),
                 "{v}"
             );
             assert!(
-                TriangleTest::MollerTrumbore.moller_trumbore_in(v, false),
+                TriangleTest::MollerTrumbore.moller_trumbore_in(v, Precision::F32),
                 "{v}"
             );
         }
         for v in &others {
-            assert!(!TriangleTest::Auto.moller_trumbore_in(v, false), "{v}");
             assert!(
-                TriangleTest::MollerTrumbore.moller_trumbore_in(v, true),
+                !TriangleTest::Auto.moller_trumbore_in(v, Precision::F32),
+                "{v}"
+            );
+            assert!(
+                TriangleTest::MollerTrumbore.moller_trumbore_in(v, Precision::F64),
                 "{v} f64"
             );
         }
         for v in ["single-r64", "single-big-r64", "single-r64-joined"].map(named) {
             assert!(
-                !TriangleTest::MollerTrumbore.moller_trumbore_in(&v, true),
+                !TriangleTest::MollerTrumbore.moller_trumbore_in(&v, Precision::F64),
                 "{v} f64"
             );
         }

@@ -6,6 +6,7 @@
 
 use crate::abi::Variant;
 use crate::VkError;
+use grid::Precision;
 use std::path::{Path, PathBuf};
 
 /// One compiled variant ([`crate::abi::Variant`] in f32 or f64).
@@ -13,8 +14,8 @@ use std::path::{Path, PathBuf};
 pub struct Compiled {
     /// Its variant's name ([`crate::abi::Variant::name`]).
     pub name: &'static str,
-    /// Built with `USE_F64`.
-    pub f64: bool,
+    /// Its precision (f64: built with `USE_F64`).
+    pub precision: Precision,
     /// Root source file under `shaders/`.
     pub root: &'static str,
     /// Definitions besides `USE_F64`.
@@ -30,16 +31,20 @@ pub fn variants() -> &'static [Compiled] {
     VARIANTS
 }
 
-/// Variant `v` compiled in f64 or f32, if it is built.
-pub fn compiled(v: &Variant, f64: bool) -> Option<&'static Compiled> {
+/// Variant `v` compiled in `precision`, if it is built.
+pub fn compiled(v: &Variant, precision: Precision) -> Option<&'static Compiled> {
     let name = v.name();
-    VARIANTS.iter().find(|c| c.name == name && c.f64 == f64)
+    VARIANTS
+        .iter()
+        .find(|c| c.name == name && c.precision == precision)
 }
 
-/// The compiled variant called `name` (`single`, `layout`, …) in f64 or
-/// f32.
-pub fn variant(name: &str, f64: bool) -> Option<&'static Compiled> {
-    VARIANTS.iter().find(|v| v.name == name && v.f64 == f64)
+/// The compiled variant called `name` (`single`, `layout`, …) in
+/// `precision`.
+pub fn variant(name: &str, precision: Precision) -> Option<&'static Compiled> {
+    VARIANTS
+        .iter()
+        .find(|v| v.name == name && v.precision == precision)
 }
 
 /// The embedded flattened source of root file `root`.
@@ -81,8 +86,8 @@ mod tests {
     #[test]
     fn every_caster_has_both_precisions_and_valid_spirv() {
         for c in crate::registry() {
-            for f64 in [false, true] {
-                let v = compiled(&c.variant, f64).unwrap_or_else(|| panic!("{} {f64}", c.name));
+            for p in [Precision::F32, Precision::F64] {
+                let v = compiled(&c.variant, p).unwrap_or_else(|| panic!("{} {p}", c.name));
                 let w = words(v.spirv).unwrap();
                 assert_eq!(w[0], 0x0723_0203, "SPIR-V magic");
                 assert!(embedded_source(v.root).unwrap().contains("#version 460"));
@@ -98,8 +103,8 @@ mod tests {
         let all = crate::abi::variant::all();
         assert_eq!(VARIANTS.len(), 2 * all.len());
         for v in &all {
-            for f64 in [false, true] {
-                let c = compiled(v, f64).unwrap_or_else(|| panic!("{}", v.name()));
+            for p in [Precision::F32, Precision::F64] {
+                let c = compiled(v, p).unwrap_or_else(|| panic!("{}", v.name()));
                 assert_eq!(c.defines, v.defines().as_slice(), "{}", v.name());
                 assert_eq!(c.root, v.root());
             }
@@ -108,7 +113,7 @@ mod tests {
 
     #[test]
     fn embedded_source_recompiles_to_the_same_spirv() {
-        let v = variant("single", false).unwrap();
+        let v = variant("single", Precision::F32).unwrap();
         let src = embedded_source(v.root).unwrap();
         let w = compile(src, v.defines).unwrap();
         assert_eq!(w, words(v.spirv).unwrap());

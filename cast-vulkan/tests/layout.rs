@@ -7,13 +7,14 @@
 use cast_vulkan::abi::layout::{Params, PixelOut};
 use cast_vulkan::shaders::variant;
 use grid::flat::{CellRecord, GridMeta, TriRecord};
+use grid::Precision;
 use naga::{Module, TypeInner};
 use std::mem::{offset_of, size_of};
 
-fn module(name: &str, f64: bool) -> Module {
-    let v = variant(name, f64).unwrap();
+fn module(name: &str, precision: Precision) -> Module {
+    let v = variant(name, precision).unwrap();
     naga::front::spv::parse_u8_slice(v.spirv, &naga::front::spv::Options::default())
-        .unwrap_or_else(|e| panic!("naga cannot read {name} (f64 {f64}): {e}"))
+        .unwrap_or_else(|e| panic!("naga cannot read {name} ({precision}): {e}"))
 }
 
 /// Member offsets of struct `name`, by member name.
@@ -69,11 +70,11 @@ macro_rules! layout_of {
     };
 }
 
-fn check_precision<S>(f64: bool)
+fn check_precision<S>()
 where
     S: grid::Real,
 {
-    let m = module("layout", f64);
+    let m = module("layout", S::PRECISION);
     check(
         &m,
         "Meta",
@@ -91,7 +92,7 @@ where
     let mut tri = layout_of!(TriRecord<S>: "v0" = v0, "normal" = normal, "structure" = structure,
             "flags" = flags, "v1" = v1, "v2" = v2, "opposite" = opposite, "id" = id)
     .to_vec();
-    if f64 {
+    if S::PRECISION == Precision::F64 {
         // The explicit padding that ends the f64 record.
         tri.push(("pad", offset_of!(TriRecord<S>, _pad)));
     }
@@ -127,12 +128,12 @@ where
 
 #[test]
 fn spirv_layouts_match_the_host_structs_in_f32() {
-    check_precision::<f32>(false);
+    check_precision::<f32>();
 }
 
 #[test]
 fn spirv_layouts_match_the_host_structs_in_f64() {
-    check_precision::<f64>(true);
+    check_precision::<f64>();
 }
 
 /// The span (size) of struct `name`.
@@ -149,7 +150,7 @@ fn span(m: &Module, name: &str) -> u32 {
 #[test]
 fn the_presentation_shaders_match_their_host_structs() {
     use cast_vulkan::present::{OverlayParams, PresentParams};
-    let m = module("present", false);
+    let m = module("present", Precision::F32);
     check(
         &m,
         "PresentParams",
@@ -169,7 +170,7 @@ fn the_presentation_shaders_match_their_host_structs() {
         size_of::<PresentParams>()
     );
     for stage in ["overlay-vert", "overlay-frag"] {
-        let m = module(stage, false);
+        let m = module(stage, Precision::F32);
         check(
             &m,
             "OverlayParams",

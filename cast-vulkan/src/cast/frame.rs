@@ -12,19 +12,19 @@ impl Gpu {
         &mut self,
         info: &CasterInfo,
         variant: Variant,
-        f64: bool,
+        precision: Precision,
         part: usize,
         camera: &Camera,
         list: &[u32],
         restart: bool,
     ) -> Result<f64, VkError> {
         let (pipeline, groups) =
-            self.prepare_pass(info, variant, f64, part, camera, list, restart)?;
+            self.prepare_pass(info, variant, precision, part, camera, list, restart)?;
         let pixels = camera.width as u64 * camera.height as u64;
         let t = Instant::now();
         self.dispatch(
             pipeline,
-            f64,
+            precision,
             part,
             groups,
             Tail::ReadBack(pixels * std::mem::size_of::<PixelOut>() as u64),
@@ -44,7 +44,7 @@ impl Gpu {
         &mut self,
         info: &CasterInfo,
         variant: Variant,
-        f64: bool,
+        precision: Precision,
         part: usize,
         camera: &Camera,
         list: &[u32],
@@ -59,7 +59,7 @@ impl Gpu {
             restart_offset: restart.then_some(count),
             counted: None,
         };
-        self.prepare_listed(info, variant, f64, part, camera, listing)
+        self.prepare_listed(info, variant, precision, part, camera, listing)
     }
 
     /// Invocations per listed ray for a list pass of `count` rays
@@ -79,19 +79,19 @@ impl Gpu {
         &mut self,
         info: &CasterInfo,
         variant: Variant,
-        f64: bool,
+        precision: Precision,
         part: usize,
         camera: &Camera,
         listing: Listing,
     ) -> Result<(vk::Pipeline, [u32; 2]), VkError> {
         let wg = self.settings.workgroup;
         let key = PipelineKey {
-            variant: self.with_test(info, variant, f64),
-            f64,
+            variant: self.with_test(info, variant, precision),
+            precision,
             workgroup: wg,
         };
         let pipeline = self.pipes.pipeline(&self.dev, key)?;
-        if f64 {
+        if precision == Precision::F64 {
             self.write_params::<f64>(camera, listing, part);
         } else {
             self.write_params::<f32>(camera, listing, part);
@@ -109,7 +109,7 @@ impl Gpu {
         }
         if part == JOINED {
             // The part table follows at TABLE_AT.
-            let s = self.state.scenes[slot(f64)]
+            let s = self.state.scenes[precision.slot()]
                 .as_ref()
                 .expect("a scene in parts");
             let table = joined_table(&s.tree, &s.boxes, &s.addresses);
@@ -138,7 +138,7 @@ impl Gpu {
     pub(super) fn run_parts(
         &mut self,
         info: &CasterInfo,
-        f64: bool,
+        precision: Precision,
         camera: &Camera,
         list: Option<Vec<u32>>,
         restart: Option<&[f32]>,
@@ -146,7 +146,7 @@ impl Gpu {
         acc: &mut Acc,
     ) -> Result<Vec<PixelOut>, VkError> {
         let n = camera.width as usize * camera.height as usize;
-        let order = match (&self.state.scenes[slot(f64)], info.needs_scene) {
+        let order = match (&self.state.scenes[precision.slot()], info.needs_scene) {
             // The joined walk: every part in one pass.
             _ if info.variant.joined => vec![JOINED],
             (Some(s), true) => eye_order(&s.tree, s.origin, s.inv_cell, camera.order_point()),
@@ -163,7 +163,7 @@ impl Gpu {
             v
         };
         let first_is_frame = list.is_none();
-        let global: Vec<u32> = self.state.scenes[slot(f64)]
+        let global: Vec<u32> = self.state.scenes[precision.slot()]
             .as_ref()
             .map_or_else(|| vec![0], |s| s.global_ids.clone());
         if acc.hit_part.len() != n {
@@ -189,7 +189,15 @@ impl Gpu {
             } else {
                 (list_variant, listing(&set))
             };
-            let ms = self.pass(info, variant, f64, part, camera, &buf, restart.is_some())?;
+            let ms = self.pass(
+                info,
+                variant,
+                precision,
+                part,
+                camera,
+                &buf,
+                restart.is_some(),
+            )?;
             if k == 0 && main {
                 acc.cast_ms += ms;
             } else {
@@ -207,7 +215,7 @@ impl Gpu {
                         acc.overflow_recast += over.len();
                         let buf = listing(&over);
                         acc.recast_ms +=
-                            self.pass(info, big, f64, part, camera, &buf, restart.is_some())?;
+                            self.pass(info, big, precision, part, camera, &buf, restart.is_some())?;
                         px = self.read_pixels(n);
                         acc.unresolved.extend(
                             over.iter()
@@ -262,20 +270,29 @@ impl Gpu {
         who: &str,
         info: &CasterInfo,
         variant: Variant,
-        f64: bool,
+        precision: Precision,
         camera: &Camera,
         part: usize,
         repeat: u32,
         setup: impl FnOnce(&mut Self) -> Result<(), VkError>,
     ) -> Result<(), VkError> {
-        if info.needs_scene && self.state.scenes[slot(f64)].is_none() {
+        if info.needs_scene && self.state.scenes[precision.slot()].is_none() {
             return Err(VkError::Setting(format!("{who} needs a scene uploaded")));
         }
         let px = camera.width as u64 * camera.height as u64;
         self.frame_buffers(px, 2 * px)?;
         setup(self)?;
-        let (pipeline, groups) = self.prepare_pass(info, variant, f64, part, camera, &[], false)?;
-        self.dispatch(pipeline, f64, part, groups, Tail::ReadBack(4), None, repeat)
+        let (pipeline, groups) =
+            self.prepare_pass(info, variant, precision, part, camera, &[], false)?;
+        self.dispatch(
+            pipeline,
+            precision,
+            part,
+            groups,
+            Tail::ReadBack(4),
+            None,
+            repeat,
+        )
     }
 
     /// Casts one frame with caster `name` in `mode` (a [`Precision`], or
@@ -300,24 +317,23 @@ impl Gpu {
         mode: PrecisionMode,
         camera: &Camera,
     ) -> Result<CasterInfo, VkError> {
-        let (f64, adaptive) = split(mode);
         self.dev.check()?;
         let info = *find(name).ok_or_else(|| VkError::UnknownCaster(name.into()))?;
         camera
             .validate()
             .map_err(|e| VkError::Setting(e.to_string()))?;
-        self.dev.need_f64(f64 || adaptive)?;
-        if adaptive && !info.adaptive {
+        for &p in mode.needs() {
+            self.need(p)?;
+        }
+        if mode == PrecisionMode::Adaptive && !info.adaptive {
             return Err(VkError::Setting(format!(
                 "{name} has no adaptive precision"
             )));
         }
-        let needed: &[bool] = if adaptive { &[false, true] } else { &[f64] };
-        for &p in needed {
-            if info.needs_scene && self.state.scenes[slot(p)].is_none() {
+        for &p in mode.needs() {
+            if info.needs_scene && self.state.scenes[p.slot()].is_none() {
                 return Err(VkError::Setting(format!(
-                    "{name} needs a scene uploaded in {}",
-                    if p { "f64" } else { "f32" }
+                    "{name} needs a scene uploaded in {p}"
                 )));
             }
         }
@@ -335,10 +351,9 @@ impl Gpu {
         subset: Option<&[u32]>,
     ) -> Result<Frame, VkError> {
         let t0 = Instant::now();
-        let (f64, adaptive) = split(mode);
         let info = self.frame_info(name, mode, camera)?;
         if name == "vk-selftest" {
-            if f64 {
+            if mode == PrecisionMode::F64 {
                 self.selftest::<f64>()?;
             } else {
                 self.selftest::<f32>()?;
@@ -359,13 +374,13 @@ impl Gpu {
         }
         let n = camera.width as usize * camera.height as usize;
         self.frame_buffers(n as u64, 2 * n as u64)?;
-        let plan = self.plan(&info, f64, adaptive, subset.is_some());
-        let (f64, adaptive, whole) = (plan.f64, plan.adaptive, plan.whole);
+        let plan = self.plan(&info, mode, subset.is_some());
+        let (first, adaptive, whole) = (plan.first, plan.adaptive, plan.whole);
         let (joined, info, inline) = (plan.joined, plan.caster, plan.inline);
         let mut acc = Acc::default();
         let mut px = self.run_parts(
             &info,
-            f64,
+            first,
             camera,
             subset.map(|s| s.to_vec()),
             None,
@@ -410,7 +425,7 @@ impl Gpu {
                 let starts: Vec<f32> = px.iter().map(|p| p.restart).collect();
                 px = self.run_parts(
                     &info,
-                    true,
+                    Precision::F64,
                     camera,
                     Some(list),
                     Some(&starts),
@@ -431,7 +446,7 @@ impl Gpu {
             acc.unresolved,
         );
         let structures: &[u32] = if info.needs_scene {
-            &self.state.scenes[slot(f64)]
+            &self.state.scenes[first.slot()]
                 .as_ref()
                 .expect("checked")
                 .structures
@@ -441,7 +456,7 @@ impl Gpu {
         let hits = to_hit_buffer(camera, &px, structures);
         self.state.last_frame = Some(LastFrame {
             size: [camera.width, camera.height],
-            scene: info.needs_scene.then_some(f64),
+            scene: info.needs_scene.then_some(first),
         });
         Ok(Frame {
             hits,

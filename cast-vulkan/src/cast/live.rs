@@ -39,8 +39,8 @@ impl Gpu {
         TriRecord<S>: Pod,
     {
         self.dev.check()?;
-        let f64 = S::PRECISION.slot() == 1;
-        self.dev.need_f64(f64)?;
+        let precision = S::PRECISION;
+        self.need(precision)?;
         let flat = match prev {
             Some(p) => FlatGrid::<S>::renew(p, scene, grid),
             None => FlatGrid::<S>::new(scene, grid),
@@ -112,7 +112,7 @@ impl Gpu {
             points_per_thread(self.info().kind),
         );
         live.copy_gap = copy_gap(self.dev.scatters());
-        self.state.live[usize::from(f64)] = Some(live);
+        self.state.live[precision.slot()] = Some(live);
         Ok(())
     }
 
@@ -134,8 +134,8 @@ impl Gpu {
         let t0 = Instant::now();
         self.dev.check()?;
         self.no_pending_update()?;
-        let f64 = S::PRECISION.slot() == 1;
-        let Some(live) = self.state.live[usize::from(f64)].as_mut() else {
+        let precision = S::PRECISION;
+        let Some(live) = self.state.live[precision.slot()].as_mut() else {
             return Err(no_live());
         };
         let prepared = live.prepare::<S>(scene, grid, changed, t0);
@@ -205,12 +205,11 @@ impl Gpu {
         let Some(p) = self.state.pending_update.take() else {
             return Ok(None);
         };
-        if p.f64 != (S::PRECISION.slot() == 1) {
-            let f64 = p.f64;
+        if p.precision != S::PRECISION {
+            let precision = p.precision;
             self.state.pending_update = Some(p);
             return Err(VkError::Setting(format!(
-                "the prepared update is in {}",
-                if f64 { "f64" } else { "f32" }
+                "the prepared update is in {precision}"
             )));
         }
         // Its preparation's time, then this call's.
@@ -240,13 +239,13 @@ impl Gpu {
         GridMeta<S>: Pod,
         TriRecord<S>: Pod,
     {
-        let f64 = p.f64;
+        let precision = p.precision;
         let mut stats = p.stats;
         if p.rebuild {
             // Uploaded again whole: the mirror (consistent cell by cell
             // where the preparation stopped) lends its reference points to
             // the new flattening.
-            let live = self.state.live[usize::from(f64)]
+            let live = self.state.live[precision.slot()]
                 .take()
                 .ok_or_else(no_live)?;
             let prev = live.into_flat::<S>(scene, grid.shape());
@@ -258,15 +257,15 @@ impl Gpu {
                 ..UpdateStats::default()
             });
         }
-        if let Err(e) = self.grow_live::<S>(f64, p.growth) {
+        if let Err(e) = self.grow_live::<S>(precision, p.growth) {
             // Device memory ran out part way: the mirror has grown past
             // the device's buffers, so the live scene is no longer one to
             // update (update_live asks for a fresh upload_live).
-            self.state.live[usize::from(f64)] = None;
+            self.state.live[precision.slot()] = None;
             return Err(e);
         }
         let raws: Vec<ash::vk::Buffer> = {
-            let s = self.state.scenes[usize::from(f64)]
+            let s = self.state.scenes[precision.slot()]
                 .as_ref()
                 .expect("a live scene is installed");
             s.parts[0].iter().map(|b| b.raw).collect()
@@ -282,10 +281,10 @@ impl Gpu {
             None
         };
         self.dev.copy_deferred(&p.bytes, &copies, scatter)?;
-        if let Some(s) = self.state.scenes[usize::from(f64)].as_mut() {
+        if let Some(s) = self.state.scenes[precision.slot()].as_mut() {
             s.structures.extend(p.structures);
         }
-        if let Some(live) = self.state.live[usize::from(f64)].as_mut() {
+        if let Some(live) = self.state.live[precision.slot()].as_mut() {
             live.spare = p.bytes;
         }
         stats.ms = t0.elapsed().as_secs_f64() * 1e3;
@@ -297,7 +296,11 @@ impl Gpu {
     /// Replaces the live scene's reference and triangle buffers that
     /// `growth` names with bigger ones holding the old contents (copied by
     /// the device, after any copies still deferred).
-    fn grow_live<S: Real + Pod>(&mut self, f64: bool, growth: Growth) -> Result<(), VkError>
+    fn grow_live<S: Real + Pod>(
+        &mut self,
+        precision: Precision,
+        growth: Growth,
+    ) -> Result<(), VkError>
     where
         TriRecord<S>: Pod,
     {
@@ -320,7 +323,7 @@ impl Gpu {
         for (k, name, size) in grow {
             match self.dev.buffer(name, size, LIVE_USAGE, Memory::GpuOnly) {
                 Ok(b) => {
-                    let old = self.state.scenes[usize::from(f64)]
+                    let old = self.state.scenes[precision.slot()]
                         .as_ref()
                         .expect("a live scene is installed")
                         .parts[0][k]
@@ -337,7 +340,7 @@ impl Gpu {
         }
         // Every old buffer's contents into its successor, one submission.
         let copies: Vec<_> = {
-            let s = self.state.scenes[usize::from(f64)]
+            let s = self.state.scenes[precision.slot()]
                 .as_ref()
                 .expect("a live scene is installed");
             made.iter()
@@ -358,7 +361,7 @@ impl Gpu {
             return Err(e);
         }
         for (k, new, _) in made {
-            let s = self.state.scenes[usize::from(f64)]
+            let s = self.state.scenes[precision.slot()]
                 .as_mut()
                 .expect("a live scene is installed");
             s.bytes = s.bytes - s.parts[0][k].size + new.size;

@@ -60,6 +60,11 @@ pub struct Gpu {
 }
 
 impl Gpu {
+    /// An error where the device cannot cast in `precision`.
+    pub(crate) fn need(&self, precision: Precision) -> Result<(), VkError> {
+        self.dev.need_f64(precision == Precision::F64)
+    }
+
     /// The pixel answers of the last cast, on the device (the presenter
     /// shades them).
     pub(crate) fn pixel_answers(&self) -> &Buffer {
@@ -206,10 +211,6 @@ fn joined_table(tree: &SplitTree, boxes: &[CellBox], addresses: &[[u64; 5]]) -> 
 }
 
 /// A frame's mode as (the first pass in f64, the adaptive precision).
-fn split(mode: PrecisionMode) -> (bool, bool) {
-    (mode == PrecisionMode::F64, mode == PrecisionMode::Adaptive)
-}
-
 /// GPU times and recast counts of a frame, summed over its passes.
 #[derive(Default)]
 struct Acc {
@@ -338,7 +339,7 @@ pub(crate) struct SceneBufs {
 #[derive(Clone, Copy)]
 struct LastFrame {
     size: [u32; 2],
-    scene: Option<bool>,
+    scene: Option<Precision>,
 }
 
 /// The buffers a frame binds, one per [`Slot`].
@@ -542,10 +543,6 @@ fn collect<T: Pod>(bytes: &[u8]) -> Vec<T> {
     v
 }
 
-fn slot(f64: bool) -> usize {
-    usize::from(f64)
-}
-
 fn bytes_of<T: Pod>(v: &[T]) -> &[u8] {
     bytemuck::cast_slice(v)
 }
@@ -696,9 +693,9 @@ mod tests {
         for v in [single, single.adaptive(Adaptive::Recast)] {
             for v in [v, v.big()].map(Variant::joined) {
                 for mt in [false, true] {
-                    for f64 in [false, true] {
+                    for p in [Precision::F32, Precision::F64] {
                         let v = v.mt(mt);
-                        assert!(crate::shaders::compiled(&v, f64).is_some(), "{}", v.name());
+                        assert!(crate::shaders::compiled(&v, p).is_some(), "{}", v.name());
                     }
                 }
             }

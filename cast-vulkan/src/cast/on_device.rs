@@ -43,15 +43,14 @@ impl Gpu {
         between: &mut dyn FnMut(),
     ) -> Result<DeviceFrame, VkError> {
         let t0 = Instant::now();
-        let (f64, adaptive) = split(mode);
         let info = self.frame_info(name, mode, camera)?;
         if name == "vk-selftest" {
             between();
             return self.device_frame_by_host(name, mode, camera);
         }
         // Parts walked in one pass are a frame as in core.
-        let plan = self.plan(&info, f64, adaptive, false);
-        let (f64, adaptive, whole) = (plan.f64, plan.adaptive, plan.whole);
+        let plan = self.plan(&info, mode, false);
+        let (first, adaptive, whole) = (plan.first, plan.adaptive, plan.whole);
         let (joined, several) = (plan.joined, plan.several);
         if several && adaptive {
             // The recast in f64 starts each ray where its f32 walk over
@@ -81,13 +80,13 @@ impl Gpu {
             } else {
                 Program::Collect
             }),
-            f64: false,
+            precision: Precision::F32,
             workgroup: self.settings.workgroup,
         };
         let collector = self.pipes.pipeline(&self.dev, key)?;
         if several {
             let mut fr =
-                self.walk_parts_on_device(&info, f64, camera, collector, cap, t0, between)?;
+                self.walk_parts_on_device(&info, first, camera, collector, cap, t0, between)?;
             fr.recast = if whole { n as usize } else { 0 };
             return Ok(fr);
         }
@@ -103,21 +102,22 @@ impl Gpu {
             joined,
             ..DeviceFrame::default()
         };
-        let pass = |g: &mut Self, variant, f64, listing, list_at, between: &mut dyn FnMut()| {
-            g.device_pass(
-                &info,
-                variant,
-                f64,
-                part,
-                camera,
-                (listing, list_at),
-                tail,
-                t0,
-                between,
-            )
-        };
+        let pass =
+            |g: &mut Self, variant, precision, listing, list_at, between: &mut dyn FnMut()| {
+                g.device_pass(
+                    &info,
+                    variant,
+                    precision,
+                    part,
+                    camera,
+                    (listing, list_at),
+                    tail,
+                    t0,
+                    between,
+                )
+            };
         let (ms, lists_ms, [mut over, mut unc, mut resolved]) =
-            pass(self, info.variant, f64, Listing::default(), None, between)?;
+            pass(self, info.variant, first, Listing::default(), None, between)?;
         fr.cast_ms += ms;
         fr.recast_ms += lists_ms;
         if over > 0 {
@@ -129,7 +129,7 @@ impl Gpu {
                     counted: None,
                 };
                 let (ms, lists_ms, counts) =
-                    pass(self, big, f64, l, Some(COLLECT_HEADER * 4), &mut || {})?;
+                    pass(self, big, first, l, Some(COLLECT_HEADER * 4), &mut || {})?;
                 fr.recast_ms += ms + lists_ms;
                 [over, unc, resolved] = counts;
             }
@@ -156,8 +156,14 @@ impl Gpu {
                 counted: None,
             };
             let at = (COLLECT_HEADER + u64::from(cap)) * 4;
-            let (ms, lists_ms, [over64, ..]) =
-                pass(self, info.list_variant(), true, l, Some(at), &mut || {})?;
+            let (ms, lists_ms, [over64, ..]) = pass(
+                self,
+                info.list_variant(),
+                Precision::F64,
+                l,
+                Some(at),
+                &mut || {},
+            )?;
             fr.recast_ms += ms + lists_ms;
             if over64 > 0 {
                 // Its overflow recast starts at the f32 pass's parameters,
@@ -167,7 +173,7 @@ impl Gpu {
         }
         self.state.last_frame = Some(LastFrame {
             size: [camera.width, camera.height],
-            scene: info.needs_scene.then_some(f64),
+            scene: info.needs_scene.then_some(first),
         });
         fr.frame_ms = t0.elapsed().as_secs_f64() * 1e3;
         Ok(fr)
@@ -191,7 +197,7 @@ impl Gpu {
         &mut self,
         info: &CasterInfo,
         variant: Variant,
-        f64: bool,
+        precision: Precision,
         part: usize,
         camera: &Camera,
         (listing, list_at): (Listing, Option<u64>),
@@ -199,8 +205,9 @@ impl Gpu {
         t0: Instant,
         between: &mut dyn FnMut(),
     ) -> Result<(f64, f64, [u32; 3]), VkError> {
-        let (pipeline, groups) = self.prepare_listed(info, variant, f64, part, camera, listing)?;
-        self.dispatch_then(pipeline, f64, part, groups, tail, list_at, 1, between)?;
+        let (pipeline, groups) =
+            self.prepare_listed(info, variant, precision, part, camera, listing)?;
+        self.dispatch_then(pipeline, precision, part, groups, tail, list_at, 1, between)?;
         let (ms, lists_ms, c) = self.collected(t0, 1);
         Ok((ms, lists_ms, [c[0], c[1], c[4]]))
     }
@@ -222,7 +229,7 @@ impl Gpu {
     pub(super) fn walk_parts_on_device(
         &mut self,
         info: &CasterInfo,
-        f64: bool,
+        precision: Precision,
         camera: &Camera,
         collector: vk::Pipeline,
         cap: u32,
@@ -231,7 +238,7 @@ impl Gpu {
     ) -> Result<DeviceFrame, VkError> {
         let n = camera.width * camera.height;
         let order = {
-            let s = self.state.scenes[slot(f64)]
+            let s = self.state.scenes[precision.slot()]
                 .as_ref()
                 .expect("a scene in parts");
             eye_order(&s.tree, s.origin, s.inv_cell, camera.order_point())
@@ -241,12 +248,12 @@ impl Gpu {
         let over_at = header;
         let pending_at = [header + LIST_HEAD + cap, header + 2 * (LIST_HEAD + cap)];
         let pipeline = |g: &mut Self, variant| {
-            let variant = g.with_test(info, variant, f64);
+            let variant = g.with_test(info, variant, precision);
             g.pipes.pipeline(
                 &g.dev,
                 PipelineKey {
                     variant,
-                    f64,
+                    precision,
                     workgroup: wg,
                 },
             )
@@ -275,11 +282,11 @@ impl Gpu {
                 counted: (at > 0).then_some(at),
                 ..Listing::default()
             };
-            self.write_params_of(f64, camera, listing(src), part);
+            self.write_params_of(precision, camera, listing(src), part);
             let main = std::mem::take(&mut self.state.params_bytes);
             // The overflow recast's, where the caster has one.
             let big = if big_pass.is_some() {
-                self.write_params_of(f64, camera, listing(over_at), part);
+                self.write_params_of(precision, camera, listing(over_at), part);
                 std::mem::take(&mut self.state.params_bytes)
             } else {
                 Vec::new()
@@ -294,7 +301,7 @@ impl Gpu {
         let collect = self.state.frame.get(Slot::Collect).raw;
         let sets = self.pipes.walk_sets(order.len())?.to_vec();
         for (&set, &part) in sets.iter().zip(&order) {
-            let raw = self.bindings(f64, part, (collect, 0), collect);
+            let raw = self.bindings(precision, part, (collect, 0), collect);
             // SAFETY: the walk's sets are not in use (every submission is
             // waited for).
             unsafe { crate::vk::commands::write_storage_set(self.dev.device(), set, &raw) };
@@ -446,7 +453,7 @@ impl Gpu {
         };
         self.state.last_frame = Some(LastFrame {
             size: [camera.width, camera.height],
-            scene: info.needs_scene.then_some(f64),
+            scene: info.needs_scene.then_some(precision),
         });
         Ok(fr)
     }
@@ -496,8 +503,8 @@ impl Gpu {
         })?;
         let px = self.read_pixels(n);
         let structures: &[u32] = match last.scene {
-            Some(f64) => {
-                &self.state.scenes[slot(f64)]
+            Some(p) => {
+                &self.state.scenes[p.slot()]
                     .as_ref()
                     .expect("cast")
                     .structures

@@ -29,7 +29,7 @@ impl Gpu {
     pub(super) fn dispatch(
         &mut self,
         pipeline: vk::Pipeline,
-        f64: bool,
+        precision: Precision,
         part: usize,
         groups: [u32; 2],
         tail: Tail,
@@ -38,7 +38,7 @@ impl Gpu {
     ) -> Result<(), VkError> {
         self.dispatch_then(
             pipeline,
-            f64,
+            precision,
             part,
             groups,
             tail,
@@ -54,7 +54,7 @@ impl Gpu {
     pub(super) fn dispatch_then(
         &mut self,
         pipeline: vk::Pipeline,
-        f64: bool,
+        precision: Precision,
         part: usize,
         groups: [u32; 2],
         tail: Tail,
@@ -72,7 +72,7 @@ impl Gpu {
             Tail::Collect { .. } => collect,
             Tail::ReadBack(_) => f.get(Slot::Stats).raw,
         };
-        let raw = self.bindings(f64, part, list, eight);
+        let raw = self.bindings(precision, part, list, eight);
         // The last parameters set (a dispatch without new ones repeats
         // them).
         let params_bytes = self.state.params_bytes.clone();
@@ -230,7 +230,7 @@ impl Gpu {
     /// the dummy buffer elsewhere.
     pub(super) fn bindings(
         &self,
-        f64: bool,
+        precision: Precision,
         part: usize,
         list: (vk::Buffer, u64),
         eight: vk::Buffer,
@@ -238,7 +238,7 @@ impl Gpu {
         let st = &self.state;
         let dummy = st.frame.get(Slot::Dummy).raw;
         let mut raw = [(dummy, 0, vk::WHOLE_SIZE); BINDINGS as usize];
-        if let Some(s) = &st.scenes[slot(f64)] {
+        if let Some(s) = &st.scenes[precision.slot()] {
             // The joined walk reads the metadata (every part's) at binding 0.
             let part = if part == JOINED { 0 } else { part };
             for (k, b) in s.parts[part].iter().enumerate() {
@@ -247,7 +247,7 @@ impl Gpu {
         }
         // The f64 scene beside an f32 pass, for the adaptive build (its
         // first part: the build runs where the scene is one part).
-        if let (false, Some(s)) = (f64, &st.scenes[1]) {
+        if let (Precision::F32, Some(s)) = (precision, &st.scenes[1]) {
             for (k, binding) in F64_SCENE_BINDINGS {
                 raw[binding as usize] = (s.parts[0][k].raw, 0, vk::WHOLE_SIZE);
             }
@@ -262,45 +262,38 @@ impl Gpu {
         raw
     }
 
-    /// The plan of a frame of `info` (`f64`, or `adaptive`; `subset`:
-    /// some pixels only) over the scenes uploaded now ([`crate::plan`]).
-    pub(super) fn plan(
-        &self,
-        info: &CasterInfo,
-        f64: bool,
-        adaptive: bool,
-        subset: bool,
-    ) -> FramePlan {
-        let summary = |p: bool| {
-            self.state.scenes[slot(p)].as_ref().map(|s| SceneSummary {
+    /// The plan of a frame of `info` in `mode` (`subset`: some pixels
+    /// only) over the scenes uploaded now ([`crate::plan`]).
+    pub(super) fn plan(&self, info: &CasterInfo, mode: PrecisionMode, subset: bool) -> FramePlan {
+        let summary = |p: Precision| {
+            self.state.scenes[p.slot()].as_ref().map(|s| SceneSummary {
                 parts: s.parts.len(),
                 share: s.share,
-                live: self.state.live[slot(p)].is_some(),
+                live: self.state.live[p.slot()].is_some(),
                 shape: s.shape,
                 f32_resolves: s.f32_resolves,
             })
         };
         crate::plan::frame(&FrameInput {
             caster: *info,
-            f64,
-            adaptive,
+            mode,
             subset,
-            scenes: [summary(false), summary(true)],
+            scenes: [summary(Precision::F32), summary(Precision::F64)],
             device_joins: self.dev.joined,
             settings_joined: self.settings.joined,
             adaptive_mode: self.settings.adaptive,
         })
     }
 
-    /// [`Self::write_params`] in `f64`'s precision.
+    /// [`Self::write_params`] in `precision`.
     pub(super) fn write_params_of(
         &mut self,
-        f64: bool,
+        precision: Precision,
         camera: &Camera,
         listing: Listing,
         part: usize,
     ) {
-        if f64 {
+        if precision == Precision::F64 {
             self.write_params::<f64>(camera, listing, part);
         } else {
             self.write_params::<f32>(camera, listing, part);
@@ -312,7 +305,7 @@ impl Gpu {
         Params<S>: Pod,
     {
         let mut p = Params::<S>::new(camera, self.settings.workgroup);
-        if let Some(s) = &self.state.scenes[slot(std::mem::size_of::<S>() == 8)] {
+        if let Some(s) = &self.state.scenes[S::PRECISION.slot()] {
             (p.part_lo, p.part_hi) = if part == JOINED {
                 ([0; 3], [s.shape[0], s.shape[1], s.shape[2]])
             } else {
@@ -362,12 +355,17 @@ impl Gpu {
     }
 
     /// Variant `variant` of `info` with the triangle test the settings
-    /// choose for it, in f64 or f32.
-    pub(super) fn with_test(&self, info: &CasterInfo, variant: Variant, f64: bool) -> Variant {
+    /// choose for it, in `precision`.
+    pub(super) fn with_test(
+        &self,
+        info: &CasterInfo,
+        variant: Variant,
+        precision: Precision,
+    ) -> Variant {
         variant.mt(info.counting
             && self
                 .settings
                 .triangle_test
-                .moller_trumbore_in(&variant, f64))
+                .moller_trumbore_in(&variant, precision))
     }
 }

@@ -13,8 +13,7 @@ impl Gpu {
         TriRecord<S>: Pod,
     {
         self.dev.check()?;
-        let f64 = std::mem::size_of::<S>() == 8;
-        self.dev.need_f64(f64)?;
+        self.need(S::PRECISION)?;
         // Out-of-core: parts that fit the budget and the device's binding
         // limit (one part, the whole grid, when it fits).
         let budget = Budget {
@@ -87,14 +86,14 @@ impl Gpu {
         TriRecord<S>: Pod,
     {
         self.dev.check()?;
-        self.dev.need_f64(std::mem::size_of::<S>() == 8)?;
+        self.need(S::PRECISION)?;
         let local = tree
             .restrict(ids)
             .ok_or_else(|| VkError::Setting("a driver without parts".into()))?;
         let flats: Vec<&FlatGrid<S>> = ids.iter().map(|&i| &parts[i].flat).collect();
         let boxes: Vec<CellBox> = ids.iter().map(|&i| (parts[i].lo, parts[i].hi)).collect();
         self.install(whole, &flats, boxes, local)?;
-        if let Some(s) = self.state.scenes[slot(std::mem::size_of::<S>() == 8)].as_mut() {
+        if let Some(s) = self.state.scenes[S::PRECISION.slot()].as_mut() {
             s.global_ids = ids.iter().map(|&i| i as u32).collect();
             s.share = true;
         }
@@ -109,19 +108,19 @@ impl Gpu {
         boxes: Vec<CellBox>,
         tree: SplitTree,
     ) {
-        let f64 = std::mem::size_of::<S>() == 8;
-        if let Some(old) = self.state.scenes[slot(f64)].take() {
+        let precision = S::PRECISION;
+        if let Some(old) = self.state.scenes[precision.slot()].take() {
             for b in old.parts.into_iter().flatten() {
                 drop(b);
             }
         }
-        self.state.live[slot(f64)] = None;
+        self.state.live[precision.slot()] = None;
         // A prepared update of the scene replaced is void.
         if self
             .state
             .pending_update
             .as_ref()
-            .is_some_and(|p| p.f64 == f64)
+            .is_some_and(|p| p.precision == precision)
         {
             self.state.pending_update = None;
         }
@@ -137,7 +136,7 @@ impl Gpu {
         } else {
             Vec::new()
         };
-        self.state.scenes[slot(f64)] = Some(SceneBufs {
+        self.state.scenes[precision.slot()] = Some(SceneBufs {
             parts,
             boxes,
             global_ids,
@@ -164,14 +163,14 @@ impl Gpu {
     /// How many out-of-core parts the scene in `precision` was split into
     /// (0: none uploaded).
     pub fn scene_parts(&self, precision: Precision) -> usize {
-        self.state.scenes[slot(precision == Precision::F64)]
+        self.state.scenes[precision.slot()]
             .as_ref()
             .map_or(0, |s| s.parts.len())
     }
 
     /// Bytes of the scene uploaded in `precision` (0: none).
     pub fn scene_bytes(&self, precision: Precision) -> u64 {
-        self.state.scenes[slot(precision == Precision::F64)]
+        self.state.scenes[precision.slot()]
             .as_ref()
             .map_or(0, |s| s.bytes)
     }

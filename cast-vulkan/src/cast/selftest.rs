@@ -13,8 +13,8 @@ impl Gpu {
         TriRecord<S>: Pod,
         Params<S>: Pod,
     {
-        let f64 = std::mem::size_of::<S>() == 8;
-        self.dev.need_f64(f64)?;
+        let precision = S::PRECISION;
+        self.need(precision)?;
         // Distinct values: member k of the test holds k + 1 (+ 0.5 for a
         // real, so that the fraction is checked too).
         let k = std::cell::Cell::new(0u32);
@@ -157,7 +157,7 @@ impl Gpu {
                 bits: vec![occ[0] as u64 | (occ[1] as u64) << 32],
             },
         };
-        let saved = self.state.scenes[slot(f64)].take();
+        let saved = self.state.scenes[precision.slot()].take();
         let res = (|| {
             self.install(
                 &flat,
@@ -170,7 +170,7 @@ impl Gpu {
                 &self.dev,
                 PipelineKey {
                     variant: Variant::of(Program::Selftest),
-                    f64,
+                    precision,
                     workgroup: self.settings.workgroup,
                 },
             )?;
@@ -179,7 +179,7 @@ impl Gpu {
             self.write_list(bytes_of(&list))?;
             self.dispatch(
                 pipeline,
-                f64,
+                precision,
                 0,
                 [1, 1],
                 Tail::ReadBack(want.len() as u64 * 4),
@@ -190,12 +190,8 @@ impl Gpu {
             let got: Vec<u32> = collect(&m[..want.len() * 4]);
             Ok::<_, VkError>(got)
         })();
-        if let Some(s) = self.state.scenes[slot(f64)].take() {
-            for b in s.parts.into_iter().flatten() {
-                drop(b);
-            }
-        }
-        self.state.scenes[slot(f64)] = saved;
+        // The test scene's buffers go with it.
+        self.state.scenes[precision.slot()] = saved;
         let got = res?;
         let mut bad = Vec::new();
         for (i, ((name, w), g)) in want.iter().zip(&got).enumerate() {
@@ -211,7 +207,7 @@ impl Gpu {
         } else {
             Err(VkError::LayoutMismatch(format!(
                 "{} ({}): {}",
-                if f64 { "f64" } else { "f32" },
+                precision,
                 self.info().name,
                 bad.join("; ")
             )))

@@ -19,8 +19,7 @@ impl Gpu {
     ) -> Result<Vec<f64>, VkError> {
         self.dev.check()?;
         let info = *find(name).ok_or_else(|| VkError::UnknownCaster(name.into()))?;
-        let f64 = precision == Precision::F64;
-        self.dev.need_f64(f64)?;
+        self.need(precision)?;
         if self.dev.queries.is_none() {
             return Err(VkError::Setting(format!(
                 "{} has no timestamps on its compute queue",
@@ -28,7 +27,9 @@ impl Gpu {
             )));
         }
         let n = n.clamp(1, crate::vk::MAX_REPEAT);
-        self.main_pass(name, &info, info.variant, f64, camera, 0, n, |_| Ok(()))?;
+        self.main_pass(name, &info, info.variant, precision, camera, 0, n, |_| {
+            Ok(())
+        })?;
         self.dev
             .timestamps_each(n)
             .ok_or_else(|| VkError::Setting("timestamps unavailable".into()))
@@ -51,8 +52,7 @@ impl Gpu {
     ) -> Result<[u64; STAT_COUNTERS], VkError> {
         self.dev.check()?;
         let info = *find("vk-single").expect("registered");
-        let f64 = precision == Precision::F64;
-        self.dev.need_f64(f64)?;
+        self.need(precision)?;
         // A scene in parts: counted by the joined walk where it applies,
         // else in the first part only.
         let stats = if self.dev.clock {
@@ -61,17 +61,26 @@ impl Gpu {
             Stats::Counters
         };
         let v = Variant::of(Program::Single).stats(stats);
-        let (variant, part) = if self.plan(&info, f64, false, false).joined {
+        let (variant, part) = if self.plan(&info, precision.into(), false).joined {
             (v.joined(), JOINED)
         } else {
             (v, 0)
         };
-        self.main_pass("cast_stats", &info, variant, f64, camera, part, 1, |gpu| {
-            gpu.dev.write(
-                gpu.state.frame.get_mut(Slot::Stats),
-                &[0u8; 4 * STAT_COUNTERS],
-            )
-        })?;
+        self.main_pass(
+            "cast_stats",
+            &info,
+            variant,
+            precision,
+            camera,
+            part,
+            1,
+            |gpu| {
+                gpu.dev.write(
+                    gpu.state.frame.get_mut(Slot::Stats),
+                    &[0u8; 4 * STAT_COUNTERS],
+                )
+            },
+        )?;
         let m = self
             .state
             .frame
@@ -99,13 +108,15 @@ impl Gpu {
     ) -> Result<Vec<(String, String)>, VkError> {
         self.dev.check()?;
         let info = *find(name).ok_or_else(|| VkError::UnknownCaster(name.into()))?;
-        let (f64, adaptive) = split(mode.into());
-        self.dev.need_f64(f64 || adaptive)?;
-        let plan = self.plan(&info, f64, adaptive, false);
-        let (info, f64) = (plan.caster, plan.f64);
+        let mode = mode.into();
+        for &p in mode.needs() {
+            self.need(p)?;
+        }
+        let plan = self.plan(&info, mode, false);
+        let (info, precision) = (plan.caster, plan.first);
         let key = PipelineKey {
-            variant: self.with_test(&info, info.variant, f64),
-            f64,
+            variant: self.with_test(&info, info.variant, precision),
+            precision,
             workgroup: self.settings.workgroup,
         };
         self.pipes.statistics_of(&self.dev, key)

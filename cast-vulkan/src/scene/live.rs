@@ -396,7 +396,7 @@ pub(crate) fn no_live() -> VkError {
 /// index, offset in `bytes`, offset in the buffer, size), or a request to
 /// upload the scene again whole.
 pub(crate) struct Prepared {
-    pub(crate) f64: bool,
+    pub(crate) precision: grid::Precision,
     pub(crate) rebuild: bool,
     /// Buffers to grow on the device before the copies.
     pub(crate) growth: Growth,
@@ -462,9 +462,8 @@ impl Live {
         TriRecord<S>: Pod,
     {
         let live = self;
-        let f64 = S::PRECISION.slot() == 1;
         let rebuild = || Prepared {
-            f64,
+            precision: S::PRECISION,
             rebuild: true,
             growth: Growth::default(),
             bytes: Vec::new(),
@@ -719,7 +718,7 @@ impl Live {
         stats.grown = growth.refs.is_some() || growth.tris.is_some();
         stats.prepare_ms = t0.elapsed().as_secs_f64() * 1e3;
         Prepared {
-            f64,
+            precision: S::PRECISION,
             rebuild: false,
             growth,
             bytes,

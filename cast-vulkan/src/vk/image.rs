@@ -3,8 +3,8 @@
 //! it: every one is waited for).
 
 use super::buffer::{lock, Shared};
+use super::device::Device;
 use super::instance::call;
-use super::Device;
 use crate::VkError;
 use ash::vk;
 use gpu_allocator::vulkan::{Allocation, AllocationCreateDesc, AllocationScheme};
@@ -125,4 +125,69 @@ impl Device {
             Err(e) => Err(e),
         }
     }
+}
+/// The colour aspect of an image of one level and layer.
+pub(crate) fn layers() -> vk::ImageSubresourceLayers {
+    vk::ImageSubresourceLayers::default()
+        .aspect_mask(vk::ImageAspectFlags::COLOR)
+        .layer_count(1)
+}
+
+/// An image whose contents are about to be overwritten, made ready to be
+/// copied into.
+///
+/// # Safety
+/// As [`transition`].
+pub(crate) unsafe fn to_transfer_dst(d: &ash::Device, cmd: vk::CommandBuffer, image: vk::Image) {
+    // SAFETY: the caller's recording command buffer and image.
+    unsafe {
+        transition(
+            d,
+            cmd,
+            image,
+            vk::ImageLayout::UNDEFINED,
+            vk::ImageLayout::TRANSFER_DST_OPTIMAL,
+            (vk::PipelineStageFlags::TRANSFER, vk::AccessFlags::empty()),
+            (
+                vk::PipelineStageFlags::TRANSFER,
+                vk::AccessFlags::TRANSFER_WRITE,
+            ),
+        )
+    };
+}
+
+/// Records a layout transition of colour image `image`.
+///
+/// # Safety
+/// `cmd` is recording on device `d`; `image` is a live colour image.
+pub(crate) unsafe fn transition(
+    d: &ash::Device,
+    cmd: vk::CommandBuffer,
+    image: vk::Image,
+    from: vk::ImageLayout,
+    to: vk::ImageLayout,
+    src: (vk::PipelineStageFlags, vk::AccessFlags),
+    dst: (vk::PipelineStageFlags, vk::AccessFlags),
+) {
+    let b = [vk::ImageMemoryBarrier::default()
+        .old_layout(from)
+        .new_layout(to)
+        .src_access_mask(src.1)
+        .dst_access_mask(dst.1)
+        .src_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
+        .dst_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
+        .image(image)
+        .subresource_range(range(vk::ImageAspectFlags::COLOR))];
+    // SAFETY: the caller's recording command buffer and image.
+    unsafe {
+        d.cmd_pipeline_barrier(
+            cmd,
+            src.0,
+            dst.0,
+            vk::DependencyFlags::empty(),
+            &[],
+            &[],
+            &b,
+        )
+    };
 }

@@ -7,7 +7,7 @@
 use crate::args::Args;
 use crate::render::ms;
 use anyhow::{bail, Context, Result};
-use gcode_job::{Job, ToolTable};
+use gcode_job::{Job, MoveKind, ToolTable};
 use grid::glam::DVec3;
 use grid::JobSpec;
 use grid::{io, Aabb, Camera, Mesh, Scene};
@@ -29,9 +29,11 @@ pub struct JobInfo {
     pub skipped: usize,
     /// Moves merged into the move before.
     pub merged: usize,
-    /// Each volume's last program line, in structure order (one entry a
-    /// volume swept).
-    pub lines_of: Vec<usize>,
+    /// What made each volume swept, in structure order.
+    pub cuts: Vec<Cut>,
+    /// The structure id of the first volume swept (the stock is 0; a
+    /// scene file's own volumes come before the job's).
+    pub first_structure: u32,
     /// The job, its volumes handed to the scene (the program's moves and
     /// the stock's box remain: `heightmap --truth`'s envelope).
     pub job: Job,
@@ -97,6 +99,34 @@ pub fn load(a: &Args) -> Result<Option<(Scene, JobInfo)>> {
     Ok(Some((scene, info)))
 }
 
+/// What made one volume of a job.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Cut {
+    /// The program lines of its first and last move (1-based).
+    pub lines: (usize, usize),
+    /// Its first and last move (indices into the program's `moves`).
+    pub moves: (usize, usize),
+    /// The tool.
+    pub tool: u32,
+    /// How the tool moved.
+    pub kind: MoveKind,
+    /// Its operation (index into the program's `operations`).
+    pub operation: Option<usize>,
+}
+
+impl JobInfo {
+    /// What made structure `s`, where it is one of the job's volumes.
+    pub fn cut_of(&self, s: u32) -> Option<&Cut> {
+        let k = s.checked_sub(self.first_structure)?;
+        self.cuts.get(k as usize)
+    }
+
+    /// Each volume's last program line, in structure order.
+    pub fn lines_of(&self) -> Vec<usize> {
+        self.cuts.iter().map(|c| c.lines.1).collect()
+    }
+}
+
 /// Where a job's volumes go.
 pub enum Start {
     /// A new scene of this name, with this stock (or the toolpath's box).
@@ -134,7 +164,17 @@ pub fn sweep_into(spec: &JobSpec, start: Start) -> Result<(Scene, JobInfo)> {
             s
         }
     };
-    let lines_of = job.volumes.iter().map(|v| v.lines.1).collect();
+    let cuts = job
+        .volumes
+        .iter()
+        .map(|v| Cut {
+            lines: v.lines,
+            moves: v.moves,
+            tool: v.tool,
+            kind: v.kind,
+            operation: v.operation,
+        })
+        .collect();
     let labelled = std::mem::take(&mut job.volumes)
         .into_iter()
         .map(|v| {
@@ -142,7 +182,7 @@ pub fn sweep_into(spec: &JobSpec, start: Start) -> Result<(Scene, JobInfo)> {
             (v.mesh, label)
         })
         .collect();
-    scene.add_volumes(labelled)?;
+    let first_structure = scene.add_volumes(labelled)?.start;
     scene
         .warnings
         .extend(std::mem::take(&mut job.program.warnings));
@@ -153,7 +193,8 @@ pub fn sweep_into(spec: &JobSpec, start: Start) -> Result<(Scene, JobInfo)> {
         lines: job.program.lines,
         skipped: job.skipped_zero + job.skipped_clear,
         merged: job.merged,
-        lines_of,
+        cuts,
+        first_structure,
         job,
         tools,
         tolerance,

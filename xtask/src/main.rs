@@ -10,11 +10,13 @@
 mod args;
 mod bench;
 mod casters;
+mod color;
 mod compare;
 mod devices;
 mod embed;
 mod heightmap;
 mod job;
+mod pick;
 mod progress;
 mod render;
 mod scaling;
@@ -61,6 +63,17 @@ commands:
                              (auto: Moller-Trumbore in vk-single's
                              adaptive f32 pass, watertight elsewhere)
       --png FILE --exr FILE  outputs (8-bit sRGB PNG, OpenEXR hit buffer)
+      --color-by volume|tool|line|operation|rapid
+                             the PNG in colour by what made each surface: its
+                             volume, or a machining job's tool, program line
+                             (blue first, red last), operation (the program's
+                             comment lines) or rapid (faces a G0 cut, red); the
+                             stock's faces stay gray; --json adds color_by
+                             (by, legend, colors: one [r, g, b] a structure)
+      --pick X,Y             what made the surface pixel X,Y sees (column, row
+                             from the top left): the point, the structure, for
+                             a job's volume its lines, tool, move kind,
+                             operation and the move's ends (pick in --json)
       --frames N             cast N times, report the median (default 1)
       --warmup-ms MS         Vulkan casters with --frames N > 1: untimed frames
                              first, one at least and as many as fill MS

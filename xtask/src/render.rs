@@ -36,6 +36,8 @@ const FLAGS: &[(&str, Arity)] = &[
     ("distribution", Arity::One),
     ("present", Arity::Switch),
     ("pipeline-stats", Arity::Switch),
+    ("color-by", Arity::One),
+    ("pick", Arity::One),
 ];
 
 /// The default scene when none is given.
@@ -318,6 +320,8 @@ fn parse(argv: &[String], output: Output) -> Result<Option<Request>> {
             "animate-from",
             "present",
             "devices",
+            "color-by",
+            "pick",
         ] {
             if a.has(flag) {
                 bail!("heightmap: --{flag} is for render");
@@ -330,6 +334,17 @@ fn parse(argv: &[String], output: Output) -> Result<Option<Request>> {
             &args::flags(&[FLAGS, args::SCENE_FLAGS, args::CAMERA_FLAGS]),
         )?
     };
+    if let Some(c) = a.get("color-by") {
+        crate::color::ColorBy::parse(c)?;
+        if !a.has("png") {
+            bail!("--color-by {c} colours the --png picture: give --png FILE");
+        }
+    }
+    for flag in ["color-by", "pick"] {
+        if a.has(flag) && a.has("animate") {
+            bail!("--{flag} looks at one frame: it does not go with --animate");
+        }
+    }
     for flag in ["png", "exr"] {
         if a.get(flag) == Some("-") {
             bail!(
@@ -454,8 +469,34 @@ struct View {
     load_ms: f64,
     /// `heightmap`: the stock's top view.
     top: Option<crate::heightmap::TopView>,
+    /// `--color-by`: the colour of each structure, and the legend.
+    colors: Option<Palette>,
+    /// `--pick`: the pixel.
+    pick: Option<(u32, u32)>,
     camera: Camera,
     res: Resolution,
+}
+
+/// `--color-by`'s colours.
+struct Palette {
+    by: crate::color::ColorBy,
+    /// By structure id.
+    colors: Vec<[f32; 3]>,
+    legend: crate::color::Legend,
+}
+
+impl Palette {
+    fn json(&self) -> serde_json::Value {
+        serde_json::json!({
+            "by": self.by.name(),
+            "legend": self
+                .legend
+                .iter()
+                .map(|(name, rgb)| serde_json::json!({ "name": name, "rgb": rgb }))
+                .collect::<Vec<_>>(),
+            "colors": self.colors,
+        })
+    }
 }
 
 /// Loads the scene and places the camera. Beyond f32's reach f32 is
@@ -506,11 +547,26 @@ fn load(req: &mut Request) -> Result<View> {
             bail!("--{flag} belongs to --animate N, which is not given");
         }
     }
+    let colors = match req.a.get("color-by") {
+        Some(c) => {
+            let by = crate::color::ColorBy::parse(c)?;
+            let (colors, legend) =
+                crate::color::palette(by, scene.structure_count(), job.as_ref())?;
+            Some(Palette { by, colors, legend })
+        }
+        None => None,
+    };
+    let pick = match req.a.get("pick") {
+        Some(p) => Some(crate::pick::parse(p, &camera)?),
+        None => None,
+    };
     Ok(View {
         scene,
         job,
         load_ms,
         top,
+        colors,
+        pick,
         camera,
         res,
     })
@@ -537,11 +593,7 @@ fn replay(req: &Request, view: &View, n: usize) -> Result<()> {
         n,
         limit: a.parse_opt::<usize>("animate-volumes")?,
         from,
-        lines: view
-            .job
-            .as_ref()
-            .map(|j| j.lines_of.clone())
-            .unwrap_or_default(),
+        lines: view.job.as_ref().map(|j| j.lines_of()).unwrap_or_default(),
     };
     let (caster, precision) = (req.caster.as_str(), req.precision());
     let Some(settings) = &req.vk else {
@@ -981,7 +1033,7 @@ fn report(req: &Request, view: &View, built: &Built, mut frames: Frames) -> Resu
     }
     if let Some(j) = &view.job {
         summary["moves"] = j.moves.into();
-        summary["volumes"] = j.lines_of.len().into();
+        summary["volumes"] = j.cuts.len().into();
         summary["program_lines"] = j.lines.into();
         summary["moves_skipped"] = j.skipped.into();
         summary["moves_merged"] = j.merged.into();
@@ -990,6 +1042,16 @@ fn report(req: &Request, view: &View, built: &Built, mut frames: Frames) -> Resu
     }
     if a.has("stats") {
         add_stats(&mut summary, req, built, camera, f.gpu_stats)?;
+    }
+    if let Some(p) = &view.colors {
+        summary["color_by"] = p.json();
+    }
+    if let Some(xy) = view.pick {
+        let v = crate::pick::pick(scene, view.job.as_ref(), camera, &hits, xy);
+        if !a.has("json") {
+            eprintln!("{}", crate::pick::describe(&v));
+        }
+        summary["pick"] = v;
     }
     if let Some((name, acc)) = &accuracy {
         summary["reference"] = serde_json::json!(name);
@@ -1101,12 +1163,16 @@ fn write_images(req: &Request, view: &View, hits: &grid::HitBuffer) -> Result<Op
         }
     } else {
         if let Some(png) = a.get("png") {
-            io::write_png(
-                Path::new(png),
-                hits.width,
-                hits.height,
-                &hits.shade(scene, camera),
-            )?;
+            let gray = hits.shade(scene, camera);
+            match &view.colors {
+                Some(p) => io::write_png_rgb(
+                    Path::new(png),
+                    hits.width,
+                    hits.height,
+                    &crate::color::paint(hits, &gray, &p.colors),
+                )?,
+                None => io::write_png(Path::new(png), hits.width, hits.height, &gray)?,
+            }
         }
         if let Some(exr) = a.get("exr") {
             io::write_exr(Path::new(exr), hits)?;

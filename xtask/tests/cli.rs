@@ -1643,3 +1643,193 @@ fn bench_scaling_writes_build_against_threads_and_volumes() {
     }
     assert!(String::from_utf8_lossy(&out.stdout).contains("| `random:1000:1` |"));
 }
+
+/// The PNG at `path` as R, G, B bytes and its colour type.
+fn read_png(path: &std::path::Path) -> (Vec<u8>, png::ColorType) {
+    let dec = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(path).unwrap()));
+    let mut reader = dec.read_info().unwrap();
+    let mut buf = vec![0; reader.output_buffer_size().unwrap()];
+    let info = reader.next_frame(&mut buf).unwrap();
+    buf.truncate(info.buffer_size());
+    (buf, info.color_type)
+}
+
+/// Renders the bracket job at 160×120 with cpu-single and `extra`; the
+/// JSON summary.
+fn render_bracket(extra: &[&str], png: &std::path::Path) -> serde_json::Value {
+    let out = xtask()
+        .args(["render", &example_job("bracket.toml"), "--size", "160x120"])
+        .args(["--caster", "cpu-single", "--json", "--png"])
+        .arg(png)
+        .args(extra)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+/// `--color-by tool`, pixel by pixel against the hit buffer's structure
+/// ids: each pixel is the gray picture's value times its structure's
+/// colour (the stock's faces and the background gray); the bracket's
+/// three tools show in three colours, the legend's.
+#[test]
+fn color_by_tool_is_the_gray_picture_times_each_structures_colour() {
+    let d = tmp("color-by");
+    let (gray_png, color_png, exr) = (d.join("g.png"), d.join("c.png"), d.join("h.exr"));
+    render_bracket(&["--exr", exr.to_str().unwrap()], &gray_png);
+    let v = render_bracket(&["--color-by", "tool"], &color_png);
+    let (gray, gt) = read_png(&gray_png);
+    let (color, ct) = read_png(&color_png);
+    assert_eq!((gt, ct), (png::ColorType::Grayscale, png::ColorType::Rgb));
+    let hits = grid::io::read_exr(&exr).unwrap();
+    let c = &v["color_by"];
+    assert_eq!(c["by"], "tool");
+    let colors: Vec<[f32; 3]> = serde_json::from_value(c["colors"].clone()).unwrap();
+    assert_eq!(colors.len() as u64, v["structures"].as_u64().unwrap());
+    let legend: Vec<[f32; 3]> = c["legend"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| serde_json::from_value(e["rgb"].clone()).unwrap())
+        .collect();
+    assert_eq!(legend.len(), 3, "{}", c["legend"]);
+    let mut seen = vec![0usize; legend.len()];
+    for (i, &g) in gray.iter().enumerate() {
+        let s = hits.structure[i];
+        let rgb = colors.get(s as usize).copied().unwrap_or([1.0; 3]);
+        let want = rgb.map(|x| (f32::from(g) * x).round() as u8);
+        assert_eq!(color[3 * i..3 * i + 3], want, "pixel {i}, structure {s}");
+        if let Some(k) = legend.iter().position(|&l| l == rgb && s != 0) {
+            seen[k] += 1;
+        }
+        if s == 0 || s == u32::MAX {
+            assert_eq!(want, [g, g, g]);
+        }
+    }
+    assert!(seen.iter().all(|&n| n > 0), "pixels of each tool: {seen:?}");
+}
+
+/// `--pick` names the move that cut the point it sees: its structure is
+/// the hit buffer's there, the volume's label names the same first line
+/// and tool, and the point lies within the tool's radius of the move (the
+/// bracket's tools are 6, 4 and 6 mm across); the stock's face names no
+/// line, and a miss says so.
+#[test]
+fn pick_names_the_move_that_cut_the_point() {
+    let d = tmp("pick");
+    let exr = d.join("h.exr");
+    render_bracket(&["--exr", exr.to_str().unwrap()], &d.join("g.png"));
+    let hits = grid::io::read_exr(&exr).unwrap();
+    let w = hits.width as usize;
+    let at = |want: &dyn Fn(u32) -> bool| {
+        let i = hits.structure.iter().position(|&s| want(s)).unwrap();
+        ((i % w) as u32, (i / w) as u32)
+    };
+    let picks = [
+        at(&|s| s != 0 && s != u32::MAX),
+        at(&|s| s == 0),
+        at(&|s| s == u32::MAX),
+    ];
+    for (k, (x, y)) in picks.into_iter().enumerate() {
+        let v = render_bracket(&["--pick", &format!("{x},{y}")], &d.join("p.png"));
+        let p = &v["pick"];
+        let i = y as usize * w + x as usize;
+        match k {
+            0 => {
+                assert_eq!(
+                    p["structure"].as_u64().unwrap(),
+                    u64::from(hits.structure[i])
+                );
+                let (line, tool) = (&p["lines"][0], &p["tool"]);
+                let label = p["name"].as_str().unwrap();
+                assert!(label.ends_with(&format!(":{line} T{tool}")), "{p}");
+                let f = |k: &str| -> [f64; 3] { serde_json::from_value(p[k].clone()).unwrap() };
+                let (a, b, q) = (f("from"), f("to"), f("point"));
+                // The XY distance from the point to the move.
+                let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+                let len2 = dx * dx + dy * dy;
+                let t = if len2 > 0.0 {
+                    (((q[0] - a[0]) * dx + (q[1] - a[1]) * dy) / len2).clamp(0.0, 1.0)
+                } else {
+                    0.0
+                };
+                let dist = (q[0] - a[0] - t * dx).hypot(q[1] - a[1] - t * dy);
+                assert!(dist <= 3.0 + 0.05, "{dist} mm from the move: {p}");
+                assert!(["rapid", "feed", "arc"].contains(&p["move"].as_str().unwrap()));
+            }
+            1 => {
+                assert_eq!(p["structure"], 0);
+                assert!(p.get("lines").is_none(), "{p}");
+            }
+            _ => assert_eq!(p["hit"], false),
+        }
+    }
+}
+
+/// `--color-by` and `--pick` refuse what they cannot do, naming it.
+#[test]
+fn color_by_and_pick_refuse_what_they_cannot_do() {
+    let d = tmp("color-refuse");
+    let png = d.join("x.png");
+    let cases: [(&[&str], &str); 5] = [
+        (&["--color-by", "tool"], "no machining job"),
+        (&["--color-by", "blue"], "expected one of volume, tool"),
+        (&["--pick", "1000,1"], "outside the 64x48 picture"),
+        (&["--pick", "3"], "expected a pixel as X,Y"),
+        (
+            &["--color-by", "volume", "--animate", "1"],
+            "does not go with --animate",
+        ),
+    ];
+    for (extra, want) in cases {
+        let out = xtask()
+            .args(["render", "menger:1", "--size", "64x48", "--png"])
+            .arg(&png)
+            .args(extra)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            !out.status.success() && err.contains(want),
+            "{extra:?}: {err}"
+        );
+    }
+    let out = xtask()
+        .args([
+            "render",
+            "menger:1",
+            "--size",
+            "64x48",
+            "--color-by",
+            "volume",
+        ])
+        .output()
+        .unwrap();
+    assert!(String::from_utf8_lossy(&out.stderr).contains("give --png FILE"));
+    // Any scene's volumes: every hit of a volume coloured, none gray.
+    let out = xtask()
+        .args([
+            "render",
+            "menger:1",
+            "--size",
+            "64x48",
+            "--color-by",
+            "volume",
+            "--png",
+        ])
+        .arg(&png)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let (rgb, ct) = read_png(&png);
+    assert_eq!(ct, png::ColorType::Rgb);
+    assert!(rgb.chunks(3).any(|p| p[0] != p[1] || p[1] != p[2]));
+}

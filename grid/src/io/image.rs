@@ -35,7 +35,28 @@ pub fn write_png(path: &Path, width: u32, height: u32, gray: &[u8]) -> Result<()
     if gray.len() != width as usize * height as usize {
         return Err(ierr(path, "pixel count does not match the size"));
     }
-    write_gray_png(path, (width, height), png::BitDepth::Eight, &[], gray)
+    write_any_png(
+        path,
+        (width, height),
+        (png::ColorType::Grayscale, png::BitDepth::Eight),
+        &[],
+        gray,
+    )
+}
+
+/// Writes an 8-bit colour image (R, G, B bytes per pixel, rows top to
+/// bottom) as a PNG marked sRGB.
+pub fn write_png_rgb(path: &Path, width: u32, height: u32, rgb: &[u8]) -> Result<(), ImageError> {
+    if rgb.len() != 3 * width as usize * height as usize {
+        return Err(ierr(path, "pixel count does not match the size"));
+    }
+    write_any_png(
+        path,
+        (width, height),
+        (png::ColorType::Rgb, png::BitDepth::Eight),
+        &[],
+        rgb,
+    )
 }
 
 /// Writes a 16-bit grayscale PNG (one value per pixel, rows top to
@@ -53,21 +74,27 @@ pub fn write_png16(
     }
     // PNG stores 16-bit samples big-endian.
     let bytes: Vec<u8> = values.iter().flat_map(|v| v.to_be_bytes()).collect();
-    write_gray_png(path, (width, height), png::BitDepth::Sixteen, text, &bytes)
+    write_any_png(
+        path,
+        (width, height),
+        (png::ColorType::Grayscale, png::BitDepth::Sixteen),
+        text,
+        &bytes,
+    )
 }
 
-/// A grayscale PNG of `depth` from its sample bytes: 8-bit pictures marked
-/// sRGB, 16-bit data without a colour space.
-fn write_gray_png(
+/// A PNG of `color` and `depth` from its sample bytes: 8-bit pictures
+/// marked sRGB, 16-bit data without a colour space.
+fn write_any_png(
     path: &Path,
     (width, height): (u32, u32),
-    depth: png::BitDepth,
+    format: (png::ColorType, png::BitDepth),
     text: &[(&str, String)],
     data: &[u8],
 ) -> Result<(), ImageError> {
     super::read::replace_file(
         path,
-        |tmp| encode_gray_png(tmp, (width, height), depth, text, data),
+        |tmp| encode_png(tmp, (width, height), format, text, data),
         |e| ierr(path, e),
     )
     .map_err(|e| ImageError {
@@ -76,17 +103,17 @@ fn write_gray_png(
     })
 }
 
-fn encode_gray_png(
+fn encode_png(
     path: &Path,
     (width, height): (u32, u32),
-    depth: png::BitDepth,
+    (color, depth): (png::ColorType, png::BitDepth),
     text: &[(&str, String)],
     data: &[u8],
 ) -> Result<(), ImageError> {
     let file = std::fs::File::create(path).map_err(|e| ierr(path, e))?;
     let mut w = std::io::BufWriter::new(file);
     let mut enc = png::Encoder::new(&mut w, width, height);
-    enc.set_color(png::ColorType::Grayscale);
+    enc.set_color(color);
     enc.set_depth(depth);
     if depth == png::BitDepth::Eight {
         enc.set_source_srgb(png::SrgbRenderingIntent::Perceptual);

@@ -18,7 +18,7 @@ use crate::Mesh;
 use read::read_file;
 use std::path::Path;
 
-pub use image::{read_exr, write_exr, write_exr_channels, write_png, write_png16};
+pub use image::{read_exr, write_exr, write_exr_channels, write_png, write_png16, write_png_rgb};
 pub use read::{read_input, read_input_text, replace_file, write_file, MAX_INPUT_BYTES};
 pub use scene_file::{load_scene_file, JobKeys, SceneFile};
 pub use stl::{to_ascii_stl, to_binary_stl};

@@ -1289,30 +1289,11 @@ fn parts<'a>(
 
 /// Writes R, G, B, A bytes as an 8-bit RGB PNG.
 fn write_rgb_png(path: &Path, width: u32, height: u32, rgba: &[u8]) -> Result<()> {
-    grid::io::replace_file(
-        path,
-        |tmp| encode_rgb_png(tmp, width, height, rgba),
-        anyhow::Error::from,
-    )
-    .with_context(|| format!("writing {}", path.display()))
-}
-
-fn encode_rgb_png(path: &Path, width: u32, height: u32, rgba: &[u8]) -> Result<()> {
-    let f = std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
-    let mut out = std::io::BufWriter::new(f);
-    let mut e = png::Encoder::new(&mut out, width, height);
-    e.set_color(png::ColorType::Rgb);
-    e.set_depth(png::BitDepth::Eight);
-    let mut w = e.write_header()?;
     let rgb: Vec<u8> = rgba
         .chunks_exact(4)
         .flat_map(|p| [p[0], p[1], p[2]])
         .collect();
-    w.write_image_data(&rgb)?;
-    w.finish()?;
-    use std::io::Write;
-    out.flush()?;
-    Ok(())
+    Ok(grid::io::write_png_rgb(path, width, height, &rgb)?)
 }
 
 #[cfg(test)]

@@ -66,6 +66,15 @@ void main() {
     }
     uint gray = uint(round(clamp(g, 0.0, 1.0) * 255.0));
     vec3 rgb = vec3(float(gray));
+    if (tri != ~0u && tri < pc.normal_count) {
+        // A colour by what made the surface (Presenter::set_colors: R, G,
+        // B in 8 bits in the normal's w; 0 none): the gray times it, as
+        // the host paints it.
+        uint tint = floatBitsToUint(normals[tri].w);
+        if (tint != 0u) {
+            rgb = round(float(gray) * unpackUnorm4x8(tint).rgb);
+        }
+    }
     if (ij.x < pc.text_size.x && ij.y < pc.text_size.y) {
         uint k = ij.y * pc.text_size.x + ij.x;
         uint cov = (text[k >> 2] >> ((k & 3u) * 8u)) & 255u;

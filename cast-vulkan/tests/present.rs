@@ -22,6 +22,55 @@ fn red(view: &[u8]) -> Vec<u8> {
     view.chunks_exact(4).map(|p| p[0]).collect()
 }
 
+/// Colours by structure tint the device's shading as the host paints
+/// them (gray × colour, 8 bits a channel): within one level, the stock
+/// and white structures gray; `None` makes it gray again.
+#[test]
+fn colours_by_structure_tint_the_shading_as_the_host_paints_them() {
+    let (scene, f32g, _) = common::classified_flats("menger:2");
+    let mut g = Gpu::new(&settings()).unwrap();
+    g.upload_scene(&f32g).unwrap();
+    let cam = camera();
+    let mut p = Presenter::headless(&mut g, cam.width, cam.height).unwrap();
+    p.set_scene(&mut g, &scene).unwrap();
+    // A colour a structure, white (untinted) for the stock and every
+    // third volume.
+    let colors: Vec<[f32; 3]> = (0..scene.structure_count())
+        .map(|s| match s % 3 {
+            0 => [1.0; 3],
+            1 => [1.0, 0.4, 0.2],
+            _ => [0.2, 0.6, 1.0],
+        })
+        .collect();
+    p.set_colors(&mut g, &scene, Some(&colors)).unwrap();
+    let frame = g.cast("vk-single", Precision::F32, &cam).unwrap();
+    p.present(&mut g, &cam).unwrap();
+    let view = p.read_view(&mut g).unwrap();
+    let gray = frame.hits.shade(&scene, &cam);
+    let mut tinted = 0;
+    for (i, px) in view.chunks_exact(4).enumerate() {
+        let s = frame.hits.structure[i];
+        let c = colors.get(s as usize).copied().unwrap_or([1.0; 3]);
+        let want = c.map(|x| {
+            let q = (x * 255.0).round() / 255.0;
+            (f32::from(gray[i]) * q).round() as u8
+        });
+        for k in 0..3 {
+            assert!(
+                want[k].abs_diff(px[k]) <= 1,
+                "pixel {i} (structure {s}): {want:?} on the host, {px:?} presented"
+            );
+        }
+        tinted += usize::from(px[0] != px[2]);
+    }
+    assert!(tinted > 100, "{tinted} tinted pixels");
+    p.set_colors(&mut g, &scene, None).unwrap();
+    p.present(&mut g, &cam).unwrap();
+    let view = p.read_view(&mut g).unwrap();
+    assert!(view.chunks_exact(4).all(|q| q[0] == q[1] && q[1] == q[2]));
+    assert_eq!(g.validation_messages(), Vec::<String>::new());
+}
+
 #[test]
 fn the_device_shading_is_the_host_shading_of_the_cast() {
     let (scene, f32g, f64g) = common::classified_flats("menger:2");

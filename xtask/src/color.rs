@@ -97,7 +97,7 @@ pub fn palette(
     let mut legend = Vec::new();
     if by == ColorBy::Volume {
         for (s, c) in colors.iter_mut().enumerate().skip(1) {
-            *c = nth(s - 1);
+            *c = quantize(nth(s - 1));
         }
         return Ok((colors, legend));
     }
@@ -142,8 +142,18 @@ pub fn palette(
             ColorBy::Rapid => NEUTRAL,
             ColorBy::Volume => unreachable!("handled above"),
         };
+        *c = quantize(*c);
+    }
+    for (_, c) in &mut legend {
+        *c = quantize(*c);
     }
     Ok((colors, legend))
+}
+
+/// `c` in 8 bits a channel, as the device's presentation takes it
+/// (`Presenter::set_colors`): the host's picture and the window's agree.
+fn quantize(c: [f32; 3]) -> [f32; 3] {
+    c.map(|x| (x.clamp(0.0, 1.0) * 255.0).round() / 255.0)
 }
 
 /// One pixel: the gray shade `g` times colour `c`, as bytes.
@@ -266,7 +276,13 @@ mod tests {
         assert_ne!(o[3], o[4]);
         assert_eq!(legend[1], ("(SLOT)".to_string(), o[4]));
         let (r, _) = colors(ColorBy::Rapid);
-        assert_eq!(r, vec![NEUTRAL, NEUTRAL, RAPID, NEUTRAL, NEUTRAL]);
+        let red = quantize(RAPID);
+        assert_eq!(r, vec![NEUTRAL, NEUTRAL, red, NEUTRAL, NEUTRAL]);
+        // Eight bits a channel, as the device takes them.
+        assert!(t
+            .iter()
+            .flatten()
+            .all(|x| (x * 255.0).round() / 255.0 == *x));
         let (v, _) = palette(ColorBy::Volume, 5, None).unwrap();
         assert_eq!(v[0], NEUTRAL);
         assert!(v[1..].iter().all(|&c| c != NEUTRAL));

@@ -685,3 +685,47 @@ fn a_scene_too_large_for_a_live_upload_is_cast_from_out_of_core_parts() {
     assert!(s.contains("vk-single f32"), "{s}");
     v.quit();
 }
+
+/// `color-by tool` on a machining job: the screenshot's PNG is `render
+/// --color-by tool`'s byte for byte, the window shows the same colours
+/// within a level; `color-by off` is gray again.
+#[test]
+fn color_by_in_the_viewer_is_renders_color_by() {
+    let d = tmp("color");
+    let job = concat!(env!("CARGO_MANIFEST_DIR"), "/../scenes/jobs/bracket.toml");
+    let args = [job, "--size", "160x120", "--caster", "vk-single"];
+    let mut v = Viewer::start(9, &args);
+    v.send("overlay off");
+    v.send("tool off");
+    v.send("color-by tool");
+    let a = d.join("a");
+    v.shoot(&a);
+    v.send("color-by off");
+    let b = d.join("b");
+    v.shoot(&b);
+    v.quit();
+    let (png, exr) = (d.join("r.png"), d.join("r.exr"));
+    let with: Vec<&str> = args.iter().copied().chain(["--color-by", "tool"]).collect();
+    render(&with, &png, &exr);
+    let shot = |s: &Path, ext: &str| PathBuf::from(format!("{}{ext}", s.display()));
+    assert_eq!(
+        std::fs::read(shot(&a, ".png")).unwrap(),
+        std::fs::read(&png).unwrap(),
+        "the screenshot PNG is render's"
+    );
+    let (_, _, want) = rgb(&png);
+    let (_, _, got) = rgb(&shot(&a, "-view.png"));
+    let worst = want
+        .iter()
+        .zip(&got)
+        .map(|(x, y)| x.abs_diff(*y))
+        .max()
+        .unwrap();
+    assert!(worst <= 1, "the window differs by {worst} levels");
+    assert!(
+        got.chunks(3).any(|p| p[0] != p[2]),
+        "no colour in the window"
+    );
+    let (_, _, gray) = rgb(&shot(&b, "-view.png"));
+    assert!(gray.chunks(3).all(|p| p[0] == p[1] && p[1] == p[2]));
+}

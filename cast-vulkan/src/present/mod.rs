@@ -92,6 +92,8 @@ pub struct Presenter {
     text_size: [u32; 2],
     normals: Option<Buffer>,
     normal_count: u32,
+    /// `set_colors`'s colours by structure (empty: gray).
+    colors: Vec<[f32; 3]>,
     mesh: Option<Buffer>,
     mesh_vertices: u32,
     mesh_color: [f32; 3],
@@ -118,18 +120,39 @@ impl Presenter {
         )
     }
 
+    /// Colours the shading by structure: each triangle's gray times the
+    /// colour of its structure (`colors[structure]`, R, G, B in 0..=1,
+    /// taken in 8 bits a channel; white, or a structure past the list,
+    /// keeps the gray); `None` or empty: gray throughout. Uploads the
+    /// scene's normals again (as [`Presenter::set_scene`]).
+    pub fn set_colors(
+        &mut self,
+        gpu: &mut Gpu,
+        scene: &Scene,
+        colors: Option<&[[f32; 3]]>,
+    ) -> Result<(), VkError> {
+        self.colors = colors.map_or_else(Vec::new, |c| c.to_vec());
+        self.set_scene(gpu, scene)
+    }
+
     /// The normals of the scene's triangles by global id (the shading's
     /// `n`): once per scene; the live updates add volumes of the same
     /// scene, whose triangles are all here.
     pub fn set_scene(&mut self, gpu: &mut Gpu, scene: &Scene) -> Result<(), VkError> {
         let n = scene.triangle_count();
-        let mut v: Vec<[f32; 4]> = Vec::with_capacity(n.max(1));
+        // x, y, z as f32 bits; w the tint's bits (`present.comp` reads it
+        // with floatBitsToUint).
+        let mut v: Vec<[u32; 4]> = Vec::with_capacity(n.max(1));
         for id in 0..n as u32 {
-            let m = scene.normal(id);
-            v.push([m.x as f32, m.y as f32, m.z as f32, 0.0]);
+            let m = scene.normal(id).as_vec3();
+            let tint = self
+                .colors
+                .get(scene.structure_of(id) as usize)
+                .map_or(0, |&c| pack_color(c));
+            v.push([m.x.to_bits(), m.y.to_bits(), m.z.to_bits(), tint]);
         }
         if v.is_empty() {
-            v.push([0.0; 4]);
+            v.push([0; 4]);
         }
         let b = gpu.dev.upload("normals", bytemuck::cast_slice(&v))?;
         if let Some(old) = self.normals.replace(b) {
@@ -215,6 +238,16 @@ impl Presenter {
         self.mesh_vertices = triangles.len() as u32 * 3;
         Ok(())
     }
+}
+
+/// A colour as `present.comp` unpacks it (`unpackUnorm4x8`): R, G, B, A
+/// bytes, 0 for white (no tint).
+fn pack_color(c: [f32; 3]) -> u32 {
+    let [r, g, b] = c.map(|x| (x.clamp(0.0, 1.0) * 255.0).round() as u32);
+    if (r, g, b) == (255, 255, 255) {
+        return 0;
+    }
+    r | g << 8 | b << 16 | 255 << 24
 }
 
 impl Drop for Presenter {

@@ -120,6 +120,7 @@ impl Presenter {
             text_size: [0, 0],
             normals: None,
             normal_count: 0,
+            colors: Vec::new(),
             mesh: None,
             mesh_vertices: 0,
             mesh_color: [0.95, 0.45, 0.1],

@@ -23,6 +23,7 @@ commands:
   reset                   the scene's camera again
   overlay on|off          the text overlay
   tool on|off             the overlay mesh (the last added volume or --overlay)
+  color-by KIND|off       colour by volume, or a job's tool, line, operation or rapid
   status                  one line: caster, precision, device, frame time
   bench N                 turn the camera a little N times, casting each frame; then
                           one JSON line: median cast, frame, present and window-frame ms
@@ -65,6 +66,9 @@ pub enum Command {
     Overlay(bool),
     /// Overlay mesh on or off.
     Tool(bool),
+    /// Colour by `volume`, `tool`, `line`, `operation` or `rapid`
+    /// (`None`: gray).
+    ColorBy(Option<String>),
     /// Print the status line.
     Status,
     /// Time N frames, the camera turning between them.
@@ -178,6 +182,17 @@ pub fn parse(line: &str) -> Result<Option<Command>, ConsoleError> {
                 _ => return err(format!("`bench`: `{n}` is not a number of frames")),
             }
         }
+        "color-by" => {
+            let k = one(cmd, args, "volume, tool, line, operation, rapid or off")?;
+            if k == "off" {
+                Command::ColorBy(None)
+            } else {
+                if let Err(e) = crate::color::ColorBy::parse(k) {
+                    return err(format!("`color-by`: {e}"));
+                }
+                Command::ColorBy(Some(k.into()))
+            }
+        }
         "screenshot" => {
             if rest.is_empty() {
                 return err("`screenshot` needs a file name");
@@ -269,6 +284,8 @@ mod tests {
             ("reset", Command::Reset),
             ("overlay off", Command::Overlay(false)),
             ("tool on", Command::Tool(true)),
+            ("color-by tool", Command::ColorBy(Some("tool".into()))),
+            ("color-by off", Command::ColorBy(None)),
             ("status", Command::Status),
             ("bench 20", Command::Bench(20)),
             ("help", Command::Help),
@@ -309,6 +326,8 @@ mod tests {
             ("overlay maybe", "is not on or off"),
             ("quit now", "takes no arguments"),
             ("screenshot", "needs a file name"),
+            ("color-by blue", "expected one of volume, tool"),
+            ("color-by", "needs volume, tool, line"),
             ("bench 0", "is not a number of frames"),
             ("orbit 1", "takes DX DY"),
             ("pan a 1", "`a` is not a number"),

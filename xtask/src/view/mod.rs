@@ -14,8 +14,9 @@ pub mod orbit;
 pub mod text;
 
 use crate::args::{self, Args, Arity};
+use crate::color::{paint, palette, ColorBy};
 use crate::progress::Progress;
-use crate::render::{camera, load_scene, median, ms, resolution};
+use crate::render::{camera, load_scene_job, median, ms, resolution};
 use anyhow::{anyhow, bail, Context, Result};
 use cast_vulkan::{Gpu, Presented, Presenter, Settings};
 use classify::ClassifiedGrid;
@@ -51,6 +52,7 @@ const FLAGS: &[(&str, Arity)] = &[
     ("animate", Arity::One),
     ("validation", Arity::Switch),
     ("no-text", Arity::Switch),
+    ("color-by", Arity::One),
 ];
 
 /// The casters the viewer casts with (its scene is the classified grid),
@@ -270,20 +272,20 @@ impl Soft {
         Ok(())
     }
 
-    /// Shows `gray` (one byte per pixel of a `scale`-reduced image) with the
-    /// text overlay blended as `present.comp` does.
-    fn present(&mut self, gray: &[u8], scale: u32, mask: &text::Mask) -> Result<f64> {
+    /// Shows `pixels` (R, G, B bytes per pixel of a `scale`-reduced
+    /// image) with the text overlay blended as `present.comp` does.
+    fn present(&mut self, pixels: &[u8], scale: u32, mask: &text::Mask) -> Result<f64> {
         let t = Instant::now();
         let (w, h) = self.size;
         let sw = w.div_ceil(scale);
         let mut view = vec![0u8; (w * h * 4) as usize];
         for j in 0..h {
             for i in 0..w {
-                let g = gray
-                    .get(((j / scale) * sw + i / scale) as usize)
-                    .copied()
-                    .unwrap_or(0) as f64;
-                let mut rgb = [g, g, g];
+                let at = 3 * ((j / scale) * sw + i / scale) as usize;
+                let mut rgb = match pixels.get(at..at + 3) {
+                    Some(p) => [p[0], p[1], p[2]].map(f64::from),
+                    None => [0.0; 3],
+                };
                 if i < mask.width && j < mask.height {
                     rgb = if mask.coverage[(j * mask.width + i) as usize] != 0 {
                         [255.0, 230.0, 90.0]
@@ -366,6 +368,12 @@ struct Viewer {
     scale: u32,
     /// Cast time of the last full-resolution frame, ms.
     full_ms: f64,
+    /// The scene's machining job, if it is one (colours by tool, line...).
+    job: Option<crate::job::JobInfo>,
+    /// `color-by`: what the colours tell apart (`None`: gray).
+    color_by: Option<ColorBy>,
+    /// Its colour of each structure.
+    colors: Option<Vec<[f32; 3]>>,
 }
 
 /// A frame time the mouse still feels as immediate, ms.
@@ -393,7 +401,12 @@ pub fn run(argv: &[String]) -> Result<()> {
         Some(n) => n,
         None => std::thread::available_parallelism().map_or(1, |n| n.get()),
     };
-    let scene = load_scene(&a)?;
+    let (scene, job) = load_scene_job(&a)?;
+    let color_by = a.get("color-by").map(ColorBy::parse).transpose()?;
+    let colors = match color_by {
+        Some(by) => Some(palette(by, scene.structure_count(), job.as_ref())?.0),
+        None => None,
+    };
     for w in &scene.warnings {
         eprintln!("warning: {w}");
     }
@@ -482,6 +495,9 @@ pub fn run(argv: &[String]) -> Result<()> {
         moved: None,
         scale: 1,
         full_ms: 0.0,
+        job,
+        color_by,
+        colors,
     };
     // The camera stays exactly as given (the orbit's eye would differ in
     // the last bits) until the mouse moves it.
@@ -643,7 +659,7 @@ impl Viewer {
                 return Ok(());
             }
         };
-        p.set_scene(&mut gpu, &self.world.scene)?;
+        p.set_colors(&mut gpu, &self.world.scene, self.colors.as_deref())?;
         (self.camera.width, self.camera.height) = p.size();
         eprintln!("viewer: {} on {}", self.world.scene.name, gpu.info());
         // No GPU, only a CPU implementation of Vulkan (lavapipe): the CPU
@@ -679,7 +695,7 @@ impl Viewer {
                     std::slice::from_ref(&spec),
                     &args::flags(&[FLAGS, args::SCENE_FLAGS, args::CAMERA_FLAGS]),
                 )?;
-                let scene = load_scene(&a)?;
+                let (scene, job) = load_scene_job(&a)?;
                 let res = scene.resolution.map_or(Resolution::Auto, Resolution::Fixed);
                 self.res = res;
                 let cam = Camera {
@@ -690,8 +706,13 @@ impl Viewer {
                     ..scene.camera.unwrap_or_default()
                 };
                 self.world = World::new(scene, self.res, self.threads, true)?;
-                if let (Some(g), Some(p)) = (self.gpu.as_mut(), self.presenter.as_mut()) {
-                    p.set_scene(g, &self.world.scene)?;
+                self.job = job;
+                // The colours of the new scene, or gray where it cannot
+                // have them (no job).
+                if let Err(e) = self.recolor() {
+                    eprintln!("{e}: shown in gray");
+                    self.color_by = None;
+                    self.recolor()?;
                 }
                 self.home = cam;
                 self.set_camera(cam);
@@ -705,9 +726,7 @@ impl Viewer {
             Command::Subtract(file) => {
                 let mesh = io::load_mesh(Path::new(&file))?;
                 let id = self.world.scene.add_volume(mesh, &file)?;
-                if let (Some(g), Some(p)) = (self.gpu.as_mut(), self.presenter.as_mut()) {
-                    p.set_scene(g, &self.world.scene)?;
-                }
+                self.recolor()?;
                 // Merge everything up to and including the new volume.
                 let n = id + 1 - self.world.added;
                 let t = Instant::now();
@@ -814,7 +833,32 @@ impl Viewer {
                 self.mesh_for = None;
                 self.needs_present = true;
             }
+            Command::ColorBy(kind) => {
+                let old = self.color_by;
+                self.color_by = kind.as_deref().map(ColorBy::parse).transpose()?;
+                if let Err(e) = self.recolor() {
+                    self.color_by = old;
+                    return Err(e);
+                }
+                println!("color-by {}", self.color_by.map_or("off", ColorBy::name));
+            }
         }
+        Ok(())
+    }
+
+    /// The colours of `color_by` for the scene as it is now (gray where
+    /// none), on the presenter too; an error (a colour a scene cannot
+    /// have) changes nothing.
+    fn recolor(&mut self) -> Result<()> {
+        let colors = match self.color_by {
+            Some(by) => Some(palette(by, self.world.scene.structure_count(), self.job.as_ref())?.0),
+            None => None,
+        };
+        self.colors = colors;
+        if let (Some(g), Some(p)) = (self.gpu.as_mut(), self.presenter.as_mut()) {
+            p.set_colors(g, &self.world.scene, self.colors.as_deref())?;
+        }
+        self.needs_present = true;
         Ok(())
     }
 
@@ -845,12 +889,12 @@ impl Viewer {
         if let Some(d) = png.parent().filter(|d| !d.as_os_str().is_empty()) {
             std::fs::create_dir_all(d).with_context(|| format!("creating {}", d.display()))?;
         }
-        io::write_png(
-            &png,
-            hits.width,
-            hits.height,
-            &hits.shade(&self.world.scene, &self.camera),
-        )?;
+        // As `render --png` writes it (with `--color-by`, in colour).
+        let gray = hits.shade(&self.world.scene, &self.camera);
+        match &self.colors {
+            Some(c) => io::write_png_rgb(&png, hits.width, hits.height, &paint(&hits, &gray, c))?,
+            None => io::write_png(&png, hits.width, hits.height, &gray)?,
+        }
         io::write_exr(&exr, &hits)?;
         let (rgba, (w, h)) = match &self.soft {
             Some(soft) => (soft.view.clone(), soft.size),
@@ -948,12 +992,17 @@ impl Viewer {
                 height: camera.height.div_ceil(self.scale),
                 ..camera
             };
-            let gray = self
-                .hits
-                .as_ref()
-                .map(|h| h.shade(&self.world.scene, &small))
-                .unwrap_or_default();
-            self.timing.present_ms = soft.present(&gray, self.scale, &mask)?;
+            let rgb = match &self.hits {
+                Some(h) => {
+                    let gray = h.shade(&self.world.scene, &small);
+                    match &self.colors {
+                        Some(c) => paint(h, &gray, c),
+                        None => gray.iter().flat_map(|&g| [g, g, g]).collect(),
+                    }
+                }
+                None => Vec::new(),
+            };
+            self.timing.present_ms = soft.present(&rgb, self.scale, &mask)?;
             self.needs_present = false;
             return Ok(());
         }

@@ -179,8 +179,9 @@ commands:
       Vulkan device, cpu-single's image drawn in software. --overlay FILE
       (a mesh drawn into the cast, depth-tested; default: the last added
       volume), --animate N (start with the stock, add N volumes per frame),
-      --color-by KIND (as render's; console: color-by KIND|off), --no-text,
-      --validation (the Vulkan validation layer).
+      --color-by KIND (as render's; console: color-by KIND|off); a left
+      click (console: pick X Y) prints what made the surface under it, as
+      render --pick; --no-text, --validation (the Vulkan validation layer).
   Limits (checked before anything is allocated; beyond them an error):
       input files 2 GiB; images 8192 x 8192 pixels (command line, scene
       file or EXR read); grids 2^26 cells; menger:6, drill:200000,

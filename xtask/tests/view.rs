@@ -729,3 +729,45 @@ fn color_by_in_the_viewer_is_renders_color_by() {
     let (_, _, gray) = rgb(&shot(&b, "-view.png"));
     assert!(gray.chunks(3).all(|p| p[0] == p[1] && p[1] == p[2]));
 }
+
+/// `pick X Y` on the console says what `render --pick X,Y` says of the
+/// same view (a machining job's volume: its lines, tool and move), and a
+/// left click without motion picks the pixel under the mouse.
+#[test]
+fn pick_in_the_viewer_is_renders_pick_and_a_click_picks() {
+    let d = tmp("pick");
+    let job = concat!(env!("CARGO_MANIFEST_DIR"), "/../scenes/jobs/bracket.toml");
+    let args = [job, "--size", "160x120", "--caster", "vk-single"];
+    let (png, exr) = (d.join("r.png"), d.join("r.exr"));
+    render(&args, &png, &exr);
+    let hits = grid::io::read_exr(&exr).unwrap();
+    let i = hits
+        .structure
+        .iter()
+        .position(|&s| s != 0 && s != u32::MAX)
+        .unwrap();
+    let (x, y) = (i as u32 % hits.width, i as u32 / hits.width);
+    let out = Command::new(env!("CARGO_BIN_EXE_xtask"))
+        .arg("render")
+        .args(args)
+        .args(["--pick", &format!("{x},{y}")])
+        .output()
+        .unwrap();
+    let said = String::from_utf8_lossy(&out.stderr);
+    let want = said
+        .lines()
+        .find(|l| l.starts_with("pick "))
+        .unwrap_or_else(|| panic!("render said no pick: {said}"))
+        .to_string();
+    assert!(want.contains(", lines "), "{want}");
+    let mut v = Viewer::start(10, &args);
+    v.send(&format!("pick {x} {y}"));
+    assert_eq!(v.wait_for("pick "), want);
+    let wid = v.xdotool(&["search", "--sync", "--name", "subcast"]);
+    let wid = wid.lines().next().unwrap().to_string();
+    v.xdotool(&["mousemove", "--window", &wid, "40", "30"]);
+    v.xdotool(&["click", "1"]);
+    let clicked = v.wait_for("pick ");
+    assert!(clicked.starts_with("pick 40,30"), "{clicked}");
+    v.quit();
+}

@@ -24,6 +24,7 @@ commands:
   overlay on|off          the text overlay
   tool on|off             the overlay mesh (the last added volume or --overlay)
   color-by KIND|off       colour by volume, or a job's tool, line, operation or rapid
+  pick X Y                what made the surface pixel X,Y shows (a click does the same)
   status                  one line: caster, precision, device, frame time
   bench N                 turn the camera a little N times, casting each frame; then
                           one JSON line: median cast, frame, present and window-frame ms
@@ -69,6 +70,8 @@ pub enum Command {
     /// Colour by `volume`, `tool`, `line`, `operation` or `rapid`
     /// (`None`: gray).
     ColorBy(Option<String>),
+    /// What made the surface pixel (X, Y) shows.
+    Pick(u32, u32),
     /// Print the status line.
     Status,
     /// Time N frames, the camera turning between them.
@@ -193,6 +196,16 @@ pub fn parse(line: &str) -> Result<Option<Command>, ConsoleError> {
                 Command::ColorBy(Some(k.into()))
             }
         }
+        "pick" => {
+            let xy = match args {
+                [x, y] => x.parse::<u32>().ok().zip(y.parse::<u32>().ok()),
+                _ => None,
+            };
+            match xy {
+                Some((x, y)) => Command::Pick(x, y),
+                None => return err("`pick` takes X Y (a pixel: column, row from the top left)"),
+            }
+        }
         "screenshot" => {
             if rest.is_empty() {
                 return err("`screenshot` needs a file name");
@@ -286,6 +299,7 @@ mod tests {
             ("tool on", Command::Tool(true)),
             ("color-by tool", Command::ColorBy(Some("tool".into()))),
             ("color-by off", Command::ColorBy(None)),
+            ("pick 3 40", Command::Pick(3, 40)),
             ("status", Command::Status),
             ("bench 20", Command::Bench(20)),
             ("help", Command::Help),
@@ -327,6 +341,8 @@ mod tests {
             ("quit now", "takes no arguments"),
             ("screenshot", "needs a file name"),
             ("color-by blue", "expected one of volume, tool"),
+            ("pick 3", "takes X Y"),
+            ("pick -1 2", "takes X Y"),
             ("color-by", "needs volume, tool, line"),
             ("bench 0", "is not a number of frames"),
             ("orbit 1", "takes DX DY"),

@@ -374,6 +374,8 @@ struct Viewer {
     color_by: Option<ColorBy>,
     /// Its colour of each structure.
     colors: Option<Vec<[f32; 3]>>,
+    /// Where the mouse button went down (a release there is a click).
+    press_at: Option<PhysicalPosition<f64>>,
 }
 
 /// A frame time the mouse still feels as immediate, ms.
@@ -498,6 +500,7 @@ pub fn run(argv: &[String]) -> Result<()> {
         job,
         color_by,
         colors,
+        press_at: None,
     };
     // The camera stays exactly as given (the orbit's eye would differ in
     // the last bits) until the mouse moves it.
@@ -832,6 +835,24 @@ impl Viewer {
                 self.tool_on = on;
                 self.mesh_for = None;
                 self.needs_present = true;
+            }
+            Command::Pick(x, y) => {
+                let cam = self.camera;
+                if x >= cam.width || y >= cam.height {
+                    bail!(
+                        "pick {x} {y}: outside the {}x{} window",
+                        cam.width,
+                        cam.height
+                    );
+                }
+                let hits = match (&self.hits, &self.on_device, &mut self.gpu) {
+                    (Some(h), _, _) => h.clone(),
+                    (None, Some(c), Some(g)) => g.read_hits(c)?,
+                    _ => bail!("nothing cast yet"),
+                };
+                let v =
+                    crate::pick::pick(&self.world.scene, self.job.as_ref(), &cam, &hits, (x, y));
+                println!("{}", crate::pick::describe(&v));
             }
             Command::ColorBy(kind) => {
                 let old = self.color_by;
@@ -1189,7 +1210,7 @@ impl Viewer {
             if self.bench.is_some() {
                 break;
             }
-            if matches!(c, Command::Screenshot(_))
+            if matches!(c, Command::Screenshot(_) | Command::Pick(..))
                 && (self.needs_cast
                     || self.needs_present
                     || (self.hits.is_none() && self.on_device.is_none())
@@ -1272,6 +1293,17 @@ impl ApplicationHandler<Command> for Viewer {
                 r
             }
             WindowEvent::MouseInput { state, button, .. } => {
+                // A left click without motion picks the pixel under it.
+                if state == ElementState::Released
+                    && button == MouseButton::Left
+                    && self.press_at == Some(self.cursor)
+                {
+                    let (x, y) = (self.cursor.x.max(0.0) as u32, self.cursor.y.max(0.0) as u32);
+                    self.pending.push_back(Command::Pick(x, y));
+                    self.drain(el);
+                    self.request();
+                }
+                self.press_at = (state == ElementState::Pressed).then_some(self.cursor);
                 self.drag = (state == ElementState::Pressed).then_some(button);
                 Ok(())
             }

@@ -8,7 +8,8 @@
 use crate::job::JobInfo;
 use anyhow::{bail, Result};
 use gcode_job::MoveKind;
-use grid::HitBuffer;
+use grid::{Camera, HitBuffer, Scene};
+use std::path::Path;
 
 /// What the colours tell apart.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -174,6 +175,23 @@ pub fn paint(hits: &HitBuffer, gray: &[u8], colors: &[[f32; 3]]) -> Vec<u8> {
         out.extend_from_slice(&tint(g, c));
     }
     out
+}
+
+/// The picture of `hits` as `render --png` writes it: the gray shading,
+/// or with `colors` (by structure) in colour.
+pub fn write_picture(
+    path: &Path,
+    hits: &HitBuffer,
+    scene: &Scene,
+    camera: &Camera,
+    colors: Option<&[[f32; 3]]>,
+) -> Result<()> {
+    let gray = hits.shade(scene, camera);
+    match colors {
+        Some(c) => grid::io::write_png_rgb(path, hits.width, hits.height, &paint(hits, &gray, c))?,
+        None => grid::io::write_png(path, hits.width, hits.height, &gray)?,
+    }
+    Ok(())
 }
 
 #[cfg(test)]

@@ -1163,16 +1163,8 @@ fn write_images(req: &Request, view: &View, hits: &grid::HitBuffer) -> Result<Op
         }
     } else {
         if let Some(png) = a.get("png") {
-            let gray = hits.shade(scene, camera);
-            match &view.colors {
-                Some(p) => io::write_png_rgb(
-                    Path::new(png),
-                    hits.width,
-                    hits.height,
-                    &crate::color::paint(hits, &gray, &p.colors),
-                )?,
-                None => io::write_png(Path::new(png), hits.width, hits.height, &gray)?,
-            }
+            let colors = view.colors.as_ref().map(|p| p.colors.as_slice());
+            crate::color::write_picture(Path::new(png), hits, scene, camera, colors)?;
         }
         if let Some(exr) = a.get("exr") {
             io::write_exr(Path::new(exr), hits)?;

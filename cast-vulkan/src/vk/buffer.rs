@@ -2,7 +2,7 @@
 //! device handle they share: a buffer frees itself when dropped.
 //!
 //! Contract: a dropped buffer is destroyed at once unless copies recorded
-//! for the next submission may still write it (`Shared::defer_frees`);
+//! for the next submission may still write it (`Shared::begin_deferral`);
 //! then it waits for that submission. Every submission is waited for, so
 //! no other pending work can use a dropped buffer.
 
@@ -61,14 +61,20 @@ impl Shared {
         })
     }
 
-    /// While on, dropped buffers wait for [`Shared::free_deferred`].
-    pub(crate) fn defer_frees(&self, on: bool) {
-        self.deferring.store(on, Ordering::SeqCst);
+    /// From now on, dropped buffers wait for [`Shared::end_deferral`].
+    pub(crate) fn begin_deferral(&self) {
+        self.deferring.store(true, Ordering::SeqCst);
     }
 
-    /// Frees the buffers dropped while frees were deferred (the work that
-    /// could use them completed or failed).
-    pub(crate) fn free_deferred(&self) {
+    /// Ends a deferral: frees the buffers dropped meanwhile (the work that
+    /// could use them completed or failed) and frees at once again.
+    pub(crate) fn end_deferral(&self) {
+        self.deferring.store(false, Ordering::SeqCst);
+        self.free_deferred();
+    }
+
+    /// Frees the buffers dropped while frees were deferred.
+    fn free_deferred(&self) {
         let dead = std::mem::take(&mut *lock(&self.graveyard));
         for (raw, a) in dead {
             self.free_now(raw, a);

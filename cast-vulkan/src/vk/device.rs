@@ -548,7 +548,7 @@ impl Device {
                 groups: Vec::new(),
                 scatter: Some((push, regions.len() as u32, pipeline)),
             });
-            self.shared.defer_frees(true);
+            self.shared.begin_deferral();
             return Ok(());
         }
         let staging = self.staging_for(bytes)?;
@@ -569,7 +569,7 @@ impl Device {
             groups,
             scatter: None,
         });
-        self.shared.defer_frees(true);
+        self.shared.begin_deferral();
         Ok(())
     }
 
@@ -690,8 +690,7 @@ impl Device {
         let injected = res.is_ok() && std::mem::take(&mut self.fail_next);
         if res.is_err() || injected {
             drop(deferred);
-            self.shared.defer_frees(false);
-            self.shared.free_deferred();
+            self.shared.end_deferral();
             res?;
             let m = "injected failure (inject_failure)".to_string();
             self.lost = Some(m.clone());
@@ -716,8 +715,7 @@ impl Device {
         }
         // The copies are done (or the device is lost): what was dropped
         // meanwhile is freed.
-        self.shared.defer_frees(false);
-        self.shared.free_deferred();
+        self.shared.end_deferral();
         match res {
             Ok(()) => Ok(()),
             Err(r) => {
@@ -758,8 +756,7 @@ impl Drop for Device {
         self.wait_idle();
         self.staging = None;
         self.deferred = None;
-        self.shared.defer_frees(false);
-        self.shared.free_deferred();
+        self.shared.end_deferral();
         let d = &self.shared.device;
         // SAFETY: the device is idle; its command objects and queries are
         // destroyed here, the device itself with the last `Shared`.

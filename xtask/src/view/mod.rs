@@ -14,7 +14,7 @@ pub mod orbit;
 pub mod text;
 
 use crate::args::{self, Args, Arity};
-use crate::color::{paint, palette, ColorBy};
+use crate::color::{paint, palette, write_picture, ColorBy};
 use crate::progress::Progress;
 use crate::render::{camera, load_scene_job, median, ms, resolution};
 use anyhow::{anyhow, bail, Context, Result};
@@ -845,11 +845,7 @@ impl Viewer {
                         cam.height
                     );
                 }
-                let hits = match (&self.hits, &self.on_device, &mut self.gpu) {
-                    (Some(h), _, _) => h.clone(),
-                    (None, Some(c), Some(g)) => g.read_hits(c)?,
-                    _ => bail!("nothing cast yet"),
-                };
+                let hits = self.last_hits()?;
                 let v =
                     crate::pick::pick(&self.world.scene, self.job.as_ref(), &cam, &hits, (x, y));
                 println!("{}", crate::pick::describe(&v));
@@ -893,15 +889,20 @@ impl Viewer {
         self.needs_cast = true;
     }
 
+    /// The last cast's hit buffer: a CPU caster's, or read from the device.
+    fn last_hits(&mut self) -> Result<HitBuffer> {
+        Ok(match (&self.hits, &self.on_device, &mut self.gpu) {
+            (Some(h), _, _) => h.clone(),
+            (None, Some(c), Some(g)) => g.read_hits(c)?,
+            _ => bail!("nothing cast yet"),
+        })
+    }
+
     /// Writes FILE.png and FILE.exr of the cast (what `render` writes for
     /// the same view) and FILE-view.png of the window.
     fn screenshot(&mut self, stem: &str) -> Result<()> {
         let stem = stem.strip_suffix(".png").unwrap_or(stem);
-        let hits = match (&self.hits, &self.on_device, &mut self.gpu) {
-            (Some(h), _, _) => h.clone(),
-            (None, Some(c), Some(g)) => g.read_hits(c)?,
-            _ => bail!("nothing cast yet"),
-        };
+        let hits = self.last_hits()?;
         let (png, exr, view) = (
             PathBuf::from(format!("{stem}.png")),
             PathBuf::from(format!("{stem}.exr")),
@@ -911,11 +912,8 @@ impl Viewer {
             std::fs::create_dir_all(d).with_context(|| format!("creating {}", d.display()))?;
         }
         // As `render --png` writes it (with `--color-by`, in colour).
-        let gray = hits.shade(&self.world.scene, &self.camera);
-        match &self.colors {
-            Some(c) => io::write_png_rgb(&png, hits.width, hits.height, &paint(&hits, &gray, c))?,
-            None => io::write_png(&png, hits.width, hits.height, &gray)?,
-        }
+        let colors = self.colors.as_deref();
+        write_picture(&png, &hits, &self.world.scene, &self.camera, colors)?;
         io::write_exr(&exr, &hits)?;
         let (rgba, (w, h)) = match &self.soft {
             Some(soft) => (soft.view.clone(), soft.size),

@@ -243,6 +243,7 @@ mod tests {
             merged: 0,
             cuts,
             first_structure: 2,
+            source: Vec::new(),
             job: gcode_job::Job {
                 program,
                 stock: grid::Aabb::new(grid::glam::DVec3::ZERO, grid::glam::DVec3::ONE),
@@ -304,6 +305,12 @@ mod tests {
         let (v, _) = palette(ColorBy::Volume, 5, None).unwrap();
         assert_eq!(v[0], NEUTRAL);
         assert!(v[1..].iter().all(|&c| c != NEUTRAL));
+        // After a line: the stock, the scene's own volume, and the cuts
+        // that ended by then.
+        assert_eq!(
+            [0, 9, 10, 49, 50, 100, 1000].map(|l| j.structures_after(l)),
+            [2, 2, 3, 3, 4, 5, 5]
+        );
         let e = palette(ColorBy::Tool, 5, None).unwrap_err().to_string();
         assert!(e.contains("no machining job"), "{e}");
         assert!(ColorBy::parse("tools").is_err());

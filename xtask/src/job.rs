@@ -34,6 +34,8 @@ pub struct JobInfo {
     /// The structure id of the first volume swept (the stock is 0; a
     /// scene file's own volumes come before the job's).
     pub first_structure: u32,
+    /// The program's text, a string a line (line `n` is `source[n - 1]`).
+    pub source: Vec<String>,
     /// The job, its volumes handed to the scene (the program's moves and
     /// the stock's box remain: `heightmap --truth`'s envelope).
     pub job: Job,
@@ -121,6 +123,14 @@ impl JobInfo {
         self.cuts.get(k as usize)
     }
 
+    /// How many structures a scene shows after program line `line`: the
+    /// stock, a scene file's own volumes, and the job's volumes whose last
+    /// line is at most `line` (volumes are in program order).
+    pub fn structures_after(&self, line: usize) -> u32 {
+        let done = self.cuts.partition_point(|c| c.lines.1 <= line);
+        self.first_structure + done as u32
+    }
+
     /// Each volume's last program line, in structure order.
     pub fn lines_of(&self) -> Vec<usize> {
         self.cuts.iter().map(|c| c.lines.1).collect()
@@ -195,6 +205,7 @@ pub fn sweep_into(spec: &JobSpec, start: Start) -> Result<(Scene, JobInfo)> {
         merged: job.merged,
         cuts,
         first_structure,
+        source: text.lines().map(str::to_string).collect(),
         job,
         tools,
         tolerance,

@@ -771,3 +771,58 @@ fn pick_in_the_viewer_is_renders_pick_and_a_click_picks() {
     assert!(clicked.starts_with("pick 40,30"), "{clicked}");
     v.quit();
 }
+
+/// Playback by program line: `goto end` shows the whole job (render's
+/// picture, byte for byte); a line reached going back (a snapshot
+/// restored, merged forward from there) and the same line reached going
+/// forward give the same hit buffer; `step` moves a line and says where it
+/// is; goto refuses what is not a line.
+#[test]
+fn goto_and_step_play_the_program_forward_and_back_exactly() {
+    let d = tmp("goto");
+    let job = concat!(env!("CARGO_MANIFEST_DIR"), "/../scenes/jobs/bracket.toml");
+    let args = [job, "--size", "120x90", "--caster", "cpu-single"];
+    let mut v = Viewer::start(11, &args);
+    v.send("overlay off");
+    v.send("tool off");
+    let end = d.join("end");
+    v.shoot(&end);
+    v.send("goto 30");
+    assert!(v.wait_for("at line ").starts_with("at line 30 ("));
+    let back = d.join("back");
+    v.shoot(&back);
+    v.send("goto 10");
+    v.wait_for("at line 10");
+    v.send("goto 30");
+    v.wait_for("at line 30");
+    let fwd = d.join("fwd");
+    v.shoot(&fwd);
+    v.send("step");
+    assert!(v.wait_for("at line ").starts_with("at line 31 ("));
+    v.send("step -2");
+    assert!(v.wait_for("at line ").starts_with("at line 29 ("));
+    v.send("goto end");
+    v.wait_for("at line ");
+    let end2 = d.join("end2");
+    v.shoot(&end2);
+    v.send("goto 150%");
+    v.wait_for("a percentage from 0 to 100");
+    v.quit();
+    let exr = |s: &Path| PathBuf::from(format!("{}.exr", s.display()));
+    let png = |s: &Path| PathBuf::from(format!("{}.png", s.display()));
+    same_hits(&exr(&fwd), &exr(&back));
+    same_hits(&exr(&end), &exr(&end2));
+    let (rpng, rexr) = (d.join("r.png"), d.join("r.exr"));
+    render(&args, &rpng, &rexr);
+    assert_eq!(
+        std::fs::read(png(&end2)).unwrap(),
+        std::fs::read(&rpng).unwrap(),
+        "goto end is the whole job"
+    );
+    // Line 30 shows fewer volumes than the end.
+    let (a, b) = (
+        grid::io::read_exr(&exr(&fwd)).unwrap(),
+        grid::io::read_exr(&exr(&end)).unwrap(),
+    );
+    assert!(difference(&a, &b).is_some());
+}

@@ -25,12 +25,25 @@ commands:
   tool on|off             the overlay mesh (the last added volume or --overlay)
   color-by KIND|off       colour by volume, or a job's tool, line, operation or rapid
   pick X Y                what made the surface pixel X,Y shows (a click does the same)
+  goto LINE|P%|end        a machining job after program line LINE (or P % of the program)
+  step [N]                N program lines on (default 1; negative: back)
   status                  one line: caster, precision, device, frame time
   bench N                 turn the camera a little N times, casting each frame; then
                           one JSON line: median cast, frame, present and window-frame ms
   help                    this text
   quit                    close the viewer
 ";
+
+/// Where `goto` goes.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Goto {
+    /// After this program line.
+    Line(usize),
+    /// After this fraction of the program's lines (0 to 1).
+    Fraction(f64),
+    /// After the last line.
+    End,
+}
 
 /// One console command.
 #[derive(Clone, Debug, PartialEq)]
@@ -72,6 +85,10 @@ pub enum Command {
     ColorBy(Option<String>),
     /// What made the surface pixel (X, Y) shows.
     Pick(u32, u32),
+    /// A machining job after a program line.
+    Goto(Goto),
+    /// Program lines on (negative: back).
+    Step(i64),
     /// Print the status line.
     Status,
     /// Time N frames, the camera turning between them.
@@ -196,6 +213,35 @@ pub fn parse(line: &str) -> Result<Option<Command>, ConsoleError> {
                 Command::ColorBy(Some(k.into()))
             }
         }
+        "goto" => {
+            let a = one(cmd, args, "a program line, P% or end")?;
+            let g = if a == "end" {
+                Some(Goto::End)
+            } else if let Some(p) = a.strip_suffix('%') {
+                p.parse::<f64>()
+                    .ok()
+                    .filter(|p| (0.0..=100.0).contains(p))
+                    .map(|p| Goto::Fraction(p / 100.0))
+            } else {
+                a.parse::<usize>().ok().map(Goto::Line)
+            };
+            match g {
+                Some(g) => Command::Goto(g),
+                None => {
+                    return err(format!(
+                        "`goto`: `{a}` is not a program line, a percentage from 0 to 100 or end"
+                    ))
+                }
+            }
+        }
+        "step" => match args {
+            [] => Command::Step(1),
+            [n] => Command::Step(
+                n.parse()
+                    .map_err(|_| ConsoleError(format!("`step`: `{n}` is not a number of lines")))?,
+            ),
+            _ => return err("`step` takes at most one argument (lines, negative: back)"),
+        },
         "pick" => {
             let xy = match args {
                 [x, y] => x.parse::<u32>().ok().zip(y.parse::<u32>().ok()),
@@ -300,6 +346,11 @@ mod tests {
             ("color-by tool", Command::ColorBy(Some("tool".into()))),
             ("color-by off", Command::ColorBy(None)),
             ("pick 3 40", Command::Pick(3, 40)),
+            ("goto 1200", Command::Goto(Goto::Line(1200))),
+            ("goto 25%", Command::Goto(Goto::Fraction(0.25))),
+            ("goto end", Command::Goto(Goto::End)),
+            ("step", Command::Step(1)),
+            ("step -3", Command::Step(-3)),
             ("status", Command::Status),
             ("bench 20", Command::Bench(20)),
             ("help", Command::Help),
@@ -342,6 +393,10 @@ mod tests {
             ("screenshot", "needs a file name"),
             ("color-by blue", "expected one of volume, tool"),
             ("pick 3", "takes X Y"),
+            ("goto", "needs a program line"),
+            ("goto 120%", "a percentage from 0 to 100"),
+            ("goto x", "is not a program line"),
+            ("step far", "is not a number of lines"),
             ("pick -1 2", "takes X Y"),
             ("color-by", "needs volume, tool, line"),
             ("bench 0", "is not a number of frames"),

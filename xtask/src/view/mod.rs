@@ -20,7 +20,7 @@ use crate::render::{camera, load_scene_job, median, ms, resolution};
 use anyhow::{anyhow, bail, Context, Result};
 use cast_vulkan::{Gpu, Presented, Presenter, Settings};
 use classify::ClassifiedGrid;
-use console::Command;
+use console::{Command, Goto};
 use grid::flat::FlatGrid;
 use grid::glam::DVec3;
 use grid::{
@@ -83,10 +83,25 @@ struct World {
     no_live: [bool; 2],
     /// The CPU casters' flattened grids, with the `added` they show.
     cpu: [Option<(u32, cast_cpu::Flat)>; 2],
+    /// Snapshots of `cg`, `(added, grid)` in order, taken every
+    /// [`World::every`] volumes where `snapshots` is on (a machining job's
+    /// playback): going back restores the nearest one at or before the
+    /// target and merges forward from there, no replay from the start.
+    checkpoints: Vec<(u32, ClassifiedGrid)>,
+    snapshots: bool,
 }
 
+/// The most memory the snapshots of one scene take together.
+const SNAPSHOT_BYTES: usize = 1 << 30;
+
 impl World {
-    fn new(scene: Scene, res: Resolution, threads: usize, all: bool) -> Result<Self> {
+    fn new(
+        scene: Scene,
+        res: Resolution,
+        threads: usize,
+        all: bool,
+        snapshots: bool,
+    ) -> Result<Self> {
         let shape = GridBuilder::new(&scene).resolution(res).shape()?;
         let mut w = Self {
             cg: ClassifiedGrid::new(&scene, shape),
@@ -97,21 +112,85 @@ impl World {
             fixed: [None; 2],
             no_live: [false; 2],
             cpu: [None, None],
+            checkpoints: Vec::new(),
+            snapshots,
         };
         if all {
             let n = w.scene.structure_count() as u32;
             let p = Progress::new("classifying volumes");
-            w.cg.build_volumes(&w.scene, 1..n, threads, &|f| p.update(f));
+            // In steps of the snapshots' spacing (one step without them).
+            let every = if snapshots { w.every() } else { n };
+            while w.added < n {
+                let (a, b) = (w.added, (w.added + every).min(n));
+                let f =
+                    |x: f64| p.update((f64::from(a - 1) + x * f64::from(b - a)) / f64::from(n - 1));
+                w.cg.build_volumes(&w.scene, a..b, threads, &f);
+                w.added = b;
+                w.snapshot();
+            }
             p.finish();
-            w.added = n;
         }
         Ok(w)
+    }
+
+    /// Volumes between snapshots: about an eighth of the scene's, fewer
+    /// snapshots where eight would pass [`SNAPSHOT_BYTES`].
+    fn every(&self) -> u32 {
+        use grid::CellRefs;
+        let bytes = self.shape.cell_count() * 32 + self.cg.ref_count() * 4;
+        let most = (SNAPSHOT_BYTES / bytes.max(1)).clamp(1, 8) as u32;
+        (self.scene.structure_count() as u32 / (most + 1)).max(1)
+    }
+
+    /// Takes a snapshot if snapshots are on and the last is `every`
+    /// volumes back (none of the whole scene: nothing lies past it).
+    fn snapshot(&mut self) {
+        let last = self.checkpoints.last().map_or(1, |c| c.0);
+        let total = self.scene.structure_count() as u32;
+        if self.snapshots && self.added >= last + self.every() && self.added < total {
+            self.checkpoints.push((self.added, self.cg.clone()));
+        }
+    }
+
+    /// Shows the first `target` structures (the stock and `target - 1`
+    /// volumes): forward by merging, back from the nearest snapshot (the
+    /// device's live scene then uploaded again on the next cast).
+    fn go_to(&mut self, mut gpu: Option<&mut Gpu>, target: u32, threads: usize) -> Result<()> {
+        let total = self.scene.structure_count() as u32;
+        let target = target.clamp(1, total);
+        if target < self.added {
+            match self.checkpoints.iter().rev().find(|c| c.0 <= target) {
+                Some((a, cg)) => {
+                    self.cg = cg.clone();
+                    self.added = *a;
+                }
+                None => {
+                    self.cg = ClassifiedGrid::new(&self.scene, self.shape);
+                    self.added = 1;
+                }
+            }
+            self.live = [false; 2];
+            self.fixed = [None; 2];
+            self.cpu = [None, None];
+            gpu = None;
+        }
+        while self.added < target {
+            let last = self.checkpoints.last().map_or(1, |c| c.0);
+            let next = if self.snapshots && last + self.every() > self.added {
+                last + self.every()
+            } else {
+                target
+            };
+            self.add(gpu.as_deref_mut(), next.min(target) - self.added, threads)?;
+        }
+        Ok(())
     }
 
     /// Starts over with the stock only (a replay).
     fn restart(&mut self) {
         self.cg = ClassifiedGrid::new(&self.scene, self.shape);
         self.added = 1;
+        self.checkpoints.clear();
         self.live = [false; 2];
         self.fixed = [None; 2];
         self.cpu = [None, None];
@@ -128,6 +207,7 @@ impl World {
         let changes = self.cg.add_volumes(&self.scene, self.added..end, threads);
         let k = end - self.added;
         self.added = end;
+        self.snapshot();
         if let Some(gpu) = gpu {
             for p in [Precision::F32, Precision::F64] {
                 let s = p.slot();
@@ -376,6 +456,9 @@ struct Viewer {
     colors: Option<Vec<[f32; 3]>>,
     /// Where the mouse button went down (a release there is a click).
     press_at: Option<PhysicalPosition<f64>>,
+    /// The program line `goto` or `step` went to (else the last added
+    /// volume's last line counts).
+    line: Option<usize>,
 }
 
 /// A frame time the mouse still feels as immediate, ms.
@@ -460,7 +543,7 @@ pub fn run(argv: &[String]) -> Result<()> {
     if animate == Some(0) {
         bail!("--animate must be at least 1");
     }
-    let world = World::new(scene, res, threads, animate.is_none())?;
+    let world = World::new(scene, res, threads, animate.is_none(), job.is_some())?;
     let mut viewer = Viewer {
         world,
         res,
@@ -501,6 +584,7 @@ pub fn run(argv: &[String]) -> Result<()> {
         color_by,
         colors,
         press_at: None,
+        line: None,
     };
     // The camera stays exactly as given (the orbit's eye would differ in
     // the last bits) until the mouse moves it.
@@ -617,6 +701,14 @@ impl Viewer {
                 self.timing.update_ms
             ));
         }
+        // A job: the line reached and its neighbours.
+        if let (Some(j), Some(l)) = (&self.job, self.current_line()) {
+            for k in l.saturating_sub(1).max(1)..=(l + 1).min(j.source.len()) {
+                let mark = if k == l { '>' } else { ' ' };
+                let text: String = j.source[k - 1].chars().take(60).collect();
+                v.push(format!("{mark}{k:>6} {text}"));
+            }
+        }
         v
     }
 
@@ -708,8 +800,9 @@ impl Viewer {
                     ortho: None,
                     ..scene.camera.unwrap_or_default()
                 };
-                self.world = World::new(scene, self.res, self.threads, true)?;
+                self.world = World::new(scene, self.res, self.threads, true, job.is_some())?;
                 self.job = job;
+                self.line = None;
                 // The colours of the new scene, or gray where it cannot
                 // have them (no job).
                 if let Err(e) = self.recolor() {
@@ -729,6 +822,7 @@ impl Viewer {
             Command::Subtract(file) => {
                 let mesh = io::load_mesh(Path::new(&file))?;
                 let id = self.world.scene.add_volume(mesh, &file)?;
+                self.line = None;
                 self.recolor()?;
                 // Merge everything up to and including the new volume.
                 let n = id + 1 - self.world.added;
@@ -788,6 +882,7 @@ impl Viewer {
                         self.world.restart();
                     }
                     self.animate = Some(n as u32);
+                    self.line = None;
                     self.needs_cast = true;
                 }
             }
@@ -850,6 +945,26 @@ impl Viewer {
                     crate::pick::pick(&self.world.scene, self.job.as_ref(), &cam, &hits, (x, y));
                 println!("{}", crate::pick::describe(&v));
             }
+            Command::Goto(g) => {
+                let Some(j) = &self.job else {
+                    bail!("goto: the scene is no machining job (give --gcode and --tools, or a scene file with [job])");
+                };
+                let lines = j.lines.max(1);
+                let line = match g {
+                    Goto::Line(l) => l.min(lines),
+                    Goto::Fraction(f) => ((f * lines as f64).round() as usize).min(lines),
+                    Goto::End => lines,
+                };
+                self.show_line(line)?;
+            }
+            Command::Step(n) => {
+                let Some(j) = &self.job else {
+                    bail!("step: the scene is no machining job (give --gcode and --tools, or a scene file with [job])");
+                };
+                let lines = j.lines.max(1) as i64;
+                let from = self.current_line().unwrap_or(0) as i64;
+                self.show_line((from + n).clamp(0, lines) as usize)?;
+            }
             Command::ColorBy(kind) => {
                 let old = self.color_by;
                 self.color_by = kind.as_deref().map(ColorBy::parse).transpose()?;
@@ -861,6 +976,44 @@ impl Viewer {
             }
         }
         Ok(())
+    }
+
+    /// The machining job as it stands after program line `line`.
+    fn show_line(&mut self, line: usize) -> Result<()> {
+        let j = self
+            .job
+            .as_ref()
+            .ok_or_else(|| anyhow!("no machining job"))?;
+        let target = j.structures_after(line);
+        let t = Instant::now();
+        self.animate = None;
+        self.world.go_to(self.gpu.as_mut(), target, self.threads)?;
+        self.timing.update_ms = ms(t);
+        self.line = Some(line);
+        self.mesh_for = None;
+        self.needs_cast = true;
+        println!(
+            "at line {line} ({} of {} volumes, {:.1} ms)",
+            self.world.added - j.first_structure.min(self.world.added),
+            j.cuts.len(),
+            self.timing.update_ms
+        );
+        Ok(())
+    }
+
+    /// The program line the picture shows: where `goto`/`step` went, else
+    /// the last line of the last volume added (a job only).
+    fn current_line(&self) -> Option<usize> {
+        let j = self.job.as_ref()?;
+        self.line.or_else(|| {
+            Some(
+                self.world
+                    .added
+                    .checked_sub(1)
+                    .and_then(|s| j.cut_of(s))
+                    .map_or(0, |c| c.lines.1),
+            )
+        })
     }
 
     /// The colours of `color_by` for the scene as it is now (gray where

@@ -131,6 +131,17 @@ impl JobInfo {
         self.first_structure + done as u32
     }
 
+    /// [`JobInfo::structures_after`] for the program's first `done` moves:
+    /// the job's volumes whose last move is among them.
+    pub fn structures_after_moves(&self, done: usize) -> u32 {
+        self.first_structure + self.cuts.partition_point(|c| c.moves.1 < done) as u32
+    }
+
+    /// The moves done after program line `line` (moves are in line order).
+    pub fn moves_after(&self, line: usize) -> usize {
+        self.job.program.moves.partition_point(|m| m.line <= line)
+    }
+
     /// Each volume's last program line, in structure order.
     pub fn lines_of(&self) -> Vec<usize> {
         self.cuts.iter().map(|c| c.lines.1).collect()

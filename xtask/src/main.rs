@@ -182,9 +182,11 @@ commands:
       --color-by KIND (as render's; console: color-by KIND|off); a left
       click (console: pick X Y) prints what made the surface under it, as
       render --pick; a machining job plays by program line (console: goto
-      LINE|P%|end, step [N]; the overlay shows the line and its
-      neighbours; back from snapshots, not from the start); --no-text,
-      --validation (the Vulkan validation layer).
+      LINE|P%|end, step [N], play, pause, speed N|real: moves a second or
+      the feed rates' real time; the overlay shows the line and its
+      neighbours, the tool is drawn where the program is; back from
+      snapshots, not from the start); --no-text, --validation (the Vulkan
+      validation layer).
   Limits (checked before anything is allocated; beyond them an error):
       input files 2 GiB; images 8192 x 8192 pixels (command line, scene
       file or EXR read); grids 2^26 cells; menger:6, drill:200000,

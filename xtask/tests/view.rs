@@ -826,3 +826,50 @@ fn goto_and_step_play_the_program_forward_and_back_exactly() {
     );
     assert!(difference(&a, &b).is_some());
 }
+
+/// `play` runs the job from the start to its end at the speed set (here
+/// fast enough to end at once) and stops there: the picture is the whole
+/// job's, with the tool drawn where the program ends; `pause` stops; a
+/// scene without a job refuses to play.
+#[test]
+fn play_runs_the_job_to_its_end_and_pause_stops() {
+    let d = tmp("play");
+    let job = concat!(env!("CARGO_MANIFEST_DIR"), "/../scenes/jobs/bracket.toml");
+    let args = [job, "--size", "120x90", "--caster", "vk-single"];
+    let mut v = Viewer::start(12, &args);
+    v.send("overlay off");
+    v.send("tool off");
+    v.send("speed 2");
+    v.send("goto 20");
+    v.wait_for("at line 20");
+    v.send("play");
+    v.wait_for("playing");
+    v.send("pause");
+    let paused = v.wait_for("paused at line ");
+    let at: usize = paused
+        .trim_start_matches("paused at line ")
+        .trim()
+        .parse()
+        .unwrap();
+    assert!((20..=30).contains(&at), "{paused}");
+    v.send("speed 1000000");
+    v.send("play");
+    v.wait_for("play done at line ");
+    let end = d.join("end");
+    v.shoot(&end);
+    v.send("tool on");
+    let tool = d.join("tool");
+    v.shoot(&tool);
+    v.quit();
+    let (png, exr) = (d.join("r.png"), d.join("r.exr"));
+    render(&args, &png, &exr);
+    same_hits(&PathBuf::from(format!("{}.exr", end.display())), &exr);
+    // The tool is drawn into the window, not into the cast.
+    let view = |s: &Path| rgb(&PathBuf::from(format!("{}-view.png", s.display()))).2;
+    assert_ne!(view(&end), view(&tool), "no tool drawn");
+    same_hits(&PathBuf::from(format!("{}.exr", tool.display())), &exr);
+    let mut m = Viewer::start(13, &["menger:1", "--size", "64x48"]);
+    m.send("play");
+    m.wait_for("no machining job");
+    m.quit();
+}

@@ -27,6 +27,8 @@ commands:
   pick X Y                what made the surface pixel X,Y shows (a click does the same)
   goto LINE|P%|end        a machining job after program line LINE (or P % of the program)
   step [N]                N program lines on (default 1; negative: back)
+  play | pause            play the job from where it is, the tool drawn at its position
+  speed N|real            N moves a second (default 100), or the feed rates' real time
   status                  one line: caster, precision, device, frame time
   bench N                 turn the camera a little N times, casting each frame; then
                           one JSON line: median cast, frame, present and window-frame ms
@@ -89,6 +91,10 @@ pub enum Command {
     Goto(Goto),
     /// Program lines on (negative: back).
     Step(i64),
+    /// Play the job (true) or pause it.
+    Play(bool),
+    /// Moves per second (`None`: real time).
+    Speed(Option<f64>),
     /// Print the status line.
     Status,
     /// Time N frames, the camera turning between them.
@@ -234,6 +240,27 @@ pub fn parse(line: &str) -> Result<Option<Command>, ConsoleError> {
                 }
             }
         }
+        "play" | "pause" => {
+            if !args.is_empty() {
+                return err(format!("`{cmd}` takes no arguments"));
+            }
+            Command::Play(cmd == "play")
+        }
+        "speed" => {
+            let a = one(cmd, args, "moves per second or real")?;
+            if a == "real" {
+                Command::Speed(None)
+            } else {
+                match a.parse::<f64>() {
+                    Ok(v) if v > 0.0 && v.is_finite() => Command::Speed(Some(v)),
+                    _ => {
+                        return err(format!(
+                            "`speed`: `{a}` is not a positive number of moves per second or real"
+                        ))
+                    }
+                }
+            }
+        }
         "step" => match args {
             [] => Command::Step(1),
             [n] => Command::Step(
@@ -351,6 +378,10 @@ mod tests {
             ("goto end", Command::Goto(Goto::End)),
             ("step", Command::Step(1)),
             ("step -3", Command::Step(-3)),
+            ("play", Command::Play(true)),
+            ("pause", Command::Play(false)),
+            ("speed 500", Command::Speed(Some(500.0))),
+            ("speed real", Command::Speed(None)),
             ("status", Command::Status),
             ("bench 20", Command::Bench(20)),
             ("help", Command::Help),
@@ -397,6 +428,8 @@ mod tests {
             ("goto 120%", "a percentage from 0 to 100"),
             ("goto x", "is not a program line"),
             ("step far", "is not a number of lines"),
+            ("speed 0", "is not a positive number"),
+            ("play now", "takes no arguments"),
             ("pick -1 2", "takes X Y"),
             ("color-by", "needs volume, tool, line"),
             ("bench 0", "is not a number of frames"),

@@ -11,6 +11,7 @@
 
 pub mod console;
 pub mod orbit;
+mod playback;
 pub mod text;
 
 use crate::args::{self, Args, Arity};
@@ -429,7 +430,7 @@ struct Viewer {
     overlay_mesh: Option<Vec<[DVec3; 3]>>,
     /// What the presenter's mesh shows: `Some(None)` none, `Some(Some(n))`
     /// the tool of `n` volumes (0: the `--overlay` mesh); `None`: not set.
-    mesh_for: Option<Option<u32>>,
+    mesh_for: Option<Option<MeshKey>>,
     pending: VecDeque<Command>,
     drag: Option<MouseButton>,
     cursor: PhysicalPosition<f64>,
@@ -459,6 +460,25 @@ struct Viewer {
     /// The program line `goto` or `step` went to (else the last added
     /// volume's last line counts).
     line: Option<usize>,
+    /// A job's position in its moves (moves done, the fraction the part of
+    /// the current one): where `goto`, `step` and `play` put it.
+    pos: Option<f64>,
+    /// Playing since this instant (the last frame's), at `speed`.
+    playing: Option<Instant>,
+    speed: playback::Speed,
+    /// The tools as solids, made on first use (the tool drawn where it is).
+    solids: std::collections::HashMap<u32, gcode_job::ToolSolid>,
+}
+
+/// What the overlay mesh shows.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum MeshKey {
+    /// The `--overlay` mesh.
+    Overlay,
+    /// The last volume added (its sweep), of this many structures.
+    LastVolume(u32),
+    /// A job's tool with its tip here (the bits of x, y, z).
+    Tool(u32, [u64; 3]),
 }
 
 /// A frame time the mouse still feels as immediate, ms.
@@ -585,6 +605,10 @@ pub fn run(argv: &[String]) -> Result<()> {
         colors,
         press_at: None,
         line: None,
+        pos: None,
+        playing: None,
+        speed: playback::Speed::Moves(100.0),
+        solids: std::collections::HashMap::new(),
     };
     // The camera stays exactly as given (the orbit's eye would differ in
     // the last bits) until the mouse moves it.
@@ -965,6 +989,29 @@ impl Viewer {
                 let from = self.current_line().unwrap_or(0) as i64;
                 self.show_line((from + n).clamp(0, lines) as usize)?;
             }
+            Command::Play(on) => {
+                let Some(j) = &self.job else {
+                    bail!("play: the scene is no machining job (give --gcode and --tools, or a scene file with [job])");
+                };
+                let end = j.job.program.moves.len() as f64;
+                if on {
+                    // From the start again where the program was played out.
+                    if self.pos.is_none_or(|p| p >= end) {
+                        self.pos = Some(0.0);
+                    }
+                    self.animate = None;
+                    self.playing = Some(Instant::now());
+                    self.needs_cast = true;
+                    println!("playing");
+                } else {
+                    self.playing = None;
+                    println!("paused at line {}", self.current_line().unwrap_or(0));
+                }
+            }
+            Command::Speed(v) => {
+                self.speed = v.map_or(playback::Speed::RealTime, playback::Speed::Moves);
+                println!("speed {v:?}");
+            }
             Command::ColorBy(kind) => {
                 let old = self.color_by;
                 self.color_by = kind.as_deref().map(ColorBy::parse).transpose()?;
@@ -978,6 +1025,26 @@ impl Viewer {
         Ok(())
     }
 
+    /// The triangles of tool `t` with its tip at `tip` (none where the
+    /// table lacks it).
+    fn tool_at(&mut self, t: u32, tip: DVec3) -> Vec<[DVec3; 3]> {
+        let Some(j) = &self.job else {
+            return Vec::new();
+        };
+        let Some(tool) = j.tools.get(t) else {
+            return Vec::new();
+        };
+        let solid = self
+            .solids
+            .entry(t)
+            .or_insert_with(|| gcode_job::ToolSolid::new(tool, j.tolerance.max(0.05)));
+        let m = solid.at(tip);
+        m.triangles
+            .iter()
+            .map(|t| t.map(|i| m.positions[i as usize]))
+            .collect()
+    }
+
     /// The machining job as it stands after program line `line`.
     fn show_line(&mut self, line: usize) -> Result<()> {
         let j = self
@@ -985,6 +1052,7 @@ impl Viewer {
             .as_ref()
             .ok_or_else(|| anyhow!("no machining job"))?;
         let target = j.structures_after(line);
+        self.pos = Some(j.moves_after(line) as f64);
         let t = Instant::now();
         self.animate = None;
         self.world.go_to(self.gpu.as_mut(), target, self.threads)?;
@@ -1096,6 +1164,27 @@ impl Viewer {
             self.orbit.apply(&mut self.camera);
             self.needs_cast = true;
         }
+        if let (Some(since), Some(j)) = (self.playing, &self.job) {
+            let moves = &j.job.program.moves;
+            let pos = playback::advance(
+                moves,
+                self.pos.unwrap_or(0.0),
+                since.elapsed().as_secs_f64(),
+                self.speed,
+            );
+            let target = j.structures_after_moves(pos.floor() as usize);
+            self.pos = Some(pos);
+            self.line = playback::tip(moves, pos).map(|t| t.2);
+            self.playing = Some(Instant::now());
+            if pos >= moves.len() as f64 {
+                self.playing = None;
+                println!("play done at line {}", self.line.unwrap_or(0));
+            }
+            let t = Instant::now();
+            self.world.go_to(self.gpu.as_mut(), target, self.threads)?;
+            self.timing.update_ms = ms(t);
+            self.needs_cast = true;
+        }
         if let Some(n) = self.animate {
             let t = Instant::now();
             let k = self.world.add(self.gpu.as_mut(), n, self.threads)?;
@@ -1107,23 +1196,26 @@ impl Viewer {
                 self.needs_cast = true;
             }
         }
-        // The tool overlay follows the last added volume.
-        let want_mesh = if self.tool_on {
-            if self.overlay_mesh.is_some() {
-                Some(0)
-            } else {
-                Some(self.world.added)
+        // The tool overlay: a job's tool where the program is, else the
+        // last added volume.
+        let want_mesh = match (self.tool_on, &self.overlay_mesh, &self.job) {
+            (false, ..) => None,
+            (true, Some(_), _) => Some(MeshKey::Overlay),
+            (true, None, Some(j)) => {
+                let moves = &j.job.program.moves;
+                playback::tip(moves, self.pos.unwrap_or(moves.len() as f64))
+                    .map(|(p, tool, _)| MeshKey::Tool(tool, p.to_array().map(f64::to_bits)))
             }
-        } else {
-            None
+            (true, None, None) => Some(MeshKey::LastVolume(self.world.added)),
         };
         if self.mesh_for != Some(want_mesh) && self.gpu.is_some() {
             let tris = match want_mesh {
                 None => Vec::new(),
-                Some(_) => self
-                    .overlay_mesh
-                    .clone()
-                    .unwrap_or_else(|| self.world.last_tool()),
+                Some(MeshKey::Overlay) => self.overlay_mesh.clone().unwrap_or_default(),
+                Some(MeshKey::LastVolume(_)) => self.world.last_tool(),
+                Some(MeshKey::Tool(t, tip)) => {
+                    self.tool_at(t, DVec3::from_array(tip.map(f64::from_bits)))
+                }
             };
             let (g, p) = parts(&mut self.gpu, &mut self.presenter)?;
             p.set_mesh(g, &tris, [0.95, 0.45, 0.1])?;
@@ -1427,6 +1519,7 @@ impl ApplicationHandler<Command> for Viewer {
                 self.drain(el);
                 if self.needs_cast
                     || self.animate.is_some()
+                    || self.playing.is_some()
                     || self.bench.is_some()
                     || !self.pending.is_empty()
                 {

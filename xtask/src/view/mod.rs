@@ -154,13 +154,15 @@ impl World {
     }
 
     /// Shows the first `target` structures (the stock and `target - 1`
-    /// volumes): forward by merging, back from the nearest snapshot (the
-    /// device's live scene then uploaded again on the next cast).
+    /// volumes): by merging from where it is, or from the nearest snapshot
+    /// at or before the target where that is nearer (always going back;
+    /// the device's live scene is then uploaded again on the next cast).
     fn go_to(&mut self, mut gpu: Option<&mut Gpu>, target: u32, threads: usize) -> Result<()> {
         let total = self.scene.structure_count() as u32;
         let target = target.clamp(1, total);
-        if target < self.added {
-            match self.checkpoints.iter().rev().find(|c| c.0 <= target) {
+        let nearest = self.checkpoints.iter().rev().find(|c| c.0 <= target);
+        if target < self.added || nearest.is_some_and(|c| c.0 > self.added) {
+            match nearest {
                 Some((a, cg)) => {
                     self.cg = cg.clone();
                     self.added = *a;

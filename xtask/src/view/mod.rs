@@ -172,9 +172,7 @@ impl World {
                     self.added = 1;
                 }
             }
-            self.live = [false; 2];
-            self.fixed = [None; 2];
-            self.cpu = [None, None];
+            self.forget_uploads();
             gpu = None;
         }
         while self.added < target {
@@ -194,6 +192,12 @@ impl World {
         self.cg = ClassifiedGrid::new(&self.scene, self.shape);
         self.added = 1;
         self.checkpoints.clear();
+        self.forget_uploads();
+    }
+
+    /// The device's scenes and the CPU casters' grids no longer show `cg`
+    /// (it went back): made again on the next cast.
+    fn forget_uploads(&mut self) {
         self.live = [false; 2];
         self.fixed = [None; 2];
         self.cpu = [None, None];
@@ -972,9 +976,7 @@ impl Viewer {
                 println!("{}", crate::pick::describe(&v));
             }
             Command::Goto(g) => {
-                let Some(j) = &self.job else {
-                    bail!("goto: the scene is no machining job (give --gcode and --tools, or a scene file with [job])");
-                };
+                let j = self.job_for("goto")?;
                 let lines = j.lines.max(1);
                 let line = match g {
                     Goto::Line(l) => l.min(lines),
@@ -984,17 +986,13 @@ impl Viewer {
                 self.show_line(line)?;
             }
             Command::Step(n) => {
-                let Some(j) = &self.job else {
-                    bail!("step: the scene is no machining job (give --gcode and --tools, or a scene file with [job])");
-                };
+                let j = self.job_for("step")?;
                 let lines = j.lines.max(1) as i64;
                 let from = self.current_line().unwrap_or(0) as i64;
                 self.show_line((from + n).clamp(0, lines) as usize)?;
             }
             Command::Play(on) => {
-                let Some(j) = &self.job else {
-                    bail!("play: the scene is no machining job (give --gcode and --tools, or a scene file with [job])");
-                };
+                let j = self.job_for("play")?;
                 let end = j.job.program.moves.len() as f64;
                 if on {
                     // From the start again where the program was played out.
@@ -1045,6 +1043,14 @@ impl Viewer {
             .iter()
             .map(|t| t.map(|i| m.positions[i as usize]))
             .collect()
+    }
+
+    /// The scene's machining job, for command `cmd` (an error naming it
+    /// where the scene is none).
+    fn job_for(&self, cmd: &str) -> Result<&crate::job::JobInfo> {
+        self.job.as_ref().ok_or_else(|| {
+            anyhow!("{cmd}: the scene is no machining job (give --gcode and --tools, or a scene file with [job])")
+        })
     }
 
     /// The machining job as it stands after program line `line`.

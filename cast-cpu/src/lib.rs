@@ -12,6 +12,8 @@
 //!   surface cell ([`count::walk::trace`]).
 //! - `frame` — the parallel frame loop: bands of rows from a queue, 16×16
 //!   tiles, a tile row's directions in lanes.
+//! - [`design`] — signed distances from the visible points to a design
+//!   surface (closest points through an `obvhs` tree; `render --design`).
 //! - [`casters`] — one file a caster, importing no other caster:
 //!   [`casters::counting`] (`cpu-single`, the default; `cpu-cell`;
 //!   `cpu-boolean`; the adaptive frame), [`casters::packet`]
@@ -29,7 +31,7 @@
 //!
 //! # Must not know
 //! Classification internals, Vulkan, files, the command line. Depends on
-//! `grid` (and `obvhs` for the BVH ablation); `classify` only in tests.
+//! `grid` (and `obvhs` for the BVH ablation and the design's tree); `classify` only in tests.
 //!
 //! # Example
 //! ```
@@ -45,6 +47,7 @@
 
 pub mod casters;
 pub mod count;
+pub mod design;
 mod frame;
 pub mod ray;
 pub mod verify;

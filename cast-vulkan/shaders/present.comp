@@ -17,6 +17,9 @@ layout(std430, set = 0, binding = 3) writeonly buffer DepthBuf { float depth[]; 
 // The text overlay: one coverage byte per pixel (0 or 255), packed four to
 // a word, `text_size` pixels at the top left.
 layout(std430, set = 0, binding = 4) readonly buffer TextBuf { uint text[]; };
+// With PRESENT_PIXEL_TINT: a colour per pixel of the cast (R, G, B in 8 bits;
+// 0 none), in place of the triangles' (Presenter::set_pixel_colors).
+layout(std430, set = 0, binding = 5) readonly buffer TintBuf { uint pixel_tint[]; };
 
 // cast_vulkan::present::PresentParams.
 layout(push_constant, std430) uniform PresentParams {
@@ -28,7 +31,8 @@ layout(push_constant, std430) uniform PresentParams {
     uvec2 size;
     uvec2 text_size;
     float far_plane;
-    // PRESENT_BGRA: the window wants B, G, R, A bytes.
+    // PRESENT_BGRA: the window wants B, G, R, A bytes; PRESENT_PIXEL_TINT:
+    // colour by pixel_tint.
     uint flags;
     // Triangles with a normal (ids at or past it shade as 1).
     uint normal_count;
@@ -39,6 +43,7 @@ layout(push_constant, std430) uniform PresentParams {
 } pc;
 
 #define PRESENT_BGRA 1u
+#define PRESENT_PIXEL_TINT 2u
 
 void main() {
     uvec2 ij = gl_GlobalInvocationID.xy;
@@ -70,7 +75,9 @@ void main() {
         // A colour by what made the surface (Presenter::set_colors: R, G,
         // B in 8 bits in the normal's w; 0 none): the gray times it, as
         // the host paints it.
-        uint tint = floatBitsToUint(normals[tri].w);
+        uint tint = (pc.flags & PRESENT_PIXEL_TINT) != 0u
+            ? pixel_tint[src]
+            : floatBitsToUint(normals[tri].w);
         if (tint != 0u) {
             rgb = round(float(gray) * unpackUnorm4x8(tint).rgb);
         }

@@ -24,16 +24,20 @@ pub enum ColorBy {
     Operation,
     /// Faces cut by rapids (`G0`) red: a crash check.
     Rapid,
+    /// Each visible point by its distance to the design (`--design`):
+    /// gouges red, excess blue (`crate::deviation`).
+    Deviation,
 }
 
 impl ColorBy {
     /// Every choice, in `--color-by`'s words.
-    pub const ALL: [(ColorBy, &'static str); 5] = [
+    pub const ALL: [(ColorBy, &'static str); 6] = [
         (ColorBy::Volume, "volume"),
         (ColorBy::Tool, "tool"),
         (ColorBy::Line, "line"),
         (ColorBy::Operation, "operation"),
         (ColorBy::Rapid, "rapid"),
+        (ColorBy::Deviation, "deviation"),
     ];
 
     /// The choice named `s`.
@@ -88,7 +92,9 @@ fn nth(k: usize) -> [f32; 3] {
 }
 
 /// The colour of each structure id of a scene of `structures` structures
-/// (0 the stock), with the legend (name, colour) a user reads it by.
+/// (0 the stock), with the legend (name, colour) a user reads it by. By
+/// deviation every structure is neutral: the colour is the pixel's
+/// (`crate::deviation`).
 pub fn palette(
     by: ColorBy,
     structures: usize,
@@ -100,6 +106,11 @@ pub fn palette(
         for (s, c) in colors.iter_mut().enumerate().skip(1) {
             *c = quantize(nth(s - 1));
         }
+        return Ok((colors, legend));
+    }
+    if by == ColorBy::Deviation {
+        legend.push(("gouge".into(), crate::deviation::color(-f32::MAX, 0.0, 1.0)));
+        legend.push(("excess".into(), crate::deviation::color(f32::MAX, 0.0, 1.0)));
         return Ok((colors, legend));
     }
     let Some(j) = job else {
@@ -129,7 +140,7 @@ pub fn palette(
             }
         }
         ColorBy::Rapid => legend.push(("rapid".into(), RAPID)),
-        ColorBy::Volume => unreachable!("handled above"),
+        ColorBy::Volume | ColorBy::Deviation => unreachable!("handled above"),
     }
     for (s, c) in colors.iter_mut().enumerate() {
         let Some(cut) = j.cut_of(s as u32) else {
@@ -141,7 +152,7 @@ pub fn palette(
             ColorBy::Operation => cut.operation.map_or(NEUTRAL, nth),
             ColorBy::Rapid if cut.kind == MoveKind::Rapid => RAPID,
             ColorBy::Rapid => NEUTRAL,
-            ColorBy::Volume => unreachable!("handled above"),
+            ColorBy::Volume | ColorBy::Deviation => unreachable!("handled above"),
         };
         *c = quantize(*c);
     }
@@ -153,7 +164,7 @@ pub fn palette(
 
 /// `c` in 8 bits a channel, as the device's presentation takes it
 /// (`Presenter::set_colors`): the host's picture and the window's agree.
-fn quantize(c: [f32; 3]) -> [f32; 3] {
+pub fn quantize(c: [f32; 3]) -> [f32; 3] {
     c.map(|x| (x.clamp(0.0, 1.0) * 255.0).round() / 255.0)
 }
 
@@ -162,32 +173,49 @@ pub fn tint(g: u8, c: [f32; 3]) -> [u8; 3] {
     c.map(|x| (f32::from(g) * x.clamp(0.0, 1.0)).round() as u8)
 }
 
+/// Where a picture's colours come from.
+#[derive(Clone, Copy)]
+pub enum Tint<'a> {
+    /// By the structure a pixel hit (`palette`).
+    Structures(&'a [[f32; 3]]),
+    /// By pixel (`crate::deviation`).
+    Pixels(&'a [[f32; 3]]),
+}
+
+impl Tint<'_> {
+    /// Pixel `i`'s colour.
+    fn at(&self, hits: &HitBuffer, i: usize) -> [f32; 3] {
+        match self {
+            Tint::Structures(c) => c.get(hits.structure[i] as usize),
+            Tint::Pixels(c) => c.get(i),
+        }
+        .copied()
+        .unwrap_or(NEUTRAL)
+    }
+}
+
 /// The picture as R, G, B bytes: each pixel's gray shade (`gray`, as
-/// `HitBuffer::shade` gives it) times the colour of the structure it hit;
-/// misses and unknown structures keep their gray.
-pub fn paint(hits: &HitBuffer, gray: &[u8], colors: &[[f32; 3]]) -> Vec<u8> {
+/// `HitBuffer::shade` gives it) times its colour; misses and unknown
+/// structures keep their gray.
+pub fn paint(hits: &HitBuffer, gray: &[u8], tint: Tint) -> Vec<u8> {
     let mut out = Vec::with_capacity(3 * gray.len());
     for (i, &g) in gray.iter().enumerate() {
-        let c = colors
-            .get(hits.structure[i] as usize)
-            .copied()
-            .unwrap_or(NEUTRAL);
-        out.extend_from_slice(&tint(g, c));
+        out.extend_from_slice(&self::tint(g, tint.at(hits, i)));
     }
     out
 }
 
 /// The picture of `hits` as `render --png` writes it: the gray shading,
-/// or with `colors` (by structure) in colour.
+/// or with `tint` in colour.
 pub fn write_picture(
     path: &Path,
     hits: &HitBuffer,
     scene: &Scene,
     camera: &Camera,
-    colors: Option<&[[f32; 3]]>,
+    tint: Option<Tint>,
 ) -> Result<()> {
     let gray = hits.shade(scene, camera);
-    match colors {
+    match tint {
         Some(c) => grid::io::write_png_rgb(path, hits.width, hits.height, &paint(hits, &gray, c))?,
         None => grid::io::write_png(path, hits.width, hits.height, &gray)?,
     }
@@ -221,7 +249,7 @@ mod tests {
         hits.structure = vec![0, 1, u32::MAX, 7];
         let gray = [200, 100, 0, 50];
         let colors = [NEUTRAL, [1.0, 0.5, 0.0]];
-        let rgb = paint(&hits, &gray, &colors);
+        let rgb = paint(&hits, &gray, Tint::Structures(&colors));
         assert_eq!(
             rgb,
             [200, 200, 200, 100, 50, 0, 0, 0, 0, 50, 50, 50].to_vec()

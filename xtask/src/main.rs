@@ -12,6 +12,7 @@ mod bench;
 mod casters;
 mod color;
 mod compare;
+mod deviation;
 mod devices;
 mod embed;
 mod heightmap;
@@ -63,13 +64,23 @@ commands:
                              (auto: Moller-Trumbore in vk-single's
                              adaptive f32 pass, watertight elsewhere)
       --png FILE --exr FILE  outputs (8-bit sRGB PNG, OpenEXR hit buffer)
-      --color-by volume|tool|line|operation|rapid
+      --color-by volume|tool|line|operation|rapid|deviation
                              the PNG in colour by what made each surface: its
                              volume, or a machining job's tool, program line
                              (blue first, red last), operation (the program's
                              comment lines) or rapid (faces a G0 cut, red); the
                              stock's faces stay gray; --json adds color_by
                              (by, legend, colors: one [r, g, b] a structure)
+      --design PART          compare with the design PART (a closed mesh in the
+                             scene's units): each visible point's signed
+                             distance to it; the PNG by --color-by deviation
+                             (the default with --design): gouges (inside the
+                             design) red, excess blue, within --band (default
+                             0.05) neutral, full colour from --deviation-range
+                             (default 1); --json adds deviation (largest gouge
+                             and excess, their pixels and points, pixel
+                             counts, times); --design-check N compares N
+                             pixels with a brute force over every triangle
       --pick X,Y             what made the surface pixel X,Y sees (column, row
                              from the top left): the point, the structure, for
                              a job's volume its lines, tool, move kind,
@@ -179,7 +190,8 @@ commands:
       Vulkan device, cpu-single's image drawn in software. --overlay FILE
       (a mesh drawn into the cast, depth-tested; default: the last added
       volume), --animate N (start with the stock, add N volumes per frame),
-      --color-by KIND (as render's; console: color-by KIND|off); a left
+      --color-by KIND and --design PART (as render's; console: color-by
+      KIND|off); a left
       click (console: pick X Y) prints what made the surface under it, as
       render --pick; a machining job plays by program line (console: goto
       LINE|P%|end, step [N], play, pause, speed N|real: moves a second or

@@ -69,6 +69,24 @@ pub fn pick(
     v
 }
 
+/// Adds the picked point's signed distance to the design (`--design`):
+/// `deviation` in scene units, negative for a gouge.
+pub fn add_deviation(
+    v: &mut Value,
+    dev: &crate::deviation::Deviations,
+    hits: &HitBuffer,
+    (x, y): (u32, u32),
+) {
+    let d = dev
+        .distance
+        .get((y * hits.width + x) as usize)
+        .copied()
+        .unwrap_or(f32::NAN);
+    if !d.is_nan() {
+        v["deviation"] = json!(d);
+    }
+}
+
 /// One line for a person: where the pixel's surface is and what made it.
 pub fn describe(v: &Value) -> String {
     let xy = format!("pick {},{}", v["x"], v["y"]);
@@ -95,6 +113,10 @@ pub fn describe(v: &Value) -> String {
         if let Some(op) = v["operation"].as_str() {
             s += &format!(", {op}");
         }
+    }
+    if let Some(d) = v["deviation"].as_f64() {
+        let what = if d < 0.0 { "gouge" } else { "excess" };
+        s += &format!(", {what} {:.4} from the design", d.abs());
     }
     s
 }

@@ -331,7 +331,12 @@ fn parse(argv: &[String], output: Output) -> Result<Option<Request>> {
     } else {
         Args::parse(
             argv,
-            &args::flags(&[FLAGS, args::SCENE_FLAGS, args::CAMERA_FLAGS]),
+            &args::flags(&[
+                FLAGS,
+                args::SCENE_FLAGS,
+                args::CAMERA_FLAGS,
+                crate::deviation::FLAGS,
+            ]),
         )?
     };
     if let Some(c) = a.get("color-by") {
@@ -340,7 +345,13 @@ fn parse(argv: &[String], output: Output) -> Result<Option<Request>> {
             bail!("--color-by {c} colours the --png picture: give --png FILE");
         }
     }
-    for flag in ["color-by", "pick"] {
+    if a.get("color-by") == Some("deviation") && !a.has("design") {
+        bail!("--color-by deviation compares with a design: give --design PART (a closed mesh in the scene's units)");
+    }
+    if a.has("design") && !a.has("png") && !a.has("json") {
+        bail!("--design colours the --png picture and reports in --json: give either");
+    }
+    for flag in ["color-by", "pick", "design"] {
         if a.has(flag) && a.has("animate") {
             bail!("--{flag} looks at one frame: it does not go with --animate");
         }
@@ -473,6 +484,8 @@ struct View {
     colors: Option<Palette>,
     /// `--pick`: the pixel.
     pick: Option<(u32, u32)>,
+    /// `--design`: the part to compare with.
+    design: Option<crate::deviation::DesignView>,
     camera: Camera,
     res: Resolution,
 }
@@ -547,7 +560,13 @@ fn load(req: &mut Request) -> Result<View> {
             bail!("--{flag} belongs to --animate N, which is not given");
         }
     }
-    let colors = match req.a.get("color-by") {
+    let design = crate::deviation::DesignView::load(&req.a, &scene)?;
+    // A design alone colours by deviation.
+    let color_by = match (req.a.get("color-by"), &design) {
+        (None, Some(_)) if req.a.has("png") => Some("deviation"),
+        (c, _) => c,
+    };
+    let colors = match color_by {
         Some(c) => {
             let by = crate::color::ColorBy::parse(c)?;
             let (colors, legend) =
@@ -567,6 +586,7 @@ fn load(req: &mut Request) -> Result<View> {
         top,
         colors,
         pick,
+        design,
         camera,
         res,
     })
@@ -1017,7 +1037,11 @@ fn report(req: &Request, view: &View, built: &Built, mut frames: Frames) -> Resu
             req.threads,
         )?),
     };
-    let heights = write_images(req, view, &hits)?;
+    let deviations = view
+        .design
+        .as_ref()
+        .map(|d| d.measure(&hits, camera, req.threads));
+    let heights = write_images(req, view, &hits, deviations.as_ref())?;
     let f = &frames;
     let times = (cast_ms, cast_ms_min, recast_ms, frame_ms);
     let mut summary = summary_json(req, view, built, f, &hits, times);
@@ -1046,8 +1070,14 @@ fn report(req: &Request, view: &View, built: &Built, mut frames: Frames) -> Resu
     if let Some(p) = &view.colors {
         summary["color_by"] = p.json();
     }
+    if let (Some(d), Some(dev)) = (&view.design, &deviations) {
+        summary["deviation"] = d.json(dev, &hits, camera);
+    }
     if let Some(xy) = view.pick {
-        let v = crate::pick::pick(scene, view.job.as_ref(), camera, &hits, xy);
+        let mut v = crate::pick::pick(scene, view.job.as_ref(), camera, &hits, xy);
+        if let Some(dev) = &deviations {
+            crate::pick::add_deviation(&mut v, dev, &hits, xy);
+        }
         if !a.has("json") {
             eprintln!("{}", crate::pick::describe(&v));
         }
@@ -1149,7 +1179,12 @@ fn summary_json(
 
 /// Writes `--png`, `--exr` (and a height map's `--hits`); warns when no
 /// pixel sees the part. Returns a height map's heights.
-fn write_images(req: &Request, view: &View, hits: &grid::HitBuffer) -> Result<Option<Vec<f32>>> {
+fn write_images(
+    req: &Request,
+    view: &View,
+    hits: &grid::HitBuffer,
+    deviations: Option<&crate::deviation::Deviations>,
+) -> Result<Option<Vec<f32>>> {
     let (a, scene, camera) = (&req.a, &view.scene, &view.camera);
     let mut heights = None;
     if let Some(v) = &view.top {
@@ -1163,8 +1198,17 @@ fn write_images(req: &Request, view: &View, hits: &grid::HitBuffer) -> Result<Op
         }
     } else {
         if let Some(png) = a.get("png") {
-            let colors = view.colors.as_ref().map(|p| p.colors.as_slice());
-            crate::color::write_picture(Path::new(png), hits, scene, camera, colors)?;
+            use crate::color::{ColorBy, Tint};
+            let pixels = match (&view.colors, &view.design, deviations) {
+                (Some(p), Some(d), Some(dev)) if p.by == ColorBy::Deviation => Some(d.colors(dev)),
+                _ => None,
+            };
+            let tint = match (&pixels, &view.colors) {
+                (Some(c), _) => Some(Tint::Pixels(c)),
+                (None, Some(p)) => Some(Tint::Structures(&p.colors)),
+                (None, None) => None,
+            };
+            crate::color::write_picture(Path::new(png), hits, scene, camera, tint)?;
         }
         if let Some(exr) = a.get("exr") {
             io::write_exr(Path::new(exr), hits)?;

@@ -1833,3 +1833,136 @@ fn color_by_and_pick_refuse_what_they_cannot_do() {
     assert_eq!(ct, png::ColorType::Rgb);
     assert!(rgb.chunks(3).any(|p| p[0] != p[1] || p[1] != p[2]));
 }
+
+/// Writes the box `lo`–`hi` as an ASCII STL at `path`.
+fn box_stl(path: &std::path::Path, lo: [f64; 3], hi: [f64; 3]) {
+    let m = grid::Mesh::cuboid(lo.into(), hi.into());
+    std::fs::write(path, grid::io::to_ascii_stl(&m)).unwrap();
+}
+
+/// `--design`: a 10 mm cube with a 6 × 6 pocket 5 deep, against a
+/// design whose top is at 5.5: the pocket's floor (z = 5) is a 0.5 gouge,
+/// the stock's top (z = 10) 4.5 of excess, the sides below 5.5 on the
+/// design. The JSON's extremes are those, at points of those faces; the
+/// PNG's red and blue pixels are the ones counted; a sample of pixels
+/// equals the brute force bitwise; `--pick` at the gouge says so.
+#[test]
+fn design_deviation_finds_the_gouge_and_the_excess_where_they_are() {
+    let d = tmp("design");
+    let (stock, pocket, design) = (d.join("s.stl"), d.join("p.stl"), d.join("d.stl"));
+    box_stl(&stock, [0.0; 3], [10.0; 3]);
+    box_stl(&pocket, [2.0, 2.0, 5.0], [8.0, 8.0, 11.0]);
+    box_stl(&design, [0.0; 3], [10.0, 10.0, 5.5]);
+    let png = d.join("dev.png");
+    let run = |extra: &[&str]| -> serde_json::Value {
+        let out = xtask()
+            .arg("render")
+            .arg("--stock")
+            .arg(&stock)
+            .arg("--subtract")
+            .arg(&pocket)
+            .args(["--size", "160x120", "--eye", "9,-2,24", "--target", "5,5,5"])
+            .args(["--caster", "cpu-single", "--json", "--design"])
+            .arg(&design)
+            .args(extra)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        serde_json::from_slice(&out.stdout).unwrap()
+    };
+    let v = run(&["--png", png.to_str().unwrap(), "--design-check", "400"]);
+    let dev = &v["deviation"];
+    assert_eq!(
+        v["color_by"]["by"], "deviation",
+        "--design alone colours by it"
+    );
+    assert_eq!(dev["triangles"], 12);
+    let near = |x: &serde_json::Value, want: f64| (x.as_f64().unwrap() - want).abs() < 1e-4;
+    let (g, e) = (&dev["gouge"], &dev["excess"]);
+    assert!(
+        near(&g["distance"], 0.5) && near(&g["point"][2], 5.0),
+        "{g}"
+    );
+    assert!(
+        near(&e["distance"], 4.5) && near(&e["point"][2], 10.0),
+        "{e}"
+    );
+    let check = &dev["check"];
+    assert_eq!(check["pixels"], 400);
+    assert_eq!(check["equal"], 400, "{check}");
+    let counts = &dev["pixels"];
+    let n = |k: &str| counts[k].as_u64().unwrap() as usize;
+    assert!(
+        n("gouge") > 50 && n("excess") > 1000 && n("within") > 100,
+        "{counts}"
+    );
+    assert_eq!(
+        n("gouge") + n("excess") + n("within"),
+        v["hit_pixels"].as_u64().unwrap() as usize
+    );
+    // The picture: red where gouged, blue where in excess, gray else.
+    let (rgb, _) = read_png(&png);
+    let (mut red, mut blue) = (0, 0);
+    for p in rgb.chunks(3) {
+        if p[0] > p[2] {
+            red += 1;
+        } else if p[2] > p[0] {
+            blue += 1;
+        }
+    }
+    // A pixel shaded almost black shows no colour: a few fewer than counted.
+    assert!(
+        red <= n("gouge") && red * 10 >= n("gouge") * 9,
+        "{red} red, {counts}"
+    );
+    assert!(
+        blue <= n("excess") && blue * 10 >= n("excess") * 9,
+        "{blue} blue, {counts}"
+    );
+    // Picking the gouge's pixel: the pocket's floor, 0.5 deep.
+    let (x, y) = (&g["pixel"][0], &g["pixel"][1]);
+    let p = run(&["--pick", &format!("{x},{y}")]);
+    assert_eq!(p["pick"]["structure"], 1, "{}", p["pick"]);
+    assert!(near(&p["pick"]["deviation"], -0.5), "{}", p["pick"]);
+    // Refusals, each naming what is wrong.
+    let open = d.join("open.stl");
+    let full = std::fs::read_to_string(&design).unwrap();
+    let facet = full.find("facet").unwrap();
+    let end = full[facet..].find("endfacet").unwrap() + facet + "endfacet".len();
+    std::fs::write(&open, format!("{}{}", &full[..facet], &full[end..])).unwrap();
+    let cases: [(Vec<&str>, &str); 4] = [
+        (vec!["--color-by", "deviation"], "give --design PART"),
+        (vec!["--band", "0.1"], "belongs to --design"),
+        (
+            vec!["--design", open.to_str().unwrap(), "--json"],
+            "must be a closed",
+        ),
+        (
+            vec![
+                "--design",
+                design.to_str().unwrap(),
+                "--band",
+                "-1",
+                "--json",
+            ],
+            "--band -1",
+        ),
+    ];
+    for (extra, want) in cases {
+        let out = xtask()
+            .args(["render", "menger:1", "--size", "64x48", "--png"])
+            .arg(d.join("x.png"))
+            .args(&extra)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            !out.status.success() && err.contains(want),
+            "{extra:?}: {err}"
+        );
+    }
+}

@@ -873,3 +873,102 @@ fn play_runs_the_job_to_its_end_and_pause_stops() {
     m.wait_for("no machining job");
     m.quit();
 }
+
+/// `--design` in the viewer (the device's presentation colouring by
+/// pixel): the screenshot's PNG is `render --design`'s byte for byte and
+/// the window shows the same colours within a level; `pick` at the gouge
+/// says how deep it is; `color-by off` is gray again and `color-by
+/// deviation` colours again.
+#[test]
+fn deviation_in_the_viewer_is_renders_deviation() {
+    let d = tmp("design");
+    let stl = |name: &str, lo: [f64; 3], hi: [f64; 3]| {
+        let p = d.join(name);
+        let m = grid::Mesh::cuboid(lo.into(), hi.into());
+        std::fs::write(&p, grid::io::to_ascii_stl(&m)).unwrap();
+        p.display().to_string()
+    };
+    let stock = stl("s.stl", [0.0; 3], [10.0; 3]);
+    let pocket = stl("p.stl", [2.0, 2.0, 5.0], [8.0, 8.0, 11.0]);
+    let design = stl("d.stl", [0.0; 3], [10.0, 10.0, 5.5]);
+    let args = [
+        "--stock",
+        &stock,
+        "--subtract",
+        &pocket,
+        "--design",
+        &design,
+        "--size",
+        "160x120",
+        "--eye",
+        "9,-2,24",
+        "--target",
+        "5,5,5",
+        "--caster",
+        "vk-single",
+    ];
+    let (png, exr) = (d.join("r.png"), d.join("r.exr"));
+    let out = Command::new(env!("CARGO_BIN_EXE_xtask"))
+        .arg("render")
+        .args(args)
+        .args(["--json", "--png"])
+        .arg(&png)
+        .arg("--exr")
+        .arg(&exr)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let g = &v["deviation"]["gouge"]["pixel"];
+    let mut view = Viewer::start(14, &args);
+    view.send("overlay off");
+    view.send("tool off");
+    let a = d.join("a");
+    view.shoot(&a);
+    view.send(&format!("pick {} {}", g[0], g[1]));
+    let picked = view.wait_for("pick ");
+    assert!(picked.contains("gouge 0.5000 from the design"), "{picked}");
+    let s = view.status_until("the deviation's extremes", |s| s.contains("gouge"));
+    assert!(s.contains("gouge 0.5000 excess 4.5000"), "{s}");
+    view.send("color-by tool");
+    let refused = view.wait_for("error");
+    assert!(refused.contains("no machining job"), "{refused}");
+    // Refused, it changed nothing.
+    let a2 = d.join("a2");
+    view.shoot(&a2);
+    view.send("color-by off");
+    let b = d.join("b");
+    view.shoot(&b);
+    view.send("color-by deviation");
+    let c = d.join("c");
+    view.shoot(&c);
+    view.quit();
+    let shot = |s: &Path, ext: &str| PathBuf::from(format!("{}{ext}", s.display()));
+    let want_png = std::fs::read(&png).unwrap();
+    assert_eq!(std::fs::read(shot(&a, ".png")).unwrap(), want_png);
+    assert_eq!(std::fs::read(shot(&c, ".png")).unwrap(), want_png);
+    assert_eq!(std::fs::read(shot(&a2, ".png")).unwrap(), want_png);
+    let (_, _, want) = rgb(&png);
+    let (_, _, got) = rgb(&shot(&a, "-view.png"));
+    let worst = want
+        .iter()
+        .zip(&got)
+        .map(|(x, y)| x.abs_diff(*y))
+        .max()
+        .unwrap();
+    assert!(worst <= 1, "the window differs by {worst} levels");
+    assert!(
+        got.chunks(3).any(|p| p[0] > p[2] + 20),
+        "no gouge red in the window"
+    );
+    assert!(
+        got.chunks(3).any(|p| p[2] > p[0] + 20),
+        "no excess blue in the window"
+    );
+    let (_, _, gray) = rgb(&shot(&b, "-view.png"));
+    assert!(gray.chunks(3).all(|p| p[0] == p[1] && p[1] == p[2]));
+}

@@ -339,7 +339,7 @@ const LAYERS: &[(&str, &[&[&str]])] = &[
             &["count::secondary"],
             &["count::walk"],
             &["count"],
-            &["frame"],
+            &["frame", "design"],
             &[
                 "casters::bvh",
                 "casters::counting",

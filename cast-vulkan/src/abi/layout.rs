@@ -197,6 +197,13 @@ pub const COLLECT_MODE_FINISH: u32 = 3;
 /// [`PIXEL_UNCERTAIN`] into its answer).
 pub const ENTRY_CARRY: u32 = 1 << 31;
 
+/// `PresentParams::flags` (`present.comp`): the target wants B, G, R, A
+/// bytes.
+pub const PRESENT_BGRA: u32 = 1;
+/// `PresentParams::flags`: colour each pixel by the per-pixel colours
+/// (`Presenter::set_pixel_colors`), not by its triangle's.
+pub const PRESENT_PIXEL_TINT: u32 = 2;
+
 /// The constants above as the shaders `#define` them (name, value), for
 /// the test that holds both sides equal.
 pub const SHADER_CONSTANTS: &[(&str, u64)] = &[
@@ -221,6 +228,8 @@ pub const SHADER_CONSTANTS: &[(&str, u64)] = &[
     ("PART_TABLE_BINDING", TABLE_BINDING as u64),
     ("JOINED_MAX", JOINED_MAX as u64),
     ("TABLE_LEAF", TABLE_LEAF as u64),
+    ("PRESENT_BGRA", PRESENT_BGRA as u64),
+    ("PRESENT_PIXEL_TINT", PRESENT_PIXEL_TINT as u64),
 ];
 
 macro_rules! pod {

@@ -96,6 +96,7 @@ impl Presenter {
             self.color_buf.as_ref().expect("resize").raw,
             self.depth_buf.as_ref().expect("resize").raw,
             self.text_buf.as_ref().expect("init").raw,
+            self.pixel_tint.as_ref().expect("init").raw,
         ];
         let ranges: Vec<(vk::Buffer, u64, u64)> =
             bufs.iter().map(|&b| (b, 0, vk::WHOLE_SIZE)).collect();
@@ -133,6 +134,8 @@ impl Presenter {
     /// `present.comp`'s parameters for `camera` at `scale`.
     fn present_params(&self, camera: &Camera, scale: u32) -> PresentParams {
         let frame = camera.frame();
+        let s = scale.max(1);
+        let px = u64::from(self.width.div_ceil(s)) * u64::from(self.height.div_ceil(s));
         PresentParams {
             f: [frame.f.x, frame.f.y, frame.f.z, frame.th].map(|x| x as f32),
             r: [frame.r.x, frame.r.y, frame.r.z, frame.aspect].map(|x| x as f32),
@@ -140,7 +143,12 @@ impl Presenter {
             size: [self.width, self.height],
             text_size: self.text_size,
             far_plane: camera.far as f32,
-            flags: if self.bgra() { PRESENT_BGRA } else { 0 },
+            flags: if self.bgra() { PRESENT_BGRA } else { 0 }
+                | if self.pixel_tints >= px {
+                    PRESENT_PIXEL_TINT
+                } else {
+                    0
+                },
             normal_count: self.normal_count,
             scale,
         }

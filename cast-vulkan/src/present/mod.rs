@@ -40,7 +40,7 @@ mod frame;
 mod params;
 mod setup;
 
-pub use params::{overlay_params, OverlayParams, PresentParams, PRESENT_BGRA};
+pub use params::{overlay_params, OverlayParams, PresentParams, PRESENT_BGRA, PRESENT_PIXEL_TINT};
 
 /// What a [`Presenter::present`] did.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -94,6 +94,10 @@ pub struct Presenter {
     normal_count: u32,
     /// `set_colors`'s colours by structure (empty: gray).
     colors: Vec<[f32; 3]>,
+    /// `set_pixel_colors`'s packed colours (one dummy word when none).
+    pixel_tint: Option<Buffer>,
+    /// How many pixels they colour (0: none; the triangles' colours).
+    pixel_tints: u64,
     mesh: Option<Buffer>,
     mesh_vertices: u32,
     mesh_color: [f32; 3],
@@ -159,6 +163,48 @@ impl Presenter {
             drop(old);
         }
         self.normal_count = n as u32;
+        Ok(())
+    }
+
+    /// Colours the shading by pixel, in place of [`Presenter::set_colors`]'s
+    /// colours by structure: `colors[k]` for pixel `k` of the cast (row by
+    /// row, at the cast's size: a frame whose cast has more pixels is
+    /// coloured by structure instead), taken in 8 bits a channel, white
+    /// keeping the gray; `None`: by structure again.
+    pub fn set_pixel_colors(
+        &mut self,
+        gpu: &mut Gpu,
+        colors: Option<&[[f32; 3]]>,
+    ) -> Result<(), VkError> {
+        let packed: Vec<u32> = match colors {
+            Some(c) => c.iter().map(|&c| pack_color(c)).collect(),
+            None => Vec::new(),
+        };
+        let bytes: &[u8] = if packed.is_empty() {
+            &[0u8; 4]
+        } else {
+            bytemuck::cast_slice(&packed)
+        };
+        let fits = self
+            .pixel_tint
+            .as_ref()
+            .is_some_and(|b| b.size >= bytes.len() as u64);
+        if !fits {
+            if let Some(old) = self.pixel_tint.take() {
+                drop(old);
+            }
+            self.pixel_tint = Some(gpu.dev.buffer(
+                "pixel colours",
+                (bytes.len() as u64).max(256),
+                vk::BufferUsageFlags::STORAGE_BUFFER,
+                Memory::Upload,
+            )?);
+        }
+        let mut b = self.pixel_tint.take().expect("made");
+        let r = gpu.dev.write(&mut b, bytes);
+        self.pixel_tint = Some(b);
+        r?;
+        self.pixel_tints = packed.len() as u64;
         Ok(())
     }
 

@@ -22,7 +22,7 @@ pub struct PresentParams {
     pub text_size: [u32; 2],
     /// The far plane.
     pub far_plane: f32,
-    /// [`PRESENT_BGRA`].
+    /// [`PRESENT_BGRA`], [`PRESENT_PIXEL_TINT`].
     pub flags: u32,
     /// Triangles with a normal in the normal buffer.
     pub normal_count: u32,
@@ -31,8 +31,7 @@ pub struct PresentParams {
     pub scale: u32,
 }
 
-/// [`PresentParams::flags`]: the target wants B, G, R, A bytes.
-pub const PRESENT_BGRA: u32 = 1;
+pub use crate::abi::layout::{PRESENT_BGRA, PRESENT_PIXEL_TINT};
 
 /// The overlay shaders' push constants (`OverlayParams`).
 #[repr(C)]

@@ -119,6 +119,8 @@ impl Presenter {
             text_buf: None,
             text_size: [0, 0],
             normals: None,
+            pixel_tint: None,
+            pixel_tints: 0,
             normal_count: 0,
             colors: Vec::new(),
             mesh: None,
@@ -154,7 +156,7 @@ impl Presenter {
                 )?;
             }
             let stages = vk::ShaderStageFlags::COMPUTE | vk::ShaderStageFlags::FRAGMENT;
-            self.set_layout = storage_set_layout(&d, 5, stages)?;
+            self.set_layout = storage_set_layout(&d, 6, stages)?;
             let layouts = [self.set_layout];
             let shade_pc = [vk::PushConstantRange::default()
                 .stage_flags(vk::ShaderStageFlags::COMPUTE)
@@ -180,14 +182,16 @@ impl Presenter {
                     None,
                 ),
             )?;
-            one_set(&d, self.set_layout, 5, &mut self.desc_pool, &mut self.set)?;
+            one_set(&d, self.set_layout, 6, &mut self.desc_pool, &mut self.set)?;
             self.render_pass = self.make_render_pass(&d)?;
             self.shade = self.make_shade(&d)?;
             self.overlay = self.make_overlay(&d)?;
         }
-        // Nothing to shade with yet: one dummy normal, an empty text.
+        // Nothing to shade with yet: one dummy normal, an empty text, no
+        // pixel colours.
         self.set_text(gpu, 0, 0, &[])?;
         self.normals = Some(gpu.dev.upload("normals", &[0u8; 16])?);
+        self.set_pixel_colors(gpu, None)?;
         Ok(())
     }
 

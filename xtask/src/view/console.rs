@@ -23,7 +23,8 @@ commands:
   reset                   the scene's camera again
   overlay on|off          the text overlay
   tool on|off             the overlay mesh (the last added volume or --overlay)
-  color-by KIND|off       colour by volume, or a job's tool, line, operation or rapid
+  color-by KIND|off       colour by volume, a job's tool, line, operation or rapid,
+                          or deviation from --design
   pick X Y                what made the surface pixel X,Y shows (a click does the same)
   goto LINE|P%|end        a machining job after program line LINE (or P % of the program)
   step [N]                N program lines on (default 1; negative: back)

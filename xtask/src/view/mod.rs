@@ -15,7 +15,7 @@ mod playback;
 pub mod text;
 
 use crate::args::{self, Args, Arity};
-use crate::color::{paint, palette, write_picture, ColorBy};
+use crate::color::{paint, palette, write_picture, ColorBy, Tint};
 use crate::progress::Progress;
 use crate::render::{camera, load_scene_job, median, ms, resolution};
 use anyhow::{anyhow, bail, Context, Result};
@@ -320,6 +320,8 @@ struct Timing {
     present_ms: f64,
     /// Volumes added before the frame and their update time, ms.
     update_ms: f64,
+    /// `color-by deviation`: the distances of the frame's points, ms.
+    deviation_ms: f64,
 }
 
 /// The software presentation (no usable Vulkan): the window's pixels
@@ -461,6 +463,10 @@ struct Viewer {
     color_by: Option<ColorBy>,
     /// Its colour of each structure.
     colors: Option<Vec<[f32; 3]>>,
+    /// `--design`: the part to compare with (`color-by deviation`).
+    design: Option<crate::deviation::DesignView>,
+    /// By deviation: the last cast's distances and colours, per pixel.
+    deviation: Option<(crate::deviation::Deviations, Vec<[f32; 3]>)>,
     /// Where the mouse button went down (a release there is a click).
     press_at: Option<PhysicalPosition<f64>>,
     /// The program line `goto` or `step` went to (else the last added
@@ -487,6 +493,10 @@ enum MeshKey {
     Tool(u32, [u64; 3]),
 }
 
+/// `color-by deviation` without a design.
+const NO_DESIGN: &str =
+    "color-by deviation compares with a design: start the viewer with --design PART";
+
 /// A frame time the mouse still feels as immediate, ms.
 const INTERACTIVE_MS: f64 = 40.0;
 /// Without motion for this long, the image is cast at full resolution.
@@ -505,7 +515,12 @@ fn interactive_scale(full_ms: f64) -> u32 {
 pub fn run(argv: &[String]) -> Result<()> {
     let a = Args::parse(
         argv,
-        &args::flags(&[FLAGS, args::SCENE_FLAGS, args::CAMERA_FLAGS]),
+        &args::flags(&[
+            FLAGS,
+            args::SCENE_FLAGS,
+            args::CAMERA_FLAGS,
+            crate::deviation::FLAGS,
+        ]),
     )?;
     let threads: usize = match a.parse_opt::<usize>("threads")? {
         Some(0) => bail!("--threads must be at least 1"),
@@ -513,7 +528,14 @@ pub fn run(argv: &[String]) -> Result<()> {
         None => std::thread::available_parallelism().map_or(1, |n| n.get()),
     };
     let (scene, job) = load_scene_job(&a)?;
-    let color_by = a.get("color-by").map(ColorBy::parse).transpose()?;
+    let design = crate::deviation::DesignView::load(&a, &scene)?;
+    let color_by = match (a.get("color-by"), &design) {
+        (None, Some(_)) => Some(ColorBy::Deviation),
+        (c, _) => c.map(ColorBy::parse).transpose()?,
+    };
+    if color_by == Some(ColorBy::Deviation) && design.is_none() {
+        bail!("{NO_DESIGN}");
+    }
     let colors = match color_by {
         Some(by) => Some(palette(by, scene.structure_count(), job.as_ref())?.0),
         None => None,
@@ -609,6 +631,8 @@ pub fn run(argv: &[String]) -> Result<()> {
         job,
         color_by,
         colors,
+        design,
+        deviation: None,
         press_at: None,
         line: None,
         pos: None,
@@ -686,6 +710,10 @@ impl Viewer {
     }
 
     fn status_line(&self) -> String {
+        let deviation = match &self.deviation {
+            Some((d, _)) => format!(" | {}", d.describe()),
+            None => String::new(),
+        };
         format!(
             "{} {} | cast {:.2} ms | frame {:.1} ms | present {:.2} ms | {} | {}/{} volumes | eye {:.4},{:.4},{:.4} | {}x{} at 1/{} | {} casts",
             self.caster,
@@ -703,7 +731,7 @@ impl Viewer {
             self.camera.height,
             self.scale,
             self.frames
-        )
+        ) + &deviation
     }
 
     fn text_lines(&self) -> Vec<String> {
@@ -730,6 +758,9 @@ impl Viewer {
                 "replaying {n} per frame  update {:.2} ms",
                 self.timing.update_ms
             ));
+        }
+        if let Some((d, _)) = &self.deviation {
+            v.push(format!("design: {}", d.describe()));
         }
         // A job: the line reached and its neighbours.
         if let (Some(j), Some(l)) = (&self.job, self.current_line()) {
@@ -971,8 +1002,11 @@ impl Viewer {
                     );
                 }
                 let hits = self.last_hits()?;
-                let v =
+                let mut v =
                     crate::pick::pick(&self.world.scene, self.job.as_ref(), &cam, &hits, (x, y));
+                if let Some((dev, _)) = &self.deviation {
+                    crate::pick::add_deviation(&mut v, dev, &hits, (x, y));
+                }
                 println!("{}", crate::pick::describe(&v));
             }
             Command::Goto(g) => {
@@ -1096,10 +1130,23 @@ impl Viewer {
     /// none), on the presenter too; an error (a colour a scene cannot
     /// have) changes nothing.
     fn recolor(&mut self) -> Result<()> {
+        let by_pixel = self.color_by == Some(ColorBy::Deviation);
+        if by_pixel && self.design.is_none() {
+            bail!("{NO_DESIGN}");
+        }
         let colors = match self.color_by {
             Some(by) => Some(palette(by, self.world.scene.structure_count(), self.job.as_ref())?.0),
             None => None,
         };
+        if !by_pixel && self.deviation.take().is_some() {
+            if let (Some(g), Some(p)) = (self.gpu.as_mut(), self.presenter.as_mut()) {
+                p.set_pixel_colors(g, None)?;
+            }
+        }
+        if by_pixel && self.deviation.is_none() {
+            // The distances come with the next cast.
+            self.needs_cast = true;
+        }
         self.colors = colors;
         if let (Some(g), Some(p)) = (self.gpu.as_mut(), self.presenter.as_mut()) {
             p.set_colors(g, &self.world.scene, self.colors.as_deref())?;
@@ -1141,8 +1188,12 @@ impl Viewer {
             std::fs::create_dir_all(d).with_context(|| format!("creating {}", d.display()))?;
         }
         // As `render --png` writes it (with `--color-by`, in colour).
-        let colors = self.colors.as_deref();
-        write_picture(&png, &hits, &self.world.scene, &self.camera, colors)?;
+        let tint = match (&self.deviation, &self.colors) {
+            (Some((_, c)), _) if c.len() == hits.len() => Some(Tint::Pixels(c)),
+            (_, Some(c)) => Some(Tint::Structures(c)),
+            _ => None,
+        };
+        write_picture(&png, &hits, &self.world.scene, &self.camera, tint)?;
         io::write_exr(&exr, &hits)?;
         let (rgba, (w, h)) = match &self.soft {
             Some(soft) => (soft.view.clone(), soft.size),
@@ -1267,9 +1318,10 @@ impl Viewer {
             let rgb = match &self.hits {
                 Some(h) => {
                     let gray = h.shade(&self.world.scene, &small);
-                    match &self.colors {
-                        Some(c) => paint(h, &gray, c),
-                        None => gray.iter().flat_map(|&g| [g, g, g]).collect(),
+                    match (&self.deviation, &self.colors) {
+                        (Some((_, c)), _) if c.len() == h.len() => paint(h, &gray, Tint::Pixels(c)),
+                        (_, Some(c)) => paint(h, &gray, Tint::Structures(c)),
+                        _ => gray.iter().flat_map(|&g| [g, g, g]).collect(),
                     }
                 }
                 None => Vec::new(),
@@ -1393,6 +1445,37 @@ impl Viewer {
             self.on_device = None;
         }
         self.timing.frame_ms = t.elapsed().as_secs_f64() * 1e3;
+        self.measure_deviation(&camera)
+    }
+
+    /// By deviation: the distances of the frame just cast (read back from
+    /// the device where it stayed there) and their colours, handed to the
+    /// presenter.
+    fn measure_deviation(&mut self, camera: &Camera) -> Result<()> {
+        let Some(d) = self
+            .design
+            .as_ref()
+            .filter(|_| self.color_by == Some(ColorBy::Deviation))
+        else {
+            return Ok(());
+        };
+        let t = Instant::now();
+        let read;
+        let hits = match (&self.hits, &mut self.gpu) {
+            (Some(h), _) => h,
+            (None, Some(g)) => {
+                read = g.read_hits(camera)?;
+                &read
+            }
+            (None, None) => return Ok(()),
+        };
+        let dev = d.measure(hits, camera, self.threads);
+        let colors = d.colors(&dev);
+        if let (Some(g), Some(p)) = (self.gpu.as_mut(), self.presenter.as_mut()) {
+            p.set_pixel_colors(g, Some(&colors))?;
+        }
+        self.deviation = Some((dev, colors));
+        self.timing.deviation_ms = ms(t);
         Ok(())
     }
 

@@ -20,6 +20,11 @@
 #   bash bench/gpu/run.sh ortho     orthographic views: the jobs' height maps (top view,
 #                                   1024 pixels along the stock) on vk-single against
 #                                   cpu-single f64, menger:5 from above (~3 min)
+#   bash bench/gpu/run.sh watch     watching a job: finish15k against its 1 M-triangle
+#                                   design at 1024x768 (scenes/jobs/make_design.py;
+#                                   needs python3), pocket6k replayed a volume a frame
+#                                   (playback's frames), the quick rows of both
+#                                   builds (~5 min)
 #
 # The Vulkan loader comes from the .debs in .gl/ (bench/gpu/README.md).
 set -u
@@ -136,8 +141,31 @@ ortho)
     CMD=render
     rm -f "$OUT/ref.exr"
     ;;
+watch)
+    D=/tmp/finish15k-design.stl
+    if python3 scenes/jobs/make_design.py "$D" >>"$OUT/stderr.log" 2>&1; then
+        F=bench/scenes/finish15k.toml
+        run "finish15k design, checked" 300 $F --size 1024x768 --caster vk-single --design "$D" --design-check 2000 --threads "$THREADS"
+        for k in 1 2; do
+            run "finish15k design ($k)" 300 $F --size 1024x768 --caster vk-single --design "$D" --threads "$THREADS"
+        done
+        run "finish15k design, 8 threads" 300 $F --size 1024x768 --caster vk-single --design "$D" --threads 8
+        rm -f "$D"
+    else
+        echo '{"label":"finish15k design","r":{"error":"no python3 to write the design"}}' >>"$OUT/results.jsonl"
+    fi
+    J="--gcode scenes/jobs/pocket6k.nc --tools scenes/jobs/tools.toml"
+    for s in 1280x800 640x480; do
+        run "pocket6k 1 a frame, $s" 300 $J --size $s --caster vk-single --animate 1 --animate-from 20000 --no-readback
+    done
+    for b in base new; do
+        X=.gpu/xtask
+        if [ $b = base ]; then X=.gpu/xtask-base; fi
+        quick_rows "$b"
+    done
+    ;;
 *)
-    echo "unknown mode $MODE (quick, full, ab, build, jobs, ortho)"
+    echo "unknown mode $MODE (quick, full, ab, build, jobs, ortho, watch)"
     exit 2
     ;;
 esac
@@ -180,6 +208,17 @@ for row in rows:
         cast = r['cast_ms'] / r['batches']
     build = (r.get('load_ms') or 0) + (r.get('build_ms') or 0)
     print(f"{row['label']:<34} {cast if cast is not None else float('nan'):9.3f} {f('cast_ms_min', '%8.3f')} {f('wrong_pixels', '%6d')} {f('recast_rays', '%7d')} {vps:>10} {lat:>10} {build:9.0f} {f('classify_ms', '%8.0f')} {f('flatten_ms', '%8.0f')} {f('upload_ms', '%7.0f')}")
+for row in rows:
+    r = row["r"]
+    if r.get("batch_size") == 1 and r.get("batches"):
+        n = r["batches"]
+        print(f"{row['label']:<34} a frame: classify {r['classify_ms']/n:.2f} + update {r['update_ms']/n:.2f} + cast {r['cast_ms']/n:.2f} ms, {r['volumes_per_s_wall']:.0f} volumes/s")
+    d = r.get("deviation")
+    if d:
+        c = d.get("check")
+        chk = f", {c['equal']}/{c['pixels']} equal to the brute force" if c else ""
+        g, e = d.get("gouge") or {}, d.get("excess") or {}
+        print(f"{row['label']:<34} deviation {d['ms']:.1f} ms ({d['threads']} threads, {d['triangles']} triangles, tree {d['tree_ms']:.0f} ms, load {d['load_ms']:.0f} ms){chk}; gouge {g.get('distance', 0):.4f}, excess {e.get('distance', 0):.4f}")
 for row in rows:
     t = row["r"].get("truth")
     if t:

@@ -31,6 +31,137 @@ pub struct Changes {
     pub cells: Vec<u32>,
 }
 
+/// A merge of volumes as a change of the grid, both ways: the cells its
+/// volumes changed and the column tops, before and after, so that
+/// [`ClassifiedGrid::undo`] takes the volumes out again and
+/// [`ClassifiedGrid::redo`] puts them back without classifying them (a
+/// playback's jumps, back and forth, without a replay).
+#[derive(Clone, Debug, Default)]
+pub struct Delta {
+    /// Structures merged before and after.
+    volumes: (u32, u32),
+    /// The structures found overlapping themselves by the merge.
+    overlapping: Vec<u32>,
+    ref_count: (usize, usize),
+    /// Each cell the volumes could change (inside one of them, or on its
+    /// surface, and not outside before), before.
+    old: Vec<(u32, Class, Vec<u32>)>,
+    /// The same cells after.
+    new: Vec<(Class, Vec<u32>)>,
+    /// The tops of the columns under the volumes: (column, before, after).
+    tops: Vec<(u32, u32, u32)>,
+}
+
+impl Delta {
+    /// The structures merged before: what [`ClassifiedGrid::undo`] returns
+    /// the grid to.
+    pub fn start(&self) -> u32 {
+        self.volumes.0
+    }
+
+    /// The structures merged after: what [`ClassifiedGrid::redo`] brings
+    /// the grid to.
+    pub fn end(&self) -> u32 {
+        self.volumes.1
+    }
+
+    /// Host bytes held.
+    pub fn bytes(&self) -> usize {
+        std::mem::size_of::<Self>()
+            + self.old.capacity() * std::mem::size_of::<(u32, Class, Vec<u32>)>()
+            + self.new.capacity() * std::mem::size_of::<(Class, Vec<u32>)>()
+            + self.old.iter().map(|c| c.2.capacity() * 4).sum::<usize>()
+            + self.new.iter().map(|c| c.1.capacity() * 4).sum::<usize>()
+            + self.tops.capacity() * 12
+            + self.overlapping.capacity() * 4
+    }
+}
+
+/// Cells and columns met already (bit sets).
+struct Seen {
+    cells: Vec<u64>,
+    columns: Vec<u64>,
+}
+
+impl Seen {
+    fn new(cells: usize, columns: usize) -> Self {
+        Seen {
+            cells: vec![0; cells.div_ceil(64)],
+            columns: vec![0; columns.div_ceil(64)],
+        }
+    }
+
+    /// Whether `bit` is met for the first time (marking it).
+    fn first(set: &mut [u64], bit: u32) -> bool {
+        let (w, b) = ((bit / 64) as usize, 1u64 << (bit % 64));
+        let new = set[w] & b == 0;
+        set[w] |= b;
+        new
+    }
+
+    fn cell(&mut self, c: u32) -> bool {
+        Self::first(&mut self.cells, c)
+    }
+
+    fn column(&mut self, c: u32) -> bool {
+        Self::first(&mut self.columns, c)
+    }
+}
+
+/// [`Delta`] while it is recorded: the cells and columns saved so far.
+struct Recording<'a> {
+    delta: &'a mut Delta,
+    seen: Seen,
+    /// The length of the grid's overlapping list before.
+    overlapping: usize,
+}
+
+impl Recording<'_> {
+    /// Saves what `vc` can change in `g`, where not saved yet.
+    fn save(&mut self, g: &ClassifiedGrid, vc: &VolumeClasses) {
+        let shape = &g.shape;
+        let mut keep = |c: usize, delta: &mut Delta| {
+            if g.classes[c] != Class::Outside && self.seen.cell(c as u32) {
+                delta.old.push((c as u32, g.classes[c], g.refs[c].clone()));
+            }
+        };
+        for (l, &c) in vc.classes.iter().enumerate() {
+            if c == Class::Inside {
+                keep(vc.global(shape, l), self.delta);
+            }
+        }
+        for &(c, _) in &vc.surface {
+            keep(c as usize, self.delta);
+        }
+        let nx = shape.dims[0];
+        for y in vc.lo[1]..vc.lo[1] + vc.size[1] {
+            for x in vc.lo[0]..vc.lo[0] + vc.size[0] {
+                let col = x + nx * y;
+                if self.seen.column(col) {
+                    let top = g.tops[col as usize];
+                    self.delta.tops.push((col, top, top));
+                }
+            }
+        }
+    }
+
+    /// The saved cells' and columns' values after the merge.
+    fn finish(self, g: &ClassifiedGrid) {
+        let d = self.delta;
+        d.new = d
+            .old
+            .iter()
+            .map(|&(c, _, _)| (g.classes[c as usize], g.refs[c as usize].clone()))
+            .collect();
+        for t in &mut d.tops {
+            t.2 = g.tops[t.0 as usize];
+        }
+        d.volumes.1 = g.volumes;
+        d.ref_count.1 = g.ref_count;
+        d.overlapping = g.overlapping[self.overlapping..].to_vec();
+    }
+}
+
 /// Counts over the classified grid.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct Stats {
@@ -193,7 +324,135 @@ impl ClassifiedGrid {
         threads: usize,
         progress: &(dyn Fn(f64) + Sync),
     ) -> Changes {
-        self.add(scene, ids, threads, progress, true)
+        self.add(scene, ids, threads, progress, true, None)
+    }
+
+    /// [`Self::add_volumes`], also returning the merge as a [`Delta`], for
+    /// [`Self::undo`] and [`Self::redo`].
+    pub fn add_volumes_recorded(
+        &mut self,
+        scene: &Scene,
+        ids: std::ops::Range<u32>,
+        threads: usize,
+    ) -> (Changes, Delta) {
+        let mut delta = Delta {
+            volumes: (self.volumes, self.volumes),
+            ref_count: (self.ref_count, self.ref_count),
+            ..Delta::default()
+        };
+        let changes = self.add(scene, ids, threads, &|_| {}, true, Some(&mut delta));
+        (changes, delta)
+    }
+
+    /// Takes out the volumes whose merge `delta` recorded: the grid is
+    /// again what it was before that merge (classes, references, column
+    /// tops), provided it is what the merge made (every later merge undone
+    /// first, latest first). Returns the cells it changed.
+    pub fn undo(&mut self, delta: &Delta) -> Changes {
+        let mut cells = Vec::with_capacity(delta.old.len());
+        for (c, class, refs) in &delta.old {
+            cells.extend(self.set_cell(*c, *class, refs));
+        }
+        for &(col, top, _) in &delta.tops {
+            self.tops[col as usize] = top;
+        }
+        self.volumes = delta.volumes.0;
+        let n = self.overlapping.len() - delta.overlapping.len();
+        self.overlapping.truncate(n);
+        self.ref_count = delta.ref_count.0;
+        cells.sort_unstable();
+        Changes { cells }
+    }
+
+    /// Puts back the volumes whose merge `delta` recorded, without
+    /// classifying them: the grid is what the merge made, provided it is
+    /// what the merge started from. Returns the cells it changed.
+    pub fn redo(&mut self, delta: &Delta) -> Changes {
+        let mut cells = Vec::with_capacity(delta.new.len());
+        for ((c, _, _), (class, refs)) in delta.old.iter().zip(&delta.new) {
+            cells.extend(self.set_cell(*c, *class, refs));
+        }
+        for &(col, _, top) in &delta.tops {
+            self.tops[col as usize] = top;
+        }
+        self.volumes = delta.volumes.1;
+        self.overlapping.extend_from_slice(&delta.overlapping);
+        self.ref_count = delta.ref_count.1;
+        cells.sort_unstable();
+        Changes { cells }
+    }
+
+    /// [`Self::undo`] of a chain of deltas (each ending where the next
+    /// begins, the last where the grid is), latest first, in one pass:
+    /// each cell and column is written once, with its value before the
+    /// earliest delta that saved it.
+    pub fn undo_chain(&mut self, chain: &[Delta]) -> Changes {
+        let Some(first) = chain.first() else {
+            return Changes::default();
+        };
+        let mut seen = Seen::new(self.classes.len(), self.tops.len());
+        let mut cells = Vec::new();
+        for d in chain {
+            for (c, class, refs) in &d.old {
+                if seen.cell(*c) {
+                    cells.extend(self.set_cell(*c, *class, refs));
+                }
+            }
+            for &(col, top, _) in &d.tops {
+                if seen.column(col) {
+                    self.tops[col as usize] = top;
+                }
+            }
+        }
+        self.volumes = first.volumes.0;
+        let dropped: usize = chain.iter().map(|d| d.overlapping.len()).sum();
+        self.overlapping.truncate(self.overlapping.len() - dropped);
+        self.ref_count = first.ref_count.0;
+        cells.sort_unstable();
+        Changes { cells }
+    }
+
+    /// [`Self::redo`] of a chain of deltas (each ending where the next
+    /// begins, the first where the grid is), in one pass: each cell and
+    /// column is written once, with its value after the latest delta that
+    /// saved it.
+    pub fn redo_chain(&mut self, chain: &[Delta]) -> Changes {
+        let Some(last) = chain.last() else {
+            return Changes::default();
+        };
+        let mut seen = Seen::new(self.classes.len(), self.tops.len());
+        let mut cells = Vec::new();
+        for d in chain.iter().rev() {
+            for ((c, _, _), (class, refs)) in d.old.iter().zip(&d.new) {
+                if seen.cell(*c) {
+                    cells.extend(self.set_cell(*c, *class, refs));
+                }
+            }
+            for &(col, _, top) in &d.tops {
+                if seen.column(col) {
+                    self.tops[col as usize] = top;
+                }
+            }
+        }
+        self.volumes = last.volumes.1;
+        for d in chain {
+            self.overlapping.extend_from_slice(&d.overlapping);
+        }
+        self.ref_count = last.ref_count.1;
+        cells.sort_unstable();
+        Changes { cells }
+    }
+
+    /// Sets cell `c`; `Some(c)` if that changed it.
+    fn set_cell(&mut self, c: u32, class: Class, refs: &[u32]) -> Option<u32> {
+        let i = c as usize;
+        if self.classes[i] == class && self.refs[i] == refs {
+            return None;
+        }
+        self.classes[i] = class;
+        self.refs[i].clear();
+        self.refs[i].extend_from_slice(refs);
+        Some(c)
     }
 
     /// [`Self::add_volumes_with_progress`] without the change list: the
@@ -207,7 +466,7 @@ impl ClassifiedGrid {
         threads: usize,
         progress: &(dyn Fn(f64) + Sync),
     ) {
-        self.add(scene, ids, threads, progress, false);
+        self.add(scene, ids, threads, progress, false, None);
     }
 
     fn add(
@@ -217,8 +476,14 @@ impl ClassifiedGrid {
         threads: usize,
         progress: &(dyn Fn(f64) + Sync),
         record: bool,
+        delta: Option<&mut Delta>,
     ) -> Changes {
         let threads = threads.max(1);
+        let mut recording = delta.map(|delta| Recording {
+            delta,
+            seen: Seen::new(self.classes.len(), self.tops.len()),
+            overlapping: self.overlapping.len(),
+        });
         let mut changed = Vec::new();
         let total = ids.len().max(1);
         // Batches bound the memory of classified-but-unmerged volumes, and
@@ -260,9 +525,17 @@ impl ClassifiedGrid {
                         .expect("volume classified")
                 })
                 .collect();
+            if let Some(r) = &mut recording {
+                for vc in &batch {
+                    r.save(self, vc);
+                }
+            }
             changed.extend(self.merge_batch(&batch, threads, record).cells);
             progress((end - ids.start) as f64 / total as f64);
             start = end;
+        }
+        if let Some(r) = recording {
+            r.finish(self);
         }
         changed.sort_unstable();
         changed.dedup();

@@ -75,7 +75,7 @@
 mod classified;
 mod volume;
 
-pub use classified::{merge, Changes, ClassifiedGrid, Stats};
+pub use classified::{merge, Changes, ClassifiedGrid, Delta, Stats};
 pub use volume::{classify_volume, VolumeClasses};
 
 /// The class of a cell with respect to one volume, or of the scene.

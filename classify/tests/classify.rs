@@ -351,3 +351,74 @@ fn a_volume_that_overlaps_itself_is_found() {
         );
     }
 }
+
+/// Two grids hold the same classes, references and counts (the bytes
+/// they hold may differ: a list's spare room).
+fn assert_same(a: &ClassifiedGrid, b: &ClassifiedGrid, what: &str) {
+    use grid::CellRefs;
+    assert_eq!(a.classes(), b.classes(), "{what}: classes");
+    for c in 0..a.grid_shape().cell_count() {
+        assert_eq!(a.cell_refs(c), b.cell_refs(c), "{what}: cell {c}");
+    }
+    let counts = |g: &ClassifiedGrid| classify::Stats {
+        bytes: 0,
+        ..g.stats()
+    };
+    assert_eq!(counts(a), counts(b), "{what}: stats");
+}
+
+/// Undoing merges, latest first, gives back each earlier grid exactly,
+/// naming exactly the cells it changed; redoing them, earliest first,
+/// gives each later grid again; merging the volumes again after undoing
+/// gives the grid of merging them once (the column tops came back too:
+/// tops too low would skip cells the second time).
+#[test]
+fn undo_and_redo_move_between_merges_exactly() {
+    use grid::CellRefs;
+    for spec in ["random:40:4", "drill:30:2"] {
+        let scene = generate(spec).unwrap();
+        let shape = GridBuilder::new(&scene).shape().unwrap();
+        let n = scene.structure_count() as u32;
+        let mut full = ClassifiedGrid::new(&scene, shape);
+        full.add_volumes(&scene, 1..n, 2);
+        let mut cg = ClassifiedGrid::new(&scene, shape);
+        cg.add_volumes(&scene, 1..10, 2);
+        let mut states = vec![cg.clone()];
+        let mut deltas = Vec::new();
+        for (k, (a, b)) in [(10, 11), (11, 25), (25, n)].into_iter().enumerate() {
+            let (_, d) = cg.add_volumes_recorded(&scene, a..b, 1 + 2 * (k % 2));
+            assert_eq!((d.start(), d.end()), (a, b));
+            assert!(d.bytes() > 0);
+            deltas.push(d);
+            states.push(cg.clone());
+        }
+        assert_same(&cg, &full, spec);
+        let differ = |x: &ClassifiedGrid, y: &ClassifiedGrid| -> Vec<u32> {
+            (0..shape.cell_count())
+                .filter(|&c| x.class(c) != y.class(c) || x.cell_refs(c) != y.cell_refs(c))
+                .map(|c| c as u32)
+                .collect()
+        };
+        for (k, d) in deltas.iter().enumerate().rev() {
+            let ch = cg.undo(d);
+            assert_same(&cg, &states[k], &format!("{spec}: undone to {k}"));
+            assert_eq!(ch.cells, differ(&states[k + 1], &states[k]), "{spec}");
+        }
+        for (k, d) in deltas.iter().enumerate() {
+            let ch = cg.redo(d);
+            assert_same(&cg, &states[k + 1], &format!("{spec}: redone to {}", k + 1));
+            assert_eq!(ch.cells, differ(&states[k], &states[k + 1]), "{spec}");
+        }
+        // A chain at once: every delta undone, then redone, in one pass
+        // each (every cell written once), to the same grids.
+        let ch = cg.undo_chain(&deltas);
+        assert_same(&cg, &states[0], &format!("{spec}: chain undone"));
+        assert_eq!(ch.cells, differ(&states[3], &states[0]), "{spec}");
+        let ch = cg.redo_chain(&deltas[..2]);
+        assert_same(&cg, &states[2], &format!("{spec}: chain redone"));
+        assert_eq!(ch.cells, differ(&states[0], &states[2]), "{spec}");
+        cg.undo_chain(&deltas[..2]);
+        cg.add_volumes(&scene, 10..n, 3);
+        assert_same(&cg, &full, &format!("{spec}: merged again"));
+    }
+}

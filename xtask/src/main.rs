@@ -196,8 +196,8 @@ commands:
       render --pick; a machining job plays by program line (console: goto
       LINE|P%|end, step [N], play, pause, speed N|real: moves a second or
       the feed rates' real time; the overlay shows the line and its
-      neighbours, the tool is drawn where the program is; back from
-      snapshots, not from the start); --no-text, --validation (the Vulkan
+      neighbours, the tool is drawn where the program is; jumps undo or
+      redo the recorded merges, no replay); --no-text, --validation (the Vulkan
       validation layer).
   Limits (checked before anything is allocated; beyond them an error):
       input files 2 GiB; images 8192 x 8192 pixels (command line, scene

@@ -773,9 +773,9 @@ fn pick_in_the_viewer_is_renders_pick_and_a_click_picks() {
 }
 
 /// Playback by program line: `goto end` shows the whole job (render's
-/// picture, byte for byte); a line reached going back (a snapshot
-/// restored, merged forward from there) and the same line reached going
-/// forward give the same hit buffer; `step` moves a line and says where it
+/// picture, byte for byte); a line reached going back (deltas undone,
+/// the rest merged forward) and the same line reached going forward give
+/// the same hit buffer; `step` moves a line and says where it
 /// is; goto refuses what is not a line.
 #[test]
 fn goto_and_step_play_the_program_forward_and_back_exactly() {
@@ -971,4 +971,55 @@ fn deviation_in_the_viewer_is_renders_deviation() {
     );
     let (_, _, gray) = rgb(&shot(&b, "-view.png"));
     assert!(gray.chunks(3).all(|p| p[0] == p[1] && p[1] == p[2]));
+}
+
+/// Steps back from the whole job undo the last merges on the device's
+/// live scene (no upload): the picture equals the one reached going
+/// forward from the stock to the same line by redoing them, and going
+/// forward again equals the whole job.
+#[test]
+fn a_step_back_undoes_the_last_volumes_on_the_device_exactly() {
+    let d = tmp("undo");
+    let job = concat!(env!("CARGO_MANIFEST_DIR"), "/../scenes/jobs/bracket.toml");
+    let args = [job, "--size", "120x90", "--caster", "vk-single"];
+    let mut v = Viewer::start(15, &args);
+    v.send("overlay off");
+    v.send("tool off");
+    let end = d.join("end");
+    v.shoot(&end);
+    v.send("step -3");
+    let said = v.wait_for("at line ");
+    assert!(said.contains("deltas undone"), "{said}");
+    let line: usize = said["at line ".len()..]
+        .split(' ')
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap();
+    let back = d.join("back");
+    v.shoot(&back);
+    v.send("goto 0");
+    let said = v.wait_for("at line ");
+    assert!(
+        said.contains("deltas undone") && !said.contains("merged"),
+        "{said}"
+    );
+    v.send(&format!("goto {line}"));
+    let said = v.wait_for("at line ");
+    assert!(said.contains("deltas redone"), "{said}");
+    let fwd = d.join("fwd");
+    v.shoot(&fwd);
+    v.send("goto end");
+    v.wait_for("at line ");
+    let end2 = d.join("end2");
+    v.shoot(&end2);
+    v.quit();
+    let exr = |s: &Path| PathBuf::from(format!("{}.exr", s.display()));
+    same_hits(&exr(&back), &exr(&fwd));
+    same_hits(&exr(&end), &exr(&end2));
+    let (a, b) = (
+        grid::io::read_exr(&exr(&back)).unwrap(),
+        grid::io::read_exr(&exr(&end)).unwrap(),
+    );
+    assert!(difference(&a, &b).is_some(), "three lines back shows less");
 }

@@ -20,7 +20,7 @@ use crate::progress::Progress;
 use crate::render::{camera, load_scene_job, median, ms, resolution};
 use anyhow::{anyhow, bail, Context, Result};
 use cast_vulkan::{Gpu, Presented, Presenter, Settings};
-use classify::ClassifiedGrid;
+use classify::{ClassifiedGrid, Delta};
 use console::{Command, Goto};
 use grid::flat::FlatGrid;
 use grid::glam::DVec3;
@@ -84,16 +84,96 @@ struct World {
     no_live: [bool; 2],
     /// The CPU casters' flattened grids, with the `added` they show.
     cpu: [Option<(u32, cast_cpu::Flat)>; 2],
-    /// Snapshots of `cg`, `(added, grid)` in order, taken every
-    /// [`World::every`] volumes where `snapshots` is on (a machining job's
-    /// playback): going back restores the nearest one at or before the
-    /// target and merges forward from there, no replay from the start.
-    checkpoints: Vec<(u32, ClassifiedGrid)>,
-    snapshots: bool,
+    /// A machining job's playback: its merges kept as deltas (see
+    /// [`History`]), so that a jump undoes or redoes them.
+    history: Option<History>,
 }
 
-/// The most memory the snapshots of one scene take together.
-const SNAPSHOT_BYTES: usize = 1 << 30;
+/// The merges of a playback from the stock on, as [`Delta`]s of
+/// [`DELTA_STEP`] volumes, each ending where the next begins: going to any
+/// point of the chain undoes or redoes deltas (no classification, work by
+/// the cells they change) and merges at most a step's volumes; the live
+/// device scene is updated by the cells changed, not uploaded again.
+struct History {
+    deltas: Vec<Delta>,
+    bytes: usize,
+    /// Deltas applied: the grid is the stock, `deltas[..at]`, then `partial`.
+    at: usize,
+    /// Merges from `deltas[at - 1]`'s end to a point inside `deltas[at]`'s
+    /// range, in order (a jump there, and playback on from it).
+    partial: Vec<Delta>,
+    /// Past [`DELTA_BYTES`] the chain stops: the grid at its end, and
+    /// merges after it are not recorded (going back from there restores
+    /// this copy).
+    tail: Option<ClassifiedGrid>,
+    /// The deltas' memory ([`DELTA_BYTES`]).
+    cap: usize,
+}
+
+impl History {
+    fn new() -> Self {
+        History {
+            deltas: Vec::new(),
+            bytes: 0,
+            at: 0,
+            partial: Vec::new(),
+            tail: None,
+            cap: DELTA_BYTES,
+        }
+    }
+}
+
+impl History {
+    /// The structures merged at the end of the first `k` deltas.
+    fn boundary(&self, k: usize) -> u32 {
+        if k == 0 {
+            1
+        } else {
+            self.deltas[k - 1].end()
+        }
+    }
+
+    /// Where the chain ends.
+    fn end(&self) -> u32 {
+        self.boundary(self.deltas.len())
+    }
+}
+
+/// The most memory a playback's deltas take together.
+const DELTA_BYTES: usize = 1 << 30;
+
+/// Volumes a playback merges (and records) at a time: a jump merges at
+/// most this many after undoing or redoing whole deltas.
+const DELTA_STEP: u32 = 64;
+
+/// How [`World::go_to`] got there.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+struct Jump {
+    /// Deltas undone (negative) or redone.
+    deltas: i64,
+    /// Volumes merged.
+    merged: u32,
+    /// The grid at the end of the recorded chain restored.
+    restored: bool,
+}
+
+impl std::fmt::Display for Jump {
+    fn fmt(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        let mut parts = Vec::new();
+        if self.restored {
+            parts.push("the recorded end restored".to_string());
+        }
+        match self.deltas {
+            0 => {}
+            d if d < 0 => parts.push(format!("{} deltas undone", -d)),
+            d => parts.push(format!("{d} deltas redone")),
+        }
+        if self.merged > 0 || parts.is_empty() {
+            parts.push(format!("{} volumes merged", self.merged));
+        }
+        write!(f, "{}", parts.join(", "))
+    }
+}
 
 impl World {
     fn new(
@@ -101,7 +181,7 @@ impl World {
         res: Resolution,
         threads: usize,
         all: bool,
-        snapshots: bool,
+        recorded: bool,
     ) -> Result<Self> {
         let shape = GridBuilder::new(&scene).resolution(res).shape()?;
         let mut w = Self {
@@ -113,134 +193,210 @@ impl World {
             fixed: [None; 2],
             no_live: [false; 2],
             cpu: [None, None],
-            checkpoints: Vec::new(),
-            snapshots,
+            history: recorded.then(History::new),
         };
         if all {
             let n = w.scene.structure_count() as u32;
             let p = Progress::new("classifying volumes");
-            // In steps of the snapshots' spacing (one step without them).
-            let every = if snapshots { w.every() } else { n };
-            while w.added < n {
-                let (a, b) = (w.added, (w.added + every).min(n));
-                let f =
-                    |x: f64| p.update((f64::from(a - 1) + x * f64::from(b - a)) / f64::from(n - 1));
-                w.cg.build_volumes(&w.scene, a..b, threads, &f);
-                w.added = b;
-                w.snapshot();
+            if recorded {
+                while w.added < n {
+                    let b = (w.added + DELTA_STEP).min(n);
+                    w.merge_forward(b, threads);
+                    p.update(f64::from(w.added - 1) / f64::from(n - 1));
+                }
+            } else {
+                w.cg.build_volumes(&w.scene, 1..n, threads, &|x| p.update(x));
+                w.added = n;
             }
             p.finish();
         }
         Ok(w)
     }
 
-    /// Volumes between snapshots: about an eighth of the scene's, fewer
-    /// snapshots where eight would pass [`SNAPSHOT_BYTES`].
-    fn every(&self) -> u32 {
-        use grid::CellRefs;
-        let bytes = self.shape.cell_count() * 32 + self.cg.ref_count() * 4;
-        let most = (SNAPSHOT_BYTES / bytes.max(1)).clamp(1, 8) as u32;
-        (self.scene.structure_count() as u32 / (most + 1)).max(1)
-    }
-
-    /// Takes a snapshot if snapshots are on and the last is `every`
-    /// volumes back (none of the whole scene: nothing lies past it).
-    fn snapshot(&mut self) {
-        let last = self.checkpoints.last().map_or(1, |c| c.0);
-        let total = self.scene.structure_count() as u32;
-        if self.snapshots && self.added >= last + self.every() && self.added < total {
-            self.checkpoints.push((self.added, self.cg.clone()));
-        }
-    }
-
     /// Shows the first `target` structures (the stock and `target - 1`
-    /// volumes): by merging from where it is, or from the nearest snapshot
-    /// at or before the target where that is nearer (always going back;
-    /// the device's live scene is then uploaded again on the next cast).
-    fn go_to(&mut self, mut gpu: Option<&mut Gpu>, target: u32, threads: usize) -> Result<()> {
+    /// volumes): a playback by its deltas (undone or redone) and at most
+    /// [`DELTA_STEP`] volumes merged, else by merging from where it is (or
+    /// from the stock, going back).
+    fn go_to(&mut self, gpu: Option<&mut Gpu>, target: u32, threads: usize) -> Result<Jump> {
         let total = self.scene.structure_count() as u32;
         let target = target.clamp(1, total);
-        let nearest = self.checkpoints.iter().rev().find(|c| c.0 <= target);
-        if target < self.added || nearest.is_some_and(|c| c.0 > self.added) {
-            match nearest {
-                Some((a, cg)) => {
-                    self.cg = cg.clone();
-                    self.added = *a;
-                }
-                None => {
-                    self.cg = ClassifiedGrid::new(&self.scene, self.shape);
-                    self.added = 1;
+        let mut jump = Jump::default();
+        let Some(h) = &mut self.history else {
+            if target < self.added {
+                self.cg = ClassifiedGrid::new(&self.scene, self.shape);
+                self.added = 1;
+                self.forget_uploads();
+                let n = target - self.added;
+                self.add(None, n, threads)?;
+                jump.merged = n;
+                return Ok(jump);
+            }
+            jump.merged = self.add(gpu, target - self.added, threads)?;
+            return Ok(jump);
+        };
+        if target == self.added {
+            return Ok(jump);
+        }
+        let mut cells = Vec::new();
+        let end = h.end();
+        // Past the recorded chain: merge on there, or come back to its end.
+        if self.added > end {
+            if target >= self.added {
+                let changes = self
+                    .cg
+                    .add_volumes(&self.scene, self.added..target, threads);
+                jump.merged = target - self.added;
+                self.added = target;
+                self.update_device(gpu, &changes.cells)?;
+                return Ok(jump);
+            }
+            self.cg = h
+                .tail
+                .clone()
+                .expect("merges past the chain only with its end kept");
+            self.added = end;
+            h.at = h.deltas.len();
+            h.partial.clear();
+            jump.restored = true;
+            self.forget_uploads();
+        }
+        let h = self.history.as_mut().expect("a playback");
+        let within = h.at < h.deltas.len() && target < h.boundary(h.at + 1);
+        if within && target >= self.added {
+            // On inside the delta's range (playback after a jump): merged
+            // on, the partial merges kept.
+            let (changes, p) =
+                self.cg
+                    .add_volumes_recorded(&self.scene, self.added..target, threads);
+            jump.merged = target - self.added;
+            self.added = target;
+            h.partial.push(p);
+            self.update_device(gpu, &changes.cells)?;
+            return Ok(jump);
+        }
+        while let Some(p) = h.partial.pop() {
+            cells.extend(self.cg.undo(&p).cells);
+            self.added = p.start();
+        }
+        // The last delta boundary at or before the target, in one pass
+        // over the deltas between (each cell written once).
+        let j = h.deltas.partition_point(|d| d.end() <= target);
+        if j < h.at {
+            cells.extend(self.cg.undo_chain(&h.deltas[j..h.at]).cells);
+        } else if j > h.at {
+            cells.extend(self.cg.redo_chain(&h.deltas[h.at..j]).cells);
+        }
+        jump.deltas = j as i64 - h.at as i64;
+        h.at = j;
+        self.added = h.boundary(h.at);
+        if self.added < target {
+            jump.merged = target - self.added;
+            if h.at < h.deltas.len() {
+                // Inside a delta's range: the rest merged as a partial.
+                let (changes, p) =
+                    self.cg
+                        .add_volumes_recorded(&self.scene, self.added..target, threads);
+                cells.extend(changes.cells);
+                h.partial.push(p);
+                self.added = target;
+            } else {
+                while self.added < target {
+                    let b = (self.added + DELTA_STEP).min(target);
+                    cells.extend(self.merge_forward(b, threads));
                 }
             }
-            self.forget_uploads();
-            gpu = None;
         }
-        while self.added < target {
-            let last = self.checkpoints.last().map_or(1, |c| c.0);
-            let next = if self.snapshots && last + self.every() > self.added {
-                last + self.every()
-            } else {
-                target
-            };
-            self.add(gpu.as_deref_mut(), next.min(target) - self.added, threads)?;
+        cells.sort_unstable();
+        cells.dedup();
+        self.update_device(gpu, &cells)?;
+        Ok(jump)
+    }
+
+    /// Merges the volumes from `added` to `b` at the end of the recorded
+    /// chain (or past it): a new delta while the deltas' memory lasts, then
+    /// the chain's end kept and the rest not recorded; the cells changed.
+    fn merge_forward(&mut self, b: u32, threads: usize) -> Vec<u32> {
+        let a = self.added;
+        self.added = b;
+        let Some(h) = self.history.as_mut().filter(|h| h.tail.is_none()) else {
+            return self.cg.add_volumes(&self.scene, a..b, threads).cells;
+        };
+        let (changes, d) = self.cg.add_volumes_recorded(&self.scene, a..b, threads);
+        h.bytes += d.bytes();
+        h.deltas.push(d);
+        h.at = h.deltas.len();
+        if h.bytes > h.cap {
+            h.tail = Some(self.cg.clone());
         }
-        Ok(())
+        changes.cells
     }
 
     /// Starts over with the stock only (a replay).
     fn restart(&mut self) {
         self.cg = ClassifiedGrid::new(&self.scene, self.shape);
         self.added = 1;
-        self.checkpoints.clear();
+        if let Some(h) = &mut self.history {
+            *h = History {
+                cap: h.cap,
+                ..History::new()
+            };
+        }
         self.forget_uploads();
     }
 
     /// The device's scenes and the CPU casters' grids no longer show `cg`
-    /// (it went back): made again on the next cast.
+    /// (it was replaced): made again on the next cast.
     fn forget_uploads(&mut self) {
         self.live = [false; 2];
         self.fixed = [None; 2];
         self.cpu = [None, None];
     }
 
+    /// Rewrites `cells` of the live device scenes from `cg`.
+    fn update_device(&mut self, gpu: Option<&mut Gpu>, cells: &[u32]) -> Result<()> {
+        let Some(gpu) = gpu else {
+            return Ok(());
+        };
+        for p in [Precision::F32, Precision::F64] {
+            let s = p.slot();
+            if self.live[s] {
+                let r = match p {
+                    Precision::F32 => gpu.update_live::<f32>(&self.scene, &self.cg, cells),
+                    Precision::F64 => gpu.update_live::<f64>(&self.scene, &self.cg, cells),
+                };
+                match r {
+                    Ok(_) => {}
+                    // The scene outgrew one binding (the update's rebuild
+                    // failed): out-of-core parts from now on.
+                    Err(e @ cast_vulkan::VkError::TooLarge { .. }) => {
+                        println!("note: {e}; {p} casts use out-of-core parts from now on");
+                        self.live[s] = false;
+                        self.no_live[s] = true;
+                    }
+                    Err(e) => return Err(e.into()),
+                }
+            }
+        }
+        Ok(())
+    }
+
     /// Merges the next `n` volumes (at most the scene's), updating the
-    /// live device scenes; returns how many were added.
+    /// live device scenes; returns how many were added. A playback goes
+    /// there by its deltas where they reach.
     fn add(&mut self, gpu: Option<&mut Gpu>, n: u32, threads: usize) -> Result<u32> {
         let total = self.scene.structure_count() as u32;
         let end = (self.added + n).min(total);
         if end == self.added {
             return Ok(0);
         }
-        let changes = self.cg.add_volumes(&self.scene, self.added..end, threads);
         let k = end - self.added;
-        self.added = end;
-        self.snapshot();
-        if let Some(gpu) = gpu {
-            for p in [Precision::F32, Precision::F64] {
-                let s = p.slot();
-                if self.live[s] {
-                    let r = match p {
-                        Precision::F32 => {
-                            gpu.update_live::<f32>(&self.scene, &self.cg, &changes.cells)
-                        }
-                        Precision::F64 => {
-                            gpu.update_live::<f64>(&self.scene, &self.cg, &changes.cells)
-                        }
-                    };
-                    match r {
-                        Ok(_) => {}
-                        // The scene outgrew one binding (the update's
-                        // rebuild failed): out-of-core parts from now on.
-                        Err(e @ cast_vulkan::VkError::TooLarge { .. }) => {
-                            println!("note: {e}; {p} casts use out-of-core parts from now on");
-                            self.live[s] = false;
-                            self.no_live[s] = true;
-                        }
-                        Err(e) => return Err(e.into()),
-                    }
-                }
-            }
+        if self.history.is_some() {
+            self.go_to(gpu, end, threads)?;
+            return Ok(k);
         }
+        let changes = self.cg.add_volumes(&self.scene, self.added..end, threads);
+        self.added = end;
+        self.update_device(gpu, &changes.cells)?;
         Ok(k)
     }
 
@@ -1097,13 +1253,13 @@ impl Viewer {
         self.pos = Some(j.moves_after(line) as f64);
         let t = Instant::now();
         self.animate = None;
-        self.world.go_to(self.gpu.as_mut(), target, self.threads)?;
+        let how = self.world.go_to(self.gpu.as_mut(), target, self.threads)?;
         self.timing.update_ms = ms(t);
         self.line = Some(line);
         self.mesh_for = None;
         self.needs_cast = true;
         println!(
-            "at line {line} ({} of {} volumes, {:.1} ms)",
+            "at line {line} ({} of {} volumes, {:.1} ms, {how})",
             self.world.added - j.first_structure.min(self.world.added),
             j.cuts.len(),
             self.timing.update_ms
@@ -1728,5 +1884,60 @@ mod tests {
             assert!(ms / (t * t) as f64 > INTERACTIVE_MS, "{ms}: {s}");
         }
         assert_eq!(interactive_scale(1e9), 8);
+    }
+
+    /// A playback's jumps, in a seeded random order and by single steps
+    /// as playing does, land on exactly the grid of merging the volumes up
+    /// to the target from the stock — through the chain of deltas, inside
+    /// a delta's range (partial merges), and past the recorded chain (its
+    /// memory spent: the end's copy restored going back).
+    #[test]
+    fn jumps_land_on_the_grid_merged_from_the_stock() {
+        use grid::CellRefs;
+        let scene = grid::generate::generate("random:300:7").unwrap();
+        let n = scene.structure_count() as u32;
+        let shape = GridBuilder::new(&scene).shape().unwrap();
+        let mut truth = std::collections::HashMap::new();
+        let mut want = |t: u32| -> ClassifiedGrid {
+            truth
+                .entry(t)
+                .or_insert_with(|| {
+                    let mut g = ClassifiedGrid::new(&scene, shape);
+                    g.add_volumes(&scene, 1..t, 2);
+                    g
+                })
+                .clone()
+        };
+        for cap in [DELTA_BYTES, 200_000] {
+            let mut w = World::new(scene.clone(), Resolution::Auto, 2, true, true).unwrap();
+            w.history.as_mut().unwrap().cap = cap;
+            w.restart();
+            let mut rng = 0x2545_f491_4f6c_dd1du64;
+            let mut targets: Vec<u32> = vec![n, 1, 150, 149, 151, 152, 200, 20];
+            for _ in 0..12 {
+                rng ^= rng << 13;
+                rng ^= rng >> 7;
+                rng ^= rng << 17;
+                targets.push(1 + (rng % u64::from(n)) as u32);
+            }
+            for &t in &targets {
+                let jump = w.go_to(None, t, 2).unwrap();
+                assert_eq!(w.added, t, "cap {cap}: {jump}");
+                let g = want(t);
+                assert_eq!(w.cg.classes(), g.classes(), "cap {cap}, at {t}: {jump}");
+                for c in 0..shape.cell_count() {
+                    assert_eq!(w.cg.cell_refs(c), g.cell_refs(c), "cap {cap}, at {t}");
+                }
+            }
+            // Played on by single volumes from a point inside a delta.
+            w.go_to(None, 70, 2).unwrap();
+            for t in 71..80 {
+                w.add(None, 1, 2).unwrap();
+                assert_eq!(w.added, t);
+            }
+            assert_eq!(w.cg.classes(), want(79).classes(), "cap {cap}: played on");
+            let h = w.history.as_ref().unwrap();
+            assert_eq!(h.tail.is_some(), cap < DELTA_BYTES, "cap {cap}");
+        }
     }
 }

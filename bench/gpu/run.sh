@@ -23,8 +23,9 @@
 #   bash bench/gpu/run.sh watch     watching a job: finish15k against its 1 M-triangle
 #                                   design at 1024x768 (scenes/jobs/make_design.py;
 #                                   needs python3), pocket6k replayed a volume a frame
-#                                   (playback's frames), the quick rows of both
-#                                   builds (~5 min)
+#                                   (playback's frames), the viewer's jumps and
+#                                   real-time playback under Xvfb (both builds), the
+#                                   quick rows of both builds (~7 min)
 #
 # The Vulkan loader comes from the .debs in .gl/ (bench/gpu/README.md).
 set -u
@@ -146,18 +147,43 @@ watch)
     if python3 scenes/jobs/make_design.py "$D" >>"$OUT/stderr.log" 2>&1; then
         F=bench/scenes/finish15k.toml
         run "finish15k design, checked" 300 $F --size 1024x768 --caster vk-single --design "$D" --design-check 2000 --threads "$THREADS"
-        for k in 1 2; do
-            run "finish15k design ($k)" 300 $F --size 1024x768 --caster vk-single --design "$D" --threads "$THREADS"
-        done
-        run "finish15k design, 8 threads" 300 $F --size 1024x768 --caster vk-single --design "$D" --threads 8
+        run "finish15k design" 300 $F --size 1024x768 --caster vk-single --design "$D" --threads "$THREADS"
         rm -f "$D"
     else
         echo '{"label":"finish15k design","r":{"error":"no python3 to write the design"}}' >>"$OUT/results.jsonl"
     fi
     J="--gcode scenes/jobs/pocket6k.nc --tools scenes/jobs/tools.toml"
-    for s in 1280x800 640x480; do
-        run "pocket6k 1 a frame, $s" 300 $J --size $s --caster vk-single --animate 1 --animate-from 20000 --no-readback
-    done
+    run "pocket6k 1 a frame, 1280x800" 300 $J --size 1280x800 --caster vk-single --animate 1 --animate-from 20000 --no-readback
+    # The viewer under Xvfb where there is one: jumps along pocket6k (each
+    # followed by two frames: bench's max is the first, with the update),
+    # then real-time playback; both builds.
+    if command -v Xvfb >/dev/null; then
+        Xvfb :55 -screen 0 1400x900x24 -nolisten tcp >/dev/null 2>&1 &
+        XP=$!
+        sleep 2
+        for b in base new; do
+            X=.gpu/xtask
+            if [ $b = base ]; then X=.gpu/xtask-base; fi
+            # The job is built first: the commands wait for it.
+            {
+                sleep 25
+                for c in "tool off" "bench 5" "step -1" "bench 2" "step -10" "bench 2" \
+                    "goto 5990" "bench 2" "goto 3000" "bench 2" "step -1" "bench 2" \
+                    "goto 1000" "bench 2" "goto 6000" "bench 2" "goto 100" "bench 2" \
+                    "goto end" "bench 2" "goto 2000" "speed real" "play" "bench 300"; do
+                    echo "$c"
+                    sleep 1.5
+                done
+                sleep 8
+                echo quit
+            } | DISPLAY=:55 timeout 200 "$X" view bench/scenes/pocket6k.toml --size 1280x800 >"$OUT/view-$b.txt" 2>&1
+            echo "viewer ($b):"
+            grep -E "^at line|^bench|^viewer:|rror" "$OUT/view-$b.txt" | cut -c1-260
+        done
+        kill $XP
+    else
+        echo "no Xvfb here: the viewer's jumps are not measured"
+    fi
     for b in base new; do
         X=.gpu/xtask
         if [ $b = base ]; then X=.gpu/xtask-base; fi

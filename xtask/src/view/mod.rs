@@ -1510,6 +1510,7 @@ impl Viewer {
                 let mut cols: Vec<Vec<f64>> = (0..4)
                     .map(|k| samples.iter().map(|s| s[k]).collect())
                     .collect();
+                let worst = cols[3].iter().copied().fold(0.0, f64::max);
                 let m: Vec<f64> = cols.iter_mut().map(|c| median(c)).collect();
                 println!(
                     "bench {}",
@@ -1519,6 +1520,7 @@ impl Viewer {
                         "width": self.camera.width, "height": self.camera.height,
                         "frames": samples.len(), "cast_ms": m[0], "cast_call_ms": m[1],
                         "present_ms": m[2], "window_frame_ms": m[3],
+                        "window_frame_ms_max": worst,
                     })
                 );
                 self.bench = None;

@@ -26,6 +26,8 @@
 #                                   (playback's frames), the viewer's jumps and
 #                                   real-time playback under Xvfb (both builds), the
 #                                   quick rows of both builds (~7 min)
+#   bash bench/gpu/run.sh jumps     pocket6k's playback jumps (render --goto), vk-single
+#                                   and cpu-single, each jump's update and frame (~2 min)
 #
 # The Vulkan loader comes from the .debs in .gl/ (bench/gpu/README.md).
 set -u
@@ -190,8 +192,21 @@ watch)
         quick_rows "$b"
     done
     ;;
+jumps)
+    # A playback's jumps along pocket6k (render --goto: the viewer's
+    # World), vk-single at 1280x800 and cpu-single at 640x480, each jump's
+    # line printed.
+    J="--gcode scenes/jobs/pocket6k.nc --tools scenes/jobs/tools.toml"
+    L=6469,6459,5990,3000,2999,3000,1000,6000,100,end,50%,5%
+    for c in "vk-single --size 1280x800" "cpu-single --size 640x480 --threads $THREADS"; do
+        timeout 300 "$X" render $J --caster $c --goto $L --json >"$OUT/jumps.jsonl" 2>>"$OUT/stderr.log"
+        echo "jumps, $c:"
+        cat "$OUT/jumps.jsonl"
+        tail -1 "$OUT/jumps.jsonl" | sed "s/^/{\"label\":\"jumps $c\",\"r\":/; s/\$/}/" >>"$OUT/results.jsonl"
+    done
+    ;;
 *)
-    echo "unknown mode $MODE (quick, full, ab, build, jobs, ortho, watch)"
+    echo "unknown mode $MODE (quick, full, ab, build, jobs, ortho, watch, jumps)"
     exit 2
     ;;
 esac

@@ -24,6 +24,7 @@ mod scaling;
 mod stress;
 mod test;
 mod view;
+mod world;
 
 use anyhow::Result;
 
@@ -85,6 +86,12 @@ commands:
                              from the top left): the point, the structure, for
                              a job's volume its lines, tool, move kind,
                              operation and the move's ends (pick in --json)
+      --goto L1,L2,...       a machining job's playback jumps (program lines,
+                             P% or end), as the viewer makes them: each line
+                             reached by undoing or redoing the recorded merges,
+                             then a frame; a line each (with --json: line,
+                             volumes, how, update_ms, frame_ms, jump_ms), then
+                             the median and slowest
       --frames N             cast N times, report the median (default 1)
       --warmup-ms MS         Vulkan casters with --frames N > 1: untimed frames
                              first, one at least and as many as fill MS

@@ -28,6 +28,7 @@ const FLAGS: &[(&str, Arity)] = &[
     ("set", Arity::Many),
     ("memory-budget", Arity::One),
     ("animate", Arity::One),
+    ("goto", Arity::One),
     ("animate-volumes", Arity::One),
     ("animate-from", Arity::One),
     ("stats", Arity::Switch),
@@ -264,6 +265,9 @@ pub fn run_as(argv: &[String], output: Output) -> Result<()> {
     if let Some(n) = req.a.parse_opt::<usize>("animate")? {
         return replay(&req, &view, n);
     }
+    if let Some(lines) = req.a.get("goto") {
+        return jumps(&req, &view, lines);
+    }
     let built = build(&req, &view)?;
     let frames = match (&req.vk, &req.devices) {
         (Some(settings), Some(list)) => {
@@ -322,6 +326,7 @@ fn parse(argv: &[String], output: Output) -> Result<Option<Request>> {
             "devices",
             "color-by",
             "pick",
+            "goto",
         ] {
             if a.has(flag) {
                 bail!("heightmap: --{flag} is for render");
@@ -351,9 +356,12 @@ fn parse(argv: &[String], output: Output) -> Result<Option<Request>> {
     if a.has("design") && !a.has("png") && !a.has("json") {
         bail!("--design colours the --png picture and reports in --json: give either");
     }
+    if a.has("goto") && a.has("animate") {
+        bail!("--goto jumps along a job, --animate replays it: give one");
+    }
     for flag in ["color-by", "pick", "design"] {
-        if a.has(flag) && a.has("animate") {
-            bail!("--{flag} looks at one frame: it does not go with --animate");
+        if a.has(flag) && (a.has("animate") || a.has("goto")) {
+            bail!("--{flag} looks at one frame: it does not go with --animate or --goto");
         }
     }
     for flag in ["png", "exr"] {
@@ -590,6 +598,121 @@ fn load(req: &mut Request) -> Result<View> {
         camera,
         res,
     })
+}
+
+/// `--goto L1,L2,…`: a machining job's playback jumps, as the viewer
+/// makes them (`crate::world::World`: the job merged with its deltas
+/// recorded, then each line reached by undoing or redoing them), each
+/// followed by a frame; a JSON line per jump (`--json`) and a summary.
+fn jumps(req: &Request, view: &View, lines: &str) -> Result<()> {
+    let Some(job) = &view.job else {
+        bail!(
+            "--goto jumps along a machining job's program: give --gcode (or a scene file's [job])"
+        );
+    };
+    let mut targets = Vec::new();
+    for l in lines.split(',') {
+        let l = l.trim();
+        let line = match l {
+            "end" => job.lines,
+            _ => match l.strip_suffix('%').map(str::parse::<f64>) {
+                Some(Ok(p)) if (0.0..=100.0).contains(&p) => {
+                    (p / 100.0 * job.lines as f64).round() as usize
+                }
+                Some(_) => bail!("--goto {l}: a percentage is from 0 to 100"),
+                None => l.parse::<usize>().map_err(|_| {
+                    anyhow::anyhow!("--goto {l}: expected program lines, P% or end, by commas")
+                })?,
+            },
+        };
+        targets.push(line.min(job.lines));
+    }
+    let camera = &view.camera;
+    let t = Instant::now();
+    let mut world =
+        crate::world::World::new(view.scene.clone(), view.res, req.threads, true, true)?;
+    let build_ms = ms(t);
+    let mut gpu = match &req.vk {
+        Some(settings) => Some(cast_vulkan::Gpu::new(settings)?),
+        None => None,
+    };
+    let device = match &gpu {
+        Some(g) => format!("vulkan: {}", g.info()),
+        None => cpu_device(req.threads),
+    };
+    // One frame: on the device (its live scene current), or the CPU
+    // caster's on its renewed grid. Returns the frame's wall time.
+    let frame =
+        |world: &mut crate::world::World, gpu: &mut Option<cast_vulkan::Gpu>| -> Result<f64> {
+            let t = Instant::now();
+            match gpu {
+                Some(g) => {
+                    for &p in req.mode.needs() {
+                        world.ensure_device(g, p)?;
+                    }
+                    g.cast_on_device(&req.caster, req.mode, camera)?;
+                }
+                None => {
+                    let p = req.precision();
+                    world.cpu_flat(p);
+                    let flat = &world.cpu[p.slot()].as_ref().expect("flattened").1;
+                    cast_cpu::cast(
+                        &req.caster,
+                        &world.scene,
+                        Some(flat),
+                        p,
+                        camera,
+                        req.threads,
+                    )?;
+                }
+            }
+            Ok(ms(t))
+        };
+    let first_ms = frame(&mut world, &mut gpu)?;
+    let mut rows = Vec::new();
+    for &line in &targets {
+        let t = Instant::now();
+        let jump = world.go_to(gpu.as_mut(), job.structures_after(line), req.threads)?;
+        let update_ms = ms(t);
+        let frame_ms = frame(&mut world, &mut gpu)?;
+        let row = serde_json::json!({
+            "line": line, "volumes": world.added - job.first_structure.min(world.added),
+            "how": jump.to_string(), "update_ms": update_ms, "frame_ms": frame_ms,
+            "jump_ms": update_ms + frame_ms,
+        });
+        if req.a.has("json") {
+            println!("{row}");
+        } else {
+            eprintln!("at line {line}: {update_ms:.1} + {frame_ms:.1} ms ({jump})");
+        }
+        rows.push(row);
+    }
+    let worst = rows
+        .iter()
+        .map(|r| r["jump_ms"].as_f64().unwrap_or(0.0))
+        .fold(0.0, f64::max);
+    let mut all: Vec<f64> = rows
+        .iter()
+        .map(|r| r["jump_ms"].as_f64().unwrap_or(0.0))
+        .collect();
+    let summary = serde_json::json!({
+        "scene": view.scene.name, "caster": req.caster, "precision": req.mode.name(),
+        "device": device, "threads": req.threads, "build_ms": build_ms,
+        "first_frame_ms": first_ms, "jumps": rows.len(),
+        "jump_ms_median": median(&mut all), "jump_ms_max": worst,
+    });
+    if req.a.has("json") {
+        println!("{summary}");
+    } else {
+        println!(
+            "{}: {} jumps, median {:.1} ms, slowest {:.1} ms (update + frame)",
+            view.scene.name,
+            rows.len(),
+            summary["jump_ms_median"].as_f64().unwrap_or(0.0),
+            worst
+        );
+    }
+    Ok(())
 }
 
 /// `--animate N`: the scene's volumes replayed N a frame.

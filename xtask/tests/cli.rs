@@ -1966,3 +1966,63 @@ fn design_deviation_finds_the_gouge_and_the_excess_where_they_are() {
         );
     }
 }
+
+/// `--goto`: each jump along the bracket job lands on the volumes of its
+/// line (all of them at `end`), forward by redoing and back by undoing the
+/// recorded merges, a frame after each; nonsense is refused.
+#[test]
+fn goto_jumps_along_a_job_by_its_recorded_merges() {
+    let whole = render_bracket(&[], &tmp("goto").join("w.png"));
+    let total = whole["volumes"].as_u64().unwrap();
+    let out = xtask()
+        .args(["render", &example_job("bracket.toml"), "--size", "64x48"])
+        .args(["--caster", "cpu-single", "--json", "--goto", "10,end,30,0"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let rows: Vec<serde_json::Value> = String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(rows.len(), 5, "four jumps and the summary");
+    let v: Vec<u64> = rows[..4]
+        .iter()
+        .map(|r| r["volumes"].as_u64().unwrap())
+        .collect();
+    assert_eq!(v[1], total, "end: every volume");
+    assert!(v[0] < v[2] && v[2] < v[1] && v[3] == 0, "{v:?}");
+    let how: Vec<&str> = rows[..4]
+        .iter()
+        .map(|r| r["how"].as_str().unwrap())
+        .collect();
+    assert!(
+        how[1].contains("redone") && how[2].contains("undone"),
+        "{how:?}"
+    );
+    assert!(
+        how[3].contains("undone") && !how[3].contains("merged"),
+        "{how:?}"
+    );
+    for r in &rows[..4] {
+        assert!(r["frame_ms"].as_f64().unwrap() > 0.0, "{r}");
+    }
+    assert_eq!(rows[4]["jumps"], 4);
+    let job = example_job("bracket.toml");
+    for (extra, want) in [
+        (vec!["menger:1", "--goto", "3"], "machining job"),
+        (vec![&job, "--goto", "3,x"], "expected program lines"),
+        (vec![&job, "--goto", "120%"], "from 0 to 100"),
+        (vec![&job, "--goto", "3", "--animate", "1"], "give one"),
+    ] {
+        let out = xtask().arg("render").args(&extra).output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            !out.status.success() && err.contains(want),
+            "{extra:?}: {err}"
+        );
+    }
+}

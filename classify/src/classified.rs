@@ -32,7 +32,9 @@ pub struct Changes {
 }
 
 /// A merge of volumes as a change of the grid, both ways: the cells its
-/// volumes changed and the column tops, before and after, so that
+/// volumes changed (a cell that gained references: its old length and the
+/// references added; a cell that went outside: its old list) and the
+/// column tops, before and after, so that
 /// [`ClassifiedGrid::undo`] takes the volumes out again and
 /// [`ClassifiedGrid::redo`] puts them back without classifying them (a
 /// playback's jumps, back and forth, without a replay).
@@ -43,13 +45,30 @@ pub struct Delta {
     /// The structures found overlapping themselves by the merge.
     overlapping: Vec<u32>,
     ref_count: (usize, usize),
-    /// Each cell the volumes could change (inside one of them, or on its
-    /// surface, and not outside before), before.
-    old: Vec<(u32, Class, Vec<u32>)>,
-    /// The same cells after.
-    new: Vec<(Class, Vec<u32>)>,
+    /// Each cell the volumes changed.
+    cells: Vec<CellChange>,
     /// The tops of the columns under the volumes: (column, before, after).
     tops: Vec<(u32, u32, u32)>,
+}
+
+/// How a merge changed a cell.
+#[derive(Clone, Debug)]
+enum CellChange {
+    /// It kept its references and gained `added` after them (a surface
+    /// cell's usual change: merging appends): `len` references before.
+    Grew {
+        cell: u32,
+        class: (Class, Class),
+        len: u32,
+        added: Vec<u32>,
+    },
+    /// Its references were replaced (a cell going outside: once a cell's
+    /// life, outside is final).
+    Replaced {
+        cell: u32,
+        class: (Class, Class),
+        refs: (Vec<u32>, Vec<u32>),
+    },
 }
 
 impl Delta {
@@ -68,10 +87,17 @@ impl Delta {
     /// Host bytes held.
     pub fn bytes(&self) -> usize {
         std::mem::size_of::<Self>()
-            + self.old.capacity() * std::mem::size_of::<(u32, Class, Vec<u32>)>()
-            + self.new.capacity() * std::mem::size_of::<(Class, Vec<u32>)>()
-            + self.old.iter().map(|c| c.2.capacity() * 4).sum::<usize>()
-            + self.new.iter().map(|c| c.1.capacity() * 4).sum::<usize>()
+            + self.cells.capacity() * std::mem::size_of::<CellChange>()
+            + self
+                .cells
+                .iter()
+                .map(|c| match c {
+                    CellChange::Grew { added, .. } => added.capacity() * 4,
+                    CellChange::Replaced { refs, .. } => {
+                        (refs.0.capacity() + refs.1.capacity()) * 4
+                    }
+                })
+                .sum::<usize>()
             + self.tops.capacity() * 12
             + self.overlapping.capacity() * 4
     }
@@ -112,6 +138,8 @@ impl Seen {
 struct Recording<'a> {
     delta: &'a mut Delta,
     seen: Seen,
+    /// The cells saved, before the merge: (cell, class, references).
+    old: Vec<(u32, Class, Vec<u32>)>,
     /// The length of the grid's overlapping list before.
     overlapping: usize,
 }
@@ -120,18 +148,18 @@ impl Recording<'_> {
     /// Saves what `vc` can change in `g`, where not saved yet.
     fn save(&mut self, g: &ClassifiedGrid, vc: &VolumeClasses) {
         let shape = &g.shape;
-        let mut keep = |c: usize, delta: &mut Delta| {
+        let mut keep = |c: usize, old: &mut Vec<(u32, Class, Vec<u32>)>| {
             if g.classes[c] != Class::Outside && self.seen.cell(c as u32) {
-                delta.old.push((c as u32, g.classes[c], g.refs[c].clone()));
+                old.push((c as u32, g.classes[c], g.refs[c].clone()));
             }
         };
         for (l, &c) in vc.classes.iter().enumerate() {
             if c == Class::Inside {
-                keep(vc.global(shape, l), self.delta);
+                keep(vc.global(shape, l), &mut self.old);
             }
         }
         for &(c, _) in &vc.surface {
-            keep(c as usize, self.delta);
+            keep(c as usize, &mut self.old);
         }
         let nx = shape.dims[0];
         for y in vc.lo[1]..vc.lo[1] + vc.size[1] {
@@ -148,11 +176,26 @@ impl Recording<'_> {
     /// The saved cells' and columns' values after the merge.
     fn finish(self, g: &ClassifiedGrid) {
         let d = self.delta;
-        d.new = d
-            .old
-            .iter()
-            .map(|&(c, _, _)| (g.classes[c as usize], g.refs[c as usize].clone()))
-            .collect();
+        for (cell, class, refs) in self.old {
+            let (now, new) = (g.classes[cell as usize], &g.refs[cell as usize]);
+            if now == class && *new == refs {
+                continue;
+            }
+            d.cells.push(if new.starts_with(&refs) {
+                CellChange::Grew {
+                    cell,
+                    class: (class, now),
+                    len: refs.len() as u32,
+                    added: new[refs.len()..].to_vec(),
+                }
+            } else {
+                CellChange::Replaced {
+                    cell,
+                    class: (class, now),
+                    refs: (refs, new.clone()),
+                }
+            });
+        }
         for t in &mut d.tops {
             t.2 = g.tops[t.0 as usize];
         }
@@ -349,18 +392,8 @@ impl ClassifiedGrid {
     /// tops), provided it is what the merge made (every later merge undone
     /// first, latest first). Returns the cells it changed.
     pub fn undo(&mut self, delta: &Delta) -> Changes {
-        let mut cells = Vec::with_capacity(delta.old.len());
-        for (c, class, refs) in &delta.old {
-            cells.extend(self.set_cell(*c, *class, refs));
-        }
-        for &(col, top, _) in &delta.tops {
-            self.tops[col as usize] = top;
-        }
-        self.volumes = delta.volumes.0;
-        let n = self.overlapping.len() - delta.overlapping.len();
-        self.overlapping.truncate(n);
-        self.ref_count = delta.ref_count.0;
-        cells.sort_unstable();
+        let cells = self.undo_cells(delta);
+        self.finish_undo(std::slice::from_ref(delta));
         Changes { cells }
     }
 
@@ -368,79 +401,110 @@ impl ClassifiedGrid {
     /// classifying them: the grid is what the merge made, provided it is
     /// what the merge started from. Returns the cells it changed.
     pub fn redo(&mut self, delta: &Delta) -> Changes {
-        let mut cells = Vec::with_capacity(delta.new.len());
-        for ((c, _, _), (class, refs)) in delta.old.iter().zip(&delta.new) {
-            cells.extend(self.set_cell(*c, *class, refs));
-        }
-        for &(col, _, top) in &delta.tops {
-            self.tops[col as usize] = top;
-        }
-        self.volumes = delta.volumes.1;
-        self.overlapping.extend_from_slice(&delta.overlapping);
-        self.ref_count = delta.ref_count.1;
-        cells.sort_unstable();
+        let cells = self.redo_cells(delta);
+        self.finish_redo(std::slice::from_ref(delta));
         Changes { cells }
     }
 
     /// [`Self::undo`] of a chain of deltas (each ending where the next
-    /// begins, the last where the grid is), latest first, in one pass:
-    /// each cell and column is written once, with its value before the
-    /// earliest delta that saved it.
+    /// begins, the last where the grid is), latest first.
     pub fn undo_chain(&mut self, chain: &[Delta]) -> Changes {
-        let Some(first) = chain.first() else {
-            return Changes::default();
-        };
-        let mut seen = Seen::new(self.classes.len(), self.tops.len());
         let mut cells = Vec::new();
-        for d in chain {
-            for (c, class, refs) in &d.old {
-                if seen.cell(*c) {
-                    cells.extend(self.set_cell(*c, *class, refs));
-                }
-            }
-            for &(col, top, _) in &d.tops {
-                if seen.column(col) {
-                    self.tops[col as usize] = top;
-                }
-            }
+        for d in chain.iter().rev() {
+            cells.extend(self.undo_cells(d));
         }
-        self.volumes = first.volumes.0;
-        let dropped: usize = chain.iter().map(|d| d.overlapping.len()).sum();
-        self.overlapping.truncate(self.overlapping.len() - dropped);
-        self.ref_count = first.ref_count.0;
+        self.finish_undo(chain);
         cells.sort_unstable();
+        cells.dedup();
         Changes { cells }
     }
 
     /// [`Self::redo`] of a chain of deltas (each ending where the next
-    /// begins, the first where the grid is), in one pass: each cell and
-    /// column is written once, with its value after the latest delta that
-    /// saved it.
+    /// begins, the first where the grid is), earliest first.
     pub fn redo_chain(&mut self, chain: &[Delta]) -> Changes {
-        let Some(last) = chain.last() else {
-            return Changes::default();
-        };
-        let mut seen = Seen::new(self.classes.len(), self.tops.len());
         let mut cells = Vec::new();
-        for d in chain.iter().rev() {
-            for ((c, _, _), (class, refs)) in d.old.iter().zip(&d.new) {
-                if seen.cell(*c) {
-                    cells.extend(self.set_cell(*c, *class, refs));
+        for d in chain {
+            cells.extend(self.redo_cells(d));
+        }
+        self.finish_redo(chain);
+        cells.sort_unstable();
+        cells.dedup();
+        Changes { cells }
+    }
+
+    /// The cells and tops of `delta` as before it; the cells (sorted).
+    fn undo_cells(&mut self, delta: &Delta) -> Vec<u32> {
+        let mut cells = Vec::with_capacity(delta.cells.len());
+        for ch in &delta.cells {
+            match ch {
+                CellChange::Grew {
+                    cell, class, len, ..
+                } => {
+                    let i = *cell as usize;
+                    self.classes[i] = class.0;
+                    self.refs[i].truncate(*len as usize);
+                    cells.push(*cell);
                 }
-            }
-            for &(col, _, top) in &d.tops {
-                if seen.column(col) {
-                    self.tops[col as usize] = top;
+                CellChange::Replaced { cell, class, refs } => {
+                    self.set_cell(*cell, class.0, &refs.0);
+                    cells.push(*cell);
                 }
             }
         }
+        for &(col, top, _) in &delta.tops {
+            self.tops[col as usize] = top;
+        }
+        cells.sort_unstable();
+        cells
+    }
+
+    /// The cells and tops of `delta` as after it; the cells (sorted).
+    fn redo_cells(&mut self, delta: &Delta) -> Vec<u32> {
+        let mut cells = Vec::with_capacity(delta.cells.len());
+        for ch in &delta.cells {
+            match ch {
+                CellChange::Grew {
+                    cell, class, added, ..
+                } => {
+                    let i = *cell as usize;
+                    self.classes[i] = class.1;
+                    self.refs[i].extend_from_slice(added);
+                    cells.push(*cell);
+                }
+                CellChange::Replaced { cell, class, refs } => {
+                    self.set_cell(*cell, class.1, &refs.1);
+                    cells.push(*cell);
+                }
+            }
+        }
+        for &(col, _, top) in &delta.tops {
+            self.tops[col as usize] = top;
+        }
+        cells.sort_unstable();
+        cells
+    }
+
+    /// The counts before the first delta of `chain` (all undone).
+    fn finish_undo(&mut self, chain: &[Delta]) {
+        let Some(first) = chain.first() else {
+            return;
+        };
+        self.volumes = first.volumes.0;
+        let dropped: usize = chain.iter().map(|d| d.overlapping.len()).sum();
+        self.overlapping.truncate(self.overlapping.len() - dropped);
+        self.ref_count = first.ref_count.0;
+    }
+
+    /// The counts after the last delta of `chain` (all redone).
+    fn finish_redo(&mut self, chain: &[Delta]) {
+        let Some(last) = chain.last() else {
+            return;
+        };
         self.volumes = last.volumes.1;
         for d in chain {
             self.overlapping.extend_from_slice(&d.overlapping);
         }
         self.ref_count = last.ref_count.1;
-        cells.sort_unstable();
-        Changes { cells }
     }
 
     /// Sets cell `c`; `Some(c)` if that changed it.
@@ -482,6 +546,7 @@ impl ClassifiedGrid {
         let mut recording = delta.map(|delta| Recording {
             delta,
             seen: Seen::new(self.classes.len(), self.tops.len()),
+            old: Vec::new(),
             overlapping: self.overlapping.len(),
         });
         let mut changed = Vec::new();

@@ -699,6 +699,10 @@ fn jumps(req: &Request, view: &View, lines: &str) -> Result<()> {
         "scene": view.scene.name, "caster": req.caster, "precision": req.mode.name(),
         "device": device, "threads": req.threads, "build_ms": build_ms,
         "first_frame_ms": first_ms, "jumps": rows.len(),
+        "deltas": world.history.as_ref().map_or(0, |h| h.deltas.len()),
+        "delta_bytes": world.history.as_ref().map_or(0, |h| h.bytes),
+        "recorded_to": world.history.as_ref().map(|h| h.end()),
+        "grid": grid::CellRefs::shape(&world.cg).dims,
         "jump_ms_median": median(&mut all), "jump_ms_max": worst,
     });
     if req.a.has("json") {

@@ -224,8 +224,8 @@ impl World {
             cells.extend(self.cg.undo(&p).cells);
             self.added = p.start();
         }
-        // The last delta boundary at or before the target, in one pass
-        // over the deltas between (each cell written once).
+        // The last delta boundary at or before the target: the deltas
+        // between undone or redone.
         let j = h.deltas.partition_point(|d| d.end() <= target);
         if j < h.at {
             cells.extend(self.cg.undo_chain(&h.deltas[j..h.at]).cells);
@@ -298,11 +298,19 @@ impl World {
         self.cpu = [None, None];
     }
 
-    /// Rewrites `cells` of the live device scenes from `cg`.
+    /// Rewrites `cells` of the live device scenes from `cg`; past an
+    /// eighth of the grid's cells the scenes are uploaded again on the next
+    /// cast instead (a rewrite of that many cells costs more: 2.6 s
+    /// against 1 s for pocket6k on an H200).
     pub fn update_device(&mut self, gpu: Option<&mut Gpu>, cells: &[u32]) -> Result<()> {
         let Some(gpu) = gpu else {
             return Ok(());
         };
+        if cells.len() > self.shape.cell_count() / 8 {
+            self.live = [false; 2];
+            self.fixed = [None; 2];
+            return Ok(());
+        }
         for p in [Precision::F32, Precision::F64] {
             let s = p.slot();
             if self.live[s] {

@@ -94,32 +94,6 @@ pub struct Scratch {
     stack: Vec<(Node, f32)>,
 }
 
-/// The box of a triangle in f32, rounded outward, so no box distance is
-/// larger than the triangle's.
-fn outward(t: &[DVec3; 3]) -> BAabb {
-    let b = grid::Aabb::from_points(t);
-    let down = |x: f64| {
-        let f = x as f32;
-        if f as f64 > x {
-            f.next_down()
-        } else {
-            f
-        }
-    };
-    let up = |x: f64| {
-        let f = x as f32;
-        if (f as f64) < x {
-            f.next_up()
-        } else {
-            f
-        }
-    };
-    BAabb::new(
-        Vec3A::new(down(b.min.x), down(b.min.y), down(b.min.z)),
-        Vec3A::new(up(b.max.x), up(b.max.y), up(b.max.z)),
-    )
-}
-
 /// obvhs's tree as [`Node`]s: the root, and each inner node's children as
 /// one [`Pair`] (obvhs keeps siblings side by side: `first_index` and the
 /// next).
@@ -265,7 +239,7 @@ impl Design {
         let boxes: Vec<BAabb> = mesh
             .triangles
             .iter()
-            .map(|t| outward(&corners_of(t)))
+            .map(|t| crate::ray::records::outward_box(&corners_of(t), 0.0))
             .collect();
         let bvh = if boxes.is_empty() {
             Bvh2::default()

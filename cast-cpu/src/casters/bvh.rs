@@ -43,26 +43,7 @@ fn outward_box(t: &[grid::glam::DVec3; 3]) -> BAabb {
     let b = grid::Aabb::from_points(t);
     let grow =
         <f32 as Real>::gamma_bound(8) as f64 * (b.min.abs().max(b.max.abs()).max_element() + 1e-30);
-    let down = |x: f64| {
-        let f = (x - grow) as f32;
-        if f as f64 > x - grow {
-            f.next_down()
-        } else {
-            f
-        }
-    };
-    let up = |x: f64| {
-        let f = (x + grow) as f32;
-        if (f as f64) < x + grow {
-            f.next_up()
-        } else {
-            f
-        }
-    };
-    BAabb::new(
-        Vec3A::new(down(b.min.x), down(b.min.y), down(b.min.z)),
-        Vec3A::new(up(b.max.x), up(b.max.y), up(b.max.z)),
-    )
+    crate::ray::records::outward_box(t, grow)
 }
 
 /// The BVH over a scene's triangles.

@@ -392,8 +392,9 @@ impl ClassifiedGrid {
     /// tops), provided it is what the merge made (every later merge undone
     /// first, latest first). Returns the cells it changed.
     pub fn undo(&mut self, delta: &Delta) -> Changes {
-        let cells = self.undo_cells(delta);
+        let mut cells = self.apply_cells(delta, false);
         self.finish_undo(std::slice::from_ref(delta));
+        cells.sort_unstable();
         Changes { cells }
     }
 
@@ -401,8 +402,9 @@ impl ClassifiedGrid {
     /// classifying them: the grid is what the merge made, provided it is
     /// what the merge started from. Returns the cells it changed.
     pub fn redo(&mut self, delta: &Delta) -> Changes {
-        let cells = self.redo_cells(delta);
+        let mut cells = self.apply_cells(delta, true);
         self.finish_redo(std::slice::from_ref(delta));
+        cells.sort_unstable();
         Changes { cells }
     }
 
@@ -411,7 +413,7 @@ impl ClassifiedGrid {
     pub fn undo_chain(&mut self, chain: &[Delta]) -> Changes {
         let mut cells = Vec::new();
         for d in chain.iter().rev() {
-            cells.extend(self.undo_cells(d));
+            cells.extend(self.apply_cells(d, false));
         }
         self.finish_undo(chain);
         cells.sort_unstable();
@@ -424,7 +426,7 @@ impl ClassifiedGrid {
     pub fn redo_chain(&mut self, chain: &[Delta]) -> Changes {
         let mut cells = Vec::new();
         for d in chain {
-            cells.extend(self.redo_cells(d));
+            cells.extend(self.apply_cells(d, true));
         }
         self.finish_redo(chain);
         cells.sort_unstable();
@@ -432,55 +434,41 @@ impl ClassifiedGrid {
         Changes { cells }
     }
 
-    /// The cells and tops of `delta` as before it; the cells (sorted).
-    fn undo_cells(&mut self, delta: &Delta) -> Vec<u32> {
+    /// Sets the cells and column tops `delta` recorded as they were
+    /// before it, or with `after` as it left them; the cells, unsorted.
+    fn apply_cells(&mut self, delta: &Delta, after: bool) -> Vec<u32> {
+        let side = |p: &(Class, Class)| if after { p.1 } else { p.0 };
         let mut cells = Vec::with_capacity(delta.cells.len());
         for ch in &delta.cells {
-            match ch {
+            let cell = match ch {
                 CellChange::Grew {
-                    cell, class, len, ..
+                    cell,
+                    class,
+                    len,
+                    added,
                 } => {
                     let i = *cell as usize;
-                    self.classes[i] = class.0;
-                    self.refs[i].truncate(*len as usize);
-                    cells.push(*cell);
+                    self.classes[i] = side(class);
+                    if after {
+                        self.refs[i].extend_from_slice(added);
+                    } else {
+                        self.refs[i].truncate(*len as usize);
+                    }
+                    *cell
                 }
                 CellChange::Replaced { cell, class, refs } => {
-                    self.set_cell(*cell, class.0, &refs.0);
-                    cells.push(*cell);
-                }
-            }
-        }
-        for &(col, top, _) in &delta.tops {
-            self.tops[col as usize] = top;
-        }
-        cells.sort_unstable();
-        cells
-    }
-
-    /// The cells and tops of `delta` as after it; the cells (sorted).
-    fn redo_cells(&mut self, delta: &Delta) -> Vec<u32> {
-        let mut cells = Vec::with_capacity(delta.cells.len());
-        for ch in &delta.cells {
-            match ch {
-                CellChange::Grew {
-                    cell, class, added, ..
-                } => {
                     let i = *cell as usize;
-                    self.classes[i] = class.1;
-                    self.refs[i].extend_from_slice(added);
-                    cells.push(*cell);
+                    self.classes[i] = side(class);
+                    self.refs[i].clear();
+                    self.refs[i].extend_from_slice(if after { &refs.1 } else { &refs.0 });
+                    *cell
                 }
-                CellChange::Replaced { cell, class, refs } => {
-                    self.set_cell(*cell, class.1, &refs.1);
-                    cells.push(*cell);
-                }
-            }
+            };
+            cells.push(cell);
         }
-        for &(col, _, top) in &delta.tops {
-            self.tops[col as usize] = top;
+        for &(col, before, later) in &delta.tops {
+            self.tops[col as usize] = if after { later } else { before };
         }
-        cells.sort_unstable();
         cells
     }
 
@@ -505,18 +493,6 @@ impl ClassifiedGrid {
             self.overlapping.extend_from_slice(&d.overlapping);
         }
         self.ref_count = last.ref_count.1;
-    }
-
-    /// Sets cell `c`; `Some(c)` if that changed it.
-    fn set_cell(&mut self, c: u32, class: Class, refs: &[u32]) -> Option<u32> {
-        let i = c as usize;
-        if self.classes[i] == class && self.refs[i] == refs {
-            return None;
-        }
-        self.classes[i] = class;
-        self.refs[i].clear();
-        self.refs[i].extend_from_slice(refs);
-        Some(c)
     }
 
     /// [`Self::add_volumes_with_progress`] without the change list: the

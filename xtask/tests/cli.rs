@@ -1952,18 +1952,18 @@ fn design_deviation_finds_the_gouge_and_the_excess_where_they_are() {
             "--band -1",
         ),
     ];
+    let x = d.join("x.png");
     for (extra, want) in cases {
-        let out = xtask()
-            .args(["render", "menger:1", "--size", "64x48", "--png"])
-            .arg(d.join("x.png"))
-            .args(&extra)
-            .output()
-            .unwrap();
-        let err = String::from_utf8_lossy(&out.stderr);
-        assert!(
-            !out.status.success() && err.contains(want),
-            "{extra:?}: {err}"
-        );
+        let base = [
+            "render",
+            "menger:1",
+            "--size",
+            "64x48",
+            "--png",
+            x.to_str().unwrap(),
+        ];
+        let err = run_err(&[&base[..], &extra].concat());
+        assert!(err.contains(want), "{extra:?}: {err}");
     }
 }
 
@@ -1974,20 +1974,18 @@ fn design_deviation_finds_the_gouge_and_the_excess_where_they_are() {
 fn goto_jumps_along_a_job_by_its_recorded_merges() {
     let whole = render_bracket(&[], &tmp("goto").join("w.png"));
     let total = whole["volumes"].as_u64().unwrap();
-    let out = xtask()
-        .args(["render", &example_job("bracket.toml"), "--size", "64x48"])
-        .args(["--caster", "cpu-single", "--json", "--goto", "10,end,30,0"])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let rows: Vec<serde_json::Value> = String::from_utf8_lossy(&out.stdout)
-        .lines()
-        .map(|l| serde_json::from_str(l).unwrap())
-        .collect();
+    let job = example_job("bracket.toml");
+    let rows = json_lines(&run_ok(&[
+        "render",
+        &job,
+        "--size",
+        "64x48",
+        "--caster",
+        "cpu-single",
+        "--json",
+        "--goto",
+        "10,end,30,0",
+    ]));
     assert_eq!(rows.len(), 5, "four jumps and the summary");
     let v: Vec<u64> = rows[..4]
         .iter()
@@ -2011,18 +2009,13 @@ fn goto_jumps_along_a_job_by_its_recorded_merges() {
         assert!(r["frame_ms"].as_f64().unwrap() > 0.0, "{r}");
     }
     assert_eq!(rows[4]["jumps"], 4);
-    let job = example_job("bracket.toml");
     for (extra, want) in [
         (vec!["menger:1", "--goto", "3"], "machining job"),
         (vec![&job, "--goto", "3,x"], "expected program lines"),
         (vec![&job, "--goto", "120%"], "from 0 to 100"),
         (vec![&job, "--goto", "3", "--animate", "1"], "give one"),
     ] {
-        let out = xtask().arg("render").args(&extra).output().unwrap();
-        let err = String::from_utf8_lossy(&out.stderr);
-        assert!(
-            !out.status.success() && err.contains(want),
-            "{extra:?}: {err}"
-        );
+        let err = run_err(&[&["render"][..], &extra].concat());
+        assert!(err.contains(want), "{extra:?}: {err}");
     }
 }

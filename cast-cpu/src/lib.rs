@@ -88,6 +88,21 @@ impl Flat {
         }
     }
 
+    /// Brings `self` up to date with `grid` in place by the cells that
+    /// changed ([`FlatGrid::update`]: the same cells as [`Flat::new`]'s,
+    /// bitwise, for the work of the changed cells alone).
+    pub fn update(
+        &mut self,
+        scene: &Scene,
+        grid: &(impl CellRefs + ?Sized),
+        changed: &[u32],
+    ) -> grid::flat::FlatUpdate {
+        match self {
+            Flat::F32(f) => f.update(scene, grid, changed),
+            Flat::F64(f) => f.update(scene, grid, changed),
+        }
+    }
+
     /// The precision of the buffers.
     pub fn precision(&self) -> Precision {
         match self {

@@ -10,6 +10,13 @@ use std::sync::Mutex;
 /// Volumes a batch of [`ClassifiedGrid::add_volumes`] gives each worker.
 const VOLUMES_PER_WORKER_AND_BATCH: u32 = 64;
 
+/// A range of cells a chain worker takes: its first cell, their classes
+/// and references.
+type Piece<'a> = (usize, &'a mut [Class], &'a mut [Vec<u32>]);
+
+/// Cell changes a thread applying a chain of deltas should have at least.
+const CHAIN_CHANGES_PER_THREAD: usize = 4096;
+
 /// Box cells (and surface pairs) a merge worker should have at least.
 const MERGE_CELLS_PER_WORKER: usize = 16_384;
 
@@ -69,6 +76,42 @@ enum CellChange {
         class: (Class, Class),
         refs: (Vec<u32>, Vec<u32>),
     },
+}
+
+impl CellChange {
+    fn cell(&self) -> u32 {
+        match self {
+            CellChange::Grew { cell, .. } | CellChange::Replaced { cell, .. } => *cell,
+        }
+    }
+
+    /// Sets the cell's class and references as they were before the
+    /// change, or with `after` as it left them.
+    fn apply(&self, class: &mut Class, refs: &mut Vec<u32>, after: bool) {
+        let side = |p: &(Class, Class)| if after { p.1 } else { p.0 };
+        match self {
+            CellChange::Grew {
+                class: c,
+                len,
+                added,
+                ..
+            } => {
+                *class = side(c);
+                if after {
+                    refs.extend_from_slice(added);
+                } else {
+                    refs.truncate(*len as usize);
+                }
+            }
+            CellChange::Replaced {
+                class: c, refs: r, ..
+            } => {
+                *class = side(c);
+                refs.clear();
+                refs.extend_from_slice(if after { &r.1 } else { &r.0 });
+            }
+        }
+    }
 }
 
 impl Delta {
@@ -196,6 +239,8 @@ impl Recording<'_> {
                 }
             });
         }
+        // By cell: a chain's ranges of cells find their changes by halves.
+        d.cells.sort_unstable_by_key(CellChange::cell);
         for t in &mut d.tops {
             t.2 = g.tops[t.0 as usize];
         }
@@ -409,67 +454,111 @@ impl ClassifiedGrid {
     }
 
     /// [`Self::undo`] of a chain of deltas (each ending where the next
-    /// begins, the last where the grid is), latest first.
-    pub fn undo_chain(&mut self, chain: &[Delta]) -> Changes {
-        let mut cells = Vec::new();
-        for d in chain.iter().rev() {
-            cells.extend(self.apply_cells(d, false));
-        }
+    /// begins, the last where the grid is), latest first, on `threads`
+    /// threads: each takes ranges of cells and applies every delta's
+    /// changes there in the chain's order.
+    pub fn undo_chain(&mut self, chain: &[Delta], threads: usize) -> Changes {
+        let cells = self.apply_chain(chain, false, threads);
         self.finish_undo(chain);
-        cells.sort_unstable();
-        cells.dedup();
         Changes { cells }
     }
 
     /// [`Self::redo`] of a chain of deltas (each ending where the next
-    /// begins, the first where the grid is), earliest first.
-    pub fn redo_chain(&mut self, chain: &[Delta]) -> Changes {
-        let mut cells = Vec::new();
-        for d in chain {
-            cells.extend(self.apply_cells(d, true));
-        }
+    /// begins, the first where the grid is), earliest first, on `threads`
+    /// threads (as [`Self::undo_chain`]).
+    pub fn redo_chain(&mut self, chain: &[Delta], threads: usize) -> Changes {
+        let cells = self.apply_chain(chain, true, threads);
         self.finish_redo(chain);
-        cells.sort_unstable();
-        cells.dedup();
         Changes { cells }
     }
 
     /// Sets the cells and column tops `delta` recorded as they were
     /// before it, or with `after` as it left them; the cells, unsorted.
     fn apply_cells(&mut self, delta: &Delta, after: bool) -> Vec<u32> {
-        let side = |p: &(Class, Class)| if after { p.1 } else { p.0 };
         let mut cells = Vec::with_capacity(delta.cells.len());
         for ch in &delta.cells {
-            let cell = match ch {
-                CellChange::Grew {
-                    cell,
-                    class,
-                    len,
-                    added,
-                } => {
-                    let i = *cell as usize;
-                    self.classes[i] = side(class);
-                    if after {
-                        self.refs[i].extend_from_slice(added);
-                    } else {
-                        self.refs[i].truncate(*len as usize);
-                    }
-                    *cell
-                }
-                CellChange::Replaced { cell, class, refs } => {
-                    let i = *cell as usize;
-                    self.classes[i] = side(class);
-                    self.refs[i].clear();
-                    self.refs[i].extend_from_slice(if after { &refs.1 } else { &refs.0 });
-                    *cell
-                }
-            };
-            cells.push(cell);
+            let i = ch.cell() as usize;
+            ch.apply(&mut self.classes[i], &mut self.refs[i], after);
+            cells.push(ch.cell());
         }
+        self.apply_tops(delta, after);
+        cells
+    }
+
+    fn apply_tops(&mut self, delta: &Delta, after: bool) {
         for &(col, before, later) in &delta.tops {
             self.tops[col as usize] = if after { later } else { before };
         }
-        cells
+    }
+
+    /// The deltas of `chain` applied one after another (`after`: redone,
+    /// earliest first; else undone, latest first), cell by cell: a cell's
+    /// changes stay in the chain's order, cells are independent, so
+    /// ranges of cells go to `threads` threads (each delta's changes are
+    /// sorted by cell: a range's are found by halves). The cells changed,
+    /// sorted, unique.
+    fn apply_chain(&mut self, chain: &[Delta], after: bool, threads: usize) -> Vec<u32> {
+        let order: Vec<&Delta> = if after {
+            chain.iter().collect()
+        } else {
+            chain.iter().rev().collect()
+        };
+        let changes: usize = chain.iter().map(|d| d.cells.len()).sum();
+        let threads = threads.clamp(1, changes / CHAIN_CHANGES_PER_THREAD + 1);
+        let n = self.classes.len();
+        // Several ranges a thread, for the work-stealing to even out.
+        let pieces = (changes / 256).clamp(1, 16 * threads);
+        let size = n.div_ceil(pieces).max(1);
+        let work: Vec<Mutex<Piece>> = self
+            .classes
+            .chunks_mut(size)
+            .zip(self.refs.chunks_mut(size))
+            .enumerate()
+            .map(|(k, (c, r))| Mutex::new((k * size, c, r)))
+            .collect();
+        let next = AtomicUsize::new(0);
+        let run = || {
+            let mut out = Vec::new();
+            loop {
+                let k = next.fetch_add(1, Ordering::Relaxed);
+                let Some(piece) = work.get(k) else {
+                    return out;
+                };
+                let mut piece = piece.lock().unwrap_or_else(|e| e.into_inner());
+                let (lo, classes, refs) = &mut *piece;
+                let (lo, hi) = (*lo as u32, (*lo + classes.len()) as u32);
+                let mut cells = Vec::new();
+                for d in &order {
+                    let a = d.cells.partition_point(|c| c.cell() < lo);
+                    let b = a + d.cells[a..].partition_point(|c| c.cell() < hi);
+                    for ch in &d.cells[a..b] {
+                        let i = (ch.cell() - lo) as usize;
+                        ch.apply(&mut classes[i], &mut refs[i], after);
+                        cells.push(ch.cell());
+                    }
+                }
+                cells.sort_unstable();
+                cells.dedup();
+                out.push((k, cells));
+            }
+        };
+        let mut done: Vec<(usize, Vec<u32>)> = if threads == 1 {
+            run()
+        } else {
+            std::thread::scope(|s| {
+                let handles: Vec<_> = (0..threads).map(|_| s.spawn(run)).collect();
+                handles
+                    .into_iter()
+                    .flat_map(|h| h.join().expect("a chain worker panicked"))
+                    .collect()
+            })
+        };
+        drop(work);
+        done.sort_unstable_by_key(|(k, _)| *k);
+        for d in &order {
+            self.apply_tops(d, after);
+        }
+        done.into_iter().flat_map(|(_, c)| c).collect()
     }
 
     /// The counts before the first delta of `chain` (all undone).

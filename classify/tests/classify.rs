@@ -269,6 +269,7 @@ fn a_renewed_flat_grid_is_the_new_one_bitwise() {
     fn check<S: grid::Real>(scene: &Scene, cg: &ClassifiedGrid, prev: &FlatGrid<S>) -> FlatGrid<S> {
         let renewed = FlatGrid::<S>::renew(prev, scene, cg);
         renewed.validate().unwrap();
+        assert!(renewed.packed());
         assert!(renewed == FlatGrid::<S>::new(scene, cg), "{}", S::NAME);
         renewed
     }
@@ -325,6 +326,113 @@ fn a_renewed_flat_grid_is_the_new_one_bitwise() {
         cg.add_volume(&growing, id);
         flat = check(&growing, &cg, &flat);
     }
+}
+
+/// `FlatGrid::update` by the change lists keeps every cell's references
+/// and points those of `FlatGrid::new`, bitwise, in both precisions:
+/// volumes merged in seeded batches, merges undone (cells that lose
+/// references, shrink or empty), a scene that gains triangles, another
+/// grid; the pool stays valid, and once its unused entries pass the used
+/// ones it is flattened again, packed as `new`'s.
+#[test]
+fn an_updated_flat_grid_has_the_new_ones_cells_bitwise() {
+    use grid::flat::FlatGrid;
+    use grid::CellRefs;
+    fn same<S: grid::Real>(what: &str, scene: &Scene, cg: &ClassifiedGrid, flat: &FlatGrid<S>) {
+        flat.validate().unwrap_or_else(|e| panic!("{what}: {e}"));
+        let want = FlatGrid::<S>::new(scene, cg);
+        assert!(flat.triangles == want.triangles, "{what}: triangles");
+        assert_eq!(flat.meta.n_refs, want.meta.n_refs, "{what}");
+        assert_eq!(flat.meta.n_triangles, want.meta.n_triangles, "{what}");
+        assert_eq!(flat.meta.n_structures, want.meta.n_structures, "{what}");
+        for c in 0..cg.shape().cell_count() {
+            assert_eq!(flat.cell_tris(c), want.cell_tris(c), "{what}: cell {c}");
+            assert!(
+                flat.cell_points(c) == want.cell_points(c),
+                "{what}: cell {c}"
+            );
+        }
+        if flat.packed() {
+            assert!(*flat == want, "{what}: packed but not new's");
+        }
+    }
+    let scene = generate("random:300:7").unwrap();
+    let shape = GridBuilder::new(&scene).shape().unwrap();
+    let n = scene.structure_count() as u32;
+    let mut cg = ClassifiedGrid::new(&scene, shape);
+    let mut f32s = FlatGrid::<f32>::new(&scene, &cg);
+    let mut f64s = FlatGrid::<f64>::new(&scene, &cg);
+    let (mut deltas, mut next) = (Vec::new(), 1u32);
+    let mut rng = grid::rng::SplitMix64::new(11);
+    let (mut appended, mut in_place) = (false, false);
+    for step in 0..40 {
+        let cells = if next < n && (deltas.is_empty() || rng.below(3) > 0) {
+            let end = (next + 1 + rng.below(24) as u32).min(n);
+            let (changes, d) = cg.add_volumes_recorded(&scene, next..end, 2);
+            next = end;
+            deltas.push(d);
+            changes.cells
+        } else if let Some(d) = deltas.pop() {
+            next = d.start();
+            cg.undo(&d).cells
+        } else {
+            break;
+        };
+        let u = f32s.update(&scene, &cg, &cells);
+        assert!(!u.flattened || f32s.packed(), "step {step}");
+        appended |= u.appended > 0;
+        in_place |= u.appended < u.cells;
+        f64s.update(&scene, &cg, &cells);
+        same(&format!("f32, step {step}"), &scene, &cg, &f32s);
+        same(&format!("f64, step {step}"), &scene, &cg, &f64s);
+    }
+    assert!(
+        appended && in_place,
+        "appended {appended}, in place {in_place}"
+    );
+    // Every volume merged, then all undone: the pool mostly unused, so
+    // flattened again.
+    let (changes, all) = cg.add_volumes_recorded(&scene, next..n, 2);
+    f32s.update(&scene, &cg, &changes.cells);
+    same("all merged", &scene, &cg, &f32s);
+    deltas.push(all);
+    let undone = cg.undo_chain(&deltas, 2).cells;
+    assert!(f32s.update(&scene, &cg, &undone).flattened);
+    same("all undone", &scene, &cg, &f32s);
+    // A scene that grows: its new triangles appended; then a grid of
+    // another resolution, flattened again.
+    let mut growing = Scene::new(
+        "block",
+        Mesh::cuboid(DVec3::splat(-1.0), DVec3::ONE),
+        "stock",
+    )
+    .unwrap();
+    let shape = GridBuilder::new(&growing)
+        .resolution(Resolution::Fixed([12, 12, 12]))
+        .shape()
+        .unwrap();
+    let mut cg = ClassifiedGrid::new(&growing, shape);
+    let mut flat = FlatGrid::<f32>::new(&growing, &cg);
+    for k in 0..6 {
+        let c = DVec3::new(-0.6 + 0.25 * k as f64, 0.7, 0.1);
+        let id = growing
+            .add_volume(
+                Mesh::cuboid(c - DVec3::splat(0.1), c + DVec3::new(0.1, 0.6, 0.1)),
+                "hole",
+            )
+            .unwrap();
+        let cells = cg.add_volume(&growing, id).cells;
+        assert_eq!(flat.update(&growing, &cg, &cells).triangles, 12);
+        same(&format!("growing {k}"), &growing, &cg, &flat);
+    }
+    let coarse = GridBuilder::new(&growing)
+        .resolution(Resolution::Fixed([7, 7, 7]))
+        .shape()
+        .unwrap();
+    let mut other = ClassifiedGrid::new(&growing, coarse);
+    other.add_volumes(&growing, 1..growing.structure_count() as u32, 2);
+    assert!(flat.update(&growing, &other, &[]).flattened);
+    same("another grid", &growing, &other, &flat);
 }
 
 /// A self-intersecting subtraction mesh was accepted, and the counting
@@ -411,13 +519,13 @@ fn undo_and_redo_move_between_merges_exactly() {
         }
         // A chain at once: every delta undone, then redone, in one pass
         // each (every cell written once), to the same grids.
-        let ch = cg.undo_chain(&deltas);
+        let ch = cg.undo_chain(&deltas, 2);
         assert_same(&cg, &states[0], &format!("{spec}: chain undone"));
         assert_eq!(ch.cells, differ(&states[3], &states[0]), "{spec}");
-        let ch = cg.redo_chain(&deltas[..2]);
+        let ch = cg.redo_chain(&deltas[..2], 3);
         assert_same(&cg, &states[2], &format!("{spec}: chain redone"));
         assert_eq!(ch.cells, differ(&states[0], &states[2]), "{spec}");
-        cg.undo_chain(&deltas[..2]);
+        cg.undo_chain(&deltas[..2], 1);
         cg.add_volumes(&scene, 10..n, 3);
         assert_same(&cg, &full, &format!("{spec}: merged again"));
     }

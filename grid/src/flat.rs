@@ -270,6 +270,24 @@ pub struct FlatGrid<S: Real> {
     pub occupancy: Occupancy,
 }
 
+/// A pool of up to this many references is never flattened again for its
+/// unused entries ([`FlatGrid::update`]).
+pub const POOL_SLACK: usize = 4096;
+
+/// What [`FlatGrid::update`] did.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct FlatUpdate {
+    /// Cells whose references were written.
+    pub cells: usize,
+    /// Of them, those appended to the pool (the rest were written over
+    /// their own ranges).
+    pub appended: usize,
+    /// Triangle records appended (the scene's new triangles).
+    pub triangles: usize,
+    /// Whether the buffers were flattened again whole instead (compacted).
+    pub flattened: bool,
+}
+
 fn arr<S: Real>(v: glam::DVec3) -> [S; 3] {
     [S::from_f64(v.x), S::from_f64(v.y), S::from_f64(v.z)]
 }
@@ -416,6 +434,113 @@ impl<S: Real> FlatGrid<S> {
         Self::build(scene, grid, Some(prev))
     }
 
+    /// Brings the buffers up to date with `grid` in place, where only the
+    /// cells `changed` (a superset of those whose references changed, as
+    /// the classification's change lists give them) differ from what
+    /// `self` flattened, and the scene only gained triangles: the work is
+    /// the changed cells', not the grid's (what [`FlatGrid::renew`] walks).
+    ///
+    /// The reference buffers become a pool: a cell whose references still
+    /// fit its range is rewritten there (the rest of the range is left
+    /// unused), a larger one is appended; `meta.n_refs` counts the
+    /// references in use, the buffers' length the pool. A reference point
+    /// a cell had already is kept, a new one is computed as `new` computes
+    /// it, so every cell's references and points are `new`'s, bitwise, and
+    /// casts are too (casters read a cell's range, not where it lies).
+    /// Where unused entries pass the ones in use (and on a scene with
+    /// fewer triangles, or another grid), the buffers are flattened again
+    /// ([`FlatGrid::renew`]: compact and in Morton order once more).
+    pub fn update(
+        &mut self,
+        scene: &Scene,
+        grid: &(impl CellRefs + ?Sized),
+        changed: &[u32],
+    ) -> FlatUpdate {
+        use rayon::prelude::*;
+        let shape = *grid.shape();
+        let same_grid = (self.meta.dims, self.meta.origin, self.meta.cell_size)
+            == (
+                shape.dims,
+                arr::<S>(shape.bounds.min),
+                arr::<S>(shape.cell_size),
+            );
+        let mut stats = FlatUpdate::default();
+        if !same_grid || scene.triangle_count() < self.triangles.len() {
+            *self = Self::renew(self, scene, grid);
+            stats.flattened = true;
+            return stats;
+        }
+        // Triangles new to the scene.
+        let have = self.triangles.len() as u32;
+        let added: Vec<TriRecord<S>> = (have..scene.triangle_count() as u32)
+            .into_par_iter()
+            .map(|id| tri_record(scene, id))
+            .collect();
+        stats.triangles = added.len();
+        self.triangles.extend(added);
+        // The changed cells' new points, in parallel; the writes after.
+        let this = &*self;
+        let points: Vec<Option<Vec<[S; 3]>>> = changed
+            .par_iter()
+            .with_min_len(64)
+            .map(|&c| {
+                let refs = grid.cell_refs(c as usize);
+                let old = this.cell_tris(c as usize);
+                if refs == old {
+                    return None;
+                }
+                let old_points = this.cell_points(c as usize);
+                let sorted = old.windows(2).all(|w| w[0] < w[1]);
+                let [x, y, z] = shape.coords(c as usize);
+                let cell = shape.cell_box(x, y, z);
+                Some(
+                    refs.iter()
+                        .map(|&t| match find_ref(old, sorted, t) {
+                            Some(j) => old_points[j],
+                            None => ref_point(scene, t, &cell),
+                        })
+                        .collect(),
+                )
+            })
+            .collect();
+        let mut in_use = self.meta.n_refs as usize;
+        for (&c, pts) in changed.iter().zip(points) {
+            let Some(pts) = pts else { continue };
+            let refs = grid.cell_refs(c as usize);
+            let old = self.cells[c as usize];
+            let first = if refs.len() <= old.count as usize {
+                old.first as usize
+            } else {
+                stats.appended += 1;
+                self.ref_tris.len()
+            };
+            let end = first + refs.len();
+            if end > self.ref_tris.len() {
+                self.ref_tris.resize(end, 0);
+                self.ref_points.resize(end, [S::ZERO; 3]);
+            }
+            self.ref_tris[first..end].copy_from_slice(refs);
+            self.ref_points[first..end].copy_from_slice(&pts);
+            in_use = in_use + refs.len() - old.count as usize;
+            self.cells[c as usize] = CellRecord {
+                first: first as u32,
+                count: refs.len() as u32,
+            };
+            if !refs.is_empty() {
+                self.occupancy.mark(shape.coords(c as usize));
+            }
+            stats.cells += 1;
+        }
+        self.meta.n_refs = in_use as u32;
+        self.meta.n_triangles = self.triangles.len() as u32;
+        self.meta.n_structures = scene.structure_count() as u32;
+        if self.ref_tris.len() > 2 * in_use.max(POOL_SLACK) {
+            *self = Self::renew(self, scene, grid);
+            stats.flattened = true;
+        }
+        stats
+    }
+
     fn build(scene: &Scene, grid: &(impl CellRefs + ?Sized), prev: Option<&Self>) -> Self {
         let shape = *grid.shape();
         let dims = shape.dims;
@@ -535,20 +660,46 @@ impl<S: Real> FlatGrid<S> {
             + self.occupancy.bits.len() * 8
     }
 
-    /// Checks that the buffers agree with each other: cell ranges tile the
-    /// reference buffers in Morton order of the cells, references name
-    /// existing triangles and are grouped by structure, triangle ids equal
-    /// their index.
-    pub fn validate(&self) -> Result<(), String> {
+    /// Whether the cells' ranges tile the reference buffers in Morton
+    /// order of the cells, without unused entries: what [`FlatGrid::new`]
+    /// and [`FlatGrid::renew`] give ([`FlatGrid::update`] makes a pool).
+    pub fn packed(&self) -> bool {
         let mut next = 0u32;
         for c in morton_order(self.meta.dims) {
             let cell = self.cells[c as usize];
             if cell.first != next {
-                return Err(format!("cell {c}: first {} != {next}", cell.first));
+                return false;
             }
             next += cell.count;
+        }
+        next as usize == self.ref_tris.len()
+    }
+
+    /// Checks that the buffers agree with each other: cell ranges lie in
+    /// the reference buffers without overlapping (tiling them, in Morton
+    /// order, where [`FlatGrid::packed`]), `meta.n_refs` counts the
+    /// references in use, references name existing triangles and are
+    /// grouped by structure, triangle ids equal their index.
+    pub fn validate(&self) -> Result<(), String> {
+        let n = self.ref_tris.len();
+        if self.ref_points.len() != n {
+            return Err("ref_points and ref_tris differ in length".into());
+        }
+        let mut ranges = Vec::new();
+        let mut in_use = 0usize;
+        for c in 0..self.cells.len() {
+            let cell = self.cells[c];
+            if cell.count == 0 {
+                continue;
+            }
+            let end = cell.first as usize + cell.count as usize;
+            if end > n {
+                return Err(format!("cell {c}: range ends at {end}, past {n}"));
+            }
+            ranges.push((cell.first, end, c));
+            in_use += cell.count as usize;
             let mut last_structure = None;
-            for &t in self.cell_tris(c as usize) {
+            for &t in self.cell_tris(c) {
                 let t = self
                     .triangles
                     .get(t as usize)
@@ -559,9 +710,15 @@ impl<S: Real> FlatGrid<S> {
                 last_structure = Some(t.structure);
             }
         }
-        let n = self.ref_tris.len();
-        if next as usize != n || self.meta.n_refs as usize != n || self.ref_points.len() != n {
-            return Err("cells do not cover the references".into());
+        ranges.sort_unstable();
+        if let Some(w) = ranges.windows(2).find(|w| (w[1].0 as usize) < w[0].1) {
+            return Err(format!("cells {} and {} overlap", w[0].2, w[1].2));
+        }
+        if self.meta.n_refs as usize != in_use {
+            return Err(format!(
+                "meta.n_refs {} but {in_use} references in use",
+                self.meta.n_refs
+            ));
         }
         if let Some((i, _)) = self
             .triangles
@@ -698,6 +855,7 @@ mod tests {
         f64g.validate().unwrap();
         let f32g = FlatGrid::<f32>::new(&scene, &grid);
         f32g.validate().unwrap();
+        assert!(f64g.packed() && f32g.packed());
         assert_eq!(f32g.ref_tris.len(), grid.ref_count());
         for c in 0..grid.cell_count() {
             let b = grid.cell_box_linear(c);
@@ -725,5 +883,22 @@ mod tests {
         let mut fewer = f32g.clone();
         fewer.occupancy.bits[0] = 0;
         assert!(fewer.validate().unwrap_err().contains("marked empty"));
+        // A pool: a cell's range moved past the end is valid but not
+        // packed; two ranges over the same references are not valid.
+        let c = (0..990).find(|&c| f32g.cells[c].count > 1).unwrap();
+        let mut moved = f32g.clone();
+        let (tris, pts) = (moved.cell_tris(c).to_vec(), moved.cell_points(c).to_vec());
+        moved.cells[c].first = moved.ref_tris.len() as u32;
+        moved.ref_tris.extend(tris);
+        moved.ref_points.extend(pts);
+        moved.validate().unwrap();
+        assert!(!moved.packed());
+        let d = (c + 1..990).find(|&d| f32g.cells[d].count > 0).unwrap();
+        let mut overlap = f32g.clone();
+        overlap.cells[d].first = overlap.cells[c].first + 1;
+        assert!(overlap.validate().unwrap_err().contains("overlap"));
+        let mut counted = f32g.clone();
+        counted.meta.n_refs += 1;
+        assert!(counted.validate().unwrap_err().contains("in use"));
     }
 }

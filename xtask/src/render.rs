@@ -641,45 +641,53 @@ fn jumps(req: &Request, view: &View, lines: &str) -> Result<()> {
         None => cpu_device(req.threads),
     };
     // One frame: on the device (its live scene current), or the CPU
-    // caster's on its renewed grid. Returns the frame's wall time.
-    let frame =
-        |world: &mut crate::world::World, gpu: &mut Option<cast_vulkan::Gpu>| -> Result<f64> {
-            let t = Instant::now();
-            match gpu {
-                Some(g) => {
-                    for &p in req.mode.needs() {
-                        world.ensure_device(g, p)?;
-                    }
-                    g.cast_on_device(&req.caster, req.mode, camera)?;
+    // caster's on its grid brought up to date. Returns the frame's wall
+    // time and, on the CPU, the part that updated the grid.
+    let frame = |world: &mut crate::world::World,
+                 gpu: &mut Option<cast_vulkan::Gpu>|
+     -> Result<(f64, Option<f64>)> {
+        let t = Instant::now();
+        let mut flat_ms = None;
+        match gpu {
+            Some(g) => {
+                for &p in req.mode.needs() {
+                    world.ensure_device(g, p)?;
                 }
-                None => {
-                    let p = req.precision();
-                    world.cpu_flat(p);
-                    let flat = &world.cpu[p.slot()].as_ref().expect("flattened").1;
-                    cast_cpu::cast(
-                        &req.caster,
-                        &world.scene,
-                        Some(flat),
-                        p,
-                        camera,
-                        req.threads,
-                    )?;
-                }
+                g.cast_on_device(&req.caster, req.mode, camera)?;
             }
-            Ok(ms(t))
-        };
-    let first_ms = frame(&mut world, &mut gpu)?;
+            None => {
+                let p = req.precision();
+                world.cpu_flat(p);
+                flat_ms = Some(ms(t));
+                let flat = &world.cpu[p.slot()].as_ref().expect("flattened").flat;
+                cast_cpu::cast(
+                    &req.caster,
+                    &world.scene,
+                    Some(flat),
+                    p,
+                    camera,
+                    req.threads,
+                )?;
+            }
+        }
+        Ok((ms(t), flat_ms))
+    };
+    let first_ms = frame(&mut world, &mut gpu)?.0;
     let mut rows = Vec::new();
     for &line in &targets {
         let t = Instant::now();
         let jump = world.go_to(gpu.as_mut(), job.structures_after(line), req.threads)?;
         let update_ms = ms(t);
-        let frame_ms = frame(&mut world, &mut gpu)?;
-        let row = serde_json::json!({
+        let (frame_ms, flat_ms) = frame(&mut world, &mut gpu)?;
+        let mut row = serde_json::json!({
             "line": line, "volumes": world.added - job.first_structure.min(world.added),
             "how": jump.to_string(), "update_ms": update_ms, "frame_ms": frame_ms,
             "jump_ms": update_ms + frame_ms,
         });
+        if let Some(f) = flat_ms {
+            // Of the frame, the CPU grid's update by the changed cells.
+            row["flat_ms"] = f.into();
+        }
         if req.a.has("json") {
             println!("{row}");
         } else {
@@ -1892,7 +1900,7 @@ fn animate_cpu(
         let changes = cg.add_volumes(scene, next..end, threads);
         let classify_ms = ms(t);
         let t = Instant::now();
-        flat = flat.renew(scene, &cg);
+        flat.update(scene, &cg, &changes.cells);
         let update_ms = ms(t);
         let t = Instant::now();
         let hits = cast_cpu::cast(caster, scene, Some(&flat), precision, camera, threads)?;

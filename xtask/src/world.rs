@@ -28,11 +28,18 @@ pub struct World {
     /// Per precision: the scene does not fit a live upload on this device
     /// (a buffer beyond its binding limit): static parts instead.
     pub no_live: [bool; 2],
-    /// The CPU casters' flattened grids, with the `added` they show.
-    pub cpu: [Option<(u32, cast_cpu::Flat)>; 2],
+    /// The CPU casters' flattened grids, each with the cells changed
+    /// since it was brought up to date.
+    pub cpu: [Option<CpuGrid>; 2],
     /// A machining job's playback: its merges kept as deltas (see
     /// [`History`]), so that a jump undoes or redoes them.
     pub history: Option<History>,
+}
+
+/// A CPU caster's grid: `flat` shows `cg` but for the cells `changed`.
+pub struct CpuGrid {
+    pub flat: cast_cpu::Flat,
+    pub changed: Vec<u32>,
 }
 
 /// The merges of a playback from the stock on, as [`Delta`]s of
@@ -228,9 +235,9 @@ impl World {
         // between undone or redone.
         let j = h.deltas.partition_point(|d| d.end() <= target);
         if j < h.at {
-            cells.extend(self.cg.undo_chain(&h.deltas[j..h.at]).cells);
+            cells.extend(self.cg.undo_chain(&h.deltas[j..h.at], threads).cells);
         } else if j > h.at {
-            cells.extend(self.cg.redo_chain(&h.deltas[h.at..j]).cells);
+            cells.extend(self.cg.redo_chain(&h.deltas[h.at..j], threads).cells);
         }
         jump.deltas = j as i64 - h.at as i64;
         h.at = j;
@@ -303,6 +310,9 @@ impl World {
     /// cast instead (a rewrite of that many cells costs more: 2.6 s
     /// against 1 s for pocket6k on an H200).
     pub fn update_device(&mut self, gpu: Option<&mut Gpu>, cells: &[u32]) -> Result<()> {
+        for g in self.cpu.iter_mut().flatten() {
+            g.changed.extend_from_slice(cells);
+        }
         let Some(gpu) = gpu else {
             return Ok(());
         };
@@ -393,18 +403,27 @@ impl World {
         Ok(())
     }
 
-    /// The CPU casters' grid in `p`, renewed when volumes came (the
-    /// reference points of unchanged references reused).
+    /// The CPU casters' grid in `p`, brought up to date by the cells
+    /// changed since ([`cast_cpu::Flat::update`]).
     pub fn cpu_flat(&mut self, p: Precision) -> &cast_cpu::Flat {
         let s = p.slot();
-        if self.cpu[s].as_ref().is_none_or(|(n, _)| *n != self.added) {
-            let flat = match self.cpu[s].take() {
-                Some((_, prev)) => prev.renew(&self.scene, &self.cg),
-                None => cast_cpu::Flat::new(&self.scene, &self.cg, p),
-            };
-            self.cpu[s] = Some((self.added, flat));
+        match &mut self.cpu[s] {
+            Some(g) => {
+                if !g.changed.is_empty() {
+                    g.changed.sort_unstable();
+                    g.changed.dedup();
+                    g.flat.update(&self.scene, &self.cg, &g.changed);
+                    g.changed.clear();
+                }
+            }
+            None => {
+                self.cpu[s] = Some(CpuGrid {
+                    flat: cast_cpu::Flat::new(&self.scene, &self.cg, p),
+                    changed: Vec::new(),
+                })
+            }
         }
-        &self.cpu[s].as_ref().expect("just made").1
+        &self.cpu[s].as_ref().expect("just made").flat
     }
 
     /// The triangles of the last added volume (the tool just used).
@@ -434,6 +453,11 @@ mod tests {
         let scene = grid::generate::generate("random:300:7").unwrap();
         let n = scene.structure_count() as u32;
         let shape = GridBuilder::new(&scene).shape().unwrap();
+        let camera = grid::Camera {
+            width: 64,
+            height: 48,
+            ..grid::Camera::default()
+        };
         let mut truth = std::collections::HashMap::new();
         let mut want = |t: u32| -> ClassifiedGrid {
             truth
@@ -465,6 +489,18 @@ mod tests {
                 for c in 0..shape.cell_count() {
                     assert_eq!(w.cg.cell_refs(c), g.cell_refs(c), "cap {cap}, at {t}");
                 }
+                // The CPU casters' grid, brought up to date by the cells
+                // the jump changed, casts as one flattened anew.
+                let cast = |f: &cast_cpu::Flat| {
+                    cast_cpu::cast("cpu-single", &scene, Some(f), Precision::F32, &camera, 2)
+                        .unwrap()
+                };
+                let fresh = cast(&cast_cpu::Flat::new(&scene, &g, Precision::F32));
+                assert!(fresh.hit_count() > 1000, "{}", fresh.hit_count());
+                assert!(
+                    cast(w.cpu_flat(Precision::F32)) == fresh,
+                    "cap {cap}, at {t}"
+                );
             }
             // Played on by single volumes from a point inside a delta.
             w.go_to(None, 70, 2).unwrap();

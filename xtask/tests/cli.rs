@@ -2006,7 +2006,8 @@ fn goto_jumps_along_a_job_by_its_recorded_merges() {
         "{how:?}"
     );
     for r in &rows[..4] {
-        assert!(r["frame_ms"].as_f64().unwrap() > 0.0, "{r}");
+        let (frame, flat) = (r["frame_ms"].as_f64().unwrap(), r["flat_ms"].as_f64());
+        assert!(frame > 0.0 && flat.is_some_and(|f| f <= frame), "{r}");
     }
     assert_eq!(rows[4]["jumps"], 4);
     for (extra, want) in [

@@ -1163,8 +1163,14 @@ impl Viewer {
                     self.world.cpu_flat(Precision::F64);
                     let w = &self.world;
                     let (
-                        Some((_, cast_cpu::Flat::F32(f32g))),
-                        Some((_, cast_cpu::Flat::F64(f64g))),
+                        Some(crate::world::CpuGrid {
+                            flat: cast_cpu::Flat::F32(f32g),
+                            ..
+                        }),
+                        Some(crate::world::CpuGrid {
+                            flat: cast_cpu::Flat::F64(f64g),
+                            ..
+                        }),
                     ) = (&w.cpu[0], &w.cpu[1])
                     else {
                         unreachable!("both precisions flattened")
@@ -1188,7 +1194,7 @@ impl Viewer {
                     };
                     self.world.cpu_flat(p);
                     let w = &self.world;
-                    let flat = &w.cpu[p.slot()].as_ref().expect("flattened").1;
+                    let flat = &w.cpu[p.slot()].as_ref().expect("flattened").flat;
                     cast_cpu::cast(&name, &w.scene, Some(flat), p, &camera, threads)?
                 }
             };

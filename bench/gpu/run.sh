@@ -37,7 +37,7 @@ ldconfig
 OUT=${OUT:-/tmp/gpu-out}
 mkdir -p "$OUT"
 : >"$OUT/results.jsonl"
-X=.gpu/xtask
+X=${X:-.gpu/xtask}
 nvidia-smi --query-gpu=name,driver_version,clocks.sm,temperature.gpu --format=csv 2>/dev/null | tee "$OUT/gpu.txt"
 if ! "$X" devices >"$OUT/devices.txt" 2>&1; then
     export VK_DRIVER_FILES=/usr/local/nvidia/share/vulkan/icd.d/nvidia_icd.json

@@ -595,15 +595,30 @@ fn without_vulkan_the_viewer_shows_the_cpu_caster_in_software() {
         ("VK_ICD_FILENAMES", "/nonexistent/icd.json"),
         ("VK_DRIVER_FILES", "/nonexistent/icd.json"),
     ];
-    let mut v = Viewer::start_env(
-        6,
-        &["menger:2", "--size", "96x72", "--caster", "vk-single"],
-        &none,
+    let stl = d.join("box.stl");
+    let m = grid::Mesh::cuboid(
+        grid::glam::DVec3::new(-0.4, 0.2, -0.2),
+        grid::glam::DVec3::new(0.6, 1.3, 0.6),
     );
+    std::fs::write(&stl, grid::io::to_binary_stl(&m)).unwrap();
+    let args = [
+        "menger:2",
+        "--size",
+        "96x72",
+        "--caster",
+        "vk-single",
+        "--overlay",
+        stl.to_str().unwrap(),
+    ];
+    let mut v = Viewer::start_env(6, &args, &none);
     v.wait_for("in software");
     v.send("caster vk-cell");
     v.wait_for("the viewer casts with the CPU casters here");
     v.send("overlay off");
+    // The overlay mesh drawn by the host, depth-merged with the cast.
+    let tool = d.join("tool");
+    v.shoot(&tool);
+    v.send("tool off");
     let stem = d.join("soft");
     v.shoot(&stem);
     v.send("status");
@@ -620,6 +635,25 @@ fn without_vulkan_the_viewer_shows_the_cpu_caster_in_software() {
     );
     // The window shows exactly the cast's shading (host-drawn).
     assert_eq!(rgb(&d.join("soft-view.png")).2, rgb(&png).2);
+    // The mesh covers the pixels the device's rasteriser gives it
+    // (lavapipe), but for a few along its edges.
+    let mut dev = Viewer::start(16, &args);
+    dev.send("overlay off");
+    let on_device = d.join("device");
+    dev.shoot(&on_device);
+    dev.quit();
+    let mask = |p: &Path| -> Vec<bool> { rgb(p).2.chunks_exact(3).map(|c| c[0] != c[1]).collect() };
+    let (soft, device) = (
+        mask(&d.join("tool-view.png")),
+        mask(&d.join("device-view.png")),
+    );
+    let both = soft.iter().zip(&device).filter(|(a, b)| **a && **b).count();
+    let either = soft.iter().zip(&device).filter(|(a, b)| **a || **b).count();
+    assert!(both > 200, "the box shows ({both} pixels)");
+    assert!(
+        either - both <= either / 20,
+        "{both} pixels of {either} in both"
+    );
 }
 
 #[test]

@@ -12,6 +12,7 @@
 pub mod console;
 pub mod orbit;
 mod playback;
+mod raster;
 pub mod text;
 
 use crate::args::{self, Args, Arity};
@@ -76,6 +77,9 @@ struct Timing {
     /// `color-by deviation`: the distances of the frame's points, ms.
     deviation_ms: f64,
 }
+
+/// The tool's (and the `--overlay` mesh's) colour.
+const TOOL_COLOR: [f32; 3] = [0.95, 0.45, 0.1];
 
 /// The software presentation (no usable Vulkan): the window's pixels
 /// written by the host.
@@ -192,6 +196,9 @@ struct Viewer {
     /// What the presenter's mesh shows: `Some(None)` none, `Some(Some(n))`
     /// the tool of `n` volumes (0: the `--overlay` mesh); `None`: not set.
     mesh_for: Option<Option<MeshKey>>,
+    /// Without Vulkan: the overlay mesh's triangles, drawn by the host
+    /// (`raster`) into the software presentation.
+    soft_mesh: Vec<[DVec3; 3]>,
     pending: VecDeque<Command>,
     drag: Option<MouseButton>,
     cursor: PhysicalPosition<f64>,
@@ -369,6 +376,7 @@ pub fn run(argv: &[String]) -> Result<()> {
         tool_on: true,
         overlay_mesh,
         mesh_for: None,
+        soft_mesh: Vec::new(),
         pending: VecDeque::new(),
         drag: None,
         cursor: PhysicalPosition::new(0.0, 0.0),
@@ -1020,7 +1028,7 @@ impl Viewer {
             }
             (true, None, None) => Some(MeshKey::LastVolume(self.world.added)),
         };
-        if self.mesh_for != Some(want_mesh) && self.gpu.is_some() {
+        if self.mesh_for != Some(want_mesh) {
             let tris = match want_mesh {
                 None => Vec::new(),
                 Some(MeshKey::Overlay) => self.overlay_mesh.clone().unwrap_or_default(),
@@ -1029,8 +1037,12 @@ impl Viewer {
                     self.tool_at(t, DVec3::from_array(tip.map(f64::from_bits)))
                 }
             };
-            let (g, p) = parts(&mut self.gpu, &mut self.presenter)?;
-            p.set_mesh(g, &tris, [0.95, 0.45, 0.1])?;
+            if self.gpu.is_some() {
+                let (g, p) = parts(&mut self.gpu, &mut self.presenter)?;
+                p.set_mesh(g, &tris, TOOL_COLOR)?;
+            } else {
+                self.soft_mesh = tris;
+            }
             self.mesh_for = Some(want_mesh);
             self.needs_present = true;
         }
@@ -1068,7 +1080,7 @@ impl Viewer {
                 height: camera.height.div_ceil(self.scale),
                 ..camera
             };
-            let rgb = match &self.hits {
+            let mut rgb = match &self.hits {
                 Some(h) => {
                     let gray = h.shade(&self.world.scene, &small);
                     match (&self.deviation, &self.colors) {
@@ -1079,6 +1091,9 @@ impl Viewer {
                 }
                 None => Vec::new(),
             };
+            if let Some(h) = &self.hits {
+                raster::draw(&mut rgb, &h.depth, &small, &self.soft_mesh, TOOL_COLOR);
+            }
             self.timing.present_ms = soft.present(&rgb, self.scale, &mask)?;
             self.needs_present = false;
             return Ok(());

@@ -49,14 +49,29 @@ enum Feature {
 }
 
 /// A node of the query's tree: its box, and its children's pair (inner:
-/// `count` 0) or its first slot and slot count (a leaf). 32 bytes.
+/// `count` 0) or its first slot and slot count (a leaf). 32 bytes; the
+/// device's query reads it as [`Node::words`] (`design.comp`'s `Node`,
+/// checked against this layout by `cast-vulkan`'s layout test).
 #[repr(C)]
-#[derive(Clone, Copy, Default)]
-struct Node {
-    min: [f32; 3],
-    count: u32,
-    max: [f32; 3],
-    first: u32,
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Node {
+    /// The box's lower corner.
+    pub min: [f32; 3],
+    /// A leaf's slots; 0 for an inner node.
+    pub count: u32,
+    /// The box's upper corner.
+    pub max: [f32; 3],
+    /// A leaf's first slot, an inner node's pair of children.
+    pub first: u32,
+}
+
+impl Node {
+    /// The node's 32 bytes as words, in field order.
+    pub fn words(&self) -> [u32; 8] {
+        let [a, b, c] = self.min.map(f32::to_bits);
+        let [d, e, f] = self.max.map(f32::to_bits);
+        [a, b, c, self.count, d, e, f, self.first]
+    }
 }
 
 /// The two children of an inner node, side by side in one 64-byte cache
@@ -86,6 +101,17 @@ pub struct Design {
     across: Vec<[u32; 3]>,
     /// By vertex: the angle-weighted pseudo-normal.
     vertex_normal: Vec<DVec3>,
+}
+
+/// [`Design::device_tree`]'s buffers.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DeviceTree {
+    /// The nodes' words.
+    pub nodes: Vec<[u32; 8]>,
+    /// Per slot, the corners' coordinates.
+    pub corners: Vec<[f64; 9]>,
+    /// Per slot, the unit normal.
+    pub planes: Vec<[f64; 3]>,
 }
 
 /// Scratch a thread reuses across queries.
@@ -385,6 +411,39 @@ impl Design {
         Some((self.answer(p, k, q, f), k))
     }
 
+    /// The tree as the device's query reads it (`cast_vulkan`'s
+    /// `design.comp`): the nodes — the root, then each inner node's two
+    /// children (pair `p` at `1 + 2p`), each as its words: `min` (f32
+    /// bits), `count`, `max`, `first` — and per slot (the leaves' order)
+    /// the triangle's corners and unit normal.
+    pub fn device_tree(&self) -> DeviceTree {
+        let words = Node::words;
+        let mut nodes = Vec::with_capacity(1 + 2 * self.pairs.len());
+        nodes.extend(self.root.iter().map(words));
+        for p in &self.pairs {
+            nodes.extend(p.0.iter().map(words));
+        }
+        DeviceTree {
+            nodes,
+            corners: self
+                .corners
+                .iter()
+                .map(|t| {
+                    let [a, b, c] = t.map(|v| v.to_array());
+                    [a[0], a[1], a[2], b[0], b[1], b[2], c[0], c[1], c[2]]
+                })
+                .collect(),
+            planes: self.plane.iter().map(|n| n.to_array()).collect(),
+        }
+    }
+
+    /// The answer for `p` from slot `slot` (a slot [`Design::closest_slot`]
+    /// or the device's query found nearest `p`).
+    pub fn closest_at(&self, p: DVec3, slot: usize) -> Closest {
+        let (q, f) = on_triangle(p, &self.corners[slot]);
+        self.answer(p, slot, q, f)
+    }
+
     /// The nearest point by testing every triangle (the reference the
     /// tree's answers are checked against).
     pub fn closest_brute_force(&self, p: DVec3) -> Option<Closest> {
@@ -397,6 +456,66 @@ impl Design {
             }
         }
         best.map(|(k, q, f, _)| self.answer(p, k, q, f))
+    }
+
+    /// [`Design::deviations`] with the nearest triangles found by
+    /// `nearest` (the device's query: the slot nearest each point it is
+    /// given, `u32::MAX` for none, any slot not in the design — a point
+    /// the query left — answered here by the tree), the points and the
+    /// answers made on `threads` threads.
+    pub fn deviations_with<E>(
+        &self,
+        hits: &HitBuffer,
+        camera: &Camera,
+        threads: usize,
+        nearest: impl FnOnce(&[[f64; 3]]) -> Result<Vec<u32>, E>,
+    ) -> Result<Vec<f32>, E> {
+        let w = (hits.width as usize).max(1);
+        let pixels: Vec<usize> = (0..hits.len())
+            .filter(|&k| hits.triangle[k] != u32::MAX)
+            .collect();
+        let mut points = vec![[0.0; 3]; pixels.len()];
+        let chunk = pixels.len().div_ceil(threads.max(1)).max(1);
+        std::thread::scope(|s| {
+            for (ks, ps) in pixels.chunks(chunk).zip(points.chunks_mut(chunk)) {
+                s.spawn(move || {
+                    for (&k, p) in ks.iter().zip(ps) {
+                        let ray = camera.ray((k % w) as u32, (k / w) as u32);
+                        *p = (ray.o + ray.d * f64::from(hits.t[k])).to_array();
+                    }
+                });
+            }
+        });
+        let mut slots = nearest(&points)?;
+        slots.resize(points.len(), u32::MAX - 1);
+        let mut out = vec![f32::NAN; hits.len()];
+        let mut answers = vec![f32::NAN; pixels.len()];
+        std::thread::scope(|s| {
+            for ((ps, ss), a) in points
+                .chunks(chunk)
+                .zip(slots.chunks(chunk))
+                .zip(answers.chunks_mut(chunk))
+            {
+                s.spawn(move || {
+                    let mut scratch = Scratch::default();
+                    for ((p, &slot), a) in ps.iter().zip(ss).zip(a) {
+                        let p = DVec3::from_array(*p);
+                        let c = match slot as usize {
+                            k if k < self.corners.len() => Some(self.closest_at(p, k)),
+                            _ if slot == u32::MAX && self.corners.is_empty() => None,
+                            _ => self.closest(p, &mut scratch),
+                        };
+                        if let Some(c) = c {
+                            *a = c.distance as f32;
+                        }
+                    }
+                });
+            }
+        });
+        for (&k, a) in pixels.iter().zip(answers) {
+            out[k] = a;
+        }
+        Ok(out)
     }
 
     /// The signed distance of every pixel's visible point of `hits` (seen
@@ -626,6 +745,22 @@ mod tests {
 
     /// Exact answers where they are known: a face's interior, an edge, a
     /// corner of the octahedron and a concave corner of the notch.
+    /// `Node::words` is the node's memory, word by word (what the device
+    /// reads as its `Node`).
+    #[test]
+    fn node_words_are_its_bytes() {
+        let n = Node {
+            min: [1.0, -2.5, 3.25],
+            count: 7,
+            max: [4.0, 5.5, -6.0],
+            first: 99,
+        };
+        assert_eq!(std::mem::size_of::<Node>(), 32);
+        // SAFETY: a repr(C) struct of 4-byte fields, read as its 8 words.
+        let raw: [u32; 8] = unsafe { std::mem::transmute(n) };
+        assert_eq!(n.words(), raw);
+    }
+
     #[test]
     fn known_nearest_points_and_distances() {
         let d = Design::new(&octahedron());

@@ -4,7 +4,7 @@
 //! updates' scatter, sources reloaded from disk, and the driver's
 //! statistics of a pipeline. Above the device: it names variants.
 
-use crate::abi::layout::{ScatterPush, BINDINGS};
+use crate::abi::layout::{DesignPush, ScatterPush, BINDINGS, DESIGN_BINDINGS};
 use crate::abi::{Program, Variant};
 use crate::vk::buffer::Shared;
 use crate::vk::commands::{compute_pipeline, one_set, storage_set_layout};
@@ -34,6 +34,32 @@ pub(crate) struct PipelineKey {
     pub(crate) workgroup: [u32; 2],
 }
 
+/// The design query's objects (`Pipelines::design`).
+#[derive(Clone, Copy, Default)]
+pub(crate) struct DesignPipeline {
+    pub(crate) set_layout: vk::DescriptorSetLayout,
+    pub(crate) layout: vk::PipelineLayout,
+    pub(crate) pool: vk::DescriptorPool,
+    pub(crate) set: vk::DescriptorSet,
+    pub(crate) pipeline: vk::Pipeline,
+}
+
+impl DesignPipeline {
+    /// Destroys what was made (null handles are ignored).
+    ///
+    /// # Safety
+    /// The objects belong to `d` and nothing pending uses them.
+    unsafe fn destroy(&self, d: &ash::Device) {
+        // SAFETY: the caller's idle objects of `d`.
+        unsafe {
+            d.destroy_pipeline(self.pipeline, None);
+            d.destroy_descriptor_pool(self.pool, None);
+            d.destroy_pipeline_layout(self.layout, None);
+            d.destroy_descriptor_set_layout(self.set_layout, None);
+        }
+    }
+}
+
 /// The pipelines of one device; destroyed when dropped.
 pub(crate) struct Pipelines {
     shared: Arc<Shared>,
@@ -50,6 +76,8 @@ pub(crate) struct Pipelines {
     /// The live updates' scatter (`scatter.comp`): its layout (push
     /// constants only) and pipeline, made on first use.
     scatter: Option<Scatter>,
+    /// The design query (`design.comp`), made on first use.
+    design: Option<DesignPipeline>,
     /// Sources reloaded from disk, by root file (`Gpu::reload`).
     reloaded: HashMap<String, String>,
     /// Pipelines capture their statistics (the device reports them).
@@ -69,6 +97,7 @@ impl Pipelines {
             walk_sets: Vec::new(),
             pipelines: HashMap::new(),
             scatter: None,
+            design: None,
             reloaded: HashMap::new(),
             capture: dev.exec_props.is_some(),
         };
@@ -172,6 +201,61 @@ impl Pipelines {
                     d.destroy_pipeline_layout(layout, None);
                     Err(e)
                 }
+            }
+        }
+    }
+
+    /// Makes the design query's set layout, set and pipeline if they are
+    /// not made yet.
+    pub(crate) fn design(&mut self) -> Result<DesignPipeline, VkError> {
+        if let Some(p) = self.design {
+            return Ok(p);
+        }
+        let v = crate::shaders::compiled(&Variant::of(Program::Design), Precision::F64)
+            .ok_or_else(|| VkError::Shader("no variant design".into()))?;
+        let words = crate::shaders::words(v.spirv)?;
+        let d = self.shared.device.clone();
+        let mut p = DesignPipeline::default();
+        let range = [vk::PushConstantRange::default()
+            .stage_flags(vk::ShaderStageFlags::COMPUTE)
+            .size(std::mem::size_of::<DesignPush>() as u32)];
+        // SAFETY (whole block): valid SPIR-V from glslang; create infos
+        // outlive the calls; what a failure leaves is destroyed here.
+        let made = unsafe {
+            (|| {
+                p.set_layout =
+                    storage_set_layout(&d, DESIGN_BINDINGS, vk::ShaderStageFlags::COMPUTE)?;
+                let layouts = [p.set_layout];
+                p.layout = call(
+                    "vkCreatePipelineLayout",
+                    d.create_pipeline_layout(
+                        &vk::PipelineLayoutCreateInfo::default()
+                            .set_layouts(&layouts)
+                            .push_constant_ranges(&range),
+                        None,
+                    ),
+                )?;
+                one_set(&d, p.set_layout, DESIGN_BINDINGS, &mut p.pool, &mut p.set)?;
+                let module = call(
+                    "vkCreateShaderModule",
+                    d.create_shader_module(
+                        &vk::ShaderModuleCreateInfo::default().code(&words),
+                        None,
+                    ),
+                )?;
+                p.pipeline = compute_pipeline(&d, module, p.layout)?;
+                Ok::<_, VkError>(())
+            })()
+        };
+        match made {
+            Ok(()) => {
+                self.design = Some(p);
+                Ok(p)
+            }
+            Err(e) => {
+                // SAFETY: nothing uses the objects made so far.
+                unsafe { p.destroy(&d) };
+                Err(e)
             }
         }
     }
@@ -371,6 +455,9 @@ impl Drop for Pipelines {
             if let Some((layout, p)) = self.scatter.take() {
                 d.destroy_pipeline(p, None);
                 d.destroy_pipeline_layout(layout, None);
+            }
+            if let Some(p) = self.design.take() {
+                p.destroy(d);
             }
             d.destroy_descriptor_pool(self.desc_pool, None);
             d.destroy_descriptor_pool(self.walk_pool, None);

@@ -187,6 +187,19 @@ fn the_presentation_shaders_match_their_host_structs() {
 
 /// Every shared constant a shader `#define`s has the host's value, and
 /// each is defined somewhere (`layout::SHADER_CONSTANTS`).
+/// The deviation query's tree node against the host's.
+#[test]
+fn the_design_query_reads_the_hosts_nodes() {
+    use cast_cpu::design::Node;
+    let m = module("layout", Precision::F64);
+    check(
+        &m,
+        "Node",
+        layout_of!(Node: "lo" = min, "count" = count, "hi" = max, "first" = first),
+        size_of::<Node>(),
+    );
+}
+
 #[test]
 fn shader_constants_are_the_hosts() {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("shaders");

@@ -55,8 +55,16 @@ pub struct Deviations {
     pub distance: Vec<f32>,
     /// Time for the queries.
     pub ms: f64,
-    /// Threads they ran on.
+    /// Threads they ran on (on the host: the points and the answers
+    /// beside the device's query).
     pub threads: usize,
+    /// Where the nearest triangles were found: the device's name, or
+    /// `None` on the host.
+    pub device: Option<String>,
+    /// On the device: the tree's upload, and the first query (with the
+    /// pipeline's creation), ms.
+    pub upload_ms: Option<f64>,
+    pub first_ms: Option<f64>,
 }
 
 /// A pixel and its distance.
@@ -151,7 +159,66 @@ impl DesignView {
             distance,
             ms: ms(t),
             threads,
+            device: None,
+            upload_ms: None,
+            first_ms: None,
         }
+    }
+
+    /// Puts the design's tree on `gpu` for [`DesignView::measure_on`];
+    /// the time it took, or `None` where the device has no f64 (the
+    /// distances are then the host's).
+    pub fn upload(&self, gpu: &mut cast_vulkan::Gpu) -> Result<Option<f64>> {
+        if !gpu.has_float64() {
+            return Ok(None);
+        }
+        let t = Instant::now();
+        let tree = self.design.device_tree();
+        gpu.upload_design(&tree.nodes, &tree.corners, &tree.planes)?;
+        Ok(Some(ms(t)))
+    }
+
+    /// [`DesignView::measure`] with the nearest triangles found on `gpu`,
+    /// where [`DesignView::upload`] put the tree.
+    pub fn measure_on(
+        &self,
+        gpu: &mut cast_vulkan::Gpu,
+        hits: &HitBuffer,
+        camera: &Camera,
+        threads: usize,
+    ) -> Result<Deviations> {
+        let t = Instant::now();
+        let distance = self
+            .design
+            .deviations_with(hits, camera, threads, |p| gpu.design_slots(p))?;
+        Ok(Deviations {
+            distance,
+            ms: ms(t),
+            threads,
+            device: Some(gpu.info().name.clone()),
+            upload_ms: None,
+            first_ms: None,
+        })
+    }
+
+    /// `render`'s distances with a Vulkan caster: the tree uploaded, a
+    /// first query (the pipeline made), then the one timed; on the host
+    /// where the device has no f64.
+    pub fn measure_timed_on(
+        &self,
+        gpu: &mut cast_vulkan::Gpu,
+        hits: &HitBuffer,
+        camera: &Camera,
+        threads: usize,
+    ) -> Result<Deviations> {
+        let Some(upload_ms) = self.upload(gpu)? else {
+            return Ok(self.measure(hits, camera, threads));
+        };
+        let first = self.measure_on(gpu, hits, camera, threads)?;
+        let mut dev = self.measure_on(gpu, hits, camera, threads)?;
+        dev.upload_ms = Some(upload_ms);
+        dev.first_ms = Some(first.ms);
+        Ok(dev)
     }
 
     /// The colour of a distance `d` (NaN: neutral).
@@ -203,12 +270,17 @@ impl DesignView {
             "tree_ms": self.tree_ms,
             "ms": dev.ms,
             "threads": dev.threads,
+            "on": dev.device.as_deref().unwrap_or("host"),
             "band": self.band,
             "range": self.range,
             "pixels": { "gouge": gouge, "excess": excess, "within": within },
             "gouge": at(worst_in),
             "excess": at(worst_out),
         });
+        if let (Some(u), Some(f)) = (dev.upload_ms, dev.first_ms) {
+            v["upload_ms"] = u.into();
+            v["first_ms"] = f.into();
+        }
         if let Some(n) = self.check {
             v["check"] = self.check_brute_force(dev, hits, camera, n);
         }

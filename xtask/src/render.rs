@@ -905,6 +905,9 @@ struct Frames {
     /// (--pipeline-stats).
     pipeline_stats: Option<serde_json::Value>,
     gpu_stats: Option<[u64; cast_vulkan::STAT_COUNTERS]>,
+    /// `--design` with a Vulkan caster: the distances, their nearest
+    /// triangles found on the device.
+    deviations: Option<crate::deviation::Deviations>,
 }
 
 /// Several drivers, sort-first or sort-last (cast_vulkan::MultiGpu).
@@ -1062,6 +1065,9 @@ fn cast_on_device(
     if on_device {
         out.hits = Some(gpu.read_hits(camera)?);
     }
+    if let (Some(d), Some(h)) = (&view.design, &out.hits) {
+        out.deviations = Some(d.measure_timed_on(&mut gpu, h, camera, req.threads)?);
+    }
     if caster == "vk-selftest" {
         eprintln!(
             "vk-selftest: host and device layouts agree ({})",
@@ -1172,10 +1178,13 @@ fn report(req: &Request, view: &View, built: &Built, mut frames: Frames) -> Resu
             req.threads,
         )?),
     };
-    let deviations = view
-        .design
-        .as_ref()
-        .map(|d| d.measure(&hits, camera, req.threads));
+    let deviations = match frames.deviations.take() {
+        Some(d) => Some(d),
+        None => view
+            .design
+            .as_ref()
+            .map(|d| d.measure(&hits, camera, req.threads)),
+    };
     let heights = write_images(req, view, &hits, deviations.as_ref())?;
     let f = &frames;
     let times = (cast_ms, cast_ms_min, recast_ms, frame_ms);

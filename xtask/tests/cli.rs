@@ -1854,7 +1854,7 @@ fn design_deviation_finds_the_gouge_and_the_excess_where_they_are() {
     box_stl(&pocket, [2.0, 2.0, 5.0], [8.0, 8.0, 11.0]);
     box_stl(&design, [0.0; 3], [10.0, 10.0, 5.5]);
     let png = d.join("dev.png");
-    let run = |extra: &[&str]| -> serde_json::Value {
+    let run_with = |caster: &str, extra: &[&str]| -> serde_json::Value {
         let out = xtask()
             .arg("render")
             .arg("--stock")
@@ -1862,7 +1862,7 @@ fn design_deviation_finds_the_gouge_and_the_excess_where_they_are() {
             .arg("--subtract")
             .arg(&pocket)
             .args(["--size", "160x120", "--eye", "9,-2,24", "--target", "5,5,5"])
-            .args(["--caster", "cpu-single", "--json", "--design"])
+            .args(["--caster", caster, "--json", "--design"])
             .arg(&design)
             .args(extra)
             .output()
@@ -1874,8 +1874,31 @@ fn design_deviation_finds_the_gouge_and_the_excess_where_they_are() {
         );
         serde_json::from_slice(&out.stdout).unwrap()
     };
+    let run = |extra: &[&str]| run_with("cpu-single", extra);
     let v = run(&["--png", png.to_str().unwrap(), "--design-check", "400"]);
     let dev = &v["deviation"];
+    assert_eq!(dev["on"], "host");
+    // A Vulkan caster finds the nearest triangles on the device: each
+    // sampled pixel the brute force's; the extremes and counts those of
+    // the host (the two casts' hit distances differ by rounding).
+    let vk = run_with("vk-single", &["--design-check", "400"]);
+    let on = &vk["deviation"];
+    assert!(on["on"] != "host" && on["upload_ms"].is_number(), "{on}");
+    assert_eq!(on["check"]["equal"], 400, "{on}");
+    for k in ["gouge", "excess"] {
+        let (a, b) = (&on[k]["distance"], &dev[k]["distance"]);
+        assert!(
+            (a.as_f64().unwrap() - b.as_f64().unwrap()).abs() < 1e-5,
+            "{k}: {on}"
+        );
+    }
+    for k in ["gouge", "excess", "within"] {
+        let (a, b) = (&on["pixels"][k], &dev["pixels"][k]);
+        assert!(
+            a.as_i64().unwrap().abs_diff(b.as_i64().unwrap()) <= 5,
+            "{k}: {on}"
+        );
+    }
     assert_eq!(
         v["color_by"]["by"], "deviation",
         "--design alone colours by it"

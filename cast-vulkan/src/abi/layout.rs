@@ -230,6 +230,7 @@ pub const SHADER_CONSTANTS: &[(&str, u64)] = &[
     ("TABLE_LEAF", TABLE_LEAF as u64),
     ("PRESENT_BGRA", PRESENT_BGRA as u64),
     ("PRESENT_PIXEL_TINT", PRESENT_PIXEL_TINT as u64),
+    ("DESIGN_SLOT_HOST", DESIGN_SLOT_HOST as u64),
 ];
 
 macro_rules! pod {
@@ -297,6 +298,22 @@ pub(crate) struct ScatterPush {
     pub(crate) regions: [u32; 2],
     pub(crate) first: u32,
 }
+
+/// The design query's bindings (`design.comp`): the tree's nodes, the
+/// triangles' corners and plane normals, the points, the slots found.
+pub(crate) const DESIGN_BINDINGS: u32 = 5;
+
+/// `design.comp`'s push constants.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, Pod, Zeroable)]
+pub(crate) struct DesignPush {
+    /// Query points.
+    pub(crate) points: u32,
+}
+
+/// `design.comp`'s slot of a point it left to the host (its stack ran
+/// out), beside `u32::MAX` for none (an empty design).
+pub const DESIGN_SLOT_HOST: u32 = 0xffff_fffe;
 
 /// Words of a scatter region at most: a longer range takes several work
 /// groups.

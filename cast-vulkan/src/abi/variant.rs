@@ -32,6 +32,8 @@ pub enum Program {
     CollectBallot,
     /// A live update's scatter.
     Scatter,
+    /// The nearest design triangle of each point (colour by deviation).
+    Design,
     /// The viewer's shading of the cast answer.
     Present,
     /// The overlay's vertex stage.
@@ -154,6 +156,7 @@ impl Variant {
             Program::Nearest | Program::Cell | Program::Single | Program::Packet => "cast.comp",
             Program::Collect | Program::CollectBallot => "collect.comp",
             Program::Scatter => "scatter.comp",
+            Program::Design => "design.comp",
             Program::Present => "present.comp",
             Program::OverlayVert => "overlay.vert",
             Program::OverlayFrag => "overlay.frag",
@@ -176,6 +179,7 @@ impl Variant {
             Program::Collect => "collect",
             Program::CollectBallot => "collect-ballot",
             Program::Scatter => "scatter",
+            Program::Design => "design",
             Program::Present => "present",
             Program::OverlayVert => "overlay-vert",
             Program::OverlayFrag => "overlay-frag",
@@ -263,6 +267,7 @@ pub fn all() -> Vec<Variant> {
         Collect,
         CollectBallot,
         Scatter,
+        Design,
         Present,
         OverlayVert,
         OverlayFrag,

@@ -5,6 +5,7 @@
 //! ([`frame`]), the frame kept on the device ([`on_device`]), measurements
 //! ([`stats`]) and the layout self-test ([`selftest`]).
 
+mod design;
 mod frame;
 mod live;
 mod on_device;
@@ -459,6 +460,8 @@ pub(crate) struct State {
     pub(crate) frame: FrameBuffers,
     /// What the next dispatch writes into the parameters first.
     params_bytes: Vec<u8>,
+    /// A design's tree for the deviation query (`Gpu::upload_design`).
+    pub(crate) design: Option<design::DesignBufs>,
     /// The size of the frame the pixel answers hold, and the scene it was
     /// cast from (f64, else f32; none for the test casters).
     last_frame: Option<LastFrame>,
@@ -472,6 +475,7 @@ impl State {
             pending_update: None,
             frame: FrameBuffers::new(dev)?,
             params_bytes: Vec::new(),
+            design: None,
             last_frame: None,
         })
     }

@@ -225,6 +225,8 @@ struct Viewer {
     colors: Option<Vec<[f32; 3]>>,
     /// `--design`: the part to compare with (`color-by deviation`).
     design: Option<crate::deviation::DesignView>,
+    /// The design's tree is on the device (its deviation query).
+    design_on_device: bool,
     /// By deviation: the last cast's distances and colours, per pixel.
     deviation: Option<(crate::deviation::Deviations, Vec<[f32; 3]>)>,
     /// Where the mouse button went down (a release there is a click).
@@ -393,6 +395,7 @@ pub fn run(argv: &[String]) -> Result<()> {
         color_by,
         colors,
         design,
+        design_on_device: false,
         deviation: None,
         press_at: None,
         line: None,
@@ -1245,7 +1248,18 @@ impl Viewer {
             }
             (None, None) => return Ok(()),
         };
-        let dev = d.measure(hits, camera, self.threads);
+        // The nearest triangles on the device where it has f64 (the tree
+        // uploaded once), else on the host.
+        let dev = match self.gpu.as_mut() {
+            Some(g) if g.has_float64() => {
+                if !self.design_on_device {
+                    d.upload(g)?;
+                    self.design_on_device = true;
+                }
+                d.measure_on(g, hits, camera, self.threads)?
+            }
+            _ => d.measure(hits, camera, self.threads),
+        };
         let colors = d.colors(&dev);
         if let (Some(g), Some(p)) = (self.gpu.as_mut(), self.presenter.as_mut()) {
             p.set_pixel_colors(g, Some(&colors))?;

@@ -86,6 +86,8 @@ pub struct Design {
     root: Option<Node>,
     /// The children of the inner nodes.
     pairs: Vec<Pair>,
+    /// Nodes on the longest path from the root to a leaf.
+    depth: u32,
     /// Each triangle's corners, in the tree's leaf order (a leaf's
     /// triangles side by side).
     corners: Vec<[DVec3; 3]>,
@@ -123,9 +125,9 @@ pub struct Scratch {
 /// obvhs's tree as [`Node`]s: the root, and each inner node's children as
 /// one [`Pair`] (obvhs keeps siblings side by side: `first_index` and the
 /// next).
-fn compact(bvh: &Bvh2) -> (Option<Node>, Vec<Pair>) {
+fn compact(bvh: &Bvh2) -> (Option<Node>, Vec<Pair>, u32) {
     if bvh.nodes.is_empty() {
-        return (None, Vec::new());
+        return (None, Vec::new(), 0);
     }
     let node = |n: &obvhs::bvh2::node::Bvh2Node, first: u32| Node {
         min: n.aabb.min.to_array(),
@@ -136,18 +138,19 @@ fn compact(bvh: &Bvh2) -> (Option<Node>, Vec<Pair>) {
     let mut pairs = Vec::with_capacity(bvh.nodes.len() / 2);
     // (obvhs index of a node, where its compact copy is: pair and side,
     // or the root).
-    let mut todo = vec![(0usize, None::<(usize, usize)>)];
-    let mut top = Node::default();
-    while let Some((i, at)) = todo.pop() {
+    let mut todo = vec![(0usize, None::<(usize, usize)>, 1u32)];
+    let (mut top, mut depth) = (Node::default(), 0);
+    while let Some((i, at, level)) = todo.pop() {
         let n = &bvh.nodes[i];
+        depth = depth.max(level);
         let first = if n.prim_count > 0 {
             n.first_index
         } else {
             let p = pairs.len();
             pairs.push(Pair::default());
             let f = n.first_index as usize;
-            todo.push((f, Some((p, 0))));
-            todo.push((f + 1, Some((p, 1))));
+            todo.push((f, Some((p, 0)), level + 1));
+            todo.push((f + 1, Some((p, 1)), level + 1));
             p as u32
         };
         match at {
@@ -155,7 +158,7 @@ fn compact(bvh: &Bvh2) -> (Option<Node>, Vec<Pair>) {
             Some((p, side)) => pairs[p].0[side] = node(n, first),
         }
     }
-    (Some(top), pairs)
+    (Some(top), pairs, depth)
 }
 
 /// The point of segment `a`–`b` nearest `p`, and its parameter.
@@ -276,7 +279,7 @@ impl Design {
                 &mut Default::default(),
             )
         };
-        let (root, pairs) = compact(&bvh);
+        let (root, pairs, depth) = compact(&bvh);
         let ids = bvh.primitive_indices.clone();
         let corners = ids
             .iter()
@@ -286,6 +289,7 @@ impl Design {
         Design {
             root,
             pairs,
+            depth,
             corners,
             ids,
             plane,
@@ -299,6 +303,12 @@ impl Design {
     /// Triangles of the design.
     pub fn triangle_count(&self) -> usize {
         self.triangles.len()
+    }
+
+    /// Nodes on the tree's longest path from the root to a leaf (a
+    /// search's stack holds at most one more than this).
+    pub fn depth(&self) -> u32 {
+        self.depth
     }
 
     /// The pseudo-normal of `feature` of mesh triangle `t`.
@@ -474,46 +484,82 @@ impl Design {
         let pixels: Vec<usize> = (0..hits.len())
             .filter(|&k| hits.triangle[k] != u32::MAX)
             .collect();
-        let mut points = vec![[0.0; 3]; pixels.len()];
-        let chunk = pixels.len().div_ceil(threads.max(1)).max(1);
-        std::thread::scope(|s| {
-            for (ks, ps) in pixels.chunks(chunk).zip(points.chunks_mut(chunk)) {
-                s.spawn(move || {
-                    for (&k, p) in ks.iter().zip(ps) {
-                        let ray = camera.ray((k % w) as u32, (k / w) as u32);
-                        *p = (ray.o + ray.d * f64::from(hits.t[k])).to_array();
-                    }
-                });
+        // Pieces of points handed out in turn: the ones a query leaves to
+        // the host crowd together (a deep corner of the tree), and a
+        // thread that took them all would be the wall.
+        const PIECE: usize = 1024;
+        let run = |work: &(dyn Fn(usize) + Sync)| {
+            let next = std::sync::atomic::AtomicUsize::new(0);
+            let pieces = pixels.len().div_ceil(PIECE);
+            let go = || loop {
+                let k = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                if k >= pieces {
+                    return;
+                }
+                work(k);
+            };
+            std::thread::scope(|s| {
+                for _ in 1..threads.clamp(1, pieces.max(1)) {
+                    s.spawn(go);
+                }
+                go();
+            });
+        };
+        let points: Vec<Mutex<Vec<[f64; 3]>>> = pixels
+            .chunks(PIECE)
+            .map(|c| Mutex::new(Vec::with_capacity(c.len())))
+            .collect();
+        let frame = camera.frame();
+        run(&|k| {
+            let mut out = points[k].lock().unwrap_or_else(|e| e.into_inner());
+            for &px in &pixels[k * PIECE..((k + 1) * PIECE).min(pixels.len())] {
+                let ray = frame.ray(camera, (px % w) as u32, (px / w) as u32);
+                out.push((ray.o + ray.d * f64::from(hits.t[px])).to_array());
             }
         });
+        let points: Vec<[f64; 3]> = points
+            .into_iter()
+            .flat_map(|m| m.into_inner().unwrap_or_else(|e| e.into_inner()))
+            .collect();
         let mut slots = nearest(&points)?;
         slots.resize(points.len(), u32::MAX - 1);
-        let mut out = vec![f32::NAN; hits.len()];
-        let mut answers = vec![f32::NAN; pixels.len()];
-        std::thread::scope(|s| {
-            for ((ps, ss), a) in points
-                .chunks(chunk)
-                .zip(slots.chunks(chunk))
-                .zip(answers.chunks_mut(chunk))
-            {
-                s.spawn(move || {
-                    let mut scratch = Scratch::default();
-                    for ((p, &slot), a) in ps.iter().zip(ss).zip(a) {
-                        let p = DVec3::from_array(*p);
-                        let c = match slot as usize {
-                            k if k < self.corners.len() => Some(self.closest_at(p, k)),
-                            _ if slot == u32::MAX && self.corners.is_empty() => None,
-                            _ => self.closest(p, &mut scratch),
+        let answers: Vec<Mutex<Vec<f32>>> = (0..points.len().div_ceil(PIECE))
+            .map(|_| Mutex::new(Vec::new()))
+            .collect();
+        run(&|k| {
+            let range = k * PIECE..((k + 1) * PIECE).min(points.len());
+            let mut out = Vec::with_capacity(range.len());
+            let mut scratch = Scratch::default();
+            // The last slot found: the hint of a point left to the host.
+            let mut last = usize::MAX;
+            for (p, &slot) in points[range.clone()].iter().zip(&slots[range]) {
+                let p = DVec3::from_array(*p);
+                let c = match slot as usize {
+                    s if s < self.corners.len() => Some((self.closest_at(p, s), s)),
+                    _ if slot == u32::MAX && self.corners.is_empty() => None,
+                    _ => {
+                        let hint = [last];
+                        let hints = if last < self.corners.len() {
+                            &hint[..]
+                        } else {
+                            &[]
                         };
-                        if let Some(c) = c {
-                            *a = c.distance as f32;
-                        }
+                        self.closest_slot(p, hints, &mut scratch)
                     }
-                });
+                };
+                out.push(c.map_or(f32::NAN, |(c, s)| {
+                    last = s;
+                    c.distance as f32
+                }));
             }
+            *answers[k].lock().unwrap_or_else(|e| e.into_inner()) = out;
         });
-        for (&k, a) in pixels.iter().zip(answers) {
-            out[k] = a;
+        let mut out = vec![f32::NAN; hits.len()];
+        let answers = answers
+            .into_iter()
+            .flat_map(|m| m.into_inner().unwrap_or_else(|e| e.into_inner()));
+        for (&px, a) in pixels.iter().zip(answers) {
+            out[px] = a;
         }
         Ok(out)
     }
@@ -527,6 +573,7 @@ impl Design {
         let w = hits.width as usize;
         let mut out = vec![f32::NAN; hits.len()];
         const ROWS: usize = 4;
+        let frame = camera.frame();
         let bands = Mutex::new(out.chunks_mut((w * ROWS).max(1)).enumerate());
         let work = || {
             let mut scratch = Scratch::default();
@@ -547,7 +594,7 @@ impl Design {
                             above[i] = usize::MAX;
                             continue;
                         }
-                        let ray = camera.ray(i as u32, j);
+                        let ray = frame.ray(camera, i as u32, j);
                         let p = ray.o + ray.d * f64::from(hits.t[k]);
                         let hints = [left, above[i]];
                         let hints = match (left, above[i]) {
@@ -823,8 +870,42 @@ mod tests {
                 hits.triangle[k] = 0;
             }
         }
+        // The device's way: slots found elsewhere; some left to the host
+        // (a slot past the design's), or too few given back.
+        let with = |threads: usize, mode: usize| {
+            let r: Result<Vec<f32>, ()> = d.deviations_with(&hits, &camera, threads, |pts| {
+                let mut s: Vec<u32> = pts
+                    .iter()
+                    .enumerate()
+                    .map(|(k, p)| match (mode, k % 3) {
+                        (1, 0) => u32::MAX - 1,
+                        _ => {
+                            d.closest_slot(DVec3::from_array(*p), &[], &mut Scratch::default())
+                                .unwrap()
+                                .1 as u32
+                        }
+                    })
+                    .collect();
+                if mode == 2 {
+                    s.truncate(s.len() / 2);
+                }
+                Ok(s)
+            });
+            r.unwrap()
+        };
         for threads in [1, 3] {
             let dev = d.deviations(&hits, &camera, threads);
+            for mode in 0..3 {
+                let got = with(threads, mode);
+                let same = got
+                    .iter()
+                    .zip(&dev)
+                    .all(|(a, b)| a.to_bits() == b.to_bits());
+                assert!(
+                    same && got.len() == dev.len(),
+                    "{threads} threads, mode {mode}"
+                );
+            }
             for k in 0..hits.len() {
                 if k % 2 == 1 {
                     assert!(dev[k].is_nan());

@@ -29,7 +29,7 @@ layout(push_constant) uniform Push {
 // stack ran out (a tree deeper than STACK; abi::layout).
 const uint SLOT_NONE = 0xffffffffu;
 #define DESIGN_SLOT_HOST 0xfffffffeu
-const int STACK = 64;
+const int STACK = 256;
 
 // Squared distance of f32 point p to node n's box, in f32.
 float box_d2(Node n, vec3 p) {
@@ -103,6 +103,27 @@ dvec3 on_triangle(dvec3 p, uint k) {
     return a + ab * v + ac * w;
 }
 
+// Triangle k against the best so far (Design::closest_slot's `test`):
+// skipped where its plane is farther than the best, else taken where
+// nearer, the box bound then grown by f32's rounding and arithmetic.
+void try_triangle(dvec3 p, uint k, double slack, inout uint best, inout double best_d2,
+                  inout float bound) {
+    dvec3 pl = dvec3(plane[3u * k], plane[3u * k + 1u], plane[3u * k + 2u]);
+    // The triangle's plane is no nearer than the triangle.
+    double h = dot(p - corner_of(k, 0u), pl);
+    if (best != SLOT_NONE && h * h > best_d2) {
+        return;
+    }
+    dvec3 q = on_triangle(p, k);
+    double d = dot(p - q, p - q);
+    if (best == SLOT_NONE || d < best_d2) {
+        best_d2 = d;
+        best = k;
+        double grown = (sqrt(d) + slack) * (1.0 + 1e-6);
+        bound = float(grown * grown) * (1.0 + 1e-6);
+    }
+}
+
 void main() {
     // Rows of at most 65 535 work groups (Gpu::design_slots).
     uint i = gl_GlobalInvocationID.x + gl_GlobalInvocationID.y * gl_NumWorkGroups.x * 64u;
@@ -119,6 +140,20 @@ void main() {
     float bound = inf;
     double best_d2 = 0.0;
     uint best = SLOT_NONE;
+    // A first bound without a stack: down the nearer child to a leaf, its
+    // triangles tested (the search below then pushes only the siblings
+    // within it: a tree far deeper than the stack — obvhs's reach
+    // hundreds of levels — keeps the stack short).
+    {
+        Node n = node[0];
+        while (n.count == 0u) {
+            uint l = 1u + 2u * n.first;
+            n = box_d2(node[l], pf) <= box_d2(node[l + 1u], pf) ? node[l] : node[l + 1u];
+        }
+        for (uint k = n.first; k < n.first + n.count; k++) {
+            try_triangle(p, k, slack, best, best_d2, bound);
+        }
+    }
     uint stack_node[STACK];
     float stack_d2[STACK];
     int sp = 1;
@@ -133,20 +168,7 @@ void main() {
         Node n = node[stack_node[sp]];
         if (n.count > 0u) {
             for (uint k = n.first; k < n.first + n.count; k++) {
-                dvec3 pl = dvec3(plane[3u * k], plane[3u * k + 1u], plane[3u * k + 2u]);
-                // The triangle's plane is no nearer than the triangle.
-                double h = dot(p - corner_of(k, 0u), pl);
-                if (best != SLOT_NONE && h * h > best_d2) {
-                    continue;
-                }
-                dvec3 q = on_triangle(p, k);
-                double d = dot(p - q, p - q);
-                if (best == SLOT_NONE || d < best_d2) {
-                    best_d2 = d;
-                    best = k;
-                    double grown = (sqrt(d) + slack) * (1.0 + 1e-6);
-                    bound = float(grown * grown) * (1.0 + 1e-6);
-                }
+                try_triangle(p, k, slack, best, best_d2, bound);
             }
             continue;
         }

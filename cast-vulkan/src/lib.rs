@@ -83,7 +83,7 @@ pub mod shaders;
 mod vk;
 
 pub use abi::layout::JOINED_MAX;
-pub use cast::{DeviceFrame, Frame, Gpu, SPREAD_MAX_RAYS, STAT_COUNTERS};
+pub use cast::{DesignQuery, DeviceFrame, Frame, Gpu, SPREAD_MAX_RAYS, STAT_COUNTERS};
 pub use error::VkError;
 pub use multi::MultiGpu;
 pub use present::{Presented, Presenter};

@@ -105,7 +105,7 @@ fn the_devices_nearest_triangles_give_the_brute_forces_distances() {
                 [x, y, z]
             })
             .collect();
-        let slots = gpu.design_slots(&points).unwrap();
+        let slots = gpu.design_slots(&points).unwrap().slots;
         assert_eq!(slots.len(), points.len());
         for (p, &s) in points.iter().zip(&slots) {
             let p = DVec3::from_array(*p);
@@ -115,7 +115,7 @@ fn the_devices_nearest_triangles_give_the_brute_forces_distances() {
             assert_eq!(got.to_bits(), want.to_bits(), "{p}: {got} against {want}");
         }
         // No points: no work.
-        assert!(gpu.design_slots(&[]).unwrap().is_empty());
+        assert!(gpu.design_slots(&[]).unwrap().slots.is_empty());
     }
     // Buffers that do not belong together are refused.
     assert!(gpu.upload_design(&[[0; 8]], &[[0.0; 9]], &[]).is_err());

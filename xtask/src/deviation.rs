@@ -65,6 +65,13 @@ pub struct Deviations {
     /// pipeline's creation), ms.
     pub upload_ms: Option<f64>,
     pub first_ms: Option<f64>,
+    /// On the device: the query (points up, search, slots back), and of
+    /// it the search's dispatch (timestamps), ms.
+    pub query_ms: Option<f64>,
+    pub gpu_ms: Option<f64>,
+    /// On the device: the points the query left to the host (their search
+    /// outgrew its stack).
+    pub left_to_host: usize,
 }
 
 /// A pixel and its distance.
@@ -162,6 +169,9 @@ impl DesignView {
             device: None,
             upload_ms: None,
             first_ms: None,
+            query_ms: None,
+            gpu_ms: None,
+            left_to_host: 0,
         }
     }
 
@@ -188,9 +198,18 @@ impl DesignView {
         threads: usize,
     ) -> Result<Deviations> {
         let t = Instant::now();
-        let distance = self
-            .design
-            .deviations_with(hits, camera, threads, |p| gpu.design_slots(p))?;
+        let (mut query_ms, mut gpu_ms, mut left) = (0.0, None, 0);
+        let distance = self.design.deviations_with(hits, camera, threads, |p| {
+            let t = Instant::now();
+            let q = gpu.design_slots(p)?;
+            (query_ms, gpu_ms) = (ms(t), q.gpu_ms);
+            left = q
+                .slots
+                .iter()
+                .filter(|&&s| s == cast_vulkan::abi::layout::DESIGN_SLOT_HOST)
+                .count();
+            Ok::<_, cast_vulkan::VkError>(q.slots)
+        })?;
         Ok(Deviations {
             distance,
             ms: ms(t),
@@ -198,6 +217,9 @@ impl DesignView {
             device: Some(gpu.info().name.clone()),
             upload_ms: None,
             first_ms: None,
+            query_ms: Some(query_ms),
+            gpu_ms,
+            left_to_host: left,
         })
     }
 
@@ -266,6 +288,7 @@ impl DesignView {
         let mut v = json!({
             "design": self.path,
             "triangles": self.design.triangle_count(),
+            "tree_depth": self.design.depth(),
             "load_ms": self.load_ms,
             "tree_ms": self.tree_ms,
             "ms": dev.ms,
@@ -277,9 +300,18 @@ impl DesignView {
             "gouge": at(worst_in),
             "excess": at(worst_out),
         });
-        if let (Some(u), Some(f)) = (dev.upload_ms, dev.first_ms) {
-            v["upload_ms"] = u.into();
-            v["first_ms"] = f.into();
+        for (k, x) in [
+            ("upload_ms", dev.upload_ms),
+            ("first_ms", dev.first_ms),
+            ("query_ms", dev.query_ms),
+            ("gpu_ms", dev.gpu_ms),
+        ] {
+            if let Some(x) = x {
+                v[k] = x.into();
+            }
+        }
+        if dev.device.is_some() {
+            v["left_to_host"] = dev.left_to_host.into();
         }
         if let Some(n) = self.check {
             v["check"] = self.check_brute_force(dev, hits, camera, n);

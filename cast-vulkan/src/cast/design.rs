@@ -8,13 +8,27 @@ use super::*;
 use crate::abi::layout::DesignPush;
 use crate::vk::LIVE_USAGE;
 
-/// A design's tree on the device (`Gpu::upload_design`).
+/// A design's tree on the device (`Gpu::upload_design`), and the query's
+/// buffers of points and slots, kept for the next query (grown to fit).
 pub(crate) struct DesignBufs {
     nodes: Buffer,
     corners: Buffer,
     planes: Buffer,
     /// Triangle slots.
     slots: u32,
+    /// Points in, slots out, slots read back; room for `room` points.
+    io: Option<(Buffer, Buffer, Buffer)>,
+    room: u64,
+}
+
+/// What [`Gpu::design_slots`] found.
+#[derive(Clone, Debug, Default)]
+pub struct DesignQuery {
+    /// Per point, the slot of the nearest triangle (see
+    /// [`Gpu::design_slots`]).
+    pub slots: Vec<u32>,
+    /// The dispatch's time on the device (timestamps), ms.
+    pub gpu_ms: Option<f64>,
 }
 
 impl Gpu {
@@ -63,6 +77,8 @@ impl Gpu {
             corners,
             planes,
             slots: parts[2].1.len() as u32 / 24,
+            io: None,
+            room: 0,
         });
         Ok(())
     }
@@ -71,7 +87,7 @@ impl Gpu {
     /// nearest it: `u32::MAX` for none (no triangles), and
     /// [`crate::abi::layout::DESIGN_SLOT_HOST`] where the query left the
     /// point to the host (a tree deeper than its stack).
-    pub fn design_slots(&mut self, points: &[[f64; 3]]) -> Result<Vec<u32>, VkError> {
+    pub fn design_slots(&mut self, points: &[[f64; 3]]) -> Result<DesignQuery, VkError> {
         self.dev.check()?;
         let Some(design) = &self.state.design else {
             return Err(VkError::Setting(
@@ -79,7 +95,10 @@ impl Gpu {
             ));
         };
         if design.slots == 0 || points.is_empty() {
-            return Ok(vec![u32::MAX; points.len()]);
+            return Ok(DesignQuery {
+                slots: vec![u32::MAX; points.len()],
+                gpu_ms: None,
+            });
         }
         let n = points.len() as u64;
         let limit = self.binding_limit();
@@ -91,38 +110,57 @@ impl Gpu {
             });
         }
         let pipe = self.pipes.design()?;
-        let point_buf = self
-            .dev
-            .upload("design points", bytemuck::cast_slice(points))?;
-        let out = self
-            .dev
-            .buffer("design slots", n * 4, LIVE_USAGE, Memory::GpuOnly)?;
-        let back = self.dev.buffer(
-            "design slots read-back",
-            n * 4,
-            vk::BufferUsageFlags::TRANSFER_DST,
-            Memory::Readback,
-        )?;
+        if self.state.design.as_ref().is_some_and(|d| d.room < n) {
+            // Room for this many points and a half again (the next frame's
+            // may be a few more).
+            let room = (n + n / 2).min(limit / 24);
+            let d = self.state.design.as_mut().expect("checked above");
+            d.io = None;
+            let points =
+                self.dev
+                    .buffer("design points", room * 24, LIVE_USAGE, Memory::GpuOnly)?;
+            let out = self
+                .dev
+                .buffer("design slots", room * 4, LIVE_USAGE, Memory::GpuOnly)?;
+            let back = self.dev.buffer(
+                "design slots read-back",
+                room * 4,
+                vk::BufferUsageFlags::TRANSFER_DST,
+                Memory::Readback,
+            )?;
+            let d = self.state.design.as_mut().expect("checked above");
+            d.io = Some((points, out, back));
+            d.room = room;
+        }
         let design = self.state.design.as_ref().expect("checked above");
+        let (points_buf, out, back) = design.io.as_ref().expect("made above");
         let raw = [
             (design.nodes.raw, 0, vk::WHOLE_SIZE),
             (design.corners.raw, 0, vk::WHOLE_SIZE),
             (design.planes.raw, 0, vk::WHOLE_SIZE),
-            (point_buf.raw, 0, vk::WHOLE_SIZE),
+            (points_buf.raw, 0, vk::WHOLE_SIZE),
             (out.raw, 0, vk::WHOLE_SIZE),
         ];
+        let (points_raw, src, dst) = (points_buf.raw, out.raw, back.raw);
         // SAFETY: the set is not in use (every submission is waited for);
         // the buffers are live storage buffers of this device.
         unsafe { crate::vk::commands::write_storage_set(self.dev.device(), pipe.set, &raw) };
+        let bytes: &[u8] = bytemuck::cast_slice(points);
+        self.dev
+            .copy_into(bytes, &[(points_raw, 0, 0, bytes.len() as u64)])?;
         let push = DesignPush {
             points: points.len() as u32,
         };
         let groups = (points.len() as u32).div_ceil(64);
-        let (src, dst) = (out.raw, back.raw);
+        let queries = self.dev.queries;
         self.dev.submit(|d, cmd| {
             // SAFETY: recording into the begun command buffer with live
             // objects of this device.
             unsafe {
+                if let Some(q) = queries {
+                    d.cmd_reset_query_pool(cmd, q, 0, 2);
+                    d.cmd_write_timestamp(cmd, vk::PipelineStageFlags::TOP_OF_PIPE, q, 0);
+                }
                 d.cmd_bind_pipeline(cmd, vk::PipelineBindPoint::COMPUTE, pipe.pipeline);
                 d.cmd_bind_descriptor_sets(
                     cmd,
@@ -142,15 +180,22 @@ impl Gpu {
                 // A dispatch is at most 65 535 groups in x: rows of them.
                 let (x, y) = (groups.min(65_535), groups.div_ceil(65_535));
                 d.cmd_dispatch(cmd, x, y, 1);
+                if let Some(q) = queries {
+                    d.cmd_write_timestamp(cmd, vk::PipelineStageFlags::BOTTOM_OF_PIPE, q, 1);
+                }
                 copy_written_for_host(d, cmd, src, dst, n * 4);
             }
         })?;
+        let gpu_ms = self.dev.timestamps_ms();
+        let back = &self.state.design.as_ref().expect("checked above").io;
         let bytes = back
-            .mapped()
+            .as_ref()
+            .and_then(|(_, _, b)| b.mapped())
             .ok_or_else(|| VkError::Memory("read-back buffer not mapped".into()))?;
-        Ok(bytes[..points.len() * 4]
+        let slots = bytes[..points.len() * 4]
             .chunks_exact(4)
             .map(|w| u32::from_le_bytes([w[0], w[1], w[2], w[3]]))
-            .collect())
+            .collect();
+        Ok(DesignQuery { slots, gpu_ms })
     }
 }

@@ -7,6 +7,7 @@
 
 mod design;
 mod frame;
+pub use design::DesignQuery;
 mod live;
 mod on_device;
 mod open;

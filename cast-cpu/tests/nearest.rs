@@ -415,6 +415,7 @@ fn random_occupancy_grid(dims: [u32; 3], per_mille: u64, seed: u64) -> grid::fla
         ref_points: Vec::new(),
         triangles: Vec::new(),
         occupancy,
+        pool: None,
     }
 }
 

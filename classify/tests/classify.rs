@@ -332,8 +332,8 @@ fn a_renewed_flat_grid_is_the_new_one_bitwise() {
 /// and points those of `FlatGrid::new`, bitwise, in both precisions:
 /// volumes merged in seeded batches, merges undone (cells that lose
 /// references, shrink or empty), a scene that gains triangles, another
-/// grid; the pool stays valid, and once its unused entries pass the used
-/// ones it is flattened again, packed as `new`'s.
+/// grid; the pool stays valid, is compacted once mostly unused, and
+/// lists that shrink and grow back clip no point again.
 #[test]
 fn an_updated_flat_grid_has_the_new_ones_cells_bitwise() {
     use grid::flat::FlatGrid;
@@ -390,15 +390,29 @@ fn an_updated_flat_grid_has_the_new_ones_cells_bitwise() {
         appended && in_place,
         "appended {appended}, in place {in_place}"
     );
-    // Every volume merged, then all undone: the pool mostly unused, so
-    // flattened again.
-    let (changes, all) = cg.add_volumes_recorded(&scene, next..n, 2);
-    f32s.update(&scene, &cg, &changes.cells);
+    // The rest merged a volume at a time (lists growing past their room
+    // move), the pool compacted (the entries left behind dropped, what
+    // cells own kept), then everything undone and redone: every list
+    // comes back from the entries its cell kept.
+    while next < n {
+        let (changes, d) = cg.add_volumes_recorded(&scene, next..next + 1, 2);
+        next += 1;
+        deltas.push(d);
+        f32s.update(&scene, &cg, &changes.cells);
+    }
     same("all merged", &scene, &cg, &f32s);
-    deltas.push(all);
+    f32s.compact();
+    let reserved = f32s.pool.as_ref().map(|p| p.reserved);
+    assert_eq!(Some(f32s.ref_tris.len()), reserved);
+    same("all merged", &scene, &cg, &f32s);
     let undone = cg.undo_chain(&deltas, 2).cells;
-    assert!(f32s.update(&scene, &cg, &undone).flattened);
+    let u = f32s.update(&scene, &cg, &undone);
+    assert!(u.cells > 0 && u.clipped == 0 && !u.flattened, "{u:?}");
     same("all undone", &scene, &cg, &f32s);
+    let redone = cg.redo_chain(&deltas, 2).cells;
+    let u = f32s.update(&scene, &cg, &redone);
+    assert!(u.cells > 0 && u.clipped == 0, "{u:?}");
+    same("all redone", &scene, &cg, &f32s);
     // A scene that grows: its new triangles appended; then a grid of
     // another resolution, flattened again.
     let mut growing = Scene::new(

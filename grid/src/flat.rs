@@ -268,10 +268,26 @@ pub struct FlatGrid<S: Real> {
     /// The bricks of cells with references (empty-space skipping); keep it
     /// in step with `cells` ([`FlatGrid::validate`] checks it).
     pub occupancy: Occupancy,
+    /// Host only, not a buffer: [`FlatGrid::update`]'s pool (`None`: each
+    /// cell's range holds its references exactly).
+    pub pool: Option<Pool>,
 }
 
-/// A pool of up to this many references is never flattened again for its
-/// unused entries ([`FlatGrid::update`]).
+/// The reference buffers as [`FlatGrid::update`] keeps them: each cell
+/// owns `reserve[c]` entries from its `first`, its `count` references
+/// first; past them the entries keep references the cell had before
+/// (lists shrink and grow back as a playback goes back and forth: their
+/// points come back without clipping).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Pool {
+    /// Per cell, the entries it owns (at least its count).
+    pub reserve: Vec<u32>,
+    /// Their sum: the entries not owned are unused.
+    pub reserved: usize,
+}
+
+/// A pool with up to this many unused entries is never compacted
+/// ([`FlatGrid::update`]).
 pub const POOL_SLACK: usize = 4096;
 
 /// What [`FlatGrid::update`] did.
@@ -284,8 +300,14 @@ pub struct FlatUpdate {
     pub appended: usize,
     /// Triangle records appended (the scene's new triangles).
     pub triangles: usize,
-    /// Whether the buffers were flattened again whole instead (compacted).
+    /// Reference points computed (clipped): those of references no entry
+    /// of their cell held.
+    pub clipped: usize,
+    /// Whether the buffers were flattened again whole instead (another
+    /// grid, or a scene with fewer triangles).
     pub flattened: bool,
+    /// Whether the pool was compacted (its unused entries past half).
+    pub compacted: bool,
 }
 
 fn arr<S: Real>(v: glam::DVec3) -> [S; 3] {
@@ -440,16 +462,18 @@ impl<S: Real> FlatGrid<S> {
     /// `self` flattened, and the scene only gained triangles: the work is
     /// the changed cells', not the grid's (what [`FlatGrid::renew`] walks).
     ///
-    /// The reference buffers become a pool: a cell whose references still
-    /// fit its range is rewritten there (the rest of the range is left
-    /// unused), a larger one is appended; `meta.n_refs` counts the
-    /// references in use, the buffers' length the pool. A reference point
-    /// a cell had already is kept, a new one is computed as `new` computes
-    /// it, so every cell's references and points are `new`'s, bitwise, and
-    /// casts are too (casters read a cell's range, not where it lies).
-    /// Where unused entries pass the ones in use (and on a scene with
-    /// fewer triangles, or another grid), the buffers are flattened again
-    /// ([`FlatGrid::renew`]: compact and in Morton order once more).
+    /// The reference buffers become a [`Pool`]: a cell whose references
+    /// fit the entries it owns is rewritten there (those past its list
+    /// keep what they held), a larger one moves past the end with room to
+    /// grow; `meta.n_refs` counts the references in use. A reference point
+    /// the cell's entries hold already is kept (going back and forth along
+    /// a program, lists shrink and grow back: nothing is clipped again), a
+    /// new one is computed as `new` computes it, so every cell's references
+    /// and points are `new`'s, bitwise, and casts are too (casters read a
+    /// cell's range, not where it lies). Once the entries no cell owns pass
+    /// half the pool it is compacted (cells in Morton order again); on a
+    /// scene with fewer triangles, or another grid, the buffers are
+    /// flattened again ([`FlatGrid::renew`]).
     pub fn update(
         &mut self,
         scene: &Scene,
@@ -478,67 +502,114 @@ impl<S: Real> FlatGrid<S> {
             .collect();
         stats.triangles = added.len();
         self.triangles.extend(added);
-        // The changed cells' new points, in parallel; the writes after.
+        let mut pool = self.pool.take().unwrap_or_else(|| Pool {
+            reserve: self.cells.iter().map(|c| c.count).collect(),
+            reserved: self.cells.iter().map(|c| c.count as usize).sum(),
+        });
+        // The changed cells' new points, in parallel (from the entries the
+        // cell owns, else clipped); the writes after.
         let this = &*self;
-        let points: Vec<Option<Vec<[S; 3]>>> = changed
+        let owned = |c: usize| {
+            let (first, n) = (this.cells[c].first as usize, pool.reserve[c] as usize);
+            (
+                &this.ref_tris[first..first + n],
+                &this.ref_points[first..first + n],
+            )
+        };
+        let points: Vec<Option<(Vec<[S; 3]>, usize)>> = changed
             .par_iter()
             .with_min_len(64)
             .map(|&c| {
                 let refs = grid.cell_refs(c as usize);
-                let old = this.cell_tris(c as usize);
-                if refs == old {
+                if refs == this.cell_tris(c as usize) {
                     return None;
                 }
-                let old_points = this.cell_points(c as usize);
+                let (old, old_points) = owned(c as usize);
                 let sorted = old.windows(2).all(|w| w[0] < w[1]);
                 let [x, y, z] = shape.coords(c as usize);
                 let cell = shape.cell_box(x, y, z);
-                Some(
-                    refs.iter()
-                        .map(|&t| match find_ref(old, sorted, t) {
-                            Some(j) => old_points[j],
-                            None => ref_point(scene, t, &cell),
-                        })
-                        .collect(),
-                )
+                let mut clipped = 0;
+                let pts = refs
+                    .iter()
+                    .map(|&t| match find_ref(old, sorted, t) {
+                        Some(j) => old_points[j],
+                        None => {
+                            clipped += 1;
+                            ref_point(scene, t, &cell)
+                        }
+                    })
+                    .collect();
+                Some((pts, clipped))
             })
             .collect();
         let mut in_use = self.meta.n_refs as usize;
         for (&c, pts) in changed.iter().zip(points) {
-            let Some(pts) = pts else { continue };
-            let refs = grid.cell_refs(c as usize);
-            let old = self.cells[c as usize];
-            let first = if refs.len() <= old.count as usize {
+            let Some((pts, clipped)) = pts else { continue };
+            stats.clipped += clipped;
+            let c = c as usize;
+            let refs = grid.cell_refs(c);
+            let old = self.cells[c];
+            let first = if refs.len() <= pool.reserve[c] as usize {
+                // Over the cell's own entries: those past the new list
+                // keep what they held.
                 old.first as usize
             } else {
+                // Past the end, with room to grow (a cell's list grows
+                // a volume at a time as a job plays), the old entries
+                // let go.
                 stats.appended += 1;
-                self.ref_tris.len()
+                let room = refs.len() + refs.len() / 4 + 4;
+                pool.reserved = pool.reserved + room - pool.reserve[c] as usize;
+                pool.reserve[c] = room as u32;
+                let at = self.ref_tris.len();
+                self.ref_tris.resize(at + room, 0);
+                self.ref_points.resize(at + room, [S::ZERO; 3]);
+                at
             };
             let end = first + refs.len();
-            if end > self.ref_tris.len() {
-                self.ref_tris.resize(end, 0);
-                self.ref_points.resize(end, [S::ZERO; 3]);
-            }
             self.ref_tris[first..end].copy_from_slice(refs);
             self.ref_points[first..end].copy_from_slice(&pts);
             in_use = in_use + refs.len() - old.count as usize;
-            self.cells[c as usize] = CellRecord {
+            self.cells[c] = CellRecord {
                 first: first as u32,
                 count: refs.len() as u32,
             };
             if !refs.is_empty() {
-                self.occupancy.mark(shape.coords(c as usize));
+                self.occupancy.mark(shape.coords(c));
             }
             stats.cells += 1;
         }
         self.meta.n_refs = in_use as u32;
         self.meta.n_triangles = self.triangles.len() as u32;
         self.meta.n_structures = scene.structure_count() as u32;
-        if self.ref_tris.len() > 2 * in_use.max(POOL_SLACK) {
-            *self = Self::renew(self, scene, grid);
-            stats.flattened = true;
+        let unused = self.ref_tris.len() - pool.reserved;
+        self.pool = Some(pool);
+        if unused > self.ref_tris.len() / 2 && unused > POOL_SLACK {
+            self.compact();
+            stats.compacted = true;
         }
         stats
+    }
+
+    /// The pool's owned entries copied together again, cells in Morton
+    /// order (what a cell owns past its references kept): the unused
+    /// entries that moved cells left behind dropped ([`FlatGrid::update`]
+    /// does it once they pass half the pool). Nothing without a pool.
+    pub fn compact(&mut self) {
+        let Some(pool) = &self.pool else {
+            return;
+        };
+        let mut tris = Vec::with_capacity(pool.reserved);
+        let mut points = Vec::with_capacity(pool.reserved);
+        for c in morton_order(self.meta.dims) {
+            let c = c as usize;
+            let (first, n) = (self.cells[c].first as usize, pool.reserve[c] as usize);
+            self.cells[c].first = tris.len() as u32;
+            tris.extend_from_slice(&self.ref_tris[first..first + n]);
+            points.extend_from_slice(&self.ref_points[first..first + n]);
+        }
+        self.ref_tris = tris;
+        self.ref_points = points;
     }
 
     fn build(scene: &Scene, grid: &(impl CellRefs + ?Sized), prev: Option<&Self>) -> Self {
@@ -633,6 +704,7 @@ impl<S: Real> FlatGrid<S> {
             ref_points,
             triangles,
             occupancy,
+            pool: None,
         }
     }
 
@@ -687,12 +759,30 @@ impl<S: Real> FlatGrid<S> {
         }
         let mut ranges = Vec::new();
         let mut in_use = 0usize;
+        if let Some(p) = &self.pool {
+            if p.reserve.len() != self.cells.len()
+                || p.reserved != p.reserve.iter().map(|&r| r as usize).sum::<usize>()
+            {
+                return Err("the pool's reserve does not match its cells".into());
+            }
+        }
         for c in 0..self.cells.len() {
             let cell = self.cells[c];
-            if cell.count == 0 {
+            // The entries the cell owns: its count, or its pool reserve.
+            let owned = match &self.pool {
+                Some(p) if p.reserve[c] < cell.count => {
+                    return Err(format!(
+                        "cell {c}: {} references in {} entries",
+                        cell.count, p.reserve[c]
+                    ));
+                }
+                Some(p) => p.reserve[c],
+                None => cell.count,
+            };
+            if owned == 0 {
                 continue;
             }
-            let end = cell.first as usize + cell.count as usize;
+            let end = cell.first as usize + owned as usize;
             if end > n {
                 return Err(format!("cell {c}: range ends at {end}, past {n}"));
             }
@@ -900,5 +990,24 @@ mod tests {
         let mut counted = f32g.clone();
         counted.meta.n_refs += 1;
         assert!(counted.validate().unwrap_err().contains("in use"));
+        // A pool's cells own their reserves: they may not overlap, and
+        // may not hold fewer entries than references.
+        let mut pooled = f32g.clone();
+        let reserve: Vec<u32> = pooled.cells.iter().map(|c| c.count).collect();
+        let reserved = reserve.iter().map(|&r| r as usize).sum();
+        pooled.pool = Some(Pool { reserve, reserved });
+        pooled.validate().unwrap();
+        let mut grown = pooled.clone();
+        grown.pool.as_mut().unwrap().reserve[c] += 1;
+        grown.pool.as_mut().unwrap().reserved += 1;
+        assert!(
+            grown.validate().is_err(),
+            "cell {c}'s reserve reaches the next"
+        );
+        let mut short = pooled.clone();
+        short.pool.as_mut().unwrap().reserve[c] -= 1;
+        assert!(short.validate().unwrap_err().contains("does not match"));
+        short.pool.as_mut().unwrap().reserved -= 1;
+        assert!(short.validate().unwrap_err().contains("entries"));
     }
 }

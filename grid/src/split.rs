@@ -249,6 +249,7 @@ impl<S: Real> FlatGrid<S> {
                         ref_points: b.ref_points,
                         triangles: b.triangles,
                         occupancy: b.occupancy,
+                        pool: None,
                     },
                 }
             })

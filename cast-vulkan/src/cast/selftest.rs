@@ -156,6 +156,7 @@ impl Gpu {
                 dims: [1; 3],
                 bits: vec![occ[0] as u64 | (occ[1] as u64) << 32],
             },
+            pool: None,
         };
         let saved = self.state.scenes[precision.slot()].take();
         let res = (|| {

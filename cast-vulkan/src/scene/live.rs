@@ -156,6 +156,7 @@ impl Live {
                 .map(|id| tri_record(scene, id))
                 .collect(),
             occupancy: self.occupancy,
+            pool: None,
         }
     }
 

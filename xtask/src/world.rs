@@ -310,8 +310,16 @@ impl World {
     /// cast instead (a rewrite of that many cells costs more: 2.6 s
     /// against 1 s for pocket6k on an H200).
     pub fn update_device(&mut self, gpu: Option<&mut Gpu>, cells: &[u32]) -> Result<()> {
-        for g in self.cpu.iter_mut().flatten() {
-            g.changed.extend_from_slice(cells);
+        // A CPU grid not cast for long (another caster meanwhile) is made
+        // anew when next needed, rather than its changes kept without end.
+        let most = self.shape.cell_count();
+        for slot in &mut self.cpu {
+            if let Some(g) = slot {
+                g.changed.extend_from_slice(cells);
+                if g.changed.len() > most {
+                    *slot = None;
+                }
+            }
         }
         let Some(gpu) = gpu else {
             return Ok(());
@@ -509,6 +517,15 @@ mod tests {
                 assert_eq!(w.added, t);
             }
             assert_eq!(w.cg.classes(), want(79).classes(), "cap {cap}: played on");
+            // A CPU grid left uncast while more cells changed than the
+            // grid has is dropped (made anew when next cast), not kept
+            // growing its list of changes.
+            w.cpu_flat(Precision::F32);
+            let many = vec![0u32; shape.cell_count() / 2 + 1];
+            w.update_device(None, &many).unwrap();
+            assert!(w.cpu[0].is_some());
+            w.update_device(None, &many).unwrap();
+            assert!(w.cpu[0].is_none(), "cap {cap}");
             let h = w.history.as_ref().unwrap();
             assert_eq!(h.tail.is_some(), cap < DELTA_BYTES, "cap {cap}");
         }

@@ -72,6 +72,40 @@ fn updates_cast_what_a_full_upload_casts(settings: Settings) {
     assert!(m.is_empty(), "{}", m.join("\n"));
 }
 
+/// A grid kept on the host as `FlatGrid::update`'s pool (cells moved,
+/// entries past their lists, unused ones between) uploaded as it is casts
+/// what a full upload casts, and takes live updates after; so does a
+/// pool made again after the merges are undone.
+#[test]
+fn a_pooled_grid_uploaded_as_it_is_casts_and_updates_as_a_fresh_one() {
+    let scene = generate("menger:3").unwrap();
+    let shape = GridBuilder::new(&scene).shape().unwrap();
+    let mut cg = ClassifiedGrid::new(&scene, shape);
+    let mut flat = FlatGrid::<f32>::new(&scene, &cg);
+    let n = scene.structure_count() as u32;
+    let mut deltas = Vec::new();
+    for (a, b) in [(1, 4), (4, 30), (30, 200)] {
+        let (changes, d) = cg.add_volumes_recorded(&scene, a..b, 2);
+        deltas.push(d);
+        flat.update(&scene, &cg, &changes.cells);
+    }
+    let undone = cg.undo(deltas.last().unwrap()).cells;
+    flat.update(&scene, &cg, &undone);
+    assert!(!flat.packed() && flat.pool.is_some());
+    let mut g = Gpu::new(&settings()).unwrap();
+    g.upload_live_flat(&flat).unwrap();
+    let cast = |g: &mut Gpu| g.cast("vk-single", Precision::F32, &camera()).unwrap().hits;
+    assert!(
+        cast(&mut g) == fresh(&scene, &cg)[0],
+        "the pool as uploaded"
+    );
+    let changes = cg.add_volumes(&scene, 30..n, 2);
+    g.update_live::<f32>(&scene, &cg, &changes.cells).unwrap();
+    assert!(cast(&mut g) == fresh(&scene, &cg)[0], "updated after");
+    let m = g.validation_messages();
+    assert!(m.is_empty(), "{}", m.join("\n"));
+}
+
 /// A block of stock on a 16³ grid, for scenes that grow.
 fn block() -> (Scene, grid::GridShape) {
     let scene = Scene::new(

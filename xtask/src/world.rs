@@ -37,9 +37,23 @@ pub struct World {
 }
 
 /// A CPU caster's grid: `flat` shows `cg` but for the cells `changed`.
+/// A playback's device uploads come from it too (a jump that changes
+/// many cells uploads it as it is instead of flattening the grid again).
 pub struct CpuGrid {
     pub flat: cast_cpu::Flat,
     pub changed: Vec<u32>,
+}
+
+impl CpuGrid {
+    /// Brings `flat` up to date by the cells changed.
+    fn catch_up(&mut self, scene: &Scene, cg: &ClassifiedGrid) {
+        if !self.changed.is_empty() {
+            self.changed.sort_unstable();
+            self.changed.dedup();
+            self.flat.update(scene, cg, &self.changed);
+            self.changed.clear();
+        }
+    }
 }
 
 /// The merges of a playback from the stock on, as [`Delta`]s of
@@ -310,15 +324,14 @@ impl World {
     /// cast instead (a rewrite of that many cells costs more: 2.6 s
     /// against 1 s for pocket6k on an H200).
     pub fn update_device(&mut self, gpu: Option<&mut Gpu>, cells: &[u32]) -> Result<()> {
-        // A CPU grid not cast for long (another caster meanwhile) is made
-        // anew when next needed, rather than its changes kept without end.
-        let most = self.shape.cell_count();
-        for slot in &mut self.cpu {
-            if let Some(g) = slot {
-                g.changed.extend_from_slice(cells);
-                if g.changed.len() > most {
-                    *slot = None;
-                }
+        // A CPU grid not cast for long (a device casts meanwhile) takes its
+        // changes once they pass a quarter of the cells, rather than keep
+        // them without end.
+        let most = self.shape.cell_count() / 4;
+        for g in self.cpu.iter_mut().flatten() {
+            g.changed.extend_from_slice(cells);
+            if g.changed.len() > most {
+                g.catch_up(&self.scene, &self.cg);
             }
         }
         let Some(gpu) = gpu else {
@@ -379,9 +392,16 @@ impl World {
     pub fn ensure_device(&mut self, gpu: &mut Gpu, p: Precision) -> Result<()> {
         let s = p.slot();
         if !self.live[s] && !self.no_live[s] && gpu.settings().memory_budget.is_none() {
-            let r = match p {
-                Precision::F32 => gpu.upload_live::<f32>(&self.scene, &self.cg),
-                Precision::F64 => gpu.upload_live::<f64>(&self.scene, &self.cg),
+            // A playback's upload comes from the CPU grid it keeps current
+            // (after a jump across the job: its changed cells, not the
+            // whole grid flattened again).
+            let r = match (self.history.is_some(), p) {
+                (true, _) => match self.cpu_flat(p) {
+                    cast_cpu::Flat::F32(f) => gpu.upload_live_flat(f),
+                    cast_cpu::Flat::F64(f) => gpu.upload_live_flat(f),
+                },
+                (false, Precision::F32) => gpu.upload_live::<f32>(&self.scene, &self.cg),
+                (false, Precision::F64) => gpu.upload_live::<f64>(&self.scene, &self.cg),
             };
             match r {
                 Ok(()) => {
@@ -416,14 +436,7 @@ impl World {
     pub fn cpu_flat(&mut self, p: Precision) -> &cast_cpu::Flat {
         let s = p.slot();
         match &mut self.cpu[s] {
-            Some(g) => {
-                if !g.changed.is_empty() {
-                    g.changed.sort_unstable();
-                    g.changed.dedup();
-                    g.flat.update(&self.scene, &self.cg, &g.changed);
-                    g.changed.clear();
-                }
-            }
+            Some(g) => g.catch_up(&self.scene, &self.cg),
             None => {
                 self.cpu[s] = Some(CpuGrid {
                     flat: cast_cpu::Flat::new(&self.scene, &self.cg, p),
@@ -517,15 +530,15 @@ mod tests {
                 assert_eq!(w.added, t);
             }
             assert_eq!(w.cg.classes(), want(79).classes(), "cap {cap}: played on");
-            // A CPU grid left uncast while more cells changed than the
-            // grid has is dropped (made anew when next cast), not kept
-            // growing its list of changes.
+            // A CPU grid left uncast takes its changes once they pass a
+            // quarter of the cells, not keeping them without end.
             w.cpu_flat(Precision::F32);
-            let many = vec![0u32; shape.cell_count() / 2 + 1];
-            w.update_device(None, &many).unwrap();
-            assert!(w.cpu[0].is_some());
-            w.update_device(None, &many).unwrap();
-            assert!(w.cpu[0].is_none(), "cap {cap}");
+            let some = vec![0u32; shape.cell_count() / 8];
+            w.update_device(None, &some).unwrap();
+            assert_eq!(w.cpu[0].as_ref().unwrap().changed.len(), some.len());
+            w.update_device(None, &some).unwrap();
+            w.update_device(None, &some).unwrap();
+            assert!(w.cpu[0].as_ref().unwrap().changed.is_empty(), "cap {cap}");
             let h = w.history.as_ref().unwrap();
             assert_eq!(h.tail.is_some(), cap < DELTA_BYTES, "cap {cap}");
         }

@@ -813,10 +813,21 @@ fn pick_in_the_viewer_is_renders_pick_and_a_click_picks() {
 /// is; goto refuses what is not a line.
 #[test]
 fn goto_and_step_play_the_program_forward_and_back_exactly() {
-    let d = tmp("goto");
+    // On the CPU grid kept by its changed cells, and on the device
+    // (lavapipe; on a grid this coarse each jump changes more than an
+    // eighth of the cells: the device gets the CPU grid uploaded as it is).
+    for (seed, caster) in [(11, "cpu-single"), (17, "vk-single")] {
+        goto_and_step_on(seed, caster);
+    }
+}
+
+fn goto_and_step_on(seed: u32, caster: &str) {
+    let d = tmp(&format!("goto-{caster}"));
     let job = concat!(env!("CARGO_MANIFEST_DIR"), "/../scenes/jobs/bracket.toml");
-    let args = [job, "--size", "120x90", "--caster", "cpu-single"];
-    let mut v = Viewer::start(11, &args);
+    let args = [
+        job, "--size", "120x90", "--caster", caster, "--grid", "20,16,6",
+    ];
+    let mut v = Viewer::start(seed, &args);
     v.send("overlay off");
     v.send("tool off");
     let end = d.join("end");

@@ -39,12 +39,26 @@ impl Gpu {
         TriRecord<S>: Pod,
     {
         self.dev.check()?;
-        let precision = S::PRECISION;
-        self.need(precision)?;
+        self.need(S::PRECISION)?;
         let flat = match prev {
             Some(p) => FlatGrid::<S>::renew(p, scene, grid),
             None => FlatGrid::<S>::new(scene, grid),
         };
+        self.upload_live_flat(&flat)
+    }
+
+    /// [`Gpu::upload_live`] of a grid flattened already (packed, or a pool
+    /// `FlatGrid::update` keeps: its buffers go up as they are, the
+    /// entries no cell uses with them, and the live scene's updates then
+    /// place cells past them).
+    pub fn upload_live_flat<S: Real + Pod>(&mut self, flat: &FlatGrid<S>) -> Result<(), VkError>
+    where
+        GridMeta<S>: Pod,
+        TriRecord<S>: Pod,
+    {
+        self.dev.check()?;
+        let precision = S::PRECISION;
+        self.need(precision)?;
         let n_refs = flat.ref_tris.len() as u32;
         let n_tris = flat.triangles.len() as u32;
         let limit = self.binding_limit();
@@ -99,13 +113,13 @@ impl Gpu {
             Err(_) => unreachable!("one buffer each"),
         };
         self.install_buffers(
-            &flat,
+            flat,
             vec![bufs],
             vec![([0; 3], flat.meta.dims)],
             SplitTree::Leaf(0),
         );
         let mut live = Live::new(
-            &flat,
+            flat,
             ref_capacity,
             tri_capacity,
             limit,

@@ -286,6 +286,22 @@ pub struct Pool {
     pub reserved: usize,
 }
 
+/// A changed cell's list in [`FlatGrid::update`]: where the entries it
+/// owned were (first, count), where its new list goes.
+struct Move {
+    cell: usize,
+    from: (usize, usize),
+    to: usize,
+}
+
+/// A buffer's start, written by [`FlatGrid::update`]'s threads at
+/// disjoint places.
+struct Shared<T>(*mut T);
+
+// SAFETY: the threads write disjoint entries and read only what no other
+// thread writes ([`FlatGrid::update`]'s moves).
+unsafe impl<T: Send> Sync for Shared<T> {}
+
 /// A pool with up to this many unused entries is never compacted
 /// ([`FlatGrid::update`]).
 pub const POOL_SLACK: usize = 4096;
@@ -506,79 +522,88 @@ impl<S: Real> FlatGrid<S> {
             reserve: self.cells.iter().map(|c| c.count).collect(),
             reserved: self.cells.iter().map(|c| c.count as usize).sum(),
         });
-        // The changed cells' new points, in parallel (from the entries the
-        // cell owns, else clipped); the writes after.
-        let this = &*self;
-        let owned = |c: usize| {
-            let (first, n) = (this.cells[c].first as usize, pool.reserve[c] as usize);
-            (
-                &this.ref_tris[first..first + n],
-                &this.ref_points[first..first + n],
-            )
-        };
-        let points: Vec<Option<(Vec<[S; 3]>, usize)>> = changed
-            .par_iter()
-            .with_min_len(64)
-            .map(|&c| {
-                let refs = grid.cell_refs(c as usize);
-                if refs == this.cell_tris(c as usize) {
-                    return None;
-                }
-                let (old, old_points) = owned(c as usize);
-                let sorted = old.windows(2).all(|w| w[0] < w[1]);
-                let [x, y, z] = shape.coords(c as usize);
-                let cell = shape.cell_box(x, y, z);
-                let mut clipped = 0;
-                let pts = refs
-                    .iter()
-                    .map(|&t| match find_ref(old, sorted, t) {
-                        Some(j) => old_points[j],
-                        None => {
-                            clipped += 1;
-                            ref_point(scene, t, &cell)
-                        }
-                    })
-                    .collect();
-                Some((pts, clipped))
-            })
-            .collect();
+        // Where each changed cell's list goes (its own entries where it
+        // fits, else past the end with room to grow: the old entries let
+        // go), decided in order; then every list written on all threads.
+        let mut moves: Vec<Move> = Vec::new();
+        let mut end = self.ref_tris.len();
         let mut in_use = self.meta.n_refs as usize;
-        for (&c, pts) in changed.iter().zip(points) {
-            let Some((pts, clipped)) = pts else { continue };
-            stats.clipped += clipped;
+        for &c in changed {
             let c = c as usize;
             let refs = grid.cell_refs(c);
+            if refs == self.cell_tris(c) {
+                continue;
+            }
             let old = self.cells[c];
-            let first = if refs.len() <= pool.reserve[c] as usize {
+            let from = (old.first as usize, pool.reserve[c] as usize);
+            let to = if refs.len() <= from.1 {
                 // Over the cell's own entries: those past the new list
                 // keep what they held.
-                old.first as usize
+                from.0
             } else {
-                // Past the end, with room to grow (a cell's list grows
-                // a volume at a time as a job plays), the old entries
-                // let go.
+                // A cell's list grows a volume at a time as a job plays:
+                // a quarter more room than it needs.
                 stats.appended += 1;
                 let room = refs.len() + refs.len() / 4 + 4;
-                pool.reserved = pool.reserved + room - pool.reserve[c] as usize;
+                pool.reserved = pool.reserved + room - from.1;
                 pool.reserve[c] = room as u32;
-                let at = self.ref_tris.len();
-                self.ref_tris.resize(at + room, 0);
-                self.ref_points.resize(at + room, [S::ZERO; 3]);
-                at
+                end += room;
+                end - room
             };
-            let end = first + refs.len();
-            self.ref_tris[first..end].copy_from_slice(refs);
-            self.ref_points[first..end].copy_from_slice(&pts);
+            moves.push(Move { cell: c, from, to });
             in_use = in_use + refs.len() - old.count as usize;
             self.cells[c] = CellRecord {
-                first: first as u32,
+                first: to as u32,
                 count: refs.len() as u32,
             };
             if !refs.is_empty() {
                 self.occupancy.mark(shape.coords(c));
             }
-            stats.cells += 1;
         }
+        stats.cells = moves.len();
+        self.ref_tris.resize(end, 0);
+        self.ref_points.resize(end, [S::ZERO; 3]);
+        let tris = Shared(self.ref_tris.as_mut_ptr());
+        let points = Shared(self.ref_points.as_mut_ptr());
+        let (tris, points) = (&tris, &points);
+        stats.clipped = moves
+            .par_iter()
+            .with_min_len(64)
+            .map_init(Vec::new, |pts: &mut Vec<[S; 3]>, m| {
+                let refs = grid.cell_refs(m.cell);
+                // SAFETY: `from` is the entries this cell owned before this
+                // update (its own range, or one it let go that no cell is
+                // given): no other move writes there, and this one writes
+                // only after it has read them.
+                let (old, old_points) = unsafe {
+                    (
+                        std::slice::from_raw_parts(tris.0.add(m.from.0), m.from.1),
+                        std::slice::from_raw_parts(points.0.add(m.from.0), m.from.1),
+                    )
+                };
+                let sorted = old.windows(2).all(|w| w[0] < w[1]);
+                let [x, y, z] = shape.coords(m.cell);
+                let cell = shape.cell_box(x, y, z);
+                let mut clipped = 0;
+                pts.clear();
+                pts.extend(refs.iter().map(|&t| match find_ref(old, sorted, t) {
+                    Some(j) => old_points[j],
+                    None => {
+                        clipped += 1;
+                        ref_point(scene, t, &cell)
+                    }
+                }));
+                // SAFETY: `to .. to + len` lies in the entries this cell
+                // owns now (its reserve), which no other cell owns: the
+                // moves' writes are disjoint, and within the buffers
+                // (resized above).
+                unsafe {
+                    std::ptr::copy_nonoverlapping(refs.as_ptr(), tris.0.add(m.to), refs.len());
+                    std::ptr::copy_nonoverlapping(pts.as_ptr(), points.0.add(m.to), pts.len());
+                }
+                clipped
+            })
+            .sum();
         self.meta.n_refs = in_use as u32;
         self.meta.n_triangles = self.triangles.len() as u32;
         self.meta.n_structures = scene.structure_count() as u32;

@@ -106,6 +106,48 @@ fn a_pooled_grid_uploaded_as_it_is_casts_and_updates_as_a_fresh_one() {
     assert!(m.is_empty(), "{}", m.join("\n"));
 }
 
+/// A live scene uploaded again from a pooled grid over the triangles it
+/// has on the device (`reload_live_flat`: they stay, new ones appended)
+/// casts what a full upload casts, in both precisions, also with no new
+/// triangles; without a live scene before, it is a whole upload.
+#[test]
+fn a_reload_keeps_the_triangles_and_casts_as_a_fresh_upload() {
+    let (mut scene, shape) = block();
+    let mut cg = ClassifiedGrid::new(&scene, shape);
+    let mut g = Gpu::new(&settings()).unwrap();
+    let (mut f32s, mut f64s) = (
+        FlatGrid::<f32>::new(&scene, &cg),
+        FlatGrid::<f64>::new(&scene, &cg),
+    );
+    g.reload_live_flat(&f32s).unwrap();
+    g.reload_live_flat(&f64s).unwrap();
+    let mut k = 0;
+    for (holes, reload) in [(3, false), (12, true), (0, true), (20, true)] {
+        for _ in 0..holes {
+            let id = add_hole(&mut scene, k, 8, 0.22);
+            k += 1;
+            let cells = cg.add_volume(&scene, id).cells;
+            f32s.update(&scene, &cg, &cells);
+            f64s.update(&scene, &cg, &cells);
+            if !reload {
+                g.update_live::<f32>(&scene, &cg, &cells).unwrap();
+                g.update_live::<f64>(&scene, &cg, &cells).unwrap();
+            }
+        }
+        if reload {
+            g.reload_live_flat(&f32s).unwrap();
+            g.reload_live_flat(&f64s).unwrap();
+        }
+        let want = fresh(&scene, &cg);
+        for (i, p) in [Precision::F32, Precision::F64].into_iter().enumerate() {
+            let got = g.cast("vk-single", p, &camera()).unwrap().hits;
+            assert!(got == want[i], "{k} holes, {p}");
+        }
+    }
+    let m = g.validation_messages();
+    assert!(m.is_empty(), "{}", m.join("\n"));
+}
+
 /// A block of stock on a 16³ grid, for scenes that grow.
 fn block() -> (Scene, grid::GridShape) {
     let scene = Scene::new(

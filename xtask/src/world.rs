@@ -22,6 +22,9 @@ pub struct World {
     pub added: u32,
     /// Per precision: the device holds a live scene kept current.
     pub live: [bool; 2],
+    /// Per precision: the live scene missed a change of many cells; it is
+    /// uploaded again from the CPU grid before the next cast (a playback).
+    pub reload: [bool; 2],
     /// Per precision: the device holds a static (out-of-core) upload of
     /// `cg` with this many volumes.
     pub fixed: [Option<u32>; 2],
@@ -157,6 +160,7 @@ impl World {
             shape,
             added: 1,
             live: [false; 2],
+            reload: [false; 2],
             fixed: [None; 2],
             no_live: [false; 2],
             cpu: [None, None],
@@ -315,6 +319,7 @@ impl World {
     /// (it was replaced): made again on the next cast.
     pub fn forget_uploads(&mut self) {
         self.live = [false; 2];
+        self.reload = [false; 2];
         self.fixed = [None; 2];
         self.cpu = [None, None];
     }
@@ -338,13 +343,20 @@ impl World {
             return Ok(());
         };
         if cells.len() > self.shape.cell_count() / 8 {
-            self.live = [false; 2];
+            // A playback's live scenes are uploaded again from its CPU
+            // grids (their triangles kept on the device); other scenes'
+            // flattened again.
+            if self.history.is_some() {
+                self.reload = self.live;
+            } else {
+                self.live = [false; 2];
+            }
             self.fixed = [None; 2];
             return Ok(());
         }
         for p in [Precision::F32, Precision::F64] {
             let s = p.slot();
-            if self.live[s] {
+            if self.live[s] && !self.reload[s] {
                 let r = match p {
                     Precision::F32 => gpu.update_live::<f32>(&self.scene, &self.cg, cells),
                     Precision::F64 => gpu.update_live::<f64>(&self.scene, &self.cg, cells),
@@ -391,6 +403,22 @@ impl World {
     /// uploaded again after each change).
     pub fn ensure_device(&mut self, gpu: &mut Gpu, p: Precision) -> Result<()> {
         let s = p.slot();
+        if self.live[s] && self.reload[s] {
+            let r = match self.cpu_flat(p) {
+                cast_cpu::Flat::F32(f) => gpu.reload_live_flat(f),
+                cast_cpu::Flat::F64(f) => gpu.reload_live_flat(f),
+            };
+            self.reload[s] = false;
+            match r {
+                Ok(()) => return Ok(()),
+                Err(e @ cast_vulkan::VkError::TooLarge { .. }) => {
+                    println!("note: {e}; {p} casts use out-of-core parts from now on");
+                    self.live[s] = false;
+                    self.no_live[s] = true;
+                }
+                Err(e) => return Err(e.into()),
+            }
+        }
         if !self.live[s] && !self.no_live[s] && gpu.settings().memory_budget.is_none() {
             // A playback's upload comes from the CPU grid it keeps current
             // (after a jump across the job: its changed cells, not the

@@ -11,6 +11,9 @@ use crate::vk::LIVE_USAGE;
 use grid::{CellRefs, Scene};
 use std::time::Instant;
 
+/// The triangles' place among a scene's buffers (`SCENE_BUFFERS` order).
+const TRIANGLES: usize = 4;
+
 impl Gpu {
     /// Uploads the scene in precision `S` for incremental updates: in one
     /// part, with room for half as many references and triangles again.
@@ -56,6 +59,49 @@ impl Gpu {
         GridMeta<S>: Pod,
         TriRecord<S>: Pod,
     {
+        self.upload_live_keeping(flat, None)
+    }
+
+    /// [`Gpu::upload_live_flat`] over the live scene of `S` uploaded
+    /// before, of the same scene (it only gained triangles since): its
+    /// triangle buffer stays (the new triangles appended), the cells,
+    /// references and points go up again — a playback's jump across its
+    /// program, where the triangles are most of the bytes. Without such a
+    /// live scene (or with no room for the triangles), a whole upload.
+    pub fn reload_live_flat<S: Real + Pod>(&mut self, flat: &FlatGrid<S>) -> Result<(), VkError>
+    where
+        GridMeta<S>: Pod,
+        TriRecord<S>: Pod,
+    {
+        let slot = S::PRECISION.slot();
+        let n = flat.triangles.len() as u32;
+        let kept = match (&self.state.live[slot], &self.state.scenes[slot]) {
+            (Some(live), Some(sc)) if sc.parts.len() == 1 => {
+                let (count, capacity) = live.triangles();
+                (count <= n && n <= capacity).then_some((count, capacity))
+            }
+            _ => None,
+        };
+        let Some((count, capacity)) = kept else {
+            return self.upload_live_keeping(flat, None);
+        };
+        let mut scene = self.state.scenes[slot].take().expect("checked above");
+        let [_, _, _, _, triangles, _] = scene.parts.pop().expect("one part");
+        self.state.live[slot] = None;
+        self.upload_live_keeping(flat, Some((triangles, count, capacity)))
+    }
+
+    /// [`Gpu::upload_live_flat`], with `kept` the triangle buffer of the
+    /// scene before, its triangles uploaded and its capacity.
+    fn upload_live_keeping<S: Real + Pod>(
+        &mut self,
+        flat: &FlatGrid<S>,
+        kept: Option<(Buffer, u32, u32)>,
+    ) -> Result<(), VkError>
+    where
+        GridMeta<S>: Pod,
+        TriRecord<S>: Pod,
+    {
         self.dev.check()?;
         let precision = S::PRECISION;
         self.need(precision)?;
@@ -71,7 +117,10 @@ impl Gpu {
             want.min(limit / size).max(n as u64) as u32
         };
         let ref_capacity = fit(n_refs, 4096, point);
-        let tri_capacity = fit(n_tris, 1024, tri);
+        let tri_capacity = match &kept {
+            Some((_, _, capacity)) => *capacity,
+            None => fit(n_tris, 1024, tri),
+        };
         for (what, bytes) in [
             ("ref_points", ref_capacity as u64 * point),
             ("triangles", tri_capacity as u64 * tri),
@@ -97,7 +146,28 @@ impl Gpu {
             ("occupancy", bytemuck::cast_slice(&flat.occupancy.bits)),
         ];
         let mut done: Vec<Buffer> = Vec::new();
-        for ((what, b), cap) in parts.iter().zip(caps) {
+        let mut kept = kept;
+        for (k, ((what, b), cap)) in parts.iter().zip(caps).enumerate() {
+            if k == TRIANGLES {
+                if let Some((buf, count, _)) = kept.take() {
+                    // The triangles uploaded stay; the new ones appended.
+                    let new = &b[count as usize * tri as usize..];
+                    let r = match new.len() {
+                        0 => Ok(()),
+                        n => self
+                            .dev
+                            .copy_into(new, &[(buf.raw, 0, count as u64 * tri, n as u64)]),
+                    };
+                    if let Err(e) = r {
+                        for b in done {
+                            drop(b);
+                        }
+                        return Err(e);
+                    }
+                    done.push(buf);
+                    continue;
+                }
+            }
             match self.dev.upload_capacity(what, b, cap) {
                 Ok(buf) => done.push(buf),
                 Err(e) => {

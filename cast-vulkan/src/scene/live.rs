@@ -142,6 +142,11 @@ impl Live {
         }
     }
 
+    /// The triangles uploaded, and the room for them on the device.
+    pub(crate) fn triangles(&self) -> (u32, u32) {
+        (self.tri_count, self.tri_capacity)
+    }
+
     /// The mirror as a flat grid of `shape` (not compact: cells point
     /// into the pool), for [`FlatGrid::renew`].
     pub(crate) fn into_flat<S: Real + Pod>(self, scene: &Scene, shape: &GridShape) -> FlatGrid<S> {

@@ -324,10 +324,9 @@ impl World {
         self.cpu = [None, None];
     }
 
-    /// Rewrites `cells` of the live device scenes from `cg`; past an
-    /// eighth of the grid's cells the scenes are uploaded again on the next
-    /// cast instead (a rewrite of that many cells costs more: 2.6 s
-    /// against 1 s for pocket6k on an H200).
+    /// Rewrites `cells` of the live device scenes from `cg`; past a share
+    /// of the grid's cells the scenes are uploaded again on the next cast
+    /// instead (a rewrite of that many cells costs more).
     pub fn update_device(&mut self, gpu: Option<&mut Gpu>, cells: &[u32]) -> Result<()> {
         // A CPU grid not cast for long (a device casts meanwhile) takes its
         // changes once they pass a quarter of the cells, rather than keep
@@ -342,10 +341,15 @@ impl World {
         let Some(gpu) = gpu else {
             return Ok(());
         };
-        if cells.len() > self.shape.cell_count() / 8 {
-            // A playback's live scenes are uploaded again from its CPU
-            // grids (their triangles kept on the device); other scenes'
-            // flattened again.
+        // Past this many cells a new upload costs less than the rewrite:
+        // a playback's reload (its CPU grid's buffers, the triangles kept
+        // on the device) from a 24th of the cells, a scene's flattening
+        // again from an eighth (2.6 s against 1 s for pocket6k on an H200).
+        let rewrite = match self.history {
+            Some(_) => self.shape.cell_count() / 24,
+            None => self.shape.cell_count() / 8,
+        };
+        if cells.len() > rewrite {
             if self.history.is_some() {
                 self.reload = self.live;
             } else {

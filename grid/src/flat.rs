@@ -621,18 +621,50 @@ impl<S: Real> FlatGrid<S> {
     /// entries that moved cells left behind dropped ([`FlatGrid::update`]
     /// does it once they pass half the pool). Nothing without a pool.
     pub fn compact(&mut self) {
+        use rayon::prelude::*;
         let Some(pool) = &self.pool else {
             return;
         };
-        let mut tris = Vec::with_capacity(pool.reserved);
-        let mut points = Vec::with_capacity(pool.reserved);
-        for c in morton_order(self.meta.dims) {
+        // Where each cell's entries go, in Morton order; then the copies
+        // in pieces of about equal size on every thread.
+        let order = morton_order(self.meta.dims);
+        let mut from = Vec::with_capacity(order.len());
+        let mut at = 0usize;
+        for &c in &order {
             let c = c as usize;
-            let (first, n) = (self.cells[c].first as usize, pool.reserve[c] as usize);
-            self.cells[c].first = tris.len() as u32;
-            tris.extend_from_slice(&self.ref_tris[first..first + n]);
-            points.extend_from_slice(&self.ref_points[first..first + n]);
+            from.push(self.cells[c].first as usize);
+            self.cells[c].first = at as u32;
+            at += pool.reserve[c] as usize;
         }
+        let mut tris = vec![0u32; at];
+        let mut points = vec![[S::ZERO; 3]; at];
+        let target = at.div_ceil(8 * rayon::current_num_threads()).max(1);
+        let mut pieces = Vec::new();
+        {
+            let (mut t_rest, mut p_rest) = (&mut tris[..], &mut points[..]);
+            let (mut start, mut len) = (0, 0);
+            for k in 0..order.len() {
+                len += pool.reserve[order[k] as usize] as usize;
+                if len >= target || k + 1 == order.len() {
+                    let (t, t_tail) = std::mem::take(&mut t_rest).split_at_mut(len);
+                    let (p, p_tail) = std::mem::take(&mut p_rest).split_at_mut(len);
+                    (t_rest, p_rest) = (t_tail, p_tail);
+                    pieces.push((start..k + 1, t, p));
+                    (start, len) = (k + 1, 0);
+                }
+            }
+        }
+        let (old_tris, old_points) = (&self.ref_tris, &self.ref_points);
+        pieces.into_par_iter().for_each(|(range, t, p)| {
+            let mut k = 0;
+            for i in range {
+                let n = pool.reserve[order[i] as usize] as usize;
+                let f = from[i];
+                t[k..k + n].copy_from_slice(&old_tris[f..f + n]);
+                p[k..k + n].copy_from_slice(&old_points[f..f + n]);
+                k += n;
+            }
+        });
         self.ref_tris = tris;
         self.ref_points = points;
     }

@@ -341,15 +341,12 @@ impl World {
         let Some(gpu) = gpu else {
             return Ok(());
         };
-        // Past this many cells a new upload costs less than the rewrite:
-        // a playback's reload (its CPU grid's buffers, the triangles kept
-        // on the device) from a 24th of the cells, a scene's flattening
-        // again from an eighth (2.6 s against 1 s for pocket6k on an H200).
-        let rewrite = match self.history {
-            Some(_) => self.shape.cell_count() / 24,
-            None => self.shape.cell_count() / 8,
-        };
-        if cells.len() > rewrite {
+        // Past an eighth of the cells a new upload costs less than the
+        // rewrite (2.6 s against 1 s for pocket6k on an H200, when the
+        // upload flattened the grid again): a playback's reload (its CPU
+        // grid's buffers, the triangles kept on the device), else the
+        // grid flattened again.
+        if cells.len() > self.shape.cell_count() / 8 {
             if self.history.is_some() {
                 self.reload = self.live;
             } else {
@@ -408,9 +405,19 @@ impl World {
     pub fn ensure_device(&mut self, gpu: &mut Gpu, p: Precision) -> Result<()> {
         let s = p.slot();
         if self.live[s] && self.reload[s] {
-            let r = match self.cpu_flat(p) {
-                cast_cpu::Flat::F32(f) => gpu.reload_live_flat(f),
-                cast_cpu::Flat::F64(f) => gpu.reload_live_flat(f),
+            self.cpu_flat(p);
+            let g = self.cpu[s].as_mut().expect("made above");
+            // In Morton order again first (a pool's moved cells lie apart:
+            // the casts after read them a cache line each).
+            let r = match &mut g.flat {
+                cast_cpu::Flat::F32(f) => {
+                    f.compact();
+                    gpu.reload_live_flat(f)
+                }
+                cast_cpu::Flat::F64(f) => {
+                    f.compact();
+                    gpu.reload_live_flat(f)
+                }
             };
             self.reload[s] = false;
             match r {

@@ -404,6 +404,7 @@ const LAYERS: &[(&str, &[&[&str]])] = &[
                 "cast::open",
                 "cast::scene",
                 "cast::live",
+                "cast::design",
                 "cast::record",
                 "cast::frame",
                 "cast::on_device",

@@ -8,29 +8,6 @@ use super::*;
 use crate::abi::layout::DesignPush;
 use crate::vk::LIVE_USAGE;
 
-/// A design's tree on the device (`Gpu::upload_design`), and the query's
-/// buffers of points and slots, kept for the next query (grown to fit).
-pub(crate) struct DesignBufs {
-    nodes: Buffer,
-    corners: Buffer,
-    planes: Buffer,
-    /// Triangle slots.
-    slots: u32,
-    /// Points in, slots out, slots read back; room for `room` points.
-    io: Option<(Buffer, Buffer, Buffer)>,
-    room: u64,
-}
-
-/// What [`Gpu::design_slots`] found.
-#[derive(Clone, Debug, Default)]
-pub struct DesignQuery {
-    /// Per point, the slot of the nearest triangle (see
-    /// [`Gpu::design_slots`]).
-    pub slots: Vec<u32>,
-    /// The dispatch's time on the device (timestamps), ms.
-    pub gpu_ms: Option<f64>,
-}
-
 impl Gpu {
     /// Uploads a design's tree for [`Gpu::design_slots`]: its nodes (the
     /// root, then each inner node's children side by side, 32 bytes each:

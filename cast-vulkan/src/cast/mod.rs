@@ -7,7 +7,6 @@
 
 mod design;
 mod frame;
-pub use design::DesignQuery;
 mod live;
 mod on_device;
 mod open;
@@ -462,7 +461,7 @@ pub(crate) struct State {
     /// What the next dispatch writes into the parameters first.
     params_bytes: Vec<u8>,
     /// A design's tree for the deviation query (`Gpu::upload_design`).
-    pub(crate) design: Option<design::DesignBufs>,
+    pub(crate) design: Option<DesignBufs>,
     /// The size of the frame the pixel answers hold, and the scene it was
     /// cast from (f64, else f32; none for the test casters).
     last_frame: Option<LastFrame>,
@@ -480,6 +479,29 @@ impl State {
             last_frame: None,
         })
     }
+}
+
+/// A design's tree on the device (`Gpu::upload_design`), and the query's
+/// buffers of points and slots, kept for the next query (grown to fit).
+pub(crate) struct DesignBufs {
+    pub(crate) nodes: Buffer,
+    pub(crate) corners: Buffer,
+    pub(crate) planes: Buffer,
+    /// Triangle slots.
+    pub(crate) slots: u32,
+    /// Points in, slots out, slots read back; room for `room` points.
+    pub(crate) io: Option<(Buffer, Buffer, Buffer)>,
+    pub(crate) room: u64,
+}
+
+/// What `Gpu::design_slots` found.
+#[derive(Clone, Debug, Default)]
+pub struct DesignQuery {
+    /// Per point, the slot of the nearest triangle (see
+    /// `Gpu::design_slots`).
+    pub slots: Vec<u32>,
+    /// The dispatch's time on the device (timestamps), ms.
+    pub gpu_ms: Option<f64>,
 }
 
 /// Records the copy of the first `bytes` of `src` into `dst` (at least one

@@ -378,6 +378,12 @@ fn an_updated_flat_grid_has_the_new_ones_cells_bitwise() {
         } else {
             break;
         };
+        // Every other step the cells in reverse and twice (any order,
+        // repeats allowed).
+        let cells: Vec<u32> = match step % 2 {
+            0 => cells,
+            _ => cells.iter().rev().chain(cells.iter()).copied().collect(),
+        };
         let u = f32s.update(&scene, &cg, &cells);
         assert!(!u.flattened || f32s.packed(), "step {step}");
         appended |= u.appended > 0;

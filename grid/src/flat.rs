@@ -474,7 +474,8 @@ impl<S: Real> FlatGrid<S> {
 
     /// Brings the buffers up to date with `grid` in place, where only the
     /// cells `changed` (a superset of those whose references changed, as
-    /// the classification's change lists give them) differ from what
+    /// the classification's change lists give them, in any order, a cell
+    /// perhaps more than once) differ from what
     /// `self` flattened, and the scene only gained triangles: the work is
     /// the changed cells', not the grid's (what [`FlatGrid::renew`] walks).
     ///
@@ -525,6 +526,17 @@ impl<S: Real> FlatGrid<S> {
         // Where each changed cell's list goes (its own entries where it
         // fits, else past the end with room to grow: the old entries let
         // go), decided in order; then every list written on all threads.
+        // Each cell once (a cell twice would be two moves of one list).
+        let unique;
+        let changed = if changed.windows(2).all(|w| w[0] < w[1]) {
+            changed
+        } else {
+            let mut v = changed.to_vec();
+            v.sort_unstable();
+            v.dedup();
+            unique = v;
+            &unique[..]
+        };
         let mut moves: Vec<Move> = Vec::new();
         let mut end = self.ref_tris.len();
         let mut in_use = self.meta.n_refs as usize;

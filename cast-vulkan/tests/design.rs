@@ -117,6 +117,18 @@ fn the_devices_nearest_triangles_give_the_brute_forces_distances() {
         // No points: no work.
         assert!(gpu.design_slots(&[]).unwrap().slots.is_empty());
     }
+    // A design past one binding is refused by name (the command line then
+    // measures on the host).
+    let mut small = Gpu::new(&cast_vulkan::Settings {
+        max_binding: Some(256),
+        ..common::validated()
+    })
+    .unwrap();
+    let tree = Design::new(&wavy_block(8)).device_tree();
+    let e = small
+        .upload_design(&tree.nodes, &tree.corners, &tree.planes)
+        .unwrap_err();
+    assert!(matches!(e, cast_vulkan::VkError::TooLarge { .. }), "{e}");
     // Buffers that do not belong together are refused.
     assert!(gpu.upload_design(&[[0; 8]], &[[0.0; 9]], &[]).is_err());
     assert!(gpu.upload_design(&[], &[], &[]).is_err());

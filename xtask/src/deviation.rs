@@ -184,8 +184,19 @@ impl DesignView {
         }
         let t = Instant::now();
         let tree = self.design.device_tree();
-        gpu.upload_design(&tree.nodes, &tree.corners, &tree.planes)?;
-        Ok(Some(ms(t)))
+        match gpu.upload_design(&tree.nodes, &tree.corners, &tree.planes) {
+            Ok(()) => Ok(Some(ms(t))),
+            // A design larger than one binding (lavapipe: 128 MiB) is
+            // measured on the host.
+            Err(e @ cast_vulkan::VkError::TooLarge { .. }) => {
+                eprintln!(
+                    "note: --design {}: {e}; its distances are found on the host",
+                    self.path
+                );
+                Ok(None)
+            }
+            Err(e) => Err(e.into()),
+        }
     }
 
     /// [`DesignView::measure`] with the nearest triangles found on `gpu`,

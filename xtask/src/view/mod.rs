@@ -225,8 +225,9 @@ struct Viewer {
     colors: Option<Vec<[f32; 3]>>,
     /// `--design`: the part to compare with (`color-by deviation`).
     design: Option<crate::deviation::DesignView>,
-    /// The design's tree is on the device (its deviation query).
-    design_on_device: bool,
+    /// Whether the design's tree is on the device for its deviation
+    /// query (`None`: not tried yet; false: no f64, or too large).
+    design_on_device: Option<bool>,
     /// By deviation: the last cast's distances and colours, per pixel.
     deviation: Option<(crate::deviation::Deviations, Vec<[f32; 3]>)>,
     /// Where the mouse button went down (a release there is a click).
@@ -395,7 +396,7 @@ pub fn run(argv: &[String]) -> Result<()> {
         color_by,
         colors,
         design,
-        design_on_device: false,
+        design_on_device: None,
         deviation: None,
         press_at: None,
         line: None,
@@ -1250,12 +1251,11 @@ impl Viewer {
         };
         // The nearest triangles on the device where it has f64 (the tree
         // uploaded once), else on the host.
+        if let (Some(g), None) = (self.gpu.as_mut(), self.design_on_device) {
+            self.design_on_device = Some(d.upload(g)?.is_some());
+        }
         let dev = match self.gpu.as_mut() {
-            Some(g) if g.has_float64() => {
-                if !self.design_on_device {
-                    d.upload(g)?;
-                    self.design_on_device = true;
-                }
+            Some(g) if self.design_on_device == Some(true) => {
                 d.measure_on(g, hits, camera, self.threads)?
             }
             _ => d.measure(hits, camera, self.threads),

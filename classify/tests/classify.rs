@@ -303,29 +303,41 @@ fn a_renewed_flat_grid_is_the_new_one_bitwise() {
     cg_moved.add_volumes(&moved, 1..n, 2);
     check(&moved, &cg_moved, &f64s);
     // A scene that grows: new meshes append triangles.
-    let mut growing = Scene::new(
+    let (mut growing, mut cg) = growing_block();
+    let mut flat = FlatGrid::<f32>::new(&growing, &cg);
+    for k in 0..6 {
+        let id = add_slot(&mut growing, k);
+        cg.add_volume(&growing, id);
+        flat = check(&growing, &cg, &flat);
+    }
+}
+
+/// A block of stock on a 12³ grid, its classified grid empty, for
+/// scenes that grow.
+fn growing_block() -> (Scene, ClassifiedGrid) {
+    let scene = Scene::new(
         "block",
         Mesh::cuboid(DVec3::splat(-1.0), DVec3::ONE),
         "stock",
     )
     .unwrap();
-    let shape = GridBuilder::new(&growing)
+    let shape = GridBuilder::new(&scene)
         .resolution(Resolution::Fixed([12, 12, 12]))
         .shape()
         .unwrap();
-    let mut cg = ClassifiedGrid::new(&growing, shape);
-    let mut flat = FlatGrid::<f32>::new(&growing, &cg);
-    for k in 0..6 {
-        let c = DVec3::new(-0.6 + 0.25 * k as f64, 0.7, 0.1);
-        let id = growing
-            .add_volume(
-                Mesh::cuboid(c - DVec3::splat(0.1), c + DVec3::new(0.1, 0.6, 0.1)),
-                "hole",
-            )
-            .unwrap();
-        cg.add_volume(&growing, id);
-        flat = check(&growing, &cg, &flat);
-    }
+    let cg = ClassifiedGrid::new(&scene, shape);
+    (scene, cg)
+}
+
+/// Adds the `k`-th of a row of slots through the block's top: its id.
+fn add_slot(scene: &mut Scene, k: usize) -> u32 {
+    let c = DVec3::new(-0.6 + 0.25 * k as f64, 0.7, 0.1);
+    scene
+        .add_volume(
+            Mesh::cuboid(c - DVec3::splat(0.1), c + DVec3::new(0.1, 0.6, 0.1)),
+            "hole",
+        )
+        .unwrap()
 }
 
 /// `FlatGrid::update` by the change lists keeps every cell's references
@@ -421,26 +433,10 @@ fn an_updated_flat_grid_has_the_new_ones_cells_bitwise() {
     same("all redone", &scene, &cg, &f32s);
     // A scene that grows: its new triangles appended; then a grid of
     // another resolution, flattened again.
-    let mut growing = Scene::new(
-        "block",
-        Mesh::cuboid(DVec3::splat(-1.0), DVec3::ONE),
-        "stock",
-    )
-    .unwrap();
-    let shape = GridBuilder::new(&growing)
-        .resolution(Resolution::Fixed([12, 12, 12]))
-        .shape()
-        .unwrap();
-    let mut cg = ClassifiedGrid::new(&growing, shape);
+    let (mut growing, mut cg) = growing_block();
     let mut flat = FlatGrid::<f32>::new(&growing, &cg);
     for k in 0..6 {
-        let c = DVec3::new(-0.6 + 0.25 * k as f64, 0.7, 0.1);
-        let id = growing
-            .add_volume(
-                Mesh::cuboid(c - DVec3::splat(0.1), c + DVec3::new(0.1, 0.6, 0.1)),
-                "hole",
-            )
-            .unwrap();
+        let id = add_slot(&mut growing, k);
         let cells = cg.add_volume(&growing, id).cells;
         assert_eq!(flat.update(&growing, &cg, &cells).triangles, 12);
         same(&format!("growing {k}"), &growing, &cg, &flat);

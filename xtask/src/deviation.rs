@@ -50,6 +50,7 @@ pub struct DesignView {
 }
 
 /// One frame's distances.
+#[derive(Default)]
 pub struct Deviations {
     /// Per pixel, NaN where the ray missed.
     pub distance: Vec<f32>,
@@ -166,12 +167,7 @@ impl DesignView {
             distance,
             ms: ms(t),
             threads,
-            device: None,
-            upload_ms: None,
-            first_ms: None,
-            query_ms: None,
-            gpu_ms: None,
-            left_to_host: 0,
+            ..Deviations::default()
         }
     }
 
@@ -226,11 +222,10 @@ impl DesignView {
             ms: ms(t),
             threads,
             device: Some(gpu.info().name.clone()),
-            upload_ms: None,
-            first_ms: None,
             query_ms: Some(query_ms),
             gpu_ms,
             left_to_host: left,
+            ..Deviations::default()
         })
     }
 

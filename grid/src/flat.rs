@@ -414,6 +414,37 @@ pub fn morton_order(dims: [u32; 3]) -> Vec<u32> {
     out
 }
 
+/// A piece of [`pieces`]: its range of the order, and its entries.
+type Piece<'a, S> = (std::ops::Range<usize>, &'a mut [u32], &'a mut [[S; 3]]);
+
+/// The reference buffers `tris` and `points` cut into contiguous pieces
+/// along the Morton `order` of the cells, each holding about equally many
+/// entries (`entries` of a cell; a job's references crowd into the cells
+/// of its floors), several per worker so that the work-stealing pool
+/// evens them out: each piece's range of `order`, and its entries.
+fn pieces<'a, S>(
+    order: &[u32],
+    entries: impl Fn(usize) -> usize,
+    tris: &'a mut [u32],
+    points: &'a mut [[S; 3]],
+) -> Vec<Piece<'a, S>> {
+    let target = tris.len().div_ceil(8 * rayon::current_num_threads()).max(1);
+    let mut out = Vec::new();
+    let (mut t_rest, mut p_rest) = (tris, points);
+    let (mut start, mut len) = (0, 0);
+    for (k, &c) in order.iter().enumerate() {
+        len += entries(c as usize);
+        if len >= target || k + 1 == order.len() {
+            let (t, t_tail) = std::mem::take(&mut t_rest).split_at_mut(len);
+            let (p, p_tail) = std::mem::take(&mut p_rest).split_at_mut(len);
+            (t_rest, p_rest) = (t_tail, p_tail);
+            out.push((start..k + 1, t, p));
+            (start, len) = (k + 1, 0);
+        }
+    }
+    out
+}
+
 impl<S: Real> GridMeta<S> {
     /// The metadata of a grid of `shape` holding the given counts.
     pub fn new(shape: &GridShape, n_refs: u32, n_triangles: u32, n_structures: u32) -> Self {
@@ -650,22 +681,7 @@ impl<S: Real> FlatGrid<S> {
         }
         let mut tris = vec![0u32; at];
         let mut points = vec![[S::ZERO; 3]; at];
-        let target = at.div_ceil(8 * rayon::current_num_threads()).max(1);
-        let mut pieces = Vec::new();
-        {
-            let (mut t_rest, mut p_rest) = (&mut tris[..], &mut points[..]);
-            let (mut start, mut len) = (0, 0);
-            for k in 0..order.len() {
-                len += pool.reserve[order[k] as usize] as usize;
-                if len >= target || k + 1 == order.len() {
-                    let (t, t_tail) = std::mem::take(&mut t_rest).split_at_mut(len);
-                    let (p, p_tail) = std::mem::take(&mut p_rest).split_at_mut(len);
-                    (t_rest, p_rest) = (t_tail, p_tail);
-                    pieces.push((start..k + 1, t, p));
-                    (start, len) = (k + 1, 0);
-                }
-            }
-        }
+        let pieces = pieces(&order, |c| pool.reserve[c] as usize, &mut tris, &mut points);
         let (old_tris, old_points) = (&self.ref_tris, &self.ref_points);
         pieces.into_par_iter().for_each(|(range, t, p)| {
             let mut k = 0;
@@ -711,32 +727,19 @@ impl<S: Real> FlatGrid<S> {
                 && p.triangles.len() <= triangles.len()
                 && p.triangles.iter().zip(&triangles).all(|(a, b)| a == b)
         });
-        // References, parallel over contiguous ranges of the Morton order
-        // holding about equal numbers of references (a job's references
-        // crowd into the cells of its floors), several per worker so that
-        // the work-stealing pool evens them out.
+        // References, parallel over pieces of the Morton order.
         let total = acc as usize;
         let mut ref_tris = vec![0u32; total];
         let mut ref_points = vec![[S::ZERO; 3]; total];
-        let target = total.div_ceil(8 * rayon::current_num_threads()).max(1);
-        let mut pieces = Vec::new();
-        {
-            let (mut tris_rest, mut pts_rest) = (&mut ref_tris[..], &mut ref_points[..]);
-            let (mut start, mut len) = (0, 0);
-            for (k, &c) in order.iter().enumerate() {
-                len += cells[c as usize].count as usize;
-                if len >= target || k + 1 == order.len() {
-                    let (tris, t_tail) = std::mem::take(&mut tris_rest).split_at_mut(len);
-                    let (pts, p_tail) = std::mem::take(&mut pts_rest).split_at_mut(len);
-                    (tris_rest, pts_rest) = (t_tail, p_tail);
-                    pieces.push((&order[start..=k], tris, pts));
-                    (start, len) = (k + 1, 0);
-                }
-            }
-        }
+        let pieces = pieces(
+            &order,
+            |c| cells[c].count as usize,
+            &mut ref_tris,
+            &mut ref_points,
+        );
         pieces.into_par_iter().for_each(|(part, tris, pts)| {
             let mut k = 0;
-            for &c in part {
+            for &c in &order[part] {
                 let refs = grid.cell_refs(c as usize);
                 if refs.is_empty() {
                     continue;

@@ -531,16 +531,22 @@ fn the_replay_adds_every_volume_and_ends_with_the_full_scene() {
     same_hits(&d.join("end.exr"), &exr);
 }
 
-#[test]
-fn an_overlay_mesh_is_drawn_into_the_window_and_not_into_the_cast() {
-    let d = tmp("overlay");
-    // A box sticking out of the stock's top face.
-    let stl = d.join("box.stl");
+/// A box sticking out of `menger:2`'s top face, as `dir/box.stl` (an
+/// overlay mesh; the same box subtracted cuts a new volume).
+fn box_stl(dir: &Path) -> PathBuf {
+    let stl = dir.join("box.stl");
     let m = grid::Mesh::cuboid(
         grid::glam::DVec3::new(-0.4, 0.2, -0.2),
         grid::glam::DVec3::new(0.6, 1.3, 0.6),
     );
     std::fs::write(&stl, grid::io::to_binary_stl(&m)).unwrap();
+    stl
+}
+
+#[test]
+fn an_overlay_mesh_is_drawn_into_the_window_and_not_into_the_cast() {
+    let d = tmp("overlay");
+    let stl = box_stl(&d);
     let mut v = Viewer::start(
         5,
         &[
@@ -595,12 +601,7 @@ fn without_vulkan_the_viewer_shows_the_cpu_caster_in_software() {
         ("VK_ICD_FILENAMES", "/nonexistent/icd.json"),
         ("VK_DRIVER_FILES", "/nonexistent/icd.json"),
     ];
-    let stl = d.join("box.stl");
-    let m = grid::Mesh::cuboid(
-        grid::glam::DVec3::new(-0.4, 0.2, -0.2),
-        grid::glam::DVec3::new(0.6, 1.3, 0.6),
-    );
-    std::fs::write(&stl, grid::io::to_binary_stl(&m)).unwrap();
+    let stl = box_stl(&d);
     let args = [
         "menger:2",
         "--size",

@@ -398,6 +398,44 @@ pub fn clipped_centroid(v: [DVec3; 3], cell: &Aabb) -> DVec3 {
     polygon_centroid(poly.points()).unwrap_or_else(|| closest_point_on_triangle(cell.center(), v))
 }
 
+/// The reference point of a triangle spanning a face of an axis-aligned
+/// box structure, in `cell`: the centre of the face rectangle `face` (flat
+/// along its axis) clipped to the cell, a min, a max and a mean per axis
+/// instead of a polygon clip (most references of box scenes are box
+/// faces). The point lies on the face, so on one of its triangles (or
+/// their shared edge), each overlapping the cell and so among its
+/// references: a target the cell's secondary rays reach as they reach a
+/// clipped centroid. `None` where the clip is not a rectangle with area
+/// (a face touching the cell only along an edge, or kept by the overlap
+/// test's slack): the clipped centroid then.
+pub fn face_point(face: &Aabb, cell: &Aabb) -> Option<DVec3> {
+    let mut p = [0.0; 3];
+    for k in 0..3 {
+        let (f0, f1, c0, c1) = (face.min[k], face.max[k], cell.min[k], cell.max[k]);
+        if f0 == f1 {
+            if !(c0 <= f0 && f0 <= c1) {
+                return None;
+            }
+            p[k] = f0;
+        } else {
+            let (lo, hi) = (f0.max(c0), f1.min(c1));
+            if !(lo < hi) {
+                return None;
+            }
+            p[k] = lo + (hi - lo) * 0.5;
+        }
+    }
+    Some(DVec3::from_array(p))
+}
+
+/// The reference point of triangle `v` in `cell`: [`face_point`] of its
+/// box face where it has one (`face`) and that gives a point, else
+/// [`clipped_centroid`].
+pub fn reference_point(v: [DVec3; 3], face: Option<&Aabb>, cell: &Aabb) -> DVec3 {
+    face.and_then(|f| face_point(f, cell))
+        .unwrap_or_else(|| clipped_centroid(v, cell))
+}
+
 /// Closest point on triangle `v` to `p` (Ericson, Real-Time Collision
 /// Detection §5.1.5).
 pub fn closest_point_on_triangle(p: DVec3, v: [DVec3; 3]) -> DVec3 {
@@ -553,6 +591,55 @@ mod tests {
             h,
         );
         assert!(t.overlaps(c));
+    }
+
+    /// Box faces and cells at random, the faces' coordinates on a coarse
+    /// lattice so that faces meet cell planes: a face point lies in the
+    /// cell, on the face and inside one of the face's two triangles;
+    /// `None` only where the face and the cell share no area.
+    #[test]
+    fn face_points_lie_on_the_face_in_the_cell() {
+        let mut r = rng(23);
+        let mut q = || (r() * 8.0).floor() / 4.0;
+        let (mut some, mut none) = (0, 0);
+        for _ in 0..4000 {
+            let a = (q() * 2.0) as usize % 3;
+            let (mut lo, mut hi) = (DVec3::ZERO, DVec3::ZERO);
+            let (mut c0, mut c1) = (DVec3::ZERO, DVec3::ZERO);
+            for k in 0..3 {
+                let (x, y) = (q(), q());
+                (lo[k], hi[k]) = (x.min(y), x.max(y) + 0.25);
+                let (x, y) = (q(), q());
+                (c0[k], c1[k]) = (x.min(y), x.max(y) + 0.25);
+            }
+            hi[a] = lo[a];
+            let (face, cell) = (Aabb::new(lo, hi), Aabb::new(c0, c1));
+            let shared = (0..3).all(|k| {
+                if k == a {
+                    c0[k] <= lo[k] && lo[k] <= c1[k]
+                } else {
+                    lo[k].max(c0[k]) < hi[k].min(c1[k])
+                }
+            });
+            let Some(p) = face_point(&face, &cell) else {
+                assert!(!shared, "{face:?} {cell:?}");
+                none += 1;
+                continue;
+            };
+            some += 1;
+            assert!(shared);
+            assert!(p.cmpge(cell.min).all() && p.cmple(cell.max).all());
+            assert!(p.cmpge(face.min).all() && p.cmple(face.max).all());
+            assert_eq!(p[a], lo[a]);
+            // The face as two triangles over its diagonal: p in one.
+            let (u, w) = ((a + 1) % 3, (a + 2) % 3);
+            let s = (p[u] - lo[u]) / (hi[u] - lo[u]);
+            let t = (p[w] - lo[w]) / (hi[w] - lo[w]);
+            assert!((0.0..=1.0).contains(&s) && (0.0..=1.0).contains(&t));
+            let b = reference_point([lo, lo, lo], Some(&face), &cell);
+            assert_eq!(b, p);
+        }
+        assert!(some > 500 && none > 500, "{some} {none}");
     }
 
     #[test]

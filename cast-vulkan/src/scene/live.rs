@@ -25,9 +25,9 @@
 use crate::VkError;
 use bytemuck::Pod;
 use grid::flat::{
-    find_ref, ref_point, tri_record, CellRecord, FlatGrid, GridMeta, Occupancy, TriRecord,
+    box_face, find_ref, ref_point, tri_record, CellRecord, FlatGrid, GridMeta, Occupancy, TriRecord,
 };
-use grid::geom::clipped_centroid;
+use grid::geom::reference_point;
 use grid::glam::DVec3;
 use grid::{Aabb, CellRefs, GridShape, Real, Scene};
 use std::collections::{BTreeMap, BTreeSet};
@@ -587,7 +587,11 @@ impl Live {
                 .iter()
                 .map(|&(k, _, t)| {
                     let [x, y, z] = shape.coords(changed[k] as usize);
-                    (scene.triangle(t), shape.cell_box(x, y, z))
+                    (
+                        scene.triangle(t),
+                        box_face(scene, t),
+                        shape.cell_box(x, y, z),
+                    )
                 })
                 .collect();
             let cores = live.cores;
@@ -735,8 +739,9 @@ impl Live {
     }
 }
 
-/// A reference point's input: the triangle and the cell box.
-type PointInput = ([DVec3; 3], Aabb);
+/// A reference point's input: the triangle, its box face (if any) and the
+/// cell box (`grid::geom::reference_point`'s).
+type PointInput = ([DVec3; 3], Option<Aabb>, Aabb);
 
 /// Chunks handed to [`PointWorkers`]: how many went to workers (worker
 /// `w` has the `w`-th), and the last one where it waits for the caller.
@@ -767,7 +772,10 @@ impl PointWorkers {
                 .name(format!("subcast-points-{w}"))
                 .spawn(move || {
                     for job in rx {
-                        let out = job.iter().map(|(v, b)| clipped_centroid(*v, b)).collect();
+                        let out = job
+                            .iter()
+                            .map(|(v, f, b)| reference_point(*v, f.as_ref(), b))
+                            .collect();
                         if done_tx.send((w, out)).is_err() {
                             break;
                         }
@@ -815,7 +823,11 @@ impl PointWorkers {
     /// in order: the chunk kept for this thread computed now, the
     /// workers' waited for.
     fn collect(&mut self, h: Handed) -> Vec<DVec3> {
-        let own: Vec<DVec3> = h.own.iter().map(|(v, b)| clipped_centroid(*v, b)).collect();
+        let own: Vec<DVec3> = h
+            .own
+            .iter()
+            .map(|(v, f, b)| reference_point(*v, f.as_ref(), b))
+            .collect();
         let mut parts: Vec<Vec<DVec3>> = vec![Vec::new(); h.sent];
         for _ in 0..h.sent {
             let (w, out) = self.done.recv().expect("a reference point worker");
@@ -964,16 +976,25 @@ mod tests {
             x ^= x << 17;
             (x % 1000) as f64 / 500.0 - 1.0
         };
-        let inputs: Vec<([DVec3; 3], Aabb)> = (0..301)
-            .map(|_| {
+        // Every third with a box face (flat along x) through the cell.
+        let inputs: Vec<PointInput> = (0..301)
+            .map(|i| {
                 let v = [0, 1, 2].map(|_| DVec3::new(next(), next(), next()));
                 let c = DVec3::new(next(), next(), next()) * 0.5;
-                (v, Aabb::new(c - DVec3::splat(0.3), c + DVec3::splat(0.3)))
+                let face = (i % 3 == 0).then(|| {
+                    let lo = DVec3::new(c.x, c.y - 0.5, c.z - 0.2);
+                    Aabb::new(lo, DVec3::new(c.x, c.y + 0.1, c.z + 0.4))
+                });
+                (
+                    v,
+                    face,
+                    Aabb::new(c - DVec3::splat(0.3), c + DVec3::splat(0.3)),
+                )
             })
             .collect();
         let want: Vec<DVec3> = inputs
             .iter()
-            .map(|(v, b)| clipped_centroid(*v, b))
+            .map(|(v, f, b)| reference_point(*v, f.as_ref(), b))
             .collect();
         let mut w = PointWorkers::new(3);
         for threads in [1, 2, 4, 9, 4] {

@@ -26,6 +26,10 @@
 #                                   (playback's frames), the viewer's jumps and
 #                                   real-time playback under Xvfb (both builds), the
 #                                   quick rows of both builds (~7 min)
+#   bash bench/gpu/run.sh first     .gpu/xtask-base against .gpu/xtask: the first picture
+#                                   (load, classify, flatten, upload, first frame and the
+#                                   process's wall time) of menger:5 at 201³ and 100³ and
+#                                   of menger:6, menger:5's frames compared bitwise (~4 min)
 #   bash bench/gpu/run.sh jumps     pocket6k's playback jumps (render --goto), vk-single
 #                                   and cpu-single, each jump's update and frame (~2 min)
 #
@@ -53,10 +57,12 @@ CMD=render
 run() {
     local label=$1 limit=$2
     shift 2
-    local line
+    local line t0 wall
+    t0=$(date +%s%N)
     line=$(timeout "$limit" "$X" $CMD "$@" --json 2>>"$OUT/stderr.log" | tail -1)
+    wall=$((($(date +%s%N) - t0) / 1000000))
     if [ -z "$line" ]; then line='{"error":"failed or timed out"}'; fi
-    echo "{\"label\":\"$label\",\"r\":$line}" >>"$OUT/results.jsonl"
+    echo "{\"label\":\"$label\",\"wall_ms\":$wall,\"r\":$line}" >>"$OUT/results.jsonl"
     echo "$label: $line" | cut -c1-200
 }
 
@@ -75,7 +81,7 @@ quick | full)
     run "replay last 300" 90 menger:5 --caster vk-single --animate 1 --animate-from 13744 --no-readback
     run "cpu-single f32" 60 menger:5 --frames 5 --caster cpu-single --threads "$THREADS"
     ;;
-ab)
+ab | first)
     # The two builds' frames, bitwise: the hit buffers as EXR files.
     for p in f32 adaptive f64 ooc; do
         args="--precision $p"
@@ -94,8 +100,15 @@ ab)
         for b in base new; do
             X=.gpu/xtask
             if [ $b = base ]; then X=.gpu/xtask-base; fi
-            quick_rows "$b ($round)"
-            run "$b ($round) whole replay" 90 menger:5 --caster vk-single --animate 1 --no-readback
+            if [ "$MODE" = first ]; then
+                run "$b ($round) menger:5 first" 60 menger:5 --caster vk-single --no-readback
+                run "$b ($round) menger:5 100³ first" 60 menger:5 --grid 100,100,100 --caster vk-single --no-readback
+                run "$b ($round) menger:6 first" 120 menger:6 --caster vk-single --no-readback
+                run "$b ($round) f32" 60 $M5 --caster vk-single --no-readback --reference exact
+            else
+                quick_rows "$b ($round)"
+                run "$b ($round) whole replay" 90 menger:5 --caster vk-single --animate 1 --no-readback
+            fi
         done
     done
     ;;
@@ -206,7 +219,7 @@ jumps)
     done
     ;;
 *)
-    echo "unknown mode $MODE (quick, full, ab, build, jobs, ortho, watch, jumps)"
+    echo "unknown mode $MODE (quick, full, ab, first, build, jobs, ortho, watch, jumps)"
     exit 2
     ;;
 esac
@@ -260,6 +273,17 @@ for row in rows:
         chk = f", {c['equal']}/{c['pixels']} equal to the brute force" if c else ""
         g, e = d.get("gouge") or {}, d.get("excess") or {}
         print(f"{row['label']:<34} deviation {d['ms']:.1f} ms ({d['threads']} threads, {d['triangles']} triangles, tree {d['tree_ms']:.0f} ms, load {d['load_ms']:.0f} ms){chk}; gouge {g.get('distance', 0):.4f}, excess {e.get('distance', 0):.4f}")
+first = [row for row in rows if row["label"].endswith(" first")]
+if first:
+    print()
+    print(f"{'first picture':<34} {'load':>6} {'classify':>8} {'flatten':>8} {'upload':>7} {'frame':>7} {'sum ms':>7} {'process':>8} {'peak GiB':>8}")
+for row in first:
+    r = row["r"]
+    if "error" in r:
+        continue
+    parts = [r.get(k) or 0 for k in ("load_ms", "classify_ms", "flatten_ms", "upload_ms", "frame_ms")]
+    rss = (r.get("peak_rss_bytes") or 0) / 2**30
+    print(f"{row['label']:<34} {parts[0]:6.0f} {parts[1]:8.0f} {parts[2]:8.0f} {parts[3]:7.0f} {parts[4]:7.2f} {sum(parts):7.0f} {row['wall_ms']:8d} {rss:8.2f}")
 for row in rows:
     t = row["r"].get("truth")
     if t:

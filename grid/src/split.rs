@@ -147,21 +147,27 @@ impl<S: Real> Part<S> {
     /// `FlatGrid::box_bytes`, which counts what this measures).
     #[cfg(test)]
     fn fits(&self, b: &Budget) -> bool {
-        let f = &self.flat;
-        let largest = [
-            f.cells.len() * std::mem::size_of::<CellRecord>(),
-            f.ref_tris.len() * 4,
-            f.ref_points.len() * std::mem::size_of::<[S; 3]>(),
-            f.triangles.len() * std::mem::size_of::<TriRecord<S>>(),
-        ]
-        .into_iter()
-        .max()
-        .unwrap_or(0) as u64;
-        f.bytes() as u64 <= b.part_bytes && largest <= b.binding_bytes
+        self.flat.fits(b)
     }
 }
 
 impl<S: Real> FlatGrid<S> {
+    /// Whether the grid as it is fits `b`: its bytes within a part's and
+    /// its largest buffer within a binding. A grid that fits is its own
+    /// single part ([`FlatGrid::split`] would copy it into one).
+    pub fn fits(&self, b: &Budget) -> bool {
+        let largest = [
+            self.cells.len() * std::mem::size_of::<CellRecord>(),
+            self.ref_tris.len() * 4,
+            self.ref_points.len() * std::mem::size_of::<[S; 3]>(),
+            self.triangles.len() * std::mem::size_of::<TriRecord<S>>(),
+        ]
+        .into_iter()
+        .max()
+        .unwrap_or(0) as u64;
+        self.bytes() as u64 <= b.part_bytes && largest <= b.binding_bytes
+    }
+
     /// The part of this grid over the cell box `[lo, hi)`.
     pub fn part(&self, lo: [u32; 3], hi: [u32; 3]) -> Part<S> {
         let inside = |xyz: [u32; 3]| (0..3).all(|k| xyz[k] >= lo[k] && xyz[k] < hi[k]);

@@ -20,6 +20,13 @@ impl Gpu {
             part_bytes: self.settings.memory_budget.unwrap_or(u64::MAX),
             binding_bytes: self.binding_limit(),
         };
+        // A packed grid that fits is uploaded as it is: splitting it would
+        // copy every reference into a single part first (a third of a
+        // `menger:5` upload).
+        if flat.pool.is_none() && flat.fits(&budget) {
+            let whole = vec![([0; 3], flat.meta.dims)];
+            return self.install(flat, &[flat], whole, SplitTree::Leaf(0));
+        }
         let (parts, tree) = flat
             .split(&budget)
             .map_err(|e| VkError::Memory(e.to_string()))?;

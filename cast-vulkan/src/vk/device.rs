@@ -36,6 +36,29 @@ pub(crate) const KEPT_STAGING: u64 = 64 << 20;
 /// (`Gpu::time_dispatches`).
 pub const MAX_REPEAT: u32 = 64;
 
+/// Writes `bytes` into the start of a host-visible buffer on up to four
+/// threads (one memcpy stream does not fill a host's memory bandwidth),
+/// pieces of at least 4 MiB.
+fn write_parallel(b: &mut Buffer, bytes: &[u8]) -> Result<(), VkError> {
+    const PIECE: usize = 4 << 20;
+    let m = b
+        .mapped_mut()
+        .ok_or_else(|| VkError::Memory("buffer not mapped".into()))?;
+    let dst = &mut m[..bytes.len()];
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get().min(4));
+    let piece = bytes.len().div_ceil(threads).max(PIECE);
+    if piece >= bytes.len() {
+        dst.copy_from_slice(bytes);
+        return Ok(());
+    }
+    std::thread::scope(|s| {
+        for (d, b) in dst.chunks_mut(piece).zip(bytes.chunks(piece)) {
+            s.spawn(move || d.copy_from_slice(b));
+        }
+    });
+    Ok(())
+}
+
 /// How long a submission may run before the device counts as lost.
 const SUBMIT_TIMEOUT_NS: u64 = 120_000_000_000;
 
@@ -427,11 +450,7 @@ impl Device {
 
     /// Writes `bytes` into the start of a host-visible buffer.
     pub(crate) fn write(&mut self, b: &mut Buffer, bytes: &[u8]) -> Result<(), VkError> {
-        let m = b
-            .mapped_mut()
-            .ok_or_else(|| VkError::Memory("buffer not mapped".into()))?;
-        m[..bytes.len()].copy_from_slice(bytes);
-        Ok(())
+        write_parallel(b, bytes)
     }
 
     /// A device-local storage buffer filled with `bytes` through a staging
@@ -461,39 +480,67 @@ impl Device {
     /// staging buffer, [`Settings::staging_chunk`] bytes a submission. A
     /// host-visible buffer of a scene buffer's size, made for each upload,
     /// cost its allocation and a fault per page written: most of a 400 MB
-    /// scene's upload.
+    /// scene's upload. With more than one chunk a second staging buffer
+    /// takes turns with the first: the host writes the next chunk (on
+    /// several threads) while the device copies the last one.
     fn copy_through_staging(&mut self, bytes: &[u8], dst: vk::Buffer) -> Result<(), VkError> {
         self.flush()?;
-        let mut at = 0u64;
         let chunk_bytes = self.staging_chunk as usize;
+        let chunks: Vec<&[u8]> = bytes.chunks(chunk_bytes).collect();
+        let Some((first, rest)) = chunks.split_first() else {
+            return Ok(());
+        };
+        let mut cur = self.staging_for(first)?;
+        let mut spare = match rest.first() {
+            Some(c) => Some(self.staging_for_size(c.len() as u64)?),
+            None => None,
+        };
+        let mut at = 0u64;
         let mut res = Ok(());
-        for chunk in bytes.chunks(chunk_bytes) {
-            let staging = match self.staging_for(chunk) {
-                Ok(b) => b,
-                Err(e) => {
-                    res = Err(e);
-                    break;
-                }
-            };
-            let (src, size) = (staging.raw, chunk.len() as u64);
-            res = self.submit(|d, cmd| {
-                let region = [vk::BufferCopy::default().dst_offset(at).size(size)];
-                // SAFETY: both buffers are live and large enough.
-                unsafe { d.cmd_copy_buffer(cmd, src, dst, &region) };
-            });
-            // The copy is done (every submission is waited for): the
-            // staging buffer is free for the next chunk.
-            self.staging = Some(staging);
+        for (k, chunk) in chunks.iter().enumerate() {
+            let (src, size) = (cur.raw, chunk.len() as u64);
+            let next = chunks.get(k + 1).copied();
+            let mut wrote = Ok(());
+            res = self.submit_then(
+                |d, cmd| {
+                    let region = [vk::BufferCopy::default().dst_offset(at).size(size)];
+                    // SAFETY: both buffers are live and large enough.
+                    unsafe { d.cmd_copy_buffer(cmd, src, dst, &region) };
+                },
+                &mut || {
+                    if let (Some(n), Some(b)) = (next, spare.as_mut()) {
+                        wrote = write_parallel(b, n);
+                    }
+                },
+            );
+            res = res.and(wrote);
             if res.is_err() {
                 break;
             }
             at += size;
+            // The copy is done (every submission is waited for): the
+            // buffer just copied from takes the next turn's writes.
+            if let Some(b) = spare.take() {
+                spare = Some(std::mem::replace(&mut cur, b));
+            }
         }
-        // Kept as copy_deferred's are: up to KEPT_STAGING.
-        if self.staging.as_ref().is_some_and(|b| b.size > KEPT_STAGING) {
-            self.staging = None;
+        // Kept as copy_deferred's are: up to KEPT_STAGING (the spare is
+        // freed).
+        if cur.size <= KEPT_STAGING {
+            self.staging = Some(cur);
         }
         res
+    }
+
+    /// A new host-visible transfer source of at least `need` bytes (the
+    /// second of [`Device::copy_through_staging`]'s two).
+    fn staging_for_size(&mut self, need: u64) -> Result<Buffer, VkError> {
+        self.buffer(
+            "staging",
+            need.max(1),
+            vk::BufferUsageFlags::TRANSFER_SRC,
+            Memory::Upload,
+        )
     }
 
     /// Copies pieces of `bytes` into device buffers in one submission:

@@ -883,6 +883,24 @@ fn apply_slab(
     let end_cell = base + classes.len();
     let mut k = vc.surface.partition_point(|x| (x.0 as usize) < base);
     while k < vc.surface.len() && (vc.surface[k].0 as usize) < end_cell {
+        // The cells a few pairs on: their list headers and classes first,
+        // then (their headers then at hand) where their lists grow. The
+        // surface cells of a volume lie apart in a grid of hundreds of
+        // megabytes: without this the merge waits on memory (a third of
+        // its time on one load).
+        if let Some(&(c, _)) = vc.surface.get(k + PREFETCH_PAIRS) {
+            let j = (c as usize).wrapping_sub(base);
+            if j < classes.len() {
+                prefetch(refs.as_ptr().wrapping_add(j));
+                prefetch(classes.as_ptr().wrapping_add(j));
+            }
+        }
+        if let Some(&(c, _)) = vc.surface.get(k + PREFETCH_PAIRS / 2) {
+            let j = (c as usize).wrapping_sub(base);
+            if let Some(r) = refs.get(j) {
+                prefetch(r.as_ptr().wrapping_add(r.len()));
+            }
+        }
         let g = vc.surface[k].0 as usize;
         let end = k + vc.surface[k..]
             .iter()
@@ -905,6 +923,23 @@ fn apply_slab(
         k = end;
     }
     delta
+}
+
+/// How many surface pairs ahead [`apply_slab`] asks for a cell's memory.
+const PREFETCH_PAIRS: usize = 16;
+
+/// Asks the processor to bring the cache line at `p` in; nothing else (a
+/// hint: any address, never a fault).
+#[inline(always)]
+fn prefetch<T>(p: *const T) {
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: a prefetch reads nothing the program sees and does not fault
+    // on any address; SSE is part of x86_64.
+    unsafe {
+        std::arch::x86_64::_mm_prefetch(p.cast::<i8>(), std::arch::x86_64::_MM_HINT_T0);
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = p;
 }
 
 impl CellRefs for ClassifiedGrid {

@@ -261,6 +261,17 @@ pub fn run_as(argv: &[String], output: Output) -> Result<()> {
     let Some(mut req) = parse(argv, output)? else {
         return Ok(());
     };
+    // One device for a picture: it opens while the scene loads and builds
+    // (the driver's start and the device's creation are a share of the
+    // first picture).
+    let plain = !req.a.has("animate") && !req.a.has("goto") && req.devices.is_none();
+    let mut opening = Opening(match &req.vk {
+        Some(settings) if plain => {
+            let settings = settings.clone();
+            Some(std::thread::spawn(move || cast_vulkan::Gpu::new(&settings)))
+        }
+        _ => None,
+    });
     let view = load(&mut req)?;
     if let Some(n) = req.a.parse_opt::<usize>("animate")? {
         return replay(&req, &view, n);
@@ -273,10 +284,34 @@ pub fn run_as(argv: &[String], output: Output) -> Result<()> {
         (Some(settings), Some(list)) => {
             cast_on_devices(&req, &built, settings, list, &view.camera)?
         }
-        (Some(settings), None) => cast_on_device(&req, &view, &built, settings)?,
+        (Some(settings), None) => {
+            let mut gpu = opening
+                .0
+                .take()
+                .context("a device opened")?
+                .join()
+                .map_err(|_| anyhow::anyhow!("opening the device panicked"))??;
+            // What the scene changed (adaptive beyond f32's reach: f64);
+            // the device and validation stay as opened.
+            *gpu.settings_mut() = settings.clone();
+            cast_on_device(&req, &view, &built, gpu)?
+        }
         (None, _) => cast_on_cpu(&req, &view, &built)?,
     };
     report(&req, &view, &built, frames)
+}
+
+/// A device opening on its own thread; dropped unused (bad input, a
+/// failed build), it is waited for, so that the process never exits while
+/// the driver starts.
+struct Opening(Option<std::thread::JoinHandle<Result<cast_vulkan::Gpu, cast_vulkan::VkError>>>);
+
+impl Drop for Opening {
+    fn drop(&mut self) {
+        if let Some(h) = self.0.take() {
+            let _ = h.join();
+        }
+    }
 }
 
 /// What the command line asks for, checked before the scene is loaded.
@@ -994,11 +1029,10 @@ fn cast_on_device(
     req: &Request,
     view: &View,
     built: &Built,
-    settings: &cast_vulkan::Settings,
+    mut gpu: cast_vulkan::Gpu,
 ) -> Result<Frames> {
     let (a, camera) = (&req.a, &view.camera);
     let (caster, precision, adaptive) = (req.caster.as_str(), req.precision(), req.adaptive());
-    let mut gpu = cast_vulkan::Gpu::new(settings)?;
     let mut out = Frames {
         device: format!("vulkan: {}", gpu.info()),
         ..Frames::default()

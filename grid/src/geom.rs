@@ -413,13 +413,14 @@ pub fn face_point(face: &Aabb, cell: &Aabb) -> Option<DVec3> {
     for k in 0..3 {
         let (f0, f1, c0, c1) = (face.min[k], face.max[k], cell.min[k], cell.max[k]);
         if f0 == f1 {
-            if !(c0 <= f0 && f0 <= c1) {
+            if !(c0..=c1).contains(&f0) {
                 return None;
             }
             p[k] = f0;
         } else {
             let (lo, hi) = (f0.max(c0), f1.min(c1));
-            if !(lo < hi) {
+            // (NaN compares as no area.)
+            if lo.partial_cmp(&hi) != Some(std::cmp::Ordering::Less) {
                 return None;
             }
             p[k] = lo + (hi - lo) * 0.5;

@@ -292,7 +292,7 @@ impl ClassifiedGrid {
         let mut g = Self {
             shape,
             classes: vec![Class::Outside; n],
-            refs: vec![Vec::new(); n],
+            refs: empty_lists(n),
             ref_count: 0,
             volumes: 1,
             tops: vec![shape.dims[2]; (shape.dims[0] * shape.dims[1]) as usize],
@@ -302,9 +302,19 @@ impl ClassifiedGrid {
         if vc.overlaps_itself {
             g.overlapping.push(0);
         }
-        for (l, &c) in vc.classes.iter().enumerate() {
-            if c == Class::Inside {
-                g.classes[vc.global(&shape, l)] = Class::Inside;
+        if vc.lo == [0; 3] && vc.size == shape.dims {
+            // The stock's box is the grid (the usual fit): the same cells
+            // in the same order, without a division per cell.
+            for (g, &c) in g.classes.iter_mut().zip(&vc.classes) {
+                if c == Class::Inside {
+                    *g = Class::Inside;
+                }
+            }
+        } else {
+            for (l, &c) in vc.classes.iter().enumerate() {
+                if c == Class::Inside {
+                    g.classes[vc.global(&shape, l)] = Class::Inside;
+                }
             }
         }
         for &(c, t) in &vc.surface {
@@ -923,6 +933,29 @@ fn apply_slab(
         k = end;
     }
     delta
+}
+
+/// `n` empty reference lists, written on every core: 24 bytes a cell, a
+/// fresh page's fault every 170 cells (`vec![Vec::new(); n]` on one
+/// thread took 0.2 s of menger:5's 1 s classification on 2 cores).
+fn empty_lists(n: usize) -> Vec<Vec<u32>> {
+    const PER_THREAD: usize = 1 << 18;
+    let threads = std::thread::available_parallelism().map_or(1, |t| t.get());
+    let per = n.div_ceil(threads).max(PER_THREAD);
+    let mut v: Vec<Vec<u32>> = Vec::with_capacity(n);
+    std::thread::scope(|s| {
+        for chunk in v.spare_capacity_mut()[..n].chunks_mut(per) {
+            s.spawn(move || {
+                for x in chunk {
+                    x.write(Vec::new());
+                }
+            });
+        }
+    });
+    // SAFETY: the first `n` elements were written above (every chunk's
+    // thread joined at the scope's end); the capacity is `n`.
+    unsafe { v.set_len(n) };
+    v
 }
 
 /// How many surface pairs ahead [`apply_slab`] asks for a cell's memory.

@@ -826,6 +826,8 @@ struct Built {
     stats: Option<classify::Stats>,
     grid_ms: f64,
     classify_ms: Option<f64>,
+    /// Of `classify_ms`, the grid's making with the stock classified.
+    stock_ms: Option<f64>,
     flatten_ms: f64,
     flat: Option<cast_cpu::Flat>,
     flat64: Option<cast_cpu::Flat>,
@@ -862,6 +864,7 @@ fn build(req: &Request, view: &View) -> Result<Built> {
         stats: None,
         grid_ms: 0.0,
         classify_ms: None,
+        stock_ms: None,
         flatten_ms: 0.0,
         flat: None,
         flat64: None,
@@ -890,6 +893,7 @@ fn build(req: &Request, view: &View) -> Result<Built> {
             let p = Progress::new("classifying volumes");
             let update = |f: f64| p.update(f);
             let mut cg = ClassifiedGrid::new(scene, shape);
+            b.stock_ms = Some(ms(t));
             cg.build_volumes(scene, 1..scene.structure_count() as u32, threads, &update);
             p.finish();
             b.classify_ms = Some(ms(t));
@@ -897,6 +901,10 @@ fn build(req: &Request, view: &View) -> Result<Built> {
             let s = cg.stats();
             (b.stats, b.cell_refs, b.grid_bytes) = (Some(s), s.cell_refs, s.bytes);
             flatten(&mut b, &cg);
+            // Millions of per-cell lists freed one by one (0.1-0.2 s for
+            // menger:5): on a thread of their own, beside the upload and
+            // the first frame.
+            std::thread::spawn(move || drop(cg));
         }
         _ => {
             let p = Progress::new("building grid");
@@ -1310,7 +1318,7 @@ fn summary_json(
     (cast_ms, cast_ms_min, recast_ms, frame_ms): (f64, f64, Option<f64>, f64),
 ) -> serde_json::Value {
     let (scene, camera) = (&view.scene, &view.camera);
-    serde_json::json!({
+    let mut v = serde_json::json!({
         "scene": scene.name,
         "caster": req.caster,
         "precision": req.mode.name(),
@@ -1352,7 +1360,10 @@ fn summary_json(
         "hit_pixels": hits.hit_count(),
         "threads": req.threads,
         "peak_rss_bytes": peak_rss_bytes(),
-    })
+    });
+    // Past the macro's recursion limit in the list above.
+    v["stock_ms"] = serde_json::json!(built.stock_ms);
+    v
 }
 
 /// Writes `--png`, `--exr` (and a height map's `--hits`); warns when no

@@ -29,7 +29,8 @@
 #   bash bench/gpu/run.sh first     .gpu/xtask-base against .gpu/xtask: the first picture
 #                                   (load, classify, flatten, upload, first frame and the
 #                                   process's wall time) of menger:5 at 201³ and 100³ and
-#                                   of menger:6, menger:5's frames compared bitwise (~4 min)
+#                                   of menger:6 and pocket6k, menger:5's frames compared
+#                                   bitwise (~4 min)
 #   bash bench/gpu/run.sh jumps     pocket6k's playback jumps (render --goto), vk-single
 #                                   and cpu-single, each jump's update and frame (~2 min)
 #
@@ -104,6 +105,7 @@ ab | first)
                 run "$b ($round) menger:5 first" 60 menger:5 --caster vk-single --no-readback
                 run "$b ($round) menger:5 100³ first" 60 menger:5 --grid 100,100,100 --caster vk-single --no-readback
                 run "$b ($round) menger:6 first" 120 menger:6 --caster vk-single --no-readback
+                run "$b ($round) pocket6k first" 90 --gcode scenes/jobs/pocket6k.nc --tools scenes/jobs/tools.toml --caster vk-single --no-readback
                 run "$b ($round) f32" 60 $M5 --caster vk-single --no-readback --reference exact
             else
                 quick_rows "$b ($round)"

@@ -1,6 +1,7 @@
 //! The classified grid: classes per cell, references in surface cells only,
 //! merged volume by volume.
 
+use crate::refs::{Pairs, Refs};
 use crate::volume::{classify_volume, classify_volume_where, VolumeClasses};
 use crate::Class;
 use grid::{CellRefs, GridShape, Scene};
@@ -193,7 +194,7 @@ impl Recording<'_> {
         let shape = &g.shape;
         let mut keep = |c: usize, old: &mut Vec<(u32, Class, Vec<u32>)>| {
             if g.classes[c] != Class::Outside && self.seen.cell(c as u32) {
-                old.push((c as u32, g.classes[c], g.refs[c].clone()));
+                old.push((c as u32, g.classes[c], g.refs.cell(c).to_vec()));
             }
         };
         for (l, &c) in vc.classes.iter().enumerate() {
@@ -220,7 +221,7 @@ impl Recording<'_> {
     fn finish(self, g: &ClassifiedGrid) {
         let d = self.delta;
         for (cell, class, refs) in self.old {
-            let (now, new) = (g.classes[cell as usize], &g.refs[cell as usize]);
+            let (now, new) = (g.classes[cell as usize], g.refs.cell(cell as usize));
             if now == class && *new == refs {
                 continue;
             }
@@ -235,7 +236,7 @@ impl Recording<'_> {
                 CellChange::Replaced {
                     cell,
                     class: (class, now),
-                    refs: (refs, new.clone()),
+                    refs: (refs, new.to_vec()),
                 }
             });
         }
@@ -272,7 +273,7 @@ pub struct Stats {
 pub struct ClassifiedGrid {
     shape: GridShape,
     classes: Vec<Class>,
-    refs: Vec<Vec<u32>>,
+    refs: Refs,
     ref_count: usize,
     volumes: u32,
     /// Per column (x, y): one more than the highest z whose cell is not
@@ -292,7 +293,7 @@ impl ClassifiedGrid {
         let mut g = Self {
             shape,
             classes: vec![Class::Outside; n],
-            refs: empty_lists(n),
+            refs: Refs::Lists(Vec::new()),
             ref_count: 0,
             volumes: 1,
             tops: vec![shape.dims[2]; (shape.dims[0] * shape.dims[1]) as usize],
@@ -317,11 +318,11 @@ impl ClassifiedGrid {
                 }
             }
         }
-        for &(c, t) in &vc.surface {
+        for &(c, _) in &vc.surface {
             g.classes[c as usize] = Class::Surface;
-            g.refs[c as usize].push(t);
         }
-        g.ref_count = vc.surface.len();
+        // Packed: a full build goes on packing; a change unpacks.
+        (g.refs, g.ref_count) = Refs::pack(None, std::slice::from_ref(&vc.surface), &g.classes);
         g.lower_tops(([0, 0], [shape.dims[0], shape.dims[1]]));
         g
     }
@@ -399,7 +400,8 @@ impl ClassifiedGrid {
     /// merged) and returns the cells that changed.
     pub fn add_volume(&mut self, scene: &Scene, id: u32) -> Changes {
         let vc = self.classify(scene, id);
-        self.merge_batch(&[vc], 1, true)
+        self.refs.lists();
+        self.merge_batch(&[vc], 1, Some(true))
     }
 
     /// Merges the structures `ids` (in order) with `threads` workers: the
@@ -486,9 +488,10 @@ impl ClassifiedGrid {
     /// before it, or with `after` as it left them; the cells, unsorted.
     fn apply_cells(&mut self, delta: &Delta, after: bool) -> Vec<u32> {
         let mut cells = Vec::with_capacity(delta.cells.len());
+        let lists = self.refs.lists();
         for ch in &delta.cells {
             let i = ch.cell() as usize;
-            ch.apply(&mut self.classes[i], &mut self.refs[i], after);
+            ch.apply(&mut self.classes[i], &mut lists[i], after);
             cells.push(ch.cell());
         }
         self.apply_tops(delta, after);
@@ -522,7 +525,7 @@ impl ClassifiedGrid {
         let work: Vec<Mutex<Piece>> = self
             .classes
             .chunks_mut(size)
-            .zip(self.refs.chunks_mut(size))
+            .zip(self.refs.lists().chunks_mut(size))
             .enumerate()
             .map(|(k, (c, r))| Mutex::new((k * size, c, r)))
             .collect();
@@ -618,6 +621,14 @@ impl ClassifiedGrid {
         delta: Option<&mut Delta>,
     ) -> Changes {
         let threads = threads.max(1);
+        // A packed grid merged without a change list stays packed: the
+        // volumes' classes are merged batch by batch, their surface pairs
+        // kept and packed with the grid's references once at the end.
+        let packing = !record && delta.is_none() && matches!(self.refs, Refs::Packed { .. });
+        if !packing {
+            self.refs.lists();
+        }
+        let mut steps: Vec<Pairs> = Vec::new();
         let mut recording = delta.map(|delta| Recording {
             delta,
             seen: Seen::new(self.classes.len(), self.tops.len()),
@@ -670,9 +681,17 @@ impl ClassifiedGrid {
                     r.save(self, vc);
                 }
             }
-            changed.extend(self.merge_batch(&batch, threads, record).cells);
+            if packing {
+                self.merge_batch(&batch, threads, None);
+                steps.extend(batch.into_iter().map(|vc| vc.surface));
+            } else {
+                changed.extend(self.merge_batch(&batch, threads, Some(record)).cells);
+            }
             progress((end - ids.start) as f64 / total as f64);
             start = end;
+        }
+        if packing {
+            (self.refs, self.ref_count) = Refs::pack(Some(&self.refs), &steps, &self.classes);
         }
         if let Some(r) = recording {
             r.finish(self);
@@ -686,7 +705,14 @@ impl ClassifiedGrid {
     /// z-layers, one per worker; each worker applies every volume to its own
     /// slab (a contiguous range of linear cell indices), so the result is
     /// the same as applying the volumes one by one.
-    fn merge_batch(&mut self, batch: &[VolumeClasses], threads: usize, record: bool) -> Changes {
+    /// `record`: whether to list the changed cells; `None`: the classes
+    /// alone (a packed build, its references packed at its end).
+    fn merge_batch(
+        &mut self,
+        batch: &[VolumeClasses],
+        threads: usize,
+        record: Option<bool>,
+    ) -> Changes {
         for vc in batch {
             if vc.overlaps_itself {
                 self.overlapping.push(vc.structure);
@@ -713,18 +739,30 @@ impl ClassifiedGrid {
         changes
     }
 
-    /// [`Self::merge_batch`] on `parts` slabs of z-layers (1: this thread).
-    fn merge_in_slabs(&mut self, batch: &[VolumeClasses], parts: usize, record: bool) -> Changes {
+    /// [`Self::merge_batch`] on `parts` slabs of z-layers (1: this thread);
+    /// `record` `None`: the classes alone (the references packed).
+    fn merge_in_slabs(
+        &mut self,
+        batch: &[VolumeClasses],
+        parts: usize,
+        record: Option<bool>,
+    ) -> Changes {
         let shape = self.shape;
         let layer = (shape.dims[0] * shape.dims[1]) as usize;
         let nz = shape.dims[2] as usize;
         let parts = parts.clamp(1, nz);
         let per = nz.div_ceil(parts);
         let mut results: Vec<(Vec<u32>, isize)> = Vec::new();
+        let listed = record == Some(true);
+        let mut lists: Option<&mut [Vec<u32>]> = match record {
+            Some(_) => Some(self.refs.lists()),
+            None => None,
+        };
         if parts == 1 {
             // One worker: no thread to start (the common incremental case).
             let mut changed = Vec::new();
             let mut delta = 0isize;
+            let mut refs = lists.as_deref_mut();
             for vc in batch {
                 delta += apply_slab(
                     &shape,
@@ -732,30 +770,36 @@ impl ClassifiedGrid {
                     0,
                     nz as u32,
                     &mut self.classes,
-                    &mut self.refs,
-                    record.then_some(&mut changed),
+                    refs.as_deref_mut(),
+                    listed.then_some(&mut changed),
                 );
             }
             results.push((changed, delta));
         } else {
             std::thread::scope(|s| {
                 let mut classes: &mut [Class] = &mut self.classes;
-                let mut refs: &mut [Vec<u32>] = &mut self.refs;
+                let mut refs = lists;
                 let mut handles = Vec::new();
                 let mut z0 = 0;
                 while z0 < nz {
                     let z1 = (z0 + per).min(nz);
                     let (c, rest_c) = classes.split_at_mut((z1 - z0) * layer);
-                    let (r, rest_r) = refs.split_at_mut((z1 - z0) * layer);
                     classes = rest_c;
-                    refs = rest_r;
+                    let mut r = match refs.take() {
+                        Some(all) => {
+                            let (r, rest_r) = all.split_at_mut((z1 - z0) * layer);
+                            refs = Some(rest_r);
+                            Some(r)
+                        }
+                        None => None,
+                    };
                     let (zlo, zhi) = (z0 as u32, z1 as u32);
                     handles.push(s.spawn(move || {
                         let mut changed = Vec::new();
                         let mut delta = 0isize;
                         for vc in batch {
-                            let ch = record.then_some(&mut changed);
-                            delta += apply_slab(&shape, vc, zlo, zhi, c, r, ch);
+                            let ch = listed.then_some(&mut changed);
+                            delta += apply_slab(&shape, vc, zlo, zhi, c, r.as_deref_mut(), ch);
                         }
                         (changed, delta)
                     }));
@@ -790,10 +834,7 @@ impl ClassifiedGrid {
                 Class::Inside => s.inside += 1,
             }
         }
-        s.bytes = self.classes.len()
-            + self.tops.len() * 4
-            + self.refs.len() * std::mem::size_of::<Vec<u32>>()
-            + self.refs.iter().map(|r| r.capacity() * 4).sum::<usize>();
+        s.bytes = self.classes.len() + self.tops.len() * 4 + self.refs.bytes();
         s
     }
 
@@ -802,7 +843,8 @@ impl ClassifiedGrid {
     /// structure touches is outside (removed) or a surface cell holding it.
     pub fn validate(&self, scene: &Scene) -> Result<(), String> {
         let mut total = 0;
-        for (c, (cls, r)) in self.classes.iter().zip(&self.refs).enumerate() {
+        for (c, cls) in self.classes.iter().enumerate() {
+            let r = self.refs.cell(c);
             match cls {
                 Class::Surface if r.is_empty() => {
                     return Err(format!("surface cell {c} has no triangle"))
@@ -829,7 +871,7 @@ impl ClassifiedGrid {
                         let c = c as usize;
                         let ok = match self.classes[c] {
                             Class::Outside => true,
-                            Class::Surface => self.refs[c].binary_search(&t).is_ok(),
+                            Class::Surface => self.refs.cell(c).binary_search(&t).is_ok(),
                             Class::Inside => false,
                         };
                         if !ok && err.is_none() {
@@ -860,7 +902,7 @@ fn apply_slab(
     zlo: u32,
     zhi: u32,
     classes: &mut [Class],
-    refs: &mut [Vec<u32>],
+    mut refs: Option<&mut [Vec<u32>]>,
     mut changed: Option<&mut Vec<u32>>,
 ) -> isize {
     let [sx, sy, sz] = vc.size;
@@ -880,8 +922,10 @@ fn apply_slab(
                 let i = g - base;
                 if classes[i] != Class::Outside {
                     classes[i] = Class::Outside;
-                    delta -= refs[i].len() as isize;
-                    refs[i] = Vec::new();
+                    if let Some(refs) = refs.as_deref_mut() {
+                        delta -= refs[i].len() as isize;
+                        refs[i] = Vec::new();
+                    }
                     if let Some(c) = changed.as_deref_mut() {
                         c.push(g as u32);
                     }
@@ -901,13 +945,15 @@ fn apply_slab(
         if let Some(&(c, _)) = vc.surface.get(k + PREFETCH_PAIRS) {
             let j = (c as usize).wrapping_sub(base);
             if j < classes.len() {
-                prefetch(refs.as_ptr().wrapping_add(j));
+                if let Some(refs) = refs.as_deref() {
+                    prefetch(refs.as_ptr().wrapping_add(j));
+                }
                 prefetch(classes.as_ptr().wrapping_add(j));
             }
         }
         if let Some(&(c, _)) = vc.surface.get(k + PREFETCH_PAIRS / 2) {
             let j = (c as usize).wrapping_sub(base);
-            if let Some(r) = refs.get(j) {
+            if let Some(r) = refs.as_deref().and_then(|refs| refs.get(j)) {
                 prefetch(r.as_ptr().wrapping_add(r.len()));
             }
         }
@@ -919,13 +965,16 @@ fn apply_slab(
         let i = g - base;
         if classes[i] != Class::Outside {
             classes[i] = merge(classes[i], Class::Surface);
-            if refs[i].capacity() == 0 {
-                // Cells collect references from many volumes: start with
-                // room for a few volumes' worth instead of growing 1, 2, 4…
-                refs[i].reserve((end - k).max(MIN_CELL_CAPACITY));
+            if let Some(refs) = refs.as_deref_mut() {
+                if refs[i].capacity() == 0 {
+                    // Cells collect references from many volumes: start
+                    // with room for a few volumes' worth instead of
+                    // growing 1, 2, 4…
+                    refs[i].reserve((end - k).max(MIN_CELL_CAPACITY));
+                }
+                refs[i].extend(vc.surface[k..end].iter().map(|x| x.1));
+                delta += (end - k) as isize;
             }
-            refs[i].extend(vc.surface[k..end].iter().map(|x| x.1));
-            delta += (end - k) as isize;
             if let Some(c) = changed.as_deref_mut() {
                 c.push(g as u32);
             }
@@ -933,29 +982,6 @@ fn apply_slab(
         k = end;
     }
     delta
-}
-
-/// `n` empty reference lists, written on every core: 24 bytes a cell, a
-/// fresh page's fault every 170 cells (`vec![Vec::new(); n]` on one
-/// thread took 0.2 s of menger:5's 1 s classification on 2 cores).
-fn empty_lists(n: usize) -> Vec<Vec<u32>> {
-    const PER_THREAD: usize = 1 << 18;
-    let threads = std::thread::available_parallelism().map_or(1, |t| t.get());
-    let per = n.div_ceil(threads).max(PER_THREAD);
-    let mut v: Vec<Vec<u32>> = Vec::with_capacity(n);
-    std::thread::scope(|s| {
-        for chunk in v.spare_capacity_mut()[..n].chunks_mut(per) {
-            s.spawn(move || {
-                for x in chunk {
-                    x.write(Vec::new());
-                }
-            });
-        }
-    });
-    // SAFETY: the first `n` elements were written above (every chunk's
-    // thread joined at the scope's end); the capacity is `n`.
-    unsafe { v.set_len(n) };
-    v
 }
 
 /// How many surface pairs ahead [`apply_slab`] asks for a cell's memory.
@@ -980,7 +1006,7 @@ impl CellRefs for ClassifiedGrid {
         &self.shape
     }
     fn cell_refs(&self, c: usize) -> &[u32] {
-        &self.refs[c]
+        self.refs.cell(c)
     }
     fn ref_count(&self) -> usize {
         self.ref_count
@@ -1068,7 +1094,7 @@ mod tests {
         assert_eq!(built.ref_count, batch.ref_count);
         for g in [&one, &batch, &built] {
             assert_eq!(g.classes, classes);
-            assert_eq!(g.refs, refs);
+            assert_eq!(g.refs.to_lists(), refs);
             g.validate(&scene).unwrap();
             let nx = shape.dims[0];
             for (col, &top) in g.tops.iter().enumerate() {
@@ -1079,6 +1105,54 @@ mod tests {
                     .map_or(0, |z| z + 1);
                 assert_eq!(top, want, "column {x}, {y}");
             }
+        }
+    }
+
+    /// A build packs the references and stays packed through further
+    /// builds; a recorded merge, a single volume, an undo unpack it. At
+    /// every step the grid equals one merged volume by volume in lists
+    /// (classes, each cell's references, counts, tops), on scenes whose
+    /// volumes cut the stock's surface cells out and leave some.
+    #[test]
+    fn packed_builds_equal_merges_in_lists_through_later_changes() {
+        for spec in ["drill:30:7", "menger:3", "random:40:2"] {
+            let scene = generate(spec).unwrap();
+            let shape = GridBuilder::new(&scene)
+                .resolution(Resolution::Fixed([19, 17, 23]))
+                .shape()
+                .unwrap();
+            let n = scene.structure_count() as u32;
+            let (a, b) = (n / 3, 2 * n / 3);
+            let same = |p: &ClassifiedGrid, l: &ClassifiedGrid, what: &str| {
+                assert_eq!(p.classes, l.classes, "{spec} {what}");
+                assert_eq!(p.refs.to_lists(), l.refs.to_lists(), "{spec} {what}");
+                assert_eq!(p.ref_count, l.ref_count, "{spec} {what}");
+                assert_eq!(p.tops, l.tops, "{spec} {what}");
+                assert_eq!(p.overlapping, l.overlapping, "{spec} {what}");
+                assert_eq!(p.volumes, l.volumes, "{spec} {what}");
+                p.validate(&scene).unwrap();
+            };
+            let mut packed = ClassifiedGrid::new(&scene, shape);
+            let mut lists = ClassifiedGrid::new(&scene, shape);
+            lists.refs.lists();
+            same(&packed, &lists, "stock");
+            packed.build_volumes(&scene, 1..a, 2, &|_| {});
+            for v in 1..a {
+                lists.add_volume(&scene, v);
+            }
+            assert!(matches!(packed.refs, Refs::Packed { .. }));
+            same(&packed, &lists, "first build");
+            packed.build_volumes(&scene, a..b, 3, &|_| {});
+            lists.add_volumes(&scene, a..b, 1);
+            assert!(matches!(packed.refs, Refs::Packed { .. }));
+            same(&packed, &lists, "second build");
+            let (_, d) = packed.add_volumes_recorded(&scene, b..n, 2);
+            assert!(matches!(packed.refs, Refs::Lists(_)));
+            let (_, dl) = lists.add_volumes_recorded(&scene, b..n, 2);
+            same(&packed, &lists, "recorded");
+            packed.undo(&d);
+            lists.undo(&dl);
+            same(&packed, &lists, "undone");
         }
     }
 
@@ -1096,13 +1170,13 @@ mod tests {
         let batch: Vec<VolumeClasses> =
             (1..n).map(|v| classify_volume(&shape, &scene, v)).collect();
         let mut one = ClassifiedGrid::new(&scene, shape);
-        let ch1 = one.merge_in_slabs(&batch, 1, true);
+        let ch1 = one.merge_in_slabs(&batch, 1, Some(true));
         for parts in [2, 5, 13, 40] {
             let mut many = ClassifiedGrid::new(&scene, shape);
-            let ch = many.merge_in_slabs(&batch, parts, true);
+            let ch = many.merge_in_slabs(&batch, parts, Some(true));
             assert_eq!(ch, ch1, "{parts} slabs");
             assert_eq!(many.classes, one.classes, "{parts} slabs");
-            assert_eq!(many.refs, one.refs, "{parts} slabs");
+            assert_eq!(many.refs.to_lists(), one.refs.to_lists(), "{parts} slabs");
             assert_eq!(many.ref_count, one.ref_count, "{parts} slabs");
         }
         assert!(!ch1.cells.is_empty());

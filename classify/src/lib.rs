@@ -56,7 +56,8 @@
 //! depend on the order of additions.
 //!
 //! # Must not know
-//! Casting, Vulkan, files, the command line. Depends on `grid` only.
+//! Casting, Vulkan, files, the command line. Depends on `grid`, and on
+//! rayon for packing and unpacking the references.
 //!
 //! # Example
 //! ```
@@ -73,6 +74,7 @@
 #![deny(missing_docs)]
 
 mod classified;
+mod refs;
 mod volume;
 
 pub use classified::{merge, Changes, ClassifiedGrid, Delta, Stats};

@@ -371,7 +371,7 @@ const LAYERS: &[(&str, &[&[&str]])] = &[
         ],
     ),
     // The root defines `Class`, which both modules use.
-    ("classify", &[&[""], &["volume"], &["classified"]]),
+    ("classify", &[&[""], &["volume", "refs"], &["classified"]]),
     (
         "gcode-job",
         &[

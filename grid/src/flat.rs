@@ -362,23 +362,28 @@ pub fn tri_record<S: Real>(scene: &Scene, id: u32) -> TriRecord<S> {
 /// the cell where its structure is a box, else its clipped centroid),
 /// computed in f64, rounded to `S`.
 pub fn ref_point<S: Real>(scene: &Scene, t: u32, cell: &crate::Aabb) -> [S; 3] {
-    arr(reference_point(
-        scene.triangle(t),
-        box_face(scene, t).as_ref(),
-        cell,
-    ))
+    let v = scene.triangle(t);
+    arr(reference_point(v, face_of(scene, t, &v).as_ref(), cell))
 }
 
 /// The face of its box that triangle `t` spans, flat along the face's
 /// axis, where its structure is a box ([`crate::StructureInfo::is_box`]).
+/// Asked per reference, not kept per triangle: a job's millions of
+/// triangles are rarely boxes' (a table of them cost a replay's every
+/// rebuild hundreds of megabytes).
 pub fn box_face(scene: &Scene, t: u32) -> Option<crate::Aabb> {
+    face_of(scene, t, &scene.triangle(t))
+}
+
+/// [`box_face`] of triangle `t` with vertices `v`.
+#[inline]
+fn face_of(scene: &Scene, t: u32, v: &[glam::DVec3; 3]) -> Option<crate::Aabb> {
     let info = &scene.structures()[scene.structure_of(t) as usize];
     if !info.is_box {
         return None;
     }
     // The axis along which the triangle is flat (its normal's: the
     // triangle spans a face).
-    let v = scene.triangle(t);
     let a = (0..3).find(|&a| v[0][a] == v[1][a] && v[0][a] == v[2][a])?;
     let c = v[0][a];
     let (mut lo, mut hi) = (info.bounds.min, info.bounds.max);
@@ -751,19 +756,6 @@ impl<S: Real> FlatGrid<S> {
                 && p.triangles.len() <= triangles.len()
                 && p.triangles.iter().zip(&triangles).all(|(a, b)| a == b)
         });
-        // Each triangle's box face once (a box face is referenced by tens
-        // to thousands of cells).
-        let faces: Vec<Option<crate::Aabb>> = (0..scene.triangle_count() as u32)
-            .into_par_iter()
-            .map(|t| box_face(scene, t))
-            .collect();
-        let point = |t: u32, cell: &crate::Aabb| -> [S; 3] {
-            arr(reference_point(
-                scene.triangle(t),
-                faces[t as usize].as_ref(),
-                cell,
-            ))
-        };
         // References, parallel over pieces of the Morton order.
         let total = acc as usize;
         let mut ref_tris = vec![0u32; total];
@@ -799,7 +791,7 @@ impl<S: Real> FlatGrid<S> {
                     tris[k] = t;
                     pts[k] = match find_ref(old_tris, sorted, t) {
                         Some(j) => old_points[j],
-                        None => point(t, &cell),
+                        None => ref_point(scene, t, &cell),
                     };
                     k += 1;
                 }

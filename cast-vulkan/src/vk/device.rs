@@ -45,12 +45,17 @@ fn write_parallel(b: &mut Buffer, bytes: &[u8]) -> Result<(), VkError> {
         .mapped_mut()
         .ok_or_else(|| VkError::Memory("buffer not mapped".into()))?;
     let dst = &mut m[..bytes.len()];
-    let threads = std::thread::available_parallelism().map_or(1, |n| n.get().min(4));
-    let piece = bytes.len().div_ceil(threads).max(PIECE);
-    if piece >= bytes.len() {
+    // Small writes (a live update's, every frame) on this thread, without
+    // asking how many cores there are (reading the cgroup's limits costs
+    // tens of microseconds a call).
+    if bytes.len() < 2 * PIECE {
         dst.copy_from_slice(bytes);
         return Ok(());
     }
+    static CORES: std::sync::OnceLock<usize> = std::sync::OnceLock::new();
+    let threads =
+        *CORES.get_or_init(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let piece = bytes.len().div_ceil(threads.min(4)).max(PIECE);
     std::thread::scope(|s| {
         for (d, b) in dst.chunks_mut(piece).zip(bytes.chunks(piece)) {
             s.spawn(move || d.copy_from_slice(b));
@@ -122,6 +127,8 @@ pub(crate) struct Device {
     staging_chunk: u64,
     /// The staging buffer kept between copies.
     staging: Option<Buffer>,
+    /// The second staging buffer of chunked uploads, kept.
+    spare: Option<Buffer>,
     /// Copies recorded at the start of the next submission.
     deferred: Option<Deferred>,
     lost: Option<String>,
@@ -281,6 +288,7 @@ impl Device {
             scatter,
             staging_chunk: want.staging_chunk.max(4),
             staging: None,
+            spare: None,
             deferred: None,
             lost: None,
             fail_next: false,
@@ -491,9 +499,13 @@ impl Device {
             return Ok(());
         };
         let mut cur = self.staging_for(first)?;
-        let mut spare = match rest.first() {
-            Some(c) => Some(self.staging_for_size(c.len() as u64)?),
-            None => None,
+        let mut spare = match (rest.first(), self.spare.take()) {
+            (None, kept) => {
+                self.spare = kept;
+                None
+            }
+            (Some(c), Some(b)) if b.size >= c.len() as u64 => Some(b),
+            (Some(c), _) => Some(self.staging_for_size(c.len() as u64)?),
         };
         let mut at = 0u64;
         let mut res = Ok(());
@@ -524,21 +536,26 @@ impl Device {
                 spare = Some(std::mem::replace(&mut cur, b));
             }
         }
-        // Kept as copy_deferred's are: up to KEPT_STAGING (the spare is
-        // freed).
+        // Both kept as copy_deferred's is: up to KEPT_STAGING (a whole
+        // upload of a replay's live scene, some hundreds a job, made and
+        // freed a second buffer each time).
         if cur.size <= KEPT_STAGING {
             self.staging = Some(cur);
+        }
+        if let Some(b) = spare.filter(|b| b.size <= KEPT_STAGING) {
+            self.spare = Some(b);
         }
         res
     }
 
     /// A new host-visible transfer source of at least `need` bytes (the
-    /// second of [`Device::copy_through_staging`]'s two).
+    /// second of [`Device::copy_through_staging`]'s two, which take turns:
+    /// either may become the kept staging buffer, so both are made alike).
     fn staging_for_size(&mut self, need: u64) -> Result<Buffer, VkError> {
         self.buffer(
             "staging",
             need.max(1),
-            vk::BufferUsageFlags::TRANSFER_SRC,
+            vk::BufferUsageFlags::TRANSFER_SRC | vk::BufferUsageFlags::STORAGE_BUFFER,
             Memory::Upload,
         )
     }

@@ -901,10 +901,6 @@ fn build(req: &Request, view: &View) -> Result<Built> {
             let s = cg.stats();
             (b.stats, b.cell_refs, b.grid_bytes) = (Some(s), s.cell_refs, s.bytes);
             flatten(&mut b, &cg);
-            // Millions of per-cell lists freed one by one (0.1-0.2 s for
-            // menger:5): on a thread of their own, beside the upload and
-            // the first frame.
-            std::thread::spawn(move || drop(cg));
         }
         _ => {
             let p = Progress::new("building grid");

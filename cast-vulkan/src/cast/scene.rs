@@ -21,8 +21,8 @@ impl Gpu {
             binding_bytes: self.binding_limit(),
         };
         // A packed grid that fits is uploaded as it is: splitting it would
-        // copy every reference into a single part first (a third of a
-        // `menger:5` upload).
+        // copy every reference into a single part first (most of a
+        // `menger:5` upload on a GPU's host).
         if flat.pool.is_none() && flat.fits(&budget) {
             let whole = vec![([0; 3], flat.meta.dims)];
             return self.install(flat, &[flat], whole, SplitTree::Leaf(0));

@@ -93,23 +93,47 @@ impl Occupancy {
     /// bits at 200³, which stays in the first-level cache).
     pub const SHIFT: u32 = 2;
 
-    /// The bricks of a grid of `dims` cells with `cells` (linear order).
+    /// The bricks of a grid of `dims` cells with `cells` (linear order;
+    /// cells past its end hold nothing: `&[]` gives no brick occupied).
     pub fn new(dims: [u32; 3], cells: &[CellRecord], shift: u32) -> Self {
+        use rayon::prelude::*;
         let b = dims.map(|d| d.div_ceil(1 << shift));
         let n = b[0] as usize * b[1] as usize * b[2] as usize;
-        let mut occ = Occupancy {
+        let (nx, ny) = (dims[0] as usize, dims[1] as usize);
+        let side = 1u32 << shift;
+        // A word of bits on a worker: each of its bricks' cells looked at.
+        let bits = (0..n.div_ceil(64))
+            .into_par_iter()
+            .with_min_len(16)
+            .map(|w| {
+                let mut word = 0u64;
+                for k in 0..(n - 64 * w).min(64) {
+                    let brick = 64 * w + k;
+                    let (bx, by, bz) = (
+                        brick % b[0] as usize,
+                        (brick / b[0] as usize) % b[1] as usize,
+                        brick / (b[0] as usize * b[1] as usize),
+                    );
+                    let lo = [bx, by, bz].map(|v| (v as u32) << shift);
+                    let hi = [0, 1, 2].map(|a| (lo[a] + side).min(dims[a]));
+                    let occupied = (lo[2]..hi[2]).any(|z| {
+                        (lo[1]..hi[1]).any(|y| {
+                            let row = nx * (y as usize + ny * z as usize);
+                            cells
+                                .get(row + lo[0] as usize..row + hi[0] as usize)
+                                .is_some_and(|r| r.iter().any(|c| c.count > 0))
+                        })
+                    });
+                    word |= u64::from(occupied) << k;
+                }
+                word
+            })
+            .collect();
+        Occupancy {
             shift,
             dims: b,
-            bits: vec![0; n.div_ceil(64)],
-        };
-        let (nx, ny) = (dims[0] as usize, dims[1] as usize);
-        for (c, cell) in cells.iter().enumerate() {
-            if cell.count > 0 {
-                let (x, y, z) = (c % nx, (c / nx) % ny, c / (nx * ny));
-                occ.mark([x as u32, y as u32, z as u32]);
-            }
+            bits,
         }
-        occ
     }
 
     #[inline(always)]
@@ -411,65 +435,102 @@ pub fn find_ref(refs: &[u32], sorted: bool, t: u32) -> Option<usize> {
 /// every code of the cube costs its volume (regression: a 529 × 386 × 41
 /// job's grid walked 2³⁰ codes, 4 s of its 5.3 s flattening).
 pub fn morton_order(dims: [u32; 3]) -> Vec<u32> {
+    use rayon::prelude::*;
     let bits = dims
         .iter()
         .map(|&d| 32 - (d.max(1) - 1).leading_zeros())
         .max()
         .unwrap_or(0);
-    let mut out = Vec::with_capacity(dims.iter().map(|&d| d as usize).product());
     if dims.contains(&0) {
-        return out;
+        return Vec::new();
     }
+    // The subcubes a few levels down, in code order, each descended on a
+    // worker (the order is their orders one after another).
+    let mut tops = vec![([0u32; 3], 1u32 << bits)];
+    while tops.len() < MORTON_SUBCUBES && tops[0].1 > 1 {
+        tops = tops
+            .iter()
+            .flat_map(|&(c, side)| children(c, side / 2, dims))
+            .collect();
+    }
+    tops.par_iter()
+        .flat_map_iter(|&(c, side)| {
+            let mut out = Vec::new();
+            morton_into(c, side, dims, &mut out);
+            out
+        })
+        .collect()
+}
+
+/// Subcubes [`morton_order`] hands out to workers (at least).
+const MORTON_SUBCUBES: usize = 512;
+
+/// The children of the subcube at corner `c` with side `2·h` that meet a
+/// grid of `dims` cells, in code order.
+fn children(c: [u32; 3], h: u32, dims: [u32; 3]) -> impl Iterator<Item = ([u32; 3], u32)> {
+    (0..8u32).filter_map(move |k| {
+        let child = [
+            c[0] + (k & 1) * h,
+            c[1] + ((k >> 1) & 1) * h,
+            c[2] + ((k >> 2) & 1) * h,
+        ];
+        (child[0] < dims[0] && child[1] < dims[1] && child[2] < dims[2]).then_some((child, h))
+    })
+}
+
+/// The cells of the subcube at corner `c` with side `side` (a power of
+/// two) in a grid of `dims`, appended to `out` in code order.
+fn morton_into(c: [u32; 3], side: u32, dims: [u32; 3], out: &mut Vec<u32>) {
     // Subcubes by their corner and side, children pushed in reverse code
     // order so that they are visited in code order.
-    let mut stack: Vec<([u32; 3], u32)> = vec![([0; 3], 1 << bits)];
+    let mut stack: Vec<([u32; 3], u32)> = vec![(c, side)];
     while let Some((c, side)) = stack.pop() {
         if side == 1 {
             out.push(c[0] + dims[0] * (c[1] + dims[1] * c[2]));
             continue;
         }
-        let h = side / 2;
-        for k in (0..8u32).rev() {
-            let child = [
-                c[0] + (k & 1) * h,
-                c[1] + ((k >> 1) & 1) * h,
-                c[2] + ((k >> 2) & 1) * h,
-            ];
-            if child[0] < dims[0] && child[1] < dims[1] && child[2] < dims[2] {
-                stack.push((child, h));
-            }
-        }
+        let at = stack.len();
+        stack.extend(children(c, side / 2, dims));
+        stack[at..].reverse();
     }
-    out
 }
 
 /// A piece of [`pieces`]: its range of the order, and its entries.
 type Piece<'a, S> = (std::ops::Range<usize>, &'a mut [u32], &'a mut [[S; 3]]);
 
+/// Cells a chunk of [`FlatGrid::new`]'s running sums takes.
+const SCAN_CHUNK: usize = 1 << 15;
+
 /// The reference buffers `tris` and `points` cut into contiguous pieces
-/// along the Morton `order` of the cells, each holding about equally many
-/// entries (`entries` of a cell; a job's references crowd into the cells
-/// of its floors), several per worker so that the work-stealing pool
-/// evens them out: each piece's range of `order`, and its entries.
+/// along the Morton order of the cells, each holding about equally many
+/// entries (`starts`: each cell's first entry, in that order; a job's
+/// references crowd into the cells of its floors), several per worker so
+/// that the work-stealing pool evens them out: each piece's range of the
+/// order, and its entries.
 fn pieces<'a, S>(
-    order: &[u32],
-    entries: impl Fn(usize) -> usize,
+    starts: &[u32],
     tris: &'a mut [u32],
     points: &'a mut [[S; 3]],
 ) -> Vec<Piece<'a, S>> {
-    let target = tris.len().div_ceil(8 * rayon::current_num_threads()).max(1);
+    let total = tris.len();
+    let target = total.div_ceil(8 * rayon::current_num_threads()).max(1);
     let mut out = Vec::new();
     let (mut t_rest, mut p_rest) = (tris, points);
-    let (mut start, mut len) = (0, 0);
-    for (k, &c) in order.iter().enumerate() {
-        len += entries(c as usize);
-        if len >= target || k + 1 == order.len() {
-            let (t, t_tail) = std::mem::take(&mut t_rest).split_at_mut(len);
-            let (p, p_tail) = std::mem::take(&mut p_rest).split_at_mut(len);
-            (t_rest, p_rest) = (t_tail, p_tail);
-            out.push((start..k + 1, t, p));
-            (start, len) = (k + 1, 0);
-        }
+    let (mut start, mut at) = (0, 0);
+    while start < starts.len() {
+        // The first cell starting at or past the next cut ends the piece.
+        let cut = (at + target).min(total);
+        let end = if cut >= total {
+            starts.len()
+        } else {
+            (start + 1).max(starts.partition_point(|&s| (s as usize) < cut))
+        };
+        let stop = starts.get(end).map_or(total, |&s| s as usize);
+        let (t, t_tail) = std::mem::take(&mut t_rest).split_at_mut(stop - at);
+        let (p, p_tail) = std::mem::take(&mut p_rest).split_at_mut(stop - at);
+        (t_rest, p_rest) = (t_tail, p_tail);
+        out.push((start..end, t, p));
+        (start, at) = (end, stop);
     }
     out
 }
@@ -701,16 +762,18 @@ impl<S: Real> FlatGrid<S> {
         // in pieces of about equal size on every thread.
         let order = morton_order(self.meta.dims);
         let mut from = Vec::with_capacity(order.len());
+        let mut starts = Vec::with_capacity(order.len());
         let mut at = 0usize;
         for &c in &order {
             let c = c as usize;
             from.push(self.cells[c].first as usize);
+            starts.push(at as u32);
             self.cells[c].first = at as u32;
             at += pool.reserve[c] as usize;
         }
         let mut tris = vec![0u32; at];
         let mut points = vec![[S::ZERO; 3]; at];
-        let pieces = pieces(&order, |c| pool.reserve[c] as usize, &mut tris, &mut points);
+        let pieces = pieces(&starts, &mut tris, &mut points);
         let (old_tris, old_points) = (&self.ref_tris, &self.ref_points);
         pieces.into_par_iter().for_each(|(range, t, p)| {
             let mut k = 0;
@@ -736,16 +799,44 @@ impl<S: Real> FlatGrid<S> {
             scene.triangle_count() as u32,
             scene.structure_count() as u32,
         );
-        // Cell ranges in Morton order of the cells.
-        let order = morton_order(dims);
-        let mut cells = vec![CellRecord::default(); n_cells];
-        let mut acc = 0u32;
-        for &c in &order {
-            let count = grid.cell_refs(c as usize).len() as u32;
-            cells[c as usize] = CellRecord { first: acc, count };
-            acc += count;
-        }
         use rayon::prelude::*;
+        // Cell ranges in Morton order of the cells, on every thread: the
+        // counts in that order, their running sums by chunks (each chunk's
+        // total first), each chunk's records written where its cells are.
+        let order = morton_order(dims);
+        let mut starts: Vec<u32> = order
+            .par_iter()
+            .with_min_len(SCAN_CHUNK)
+            .map(|&c| grid.cell_refs(c as usize).len() as u32)
+            .collect();
+        let mut cells = vec![CellRecord::default(); n_cells];
+        let mut base: Vec<u32> = starts
+            .par_chunks(SCAN_CHUNK)
+            .map(|ch| ch.iter().sum())
+            .collect();
+        let mut acc = 0u32;
+        for b in &mut base {
+            (*b, acc) = (acc, acc + *b);
+        }
+        {
+            let out = Shared(cells.as_mut_ptr());
+            let out = &out;
+            starts
+                .par_chunks_mut(SCAN_CHUNK)
+                .zip(order.par_chunks(SCAN_CHUNK))
+                .zip(&base)
+                .for_each(|((ch, cs), &b)| {
+                    let mut first = b;
+                    for (s, &c) in ch.iter_mut().zip(cs) {
+                        let count = *s;
+                        // SAFETY: `order` is a permutation of the cells:
+                        // every record is written once, by one chunk.
+                        unsafe { *out.0.add(c as usize) = CellRecord { first, count } };
+                        *s = first;
+                        first += count;
+                    }
+                });
+        }
         let triangles: Vec<TriRecord<S>> = (0..scene.triangle_count() as u32)
             .into_par_iter()
             .map(|id| tri_record(scene, id))
@@ -760,12 +851,8 @@ impl<S: Real> FlatGrid<S> {
         let total = acc as usize;
         let mut ref_tris = vec![0u32; total];
         let mut ref_points = vec![[S::ZERO; 3]; total];
-        let pieces = pieces(
-            &order,
-            |c| cells[c].count as usize,
-            &mut ref_tris,
-            &mut ref_points,
-        );
+        let pieces = pieces(&starts, &mut ref_tris, &mut ref_points);
+        drop(base);
         pieces.into_par_iter().for_each(|(part, tris, pts)| {
             let mut k = 0;
             for &c in &order[part] {

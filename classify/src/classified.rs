@@ -305,12 +305,9 @@ impl ClassifiedGrid {
         }
         if vc.lo == [0; 3] && vc.size == shape.dims {
             // The stock's box is the grid (the usual fit): the same cells
-            // in the same order, without a division per cell.
-            for (g, &c) in g.classes.iter_mut().zip(&vc.classes) {
-                if c == Class::Inside {
-                    *g = Class::Inside;
-                }
-            }
+            // in the same order, its classes the grid's (surface where its
+            // pairs are, as set below).
+            g.classes = vc.classes;
         } else {
             for (l, &c) in vc.classes.iter().enumerate() {
                 if c == Class::Inside {

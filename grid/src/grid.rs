@@ -337,6 +337,20 @@ impl GridShape {
         &self,
         t: [DVec3; 3],
         within: ([u32; 3], [u32; 3]),
+        f: impl FnMut([u32; 3]),
+    ) {
+        self.for_each_cell_xyz_of_triangle_in_layers(t, within, 0..u32::MAX, f);
+    }
+
+    /// The cells [`Self::for_each_cell_xyz_of_triangle_in`] gives for
+    /// `within` whose z lies in `layers`: the same cells there, so that
+    /// `within`'s z-range cut into slabs, each on its own thread, gives
+    /// them all, once (tested).
+    pub fn for_each_cell_xyz_of_triangle_in_layers(
+        &self,
+        t: [DVec3; 3],
+        within: ([u32; 3], [u32; 3]),
+        layers: std::ops::Range<u32>,
         mut f: impl FnMut([u32; 3]),
     ) {
         let Some((mut lo, mut hi)) = self.cell_range(&Aabb::from_points(&t)) else {
@@ -349,6 +363,14 @@ impl GridShape {
                 return;
             }
         }
+        // The layers' z-range within the triangle's, inclusive.
+        let (z0, z1) = (
+            lo[2].max(layers.start),
+            hi[2].min(layers.end.saturating_sub(1)),
+        );
+        if z0 > z1 || layers.is_empty() {
+            return;
+        }
         let tester = TriBoxTester::new(t, self.cell_size * 0.5);
         let n = [hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]];
         // Along the longest side of the range, a row's passing cells are an
@@ -359,7 +381,7 @@ impl GridShape {
         // top) are most of a machining job's tests.
         let a = (0..3).max_by_key(|&k| (n[k], k)).unwrap();
         if n[a] < ROW_SPAN_MIN_CELLS {
-            for z in lo[2]..=hi[2] {
+            for z in z0..=z1 {
                 for y in lo[1]..=hi[1] {
                     for x in lo[0]..=hi[0] {
                         if tester.overlaps(self.cell_center(x, y, z)) {
@@ -373,9 +395,15 @@ impl GridShape {
         let (b, c) = ((a + 1) % 3, (a + 2) % 3);
         let cs = self.cell_size[a];
         let o = self.bounds.min[a];
+        // The rows' range along b and c, the layers' along z; a row along
+        // z finds its ends over the whole range (as without layers) and
+        // gives the cells of the layers between them.
+        let (mut rlo, mut rhi) = (lo, hi);
+        (rlo[2], rhi[2]) = (z0, z1);
+        let (e0, e1) = if a == 2 { (z0, z1) } else { (0, u32::MAX) };
         let mut p = [0u32; 3];
-        for jc in lo[c]..=hi[c] {
-            for jb in lo[b]..=hi[b] {
+        for jc in rlo[c]..=rhi[c] {
+            for jb in rlo[b]..=rhi[b] {
                 p[b] = jb;
                 p[c] = jc;
                 p[a] = lo[a];
@@ -404,7 +432,7 @@ impl GridShape {
                     .rev()
                     .find(|&i| pass(i, &mut p))
                     .unwrap_or(first);
-                for i in first..=last {
+                for i in first.max(e0)..=last.min(e1) {
                     p[a] = i;
                     f(p);
                 }
@@ -678,6 +706,55 @@ mod tests {
             }
         }
         assert!(rows > 3000 && cells > 100_000, "{rows} {cells}");
+    }
+
+    #[test]
+    fn layers_of_a_range_give_its_cells_once_in_its_order() {
+        let mut r = crate::rng::SplitMix64::new(47);
+        let b = Aabb::new(DVec3::new(-3.0, 1.0, -0.5), DVec3::new(9.0, 5.0, 2.5));
+        let shape = GridShape::new(b, [61, 23, 17]);
+        let cell = shape.cell_size;
+        let mut cells = 0;
+        for case in 0..3000 {
+            let mut p = || DVec3::new(r.range(-4.0, 10.0), r.range(0.0, 6.0), r.range(-1.0, 3.0));
+            let mut v = [p(), p(), p()];
+            match case % 4 {
+                // Tall: rows along z, whose ends are found over the range.
+                0 => v[2] = v[0] + DVec3::new(r.range(-1e-7, 1e-7), 1e-9, 2.8),
+                1 => {
+                    v[1] = v[0] + DVec3::new(cell.x * 0.7, cell.y * 0.3, 0.0);
+                    v[2] = v[0] + DVec3::new(0.0, 0.0, r.range(0.0, 3.0));
+                }
+                2 => v[2] = v[0] + (v[1] - v[0]) * r.range(0.0, 1.0) + DVec3::splat(1e-6),
+                _ => {}
+            }
+            let lo = [r.below(20) as u32, r.below(8) as u32, r.below(6) as u32];
+            let hi = [
+                40 + r.below(21) as u32,
+                12 + r.below(11) as u32,
+                8 + r.below(9) as u32,
+            ];
+            let mut want = Vec::new();
+            shape.for_each_cell_xyz_of_triangle_in(v, (lo, hi), |c| want.push(c));
+            // The range's layers cut at random places, and layers past it.
+            let mut cuts: Vec<u32> = (0..r.below(4)).map(|_| r.below(20) as u32).collect();
+            cuts.extend([0, 20]);
+            cuts.sort_unstable();
+            for w in cuts.windows(2) {
+                let mut got = Vec::new();
+                shape.for_each_cell_xyz_of_triangle_in_layers(v, (lo, hi), w[0]..w[1], |c| {
+                    got.push(c)
+                });
+                let mine: Vec<[u32; 3]> = want
+                    .iter()
+                    .copied()
+                    .filter(|c| (w[0]..w[1]).contains(&c[2]))
+                    .collect();
+                assert_eq!(got, mine, "case {case}: {v:?} {lo:?}..{hi:?} layers {w:?}");
+            }
+            cells += want.len();
+        }
+        assert!(cells > 20_000, "{cells}");
     }
 
     #[test]

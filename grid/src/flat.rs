@@ -453,10 +453,17 @@ pub fn morton_order(dims: [u32; 3]) -> Vec<u32> {
             .flat_map(|&(c, side)| children(c, side / 2, dims))
             .collect();
     }
+    // A full 8³ block's cells relative to its first, in code order.
+    let block: Vec<u32> = (0..512u32)
+        .map(|k| {
+            let [x, y, z] = deinterleave(k);
+            x + dims[0] * (y + dims[1] * z)
+        })
+        .collect();
     tops.par_iter()
         .flat_map_iter(|&(c, side)| {
             let mut out = Vec::new();
-            morton_into(c, side, dims, &mut out);
+            morton_into(c, side, dims, &block, &mut out);
             out
         })
         .collect()
@@ -464,6 +471,18 @@ pub fn morton_order(dims: [u32; 3]) -> Vec<u32> {
 
 /// Subcubes [`morton_order`] hands out to workers (at least).
 const MORTON_SUBCUBES: usize = 512;
+
+/// The coordinates whose Morton code is `k` (x in bit 0, then y, then z).
+fn deinterleave(k: u32) -> [u32; 3] {
+    let k = u64::from(k);
+    let mut p = [0u32; 3];
+    for b in 0..11 {
+        for (a, q) in p.iter_mut().enumerate() {
+            *q |= (((k >> (3 * b + a)) & 1) as u32) << b;
+        }
+    }
+    p
+}
 
 /// The children of the subcube at corner `c` with side `2·h` that meet a
 /// grid of `dims` cells, in code order.
@@ -479,19 +498,28 @@ fn children(c: [u32; 3], h: u32, dims: [u32; 3]) -> impl Iterator<Item = ([u32; 
 }
 
 /// The cells of the subcube at corner `c` with side `side` (a power of
-/// two) in a grid of `dims`, appended to `out` in code order.
-fn morton_into(c: [u32; 3], side: u32, dims: [u32; 3], out: &mut Vec<u32>) {
-    // Subcubes by their corner and side, children pushed in reverse code
-    // order so that they are visited in code order.
-    let mut stack: Vec<([u32; 3], u32)> = vec![(c, side)];
-    while let Some((c, side)) = stack.pop() {
-        if side == 1 {
-            out.push(c[0] + dims[0] * (c[1] + dims[1] * c[2]));
-            continue;
+/// two) in a grid of `dims`, appended to `out` in code order: a subcube
+/// inside the grid by its 8³ blocks (`block`: a block's cells from its
+/// first, in code order), one across the grid's end by its children.
+fn morton_into(c: [u32; 3], side: u32, dims: [u32; 3], block: &[u32], out: &mut Vec<u32>) {
+    if (0..3).all(|a| c[a] + side <= dims[a]) {
+        let at = |p: [u32; 3]| p[0] + dims[0] * (p[1] + dims[1] * p[2]);
+        if side <= 8 {
+            let first = at(c);
+            let n = (side * side * side) as usize;
+            out.extend(block[..n].iter().map(|&o| first + o));
+        } else {
+            let blocks = (side / 8).pow(3);
+            for j in 0..blocks {
+                let d = deinterleave(j);
+                let first = at([0, 1, 2].map(|a| c[a] + 8 * d[a]));
+                out.extend(block.iter().map(|&o| first + o));
+            }
         }
-        let at = stack.len();
-        stack.extend(children(c, side / 2, dims));
-        stack[at..].reverse();
+        return;
+    }
+    for (child, h) in children(c, side / 2, dims) {
+        morton_into(child, h, dims, block, out);
     }
 }
 
@@ -1038,6 +1066,9 @@ mod tests {
             [130, 3, 70],
             [200, 1, 3],
             [1, 1, 40],
+            // Full subcubes larger than a block, and cut ones beside them.
+            [40, 35, 33],
+            [64, 64, 64],
         ] {
             let key = |c: u32| {
                 let (x, y, z) = (

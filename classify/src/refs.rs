@@ -140,13 +140,29 @@ impl Refs {
                 count
             })
             .collect();
-        let mut first = Vec::with_capacity(n + 1);
+        // Running sums by task: each task's total first, then each task's
+        // cells on its worker.
+        let mut bases: Vec<usize> = counts
+            .par_iter()
+            .map(|c| c.iter().map(|&n| n as usize).sum())
+            .collect();
         let mut total = 0usize;
-        for &c in counts.iter().flatten() {
-            first.push(total);
-            total += c as usize;
+        for b in &mut bases {
+            (*b, total) = (total, total + *b);
         }
-        first.push(total);
+        let mut first = vec![0usize; n + 1];
+        first[..n]
+            .par_chunks_mut(CELLS_PER_TASK)
+            .zip(&counts)
+            .zip(&bases)
+            .for_each(|((out, count), &base)| {
+                let mut at = base;
+                for (f, &c) in out.iter_mut().zip(count) {
+                    *f = at;
+                    at += c as usize;
+                }
+            });
+        first[n] = total;
         drop(counts);
         // Each task fills its cells' contiguous range of the references.
         let mut refs = vec![0u32; total];

@@ -233,7 +233,17 @@ commands:
   help                       this text
 ";
 
+/// When the command started (its first line): `render --json`'s
+/// `picture_ms` counts from here.
+static STARTED: std::sync::OnceLock<std::time::Instant> = std::sync::OnceLock::new();
+
+/// [`STARTED`] (now, where `main` did not set it: tests).
+pub fn started() -> std::time::Instant {
+    *STARTED.get_or_init(std::time::Instant::now)
+}
+
 fn main() {
+    started();
     let argv: Vec<String> = std::env::args().skip(1).collect();
     let result: Result<()> = match argv.first().map(String::as_str) {
         Some("render") => render::run(&argv[1..]),

@@ -934,6 +934,9 @@ struct Frames {
     joined: Option<bool>,
     device: String,
     upload_ms: Option<f64>,
+    /// From the command's start to the end of its first frame (cast, and
+    /// read back unless `--no-readback`), ms: the wait for a first picture.
+    picture_ms: Option<f64>,
     overflow_recast: Option<usize>,
     parts: Option<usize>,
     steady: Option<(f64, f64)>,
@@ -1013,9 +1016,11 @@ fn cast_on_devices(
     }
     if req.frames > 1 {
         m.cast(caster, mode, camera)?;
+        out.picture_ms = Some(ms(crate::started()));
     }
     for _ in 0..req.frames {
         let f = m.cast(caster, mode, camera)?;
+        out.picture_ms.get_or_insert(ms(crate::started()));
         out.times.push(f.cast_ms);
         out.frame_times.push(f.frame_ms);
         if adaptive {
@@ -1071,6 +1076,7 @@ fn cast_on_device(
     // frame only.
     if req.frames > 1 {
         cast(&mut gpu)?;
+        out.picture_ms = Some(ms(crate::started()));
         out.warmup_frames += 1;
         let w = Instant::now();
         while ms(w) < req.warmup_ms && out.warmup_frames < MAX_WARMUP_FRAMES {
@@ -1080,6 +1086,7 @@ fn cast_on_device(
     }
     for _ in 0..req.frames {
         let (f, h) = cast(&mut gpu)?;
+        out.picture_ms.get_or_insert(ms(crate::started()));
         out.times.push(f.cast_ms + f.recast_ms);
         out.recast_times.push(f.recast_ms);
         out.frame_times.push(f.frame_ms);
@@ -1190,6 +1197,7 @@ fn cast_on_cpu(req: &Request, view: &View, built: &Built) -> Result<Frames> {
         };
         out.times.push(ms(t));
         out.frame_times.push(ms(t));
+        out.picture_ms.get_or_insert(ms(crate::started()));
         out.hits = Some(h);
     }
     Ok(out)
@@ -1359,6 +1367,7 @@ fn summary_json(
     });
     // Past the macro's recursion limit in the list above.
     v["stock_ms"] = serde_json::json!(built.stock_ms);
+    v["picture_ms"] = serde_json::json!(f.picture_ms);
     v
 }
 

@@ -63,6 +63,7 @@ fn render_writes_png_exr_and_json_with_the_contract_fields() {
     assert_eq!(v["grid"], serde_json::json!([12, 12, 12]));
     assert_eq!(v["frames"], 3);
     assert!(v["cast_ms_min"].as_f64().unwrap() <= v["cast_ms"].as_f64().unwrap());
+    picture_follows_its_parts(&v);
     let hits = grid::io::read_exr(&exr).unwrap();
     assert_eq!((hits.width, hits.height), (96, 64));
     assert!(hits.hit_count() > 1000);
@@ -469,6 +470,17 @@ fn run_ok_in(args: &[&str], env: &[(&str, &str)]) -> String {
     String::from_utf8_lossy(&out.stdout).into_owned()
 }
 
+/// `picture_ms` (the command's start to its first frame) holds the
+/// load, the build, the upload and the first frame, and is not the whole
+/// run's time by far.
+fn picture_follows_its_parts(v: &serde_json::Value) {
+    let ms = |k: &str| v[k].as_f64().unwrap_or(0.0);
+    let parts = ms("load_ms") + ms("build_ms") + ms("upload_ms");
+    let picture = v["picture_ms"].as_f64().expect("picture_ms");
+    assert!(picture >= parts, "{picture} < {parts}: {v}");
+    assert!(picture >= ms("cast_ms_min"), "{v}");
+}
+
 /// Runs xtask with `args`, asserts failure, returns stderr.
 fn run_err(args: &[&str]) -> String {
     let out = xtask().args(args).output().unwrap();
@@ -511,6 +523,7 @@ fn render_on_vulkan_reports_the_device_and_gpu_times() {
     assert_eq!(v["parts"], 1);
     assert_eq!(v["wrong_pixels"], 0);
     assert!(v["present_ms"].is_null(), "only with --present");
+    picture_follows_its_parts(&v);
     // Warm-up frames fill --warmup-ms (default 250), one at least.
     // Mesa's shader cache off: each process compiles its pipelines in
     // its first frame (far longer than 1 ms on lavapipe).

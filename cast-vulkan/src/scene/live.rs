@@ -238,6 +238,10 @@ struct FreeRanges {
 /// The longest free range kept in [`FreeRanges`]' quick lists.
 const QUICK_MAX: u32 = 127;
 
+/// A listed range merged by a tree step costs about as much as this many
+/// ranges of a rebuild of the trees ([`FreeRanges::consolidate`]).
+const CONSOLIDATE_STEPS: usize = 16;
+
 impl FreeRanges {
     /// One free range `[first, first + len)`.
     fn new(first: u32, len: u32) -> Self {
@@ -353,6 +357,18 @@ impl FreeRanges {
     /// result (cheaper than a tree step per listed range, for the tens of
     /// thousands of ranges a replay lists between two merges).
     fn consolidate(&mut self) {
+        let steps = self.quick_count() * CONSOLIDATE_STEPS < self.by_start.len();
+        self.consolidate_by(steps);
+    }
+
+    /// The ranges in the quick lists.
+    fn quick_count(&self) -> usize {
+        self.quick.iter().map(Vec::len).sum()
+    }
+
+    /// [`FreeRanges::consolidate`] by a tree step a listed range
+    /// (`steps`), or by building the trees again.
+    fn consolidate_by(&mut self, steps: bool) {
         if self.quick_mask == 0 {
             return;
         }
@@ -361,6 +377,18 @@ impl FreeRanges {
             listed.extend(q.drain(..).map(|f| (f, l as u32)));
         }
         self.quick_mask = 0;
+        // Few listed against a large tree (an update's freed cells, after
+        // a miss, among a replay's tens of thousands of free ranges): a
+        // tree step each, merging as it goes, instead of building the
+        // trees again (what a replay's every miss cost: 40 % of a small
+        // volume's update). The trees' ranges never touch each other, so
+        // both ways end with the same merged ranges.
+        if steps {
+            for (f, l) in listed {
+                self.give_tree(f, l);
+            }
+            return;
+        }
         listed.sort_unstable();
         let tree = std::mem::take(&mut self.by_start);
         let mut merged: Vec<(u32, u32)> = Vec::with_capacity(tree.len() + listed.len());
@@ -1211,6 +1239,58 @@ mod tests {
     /// seeded sequence that fragments it — allocations never overlap and
     /// stay inside the pool, an allocation fails only when no free run is
     /// long enough, and freed neighbours always merge.
+    #[test]
+    fn consolidating_by_tree_steps_equals_building_the_trees_again() {
+        let mut seed = 0x2545_f491_u32;
+        let mut next = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 17;
+            seed ^= seed << 5;
+            seed
+        };
+        for round in 0..40 {
+            // A fragmented pool: many tree ranges, some listed ranges
+            // beside them, between them and next to each other.
+            let cap = 1 << 16;
+            let mut held: Vec<(u32, u32)> = Vec::new();
+            let mut at = 0;
+            while at < cap {
+                let len = 1 + next() % 300;
+                if at + len > cap {
+                    break;
+                }
+                held.push((at, len));
+                at += len;
+            }
+            let mut f = FreeRanges::new(0, 0);
+            // Two thirds of the held ranges freed, in shuffled order:
+            // long ones into the trees, short ones mostly listed (some
+            // straight into the trees, as a split's rest goes).
+            for k in (0..held.len()).rev() {
+                let j = next() as usize % (k + 1);
+                held.swap(k, j);
+            }
+            let give = held.len() * 2 / 3;
+            for &(first, len) in &held[..give] {
+                if len > QUICK_MAX || next() % 3 != 0 {
+                    f.give(first, len);
+                } else {
+                    f.give_tree(first, len);
+                }
+            }
+            assert!(
+                f.quick_count() > 0 && !f.by_start.is_empty(),
+                "round {round}"
+            );
+            let (mut steps, mut rebuilt) = (f.clone(), f);
+            steps.consolidate_by(true);
+            rebuilt.consolidate_by(false);
+            assert_eq!(steps.by_start, rebuilt.by_start, "round {round}");
+            assert_eq!(steps.by_len, rebuilt.by_len, "round {round}");
+            assert_eq!(steps.quick_mask, 0);
+        }
+    }
+
     #[test]
     fn free_ranges_match_a_bitmap_of_the_pool_under_fragmentation() {
         const CAP: u32 = 4096;

@@ -1,7 +1,7 @@
 //! The driver's key/value settings (the thesis's driver options):
 //! `precision`, `workgroup`, `caster`, `device`, `memory-budget`,
 //! `triangle-test`, `validation`, `list-spread`, `adaptive`, `ballot`,
-//! `joined`, `scatter`.
+//! `joined`, `scatter`, `staging-chunk`, `update-points`.
 
 use crate::abi::{Adaptive, Program, Variant};
 use crate::VkError;
@@ -121,6 +121,10 @@ pub struct Settings {
     /// a scene buffer is uploaded (`staging-chunk`, default 64 MiB): the
     /// staging buffer's size.
     pub staging_chunk: u64,
+    /// The fewest new reference points a live update hands to each kept
+    /// worker thread (`update-points`; `None`: by the device's kind,
+    /// 512 beside a GPU, 8 192 on a CPU device; `0` never hands any).
+    pub update_points: Option<usize>,
 }
 
 impl Default for Settings {
@@ -140,6 +144,7 @@ impl Default for Settings {
             joined: true,
             scatter: None,
             staging_chunk: DEFAULT_STAGING_CHUNK,
+            update_points: None,
         }
     }
 }
@@ -161,6 +166,7 @@ impl Settings {
         "joined",
         "scatter",
         "staging-chunk",
+        "update-points",
     ];
 
     /// Sets `key` to `value`: `precision=f32|f64`, `workgroup=XxY` (or
@@ -168,6 +174,7 @@ impl Settings {
     /// `memory-budget=BYTES`, `max-binding=BYTES`, `triangle-test=watertight|moller-trumbore`,
     /// `validation=on|off`, `list-spread=1|2|4|8|16|32`,
     /// `adaptive=inline|recast`, `ballot=on|off`, `joined=on|off`,
+    /// `update-points=N|auto`,
     /// `scatter=on|off|auto`.
     pub fn set(&mut self, key: &str, value: &str) -> Result<(), VkError> {
         let bad = |what: &str| Err(VkError::Setting(format!("{key}={value}: {what}")));
@@ -233,6 +240,11 @@ impl Settings {
                 Ok(b) if b >= 4 && b % 4 == 0 => self.staging_chunk = b,
                 _ => return bad("expected a number of bytes, a multiple of 4"),
             },
+            "update-points" if value == "auto" => self.update_points = None,
+            "update-points" => match value.parse::<usize>() {
+                Ok(n) => self.update_points = Some(n),
+                Err(_) => return bad("expected a number of points, or auto"),
+            },
             "list-spread" => match value.parse::<u32>() {
                 Ok(n) if n.is_power_of_two() && n <= 32 => self.list_spread = n,
                 _ => return bad("expected 1, 2, 4, 8, 16 or 32"),
@@ -294,6 +306,10 @@ mod tests {
         assert_eq!(s.scatter, Some(false));
         s.set("scatter", "auto").unwrap();
         assert_eq!(s.scatter, None);
+        s.set("update-points", "0").unwrap();
+        assert_eq!(s.update_points, Some(0));
+        s.set("update-points", "auto").unwrap();
+        assert_eq!(s.update_points, None);
         assert_eq!(Settings::default().triangle_test, TriangleTest::Auto);
         s.set("triangle-test", "watertight").unwrap();
         assert_eq!(s.triangle_test, TriangleTest::Watertight);
@@ -314,6 +330,7 @@ mod tests {
             "list-spread=0",
             "adaptive=f64",
             "ballot=maybe",
+            "update-points=many",
         ] {
             let mut t = Settings::default();
             let e = t.parse(bad).unwrap_err();

@@ -139,7 +139,10 @@ commands:
                              joined=on|off: out-of-core parts in one pass,
                              scatter=on|off|auto: a live update in one
                              dispatch, auto: beside a GPU, staging-chunk=BYTES:
-                             the most one staging copy of an upload carries)
+                             the most one staging copy of an upload carries,
+                             update-points=N|auto: the fewest new reference
+                             points of a live update a worker thread takes,
+                             0: none)
       --pipeline-stats       the driver's statistics of the main pass's pipeline
                              (registers, spills: VK_KHR_pipeline_executable_
                              properties) as pipeline_stats in --json

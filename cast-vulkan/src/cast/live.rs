@@ -193,7 +193,12 @@ impl Gpu {
             ref_capacity,
             tri_capacity,
             limit,
-            points_per_thread(self.info().kind),
+            match self.settings().update_points {
+                // Never: more points than any update has.
+                Some(0) => usize::MAX,
+                Some(n) => n,
+                None => points_per_thread(self.info().kind),
+            },
         );
         live.copy_gap = copy_gap(self.dev.scatters());
         self.state.live[precision.slot()] = Some(live);

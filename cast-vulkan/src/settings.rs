@@ -123,7 +123,7 @@ pub struct Settings {
     pub staging_chunk: u64,
     /// The fewest new reference points a live update hands to each kept
     /// worker thread (`update-points`; `None`: by the device's kind,
-    /// 512 beside a GPU, 8 192 on a CPU device; `0` never hands any).
+    /// 4 096 beside a GPU, 8 192 on a CPU device; `0` never hands any).
     pub update_points: Option<usize>,
 }
 

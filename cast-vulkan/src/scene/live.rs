@@ -874,16 +874,18 @@ impl Drop for PointWorkers {
     }
 }
 
-/// The fewest new reference points worth a kept worker thread (handing a
-/// chunk over and getting it back costs the work of some 60 points;
-/// bench/PERF.md): 512 beside a GPU, whose frame leaves the host's cores
-/// idle while an update is prepared; 8 192 on a CPU device (lavapipe),
-/// whose frame runs on those same cores.
+/// The fewest new reference points worth a kept worker thread: 4 096
+/// beside a GPU, whose frame leaves the host's cores idle while an update
+/// is prepared; 8 192 on a CPU device (lavapipe), whose frame runs on
+/// those same cores. A chunk's hand-over costs some 60 points' work on an
+/// idle machine, but waking a worker on a 16-core GPU host cost more: at
+/// 512, a `menger:5` volume's ~1 100 points went to three threads and its
+/// update took 0.56 ms against 0.43 at 4 096 (bench/PERF.md).
 pub(crate) fn points_per_thread(kind: crate::DeviceKind) -> usize {
     if kind == crate::DeviceKind::Cpu {
         8192
     } else {
-        512
+        4096
     }
 }
 
@@ -987,8 +989,9 @@ mod tests {
                 points_per_thread(k) < points_per_thread(DeviceKind::Cpu),
                 "{k:?}"
             );
-            // A chunk pays for its hand-over (~15 µs, ~60 points).
-            assert!(points_per_thread(k) >= 256, "{k:?}");
+            // A chunk pays for waking its worker: a small volume's
+            // points (~1 100 in `menger:5`) stay on the calling thread.
+            assert!(points_per_thread(k) >= 2048, "{k:?}");
         }
     }
 

@@ -289,24 +289,28 @@ impl ClassifiedGrid {
     /// Classifies the stock (structure 0): its outside is outside, its
     /// surface cells keep the stock's triangles, its interior is inside.
     pub fn new(scene: &Scene, shape: GridShape) -> Self {
-        let n = shape.cell_count();
+        let vc = classify_volume(&shape, scene, 0);
+        // The stock's box is the grid (the usual fit): the same cells in
+        // the same order, its classes the grid's (surface where its pairs
+        // are, as set below); else its classes placed in an outside grid.
+        let fits = vc.lo == [0; 3] && vc.size == shape.dims;
         let mut g = Self {
             shape,
-            classes: vec![Class::Outside; n],
+            classes: if fits {
+                Vec::new()
+            } else {
+                vec![Class::Outside; shape.cell_count()]
+            },
             refs: Refs::Lists(Vec::new()),
             ref_count: 0,
             volumes: 1,
             tops: vec![shape.dims[2]; (shape.dims[0] * shape.dims[1]) as usize],
             overlapping: Vec::new(),
         };
-        let vc = classify_volume(&shape, scene, 0);
         if vc.overlaps_itself {
             g.overlapping.push(0);
         }
-        if vc.lo == [0; 3] && vc.size == shape.dims {
-            // The stock's box is the grid (the usual fit): the same cells
-            // in the same order, its classes the grid's (surface where its
-            // pairs are, as set below).
+        if fits {
             g.classes = vc.classes;
         } else {
             for (l, &c) in vc.classes.iter().enumerate() {

@@ -880,7 +880,6 @@ impl<S: Real> FlatGrid<S> {
         let mut ref_tris = vec![0u32; total];
         let mut ref_points = vec![[S::ZERO; 3]; total];
         let pieces = pieces(&starts, &mut ref_tris, &mut ref_points);
-        drop(base);
         pieces.into_par_iter().for_each(|(part, tris, pts)| {
             let mut k = 0;
             for &c in &order[part] {

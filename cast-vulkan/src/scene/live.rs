@@ -1244,13 +1244,8 @@ mod tests {
     /// long enough, and freed neighbours always merge.
     #[test]
     fn consolidating_by_tree_steps_equals_building_the_trees_again() {
-        let mut seed = 0x2545_f491_u32;
-        let mut next = || {
-            seed ^= seed << 13;
-            seed ^= seed >> 17;
-            seed ^= seed << 5;
-            seed
-        };
+        let mut r = grid::rng::SplitMix64::new(0x2545_f491);
+        let mut next = || r.next_u64() as u32;
         for round in 0..40 {
             // A fragmented pool: many tree ranges, some listed ranges
             // beside them, between them and next to each other.

@@ -34,6 +34,32 @@ pub(crate) struct PipelineKey {
     pub(crate) workgroup: [u32; 2],
 }
 
+/// A pipeline a building thread ([`Pipelines::prefetch`]) makes: empty
+/// until it is made (or failed).
+#[derive(Default)]
+struct Building {
+    made: std::sync::Mutex<Option<Result<vk::Pipeline, VkError>>>,
+    ready: std::sync::Condvar,
+}
+
+impl Building {
+    fn put(&self, r: Result<vk::Pipeline, VkError>) {
+        *self.made.lock().unwrap_or_else(|e| e.into_inner()) = Some(r);
+        self.ready.notify_all();
+    }
+
+    /// Waits for the pipeline.
+    fn take(&self) -> Result<vk::Pipeline, VkError> {
+        let mut m = self.made.lock().unwrap_or_else(|e| e.into_inner());
+        loop {
+            if let Some(r) = m.take() {
+                return r;
+            }
+            m = self.ready.wait(m).unwrap_or_else(|e| e.into_inner());
+        }
+    }
+}
+
 /// The design query's objects (`Pipelines::design`).
 #[derive(Clone, Copy, Default)]
 pub(crate) struct DesignPipeline {
@@ -73,6 +99,11 @@ pub(crate) struct Pipelines {
     walk_pool: vk::DescriptorPool,
     walk_sets: Vec<vk::DescriptorSet>,
     pipelines: HashMap<PipelineKey, vk::Pipeline>,
+    /// Pipelines being built on threads of their own ([`Self::prefetch`]),
+    /// taken into `pipelines` when first used.
+    pending: HashMap<PipelineKey, Arc<Building>>,
+    /// The threads building them.
+    builders: Vec<std::thread::JoinHandle<()>>,
     /// The live updates' scatter (`scatter.comp`): its layout (push
     /// constants only) and pipeline, made on first use.
     scatter: Option<Scatter>,
@@ -96,6 +127,8 @@ impl Pipelines {
             walk_pool: vk::DescriptorPool::null(),
             walk_sets: Vec::new(),
             pipelines: HashMap::new(),
+            pending: HashMap::new(),
+            builders: Vec::new(),
             scatter: None,
             design: None,
             reloaded: HashMap::new(),
@@ -272,6 +305,7 @@ impl Pipelines {
             let text = crate::shaders::flatten_from_disk(dir, root)?;
             fresh.insert(root.to_string(), text);
         }
+        self.settle()?;
         // Compile everything first: a broken edit leaves the old pipelines.
         let mut compiled = HashMap::new();
         for key in self.pipelines.keys() {
@@ -362,7 +396,14 @@ impl Pipelines {
         Ok(out)
     }
 
-    /// The pipeline for `key`, built on first use.
+    /// The pipelines built so far or being built (the casters', not the
+    /// scatter's or the design query's).
+    pub(crate) fn built(&self) -> usize {
+        self.pipelines.len() + self.pending.len()
+    }
+
+    /// The pipeline for `key`, built on first use (or taken from its
+    /// building [`Self::prefetch`] started).
     pub(crate) fn pipeline(
         &mut self,
         dev: &Device,
@@ -372,80 +413,184 @@ impl Pipelines {
         if let Some(p) = self.pipelines.get(&key) {
             return Ok(*p);
         }
-        // A compiled variant spares run-time compilation; one that is not
-        // built (an instrumented build with Möller–Trumbore) or reloaded
-        // sources are compiled here.
+        let p = match self.pending.remove(&key) {
+            Some(b) => b.take()?,
+            None => {
+                let words = self.words_of(&key)?;
+                self.make_pipeline(&words, key.workgroup)?
+            }
+        };
+        self.pipelines.insert(key, p);
+        Ok(p)
+    }
+
+    /// Starts building the pipelines for `keys` not built yet, one after
+    /// another in that order on a thread of their own (one thread: the
+    /// first is ready soonest, and a machine of few cores keeps one for
+    /// the caller), and returns: the device is free for other work
+    /// (uploads, frames) meanwhile, and [`Self::pipeline`] waits for a
+    /// building only when that pipeline is wanted. Vulkan allows
+    /// pipelines to be created concurrently with other work on a device
+    /// (no pipeline cache is shared).
+    pub(crate) fn prefetch(&mut self, dev: &Device, keys: &[PipelineKey]) -> Result<(), VkError> {
+        dev.check()?;
+        let mut work = Vec::new();
+        let mut batch = Vec::new();
+        for k in keys {
+            if self.pipelines.contains_key(k) || self.pending.contains_key(k) {
+                continue;
+            }
+            let b = Arc::new(Building::default());
+            work.push((self.words_of(k)?, k.workgroup, b.clone()));
+            self.pending.insert(*k, b);
+            batch.push(*k);
+        }
+        if work.is_empty() {
+            return Ok(());
+        }
+        let (d, layout, capture) = (
+            self.shared.device.clone(),
+            self.pipeline_layout,
+            self.capture,
+        );
+        let builder = std::thread::Builder::new()
+            .name("pipelines".into())
+            .spawn(move || {
+                for (words, wg, b) in work {
+                    let made = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                        make_pipeline(&d, layout, capture, &words, wg)
+                    }));
+                    b.put(made.unwrap_or_else(|_| {
+                        Err(VkError::Shader("building a pipeline panicked".into()))
+                    }));
+                }
+            });
+        match builder {
+            Ok(h) => {
+                self.builders.push(h);
+                Ok(())
+            }
+            Err(e) => {
+                // Nothing builds them: built on use instead.
+                for k in batch {
+                    self.pending.remove(&k);
+                }
+                Err(VkError::Shader(format!("a thread to build pipelines: {e}")))
+            }
+        }
+    }
+
+    /// Waits for every building [`Self::prefetch`] started; the first
+    /// failure is returned (the others' pipelines are kept).
+    fn settle(&mut self) -> Result<(), VkError> {
+        let mut first_err = None;
+        for (k, b) in std::mem::take(&mut self.pending) {
+            match b.take() {
+                Ok(p) => {
+                    self.pipelines.insert(k, p);
+                }
+                Err(e) => {
+                    first_err.get_or_insert(e);
+                }
+            }
+        }
+        for h in self.builders.drain(..) {
+            let _ = h.join();
+        }
+        first_err.map_or(Ok(()), Err)
+    }
+
+    /// The SPIR-V of `key`: a compiled variant spares run-time
+    /// compilation; one that is not built (an instrumented build with
+    /// Möller–Trumbore) or reloaded sources are compiled here.
+    fn words_of(&self, key: &PipelineKey) -> Result<Vec<u32>, VkError> {
         let v = key.variant;
-        let words = match (
+        match (
             self.reloaded.get(v.root()),
             crate::shaders::compiled(&v, key.precision),
         ) {
-            (None, Some(c)) => crate::shaders::words(c.spirv)?,
+            (None, Some(c)) => crate::shaders::words(c.spirv),
             (src, _) => {
                 let text = match src {
                     Some(t) => t.as_str(),
                     None => crate::shaders::embedded_source(v.root())
                         .ok_or_else(|| VkError::Shader(format!("no source {}", v.root())))?,
                 };
-                crate::shaders::compile(text, &defines(&v, key.precision))?
+                crate::shaders::compile(text, &defines(&v, key.precision))
             }
-        };
-        let p = self.make_pipeline(&words, key.workgroup)?;
-        self.pipelines.insert(key, p);
-        Ok(p)
+        }
     }
 
-    fn make_pipeline(&mut self, words: &[u32], wg: [u32; 2]) -> Result<vk::Pipeline, VkError> {
-        let d = &self.shared.device;
-        // SAFETY: valid SPIR-V from glslang; create infos outlive the calls.
-        unsafe {
-            let module = call(
-                "vkCreateShaderModule",
-                d.create_shader_module(&vk::ShaderModuleCreateInfo::default().code(words), None),
-            )?;
-            let entries = [
-                vk::SpecializationMapEntry::default()
-                    .constant_id(0)
-                    .offset(0)
-                    .size(4),
-                vk::SpecializationMapEntry::default()
-                    .constant_id(1)
-                    .offset(4)
-                    .size(4),
-            ];
-            let data: Vec<u8> = bytemuck::cast_slice(&wg).to_vec();
-            let spec = vk::SpecializationInfo::default()
-                .map_entries(&entries)
-                .data(&data);
-            let stage = vk::PipelineShaderStageCreateInfo::default()
-                .stage(vk::ShaderStageFlags::COMPUTE)
-                .module(module)
-                .name(c"main")
-                .specialization_info(&spec);
-            let flags = if self.capture {
-                vk::PipelineCreateFlags::CAPTURE_STATISTICS_KHR
-            } else {
-                vk::PipelineCreateFlags::empty()
-            };
-            let info = [vk::ComputePipelineCreateInfo::default()
-                .flags(flags)
-                .stage(stage)
-                .layout(self.pipeline_layout)];
-            let res = d.create_compute_pipelines(vk::PipelineCache::null(), &info, None);
-            d.destroy_shader_module(module, None);
-            match res {
-                Ok(p) => Ok(p[0]),
-                Err((_, r)) => Err(VkError::Call {
-                    what: "vkCreateComputePipelines",
-                    result: r,
-                }),
-            }
+    fn make_pipeline(&self, words: &[u32], wg: [u32; 2]) -> Result<vk::Pipeline, VkError> {
+        make_pipeline(
+            &self.shared.device,
+            self.pipeline_layout,
+            self.capture,
+            words,
+            wg,
+        )
+    }
+}
+
+/// A compute pipeline of `words` with work-group size `wg` in `layout`
+/// (`capture`: with its statistics).
+fn make_pipeline(
+    d: &ash::Device,
+    layout: vk::PipelineLayout,
+    capture: bool,
+    words: &[u32],
+    wg: [u32; 2],
+) -> Result<vk::Pipeline, VkError> {
+    // SAFETY: valid SPIR-V from glslang; create infos outlive the calls.
+    unsafe {
+        let module = call(
+            "vkCreateShaderModule",
+            d.create_shader_module(&vk::ShaderModuleCreateInfo::default().code(words), None),
+        )?;
+        let entries = [
+            vk::SpecializationMapEntry::default()
+                .constant_id(0)
+                .offset(0)
+                .size(4),
+            vk::SpecializationMapEntry::default()
+                .constant_id(1)
+                .offset(4)
+                .size(4),
+        ];
+        let data: Vec<u8> = bytemuck::cast_slice(&wg).to_vec();
+        let spec = vk::SpecializationInfo::default()
+            .map_entries(&entries)
+            .data(&data);
+        let stage = vk::PipelineShaderStageCreateInfo::default()
+            .stage(vk::ShaderStageFlags::COMPUTE)
+            .module(module)
+            .name(c"main")
+            .specialization_info(&spec);
+        let flags = if capture {
+            vk::PipelineCreateFlags::CAPTURE_STATISTICS_KHR
+        } else {
+            vk::PipelineCreateFlags::empty()
+        };
+        let info = [vk::ComputePipelineCreateInfo::default()
+            .flags(flags)
+            .stage(stage)
+            .layout(layout)];
+        let res = d.create_compute_pipelines(vk::PipelineCache::null(), &info, None);
+        d.destroy_shader_module(module, None);
+        match res {
+            Ok(p) => Ok(p[0]),
+            Err((_, r)) => Err(VkError::Call {
+                what: "vkCreateComputePipelines",
+                result: r,
+            }),
         }
     }
 }
 
 impl Drop for Pipelines {
     fn drop(&mut self) {
+        // Buildings still running finish before their layout goes.
+        let _ = self.settle();
         let d = &self.shared.device;
         // SAFETY: the owner waited for the device; child objects first.
         unsafe {

@@ -394,3 +394,42 @@ fn the_adaptive_builds_f32_ray_is_the_f64_ray_rounded() {
     }
     clean(&g);
 }
+
+/// `Gpu::warm` before any scene is uploaded builds every pipeline the
+/// first frame takes: that frame, kept on the device or read back, builds
+/// none (the driver's compilation moved out of the first picture).
+#[test]
+fn warmed_pipelines_are_every_pipeline_a_first_frame_takes() {
+    let scene = generate("menger:2").unwrap();
+    let cam = common::sized(48, 36);
+    let cases = [
+        ("vk-single", "f32", true),
+        ("vk-single", "f32", false),
+        ("vk-single", "f64", true),
+        ("vk-single", "adaptive", true),
+        ("vk-single", "adaptive", false),
+        ("vk-packet", "f32", true),
+        ("vk-cell", "f64", false),
+        ("vk-gradient", "f32", true),
+    ];
+    for (caster, mode, on_device) in cases {
+        let what = format!("{caster} {mode} (on the device: {on_device})");
+        let mode: PrecisionMode = mode.parse().unwrap();
+        let mut g = gpu(&Settings::default());
+        assert_eq!(g.pipelines_built(), 0, "{what}");
+        let warmed = g.warm(caster, mode, on_device).unwrap();
+        assert!(warmed > 0, "{what}: nothing built");
+        assert_eq!(g.pipelines_built(), warmed, "{what}");
+        upload(&mut g, &scene, None);
+        if on_device {
+            g.cast_on_device(caster, mode, &cam).unwrap();
+        } else {
+            g.cast(caster, mode, &cam).unwrap();
+        }
+        assert_eq!(
+            g.pipelines_built(),
+            warmed,
+            "{what}: the first frame built pipelines warm did not"
+        );
+    }
+}

@@ -261,14 +261,23 @@ pub fn run_as(argv: &[String], output: Output) -> Result<()> {
     let Some(mut req) = parse(argv, output)? else {
         return Ok(());
     };
-    // One device for a picture: it opens while the scene loads and builds
-    // (the driver's start and the device's creation are a share of the
-    // first picture).
+    // One device for a picture: it opens, and starts building the
+    // pipelines of the first frame, while the scene loads and builds (the
+    // driver's start, the device's creation and the shaders' compilation
+    // are a share of the first picture).
     let plain = !req.a.has("animate") && !req.a.has("goto") && req.devices.is_none();
     let mut opening = Opening(match &req.vk {
         Some(settings) if plain => {
             let settings = settings.clone();
-            Some(std::thread::spawn(move || cast_vulkan::Gpu::new(&settings)))
+            let (caster, mode) = (req.caster.clone(), req.mode);
+            let on_device = req.a.has("no-readback");
+            Some(std::thread::spawn(move || {
+                let t = Instant::now();
+                let mut gpu = cast_vulkan::Gpu::new(&settings)?;
+                // A failure here is the first frame's to report.
+                let _ = gpu.warm(&caster, mode, on_device);
+                Ok((gpu, ms(t)))
+            }))
         }
         _ => None,
     });
@@ -285,7 +294,7 @@ pub fn run_as(argv: &[String], output: Output) -> Result<()> {
             cast_on_devices(&req, &built, settings, list, &view.camera)?
         }
         (Some(settings), None) => {
-            let mut gpu = opening
+            let (mut gpu, opened) = opening
                 .0
                 .take()
                 .context("a device opened")?
@@ -294,7 +303,9 @@ pub fn run_as(argv: &[String], output: Output) -> Result<()> {
             // What the scene changed (adaptive beyond f32's reach: f64);
             // the device and validation stay as opened.
             *gpu.settings_mut() = settings.clone();
-            cast_on_device(&req, &view, &built, gpu)?
+            let mut f = cast_on_device(&req, &view, &built, gpu)?;
+            f.opened = Some(opened);
+            f
         }
         (None, _) => cast_on_cpu(&req, &view, &built)?,
     };
@@ -304,7 +315,9 @@ pub fn run_as(argv: &[String], output: Output) -> Result<()> {
 /// A device opening on its own thread; dropped unused (bad input, a
 /// failed build), it is waited for, so that the process never exits while
 /// the driver starts.
-struct Opening(Option<std::thread::JoinHandle<Result<cast_vulkan::Gpu, cast_vulkan::VkError>>>);
+struct Opening(
+    Option<std::thread::JoinHandle<Result<(cast_vulkan::Gpu, f64), cast_vulkan::VkError>>>,
+);
 
 impl Drop for Opening {
     fn drop(&mut self) {
@@ -937,6 +950,10 @@ struct Frames {
     /// From the command's start to the end of its first frame (cast, and
     /// read back unless `--no-readback`), ms: the wait for a first picture.
     picture_ms: Option<f64>,
+    /// The device's opening, ms, on its own thread while the scene built
+    /// (the first frame's pipelines then build on threads of their own,
+    /// `Gpu::warm`).
+    opened: Option<f64>,
     overflow_recast: Option<usize>,
     parts: Option<usize>,
     steady: Option<(f64, f64)>,
@@ -1368,6 +1385,9 @@ fn summary_json(
     // Past the macro's recursion limit in the list above.
     v["stock_ms"] = serde_json::json!(built.stock_ms);
     v["picture_ms"] = serde_json::json!(f.picture_ms);
+    if let Some(open_ms) = f.opened {
+        v["open_ms"] = serde_json::json!(open_ms);
+    }
     v
 }
 

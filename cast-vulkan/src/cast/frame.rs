@@ -85,11 +85,7 @@ impl Gpu {
         listing: Listing,
     ) -> Result<(vk::Pipeline, [u32; 2]), VkError> {
         let wg = self.settings.workgroup;
-        let key = PipelineKey {
-            variant: self.with_test(info, variant, precision),
-            precision,
-            workgroup: wg,
-        };
+        let key = self.key_of(info, variant, precision);
         let pipeline = self.pipes.pipeline(&self.dev, key)?;
         if precision == Precision::F64 {
             self.write_params::<f64>(camera, listing, part);

@@ -73,17 +73,7 @@ impl Gpu {
             // The frame's three lists, or the walk's three with their heads.
             (COLLECT_HEADER + 3 * u64::from(LIST_HEAD + cap)) * 4,
         )?;
-        let ballot = self.settings.ballot && self.info().subgroup_ballot;
-        let key = PipelineKey {
-            variant: Variant::of(if ballot {
-                Program::CollectBallot
-            } else {
-                Program::Collect
-            }),
-            precision: Precision::F32,
-            workgroup: self.settings.workgroup,
-        };
-        let collector = self.pipes.pipeline(&self.dev, key)?;
+        let collector = self.pipes.pipeline(&self.dev, self.collector_key())?;
         if several {
             let mut fr =
                 self.walk_parts_on_device(&info, first, camera, collector, cap, t0, between)?;
@@ -179,6 +169,21 @@ impl Gpu {
         Ok(fr)
     }
 
+    /// The collection's pipeline: with subgroup ballots where the device
+    /// has them and the settings allow it.
+    pub(super) fn collector_key(&self) -> PipelineKey {
+        let ballot = self.settings.ballot && self.info().subgroup_ballot;
+        PipelineKey {
+            variant: Variant::of(if ballot {
+                Program::CollectBallot
+            } else {
+                Program::Collect
+            }),
+            precision: Precision::F32,
+            workgroup: self.settings.workgroup,
+        }
+    }
+
     /// [`Gpu::cast_on_device`] through the host's lists.
     pub(super) fn device_frame_by_host(
         &mut self,
@@ -248,15 +253,8 @@ impl Gpu {
         let over_at = header;
         let pending_at = [header + LIST_HEAD + cap, header + 2 * (LIST_HEAD + cap)];
         let pipeline = |g: &mut Self, variant| {
-            let variant = g.with_test(info, variant, precision);
-            g.pipes.pipeline(
-                &g.dev,
-                PipelineKey {
-                    variant,
-                    precision,
-                    workgroup: wg,
-                },
-            )
+            let key = g.key_of(info, variant, precision);
+            g.pipes.pipeline(&g.dev, key)
         };
         let first_pass = pipeline(self, info.variant)?;
         let list_pass = pipeline(self, info.list_variant())?;

@@ -50,6 +50,95 @@ impl Gpu {
         })
     }
 
+    /// Starts building the pipelines the first frame of caster `name` in
+    /// `mode` over an in-core scene takes (kept on the device:
+    /// `on_device`, as [`Gpu::cast_on_device`]; else as [`Gpu::cast`]): a
+    /// program that opens the device while it builds the scene calls it
+    /// there, so that the driver's compilation (tens to hundreds of
+    /// milliseconds on a cold shader cache) leaves the first frame. It
+    /// returns at once: the pipelines are built on
+    /// threads of their own while the device does other work (uploads),
+    /// and a pass waits only for its own pipeline. They are, in this
+    /// order, the first pass's, the collection's where kept on the device,
+    /// the recast's in f64 where adaptive and the first pass's large
+    /// per-ray buffers' twin (a deep ray overflows). A precision the device lacks is skipped (the frame reports
+    /// it). Returns how many pipelines it started building.
+    pub fn warm(
+        &mut self,
+        name: &str,
+        mode: impl Into<PrecisionMode>,
+        on_device: bool,
+    ) -> Result<usize, VkError> {
+        let mode = mode.into();
+        self.dev.check()?;
+        let info = *find(name).ok_or_else(|| VkError::UnknownCaster(name.into()))?;
+        if name == "vk-selftest"
+            || (mode == PrecisionMode::Adaptive && !info.adaptive)
+            || (mode.needs().contains(&Precision::F64) && !self.dev.float64)
+        {
+            return Ok(0);
+        }
+        // One in-core part, f32 resolving the grid: the common scene.
+        let one = SceneSummary {
+            parts: 1,
+            share: false,
+            live: false,
+            shape: [0; 7],
+            f32_resolves: true,
+        };
+        let mut scenes = [None, None];
+        for &p in mode.needs() {
+            scenes[p.slot()] = Some(one);
+        }
+        let plan = crate::plan::frame(&FrameInput {
+            caster: info,
+            mode,
+            subset: false,
+            scenes,
+            device_joins: self.dev.joined,
+            settings_joined: self.settings.joined,
+            adaptive_mode: self.settings.adaptive,
+        });
+        // In the order a frame wants them.
+        let mut keys = vec![self.key_of(&plan.caster, plan.caster.variant, plan.first)];
+        if on_device {
+            keys.push(self.collector_key());
+        }
+        if plan.adaptive {
+            // Uncertain rays: a menger-like scene always has some.
+            keys.push(self.key_of(&plan.caster, plan.caster.list_variant(), Precision::F64));
+        }
+        if let Some(big) = plan.caster.big {
+            // Deep rays (a pocket's many walls) overflow the per-ray
+            // buffers.
+            keys.push(self.key_of(&plan.caster, big, plan.first));
+        }
+        let before = self.pipes.built();
+        self.pipes.prefetch(&self.dev, &keys)?;
+        Ok(self.pipes.built() - before)
+    }
+
+    /// The pipeline of `variant` of `info` in `precision` with the
+    /// settings' triangle test and work-group size.
+    pub(super) fn key_of(
+        &self,
+        info: &CasterInfo,
+        variant: Variant,
+        precision: Precision,
+    ) -> PipelineKey {
+        PipelineKey {
+            variant: self.with_test(info, variant, precision),
+            precision,
+            workgroup: self.settings.workgroup,
+        }
+    }
+
+    /// The pipelines built so far or being built (the casters' passes
+    /// and collections).
+    pub fn pipelines_built(&self) -> usize {
+        self.pipes.built()
+    }
+
     /// Whether the instrumented build times its rays by the subgroup clock
     /// (`VK_KHR_shader_clock`; [`Gpu::cast_stats`]'s last counters).
     pub fn shader_clock(&self) -> bool {

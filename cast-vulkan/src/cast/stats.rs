@@ -114,11 +114,7 @@ impl Gpu {
         }
         let plan = self.plan(&info, mode, false);
         let (info, precision) = (plan.caster, plan.first);
-        let key = PipelineKey {
-            variant: self.with_test(&info, info.variant, precision),
-            precision,
-            workgroup: self.settings.workgroup,
-        };
+        let key = self.key_of(&info, info.variant, precision);
         self.pipes.statistics_of(&self.dev, key)
     }
 }

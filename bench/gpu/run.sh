@@ -278,7 +278,7 @@ for row in rows:
 first = [row for row in rows if row["label"].endswith(" first")]
 if first:
     print()
-    print(f"{'first picture':<34} {'load':>6} {'classify':>8} {'(stock)':>7} {'flatten':>8} {'upload':>7} {'frame':>7} {'sum ms':>7} {'picture':>8} {'process':>8} {'peak GiB':>8}")
+    print(f"{'first picture':<34} {'load':>6} {'classify':>8} {'(stock)':>7} {'flatten':>8} {'upload':>7} {'frame':>7} {'sum ms':>7} {'open':>5} {'picture':>8} {'process':>8} {'peak GiB':>8}")
 for row in first:
     r = row["r"]
     if "error" in r:
@@ -287,7 +287,8 @@ for row in first:
     rss = (r.get("peak_rss_bytes") or 0) / 2**30
     stock = f"{r['stock_ms']:7.0f}" if r.get("stock_ms") is not None else f"{'-':>7}"
     picture = f"{r['picture_ms']:8.0f}" if r.get("picture_ms") is not None else f"{'-':>8}"
-    print(f"{row['label']:<34} {parts[0]:6.0f} {parts[1]:8.0f} {stock} {parts[2]:8.0f} {parts[3]:7.0f} {parts[4]:7.2f} {sum(parts):7.0f} {picture} {row['wall_ms']:8d} {rss:8.2f}")
+    warm = f"{r['open_ms']:.0f}" if r.get("open_ms") is not None else "-"
+    print(f"{row['label']:<34} {parts[0]:6.0f} {parts[1]:8.0f} {stock} {parts[2]:8.0f} {parts[3]:7.0f} {parts[4]:7.2f} {sum(parts):7.0f} {warm:>5} {picture} {row['wall_ms']:8d} {rss:8.2f}")
 for row in rows:
     t = row["r"].get("truth")
     if t:

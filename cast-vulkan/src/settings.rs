@@ -1,7 +1,7 @@
 //! The driver's key/value settings (the thesis's driver options):
 //! `precision`, `workgroup`, `caster`, `device`, `memory-budget`,
 //! `triangle-test`, `validation`, `list-spread`, `adaptive`, `ballot`,
-//! `joined`, `scatter`, `staging-chunk`, `update-points`.
+//! `joined`, `scatter`, `staging-chunk`, `host-writes`, `update-points`.
 
 use crate::abi::{Adaptive, Program, Variant};
 use crate::VkError;
@@ -121,6 +121,11 @@ pub struct Settings {
     /// a scene buffer is uploaded (`staging-chunk`, default 64 MiB): the
     /// staging buffer's size.
     pub staging_chunk: u64,
+    /// A scene buffer whose device-local memory the host can write
+    /// (`host-writes`; a CPU device's, an integrated GPU's, coherent) is
+    /// written in place on several threads; off: through staging copies,
+    /// as on a discrete GPU (where device-local memory is not the host's).
+    pub host_writes: bool,
     /// The fewest new reference points a live update hands to each kept
     /// worker thread (`update-points`; `None`: by the device's kind,
     /// 4 096 beside a GPU, 8 192 on a CPU device; `0` never hands any).
@@ -144,6 +149,7 @@ impl Default for Settings {
             joined: true,
             scatter: None,
             staging_chunk: DEFAULT_STAGING_CHUNK,
+            host_writes: true,
             update_points: None,
         }
     }
@@ -166,6 +172,7 @@ impl Settings {
         "joined",
         "scatter",
         "staging-chunk",
+        "host-writes",
         "update-points",
     ];
 
@@ -174,7 +181,7 @@ impl Settings {
     /// `memory-budget=BYTES`, `max-binding=BYTES`, `triangle-test=watertight|moller-trumbore`,
     /// `validation=on|off`, `list-spread=1|2|4|8|16|32`,
     /// `adaptive=inline|recast`, `ballot=on|off`, `joined=on|off`,
-    /// `update-points=N|auto`,
+    /// `staging-chunk=BYTES`, `host-writes=on|off`, `update-points=N|auto`,
     /// `scatter=on|off|auto`.
     pub fn set(&mut self, key: &str, value: &str) -> Result<(), VkError> {
         let bad = |what: &str| Err(VkError::Setting(format!("{key}={value}: {what}")));
@@ -220,7 +227,7 @@ impl Settings {
                 }
             }
             "scatter" if value == "auto" => self.scatter = None,
-            "validation" | "ballot" | "joined" | "scatter" => {
+            "validation" | "ballot" | "joined" | "scatter" | "host-writes" => {
                 let on = match value {
                     "on" | "true" | "1" => true,
                     "off" | "false" | "0" => false,
@@ -232,6 +239,8 @@ impl Settings {
                     self.joined = on;
                 } else if key == "scatter" {
                     self.scatter = Some(on);
+                } else if key == "host-writes" {
+                    self.host_writes = on;
                 } else {
                     self.validation = on;
                 }

@@ -602,25 +602,42 @@ fn pipeline_statistics_are_the_pipelines_a_cast_uses() {
     clean(&parts);
 }
 
-/// A scene uploaded through staging copies of 4 KiB (`staging-chunk`) is
-/// the scene uploaded in one copy a buffer: each piece lands at its offset,
-/// so both precisions' frames are bitwise the same.
+/// A scene uploaded through staging copies of 4 KiB (`staging-chunk`,
+/// `host-writes=off`: staged even where the host could write the device's
+/// memory) is the scene uploaded in one copy a buffer and the scene the
+/// host wrote in place (`host-writes=on`, where the device's memory is the
+/// host's, as lavapipe's): each piece lands at its offset, so both
+/// precisions' frames are bitwise the same.
 #[test]
-fn uploads_in_small_staging_copies_cast_the_same_frames() {
+fn uploads_in_small_staging_copies_and_written_in_place_cast_the_same_frames() {
     let scene = generate("menger:3").unwrap();
     let cg = classified(&scene);
     let c = camera(48, 36);
-    let mut whole = gpu();
-    upload_both(&mut whole, &scene, &cg);
+    let staged = |chunk: &str| {
+        let mut s = settings();
+        s.set("host-writes", "off").unwrap();
+        s.set("staging-chunk", chunk).unwrap();
+        let mut g = common::gpu(&s);
+        upload_both(&mut g, &scene, &cg);
+        g
+    };
+    let mut whole = staged("67108864");
+    let mut pieces = staged("4096");
     let mut s = settings();
-    s.set("staging-chunk", "4096").unwrap();
-    let mut pieces = common::gpu(&s);
-    upload_both(&mut pieces, &scene, &cg);
+    s.set("host-writes", "on").unwrap();
+    let mut written = common::gpu(&s);
+    upload_both(&mut written, &scene, &cg);
     for p in [Precision::F32, Precision::F64] {
         let a = whole.cast("vk-single", p, &c).unwrap().hits;
         let b = pieces.cast("vk-single", p, &c).unwrap().hits;
+        let w = written.cast("vk-single", p, &c).unwrap().hits;
         assert!(a.hit_count() > 0);
-        assert_eq!(a, b, "{p}");
+        assert_eq!(a, b, "{p}: staged in pieces");
+        assert_eq!(a, w, "{p}: written in place");
+    }
+    for g in [&whole, &pieces, &written] {
+        clean(g);
     }
     assert!(s.clone().set("staging-chunk", "4095").is_err());
+    assert!(s.clone().set("host-writes", "sometimes").is_err());
 }

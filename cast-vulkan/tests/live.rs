@@ -43,13 +43,15 @@ fn volume_by_volume_updates_cast_what_a_full_upload_casts() {
 }
 
 /// A scene uploaded in 64 KiB chunks (the kept staging buffer's least
-/// size): the two staging buffers take turns and either may be kept, to
-/// carry the updates after, scattered where the device scatters (a
-/// scatter reads its staging buffer by address, so both are made for it).
+/// size; staged even where the host could write the device's memory):
+/// the two staging buffers take turns and either may be kept, to carry
+/// the updates after, scattered where the device scatters (a scatter
+/// reads its staging buffer by address, so both are made for it).
 #[test]
 fn updates_after_a_chunked_upload_cast_what_a_full_upload_casts() {
     let mut s = Settings {
         scatter: Some(true),
+        host_writes: false,
         ..settings()
     };
     s.set("staging-chunk", "65536").unwrap();

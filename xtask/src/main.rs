@@ -140,6 +140,8 @@ commands:
                              scatter=on|off|auto: a live update in one
                              dispatch, auto: beside a GPU, staging-chunk=BYTES:
                              the most one staging copy of an upload carries,
+                             host-writes=on|off: uploads written in place
+                             where the device's memory is the host's,
                              update-points=N|auto: the fewest new reference
                              points of a live update a worker thread takes,
                              0: none)

@@ -37,6 +37,7 @@ impl Gpu {
                 device: settings.device.as_deref(),
                 present,
                 staging_chunk: settings.staging_chunk,
+                host_writes: settings.host_writes,
                 scatter: settings.scatter,
             },
         )?;

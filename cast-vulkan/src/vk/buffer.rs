@@ -132,6 +132,16 @@ impl Buffer {
             .map(|s| &s[..self.size as usize])
     }
 
+    /// Whether its memory is mapped and coherent: host writes need no
+    /// flush.
+    pub(crate) fn host_coherent(&self) -> bool {
+        self.alloc.as_ref().is_some_and(|a| {
+            a.mapped_ptr().is_some()
+                && a.memory_properties()
+                    .contains(vk::MemoryPropertyFlags::HOST_COHERENT)
+        })
+    }
+
     /// The mapped bytes of a host-visible buffer, to write.
     pub(crate) fn mapped_mut(&mut self) -> Option<&mut [u8]> {
         let n = self.size as usize;

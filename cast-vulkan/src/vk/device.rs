@@ -83,6 +83,8 @@ pub(crate) struct Request<'a> {
     pub(crate) present: bool,
     /// Bytes of one staged upload's submission.
     pub(crate) staging_chunk: u64,
+    /// Uploads written in place where device-local memory is the host's.
+    pub(crate) host_writes: bool,
     /// Deferred copies of many regions as one scatter dispatch (the
     /// default: beside a GPU with buffer addresses).
     pub(crate) scatter: Option<bool>,
@@ -125,6 +127,8 @@ pub(crate) struct Device {
     /// pipelines capture their statistics.
     pub(crate) exec_props: Option<ash::khr::pipeline_executable_properties::Device>,
     staging_chunk: u64,
+    /// [`Request::host_writes`].
+    host_writes: bool,
     /// The staging buffer kept between copies.
     staging: Option<Buffer>,
     /// The second staging buffer of chunked uploads, kept.
@@ -287,6 +291,7 @@ impl Device {
             joined,
             scatter,
             staging_chunk: want.staging_chunk.max(4),
+            host_writes: want.host_writes,
             staging: None,
             spare: None,
             deferred: None,
@@ -461,8 +466,12 @@ impl Device {
         write_parallel(b, bytes)
     }
 
-    /// A device-local storage buffer filled with `bytes` through a staging
-    /// buffer (device-local memory need not be host-visible on a GPU).
+    /// A device-local storage buffer filled with `bytes`: through a
+    /// staging buffer (device-local memory need not be host-visible on a
+    /// GPU), or where its memory is host-visible and coherent (a CPU
+    /// device, an integrated GPU) and [`Request::host_writes`] allows it,
+    /// written in place (the submission that first reads it makes the
+    /// host's writes visible to the device).
     pub(crate) fn upload(&mut self, name: &str, bytes: &[u8]) -> Result<Buffer, VkError> {
         self.upload_capacity(name, bytes, bytes.len() as u64)
     }
@@ -475,12 +484,15 @@ impl Device {
         bytes: &[u8],
         capacity: u64,
     ) -> Result<Buffer, VkError> {
-        let dst = self.buffer(
+        let mut dst = self.buffer(
             name,
             capacity.max(bytes.len() as u64),
             LIVE_USAGE,
             Memory::GpuOnly,
         )?;
+        if self.host_writes && dst.host_coherent() {
+            return write_parallel(&mut dst, bytes).map(|()| dst);
+        }
         self.copy_through_staging(bytes, dst.raw).map(|()| dst)
     }
 

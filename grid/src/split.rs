@@ -176,85 +176,79 @@ impl<S: Real> FlatGrid<S> {
             .expect("one part")
     }
 
-    /// The parts over the cell boxes `boxes`, in one pass over the grid's
-    /// cells in Morton order (the order keeps the references of cells a
+    /// The parts over the cell boxes `boxes`, each holding its cells in
+    /// the grid's Morton order (the order keeps the references of cells a
     /// ray visits in turn close together): `leaf_of` names the box of a
-    /// cell, if any.
+    /// cell, if any. One pass over the grid deals the cells to the boxes;
+    /// the parts are then built on every thread, each on its own.
     fn build_parts(
         &self,
         boxes: &[([u32; 3], [u32; 3])],
-        leaf_of: impl Fn([u32; 3]) -> Option<usize>,
+        leaf_of: impl Fn([u32; 3]) -> Option<usize> + Sync,
     ) -> Vec<Part<S>> {
+        use rayon::prelude::*;
         let dims = self.meta.dims;
-        struct Builder<S: Real> {
-            cells: Vec<CellRecord>,
-            occupancy: Occupancy,
-            ref_tris: Vec<u32>,
-            ref_points: Vec<[S; 3]>,
-            local: Vec<u32>,
-            triangles: Vec<TriRecord<S>>,
-        }
-        let mut builders: Vec<Builder<S>> = boxes
-            .iter()
-            .map(|&(lo, hi)| {
-                let n = [0, 1, 2].map(|k| (hi[k] - lo[k]) as usize);
-                Builder {
-                    cells: vec![CellRecord::default(); n[0] * n[1] * n[2]],
-                    occupancy: Occupancy::new(dims, &[], self.meta.occ_shift),
-                    ref_tris: Vec::new(),
-                    ref_points: Vec::new(),
-                    local: vec![u32::MAX; self.triangles.len()],
-                    triangles: Vec::new(),
-                }
-            })
-            .collect();
-        for c in crate::flat::morton_order(dims) {
-            let c = c as usize;
-            let cell = self.cells[c];
-            if cell.count == 0 {
-                continue;
-            }
-            let xyz = [
+        let xyz_of = |c: usize| {
+            [
                 (c % dims[0] as usize) as u32,
                 ((c / dims[0] as usize) % dims[1] as usize) as u32,
                 (c / (dims[0] as usize * dims[1] as usize)) as u32,
-            ];
-            let Some(k) = leaf_of(xyz) else {
+            ]
+        };
+        let mut lists: Vec<Vec<u32>> = vec![Vec::new(); boxes.len()];
+        for c in crate::flat::morton_order(dims) {
+            if self.cells[c as usize].count == 0 {
                 continue;
-            };
-            let (lo, hi) = boxes[k];
-            let b = &mut builders[k];
-            b.cells[Part::<S>::local(lo, hi, xyz)] = CellRecord {
-                first: b.ref_tris.len() as u32,
-                count: cell.count,
-            };
-            b.occupancy.mark(xyz);
-            for (&t, &p) in self.cell_tris(c).iter().zip(self.cell_points(c)) {
-                if b.local[t as usize] == u32::MAX {
-                    b.local[t as usize] = b.triangles.len() as u32;
-                    b.triangles.push(self.triangles[t as usize]);
-                }
-                b.ref_tris.push(b.local[t as usize]);
-                b.ref_points.push(p);
+            }
+            if let Some(k) = leaf_of(xyz_of(c as usize)) {
+                lists[k].push(c);
             }
         }
         boxes
-            .iter()
-            .zip(builders)
-            .map(|(&(lo, hi), b)| {
+            .par_iter()
+            .zip(lists)
+            .map(|(&(lo, hi), list)| {
+                let n = [0, 1, 2].map(|k| (hi[k] - lo[k]) as usize);
+                let mut cells = vec![CellRecord::default(); n[0] * n[1] * n[2]];
+                let mut occupancy = Occupancy::new(dims, &[], self.meta.occ_shift);
+                let refs: usize = list
+                    .iter()
+                    .map(|&c| self.cells[c as usize].count as usize)
+                    .sum();
+                let mut ref_tris = Vec::with_capacity(refs);
+                let mut ref_points = Vec::with_capacity(refs);
+                let mut local = vec![u32::MAX; self.triangles.len()];
+                let mut triangles = Vec::new();
+                for c in list {
+                    let c = c as usize;
+                    let xyz = xyz_of(c);
+                    cells[Part::<S>::local(lo, hi, xyz)] = CellRecord {
+                        first: ref_tris.len() as u32,
+                        count: self.cells[c].count,
+                    };
+                    occupancy.mark(xyz);
+                    for (&t, &p) in self.cell_tris(c).iter().zip(self.cell_points(c)) {
+                        if local[t as usize] == u32::MAX {
+                            local[t as usize] = triangles.len() as u32;
+                            triangles.push(self.triangles[t as usize]);
+                        }
+                        ref_tris.push(local[t as usize]);
+                        ref_points.push(p);
+                    }
+                }
                 let mut meta = self.meta;
-                meta.n_refs = b.ref_tris.len() as u32;
-                meta.n_triangles = b.triangles.len() as u32;
+                meta.n_refs = ref_tris.len() as u32;
+                meta.n_triangles = triangles.len() as u32;
                 Part {
                     lo,
                     hi,
                     flat: FlatGrid {
                         meta,
-                        cells: b.cells,
-                        ref_tris: b.ref_tris,
-                        ref_points: b.ref_points,
-                        triangles: b.triangles,
-                        occupancy: b.occupancy,
+                        cells,
+                        ref_tris,
+                        ref_points,
+                        triangles,
+                        occupancy,
                         pool: None,
                     },
                 }

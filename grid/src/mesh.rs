@@ -3,7 +3,9 @@
 
 use crate::error::MeshError;
 use glam::DVec3;
-use std::collections::HashMap;
+// FxHash: the keys are vertex ids and position bits, hashed millions of
+// times a job (SipHash's resistance to chosen keys buys nothing here).
+use rustc_hash::FxHashMap as HashMap;
 
 /// An indexed triangle mesh in f64.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -73,7 +75,7 @@ impl Mesh {
         let mut inserted = 0;
         // A triangle split on one edge may have another: a few passes.
         for _ in 0..8 {
-            let mut uses: HashMap<(u32, u32), u32> = HashMap::new();
+            let mut uses: HashMap<(u32, u32), u32> = HashMap::default();
             for t in &self.triangles {
                 for k in 0..3 {
                     let (a, b) = (t[k], t[(k + 1) % 3]);
@@ -221,7 +223,8 @@ impl Mesh {
     /// Merges vertices with bitwise identical positions (recovers the
     /// topology of triangle soups such as STL). Returns how many merged.
     pub fn weld(&mut self) -> usize {
-        let mut map: HashMap<[u64; 3], u32> = HashMap::with_capacity(self.positions.len());
+        let mut map: HashMap<[u64; 3], u32> =
+            HashMap::with_capacity_and_hasher(self.positions.len(), Default::default());
         let mut remap = Vec::with_capacity(self.positions.len());
         let mut out = Vec::with_capacity(self.positions.len());
         for p in &self.positions {
@@ -287,7 +290,7 @@ impl Mesh {
         // Edge use: key (lo, hi) -> (uses, forward uses).
         let edge_uses = |triangles: &[[u32; 3]]| {
             let mut edges: HashMap<(u32, u32), (u32, u32)> =
-                HashMap::with_capacity(triangles.len() * 3 / 2);
+                HashMap::with_capacity_and_hasher(triangles.len() * 3 / 2, Default::default());
             for t in triangles {
                 for k in 0..3 {
                     let (a, b) = (t[k], t[(k + 1) % 3]);

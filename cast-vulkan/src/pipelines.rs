@@ -99,7 +99,7 @@ pub(crate) struct Pipelines {
     walk_pool: vk::DescriptorPool,
     walk_sets: Vec<vk::DescriptorSet>,
     pipelines: HashMap<PipelineKey, vk::Pipeline>,
-    /// Pipelines being built on threads of their own ([`Self::prefetch`]),
+    /// Pipelines being built on a thread of their own ([`Self::prefetch`]),
     /// taken into `pipelines` when first used.
     pending: HashMap<PipelineKey, Arc<Building>>,
     /// The threads building them.

@@ -951,7 +951,7 @@ struct Frames {
     /// read back unless `--no-readback`), ms: the wait for a first picture.
     picture_ms: Option<f64>,
     /// The device's opening, ms, on its own thread while the scene built
-    /// (the first frame's pipelines then build on threads of their own,
+    /// (the first frame's pipelines then build on a thread of theirs,
     /// `Gpu::warm`).
     opened: Option<f64>,
     overflow_recast: Option<usize>,

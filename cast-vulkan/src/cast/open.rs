@@ -57,13 +57,14 @@ impl Gpu {
     /// program that opens the device while it builds the scene calls it
     /// there, so that the driver's compilation (tens to hundreds of
     /// milliseconds on a cold shader cache) leaves the first frame. It
-    /// returns at once: the pipelines are built on
-    /// threads of their own while the device does other work (uploads),
+    /// returns at once: the pipelines are built one after another on a
+    /// thread of their own while the device does other work (uploads),
     /// and a pass waits only for its own pipeline. They are, in this
     /// order, the first pass's, the collection's where kept on the device,
     /// the recast's in f64 where adaptive and the first pass's large
-    /// per-ray buffers' twin (a deep ray overflows). A precision the device lacks is skipped (the frame reports
-    /// it). Returns how many pipelines it started building.
+    /// per-ray buffers' twin (a deep ray overflows). A precision the
+    /// device lacks is skipped (the frame reports it). Returns how many
+    /// pipelines it started building.
     pub fn warm(
         &mut self,
         name: &str,

@@ -1237,11 +1237,9 @@ mod tests {
         assert_eq!(f.ranges(), vec![(0, 1000)]);
     }
 
-    /// Regression (first-fit scans of thousands of fragments made replays
-    /// slow): the indexed free ranges against a bitmap of the pool, over a
-    /// seeded sequence that fragments it — allocations never overlap and
-    /// stay inside the pool, an allocation fails only when no free run is
-    /// long enough, and freed neighbours always merge.
+    /// Few listed ranges merged into a large tree by a tree step each
+    /// (`consolidate`'s fast way) leave the ranges building the trees
+    /// again leaves, over seeded fragmented pools.
     #[test]
     fn consolidating_by_tree_steps_equals_building_the_trees_again() {
         let mut r = grid::rng::SplitMix64::new(0x2545_f491);
@@ -1289,6 +1287,11 @@ mod tests {
         }
     }
 
+    /// Regression (first-fit scans of thousands of fragments made replays
+    /// slow): the indexed free ranges against a bitmap of the pool, over a
+    /// seeded sequence that fragments it — allocations never overlap and
+    /// stay inside the pool, an allocation fails only when no free run is
+    /// long enough, and freed neighbours always merge.
     #[test]
     fn free_ranges_match_a_bitmap_of_the_pool_under_fragmentation() {
         const CAP: u32 = 4096;

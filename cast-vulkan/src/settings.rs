@@ -126,9 +126,10 @@ pub struct Settings {
     /// written in place on several threads; off: through staging copies,
     /// as on a discrete GPU (where device-local memory is not the host's).
     pub host_writes: bool,
-    /// The fewest new reference points a live update hands to each kept
-    /// worker thread (`update-points`; `None`: by the device's kind,
-    /// 4 096 beside a GPU, 8 192 on a CPU device; `0` never hands any).
+    /// The fewest references of a live update's changed cells (their
+    /// reference points) worth a task on another core (`update-points`;
+    /// `None`: by the device's kind, 4 096 beside a GPU, 8 192 on a CPU
+    /// device; `0`: the update on the calling thread alone).
     pub update_points: Option<usize>,
 }
 

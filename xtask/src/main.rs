@@ -142,9 +142,9 @@ commands:
                              the most one staging copy of an upload carries,
                              host-writes=on|off: uploads written in place
                              where the device's memory is the host's,
-                             update-points=N|auto: the fewest new reference
-                             points of a live update a worker thread takes,
-                             0: none)
+                             update-points=N|auto: the fewest references
+                             of a live update's cells worth a task on
+                             another core, 0: one thread)
       --pipeline-stats       the driver's statistics of the main pass's pipeline
                              (registers, spills: VK_KHR_pipeline_executable_
                              properties) as pipeline_stats in --json

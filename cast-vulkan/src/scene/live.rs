@@ -25,13 +25,11 @@
 use crate::VkError;
 use bytemuck::Pod;
 use grid::flat::{
-    box_face, find_ref, ref_point, tri_record, CellRecord, FlatGrid, GridMeta, Occupancy, TriRecord,
+    find_ref, ref_point, tri_record, CellRecord, FlatGrid, GridMeta, Occupancy, TriRecord,
 };
-use grid::geom::reference_point;
-use grid::glam::DVec3;
-use grid::{Aabb, CellRefs, GridShape, Real, Scene};
+use grid::{CellRefs, GridShape, Real, Scene};
+use rayon::prelude::*;
 use std::collections::{BTreeMap, BTreeSet};
-use std::sync::mpsc::{channel, Receiver, Sender};
 use std::time::Instant;
 
 /// What an update did.
@@ -79,7 +77,12 @@ pub(crate) struct Live {
     n_structures: u32,
     /// The device's binding limit, bytes: how far the buffers may grow.
     limit: u64,
-    /// The fewest new reference points worth a thread of their own.
+    /// The fewest references of the changed cells (their reference
+    /// points, copied or computed) worth a task on another core; an
+    /// update also looks up its cells' references on every core from
+    /// half as many cells, makes new triangles' records there from as
+    /// many triangles, and gathers its bytes there from 256 bytes a
+    /// reference.
     points_per_thread: usize,
     /// Mirror of the reference pool: triangle ids and the reference
     /// points' bytes (one `[S; 3]` each), so that an update computes the
@@ -93,15 +96,12 @@ pub(crate) struct Live {
     /// staging buffer: the next update's, without the page faults of a
     /// fresh buffer.
     pub(crate) spare: Vec<u8>,
-    /// The host's cores, asked once (each ask reads cgroup files, too
-    /// slow for every update).
+    /// The most tasks an update's points go in, by four a thread of the
+    /// work-stealing pool (asked once).
     cores: usize,
     /// Gaps up to this many bytes between changed ranges are copied with
     /// them ([`copy_gap`]).
     pub(crate) copy_gap: u64,
-    /// Threads kept for the reference points of updates with many new
-    /// ones, made on first use.
-    workers: Option<PointWorkers>,
 }
 
 impl Live {
@@ -136,9 +136,8 @@ impl Live {
             points,
             scratch: Vec::new(),
             spare: Vec::new(),
-            cores: std::thread::available_parallelism().map_or(1, |n| n.get()),
+            cores: rayon::current_num_threads(),
             copy_gap: copy_gap(false),
-            workers: None,
         }
     }
 
@@ -530,15 +529,23 @@ impl Live {
         // 0 meta, 5 occupancy; offset in `bytes`, offset in the buffer,
         // size).
         let mut copies: Vec<(usize, u64, u64, u64)> = Vec::new();
-        let mut push = |bytes: &mut Vec<u8>, buf: usize, dst: u64, data: &[u8]| {
-            copies.push((buf, bytes.len() as u64, dst, data.len() as u64));
-            bytes.extend_from_slice(data);
-        };
-        let new_tris: Vec<TriRecord<S>> = (live.tri_count..n_tris)
-            .map(|id| tri_record(scene, id))
-            .collect();
+
+        // New triangles' records, on every core where there are many (a
+        // batch of a job's volumes brings tens of thousands).
+        let new_tris: Vec<TriRecord<S>> =
+            if (n_tris - live.tri_count) as usize >= live.points_per_thread {
+                (live.tri_count..n_tris)
+                    .into_par_iter()
+                    .map(|id| tri_record(scene, id))
+                    .collect()
+            } else {
+                (live.tri_count..n_tris)
+                    .map(|id| tri_record(scene, id))
+                    .collect()
+            };
         if !new_tris.is_empty() {
             push(
+                &mut copies,
                 &mut bytes,
                 4,
                 live.tri_count as u64 * tri_size,
@@ -551,84 +558,72 @@ impl Live {
         };
         let point_size = std::mem::size_of::<[S; 3]>() as u64;
         let ps = point_size as usize;
-        // Each changed cell's references and points: the points of the
-        // references it had already come from the mirror; only the new
-        // ones are computed (clipped centroids: most of an update's host
-        // time), on all cores when there are many.
-        // One buffer of every changed cell's points, cell k's from
+        // Each changed cell's references, looked up once (a search each in
+        // a copy of the batch's cells), and where its points go in one
+        // buffer of every changed cell's points: cell k's from
         // point_at[k] (a buffer per cell cost an allocation each).
+        let refs_of: Vec<&[u32]> = if changed.len() >= live.points_per_thread / 2 {
+            changed
+                .par_iter()
+                .map(|&c| grid.cell_refs(c as usize))
+                .collect()
+        } else {
+            changed
+                .iter()
+                .map(|&c| grid.cell_refs(c as usize))
+                .collect()
+        };
         let mut point_at: Vec<usize> = Vec::with_capacity(changed.len() + 1);
+        let mut total = 0usize;
+        for r in &refs_of {
+            point_at.push(total * ps);
+            total += r.len();
+        }
+        point_at.push(total * ps);
         let mut points = std::mem::take(&mut live.scratch);
         points.clear();
-        let mut missing: Vec<(usize, usize, u32)> = Vec::new();
-        // Each changed cell's references, looked up once (a search each in
-        // a copy of the batch's cells).
-        let mut refs_of: Vec<&[u32]> = Vec::with_capacity(changed.len());
-        for (k, &c) in changed.iter().enumerate() {
-            let old = live.cells[c as usize];
-            let (o0, o1) = (old.first as usize, (old.first + old.count) as usize);
-            let old_refs = &live.refs[o0..o1];
-            let refs = grid.cell_refs(c as usize);
-            refs_of.push(refs);
-            let at = points.len();
-            point_at.push(at);
-            points.resize(at + refs.len() * ps, 0);
-            let pts = &mut points[at..];
-            // Most often (a volume's triangles have the highest ids) the
-            // cell keeps its references in order and gains new ones after
-            // them: their points come over in one copy.
-            let kept = if refs.len() >= old_refs.len() && refs[..old_refs.len()] == *old_refs {
-                pts[..old_refs.len() * ps].copy_from_slice(&live.points[o0 * ps..o1 * ps]);
-                old_refs.len()
-            } else {
-                0
-            };
-            if kept > 0 {
-                missing.extend((kept..refs.len()).map(|i| (k, i, refs[i])));
-            } else {
-                let sorted = old_refs.windows(2).all(|w| w[0] < w[1]);
-                for (i, &t) in refs.iter().enumerate() {
-                    match find_ref(old_refs, sorted, t) {
-                        Some(j) => pts[i * ps..(i + 1) * ps]
-                            .copy_from_slice(&live.points[(o0 + j) * ps..(o0 + j + 1) * ps]),
-                        None => missing.push((k, i, t)),
-                    }
-                }
-            }
-        }
-        point_at.push(points.len());
-        let point_of = |&(k, _, t): &(usize, usize, u32)| -> [S; 3] {
-            let c = changed[k] as usize;
-            let [x, y, z] = shape.coords(c);
-            ref_point::<S>(scene, t, &shape.cell_box(x, y, z))
-        };
-        let threads = live
-            .cores
-            .min(missing.len().div_ceil(live.points_per_thread).max(1));
-        // Many new points: the kept workers compute them while this thread
-        // places the cells in the pool below, then they go straight to the
-        // mirror; each point is the clipped
-        // centroid ref_point rounds (grid::flat::ref_point).
-        let mut workers = live.workers.take();
-        let handed = if threads > 1 {
-            let inputs: Vec<PointInput> = missing
-                .iter()
-                .map(|&(k, _, t)| {
-                    let [x, y, z] = shape.coords(changed[k] as usize);
-                    (
-                        scene.triangle(t),
-                        box_face(scene, t),
-                        shape.cell_box(x, y, z),
-                    )
+        points.resize(total * ps, 0);
+        // The cells' points: those of the references a cell had already
+        // come from the mirror, only the new ones are computed (clipped
+        // centroids: most of an update's host time). Many references go
+        // in tasks of contiguous cells on every core, each writing its
+        // cells' share of `points`; the result is the same for any split.
+        let tasks = (total / live.points_per_thread.max(1))
+            .min(live.cores.saturating_mul(4))
+            .max(1);
+        let mirror = (&live.cells[..], &live.refs[..], &live.points[..]);
+        let fill = |cells: std::ops::Range<usize>, out: &mut [u8]| -> usize {
+            let base = point_at[cells.start];
+            cells
+                .map(|k| {
+                    let pts = &mut out[point_at[k] - base..point_at[k + 1] - base];
+                    cell_points::<S>(scene, &shape, mirror, changed[k], refs_of[k], pts)
                 })
-                .collect();
-            let cores = live.cores;
-            let w = workers.get_or_insert_with(|| PointWorkers::new(cores.clamp(2, 16) - 1));
-            Some(w.send(inputs, threads))
-        } else {
-            None
+                .sum()
         };
-        stats.points_computed = missing.len();
+        stats.points_computed = if tasks > 1 {
+            // Cell boundaries at equal shares of the references.
+            let mut bounds = vec![0usize];
+            for t in 1..tasks {
+                let at = point_at.partition_point(|&p| p < total * ps * t / tasks);
+                bounds.push(at.clamp(*bounds.last().unwrap_or(&0), changed.len()));
+            }
+            bounds.push(changed.len());
+            let mut pieces: Vec<(std::ops::Range<usize>, &mut [u8])> = Vec::new();
+            let mut rest: &mut [u8] = &mut points;
+            for w in bounds.windows(2) {
+                let len = point_at[w[1]] - point_at[w[0]];
+                let (piece, tail) = rest.split_at_mut(len);
+                pieces.push((w[0]..w[1], piece));
+                rest = tail;
+            }
+            pieces
+                .into_par_iter()
+                .map(|(cells, out)| fill(cells, out))
+                .sum()
+        } else {
+            fill(0..changed.len(), &mut points)
+        };
         // Destination ranges (offset, bytes) per buffer index.
         let mut ranges: [Vec<(u64, u64)>; 6] = Default::default();
         // Each placed cell's first reference in the pool; fewer than
@@ -640,8 +635,9 @@ impl Live {
         // merging the quick lists): one pool step instead of one a cell,
         // and the mirror written in order. Else (once the pool's end is
         // used up) a range a cell, from the freed ones.
-        let total = (points.len() / ps) as u32;
-        let mut block = live.free.take_unmerged(total);
+        let total = total as u32;
+        let block = live.free.take_unmerged(total);
+        let mut next = block;
         if block.is_some() {
             live.ref_used += total;
         }
@@ -649,11 +645,10 @@ impl Live {
             let c = c as usize;
             let old = live.cells[c];
             live.release(old.first, old.count);
-            let refs = refs_of[k];
-            let count = refs.len() as u32;
+            let count = refs_of[k].len() as u32;
             let first = if count == 0 {
                 0
-            } else if let Some(f) = block.as_mut() {
+            } else if let Some(f) = next.as_mut() {
                 *f += count;
                 *f - count
             } else {
@@ -677,16 +672,10 @@ impl Live {
             };
             firsts.push(first);
             if count > 0 {
-                // The new points' places are filled below.
-                let cell_points = &points[point_at[k]..point_at[k + 1]];
-                let (f, n) = (first as usize, count as usize);
-                live.refs[f..f + n].copy_from_slice(refs);
-                live.points[f * ps..(f + n) * ps].copy_from_slice(cell_points);
                 ranges[2].push((first as u64 * 4, count as u64 * 4));
                 ranges[3].push((first as u64 * point_size, count as u64 * point_size));
             }
-            let rec = CellRecord { first, count };
-            live.cells[c] = rec;
+            live.cells[c] = CellRecord { first, count };
             ranges[1].push((c as u64 * 8, 8));
             if count > 0 {
                 let xyz = shape.coords(c);
@@ -698,26 +687,23 @@ impl Live {
             stats.cells += 1;
             stats.refs += count as usize;
         }
-        let computed: Vec<[S; 3]> = match (handed, workers.as_mut()) {
-            (Some(h), Some(w)) => w
-                .collect(h)
-                .into_iter()
-                .map(|v| grid::V3::<S>::from_dvec3(v).to_array())
-                .collect(),
-            _ => missing
-                .iter()
-                .filter(|m| m.0 < firsts.len())
-                .map(point_of)
-                .collect(),
-        };
-        live.workers = workers;
-        // The new points of the placed cells (in `missing` order, by cell).
-        for (&(k, i, _), p) in missing.iter().zip(&computed) {
-            if k >= firsts.len() {
-                break;
+        // The placed cells' references and points into the mirror: in one
+        // block, its points one copy; else cell by cell.
+        if let Some(b) = block {
+            let mut at = b as usize;
+            for r in &refs_of {
+                live.refs[at..at + r.len()].copy_from_slice(r);
+                at += r.len();
             }
-            let at = (firsts[k] as usize + i) * ps;
-            live.points[at..at + ps].copy_from_slice(bytemuck::bytes_of(p));
+            let b = b as usize * ps;
+            live.points[b..b + points.len()].copy_from_slice(&points);
+        } else {
+            for (k, &first) in firsts.iter().enumerate() {
+                let (f, n) = (first as usize, refs_of[k].len());
+                live.refs[f..f + n].copy_from_slice(refs_of[k]);
+                live.points[f * ps..(f + n) * ps]
+                    .copy_from_slice(&points[point_at[k]..point_at[k + 1]]);
+            }
         }
         if out_of_room {
             live.scratch = points;
@@ -737,10 +723,47 @@ impl Live {
             &[],
             bytemuck::cast_slice(&live.occupancy.bits),
         ];
-        for (buf, list) in ranges.iter_mut().enumerate() {
-            for (at, len) in coalesce(list, live.copy_gap) {
-                let (a, b) = (at as usize, (at + len) as usize);
-                push(&mut bytes, buf, at, &mirrors[buf][a..b]);
+        let regions: Vec<(usize, u64, u64)> = ranges
+            .iter_mut()
+            .enumerate()
+            .flat_map(|(buf, list)| {
+                coalesce(list, live.copy_gap)
+                    .into_iter()
+                    .map(move |(at, len)| (buf, at, len))
+            })
+            .collect();
+        let gathered: u64 = regions.iter().map(|r| r.2).sum();
+        if gathered >= (live.points_per_thread as u64).saturating_mul(256) {
+            // Megabytes: the regions copied on every core, each into its
+            // place in `bytes`, in pieces of 64 bytes a reference a task
+            // (256 KiB beside a GPU).
+            let start = bytes.len();
+            bytes.resize(start + gathered as usize, 0);
+            let mut rest = &mut bytes[start..];
+            let mut pieces: Vec<(&mut [u8], &[u8])> = Vec::with_capacity(regions.len());
+            let mut offset = start as u64;
+            for &(buf, at, len) in &regions {
+                let (piece, tail) = rest.split_at_mut(len as usize);
+                let from = &mirrors[buf][at as usize..(at + len) as usize];
+                // Long regions (a block of the pool) in pieces of their own.
+                let step = live.points_per_thread.saturating_mul(64).max(64);
+                pieces.extend(piece.chunks_mut(step).zip(from.chunks(step)));
+                copies.push((buf, offset, at, len));
+                offset += len;
+                rest = tail;
+            }
+            pieces
+                .into_par_iter()
+                .for_each(|(to, from)| to.copy_from_slice(from));
+        } else {
+            for &(buf, at, len) in &regions {
+                push(
+                    &mut copies,
+                    &mut bytes,
+                    buf,
+                    at,
+                    &mirrors[buf][at as usize..(at + len) as usize],
+                );
             }
         }
         // Compaction pays off once two thirds of the pool are free (the
@@ -751,7 +774,7 @@ impl Live {
         live.tri_count = n_tris;
         live.n_structures = scene.structure_count() as u32;
         let meta = GridMeta::<S>::new(&shape, live.ref_used, live.tri_count, live.n_structures);
-        push(&mut bytes, 0, 0, bytemuck::bytes_of(&meta));
+        push(&mut copies, &mut bytes, 0, 0, bytemuck::bytes_of(&meta));
         stats.bytes = bytes.len();
         stats.grown = growth.refs.is_some() || growth.tris.is_some();
         stats.prepare_ms = t0.elapsed().as_secs_f64() * 1e3;
@@ -767,119 +790,78 @@ impl Live {
     }
 }
 
-/// A reference point's input: the triangle, its box face (if any) and the
-/// cell box (`grid::geom::reference_point`'s).
-type PointInput = ([DVec3; 3], Option<Aabb>, Aabb);
-
-/// Chunks handed to [`PointWorkers`]: how many went to workers (worker
-/// `w` has the `w`-th), and the last one where it waits for the caller.
-struct Handed {
-    sent: usize,
-    own: Vec<PointInput>,
+/// Appends `data` to `bytes` as a copy to offset `dst` of buffer `buf`
+/// (0 meta, 1 cells, 2 ref_tris, 3 ref_points, 4 triangles, 5 occupancy).
+fn push(
+    copies: &mut Vec<(usize, u64, u64, u64)>,
+    bytes: &mut Vec<u8>,
+    buf: usize,
+    dst: u64,
+    data: &[u8],
+) {
+    copies.push((buf, bytes.len() as u64, dst, data.len() as u64));
+    bytes.extend_from_slice(data);
 }
 
-/// Threads kept for reference points: a scoped thread's start and join
-/// cost as much as hundreds of points, and a replay makes thousands of
-/// updates; kept threads wait on a channel.
-struct PointWorkers {
-    jobs: Vec<Sender<Vec<PointInput>>>,
-    done: Receiver<(usize, Vec<DVec3>)>,
-    handles: Vec<std::thread::JoinHandle<()>>,
+/// Cell `c`'s reference points (`refs` its new references, `pts` their
+/// bytes, one `[S; 3]` each): those of references it held before, in
+/// `mirror` (cells, references, points), copied; the others computed.
+/// Returns how many were computed.
+fn cell_points<S: Real + Pod>(
+    scene: &Scene,
+    shape: &GridShape,
+    (cells, refs_m, points_m): (&[CellRecord], &[u32], &[u8]),
+    c: u32,
+    refs: &[u32],
+    pts: &mut [u8],
+) -> usize {
+    let ps = std::mem::size_of::<[S; 3]>();
+    let old = cells[c as usize];
+    let (o0, o1) = (old.first as usize, (old.first + old.count) as usize);
+    let old_refs = &refs_m[o0..o1];
+    let cell_box = || {
+        let [x, y, z] = shape.coords(c as usize);
+        shape.cell_box(x, y, z)
+    };
+    let mut computed = 0;
+    // Most often (a volume's triangles have the highest ids) the cell
+    // keeps its references in order and gains new ones after them: their
+    // points come over in one copy.
+    if refs.len() >= old_refs.len() && refs[..old_refs.len()] == *old_refs {
+        let kept = old_refs.len();
+        pts[..kept * ps].copy_from_slice(&points_m[o0 * ps..o1 * ps]);
+        if kept < refs.len() {
+            let b = cell_box();
+            for (i, &t) in refs.iter().enumerate().skip(kept) {
+                let p = ref_point::<S>(scene, t, &b);
+                pts[i * ps..(i + 1) * ps].copy_from_slice(bytemuck::bytes_of(&p));
+                computed += 1;
+            }
+        }
+    } else {
+        let sorted = old_refs.windows(2).all(|w| w[0] < w[1]);
+        let b = cell_box();
+        for (i, &t) in refs.iter().enumerate() {
+            match find_ref(old_refs, sorted, t) {
+                Some(j) => pts[i * ps..(i + 1) * ps]
+                    .copy_from_slice(&points_m[(o0 + j) * ps..(o0 + j + 1) * ps]),
+                None => {
+                    let p = ref_point::<S>(scene, t, &b);
+                    pts[i * ps..(i + 1) * ps].copy_from_slice(bytemuck::bytes_of(&p));
+                    computed += 1;
+                }
+            }
+        }
+    }
+    computed
 }
 
-impl PointWorkers {
-    fn new(n: usize) -> Self {
-        let (done_tx, done) = channel();
-        let mut jobs = Vec::with_capacity(n);
-        let mut handles = Vec::with_capacity(n);
-        for w in 0..n {
-            let (tx, rx) = channel::<Vec<PointInput>>();
-            let done_tx = done_tx.clone();
-            // Named for profilers and debuggers.
-            let spawned = std::thread::Builder::new()
-                .name(format!("subcast-points-{w}"))
-                .spawn(move || {
-                    for job in rx {
-                        let out = job
-                            .iter()
-                            .map(|(v, f, b)| reference_point(*v, f.as_ref(), b))
-                            .collect();
-                        if done_tx.send((w, out)).is_err() {
-                            break;
-                        }
-                    }
-                });
-            handles.push(spawned.expect("a reference point worker thread"));
-            jobs.push(tx);
-        }
-        Self {
-            jobs,
-            done,
-            handles,
-        }
-    }
-
-    /// The clipped centroids of `inputs`, in order, in at most `threads`
-    /// chunks (see [`PointWorkers::send`]).
-    #[cfg(test)]
-    fn run(&mut self, inputs: Vec<PointInput>, threads: usize) -> Vec<DVec3> {
-        let h = self.send(inputs, threads);
-        self.collect(h)
-    }
-
-    /// Hands `inputs` to the workers in at most `threads` chunks, a chunk
-    /// a worker; where there are more chunks than workers the last waits
-    /// for the calling thread in [`PointWorkers::collect`]. The calling
-    /// thread is free meanwhile.
-    fn send(&mut self, inputs: Vec<PointInput>, threads: usize) -> Handed {
-        let n = threads.clamp(1, self.jobs.len() + 1);
-        let per = inputs.len().div_ceil(n).max(1);
-        let mut chunks: Vec<Vec<PointInput>> = inputs.chunks(per).map(|c| c.to_vec()).collect();
-        let own = if chunks.len() > self.jobs.len() {
-            chunks.pop().unwrap_or_default()
-        } else {
-            Vec::new()
-        };
-        let sent = chunks.len();
-        for (tx, c) in self.jobs.iter().zip(chunks) {
-            tx.send(c).expect("a reference point worker");
-        }
-        Handed { sent, own }
-    }
-
-    /// The clipped centroids of what [`PointWorkers::send`] handed over,
-    /// in order: the chunk kept for this thread computed now, the
-    /// workers' waited for.
-    fn collect(&mut self, h: Handed) -> Vec<DVec3> {
-        let own: Vec<DVec3> = h
-            .own
-            .iter()
-            .map(|(v, f, b)| reference_point(*v, f.as_ref(), b))
-            .collect();
-        let mut parts: Vec<Vec<DVec3>> = vec![Vec::new(); h.sent];
-        for _ in 0..h.sent {
-            let (w, out) = self.done.recv().expect("a reference point worker");
-            parts[w] = out;
-        }
-        parts.into_iter().flatten().chain(own).collect()
-    }
-}
-
-impl Drop for PointWorkers {
-    fn drop(&mut self) {
-        self.jobs.clear();
-        for h in self.handles.drain(..) {
-            let _ = h.join();
-        }
-    }
-}
-
-/// The fewest new reference points worth a kept worker thread: 4 096
-/// beside a GPU, whose frame leaves the host's cores idle while an update
-/// is prepared; 8 192 on a CPU device (lavapipe), whose frame runs on
-/// those same cores. A chunk's hand-over costs some 60 points' work on an
-/// idle machine, but waking a worker on a 16-core GPU host cost more: at
-/// 512, a `menger:5` volume's ~1 100 points went to three threads and its
+/// The fewest references of an update's changed cells worth a task on
+/// another core: 4 096 beside a GPU, whose frame leaves the host's cores
+/// idle while an update is prepared; 8 192 on a CPU device (lavapipe),
+/// whose frame runs on those same cores. Waking threads on a 16-core GPU
+/// host costs more than a small volume's points: at 512 new points a
+/// thread, a `menger:5` volume's ~1 100 went to three threads and its
 /// update took 0.56 ms against 0.43 at 4 096 (bench/PERF.md).
 pub(crate) fn points_per_thread(kind: crate::DeviceKind) -> usize {
     if kind == crate::DeviceKind::Cpu {
@@ -943,7 +925,6 @@ mod tests {
             spare: Vec::new(),
             cores: 1,
             copy_gap: copy_gap(false),
-            workers: None,
         };
         let a = l.alloc(10).unwrap();
         let b = l.alloc(20).unwrap();
@@ -995,53 +976,15 @@ mod tests {
         }
     }
 
-    /// The kept workers give the clipped centroids in input order, as one
-    /// thread computes them, for any split into chunks, and again after a
-    /// run (they wait for the next).
+    /// An update's bytes are the same whether its cells' points, lookups,
+    /// new triangles and gathered bytes are made on one thread or in tasks
+    /// on every core, for any number of tasks: single volumes and batches
+    /// of them (a batch gathers regions longer than a copy piece).
     #[test]
-    fn kept_point_workers_keep_the_order_of_one_thread() {
-        let mut x = 0x1234_5678_u64;
-        let mut next = || {
-            x ^= x << 13;
-            x ^= x >> 7;
-            x ^= x << 17;
-            (x % 1000) as f64 / 500.0 - 1.0
-        };
-        // Every third with a box face (flat along x) through the cell.
-        let inputs: Vec<PointInput> = (0..301)
-            .map(|i| {
-                let v = [0, 1, 2].map(|_| DVec3::new(next(), next(), next()));
-                let c = DVec3::new(next(), next(), next()) * 0.5;
-                let face = (i % 3 == 0).then(|| {
-                    let lo = DVec3::new(c.x, c.y - 0.5, c.z - 0.2);
-                    Aabb::new(lo, DVec3::new(c.x, c.y + 0.1, c.z + 0.4))
-                });
-                (
-                    v,
-                    face,
-                    Aabb::new(c - DVec3::splat(0.3), c + DVec3::splat(0.3)),
-                )
-            })
-            .collect();
-        let want: Vec<DVec3> = inputs
-            .iter()
-            .map(|(v, f, b)| reference_point(*v, f.as_ref(), b))
-            .collect();
-        let mut w = PointWorkers::new(3);
-        for threads in [1, 2, 4, 9, 4] {
-            assert_eq!(w.run(inputs.clone(), threads), want, "{threads} threads");
-        }
-        assert!(w.run(Vec::new(), 4).is_empty());
-    }
-
-    /// An update's bytes are the same whether its reference points go to
-    /// the kept workers while the cells are placed (all of them, or all
-    /// but a chunk the calling thread computes after placing) or stay on
-    /// one thread.
-    #[test]
-    fn prepared_updates_do_not_depend_on_the_point_threads() {
-        let scene = grid::generate::generate("menger:2").unwrap();
+    fn prepared_updates_do_not_depend_on_the_tasks() {
+        let scene = grid::generate::generate("menger:3").unwrap();
         let shape = grid::GridBuilder::new(&scene).shape().unwrap();
+        let batches = [1u32, 1, 7, 30, 1, 50];
         let prepared = |ppt: usize, cores: usize| {
             let mut cg = classify::ClassifiedGrid::new(&scene, shape);
             let flat = FlatGrid::<f32>::new(&scene, &cg);
@@ -1049,21 +992,39 @@ mod tests {
             let mut live = Live::new(&flat, (n + n / 2).max(4096), 1 << 16, 1 << 30, ppt);
             live.cores = cores;
             let mut out = Vec::new();
-            for v in 1..scene.structure_count() as u32 {
-                let ch = cg.add_volumes(&scene, v..v + 1, 1);
+            let mut v = 1;
+            for b in batches.iter().cycle() {
+                let end = (v + b).min(scene.structure_count() as u32);
+                if v == end {
+                    break;
+                }
+                let ch = cg.add_volumes(&scene, v..end, 1);
+                v = end;
                 let p = live.prepare::<f32>(&scene, &cg, &ch.cells, Instant::now());
-                assert!(!p.rebuild);
+                if p.rebuild {
+                    // Compaction: the same in every run, and the end of it.
+                    out.push((Vec::new(), Vec::new(), usize::MAX));
+                    break;
+                }
                 out.push((p.bytes, p.copies, p.stats.points_computed));
             }
             out
         };
         let one = prepared(usize::MAX, 1);
+        assert!(one.len() > batches.len(), "{} updates", one.len());
         assert!(one.iter().any(|u| u.2 > 1), "points were computed");
-        // A point a thread on 2 cores: two chunks, one worker. On 64 cores
-        // (15 workers) with a quarter of the largest update's points a
-        // thread: up to 4 chunks, all to workers.
+        let widest = one.iter().flat_map(|u| &u.1).map(|c| c.3).max().unwrap();
+        assert!(widest > 64, "a region of {widest} bytes");
+        // A reference a task (pieces of 64 bytes) on 2 cores: 8 tasks; on
+        // 64 cores with a quarter of the largest update's references a
+        // task: up to 4.
         assert!(one == prepared(1, 2));
-        let most = one.iter().map(|u| u.2).max().unwrap();
+        let most = one
+            .iter()
+            .map(|u| u.2)
+            .filter(|&p| p < usize::MAX)
+            .max()
+            .unwrap();
         assert!(one == prepared(most.div_ceil(4), 64));
     }
 
@@ -1157,54 +1118,57 @@ mod tests {
     fn placed_cells_match_the_grid_in_blocks_and_cell_by_cell() {
         let scene = grid::generate::generate("menger:2").unwrap();
         let shape = grid::GridBuilder::new(&scene).shape().unwrap();
-        let mut cg = classify::ClassifiedGrid::new(&scene, shape);
-        let flat = FlatGrid::<f32>::new(&scene, &cg);
+        let flat = FlatGrid::<f32>::new(&scene, &classify::ClassifiedGrid::new(&scene, shape));
         let n = flat.ref_tris.len() as u32;
-        // Little room: the pool's end runs out early and grows.
-        let mut live = Live::new(&flat, n + 64, 1 << 16, 1 << 30, 256);
-        let (mut blocks, mut cell_by_cell) = (0, 0);
-        for v in 1..scene.structure_count() as u32 {
-            let ch = cg.add_volumes(&scene, v..v + 1, 1);
-            let p = live.prepare::<f32>(&scene, &cg, &ch.cells, Instant::now());
-            assert!(!p.rebuild);
-            let placed: Vec<CellRecord> = ch
-                .cells
-                .iter()
-                .map(|&c| live.cells[c as usize])
-                .filter(|r| r.count > 0)
-                .collect();
-            if placed
-                .windows(2)
-                .all(|w| w[0].first + w[0].count == w[1].first)
-            {
-                blocks += 1;
-            } else {
-                cell_by_cell += 1;
-            }
-            let mut used = vec![false; live.ref_capacity as usize];
-            let mut total = 0;
-            for (c, r) in live.cells.iter().enumerate() {
-                let refs = cg.cell_refs(c);
-                assert_eq!(r.count as usize, refs.len(), "volume {v} cell {c}");
-                let (f, e) = (r.first as usize, (r.first + r.count) as usize);
-                assert_eq!(&live.refs[f..e], refs, "volume {v} cell {c}");
-                let [x, y, z] = shape.coords(c);
-                for (i, &t) in refs.iter().enumerate() {
-                    let p = ref_point::<f32>(&scene, t, &shape.cell_box(x, y, z));
-                    assert_eq!(
-                        &live.points[(f + i) * 12..(f + i + 1) * 12],
-                        bytemuck::bytes_of(&p)
-                    );
+        // Little room: the pool's end runs out early and grows. On one
+        // thread, and in tasks of a reference each.
+        for ppt in [usize::MAX, 1] {
+            let mut cg = classify::ClassifiedGrid::new(&scene, shape);
+            let mut live = Live::new(&flat, n + 64, 1 << 16, 1 << 30, ppt);
+            let (mut blocks, mut cell_by_cell) = (0, 0);
+            for v in 1..scene.structure_count() as u32 {
+                let ch = cg.add_volumes(&scene, v..v + 1, 1);
+                let p = live.prepare::<f32>(&scene, &cg, &ch.cells, Instant::now());
+                assert!(!p.rebuild);
+                let placed: Vec<CellRecord> = ch
+                    .cells
+                    .iter()
+                    .map(|&c| live.cells[c as usize])
+                    .filter(|r| r.count > 0)
+                    .collect();
+                if placed
+                    .windows(2)
+                    .all(|w| w[0].first + w[0].count == w[1].first)
+                {
+                    blocks += 1;
+                } else {
+                    cell_by_cell += 1;
                 }
-                for u in &mut used[f..e] {
-                    assert!(!*u, "volume {v}: cell {c} overlaps another");
-                    *u = true;
+                let mut used = vec![false; live.ref_capacity as usize];
+                let mut total = 0;
+                for (c, r) in live.cells.iter().enumerate() {
+                    let refs = cg.cell_refs(c);
+                    assert_eq!(r.count as usize, refs.len(), "volume {v} cell {c}");
+                    let (f, e) = (r.first as usize, (r.first + r.count) as usize);
+                    assert_eq!(&live.refs[f..e], refs, "volume {v} cell {c}");
+                    let [x, y, z] = shape.coords(c);
+                    for (i, &t) in refs.iter().enumerate() {
+                        let p = ref_point::<f32>(&scene, t, &shape.cell_box(x, y, z));
+                        assert_eq!(
+                            &live.points[(f + i) * 12..(f + i + 1) * 12],
+                            bytemuck::bytes_of(&p)
+                        );
+                    }
+                    for u in &mut used[f..e] {
+                        assert!(!*u, "volume {v}: cell {c} overlaps another");
+                        *u = true;
+                    }
+                    total += r.count;
                 }
-                total += r.count;
+                assert_eq!(live.ref_used, total, "volume {v}");
             }
-            assert_eq!(live.ref_used, total, "volume {v}");
+            assert!(blocks > 0 && cell_by_cell > 0, "{blocks} {cell_by_cell}");
         }
-        assert!(blocks > 0 && cell_by_cell > 0, "{blocks} {cell_by_cell}");
     }
 
     /// A short freed range waits in its quick list (the trees untouched)

@@ -40,27 +40,29 @@ pub const MAX_REPEAT: u32 = 64;
 /// threads (one memcpy stream does not fill a host's memory bandwidth),
 /// pieces of at least 4 MiB.
 fn write_parallel(b: &mut Buffer, bytes: &[u8]) -> Result<(), VkError> {
+    write_parallel_at(b, 0, bytes)
+}
+
+/// [`write_parallel`] from byte `at` of the buffer, on rayon's pool (a
+/// replay writes an update a frame: no thread is started for it).
+fn write_parallel_at(b: &mut Buffer, at: usize, bytes: &[u8]) -> Result<(), VkError> {
+    use rayon::prelude::*;
     const PIECE: usize = 4 << 20;
     let m = b
         .mapped_mut()
         .ok_or_else(|| VkError::Memory("buffer not mapped".into()))?;
-    let dst = &mut m[..bytes.len()];
-    // Small writes (a live update's, every frame) on this thread, without
-    // asking how many cores there are (reading the cgroup's limits costs
-    // tens of microseconds a call).
+    let dst = m
+        .get_mut(at..at + bytes.len())
+        .ok_or_else(|| VkError::Memory("a write past the buffer's end".into()))?;
+    // Small writes (a live update's, every frame) on this thread.
     if bytes.len() < 2 * PIECE {
         dst.copy_from_slice(bytes);
         return Ok(());
     }
-    static CORES: std::sync::OnceLock<usize> = std::sync::OnceLock::new();
-    let threads =
-        *CORES.get_or_init(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-    let piece = bytes.len().div_ceil(threads.min(4)).max(PIECE);
-    std::thread::scope(|s| {
-        for (d, b) in dst.chunks_mut(piece).zip(bytes.chunks(piece)) {
-            s.spawn(move || d.copy_from_slice(b));
-        }
-    });
+    let piece = bytes.len().div_ceil(4).max(PIECE);
+    dst.par_chunks_mut(piece)
+        .zip(bytes.par_chunks(piece))
+        .for_each(|(d, b)| d.copy_from_slice(b));
     Ok(())
 }
 
@@ -607,11 +609,15 @@ impl Device {
             _ => None,
         };
         if let Some((regions, pipeline)) = regions {
-            let mut packed = bytes.to_vec();
-            packed.resize(bytes.len().next_multiple_of(16), 0);
-            let table_at = packed.len() as u64;
-            packed.extend_from_slice(bytemuck::cast_slice(&regions));
-            let staging = self.staging_for(&packed)?;
+            // The bytes, then the table: written into the staging buffer
+            // apart (a copy of an update's megabytes joined to its table
+            // cost a fresh allocation's faults each frame).
+            let table_at = bytes.len().next_multiple_of(16);
+            let table: &[u8] = bytemuck::cast_slice(&regions);
+            let mut staging = self.staging_of((table_at + table.len()) as u64)?;
+            write_parallel_at(&mut staging, 0, bytes)?;
+            write_parallel_at(&mut staging, table_at, table)?;
+            let table_at = table_at as u64;
             let src = self.address(&staging);
             let table = src + table_at;
             let push = ScatterPush {
@@ -669,8 +675,14 @@ impl Device {
     /// fresh host allocation each time), else a new one, sized to a power
     /// of two when it may be kept.
     fn staging_for(&mut self, bytes: &[u8]) -> Result<Buffer, VkError> {
-        let need = bytes.len().max(1) as u64;
-        let mut b = match self.staging.take() {
+        let mut b = self.staging_of(bytes.len() as u64)?;
+        self.write(&mut b, bytes).map(|()| b)
+    }
+
+    /// [`Device::staging_for`]'s buffer of at least `need` bytes, unwritten.
+    fn staging_of(&mut self, need: u64) -> Result<Buffer, VkError> {
+        let need = need.max(1);
+        let b = match self.staging.take() {
             Some(b) if b.size >= need => b,
             old => {
                 drop(old);
@@ -688,7 +700,7 @@ impl Device {
                 )?
             }
         };
-        self.write(&mut b, bytes).map(|()| b)
+        Ok(b)
     }
 
     /// Records the commands of `record` into the command buffer, submits

@@ -4,11 +4,11 @@
 //! full upload.
 //!
 //! The reference buffers are a pool: a changed cell's old range is freed
-//! and its new references go to the smallest free range that holds them
-//! (neighbouring free ranges merge; both steps O(log n)); where one free
-//! range holds all of an update's changed cells, they take it as one
-//! block, written in order. New scene
-//! triangles are appended. When the pool has no range large enough, or the
+//! and its new references go to a free range: where one holds all of an
+//! update's changed cells, they take it as one block, written in order;
+//! else they are laid out in runs, each run the longest free range left
+//! (free ranges merge with their neighbours; each step O(log n)). New
+//! scene triangles are appended. When the pool has no range large enough, or the
 //! triangle buffer is full, the buffer grows on the device by half again:
 //! a bigger buffer, the old contents copied over by the device (tens of
 //! milliseconds for a `menger:5` pool, against seconds for flattening and
@@ -164,6 +164,9 @@ impl Live {
         }
     }
 
+    /// One range of `len` references (the tests' request; updates place
+    /// cells in a block or in runs).
+    #[cfg(test)]
     fn alloc(&mut self, len: u32) -> Option<u32> {
         let first = self.free.take(len)?;
         self.ref_used += len;
@@ -176,6 +179,64 @@ impl Live {
         }
         self.ref_used -= len;
         self.free.give(first, len);
+    }
+
+    /// Places cells of `counts` references (in order; `total` in all) in
+    /// runs: each run a free range of the trees, the longest first, the
+    /// cells laid one after another while they fit, the rest of the range
+    /// given back; the quick lists merged into the trees once where no
+    /// range holds the next cell, and then the pool grown (by half again,
+    /// at least what is left to place). One tree step a run, where a
+    /// range a cell cost several a cell and, where the trees missed, a
+    /// merge of the quick lists each time (a `menger:5` batch's placement
+    /// 100–200 ms, against 15 ms on average). Pushes each cell's first
+    /// reference (0 for an empty cell) to `firsts` and notes growth in
+    /// `growth`; false where one binding has no room (`firsts` then
+    /// short).
+    fn place_in_runs(
+        &mut self,
+        counts: impl Iterator<Item = u32>,
+        total: u32,
+        point_size: u64,
+        firsts: &mut Vec<u32>,
+        growth: &mut Growth,
+    ) -> bool {
+        let mut run: Option<(u32, u32)> = None;
+        let mut left = total;
+        let mut merged = false;
+        for count in counts {
+            if count == 0 {
+                firsts.push(0);
+                continue;
+            }
+            loop {
+                if let Some((next, end)) = run.as_mut() {
+                    if *end - *next >= count {
+                        firsts.push(*next);
+                        *next += count;
+                        break;
+                    }
+                    self.free.give(*next, *end - *next);
+                    run = None;
+                }
+                if let Some((first, len)) = self.free.take_longest(count) {
+                    run = Some((first, first + len));
+                } else if !merged {
+                    self.free.consolidate();
+                    merged = true;
+                } else if self.grow_pool(left, point_size) {
+                    growth.refs = Some(self.ref_capacity);
+                } else {
+                    return false;
+                }
+            }
+            self.ref_used += count;
+            left -= count;
+        }
+        if let Some((next, end)) = run {
+            self.free.give(next, end - next);
+        }
+        true
     }
 
     /// Grows the reference pool (mirror and free ranges) so that `len`
@@ -210,19 +271,16 @@ pub(crate) struct Growth {
     pub(crate) tris: Option<u32>,
 }
 
-/// The free ranges of the reference pool, found by length (best fit) and
-/// by start (merging neighbours), each step O(log n): a replay leaves tens
-/// of thousands of small freed ranges, which a first-fit scan of a sorted
-/// list would walk on every allocation. In front of the trees,
-/// freed ranges of at most [`QUICK_MAX`] entries wait in lists by length
-/// (a bit mask of the non-empty ones finds the shortest that holds a
-/// request),
-/// unmerged, for the next request of their length (or a shorter one,
-/// split): a cell's references are freed and allocated again in every
-/// update that touches it, and the lists spare the trees' steps for most
-/// of them (bench/PERF.md). Where neither the lists nor the trees hold a request,
-/// the lists are merged into the trees first, so a request fails only
-/// where no free run is long enough.
+/// The free ranges of the reference pool, found by length (best fit, or
+/// the longest for a run) and by start (merging neighbours), each step
+/// O(log n): a replay leaves tens of thousands of small freed ranges,
+/// which a first-fit scan of a sorted list would walk on every request.
+/// In front of the trees, freed ranges of at most [`QUICK_MAX`] entries
+/// (an update frees a range a changed cell) wait in lists by length (a
+/// bit mask of the non-empty ones finds the shortest that holds a
+/// request), unmerged, for a small update's block (or a shorter one,
+/// split); they are merged into the trees where the trees hold no range
+/// long enough, so a request fails only where no free run is.
 #[derive(Clone, Debug, Default)]
 struct FreeRanges {
     by_start: BTreeMap<u32, u32>,
@@ -268,6 +326,7 @@ impl FreeRanges {
     /// else cut from the shortest quick range that holds them, else from
     /// the smallest range of the trees that does (the lowest among
     /// equals); the quick lists merged into the trees before a miss.
+    #[cfg(test)]
     fn take(&mut self, len: u32) -> Option<u32> {
         if let Some(first) = self.take_unmerged(len) {
             return Some(first);
@@ -297,6 +356,18 @@ impl FreeRanges {
             }
         }
         self.take_tree(len)
+    }
+
+    /// The longest range of the trees, taken whole, where it holds `len`
+    /// entries (the lowest start among equals).
+    fn take_longest(&mut self, len: u32) -> Option<(u32, u32)> {
+        let &(l, first) = self.by_len.last()?;
+        if l < len {
+            return None;
+        }
+        let first = self.by_len.range((l, 0)..).next().map_or(first, |r| r.1);
+        self.remove(first, l);
+        Some((first, l))
     }
 
     fn take_tree(&mut self, len: u32) -> Option<u32> {
@@ -629,48 +700,39 @@ impl Live {
         // Each placed cell's first reference in the pool; fewer than
         // `changed` where the pool ran out (then uploaded again whole).
         let mut firsts: Vec<u32> = Vec::with_capacity(changed.len());
-        let mut out_of_room = false;
+        let total = total as u32;
         // The changed cells' references in one block where one free range
         // holds them all (taken before their old ranges are freed, without
-        // merging the quick lists): one pool step instead of one a cell,
-        // and the mirror written in order. Else (once the pool's end is
-        // used up) a range a cell, from the freed ones.
-        let total = total as u32;
+        // merging the quick lists): one pool step, the mirror written in
+        // order. Else in runs (see `place_in_runs`).
         let block = live.free.take_unmerged(total);
-        let mut next = block;
-        if block.is_some() {
+        if let Some(b) = block {
             live.ref_used += total;
+            let mut next = b;
+            for (k, &c) in changed.iter().enumerate() {
+                let old = live.cells[c as usize];
+                live.release(old.first, old.count);
+                let count = refs_of[k].len() as u32;
+                firsts.push(if count == 0 { 0 } else { next });
+                next += count;
+            }
+        } else {
+            for &c in changed {
+                let old = live.cells[c as usize];
+                live.release(old.first, old.count);
+            }
+            let counts = refs_of.iter().map(|r| r.len() as u32);
+            if !live.place_in_runs(counts, total, point_size, &mut firsts, &mut growth) {
+                // Uploaded again whole: nothing of the mirror but its free
+                // ranges was written, so every cell keeps its old record
+                // and points (lent to the new flattening).
+                live.scratch = points;
+                return rebuild();
+            }
         }
         for (k, &c) in changed.iter().enumerate() {
             let c = c as usize;
-            let old = live.cells[c];
-            live.release(old.first, old.count);
-            let count = refs_of[k].len() as u32;
-            let first = if count == 0 {
-                0
-            } else if let Some(f) = next.as_mut() {
-                *f += count;
-                *f - count
-            } else {
-                match live.alloc(count) {
-                    Some(f) => f,
-                    // The pool grows on the device where the binding has
-                    // room (no upload), else it is compacted.
-                    None if live.grow_pool(count, point_size) => {
-                        growth.refs = Some(live.ref_capacity);
-                        live.alloc(count).expect("room after growth")
-                    }
-                    None => {
-                        // Uploaded again whole: this cell and those after
-                        // it keep their old records (their old points
-                        // still in the mirror, lent to the new
-                        // flattening).
-                        out_of_room = true;
-                        break;
-                    }
-                }
-            };
-            firsts.push(first);
+            let (first, count) = (firsts[k], refs_of[k].len() as u32);
             if count > 0 {
                 ranges[2].push((first as u64 * 4, count as u64 * 4));
                 ranges[3].push((first as u64 * point_size, count as u64 * point_size));
@@ -696,7 +758,11 @@ impl Live {
                 at += r.len();
             }
             let b = b as usize * ps;
-            live.points[b..b + points.len()].copy_from_slice(&points);
+            copy_wide(
+                &mut live.points[b..b + points.len()],
+                &points,
+                live.points_per_thread,
+            );
         } else {
             for (k, &first) in firsts.iter().enumerate() {
                 let (f, n) = (first as usize, refs_of[k].len());
@@ -704,10 +770,6 @@ impl Live {
                 live.points[f * ps..(f + n) * ps]
                     .copy_from_slice(&points[point_at[k]..point_at[k + 1]]);
             }
-        }
-        if out_of_room {
-            live.scratch = points;
-            return rebuild();
         }
         live.scratch = points;
         // The changed ranges of the cells, the pool and the occupancy bits,
@@ -801,6 +863,20 @@ fn push(
 ) {
     copies.push((buf, bytes.len() as u64, dst, data.len() as u64));
     bytes.extend_from_slice(data);
+}
+
+/// `to.copy_from_slice(from)`, on every core in pieces of 64 bytes a
+/// reference a task (`per_task`: [`Live`]'s `points_per_thread`) where
+/// that makes more than one piece.
+fn copy_wide(to: &mut [u8], from: &[u8], per_task: usize) {
+    let step = per_task.saturating_mul(64).max(64);
+    if from.len() <= step {
+        to.copy_from_slice(from);
+    } else {
+        to.par_chunks_mut(step)
+            .zip(from.par_chunks(step))
+            .for_each(|(t, f)| t.copy_from_slice(f));
+    }
 }
 
 /// Cell `c`'s reference points (`refs` its new references, `pts` their
@@ -1111,11 +1187,50 @@ mod tests {
         assert!(short < long && many > few, "{totals:?}");
     }
 
-    /// Every update, in one block or a range a cell (once the block finds
-    /// no room): the cells' ranges never overlap, hold the grid's
-    /// references and their points, and the pool counts what they use.
+    /// A pool that runs out of room part way through placing an update's
+    /// runs (its binding too small to grow) asks for a whole upload, and
+    /// the mirror it lends that upload's flattening gives the flattening
+    /// of the grid, bitwise (the runs may have taken the old ranges of
+    /// cells not yet placed: nothing is written before all are).
     #[test]
-    fn placed_cells_match_the_grid_in_blocks_and_cell_by_cell() {
+    fn a_pool_out_of_room_lends_the_new_flattening_a_mirror_it_can_trust() {
+        let scene = grid::generate::generate("menger:2").unwrap();
+        let shape = grid::GridBuilder::new(&scene).shape().unwrap();
+        let mut cg = classify::ClassifiedGrid::new(&scene, shape);
+        let flat = FlatGrid::<f32>::new(&scene, &cg);
+        let n = flat.ref_tris.len() as u32;
+        // Reference points of 12 bytes: a binding of n + 400 of them.
+        let mut live = Live::new(&flat, n + 64, 1 << 16, u64::from(n + 400) * 12, 1);
+        let mut out_of_room = false;
+        for v in (1..scene.structure_count() as u32).step_by(2) {
+            let end = (v + 2).min(scene.structure_count() as u32);
+            let ch = cg.add_volumes(&scene, v..end, 1);
+            let p = live.prepare::<f32>(&scene, &cg, &ch.cells, Instant::now());
+            if !p.rebuild {
+                continue;
+            }
+            assert!(live.ref_used >= live.ref_capacity / 3, "not a compaction");
+            let prev = std::mem::replace(&mut live, Live::new(&flat, n, n, 1, 1));
+            let prev = prev.into_flat::<f32>(&scene, &shape);
+            let renewed = FlatGrid::renew(&prev, &scene, &cg);
+            let fresh = FlatGrid::<f32>::new(&scene, &cg);
+            assert_eq!(renewed.cells, fresh.cells);
+            assert_eq!(renewed.ref_tris, fresh.ref_tris);
+            assert!(
+                renewed.ref_points == fresh.ref_points,
+                "volumes before {end}"
+            );
+            out_of_room = true;
+            break;
+        }
+        assert!(out_of_room, "the pool never ran out");
+    }
+
+    /// Every update, in one block or in runs (once the block finds no
+    /// room): the cells' ranges never overlap, hold the grid's references
+    /// and their points, and the pool counts what they use.
+    #[test]
+    fn placed_cells_match_the_grid_in_blocks_and_in_runs() {
         let scene = grid::generate::generate("menger:2").unwrap();
         let shape = grid::GridBuilder::new(&scene).shape().unwrap();
         let flat = FlatGrid::<f32>::new(&scene, &classify::ClassifiedGrid::new(&scene, shape));
@@ -1125,7 +1240,7 @@ mod tests {
         for ppt in [usize::MAX, 1] {
             let mut cg = classify::ClassifiedGrid::new(&scene, shape);
             let mut live = Live::new(&flat, n + 64, 1 << 16, 1 << 30, ppt);
-            let (mut blocks, mut cell_by_cell) = (0, 0);
+            let (mut blocks, mut runs) = (0, 0);
             for v in 1..scene.structure_count() as u32 {
                 let ch = cg.add_volumes(&scene, v..v + 1, 1);
                 let p = live.prepare::<f32>(&scene, &cg, &ch.cells, Instant::now());
@@ -1142,7 +1257,7 @@ mod tests {
                 {
                     blocks += 1;
                 } else {
-                    cell_by_cell += 1;
+                    runs += 1;
                 }
                 let mut used = vec![false; live.ref_capacity as usize];
                 let mut total = 0;
@@ -1167,7 +1282,7 @@ mod tests {
                 }
                 assert_eq!(live.ref_used, total, "volume {v}");
             }
-            assert!(blocks > 0 && cell_by_cell > 0, "{blocks} {cell_by_cell}");
+            assert!(blocks > 0 && runs > 0, "{blocks} {runs}");
         }
     }
 

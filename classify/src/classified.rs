@@ -702,9 +702,9 @@ impl ClassifiedGrid {
         Changes { cells: changed }
     }
 
-    /// Merges classified volumes in order. The cells are split into slabs of
-    /// z-layers, one per worker; each worker applies every volume to its own
-    /// slab (a contiguous range of linear cell indices), so the result is
+    /// Merges classified volumes in order. The cells are split into ranges
+    /// of rows, one per worker; each worker applies every volume to its own
+    /// range (a contiguous range of linear cell indices), so the result is
     /// the same as applying the volumes one by one.
     /// `record`: whether to list the changed cells; `None`: the classes
     /// alone (a packed build, its references packed at its end).
@@ -724,7 +724,7 @@ impl ClassifiedGrid {
             );
             self.volumes = self.volumes.max(vc.structure + 1);
         }
-        // A worker per slab pays off only with enough cells to visit
+        // A worker per range pays off only with enough cells to visit
         // (starting one costs about as much as merging ~10^4 cells): the
         // replay of small volumes merges on this thread.
         let work: usize = batch
@@ -732,7 +732,7 @@ impl ClassifiedGrid {
             .map(|vc| vc.classes.len() + vc.surface.len())
             .sum();
         let parts = threads.min(work / MERGE_CELLS_PER_WORKER + 1);
-        let changes = self.merge_in_slabs(batch, parts, record);
+        let changes = self.merge_in_parts(batch, parts, record);
         for vc in batch {
             let [x, y, _] = vc.lo;
             self.lower_tops(([x, y], [x + vc.size[0], y + vc.size[1]]));
@@ -740,36 +740,36 @@ impl ClassifiedGrid {
         changes
     }
 
-    /// [`Self::merge_batch`] on `parts` slabs of z-layers (1: this thread);
-    /// `record` `None`: the classes alone (the references packed).
-    fn merge_in_slabs(
+    /// [`Self::merge_batch`] on `parts` ranges of cell rows (1: this
+    /// thread), cut where the batch's volumes give each about the same
+    /// work ([`row_bounds`]: a job's moves at one depth lie in a few
+    /// z-layers, so slabs of layers left most workers idle); `record`
+    /// `None`: the classes alone (the references packed).
+    fn merge_in_parts(
         &mut self,
         batch: &[VolumeClasses],
         parts: usize,
         record: Option<bool>,
     ) -> Changes {
         let shape = self.shape;
-        let layer = (shape.dims[0] * shape.dims[1]) as usize;
-        let nz = shape.dims[2] as usize;
-        let parts = parts.clamp(1, nz);
-        let per = nz.div_ceil(parts);
+        let nx = shape.dims[0] as usize;
+        let rows = (shape.dims[1] * shape.dims[2]) as usize;
         let mut results: Vec<(Vec<u32>, isize)> = Vec::new();
         let listed = record == Some(true);
         let mut lists: Option<&mut [Vec<u32>]> = match record {
             Some(_) => Some(self.refs.lists()),
             None => None,
         };
-        if parts == 1 {
+        if parts <= 1 || rows <= 1 {
             // One worker: no thread to start (the common incremental case).
             let mut changed = Vec::new();
             let mut delta = 0isize;
             let mut refs = lists.as_deref_mut();
             for vc in batch {
-                delta += apply_slab(
+                delta += apply_rows(
                     &shape,
                     vc,
-                    0,
-                    nz as u32,
+                    0..rows as u32,
                     &mut self.classes,
                     refs.as_deref_mut(),
                     listed.then_some(&mut changed),
@@ -777,34 +777,36 @@ impl ClassifiedGrid {
             }
             results.push((changed, delta));
         } else {
+            let bounds = row_bounds(&shape, batch, parts);
             std::thread::scope(|s| {
                 let mut classes: &mut [Class] = &mut self.classes;
                 let mut refs = lists;
                 let mut handles = Vec::new();
-                let mut z0 = 0;
-                while z0 < nz {
-                    let z1 = (z0 + per).min(nz);
-                    let (c, rest_c) = classes.split_at_mut((z1 - z0) * layer);
+                for w in bounds.windows(2) {
+                    let (r0, r1) = (w[0], w[1]);
+                    let cells = (r1 - r0) as usize * nx;
+                    let (c, rest_c) = classes.split_at_mut(cells);
                     classes = rest_c;
                     let mut r = match refs.take() {
                         Some(all) => {
-                            let (r, rest_r) = all.split_at_mut((z1 - z0) * layer);
+                            let (r, rest_r) = all.split_at_mut(cells);
                             refs = Some(rest_r);
                             Some(r)
                         }
                         None => None,
                     };
-                    let (zlo, zhi) = (z0 as u32, z1 as u32);
+                    if r0 == r1 {
+                        continue;
+                    }
                     handles.push(s.spawn(move || {
                         let mut changed = Vec::new();
                         let mut delta = 0isize;
                         for vc in batch {
                             let ch = listed.then_some(&mut changed);
-                            delta += apply_slab(&shape, vc, zlo, zhi, c, r.as_deref_mut(), ch);
+                            delta += apply_rows(&shape, vc, r0..r1, c, r.as_deref_mut(), ch);
                         }
                         (changed, delta)
                     }));
-                    z0 = z1;
                 }
                 results = handles
                     .into_iter()
@@ -894,32 +896,78 @@ impl ClassifiedGrid {
 /// Initial capacity of a surface cell's reference list.
 const MIN_CELL_CAPACITY: usize = 16;
 
-/// Applies one volume to the cells of z-layers `zlo..zhi`, whose classes
-/// and references are `classes` / `refs` (starting at layer `zlo`). Returns
-/// the change in the reference count.
-fn apply_slab(
+/// Where a merge of `batch` on `parts` workers cuts the grid's cell rows
+/// (a row: the cells of one y and z, `y + ny·z`): `parts + 1` ascending
+/// bounds from 0 to the row count, each range about an equal share of the
+/// work (a volume's box cells and surface pairs, spread over its rows).
+fn row_bounds(shape: &GridShape, batch: &[VolumeClasses], parts: usize) -> Vec<u32> {
+    let ny = shape.dims[1] as usize;
+    let rows = ny * shape.dims[2] as usize;
+    // Work per row as differences along each z's rows, summed below.
+    let mut diff = vec![0f64; rows + 1];
+    for vc in batch {
+        let [sx, sy, sz] = vc.size;
+        if sx == 0 || sy == 0 || sz == 0 {
+            continue;
+        }
+        let w = sx as f64 + vc.surface.len() as f64 / (sy as f64 * sz as f64);
+        for z in vc.lo[2]..vc.lo[2] + sz {
+            let r = vc.lo[1] as usize + ny * z as usize;
+            diff[r] += w;
+            diff[r + sy as usize] -= w;
+        }
+    }
+    let mut run = 0.0;
+    let mut total = 0.0;
+    let work: Vec<f64> = diff[..rows]
+        .iter()
+        .map(|d| {
+            run += d;
+            total += run.max(0.0);
+            total
+        })
+        .collect();
+    let mut bounds = vec![0u32];
+    for k in 1..parts {
+        let share = total * k as f64 / parts as f64;
+        let at = work.partition_point(|&w| w < share) as u32;
+        bounds.push(at.clamp(*bounds.last().unwrap_or(&0), rows as u32));
+    }
+    bounds.push(rows as u32);
+    bounds
+}
+
+/// Applies one volume to the cells of rows `rows` (`y + ny·z`), whose
+/// classes and references are `classes` / `refs` (starting at the first
+/// row's first cell). Returns the change in the reference count.
+fn apply_rows(
     shape: &GridShape,
     vc: &VolumeClasses,
-    zlo: u32,
-    zhi: u32,
+    rows: std::ops::Range<u32>,
     classes: &mut [Class],
     mut refs: Option<&mut [Vec<u32>]>,
     mut changed: Option<&mut Vec<u32>>,
 ) -> isize {
     let [sx, sy, sz] = vc.size;
-    let base = shape.index(0, 0, zlo);
+    let [nx, ny, _] = shape.dims;
+    let base = rows.start as usize * nx as usize;
     let mut delta = 0isize;
-    // Inside the volume: the material is gone.
-    let lz0 = zlo.max(vc.lo[2]).saturating_sub(vc.lo[2]);
-    let lz1 = zhi.min(vc.lo[2] + sz).saturating_sub(vc.lo[2]);
-    for lz in lz0..lz1 {
-        for ly in 0..sy {
+    // Inside the volume: the material is gone. The box's rows in range,
+    // z by z.
+    let z0 = vc.lo[2].max(rows.start / ny);
+    let z1 = (vc.lo[2] + sz).min(rows.end.div_ceil(ny));
+    for z in z0..z1 {
+        let lz = z - vc.lo[2];
+        let y0 = vc.lo[1].max(rows.start.saturating_sub(ny * z));
+        let y1 = (vc.lo[1] + sy).min(rows.end.saturating_sub(ny * z)).min(ny);
+        for y in y0..y1 {
+            let ly = y - vc.lo[1];
             let row = (sx * (ly + sy * lz)) as usize;
             for lx in 0..sx {
                 if vc.classes[row + lx as usize] != Class::Inside {
                     continue;
                 }
-                let g = shape.index(vc.lo[0] + lx, vc.lo[1] + ly, vc.lo[2] + lz);
+                let g = shape.index(vc.lo[0] + lx, y, z);
                 let i = g - base;
                 if classes[i] != Class::Outside {
                     classes[i] = Class::Outside;
@@ -985,7 +1033,7 @@ fn apply_slab(
     delta
 }
 
-/// How many surface pairs ahead [`apply_slab`] asks for a cell's memory.
+/// How many surface pairs ahead [`apply_rows`] asks for a cell's memory.
 const PREFETCH_PAIRS: usize = 16;
 
 /// Asks the processor to bring the cache line at `p` in; nothing else (a
@@ -1157,11 +1205,11 @@ mod tests {
         }
     }
 
-    /// The slab workers (used for large batches only) merge exactly as one
-    /// thread does, changes included, for slab counts that do and do not
-    /// divide the layers.
+    /// The workers of row ranges (used for large batches only) merge
+    /// exactly as one thread does, changes included, for range counts that
+    /// do and do not divide the rows, up to more ranges than rows.
     #[test]
-    fn merging_in_slabs_equals_merging_on_one_thread() {
+    fn merging_in_row_ranges_equals_merging_on_one_thread() {
         let scene = generate("drill:40:3").unwrap();
         let shape = GridBuilder::new(&scene)
             .resolution(Resolution::Fixed([17, 11, 13]))
@@ -1171,15 +1219,70 @@ mod tests {
         let batch: Vec<VolumeClasses> =
             (1..n).map(|v| classify_volume(&shape, &scene, v)).collect();
         let mut one = ClassifiedGrid::new(&scene, shape);
-        let ch1 = one.merge_in_slabs(&batch, 1, Some(true));
-        for parts in [2, 5, 13, 40] {
+        let ch1 = one.merge_in_parts(&batch, 1, Some(true));
+        for parts in [2, 5, 13, 40, 200] {
             let mut many = ClassifiedGrid::new(&scene, shape);
-            let ch = many.merge_in_slabs(&batch, parts, Some(true));
-            assert_eq!(ch, ch1, "{parts} slabs");
-            assert_eq!(many.classes, one.classes, "{parts} slabs");
-            assert_eq!(many.refs.to_lists(), one.refs.to_lists(), "{parts} slabs");
-            assert_eq!(many.ref_count, one.ref_count, "{parts} slabs");
+            let ch = many.merge_in_parts(&batch, parts, Some(true));
+            assert_eq!(ch, ch1, "{parts} ranges");
+            assert_eq!(many.classes, one.classes, "{parts} ranges");
+            assert_eq!(many.refs.to_lists(), one.refs.to_lists(), "{parts} ranges");
+            assert_eq!(many.ref_count, one.ref_count, "{parts} ranges");
         }
         assert!(!ch1.cells.is_empty());
+    }
+
+    /// A merge's row ranges run from the first row to the last, ascending,
+    /// and share the work: volumes all in one z-layer (a job's moves at one
+    /// depth) are cut within that layer, each range's share within a row's
+    /// work of the others'.
+    #[test]
+    fn row_ranges_share_the_work_of_volumes_in_one_layer() {
+        let scene = generate("drill:40:3").unwrap();
+        let shape = GridBuilder::new(&scene)
+            .resolution(Resolution::Fixed([30, 40, 8]))
+            .shape()
+            .unwrap();
+        let n = scene.structure_count() as u32;
+        let all: Vec<VolumeClasses> = (1..n).map(|v| classify_volume(&shape, &scene, v)).collect();
+        // The batch's volumes cut down to layer 5.
+        let layer: Vec<VolumeClasses> = all
+            .iter()
+            .filter(|vc| vc.lo[2] <= 5 && 5 < vc.lo[2] + vc.size[2])
+            .map(|vc| VolumeClasses {
+                lo: [vc.lo[0], vc.lo[1], 5],
+                size: [vc.size[0], vc.size[1], 1],
+                classes: Vec::new(),
+                surface: Vec::new(),
+                ..vc.clone()
+            })
+            .collect();
+        assert!(layer.len() > 4, "{} volumes in the layer", layer.len());
+        let rows = 40 * 8;
+        for (batch, parts) in [(&all, 4), (&layer, 4), (&layer, 7), (&all, 400)] {
+            let b = row_bounds(&shape, batch, parts);
+            assert_eq!(b.len(), parts + 1);
+            assert_eq!((b[0], b[parts]), (0, rows));
+            assert!(b.windows(2).all(|w| w[0] <= w[1]), "{b:?}");
+            // Each range's work, by the rows' work the bounds were cut by.
+            let mut work = vec![0f64; rows as usize];
+            for vc in batch.iter() {
+                let [sx, sy, sz] = vc.size;
+                let w = sx as f64 + vc.surface.len() as f64 / (sy * sz).max(1) as f64;
+                for z in vc.lo[2]..vc.lo[2] + sz {
+                    for y in vc.lo[1]..vc.lo[1] + sy {
+                        work[(y + 40 * z) as usize] += w;
+                    }
+                }
+            }
+            let most = work.iter().cloned().fold(0.0, f64::max);
+            let total: f64 = work.iter().sum();
+            for w in b.windows(2) {
+                let share: f64 = work[w[0] as usize..w[1] as usize].iter().sum();
+                assert!(
+                    (share - total / parts as f64).abs() <= most + 1e-9,
+                    "{parts} ranges {b:?}: {share} of {total}"
+                );
+            }
+        }
     }
 }

@@ -181,6 +181,29 @@ impl Live {
         self.free.give(first, len);
     }
 
+    /// Frees the ranges of cells `changed` (ascending), neighbouring
+    /// ranges joined first: an update placed its cells one after another,
+    /// so a later update of the same cells frees long runs, which go to
+    /// the trees whole instead of a quick list entry a cell (lists that
+    /// grew to hundreds of thousands of entries between merges, each merge
+    /// then 60–100 ms of a `menger:5` batch).
+    fn release_cells(&mut self, changed: &[u32]) {
+        let mut run: (u32, u32) = (0, 0);
+        for &c in changed {
+            let old = self.cells[c as usize];
+            if old.count == 0 {
+                continue;
+            }
+            if run.1 > 0 && run.0 + run.1 == old.first {
+                run.1 += old.count;
+            } else {
+                self.release(run.0, run.1);
+                run = (old.first, old.count);
+            }
+        }
+        self.release(run.0, run.1);
+    }
+
     /// Places cells of `counts` references (in order; `total` in all) in
     /// runs: each run a free range of the trees, the longest first, the
     /// cells laid one after another while they fit, the rest of the range
@@ -709,18 +732,14 @@ impl Live {
         if let Some(b) = block {
             live.ref_used += total;
             let mut next = b;
-            for (k, &c) in changed.iter().enumerate() {
-                let old = live.cells[c as usize];
-                live.release(old.first, old.count);
+            for k in 0..changed.len() {
                 let count = refs_of[k].len() as u32;
                 firsts.push(if count == 0 { 0 } else { next });
                 next += count;
             }
+            live.release_cells(changed);
         } else {
-            for &c in changed {
-                let old = live.cells[c as usize];
-                live.release(old.first, old.count);
-            }
+            live.release_cells(changed);
             let counts = refs_of.iter().map(|r| r.len() as u32);
             if !live.place_in_runs(counts, total, point_size, &mut firsts, &mut growth) {
                 // Uploaded again whole: nothing of the mirror but its free
@@ -1029,6 +1048,72 @@ mod tests {
         assert!(!l.grow_pool(100, 12), "no room in the binding");
         assert!(l.grow_pool(10, 12));
         assert_eq!(l.ref_capacity, 160, "capped at the binding");
+    }
+
+    /// Freeing an update's cells joins the ranges of neighbouring cells
+    /// first: the pool's free ranges and count are those of freeing the
+    /// cells one by one, in fewer quick-list entries.
+    #[test]
+    fn freed_cells_join_their_neighbouring_ranges() {
+        let scene = grid::generate::generate("menger:2").unwrap();
+        let shape = grid::GridBuilder::new(&scene).shape().unwrap();
+        let mut cg = classify::ClassifiedGrid::new(&scene, shape);
+        let flat = FlatGrid::<f32>::new(&scene, &cg);
+        let n = flat.ref_tris.len() as u32;
+        let cap = (n + n / 2).max(4096);
+        let mut live = Live::new(&flat, cap, 1 << 16, 1 << 30, usize::MAX);
+        let mut last = Vec::new();
+        for v in 1..4 {
+            let ch = cg.add_volumes(&scene, v..v + 1, 1);
+            assert!(
+                !live
+                    .prepare::<f32>(&scene, &cg, &ch.cells, Instant::now())
+                    .rebuild
+            );
+            last = ch.cells;
+        }
+        // Every cell with references (the stock's in Morton order, the
+        // last update's one after another), every other of them, and the
+        // last update's: those join into a few runs.
+        let all: Vec<u32> = (0..live.cells.len() as u32)
+            .filter(|&c| live.cells[c as usize].count > 0)
+            .collect();
+        let held: Vec<u32> = last
+            .into_iter()
+            .filter(|&c| live.cells[c as usize].count > 0)
+            .collect();
+        assert!(held.len() > 100, "{} cells", held.len());
+        let odd: Vec<u32> = all.iter().copied().step_by(2).collect();
+        for cells in [&all, &odd, &held] {
+            let mut one_by_one = Live::new(&flat, cap, 1 << 16, 1 << 30, usize::MAX);
+            one_by_one.cells = live.cells.clone();
+            one_by_one.free = live.free.clone();
+            one_by_one.ref_used = live.ref_used;
+            let mut joined = Live::new(&flat, cap, 1 << 16, 1 << 30, usize::MAX);
+            joined.cells = live.cells.clone();
+            joined.free = live.free.clone();
+            joined.ref_used = live.ref_used;
+            for &c in cells.iter() {
+                let old = one_by_one.cells[c as usize];
+                one_by_one.release(old.first, old.count);
+            }
+            joined.release_cells(cells);
+            assert_eq!(joined.ref_used, one_by_one.ref_used);
+            assert!(joined.free.quick_count() <= one_by_one.free.quick_count());
+            assert_eq!(joined.free.ranges(), one_by_one.free.ranges());
+        }
+        let mut joined = Live::new(&flat, cap, 1 << 16, 1 << 30, usize::MAX);
+        joined.cells = live.cells.clone();
+        joined.free = live.free.clone();
+        joined.ref_used = live.ref_used;
+        let before = joined.free.quick_count();
+        joined.release_cells(&held);
+        assert!(
+            joined.free.quick_count() - before <= held.len() / 4,
+            "{} quick entries for {} cells",
+            joined.free.quick_count() - before,
+            held.len()
+        );
     }
 
     /// Beside a GPU the host's cores are free during a frame: the new

@@ -465,6 +465,9 @@ impl CellRefs for Grid {
     }
 }
 
+/// From this many cells [`CellRefsOf::of`] copies on every core.
+const PARALLEL_COPY_CELLS: usize = 4096;
+
 /// The references of some cells of a grid, copied: what an update of
 /// those cells reads (`cast_vulkan`'s prepared update) while the grid goes
 /// on to the next batch of volumes on another thread. Reading a cell it
@@ -482,14 +485,47 @@ pub struct CellRefsOf {
 impl CellRefsOf {
     /// The references of `cells` (any order, repeats allowed) of `grid`.
     pub fn of(grid: &(impl CellRefs + ?Sized), cells: &[u32]) -> Self {
+        use rayon::prelude::*;
         let mut sorted = cells.to_vec();
         sorted.sort_unstable();
         sorted.dedup();
         let mut at = Vec::with_capacity(sorted.len() + 1);
         let mut refs = Vec::new();
-        for &c in &sorted {
-            at.push(refs.len());
-            refs.extend_from_slice(grid.cell_refs(c as usize));
+        if sorted.len() < PARALLEL_COPY_CELLS {
+            for &c in &sorted {
+                at.push(refs.len());
+                refs.extend_from_slice(grid.cell_refs(c as usize));
+            }
+        } else {
+            // A batch's tens of thousands of cells: their lists found and
+            // copied on every core, in pieces of cells.
+            let lists: Vec<&[u32]> = sorted
+                .par_iter()
+                .map(|&c| grid.cell_refs(c as usize))
+                .collect();
+            let mut n = 0;
+            for l in &lists {
+                at.push(n);
+                n += l.len();
+            }
+            refs = vec![0; n];
+            let mut pieces: Vec<(&[&[u32]], &mut [u32])> = Vec::new();
+            let mut rest: &mut [u32] = &mut refs;
+            for (k, chunk) in lists.chunks(PARALLEL_COPY_CELLS / 4).enumerate() {
+                let start = at[k * (PARALLEL_COPY_CELLS / 4)];
+                let len = chunk.iter().map(|l| l.len()).sum::<usize>();
+                debug_assert_eq!(n - rest.len(), start);
+                let (piece, tail) = rest.split_at_mut(len);
+                pieces.push((chunk, piece));
+                rest = tail;
+            }
+            pieces.into_par_iter().for_each(|(chunk, mut out)| {
+                for l in chunk {
+                    let (head, tail) = out.split_at_mut(l.len());
+                    head.copy_from_slice(l);
+                    out = tail;
+                }
+            });
         }
         at.push(refs.len());
         CellRefsOf {
@@ -811,17 +847,25 @@ mod tests {
 
     /// A copy of some cells' references reads as the grid did for those
     /// cells (given in any order, with repeats), counts just theirs, and
-    /// refuses the others by name.
+    /// refuses the others by name: a few cells copied on one thread, many
+    /// on every core.
     #[test]
     fn cell_refs_of_some_cells_read_as_the_grid() {
+        for n in [9, 40] {
+            cell_refs_of_some_cells_at(n);
+        }
+    }
+
+    fn cell_refs_of_some_cells_at(res: u32) {
         let scene = menger(2, false);
         let g = GridBuilder::new(&scene)
-            .resolution(Resolution::Fixed([9, 9, 9]))
+            .resolution(Resolution::Fixed([res; 3]))
             .build()
             .unwrap();
         let n = g.shape().cell_count() as u32;
         let cells: Vec<u32> = (0..n).rev().step_by(7).chain([0, 7, 7]).collect();
         let copy = CellRefsOf::of(&g, &cells);
+        assert_eq!(copy.cells().len() >= PARALLEL_COPY_CELLS, res > 9);
         assert!(copy.cells().windows(2).all(|w| w[0] < w[1]));
         let mut want = 0;
         for &c in copy.cells() {

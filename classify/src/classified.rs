@@ -743,7 +743,7 @@ impl ClassifiedGrid {
     /// [`Self::merge_batch`] on `parts` ranges of cell rows (1: this
     /// thread), cut where the batch's volumes give each about the same
     /// work ([`row_bounds`]: a job's moves at one depth lie in a few
-    /// z-layers, so slabs of layers left most workers idle); `record`
+    /// z-layers, which slabs of layers gave to a few workers); `record`
     /// `None`: the classes alone (the references packed).
     fn merge_in_parts(
         &mut self,

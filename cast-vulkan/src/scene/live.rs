@@ -96,8 +96,8 @@ pub(crate) struct Live {
     /// staging buffer: the next update's, without the page faults of a
     /// fresh buffer.
     pub(crate) spare: Vec<u8>,
-    /// The most tasks an update's points go in, by four a thread of the
-    /// work-stealing pool (asked once).
+    /// The threads of rayon's pool, asked once: an update's points go in
+    /// at most four tasks a thread.
     cores: usize,
     /// Gaps up to this many bytes between changed ranges are copied with
     /// them ([`copy_gap`]).
@@ -623,7 +623,6 @@ impl Live {
         // 0 meta, 5 occupancy; offset in `bytes`, offset in the buffer,
         // size).
         let mut copies: Vec<(usize, u64, u64, u64)> = Vec::new();
-
         // New triangles' records, on every core where there are many (a
         // batch of a job's volumes brings tens of thousands).
         let new_tris: Vec<TriRecord<S>> =

@@ -2,8 +2,10 @@
 //! scene updates"): the full `menger:5` build at 100³, `menger:6` at 160³,
 //! and adding one small volume (a drill hole) to built `menger:5` and
 //! `drill:1000` scenes (`add_volume`, and `add_volumes` of one volume with
-//! every core offered, as a replay calls it); flattening `menger:5` at the default grid whole
-//! and renewed after one more hole (reference points reused).
+//! every core offered, as a replay calls it); a batch of 100 of
+//! `menger:5`'s volumes merged at its default grid, as a batched replay
+//! does; flattening `menger:5` at the default grid whole and renewed after
+//! one more hole (reference points reused).
 //!
 //! `cargo bench -p bench --bench classify`
 
@@ -72,6 +74,44 @@ fn add_one_volume(c: &mut Criterion) {
     g.finish();
 }
 
+/// A replay's batch: the next 100 of `menger:5`'s own volumes merged with
+/// their change list into its default grid (201³) holding the first
+/// 6 000, every core offered — the classification half of a batched
+/// live replay (`render --animate 100`), beside the device update's
+/// preparation.
+fn add_a_batch(c: &mut Criterion) {
+    let mut g = c.benchmark_group("add_batch");
+    g.sample_size(10);
+    let scene = generate("menger:5").unwrap();
+    let shape = grid::GridBuilder::new(&scene).shape().unwrap();
+    let (start, n) = (6000, 100);
+    let total = scene.structure_count() as u32;
+    let fresh = || {
+        let mut cg = ClassifiedGrid::new(&scene, shape);
+        cg.build_volumes(&scene, 1..start, threads(), &|_| {});
+        cg
+    };
+    let mut cg = fresh();
+    let mut next = start;
+    g.bench_function("menger5_100_volumes", |b| {
+        b.iter_custom(|iters| {
+            let mut spent = Duration::ZERO;
+            for _ in 0..iters {
+                if next + n > total {
+                    cg = fresh();
+                    next = start;
+                }
+                let t = Instant::now();
+                std::hint::black_box(cg.add_volumes(&scene, next..next + n, threads()));
+                spent += t.elapsed();
+                next += n;
+            }
+            spent
+        })
+    });
+    g.finish();
+}
+
 fn flatten(c: &mut Criterion) {
     let mut g = c.benchmark_group("flatten");
     g.sample_size(10);
@@ -90,5 +130,5 @@ fn flatten(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, full_build, add_one_volume, flatten);
+criterion_group!(benches, full_build, add_one_volume, add_a_batch, flatten);
 criterion_main!(benches);

@@ -686,18 +686,29 @@ impl<S: Real> FlatGrid<S> {
             unique = v;
             &unique[..]
         };
+        // Which of them differ from what the cell holds (the lists
+        // compared on every thread: a far jump changes millions of cells),
+        // and their new lengths.
+        let this = &*self;
+        let lens: Vec<Option<u32>> = changed
+            .par_iter()
+            .with_min_len(1024)
+            .map(|&c| {
+                let refs = grid.cell_refs(c as usize);
+                (refs != this.cell_tris(c as usize)).then_some(refs.len() as u32)
+            })
+            .collect();
         let mut moves: Vec<Move> = Vec::new();
         let mut end = self.ref_tris.len();
         let mut in_use = self.meta.n_refs as usize;
-        for &c in changed {
-            let c = c as usize;
-            let refs = grid.cell_refs(c);
-            if refs == self.cell_tris(c) {
+        for (&c, len) in changed.iter().zip(lens) {
+            let Some(len) = len else {
                 continue;
-            }
+            };
+            let (c, len) = (c as usize, len as usize);
             let old = self.cells[c];
             let from = (old.first as usize, pool.reserve[c] as usize);
-            let to = if refs.len() <= from.1 {
+            let to = if len <= from.1 {
                 // Over the cell's own entries: those past the new list
                 // keep what they held.
                 from.0
@@ -705,19 +716,19 @@ impl<S: Real> FlatGrid<S> {
                 // A cell's list grows a volume at a time as a job plays:
                 // a quarter more room than it needs.
                 stats.appended += 1;
-                let room = refs.len() + refs.len() / 4 + 4;
+                let room = len + len / 4 + 4;
                 pool.reserved = pool.reserved + room - from.1;
                 pool.reserve[c] = room as u32;
                 end += room;
                 end - room
             };
             moves.push(Move { cell: c, from, to });
-            in_use = in_use + refs.len() - old.count as usize;
+            in_use = in_use + len - old.count as usize;
             self.cells[c] = CellRecord {
                 first: to as u32,
-                count: refs.len() as u32,
+                count: len as u32,
             };
-            if !refs.is_empty() {
+            if len > 0 {
                 self.occupancy.mark(shape.coords(c));
             }
         }

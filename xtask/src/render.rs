@@ -1698,19 +1698,16 @@ fn animate(
                 // The batch's cells as classified, before the grid
                 // moves on.
                 let copy = grid::CellRefsOf::of(&*cg, &cells);
-                // Side by side on rayon's pool (a thread started every
-                // frame cost a volume-a-frame replay tens of microseconds).
-                let (r, after) = rayon::join(
-                    || {
-                        if f64 {
-                            h.prepare_update::<f64>(scene, &copy, &cells)
-                        } else {
-                            h.prepare_update::<f32>(scene, &copy, &cells)
-                        }
-                    },
-                    || classify_batch(cg, scene, next..last, n, threads),
-                );
-                Some((e, classify_ms, NextUpdate::Prepared(r), after, ms(t)))
+                std::thread::scope(|s| {
+                    let after = s.spawn(|| classify_batch(cg, scene, next..last, n, threads));
+                    let r = if f64 {
+                        h.prepare_update::<f64>(scene, &copy, &cells)
+                    } else {
+                        h.prepare_update::<f32>(scene, &copy, &cells)
+                    };
+                    let after = after.join().expect("the classification thread");
+                    Some((e, classify_ms, NextUpdate::Prepared(r), after, ms(t)))
+                })
             })?;
             let following = following.map(|(e, classify_ms, update, after, host)| {
                 ahead = after;

@@ -14,6 +14,12 @@ Tri tri_at(uint first, uint k) {
     }
     return tris[ref_tris[first + k]];
 }
+uint tri_structure(uint first, uint k) {
+    if (sh_staged) {
+        return sh_tri[k].structure;
+    }
+    return tris[ref_tris[first + k]].structure;
+}
 // Whether the frustum test removed reference k from the primary tests.
 bool culled(uint k) {
     return sh_staged && !sh_keep[k];
@@ -22,43 +28,15 @@ bool culled(uint k) {
 Tri tri_at(uint first, uint k) {
     return tris[ref_tris[first + k]];
 }
+// Member by member: the grouping and the same-side test read only the
+// record's first sector (common.glsl's Tri order).
+uint tri_structure(uint first, uint k) {
+    return tris[ref_tris[first + k]].structure;
+}
 bool culled(uint k) {
     return false;
 }
 #endif
-
-// The first sector of a triangle record: what the grouping by structure and
-// the same-side test read (common.glsl's Tri order).
-struct TriHead {
-    V3 v0;
-    V3 normal;
-    uint structure;
-};
-// Reference k of the current cell, triangle r: its first sector, and the
-// whole record.
-TriHead head_at(uint k, uint r) {
-    TriHead h;
-#if defined(MODE_PACKET) && !defined(SECOND_PRECISION)
-    if (sh_staged) {
-        h.v0 = sh_tri[k].v0;
-        h.normal = sh_tri[k].normal;
-        h.structure = sh_tri[k].structure;
-        return h;
-    }
-#endif
-    h.v0 = tris[r].v0;
-    h.normal = tris[r].normal;
-    h.structure = tris[r].structure;
-    return h;
-}
-Tri tri_of(uint k, uint r) {
-#if defined(MODE_PACKET) && !defined(SECOND_PRECISION)
-    if (sh_staged) {
-        return sh_tri[k];
-    }
-#endif
-    return tris[r];
-}
 // cast_cpu::count::events::slack and near_tie.
 T slack(T omag, T t) {
     return gamma_bound(16u) * (omag + abs(t));
@@ -77,6 +55,20 @@ bool same_side_of(V3 v0, V3 normal, V3 p_lo, V3 p_hi) {
     precise V3 s = abs(a) + abs(b);
     precise T e = gamma_bound(16u) * (s.x + s.y + s.z);
     return (sa > e && sb > e) || (sa < -e && sb < -e);
+}
+bool same_side(Tri tri, V3 p_lo, V3 p_hi) {
+    return same_side_of(tri.v0, tri.normal, p_lo, p_hi);
+}
+// The same-side test of reference k of the cell at `first`, reading v0 and
+// the normal only.
+bool tri_same_side(uint first, uint k, V3 p_lo, V3 p_hi) {
+#if defined(MODE_PACKET) && !defined(SECOND_PRECISION)
+    if (sh_staged) {
+        return same_side(sh_tri[k], p_lo, p_hi);
+    }
+#endif
+    uint r = ref_tris[first + k];
+    return same_side_of(tris[r].v0, tris[r].normal, p_lo, p_hi);
 }
 
 #if defined(MODE_CELL) || defined(MODE_SINGLE)
@@ -392,25 +384,13 @@ int cell_hit(Cell cell, T t_in, T t_out, V3 o, V3 d, WRay wray, T omag, T t_near
     bool any_exit = false;
     bool overflow = false;
     uint gs = 0u;
-    // Software pipelined: reference k + 1's first sector and k + 2's
-    // triangle are read while k is tested, so that a dense cell waits on
-    // one memory latency a reference rather than on two or three.
-    uint count = cell.count;
-    uint r_k = ref_tris[cell.first];
-    TriHead h_k = head_at(0u, r_k);
-    uint r_n = count > 1u ? ref_tris[cell.first + 1u] : 0u;
-    uint cur = h_k.structure;
+    uint cur = tri_structure(cell.first, 0u);
     // First crossing of the current structure: 0 none, 1 entry, 2 exit.
     uint first_kind = 0u;
     T first_t = T(0);
-    for (uint k = 0u; k <= count; k++) {
-        bool end = k == count;
-        TriHead h_n = h_k;
-        if (k + 1u < count) {
-            h_n = head_at(k + 1u, r_n);
-        }
-        uint r_nn = k + 2u < count ? ref_tris[cell.first + k + 2u] : 0u;
-        uint tri_s = end ? 0u : h_k.structure;
+    for (uint k = 0u; k <= cell.count; k++) {
+        bool end = k == cell.count;
+        uint tri_s = end ? 0u : tri_structure(cell.first, k);
         if (end || tri_s != cur) {
 #ifdef MODE_SINGLE
             if (first_kind != 0u) {
@@ -431,31 +411,28 @@ int cell_hit(Cell cell, T t_in, T t_out, V3 o, V3 d, WRay wray, T omag, T t_near
             gs = k;
             first_kind = 0u;
         }
-        if (!culled(k) && !same_side_of(h_k.v0, h_k.normal, p_lo, p_hi)) {
-            Tri tri = tri_of(k, r_k);
-            THit h;
-            STAT(ST_TESTS, 1u);
-            if (intersect_tri(wray, tri, h) && h.t >= lo && h.t <= hi) {
-                STAT(ST_EVENTS, 1u);
-                bool ex = is_exit(h.front, tri.flags);
-                any_exit = any_exit || ex;
-                if (n_ev < MAX_EV) {
-                    // The buffer index (an out-of-core part's own
-                    // numbering); the global id is read when the hit is
-                    // written.
-                    push_event(h.t, r_k | (ex ? 0x80000000u : 0u));
-                } else {
-                    overflow = true;
-                }
-                if (first_kind == 0u || h.t < first_t || (h.t == first_t && !ex && first_kind == 2u)) {
-                    first_kind = ex ? 2u : 1u;
-                    first_t = h.t;
-                }
+        if (culled(k) || tri_same_side(cell.first, k, p_lo, p_hi)) {
+            continue;
+        }
+        Tri tri = tri_at(cell.first, k);
+        THit h;
+        STAT(ST_TESTS, 1u);
+        if (intersect_tri(wray, tri, h) && h.t >= lo && h.t <= hi) {
+            STAT(ST_EVENTS, 1u);
+            bool ex = is_exit(h.front, tri.flags);
+            any_exit = any_exit || ex;
+            if (n_ev < MAX_EV) {
+                // The buffer index (an out-of-core part's own numbering);
+                // the global id is read when the hit is written.
+                push_event(h.t, ref_tris[cell.first + k] | (ex ? 0x80000000u : 0u));
+            } else {
+                overflow = true;
+            }
+            if (first_kind == 0u || h.t < first_t || (h.t == first_t && !ex && first_kind == 2u)) {
+                first_kind = ex ? 2u : 1u;
+                first_t = h.t;
             }
         }
-        h_k = h_n;
-        r_k = r_n;
-        r_n = r_nn;
     }
     if (overflow) {
         flags |= PIXEL_OVERFLOW;

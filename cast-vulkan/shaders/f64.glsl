@@ -38,9 +38,7 @@
 #define pixel_weights pixel_weights64
 #define setup_ray setup_ray64
 #define tri_at tri_at64
-#define TriHead TriHead64
-#define head_at head_at64
-#define tri_of tri_of64
+#define tri_structure tri_structure64
 #define culled culled64
 #define coplanar coplanar64
 #define ev_t ev_t64
@@ -134,9 +132,7 @@ void write_visible_f64(uint idx, Ray64 r, T hit_t, uint hit_id, uint flags) {
 #undef ev_t
 #undef coplanar
 #undef culled
-#undef TriHead
-#undef head_at
-#undef tri_of
+#undef tri_structure
 #undef tri_at
 #undef setup_ray
 #undef ray_dir

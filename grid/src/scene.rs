@@ -39,16 +39,23 @@ pub struct StructureInfo {
     pub is_box: bool,
 }
 
+/// A mesh's triangles as their corners.
+fn corners(m: &Mesh) -> impl ExactSizeIterator<Item = [DVec3; 3]> + '_ {
+    m.triangles
+        .iter()
+        .map(|t| t.map(|i| m.positions[i as usize]))
+}
+
 /// Whether the closed, validated mesh `tris` is the box `b`: every triangle
 /// lies in a face plane of `b`, spans that face's extent in the two other
 /// axes and faces out of it. (A closed surface on the box's boundary is the
 /// boundary, once.)
-fn is_box(tris: &[[DVec3; 3]], b: &Aabb) -> bool {
+fn is_box(mut tris: impl ExactSizeIterator<Item = [DVec3; 3]>, b: &Aabb) -> bool {
     let (lo, hi) = (b.min.to_array(), b.max.to_array());
     if (0..3).any(|k| lo[k] >= hi[k] || lo[k].is_nan()) || tris.len() < 12 {
         return false;
     }
-    tris.iter().all(|t| {
+    tris.all(|t| {
         let v = t.map(|p| p.to_array());
         (0..3).any(|a| {
             let c = v[0][a];
@@ -122,32 +129,80 @@ impl Scene {
     }
 
     /// [`Scene::add_volume`] of every `(mesh, name)` in order, the meshes
-    /// validated in parallel (validation is most of adding a volume).
-    /// Returns the new structures' ids; on an error (the first volume's in
-    /// order that has one) nothing is added.
+    /// validated and their triangles written on every core (validation is
+    /// most of adding a volume; a job's millions of triangles written by
+    /// one thread were the rest). Returns the new structures' ids; on an
+    /// error (the first volume's in order that has one) nothing is added.
     pub fn add_volumes(
         &mut self,
         volumes: Vec<(Mesh, String)>,
     ) -> Result<std::ops::Range<u32>, SceneError> {
         use rayon::prelude::*;
-        let checked: Vec<Result<(Mesh, MeshReport, String), SceneError>> = volumes
+        let checked: Vec<Result<_, SceneError>> = volumes
             .into_par_iter()
             .map(|(mesh, name)| {
                 let (mesh, report) = mesh.validate(&name)?;
-                Ok((mesh, report, name))
+                let bounds = mesh.bounds();
+                let boxed = is_box(corners(&mesh), &bounds);
+                Ok((mesh, report, name, bounds, boxed))
             })
             .collect();
-        let checked: Vec<(Mesh, MeshReport, String)> =
-            checked.into_iter().collect::<Result<_, _>>()?;
-        let count: usize = checked.iter().map(|(m, _, _)| m.triangles.len()).sum();
+        let checked: Vec<_> = checked.into_iter().collect::<Result<_, _>>()?;
+        let count: usize = checked.iter().map(|c| c.0.triangles.len()).sum();
         if self.tris.len() + count > u32::MAX as usize - 1
             || self.structures.len() + checked.len() > u32::MAX as usize - 1
         {
             return Err(SceneError::TooManyTriangles);
         }
         let first = self.structures.len() as u32;
-        for (mesh, report, name) in checked {
-            self.append(mesh, report, &name)?;
+        let base = self.tris.len();
+        let (meshes, infos): (Vec<Mesh>, Vec<_>) = checked
+            .into_iter()
+            .map(|(m, report, name, bounds, boxed)| {
+                let n = m.triangles.len();
+                (m, (report, name, bounds, boxed, n))
+            })
+            .unzip();
+        self.tris.reserve(count);
+        self.tri_structure.reserve(count);
+        // Each mesh's slices of the space reserved, in order; the meshes
+        // dropped where they were written.
+        let mut tris_left = &mut self.tris.spare_capacity_mut()[..count];
+        let mut ids_left = &mut self.tri_structure.spare_capacity_mut()[..count];
+        let mut writes = Vec::with_capacity(meshes.len());
+        for (k, m) in meshes.into_iter().enumerate() {
+            let n = m.triangles.len();
+            let (t, rest) = std::mem::take(&mut tris_left).split_at_mut(n);
+            tris_left = rest;
+            let (i, rest) = std::mem::take(&mut ids_left).split_at_mut(n);
+            ids_left = rest;
+            writes.push((m, t, i, first + k as u32));
+        }
+        writes.into_par_iter().for_each(|(mesh, t, i, id)| {
+            for (slot, tri) in t.iter_mut().zip(corners(&mesh)) {
+                slot.write(tri);
+            }
+            for slot in i {
+                slot.write(id);
+            }
+        });
+        // SAFETY: the meshes' slices tile the `count` entries after the
+        // old lengths (reserved above), and every entry was written.
+        unsafe {
+            self.tris.set_len(base + count);
+            self.tri_structure.set_len(base + count);
+        }
+        let mut at = base;
+        for (report, name, bounds, is_box, n) in infos {
+            self.warnings.extend(report.warnings(&name));
+            self.structures.push(StructureInfo {
+                name,
+                first_triangle: at as u32,
+                triangle_count: n as u32,
+                bounds,
+                is_box,
+            });
+            at += n;
         }
         Ok(first..self.structures.len() as u32)
     }
@@ -168,18 +223,14 @@ impl Scene {
         }
         let id = self.structures.len() as u32;
         let bounds = mesh.bounds();
-        self.tris.extend(
-            mesh.triangles
-                .iter()
-                .map(|t| t.map(|i| mesh.positions[i as usize])),
-        );
+        self.tris.extend(corners(&mesh));
         self.tri_structure.extend(std::iter::repeat_n(id, count));
         self.structures.push(StructureInfo {
             name: name.to_string(),
             first_triangle: first as u32,
             triangle_count: count as u32,
             bounds,
-            is_box: is_box(&self.tris[first..], &bounds),
+            is_box: is_box(corners(&mesh), &bounds),
         });
         Ok(id)
     }
@@ -289,10 +340,23 @@ mod tests {
     #[test]
     fn adding_volumes_at_once_is_adding_them_one_by_one() {
         let stock = || Mesh::cuboid(DVec3::splat(-1.0), DVec3::ONE);
-        let vols: Vec<(Mesh, String)> = (0..9)
+        // Enough volumes of unequal sizes that the triangles are written on
+        // several threads: boxes, rotated boxes (no boxes), and boxes with
+        // an inverted copy of a face's pair (flipped, a warning).
+        let vols: Vec<(Mesh, String)> = (0..300)
             .map(|k| {
-                let lo = DVec3::new(k as f64 * 0.1 - 0.9, -0.5, -0.5);
-                (Mesh::cuboid(lo, lo + DVec3::splat(0.3)), format!("v{k}"))
+                let lo = DVec3::new((k % 17) as f64 * 0.1 - 0.9, -0.5, (k % 5) as f64 * 0.1);
+                let m = Mesh::cuboid(lo, lo + DVec3::splat(0.3));
+                let m = match k % 3 {
+                    0 => m,
+                    1 => m.transformed(|p| DVec3::new(p.x + 0.1 * p.y, p.y - 0.1 * p.x, p.z)),
+                    _ => {
+                        let mut m = m;
+                        m.triangles.iter_mut().for_each(|t| t.swap(1, 2));
+                        m
+                    }
+                };
+                (m, format!("v{k}"))
             })
             .collect();
         let mut one = Scene::new("t", stock(), "stock").unwrap();
@@ -300,16 +364,17 @@ mod tests {
             one.add_volume(m, &n).unwrap();
         }
         let mut all = Scene::new("t", stock(), "stock").unwrap();
-        assert_eq!(all.add_volumes(vols.clone()).unwrap(), 1..10);
+        // In two batches: the second after triangles already there.
+        let (a, b) = vols.split_at(120);
+        assert_eq!(all.add_volumes(a.to_vec()).unwrap(), 1..121);
+        assert_eq!(all.add_volumes(b.to_vec()).unwrap(), 121..301);
         assert_eq!(all.triangles(), one.triangles());
         assert_eq!(all.triangle_structures(), one.triangle_structures());
-        let names = |s: &Scene| {
-            s.structures()
-                .iter()
-                .map(|i| i.name.clone())
-                .collect::<Vec<_>>()
-        };
-        assert_eq!(names(&all), names(&one));
+        assert_eq!(all.structures(), one.structures());
+        assert_eq!(all.warnings, one.warnings);
+        assert!(all.structures().iter().any(|s| s.is_box));
+        assert!(all.structures().iter().skip(1).any(|s| !s.is_box));
+        assert!(!all.warnings.is_empty());
         // A bad mesh among them: its error, and nothing added.
         let mut open = Mesh::cuboid(DVec3::ZERO, DVec3::ONE);
         open.triangles.pop();
@@ -317,7 +382,8 @@ mod tests {
         bad.insert(4, (open, "open".into()));
         let e = all.add_volumes(bad).unwrap_err();
         assert!(e.to_string().contains("open"), "{e}");
-        assert_eq!(all.structure_count(), 10);
+        assert_eq!(all.structure_count(), 301);
+        assert_eq!(all.triangles(), one.triangles());
     }
 
     /// Axis-aligned cuboids are boxes; rotated ones, cuboids with a face

@@ -956,6 +956,7 @@ fn apply_rows(
     // z by z.
     let z0 = vc.lo[2].max(rows.start / ny);
     let z1 = (vc.lo[2] + sz).min(rows.end.div_ceil(ny));
+    let quiet = refs.is_none() && changed.is_none();
     for z in z0..z1 {
         let lz = z - vc.lo[2];
         let y0 = vc.lo[1].max(rows.start.saturating_sub(ny * z));
@@ -963,6 +964,16 @@ fn apply_rows(
         for y in y0..y1 {
             let ly = y - vc.lo[1];
             let row = (sx * (ly + sy * lz)) as usize;
+            if quiet {
+                // Classes alone (a packed build): a row's cells are
+                // contiguous, and a select per cell runs in vector lanes.
+                let i = shape.index(vc.lo[0], y, z) - base;
+                let dst = &mut classes[i..i + sx as usize];
+                for (d, &s) in dst.iter_mut().zip(&vc.classes[row..row + sx as usize]) {
+                    *d = if s == Class::Inside { Class::Outside } else { *d };
+                }
+                continue;
+            }
             for lx in 0..sx {
                 if vc.classes[row + lx as usize] != Class::Inside {
                     continue;

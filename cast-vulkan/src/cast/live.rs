@@ -145,42 +145,6 @@ impl Gpu {
             ("triangles", bytemuck::cast_slice(&flat.triangles)),
             ("occupancy", bytemuck::cast_slice(&flat.occupancy.bits)),
         ];
-        let points_per_thread = match self.settings().update_points {
-            // Never: more points than any update has.
-            Some(0) => usize::MAX,
-            Some(n) => n,
-            None => points_per_thread(self.info().kind),
-        };
-        // The host's mirror of the scene (hundreds of megabytes copied) is
-        // made on a thread of its own while the buffers go up.
-        let (bufs, mirror) = std::thread::scope(|s| {
-            let mirror =
-                s.spawn(|| Live::new(flat, ref_capacity, tri_capacity, limit, points_per_thread));
-            (self.upload_buffers(&parts, caps, kept, tri), mirror.join())
-        });
-        let mut live = mirror.unwrap_or_else(|p| std::panic::resume_unwind(p));
-        let bufs = bufs?;
-        self.install_buffers(
-            flat,
-            vec![bufs],
-            vec![([0; 3], flat.meta.dims)],
-            SplitTree::Leaf(0),
-        );
-        live.copy_gap = copy_gap(self.dev.scatters());
-        self.state.live[precision.slot()] = Some(live);
-        Ok(())
-    }
-
-    /// The scene's buffers of [`Self::upload_live_keeping`], each `parts`
-    /// entry with room for `caps`; `kept`: the triangle buffer of the scene
-    /// before (its first triangles uploaded), the new ones appended.
-    fn upload_buffers(
-        &mut self,
-        parts: &[(&'static str, &[u8]); SCENE_BUFFERS],
-        caps: [u64; SCENE_BUFFERS],
-        kept: Option<(Buffer, u32, u32)>,
-        tri: u64,
-    ) -> Result<[Buffer; SCENE_BUFFERS], VkError> {
         let mut done: Vec<Buffer> = Vec::new();
         let mut kept = kept;
         for (k, ((what, b), cap)) in parts.iter().zip(caps).enumerate() {
@@ -214,10 +178,31 @@ impl Gpu {
                 }
             }
         }
-        match done.try_into() {
-            Ok(b) => Ok(b),
+        let bufs: [Buffer; SCENE_BUFFERS] = match done.try_into() {
+            Ok(b) => b,
             Err(_) => unreachable!("one buffer each"),
-        }
+        };
+        self.install_buffers(
+            flat,
+            vec![bufs],
+            vec![([0; 3], flat.meta.dims)],
+            SplitTree::Leaf(0),
+        );
+        let mut live = Live::new(
+            flat,
+            ref_capacity,
+            tri_capacity,
+            limit,
+            match self.settings().update_points {
+                // Never: more points than any update has.
+                Some(0) => usize::MAX,
+                Some(n) => n,
+                None => points_per_thread(self.info().kind),
+            },
+        );
+        live.copy_gap = copy_gap(self.dev.scatters());
+        self.state.live[precision.slot()] = Some(live);
+        Ok(())
     }
 
     /// Brings the live scene of precision `S` up to date: appends the

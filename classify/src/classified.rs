@@ -970,7 +970,11 @@ fn apply_rows(
                 let i = shape.index(vc.lo[0], y, z) - base;
                 let dst = &mut classes[i..i + sx as usize];
                 for (d, &s) in dst.iter_mut().zip(&vc.classes[row..row + sx as usize]) {
-                    *d = if s == Class::Inside { Class::Outside } else { *d };
+                    *d = if s == Class::Inside {
+                        Class::Outside
+                    } else {
+                        *d
+                    };
                 }
                 continue;
             }

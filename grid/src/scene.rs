@@ -340,19 +340,25 @@ mod tests {
     #[test]
     fn adding_volumes_at_once_is_adding_them_one_by_one() {
         let stock = || Mesh::cuboid(DVec3::splat(-1.0), DVec3::ONE);
-        // Enough volumes of unequal sizes that the triangles are written on
-        // several threads: boxes, rotated boxes (no boxes), and boxes with
-        // an inverted copy of a face's pair (flipped, a warning).
+        // Enough volumes that the triangles are written on several
+        // threads, of four kinds: boxes, sheared boxes (no boxes), boxes
+        // wound inside out (turned by the validation, a warning) and pairs
+        // of boxes in one mesh (twice the triangles).
         let vols: Vec<(Mesh, String)> = (0..300)
             .map(|k| {
                 let lo = DVec3::new((k % 17) as f64 * 0.1 - 0.9, -0.5, (k % 5) as f64 * 0.1);
-                let m = Mesh::cuboid(lo, lo + DVec3::splat(0.3));
-                let m = match k % 3 {
+                let m = Mesh::cuboid(lo, lo + DVec3::splat(0.1 + (k % 7) as f64 * 0.03));
+                let m = match k % 4 {
                     0 => m,
                     1 => m.transformed(|p| DVec3::new(p.x + 0.1 * p.y, p.y - 0.1 * p.x, p.z)),
-                    _ => {
+                    2 => {
                         let mut m = m;
                         m.triangles.iter_mut().for_each(|t| t.swap(1, 2));
+                        m
+                    }
+                    _ => {
+                        let mut m = m;
+                        m.append(&Mesh::cuboid(lo - 0.4, lo - 0.35));
                         m
                     }
                 };
@@ -374,6 +380,7 @@ mod tests {
         assert_eq!(all.warnings, one.warnings);
         assert!(all.structures().iter().any(|s| s.is_box));
         assert!(all.structures().iter().skip(1).any(|s| !s.is_box));
+        assert!(all.structures().iter().any(|s| s.triangle_count == 24));
         assert!(!all.warnings.is_empty());
         // A bad mesh among them: its error, and nothing added.
         let mut open = Mesh::cuboid(DVec3::ZERO, DVec3::ONE);

@@ -15,9 +15,11 @@
 //! - [`tools`] — tool tables (this crate's TOML, LinuxCNC's `.tbl`): flat,
 //!   ball, bull nose and V-bit tools.
 //! - [`sweep`] — a tool as a convex polyhedron and the exact volume it
-//!   sweeps along a straight move, as a closed mesh.
+//!   sweeps along a straight move, as a closed mesh; a flat end mill's
+//!   arc at one height as one prism over its chords' union.
 //! - [`Job`] — the moves swept into volumes: moves above or beside the
-//!   stock and zero-length moves skipped, collinear runs merged.
+//!   stock and zero-length moves skipped, collinear runs merged, a flat
+//!   end mill's level arcs one volume each.
 //! - [`envelope`] — the job's height map from the tools' analytic profiles
 //!   along the moves, independent of the sweeps: what top views are
 //!   checked against.
@@ -34,7 +36,9 @@
 //! # Must not know
 //! Grids, classification, casting, Vulkan, the command line. Depends on
 //! `grid` for meshes and boxes, `toml`/`serde` for the tool table, `rayon`
-//! for sweeping the moves in parallel.
+//! for sweeping the moves in parallel, `i_triangle` for the union of a
+//! level arc's chords and its triangulation (robust on an integer core;
+//! writing polygon booleans of our own was not worth their corner cases).
 
 pub mod envelope;
 pub mod error;
@@ -91,7 +95,9 @@ pub struct Job {
     pub skipped_zero: usize,
     /// Moves not swept: clear of the stock (above it or beside it).
     pub skipped_clear: usize,
-    /// Moves merged into the one before (collinear, same tool and kind).
+    /// Moves merged into the one before: collinear, same tool and kind;
+    /// or the next chord of an arc a flat end mill cuts at one height
+    /// (the arc one volume: [`ToolSolid::level_sweep`]).
     pub merged: usize,
 }
 
@@ -156,8 +162,17 @@ impl Job {
             skipped_clear: 0,
             merged: 0,
         };
-        // Runs of moves to sweep: (first, last, from, to).
-        let mut runs: Vec<(usize, usize, DVec3, DVec3)> = Vec::new();
+        // Runs of moves to sweep: the moves first..=last, from, to, and
+        // whether they are an arc's chords at one height swept together
+        // (else one straight sweep from `from` to `to`).
+        struct Run {
+            first: usize,
+            last: usize,
+            from: DVec3,
+            to: DVec3,
+            level: bool,
+        }
+        let mut runs: Vec<Run> = Vec::new();
         let mut triangles = 0usize;
         for (i, m) in job.program.moves.iter().enumerate() {
             if m.from == m.to {
@@ -173,20 +188,43 @@ impl Job {
                 continue;
             }
             if let Some(last) = runs.last_mut() {
-                let prev = &job.program.moves[last.1];
-                if last.1 + 1 == i
+                let prev = &job.program.moves[last.last];
+                let follows = last.last + 1 == i
                     && prev.tool == m.tool
                     && prev.kind == m.kind
-                    && m.from == last.3
-                    && collinear(last.2, last.3, m.to)
-                {
-                    last.1 = i;
-                    last.3 = m.to;
+                    && m.from == last.to;
+                if follows && !last.level && collinear(last.from, last.to, m.to) {
+                    last.last = i;
+                    last.to = m.to;
                     job.merged += 1;
                     continue;
                 }
+                // The next chord of the same arc, all at one height, by a
+                // flat end mill: one prism over the chords' union.
+                if follows
+                    && m.kind == MoveKind::Arc
+                    && job.program.moves[last.first].line == m.line
+                    && last.from.z == m.to.z
+                    && m.from.z == m.to.z
+                    && (last.level || last.first == last.last)
+                    && s.is_flat()
+                {
+                    last.last = i;
+                    last.to = m.to;
+                    last.level = true;
+                    job.merged += 1;
+                    // The union's outline gains a few corners a chord.
+                    triangles += 8;
+                    continue;
+                }
             }
-            runs.push((i, i, m.from, m.to));
+            runs.push(Run {
+                first: i,
+                last: i,
+                from: m.from,
+                to: m.to,
+                level: false,
+            });
             // A sweep has about as many faces as its tool, and twice at most.
             triangles += 2 * s.triangles.len();
             if triangles > MAX_JOB_TRIANGLES {
@@ -201,15 +239,31 @@ impl Job {
         let moves = &job.program.moves;
         job.volumes = runs
             .par_iter()
-            .map(|&(first, last, from, to)| {
-                let (a, b) = (&moves[first], &moves[last]);
-                Volume {
-                    mesh: solids[&a.tool].sweep(from, to),
-                    lines: (a.line, b.line),
+            .flat_map_iter(|r| {
+                let a = &moves[r.first];
+                let solid = &solids[&a.tool];
+                let volume = |first: usize, last: usize, mesh: Mesh| Volume {
+                    mesh,
+                    lines: (moves[first].line, moves[last].line),
                     moves: (first, last),
                     tool: a.tool,
                     kind: a.kind,
                     operation: a.operation,
+                };
+                let level = r.level.then(|| {
+                    let path: Vec<DVec3> = std::iter::once(a.from)
+                        .chain(moves[r.first..=r.last].iter().map(|m| m.to))
+                        .collect();
+                    solid.level_sweep(&path)
+                });
+                match level {
+                    Some(Some(mesh)) => vec![volume(r.first, r.last, mesh)],
+                    // No union to be had (a degenerate outline): the chords
+                    // one by one.
+                    Some(None) => (r.first..=r.last)
+                        .map(|k| volume(k, k, solid.sweep(moves[k].from, moves[k].to)))
+                        .collect(),
+                    None => vec![volume(r.first, r.last, solid.sweep(r.from, r.to))],
                 }
             })
             .collect();

@@ -12,6 +12,11 @@
 //! oriented by construction (no tolerance decides which points are on the
 //! hull); faces parallel to d stay at the start, and the quads of their
 //! edges lie in their plane.
+//!
+//! A flat end mill (a prism over its ring) moving at one height sweeps a
+//! prism over the plane sweep of its ring: an arc's chords together are
+//! the prism over the union of their hulls ([`ToolSolid::level_sweep`]),
+//! one volume with one floor instead of a stack of overlapping ones.
 
 use crate::tools::{Shape, Tool};
 use grid::glam::DVec3;
@@ -36,6 +41,9 @@ pub struct ToolSolid {
     pub radius: f64,
     /// Length, mm.
     pub length: f64,
+    /// A flat end mill (a prism over its bottom ring): the ring, for
+    /// [`ToolSolid::level_sweep`].
+    ring: Option<Vec<[f64; 2]>>,
 }
 
 /// The angle step whose chord on a circle of radius `r` deviates at most
@@ -196,6 +204,8 @@ impl ToolSolid {
                 (b - a).cross(c - a)
             })
             .collect();
+        let ring = (prof.len() == 2 && prof[0].1 == 0.0 && prof[0].0 == prof[1].0)
+            .then(|| positions[..around].iter().map(|p| [p.x, p.y]).collect());
         ToolSolid {
             positions,
             triangles,
@@ -203,7 +213,14 @@ impl ToolSolid {
             normals,
             radius: reach,
             length: tool.length,
+            ring,
         }
+    }
+
+    /// Whether the tool is a flat end mill (a cylinder):
+    /// [`ToolSolid::level_sweep`] sweeps it.
+    pub fn is_flat(&self) -> bool {
+        self.ring.is_some()
     }
 
     /// The tool as a mesh with its tip at `tip`.
@@ -257,6 +274,120 @@ impl ToolSolid {
         }
         Mesh::new(positions, triangles)
     }
+}
+
+impl ToolSolid {
+    /// The volume a flat end mill sweeps along the polyline `path` at one
+    /// height (every point's Z the same; an arc's chords): the prism from
+    /// that height up the tool's length over the union of the chords'
+    /// sweeps seen from above, each the convex hull of the tool's ring at
+    /// both ends. The same solid as the chords' sweeps together (to the
+    /// union's rounding, below 10⁻⁶ mm), as one closed outward mesh whose
+    /// floor is one face: where a job's chords overlapped, a ray crossed
+    /// every chord's floor in one cell. `None`: not a flat end mill, the
+    /// path not at one height, or fewer than two points apart.
+    pub fn level_sweep(&self, path: &[DVec3]) -> Option<Mesh> {
+        use i_triangle::float::triangulatable::Triangulatable;
+        use i_triangle::i_overlay::core::fill_rule::FillRule;
+        use i_triangle::i_overlay::float::simplify::SimplifyShape;
+        let ring = self.ring.as_ref()?;
+        let z = path.first()?.z;
+        if path.len() < 2 || path.iter().any(|p| p.z != z) {
+            return None;
+        }
+        let hulls: Vec<Vec<[f64; 2]>> = path
+            .windows(2)
+            .filter(|w| w[0] != w[1])
+            .map(|w| {
+                let pts: Vec<[f64; 2]> = ring
+                    .iter()
+                    .flat_map(|q| {
+                        [
+                            [q[0] + w[0].x, q[1] + w[0].y],
+                            [q[0] + w[1].x, q[1] + w[1].y],
+                        ]
+                    })
+                    .collect();
+                convex_hull(pts)
+            })
+            .collect();
+        if hulls.is_empty() {
+            return None;
+        }
+        let union = hulls.simplify_shape(FillRule::NonZero);
+        let tri = union.triangulate().to_triangulation::<u32>();
+        let n = tri.points.len() as u32;
+        if n < 3 || tri.indices.len() < 3 {
+            return None;
+        }
+        let top = z + self.length;
+        let mut positions: Vec<DVec3> = tri
+            .points
+            .iter()
+            .map(|p| DVec3::new(p[0], p[1], z))
+            .collect();
+        positions.extend(tri.points.iter().map(|p| DVec3::new(p[0], p[1], top)));
+        let mut triangles = Vec::with_capacity(tri.indices.len() * 4 / 3 * 2);
+        // Each triangle counter-clockwise from above; its edges, to find
+        // the outline (the edges of one triangle only).
+        let mut edges: HashMap<(u32, u32), u32> = HashMap::with_capacity(tri.indices.len());
+        for t in tri.indices.chunks_exact(3) {
+            let [a, b, c] = [t[0], t[1], t[2]];
+            let [pa, pb, pc] = [a, b, c].map(|i| tri.points[i as usize]);
+            let area = (pb[0] - pa[0]) * (pc[1] - pa[1]) - (pb[1] - pa[1]) * (pc[0] - pa[0]);
+            let [a, b, c] = if area < 0.0 { [a, c, b] } else { [a, b, c] };
+            triangles.push([a, c, b]);
+            triangles.push([a + n, b + n, c + n]);
+            for e in [(a, b), (b, c), (c, a)] {
+                *edges.entry(e).or_insert(0) += 1;
+            }
+        }
+        // An outline edge a → b has the region on its left: its wall faces
+        // right, out.
+        let mut outline: Vec<(u32, u32)> = edges
+            .keys()
+            .filter(|&&(a, b)| !edges.contains_key(&(b, a)))
+            .copied()
+            .collect();
+        outline.sort_unstable();
+        for (a, b) in outline {
+            triangles.push([a, b, b + n]);
+            triangles.push([a, b + n, a + n]);
+        }
+        Some(Mesh::new(positions, triangles))
+    }
+}
+
+/// The convex hull of `pts`, counter-clockwise (Andrew's monotone chain;
+/// collinear points left out).
+fn convex_hull(mut pts: Vec<[f64; 2]>) -> Vec<[f64; 2]> {
+    pts.sort_by(|a, b| a[0].total_cmp(&b[0]).then(a[1].total_cmp(&b[1])));
+    pts.dedup();
+    if pts.len() < 3 {
+        return pts;
+    }
+    let cross = |o: [f64; 2], a: [f64; 2], b: [f64; 2]| {
+        (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+    };
+    let mut hull: Vec<[f64; 2]> = Vec::with_capacity(pts.len() + 1);
+    for pass in 0..2 {
+        let start = hull.len();
+        let it: Box<dyn Iterator<Item = &[f64; 2]>> = if pass == 0 {
+            Box::new(pts.iter())
+        } else {
+            Box::new(pts.iter().rev())
+        };
+        for &p in it {
+            while hull.len() >= start + 2
+                && cross(hull[hull.len() - 2], hull[hull.len() - 1], p) <= 0.0
+            {
+                hull.pop();
+            }
+            hull.push(p);
+        }
+        hull.pop();
+    }
+    hull
 }
 
 #[cfg(test)]
@@ -343,6 +474,139 @@ mod tests {
                 assert!((b.max - want_hi).abs().max_element() < 1e-9, "{tool:?} {d}");
             }
         }
+    }
+
+    /// Arcs as their chords at one height: the pocket's corner (radius the
+    /// tool's), a wide half circle, a full circle around a hole, a tight
+    /// arc inside the tool's radius, and a zigzag.
+    fn level_paths() -> Vec<Vec<DVec3>> {
+        let arc = |c: (f64, f64), r: f64, t0: f64, t1: f64, n: usize| -> Vec<DVec3> {
+            (0..=n)
+                .map(|k| {
+                    let t = t0 + (t1 - t0) * k as f64 / n as f64;
+                    DVec3::new(c.0 + r * t.cos(), c.1 + r * t.sin(), -2.0)
+                })
+                .collect()
+        };
+        use std::f64::consts::{PI, TAU};
+        vec![
+            arc((1.0, 2.0), 3.0, -PI / 2.0, 0.0, 10),
+            arc((0.0, 0.0), 10.0, 0.0, PI, 36),
+            arc((0.0, 0.0), 6.0, 0.0, TAU, 60),
+            arc((0.5, 0.0), 1.2, 0.3, 2.5, 12),
+            vec![
+                DVec3::new(0.0, 0.0, -2.0),
+                DVec3::new(4.0, 1.0, -2.0),
+                DVec3::new(0.5, 2.0, -2.0),
+                DVec3::new(5.0, 3.5, -2.0),
+            ],
+        ]
+    }
+
+    #[test]
+    fn a_level_sweep_is_its_chords_sweeps_together() {
+        let tool = tools()[0];
+        let s = ToolSolid::new(&tool, 0.01);
+        let ring = s.ring.clone().unwrap();
+        let mut rng = SplitMix64::new(11);
+        for path in level_paths() {
+            let m = s.level_sweep(&path).expect("a flat end mill at one height");
+            let (m, report) = m.validate("level").unwrap();
+            assert!(!report.flipped && report.degenerate_dropped == 0);
+            let b = m.bounds();
+            assert!((b.min.z + 2.0).abs() < 1e-12 && (b.max.z - (tool.length - 2.0)).abs() < 1e-12);
+            let hulls: Vec<Vec<[f64; 2]>> = path
+                .windows(2)
+                .map(|w| {
+                    convex_hull(
+                        ring.iter()
+                            .flat_map(|q| {
+                                [
+                                    [q[0] + w[0].x, q[1] + w[0].y],
+                                    [q[0] + w[1].x, q[1] + w[1].y],
+                                ]
+                            })
+                            .collect(),
+                    )
+                })
+                .collect();
+            // The floor's triangles (normal -Z) cover exactly the union.
+            let floor: Vec<[DVec3; 3]> = m
+                .triangles
+                .iter()
+                .map(|t| t.map(|i| m.positions[i as usize]))
+                .filter(|t| t.iter().all(|p| p.z == -2.0))
+                .collect();
+            let in_tri = |p: [f64; 2], t: &[DVec3; 3]| {
+                let c =
+                    |a: DVec3, b: DVec3| (b.x - a.x) * (p[1] - a.y) - (b.y - a.y) * (p[0] - a.x);
+                let (x, y, z) = (c(t[0], t[1]), c(t[1], t[2]), c(t[2], t[0]));
+                (x <= 0.0 && y <= 0.0 && z <= 0.0) || (x >= 0.0 && y >= 0.0 && z >= 0.0)
+            };
+            // Inside a hull, and how far from its outline.
+            let hull_side = |p: [f64; 2], h: &[[f64; 2]]| -> (bool, f64) {
+                let mut inside = true;
+                let mut d = f64::INFINITY;
+                for k in 0..h.len() {
+                    let (a, b) = (h[k], h[(k + 1) % h.len()]);
+                    let e = [b[0] - a[0], b[1] - a[1]];
+                    let q = [p[0] - a[0], p[1] - a[1]];
+                    inside &= e[0] * q[1] - e[1] * q[0] > 0.0;
+                    let l2 = e[0] * e[0] + e[1] * e[1];
+                    let t = ((q[0] * e[0] + q[1] * e[1]) / l2).clamp(0.0, 1.0);
+                    d = d.min(((q[0] - t * e[0]).powi(2) + (q[1] - t * e[1]).powi(2)).sqrt());
+                }
+                (inside, d)
+            };
+            let (lo, hi) = (b.min - 1.0, b.max + 1.0);
+            let mut inside_points = 0;
+            for _ in 0..4000 {
+                let p = [rng.range(lo.x, hi.x), rng.range(lo.y, hi.y)];
+                let sides: Vec<(bool, f64)> = hulls.iter().map(|h| hull_side(p, h)).collect();
+                if sides.iter().any(|s| s.1 < 1e-6) {
+                    continue;
+                }
+                let want = sides.iter().any(|s| s.0);
+                let got = floor.iter().any(|t| in_tri(p, t));
+                assert_eq!(got, want, "{p:?} of {:?}", path[0]);
+                inside_points += want as usize;
+            }
+            assert!(inside_points > 100, "{inside_points}");
+        }
+        // The full circle leaves its hole: its centre is outside.
+        let ring_path = &level_paths()[2];
+        let m = s.level_sweep(ring_path).unwrap();
+        let hole = m
+            .triangles
+            .iter()
+            .map(|t| t.map(|i| m.positions[i as usize]))
+            .filter(|t| t.iter().all(|p| p.z == -2.0))
+            .any(|t| {
+                let c = |a: DVec3, b: DVec3| (b.x - a.x) * (0.0 - a.y) - (b.y - a.y) * (0.0 - a.x);
+                c(t[0], t[1]) >= 0.0 && c(t[1], t[2]) >= 0.0 && c(t[2], t[0]) >= 0.0
+                    || c(t[0], t[1]) <= 0.0 && c(t[1], t[2]) <= 0.0 && c(t[2], t[0]) <= 0.0
+            });
+        assert!(!hole, "the circle's centre is cut");
+    }
+
+    #[test]
+    fn level_sweeps_are_for_flat_end_mills_at_one_height() {
+        let path = &level_paths()[0];
+        for tool in tools() {
+            let s = ToolSolid::new(&tool, 0.01);
+            assert_eq!(
+                s.level_sweep(path).is_some(),
+                tool.shape == Shape::Flat,
+                "{tool:?}"
+            );
+            assert_eq!(s.is_flat(), tool.shape == Shape::Flat);
+        }
+        let s = ToolSolid::new(&tools()[0], 0.01);
+        let mut ramp = path.clone();
+        ramp.last_mut().unwrap().z -= 0.1;
+        assert!(s.level_sweep(&ramp).is_none());
+        assert!(s.level_sweep(&path[..1]).is_none());
+        assert!(s.level_sweep(&[path[0], path[0]]).is_none());
     }
 
     #[test]

@@ -410,7 +410,24 @@ G0 Z5
     let stock = Aabb::new(DVec3::new(-10.0, -10.0, -8.0), DVec3::new(45.0, 45.0, 0.0));
     let job = Job::new("job.nc", text, &table, tol, Some(stock)).unwrap();
     assert!(job.skipped_clear > 0, "the rapids above the stock");
-    assert!(job.merged == 0);
+    // The flat end mill's arc at one height is one volume (its chords'
+    // union); the ball's ramped arc keeps a volume a chord.
+    let chords = |tool: u32| {
+        job.program
+            .moves
+            .iter()
+            .filter(|m| m.kind == MoveKind::Arc && m.tool == tool)
+            .count()
+    };
+    assert!(chords(1) > 10 && chords(2) > 10);
+    assert_eq!(job.merged, chords(1) - 1);
+    let arcs: Vec<_> = job
+        .volumes
+        .iter()
+        .filter(|v| v.kind == MoveKind::Arc)
+        .collect();
+    assert_eq!(arcs.len(), 1 + chords(2));
+    assert_eq!(arcs[0].moves.1 - arcs[0].moves.0 + 1, chords(1));
     for v in &job.volumes {
         v.mesh.clone().validate("volume").unwrap();
     }

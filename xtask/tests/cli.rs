@@ -1075,7 +1075,7 @@ fn a_scene_files_job_and_its_replay_name_the_program_lines() {
     assert_eq!(v["structures"], v["volumes"].as_u64().unwrap() + 1);
     // The replay's lines name the program line each batch reached, in
     // program order, ending at the last cutting line.
-    let out = run_ok(&["render", &file, "--size", "24x18", "--animate", "40"]);
+    let out = run_ok(&["render", &file, "--size", "24x18", "--animate", "10"]);
     let lines: Vec<u64> = out
         .lines()
         .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
@@ -2003,25 +2003,33 @@ fn design_deviation_finds_the_gouge_and_the_excess_where_they_are() {
     }
 }
 
-/// `--goto`: each jump along the bracket job lands on the volumes of its
-/// line (all of them at `end`), forward by redoing and back by undoing the
-/// recorded merges, a frame after each; nonsense is refused.
+/// `--goto`: each jump along a job of 240 zigzag moves (more volumes than
+/// a recorded delta holds) lands on the volumes of its line (all of them
+/// at `end`), forward by redoing and back by undoing the recorded merges,
+/// a frame after each; nonsense is refused.
 #[test]
 fn goto_jumps_along_a_job_by_its_recorded_merges() {
-    let whole = render_bracket(&[], &tmp("goto").join("w.png"));
+    let d = tmp("goto");
+    let prog = d.join("zigzag.nc");
+    let mut text = String::from("G21 G90 G17\nT1 M6\nG0 X0 Y0 Z5\nG1 Z-1 F300\n");
+    for k in 0..240 {
+        let x = if k % 2 == 0 { 20.0 } else { 0.0 };
+        text += &format!("G1 X{x} Y{:.2}\n", 0.25 * (k + 1) as f64);
+    }
+    text += "G0 Z5\nM30\n";
+    std::fs::write(&prog, text).unwrap();
+    let (prog, tools) = (prog.display().to_string(), example_job("tools.toml"));
+    let job = ["--gcode", prog.as_str(), "--tools", tools.as_str()];
+    let base = [
+        &["render"][..],
+        &job[..],
+        &["--size", "64x48", "--caster", "cpu-single", "--json"],
+    ]
+    .concat();
+    let whole = last_json(&run_ok(&base));
     let total = whole["volumes"].as_u64().unwrap();
-    let job = example_job("bracket.toml");
-    let rows = json_lines(&run_ok(&[
-        "render",
-        &job,
-        "--size",
-        "64x48",
-        "--caster",
-        "cpu-single",
-        "--json",
-        "--goto",
-        "10,end,30,0",
-    ]));
+    assert!(total > 200, "{whole}");
+    let rows = json_lines(&run_ok(&[&base[..], &["--goto", "10,end,150,0"]].concat()));
     assert_eq!(rows.len(), 5, "four jumps and the summary");
     let v: Vec<u64> = rows[..4]
         .iter()
@@ -2048,9 +2056,15 @@ fn goto_jumps_along_a_job_by_its_recorded_merges() {
     assert_eq!(rows[4]["jumps"], 4);
     for (extra, want) in [
         (vec!["menger:1", "--goto", "3"], "machining job"),
-        (vec![&job, "--goto", "3,x"], "expected program lines"),
-        (vec![&job, "--goto", "120%"], "from 0 to 100"),
-        (vec![&job, "--goto", "3", "--animate", "1"], "give one"),
+        (
+            [&job[..], &["--goto", "3,x"]].concat(),
+            "expected program lines",
+        ),
+        ([&job[..], &["--goto", "120%"]].concat(), "from 0 to 100"),
+        (
+            [&job[..], &["--goto", "3", "--animate", "1"]].concat(),
+            "give one",
+        ),
     ] {
         let err = run_err(&[&["render"][..], &extra].concat());
         assert!(err.contains(want), "{extra:?}: {err}");

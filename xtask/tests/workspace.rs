@@ -100,6 +100,8 @@ fn dependency_direction_follows_architecture() {
         ("ash", "cast-vulkan"),
         ("gpu-allocator", "cast-vulkan"),
         ("obvhs", "cast-cpu"),
+        // Plane polygons: a level arc's union (gcode-job's sweeps).
+        ("i_triangle", "gcode-job"),
         // Windows: the libraries see raw handles only; the event loop is
         // the command line's.
         ("ash-window", "cast-vulkan"),

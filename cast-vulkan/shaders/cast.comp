@@ -10,13 +10,12 @@
 #version 460
 #include "tri.glsl"
 
-#ifndef MAX_EV
-// Crossings of one ray in one cell; more sets PIXEL_OVERFLOW.
-#define MAX_EV 32
-#endif
-#ifndef MAX_UNK
-// Undecided structures of one ray in one cell; more sets PIXEL_OVERFLOW.
-#define MAX_UNK 32
+// MAX_EV: crossings of one ray in one cell; MAX_UNK: undecided structures
+// of one ray in one cell; more sets PIXEL_OVERFLOW. Defined by the host
+// (cast_vulkan::abi::variant::RAY_BUFFER, or BIG_RAY_BUFFER for the
+// recast).
+#if !defined(MAX_EV) || !defined(MAX_UNK)
+#error "MAX_EV and MAX_UNK come from the variant's definitions"
 #endif
 
 #ifdef MODE_PACKET

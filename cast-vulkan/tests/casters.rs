@@ -435,9 +435,9 @@ fn packet_handles_borders_inside_cameras_and_axis_views() {
 
 #[test]
 fn rays_overflowing_the_per_ray_buffers_are_recast_and_exact() {
-    // 20 slabs: 40 crossings in a cell, past the 32-entry buffers (not the
-    // 256-entry ones of the recast).
-    let scene = common::slabs(20);
+    // Two crossings a slab in one cell, past the frame's buffers (not the
+    // recast's).
+    let scene = common::slabs(common::OVERFLOWING_SLABS);
     let shape = GridBuilder::new(&scene)
         .resolution(grid::Resolution::Fixed([1, 1, 1]))
         .shape()

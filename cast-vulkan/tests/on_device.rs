@@ -108,8 +108,12 @@ fn slabs_camera() -> Camera {
 #[test]
 fn overflowing_rays_are_listed_and_recast_on_the_device() {
     let mut g = gpu(&common::validated());
-    // 20 slabs: 40 crossings in the cell, past the 32-entry buffers.
-    upload(&mut g, &common::slabs(20), Some([1, 1, 1]));
+    // Two crossings a slab in the cell, past the frame's buffers.
+    upload(
+        &mut g,
+        &common::slabs(common::OVERFLOWING_SLABS),
+        Some([1, 1, 1]),
+    );
     let cam = slabs_camera();
     for caster in ["vk-single", "vk-cell"] {
         for mode in ["f32", "f64"] {
@@ -241,10 +245,15 @@ fn more_parts_than_the_joined_walk_takes_are_walked_pass_by_pass() {
 /// misses for the next part as the main pass does.
 #[test]
 fn overflowing_rays_in_parts_are_recast_part_by_part_on_the_device() {
-    // 40 slabs along x in every cell (80 crossings, past the 32-entry
-    // buffers wherever a ray crosses most of a cell), a cell a part (each
-    // part holds every triangle: about half the bytes).
-    let mut g = in_parts(&common::slabs(40), [1, 2, 2], 0.52);
+    // Slabs along x in every cell (twice the crossings that overflow the
+    // frame's buffers across a whole cell: past them wherever a ray
+    // crosses most of a cell), a cell a part (each part holds every
+    // triangle: about half the bytes).
+    let mut g = in_parts(
+        &common::slabs(2 * common::OVERFLOWING_SLABS),
+        [1, 2, 2],
+        0.52,
+    );
     for p in [Precision::F32, Precision::F64] {
         assert_eq!(g.scene_parts(p), 4, "{p:?}");
     }
@@ -293,7 +302,11 @@ fn spread_list_passes_answer_as_packed_ones() {
         let f = same_frame(&mut g, "vk-single", "adaptive", &cam, "menger-flush:2");
         assert!(f.recast > 0, "spread {spread}: nothing recast");
         let a = g.read_hits(&cam).unwrap();
-        upload(&mut g, &common::slabs(20), Some([1, 1, 1]));
+        upload(
+            &mut g,
+            &common::slabs(common::OVERFLOWING_SLABS),
+            Some([1, 1, 1]),
+        );
         let f = same_frame(&mut g, "vk-single", "f32", &slabs_cam, "slabs");
         assert!(f.overflow_recast > 100, "spread {spread}: {f:?}");
         let b = g.read_hits(&slabs_cam).unwrap();

@@ -6,6 +6,28 @@
 //! variants by their choices and never parses a name back. Plain data: no
 //! `ash`, no other module of the crate.
 
+/// The crossings, and the undecided structures, a ray keeps of one cell in
+/// a frame's pass (`MAX_EV`, `MAX_UNK`); a ray with more in a cell is
+/// recast with the large buffers ([`BIG_RAY_BUFFER`], the `-big`
+/// variants). 48: a machining job's walls stack the coplanar faces of
+/// every layer's passes (H200, `pocket6k`: 32 recast 1 411 rays, its
+/// adaptive frame 2.91 against 2.52 ms; `menger:5` alike at 32, 48, 64).
+macro_rules! ray_buffer {
+    () => {
+        48
+    };
+}
+/// The number `ray_buffer!` gives (the shaders' definitions are its text).
+pub const RAY_BUFFER: u32 = ray_buffer!();
+/// The recast's per-ray buffers.
+macro_rules! big_ray_buffer {
+    () => {
+        256
+    };
+}
+/// The number `big_ray_buffer!` gives.
+pub const BIG_RAY_BUFFER: u32 = big_ray_buffer!();
+
 /// The program a variant runs: its root file under `shaders/` and the
 /// definitions that choose the caster in `cast.comp`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -219,8 +241,21 @@ impl Variant {
             Program::CollectBallot => vec!["BALLOT"],
             _ => Vec::new(),
         };
-        if self.big {
-            d.extend(["MAX_EV=256", "MAX_UNK=256"]);
+        if matches!(
+            self.program,
+            Program::Nearest | Program::Cell | Program::Single | Program::Packet
+        ) {
+            d.extend(if self.big {
+                [
+                    concat!("MAX_EV=", big_ray_buffer!()),
+                    concat!("MAX_UNK=", big_ray_buffer!()),
+                ]
+            } else {
+                [
+                    concat!("MAX_EV=", ray_buffer!()),
+                    concat!("MAX_UNK=", ray_buffer!()),
+                ]
+            });
         }
         d.extend(match self.adaptive {
             Adaptive::Off => &[][..],

@@ -36,9 +36,16 @@ pub fn sized(width: u32, height: u32) -> grid::Camera {
     }
 }
 
+/// Slabs whose two crossings each overflow a frame's per-ray buffers in
+/// one cell (well past them: rays that cross most slabs of a cell
+/// overflow too); twice as many still fit the recast's.
+#[allow(dead_code)]
+pub const OVERFLOWING_SLABS: usize = cast_vulkan::abi::variant::RAY_BUFFER as usize / 2 + 16;
+const _: () = assert!(4 * OVERFLOWING_SLABS < cast_vulkan::abi::variant::BIG_RAY_BUFFER as usize);
+
 /// Stock minus `n` thin slabs across x: in one cell of a 1×1×1 grid every
 /// ray through them gathers 2n crossings there (past the per-ray buffers
-/// from n = 9).
+/// from [`OVERFLOWING_SLABS`]).
 #[allow(dead_code)]
 pub fn slabs(n: usize) -> Scene {
     use grid::glam::DVec3;

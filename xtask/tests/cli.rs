@@ -2003,22 +2003,13 @@ fn design_deviation_finds_the_gouge_and_the_excess_where_they_are() {
     }
 }
 
-/// `--goto`: each jump along a job of 240 zigzag moves (more volumes than
-/// a recorded delta holds) lands on the volumes of its line (all of them
-/// at `end`), forward by redoing and back by undoing the recorded merges,
-/// a frame after each; nonsense is refused.
+/// `--goto`: each jump along `scenes/jobs/zigzag.nc` (240 moves: more
+/// volumes than a recorded delta holds) lands on the volumes of its line
+/// (all of them at `end`), forward by redoing and back by undoing the
+/// recorded merges, a frame after each; nonsense is refused.
 #[test]
 fn goto_jumps_along_a_job_by_its_recorded_merges() {
-    let d = tmp("goto");
-    let prog = d.join("zigzag.nc");
-    let mut text = String::from("G21 G90 G17\nT1 M6\nG0 X0 Y0 Z5\nG1 Z-1 F300\n");
-    for k in 0..240 {
-        let x = if k % 2 == 0 { 20.0 } else { 0.0 };
-        text += &format!("G1 X{x} Y{:.2}\n", 0.25 * (k + 1) as f64);
-    }
-    text += "G0 Z5\nM30\n";
-    std::fs::write(&prog, text).unwrap();
-    let (prog, tools) = (prog.display().to_string(), example_job("tools.toml"));
+    let (prog, tools) = (example_job("zigzag.nc"), example_job("tools.toml"));
     let job = ["--gcode", prog.as_str(), "--tools", tools.as_str()];
     let base = [
         &["render"][..],

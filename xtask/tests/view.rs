@@ -1019,27 +1019,19 @@ fn deviation_in_the_viewer_is_renders_deviation() {
     assert!(gray.chunks(3).all(|p| p[0] == p[1] && p[1] == p[2]));
 }
 
-/// Steps back from the whole job (240 zigzag moves: more volumes than a
-/// recorded delta holds) undo the last merges on the device's live scene
+/// Steps back from the whole job (`scenes/jobs/zigzag.nc`: more volumes
+/// than a recorded delta holds) undo the last merges on the device's live scene
 /// (no upload): the picture equals the one reached going forward from the
 /// stock to the same line by redoing them, and going forward again equals
 /// the whole job.
 #[test]
 fn a_step_back_undoes_the_last_volumes_on_the_device_exactly() {
     let d = tmp("undo");
-    let prog = d.join("zigzag.nc");
-    let mut text = String::from("G21 G90 G17\nT1 M6\nG0 X0 Y0 Z5\nG1 Z-1 F300\n");
-    for k in 0..240 {
-        let x = if k % 2 == 0 { 20.0 } else { 0.0 };
-        text += &format!("G1 X{x} Y{:.2}\n", 0.25 * (k + 1) as f64);
-    }
-    text += "G0 Z5\nM30\n";
-    std::fs::write(&prog, text).unwrap();
-    let prog = prog.display().to_string();
+    let prog = concat!(env!("CARGO_MANIFEST_DIR"), "/../scenes/jobs/zigzag.nc");
     let tools = concat!(env!("CARGO_MANIFEST_DIR"), "/../scenes/jobs/tools.toml");
     let args = [
         "--gcode",
-        &prog,
+        prog,
         "--tools",
         tools,
         "--size",

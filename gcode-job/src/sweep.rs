@@ -285,7 +285,8 @@ impl ToolSolid {
     /// union's rounding, below 10⁻⁶ mm), as one closed outward mesh whose
     /// floor is one face: where a job's chords overlapped, a ray crossed
     /// every chord's floor in one cell. `None`: not a flat end mill, the
-    /// path not at one height, or fewer than two points apart.
+    /// path not at one height, fewer than two points apart, or a union
+    /// whose triangulation does not close exactly.
     pub fn level_sweep(&self, path: &[DVec3]) -> Option<Mesh> {
         use i_triangle::float::triangulatable::Triangulatable;
         use i_triangle::i_overlay::core::fill_rule::FillRule;
@@ -354,7 +355,13 @@ impl ToolSolid {
             triangles.push([a, b, b + n]);
             triangles.push([a, b + n, a + n]);
         }
-        Some(Mesh::new(positions, triangles))
+        // Closed by construction; a triangulation the validation would
+        // have to mend (a sliver at the union's rounding) is no answer:
+        // the chords one by one are.
+        let (mesh, report) = Mesh::new(positions, triangles)
+            .validate("level sweep")
+            .ok()?;
+        (!report.flipped && report.degenerate_dropped == 0).then_some(mesh)
     }
 }
 

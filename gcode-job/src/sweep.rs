@@ -21,7 +21,7 @@
 use crate::tools::{Shape, Tool};
 use grid::glam::DVec3;
 use grid::Mesh;
-use std::collections::HashMap;
+use std::collections::{HashMap, HashSet};
 
 /// A tool tessellated: a closed convex polyhedron with its tip at the
 /// origin and its axis along +Z, and each face's neighbours across its
@@ -331,7 +331,7 @@ impl ToolSolid {
         let mut triangles = Vec::with_capacity(tri.indices.len() * 4 / 3 * 2);
         // Each triangle counter-clockwise from above; its edges, to find
         // the outline (the edges of one triangle only).
-        let mut edges: HashMap<(u32, u32), u32> = HashMap::with_capacity(tri.indices.len());
+        let mut edges: HashSet<(u32, u32)> = HashSet::with_capacity(tri.indices.len());
         for t in tri.indices.chunks_exact(3) {
             let [a, b, c] = [t[0], t[1], t[2]];
             let [pa, pb, pc] = [a, b, c].map(|i| tri.points[i as usize]);
@@ -339,15 +339,13 @@ impl ToolSolid {
             let [a, b, c] = if area < 0.0 { [a, c, b] } else { [a, b, c] };
             triangles.push([a, c, b]);
             triangles.push([a + n, b + n, c + n]);
-            for e in [(a, b), (b, c), (c, a)] {
-                *edges.entry(e).or_insert(0) += 1;
-            }
+            edges.extend([(a, b), (b, c), (c, a)]);
         }
         // An outline edge a → b has the region on its left: its wall faces
         // right, out.
         let mut outline: Vec<(u32, u32)> = edges
-            .keys()
-            .filter(|&&(a, b)| !edges.contains_key(&(b, a)))
+            .iter()
+            .filter(|&&(a, b)| !edges.contains(&(b, a)))
             .copied()
             .collect();
         outline.sort_unstable();
@@ -377,14 +375,11 @@ fn convex_hull(mut pts: Vec<[f64; 2]>) -> Vec<[f64; 2]> {
         (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
     };
     let mut hull: Vec<[f64; 2]> = Vec::with_capacity(pts.len() + 1);
+    // The lower chain left to right, then the upper one back.
     for pass in 0..2 {
         let start = hull.len();
-        let it: Box<dyn Iterator<Item = &[f64; 2]>> = if pass == 0 {
-            Box::new(pts.iter())
-        } else {
-            Box::new(pts.iter().rev())
-        };
-        for &p in it {
+        for k in 0..pts.len() {
+            let p = pts[if pass == 0 { k } else { pts.len() - 1 - k }];
             while hull.len() >= start + 2
                 && cross(hull[hull.len() - 2], hull[hull.len() - 1], p) <= 0.0
             {

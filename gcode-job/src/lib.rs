@@ -250,20 +250,19 @@ impl Job {
                     kind: a.kind,
                     operation: a.operation,
                 };
-                let level = r.level.then(|| {
-                    let path: Vec<DVec3> = std::iter::once(a.from)
-                        .chain(moves[r.first..=r.last].iter().map(|m| m.to))
-                        .collect();
-                    solid.level_sweep(&path)
-                });
-                match level {
-                    Some(Some(mesh)) => vec![volume(r.first, r.last, mesh)],
+                if !r.level {
+                    return vec![volume(r.first, r.last, solid.sweep(r.from, r.to))];
+                }
+                let path: Vec<DVec3> = std::iter::once(a.from)
+                    .chain(moves[r.first..=r.last].iter().map(|m| m.to))
+                    .collect();
+                match solid.level_sweep(&path) {
+                    Some(mesh) => vec![volume(r.first, r.last, mesh)],
                     // No union to be had (a degenerate outline): the chords
                     // one by one.
-                    Some(None) => (r.first..=r.last)
+                    None => (r.first..=r.last)
                         .map(|k| volume(k, k, solid.sweep(moves[k].from, moves[k].to)))
                         .collect(),
-                    None => vec![volume(r.first, r.last, solid.sweep(r.from, r.to))],
                 }
             })
             .collect();

@@ -241,10 +241,7 @@ impl Variant {
             Program::CollectBallot => vec!["BALLOT"],
             _ => Vec::new(),
         };
-        if matches!(
-            self.program,
-            Program::Nearest | Program::Cell | Program::Single | Program::Packet
-        ) {
+        if self.root() == "cast.comp" {
             d.extend(if self.big {
                 [
                     concat!("MAX_EV=", big_ray_buffer!()),

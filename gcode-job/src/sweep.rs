@@ -21,6 +21,7 @@
 use crate::tools::{Shape, Tool};
 use grid::glam::DVec3;
 use grid::Mesh;
+use i_triangle::i_overlay::i_float::int::point::IntPoint;
 use std::collections::{HashMap, HashSet};
 
 /// A tool tessellated: a closed convex polyhedron with its tip at the
@@ -288,9 +289,8 @@ impl ToolSolid {
     /// path not at one height, fewer than two points apart, or a union
     /// whose triangulation does not close exactly.
     pub fn level_sweep(&self, path: &[DVec3]) -> Option<Mesh> {
-        use i_triangle::float::triangulatable::Triangulatable;
-        use i_triangle::i_overlay::core::fill_rule::FillRule;
-        use i_triangle::i_overlay::float::simplify::SimplifyShape;
+        use i_triangle::i_overlay::i_float::adapter::FloatPointAdapter;
+        use i_triangle::int::triangulatable::IntTriangulatable;
         let ring = self.ring.as_ref()?;
         let z = path.first()?.z;
         if path.len() < 2 || path.iter().any(|p| p.z != z) {
@@ -315,26 +315,33 @@ impl ToolSolid {
         if hulls.is_empty() {
             return None;
         }
-        let union = hulls.simplify_shape(FillRule::NonZero);
-        let tri = union.triangulate().to_triangulation::<u32>();
-        let n = tri.points.len() as u32;
-        if n < 3 || tri.indices.len() < 3 {
+        // One integer grid for the whole union (the same snapping for
+        // every partial union: no drift between them), back to mm after
+        // the triangulation.
+        let adapter =
+            FloatPointAdapter::<[f64; 2], i32>::with_iter_conservative(hulls.iter().flatten());
+        let ints: Vec<Vec<IntPoint<i32>>> = hulls
+            .iter()
+            .map(|h| h.iter().map(|p| adapter.float_to_int(p)).collect())
+            .collect();
+        let union = union_of(&ints);
+        let raw = union.triangulate().into_triangulation::<u32>();
+        let points: Vec<[f64; 2]> = raw.points.iter().map(|p| adapter.int_to_float(p)).collect();
+        let indices = raw.indices;
+        let n = points.len() as u32;
+        if n < 3 || indices.len() < 3 {
             return None;
         }
         let top = z + self.length;
-        let mut positions: Vec<DVec3> = tri
-            .points
-            .iter()
-            .map(|p| DVec3::new(p[0], p[1], z))
-            .collect();
-        positions.extend(tri.points.iter().map(|p| DVec3::new(p[0], p[1], top)));
-        let mut triangles = Vec::with_capacity(tri.indices.len() * 4 / 3 * 2);
+        let mut positions: Vec<DVec3> = points.iter().map(|p| DVec3::new(p[0], p[1], z)).collect();
+        positions.extend(points.iter().map(|p| DVec3::new(p[0], p[1], top)));
+        let mut triangles = Vec::with_capacity(indices.len() * 4 / 3 * 2);
         // Each triangle counter-clockwise from above; its edges, to find
         // the outline (the edges of one triangle only).
-        let mut edges: HashSet<(u32, u32)> = HashSet::with_capacity(tri.indices.len());
-        for t in tri.indices.chunks_exact(3) {
+        let mut edges: HashSet<(u32, u32)> = HashSet::with_capacity(indices.len());
+        for t in indices.chunks_exact(3) {
             let [a, b, c] = [t[0], t[1], t[2]];
-            let [pa, pb, pc] = [a, b, c].map(|i| tri.points[i as usize]);
+            let [pa, pb, pc] = [a, b, c].map(|i| points[i as usize]);
             let area = (pb[0] - pa[0]) * (pc[1] - pa[1]) - (pb[1] - pa[1]) * (pc[0] - pa[0]);
             let [a, b, c] = if area < 0.0 { [a, c, b] } else { [a, b, c] };
             triangles.push([a, c, b]);
@@ -361,6 +368,26 @@ impl ToolSolid {
             .ok()?;
         (!report.flipped && report.degenerate_dropped == 0).then_some(mesh)
     }
+}
+
+/// The union of `contours` (each counter-clockwise) as shapes (an outline
+/// counter-clockwise, its holes clockwise). Halves unite apart, on every
+/// core, and then together: one pass over a long run's overlapping hulls
+/// pays for all their crossings, many more than the halves' outlines have
+/// (a pocket's layer of 287 hulls: 34 ms at once, 5 ms so).
+fn union_of(contours: &[Vec<IntPoint<i32>>]) -> Vec<Vec<Vec<IntPoint<i32>>>> {
+    use i_triangle::i_overlay::core::fill_rule::FillRule;
+    use i_triangle::i_overlay::core::simplify::Simplify;
+    const AT_ONCE: usize = 4;
+    if contours.len() <= AT_ONCE {
+        return contours.simplify(FillRule::NonZero, Default::default());
+    }
+    let (a, b) = contours.split_at(contours.len() / 2);
+    let (a, b) = rayon::join(|| union_of(a), || union_of(b));
+    // Each half's contours wind 1 inside it and 0 outside (holes against
+    // their outlines): together 1 or 2 inside the union.
+    let both: Vec<Vec<IntPoint<i32>>> = a.into_iter().chain(b).flatten().collect();
+    both.simplify(FillRule::NonZero, Default::default())
 }
 
 /// The convex hull of `pts`, counter-clockwise (Andrew's monotone chain;
@@ -502,6 +529,24 @@ mod tests {
                 DVec3::new(0.5, 2.0, -2.0),
                 DVec3::new(5.0, 3.5, -2.0),
             ],
+            // A closed square around an island (a hole), and a pocket's
+            // layer: a zigzag of 150 moves, united in halves of halves.
+            [
+                (0.0, 0.0),
+                (20.0, 0.0),
+                (20.0, 16.0),
+                (0.0, 16.0),
+                (0.0, 0.0),
+            ]
+            .map(|(x, y)| DVec3::new(x, y, -2.0))
+            .to_vec(),
+            (0..151)
+                .map(|k| {
+                    let (row, up) = (k / 2, k % 2 == 1);
+                    let x = row as f64 * 2.5 + if up { 1.25 } else { 0.0 };
+                    DVec3::new(x, if up { 18.0 } else { 0.0 }, -2.0)
+                })
+                .collect(),
         ]
     }
 

@@ -19,7 +19,8 @@
 //!   arc at one height as one prism over its chords' union.
 //! - [`Job`] — the moves swept into volumes: moves above or beside the
 //!   stock and zero-length moves skipped, collinear runs merged, a flat
-//!   end mill's level arcs one volume each.
+//!   end mill's level arcs one volume each, or ([`Merge::Layers`]) each
+//!   run of its moves at one height one volume.
 //! - [`envelope`] — the job's height map from the tools' analytic profiles
 //!   along the moves, independent of the sweeps: what top views are
 //!   checked against.
@@ -64,8 +65,25 @@ pub const MAX_TOOL_TRIANGLES: usize = 2_000_000;
 /// 10 GB to classify and flatten.
 pub const MAX_JOB_TRIANGLES: usize = 40_000_000;
 
+/// How far a job's volumes merge consecutive moves. Either way the
+/// volumes' union is the same solid (to the union's rounding, below 1e-6
+/// mm); what differs is what one volume stands for.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Merge {
+    /// A volume is at most one program line's moves, but for runs of
+    /// collinear moves: what playback steps through line by line.
+    #[default]
+    Lines,
+    /// Also every run of consecutive moves a flat end mill makes at one
+    /// height (one tool, one operation, rapids apart from cuts) is one
+    /// prism over their sweeps' union: a pocket's layer one volume, its
+    /// coplanar floors one floor. For the finished part, where no line
+    /// between a run's first and last is shown.
+    Layers,
+}
+
 /// One subtraction volume of a job: the sweep of one move, or of a run of
-/// collinear moves of one tool merged.
+/// moves merged (collinear, or at one height: [`Merge`]).
 #[derive(Clone, Debug)]
 pub struct Volume {
     /// The swept volume.
@@ -95,9 +113,10 @@ pub struct Job {
     pub skipped_zero: usize,
     /// Moves not swept: clear of the stock (above it or beside it).
     pub skipped_clear: usize,
-    /// Moves merged into the one before: collinear, same tool and kind;
-    /// or the next chord of an arc a flat end mill cuts at one height
-    /// (the arc one volume: [`ToolSolid::level_sweep`]).
+    /// Moves merged into the one before: collinear, same tool, kind and
+    /// operation; or the next chord of an arc a flat end mill cuts at one
+    /// height (the arc one volume: [`ToolSolid::level_sweep`]); by
+    /// [`Merge::Layers`], the next move of a flat end mill at one height.
     pub merged: usize,
 }
 
@@ -114,16 +133,18 @@ impl Job {
         stock: Option<Aabb>,
     ) -> Result<Job, JobError> {
         let program = program::read(source_name, text, tools, tolerance)?;
-        Job::from_program(program, tools, tolerance, stock)
+        Job::from_program(program, tools, tolerance, stock, Merge::Lines)
     }
 
     /// Sweeps a program already read ([`program::read`] with the same
-    /// tools and tolerance): [`Job::new`] without the reading.
+    /// tools and tolerance): [`Job::new`] without the reading, its volumes
+    /// merged as `merge` says.
     pub fn from_program(
         program: Program,
         tools: &ToolTable,
         tolerance: f64,
         stock: Option<Aabb>,
+        merge: Merge,
     ) -> Result<Job, JobError> {
         let source_name = program.name.clone();
         let source_name = source_name.as_str();
@@ -174,11 +195,17 @@ impl Job {
         }
         let mut runs: Vec<Run> = Vec::new();
         let mut triangles = 0usize;
+        // Zero-length moves just before this one: skipped, they leave a
+        // run unbroken.
+        let mut zeros = 0;
         for (i, m) in job.program.moves.iter().enumerate() {
             if m.from == m.to {
                 job.skipped_zero += 1;
+                zeros += 1;
                 continue;
             }
+            let after = i - zeros;
+            zeros = 0;
             let s = &solids[&m.tool];
             let lo = m.from.min(m.to) - DVec3::new(s.radius, s.radius, 0.0);
             let hi = m.from.max(m.to) + DVec3::new(s.radius, s.radius, s.length);
@@ -189,26 +216,38 @@ impl Job {
             }
             if let Some(last) = runs.last_mut() {
                 let prev = &job.program.moves[last.last];
-                let follows = last.last + 1 == i
+                let follows = last.last + 1 == after
                     && prev.tool == m.tool
                     && prev.kind == m.kind
                     && m.from == last.to;
-                if follows && !last.level && collinear(last.from, last.to, m.to) {
+                let same_operation = prev.operation == m.operation;
+                if follows && same_operation && !last.level && collinear(last.from, last.to, m.to) {
                     last.last = i;
                     last.to = m.to;
                     job.merged += 1;
                     continue;
                 }
-                // The next chord of the same arc, all at one height, by a
-                // flat end mill: one prism over the chords' union.
-                if follows
-                    && m.kind == MoveKind::Arc
-                    && job.program.moves[last.first].line == m.line
+                // A flat end mill on at one height: one prism over the
+                // moves' union. By lines, the next chord of the same arc;
+                // by layers, any next move of the run, cut or rapid as
+                // the run is.
+                let level = last.last + 1 == after
+                    && prev.tool == m.tool
+                    && same_operation
+                    && m.from == last.to
                     && last.from.z == m.to.z
                     && m.from.z == m.to.z
-                    && (last.level || last.first == last.last)
-                    && s.is_flat()
-                {
+                    && s.is_flat();
+                let joins = match merge {
+                    Merge::Lines => {
+                        follows
+                            && m.kind == MoveKind::Arc
+                            && job.program.moves[last.first].line == m.line
+                            && (last.level || last.first == last.last)
+                    }
+                    Merge::Layers => (prev.kind == MoveKind::Rapid) == (m.kind == MoveKind::Rapid),
+                };
+                if level && joins {
                     last.last = i;
                     last.to = m.to;
                     last.level = true;
@@ -261,6 +300,7 @@ impl Job {
                     // No union to be had (a degenerate outline): the chords
                     // one by one.
                     None => (r.first..=r.last)
+                        .filter(|&k| moves[k].from != moves[k].to)
                         .map(|k| volume(k, k, solid.sweep(moves[k].from, moves[k].to)))
                         .collect(),
                 }

@@ -4,7 +4,7 @@
 //! of the tools' lower envelope.
 
 use gcode_job::envelope::move_envelope as envelope;
-use gcode_job::{Job, JobError, MoveKind, Program, ToolTable};
+use gcode_job::{Job, JobError, Merge, MoveKind, Program, ToolTable};
 use grid::glam::DVec3;
 use grid::Aabb;
 
@@ -408,7 +408,14 @@ G1 X30 Y34
 G0 Z5
 ";
     let stock = Aabb::new(DVec3::new(-10.0, -10.0, -8.0), DVec3::new(45.0, 45.0, 0.0));
-    let job = Job::new("job.nc", text, &table, tol, Some(stock)).unwrap();
+    let program = gcode_job::program::read("job.nc", text, &table, tol).unwrap();
+    for merge in [Merge::Lines, Merge::Layers] {
+        let job = Job::from_program(program.clone(), &table, tol, Some(stock), merge).unwrap();
+        matches_the_envelope(&job, &table, tol, stock);
+    }
+}
+
+fn matches_the_envelope(job: &Job, table: &ToolTable, tol: f64, stock: Aabb) {
     assert!(job.skipped_clear > 0, "the rapids above the stock");
     // The flat end mill's arc at one height is one volume (its chords'
     // union); the ball's ramped arc keeps a volume a chord.
@@ -420,14 +427,32 @@ G0 Z5
             .count()
     };
     assert!(chords(1) > 10 && chords(2) > 10);
-    assert_eq!(job.merged, chords(1) - 1);
-    let arcs: Vec<_> = job
-        .volumes
-        .iter()
-        .filter(|v| v.kind == MoveKind::Arc)
-        .collect();
-    assert_eq!(arcs.len(), 1 + chords(2));
-    assert_eq!(arcs[0].moves.1 - arcs[0].moves.0 + 1, chords(1));
+    let of_tool = |tool: u32| -> Vec<(usize, usize)> {
+        job.volumes
+            .iter()
+            .filter(|v| v.tool == tool)
+            .map(|v| v.lines)
+            .collect()
+    };
+    if job.merged == chords(1) - 1 {
+        // By lines.
+        let arcs: Vec<_> = job
+            .volumes
+            .iter()
+            .filter(|v| v.kind == MoveKind::Arc)
+            .collect();
+        assert_eq!(arcs.len(), 1 + chords(2));
+        assert_eq!(arcs[0].moves.1 - arcs[0].moves.0 + 1, chords(1));
+        assert_eq!(
+            of_tool(1),
+            [(5, 5), (6, 6), (7, 7), (8, 8), (9, 9), (10, 10)]
+        );
+    } else {
+        // By layers: the flat end mill's moves at Z -2, lines 6 to 9, one
+        // volume; the ball's ramp and the V-bit as by lines.
+        assert_eq!(job.merged, chords(1) + 2);
+        assert_eq!(of_tool(1), [(5, 5), (6, 9), (10, 10)]);
+    }
     for v in &job.volumes {
         v.mesh.clone().validate("volume").unwrap();
     }
@@ -458,7 +483,7 @@ G0 Z5
             }
             let slope = rise / 0.05;
             compared += 1;
-            let got = machined_height(&job, x, y);
+            let got = machined_height(job, x, y);
             // The tessellated tools lie inside the true ones: never deeper.
             if got < want - 1e-9 || got > want + 2.0 * tol * (1.0 + slope * slope).sqrt() {
                 wrong += 1;
@@ -468,6 +493,62 @@ G0 Z5
     }
     assert!(compared > n * n / 2, "{compared}");
     assert_eq!(wrong, 0, "of {compared}");
+}
+
+#[test]
+fn by_layers_a_flat_end_mills_run_at_one_height_is_one_volume() {
+    let text = "G21\nT1 M6\nG0 X0 Y0 Z1\nG1 Z-1 F100\nX5\nX5\nY5\nG2 X10 Y10 R5\n(FINISH)\nG1 X0\nG0 X-5\nY0\nG1 Z-2\nX5\nG0 Z5\n";
+    let program = gcode_job::program::read("job.nc", text, &tools(), 0.01).unwrap();
+    let by = |merge| {
+        let job = Job::from_program(program.clone(), &tools(), 0.01, None, merge).unwrap();
+        let lines: Vec<_> = job.volumes.iter().map(|v| v.lines).collect();
+        (job, lines)
+    };
+    // The plunge; lines 5 to 8 at Z -1 (the zero-length line 6 inside);
+    // line 10 in the next operation; the rapids of lines 11 and 12 apart
+    // from the cuts; the plunge to Z -2, the move there, the retract.
+    let (layers, lines) = by(Merge::Layers);
+    assert_eq!(
+        lines,
+        [
+            (4, 4),
+            (5, 8),
+            (10, 10),
+            (11, 12),
+            (13, 13),
+            (14, 14),
+            (15, 15)
+        ]
+    );
+    assert_eq!(layers.skipped_zero, 1);
+    assert_eq!(layers.volumes[3].kind, MoveKind::Rapid);
+    // By lines the arc is one volume and each line another.
+    let (_, lines) = by(Merge::Lines);
+    assert_eq!(
+        lines,
+        [
+            (4, 4),
+            (5, 5),
+            (7, 7),
+            (8, 8),
+            (10, 10),
+            (11, 11),
+            (12, 12),
+            (13, 13),
+            (14, 14),
+            (15, 15)
+        ]
+    );
+    // A ball end mill's moves at one height stay apart (no prism): by
+    // layers as by lines, a volume a chord.
+    let ball =
+        gcode_job::program::read("job.nc", &text.replace("T1", "T2"), &tools(), 0.01).unwrap();
+    let spans = |merge| {
+        let job = Job::from_program(ball.clone(), &tools(), 0.01, None, merge).unwrap();
+        job.volumes.iter().map(|v| v.lines).collect::<Vec<_>>()
+    };
+    assert!(spans(Merge::Lines).len() > 20);
+    assert_eq!(spans(Merge::Layers), spans(Merge::Lines));
 }
 
 #[test]

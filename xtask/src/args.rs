@@ -32,6 +32,7 @@ pub const SCENE_FLAGS: &[(&str, Arity)] = &[
     ("stock-box", Arity::One),
     ("tolerance", Arity::One),
     ("tbl-units", Arity::One),
+    ("merge", Arity::One),
 ];
 
 /// Flag tables joined into one.

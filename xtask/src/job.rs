@@ -7,7 +7,7 @@
 use crate::args::Args;
 use crate::render::ms;
 use anyhow::{bail, Context, Result};
-use gcode_job::{Job, MoveKind, ToolTable};
+use gcode_job::{Job, Merge, MoveKind, ToolTable};
 use grid::glam::DVec3;
 use grid::JobSpec;
 use grid::{io, Aabb, Camera, Mesh, Scene};
@@ -63,8 +63,29 @@ fn stock_box(s: &str) -> Result<Aabb> {
     Ok(bx)
 }
 
+/// How a command's job merges its moves: `--merge`, else by layers for
+/// the finished part, by lines where a frame shows part of the program
+/// (`--goto`, `--animate*`) or names lines (`--pick`, `--color-by line`);
+/// layers asked with those are refused.
+pub fn merge_for(a: &Args) -> Result<Merge> {
+    let by_line = ["goto", "animate", "animate-volumes", "animate-from", "pick"]
+        .into_iter()
+        .find(|f| a.has(f))
+        .map(|f| format!("--{f}"))
+        .or_else(|| (a.get("color-by") == Some("line")).then(|| "--color-by line".into()));
+    match (a.get("merge"), by_line) {
+        (None, None) => Ok(Merge::Layers),
+        (None | Some("lines"), _) => Ok(Merge::Lines),
+        (Some("layers"), None) => Ok(Merge::Layers),
+        (Some("layers"), Some(f)) => bail!(
+            "--merge layers makes a flat end mill's run at one height one volume, but {f} needs a volume a program line: --merge lines"
+        ),
+        (Some(m), _) => bail!("--merge {m}: layers or lines"),
+    }
+}
+
 /// The scene of `--gcode`, or `None` without it.
-pub fn load(a: &Args) -> Result<Option<(Scene, JobInfo)>> {
+pub fn load(a: &Args, merge: Merge) -> Result<Option<(Scene, JobInfo)>> {
     let Some(gcode) = a.get("gcode") else {
         for flag in ["tools", "stock-box", "tolerance", "tbl-units"] {
             if a.get(flag).is_some() {
@@ -97,7 +118,7 @@ pub fn load(a: &Args) -> Result<Option<(Scene, JobInfo)>> {
     let name = Path::new(gcode)
         .file_stem()
         .map_or("job".into(), |s| s.to_string_lossy().into_owned());
-    let (scene, info) = sweep_into(&spec, Start::Stock(name, stock))?;
+    let (scene, info) = sweep_into(&spec, Start::Stock(name, stock), merge)?;
     Ok(Some((scene, info)))
 }
 
@@ -156,8 +177,9 @@ pub enum Start {
     Scene(Box<Scene>),
 }
 
-/// Reads and sweeps the job of `spec` into a scene.
-pub fn sweep_into(spec: &JobSpec, start: Start) -> Result<(Scene, JobInfo)> {
+/// Reads and sweeps the job of `spec` into a scene, its moves merged as
+/// `merge` says.
+pub fn sweep_into(spec: &JobSpec, start: Start, merge: Merge) -> Result<(Scene, JobInfo)> {
     let tools = ToolTable::load(&spec.tools, spec.tbl_units.as_deref().unwrap_or("mm"))?;
     let tolerance = spec.tolerance.unwrap_or(0.01);
     let t = Instant::now();
@@ -171,7 +193,7 @@ pub fn sweep_into(spec: &JobSpec, start: Start) -> Result<(Scene, JobInfo)> {
     let program = gcode_job::program::read(&gcode, &text, &tools, tolerance)?;
     let gcode_ms = ms(t);
     let t = Instant::now();
-    let mut job = Job::from_program(program, &tools, tolerance, given)?;
+    let mut job = Job::from_program(program, &tools, tolerance, given, merge)?;
     let mut scene = match start {
         Start::Stock(name, stock) => {
             let stock = stock.unwrap_or_else(|| Mesh::cuboid(job.stock.min, job.stock.max));

@@ -47,6 +47,11 @@ commands:
                              (Z up). --json adds moves, volumes,
                              program_lines, moves_skipped, moves_merged,
                              gcode_ms, sweep_ms
+      --merge layers|lines   a flat end mill's moves at one height one
+                             volume (layers: the finished part, the
+                             default), or a volume a line at most (lines:
+                             what --goto, --animate, --pick and --color-by
+                             line need, and take by default)
       --caster NAME          caster (default cpu-single; vk-* on the GPU); --list-casters
                              names them with what each can do (counting, adaptive)
       --precision f32|f64|adaptive

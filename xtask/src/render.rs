@@ -50,16 +50,28 @@ pub fn load_scene(a: &Args) -> Result<Scene> {
     Ok(load_scene_job(a)?.0)
 }
 
-/// [`load_scene`], with what `--json` reports of a machining job.
+/// [`load_scene`], with what `--json` reports of a machining job (its
+/// moves merged as the command needs: [`crate::job::merge_for`]).
 pub fn load_scene_job(a: &Args) -> Result<(Scene, Option<crate::job::JobInfo>)> {
-    if let Some((scene, info)) = crate::job::load(a)? {
+    load_scene_job_as(a, crate::job::merge_for(a)?)
+}
+
+/// [`load_scene_job`] with a job's moves merged as `merge` says.
+pub fn load_scene_job_as(
+    a: &Args,
+    merge: gcode_job::Merge,
+) -> Result<(Scene, Option<crate::job::JobInfo>)> {
+    if let Some((scene, info)) = crate::job::load(a, merge)? {
         return Ok((scene, Some(info)));
     }
     let mut scene = load_mesh_scene(a)?;
     if let Some(spec) = scene.job.take() {
         let (scene, info) =
-            crate::job::sweep_into(&spec, crate::job::Start::Scene(Box::new(scene)))?;
+            crate::job::sweep_into(&spec, crate::job::Start::Scene(Box::new(scene)), merge)?;
         return Ok((scene, Some(info)));
+    }
+    if a.has("merge") {
+        bail!("--merge is how a machining job's moves make volumes: this scene has no job (--gcode, or a scene file's [job])");
     }
     Ok((scene, None))
 }

@@ -141,6 +141,7 @@ fn render_options_are_honoured_and_bad_input_is_a_clear_error() {
         (vec!["render", "no/such/file.stl"], "neither a generator"),
         (vec!["render", "--subtract", "a.stl"], "needs --stock"),
         (vec!["render", "--bogus"], "unknown option"),
+        (vec!["render", "--merge", "lines"], "this scene has no job"),
         (
             vec!["render", "--triangle-test", "fast"],
             "unknown triangle test",
@@ -1087,6 +1088,62 @@ fn a_scene_files_job_and_its_replay_name_the_program_lines() {
 }
 
 #[test]
+fn a_job_by_layers_is_the_picture_of_the_job_by_lines() {
+    // A finished job's flat end mill runs at one height are one volume
+    // each; `--pick` (a line to name) keeps a volume a line. The same
+    // picture in f64, fewer volumes.
+    let [job, tools] = [example_job("bracket.nc"), example_job("tools.toml")];
+    let lines = tmp("gcode-layers").join("lines.exr").display().to_string();
+    let base = [
+        "render",
+        "--gcode",
+        &job,
+        "--tools",
+        &tools,
+        "--size",
+        "96x72",
+        "--caster",
+        "cpu-single",
+        "--precision",
+        "f64",
+        "--json",
+    ];
+    let with = |extra: &[&str]| {
+        let mut v: Vec<&str> = base.to_vec();
+        v.extend_from_slice(extra);
+        last_json(&run_ok(&v))
+    };
+    let by_lines = with(&["--pick", "48,36", "--exr", &lines]);
+    let by_layers = with(&["--reference", &lines]);
+    assert_eq!(by_layers["wrong_pixels"], 0, "{by_layers}");
+    assert_eq!(by_layers["hit_pixels"], by_lines["hit_pixels"]);
+    let volumes = |v: &serde_json::Value| v["volumes"].as_u64().unwrap();
+    // T1's lines 60 to 90 at Z -2 and 100 to 105 at Z -4: 9 volumes by
+    // lines (an arc one each), 2 by layers.
+    assert_eq!(
+        volumes(&by_lines),
+        volumes(&by_layers) + 7,
+        "{by_lines} {by_layers}"
+    );
+    // Asked for, layers are the default's; with what names lines, refused.
+    assert_eq!(volumes(&with(&["--merge", "layers"])), volumes(&by_layers));
+    for (extra, want) in [
+        (
+            &["--merge", "layers", "--pick", "1,1"][..],
+            "--pick needs a volume a program line",
+        ),
+        (
+            &["--merge", "layers", "--goto", "end"][..],
+            "--goto needs a volume a program line",
+        ),
+        (&["--merge", "rows"][..], "--merge rows: layers or lines"),
+    ] {
+        let e = run_err(&[&base[..], extra].concat());
+        assert!(e.contains(want), "{extra:?}: {e}");
+    }
+}
+
+#[test]
 fn vulkan_casts_a_gcode_job_as_the_cpu_casts_it_in_f64() {
     // cpu-single f64 matches the tools' lower envelope (gcode-job's
     // tests/cast.rs); vk-single in every precision matches it here.
@@ -1735,7 +1792,11 @@ fn color_by_tool_is_the_gray_picture_times_each_structures_colour() {
 fn pick_names_the_move_that_cut_the_point() {
     let d = tmp("pick");
     let exr = d.join("h.exr");
-    render_bracket(&["--exr", exr.to_str().unwrap()], &d.join("g.png"));
+    // A volume a line, as `--pick` takes the job.
+    render_bracket(
+        &["--merge", "lines", "--exr", exr.to_str().unwrap()],
+        &d.join("g.png"),
+    );
     let hits = grid::io::read_exr(&exr).unwrap();
     let w = hits.width as usize;
     let at = |want: &dyn Fn(u32) -> bool| {
@@ -2017,7 +2078,8 @@ fn goto_jumps_along_a_job_by_its_recorded_merges() {
         &["--size", "64x48", "--caster", "cpu-single", "--json"],
     ]
     .concat();
-    let whole = last_json(&run_ok(&base));
+    // The finished job by lines, as `--goto` takes it.
+    let whole = last_json(&run_ok(&[&base[..], &["--merge", "lines"]].concat()));
     let total = whole["volumes"].as_u64().unwrap();
     assert!(total > 200, "{whole}");
     let rows = json_lines(&run_ok(&[&base[..], &["--goto", "10,end,150,0"]].concat()));

@@ -17,7 +17,7 @@ pub mod text;
 
 use crate::args::{self, Args, Arity};
 use crate::color::{paint, palette, write_picture, ColorBy, Tint};
-use crate::render::{camera, load_scene_job, median, ms, resolution};
+use crate::render::{camera, load_scene_job_as, median, ms, resolution};
 use crate::world::World;
 use anyhow::{anyhow, bail, Context, Result};
 use cast_vulkan::{Gpu, Presented, Presenter, Settings};
@@ -275,6 +275,15 @@ fn interactive_scale(full_ms: f64) -> u32 {
 }
 
 /// Runs `view`.
+/// A job in the viewer is played line by line: its volumes by lines
+/// (`--merge lines`, the only merge it takes).
+fn by_lines(a: &Args) -> Result<gcode_job::Merge> {
+    if a.get("merge").is_some_and(|m| m != "lines") {
+        bail!("--merge: the viewer plays a job line by line (--merge lines)");
+    }
+    Ok(gcode_job::Merge::Lines)
+}
+
 pub fn run(argv: &[String]) -> Result<()> {
     let a = Args::parse(
         argv,
@@ -290,7 +299,7 @@ pub fn run(argv: &[String]) -> Result<()> {
         Some(n) => n,
         None => std::thread::available_parallelism().map_or(1, |n| n.get()),
     };
-    let (scene, job) = load_scene_job(&a)?;
+    let (scene, job) = load_scene_job_as(&a, by_lines(&a)?)?;
     let design = crate::deviation::DesignView::load(&a, &scene)?;
     let color_by = match (a.get("color-by"), &design) {
         (None, Some(_)) => Some(ColorBy::Deviation),
@@ -616,7 +625,7 @@ impl Viewer {
                     std::slice::from_ref(&spec),
                     &args::flags(&[FLAGS, args::SCENE_FLAGS, args::CAMERA_FLAGS]),
                 )?;
-                let (scene, job) = load_scene_job(&a)?;
+                let (scene, job) = load_scene_job_as(&a, by_lines(&a)?)?;
                 let res = scene.resolution.map_or(Resolution::Auto, Resolution::Fixed);
                 self.res = res;
                 let cam = Camera {

@@ -63,7 +63,6 @@ commands:
                              rays; t from each pixel's point of the view
                              plane, z = t)
       --grid NX,NY,NZ|auto   grid resolution (default auto)
-      --no-classify          keep every triangle in every cell it touches
       --packet N             packet side of cpu-packet (default 8)
       --triangle-test auto|watertight|moller-trumbore
                              ray-triangle test of the counting casters

@@ -18,7 +18,6 @@ const FLAGS: &[(&str, Arity)] = &[
     ("warmup-ms", Arity::One),
     ("threads", Arity::One),
     ("list-casters", Arity::Switch),
-    ("no-classify", Arity::Switch),
     ("reference", Arity::One),
     ("packet", Arity::One),
     ("triangle-test", Arity::One),
@@ -872,7 +871,7 @@ fn build(req: &Request, view: &View) -> Result<Built> {
     let (scene, threads) = (&view.scene, req.threads);
     let caster = req.caster.as_str();
     let grid_need = crate::casters::find(caster).map_or(cast_cpu::GridNeed::None, |c| c.grid);
-    let classified = grid_need == cast_cpu::GridNeed::Classified && !req.a.has("no-classify");
+    let classified = grid_need == cast_cpu::GridNeed::Classified;
     let cover = if grid_need == cast_cpu::GridNeed::Complete {
         Cover::All
     } else {

@@ -141,6 +141,10 @@ fn render_options_are_honoured_and_bad_input_is_a_clear_error() {
         (vec!["render", "no/such/file.stl"], "neither a generator"),
         (vec!["render", "--subtract", "a.stl"], "needs --stock"),
         (vec!["render", "--bogus"], "unknown option"),
+        // Gone: a counting caster rebuilds a cell's counter from the
+        // volumes that cover it, which only classification knows (10 % of
+        // `menger:3`'s pixels were wrong without it).
+        (vec!["render", "--no-classify"], "unknown option"),
         (vec!["render", "--merge", "lines"], "this scene has no job"),
         (
             vec!["render", "--triangle-test", "fast"],

@@ -908,7 +908,9 @@ fn play_runs_the_job_to_its_end_and_pause_stops() {
     v.shoot(&tool);
     v.quit();
     let (png, exr) = (d.join("r.png"), d.join("r.exr"));
-    render(&args, &png, &exr);
+    // The viewer plays the job by lines; render shows the finished part by
+    // layers unless asked (the same picture, other structure ids).
+    render(&[&args[..], &["--merge", "lines"]].concat(), &png, &exr);
     same_hits(&PathBuf::from(format!("{}.exr", end.display())), &exr);
     // The tool is drawn into the window, not into the cast.
     let view = |s: &Path| rgb(&PathBuf::from(format!("{}-view.png", s.display()))).2;

@@ -340,6 +340,44 @@ fn add_slot(scene: &mut Scene, k: usize) -> u32 {
         .unwrap()
 }
 
+/// A compacted pool lies in Morton order, each cell's entries right after
+/// the one before it, on a grid of more cells than the compaction's scan
+/// takes in one piece (its running sums by chunks on every thread), and
+/// holds the new grid's references and points, bitwise.
+#[test]
+fn a_compacted_pool_lies_in_morton_order_across_scan_chunks() {
+    use grid::flat::{morton_order, FlatGrid};
+    use grid::CellRefs;
+    let scene = generate("random:120:5").unwrap();
+    let shape = GridBuilder::new(&scene)
+        .resolution(Resolution::Fixed([70, 60, 50]))
+        .shape()
+        .unwrap();
+    let mut cg = ClassifiedGrid::new(&scene, shape);
+    let mut flat = FlatGrid::<f32>::new(&scene, &cg);
+    let n = scene.structure_count() as u32;
+    for k in 1..n {
+        let cells = cg.add_volumes(&scene, k..k + 1, 2).cells;
+        flat.update(&scene, &cg, &cells);
+    }
+    flat.compact();
+    let pool = flat.pool.as_ref().expect("updates made a pool");
+    assert_eq!(flat.ref_tris.len(), pool.reserved);
+    let order = morton_order(shape.dims);
+    assert!(order.len() > 4 * (1 << 15), "{} cells", order.len());
+    let mut at = 0u32;
+    for &c in &order {
+        assert_eq!(flat.cells[c as usize].first, at, "cell {c}");
+        at += pool.reserve[c as usize];
+    }
+    let want = FlatGrid::<f32>::new(&scene, &cg);
+    for c in 0..cg.shape().cell_count() {
+        assert_eq!(flat.cell_tris(c), want.cell_tris(c), "cell {c}");
+        assert!(flat.cell_points(c) == want.cell_points(c), "cell {c}");
+    }
+    flat.validate().unwrap();
+}
+
 /// `FlatGrid::update` by the change lists keeps every cell's references
 /// and points those of `FlatGrid::new`, bitwise, in both precisions:
 /// volumes merged in seeded batches, merges undone (cells that lose

@@ -323,7 +323,8 @@ struct Move {
 struct Shared<T>(*mut T);
 
 // SAFETY: the threads write disjoint entries and read only what no other
-// thread writes ([`FlatGrid::update`]'s moves).
+// thread writes ([`FlatGrid::update`]'s moves, [`FlatGrid::compact`]'s
+// cell records).
 unsafe impl<T: Send> Sync for Shared<T> {}
 
 /// A pool with up to this many unused entries is never compacted
@@ -797,18 +798,53 @@ impl<S: Real> FlatGrid<S> {
         let Some(pool) = &self.pool else {
             return;
         };
-        // Where each cell's entries go, in Morton order; then the copies
-        // in pieces of about equal size on every thread.
+        // Where each cell's entries go, in Morton order: the reserves in
+        // that order and their running sums by chunks (each chunk's total
+        // first), on every thread (a far jump compacts millions of cells,
+        // and a walk of them in Morton order misses the cache at each);
+        // then the copies in pieces of about equal size.
         let order = morton_order(self.meta.dims);
-        let mut from = Vec::with_capacity(order.len());
-        let mut starts = Vec::with_capacity(order.len());
-        let mut at = 0usize;
-        for &c in &order {
-            let c = c as usize;
-            from.push(self.cells[c].first as usize);
-            starts.push(at as u32);
-            self.cells[c].first = at as u32;
-            at += pool.reserve[c] as usize;
+        let cells = &self.cells;
+        let from: Vec<usize> = order
+            .par_iter()
+            .with_min_len(SCAN_CHUNK)
+            .map(|&c| cells[c as usize].first as usize)
+            .collect();
+        let mut starts: Vec<u32> = order
+            .par_iter()
+            .with_min_len(SCAN_CHUNK)
+            .map(|&c| pool.reserve[c as usize])
+            .collect();
+        let mut base: Vec<u32> = starts
+            .par_chunks(SCAN_CHUNK)
+            .map(|ch| ch.iter().sum())
+            .collect();
+        let mut acc = 0u32;
+        for b in &mut base {
+            (*b, acc) = (acc, acc + *b);
+        }
+        starts
+            .par_chunks_mut(SCAN_CHUNK)
+            .zip(&base)
+            .for_each(|(ch, &b)| {
+                let mut a = b;
+                for s in ch {
+                    (*s, a) = (a, a + *s);
+                }
+            });
+        let at = acc as usize;
+        {
+            let cells = Shared(self.cells.as_mut_ptr());
+            let cells = &cells;
+            order
+                .par_iter()
+                .zip(&starts)
+                .with_min_len(SCAN_CHUNK)
+                .for_each(|(&c, &s)| {
+                    // SAFETY: `order` is a permutation of the cells: each
+                    // record is written by one thread, and read by none.
+                    unsafe { (*cells.0.add(c as usize)).first = s }
+                });
         }
         let mut tris = vec![0u32; at];
         let mut points = vec![[S::ZERO; 3]; at];

@@ -11,6 +11,7 @@ use classify::{ClassifiedGrid, Delta};
 use grid::flat::FlatGrid;
 use grid::glam::DVec3;
 use grid::{GridBuilder, GridShape, Precision, Resolution, Scene};
+use rayon::slice::ParallelSliceMut;
 
 /// The scene as the viewer holds it: the volumes `1..added` merged into
 /// the classified grid, and what of it is on the device.
@@ -51,7 +52,7 @@ impl CpuGrid {
     /// Brings `flat` up to date by the cells changed.
     fn catch_up(&mut self, scene: &Scene, cg: &ClassifiedGrid) {
         if !self.changed.is_empty() {
-            self.changed.sort_unstable();
+            self.changed.par_sort_unstable();
             self.changed.dedup();
             self.flat.update(scene, cg, &self.changed);
             self.changed.clear();
@@ -277,7 +278,8 @@ impl World {
                 }
             }
         }
-        cells.sort_unstable();
+        // A far jump changes millions of cells: sorted on every core.
+        cells.par_sort_unstable();
         cells.dedup();
         self.update_device(gpu, &cells)?;
         Ok(jump)

@@ -59,7 +59,7 @@ impl Gpu {
         GridMeta<S>: Pod,
         TriRecord<S>: Pod,
     {
-        self.upload_live_keeping(flat, None)
+        self.upload_live_keeping(flat, None, None)
     }
 
     /// [`Gpu::upload_live_flat`] over the live scene of `S` uploaded
@@ -83,20 +83,22 @@ impl Gpu {
             _ => None,
         };
         let Some((count, capacity)) = kept else {
-            return self.upload_live_keeping(flat, None);
+            return self.upload_live_keeping(flat, None, None);
         };
         let mut scene = self.state.scenes[slot].take().expect("checked above");
         let [_, _, _, _, triangles, _] = scene.parts.pop().expect("one part");
-        self.state.live[slot] = None;
-        self.upload_live_keeping(flat, Some((triangles, count, capacity)))
+        let mirror = self.state.live[slot].take();
+        self.upload_live_keeping(flat, Some((triangles, count, capacity)), mirror)
     }
 
     /// [`Gpu::upload_live_flat`], with `kept` the triangle buffer of the
-    /// scene before, its triangles uploaded and its capacity.
+    /// scene before, its triangles uploaded and its capacity, and
+    /// `mirror` the host mirror before (its memory reused).
     fn upload_live_keeping<S: Real + Pod>(
         &mut self,
         flat: &FlatGrid<S>,
         kept: Option<(Buffer, u32, u32)>,
+        mirror: Option<Live>,
     ) -> Result<(), VkError>
     where
         GridMeta<S>: Pod,
@@ -188,18 +190,16 @@ impl Gpu {
             vec![([0; 3], flat.meta.dims)],
             SplitTree::Leaf(0),
         );
-        let mut live = Live::new(
-            flat,
-            ref_capacity,
-            tri_capacity,
-            limit,
-            match self.settings().update_points {
-                // Never: more points than any update has.
-                Some(0) => usize::MAX,
-                Some(n) => n,
-                None => points_per_thread(self.info().kind),
-            },
-        );
+        let per_thread = match self.settings().update_points {
+            // Never: more points than any update has.
+            Some(0) => usize::MAX,
+            Some(n) => n,
+            None => points_per_thread(self.info().kind),
+        };
+        let mut live = match mirror {
+            Some(m) => m.renew(flat, ref_capacity, tri_capacity, limit, per_thread),
+            None => Live::new(flat, ref_capacity, tri_capacity, limit, per_thread),
+        };
         live.copy_gap = copy_gap(self.dev.scatters());
         self.state.live[precision.slot()] = Some(live);
         Ok(())

@@ -62,6 +62,42 @@ pub struct UpdateStats {
     pub prepare_ms: f64,
 }
 
+/// A mirror's vectors, kept across a reload for their memory.
+#[derive(Default)]
+struct Buffers {
+    cells: Vec<CellRecord>,
+    refs: Vec<u32>,
+    points: Vec<u8>,
+    scratch: Vec<u8>,
+    spare: Vec<u8>,
+}
+
+/// `v` becomes `src` followed by zeros up to `len` (at least
+/// `src.len()`), written on every core into the memory `v` holds.
+fn refill<T: Pod + Send + Sync>(v: &mut Vec<T>, src: &[T], len: usize) {
+    use rayon::prelude::*;
+    const CHUNK: usize = 1 << 16;
+    let len = len.max(src.len());
+    v.clear();
+    v.reserve(len);
+    let room = &mut v.spare_capacity_mut()[..len];
+    let (head, tail) = room.split_at_mut(src.len());
+    head.par_chunks_mut(CHUNK)
+        .zip(src.par_chunks(CHUNK))
+        .for_each(|(d, s)| {
+            for (d, s) in d.iter_mut().zip(s) {
+                d.write(*s);
+            }
+        });
+    tail.par_chunks_mut(CHUNK).for_each(|d| {
+        for x in d {
+            x.write(T::zeroed());
+        }
+    });
+    // SAFETY: every one of the first `len` elements was written above.
+    unsafe { v.set_len(len) };
+}
+
 /// Host mirror of a live scene's layout.
 pub(crate) struct Live {
     cells: Vec<CellRecord>,
@@ -115,14 +151,64 @@ impl Live {
         limit: u64,
         points_per_thread: usize,
     ) -> Self {
+        Self::into_buffers(
+            Buffers::default(),
+            flat,
+            ref_capacity,
+            tri_capacity,
+            limit,
+            points_per_thread,
+        )
+    }
+
+    /// [`Live::new`] written into the buffers of the mirror before (a
+    /// playback's reload): their memory is faulted in already and the
+    /// copies run on every core (a fresh mirror of `pocket6k`'s 140 MB
+    /// cost a reload 65–110 ms of its 85–130 on an H100's host).
+    pub(crate) fn renew<S: Real + Pod>(
+        self,
+        flat: &FlatGrid<S>,
+        ref_capacity: u32,
+        tri_capacity: u32,
+        limit: u64,
+        points_per_thread: usize,
+    ) -> Self {
+        let kept = Buffers {
+            cells: self.cells,
+            refs: self.refs,
+            points: self.points,
+            scratch: self.scratch,
+            spare: self.spare,
+        };
+        Self::into_buffers(
+            kept,
+            flat,
+            ref_capacity,
+            tri_capacity,
+            limit,
+            points_per_thread,
+        )
+    }
+
+    fn into_buffers<S: Real + Pod>(
+        mut b: Buffers,
+        flat: &FlatGrid<S>,
+        ref_capacity: u32,
+        tri_capacity: u32,
+        limit: u64,
+        points_per_thread: usize,
+    ) -> Self {
         let n_refs = flat.ref_tris.len() as u32;
         let point = std::mem::size_of::<[S; 3]>();
-        let mut refs = flat.ref_tris.clone();
-        refs.resize(ref_capacity as usize, 0);
-        let mut points = bytemuck::cast_slice::<[S; 3], u8>(&flat.ref_points).to_vec();
-        points.resize(ref_capacity as usize * point, 0);
+        refill(&mut b.refs, &flat.ref_tris, ref_capacity as usize);
+        refill(
+            &mut b.points,
+            bytemuck::cast_slice::<[S; 3], u8>(&flat.ref_points),
+            ref_capacity as usize * point,
+        );
+        refill(&mut b.cells, &flat.cells, flat.cells.len());
         Live {
-            cells: flat.cells.clone(),
+            cells: b.cells,
             occupancy: flat.occupancy.clone(),
             free: FreeRanges::new(n_refs, ref_capacity.saturating_sub(n_refs)),
             ref_capacity,
@@ -132,10 +218,10 @@ impl Live {
             n_structures: flat.meta.n_structures,
             limit,
             points_per_thread,
-            refs,
-            points,
-            scratch: Vec::new(),
-            spare: Vec::new(),
+            refs: b.refs,
+            points: b.points,
+            scratch: b.scratch,
+            spare: b.spare,
             cores: rayon::current_num_threads(),
             copy_gap: copy_gap(false),
         }
@@ -1186,6 +1272,42 @@ mod tests {
             .max()
             .unwrap();
         assert!(one == prepared(most.div_ceil(4), 64));
+    }
+
+    /// A reload's mirror, written into the buffers of the one before
+    /// (larger and smaller than it needs, after updates), is the mirror a
+    /// fresh one makes: the cells, references, points and free ranges of
+    /// the new grid, zeros past them.
+    #[test]
+    fn a_renewed_mirror_is_a_new_one() {
+        let scene = grid::generate::generate("menger:2").unwrap();
+        let shape = grid::GridBuilder::new(&scene).shape().unwrap();
+        let mut cg = classify::ClassifiedGrid::new(&scene, shape);
+        let empty = FlatGrid::<f32>::new(&scene, &cg);
+        let n = empty.ref_tris.len() as u32;
+        let mut live = Live::new(&empty, n + 64, 1 << 16, 1 << 30, 256);
+        let half = scene.structure_count() as u32 / 2;
+        let ch = cg.add_volumes(&scene, 1..half, 1);
+        let p = live.prepare::<f32>(&scene, &cg, &ch.cells, Instant::now());
+        assert!(!p.rebuild);
+        for (grid_to, cap) in [(half, 1u32 << 20), (1, 64)] {
+            let mut cg2 = classify::ClassifiedGrid::new(&scene, shape);
+            cg2.add_volumes(&scene, 1..grid_to, 1);
+            let flat = FlatGrid::<f32>::new(&scene, &cg2);
+            let cap = cap.max(flat.ref_tris.len() as u32);
+            let want = Live::new(&flat, cap, 1 << 16, 1 << 30, 256);
+            live = live.renew(&flat, cap, 1 << 16, 1 << 30, 256);
+            assert!(live.cells == want.cells, "cells");
+            assert!(live.refs == want.refs, "references");
+            assert!(live.points == want.points, "points");
+            assert_eq!(live.refs.len(), cap as usize);
+            assert_eq!(
+                (live.ref_capacity, live.ref_used, live.tri_count),
+                (want.ref_capacity, want.ref_used, want.tri_count)
+            );
+            assert_eq!(live.occupancy.bits, want.occupancy.bits);
+            assert_eq!(live.free.clone().ranges(), want.free.clone().ranges());
+        }
     }
 
     /// An update's copies, applied to a copy of the device's buffers (grown

@@ -530,6 +530,22 @@ type Piece<'a, S> = (std::ops::Range<usize>, &'a mut [u32], &'a mut [[S; 3]]);
 /// Cells a chunk of [`FlatGrid::new`]'s running sums takes.
 const SCAN_CHUNK: usize = 1 << 15;
 
+/// The running sum before each [`SCAN_CHUNK`] of `counts` (each chunk's
+/// total on every thread), and the sum of all: a parallel scan's first
+/// half, each chunk then summed on from its base.
+fn chunk_bases(counts: &[u32]) -> (Vec<u32>, u32) {
+    use rayon::prelude::*;
+    let mut base: Vec<u32> = counts
+        .par_chunks(SCAN_CHUNK)
+        .map(|ch| ch.iter().sum())
+        .collect();
+    let mut acc = 0u32;
+    for b in &mut base {
+        (*b, acc) = (acc, acc + *b);
+    }
+    (base, acc)
+}
+
 /// The reference buffers `tris` and `points` cut into contiguous pieces
 /// along the Morton order of the cells, each holding about equally many
 /// entries (`starts`: each cell's first entry, in that order; a job's
@@ -815,14 +831,7 @@ impl<S: Real> FlatGrid<S> {
             .with_min_len(SCAN_CHUNK)
             .map(|&c| pool.reserve[c as usize])
             .collect();
-        let mut base: Vec<u32> = starts
-            .par_chunks(SCAN_CHUNK)
-            .map(|ch| ch.iter().sum())
-            .collect();
-        let mut acc = 0u32;
-        for b in &mut base {
-            (*b, acc) = (acc, acc + *b);
-        }
+        let (base, acc) = chunk_bases(&starts);
         starts
             .par_chunks_mut(SCAN_CHUNK)
             .zip(&base)
@@ -885,14 +894,7 @@ impl<S: Real> FlatGrid<S> {
             .map(|&c| grid.cell_refs(c as usize).len() as u32)
             .collect();
         let mut cells = vec![CellRecord::default(); n_cells];
-        let mut base: Vec<u32> = starts
-            .par_chunks(SCAN_CHUNK)
-            .map(|ch| ch.iter().sum())
-            .collect();
-        let mut acc = 0u32;
-        for b in &mut base {
-            (*b, acc) = (acc, acc + *b);
-        }
+        let (base, acc) = chunk_bases(&starts);
         {
             let out = Shared(cells.as_mut_ptr());
             let out = &out;

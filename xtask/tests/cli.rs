@@ -1112,11 +1112,7 @@ fn a_job_by_layers_is_the_picture_of_the_job_by_lines() {
         "f64",
         "--json",
     ];
-    let with = |extra: &[&str]| {
-        let mut v: Vec<&str> = base.to_vec();
-        v.extend_from_slice(extra);
-        last_json(&run_ok(&v))
-    };
+    let with = |extra: &[&str]| last_json(&run_ok(&[&base[..], extra].concat()));
     let by_lines = with(&["--pick", "48,36", "--exr", &lines]);
     let by_layers = with(&["--reference", &lines]);
     assert_eq!(by_layers["wrong_pixels"], 0, "{by_layers}");
@@ -1165,11 +1161,7 @@ fn vulkan_casts_a_gcode_job_as_the_cpu_casts_it_in_f64() {
         "96x72",
         "--json",
     ];
-    let with = |extra: &[&str]| {
-        let mut v: Vec<&str> = base.to_vec();
-        v.extend_from_slice(extra);
-        last_json(&run_ok(&v))
-    };
+    let with = |extra: &[&str]| last_json(&run_ok(&[&base[..], extra].concat()));
     with(&[
         "--caster",
         "cpu-single",

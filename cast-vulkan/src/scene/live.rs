@@ -1140,10 +1140,7 @@ mod tests {
     /// cells one by one, in fewer quick-list entries.
     #[test]
     fn freed_cells_join_their_neighbouring_ranges() {
-        let scene = grid::generate::generate("menger:2").unwrap();
-        let shape = grid::GridBuilder::new(&scene).shape().unwrap();
-        let mut cg = classify::ClassifiedGrid::new(&scene, shape);
-        let flat = FlatGrid::<f32>::new(&scene, &cg);
+        let (scene, _, mut cg, flat) = menger2();
         let n = flat.ref_tris.len() as u32;
         let cap = (n + n / 2).max(4096);
         let mut live = Live::new(&flat, cap, 1 << 16, 1 << 30, usize::MAX);
@@ -1274,16 +1271,28 @@ mod tests {
         assert!(one == prepared(most.div_ceil(4), 64));
     }
 
+    /// `menger:2` at its default grid with no volume merged yet, and that
+    /// grid flattened.
+    fn menger2() -> (
+        grid::Scene,
+        grid::GridShape,
+        classify::ClassifiedGrid,
+        FlatGrid<f32>,
+    ) {
+        let scene = grid::generate::generate("menger:2").unwrap();
+        let shape = grid::GridBuilder::new(&scene).shape().unwrap();
+        let cg = classify::ClassifiedGrid::new(&scene, shape);
+        let flat = FlatGrid::<f32>::new(&scene, &cg);
+        (scene, shape, cg, flat)
+    }
+
     /// A reload's mirror, written into the buffers of the one before
     /// (larger and smaller than it needs, after updates), is the mirror a
     /// fresh one makes: the cells, references, points and free ranges of
     /// the new grid, zeros past them.
     #[test]
     fn a_renewed_mirror_is_a_new_one() {
-        let scene = grid::generate::generate("menger:2").unwrap();
-        let shape = grid::GridBuilder::new(&scene).shape().unwrap();
-        let mut cg = classify::ClassifiedGrid::new(&scene, shape);
-        let empty = FlatGrid::<f32>::new(&scene, &cg);
+        let (scene, shape, mut cg, empty) = menger2();
         let n = empty.ref_tris.len() as u32;
         let mut live = Live::new(&empty, n + 64, 1 << 16, 1 << 30, 256);
         let half = scene.structure_count() as u32 / 2;
@@ -1400,10 +1409,7 @@ mod tests {
     /// cells not yet placed: nothing is written before all are).
     #[test]
     fn a_pool_out_of_room_lends_the_new_flattening_a_mirror_it_can_trust() {
-        let scene = grid::generate::generate("menger:2").unwrap();
-        let shape = grid::GridBuilder::new(&scene).shape().unwrap();
-        let mut cg = classify::ClassifiedGrid::new(&scene, shape);
-        let flat = FlatGrid::<f32>::new(&scene, &cg);
+        let (scene, shape, mut cg, flat) = menger2();
         let n = flat.ref_tris.len() as u32;
         // Reference points of 12 bytes: a binding of n + 400 of them.
         let mut live = Live::new(&flat, n + 64, 1 << 16, u64::from(n + 400) * 12, 1);

@@ -216,12 +216,14 @@ impl Job {
             }
             if let Some(last) = runs.last_mut() {
                 let prev = &job.program.moves[last.last];
-                let follows = last.last + 1 == after
+                // The next move of the run's tool and operation, from
+                // where the run ended (zero-length moves between).
+                let chained = last.last + 1 == after
                     && prev.tool == m.tool
-                    && prev.kind == m.kind
+                    && prev.operation == m.operation
                     && m.from == last.to;
-                let same_operation = prev.operation == m.operation;
-                if follows && same_operation && !last.level && collinear(last.from, last.to, m.to) {
+                let follows = chained && prev.kind == m.kind;
+                if follows && !last.level && collinear(last.from, last.to, m.to) {
                     last.last = i;
                     last.to = m.to;
                     job.merged += 1;
@@ -231,13 +233,7 @@ impl Job {
                 // moves' union. By lines, the next chord of the same arc;
                 // by layers, any next move of the run, cut or rapid as
                 // the run is.
-                let level = last.last + 1 == after
-                    && prev.tool == m.tool
-                    && same_operation
-                    && m.from == last.to
-                    && last.from.z == m.to.z
-                    && m.from.z == m.to.z
-                    && s.is_flat();
+                let level = chained && last.from.z == m.to.z && m.from.z == m.to.z && s.is_flat();
                 let joins = match merge {
                     Merge::Lines => {
                         follows

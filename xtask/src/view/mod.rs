@@ -274,7 +274,6 @@ fn interactive_scale(full_ms: f64) -> u32 {
     ((full_ms / INTERACTIVE_MS).sqrt().ceil() as u32).clamp(1, 8)
 }
 
-/// Runs `view`.
 /// A job in the viewer is played line by line: its volumes by lines
 /// (`--merge lines`, the only merge it takes).
 fn by_lines(a: &Args) -> Result<gcode_job::Merge> {
@@ -284,6 +283,7 @@ fn by_lines(a: &Args) -> Result<gcode_job::Merge> {
     Ok(gcode_job::Merge::Lines)
 }
 
+/// Runs `view`.
 pub fn run(argv: &[String]) -> Result<()> {
     let a = Args::parse(
         argv,

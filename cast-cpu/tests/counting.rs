@@ -460,6 +460,59 @@ fn the_adaptive_recast_is_watertight_on_the_stock_diagonal() {
     assert_eq!(acc.wrong, 0, "{acc:?}, {recast} recast");
 }
 
+/// Regression: consecutive ball sweeps of a finishing job end within a
+/// micron of each other where they meet, so a ray leaves both there within
+/// f32's rounding: 16 % of `finish15k`'s hit pixels were recast in f64 for
+/// two exits whose order decides nothing. Here a pocket is cut twice, the
+/// second floor tilted by 2·10⁻⁵ (both floors met within a few 10⁻⁶ of each
+/// other, not coplanar to f32): the adaptive frame is exact and recasts
+/// next to nothing, on both cell casters.
+#[test]
+fn two_exits_within_rounding_of_each_other_are_not_recast() {
+    let stock = Mesh::cuboid(DVec3::splat(-1.0), DVec3::splat(1.0));
+    let mut scene = Scene::new("two-floors", stock, "stock").unwrap();
+    let pocket = || Mesh::cuboid(DVec3::new(-0.5, -0.5, -0.5), DVec3::new(0.5, 0.5, 2.0));
+    scene.add_volume(pocket(), "first").unwrap();
+    let tilted = pocket().transformed(|p| {
+        let z = if p.z < 0.0 { p.z + 2e-5 * p.x } else { p.z };
+        DVec3::new(p.x, p.y, z)
+    });
+    scene.add_volume(tilted, "second").unwrap();
+    let camera = Camera {
+        eye: DVec3::new(0.05, 0.1, 4.0),
+        target: DVec3::ZERO,
+        fovy_deg: 30.0,
+        ..small(64, 48)
+    };
+    let t = Tester::new(scene, camera);
+    let flat32 = classified_flat(&t.scene, Resolution::Auto, Precision::F32);
+    let flat64 = classified_flat(&t.scene, Resolution::Auto, Precision::F64);
+    let (h, acc) = t.run("cpu-single", Some(&flat64), Precision::F64);
+    assert_eq!(acc.wrong, 0, "f64: {acc:?}");
+    let floor = (0..h.len())
+        .filter(|&i| h.structure[i] != u32::MAX && h.structure[i] != 0)
+        .count();
+    let (Flat::F32(f32g), Flat::F64(f64g)) = (&flat32, &flat64) else {
+        unreachable!("classified_flat gives the precision asked for")
+    };
+    assert!(floor > 500, "{floor} pixels see the floors");
+    for caster in ["cpu-single", "cpu-cell"] {
+        let (h, recast) = cast_cpu::cast_adaptive(
+            caster,
+            &t.scene,
+            f32g,
+            f64g,
+            &t.camera,
+            2,
+            &cast_cpu::CastOptions::default(),
+        )
+        .unwrap();
+        let acc = t.check(&h, Precision::F32);
+        assert_eq!(acc.wrong, 0, "{caster}: {acc:?}, {recast} recast");
+        assert!(recast * 20 < floor, "{caster}: {recast} of {floor} recast");
+    }
+}
+
 /// Traces `pixels` of `spec` (default camera and grid) in the adaptive f32
 /// pass of `mode` and asserts each answer is right against the exact
 /// reference or flagged uncertain (then recast in f64); returns how many

@@ -342,7 +342,9 @@ bool coplanar(uint a, uint b) {
 bool has_near_tie(T omag) {
     for (uint i = 1u; i < n_ev; i++) {
         T dt = ev_t[i] - ev_t[i - 1u];
-        if (dt <= near_tie(omag, ev_t[i])
+        // Two entries or two exits: no near tie (see the CPU's).
+        if (ev_exit(i) != ev_exit(i - 1u)
+            && dt <= near_tie(omag, ev_t[i])
             && (dt > slack(omag, ev_t[i]) * T(1.0 / 16.0)
                 || !coplanar(ev_k[i - 1u] & 0x7FFFFFFFu, ev_k[i] & 0x7FFFFFFFu))) {
             return true;

@@ -320,6 +320,30 @@ fn spread_list_passes_answer_as_packed_ones() {
     clean(&g);
 }
 
+/// A tunnel along x through the stock `[-1, 1]³`, made of eight pieces,
+/// each overlapping the next by 2–6·10⁻⁶ with its end face tilted: a ray
+/// along the tunnel leaves a piece and enters the next within f32's
+/// rounding at every joint (not coplanar), in a cell of its own on a 16³
+/// grid — more uncertain cells than the adaptive build answers in its pass.
+fn tunnel_of_pieces() -> Scene {
+    let stock = grid::Mesh::cuboid(DVec3::splat(-1.0), DVec3::splat(1.0));
+    let mut scene = Scene::new("tunnel of pieces", stock, "stock").unwrap();
+    let xs = [-1.5, -0.75, -0.5, -0.25, 0.0, 0.25, 0.5, 0.75, 1.5];
+    for w in xs.windows(2) {
+        let (a, b) = (w[0], w[1]);
+        let piece = grid::Mesh::cuboid(DVec3::new(a, -0.3, -0.3), DVec3::new(b, 0.3, 0.3))
+            .transformed(|p| {
+                if p.x == b && b < 1.5 {
+                    DVec3::new(p.x + 2e-6 + 4e-6 * (p.z + 0.3) / 0.6, p.y, p.z)
+                } else {
+                    p
+                }
+            });
+        scene.add_volume(piece, "piece").unwrap();
+    }
+    scene
+}
+
 /// The adaptive build (`AdaptiveMode::Inline`): the cells f32
 /// cannot decide are answered in f64 within the f32 pass, exact against
 /// the reference as the recast of whole rays is, on the host's path and
@@ -331,15 +355,25 @@ fn spread_list_passes_answer_as_packed_ones() {
 fn the_adaptive_build_answers_uncertain_cells_in_the_pass_and_lists_the_rest() {
     let mut g = gpu(&common::validated());
     let mut listed = 0;
-    for (name, grid) in [
-        ("menger-flush:2", None),
-        ("menger:2", None),
-        ("menger:3", Some([9, 9, 9])),
-        ("menger:4", Some([8, 8, 8])),
+    let tunnel = Camera {
+        eye: DVec3::new(3.0, 0.05, 0.02),
+        target: DVec3::ZERO,
+        ..common::sized(96, 72)
+    };
+    for (name, grid, camera) in [
+        ("menger-flush:2", None, common::sized(96, 72)),
+        ("menger:2", None, common::sized(96, 72)),
+        ("menger:3", Some([9, 9, 9]), common::sized(96, 72)),
+        ("menger:4", Some([8, 8, 8]), common::sized(96, 72)),
+        ("tunnel of pieces", Some([16, 16, 16]), tunnel),
     ] {
-        let scene = generate(name).unwrap();
+        let scene = if name == "tunnel of pieces" {
+            tunnel_of_pieces()
+        } else {
+            generate(name).unwrap()
+        };
         upload(&mut g, &scene, grid);
-        let t = Tester::new(scene, common::sized(96, 72));
+        let t = Tester::new(scene, camera);
         for (mode, test) in [
             (AdaptiveMode::Inline, TriangleTest::Watertight),
             (AdaptiveMode::Inline, TriangleTest::MollerTrumbore),

@@ -117,18 +117,30 @@ pub fn near_tie<S: Real>(omag: S, t: S) -> S {
     S::gamma_bound(64) * (omag + t.abs())
 }
 
-/// Whether consecutive crossings of a depth-sorted list come closer than
-/// [`near_tie`] without lying on one plane: then a finer precision may
-/// order them differently. Crossings of coplanar faces (a flush tunnel end
-/// and the stock face) are exempt when they come within 1/16 of the tie
-/// slack: the tie rule groups them in every precision, so a recast would
-/// only repeat the answer. Equal distances alone do not make faces
-/// coplanar (regression: a stock face and a volume's face 1.9e-6 apart,
-/// equal in a GPU's f32, left a wrong pixel of `menger:5` unflagged).
+/// Whether an entry and an exit next to each other in a depth-sorted list
+/// come closer than [`near_tie`] without lying on one plane: then a finer
+/// precision may order them differently. Crossings of coplanar faces (a
+/// flush tunnel end and the stock face) are exempt when they come within
+/// 1/16 of the tie slack: the tie rule groups them in every precision, so a
+/// recast would only repeat the answer. Equal distances alone do not make
+/// faces coplanar (regression: a stock face and a volume's face 1.9e-6
+/// apart, equal in a GPU's f32, left a wrong pixel of `menger:5`
+/// unflagged).
+///
+/// Two entries or two exits next to each other are no near tie: their
+/// order changes no counter at an exit (an entry and an exit misordered
+/// have a change of kind between them, closer still), so the answer is
+/// the same exit of the run, and its distance, the k-th smallest of the
+/// run's, errs by no more than one crossing's. Only which of two faces
+/// within rounding of each other it names may differ from a finer
+/// precision's (regression: the consecutive ball sweeps of `finish15k`,
+/// left within a micron of each other at their shared end, made 16 % of
+/// its hit pixels uncertain, nearly all on two exits).
 pub(crate) fn has_near_tie<S: Real>(flat: &FlatGrid<S>, ev: &[Event<S>], omag: S) -> bool {
     ev.windows(2).any(|w| {
         let dt = w[1].t - w[0].t;
-        dt <= near_tie(omag, w[1].t)
+        w[0].exit != w[1].exit
+            && dt <= near_tie(omag, w[1].t)
             && (dt > slack(omag, w[1].t) * S::from_f64(1.0 / 16.0)
                 || !coplanar(
                     &flat.triangles[w[0].tri as usize],

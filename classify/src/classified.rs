@@ -37,6 +37,22 @@ pub fn merge(prev: Class, new: Class) -> Class {
 pub struct Changes {
     /// Linear cell indices.
     pub cells: Vec<u32>,
+    /// Of `cells`, those whose references may have changed, sorted, unique:
+    /// every cell whose list changed. An undo or redo of deltas leaves out
+    /// the cells whose class alone changed (most of a far jump's: cells
+    /// cut away or given back, empty either way); a merge lists all of
+    /// `cells`. What the flattened grids and the device need.
+    pub refs: Vec<u32>,
+}
+
+impl Changes {
+    /// A merge's changes: every changed cell's references may have changed.
+    fn merged(cells: Vec<u32>) -> Self {
+        Changes {
+            refs: cells.clone(),
+            cells,
+        }
+    }
 }
 
 /// A merge of volumes as a change of the grid, both ways: the cells its
@@ -83,6 +99,14 @@ impl CellChange {
     fn cell(&self) -> u32 {
         match self {
             CellChange::Grew { cell, .. } | CellChange::Replaced { cell, .. } => *cell,
+        }
+    }
+
+    /// Whether the cell's references differ before and after.
+    fn changes_refs(&self) -> bool {
+        match self {
+            CellChange::Grew { added, .. } => !added.is_empty(),
+            CellChange::Replaced { refs, .. } => refs.0 != refs.1,
         }
     }
 
@@ -450,20 +474,18 @@ impl ClassifiedGrid {
     /// tops), provided it is what the merge made (every later merge undone
     /// first, latest first). Returns the cells it changed.
     pub fn undo(&mut self, delta: &Delta) -> Changes {
-        let mut cells = self.apply_cells(delta, false);
+        let changes = self.apply_cells(delta, false);
         self.finish_undo(std::slice::from_ref(delta));
-        cells.sort_unstable();
-        Changes { cells }
+        changes
     }
 
     /// Puts back the volumes whose merge `delta` recorded, without
     /// classifying them: the grid is what the merge made, provided it is
     /// what the merge started from. Returns the cells it changed.
     pub fn redo(&mut self, delta: &Delta) -> Changes {
-        let mut cells = self.apply_cells(delta, true);
+        let changes = self.apply_cells(delta, true);
         self.finish_redo(std::slice::from_ref(delta));
-        cells.sort_unstable();
-        Changes { cells }
+        changes
     }
 
     /// [`Self::undo`] of a chain of deltas (each ending where the next
@@ -471,32 +493,39 @@ impl ClassifiedGrid {
     /// threads: each takes ranges of cells and applies every delta's
     /// changes there in the chain's order.
     pub fn undo_chain(&mut self, chain: &[Delta], threads: usize) -> Changes {
-        let cells = self.apply_chain(chain, false, threads);
+        let changes = self.apply_chain(chain, false, threads);
         self.finish_undo(chain);
-        Changes { cells }
+        changes
     }
 
     /// [`Self::redo`] of a chain of deltas (each ending where the next
     /// begins, the first where the grid is), earliest first, on `threads`
     /// threads (as [`Self::undo_chain`]).
     pub fn redo_chain(&mut self, chain: &[Delta], threads: usize) -> Changes {
-        let cells = self.apply_chain(chain, true, threads);
+        let changes = self.apply_chain(chain, true, threads);
         self.finish_redo(chain);
-        Changes { cells }
+        changes
     }
 
     /// Sets the cells and column tops `delta` recorded as they were
-    /// before it, or with `after` as it left them; the cells, unsorted.
-    fn apply_cells(&mut self, delta: &Delta, after: bool) -> Vec<u32> {
-        let mut cells = Vec::with_capacity(delta.cells.len());
+    /// before it, or with `after` as it left them; the cells changed (a
+    /// delta's are sorted by cell, one change a cell).
+    fn apply_cells(&mut self, delta: &Delta, after: bool) -> Changes {
+        let mut changes = Changes {
+            cells: Vec::with_capacity(delta.cells.len()),
+            refs: Vec::new(),
+        };
         let lists = self.refs.lists();
         for ch in &delta.cells {
             let i = ch.cell() as usize;
             ch.apply(&mut self.classes[i], &mut lists[i], after);
-            cells.push(ch.cell());
+            changes.cells.push(ch.cell());
+            if ch.changes_refs() {
+                changes.refs.push(ch.cell());
+            }
         }
         self.apply_tops(delta, after);
-        cells
+        changes
     }
 
     fn apply_tops(&mut self, delta: &Delta, after: bool) {
@@ -511,7 +540,7 @@ impl ClassifiedGrid {
     /// ranges of cells go to `threads` threads (each delta's changes are
     /// sorted by cell: a range's are found by halves). The cells changed,
     /// sorted, unique.
-    fn apply_chain(&mut self, chain: &[Delta], after: bool, threads: usize) -> Vec<u32> {
+    fn apply_chain(&mut self, chain: &[Delta], after: bool, threads: usize) -> Changes {
         let order: Vec<&Delta> = if after {
             chain.iter().collect()
         } else {
@@ -541,7 +570,7 @@ impl ClassifiedGrid {
                 let mut piece = piece.lock().unwrap_or_else(|e| e.into_inner());
                 let (lo, classes, refs) = &mut *piece;
                 let (lo, hi) = (*lo as u32, (*lo + classes.len()) as u32);
-                let mut cells = Vec::new();
+                let (mut cells, mut listed) = (Vec::new(), Vec::new());
                 for d in &order {
                     let a = d.cells.partition_point(|c| c.cell() < lo);
                     let b = a + d.cells[a..].partition_point(|c| c.cell() < hi);
@@ -549,14 +578,19 @@ impl ClassifiedGrid {
                         let i = (ch.cell() - lo) as usize;
                         ch.apply(&mut classes[i], &mut refs[i], after);
                         cells.push(ch.cell());
+                        if ch.changes_refs() {
+                            listed.push(ch.cell());
+                        }
                     }
                 }
-                cells.sort_unstable();
-                cells.dedup();
-                out.push((k, cells));
+                for v in [&mut cells, &mut listed] {
+                    v.sort_unstable();
+                    v.dedup();
+                }
+                out.push((k, (cells, listed)));
             }
         };
-        let mut done: Vec<(usize, Vec<u32>)> = if threads == 1 {
+        let mut done: Vec<(usize, (Vec<u32>, Vec<u32>))> = if threads == 1 {
             run()
         } else {
             std::thread::scope(|s| {
@@ -572,7 +606,12 @@ impl ClassifiedGrid {
         for d in &order {
             self.apply_tops(d, after);
         }
-        done.into_iter().flat_map(|(_, c)| c).collect()
+        let mut changes = Changes::default();
+        for (_, (cells, refs)) in done {
+            changes.cells.extend(cells);
+            changes.refs.extend(refs);
+        }
+        changes
     }
 
     /// The counts before the first delta of `chain` (all undone).
@@ -699,7 +738,7 @@ impl ClassifiedGrid {
         }
         changed.sort_unstable();
         changed.dedup();
-        Changes { cells: changed }
+        Changes::merged(changed)
     }
 
     /// Merges classified volumes in order. The cells are split into ranges
@@ -821,7 +860,7 @@ impl ClassifiedGrid {
         }
         cells.sort_unstable();
         cells.dedup();
-        Changes { cells }
+        Changes::merged(cells)
     }
 
     /// Counts of cells per class, references and host bytes.

@@ -561,24 +561,53 @@ fn undo_and_redo_move_between_merges_exactly() {
                 .map(|c| c as u32)
                 .collect()
         };
+        let refs_differ = |x: &ClassifiedGrid, y: &ClassifiedGrid| -> Vec<u32> {
+            (0..shape.cell_count())
+                .filter(|&c| x.cell_refs(c) != y.cell_refs(c))
+                .map(|c| c as u32)
+                .collect()
+        };
         for (k, d) in deltas.iter().enumerate().rev() {
             let ch = cg.undo(d);
             assert_same(&cg, &states[k], &format!("{spec}: undone to {k}"));
             assert_eq!(ch.cells, differ(&states[k + 1], &states[k]), "{spec}");
+            assert_eq!(ch.refs, refs_differ(&states[k + 1], &states[k]), "{spec}");
         }
         for (k, d) in deltas.iter().enumerate() {
             let ch = cg.redo(d);
             assert_same(&cg, &states[k + 1], &format!("{spec}: redone to {}", k + 1));
             assert_eq!(ch.cells, differ(&states[k], &states[k + 1]), "{spec}");
+            assert_eq!(ch.refs, refs_differ(&states[k], &states[k + 1]), "{spec}");
         }
+        // A chain's cells whose references changed: sorted, unique, among
+        // its cells, every cell whose list differs at the two ends (and
+        // perhaps cells whose list came back to what it was).
+        let refs_within = |ch: &classify::Changes, x: &ClassifiedGrid, y: &ClassifiedGrid| {
+            assert!(ch.refs.windows(2).all(|w| w[0] < w[1]), "{spec}");
+            assert!(
+                ch.refs.iter().all(|c| ch.cells.binary_search(c).is_ok()),
+                "{spec}"
+            );
+            let need = refs_differ(x, y);
+            assert!(
+                need.iter().all(|c| ch.refs.binary_search(c).is_ok()),
+                "{spec}"
+            );
+            assert!(
+                ch.refs.len() < ch.cells.len(),
+                "{spec}: no class-only change"
+            );
+        };
         // A chain at once: every delta undone, then redone, in one pass
         // each (every cell written once), to the same grids.
         let ch = cg.undo_chain(&deltas, 2);
         assert_same(&cg, &states[0], &format!("{spec}: chain undone"));
         assert_eq!(ch.cells, differ(&states[3], &states[0]), "{spec}");
+        refs_within(&ch, &states[3], &states[0]);
         let ch = cg.redo_chain(&deltas[..2], 3);
         assert_same(&cg, &states[2], &format!("{spec}: chain redone"));
         assert_eq!(ch.cells, differ(&states[0], &states[2]), "{spec}");
+        refs_within(&ch, &states[0], &states[2]);
         cg.undo_chain(&deltas[..2], 1);
         cg.add_volumes(&scene, 10..n, 3);
         assert_same(&cg, &full, &format!("{spec}: merged again"));

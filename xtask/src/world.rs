@@ -209,7 +209,10 @@ impl World {
         if target == self.added {
             return Ok(jump);
         }
-        let mut cells = Vec::new();
+        // The cells whose references changed: what the CPU grids and the
+        // device take (a far jump changes the class of millions more,
+        // cut away or given back, empty either way).
+        let (mut cells, mut reach) = (Vec::new(), 0);
         let end = h.end();
         // Past the recorded chain: merge on there, or come back to its end.
         if self.added > end {
@@ -219,7 +222,7 @@ impl World {
                     .add_volumes(&self.scene, self.added..target, threads);
                 jump.merged = target - self.added;
                 self.added = target;
-                self.update_device(gpu, &changes.cells)?;
+                self.update_device(gpu, &changes.cells, changes.cells.len())?;
                 return Ok(jump);
             }
             self.cg = h
@@ -243,20 +246,24 @@ impl World {
             jump.merged = target - self.added;
             self.added = target;
             h.partial.push(p);
-            self.update_device(gpu, &changes.cells)?;
+            self.update_device(gpu, &changes.cells, changes.cells.len())?;
             return Ok(jump);
         }
+        let mut take = |ch: classify::Changes| {
+            reach += ch.cells.len();
+            cells.extend(ch.refs);
+        };
         while let Some(p) = h.partial.pop() {
-            cells.extend(self.cg.undo(&p).cells);
+            take(self.cg.undo(&p));
             self.added = p.start();
         }
         // The last delta boundary at or before the target: the deltas
         // between undone or redone.
         let j = h.deltas.partition_point(|d| d.end() <= target);
         if j < h.at {
-            cells.extend(self.cg.undo_chain(&h.deltas[j..h.at], threads).cells);
+            take(self.cg.undo_chain(&h.deltas[j..h.at], threads));
         } else if j > h.at {
-            cells.extend(self.cg.redo_chain(&h.deltas[h.at..j], threads).cells);
+            take(self.cg.redo_chain(&h.deltas[h.at..j], threads));
         }
         jump.deltas = j as i64 - h.at as i64;
         h.at = j;
@@ -268,20 +275,22 @@ impl World {
                 let (changes, p) =
                     self.cg
                         .add_volumes_recorded(&self.scene, self.added..target, threads);
-                cells.extend(changes.cells);
+                take(changes);
                 h.partial.push(p);
                 self.added = target;
             } else {
                 while self.added < target {
                     let b = (self.added + DELTA_STEP).min(target);
-                    cells.extend(self.merge_forward(b, threads));
+                    let merged = self.merge_forward(b, threads);
+                    reach += merged.len();
+                    cells.extend(merged);
                 }
             }
         }
         // A far jump changes millions of cells: sorted on every core.
         cells.par_sort_unstable();
         cells.dedup();
-        self.update_device(gpu, &cells)?;
+        self.update_device(gpu, &cells, reach)?;
         Ok(jump)
     }
 
@@ -326,10 +335,17 @@ impl World {
         self.cpu = [None, None];
     }
 
-    /// Rewrites `cells` of the live device scenes from `cg`; past a share
-    /// of the grid's cells the scenes are uploaded again on the next cast
-    /// instead (a rewrite of that many cells costs more).
-    pub fn update_device(&mut self, gpu: Option<&mut Gpu>, cells: &[u32]) -> Result<()> {
+    /// Rewrites `cells` (those whose references changed, sorted, unique)
+    /// of the live device scenes from `cg`; where the change reached a
+    /// share of the grid's cells (`reach`: the cells whose class or
+    /// references changed, at most) the scenes are uploaded again on the
+    /// next cast instead (a rewrite of that many cells costs more).
+    pub fn update_device(
+        &mut self,
+        gpu: Option<&mut Gpu>,
+        cells: &[u32],
+        reach: usize,
+    ) -> Result<()> {
         // A CPU grid not cast for long (a device casts meanwhile) takes its
         // changes once they pass a quarter of the cells, rather than keep
         // them without end.
@@ -348,7 +364,7 @@ impl World {
         // upload flattened the grid again): a playback's reload (its CPU
         // grid's buffers, the triangles kept on the device), else the
         // grid flattened again.
-        if cells.len() > self.shape.cell_count() / 8 {
+        if reach.max(cells.len()) > self.shape.cell_count() / 8 {
             if self.history.is_some() {
                 self.reload = self.live;
             } else {
@@ -396,7 +412,7 @@ impl World {
         }
         let changes = self.cg.add_volumes(&self.scene, self.added..end, threads);
         self.added = end;
-        self.update_device(gpu, &changes.cells)?;
+        self.update_device(gpu, &changes.cells, changes.cells.len())?;
         Ok(k)
     }
 
@@ -575,10 +591,10 @@ mod tests {
             // quarter of the cells, not keeping them without end.
             w.cpu_flat(Precision::F32);
             let some = vec![0u32; shape.cell_count() / 8];
-            w.update_device(None, &some).unwrap();
+            w.update_device(None, &some, some.len()).unwrap();
             assert_eq!(w.cpu[0].as_ref().unwrap().changed.len(), some.len());
-            w.update_device(None, &some).unwrap();
-            w.update_device(None, &some).unwrap();
+            w.update_device(None, &some, some.len()).unwrap();
+            w.update_device(None, &some, some.len()).unwrap();
             assert!(w.cpu[0].as_ref().unwrap().changed.is_empty(), "cap {cap}");
             let h = w.history.as_ref().unwrap();
             assert_eq!(h.tail.is_some(), cap < DELTA_BYTES, "cap {cap}");

@@ -587,10 +587,16 @@ impl ClassifiedGrid {
                     v.sort_unstable();
                     v.dedup();
                 }
-                out.push((k, (cells, listed)));
+                out.push((
+                    k,
+                    Changes {
+                        cells,
+                        refs: listed,
+                    },
+                ));
             }
         };
-        let mut done: Vec<(usize, (Vec<u32>, Vec<u32>))> = if threads == 1 {
+        let mut done: Vec<(usize, Changes)> = if threads == 1 {
             run()
         } else {
             std::thread::scope(|s| {
@@ -607,9 +613,9 @@ impl ClassifiedGrid {
             self.apply_tops(d, after);
         }
         let mut changes = Changes::default();
-        for (_, (cells, refs)) in done {
-            changes.cells.extend(cells);
-            changes.refs.extend(refs);
+        for (_, c) in done {
+            changes.cells.extend(c.cells);
+            changes.refs.extend(c.refs);
         }
         changes
     }

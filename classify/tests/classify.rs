@@ -340,6 +340,54 @@ fn add_slot(scene: &mut Scene, k: usize) -> u32 {
         .unwrap()
 }
 
+/// A pool that says no list moved (`Pool::ordered`: a far jump's reload
+/// then skips its compaction) lies as a compaction would lay it, bitwise:
+/// going back along the merges after a compaction (lists shrink, or come
+/// back within the room their cells kept). Lists that grew past it moved,
+/// and the pool says so.
+#[test]
+fn an_ordered_pool_lies_as_its_compaction_would() {
+    use grid::flat::FlatGrid;
+    let scene = generate("random:80:3").unwrap();
+    let shape = GridBuilder::new(&scene)
+        .resolution(Resolution::Fixed([40, 30, 20]))
+        .shape()
+        .unwrap();
+    let mut cg = ClassifiedGrid::new(&scene, shape);
+    let mut flat = FlatGrid::<f32>::new(&scene, &cg);
+    let n = scene.structure_count() as u32;
+    let mut deltas = Vec::new();
+    let mut moved = 0;
+    for k in (1..n).step_by(8) {
+        let (ch, d) = cg.add_volumes_recorded(&scene, k..(k + 8).min(n), 2);
+        deltas.push(d);
+        let stats = flat.update(&scene, &cg, &ch.refs);
+        let ordered = flat.pool.as_ref().expect("updates made a pool").ordered;
+        assert_eq!(ordered, stats.appended == 0 || stats.compacted, "{stats:?}");
+        moved += usize::from(!ordered);
+    }
+    assert!(moved > 0, "no list moved");
+    flat.compact();
+    let check = |flat: &FlatGrid<f32>, what: &str| {
+        assert!(flat.pool.as_ref().unwrap().ordered, "{what}");
+        let mut forced = flat.clone();
+        forced.pool.as_mut().unwrap().ordered = false;
+        forced.compact();
+        assert!(forced == *flat, "{what}");
+    };
+    check(&flat, "compacted");
+    for (k, d) in deltas.iter().enumerate().rev() {
+        let ch = cg.undo(d);
+        let stats = flat.update(&scene, &cg, &ch.refs);
+        assert!(stats.cells > 0 && stats.appended == 0, "{k}: {stats:?}");
+        check(&flat, &format!("undone to {k}"));
+        let want = FlatGrid::<f32>::new(&scene, &cg);
+        for c in 0..shape.cell_count() {
+            assert_eq!(flat.cell_tris(c), want.cell_tris(c), "cell {c}");
+        }
+    }
+}
+
 /// A compacted pool lies in Morton order, each cell's entries right after
 /// the one before it, on a grid of more cells than the compaction's scan
 /// takes in one piece (its running sums by chunks on every thread), and

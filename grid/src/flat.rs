@@ -308,6 +308,11 @@ pub struct Pool {
     pub reserve: Vec<u32>,
     /// Their sum: the entries not owned are unused.
     pub reserved: usize,
+    /// No list moved since the pool was made from a flattened grid or
+    /// compacted: the entries lie as [`FlatGrid::compact`] puts them (cells
+    /// in Morton order, none unused), which then has nothing to do (a far
+    /// jump's update compacts, and its reload asked for it again).
+    pub ordered: bool,
 }
 
 /// A changed cell's list in [`FlatGrid::update`]: where the entries it
@@ -688,6 +693,7 @@ impl<S: Real> FlatGrid<S> {
         let mut pool = self.pool.take().unwrap_or_else(|| Pool {
             reserve: self.cells.iter().map(|c| c.count).collect(),
             reserved: self.cells.iter().map(|c| c.count as usize).sum(),
+            ordered: true,
         });
         // Where each changed cell's list goes (its own entries where it
         // fits, else past the end with room to grow: the old entries let
@@ -733,6 +739,7 @@ impl<S: Real> FlatGrid<S> {
                 // A cell's list grows a volume at a time as a job plays:
                 // a quarter more room than it needs.
                 stats.appended += 1;
+                pool.ordered = false;
                 let room = len + len / 4 + 4;
                 pool.reserved = pool.reserved + room - from.1;
                 pool.reserve[c] = room as u32;
@@ -808,12 +815,17 @@ impl<S: Real> FlatGrid<S> {
     /// The pool's owned entries copied together again, cells in Morton
     /// order (what a cell owns past its references kept): the unused
     /// entries that moved cells left behind dropped ([`FlatGrid::update`]
-    /// does it once they pass half the pool). Nothing without a pool.
+    /// does it once they pass half the pool). Nothing without a pool, or
+    /// where no list moved since ([`Pool::ordered`]).
     pub fn compact(&mut self) {
         use rayon::prelude::*;
-        let Some(pool) = &self.pool else {
+        let Some(pool) = self.pool.as_mut() else {
             return;
         };
+        if std::mem::replace(&mut pool.ordered, true) {
+            return;
+        }
+        let pool = &*pool;
         // Where each cell's entries go, in Morton order: the reserves in
         // that order and their running sums by chunks (each chunk's total
         // first), on every thread (a far jump compacts millions of cells,
@@ -1262,7 +1274,11 @@ mod tests {
         let mut pooled = f32g.clone();
         let reserve: Vec<u32> = pooled.cells.iter().map(|c| c.count).collect();
         let reserved = reserve.iter().map(|&r| r as usize).sum();
-        pooled.pool = Some(Pool { reserve, reserved });
+        pooled.pool = Some(Pool {
+            reserve,
+            reserved,
+            ordered: true,
+        });
         pooled.validate().unwrap();
         let mut grown = pooled.clone();
         grown.pool.as_mut().unwrap().reserve[c] += 1;

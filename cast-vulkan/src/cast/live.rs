@@ -207,8 +207,9 @@ impl Gpu {
 
     /// Brings the live scene of precision `S` up to date: appends the
     /// scene's triangles beyond those uploaded and rewrites the cells
-    /// `changed` (linear indices, from the classification's change list)
-    /// with their current references in `grid`. The copy runs first in
+    /// `changed` (linear indices, from the classification's change list:
+    /// at least every cell whose references changed) with their current
+    /// references in `grid`. The copy runs first in
     /// the next submission (the next cast): no submission of its own.
     pub fn update_live<S: Real + Pod>(
         &mut self,

@@ -1,6 +1,6 @@
 //! Incremental GPU updates: a scene uploaded with room to grow, then kept
 //! current volume by volume from the change lists of the classification
-//! (the cells whose class or references changed) — no re-flattening, no
+//! (at least the cells whose references changed) — no re-flattening, no
 //! full upload.
 //!
 //! The reference buffers are a pool: a changed cell's old range is freed

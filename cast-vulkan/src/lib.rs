@@ -89,5 +89,5 @@ pub use multi::MultiGpu;
 pub use present::{Presented, Presenter};
 pub use registry::{find, registry, CasterInfo, DEFAULT_CASTER};
 pub use scene::live::{LiveHost, UpdateStats};
-pub use settings::{AdaptiveMode, Settings, TriangleTest};
+pub use settings::{AdaptiveMode, Settings, TriangleTest, FINE_VOLUME};
 pub use vk::{devices, DeviceInfo, DeviceKind, Vulkan};

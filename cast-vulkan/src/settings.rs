@@ -11,11 +11,14 @@ use grid::Precision;
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Hash)]
 pub enum TriangleTest {
     /// Each pass the better trade-off (the default): Möller–Trumbore in
-    /// `vk-single`'s adaptive f32 pass, whose rays within rounding of an
-    /// edge are flagged and recast in f64 (exact on the stress suite either
-    /// way, and the faster of the two there: docs/DESIGN.md), the
-    /// watertight test everywhere else (its f32 frames have fewer wrong
-    /// pixels).
+    /// `vk-single`'s adaptive f32 pass over a scene of coarse volumes (at
+    /// most [`FINE_VOLUME`] triangles a volume on average: boxes, sponges,
+    /// flat end mills' sweeps), whose rays within rounding of an edge are
+    /// flagged and recast in f64 (exact on the stress suite either way,
+    /// and the faster of the two there: docs/DESIGN.md); the watertight
+    /// test everywhere else: its f32 frames have fewer wrong pixels, and
+    /// over finely tessellated volumes (a ball end mill's sweeps) the edge
+    /// watch would flag the rays near each of their many small facets.
     #[default]
     Auto,
     /// The watertight test with its tie rule in every pass.
@@ -25,14 +28,29 @@ pub enum TriangleTest {
     MollerTrumbore,
 }
 
+/// The average triangles a volume (the scene's triangles over its
+/// structures) beyond which [`TriangleTest::Auto`] keeps the watertight
+/// test in the adaptive f32 pass. `menger:5` has 12 and `pocket6k` (flat
+/// end mills at 0.01 mm) about 210, where Möller–Trumbore's pass is the
+/// faster; `finish15k` (a ball end mill at 0.01 mm) about 985, where its
+/// edge watch recasts 39 times as many rays and the frame takes 1.8 times
+/// as long (H200, bench/PERF.md).
+pub const FINE_VOLUME: u32 = 512;
+
 impl TriangleTest {
     /// Whether shader variant `variant` of a counting caster, in
-    /// `precision`, runs Möller–Trumbore under this choice. The adaptive recast in
+    /// `precision`, runs Möller–Trumbore under this choice over a scene of
+    /// `per_volume` triangles a volume on average. The adaptive recast in
     /// f64 (vk-single's `*-r64` variants in f64) always takes the
     /// watertight test, as `cast_cpu::casters::counting::RECAST_TEST`: the arbiter
     /// must be exact at shared edges, where Möller–Trumbore is not in f64
     /// either.
-    pub fn moller_trumbore_in(self, variant: &Variant, precision: Precision) -> bool {
+    pub fn moller_trumbore_in(
+        self,
+        variant: &Variant,
+        precision: Precision,
+        per_volume: u32,
+    ) -> bool {
         let f64 = precision == Precision::F64;
         let single = variant.program == Program::Single;
         let recast = f64 && single && variant.adaptive == Adaptive::Recast;
@@ -41,8 +59,10 @@ impl TriangleTest {
             TriangleTest::MollerTrumbore => !recast,
             // vk-single's adaptive f32 passes (the recast's and the
             // build's, in core or joined over parts), which watch the
-            // edges.
-            TriangleTest::Auto => !f64 && single && variant.is_adaptive(),
+            // edges, over coarse volumes.
+            TriangleTest::Auto => {
+                !f64 && single && variant.is_adaptive() && per_volume <= FINE_VOLUME
+            }
         }
     }
 }
@@ -353,7 +373,8 @@ mod tests {
     }
 
     /// The default takes Möller–Trumbore in vk-single's adaptive f32
-    /// passes only (in core and joined), never in f32 or f64 frames; the
+    /// passes only (in core and joined) over coarse volumes, never in f32
+    /// or f64 frames nor over fine volumes; the
     /// explicit choices hold in every pass but the adaptive recast in f64,
     /// which stays watertight.
     #[test]
@@ -380,41 +401,58 @@ mod tests {
             "single-stats",
         ]
         .map(named);
-        for v in &adaptive {
-            assert!(
-                TriangleTest::Auto.moller_trumbore_in(v, Precision::F32),
-                "{v}"
-            );
+        // A sponge's cubes and a box stock (12), flat end mills' sweeps
+        // (about 210) and the largest coarse average: Möller–Trumbore.
+        for n in [0, 12, 215, FINE_VOLUME] {
+            for v in &adaptive {
+                assert!(
+                    TriangleTest::Auto.moller_trumbore_in(v, Precision::F32, n),
+                    "{v} {n}"
+                );
+            }
         }
-        for v in adaptive.iter().chain(&others) {
-            assert!(
-                !TriangleTest::Auto.moller_trumbore_in(v, Precision::F64),
-                "{v} f64"
-            );
-            assert!(
-                !TriangleTest::Watertight.moller_trumbore_in(v, Precision::F32),
-                "{v}"
-            );
-            assert!(
-                TriangleTest::MollerTrumbore.moller_trumbore_in(v, Precision::F32),
-                "{v}"
-            );
+        // Fine volumes (a ball end mill's sweeps, about 985): watertight.
+        for n in [FINE_VOLUME + 1, 985, u32::MAX] {
+            for v in &adaptive {
+                assert!(
+                    !TriangleTest::Auto.moller_trumbore_in(v, Precision::F32, n),
+                    "{v} {n}"
+                );
+            }
         }
-        for v in &others {
-            assert!(
-                !TriangleTest::Auto.moller_trumbore_in(v, Precision::F32),
-                "{v}"
-            );
-            assert!(
-                TriangleTest::MollerTrumbore.moller_trumbore_in(v, Precision::F64),
-                "{v} f64"
-            );
-        }
-        for v in ["single-r64", "single-big-r64", "single-r64-joined"].map(named) {
-            assert!(
-                !TriangleTest::MollerTrumbore.moller_trumbore_in(&v, Precision::F64),
-                "{v} f64"
-            );
+        // The explicit choices and every other pass do not look at the
+        // volumes.
+        for n in [12, 985] {
+            for v in adaptive.iter().chain(&others) {
+                assert!(
+                    !TriangleTest::Auto.moller_trumbore_in(v, Precision::F64, n),
+                    "{v} f64"
+                );
+                assert!(
+                    !TriangleTest::Watertight.moller_trumbore_in(v, Precision::F32, n),
+                    "{v}"
+                );
+                assert!(
+                    TriangleTest::MollerTrumbore.moller_trumbore_in(v, Precision::F32, n),
+                    "{v}"
+                );
+            }
+            for v in &others {
+                assert!(
+                    !TriangleTest::Auto.moller_trumbore_in(v, Precision::F32, n),
+                    "{v}"
+                );
+                assert!(
+                    TriangleTest::MollerTrumbore.moller_trumbore_in(v, Precision::F64, n),
+                    "{v} f64"
+                );
+            }
+            for v in ["single-r64", "single-big-r64", "single-r64-joined"].map(named) {
+                assert!(
+                    !TriangleTest::MollerTrumbore.moller_trumbore_in(&v, Precision::F64, n),
+                    "{v} f64"
+                );
+            }
         }
     }
 }

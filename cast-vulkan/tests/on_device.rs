@@ -442,12 +442,46 @@ fn the_adaptive_builds_f32_ray_is_the_f64_ray_rounded() {
     clean(&g);
 }
 
+/// A stock drilled by one cylinder of `segments` sides along x: a volume
+/// of about `4·segments` triangles.
+fn drilled(segments: u32) -> Scene {
+    let stock = grid::Mesh::cuboid(DVec3::splat(-1.0), DVec3::splat(1.0));
+    let mut scene = Scene::new("drilled", stock, "stock").unwrap();
+    let ring = |x: f64| {
+        (0..segments).map(move |k| {
+            let a = std::f64::consts::TAU * k as f64 / segments as f64;
+            DVec3::new(x, 0.5 * a.cos(), 0.5 * a.sin())
+        })
+    };
+    let positions: Vec<DVec3> = ring(-1.5).chain(ring(1.5)).collect();
+    let n = segments;
+    let mut triangles = Vec::new();
+    for k in 0..n {
+        let k1 = (k + 1) % n;
+        triangles.push([k, k1, n + k1]);
+        triangles.push([k, n + k1, n + k]);
+    }
+    for k in 1..n - 1 {
+        triangles.push([0, k + 1, k]);
+        triangles.push([n, n + k, n + k + 1]);
+    }
+    let hole = grid::Mesh::new(positions, triangles);
+    scene.add_volume(hole, "hole").unwrap();
+    scene
+}
+
 /// `Gpu::warm` before any scene is uploaded builds every pipeline the
 /// first frame takes: that frame, kept on the device or read back, builds
-/// none (the driver's compilation moved out of the first picture).
+/// none (the driver's compilation moved out of the first picture), over
+/// coarse volumes and fine ones alike (the adaptive f32 pass's triangle
+/// test depends on them: `TriangleTest::Auto`). Told of coarse volumes,
+/// the warm-up misses the adaptive f32 pass over fine ones.
 #[test]
 fn warmed_pipelines_are_every_pipeline_a_first_frame_takes() {
-    let scene = generate("menger:2").unwrap();
+    let coarse = generate("menger:2").unwrap();
+    let fine = drilled(300);
+    assert!(coarse.triangles_per_volume() <= cast_vulkan::FINE_VOLUME);
+    assert!(fine.triangles_per_volume() > cast_vulkan::FINE_VOLUME);
     let cam = common::sized(48, 36);
     let cases = [
         ("vk-single", "f32", true),
@@ -459,24 +493,47 @@ fn warmed_pipelines_are_every_pipeline_a_first_frame_takes() {
         ("vk-cell", "f64", false),
         ("vk-gradient", "f32", true),
     ];
-    for (caster, mode, on_device) in cases {
-        let what = format!("{caster} {mode} (on the device: {on_device})");
-        let mode: PrecisionMode = mode.parse().unwrap();
-        let mut g = gpu(&Settings::default());
-        assert_eq!(g.pipelines_built(), 0, "{what}");
-        let warmed = g.warm(caster, mode, on_device).unwrap();
-        assert!(warmed > 0, "{what}: nothing built");
-        assert_eq!(g.pipelines_built(), warmed, "{what}");
-        upload(&mut g, &scene, None);
-        if on_device {
-            g.cast_on_device(caster, mode, &cam).unwrap();
-        } else {
-            g.cast(caster, mode, &cam).unwrap();
+    for scene in [&coarse, &fine] {
+        for (caster, mode, on_device) in cases {
+            let what = format!(
+                "{} {caster} {mode} (on the device: {on_device})",
+                scene.name
+            );
+            let mode: PrecisionMode = mode.parse().unwrap();
+            let mut g = gpu(&Settings::default());
+            assert_eq!(g.pipelines_built(), 0, "{what}");
+            let warmed = g
+                .warm(caster, mode, on_device, scene.triangles_per_volume())
+                .unwrap();
+            assert!(warmed > 0, "{what}: nothing built");
+            assert_eq!(g.pipelines_built(), warmed, "{what}");
+            upload(&mut g, scene, None);
+            if on_device {
+                g.cast_on_device(caster, mode, &cam).unwrap();
+            } else {
+                g.cast(caster, mode, &cam).unwrap();
+            }
+            assert_eq!(
+                g.pipelines_built(),
+                warmed,
+                "{what}: the first frame built pipelines warm did not"
+            );
         }
-        assert_eq!(
-            g.pipelines_built(),
-            warmed,
-            "{what}: the first frame built pipelines warm did not"
-        );
     }
+    let mut g = gpu(&Settings::default());
+    let warmed = g
+        .warm(
+            "vk-single",
+            PrecisionMode::Adaptive,
+            false,
+            coarse.triangles_per_volume(),
+        )
+        .unwrap();
+    upload(&mut g, &fine, None);
+    g.cast("vk-single", PrecisionMode::Adaptive, &cam).unwrap();
+    assert_eq!(
+        g.pipelines_built(),
+        warmed + 1,
+        "the fine scene's adaptive f32 pass takes the watertight test"
+    );
 }

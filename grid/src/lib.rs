@@ -62,4 +62,6 @@ pub use grid::{
 pub use hits::{Hit, HitBuffer};
 pub use mesh::{Mesh, MeshReport};
 pub use real::{Precision, PrecisionMode, Real, V3};
-pub use scene::{cast_reach, check_f32_reach, JobSpec, Scene, StructureInfo, F32_MAX_REACH};
+pub use scene::{
+    cast_reach, check_f32_reach, per_volume, JobSpec, Scene, StructureInfo, F32_MAX_REACH,
+};

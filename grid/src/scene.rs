@@ -245,6 +245,12 @@ impl Scene {
         self.tris.len()
     }
 
+    /// The average triangles a structure ([`per_volume`]): how finely the
+    /// volumes are tessellated.
+    pub fn triangles_per_volume(&self) -> u32 {
+        per_volume(self.triangle_count(), self.structure_count())
+    }
+
     /// Facts about every structure, by id.
     pub fn structures(&self) -> &[StructureInfo] {
         &self.structures
@@ -333,9 +339,30 @@ pub fn check_f32_reach(scene: &Scene, camera: &Camera) -> Result<(), f64> {
     }
 }
 
+/// `triangles` over `structures` (at least one), rounded down: the
+/// average triangles a volume of a scene or grid of these counts.
+pub fn per_volume(triangles: usize, structures: usize) -> u32 {
+    (triangles / structures.max(1)).min(u32::MAX as usize) as u32
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A stock alone is 12 triangles a volume; a drilled one averages its
+    /// cubes and its holes; no structures count as one.
+    #[test]
+    fn triangles_per_volume_averages_over_the_structures() {
+        let mut scene =
+            Scene::new("s", Mesh::cuboid(DVec3::splat(-1.0), DVec3::ONE), "stock").unwrap();
+        assert_eq!(scene.triangles_per_volume(), 12);
+        let small = Mesh::cuboid(DVec3::splat(-0.5), DVec3::splat(0.5));
+        scene.add_volume(small, "box").unwrap();
+        assert_eq!(scene.triangles_per_volume(), 12);
+        assert_eq!(per_volume(117_756, 559), 210);
+        assert_eq!(per_volume(0, 0), 0);
+        assert_eq!(per_volume(7, 0), 7);
+    }
 
     #[test]
     fn adding_volumes_at_once_is_adding_them_one_by_one() {

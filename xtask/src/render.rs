@@ -272,27 +272,36 @@ pub fn run_as(argv: &[String], output: Output) -> Result<()> {
     let Some(mut req) = parse(argv, output)? else {
         return Ok(());
     };
-    // One device for a picture: it opens, and starts building the
-    // pipelines of the first frame, while the scene loads and builds (the
+    // One device for a picture: it opens while the scene loads, and
+    // builds the pipelines of the first frame while the scene builds (the
     // driver's start, the device's creation and the shaders' compilation
-    // are a share of the first picture).
+    // are a share of the first picture). The pipelines wait for the load:
+    // the precision may change with the scene's reach, and the adaptive
+    // pass's triangle test with its volumes' facets.
     let plain = !req.a.has("animate") && !req.a.has("goto") && req.devices.is_none();
-    let mut opening = Opening(match &req.vk {
+    let (loaded, scene_facts) = std::sync::mpsc::channel();
+    let thread = match &req.vk {
         Some(settings) if plain => {
             let settings = settings.clone();
-            let (caster, mode) = (req.caster.clone(), req.mode);
+            let caster = req.caster.clone();
             let on_device = req.a.has("no-readback");
             Some(std::thread::spawn(move || {
                 let t = Instant::now();
                 let mut gpu = cast_vulkan::Gpu::new(&settings)?;
-                // A failure here is the first frame's to report.
-                let _ = gpu.warm(&caster, mode, on_device);
-                Ok((gpu, ms(t)))
+                let opened = ms(t);
+                // Nothing sent: the load failed, nothing is cast.
+                if let Ok((mode, per_volume)) = scene_facts.recv() {
+                    // A failure here is the first frame's to report.
+                    let _ = gpu.warm(&caster, mode, on_device, per_volume);
+                }
+                Ok((gpu, opened))
             }))
         }
         _ => None,
-    });
+    };
+    let mut opening = Opening(thread, Some(loaded));
     let view = load(&mut req)?;
+    opening.loaded(req.mode, view.scene.triangles_per_volume());
     if let Some(n) = req.a.parse_opt::<usize>("animate")? {
         return replay(&req, &view, n);
     }
@@ -323,15 +332,33 @@ pub fn run_as(argv: &[String], output: Output) -> Result<()> {
     report(&req, &view, &built, frames)
 }
 
-/// A device opening on its own thread; dropped unused (bad input, a
-/// failed build), it is waited for, so that the process never exits while
-/// the driver starts.
+/// A device opening on its own thread, told the scene's facts once it
+/// has loaded ([`Opening::loaded`]) to build the first frame's pipelines;
+/// dropped unused (bad input, a failed build), it is waited for, so that
+/// the process never exits while the driver starts.
 struct Opening(
-    Option<std::thread::JoinHandle<Result<(cast_vulkan::Gpu, f64), cast_vulkan::VkError>>>,
+    Option<std::thread::JoinHandle<Opened>>,
+    Option<std::sync::mpsc::Sender<(PrecisionMode, u32)>>,
 );
+
+/// The device and the milliseconds it took to open.
+type Opened = Result<(cast_vulkan::Gpu, f64), cast_vulkan::VkError>;
+
+impl Opening {
+    /// The scene loaded: the precision of its frames and its triangles a
+    /// volume.
+    fn loaded(&mut self, mode: PrecisionMode, per_volume: u32) {
+        if let Some(tx) = self.1.take() {
+            // The thread gone (the device failed): the frame reports it.
+            let _ = tx.send((mode, per_volume));
+        }
+    }
+}
 
 impl Drop for Opening {
     fn drop(&mut self) {
+        // Unsent, the thread builds nothing and ends.
+        self.1.take();
         if let Some(h) = self.0.take() {
             let _ = h.join();
         }

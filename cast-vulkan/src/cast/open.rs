@@ -52,7 +52,9 @@ impl Gpu {
     }
 
     /// Starts building the pipelines the first frame of caster `name` in
-    /// `mode` over an in-core scene takes (kept on the device:
+    /// `mode` over an in-core scene of `per_volume` triangles a volume
+    /// ([`grid::Scene::triangles_per_volume`]: the adaptive f32 pass's
+    /// triangle test depends on it, [`crate::TriangleTest::Auto`]) takes (kept on the device:
     /// `on_device`, as [`Gpu::cast_on_device`]; else as [`Gpu::cast`]): a
     /// program that opens the device while it builds the scene calls it
     /// there, so that the driver's compilation (tens to hundreds of
@@ -70,6 +72,7 @@ impl Gpu {
         name: &str,
         mode: impl Into<PrecisionMode>,
         on_device: bool,
+        per_volume: u32,
     ) -> Result<usize, VkError> {
         let mode = mode.into();
         self.dev.check()?;
@@ -102,18 +105,24 @@ impl Gpu {
             adaptive_mode: self.settings.adaptive,
         });
         // In the order a frame wants them.
-        let mut keys = vec![self.key_of(&plan.caster, plan.caster.variant, plan.first)];
+        let mut keys =
+            vec![self.key_over(&plan.caster, plan.caster.variant, plan.first, per_volume)];
         if on_device {
             keys.push(self.collector_key());
         }
         if plan.adaptive {
             // Uncertain rays: a menger-like scene always has some.
-            keys.push(self.key_of(&plan.caster, plan.caster.list_variant(), Precision::F64));
+            keys.push(self.key_over(
+                &plan.caster,
+                plan.caster.list_variant(),
+                Precision::F64,
+                per_volume,
+            ));
         }
         if let Some(big) = plan.caster.big {
             // Deep rays (a pocket's many walls) overflow the per-ray
             // buffers.
-            keys.push(self.key_of(&plan.caster, big, plan.first));
+            keys.push(self.key_over(&plan.caster, big, plan.first, per_volume));
         }
         let before = self.pipes.built();
         self.pipes.prefetch(&self.dev, &keys)?;
@@ -121,15 +130,27 @@ impl Gpu {
     }
 
     /// The pipeline of `variant` of `info` in `precision` with the
-    /// settings' triangle test and work-group size.
+    /// settings' triangle test over the uploaded scene and the work-group
+    /// size.
     pub(super) fn key_of(
         &self,
         info: &CasterInfo,
         variant: Variant,
         precision: Precision,
     ) -> PipelineKey {
+        self.key_over(info, variant, precision, self.per_volume())
+    }
+
+    /// [`Self::key_of`] over a scene of `per_volume` triangles a volume.
+    fn key_over(
+        &self,
+        info: &CasterInfo,
+        variant: Variant,
+        precision: Precision,
+        per_volume: u32,
+    ) -> PipelineKey {
         PipelineKey {
-            variant: self.with_test(info, variant, precision),
+            variant: self.with_test(info, variant, precision, per_volume),
             precision,
             workgroup: self.settings.workgroup,
         }

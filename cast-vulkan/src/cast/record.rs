@@ -355,17 +355,33 @@ impl Gpu {
     }
 
     /// Variant `variant` of `info` with the triangle test the settings
-    /// choose for it, in `precision`.
+    /// choose for it, in `precision`, over a scene of `per_volume`
+    /// triangles a volume.
     pub(super) fn with_test(
         &self,
         info: &CasterInfo,
         variant: Variant,
         precision: Precision,
+        per_volume: u32,
     ) -> Variant {
         variant.mt(info.counting
             && self
                 .settings
                 .triangle_test
-                .moller_trumbore_in(&variant, precision))
+                .moller_trumbore_in(&variant, precision, per_volume))
+    }
+
+    /// The average triangles a volume of the f32 scene, which the adaptive
+    /// f32 pass walks: its live mirror's counts where live, else the
+    /// upload's (0: none uploaded).
+    pub(super) fn per_volume(&self) -> u32 {
+        let f32 = Precision::F32.slot();
+        if let Some(live) = &self.state.live[f32] {
+            let (triangles, structures) = live.counts();
+            return grid::per_volume(triangles as usize, structures as usize);
+        }
+        self.state.scenes[f32].as_ref().map_or(0, |s| {
+            grid::per_volume(s.shape[5] as usize, s.shape[6] as usize)
+        })
     }
 }

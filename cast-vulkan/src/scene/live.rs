@@ -232,6 +232,11 @@ impl Live {
         (self.tri_count, self.tri_capacity)
     }
 
+    /// The triangles and structures of the scene mirrored.
+    pub(crate) fn counts(&self) -> (u32, u32) {
+        (self.tri_count, self.n_structures)
+    }
+
     /// The mirror as a flat grid of `shape` (not compact: cells point
     /// into the pool), for [`FlatGrid::renew`].
     pub(crate) fn into_flat<S: Real + Pod>(self, scene: &Scene, shape: &GridShape) -> FlatGrid<S> {

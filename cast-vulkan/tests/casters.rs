@@ -229,7 +229,7 @@ fn casters_match_the_sponge_and_their_cpu_twins_on_menger4() {
         let tol = cast_cpu::verify::accuracy::Tolerance::new(p, &c, 2.0);
         // Outside the grazing set (the measure): a ray the exact
         // answer of which changes under a nudge may go either way in f32.
-        let grazing = cast_cpu::verify::accuracy::grazing_mask(&reference, &c, &tol, 2);
+        let grazing = cast_cpu::verify::accuracy::allowance(&reference, &c, &tol, 2);
         // Each against its CPU twin (the same algorithm).
         let exact = reference.frame(&c, 2);
         for (caster, twin) in [

@@ -6,7 +6,7 @@ use crate::args::{self, Args, Arity};
 use crate::render::{cpu_device, peak_rss_bytes};
 use anyhow::{bail, Context, Result};
 use bench::plot::{chart, Scale, Series};
-use cast_cpu::verify::accuracy::{compare, grazing_mask, trace_grazing, Tolerance};
+use cast_cpu::verify::accuracy::{allowance, compare, trace_grazing, Allowance, Tolerance};
 use cast_cpu::verify::reference::Reference;
 use cast_cpu::{CastOptions, Flat, GridNeed};
 use classify::ClassifiedGrid;
@@ -96,7 +96,7 @@ fn scenes(a: &Args, root: &Path) -> Result<Vec<String>> {
 struct RefFrame {
     name: String,
     hits: HitBuffer,
-    grazing: Vec<bool>,
+    allowance: Allowance,
     /// Pixels compared (all, or the subset).
     mask: Vec<bool>,
 }
@@ -106,7 +106,7 @@ fn reference(scene: &Scene, camera: &Camera, threads: usize, extent: f64) -> Ref
     let n = camera.width as usize * camera.height as usize;
     if matches!(r, Reference::Menger { .. }) {
         let hits = r.frame(camera, threads);
-        let grazing = grazing_mask(
+        let allowance = allowance(
             &r,
             camera,
             &Tolerance::new(Precision::F32, camera, extent),
@@ -115,7 +115,7 @@ fn reference(scene: &Scene, camera: &Camera, threads: usize, extent: f64) -> Ref
         return RefFrame {
             name: "menger-exact".into(),
             hits,
-            grazing,
+            allowance,
             mask: vec![true; n],
         };
     }
@@ -130,7 +130,7 @@ fn reference(scene: &Scene, camera: &Camera, threads: usize, extent: f64) -> Ref
     // cast them individually through the reference.
     let f = camera.frame();
     let mut hits = HitBuffer::new(camera.width, camera.height);
-    let mut grazing = vec![false; n];
+    let mut allowance = Allowance::none(n);
     let mut mask = vec![false; n];
     let pixels: Vec<(u32, u32)> = (0..sub.height)
         .flat_map(|j| {
@@ -139,7 +139,7 @@ fn reference(scene: &Scene, camera: &Camera, threads: usize, extent: f64) -> Ref
         .filter(|&(i, j)| i < camera.width && j < camera.height)
         .collect();
     let tol = Tolerance::new(Precision::F32, camera, extent);
-    let results: Vec<(usize, Option<grid::Hit>, bool)> = std::thread::scope(|s| {
+    let results: Vec<(usize, Option<grid::Hit>, bool, f64)> = std::thread::scope(|s| {
         let chunks: Vec<_> = pixels
             .chunks(pixels.len().div_ceil(threads).max(1))
             .collect();
@@ -151,8 +151,8 @@ fn reference(scene: &Scene, camera: &Camera, threads: usize, extent: f64) -> Ref
                     chunk
                         .iter()
                         .map(|&(i, j)| {
-                            let (h, g) = trace_grazing(r, camera, &tol, &camera.ray(i, j));
-                            ((j * camera.width + i) as usize, h, g)
+                            let (h, g, o) = trace_grazing(r, camera, &tol, &camera.ray(i, j));
+                            ((j * camera.width + i) as usize, h, g, o)
                         })
                         .collect::<Vec<_>>()
                 })
@@ -163,9 +163,10 @@ fn reference(scene: &Scene, camera: &Camera, threads: usize, extent: f64) -> Ref
             .flat_map(|h| h.join().expect("reference worker"))
             .collect()
     });
-    for (k, h, g) in results {
+    for (k, h, g, o) in results {
         mask[k] = true;
-        grazing[k] = g;
+        allowance.grazing[k] = g;
+        allowance.oblique[k] = o as f32;
         if let Some(h) = h {
             let d = f.ray_dir(
                 camera.width,
@@ -179,7 +180,7 @@ fn reference(scene: &Scene, camera: &Camera, threads: usize, extent: f64) -> Ref
     RefFrame {
         name: format!("cpu-oracle (1/{} of the pixels)", stride * stride),
         hits,
-        grazing,
+        allowance,
         mask,
     }
 }
@@ -361,7 +362,7 @@ pub fn run(argv: &[String]) -> Result<()> {
                     &masked(&hits, &rf.mask),
                     &masked(&rf.hits, &rf.mask),
                     &tol,
-                    Some(&rf.grazing),
+                    Some(&rf.allowance),
                 );
                 let compared = rf.mask.iter().filter(|&&m| m).count();
                 let median_ms = median(times.clone());

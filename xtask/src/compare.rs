@@ -3,7 +3,7 @@
 
 use crate::args::{self, Args, Arity};
 use anyhow::{bail, Result};
-use cast_cpu::verify::accuracy::{compare, grazing_mask, Tolerance};
+use cast_cpu::verify::accuracy::{allowance, compare, Tolerance};
 use cast_cpu::verify::reference::Reference;
 use grid::{io, Precision};
 use std::path::Path;
@@ -49,7 +49,7 @@ pub fn run(argv: &[String]) -> Result<()> {
             }
             let extent = scene.bounds().extent().max_element();
             let r = Reference::for_scene(&scene, &camera);
-            let g = grazing_mask(
+            let g = allowance(
                 &r,
                 &camera,
                 &Tolerance::new(Precision::F32, &camera, extent),
@@ -71,7 +71,7 @@ pub fn run(argv: &[String]) -> Result<()> {
             (tol, None)
         }
     };
-    let acc = compare(&test_hits, &ref_hits, &tol, grazing.as_deref());
+    let acc = compare(&test_hits, &ref_hits, &tol, grazing.as_ref());
     if a.has("json") {
         println!(
             "{}",

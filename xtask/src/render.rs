@@ -2060,7 +2060,7 @@ pub fn accuracy_against(
     precision: Precision,
     threads: usize,
 ) -> Result<(String, cast_cpu::verify::accuracy::Accuracy)> {
-    use cast_cpu::verify::accuracy::{compare, grazing_mask, Tolerance};
+    use cast_cpu::verify::accuracy::{allowance, compare, Tolerance};
     use cast_cpu::verify::reference::Reference;
     let extent = scene.bounds().extent().max_element();
     let (name, r) = match reference {
@@ -2084,7 +2084,7 @@ pub fn accuracy_against(
             let p = Progress::new("reference frame");
             p.update(0.0);
             let h = r.frame(camera, threads);
-            let g = grazing_mask(
+            let g = allowance(
                 r,
                 camera,
                 &Tolerance::new(Precision::F32, camera, extent),
@@ -2105,5 +2105,5 @@ pub fn accuracy_against(
         );
     }
     let tol = Tolerance::new(precision, camera, extent);
-    Ok((name, compare(hits, &ref_hits, &tol, grazing.as_deref())))
+    Ok((name, compare(hits, &ref_hits, &tol, grazing.as_ref())))
 }

@@ -9,8 +9,12 @@
 //! (2), the edge functions (3), the scaled distance (3) and the division
 //! (1) — 16 roundings, each of relative size `ε/2`. We allow twice that,
 //! `|Δt| ≤ γ_S(32)·M`, with `S` the coarser precision of the two buffers.
-//! Grazing rays (near-parallel to a face) amplify the error by `1/cos`;
-//! those are the grazing pixels, excluded below.
+//! The distance to the face's plane divided by the ray's `cos θ` against
+//! the face's normal amplifies the error by `1/cos θ`: a pixel's tolerance
+//! grows by that factor ([`Allowance::oblique`], at most [`OBLIQUE_MAX`]),
+//! `tan θ` read off the reference's own nudged rays (below: a nudge of `δ`
+//! moves the distance to a plane met at `θ` by `t·δ·tan θ`). Rays nearly
+//! parallel to a face are the grazing pixels, excluded.
 //!
 //! # Grazing pixels
 //! A pixel is grazing when the reference answer changes for a ray nudged by
@@ -33,6 +37,33 @@ use std::sync::Mutex;
 /// angular error of an f32 unit direction and 1 % of a pixel at
 /// 1024×768 and 45°.
 pub const NUDGE: f64 = 1e-5;
+
+/// The most a face's incidence widens a pixel's depth tolerance: `1/cos θ`
+/// up to θ ≈ 86.4° (a nudged ray's distance changing by up to 64 times
+/// its move is still one face; beyond that the pixel is grazing).
+pub const OBLIQUE_MAX: f64 = 16.0;
+
+/// What a reference frame allows each pixel: whether it is grazing (either
+/// answer may be right), and by how much the incidence of the face its
+/// ray meets widens the depth tolerance.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Allowance {
+    /// The grazing pixels.
+    pub grazing: Vec<bool>,
+    /// Per pixel, `1/cos θ` of the face the reference ray meets, from 1
+    /// (head-on, a miss, a grazing pixel) to [`OBLIQUE_MAX`].
+    pub oblique: Vec<f32>,
+}
+
+impl Allowance {
+    /// `n` pixels, none grazing, every face met head-on.
+    pub fn none(n: usize) -> Self {
+        Self {
+            grazing: vec![false; n],
+            oblique: vec![1.0; n],
+        }
+    }
+}
 
 /// The depth tolerance.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -68,7 +99,13 @@ impl Tolerance {
 
     /// Whether two distances agree.
     pub fn same(&self, a: f64, b: f64) -> bool {
-        (a - b).abs() <= self.rel * (self.base + a.abs().max(b.abs()))
+        self.same_at(a, b, 1.0)
+    }
+
+    /// Whether two distances to a face met with `oblique` = `1/cos θ`
+    /// agree.
+    pub fn same_at(&self, a: f64, b: f64, oblique: f64) -> bool {
+        (a - b).abs() <= self.rel * (self.base + a.abs().max(b.abs())) * oblique
     }
 }
 
@@ -137,7 +174,7 @@ pub fn compare(
     test: &HitBuffer,
     reference: &HitBuffer,
     tol: &Tolerance,
-    grazing: Option<&[bool]>,
+    allowance: Option<&Allowance>,
 ) -> Accuracy {
     assert_eq!(
         (test.width, test.height),
@@ -149,7 +186,8 @@ pub fn compare(
         ..Accuracy::default()
     };
     for i in 0..test.len() {
-        let g = grazing.is_some_and(|m| m[i]);
+        let g = allowance.is_some_and(|m| m.grazing[i]);
+        let oblique = allowance.map_or(1.0, |m| m.oblique[i] as f64);
         a.grazing += usize::from(g);
         let (ht, hr) = (
             test.triangle[i] != u32::MAX,
@@ -158,7 +196,7 @@ pub fn compare(
         let wrong = if ht != hr {
             a.hit_miss += 1;
             true
-        } else if ht && !tol.same(test.t[i] as f64, reference.t[i] as f64) {
+        } else if ht && !tol.same_at(test.t[i] as f64, reference.t[i] as f64, oblique) {
             a.depth += 1;
             true
         } else {
@@ -178,17 +216,19 @@ pub fn compare(
     a
 }
 
-/// The reference answer of a pixel's ray, and whether it is grazing: the
-/// answer changes under a nudge of [`NUDGE`] radians along ±right and ±up
-/// (see the module documentation). An orthographic camera's parallel rays
-/// are nudged sideways instead, by `NUDGE` times the tolerance's scale,
-/// along the diagonals too.
+/// The reference answer of a pixel's ray, whether it is grazing (the
+/// answer changes under a nudge of [`NUDGE`] radians along ±right and ±up,
+/// see the module documentation), and `1/cos θ` of the face it meets
+/// ([`Allowance::oblique`]: from the largest change of distance of the
+/// nudges over their move, `tan θ`). An orthographic camera's parallel
+/// rays are nudged sideways instead, by `NUDGE` times the tolerance's
+/// scale, along the diagonals too.
 pub fn trace_grazing(
     reference: &Reference,
     camera: &Camera,
     tol: &Tolerance,
     ray: &PixelRay,
-) -> (Option<Hit>, bool) {
+) -> (Option<Hit>, bool, f64) {
     let f = camera.frame();
     let centre = reference.trace_ray(ray);
     let shift = NUDGE * tol.base;
@@ -206,6 +246,7 @@ pub fn trace_grazing(
         -(f.r + f.v).normalize(),
     ];
     let offsets = &offsets[..if f.ortho { 8 } else { 4 }];
+    let mut tan = 0.0f64;
     let grazing = offsets.iter().any(|off| {
         let (nudged, moved) = if f.ortho {
             (
@@ -222,41 +263,104 @@ pub fn trace_grazing(
         };
         match (centre, nudged) {
             (None, None) => false,
-            (Some(a), Some(b)) => !tol.same(a.t, b.t) && (a.t - b.t).abs() > 64.0 * moved,
+            (Some(a), Some(b)) => {
+                let dt = (a.t - b.t).abs();
+                if moved > 0.0 {
+                    tan = tan.max(dt / moved);
+                }
+                !tol.same(a.t, b.t) && dt > 64.0 * moved
+            }
             _ => true,
         }
     });
-    (centre, grazing)
+    let oblique = if grazing {
+        1.0
+    } else {
+        tan.hypot(1.0).min(OBLIQUE_MAX)
+    };
+    (centre, grazing, oblique)
 }
 
-/// The grazing mask of a frame: pixels whose reference answer changes under
-/// a nudge of [`NUDGE`] radians along ±right and ±up.
-pub fn grazing_mask(
+/// The allowance of a frame ([`trace_grazing`] of every pixel): its
+/// grazing pixels, whose reference answer changes under a nudge of
+/// [`NUDGE`] radians along ±right and ±up, and each pixel's incidence.
+pub fn allowance(
     reference: &Reference,
     camera: &Camera,
     tol: &Tolerance,
     threads: usize,
-) -> Vec<bool> {
-    let mask = Mutex::new(vec![false; camera.width as usize * camera.height as usize]);
+) -> Allowance {
+    let n = camera.width as usize * camera.height as usize;
+    let out = Mutex::new(Allowance::none(n));
     frame::frame(
         camera,
         threads,
         || (),
         |_, i, j, ray| {
-            let (centre, grazing) = trace_grazing(reference, camera, tol, ray);
-            if grazing {
-                mask.lock().unwrap_or_else(|e| e.into_inner())[(j * camera.width + i) as usize] =
-                    true;
+            let (centre, grazing, oblique) = trace_grazing(reference, camera, tol, ray);
+            if grazing || oblique > 1.0 {
+                let k = (j * camera.width + i) as usize;
+                let mut a = out.lock().unwrap_or_else(|e| e.into_inner());
+                a.grazing[k] = grazing;
+                a.oblique[k] = oblique as f32;
             }
             centre
         },
     );
-    mask.into_inner().unwrap_or_else(|e| e.into_inner())
+    out.into_inner().unwrap_or_else(|e| e.into_inner())
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use grid::glam::DVec3;
+
+    /// The centre ray of a view along −z meets a stock turned by `α` about
+    /// y at incidence `α`: its allowance is `1/cos α` (the nudges read
+    /// `tan α` off the face), up to the cap, and a depth off by three
+    /// times the tolerance passes there and fails head-on.
+    #[test]
+    fn a_face_met_obliquely_widens_its_pixels_tolerance() {
+        for (deg, want) in [(0.0f64, 1.0f64), (40.0, 1.305), (60.0, 2.0), (75.0, 3.864)] {
+            let a = deg.to_radians();
+            let stock = grid::Mesh::cuboid(DVec3::new(-5.0, -1.0, -1.0), DVec3::ONE.with_x(5.0))
+                .transformed(|p| {
+                    DVec3::new(
+                        p.x * a.cos() + p.z * a.sin(),
+                        p.y,
+                        -p.x * a.sin() + p.z * a.cos(),
+                    )
+                });
+            let scene = grid::Scene::new("turned", stock, "stock").unwrap();
+            let camera = Camera {
+                eye: DVec3::new(0.0, 0.0, 8.0),
+                target: DVec3::ZERO,
+                width: 9,
+                height: 9,
+                ..Camera::default()
+            };
+            let reference = Reference::for_scene(&scene, &camera);
+            let tol = Tolerance::new(Precision::F32, &camera, 10.0);
+            let (hit, grazing, oblique) =
+                trace_grazing(&reference, &camera, &tol, &camera.ray(4, 4));
+            let hit = hit.expect("the centre ray meets the stock");
+            assert!(!grazing, "{deg}°");
+            assert!(
+                (oblique - want).abs() < 0.01 * want,
+                "{deg}°: {oblique} against {want}"
+            );
+            let off = hit.t + 3.0 * tol.rel * (tol.base + hit.t);
+            assert_eq!(tol.same_at(hit.t, off, oblique), want > 3.1, "{deg}°");
+            assert!(!tol.same(hit.t, off), "{deg}°");
+            let frame = allowance(&reference, &camera, &tol, 2);
+            assert_eq!(
+                frame.oblique[4 * 9 + 4] as f64,
+                oblique as f32 as f64,
+                "{deg}°"
+            );
+        }
+        assert_eq!(Allowance::none(3).oblique, [1.0; 3]);
+    }
 
     /// The listed wrong pixels are the first wrong ones outside the grazing
     /// set, in raster order, at most `LISTED_WRONG` of them.
@@ -265,13 +369,13 @@ mod tests {
         let (w, h) = (12u32, 6u32);
         let reference = HitBuffer::new(w, h);
         let mut test = reference.clone();
-        let mut grazing = vec![false; (w * h) as usize];
+        let mut grazing = Allowance::none((w * h) as usize);
         // Every third pixel hits in the test only; pixel 3 is grazing.
         for i in (0..(w * h) as usize).step_by(3) {
             test.triangle[i] = 1;
             test.t[i] = 1.0;
         }
-        grazing[3] = true;
+        grazing.grazing[3] = true;
         let tol = Tolerance {
             rel: 1e-6,
             base: 1.0,

@@ -310,8 +310,7 @@ pub struct Pool {
     pub reserved: usize,
     /// No list moved since the pool was made from a flattened grid or
     /// compacted: the entries lie as [`FlatGrid::compact`] puts them (cells
-    /// in Morton order, none unused), which then has nothing to do (a far
-    /// jump's update compacts, and its reload asked for it again).
+    /// in Morton order, none unused), which then has nothing to do.
     pub ordered: bool,
 }
 

@@ -425,17 +425,12 @@ impl World {
         if self.live[s] && self.reload[s] {
             self.cpu_flat(p);
             let g = self.cpu[s].as_mut().expect("made above");
-            // In Morton order again first (a pool's moved cells lie apart:
-            // the casts after read them a cache line each).
-            let r = match &mut g.flat {
-                cast_cpu::Flat::F32(f) => {
-                    f.compact();
-                    gpu.reload_live_flat(f)
-                }
-                cast_cpu::Flat::F64(f) => {
-                    f.compact();
-                    gpu.reload_live_flat(f)
-                }
+            // As the pool lies, its moved cells' lists at its end: a
+            // compaction first (Morton order again) cost a far jump 44–49
+            // ms on 16 cores, and the frames after it were no faster.
+            let r = match &g.flat {
+                cast_cpu::Flat::F32(f) => gpu.reload_live_flat(f),
+                cast_cpu::Flat::F64(f) => gpu.reload_live_flat(f),
             };
             self.reload[s] = false;
             match r {

@@ -401,57 +401,38 @@ mod tests {
             "single-stats",
         ]
         .map(named);
+        let all: Vec<Variant> = adaptive.iter().chain(&others).copied().collect();
+        let recast = ["single-r64", "single-big-r64", "single-r64-joined"].map(named);
         // A sponge's cubes and a box stock (12), flat end mills' sweeps
-        // (about 210) and the largest coarse average: Möller–Trumbore.
-        for n in [0, 12, 215, FINE_VOLUME] {
-            for v in &adaptive {
-                assert!(
-                    TriangleTest::Auto.moller_trumbore_in(v, Precision::F32, n),
-                    "{v} {n}"
-                );
-            }
-        }
-        // Fine volumes (a ball end mill's sweeps, about 985): watertight.
-        for n in [FINE_VOLUME + 1, 985, u32::MAX] {
-            for v in &adaptive {
-                assert!(
-                    !TriangleTest::Auto.moller_trumbore_in(v, Precision::F32, n),
-                    "{v} {n}"
-                );
-            }
-        }
-        // The explicit choices and every other pass do not look at the
-        // volumes.
-        for n in [12, 985] {
-            for v in adaptive.iter().chain(&others) {
-                assert!(
-                    !TriangleTest::Auto.moller_trumbore_in(v, Precision::F64, n),
-                    "{v} f64"
-                );
-                assert!(
-                    !TriangleTest::Watertight.moller_trumbore_in(v, Precision::F32, n),
-                    "{v}"
-                );
-                assert!(
-                    TriangleTest::MollerTrumbore.moller_trumbore_in(v, Precision::F32, n),
-                    "{v}"
-                );
-            }
-            for v in &others {
-                assert!(
-                    !TriangleTest::Auto.moller_trumbore_in(v, Precision::F32, n),
-                    "{v}"
-                );
-                assert!(
-                    TriangleTest::MollerTrumbore.moller_trumbore_in(v, Precision::F64, n),
-                    "{v} f64"
-                );
-            }
-            for v in ["single-r64", "single-big-r64", "single-r64-joined"].map(named) {
-                assert!(
-                    !TriangleTest::MollerTrumbore.moller_trumbore_in(&v, Precision::F64, n),
-                    "{v} f64"
-                );
+        // (about 210) and the largest coarse average; fine volumes (a ball
+        // end mill's sweeps, about 985); either.
+        let coarse = [0, 12, 215, FINE_VOLUME];
+        let fine = [FINE_VOLUME + 1, 985, u32::MAX];
+        let any = [12, 985];
+        use Precision::{F32, F64};
+        use TriangleTest::{Auto, MollerTrumbore, Watertight};
+        // The choice, the passes, their precision, the scene's triangles a
+        // volume, whether Möller–Trumbore runs.
+        type Row<'a> = (TriangleTest, &'a [Variant], Precision, &'a [u32], bool);
+        let rows: [Row; 8] = [
+            (Auto, &adaptive, F32, &coarse, true),
+            (Auto, &adaptive, F32, &fine, false),
+            (Auto, &others, F32, &any, false),
+            (Auto, &all, F64, &any, false),
+            (Watertight, &all, F32, &any, false),
+            (MollerTrumbore, &all, F32, &any, true),
+            (MollerTrumbore, &others, F64, &any, true),
+            (MollerTrumbore, &recast, F64, &any, false),
+        ];
+        for (test, variants, p, volumes, want) in rows {
+            for v in variants {
+                for &n in volumes {
+                    assert_eq!(
+                        test.moller_trumbore_in(v, p, n),
+                        want,
+                        "{test:?} {v} {p:?} {n}"
+                    );
+                }
             }
         }
     }

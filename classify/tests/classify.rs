@@ -340,8 +340,8 @@ fn add_slot(scene: &mut Scene, k: usize) -> u32 {
         .unwrap()
 }
 
-/// A pool that says no list moved (`Pool::ordered`: a far jump's reload
-/// then skips its compaction) lies as a compaction would lay it, bitwise:
+/// A pool that says no list moved (`Pool::ordered`: a compaction then
+/// has nothing to do) lies as a compaction would lay it, bitwise:
 /// going back along the merges after a compaction (lists shrink, or come
 /// back within the room their cells kept). Lists that grew past it moved,
 /// and the pool says so.
